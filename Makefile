@@ -1,0 +1,39 @@
+# make help: one line per target.
+PY     := .venv/bin/python
+STAMP  := .venv/.installed
+OUT    ?= out
+
+.PHONY: help demo test derive lemmas figures bench clean
+
+help:            ## list the targets
+	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
+
+$(STAMP): pyproject.toml
+	python3 -m venv .venv
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	touch $(STAMP)
+
+demo: $(STAMP)   ## derive if stale, run both paper missions, write $(OUT)/ with figures
+	$(PY) -m derive generate --if-stale
+	$(PY) -m runtime simulate point-stabilization --out $(OUT)
+	$(PY) -m runtime simulate pick-and-place --out $(OUT)
+
+test: $(STAMP)   ## run the test suite (CI runs this)
+	$(PY) -m pytest -q
+
+derive: $(STAMP) ## regenerate generated/ from models/paper.toml and prove the lemmas
+	$(PY) -m derive generate
+	$(PY) -m derive check
+
+lemmas: $(STAMP) ## prove the paper's lemmas, write generated/lemmas.json
+	$(PY) -m derive check
+
+figures: $(STAMP) ## re-plot $(OUT)/figures from the logged runs
+	$(PY) -m runtime figures $(OUT)
+
+bench: $(STAMP)  ## speed ratios against Pinocchio, MuJoCo and CasADi, measured in one run
+	$(PY) bench/run.py
+
+clean:           ## remove the venv and outputs
+	rm -rf .venv $(OUT)

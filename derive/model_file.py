@@ -1,0 +1,188 @@
+"""The model description: a TOML file, validated into an immutable record.
+
+Format: docs/model-file.md.  Every error is one line naming the file, the
+field, the offending value and what is allowed (``ModelFileError``).
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "paper.toml"
+
+
+class ModelFileError(ValueError):
+    """A model file is malformed; the message names field, value and rule."""
+
+
+@dataclass(frozen=True)
+class Link:
+    mass: float
+    inertia: tuple[tuple[float, ...], ...]   # 3x3, about the CoM, link frame
+    com: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Joint:
+    name: str
+    axis: tuple[float, float, float]
+    link: Link | None                         # None: a massless intermediate frame
+
+
+@dataclass(frozen=True)
+class Actuators:
+    thrust_coefficient: float
+    drag_coefficient: float
+    rotor_arm: float
+    max_rotor_speed: float
+    max_joint_torque: float
+
+
+@dataclass(frozen=True)
+class Model:
+    name: str
+    gravity: float
+    mass: float                               # quadrotor m0
+    inertia: tuple[tuple[float, ...], ...]
+    mount: tuple[float, float, float]
+    length: float
+    end_effector: tuple[float, float, float]
+    joints: tuple[Joint, ...]
+    actuators: Actuators
+    source: str = field(default="<memory>", compare=False)
+    digest: str = field(default="", compare=False)   # sha256 of the file bytes
+
+    @property
+    def links(self) -> tuple[Link, ...]:
+        return tuple(j.link for j in self.joints if j.link is not None)
+
+
+_ACTUATOR_KEYS = ("thrust_coefficient", "drag_coefficient", "rotor_arm",
+                  "max_rotor_speed", "max_joint_torque")
+
+
+def _fail(src: str, path: str, value, rule: str):
+    raise ModelFileError(f"{src}: {path} = {value!r}: {rule}")
+
+
+def _keys(src, path, table, required, optional=()):
+    if not isinstance(table, dict):
+        _fail(src, path or "<top>", table, "must be a table")
+    for k in table:
+        if k not in required and k not in optional:
+            allowed = ", ".join(sorted((*required, *optional)))
+            _fail(src, f"{path}.{k}" if path else k, table[k], f"unknown key (allowed: {allowed})")
+    for k in required:
+        if k not in table:
+            _fail(src, f"{path}.{k}" if path else k, None, "missing required key")
+
+
+def _number(src, path, v, *, positive=False, nonneg=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        _fail(src, path, v, "must be a number")
+    v = float(v)
+    if not math.isfinite(v):
+        _fail(src, path, v, "must be finite")
+    if positive and not v > 0:
+        _fail(src, path, v, "must be > 0")
+    if nonneg and v < 0:
+        _fail(src, path, v, "must be >= 0")
+    return v
+
+
+def _vec3(src, path, v):
+    if not isinstance(v, list) or len(v) != 3:
+        _fail(src, path, v, "must be a list of 3 numbers")
+    return tuple(_number(src, f"{path}[{i}]", x) for i, x in enumerate(v))
+
+
+def _inertia(src, path, v):
+    """A physical inertia tensor: symmetric, positive-definite, triangle inequality."""
+    if not isinstance(v, list) or len(v) != 3 or any(not isinstance(r, list) or len(r) != 3 for r in v):
+        _fail(src, path, v, "must be a 3x3 list of lists")
+    J = np.array([[_number(src, f"{path}[{i}][{j}]", x) for j, x in enumerate(r)]
+                  for i, r in enumerate(v)])
+    scale = max(np.abs(J).max(), 1e-300)
+    if np.abs(J - J.T).max() > 1e-12 * scale:
+        _fail(src, path, v, "must be symmetric")
+    ev = np.linalg.eigvalsh(J)
+    if ev.min() <= 0:
+        _fail(src, path, v, f"must be positive-definite (eigenvalues {ev.tolist()})")
+    a, b, c = ev
+    if a + b < c * (1 - 1e-12):
+        _fail(src, path, v, f"principal moments {ev.tolist()} violate the triangle inequality I1 + I2 >= I3")
+    return tuple(tuple(float(x) for x in r) for r in J)
+
+
+def _link(src, path, t):
+    _keys(src, path, t, ("mass", "inertia", "com"))
+    return Link(mass=_number(src, f"{path}.mass", t["mass"], positive=True),
+                inertia=_inertia(src, f"{path}.inertia", t["inertia"]),
+                com=_vec3(src, f"{path}.com", t["com"]))
+
+
+def _joint(src, path, t):
+    _keys(src, path, t, ("name", "axis"), ("link",))
+    name = t["name"]
+    if not isinstance(name, str) or not name.isidentifier():
+        _fail(src, f"{path}.name", name, "must be an identifier string")
+    axis = _vec3(src, f"{path}.axis", t["axis"])
+    if abs(math.sqrt(sum(a * a for a in axis)) - 1.0) > 1e-12:
+        _fail(src, f"{path}.axis", list(axis), "must be a unit vector")
+    link = _link(src, f"{path}.link", t["link"]) if "link" in t else None
+    return Joint(name=name, axis=axis, link=link)
+
+
+def parse(data: dict, src: str = "<memory>", digest: str = "") -> Model:
+    """Validate a decoded TOML document into a ``Model``."""
+    _keys(src, "", data, ("name", "gravity", "quadrotor", "arm", "actuators"))
+    if not isinstance(data["name"], str) or not data["name"]:
+        _fail(src, "name", data["name"], "must be a non-empty string")
+    quad, arm, act = data["quadrotor"], data["arm"], data["actuators"]
+    _keys(src, "quadrotor", quad, ("mass", "inertia"))
+    _keys(src, "arm", arm, ("mount", "length", "end_effector", "joints"))
+    _keys(src, "actuators", act, _ACTUATOR_KEYS)
+    joints = arm["joints"]
+    if not isinstance(joints, list) or not joints:
+        _fail(src, "arm.joints", joints, "must be a non-empty array of tables")
+    parsed = tuple(_joint(src, f"arm.joints[{i}]", j) for i, j in enumerate(joints))
+    names = [j.name for j in parsed]
+    if len(set(names)) != len(names):
+        _fail(src, "arm.joints", names, "joint names must be distinct")
+    if not any(j.link is not None for j in parsed):
+        _fail(src, "arm.joints", names, "at least one joint must carry a link")
+    # Only the paper's chain is generated today (docs/model-file.md).
+    if len(parsed) != 2 or parsed[-1].link is None or parsed[0].link is not None:
+        _fail(src, "arm.joints", names,
+              "this version derives a chain of exactly 2 joints with one link on the last")
+    return Model(
+        name=data["name"],
+        gravity=_number(src, "gravity", data["gravity"], positive=True),
+        mass=_number(src, "quadrotor.mass", quad["mass"], positive=True),
+        inertia=_inertia(src, "quadrotor.inertia", quad["inertia"]),
+        mount=_vec3(src, "arm.mount", arm["mount"]),
+        length=_number(src, "arm.length", arm["length"], positive=True),
+        end_effector=_vec3(src, "arm.end_effector", arm["end_effector"]),
+        joints=parsed,
+        actuators=Actuators(**{k: _number(src, f"actuators.{k}", act[k], positive=True)
+                               for k in _ACTUATOR_KEYS}),
+        source=src, digest=digest)
+
+
+def load(path: str | Path | None = None) -> Model:
+    """Read and validate a model file (default: ``models/paper.toml``)."""
+    path = Path(path) if path is not None else DEFAULT_MODEL
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        raise ModelFileError(f"{path}: cannot read model file ({e.strerror})") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise ModelFileError(f"{path}: not valid TOML ({e})") from None
+    return parse(data, src=str(path), digest=hashlib.sha256(raw).hexdigest())

@@ -1,0 +1,17 @@
+"""Runtime: loads the generated model and drives closed-loop simulations.
+
+numpy and casadi only -- this package never imports sympy.
+"""
+from __future__ import annotations
+
+
+def load_model(params=None, backend: str = "c"):
+    """See runtime.model.load_model."""
+    from .model import load_model as _load
+    return _load(params=params, backend=backend)
+
+
+def simulate(mission, *, duration=None, dt=None, params=None):
+    """See runtime.simulation.simulate."""
+    from .simulation import simulate as _simulate
+    return _simulate(mission, duration=duration, dt=dt, params=params)
