@@ -19,13 +19,16 @@ def main(argv=None) -> int:
         sp = sub.add_parser(name)
         sp.add_argument("--model", default=None, help="model file (default models/paper.toml)")
         sp.add_argument("--out", default=None, help="output directory (default generated/)")
+        if name == "generate":
+            sp.add_argument("--if-stale", action="store_true",
+                            help="only rewrite when generated/ differs from a fresh render")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "check":
             from .lemmas import main as check
             return check(model=args.model, out=args.out)
         from .codegen import main as generate
-        return generate(model=args.model, out=args.out)
+        return generate(model=args.model, out=args.out, if_stale=args.if_stale)
     except ModelFileError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
