@@ -1,0 +1,518 @@
+"""The paper's lemmas, machine-checked: ``python -m derive check``.
+
+Every lemma below is an exact identity, proved with SYMBOLIC masses, full
+symmetric inertia tensors, l and g:
+
+* identities of the derived model (M, C, G, N, B, M_S, C_S, ...) are reduced to
+  the canonical form of ``derive.algebra`` (division by the Groebner basis
+  <s_k^2 + c_k^2 - 1, (m0+m1) w - 1>): a quantity vanishes on the model iff its
+  canonical form is the zero polynomial;
+* identities of the control laws (observer, Lyapunov derivatives) hold for
+  arbitrary vectors and matrices, so they are checked in a polynomial ring over
+  QQ whose generators are the entries of generic vectors/matrices; equality of
+  polynomials there is exact;
+* the attitude inversion lives in a field of rational functions; its numerators
+  are reduced modulo a Groebner basis of the defining relations.
+
+No simplify/trigsimp is used anywhere.  A lemma returns a ``LemmaRecord``;
+PROVED means every residual polynomial is exactly zero.  Paper references use
+the LaTeX labels of spec/paper.tex, e.g. eq. (bar_C).
+
+The check bodies (``skew_defect``, ``mass_decoupling_defect``, ...) take the
+matrices they check as arguments, so tests can feed them perturbed inputs and
+watch them fail.
+"""
+from __future__ import annotations
+
+import functools
+import json
+import os
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+from sympy import QQ
+from sympy.polys.fields import field
+from sympy.polys.rings import ring
+
+from . import algebra as A
+from .lagrangian import coriolis
+
+GENERATED = Path(__file__).resolve().parent.parent / "generated"
+
+RING = "canonical form mod <s_k^2+c_k^2-1, m w-1> (derive.algebra)"
+GENERIC = "polynomial identity over QQ in generic vector/matrix entries"
+
+
+@dataclass(frozen=True)
+class LemmaRecord:
+    name: str
+    statement: str
+    paper_ref: str
+    status: str          # "PROVED" or "FAILED"
+    technique: str
+    seconds: float
+    parameters: str      # "symbolic" (masses, inertias, l, g) or "numeric"
+
+
+# --------------------------------------------------------------------------
+# Helpers
+
+def _nonzero(residuals) -> int:
+    """How many residual polynomials are not exactly zero (ring R: after canonical())."""
+    count = 0
+    for p in np.asarray(residuals, dtype=object).ravel():
+        if p.ring is A.R:
+            p = A.canonical(p)
+        if p != p.ring.zero:
+            count += 1
+    return count
+
+
+def _col(values):
+    return np.array(list(values), dtype=object)
+
+
+def _m():
+    return A.GEN["m0"] + A.GEN["m1"]
+
+
+LEMMAS = []
+
+
+def lemma(name: str, statement: str, paper_ref: str, technique: str):
+    """Register a check body ``fn(d) -> residuals`` as a lemma returning a LemmaRecord.
+
+    The lemma is PROVED iff every residual is exactly zero; a body that raises
+    gives a FAILED record carrying the error (the run goes on)."""
+    def wrap(fn):
+        @functools.wraps(fn)
+        def run(d) -> LemmaRecord:
+            t0 = time.perf_counter()
+            try:
+                res = fn(d)
+                bad = _nonzero(res)
+                total = np.asarray(res, dtype=object).size
+                status = "PROVED" if bad == 0 else "FAILED"
+                tech = technique if bad == 0 else \
+                    f"{technique}; {bad} of {total} residuals do not reduce to 0"
+            except Exception as e:                      # noqa: BLE001 -- reported, not raised
+                status, tech = "FAILED", f"{technique}; raised {type(e).__name__}: {e}"
+            return LemmaRecord(name=name, statement=statement, paper_ref=paper_ref,
+                               status=status, technique=tech,
+                               seconds=round(time.perf_counter() - t0, 4),
+                               parameters="symbolic")
+        LEMMAS.append(run)
+        return run
+    return wrap
+
+
+@functools.lru_cache(maxsize=None)
+def _generic_ring(spec: tuple):
+    """A polynomial ring over QQ for generic objects.
+
+    spec: ((name, shape, symmetric), ...) with shape () for a scalar.  Returns
+    (ring, {name: scalar generator or object array of generators})."""
+    names, layout = [], []
+    for name, shape, sym in spec:
+        if shape == ():
+            layout.append((name, shape, sym, [name]))
+            names.append(name)
+            continue
+        idx = list(np.ndindex(*shape))
+        if sym:
+            idx = [ij for ij in idx if ij[0] <= ij[1]]
+        gn = [f"{name}_{'_'.join(map(str, ij))}" for ij in idx]
+        names += gn
+        layout.append((name, shape, sym, gn))
+    Rg, *gens = ring(",".join(names), QQ)
+    g = dict(zip(names, gens))
+    out = {}
+    for name, shape, sym, gn in layout:
+        if shape == ():
+            out[name] = g[name]
+            continue
+        arr = np.full(shape, Rg.zero, dtype=object)
+        for ij in np.ndindex(*shape):
+            key = tuple(sorted(ij)) if sym else ij
+            arr[ij] = g[f"{name}_{'_'.join(map(str, key))}"]
+        out[name] = arr
+    return Rg, out
+
+
+# --------------------------------------------------------------------------
+# Check bodies: pure functions of the matrices they check (tests perturb them).
+
+def skew_defect(Mdot, C):
+    """(Mdot - 2C) + (Mdot - 2C)^T; all zero iff Mdot - 2C is skew-symmetric."""
+    D = np.asarray(Mdot, dtype=object) - 2 * np.asarray(C, dtype=object)
+    return D + D.T
+
+
+def com_velocity_defect(eta_qm, N):
+    """d/dt eta_qm - (eta0' - N zeta') along an arbitrary q' (q' = B nu inverted)."""
+    qd = _col(A.QD)
+    return A.time_derivative(eta_qm) - (qd[0:3] - N @ qd[3:8])
+
+
+def mass_decoupling_defect(M, B, M_S):
+    """B^T M B - blockdiag(m I3, M_S), and M_S - M_S^T."""
+    target = A.zeros(8, 8)
+    target[0:3, 0:3] = A.eye(3) * _m()
+    target[3:8, 3:8] = M_S
+    return np.concatenate([(B.T @ M @ B - target).ravel(), (M_S - M_S.T).ravel()])
+
+
+def gravity_decoupling_defect(G, B):
+    """B^T G - [m g e3; 0_5]  (z up)."""
+    target = _col([A.ZERO, A.ZERO, _m() * A.GEN["g"]] + [A.ZERO] * 5)
+    return B.T @ G - target
+
+
+def coriolis_decoupling_defect(M, gamma, B, gamma_S):
+    """B^T (M B' + C(q, B nu) B) - blockdiag(0_3, C_S(zeta, nu_S)).
+
+    q' = B nu with nu = [eta_qm', zeta'] the ring generators NU; C is linear in
+    q': C(q, B nu) = sum_i gamma[:, :, i] (B nu)_i; B' is taken along zeta' =
+    nu[3:8]; C_S is the Christoffel matrix of M_S in zeta, along nu[3:8]."""
+    nu = _col(A.NU)
+    qd = A.canon(B @ nu)
+    Bdot = A.time_derivative(B, [A.ZERO] * 3 + list(A.NU[3:8]))
+    Cq = coriolis(gamma, list(qd))
+    target = A.zeros(8, 8)
+    target[3:8, 3:8] = coriolis(gamma_S, list(A.NU[3:8]))
+    return B.T @ (M @ Bdot + Cq @ B) - target
+
+
+def claim1_certificate(T, eta1b):
+    """The polynomials whose squares, times (m1/m)^2, make bound - trace(N^T N)."""
+    return list(T.T @ eta1b) + [A.GEN["l"] * A.C[4] * A.const(0.5)]
+
+
+def claim1_trace_defect(N, T, eta1b):
+    """trace(N^T N) - (m1/m)^2 (5 l^2/4 - |T^T eta1b|^2 - l^2 c_theta2^2 / 4),
+    plus the two facts it rests on: |eta1b|^2 - l^2/4 and trace(T^T T) - 3."""
+    l, m1w = A.GEN["l"], A.GEN["m1"] * A.W
+    v = T.T @ eta1b
+    tr = sum((p * p for p in N.ravel()), A.ZERO)
+    formula = m1w ** 2 * (A.const(1.25) * l ** 2 - v @ v - A.const(0.25) * l ** 2 * A.C[4] ** 2)
+    return _col([tr - formula, eta1b @ eta1b - A.const(0.25) * l ** 2,
+                 sum((p * p for p in T.ravel()), A.ZERO) - 3])
+
+
+def claim1_sos_defect(N, bound_coefficient, certificate):
+    """bound - trace(N^T N) - (m1/m)^2 sum(c^2 for c in certificate), where
+    bound = bound_coefficient m1^2 l^2 / m^2 (the paper: 5/4)."""
+    l, m1w = A.GEN["l"], A.GEN["m1"] * A.W
+    tr = sum((p * p for p in N.ravel()), A.ZERO)
+    sos = sum((c * c for c in certificate), A.ZERO)
+    return _col([A.const(bound_coefficient) * m1w ** 2 * l ** 2 - tr - m1w ** 2 * sos])
+
+
+def skew_from_derivation(M, C):
+    """skew_defect(M', C) with M' = time_derivative(M) along q' = qd."""
+    return skew_defect(A.time_derivative(M), C)
+
+
+_LOCKED_SPEC = (("m", (), False), ("g", (), False), ("gamma", (), False),
+                ("x1", (3,), False), ("x2", (3,), False), ("xd", (3,), False),
+                ("xd1", (3,), False), ("xd2", (3,), False), ("z", (3,), False),
+                ("tau_d", (3,), False), ("tau_L", (3,), False),
+                ("lam", (3, 3), False), ("K", (3, 3), False))
+
+
+def locked_closed_loop(G_L_observer_sign=1, G_L_plant_sign=1, tau_L=None):
+    """The locked system, its filter variable and the observer, symbolically.
+
+    Plant (z up): m x1'' = tau_L + tau_d - G_L,  G_L = sign * m g e3 (derived: +).
+    S_l = e_x2 + lam e_x1;  tau_hat = z + gamma m S_l;
+    z' = -gamma (tau_L - G_L - m x1d'' + tau_hat + m lam e_x1');  tau_d' = 0.
+    ``tau_L=None`` leaves tau_L a free vector; pass "u_ct" to close the loop.
+    Returns (ring, generic objects, dict with S, mSdot, tau_tilde, tau_tilde_dot)."""
+    Rg, o = _generic_ring(_LOCKED_SPEC)
+    m, g, gam = o["m"], o["g"], o["gamma"]
+    e3 = _col([Rg.zero, Rg.zero, m * g])
+    GL_obs, GL_plant = e3 * G_L_observer_sign, e3 * G_L_plant_sign
+    ex1, ex1dot = o["x1"] - o["xd"], o["x2"] - o["xd1"]
+    S = ex1dot + o["lam"] @ ex1
+    tau_hat = o["z"] + S * (gam * m)
+    if tau_L == "u_ct":
+        tauL = GL_obs - tau_hat + o["xd2"] * m - (o["lam"] @ ex1dot) * m - o["K"] @ S
+    else:
+        tauL = o["tau_L"]
+    mSdot = tauL + o["tau_d"] - GL_plant - o["xd2"] * m + (o["lam"] @ ex1dot) * m
+    zdot = (tauL - GL_obs - o["xd2"] * m + tau_hat + (o["lam"] @ ex1dot) * m) * (-gam)
+    tau_hat_dot = zdot + mSdot * gam
+    return Rg, o, {"S": S, "mSdot": mSdot, "tau_tilde": o["tau_d"] - tau_hat,
+                   "tau_tilde_dot": -tau_hat_dot}
+
+
+def observer_defect(G_L_observer_sign=1, G_L_plant_sign=1):
+    """tau_tilde' + gamma tau_tilde (zero iff the estimation error obeys tau_tilde' = -gamma tau_tilde)."""
+    Rg, o, cl = locked_closed_loop(G_L_observer_sign, G_L_plant_sign)
+    return cl["tau_tilde_dot"] + cl["tau_tilde"] * o["gamma"]
+
+
+def locked_lyapunov_defect():
+    """V_l' - (-S^T K S + tau_tilde^T S - gamma tau_tilde^T tau_tilde) under tau_L = u_ct,
+    V_l = 1/2 (m S^T S + tau_tilde^T tau_tilde)."""
+    Rg, o, cl = locked_closed_loop(tau_L="u_ct")
+    S, tt = cl["S"], cl["tau_tilde"]
+    Vdot = S @ cl["mSdot"] + tt @ cl["tau_tilde_dot"]
+    claim = -(S @ o["K"] @ S) + tt @ S - o["gamma"] * (tt @ tt)
+    return _col([Vdot - claim])
+
+
+_SHAPE_SPEC = (("y1", (5,), False), ("y2", (5,), False), ("yd", (5,), False),
+               ("yd1", (5,), False), ("yd2", (5,), False),
+               ("M", (5, 5), True), ("Mdot", (5, 5), True), ("C", (5, 5), False),
+               ("N", (3, 5), False), ("K", (5, 5), False), ("lam", (5, 5), False),
+               ("tau_hat", (3,), False), ("tau_d", (3,), False))
+
+
+def shape_lyapunov_defect(mdot_factor=QQ(1, 2)):
+    """V_s' - S^T (N^T tau_tilde - K S) - 1/2 S^T (M' - 2C) S for generic symmetric
+    M = M_S, M' = M_S', and generic C = C_S, N, K_s, lam_s, under tau_S of eq.
+    (ps_shape_ctrl).  V_s = 1/2 S^T M S, so V_s' = S^T M S' + mdot_factor S^T M' S
+    with mdot_factor = 1/2 (the paper prints 1)."""
+    Rg, o = _generic_ring(_SHAPE_SPEC)
+    M, Md, C, N, K, lam = o["M"], o["Mdot"], o["C"], o["N"], o["K"], o["lam"]
+    e1, e1dot = o["y1"] - o["yd"], o["y2"] - o["yd1"]
+    S = e1dot + lam @ e1
+    tau_S = C @ (-(lam @ e1) + o["yd1"]) - N.T @ o["tau_hat"] + M @ o["yd2"] \
+        - M @ (lam @ e1dot) - K @ S
+    # M_S y2' = tau_S - C_S y2 + N^T tau_d  (eq. (eq:shape_ss)), so
+    MSdot = tau_S - C @ o["y2"] + N.T @ o["tau_d"] - M @ o["yd2"] + M @ (lam @ e1dot)
+    Vdot = S @ MSdot + Rg(mdot_factor) * (S @ Md @ S)
+    claim = S @ (N.T @ (o["tau_d"] - o["tau_hat"]) - K @ S)
+    return _col([Vdot - claim - Rg(QQ(1, 2)) * (S @ (Md - 2 * C) @ S)])
+
+
+def _to_field(p, values):
+    """Evaluate a ring-R polynomial at field elements given per generator name."""
+    Kf = next(iter(values.values())).field
+    out = Kf.zero
+    names = [str(g) for g in A.R.gens]
+    for mon, cf in p.items():
+        term = Kf(cf)
+        for name, e in zip(names, mon):
+            if e:
+                term *= values[name] ** e
+        out += term
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def _attitude_field():
+    """Q(n, rho, s_y, c_y, u1, u2, u3) and the Groebner basis (lex, leading
+    monomials n^2, rho^2, s_y^2 pairwise coprime) of
+    n^2 = |u|^2, rho^2 = a^2 + u3^2, s_y^2 + c_y^2 = 1, a = c_y u1 + s_y u2."""
+    Kf, n, rho, sy, cy, u1, u2, u3 = field("n,rho,s_y,c_y,u1,u2,u3", QQ)
+    Rf = Kf.ring
+    N_, RHO, SY, CY, U1, U2, U3 = Rf.gens
+    a = CY * U1 + SY * U2
+    basis = [N_ ** 2 - (U1 ** 2 + U2 ** 2 + U3 ** 2), RHO ** 2 - (a ** 2 + U3 ** 2),
+             SY ** 2 + CY ** 2 - 1]
+    return Kf, (n, rho, sy, cy, u1, u2, u3), basis
+
+
+def _field_residuals(exprs, basis):
+    """Numerators of field elements reduced modulo the Groebner basis."""
+    return _col(e.numer.rem(basis) for e in exprs)
+
+
+def thrust_projection_defect():
+    """<u, r> r - u with r = u / n, numerators reduced modulo n^2 = |u|^2."""
+    Kf, (n, rho, sy, cy, u1, u2, u3), basis = _attitude_field()
+    u = [u1, u2, u3]
+    r = [x / n for x in u]
+    dot = sum((x * y for x, y in zip(u, r)), Kf.zero)
+    return _field_residuals([dot * ri - ui for ri, ui in zip(r, u)], basis[:1])
+
+
+def attitude_inversion_defect(R0_e3):
+    """R0(phi_r, phi_p, phi_y) e3 - u/|u| and the paper's tan formulas, at
+    sp = a/rho, cp = u3/rho, sr = b/n, cr = rho/n (a = cy u1 + sy u2,
+    b = sy u1 - cy u2).  R0_e3: the derived third column of R0 (ring R)."""
+    Kf, (n, rho, sy, cy, u1, u2, u3), basis = _attitude_field()
+    a, b = cy * u1 + sy * u2, sy * u1 - cy * u2
+    sp, cp, sr, cr = a / rho, u3 / rho, b / n, rho / n
+    vals = {"s_phi_r": sr, "c_phi_r": cr, "s_phi_p": sp, "c_phi_p": cp,
+            "s_phi_y": sy, "c_phi_y": cy}
+    col = [_to_field(p, vals) for p in R0_e3]
+    exprs = [c - ui / n for c, ui in zip(col, (u1, u2, u3))]
+    exprs += [sp ** 2 + cp ** 2 - 1, sr ** 2 + cr ** 2 - 1,
+              sp / cp - a / u3,                      # eq. (eq:pitch desired)
+              sr / cr - cp * b / u3]                 # eq. (eq:roll desired)
+    return _field_residuals(exprs, basis)
+
+
+def ee_offset_defect(ee_offset, R0, R1b):
+    """eta_qm - eta_ee - R0 R1b (m1/(2m) - 1) r_ee, r_ee = [0, 0, -l]."""
+    r_ee = _col([A.ZERO, A.ZERO, -A.GEN["l"]])
+    xi = A.GEN["m1"] * A.W * A.const(0.5) - A.ONE
+    return ee_offset - R0 @ R1b @ r_ee * xi
+
+
+# --------------------------------------------------------------------------
+# The lemmas.
+
+@lemma("skew_Mdot_minus_2C",
+       "M'(q, q') - 2 C(q, q') is skew-symmetric, C_kj = sum_i Gamma_kji q'_i, "
+       "Gamma_kji = 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k), M' = sum_i dM/dq_i q'_i",
+       "eq. (dynamics), bullet on C(q, q')", RING)
+def skew_Mdot_minus_2C(d):
+    return skew_from_derivation(d.lag.M, d.lag.C)
+
+
+@lemma("com_coordinates",
+       "eta_qm' = eta0' - N(zeta) zeta' for every q': (eta_qm, zeta) are coordinates "
+       "and q' = B(zeta) nu, nu = [eta_qm', zeta']",
+       "eqs. (QRM pose), (eq:momentum), (N and M12), (Decomposition)", RING)
+def com_coordinates(d):
+    return com_velocity_defect(d.kin.eta_qm, d.dec.N)
+
+
+@lemma("mass_decoupling",
+       "B^T M B = blockdiag(m I3, M_S), M_S = Mt22 + N^T Mt12 symmetric, m = m0 + m1",
+       "eqs. (M_bar), Appendix 'Calculation of bar M'", RING)
+def mass_decoupling(d):
+    return mass_decoupling_defect(d.lag.M, d.dec.B, d.dec.M_S)
+
+
+@lemma("gravity_decoupling",
+       "B^T G = [m g e3; 0_5] with G = dU/dq, U = g sum_i m_i <eta_i, e3> (z up)",
+       "eq. (G_bar), Appendix 'Calculation of bar G'", RING)
+def gravity_decoupling(d):
+    return gravity_decoupling_defect(d.lag.G, d.dec.B)
+
+
+@lemma("coriolis_decoupling",
+       "B^T (M B' + C(q, B nu) B) = blockdiag(0_3, C_S(zeta, zeta')), C_S the Christoffel "
+       "matrix of M_S in zeta: no Coriolis coupling between locked and shape systems",
+       "Lemma 1 (barM - 2C skew symmetric), eqs. (new dynamics), (bar_C)",
+       RING + "; q' = B nu with nu generic, C linear in q'")
+def coriolis_decoupling(d):
+    return coriolis_decoupling_defect(d.lag.M, d.lag.gamma, d.dec.B, d.dec.gamma_S)
+
+
+@lemma("skew_MSdot_minus_2CS",
+       "M_S'(zeta, zeta') - 2 C_S(zeta, zeta') is skew-symmetric",
+       "Appendix 'Skew symmetry of dot M_S - 2 C_S'", RING)
+def skew_MSdot_minus_2CS(d):
+    return skew_from_derivation(d.dec.M_S, d.dec.C_S)
+
+
+@lemma("claim1_trace_formula",
+       "trace(N^T N) = (m1/m)^2 (5 l^2/4 - |T^T eta1b|^2 - l^2 cos(theta2)^2 / 4), "
+       "using |eta1b| = l/2 and trace(T^T T) = 3",
+       "Claim 1 (Norm of N), eq. (trace NT N)", RING)
+def claim1_trace_formula(d):
+    return claim1_trace_defect(d.dec.N, d.kin.T, d.kin.eta1b)
+
+
+@lemma("claim1_norm_bound",
+       "||N||_2^2 <= trace(N^T N) <= 5 m1^2 l^2 / (4 m^2): bound - trace(N^T N) = "
+       "(m1/m)^2 (|T^T eta1b|^2 + (l cos(theta2)/2)^2), a sum of squares; "
+       "||N||_2^2 = lambda_max(N^T N) <= trace(N^T N) since N^T N >= 0",
+       "Claim 1 (Norm of N), eq. (norm N2)",
+       RING + "; explicit sum-of-squares certificate")
+def claim1_norm_bound(d):
+    return claim1_sos_defect(d.dec.N, 1.25, claim1_certificate(d.kin.T, d.kin.eta1b))
+
+
+@lemma("observer_error_dynamics",
+       "tau_tilde' = -gamma tau_tilde for tau_hat = z + gamma m S_l, "
+       "z' = -gamma (tau_L - G_L - m x1d'' + tau_hat + m lambda_l e_x1'), "
+       "m x1'' = tau_L + tau_d - m g e3, G_L = +m g e3, tau_d' = 0",
+       "eqs. (error estimation), (OB dynamics), (eqn:dist_extimator)",
+       GENERIC + " (3x3 lambda_l)")
+def observer_error_dynamics(d):
+    return observer_defect()
+
+
+@lemma("theorem1_locked_lyapunov",
+       "V_l = 1/2 (m S_l^T S_l + tau_tilde^T tau_tilde): under tau_L = u_ct = "
+       "G_L - tau_hat + m x1d'' - m lambda_l e_x1' - K_l S_l (G_L = +m g e3), "
+       "V_l' = -S_l^T K_l S_l + tau_tilde^T S_l - gamma tau_tilde^T tau_tilde",
+       "Theorem 1 proof, eqs. (eq:Lyapunov_trans), (vl_dot), (eq:ps_locked_ctrl)",
+       GENERIC + " (3x3 K_l, lambda_l)")
+def theorem1_locked_lyapunov(d):
+    return locked_lyapunov_defect()
+
+
+@lemma("theorem1_shape_lyapunov",
+       "V_s = 1/2 S_s^T M_S S_s: under tau_S of eq. (ps_shape_ctrl), "
+       "V_s' = S_s^T (N^T tau_tilde - K_s S_s)",
+       "Theorem 1 proof, eqs. (eq:lyapunov_shape), (eq:deri_lya_sha), (eq:ps_shape_ctrl)",
+       GENERIC + ": V_s' - S^T(N^T tau_tilde - K_s S) = 1/2 S^T (M_S' - 2 C_S) S; closed by "
+       "the skew-symmetry of the derived M_S' - 2 C_S (as skew_MSdot_minus_2CS, canonical form)")
+def theorem1_shape_lyapunov(d):
+    return np.concatenate([shape_lyapunov_defect(),
+                           skew_from_derivation(d.dec.M_S, d.dec.C_S).ravel()])
+
+
+@lemma("corollary1_thrust",
+       "tau_L = <u_ct, R0 e3> R0 e3 = u_ct when R0 e3 = u_ct / |u_ct| (u_ct != 0)",
+       "Corollary 1 (tauL = uct)",
+       "numerators in Q(n, u) reduced modulo n^2 - |u|^2")
+def corollary1_thrust(d):
+    return thrust_projection_defect()
+
+
+@lemma("desired_attitude_inversion",
+       "for u3 = <u_ct, e3> > 0: phi_p = atan((cy u1 + sy u2)/u3), "
+       "phi_r = atan(cos(phi_p)(sy u1 - cy u2)/u3) give R0(phi_r, phi_p, phi_y) e3 = u/|u|; "
+       "i.e. sp = a/rho, cp = u3/rho, sr = b/n, cr = rho/n (cp, cr > 0, so atan's branch)",
+       "eqs. (eq:pitch desired), (eq:roll desired)",
+       "derived R0 e3 at rational-function angles; numerators reduced modulo the Groebner "
+       "basis {n^2 - |u|^2, rho^2 - a^2 - u3^2, sy^2 + cy^2 - 1}")
+def desired_attitude_inversion(d):
+    return attitude_inversion_defect(d.kin.R0[:, 2])
+
+
+@lemma("algorithm1_offset",
+       "eta_qm - eta_ee = R0 R1b (m1/(2m) - 1) r_ee, r_ee = [0, 0, -l] (paper geometry): "
+       "xi(m0, m1, zeta) = R0 R1b (m1/(2m) - 1)",
+       "Algorithm 1 (alg:task_execution), line 7", RING)
+def algorithm1_offset(d):
+    return ee_offset_defect(d.dec.ee_offset, d.kin.R0, d.kin.R1b)
+
+
+# --------------------------------------------------------------------------
+
+def run_all(d) -> list[LemmaRecord]:
+    return [lem(d) for lem in LEMMAS]
+
+
+def _write_atomic(path: Path, text: str):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def main(model=None, out=None) -> int:
+    """Derive the model, prove every lemma, write <out or generated/>/lemmas.json."""
+    from .pipeline import derive_file
+    t0 = time.perf_counter()
+    d = derive_file(str(model) if model is not None else None)
+    print(f"derived {d.model.name} in {time.perf_counter() - t0:.3f} s")
+    records = run_all(d)
+    width = max(len(r.name) for r in records)
+    for r in records:
+        print(f"{r.name:<{width}}  {r.status}  {r.technique}  {r.seconds:.3f} s")
+    failed = sum(r.status != "PROVED" for r in records)
+    total = sum(r.seconds for r in records)
+    print(f"{len(records) - failed}/{len(records)} lemmas proved in {total:.3f} s")
+    path = Path(out) if out is not None else GENERATED
+    _write_atomic(path / "lemmas.json",
+                  json.dumps([asdict(r) for r in records], indent=2) + "\n")
+    return 1 if failed else 0
