@@ -2,18 +2,28 @@
 
 Format: docs/model-file.md.  Every error is one line naming the file, the
 field, the offending value and what is allowed (``ModelFileError``).
+This module must stay free of sympy: runtime/ reads model files too.
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "paper.toml"
+
+# The run-time parameter vector (same order as derive.algebra.PARAMS, which
+# tests/test_model_file.py checks; duplicated so that this module needs no sympy).
+INERTIA_KEYS = ("xx", "yy", "zz", "xy", "xz", "yz")
+PARAM_NAMES = ("m0", "m1", *(f"I0{k}" for k in INERTIA_KEYS),
+               *(f"I1{k}" for k in INERTIA_KEYS), "l", "g")
+_MAX_REPR = 160      # longer values are elided so that a message stays readable
 
 
 class ModelFileError(ValueError):
@@ -61,13 +71,42 @@ class Model:
     def links(self) -> tuple[Link, ...]:
         return tuple(j.link for j in self.joints if j.link is not None)
 
+    @property
+    def parameters(self) -> dict[str, float]:
+        """The symbolic parameters' values, PARAM_NAMES order (the derivation's p)."""
+        link = self.links[0]
+        return dict(zip(PARAM_NAMES, (self.mass, link.mass, *_six(self.inertia),
+                                      *_six(link.inertia), self.length, self.gravity)))
+
+    @property
+    def parameter_vector(self) -> tuple[float, ...]:
+        return tuple(self.parameters.values())
+
+
+def _six(J):
+    """[xx, yy, zz, xy, xz, yz] of a symmetric 3x3 (INERTIA_KEYS order)."""
+    return (J[0][0], J[1][1], J[2][2], J[0][1], J[0][2], J[1][2])
+
 
 _ACTUATOR_KEYS = ("thrust_coefficient", "drag_coefficient", "rotor_arm",
                   "max_rotor_speed", "max_joint_torque")
 
 
+class _Missing:
+    def __repr__(self):
+        return "<missing>"
+
+
+MISSING = _Missing()
+
+
+def _show(value) -> str:
+    text = repr(value).replace("\n", " ")
+    return text if len(text) <= _MAX_REPR else text[:_MAX_REPR - 3] + "..."
+
+
 def _fail(src: str, path: str, value, rule: str):
-    raise ModelFileError(f"{src}: {path} = {value!r}: {rule}")
+    raise ModelFileError(f"{src}: {path} = {_show(value)}: {rule}")
 
 
 def _keys(src, path, table, required, optional=()):
@@ -79,12 +118,12 @@ def _keys(src, path, table, required, optional=()):
             _fail(src, f"{path}.{k}" if path else k, table[k], f"unknown key (allowed: {allowed})")
     for k in required:
         if k not in table:
-            _fail(src, f"{path}.{k}" if path else k, None, "missing required key")
+            _fail(src, f"{path}.{k}" if path else k, MISSING, "missing required key")
 
 
 def _number(src, path, v, *, positive=False, nonneg=False):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        _fail(src, path, v, "must be a number")
+        _fail(src, path, v, f"must be a number, not {type(v).__name__}")
     v = float(v)
     if not math.isfinite(v):
         _fail(src, path, v, "must be finite")
@@ -109,13 +148,13 @@ def _inertia(src, path, v):
                   for i, r in enumerate(v)])
     scale = max(np.abs(J).max(), 1e-300)
     if np.abs(J - J.T).max() > 1e-12 * scale:
-        _fail(src, path, v, "must be symmetric")
+        _fail(src, path, v, "must be symmetric (I[i][j] == I[j][i])")
     ev = np.linalg.eigvalsh(J)
     if ev.min() <= 0:
         _fail(src, path, v, f"must be positive-definite (eigenvalues {ev.tolist()})")
     a, b, c = ev
     if a + b < c * (1 - 1e-12):
-        _fail(src, path, v, f"principal moments {ev.tolist()} violate the triangle inequality I1 + I2 >= I3")
+        _fail(src, path, v, f"principal moments {ev.tolist()} violate the triangle inequality (each must be <= the sum of the other two)")
     return tuple(tuple(float(x) for x in r) for r in J)
 
 
@@ -132,8 +171,9 @@ def _joint(src, path, t):
     if not isinstance(name, str) or not name.isidentifier():
         _fail(src, f"{path}.name", name, "must be an identifier string")
     axis = _vec3(src, f"{path}.axis", t["axis"])
-    if abs(math.sqrt(sum(a * a for a in axis)) - 1.0) > 1e-12:
-        _fail(src, f"{path}.axis", list(axis), "must be a unit vector")
+    norm = math.sqrt(sum(a * a for a in axis))
+    if abs(norm - 1.0) > 1e-12:
+        _fail(src, f"{path}.axis", list(axis), f"must be a unit vector (norm is {norm!r}, allowed 1 +- 1e-12)")
     link = _link(src, f"{path}.link", t["link"]) if "link" in t else None
     return Joint(name=name, axis=axis, link=link)
 
@@ -162,7 +202,7 @@ def parse(data: dict, src: str = "<memory>", digest: str = "") -> Model:
               "this version derives a chain of exactly 2 joints with one link on the last")
     return Model(
         name=data["name"],
-        gravity=_number(src, "gravity", data["gravity"], positive=True),
+        gravity=_number(src, "gravity", data["gravity"], nonneg=True),
         mass=_number(src, "quadrotor.mass", quad["mass"], positive=True),
         inertia=_inertia(src, "quadrotor.inertia", quad["inertia"]),
         mount=_vec3(src, "arm.mount", arm["mount"]),
@@ -172,6 +212,40 @@ def parse(data: dict, src: str = "<memory>", digest: str = "") -> Model:
         actuators=Actuators(**{k: _number(src, f"actuators.{k}", act[k], positive=True)
                                for k in _ACTUATOR_KEYS}),
         source=src, digest=digest)
+
+
+def with_parameters(model: Model, params) -> Model:
+    """The model with its symbolic parameters replaced (a PARAM_NAMES mapping, possibly
+    partial, or a full vector) and validated by the file's rules.  The geometry
+    (mount, com, end_effector) scales with l, as in the derivation, where it is
+    expressed in units of l."""
+    src = f"{model.source} (parameter override)"
+    if isinstance(params, Mapping):
+        for k in params:
+            if k not in PARAM_NAMES:
+                _fail(src, f"params[{k!r}]", params[k], f"unknown parameter (allowed: {', '.join(PARAM_NAMES)})")
+        values = model.parameters | dict(params)
+    else:
+        seq = list(params)
+        if len(seq) != len(PARAM_NAMES):
+            _fail(src, "params", seq, f"must have {len(PARAM_NAMES)} entries ({', '.join(PARAM_NAMES)})")
+        values = dict(zip(PARAM_NAMES, seq))
+    # g = 0 is allowed: zero-gravity runs test momentum conservation.
+    v = {k: _number(src, f"params[{k!r}]", x, positive=k in ("m0", "m1", "l"), nonneg=k == "g")
+         for k, x in values.items()}
+    def tensor(prefix):
+        xx, yy, zz, xy, xz, yz = (v[f"{prefix}{k}"] for k in INERTIA_KEYS)
+        return _inertia(src, f"params[{prefix}xx..{prefix}yz]", [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    scale = v["l"] / model.length
+    def scaled(vec):
+        return tuple(float(x * scale) for x in vec)
+    joints = tuple(j if j.link is None else dataclasses.replace(
+        j, link=Link(mass=v["m1"], inertia=tensor("I1"), com=scaled(j.link.com)))
+        for j in model.joints)
+    return dataclasses.replace(model, gravity=v["g"], mass=v["m0"], inertia=tensor("I0"),
+                               mount=scaled(model.mount), length=v["l"],
+                               end_effector=scaled(model.end_effector), joints=joints,
+                               source=src, digest="")
 
 
 def load(path: str | Path | None = None) -> Model:

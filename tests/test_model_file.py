@@ -1,0 +1,214 @@
+"""The model-file loader (docs/model-file.md): Table I loads, the record is
+immutable, and every malformed variant of paper.toml is rejected with a one-line
+ModelFileError naming the file, the field and the offending value."""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import tomllib
+
+import pytest
+
+from derive import algebra as A
+from derive.model_file import (DEFAULT_MODEL, PARAM_NAMES, ModelFileError, load, parse,
+                               with_parameters)
+
+TEXT = DEFAULT_MODEL.read_text()
+
+
+def base() -> dict:
+    return tomllib.loads(TEXT)
+
+
+def edit(path: str, value):
+    """A mutation setting data[path] (dotted keys, integer list indices)."""
+    def f(d):
+        *head, last = [int(k) if k.isdigit() else k for k in path.split(".")]
+        for k in head:
+            d = d[k]
+        d[last] = value
+    return f
+
+
+def drop(path: str):
+    def f(d):
+        *head, last = [int(k) if k.isdigit() else k for k in path.split(".")]
+        for k in head:
+            d = d[k]
+        del d[last]
+    return f
+
+
+def text(old: str, new: str):
+    """A mutation of the TOML text (for what a dict cannot hold, e.g. nan, inf)."""
+    assert old in TEXT, old
+    return TEXT.replace(old, new, 1)
+
+
+Q, L1 = "quadrotor", "arm.joints.1.link"
+DIAG = lambda a, b, c: [[a, 0.0, 0.0], [0.0, b, 0.0], [0.0, 0.0, c]]   # noqa: E731
+
+# (id, mutation: callable on the dict or replaced TOML text, field named, value named)
+CASES = [
+    ("zero-mass", edit(f"{Q}.mass", 0.0), "quadrotor.mass", "0.0"),
+    ("negative-mass", edit(f"{Q}.mass", -5.0), "quadrotor.mass", "-5.0"),
+    ("zero-link-mass", edit(f"{L1}.mass", 0), "arm.joints[1].link.mass", "0"),
+    ("string-mass", edit(f"{Q}.mass", "5.0"), "quadrotor.mass", "'5.0'"),
+    ("bool-mass", edit(f"{Q}.mass", True), "quadrotor.mass", "True"),
+    ("nan-gravity", text("gravity = 9.81", "gravity = nan"), "gravity", "nan"),
+    ("inf-length", text("length = 0.5", "length = inf"), "arm.length", "inf"),
+    ("negative-inf-mass", text("mass = 1.0", "mass = -inf"), "arm.joints[1].link.mass", "-inf"),
+    ("nan-inertia-entry", text("[0.0, 0.0, 0.2]]", "[0.0, 0.0, nan]]"), "quadrotor.inertia[2][2]", "nan"),
+    ("string-gravity", edit("gravity", "9.81"), "gravity", "'9.81'"),
+    ("negative-gravity", edit("gravity", -9.81), "gravity", "-9.81"),
+    ("zero-length", edit("arm.length", 0.0), "arm.length", "0.0"),
+    ("asymmetric-inertia", edit(f"{Q}.inertia", [[0.2, 0.01, 0.0], [0.0, 0.2, 0.0], [0.0, 0.0, 0.2]]),
+     "quadrotor.inertia", "0.01"),
+    ("indefinite-inertia", edit(f"{Q}.inertia", DIAG(0.2, 0.2, -0.2)), "quadrotor.inertia", "-0.2"),
+    ("zero-inertia", edit(f"{L1}.inertia", DIAG(0.0, 0.0, 0.0)), "arm.joints[1].link.inertia", "0.0"),
+    ("off-diagonal-not-pd", edit(f"{L1}.inertia", [[0.002, 0.003, 0.0], [0.003, 0.002, 0.0], [0.0, 0.0, 0.002]]),
+     "arm.joints[1].link.inertia", "0.003"),
+    ("triangle-inequality", edit(f"{Q}.inertia", DIAG(0.1, 0.1, 0.3)), "quadrotor.inertia", "0.3"),
+    ("inertia-2x3", edit(f"{Q}.inertia", [[0.2, 0.0, 0.0], [0.0, 0.2, 0.0]]), "quadrotor.inertia", "[[0.2"),
+    ("inertia-flat", edit(f"{Q}.inertia", [0.2, 0, 0, 0, 0.2, 0, 0, 0, 0.2]), "quadrotor.inertia", "[0.2, 0"),
+    ("inertia-scalar", edit(f"{L1}.inertia", 0.002), "arm.joints[1].link.inertia", "0.002"),
+    ("inertia-string-entry", edit(f"{Q}.inertia", [[0.2, 0, 0], [0, "0.2", 0], [0, 0, 0.2]]),
+     "quadrotor.inertia[1][1]", "'0.2'"),
+    ("mount-2-vector", edit("arm.mount", [0.0, 0.0]), "arm.mount", "[0.0, 0.0]"),
+    ("end-effector-scalar", edit("arm.end_effector", -0.5), "arm.end_effector", "-0.5"),
+    ("com-nested", edit(f"{L1}.com", [0.0, 0.0, [-0.25]]), "arm.joints[1].link.com[2]", "[-0.25]"),
+    ("com-bool", edit(f"{L1}.com", [False, 0.0, -0.25]), "arm.joints[1].link.com[0]", "False"),
+    ("axis-not-unit", edit("arm.joints.0.axis", [0.0, 0.0, 2.0]), "arm.joints[0].axis", "2.0"),
+    ("axis-zero", edit("arm.joints.1.axis", [0.0, 0.0, 0.0]), "arm.joints[1].axis", "[0.0, 0.0, 0.0]"),
+    ("axis-almost-unit", edit("arm.joints.1.axis", [0.0, 0.7071, 0.7071]), "arm.joints[1].axis", "0.7071"),
+    ("axis-string", edit("arm.joints.0.axis", "z"), "arm.joints[0].axis", "'z'"),
+    ("unknown-top-key", edit("colour", "red"), "colour", "'red'"),
+    ("unknown-quadrotor-key", edit(f"{Q}.mas", 5.0), "quadrotor.mas", "5.0"),
+    ("unknown-link-key", edit(f"{L1}.length", 0.5), "arm.joints[1].link.length", "0.5"),
+    ("unknown-joint-key", edit("arm.joints.0.limit", 3.14), "arm.joints[0].limit", "3.14"),
+    ("unknown-actuator-key", edit("actuators.kv", 920), "actuators.kv", "920"),
+    ("missing-mass", drop(f"{Q}.mass"), "quadrotor.mass", "<missing>"),
+    ("missing-length", drop("arm.length"), "arm.length", "<missing>"),
+    ("missing-actuators", drop("actuators"), "actuators", "<missing>"),
+    ("missing-axis", drop("arm.joints.0.axis"), "arm.joints[0].axis", "<missing>"),
+    ("missing-link-com", drop(f"{L1}.com"), "arm.joints[1].link.com", "<missing>"),
+    ("missing-rotor-arm", drop("actuators.rotor_arm"), "actuators.rotor_arm", "<missing>"),
+    ("negative-rotor-speed", edit("actuators.max_rotor_speed", -1.0), "actuators.max_rotor_speed", "-1.0"),
+    ("quadrotor-not-table", edit(Q, 5.0), "quadrotor", "5.0"),
+    ("joint-not-table", edit("arm.joints.0", "theta1"), "arm.joints[0]", "'theta1'"),
+    ("joint-name-not-identifier", edit("arm.joints.0.name", "theta 1"), "arm.joints[0].name", "'theta 1'"),
+    ("joint-name-number", edit("arm.joints.1.name", 2), "arm.joints[1].name", "2"),
+    ("duplicate-joint-names", edit("arm.joints.1.name", "theta1"), "arm.joints", "'theta1', 'theta1'"),
+    ("no-joints", edit("arm.joints", []), "arm.joints", "[]"),
+    ("joints-not-array", edit("arm.joints", "theta1"), "arm.joints", "'theta1'"),
+    ("empty-name", edit("name", ""), "name", "''"),
+    ("link-on-first-joint", lambda d: d["arm"]["joints"][0].__setitem__("link", d["arm"]["joints"][1]["link"]),
+     "arm.joints", "['theta1', 'theta2']"),
+    ("no-link", drop(f"{L1}"), "arm.joints", "['theta1', 'theta2']"),
+    ("three-joints", lambda d: d["arm"]["joints"].insert(0, {"name": "theta0", "axis": [1.0, 0.0, 0.0]}),
+     "arm.joints", "['theta0', 'theta1', 'theta2']"),
+]
+
+
+def reject(mutation, tmp_path) -> tuple[str, str]:
+    """Apply a mutation and return (source name, error message)."""
+    if isinstance(mutation, str):
+        path = tmp_path / "variant.toml"
+        path.write_text(mutation)
+        with pytest.raises(ModelFileError) as e:
+            load(path)
+        return str(path), str(e.value)
+    data = base()
+    mutation(data)
+    with pytest.raises(ModelFileError) as e:
+        parse(data, src="variant.toml")
+    return "variant.toml", str(e.value)
+
+
+def test_enough_variants():
+    assert len(CASES) >= 30 and len({c[0] for c in CASES}) == len(CASES)
+
+
+@pytest.mark.parametrize("mutation, field, value", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
+def test_malformed_variant_is_rejected(mutation, field, value, tmp_path):
+    src, msg = reject(mutation, tmp_path)
+    assert "\n" not in msg and "\r" not in msg
+    assert msg.startswith(f"{src}: {field} = "), msg
+    assert value in msg.split(" = ", 1)[1], msg
+
+
+def test_invalid_toml_and_missing_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TEXT.replace("mass = 5.0", "mass = = 5.0"))
+    with pytest.raises(ModelFileError, match=r"bad\.toml: not valid TOML .*line") as e:
+        load(bad)
+    assert "\n" not in str(e.value)
+    dup = tmp_path / "dup.toml"
+    dup.write_text(TEXT.replace("mass = 5.0", "mass = 5.0\nmass = 6.0"))
+    with pytest.raises(ModelFileError, match=r"dup\.toml: not valid TOML"):
+        load(dup)
+    with pytest.raises(ModelFileError, match=r"nowhere\.toml: cannot read model file"):
+        load(tmp_path / "nowhere.toml")
+
+
+def test_default_file_is_table_1():
+    """Paper Table I: m0 = 5, m1 = 1, I0 = diag(0.2), I1 = diag(0.002), l = 0.5, g = 9.81;
+    eq. (2) and Algorithm 1: R1b = Rz(theta1) Ry(theta2), link CoM -l/2 e3, r_ee = -l e3."""
+    m = load()
+    assert m.parameters == {
+        "m0": 5.0, "m1": 1.0, "I0xx": 0.2, "I0yy": 0.2, "I0zz": 0.2, "I0xy": 0.0, "I0xz": 0.0,
+        "I0yz": 0.0, "I1xx": 0.002, "I1yy": 0.002, "I1zz": 0.002, "I1xy": 0.0, "I1xz": 0.0,
+        "I1yz": 0.0, "l": 0.5, "g": 9.81}
+    assert [j.name for j in m.joints] == ["theta1", "theta2"]
+    assert [j.axis for j in m.joints] == [(0.0, 0.0, 1.0), (0.0, 1.0, 0.0)]
+    assert m.joints[0].link is None and len(m.links) == 1
+    assert m.mount == (0.0, 0.0, 0.0)
+    assert m.links[0].com == (0.0, 0.0, -m.length / 2)
+    assert m.end_effector == (0.0, 0.0, -m.length)
+    assert m.digest == hashlib.sha256(DEFAULT_MODEL.read_bytes()).hexdigest()
+    assert m.source == str(DEFAULT_MODEL)
+
+
+def test_parameter_order_matches_the_derivation():
+    """model_file duplicates derive.algebra.PARAMS to stay sympy-free: they must agree."""
+    assert PARAM_NAMES == A.PARAMS
+
+
+def test_model_is_immutable():
+    m = load()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.mass = 6.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.links[0].mass = 2.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.joints[0].axis = (1.0, 0.0, 0.0)
+    with pytest.raises(TypeError):
+        m.inertia[0][0] = 1.0            # tuples all the way down
+    with pytest.raises(TypeError):
+        m.joints[1].link.com[2] = 0.0
+    assert hash(m) == hash(load()) and m == load()
+
+
+@pytest.mark.parametrize("params, field, value", [
+    ({"m1": 0.0}, "params['m1']", "0.0"),
+    ({"l": -0.5}, "params['l']", "-0.5"),
+    ({"I0xy": 0.3}, "params[I0xx..I0yz]", "0.3"),
+    ({"I1zz": 0.005}, "params[I1xx..I1yz]", "0.005"),
+    ({"g": float("nan")}, "params['g']", "nan"),
+    ({"mass": 5.0}, "params['mass']", "5.0"),
+    ({"m0": "5"}, "params['m0']", "'5'"),
+    ([5.0, 1.0], "params", "[5.0, 1.0]"),
+])
+def test_bad_parameter_override(params, field, value):
+    with pytest.raises(ModelFileError) as e:
+        with_parameters(load(), params)
+    msg = str(e.value)
+    assert "\n" not in msg and f": {field} = " in msg and value in msg, msg
+
+
+def test_parameter_override_round_trip_and_length_scaling():
+    m = load()
+    assert with_parameters(m, m.parameters) == m
+    assert with_parameters(m, list(m.parameter_vector)) == m
+    big = with_parameters(m, {"l": 1.5})
+    assert big.end_effector == (0.0, 0.0, -1.5) and big.links[0].com == (0.0, 0.0, -0.75)
