@@ -1,0 +1,377 @@
+"""The paper's observer-based controller, written once on CasADi SX symbols (§III).
+
+Everything here builds SX expressions from the *generated* model functions
+(``generated/casadi/qrm_casadi.py``: ``locked_map`` N, ``shape_mass_matrix`` M_S,
+``shape_coriolis_matrix`` C_S (Christoffel), ``system_com`` ...); no model equation
+is typed here.  The closed loop (runtime.closed_loop) evaluates or compiles these
+expressions; the same graph is used by the C loop and by the Python reference.
+
+Pieces (paper equation numbers):
+  * locked law       u_ct = m g e3 - tau_hat + m x1d'' - m lambda_l e_x1' - K_l S_l   (eq. ps_locked_ctrl, z up)
+  * observer         tau_hat = z + gamma m S_l                                       (eq. error estimation)
+                     z' = -gamma (tau_L - m g e3 - m x1d'' + tau_hat + m lambda_l e_x1')  (eq. OB dynamics)
+                     fed with the locked force actually applied, tau_L = u_t R0 e3.
+  * desired attitude roll/pitch from u_ct (eqs. pitch desired / roll desired) with a
+                     yaw chosen by ``yaw`` ("measured": the vehicle's yaw, "desired": the
+                     reference yaw, as printed in the paper).
+  * shape law        tau_S = C_S(-lambda_s e_y1 + y1d') - N^T tau_hat + M_S y1d''
+                             - M_S lambda_s e_y1' - K_s S_s                            (eq. ps_shape_ctrl)
+  * vehicle map      u_t = <u_ct, R0 e3>,  [u_Phi; u_Theta] = tau_S - N^T (u_t R0 e3)  (tau_bar, §II-D)
+                     tau_b = T(Phi)^-T u_Phi,  rotor speeds from Remark 2's mixer.
+
+The desired-attitude derivatives y1d', y1d'' (READING-THE-PAPER item 6) are
+obtained by forward automatic differentiation of u_ct along the controller's
+own model of the closed-loop vector field (``attitude_derivatives="analytic"``):
+x1' = x2, x2' = (u_t R0 e3 + tau_hat)/m - g e3 (the disturbance replaced by its
+estimate), z' from the observer, Phi' measured.  u_ct' needs x'', u_ct'' the jerk;
+neither needs an angular acceleration, so there is no algebraic loop.  The one
+term that does, the measured yaw's acceleration in y1d'', is predicted from the
+shape dynamics in which the M_S y1d'' feed-forward cancels exactly
+(``_yaw_acceleration``).  docs/controller.md has the derivation and numbers.
+"""
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+CASADI_MODEL = REPO / "generated" / "casadi" / "qrm_casadi.py"
+E3 = ca.DM([0.0, 0.0, 1.0])
+
+# Indices into the parameter vector p (generated PARAM_NAMES order).
+P_M0, P_M1, P_L, P_G = 0, 1, 14, 15
+
+
+class ControllerConfigError(ValueError):
+    """A controller section is malformed; the message names field, value and rule."""
+
+
+# --------------------------------------------------------------------------- model
+@lru_cache(maxsize=None)
+def model_module():
+    """The generated CasADi model (``QRM_CASADI_MODULE`` may point at another file)."""
+    path = Path(os.environ.get("QRM_CASADI_MODULE", CASADI_MODEL))
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: generated CasADi model missing (run `python -m derive generate`)")
+    spec = importlib.util.spec_from_file_location("qrm_casadi_generated", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@lru_cache(maxsize=None)
+def model_functions() -> dict:
+    return model_module().functions()
+
+
+def model_digest() -> str:
+    """Content hash of the generated model file: part of the compiled loop's cache key."""
+    import hashlib
+    path = Path(os.environ.get("QRM_CASADI_MODULE", CASADI_MODEL))
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+# --------------------------------------------------------------------------- gains
+_GAIN_KEYS = {"K_l_bar": 3, "K_s_bar": 5, "lambda_l": 3, "lambda_s": 5}
+_SCALAR_KEYS = ("gamma_l", "eps1", "eps2")
+_OPTIONS = {"yaw": ("measured", "desired"), "attitude_derivatives": ("analytic", "none")}
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Table I's gains plus the proof's eps1, eps2 (K_l = I/(2 eps1) + K_l_bar,
+    K_s = (eps2/2) I + K_s_bar, theorem of §III-C)."""
+    K_l_bar: tuple = (2.5, 2.6, 2.6)
+    K_s_bar: tuple = (5.7, 5.6, 5.6, 5.8, 5.9)
+    gamma_l: float = 4.0
+    lambda_l: tuple = (0.5, 0.6, 0.6)
+    lambda_s: tuple = (0.5, 0.6, 0.6, 0.4, 0.8)
+    eps1: float = 1.0
+    eps2: float = 1.0
+
+    @property
+    def K_l(self) -> np.ndarray:
+        return 1.0 / (2.0 * self.eps1) + np.asarray(self.K_l_bar)
+
+    @property
+    def K_s(self) -> np.ndarray:
+        return self.eps2 / 2.0 + np.asarray(self.K_s_bar)
+
+
+@dataclass(frozen=True)
+class ControllerOptions:
+    gains: Gains = field(default_factory=Gains)
+    yaw: str = "measured"                    # yaw used in the desired roll/pitch formulas
+    attitude_derivatives: str = "analytic"   # "none": y1d' = y1d'' = 0 for roll/pitch
+    observer: bool = True                    # False: tau_hat = 0 (no disturbance observer)
+
+    def key(self) -> str:
+        return repr(self)
+
+
+def parse_controller(table: dict | None, src: str = "controller") -> ControllerOptions:
+    """Validate a ``[controller]`` table (mission file) into ControllerOptions."""
+    table = {} if table is None else dict(table)
+    gains = {}
+    allowed = [*_GAIN_KEYS, *_SCALAR_KEYS, *_OPTIONS, "observer"]
+    for k, v in table.items():
+        if k not in allowed:
+            raise ControllerConfigError(f"{src}.{k} = {v!r}: unknown key (allowed: {', '.join(allowed)})")
+    for k, n in _GAIN_KEYS.items():
+        if k in table:
+            v = table[k]
+            if (not isinstance(v, list) or len(v) != n
+                    or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not x > 0 for x in v)):
+                raise ControllerConfigError(f"{src}.{k} = {v!r}: must be a list of {n} positive numbers (a diagonal)")
+            gains[k] = tuple(float(x) for x in v)
+    for k in _SCALAR_KEYS:
+        if k in table:
+            v = table[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v > 0 and math.isfinite(v)):
+                raise ControllerConfigError(f"{src}.{k} = {v!r}: must be a positive number")
+            gains[k] = float(v)
+    opts = {}
+    for k, choices in _OPTIONS.items():
+        if k in table:
+            if table[k] not in choices:
+                raise ControllerConfigError(f"{src}.{k} = {table[k]!r}: must be one of {', '.join(choices)}")
+            opts[k] = table[k]
+    if "observer" in table:
+        if not isinstance(table["observer"], bool):
+            raise ControllerConfigError(f"{src}.observer = {table['observer']!r}: must be true or false")
+        opts["observer"] = table["observer"]
+    return ControllerOptions(gains=Gains(**gains), **opts)
+
+
+def check_gain_conditions(gains: Gains, p) -> dict:
+    """The theorem's gain conditions, evaluated (§III-C, Claim 1).
+
+    Locked part: V_l' <= -(lambda_min(K_l) - 1/(2 eps1)) |S_l|^2 - (gamma_l - eps1/2) |tau~|^2.
+    Shape part adds +|N|^2 |tau~|^2 / (2 eps2); the composite V' is negative definite
+    iff gamma_bar = gamma_l - eps1/2 > |N|^2/(2 eps2).  The paper writes
+    (gamma_bar - |N|^2)/(2 eps2); we check the inequality the algebra gives, with
+    Claim 1's constant bound |N|^2 <= 5 m1^2 l^2 / (4 m^2).
+    """
+    p = np.asarray(p, dtype=float)
+    m0, m1, l = p[P_M0], p[P_M1], p[P_L]
+    m = m0 + m1
+    n2 = 5.0 * m1**2 * l**2 / (4.0 * m**2)
+    gbar = gains.gamma_l - gains.eps1 / 2.0
+    rate = 2.0 * min(min(gains.K_l_bar), min(gains.K_s_bar), gbar - n2 / (2 * gains.eps2))
+    return {
+        "N_norm_sq_bound": n2,
+        "gamma_bar": gbar,
+        "gamma_l > eps1/2": bool(gains.gamma_l > gains.eps1 / 2.0),
+        "gamma_bar > |N|^2/(2 eps2)": bool(gbar > n2 / (2.0 * gains.eps2)),
+        "K_l - I/(2 eps1) > 0": bool(min(gains.K_l) - 1 / (2 * gains.eps1) > 0),
+        "K_s - eps2/2 I > 0": bool(min(gains.K_s) - gains.eps2 / 2 > 0),
+        "Gamma (lower bound on V decay rate, 1/s)": rate,
+    }
+
+
+# --------------------------------------------------------------------------- kinematics
+def rotation_zyx(phi):
+    """R0 = Rz(phi_y) Ry(phi_p) Rx(phi_r) (READING-THE-PAPER conventions)."""
+    r, pch, y = phi[0], phi[1], phi[2]
+    cr, sr, cp, sp, cy, sy = ca.cos(r), ca.sin(r), ca.cos(pch), ca.sin(pch), ca.cos(y), ca.sin(y)
+    Rx = ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, cr, -sr), ca.horzcat(0, sr, cr))
+    Ry = ca.vertcat(ca.horzcat(cp, 0, sp), ca.horzcat(0, 1, 0), ca.horzcat(-sp, 0, cp))
+    Rz = ca.vertcat(ca.horzcat(cy, -sy, 0), ca.horzcat(sy, cy, 0), ca.horzcat(0, 0, 1))
+    return Rz @ Ry @ Rx
+
+
+def euler_rate_map(phi):
+    """T(Phi): body angular velocity = T(Phi) Phi'.  Derived, not typed: the vee of
+    R0^T R0' is linear in Phi', so T is its Jacobian in Phi'."""
+    return _euler_rate_function()(phi)
+
+
+@lru_cache(maxsize=None)
+def _euler_rate_function() -> ca.Function:
+    phi, phid = ca.SX.sym("phi", 3), ca.SX.sym("phid", 3)
+    R = rotation_zyx(phi)
+    Rdot = ca.reshape(ca.jtimes(ca.vec(R), phi, phid), 3, 3)
+    W = R.T @ Rdot
+    omega = ca.vertcat(W[2, 1], W[0, 2], W[1, 0])
+    return ca.Function("T", [phi], [ca.substitute(ca.jacobian(omega, phid), phid, ca.DM.zeros(3))])
+
+
+def desired_roll_pitch(u, yaw):
+    """Paper eqs. (pitch desired), (roll desired): invert R0 e3 = u/|u| at a given yaw.
+    atan2 equals the paper's atan for <u, e3> > 0 and stays defined beyond."""
+    cy, sy = ca.cos(yaw), ca.sin(yaw)
+    pitch = ca.atan2(cy * u[0] + sy * u[1], u[2])
+    roll = ca.atan2(ca.cos(pitch) * (sy * u[0] - cy * u[1]), u[2])
+    return ca.vertcat(roll, pitch)
+
+
+def mixer_matrix(a: float, b: float, arm: float) -> np.ndarray:
+    """Remark 2: [u_t; tau_b] = A [w1^2 .. w4^2]."""
+    return np.array([[a, a, a, a],
+                     [a * arm, 0.0, -a * arm, 0.0],
+                     [0.0, -a * arm, 0.0, a * arm],
+                     [b, -b, b, -b]])
+
+
+# --------------------------------------------------------------------------- the law
+def _locked_pieces(x1, x2, z, phi, refs, p, opts: ControllerOptions):
+    """u_ct, tau_hat, the applied locked force u_t R0 e3, z' and the model's x2'.
+
+    refs = [x1d, x1d', x1d'', ...] (3-vectors).  Returns SX expressions."""
+    g = opts.gains
+    m = p[P_M0] + p[P_M1]
+    grav = p[P_G]
+    lam = ca.diag(ca.DM(g.lambda_l))
+    Kl = ca.diag(ca.DM(g.K_l))
+    x1d, x1dd, x1ddd = refs[0], refs[1], refs[2]
+    e1 = x1 - x1d
+    e2 = x2 - x1dd
+    S_l = e2 + lam @ e1
+    tau_hat = z + g.gamma_l * m * S_l if opts.observer else ca.SX.zeros(3)
+    u_ct = m * grav * E3 - tau_hat + m * x1ddd - m * (lam @ e2) - Kl @ S_l
+    r3 = rotation_zyx(phi)[:, 2]
+    u_t = ca.dot(u_ct, r3)
+    tau_L = u_t * r3
+    zdot = (-g.gamma_l * (tau_L - m * grav * E3 - m * x1ddd + tau_hat + m * (lam @ e2))
+            if opts.observer else ca.SX.zeros(3))
+    x2dot = (tau_L + tau_hat) / m - grav * E3        # the controller's model, tau_d -> tau_hat
+    return dict(u_ct=u_ct, tau_hat=tau_hat, S_l=S_l, u_t=u_t, tau_L=tau_L, zdot=zdot, x2dot=x2dot)
+
+
+def _uct_derivatives(p, opts: ControllerOptions):
+    """A Function (x1, x2, z, phi, phid, R[5]) -> u_ct, u_ct', u_ct'' by forward AD along
+    the controller's model of the closed loop (no finite differences, no filter)."""
+    x1, x2, z, phi, phid = (ca.SX.sym(n, 3) for n in ("x1", "x2", "z", "phi", "phid"))
+    R = [ca.SX.sym(f"r{k}", 3) for k in range(5)]   # x1d and its derivatives 1..4
+    P = ca.SX.sym("p", p.shape[0])
+    L = _locked_pieces(x1, x2, z, phi, R, P, opts)
+    var = ca.vertcat(x1, x2, z, phi, *R[:4])
+    direction = ca.vertcat(x2, L["x2dot"], L["zdot"], phid, *R[1:5])
+    u1 = ca.jtimes(L["u_ct"], var, direction)
+    # u_ct' depends on the attitude (through x2', z') but not on its rate: the
+    # second derivative needs no angular acceleration.  Checked, not assumed.
+    if ca.depends_on(u1, phid):
+        raise AssertionError("u_ct' depends on the attitude rate: u_ct'' would need Phi''")
+    u2 = ca.jtimes(u1, var, direction)
+    return ca.Function("uct_derivatives", [x1, x2, z, phi, phid, ca.vertcat(*R), P], [L["u_ct"], u1, u2])
+
+
+def _roll_pitch_derivatives():
+    """(u, yaw, u', yaw', u'', yaw'') -> (roll, pitch) and its first two time derivatives."""
+    v, v1, v2 = ca.SX.sym("v", 4), ca.SX.sym("v1", 4), ca.SX.sym("v2", 4)
+    h = desired_roll_pitch(v[0:3], v[3])
+    h1 = ca.jtimes(h, v, v1)
+    h2 = ca.jtimes(h1, ca.vertcat(v, v1), ca.vertcat(v1, v2))
+    return ca.Function("roll_pitch_derivatives", [v, v1, v2], [h, h1, h2])
+
+
+def control_law(q, qd, z, ref, p, opts: ControllerOptions, actuators=None) -> dict:
+    """The whole controller as SX expressions of the measured state.
+
+    q, qd: generalized coordinates and velocities (8); z: observer state (3);
+    ref: [x1d, x1d', x1d'', x1d''', x1d''''] (15, CoM reference and derivatives)
+         followed by [zeta_d[2:5], zeta_d'[2:5], zeta_d''[2:5]] (9: yaw, theta1, theta2);
+    p: the controller's model parameters (may differ from the plant's).
+    Returns tau (8, the generalized force the vehicle applies), zdot and logged signals.
+    """
+    F = model_functions()
+    opts_g = opts.gains
+    zeta, zeta_dot = q[3:8], qd[3:8]
+    phi, phid = q[3:6], qd[3:6]
+    x1 = F["system_com"](q, p)
+    x2 = F["system_com_jacobian"](q, p) @ qd
+    R = [ref[3 * k:3 * k + 3] for k in range(5)]
+    sd = [ref[15 + 3 * k:18 + 3 * k] for k in range(3)]   # yaw, theta1, theta2 refs, orders 0..2
+
+    L = _locked_pieces(x1, x2, z, phi, R, p, opts)
+    u_ct, u1, u2 = _uct_derivatives(p, opts)(x1, x2, z, phi, phid, ref[0:15], p)
+
+    N = F["locked_map"](zeta, p)
+    M_S = F["shape_mass_matrix"](zeta, p)
+    C_S = lambda v: christoffel_product(F, zeta, zeta_dot, v, p)
+    lam_s = ca.diag(ca.DM(opts_g.lambda_s))
+    K_s = ca.diag(ca.DM(opts_g.K_s))
+    NT_tau_hat = N.T @ L["tau_hat"]
+
+    if opts.yaw == "measured":
+        yaw, yaw1 = q[5], qd[5]
+    else:
+        yaw, yaw1 = sd[0][0], sd[1][0]
+    hfun = _roll_pitch_derivatives()
+    rp, rp1, _ = hfun(ca.vertcat(u_ct, yaw), ca.vertcat(u1, yaw1), ca.SX.zeros(4))
+    if opts.attitude_derivatives == "none":
+        rp1 = ca.SX.zeros(2)
+
+    y1d = ca.vertcat(rp, sd[0])
+    y1d_dot = ca.vertcat(rp1, sd[1])
+    e_y1 = zeta - y1d
+    e_y1dot = zeta_dot - y1d_dot
+    S_s = e_y1dot + lam_s @ e_y1
+    # tau_S without its M_S y1d'' feed-forward (that term is added below).
+    tau_S0 = C_S(-lam_s @ e_y1 + y1d_dot) - NT_tau_hat - M_S @ (lam_s @ e_y1dot) - K_s @ S_s
+
+    if opts.attitude_derivatives == "none":
+        rp2 = ca.SX.zeros(2)
+    else:
+        if opts.yaw == "measured":
+            yaw2 = _yaw_acceleration(M_S, C_S, N, tau_S0, zeta_dot, L["tau_hat"], sd[2][0])
+        else:
+            yaw2 = sd[2][0]
+        _, _, rp2 = hfun(ca.vertcat(u_ct, yaw), ca.vertcat(u1, yaw1), ca.vertcat(u2, yaw2))
+    y1d_ddot = ca.vertcat(rp2, sd[2])
+    tau_S = tau_S0 + M_S @ y1d_ddot
+
+    # The vehicle: thrust along its own z axis, the rest through the shape inputs.
+    u_t, tau_L = L["u_t"], L["tau_L"]
+    u_shape = tau_S - N.T @ tau_L                  # [u_Phi; u_Theta]
+    T = euler_rate_map(phi)
+    tau_b = ca.solve(T.T, u_shape[0:3])            # u_Phi = T(Phi)^T tau_b
+    tau = ca.vertcat(tau_L, u_shape)
+    out = dict(tau=tau, zdot=L["zdot"], u_t=u_t, u_ct=u_ct, tau_hat=L["tau_hat"], tau_S=tau_S,
+               tau_b=tau_b, zeta_ref=y1d, zeta_ref_dot=y1d_dot, zeta_ref_ddot=y1d_ddot,
+               NT_tau_hat=NT_tau_hat, eta_qm=x1, eta_qm_dot=x2, S_l=L["S_l"], S_s=S_s)
+    if actuators is not None:
+        A = mixer_matrix(actuators.thrust_coefficient, actuators.drag_coefficient, actuators.rotor_arm)
+        w2 = ca.DM(np.linalg.inv(A)) @ ca.vertcat(u_t, tau_b)
+        out["rotor_speed_sq"] = w2
+    return out
+
+
+def christoffel_product(F, zeta, a, b, p):
+    """C_S(zeta, a) b for the Christoffel C_S of the generated M_S (paper eq. bar_C):
+    (C(a) b)_i = 1/2 [(M_S'[a] b)_i + (M_S'[b] a)_i - a^T (dM_S/dzeta_i) b], with the
+    directional derivatives M_S'[v] = dM_S/dzeta . v and the gradient by AD.  Equal to
+    shape_coriolis_matrix(zeta, a) @ b (tests/test_controller.py) at ~60 % of its cost,
+    which matters because it is evaluated in every RK4 stage."""
+    return _christoffel_function(p.shape[0])(zeta, a, b, p)
+
+
+@lru_cache(maxsize=None)
+def _christoffel_function(n_p: int) -> ca.Function:
+    # On fresh symbols: the derivatives are partials of M_S in zeta with a, b held
+    # fixed (a and b are themselves functions of the state where this is called).
+    F = model_functions()
+    zeta, a, b, p = ca.SX.sym("zeta", 5), ca.SX.sym("a", 5), ca.SX.sym("b", 5), ca.SX.sym("p", n_p)
+    M = F["shape_mass_matrix"](zeta, p)
+    Ma = ca.reshape(ca.jtimes(ca.vec(M), zeta, a), 5, 5)
+    Mb = ca.reshape(ca.jtimes(ca.vec(M), zeta, b), 5, 5)
+    out = 0.5 * (Ma @ b + Mb @ a - ca.gradient(ca.dot(a, M @ b), zeta))
+    return ca.Function("christoffel_product", [zeta, a, b, p], [out])
+
+
+def _yaw_acceleration(M_S, C_S, N, tau_S0, zeta_dot, tau_hat, yaw_d_ddot):
+    """The measured yaw's acceleration, predicted by the controller's shape model.
+
+    With tau_S = tau_S0 + M_S y1d'' the shape dynamics M_S zeta'' + C_S zeta' =
+    tau_S + N^T tau_dL give zeta'' = M_S^-1 (tau_S0 + N^T tau_dL - C_S zeta') + y1d''.
+    y1d'' enters zeta'' only through itself, so the yaw row of y1d'' is the reference
+    yaw's psi_d'' and no loop through the roll/pitch rows arises; tau_dL -> tau_hat."""
+    w = ca.solve(M_S, tau_S0 + N.T @ tau_hat - C_S(zeta_dot))
+    return w[2] + yaw_d_ddot

@@ -1,0 +1,186 @@
+"""The paper's figures (§IV captions), re-plotted from a logged run (DIR/<mission>.npz).
+
+plot_run(npz, out_dir) writes out_dir/<mission>-<figure>.png for: path3d, positions,
+attitude, joints, locked-control, shape-control, disturbance-locked,
+disturbance-shape (and rotor-speeds).  matplotlib's Agg backend: no display needed.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+AXES = ("x", "y", "z")
+DEG = 180.0 / np.pi
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    tmp = path.with_name("." + path.name)
+    fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    tmp.replace(path)
+    return path
+
+
+def _load(npz) -> dict:
+    with np.load(npz, allow_pickle=False) as f:
+        return {k: f[k] for k in f.files}
+
+
+def path3d(a, name, out):
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    e0, ee = a["eta0"], a["eta_ee"]
+    ax.plot(*e0.T, "k-", lw=1.5, label="quadrotor $\\eta_0$")
+    ax.plot(*ee.T, "g-", lw=1.5, label="end effector $\\eta_{ee}$")
+    ax.plot(*a["eta_ee_ref"].T, "m--", lw=0.8, label="EE reference")
+    ax.scatter(*e0[0], color="r", s=50, label="start")
+    if "waypoints_ee" in a:
+        wp = a["waypoints_ee"]
+        ax.scatter(*wp.T, color="m", s=60, depthshade=False, label="waypoints")
+        for box in (wp[1], wp[4]) if len(wp) >= 5 else ():
+            ax.bar3d(box[0] - 0.15, box[1] - 0.15, box[2] - 0.3, 0.3, 0.3, 0.3, color="orange", alpha=0.5)
+    else:
+        ax.scatter(*a["eta_ee_ref"][-1], color="m", s=60, label="EE target")
+    ax.set_xlabel("x [m]"); ax.set_ylabel("y [m]"); ax.set_zlabel("z [m]")
+    ax.set_title(f"{name}: 3-D paths")
+    ax.legend(loc="upper left", fontsize=8)
+    return _save(fig, out / f"{name}-path3d.png")
+
+
+def positions(a, name, out):
+    t = a["t"]
+    fig, axs = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    for i, ax in enumerate(axs[:3]):
+        ax.plot(t, a["eta_qm"][:, i], "b-", label="$\\eta_{qm}$")
+        ax.plot(t, a["eta_qm_ref"][:, i], "b--", label="$\\eta_{qm}^d$ (Algorithm 1)")
+        ax.plot(t, a["eta_ee"][:, i], "g-", label="$\\eta_{ee}$")
+        ax.plot(t, a["eta_ee_ref"][:, i], "g--", label="$\\eta_{ee}^d$")
+        ax.set_ylabel(f"{AXES[i]} [m]")
+        ax.grid(alpha=0.3)
+    axs[0].legend(fontsize=8, ncol=2)
+    axs[3].semilogy(t, np.linalg.norm(a["eta_qm"] - a["eta_qm_ref"], axis=1), "b", label="|CoM error|")
+    axs[3].semilogy(t, np.linalg.norm(a["eta_ee"] - a["eta_ee_ref"], axis=1), "g", label="|EE error|")
+    axs[3].set_ylabel("error [m]"); axs[3].set_xlabel("t [s]"); axs[3].legend(fontsize=8); axs[3].grid(alpha=0.3)
+    axs[0].set_title(f"{name}: CoM and end-effector positions")
+    return _save(fig, out / f"{name}-positions.png")
+
+
+def attitude(a, name, out):
+    t = a["t"]
+    fig, axs = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
+    for i, lab in enumerate(("roll $\\phi_r$", "pitch $\\phi_p$", "yaw $\\phi_y$")):
+        axs[i].plot(t, a["q"][:, 3 + i] * DEG, "b-", label="actual")
+        axs[i].plot(t, a["zeta_ref"][:, i] * DEG, "r--", label="desired")
+        axs[i].set_ylabel(f"{lab} [deg]"); axs[i].grid(alpha=0.3)
+    axs[0].legend(fontsize=8)
+    err = np.abs(a["q"][:, 3:6] - a["zeta_ref"][:, 0:3])
+    for i, c in enumerate("bgr"):
+        axs[3].semilogy(t, np.maximum(err[:, i], 1e-12), c, label=("roll", "pitch", "yaw")[i])
+    axs[3].axhline(0.02, color="k", ls=":", label="0.02 rad band")
+    axs[3].set_ylabel("|error| [rad]"); axs[3].set_xlabel("t [s]"); axs[3].legend(fontsize=8, ncol=4)
+    axs[3].grid(alpha=0.3)
+    axs[0].set_title(f"{name}: quadrotor attitude")
+    return _save(fig, out / f"{name}-attitude.png")
+
+
+def joints(a, name, out):
+    t = a["t"]
+    fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for i, lab in enumerate(("$\\theta_1$", "$\\theta_2$")):
+        axs[i].plot(t, a["q"][:, 6 + i], "b-", label="actual")
+        axs[i].plot(t, a["zeta_ref"][:, 3 + i], "r--", label="desired")
+        axs[i].set_ylabel(f"{lab} [rad]"); axs[i].grid(alpha=0.3)
+    axs[0].legend(fontsize=8)
+    err = np.abs(a["q"][:, 6:8] - a["zeta_ref"][:, 3:5])
+    axs[2].semilogy(t, np.maximum(err[:, 0], 1e-12), "b", label="$\\theta_1$")
+    axs[2].semilogy(t, np.maximum(err[:, 1], 1e-12), "g", label="$\\theta_2$")
+    axs[2].axhline(0.02, color="k", ls=":", label="0.02 rad band")
+    axs[2].set_ylabel("|error| [rad]"); axs[2].set_xlabel("t [s]"); axs[2].legend(fontsize=8); axs[2].grid(alpha=0.3)
+    axs[0].set_title(f"{name}: manipulator joint angles")
+    return _save(fig, out / f"{name}-joints.png")
+
+
+def locked_control(a, name, out):
+    t = a["t"]
+    fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i, c in enumerate("bgr"):
+        axs[0].plot(t, a["tau"][:, i], c, label=f"$\\tau_{{L,{AXES[i]}}} = u_t (R_0 e_3)_{AXES[i]}$")
+        axs[0].plot(t, a["u_ct"][:, i], c + ":", lw=0.8, label=f"$u_{{ct,{AXES[i]}}}$")
+    axs[0].set_ylabel("force [N]"); axs[0].legend(fontsize=7, ncol=3); axs[0].grid(alpha=0.3)
+    axs[1].plot(t, a["thrust"], "k", label="thrust $u_t$")
+    axs[1].set_ylabel("$u_t$ [N]"); axs[1].set_xlabel("t [s]"); axs[1].grid(alpha=0.3); axs[1].legend(fontsize=8)
+    axs[0].set_title(f"{name}: locked control $\\tau_L$")
+    return _save(fig, out / f"{name}-locked-control.png")
+
+
+def shape_control(a, name, out):
+    t = a["t"]
+    fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i, lab in enumerate(("$\\tau_{S,\\phi_r}$", "$\\tau_{S,\\phi_p}$", "$\\tau_{S,\\phi_y}$")):
+        axs[0].plot(t, a["tau_S"][:, i], label=lab)
+    for i, lab in enumerate(("$\\tau_{S,\\theta_1}$", "$\\tau_{S,\\theta_2}$")):
+        axs[1].plot(t, a["tau_S"][:, 3 + i], label=lab)
+    axs[0].set_ylabel("attitude rows [N m]"); axs[1].set_ylabel("joint rows [N m]")
+    for ax in axs:
+        ax.legend(fontsize=8, ncol=3); ax.grid(alpha=0.3)
+    axs[1].set_xlabel("t [s]")
+    axs[0].set_title(f"{name}: shape control $\\tau_S$")
+    return _save(fig, out / f"{name}-shape-control.png")
+
+
+def disturbance_locked(a, name, out):
+    t = a["t"]
+    fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i, c in enumerate("bgr"):
+        axs[0].plot(t, a["tau_hat"][:, i], c, label=f"$\\hat\\tau_{{dL,{AXES[i]}}}$")
+        axs[0].plot(t, a["tau_d"][:, i], c + "--", lw=0.8, label=f"$\\tau_{{dL,{AXES[i]}}}$")
+    axs[0].set_ylabel("[N]"); axs[0].legend(fontsize=8, ncol=3); axs[0].grid(alpha=0.3)
+    err = np.linalg.norm(a["tau_hat"] - a["tau_d"], axis=1)
+    axs[1].semilogy(t, np.maximum(err, 1e-14), "k", label="$|\\hat\\tau_{dL} - \\tau_{dL}|$")
+    gamma = float(a["observer_gamma"]) if "observer_gamma" in a else 0.0
+    if gamma > 0:
+        axs[1].semilogy(t, err[0] * np.exp(-gamma * t), "r:", label=f"$e^{{-{gamma:g} t}}$")
+    axs[1].set_ylabel("[N]"); axs[1].set_xlabel("t [s]"); axs[1].legend(fontsize=8); axs[1].grid(alpha=0.3)
+    axs[0].set_title(f"{name}: estimated disturbance on the locked system")
+    return _save(fig, out / f"{name}-disturbance-locked.png")
+
+
+def disturbance_shape(a, name, out):
+    t = a["t"]
+    fig, ax = plt.subplots(1, 1, figsize=(8, 4.5))
+    labs = ("\\phi_r", "\\phi_p", "\\phi_y", "\\theta_1", "\\theta_2")
+    for i in range(5):
+        line, = ax.plot(t, a["NT_tau_hat"][:, i], label=f"$(N^T\\hat\\tau_{{dL}})_{{{labs[i]}}}$")
+        ax.plot(t, a["NT_tau_d"][:, i], "--", color=line.get_color(), lw=0.8)
+    ax.set_ylabel("[N m]"); ax.set_xlabel("t [s]"); ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncol=3, title="dashed: $N^T \\tau_{dL}$", title_fontsize=8)
+    ax.set_title(f"{name}: estimated disturbance $N^T\\hat\\tau_{{dL}}$ on the shape system")
+    return _save(fig, out / f"{name}-disturbance-shape.png")
+
+
+def rotor_speeds(a, name, out):
+    t = a["t"]
+    fig, ax = plt.subplots(1, 1, figsize=(8, 4))
+    for i in range(4):
+        ax.plot(t, a["rotor_speed"][:, i], label=f"$\\omega_{i + 1}$")
+    ax.set_ylabel("rotor speed [rad/s]"); ax.set_xlabel("t [s]"); ax.grid(alpha=0.3); ax.legend(fontsize=8, ncol=4)
+    ax.set_title(f"{name}: rotor speeds (Remark 2 mixer)")
+    return _save(fig, out / f"{name}-rotor-speeds.png")
+
+
+FIGURES = (path3d, positions, attitude, joints, locked_control, shape_control,
+           disturbance_locked, disturbance_shape, rotor_speeds)
+
+
+def plot_run(npz, out_dir) -> list[Path]:
+    a = _load(npz)
+    name = str(a["mission"]) if "mission" in a else Path(npz).stem
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return [f(a, name, out) for f in FIGURES]

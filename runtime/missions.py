@@ -1,0 +1,192 @@
+"""Mission files (missions/*.toml): initial state, disturbance, reference, gains, integrator.
+
+Every error is one line naming the file, the field, the value and what is allowed
+(``MissionError``).  Format: docs/reproduction.md ("Mission files").
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .controller import ControllerConfigError, ControllerOptions, parse_controller
+from .references import Polynomials, Reference, Waypoints, setpoint
+
+MISSION_DIR = Path(__file__).resolve().parent.parent / "missions"
+PLANTS = ("coupled", "decoupled")
+METHODS = ("rk4",)
+
+
+class MissionError(ValueError):
+    """A mission file or name is malformed; one line naming field, value and rule."""
+
+
+@dataclass(frozen=True)
+class Mission:
+    name: str
+    description: str
+    duration: float
+    com0: np.ndarray                 # eta_qm(0), m
+    attitude0: np.ndarray            # Phi(0), rad
+    joints0: np.ndarray              # Theta(0), rad
+    disturbance: object              # (3,) constant tau_dL, or callable t[n] -> (n, 3)
+    reference_kind: str              # "setpoint" | "waypoints"
+    ee_points: np.ndarray            # (k, 3) end-effector target(s)
+    times: np.ndarray | None         # waypoint arrival times (k + 1 with start="initial")
+    start: str | None                # "initial": p0 from the initial CoM
+    shape_poly: tuple                # yaw, theta1, theta2 polynomial coefficients
+    controller: ControllerOptions = field(default_factory=ControllerOptions)
+    plant: str = "coupled"
+    method: str = "rk4"
+    dt: float = 5e-4
+    substeps: int = 1
+    source: str = "<memory>"
+
+    def with_(self, **kw) -> "Mission":
+        return replace(self, **kw)
+
+    def reference(self, ee_start=None) -> Reference:
+        """The sampled reference; ee_start supplies p0 when start = "initial"."""
+        shape = Polynomials(self.shape_poly)
+        if self.reference_kind == "setpoint":
+            return Reference(setpoint(self.ee_points[0]), shape)
+        pts = self.ee_points
+        if self.start == "initial":
+            pts = np.vstack([np.asarray(ee_start, float)[None], pts])
+        return Reference(Waypoints(points=pts, times=np.asarray(self.times, float)), shape)
+
+    def disturbance_at(self, t: np.ndarray) -> np.ndarray:
+        """tau_dL at times t as an (n, 3) array (a callable may vary in time)."""
+        t = np.asarray(t, float)
+        if callable(self.disturbance):
+            d = np.asarray(self.disturbance(t), float)
+            if d.shape != (t.size, 3):
+                raise MissionError(f"disturbance: callable returned shape {d.shape}, expected ({t.size}, 3)")
+            return np.ascontiguousarray(d)
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(self.disturbance, float), (t.size, 3)))
+
+
+def _fail(src, path, value, rule):
+    raise MissionError(f"{src}: {path} = {value!r}: {rule}")
+
+
+def _keys(src, path, table, required, optional=()):
+    if not isinstance(table, dict):
+        _fail(src, path, table, "must be a table")
+    for k in table:
+        if k not in required and k not in optional:
+            _fail(src, f"{path}.{k}" if path else k, table[k],
+                  f"unknown key (allowed: {', '.join(sorted((*required, *optional)))})")
+    for k in required:
+        if k not in table:
+            _fail(src, f"{path}.{k}" if path else k, None, "missing required key")
+
+
+def _num(src, path, v, positive=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        _fail(src, path, v, "must be a finite number")
+    if positive and not v > 0:
+        _fail(src, path, v, "must be > 0")
+    return float(v)
+
+
+def _vec(src, path, v, n):
+    if not isinstance(v, list) or len(v) != n:
+        _fail(src, path, v, f"must be a list of {n} numbers")
+    return np.array([_num(src, f"{path}[{i}]", x) for i, x in enumerate(v)])
+
+
+def _poly(src, path, v):
+    if not isinstance(v, list) or not v:
+        _fail(src, path, v, "must be a non-empty list of polynomial coefficients in t (lowest order first)")
+    return tuple(_num(src, f"{path}[{i}]", x) for i, x in enumerate(v))
+
+
+def parse(data: dict, src: str = "<memory>") -> Mission:
+    """Validate a decoded mission TOML document."""
+    _keys(src, "", data, ("name", "duration", "initial", "disturbance", "reference"),
+          ("description", "plant", "controller", "integrator"))
+    if not isinstance(data["name"], str) or not data["name"]:
+        _fail(src, "name", data["name"], "must be a non-empty string")
+    ini, dist, ref = data["initial"], data["disturbance"], data["reference"]
+    _keys(src, "initial", ini, ("com", "attitude", "joints"))
+    _keys(src, "disturbance", dist, ("locked",))
+    _keys(src, "reference", ref, ("kind", "end_effector", "yaw", "theta1", "theta2"), ("times", "start"))
+    kind = ref["kind"]
+    if kind not in ("setpoint", "waypoints"):
+        _fail(src, "reference.kind", kind, "must be one of setpoint, waypoints")
+    times, start = None, None
+    if kind == "setpoint":
+        pts = _vec(src, "reference.end_effector", ref["end_effector"], 3)[None]
+        for k in ("times", "start"):
+            if k in ref:
+                _fail(src, f"reference.{k}", ref[k], "only allowed with kind = \"waypoints\"")
+    else:
+        e = ref["end_effector"]
+        if not isinstance(e, list) or not e:
+            _fail(src, "reference.end_effector", e, "must be a non-empty list of [x, y, z] points")
+        pts = np.stack([_vec(src, f"reference.end_effector[{i}]", p, 3) for i, p in enumerate(e)])
+        start = ref.get("start")
+        if start not in (None, "initial"):
+            _fail(src, "reference.start", start, "must be \"initial\" (or absent)")
+        if "times" not in ref:
+            _fail(src, "reference.times", None, "missing required key for kind = \"waypoints\"")
+        n_times = len(pts) + (1 if start == "initial" else 0)
+        times = _vec(src, "reference.times", ref["times"], n_times)
+        if n_times < 2 or np.any(np.diff(times) <= 0):
+            _fail(src, "reference.times", ref["times"], f"must be {n_times} strictly increasing times")
+    plant = data.get("plant", "coupled")
+    if plant not in PLANTS:
+        _fail(src, "plant", plant, f"must be one of {', '.join(PLANTS)}")
+    integ = data.get("integrator", {})
+    _keys(src, "integrator", integ, (), ("method", "dt", "substeps"))
+    method = integ.get("method", "rk4")
+    if method not in METHODS:
+        _fail(src, "integrator.method", method, f"must be one of {', '.join(METHODS)}")
+    substeps = integ.get("substeps", 1)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        _fail(src, "integrator.substeps", substeps, "must be an integer >= 1")
+    try:
+        ctrl = parse_controller(data.get("controller"), src=f"{src}: controller")
+    except ControllerConfigError as e:
+        raise MissionError(str(e)) from None
+    return Mission(
+        name=data["name"], description=str(data.get("description", "")),
+        duration=_num(src, "duration", data["duration"], positive=True),
+        com0=_vec(src, "initial.com", ini["com"], 3),
+        attitude0=_vec(src, "initial.attitude", ini["attitude"], 3),
+        joints0=_vec(src, "initial.joints", ini["joints"], 2),
+        disturbance=_vec(src, "disturbance.locked", dist["locked"], 3),
+        reference_kind=kind, ee_points=pts, times=times, start=start,
+        shape_poly=tuple(_poly(src, f"reference.{k}", ref[k]) for k in ("yaw", "theta1", "theta2")),
+        controller=ctrl, plant=plant, method=method,
+        dt=_num(src, "integrator.dt", integ.get("dt", 5e-4), positive=True),
+        substeps=substeps, source=src)
+
+
+def names() -> list[str]:
+    return sorted(p.stem for p in MISSION_DIR.glob("*.toml"))
+
+
+def load(mission) -> Mission:
+    """A Mission from a Mission, a mission name (missions/<name>.toml) or a path."""
+    if isinstance(mission, Mission):
+        return mission
+    s = str(mission)
+    path = Path(s)
+    if not (s.endswith(".toml") or path.exists()):
+        if s not in names():
+            raise MissionError(f"mission = {s!r}: unknown mission (allowed: {', '.join(names())}, or a .toml path)")
+        path = MISSION_DIR / f"{s}.toml"
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        raise MissionError(f"{path}: cannot read mission file ({e.strerror})") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise MissionError(f"{path}: not valid TOML ({e})") from None
+    return parse(data, src=str(path))

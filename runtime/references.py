@@ -1,0 +1,90 @@
+"""Reference signals of §IV, sampled in numpy with their time derivatives.
+
+A reference gives, at each time, the end-effector target eta_ee^d and its
+derivatives 1..4 (the locked law needs x1d'' and, through the desired-attitude
+derivatives, x1d''' and x1d'''': Assumption "x1d in C^4") and the reference of the
+directly commanded shape variables (yaw, theta1, theta2) with derivatives 1..4.
+Algorithm 1 (eta_ee^d -> eta_qm^d, ``com_reference``) is applied inside the
+compiled closed loop, where its time derivatives are taken by forward AD.
+
+Row layout of ``Reference.sample`` (REF_COLUMNS = 30):
+  [ee, ee', ee'', ee''', ee''''] (5 x 3), then [s, s', s'', s''', s''''] (5 x 3) with
+  s = (phi_y^d, theta1^d, theta2^d).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+ORDERS = 5          # value and derivatives 1..4
+REF_COLUMNS = 2 * ORDERS * 3
+
+
+def min_jerk_blend(s: np.ndarray) -> np.ndarray:
+    """s(v) = 10 v^3 - 15 v^4 + 6 v^5 and its derivatives 1..4 in v (paper eq. path
+    parameterization derivatives), as a (5, n) array; derived from the polynomial's
+    coefficients with numpy.polynomial rather than typed."""
+    p = np.polynomial.Polynomial([0, 0, 0, 10, -15, 6])
+    return np.stack([p.deriv(k)(s) for k in range(ORDERS)])
+
+
+@dataclass(frozen=True)
+class Waypoints:
+    """Rest-to-rest minimum-jerk quintic segments p_i -> p_{i+1} over [t_i, t_{i+1}]
+    (paper eq. minjerk with its boundary conditions).  Before t_0 the reference holds
+    p_0, after the last time it holds the last waypoint."""
+    points: np.ndarray     # (k, 3)
+    times: np.ndarray      # (k,), strictly increasing
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        """(n, 5, 3): position and derivatives 1..4 at times t."""
+        t = np.asarray(t, dtype=float)
+        P, T = np.asarray(self.points, float), np.asarray(self.times, float)
+        out = np.zeros((t.size, ORDERS, 3))
+        seg = np.clip(np.searchsorted(T, t, side="right") - 1, 0, len(T) - 2)
+        dT = T[seg + 1] - T[seg]
+        v = np.clip((t - T[seg]) / dT, 0.0, 1.0)
+        inside = (t >= T[0]) & (t <= T[-1])
+        S = min_jerk_blend(v)                       # (5, n)
+        dP = P[seg + 1] - P[seg]                    # (n, 3)
+        out[:, 0] = P[seg] + dP * S[0][:, None]
+        for k in range(1, ORDERS):
+            out[:, k] = np.where(inside[:, None], dP * (S[k] / dT**k)[:, None], 0.0)
+        return out
+
+
+@dataclass(frozen=True)
+class Polynomials:
+    """Each shape reference (yaw, theta1, theta2) as a polynomial in t, coefficients
+    lowest order first (the paper's Theta^d = [w t, 0] is [[0, w], [0]])."""
+    coefficients: tuple    # three tuples of floats
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        out = np.zeros((t.size, ORDERS, 3))
+        for j, c in enumerate(self.coefficients):
+            p = np.polynomial.Polynomial(list(c))
+            for k in range(ORDERS):
+                out[:, k, j] = p.deriv(k)(t)
+        return out
+
+
+@dataclass(frozen=True)
+class Reference:
+    """End-effector target (setpoint or waypoints) plus shape references."""
+    end_effector: Waypoints
+    shape: Polynomials
+
+    def sample(self, t) -> np.ndarray:
+        """(n, REF_COLUMNS) rows, layout in the module docstring."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        ee = self.end_effector.sample(t).reshape(t.size, -1)
+        sh = self.shape.sample(t).reshape(t.size, -1)
+        return np.ascontiguousarray(np.hstack([ee, sh]))
+
+
+def setpoint(point) -> Waypoints:
+    """A constant target as a degenerate waypoint sequence (one zero-length hold)."""
+    p = np.asarray(point, dtype=float)
+    return Waypoints(points=np.stack([p, p]), times=np.array([0.0, 1.0]))

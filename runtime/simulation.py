@@ -1,0 +1,279 @@
+"""runtime.simulate: a mission through the compiled closed loop, logged every step.
+
+simulate(mission, duration=, dt=, params=) -> Result (arrays, metrics, .save(dir)).
+Beyond the fixed signature, keywords let a caller (a robustness sweep) vary what
+the mission file fixes: ``controller_params`` (the controller's model may differ
+from the plant's), ``disturbance`` (a constant 3-vector or a vectorized callable of
+time), ``observer`` (False: no disturbance observer), ``plant``, ``controller``.
+Metric definitions: docs/reproduction.md ("Metrics").
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from derive import model_file
+from . import closed_loop as cl
+from . import plant as plant_mod
+from .controller import check_gain_conditions, model_functions
+from .missions import Mission, MissionError, load as load_mission
+
+SETTLE_BAND = 0.02          # rad: settled = tracking error stays inside +-0.02 rad
+OBSERVER_BAND = 0.01        # relative: |tau_hat - tau_d| <= 1 % of |tau_d|
+
+
+# --------------------------------------------------------------------------- params
+def resolve_params(params) -> tuple[np.ndarray, dict, model_file.Model]:
+    """None | model-file path | dict of PARAM_NAMES overrides -> (vector, dict, Model)."""
+    if params is None:
+        model = model_file.load()
+    elif isinstance(params, (str, Path)):
+        model = model_file.load(params)
+    elif isinstance(params, dict):
+        model = model_file.with_parameters(model_file.load(), params)
+    elif isinstance(params, model_file.Model):
+        model = params
+    else:
+        model = model_file.with_parameters(model_file.load(), list(params))
+    values = model.parameters
+    vec = np.array([values[k] for k in model_file.PARAM_NAMES], dtype=float)
+    return vec, dict(zip(model_file.PARAM_NAMES, vec.tolist())), model
+
+
+@lru_cache(maxsize=None)
+def _numeric(name):
+    return model_functions()[name]
+
+
+@lru_cache(maxsize=None)
+def _alg1_function():
+    ref = ca.SX.sym("ref", 30)
+    p = ca.SX.sym("p", cl.NP)
+    return ca.Function("alg1_num", [ref, p], [cl.com_reference_derivatives(ref, p)])
+
+
+def initial_state(mission: Mission, ref0: np.ndarray, pp, pc) -> np.ndarray:
+    """x(0): q from the initial CoM (eta0 = eta_qm - offset(zeta)), zero velocities,
+    observer z(0) = -gamma m S_l(0) so that the estimate starts at tau_hat(0) = 0."""
+    zeta0 = np.concatenate([mission.attitude0, mission.joints0])
+    offset = np.asarray(_numeric("system_com")(np.r_[0, 0, 0, zeta0], pp)).ravel()
+    q0 = np.r_[mission.com0 - offset, zeta0]
+    qd0 = np.zeros(8)
+    x16 = np.asarray(plant_mod.from_generalized(ca.DM(q0), ca.DM(qd0), ca.DM(pp), mission.plant)).ravel()
+    z0 = np.zeros(3)
+    if mission.controller.observer:
+        g = mission.controller.gains
+        m = pc[0] + pc[1]
+        com_ref = np.asarray(_alg1_function()(ref0, pc)).ravel()
+        x1 = np.asarray(_numeric("system_com")(q0, pc)).ravel()
+        e1, e2 = x1 - com_ref[0:3], -com_ref[3:6]
+        z0 = -g.gamma_l * m * (e2 + np.asarray(g.lambda_l) * e1)
+    return np.r_[x16, z0]
+
+
+def ee_start(mission: Mission, pc) -> np.ndarray:
+    """p0 of a waypoint mission starting "initial": the end-effector point whose
+    Algorithm-1 CoM is the initial CoM (reference posture at t = 0)."""
+    sh = mission.reference(np.zeros(3)).shape.sample([0.0])[0, 0]
+    zeta_d = np.r_[0.0, 0.0, sh]
+    off = np.asarray(_numeric("com_reference")(np.zeros(3), zeta_d, pc)).ravel()
+    return mission.com0 - off
+
+
+# --------------------------------------------------------------------------- result
+@dataclass
+class Result:
+    mission: str
+    arrays: dict
+    metrics: dict
+    params: dict
+    controller_params: dict = field(default_factory=dict)
+
+    def __getitem__(self, k):
+        return self.arrays[k]
+
+    def save(self, out_dir, figures: bool = False) -> list[Path]:
+        """DIR/<mission>.npz (every logged array + params JSON), DIR/<mission>.json
+        (metrics), and with figures=True DIR/figures/<mission>-*.png."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        npz, js = out / f"{self.mission}.npz", out / f"{self.mission}.json"
+        tmp = out / f".{self.mission}.tmp.npz"
+        np.savez_compressed(tmp, **self.arrays, params=np.array(json.dumps(self.params)),
+                            controller_params=np.array(json.dumps(self.controller_params)),
+                            mission=np.array(self.mission))
+        tmp.replace(npz)
+        tmpj = out / f".{self.mission}.tmp.json"
+        tmpj.write_text(json.dumps(self.metrics, indent=2, default=_jsonable) + "\n")
+        tmpj.replace(js)
+        paths = [npz, js]
+        if figures:
+            from .figures import plot_run
+            paths += plot_run(npz, out / "figures")
+        return paths
+
+
+def _jsonable(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.bool_):
+        return bool(o)
+    raise TypeError(type(o))
+
+
+# --------------------------------------------------------------------------- metrics
+def last_time_outside(t, err, band) -> float:
+    """The last time |err| exceeds band (0 if never): the settling time."""
+    out = np.abs(err) > band
+    if out.ndim > 1:
+        out = out.any(axis=1)
+    idx = np.flatnonzero(out)
+    if idx.size == 0:
+        return 0.0
+    return float(t[min(idx[-1] + 1, len(t) - 1)])
+
+
+def observer_rate(t, err_norm) -> float:
+    """Least-squares slope of -ln|tau_hat - tau_d| while it is above the round-off floor."""
+    ok = err_norm > max(1e-9, 1e-12 * err_norm.max())
+    ok &= t < t[ok][-1] if ok.any() else ok
+    if ok.sum() < 10:
+        return float("nan")
+    return float(-np.polyfit(t[ok], np.log(err_norm[ok]), 1)[0])
+
+
+def compute_metrics(a: dict, mission: Mission, actuators) -> dict:
+    t = a["t"]
+    e_zeta = a["q"][:, 3:8] - a["zeta_ref"]
+    err_obs = np.linalg.norm(a["tau_hat"] - a["tau_d"], axis=1)
+    d_norm = np.linalg.norm(a["tau_d"], axis=1)
+    names = ("roll", "pitch", "yaw", "theta1", "theta2")
+    settle = {n: last_time_outside(t, e_zeta[:, i], SETTLE_BAND) for i, n in enumerate(names)}
+    w2 = a["rotor_speed_sq"]
+    return {
+        "duration": float(t[-1]),
+        "settling_time_attitude": max(settle[n] for n in names[:3]),
+        "settling_time_joints": max(settle[n] for n in names[3:]),
+        "settling_time_per_axis": settle,
+        "settling_band_rad": SETTLE_BAND,
+        "final_com_error": float(np.linalg.norm(a["eta_qm"][-1] - a["eta_qm_ref"][-1])),
+        "final_ee_error": float(np.linalg.norm(a["eta_ee"][-1] - a["eta_ee_ref"][-1])),
+        "max_com_error_after_5s": float(np.linalg.norm(a["eta_qm"] - a["eta_qm_ref"], axis=1)[t >= 5].max(initial=0)),
+        "observer_time_to_1pct": (last_time_outside(t, err_obs / np.maximum(d_norm, 1e-300), OBSERVER_BAND)
+                                  if mission.controller.observer else None),
+        "observer_rate_fit": observer_rate(t, err_obs) if mission.controller.observer else None,
+        "observer_gamma": mission.controller.gains.gamma_l,
+        "peak_thrust": float(np.abs(a["thrust"]).max()),
+        "peak_body_torque": float(np.abs(a["tau_b"]).max()),
+        "peak_joint_torque": float(np.abs(a["tau"][:, 6:8]).max()),
+        "peak_rotor_speed": float(np.sqrt(np.maximum(w2, 0)).max()),
+        "min_rotor_speed_sq": float(w2.min()),
+        "max_rotor_speed_limit": actuators.max_rotor_speed,
+        "max_joint_torque_limit": actuators.max_joint_torque,
+    }
+
+
+RK4_LIMIT = 2.785   # classical RK4 is stable on the negative real axis for h |lambda| < 2.785
+
+
+def stiff_eigenvalue(qs, pp, ctrl) -> float:
+    """The fastest closed-loop shape rate, max eig(M_S^-1 K_s), at the given configurations:
+    the term -K_s S_s against the link's small axial inertia sets RK4's step limit."""
+    K = np.diag(ctrl.gains.K_s)
+    lam = 0.0
+    for q in np.atleast_2d(qs):
+        M = np.asarray(_numeric("shape_mass_matrix")(q[3:8], pp))
+        lam = max(lam, float(np.max(np.real(np.linalg.eigvals(np.linalg.solve(M, K))))))
+    return lam
+
+
+# --------------------------------------------------------------------------- simulate
+def simulate(mission, *, duration=None, dt=None, params=None, controller_params=None,
+             disturbance=None, observer=None, plant=None, controller=None,
+             progress=False) -> Result:
+    """Run a mission (name, path or Mission) through the compiled closed loop.
+
+    params: the plant's model (None | model-file path | PARAM_NAMES dict of overrides);
+    controller_params: the controller's model (default: the plant's)."""
+    wall0 = time.perf_counter()
+    m = load_mission(mission)
+    if duration is not None:
+        m = replace(m, duration=_positive("duration", duration))
+    if dt is not None:
+        m = replace(m, dt=_positive("dt", dt))
+    if disturbance is not None:
+        m = replace(m, disturbance=disturbance if callable(disturbance) else np.asarray(disturbance, float))
+    if plant is not None:
+        m = replace(m, plant=plant)
+    if controller is not None:
+        m = replace(m, controller=controller)
+    if observer is not None:
+        m = replace(m, controller=replace(m.controller, observer=bool(observer)))
+    pp, pdict, model = resolve_params(params)
+    pc, pcdict, _ = (pp, pdict, model) if controller_params is None else resolve_params(controller_params)
+
+    loop = cl.build(m.plant, m.controller, m.substeps, model.actuators)
+    n = int(round(m.duration / m.dt))
+    rows = loop.rows_per_step
+    # n + 1 steps so that the log also holds the final state t_n (the last x_next is unused).
+    tgrid = np.arange(rows * (n + 1) + 1) * (m.dt / rows)
+    reference = m.reference(ee_start(m, pc) if m.start == "initial" else None)
+    ref = reference.sample(tgrid)
+    dist = m.disturbance_at(tgrid)
+    x = initial_state(m, ref[0], pp, pc)
+
+    logs, done_total = [], 0
+    chunk = n + 1 if not progress else max(1, (n + 1) // 20)
+    status = "completed"
+    while done_total < n + 1:
+        k = min(chunk, n + 1 - done_total)
+        lo = rows * done_total
+        log, x, done = loop.run(x, ref[lo:lo + rows * k + 1], dist[lo:lo + rows * k + 1], m.dt, pp, pc, k)
+        logs.append(log)
+        done_total += done
+        if progress:
+            print(f"\r{m.name}: t = {done_total * m.dt:7.2f} / {m.duration:.2f} s", end="", file=sys.stderr, flush=True)
+        if done < k:
+            status = f"diverged (non-finite state) at t = {done_total * m.dt:.4f} s"
+            break
+    if progress:
+        print(file=sys.stderr)
+    log = np.concatenate(logs)
+    a = cl.split_log(log)
+    a["t"] = np.arange(len(log)) * m.dt
+    a["eta0"] = a["q"][:, 0:3]
+    a["rotor_speed"] = np.sqrt(np.maximum(a["rotor_speed_sq"], 0.0))
+    wall = time.perf_counter() - wall0
+    metrics = compute_metrics(a, m, model.actuators) if len(log) > 1 else {}
+    metrics.update(status=status, wall_time_s=wall, steps=int(len(log)), dt=m.dt, substeps=m.substeps,
+                   plant=m.plant, integrator=m.method, yaw=m.controller.yaw,
+                   attitude_derivatives=m.controller.attitude_derivatives,
+                   observer=m.controller.observer,
+                   gain_conditions=check_gain_conditions(m.controller.gains, pc),
+                   eps1=m.controller.gains.eps1, eps2=m.controller.gains.eps2)
+    a["observer_gamma"] = np.array(m.controller.gains.gamma_l if m.controller.observer else 0.0)
+    lam = stiff_eigenvalue(a["q"][[0, -1]], pp, m.controller)
+    metrics.update(stiff_eigenvalue=lam, rk4_h_lambda=lam * m.dt / m.substeps, rk4_real_axis_limit=RK4_LIMIT)
+    if m.reference_kind == "waypoints":
+        wp, wt = reference.end_effector.points, reference.end_effector.times
+        idx = np.minimum(np.searchsorted(a["t"], wt), len(a["t"]) - 1)
+        metrics["ee_error_at_waypoints"] = np.linalg.norm(a["eta_ee"][idx] - wp, axis=1).tolist()
+        metrics["waypoint_times"] = wt.tolist()
+        a["waypoints_ee"] = reference.end_effector.points
+        a["waypoint_times"] = reference.end_effector.times
+    return Result(mission=m.name, arrays=a, metrics=metrics, params=pdict, controller_params=pcdict)
+
+
+def _positive(name, v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+        raise MissionError(f"{name} = {v!r}: must be a positive number of seconds")
+    return float(v)

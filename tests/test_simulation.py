@@ -1,0 +1,129 @@
+"""Closed-loop simulation: plants agree, observer rate, convergence, accuracy, CLI."""
+from __future__ import annotations
+
+import json
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from runtime import closed_loop as cl
+from runtime import missions
+from runtime.__main__ import main
+from runtime.simulation import initial_state, resolve_params, simulate
+
+PS = missions.load("point-stabilization")
+
+
+@pytest.fixture(scope="module")
+def mission1():
+    return simulate("point-stabilization")
+
+
+def test_coupled_and_decoupled_plants_give_the_same_trajectory():
+    """The passive decomposition is exact (READING item 8): the full coupled plant and
+    the locked + shape plant driven by the same controller give the same q(t)."""
+    kw = dict(duration=1.5, dt=5e-5)
+    a = simulate(PS, plant="coupled", **kw)
+    b = simulate(PS, plant="decoupled", **kw)
+    assert a.metrics["status"] == b.metrics["status"] == "completed"
+    assert np.abs(a["q"] - b["q"]).max() <= 1e-8
+    assert np.abs(a["tau"] - b["tau"]).max() <= 1e-6
+
+
+def test_observer_error_decays_at_rate_gamma(mission1):
+    """tau_hat - tau_d = e^{-gamma t} (tau_hat(0) - tau_d) when the observer is fed
+    the locked force actually applied, u_t R0 e3 (fit of the logarithm)."""
+    t = mission1["t"]
+    err = np.linalg.norm(mission1["tau_hat"] - mission1["tau_d"], axis=1)
+    sel = (t > 0.2) & (t < 4.0)
+    rate = -np.polyfit(t[sel], np.log(err[sel]), 1)[0]
+    assert rate == pytest.approx(PS.controller.gains.gamma_l, rel=1e-4)
+    assert mission1.metrics["observer_time_to_1pct"] == pytest.approx(np.log(100) / 4.0, abs=2e-3)
+
+
+def test_mission1_converges(mission1):
+    m = mission1.metrics
+    assert m["status"] == "completed"
+    assert m["final_com_error"] <= 0.05 and m["final_ee_error"] <= 0.05
+    assert np.linalg.norm(mission1["eta_ee"][-1] - [5, 6, 1]) <= 0.05
+
+
+def test_time_varying_disturbance_and_no_observer_hooks():
+    """A disturbance callable reaches the plant; observer=False leaves tau_hat = 0."""
+    r = simulate(PS, duration=0.2, disturbance=lambda t: np.c_[np.sin(t), 0 * t, 0 * t], observer=False)
+    assert np.allclose(r["tau_d"][:, 0], np.sin(r["t"]))
+    assert np.all(r["tau_hat"] == 0)
+
+
+def test_rk4_matches_tight_reference():
+    """RK4 at the mission step against DOP853 at rtol = atol = 1e-12 on the same
+    compiled vector field (positions within 1e-6 m)."""
+    from scipy.integrate import solve_ivp
+    T = 0.3
+    pp, _, model = resolve_params(None)
+    loop = cl.build(PS.plant, PS.controller, 1, model.actuators)
+    ref = PS.reference()
+    x0 = initial_state(PS, ref.sample([0.0])[0], pp, pp)
+    d = np.asarray(PS.disturbance, float)
+    sol = solve_ivp(lambda t, x: loop.rhs(x, ref.sample([t])[0], d, pp, pp), (0, T), x0,
+                    method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True)
+    r = simulate(PS, duration=T)
+    X = sol.sol(r["t"]).T
+    assert np.abs(r["q"][:, :3] - X[:, :3]).max() <= 1e-6
+    assert np.abs(r["q"][:, 3:] - X[:, 3:8]).max() <= 1e-3
+
+
+def test_compiled_loop_equals_casadi_evaluation():
+    pp, _, model = resolve_params(None)
+    loop = cl.build(PS.plant, PS.controller, 1, model.actuators)
+    n, h = 20, PS.dt
+    ref = PS.reference().sample(np.arange(2 * n + 1) * h / 2)
+    dist = PS.disturbance_at(np.arange(2 * n + 1) * h / 2)
+    x0 = initial_state(PS, ref[0], pp, pp)
+    log, xc, done = loop.run(x0, ref, dist, h, pp, pp, n)
+    x = ca.DM(x0)
+    for k in range(n):
+        x, lg = loop.step_function(x, ref[2 * k:2 * k + 3].ravel(), dist[2 * k:2 * k + 3].ravel(), h, pp, pp)
+        assert np.allclose(np.asarray(lg).ravel(), log[k], rtol=1e-9, atol=1e-9)
+    assert np.allclose(np.asarray(x).ravel(), xc, rtol=1e-10, atol=1e-10)
+
+
+REQUIRED = ("t", "q", "qd", "eta_qm", "eta_qm_ref", "eta_ee", "eta_ee_ref", "zeta_ref", "tau",
+            "thrust", "tau_hat", "tau_d", "params")
+
+
+def test_cli_writes_files_with_keys(tmp_path, capsys):
+    assert main(["simulate", "pick-and-place", "--out", str(tmp_path), "--duration", "0.4"]) == 0
+    with np.load(tmp_path / "pick-and-place.npz") as f:
+        assert set(REQUIRED) <= set(f.files)
+        assert f["tau"].shape[1] == 8 and f["tau_d"].shape[1] == 3
+        assert np.diff(f["t"]).max() <= 1e-3 + 1e-12
+        assert json.loads(str(f["params"]))["m0"] == 5.0
+    m = json.loads((tmp_path / "pick-and-place.json").read_text())
+    for k in ("settling_time_attitude", "settling_time_joints", "final_com_error", "final_ee_error",
+              "observer_time_to_1pct", "peak_thrust", "peak_body_torque", "wall_time_s"):
+        assert k in m
+    pngs = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
+    assert len(pngs) >= 8 and all((tmp_path / "figures" / p).stat().st_size > 10_000 for p in pngs)
+    (tmp_path / "figures" / pngs[0]).unlink()
+    assert main(["figures", str(tmp_path)]) == 0
+    assert (tmp_path / "figures" / pngs[0]).exists()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["simulate", "no-such-mission", "--out", "x"], "no-such-mission"),
+    (["simulate", "point-stabilization", "--out", "x", "--dt", "-1"], "--dt"),
+    (["simulate", "point-stabilization", "--out", "x", "--dt", "0.002"], "--dt"),
+    (["simulate", "point-stabilization", "--out", "x", "--params", "/nonexistent.toml"], "--params"),
+    (["simulate", "point-stabilization"], "--out"),
+    (["figures", "/nonexistent-dir"], "dir"),
+])
+def test_bad_cli_input_exits_2_with_one_line(argv, needle, capsys):
+    try:
+        code = main(argv)
+    except SystemExit as e:
+        code = e.code
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1 and needle in err and "Traceback" not in err
