@@ -79,13 +79,34 @@ def run(duration: float = 2.0, repeats: int = 3) -> dict:
     alt, x_alt = mujoco_loop(m, duration, pp, model.actuators)
     r = simulate(m, duration=duration)
     agree = float(np.abs(r["q"][-1] - x_alt[0:8]).max())
-    return {
+    fast = fast_path(m, repeats)
+    return {**fast,
         "mission": m.name, "dt": m.dt, "bench_duration_s": duration,
         "compiled_full_mission_wall_s": full, "compiled_wall_s": short,
         "mujoco_python_wall_s": alt, "ratio": alt / short,
         "mujoco_python_full_mission_estimate_s": alt * m.duration / duration,
         "final_state_difference": agree,
     }
+
+
+FAST = dict(dt=2e-3, method="etd4")     # mission 1's speed configuration (docs/reproduction.md)
+
+
+def fast_path(m, repeats: int) -> dict:
+    """Mission 1 through the exponential integrator at 2 ms, timed warm, and its error
+    against RK4 at the mission's dt / 8 (0.0625 ms), computed in the same run."""
+    simulate(m, duration=0.01, **FAST)
+    walls = [simulate(m, **FAST).metrics["wall_time_s"] for _ in range(max(repeats, 5))]
+    fast = simulate(m, **FAST)
+    tight = simulate(m, dt=m.dt / 8)
+    s = int(round(FAST["dt"] / (m.dt / 8)))
+    n = len(fast["t"])
+    err = {k: float(np.abs(fast[k] - tight[k][::s][:n]).max()) for k in ("eta_qm", "eta_ee")}
+    return {"fast_path": f"{FAST['method']} dt = {FAST['dt']}", "fast_full_mission_wall_s": min(walls),
+            "fast_full_mission_wall_median_s": float(np.median(walls)),
+            "fast_com_error_vs_rk4_dt/8_m": err["eta_qm"], "fast_ee_error_vs_rk4_dt/8_m": err["eta_ee"],
+            "fast_final_com_error": fast.metrics["final_com_error"],
+            "fast_observer_time_to_1pct": fast.metrics["observer_time_to_1pct"]}
 
 
 def main():
@@ -95,7 +116,9 @@ def main():
     res = run(a.duration)
     for k, v in res.items():
         print(f"{k:40s} {v}")
-    print(f"speed-up of the compiled closed loop over MuJoCo + Python: {res['ratio']:.0f}x")
+    print(f"speed-up of the compiled closed loop over MuJoCo + Python (same controller, RK4, same step): {res['ratio']:.0f}x")
+    print(f"fast path ({res['fast_path']}): mission 1 in {1e3 * res['fast_full_mission_wall_s']:.1f} ms warm, "
+          f"{res['mujoco_python_full_mission_estimate_s'] / res['fast_full_mission_wall_s']:.0f}x the MuJoCo + Python loop")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,11 @@ Layout
   ref row   : runtime.references.REF_COLUMNS (30): end-effector target and shape
               references with derivatives 0..4; Algorithm 1 maps it to the CoM
               reference (and its derivatives, by forward AD) inside the graph.
-  dist row  : tau_dL (3) at that time (any function of time, sampled).
+  dist row  : [tau_dL (3), noise_q (8), noise_qd (8)] at that time (NDIST = 19; any
+              functions of time, sampled).  The controller sees q + noise_q and
+              qd + noise_qd; the plant integrates the true state.  Logged q, qd, eta_ee
+              are true; the controller's signals (eta_qm, S_l, S_s, ...) are what it
+              computes from the measurement.
   pp, pc    : plant and controller parameter vectors (generated PARAM_NAMES order);
               they are separate inputs so that model mismatch is a run-time choice.
 Each step of size h takes 2 s + 1 reference/disturbance rows (s = substeps) on the
@@ -23,6 +27,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import math
 import os
 import shutil
 import subprocess
@@ -43,6 +48,7 @@ REPO = Path(__file__).resolve().parent.parent
 DRIVER = REPO / "templates" / "closed_loop" / "driver.c"
 NX = 19
 NP = 16
+NDIST = 19          # tau_dL (3), noise on q (8), noise on qd (8)
 # -ffast-math halves the loop's time (reassociation lets gcc vectorize the SX code);
 # finite-math stays on so that the driver's non-finite check is kept.
 CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fno-finite-math-only", "-fPIC", "-shared")
@@ -53,7 +59,7 @@ LOG_FIELDS = (
     ("tau_d", 3), ("tau_S", 5), ("tau_b", 3), ("rotor_speed_sq", 4), ("zeta_ref", 5),
     ("zeta_ref_dot", 5), ("zeta_ref_ddot", 5), ("NT_tau_hat", 5), ("NT_tau_d", 5),
     ("eta_qm", 3), ("eta_qm_dot", 3), ("eta_qm_ref", 3), ("eta_ee", 3), ("eta_ee_ref", 3),
-    ("S_l", 3), ("S_s", 5),
+    ("S_l", 3), ("S_s", 5), ("limits", 3),   # limits: runtime.controller.LIMIT_FIELDS
 )
 NLOG = sum(w for _, w in LOG_FIELDS)
 
@@ -87,42 +93,61 @@ def com_reference_derivatives(ref, p):
     return f(ca.vertcat(*rows), p)
 
 
+# Derived reference row (what the closed loop reads): CoM reference and derivatives 0..4
+# (15), shape references 0..2 (9), end-effector target (3, logged only).
+NDREF = 27
+
+
+def reference_row_function(name: str = "qrm_alg1_rows") -> ca.Function:
+    """ref row (REF_COLUMNS) -> derived row (NDREF).  Algorithm 1 depends on the reference
+    only, not on the state, so it runs once per sample row instead of in every RK4 stage."""
+    ref = ca.SX.sym("ref", REF_COLUMNS)
+    pc = ca.SX.sym("pc", NP)
+    out = ca.vertcat(com_reference_derivatives(ref, pc), ref[15:24], ref[0:3])
+    return ca.Function(name, [ref, pc], [ca.cse(out)], ["ref", "pc"], ["dref"])
+
+
 # --------------------------------------------------------------------------- the graph
 def closed_loop_function(plant: str, opts: ControllerOptions, actuators=None) -> ca.Function:
-    """f(x, ref, dist, pp, pc) -> (x', log row)."""
+    """f(x, dref, dist, pp, pc) -> (x', log row); dref: a derived reference row."""
     x = ca.SX.sym("x", NX)
-    ref = ca.SX.sym("ref", REF_COLUMNS)
-    dist = ca.SX.sym("dist", 3)
+    dref = ca.SX.sym("dref", NDREF)
+    dist = ca.SX.sym("dist", NDIST)
     pp = ca.SX.sym("pp", NP)
     pc = ca.SX.sym("pc", NP)
     F = model_functions()
     q, qd = plant_mod.to_generalized(x[0:16], pp, plant)
     z = x[16:19]
-    com_ref = com_reference_derivatives(ref, pc)                   # 15
-    ctrl_ref = ca.vertcat(com_ref, ref[15:24])                     # + shape refs 0..2
-    c = control_law(q, qd, z, ctrl_ref, pc, opts, actuators)
-    xdot = ca.vertcat(plant_mod.rhs(plant)(x[0:16], c["tau"], dist, pp), c["zdot"])
+    com_ref = dref[0:15]
+    tau_d = dist[0:3]
+    # The controller acts on the measurement; the plant below on the true state.
+    c = control_law(q + dist[3:11], qd + dist[11:19], z, dref[0:24], pc, opts, actuators)
+    xdot = ca.vertcat(plant_mod.rhs(plant)(x[0:16], c["tau"], tau_d, pp), c["zdot"])
     N_true = F["locked_map"](q[3:8], pp)
     eta_ee = F["end_effector"](q, pp)
-    ee_ref = ref[0:3]
-    sig = dict(c, q=q, qd=qd, z=z, thrust=c["u_t"], tau_d=dist, NT_tau_d=N_true.T @ dist,
-               eta_qm_ref=com_ref[0:3], eta_ee=eta_ee, eta_ee_ref=ee_ref)
+    sig = dict(c, q=q, qd=qd, z=z, thrust=c["u_t"], tau_d=tau_d, NT_tau_d=N_true.T @ tau_d,
+               eta_qm_ref=com_ref[0:3], eta_ee=eta_ee, eta_ee_ref=dref[24:27])
     sig.setdefault("rotor_speed_sq", ca.SX.zeros(4))
     log = ca.vertcat(*[sig[name] for name, _ in LOG_FIELDS])
-    return ca.Function("closed_loop", [x, ref, dist, pp, pc], [xdot, log],
-                       ["x", "ref", "dist", "pp", "pc"], ["xdot", "log"])
+    return ca.Function("closed_loop", [x, dref, dist, pp, pc], [xdot, log],
+                       ["x", "dref", "dist", "pp", "pc"], ["xdot", "log"])
+
+
+def _step_symbols(substeps: int):
+    rows = 2 * substeps + 1
+    x = ca.SX.sym("x", NX)
+    ref = ca.SX.sym("dref", NDREF * rows)
+    dist = ca.SX.sym("dist", NDIST * rows)
+    h = ca.SX.sym("h")
+    pp, pc = ca.SX.sym("pp", NP), ca.SX.sym("pc", NP)
+    r = [ref[NDREF * j:NDREF * (j + 1)] for j in range(rows)]
+    d = [dist[NDIST * j:NDIST * (j + 1)] for j in range(rows)]
+    return x, ref, dist, h, pp, pc, r, d
 
 
 def rk4_step_function(f: ca.Function, substeps: int, name: str) -> ca.Function:
     """One step of size h made of `substeps` classical RK4 substeps; logs at the start."""
-    x = ca.SX.sym("x", NX)
-    rows = 2 * substeps + 1
-    ref = ca.SX.sym("ref", REF_COLUMNS * rows)
-    dist = ca.SX.sym("dist", 3 * rows)
-    h = ca.SX.sym("h")
-    pp, pc = ca.SX.sym("pp", NP), ca.SX.sym("pc", NP)
-    r = [ref[REF_COLUMNS * j:REF_COLUMNS * (j + 1)] for j in range(rows)]
-    d = [dist[3 * j:3 * j + 3] for j in range(rows)]
+    x, ref, dist, h, pp, pc, r, d = _step_symbols(substeps)
     hs = h / substeps
     xs, log = x, None
     for j in range(substeps):
@@ -133,9 +158,91 @@ def rk4_step_function(f: ca.Function, substeps: int, name: str) -> ca.Function:
         k3, _ = f(xs + hs / 2 * k2, r[mid], d[mid], pp, pc)
         k4, _ = f(xs + hs * k3, r[b], d[b], pp, pc)
         xs = xs + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    outs = ca.cse([xs, log])
-    return ca.Function(name, [x, ref, dist, h, pp, pc], outs,
-                       ["x", "ref", "dist", "h", "pp", "pc"], ["x_next", "log"])
+    return _step(name, [x, ref, dist, h, pp, pc], xs, log)
+
+
+def _step(name, inputs, x_next, log):
+    outs = ca.cse([x_next, log])
+    return ca.Function(name, inputs, outs, ["x", "dref", "dist", "h", "pp", "pc"], ["x_next", "log"])
+
+
+# ---- exponential RK4 (Krogstad): the stiff theta1 rate is integrated exactly
+STIFF_INDEX = 14          # x[14] = theta1' (both plants: velocities at 8:16, theta1 = q[6])
+
+
+def stiff_rate(plant: str, x, pp, opts: ControllerOptions):
+    """a such that theta1'' ~ -a theta1' + (non-stiff): K_s[theta1] over the plant's inertia
+    on that axis (mass-matrix diagonal entry).  -a is the closed loop's fast eigenvalue
+    (~ -3150 of the exact -3182 1/s); the remaining spectrum is <= 160 1/s
+    (docs/controller.md), so the rest can be treated explicitly at h = 1-2 ms."""
+    F = model_functions()
+    k = float(opts.gains.K_s[3])
+    if plant == "coupled":
+        inertia = F["mass_matrix"](x[0:8], pp)[6, 6]
+    else:
+        inertia = F["shape_mass_matrix"](x[3:8], pp)[3, 3]
+    return k / inertia
+
+
+def phi_scalars(z, order: int = 4) -> list:
+    """phi_0..phi_order at a scalar z <= 0 (phi_0 = e^z, phi_{j+1} = (phi_j - 1/j!)/z).
+    The recurrence cancels for small |z|: a 16-term Taylor series is used below 0.5."""
+    fact = [math.factorial(j) for j in range(order + 20)]
+    rec = [ca.exp(z)]
+    for j in range(order):
+        rec.append((rec[-1] - 1.0 / fact[j]) / z)
+    small = ca.fabs(z) < 0.5
+    zs = ca.if_else(small, z, 0.0)      # keeps the unused branch finite
+    out = []
+    for j in range(order + 1):
+        tay = sum(zs ** n / fact[n + j] for n in range(16))
+        out.append(ca.if_else(small, tay, rec[j]))
+    return out
+
+
+def _phi_apply(coefs: dict, phis: list, g):
+    """sum_j coefs[j] phi_j(tau L) g for the diagonal L = -a e_s e_s^T (phis at -tau a)."""
+    plain = sum(c / math.factorial(j) for j, c in coefs.items())
+    stiff = sum(c * phis[j] for j, c in coefs.items())
+    e = ca.DM.zeros(NX)
+    e[STIFF_INDEX] = 1.0
+    return plain * g + (stiff - plain) * g[STIFF_INDEX] * e
+
+
+def etd4_step_function(f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
+                       name: str) -> ca.Function:
+    """Krogstad's exponential RK4 (ETDRK4-B) for x' = L x + N(x, t), L = -a e_s e_s^T frozen
+    at each substep's start, N = f - L x.  Exact for the stiff linear mode; reduces to
+    classical RK4 as a -> 0.  Same rows as RK4 (start, middle, end); logs at the start."""
+    x, ref, dist, h, pp, pc, r, d = _step_symbols(substeps)
+    hs = h / substeps
+    xs, log = x, None
+    for j in range(substeps):
+        a_rate = stiff_rate(plant, xs, pp, opts)
+        P1, P2 = phi_scalars(-hs * a_rate), phi_scalars(-hs * a_rate / 2)
+        e = ca.DM.zeros(NX)
+        e[STIFF_INDEX] = 1.0
+
+        def N(X, k):
+            fx, lg = f(X, r[k], d[k], pp, pc)
+            return fx + a_rate * X[STIFF_INDEX] * e, lg
+
+        a, mid, b = 2 * j, 2 * j + 1, 2 * j + 2
+        N1, lg = N(xs, a)
+        log = lg if log is None else log
+        half = _phi_apply({0: 1.0}, P2, xs) + hs / 2 * _phi_apply({1: 1.0}, P2, N1)
+        N2, _ = N(half, mid)
+        N3, _ = N(half + hs * _phi_apply({2: 1.0}, P2, N2 - N1), mid)
+        full = _phi_apply({0: 1.0}, P1, xs) + hs * _phi_apply({1: 1.0}, P1, N1)
+        N4, _ = N(full + 2 * hs * _phi_apply({2: 1.0}, P1, N3 - N1), b)
+        xs = (_phi_apply({0: 1.0}, P1, xs)
+              + hs * (_phi_apply({1: 1.0, 2: -3.0, 3: 4.0}, P1, N1)
+                      + _phi_apply({2: 2.0, 3: -4.0}, P1, N2 + N3)
+                      + _phi_apply({2: -1.0, 3: 4.0}, P1, N4)))
+    return _step(name, [x, ref, dist, h, pp, pc], xs, log)
+
+
+METHODS = ("rk4", "etd4")
 
 
 # --------------------------------------------------------------------------- compiling
@@ -145,17 +252,19 @@ def cache_dir() -> Path:
     return Path(base)
 
 
-def _c_source(step: ca.Function, rhs: ca.Function) -> str:
+def _c_source(step: ca.Function, rhs: ca.Function, alg: ca.Function) -> str:
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("closed_loop.c", {"with_header": False})
-        cg.add(step)
-        cg.add(rhs)
+        for fn in (step, rhs, alg):
+            cg.add(fn)
         cg.generate(tmp + os.sep)
         src = Path(tmp, "closed_loop.c").read_text()
+    work = lambda fn, tag, nin: {f"{tag}_w": max(fn.sz_w(), 1), f"{tag}_iw": max(fn.sz_iw(), 1),
+                                 f"{tag}_arg": max(fn.sz_arg(), nin), f"{tag}_res": max(fn.sz_res(), 1)}
     driver = Template(DRIVER.read_text()).substitute(
-        step=step.name(), rhs=rhs.name(), rows=step.size1_in(1) // REF_COLUMNS - 1,
-        nref=REF_COLUMNS, nx=NX, nlog=NLOG, rhs_w=max(rhs.sz_w(), 1), rhs_iw=max(rhs.sz_iw(), 1),
-        rhs_arg=max(rhs.sz_arg(), 5), rhs_res=max(rhs.sz_res(), 1))
+        step=step.name(), rhs=rhs.name(), alg=alg.name(), rows=step.size1_in(1) // NDREF - 1,
+        nref=REF_COLUMNS, ndref=NDREF, ndist=NDIST, nx=NX, nlog=NLOG,
+        **work(rhs, "rhs", 5), **work(alg, "alg", 2))
     return src + "\n" + driver
 
 
@@ -197,8 +306,10 @@ class ClosedLoop:
     plant: str
     options: ControllerOptions
     substeps: int
+    method: str
     step_function: ca.Function
     rhs_function: ca.Function
+    reference_function: ca.Function
     library: Path
 
     def __post_init__(self):
@@ -209,50 +320,84 @@ class ClosedLoop:
         self._rhs = getattr(lib, f"{self.rhs_function.name()}_eval")
         self._rhs.restype = ctypes.c_int
         self._rhs.argtypes = [_DP] * 6
+        self._alg = getattr(lib, f"{self.reference_function.name()}_rows")
+        self._alg.restype = ctypes.c_int
+        self._alg.argtypes = [ctypes.c_longlong, _DP, _DP, _DP]
         self._lib = lib
 
     @property
     def rows_per_step(self) -> int:
         return 2 * self.substeps
 
-    def run(self, x0, ref, dist, h, pp, pc, n) -> tuple[np.ndarray, np.ndarray, int]:
-        """n steps; ref, dist: (2 s n + 1, .) rows on the half-substep grid.
+    def derive(self, ref, pc) -> np.ndarray:
+        """Reference rows (REF_COLUMNS) -> derived rows (NDREF): Algorithm 1, compiled."""
+        ref = np.ascontiguousarray(np.atleast_2d(ref), dtype=float)
+        if ref.shape[1] != REF_COLUMNS:
+            raise ValueError(f"ref rows must have {REF_COLUMNS} columns, got {ref.shape}")
+        pc = np.ascontiguousarray(pc, dtype=float)
+        out = np.empty((ref.shape[0], NDREF))
+        self._alg(ref.shape[0], _ptr(ref), _ptr(pc), _ptr(out))
+        return out
+
+    def run(self, x0, ref, dist, h, pp, pc, n, derived=None) -> tuple[np.ndarray, np.ndarray, int]:
+        """n steps; ref, dist: (2 s n + 1, .) rows on the half-substep grid (ref may be
+        None when `derived`, the rows of ``derive(ref, pc)``, is given).
         Returns (log rows, final state, rows written)."""
         x = np.array(x0, dtype=float, copy=True)
-        ref = np.ascontiguousarray(ref, dtype=float)
-        dist = np.ascontiguousarray(dist, dtype=float)
+        dref = self.derive(ref, pc) if derived is None else np.ascontiguousarray(derived, dtype=float)
+        dist = full_dist_rows(dist)
         need = self.rows_per_step * n + 1
-        if ref.shape != (need, REF_COLUMNS) or dist.shape != (need, 3):
-            raise ValueError(f"ref/dist must have {need} rows, got {ref.shape}, {dist.shape}")
+        if dref.shape != (need, NDREF) or dist.shape != (need, NDIST):
+            raise ValueError(f"ref/dist must have {need} rows, got {dref.shape}, {dist.shape}")
         pp = np.ascontiguousarray(pp, dtype=float)
         pc = np.ascontiguousarray(pc, dtype=float)
         log = np.empty((n, NLOG))
-        done = self._run(n, _ptr(x), _ptr(ref), _ptr(dist), float(h), _ptr(pp), _ptr(pc), _ptr(log))
+        done = self._run(n, _ptr(x), _ptr(dref), _ptr(dist), float(h), _ptr(pp), _ptr(pc), _ptr(log))
         if done < 0:
             raise MemoryError("closed loop: work-array allocation failed")
         return log[:done], x, int(done)
 
     def rhs(self, x, ref_row, dist_row, pp, pc) -> np.ndarray:
         out = np.empty(NX)
-        args = [np.ascontiguousarray(a, dtype=float) for a in (x, ref_row, dist_row, pp, pc)]
+        dref = self.derive(ref_row, pc)[0]
+        args = [np.ascontiguousarray(a, dtype=float) for a in (x, dref, full_dist_rows(dist_row)[0], pp, pc)]
         self._rhs(*[_ptr(a) for a in args], _ptr(out))
         return out
+
+
+def full_dist_rows(dist) -> np.ndarray:
+    """(n, 3) disturbance-only rows (or one 3-/19-vector) -> (n, NDIST) rows with zero noise."""
+    d = np.atleast_2d(np.asarray(dist, dtype=float))
+    if d.shape[1] == 3:
+        d = np.hstack([d, np.zeros((d.shape[0], NDIST - 3))])
+    return np.ascontiguousarray(d)
 
 
 _CACHE: dict = {}
 
 
-def build(plant: str, opts: ControllerOptions, substeps: int = 1, actuators=None) -> ClosedLoop:
-    """The compiled closed loop for a plant and controller configuration (memoized)."""
-    key = (plant, opts.key(), substeps, repr(actuators), model_digest())
+def step_function(f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
+                  method: str, name: str) -> ca.Function:
+    if method == "rk4":
+        return rk4_step_function(f, substeps, name)
+    if method == "etd4":
+        return etd4_step_function(f, plant, opts, substeps, name)
+    raise ValueError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
+
+
+def build(plant: str, opts: ControllerOptions, substeps: int = 1, actuators=None,
+          method: str = "rk4") -> ClosedLoop:
+    """The compiled closed loop for a plant, controller and integrator (memoized)."""
+    key = (plant, opts.key(), substeps, repr(actuators), model_digest(), method)
     if key not in _CACHE:
         f = closed_loop_function(plant, opts, actuators)
         tag = hashlib.sha256(repr(key).encode()).hexdigest()[:10]
-        step = rk4_step_function(f, substeps, f"qrm_cl_step_{tag}")
+        step = step_function(f, plant, opts, substeps, method, f"qrm_cl_step_{tag}")
         xx, rr, dd, pp, pc = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate(f.name_in()))
         xdot, _ = f(xx, rr, dd, pp, pc)
         rhs = ca.Function(f"qrm_cl_rhs_{tag}", [xx, rr, dd, pp, pc], [ca.cse(xdot)],
-                          ["x", "ref", "dist", "pp", "pc"], ["xdot"])
-        lib = compile_library(_c_source(step, rhs))
-        _CACHE[key] = ClosedLoop(plant, opts, substeps, step, rhs, lib)
+                          ["x", "dref", "dist", "pp", "pc"], ["xdot"])
+        alg = reference_row_function(f"qrm_alg1_{tag}")
+        lib = compile_library(_c_source(step, rhs, alg))
+        _CACHE[key] = ClosedLoop(plant, opts, substeps, method, step, rhs, alg, lib)
     return _CACHE[key]

@@ -4,7 +4,8 @@ simulate(mission, duration=, dt=, params=) -> Result (arrays, metrics, .save(dir
 Beyond the fixed signature, keywords let a caller (a robustness sweep) vary what
 the mission file fixes: ``controller_params`` (the controller's model may differ
 from the plant's), ``disturbance`` (a constant 3-vector or a vectorized callable of
-time), ``observer`` (False: no disturbance observer), ``plant``, ``controller``.
+time), ``noise`` (measurement noise seen by the controller only, below),
+``observer`` (False: no disturbance observer), ``plant``, ``controller``.
 Metric definitions: docs/reproduction.md ("Metrics").
 """
 from __future__ import annotations
@@ -198,9 +199,21 @@ def stiff_eigenvalue(qs, pp, ctrl) -> float:
 
 # --------------------------------------------------------------------------- simulate
 def simulate(mission, *, duration=None, dt=None, params=None, controller_params=None,
-             disturbance=None, observer=None, plant=None, controller=None,
-             progress=False) -> Result:
+             disturbance=None, noise=None, observer=None, plant=None, controller=None,
+             method=None, progress=False) -> Result:
     """Run a mission (name, path or Mission) through the compiled closed loop.
+
+    Disturbance and noise together, e.g.
+        simulate("point-stabilization", disturbance=lambda t: np.c_[np.sin(t), 0*t, 0*t],
+                 noise=lambda t: 1e-3 * rng.standard_normal((t.size, 16)))
+    disturbance: tau_dL, a 3-vector or a vectorized callable t[n] -> (n, 3).
+    noise: None (= zeros, bit-for-bit the noise-free loop) | a 16-vector (constant bias)
+    | a callable of time, vectorized t[n] -> (n, 16) or per sample t -> (16,) |
+    an (len(signal_grid(...)), 16) array sampled on the grid ``signal_grid(mission,
+    duration, dt)`` returns (the RK4 stage grid, the same grid as the disturbance).
+    Columns [noise_q (8), noise_qd (8)]: the controller sees q + noise_q, qd + noise_qd;
+    the plant integrates the true state.  Logged q, qd, eta_ee are the true ones,
+    eta_qm/S_l/S_s/zeta_ref are the controller's (computed from the measurement).
 
     params: the plant's model (None | model-file path | PARAM_NAMES dict of overrides);
     controller_params: the controller's model (default: the plant's)."""
@@ -218,23 +231,26 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
         m = replace(m, controller=controller)
     if observer is not None:
         m = replace(m, controller=replace(m.controller, observer=bool(observer)))
+    if method is not None:
+        m = replace(m, method=_method(method))
     pp, pdict, model = resolve_params(params)
     pc, pcdict, _ = (pp, pdict, model) if controller_params is None else resolve_params(controller_params)
 
-    loop = cl.build(m.plant, m.controller, m.substeps, model.actuators)
+    loop = cl.build(m.plant, m.controller, m.substeps, model.actuators, m.method)
     n = int(round(m.duration / m.dt))
     rows = loop.rows_per_step
-    # n + 1 steps so that the log also holds the final state t_n (the last x_next is unused).
-    tgrid = np.arange(rows * (n + 1) + 1) * (m.dt / rows)
+    tgrid = _grid(m)
     reference = m.reference(ee_start(m, pc) if m.start == "initial" else None)
     ref = reference.sample(tgrid)
-    dist = m.disturbance_at(tgrid)
+    dist = np.hstack([m.disturbance_at(tgrid), noise_at(noise, tgrid)])
     x = initial_state(m, ref[0], pp, pc)
 
-    logs, done_total = [], 0
+    logs, done_total, status = [], 0, "completed"
+    if m.method == "etd4":
+        log, x, done_total, status = _startup(loop, m, reference, noise, x, pp, pc, n + 1)
+        logs.append(log)
     chunk = n + 1 if not progress else max(1, (n + 1) // 20)
-    status = "completed"
-    while done_total < n + 1:
+    while done_total < n + 1 and status == "completed":
         k = min(chunk, n + 1 - done_total)
         lo = rows * done_total
         log, x, done = loop.run(x, ref[lo:lo + rows * k + 1], dist[lo:lo + rows * k + 1], m.dt, pp, pc, k)
@@ -244,7 +260,6 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
             print(f"\r{m.name}: t = {done_total * m.dt:7.2f} / {m.duration:.2f} s", end="", file=sys.stderr, flush=True)
         if done < k:
             status = f"diverged (non-finite state) at t = {done_total * m.dt:.4f} s"
-            break
     if progress:
         print(file=sys.stderr)
     log = np.concatenate(logs)
@@ -271,6 +286,82 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
         a["waypoints_ee"] = reference.end_effector.points
         a["waypoint_times"] = reference.end_effector.times
     return Result(mission=m.name, arrays=a, metrics=metrics, params=pdict, controller_params=pcdict)
+
+
+def _grid(m: Mission) -> np.ndarray:
+    # n + 1 steps so that the log also holds the final state t_n (the last x_next is unused);
+    # 2 s rows per step: RK4 reads the signals at each substep's start, middle and end.
+    n = int(round(m.duration / m.dt))
+    rows = 2 * m.substeps
+    return np.arange(rows * (n + 1) + 1) * (m.dt / rows)
+
+
+STARTUP_S = 0.01            # etd4: the first 10 ms at h = dt / STARTUP_REFINE
+STARTUP_REFINE = 16
+
+
+def _startup(loop, m: Mission, reference, noise, x, pp, pc, n_max):
+    """The initial shape transient (S_s(0) != 0 decays at ~3200 1/s) is not smooth on the
+    scale of a 2 ms step; integrating it at dt/16 removes the first-step error (5e-5 rad
+    at dt = 2 ms otherwise), after which the solution is smooth.  Logs every dt."""
+    k = min(n_max, int(np.ceil(STARTUP_S / m.dt - 1e-9)))
+    r = STARTUP_REFINE
+    rows = loop.rows_per_step
+    g = np.arange(rows * k * r + 1) * (m.dt / (rows * r))
+    coarse = _grid(m)
+    noise_f = noise if noise is None or callable(noise) or np.ndim(noise) == 1 else \
+        np.column_stack([np.interp(g, coarse, c) for c in np.asarray(noise, float).T])
+    dist = np.hstack([m.disturbance_at(g), noise_at(noise_f, g)])
+    log, x, done = loop.run(x, reference.sample(g), dist, m.dt / r, pp, pc, k * r)
+    if done < k * r:
+        return log[::r], x, (done + r - 1) // r, f"diverged (non-finite state) at t = {done * m.dt / r:.4f} s"
+    return log[::r], x, k, "completed"
+
+
+def signal_grid(mission, duration=None, dt=None) -> np.ndarray:
+    """The times at which simulate samples disturbance and noise (for array noise)."""
+    m = load_mission(mission)
+    if duration is not None:
+        m = replace(m, duration=_positive("duration", duration))
+    if dt is not None:
+        m = replace(m, dt=_positive("dt", dt))
+    return _grid(m)
+
+
+def noise_at(noise, t: np.ndarray) -> np.ndarray:
+    """Measurement noise [noise_q, noise_qd] at times t as an (n, 16) array."""
+    n = t.size
+    if noise is None:
+        return np.zeros((n, 16))
+    if callable(noise):
+        return _call_noise(noise, t)
+    a = np.asarray(noise, dtype=float)
+    if a.shape == (16,):
+        return np.broadcast_to(a, (n, 16))
+    if a.shape != (n, 16):
+        raise MissionError(f"noise: array of shape {a.shape}, expected (16,) or ({n}, 16) "
+                           "sampled on signal_grid(mission, duration, dt)")
+    return a
+
+
+def _call_noise(noise, t):
+    # Vectorized first (fast); a per-sample callable returns a wrong shape or raises.
+    try:
+        a = np.asarray(noise(t), dtype=float)
+        if a.shape == (t.size, 16):
+            return a
+    except (ValueError, TypeError, IndexError):
+        pass
+    a = np.array([np.asarray(noise(float(ti)), dtype=float) for ti in t])
+    if a.shape != (t.size, 16):
+        raise MissionError(f"noise: callable returned shape {a.shape[1:]} per sample, expected (16,)")
+    return a
+
+
+def _method(v):
+    if v not in cl.METHODS:
+        raise MissionError(f"method = {v!r}: must be one of {', '.join(cl.METHODS)}")
+    return v
 
 
 def _positive(name, v):

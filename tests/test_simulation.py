@@ -82,11 +82,52 @@ def test_compiled_loop_equals_casadi_evaluation():
     dist = PS.disturbance_at(np.arange(2 * n + 1) * h / 2)
     x0 = initial_state(PS, ref[0], pp, pp)
     log, xc, done = loop.run(x0, ref, dist, h, pp, pp, n)
+    dref, dist = loop.derive(ref, pp), cl.full_dist_rows(dist)
     x = ca.DM(x0)
     for k in range(n):
-        x, lg = loop.step_function(x, ref[2 * k:2 * k + 3].ravel(), dist[2 * k:2 * k + 3].ravel(), h, pp, pp)
+        x, lg = loop.step_function(x, dref[2 * k:2 * k + 3].ravel(), dist[2 * k:2 * k + 3].ravel(), h, pp, pp)
         assert np.allclose(np.asarray(lg).ravel(), log[k], rtol=1e-9, atol=1e-9)
     assert np.allclose(np.asarray(x).ravel(), xc, rtol=1e-10, atol=1e-10)
+
+
+def test_noise_none_equals_zero_noise_exactly():
+    a = simulate(PS, duration=0.2)
+    b = simulate(PS, duration=0.2, noise=np.zeros(16))
+    assert all(np.array_equal(a[k], b[k]) for k in a.arrays)
+
+
+def test_noise_reaches_the_controller_not_the_plant_law():
+    """With noise, the controller's output equals its noise-free output at the shifted
+    (measured) state, while the plant integrates the true state: q' = true qd and
+    qd' = forward dynamics of the true state under that controller output."""
+    from runtime.controller import model_functions
+    pp, _, model = resolve_params(None)
+    loop = cl.build(PS.plant, PS.controller, 1, model.actuators)
+    ref = PS.reference().sample([0.0, 0.0, 0.0])
+    x = initial_state(PS, ref[0], pp, pp) + np.r_[np.zeros(8), 0.1 * np.ones(8), np.zeros(3)]
+    noise = np.random.default_rng(1).normal(0, 0.05, 16)
+    d = np.r_[PS.disturbance, noise]
+    dref = loop.derive(ref, pp).ravel()
+    _, log_noisy = loop.step_function(x, dref, np.tile(d, 3), PS.dt, pp, pp)
+    shifted = x + np.r_[noise, np.zeros(3)]
+    _, log_shift = loop.step_function(shifted, dref, np.tile(cl.full_dist_rows(d[:3])[0], 3), PS.dt, pp, pp)
+    tau = cl.split_log(np.asarray(log_noisy).T)["tau"][0]
+    assert np.allclose(tau, cl.split_log(np.asarray(log_shift).T)["tau"][0], rtol=1e-12, atol=1e-9)
+    xdot = loop.rhs(x, ref[0], d, pp, pp)
+    assert np.array_equal(xdot[0:8], x[8:16])
+    qdd = np.asarray(model_functions()["forward_dynamics"](x[0:8], x[8:16], tau + np.r_[PS.disturbance, np.zeros(5)], pp)).ravel()
+    assert np.allclose(xdot[8:16], qdd, rtol=1e-9, atol=1e-9)
+    assert np.abs(xdot - loop.rhs(x, ref[0], d[:3], pp, pp)).max() > 1e-3      # noise matters
+
+
+def test_fast_path_agrees_with_the_reference_loop():
+    """etd4 at dt = 2 ms (mission 1's speed configuration) against RK4 at 0.25 ms over 1 s:
+    CoM and end effector within 1e-6 m (with the fine start-up; without it 5e-5 rad)."""
+    fast = simulate(PS, duration=1.0, dt=2e-3, method="etd4")
+    ref = simulate(PS, duration=1.0, dt=2.5e-4)
+    for k in ("eta_qm", "eta_ee"):
+        assert np.abs(fast[k] - ref[k][::8]).max() <= 1e-6
+    assert np.abs(fast["q"][:, 3:] - ref["q"][::8, 3:]).max() <= 1e-6
 
 
 REQUIRED = ("t", "q", "qd", "eta_qm", "eta_qm_ref", "eta_ee", "eta_ee_ref", "zeta_ref", "tau",

@@ -25,8 +25,8 @@ long long ${step}_run(long long n, double *x, const double *ref, const double *d
     for (k = 0; k < n; ++k) {
         int finite = 1;
         arg[0] = x;
-        arg[1] = ref + k * ${rows} * ${nref};
-        arg[2] = dist + k * ${rows} * 3;
+        arg[1] = ref + k * ${rows} * ${ndref};
+        arg[2] = dist + k * ${rows} * ${ndist};
         arg[3] = &h;
         arg[4] = pp;
         arg[5] = pc;
@@ -39,6 +39,25 @@ long long ${step}_run(long long n, double *x, const double *ref, const double *d
     }
     free(arg); free(res); free(iw); free(w);
     return n;
+}
+
+/* Algorithm 1 on n reference rows (${nref} columns) -> derived rows (${ndref}): it depends
+ * on the reference only, so it runs once per row here, not in every RK4 stage. */
+int ${alg}_rows(long long n, const double *ref, const double *pc, double *out)
+{
+    static casadi_real w[${alg_w}];
+    static casadi_int iw[${alg_iw}];
+    const casadi_real *arg[${alg_arg}];
+    casadi_real *res[${alg_res}];
+    long long k;
+    int flag = 0;
+    for (k = 0; k < n; ++k) {
+        arg[0] = ref + k * ${nref};
+        arg[1] = pc;
+        res[0] = out + k * ${ndref};
+        flag |= ${alg}(arg, res, iw, w, 0);
+    }
+    return flag;
 }
 
 /* The closed-loop vector field at one point (for the tight-tolerance reference). */
