@@ -21,12 +21,23 @@ ORDERS = 5          # value and derivatives 1..4
 REF_COLUMNS = 2 * ORDERS * 3
 
 
+def _derivative_coefficients(coefficients) -> list[np.ndarray]:
+    """Coefficients (lowest first) of a polynomial and its derivatives 1..4."""
+    P = np.polynomial.polynomial
+    c = np.asarray(coefficients, dtype=float)
+    return [P.polyder(c, k) if k < c.size else np.zeros(1) for k in range(ORDERS)]
+
+
+# s(v) = 10 v^3 - 15 v^4 + 6 v^5 (paper eq. path parameterization), differentiated by
+# numpy.polynomial rather than typed; evaluated by Horner's rule (polyval), which is
+# ~10x faster than Polynomial objects on the 20k-row grids of a mission.
+_BLEND = _derivative_coefficients([0, 0, 0, 10, -15, 6])
+
+
 def min_jerk_blend(s: np.ndarray) -> np.ndarray:
-    """s(v) = 10 v^3 - 15 v^4 + 6 v^5 and its derivatives 1..4 in v (paper eq. path
-    parameterization derivatives), as a (5, n) array; derived from the polynomial's
-    coefficients with numpy.polynomial rather than typed."""
-    p = np.polynomial.Polynomial([0, 0, 0, 10, -15, 6])
-    return np.stack([p.deriv(k)(s) for k in range(ORDERS)])
+    """s(v) and its derivatives 1..4 in v, as a (5, n) array."""
+    P = np.polynomial.polynomial
+    return np.stack([P.polyval(s, c) for c in _BLEND])
 
 
 @dataclass(frozen=True)
@@ -41,16 +52,18 @@ class Waypoints:
         """(n, 5, 3): position and derivatives 1..4 at times t."""
         t = np.asarray(t, dtype=float)
         P, T = np.asarray(self.points, float), np.asarray(self.times, float)
-        out = np.zeros((t.size, ORDERS, 3))
         seg = np.clip(np.searchsorted(T, t, side="right") - 1, 0, len(T) - 2)
         dT = T[seg + 1] - T[seg]
         v = np.clip((t - T[seg]) / dT, 0.0, 1.0)
         inside = (t >= T[0]) & (t <= T[-1])
+        rate = np.where(inside, 1.0 / dT, 0.0)      # d v / d t; zero on the holds
         S = min_jerk_blend(v)                       # (5, n)
         dP = P[seg + 1] - P[seg]                    # (n, 3)
-        out[:, 0] = P[seg] + dP * S[0][:, None]
-        for k in range(1, ORDERS):
-            out[:, k] = np.where(inside[:, None], dP * (S[k] / dT**k)[:, None], 0.0)
+        scale = S.copy()
+        for k in range(1, ORDERS):                  # chain rule: d^k/dt^k = rate^k d^k/dv^k
+            scale[k:] *= rate
+        out = dP[:, None, :] * scale.T[:, :, None]
+        out[:, 0] += P[seg]
         return out
 
 
@@ -62,11 +75,11 @@ class Polynomials:
 
     def sample(self, t: np.ndarray) -> np.ndarray:
         t = np.asarray(t, dtype=float)
-        out = np.zeros((t.size, ORDERS, 3))
+        out = np.empty((t.size, ORDERS, 3))
+        P = np.polynomial.polynomial
         for j, c in enumerate(self.coefficients):
-            p = np.polynomial.Polynomial(list(c))
-            for k in range(ORDERS):
-                out[:, k, j] = p.deriv(k)(t)
+            for k, ck in enumerate(_derivative_coefficients(c)):
+                out[:, k, j] = P.polyval(t, ck)
         return out
 
 
