@@ -1,0 +1,13 @@
+"""Code generation: templates/<backend>/*.jinja -> generated/<backend>/ (issue 3).
+
+Backends are small configs (``c99``, ``casadi_backend``): a printer and the
+template -> output-file pairs.  The sympy-heavy modules are imported lazily so
+that ``derive.codegen.params`` stays importable from runtime/.
+"""
+from __future__ import annotations
+
+
+def main(model=None, out=None, if_stale=False) -> int:
+    """``python -m derive generate``: render every backend into ``out`` (default generated/)."""
+    from .generate import main as _main
+    return _main(model=model, out=out, if_stale=if_stale)

@@ -1,0 +1,185 @@
+"""Render templates/ into generated/: deterministic, atomic, compare-or-update."""
+from __future__ import annotations
+
+import difflib
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import jinja2
+
+from .. import algebra as A
+from ..model_file import DEFAULT_MODEL
+from ..pipeline import derive_file
+from . import c99, casadi_backend
+from .kernels import build_kernels, lower
+from .params import param_values
+
+ROOT = Path(__file__).resolve().parents[2]
+TEMPLATES = ROOT / "templates"
+GENERATED = ROOT / "generated"
+BACKENDS = (c99, casadi_backend)
+# Sub-directories of generated/ owned by the generator: extra files there are stale.
+OWNED = ("c", "casadi")
+IGNORED = ("__pycache__",)
+
+
+def environment() -> jinja2.Environment:
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)),
+                             undefined=jinja2.StrictUndefined, trim_blocks=True,
+                             lstrip_blocks=True, keep_trailing_newline=True,
+                             autoescape=False)
+    return env
+
+
+def _display_path(path: str) -> str:
+    """The model file as written in banners: repo-relative when inside the repo."""
+    p = Path(path).resolve()
+    try:
+        return p.relative_to(ROOT).as_posix()
+    except ValueError:
+        return p.as_posix()
+
+
+def banner(template: str, model, comment) -> str:
+    """The preamble of every generated file: template, model file and its sha256; no timestamp."""
+    first, mid, last = comment
+    lines = [f"GENERATED FILE -- DO NOT EDIT. Rendered from templates/{template}",
+             f"by `python -m derive generate` (regenerate: `make derive`).",
+             f"Model file: {_display_path(model.source)}",
+             f"Model sha256: {model.digest}"]
+    if first == "#":
+        return "\n".join("# " + ln for ln in lines) + "\n"
+    return "\n".join([first + " " + lines[0]] + [mid + ln for ln in lines[1:]] + [last]) + "\n"
+
+
+def render_all(model_path=None) -> dict[str, str]:
+    """Every generated file as {path relative to generated/: text}."""
+    d = derive_file(str(model_path) if model_path else None)
+    kernels = [lower(k) for k in build_kernels(d)]
+    by_name = {k.kernel.name: k for k in kernels}
+    values = param_values(d.model)
+    sigs = signatures(kernels)
+    ctx = dict(kernels=kernels, ext_functions=[_ExtFn(n, [_ExtArg(a, s) for a, s in ins], _prod(outs))
+                                                for n, ins, outs in sigs],
+               signatures_repr=repr(sigs), param_names_repr=repr(tuple(A.PARAMS)),
+               geometry_repr=repr(geometry(d.model)), k=by_name, nq=A.NQ, params=list(A.PARAMS),
+               defaults=[repr(float(values[n])) for n in A.PARAMS],
+               pidx={n: i for i, n in enumerate(A.PARAMS)}, angles=list(A.ANGLES),
+               model_name=d.model.name)
+    env = environment()
+    files = {}
+    for backend in BACKENDS:
+        env.filters["code"] = backend.PRINTER
+        for template, out in backend.TEMPLATES.items():
+            text = env.get_template(template).render(**ctx)
+            files[out] = banner(template, d.model, backend.COMMENT) + text
+    return files
+
+
+class _ExtArg(tuple):
+    name = property(lambda self: self[0])
+    size = property(lambda self: self[1])
+
+    def __new__(cls, name, size):
+        return super().__new__(cls, (name, size))
+
+
+class _ExtFn(tuple):
+    name = property(lambda self: self[0])
+    args = property(lambda self: self[1])
+    out_size = property(lambda self: self[2])
+
+    def __new__(cls, name, args, out_size):
+        return super().__new__(cls, (name, args, out_size))
+
+
+def _prod(outs):
+    (_, rows, cols), = outs
+    return rows * cols
+
+
+def signatures(kernels):
+    """(name, ((input, size), ...), ((output, rows, cols), ...)) of every public function."""
+    sigs = [(k.kernel.name, tuple((a.name, a.size) for a in k.kernel.args),
+             tuple((o.name, o.rows, o.cols) for o in k.kernel.outputs))
+            for k in kernels if k.kernel.public]
+    sigs.append(("forward_dynamics", (("q", A.NQ), ("qd", A.NQ), ("tau", A.NQ), ("p", len(A.PARAMS))),
+                 (("qdd", A.NQ, 1),)))
+    return tuple(sigs)
+
+
+def geometry(model):
+    """What the generated code fixed from the model file besides the parameter vector:
+    arm geometry in units of l and the joint axes (runtime refuses a model file that differs)."""
+    L = model.length
+    link = model.links[0]
+    return {"mount": tuple(v / L for v in model.mount), "com": tuple(v / L for v in link.com),
+            "end_effector": tuple(v / L for v in model.end_effector),
+            "axes": tuple(tuple(j.axis) for j in model.joints)}
+
+
+def write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+            f.write(text)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def existing_files(out: Path) -> dict[str, str]:
+    """The files currently under the owned sub-directories of ``out``."""
+    found = {}
+    for sub in OWNED:
+        base = out / sub
+        if not base.is_dir():
+            continue
+        for f in sorted(base.rglob("*")):
+            if f.is_file() and not any(part in IGNORED for part in f.relative_to(out).parts):
+                found[f.relative_to(out).as_posix()] = f.read_text(encoding="utf-8")
+    return found
+
+
+def diff(expected: dict[str, str], actual: dict[str, str]) -> str:
+    """A unified diff from ``actual`` (on disk) to ``expected`` (fresh render); '' when equal."""
+    chunks = []
+    for name in sorted(set(expected) | set(actual)):
+        a, b = actual.get(name), expected.get(name)
+        if a == b:
+            continue
+        if a is None:
+            chunks.append(f"missing file: {name}\n")
+        elif b is None:
+            chunks.append(f"extra file (not generated): {name}\n")
+        else:
+            chunks.append("".join(difflib.unified_diff(
+                a.splitlines(True), b.splitlines(True), f"a/{name}", f"b/{name}", n=2)))
+    return "".join(chunks)
+
+
+def main(model=None, out=None, if_stale=False) -> int:
+    t0 = time.perf_counter()
+    out = Path(out) if out else GENERATED
+    files = render_all(model or DEFAULT_MODEL)
+    current = existing_files(out)
+    changed = [n for n, text in files.items() if current.get(n) != text]
+    extra = [n for n in current if n not in files]
+    if if_stale and not changed and not extra:
+        print(f"generated/ is fresh ({len(files)} files, {time.perf_counter() - t0:.1f} s)")
+        return 0
+    for name in sorted(files):
+        if not if_stale or name in changed:
+            write_atomic(out / name, files[name])
+    for name in extra:
+        (out / name).unlink()
+    status = f"{len(changed)} changed" + (f", {len(extra)} stale removed" if extra else "")
+    print(f"wrote {len(files)} files to {out} ({status}) in {time.perf_counter() - t0:.1f} s",
+          file=sys.stdout)
+    return 0

@@ -1,0 +1,142 @@
+/* GENERATED FILE -- DO NOT EDIT. Rendered from templates/c99/qrm_model.h.jinja
+ * by `python -m derive generate` (regenerate: `make derive`).
+ * Model file: models/paper.toml
+ * Model sha256: 96d3bb4c20275bfbe6fd0183ab14cbfbca773825bc94b4c54aaaa7c0a3105609
+ */
+/* Dynamics of the aerial manipulator model 'paper' (quadrotor + 2-joint arm).
+ *
+ * Pure C99: no heap, no mutable globals, re-entrant.  Inputs are `const double *`,
+ * outputs row-major `double *` the caller owns; parameters are passed in as a vector
+ * p[16] in the order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g.
+ * q = [x y z phi_r phi_p phi_y theta1 theta2]; tau[3:6] are Euler-coordinate forces.
+ */
+#ifndef QRM_MODEL_H
+#define QRM_MODEL_H
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define QRM_NQ 8
+#define QRM_NP 16
+
+/* Number of parameters (QRM_NP). */
+int qrm_param_count(void);
+/* Name of parameter i (NULL when out of range). */
+const char *qrm_param_name(int i);
+/* The model file's parameter values, p[QRM_NP]. */
+void qrm_default_params(double *p);
+
+/* M(q), eq. (9): the Hessian of the kinetic energy in q'.
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   M[64]: 8x8 row-major (output)
+ */
+void qrm_mass_matrix(const double *q, const double *p, double *M);
+
+/* C(q, q') of eq. (9), from the Christoffel symbols of M.
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   qd[8]: generalized velocities
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   C[64]: 8x8 row-major (output)
+ */
+void qrm_coriolis_matrix(const double *q, const double *qd, const double *p, double *C);
+
+/* G(q) = dU/dq, eq. (9), z up.
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   G[8]: vector (output)
+ */
+void qrm_gravity(const double *q, const double *p, double *G);
+
+/* h = C(q, q') q' + G(q), eq. (9).
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   qd[8]: generalized velocities
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   h[8]: vector (output)
+ */
+void qrm_bias(const double *q, const double *qd, const double *p, double *h);
+
+/* N(zeta) = -Mt12 / m, eq. (17).
+ *   zeta[5]: shape variables [phi_r phi_p phi_y theta1 theta2]
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   N[15]: 3x5 row-major (output)
+ */
+void qrm_locked_map(const double *zeta, const double *p, double *N);
+
+/* B(zeta) = [[I3, N], [0, I5]], q' = B nu, eq. (20).
+ *   zeta[5]: shape variables [phi_r phi_p phi_y theta1 theta2]
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   B[64]: 8x8 row-major (output)
+ */
+void qrm_B(const double *zeta, const double *p, double *B);
+
+/* M_S(zeta) = Mt22 + N^T Mt12, eq. (22).
+ *   zeta[5]: shape variables [phi_r phi_p phi_y theta1 theta2]
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   M_S[25]: 5x5 row-major (output)
+ */
+void qrm_shape_mass_matrix(const double *zeta, const double *p, double *M_S);
+
+/* C_S(zeta, zeta'), the Christoffel matrix of M_S, eq. (25).
+ *   zeta[5]: shape variables [phi_r phi_p phi_y theta1 theta2]
+ *   zeta_dot[5]: shape velocities
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   C_S[25]: 5x5 row-major (output)
+ */
+void qrm_shape_coriolis_matrix(const double *zeta, const double *zeta_dot, const double *p, double *C_S);
+
+/* N'(zeta, zeta') zeta' (the B' nu term of q'' = B nu' + B' nu).
+ *   zeta[5]: shape variables [phi_r phi_p phi_y theta1 theta2]
+ *   zeta_dot[5]: shape velocities
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   Ndot_zd[3]: vector (output)
+ */
+void qrm_locked_map_rate(const double *zeta, const double *zeta_dot, const double *p, double *Ndot_zd);
+
+/* eta_qm(q), the system centre of mass, eq. (3).
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   eta_qm[3]: vector (output)
+ */
+void qrm_system_com(const double *q, const double *p, double *eta_qm);
+
+/* eta_ee(q), the end effector (Algorithm 1, line 6).
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   eta_ee[3]: vector (output)
+ */
+void qrm_end_effector(const double *q, const double *p, double *eta_ee);
+
+/* J_ee = d eta_ee / dq.
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   J_ee[24]: 3x8 row-major (output)
+ */
+void qrm_end_effector_jacobian(const double *q, const double *p, double *J_ee);
+
+/* J_qm = d eta_qm / dq.
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   J_qm[24]: 3x8 row-major (output)
+ */
+void qrm_system_com_jacobian(const double *q, const double *p, double *J_qm);
+
+/* Algorithm 1: eta_qm^d = eta_ee^d + (eta_qm - eta_ee)(zeta^d).
+ *   eta_ee_d[3]: desired end-effector position
+ *   zeta_d[5]: shape variables [phi_r phi_p phi_y theta1 theta2]
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   eta_qm_d[3]: vector (output)
+ */
+void qrm_com_reference(const double *eta_ee_d, const double *zeta_d, const double *p, double *eta_qm_d);
+
+/* q'' of M(q) q'' + C(q, q') q' + G(q) = tau, eq. (9), through the passive
+ * decomposition (locked system in closed form, a 5x5 Cholesky solve for the shape).
+ *   q[8], qd[8], tau[8], p[QRM_NP]; qdd[8] (output) */
+void qrm_forward_dynamics(const double *q, const double *qd, const double *tau, const double *p, double *qdd);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* QRM_MODEL_H */

@@ -1,0 +1,283 @@
+"""The generated C and CasADi code against the lambdified derivation, dynamics identities,
+the runtime's parameter handling and its errors on bad input."""
+from __future__ import annotations
+
+import ctypes
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lambdified as L
+from runtime import _cache
+from runtime.model import casadi_module, load_model
+
+ROOT = Path(__file__).resolve().parent.parent
+RNG = np.random.default_rng(20240611)
+# Off-diagonal inertia products exercise every term (the paper's inertias are diagonal).
+OVERRIDES = {"I0xy": 0.011, "I0xz": -0.007, "I0yz": 0.004, "I1xy": 0.0003, "I1xz": -0.0002,
+             "I1yz": 0.0001, "m1": 1.3, "l": 0.6}
+
+
+@pytest.fixture(scope="module")
+def models():
+    return {b: load_model(OVERRIDES, backend=b) for b in ("c", "casadi")}
+
+
+@pytest.fixture(scope="module")
+def p(models):
+    return np.array(models["c"].params)
+
+
+def _states(n=6):
+    q = RNG.uniform(-np.pi, np.pi, (n, 8))
+    q[:, :3] = RNG.normal(size=(n, 3))
+    return q, RNG.normal(size=(n, 8)), RNG.normal(size=(n, 8)) * 5
+
+
+def _close(a, b, rtol=1e-12):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    assert a.shape == b.shape
+    scale = max(1.0, float(np.abs(b).max()))
+    assert np.abs(a - b).max() <= rtol * scale, np.abs(a - b).max() / scale
+
+
+def _reference(name, q, qd, tau, p):
+    z, zd = q[3:], qd[3:]
+    ref = {
+        "mass_matrix": lambda: L.mass_matrix(q, p),
+        "coriolis_matrix": lambda: L.coriolis_matrix(q, qd, p),
+        "gravity": lambda: L.gravity(q, p),
+        "bias": lambda: L.bias(q, qd, p),
+        "forward_dynamics": lambda: L.forward_dynamics(q, qd, tau, p),
+        "locked_map": lambda: L.quantity("N", q, p),
+        "B": lambda: L.quantity("B", q, p),
+        "shape_mass_matrix": lambda: L.quantity("M_S", q, p),
+        "shape_coriolis_matrix": lambda: L.quantity("C_S", q, qd, p),
+        "locked_map_rate": lambda: L.quantity("Ndot_zd", q, qd, p).ravel(),
+        "system_com": lambda: L.quantity("eta_qm", q, p).ravel(),
+        "end_effector": lambda: L.quantity("eta_ee", q, p).ravel(),
+        "com_reference": lambda: tau[:3] + L.quantity("ee_offset", q, p).ravel(),
+    }[name]()
+    args = {"mass_matrix": (q,), "coriolis_matrix": (q, qd), "gravity": (q,), "bias": (q, qd),
+            "forward_dynamics": (q, qd, tau), "locked_map": (z,), "B": (z,), "shape_mass_matrix": (z,),
+            "shape_coriolis_matrix": (z, zd), "locked_map_rate": (z, zd), "system_com": (q,),
+            "end_effector": (q,), "com_reference": (tau[:3], z)}[name]
+    return args, ref
+
+
+NAMES = ("mass_matrix", "coriolis_matrix", "gravity", "bias", "forward_dynamics", "locked_map", "B",
+         "shape_mass_matrix", "shape_coriolis_matrix", "locked_map_rate", "system_com", "end_effector",
+         "com_reference")
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_c_casadi_and_lambdify_agree(name, models, p):
+    for q, qd, tau in zip(*_states(4)):
+        args, ref = _reference(name, q, qd, tau, p)
+        for backend, m in models.items():
+            _close(getattr(m, name)(*args), ref)
+
+
+@pytest.mark.parametrize("name", ("end_effector", "system_com"))
+def test_jacobians_match_central_differences(name, models):
+    m, h = models["c"], 1e-6
+    q = _states(1)[0][0]
+    fd = np.column_stack([(getattr(m, name)(q + h * e) - getattr(m, name)(q - h * e)) / (2 * h)
+                          for e in np.eye(8)])
+    jac = getattr(m, name + "_jacobian")(q)
+    _close(jac, fd, rtol=1e-8)
+    _close(models["casadi"].__getattribute__(name + "_jacobian")(q), jac)
+
+
+def test_batch_rows_equal_single_calls(models):
+    q, qd, tau = _states(5)
+    for m in models.values():
+        batch = m.forward_dynamics(q, qd, tau)
+        assert batch.shape == (5, 8)
+        for i in range(5):
+            _close(batch[i], m.forward_dynamics(q[i], qd[i], tau[i]))
+        M = m.mass_matrix(q)
+        assert M.shape == (5, 8, 8)
+        _close(M[3], m.mass_matrix(q[3]))
+        _close(m.bias(q, qd[0])[2], m.bias(q[2], qd[0]))   # a single vector broadcasts
+
+
+def test_mass_matrix_rebuilt_from_forward_dynamics_and_bias(models):
+    """fd(q, qd, h + e_j) = M^-1 e_j: the structured solve inverts exactly M."""
+    for m in models.values():
+        q, qd, _ = (s[0] for s in _states(1))
+        h = m.bias(q, qd)
+        Minv = np.column_stack([m.forward_dynamics(q, qd, h + e) for e in np.eye(8)])
+        _close(np.linalg.inv(Minv), m.mass_matrix(q), rtol=1e-10)
+
+
+def test_coriolis_vanishes_at_rest_and_bias_is_quadratic(models):
+    for m in models.values():
+        q, qd, _ = (s[0] for s in _states(1))
+        assert np.abs(m.coriolis_matrix(q, np.zeros(8))).max() == 0.0
+        G = m.gravity(q)
+        for a in (2.0, -3.0, 0.5):
+            _close(m.bias(q, a * qd) - G, a * a * (m.bias(q, qd) - G))
+        _close(m.coriolis_matrix(q, qd) @ qd + G, m.bias(q, qd))
+
+
+def test_mass_matrix_rate_is_C_plus_C_transpose(models):
+    """M' = C + C^T (the skew-symmetry of M' - 2C), by central differences along qd."""
+    h = 1e-6
+    for m in models.values():
+        q, qd, _ = (s[0] for s in _states(1))
+        dM = (m.mass_matrix(q + h * qd) - m.mass_matrix(q - h * qd)) / (2 * h)
+        C = m.coriolis_matrix(q, qd)
+        assert np.abs(dM - (C + C.T)).max() <= np.sqrt(h) * max(1.0, np.abs(dM).max())
+
+
+def test_shape_system_from_locked_map(models):
+    """q' = B nu and M_S = Mt22 - m N^T N (eqs. (20), (22)) at a random state, numerically."""
+    m = models["c"]
+    q = _states(1)[0][0]
+    z = q[3:]
+    M, N = m.mass_matrix(q), m.locked_map(z)
+    mass = m.params[0] + m.params[1]
+    _close(N, -M[:3, 3:] / mass)
+    _close(m.shape_mass_matrix(z), M[3:, 3:] - mass * N.T @ N)
+    B = m.B(z)
+    _close(B[:3, 3:], N)
+
+
+def test_casadi_signatures_match_the_c_header(models):
+    header = (ROOT / "generated/c/qrm_model.h").read_text()
+    F = casadi_module().functions()
+    for name, fn in F.items():
+        proto = re.search(rf"void qrm_{name}\(([^)]*)\);", header)
+        assert proto, name
+        c_args = [a.split("*")[-1].strip() for a in proto.group(1).split(",")]
+        assert c_args == list(fn.name_in()) + list(fn.name_out()), name
+
+
+def test_ctypes_handle_calls_the_library(models):
+    m = models["c"]
+    lib = m.lib
+    q = np.ascontiguousarray(_states(1)[0][0])
+    M = np.empty((8, 8))
+    dp = ctypes.POINTER(ctypes.c_double)
+    lib.qrm_mass_matrix(q.ctypes.data_as(dp), m.params.ctypes.data_as(dp), M.ctypes.data_as(dp))
+    _close(M, m.mass_matrix(q))
+    assert lib.qrm_param_count() == len(m.param_names)
+    assert Path(m.library_path).is_file()
+
+
+# --- parameters and bad input -------------------------------------------------------------
+
+def test_default_params_are_the_model_file(models):
+    for backend in ("c", "casadi"):
+        assert np.array_equal(load_model(backend=backend).params, L.default_params())
+        assert np.array_equal(load_model(ROOT / "models/paper.toml", backend=backend).params,
+                              L.default_params())
+
+
+def test_model_file_with_other_masses(tmp_path):
+    text = (ROOT / "models/paper.toml").read_text().replace("mass = 5.0", "mass = 4.0")
+    path = tmp_path / "m.toml"
+    path.write_text(text)
+    assert load_model(str(path)).params[0] == 4.0
+
+
+def test_model_file_with_other_geometry_is_refused(tmp_path):
+    text = (ROOT / "models/paper.toml").read_text().replace("com = [0.0, 0.0, -0.25]",
+                                                            "com = [0.0, 0.0, -0.3]")
+    path = tmp_path / "m.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=r"arm com .*-0\.6.*derive generate --model"):
+        load_model(str(path))
+
+
+@pytest.mark.parametrize("params, match", [
+    ({"mass": 1.0}, r"\['mass'\] = 1.0: unknown parameter \(allowed: m0, m1, "),
+    ({"m1": float("nan")}, r"\['m1'\] = nan: must be a finite number"),
+    ({"g": "9.8"}, r"\['g'\] = '9.8': must be a finite number"),
+    ({"m0": -1.0}, r"\['m0'\] = -1.0: must be > 0"),
+    (np.ones(15), r"must have 16 values in the order m0 m1 .* got 15"),
+    (list(np.r_[np.ones(15), np.inf]), r"\[15\] \(g\) = inf: must be a finite number"),
+])
+@pytest.mark.parametrize("backend", ("c", "casadi"))
+def test_bad_params_are_named(params, match, backend):
+    with pytest.raises(ValueError, match=match):
+        load_model(params, backend=backend)
+
+
+def test_unknown_backend():
+    with pytest.raises(ValueError, match=r"backend = 'fortran': must be one of c, casadi"):
+        load_model(backend="fortran")
+
+
+@pytest.mark.parametrize("backend", ("c", "casadi"))
+def test_non_finite_and_wrong_length_states(models, backend):
+    m = models[backend]
+    q, qd, _ = (s[0] for s in _states(1))
+    bad = q.copy()
+    bad[4] = np.nan
+    with pytest.raises(ValueError, match=r"mass_matrix: q\[4\] = nan is not finite"):
+        m.mass_matrix(bad)
+    qd_bad = qd.copy()
+    qd_bad[7] = np.inf
+    with pytest.raises(ValueError, match=r"bias: qd\[7\] = inf is not finite"):
+        m.bias(q, qd_bad)
+    with pytest.raises(ValueError, match=r"q has (7 values, expected 8|shape \(7,\))"):
+        m.mass_matrix(q[:7])
+    batch = np.tile(q, (3, 1))
+    batch[2, 1] = np.inf
+    with pytest.raises(ValueError, match=r"q\[2, 1\] = inf is not finite"):
+        m.mass_matrix(batch)
+
+
+def test_lists_and_ints_are_accepted(models):
+    q = [0, 0, 1, 0.1, 0.2, 0.3, 0.4, 0.5]
+    _close(models["c"].mass_matrix(q), models["casadi"].mass_matrix(np.array(q, float)))
+
+
+# --- the compiled-code cache ----------------------------------------------------------------
+
+def test_cache_key_follows_source_content(tmp_path):
+    src = tmp_path / "c"
+    src.mkdir()
+    for name in _cache.SOURCES:
+        (src / name).write_bytes((_cache.C_DIR / name).read_bytes())
+    k1 = _cache._key("gcc", src)
+    assert _cache._key("gcc", src) == k1
+    (src / "qrm_model.c").write_text((src / "qrm_model.c").read_text() + "\n")
+    assert _cache._key("gcc", src) != k1
+    assert _cache._key("clang", src) != _cache._key("gcc", src)
+
+
+def test_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))
+    with pytest.raises(_cache.CompilerNotFound, match="no C compiler found.*backend='casadi'"):
+        _cache.build()
+
+
+def test_runtime_never_imports_sympy():
+    code = ("import sys; sys.path.insert(0, sys.argv[1]); import runtime, numpy as np; "
+            "[runtime.load_model(backend=b).bias(np.zeros(8), np.ones(8)) for b in ('c', 'casadi')]; "
+            "runtime.load_model(sys.argv[1] + '/models/paper.toml'); "
+            "assert 'sympy' not in sys.modules, 'runtime imported sympy'")
+    subprocess.run([sys.executable, "-c", code, str(ROOT)], check=True, cwd="/",
+                   env=dict(os.environ, PYTHONPATH=""))
+
+
+@pytest.mark.skipif(not (ROOT / "tests" / "mujoco_model.py").exists(), reason="tests/mujoco_model.py not there")
+def test_runtime_matches_mujoco(models):
+    """One cross-check of load_model() against MuJoCo's CRBA/RNEA (the full comparison,
+    tests/test_mujoco.py, is against the lambdified derivation)."""
+    from mujoco_model import MujocoQRM
+    mj = MujocoQRM(params=OVERRIDES)
+    m = models["c"]
+    for q, qd, tau in zip(*_states(2)):
+        _close(m.mass_matrix(q), mj.mj_mass_matrix(q), rtol=1e-9)
+        _close(m.bias(q, qd), mj.mj_bias(q, qd), rtol=1e-9)
+        _close(m.forward_dynamics(q, qd, tau), mj.mj_forward_dynamics(q, qd, tau), rtol=1e-9)
