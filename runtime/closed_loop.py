@@ -51,7 +51,10 @@ NP = 16
 NDIST = 19          # tau_dL (3), noise on q (8), noise on qd (8)
 # -ffast-math halves the loop's time (reassociation lets gcc vectorize the SX code);
 # finite-math stays on so that the driver's non-finite check is kept.
-CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fno-finite-math-only", "-fPIC", "-shared")
+# Linking with -ffast-math would add crtfastmath.o, which flushes subnormals to zero
+# for the whole process (numpy, hypothesis...): compile with it, link without it.
+CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fno-finite-math-only", "-fPIC")
+LDFLAGS = ("-shared",)
 
 # Logged signals (name, width), in log-row order.
 LOG_FIELDS = (
@@ -270,7 +273,7 @@ def _c_source(step: ca.Function, rhs: ca.Function, alg: ca.Function) -> str:
 
 def compile_library(source: str) -> Path:
     """gcc the source into the content-addressed cache (atomic rename)."""
-    key = hashlib.sha256((source + " ".join(CFLAGS) + _gcc_version()).encode()).hexdigest()[:24]
+    key = hashlib.sha256((source + " ".join(CFLAGS + LDFLAGS) + _gcc_version()).encode()).hexdigest()[:24]
     out = cache_dir() / f"closed_loop_{key}.so"
     if out.exists():
         return out
@@ -278,7 +281,10 @@ def compile_library(source: str) -> Path:
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=".build-"))
     try:
         (tmp / "closed_loop.c").write_text(source)
-        subprocess.run(["gcc", *CFLAGS, "-o", str(tmp / "lib.so"), str(tmp / "closed_loop.c"), "-lm"],
+        obj = tmp / "closed_loop.o"
+        subprocess.run(["gcc", *CFLAGS, "-c", "-o", str(obj), str(tmp / "closed_loop.c")],
+                       check=True, capture_output=True, text=True)
+        subprocess.run(["gcc", *LDFLAGS, "-o", str(tmp / "lib.so"), str(obj), "-lm"],
                        check=True, capture_output=True, text=True)
         os.replace(tmp / "lib.so", out)
     except subprocess.CalledProcessError as e:

@@ -168,3 +168,11 @@ def test_bad_cli_input_exits_2_with_one_line(argv, needle, capsys):
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert len(err.splitlines()) == 1 and needle in err and "Traceback" not in err
+
+
+def test_loading_the_compiled_loop_keeps_subnormals(mission1):
+    """The loop is compiled with -ffast-math; linking with it would flush subnormals to
+    zero in the whole process (crtfastmath.o) and silently change numpy's arithmetic."""
+    assert mission1 is not None                       # the fixture has loaded the library
+    tiny = np.array([np.finfo(float).tiny])
+    assert (tiny / 4.0)[0] != 0.0
