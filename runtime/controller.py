@@ -18,6 +18,12 @@ Pieces (paper equation numbers):
                              - M_S lambda_s e_y1' - K_s S_s                            (eq. ps_shape_ctrl)
   * vehicle map      u_t = <u_ct, R0 e3>,  [u_Phi; u_Theta] = tau_S - N^T (u_t R0 e3)  (tau_bar, §II-D)
                      tau_b = T(Phi)^-T u_Phi,  rotor speeds from Remark 2's mixer.
+  * limits           ``saturation``: rotor speeds clipped to [0, max_rotor_speed], joint
+                     torques to +-max_joint_torque, thrust/torque recomputed from the clipped
+                     rotors, the observer fed the applied force; the desired attitude uses
+                     max(<u_ct, e3>, 0.1 m g).  Logged as ``limits`` (LIMIT_FIELDS).
+  * PD baseline      ``law="pd"``: the same locked PD (no observer) and attitude generation,
+                     tau_S = -K_s S_s without model terms.  docs/robustness.md.
 
 The desired-attitude derivatives y1d', y1d'' (READING-THE-PAPER item 6) are
 obtained by forward automatic differentiation of u_ct along the controller's
@@ -81,7 +87,17 @@ def model_digest() -> str:
 # --------------------------------------------------------------------------- gains
 _GAIN_KEYS = {"K_l_bar": 3, "K_s_bar": 5, "lambda_l": 3, "lambda_s": 5}
 _SCALAR_KEYS = ("gamma_l", "eps1", "eps2")
-_OPTIONS = {"yaw": ("measured", "desired"), "attitude_derivatives": ("analytic", "none")}
+_OPTIONS = {"yaw": ("measured", "desired"), "attitude_derivatives": ("analytic", "none"),
+            "law": ("ndobc", "pd")}
+_FLAGS = ("observer", "saturation")
+LAWS = _OPTIONS["law"]
+# The desired attitude needs <u_ct, e3> > 0 (paper eqs. pitch/roll desired divide by it).
+# Below this fraction of m g the vertical component is floored for the attitude only
+# (docs/robustness.md, "Limits and state checks"); the paper's missions never reach it.
+MIN_VERTICAL_FRACTION = 0.1
+# The log field "limits" (3): rotors outside [0, max_rotor_speed], joints over
+# max_joint_torque, vertical floor active (0/1).  Counted whether or not saturation is on.
+LIMIT_FIELDS = ("rotors_saturated", "joints_saturated", "vertical_floor")
 
 
 @dataclass(frozen=True)
@@ -111,6 +127,8 @@ class ControllerOptions:
     yaw: str = "measured"                    # yaw used in the desired roll/pitch formulas
     attitude_derivatives: str = "analytic"   # "none": y1d' = y1d'' = 0 for roll/pitch
     observer: bool = True                    # False: tau_hat = 0 (no disturbance observer)
+    law: str = "ndobc"                       # "pd": the PD baseline (docs/robustness.md)
+    saturation: bool = False                 # clip rotor speeds and joint torques to [actuators]
 
     def key(self) -> str:
         return repr(self)
@@ -120,7 +138,7 @@ def parse_controller(table: dict | None, src: str = "controller") -> ControllerO
     """Validate a ``[controller]`` table (mission file) into ControllerOptions."""
     table = {} if table is None else dict(table)
     gains = {}
-    allowed = [*_GAIN_KEYS, *_SCALAR_KEYS, *_OPTIONS, "observer"]
+    allowed = [*_GAIN_KEYS, *_SCALAR_KEYS, *_OPTIONS, *_FLAGS]
     for k, v in table.items():
         if k not in allowed:
             raise ControllerConfigError(f"{src}.{k} = {v!r}: unknown key (allowed: {', '.join(allowed)})")
@@ -143,10 +161,11 @@ def parse_controller(table: dict | None, src: str = "controller") -> ControllerO
             if table[k] not in choices:
                 raise ControllerConfigError(f"{src}.{k} = {table[k]!r}: must be one of {', '.join(choices)}")
             opts[k] = table[k]
-    if "observer" in table:
-        if not isinstance(table["observer"], bool):
-            raise ControllerConfigError(f"{src}.observer = {table['observer']!r}: must be true or false")
-        opts["observer"] = table["observer"]
+    for k in _FLAGS:
+        if k in table:
+            if not isinstance(table[k], bool):
+                raise ControllerConfigError(f"{src}.{k} = {table[k]!r}: must be true or false")
+            opts[k] = table[k]
     return ControllerOptions(gains=Gains(**gains), **opts)
 
 
@@ -203,12 +222,16 @@ def _euler_rate_function() -> ca.Function:
     return ca.Function("T", [phi], [ca.substitute(ca.jacobian(omega, phid), phid, ca.DM.zeros(3))])
 
 
-def desired_roll_pitch(u, yaw):
+def desired_roll_pitch(u, yaw, floor=None):
     """Paper eqs. (pitch desired), (roll desired): invert R0 e3 = u/|u| at a given yaw.
-    atan2 equals the paper's atan for <u, e3> > 0 and stays defined beyond."""
+    atan2 equals the paper's atan for <u, e3> > 0.  The formulas are undefined for
+    <u, e3> <= 0 (a commanded downward acceleration above g would flip the vehicle
+    through the Euler singularity): with ``floor`` the vertical component is taken as
+    max(<u, e3>, floor) -- the thrust axis stays in the upper half-space."""
+    uz = u[2] if floor is None else ca.fmax(u[2], floor)
     cy, sy = ca.cos(yaw), ca.sin(yaw)
-    pitch = ca.atan2(cy * u[0] + sy * u[1], u[2])
-    roll = ca.atan2(ca.cos(pitch) * (sy * u[0] - cy * u[1]), u[2])
+    pitch = ca.atan2(cy * u[0] + sy * u[1], uz)
+    roll = ca.atan2(ca.cos(pitch) * (sy * u[0] - cy * u[1]), uz)
     return ca.vertcat(roll, pitch)
 
 
@@ -234,15 +257,32 @@ def _locked_pieces(x1, x2, z, phi, refs, p, opts: ControllerOptions):
     e1 = x1 - x1d
     e2 = x2 - x1dd
     S_l = e2 + lam @ e1
-    tau_hat = z + g.gamma_l * m * S_l if opts.observer else ca.SX.zeros(3)
+    # Without the observer (and for the PD law) this is the gravity-compensated PD
+    # u_ct = m g e3 + m x1d'' - (K_l + m lambda_l) e' - K_l lambda_l e.
+    tau_hat = z + g.gamma_l * m * S_l if has_observer(opts) else ca.SX.zeros(3)
     u_ct = m * grav * E3 - tau_hat + m * x1ddd - m * (lam @ e2) - Kl @ S_l
     r3 = rotation_zyx(phi)[:, 2]
     u_t = ca.dot(u_ct, r3)
     tau_L = u_t * r3
-    zdot = (-g.gamma_l * (tau_L - m * grav * E3 - m * x1ddd + tau_hat + m * (lam @ e2))
-            if opts.observer else ca.SX.zeros(3))
+    zdot = observer_rate(tau_L, tau_hat, e2, x1ddd, p, opts)
     x2dot = (tau_L + tau_hat) / m - grav * E3        # the controller's model, tau_d -> tau_hat
-    return dict(u_ct=u_ct, tau_hat=tau_hat, S_l=S_l, u_t=u_t, tau_L=tau_L, zdot=zdot, x2dot=x2dot)
+    return dict(u_ct=u_ct, tau_hat=tau_hat, S_l=S_l, u_t=u_t, tau_L=tau_L, zdot=zdot, x2dot=x2dot,
+                e2=e2, x1dd=x1ddd, r3=r3)
+
+
+def has_observer(opts: ControllerOptions) -> bool:
+    return opts.observer and opts.law == "ndobc"
+
+
+def observer_rate(tau_L, tau_hat, e2, x1dd, p, opts: ControllerOptions):
+    """z' = -gamma (tau_L - m g e3 - m x1d'' + tau_hat + m lambda_l e_x1') (eq. OB dynamics),
+    fed with the locked force tau_L actually applied (after saturation, if any)."""
+    if not has_observer(opts):
+        return ca.SX.zeros(3)
+    g = opts.gains
+    m = p[P_M0] + p[P_M1]
+    lam = ca.diag(ca.DM(g.lambda_l))
+    return -g.gamma_l * (tau_L - m * p[P_G] * E3 - m * x1dd + tau_hat + m * (lam @ e2))
 
 
 def _uct_derivatives(p, opts: ControllerOptions):
@@ -264,12 +304,14 @@ def _uct_derivatives(p, opts: ControllerOptions):
 
 
 def _roll_pitch_derivatives():
-    """(u, yaw, u', yaw', u'', yaw'') -> (roll, pitch) and its first two time derivatives."""
+    """(u, yaw, u', yaw', u'', yaw'', floor) -> (roll, pitch) and its first two time
+    derivatives (floor: the vertical floor of desired_roll_pitch)."""
     v, v1, v2 = ca.SX.sym("v", 4), ca.SX.sym("v1", 4), ca.SX.sym("v2", 4)
-    h = desired_roll_pitch(v[0:3], v[3])
+    floor = ca.SX.sym("floor")
+    h = desired_roll_pitch(v[0:3], v[3], floor)
     h1 = ca.jtimes(h, v, v1)
     h2 = ca.jtimes(h1, ca.vertcat(v, v1), ca.vertcat(v1, v2))
-    return ca.Function("roll_pitch_derivatives", [v, v1, v2], [h, h1, h2])
+    return ca.Function("roll_pitch_derivatives", [v, v1, v2, floor], [h, h1, h2])
 
 
 def control_law(q, qd, z, ref, p, opts: ControllerOptions, actuators=None) -> dict:
@@ -279,10 +321,12 @@ def control_law(q, qd, z, ref, p, opts: ControllerOptions, actuators=None) -> di
     ref: [x1d, x1d', x1d'', x1d''', x1d''''] (15, CoM reference and derivatives)
          followed by [zeta_d[2:5], zeta_d'[2:5], zeta_d''[2:5]] (9: yaw, theta1, theta2);
     p: the controller's model parameters (may differ from the plant's).
+    opts.law = "ndobc": eqs. ps_locked_ctrl, error estimation, OB dynamics, ps_shape_ctrl;
+    "pd": the baseline of docs/robustness.md (same locked PD and attitude generation,
+    tau_S = -K_s S_s without model terms, no observer).
     Returns tau (8, the generalized force the vehicle applies), zdot and logged signals.
     """
     F = model_functions()
-    opts_g = opts.gains
     zeta, zeta_dot = q[3:8], qd[3:8]
     phi, phid = q[3:6], qd[3:6]
     x1 = F["system_com"](q, p)
@@ -292,56 +336,89 @@ def control_law(q, qd, z, ref, p, opts: ControllerOptions, actuators=None) -> di
 
     L = _locked_pieces(x1, x2, z, phi, R, p, opts)
     u_ct, u1, u2 = _uct_derivatives(p, opts)(x1, x2, z, phi, phid, ref[0:15], p)
-
     N = F["locked_map"](zeta, p)
-    M_S = F["shape_mass_matrix"](zeta, p)
-    C_S = lambda v: christoffel_product(F, zeta, zeta_dot, v, p)
-    lam_s = ca.diag(ca.DM(opts_g.lambda_s))
-    K_s = ca.diag(ca.DM(opts_g.K_s))
-    NT_tau_hat = N.T @ L["tau_hat"]
+    floor = MIN_VERTICAL_FRACTION * (p[P_M0] + p[P_M1]) * p[P_G]
 
-    if opts.yaw == "measured":
-        yaw, yaw1 = q[5], qd[5]
-    else:
-        yaw, yaw1 = sd[0][0], sd[1][0]
+    yaw, yaw1 = (q[5], qd[5]) if opts.yaw == "measured" else (sd[0][0], sd[1][0])
     hfun = _roll_pitch_derivatives()
-    rp, rp1, _ = hfun(ca.vertcat(u_ct, yaw), ca.vertcat(u1, yaw1), ca.SX.zeros(4))
+    rp, rp1, _ = hfun(ca.vertcat(u_ct, yaw), ca.vertcat(u1, yaw1), ca.SX.zeros(4), floor)
     if opts.attitude_derivatives == "none":
         rp1 = ca.SX.zeros(2)
-
     y1d = ca.vertcat(rp, sd[0])
     y1d_dot = ca.vertcat(rp1, sd[1])
     e_y1 = zeta - y1d
     e_y1dot = zeta_dot - y1d_dot
+    lam_s = ca.diag(ca.DM(opts.gains.lambda_s))
+    K_s = ca.diag(ca.DM(opts.gains.K_s))
     S_s = e_y1dot + lam_s @ e_y1
-    # tau_S without its M_S y1d'' feed-forward (that term is added below).
-    tau_S0 = C_S(-lam_s @ e_y1 + y1d_dot) - NT_tau_hat - M_S @ (lam_s @ e_y1dot) - K_s @ S_s
+    if opts.law == "pd":
+        y1d_ddot = ca.vertcat(ca.SX.zeros(2), sd[2])
+        tau_S = -K_s @ S_s
+    else:
+        tau_S, y1d_ddot = _shape_law(F, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, opts,
+                                     lambda yaw2: hfun(ca.vertcat(u_ct, yaw), ca.vertcat(u1, yaw1),
+                                                       ca.vertcat(u2, yaw2), floor)[2], sd)
+    V = _vehicle(L, tau_S, N, phi, p, opts, actuators)
+    limits = ca.vertcat(V.pop("rotors_saturated"), V.pop("joints_saturated"), u_ct[2] < floor)
+    return dict(V, u_ct=u_ct, tau_hat=L["tau_hat"], tau_S=tau_S,
+                zeta_ref=y1d, zeta_ref_dot=y1d_dot, zeta_ref_ddot=y1d_ddot,
+                NT_tau_hat=N.T @ L["tau_hat"], eta_qm=x1, eta_qm_dot=x2, S_l=L["S_l"], S_s=S_s,
+                limits=limits)
 
+
+def _shape_law(F, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, opts, rp2_of_yaw2, sd):
+    """tau_S = C_S(-lambda_s e_y1 + y1d') - N^T tau_hat + M_S y1d'' - M_S lambda_s e_y1'
+    - K_s S_s (eq. ps_shape_ctrl) and y1d''."""
+    M_S = F["shape_mass_matrix"](zeta, p)
+    C_S = lambda v: christoffel_product(F, zeta, zeta_dot, v, p)   # noqa: E731
+    lam_s = ca.diag(ca.DM(opts.gains.lambda_s))
+    K_s = ca.diag(ca.DM(opts.gains.K_s))
+    # tau_S without its M_S y1d'' feed-forward (that term is added below).
+    tau_S0 = C_S(-lam_s @ e_y1 + y1d_dot) - N.T @ L["tau_hat"] - M_S @ (lam_s @ e_y1dot) - K_s @ S_s
     if opts.attitude_derivatives == "none":
         rp2 = ca.SX.zeros(2)
     else:
-        if opts.yaw == "measured":
-            yaw2 = _yaw_acceleration(M_S, C_S, N, tau_S0, zeta_dot, L["tau_hat"], sd[2][0])
-        else:
-            yaw2 = sd[2][0]
-        _, _, rp2 = hfun(ca.vertcat(u_ct, yaw), ca.vertcat(u1, yaw1), ca.vertcat(u2, yaw2))
+        yaw2 = (_yaw_acceleration(M_S, C_S, N, tau_S0, zeta_dot, L["tau_hat"], sd[2][0])
+                if opts.yaw == "measured" else sd[2][0])
+        rp2 = rp2_of_yaw2(yaw2)
     y1d_ddot = ca.vertcat(rp2, sd[2])
-    tau_S = tau_S0 + M_S @ y1d_ddot
+    return tau_S0 + M_S @ y1d_ddot, y1d_ddot
 
-    # The vehicle: thrust along its own z axis, the rest through the shape inputs.
-    u_t, tau_L = L["u_t"], L["tau_L"]
-    u_shape = tau_S - N.T @ tau_L                  # [u_Phi; u_Theta]
+
+def _vehicle(L, tau_S, N, phi, p, opts, actuators) -> dict:
+    """Commanded thrust along R0 e3 and shape inputs -> what the vehicle applies (tau_bar,
+    §II-D; Remark 2's mixer).  With opts.saturation the rotor speeds are clipped to
+    [0, max_rotor_speed] and the joint torques to +-max_joint_torque; the applied thrust
+    and body torque are recomputed from the clipped rotor speeds, and the observer is
+    fed the applied locked force.  The limit counters are computed either way."""
+    u_t, r3 = L["u_t"], L["r3"]
+    u_shape = tau_S - N.T @ L["tau_L"]             # [u_Phi; u_Theta] commanded
     T = euler_rate_map(phi)
     tau_b = ca.solve(T.T, u_shape[0:3])            # u_Phi = T(Phi)^T tau_b
-    tau = ca.vertcat(tau_L, u_shape)
-    out = dict(tau=tau, zdot=L["zdot"], u_t=u_t, u_ct=u_ct, tau_hat=L["tau_hat"], tau_S=tau_S,
-               tau_b=tau_b, zeta_ref=y1d, zeta_ref_dot=y1d_dot, zeta_ref_ddot=y1d_ddot,
-               NT_tau_hat=NT_tau_hat, eta_qm=x1, eta_qm_dot=x2, S_l=L["S_l"], S_s=S_s)
-    if actuators is not None:
-        A = mixer_matrix(actuators.thrust_coefficient, actuators.drag_coefficient, actuators.rotor_arm)
-        w2 = ca.DM(np.linalg.inv(A)) @ ca.vertcat(u_t, tau_b)
-        out["rotor_speed_sq"] = w2
-    return out
+    u_theta = u_shape[3:5]
+    if actuators is None:
+        if opts.saturation:
+            raise ControllerConfigError("saturation = true: needs the model file's [actuators] limits")
+        tau = ca.vertcat(L["tau_L"], u_shape)
+        return dict(tau=tau, zdot=L["zdot"], u_t=u_t, tau_b=tau_b,
+                    rotors_saturated=0, joints_saturated=0)
+    A = mixer_matrix(actuators.thrust_coefficient, actuators.drag_coefficient, actuators.rotor_arm)
+    w2 = ca.DM(np.linalg.inv(A)) @ ca.vertcat(u_t, tau_b)
+    w2max, tmax = actuators.max_rotor_speed ** 2, actuators.max_joint_torque
+    rotors = ca.sum1((w2 > w2max) + (w2 < 0))
+    joints = ca.sum1(ca.fabs(u_theta) > tmax)
+    if not opts.saturation:
+        return dict(tau=ca.vertcat(L["tau_L"], u_shape), zdot=L["zdot"], u_t=u_t, tau_b=tau_b,
+                    rotor_speed_sq=w2, rotors_saturated=rotors, joints_saturated=joints)
+    w2 = ca.fmin(ca.fmax(w2, 0), w2max)
+    ub = ca.DM(A) @ w2
+    u_t, tau_b = ub[0], ub[1:4]
+    tau_L = u_t * r3
+    u_theta = ca.fmin(ca.fmax(u_theta, -tmax), tmax)
+    tau = ca.vertcat(tau_L, T.T @ tau_b, u_theta)
+    zdot = observer_rate(tau_L, L["tau_hat"], L["e2"], L["x1dd"], p, opts)
+    return dict(tau=tau, zdot=zdot, u_t=u_t, tau_b=tau_b, rotor_speed_sq=w2,
+                rotors_saturated=rotors, joints_saturated=joints)
 
 
 def christoffel_product(F, zeta, a, b, p):

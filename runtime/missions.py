@@ -17,7 +17,10 @@ from .references import Polynomials, Reference, Waypoints, setpoint
 
 MISSION_DIR = Path(__file__).resolve().parent.parent / "missions"
 PLANTS = ("coupled", "decoupled")
-METHODS = ("rk4",)
+METHODS = ("rk4", "etd4")
+# Largest step per integrator: RK4 is unstable above ~0.87 ms on the stiff shape loop
+# (docs/controller.md); etd4 integrates that mode exactly and was verified at 2 ms.
+MAX_DT = {"rk4": 1e-3, "etd4": 2e-3}
 
 
 class MissionError(ValueError):
@@ -65,8 +68,26 @@ class Mission:
             d = np.asarray(self.disturbance(t), float)
             if d.shape != (t.size, 3):
                 raise MissionError(f"disturbance: callable returned shape {d.shape}, expected ({t.size}, 3)")
-            return np.ascontiguousarray(d)
-        return np.ascontiguousarray(np.broadcast_to(np.asarray(self.disturbance, float), (t.size, 3)))
+        else:
+            d = np.asarray(self.disturbance, float)
+            if d.shape != (3,):
+                raise MissionError(f"disturbance = {self.disturbance!r}: must be 3 numbers (tau_dL, N) or a callable of t")
+            d = np.broadcast_to(d, (t.size, 3))
+        check_finite("disturbance", d, t, ("x", "y", "z"))
+        return np.ascontiguousarray(d)
+
+
+def check_finite(name, values, t, columns) -> None:
+    """A non-finite input is reported where it first appears (time and component),
+    instead of surfacing later as a non-finite state."""
+    bad = ~np.isfinite(values)
+    if bad.any():
+        k, j = np.argwhere(bad)[0]
+        raise MissionError(f"{name}[{columns[j]}] = {float(values[k, j])!r} at t = {t[k]:.6g} s: must be finite")
+
+
+# |pitch| = 90 deg is the ZYX Euler singularity (T(Phi) singular); a start near it is refused.
+MAX_INITIAL_PITCH = math.radians(80.0)
 
 
 def _fail(src, path, value, rule):
@@ -153,17 +174,28 @@ def parse(data: dict, src: str = "<memory>") -> Mission:
         ctrl = parse_controller(data.get("controller"), src=f"{src}: controller")
     except ControllerConfigError as e:
         raise MissionError(str(e)) from None
+    att0 = _vec(src, "initial.attitude", ini["attitude"], 3)
+    if abs(math.remainder(att0[1], 2 * math.pi)) > MAX_INITIAL_PITCH:
+        _fail(src, "initial.attitude[1]", float(att0[1]),
+              f"|pitch| must be <= {math.degrees(MAX_INITIAL_PITCH):.0f} deg (ZYX Euler singularity at 90 deg)")
+    dt = _num(src, "integrator.dt", integ.get("dt", 5e-4), positive=True)
+    if dt > MAX_DT[method]:
+        _fail(src, "integrator.dt", dt, f"must be <= {MAX_DT[method]} s with method = {method!r} "
+              "(stability on the stiff shape loop)")
+    duration = _num(src, "duration", data["duration"], positive=True)
+    if duration < dt:
+        _fail(src, "duration", duration, f"must be >= integrator.dt = {dt}")
     return Mission(
         name=data["name"], description=str(data.get("description", "")),
-        duration=_num(src, "duration", data["duration"], positive=True),
+        duration=duration,
         com0=_vec(src, "initial.com", ini["com"], 3),
-        attitude0=_vec(src, "initial.attitude", ini["attitude"], 3),
+        attitude0=att0,
         joints0=_vec(src, "initial.joints", ini["joints"], 2),
         disturbance=_vec(src, "disturbance.locked", dist["locked"], 3),
         reference_kind=kind, ee_points=pts, times=times, start=start,
         shape_poly=tuple(_poly(src, f"reference.{k}", ref[k]) for k in ("yaw", "theta1", "theta2")),
         controller=ctrl, plant=plant, method=method,
-        dt=_num(src, "integrator.dt", integ.get("dt", 5e-4), positive=True),
+        dt=dt,
         substeps=substeps, source=src)
 
 

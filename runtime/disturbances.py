@@ -1,0 +1,140 @@
+"""Time-varying disturbances tau_dL(t) and measurement noise for robustness sweeps.
+
+The paper's analysis assumes a constant (or slowly varying, Assumption 1) locked
+disturbance tau_dL; a sweep drives the loop with signals that break that assumption:
+
+  Step(amplitude, time)               tau = amplitude * [t >= time]
+  Sinusoid(amplitude, frequency, phase)  tau = amplitude * sin(2 pi f t + phase)
+  DrydenGust(sigma, time_constant, seed) first-order Dryden form, per axis: the gust
+                                      force has PSD  Phi(w) = sigma^2 (2 Tc / pi) / (1 + (Tc w)^2)
+                                      (one-sided, w in rad/s; Tc = L / V, scale length over
+                                      airspeed), variance sigma^2, autocorrelation
+                                      sigma^2 exp(-|tau| / Tc).
+  WhiteNoise(sigma(16), seed, rate)   sensor noise: independent N(0, sigma_i^2) samples at
+                                      `rate` Hz, held in between, on [q (8), qd (8)] as
+                                      seen by the controller.
+  Sum(parts)                          the sum of the above.
+
+Every signal is a vectorized callable t[n] -> (n, 3) (noise: (n, 16)), a pure function
+of its parameters and of the sample times: the random ones draw from
+numpy.random.default_rng(seed) afresh on every call, so the same t gives the same
+values (no global RNG).  The gust is the exact discretization of its shaping filter
+on its own fixed grid (spacing h = min(Tc/50, 1 ms)): x_{k+1} = a x_k + sigma sqrt(1 - a^2) w_k
+with a = exp(-h / Tc), x_0 ~ N(0, sigma^2) (stationary from the start), interpolated linearly
+to the sample times; the noise and the gust therefore do not depend on the integrator's grid.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def _times(t) -> np.ndarray:
+    return np.atleast_1d(np.asarray(t, dtype=float))
+
+
+@dataclass(frozen=True)
+class Constant:
+    value: tuple
+
+    def __call__(self, t):
+        t = _times(t)
+        return np.broadcast_to(np.asarray(self.value, float), (t.size, len(self.value))).copy()
+
+
+@dataclass(frozen=True)
+class Step:
+    amplitude: tuple          # N, per axis
+    time: float               # s, switch-on time
+
+    def __call__(self, t):
+        t = _times(t)
+        return (t >= self.time)[:, None] * np.asarray(self.amplitude, float)[None]
+
+
+@dataclass(frozen=True)
+class Sinusoid:
+    amplitude: tuple          # N, per axis
+    frequency: float          # Hz
+    phase: tuple = (0.0, 0.0, 0.0)   # rad, per axis
+
+    def __call__(self, t):
+        t = _times(t)
+        arg = 2 * np.pi * self.frequency * t[:, None] + np.asarray(self.phase, float)[None]
+        return np.asarray(self.amplitude, float)[None] * np.sin(arg)
+
+
+@dataclass(frozen=True)
+class DrydenGust:
+    sigma: tuple              # N, per-axis standard deviation of the gust force
+    time_constant: float      # s, Tc = L / V
+    seed: tuple               # SeedSequence entropy (e.g. (spec seed, run index, stream))
+
+    def __call__(self, t):
+        # The process lives on its own fixed grid (spacing Tc / 50, at most 1 ms) and is
+        # interpolated linearly: its values do not depend on the simulation's grid, so
+        # two integrators (or step sizes) see the same gust.
+        t = _times(t)
+        h = min(self.time_constant / 50.0, 1e-3)
+        n = int(np.ceil(max(t.max(initial=0.0), 0.0) / h)) + 2
+        grid = np.arange(n) * h
+        rng = np.random.default_rng(np.random.SeedSequence(list(self.seed)))
+        sig = np.asarray(self.sigma, float)
+        x = ou_recursion(grid, rng.standard_normal((n, sig.size)), self.time_constant) * sig[None]
+        return np.column_stack([np.interp(t, grid, x[:, j]) for j in range(sig.size)])
+
+
+@dataclass(frozen=True)
+class WhiteNoise:
+    """Sensor noise: independent N(0, sigma^2) samples at ``rate`` Hz, held between
+    samples (zero-order hold), so that the noise is the same whatever the integrator's
+    grid (per-grid-point noise would change its spectrum with dt)."""
+    sigma: tuple              # per column standard deviation (16: q then qd)
+    seed: tuple
+    rate: float = 1000.0      # Hz
+
+    def __call__(self, t):
+        t = _times(t)
+        k = np.floor(t * self.rate + 1e-9).astype(np.int64)
+        rng = np.random.default_rng(np.random.SeedSequence(list(self.seed)))
+        sig = np.asarray(self.sigma, float)
+        # Row k of the draw is the same for any horizon: the generator fills rows in order.
+        samples = rng.standard_normal((int(k.max(initial=0)) + 1, sig.size)) * sig[None]
+        return samples[k]
+
+
+def ou_recursion(t, w, tc):
+    """x_0 = w_0, x_k = a_k x_{k-1} + sqrt(1 - a_k^2) w_k, a_k = exp(-(t_k - t_{k-1}) / tc),
+    vectorized: within a block x_k = A_k (x_s + sum_j b_j w_j / A_j) with
+    A_k = exp(-(t_k - t_s) / tc); blocks span <= 30 tc so that 1/A stays < e^30
+    (a Python loop over ~1e5 samples per run would cost more than the run)."""
+    b = np.sqrt(-np.expm1(-2 * np.diff(t) / tc))
+    x = np.empty_like(w)
+    x[0] = w[0]
+    s = 0
+    while s < t.size - 1:
+        e = int(np.searchsorted(t, t[s] + 30 * tc, side="right"))
+        e = min(max(e, s + 2), t.size)
+        A = np.exp(-(t[s:e] - t[s]) / tc)[:, None]
+        inc = np.vstack([x[s:s + 1], b[s:e - 1, None] * w[s + 1:e] / A[1:]])
+        x[s:e] = A * np.cumsum(inc, axis=0)
+        s = e - 1
+    return x
+
+
+@dataclass(frozen=True)
+class Sum:
+    parts: tuple
+
+    def __call__(self, t):
+        t = _times(t)
+        out = np.zeros((t.size, 3))
+        for p in self.parts:
+            out = out + p(t)
+        return out
+
+
+def dryden_psd(omega, sigma: float, time_constant: float):
+    """One-sided PSD of the first-order Dryden form (rad/s): integrates to sigma^2 over w >= 0."""
+    return sigma ** 2 * (2 * time_constant / np.pi) / (1 + (time_constant * np.asarray(omega)) ** 2)

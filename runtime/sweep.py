@@ -1,0 +1,595 @@
+"""Monte Carlo robustness campaigns: ``python -m runtime sweep SPEC [--out DIR] [--executor ...]``.
+
+A spec (sweeps/*.toml, format in docs/robustness.md) names a mission, a number of
+runs, a seed, the controllers to compare and one or more scenarios: what is
+randomized (initial state, plant-controller mismatch, time-varying disturbances,
+measurement noise) and whether the actuators saturate.  Run i of scenario s draws
+everything from numpy.random.SeedSequence(seed, spawn_key=(s, i)) and is simulated
+once per controller with the same draws (common random numbers), so that the
+controllers are compared on identical scenarios.  Nothing uses a global RNG: the
+per-run metrics do not depend on which executor (processes, threads, Dask) ran them
+or in which order.
+
+The controllers: "ndobc" (the paper's law with its observer), "no-observer" (the
+same law, tau_hat = 0: observer=False) and "pd" (ControllerOptions(law="pd")).
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import io
+import json
+import math
+import os
+import sys
+import threading
+import time
+import tomllib
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from . import disturbances as dist_mod
+from .missions import MAX_DT, METHODS, MissionError, load as load_mission
+
+CONTROLLERS = ("ndobc", "no-observer", "pd")
+EXECUTORS = ("processes", "threads", "dask")
+SWEEP_DIR = Path(__file__).resolve().parent.parent / "sweeps"
+MAX_STEPS = 2_000_000          # the log holds every step (~800 bytes a step)
+# A run has crashed when the attitude leaves the region where the ZYX Euler
+# coordinates are usable (T(Phi) is singular at |pitch| = 90 deg) or the vehicle flips.
+CRASH_PITCH_DEG = 85.0
+CRASH_TILT_DEG = 85.0
+CRASH_COM_ERROR = 20.0         # m: the CoM is lost
+
+
+class SweepError(ValueError):
+    """A sweep spec is malformed; one line naming field, value and rule."""
+
+
+# --------------------------------------------------------------------------- spec
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    saturation: bool = False
+    mismatch: float = 0.0                  # plant masses/inertias x U(1 - d, 1 + d)
+    initial: dict = field(default_factory=dict)       # com, attitude, joints: U(-a, a) offsets
+    disturbance: dict = field(default_factory=dict)   # see _DIST_KEYS
+    noise: dict = field(default_factory=dict)         # see _NOISE_KEYS
+
+
+@dataclass(frozen=True)
+class Success:
+    final_ee_error: float = 0.10          # m
+    max_tilt_deg: float = 60.0
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    mission: str
+    runs: int
+    seed: int
+    controllers: tuple
+    scenarios: tuple
+    success: Success = field(default_factory=Success)
+    duration: float | None = None
+    dt: float | None = None
+    method: str | None = None              # integrator (default: the mission's)
+    source: str = "<memory>"
+
+
+_TOP = ("name", "mission", "runs", "seed", "controllers", "scenario", "success", "duration", "dt",
+        "method", "description")
+_SCENARIO = ("name", "saturation", "mismatch", "initial", "disturbance", "noise")
+_INITIAL = ("com", "attitude", "joints")
+# mission: keep the mission's own constant tau_dL; constant / step / sinusoid / gust:
+# per-axis amplitude bounds (N); their timing ranges.
+_DIST_KEYS = ("mission", "constant", "step", "step_time", "sinusoid", "frequency", "gust",
+              "gust_time_constant")
+_NOISE_KEYS = ("position", "attitude", "joints", "velocity", "rate", "joint_rate")
+
+
+def _fail(src, path, value, rule):
+    raise SweepError(f"{src}: {path} = {value!r}: {rule}")
+
+
+def _check_keys(src, path, table, allowed, required=()):
+    if not isinstance(table, dict):
+        _fail(src, path, table, "must be a table")
+    for k in table:
+        if k not in allowed:
+            _fail(src, f"{path}.{k}" if path else k, table[k], f"unknown key (allowed: {', '.join(allowed)})")
+    for k in required:
+        if k not in table:
+            _fail(src, f"{path}.{k}" if path else k, None, "missing required key")
+
+
+def _number(src, path, v, lo=0.0, hi=math.inf, lo_open=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        _fail(src, path, v, "must be a finite number")
+    if v < lo or (lo_open and v == lo) or v > hi:
+        _fail(src, path, v, f"must be in {'(' if lo_open else '['}{lo}, {hi}]")
+    return float(v)
+
+
+def _range(src, path, v, lo=0.0):
+    if not isinstance(v, list) or len(v) != 2:
+        _fail(src, path, v, "must be a list [low, high] of two numbers")
+    a, b = (_number(src, f"{path}[{i}]", x, lo) for i, x in enumerate(v))
+    if b < a:
+        _fail(src, path, v, "must have low <= high")
+    return (a, b)
+
+
+def _scenario(src, path, t) -> Scenario:
+    _check_keys(src, path, t, _SCENARIO, ("name",))
+    if not isinstance(t["name"], str) or not t["name"]:
+        _fail(src, f"{path}.name", t["name"], "must be a non-empty string")
+    sat = t.get("saturation", False)
+    if not isinstance(sat, bool):
+        _fail(src, f"{path}.saturation", sat, "must be true or false")
+    ini = t.get("initial", {})
+    _check_keys(src, f"{path}.initial", ini, _INITIAL)
+    ini = {k: _number(src, f"{path}.initial.{k}", v, hi=1.0 if k != "com" else 10.0) for k, v in ini.items()}
+    d = dict(t.get("disturbance", {}))
+    _check_keys(src, f"{path}.disturbance", d, _DIST_KEYS)
+    for k, v in d.items():
+        p = f"{path}.disturbance.{k}"
+        if k == "mission":
+            if not isinstance(v, bool):
+                _fail(src, p, v, "must be true or false")
+        elif k in ("step_time", "frequency"):
+            d[k] = _range(src, p, v)
+        elif k == "gust_time_constant":
+            d[k] = _number(src, p, v, lo_open=True)
+        else:
+            d[k] = _number(src, p, v, hi=100.0)
+    if "frequency" in d and d["frequency"][0] <= 0:
+        _fail(src, f"{path}.disturbance.frequency", list(d["frequency"]), "must be positive frequencies (Hz)")
+    n = t.get("noise", {})
+    _check_keys(src, f"{path}.noise", n, _NOISE_KEYS)
+    n = {k: _number(src, f"{path}.noise.{k}", v, hi=1.0) for k, v in n.items()}
+    return Scenario(name=t["name"], saturation=sat,
+                    mismatch=_number(src, f"{path}.mismatch", t.get("mismatch", 0.0), hi=0.5),
+                    initial=ini, disturbance=d, noise=n)
+
+
+def parse_spec(data: dict, src: str = "<memory>") -> Spec:
+    """Validate a decoded sweep TOML document."""
+    _check_keys(src, "", data, _TOP, ("name", "mission", "runs", "seed", "scenario"))
+    if not isinstance(data["name"], str) or not data["name"] or "/" in data["name"]:
+        _fail(src, "name", data["name"], "must be a non-empty string without '/'")
+    try:
+        mission = load_mission(data["mission"]) if isinstance(data["mission"], str) else None
+    except MissionError as e:
+        _fail(src, "mission", data["mission"], str(e))
+    if mission is None:
+        _fail(src, "mission", data["mission"], "must be a mission name or .toml path (a string)")
+    runs, seed = data["runs"], data["seed"]
+    if isinstance(runs, bool) or not isinstance(runs, int) or not 1 <= runs <= 1_000_000:
+        _fail(src, "runs", runs, "must be an integer in [1, 1000000]")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        _fail(src, "seed", seed, "must be a non-negative integer")
+    ctrls = data.get("controllers", ["ndobc"])
+    if (not isinstance(ctrls, list) or not ctrls or any(c not in CONTROLLERS for c in ctrls)
+            or len(set(ctrls)) != len(ctrls)):
+        _fail(src, "controllers", ctrls, f"must be a non-empty list of distinct names from {', '.join(CONTROLLERS)}")
+    sc = data["scenario"]
+    if not isinstance(sc, list) or not sc:
+        _fail(src, "scenario", sc, "must be a non-empty array of tables ([[scenario]])")
+    scenarios = tuple(_scenario(src, f"scenario[{i}]", t) for i, t in enumerate(sc))
+    names = [s.name for s in scenarios]
+    if len(set(names)) != len(names):
+        _fail(src, "scenario", names, "scenario names must be distinct")
+    succ = data.get("success", {})
+    _check_keys(src, "success", succ, ("final_ee_error", "max_tilt_deg"))
+    success = Success(**{k: _number(src, f"success.{k}", v, lo_open=True) for k, v in succ.items()})
+    method = data.get("method")
+    if method is not None and method not in METHODS:
+        _fail(src, "method", method, f"must be one of {', '.join(METHODS)}")
+    duration = _opt_seconds(src, "duration", data.get("duration"))
+    dt = _opt_seconds(src, "dt", data.get("dt"), hi=MAX_DT[method or mission.method])
+    steps = (duration or mission.duration) / (dt or mission.dt)
+    if steps > MAX_STEPS:
+        _fail(src, "duration", duration or mission.duration, f"duration / dt must be <= {MAX_STEPS} steps")
+    return Spec(name=data["name"], mission=data["mission"], runs=runs, seed=seed, controllers=tuple(ctrls),
+                scenarios=scenarios, success=success, duration=duration, dt=dt, method=method, source=src)
+
+
+def _opt_seconds(src, key, v, hi=math.inf):
+    return None if v is None else _number(src, key, v, lo_open=True, hi=hi)
+
+
+def load_spec(path) -> Spec:
+    """A Spec from a path or a name in sweeps/ (e.g. "mission1-mc")."""
+    p = Path(path)
+    if not p.exists() and not str(path).endswith(".toml"):
+        p = SWEEP_DIR / f"{path}.toml"
+    try:
+        raw = p.read_bytes()
+    except OSError as e:
+        raise SweepError(f"spec = {str(path)!r}: cannot read sweep spec ({e.strerror}; "
+                         f"specs in sweeps/: {', '.join(sorted(q.stem for q in SWEEP_DIR.glob('*.toml')))})") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise SweepError(f"{p}: not valid TOML ({e})") from None
+    return parse_spec(data, src=str(p))
+
+
+# --------------------------------------------------------------------------- one run
+@dataclass(frozen=True)
+class Draw:
+    """Everything random about one run (a pure function of spec seed, scenario, run)."""
+    com: tuple
+    attitude: tuple
+    joints: tuple
+    plant_factors: dict
+    disturbance: object      # callable t -> (n, 3)
+    noise: object            # None or callable t -> (n, 16)
+
+
+_PLANT_KEYS = ("m0", "m1", "I0xx", "I0yy", "I0zz", "I1xx", "I1yy", "I1zz")
+
+
+def draw(spec: Spec, si: int, run: int, mission) -> Draw:
+    """Scenario si, run `run`: SeedSequence(spec.seed, spawn_key=(si, run)); streams are
+    fixed in order (parameters first, then the gust and noise generators' seeds)."""
+    sc = spec.scenarios[si]
+    ss = np.random.SeedSequence(spec.seed, spawn_key=(si, run))
+    rng = np.random.default_rng(ss)
+    gust_seed, noise_seed = (tuple(int(x) for x in c.generate_state(4)) for c in ss.spawn(2))
+    u = lambda a, n: rng.uniform(-a, a, n)    # noqa: E731  (always drawn: fixed stream layout)
+    com = mission.com0 + u(sc.initial.get("com", 0.0), 3)
+    att = mission.attitude0 + u(sc.initial.get("attitude", 0.0), 3)
+    jnt = mission.joints0 + u(sc.initial.get("joints", 0.0), 2)
+    factors = dict(zip(_PLANT_KEYS, 1.0 + u(sc.mismatch, len(_PLANT_KEYS))))
+    d = sc.disturbance
+    parts = []
+    if d.get("mission", True):
+        parts.append(dist_mod.Constant(tuple(np.asarray(mission.disturbance, float))))
+    const = u(d.get("constant", 0.0), 3)
+    step_amp = u(d.get("step", 0.0), 3)
+    step_t = rng.uniform(*d.get("step_time", (0.0, 0.0)))
+    sin_amp = u(d.get("sinusoid", 0.0), 3)
+    f_lo, f_hi = d.get("frequency", (1.0, 1.0))
+    freq = math.exp(rng.uniform(math.log(f_lo), math.log(f_hi)))      # log-uniform
+    phase = rng.uniform(0, 2 * np.pi, 3)
+    if d.get("constant"):
+        parts.append(dist_mod.Constant(tuple(const)))
+    if d.get("step"):
+        parts.append(dist_mod.Step(tuple(step_amp), step_t))
+    if d.get("sinusoid"):
+        parts.append(dist_mod.Sinusoid(tuple(sin_amp), freq, tuple(phase)))
+    if d.get("gust"):
+        parts.append(dist_mod.DrydenGust((d["gust"],) * 3, d.get("gust_time_constant", 1.0), gust_seed))
+    noise = None
+    if any(sc.noise.values()):
+        n = sc.noise
+        sig = ([n.get("position", 0.0)] * 3 + [n.get("attitude", 0.0)] * 3 + [n.get("joints", 0.0)] * 2
+               + [n.get("velocity", 0.0)] * 3 + [n.get("rate", 0.0)] * 3 + [n.get("joint_rate", 0.0)] * 2)
+        noise = dist_mod.WhiteNoise(tuple(sig), noise_seed)
+    return Draw(tuple(com), tuple(att), tuple(jnt), factors, dist_mod.Sum(tuple(parts)), noise)
+
+
+def controller_options(name: str, base, saturation: bool):
+    """ControllerOptions of a named controller on top of the mission's."""
+    opts = replace(base, saturation=saturation)
+    if name == "no-observer":
+        return replace(opts, observer=False)
+    if name == "pd":
+        return replace(opts, law="pd", observer=False)
+    return replace(opts, observer=True, law="ndobc")
+
+
+def _plant_params(factors: dict, nominal: dict) -> dict:
+    return {k: nominal[k] * f for k, f in factors.items()}
+
+
+_NOMINAL: dict = {}
+
+
+def _nominal() -> dict:
+    if not _NOMINAL:
+        from derive import model_file
+        _NOMINAL.update(model_file.load().parameters)
+    return _NOMINAL
+
+
+@lru_cache(maxsize=8)
+def _mission(name):
+    return load_mission(name)        # parsed once per process, not once per run
+
+
+def run_one(spec: Spec, si: int, run: int, controller: str) -> dict:
+    """Simulate one (scenario, run, controller) and return its metrics row."""
+    from .simulation import simulate
+    mission = _mission(spec.mission)
+    sc = spec.scenarios[si]
+    dr = draw(spec, si, run, mission)
+    m = replace(mission, com0=np.array(dr.com), attitude0=np.array(dr.attitude), joints0=np.array(dr.joints),
+                controller=controller_options(controller, mission.controller, sc.saturation))
+    res = simulate(m, duration=spec.duration, dt=spec.dt, params=_plant_params(dr.plant_factors, _nominal()),
+                   controller_params={}, disturbance=dr.disturbance, noise=dr.noise, method=spec.method)
+    row = dict(scenario=sc.name, run=run, controller=controller)
+    row.update(run_metrics(res, spec.success))
+    return row
+
+
+def run_metrics(res, success: Success) -> dict:
+    """Per-run metrics: final CoM/EE errors, RMS EE error over the last quarter of the
+    run, max tilt and |pitch|, time with an actuator at (or past) a limit, crashed flag
+    with reason, success (docs/robustness.md, "Metrics")."""
+    a, m = res.arrays, res.metrics
+    t = a["t"]
+    ee_err = np.linalg.norm(a["eta_ee"] - a["eta_ee_ref"], axis=1)
+    com_err = np.linalg.norm(a["eta_qm"] - a["eta_qm_ref"], axis=1)
+    roll, pitch = a["q"][:, 3], a["q"][:, 4]
+    tilt = np.degrees(np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1, 1)))
+    lim = a["limits"]
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+    # The last quarter: mission 1's own approach (7.8 m at lambda_l = 0.5) is still
+    # ~0.3 m at mid-run, so a half-run window would measure the nominal transient.
+    tail = t >= 0.75 * t[-1]
+    row = dict(
+        status=m.get("status", "completed"),
+        t_end=float(t[-1]),
+        final_com_error=float(com_err[-1]),
+        final_ee_error=float(ee_err[-1]),
+        rms_ee_error=float(np.sqrt(np.mean(ee_err[tail] ** 2))),
+        max_tilt_deg=float(tilt.max()),
+        max_pitch_deg=float(np.degrees(np.abs(pitch).max())),
+        saturation_time=float(np.count_nonzero(lim[:, 0] + lim[:, 1]) * dt),
+        rotor_limit_time=float(np.count_nonzero(lim[:, 0]) * dt),
+        joint_limit_time=float(np.count_nonzero(lim[:, 1]) * dt),
+        vertical_floor_time=float(np.count_nonzero(lim[:, 2]) * dt),
+        peak_rotor_speed=float(a["rotor_speed"].max()),
+    )
+    row["crash_reason"] = crash_reason(row, t, pitch, tilt, com_err)
+    row["crashed"] = bool(row["crash_reason"])
+    row["success"] = bool(not row["crashed"] and row["final_ee_error"] <= success.final_ee_error
+                          and row["max_tilt_deg"] <= success.max_tilt_deg)
+    return row
+
+
+def crash_reason(row, t, pitch, tilt, com_err) -> str:
+    """'' for a run that stayed valid; otherwise why it did not (first cause in time)."""
+    if row["status"] != "completed":
+        return f"{row['status']}; {_last_state(t, pitch)}"
+    causes = []     # (time, priority, text): at equal times the Euler check comes first
+    for prio, (name, series, limit, unit) in enumerate( (("|pitch|", np.degrees(np.abs(pitch)), CRASH_PITCH_DEG, "deg (Euler singularity at 90)"),
+                                      ("tilt", tilt, CRASH_TILT_DEG, "deg (flipped)"),
+                                      ("CoM error", com_err, CRASH_COM_ERROR, "m (lost)"))):
+        idx = np.flatnonzero(series > limit)
+        if idx.size:
+            causes.append((t[idx[0]], prio, f"{name} > {limit} {unit} at t = {t[idx[0]]:.3f} s"))
+    return min(causes)[2] if causes else ""
+
+
+def _last_state(t, pitch) -> str:
+    """Where a diverged run was when its state stopped being finite: the Euler
+    singularity (cos(pitch) -> 0 makes T(Phi) singular) is named when it is the cause."""
+    c = abs(math.cos(pitch[-1]))
+    cause = "Euler singularity, T(Phi) singular" if c < 0.05 else "not at the Euler singularity"
+    return f"last finite state at t = {t[-1]:.4f} s: pitch = {math.degrees(pitch[-1]):.2f} deg ({cause})"
+
+
+# --------------------------------------------------------------------------- executing
+_WARM_LOCK = threading.Lock()
+_WARM: set = set()
+
+
+def warm(spec: Spec) -> None:
+    """Build (or load from the compile cache) every closed loop the spec needs, once per
+    process: a worker then only runs simulations."""
+    key = (spec.mission, spec.controllers, tuple(s.saturation for s in spec.scenarios))
+    with _WARM_LOCK:
+        if key in _WARM:
+            return
+        from . import closed_loop as cl
+        from .simulation import resolve_params
+        mission = load_mission(spec.mission)
+        _, _, model = resolve_params(None)
+        for sat in sorted({s.saturation for s in spec.scenarios}):
+            for c in spec.controllers:
+                cl.build(mission.plant, controller_options(c, mission.controller, sat), mission.substeps,
+                         model.actuators, spec.method or mission.method)
+        _WARM.add(key)
+
+
+def run_chunk(spec: Spec, tasks: list) -> list:
+    """A batch of (scenario, run, controller) tasks: one submission per batch amortizes
+    the executor's per-task overhead."""
+    warm(spec)
+    return [run_one(spec, si, r, c) for si, r, c in tasks]
+
+
+def tasks_of(spec: Spec) -> list:
+    return [(si, r, c) for si in range(len(spec.scenarios)) for r in range(spec.runs) for c in spec.controllers]
+
+
+def make_executor(kind: str, workers: int = 2):
+    """(executor, closer).  processes: ProcessPoolExecutor; threads; dask: a LocalCluster's
+    client.get_executor() (dask[distributed] must be installed)."""
+    if kind == "processes":
+        ex = cf.ProcessPoolExecutor(max_workers=workers)
+        return ex, ex.shutdown
+    if kind == "threads":
+        ex = cf.ThreadPoolExecutor(max_workers=workers)
+        return ex, ex.shutdown
+    if kind == "dask":
+        try:
+            from dask.distributed import Client, LocalCluster
+        except ImportError:
+            raise SweepError("--executor = 'dask': dask.distributed is not installed "
+                             "(pip install \"dask[distributed]\")") from None
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+
+        def close():
+            client.close()
+            cluster.close()
+        return client.get_executor(), close
+    raise SweepError(f"--executor = {kind!r}: must be one of {', '.join(EXECUTORS)}")
+
+
+def run(spec: Spec, executor=None, chunk: int | None = None, progress: bool = False) -> list:
+    """All per-run rows, ordered by (scenario, run, controller) whatever ran them."""
+    tasks = tasks_of(spec)
+    if executor is None:
+        return run_chunk(spec, tasks)
+    chunk = chunk or max(1, min(25, len(tasks) // 16 or 1))
+    batches = [tasks[i:i + chunk] for i in range(0, len(tasks), chunk)]
+    futures = {executor.submit(run_chunk, spec, b): i for i, b in enumerate(batches)}
+    out, done, t0 = [None] * len(batches), 0, time.perf_counter()
+    for fut in cf.as_completed(futures):
+        out[futures[fut]] = fut.result()
+        done += len(batches[futures[fut]])
+        if progress:
+            _progress(done, len(tasks), time.perf_counter() - t0)
+    if progress:
+        print(file=sys.stderr)
+    return [row for b in out for row in b]
+
+
+def _progress(done, total, elapsed):
+    width = 30
+    k = int(width * done / total)
+    eta = elapsed / done * (total - done) if done else 0.0
+    print(f"\r[{'#' * k}{'.' * (width - k)}] {done}/{total} runs, {elapsed:5.1f} s, eta {eta:5.1f} s",
+          end="", file=sys.stderr, flush=True)
+
+
+# --------------------------------------------------------------------------- summary
+PERCENTILES = (50, 90, 95, 99)
+SUMMARY_METRICS = ("final_ee_error", "final_com_error", "rms_ee_error", "max_tilt_deg", "saturation_time")
+
+
+def summarize(spec: Spec, rows: list) -> dict:
+    """Per (scenario, controller): success rate, crash count and reasons, percentiles."""
+    out = {"spec": spec.name, "mission": spec.mission, "runs_per_scenario": spec.runs, "seed": spec.seed,
+           "success_definition": (f"not crashed, final EE error <= {spec.success.final_ee_error} m, "
+                                  f"max tilt <= {spec.success.max_tilt_deg} deg"),
+           "crash_definition": (f"non-finite state, |pitch| > {CRASH_PITCH_DEG} deg, tilt > {CRASH_TILT_DEG} deg "
+                                f"or CoM error > {CRASH_COM_ERROR} m"),
+           "groups": []}
+    for sc in spec.scenarios:
+        for c in spec.controllers:
+            g = [r for r in rows if r["scenario"] == sc.name and r["controller"] == c]
+            entry = dict(scenario=sc.name, controller=c, runs=len(g),
+                         success_rate=float(np.mean([r["success"] for r in g])),
+                         crashes=int(sum(r["crashed"] for r in g)),
+                         crash_reasons=sorted({r["crash_reason"].split(" at t")[0] for r in g if r["crashed"]}))
+            for k in SUMMARY_METRICS:
+                v = np.array([r[k] for r in g], float)
+                entry[k] = {f"p{p}": float(np.percentile(v, p)) for p in PERCENTILES} | {"max": float(v.max())}
+            out["groups"].append(entry)
+    return out
+
+
+def markdown_table(summary: dict) -> str:
+    lines = ["| scenario | controller | success | crashes | final EE p50 / p95 [m] | RMS EE p50 / p95 [m] "
+             "| max tilt p95 [deg] | saturated p95 [s] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for g in summary["groups"]:
+        f, r = g["final_ee_error"], g["rms_ee_error"]
+        lines.append(f"| {g['scenario']} | {g['controller']} | {100 * g['success_rate']:.1f} % | {g['crashes']} "
+                     f"| {f['p50']:.3f} / {f['p95']:.3f} | {r['p50']:.3f} / {r['p95']:.3f} "
+                     f"| {g['max_tilt_deg']['p95']:.1f} | {g['saturation_time']['p95']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- output
+def check_output_dir(out) -> Path:
+    """Create DIR and prove it writable before anything is simulated."""
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise SweepError(f"--out = {str(out)!r}: output directory is not writable ({e.strerror})") from None
+    return out
+
+
+def _atomic_write(path: Path, data: bytes) -> Path:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+    return path
+
+
+ROW_KEYS = ("scenario", "run", "controller", "success", "crashed", "crash_reason", "status", "final_ee_error",
+            "final_com_error", "rms_ee_error", "max_tilt_deg", "max_pitch_deg", "saturation_time",
+            "rotor_limit_time", "joint_limit_time", "vertical_floor_time", "peak_rotor_speed", "t_end")
+
+
+def write_outputs(spec: Spec, rows: list, summary: dict, out: Path, wall: float | None = None) -> list:
+    """DIR/runs.csv, DIR/summary.json, DIR/summary.md, DIR/figures/*.png (each via temp + rename)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=ROW_KEYS, lineterminator="\n")
+    w.writeheader()
+    w.writerows({k: r[k] for k in ROW_KEYS} for r in rows)
+    s = dict(summary, wall_time_s=wall)
+    paths = [_atomic_write(out / "runs.csv", buf.getvalue().encode()),
+             _atomic_write(out / "summary.json", (json.dumps(s, indent=2) + "\n").encode()),
+             _atomic_write(out / "summary.md", markdown_table(summary).encode())]
+    return paths + plot_sweep(rows, summary, out / "figures")
+
+
+def plot_sweep(rows: list, summary: dict, fig_dir: Path) -> list:
+    """Per scenario: the empirical CDF of the final EE error and of the RMS EE error, one
+    curve per controller (log x), with the success threshold; PNG via temp + rename."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    for sc in scenarios:
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        for ax, key, label in ((axes[0], "final_ee_error", "final EE error [m]"),
+                               (axes[1], "rms_ee_error", "RMS EE error, last quarter [m]")):
+            for c in dict.fromkeys(r["controller"] for r in rows):
+                v = np.sort([max(r[key], 1e-6) for r in rows if r["scenario"] == sc and r["controller"] == c])
+                if v.size:
+                    ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=c)
+            ax.set_xscale("log")
+            ax.set_xlabel(label)
+            ax.set_ylabel("fraction of runs")
+            ax.grid(True, which="both", alpha=0.3)
+        thr = summary["success_definition"].split("<= ")[1].split(" m")[0]
+        axes[0].axvline(float(thr), color="k", ls="--", lw=1, label=f"success <= {thr} m")
+        axes[0].legend(loc="lower right")
+        fig.suptitle(f"{summary['spec']}: scenario {sc} ({summary['runs_per_scenario']} runs)")
+        fig.tight_layout()
+        path = fig_dir / f"{sc}-errors.png"
+        tmp = fig_dir / f".{sc}-errors.png.tmp"
+        fig.savefig(tmp, dpi=100, format="png")
+        plt.close(fig)
+        os.replace(tmp, path)
+        paths.append(path)
+    return paths
+
+
+def main_sweep(spec_path, out=None, executor="processes", workers=2, progress=True) -> tuple:
+    """The CLI's work: validate, check DIR, run, summarize, write.  Returns (summary, paths, wall)."""
+    spec = load_spec(spec_path)
+    out_dir = check_output_dir(out if out is not None else Path("out") / "sweeps" / spec.name)
+    t0 = time.perf_counter()
+    # Compile every loop once here, so that the workers load them from the cache
+    # instead of each running gcc on the same source.
+    warm(spec)
+    ex, close = make_executor(executor, workers)
+    try:
+        rows = run(spec, ex, progress=progress)
+    finally:
+        close()
+    wall = time.perf_counter() - t0
+    summary = summarize(spec, rows)
+    return summary, write_outputs(spec, rows, summary, out_dir, wall), wall
