@@ -11,7 +11,8 @@ def load_model(params=None, backend: str = "c"):
     return _load(params=params, backend=backend)
 
 
-def simulate(mission, *, duration=None, dt=None, params=None):
-    """See runtime.simulation.simulate."""
+def simulate(mission, *, duration=None, dt=None, params=None, **options):
+    """See runtime.simulation.simulate (options: controller_params, disturbance, noise,
+    observer, plant, controller, method, progress)."""
     from .simulation import simulate as _simulate
-    return _simulate(mission, duration=duration, dt=dt, params=params)
+    return _simulate(mission, duration=duration, dt=dt, params=params, **options)

@@ -24,7 +24,7 @@ from derive import model_file
 from . import closed_loop as cl
 from . import plant as plant_mod
 from .controller import check_gain_conditions, model_functions
-from .missions import Mission, MissionError, load as load_mission
+from .missions import Mission, MissionError, check_finite, load as load_mission
 
 SETTLE_BAND = 0.02          # rad: settled = tracking error stays inside +-0.02 rad
 OBSERVER_BAND = 0.01        # relative: |tau_hat - tau_d| <= 1 % of |tau_d|
@@ -328,8 +328,18 @@ def signal_grid(mission, duration=None, dt=None) -> np.ndarray:
     return _grid(m)
 
 
+NOISE_COLUMNS = tuple(f"q{i}" for i in range(8)) + tuple(f"qd{i}" for i in range(8))
+
+
 def noise_at(noise, t: np.ndarray) -> np.ndarray:
-    """Measurement noise [noise_q, noise_qd] at times t as an (n, 16) array."""
+    """Measurement noise [noise_q, noise_qd] at times t as an (n, 16) array; a
+    non-finite sample is reported with its time and component."""
+    a = _noise_samples(noise, t)
+    check_finite("noise", np.broadcast_to(a, (t.size, 16)), t, NOISE_COLUMNS)
+    return a
+
+
+def _noise_samples(noise, t: np.ndarray) -> np.ndarray:
     n = t.size
     if noise is None:
         return np.zeros((n, 16))
