@@ -144,8 +144,9 @@ def last_time_outside(t, err, band) -> float:
 
 
 def observer_rate(t, err_norm) -> float:
-    """Least-squares slope of -ln|tau_hat - tau_d| while it is above the round-off floor."""
-    ok = err_norm > max(1e-9, 1e-12 * err_norm.max())
+    """Least-squares slope of -ln|tau_hat - tau_d| over its first four decades, where it
+    dominates the integration error of the state it is computed from (~1e-7 m x gamma m)."""
+    ok = err_norm > max(1e-9, 1e-4 * err_norm.max())
     ok &= t < t[ok][-1] if ok.any() else ok
     if ok.sum() < 10:
         return float("nan")

@@ -43,7 +43,7 @@ MISSION_CASES = [
     ("missing-reference", edited(MISSION, "reference", delete=True), ["reference", "missing"]),
     ("pitch-at-singularity", edited(MISSION, "initial.attitude", [0.0, 1.5707963, 0.0]),
      ["initial.attitude[1]", "Euler"]),
-    ("dt-too-large", edited(MISSION, "integrator.dt", 0.002), ["integrator.dt", "0.002"]),
+    ("dt-too-large", edited(MISSION, "integrator.dt", 0.003), ["integrator.dt", "0.003"]),
     ("zero-dt", edited(MISSION, "integrator.dt", 0.0), ["integrator.dt", "0.0"]),
     ("bad-law", edited(MISSION, "controller.law", "lqr"), ["controller.law", "'lqr'", "ndobc"]),
     ("saturation-string", edited(MISSION, "controller.saturation", "yes"), ["controller.saturation", "'yes'"]),

@@ -88,7 +88,7 @@ def test_nonfinite_disturbance_is_named_with_time_and_axis():
 def test_unstable_step_diverges_with_time_not_silently():
     """dt above RK4's limit on the stiff shape loop: the compiled loop's non-finite check
     stops the run and the status says when; no NaN is logged."""
-    r = simulate(PS, duration=0.5, dt=0.004)
+    r = simulate(PS, duration=0.5, dt=0.004, method="rk4")
     assert r.metrics["status"].startswith("diverged") and "t = " in r.metrics["status"]
     assert np.isfinite(r["q"]).all() and r["t"][-1] < 0.5
     row = run_metrics(r, Success())

@@ -36,7 +36,9 @@ def test_observer_error_decays_at_rate_gamma(mission1):
     the locked force actually applied, u_t R0 e3 (fit of the logarithm)."""
     t = mission1["t"]
     err = np.linalg.norm(mission1["tau_hat"] - mission1["tau_d"], axis=1)
-    sel = (t > 0.2) & (t < 4.0)
+    # Fit while |tau_tilde| (>= 5e-4 N here) dominates the integration error of the
+    # state it is computed from (~1e-7 m, x gamma m in S_l): past ~3 s that floor shows.
+    sel = (t > 0.2) & (t < 2.0)
     rate = -np.polyfit(t[sel], np.log(err[sel]), 1)[0]
     assert rate == pytest.approx(PS.controller.gains.gamma_l, rel=1e-4)
     assert mission1.metrics["observer_time_to_1pct"] == pytest.approx(np.log(100) / 4.0, abs=2e-3)
@@ -56,9 +58,9 @@ def test_time_varying_disturbance_and_no_observer_hooks():
     assert np.all(r["tau_hat"] == 0)
 
 
-def test_rk4_matches_tight_reference():
-    """RK4 at the mission step against DOP853 at rtol = atol = 1e-12 on the same
-    compiled vector field (positions within 1e-6 m)."""
+def test_mission_integrator_matches_tight_reference():
+    """The mission's integrator and step (etd4, 2 ms) against DOP853 at rtol = atol =
+    1e-12 on the same compiled vector field (positions within 1e-6 m)."""
     from scipy.integrate import solve_ivp
     T = 0.3
     pp, _, model = resolve_params(None)
@@ -77,7 +79,7 @@ def test_rk4_matches_tight_reference():
 def test_compiled_loop_equals_casadi_evaluation():
     pp, _, model = resolve_params(None)
     loop = cl.build(PS.plant, PS.controller, 1, model.actuators)
-    n, h = 20, PS.dt
+    n, h = 20, 5e-4                                   # an RK4 step inside its stability edge
     ref = PS.reference().sample(np.arange(2 * n + 1) * h / 2)
     dist = PS.disturbance_at(np.arange(2 * n + 1) * h / 2)
     x0 = initial_state(PS, ref[0], pp, pp)
@@ -124,7 +126,7 @@ def test_fast_path_agrees_with_the_reference_loop():
     """etd4 at dt = 2 ms (mission 1's speed configuration) against RK4 at 0.25 ms over 1 s:
     CoM and end effector within 1e-6 m (with the fine start-up; without it 5e-5 rad)."""
     fast = simulate(PS, duration=1.0, dt=2e-3, method="etd4")
-    ref = simulate(PS, duration=1.0, dt=2.5e-4)
+    ref = simulate(PS, duration=1.0, dt=2.5e-4, method="rk4")
     for k in ("eta_qm", "eta_ee"):
         assert np.abs(fast[k] - ref[k][::8]).max() <= 1e-6
     assert np.abs(fast["q"][:, 3:] - ref["q"][::8, 3:]).max() <= 1e-6
@@ -139,7 +141,7 @@ def test_cli_writes_files_with_keys(tmp_path, capsys):
     with np.load(tmp_path / "pick-and-place.npz") as f:
         assert set(REQUIRED) <= set(f.files)
         assert f["tau"].shape[1] == 8 and f["tau_d"].shape[1] == 3
-        assert np.diff(f["t"]).max() <= 1e-3 + 1e-12
+        assert np.allclose(np.diff(f["t"]), PS.dt)     # every integration step is logged
         assert json.loads(str(f["params"]))["m0"] == 5.0
     m = json.loads((tmp_path / "pick-and-place.json").read_text())
     for k in ("settling_time_attitude", "settling_time_joints", "final_com_error", "final_ee_error",
@@ -155,7 +157,7 @@ def test_cli_writes_files_with_keys(tmp_path, capsys):
 @pytest.mark.parametrize("argv, needle", [
     (["simulate", "no-such-mission", "--out", "x"], "no-such-mission"),
     (["simulate", "point-stabilization", "--out", "x", "--dt", "-1"], "--dt"),
-    (["simulate", "point-stabilization", "--out", "x", "--dt", "0.002"], "--dt"),
+    (["simulate", "point-stabilization", "--out", "x", "--dt", "0.003"], "--dt"),
     (["simulate", "point-stabilization", "--out", "x", "--params", "/nonexistent.toml"], "--params"),
     (["simulate", "point-stabilization"], "--out"),
     (["figures", "/nonexistent-dir"], "dir"),
