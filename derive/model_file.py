@@ -9,12 +9,15 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
+
+from . import validation as V
+from .validation import MISSING  # noqa: F401  (public name, kept)
 
 DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "paper.toml"
 
@@ -23,7 +26,6 @@ DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "paper.toml"
 INERTIA_KEYS = ("xx", "yy", "zz", "xy", "xz", "yz")
 PARAM_NAMES = ("m0", "m1", *(f"I0{k}" for k in INERTIA_KEYS),
                *(f"I1{k}" for k in INERTIA_KEYS), "l", "g")
-_MAX_REPR = 160      # longer values are elided so that a message stays readable
 
 
 class ModelFileError(ValueError):
@@ -92,52 +94,11 @@ _ACTUATOR_KEYS = ("thrust_coefficient", "drag_coefficient", "rotor_arm",
                   "max_rotor_speed", "max_joint_torque")
 
 
-class _Missing:
-    def __repr__(self):
-        return "<missing>"
-
-
-MISSING = _Missing()
-
-
-def _show(value) -> str:
-    text = repr(value).replace("\n", " ")
-    return text if len(text) <= _MAX_REPR else text[:_MAX_REPR - 3] + "..."
-
-
-def _fail(src: str, path: str, value, rule: str):
-    raise ModelFileError(f"{src}: {path} = {_show(value)}: {rule}")
-
-
-def _keys(src, path, table, required, optional=()):
-    if not isinstance(table, dict):
-        _fail(src, path or "<top>", table, "must be a table")
-    for k in table:
-        if k not in required and k not in optional:
-            allowed = ", ".join(sorted((*required, *optional)))
-            _fail(src, f"{path}.{k}" if path else k, table[k], f"unknown key (allowed: {allowed})")
-    for k in required:
-        if k not in table:
-            _fail(src, f"{path}.{k}" if path else k, MISSING, "missing required key")
-
-
-def _number(src, path, v, *, positive=False, nonneg=False):
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        _fail(src, path, v, f"must be a number, not {type(v).__name__}")
-    v = float(v)
-    if not math.isfinite(v):
-        _fail(src, path, v, "must be finite")
-    if positive and not v > 0:
-        _fail(src, path, v, "must be > 0")
-    if nonneg and v < 0:
-        _fail(src, path, v, "must be >= 0")
-    return v
-
-
-def _vec3(src, path, v):
-    if not isinstance(v, list) or len(v) != 3:
-        _fail(src, path, v, "must be a list of 3 numbers")
-    return tuple(_number(src, f"{path}[{i}]", x) for i, x in enumerate(v))
+# The one definition of the checks (derive/validation.py), raising ModelFileError.
+_fail = partial(V.fail, ModelFileError)
+_keys = partial(V.check_keys, ModelFileError)
+_number = partial(V.number, ModelFileError)
+_vec3 = partial(V.vector, ModelFileError, n=3)
 
 
 def _inertia(src, path, v):
@@ -187,13 +148,7 @@ def parse(data: dict, src: str = "<memory>", digest: str = "") -> Model:
     _keys(src, "quadrotor", quad, ("mass", "inertia"))
     _keys(src, "arm", arm, ("mount", "length", "end_effector", "joints"))
     _keys(src, "actuators", act, _ACTUATOR_KEYS)
-    joints = arm["joints"]
-    if not isinstance(joints, list) or not joints:
-        _fail(src, "arm.joints", joints, "must be a non-empty array of tables")
-    parsed = tuple(_joint(src, f"arm.joints[{i}]", j) for i, j in enumerate(joints))
-    names = [j.name for j in parsed]
-    if len(set(names)) != len(names):
-        _fail(src, "arm.joints", names, "joint names must be distinct")
+    parsed, names = V.named_tables(ModelFileError, src, "arm.joints", arm["joints"], _joint, "joint")
     if not any(j.link is not None for j in parsed):
         _fail(src, "arm.joints", names, "at least one joint must carry a link")
     # Only the paper's chain is generated today (docs/model-file.md).
@@ -251,12 +206,5 @@ def with_parameters(model: Model, params) -> Model:
 def load(path: str | Path | None = None) -> Model:
     """Read and validate a model file (default: ``models/paper.toml``)."""
     path = Path(path) if path is not None else DEFAULT_MODEL
-    try:
-        raw = path.read_bytes()
-    except OSError as e:
-        raise ModelFileError(f"{path}: cannot read model file ({e.strerror})") from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ModelFileError(f"{path}: not valid TOML ({e})") from None
+    raw, data = V.load_toml(ModelFileError, path, "model file")
     return parse(data, src=str(path), digest=hashlib.sha256(raw).hexdigest())

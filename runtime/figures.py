@@ -106,13 +106,21 @@ def joints(a, name, out):
     return _save(fig, out / f"{name}-joints.png")
 
 
-def locked_control(a, name, out):
+def _xyz_pair_figure(a, key, label, ref, ref_label, ref_style, ylabel, fontsize):
+    """(t, fig, axs): two stacked panels, the upper one with a[key] and the thin a[ref]
+    per axis in the axis' colour.  The labels are templates with {0} for x, y, z."""
     t = a["t"]
     fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for i, c in enumerate("bgr"):
-        axs[0].plot(t, a["tau"][:, i], c, label=f"$\\tau_{{L,{AXES[i]}}} = u_t (R_0 e_3)_{AXES[i]}$")
-        axs[0].plot(t, a["u_ct"][:, i], c + ":", lw=0.8, label=f"$u_{{ct,{AXES[i]}}}$")
-    axs[0].set_ylabel("force [N]"); axs[0].legend(fontsize=7, ncol=3); axs[0].grid(alpha=0.3)
+        axs[0].plot(t, a[key][:, i], c, label=label.format(AXES[i]))
+        axs[0].plot(t, a[ref][:, i], c + ref_style, lw=0.8, label=ref_label.format(AXES[i]))
+    axs[0].set_ylabel(ylabel); axs[0].legend(fontsize=fontsize, ncol=3); axs[0].grid(alpha=0.3)
+    return t, fig, axs
+
+
+def locked_control(a, name, out):
+    t, fig, axs = _xyz_pair_figure(a, "tau", "$\\tau_{{L,{0}}} = u_t (R_0 e_3)_{0}$",
+                                   "u_ct", "$u_{{ct,{0}}}$", ":", "force [N]", 7)
     axs[1].plot(t, a["thrust"], "k", label="thrust $u_t$")
     axs[1].set_ylabel("$u_t$ [N]"); axs[1].set_xlabel("t [s]"); axs[1].grid(alpha=0.3); axs[1].legend(fontsize=8)
     axs[0].set_title(f"{name}: locked control $\\tau_L$")
@@ -135,12 +143,8 @@ def shape_control(a, name, out):
 
 
 def disturbance_locked(a, name, out):
-    t = a["t"]
-    fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for i, c in enumerate("bgr"):
-        axs[0].plot(t, a["tau_hat"][:, i], c, label=f"$\\hat\\tau_{{dL,{AXES[i]}}}$")
-        axs[0].plot(t, a["tau_d"][:, i], c + "--", lw=0.8, label=f"$\\tau_{{dL,{AXES[i]}}}$")
-    axs[0].set_ylabel("[N]"); axs[0].legend(fontsize=8, ncol=3); axs[0].grid(alpha=0.3)
+    t, fig, axs = _xyz_pair_figure(a, "tau_hat", "$\\hat\\tau_{{dL,{0}}}$",
+                                   "tau_d", "$\\tau_{{dL,{0}}}$", "--", "[N]", 8)
     err = np.linalg.norm(a["tau_hat"] - a["tau_d"], axis=1)
     axs[1].semilogy(t, np.maximum(err, 1e-14), "k", label="$|\\hat\\tau_{dL} - \\tau_{dL}|$")
     gamma = float(a["observer_gamma"]) if "observer_gamma" in a else 0.0

@@ -6,11 +6,13 @@ Every error is one line naming the file, the field, the value and what is allowe
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
+
+from derive import validation as V
 
 from .controller import ControllerConfigError, ControllerOptions, parse_controller
 from .references import Polynomials, Reference, Waypoints, setpoint
@@ -90,34 +92,15 @@ def check_finite(name, values, t, columns) -> None:
 MAX_INITIAL_PITCH = math.radians(80.0)
 
 
-def _fail(src, path, value, rule):
-    raise MissionError(f"{src}: {path} = {value!r}: {rule}")
-
-
-def _keys(src, path, table, required, optional=()):
-    if not isinstance(table, dict):
-        _fail(src, path, table, "must be a table")
-    for k in table:
-        if k not in required and k not in optional:
-            _fail(src, f"{path}.{k}" if path else k, table[k],
-                  f"unknown key (allowed: {', '.join(sorted((*required, *optional)))})")
-    for k in required:
-        if k not in table:
-            _fail(src, f"{path}.{k}" if path else k, None, "missing required key")
-
-
-def _num(src, path, v, positive=False):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        _fail(src, path, v, "must be a finite number")
-    if positive and not v > 0:
-        _fail(src, path, v, "must be > 0")
-    return float(v)
+# The shared checks (derive/validation.py) raising MissionError, worded as missions
+# always were: an absent key shows None, a number breaks one "finite number" rule.
+_fail = partial(V.fail, MissionError)
+_keys = partial(V.check_keys, MissionError, missing=None, top="")
+_num = partial(V.number, MissionError, terse=True)
 
 
 def _vec(src, path, v, n):
-    if not isinstance(v, list) or len(v) != n:
-        _fail(src, path, v, f"must be a list of {n} numbers")
-    return np.array([_num(src, f"{path}[{i}]", x) for i, x in enumerate(v)])
+    return np.array(V.vector(MissionError, src, path, v, n, terse=True))
 
 
 def _poly(src, path, v):
@@ -213,12 +196,5 @@ def load(mission) -> Mission:
         if s not in names():
             raise MissionError(f"mission = {s!r}: unknown mission (allowed: {', '.join(names())}, or a .toml path)")
         path = MISSION_DIR / f"{s}.toml"
-    try:
-        raw = path.read_bytes()
-    except OSError as e:
-        raise MissionError(f"{path}: cannot read mission file ({e.strerror})") from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise MissionError(f"{path}: not valid TOML ({e})") from None
+    _, data = V.load_toml(MissionError, path, "mission file")
     return parse(data, src=str(path))

@@ -24,12 +24,13 @@ import os
 import sys
 import threading
 import time
-import tomllib
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 
 import numpy as np
+
+from derive import validation as V
 
 from . import disturbances as dist_mod
 from .missions import MAX_DT, METHODS, MissionError, load as load_mission
@@ -92,27 +93,18 @@ _DIST_KEYS = ("mission", "constant", "step", "step_time", "sinusoid", "frequency
 _NOISE_KEYS = ("position", "attitude", "joints", "velocity", "rate", "joint_rate")
 
 
-def _fail(src, path, value, rule):
-    raise SweepError(f"{src}: {path} = {value!r}: {rule}")
+# The shared checks (derive/validation.py) raising SweepError, worded as specs always
+# were: unknown keys list `allowed` in its own order, an absent key shows None, a
+# number breaks one "finite number" rule and every bound is a range [0, inf] by default.
+_fail = partial(V.fail, SweepError)
 
 
 def _check_keys(src, path, table, allowed, required=()):
-    if not isinstance(table, dict):
-        _fail(src, path, table, "must be a table")
-    for k in table:
-        if k not in allowed:
-            _fail(src, f"{path}.{k}" if path else k, table[k], f"unknown key (allowed: {', '.join(allowed)})")
-    for k in required:
-        if k not in table:
-            _fail(src, f"{path}.{k}" if path else k, None, "missing required key")
+    V.check_keys(SweepError, src, path, table, required, allowed, listed=allowed, missing=None, top="")
 
 
 def _number(src, path, v, lo=0.0, hi=math.inf, lo_open=False):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        _fail(src, path, v, "must be a finite number")
-    if v < lo or (lo_open and v == lo) or v > hi:
-        _fail(src, path, v, f"must be in {'(' if lo_open else '['}{lo}, {hi}]")
-    return float(v)
+    return V.number(SweepError, src, path, v, lo=lo, hi=hi, lo_open=lo_open, terse=True)
 
 
 def _range(src, path, v, lo=0.0):
@@ -177,13 +169,8 @@ def parse_spec(data: dict, src: str = "<memory>") -> Spec:
     if (not isinstance(ctrls, list) or not ctrls or any(c not in CONTROLLERS for c in ctrls)
             or len(set(ctrls)) != len(ctrls)):
         _fail(src, "controllers", ctrls, f"must be a non-empty list of distinct names from {', '.join(CONTROLLERS)}")
-    sc = data["scenario"]
-    if not isinstance(sc, list) or not sc:
-        _fail(src, "scenario", sc, "must be a non-empty array of tables ([[scenario]])")
-    scenarios = tuple(_scenario(src, f"scenario[{i}]", t) for i, t in enumerate(sc))
-    names = [s.name for s in scenarios]
-    if len(set(names)) != len(names):
-        _fail(src, "scenario", names, "scenario names must be distinct")
+    scenarios, _ = V.named_tables(SweepError, src, "scenario", data["scenario"], _scenario, "scenario",
+                                  hint=" ([[scenario]])")
     succ = data.get("success", {})
     _check_keys(src, "success", succ, ("final_ee_error", "max_tilt_deg"))
     success = Success(**{k: _number(src, f"success.{k}", v, lo_open=True) for k, v in succ.items()})
@@ -208,15 +195,10 @@ def load_spec(path) -> Spec:
     p = Path(path)
     if not p.exists() and not str(path).endswith(".toml"):
         p = SWEEP_DIR / f"{path}.toml"
-    try:
-        raw = p.read_bytes()
-    except OSError as e:
-        raise SweepError(f"spec = {str(path)!r}: cannot read sweep spec ({e.strerror}; "
-                         f"specs in sweeps/: {', '.join(sorted(q.stem for q in SWEEP_DIR.glob('*.toml')))})") from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise SweepError(f"{p}: not valid TOML ({e})") from None
+    def unreadable(e):       # a name, not a path, was probably meant: list the names
+        return (f"spec = {str(path)!r}: cannot read sweep spec ({e.strerror}; "
+                f"specs in sweeps/: {', '.join(sorted(q.stem for q in SWEEP_DIR.glob('*.toml')))})")
+    _, data = V.load_toml(SweepError, p, "sweep spec", unreadable)
     return parse_spec(data, src=str(p))
 
 

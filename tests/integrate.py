@@ -22,6 +22,19 @@ E3 = np.array([0.0, 0.0, 1.0])
 RTOL, ATOL = 1e-13, 1e-13          # DOP853 tolerances used throughout
 
 
+# --- measured numbers ---------------------------------------------------------------
+class Measured(dict):
+    """The worst value seen per check in one test module, printed after its tests
+    (pytest -s) so that the margins to the tolerances stay visible."""
+
+    def record(self, key, value):
+        self[key] = max(float(value), self.get(key, 0.0))
+
+    def show(self):
+        for k, v in sorted(self.items()):
+            print(f"  {k:72s} {v:.3e}")
+
+
 # --- parameters -------------------------------------------------------------------
 def param_dict(params=None) -> dict[str, float]:
     """Default parameters (models/paper.toml) with a dict of overrides applied."""

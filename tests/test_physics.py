@@ -26,7 +26,7 @@ import pytest
 import integrate as H
 
 BACKENDS = [b for b in os.environ.get("QRM_TEST_BACKENDS", "c,casadi").split(",") if b]
-MEASURED: dict[str, float] = {}
+MEASURED = H.Measured()
 G0 = H.param_dict()["g"]
 MASS = H.param_dict()["m0"] + H.param_dict()["m1"]
 
@@ -52,12 +52,10 @@ def first_backend(request):
 def report():
     """Print the measured numbers after the module's tests (visible with pytest -s)."""
     yield
-    for k, v in sorted(MEASURED.items()):
-        print(f"  {k:72s} {v:.3e}")
+    MEASURED.show()
 
 
-def record(key, value):
-    MEASURED[key] = max(float(value), MEASURED.get(key, 0.0))
+record = MEASURED.record
 
 
 def initial_state(seed: int, spin: float = 1.5):

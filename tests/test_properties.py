@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 import integrate as H
 
 BACKENDS = [b for b in os.environ.get("QRM_TEST_BACKENDS", "c,casadi").split(",") if b]
-MEASURED: dict[str, float] = {}
+MEASURED = H.Measured()
 SETTINGS = settings(max_examples=150, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
@@ -36,12 +36,10 @@ SETTINGS = settings(max_examples=150, deadline=None, derandomize=True,
 def report():
     """Print the measured numbers after the module's tests (visible with pytest -s)."""
     yield
-    for k, v in sorted(MEASURED.items()):
-        print(f"  {k:72s} {v:.3e}")
+    MEASURED.show()
 
 
-def record(key, value):
-    MEASURED[key] = max(float(value), MEASURED.get(key, 0.0))
+record = MEASURED.record
 
 
 def _model(backend, params=None):
