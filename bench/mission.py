@@ -37,14 +37,13 @@ def _controller_function(mission, actuators):
     return ca.Function("ctrl", [q, qd, z, ref, pc], [c["tau"], c["zdot"]])
 
 
-def mujoco_loop(mission, duration, pp, actuators):
-    """RK4 with MuJoCo's mj_forward as the plant and the controller per stage, in Python."""
+def mujoco_loop(mission, duration, pp, actuators, h):
+    """RK4 at step h with MuJoCo's mj_forward as the plant and the controller per stage, in Python."""
     from mujoco_model import MujocoQRM
     plant = MujocoQRM(params=dict(zip(
         ("m0", "m1", "I0xx", "I0yy", "I0zz", "I0xy", "I0xz", "I0yz", "I1xx", "I1yy", "I1zz",
          "I1xy", "I1xz", "I1yz", "l", "g"), pp)))
     ctrl = _controller_function(mission, actuators)
-    h = mission.dt
     n = int(round(duration / h))
     ref = mission.reference().sample(np.arange(2 * n + 1) * h / 2)
     d = np.asarray(mission.disturbance, float)
@@ -68,57 +67,66 @@ def mujoco_loop(mission, duration, pp, actuators):
     return time.perf_counter() - t0, x
 
 
+# Plain RK4 inside its stability edge (0.875 ms): the step the natural alternative can take.
+RK4 = dict(dt=5e-4, method="rk4")
+
+
 def run(duration: float = 2.0, repeats: int = 3) -> dict:
-    """Wall times of the compiled loop (full mission and `duration`) and of the MuJoCo +
-    Python loop over `duration` (extrapolated per simulated second), same step."""
+    """Mission 1 wall times, all in this run: the mission's own integrator (etd4, 2 ms) and
+    compiled RK4 at 0.5 ms for the full 20 s; MuJoCo + Python with the same controller and
+    RK4 at 0.5 ms over `duration` (extrapolated to 20 s); the fast path's error against RK4
+    at 0.0625 ms."""
     m = missions.load("point-stabilization")
     pp, _, model = resolve_params(None)
-    simulate(m, duration=0.01)                      # build / load the compiled loop
-    full = min(simulate(m).metrics["wall_time_s"] for _ in range(repeats))
-    short = min(simulate(m, duration=duration).metrics["wall_time_s"] for _ in range(repeats))
-    alt, x_alt = mujoco_loop(m, duration, pp, model.actuators)
-    r = simulate(m, duration=duration)
-    agree = float(np.abs(r["q"][-1] - x_alt[0:8]).max())
+    for kw in ({}, RK4):
+        simulate(m, duration=0.01, **kw)            # build / load the compiled loops
     fast = fast_path(m, repeats)
+    rk4_full = min(simulate(m, **RK4).metrics["wall_time_s"] for _ in range(repeats))
+    rk4_short = min(simulate(m, duration=duration, **RK4).metrics["wall_time_s"] for _ in range(repeats))
+    alt, x_alt = mujoco_loop(m, duration, pp, model.actuators, RK4["dt"])
+    r = simulate(m, duration=duration, **RK4)
+    alt_full = alt * m.duration / duration
     return {**fast,
-        "mission": m.name, "dt": m.dt, "bench_duration_s": duration,
-        "compiled_full_mission_wall_s": full, "compiled_wall_s": short,
-        "mujoco_python_wall_s": alt, "ratio": alt / short,
-        "mujoco_python_full_mission_estimate_s": alt * m.duration / duration,
-        "final_state_difference": agree,
-    }
-
-
-FAST = dict(dt=2e-3, method="etd4")     # mission 1's speed configuration (docs/reproduction.md)
+            "mission": m.name, "bench_duration_s": duration,
+            "compiled_rk4_0.5ms_full_mission_wall_s": rk4_full,
+            "compiled_rk4_0.5ms_wall_s": rk4_short, "mujoco_python_rk4_0.5ms_wall_s": alt,
+            "mujoco_python_full_mission_estimate_s": alt_full,
+            "ratio_same_step": alt / rk4_short,
+            "ratio_vs_mission_default": alt_full / fast["fast_full_mission_wall_s"],
+            "final_state_difference_vs_mujoco_plant": float(np.abs(r["q"][-1] - x_alt[0:8]).max())}
 
 
 def fast_path(m, repeats: int) -> dict:
-    """Mission 1 through the exponential integrator at 2 ms, timed warm, and its error
-    against RK4 at the mission's dt / 8 (0.0625 ms), computed in the same run."""
-    simulate(m, duration=0.01, **FAST)
-    walls = [simulate(m, **FAST).metrics["wall_time_s"] for _ in range(max(repeats, 5))]
-    fast = simulate(m, **FAST)
-    tight = simulate(m, dt=m.dt / 8)
-    s = int(round(FAST["dt"] / (m.dt / 8)))
+    """Mission 1 with its own integrator (etd4 at 2 ms), timed warm, and its error against
+    RK4 at 0.0625 ms, computed in the same run."""
+    walls = [simulate(m).metrics["wall_time_s"] for _ in range(max(repeats, 7))]
+    fast = simulate(m)
+    h = RK4["dt"] / 8
+    tight = simulate(m, dt=h, method="rk4")
+    s = int(round(m.dt / h))
     n = len(fast["t"])
     err = {k: float(np.abs(fast[k] - tight[k][::s][:n]).max()) for k in ("eta_qm", "eta_ee")}
-    return {"fast_path": f"{FAST['method']} dt = {FAST['dt']}", "fast_full_mission_wall_s": min(walls),
-            "fast_full_mission_wall_median_s": float(np.median(walls)),
-            "fast_com_error_vs_rk4_dt/8_m": err["eta_qm"], "fast_ee_error_vs_rk4_dt/8_m": err["eta_ee"],
-            "fast_final_com_error": fast.metrics["final_com_error"],
-            "fast_observer_time_to_1pct": fast.metrics["observer_time_to_1pct"]}
+    return {"mission_integrator": f"{m.method} dt = {m.dt}", "mission_wall_s": min(walls),
+            "mission_wall_median_s": float(np.median(walls)),
+            "fast_full_mission_wall_s": min(walls),
+            "com_error_vs_rk4_0.0625ms_m": err["eta_qm"], "ee_error_vs_rk4_0.0625ms_m": err["eta_ee"],
+            "final_com_error": fast.metrics["final_com_error"],
+            "observer_time_to_1pct": fast.metrics["observer_time_to_1pct"]}
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=2.0)
     a = ap.parse_args()
-    res = run(a.duration)
+    report(run(a.duration))
+
+
+def report(res: dict) -> None:
     for k, v in res.items():
         print(f"{k:40s} {v}")
-    print(f"speed-up of the compiled closed loop over MuJoCo + Python (same controller, RK4, same step): {res['ratio']:.0f}x")
-    print(f"fast path ({res['fast_path']}): mission 1 in {1e3 * res['fast_full_mission_wall_s']:.1f} ms warm, "
-          f"{res['mujoco_python_full_mission_estimate_s'] / res['fast_full_mission_wall_s']:.0f}x the MuJoCo + Python loop")
+    print(f"compiled RK4 vs MuJoCo + Python (same controller, RK4, same 0.5 ms step): {res['ratio_same_step']:.0f}x")
+    print(f"mission 1 as simulate() runs it ({res['mission_integrator']}): {1e3 * res['mission_wall_s']:.1f} ms warm, "
+          f"{res['ratio_vs_mission_default']:.0f}x faster than the MuJoCo + Python loop (target >= 20x)")
 
 
 if __name__ == "__main__":

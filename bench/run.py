@@ -188,11 +188,8 @@ def main() -> int:
         spec = importlib.util.spec_from_file_location("bench_mission", mission)
         mod = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(mod)
-        if hasattr(mod, "run"):
-            print("\nmission speed (bench/mission.py) ...", flush=True)
-            res = mod.run()
-            for k, v in (res or {}).items():
-                print(f"{k:48s} {v}")
+        print("\nmission speed (bench/mission.py) ...", flush=True)
+        mod.report(mod.run())
     return 0
 
 

@@ -48,8 +48,8 @@ class Waypoints:
     points: np.ndarray     # (k, 3)
     times: np.ndarray      # (k,), strictly increasing
 
-    def sample(self, t: np.ndarray) -> np.ndarray:
-        """(n, 5, 3): position and derivatives 1..4 at times t."""
+    def sample(self, t: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """(n, 5, 3): position and derivatives 1..4 at times t (written into `out` if given)."""
         t = np.asarray(t, dtype=float)
         P, T = np.asarray(self.points, float), np.asarray(self.times, float)
         seg = np.clip(np.searchsorted(T, t, side="right") - 1, 0, len(T) - 2)
@@ -62,7 +62,8 @@ class Waypoints:
         scale = S.copy()
         for k in range(1, ORDERS):                  # chain rule: d^k/dt^k = rate^k d^k/dv^k
             scale[k:] *= rate
-        out = dP[:, None, :] * scale.T[:, :, None]
+        out = np.empty((t.size, ORDERS, 3)) if out is None else out
+        np.multiply(dP[:, None, :], scale.T[:, :, None], out=out)
         out[:, 0] += P[seg]
         return out
 
@@ -73,9 +74,9 @@ class Polynomials:
     lowest order first (the paper's Theta^d = [w t, 0] is [[0, w], [0]])."""
     coefficients: tuple    # three tuples of floats
 
-    def sample(self, t: np.ndarray) -> np.ndarray:
+    def sample(self, t: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         t = np.asarray(t, dtype=float)
-        out = np.empty((t.size, ORDERS, 3))
+        out = np.empty((t.size, ORDERS, 3)) if out is None else out
         P = np.polynomial.polynomial
         for j, c in enumerate(self.coefficients):
             for k, ck in enumerate(_derivative_coefficients(c)):
@@ -92,9 +93,12 @@ class Reference:
     def sample(self, t) -> np.ndarray:
         """(n, REF_COLUMNS) rows, layout in the module docstring."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        ee = self.end_effector.sample(t).reshape(t.size, -1)
-        sh = self.shape.sample(t).reshape(t.size, -1)
-        return np.ascontiguousarray(np.hstack([ee, sh]))
+        # Written in place: the rows of a mission are ~5 MB, and copying them (hstack)
+        # cost more than computing them.
+        rows = np.empty((t.size, 2, ORDERS, 3))
+        self.end_effector.sample(t, out=rows[:, 0])
+        self.shape.sample(t, out=rows[:, 1])
+        return rows.reshape(t.size, REF_COLUMNS)
 
 
 def setpoint(point) -> Waypoints:
