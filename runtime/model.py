@@ -24,7 +24,6 @@ from . import _cache
 ROOT = Path(__file__).resolve().parent.parent
 CASADI_MODULE = ROOT / "generated" / "casadi" / "qrm_casadi.py"
 BACKENDS = ("c", "casadi")
-_POSITIVE = ("m0", "m1", "l")
 
 
 @lru_cache(maxsize=None)
@@ -95,6 +94,14 @@ def _from_model_file(path, names, geometry):
     return np.array([vals[n] for n in names], dtype=float)
 
 
+def _check_physical(p, names) -> None:
+    """Masses and l > 0, g >= 0, inertias symmetric positive-definite with the triangle
+    inequality: the model file's rules (derive.model_file, numpy/tomllib only), so that a
+    parameter vector can never describe a body the file format would refuse."""
+    from derive.model_file import load, with_parameters
+    with_parameters(load(), dict(zip(names, (float(v) for v in p))))
+
+
 def resolve_params(params, names, defaults, geometry) -> np.ndarray:
     """None -> model defaults; a model-file path; a dict of overrides by name; or a full vector."""
     names = tuple(names)
@@ -114,9 +121,7 @@ def resolve_params(params, names, defaults, geometry) -> np.ndarray:
             _fail("vector", [float(v) if isinstance(v, Real) else v for v in vals][:20], f"must have {len(names)} values in the order {' '.join(names)}, "
                                     f"got {len(vals)}")
         p = np.array([_finite(f"[{i}] ({n})", v) for i, (n, v) in enumerate(zip(names, vals))])
-    for n in _POSITIVE:
-        if not p[names.index(n)] > 0:
-            _fail(f"[{n!r}]", float(p[names.index(n)]), "must be > 0")
+    _check_physical(p, names)
     p.setflags(write=False)
     return p
 

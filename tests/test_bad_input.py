@@ -100,6 +100,7 @@ API_CASES = [
     ("load-model-unknown-param", lambda: runtime.load_model({"mass": 1.0}), ["mass", "unknown"]),
     ("load-model-nan", lambda: runtime.load_model({"m0": float("nan")}), ["m0", "nan"]),
     ("load-model-short-vector", lambda: runtime.load_model([1.0, 2.0]), ["vector", "16"]),
+    ("load-model-non-spd-inertia", lambda: runtime.load_model({"I1xy": 0.01}), ["I1xx..I1yz", "positive-definite"]),
     ("load-model-backend", lambda: runtime.load_model(backend="julia"), ["backend", "'julia'"]),
     ("load-model-negative-length", lambda: runtime.load_model({"l": -0.5}), ["'l'", "-0.5"]),
 ]
