@@ -99,7 +99,13 @@ def run(duration: float = 2.0, repeats: int = 3) -> dict:
 def fast_path(m, repeats: int) -> dict:
     """Mission 1 with its own integrator (etd4 at 2 ms), timed warm, and its error against
     RK4 at 0.0625 ms, computed in the same run."""
-    walls = [simulate(m).metrics["wall_time_s"] for _ in range(max(repeats, 7))]
+    for _ in range(3):
+        simulate(m)                                 # warm: rows cached, heap grown
+    walls, calls = [], []
+    for _ in range(max(repeats, 9)):
+        t0 = time.perf_counter()
+        walls.append(simulate(m).metrics["wall_time_s"])
+        calls.append(time.perf_counter() - t0)      # the whole call, metrics included
     fast = simulate(m)
     h = RK4["dt"] / 8
     tight = simulate(m, dt=h, method="rk4")
@@ -108,6 +114,7 @@ def fast_path(m, repeats: int) -> dict:
     err = {k: float(np.abs(fast[k] - tight[k][::s][:n]).max()) for k in ("eta_qm", "eta_ee")}
     return {"mission_integrator": f"{m.method} dt = {m.dt}", "mission_wall_s": min(walls),
             "mission_wall_median_s": float(np.median(walls)),
+            "mission_call_wall_median_s": float(np.median(calls)), "mission_call_wall_min_s": min(calls),
             "fast_full_mission_wall_s": min(walls),
             "com_error_vs_rk4_0.0625ms_m": err["eta_qm"], "ee_error_vs_rk4_0.0625ms_m": err["eta_ee"],
             "final_com_error": fast.metrics["final_com_error"],

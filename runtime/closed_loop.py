@@ -53,7 +53,10 @@ NDIST = 19          # tau_dL (3), noise on q (8), noise on qd (8)
 # finite-math stays on so that the driver's non-finite check is kept.
 # Linking with -ffast-math would add crtfastmath.o, which flushes subnormals to zero
 # for the whole process (numpy, hypothesis...): compile with it, link without it.
-CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fno-finite-math-only", "-fPIC")
+# -fno-semantic-interposition lets gcc inline the step (and CasADi's exported helpers,
+# casadi_sq: ~260 calls per step through the PLT otherwise) into the time loop: -10 %.
+CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fno-finite-math-only",
+          "-fno-semantic-interposition", "-fPIC")
 LDFLAGS = ("-shared",)
 
 # Logged signals (name, width), in log-row order.
@@ -322,7 +325,8 @@ class ClosedLoop:
         lib = ctypes.CDLL(str(self.library))
         self._run = getattr(lib, f"{self.step_function.name()}_run")
         self._run.restype = ctypes.c_longlong
-        self._run.argtypes = [ctypes.c_longlong, _DP, _DP, _DP, ctypes.c_double, _DP, _DP, _DP]
+        self._run.argtypes = [ctypes.c_longlong, _DP, _DP, _DP, ctypes.c_longlong, ctypes.c_longlong,
+                              ctypes.c_double, _DP, _DP, _DP, ctypes.c_longlong, ctypes.c_longlong]
         self._rhs = getattr(lib, f"{self.rhs_function.name()}_eval")
         self._rhs.restype = ctypes.c_int
         self._rhs.argtypes = [_DP] * 6
@@ -345,20 +349,40 @@ class ClosedLoop:
         self._alg(ref.shape[0], _ptr(ref), _ptr(pc), _ptr(out))
         return out
 
-    def run(self, x0, ref, dist, h, pp, pc, n, derived=None) -> tuple[np.ndarray, np.ndarray, int]:
+    def run(self, x0, ref, dist, h, pp, pc, n, derived=None, out=None) -> tuple[np.ndarray, np.ndarray, int]:
         """n steps; ref, dist: (2 s n + 1, .) rows on the half-substep grid (ref may be
-        None when `derived`, the rows of ``derive(ref, pc)``, is given).
+        None when `derived`, the rows of ``derive(ref, pc)``, is given).  dist rows have 3
+        (tau_dL, zero noise) or NDIST columns; a 1-D dist (3 or NDIST) is one constant row,
+        read in place by the C loop (no rows materialized).  out: an optional (n, NLOG)
+        float array (any strides, e.g. the transpose of a C-contiguous (NLOG, n) array, so
+        that each logged signal is contiguous) the log is written into.
         Returns (log rows, final state, rows written)."""
         x = np.array(x0, dtype=float, copy=True)
         dref = self.derive(ref, pc) if derived is None else np.ascontiguousarray(derived, dtype=float)
-        dist = full_dist_rows(dist)
+        dist = np.ascontiguousarray(dist, dtype=float)
         need = self.rows_per_step * n + 1
-        if dref.shape != (need, NDREF) or dist.shape != (need, NDIST):
-            raise ValueError(f"ref/dist must have {need} rows, got {dref.shape}, {dist.shape}")
+        width = dist.shape[-1] if dist.ndim else 0
+        if dist.ndim == 1 and width in (3, NDIST):
+            stride = 0
+        elif dist.ndim == 2 and width in (3, NDIST) and dist.shape[0] == need:
+            stride = width
+        else:
+            stride = -1
+        if dref.shape != (need, NDREF) or stride < 0:
+            raise ValueError(f"ref/dist must have {need} rows (dist: 3 or {NDIST} columns, or one "
+                             f"1-D row), got {dref.shape}, {dist.shape}")
         pp = np.ascontiguousarray(pp, dtype=float)
         pc = np.ascontiguousarray(pc, dtype=float)
-        log = np.empty((n, NLOG))
-        done = self._run(n, _ptr(x), _ptr(dref), _ptr(dist), float(h), _ptr(pp), _ptr(pc), _ptr(log))
+        if out is None:
+            log = np.empty((n, NLOG))
+        else:
+            log = out
+            if (not isinstance(log, np.ndarray) or log.shape != (n, NLOG) or log.dtype != np.float64
+                    or not log.flags.writeable or any(s % 8 for s in log.strides)):
+                raise ValueError(f"out must be a writeable float ({n}, {NLOG}) array")
+        rs, cs = (s // 8 for s in log.strides)
+        done = self._run(n, _ptr(x), _ptr(dref), _ptr(dist), stride, width, float(h),
+                         _ptr(pp), _ptr(pc), _ptr(log), rs, cs)
         if done < 0:
             raise MemoryError("closed loop: work-array allocation failed")
         return log[:done], x, int(done)

@@ -29,15 +29,37 @@ def _derivative_coefficients(coefficients) -> list[np.ndarray]:
 
 
 # s(v) = 10 v^3 - 15 v^4 + 6 v^5 (paper eq. path parameterization), differentiated by
-# numpy.polynomial rather than typed; evaluated by Horner's rule (polyval), which is
-# ~10x faster than Polynomial objects on the 20k-row grids of a mission.
+# numpy.polynomial rather than typed; evaluated by Horner's rule (``horner``: polyval's
+# operations in place), ~10x faster than Polynomial objects on a mission's 20k-row grids.
 _BLEND = _derivative_coefficients([0, 0, 0, 10, -15, 6])
+
+
+def horner(c: np.ndarray, t: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """numpy.polynomial.polynomial.polyval(t, c) (same operations, same order), written
+    into `out` (may be a strided view) without polyval's temporaries."""
+    if c.size == 1:
+        if out is None:
+            return np.full(t.shape, c[0])
+        out[...] = c[0]
+        return out
+    acc = t * c[-1]
+    acc += c[-2]
+    for ck in c[-3::-1]:
+        acc *= t
+        acc += ck
+    if out is None:
+        return acc
+    out[...] = acc
+    return out
 
 
 def min_jerk_blend(s: np.ndarray) -> np.ndarray:
     """s(v) and its derivatives 1..4 in v, as a (5, n) array."""
-    P = np.polynomial.polynomial
-    return np.stack([P.polyval(s, c) for c in _BLEND])
+    s = np.asarray(s, dtype=float)
+    out = np.empty((len(_BLEND), s.size))
+    for k, c in enumerate(_BLEND):
+        horner(c, s.ravel(), out[k])
+    return out.reshape((len(_BLEND),) + s.shape)
 
 
 @dataclass(frozen=True)
@@ -52,6 +74,11 @@ class Waypoints:
         """(n, 5, 3): position and derivatives 1..4 at times t (written into `out` if given)."""
         t = np.asarray(t, dtype=float)
         P, T = np.asarray(self.points, float), np.asarray(self.times, float)
+        out = np.empty((t.size, ORDERS, 3)) if out is None else out
+        if np.all(P == P[0]):                       # a hold (setpoint): p0, zero derivatives
+            out[:, 0] = P[0]
+            out[:, 1:] = 0.0
+            return out
         seg = np.clip(np.searchsorted(T, t, side="right") - 1, 0, len(T) - 2)
         dT = T[seg + 1] - T[seg]
         v = np.clip((t - T[seg]) / dT, 0.0, 1.0)
@@ -62,7 +89,6 @@ class Waypoints:
         scale = S.copy()
         for k in range(1, ORDERS):                  # chain rule: d^k/dt^k = rate^k d^k/dv^k
             scale[k:] *= rate
-        out = np.empty((t.size, ORDERS, 3)) if out is None else out
         np.multiply(dP[:, None, :], scale.T[:, :, None], out=out)
         out[:, 0] += P[seg]
         return out
@@ -77,10 +103,9 @@ class Polynomials:
     def sample(self, t: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         t = np.asarray(t, dtype=float)
         out = np.empty((t.size, ORDERS, 3)) if out is None else out
-        P = np.polynomial.polynomial
         for j, c in enumerate(self.coefficients):
             for k, ck in enumerate(_derivative_coefficients(c)):
-                out[:, k, j] = P.polyval(t, ck)
+                horner(ck, t, out[:, k, j])
         return out
 
 

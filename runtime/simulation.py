@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import json
 import sys
+import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
@@ -24,6 +26,7 @@ from derive import model_file
 from . import closed_loop as cl
 from . import plant as plant_mod
 from .controller import check_gain_conditions, model_functions
+from . import missions as missions_mod
 from .missions import Mission, MissionError, check_finite, load as load_mission
 
 SETTLE_BAND = 0.02          # rad: settled = tracking error stays inside +-0.02 rad
@@ -34,18 +37,60 @@ OBSERVER_BAND = 0.01        # relative: |tau_hat - tau_d| <= 1 % of |tau_d|
 def resolve_params(params) -> tuple[np.ndarray, dict, model_file.Model]:
     """None | model-file path | dict of PARAM_NAMES overrides -> (vector, dict, Model)."""
     if params is None:
-        model = model_file.load()
+        model = _load_model()
     elif isinstance(params, (str, Path)):
-        model = model_file.load(params)
+        model = _load_model(params)
     elif isinstance(params, dict):
-        model = model_file.with_parameters(model_file.load(), params)
+        model = model_file.with_parameters(_load_model(), params)
     elif isinstance(params, model_file.Model):
         model = params
     else:
-        model = model_file.with_parameters(model_file.load(), list(params))
+        model = model_file.with_parameters(_load_model(), list(params))
     values = model.parameters
     vec = np.array([values[k] for k in model_file.PARAM_NAMES], dtype=float)
     return vec, dict(zip(model_file.PARAM_NAMES, vec.tolist())), model
+
+
+# Parsed model and mission files, keyed by path and content (a rewritten file is
+# re-read): parsing the TOML cost ~0.7 ms per file per run.  Models are immutable; the
+# cached Missions stay inside simulate (it never mutates them, and returns none).
+_FILES: OrderedDict = OrderedDict()
+
+
+def _cached_file(kind: str, path: Path, load):
+    try:
+        raw = path.read_bytes()
+    except OSError:
+        return load()               # the loader reports the error
+    key = (kind, str(path), raw)
+    with _CACHE_LOCK:
+        if key in _FILES:
+            _FILES.move_to_end(key)
+            return _FILES[key]
+    val = load()
+    with _CACHE_LOCK:
+        _FILES[key] = val
+        while len(_FILES) > 32:
+            _FILES.popitem(last=False)
+    return val
+
+
+def _load_model(path=None) -> model_file.Model:
+    p = Path(path) if path is not None else model_file.DEFAULT_MODEL
+    return _cached_file("model", p, lambda: model_file.load(path))
+
+
+def _load_mission(mission) -> Mission:
+    """missions.load, memoized on the file's path and content."""
+    if isinstance(mission, Mission):
+        return mission
+    s = str(mission)
+    path = Path(s)
+    if not (s.endswith(".toml") or path.exists()):
+        if s not in missions_mod.names():
+            return load_mission(mission)      # raises the unknown-mission error
+        path = missions_mod.MISSION_DIR / f"{s}.toml"
+    return _cached_file("mission", path, lambda: load_mission(mission))
 
 
 @lru_cache(maxsize=None)
@@ -219,7 +264,7 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
     params: the plant's model (None | model-file path | PARAM_NAMES dict of overrides);
     controller_params: the controller's model (default: the plant's)."""
     wall0 = time.perf_counter()
-    m = load_mission(mission)
+    m = _load_mission(mission)
     if duration is not None:
         m = replace(m, duration=_positive("duration", duration))
     if dt is not None:
@@ -242,20 +287,23 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
     rows = loop.rows_per_step
     tgrid = _grid(m)
     reference = m.reference(ee_start(m, pc) if m.start == "initial" else None)
-    ref = reference.sample(tgrid)
-    dist = np.hstack([m.disturbance_at(tgrid), noise_at(noise, tgrid)])
-    x = initial_state(m, ref[0], pp, pc)
+    dref, ref0 = derived_rows(loop, reference, tgrid.size, m.dt / rows, pc)
+    dist = _signal_rows(m, noise, tgrid)
+    x = initial_state(m, ref0, pp, pc)
 
-    logs, done_total, status = [], 0, "completed"
+    # One log for the whole run, written in place by the C loop (no concatenation),
+    # column-major: each logged signal is contiguous for the metrics' passes below.
+    log_all = np.empty((cl.NLOG, n + 1)).T
+    done_total, status = 0, "completed"
     if m.method == "etd4":
-        log, x, done_total, status = _startup(loop, m, reference, noise, x, pp, pc, n + 1)
-        logs.append(log)
+        x, done_total, status = _startup(loop, m, reference, noise, x, pp, pc, n + 1, log_all)
     chunk = n + 1 if not progress else max(1, (n + 1) // 20)
     while done_total < n + 1 and status == "completed":
         k = min(chunk, n + 1 - done_total)
         lo = rows * done_total
-        log, x, done = loop.run(x, ref[lo:lo + rows * k + 1], dist[lo:lo + rows * k + 1], m.dt, pp, pc, k)
-        logs.append(log)
+        d = dist if dist.ndim == 1 else dist[lo:lo + rows * k + 1]
+        _, x, done = loop.run(x, None, d, m.dt, pp, pc, k, derived=dref[lo:lo + rows * k + 1],
+                              out=log_all[done_total:done_total + k])
         done_total += done
         if progress:
             print(f"\r{m.name}: t = {done_total * m.dt:7.2f} / {m.duration:.2f} s", end="", file=sys.stderr, flush=True)
@@ -263,7 +311,7 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
             status = f"diverged (non-finite state) at t = {done_total * m.dt:.4f} s"
     if progress:
         print(file=sys.stderr)
-    log = np.concatenate(logs)
+    log = log_all[:done_total]
     a = cl.split_log(log)
     a["t"] = np.arange(len(log)) * m.dt
     a["eta0"] = a["q"][:, 0:3]
@@ -301,22 +349,93 @@ STARTUP_S = 0.01            # etd4: the first 10 ms at h = dt / STARTUP_REFINE
 STARTUP_REFINE = 16
 
 
-def _startup(loop, m: Mission, reference, noise, x, pp, pc, n_max):
+def _startup(loop, m: Mission, reference, noise, x, pp, pc, n_max, out):
     """The initial shape transient (S_s(0) != 0 decays at ~3200 1/s) is not smooth on the
     scale of a 2 ms step; integrating it at dt/16 removes the first-step error (5e-5 rad
-    at dt = 2 ms otherwise), after which the solution is smooth.  Logs every dt."""
+    at dt = 2 ms otherwise), after which the solution is smooth.  Logs every dt, into
+    out[:k]; returns (state, logged rows, status)."""
     k = min(n_max, int(np.ceil(STARTUP_S / m.dt - 1e-9)))
     r = STARTUP_REFINE
     rows = loop.rows_per_step
     g = np.arange(rows * k * r + 1) * (m.dt / (rows * r))
-    coarse = _grid(m)
     noise_f = noise if noise is None or callable(noise) or np.ndim(noise) == 1 else \
-        np.column_stack([np.interp(g, coarse, c) for c in np.asarray(noise, float).T])
-    dist = np.hstack([m.disturbance_at(g), noise_at(noise_f, g)])
-    log, x, done = loop.run(x, reference.sample(g), dist, m.dt / r, pp, pc, k * r)
+        np.column_stack([np.interp(g, _grid(m), c) for c in np.asarray(noise, float).T])
+    dref, _ = derived_rows(loop, reference, g.size, m.dt / (rows * r), pc)
+    log, x, done = loop.run(x, None, _signal_rows(m, noise_f, g), m.dt / r, pp, pc, k * r, derived=dref)
+    kept = log[::r]
+    out[:len(kept)] = kept
     if done < k * r:
-        return log[::r], x, (done + r - 1) // r, f"diverged (non-finite state) at t = {done * m.dt / r:.4f} s"
-    return log[::r], x, k, "completed"
+        return x, len(kept), f"diverged (non-finite state) at t = {done * m.dt / r:.4f} s"
+    return x, k, "completed"
+
+
+def _signal_rows(m: Mission, noise, t: np.ndarray) -> np.ndarray:
+    """The closed loop's disturbance input at times t: without noise, tau_dL alone (the C
+    loop fills the zero noise columns), as one 1-D row when it is constant; otherwise
+    [tau_dL, noise] rows (cl.NDIST columns)."""
+    if noise is None:
+        if not callable(m.disturbance):
+            return m.disturbance_at(t[:1])[0]       # validated (finite, 3 numbers) at t[0]
+        return m.disturbance_at(t)
+    return np.hstack([m.disturbance_at(t), noise_at(noise, t)])
+
+
+# Reference rows and their Algorithm-1 rows depend only on the reference, the grid and
+# the controller's parameters: the most recent ones are kept (up to _ROW_CACHE_BYTES per
+# cache; a larger array is not kept) so that a repeated mission (sweeps, benchmarks)
+# skips them.  Cached arrays are read-only; the lock makes the caches safe for sweeps'
+# threads (the rows are computed outside it).
+_ROW_CACHE_BYTES = 64 << 20
+_REF_ROWS: OrderedDict = OrderedDict()
+_DERIVED_ROWS: OrderedDict = OrderedDict()
+_CACHE_LOCK = threading.Lock()
+
+
+def _reference_key(reference) -> tuple:
+    ee, sh = reference.end_effector, reference.shape
+    pts, times = np.asarray(ee.points, float), np.asarray(ee.times, float)
+    return (type(ee).__name__, pts.shape, pts.tobytes(), times.tobytes(), type(sh).__name__,
+            repr(sh.coefficients))
+
+
+def _lru_get(cache: OrderedDict, key, make):
+    with _CACHE_LOCK:
+        if key in cache:
+            cache.move_to_end(key)
+            return cache[key]
+    val = make()
+    parts = val if isinstance(val, tuple) else (val,)
+    size = sum(v.nbytes for v in parts)
+    if size > _ROW_CACHE_BYTES:
+        return val
+    for v in parts:
+        v.flags.writeable = False
+    with _CACHE_LOCK:
+        cache[key] = val
+        total = sum(sum(v.nbytes for v in (e if isinstance(e, tuple) else (e,))) for e in cache.values())
+        while total > _ROW_CACHE_BYTES:
+            _, old = cache.popitem(last=False)
+            total -= sum(v.nbytes for v in (old if isinstance(old, tuple) else (old,)))
+    return val
+
+
+def reference_rows(reference, count: int, spacing: float) -> np.ndarray:
+    """reference.sample(np.arange(count) * spacing), memoized (read-only)."""
+    key = (_reference_key(reference), int(count), float(spacing))
+    return _lru_get(_REF_ROWS, key, lambda: reference.sample(np.arange(count) * spacing))
+
+
+def derived_rows(loop, reference, count: int, spacing: float, pc) -> tuple[np.ndarray, np.ndarray]:
+    """(Algorithm-1 rows of the reference on the grid arange(count) * spacing, the first
+    reference row), memoized per loop, reference, grid and controller parameters."""
+    pc = np.ascontiguousarray(pc, dtype=float)
+    key = (loop.reference_function.name(), str(loop.library), _reference_key(reference),
+           int(count), float(spacing), pc.tobytes())
+
+    def make():
+        ref = reference_rows(reference, count, spacing)
+        return loop.derive(ref, pc), ref[0].copy()
+    return _lru_get(_DERIVED_ROWS, key, make)
 
 
 def signal_grid(mission, duration=None, dt=None) -> np.ndarray:

@@ -98,6 +98,52 @@ def test_noise_none_equals_zero_noise_exactly():
     assert all(np.array_equal(a[k], b[k]) for k in a.arrays)
 
 
+def test_disturbance_row_forms_and_log_layouts_agree_exactly():
+    """The C loop's inputs and outputs in every accepted form give the same bits: a
+    constant 1-D disturbance row, (rows, 3) rows (zero noise filled in C), full
+    (rows, NDIST) rows; a row-major log or a column-major one (simulate's)."""
+    pp, _, model = resolve_params(None)
+    loop = cl.build(PS.plant, PS.controller, 1, model.actuators)
+    n, h = 300, 5e-4                                  # > one 128-row block of the strided log
+    t = np.arange(2 * n + 1) * h / 2
+    ref = PS.reference().sample(t)
+    x0 = initial_state(PS, ref[0], pp, pp)
+    d = np.asarray(PS.disturbance, float)
+    rows3 = np.tile(d, (t.size, 1))
+    runs = [loop.run(x0, ref, dist, h, pp, pp, n)
+            for dist in (d, rows3, cl.full_dist_rows(rows3), np.r_[d, np.zeros(16)])]
+    col = np.empty((cl.NLOG, n)).T
+    runs.append(loop.run(x0, ref, d, h, pp, pp, n, out=col))
+    assert runs[-1][0].base is col.base
+    for log, x, done in runs[1:]:
+        assert done == n and np.array_equal(log, runs[0][0]) and np.array_equal(x, runs[0][1])
+    with pytest.raises(ValueError):
+        loop.run(x0, ref, rows3[:-1], h, pp, pp, n)
+
+
+def test_cached_rows_follow_the_controller_parameters_and_the_mission_file(tmp_path):
+    """The memoized reference / Algorithm-1 rows and mission files never serve stale
+    data: other controller parameters, or a rewritten mission file, change the result;
+    a repeated run gives the same bits, and the earlier result's arrays are untouched."""
+    from runtime import simulation as sim
+    a = simulate(PS, duration=0.3)
+    keep = {k: np.array(v, copy=True) for k, v in a.arrays.items()}
+    b = simulate(PS, duration=0.3, controller_params={"m1": 0.9 * resolve_params(None)[1]["m1"]})
+    assert np.abs(a["eta_qm_ref"] - b["eta_qm_ref"]).max() > 1e-4       # Algorithm 1 uses pc
+    c = simulate(PS, duration=0.3)
+    assert all(np.array_equal(a[k], c[k]) and np.array_equal(a[k], keep[k]) for k in a.arrays)
+    sim._DERIVED_ROWS.clear()
+    sim._REF_ROWS.clear()
+    assert all(np.array_equal(a[k], simulate(PS, duration=0.3)[k]) for k in a.arrays)
+    src = (missions.MISSION_DIR / "point-stabilization.toml").read_text()
+    path = tmp_path / "m.toml"
+    path.write_text(src)
+    r1 = simulate(str(path), duration=0.1)
+    path.write_text(src.replace("end_effector = [5.0, 6.0, 1.0]", "end_effector = [5.0, 6.0, 2.0]"))
+    r2 = simulate(str(path), duration=0.1)
+    assert np.allclose(r1["eta_ee_ref"][-1], [5, 6, 1]) and np.allclose(r2["eta_ee_ref"][-1], [5, 6, 2])
+
+
 def test_noise_reaches_the_controller_not_the_plant_law():
     """With noise, the controller's output equals its noise-free output at the shifted
     (measured) state, while the plant integrates the true state: q' = true qd and
