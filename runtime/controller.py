@@ -197,29 +197,14 @@ def check_gain_conditions(gains: Gains, p) -> dict:
 
 # --------------------------------------------------------------------------- kinematics
 def rotation_zyx(phi):
-    """R0 = Rz(phi_y) Ry(phi_p) Rx(phi_r) (READING-THE-PAPER conventions)."""
-    r, pch, y = phi[0], phi[1], phi[2]
-    cr, sr, cp, sp, cy, sy = ca.cos(r), ca.sin(r), ca.cos(pch), ca.sin(pch), ca.cos(y), ca.sin(y)
-    Rx = ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, cr, -sr), ca.horzcat(0, sr, cr))
-    Ry = ca.vertcat(ca.horzcat(cp, 0, sp), ca.horzcat(0, 1, 0), ca.horzcat(-sp, 0, cp))
-    Rz = ca.vertcat(ca.horzcat(cy, -sy, 0), ca.horzcat(sy, cy, 0), ca.horzcat(0, 0, 1))
-    return Rz @ Ry @ Rx
+    """R0(Phi) = Rz(phi_y) Ry(phi_p) Rx(phi_r): the generated ``attitude`` (Appendix A)."""
+    return model_functions()["attitude"](ca.vertcat(phi, 0, 0))
 
 
 def euler_rate_map(phi):
-    """T(Phi): body angular velocity = T(Phi) Phi'.  Derived, not typed: the vee of
-    R0^T R0' is linear in Phi', so T is its Jacobian in Phi'."""
-    return _euler_rate_function()(phi)
-
-
-@lru_cache(maxsize=None)
-def _euler_rate_function() -> ca.Function:
-    phi, phid = ca.SX.sym("phi", 3), ca.SX.sym("phid", 3)
-    R = rotation_zyx(phi)
-    Rdot = ca.reshape(ca.jtimes(ca.vec(R), phi, phid), 3, 3)
-    W = R.T @ Rdot
-    omega = ca.vertcat(W[2, 1], W[0, 2], W[1, 0])
-    return ca.Function("T", [phi], [ca.substitute(ca.jacobian(omega, phid), phid, ca.DM.zeros(3))])
+    """T(Phi), body angular velocity = T(Phi) Phi': the generated ``euler_rate_map``
+    (the Jacobian in Phi' of vee(R0^T R0'), derived in derive/kinematics.py)."""
+    return model_functions()["euler_rate_map"](ca.vertcat(phi, 0, 0))
 
 
 def desired_roll_pitch(u, yaw, floor=None):

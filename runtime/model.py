@@ -145,9 +145,17 @@ def _batch_rows(name, ins, args):
     return conv, rows
 
 
+def _split_params(ins, p):
+    """(the caller's inputs, the trailing parameter argument or ()): pure kinematics
+    such as ``attitude`` take no parameter vector."""
+    if ins and ins[-1][0] == "p":
+        return ins[:-1], (p,)
+    return ins, ()
+
+
 def _c_method(name, ins, outs, ext_fn, p):
     shape = _out_shape(outs)
-    user_ins = ins[:-1]
+    user_ins, pa = _split_params(ins, p)
     n = len(user_ins)
     ndarray, empty = np.ndarray, np.empty
 
@@ -159,13 +167,13 @@ def _c_method(name, ins, outs, ext_fn, p):
         if type(a0) is ndarray and a0.ndim == 1 and all(type(a) is ndarray and a.ndim == 1 for a in args):
             out = empty(shape)
             try:
-                ext_fn(out, *args, p)
+                ext_fn(out, *args, *pa)
                 return out
             except TypeError:       # not float64 / not contiguous: take the general path
                 pass
         conv, rows = _batch_rows(name, user_ins, args)
         out = empty(shape if rows is None else (rows, *shape))
-        ext_fn(out, *conv, p)
+        ext_fn(out, *conv, *pa)
         return out
 
     method.__name__ = name
@@ -175,7 +183,7 @@ def _c_method(name, ins, outs, ext_fn, p):
 
 def _casadi_method(name, ins, outs, fn, p):
     shape = _out_shape(outs)
-    user_ins = ins[:-1]
+    user_ins, pa = _split_params(ins, p)
     maps = {}
 
     def method(*args):
@@ -189,12 +197,12 @@ def _casadi_method(name, ins, outs, fn, p):
                 raise ValueError(f"{name}: {arg}[{idx}] = {float(a[tuple(bad[0])])!r} is not finite "
                                  "(inputs must be finite)")
         if rows is None:
-            return np.asarray(fn(*conv, p), dtype=float).reshape(shape)
+            return np.asarray(fn(*conv, *pa), dtype=float).reshape(shape)
         if rows not in maps:
             maps[rows] = fn.map(rows)
         cols = [a.T if a.ndim == 2 else a for a in conv]
         # map() concatenates the outputs horizontally: rows x (N * cols)
-        res = np.asarray(maps[rows](*cols, p), dtype=float)
+        res = np.asarray(maps[rows](*cols, *pa), dtype=float)
         if len(shape) == 1:
             return res.T.copy()
         return res.reshape(shape[0], rows, shape[1]).transpose(1, 0, 2).copy()

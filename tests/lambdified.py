@@ -16,7 +16,8 @@ def _fn(name: str, with_qd: bool):
     d = derive_file()
     arr = {"M": d.lag.M, "C": d.lag.C, "G": d.lag.G, "N": d.dec.N, "M_S": d.dec.M_S,
            "C_S": d.dec.C_S, "eta_qm": d.kin.eta_qm, "eta_ee": d.kin.eta_ee,
-           "B": d.dec.B, "Ndot_zd": d.dec.Ndot_zd, "ee_offset": d.dec.ee_offset}[name]
+           "B": d.dec.B, "Ndot_zd": d.dec.Ndot_zd, "ee_offset": d.dec.ee_offset,
+           "R0": d.kin.R0, "T": d.kin.T}[name]
     q, qd, p = A.sympy_symbols()
     args = (q, qd, p) if with_qd else (q, p)
     return sp.lambdify(args, A.to_sympy(arr), modules="numpy", cse=True)

@@ -62,17 +62,20 @@ def _reference(name, q, qd, tau, p):
         "system_com": lambda: L.quantity("eta_qm", q, p).ravel(),
         "end_effector": lambda: L.quantity("eta_ee", q, p).ravel(),
         "com_reference": lambda: tau[:3] + L.quantity("ee_offset", q, p).ravel(),
+        "attitude": lambda: L.quantity("R0", q, p),
+        "euler_rate_map": lambda: L.quantity("T", q, p),
     }[name]()
     args = {"mass_matrix": (q,), "coriolis_matrix": (q, qd), "gravity": (q,), "bias": (q, qd),
             "forward_dynamics": (q, qd, tau), "locked_map": (z,), "B": (z,), "shape_mass_matrix": (z,),
             "shape_coriolis_matrix": (z, zd), "locked_map_rate": (z, zd), "system_com": (q,),
-            "end_effector": (q,), "com_reference": (tau[:3], z)}[name]
+            "end_effector": (q,), "com_reference": (tau[:3], z), "attitude": (z,),
+            "euler_rate_map": (z,)}[name]
     return args, ref
 
 
 NAMES = ("mass_matrix", "coriolis_matrix", "gravity", "bias", "forward_dynamics", "locked_map", "B",
          "shape_mass_matrix", "shape_coriolis_matrix", "locked_map_rate", "system_com", "end_effector",
-         "com_reference")
+         "com_reference", "attitude", "euler_rate_map")
 
 
 @pytest.mark.parametrize("name", NAMES)

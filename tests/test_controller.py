@@ -33,6 +33,12 @@ def test_rotation_matches_generated_kinematics():
         q = np.r_[RNG.normal(size=3), RNG.normal(size=3), 0.0, 0.0]
         ee = np.asarray(F["end_effector"](q, P)).ravel() - q[:3]
         assert np.allclose(ee, np.asarray(R(q[3:6])) @ [0, 0, -P[14]], atol=1e-13)
+        r, pch, y = q[3:6]
+        c, s = np.cos, np.sin
+        Rx = [[1, 0, 0], [0, c(r), -s(r)], [0, s(r), c(r)]]
+        Ry = [[c(pch), 0, s(pch)], [0, 1, 0], [-s(pch), 0, c(pch)]]
+        Rz = [[c(y), -s(y), 0], [s(y), c(y), 0], [0, 0, 1]]
+        assert np.allclose(np.asarray(R(q[3:6])), np.array(Rz) @ Ry @ Rx, atol=1e-14)
 
 
 def test_euler_rate_map_is_body_angular_velocity():

@@ -1910,6 +1910,55 @@ void qrm_locked_map_rate(const double *zeta, const double *zeta_dot, const doubl
     Ndot_zd[2] = -t36*(c_phi_p*c_phi_r*t26 + c_phi_p*s_phi_r*t33 - s_phi_p*t34);
 }
 
+/* R0(Phi) = Rz(phi_y) Ry(phi_p) Rx(phi_r), Appendix A.
+ *   zeta[5]: shape variables [phi_r phi_p phi_y theta1 theta2]
+ *   R0[9]: 3x3 row-major (output)
+ */
+void qrm_attitude(const double *zeta, double *R0)
+{
+    /* 18 operations after CSE */
+    const double s_phi_r = sin(zeta[0]);
+    const double c_phi_r = cos(zeta[0]);
+    const double s_phi_p = sin(zeta[1]);
+    const double c_phi_p = cos(zeta[1]);
+    const double s_phi_y = sin(zeta[2]);
+    const double c_phi_y = cos(zeta[2]);
+    const double t0 = c_phi_r*s_phi_y;
+    const double t1 = s_phi_r*s_phi_y;
+    const double t2 = c_phi_r*c_phi_y;
+    R0[0] = c_phi_p*c_phi_y;
+    R0[1] = c_phi_y*s_phi_p*s_phi_r - t0;
+    R0[2] = s_phi_p*t2 + t1;
+    R0[3] = c_phi_p*s_phi_y;
+    R0[4] = s_phi_p*t1 + t2;
+    R0[5] = -c_phi_y*s_phi_r + s_phi_p*t0;
+    R0[6] = -s_phi_p;
+    R0[7] = c_phi_p*s_phi_r;
+    R0[8] = c_phi_p*c_phi_r;
+}
+
+/* T(Phi): body angular velocity omega_b = T(Phi) Phi', eq. (equ:angu_velocity).
+ *   zeta[5]: shape variables [phi_r phi_p phi_y theta1 theta2]
+ *   T[9]: 3x3 row-major (output)
+ */
+void qrm_euler_rate_map(const double *zeta, double *T)
+{
+    /* 4 operations after CSE */
+    const double s_phi_r = sin(zeta[0]);
+    const double c_phi_r = cos(zeta[0]);
+    const double s_phi_p = sin(zeta[1]);
+    const double c_phi_p = cos(zeta[1]);
+    T[0] = 1;
+    T[1] = 0;
+    T[2] = -s_phi_p;
+    T[3] = 0;
+    T[4] = c_phi_r;
+    T[5] = c_phi_p*s_phi_r;
+    T[6] = 0;
+    T[7] = -s_phi_r;
+    T[8] = c_phi_p*c_phi_r;
+}
+
 /* eta_qm(q), the system centre of mass, eq. (3).
  *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
  *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g

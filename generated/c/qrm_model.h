@@ -94,6 +94,18 @@ void qrm_shape_coriolis_matrix(const double *zeta, const double *zeta_dot, const
  */
 void qrm_locked_map_rate(const double *zeta, const double *zeta_dot, const double *p, double *Ndot_zd);
 
+/* R0(Phi) = Rz(phi_y) Ry(phi_p) Rx(phi_r), Appendix A.
+ *   zeta[5]: shape variables [phi_r phi_p phi_y theta1 theta2]
+ *   R0[9]: 3x3 row-major (output)
+ */
+void qrm_attitude(const double *zeta, double *R0);
+
+/* T(Phi): body angular velocity omega_b = T(Phi) Phi', eq. (equ:angu_velocity).
+ *   zeta[5]: shape variables [phi_r phi_p phi_y theta1 theta2]
+ *   T[9]: 3x3 row-major (output)
+ */
+void qrm_euler_rate_map(const double *zeta, double *T);
+
 /* eta_qm(q), the system centre of mass, eq. (3).
  *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
  *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g

@@ -243,6 +243,40 @@ static PyObject *py_locked_map_rate(PyObject *self, PyObject *const *args, Py_ss
     Py_RETURN_NONE;
 }
 
+static PyObject *py_attitude(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char *const names[] = { "zeta" };
+    static const Py_ssize_t sizes[] = { 5 };
+    Py_buffer b[2];
+    Py_ssize_t rows, r, stride[1];
+    double *out;
+    (void)self;
+    if (qrm_acquire(args, nargs, "attitude", 1, names, sizes, 9, b, &rows, stride) < 0)
+        return NULL;
+    out = (double *)b[0].buf;
+    for (r = 0; r < rows; ++r)
+        qrm_attitude((const double *)b[1].buf + r * stride[0], out + r * 9);
+    qrm_release(b, 2);
+    Py_RETURN_NONE;
+}
+
+static PyObject *py_euler_rate_map(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char *const names[] = { "zeta" };
+    static const Py_ssize_t sizes[] = { 5 };
+    Py_buffer b[2];
+    Py_ssize_t rows, r, stride[1];
+    double *out;
+    (void)self;
+    if (qrm_acquire(args, nargs, "euler_rate_map", 1, names, sizes, 9, b, &rows, stride) < 0)
+        return NULL;
+    out = (double *)b[0].buf;
+    for (r = 0; r < rows; ++r)
+        qrm_euler_rate_map((const double *)b[1].buf + r * stride[0], out + r * 9);
+    qrm_release(b, 2);
+    Py_RETURN_NONE;
+}
+
 static PyObject *py_system_com(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     static const char *const names[] = { "q", "p" };
@@ -377,6 +411,8 @@ static PyMethodDef qrm_methods[] = {
     {"shape_mass_matrix", (PyCFunction)(void (*)(void))py_shape_mass_matrix, METH_FASTCALL, "shape_mass_matrix(out, zeta, p)"},
     {"shape_coriolis_matrix", (PyCFunction)(void (*)(void))py_shape_coriolis_matrix, METH_FASTCALL, "shape_coriolis_matrix(out, zeta, zeta_dot, p)"},
     {"locked_map_rate", (PyCFunction)(void (*)(void))py_locked_map_rate, METH_FASTCALL, "locked_map_rate(out, zeta, zeta_dot, p)"},
+    {"attitude", (PyCFunction)(void (*)(void))py_attitude, METH_FASTCALL, "attitude(out, zeta)"},
+    {"euler_rate_map", (PyCFunction)(void (*)(void))py_euler_rate_map, METH_FASTCALL, "euler_rate_map(out, zeta)"},
     {"system_com", (PyCFunction)(void (*)(void))py_system_com, METH_FASTCALL, "system_com(out, q, p)"},
     {"end_effector", (PyCFunction)(void (*)(void))py_end_effector, METH_FASTCALL, "end_effector(out, q, p)"},
     {"end_effector_jacobian", (PyCFunction)(void (*)(void))py_end_effector_jacobian, METH_FASTCALL, "end_effector_jacobian(out, q, p)"},
@@ -398,7 +434,7 @@ PyMODINIT_FUNC PyInit_qrm_ext(void)
     if (m == NULL)
         return NULL;
     /* Same literal as the CasADi module's SIGNATURES / PARAM_NAMES / GEOMETRY (ast.literal_eval). */
-    if (PyModule_AddStringConstant(m, "SIGNATURES", "(('mass_matrix', (('q', 8), ('p', 16)), (('M', 8, 8),)), ('coriolis_matrix', (('q', 8), ('qd', 8), ('p', 16)), (('C', 8, 8),)), ('gravity', (('q', 8), ('p', 16)), (('G', 8, 1),)), ('bias', (('q', 8), ('qd', 8), ('p', 16)), (('h', 8, 1),)), ('locked_map', (('zeta', 5), ('p', 16)), (('N', 3, 5),)), ('B', (('zeta', 5), ('p', 16)), (('B', 8, 8),)), ('shape_mass_matrix', (('zeta', 5), ('p', 16)), (('M_S', 5, 5),)), ('shape_coriolis_matrix', (('zeta', 5), ('zeta_dot', 5), ('p', 16)), (('C_S', 5, 5),)), ('locked_map_rate', (('zeta', 5), ('zeta_dot', 5), ('p', 16)), (('Ndot_zd', 3, 1),)), ('system_com', (('q', 8), ('p', 16)), (('eta_qm', 3, 1),)), ('end_effector', (('q', 8), ('p', 16)), (('eta_ee', 3, 1),)), ('end_effector_jacobian', (('q', 8), ('p', 16)), (('J_ee', 3, 8),)), ('system_com_jacobian', (('q', 8), ('p', 16)), (('J_qm', 3, 8),)), ('com_reference', (('eta_ee_d', 3), ('zeta_d', 5), ('p', 16)), (('eta_qm_d', 3, 1),)), ('forward_dynamics', (('q', 8), ('qd', 8), ('tau', 8), ('p', 16)), (('qdd', 8, 1),)))") < 0
+    if (PyModule_AddStringConstant(m, "SIGNATURES", "(('mass_matrix', (('q', 8), ('p', 16)), (('M', 8, 8),)), ('coriolis_matrix', (('q', 8), ('qd', 8), ('p', 16)), (('C', 8, 8),)), ('gravity', (('q', 8), ('p', 16)), (('G', 8, 1),)), ('bias', (('q', 8), ('qd', 8), ('p', 16)), (('h', 8, 1),)), ('locked_map', (('zeta', 5), ('p', 16)), (('N', 3, 5),)), ('B', (('zeta', 5), ('p', 16)), (('B', 8, 8),)), ('shape_mass_matrix', (('zeta', 5), ('p', 16)), (('M_S', 5, 5),)), ('shape_coriolis_matrix', (('zeta', 5), ('zeta_dot', 5), ('p', 16)), (('C_S', 5, 5),)), ('locked_map_rate', (('zeta', 5), ('zeta_dot', 5), ('p', 16)), (('Ndot_zd', 3, 1),)), ('attitude', (('zeta', 5),), (('R0', 3, 3),)), ('euler_rate_map', (('zeta', 5),), (('T', 3, 3),)), ('system_com', (('q', 8), ('p', 16)), (('eta_qm', 3, 1),)), ('end_effector', (('q', 8), ('p', 16)), (('eta_ee', 3, 1),)), ('end_effector_jacobian', (('q', 8), ('p', 16)), (('J_ee', 3, 8),)), ('system_com_jacobian', (('q', 8), ('p', 16)), (('J_qm', 3, 8),)), ('com_reference', (('eta_ee_d', 3), ('zeta_d', 5), ('p', 16)), (('eta_qm_d', 3, 1),)), ('forward_dynamics', (('q', 8), ('qd', 8), ('tau', 8), ('p', 16)), (('qdd', 8, 1),)))") < 0
         || PyModule_AddStringConstant(m, "PARAM_NAMES", "('m0', 'm1', 'I0xx', 'I0yy', 'I0zz', 'I0xy', 'I0xz', 'I0yz', 'I1xx', 'I1yy', 'I1zz', 'I1xy', 'I1xz', 'I1yz', 'l', 'g')") < 0
         || PyModule_AddStringConstant(m, "GEOMETRY", "{'mount': (0.0, 0.0, 0.0), 'com': (0.0, 0.0, -0.5), 'end_effector': (0.0, 0.0, -1.0), 'axes': ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0))}") < 0) {
         Py_DECREF(m);

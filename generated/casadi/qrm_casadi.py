@@ -28,6 +28,8 @@ SIGNATURES = (
     ("shape_mass_matrix", (("zeta", 5), ("p", 16), ), (("M_S", 5, 5), )),
     ("shape_coriolis_matrix", (("zeta", 5), ("zeta_dot", 5), ("p", 16), ), (("C_S", 5, 5), )),
     ("locked_map_rate", (("zeta", 5), ("zeta_dot", 5), ("p", 16), ), (("Ndot_zd", 3, 1), )),
+    ("attitude", (("zeta", 5), ), (("R0", 3, 3), )),
+    ("euler_rate_map", (("zeta", 5), ), (("T", 3, 3), )),
     ("system_com", (("q", 8), ("p", 16), ), (("eta_qm", 3, 1), )),
     ("end_effector", (("q", 8), ("p", 16), ), (("eta_ee", 3, 1), )),
     ("end_effector_jacobian", (("q", 8), ("p", 16), ), (("J_ee", 3, 8), )),
@@ -1847,6 +1849,49 @@ def _locked_map_rate(zeta, zeta_dot, p):
     Ndot_zd[1, 0] = -t36*(s_phi_y*t35 + t26*(-c_phi_y*s_phi_r + s_phi_p*t27) + t33*(s_phi_p*t0 + t1))
     Ndot_zd[2, 0] = -t36*(c_phi_p*c_phi_r*t26 + c_phi_p*s_phi_r*t33 - s_phi_p*t34)
     return densify(Ndot_zd)
+
+
+def _attitude(zeta):
+    """R0(Phi) = Rz(phi_y) Ry(phi_p) Rx(phi_r), Appendix A."""
+    s_phi_r = sin(zeta[0])
+    c_phi_r = cos(zeta[0])
+    s_phi_p = sin(zeta[1])
+    c_phi_p = cos(zeta[1])
+    s_phi_y = sin(zeta[2])
+    c_phi_y = cos(zeta[2])
+    t0 = c_phi_r*s_phi_y
+    t1 = s_phi_r*s_phi_y
+    t2 = c_phi_r*c_phi_y
+    R0 = SX(3, 3)
+    R0[0, 0] = c_phi_p*c_phi_y
+    R0[0, 1] = c_phi_y*s_phi_p*s_phi_r - t0
+    R0[0, 2] = s_phi_p*t2 + t1
+    R0[1, 0] = c_phi_p*s_phi_y
+    R0[1, 1] = s_phi_p*t1 + t2
+    R0[1, 2] = -c_phi_y*s_phi_r + s_phi_p*t0
+    R0[2, 0] = -s_phi_p
+    R0[2, 1] = c_phi_p*s_phi_r
+    R0[2, 2] = c_phi_p*c_phi_r
+    return densify(R0)
+
+
+def _euler_rate_map(zeta):
+    """T(Phi): body angular velocity omega_b = T(Phi) Phi', eq. (equ:angu_velocity)."""
+    s_phi_r = sin(zeta[0])
+    c_phi_r = cos(zeta[0])
+    s_phi_p = sin(zeta[1])
+    c_phi_p = cos(zeta[1])
+    T = SX(3, 3)
+    T[0, 0] = 1
+    T[0, 1] = 0
+    T[0, 2] = -s_phi_p
+    T[1, 0] = 0
+    T[1, 1] = c_phi_r
+    T[1, 2] = c_phi_p*s_phi_r
+    T[2, 0] = 0
+    T[2, 1] = -s_phi_r
+    T[2, 2] = c_phi_p*c_phi_r
+    return densify(T)
 
 
 def _system_com(q, p):
