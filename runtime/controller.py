@@ -183,7 +183,11 @@ def check_gain_conditions(gains: Gains, p) -> dict:
     m = m0 + m1
     n2 = 5.0 * m1**2 * l**2 / (4.0 * m**2)
     gbar = gains.gamma_l - gains.eps1 / 2.0
-    rate = 2.0 * min(min(gains.K_l_bar), min(gains.K_s_bar), gbar - n2 / (2 * gains.eps2))
+    gamma = gbar - n2 / (2 * gains.eps2)
+    # V = 1/2 m |S_l|^2 + 1/2 |tau~|^2 + 1/2 S_s^T M_S S_s: the decay rate carries the
+    # weights m and lambda_max(M_S) (docs/paper-errata.md item 10), sampled over zeta.
+    ms_max = _max_shape_inertia(tuple(p))
+    rate = 2.0 * min(min(gains.K_l_bar) / m, min(gains.K_s_bar) / ms_max, gamma)
     return {
         "N_norm_sq_bound": n2,
         "gamma_bar": gbar,
@@ -191,8 +195,21 @@ def check_gain_conditions(gains: Gains, p) -> dict:
         "gamma_bar > |N|^2/(2 eps2)": bool(gbar > n2 / (2.0 * gains.eps2)),
         "K_l - I/(2 eps1) > 0": bool(min(gains.K_l) - 1 / (2 * gains.eps1) > 0),
         "K_s - eps2/2 I > 0": bool(min(gains.K_s) - gains.eps2 / 2 > 0),
-        "Gamma (lower bound on V decay rate, 1/s)": rate,
+        "Gamma, paper's formula 2 min(Kbar_l, Kbar_s, gamma) (1/s)":
+            2.0 * min(min(gains.K_l_bar), min(gains.K_s_bar), gamma),
+        "lambda_max(M_S), max over 512 sampled zeta": ms_max,
+        "Gamma with the weights of V, 2 min(Kbar_l/m, Kbar_s/lambda_max(M_S), gamma) (1/s)": rate,
     }
+
+
+@lru_cache(maxsize=8)
+def _max_shape_inertia(p: tuple) -> float:
+    """Largest eigenvalue of M_S over 512 seeded random shapes (a sampled bound)."""
+    zeta = np.random.default_rng(0).uniform(-np.pi, np.pi, size=(512, 5))
+    zeta[:, 1] = np.clip(zeta[:, 1], -1.5, 1.5)
+    F = model_functions()["shape_mass_matrix"].map(512)
+    Ms = np.asarray(F(zeta.T, np.asarray(p))).reshape(5, 512, 5).transpose(1, 0, 2)
+    return float(np.linalg.eigvalsh(Ms).max())
 
 
 # --------------------------------------------------------------------------- kinematics
