@@ -132,14 +132,6 @@ def is_zero(A) -> bool:
 
 
 @lru_cache(maxsize=None)
-def angle_subs():
-    """sympy substitution s_k -> sin(q_k), c_k -> cos(q_k) (for printing and checks)."""
-    import sympy as sp
-    return {sp.Symbol(f"s_{a}"): sp.sin(sp.Symbol(a)) for a in ANGLES} | \
-           {sp.Symbol(f"c_{a}"): sp.cos(sp.Symbol(a)) for a in ANGLES}
-
-
-@lru_cache(maxsize=None)
 def sympy_symbols():
     """The sympy symbols used when leaving the ring: q, qd, params (PARAMS order)."""
     import sympy as sp
