@@ -136,20 +136,26 @@ def test_mass_matrix_rate_is_C_plus_C_transpose(models):
         q, qd, _ = (s[0] for s in _states(1))
         dM = (m.mass_matrix(q + h * qd) - m.mass_matrix(q - h * qd)) / (2 * h)
         C = m.coriolis_matrix(q, qd)
-        assert np.abs(dM - (C + C.T)).max() <= np.sqrt(h) * max(1.0, np.abs(dM).max())
+        # Central difference error: truncation O(h^2 |d3M|) ~ 1e-12 plus rounding
+        # ~ eps |M| / h ~ 2e-16 * 6 / 1e-6 ~ 1e-9; measured 7e-11..1e-10 (relative).
+        assert np.abs(dM - (C + C.T)).max() <= 1e-7 * max(1.0, np.abs(dM).max())
 
 
 def test_shape_system_from_locked_map(models):
-    """q' = B nu and M_S = Mt22 - m N^T N (eqs. (20), (22)) at a random state, numerically."""
-    m = models["c"]
-    q = _states(1)[0][0]
-    z = q[3:]
-    M, N = m.mass_matrix(q), m.locked_map(z)
-    mass = m.params[0] + m.params[1]
-    _close(N, -M[:3, 3:] / mass)
-    _close(m.shape_mass_matrix(z), M[3:, 3:] - mass * N.T @ N)
-    B = m.B(z)
-    _close(B[:3, 3:], N)
+    """The passive decomposition q' = B nu, nu = (eta_qm', zeta') (eqs. (20), (22)):
+    in the new velocities the kinetic energy splits, B^T M B = blockdiag(m I3, M_S), and
+    gravity acts on the CoM only, B^T G = [m g e3; 0] (both backends, random states)."""
+    for m in models.values():
+        mass, g = m.params[0] + m.params[1], m.params[15]
+        for q in _states(3)[0]:
+            z = q[3:]
+            M, N, B = m.mass_matrix(q), m.locked_map(z), m.B(z)
+            _close(N, -M[:3, 3:] / mass)
+            blocks = np.zeros((8, 8))
+            blocks[:3, :3] = mass * np.eye(3)
+            blocks[3:, 3:] = m.shape_mass_matrix(z)
+            _close(B.T @ M @ B, blocks)
+            _close(B.T @ m.gravity(q), np.r_[0.0, 0.0, mass * g, np.zeros(5)])
 
 
 def test_casadi_signatures_match_the_c_header(models):

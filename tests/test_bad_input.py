@@ -42,7 +42,7 @@ MISSION_CASES = [
     ("unknown-key", edited(MISSION, "initial.velocity", [0, 0, 0]), ["initial.velocity", "unknown key"]),
     ("missing-reference", edited(MISSION, "reference", delete=True), ["reference", "missing"]),
     ("pitch-at-singularity", edited(MISSION, "initial.attitude", [0.0, 1.5707963, 0.0]),
-     ["initial.attitude[1]", "Euler"]),
+     ["initial.attitude[1]", "1.5707963", "Euler"]),
     ("dt-too-large", edited(MISSION, "integrator.dt", 0.003), ["integrator.dt", "0.003"]),
     ("zero-dt", edited(MISSION, "integrator.dt", 0.0), ["integrator.dt", "0.0"]),
     ("bad-law", edited(MISSION, "controller.law", "lqr"), ["controller.law", "'lqr'", "ndobc"]),
@@ -66,13 +66,13 @@ SPEC_CASES = [
     ("unknown-mission", edited(SPEC, "mission", "hover"), ["mission", "hover"]),
     ("mismatch-too-big", edited(SPEC, "scenario.0.mismatch", 0.9), ["scenario[0].mismatch", "0.9"]),
     ("zero-frequency", edited(SPEC, "scenario.0.disturbance.frequency", [0.0, 1.0]),
-     ["scenario[0].disturbance.frequency"]),
-    ("reversed-range", edited(SPEC, "scenario.0.disturbance.step_time", [2.0, 1.0]), ["step_time", "low <= high"]),
+     ["scenario[0].disturbance.frequency", "[0.0, 1.0]", "positive"]),
+    ("reversed-range", edited(SPEC, "scenario.0.disturbance.step_time", [2.0, 1.0]), ["step_time", "[2.0, 1.0]", "low <= high"]),
     ("noise-string", edited(SPEC, "scenario.0.noise.position", "1mm"), ["scenario[0].noise.position", "'1mm'"]),
     ("unknown-scenario-key", edited(SPEC, "scenario.0.wind", 3), ["scenario[0].wind", "unknown key"]),
     ("no-scenarios", edited(SPEC, "scenario", []), ["scenario", "non-empty"]),
     ("dt-too-large", edited(SPEC, "dt", 0.01), ["dt", "0.01"]),
-    ("too-many-steps", edited(SPEC, "duration", 1e5), ["duration", "steps"]),
+    ("too-many-steps", edited(SPEC, "duration", 1e5), ["duration", "100000.0", "steps"]),
 ]
 
 

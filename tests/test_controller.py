@@ -25,20 +25,20 @@ def test_christoffel_product_equals_generated_shape_coriolis():
 
 
 def test_rotation_matches_generated_kinematics():
-    """R0 here (ZYX) is the R0 of the model: the arm at Theta = 0 hangs along -R0 e3."""
-    F = C.model_functions()
+    """R0 (the generated ``attitude``) is Rz(yaw) Ry(pitch) Rx(roll), written out here
+    independently, and a proper rotation (R^T R = I, det R = 1)."""
     phi = ca.SX.sym("phi", 3)
     R = ca.Function("R", [phi], [C.rotation_zyx(phi)])
     for _ in range(5):
-        q = np.r_[RNG.normal(size=3), RNG.normal(size=3), 0.0, 0.0]
-        ee = np.asarray(F["end_effector"](q, P)).ravel() - q[:3]
-        assert np.allclose(ee, np.asarray(R(q[3:6])) @ [0, 0, -P[14]], atol=1e-13)
-        r, pch, y = q[3:6]
+        r, pch, y = RNG.normal(size=3) * 2
         c, s = np.cos, np.sin
         Rx = [[1, 0, 0], [0, c(r), -s(r)], [0, s(r), c(r)]]
         Ry = [[c(pch), 0, s(pch)], [0, 1, 0], [-s(pch), 0, c(pch)]]
         Rz = [[c(y), -s(y), 0], [s(y), c(y), 0], [0, 0, 1]]
-        assert np.allclose(np.asarray(R(q[3:6])), np.array(Rz) @ Ry @ Rx, atol=1e-14)
+        R0 = np.asarray(R([r, pch, y]))
+        assert np.allclose(R0, np.array(Rz) @ Ry @ Rx, atol=1e-14)
+        assert np.allclose(R0.T @ R0, np.eye(3), atol=1e-14)
+        assert np.linalg.det(R0) == pytest.approx(1.0, abs=1e-14)
 
 
 def test_euler_rate_map_is_body_angular_velocity():
@@ -67,10 +67,24 @@ def test_desired_roll_pitch_aligns_thrust_axis():
 
 
 def test_mixer_inverts_remark2():
-    A = C.mixer_matrix(1e-5, 1e-7, 0.25)
-    w2 = RNG.uniform(1e5, 4e6, size=4)
-    assert np.allclose(np.linalg.solve(A, A @ w2), w2)
-    assert np.isclose((A @ w2)[0], 1e-5 * w2.sum())
+    """Remark 2's mixer [u_t; tau_b] = A w^2 against the body wrench computed from the
+    rotors: rotor i at r_i in the body plane pushes a w_i^2 along body z, so
+    tau_b = sum r_i x (0, 0, a w_i^2) + (0, 0, s_i b w_i^2).  The rows of A
+    ([a l, 0, -a l, 0], [0, -a l, 0, a l], [b, -b, b, -b]) correspond to rotors 1..4 at
+    +y, +x, -y, -x (distance l) with drag-torque signs s = +, -, +, -; that layout is
+    what is checked (the model file gives only l, not the layout)."""
+    a, b, arm = 1e-5, 1e-7, 0.25
+    A = C.mixer_matrix(a, b, arm)
+    r = arm * np.array([[0.0, 1, 0], [1, 0, 0], [0, -1, 0], [-1, 0, 0]])
+    spin = np.array([1.0, -1.0, 1.0, -1.0])
+    for _ in range(5):
+        w2 = RNG.uniform(1e5, 4e6, size=4)
+        f = np.outer(a * w2, [0.0, 0.0, 1.0])                       # rotor thrusts, body frame
+        torque = np.cross(r, f).sum(axis=0) + [0.0, 0.0, b * (spin * w2).sum()]
+        ub = A @ w2
+        assert ub[0] == pytest.approx(f[:, 2].sum(), rel=1e-14)
+        assert np.allclose(ub[1:], torque, rtol=1e-14, atol=1e-14 * np.abs(torque).max())
+    assert np.linalg.cond(A) < 1e6                    # the loop uses inv(A) (rotor speeds)
 
 
 def test_uct_derivatives_match_finite_differences_along_the_model():
@@ -92,23 +106,39 @@ def test_uct_derivatives_match_finite_differences_along_the_model():
         return np.asarray(f(x1 + s * x2, x2 + s * a, z + s * zd, phi + s * phid, phid, R + s * Rd, P)[0]).ravel()
     assert np.allclose((at(h) - at(-h)) / (2 * h), u1, rtol=1e-6, atol=1e-7)
 
+    # u_ct'' = d/dt u_ct' along the same field (measured agreement ~1e-8, |u2| ~ 11).
+    def at1(s):
+        return np.asarray(f(x1 + s * x2, x2 + s * a, z + s * zd, phi + s * phid, phid, R + s * Rd, P)[1]).ravel()
+    assert np.abs(u2).max() > 1.0                     # not a trivially zero comparison
+    assert np.allclose((at1(h) - at1(-h)) / (2 * h), u2, rtol=1e-6, atol=1e-7)
+
+
+# Gimbal lock of the arm (zeta = roll, pitch, yaw, theta1, theta2): Claim 1's bound is attained there.
+ZETA_LOCK = np.array([np.pi / 2, np.pi / 2, 0.0, np.pi / 2, np.pi / 2])
+
+
+def _frobenius_sq(zeta):
+    N = np.asarray(C.model_functions()["locked_map"](zeta, P))
+    return float(np.trace(N.T @ N))
+
 
 def test_gain_conditions_of_table_I():
     g = C.Gains()
     c = C.check_gain_conditions(g, P)
-    assert np.isclose(c["N_norm_sq_bound"], 5 * 1**2 * 0.5**2 / (4 * 36))
+    # The bound the conditions use is |N|_F^2 of the generated N where it is attained.
+    assert c["N_norm_sq_bound"] == pytest.approx(_frobenius_sq(ZETA_LOCK), rel=1e-12)
     assert all(v for k, v in c.items() if isinstance(v, bool))
     bad = C.check_gain_conditions(C.Gains(eps1=9.0), P)   # gamma_l = 4 < eps1/2
     assert not bad["gamma_l > eps1/2"]
 
 
 def test_claim1_bound_holds_on_random_configurations():
-    """|N|^2 <= 5 m1^2 l^2 / (4 m^2) (Claim 1) for the generated N."""
-    F = C.model_functions()
+    """trace(N^T N) <= 5 m1^2 l^2 / (4 m^2) (Claim 1, Frobenius norm) for the generated N,
+    with equality at the gimbal lock ZETA_LOCK (measured: random max 0.99 x bound)."""
     bound = C.check_gain_conditions(C.Gains(), P)["N_norm_sq_bound"]
-    worst = max(np.linalg.norm(np.asarray(F["locked_map"](z, P)), 2) ** 2
-                for z in RNG.uniform(-np.pi, np.pi, size=(200, 5)))
+    worst = max(_frobenius_sq(z) for z in RNG.uniform(-np.pi, np.pi, size=(200, 5)))
     assert worst <= bound * (1 + 1e-12)
+    assert _frobenius_sq(ZETA_LOCK) == pytest.approx(bound, rel=1e-12)
 
 
 def test_min_jerk_boundary_conditions_and_derivatives():
@@ -118,7 +148,9 @@ def test_min_jerk_boundary_conditions_and_derivatives():
     t = np.linspace(1.0, 4.0, 3001)
     r = w.sample(t)
     for k in range(1, 5):   # each derivative is the numerical derivative of the previous
-        assert np.allclose(np.gradient(r[:, k - 1], t, axis=0)[5:-5], r[5:-5, k], atol=5e-3 * 10**k)
+        # measured max error / max|r_k|: 6e-7, 1.2e-6, 2e-7, 2e-13 for k = 1..4
+        assert np.allclose(np.gradient(r[:, k - 1], t, axis=0)[5:-5], r[5:-5, k],
+                           rtol=0, atol=1e-4 * np.abs(r[:, k]).max())
 
 
 def test_bad_controller_field_is_named():

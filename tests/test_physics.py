@@ -31,11 +31,11 @@ G0 = H.param_dict()["g"]
 MASS = H.param_dict()["m0"] + H.param_dict()["m1"]
 
 
+assert BACKENDS, "QRM_TEST_BACKENDS selects no backend"
+
+
 def _model(backend, params=None):
-    try:
-        return H.load_model(params, backend)
-    except ImportError as e:                       # runtime.model not written yet
-        pytest.skip(f"backend {backend!r} unavailable: {e}")
+    return H.load_model(params, backend)          # a broken runtime fails here, never skips
 
 
 @pytest.fixture(params=BACKENDS)

@@ -42,11 +42,11 @@ def report():
 record = MEASURED.record
 
 
+assert BACKENDS, "QRM_TEST_BACKENDS selects no backend"
+
+
 def _model(backend, params=None):
-    try:
-        return H.load_model(params, backend)
-    except ImportError as e:
-        pytest.skip(f"backend {backend!r} unavailable: {e}")
+    return H.load_model(params, backend)          # a broken runtime fails here, never skips
 
 
 @pytest.fixture(params=BACKENDS)

@@ -60,7 +60,8 @@ def test_time_varying_disturbance_and_no_observer_hooks():
 
 def test_mission_integrator_matches_tight_reference():
     """The mission's integrator and step (etd4, 2 ms) against DOP853 at rtol = atol =
-    1e-12 on the same compiled vector field (positions within 1e-6 m)."""
+    1e-12 on the same compiled vector field (positions within 1e-6 m, angles within
+    1e-6 rad; measured 3.8e-8 rad)."""
     from scipy.integrate import solve_ivp
     T = 0.3
     pp, _, model = resolve_params(None)
@@ -73,7 +74,7 @@ def test_mission_integrator_matches_tight_reference():
     r = simulate(PS, duration=T)
     X = sol.sol(r["t"]).T
     assert np.abs(r["q"][:, :3] - X[:, :3]).max() <= 1e-6
-    assert np.abs(r["q"][:, 3:] - X[:, 3:8]).max() <= 1e-3
+    assert np.abs(r["q"][:, 3:] - X[:, 3:8]).max() <= 1e-6
 
 
 def test_compiled_loop_equals_casadi_evaluation():
@@ -117,7 +118,7 @@ def test_disturbance_row_forms_and_log_layouts_agree_exactly():
     assert runs[-1][0].base is col.base
     for log, x, done in runs[1:]:
         assert done == n and np.array_equal(log, runs[0][0]) and np.array_equal(x, runs[0][1])
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=rf"ref/dist must have {2 * n + 1} rows .*got \(\d+, \d+\), \({2 * n}, 3\)"):
         loop.run(x0, ref, rows3[:-1], h, pp, pp, n)
 
 
@@ -200,22 +201,27 @@ def test_cli_writes_files_with_keys(tmp_path, capsys):
     assert (tmp_path / "figures" / pngs[0]).exists()
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["simulate", "no-such-mission", "--out", "x"], "no-such-mission"),
-    (["simulate", "point-stabilization", "--out", "x", "--dt", "-1"], "--dt"),
-    (["simulate", "point-stabilization", "--out", "x", "--dt", "0.003"], "--dt"),
-    (["simulate", "point-stabilization", "--out", "x", "--params", "/nonexistent.toml"], "--params"),
-    (["simulate", "point-stabilization"], "--out"),
-    (["figures", "/nonexistent-dir"], "dir"),
+@pytest.mark.parametrize("argv, needles", [
+    (["simulate", "no-such-mission", "--out", "OUT"], ["'no-such-mission'", "unknown mission"]),
+    (["simulate", "point-stabilization", "--out", "OUT", "--dt", "-1"], ["--dt", "'-1'", "positive"]),
+    (["simulate", "point-stabilization", "--out", "OUT", "--dt", "0.003"], ["--dt", "0.003", "0.002"]),
+    (["simulate", "point-stabilization", "--out", "OUT", "--params", "/nonexistent.toml"],
+     ["--params", "'/nonexistent.toml'", "no such model file"]),
+    (["simulate", "point-stabilization"], ["--out", "required"]),
+    (["figures", "/nonexistent-dir"], ["dir", "'/nonexistent-dir'"]),
 ])
-def test_bad_cli_input_exits_2_with_one_line(argv, needle, capsys):
+def test_bad_cli_input_exits_2_with_one_line(argv, needles, capsys, tmp_path):
+    out = tmp_path / "out"
     try:
-        code = main(argv)
+        code = main([str(out) if a == "OUT" else a for a in argv])
     except SystemExit as e:
         code = e.code
     err = capsys.readouterr().err.strip()
     assert code == 2
-    assert len(err.splitlines()) == 1 and needle in err and "Traceback" not in err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    for n in needles:
+        assert n in err, (n, err)
+    assert list(tmp_path.iterdir()) == []           # nothing written, not even --out
 
 
 def test_loading_the_compiled_loop_keeps_subnormals(mission1):
@@ -224,3 +230,46 @@ def test_loading_the_compiled_loop_keeps_subnormals(mission1):
     assert mission1 is not None                       # the fixture has loaded the library
     tiny = np.array([np.finfo(float).tiny])
     assert (tiny / 4.0)[0] != 0.0
+
+
+def test_logged_attitude_reference_derivatives_match_numerical_derivatives():
+    """zeta_ref' and zeta_ref'' (logged) against np.gradient of zeta_ref and zeta_ref'.
+    Roll/pitch references come from u_ct, differentiated along the controller's model
+    with tau_d replaced by tau_hat, so they differ from the true time derivatives by a
+    term proportional to the observer error: measured |gradient - logged| <= 0.059 and
+    0.053 x |tau_hat - tau_d| (1/N) over t in [0.25, 3] s (np.gradient's own error
+    ~ dt^2 |zeta_ref'''| / 6 < 2e-7).  Start-up (t < 0.25 s) excluded: there zeta_ref''
+    jumps (|zeta_ref''| up to 4.6 rad/s^2)."""
+    r = simulate(PS, duration=3.0)
+    t = r["t"]
+    zr, zr1, zr2 = r["zeta_ref"], r["zeta_ref_dot"], r["zeta_ref_ddot"]
+    obs = np.linalg.norm(r["tau_hat"] - r["tau_d"], axis=1)
+    sel = (t >= 0.25) & (t < t[-1] - 1e-3)          # last point: one-sided difference
+    e1 = np.abs(np.gradient(zr, t, axis=0) - zr1).max(axis=1)[sel]
+    e2 = np.abs(np.gradient(zr1, t, axis=0) - zr2).max(axis=1)[sel]
+    assert np.abs(zr1[sel, :2]).max() > 0.05 and np.abs(zr2[sel, :2]).max() > 0.05   # not trivial
+    assert np.all(e1 <= 0.1 * obs[sel] + 1e-6), (e1 / obs[sel]).max()
+    assert np.all(e2 <= 0.1 * obs[sel] + 1e-6), (e2 / obs[sel]).max()
+    late = t[sel] >= 2.5                             # observer converged: |tau_tilde| < 8e-5 N
+    assert e1[late].max() <= 1e-5 and e2[late].max() <= 1e-5
+
+
+def test_settling_time_and_observer_rate_on_synthetic_series():
+    from runtime.simulation import last_time_outside, observer_rate
+    t = np.arange(1001) * 0.01                       # 0..10 s
+    # An exact exponential: the fitted rate is its rate.
+    assert observer_rate(t, 3.0 * np.exp(-4.0 * t)) == pytest.approx(4.0, rel=1e-9)
+    assert observer_rate(t, 0.7 * np.exp(-1.5 * t)) == pytest.approx(1.5, rel=1e-9)
+    assert np.isnan(observer_rate(t[:5], np.exp(-t[:5])))        # too few points
+    # Outside the band on samples 400..649 only: settled at the first sample back inside.
+    err = np.zeros_like(t)
+    err[400:650] = 0.2
+    assert last_time_outside(t, err, 0.1) == t[650]
+    assert last_time_outside(t, -err, 0.1) == t[650]              # |err|
+    assert last_time_outside(t, np.c_[0 * t, err], 0.1) == t[650]  # any column
+    assert last_time_outside(t, err, 0.3) == 0.0                   # never outside
+    # exp(-t) leaves the band 0.05 for good at ln 20: within one sample after it.
+    ts = last_time_outside(t, np.exp(-t), 0.05)
+    assert np.log(20.0) <= ts < np.log(20.0) + 0.01
+    err[-1] = 1.0                                                  # outside at the end
+    assert last_time_outside(t, err, 0.1) == t[-1]
