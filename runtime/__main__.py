@@ -70,7 +70,7 @@ def _simulate(a) -> int:
     import numpy as np
     from derive.model_file import ModelFileError
     from .controller import ControllerConfigError
-    from .missions import MAX_DT, MissionError, load
+    from .missions import MissionError, check_step, load
     from .simulation import resolve_params, simulate
     from .sweep import MAX_STEPS, SweepError, check_output_dir
     try:
@@ -78,9 +78,7 @@ def _simulate(a) -> int:
         if a.params is not None and not a.params.is_file():
             raise MissionError(f"--params = {str(a.params)!r}: no such model file")
         method = a.method or mission.method
-        if a.dt is not None and a.dt > MAX_DT[method]:
-            raise MissionError(f"--dt = {a.dt!r}: must be <= {MAX_DT[method]} s with method {method} "
-                               "(the log interval; RK4 is unstable above ~0.87 ms)")
+        check_step(method, a.dt or mission.dt, "--dt" if a.dt is not None else "--dt (the mission's)")
         steps = (a.duration or mission.duration) / (a.dt or mission.dt)
         if steps > MAX_STEPS:
             raise MissionError(f"--duration = {a.duration or mission.duration!r}: duration / dt must be "

@@ -22,7 +22,14 @@ PLANTS = ("coupled", "decoupled")
 METHODS = ("rk4", "etd4")
 # Largest step per integrator: RK4 is unstable above ~0.87 ms on the stiff shape loop
 # (docs/controller.md); etd4 integrates that mode exactly and was verified at 2 ms.
-MAX_DT = {"rk4": 1e-3, "etd4": 2e-3}
+MAX_DT = {"rk4": 8e-4, "etd4": 2e-3}
+
+
+def check_step(method: str, dt: float, field: str) -> None:
+    """The step an integrator can take (whether given or inherited from the mission)."""
+    if dt > MAX_DT[method]:
+        raise MissionError(f"{field} = {dt!r}: must be <= {MAX_DT[method]} s with method {method!r} "
+                           f"(RK4 is unstable above ~0.875 ms; e.g. dt = 0.0005 for rk4)")
 
 
 class MissionError(ValueError):

@@ -179,6 +179,10 @@ def parse_spec(data: dict, src: str = "<memory>") -> Spec:
         _fail(src, "method", method, f"must be one of {', '.join(METHODS)}")
     duration = _opt_seconds(src, "duration", data.get("duration"))
     dt = _opt_seconds(src, "dt", data.get("dt"), hi=MAX_DT[method or mission.method])
+    if dt is None and (method or mission.method) != mission.method \
+            and mission.dt > MAX_DT[method]:
+        _fail(src, "dt", None, f"must be given (<= {MAX_DT[method]} s) with method = {method!r}: "
+              f"the mission's dt = {mission.dt} is for {mission.method!r}")
     steps = (duration or mission.duration) / (dt or mission.dt)
     if steps > MAX_STEPS:
         _fail(src, "duration", duration or mission.duration, f"duration / dt must be <= {MAX_STEPS} steps")

@@ -72,6 +72,7 @@ SPEC_CASES = [
     ("unknown-scenario-key", edited(SPEC, "scenario.0.wind", 3), ["scenario[0].wind", "unknown key"]),
     ("no-scenarios", edited(SPEC, "scenario", []), ["scenario", "non-empty"]),
     ("dt-too-large", edited(SPEC, "dt", 0.01), ["dt", "0.01"]),
+    ("rk4-with-the-missions-etd4-step", edited(SPEC, "method", "rk4"), ["dt", "'rk4'", "0.002"]),
     ("too-many-steps", edited(SPEC, "duration", 1e5), ["duration", "100000.0", "steps"]),
 ]
 

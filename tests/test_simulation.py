@@ -205,6 +205,7 @@ def test_cli_writes_files_with_keys(tmp_path, capsys):
     (["simulate", "no-such-mission", "--out", "OUT"], ["'no-such-mission'", "unknown mission"]),
     (["simulate", "point-stabilization", "--out", "OUT", "--dt", "-1"], ["--dt", "'-1'", "positive"]),
     (["simulate", "point-stabilization", "--out", "OUT", "--dt", "0.003"], ["--dt", "0.003", "0.002"]),
+    (["simulate", "point-stabilization", "--out", "OUT", "--method", "rk4"], ["--dt", "0.002", "0.0008", "rk4"]),
     (["simulate", "point-stabilization", "--out", "OUT", "--params", "/nonexistent.toml"],
      ["--params", "'/nonexistent.toml'", "no such model file"]),
     (["simulate", "point-stabilization"], ["--out", "required"]),
