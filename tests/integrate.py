@@ -10,6 +10,8 @@ generated model, which is the point: agreement is evidence, not a restatement.
 """
 from __future__ import annotations
 
+import os
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -236,6 +238,16 @@ class Lambdified:
         q = np.concatenate([np.zeros(3), zeta])
         qd = np.concatenate([np.zeros(3), zeta_dot])
         return self._L.quantity("C_S", q, qd, self.p)
+
+
+# QRM_TEST_BACKENDS (comma list; default "c,casadi"): the generated backends the physics and
+# property tests run on.
+BACKENDS = [b for b in os.environ.get("QRM_TEST_BACKENDS", "c,casadi").split(",") if b]
+assert BACKENDS, "QRM_TEST_BACKENDS selects no backend"
+
+
+def backend_model(backend, params=None):
+    return load_model(params, backend)            # a broken runtime fails here, never skips
 
 
 def load_model(params=None, backend: str = "c"):

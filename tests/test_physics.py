@@ -18,24 +18,16 @@ backend only; the rest run on all.
 """
 from __future__ import annotations
 
-import os
 
 import numpy as np
 import pytest
 
 import integrate as H
 
-BACKENDS = [b for b in os.environ.get("QRM_TEST_BACKENDS", "c,casadi").split(",") if b]
+BACKENDS, _model = H.BACKENDS, H.backend_model
 MEASURED = H.Measured()
 G0 = H.param_dict()["g"]
 MASS = H.param_dict()["m0"] + H.param_dict()["m1"]
-
-
-assert BACKENDS, "QRM_TEST_BACKENDS selects no backend"
-
-
-def _model(backend, params=None):
-    return H.load_model(params, backend)          # a broken runtime fails here, never skips
 
 
 @pytest.fixture(params=BACKENDS)

@@ -17,7 +17,6 @@ Examples are derandomized (reproducible); numbers measured are in MEASURED (pyte
 """
 from __future__ import annotations
 
-import os
 
 import numpy as np
 import pytest
@@ -26,7 +25,7 @@ from hypothesis import strategies as st
 
 import integrate as H
 
-BACKENDS = [b for b in os.environ.get("QRM_TEST_BACKENDS", "c,casadi").split(",") if b]
+BACKENDS, _model = H.BACKENDS, H.backend_model
 MEASURED = H.Measured()
 SETTINGS = settings(max_examples=150, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
@@ -40,13 +39,6 @@ def report():
 
 
 record = MEASURED.record
-
-
-assert BACKENDS, "QRM_TEST_BACKENDS selects no backend"
-
-
-def _model(backend, params=None):
-    return H.load_model(params, backend)          # a broken runtime fails here, never skips
 
 
 @pytest.fixture(params=BACKENDS)

@@ -47,7 +47,7 @@ def banner(template: str, model, comment) -> str:
     """The preamble of every generated file: template, model file and its sha256; no timestamp."""
     first, mid, last = comment
     lines = [f"GENERATED FILE -- DO NOT EDIT. Rendered from templates/{template}",
-             f"by `python -m derive generate` (regenerate: `make derive`).",
+             "by `python -m derive generate` (regenerate: `make derive`).",
              f"Model file: {_display_path(model.source)}",
              f"Model sha256: {model.digest}"]
     if first == "#":
