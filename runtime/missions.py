@@ -193,15 +193,21 @@ def names() -> list[str]:
     return sorted(p.stem for p in MISSION_DIR.glob("*.toml"))
 
 
-def load(mission) -> Mission:
-    """A Mission from a Mission, a mission name (missions/<name>.toml) or a path."""
-    if isinstance(mission, Mission):
-        return mission
+def mission_path(mission) -> Path:
+    """The file of a mission name (missions/<name>.toml) or path."""
     s = str(mission)
     path = Path(s)
     if not (s.endswith(".toml") or path.exists()):
         if s not in names():
             raise MissionError(f"mission = {s!r}: unknown mission (allowed: {', '.join(names())}, or a .toml path)")
         path = MISSION_DIR / f"{s}.toml"
+    return path
+
+
+def load(mission) -> Mission:
+    """A Mission from a Mission, a mission name (missions/<name>.toml) or a path."""
+    if isinstance(mission, Mission):
+        return mission
+    path = mission_path(mission)
     _, data = V.load_toml(MissionError, path, "mission file")
     return parse(data, src=str(path))

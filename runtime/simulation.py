@@ -84,13 +84,8 @@ def _load_mission(mission) -> Mission:
     """missions.load, memoized on the file's path and content."""
     if isinstance(mission, Mission):
         return mission
-    s = str(mission)
-    path = Path(s)
-    if not (s.endswith(".toml") or path.exists()):
-        if s not in missions_mod.names():
-            return load_mission(mission)      # raises the unknown-mission error
-        path = missions_mod.MISSION_DIR / f"{s}.toml"
-    return _cached_file("mission", path, lambda: load_mission(mission))
+    path = missions_mod.mission_path(mission)
+    return _cached_file("mission", path, lambda: load_mission(path))
 
 
 @lru_cache(maxsize=None)
