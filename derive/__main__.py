@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .model_file import ModelFileError
+from formats.model_file import ModelFileError
 
 
 def main(argv=None) -> int:
@@ -19,6 +19,10 @@ def main(argv=None) -> int:
         sp = sub.add_parser(name)
         sp.add_argument("--model", default=None, help="model file (default models/paper.toml)")
         sp.add_argument("--out", default=None, help="output directory (default generated/)")
+        if name == "check":
+            sp.add_argument("--technique", choices=("exact", "randomised"), default=None,
+                            help="exact normal form or the randomised identity test "
+                                 "(default: exact up to 2 joints)")
         if name == "generate":
             sp.add_argument("--if-stale", action="store_true",
                             help="only rewrite when generated/ differs from a fresh render")
@@ -26,7 +30,7 @@ def main(argv=None) -> int:
     try:
         if args.cmd == "check":
             from .lemmas import main as check
-            return check(model=args.model, out=args.out)
+            return check(model=args.model, out=args.out, technique=args.technique)
         from .codegen import main as generate
         return generate(model=args.model, out=args.out, if_stale=args.if_stale)
     except ModelFileError as e:

@@ -37,12 +37,14 @@ from sympy import QQ
 from sympy.polys.fields import field
 from sympy.polys.rings import ring
 
-from . import algebra as A
+from . import algebra as AL
 from .lagrangian import coriolis
 
 GENERATED = Path(__file__).resolve().parent.parent / "generated"
 
 RING = "canonical form mod <s_k^2+c_k^2-1, m w-1> (derive.algebra)"
+FIELD = ("randomised identity test: exact GF(p) evaluation, p = 2^61-1, angles on the circle "
+         "s = 2t/(1+t^2), c = (1-t^2)/(1+t^2), Schwartz-Zippel bound from tracked degrees")
 GENERIC = "polynomial identity over QQ in generic vector/matrix entries"
 
 
@@ -55,58 +57,120 @@ class LemmaRecord:
     technique: str
     seconds: float
     parameters: str      # "symbolic" (masses, inertias, l, g) or "numeric"
+    # randomised technique only: points tested, the degree bound D, log2 of the failure bound
+    points: int = 0
+    degree: int = 0
+    failure_bound_log2: float | None = None
 
 
 # --------------------------------------------------------------------------
 # Helpers
 
 def _nonzero(residuals) -> int:
-    """How many residual polynomials are not exactly zero (ring R: after canonical())."""
-    count = 0
-    for p in np.asarray(residuals, dtype=object).ravel():
-        if p.ring is A.R:
-            p = A.canonical(p)
-        if p != p.ring.zero:
-            count += 1
-    return count
+    """How many residuals are not zero on the model (derive.algebra.is_zero_element)."""
+    return sum(not AL.is_zero_element(p) for p in np.asarray(residuals, dtype=object).ravel())
+
+
+def _degree(residuals) -> tuple | None:
+    """The elementwise max of the degree bounds of the GF(p) residuals (None: none)."""
+    degs = [p.deg for p in np.asarray(residuals, dtype=object).ravel() if isinstance(p, AL.Jet)]
+    return tuple(map(max, *degs)) if len(degs) > 1 else (degs[0] if degs else None)
 
 
 def _col(values):
     return np.array(list(values), dtype=object)
 
 
-def _m():
-    return A.GEN["m0"] + A.GEN["m1"]
-
-
 LEMMAS = []
+TARGET_LOG2 = -64            # the randomised test's failure bound per lemma
+MAX_POINTS = 8
 
 
-def lemma(name: str, statement: str, paper_ref: str, technique: str):
+class Points:
+    """The derivations a lemma is checked on: one exact derivation, or random points
+    of GF(p) derived on demand (derive.algebra.FieldAlgebra)."""
+
+    def __init__(self, model, technique):
+        from .pipeline import derive
+        self.model, self.technique = model, technique
+        self._derive = derive
+        self._cache = {}
+
+    def __getitem__(self, i):
+        if i not in self._cache:
+            self._cache[i] = self._derive(self.model, self.technique, seed=i)
+        return self._cache[i]
+
+
+def lemma(name: str, statement: str, paper_ref: str, technique: str, applies=None):
     """Register a check body ``fn(d) -> residuals`` as a lemma returning a LemmaRecord.
 
-    The lemma is PROVED iff every residual is exactly zero; a body that raises
-    gives a FAILED record carrying the error (the run goes on)."""
+    Exact derivation: PROVED iff every residual reduces to zero.  Randomised: every
+    residual vanishes at as many independent points as the Schwartz-Zippel bound of
+    its degree needs for <= 2^TARGET_LOG2 (derive.algebra.schwartz_zippel).  A body
+    that raises gives a FAILED record carrying the error (the run goes on).
+    ``applies(model) -> reason or None``: a lemma that holds only for some chains is
+    SKIPPED with the reason."""
     def wrap(fn):
         @functools.wraps(fn)
-        def run(d) -> LemmaRecord:
+        def run(points) -> LemmaRecord:
+            if not isinstance(points, Points):
+                points = _Single(points)
             t0 = time.perf_counter()
-            try:
-                res = fn(d)
-                bad = _nonzero(res)
-                total = np.asarray(res, dtype=object).size
-                status = "PROVED" if bad == 0 else "FAILED"
-                tech = technique if bad == 0 else \
-                    f"{technique}; {bad} of {total} residuals do not reduce to 0"
-            except Exception as e:                      # noqa: BLE001 -- reported, not raised
-                status, tech = "FAILED", f"{technique}; raised {type(e).__name__}: {e}"
+            extra = {}
+            reason = applies(points.model) if applies else None
+            if reason:
+                status, tech = "SKIPPED", reason
+            else:
+                try:
+                    status, tech, extra = _check(fn, points, technique)
+                except Exception as e:                  # noqa: BLE001 -- reported, not raised
+                    status, tech = "FAILED", f"{technique}; raised {type(e).__name__}: {e}"
             return LemmaRecord(name=name, statement=statement, paper_ref=paper_ref,
                                status=status, technique=tech,
                                seconds=round(time.perf_counter() - t0, 4),
-                               parameters="symbolic")
+                               parameters="symbolic", **extra)
         LEMMAS.append(run)
         return run
     return wrap
+
+
+class _Single:
+    """One given derivation (tests call a lemma on a Derivation directly)."""
+
+    def __init__(self, d):
+        self.model, self.technique, self._d = d.model, d.alg.technique, d
+
+    def __getitem__(self, i):
+        if i == 0 or self.technique == "exact":
+            return self._d
+        from .pipeline import derive
+        return derive(self.model, self.technique, seed=i)
+
+
+def _check(fn, points, technique):
+    res = fn(points[0])
+    bad, total = _nonzero(res), np.asarray(res, dtype=object).size
+    deg = _degree(res)
+    if deg is None:
+        status = "PROVED" if bad == 0 else "FAILED"
+        tech = technique if bad == 0 else f"{technique}; {bad} of {total} residuals do not reduce to 0"
+        return status, tech, {}
+    D, _ = AL.schwartz_zippel(deg, 1)
+    n = 1
+    while AL.schwartz_zippel(deg, n)[1] > TARGET_LOG2 and n < MAX_POINTS:
+        n += 1
+    for i in range(1, n):
+        if bad:
+            break
+        bad = _nonzero(fn(points[i]))
+    _, log2 = AL.schwartz_zippel(deg, n)
+    tech = FIELD + (f"; D = {D}, {n} points, failure <= 2^{log2:.1f}" if not bad else
+                    f"; {bad} residuals nonzero at a random point: the identity is false")
+    if not bad and log2 > TARGET_LOG2:
+        return "FAILED", tech + f" (above the target 2^{TARGET_LOG2})", {}
+    return ("PROVED" if not bad else "FAILED"), tech, \
+        {"points": n, "degree": D, "failure_bound_log2": round(log2, 2)}
 
 
 @functools.lru_cache(maxsize=None)
@@ -151,47 +215,47 @@ def skew_defect(Mdot, C):
     return D + D.T
 
 
-def com_velocity_defect(eta_qm, N):
+def com_velocity_defect(eta_qm, N, A):
     """d/dt eta_qm - (eta0' - N zeta') along an arbitrary q' (q' = B nu inverted)."""
     qd = _col(A.QD)
-    return A.time_derivative(eta_qm) - (qd[0:3] - N @ qd[3:8])
+    return A.time_derivative(eta_qm) - (qd[0:3] - N @ qd[3:])
 
 
-def mass_decoupling_defect(M, B, M_S):
+def mass_decoupling_defect(M, B, M_S, A):
     """B^T M B - blockdiag(m I3, M_S), and M_S - M_S^T."""
-    target = A.zeros(8, 8)
-    target[0:3, 0:3] = A.eye(3) * _m()
-    target[3:8, 3:8] = M_S
+    target = A.zeros(A.nq, A.nq)
+    target[0:3, 0:3] = A.eye(3) * A.total_mass()
+    target[3:, 3:] = M_S
     return np.concatenate([(B.T @ M @ B - target).ravel(), (M_S - M_S.T).ravel()])
 
 
-def gravity_decoupling_defect(G, B):
-    """B^T G - [m g e3; 0_5]  (z up)."""
-    target = _col([A.ZERO, A.ZERO, _m() * A.GEN["g"]] + [A.ZERO] * 5)
+def gravity_decoupling_defect(G, B, A):
+    """B^T G - [m g e3; 0]  (z up)."""
+    target = _col([A.ZERO, A.ZERO, A.total_mass() * A.GEN["g"]] + [A.ZERO] * (A.nq - 3))
     return B.T @ G - target
 
 
-def coriolis_decoupling_defect(M, gamma, B, gamma_S):
+def coriolis_decoupling_defect(M, gamma, B, gamma_S, A):
     """B^T (M B' + C(q, B nu) B) - blockdiag(0_3, C_S(zeta, nu_S)).
 
     q' = B nu with nu = [eta_qm', zeta'] the ring generators NU; C is linear in
     q': C(q, B nu) = sum_i gamma[:, :, i] (B nu)_i; B' is taken along zeta' =
-    nu[3:8]; C_S is the Christoffel matrix of M_S in zeta, along nu[3:8]."""
+    nu[3:]; C_S is the Christoffel matrix of M_S in zeta, along nu[3:]."""
     nu = _col(A.NU)
     qd = A.canon(B @ nu)
-    Bdot = A.time_derivative(B, [A.ZERO] * 3 + list(A.NU[3:8]))
-    Cq = coriolis(gamma, list(qd))
-    target = A.zeros(8, 8)
-    target[3:8, 3:8] = coriolis(gamma_S, list(A.NU[3:8]))
+    Bdot = A.time_derivative(B, [A.ZERO] * 3 + list(A.NU[3:]))
+    Cq = coriolis(gamma, list(qd), A)
+    target = A.zeros(A.nq, A.nq)
+    target[3:, 3:] = coriolis(gamma_S, list(A.NU[3:]), A)
     return B.T @ (M @ Bdot + Cq @ B) - target
 
 
-def claim1_certificate(T, eta1b):
+def claim1_certificate(T, eta1b, A):
     """The polynomials whose squares, times (m1/m)^2, make bound - trace(N^T N)."""
     return list(T.T @ eta1b) + [A.GEN["l"] * A.C[4] * A.const(0.5)]
 
 
-def claim1_trace_defect(N, T, eta1b):
+def claim1_trace_defect(N, T, eta1b, A):
     """trace(N^T N) - (m1/m)^2 (5 l^2/4 - |T^T eta1b|^2 - l^2 c_theta2^2 / 4),
     plus the two facts it rests on: |eta1b|^2 - l^2/4 and trace(T^T T) - 3."""
     l, m1w = A.GEN["l"], A.GEN["m1"] * A.W
@@ -202,7 +266,7 @@ def claim1_trace_defect(N, T, eta1b):
                  sum((p * p for p in T.ravel()), A.ZERO) - 3])
 
 
-def claim1_sos_defect(N, bound_coefficient, certificate):
+def claim1_sos_defect(N, bound_coefficient, certificate, A):
     """bound - trace(N^T N) - (m1/m)^2 sum(c^2 for c in certificate), where
     bound = bound_coefficient m1^2 l^2 / m^2 (the paper: 5/4)."""
     l, m1w = A.GEN["l"], A.GEN["m1"] * A.W
@@ -211,7 +275,7 @@ def claim1_sos_defect(N, bound_coefficient, certificate):
     return _col([A.const(bound_coefficient) * m1w ** 2 * l ** 2 - tr - m1w ** 2 * sos])
 
 
-def skew_from_derivation(M, C):
+def skew_from_derivation(M, C, A):
     """skew_defect(M', C) with M' = time_derivative(M) along q' = qd."""
     return skew_defect(A.time_derivative(M), C)
 
@@ -265,19 +329,21 @@ def locked_lyapunov_defect():
     return _col([Vdot - claim])
 
 
-_SHAPE_SPEC = (("y1", (5,), False), ("y2", (5,), False), ("yd", (5,), False),
-               ("yd1", (5,), False), ("yd2", (5,), False),
-               ("M", (5, 5), True), ("Mdot", (5, 5), True), ("C", (5, 5), False),
-               ("N", (3, 5), False), ("K", (5, 5), False), ("lam", (5, 5), False),
-               ("tau_hat", (3,), False), ("tau_d", (3,), False))
+def _shape_spec(ns):
+    """Generic objects of the shape system of dimension ns = 3 + n."""
+    v, m = (ns,), (ns, ns)
+    return (("y1", v, False), ("y2", v, False), ("yd", v, False), ("yd1", v, False),
+            ("yd2", v, False), ("M", m, True), ("Mdot", m, True), ("C", m, False),
+            ("N", (3, ns), False), ("K", m, False), ("lam", m, False),
+            ("tau_hat", (3,), False), ("tau_d", (3,), False))
 
 
-def shape_lyapunov_defect(mdot_factor=QQ(1, 2)):
+def shape_lyapunov_defect(mdot_factor=QQ(1, 2), ns=5):
     """V_s' - S^T (N^T tau_tilde - K S) - 1/2 S^T (M' - 2C) S for generic symmetric
     M = M_S, M' = M_S', and generic C = C_S, N, K_s, lam_s, under tau_S of eq.
     (ps_shape_ctrl).  V_s = 1/2 S^T M S, so V_s' = S^T M S' + mdot_factor S^T M' S
     with mdot_factor = 1/2 (the paper prints 1)."""
-    Rg, o = _generic_ring(_SHAPE_SPEC)
+    Rg, o = _generic_ring(_shape_spec(ns))
     M, Md, C, N, K, lam = o["M"], o["Mdot"], o["C"], o["N"], o["K"], o["lam"]
     e1, e1dot = o["y1"] - o["yd"], o["y2"] - o["yd1"]
     S = e1dot + lam @ e1
@@ -291,10 +357,10 @@ def shape_lyapunov_defect(mdot_factor=QQ(1, 2)):
 
 
 def _to_field(p, values):
-    """Evaluate a ring-R polynomial at field elements given per generator name."""
+    """Evaluate a ring polynomial at field elements given per generator name."""
     Kf = next(iter(values.values())).field
     out = Kf.zero
-    names = [str(g) for g in A.R.gens]
+    names = [str(g) for g in p.ring.gens]
     for mon, cf in p.items():
         term = Kf(cf)
         for name, e in zip(names, mon):
@@ -349,7 +415,7 @@ def attitude_inversion_defect(R0_e3):
     return _field_residuals(exprs, basis)
 
 
-def ee_offset_defect(ee_offset, R0, R1b):
+def ee_offset_defect(ee_offset, R0, R1b, A):
     """eta_qm - eta_ee - R0 R1b (m1/(2m) - 1) r_ee, r_ee = [0, 0, -l]."""
     r_ee = _col([A.ZERO, A.ZERO, -A.GEN["l"]])
     xi = A.GEN["m1"] * A.W * A.const(0.5) - A.ONE
@@ -359,12 +425,35 @@ def ee_offset_defect(ee_offset, R0, R1b):
 # --------------------------------------------------------------------------
 # The lemmas.
 
+def paper_chain(model) -> str | None:
+    """None for the paper's chain (Rz then Ry at the quadrotor CoM, one link on the
+    second joint, CoM at l/2 and end effector at l along -z), else why a paper-only
+    lemma does not apply."""
+    g = model.geometry
+    if (g["axes"] == ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)) and g["links_on"] == (1,)
+            and g["mount"] == (0.0, 0.0, 0.0) and g["origins"] == ((0.0, 0.0, 0.0),)
+            and g["coms"] == ((0.0, 0.0, -0.5),) and g["end_effector"] == (0.0, 0.0, -1.0)):
+        return None
+    return ("paper-only: the statement uses the paper's chain (Rz(theta1) Ry(theta2) at the "
+            "quadrotor CoM, one link, CoM l/2 and end effector l along the link)")
+
+
+@lemma("kinetic_energy",
+       "KE = 1/2 q'^T M q', KE = sum_b 1/2 (m_b |eta_b'|^2 + omega_b^T I_b omega_b) over the "
+       "quadrotor and every link: M is the Hessian of KE",
+       "eqs. (5), (6), (8)", RING)
+def kinetic_energy(d):
+    A = d.alg
+    qd = _col(A.QD)
+    return _col([d.lag.KE - A.const(0.5) * (qd @ d.lag.M @ qd)])
+
+
 @lemma("skew_Mdot_minus_2C",
        "M'(q, q') - 2 C(q, q') is skew-symmetric, C_kj = sum_i Gamma_kji q'_i, "
        "Gamma_kji = 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k), M' = sum_i dM/dq_i q'_i",
        "eq. (dynamics), bullet on C(q, q')", RING)
 def skew_Mdot_minus_2C(d):
-    return skew_from_derivation(d.lag.M, d.lag.C)
+    return skew_from_derivation(d.lag.M, d.lag.C, d.alg)
 
 
 @lemma("com_coordinates",
@@ -372,21 +461,21 @@ def skew_Mdot_minus_2C(d):
        "and q' = B(zeta) nu, nu = [eta_qm', zeta']",
        "eqs. (QRM pose), (eq:momentum), (N and M12), (Decomposition)", RING)
 def com_coordinates(d):
-    return com_velocity_defect(d.kin.eta_qm, d.dec.N)
+    return com_velocity_defect(d.kin.eta_qm, d.dec.N, d.alg)
 
 
 @lemma("mass_decoupling",
-       "B^T M B = blockdiag(m I3, M_S), M_S = Mt22 + N^T Mt12 symmetric, m = m0 + m1",
+       "B^T M B = blockdiag(m I3, M_S), M_S = Mt22 + N^T Mt12 symmetric, m = m0 + sum_k m_k",
        "eqs. (M_bar), Appendix 'Calculation of bar M'", RING)
 def mass_decoupling(d):
-    return mass_decoupling_defect(d.lag.M, d.dec.B, d.dec.M_S)
+    return mass_decoupling_defect(d.lag.M, d.dec.B, d.dec.M_S, d.alg)
 
 
 @lemma("gravity_decoupling",
-       "B^T G = [m g e3; 0_5] with G = dU/dq, U = g sum_i m_i <eta_i, e3> (z up)",
+       "B^T G = [m g e3; 0] with G = dU/dq, U = g sum_b m_b <eta_b, e3> (z up)",
        "eq. (G_bar), Appendix 'Calculation of bar G'", RING)
 def gravity_decoupling(d):
-    return gravity_decoupling_defect(d.lag.G, d.dec.B)
+    return gravity_decoupling_defect(d.lag.G, d.dec.B, d.alg)
 
 
 @lemma("coriolis_decoupling",
@@ -395,22 +484,22 @@ def gravity_decoupling(d):
        "Lemma 1 (barM - 2C skew symmetric), eqs. (new dynamics), (bar_C)",
        RING + "; q' = B nu with nu generic, C linear in q'")
 def coriolis_decoupling(d):
-    return coriolis_decoupling_defect(d.lag.M, d.lag.gamma, d.dec.B, d.dec.gamma_S)
+    return coriolis_decoupling_defect(d.lag.M, d.lag.gamma, d.dec.B, d.dec.gamma_S, d.alg)
 
 
 @lemma("skew_MSdot_minus_2CS",
        "M_S'(zeta, zeta') - 2 C_S(zeta, zeta') is skew-symmetric",
        "Appendix 'Skew symmetry of dot M_S - 2 C_S'", RING)
 def skew_MSdot_minus_2CS(d):
-    return skew_from_derivation(d.dec.M_S, d.dec.C_S)
+    return skew_from_derivation(d.dec.M_S, d.dec.C_S, d.alg)
 
 
 @lemma("claim1_trace_formula",
        "trace(N^T N) = (m1/m)^2 (5 l^2/4 - |T^T eta1b|^2 - l^2 cos(theta2)^2 / 4), "
        "using |eta1b| = l/2 and trace(T^T T) = 3",
-       "Claim 1 (Norm of N), eq. (trace NT N)", RING)
+       "Claim 1 (Norm of N), eq. (trace NT N)", RING, applies=paper_chain)
 def claim1_trace_formula(d):
-    return claim1_trace_defect(d.dec.N, d.kin.T, d.kin.eta1b)
+    return claim1_trace_defect(d.dec.N, d.kin.T, d.kin.eta1b, d.alg)
 
 
 @lemma("claim1_norm_bound",
@@ -418,9 +507,10 @@ def claim1_trace_formula(d):
        "(m1/m)^2 (|T^T eta1b|^2 + (l cos(theta2)/2)^2), a sum of squares; "
        "||N||_2^2 = lambda_max(N^T N) <= trace(N^T N) since N^T N >= 0",
        "Claim 1 (Norm of N), eq. (norm N2)",
-       RING + "; explicit sum-of-squares certificate")
+       RING + "; explicit sum-of-squares certificate", applies=paper_chain)
 def claim1_norm_bound(d):
-    return claim1_sos_defect(d.dec.N, 1.25, claim1_certificate(d.kin.T, d.kin.eta1b))
+    A = d.alg
+    return claim1_sos_defect(d.dec.N, 1.25, claim1_certificate(d.kin.T, d.kin.eta1b, A), A)
 
 
 @lemma("observer_error_dynamics",
@@ -447,11 +537,13 @@ def theorem1_locked_lyapunov(d):
        "V_s = 1/2 S_s^T M_S S_s: under tau_S of eq. (ps_shape_ctrl), "
        "V_s' = S_s^T (N^T tau_tilde - K_s S_s)",
        "Theorem 1 proof, eqs. (eq:lyapunov_shape), (eq:deri_lya_sha), (eq:ps_shape_ctrl)",
-       GENERIC + ": V_s' - S^T(N^T tau_tilde - K_s S) = 1/2 S^T (M_S' - 2 C_S) S; closed by "
-       "the skew-symmetry of the derived M_S' - 2 C_S (as skew_MSdot_minus_2CS, canonical form)")
+       GENERIC + " (shape dimension 3 + n): V_s' - S^T(N^T tau_tilde - K_s S) = 1/2 S^T "
+       "(M_S' - 2 C_S) S; closed by the skew-symmetry of the derived M_S' - 2 C_S "
+       "(as skew_MSdot_minus_2CS)")
 def theorem1_shape_lyapunov(d):
-    return np.concatenate([shape_lyapunov_defect(),
-                           skew_from_derivation(d.dec.M_S, d.dec.C_S).ravel()])
+    A = d.alg
+    return np.concatenate([shape_lyapunov_defect(ns=A.nq - 3),
+                           skew_from_derivation(d.dec.M_S, d.dec.C_S, A).ravel()])
 
 
 @lemma("corollary1_thrust",
@@ -470,21 +562,40 @@ def corollary1_thrust(d):
        "derived R0 e3 at rational-function angles; numerators reduced modulo the Groebner "
        "basis {n^2 - |u|^2, rho^2 - a^2 - u3^2, sy^2 + cy^2 - 1}")
 def desired_attitude_inversion(d):
-    return attitude_inversion_defect(d.kin.R0[:, 2])
+    from .algebra import exact
+    from .kinematics import euler_zyx
+    # The attitude is the same map for every arm: checked on the exact Euler ring.
+    E = exact((), 1)
+    return attitude_inversion_defect(E.canon(euler_zyx(E))[:, 2])
 
 
 @lemma("algorithm1_offset",
-       "eta_qm - eta_ee = R0 R1b (m1/(2m) - 1) r_ee, r_ee = [0, 0, -l] (paper geometry): "
-       "xi(m0, m1, zeta) = R0 R1b (m1/(2m) - 1)",
+       "eta_qm - eta_ee = R0 xi(Theta): R0^T (eta_qm - eta_ee) depends on the joint angles "
+       "and parameters only, so Algorithm 1's eta_qm^d = eta_ee^d + R0(Phi^d) xi(Theta^d) "
+       "needs no position or attitude of the current state",
        "Algorithm 1 (alg:task_execution), line 7", RING)
 def algorithm1_offset(d):
-    return ee_offset_defect(d.dec.ee_offset, d.kin.R0, d.kin.R1b)
+    A = d.alg
+    xi = A.canon(d.kin.R0.T @ d.dec.ee_offset)
+    return np.concatenate([A.d_q_array(xi, i) for i in range(6)])
 
 
-# --------------------------------------------------------------------------
+@lemma("algorithm1_offset_paper",
+       "eta_qm - eta_ee = R0 R1b (m1/(2m) - 1) r_ee, r_ee = [0, 0, -l] (paper geometry): "
+       "xi(m0, m1, zeta) = R0 R1b (m1/(2m) - 1)",
+       "Algorithm 1 (alg:task_execution), line 7", RING, applies=paper_chain)
+def algorithm1_offset_paper(d):
+    return ee_offset_defect(d.dec.ee_offset, d.kin.R0, d.kin.R1b, d.alg)
 
-def run_all(d) -> list[LemmaRecord]:
-    return [lem(d) for lem in LEMMAS]
+
+def run_all(model, technique=None) -> list[LemmaRecord]:
+    """Every lemma on a model (a Model or a Derivation), exact or randomised."""
+    from .pipeline import default_technique
+    if hasattr(model, "alg"):
+        points = _Single(model)
+    else:
+        points = Points(model, technique or default_technique(model))
+    return [lem(points) for lem in LEMMAS]
 
 
 def _write_atomic(path: Path, text: str):
@@ -499,19 +610,26 @@ def _write_atomic(path: Path, text: str):
         raise
 
 
-def main(model=None, out=None) -> int:
+def main(model=None, out=None, technique=None) -> int:
     """Derive the model, prove every lemma, write <out or generated/>/lemmas.json."""
-    from .pipeline import derive_file
+    from formats.model_file import load
+    from .pipeline import default_technique
     t0 = time.perf_counter()
-    d = derive_file(str(model) if model is not None else None)
-    print(f"derived {d.model.name} in {time.perf_counter() - t0:.3f} s")
-    records = run_all(d)
+    mdl = load(model)
+    technique = technique or default_technique(mdl)
+    points = Points(mdl, technique)
+    points[0]
+    print(f"derived {mdl.name} ({len(mdl.joints)} joints, {technique}) in "
+          f"{time.perf_counter() - t0:.3f} s")
+    records = [lem(points) for lem in LEMMAS]
     width = max(len(r.name) for r in records)
     for r in records:
         print(f"{r.name:<{width}}  {r.status}  {r.technique}  {r.seconds:.3f} s")
-    failed = sum(r.status != "PROVED" for r in records)
+    failed = sum(r.status == "FAILED" for r in records)
     total = sum(r.seconds for r in records)
-    print(f"{len(records) - failed}/{len(records)} lemmas proved in {total:.3f} s")
+    skipped = sum(r.status == "SKIPPED" for r in records)
+    print(f"{len(records) - failed - skipped}/{len(records) - skipped} lemmas proved"
+          + (f" ({skipped} paper-only skipped)" if skipped else "") + f" in {total:.3f} s")
     path = Path(out) if out is not None else GENERATED
     _write_atomic(path / "lemmas.json",
                   json.dumps([asdict(r) for r in records], indent=2) + "\n")

@@ -11,7 +11,7 @@ from pathlib import Path
 import jinja2
 
 from .. import algebra as A
-from ..model_file import DEFAULT_MODEL
+from formats.model_file import DEFAULT_MODEL
 from ..pipeline import derive_file
 from . import c99, casadi_backend
 from .kernels import build_kernels, lower

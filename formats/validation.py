@@ -3,8 +3,7 @@
 Every helper takes the exception class to raise, so that each input keeps its own
 error type (ModelFileError, MissionError, SweepError) while the rules and the
 message format ``<src>: <field> = <value>: <rule>`` are written once.
-Stdlib only: runtime/ imports this (directly and through derive.model_file), and
-runtime must never pull in sympy.
+Stdlib only (formats/ is the bottom package that derive/ and runtime/ both import).
 """
 from __future__ import annotations
 

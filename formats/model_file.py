@@ -2,13 +2,15 @@
 
 Format: docs/model-file.md.  Every error is one line naming the file, the
 field, the offending value and what is allowed (``ModelFileError``).
-This module must stay free of sympy: runtime/ reads model files too.
+This package (formats/) sits below derive/ and runtime/, which both import it:
+stdlib and numpy only.
 """
 from __future__ import annotations
 
 import dataclasses
 import hashlib
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import partial
@@ -21,11 +23,13 @@ from .validation import MISSING  # noqa: F401  (public name, kept)
 
 DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "paper.toml"
 
-# The run-time parameter vector (same order as derive.algebra.PARAMS, which
-# tests/test_model_file.py checks; duplicated so that this module needs no sympy).
 INERTIA_KEYS = ("xx", "yy", "zz", "xy", "xz", "yz")
-PARAM_NAMES = ("m0", "m1", *(f"I0{k}" for k in INERTIA_KEYS),
-               *(f"I1{k}" for k in INERTIA_KEYS), "l", "g")
+EULER_NAMES = ("phi_r", "phi_p", "phi_y")
+POSITION_NAMES = ("x", "y", "z")
+MAX_JOINTS = 6
+# Names reach generated C and Python and file names: a conservative pattern only.
+MODEL_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
+JOINT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,31}")
 
 
 class ModelFileError(ValueError):
@@ -35,14 +39,15 @@ class ModelFileError(ValueError):
 @dataclass(frozen=True)
 class Link:
     mass: float
-    inertia: tuple[tuple[float, ...], ...]   # 3x3, about the CoM, link frame
-    com: tuple[float, float, float]
+    inertia: tuple[tuple[float, ...], ...]   # 3x3, about the CoM, joint frame
+    com: tuple[float, float, float]          # CoM in the joint frame
 
 
 @dataclass(frozen=True)
 class Joint:
     name: str
-    axis: tuple[float, float, float]
+    axis: tuple[float, float, float]          # unit, in the parent (= own) frame
+    origin: tuple[float, float, float]        # from the previous joint's frame; joint 0: the mount
     link: Link | None                         # None: a massless intermediate frame
 
 
@@ -74,15 +79,57 @@ class Model:
         return tuple(j.link for j in self.joints if j.link is not None)
 
     @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        """q = [x, y, z, phi_r, phi_p, phi_y, theta_1 .. theta_n] (joint names)."""
+        return (*POSITION_NAMES, *EULER_NAMES, *self.joint_names)
+
+    @property
+    def nq(self) -> int:
+        return 6 + len(self.joints)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return param_names(len(self.links))
+
+    @property
     def parameters(self) -> dict[str, float]:
-        """The symbolic parameters' values, PARAM_NAMES order (the derivation's p)."""
-        link = self.links[0]
-        return dict(zip(PARAM_NAMES, (self.mass, link.mass, *_six(self.inertia),
-                                      *_six(link.inertia), self.length, self.gravity)))
+        """The symbolic parameters' values, param_names order (the derivation's p)."""
+        vals = {"m0": self.mass, **{f"m{k + 1}": b.mass for k, b in enumerate(self.links)}}
+        for k, J in enumerate((self.inertia, *(b.inertia for b in self.links))):
+            vals |= dict(zip((f"I{k}{key}" for key in INERTIA_KEYS), _six(J)))
+        return vals | {"l": self.length, "g": self.gravity}
 
     @property
     def parameter_vector(self) -> tuple[float, ...]:
         return tuple(self.parameters.values())
+
+    @property
+    def geometry(self) -> dict:
+        """What the derivation fixes besides the parameter vector: the geometry in
+        units of l and the joint axes (generated code records it; runtime compares)."""
+        L = self.length
+        def unit(v):
+            return tuple(x / L for x in v)
+        return {"mount": unit(self.mount),
+                "origins": tuple(unit(j.origin) for j in self.joints[1:]),
+                "coms": tuple(unit(b.com) for b in self.links),
+                "end_effector": unit(self.end_effector),
+                "axes": tuple(tuple(j.axis) for j in self.joints),
+                "links_on": tuple(i for i, j in enumerate(self.joints) if j.link is not None)}
+
+
+def param_names(n_links: int) -> tuple[str, ...]:
+    """m0, m1..mK, I0xx..I0yz, I1xx..IKyz, l, g: the paper's order for K = 1."""
+    return ("m0", *(f"m{k}" for k in range(1, n_links + 1)),
+            *(f"I{k}{key}" for k in range(n_links + 1) for key in INERTIA_KEYS), "l", "g")
+
+
+# Kept for the paper's one-link layout (tests, docs).
+PARAM_NAMES = param_names(1)
 
 
 def _six(J):
@@ -94,7 +141,7 @@ _ACTUATOR_KEYS = ("thrust_coefficient", "drag_coefficient", "rotor_arm",
                   "max_rotor_speed", "max_joint_torque")
 
 
-# The one definition of the checks (derive/validation.py), raising ModelFileError.
+# The one definition of the checks (formats/validation.py), raising ModelFileError.
 _fail = partial(V.fail, ModelFileError)
 _keys = partial(V.check_keys, ModelFileError)
 _number = partial(V.number, ModelFileError)
@@ -126,41 +173,53 @@ def _link(src, path, t):
                 com=_vec3(src, f"{path}.com", t["com"]))
 
 
-def _joint(src, path, t):
-    _keys(src, path, t, ("name", "axis"), ("link",))
-    name = t["name"]
-    if not isinstance(name, str) or not name.isidentifier():
-        _fail(src, f"{path}.name", name, "must be an identifier string")
+def check_name(error_cls, src, path, name, pattern=JOINT_NAME, reserved=()):
+    """A name that may reach generated code and file names: the pattern, nothing else."""
+    if not isinstance(name, str) or not pattern.fullmatch(name):
+        V.fail(error_cls, src, path, name, f"must match {pattern.pattern} (a letter, then letters, digits, _)")
+    if name in reserved:
+        V.fail(error_cls, src, path, name, f"is reserved (names of the quadrotor coordinates: {', '.join(reserved)})")
+    return name
+
+
+def _joint(src, path, t, first):
+    _keys(src, path, t, ("name", "axis"), ("origin", "link"))
+    name = check_name(ModelFileError, src, f"{path}.name", t["name"],
+                      reserved=POSITION_NAMES + EULER_NAMES)
     axis = _vec3(src, f"{path}.axis", t["axis"])
     norm = math.sqrt(sum(a * a for a in axis))
     if abs(norm - 1.0) > 1e-12:
         _fail(src, f"{path}.axis", list(axis), f"must be a unit vector (norm is {norm!r}, allowed 1 +- 1e-12)")
+    if first and "origin" in t:
+        _fail(src, f"{path}.origin", t["origin"], "the first joint's origin is [arm] mount (remove origin)")
+    origin = _vec3(src, f"{path}.origin", t["origin"]) if "origin" in t else (0.0, 0.0, 0.0)
     link = _link(src, f"{path}.link", t["link"]) if "link" in t else None
-    return Joint(name=name, axis=axis, link=link)
+    return Joint(name=name, axis=axis, origin=origin, link=link)
 
 
 def parse(data: dict, src: str = "<memory>", digest: str = "") -> Model:
     """Validate a decoded TOML document into a ``Model``."""
     _keys(src, "", data, ("name", "gravity", "quadrotor", "arm", "actuators"))
-    if not isinstance(data["name"], str) or not data["name"]:
-        _fail(src, "name", data["name"], "must be a non-empty string")
+    check_name(ModelFileError, src, "name", data["name"], MODEL_NAME)
     quad, arm, act = data["quadrotor"], data["arm"], data["actuators"]
     _keys(src, "quadrotor", quad, ("mass", "inertia"))
     _keys(src, "arm", arm, ("mount", "length", "end_effector", "joints"))
     _keys(src, "actuators", act, _ACTUATOR_KEYS)
-    parsed, names = V.named_tables(ModelFileError, src, "arm.joints", arm["joints"], _joint, "joint")
+    joints = arm["joints"]
+    if isinstance(joints, list) and len(joints) > MAX_JOINTS:
+        _fail(src, "arm.joints", f"{len(joints)} joints", f"1 to {MAX_JOINTS} joints are allowed")
+    parsed, names = V.named_tables(ModelFileError, src, "arm.joints", joints,
+                                   lambda s, p, t: _joint(s, p, t, p.endswith("[0]")), "joint")
     if not any(j.link is not None for j in parsed):
-        _fail(src, "arm.joints", names, "at least one joint must carry a link")
-    # Only the paper's chain is generated today (docs/model-file.md).
-    if len(parsed) != 2 or parsed[-1].link is None or parsed[0].link is not None:
-        _fail(src, "arm.joints", names,
-              "this version derives a chain of exactly 2 joints with one link on the last")
+        _fail(src, "arm.joints", names, "at least one joint must carry a link ([arm.joints.link])")
+    mount = _vec3(src, "arm.mount", arm["mount"])
+    parsed = (dataclasses.replace(parsed[0], origin=mount), *parsed[1:])
     return Model(
         name=data["name"],
         gravity=_number(src, "gravity", data["gravity"], nonneg=True),
         mass=_number(src, "quadrotor.mass", quad["mass"], positive=True),
         inertia=_inertia(src, "quadrotor.inertia", quad["inertia"]),
-        mount=_vec3(src, "arm.mount", arm["mount"]),
+        mount=mount,
         length=_number(src, "arm.length", arm["length"], positive=True),
         end_effector=_vec3(src, "arm.end_effector", arm["end_effector"]),
         joints=parsed,
@@ -170,36 +229,43 @@ def parse(data: dict, src: str = "<memory>", digest: str = "") -> Model:
 
 
 def with_parameters(model: Model, params) -> Model:
-    """The model with its symbolic parameters replaced (a PARAM_NAMES mapping, possibly
+    """The model with its symbolic parameters replaced (a param_names mapping, possibly
     partial, or a full vector) and validated by the file's rules.  The geometry
-    (mount, com, end_effector) scales with l, as in the derivation, where it is
-    expressed in units of l."""
+    (mount, origins, coms, end_effector) scales with l, as in the derivation, where
+    it is expressed in units of l."""
     src = f"{model.source} (parameter override)"
+    names = model.param_names
     if isinstance(params, Mapping):
         for k in params:
-            if k not in PARAM_NAMES:
-                _fail(src, f"params[{k!r}]", params[k], f"unknown parameter (allowed: {', '.join(PARAM_NAMES)})")
+            if k not in names:
+                _fail(src, f"params[{k!r}]", params[k], f"unknown parameter (allowed: {', '.join(names)})")
         values = model.parameters | dict(params)
     else:
         seq = list(params)
-        if len(seq) != len(PARAM_NAMES):
-            _fail(src, "params", seq, f"must have {len(PARAM_NAMES)} entries ({', '.join(PARAM_NAMES)})")
-        values = dict(zip(PARAM_NAMES, seq))
+        if len(seq) != len(names):
+            _fail(src, "params", seq, f"must have {len(names)} entries ({', '.join(names)})")
+        values = dict(zip(names, seq))
     # g = 0 is allowed: zero-gravity runs test momentum conservation.
-    v = {k: _number(src, f"params[{k!r}]", x, positive=k in ("m0", "m1", "l"), nonneg=k == "g")
+    v = {k: _number(src, f"params[{k!r}]", x, positive=k[0] == "m" or k == "l", nonneg=k == "g")
          for k, x in values.items()}
-    def tensor(prefix):
-        xx, yy, zz, xy, xz, yz = (v[f"{prefix}{k}"] for k in INERTIA_KEYS)
-        return _inertia(src, f"params[{prefix}xx..{prefix}yz]", [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+    def tensor(k):
+        xx, yy, zz, xy, xz, yz = (v[f"I{k}{key}"] for key in INERTIA_KEYS)
+        return _inertia(src, f"params[I{k}xx..I{k}yz]", [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
     scale = v["l"] / model.length
+
     def scaled(vec):
         return tuple(float(x * scale) for x in vec)
-    joints = tuple(j if j.link is None else dataclasses.replace(
-        j, link=Link(mass=v["m1"], inertia=tensor("I1"), com=scaled(j.link.com)))
-        for j in model.joints)
-    return dataclasses.replace(model, gravity=v["g"], mass=v["m0"], inertia=tensor("I0"),
+    joints, k = [], 0
+    for j in model.joints:
+        link = None
+        if j.link is not None:
+            k += 1
+            link = Link(mass=v[f"m{k}"], inertia=tensor(k), com=scaled(j.link.com))
+        joints.append(dataclasses.replace(j, origin=scaled(j.origin), link=link))
+    return dataclasses.replace(model, gravity=v["g"], mass=v["m0"], inertia=tensor(0),
                                mount=scaled(model.mount), length=v["l"],
-                               end_effector=scaled(model.end_effector), joints=joints,
+                               end_effector=scaled(model.end_effector), joints=tuple(joints),
                                source=src, digest="")
 
 
