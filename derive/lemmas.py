@@ -114,7 +114,7 @@ def lemma(name: str, statement: str, paper_ref: str, technique: str, applies=Non
     def wrap(fn):
         @functools.wraps(fn)
         def run(points) -> LemmaRecord:
-            if not isinstance(points, Points):
+            if not isinstance(points, (Points, _Single)):
                 points = _Single(points)
             t0 = time.perf_counter()
             extra = {}

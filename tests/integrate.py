@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from derive.model_file import PARAM_NAMES, load
+from formats.model_file import PARAM_NAMES, load
 
 NQ = 8
 E3 = np.array([0.0, 0.0, 1.0])

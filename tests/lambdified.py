@@ -7,7 +7,6 @@ from functools import lru_cache
 import numpy as np
 import sympy as sp
 
-from derive import algebra as A
 from derive.pipeline import derive_file
 
 
@@ -18,13 +17,14 @@ def _fn(name: str, with_qd: bool):
            "C_S": d.dec.C_S, "eta_qm": d.kin.eta_qm, "eta_ee": d.kin.eta_ee,
            "B": d.dec.B, "Ndot_zd": d.dec.Ndot_zd, "ee_offset": d.dec.ee_offset,
            "R0": d.kin.R0, "T": d.kin.T}[name]
-    q, qd, p = A.sympy_symbols()
+    q, qd, p = d.alg.sympy_symbols()
     args = (q, qd, p) if with_qd else (q, p)
-    return sp.lambdify(args, A.to_sympy(arr), modules="numpy", cse=True)
+    return sp.lambdify(args, d.alg.to_sympy(arr), modules="numpy", cse=True)
 
 
 def default_params(model=None) -> np.ndarray:
-    """The parameter vector (derive.algebra.PARAMS order) of a model description."""
+    """The parameter vector (formats.model_file.PARAM_NAMES order, the derivation's
+    algebra params) of a one-link model description, built entry by entry."""
     if model is None:
         model = derive_file().model
     link = model.links[0]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import runtime
-from derive.model_file import DEFAULT_MODEL
+from formats.model_file import DEFAULT_MODEL
 from runtime import missions, sweep
 from runtime.__main__ import main
 

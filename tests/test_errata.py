@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 from sympy import QQ
 
-from derive import algebra as A
 from derive import lemmas as L
-from derive.kinematics import hat, symmetric_inertia, vee
+from derive.algebra import exact
+from derive.kinematics import hat, vee
 from derive.pipeline import derive_file
 
+# The exact ring of the paper's chain (two joints, one link): the one derive_file() uses.
+A = exact(("theta1", "theta2"), 1)
 g_ = A.GEN
 l, m0, m1, w, grav = g_["l"], g_["m0"], g_["m1"], A.W, g_["g"]
 m = m0 + m1
@@ -71,19 +73,21 @@ JV1_PAPER = arr([[half * l * s1 * s2, -half * l * c1 * c2],                     
                  [-half * l * c1 * s2, -half * l * s1 * c2],
                  [Z, half * l * s2]])
 JW1_PAPER = arr([[Z, -s1], [Z, c1], [ONE, Z]])                                  # eq. (eq:rot_jac)
-I0, I1 = symmetric_inertia("I0"), symmetric_inertia("I1")
+I0, I1 = A.inertia(0), A.inertia(1)
 R_EE = arr([Z, Z, -l])
 
 
 @pytest.fixture(scope="module")
 def d():
-    return derive_file()
+    d = derive_file()
+    assert d.alg is A and d.alg.angles == ("phi_r", "phi_p", "phi_y", "theta1", "theta2")
+    return d
 
 
 def paper_blocks(Tmap, R1, eta1b):
     """The blocks of eq. (eq:mass_matrix) as printed (M23 without its stray comma)."""
     R0 = R0_PAPER
-    H = hat(R0 @ eta1b)
+    H = hat(R0 @ eta1b, A)
     Jv, Jw = JV1_PAPER, JW1_PAPER
     return {
         "M12": -(H @ Tmap) * m1,
@@ -117,7 +121,7 @@ def test_item1_potential_sign(d):
     # derived: U = g sum m_i <eta_i, e3>, z up -> G = dU/dq has +m g in the z-row
     assert same(d.lag.G[0:3], arr([Z, Z, m * grav]))
     # eq. (G(q)) as printed agrees with the derived G ...
-    eta1z = d.kin.eta1[2]
+    eta1z = d.kin.eta_links[0][2]
     printed_G = arr([Z, Z, m * grav] + [A.d_q(eta1z, i) * (m1 * grav) for i in range(3, 8)])
     assert same(d.lag.G, printed_G)
     # ... but eq. (potential energy), U = -sum m_i g <eta_i, e3>, gives its negative
@@ -152,8 +156,8 @@ def test_item2_T_is_the_body_rate_map(d):
 
 
 def test_item2_link_velocity_needs_the_inertial_omega0(d):
-    eta1dot = A.time_derivative(d.kin.eta1)
-    H = hat(d.kin.R0 @ d.kin.eta1b)
+    eta1dot = A.time_derivative(d.kin.eta_links[0])
+    H = hat(d.kin.R0 @ d.kin.eta1b, A)
     def printed(omega0):                                               # eq. (manipulator translation)
         return QD[0:3] - H @ omega0 + d.kin.R0 @ JV1_PAPER @ THD
     assert same(eta1dot, printed(d.kin.R0 @ T_PAPER @ PHID))
@@ -171,7 +175,7 @@ def test_item2_jacobians(d):
     assert same(rel_quad, JW1_PAPER @ THD)
     assert not same(rel_link, JW1_PAPER @ THD)                      # not the link frame
     # ... so the link's own angular velocity is R1b^T (T Phi' + J_w1 Theta')
-    assert same(d.kin.omega1, d.kin.R1b.T @ (T_PAPER @ PHID + JW1_PAPER @ THD))
+    assert same(d.kin.omega_links[0], d.kin.R1b.T @ (T_PAPER @ PHID + JW1_PAPER @ THD))
 
 
 # ---- items 2-4: the printed M(q) blocks -----------------------------------------
@@ -206,7 +210,8 @@ def test_item3_rotated_inertia_slips_cancel_only_for_isotropic_inertia(d):
     omega1 = R0 @ (Tb @ PHID + JW1_PAPER @ THD)                               # inertial
     ke_printed = omega1 @ R1.T @ I1 @ R1 @ omega1 * half
     ke_right = omega1 @ R1 @ I1 @ R1.T @ omega1 * half
-    ke_derived = d.kin.omega1 @ I1 @ d.kin.omega1 * half
+    omega1_derived = d.kin.omega_links[0]
+    ke_derived = omega1_derived @ I1 @ omega1_derived * half
     assert same(ke_right, ke_derived)
     assert not same(ke_printed, ke_derived)
     assert same(iso(ke_printed), iso(ke_derived))
@@ -219,8 +224,8 @@ def test_item3_rotated_inertia_slips_cancel_only_for_isotropic_inertia(d):
 # ---- item 5: Algorithm 1 -------------------------------------------------------
 
 def test_item5_xi_depends_on_the_attitude(d):
-    rec = L.algorithm1_offset(d)
-    assert rec.status == "PROVED"
+    assert L.algorithm1_offset_paper(d).status == "PROVED"
+    assert L.algorithm1_offset(d).status == "PROVED"        # R0^T offset: joints only
     # xi r_ee is not a fixed vector: it turns with R0 R1b (desired attitude and joints)
     off = d.dec.ee_offset
     assert any(A.canonical(A.d_q(p, 3)) != Z for p in off)           # roll
@@ -248,11 +253,11 @@ def test_item8_printed_M12_would_not_decouple(d):
     P = paper_blocks(T_PAPER, R1B_PAPER, d.kin.eta1b)
     Mt12 = np.concatenate([P["M12"], P["M13"]], axis=1)
     N_paper = A.canon(-Mt12 * w)
-    assert L._nonzero(L.com_velocity_defect(d.kin.eta_qm, N_paper)) > 0
+    assert L._nonzero(L.com_velocity_defect(d.kin.eta_qm, N_paper, A)) > 0
     B = A.eye(8)
     B[0:3, 3:8] = N_paper
-    assert L._nonzero(L.mass_decoupling_defect(d.lag.M, B, d.dec.M_S)) > 0
-    assert L._nonzero(L.com_velocity_defect(d.kin.eta_qm, d.dec.N)) == 0
+    assert L._nonzero(L.mass_decoupling_defect(d.lag.M, B, d.dec.M_S, A)) > 0
+    assert L._nonzero(L.com_velocity_defect(d.kin.eta_qm, d.dec.N, A)) == 0
 
 
 def test_E2_eta_qm_velocity_is_not_eta0_velocity(d):
@@ -275,7 +280,7 @@ def test_E3_C_depends_on_zeta_and_zeta_dot_only(d):
 # ---- item 10: Lyapunov details ------------------------------------------------
 
 def test_item10_Vs_factor(d):
-    Rg, o = L._generic_ring(L._SHAPE_SPEC)
+    Rg, o = L._generic_ring(L._shape_spec(5))
     res = L.shape_lyapunov_defect(mdot_factor=1)[0]                  # the paper's S^T M' S
     M = o["Mdot"]
     e1, e1dot = o["y1"] - o["yd"], o["y2"] - o["yd1"]
@@ -300,11 +305,11 @@ def test_item10_claim1_bound_is_tight_and_trace_is_state_dependent(d):
 def test_item10_claim1_trace_of_squared_hat(d):
     # the paper's "-3 <= trace(T^T hat(v)^2 T) <= 3": in fact trace = |T^T v|^2 - 3 in [-3, 0]
     v = d.kin.R0 @ d.kin.R1b @ arr([Z, Z, ONE])
-    X = sum(np.diag(T_PAPER.T @ hat(v) @ hat(v) @ T_PAPER), Z)
+    X = sum(np.diag(T_PAPER.T @ hat(v, A) @ hat(v, A) @ T_PAPER), Z)
     Tv = T_PAPER.T @ v
     assert A.canonical(v @ v - ONE) == Z
     assert A.canonical(X - (Tv @ Tv - 3)) == Z
     # and |T^T v|^2 <= trace(T^T T) |v|^2 = 3: -X = 3 - |T^T v|^2 is a sum of squares
     # (the Frobenius norm of hat(v) T), hence trace(M12^T M12) >= 0, never negative
-    F = hat(v) @ T_PAPER
+    F = hat(v, A) @ T_PAPER
     assert A.canonical(-X - sum((p * p for p in F.ravel()), Z)) == Z

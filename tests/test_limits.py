@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from derive import model_file
+from formats import model_file
 from runtime import controller as C
 from runtime import missions
 from runtime.simulation import simulate

@@ -7,11 +7,12 @@ import dataclasses
 import hashlib
 import tomllib
 
+import numpy as np
 import pytest
 
-from derive import algebra as A
-from derive.model_file import (DEFAULT_MODEL, PARAM_NAMES, ModelFileError, load, parse,
-                               with_parameters)
+from derive.algebra import algebra_for
+from formats.model_file import (DEFAULT_MODEL, MAX_JOINTS, PARAM_NAMES, ModelFileError, load,
+                                param_names, parse, with_parameters)
 
 TEXT = DEFAULT_MODEL.read_text()
 
@@ -102,11 +103,88 @@ CASES = [
     ("no-joints", edit("arm.joints", []), "arm.joints", "[]"),
     ("joints-not-array", edit("arm.joints", "theta1"), "arm.joints", "'theta1'"),
     ("empty-name", edit("name", ""), "name", "''"),
-    ("link-on-first-joint", lambda d: d["arm"]["joints"][0].__setitem__("link", d["arm"]["joints"][1]["link"]),
-     "arm.joints", "['theta1', 'theta2']"),
     ("no-link", drop(f"{L1}"), "arm.joints", "['theta1', 'theta2']"),
-    ("three-joints", lambda d: d["arm"]["joints"].insert(0, {"name": "theta0", "axis": [1.0, 0.0, 0.0]}),
-     "arm.joints", "['theta0', 'theta1', 'theta2']"),
+]
+
+
+# ---- the general serial arm: 1-6 joints, origins, any joint may carry a link ----
+
+THIRD_LINK = {"mass": 0.4, "inertia": DIAG(0.001, 0.001, 0.0005), "com": [0.0, 0.0, -0.1]}
+
+
+def three_joint_data() -> dict:
+    """paper.toml with an origin offset on the second joint and a third joint (an
+    origin along the first link, about x) carrying a second link."""
+    d = base()
+    joints = d["arm"]["joints"]
+    joints[1]["origin"] = [0.0, 0.05, 0.0]
+    joints.append({"name": "theta3", "axis": [1.0, 0.0, 0.0], "origin": [0.0, 0.0, -0.5],
+                   "link": dict(THIRD_LINK)})
+    return d
+
+
+def on_three(*mutations):
+    """A mutation of three_joint_data() (replaces the paper dict it is given)."""
+    def f(d):
+        d.clear()
+        d.update(three_joint_data())
+        for m in mutations:
+            m(d)
+    return f
+
+
+def extra_joints(n):
+    """n more massless joints after the paper's two."""
+    def f(d):
+        d["arm"]["joints"] += [{"name": f"extra{k}", "axis": [1.0, 0.0, 0.0]} for k in range(n)]
+    return f
+
+
+def drop_links(d):
+    for j in d["arm"]["joints"]:
+        j.pop("link", None)
+
+
+# (id, mutation, field named, value named, the rule's words)
+FORMAT_CASES = [
+    ("seven-joints", extra_joints(5), "arm.joints", "'7 joints'", "1 to 6 joints"),
+    ("origin-on-first-joint", edit("arm.joints.0.origin", [0.0, 0.0, 0.1]), "arm.joints[0].origin",
+     "[0.0, 0.0, 0.1]", "first joint's origin is [arm] mount"),
+    ("origin-on-first-joint-of-three", on_three(edit("arm.joints.0.origin", [0.0, 0.0, 0.0])),
+     "arm.joints[0].origin", "[0.0, 0.0, 0.0]", "remove origin"),
+    ("origin-not-vector", on_three(edit("arm.joints.2.origin", "down")), "arm.joints[2].origin",
+     "'down'", "list of 3 numbers"),
+    ("origin-2-vector", on_three(edit("arm.joints.1.origin", [0.0, 0.05])), "arm.joints[1].origin",
+     "[0.0, 0.05]", "list of 3 numbers"),
+    ("origin-string-entry", on_three(edit("arm.joints.2.origin", [0.0, 0.0, "-0.5"])),
+     "arm.joints[2].origin[2]", "'-0.5'", "number"),
+    ("joint-name-quote", edit("arm.joints.0.name", 'a"b'), "arm.joints[0].name", "'a\"b'", "must match"),
+    ("joint-name-comment-close", edit("arm.joints.1.name", "a*/b"), "arm.joints[1].name", "'a*/b'",
+     "must match"),
+    ("joint-name-reserved-x", edit("arm.joints.0.name", "x"), "arm.joints[0].name", "'x'", "reserved"),
+    ("joint-name-reserved-euler", on_three(edit("arm.joints.2.name", "phi_y")), "arm.joints[2].name",
+     "'phi_y'", "reserved"),
+    ("joint-name-leading-digit", edit("arm.joints.0.name", "1abc"), "arm.joints[0].name", "'1abc'",
+     "must match"),
+    ("joint-name-leading-underscore", edit("arm.joints.0.name", "_a"), "arm.joints[0].name", "'_a'",
+     "must match"),
+    ("joint-name-too-long", edit("arm.joints.0.name", "a" * 33), "arm.joints[0].name", "'" + "a" * 33 + "'",
+     "must match"),
+    ("model-name-quote", edit("name", 'pa"per'), "name", "'pa\"per'", "must match"),
+    ("model-name-single-quote", edit("name", "paper'"), "name", '"paper\'"', "must match"),
+    ("model-name-comment-close", edit("name", "paper*/"), "name", "'paper*/'", "must match"),
+    ("model-name-comment-open", edit("name", "/*paper"), "name", "'/*paper'", "must match"),
+    ("model-name-not-string", edit("name", 5), "name", "5", "must match"),
+    ("axis-not-unit-third-joint", on_three(edit("arm.joints.2.axis", [1.0, 1.0, 0.0])),
+     "arm.joints[2].axis", "[1.0, 1.0, 0.0]", "unit vector"),
+    ("no-link-anywhere", on_three(drop_links), "arm.joints", "['theta1', 'theta2', 'theta3']",
+     "at least one joint must carry a link"),
+    ("duplicate-names-three", on_three(edit("arm.joints.2.name", "theta1")), "arm.joints",
+     "['theta1', 'theta2', 'theta1']", "distinct"),
+    ("unknown-joint-key-three", on_three(edit("arm.joints.2.offset", [0.0, 0.0, 0.1])),
+     "arm.joints[2].offset", "[0.0, 0.0, 0.1]", "allowed: axis, link, name, origin"),
+    ("zero-mass-second-link", on_three(edit("arm.joints.2.link.mass", 0.0)), "arm.joints[2].link.mass",
+     "0.0", "> 0"),
 ]
 
 
@@ -135,6 +213,19 @@ def test_malformed_variant_is_rejected(mutation, field, value, tmp_path):
     assert "\n" not in msg and "\r" not in msg
     assert msg.startswith(f"{src}: {field} = "), msg
     assert value in msg.split(" = ", 1)[1], msg
+
+
+@pytest.mark.parametrize("mutation, field, value, rule", [c[1:] for c in FORMAT_CASES],
+                         ids=[c[0] for c in FORMAT_CASES])
+def test_malformed_arm_is_rejected(mutation, field, value, rule, tmp_path):
+    src, msg = reject(mutation, tmp_path)
+    assert "\n" not in msg and "\r" not in msg
+    assert msg.startswith(f"{src}: {field} = {value}: "), msg
+    assert rule in msg.split(f" = {value}: ", 1)[1], msg
+
+
+def test_enough_format_variants():
+    assert len({c[0] for c in FORMAT_CASES} | {c[0] for c in CASES}) == len(FORMAT_CASES) + len(CASES)
 
 
 def test_invalid_toml_and_missing_file(tmp_path):
@@ -170,8 +261,13 @@ def test_default_file_is_table_1():
 
 
 def test_parameter_order_matches_the_derivation():
-    """model_file duplicates derive.algebra.PARAMS to stay sympy-free: they must agree."""
-    assert PARAM_NAMES == A.PARAMS
+    """model_file names the parameters without sympy (Model.parameters is built entry
+    by entry); the derivation's algebra orders its parameter symbols by param_names:
+    for the paper's chain and a 3-joint one, all three orders must agree."""
+    assert PARAM_NAMES == param_names(1) == load().param_names
+    for m in (load(), parse(three_joint_data(), src="three.toml")):
+        assert tuple(m.parameters) == m.param_names == algebra_for(m).params
+        assert tuple(m.parameters.values()) == m.parameter_vector
 
 
 def test_model_is_immutable():
@@ -212,3 +308,81 @@ def test_parameter_override_round_trip_and_length_scaling():
     assert with_parameters(m, list(m.parameter_vector)) == m
     big = with_parameters(m, {"l": 1.5})
     assert big.end_effector == (0.0, 0.0, -1.5) and big.links[0].com == (0.0, 0.0, -0.75)
+
+
+# ---- good general arms -----------------------------------------------------------
+
+def test_three_joint_model_with_origins_parses():
+    m = parse(three_joint_data(), src="three.toml")
+    assert m.joint_names == ("theta1", "theta2", "theta3")
+    assert m.coordinate_names == ("x", "y", "z", "phi_r", "phi_p", "phi_y", "theta1", "theta2", "theta3")
+    assert m.nq == 9 and len(m.links) == 2 and m.joints[0].link is None
+    assert m.param_names == (
+        "m0", "m1", "m2",
+        "I0xx", "I0yy", "I0zz", "I0xy", "I0xz", "I0yz",
+        "I1xx", "I1yy", "I1zz", "I1xy", "I1xz", "I1yz",
+        "I2xx", "I2yy", "I2zz", "I2xy", "I2xz", "I2yz", "l", "g")
+    assert m.param_names == param_names(2)
+    p = m.parameters
+    assert (p["m0"], p["m1"], p["m2"], p["I1xx"], p["I2xx"], p["I2zz"], p["l"], p["g"]) == \
+        (5.0, 1.0, 0.4, 0.002, 0.001, 0.0005, 0.5, 9.81)
+    # the first joint's origin is the mount; the others are as written
+    assert [j.origin for j in m.joints] == [m.mount, (0.0, 0.05, 0.0), (0.0, 0.0, -0.5)]
+    assert m.joints[2].axis == (1.0, 0.0, 0.0) and m.links[1].com == (0.0, 0.0, -0.1)
+    g = m.geometry                                       # in units of l = 0.5
+    assert g["origins"] == ((0.0, 0.1, 0.0), (0.0, 0.0, -1.0))
+    assert g["coms"] == ((0.0, 0.0, -0.5), (0.0, 0.0, -0.2))
+    assert g["links_on"] == (1, 2) and g["axes"][2] == (1.0, 0.0, 0.0)
+    # and as a file
+    assert parse(three_joint_data(), src="three.toml") == m
+
+
+def test_with_parameters_scales_origins_with_l():
+    m = parse(three_joint_data(), src="three.toml")
+    assert with_parameters(m, m.parameters) == m
+    assert with_parameters(m, list(m.parameter_vector)) == m
+    big = with_parameters(m, {"l": 1.5})                 # x3
+    assert big.length == 1.5
+    assert big.joints[0].origin == big.mount == (0.0, 0.0, 0.0)
+    assert big.joints[1].origin == pytest.approx((0.0, 0.15, 0.0))
+    assert big.joints[2].origin == pytest.approx((0.0, 0.0, -1.5))
+    assert big.links[0].com == pytest.approx((0.0, 0.0, -0.75))
+    assert big.links[1].com == pytest.approx((0.0, 0.0, -0.3))
+    assert big.end_effector == pytest.approx((0.0, 0.0, -1.5))
+    for k in ("origins", "coms", "end_effector"):        # the geometry in units of l is unchanged
+        assert np.allclose(np.array(big.geometry[k]), np.array(m.geometry[k]), rtol=0, atol=1e-15), k
+    assert big.geometry["links_on"] == m.geometry["links_on"] and big.geometry["axes"] == m.geometry["axes"]
+    # the second link's parameters are parameters too, validated by the file's rules
+    heavy = with_parameters(m, {"m2": 0.6, "I2zz": 0.0008})
+    assert heavy.links[1].mass == 0.6 and heavy.links[1].inertia[2][2] == 0.0008
+    assert heavy.links[0] == m.links[0] and heavy.joints[2].origin == m.joints[2].origin
+    for params, field, value in (({"m2": 0.0}, "params['m2']", "0.0"),
+                                 ({"I2xy": 0.01}, "params[I2xx..I2yz]", "0.01"),
+                                 ({"m3": 1.0}, "params['m3']", "1.0"),
+                                 (list(m.parameter_vector)[:-1], "params", "[5.0")):
+        with pytest.raises(ModelFileError) as e:
+            with_parameters(m, params)
+        msg = str(e.value)
+        assert "\n" not in msg and f": {field} = " in msg and value in msg, msg
+    with pytest.raises(ModelFileError, match=r"params\['m3'\] = 1.0: unknown parameter \(allowed: .*m2, I0xx"):
+        with_parameters(m, {"m3": 1.0})
+
+
+def test_one_to_six_joints_and_a_link_on_any_joint():
+    assert MAX_JOINTS == 6
+    d = base()
+    d["arm"]["joints"][0]["link"] = d["arm"]["joints"][1].pop("link")     # link on the first joint
+    m = parse(d)
+    assert m.geometry["links_on"] == (0,) and m.param_names == PARAM_NAMES
+    d["arm"]["joints"][1]["link"] = dict(THIRD_LINK)                       # links on both
+    m = parse(d)
+    assert m.geometry["links_on"] == (0, 1) and m.param_names == param_names(2)
+    one = base()
+    del one["arm"]["joints"][0]
+    m = parse(one)
+    assert m.joint_names == ("theta2",) and m.nq == 7
+    six = base()
+    extra_joints(4)(six)
+    m = parse(six)
+    assert len(m.joints) == 6 and m.nq == 12 and len(m.coordinate_names) == 12
+    assert m.param_names == PARAM_NAMES

@@ -19,9 +19,8 @@ import pytest
 import sympy as sp
 
 import lambdified as L
-from derive import algebra as A
-from derive.model_file import DEFAULT_MODEL, PARAM_NAMES, load, parse, with_parameters
 from derive.pipeline import derive
+from formats.model_file import DEFAULT_MODEL, PARAM_NAMES, load, parse, with_parameters
 from mujoco_model import MujocoQRM
 
 TOL = 1e-9
@@ -53,9 +52,9 @@ class Numeric:
 
     def __init__(self, model):
         d = derive(model)
-        q, qd, p = A.sympy_symbols()
+        q, qd, p = d.alg.sympy_symbols()
         def fn(arr, *args):
-            return sp.lambdify(args, A.to_sympy(arr), modules="numpy", cse=True)
+            return sp.lambdify(args, d.alg.to_sympy(arr), modules="numpy", cse=True)
         self._M, self._G = fn(d.lag.M, q, p), fn(d.lag.G, q, p)
         self._C = fn(d.lag.C, q, qd, p)
         self._ee, self._qm = fn(d.kin.eta_ee, q, p), fn(d.kin.eta_qm, q, p)
@@ -229,6 +228,7 @@ def test_tilted_axes_agree_with_mujoco():
     M, G and the kinematics are compared, at fewer states (opt-in: lambdify of C is slow)."""
     model = parse(geometry_variant_text(tilted=True), src="tilted-variant")
     d = derive(model)
+    A = d.alg
     q_, _, p_ = A.sympy_symbols()
     M = sp.lambdify((q_, p_), A.to_sympy(d.lag.M), modules="numpy", cse=True)
     G = sp.lambdify((q_, p_), A.to_sympy(d.lag.G), modules="numpy", cse=True)
