@@ -3,6 +3,8 @@
 check     prove the paper's lemmas (derive.lemmas), print one line each, write
           generated/lemmas.json, exit 1 if any fails.
 generate  render templates/ into generated/ (derive.codegen).
+from-urdf convert a URDF into a model file (derive.urdf):
+          python -m derive from-urdf ROBOT.urdf --end-effector LINK --out MODEL.toml
 """
 from __future__ import annotations
 
@@ -26,7 +28,23 @@ def main(argv=None) -> int:
         if name == "generate":
             sp.add_argument("--if-stale", action="store_true",
                             help="only rewrite when generated/ differs from a fresh render")
+    fu = sub.add_parser("from-urdf", help="convert a URDF into a model file (derive/urdf.py)")
+    fu.add_argument("urdf", help="the URDF (root link: the quadrotor body)")
+    fu.add_argument("--end-effector", required=True, metavar="LINK",
+                    help="the link whose frame origin is the end effector")
+    fu.add_argument("--out", required=True, metavar="MODEL.toml", help="model file to write")
+    fu.add_argument("--name", default=None, help="model name (default: the URDF robot name)")
+    fu.add_argument("--actuators", default=None, metavar="FILE",
+                    help="TOML file whose [actuators] table to copy (default: paper.toml's placeholders)")
     args = ap.parse_args(argv)
+    if args.cmd == "from-urdf":
+        from .urdf import UrdfError, main as from_urdf
+        try:
+            return from_urdf(args.urdf, args.end_effector, args.out, name=args.name,
+                             actuators=args.actuators)
+        except UrdfError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
     try:
         if args.cmd == "check":
             from .lemmas import main as check

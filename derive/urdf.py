@@ -29,6 +29,7 @@ element.  Dependency: yourdfpy (imported lazily, only here).
 from __future__ import annotations
 
 import hashlib
+import logging
 import math
 import os
 import re
@@ -65,12 +66,30 @@ def _load(path: Path, src: str):
         raise UrdfError(f"{src}: the URDF reader yourdfpy is not installed ({e})") from None
     if not path.is_file():
         raise UrdfError(f"{src}: no such file")
+    # yourdfpy logs a malformed XML document and then parses it in lxml's "recover"
+    # mode; a document it had to repair is an error here, not a guess.
+    logger = logging.getLogger("yourdfpy.urdf")
+    errors: list[str] = []
+
+    class _Capture(logging.Handler):
+        def emit(self, record):
+            if record.levelno >= logging.ERROR:
+                errors.append(" ".join(record.getMessage().split()))
+    handler, propagate = _Capture(), logger.propagate
+    logger.addHandler(handler)
+    logger.propagate = False
     try:
-        return yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False,
+        urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False,
                                   build_collision_scene_graph=False, load_collision_meshes=False)
     except Exception as e:  # yourdfpy raises whatever lxml or its parser raise
         msg = " ".join(str(e).split()) or type(e).__name__
         raise UrdfError(f"{src}: not a readable URDF ({type(e).__name__}: {msg})") from None
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
+    if errors:
+        raise UrdfError(f"{src}: not a well-formed URDF ({errors[0]})")
+    return urdf
 
 
 def _tf(origin) -> np.ndarray:
@@ -132,9 +151,9 @@ def _identifier(raw: str, limit: int, reserved=()) -> str:
     return s
 
 
-def _actuators(path, src_urdf) -> tuple[dict, str]:
+def _actuators(path) -> tuple[dict, str]:
     if path is None:
-        return dict(DEFAULT_ACTUATORS), "placeholders of models/paper.toml (a URDF has no rotor data)"
+        return dict(DEFAULT_ACTUATORS), "models/paper.toml's placeholders (a URDF has no rotor data)"
     p = Path(path)
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
@@ -149,7 +168,7 @@ def _actuators(path, src_urdf) -> tuple[dict, str]:
         v = act[k]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
             raise UrdfError(f"{path}: actuators.{k} = {v!r}: must be a number > 0")
-    return {k: float(act[k]) for k in ACTUATOR_KEYS}, f"from {p.name}"
+    return {k: float(act[k]) for k in ACTUATOR_KEYS}, f"the [actuators] table of {p.name} (its comments cite the sources)"
 
 
 # --- the conversion -------------------------------------------------------------------
@@ -194,14 +213,7 @@ def convert(urdf_path, end_effector_link: str, name: str | None = None, actuator
 
     # Breadth-first from the root: each link's pose in its body's reference frame
     # (the root link, or the child link of a revolute joint) and its body index.
-    pose, body_of, order = {root: np.eye(4)}, {root: 0}, [root]
-    path_links = set()
-    n = end_effector_link
-    while True:
-        path_links.add(n)
-        if n == root:
-            break
-        n = parent_of[n].parent
+    pose, body_of, order, via = {root: np.eye(4)}, {root: 0}, [root], {root: []}
     chain = []   # the revolute joints on the path, root to end effector
     n = end_effector_link
     while n != root:
@@ -210,11 +222,17 @@ def convert(urdf_path, end_effector_link: str, name: str | None = None, actuator
             chain.append(j)
         n = j.parent
     chain.reverse()
+    if not chain:
+        raise UrdfError(f"{src}: end-effector link '{end_effector_link}': no revolute joint between the "
+                        f"root link '{root}' and it (the arm needs 1 to {MAX_JOINTS})")
+    if len(chain) > MAX_JOINTS:
+        raise UrdfError(f"{src}: {len(chain)} revolute joints from '{root}' to '{end_effector_link}' "
+                        f"({', '.join(j.name for j in chain)}): at most {MAX_JOINTS} are allowed")
     index = {j.name: k + 1 for k, j in enumerate(chain)}
     queue = [root]
     while queue:
-        p = queue.pop(0)
-        for j in children[p]:
+        parent = queue.pop(0)
+        for j in children[parent]:
             c = j.child
             if j.type in REVOLUTE:
                 if j.name not in index:
@@ -222,20 +240,15 @@ def convert(urdf_path, end_effector_link: str, name: str | None = None, actuator
                         f"{src}: joint '{j.name}' ({j.type}, parent link '{j.parent}'): not on the path "
                         f"from the root link '{root}' to the end effector '{end_effector_link}' "
                         "(only fixed joints may branch off the chain)")
-                pose[c], body_of[c] = np.eye(4), index[j.name]
+                pose[c], body_of[c], via[c] = np.eye(4), index[j.name], []
             else:
-                pose[c], body_of[c] = pose[p] @ _tf(j.origin), body_of[p]
+                pose[c], body_of[c] = pose[parent] @ _tf(j.origin), body_of[parent]
+                via[c] = via[parent] + [j.name]
             order.append(c)
             queue.append(c)
     if len(order) != len(links):   # unreachable links form a cycle (every link has a parent)
         raise UrdfError(f"{src}: links {', '.join(sorted(set(links) - set(order)))}: not connected to the "
                         f"root link '{root}' (a cycle)")
-    if not chain:
-        raise UrdfError(f"{src}: end-effector link '{end_effector_link}': no revolute joint between the "
-                        f"root link '{root}' and it (the arm needs 1 to {MAX_JOINTS})")
-    if len(chain) > MAX_JOINTS:
-        raise UrdfError(f"{src}: {len(chain)} revolute joints from '{root}' to '{end_effector_link}' "
-                        f"({', '.join(j.name for j in chain)}): at most {MAX_JOINTS} are allowed")
 
     bodies = [_Body() for _ in range(len(chain) + 1)]
     for ln in order:
@@ -294,7 +307,7 @@ def convert(urdf_path, end_effector_link: str, name: str | None = None, actuator
             jn, i = base[:32 - len(suffix)] + suffix, i + 1
         used.add(jn)
         out_joints.append({"name": jn, "urdf": j.name, "type": j.type, "axis": axis,
-                           "origin": origin, "link": link})
+                           "origin": origin, "via": via[j.parent], "link": link})
     if all(jt["link"] is None for jt in out_joints):
         raise UrdfError(f"{src}: no link after a revolute joint on the path to '{end_effector_link}' has "
                         "mass: the arm needs at least one massive link")
@@ -308,11 +321,12 @@ def convert(urdf_path, end_effector_link: str, name: str | None = None, actuator
         if not isinstance(name, str) or not MODEL_NAME.fullmatch(name):
             raise UrdfError(f"name = {name!r}: must match {MODEL_NAME.pattern}")
         model_name = name
-    act, act_note = _actuators(actuators, src)
+    act, act_note = _actuators(actuators)
     return {"name": model_name, "robot": robot.name, "root": root, "quad_links": bodies[0].names,
             "mass": m0, "inertia": I0, "mount": out_joints[0]["origin"], "length": length,
-            "end_effector": ee, "end_effector_link": end_effector_link, "joints": out_joints,
-            "actuators": act, "actuators_note": act_note,
+            "end_effector": ee, "end_effector_link": end_effector_link,
+            "end_effector_via": via[end_effector_link], "joints": out_joints,
+            "actuators": act, "actuators_note": act_note, "actuators_file": actuators,
             "source": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
 
 
@@ -338,13 +352,28 @@ def _quote(names):
     return ", ".join(f"'{n}'" for n in names)
 
 
+def _fixed(names):
+    return f" via fixed joint{'s' if len(names) > 1 else ''} {_quote(names)}" if names else ""
+
+
+def _links(names):
+    if len(names) == 1:
+        return f"<inertial> of link '{names[0]}'"
+    return f"<inertial>s of links {_quote(names)}, merged (parallel-axis rule)"
+
+
 def render(d: dict) -> str:
     js = d["joints"]
+    cmd = f"python -m derive from-urdf {d['source']} --end-effector {d['end_effector_link']}"
+    if d["actuators_file"] is not None:
+        cmd += f" --actuators {Path(d['actuators_file']).name}"
+    q = d["quad_links"]
     lines = [
         f"# {d['name']}: a quadrotor with a {len(js)}-joint arm, GENERATED from the URDF {d['source']}",
         f"# (robot '{d['robot']}', sha256 {d['sha256']})",
-        f"# by `python -m derive from-urdf {d['source']} --end-effector {d['end_effector_link']}` (derive/urdf.py).",
+        f"# by `{cmd}` (derive/urdf.py).",
         "# Do not edit: change the URDF and regenerate.  Format: docs/model-file.md.",
+        "# Each value names the URDF elements it comes from (their sources: the URDF's comments).",
         f"# Quadrotor body: root link '{d['root']}' and the links fixed to it; body frame = the root link",
         "# frame moved to their CoM.  Joint frames are parallel to it at zero angles: the URDF's fixed",
         "# rotations are pushed down the chain into the axes, origins, CoMs and inertias below.",
@@ -353,27 +382,29 @@ def render(d: dict) -> str:
         f"gravity = {_f(GRAVITY)}  # m/s^2 (a URDF has no gravity)",
         "",
         "[quadrotor]",
-        f"mass = {_f(d['mass'])}  # kg, links {_quote(d['quad_links'])}",
+        f"mass = {_f(d['mass'])}  # kg, {_links(q)}",
         _inertia_lines("inertia", d["inertia"], "kg m^2, about the quadrotor CoM, body frame"),
         "",
         "[arm]",
-        f"mount = {_v(d['mount'])}  # m, joint '{js[0]['urdf']}' in the quadrotor body frame",
+        f"mount = {_v(d['mount'])}  # m, <origin> of joint '{js[0]['urdf']}'{_fixed(js[0]['via'])}, "
+        "in the quadrotor body frame",
         f"length = {_f(d['length'])}  # m, mount to end effector at zero angles (a scale only)",
-        f"end_effector = {_v(d['end_effector'])}  # m, origin of link '{d['end_effector_link']}', "
-        f"in joint '{js[-1]['urdf']}''s frame",
+        f"end_effector = {_v(d['end_effector'])}  # m, origin of link '{d['end_effector_link']}'"
+        f"{_fixed(d['end_effector_via'])}, in the frame of joint '{js[-1]['urdf']}'",
     ]
     for k, j in enumerate(js):
         lines += ["", "[[arm.joints]]",
                   f'name = "{j["name"]}"  # URDF joint \'{j["urdf"]}\' ({j["type"]})',
-                  f"axis = {_v(j['axis'])}"]
+                  f"axis = {_v(j['axis'])}  # <axis> of joint '{j['urdf']}'"]
         if k > 0:
-            lines.append(f"origin = {_v(j['origin'])}  # m, from joint '{js[k - 1]['urdf']}''s frame")
+            lines.append(f"origin = {_v(j['origin'])}  # m, <origin> of joint '{j['urdf']}'{_fixed(j['via'])}, "
+                         f"in the frame of joint '{js[k - 1]['urdf']}'")
         link = j["link"]
         if link is None:
-            lines.append("# massless (no mass between this joint and the next)")
+            lines.append("# massless: no mass moves with this joint's frame alone")
             continue
         lines += ["[arm.joints.link]",
-                  f"mass = {_f(link['mass'])}  # kg, links {_quote(link['links'])}",
+                  f"mass = {_f(link['mass'])}  # kg, {_links(link['links'])}",
                   _inertia_lines("inertia", link["inertia"], "kg m^2, about the link CoM, joint frame"),
                   f"com = {_v(link['com'])}  # m, joint frame"]
     lines += ["", "[actuators]", f"# {d['actuators_note']}"]

@@ -212,6 +212,10 @@ def parse(data: dict, src: str = "<memory>", digest: str = "") -> Model:
                                    lambda s, p, t: _joint(s, p, t, p.endswith("[0]")), "joint")
     if not any(j.link is not None for j in parsed):
         _fail(src, "arm.joints", names, "at least one joint must carry a link ([arm.joints.link])")
+    if parsed[-1].link is None:
+        # A joint with nothing massive beyond it has no inertia: M would be singular.
+        _fail(src, f"arm.joints[{len(parsed) - 1}]", names[-1],
+              "the last joint must carry a link (else M is singular)")
     mount = _vec3(src, "arm.mount", arm["mount"])
     parsed = (dataclasses.replace(parsed[0], origin=mount), *parsed[1:])
     return Model(

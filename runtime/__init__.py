@@ -5,10 +5,10 @@ numpy and casadi only -- this package never imports sympy.
 from __future__ import annotations
 
 
-def load_model(params=None, backend: str = "c"):
+def load_model(model=None, params=None, backend: str = "c"):
     """See runtime.model.load_model."""
     from .model import load_model as _load
-    return _load(params=params, backend=backend)
+    return _load(model, params=params, backend=backend)
 
 
 def simulate(mission, *, duration=None, dt=None, params=None, **options):

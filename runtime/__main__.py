@@ -68,7 +68,7 @@ def _count(name):
 
 def _simulate(a) -> int:
     import numpy as np
-    from derive.model_file import ModelFileError
+    from formats.model_file import ModelFileError
     from .controller import ControllerConfigError
     from .missions import MissionError, check_step, load
     from .simulation import resolve_params, simulate

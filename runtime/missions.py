@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from derive import validation as V
+from formats import validation as V
 
 from .controller import ControllerConfigError, ControllerOptions, parse_controller
 from .references import Polynomials, Reference, Waypoints, setpoint

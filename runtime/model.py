@@ -12,6 +12,7 @@ from __future__ import annotations
 import ast
 import ctypes
 import importlib.util
+import json
 import math
 from functools import lru_cache
 from numbers import Real
@@ -22,23 +23,29 @@ import numpy as np
 from . import _cache
 
 ROOT = Path(__file__).resolve().parent.parent
-CASADI_MODULE = ROOT / "generated" / "casadi" / "qrm_casadi.py"
+GENERATED = ROOT / "generated"
 BACKENDS = ("c", "casadi")
 
 
 @lru_cache(maxsize=None)
-def casadi_module():
-    """generated/casadi/qrm_casadi.py, imported by path (generated/ is not a package)."""
-    spec = importlib.util.spec_from_file_location("qrm_casadi", CASADI_MODULE)
+def casadi_module(gen_dir: Path = GENERATED):
+    """<gen_dir>/casadi/qrm_casadi.py, imported by path (generated/ is not a package)."""
+    spec = importlib.util.spec_from_file_location(f"qrm_casadi_{_tag(gen_dir)}",
+                                                  Path(gen_dir) / "casadi" / "qrm_casadi.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
 
 
+def _tag(gen_dir) -> str:
+    import hashlib
+    return hashlib.sha256(str(Path(gen_dir).resolve()).encode()).hexdigest()[:12]
+
+
 @lru_cache(maxsize=None)
-def c_extension():
-    """(extension module, build directory) for generated/c, compiled once per content hash."""
-    build_dir = _cache.build()
+def c_extension(gen_dir: Path = GENERATED):
+    """(extension module, build directory) for <gen_dir>/c, compiled once per content hash."""
+    build_dir = _cache.build(Path(gen_dir) / "c")
     path = _cache.extension_path(build_dir)
     spec = importlib.util.spec_from_file_location(_cache.EXT_NAME, path)
     mod = importlib.util.module_from_spec(spec)
@@ -46,16 +53,16 @@ def c_extension():
     return mod, build_dir
 
 
-def library_path() -> Path:
+def library_path(gen_dir: Path = GENERATED) -> Path:
     """Path of the compiled plain C library (libqrm_model.so) for ctypes users."""
-    return c_extension()[1] / _cache.LIB_NAME
+    return c_extension(gen_dir)[1] / _cache.LIB_NAME
 
 
 @lru_cache(maxsize=None)
-def c_library() -> ctypes.CDLL:
+def c_library(gen_dir: Path = GENERATED) -> ctypes.CDLL:
     """A ctypes handle on libqrm_model.so with argtypes set for every qrm_* function."""
-    lib = ctypes.CDLL(str(library_path()))
-    ext, _ = c_extension()
+    lib = ctypes.CDLL(str(library_path(gen_dir)))
+    ext, _ = c_extension(gen_dir)
     dp = ctypes.POINTER(ctypes.c_double)
     for name, ins, outs in ast.literal_eval(ext.SIGNATURES):
         fn = getattr(lib, "qrm_" + name)
@@ -79,30 +86,28 @@ def _finite(field, v):
 
 
 def _from_model_file(path, names, geometry):
-    from derive.codegen.params import param_values   # numpy/tomllib only
-    from derive.model_file import load
+    from formats.model_file import load
     model = load(path)
-    L, link = model.length, model.links[0]
-    have = {"mount": tuple(v / L for v in model.mount), "com": tuple(v / L for v in link.com),
-            "end_effector": tuple(v / L for v in model.end_effector),
-            "axes": tuple(tuple(j.axis) for j in model.joints)}
+    have = model.geometry
     for key, want in geometry.items():
-        if not np.allclose(np.asarray(have[key], float), np.asarray(want, float), rtol=0, atol=1e-12):
+        ok = (np.shape(have[key]) == np.shape(want)
+              and np.allclose(np.asarray(have[key], float), np.asarray(want, float), rtol=0, atol=1e-12))
+        if not ok:
             _fail(f"{path}: arm {key} (in units of l)", have[key],
-                  f"generated/ was derived for {want}; run `python -m derive generate --model {path}`")
-    vals = param_values(model)
+                  f"the generated code was derived for {want}; pass the file as load_model(model=...)")
+    vals = model.parameters
     return np.array([vals[n] for n in names], dtype=float)
 
 
-def _check_physical(p, names) -> None:
+def _check_physical(p, names, source) -> None:
     """Masses and l > 0, g >= 0, inertias symmetric positive-definite with the triangle
-    inequality: the model file's rules (derive.model_file, numpy/tomllib only), so that a
-    parameter vector can never describe a body the file format would refuse."""
-    from derive.model_file import load, with_parameters
-    with_parameters(load(), dict(zip(names, (float(v) for v in p))))
+    inequality: the model file's rules (formats.model_file), so that a parameter vector
+    can never describe a body the file format would refuse."""
+    from formats.model_file import load, with_parameters
+    with_parameters(load(source), dict(zip(names, (float(v) for v in p))))
 
 
-def resolve_params(params, names, defaults, geometry) -> np.ndarray:
+def resolve_params(params, names, defaults, geometry, source=None) -> np.ndarray:
     """None -> model defaults; a model-file path; a dict of overrides by name; or a full vector."""
     names = tuple(names)
     if params is None:
@@ -121,7 +126,7 @@ def resolve_params(params, names, defaults, geometry) -> np.ndarray:
             _fail("vector", [float(v) if isinstance(v, Real) else v for v in vals][:20], f"must have {len(names)} values in the order {' '.join(names)}, "
                                     f"got {len(vals)}")
         p = np.array([_finite(f"[{i}] ({n})", v) for i, (n, v) in enumerate(zip(names, vals))])
-    _check_physical(p, names)
+    _check_physical(p, names, source)
     p.setflags(write=False)
     return p
 
@@ -217,50 +222,128 @@ class QRMModel:
     function (mass_matrix, coriolis_matrix, gravity, bias, forward_dynamics,
     locked_map, B, shape_mass_matrix, shape_coriolis_matrix, locked_map_rate,
     system_com, end_effector, end_effector_jacobian, system_com_jacobian,
-    com_reference), without the trailing parameter argument."""
+    com_reference), without the trailing parameter argument.  The layout (nq,
+    coordinate_names, joint_names, param_names) is read from the generated code."""
 
-    def __init__(self, backend, params, param_names, signatures, geometry):
+    def __init__(self, backend, params, layout, signatures, geometry, gen_dir):
         self.backend = backend
         self.params = params
-        self.param_names = tuple(param_names)
+        self.layout = layout
+        self.param_names = tuple(layout["param_names"])
+        self.nq = int(layout["nq"])
+        self.coordinate_names = tuple(layout["coordinate_names"])
+        self.joint_names = tuple(layout["joint_names"])
         self.signatures = signatures
         self.geometry = geometry
+        self.generated = Path(gen_dir)
 
     def __repr__(self):
-        return f"<QRMModel backend={self.backend!r} params={dict(zip(self.param_names, self.params))}>"
+        return (f"<QRMModel {self.layout['name']!r} nq={self.nq} backend={self.backend!r} "
+                f"params={dict(zip(self.param_names, self.params))}>")
 
     @property
     def library_path(self) -> Path:
         """The compiled plain C library (any backend; compiles on first use)."""
-        return library_path()
+        return library_path(self.generated)
 
     @property
     def lib(self) -> ctypes.CDLL:
         """ctypes handle on the C library: lib.qrm_mass_matrix(q_ptr, p_ptr, M_ptr), ..."""
-        return c_library()
+        return c_library(self.generated)
 
 
-def load_model(params=None, backend: str = "c") -> QRMModel:
+def _toolchain_digest() -> str:
+    """sha256 of what a derivation depends on besides the model file (derive/, formats/,
+    templates/): a cached generated set is reused only if both match."""
+    import hashlib
+    h = hashlib.sha256()
+    for base in ("derive", "formats", "templates"):
+        for f in sorted((ROOT / base).rglob("*")):
+            if f.is_file() and f.suffix in (".py", ".jinja"):
+                h.update(f.relative_to(ROOT).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
+def derived_directory(model_file) -> Path:
+    """The generated set of a model file, derived on first use into the cache
+    (``python -m derive generate --model FILE --out DIR`` in a subprocess: runtime/
+    never imports derive/; sympy is needed only then) and reused by content hash."""
+    import hashlib
+    import os
+    import shutil
+    import subprocess
+    import sys
+    import tempfile
+    path = Path(model_file)
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        raise ValueError(f"load_model: model = {str(model_file)!r}: cannot read ({e.strerror})") from None
+    key = hashlib.sha256(raw + b"\0" + _toolchain_digest().encode()).hexdigest()[:24]
+    final = _cache.cache_root() / "models" / key
+    if (final / "layout.json").is_file():
+        return final
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=".derive-"))
+    try:
+        r = subprocess.run([sys.executable, "-m", "derive", "generate", "--model", str(path.resolve()),
+                            "--out", str(tmp)], capture_output=True, text=True, cwd=ROOT,
+                           env={**os.environ, "PYTHONPATH": str(ROOT)})
+        if r.returncode:
+            msg = (r.stderr.strip().splitlines() or ["derivation failed"])[-1]
+            raise ValueError(f"load_model: model = {str(model_file)!r}: {msg.removeprefix('error: ')}")
+        try:
+            os.rename(tmp, final)
+        except OSError:
+            if not (final / "layout.json").is_file():
+                raise
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return final
+
+
+def _generated_dir(model) -> Path:
+    if model is None:
+        return GENERATED
+    p = Path(model)
+    if p.is_dir():
+        if not (p / "layout.json").is_file():
+            raise ValueError(f"load_model: model = {str(model)!r}: a directory must be a generated set "
+                             "(layout.json, c/, casadi/; see `python -m derive generate --out DIR`)")
+        return p
+    return derived_directory(p)
+
+
+def load_model(model=None, params=None, backend: str = "c") -> QRMModel:
     """The generated dynamics as a numpy model object.
 
-    params: None (the model file's values), a model-file path (same arm geometry
-    as generated/), a dict of overrides keyed by PARAM_NAMES, or a full vector.
-    backend: "c" (compiled generated/c, the fast path) or "casadi"."""
+    model: None (the checked-in generated/), a generated directory, or a model file
+    (derived and compiled on first use, cached by content hash).  For compatibility a
+    dict or vector in first position is taken as ``params``.
+    params: None (the model file's values), a model-file path (same arm geometry),
+    a dict of overrides keyed by param_names, or a full vector.
+    backend: "c" (compiled generated C, the fast path) or "casadi"."""
+    if model is not None and not isinstance(model, (str, Path)):
+        model, params = None, model if params is None else params
+    gen_dir = _generated_dir(model)
+    layout = json.loads((gen_dir / "layout.json").read_text(encoding="utf-8"))
+    source = layout["model_file"]
+    source = source if Path(source).is_absolute() else ROOT / source
     if backend == "c":
-        ext, _ = c_extension()
+        ext, _ = c_extension(gen_dir)
         sigs = ast.literal_eval(ext.SIGNATURES)
         names, geometry = ast.literal_eval(ext.PARAM_NAMES), ast.literal_eval(ext.GEOMETRY)
-        p = resolve_params(params, names, ext.default_params(), geometry)
-        model = QRMModel(backend, p, names, sigs, geometry)
+        p = resolve_params(params, names, ext.default_params(), geometry, source)
+        out = QRMModel(backend, p, layout, sigs, geometry, gen_dir)
         for name, ins, outs in sigs:
-            setattr(model, name, _c_method(name, ins, outs, getattr(ext, name), p))
+            setattr(out, name, _c_method(name, ins, outs, getattr(ext, name), p))
     elif backend == "casadi":
-        mod = casadi_module()
+        mod = casadi_module(gen_dir)
         funcs = mod.functions()
-        p = resolve_params(params, mod.PARAM_NAMES, mod.DEFAULT_PARAMS, mod.GEOMETRY)
-        model = QRMModel(backend, p, mod.PARAM_NAMES, mod.SIGNATURES, mod.GEOMETRY)
+        p = resolve_params(params, mod.PARAM_NAMES, mod.DEFAULT_PARAMS, mod.GEOMETRY, source)
+        out = QRMModel(backend, p, layout, mod.SIGNATURES, mod.GEOMETRY, gen_dir)
         for name, ins, outs in mod.SIGNATURES:
-            setattr(model, name, _casadi_method(name, ins, outs, funcs[name], p))
+            setattr(out, name, _casadi_method(name, ins, outs, funcs[name], p))
     else:
         raise ValueError(f"load_model: backend = {backend!r}: must be one of {', '.join(BACKENDS)}")
-    return model
+    return out

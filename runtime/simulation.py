@@ -22,7 +22,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from derive import model_file
+from formats import model_file
 from . import closed_loop as cl
 from . import plant as plant_mod
 from .controller import check_gain_conditions, model_functions

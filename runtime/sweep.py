@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from derive import validation as V
+from formats import validation as V
 
 from . import disturbances as dist_mod
 from .missions import MAX_DT, METHODS, MissionError, load as load_mission
@@ -280,7 +280,7 @@ _NOMINAL: dict = {}
 
 def _nominal() -> dict:
     if not _NOMINAL:
-        from derive import model_file
+        from formats import model_file
         _NOMINAL.update(model_file.load().parameters)
     return _NOMINAL
 

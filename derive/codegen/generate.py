@@ -10,12 +10,11 @@ from pathlib import Path
 
 import jinja2
 
-from .. import algebra as A
-from formats.model_file import DEFAULT_MODEL
-from ..pipeline import derive_file
-from . import c99, casadi_backend
-from .kernels import build_kernels, lower
-from .params import param_values
+import json
+
+from formats.model_file import DEFAULT_MODEL, load
+from . import c99, casadi_backend, verify
+from .kernels import Layout, build_kernels, lower
 
 ROOT = Path(__file__).resolve().parents[2]
 TEMPLATES = ROOT / "templates"
@@ -23,6 +22,7 @@ GENERATED = ROOT / "generated"
 BACKENDS = (c99, casadi_backend)
 # Sub-directories of generated/ owned by the generator: extra files there are stale.
 OWNED = ("c", "casadi")
+LAYOUT = "layout.json"
 IGNORED = ("__pycache__",)
 
 
@@ -56,26 +56,35 @@ def banner(template: str, model, comment) -> str:
 
 
 def render_all(model_path=None) -> dict[str, str]:
-    """Every generated file as {path relative to generated/: text}."""
-    d = derive_file(str(model_path) if model_path else None)
-    kernels = [lower(k) for k in build_kernels(d)]
+    """Every generated file as {path relative to generated/: text}; the kernels are
+    checked against the derivation (verify.py) before anything is rendered."""
+    model = load(model_path)
+    layout = Layout.of(model)
+    kernels = [lower(k) for k in build_kernels(model)]
+    verify.check(model, kernels)
     by_name = {k.kernel.name: k for k in kernels}
-    values = param_values(d.model)
-    sigs = signatures(kernels)
+    values = model.parameters
+    sigs = signatures(kernels, layout)
     ctx = dict(kernels=kernels, ext_functions=[_ExtFn(n, [_ExtArg(a, s) for a, s in ins], _prod(outs))
                                                 for n, ins, outs in sigs],
-               signatures_repr=repr(sigs), param_names_repr=repr(tuple(A.PARAMS)),
-               geometry_repr=repr(geometry(d.model)), k=by_name, nq=A.NQ, params=list(A.PARAMS),
-               defaults=[repr(float(values[n])) for n in A.PARAMS],
-               pidx={n: i for i, n in enumerate(A.PARAMS)}, angles=list(A.ANGLES),
-               model_name=d.model.name)
+               signatures_repr=repr(sigs), param_names_repr=repr(tuple(layout.params)),
+               geometry_repr=repr(model.geometry), layout_repr=repr(layout.as_dict()),
+               k=by_name, nq=layout.nq, ns=len(layout.angles), params=list(layout.params),
+               defaults=[repr(float(values[n])) for n in layout.params],
+               pidx={n: i for i, n in enumerate(layout.params)}, angles=list(layout.angles),
+               masses=list(layout.masses), coordinates=list(layout.coordinate_names),
+               model_name=model.name)
     env = environment()
     files = {}
     for backend in BACKENDS:
         env.filters["code"] = backend.PRINTER
         for template, out in backend.TEMPLATES.items():
             text = env.get_template(template).render(**ctx)
-            files[out] = banner(template, d.model, backend.COMMENT) + text
+            files[out] = banner(template, model, backend.COMMENT) + text
+    files[LAYOUT] = json.dumps({"generated": "by `python -m derive generate`, do not edit",
+                                "model_file": _display_path(model.source),
+                                "model_sha256": model.digest, **layout.as_dict(),
+                                "geometry": model.geometry}, indent=2) + "\n"
     return files
 
 
@@ -101,24 +110,15 @@ def _prod(outs):
     return rows * cols
 
 
-def signatures(kernels):
+def signatures(kernels, layout):
     """(name, ((input, size), ...), ((output, rows, cols), ...)) of every public function."""
+    nq = layout.nq
     sigs = [(k.kernel.name, tuple((a.name, a.size) for a in k.kernel.args),
              tuple((o.name, o.rows, o.cols) for o in k.kernel.outputs))
             for k in kernels if k.kernel.public]
-    sigs.append(("forward_dynamics", (("q", A.NQ), ("qd", A.NQ), ("tau", A.NQ), ("p", len(A.PARAMS))),
-                 (("qdd", A.NQ, 1),)))
+    sigs.append(("forward_dynamics", (("q", nq), ("qd", nq), ("tau", nq), ("p", len(layout.params))),
+                 (("qdd", nq, 1),)))
     return tuple(sigs)
-
-
-def geometry(model):
-    """What the generated code fixed from the model file besides the parameter vector:
-    arm geometry in units of l and the joint axes (runtime refuses a model file that differs)."""
-    L = model.length
-    link = model.links[0]
-    return {"mount": tuple(v / L for v in model.mount), "com": tuple(v / L for v in link.com),
-            "end_effector": tuple(v / L for v in model.end_effector),
-            "axes": tuple(tuple(j.axis) for j in model.joints)}
 
 
 def write_atomic(path: Path, text: str) -> None:
@@ -135,8 +135,10 @@ def write_atomic(path: Path, text: str) -> None:
 
 
 def existing_files(out: Path) -> dict[str, str]:
-    """The files currently under the owned sub-directories of ``out``."""
+    """The files currently under the owned sub-directories of ``out`` (and the layout)."""
     found = {}
+    if (out / LAYOUT).is_file():
+        found[LAYOUT] = (out / LAYOUT).read_text(encoding="utf-8")
     for sub in OWNED:
         base = out / sub
         if not base.is_dir():

@@ -1,158 +1,394 @@
-"""Cheap structured forms of the dynamics, derived from the kinematics (not typed in).
+"""Cheap structured forms of the dynamics for any serial arm, as sympy expressions.
 
-Three 'bodies' carry the shape kinetic energy, each with a body-frame velocity
-v_b = J_b(zeta) zeta' and a constant weight I_b: the quadrotor rotation (omega0, I0),
-the link rotation (omega1, I1, link frame) and the link CoM relative to the
-quadrotor CoM in the quadrotor frame (u = R0^T r', r = R0 eta1b, weight mu I3,
-mu = m0 m1 / m).  With zeta = [Phi, Theta]:
-    omega0 = T Phi',  omega1 = X1 omega0 + Y1 Theta',  u = omega0 x e + Yu Theta'
-(X1 = R1b^T, e = eta1b, Yu = de/dTheta), i.e. J_b = X_b [T 0] + [0 Y_b] with
-X_u = -hat(e).  Then (eqs. (10), (17), (22), (25)):
-    M_S = sum_b J_b^T I_b J_b = [[T^T A T, T^T B], [B^T T, D]],  A, B, D Theta-only,
-    C_S zeta' = J_0^T (I0 a_0 + omega0 x I0 omega0) + J_1^T (I1 a_1 + omega1 x I1 omega1)
-                + mu J_u^T a_u,
-with the velocity-product accelerations a_b (d/dt v_b at zeta'' = 0, recursively)
-    a_1 = X1 a_0 + (X1 omega0) x (Y1 Theta') + Y1' Theta',
-    a_u = omega0 x u + a_0 x e + omega0 x (Yu Theta') + Yu' Theta'   (= R0^T r'' at zeta'' = 0),
-Lagrange's equations for a rigid body in body coordinates and for a point; and
-    N = -(m1/m) R0 J_u,  N' zeta' = -(m1/m) R0 a_u,  Mt12 = m1 R0 J_u,
-    Mt22 = (M_S with m1 in place of mu),
-    h_L = m1 R0 a_u + m g e3,   h_S = C_S zeta' + (m1/m) J_u^T (m1 a_u + m g R0^T e3)
-(from B^T (M q'' + h) = Mbar nu' + Cbar nu + Gbar at q'' = 0, nu' = -[N' zeta'; 0]).
-``pieces`` checks every kinematic relation above in the ring; tests/test_codegen.py
-proves the emitted M, h, M_S, C_S zeta', N, N' zeta' equal the derivation exactly.
+Nothing is expanded: the chain is unrolled as products of the per-joint
+rotations and the recursions below, and ``kernels.lower`` shares what recurs by
+CSE.  ``kernels.build_kernels`` checks every emitted quantity against the
+derivation (derive/pipeline.py) before anything is written: exactly for short
+chains, at random points of GF(p) for long ones.
+
+Frames and symbols.  zeta = [Phi, Theta]; body frame = the quadrotor's.  Joint j:
+Q_j = Q_{j-1} Rot(a_j, theta_j), origin o_j = o_{j-1} + Q_{j-1} origin_j, axis
+z_j = Q_j a_j; link k on joint j(k): CoM c_k = o_j + Q_j com_k, inertia
+Ib_k = Q_j I_k Q_j^T (body frame); cbar = sum_k m_k c_k.  Body-frame Jacobians in
+zeta' of the rigid bodies: rotation  J = [T, (z_1 .. z_j, 0)], translation of
+link CoM k relative to the quadrotor CoM  J_k = [-hat(c_k) T, (z_i x (c_k - o_i))_i].
+The relative translational KE is 1/2 sum_k m_k |J_k zeta'|^2 - 1/(2m) |Jbar zeta'|^2
+(Jbar = sum_k m_k J_k, eta_qm' = eta0' + w R0 Jbar zeta'), so (eqs. (10), (17), (22)):
+    M_S  = [[T^T A T, T^T B], [B^T T, D]],  Mt22 the same without the -w terms,
+    Mt12 = R0 Jbar,  N = -w R0 Jbar,  N' zeta' = -w R0 abar.
+Velocity products (all accelerations at zeta'' = 0, body coordinates): omega0 = T Phi',
+a0 = T' Phi'; relative angular velocities w_j = w_{j-1} + z_j theta_j' with
+w_j' = w_{j-1}' + w_{j-1} x z_j theta_j'; joint origins and CoMs by the rigid-body
+velocity/acceleration recursion; link CoM  u_k = omega0 x c_k + c_k',
+a_k = omega0 x u_k + a0 x c_k + omega0 x c_k' + c_k''  (= R0^T r_k'');
+link rotation (Omega_k = omega0 + w_j) f_k = Ib_k (Omega_k' - w_j x Omega_k) + Omega_k x Ib_k Omega_k,
+quadrotor f_0 = I0 a0 + omega0 x I0 omega0.  The generalized force of body wrenches
+sum_b J_b^T f_b = [T^T (f_0 + sum_k f_k + c_k x F_k);  z_j . (n_j - o_j x F_j)] with the
+backward sums n_j, F_j over the links beyond joint j (Newton-Euler's backward pass):
+    C_S zeta' : F_k = m_k a_k - m_k w abar,
+    h_S (q coordinates, with gravity) : F_k = m_k (a_k + g R0^T e3),
+    forward dynamics rhs = tau_zeta + N^T tau_xyz - C_S zeta' : F_k = m_k a_k - m_k w (abar - R0^T tau_xyz).
+C and C_S are the Christoffel matrices 1/2 (M' + dq(M q') - dq(M q')^T) of the
+structured M and M_S, differentiated symbolically (d s_k = c_k, d c_k = -s_k).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 import sympy as sp
 
-from .. import algebra as A
-from ..kinematics import hat, rate_matrix, symmetric_inertia
+from formats.model_file import INERTIA_KEYS
+
+from ..algebra import exact
+from ..kinematics import euler_zyx
 
 
-@dataclass(frozen=True)
-class Pieces:
-    """Short canonical ring arrays the structured forms are assembled from."""
-    R0: np.ndarray      # 3x3
-    T: np.ndarray       # 3x3, omega0 = T Phi'
-    a0: np.ndarray      # 3, T' Phi'
-    X1: np.ndarray      # 3x3, R1b^T
-    Y1: np.ndarray      # 3x2
-    Y1d: np.ndarray     # 3, Y1' Theta'
-    e: np.ndarray       # 3, eta1b
-    Yu: np.ndarray      # 3x2, d eta1b / d Theta
-    Yud: np.ndarray     # 3, Yu' Theta'
-    blocks_S: tuple     # (A, B, D) with weight mu  (M_S)
-    blocks_M: tuple     # (A, B, D) with weight m1  (Mt22)
+def _sym(name):
+    return sp.Symbol(name)
 
 
-def _cross(a, b):
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]],
-                    dtype=object)
-
-
-def pieces(d) -> Pieces:
-    kin = d.kin
-    qd = np.array(A.QD, dtype=object)
-    zd, Phid, Thd = qd[3:8], qd[3:6], qd[6:8]
-    J0 = rate_matrix(kin.omega0)[:, 3:8]
-    J1 = rate_matrix(kin.omega1)[:, 3:8]
-    T, e = J0[:, 0:3], kin.eta1b
-    X1, Xu = kin.R1b.T, -hat(e)
-    Y1 = J1[:, 3:5]
-    Yu = np.array([[A.d_q(e[i], 6 + k) for k in range(2)] for i in range(3)], dtype=object)
-    r = A.canon(kin.R0 @ e)
-    Jr = np.array([[A.d_q(r[i], 3 + k) for k in range(5)] for i in range(3)], dtype=object)
-    Ju = A.canon(kin.R0.T @ Jr)
-    # The factorizations J_b = X_b [T 0] + [0 Y_b] (module docstring), checked exactly.
-    assert A.is_zero(J0[:, 3:5]) and A.is_zero(J1[:, 0:3] - X1 @ T), "omega1 = X1 omega0 + Y1 Theta'"
-    assert A.is_zero(Ju[:, 0:3] - Xu @ T) and A.is_zero(Ju[:, 3:5] - Yu), "u = omega0 x e + Yu Theta'"
-    a0 = A.canon(A.time_derivative(T) @ Phid)
-    Y1d = A.canon(A.time_derivative(Y1) @ Thd)
-    Yud = A.canon(A.time_derivative(Yu) @ Thd)
-    w0 = T @ Phid
-    a1 = X1 @ a0 + _cross(X1 @ w0, Y1 @ Thd) + Y1d
-    u = _cross(w0, e) + Yu @ Thd
-    au = _cross(w0, u) + _cross(a0, e) + _cross(w0, Yu @ Thd) + Yud
-    assert A.is_zero(a1 - A.time_derivative(J1) @ zd), "a_1 recursion"
-    assert A.is_zero(au - kin.R0.T @ (A.time_derivative(Jr) @ zd)), "a_u recursion"
-    I0, I1 = symmetric_inertia("I0"), symmetric_inertia("I1")
-
-    def blocks(weight):
-        return (A.canon(I0 + X1.T @ I1 @ X1 + Xu.T @ Xu * weight),
-                A.canon(X1.T @ I1 @ Y1 + Xu.T @ Yu * weight),
-                A.canon(Y1.T @ I1 @ Y1 + Yu.T @ Yu * weight))
-    g = A.GEN
-    return Pieces(R0=kin.R0, T=T, a0=a0, X1=X1, Y1=Y1, Y1d=Y1d, e=e, Yu=Yu, Yud=Yud,
-                  blocks_S=blocks(g["m0"] * g["m1"] * A.W), blocks_M=blocks(g["m1"]))
-
-
-def _m(arr, conv):
-    arr = np.asarray(arr, dtype=object)
-    if arr.ndim == 1:
-        return sp.Matrix([conv(p) for p in arr])
-    return sp.Matrix(arr.shape[0], arr.shape[1], [conv(p) for p in arr.ravel()])
-
-
-def _inertia(prefix):
-    return sp.Matrix(3, 3, [sp.Symbol(str(p)) for p in symmetric_inertia(prefix).ravel()])
-
-
-def _scross(a, b):
-    return sp.Matrix([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-def forms(d, conv):
-    """The structured forms as sympy expressions of the converted (``conv``) ring pieces."""
-    P = pieces(d)
-    R0, T, a0, X1, Y1, Y1d, e, Yu, Yud = (_m(getattr(P, k), conv) for k in
-                                          ("R0", "T", "a0", "X1", "Y1", "Y1d", "e", "Yu", "Yud"))
-    Phid = sp.Matrix([sp.Symbol(f"qd{3 + i}") for i in range(3)])
-    Thd = sp.Matrix([sp.Symbol(f"qd{6 + i}") for i in range(2)])
-    m0, m1, w, g = (sp.Symbol(n) for n in ("m0", "m1", "w", "g"))
-    I0, I1 = _inertia("I0"), _inertia("I1")
-    mu, m = m0 * m1 * w, m0 + m1
-    w0 = T * Phid
-    X1w0 = X1 * w0
-    wr = Y1 * Thd
-    w1 = X1w0 + wr
-    ed = Yu * Thd
-    u = _scross(w0, e) + ed
-    a1 = X1 * a0 + _scross(X1w0, wr) + Y1d
-    au = _scross(w0, u) + _scross(a0, e) + _scross(w0, ed) + Yud
-
-    def JuT(v):
-        """J_u^T v = [T^T (e x v); Yu^T v]  (J_u = [-hat(e) T, Yu])."""
-        return (T.T * _scross(e, v)).col_join(Yu.T * v)
-
-    f0 = I0 * a0 + _scross(w0, I0 * w0)
-    f1 = I1 * a1 + _scross(w1, I1 * w1)
-    fu = mu * au
-    # sum_b J_b^T f_b with J_b^T f = [T^T X_b^T f; Y_b^T f]
-    cs_zd = (T.T * (f0 + X1.T * f1 + _scross(e, fu))).col_join(Y1.T * f1 + Yu.T * fu)
-
-    def congruence(blocks):
-        """sum_b J_b^T I_b J_b = [[T^T A T, T^T B], [B^T T, D]]."""
-        Ab, Bb, Db = (_m(x, conv) for x in blocks)
-        TB = T.T * Bb
-        return (T.T * Ab * T).row_join(TB).col_join(TB.T.row_join(Db))
-
-    Ju = (-_hat(e) * T).row_join(Yu)
-    e3 = sp.Matrix([0, 0, 1])
-    h_L = m1 * (R0 * au) + m * g * e3
-    h_S = cs_zd + (m1 * w) * JuT(m1 * au + m * g * R0[2, :].T)
-    M = sp.zeros(8, 8)
-    M[0:3, 0:3] = m * sp.eye(3)
-    M[0:3, 3:8] = m1 * (R0 * Ju)
-    M[3:8, 0:3] = M[0:3, 3:8].T
-    M[3:8, 3:8] = congruence(P.blocks_M)
-    return dict(R0=R0, Ju=Ju, au=au, cs_zd=cs_zd, M_S=congruence(P.blocks_S), JuT=JuT,
-                N=-(m1 * w) * (R0 * Ju), Ndot_zd=-(m1 * w) * (R0 * au),
-                h=h_L.col_join(h_S), M=M)
+def _const(x):
+    from ..algebra import _rational
+    f = _rational(x)
+    return sp.Rational(f.numerator, f.denominator)
 
 
 def _hat(v):
     return sp.Matrix([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def _cross(a, b):
+    return sp.Matrix([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _dot(a, b):
+    return sum((a[i] * b[i] for i in range(3)), sp.S.Zero)
+
+
+def _rotation(axis, s, c):
+    K = _hat([_const(a) for a in axis])
+    return sp.eye(3) + K * s + (K * K) * (1 - c)
+
+
+def _inertia(k):
+    xx, yy, zz, xy, xz, yz = (_sym(f"I{k}{key}") for key in INERTIA_KEYS)
+    return sp.Matrix([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+def _ring_to_sympy(arr):
+    arr = list(arr)
+    return [p.as_expr() for p in arr]
+
+
+class Leaves:
+    """Named intermediate quantities (frames, origins, axes, CoMs, body inertias,
+    velocity products): later expressions refer to them by symbol, so expressions
+    stay small, derivatives follow the chain rule through them, and the emitted
+    code computes each once.  ``defs``: (symbol, expression) in dependency order."""
+
+    def __init__(self):
+        self.defs = []
+
+    def matrix(self, name, M, symmetric=False):
+        M = sp.Matrix(M)
+        out = sp.zeros(*M.shape)
+        for i in range(M.shape[0]):
+            for j in range(M.shape[1]):
+                if symmetric and j < i:
+                    out[i, j] = out[j, i]
+                    continue
+                e = M[i, j]
+                if e.is_number:
+                    out[i, j] = e
+                    continue
+                sym = sp.Symbol(f"k_{name}_{i}{j}" if M.shape[1] > 1 else f"k_{name}_{i}")
+                self.defs.append((sym, e))
+                out[i, j] = sym
+        return out
+
+
+@dataclass
+class Chain:
+    """The structured pieces of one model (module docstring), sympy expressions."""
+    model: object
+    leaves: Leaves
+    rules: dict         # joint index i -> {leaf symbol: d leaf / d theta_i}
+    angles: tuple
+    R0: sp.Matrix
+    dR0: tuple          # dR0/dphi_i, i = 0..2
+    T: sp.Matrix
+    dT: tuple           # dT/dphi_i
+    a0: sp.Matrix
+    omega0: sp.Matrix
+    Q: list
+    o: list
+    z: list
+    links: list         # (joint index, mass symbol, inertia body frame, c_k)
+    p_ee: sp.Matrix
+    cbar: sp.Matrix
+    Ybar: sp.Matrix     # 3 x n
+    abar: sp.Matrix
+    a: list             # per link: a_k
+    f_rot: list         # per link: f_k (body coordinates)
+    f0: sp.Matrix
+
+
+def chain(model) -> Chain:
+    n = len(model.joints)
+    angles = ("phi_r", "phi_p", "phi_y", *model.joint_names)
+    s = [_sym(f"s_{a}") for a in angles]
+    c = [_sym(f"c_{a}") for a in angles]
+    qd = [_sym(f"qd{i}") for i in range(6 + n)]
+    l, L = _sym("l"), model.length
+
+    def geom(v):
+        return sp.Matrix([_const(x / L) * l for x in v])
+    # The attitude and Euler-rate map: 3 angles, derived exactly in the Euler ring.
+    E = exact((), 1)
+    R0r = E.canon(euler_zyx(E))
+    from ..kinematics import angular_jacobian
+    Tr = angular_jacobian(R0r, E)[:, 3:6]
+    Phid_r = [E.QD[3], E.QD[4], E.QD[5]]
+    a0r = E.canon(E.time_derivative(Tr) @ Phid_r)
+    R0 = sp.Matrix(3, 3, _ring_to_sympy(R0r.ravel()))
+    dT = tuple(sp.Matrix(3, 3, _ring_to_sympy(E.canon(E.d_q_array(Tr, 3 + i)).ravel())) for i in range(3))
+    dR0 = tuple(sp.Matrix(3, 3, _ring_to_sympy(E.canon(E.d_q_array(R0r, 3 + i)).ravel())) for i in range(3))
+    T = sp.Matrix(3, 3, _ring_to_sympy(Tr.ravel()))
+    a0 = sp.Matrix(_ring_to_sympy(a0r))
+    Phid = sp.Matrix(qd[3:6])
+    omega0 = T * Phid
+    # The chain, forward: frames, origins, axes, velocities and their products.
+    Q, o, z = [], [], []
+    Qj, oj = sp.eye(3), sp.zeros(3, 1)
+    w, wd = sp.zeros(3, 1), sp.zeros(3, 1)          # relative angular velocity, its rate
+    vo, ao = sp.zeros(3, 1), sp.zeros(3, 1)          # joint-origin velocity, acceleration
+    links, a, f_rot = [], [], []
+    lv = Leaves()
+    for j, joint in enumerate(model.joints):
+        step = Qj * geom(joint.origin)
+        vo_new = lv.matrix(f"vo{j}", vo + _cross(w, step))
+        ao = lv.matrix(f"ao{j}", ao + _cross(wd, step) + _cross(w, vo_new - vo))
+        vo, oj = vo_new, lv.matrix(f"o{j}", oj + step)
+        zj = lv.matrix(f"z{j}", Qj * sp.Matrix([_const(x) for x in joint.axis]))
+        th = qd[6 + j]
+        wd = lv.matrix(f"wd{j}", wd + _cross(w, zj) * th)
+        w = lv.matrix(f"w{j}", w + zj * th)
+        Qj = lv.matrix(f"Q{j}", Qj * _rotation(joint.axis, s[3 + j], c[3 + j]))
+        Q.append(Qj)
+        o.append(oj)
+        z.append(zj)
+        if joint.link is not None:
+            k = len(links) + 1
+            ck = lv.matrix(f"c{k}", oj + Qj * geom(joint.link.com))
+            Ib = lv.matrix(f"Ib{k}", Qj * _inertia(k) * Qj.T, symmetric=True)
+            mk = _sym(f"m{k}")
+            links.append((j, mk, Ib, ck))
+            r = ck - oj
+            cd = vo + _cross(w, r)
+            cdd = ao + _cross(wd, r) + _cross(w, cd - vo)
+            u = _cross(omega0, ck) + cd
+            a.append(lv.matrix(f"a{k}", _cross(omega0, u) + _cross(a0, ck) + _cross(omega0, cd) + cdd))
+            Om = omega0 + w
+            f_rot.append(lv.matrix(f"f{k}", Ib * (a0 + wd - _cross(w, Om)) + _cross(Om, Ib * Om)))
+    p_ee = lv.matrix("ee", oj + Qj * geom(model.end_effector))
+    rules = _geometric_rules(Q, o, z, links)
+    cbar = sum((mk * ck for _, mk, _, ck in links), sp.zeros(3, 1))
+    Ybar = sp.zeros(3, n)
+    for j in range(n):
+        for (jk, mk, _, ck) in links:
+            if jk >= j:
+                Ybar[:, j] += mk * _cross(z[j], ck - o[j])
+    abar = sum((mk * ak for (_, mk, _, _), ak in zip(links, a)), sp.zeros(3, 1))
+    I0 = _inertia(0)
+    f0 = I0 * a0 + _cross(omega0, I0 * omega0)
+    return Chain(model=model, leaves=lv, rules=rules, angles=angles, R0=R0, dR0=dR0, T=T, dT=dT, a0=a0, omega0=omega0, Q=Q,
+                 o=o, z=z, links=links, p_ee=p_ee, cbar=cbar, Ybar=Ybar, abar=abar, a=a,
+                 f_rot=f_rot, f0=f0)
+
+
+def generalized_force(ch: Chain, f0, f_rot, F):
+    """sum_b J_b^T f_b (module docstring), zeta coordinates, by a backward pass."""
+    n = len(ch.z)
+    top = f0 + sum((fr + _cross(ck, Fk) for fr, (_, _, _, ck), Fk in zip(f_rot, ch.links, F)),
+                   sp.zeros(3, 1))
+    theta = []
+    for j in range(n):
+        nj, Fj = sp.zeros(3, 1), sp.zeros(3, 1)
+        for fr, (jk, _, _, ck), Fk in zip(f_rot, ch.links, F):
+            if jk >= j:
+                nj += fr + _cross(ck, Fk)
+                Fj += Fk
+        theta.append(_dot(ch.z[j], nj - _cross(ch.o[j], Fj)))
+    return (ch.T.T * top).col_join(sp.Matrix(theta))
+
+
+def blocks(ch: Chain, relative: bool):
+    """(A, B, D) of M_S (relative=True: with the -w Jbar^T Jbar term) or of Mt22."""
+    n = len(ch.z)
+    w = _sym("w")
+    A = _inertia(0)
+    B = sp.zeros(3, n)
+    D = sp.zeros(n, n)
+    for (jk, mk, Ib, ck) in ch.links:
+        Yw = sp.zeros(3, n)
+        Yt = sp.zeros(3, n)
+        for i in range(jk + 1):
+            Yw[:, i] = ch.z[i]
+            Yt[:, i] = _cross(ch.z[i], ck - ch.o[i])
+        Hc = _hat(ck)
+        A += Ib + mk * Hc.T * Hc
+        B += Ib * Yw - mk * Hc.T * Yt
+        D += Yw.T * Ib * Yw + mk * Yt.T * Yt
+    if relative:
+        Hb = _hat(ch.cbar)
+        A -= w * Hb.T * Hb
+        B -= -w * Hb.T * ch.Ybar
+        D -= w * ch.Ybar.T * ch.Ybar
+    return A, B, D
+
+
+def congruence(ch: Chain, A, B, D):
+    """[[T^T A T, T^T B], [B^T T, D]]."""
+    TB = ch.T.T * B
+    return (ch.T.T * A * ch.T).row_join(TB).col_join(TB.T.row_join(D))
+
+
+def jbar(ch: Chain):
+    """Jbar = [-hat(cbar) T, Ybar] (3 x (3 + n))."""
+    return (-_hat(ch.cbar) * ch.T).row_join(ch.Ybar)
+
+
+def d_angle(expr, angle):
+    """d expr / d angle with d s = c, d c = -s (expr in the s_/c_ symbols)."""
+    s, c = _sym(f"s_{angle}"), _sym(f"c_{angle}")
+    return sp.diff(expr, s) * c - sp.diff(expr, c) * s
+
+
+def christoffel_matrix(Mat, dMats, velocity):
+    """C = 1/2 (M' + J - J^T), J_kj = d (M v)_k / d coord_j = (dM_j v)_k,
+    M' = sum_j dM_j v_j, from the partial derivatives dM_j of M."""
+    n = Mat.shape[0]
+    v = sp.Matrix(velocity)
+    Mdot = sum((dMats[j] * velocity[j] for j in range(n)), sp.zeros(n, n))
+    J = sp.Matrix.hstack(*[dMats[j] * v for j in range(n)])
+    return (Mdot + J - J.T) / 2
+
+
+def _d_congruence(ch, blocks, dblocks, dT):
+    """d [[T^T A T, T^T B], [B^T T, D]] by the product rule."""
+    A, B, D = blocks
+    dA, dB, dD = dblocks
+    T = ch.T
+    tl = dT.T * A * T + T.T * dA * T + T.T * A * dT
+    tr = dT.T * B + T.T * dB
+    return tl.row_join(tr).col_join(tr.T.row_join(dD))
+
+
+def _geometric_rules(Q, o, z, links):
+    """d/dtheta_i of the Theta-dependent leaves, rigid motion about axis z_i through o_i:
+    Q_j -> hat(z_i) Q_j, z_j -> z_i x z_j, o_j -> z_i x (o_j - o_i), c_k -> z_i x (c_k - o_i),
+    Ib_k -> hat(z_i) Ib_k - Ib_k hat(z_i) (for the frames beyond joint i).  Checked, with
+    everything built on them, against the derivation by verify.py."""
+    rules = {}
+
+    def put(d, M, dM):
+        for x, dx in zip(M, dM):
+            if x.is_Symbol:
+                d[x] = dx
+    for i in range(len(z)):
+        d, Z = {}, _hat(z[i])
+        for j in range(i, len(z)):
+            put(d, Q[j], Z * Q[j])
+            if j > i:
+                put(d, z[j], _cross(z[i], z[j]))
+                put(d, o[j], _cross(z[i], o[j] - o[i]))
+        for (jk, _, Ib, ck) in links:
+            if jk >= i:
+                put(d, ck, _cross(z[i], ck - o[i]))
+                put(d, Ib, Z * Ib - Ib * Z)
+        rules[i] = d
+    return rules
+
+
+def d_theta(expr, rule):
+    """d expr / d theta_i by the chain rule through the leaves (rule: leaf -> derivative)."""
+    return sum((sp.diff(expr, L) * dL for L, dL in rule.items() if expr.has(L)), sp.S.Zero)
+
+
+def shape_derivatives(ch, blocks, extra=()):
+    """Per zeta coordinate: (dT, d blocks, d extra) -- T depends on Phi only, the
+    blocks and ``extra`` (matrices of Theta) on Theta only."""
+    out = []
+    E = exact((), 1)
+    for i, angle in enumerate(ch.angles):
+        if i < 3:
+            dT = ch.dT[i]
+            zero = [sp.zeros(*b.shape) for b in blocks]
+            out.append((dT, zero, [sp.zeros(*x.shape) for x in extra]))
+        else:
+            dT = sp.zeros(3, 3)
+            rule = ch.rules[i - 3]
+            out.append((dT, [b.applyfunc(lambda e: d_theta(e, rule)) for b in blocks],
+                        [x.applyfunc(lambda e: d_theta(e, rule)) for x in extra]))
+    return out
+
+
+def forms(model):
+    """Every structured quantity the kernels emit (sympy), keyed by name."""
+    ch = chain(model)
+    n = len(ch.z)
+    nq = 6 + n
+    m = sum((_sym(f"m{k}") for k in range(len(ch.links) + 1)), sp.S.Zero)
+    w, g = _sym("w"), _sym("g")
+    qd = [_sym(f"qd{i}") for i in range(nq)]
+    tau = [_sym(f"tau{i}") for i in range(nq)]
+    e3 = sp.Matrix([0, 0, 1])
+    gb = g * ch.R0.T * e3                         # gravity in the body frame, per unit mass
+    bS, bM = blocks(ch, True), blocks(ch, False)
+    M_S = congruence(ch, *bS)
+    Mt22 = congruence(ch, *bM)
+    Jb = jbar(ch)
+    Mt12 = ch.R0 * Jb
+    M = sp.zeros(nq, nq)
+    M[0:3, 0:3] = m * sp.eye(3)
+    M[0:3, 3:nq] = Mt12
+    M[3:nq, 0:3] = Mt12.T
+    M[3:nq, 3:nq] = Mt22
+    masses = [mk for _, mk, _, _ in ch.links]
+    cs_zd = generalized_force(ch, ch.f0, ch.f_rot, [mk * ak - mk * w * ch.abar for mk, ak in zip(masses, ch.a)])
+    h_S = generalized_force(ch, ch.f0, ch.f_rot, [mk * (ak + gb) for mk, ak in zip(masses, ch.a)])
+    h = (ch.R0 * ch.abar + m * g * e3).col_join(h_S)
+    zero3 = sp.zeros(3, 1)
+    G_S = generalized_force(ch, zero3, [zero3] * len(masses), [mk * gb for mk in masses])
+    G = (m * g * e3).col_join(G_S)
+    Ftau = ch.R0.T * sp.Matrix(tau[0:3])
+    rhs = sp.Matrix(tau[3:nq]) - generalized_force(
+        ch, ch.f0, ch.f_rot, [mk * ak - mk * w * (ch.abar - Ftau) for mk, ak in zip(masses, ch.a)])
+    N = -w * (ch.R0 * Jb)
+    B = sp.eye(nq)
+    B[0:3, 3:nq] = N
+    eta0 = sp.Matrix([_sym("x"), _sym("y"), _sym("z")])
+    eta_qm = eta0 + w * (ch.R0 * ch.cbar)
+    eta_ee = eta0 + ch.R0 * ch.p_ee
+    J_ee = sp.eye(3).row_join(sp.Matrix.hstack(*[dR * ch.p_ee for dR in ch.dR0]))
+    J_ee = J_ee.row_join(ch.R0 * sp.Matrix.hstack(*[_cross(ch.z[j], ch.p_ee - ch.o[j]) for j in range(n)]))
+    J_qm = sp.eye(3).row_join(sp.Matrix.hstack(*[w * (dR * ch.cbar) for dR in ch.dR0]))
+    J_qm = J_qm.row_join(w * (ch.R0 * ch.Ybar))
+    # Partial derivatives of M and M_S in every coordinate (none in the positions).
+    dS = shape_derivatives(ch, [*bS, *bM], [ch.cbar, ch.Ybar])
+    dM_S, dM = [], [sp.zeros(nq, nq)] * 3
+    for i, (dT, db, (dcbar, dYbar)) in enumerate(dS):
+        dM_S.append(_d_congruence(ch, bS, db[:3], dT))
+        dR0 = ch.dR0[i] if i < 3 else sp.zeros(3, 3)
+        dJb = (-_hat(dcbar) * ch.T - _hat(ch.cbar) * dT).row_join(dYbar)
+        d12 = dR0 * Jb + ch.R0 * dJb
+        dMi = sp.zeros(nq, nq)
+        dMi[0:3, 3:nq] = d12
+        dMi[3:nq, 0:3] = d12.T
+        dMi[3:nq, 3:nq] = _d_congruence(ch, bM, db[3:], dT)
+        dM.append(dMi)
+    C = christoffel_matrix(M, dM, qd)
+    C_S = christoffel_matrix(M_S, dM_S, qd[3:nq])
+    return dict(leaves=tuple(ch.leaves.defs), M=M, C=C, G=G, h=h, N=N, B=B, M_S=M_S, C_S=C_S, Ndot_zd=-w * (ch.R0 * ch.abar),
+                R0=ch.R0, T=ch.T, eta_qm=eta_qm, eta_ee=eta_ee, J_ee=J_ee, J_qm=J_qm,
+                ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee), rhs=rhs, Jbar=Jb, abar=ch.abar)

@@ -19,6 +19,7 @@ extern "C" {
 
 #define QRM_NQ 8
 #define QRM_NP 16
+#define QRM_NS 5
 
 /* Number of parameters (QRM_NP). */
 int qrm_param_count(void);
@@ -144,7 +145,7 @@ void qrm_com_reference(const double *eta_ee_d, const double *zeta_d, const doubl
 
 /* q'' of M(q) q'' + C(q, q') q' + G(q) = tau, eq. (9), through the passive
  * decomposition (locked system in closed form, a 5x5 Cholesky solve for the shape).
- *   q[8], qd[8], tau[8], p[QRM_NP]; qdd[8] (output) */
+ *   q[QRM_NQ], qd[QRM_NQ], tau[QRM_NQ], p[QRM_NP]; qdd[QRM_NQ] (output) */
 void qrm_forward_dynamics(const double *q, const double *qd, const double *tau, const double *p, double *qdd);
 
 #ifdef __cplusplus
