@@ -2,6 +2,7 @@
 templates, and the generated C compiling cleanly under both flag sets."""
 from __future__ import annotations
 
+import dataclasses
 import re
 import shutil
 import subprocess
@@ -13,11 +14,11 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from derive import algebra as A
 from derive.codegen import c99, casadi_backend, generate
-from derive.codegen.kernels import build_kernels, collected, lower
+from derive.codegen import verify
+from derive.codegen.kernels import build_kernels, lower
 from derive.codegen.printing import c_code
-from derive.codegen.structured import forms
+from formats.model_file import load
 from derive.pipeline import derive_file
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -30,38 +31,38 @@ def d():
 
 
 @pytest.fixture(scope="module")
-def f(d):
-    return forms(d, collected)
+def lowered(d):
+    return [lower(k) for k in build_kernels(d.model)]
 
 
-def _ring_equal(expr_matrix, ring_array):
-    """Exact equality on the model (canonical normal form of the difference is 0)."""
-    ring_array = np.asarray(ring_array, dtype=object).reshape(expr_matrix.shape)
-    bad = [(i, j) for i in range(expr_matrix.rows) for j in range(expr_matrix.cols)
-           if A.canonical(A.R.from_expr(sp.expand(expr_matrix[i, j])) - ring_array[i, j]) != A.ZERO]
-    return bad
+THREE = ROOT / "models" / "three_joint.toml"
 
 
-def test_structured_mass_matrix_is_the_hessian(d, f):
-    assert _ring_equal(f["M"], d.lag.M) == []
+def test_every_kernel_equals_the_derivation(d, lowered):
+    """verify.check: every emitted expression (CSE temporaries included) against the
+    Lagrangian derivation at random GF(p) points; paper and a 3-joint arm."""
+    verify.check(d.model, lowered)
+    m3 = load(THREE)
+    verify.check(m3, [lower(k) for k in build_kernels(m3)])
 
 
-def test_structured_shape_terms_equal_the_derivation(d, f):
-    zd = np.array(A.QD[3:8], dtype=object)
-    assert _ring_equal(f["M_S"], d.dec.M_S) == []
-    assert _ring_equal(f["N"], d.dec.N) == []
-    assert _ring_equal(f["Ndot_zd"], d.dec.Ndot_zd) == []
-    assert _ring_equal(f["cs_zd"], A.canon(d.dec.C_S @ zd)) == []
-
-
-def test_structured_bias_equals_C_qd_plus_G(d, f):
-    qd = np.array(A.QD, dtype=object)
-    assert _ring_equal(f["h"], A.canon(d.lag.C @ qd + d.lag.G)) == []
+@pytest.mark.parametrize("kernel", ["mass_matrix", "coriolis_matrix", "bias", "shape_coriolis_matrix",
+                                    "fd_terms", "end_effector_jacobian", "com_reference"])
+def test_the_verifier_catches_a_wrong_entry(d, lowered, kernel):
+    """Perturb one output expression of one kernel: generation must refuse it."""
+    bad = []
+    for kl in lowered:
+        if kl.kernel.name == kernel:
+            name, idx, e = kl.assigns[-1]
+            kl = dataclasses.replace(kl, assigns=kl.assigns[:-1] + ((name, idx, e + sp.Symbol("s_theta2") * sp.Rational(1, 7)),))
+        bad.append(kl)
+    with pytest.raises(verify.Mismatch, match=kernel):
+        verify.check(d.model, bad)
 
 
 def test_every_kernel_reads_only_its_arguments(d):
     """A symbol no argument binds would be an undeclared C identifier."""
-    for kl in map(lower, build_kernels(d)):
+    for kl in map(lower, build_kernels(d.model)):
         bound = {b[0] for b in kl.bindings} | {str(s) for s, _ in kl.temps}
         for e in [e for _, e in kl.temps] + [e for _, _, e in kl.assigns]:
             assert {s.name for s in e.free_symbols} <= bound, kl.kernel.name
