@@ -196,13 +196,18 @@ def test_model_file_with_other_masses(tmp_path):
     assert load_model(str(path)).params[0] == 4.0
 
 
-def test_model_file_with_other_geometry_is_refused(tmp_path):
+def test_model_file_with_other_geometry_is_refused_as_params(tmp_path):
+    """params= keeps the generated geometry: a file with another one is refused;
+    model= derives that file (the link CoM moves, so gravity changes)."""
     text = (ROOT / "models/paper.toml").read_text().replace("com = [0.0, 0.0, -0.25]",
                                                             "com = [0.0, 0.0, -0.3]")
     path = tmp_path / "m.toml"
     path.write_text(text)
-    with pytest.raises(ValueError, match=r"arm com .*-0\.6.*derive generate --model"):
-        load_model(str(path))
+    with pytest.raises(ValueError, match=r"arm coms .*-0\.6.*load_model\(model=\.\.\.\)"):
+        load_model(params=str(path))
+    q = np.array([0, 0, 0, 0, 0, 0, 0, 0.5])
+    g_new, g_old = load_model(model=str(path)).gravity(q), load_model().gravity(q)
+    assert g_new[7] == pytest.approx(g_old[7] * 0.3 / 0.25, rel=1e-12)
 
 
 @pytest.mark.parametrize("params, match", [
