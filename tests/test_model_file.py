@@ -134,9 +134,12 @@ def on_three(*mutations):
 
 
 def extra_joints(n):
-    """n more massless joints after the paper's two."""
+    """n more joints after the paper's two, the link moved to the last (a massless last
+    joint is refused)."""
     def f(d):
         d["arm"]["joints"] += [{"name": f"extra{k}", "axis": [1.0, 0.0, 0.0]} for k in range(n)]
+        if n:
+            d["arm"]["joints"][-1]["link"] = d["arm"]["joints"][1].pop("link")
     return f
 
 
@@ -371,9 +374,9 @@ def test_with_parameters_scales_origins_with_l():
 def test_one_to_six_joints_and_a_link_on_any_joint():
     assert MAX_JOINTS == 6
     d = base()
-    d["arm"]["joints"][0]["link"] = d["arm"]["joints"][1].pop("link")     # link on the first joint
-    m = parse(d)
-    assert m.geometry["links_on"] == (0,) and m.param_names == PARAM_NAMES
+    d["arm"]["joints"][0]["link"] = d["arm"]["joints"][1].pop("link")     # link on the first joint only
+    with pytest.raises(ModelFileError, match=r"arm\.joints\[1\] = 'theta2': the last joint must carry a link"):
+        parse(d)
     d["arm"]["joints"][1]["link"] = dict(THIRD_LINK)                       # links on both
     m = parse(d)
     assert m.geometry["links_on"] == (0, 1) and m.param_names == param_names(2)
