@@ -292,6 +292,7 @@ def derived_directory(model_file) -> Path:
         if r.returncode:
             msg = (r.stderr.strip().splitlines() or ["derivation failed"])[-1]
             raise ValueError(f"load_model: model = {str(model_file)!r}: {msg.removeprefix('error: ')}")
+        (tmp / "model.toml").write_bytes(raw)       # the parameter checks need it later
         try:
             os.rename(tmp, final)
         except OSError:
@@ -327,8 +328,10 @@ def load_model(model=None, params=None, backend: str = "c") -> QRMModel:
         model, params = None, model if params is None else params
     gen_dir = _generated_dir(model)
     layout = json.loads((gen_dir / "layout.json").read_text(encoding="utf-8"))
-    source = layout["model_file"]
-    source = source if Path(source).is_absolute() else ROOT / source
+    source = gen_dir / "model.toml"
+    if not source.is_file():
+        source = Path(layout["model_file"])
+        source = source if source.is_absolute() else ROOT / source
     if backend == "c":
         ext, _ = c_extension(gen_dir)
         sigs = ast.literal_eval(ext.SIGNATURES)
