@@ -88,17 +88,23 @@ MAX_POINTS = 8
 
 class Points:
     """The derivations a lemma is checked on: one exact derivation, or random points
-    of GF(p) derived on demand (derive.algebra.FieldAlgebra)."""
+    of GF(p) derived on demand (derive.algebra.FieldAlgebra).  ``first``: a given
+    derivation used as point 0 (tests call a lemma on a Derivation directly)."""
 
-    def __init__(self, model, technique):
-        from .pipeline import derive
+    def __init__(self, model, technique, first=None):
         self.model, self.technique = model, technique
-        self._derive = derive
-        self._cache = {}
+        self._cache = {} if first is None else {0: first}
+
+    @classmethod
+    def of(cls, d):
+        return cls(d.model, d.alg.technique, first=d)
 
     def __getitem__(self, i):
+        if self.technique == "exact":
+            i = 0
         if i not in self._cache:
-            self._cache[i] = self._derive(self.model, self.technique, seed=i)
+            from .pipeline import derive
+            self._cache[i] = derive(self.model, self.technique, seed=i)
         return self._cache[i]
 
 
@@ -114,8 +120,8 @@ def lemma(name: str, statement: str, paper_ref: str, technique: str, applies=Non
     def wrap(fn):
         @functools.wraps(fn)
         def run(points) -> LemmaRecord:
-            if not isinstance(points, (Points, _Single)):
-                points = _Single(points)
+            if not isinstance(points, Points):
+                points = Points.of(points)
             t0 = time.perf_counter()
             extra = {}
             reason = applies(points.model) if applies else None
@@ -133,19 +139,6 @@ def lemma(name: str, statement: str, paper_ref: str, technique: str, applies=Non
         LEMMAS.append(run)
         return run
     return wrap
-
-
-class _Single:
-    """One given derivation (tests call a lemma on a Derivation directly)."""
-
-    def __init__(self, d):
-        self.model, self.technique, self._d = d.model, d.alg.technique, d
-
-    def __getitem__(self, i):
-        if i == 0 or self.technique == "exact":
-            return self._d
-        from .pipeline import derive
-        return derive(self.model, self.technique, seed=i)
 
 
 def _check(fn, points, technique):
@@ -592,7 +585,7 @@ def run_all(model, technique=None) -> list[LemmaRecord]:
     """Every lemma on a model (a Model or a Derivation), exact or randomised."""
     from .pipeline import default_technique
     if hasattr(model, "alg"):
-        points = _Single(model)
+        points = Points.of(model)
     else:
         points = Points(model, technique or default_technique(model))
     return [lem(points) for lem in LEMMAS]

@@ -252,6 +252,7 @@ class QRMModel:
         return c_library(self.generated)
 
 
+@lru_cache(maxsize=None)
 def _toolchain_digest() -> str:
     """sha256 of what a derivation depends on besides the model file (derive/, formats/,
     templates/): a cached generated set is reused only if both match."""

@@ -10,6 +10,7 @@ expressions that a backend printer renders.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import sympy as sp
@@ -121,25 +122,17 @@ class Layout:
 
 
 def build_kernels(model) -> list[Kernel]:
-    """All emitted functions of a model, from the structured forms (structured.py)."""
-    import dataclasses
-    return [dataclasses.replace(k, leaves=_LEAVES) for k in _kernels(model)]
-
-
-_LEAVES = ()
-
-
-def _kernels(model):
-    global _LEAVES
+    """All emitted functions of a model, from the structured forms (structured.py);
+    every kernel may refer to the model's leaves (lower() emits those it needs)."""
     L = Layout.of(model)
     nq, ns = L.nq, len(L.angles)
     f = forms(model)
-    _LEAVES = f["leaves"]
+    lv = f["leaves"]
     q, zeta, p, qd = q_arg(L), zeta_arg(L), p_arg(L), qd_arg(L)
     ref = vector_output("eta_qm_d", f["ee_offset"])
     ref = Output(ref.name, 3, 1, tuple((ix, e + sp.Symbol(f"eta_ee_d{i}"))
                                        for i, (ix, e) in enumerate(ref.entries)))
-    return [
+    kernels = [
         Kernel("mass_matrix", "M(q), eq. (9): the Hessian of the kinetic energy in q'.",
                (q, p), (matrix_output("M", f["M"], symmetric=True),)),
         Kernel("coriolis_matrix", "C(q, q') of eq. (9), from the Christoffel symbols of M.",
@@ -178,6 +171,7 @@ def _kernels(model):
                 vector_output("abar", f["abar"])),
                public=False),
     ]
+    return [dataclasses.replace(k, leaves=lv) for k in kernels]
 
 
 @dataclass(frozen=True)

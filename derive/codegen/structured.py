@@ -258,12 +258,6 @@ def jbar(ch: Chain):
     return (-_hat(ch.cbar) * ch.T).row_join(ch.Ybar)
 
 
-def d_angle(expr, angle):
-    """d expr / d angle with d s = c, d c = -s (expr in the s_/c_ symbols)."""
-    s, c = _sym(f"s_{angle}"), _sym(f"c_{angle}")
-    return sp.diff(expr, s) * c - sp.diff(expr, c) * s
-
-
 def christoffel_matrix(Mat, dMats, velocity):
     """C = 1/2 (M' + J - J^T), J_kj = d (M v)_k / d coord_j = (dM_j v)_k,
     M' = sum_j dM_j v_j, from the partial derivatives dM_j of M."""

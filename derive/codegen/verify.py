@@ -15,7 +15,6 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-import sympy as sp
 
 from .. import algebra as AL
 from ..pipeline import derive
