@@ -27,10 +27,16 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 BENCH, GEN_C, BUILD = ROOT / "bench", ROOT / "generated" / "c", ROOT / "build" / "bench"
 C_FLAGS = ["-std=c99", "-O3", "-march=native", "-ffp-contract=fast"]   # = runtime/_cache.py CFLAGS
-CXX_FLAGS = ["-std=c++17", "-O3", "-march=native", "-DNDEBUG", "-DEIGEN_DONT_VECTORIZE",
+CXX_FLAGS = ["-std=c++17", "-O3", "-march=native", "-DNDEBUG",
              # what pinocchio's CMake config exports (boost::variant over > 20 joint types)
              "-DBOOST_MPL_LIMIT_LIST_SIZE=30", "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30",
              "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "-DBOOST_FUSION_INVOKE_MAX_ARITY=12"]
+# Pinocchio build variants; the fastest per algorithm is the anchor (a ratio against a
+# handicapped build is no result).  Measured here: no vectorisation + aggressive inlining wins.
+INLINE = ["--param", "max-inline-insns-single=2000", "--param", "inline-unit-growth=400"]
+PIN_VARIANTS = {"vectorised": [],
+                "EIGEN_DONT_VECTORIZE": ["-DEIGEN_DONT_VECTORIZE"],
+                "EIGEN_DONT_VECTORIZE + inlining": ["-DEIGEN_DONT_VECTORIZE", *INLINE]}
 # MuJoCo's and Pinocchio's dof order [x y z yaw pitch roll th1 th2] vs ours [x y z roll pitch yaw th1 th2].
 PERM = np.array([0, 1, 2, 5, 4, 3, 6, 7])
 
@@ -84,16 +90,21 @@ def bench_pinocchio(params: dict[str, float], geometry: dict, q: np.ndarray):
     if paths is None:
         return None, "pin / casadi headers not found in site-packages"
     inc, eigen = paths
-    exe = _cached_build("pinocchio_bench", [BENCH / "pinocchio_bench.cpp"],
-                        [*CXX_FLAGS, "-I", str(inc), "-I", str(eigen)], "g++")
     L = params["l"]
     args = [params[n] for n in ("m0", "m1", "I0xx", "I0yy", "I0zz", "I0xy", "I0xz", "I0yz",
                                 "I1xx", "I1yy", "I1zz", "I1xy", "I1xz", "I1yz", "g")]
-    args += [v * L for v in geometry["mount"]] + [v * L for v in geometry["com"]] + list(q[PERM]) + [300]
-    out = subprocess.run([str(exe), *map(repr, map(float, args))], capture_output=True, text=True, check=True)
-    lines = out.stdout.splitlines()
-    M_pin = np.array([[float(x) for x in ln.split()] for ln in lines[:8]])
-    return (M_pin[np.ix_(PERM, PERM)], _parse("\n".join(lines[8:]))), None
+    args += [v * L for v in geometry["mount"]] + [v * L for v in geometry["coms"][0]] + list(q[PERM]) + [300]
+    best, which, M_pin = {}, {}, None
+    for variant, flags in PIN_VARIANTS.items():
+        exe = _cached_build("pinocchio_bench", [BENCH / "pinocchio_bench.cpp"],
+                            [*CXX_FLAGS, *flags, "-I", str(inc), "-I", str(eigen)], "g++")
+        out = subprocess.run([str(exe), *map(repr, map(float, args))], capture_output=True, text=True, check=True)
+        lines = out.stdout.splitlines()
+        M_pin = np.array([[float(x) for x in ln.split()] for ln in lines[:8]])
+        for k, v in _parse("\n".join(lines[8:])).items():
+            if v < best.get(k, np.inf):
+                best[k], which[k] = v, variant
+    return (M_pin[np.ix_(PERM, PERM)], best, which), None
 
 
 def per_call_us(fn, *args, number=2000) -> float:
@@ -149,6 +160,8 @@ def main() -> int:
             ("generated C  forward_dynamics", c["forward_dynamics"], "ns")]
     if pin is not None:
         t = pin[1]
+        print("Pinocchio anchor, fastest build per algorithm: "
+              + ", ".join(f"{k}: {v}" for k, v in pin[2].items()))
         rows += [("Pinocchio    crba", t["crba"], "ns"), ("Pinocchio    nonLinearEffects", t["nonLinearEffects"], "ns"),
                  ("Pinocchio    crba + nonLinearEffects", t["crba+nonLinearEffects"], "ns"),
                  ("Pinocchio    aba", t["aba"], "ns")]
