@@ -37,7 +37,7 @@ import numpy as np
 from sympy import QQ, Rational, nsimplify
 from sympy.polys.rings import ring
 
-from formats.model_file import EULER_NAMES, INERTIA_KEYS, POSITION_NAMES, param_names
+from formats.model_file import EULER_NAMES, INERTIA_KEYS, POSITION_NAMES, mass_names, param_names
 
 # --------------------------------------------------------------------------
 # The part both algebras share.
@@ -52,7 +52,7 @@ class _Common:
         self.n_links = n_links
         self.nq = 3 + len(self.angles)
         self.params = param_names(n_links)                    # C parameter vector order
-        self.masses = ("m0", *(f"m{k}" for k in range(1, n_links + 1)))
+        self.masses = mass_names(n_links)
 
     def canon(self, A):
         """canonical() applied elementwise to an object array."""

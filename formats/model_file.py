@@ -122,9 +122,14 @@ class Model:
                 "links_on": tuple(i for i, j in enumerate(self.joints) if j.link is not None)}
 
 
+def mass_names(n_links: int) -> tuple[str, ...]:
+    """m0 (the quadrotor), m1..mK (the links in chain order)."""
+    return tuple(f"m{k}" for k in range(n_links + 1))
+
+
 def param_names(n_links: int) -> tuple[str, ...]:
     """m0, m1..mK, I0xx..I0yz, I1xx..IKyz, l, g: the paper's order for K = 1."""
-    return ("m0", *(f"m{k}" for k in range(1, n_links + 1)),
+    return (*mass_names(n_links),
             *(f"I{k}{key}" for k in range(n_links + 1) for key in INERTIA_KEYS), "l", "g")
 
 

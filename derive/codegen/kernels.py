@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from formats.model_file import mass_names
+
 from .structured import forms
 
 
@@ -112,7 +114,7 @@ class Layout:
         return cls(name=model.name, nq=model.nq, coordinate_names=model.coordinate_names,
                    joint_names=model.joint_names, angles=model.coordinate_names[3:],
                    params=model.param_names,
-                   masses=("m0", *(f"m{k}" for k in range(1, len(model.links) + 1))))
+                   masses=mass_names(len(model.links)))
 
     def as_dict(self):
         return {"name": self.name, "nq": self.nq, "ns": len(self.angles),
