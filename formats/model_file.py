@@ -26,6 +26,8 @@ DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "paper.toml"
 INERTIA_KEYS = ("xx", "yy", "zz", "xy", "xz", "yz")
 EULER_NAMES = ("phi_r", "phi_p", "phi_y")
 POSITION_NAMES = ("x", "y", "z")
+# Missions key the vehicle's yaw reference, and metrics the attitude axes, by these.
+VEHICLE_ANGLE_NAMES = ("roll", "pitch", "yaw")
 MAX_JOINTS = 6
 # Names reach generated C and Python and file names: a conservative pattern only.
 MODEL_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
@@ -183,14 +185,15 @@ def check_name(error_cls, src, path, name, pattern=JOINT_NAME, reserved=()):
     if not isinstance(name, str) or not pattern.fullmatch(name):
         V.fail(error_cls, src, path, name, f"must match {pattern.pattern} (a letter, then letters, digits, _)")
     if name in reserved:
-        V.fail(error_cls, src, path, name, f"is reserved (names of the quadrotor coordinates: {', '.join(reserved)})")
+        V.fail(error_cls, src, path, name, f"is reserved (names of the quadrotor's coordinates and "
+               f"references: {', '.join(reserved)})")
     return name
 
 
 def _joint(src, path, t, first):
     _keys(src, path, t, ("name", "axis"), ("origin", "link"))
     name = check_name(ModelFileError, src, f"{path}.name", t["name"],
-                      reserved=POSITION_NAMES + EULER_NAMES)
+                      reserved=POSITION_NAMES + EULER_NAMES + VEHICLE_ANGLE_NAMES)
     axis = _vec3(src, f"{path}.axis", t["axis"])
     norm = math.sqrt(sum(a * a for a in axis))
     if abs(norm - 1.0) > 1e-12:

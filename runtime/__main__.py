@@ -1,4 +1,5 @@
-"""python -m runtime simulate MISSION --out DIR [--duration S] [--dt S] [--method rk4|etd4] [--params FILE] [--no-figures]
+"""python -m runtime simulate MISSION --out DIR [--model FILE|DIR] [--duration S] [--dt S] [--method rk4|etd4]
+                                  [--params FILE] [--no-figures]
 python -m runtime figures DIR
 python -m runtime sweep SPEC [--out DIR] [--executor processes|threads|dask] [--workers N]
 
@@ -40,7 +41,9 @@ def _parser():
     s.add_argument("--duration", type=_seconds("--duration"), help="simulated time, s (default: the mission's)")
     s.add_argument("--dt", type=_seconds("--dt"), help="integrator step = log interval, s")
     s.add_argument("--method", choices=("rk4", "etd4"), help="integrator (default: the mission's)")
-    s.add_argument("--params", type=Path, help="model file of the plant (default models/paper.toml)")
+    s.add_argument("--model", type=Path, help="model file or generated directory the mission runs on "
+                   "(default: the mission's `model`, or models/paper.toml)")
+    s.add_argument("--params", type=Path, help="model file with the plant's parameters (same chain as the model)")
     s.add_argument("--no-figures", action="store_true", help="skip the PNGs")
     f = sub.add_parser("figures", help="re-plot DIR/figures from DIR/*.npz")
     f.add_argument("dir", type=Path)
@@ -73,8 +76,13 @@ def _simulate(a) -> int:
     from .missions import MissionError, check_step, load
     from .simulation import resolve_params, simulate
     from .sweep import MAX_STEPS, SweepError, check_output_dir
+    from .system import system
     try:
         mission = load(a.mission)
+        if a.model is not None:
+            if not a.model.exists():
+                raise MissionError(f"--model = {str(a.model)!r}: no such model file or generated directory")
+            mission = mission.for_model(a.model)
         if a.params is not None and not a.params.is_file():
             raise MissionError(f"--params = {str(a.params)!r}: no such model file")
         method = a.method or mission.method
@@ -83,10 +91,15 @@ def _simulate(a) -> int:
         if steps > MAX_STEPS:
             raise MissionError(f"--duration = {a.duration or mission.duration!r}: duration / dt must be "
                                f"<= {MAX_STEPS} steps (the log holds every step)")
-        resolve_params(a.params)       # the model file is validated before DIR is created
+        try:
+            S = system(mission.model)
+        except ValueError as e:
+            raise MissionError(str(e)) from None
+        resolve_params(a.params, S)    # the model file is validated before DIR is created
         check_output_dir(a.out)        # fail before simulating, not after
         res = simulate(mission, duration=a.duration, dt=a.dt, params=a.params, method=a.method, progress=True)
     except (MissionError, ModelFileError, ControllerConfigError, SweepError) as e:
+
         print(f"python -m runtime: error: {e}", file=sys.stderr)
         return 2
     paths = res.save(a.out, figures=not a.no_figures)

@@ -58,7 +58,7 @@ def _key(cc: str, src_dir: Path) -> str:
 def _run(cmd):
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode:
-        raise RuntimeError(f"compiling generated/c failed ({' '.join(cmd)}):\n{r.stderr.strip()}")
+        raise RuntimeError(f"compiling failed ({' '.join(cmd)}):\n{r.stderr.strip()}")
 
 
 def build(src_dir: Path = C_DIR) -> Path:
@@ -91,3 +91,25 @@ def build(src_dir: Path = C_DIR) -> Path:
 
 def extension_path(build_dir: Path) -> Path:
     return build_dir / (EXT_NAME + (sysconfig.get_config_var("EXT_SUFFIX") or ".so"))
+
+
+def build_library(name: str, source: str, cflags, ldflags) -> Path:
+    """A shared library compiled from one C source into the cache, keyed by the source,
+    compiler and flags (name_<key>.so); built in a temporary directory and renamed
+    into place, so a crashed or concurrent build never leaves a half-written file."""
+    cc = compiler()
+    key = hashlib.sha256("\0".join((source, cc, *cflags, *ldflags)).encode()).hexdigest()[:24]
+    out = cache_root() / "closed_loop" / f"{name}_{key}.so"
+    if out.is_file():
+        return out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=".build-"))
+    try:
+        (tmp / f"{name}.c").write_text(source)
+        obj = tmp / f"{name}.o"
+        _run([cc, *cflags, "-c", "-o", str(obj), str(tmp / f"{name}.c")])
+        _run([cc, *ldflags, "-o", str(tmp / "lib.so"), str(obj), "-lm"])
+        os.replace(tmp / "lib.so", out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return out

@@ -1,27 +1,28 @@
 """The closed loop (plant + observer + controller + attitude derivatives) as one
 CasADi SX graph, an RK4 step of it generated to C, compiled once, and run by a C
-time loop (templates/closed_loop/driver.c) over all steps.
+time loop (generated/c/qrm_closed_loop.c, rendered from
+templates/c99/qrm_closed_loop.c.jinja by ``python -m derive generate``) over all steps.
+Every size comes from the model's System (runtime.system): any arm.
 
-Layout
-  state x   : plant state (16, runtime.plant) followed by the observer state z (3).
-  ref row   : runtime.references.REF_COLUMNS (30): end-effector target and shape
+Layout (nq = 6 + n coordinates, ns = 3 + n shape variables, nr = 1 + n shape references)
+  state x   : plant state (2 nq, runtime.plant) followed by the observer state z (3).
+  ref row   : runtime.references.reference_columns(nr): end-effector target and shape
               references with derivatives 0..4; Algorithm 1 maps it to the CoM
-              reference (and its derivatives, by forward AD) inside the graph.
-  dist row  : [tau_dL (3), noise_q (8), noise_qd (8)] at that time (NDIST = 19; any
+              reference (and its derivatives, by forward AD) once per row.
+  dist row  : [tau_dL (3), noise_q (nq), noise_qd (nq)] at that time (S.ndist; any
               functions of time, sampled).  The controller sees q + noise_q and
               qd + noise_qd; the plant integrates the true state.  Logged q, qd, eta_ee
               are true; the controller's signals (eta_qm, S_l, S_s, ...) are what it
               computes from the measurement.
-  pp, pc    : plant and controller parameter vectors (generated PARAM_NAMES order);
+  pp, pc    : plant and controller parameter vectors (the layout's param_names order);
               they are separate inputs so that model mismatch is a run-time choice.
 Each step of size h takes 2 s + 1 reference/disturbance rows (s = substeps) on the
 grid t_k + j h / (2 s): RK4 needs the signals at the start, middle and end of each
 substep.  The control is continuous in time (evaluated at every RK4 stage), as in
 the paper's analysis; nothing is sampled-and-held.
 
-Compiled libraries are cached by the SHA-256 of their C source and compiler flags
-(``$QRM_CACHE_DIR``, default ``~/.cache/qrm-toolchain/closed_loop``), built in a
-temporary directory and moved into place atomically.
+Compiled libraries live in the same content-addressed cache as the model's
+(runtime/_cache.py), keyed by the SHA-256 of their C source, compiler and flags.
 """
 from __future__ import annotations
 
@@ -29,26 +30,20 @@ import ctypes
 import hashlib
 import math
 import os
-import shutil
-import subprocess
 import tempfile
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
-from string import Template
 
 import casadi as ca
 import numpy as np
 
+from . import _cache
 from . import plant as plant_mod
-from .controller import ControllerOptions, control_law, model_digest, model_functions
-from .references import REF_COLUMNS
+from .controller import ControllerOptions, check_gains_fit, control_law
+from .references import reference_columns
+from .system import System
 
-REPO = Path(__file__).resolve().parent.parent
-DRIVER = REPO / "templates" / "closed_loop" / "driver.c"
-NX = 19
-NP = 16
-NDIST = 19          # tau_dL (3), noise on q (8), noise on qd (8)
+DRIVER = "qrm_closed_loop.c"       # in the generated set's c/
 # -ffast-math halves the loop's time (reassociation lets gcc vectorize the SX code);
 # finite-math stays on so that the driver's non-finite check is kept.
 # Linking with -ffast-math would add crtfastmath.o, which flushes subnormals to zero
@@ -59,101 +54,119 @@ CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fno-finite-math-only",
           "-fno-semantic-interposition", "-fPIC")
 LDFLAGS = ("-shared",)
 
-# Logged signals (name, width), in log-row order.
-LOG_FIELDS = (
-    ("q", 8), ("qd", 8), ("z", 3), ("tau", 8), ("thrust", 1), ("u_ct", 3), ("tau_hat", 3),
-    ("tau_d", 3), ("tau_S", 5), ("tau_b", 3), ("rotor_speed_sq", 4), ("zeta_ref", 5),
-    ("zeta_ref_dot", 5), ("zeta_ref_ddot", 5), ("NT_tau_hat", 5), ("NT_tau_d", 5),
-    ("eta_qm", 3), ("eta_qm_dot", 3), ("eta_qm_ref", 3), ("eta_ee", 3), ("eta_ee_ref", 3),
-    ("S_l", 3), ("S_s", 5), ("limits", 3),   # limits: runtime.controller.LIMIT_FIELDS
-)
-NLOG = sum(w for _, w in LOG_FIELDS)
+
+def log_fields(S: System) -> tuple:
+    """Logged signals (name, width), in log-row order."""
+    nq, ns = S.nq, S.ns
+    return (("q", nq), ("qd", nq), ("z", 3), ("tau", nq), ("thrust", 1), ("u_ct", 3), ("tau_hat", 3),
+            ("tau_d", 3), ("tau_S", ns), ("tau_b", 3), ("rotor_speed_sq", 4), ("zeta_ref", ns),
+            ("zeta_ref_dot", ns), ("zeta_ref_ddot", ns), ("NT_tau_hat", ns), ("NT_tau_d", ns),
+            ("eta_qm", 3), ("eta_qm_dot", 3), ("eta_qm_ref", 3), ("eta_ee", 3), ("eta_ee_ref", 3),
+            ("S_l", 3), ("S_s", ns), ("limits", 3))   # limits: runtime.controller.LIMIT_FIELDS
 
 
-def split_log(log: np.ndarray) -> dict:
+def log_width(S: System) -> int:
+    return sum(w for _, w in log_fields(S))
+
+
+def split_log(log: np.ndarray, S: System) -> dict:
     out, i = {}, 0
-    for name, w in LOG_FIELDS:
+    for name, w in log_fields(S):
         out[name] = log[:, i:i + w] if w > 1 else log[:, i]
         i += w
     return out
 
 
+def n_refs(S: System) -> int:
+    """Shape references per row: yaw and every joint."""
+    return len(S.reference_names)
+
+
+def ref_width(S: System) -> int:
+    return reference_columns(n_refs(S))
+
+
+def derived_width(S: System) -> int:
+    """Derived reference row: CoM reference and derivatives 0..4 (15), shape references
+    orders 0..2 (3 nr), end-effector target (3, logged only)."""
+    return 15 + 3 * n_refs(S) + 3
+
+
 # --------------------------------------------------------------------------- Algorithm 1
-def com_reference_derivatives(ref, p):
+def com_reference_derivatives(S: System, ref, p):
     """Algorithm 1 with time derivatives: eta_qm^d = com_reference(eta_ee^d, zeta_d) and
     its derivatives 1..4, by nested forward AD along the reference's own derivatives.
-    zeta_d = [0, 0, phi_y^d, theta1^d, theta2^d]: the hover attitude (the desired roll
-    and pitch depend on u_ct, which depends on eta_qm^d -- using them would be a loop)."""
-    F = model_functions()
-    a = [ca.SX.sym(f"a{k}", 8) for k in range(5)]        # [ee; zeta] and derivatives
-    P = ca.SX.sym("P", NP)
-    c = [F["com_reference"](a[0][0:3], a[0][3:8], P)]
+    zeta_d = [0, 0, phi_y^d, joints^d]: the hover attitude (the desired roll and pitch
+    depend on u_ct, which depends on eta_qm^d -- using them would be a loop)."""
+    F, nr, ns = S.functions, n_refs(S), S.ns
+    a = [ca.SX.sym(f"a{k}", 3 + ns) for k in range(5)]        # [ee; zeta] and derivatives
+    P = ca.SX.sym("P", S.n_params)
+    c = [F["com_reference"](a[0][0:3], a[0][3:], P)]
     for k in range(1, 5):
         c.append(ca.jtimes(c[-1], ca.vertcat(*a[:k]), ca.vertcat(*a[1:k + 1])))
     f = ca.Function("alg1", [ca.vertcat(*a), P], [ca.vertcat(*c)])
     rows = []
     for k in range(5):
         ee = ref[3 * k:3 * k + 3]
-        sh = ref[15 + 3 * k:18 + 3 * k]
+        sh = ref[15 + nr * k:15 + nr * (k + 1)]
         rows.append(ca.vertcat(ee, 0, 0, sh))
     return f(ca.vertcat(*rows), p)
 
 
-# Derived reference row (what the closed loop reads): CoM reference and derivatives 0..4
-# (15), shape references 0..2 (9), end-effector target (3, logged only).
-NDREF = 27
-
-
-def reference_row_function(name: str = "qrm_alg1_rows") -> ca.Function:
-    """ref row (REF_COLUMNS) -> derived row (NDREF).  Algorithm 1 depends on the reference
-    only, not on the state, so it runs once per sample row instead of in every RK4 stage."""
-    ref = ca.SX.sym("ref", REF_COLUMNS)
-    pc = ca.SX.sym("pc", NP)
-    out = ca.vertcat(com_reference_derivatives(ref, pc), ref[15:24], ref[0:3])
+def reference_row_function(S: System, name: str = "qrm_alg1_rows") -> ca.Function:
+    """ref row -> derived row.  Algorithm 1 depends on the reference only, not on the
+    state, so it runs once per sample row instead of in every RK4 stage."""
+    nr = n_refs(S)
+    ref = ca.SX.sym("ref", ref_width(S))
+    pc = ca.SX.sym("pc", S.n_params)
+    out = ca.vertcat(com_reference_derivatives(S, ref, pc), ref[15:15 + 3 * nr], ref[0:3])
     return ca.Function(name, [ref, pc], [ca.cse(out)], ["ref", "pc"], ["dref"])
 
 
 # --------------------------------------------------------------------------- the graph
-def closed_loop_function(plant: str, opts: ControllerOptions, actuators=None) -> ca.Function:
+def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuators=None) -> ca.Function:
     """f(x, dref, dist, pp, pc) -> (x', log row); dref: a derived reference row."""
-    x = ca.SX.sym("x", NX)
-    dref = ca.SX.sym("dref", NDREF)
-    dist = ca.SX.sym("dist", NDIST)
-    pp = ca.SX.sym("pp", NP)
-    pc = ca.SX.sym("pc", NP)
-    F = model_functions()
-    q, qd = plant_mod.to_generalized(x[0:16], pp, plant)
-    z = x[16:19]
+    nq = S.nq
+    x = ca.SX.sym("x", S.nx)
+    dref = ca.SX.sym("dref", derived_width(S))
+    dist = ca.SX.sym("dist", S.ndist)
+    pp = ca.SX.sym("pp", S.n_params)
+    pc = ca.SX.sym("pc", S.n_params)
+    F = S.functions
+    q, qd = plant_mod.to_generalized(S, x[0:2 * nq], pp, plant)
+    z = x[2 * nq:2 * nq + 3]
     com_ref = dref[0:15]
     tau_d = dist[0:3]
+    nd = 15 + 3 * n_refs(S)
     # The controller acts on the measurement; the plant below on the true state.
-    c = control_law(q + dist[3:11], qd + dist[11:19], z, dref[0:24], pc, opts, actuators)
-    xdot = ca.vertcat(plant_mod.rhs(plant)(x[0:16], c["tau"], tau_d, pp), c["zdot"])
-    N_true = F["locked_map"](q[3:8], pp)
+    c = control_law(S, q + dist[3:3 + nq], qd + dist[3 + nq:3 + 2 * nq], z, dref[0:nd], pc, opts, actuators)
+    xdot = ca.vertcat(plant_mod.rhs(plant)(S, x[0:2 * nq], c["tau"], tau_d, pp), c["zdot"])
+    N_true = F["locked_map"](q[3:], pp)
     eta_ee = F["end_effector"](q, pp)
     sig = dict(c, q=q, qd=qd, z=z, thrust=c["u_t"], tau_d=tau_d, NT_tau_d=N_true.T @ tau_d,
-               eta_qm_ref=com_ref[0:3], eta_ee=eta_ee, eta_ee_ref=dref[24:27])
+               eta_qm_ref=com_ref[0:3], eta_ee=eta_ee, eta_ee_ref=dref[nd:nd + 3])
     sig.setdefault("rotor_speed_sq", ca.SX.zeros(4))
-    log = ca.vertcat(*[sig[name] for name, _ in LOG_FIELDS])
+    log = ca.vertcat(*[sig[name] for name, _ in log_fields(S)])
     return ca.Function("closed_loop", [x, dref, dist, pp, pc], [xdot, log],
                        ["x", "dref", "dist", "pp", "pc"], ["xdot", "log"])
 
 
-def _step_symbols(substeps: int):
+def _step_symbols(S: System, substeps: int):
     rows = 2 * substeps + 1
-    x = ca.SX.sym("x", NX)
-    ref = ca.SX.sym("dref", NDREF * rows)
-    dist = ca.SX.sym("dist", NDIST * rows)
+    nd, ndist = derived_width(S), S.ndist
+    x = ca.SX.sym("x", S.nx)
+    ref = ca.SX.sym("dref", nd * rows)
+    dist = ca.SX.sym("dist", ndist * rows)
     h = ca.SX.sym("h")
-    pp, pc = ca.SX.sym("pp", NP), ca.SX.sym("pc", NP)
-    r = [ref[NDREF * j:NDREF * (j + 1)] for j in range(rows)]
-    d = [dist[NDIST * j:NDIST * (j + 1)] for j in range(rows)]
+    pp, pc = ca.SX.sym("pp", S.n_params), ca.SX.sym("pc", S.n_params)
+    r = [ref[nd * j:nd * (j + 1)] for j in range(rows)]
+    d = [dist[ndist * j:ndist * (j + 1)] for j in range(rows)]
     return x, ref, dist, h, pp, pc, r, d
 
 
-def rk4_step_function(f: ca.Function, substeps: int, name: str) -> ca.Function:
+def rk4_step_function(S: System, f: ca.Function, substeps: int, name: str) -> ca.Function:
     """One step of size h made of `substeps` classical RK4 substeps; logs at the start."""
-    x, ref, dist, h, pp, pc, r, d = _step_symbols(substeps)
+    x, ref, dist, h, pp, pc, r, d = _step_symbols(S, substeps)
     hs = h / substeps
     xs, log = x, None
     for j in range(substeps):
@@ -172,22 +185,32 @@ def _step(name, inputs, x_next, log):
     return ca.Function(name, inputs, outs, ["x", "dref", "dist", "h", "pp", "pc"], ["x_next", "log"])
 
 
-# ---- exponential RK4 (Krogstad): the stiff theta1 rate is integrated exactly
-STIFF_INDEX = 14          # x[14] = theta1' (both plants: velocities at 8:16, theta1 = q[6])
+# ---- exponential RK4 (Krogstad): the stiff shape rates are integrated exactly
+# A shape coordinate is stiff when its closed-loop rate K_s / (inertia on that axis)
+# times the step exceeds this (classical RK4's real-axis limit is 2.785); for the paper's
+# arm only theta1 is (rate ~3150 1/s, 6.3 at 2 ms; every other rate is <= 160 1/s).
+STIFF_H_RATE = 1.0
 
 
-def stiff_rate(plant: str, x, pp, opts: ControllerOptions):
-    """a such that theta1'' ~ -a theta1' + (non-stiff): K_s[theta1] over the plant's inertia
-    on that axis (mass-matrix diagonal entry).  -a is the closed loop's fast eigenvalue
-    (~ -3150 of the exact -3182 1/s); the remaining spectrum is <= 160 1/s
-    (docs/controller.md), so the rest can be treated explicitly at h = 1-2 ms."""
-    F = model_functions()
-    k = float(opts.gains.K_s[3])
+def state_velocity_index(S: System, shape_index: int) -> int:
+    """x index of a shape coordinate's rate (both plants: velocities at nq..2 nq, the
+    shape coordinates after the three positions)."""
+    return S.nq + 3 + shape_index
+
+
+def axis_inertia(S: System, plant: str, x, pp, i: int):
+    """The plant's inertia on shape axis i: the mass-matrix diagonal entry."""
+    F = S.functions
     if plant == "coupled":
-        inertia = F["mass_matrix"](x[0:8], pp)[6, 6]
-    else:
-        inertia = F["shape_mass_matrix"](x[3:8], pp)[3, 3]
-    return k / inertia
+        return F["mass_matrix"](x[0:S.nq], pp)[3 + i, 3 + i]
+    return F["shape_mass_matrix"](x[3:S.nq], pp)[i, i]
+
+
+def stiff_rate(S: System, plant: str, x, pp, opts: ControllerOptions, i: int):
+    """a such that zeta_i'' ~ -a zeta_i' + (non-stiff): K_s[i] over the plant's inertia on
+    that axis.  For the paper's theta1, -a is the closed loop's fast eigenvalue (~ -3150
+    of the exact -3182 1/s; docs/controller.md)."""
+    return float(opts.gains.K_s[i]) / axis_inertia(S, plant, x, pp, i)
 
 
 def phi_scalars(z, order: int = 4) -> list:
@@ -206,100 +229,100 @@ def phi_scalars(z, order: int = 4) -> list:
     return out
 
 
-def _phi_apply(coefs: dict, phis: list, g):
-    """sum_j coefs[j] phi_j(tau L) g for the diagonal L = -a e_s e_s^T (phis at -tau a)."""
+def _phi_apply(nx: int, coefs: dict, phis: dict, g):
+    """sum_j coefs[j] phi_j(tau L) g for the diagonal L = -sum_s a_s e_s e_s^T (phis[s]
+    at -tau a_s, s the stiff state indices)."""
     plain = sum(c / math.factorial(j) for j, c in coefs.items())
-    stiff = sum(c * phis[j] for j, c in coefs.items())
-    e = ca.DM.zeros(NX)
-    e[STIFF_INDEX] = 1.0
-    return plain * g + (stiff - plain) * g[STIFF_INDEX] * e
+    out = plain * g
+    for s, ph in phis.items():
+        stiff = sum(c * ph[j] for j, c in coefs.items())
+        e = ca.DM.zeros(nx)
+        e[s] = 1.0
+        out = out + (stiff - plain) * g[s] * e
+    return out
 
 
-def etd4_step_function(f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
-                       name: str) -> ca.Function:
-    """Krogstad's exponential RK4 (ETDRK4-B) for x' = L x + N(x, t), L = -a e_s e_s^T frozen
-    at each substep's start, N = f - L x.  Exact for the stiff linear mode; reduces to
-    classical RK4 as a -> 0.  Same rows as RK4 (start, middle, end); logs at the start."""
-    x, ref, dist, h, pp, pc, r, d = _step_symbols(substeps)
+def etd4_step_function(S: System, f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
+                       stiff: tuple, name: str) -> ca.Function:
+    """Krogstad's exponential RK4 (ETDRK4-B) for x' = L x + N(x, t), L = -sum a_s e_s e_s^T
+    over the stiff shape rates (``stiff``: shape indices), frozen at each substep's start,
+    N = f - L x.  Exact for the stiff linear modes; reduces to classical RK4 as a -> 0.
+    Same rows as RK4 (start, middle, end); logs at the start."""
+    x, ref, dist, h, pp, pc, r, d = _step_symbols(S, substeps)
+    nx = S.nx
     hs = h / substeps
     xs, log = x, None
     for j in range(substeps):
-        a_rate = stiff_rate(plant, xs, pp, opts)
-        P1, P2 = phi_scalars(-hs * a_rate), phi_scalars(-hs * a_rate / 2)
-        e = ca.DM.zeros(NX)
-        e[STIFF_INDEX] = 1.0
+        rates = {state_velocity_index(S, i): stiff_rate(S, plant, xs, pp, opts, i) for i in stiff}
+        P1 = {s: phi_scalars(-hs * a) for s, a in rates.items()}
+        P2 = {s: phi_scalars(-hs * a / 2) for s, a in rates.items()}
 
         def N(X, k):
             fx, lg = f(X, r[k], d[k], pp, pc)
-            return fx + a_rate * X[STIFF_INDEX] * e, lg
+            for s, a in rates.items():
+                e = ca.DM.zeros(nx)
+                e[s] = 1.0
+                fx = fx + a * X[s] * e
+            return fx, lg
+
+        def A(coefs, P, g):
+            return _phi_apply(nx, coefs, P, g)
 
         a, mid, b = 2 * j, 2 * j + 1, 2 * j + 2
         N1, lg = N(xs, a)
         log = lg if log is None else log
-        half = _phi_apply({0: 1.0}, P2, xs) + hs / 2 * _phi_apply({1: 1.0}, P2, N1)
+        half = A({0: 1.0}, P2, xs) + hs / 2 * A({1: 1.0}, P2, N1)
         N2, _ = N(half, mid)
-        N3, _ = N(half + hs * _phi_apply({2: 1.0}, P2, N2 - N1), mid)
-        full = _phi_apply({0: 1.0}, P1, xs) + hs * _phi_apply({1: 1.0}, P1, N1)
-        N4, _ = N(full + 2 * hs * _phi_apply({2: 1.0}, P1, N3 - N1), b)
-        xs = (_phi_apply({0: 1.0}, P1, xs)
-              + hs * (_phi_apply({1: 1.0, 2: -3.0, 3: 4.0}, P1, N1)
-                      + _phi_apply({2: 2.0, 3: -4.0}, P1, N2 + N3)
-                      + _phi_apply({2: -1.0, 3: 4.0}, P1, N4)))
+        N3, _ = N(half + hs * A({2: 1.0}, P2, N2 - N1), mid)
+        full = A({0: 1.0}, P1, xs) + hs * A({1: 1.0}, P1, N1)
+        N4, _ = N(full + 2 * hs * A({2: 1.0}, P1, N3 - N1), b)
+        xs = (A({0: 1.0}, P1, xs)
+              + hs * (A({1: 1.0, 2: -3.0, 3: 4.0}, P1, N1)
+                      + A({2: 2.0, 3: -4.0}, P1, N2 + N3)
+                      + A({2: -1.0, 3: 4.0}, P1, N4)))
     return _step(name, [x, ref, dist, h, pp, pc], xs, log)
 
 
 METHODS = ("rk4", "etd4")
 
 
+def stiff_axes(S: System, pp, opts: ControllerOptions, h: float) -> tuple:
+    """The shape axes etd4 integrates exactly: the largest rate K_s[i] / M_S[i, i] over
+    512 seeded random shapes, times h, exceeds STIFF_H_RATE.  (M_S[i, i] <= M[3+i, 3+i],
+    so this also covers the coupled plant; the smallest inertia is what matters, as it
+    changes by orders of magnitude along a mission: theta1's with the arm's pitch.)"""
+    zeta = np.random.default_rng(0).uniform(-np.pi, np.pi, size=(512, S.ns))
+    zeta[:, 1] = np.clip(zeta[:, 1], -1.5, 1.5)
+    Ms = np.asarray(S.functions["shape_mass_matrix"].map(512)(zeta.T, np.asarray(pp, dtype=float)))
+    diag = Ms.reshape(S.ns, 512, S.ns).transpose(1, 0, 2)[:, np.arange(S.ns), np.arange(S.ns)]
+    rate = np.asarray(opts.gains.K_s) / diag.min(axis=0)
+    return tuple(int(i) for i in np.flatnonzero(rate * h > STIFF_H_RATE))
+
+
 # --------------------------------------------------------------------------- compiling
-def cache_dir() -> Path:
-    base = os.environ.get("QRM_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "qrm-toolchain", "closed_loop")
-    return Path(base)
-
-
-def _c_source(step: ca.Function, rhs: ca.Function, alg: ca.Function) -> str:
+def _c_source(S: System, step: ca.Function, rhs: ca.Function, alg: ca.Function) -> str:
+    """The CasADi code of the three functions, the driver's size macros, then the
+    driver rendered for this model by the codegen (generated set's c/qrm_closed_loop.c)."""
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("closed_loop.c", {"with_header": False})
         for fn in (step, rhs, alg):
             cg.add(fn)
         cg.generate(tmp + os.sep)
         src = Path(tmp, "closed_loop.c").read_text()
-    work = lambda fn, tag, nin: {f"{tag}_w": max(fn.sz_w(), 1), f"{tag}_iw": max(fn.sz_iw(), 1),
-                                 f"{tag}_arg": max(fn.sz_arg(), nin), f"{tag}_res": max(fn.sz_res(), 1)}
-    driver = Template(DRIVER.read_text()).substitute(
-        step=step.name(), rhs=rhs.name(), alg=alg.name(), rows=step.size1_in(1) // NDREF - 1,
-        nref=REF_COLUMNS, ndref=NDREF, ndist=NDIST, nx=NX, nlog=NLOG,
-        **work(rhs, "rhs", 5), **work(alg, "alg", 2))
-    return src + "\n" + driver
+    driver = S.directory / "c" / DRIVER
+    if not driver.is_file():
+        raise FileNotFoundError(f"{driver}: the closed-loop driver is missing from the generated set "
+                                "(regenerate: python -m derive generate)")
+    macros = {"QRM_CL_STEP": step.name(), "QRM_CL_RHS": rhs.name(), "QRM_CL_ALG": alg.name(),
+              "QRM_CL_ROWS": step.size1_in(1) // derived_width(S) - 1, "QRM_CL_NREF": ref_width(S),
+              "QRM_CL_NDREF": derived_width(S), "QRM_CL_NLOG": log_width(S)}
+    defs = "".join(f"#define {k} {v}\n" for k, v in macros.items())
+    return src + "\n" + defs + driver.read_text()
 
 
 def compile_library(source: str) -> Path:
-    """gcc the source into the content-addressed cache (atomic rename)."""
-    key = hashlib.sha256((source + " ".join(CFLAGS + LDFLAGS) + _gcc_version()).encode()).hexdigest()[:24]
-    out = cache_dir() / f"closed_loop_{key}.so"
-    if out.exists():
-        return out
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=".build-"))
-    try:
-        (tmp / "closed_loop.c").write_text(source)
-        obj = tmp / "closed_loop.o"
-        subprocess.run(["gcc", *CFLAGS, "-c", "-o", str(obj), str(tmp / "closed_loop.c")],
-                       check=True, capture_output=True, text=True)
-        subprocess.run(["gcc", *LDFLAGS, "-o", str(tmp / "lib.so"), str(obj), "-lm"],
-                       check=True, capture_output=True, text=True)
-        os.replace(tmp / "lib.so", out)
-    except subprocess.CalledProcessError as e:
-        raise RuntimeError(f"gcc failed building the closed loop: {e.stderr.strip()[:2000]}") from None
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return out
-
-
-@lru_cache(maxsize=None)
-def _gcc_version() -> str:
-    return subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()[0]
+    """The closed loop's shared library, built into the model's cache (runtime/_cache.py)."""
+    return _cache.build_library("closed_loop", source, CFLAGS, LDFLAGS)
 
 
 _DP = ctypes.POINTER(ctypes.c_double)
@@ -312,10 +335,12 @@ def _ptr(a: np.ndarray):
 @dataclass
 class ClosedLoop:
     """A compiled closed loop: ``run`` integrates, ``rhs`` evaluates x' at one point."""
+    system: System
     plant: str
     options: ControllerOptions
     substeps: int
     method: str
+    stiff: tuple
     step_function: ca.Function
     rhs_function: ca.Function
     reference_function: ca.Function
@@ -323,63 +348,68 @@ class ClosedLoop:
 
     def __post_init__(self):
         lib = ctypes.CDLL(str(self.library))
-        self._run = getattr(lib, f"{self.step_function.name()}_run")
+        self._run = lib.qrm_cl_run
         self._run.restype = ctypes.c_longlong
         self._run.argtypes = [ctypes.c_longlong, _DP, _DP, _DP, ctypes.c_longlong, ctypes.c_longlong,
                               ctypes.c_double, _DP, _DP, _DP, ctypes.c_longlong, ctypes.c_longlong]
-        self._rhs = getattr(lib, f"{self.rhs_function.name()}_eval")
+        self._rhs = lib.qrm_cl_rhs_eval
         self._rhs.restype = ctypes.c_int
         self._rhs.argtypes = [_DP] * 6
-        self._alg = getattr(lib, f"{self.reference_function.name()}_rows")
+        self._alg = lib.qrm_cl_alg_rows
         self._alg.restype = ctypes.c_int
         self._alg.argtypes = [ctypes.c_longlong, _DP, _DP, _DP]
         self._lib = lib
+        S = self.system
+        self.nlog, self.nref, self.ndref, self.ndist = log_width(S), ref_width(S), derived_width(S), S.ndist
 
     @property
     def rows_per_step(self) -> int:
         return 2 * self.substeps
 
     def derive(self, ref, pc) -> np.ndarray:
-        """Reference rows (REF_COLUMNS) -> derived rows (NDREF): Algorithm 1, compiled."""
+        """Reference rows -> derived rows: Algorithm 1, compiled."""
         ref = np.ascontiguousarray(np.atleast_2d(ref), dtype=float)
-        if ref.shape[1] != REF_COLUMNS:
-            raise ValueError(f"ref rows must have {REF_COLUMNS} columns, got {ref.shape}")
+        if ref.shape[1] != self.nref:
+            raise ValueError(f"ref rows must have {self.nref} columns, got {ref.shape}")
         pc = np.ascontiguousarray(pc, dtype=float)
-        out = np.empty((ref.shape[0], NDREF))
-        self._alg(ref.shape[0], _ptr(ref), _ptr(pc), _ptr(out))
+        out = np.empty((ref.shape[0], self.ndref))
+        if self._alg(ref.shape[0], _ptr(ref), _ptr(pc), _ptr(out)) < 0:
+            raise MemoryError("closed loop: work-array allocation failed")
         return out
 
     def run(self, x0, ref, dist, h, pp, pc, n, derived=None, out=None) -> tuple[np.ndarray, np.ndarray, int]:
         """n steps; ref, dist: (2 s n + 1, .) rows on the half-substep grid (ref may be
         None when `derived`, the rows of ``derive(ref, pc)``, is given).  dist rows have 3
-        (tau_dL, zero noise) or NDIST columns; a 1-D dist (3 or NDIST) is one constant row,
-        read in place by the C loop (no rows materialized).  out: an optional (n, NLOG)
-        float array (any strides, e.g. the transpose of a C-contiguous (NLOG, n) array, so
+        (tau_dL, zero noise) or ndist columns; a 1-D dist (3 or ndist) is one constant row,
+        read in place by the C loop (no rows materialized).  out: an optional (n, nlog)
+        float array (any strides, e.g. the transpose of a C-contiguous (nlog, n) array, so
         that each logged signal is contiguous) the log is written into.
         Returns (log rows, final state, rows written)."""
         x = np.array(x0, dtype=float, copy=True)
+        if x.shape != (self.system.nx,):
+            raise ValueError(f"x0 must have {self.system.nx} entries, got shape {x.shape}")
         dref = self.derive(ref, pc) if derived is None else np.ascontiguousarray(derived, dtype=float)
         dist = np.ascontiguousarray(dist, dtype=float)
         need = self.rows_per_step * n + 1
         width = dist.shape[-1] if dist.ndim else 0
-        if dist.ndim == 1 and width in (3, NDIST):
+        if dist.ndim == 1 and width in (3, self.ndist):
             stride = 0
-        elif dist.ndim == 2 and width in (3, NDIST) and dist.shape[0] == need:
+        elif dist.ndim == 2 and width in (3, self.ndist) and dist.shape[0] == need:
             stride = width
         else:
             stride = -1
-        if dref.shape != (need, NDREF) or stride < 0:
-            raise ValueError(f"ref/dist must have {need} rows (dist: 3 or {NDIST} columns, or one "
+        if dref.shape != (need, self.ndref) or stride < 0:
+            raise ValueError(f"ref/dist must have {need} rows (dist: 3 or {self.ndist} columns, or one "
                              f"1-D row), got {dref.shape}, {dist.shape}")
         pp = np.ascontiguousarray(pp, dtype=float)
         pc = np.ascontiguousarray(pc, dtype=float)
         if out is None:
-            log = np.empty((n, NLOG))
+            log = np.empty((n, self.nlog))
         else:
             log = out
-            if (not isinstance(log, np.ndarray) or log.shape != (n, NLOG) or log.dtype != np.float64
+            if (not isinstance(log, np.ndarray) or log.shape != (n, self.nlog) or log.dtype != np.float64
                     or not log.flags.writeable or any(s % 8 for s in log.strides)):
-                raise ValueError(f"out must be a writeable float ({n}, {NLOG}) array")
+                raise ValueError(f"out must be a writeable float ({n}, {self.nlog}) array")
         rs, cs = (s // 8 for s in log.strides)
         done = self._run(n, _ptr(x), _ptr(dref), _ptr(dist), stride, width, float(h),
                          _ptr(pp), _ptr(pc), _ptr(log), rs, cs)
@@ -388,46 +418,51 @@ class ClosedLoop:
         return log[:done], x, int(done)
 
     def rhs(self, x, ref_row, dist_row, pp, pc) -> np.ndarray:
-        out = np.empty(NX)
+        out = np.empty(self.system.nx)
         dref = self.derive(ref_row, pc)[0]
-        args = [np.ascontiguousarray(a, dtype=float) for a in (x, dref, full_dist_rows(dist_row)[0], pp, pc)]
-        self._rhs(*[_ptr(a) for a in args], _ptr(out))
+        args = [np.ascontiguousarray(a, dtype=float)
+                for a in (x, dref, full_dist_rows(self.system, dist_row)[0], pp, pc)]
+        if self._rhs(*[_ptr(a) for a in args], _ptr(out)) < 0:
+            raise MemoryError("closed loop: work-array allocation failed")
         return out
 
 
-def full_dist_rows(dist) -> np.ndarray:
-    """(n, 3) disturbance-only rows (or one 3-/19-vector) -> (n, NDIST) rows with zero noise."""
+def full_dist_rows(S: System, dist) -> np.ndarray:
+    """(n, 3) disturbance-only rows (or one 3-/ndist-vector) -> (n, ndist) rows with zero noise."""
     d = np.atleast_2d(np.asarray(dist, dtype=float))
     if d.shape[1] == 3:
-        d = np.hstack([d, np.zeros((d.shape[0], NDIST - 3))])
+        d = np.hstack([d, np.zeros((d.shape[0], S.ndist - 3))])
     return np.ascontiguousarray(d)
 
 
 _CACHE: dict = {}
 
 
-def step_function(f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
-                  method: str, name: str) -> ca.Function:
+def step_function(S: System, f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
+                  method: str, stiff: tuple, name: str) -> ca.Function:
     if method == "rk4":
-        return rk4_step_function(f, substeps, name)
+        return rk4_step_function(S, f, substeps, name)
     if method == "etd4":
-        return etd4_step_function(f, plant, opts, substeps, name)
+        return etd4_step_function(S, f, plant, opts, substeps, stiff, name)
     raise ValueError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
 
 
-def build(plant: str, opts: ControllerOptions, substeps: int = 1, actuators=None,
-          method: str = "rk4") -> ClosedLoop:
-    """The compiled closed loop for a plant, controller and integrator (memoized)."""
-    key = (plant, opts.key(), substeps, repr(actuators), model_digest(), method)
+def build(S: System, plant: str, opts: ControllerOptions, substeps: int = 1, actuators=None,
+          method: str = "rk4", stiff: tuple = ()) -> ClosedLoop:
+    """The compiled closed loop for a model, plant, controller and integrator (memoized).
+    stiff: the shape axes etd4 integrates exactly (``stiff_axes``; unused by rk4)."""
+    check_gains_fit(opts.gains, S)
+    stiff = tuple(stiff) if method == "etd4" else ()
+    key = (S.digest, plant, opts.key(), substeps, repr(actuators), method, stiff)
     if key not in _CACHE:
-        f = closed_loop_function(plant, opts, actuators)
+        f = closed_loop_function(S, plant, opts, actuators)
         tag = hashlib.sha256(repr(key).encode()).hexdigest()[:10]
-        step = step_function(f, plant, opts, substeps, method, f"qrm_cl_step_{tag}")
+        step = step_function(S, f, plant, opts, substeps, method, stiff, f"qrm_cl_step_{tag}")
         xx, rr, dd, pp, pc = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate(f.name_in()))
         xdot, _ = f(xx, rr, dd, pp, pc)
         rhs = ca.Function(f"qrm_cl_rhs_{tag}", [xx, rr, dd, pp, pc], [ca.cse(xdot)],
                           ["x", "dref", "dist", "pp", "pc"], ["xdot"])
-        alg = reference_row_function(f"qrm_alg1_{tag}")
-        lib = compile_library(_c_source(step, rhs, alg))
-        _CACHE[key] = ClosedLoop(plant, opts, substeps, method, step, rhs, alg, lib)
+        alg = reference_row_function(S, f"qrm_alg1_{tag}")
+        lib = compile_library(_c_source(S, step, rhs, alg))
+        _CACHE[key] = ClosedLoop(S, plant, opts, substeps, method, stiff, step, rhs, alg, lib)
     return _CACHE[key]

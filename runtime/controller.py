@@ -37,55 +37,24 @@ shape dynamics in which the M_S y1d'' feed-forward cancels exactly
 """
 from __future__ import annotations
 
-import importlib.util
 import math
-import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+
 from functools import lru_cache
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-REPO = Path(__file__).resolve().parent.parent
-CASADI_MODEL = REPO / "generated" / "casadi" / "qrm_casadi.py"
-E3 = ca.DM([0.0, 0.0, 1.0])
+from .system import System
 
-# Indices into the parameter vector p (generated PARAM_NAMES order).
-P_M0, P_M1, P_L, P_G = 0, 1, 14, 15
+E3 = ca.DM([0.0, 0.0, 1.0])
 
 
 class ControllerConfigError(ValueError):
     """A controller section is malformed; the message names field, value and rule."""
 
 
-# --------------------------------------------------------------------------- model
-@lru_cache(maxsize=None)
-def model_module():
-    """The generated CasADi model (``QRM_CASADI_MODULE`` may point at another file)."""
-    path = Path(os.environ.get("QRM_CASADI_MODULE", CASADI_MODEL))
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: generated CasADi model missing (run `python -m derive generate`)")
-    spec = importlib.util.spec_from_file_location("qrm_casadi_generated", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-@lru_cache(maxsize=None)
-def model_functions() -> dict:
-    return model_module().functions()
-
-
-def model_digest() -> str:
-    """Content hash of the generated model file: part of the compiled loop's cache key."""
-    import hashlib
-    path = Path(os.environ.get("QRM_CASADI_MODULE", CASADI_MODEL))
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 # --------------------------------------------------------------------------- gains
-_GAIN_KEYS = {"K_l_bar": 3, "K_s_bar": 5, "lambda_l": 3, "lambda_s": 5}
 _SCALAR_KEYS = ("gamma_l", "eps1", "eps2")
 _OPTIONS = {"yaw": ("measured", "desired"), "attitude_derivatives": ("analytic", "none"),
             "law": ("ndobc", "pd")}
@@ -99,18 +68,46 @@ MIN_VERTICAL_FRACTION = 0.1
 # max_joint_torque, vertical floor active (0/1).  Counted whether or not saturation is on.
 LIMIT_FIELDS = ("rotors_saturated", "joints_saturated", "vertical_floor")
 
+# Table I's gains.  The shape gains are per shape coordinate [roll, pitch, yaw, joints].
+# The paper's arm defaults to Table I.  Another arm's joints default to lambda_s =
+# JOINT_LAMBDA and to K_s = JOINT_RATE x (the joint's inertia, M_S's diagonal at the zero
+# shape): Table I's 5.8 N m s on a 2e-3 kg m^2 link is a 3000 1/s loop, which no step of
+# an explicit integrator survives on a chain of such links (docs/controller.md).
+ATTITUDE_K_S, ATTITUDE_LAMBDA_S = (5.7, 5.6, 5.6), (0.5, 0.6, 0.6)
+PAPER_JOINT_K_S, PAPER_JOINT_LAMBDA_S = (5.8, 5.9), (0.4, 0.8)
+JOINT_RATE = 20.0           # 1/s, K_s / inertia of each joint (inertia-scaled default)
+JOINT_LAMBDA = 0.6          # 1/s
+
 
 @dataclass(frozen=True)
 class Gains:
     """Table I's gains plus the proof's eps1, eps2 (K_l = I/(2 eps1) + K_l_bar,
-    K_s = (eps2/2) I + K_s_bar, theorem of §III-C)."""
+    K_s = (eps2/2) I + K_s_bar, theorem of §III-C).  K_s_bar and lambda_s have one
+    entry per shape coordinate (3 + n); the defaults are the paper's arm's (Table I).
+    K_s_bar = None (with eps2 = None) is the inertia-scaled default of another arm,
+    filled in by ``resolve_gains`` once the model's parameters are known."""
     K_l_bar: tuple = (2.5, 2.6, 2.6)
-    K_s_bar: tuple = (5.7, 5.6, 5.6, 5.8, 5.9)
+    K_s_bar: tuple = ATTITUDE_K_S + PAPER_JOINT_K_S
     gamma_l: float = 4.0
     lambda_l: tuple = (0.5, 0.6, 0.6)
-    lambda_s: tuple = (0.5, 0.6, 0.6, 0.4, 0.8)
+    lambda_s: tuple = ATTITUDE_LAMBDA_S + PAPER_JOINT_LAMBDA_S
     eps1: float = 1.0
     eps2: float = 1.0
+
+    @classmethod
+    def for_arm(cls, n: int, paper: bool, **kw) -> "Gains":
+        """The defaults of a mission: Table I for the paper's arm; for another n-joint
+        arm lambda_s = JOINT_LAMBDA per joint and K_s_bar, eps2 left to resolve_gains."""
+        if paper:
+            return cls(**kw)
+        base = {"lambda_s": ATTITUDE_LAMBDA_S + (JOINT_LAMBDA,) * n}
+        if "K_s_bar" not in kw:
+            base |= {"K_s_bar": None, "eps2": kw.get("eps2")}
+        return cls(**(base | kw))
+
+    @property
+    def resolved(self) -> bool:
+        return self.K_s_bar is not None and self.eps2 is not None
 
     @property
     def K_l(self) -> np.ndarray:
@@ -134,20 +131,26 @@ class ControllerOptions:
         return repr(self)
 
 
-def parse_controller(table: dict | None, src: str = "controller") -> ControllerOptions:
-    """Validate a ``[controller]`` table (mission file) into ControllerOptions."""
+def parse_controller(table: dict | None, src: str = "controller", n_joints: int = 2,
+                     paper: bool = True) -> ControllerOptions:
+    """Validate a ``[controller]`` table (mission file) into ControllerOptions for an
+    arm of n_joints joints (K_s_bar and lambda_s have 3 + n_joints entries); paper:
+    the mission is for the paper's arm (Table I defaults, see Gains.for_arm)."""
     table = {} if table is None else dict(table)
+    sizes = {"K_l_bar": 3, "K_s_bar": 3 + n_joints, "lambda_l": 3, "lambda_s": 3 + n_joints}
     gains = {}
-    allowed = [*_GAIN_KEYS, *_SCALAR_KEYS, *_OPTIONS, *_FLAGS]
+    allowed = [*sizes, *_SCALAR_KEYS, *_OPTIONS, *_FLAGS]
     for k, v in table.items():
         if k not in allowed:
             raise ControllerConfigError(f"{src}.{k} = {v!r}: unknown key (allowed: {', '.join(allowed)})")
-    for k, n in _GAIN_KEYS.items():
+    for k, n in sizes.items():
         if k in table:
             v = table[k]
             if (not isinstance(v, list) or len(v) != n
-                    or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not x > 0 for x in v)):
-                raise ControllerConfigError(f"{src}.{k} = {v!r}: must be a list of {n} positive numbers (a diagonal)")
+                    or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not (x > 0 and math.isfinite(x))
+                           for x in v)):
+                what = "one per shape coordinate: roll, pitch, yaw, then each joint" if n > 3 else "a diagonal"
+                raise ControllerConfigError(f"{src}.{k} = {v!r}: must be a list of {n} positive numbers ({what})")
             gains[k] = tuple(float(x) for x in v)
     for k in _SCALAR_KEYS:
         if k in table:
@@ -166,27 +169,55 @@ def parse_controller(table: dict | None, src: str = "controller") -> ControllerO
             if not isinstance(table[k], bool):
                 raise ControllerConfigError(f"{src}.{k} = {table[k]!r}: must be true or false")
             opts[k] = table[k]
-    return ControllerOptions(gains=Gains(**gains), **opts)
+    return ControllerOptions(gains=Gains.for_arm(n_joints, paper, **gains), **opts)
 
 
-def check_gain_conditions(gains: Gains, p) -> dict:
+def resolve_gains(opts: ControllerOptions, S: System, p) -> ControllerOptions:
+    """Fill in the inertia-scaled defaults of Gains.for_arm for model S with parameters
+    p: K_s = JOINT_RATE M_S[i, i](0) per joint, eps2 = min(1, smallest such K_s) (so that
+    K_s_bar = K_s - eps2/2 >= K_s/2 > 0, Theorem 1), attitude K_s_bar from Table I."""
+    g = opts.gains
+    if g.resolved:
+        return opts
+    M = np.asarray(S.functions["shape_mass_matrix"](np.zeros(S.ns), np.asarray(p, dtype=float)))
+    k_joint = JOINT_RATE * np.diag(M)[3:]
+    eps2 = g.eps2 if g.eps2 is not None else float(min(1.0, k_joint.min(initial=1.0)))
+    ks = g.K_s_bar
+    if ks is None:
+        ks = ATTITUDE_K_S + tuple(float(max(k - eps2 / 2.0, k / 2.0)) for k in k_joint)
+    return replace(opts, gains=replace(g, K_s_bar=tuple(ks), eps2=eps2))
+
+
+def check_gains_fit(gains: Gains, S: System, src: str = "controller") -> None:
+    """The shape gains have one entry per shape coordinate of the model."""
+    if not gains.resolved:
+        raise ControllerConfigError(f"{src}: the shape gains are unresolved (runtime.controller.resolve_gains)")
+    for k in ("K_s_bar", "lambda_s"):
+        v = getattr(gains, k)
+        if len(v) != S.ns:
+            raise ControllerConfigError(
+                f"{src}.{k} = {list(v)!r}: must be a list of {S.ns} positive numbers for model "
+                f"{S.name!r} (roll, pitch, yaw, {', '.join(S.joint_names)})")
+
+
+def check_gain_conditions(gains: Gains, p, S: System) -> dict:
     """The theorem's gain conditions, evaluated (§III-C, Claim 1).
 
     Locked part: V_l' <= -(lambda_min(K_l) - 1/(2 eps1)) |S_l|^2 - (gamma_l - eps1/2) |tau~|^2.
     Shape part adds +|N|^2 |tau~|^2 / (2 eps2); the composite V' is negative definite
     iff gamma_bar = gamma_l - eps1/2 > |N|^2/(2 eps2).  The paper writes
-    (gamma_bar - |N|^2)/(2 eps2); we check the inequality the algebra gives, with
-    Claim 1's constant bound |N|^2 <= 5 m1^2 l^2 / (4 m^2).
+    (gamma_bar - |N|^2)/(2 eps2); we check the inequality the algebra gives, with a
+    constant bound on |N|^2 from the chain's geometry (``locked_map_bound``: Claim 1's
+    5 m1^2 l^2 / (4 m^2) for the paper's arm).
     """
     p = np.asarray(p, dtype=float)
-    m0, m1, l = p[P_M0], p[P_M1], p[P_L]
-    m = m0 + m1
-    n2 = 5.0 * m1**2 * l**2 / (4.0 * m**2)
+    m = float(S.mass(p))
+    n2 = locked_map_bound(S, p)
     gbar = gains.gamma_l - gains.eps1 / 2.0
     gamma = gbar - n2 / (2 * gains.eps2)
     # V = 1/2 m |S_l|^2 + 1/2 |tau~|^2 + 1/2 S_s^T M_S S_s: the decay rate carries the
     # weights m and lambda_max(M_S) (docs/paper-errata.md item 10), sampled over zeta.
-    ms_max = _max_shape_inertia(tuple(p))
+    ms_max = _max_shape_inertia(S, tuple(p))
     rate = 2.0 * min(min(gains.K_l_bar) / m, min(gains.K_s_bar) / ms_max, gamma)
     return {
         "N_norm_sq_bound": n2,
@@ -202,26 +233,53 @@ def check_gain_conditions(gains: Gains, p) -> dict:
     }
 
 
-@lru_cache(maxsize=8)
-def _max_shape_inertia(p: tuple) -> float:
+def locked_map_bound(S: System, p) -> float:
+    """A bound on |N|_F^2 >= |N|_2^2 for every shape, from the chain's lengths and masses.
+
+    N's columns are the derivatives of the CoM offset (1/m) sum_i m_i r_i(zeta) from the
+    quadrotor's CoM.  An attitude column is a unit axis crossed with that offset, so
+    it is at most rho = (1/m) sum_i m_i D_i, D_i bounding |r_i| by the triangle inequality
+    along the chain (mount, joint origins, link CoM); joint j's column is
+    (1/m) sum_{i after j} m_i a_j x (r_i - o_j), at most (1/m) sum_i m_i d_ij with d_ij the
+    chain length from joint j to link i's CoM.  |N|_F^2 <= 3 rho^2 + sum_j (...)^2.
+    For the paper's arm (mount 0, CoM at l/2 on the axis of theta1) this is Claim 1's
+    5 m1^2 l^2 / (4 m^2), attained at the gimbal lock."""
+    geo = S.layout["geometry"]
+    L = float(p[S.layout["param_index"]["l"]])
+    m = float(S.mass(p))
+    hop = [np.linalg.norm(geo["mount"])] + [np.linalg.norm(o) for o in geo["origins"]]
+    links = [(j, np.linalg.norm(c), float(p[S.mass_index[k + 1]]) / m)
+             for k, (j, c) in enumerate(zip(geo["links_on"], geo["coms"]))]
+    rho = sum(w * (sum(hop[:j + 1]) + c) for j, c, w in links) * L
+    cols = [sum(w * (sum(hop[jj + 1:j + 1]) + c) for j, c, w in links if j >= jj) * L
+            for jj in range(S.n_joints)]
+    return float(3.0 * rho ** 2 + sum(c ** 2 for c in cols))
+
+
+@lru_cache(maxsize=16)
+def _max_shape_inertia(S: System, p: tuple) -> float:
     """Largest eigenvalue of M_S over 512 seeded random shapes (a sampled bound)."""
-    zeta = np.random.default_rng(0).uniform(-np.pi, np.pi, size=(512, 5))
+    zeta = np.random.default_rng(0).uniform(-np.pi, np.pi, size=(512, S.ns))
     zeta[:, 1] = np.clip(zeta[:, 1], -1.5, 1.5)
-    F = model_functions()["shape_mass_matrix"].map(512)
-    Ms = np.asarray(F(zeta.T, np.asarray(p))).reshape(5, 512, 5).transpose(1, 0, 2)
+    F = S.functions["shape_mass_matrix"].map(512)
+    Ms = np.asarray(F(zeta.T, np.asarray(p))).reshape(S.ns, 512, S.ns).transpose(1, 0, 2)
     return float(np.linalg.eigvalsh(Ms).max())
 
 
 # --------------------------------------------------------------------------- kinematics
-def rotation_zyx(phi):
+def _attitude_argument(S: System, phi):
+    return ca.vertcat(phi, ca.SX.zeros(S.n_joints))
+
+
+def rotation_zyx(S: System, phi):
     """R0(Phi) = Rz(phi_y) Ry(phi_p) Rx(phi_r): the generated ``attitude`` (Appendix A)."""
-    return model_functions()["attitude"](ca.vertcat(phi, 0, 0))
+    return S.functions["attitude"](_attitude_argument(S, phi))
 
 
-def euler_rate_map(phi):
+def euler_rate_map(S: System, phi):
     """T(Phi), body angular velocity = T(Phi) Phi': the generated ``euler_rate_map``
     (the Jacobian in Phi' of vee(R0^T R0'), derived in derive/kinematics.py)."""
-    return model_functions()["euler_rate_map"](ca.vertcat(phi, 0, 0))
+    return S.functions["euler_rate_map"](_attitude_argument(S, phi))
 
 
 def desired_roll_pitch(u, yaw, floor=None):
@@ -246,13 +304,13 @@ def mixer_matrix(a: float, b: float, arm: float) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- the law
-def _locked_pieces(x1, x2, z, phi, refs, p, opts: ControllerOptions):
+def _locked_pieces(S: System, x1, x2, z, phi, refs, p, opts: ControllerOptions):
     """u_ct, tau_hat, the applied locked force u_t R0 e3, z' and the model's x2'.
 
     refs = [x1d, x1d', x1d'', ...] (3-vectors).  Returns SX expressions."""
     g = opts.gains
-    m = p[P_M0] + p[P_M1]
-    grav = p[P_G]
+    m = S.mass(p)
+    grav = S.gravity(p)
     lam = ca.diag(ca.DM(g.lambda_l))
     Kl = ca.diag(ca.DM(g.K_l))
     x1d, x1dd, x1ddd = refs[0], refs[1], refs[2]
@@ -263,10 +321,10 @@ def _locked_pieces(x1, x2, z, phi, refs, p, opts: ControllerOptions):
     # u_ct = m g e3 + m x1d'' - (K_l + m lambda_l) e' - K_l lambda_l e.
     tau_hat = z + g.gamma_l * m * S_l if has_observer(opts) else ca.SX.zeros(3)
     u_ct = m * grav * E3 - tau_hat + m * x1ddd - m * (lam @ e2) - Kl @ S_l
-    r3 = rotation_zyx(phi)[:, 2]
+    r3 = rotation_zyx(S, phi)[:, 2]
     u_t = ca.dot(u_ct, r3)
     tau_L = u_t * r3
-    zdot = observer_rate(tau_L, tau_hat, e2, x1ddd, p, opts)
+    zdot = observer_rate(S, tau_L, tau_hat, e2, x1ddd, p, opts)
     x2dot = (tau_L + tau_hat) / m - grav * E3        # the controller's model, tau_d -> tau_hat
     return dict(u_ct=u_ct, tau_hat=tau_hat, S_l=S_l, u_t=u_t, tau_L=tau_L, zdot=zdot, x2dot=x2dot,
                 e2=e2, x1dd=x1ddd, r3=r3)
@@ -276,24 +334,24 @@ def has_observer(opts: ControllerOptions) -> bool:
     return opts.observer and opts.law == "ndobc"
 
 
-def observer_rate(tau_L, tau_hat, e2, x1dd, p, opts: ControllerOptions):
+def observer_rate(S: System, tau_L, tau_hat, e2, x1dd, p, opts: ControllerOptions):
     """z' = -gamma (tau_L - m g e3 - m x1d'' + tau_hat + m lambda_l e_x1') (eq. OB dynamics),
     fed with the locked force tau_L actually applied (after saturation, if any)."""
     if not has_observer(opts):
         return ca.SX.zeros(3)
     g = opts.gains
-    m = p[P_M0] + p[P_M1]
+    m = S.mass(p)
     lam = ca.diag(ca.DM(g.lambda_l))
-    return -g.gamma_l * (tau_L - m * p[P_G] * E3 - m * x1dd + tau_hat + m * (lam @ e2))
+    return -g.gamma_l * (tau_L - m * S.gravity(p) * E3 - m * x1dd + tau_hat + m * (lam @ e2))
 
 
-def _uct_derivatives(p, opts: ControllerOptions):
+def _uct_derivatives(S: System, opts: ControllerOptions):
     """A Function (x1, x2, z, phi, phid, R[5]) -> u_ct, u_ct', u_ct'' by forward AD along
     the controller's model of the closed loop (no finite differences, no filter)."""
     x1, x2, z, phi, phid = (ca.SX.sym(n, 3) for n in ("x1", "x2", "z", "phi", "phid"))
     R = [ca.SX.sym(f"r{k}", 3) for k in range(5)]   # x1d and its derivatives 1..4
-    P = ca.SX.sym("p", p.shape[0])
-    L = _locked_pieces(x1, x2, z, phi, R, P, opts)
+    P = ca.SX.sym("p", S.n_params)
+    L = _locked_pieces(S, x1, x2, z, phi, R, P, opts)
     var = ca.vertcat(x1, x2, z, phi, *R[:4])
     direction = ca.vertcat(x2, L["x2dot"], L["zdot"], phid, *R[1:5])
     u1 = ca.jtimes(L["u_ct"], var, direction)
@@ -316,30 +374,32 @@ def _roll_pitch_derivatives():
     return ca.Function("roll_pitch_derivatives", [v, v1, v2, floor], [h, h1, h2])
 
 
-def control_law(q, qd, z, ref, p, opts: ControllerOptions, actuators=None) -> dict:
+def control_law(S: System, q, qd, z, ref, p, opts: ControllerOptions, actuators=None) -> dict:
     """The whole controller as SX expressions of the measured state.
 
-    q, qd: generalized coordinates and velocities (8); z: observer state (3);
+    q, qd: generalized coordinates and velocities (nq); z: observer state (3);
     ref: [x1d, x1d', x1d'', x1d''', x1d''''] (15, CoM reference and derivatives)
-         followed by [zeta_d[2:5], zeta_d'[2:5], zeta_d''[2:5]] (9: yaw, theta1, theta2);
+         followed by the references of S.reference_names (yaw and every joint), orders
+         0, 1, 2 (3 (1 + n));
     p: the controller's model parameters (may differ from the plant's).
     opts.law = "ndobc": eqs. ps_locked_ctrl, error estimation, OB dynamics, ps_shape_ctrl;
     "pd": the baseline of docs/robustness.md (same locked PD and attitude generation,
     tau_S = -K_s S_s without model terms, no observer).
-    Returns tau (8, the generalized force the vehicle applies), zdot and logged signals.
+    Returns tau (nq, the generalized force the vehicle applies), zdot and logged signals.
     """
-    F = model_functions()
-    zeta, zeta_dot = q[3:8], qd[3:8]
+    F = S.functions
+    nr = 1 + S.n_joints
+    zeta, zeta_dot = q[3:], qd[3:]
     phi, phid = q[3:6], qd[3:6]
     x1 = F["system_com"](q, p)
     x2 = F["system_com_jacobian"](q, p) @ qd
     R = [ref[3 * k:3 * k + 3] for k in range(5)]
-    sd = [ref[15 + 3 * k:18 + 3 * k] for k in range(3)]   # yaw, theta1, theta2 refs, orders 0..2
+    sd = [ref[15 + nr * k:15 + nr * (k + 1)] for k in range(3)]   # yaw, joint refs, orders 0..2
 
-    L = _locked_pieces(x1, x2, z, phi, R, p, opts)
-    u_ct, u1, u2 = _uct_derivatives(p, opts)(x1, x2, z, phi, phid, ref[0:15], p)
+    L = _locked_pieces(S, x1, x2, z, phi, R, p, opts)
+    u_ct, u1, u2 = _uct_derivatives(S, opts)(x1, x2, z, phi, phid, ref[0:15], p)
     N = F["locked_map"](zeta, p)
-    floor = MIN_VERTICAL_FRACTION * (p[P_M0] + p[P_M1]) * p[P_G]
+    floor = MIN_VERTICAL_FRACTION * S.mass(p) * S.gravity(p)
 
     yaw, yaw1 = (q[5], qd[5]) if opts.yaw == "measured" else (sd[0][0], sd[1][0])
     hfun = _roll_pitch_derivatives()
@@ -357,10 +417,10 @@ def control_law(q, qd, z, ref, p, opts: ControllerOptions, actuators=None) -> di
         y1d_ddot = ca.vertcat(ca.SX.zeros(2), sd[2])
         tau_S = -K_s @ S_s
     else:
-        tau_S, y1d_ddot = _shape_law(F, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, opts,
+        tau_S, y1d_ddot = _shape_law(S, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, opts,
                                      lambda yaw2: hfun(ca.vertcat(u_ct, yaw), ca.vertcat(u1, yaw1),
                                                        ca.vertcat(u2, yaw2), floor)[2], sd)
-    V = _vehicle(L, tau_S, N, phi, p, opts, actuators)
+    V = _vehicle(S, L, tau_S, N, phi, p, opts, actuators)
     limits = ca.vertcat(V.pop("rotors_saturated"), V.pop("joints_saturated"), u_ct[2] < floor)
     return dict(V, u_ct=u_ct, tau_hat=L["tau_hat"], tau_S=tau_S,
                 zeta_ref=y1d, zeta_ref_dot=y1d_dot, zeta_ref_ddot=y1d_ddot,
@@ -368,11 +428,11 @@ def control_law(q, qd, z, ref, p, opts: ControllerOptions, actuators=None) -> di
                 limits=limits)
 
 
-def _shape_law(F, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, opts, rp2_of_yaw2, sd):
+def _shape_law(S: System, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, opts, rp2_of_yaw2, sd):
     """tau_S = C_S(-lambda_s e_y1 + y1d') - N^T tau_hat + M_S y1d'' - M_S lambda_s e_y1'
     - K_s S_s (eq. ps_shape_ctrl) and y1d''."""
-    M_S = F["shape_mass_matrix"](zeta, p)
-    C_S = lambda v: christoffel_product(F, zeta, zeta_dot, v, p)   # noqa: E731
+    M_S = S.functions["shape_mass_matrix"](zeta, p)
+    C_S = lambda v: christoffel_product(S, zeta, zeta_dot, v, p)   # noqa: E731
     lam_s = ca.diag(ca.DM(opts.gains.lambda_s))
     K_s = ca.diag(ca.DM(opts.gains.K_s))
     # tau_S without its M_S y1d'' feed-forward (that term is added below).
@@ -387,7 +447,7 @@ def _shape_law(F, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, opts, rp
     return tau_S0 + M_S @ y1d_ddot, y1d_ddot
 
 
-def _vehicle(L, tau_S, N, phi, p, opts, actuators) -> dict:
+def _vehicle(S: System, L, tau_S, N, phi, p, opts, actuators) -> dict:
     """Commanded thrust along R0 e3 and shape inputs -> what the vehicle applies (tau_bar,
     §II-D; Remark 2's mixer).  With opts.saturation the rotor speeds are clipped to
     [0, max_rotor_speed] and the joint torques to +-max_joint_torque; the applied thrust
@@ -395,9 +455,9 @@ def _vehicle(L, tau_S, N, phi, p, opts, actuators) -> dict:
     fed the applied locked force.  The limit counters are computed either way."""
     u_t, r3 = L["u_t"], L["r3"]
     u_shape = tau_S - N.T @ L["tau_L"]             # [u_Phi; u_Theta] commanded
-    T = euler_rate_map(phi)
+    T = euler_rate_map(S, phi)
     tau_b = ca.solve(T.T, u_shape[0:3])            # u_Phi = T(Phi)^T tau_b
-    u_theta = u_shape[3:5]
+    u_theta = u_shape[3:]
     if actuators is None:
         if opts.saturation:
             raise ControllerConfigError("saturation = true: needs the model file's [actuators] limits")
@@ -418,29 +478,29 @@ def _vehicle(L, tau_S, N, phi, p, opts, actuators) -> dict:
     tau_L = u_t * r3
     u_theta = ca.fmin(ca.fmax(u_theta, -tmax), tmax)
     tau = ca.vertcat(tau_L, T.T @ tau_b, u_theta)
-    zdot = observer_rate(tau_L, L["tau_hat"], L["e2"], L["x1dd"], p, opts)
+    zdot = observer_rate(S, tau_L, L["tau_hat"], L["e2"], L["x1dd"], p, opts)
     return dict(tau=tau, zdot=zdot, u_t=u_t, tau_b=tau_b, rotor_speed_sq=w2,
                 rotors_saturated=rotors, joints_saturated=joints)
 
 
-def christoffel_product(F, zeta, a, b, p):
+def christoffel_product(S: System, zeta, a, b, p):
     """C_S(zeta, a) b for the Christoffel C_S of the generated M_S (paper eq. bar_C):
     (C(a) b)_i = 1/2 [(M_S'[a] b)_i + (M_S'[b] a)_i - a^T (dM_S/dzeta_i) b], with the
     directional derivatives M_S'[v] = dM_S/dzeta . v and the gradient by AD.  Equal to
     shape_coriolis_matrix(zeta, a) @ b (tests/test_controller.py) at ~60 % of its cost,
     which matters because it is evaluated in every RK4 stage."""
-    return _christoffel_function(p.shape[0])(zeta, a, b, p)
+    return _christoffel_function(S)(zeta, a, b, p)
 
 
 @lru_cache(maxsize=None)
-def _christoffel_function(n_p: int) -> ca.Function:
+def _christoffel_function(S: System) -> ca.Function:
     # On fresh symbols: the derivatives are partials of M_S in zeta with a, b held
     # fixed (a and b are themselves functions of the state where this is called).
-    F = model_functions()
-    zeta, a, b, p = ca.SX.sym("zeta", 5), ca.SX.sym("a", 5), ca.SX.sym("b", 5), ca.SX.sym("p", n_p)
-    M = F["shape_mass_matrix"](zeta, p)
-    Ma = ca.reshape(ca.jtimes(ca.vec(M), zeta, a), 5, 5)
-    Mb = ca.reshape(ca.jtimes(ca.vec(M), zeta, b), 5, 5)
+    n = S.ns
+    zeta, a, b, p = ca.SX.sym("zeta", n), ca.SX.sym("a", n), ca.SX.sym("b", n), ca.SX.sym("p", S.n_params)
+    M = S.functions["shape_mass_matrix"](zeta, p)
+    Ma = ca.reshape(ca.jtimes(ca.vec(M), zeta, a), n, n)
+    Mb = ca.reshape(ca.jtimes(ca.vec(M), zeta, b), n, n)
     out = 0.5 * (Ma @ b + Mb @ a - ca.gradient(ca.dot(a, M @ b), zeta))
     return ca.Function("christoffel_product", [zeta, a, b, p], [out])
 

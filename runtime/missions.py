@@ -1,10 +1,15 @@
-"""Mission files (missions/*.toml): initial state, disturbance, reference, gains, integrator.
+"""Mission files (missions/*.toml): the model, initial state, disturbance, reference,
+gains, integrator.
 
-Every error is one line naming the file, the field, the value and what is allowed
-(``MissionError``).  Format: docs/reproduction.md ("Mission files").
+A mission is for one model (``model = "NAME"`` for models/NAME.toml, or a path relative
+to the mission file; absent: the paper's arm) and names that model's joints: the
+initial joint angles and the shape references are keyed by joint name.  Every error is
+one line naming the file, the field, the value and what is allowed (``MissionError``).
+Format: docs/reproduction.md ("Mission files").
 """
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field, replace
 from functools import partial
@@ -12,12 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
+from formats import model_file as MF
 from formats import validation as V
 
 from .controller import ControllerConfigError, ControllerOptions, parse_controller
 from .references import Polynomials, Reference, Waypoints, setpoint
 
-MISSION_DIR = Path(__file__).resolve().parent.parent / "missions"
+ROOT = Path(__file__).resolve().parent.parent
+MISSION_DIR = ROOT / "missions"
+MODEL_DIR = ROOT / "models"
 PLANTS = ("coupled", "decoupled")
 METHODS = ("rk4", "etd4")
 # Largest step per integrator: RK4 is unstable above ~0.87 ms on the stiff shape loop
@@ -43,22 +51,33 @@ class Mission:
     duration: float
     com0: np.ndarray                 # eta_qm(0), m
     attitude0: np.ndarray            # Phi(0), rad
-    joints0: np.ndarray              # Theta(0), rad
+    joints0: np.ndarray              # Theta(0), rad, in the model's joint order
     disturbance: object              # (3,) constant tau_dL, or callable t[n] -> (n, 3)
     reference_kind: str              # "setpoint" | "waypoints"
     ee_points: np.ndarray            # (k, 3) end-effector target(s)
     times: np.ndarray | None         # waypoint arrival times (k + 1 with start="initial")
     start: str | None                # "initial": p0 from the initial CoM
-    shape_poly: tuple                # yaw, theta1, theta2 polynomial coefficients
+    shape_poly: tuple                # yaw, then each joint: polynomial coefficients
     controller: ControllerOptions = field(default_factory=ControllerOptions)
     plant: str = "coupled"
     method: str = "rk4"
     dt: float = 5e-4
     substeps: int = 1
     source: str = "<memory>"
+    model: str | None = None         # model file or generated directory (None: the paper's)
+    joint_names: tuple = ("theta1", "theta2")
+    data: dict = field(default_factory=dict, compare=False, repr=False)   # the decoded file
 
     def with_(self, **kw) -> "Mission":
         return replace(self, **kw)
+
+    def for_model(self, model) -> "Mission":
+        """The same mission file validated for another model (its joint names)."""
+        if model is None or (self.model is not None and Path(model) == Path(self.model)):
+            return self
+        if not self.data:
+            raise MissionError(f"{self.source}: a Mission built in memory cannot be re-bound to model {model!r}")
+        return parse(self.data, src=self.source, model=model)
 
     def reference(self, ee_start=None) -> Reference:
         """The sampled reference; ee_start supplies p0 when start = "initial"."""
@@ -116,16 +135,81 @@ def _poly(src, path, v):
     return tuple(_num(src, f"{path}[{i}]", x) for i, x in enumerate(v))
 
 
-def parse(data: dict, src: str = "<memory>") -> Mission:
-    """Validate a decoded mission TOML document."""
+def model_path(src: str, value) -> Path:
+    """The model a mission file names: a bundled model's name (models/NAME.toml) or a
+    .toml path relative to the mission file's directory."""
+    if not isinstance(value, str) or not value or "\0" in value:
+        _fail(src, "model", value, "must be a model name (models/NAME.toml) or a .toml path")
+    if MF.MODEL_NAME.fullmatch(value):
+        path = MODEL_DIR / f"{value}.toml"
+        if not path.is_file():
+            known = ", ".join(sorted(p.stem for p in MODEL_DIR.glob("*.toml")))
+            _fail(src, "model", value, f"unknown model (allowed: {known}, or a .toml path)")
+        return path
+    path = Path(value)
+    if not path.is_absolute():
+        path = (Path(src).parent if src != "<memory>" else Path.cwd()) / path
+    if path.suffix != ".toml" or not path.is_file():
+        _fail(src, "model", value, "must be a model name or the path of an existing .toml model file")
+    return path
+
+
+def model_joint_names(src: str, field_name: str, model) -> tuple[str, ...]:
+    """The joint names of a model file or generated directory (None: the paper's)."""
+    if model is None:
+        return MF.load().joint_names
+    path = Path(model)
+    if path.is_dir():
+        layout = path / "layout.json"
+        if not layout.is_file():
+            _fail(src, field_name, str(model), "a directory must be a generated set (layout.json)")
+        return tuple(json.loads(layout.read_text(encoding="utf-8"))["joint_names"])
+    try:
+        return MF.load(path).joint_names
+    except MF.ModelFileError as e:
+        raise MissionError(f"{src}: {field_name} = {str(model)!r}: {e}") from None
+
+
+def model_link_joints(src: str, field_name: str, model) -> tuple[str, ...]:
+    """The joints of a model that carry a link (its massive bodies after the quadrotor)."""
+    if model is None:
+        return tuple(j.name for j in MF.load().joints if j.link is not None)
+    path = Path(model)
+    if path.is_dir():
+        layout = json.loads((path / "layout.json").read_text(encoding="utf-8"))
+        return tuple(layout["joint_names"][i] for i in layout["geometry"]["links_on"])
+    try:
+        return tuple(j.name for j in MF.load(path).joints if j.link is not None)
+    except MF.ModelFileError as e:
+        raise MissionError(f"{src}: {field_name} = {str(model)!r}: {e}") from None
+
+
+def _joints(src, value, names):
+
+    """initial.joints: a list in joint order or a table keyed by joint name."""
+    if isinstance(value, dict):
+        _keys(src, "initial.joints", value, names)
+        return np.array([_num(src, f"initial.joints.{n}", value[n]) for n in names])
+    if not isinstance(value, list) or len(value) != len(names):
+        _fail(src, "initial.joints", value,
+              f"must be {len(names)} angles in joint order ({', '.join(names)}) or a table keyed by joint name")
+    return _vec(src, "initial.joints", value, len(names))
+
+
+def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
+    """Validate a decoded mission TOML document for a model (None: the one the file
+    names, or the paper's arm)."""
     _keys(src, "", data, ("name", "duration", "initial", "disturbance", "reference"),
-          ("description", "plant", "controller", "integrator"))
+          ("description", "plant", "controller", "integrator", "model"))
     if not isinstance(data["name"], str) or not data["name"]:
         _fail(src, "name", data["name"], "must be a non-empty string")
+    if model is None and "model" in data:
+        model = model_path(src, data["model"])
+    joint_names = model_joint_names(src, "model", model)
     ini, dist, ref = data["initial"], data["disturbance"], data["reference"]
     _keys(src, "initial", ini, ("com", "attitude", "joints"))
     _keys(src, "disturbance", dist, ("locked",))
-    _keys(src, "reference", ref, ("kind", "end_effector", "yaw", "theta1", "theta2"), ("times", "start"))
+    _keys(src, "reference", ref, ("kind", "end_effector", "yaw", *joint_names), ("times", "start"))
     kind = ref["kind"]
     if kind not in ("setpoint", "waypoints"):
         _fail(src, "reference.kind", kind, "must be one of setpoint, waypoints")
@@ -161,7 +245,10 @@ def parse(data: dict, src: str = "<memory>") -> Mission:
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
         _fail(src, "integrator.substeps", substeps, "must be an integer >= 1")
     try:
-        ctrl = parse_controller(data.get("controller"), src=f"{src}: controller")
+        paper = model is None or Path(model).resolve() == MF.DEFAULT_MODEL.resolve()
+        ctrl = parse_controller(data.get("controller"), src=f"{src}: controller", n_joints=len(joint_names),
+                                paper=paper)
+
     except ControllerConfigError as e:
         raise MissionError(str(e)) from None
     att0 = _vec(src, "initial.attitude", ini["attitude"], 3)
@@ -180,13 +267,15 @@ def parse(data: dict, src: str = "<memory>") -> Mission:
         duration=duration,
         com0=_vec(src, "initial.com", ini["com"], 3),
         attitude0=att0,
-        joints0=_vec(src, "initial.joints", ini["joints"], 2),
+        joints0=_joints(src, ini["joints"], joint_names),
         disturbance=_vec(src, "disturbance.locked", dist["locked"], 3),
         reference_kind=kind, ee_points=pts, times=times, start=start,
-        shape_poly=tuple(_poly(src, f"reference.{k}", ref[k]) for k in ("yaw", "theta1", "theta2")),
+        shape_poly=tuple(_poly(src, f"reference.{k}", ref[k]) for k in ("yaw", *joint_names)),
         controller=ctrl, plant=plant, method=method,
         dt=dt,
-        substeps=substeps, source=src)
+        substeps=substeps, source=src,
+        model=None if model is None else str(model), joint_names=tuple(joint_names), data=data)
+
 
 
 def names() -> list[str]:

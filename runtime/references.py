@@ -3,13 +3,13 @@
 A reference gives, at each time, the end-effector target eta_ee^d and its
 derivatives 1..4 (the locked law needs x1d'' and, through the desired-attitude
 derivatives, x1d''' and x1d'''': Assumption "x1d in C^4") and the reference of the
-directly commanded shape variables (yaw, theta1, theta2) with derivatives 1..4.
+directly commanded shape variables (yaw and every joint) with derivatives 1..4.
 Algorithm 1 (eta_ee^d -> eta_qm^d, ``com_reference``) is applied inside the
 compiled closed loop, where its time derivatives are taken by forward AD.
 
-Row layout of ``Reference.sample`` (REF_COLUMNS = 30):
-  [ee, ee', ee'', ee''', ee''''] (5 x 3), then [s, s', s'', s''', s''''] (5 x 3) with
-  s = (phi_y^d, theta1^d, theta2^d).
+Row layout of ``Reference.sample`` (``reference_columns(1 + n)`` = 15 + 5 (1 + n)):
+  [ee, ee', ee'', ee''', ee''''] (5 x 3), then [s, s', s'', s''', s''''] (5 x (1 + n))
+  with s = (phi_y^d, joint 1^d, ..., joint n^d).
 """
 from __future__ import annotations
 
@@ -18,7 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 
 ORDERS = 5          # value and derivatives 1..4
-REF_COLUMNS = 2 * ORDERS * 3
+
+
+def reference_columns(n_shape_refs: int) -> int:
+    """Width of a reference row: the end effector's 3 and n_shape_refs shape references,
+    each with derivatives 0..4."""
+    return ORDERS * (3 + n_shape_refs)
 
 
 def _derivative_coefficients(coefficients) -> list[np.ndarray]:
@@ -96,13 +101,13 @@ class Waypoints:
 
 @dataclass(frozen=True)
 class Polynomials:
-    """Each shape reference (yaw, theta1, theta2) as a polynomial in t, coefficients
+    """Each shape reference (yaw, then every joint) as a polynomial in t, coefficients
     lowest order first (the paper's Theta^d = [w t, 0] is [[0, w], [0]])."""
-    coefficients: tuple    # three tuples of floats
+    coefficients: tuple    # 1 + n tuples of floats
 
     def sample(self, t: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         t = np.asarray(t, dtype=float)
-        out = np.empty((t.size, ORDERS, 3)) if out is None else out
+        out = np.empty((t.size, ORDERS, len(self.coefficients))) if out is None else out
         for j, c in enumerate(self.coefficients):
             for k, ck in enumerate(_derivative_coefficients(c)):
                 horner(ck, t, out[:, k, j])
@@ -116,14 +121,18 @@ class Reference:
     shape: Polynomials
 
     def sample(self, t) -> np.ndarray:
-        """(n, REF_COLUMNS) rows, layout in the module docstring."""
+        """(n, reference_columns(1 + joints)) rows, layout in the module docstring."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
+        nr = len(self.shape.coefficients)
         # Written in place: the rows of a mission are ~5 MB, and copying them (hstack)
         # cost more than computing them.
-        rows = np.empty((t.size, 2, ORDERS, 3))
-        self.end_effector.sample(t, out=rows[:, 0])
-        self.shape.sample(t, out=rows[:, 1])
-        return rows.reshape(t.size, REF_COLUMNS)
+        rows = np.empty((t.size, reference_columns(nr)))
+        ee, sh = rows[:, :3 * ORDERS].view(), rows[:, 3 * ORDERS:].view()
+        ee.shape, sh.shape = (t.size, ORDERS, 3), (t.size, ORDERS, nr)   # views, never copies
+        self.end_effector.sample(t, out=ee)
+        self.shape.sample(t, out=sh)
+        return rows
+
 
 
 def setpoint(point) -> Waypoints:

@@ -1,6 +1,9 @@
 """runtime.simulate: a mission through the compiled closed loop, logged every step.
 
-simulate(mission, duration=, dt=, params=) -> Result (arrays, metrics, .save(dir)).
+simulate(mission, duration=, dt=, params=, model=) -> Result (arrays, metrics, .save(dir)).
+The model is the mission's (its ``model`` key; the paper's arm without one) unless
+``model=`` names another (a model file or a generated directory); every size is the
+model's (runtime.system).
 Beyond the fixed signature, keywords let a caller (a robustness sweep) vary what
 the mission file fixes: ``controller_params`` (the controller's model may differ
 from the plant's), ``disturbance`` (a constant 3-vector or a vectorized callable of
@@ -25,30 +28,41 @@ import numpy as np
 from formats import model_file
 from . import closed_loop as cl
 from . import plant as plant_mod
-from .controller import check_gain_conditions, model_functions
+from .controller import check_gain_conditions, resolve_gains
+
 from . import missions as missions_mod
 from .missions import Mission, MissionError, check_finite, load as load_mission
+from .system import System, system
 
 SETTLE_BAND = 0.02          # rad: settled = tracking error stays inside +-0.02 rad
 OBSERVER_BAND = 0.01        # relative: |tau_hat - tau_d| <= 1 % of |tau_d|
 
 
 # --------------------------------------------------------------------------- params
-def resolve_params(params) -> tuple[np.ndarray, dict, model_file.Model]:
-    """None | model-file path | dict of PARAM_NAMES overrides -> (vector, dict, Model)."""
+def resolve_params(params, S: System | None = None) -> tuple[np.ndarray, dict, model_file.Model]:
+    """The parameters of model S (default: the paper's): None (its model file's) | a
+    model-file path (same chain) | a dict of overrides by param name | a full vector
+    | a Model  ->  (vector in S.param_names order, dict, Model)."""
+    S = system() if S is None else S
+    base = S.model_file
     if params is None:
-        model = _load_model()
+        model = _load_model(base)
     elif isinstance(params, (str, Path)):
         model = _load_model(params)
     elif isinstance(params, dict):
-        model = model_file.with_parameters(_load_model(), params)
+        model = model_file.with_parameters(_load_model(base), params)
     elif isinstance(params, model_file.Model):
         model = params
     else:
-        model = model_file.with_parameters(_load_model(), list(params))
+        model = model_file.with_parameters(_load_model(base), list(params))
+    names = S.param_names
+    if model.param_names != names or model.geometry != _load_model(base).geometry:
+        raise MissionError(f"params: model {model.source!r} ({len(model.joints)} joints, "
+                           f"{len(model.links)} links) is not the chain of model {S.name!r}; "
+                           f"pass it as model= instead")
     values = model.parameters
-    vec = np.array([values[k] for k in model_file.PARAM_NAMES], dtype=float)
-    return vec, dict(zip(model_file.PARAM_NAMES, vec.tolist())), model
+    vec = np.array([values[k] for k in names], dtype=float)
+    return vec, dict(zip(names, vec.tolist())), model
 
 
 # Parsed model and mission files, keyed by path and content (a rewritten file is
@@ -89,42 +103,40 @@ def _load_mission(mission) -> Mission:
 
 
 @lru_cache(maxsize=None)
-def _numeric(name):
-    return model_functions()[name]
+def _alg1_function(S: System):
+    ref = ca.SX.sym("ref", cl.ref_width(S))
+    p = ca.SX.sym("p", S.n_params)
+    return ca.Function("alg1_num", [ref, p], [cl.com_reference_derivatives(S, ref, p)])
 
 
-@lru_cache(maxsize=None)
-def _alg1_function():
-    ref = ca.SX.sym("ref", 30)
-    p = ca.SX.sym("p", cl.NP)
-    return ca.Function("alg1_num", [ref, p], [cl.com_reference_derivatives(ref, p)])
-
-
-def initial_state(mission: Mission, ref0: np.ndarray, pp, pc) -> np.ndarray:
+def initial_state(mission: Mission, ref0: np.ndarray, pp, pc, S: System | None = None) -> np.ndarray:
     """x(0): q from the initial CoM (eta0 = eta_qm - offset(zeta)), zero velocities,
     observer z(0) = -gamma m S_l(0) so that the estimate starts at tau_hat(0) = 0."""
+    S = system() if S is None else S
+    F = S.functions
     zeta0 = np.concatenate([mission.attitude0, mission.joints0])
-    offset = np.asarray(_numeric("system_com")(np.r_[0, 0, 0, zeta0], pp)).ravel()
+    offset = np.asarray(F["system_com"](np.r_[0, 0, 0, zeta0], pp)).ravel()
     q0 = np.r_[mission.com0 - offset, zeta0]
-    qd0 = np.zeros(8)
-    x16 = np.asarray(plant_mod.from_generalized(ca.DM(q0), ca.DM(qd0), ca.DM(pp), mission.plant)).ravel()
+    qd0 = np.zeros(S.nq)
+    xp = np.asarray(plant_mod.from_generalized(S, ca.DM(q0), ca.DM(qd0), ca.DM(pp), mission.plant)).ravel()
     z0 = np.zeros(3)
     if mission.controller.observer:
         g = mission.controller.gains
-        m = pc[0] + pc[1]
-        com_ref = np.asarray(_alg1_function()(ref0, pc)).ravel()
-        x1 = np.asarray(_numeric("system_com")(q0, pc)).ravel()
+        m = S.mass(pc)
+        com_ref = np.asarray(_alg1_function(S)(ref0, pc)).ravel()
+        x1 = np.asarray(F["system_com"](q0, pc)).ravel()
         e1, e2 = x1 - com_ref[0:3], -com_ref[3:6]
         z0 = -g.gamma_l * m * (e2 + np.asarray(g.lambda_l) * e1)
-    return np.r_[x16, z0]
+    return np.r_[xp, z0]
 
 
-def ee_start(mission: Mission, pc) -> np.ndarray:
+def ee_start(mission: Mission, pc, S: System | None = None) -> np.ndarray:
     """p0 of a waypoint mission starting "initial": the end-effector point whose
     Algorithm-1 CoM is the initial CoM (reference posture at t = 0)."""
+    S = system() if S is None else S
     sh = mission.reference(np.zeros(3)).shape.sample([0.0])[0, 0]
     zeta_d = np.r_[0.0, 0.0, sh]
-    off = np.asarray(_numeric("com_reference")(np.zeros(3), zeta_d, pc)).ravel()
+    off = np.asarray(S.functions["com_reference"](np.zeros(3), zeta_d, pc)).ravel()
     return mission.com0 - off
 
 
@@ -136,6 +148,7 @@ class Result:
     metrics: dict
     params: dict
     controller_params: dict = field(default_factory=dict)
+    layout: dict = field(default_factory=dict)      # the model's generated layout
 
     def __getitem__(self, k):
         return self.arrays[k]
@@ -149,7 +162,7 @@ class Result:
         tmp = out / f".{self.mission}.tmp.npz"
         np.savez_compressed(tmp, **self.arrays, params=np.array(json.dumps(self.params)),
                             controller_params=np.array(json.dumps(self.controller_params)),
-                            mission=np.array(self.mission))
+                            mission=np.array(self.mission), layout=np.array(json.dumps(self.layout)))
         tmp.replace(npz)
         tmpj = out / f".{self.mission}.tmp.json"
         tmpj.write_text(json.dumps(self.metrics, indent=2, default=_jsonable) + "\n")
@@ -193,12 +206,13 @@ def observer_rate(t, err_norm) -> float:
     return float(-np.polyfit(t[ok], np.log(err_norm[ok]), 1)[0])
 
 
-def compute_metrics(a: dict, mission: Mission, actuators) -> dict:
+def compute_metrics(a: dict, mission: Mission, actuators, S: System | None = None) -> dict:
+    S = system() if S is None else S
     t = a["t"]
-    e_zeta = a["q"][:, 3:8] - a["zeta_ref"]
+    e_zeta = a["q"][:, 3:] - a["zeta_ref"]
     err_obs = np.linalg.norm(a["tau_hat"] - a["tau_d"], axis=1)
     d_norm = np.linalg.norm(a["tau_d"], axis=1)
-    names = ("roll", "pitch", "yaw", "theta1", "theta2")
+    names = ("roll", "pitch", "yaw", *S.joint_names)
     settle = {n: last_time_outside(t, e_zeta[:, i], SETTLE_BAND) for i, n in enumerate(names)}
     w2 = a["rotor_speed_sq"]
     return {
@@ -216,7 +230,7 @@ def compute_metrics(a: dict, mission: Mission, actuators) -> dict:
         "observer_gamma": mission.controller.gains.gamma_l,
         "peak_thrust": float(np.abs(a["thrust"]).max()),
         "peak_body_torque": float(np.abs(a["tau_b"]).max()),
-        "peak_joint_torque": float(np.abs(a["tau"][:, 6:8]).max()),
+        "peak_joint_torque": float(np.abs(a["tau"][:, 6:]).max()),
         "peak_rotor_speed": float(np.sqrt(np.maximum(w2, 0)).max()),
         "min_rotor_speed_sq": float(w2.min()),
         "max_rotor_speed_limit": actuators.max_rotor_speed,
@@ -227,13 +241,14 @@ def compute_metrics(a: dict, mission: Mission, actuators) -> dict:
 RK4_LIMIT = 2.785   # classical RK4 is stable on the negative real axis for h |lambda| < 2.785
 
 
-def stiff_eigenvalue(qs, pp, ctrl) -> float:
+def stiff_eigenvalue(qs, pp, ctrl, S: System | None = None) -> float:
     """The fastest closed-loop shape rate, max eig(M_S^-1 K_s), at the given configurations:
     the term -K_s S_s against the link's small axial inertia sets RK4's step limit."""
+    S = system() if S is None else S
     K = np.diag(ctrl.gains.K_s)
     lam = 0.0
     for q in np.atleast_2d(qs):
-        M = np.asarray(_numeric("shape_mass_matrix")(q[3:8], pp))
+        M = np.asarray(S.functions["shape_mass_matrix"](q[3:], pp))
         lam = max(lam, float(np.max(np.real(np.linalg.eigvals(np.linalg.solve(M, K))))))
     return lam
 
@@ -241,25 +256,30 @@ def stiff_eigenvalue(qs, pp, ctrl) -> float:
 # --------------------------------------------------------------------------- simulate
 def simulate(mission, *, duration=None, dt=None, params=None, controller_params=None,
              disturbance=None, noise=None, observer=None, plant=None, controller=None,
-             method=None, progress=False) -> Result:
+             method=None, progress=False, model=None) -> Result:
     """Run a mission (name, path or Mission) through the compiled closed loop.
 
     Disturbance and noise together, e.g.
         simulate("point-stabilization", disturbance=lambda t: np.c_[np.sin(t), 0*t, 0*t],
                  noise=lambda t: 1e-3 * rng.standard_normal((t.size, 16)))
     disturbance: tau_dL, a 3-vector or a vectorized callable t[n] -> (n, 3).
-    noise: None (= zeros, bit-for-bit the noise-free loop) | a 16-vector (constant bias)
-    | a callable of time, vectorized t[n] -> (n, 16) or per sample t -> (16,) |
-    an (len(signal_grid(...)), 16) array sampled on the grid ``signal_grid(mission,
+    noise: None (= zeros, bit-for-bit the noise-free loop) | a 2 nq-vector (constant bias)
+    | a callable of time, vectorized t[n] -> (n, 2 nq) or per sample t -> (2 nq,) |
+    an (len(signal_grid(...)), 2 nq) array sampled on the grid ``signal_grid(mission,
     duration, dt)`` returns (the RK4 stage grid, the same grid as the disturbance).
-    Columns [noise_q (8), noise_qd (8)]: the controller sees q + noise_q, qd + noise_qd;
+    Columns [noise_q (nq), noise_qd (nq)]: the controller sees q + noise_q, qd + noise_qd;
     the plant integrates the true state.  Logged q, qd, eta_ee are the true ones,
     eta_qm/S_l/S_s/zeta_ref are the controller's (computed from the measurement).
 
-    params: the plant's model (None | model-file path | PARAM_NAMES dict of overrides);
-    controller_params: the controller's model (default: the plant's)."""
+    model: None (the mission's model) | a model file | a generated directory.
+    params: the plant's parameters (None | model-file path of the same chain | dict of
+    overrides by param name | full vector); controller_params: the controller's model
+    (default: the plant's)."""
     wall0 = time.perf_counter()
     m = _load_mission(mission)
+    if model is not None:
+        m = m.for_model(model)
+    S = system(m.model)
     if duration is not None:
         m = replace(m, duration=_positive("duration", duration))
     if dt is not None:
@@ -274,21 +294,23 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
         m = replace(m, controller=replace(m.controller, observer=bool(observer)))
     if method is not None:
         m = replace(m, method=_method(method))
-    pp, pdict, model = resolve_params(params)
-    pc, pcdict, _ = (pp, pdict, model) if controller_params is None else resolve_params(controller_params)
+    pp, pdict, pmodel = resolve_params(params, S)
+    pc, pcdict, _ = (pp, pdict, pmodel) if controller_params is None else resolve_params(controller_params, S)
+    m = replace(m, controller=resolve_gains(m.controller, S, pc))
 
-    loop = cl.build(m.plant, m.controller, m.substeps, model.actuators, m.method)
+    tgrid = _grid(m)
+    reference = m.reference(ee_start(m, pc, S) if m.start == "initial" else None)
+    ref0 = reference_rows(reference, 1, 0.0)[0]
+    x = initial_state(m, ref0, pp, pc, S)
+    loop = closed_loop_for(m, S, pc, pmodel.actuators)
     n = int(round(m.duration / m.dt))
     rows = loop.rows_per_step
-    tgrid = _grid(m)
-    reference = m.reference(ee_start(m, pc) if m.start == "initial" else None)
-    dref, ref0 = derived_rows(loop, reference, tgrid.size, m.dt / rows, pc)
-    dist = _signal_rows(m, noise, tgrid)
-    x = initial_state(m, ref0, pp, pc)
+    dref, _ = derived_rows(loop, reference, tgrid.size, m.dt / rows, pc)
+    dist = _signal_rows(m, noise, tgrid, S)
 
     # One log for the whole run, written in place by the C loop (no concatenation),
     # column-major: each logged signal is contiguous for the metrics' passes below.
-    log_all = np.empty((cl.NLOG, n + 1)).T
+    log_all = np.empty((loop.nlog, n + 1)).T
     done_total, status = 0, "completed"
     if m.method == "etd4":
         x, done_total, status = _startup(loop, m, reference, noise, x, pp, pc, n + 1, log_all)
@@ -307,20 +329,21 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
     if progress:
         print(file=sys.stderr)
     log = log_all[:done_total]
-    a = cl.split_log(log)
+    a = cl.split_log(log, S)
     a["t"] = np.arange(len(log)) * m.dt
     a["eta0"] = a["q"][:, 0:3]
     a["rotor_speed"] = np.sqrt(np.maximum(a["rotor_speed_sq"], 0.0))
     wall = time.perf_counter() - wall0
-    metrics = compute_metrics(a, m, model.actuators) if len(log) > 1 else {}
+    metrics = compute_metrics(a, m, pmodel.actuators, S) if len(log) > 1 else {}
     metrics.update(status=status, wall_time_s=wall, steps=int(len(log)), dt=m.dt, substeps=m.substeps,
                    plant=m.plant, integrator=m.method, yaw=m.controller.yaw,
                    attitude_derivatives=m.controller.attitude_derivatives,
                    observer=m.controller.observer,
-                   gain_conditions=check_gain_conditions(m.controller.gains, pc),
-                   eps1=m.controller.gains.eps1, eps2=m.controller.gains.eps2)
+                   gain_conditions=check_gain_conditions(m.controller.gains, pc, S),
+                   eps1=m.controller.gains.eps1, eps2=m.controller.gains.eps2,
+                   model=S.name, stiff_axes=[S.shape_names[i] for i in loop.stiff])
     a["observer_gamma"] = np.array(m.controller.gains.gamma_l if m.controller.observer else 0.0)
-    lam = stiff_eigenvalue(a["q"][[0, -1]], pp, m.controller)
+    lam = stiff_eigenvalue(a["q"][[0, -1]], pp, m.controller, S)
     metrics.update(stiff_eigenvalue=lam, rk4_h_lambda=lam * m.dt / m.substeps, rk4_real_axis_limit=RK4_LIMIT)
     if m.reference_kind == "waypoints":
         wp, wt = reference.end_effector.points, reference.end_effector.times
@@ -329,10 +352,20 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
         metrics["waypoint_times"] = wt.tolist()
         a["waypoints_ee"] = reference.end_effector.points
         a["waypoint_times"] = reference.end_effector.times
-    return Result(mission=m.name, arrays=a, metrics=metrics, params=pdict, controller_params=pcdict)
+    return Result(mission=m.name, arrays=a, metrics=metrics, params=pdict, controller_params=pcdict,
+                  layout=S.layout)
+
+
+def closed_loop_for(m: Mission, S: System, pc, actuators) -> cl.ClosedLoop:
+    """The compiled closed loop of a mission; etd4's stiff axes from the controller's
+    nominal model (so that a plant mismatch does not change the compiled step)."""
+    opts = resolve_gains(m.controller, S, pc)
+    stiff = cl.stiff_axes(S, pc, opts, m.dt / m.substeps) if m.method == "etd4" else ()
+    return cl.build(S, m.plant, opts, m.substeps, actuators, m.method, stiff)
 
 
 def _grid(m: Mission) -> np.ndarray:
+
     # n + 1 steps so that the log also holds the final state t_n (the last x_next is unused);
     # 2 s rows per step: RK4 reads the signals at each substep's start, middle and end.
     n = int(round(m.duration / m.dt))
@@ -356,7 +389,8 @@ def _startup(loop, m: Mission, reference, noise, x, pp, pc, n_max, out):
     noise_f = noise if noise is None or callable(noise) or np.ndim(noise) == 1 else \
         np.column_stack([np.interp(g, _grid(m), c) for c in np.asarray(noise, float).T])
     dref, _ = derived_rows(loop, reference, g.size, m.dt / (rows * r), pc)
-    log, x, done = loop.run(x, None, _signal_rows(m, noise_f, g), m.dt / r, pp, pc, k * r, derived=dref)
+    log, x, done = loop.run(x, None, _signal_rows(m, noise_f, g, loop.system), m.dt / r, pp, pc, k * r,
+                            derived=dref)
     kept = log[::r]
     out[:len(kept)] = kept
     if done < k * r:
@@ -364,15 +398,16 @@ def _startup(loop, m: Mission, reference, noise, x, pp, pc, n_max, out):
     return x, k, "completed"
 
 
-def _signal_rows(m: Mission, noise, t: np.ndarray) -> np.ndarray:
+def _signal_rows(m: Mission, noise, t: np.ndarray, S: System) -> np.ndarray:
     """The closed loop's disturbance input at times t: without noise, tau_dL alone (the C
     loop fills the zero noise columns), as one 1-D row when it is constant; otherwise
-    [tau_dL, noise] rows (cl.NDIST columns)."""
+    [tau_dL, noise] rows (S.ndist columns)."""
     if noise is None:
         if not callable(m.disturbance):
             return m.disturbance_at(t[:1])[0]       # validated (finite, 3 numbers) at t[0]
         return m.disturbance_at(t)
-    return np.hstack([m.disturbance_at(t), noise_at(noise, t)])
+    return np.hstack([m.disturbance_at(t), noise_at(noise, t, S)])
+
 
 
 # Reference rows and their Algorithm-1 rows depend only on the reference, the grid and
@@ -443,43 +478,47 @@ def signal_grid(mission, duration=None, dt=None) -> np.ndarray:
     return _grid(m)
 
 
-NOISE_COLUMNS = tuple(f"q{i}" for i in range(8)) + tuple(f"qd{i}" for i in range(8))
+def noise_columns(S: System) -> tuple[str, ...]:
+    """Names of the noise columns: q then q' per coordinate."""
+    return (*S.coordinate_names, *(f"{c}_dot" for c in S.coordinate_names))
 
 
-def noise_at(noise, t: np.ndarray) -> np.ndarray:
-    """Measurement noise [noise_q, noise_qd] at times t as an (n, 16) array; a
+def noise_at(noise, t: np.ndarray, S: System | None = None) -> np.ndarray:
+    """Measurement noise [noise_q, noise_qd] at times t as an (n, 2 nq) array; a
     non-finite sample is reported with its time and component."""
-    a = _noise_samples(noise, t)
-    check_finite("noise", np.broadcast_to(a, (t.size, 16)), t, NOISE_COLUMNS)
+    S = system() if S is None else S
+    w = 2 * S.nq
+    a = _noise_samples(noise, t, w)
+    check_finite("noise", np.broadcast_to(a, (t.size, w)), t, noise_columns(S))
     return a
 
 
-def _noise_samples(noise, t: np.ndarray) -> np.ndarray:
+def _noise_samples(noise, t: np.ndarray, w: int) -> np.ndarray:
     n = t.size
     if noise is None:
-        return np.zeros((n, 16))
+        return np.zeros((n, w))
     if callable(noise):
-        return _call_noise(noise, t)
+        return _call_noise(noise, t, w)
     a = np.asarray(noise, dtype=float)
-    if a.shape == (16,):
-        return np.broadcast_to(a, (n, 16))
-    if a.shape != (n, 16):
-        raise MissionError(f"noise: array of shape {a.shape}, expected (16,) or ({n}, 16) "
+    if a.shape == (w,):
+        return np.broadcast_to(a, (n, w))
+    if a.shape != (n, w):
+        raise MissionError(f"noise: array of shape {a.shape}, expected ({w},) or ({n}, {w}) "
                            "sampled on signal_grid(mission, duration, dt)")
     return a
 
 
-def _call_noise(noise, t):
+def _call_noise(noise, t, w):
     # Vectorized first (fast); a per-sample callable returns a wrong shape or raises.
     try:
         a = np.asarray(noise(t), dtype=float)
-        if a.shape == (t.size, 16):
+        if a.shape == (t.size, w):
             return a
     except (ValueError, TypeError, IndexError):
         pass
     a = np.array([np.asarray(noise(float(ti)), dtype=float) for ti in t])
-    if a.shape != (t.size, 16):
-        raise MissionError(f"noise: callable returned shape {a.shape[1:]} per sample, expected (16,)")
+    if a.shape != (t.size, w):
+        raise MissionError(f"noise: callable returned shape {a.shape[1:]} per sample, expected ({w},)")
     return a
 
 

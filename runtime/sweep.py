@@ -33,7 +33,7 @@ import numpy as np
 from formats import validation as V
 
 from . import disturbances as dist_mod
-from .missions import MAX_DT, METHODS, MissionError, load as load_mission
+from .missions import MAX_DT, METHODS, MissionError, load as load_mission, model_link_joints
 
 CONTROLLERS = ("ndobc", "no-observer", "pd")
 EXECUTORS = ("processes", "threads", "dask")
@@ -55,8 +55,10 @@ class SweepError(ValueError):
 class Scenario:
     name: str
     saturation: bool = False
-    mismatch: float = 0.0                  # plant masses/inertias x U(1 - d, 1 + d)
+    mismatch: object = 0.0                 # plant masses/inertias x U(1 - d, 1 + d)
     initial: dict = field(default_factory=dict)       # com, attitude, joints: U(-a, a) offsets
+    # (joints: one amplitude, or joint name -> amplitude; mismatch: one factor, or
+    # body -> factor with bodies "quadrotor" and the joints that carry a link)
     disturbance: dict = field(default_factory=dict)   # see _DIST_KEYS
     noise: dict = field(default_factory=dict)         # see _NOISE_KEYS
 
@@ -116,7 +118,15 @@ def _range(src, path, v, lo=0.0):
     return (a, b)
 
 
-def _scenario(src, path, t) -> Scenario:
+def _per_name(src, path, v, names, hi):
+    """One amplitude for every name, or a table name -> amplitude (absent names: 0)."""
+    if isinstance(v, dict):
+        _check_keys(src, path, v, names)
+        return {k: _number(src, f"{path}.{k}", x, hi=hi) for k, x in v.items()}
+    return _number(src, path, v, hi=hi)
+
+
+def _scenario(src, path, t, joints=("theta1", "theta2"), bodies=("quadrotor", "theta2")) -> Scenario:
     _check_keys(src, path, t, _SCENARIO, ("name",))
     if not isinstance(t["name"], str) or not t["name"]:
         _fail(src, f"{path}.name", t["name"], "must be a non-empty string")
@@ -125,7 +135,8 @@ def _scenario(src, path, t) -> Scenario:
         _fail(src, f"{path}.saturation", sat, "must be true or false")
     ini = t.get("initial", {})
     _check_keys(src, f"{path}.initial", ini, _INITIAL)
-    ini = {k: _number(src, f"{path}.initial.{k}", v, hi=1.0 if k != "com" else 10.0) for k, v in ini.items()}
+    ini = {k: (_per_name(src, f"{path}.initial.{k}", v, joints, 1.0) if k == "joints" else
+               _number(src, f"{path}.initial.{k}", v, hi=1.0 if k != "com" else 10.0)) for k, v in ini.items()}
     d = dict(t.get("disturbance", {}))
     _check_keys(src, f"{path}.disturbance", d, _DIST_KEYS)
     for k, v in d.items():
@@ -145,7 +156,7 @@ def _scenario(src, path, t) -> Scenario:
     _check_keys(src, f"{path}.noise", n, _NOISE_KEYS)
     n = {k: _number(src, f"{path}.noise.{k}", v, hi=1.0) for k, v in n.items()}
     return Scenario(name=t["name"], saturation=sat,
-                    mismatch=_number(src, f"{path}.mismatch", t.get("mismatch", 0.0), hi=0.5),
+                    mismatch=_per_name(src, f"{path}.mismatch", t.get("mismatch", 0.0), bodies, 0.5),
                     initial=ini, disturbance=d, noise=n)
 
 
@@ -169,7 +180,9 @@ def parse_spec(data: dict, src: str = "<memory>") -> Spec:
     if (not isinstance(ctrls, list) or not ctrls or any(c not in CONTROLLERS for c in ctrls)
             or len(set(ctrls)) != len(ctrls)):
         _fail(src, "controllers", ctrls, f"must be a non-empty list of distinct names from {', '.join(CONTROLLERS)}")
-    scenarios, _ = V.named_tables(SweepError, src, "scenario", data["scenario"], _scenario, "scenario",
+    joints, bodies = mission.joint_names, ("quadrotor", *model_link_joints(src, "mission", mission.model))
+    scenarios, _ = V.named_tables(SweepError, src, "scenario", data["scenario"],
+                                  partial(_scenario, joints=joints, bodies=bodies), "scenario",
                                   hint=" ([[scenario]])")
     succ = data.get("success", {})
     _check_keys(src, "success", succ, ("final_ee_error", "max_tilt_deg"))
@@ -215,10 +228,21 @@ class Draw:
     joints: tuple
     plant_factors: dict
     disturbance: object      # callable t -> (n, 3)
-    noise: object            # None or callable t -> (n, 16)
+    noise: object            # None or callable t -> (n, 2 nq)
 
 
-_PLANT_KEYS = ("m0", "m1", "I0xx", "I0yy", "I0zz", "I1xx", "I1yy", "I1zz")
+def plant_keys(n_links: int) -> tuple[str, ...]:
+    """The parameters a mismatch scales: every mass, then each body's principal inertias
+    (the paper's arm: m0 m1 I0xx I0yy I0zz I1xx I1yy I1zz)."""
+    return (*(f"m{k}" for k in range(n_links + 1)),
+            *(f"I{k}{a}" for k in range(n_links + 1) for a in ("xx", "yy", "zz")))
+
+
+def _amplitudes(v, names) -> np.ndarray:
+    """A scalar or name -> amplitude table as one amplitude per name."""
+    if isinstance(v, dict):
+        return np.array([float(v.get(n, 0.0)) for n in names])
+    return np.full(len(names), float(v))
 
 
 def draw(spec: Spec, si: int, run: int, mission) -> Draw:
@@ -229,10 +253,15 @@ def draw(spec: Spec, si: int, run: int, mission) -> Draw:
     rng = np.random.default_rng(ss)
     gust_seed, noise_seed = (tuple(int(x) for x in c.generate_state(4)) for c in ss.spawn(2))
     u = lambda a, n: rng.uniform(-a, a, n)    # noqa: E731  (always drawn: fixed stream layout)
+    n_joints = len(mission.joint_names)
+    bodies = ("quadrotor", *model_link_joints(spec.source, "mission", mission.model))
+    keys = plant_keys(len(bodies) - 1)
     com = mission.com0 + u(sc.initial.get("com", 0.0), 3)
     att = mission.attitude0 + u(sc.initial.get("attitude", 0.0), 3)
-    jnt = mission.joints0 + u(sc.initial.get("joints", 0.0), 2)
-    factors = dict(zip(_PLANT_KEYS, 1.0 + u(sc.mismatch, len(_PLANT_KEYS))))
+    jnt = mission.joints0 + u(_amplitudes(sc.initial.get("joints", 0.0), mission.joint_names), n_joints)
+    per_body = _amplitudes(sc.mismatch, bodies)
+    amp = np.r_[per_body, np.repeat(per_body, 3)]          # the masses, then 3 inertias per body
+    factors = dict(zip(keys, 1.0 + u(amp, len(keys))))
     d = sc.disturbance
     parts = []
     if d.get("mission", True):
@@ -255,8 +284,8 @@ def draw(spec: Spec, si: int, run: int, mission) -> Draw:
     noise = None
     if any(sc.noise.values()):
         n = sc.noise
-        sig = ([n.get("position", 0.0)] * 3 + [n.get("attitude", 0.0)] * 3 + [n.get("joints", 0.0)] * 2
-               + [n.get("velocity", 0.0)] * 3 + [n.get("rate", 0.0)] * 3 + [n.get("joint_rate", 0.0)] * 2)
+        sig = ([n.get("position", 0.0)] * 3 + [n.get("attitude", 0.0)] * 3 + [n.get("joints", 0.0)] * n_joints
+               + [n.get("velocity", 0.0)] * 3 + [n.get("rate", 0.0)] * 3 + [n.get("joint_rate", 0.0)] * n_joints)
         noise = dist_mod.WhiteNoise(tuple(sig), noise_seed)
     return Draw(tuple(com), tuple(att), tuple(jnt), factors, dist_mod.Sum(tuple(parts)), noise)
 
@@ -275,14 +304,12 @@ def _plant_params(factors: dict, nominal: dict) -> dict:
     return {k: nominal[k] * f for k, f in factors.items()}
 
 
-_NOMINAL: dict = {}
-
-
-def _nominal() -> dict:
-    if not _NOMINAL:
-        from formats import model_file
-        _NOMINAL.update(model_file.load().parameters)
-    return _NOMINAL
+@lru_cache(maxsize=8)
+def _nominal(model) -> dict:
+    """The nominal parameters of a mission's model (by param name)."""
+    from .simulation import resolve_params
+    from .system import system
+    return resolve_params(None, system(model))[1]
 
 
 @lru_cache(maxsize=8)
@@ -298,7 +325,8 @@ def run_one(spec: Spec, si: int, run: int, controller: str) -> dict:
     dr = draw(spec, si, run, mission)
     m = replace(mission, com0=np.array(dr.com), attitude0=np.array(dr.attitude), joints0=np.array(dr.joints),
                 controller=controller_options(controller, mission.controller, sc.saturation))
-    res = simulate(m, duration=spec.duration, dt=spec.dt, params=_plant_params(dr.plant_factors, _nominal()),
+    res = simulate(m, duration=spec.duration, dt=spec.dt,
+                   params=_plant_params(dr.plant_factors, _nominal(mission.model)),
                    controller_params={}, disturbance=dr.disturbance, noise=dr.noise, method=spec.method)
     row = dict(scenario=sc.name, run=run, controller=controller)
     row.update(run_metrics(res, spec.success))
@@ -375,14 +403,17 @@ def warm(spec: Spec) -> None:
     with _WARM_LOCK:
         if key in _WARM:
             return
-        from . import closed_loop as cl
-        from .simulation import resolve_params
+        from .simulation import closed_loop_for, resolve_params
+        from .system import system
         mission = load_mission(spec.mission)
-        _, _, model = resolve_params(None)
+        S = system(mission.model)
+        pc, _, model = resolve_params(None, S)
         for sat in sorted({s.saturation for s in spec.scenarios}):
             for c in spec.controllers:
-                cl.build(mission.plant, controller_options(c, mission.controller, sat), mission.substeps,
-                         model.actuators, spec.method or mission.method)
+                m = replace(mission, controller=controller_options(c, mission.controller, sat),
+                            method=spec.method or mission.method, dt=spec.dt or mission.dt)
+                closed_loop_for(m, S, pc, model.actuators)
+
         _WARM.add(key)
 
 

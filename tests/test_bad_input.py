@@ -97,7 +97,7 @@ API_CASES = [
         "point-stabilization", duration=0.01, disturbance=lambda t: np.zeros((t.size, 2))), ["disturbance", "shape"]),
     ("simulate-nan-noise", lambda: runtime.simulate(
         "point-stabilization", duration=0.1,
-        noise=lambda t: np.where(t[:, None] > 0.05, np.nan, 0.0) * np.ones((1, 16))), ["noise[q0]", "nan", "t = 0.05"]),
+        noise=lambda t: np.where(t[:, None] > 0.05, np.nan, 0.0) * np.ones((1, 16))), ["noise[x]", "nan", "t = 0.05"]),
     ("load-model-unknown-param", lambda: runtime.load_model({"mass": 1.0}), ["mass", "unknown"]),
     ("load-model-nan", lambda: runtime.load_model({"m0": float("nan")}), ["m0", "nan"]),
     ("load-model-short-vector", lambda: runtime.load_model([1.0, 2.0]), ["vector", "16"]),

@@ -6,18 +6,20 @@ import numpy as np
 import pytest
 
 from runtime import controller as C
+from runtime.system import system
 from runtime.missions import MissionError, parse
 from runtime.references import Waypoints, min_jerk_blend
 
-P = np.asarray(C.model_module().DEFAULT_PARAMS, dtype=float)
+S = system()
+P = S.default_params
 RNG = np.random.default_rng(7)
 
 
 def test_christoffel_product_equals_generated_shape_coriolis():
     """The AD form of C_S(zeta, a) b used in the loop equals the generated C_S @ b."""
-    F = C.model_functions()
-    z, a, b, p = (ca.SX.sym(n, k) for n, k in (("z", 5), ("a", 5), ("b", 5), ("p", 16)))
-    f = ca.Function("f", [z, a, b, p], [C.christoffel_product(F, z, a, b, p)])
+    F = S.functions
+    z, a, b, p = (ca.SX.sym(n, k) for n, k in (("z", S.ns), ("a", S.ns), ("b", S.ns), ("p", S.n_params)))
+    f = ca.Function("f", [z, a, b, p], [C.christoffel_product(S, z, a, b, p)])
     for _ in range(5):
         zeta, av, bv = RNG.normal(size=(3, 5))
         ref = np.asarray(F["shape_coriolis_matrix"](zeta, av, P)) @ bv
@@ -28,7 +30,7 @@ def test_rotation_matches_generated_kinematics():
     """R0 (the generated ``attitude``) is Rz(yaw) Ry(pitch) Rx(roll), written out here
     independently, and a proper rotation (R^T R = I, det R = 1)."""
     phi = ca.SX.sym("phi", 3)
-    R = ca.Function("R", [phi], [C.rotation_zyx(phi)])
+    R = ca.Function("R", [phi], [C.rotation_zyx(S, phi)])
     for _ in range(5):
         r, pch, y = RNG.normal(size=3) * 2
         c, s = np.cos, np.sin
@@ -44,8 +46,8 @@ def test_rotation_matches_generated_kinematics():
 def test_euler_rate_map_is_body_angular_velocity():
     """T(Phi) Phi' equals vee(R^T R') computed by finite differences of R."""
     phi = ca.SX.sym("phi", 3)
-    T = ca.Function("T", [phi], [C.euler_rate_map(phi)])
-    R = ca.Function("R", [phi], [C.rotation_zyx(phi)])
+    T = ca.Function("T", [phi], [C.euler_rate_map(S, phi)])
+    R = ca.Function("R", [phi], [C.rotation_zyx(S, phi)])
     ph, rate, h = RNG.normal(size=3), RNG.normal(size=3), 1e-6
     Rd = (np.asarray(R(ph + h * rate)) - np.asarray(R(ph - h * rate))) / (2 * h)
     W = np.asarray(R(ph)).T @ Rd
@@ -57,7 +59,7 @@ def test_desired_roll_pitch_aligns_thrust_axis():
     u, y = ca.SX.sym("u", 3), ca.SX.sym("y")
     h = ca.Function("h", [u, y], [C.desired_roll_pitch(u, y)])
     phi = ca.SX.sym("phi", 3)
-    R = ca.Function("R", [phi], [C.rotation_zyx(phi)])
+    R = ca.Function("R", [phi], [C.rotation_zyx(S, phi)])
     for _ in range(5):
         uv = np.r_[RNG.normal(size=2) * 5, 50 + RNG.random()]
         yaw = RNG.uniform(-3, 3)
@@ -91,13 +93,13 @@ def test_uct_derivatives_match_finite_differences_along_the_model():
     """u_ct' from forward AD equals the finite difference of u_ct along a trajectory
     of the controller's own locked model (x2' = (tau_L + tau_hat)/m - g e3, z' observer)."""
     opts = C.ControllerOptions()
-    f = C._uct_derivatives(P, opts)
+    f = C._uct_derivatives(S, opts)
     x1, x2, z, phi, phid = RNG.normal(size=(5, 3)) * 0.3
     R = RNG.normal(size=15) * 0.2
     u0, u1, u2 = (np.asarray(v).ravel() for v in f(x1, x2, z, phi, phid, R, P))
     # Advance every argument along its model derivative by +-h.
     x1s, x2s, zs, ps, pds, Rs = (ca.SX.sym(n, k) for n, k in (("a", 3), ("b", 3), ("c", 3), ("d", 3), ("e", 3), ("r", 15)))
-    L = C._locked_pieces(x1s, x2s, zs, ps, [Rs[3 * k:3 * k + 3] for k in range(5)], ca.DM(P), opts)
+    L = C._locked_pieces(S, x1s, x2s, zs, ps, [Rs[3 * k:3 * k + 3] for k in range(5)], ca.DM(P), opts)
     field = ca.Function("fld", [x1s, x2s, zs, ps, Rs], [L["x2dot"], L["zdot"]])
     a, zd = (np.asarray(v).ravel() for v in field(x1, x2, z, phi, R))
     h = 1e-6
@@ -118,24 +120,24 @@ ZETA_LOCK = np.array([np.pi / 2, np.pi / 2, 0.0, np.pi / 2, np.pi / 2])
 
 
 def _frobenius_sq(zeta):
-    N = np.asarray(C.model_functions()["locked_map"](zeta, P))
+    N = np.asarray(S.functions["locked_map"](zeta, P))
     return float(np.trace(N.T @ N))
 
 
 def test_gain_conditions_of_table_I():
     g = C.Gains()
-    c = C.check_gain_conditions(g, P)
+    c = C.check_gain_conditions(g, P, S)
     # The bound the conditions use is |N|_F^2 of the generated N where it is attained.
     assert c["N_norm_sq_bound"] == pytest.approx(_frobenius_sq(ZETA_LOCK), rel=1e-12)
     assert all(v for k, v in c.items() if isinstance(v, bool))
-    bad = C.check_gain_conditions(C.Gains(eps1=9.0), P)   # gamma_l = 4 < eps1/2
+    bad = C.check_gain_conditions(C.Gains(eps1=9.0), P, S)   # gamma_l = 4 < eps1/2
     assert not bad["gamma_l > eps1/2"]
 
 
 def test_claim1_bound_holds_on_random_configurations():
     """trace(N^T N) <= 5 m1^2 l^2 / (4 m^2) (Claim 1, Frobenius norm) for the generated N,
     with equality at the gimbal lock ZETA_LOCK (measured: random max 0.99 x bound)."""
-    bound = C.check_gain_conditions(C.Gains(), P)["N_norm_sq_bound"]
+    bound = C.check_gain_conditions(C.Gains(), P, S)["N_norm_sq_bound"]
     worst = max(_frobenius_sq(z) for z in RNG.uniform(-np.pi, np.pi, size=(200, 5)))
     assert worst <= bound * (1 + 1e-12)
     assert _frobenius_sq(ZETA_LOCK) == pytest.approx(bound, rel=1e-12)

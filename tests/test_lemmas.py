@@ -45,7 +45,7 @@ length = 0.4
 end_effector = [0.0, 0.0, -0.2]
 
 [[arm.joints]]
-name = "yaw"
+name = "base_yaw"
 axis = [0.0, 0.0, 1.0]
 
 [[arm.joints]]

@@ -11,6 +11,9 @@ from runtime import closed_loop as cl
 from runtime import missions
 from runtime.__main__ import main
 from runtime.simulation import initial_state, resolve_params, simulate
+from runtime.system import system
+
+S = system()
 
 PS = missions.load("point-stabilization")
 
@@ -65,7 +68,7 @@ def test_mission_integrator_matches_tight_reference():
     from scipy.integrate import solve_ivp
     T = 0.3
     pp, _, model = resolve_params(None)
-    loop = cl.build(PS.plant, PS.controller, 1, model.actuators)
+    loop = cl.build(S, PS.plant, PS.controller, 1, model.actuators)
     ref = PS.reference()
     x0 = initial_state(PS, ref.sample([0.0])[0], pp, pp)
     d = np.asarray(PS.disturbance, float)
@@ -79,13 +82,13 @@ def test_mission_integrator_matches_tight_reference():
 
 def test_compiled_loop_equals_casadi_evaluation():
     pp, _, model = resolve_params(None)
-    loop = cl.build(PS.plant, PS.controller, 1, model.actuators)
+    loop = cl.build(S, PS.plant, PS.controller, 1, model.actuators)
     n, h = 20, 5e-4                                   # an RK4 step inside its stability edge
     ref = PS.reference().sample(np.arange(2 * n + 1) * h / 2)
     dist = PS.disturbance_at(np.arange(2 * n + 1) * h / 2)
     x0 = initial_state(PS, ref[0], pp, pp)
     log, xc, done = loop.run(x0, ref, dist, h, pp, pp, n)
-    dref, dist = loop.derive(ref, pp), cl.full_dist_rows(dist)
+    dref, dist = loop.derive(ref, pp), cl.full_dist_rows(S, dist)
     x = ca.DM(x0)
     for k in range(n):
         x, lg = loop.step_function(x, dref[2 * k:2 * k + 3].ravel(), dist[2 * k:2 * k + 3].ravel(), h, pp, pp)
@@ -104,7 +107,7 @@ def test_disturbance_row_forms_and_log_layouts_agree_exactly():
     constant 1-D disturbance row, (rows, 3) rows (zero noise filled in C), full
     (rows, NDIST) rows; a row-major log or a column-major one (simulate's)."""
     pp, _, model = resolve_params(None)
-    loop = cl.build(PS.plant, PS.controller, 1, model.actuators)
+    loop = cl.build(S, PS.plant, PS.controller, 1, model.actuators)
     n, h = 300, 5e-4                                  # > one 128-row block of the strided log
     t = np.arange(2 * n + 1) * h / 2
     ref = PS.reference().sample(t)
@@ -112,8 +115,8 @@ def test_disturbance_row_forms_and_log_layouts_agree_exactly():
     d = np.asarray(PS.disturbance, float)
     rows3 = np.tile(d, (t.size, 1))
     runs = [loop.run(x0, ref, dist, h, pp, pp, n)
-            for dist in (d, rows3, cl.full_dist_rows(rows3), np.r_[d, np.zeros(16)])]
-    col = np.empty((cl.NLOG, n)).T
+            for dist in (d, rows3, cl.full_dist_rows(S, rows3), np.r_[d, np.zeros(16)])]
+    col = np.empty((loop.nlog, n)).T
     runs.append(loop.run(x0, ref, d, h, pp, pp, n, out=col))
     assert runs[-1][0].base is col.base
     for log, x, done in runs[1:]:
@@ -149,9 +152,8 @@ def test_noise_reaches_the_controller_not_the_plant_law():
     """With noise, the controller's output equals its noise-free output at the shifted
     (measured) state, while the plant integrates the true state: q' = true qd and
     qd' = forward dynamics of the true state under that controller output."""
-    from runtime.controller import model_functions
     pp, _, model = resolve_params(None)
-    loop = cl.build(PS.plant, PS.controller, 1, model.actuators)
+    loop = cl.build(S, PS.plant, PS.controller, 1, model.actuators)
     ref = PS.reference().sample([0.0, 0.0, 0.0])
     x = initial_state(PS, ref[0], pp, pp) + np.r_[np.zeros(8), 0.1 * np.ones(8), np.zeros(3)]
     noise = np.random.default_rng(1).normal(0, 0.05, 16)
@@ -159,12 +161,12 @@ def test_noise_reaches_the_controller_not_the_plant_law():
     dref = loop.derive(ref, pp).ravel()
     _, log_noisy = loop.step_function(x, dref, np.tile(d, 3), PS.dt, pp, pp)
     shifted = x + np.r_[noise, np.zeros(3)]
-    _, log_shift = loop.step_function(shifted, dref, np.tile(cl.full_dist_rows(d[:3])[0], 3), PS.dt, pp, pp)
-    tau = cl.split_log(np.asarray(log_noisy).T)["tau"][0]
-    assert np.allclose(tau, cl.split_log(np.asarray(log_shift).T)["tau"][0], rtol=1e-12, atol=1e-9)
+    _, log_shift = loop.step_function(shifted, dref, np.tile(cl.full_dist_rows(S, d[:3])[0], 3), PS.dt, pp, pp)
+    tau = cl.split_log(np.asarray(log_noisy).T, S)["tau"][0]
+    assert np.allclose(tau, cl.split_log(np.asarray(log_shift).T, S)["tau"][0], rtol=1e-12, atol=1e-9)
     xdot = loop.rhs(x, ref[0], d, pp, pp)
     assert np.array_equal(xdot[0:8], x[8:16])
-    qdd = np.asarray(model_functions()["forward_dynamics"](x[0:8], x[8:16], tau + np.r_[PS.disturbance, np.zeros(5)], pp)).ravel()
+    qdd = np.asarray(S.functions["forward_dynamics"](x[0:8], x[8:16], tau + np.r_[PS.disturbance, np.zeros(5)], pp)).ravel()
     assert np.allclose(xdot[8:16], qdd, rtol=1e-9, atol=1e-9)
     assert np.abs(xdot - loop.rhs(x, ref[0], d[:3], pp, pp)).max() > 1e-3      # noise matters
 
