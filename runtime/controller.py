@@ -432,7 +432,7 @@ def _shape_law(S: System, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, 
     """tau_S = C_S(-lambda_s e_y1 + y1d') - N^T tau_hat + M_S y1d'' - M_S lambda_s e_y1'
     - K_s S_s (eq. ps_shape_ctrl) and y1d''."""
     M_S = S.functions["shape_mass_matrix"](zeta, p)
-    C_S = lambda v: christoffel_product(S, zeta, zeta_dot, v, p)   # noqa: E731
+    C_S = coriolis_products(S, zeta, zeta_dot, p)
     lam_s = ca.diag(ca.DM(opts.gains.lambda_s))
     K_s = ca.diag(ca.DM(opts.gains.K_s))
     # tau_S without its M_S y1d'' feed-forward (that term is added below).
@@ -483,29 +483,18 @@ def _vehicle(S: System, L, tau_S, N, phi, p, opts, actuators) -> dict:
                 rotors_saturated=rotors, joints_saturated=joints)
 
 
-def christoffel_product(S: System, zeta, a, b, p):
-    """C_S(zeta, a) b for the Christoffel C_S of the generated M_S (paper eq. bar_C):
-    (C(a) b)_i = 1/2 [(M_S'[a] b)_i + (M_S'[b] a)_i - a^T (dM_S/dzeta_i) b], with the
-    directional derivatives M_S'[v] = dM_S/dzeta . v and the gradient by AD.  Equal to
-    shape_coriolis_matrix(zeta, a) @ b (tests/test_controller.py) at ~60 % of its cost,
-    which matters because it is evaluated in every RK4 stage."""
-    return _christoffel_function(S)(zeta, a, b, p)
+
+def coriolis_products(S: System, zeta, a, p):
+    """v -> C_S(zeta, a) v with the generated Christoffel matrix (eq. bar_C), formed once
+    for the two products the shape law takes.  (The product by AD of M_S costs more for
+    two products: 2518 against 971 SX instructions on the paper's arm, 14.9k against
+    12.8k on the 6-joint arm.)"""
+    C = S.functions["shape_coriolis_matrix"](zeta, a, p)
+    return lambda v: C @ v
 
 
-@lru_cache(maxsize=None)
-def _christoffel_function(S: System) -> ca.Function:
-    # On fresh symbols: the derivatives are partials of M_S in zeta with a, b held
-    # fixed (a and b are themselves functions of the state where this is called).
-    n = S.ns
-    zeta, a, b, p = ca.SX.sym("zeta", n), ca.SX.sym("a", n), ca.SX.sym("b", n), ca.SX.sym("p", S.n_params)
-    M = S.functions["shape_mass_matrix"](zeta, p)
-    Ma = ca.reshape(ca.jtimes(ca.vec(M), zeta, a), n, n)
-    Mb = ca.reshape(ca.jtimes(ca.vec(M), zeta, b), n, n)
-    out = 0.5 * (Ma @ b + Mb @ a - ca.gradient(ca.dot(a, M @ b), zeta))
-    return ca.Function("christoffel_product", [zeta, a, b, p], [out])
-
-
-def _yaw_acceleration(M_S, C_S, N, tau_S0, zeta_dot, tau_hat, yaw_d_ddot):
+def _yaw_acceleration(
+M_S, C_S, N, tau_S0, zeta_dot, tau_hat, yaw_d_ddot):
     """The measured yaw's acceleration, predicted by the controller's shape model.
 
     With tau_S = tau_S0 + M_S y1d'' the shape dynamics M_S zeta'' + C_S zeta' =

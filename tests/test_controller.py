@@ -15,15 +15,22 @@ P = S.default_params
 RNG = np.random.default_rng(7)
 
 
-def test_christoffel_product_equals_generated_shape_coriolis():
-    """The AD form of C_S(zeta, a) b used in the loop equals the generated C_S @ b."""
+def test_shape_coriolis_is_the_christoffel_matrix_of_M_S():
+    """The generated C_S(zeta, a) (structured codegen), used by the shape law, equals the
+    Christoffel form of the generated M_S computed here by AD (paper eq. bar_C):
+    (C(a) b)_i = 1/2 [(M_S'[a] b)_i + (M_S'[b] a)_i - a^T (dM_S/dzeta_i) b]."""
     F = S.functions
-    z, a, b, p = (ca.SX.sym(n, k) for n, k in (("z", S.ns), ("a", S.ns), ("b", S.ns), ("p", S.n_params)))
-    f = ca.Function("f", [z, a, b, p], [C.christoffel_product(S, z, a, b, p)])
+    n = S.ns
+    z, a, b, p = (ca.SX.sym(k, m) for k, m in (("z", n), ("a", n), ("b", n), ("p", S.n_params)))
+    M = F["shape_mass_matrix"](z, p)
+    Ma = ca.reshape(ca.jtimes(ca.vec(M), z, a), n, n)
+    Mb = ca.reshape(ca.jtimes(ca.vec(M), z, b), n, n)
+    f = ca.Function("f", [z, a, b, p], [0.5 * (Ma @ b + Mb @ a - ca.gradient(ca.dot(a, M @ b), z))])
     for _ in range(5):
-        zeta, av, bv = RNG.normal(size=(3, 5))
-        ref = np.asarray(F["shape_coriolis_matrix"](zeta, av, P)) @ bv
-        assert np.allclose(np.asarray(f(zeta, av, bv, P)).ravel(), ref, atol=1e-13)
+        zeta, av, bv = RNG.normal(size=(3, n))
+        got = np.asarray(F["shape_coriolis_matrix"](zeta, av, P)) @ bv
+        assert np.abs(got).max() > 1e-3
+        assert np.allclose(np.asarray(f(zeta, av, bv, P)).ravel(), got, atol=1e-13)
 
 
 def test_rotation_matches_generated_kinematics():
