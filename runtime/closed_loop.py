@@ -147,6 +147,7 @@ def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuato
                eta_qm_ref=com_ref[0:3], eta_ee=eta_ee, eta_ee_ref=dref[nd:nd + 3])
     sig.setdefault("rotor_speed_sq", ca.SX.zeros(4))
     log = ca.vertcat(*[sig[name] for name, _ in log_fields(S)])
+    xdot, log = ca.cse([xdot, log])
     return ca.Function("closed_loop", [x, dref, dist, pp, pc], [xdot, log],
                        ["x", "dref", "dist", "pp", "pc"], ["xdot", "log"])
 
@@ -154,11 +155,15 @@ def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuato
 def _step_symbols(S: System, substeps: int):
     rows = 2 * substeps + 1
     nd, ndist = derived_width(S), S.ndist
-    x = ca.SX.sym("x", S.nx)
-    ref = ca.SX.sym("dref", nd * rows)
-    dist = ca.SX.sym("dist", ndist * rows)
-    h = ca.SX.sym("h")
-    pp, pc = ca.SX.sym("pp", S.n_params), ca.SX.sym("pc", S.n_params)
+    # MX: the step calls the (SX) vector field as a function, emitted once, instead of
+    # inlining it in every stage -- a quarter of the C source: the 6-joint loop compiles
+    # in ~15 s instead of ~100 s, and the paper's loop runs ~10 % faster (i-cache).
+    X = ca.MX
+    x = X.sym("x", S.nx)
+    ref = X.sym("dref", nd * rows)
+    dist = X.sym("dist", ndist * rows)
+    h = X.sym("h")
+    pp, pc = X.sym("pp", S.n_params), X.sym("pc", S.n_params)
     r = [ref[nd * j:nd * (j + 1)] for j in range(rows)]
     d = [dist[ndist * j:ndist * (j + 1)] for j in range(rows)]
     return x, ref, dist, h, pp, pc, r, d
