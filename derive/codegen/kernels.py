@@ -45,6 +45,7 @@ class Kernel:
     outputs: tuple
     public: bool = True   # False: an internal helper (static in C)
     leaves: tuple = ()    # (symbol, expression) the outputs may refer to, in order
+    cse_leaves: bool = False  # True: the needed leaves join the outputs' CSE
 
 
 def q_arg(layout, name="q"):
@@ -165,13 +166,10 @@ def build_kernels(model) -> list[Kernel]:
         Kernel("com_reference", "Algorithm 1: eta_qm^d = eta_ee^d + (eta_qm - eta_ee)(zeta^d).",
                (vec_arg("eta_ee_d", 3, "desired end-effector position"), zeta_arg(L, "zeta_d"), p),
                (ref,)),
-        Kernel("fd_terms", "M_S, the shape right-hand side N^T tau_L + tau_S - C_S zeta', R0, Jbar, abar\n"
-               " * for the structured forward dynamics (derive/codegen/structured.py).",
+        Kernel("fd_terms", "q'' = M^-1 (tau - h): the passive decomposition in body coordinates, solved by\n"
+               " * blocks (derive/codegen/structured.py: forward_dynamics, block_solve).",
                (q, qd, vec_arg("tau", nq, "generalized forces"), p),
-               (matrix_output("M_S", f["M_S"], symmetric=True), vector_output("rhs", f["rhs"]),
-                matrix_output("R0", f["R0"]), matrix_output("Jbar", f["Jbar"]),
-                vector_output("abar", f["abar"])),
-               public=False),
+               (vector_output("qdd", f["qdd"]),), public=False, cse_leaves=True),
     ]
     return [dataclasses.replace(k, leaves=lv) for k in kernels]
 
@@ -198,15 +196,48 @@ def _needed_leaves(leaves, exprs):
     return reversed(keep)
 
 
+def _schedule(defs, roots):
+    """(symbol, expr) definitions in an order where each follows those it reads: depth
+    first from each root in turn, dependencies by their position in ``defs``
+    (deterministic), so that a temporary comes just before its first reader."""
+    pos = {s: i for i, (s, _) in enumerate(defs)}
+    expr = dict(defs)
+    deps = {s: sorted((d for d in e.free_symbols if d in pos), key=pos.get) for s, e in defs}
+    order, done = [], set()
+    for root in roots:
+        stack = [(root, 0)]
+        while stack:
+            s, i = stack.pop()
+            if s in done:
+                continue
+            if i < len(deps[s]):
+                stack.append((s, i + 1))
+                if deps[s][i] not in done:
+                    stack.append((deps[s][i], 0))
+                continue
+            done.add(s)
+            order.append((s, expr[s]))
+    return order
+
+
 def lower(k: Kernel) -> Lowered:
-    """One joint CSE over every output entry of the kernel (deterministic t0, t1, ...)."""
+    """One joint CSE over every output entry of the kernel (deterministic t0, t1, ...);
+    with ``cse_leaves`` over the leaves it needs as well."""
     flat, where = [], []
     for out in k.outputs:
         for entry in out.entries:
             flat.append(sp.sympify(entry[1]))
             where.append((out.name, entry[0]))
-    temps, results = sp.cse(flat, symbols=sp.numbered_symbols("t"), optimizations=None)
-    temps = list(_needed_leaves(k.leaves, [e for _, e in temps] + list(results))) + list(temps)
+    if k.cse_leaves:
+        needed = list(_needed_leaves(k.leaves, flat))
+        temps, results = sp.cse([e for _, e in needed] + flat, symbols=sp.numbered_symbols("t"),
+                                optimizations=None)
+        defs = list(temps) + [(s, e) for (s, _), e in zip(needed, results)]
+        roots = [s for s, _ in needed] + [s for s, _ in temps]
+        temps, results = _schedule(defs, roots), results[len(needed):]
+    else:
+        temps, results = sp.cse(flat, symbols=sp.numbered_symbols("t"), optimizations=None)
+        temps = list(_needed_leaves(k.leaves, [e for _, e in temps] + list(results))) + list(temps)
     used = set()
     for e in [e for _, e in temps] + list(results):
         used |= {s.name for s in e.free_symbols}

@@ -27,7 +27,8 @@ sum_b J_b^T f_b = [T^T (f_0 + sum_k f_k + c_k x F_k);  z_j . (n_j - o_j x F_j)] 
 backward sums n_j, F_j over the links beyond joint j (Newton-Euler's backward pass):
     C_S zeta' : F_k = m_k a_k - m_k w abar,
     h_S (q coordinates, with gravity) : F_k = m_k (a_k + g R0^T e3),
-    forward dynamics rhs = tau_zeta + N^T tau_xyz - C_S zeta' : F_k = m_k a_k - m_k w (abar - R0^T tau_xyz).
+    forward dynamics rhs = tau_zeta + N^T tau_xyz - C_S zeta' : F_k = m_k a_k - m_k w (abar - R0^T tau_xyz)
+(``forward_dynamics``: that system in body coordinates, solved by ``block_solve``).
 C and C_S are the Christoffel matrices 1/2 (M' + dq(M q') - dq(M q')^T) of the
 structured M and M_S, differentiated symbolically (d s_k = c_k, d c_k = -s_k).
 """
@@ -35,6 +36,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import sympy as sp
 
 from formats.model_file import INERTIA_KEYS
@@ -73,6 +75,17 @@ def _rotation(axis, s, c):
 def _inertia(k):
     xx, yy, zz, xy, xz, yz = (_sym(f"I{k}{key}") for key in INERTIA_KEYS)
     return sp.Matrix([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+def _adjugate3(t):
+    """The adjugate of a 3 x 3 array (any ring): adj(t) t = det(t) I."""
+    adj = np.empty((3, 3), dtype=object)
+    for i in range(3):
+        for j in range(3):
+            r = [k for k in range(3) if k != j]
+            c = [k for k in range(3) if k != i]
+            adj[i, j] = (-1) ** (i + j) * (t[r[0], c[0]] * t[r[1], c[1]] - t[r[0], c[1]] * t[r[1], c[0]])
+    return adj
 
 
 def _ring_to_sympy(arr):
@@ -118,6 +131,8 @@ class Chain:
     dR0: tuple          # dR0/dphi_i, i = 0..2
     T: sp.Matrix
     dT: tuple           # dT/dphi_i
+    Tadj: sp.Matrix     # adj(T), reduced on the circles s^2 + c^2 = 1
+    Tdet: sp.Expr       # det(T), reduced likewise
     a0: sp.Matrix
     omega0: sp.Matrix
     Q: list
@@ -154,6 +169,9 @@ def chain(model) -> Chain:
     dT = tuple(sp.Matrix(3, 3, _ring_to_sympy(E.canon(E.d_q_array(Tr, 3 + i)).ravel())) for i in range(3))
     dR0 = tuple(sp.Matrix(3, 3, _ring_to_sympy(E.canon(E.d_q_array(R0r, 3 + i)).ravel())) for i in range(3))
     T = sp.Matrix(3, 3, _ring_to_sympy(Tr.ravel()))
+    Tadj_r = _adjugate3(Tr)
+    Tadj = sp.Matrix(3, 3, _ring_to_sympy(E.canon(Tadj_r).ravel()))
+    Tdet = E.canon(sum(Tr[0, j] * Tadj_r[j, 0] for j in range(3))).as_expr()
     a0 = sp.Matrix(_ring_to_sympy(a0r))
     Phid = sp.Matrix(qd[3:6])
     omega0 = T * Phid
@@ -201,13 +219,14 @@ def chain(model) -> Chain:
     abar = sum((mk * ak for (_, mk, _, _), ak in zip(links, a)), sp.zeros(3, 1))
     I0 = _inertia(0)
     f0 = I0 * a0 + _cross(omega0, I0 * omega0)
-    return Chain(model=model, leaves=lv, rules=rules, angles=angles, R0=R0, dR0=dR0, T=T, dT=dT, a0=a0, omega0=omega0, Q=Q,
-                 o=o, z=z, links=links, p_ee=p_ee, cbar=cbar, Ybar=Ybar, abar=abar, a=a,
+    return Chain(model=model, leaves=lv, rules=rules, angles=angles, R0=R0, dR0=dR0, T=T, dT=dT,
+                 Tadj=Tadj, Tdet=Tdet, a0=a0, omega0=omega0, Q=Q, o=o, z=z, links=links, p_ee=p_ee, cbar=cbar, Ybar=Ybar, abar=abar, a=a,
                  f_rot=f_rot, f0=f0)
 
 
-def generalized_force(ch: Chain, f0, f_rot, F):
-    """sum_b J_b^T f_b (module docstring), zeta coordinates, by a backward pass."""
+def wrench_sums(ch: Chain, f0, f_rot, F):
+    """(top, theta) of sum_b J_b^T f_b = [T^T top; theta] (module docstring): the body-frame
+    moment about the quadrotor CoM and the joint components, by a backward pass."""
     n = len(ch.z)
     top = f0 + sum((fr + _cross(ck, Fk) for fr, (_, _, _, ck), Fk in zip(f_rot, ch.links, F)),
                    sp.zeros(3, 1))
@@ -219,7 +238,13 @@ def generalized_force(ch: Chain, f0, f_rot, F):
                 nj += fr + _cross(ck, Fk)
                 Fj += Fk
         theta.append(_dot(ch.z[j], nj - _cross(ch.o[j], Fj)))
-    return (ch.T.T * top).col_join(sp.Matrix(theta))
+    return top, sp.Matrix(theta)
+
+
+def generalized_force(ch: Chain, f0, f_rot, F):
+    """sum_b J_b^T f_b (module docstring), zeta coordinates, by a backward pass."""
+    top, theta = wrench_sums(ch, f0, f_rot, F)
+    return (ch.T.T * top).col_join(theta)
 
 
 def blocks(ch: Chain, relative: bool):
@@ -266,6 +291,68 @@ def christoffel_matrix(Mat, dMats, velocity):
     Mdot = sum((dMats[j] * velocity[j] for j in range(n)), sp.zeros(n, n))
     J = sp.Matrix.hstack(*[dMats[j] * v for j in range(n)])
     return (Mdot + J - J.T) / 2
+
+
+def block_solve(lv: Leaves, name, M, r):
+    """x = M^-1 r for a symmetric positive-definite M, by blocks of at most 3: the leading
+    block A by its adjugate, the rest through the det(A)-scaled Schur complement
+    det(A) (D - B^T A^-1 B) = det(A) D - B^T adj(A) B, recursively.  One reciprocal per
+    block (9 coordinates: 3), none of them waits for another's quotient: the chain of
+    dependent divisions of a Cholesky factorization (one per pivot) is what costs in a
+    kernel this small.  Every intermediate is a leaf named k_<name>...; the result is
+    checked, with everything else, by verify.py."""
+    n = M.shape[0]
+    k = min(3, n)
+    A = M[:k, :k]
+    adj = lv.matrix(f"{name}adj", A.adjugate(), symmetric=True)
+    det = lv.matrix(f"{name}det", [sum((A[0, j] * adj[j, 0] for j in range(k)), sp.S.Zero)])[0]
+    rdet = lv.matrix(f"{name}rdet", [1 / det])[0]
+    if n == k:
+        return lv.matrix(f"{name}x", (adj * r) * rdet)
+    B, D = M[:k, k:], M[k:, k:]
+    G = lv.matrix(f"{name}G", adj * B)
+    S = lv.matrix(f"{name}S", det * D - B.T * G, symmetric=True)
+    rs = lv.matrix(f"{name}r", det * r[k:, :] - G.T * r[:k, :])
+    y = block_solve(lv, name + "s", S, rs)
+    x = lv.matrix(f"{name}x", (adj * r[:k, :] - G * y) * rdet)
+    return x.col_join(y)
+
+
+def forward_dynamics(ch: Chain, tau):
+    """q'' by the passive decomposition (eqs. (16), (20), (22)) in body coordinates.
+    M_S = diag(T, I)^T M_b diag(T, I) with M_b = [[A, B], [B^T, D]] (``blocks``), and the
+    shape right-hand side N^T tau_L + tau_S - C_S zeta' = diag(T, I)^T r_b with
+    r_b = [T^-T tau_Phi - top; tau_theta - theta] (``wrench_sums``, F_k = m_k (a_k - e),
+    e = w (abar - R0^T tau_xyz)); so y = M_b^-1 r_b (``block_solve``), Phi'' = T^-1 y_1,
+    theta'' = y_2, and the locked system m eta_qm'' = tau_L - m g e3 with
+    eta0'' = eta_qm'' - w R0 (Jbar zeta'' + abar), Jbar zeta'' = y_1 x cbar + Ybar y_2."""
+    lv = ch.leaves
+    n = len(ch.z)
+    w, g = _sym("w"), _sym("g")
+    tau = sp.Matrix(tau)
+    tau_xyz, tau_phi, tau_theta = tau[0:3, :], tau[3:6, :], tau[6:6 + n, :]
+    # T^-1 = adj(T) / det(T), each entry's quotient cancelled (ZYX: 1/cos(pitch) once)
+    recip = {}
+
+    def over_det(e):
+        num, den = sp.fraction(sp.cancel(e / ch.Tdet))
+        if den == 1:
+            return sp.expand(num)
+        if den not in recip:
+            recip[den] = lv.matrix(f"Tr{len(recip)}", [1 / den])[0]
+        return sp.expand(num) * recip[den]
+    Ti = lv.matrix("Ti", ch.Tadj.applyfunc(over_det))
+    e = lv.matrix("fde", w * (ch.abar - ch.R0.T * tau_xyz))
+    F = [mk * (ak - e) for (_, mk, _, _), ak in zip(ch.links, ch.a)]
+    top, theta = wrench_sums(ch, ch.f0, ch.f_rot, F)
+    r = (Ti.T * tau_phi - top).col_join(tau_theta - theta)
+    A, B, D = blocks(ch, True)
+    Mb = lv.matrix("fdM", A.row_join(B).col_join(B.T.row_join(D)), symmetric=True)
+    y = block_solve(lv, "fd", Mb, lv.matrix("fdb", r))
+    y1, y2 = y[0:3, :], y[3:, :]
+    v = _cross(y1, ch.cbar) + ch.Ybar * y2 + ch.abar
+    eta0 = w * (tau_xyz - ch.R0 * v) - g * sp.Matrix([0, 0, 1])
+    return eta0.col_join(Ti * y1).col_join(y2)
 
 
 def _d_congruence(ch, blocks, dblocks, dT):
@@ -355,9 +442,7 @@ def forms(model):
     zero3 = sp.zeros(3, 1)
     G_S = generalized_force(ch, zero3, [zero3] * len(masses), [mk * gb for mk in masses])
     G = (m * g * e3).col_join(G_S)
-    Ftau = ch.R0.T * sp.Matrix(tau[0:3])
-    rhs = sp.Matrix(tau[3:nq]) - generalized_force(
-        ch, ch.f0, ch.f_rot, [mk * ak - mk * w * (ch.abar - Ftau) for mk, ak in zip(masses, ch.a)])
+    qdd = forward_dynamics(ch, tau)
     N = -w * (ch.R0 * Jb)
     B = sp.eye(nq)
     B[0:3, 3:nq] = N
@@ -385,4 +470,4 @@ def forms(model):
     C_S = christoffel_matrix(M_S, dM_S, qd[3:nq])
     return dict(leaves=tuple(ch.leaves.defs), M=M, C=C, G=G, h=h, N=N, B=B, M_S=M_S, C_S=C_S, Ndot_zd=-w * (ch.R0 * ch.abar),
                 R0=ch.R0, T=ch.T, eta_qm=eta_qm, eta_ee=eta_ee, J_ee=J_ee, J_qm=J_qm,
-                ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee), rhs=rhs, Jbar=Jb, abar=ch.abar)
+                ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee), qdd=qdd)

@@ -8,7 +8,10 @@ the passive decomposition) at the same points.  A mismatch raises, naming the
 kernel and the entry.  Structured forms and derivation are rational functions
 of bounded degree in the point's coordinates, so agreement at ``POINTS``
 independent points is a randomised identity test (Schwartz-Zippel; the degrees
-are those recorded by ``python -m derive check``).
+are those recorded by ``python -m derive check``).  ``fd_terms`` (q'') is checked
+against M^-1 (tau - C q' - G), solved in GF(p): clearing its denominators (det M,
+the block determinants) multiplies the degree by at most ~2 nq, and 2 points keep
+(D/p)^2 <= 2^-64 for any D < 2^29.
 """
 from __future__ import annotations
 
@@ -76,7 +79,7 @@ def expected(d, extra):
     tau = np.array([A.const(0) + extra[f"tau{i}"] for i in range(nq)], dtype=object)
     eta_ee_d = np.array([A.const(0) + extra[f"eta_ee_d{i}"] for i in range(3)], dtype=object)
     from ..kinematics import point_jacobian
-    rhs = tau[3:] + dec.N.T @ tau[0:3] - dec.C_S @ qd[3:]
+    qdd = _solve_mod(v(lag.M), [x % AL.PRIME for x in v(tau - lag.C @ qd - lag.G)])
     return {
         "mass_matrix": {"M": v(lag.M)},
         "coriolis_matrix": {"C": v(lag.C)},
@@ -94,8 +97,7 @@ def expected(d, extra):
         "end_effector_jacobian": {"J_ee": v(point_jacobian(kin.eta_ee, A))},
         "system_com_jacobian": {"J_qm": v(point_jacobian(kin.eta_qm, A))},
         "com_reference": {"eta_qm_d": v(eta_ee_d + dec.ee_offset)},
-        "fd_terms": {"M_S": v(dec.M_S), "rhs": v(rhs), "R0": v(kin.R0),
-                     "Jbar": v(-dec.N * A.total_mass()), "abar": v(-dec.Ndot_zd * A.total_mass())},
+        "fd_terms": {"qdd": qdd},
     }
 
 
@@ -109,7 +111,6 @@ def check(model, lowered) -> None:
         extra = {f"tau{i}": int(rng.integers(0, 2**62)) % AL.PRIME for i in range(A.nq)}
         extra |= {f"eta_ee_d{i}": int(rng.integers(0, 2**62)) % AL.PRIME for i in range(3)}
         want = expected(d, extra)
-        R0 = np.array([[x.v for x in row] for row in d.kin.R0], dtype=object)
         for kl in lowered:
             values = _point_values(A, extra)
             ev = _evaluator(values)
@@ -122,19 +123,24 @@ def check(model, lowered) -> None:
                     got.setdefault(name, {})[i] = x
             for name, entries in got.items():
                 ref = want[kl.kernel.name][name]
-                if name in ("Jbar", "abar"):
-                    # derivation: inertial R0 Jbar, R0 abar; emitted: body frame
-                    ref = _rotate_back(R0, ref, name)
                 for i, x in entries.items():
                     if x != ref[i] % AL.PRIME:
                         raise Mismatch(f"{kl.kernel.name}: {name}[{i}] differs from the derivation "
                                        f"at random point {seed} (structured.py or kernels.py is wrong)")
 
 
-def _rotate_back(R0, flat, name):
-    """R0^T x for the stacked columns of an inertial 3 x k array (mod p)."""
+def _solve_mod(flat, b):
+    """x = M^-1 b mod p for the n x n M given row-major (Gauss-Jordan, any nonzero pivot)."""
     P = AL.PRIME
-    k = len(flat) // 3
-    X = np.array(flat, dtype=object).reshape(3, k)
-    Y = (R0.T @ X) % P
-    return list(Y.ravel())
+    n = len(b)
+    M = [[flat[i * n + j] % P for j in range(n)] + [b[i] % P] for i in range(n)]
+    for c in range(n):
+        piv = next(r for r in range(c, n) if M[r][c])
+        M[c], M[piv] = M[piv], M[c]
+        inv = AL._inv(M[c][c])
+        M[c] = [x * inv % P for x in M[c]]
+        for r in range(n):
+            if r != c and M[r][c]:
+                f = M[r][c]
+                M[r] = [(x - f * y) % P for x, y in zip(M[r], M[c])]
+    return [M[i][n] for i in range(n)]

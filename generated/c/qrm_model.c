@@ -1907,21 +1907,17 @@ void qrm_com_reference(const double *eta_ee_d, const double *zeta_d, const doubl
     eta_qm_d[2] = c_phi_p*c_phi_r*t5 + c_phi_p*s_phi_r*t6 + eta_ee_d2 - s_phi_p*t1;
 }
 
-/* M_S, the shape right-hand side N^T tau_L + tau_S - C_S zeta', R0, Jbar, abar
- * for the structured forward dynamics (derive/codegen/structured.py).
+/* q'' = M^-1 (tau - h): the passive decomposition in body coordinates, solved by
+ * blocks (derive/codegen/structured.py: forward_dynamics, block_solve).
  *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
  *   qd[8]: generalized velocities
  *   tau[8]: generalized forces
  *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
- *   M_S[25]: 5x5 row-major (output)
- *   rhs[5]: vector (output)
- *   R0[9]: 3x3 row-major (output)
- *   Jbar[15]: 3x5 row-major (output)
- *   abar[3]: vector (output)
+ *   qdd[8]: vector (output)
  */
-static void qrm__fd_terms(const double *q, const double *qd, const double *tau, const double *p, double *M_S, double *rhs, double *R0, double *Jbar, double *abar)
+static void qrm__fd_terms(const double *q, const double *qd, const double *tau, const double *p, double *qdd)
 {
-    /* 1041 operations after CSE */
+    /* 661 operations after CSE */
     const double s_phi_r = sin(q[3]);
     const double c_phi_r = cos(q[3]);
     const double s_phi_p = sin(q[4]);
@@ -1960,6 +1956,7 @@ static void qrm__fd_terms(const double *q, const double *qd, const double *tau, 
     const double I1xz = p[12];
     const double I1yz = p[13];
     const double l = p[14];
+    const double g = p[15];
     const double w = 1.0 / (m0 + m1);
     const double k_w0_2 = qd6;
     const double k_Q0_00 = c_theta1;
@@ -1968,10 +1965,12 @@ static void qrm__fd_terms(const double *q, const double *qd, const double *tau, 
     const double k_Q0_11 = c_theta1;
     const double k_z1_0 = k_Q0_01;
     const double k_z1_1 = k_Q0_11;
-    const double k_wd1_0 = -k_w0_2*k_z1_1*qd7;
-    const double k_wd1_1 = k_w0_2*k_z1_0*qd7;
-    const double k_w1_0 = k_z1_0*qd7;
-    const double k_w1_1 = k_z1_1*qd7;
+    const double t0 = k_z1_1*qd7;
+    const double k_wd1_0 = -k_w0_2*t0;
+    const double t1 = k_z1_0*qd7;
+    const double k_wd1_1 = k_w0_2*t1;
+    const double k_w1_0 = t1;
+    const double k_w1_1 = t0;
     const double k_w1_2 = k_w0_2;
     const double k_Q1_00 = c_theta2*k_Q0_00;
     const double k_Q1_01 = k_Q0_01;
@@ -1981,229 +1980,188 @@ static void qrm__fd_terms(const double *q, const double *qd, const double *tau, 
     const double k_Q1_12 = k_Q0_10*s_theta2;
     const double k_Q1_20 = -s_theta2;
     const double k_Q1_22 = c_theta2;
-    const double k_c1_0 = -(1.0/2.0)*k_Q1_02*l;
-    const double k_c1_1 = -(1.0/2.0)*k_Q1_12*l;
-    const double k_c1_2 = -(1.0/2.0)*k_Q1_22*l;
-    const double k_Ib1_00 = k_Q1_00*(I1xx*k_Q1_00 + I1xy*k_Q1_01 + I1xz*k_Q1_02) + k_Q1_01*(I1xy*k_Q1_00 + I1yy*k_Q1_01 + I1yz*k_Q1_02) + k_Q1_02*(I1xz*k_Q1_00 + I1yz*k_Q1_01 + I1zz*k_Q1_02);
-    const double k_Ib1_01 = k_Q1_10*(I1xx*k_Q1_00 + I1xy*k_Q1_01 + I1xz*k_Q1_02) + k_Q1_11*(I1xy*k_Q1_00 + I1yy*k_Q1_01 + I1yz*k_Q1_02) + k_Q1_12*(I1xz*k_Q1_00 + I1yz*k_Q1_01 + I1zz*k_Q1_02);
-    const double k_Ib1_02 = k_Q1_20*(I1xx*k_Q1_00 + I1xy*k_Q1_01 + I1xz*k_Q1_02) + k_Q1_22*(I1xz*k_Q1_00 + I1yz*k_Q1_01 + I1zz*k_Q1_02);
-    const double k_Ib1_11 = k_Q1_10*(I1xx*k_Q1_10 + I1xy*k_Q1_11 + I1xz*k_Q1_12) + k_Q1_11*(I1xy*k_Q1_10 + I1yy*k_Q1_11 + I1yz*k_Q1_12) + k_Q1_12*(I1xz*k_Q1_10 + I1yz*k_Q1_11 + I1zz*k_Q1_12);
-    const double k_Ib1_12 = k_Q1_20*(I1xx*k_Q1_10 + I1xy*k_Q1_11 + I1xz*k_Q1_12) + k_Q1_22*(I1xz*k_Q1_10 + I1yz*k_Q1_11 + I1zz*k_Q1_12);
+    const double t2 = ((1.0/2.0))*l;
+    const double k_c1_0 = -k_Q1_02*t2;
+    const double k_c1_1 = -k_Q1_12*t2;
+    const double k_c1_2 = -k_Q1_22*t2;
+    const double t3 = I1xx*k_Q1_00 + I1xy*k_Q1_01 + I1xz*k_Q1_02;
+    const double t4 = I1xy*k_Q1_00 + I1yy*k_Q1_01 + I1yz*k_Q1_02;
+    const double t5 = I1xz*k_Q1_00 + I1yz*k_Q1_01 + I1zz*k_Q1_02;
+    const double k_Ib1_00 = k_Q1_00*t3 + k_Q1_01*t4 + k_Q1_02*t5;
+    const double k_Ib1_01 = k_Q1_10*t3 + k_Q1_11*t4 + k_Q1_12*t5;
+    const double k_Ib1_02 = k_Q1_20*t3 + k_Q1_22*t5;
+    const double t6 = I1xx*k_Q1_10 + I1xy*k_Q1_11 + I1xz*k_Q1_12;
+    const double t7 = I1xz*k_Q1_10 + I1yz*k_Q1_11 + I1zz*k_Q1_12;
+    const double k_Ib1_11 = k_Q1_10*t6 + k_Q1_11*(I1xy*k_Q1_10 + I1yy*k_Q1_11 + I1yz*k_Q1_12) + k_Q1_12*t7;
+    const double k_Ib1_12 = k_Q1_20*t6 + k_Q1_22*t7;
     const double k_Ib1_22 = k_Q1_20*(I1xx*k_Q1_20 + I1xz*k_Q1_22) + k_Q1_22*(I1xz*k_Q1_20 + I1zz*k_Q1_22);
-    const double k_a1_0 = -k_c1_1*(-c_phi_p*qd3*qd5*s_phi_r - c_phi_r*qd3*qd4 - c_phi_r*qd4*qd5*s_phi_p) + k_c1_2*k_wd1_1 + k_c1_2*(c_phi_p*c_phi_r*qd3*qd5 - qd3*qd4*s_phi_r - qd4*qd5*s_phi_p*s_phi_r) + k_w1_1*(-k_c1_0*k_w1_1 + k_c1_1*k_w1_0) - k_w1_2*(k_c1_0*k_w1_2 - k_c1_2*k_w1_0) + (-k_c1_0*k_w1_1 + k_c1_1*k_w1_0)*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4) - (k_c1_0*k_w1_2 - k_c1_2*k_w1_0)*(c_phi_p*c_phi_r*qd5 - qd4*s_phi_r) - (c_phi_p*c_phi_r*qd5 - qd4*s_phi_r)*(k_c1_0*k_w1_2 + k_c1_0*(c_phi_p*c_phi_r*qd5 - qd4*s_phi_r) - k_c1_2*k_w1_0 - k_c1_2*(qd3 - qd5*s_phi_p)) + (c_phi_p*qd5*s_phi_r + c_phi_r*qd4)*(-k_c1_0*k_w1_1 - k_c1_0*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4) + k_c1_1*k_w1_0 + k_c1_1*(qd3 - qd5*s_phi_p));
-    const double k_a1_1 = c_phi_p*k_c1_2*qd4*qd5 + k_c1_0*(-c_phi_p*qd3*qd5*s_phi_r - c_phi_r*qd3*qd4 - c_phi_r*qd4*qd5*s_phi_p) - k_c1_2*k_wd1_0 - k_w1_0*(-k_c1_0*k_w1_1 + k_c1_1*k_w1_0) + k_w1_2*(-k_c1_1*k_w1_2 + k_c1_2*k_w1_1) - (qd3 - qd5*s_phi_p)*(-k_c1_0*k_w1_1 + k_c1_1*k_w1_0) - (qd3 - qd5*s_phi_p)*(-k_c1_0*k_w1_1 - k_c1_0*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4) + k_c1_1*k_w1_0 + k_c1_1*(qd3 - qd5*s_phi_p)) + (-k_c1_1*k_w1_2 + k_c1_2*k_w1_1)*(c_phi_p*c_phi_r*qd5 - qd4*s_phi_r) + (c_phi_p*c_phi_r*qd5 - qd4*s_phi_r)*(-k_c1_1*k_w1_2 - k_c1_1*(c_phi_p*c_phi_r*qd5 - qd4*s_phi_r) + k_c1_2*k_w1_1 + k_c1_2*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4));
-    const double k_a1_2 = -c_phi_p*k_c1_1*qd4*qd5 - k_c1_0*k_wd1_1 - k_c1_0*(c_phi_p*c_phi_r*qd3*qd5 - qd3*qd4*s_phi_r - qd4*qd5*s_phi_p*s_phi_r) + k_c1_1*k_wd1_0 + k_w1_0*(k_c1_0*k_w1_2 - k_c1_2*k_w1_0) - k_w1_1*(-k_c1_1*k_w1_2 + k_c1_2*k_w1_1) + (qd3 - qd5*s_phi_p)*(k_c1_0*k_w1_2 - k_c1_2*k_w1_0) + (qd3 - qd5*s_phi_p)*(k_c1_0*k_w1_2 + k_c1_0*(c_phi_p*c_phi_r*qd5 - qd4*s_phi_r) - k_c1_2*k_w1_0 - k_c1_2*(qd3 - qd5*s_phi_p)) - (-k_c1_1*k_w1_2 + k_c1_2*k_w1_1)*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4) - (c_phi_p*qd5*s_phi_r + c_phi_r*qd4)*(-k_c1_1*k_w1_2 - k_c1_1*(c_phi_p*c_phi_r*qd5 - qd4*s_phi_r) + k_c1_2*k_w1_1 + k_c1_2*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4));
-    const double k_f1_0 = k_Ib1_00*(-c_phi_p*qd4*qd5 - k_w1_1*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r) + k_w1_2*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1) + k_wd1_0) + k_Ib1_01*(c_phi_p*c_phi_r*qd3*qd5 + k_w1_0*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r) - k_w1_2*(k_w1_0 + qd3 - qd5*s_phi_p) + k_wd1_1 - qd3*qd4*s_phi_r - qd4*qd5*s_phi_p*s_phi_r) + k_Ib1_02*(-c_phi_p*qd3*qd5*s_phi_r - c_phi_r*qd3*qd4 - c_phi_r*qd4*qd5*s_phi_p - k_w1_0*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1) + k_w1_1*(k_w1_0 + qd3 - qd5*s_phi_p)) - (k_Ib1_01*(k_w1_0 + qd3 - qd5*s_phi_p) + k_Ib1_11*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1) + k_Ib1_12*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r))*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r) + (k_Ib1_02*(k_w1_0 + qd3 - qd5*s_phi_p) + k_Ib1_12*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1) + k_Ib1_22*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r))*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1);
-    const double k_f1_1 = k_Ib1_01*(-c_phi_p*qd4*qd5 - k_w1_1*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r) + k_w1_2*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1) + k_wd1_0) + k_Ib1_11*(c_phi_p*c_phi_r*qd3*qd5 + k_w1_0*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r) - k_w1_2*(k_w1_0 + qd3 - qd5*s_phi_p) + k_wd1_1 - qd3*qd4*s_phi_r - qd4*qd5*s_phi_p*s_phi_r) + k_Ib1_12*(-c_phi_p*qd3*qd5*s_phi_r - c_phi_r*qd3*qd4 - c_phi_r*qd4*qd5*s_phi_p - k_w1_0*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1) + k_w1_1*(k_w1_0 + qd3 - qd5*s_phi_p)) - (k_w1_0 + qd3 - qd5*s_phi_p)*(k_Ib1_02*(k_w1_0 + qd3 - qd5*s_phi_p) + k_Ib1_12*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1) + k_Ib1_22*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r)) + (k_Ib1_00*(k_w1_0 + qd3 - qd5*s_phi_p) + k_Ib1_01*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1) + k_Ib1_02*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r))*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r);
-    const double k_f1_2 = k_Ib1_02*(-c_phi_p*qd4*qd5 - k_w1_1*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r) + k_w1_2*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1) + k_wd1_0) + k_Ib1_12*(c_phi_p*c_phi_r*qd3*qd5 + k_w1_0*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r) - k_w1_2*(k_w1_0 + qd3 - qd5*s_phi_p) + k_wd1_1 - qd3*qd4*s_phi_r - qd4*qd5*s_phi_p*s_phi_r) + k_Ib1_22*(-c_phi_p*qd3*qd5*s_phi_r - c_phi_r*qd3*qd4 - c_phi_r*qd4*qd5*s_phi_p - k_w1_0*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1) + k_w1_1*(k_w1_0 + qd3 - qd5*s_phi_p)) + (k_w1_0 + qd3 - qd5*s_phi_p)*(k_Ib1_01*(k_w1_0 + qd3 - qd5*s_phi_p) + k_Ib1_11*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1) + k_Ib1_12*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r)) - (k_Ib1_00*(k_w1_0 + qd3 - qd5*s_phi_p) + k_Ib1_01*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1) + k_Ib1_02*(c_phi_p*c_phi_r*qd5 + k_w1_2 - qd4*s_phi_r))*(c_phi_p*qd5*s_phi_r + c_phi_r*qd4 + k_w1_1);
-    const double t0 = (k_c1_1*k_c1_1);
-    const double t1 = (m1*m1)*w;
-    const double t2 = m1*t0 - t0*t1;
-    const double t3 = (k_c1_2*k_c1_2);
-    const double t4 = m1*t3;
-    const double t5 = t1*t3;
-    const double t6 = t4 - t5;
-    const double t7 = I0xx + k_Ib1_00 + t2 + t6;
-    const double t8 = k_c1_1*m1;
-    const double t9 = k_c1_0*t1;
-    const double t10 = I0xy + k_Ib1_01 - k_c1_0*t8 + k_c1_1*t9;
-    const double t11 = k_c1_2*m1;
-    const double t12 = k_c1_0*t11;
-    const double t13 = k_c1_2*t9;
-    const double t14 = k_Ib1_02 - t12 + t13;
-    const double t15 = I0xz + t14;
-    const double t16 = c_phi_r*t10 - s_phi_r*t15;
-    const double t17 = c_phi_p*c_phi_r;
-    const double t18 = c_phi_p*s_phi_r;
-    const double t19 = -s_phi_p*t7 + t10*t18 + t15*t17;
-    const double t20 = -k_c1_0*k_z1_1 + k_c1_1*k_z1_0;
-    const double t21 = k_c1_1*t1;
-    const double t22 = k_Ib1_00*k_z1_0 + k_Ib1_01*k_z1_1;
-    const double t23 = k_z1_0*t4 - k_z1_0*t5 - t20*t21 + t20*t8 + t22;
-    const double t24 = k_c1_2*t8;
-    const double t25 = k_c1_2*t21;
-    const double t26 = k_Ib1_12 - t24 + t25;
-    const double t27 = I0yz + t26;
-    const double t28 = s_phi_r*t27;
-    const double t29 = (k_c1_0*k_c1_0);
-    const double t30 = m1*t29 - t1*t29;
-    const double t31 = I0yy + k_Ib1_11 + t30 + t6;
-    const double t32 = c_phi_r*t31 - t28;
-    const double t33 = c_phi_r*t27;
-    const double t34 = k_Ib1_22 + t2 + t30;
-    const double t35 = I0zz + t34;
-    const double t36 = -s_phi_r*t35 + t33;
-    const double t37 = k_Ib1_02*k_z1_0 + k_Ib1_12*k_z1_1 - k_z1_0*t12 + k_z1_0*t13 - k_z1_1*t24 + k_z1_1*t25;
-    const double t38 = k_c1_0*m1;
-    const double t39 = k_Ib1_01*k_z1_0 + k_Ib1_11*k_z1_1;
-    const double t40 = k_z1_1*t4 - k_z1_1*t5 - t20*t38 + t20*t9 + t39;
-    const double t41 = (k_z1_0*k_z1_0);
-    const double t42 = (k_z1_1*k_z1_1);
-    const double t43 = (t20*t20);
-    const double t44 = qd4*s_phi_r;
-    const double t45 = qd5*s_phi_p;
-    const double t46 = c_phi_p*c_phi_r*qd3*qd5 - qd3*t44 - t44*t45;
-    const double t47 = c_phi_r*qd4;
-    const double t48 = qd5*t18;
-    const double t49 = -qd3*t47 - qd3*t48 - t45*t47;
-    const double t50 = t47 + t48;
-    const double t51 = qd3 - t45;
-    const double t52 = qd5*t17 - t44;
-    const double t53 = I0xz*t51 + I0yz*t50 + I0zz*t52;
-    const double t54 = I0xy*t51 + I0yy*t50 + I0yz*t52;
-    const double t55 = c_phi_p*qd4*qd5;
-    const double t56 = k_a1_2*m1;
-    const double t57 = s_phi_r*s_phi_y;
-    const double t58 = c_phi_r*c_phi_y;
-    const double t59 = s_phi_p*t58 + t57;
-    const double t60 = c_phi_r*s_phi_y;
-    const double t61 = -c_phi_y*s_phi_r + s_phi_p*t60;
-    const double t62 = m1*w;
-    const double t63 = t56 - t62*(k_a1_2*m1 - t17*tau2 - t59*tau0 - t61*tau1);
-    const double t64 = k_a1_1*m1;
-    const double t65 = s_phi_p*t57 + t58;
-    const double t66 = c_phi_y*s_phi_p*s_phi_r - t60;
-    const double t67 = -t62*(k_a1_1*m1 - t18*tau2 - t65*tau1 - t66*tau0) + t64;
-    const double t68 = k_c1_1*t63 - k_c1_2*t67 + k_f1_0;
-    const double t69 = -I0xx*t55 + I0xy*t46 + I0xz*t49 + t50*t53 - t52*t54 + t68;
-    const double t70 = I0xx*t51 + I0xy*t50 + I0xz*t52;
-    const double t71 = k_a1_0*m1;
-    const double t72 = c_phi_p*c_phi_y;
-    const double t73 = c_phi_p*s_phi_y;
-    const double t74 = -t62*(k_a1_0*m1 + s_phi_p*tau2 - t72*tau0 - t73*tau1) + t71;
-    const double t75 = k_c1_0*t67 - k_c1_1*t74 + k_f1_2;
-    const double t76 = -I0xz*t55 + I0yz*t46 + I0zz*t49 - t50*t70 + t51*t54 + t75;
-    const double t77 = -k_c1_0*t63 + k_c1_2*t74 + k_f1_1;
-    const double t78 = -I0xy*t55 + I0yy*t46 + I0yz*t49 - t51*t53 + t52*t70 + t77;
-    M_S[0] = t7;
-    M_S[1] = t16;
-    M_S[5] = M_S[1];
-    M_S[2] = t19;
-    M_S[10] = M_S[2];
-    M_S[3] = t14;
-    M_S[15] = M_S[3];
-    M_S[4] = t23;
-    M_S[20] = M_S[4];
-    M_S[6] = c_phi_r*t32 - s_phi_r*t36;
-    M_S[7] = -s_phi_p*t16 + t17*t36 + t18*t32;
-    M_S[11] = M_S[7];
-    M_S[8] = c_phi_r*t26 - s_phi_r*t34;
-    M_S[16] = M_S[8];
-    M_S[9] = c_phi_r*t40 - s_phi_r*t37;
-    M_S[21] = M_S[9];
-    M_S[12] = -s_phi_p*t19 + t17*(c_phi_p*t28 - s_phi_p*t15 + t17*t35) + t18*(c_phi_p*t33 - s_phi_p*t10 + t18*t31);
-    M_S[13] = -s_phi_p*t14 + t17*t34 + t18*t26;
-    M_S[17] = M_S[13];
-    M_S[14] = -s_phi_p*t23 + t17*t37 + t18*t40;
-    M_S[22] = M_S[14];
-    M_S[18] = t34;
-    M_S[19] = t37;
-    M_S[23] = M_S[19];
-    M_S[24] = k_z1_0*t22 + k_z1_1*t39 + m1*t43 - t1*t43 + t4*t41 + t4*t42 - t41*t5 - t42*t5;
-    rhs[0] = -t69 + tau3;
-    rhs[1] = -c_phi_r*t78 + s_phi_r*t76 + tau4;
-    rhs[2] = s_phi_p*t69 - t17*t76 - t18*t78 + tau5;
-    rhs[3] = -t75 + tau6;
-    rhs[4] = -k_z1_0*t68 - k_z1_1*t77 + tau7;
-    R0[0] = t72;
-    R0[1] = t66;
-    R0[2] = t59;
-    R0[3] = t73;
-    R0[4] = t65;
-    R0[5] = t61;
-    R0[6] = -s_phi_p;
-    R0[7] = t18;
-    R0[8] = t17;
-    Jbar[0] = 0;
-    Jbar[1] = c_phi_r*t11 + s_phi_r*t8;
-    Jbar[2] = c_phi_p*k_c1_2*m1*s_phi_r - t17*t8;
-    Jbar[3] = -t8;
-    Jbar[4] = k_z1_1*t11;
-    Jbar[5] = -t11;
-    Jbar[6] = -s_phi_r*t38;
-    Jbar[7] = s_phi_p*t11 + t17*t38;
-    Jbar[8] = t38;
-    Jbar[9] = -k_z1_0*t11;
-    Jbar[10] = t8;
-    Jbar[11] = -c_phi_r*t38;
-    Jbar[12] = -s_phi_p*t8 - t18*t38;
-    Jbar[13] = 0;
-    Jbar[14] = m1*t20;
-    abar[0] = t71;
-    abar[1] = t64;
-    abar[2] = t56;
+    const double t8 = k_c1_0*k_w1_1 - k_c1_1*k_w1_0;
+    const double t9 = -t8;
+    const double t10 = k_c1_0*k_w1_2 - k_c1_2*k_w1_0;
+    const double t11 = c_phi_r*qd4;
+    const double t12 = c_phi_p*qd5;
+    const double t13 = s_phi_r*t12;
+    const double t14 = t11 + t13;
+    const double t15 = qd4*s_phi_r;
+    const double t16 = qd3*t15;
+    const double t17 = qd5*s_phi_p;
+    const double t18 = t15*t17;
+    const double t19 = c_phi_p*c_phi_r*qd3*qd5 - t16 - t18;
+    const double t20 = c_phi_r*t12;
+    const double t21 = -t15 + t20;
+    const double t22 = qd3*t11 + qd3*t13 + t11*t17;
+    const double t23 = -t22;
+    const double t24 = qd3 - t17;
+    const double t25 = -k_c1_0*t14 + k_c1_1*t24 - t8;
+    const double t26 = k_c1_0*t21 - k_c1_2*t24 + t10;
+    const double k_a1_0 = -k_c1_1*t23 + k_c1_2*k_wd1_1 + k_c1_2*t19 + k_w1_1*t9 - k_w1_2*t10 - t10*t21 + t14*t25 + t14*t9 - t21*t26;
+    const double t27 = qd4*t12;
+    const double t28 = k_c1_1*k_w1_2 - k_c1_2*k_w1_1;
+    const double t29 = -t28;
+    const double t30 = -k_c1_1*t21 + k_c1_2*t14 - t28;
+    const double k_a1_1 = k_c1_0*t23 - k_c1_2*k_wd1_0 + k_c1_2*t27 - k_w1_0*t9 + k_w1_2*t29 + t21*t29 + t21*t30 - t24*t25 - t24*t9;
+    const double k_a1_2 = -k_c1_0*k_wd1_1 - k_c1_0*t19 + k_c1_1*k_wd1_0 - k_c1_1*t27 + k_w1_0*t10 - k_w1_1*t29 + t10*t24 - t14*t29 - t14*t30 + t24*t26;
+    const double t31 = k_w1_2 + t21;
+    const double t32 = k_w1_1 + t14;
+    const double t33 = -k_w1_1*t31 + k_w1_2*t32 + k_wd1_0 - t27;
+    const double t34 = k_w1_0 + t24;
+    const double t35 = -k_w1_0*t32 + k_w1_1*t34 - t22;
+    const double t36 = k_w1_0*t31 - k_w1_2*t34 + k_wd1_1 + qd3*t20 - t16 - t18;
+    const double t37 = k_Ib1_02*t34 + k_Ib1_12*t32 + k_Ib1_22*t31;
+    const double t38 = k_Ib1_01*t34 + k_Ib1_11*t32 + k_Ib1_12*t31;
+    const double k_f1_0 = k_Ib1_00*t33 + k_Ib1_01*t36 + k_Ib1_02*t35 - t31*t38 + t32*t37;
+    const double t39 = k_Ib1_00*t34 + k_Ib1_01*t32 + k_Ib1_02*t31;
+    const double k_f1_1 = k_Ib1_01*t33 + k_Ib1_11*t36 + k_Ib1_12*t35 + t31*t39 - t34*t37;
+    const double k_f1_2 = k_Ib1_02*t33 + k_Ib1_12*t36 + k_Ib1_22*t35 - t32*t39 + t34*t38;
+    const double k_Tr0_0 = (1.0/c_phi_p);
+    const double t40 = k_Tr0_0*s_phi_r;
+    const double k_Ti_01 = s_phi_p*t40;
+    const double t41 = c_phi_r*k_Tr0_0;
+    const double k_Ti_02 = s_phi_p*t41;
+    const double k_Ti_11 = c_phi_r;
+    const double k_Ti_12 = -s_phi_r;
+    const double k_Ti_21 = t40;
+    const double k_Ti_22 = t41;
+    const double t42 = c_phi_p*c_phi_y;
+    const double t43 = c_phi_p*s_phi_y;
+    const double k_fde_0 = w*(k_a1_0*m1 + s_phi_p*tau2 - t42*tau0 - t43*tau1);
+    const double t44 = c_phi_p*tau2;
+    const double t45 = c_phi_r*c_phi_y;
+    const double t46 = s_phi_r*s_phi_y;
+    const double t47 = s_phi_p*t46 + t45;
+    const double t48 = c_phi_r*s_phi_y;
+    const double t49 = c_phi_y*s_phi_p*s_phi_r - t48;
+    const double k_fde_1 = w*(k_a1_1*m1 - s_phi_r*t44 - t47*tau1 - t49*tau0);
+    const double t50 = s_phi_p*t45 + t46;
+    const double t51 = -c_phi_y*s_phi_r + s_phi_p*t48;
+    const double k_fde_2 = w*(-c_phi_r*t44 + k_a1_2*m1 - t50*tau0 - t51*tau1);
+    const double t52 = (k_c1_1*k_c1_1);
+    const double t53 = (m1*m1)*w;
+    const double t54 = m1*t52 - t52*t53;
+    const double t55 = (k_c1_2*k_c1_2);
+    const double t56 = m1*t55;
+    const double t57 = t53*t55;
+    const double t58 = t56 - t57;
+    const double k_fdM_00 = I0xx + k_Ib1_00 + t54 + t58;
+    const double t59 = k_c1_0*m1;
+    const double t60 = k_c1_0*t53;
+    const double k_fdM_01 = I0xy + k_Ib1_01 - k_c1_1*t59 + k_c1_1*t60;
+    const double t61 = k_c1_2*t59;
+    const double t62 = k_c1_2*t60;
+    const double t63 = k_Ib1_02 - t61 + t62;
+    const double k_fdM_02 = I0xz + t63;
+    const double k_fdM_03 = t63;
+    const double t64 = -k_c1_0*k_z1_1 + k_c1_1*k_z1_0;
+    const double t65 = k_c1_1*m1;
+    const double t66 = k_c1_1*t53;
+    const double t67 = k_Ib1_00*k_z1_0 + k_Ib1_01*k_z1_1;
+    const double k_fdM_04 = k_z1_0*t56 - k_z1_0*t57 + t64*t65 - t64*t66 + t67;
+    const double t68 = (k_c1_0*k_c1_0);
+    const double t69 = m1*t68 - t53*t68;
+    const double k_fdM_11 = I0yy + k_Ib1_11 + t58 + t69;
+    const double t70 = k_c1_2*t65;
+    const double t71 = k_c1_2*t66;
+    const double t72 = k_Ib1_12 - t70 + t71;
+    const double k_fdM_12 = I0yz + t72;
+    const double k_fdM_13 = t72;
+    const double t73 = k_Ib1_01*k_z1_0 + k_Ib1_11*k_z1_1;
+    const double k_fdM_14 = k_z1_1*t56 - k_z1_1*t57 - t59*t64 + t60*t64 + t73;
+    const double t74 = k_Ib1_22 + t54 + t69;
+    const double k_fdM_22 = I0zz + t74;
+    const double k_fdM_23 = t74;
+    const double t75 = k_Ib1_02*k_z1_0 + k_Ib1_12*k_z1_1 - k_z1_0*t61 + k_z1_0*t62 - k_z1_1*t70 + k_z1_1*t71;
+    const double k_fdM_24 = t75;
+    const double k_fdM_33 = t74;
+    const double k_fdM_34 = t75;
+    const double t76 = (k_z1_0*k_z1_0);
+    const double t77 = (k_z1_1*k_z1_1);
+    const double t78 = (t64*t64);
+    const double k_fdM_44 = k_z1_0*t67 + k_z1_1*t73 + m1*t78 - t53*t78 + t56*t76 + t56*t77 - t57*t76 - t57*t77;
+    const double t79 = I0xz*t24 + I0yz*t14 + I0zz*t21;
+    const double t80 = I0xy*t24 + I0yy*t14 + I0yz*t21;
+    const double t81 = k_a1_2 - k_fde_2;
+    const double t82 = k_a1_1 - k_fde_1;
+    const double t83 = k_c1_2*m1;
+    const double t84 = k_f1_0 + t65*t81 - t82*t83;
+    const double k_fdb_0 = I0xx*c_phi_p*qd4*qd5 - I0xy*t19 - I0xz*t23 - t14*t79 + t21*t80 - t84 + tau3;
+    const double t85 = t59*t81;
+    const double t86 = k_a1_0 - k_fde_0;
+    const double t87 = t83*t86;
+    const double t88 = I0xx*t24 + I0xy*t14 + I0xz*t21;
+    const double k_fdb_1 = I0xy*t27 - I0yy*t19 - I0yz*t23 + k_Ti_01*tau3 + k_Ti_11*tau4 + k_Ti_21*tau5 - k_f1_1 - t21*t88 + t24*t79 + t85 - t87;
+    const double t89 = t59*t82;
+    const double k_fdb_2 = I0xz*t27 - I0yz*t19 - I0zz*t23 + k_Ti_02*tau3 + k_Ti_12*tau4 + k_Ti_22*tau5 - k_f1_2 + t14*t88 - t24*t80 + t65*t86 - t89;
+    const double k_fdb_3 = k_c1_1*m1*t86 - k_f1_2 - t89 + tau6;
+    const double k_fdb_4 = -k_z1_0*t84 - k_z1_1*(k_f1_1 - t85 + t87) + tau7;
+    const double k_fdadj_00 = k_fdM_11*k_fdM_22 - (k_fdM_12*k_fdM_12);
+    const double k_fdadj_01 = -k_fdM_01*k_fdM_22 + k_fdM_02*k_fdM_12;
+    const double k_fdadj_02 = k_fdM_01*k_fdM_12 - k_fdM_02*k_fdM_11;
+    const double k_fdadj_11 = k_fdM_00*k_fdM_22 - (k_fdM_02*k_fdM_02);
+    const double k_fdadj_12 = -k_fdM_00*k_fdM_12 + k_fdM_01*k_fdM_02;
+    const double k_fdadj_22 = k_fdM_00*k_fdM_11 - (k_fdM_01*k_fdM_01);
+    const double k_fddet_0 = k_fdM_00*k_fdadj_00 + k_fdM_01*k_fdadj_01 + k_fdM_02*k_fdadj_02;
+    const double k_fdrdet_0 = (1.0/k_fddet_0);
+    const double k_fdG_00 = k_fdM_03*k_fdadj_00 + k_fdM_13*k_fdadj_01 + k_fdM_23*k_fdadj_02;
+    const double k_fdG_01 = k_fdM_04*k_fdadj_00 + k_fdM_14*k_fdadj_01 + k_fdM_24*k_fdadj_02;
+    const double k_fdG_10 = k_fdM_03*k_fdadj_01 + k_fdM_13*k_fdadj_11 + k_fdM_23*k_fdadj_12;
+    const double k_fdG_11 = k_fdM_04*k_fdadj_01 + k_fdM_14*k_fdadj_11 + k_fdM_24*k_fdadj_12;
+    const double k_fdG_20 = k_fdM_03*k_fdadj_02 + k_fdM_13*k_fdadj_12 + k_fdM_23*k_fdadj_22;
+    const double k_fdG_21 = k_fdM_04*k_fdadj_02 + k_fdM_14*k_fdadj_12 + k_fdM_24*k_fdadj_22;
+    const double k_fdS_00 = -k_fdG_00*k_fdM_03 - k_fdG_10*k_fdM_13 - k_fdG_20*k_fdM_23 + k_fdM_33*k_fddet_0;
+    const double k_fdS_01 = -k_fdG_01*k_fdM_03 - k_fdG_11*k_fdM_13 - k_fdG_21*k_fdM_23 + k_fdM_34*k_fddet_0;
+    const double k_fdS_11 = -k_fdG_01*k_fdM_04 - k_fdG_11*k_fdM_14 - k_fdG_21*k_fdM_24 + k_fdM_44*k_fddet_0;
+    const double k_fdr_0 = -k_fdG_00*k_fdb_0 - k_fdG_10*k_fdb_1 - k_fdG_20*k_fdb_2 + k_fdb_3*k_fddet_0;
+    const double k_fdr_1 = -k_fdG_01*k_fdb_0 - k_fdG_11*k_fdb_1 - k_fdG_21*k_fdb_2 + k_fdb_4*k_fddet_0;
+    const double k_fdsadj_00 = k_fdS_11;
+    const double k_fdsadj_01 = -k_fdS_01;
+    const double k_fdsadj_11 = k_fdS_00;
+    const double k_fdsdet_0 = k_fdS_00*k_fdsadj_00 + k_fdS_01*k_fdsadj_01;
+    const double k_fdsrdet_0 = (1.0/k_fdsdet_0);
+    const double k_fdsx_0 = k_fdsrdet_0*(k_fdr_0*k_fdsadj_00 + k_fdr_1*k_fdsadj_01);
+    const double k_fdsx_1 = k_fdsrdet_0*(k_fdr_0*k_fdsadj_01 + k_fdr_1*k_fdsadj_11);
+    const double k_fdx_0 = k_fdrdet_0*(-k_fdG_00*k_fdsx_0 - k_fdG_01*k_fdsx_1 + k_fdadj_00*k_fdb_0 + k_fdadj_01*k_fdb_1 + k_fdadj_02*k_fdb_2);
+    const double k_fdx_1 = k_fdrdet_0*(-k_fdG_10*k_fdsx_0 - k_fdG_11*k_fdsx_1 + k_fdadj_01*k_fdb_0 + k_fdadj_11*k_fdb_1 + k_fdadj_12*k_fdb_2);
+    const double k_fdx_2 = k_fdrdet_0*(-k_fdG_20*k_fdsx_0 - k_fdG_21*k_fdsx_1 + k_fdadj_02*k_fdb_0 + k_fdadj_12*k_fdb_1 + k_fdadj_22*k_fdb_2);
+    const double t90 = k_fdsx_1*t83;
+    const double t91 = k_a1_0*m1 - k_fdsx_0*t65 + k_fdx_1*t83 - k_fdx_2*t65 + k_z1_1*t90;
+    const double t92 = k_a1_1*m1 + k_fdsx_0*t59 - k_fdx_0*t83 + k_fdx_2*t59 - k_z1_0*t90;
+    const double t93 = k_a1_2*m1 + k_fdsx_1*m1*t64 + k_fdx_0*t65 - k_fdx_1*t59;
+    qdd[0] = w*(-t42*t91 - t49*t92 - t50*t93 + tau0);
+    qdd[1] = w*(-t43*t91 - t47*t92 - t51*t93 + tau1);
+    qdd[2] = -g + w*(-c_phi_p*c_phi_r*t93 - c_phi_p*s_phi_r*t92 + s_phi_p*t91 + tau2);
+    qdd[3] = k_Ti_01*k_fdx_1 + k_Ti_02*k_fdx_2 + k_fdx_0;
+    qdd[4] = k_Ti_11*k_fdx_1 + k_Ti_12*k_fdx_2;
+    qdd[5] = k_Ti_21*k_fdx_1 + k_Ti_22*k_fdx_2;
+    qdd[6] = k_fdsx_0;
+    qdd[7] = k_fdsx_1;
 }
 
-/* x = A^-1 b for the symmetric positive-definite 5x5 A (row-major, lower half
- * read): square-root-free Cholesky A = L D L^T, unrolled by the template (no sqrt, one
- * reciprocal per row: the factorization's dependency chain is what costs), then
- * L y = b, x = L^-T D^-1 y.  b is overwritten by x. */
-static void qrm__cholesky_solve(const double *A, double *b)
-{
-    const double d0 = A[0];
-    const double r0 = 1.0 / d0;
-    const double L1_0 = (A[5]) * r0;
-    const double L2_0 = (A[10]) * r0;
-    const double L3_0 = (A[15]) * r0;
-    const double L4_0 = (A[20]) * r0;
-    const double v1_0 = L1_0 * d0;
-    const double d1 = A[6] - L1_0 * v1_0;
-    const double r1 = 1.0 / d1;
-    const double L2_1 = (A[11] - L2_0 * v1_0) * r1;
-    const double L3_1 = (A[16] - L3_0 * v1_0) * r1;
-    const double L4_1 = (A[21] - L4_0 * v1_0) * r1;
-    const double v2_0 = L2_0 * d0;
-    const double v2_1 = L2_1 * d1;
-    const double d2 = A[12] - L2_0 * v2_0 - L2_1 * v2_1;
-    const double r2 = 1.0 / d2;
-    const double L3_2 = (A[17] - L3_0 * v2_0 - L3_1 * v2_1) * r2;
-    const double L4_2 = (A[22] - L4_0 * v2_0 - L4_1 * v2_1) * r2;
-    const double v3_0 = L3_0 * d0;
-    const double v3_1 = L3_1 * d1;
-    const double v3_2 = L3_2 * d2;
-    const double d3 = A[18] - L3_0 * v3_0 - L3_1 * v3_1 - L3_2 * v3_2;
-    const double r3 = 1.0 / d3;
-    const double L4_3 = (A[23] - L4_0 * v3_0 - L4_1 * v3_1 - L4_2 * v3_2) * r3;
-    const double v4_0 = L4_0 * d0;
-    const double v4_1 = L4_1 * d1;
-    const double v4_2 = L4_2 * d2;
-    const double v4_3 = L4_3 * d3;
-    const double d4 = A[24] - L4_0 * v4_0 - L4_1 * v4_1 - L4_2 * v4_2 - L4_3 * v4_3;
-    const double r4 = 1.0 / d4;
-    const double y0 = b[0];
-    const double y1 = b[1] - L1_0 * y0;
-    const double y2 = b[2] - L2_0 * y0 - L2_1 * y1;
-    const double y3 = b[3] - L3_0 * y0 - L3_1 * y1 - L3_2 * y2;
-    const double y4 = b[4] - L4_0 * y0 - L4_1 * y1 - L4_2 * y2 - L4_3 * y3;
-    b[4] = y4 * r4;
-    b[3] = y3 * r3 - L4_3 * b[4];
-    b[2] = y2 * r2 - L3_2 * b[3] - L4_2 * b[4];
-    b[1] = y1 * r1 - L2_1 * b[2] - L3_1 * b[3] - L4_1 * b[4];
-    b[0] = y0 * r0 - L1_0 * b[1] - L2_0 * b[2] - L3_0 * b[3] - L4_0 * b[4];
-}
-
-/* q'' by the passive decomposition (paper eqs. (16), (20), (22)):
- *   locked  m eta_qm'' = tau_L - m g e3           (B^T tau = [tau_L; N^T tau_L + tau_S],
- *                                                  Gbar = [m g e3; 0])
- *   shape   M_S zeta'' = N^T tau_L + tau_S - C_S zeta'   (5x5 Cholesky)
- *   q'' = B nu' + B' nu:  eta0'' = eta_qm'' + N zeta'' + N' zeta'
- *                               = eta_qm'' - R0 (Jbar zeta'' + abar) / m. */
+/* q'' by the passive decomposition (paper eqs. (16), (20), (22)), as qrm__fd_terms:
+ *   locked  m eta_qm'' = tau_L - m g e3,
+ *   shape   M_S zeta'' = N^T tau_L + tau_S - C_S zeta' (5 coordinates, solved in body
+ *           coordinates by blocks of at most 3: derive/codegen/structured.py),
+ *   q'' = B nu' + B' nu. */
 void qrm_forward_dynamics(const double *q, const double *qd, const double *tau, const double *p, double *qdd)
 {
-    double M_S[QRM_NS * QRM_NS], zdd[QRM_NS], R0[9], Jbar[3 * QRM_NS], abar[3], v[3];
-    const double inv_m = 1.0 / (p[0] + p[1]);
-    int i, j;
-    qrm__fd_terms(q, qd, tau, p, M_S, zdd, R0, Jbar, abar);
-    qrm__cholesky_solve(M_S, zdd);
-    for (i = 0; i < 3; ++i) {
-        double s = abar[i];
-        for (j = 0; j < QRM_NS; ++j)
-            s += Jbar[i * QRM_NS + j] * zdd[j];
-        v[i] = s;
-    }
-    for (i = 0; i < 3; ++i)
-        qdd[i] = (tau[i] - (R0[i * 3] * v[0] + R0[i * 3 + 1] * v[1] + R0[i * 3 + 2] * v[2])) * inv_m;
-    qdd[2] -= p[15];
-    for (j = 0; j < QRM_NS; ++j)
-        qdd[3 + j] = zdd[j];
+    qrm__fd_terms(q, qd, tau, p, qdd);
 }
