@@ -3,9 +3,12 @@
 plot_run(npz, out_dir) writes out_dir/<mission>-<figure>.png for: path3d, positions,
 attitude, joints, locked-control, shape-control, disturbance-locked,
 disturbance-shape (and rotor-speeds).  matplotlib's Agg backend: no display needed.
+Any arm: the joint names come from the run's layout (one panel per joint), and the
+3-D path draws the arm's chain (logged ``chain_points``) at a few instants.
 """
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import matplotlib
@@ -32,6 +35,37 @@ def _load(npz) -> dict:
         return {k: f[k] for k in f.files}
 
 
+def joint_names(a) -> tuple[str, ...]:
+    """The run's joint names (its layout; older runs without one: theta1..thetan)."""
+    if "layout" in a:
+        layout = json.loads(str(a["layout"]))
+        if layout:
+            return tuple(layout["joint_names"])
+    return tuple(f"theta{i + 1}" for i in range(a["q"].shape[1] - 6))
+
+
+def _tex(name: str) -> str:
+    """A joint name as a math-mode label: theta1 -> \\theta_1, others as text."""
+    if name.startswith("theta") and name[5:].isdigit():
+        return f"\\theta_{{{name[5:]}}}"
+    return "\\mathrm{" + name.replace("_", "\\_") + "}"
+
+
+SNAPSHOTS = 6           # arm drawings along the 3-D path
+
+
+def _draw_arm(ax, a):
+    """The chain (quadrotor CoM, joint origins, end effector) at SNAPSHOTS instants."""
+    if "chain_points" not in a:
+        return
+    pts = a["chain_points"]                     # (steps, 3 (n + 2)): points, x y z each
+    idx = np.linspace(0, len(pts) - 1, SNAPSHOTS).astype(int)
+    for k, i in enumerate(idx):
+        P = pts[i].reshape(-1, 3)
+        ax.plot(*P.T, "-o", color="tab:blue", lw=1.2, ms=2.5, alpha=0.8,
+                label="arm (chain points)" if k == 0 else None)
+
+
 def path3d(a, name, out):
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
@@ -40,6 +74,7 @@ def path3d(a, name, out):
     ax.plot(*ee.T, "g-", lw=1.5, label="end effector $\\eta_{ee}$")
     ax.plot(*a["eta_ee_ref"].T, "m--", lw=0.8, label="EE reference")
     ax.scatter(*e0[0], color="r", s=50, label="start")
+    _draw_arm(ax, a)
     if "waypoints_ee" in a:
         wp = a["waypoints_ee"]
         ax.scatter(*wp.T, color="m", s=60, depthshade=False, label="waypoints")
@@ -91,17 +126,20 @@ def attitude(a, name, out):
 
 def joints(a, name, out):
     t = a["t"]
-    fig, axs = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    for i, lab in enumerate(("$\\theta_1$", "$\\theta_2$")):
+    names = joint_names(a)
+    n = len(names)
+    fig, axs = plt.subplots(n + 1, 1, figsize=(8, 2.2 * (n + 1) + 0.4), sharex=True)
+    for i, jn in enumerate(names):
         axs[i].plot(t, a["q"][:, 6 + i], "b-", label="actual")
         axs[i].plot(t, a["zeta_ref"][:, 3 + i], "r--", label="desired")
-        axs[i].set_ylabel(f"{lab} [rad]"); axs[i].grid(alpha=0.3)
+        axs[i].set_ylabel(f"${_tex(jn)}$ [rad]"); axs[i].grid(alpha=0.3)
     axs[0].legend(fontsize=8)
-    err = np.abs(a["q"][:, 6:8] - a["zeta_ref"][:, 3:5])
-    axs[2].semilogy(t, np.maximum(err[:, 0], 1e-12), "b", label="$\\theta_1$")
-    axs[2].semilogy(t, np.maximum(err[:, 1], 1e-12), "g", label="$\\theta_2$")
-    axs[2].axhline(0.02, color="k", ls=":", label="0.02 rad band")
-    axs[2].set_ylabel("|error| [rad]"); axs[2].set_xlabel("t [s]"); axs[2].legend(fontsize=8); axs[2].grid(alpha=0.3)
+    err = np.abs(a["q"][:, 6:] - a["zeta_ref"][:, 3:])
+    for i, jn in enumerate(names):
+        axs[n].semilogy(t, np.maximum(err[:, i], 1e-12), label=f"${_tex(jn)}$")
+    axs[n].axhline(0.02, color="k", ls=":", label="0.02 rad band")
+    axs[n].set_ylabel("|error| [rad]"); axs[n].set_xlabel("t [s]")
+    axs[n].legend(fontsize=8, ncol=min(4, n + 1)); axs[n].grid(alpha=0.3)
     axs[0].set_title(f"{name}: manipulator joint angles")
     return _save(fig, out / f"{name}-joints.png")
 
@@ -132,8 +170,8 @@ def shape_control(a, name, out):
     fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for i, lab in enumerate(("$\\tau_{S,\\phi_r}$", "$\\tau_{S,\\phi_p}$", "$\\tau_{S,\\phi_y}$")):
         axs[0].plot(t, a["tau_S"][:, i], label=lab)
-    for i, lab in enumerate(("$\\tau_{S,\\theta_1}$", "$\\tau_{S,\\theta_2}$")):
-        axs[1].plot(t, a["tau_S"][:, 3 + i], label=lab)
+    for i, jn in enumerate(joint_names(a)):
+        axs[1].plot(t, a["tau_S"][:, 3 + i], label=f"$\\tau_{{S,{_tex(jn)}}}$")
     axs[0].set_ylabel("attitude rows [N m]"); axs[1].set_ylabel("joint rows [N m]")
     for ax in axs:
         ax.legend(fontsize=8, ncol=3); ax.grid(alpha=0.3)
@@ -158,8 +196,9 @@ def disturbance_locked(a, name, out):
 def disturbance_shape(a, name, out):
     t = a["t"]
     fig, ax = plt.subplots(1, 1, figsize=(8, 4.5))
-    labs = ("\\phi_r", "\\phi_p", "\\phi_y", "\\theta_1", "\\theta_2")
-    for i in range(5):
+    labs = ("\\phi_r", "\\phi_p", "\\phi_y", *(_tex(j) for j in joint_names(a)))
+    for i in range(len(labs)):
+
         line, = ax.plot(t, a["NT_tau_hat"][:, i], label=f"$(N^T\\hat\\tau_{{dL}})_{{{labs[i]}}}$")
         ax.plot(t, a["NT_tau_d"][:, i], "--", color=line.get_color(), lw=0.8)
     ax.set_ylabel("[N m]"); ax.set_xlabel("t [s]"); ax.grid(alpha=0.3)
