@@ -1,12 +1,15 @@
 """The forward-dynamics kernel (structured.forward_dynamics, block_solve), the joint CSE
-over leaves and its schedule."""
+over leaves and its schedule, and the generated C's sin/cos (qrm__sincos)."""
 from __future__ import annotations
 
 import dataclasses
 import re
+import shutil
+import subprocess
 from fractions import Fraction
 from pathlib import Path
 
+import mpmath
 import numpy as np
 import pytest
 import sympy as sp
@@ -15,6 +18,7 @@ from derive.codegen import verify
 from derive.codegen.kernels import build_kernels, lower
 from derive.codegen.structured import Leaves, block_solve
 from derive.pipeline import derive_file
+from runtime import _cache
 
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated"
@@ -81,3 +85,68 @@ def test_forward_dynamics_divides_once_per_block():
     body = body[:body.index("\n}\n")]
     assert "sqrt" not in body
     assert len(re.findall(r"\(1\.0/[A-Za-z_]", body)) == 3
+
+
+def _hard_angles(rng):
+    k = rng.integers(-600000, 600000, 400)
+    near = np.array([float(mpmath.mpf(int(j)) * mpmath.pi / 2) for j in k])
+    return np.concatenate([
+        rng.uniform(-4.0, 4.0, 3000), rng.uniform(-1e6, 1e6, 1000),
+        10.0 ** rng.uniform(-300, 0, 300) * rng.choice([-1.0, 1.0], 300),
+        near, np.nextafter(near, np.inf), np.nextafter(near, -np.inf),
+        [0.0, -0.0, 5e-324, np.pi / 4, -np.pi / 4, np.pi / 2, np.pi, 999999.9999999999,
+         1e6, -1e6, 1e22, -3e300, np.inf, -np.inf, np.nan]])
+
+
+HARNESS = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include "qrm_model.c"
+int main(int argc, char **argv)
+{
+    long n, i, j;
+    int m;
+    double *x, *s, *c;
+    FILE *f = fopen(argv[1], "rb"), *g;
+    if (!f || fread(&n, sizeof n, 1, f) != 1) return 1;
+    x = malloc(sizeof(double) * n); s = malloc(sizeof(double) * n); c = malloc(sizeof(double) * n);
+    if (fread(x, sizeof(double), n, f) != (size_t)n) return 1;
+    fclose(f);
+    for (i = 0, j = 0; i < n; i += m, ++j) {      /* every angle count 1 .. QRM_NS */
+        m = 1 + (int)(j % QRM_NS);
+        if (m > n - i) m = (int)(n - i);
+        qrm__sincos(m, x + i, s + i, c + i);
+    }
+    g = fopen(argv[2], "wb");
+    fwrite(s, sizeof(double), n, g); fwrite(c, sizeof(double), n, g); fclose(g);
+    return 0;
+}
+"""
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
+@pytest.mark.parametrize("flags", [[f for f in _cache.CFLAGS if f not in ("-shared", "-fPIC")], ["-O2"]],
+                         ids=["runtime", "O2"])
+def test_generated_sincos_is_within_one_ulp(flags, tmp_path):
+    """qrm__sincos against sin/cos to 200 bits: < 1 ulp on [-1e6, 1e6] (angles next to
+    multiples of pi/2 included), libm's NaN beyond; -0 keeps its sign."""
+    (tmp_path / "h.c").write_text(HARNESS)
+    exe = tmp_path / "h"
+    subprocess.run(["gcc", *flags, "-I", str(GEN / "c"), str(tmp_path / "h.c"), "-o", str(exe), "-lm"],
+                   check=True, capture_output=True)
+    x = _hard_angles(np.random.default_rng(5))
+    (tmp_path / "in").write_bytes(np.int64(len(x)).tobytes() + x.tobytes())
+    subprocess.run([str(exe), str(tmp_path / "in"), str(tmp_path / "out")], check=True)
+    s, c = np.frombuffer((tmp_path / "out").read_bytes()).reshape(2, -1)
+    mpmath.mp.prec = 200
+    worst = 0.0
+    for xi, si, ci in zip(x, s, c):
+        if not np.isfinite(xi):
+            assert np.isnan(si) and np.isnan(ci), xi
+            continue
+        for got, f in ((si, mpmath.sin), (ci, mpmath.cos)):
+            ref = f(mpmath.mpf(float(xi)))
+            ulp = np.spacing(abs(float(ref))) if float(ref) != 0.0 else 5e-324
+            worst = max(worst, float(abs(mpmath.mpf(float(got)) - ref)) / ulp)
+    assert worst < 1.0, worst
+    assert np.signbit(s[x == 0.0]).tolist() == np.signbit(x[x == 0.0]).tolist()

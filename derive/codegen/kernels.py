@@ -184,6 +184,15 @@ class Lowered:
     assigns: tuple      # (output name, flat indices, sympy expr)
     ops: int
 
+    @property
+    def angles(self):
+        """(arg name, index) of every angle whose sine or cosine is read, in binding order."""
+        out = []
+        for _, kind, arg, i in self.bindings:
+            if kind in ("sin", "cos") and (arg, i) not in out:
+                out.append((arg, i))
+        return tuple(out)
+
 
 def _needed_leaves(leaves, exprs):
     """The leaf definitions the expressions need, transitively, in definition order."""

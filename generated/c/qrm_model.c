@@ -4,11 +4,73 @@
  * Model sha256: 96d3bb4c20275bfbe6fd0183ab14cbfbca773825bc94b4c54aaaa7c0a3105609
  */
 /* Generated from the trig-polynomial derivation (derive/): each function is one
- * joint CSE over its outputs; sin/cos of each angle are computed once. */
+ * joint CSE over its outputs; sin/cos of each angle are computed once, together. */
 #include <math.h>
 #include <stddef.h>
 
 #include "qrm_model.h"
+
+/* s[i] = sin(x[i]), c[i] = cos(x[i]), i < n (n <= QRM_NS: the angles are shape
+ * coordinates), a kernel's angles at once.  With FMA (the runtime's -march=native): inline
+ * and branch-free over the angles so that the compiler vectorizes it -- the libm calls
+ * and the spills around them were a third of forward_dynamics.  fdlibm's (musl's)
+ * reduction x - k pi/2 with pi/2 in three parts (33 + 33 + 53 bits, exact products: good
+ * to 118 bits for |k| < 2^20) and its kernels __kernel_sin(y, yt, 1), __kernel_cos(y, yt)
+ * on [-pi/4, pi/4]: error < 1 ulp (tests/test_codegen_fd.py).  |x| >= 1e6, inf and NaN go
+ * to libm after the loop (xc: the arguments clamped first, so that no branch reaches the
+ * arithmetic).  The quadrant is a 64-bit integer where doubles convert to it in vectors
+ * (AVX-512DQ: 4 angles a vector), else 32-bit (whose 8 lanes a vector would exceed a
+ * short kernel's angles).  Without FMA libm's own dispatch is the faster; -ffast-math
+ * would reassociate the reduction's exact parts, so it gets libm too. */
+#if defined(__FMA__) && !defined(__FAST_MATH__)
+#if defined(__AVX512DQ__)
+typedef long long qrm__quadrant;
+#else
+typedef int qrm__quadrant;
+#endif
+static inline void qrm__sincos(int n, const double *restrict x, double *restrict s, double *restrict c)
+{
+    double xc[QRM_NS];
+    int i;
+    for (i = 0; i < n; ++i)
+        xc[i] = fabs(x[i]) < 1.0e6 ? x[i] : 0.0;
+    for (i = 0; i < n; ++i) {
+        const double xi = xc[i];
+        const qrm__quadrant k = (qrm__quadrant)(xi * 6.36619772367581382433e-01 + copysign(0.5, xi));
+        const double fn = (double)k;                                /* round(x / (pi/2)) */
+        const double t = xi - fn * 1.57079632673412561417e+00;      /* pio2_1: exact */
+        const double w1 = fn * 6.07710050630396597660e-11;          /* pio2_2: exact */
+        const double r = t - w1;
+        const double w = fn * 2.02226624879595063154e-21 - ((t - r) - w1);  /* pio2_2t */
+        const double y = r - w, yt = (r - y) - w;                   /* x - k pi/2 = y + yt */
+        const double z = y * y, zz = z * z, v = z * y;
+        const double rs = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06)
+                          + z * zz * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10);
+        const double sy = y - ((z * (0.5 * yt - v * rs) - yt) - v * -1.66666666666666324348e-01);
+        const double rc = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05))
+                          + zz * zz * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
+        const double hz = 0.5 * z, wc = 1.0 - hz;
+        const double cy = wc + (((1.0 - wc) - hz) + (z * rc - y * yt));
+        const double a = (k & 1) ? cy : sy, b = (k & 1) ? sy : cy;  /* quadrant k mod 4 */
+        s[i] = (k & 2) ? -a : a;
+        c[i] = ((k + 1) & 2) ? -b : b;
+    }
+    for (i = 0; i < n; ++i)
+        if (!(fabs(x[i]) < 1.0e6)) {
+            s[i] = sin(x[i]);
+            c[i] = cos(x[i]);
+        }
+}
+#else
+static inline void qrm__sincos(int n, const double *restrict x, double *restrict s, double *restrict c)
+{
+    int i;
+    for (i = 0; i < n; ++i) {
+        s[i] = sin(x[i]);
+        c[i] = cos(x[i]);
+    }
+}
+#endif
 
 int qrm_param_count(void)
 {
@@ -66,16 +128,23 @@ void qrm_default_params(double *p)
 void qrm_mass_matrix(const double *q, const double *p, double *M)
 {
     /* 333 operations after CSE */
-    const double s_phi_r = sin(q[3]);
-    const double c_phi_r = cos(q[3]);
-    const double s_phi_p = sin(q[4]);
-    const double c_phi_p = cos(q[4]);
-    const double s_phi_y = sin(q[5]);
-    const double c_phi_y = cos(q[5]);
-    const double s_theta1 = sin(q[6]);
-    const double c_theta1 = cos(q[6]);
-    const double s_theta2 = sin(q[7]);
-    const double c_theta2 = cos(q[7]);
+    double qrm_ang[5], qrm_sin[5], qrm_cos[5];
+    qrm_ang[0] = q[3];
+    qrm_ang[1] = q[4];
+    qrm_ang[2] = q[5];
+    qrm_ang[3] = q[6];
+    qrm_ang[4] = q[7];
+    qrm__sincos(5, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
+    const double s_theta1 = qrm_sin[3];
+    const double c_theta1 = qrm_cos[3];
+    const double s_theta2 = qrm_sin[4];
+    const double c_theta2 = qrm_cos[4];
     const double m0 = p[0];
     const double m1 = p[1];
     const double I0xx = p[2];
@@ -243,16 +312,23 @@ void qrm_mass_matrix(const double *q, const double *p, double *M)
 void qrm_coriolis_matrix(const double *q, const double *qd, const double *p, double *C)
 {
     /* 1577 operations after CSE */
-    const double s_phi_r = sin(q[3]);
-    const double c_phi_r = cos(q[3]);
-    const double s_phi_p = sin(q[4]);
-    const double c_phi_p = cos(q[4]);
-    const double s_phi_y = sin(q[5]);
-    const double c_phi_y = cos(q[5]);
-    const double s_theta1 = sin(q[6]);
-    const double c_theta1 = cos(q[6]);
-    const double s_theta2 = sin(q[7]);
-    const double c_theta2 = cos(q[7]);
+    double qrm_ang[5], qrm_sin[5], qrm_cos[5];
+    qrm_ang[0] = q[3];
+    qrm_ang[1] = q[4];
+    qrm_ang[2] = q[5];
+    qrm_ang[3] = q[6];
+    qrm_ang[4] = q[7];
+    qrm__sincos(5, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
+    const double s_theta1 = qrm_sin[3];
+    const double c_theta1 = qrm_cos[3];
+    const double s_theta2 = qrm_sin[4];
+    const double c_theta2 = qrm_cos[4];
     const double qd0 = qd[0];
     const double qd1 = qd[1];
     const double qd2 = qd[2];
@@ -724,14 +800,20 @@ void qrm_coriolis_matrix(const double *q, const double *qd, const double *p, dou
 void qrm_gravity(const double *q, const double *p, double *G)
 {
     /* 41 operations after CSE */
-    const double s_phi_r = sin(q[3]);
-    const double c_phi_r = cos(q[3]);
-    const double s_phi_p = sin(q[4]);
-    const double c_phi_p = cos(q[4]);
-    const double s_theta1 = sin(q[6]);
-    const double c_theta1 = cos(q[6]);
-    const double s_theta2 = sin(q[7]);
-    const double c_theta2 = cos(q[7]);
+    double qrm_ang[4], qrm_sin[4], qrm_cos[4];
+    qrm_ang[0] = q[3];
+    qrm_ang[1] = q[4];
+    qrm_ang[2] = q[6];
+    qrm_ang[3] = q[7];
+    qrm__sincos(4, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_theta1 = qrm_sin[2];
+    const double c_theta1 = qrm_cos[2];
+    const double s_theta2 = qrm_sin[3];
+    const double c_theta2 = qrm_cos[3];
     const double m0 = p[0];
     const double m1 = p[1];
     const double l = p[14];
@@ -776,16 +858,23 @@ void qrm_gravity(const double *q, const double *p, double *G)
 void qrm_bias(const double *q, const double *qd, const double *p, double *h)
 {
     /* 860 operations after CSE */
-    const double s_phi_r = sin(q[3]);
-    const double c_phi_r = cos(q[3]);
-    const double s_phi_p = sin(q[4]);
-    const double c_phi_p = cos(q[4]);
-    const double s_phi_y = sin(q[5]);
-    const double c_phi_y = cos(q[5]);
-    const double s_theta1 = sin(q[6]);
-    const double c_theta1 = cos(q[6]);
-    const double s_theta2 = sin(q[7]);
-    const double c_theta2 = cos(q[7]);
+    double qrm_ang[5], qrm_sin[5], qrm_cos[5];
+    qrm_ang[0] = q[3];
+    qrm_ang[1] = q[4];
+    qrm_ang[2] = q[5];
+    qrm_ang[3] = q[6];
+    qrm_ang[4] = q[7];
+    qrm__sincos(5, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
+    const double s_theta1 = qrm_sin[3];
+    const double c_theta1 = qrm_cos[3];
+    const double s_theta2 = qrm_sin[4];
+    const double c_theta2 = qrm_cos[4];
     const double qd3 = qd[3];
     const double qd4 = qd[4];
     const double qd5 = qd[5];
@@ -894,16 +983,23 @@ void qrm_bias(const double *q, const double *qd, const double *p, double *h)
 void qrm_locked_map(const double *zeta, const double *p, double *N)
 {
     /* 154 operations after CSE */
-    const double s_phi_r = sin(zeta[0]);
-    const double c_phi_r = cos(zeta[0]);
-    const double s_phi_p = sin(zeta[1]);
-    const double c_phi_p = cos(zeta[1]);
-    const double s_phi_y = sin(zeta[2]);
-    const double c_phi_y = cos(zeta[2]);
-    const double s_theta1 = sin(zeta[3]);
-    const double c_theta1 = cos(zeta[3]);
-    const double s_theta2 = sin(zeta[4]);
-    const double c_theta2 = cos(zeta[4]);
+    double qrm_ang[5], qrm_sin[5], qrm_cos[5];
+    qrm_ang[0] = zeta[0];
+    qrm_ang[1] = zeta[1];
+    qrm_ang[2] = zeta[2];
+    qrm_ang[3] = zeta[3];
+    qrm_ang[4] = zeta[4];
+    qrm__sincos(5, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
+    const double s_theta1 = qrm_sin[3];
+    const double c_theta1 = qrm_cos[3];
+    const double s_theta2 = qrm_sin[4];
+    const double c_theta2 = qrm_cos[4];
     const double m0 = p[0];
     const double m1 = p[1];
     const double l = p[14];
@@ -973,16 +1069,23 @@ void qrm_locked_map(const double *zeta, const double *p, double *N)
 void qrm_B(const double *zeta, const double *p, double *B)
 {
     /* 154 operations after CSE */
-    const double s_phi_r = sin(zeta[0]);
-    const double c_phi_r = cos(zeta[0]);
-    const double s_phi_p = sin(zeta[1]);
-    const double c_phi_p = cos(zeta[1]);
-    const double s_phi_y = sin(zeta[2]);
-    const double c_phi_y = cos(zeta[2]);
-    const double s_theta1 = sin(zeta[3]);
-    const double c_theta1 = cos(zeta[3]);
-    const double s_theta2 = sin(zeta[4]);
-    const double c_theta2 = cos(zeta[4]);
+    double qrm_ang[5], qrm_sin[5], qrm_cos[5];
+    qrm_ang[0] = zeta[0];
+    qrm_ang[1] = zeta[1];
+    qrm_ang[2] = zeta[2];
+    qrm_ang[3] = zeta[3];
+    qrm_ang[4] = zeta[4];
+    qrm__sincos(5, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
+    const double s_theta1 = qrm_sin[3];
+    const double c_theta1 = qrm_cos[3];
+    const double s_theta2 = qrm_sin[4];
+    const double c_theta2 = qrm_cos[4];
     const double m0 = p[0];
     const double m1 = p[1];
     const double l = p[14];
@@ -1101,14 +1204,20 @@ void qrm_B(const double *zeta, const double *p, double *B)
 void qrm_shape_mass_matrix(const double *zeta, const double *p, double *M_S)
 {
     /* 261 operations after CSE */
-    const double s_phi_r = sin(zeta[0]);
-    const double c_phi_r = cos(zeta[0]);
-    const double s_phi_p = sin(zeta[1]);
-    const double c_phi_p = cos(zeta[1]);
-    const double s_theta1 = sin(zeta[3]);
-    const double c_theta1 = cos(zeta[3]);
-    const double s_theta2 = sin(zeta[4]);
-    const double c_theta2 = cos(zeta[4]);
+    double qrm_ang[4], qrm_sin[4], qrm_cos[4];
+    qrm_ang[0] = zeta[0];
+    qrm_ang[1] = zeta[1];
+    qrm_ang[2] = zeta[3];
+    qrm_ang[3] = zeta[4];
+    qrm__sincos(4, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_theta1 = qrm_sin[2];
+    const double c_theta1 = qrm_cos[2];
+    const double s_theta2 = qrm_sin[3];
+    const double c_theta2 = qrm_cos[3];
     const double m0 = p[0];
     const double m1 = p[1];
     const double I0xx = p[2];
@@ -1227,14 +1336,20 @@ void qrm_shape_mass_matrix(const double *zeta, const double *p, double *M_S)
 void qrm_shape_coriolis_matrix(const double *zeta, const double *zeta_dot, const double *p, double *C_S)
 {
     /* 920 operations after CSE */
-    const double s_phi_r = sin(zeta[0]);
-    const double c_phi_r = cos(zeta[0]);
-    const double s_phi_p = sin(zeta[1]);
-    const double c_phi_p = cos(zeta[1]);
-    const double s_theta1 = sin(zeta[3]);
-    const double c_theta1 = cos(zeta[3]);
-    const double s_theta2 = sin(zeta[4]);
-    const double c_theta2 = cos(zeta[4]);
+    double qrm_ang[4], qrm_sin[4], qrm_cos[4];
+    qrm_ang[0] = zeta[0];
+    qrm_ang[1] = zeta[1];
+    qrm_ang[2] = zeta[3];
+    qrm_ang[3] = zeta[4];
+    qrm__sincos(4, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_theta1 = qrm_sin[2];
+    const double c_theta1 = qrm_cos[2];
+    const double s_theta2 = qrm_sin[3];
+    const double c_theta2 = qrm_cos[3];
     const double qd3 = zeta_dot[0];
     const double qd4 = zeta_dot[1];
     const double qd5 = zeta_dot[2];
@@ -1513,16 +1628,23 @@ void qrm_shape_coriolis_matrix(const double *zeta, const double *zeta_dot, const
 void qrm_locked_map_rate(const double *zeta, const double *zeta_dot, const double *p, double *Ndot_zd)
 {
     /* 316 operations after CSE */
-    const double s_phi_r = sin(zeta[0]);
-    const double c_phi_r = cos(zeta[0]);
-    const double s_phi_p = sin(zeta[1]);
-    const double c_phi_p = cos(zeta[1]);
-    const double s_phi_y = sin(zeta[2]);
-    const double c_phi_y = cos(zeta[2]);
-    const double s_theta1 = sin(zeta[3]);
-    const double c_theta1 = cos(zeta[3]);
-    const double s_theta2 = sin(zeta[4]);
-    const double c_theta2 = cos(zeta[4]);
+    double qrm_ang[5], qrm_sin[5], qrm_cos[5];
+    qrm_ang[0] = zeta[0];
+    qrm_ang[1] = zeta[1];
+    qrm_ang[2] = zeta[2];
+    qrm_ang[3] = zeta[3];
+    qrm_ang[4] = zeta[4];
+    qrm__sincos(5, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
+    const double s_theta1 = qrm_sin[3];
+    const double c_theta1 = qrm_cos[3];
+    const double s_theta2 = qrm_sin[4];
+    const double c_theta2 = qrm_cos[4];
     const double qd3 = zeta_dot[0];
     const double qd4 = zeta_dot[1];
     const double qd5 = zeta_dot[2];
@@ -1572,12 +1694,17 @@ void qrm_locked_map_rate(const double *zeta, const double *zeta_dot, const doubl
 void qrm_attitude(const double *zeta, double *R0)
 {
     /* 18 operations after CSE */
-    const double s_phi_r = sin(zeta[0]);
-    const double c_phi_r = cos(zeta[0]);
-    const double s_phi_p = sin(zeta[1]);
-    const double c_phi_p = cos(zeta[1]);
-    const double s_phi_y = sin(zeta[2]);
-    const double c_phi_y = cos(zeta[2]);
+    double qrm_ang[3], qrm_sin[3], qrm_cos[3];
+    qrm_ang[0] = zeta[0];
+    qrm_ang[1] = zeta[1];
+    qrm_ang[2] = zeta[2];
+    qrm__sincos(3, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
     const double t0 = c_phi_r*s_phi_y;
     const double t1 = s_phi_r*s_phi_y;
     const double t2 = c_phi_r*c_phi_y;
@@ -1599,10 +1726,14 @@ void qrm_attitude(const double *zeta, double *R0)
 void qrm_euler_rate_map(const double *zeta, double *T)
 {
     /* 4 operations after CSE */
-    const double s_phi_r = sin(zeta[0]);
-    const double c_phi_r = cos(zeta[0]);
-    const double s_phi_p = sin(zeta[1]);
-    const double c_phi_p = cos(zeta[1]);
+    double qrm_ang[2], qrm_sin[2], qrm_cos[2];
+    qrm_ang[0] = zeta[0];
+    qrm_ang[1] = zeta[1];
+    qrm__sincos(2, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
     T[0] = 1;
     T[1] = 0;
     T[2] = -s_phi_p;
@@ -1622,19 +1753,26 @@ void qrm_euler_rate_map(const double *zeta, double *T)
 void qrm_system_com(const double *q, const double *p, double *eta_qm)
 {
     /* 51 operations after CSE */
+    double qrm_ang[5], qrm_sin[5], qrm_cos[5];
+    qrm_ang[0] = q[3];
+    qrm_ang[1] = q[4];
+    qrm_ang[2] = q[5];
+    qrm_ang[3] = q[6];
+    qrm_ang[4] = q[7];
+    qrm__sincos(5, qrm_ang, qrm_sin, qrm_cos);
     const double x = q[0];
     const double y = q[1];
     const double z = q[2];
-    const double s_phi_r = sin(q[3]);
-    const double c_phi_r = cos(q[3]);
-    const double s_phi_p = sin(q[4]);
-    const double c_phi_p = cos(q[4]);
-    const double s_phi_y = sin(q[5]);
-    const double c_phi_y = cos(q[5]);
-    const double s_theta1 = sin(q[6]);
-    const double c_theta1 = cos(q[6]);
-    const double s_theta2 = sin(q[7]);
-    const double c_theta2 = cos(q[7]);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
+    const double s_theta1 = qrm_sin[3];
+    const double c_theta1 = qrm_cos[3];
+    const double s_theta2 = qrm_sin[4];
+    const double c_theta2 = qrm_cos[4];
     const double m0 = p[0];
     const double m1 = p[1];
     const double l = p[14];
@@ -1667,19 +1805,26 @@ void qrm_system_com(const double *q, const double *p, double *eta_qm)
 void qrm_end_effector(const double *q, const double *p, double *eta_ee)
 {
     /* 42 operations after CSE */
+    double qrm_ang[5], qrm_sin[5], qrm_cos[5];
+    qrm_ang[0] = q[3];
+    qrm_ang[1] = q[4];
+    qrm_ang[2] = q[5];
+    qrm_ang[3] = q[6];
+    qrm_ang[4] = q[7];
+    qrm__sincos(5, qrm_ang, qrm_sin, qrm_cos);
     const double x = q[0];
     const double y = q[1];
     const double z = q[2];
-    const double s_phi_r = sin(q[3]);
-    const double c_phi_r = cos(q[3]);
-    const double s_phi_p = sin(q[4]);
-    const double c_phi_p = cos(q[4]);
-    const double s_phi_y = sin(q[5]);
-    const double c_phi_y = cos(q[5]);
-    const double s_theta1 = sin(q[6]);
-    const double c_theta1 = cos(q[6]);
-    const double s_theta2 = sin(q[7]);
-    const double c_theta2 = cos(q[7]);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
+    const double s_theta1 = qrm_sin[3];
+    const double c_theta1 = qrm_cos[3];
+    const double s_theta2 = qrm_sin[4];
+    const double c_theta2 = qrm_cos[4];
     const double l = p[14];
     const double k_Q0_00 = c_theta1;
     const double k_Q0_10 = s_theta1;
@@ -1706,16 +1851,23 @@ void qrm_end_effector(const double *q, const double *p, double *eta_ee)
 void qrm_end_effector_jacobian(const double *q, const double *p, double *J_ee)
 {
     /* 94 operations after CSE */
-    const double s_phi_r = sin(q[3]);
-    const double c_phi_r = cos(q[3]);
-    const double s_phi_p = sin(q[4]);
-    const double c_phi_p = cos(q[4]);
-    const double s_phi_y = sin(q[5]);
-    const double c_phi_y = cos(q[5]);
-    const double s_theta1 = sin(q[6]);
-    const double c_theta1 = cos(q[6]);
-    const double s_theta2 = sin(q[7]);
-    const double c_theta2 = cos(q[7]);
+    double qrm_ang[5], qrm_sin[5], qrm_cos[5];
+    qrm_ang[0] = q[3];
+    qrm_ang[1] = q[4];
+    qrm_ang[2] = q[5];
+    qrm_ang[3] = q[6];
+    qrm_ang[4] = q[7];
+    qrm__sincos(5, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
+    const double s_theta1 = qrm_sin[3];
+    const double c_theta1 = qrm_cos[3];
+    const double s_theta2 = qrm_sin[4];
+    const double c_theta2 = qrm_cos[4];
     const double l = p[14];
     const double k_Q0_00 = c_theta1;
     const double k_Q0_01 = -s_theta1;
@@ -1782,16 +1934,23 @@ void qrm_end_effector_jacobian(const double *q, const double *p, double *J_ee)
 void qrm_system_com_jacobian(const double *q, const double *p, double *J_qm)
 {
     /* 118 operations after CSE */
-    const double s_phi_r = sin(q[3]);
-    const double c_phi_r = cos(q[3]);
-    const double s_phi_p = sin(q[4]);
-    const double c_phi_p = cos(q[4]);
-    const double s_phi_y = sin(q[5]);
-    const double c_phi_y = cos(q[5]);
-    const double s_theta1 = sin(q[6]);
-    const double c_theta1 = cos(q[6]);
-    const double s_theta2 = sin(q[7]);
-    const double c_theta2 = cos(q[7]);
+    double qrm_ang[5], qrm_sin[5], qrm_cos[5];
+    qrm_ang[0] = q[3];
+    qrm_ang[1] = q[4];
+    qrm_ang[2] = q[5];
+    qrm_ang[3] = q[6];
+    qrm_ang[4] = q[7];
+    qrm__sincos(5, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
+    const double s_theta1 = qrm_sin[3];
+    const double c_theta1 = qrm_cos[3];
+    const double s_theta2 = qrm_sin[4];
+    const double c_theta2 = qrm_cos[4];
     const double m0 = p[0];
     const double m1 = p[1];
     const double l = p[14];
@@ -1866,19 +2025,26 @@ void qrm_system_com_jacobian(const double *q, const double *p, double *J_qm)
 void qrm_com_reference(const double *eta_ee_d, const double *zeta_d, const double *p, double *eta_qm_d)
 {
     /* 58 operations after CSE */
+    double qrm_ang[5], qrm_sin[5], qrm_cos[5];
+    qrm_ang[0] = zeta_d[0];
+    qrm_ang[1] = zeta_d[1];
+    qrm_ang[2] = zeta_d[2];
+    qrm_ang[3] = zeta_d[3];
+    qrm_ang[4] = zeta_d[4];
+    qrm__sincos(5, qrm_ang, qrm_sin, qrm_cos);
     const double eta_ee_d0 = eta_ee_d[0];
     const double eta_ee_d1 = eta_ee_d[1];
     const double eta_ee_d2 = eta_ee_d[2];
-    const double s_phi_r = sin(zeta_d[0]);
-    const double c_phi_r = cos(zeta_d[0]);
-    const double s_phi_p = sin(zeta_d[1]);
-    const double c_phi_p = cos(zeta_d[1]);
-    const double s_phi_y = sin(zeta_d[2]);
-    const double c_phi_y = cos(zeta_d[2]);
-    const double s_theta1 = sin(zeta_d[3]);
-    const double c_theta1 = cos(zeta_d[3]);
-    const double s_theta2 = sin(zeta_d[4]);
-    const double c_theta2 = cos(zeta_d[4]);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
+    const double s_theta1 = qrm_sin[3];
+    const double c_theta1 = qrm_cos[3];
+    const double s_theta2 = qrm_sin[4];
+    const double c_theta2 = qrm_cos[4];
     const double m0 = p[0];
     const double m1 = p[1];
     const double l = p[14];
@@ -1918,16 +2084,23 @@ void qrm_com_reference(const double *eta_ee_d, const double *zeta_d, const doubl
 static void qrm__fd_terms(const double *q, const double *qd, const double *tau, const double *p, double *qdd)
 {
     /* 661 operations after CSE */
-    const double s_phi_r = sin(q[3]);
-    const double c_phi_r = cos(q[3]);
-    const double s_phi_p = sin(q[4]);
-    const double c_phi_p = cos(q[4]);
-    const double s_phi_y = sin(q[5]);
-    const double c_phi_y = cos(q[5]);
-    const double s_theta1 = sin(q[6]);
-    const double c_theta1 = cos(q[6]);
-    const double s_theta2 = sin(q[7]);
-    const double c_theta2 = cos(q[7]);
+    double qrm_ang[5], qrm_sin[5], qrm_cos[5];
+    qrm_ang[0] = q[3];
+    qrm_ang[1] = q[4];
+    qrm_ang[2] = q[5];
+    qrm_ang[3] = q[6];
+    qrm_ang[4] = q[7];
+    qrm__sincos(5, qrm_ang, qrm_sin, qrm_cos);
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
+    const double s_theta1 = qrm_sin[3];
+    const double c_theta1 = qrm_cos[3];
+    const double s_theta2 = qrm_sin[4];
+    const double c_theta2 = qrm_cos[4];
     const double qd3 = qd[3];
     const double qd4 = qd[4];
     const double qd5 = qd[5];
