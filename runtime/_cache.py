@@ -23,6 +23,7 @@ C_DIR = ROOT / "generated" / "c"
 SOURCES = ("qrm_model.h", "qrm_model.c", "qrm_pyext.c")
 # -ffp-contract=fast: ISO C mode disables FMA contraction; allowing it is ~10% faster.
 CFLAGS = ("-std=c99", "-O3", "-march=native", "-ffp-contract=fast", "-fPIC", "-shared")
+KEY_CHARS = 24          # hex digits of a content hash in a cache entry's name
 LIB_NAME = "libqrm_model.so"
 EXT_NAME = "qrm_ext"
 
@@ -52,7 +53,7 @@ def _key(cc: str, src_dir: Path) -> str:
         h.update(name.encode() + b"\0" + (src_dir / name).read_bytes() + b"\0")
     abi = sysconfig.get_config_var("EXT_SUFFIX") or ""
     h.update("\0".join((cc, *CFLAGS, abi, sys.version)).encode())
-    return h.hexdigest()[:24]
+    return h.hexdigest()[:KEY_CHARS]
 
 
 def _run(cmd):
@@ -98,7 +99,7 @@ def build_library(name: str, source: str, cflags, ldflags) -> Path:
     compiler and flags (name_<key>.so); built in a temporary directory and renamed
     into place, so a crashed or concurrent build never leaves a half-written file."""
     cc = compiler()
-    key = hashlib.sha256("\0".join((source, cc, *cflags, *ldflags)).encode()).hexdigest()[:24]
+    key = hashlib.sha256("\0".join((source, cc, *cflags, *ldflags)).encode()).hexdigest()[:KEY_CHARS]
     out = cache_root() / "closed_loop" / f"{name}_{key}.so"
     if out.is_file():
         return out

@@ -40,7 +40,7 @@ import numpy as np
 from . import _cache
 from . import plant as plant_mod
 from .controller import ControllerOptions, check_gains_fit, control_law
-from .references import reference_columns
+from .references import COM_COLUMNS, ORDERS, reference_columns
 from .system import System
 
 DRIVER = "qrm_closed_loop.c"       # in the generated set's c/
@@ -89,7 +89,7 @@ def ref_width(S: System) -> int:
 def derived_width(S: System) -> int:
     """Derived reference row: CoM reference and derivatives 0..4 (15), shape references
     orders 0..2 (3 nr), end-effector target (3, logged only)."""
-    return 15 + 3 * n_refs(S) + 3
+    return COM_COLUMNS + 3 * n_refs(S) + 3
 
 
 # --------------------------------------------------------------------------- Algorithm 1
@@ -99,16 +99,16 @@ def com_reference_derivatives(S: System, ref, p):
     zeta_d = [0, 0, phi_y^d, joints^d]: the hover attitude (the desired roll and pitch
     depend on u_ct, which depends on eta_qm^d -- using them would be a loop)."""
     F, nr, ns = S.functions, n_refs(S), S.ns
-    a = [ca.SX.sym(f"a{k}", 3 + ns) for k in range(5)]        # [ee; zeta] and derivatives
+    a = [ca.SX.sym(f"a{k}", 3 + ns) for k in range(ORDERS)]        # [ee; zeta] and derivatives
     P = ca.SX.sym("P", S.n_params)
     c = [F["com_reference"](a[0][0:3], a[0][3:], P)]
-    for k in range(1, 5):
+    for k in range(1, ORDERS):
         c.append(ca.jtimes(c[-1], ca.vertcat(*a[:k]), ca.vertcat(*a[1:k + 1])))
     f = ca.Function("alg1", [ca.vertcat(*a), P], [ca.vertcat(*c)])
     rows = []
-    for k in range(5):
+    for k in range(ORDERS):
         ee = ref[3 * k:3 * k + 3]
-        sh = ref[15 + nr * k:15 + nr * (k + 1)]
+        sh = ref[COM_COLUMNS + nr * k:COM_COLUMNS + nr * (k + 1)]
         rows.append(ca.vertcat(ee, 0, 0, sh))
     return f(ca.vertcat(*rows), p)
 
@@ -119,7 +119,7 @@ def reference_row_function(S: System, name: str = "qrm_alg1_rows") -> ca.Functio
     nr = n_refs(S)
     ref = ca.SX.sym("ref", ref_width(S))
     pc = ca.SX.sym("pc", S.n_params)
-    out = ca.vertcat(com_reference_derivatives(S, ref, pc), ref[15:15 + 3 * nr], ref[0:3])
+    out = ca.vertcat(com_reference_derivatives(S, ref, pc), ref[COM_COLUMNS:COM_COLUMNS + 3 * nr], ref[0:3])
     return ca.Function(name, [ref, pc], [ca.cse(out)], ["ref", "pc"], ["dref"])
 
 
@@ -135,9 +135,9 @@ def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuato
     F = S.functions
     q, qd = plant_mod.to_generalized(S, x[0:2 * nq], pp, plant)
     z = x[2 * nq:2 * nq + 3]
-    com_ref = dref[0:15]
+    com_ref = dref[0:COM_COLUMNS]
     tau_d = dist[0:3]
-    nd = 15 + 3 * n_refs(S)
+    nd = COM_COLUMNS + 3 * n_refs(S)
     # The controller acts on the measurement; the plant below on the true state.
     c = control_law(S, q + dist[3:3 + nq], qd + dist[3 + nq:3 + 2 * nq], z, dref[0:nd], pc, opts, actuators)
     xdot = ca.vertcat(plant_mod.rhs(plant)(S, x[0:2 * nq], c["tau"], tau_d, pp), c["zdot"])
@@ -218,10 +218,13 @@ def stiff_rate(S: System, plant: str, x, pp, opts: ControllerOptions, i: int):
     return float(opts.gains.K_s[i]) / axis_inertia(S, plant, x, pp, i)
 
 
-def phi_scalars(z, order: int = 4) -> list:
+TAYLOR_TERMS = 16
+
+
+def phi_scalars(z, order: int = ORDERS - 1) -> list:
     """phi_0..phi_order at a scalar z <= 0 (phi_0 = e^z, phi_{j+1} = (phi_j - 1/j!)/z).
     The recurrence cancels for small |z|: a 16-term Taylor series is used below 0.5."""
-    fact = [math.factorial(j) for j in range(order + 20)]
+    fact = [math.factorial(j) for j in range(order + TAYLOR_TERMS)]
     rec = [ca.exp(z)]
     for j in range(order):
         rec.append((rec[-1] - 1.0 / fact[j]) / z)
@@ -229,7 +232,7 @@ def phi_scalars(z, order: int = 4) -> list:
     zs = ca.if_else(small, z, 0.0)      # keeps the unused branch finite
     out = []
     for j in range(order + 1):
-        tay = sum(zs ** n / fact[n + j] for n in range(16))
+        tay = sum(zs ** n / fact[n + j] for n in range(TAYLOR_TERMS))
         out.append(ca.if_else(small, tay, rec[j]))
     return out
 
@@ -413,9 +416,9 @@ class ClosedLoop:
         else:
             log = out
             if (not isinstance(log, np.ndarray) or log.shape != (n, self.nlog) or log.dtype != np.float64
-                    or not log.flags.writeable or any(s % 8 for s in log.strides)):
+                    or not log.flags.writeable or any(s % log.itemsize for s in log.strides)):
                 raise ValueError(f"out must be a writeable float ({n}, {self.nlog}) array")
-        rs, cs = (s // 8 for s in log.strides)
+        rs, cs = (s // log.itemsize for s in log.strides)
         done = self._run(n, _ptr(x), _ptr(dref), _ptr(dist), stride, width, float(h),
                          _ptr(pp), _ptr(pc), _ptr(log), rs, cs)
         if done < 0:

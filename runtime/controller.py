@@ -45,7 +45,11 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from .references import COM_COLUMNS, ORDERS
 from .system import System
+
+YAW = 5             # q[YAW] = phi_y: q = [x, y, z, phi_r, phi_p, phi_y, joints]
+SAMPLED_CACHE = 16  # parameter vectors whose sampled M_S bound is kept
 
 E3 = ca.DM([0.0, 0.0, 1.0])
 
@@ -256,7 +260,7 @@ def locked_map_bound(S: System, p) -> float:
     return float(3.0 * rho ** 2 + sum(c ** 2 for c in cols))
 
 
-@lru_cache(maxsize=16)
+@lru_cache(maxsize=SAMPLED_CACHE)
 def _max_shape_inertia(S: System, p: tuple) -> float:
     """Largest eigenvalue of M_S over 512 seeded random shapes (a sampled bound)."""
     zeta = np.random.default_rng(0).uniform(-np.pi, np.pi, size=(512, S.ns))
@@ -349,11 +353,11 @@ def _uct_derivatives(S: System, opts: ControllerOptions):
     """A Function (x1, x2, z, phi, phid, R[5]) -> u_ct, u_ct', u_ct'' by forward AD along
     the controller's model of the closed loop (no finite differences, no filter)."""
     x1, x2, z, phi, phid = (ca.SX.sym(n, 3) for n in ("x1", "x2", "z", "phi", "phid"))
-    R = [ca.SX.sym(f"r{k}", 3) for k in range(5)]   # x1d and its derivatives 1..4
+    R = [ca.SX.sym(f"r{k}", 3) for k in range(ORDERS)]   # x1d and its derivatives 1..4
     P = ca.SX.sym("p", S.n_params)
     L = _locked_pieces(S, x1, x2, z, phi, R, P, opts)
     var = ca.vertcat(x1, x2, z, phi, *R[:4])
-    direction = ca.vertcat(x2, L["x2dot"], L["zdot"], phid, *R[1:5])
+    direction = ca.vertcat(x2, L["x2dot"], L["zdot"], phid, *R[1:ORDERS])
     u1 = ca.jtimes(L["u_ct"], var, direction)
     # u_ct' depends on the attitude (through x2', z') but not on its rate: the
     # second derivative needs no angular acceleration.  Checked, not assumed.
@@ -393,15 +397,15 @@ def control_law(S: System, q, qd, z, ref, p, opts: ControllerOptions, actuators=
     phi, phid = q[3:6], qd[3:6]
     x1 = F["system_com"](q, p)
     x2 = F["system_com_jacobian"](q, p) @ qd
-    R = [ref[3 * k:3 * k + 3] for k in range(5)]
-    sd = [ref[15 + nr * k:15 + nr * (k + 1)] for k in range(3)]   # yaw, joint refs, orders 0..2
+    R = [ref[3 * k:3 * k + 3] for k in range(ORDERS)]
+    sd = [ref[COM_COLUMNS + nr * k:COM_COLUMNS + nr * (k + 1)] for k in range(3)]   # yaw, joints: orders 0..2
 
     L = _locked_pieces(S, x1, x2, z, phi, R, p, opts)
-    u_ct, u1, u2 = _uct_derivatives(S, opts)(x1, x2, z, phi, phid, ref[0:15], p)
+    u_ct, u1, u2 = _uct_derivatives(S, opts)(x1, x2, z, phi, phid, ref[0:COM_COLUMNS], p)
     N = F["locked_map"](zeta, p)
     floor = MIN_VERTICAL_FRACTION * S.mass(p) * S.gravity(p)
 
-    yaw, yaw1 = (q[5], qd[5]) if opts.yaw == "measured" else (sd[0][0], sd[1][0])
+    yaw, yaw1 = (q[YAW], qd[YAW]) if opts.yaw == "measured" else (sd[0][0], sd[1][0])
     hfun = _roll_pitch_derivatives()
     rp, rp1, _ = hfun(ca.vertcat(u_ct, yaw), ca.vertcat(u1, yaw1), ca.SX.zeros(4), floor)
     if opts.attitude_derivatives == "none":

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+BLOCK_TIME_CONSTANTS = 30    # gust recursion blocks: 1/A stays < e^30
+
 
 def _times(t) -> np.ndarray:
     return np.atleast_1d(np.asarray(t, dtype=float))
@@ -114,7 +116,7 @@ def ou_recursion(t, w, tc):
     x[0] = w[0]
     s = 0
     while s < t.size - 1:
-        e = int(np.searchsorted(t, t[s] + 30 * tc, side="right"))
+        e = int(np.searchsorted(t, t[s] + BLOCK_TIME_CONSTANTS * tc, side="right"))
         e = min(max(e, s + 2), t.size)
         A = np.exp(-(t[s:e] - t[s]) / tc)[:, None]
         inc = np.vstack([x[s:s + 1], b[s:e - 1, None] * w[s + 1:e] / A[1:]])

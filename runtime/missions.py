@@ -65,7 +65,7 @@ class Mission:
     substeps: int = 1
     source: str = "<memory>"
     model: str | None = None         # model file or generated directory (None: the paper's)
-    joint_names: tuple = ("theta1", "theta2")
+    joint_names: tuple = ()            # the model's, in order (set by parse)
     data: dict = field(default_factory=dict, compare=False, repr=False)   # the decoded file
 
     def with_(self, **kw) -> "Mission":

@@ -280,7 +280,7 @@ def derived_directory(model_file) -> Path:
         raw = path.read_bytes()
     except OSError as e:
         raise ValueError(f"load_model: model = {str(model_file)!r}: cannot read ({e.strerror})") from None
-    key = hashlib.sha256(raw + b"\0" + _toolchain_digest().encode()).hexdigest()[:24]
+    key = hashlib.sha256(raw + b"\0" + _toolchain_digest().encode()).hexdigest()[:_cache.KEY_CHARS]
     final = _cache.cache_root() / "models" / key
     if (final / "layout.json").is_file():
         return final

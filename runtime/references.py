@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 ORDERS = 5          # value and derivatives 1..4
+COM_COLUMNS = 3 * ORDERS     # a 3-vector reference and its derivatives 1..4
 
 
 def reference_columns(n_shape_refs: int) -> int:

@@ -34,6 +34,7 @@ from . import missions as missions_mod
 from .missions import Mission, MissionError, check_finite, load as load_mission
 from .system import System, system
 
+AFTER_TRANSIENT_S = 5.0    # s: "max_com_error_after_5s"
 SETTLE_BAND = 0.02          # rad: settled = tracking error stays inside +-0.02 rad
 OBSERVER_BAND = 0.01        # relative: |tau_hat - tau_d| <= 1 % of |tau_d|
 
@@ -223,7 +224,7 @@ def compute_metrics(a: dict, mission: Mission, actuators, S: System | None = Non
         "settling_band_rad": SETTLE_BAND,
         "final_com_error": float(np.linalg.norm(a["eta_qm"][-1] - a["eta_qm_ref"][-1])),
         "final_ee_error": float(np.linalg.norm(a["eta_ee"][-1] - a["eta_ee_ref"][-1])),
-        "max_com_error_after_5s": float(np.linalg.norm(a["eta_qm"] - a["eta_qm_ref"], axis=1)[t >= 5].max(initial=0)),
+        "max_com_error_after_5s": float(np.linalg.norm(a["eta_qm"] - a["eta_qm_ref"], axis=1)[t >= AFTER_TRANSIENT_S].max(initial=0)),
         "observer_time_to_1pct": (last_time_outside(t, err_obs / np.maximum(d_norm, 1e-300), OBSERVER_BAND)
                                   if mission.controller.observer else None),
         "observer_rate_fit": observer_rate(t, err_obs) if mission.controller.observer else None,

@@ -38,6 +38,8 @@ from .missions import MAX_DT, METHODS, MissionError, load as load_mission, model
 CONTROLLERS = ("ndobc", "no-observer", "pd")
 EXECUTORS = ("processes", "threads", "dask")
 SWEEP_DIR = Path(__file__).resolve().parent.parent / "sweeps"
+MAX_CHUNK, CHUNKS_PER_RUN = 25, 16   # tasks per submission: <= 25, >= 16 submissions
+PROGRESS_WIDTH = 30
 MAX_STEPS = 2_000_000          # the log holds every step (~800 bytes a step)
 # A run has crashed when the attitude leaves the region where the ZYX Euler
 # coordinates are usable (T(Phi) is singular at |pitch| = 90 deg) or the vehicle flips.
@@ -126,7 +128,7 @@ def _per_name(src, path, v, names, hi):
     return _number(src, path, v, hi=hi)
 
 
-def _scenario(src, path, t, joints=("theta1", "theta2"), bodies=("quadrotor", "theta2")) -> Scenario:
+def _scenario(src, path, t, *, joints, bodies) -> Scenario:
     _check_keys(src, path, t, _SCENARIO, ("name",))
     if not isinstance(t["name"], str) or not t["name"]:
         _fail(src, f"{path}.name", t["name"], "must be a non-empty string")
@@ -304,7 +306,7 @@ def _plant_params(factors: dict, nominal: dict) -> dict:
     return {k: nominal[k] * f for k, f in factors.items()}
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=None)
 def _nominal(model) -> dict:
     """The nominal parameters of a mission's model (by param name)."""
     from .simulation import resolve_params
@@ -312,7 +314,7 @@ def _nominal(model) -> dict:
     return resolve_params(None, system(model))[1]
 
 
-@lru_cache(maxsize=8)
+@lru_cache(maxsize=None)
 def _mission(name):
     return load_mission(name)        # parsed once per process, not once per run
 
@@ -459,7 +461,7 @@ def run(spec: Spec, executor=None, chunk: int | None = None, progress: bool = Fa
     tasks = tasks_of(spec)
     if executor is None:
         return run_chunk(spec, tasks)
-    chunk = chunk or max(1, min(25, len(tasks) // 16 or 1))
+    chunk = chunk or max(1, min(MAX_CHUNK, len(tasks) // CHUNKS_PER_RUN or 1))
     batches = [tasks[i:i + chunk] for i in range(0, len(tasks), chunk)]
     futures = {executor.submit(run_chunk, spec, b): i for i, b in enumerate(batches)}
     out, done, t0 = [None] * len(batches), 0, time.perf_counter()
@@ -474,7 +476,7 @@ def run(spec: Spec, executor=None, chunk: int | None = None, progress: bool = Fa
 
 
 def _progress(done, total, elapsed):
-    width = 30
+    width = PROGRESS_WIDTH
     k = int(width * done / total)
     eta = elapsed / done * (total - done) if done else 0.0
     print(f"\r[{'#' * k}{'.' * (width - k)}] {done}/{total} runs, {elapsed:5.1f} s, eta {eta:5.1f} s",

@@ -1,0 +1,101 @@
+"""The closed loop for any arm: no dimension or joint name of the paper's arm is written
+in runtime/, and every example arm's missions converge."""
+from __future__ import annotations
+
+import io
+import re
+import tokenize
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from formats import model_file
+from runtime import missions
+from runtime.simulation import simulate
+from runtime.system import system
+
+ROOT = Path(__file__).resolve().parent.parent
+# The paper's sizes: ns = 5, nq = 8, np = 16, nx = 19, reference widths 24/27/30, and the
+# parameter indices of l and g (14, 15).  Allowed only as the value of a named constant.
+PAPER_SIZES = {"5", "8", "14", "15", "16", "19", "24", "27", "30"}
+CONSTANT = re.compile(r"^\s*_?[A-Z][A-Z0-9_]*(\s*,\s*_?[A-Z][A-Z0-9_]*)*\s*=")
+
+
+def _tokens(path):
+    return tokenize.generate_tokens(io.StringIO(path.read_text()).readline)
+
+
+def _joint_names(root: Path) -> set[str]:
+    names = set()
+    for f in (root / "models").glob("*.toml"):
+        names |= set(model_file.load(f).joint_names)
+    return names
+
+
+def literal_dimensions(root: Path) -> list[str]:
+    """Places in root/runtime/*.py with a paper-sized literal outside a named constant,
+    or a joint name of any model in root/models in code or a string (docstrings aside);
+    figures.py's numbers are plot styling."""
+    joints = _joint_names(root)
+    bad = []
+    for path in sorted((root / "runtime").glob("*.py")):
+        prev = None
+        for t in _tokens(path):
+            where = f"{path.relative_to(root)}:{t.start[0]}: {t.line.strip()}"
+            if (t.type == tokenize.NUMBER and t.string in PAPER_SIZES and path.name != "figures.py"
+                    and not CONSTANT.match(t.line)):
+                bad.append(where)
+            elif t.type == tokenize.NAME and t.string in joints:
+                bad.append(where)
+            elif (t.type == tokenize.STRING and prev not in (tokenize.INDENT, tokenize.NEWLINE, None)
+                  and any(re.search(rf"\b{re.escape(j)}\b", t.string) for j in joints)):
+                bad.append(where)
+            if t.type not in (tokenize.NL, tokenize.COMMENT):
+                prev = t.type
+    return bad
+
+
+def test_no_literal_dimension_or_joint_name_in_runtime():
+    """Every size comes from the model's layout (runtime.system)."""
+    bad = literal_dimensions(ROOT)
+    assert not bad, "literal paper dimensions or joint names in runtime/:\n" + "\n".join(bad)
+
+
+def test_the_check_sees_a_literal(tmp_path):
+    """The scan fails on the forms it is meant to catch, and lets a named constant pass."""
+    (tmp_path / "runtime").mkdir()
+    (tmp_path / "runtime" / "x.py").write_text('q = x[3:8]\nname = "theta1"\nOK = 16\n')
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "paper.toml").write_bytes((ROOT / "models" / "paper.toml").read_bytes())
+    bad = "\n".join(literal_dimensions(tmp_path))
+    assert "x.py:1" in bad and "x.py:2" in bad and "x.py:3" not in bad
+
+
+EXAMPLES = [n for n in missions.names() if missions.load(n).model is not None]
+
+
+def test_every_example_arm_has_both_missions():
+    models = {}
+    for n in EXAMPLES:
+        models.setdefault(Path(missions.load(n).model).stem, set()).add(n)
+    assert {"three_joint", "six_joint", "lsh330"} <= set(models)
+    for stem, names in models.items():
+        kinds = {("point-stabilization" if n.endswith("point-stabilization") else
+                  "pick-and-place" if n.endswith("pick-and-place") else n) for n in names}
+        assert kinds == {"point-stabilization", "pick-and-place"}, (stem, names)
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
+def test_example_mission_converges(name):
+    """Final end-effector error <= 5 cm, shape references tracked, gain conditions hold
+    (measured: 1.1-3.4 cm)."""
+    r = simulate(name)
+    m = r.metrics
+    S = system(missions.load(name).model)
+    assert m["status"] == "completed"
+    assert m["final_ee_error"] <= 0.05
+    assert r["q"].shape[1] == S.nq and r["zeta_ref"].shape[1] == S.ns
+    assert np.abs(r["q"][-1, 6:] - r["zeta_ref"][-1, 3:]).max() <= 0.02
+    assert all(v for v in m["gain_conditions"].values() if isinstance(v, bool))
+    assert set(m["settling_time_per_axis"]) == {"roll", "pitch", "yaw", *S.joint_names}
