@@ -303,7 +303,34 @@ def controller_options(name: str, base, saturation: bool):
 
 
 def _plant_params(factors: dict, nominal: dict) -> dict:
-    return {k: nominal[k] * f for k, f in factors.items()}
+    """The mismatched plant: masses times their factors; each body's inertia diagonal
+    times its three factors, pulled toward their mean just enough to stay a physical
+    inertia (positive, principal moments obeying the triangle inequality) -- a slender
+    link (a rod: I_zz << I_xx ~ I_yy) breaks it under independent +-30 % factors.  The
+    paper's bodies never need it (their draws are unchanged)."""
+    out = {k: nominal[k] * f for k, f in factors.items() if k.startswith("m")}
+    for body in sorted({k[1:-2] for k in factors if k.startswith("I")}):
+        keys = [f"I{body}{a}" for a in ("xx", "yy", "zz")]
+        f = np.array([factors[k] for k in keys])
+        shrink = 1.0
+        while not _physical(_inertia(nominal, body, f.mean() + shrink * (f - f.mean()))):
+            shrink *= 0.5
+            if shrink < 1e-6:
+                shrink = 0.0
+                break
+        out |= dict(zip(keys, (nominal[k] * g for k, g in zip(keys, f.mean() + shrink * (f - f.mean())))))
+    return out
+
+
+def _inertia(nominal: dict, body: str, diag_factors) -> np.ndarray:
+    v = {a: nominal[f"I{body}{a}"] for a in ("xx", "yy", "zz", "xy", "xz", "yz")}
+    xx, yy, zz = (v[a] * g for a, g in zip(("xx", "yy", "zz"), diag_factors))
+    return np.array([[xx, v["xy"], v["xz"]], [v["xy"], yy, v["yz"]], [v["xz"], v["yz"], zz]])
+
+
+def _physical(J: np.ndarray) -> bool:
+    ev = np.linalg.eigvalsh(J)
+    return bool(ev[0] > 0 and 2 * ev.max() <= ev.sum() * (1 + 1e-12))
 
 
 @lru_cache(maxsize=None)

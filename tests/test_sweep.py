@@ -122,3 +122,50 @@ def test_noise_and_gust_do_not_depend_on_the_integrators_grid():
     x = n(np.arange(0, 5.0, 2.5e-4))
     assert np.array_equal(x[0], x[3]) and not np.array_equal(x[3], x[4])
     assert np.std(x[::4, 0]) == pytest.approx(0.1, rel=0.05)
+
+
+def test_sweep_on_another_arm_draws_per_joint_and_per_body():
+    """A spec on the 3-joint arm: initial offsets and mismatch keyed by the model's joints
+    and bodies land where they are named (and nowhere else), and the runs complete."""
+    spec = sweep.load_spec("three-joint-smoke")
+    m = load_mission(spec.mission)
+    assert m.joint_names == ("base_yaw", "shoulder", "elbow")
+    d = sweep.draw(spec, 0, 0, m)
+    off = np.array(d.joints) - m.joints0
+    assert off[0] == 0.0 and 0 < abs(off[1]) <= 0.2 and 0 < abs(off[2]) <= 0.4
+    f = d.plant_factors                       # m0, m1 (upper arm), m2 (forearm), then inertias
+    assert set(f) == {"m0", "m1", "m2", *(f"I{k}{a}" for k in range(3) for a in ("xx", "yy", "zz"))}
+    assert f["m1"] == 1.0 and f["I1xx"] == 1.0                  # shoulder's link: no mismatch named
+    assert 0 < abs(f["m0"] - 1) <= 0.1 and 0 < abs(f["m2"] - 1) <= 0.3
+    rows = sweep.run(spec)
+    assert len(rows) == 4 and all(r["status"] == "completed" for r in rows)
+
+
+@pytest.mark.parametrize("key, value, needle", [
+    ("joints", {"theta1": 0.1}, "joints.theta1 = 0.1: unknown key (allowed: base_yaw, shoulder, elbow)"),
+    ("mismatch", {"base_yaw": 0.1}, "mismatch.base_yaw = 0.1: unknown key (allowed: quadrotor, shoulder, elbow)"),
+])
+def test_per_joint_tables_name_the_model(key, value, needle):
+    import tomllib
+    d = tomllib.loads((sweep.SWEEP_DIR / "three-joint-smoke.toml").read_text())
+    if key == "joints":
+        d["scenario"][0]["initial"]["joints"] = value
+    else:
+        d["scenario"][0]["mismatch"] = value
+    with pytest.raises(sweep.SweepError) as e:
+        sweep.parse_spec(d, src="spec.toml")
+    assert needle in str(e.value) and len(str(e.value).splitlines()) == 1
+
+
+def test_mismatch_keeps_a_slender_link_physical():
+    """Independent diagonal factors on a rod (I_zz << I_xx = I_yy) can break the triangle
+    inequality; the factors are pulled toward their mean just enough, and a valid draw
+    is left exactly as drawn."""
+    nominal = {"m0": 1.0, "I0xx": 1e-3, "I0yy": 1e-3, "I0zz": 1e-4, "I0xy": 0.0, "I0xz": 0.0, "I0yz": 0.0}
+    bad = {"m0": 1.1, "I0xx": 1.3, "I0yy": 0.7, "I0zz": 0.7}      # 1.3e-3 > 0.7e-3 + 0.07e-3
+    assert not sweep._physical(sweep._inertia(nominal, "0", [1.3, 0.7, 0.7]))
+    p = sweep._plant_params(bad, nominal)
+    J = np.diag([p["I0xx"], p["I0yy"], p["I0zz"]])
+    assert sweep._physical(J) and p["m0"] == 1.1 and p["I0xx"] > p["I0yy"]
+    good = {"m0": 1.0, "I0xx": 1.0, "I0yy": 1.05, "I0zz": 1.2}
+    assert sweep._plant_params(good, nominal) == {k: nominal[k] * f for k, f in good.items()}
