@@ -99,3 +99,29 @@ def test_example_mission_converges(name):
     assert np.abs(r["q"][-1, 6:] - r["zeta_ref"][-1, 3:]).max() <= 0.02
     assert all(v for v in m["gain_conditions"].values() if isinstance(v, bool))
     assert set(m["settling_time_per_axis"]) == {"roll", "pitch", "yaw", *S.joint_names}
+
+
+def test_a_mission_runs_on_a_model_given_by_file_or_directory(tmp_path):
+    """simulate(mission, model=...) re-validates the mission for that model: its derived
+    directory gives the same run as its file; a model whose joints the mission does not
+    name is one error line listing the model's joints."""
+    name = "three-joint-point-stabilization"
+    S = system(missions.load(name).model)
+    a = simulate(name, duration=0.2)
+    b = simulate(name, duration=0.2, model=S.directory)
+    assert np.array_equal(a["q"], b["q"])
+    with pytest.raises(missions.MissionError) as e:
+        simulate("point-stabilization", duration=0.2, model=ROOT / "models" / "three_joint.toml")
+    msg = str(e.value)
+    assert len(msg.splitlines()) == 1 and "base_yaw" in msg and "theta1" in msg
+
+
+def test_cli_simulate_takes_a_model(tmp_path, capsys):
+    from runtime.__main__ import main
+    code = main(["simulate", "point-stabilization", "--model", str(ROOT / "models" / "tilted.toml"),
+                 "--out", str(tmp_path), "--no-figures", "--duration", "0.1"])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "tilt1" in err
+    code = main(["simulate", "three-joint-point-stabilization", "--model", str(ROOT / "models" / "three_joint.toml"),
+                 "--out", str(tmp_path), "--no-figures", "--duration", "0.1"])
+    assert code == 0 and (tmp_path / "three-joint-point-stabilization.npz").is_file()
