@@ -21,7 +21,7 @@ from formats import model_file as MF
 from formats import validation as V
 
 from .controller import ControllerConfigError, ControllerOptions, parse_controller
-from .references import Polynomials, Reference, Waypoints, setpoint
+from .references import BLENDS, DEFAULT_BLEND, Polynomials, Reference, Waypoints, setpoint
 
 ROOT = Path(__file__).resolve().parent.parent
 MISSION_DIR = ROOT / "missions"
@@ -58,6 +58,7 @@ class Mission:
     times: np.ndarray | None         # waypoint arrival times (k + 1 with start="initial")
     start: str | None                # "initial": p0 from the initial CoM
     shape_poly: tuple                # yaw, then each joint: polynomial coefficients
+    blend: str = DEFAULT_BLEND       # waypoint segments: "nonic" (C^4) | "quintic" (the paper's)
     controller: ControllerOptions = field(default_factory=ControllerOptions)
     plant: str = "coupled"
     method: str = "rk4"
@@ -87,7 +88,7 @@ class Mission:
         pts = self.ee_points
         if self.start == "initial":
             pts = np.vstack([np.asarray(ee_start, float)[None], pts])
-        return Reference(Waypoints(points=pts, times=np.asarray(self.times, float)), shape)
+        return Reference(Waypoints(points=pts, times=np.asarray(self.times, float), blend=self.blend), shape)
 
     def disturbance_at(self, t: np.ndarray) -> np.ndarray:
         """tau_dL at times t as an (n, 3) array (a callable may vary in time)."""
@@ -184,7 +185,15 @@ def model_link_joints(src: str, field_name: str, model) -> tuple[str, ...]:
         raise MissionError(f"{src}: {field_name} = {str(model)!r}: {e}") from None
 
 
+def _blend(src, value):
+    if value not in BLENDS:
+        _fail(src, "reference.blend", value, f"must be one of {', '.join(BLENDS)} (nonic: C^4, the default; "
+              "quintic: the paper's minimum-jerk, C^2)")
+    return value
+
+
 def _joints(src, value, names):
+
 
     """initial.joints: a list in joint order or a table keyed by joint name."""
     if isinstance(value, dict):
@@ -209,14 +218,14 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
     ini, dist, ref = data["initial"], data["disturbance"], data["reference"]
     _keys(src, "initial", ini, ("com", "attitude", "joints"))
     _keys(src, "disturbance", dist, ("locked",))
-    _keys(src, "reference", ref, ("kind", "end_effector", "yaw", *joint_names), ("times", "start"))
+    _keys(src, "reference", ref, ("kind", "end_effector", "yaw", *joint_names), ("times", "start", "blend"))
     kind = ref["kind"]
     if kind not in ("setpoint", "waypoints"):
         _fail(src, "reference.kind", kind, "must be one of setpoint, waypoints")
     times, start = None, None
     if kind == "setpoint":
         pts = _vec(src, "reference.end_effector", ref["end_effector"], 3)[None]
-        for k in ("times", "start"):
+        for k in ("times", "start", "blend"):
             if k in ref:
                 _fail(src, f"reference.{k}", ref[k], "only allowed with kind = \"waypoints\"")
     else:
@@ -274,7 +283,8 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
         controller=ctrl, plant=plant, method=method,
         dt=dt,
         substeps=substeps, source=src,
-        model=None if model is None else str(model), joint_names=tuple(joint_names), data=data)
+        model=None if model is None else str(model), joint_names=tuple(joint_names), data=data,
+        blend=_blend(src, ref.get("blend", DEFAULT_BLEND)))
 
 
 

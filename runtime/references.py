@@ -13,7 +13,9 @@ Row layout of ``Reference.sample`` (``reference_columns(1 + n)`` = 15 + 5 (1 + n
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
 
 import numpy as np
 
@@ -34,10 +36,31 @@ def _derivative_coefficients(coefficients) -> list[np.ndarray]:
     return [P.polyder(c, k) if k < c.size else np.zeros(1) for k in range(ORDERS)]
 
 
-# s(v) = 10 v^3 - 15 v^4 + 6 v^5 (paper eq. path parameterization), differentiated by
-# numpy.polynomial rather than typed; evaluated by Horner's rule (``horner``: polyval's
-# operations in place), ~10x faster than Polynomial objects on a mission's 20k-row grids.
-_BLEND = _derivative_coefficients([0, 0, 0, 10, -15, 6])
+def rest_to_rest(order: int) -> np.ndarray:
+    """Coefficients (lowest first) of the polynomial s on [0, 1] of degree 2 order + 1 with
+    s(0) = 0, s(1) = 1 and derivatives 1..order zero at both ends: a rest-to-rest blend
+    whose derivatives up to ``order`` are continuous across junctions and holds.  The
+    unique such polynomial is v^(r+1) sum_k binom(r + k, k) (1 - v)^k (r = order),
+    expanded in integers (exact; tests/test_controller.py checks the conditions): order 2
+    is the paper's minimum-jerk quintic 10 v^3 - 15 v^4 + 6 v^5 (eq. path
+    parameterization), order 4 the nonic 126 v^5 - 420 v^6 + 540 v^7 - 315 v^8 + 70 v^9."""
+    P = np.polynomial.polynomial
+    acc = np.zeros(1, dtype=np.int64)
+    for k in range(order + 1):
+        acc = P.polyadd(acc, math.comb(order + k, k) * P.polypow(np.array([1, -1], dtype=np.int64), k))
+    v_power = np.r_[np.zeros(order + 1, dtype=np.int64), 1]          # v^(r+1)
+    return P.polymul(v_power, acc).astype(float)
+
+
+# The blends a waypoint reference may use: the controller differentiates the reference
+# up to the 4th order (desired attitude and its second derivative), so only "nonic" is
+# continuous in everything it uses; "quintic" is the paper's (C^2: jerk and snap jump at
+# every junction, docs/reproduction.md).  Derivatives by numpy.polynomial; evaluated by
+# Horner's rule (``horner``: polyval's operations in place), ~10x faster than Polynomial
+# objects on a mission's 20k-row grids.
+BLENDS = {"nonic": 4, "quintic": 2}
+DEFAULT_BLEND = "nonic"
+_BLEND_DERIVATIVES = {name: _derivative_coefficients(rest_to_rest(order)) for name, order in BLENDS.items()}
 
 
 def horner(c: np.ndarray, t: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -59,22 +82,30 @@ def horner(c: np.ndarray, t: np.ndarray, out: np.ndarray | None = None) -> np.nd
     return out
 
 
-def min_jerk_blend(s: np.ndarray) -> np.ndarray:
-    """s(v) and its derivatives 1..4 in v, as a (5, n) array."""
+def blend(s: np.ndarray, name: str = DEFAULT_BLEND) -> np.ndarray:
+    """The blend ``name`` (BLENDS) and its derivatives 1..4 in v at s, as a (5, n) array."""
     s = np.asarray(s, dtype=float)
-    out = np.empty((len(_BLEND), s.size))
-    for k, c in enumerate(_BLEND):
+    coefs = _BLEND_DERIVATIVES[name]
+    out = np.empty((len(coefs), s.size))
+    for k, c in enumerate(coefs):
         horner(c, s.ravel(), out[k])
-    return out.reshape((len(_BLEND),) + s.shape)
+    return out.reshape((len(coefs),) + s.shape)
+
+
+def min_jerk_blend(s: np.ndarray) -> np.ndarray:
+    """The paper's minimum-jerk quintic and its derivatives 1..4 (blend "quintic")."""
+    return blend(s, "quintic")
 
 
 @dataclass(frozen=True)
 class Waypoints:
-    """Rest-to-rest minimum-jerk quintic segments p_i -> p_{i+1} over [t_i, t_{i+1}]
-    (paper eq. minjerk with its boundary conditions).  Before t_0 the reference holds
-    p_0, after the last time it holds the last waypoint."""
+    """Rest-to-rest segments p_i -> p_{i+1} over [t_i, t_{i+1}], each p_i + s(v) (p_{i+1} - p_i)
+    with the blend s of ``blend`` (BLENDS: "nonic", C^4, default; "quintic", the paper's
+    eq. minjerk).  Before t_0 the reference holds p_0, after the last time it holds the
+    last waypoint."""
     points: np.ndarray     # (k, 3)
     times: np.ndarray      # (k,), strictly increasing
+    blend: str = DEFAULT_BLEND
 
     def sample(self, t: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """(n, 5, 3): position and derivatives 1..4 at times t (written into `out` if given)."""
@@ -90,7 +121,7 @@ class Waypoints:
         v = np.clip((t - T[seg]) / dT, 0.0, 1.0)
         inside = (t >= T[0]) & (t <= T[-1])
         rate = np.where(inside, 1.0 / dT, 0.0)      # d v / d t; zero on the holds
-        S = min_jerk_blend(v)                       # (5, n)
+        S = blend(v, self.blend)                    # (5, n)
         dP = P[seg + 1] - P[seg]                    # (n, 3)
         scale = S.copy()
         for k in range(1, ORDERS):                  # chain rule: d^k/dt^k = rate^k d^k/dv^k

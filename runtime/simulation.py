@@ -425,7 +425,7 @@ _CACHE_LOCK = threading.Lock()
 def _reference_key(reference) -> tuple:
     ee, sh = reference.end_effector, reference.shape
     pts, times = np.asarray(ee.points, float), np.asarray(ee.times, float)
-    return (type(ee).__name__, pts.shape, pts.tobytes(), times.tobytes(), type(sh).__name__,
+    return (type(ee).__name__, getattr(ee, "blend", None), pts.shape, pts.tobytes(), times.tobytes(), type(sh).__name__,
             repr(sh.coefficients))
 
 
