@@ -193,8 +193,6 @@ def _blend(src, value):
 
 
 def _joints(src, value, names):
-
-
     """initial.joints: a list in joint order or a table keyed by joint name."""
     if isinstance(value, dict):
         _keys(src, "initial.joints", value, names)
