@@ -45,7 +45,8 @@ class Kernel:
     outputs: tuple
     public: bool = True   # False: an internal helper (static in C)
     leaves: tuple = ()    # (symbol, expression) the outputs may refer to, in order
-    cse_leaves: bool = False  # True: the needed leaves join the outputs' CSE
+    cse_leaves: bool = False  # True: the needed leaves join the outputs' CSE (where the leaves'
+                              # velocity products share much; the Christoffel kernels gain little)
 
 
 def q_arg(layout, name="q"):
@@ -137,11 +138,12 @@ def build_kernels(model) -> list[Kernel]:
                                        for i, (ix, e) in enumerate(ref.entries)))
     kernels = [
         Kernel("mass_matrix", "M(q), eq. (9): the Hessian of the kinetic energy in q'.",
-               (q, p), (matrix_output("M", f["M"], symmetric=True),)),
+               (q, p), (matrix_output("M", f["M"], symmetric=True),), cse_leaves=True),
         Kernel("coriolis_matrix", "C(q, q') of eq. (9), from the Christoffel symbols of M.",
                (q, qd, p), (matrix_output("C", f["C"]),)),
         Kernel("gravity", "G(q) = dU/dq, eq. (9), z up.", (q, p), (vector_output("G", f["G"]),)),
-        Kernel("bias", "h = C(q, q') q' + G(q), eq. (9).", (q, qd, p), (vector_output("h", f["h"]),)),
+        Kernel("bias", "h = C(q, q') q' + G(q), eq. (9).", (q, qd, p), (vector_output("h", f["h"]),),
+               cse_leaves=True),
         Kernel("locked_map", "N(zeta) = -Mt12 / m, eq. (17).", (zeta, p), (matrix_output("N", f["N"]),)),
         Kernel("B", f"B(zeta) = [[I3, N], [0, I{ns}]], q' = B nu, eq. (20).", (zeta, p),
                (matrix_output("B", f["B"]),)),
@@ -150,7 +152,7 @@ def build_kernels(model) -> list[Kernel]:
         Kernel("shape_coriolis_matrix", "C_S(zeta, zeta'), the Christoffel matrix of M_S, eq. (25).",
                (zeta, zeta_dot_arg(L), p), (matrix_output("C_S", f["C_S"]),)),
         Kernel("locked_map_rate", "N'(zeta, zeta') zeta' (the B' nu term of q'' = B nu' + B' nu).",
-               (zeta, zeta_dot_arg(L), p), (vector_output("Ndot_zd", f["Ndot_zd"]),)),
+               (zeta, zeta_dot_arg(L), p), (vector_output("Ndot_zd", f["Ndot_zd"]),), cse_leaves=True),
         Kernel("attitude", "R0(Phi) = Rz(phi_y) Ry(phi_p) Rx(phi_r), Appendix A.", (zeta,),
                (matrix_output("R0", f["R0"]),)),
         Kernel("euler_rate_map", "T(Phi): body angular velocity omega_b = T(Phi) Phi', eq. (equ:angu_velocity).",
