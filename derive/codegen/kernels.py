@@ -161,6 +161,9 @@ def build_kernels(model) -> list[Kernel]:
                (vector_output("eta_qm", f["eta_qm"]),)),
         Kernel("end_effector", "eta_ee(q), the end effector (Algorithm 1, line 6).", (q, p),
                (vector_output("eta_ee", f["eta_ee"]),)),
+        Kernel("chain_points", f"The arm's chain in the inertial frame: [eta0, joint origins 1..{nq - 6}, eta_ee]\n"
+               " * as columns (drawing the arm; kinematics of Appendix A).", (q, p),
+               (matrix_output("P", f["chain_points"]),)),
         Kernel("end_effector_jacobian", "J_ee = d eta_ee / dq.", (q, p),
                (matrix_output("J_ee", f["J_ee"]),)),
         Kernel("system_com_jacobian", "J_qm = d eta_qm / dq.", (q, p),

@@ -449,6 +449,7 @@ def forms(model):
     eta0 = sp.Matrix([_sym("x"), _sym("y"), _sym("z")])
     eta_qm = eta0 + w * (ch.R0 * ch.cbar)
     eta_ee = eta0 + ch.R0 * ch.p_ee
+    chain_points = sp.Matrix.hstack(eta0, *[eta0 + ch.R0 * ch.o[j] for j in range(n)], eta_ee)
     J_ee = sp.eye(3).row_join(sp.Matrix.hstack(*[dR * ch.p_ee for dR in ch.dR0]))
     J_ee = J_ee.row_join(ch.R0 * sp.Matrix.hstack(*[_cross(ch.z[j], ch.p_ee - ch.o[j]) for j in range(n)]))
     J_qm = sp.eye(3).row_join(sp.Matrix.hstack(*[w * (dR * ch.cbar) for dR in ch.dR0]))
@@ -469,5 +470,5 @@ def forms(model):
     C = christoffel_matrix(M, dM, qd)
     C_S = christoffel_matrix(M_S, dM_S, qd[3:nq])
     return dict(leaves=tuple(ch.leaves.defs), M=M, C=C, G=G, h=h, N=N, B=B, M_S=M_S, C_S=C_S, Ndot_zd=-w * (ch.R0 * ch.abar),
-                R0=ch.R0, T=ch.T, eta_qm=eta_qm, eta_ee=eta_ee, J_ee=J_ee, J_qm=J_qm,
+                R0=ch.R0, T=ch.T, eta_qm=eta_qm, eta_ee=eta_ee, J_ee=J_ee, J_qm=J_qm, chain_points=chain_points,
                 ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee), qdd=qdd)

@@ -94,6 +94,8 @@ def expected(d, extra):
         "euler_rate_map": {"T": v(kin.T)},
         "system_com": {"eta_qm": v(kin.eta_qm)},
         "end_effector": {"eta_ee": v(kin.eta_ee)},
+        "chain_points": {"P": v(np.column_stack([kin.eta0, *(A.canon(kin.eta0 + kin.R0 @ o) for o in kin.origins),
+                                                 kin.eta_ee]))},
         "end_effector_jacobian": {"J_ee": v(point_jacobian(kin.eta_ee, A))},
         "system_com_jacobian": {"J_qm": v(point_jacobian(kin.eta_qm, A))},
         "com_reference": {"eta_qm_d": v(eta_ee_d + dec.ee_offset)},

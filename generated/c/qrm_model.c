@@ -1900,6 +1900,62 @@ void qrm_end_effector(const double *q, const double *p, double *eta_ee)
     eta_ee[2] = c_phi_p*c_phi_r*k_ee_2 + c_phi_p*k_ee_1*s_phi_r - k_ee_0*s_phi_p + z;
 }
 
+/* The arm's chain in the inertial frame: [eta0, joint origins 1..2, eta_ee]
+ * as columns (drawing the arm; kinematics of Appendix A).
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   P[12]: 3x4 row-major (output)
+ */
+void qrm_chain_points(const double *q, const double *p, double *P)
+{
+    /* 42 operations after CSE */
+    double qrm_ang[5], qrm_sin[5], qrm_cos[5];
+    qrm_ang[0] = q[3];
+    qrm_ang[1] = q[4];
+    qrm_ang[2] = q[5];
+    qrm_ang[3] = q[6];
+    qrm_ang[4] = q[7];
+    qrm__sincos(5, qrm_ang, qrm_sin, qrm_cos);
+    const double x = q[0];
+    const double y = q[1];
+    const double z = q[2];
+    const double s_phi_r = qrm_sin[0];
+    const double c_phi_r = qrm_cos[0];
+    const double s_phi_p = qrm_sin[1];
+    const double c_phi_p = qrm_cos[1];
+    const double s_phi_y = qrm_sin[2];
+    const double c_phi_y = qrm_cos[2];
+    const double s_theta1 = qrm_sin[3];
+    const double c_theta1 = qrm_cos[3];
+    const double s_theta2 = qrm_sin[4];
+    const double c_theta2 = qrm_cos[4];
+    const double l = p[14];
+    const double k_Q0_00 = c_theta1;
+    const double k_Q0_10 = s_theta1;
+    const double k_Q1_02 = k_Q0_00*s_theta2;
+    const double k_Q1_12 = k_Q0_10*s_theta2;
+    const double k_Q1_22 = c_theta2;
+    const double k_ee_0 = -k_Q1_02*l;
+    const double k_ee_1 = -k_Q1_12*l;
+    const double k_ee_2 = -k_Q1_22*l;
+    const double t0 = c_phi_p*k_ee_0;
+    const double t1 = s_phi_r*s_phi_y;
+    const double t2 = c_phi_r*c_phi_y;
+    const double t3 = c_phi_r*s_phi_y;
+    P[0] = x;
+    P[1] = x;
+    P[2] = x;
+    P[3] = c_phi_y*t0 + k_ee_1*(c_phi_y*s_phi_p*s_phi_r - t3) + k_ee_2*(s_phi_p*t2 + t1) + x;
+    P[4] = y;
+    P[5] = y;
+    P[6] = y;
+    P[7] = k_ee_1*(s_phi_p*t1 + t2) + k_ee_2*(-c_phi_y*s_phi_r + s_phi_p*t3) + s_phi_y*t0 + y;
+    P[8] = z;
+    P[9] = z;
+    P[10] = z;
+    P[11] = c_phi_p*c_phi_r*k_ee_2 + c_phi_p*k_ee_1*s_phi_r - k_ee_0*s_phi_p + z;
+}
+
 /* J_ee = d eta_ee / dq.
  *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
  *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g

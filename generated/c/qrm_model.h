@@ -121,6 +121,14 @@ void qrm_system_com(const double *q, const double *p, double *eta_qm);
  */
 void qrm_end_effector(const double *q, const double *p, double *eta_ee);
 
+/* The arm's chain in the inertial frame: [eta0, joint origins 1..2, eta_ee]
+ * as columns (drawing the arm; kinematics of Appendix A).
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   P[12]: 3x4 row-major (output)
+ */
+void qrm_chain_points(const double *q, const double *p, double *P);
+
 /* J_ee = d eta_ee / dq.
  *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
  *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g

@@ -35,6 +35,7 @@ SIGNATURES = (
     ("euler_rate_map", (("zeta", 5), ), (("T", 3, 3), )),
     ("system_com", (("q", 8), ("p", 16), ), (("eta_qm", 3, 1), )),
     ("end_effector", (("q", 8), ("p", 16), ), (("eta_ee", 3, 1), )),
+    ("chain_points", (("q", 8), ("p", 16), ), (("P", 3, 4), )),
     ("end_effector_jacobian", (("q", 8), ("p", 16), ), (("J_ee", 3, 8), )),
     ("system_com_jacobian", (("q", 8), ("p", 16), ), (("J_qm", 3, 8), )),
     ("com_reference", (("eta_ee_d", 3), ("zeta_d", 5), ("p", 16), ), (("eta_qm_d", 3, 1), )),
@@ -1683,6 +1684,51 @@ def _end_effector(q, p):
     eta_ee[1, 0] = k_ee_1*(s_phi_p*t1 + t2) + k_ee_2*(-c_phi_y*s_phi_r + s_phi_p*t3) + s_phi_y*t0 + y
     eta_ee[2, 0] = c_phi_p*c_phi_r*k_ee_2 + c_phi_p*k_ee_1*s_phi_r - k_ee_0*s_phi_p + z
     return densify(eta_ee)
+
+
+def _chain_points(q, p):
+    """The arm's chain in the inertial frame: [eta0, joint origins 1..2, eta_ee]
+ * as columns (drawing the arm; kinematics of Appendix A)."""
+    x = q[0]
+    y = q[1]
+    z = q[2]
+    s_phi_r = sin(q[3])
+    c_phi_r = cos(q[3])
+    s_phi_p = sin(q[4])
+    c_phi_p = cos(q[4])
+    s_phi_y = sin(q[5])
+    c_phi_y = cos(q[5])
+    s_theta1 = sin(q[6])
+    c_theta1 = cos(q[6])
+    s_theta2 = sin(q[7])
+    c_theta2 = cos(q[7])
+    l = p[14]
+    k_Q0_00 = c_theta1
+    k_Q0_10 = s_theta1
+    k_Q1_02 = k_Q0_00*s_theta2
+    k_Q1_12 = k_Q0_10*s_theta2
+    k_Q1_22 = c_theta2
+    k_ee_0 = -k_Q1_02*l
+    k_ee_1 = -k_Q1_12*l
+    k_ee_2 = -k_Q1_22*l
+    t0 = c_phi_p*k_ee_0
+    t1 = s_phi_r*s_phi_y
+    t2 = c_phi_r*c_phi_y
+    t3 = c_phi_r*s_phi_y
+    P = SX(3, 4)
+    P[0, 0] = x
+    P[0, 1] = x
+    P[0, 2] = x
+    P[0, 3] = c_phi_y*t0 + k_ee_1*(c_phi_y*s_phi_p*s_phi_r - t3) + k_ee_2*(s_phi_p*t2 + t1) + x
+    P[1, 0] = y
+    P[1, 1] = y
+    P[1, 2] = y
+    P[1, 3] = k_ee_1*(s_phi_p*t1 + t2) + k_ee_2*(-c_phi_y*s_phi_r + s_phi_p*t3) + s_phi_y*t0 + y
+    P[2, 0] = z
+    P[2, 1] = z
+    P[2, 2] = z
+    P[2, 3] = c_phi_p*c_phi_r*k_ee_2 + c_phi_p*k_ee_1*s_phi_r - k_ee_0*s_phi_p + z
+    return densify(P)
 
 
 def _end_effector_jacobian(q, p):
