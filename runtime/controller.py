@@ -436,7 +436,7 @@ def _shape_law(S: System, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, 
     """tau_S = C_S(-lambda_s e_y1 + y1d') - N^T tau_hat + M_S y1d'' - M_S lambda_s e_y1'
     - K_s S_s (eq. ps_shape_ctrl) and y1d''."""
     M_S = S.functions["shape_mass_matrix"](zeta, p)
-    C_S = coriolis_products(S, zeta, zeta_dot, p)
+    C_S = coriolis_products(S, zeta, zeta_dot, p, N)
     lam_s = ca.diag(ca.DM(opts.gains.lambda_s))
     K_s = ca.diag(ca.DM(opts.gains.K_s))
     # tau_S without its M_S y1d'' feed-forward (that term is added below).
@@ -488,17 +488,54 @@ def _vehicle(S: System, L, tau_S, N, phi, p, opts, actuators) -> dict:
 
 
 
-def coriolis_products(S: System, zeta, a, p):
-    """v -> C_S(zeta, a) v with the generated Christoffel matrix (eq. bar_C), formed once
-    for the two products the shape law takes.  (The product by AD of M_S costs more for
-    two products: 2518 against 971 SX instructions on the paper's arm, 14.9k against
-    12.8k on the 6-joint arm.)"""
-    C = S.functions["shape_coriolis_matrix"](zeta, a, p)
-    return lambda v: C @ v
+def coriolis_products(S: System, zeta, a, p, N):
+    """v -> C_S(zeta, a) v for the shape law's two products (a = zeta'), in the cheaper of
+    two exact forms for this model (``_coriolis_form``):
+
+      * "matrix": the generated Christoffel matrix C_S(zeta, a) (eq. bar_C) times v;
+      * "polarization": C_S(zeta, a) v is symmetric bilinear in (a, v) (Christoffel
+        symbols), so C_S(a) v = [Q(a + v) - Q(a - v)] / 4 with Q(v) = C_S(v) v, and
+        Q(v) = [B^T h(q, B nu)]_shape for nu = (0, v) (lemma B^T(M B' + C B) =
+        blockdiag(0, C_S); the M B' term's shape rows cancel since M12 = -m N, and B^T G
+        has no shape rows): the generated bias at q' = [N v; v].  Three bias evaluations
+        instead of the 9 x 9 Christoffel matrix: 3.9k against 13.1k SX instructions on
+        the 6-joint arm (equal to 5e-15 relative, tests/test_controller.py).
+    The product with a itself (the yaw-acceleration prediction's C_S zeta') is Q(a)."""
+    return _products(S, _coriolis_form(S), zeta, a, p, N)
 
 
-def _yaw_acceleration(
-M_S, C_S, N, tau_S0, zeta_dot, tau_hat, yaw_d_ddot):
+def _products(S: System, form: str, zeta, a, p, N):
+    F = S.functions
+    if form == "matrix":
+        C = F["shape_coriolis_matrix"](zeta, a, p)
+        return lambda v: C @ v
+    q = ca.vertcat(ca.SX.zeros(3), zeta)
+
+    def Q(v):
+        h = F["bias"](q, ca.vertcat(N @ v, v), p)
+        return N.T @ h[0:3] + h[3:]
+    Qa = Q(a)
+    return lambda v: Qa if v is a else 0.25 * (Q(a + v) - Q(a - v))
+
+
+@lru_cache(maxsize=None)
+def _coriolis_form(S: System) -> str:
+    """"matrix" or "polarization", whichever takes fewer SX instructions for the shape
+    law's two products on this model (paper's arm: 1109 against 1154; 3-joint arm 2544
+    against 2046; 6-joint 13054 against 3879)."""
+    n = S.ns
+    zeta, a, b = ca.SX.sym("zeta", n), ca.SX.sym("a", n), ca.SX.sym("b", n)
+    p = ca.SX.sym("p", S.n_params)
+    N = S.functions["locked_map"](zeta, p)
+    cost = {}
+    for form in ("matrix", "polarization"):
+        prod = _products(S, form, zeta, a, p, N)
+        outs = ca.vertcat(prod(b), prod(a), ca.vec(N))
+        cost[form] = ca.Function("c", [zeta, a, b, p], [ca.cse(outs)]).n_instructions()
+    return min(cost, key=cost.get)
+
+
+def _yaw_acceleration(M_S, C_S, N, tau_S0, zeta_dot, tau_hat, yaw_d_ddot):
     """The measured yaw's acceleration, predicted by the controller's shape model.
 
     With tau_S = tau_S0 + M_S y1d'' the shape dynamics M_S zeta'' + C_S zeta' =

@@ -169,3 +169,23 @@ def test_bad_controller_field_is_named():
             "controller": {"K_l_bar": [1, -2, 3]}}
     with pytest.raises(MissionError, match=r"controller\.K_l_bar = \[1, -2, 3\]: must be a list of 3 positive"):
         parse(data)
+
+
+@pytest.mark.parametrize("model", [None, "models/six_joint.toml"])
+def test_both_coriolis_product_forms_equal_the_christoffel_matrix(model):
+    """The shape law's C_S(zeta, a) v, by the generated matrix and by polarization of the
+    generated bias (C_S(a) v = [Q(a + v) - Q(a - v)] / 4, Q(v) = [B^T h(q, [N v; v])]_shape),
+    equals shape_coriolis_matrix(zeta, a) @ v, and Q(a) = C_S(a) a."""
+    Sm = system(model)
+    F, n = Sm.functions, Sm.ns
+    z, a, v, p = (ca.SX.sym(k, m) for k, m in (("z", n), ("a", n), ("v", n), ("p", Sm.n_params)))
+    N = F["locked_map"](z, p)
+    for form in ("matrix", "polarization"):
+        prod = C._products(Sm, form, z, a, p, N)
+        f = ca.Function("f", [z, a, v, p], [prod(v), prod(a)])
+        for _ in range(3):
+            zeta, av, vv = RNG.normal(size=(3, n))
+            Cm = np.asarray(F["shape_coriolis_matrix"](zeta, av, Sm.default_params))
+            got_v, got_a = (np.asarray(x).ravel() for x in f(zeta, av, vv, Sm.default_params))
+            assert np.allclose(got_v, Cm @ vv, rtol=1e-12, atol=1e-12 * np.abs(Cm).max())
+            assert np.allclose(got_a, Cm @ av, rtol=1e-12, atol=1e-12 * np.abs(Cm).max())
