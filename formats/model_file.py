@@ -34,6 +34,14 @@ MODEL_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 JOINT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,31}")
 
 
+# Every physical quantity of a model (SI units) is 0 where stated or has a magnitude in
+# [PHYSICAL_MIN, PHYSICAL_MAX]: the products and squares the closed loop forms (w^2,
+# m l^2, K_s / I, A^-1) then stay far inside double range.  A link inertia of 1e-308
+# (M_S singular to double precision) or a rotor speed of 1e308 (w^2 = inf) is refused.
+PHYSICAL_MIN, PHYSICAL_MAX = 1e-9, 1e9
+PHYSICAL_RULE = f"must be in [{PHYSICAL_MIN:g}, {PHYSICAL_MAX:g}] (SI units: the physical range this toolchain computes in)"
+
+
 class ModelFileError(ValueError):
     """A model file is malformed; the message names field, value and rule."""
 
@@ -155,11 +163,35 @@ _number = partial(V.number, ModelFileError)
 _vec3 = partial(V.vector, ModelFileError, n=3)
 
 
+def _physical(src, path, v, zero_ok=False) -> float:
+    """A positive quantity (or, zero_ok, a non-negative one) within the physical range."""
+    x = _number(src, path, v, positive=not zero_ok, nonneg=zero_ok)
+    if x != 0 and not PHYSICAL_MIN <= x <= PHYSICAL_MAX:
+        _fail(src, path, v, PHYSICAL_RULE + (" or 0" if zero_ok else ""))
+    return x
+
+
+def _coordinate(src, path, v) -> float:
+    x = _number(src, path, v)
+    if abs(x) > PHYSICAL_MAX:
+        _fail(src, path, v, f"must be in [-{PHYSICAL_MAX:g}, {PHYSICAL_MAX:g}] (SI units)")
+    return x
+
+
+def _position(src, path, v) -> tuple[float, float, float]:
+    """A 3-vector of positions, each within the physical range."""
+    vec = _vec3(src, path, v)
+    for i, x in enumerate(vec):
+        _coordinate(src, f"{path}[{i}]", x)
+    return vec
+
+
 def _inertia(src, path, v):
-    """A physical inertia tensor: symmetric, positive-definite, triangle inequality."""
+    """A physical inertia tensor: symmetric, positive-definite, triangle inequality,
+    principal moments within the physical range."""
     if not isinstance(v, list) or len(v) != 3 or any(not isinstance(r, list) or len(r) != 3 for r in v):
         _fail(src, path, v, "must be a 3x3 list of lists")
-    J = np.array([[_number(src, f"{path}[{i}][{j}]", x) for j, x in enumerate(r)]
+    J = np.array([[_coordinate(src, f"{path}[{i}][{j}]", x) for j, x in enumerate(r)]
                   for i, r in enumerate(v)])
     scale = max(np.abs(J).max(), 1e-300)
     if np.abs(J - J.T).max() > 1e-12 * scale:
@@ -170,14 +202,16 @@ def _inertia(src, path, v):
     a, b, c = ev
     if a + b < c * (1 - 1e-12):
         _fail(src, path, v, f"principal moments {ev.tolist()} violate the triangle inequality (each must be <= the sum of the other two)")
+    if a < PHYSICAL_MIN or c > PHYSICAL_MAX:
+        _fail(src, path, v, f"principal moments {ev.tolist()} {PHYSICAL_RULE}")
     return tuple(tuple(float(x) for x in r) for r in J)
 
 
 def _link(src, path, t):
     _keys(src, path, t, ("mass", "inertia", "com"))
-    return Link(mass=_number(src, f"{path}.mass", t["mass"], positive=True),
+    return Link(mass=_physical(src, f"{path}.mass", t["mass"]),
                 inertia=_inertia(src, f"{path}.inertia", t["inertia"]),
-                com=_vec3(src, f"{path}.com", t["com"]))
+                com=_position(src, f"{path}.com", t["com"]))
 
 
 def check_name(error_cls, src, path, name, pattern=JOINT_NAME, reserved=()):
@@ -200,7 +234,7 @@ def _joint(src, path, t, first):
         _fail(src, f"{path}.axis", list(axis), f"must be a unit vector (norm is {norm!r}, allowed 1 +- 1e-12)")
     if first and "origin" in t:
         _fail(src, f"{path}.origin", t["origin"], "the first joint's origin is [arm] mount (remove origin)")
-    origin = _vec3(src, f"{path}.origin", t["origin"]) if "origin" in t else (0.0, 0.0, 0.0)
+    origin = _position(src, f"{path}.origin", t["origin"]) if "origin" in t else (0.0, 0.0, 0.0)
     link = _link(src, f"{path}.link", t["link"]) if "link" in t else None
     return Joint(name=name, axis=axis, origin=origin, link=link)
 
@@ -224,20 +258,55 @@ def parse(data: dict, src: str = "<memory>", digest: str = "") -> Model:
         # A joint with nothing massive beyond it has no inertia: M would be singular.
         _fail(src, f"arm.joints[{len(parsed) - 1}]", names[-1],
               "the last joint must carry a link (else M is singular)")
-    mount = _vec3(src, "arm.mount", arm["mount"])
+    mount = _position(src, "arm.mount", arm["mount"])
     parsed = (dataclasses.replace(parsed[0], origin=mount), *parsed[1:])
     return Model(
         name=data["name"],
-        gravity=_number(src, "gravity", data["gravity"], nonneg=True),
-        mass=_number(src, "quadrotor.mass", quad["mass"], positive=True),
+        gravity=_physical(src, "gravity", data["gravity"], zero_ok=True),
+        mass=_physical(src, "quadrotor.mass", quad["mass"]),
         inertia=_inertia(src, "quadrotor.inertia", quad["inertia"]),
         mount=mount,
-        length=_number(src, "arm.length", arm["length"], positive=True),
-        end_effector=_vec3(src, "arm.end_effector", arm["end_effector"]),
+        length=_physical(src, "arm.length", arm["length"]),
+        end_effector=_position(src, "arm.end_effector", arm["end_effector"]),
         joints=parsed,
-        actuators=Actuators(**{k: _number(src, f"actuators.{k}", act[k], positive=True)
-                               for k in _ACTUATOR_KEYS}),
+        actuators=check_actuators(src, "actuators", {k: act[k] for k in _ACTUATOR_KEYS}),
         source=src, digest=digest)
+
+
+def check_actuators(src, path, values) -> Actuators:
+    """The [actuators] limits (a table or an Actuators record): each positive, within the
+    physical range."""
+    if isinstance(values, Actuators):
+        values = dataclasses.asdict(values)
+    return Actuators(**{k: _physical(src, f"{path}.{k}", values[k]) for k in _ACTUATOR_KEYS})
+
+
+def check_model(model: Model) -> Model:
+    """A Model built in memory (dataclasses.replace of a loaded one) checked by the file's
+    rules: its parameters (with_parameters) and its actuator limits."""
+    if not isinstance(model, Model):
+        raise ModelFileError(f"model = {V.show(model)}: must be a formats.model_file.Model")
+    with_parameters(model, model.parameters)
+    check_actuators(model.source, "actuators", model.actuators)
+    return model
+
+
+def check_chain(model: Model, geometry: Mapping, error_cls, field: str, hint: str) -> None:
+    """The one check that a model given for its parameters (simulate's params=, the CLI's
+    --params, load_model(params=FILE)) describes the chain the generated code was derived
+    for: the same geometry in units of l, joint axes and links (within 1e-12).  The first
+    difference is one error_cls line naming it."""
+    have = model.geometry
+    for key, want in geometry.items():
+        got = have.get(key)
+        try:
+            ok = (np.shape(got) == np.shape(want)
+                  and np.allclose(np.asarray(got, float), np.asarray(want, float), rtol=0, atol=1e-12))
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise error_cls(f"{field} = {model.source!r}: arm {key} (in units of l) = {V.show(got)}: "
+                            f"the generated code was derived for {V.show(want)}; {hint}")
 
 
 def with_parameters(model: Model, params) -> Model:
@@ -258,7 +327,8 @@ def with_parameters(model: Model, params) -> Model:
             _fail(src, "params", seq, f"must have {len(names)} entries ({', '.join(names)})")
         values = dict(zip(names, seq))
     # g = 0 is allowed: zero-gravity runs test momentum conservation.
-    v = {k: _number(src, f"params[{k!r}]", x, positive=k[0] == "m" or k == "l", nonneg=k == "g")
+    v = {k: (_physical(src, f"params[{k!r}]", x, zero_ok=k == "g") if k[0] == "m" or k in ("l", "g")
+             else _coordinate(src, f"params[{k!r}]", x))
          for k, x in values.items()}
 
     def tensor(k):

@@ -8,10 +8,23 @@ Stdlib only (formats/ is the bottom package that derive/ and runtime/ both impor
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from pathlib import Path
 
 _MAX_REPR = 160      # longer values are elided so that a message stays readable
+# An input file larger than this, or with a longer line, is refused before parsing (the
+# largest bundled one is ~5 kB); a document nested deeper than MAX_DEPTH after parsing too.
+# (tomllib recurses per nesting level and is quadratic in a dotted key's length: 50,000
+# nested arrays were a 3,000-line RecursionError, a 400 kB dotted key a minute's parse.)
+MAX_INPUT_BYTES = 4 << 20
+MAX_LINE_CHARS = 16384
+MAX_DEPTH = 32
+# A name that becomes a file name (a mission's, a sweep spec's or scenario's): one path
+# component, never ".", ".." or hidden, no separator, no NUL, no space, printable ASCII.
+FILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
+FILE_NAME_RULE = ("must be a file name: a letter or digit, then up to 99 letters, digits, '.', '_' "
+                  "or '-' (no '/', no leading '.')")
 
 
 class _Missing:
@@ -87,6 +100,13 @@ def vector(error_cls, src, path, v, n, *, terse=False) -> tuple[float, ...]:
     return tuple(number(error_cls, src, f"{path}[{i}]", x, terse=terse) for i, x in enumerate(v))
 
 
+def file_name(error_cls, src, path, v) -> str:
+    """A name that is used as (part of) an output file name: FILE_NAME, nothing else."""
+    if not isinstance(v, str) or not FILE_NAME.fullmatch(v):
+        fail(error_cls, src, path, v, FILE_NAME_RULE)
+    return v
+
+
 def named_tables(error_cls, src, path, v, parse_one, noun, hint=""):
     """(items, names): a non-empty array of tables, each parsed by
     parse_one(src, f"{path}[{i}]", table) into an object with a distinct .name."""
@@ -100,15 +120,43 @@ def named_tables(error_cls, src, path, v, parse_one, noun, hint=""):
 
 
 def load_toml(error_cls, path: Path, kind: str, unreadable=None) -> tuple[bytes, dict]:
-    """(raw bytes, decoded document) of a TOML file; an unreadable file, bad UTF-8 or
-    bad TOML is one error_cls line.  unreadable(OSError) -> message replaces the
-    default "<path>: cannot read <kind> (<reason>)"."""
+    """(raw bytes, decoded document) of a TOML file; an unreadable file, one larger than
+    MAX_INPUT_BYTES, bad UTF-8, bad TOML or TOML nested too deeply for the parser is one
+    error_cls line.  unreadable(OSError) -> message replaces the default
+    "<path>: cannot read <kind> (<reason>)"."""
     try:
-        raw = path.read_bytes()
+        with open(path, "rb") as f:
+            raw = f.read(MAX_INPUT_BYTES + 1)
     except OSError as e:
         msg = unreadable(e) if unreadable else f"{path}: cannot read {kind} ({e.strerror})"
         raise error_cls(msg) from None
+    if len(raw) > MAX_INPUT_BYTES:
+        raise error_cls(f"{path}: {kind} larger than {MAX_INPUT_BYTES} bytes: not an input file")
+    longest = max(map(len, raw.split(b"\n")), default=0)
+    if longest > MAX_LINE_CHARS:
+        raise error_cls(f"{path}: not valid TOML (a line of {longest} bytes; at most {MAX_LINE_CHARS})")
     try:
-        return raw, tomllib.loads(raw.decode("utf-8"))
+        data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise error_cls(f"{path}: not valid TOML ({e})") from None
+        reason = " ".join(str(e).split())
+        raise error_cls(f"{path}: not valid TOML ({reason})") from None
+    except RecursionError:
+        raise error_cls(f"{path}: not valid TOML (arrays or tables nested too deeply for the parser)") from None
+    if (d := _depth(data)) > MAX_DEPTH:
+        raise error_cls(f"{path}: not valid TOML (nested too deeply: {d} levels, at most {MAX_DEPTH})")
+    return raw, data
+
+
+def _depth(doc) -> int:
+    """The nesting depth of a decoded document (iterative: no recursion limit)."""
+    deepest, stack = 0, [(doc, 1)]
+    while stack:
+        node, d = stack.pop()
+        deepest = max(deepest, d)
+        if d > MAX_DEPTH:
+            return d
+        if isinstance(node, dict):
+            stack.extend((v, d + 1) for v in node.values())
+        elif isinstance(node, list):
+            stack.extend((v, d + 1) for v in node)
+    return deepest

@@ -86,15 +86,9 @@ def _finite(field, v):
 
 
 def _from_model_file(path, names, geometry):
-    from formats.model_file import load
+    from formats.model_file import check_chain, load
     model = load(path)
-    have = model.geometry
-    for key, want in geometry.items():
-        ok = (np.shape(have[key]) == np.shape(want)
-              and np.allclose(np.asarray(have[key], float), np.asarray(want, float), rtol=0, atol=1e-12))
-        if not ok:
-            _fail(f"{path}: arm {key} (in units of l)", have[key],
-                  f"the generated code was derived for {want}; pass the file as load_model(model=...)")
+    check_chain(model, geometry, ValueError, "params", "pass the file as load_model(model=...)")
     vals = model.parameters
     return np.array([vals[n] for n in names], dtype=float)
 
@@ -174,11 +168,12 @@ def _c_method(name, ins, outs, ext_fn, p):
             try:
                 ext_fn(out, *args, *pa)
                 return out
-            except TypeError:       # not float64 / not contiguous: take the general path
-                pass
+            except (TypeError, ValueError):   # not float64 / not contiguous (or a bad value,
+                pass                          # named again below): take the general path
         conv, rows = _batch_rows(name, user_ins, args)
         out = empty(shape if rows is None else (rows, *shape))
-        ext_fn(out, *conv, *pa)
+        if rows != 0:                   # a 0-row batch: nothing to evaluate
+            ext_fn(out, *conv, *pa)
         return out
 
     method.__name__ = name
@@ -203,6 +198,8 @@ def _casadi_method(name, ins, outs, fn, p):
                                  "(inputs must be finite)")
         if rows is None:
             return np.asarray(fn(*conv, *pa), dtype=float).reshape(shape)
+        if rows == 0:                   # a 0-row batch (CasADi's map(0) is refused)
+            return np.empty((0, *shape))
         if rows not in maps:
             maps[rows] = fn.map(rows)
         cols = [a.T if a.ndim == 2 else a for a in conv]

@@ -389,3 +389,66 @@ def test_one_to_six_joints_and_a_link_on_any_joint():
     m = parse(six)
     assert len(m.joints) == 6 and m.nq == 12 and len(m.coordinate_names) == 12
     assert m.param_names == PARAM_NAMES
+
+
+# ---- values inside the physical range (issue 10): accepted values never crash later ----
+RANGE_CASES = [
+    ("tiny-link-inertia", edit(f"{L1}.inertia", DIAG(1e-308, 1e-308, 1e-308)), "arm.joints[1].link.inertia",
+     "1e-308", "principal moments"),
+    ("huge-quadrotor-inertia", edit(f"{Q}.inertia", DIAG(1e12, 1e12, 1e12)), "quadrotor.inertia[0][0]",
+     "1000000000000.0", "1e+09"),
+    ("huge-principal-moment", edit(f"{Q}.inertia", [[9e8, 3e8, 0.0], [3e8, 9e8, 0.0], [0.0, 0.0, 1e9]]),
+     "quadrotor.inertia", "900000000.0", "principal moments"),
+    ("huge-rotor-speed", edit("actuators.max_rotor_speed", 1e308), "actuators.max_rotor_speed", "1e+308", "1e+09"),
+    ("tiny-thrust-coefficient", edit("actuators.thrust_coefficient", 1e-300), "actuators.thrust_coefficient",
+     "1e-300", "1e-09"),
+    ("huge-mass", edit(f"{Q}.mass", 1e300), "quadrotor.mass", "1e+300", "1e+09"),
+    ("tiny-link-mass", edit(f"{L1}.mass", 1e-300), "arm.joints[1].link.mass", "1e-300", "1e-09"),
+    ("tiny-length", edit("arm.length", 1e-300), "arm.length", "1e-300", "1e-09"),
+    ("huge-gravity", edit("gravity", 1e12), "gravity", "1000000000000.0", "or 0"),
+    ("huge-mount", edit("arm.mount", [0.0, 0.0, 1e300]), "arm.mount[2]", "1e+300", "1e+09"),
+    ("huge-com", edit(f"{L1}.com", [0.0, -1e30, 0.0]), "arm.joints[1].link.com[1]", "-1e+30", "1e+09"),
+    ("huge-inertia-product", edit(f"{Q}.inertia", [[0.2, 1e300, 0.0], [1e300, 0.2, 0.0], [0.0, 0.0, 0.2]]),
+     "quadrotor.inertia[0][1]", "1e+300", "1e+09"),
+]
+
+
+@pytest.mark.parametrize("mutation, field, value, rule", [c[1:] for c in RANGE_CASES],
+                         ids=[c[0] for c in RANGE_CASES])
+def test_value_outside_the_physical_range_is_rejected(mutation, field, value, rule, tmp_path):
+    src, msg = reject(mutation, tmp_path)
+    assert "\n" not in msg and "\r" not in msg
+    assert msg.startswith(f"{src}: {field} = "), msg
+    assert value in msg and rule in msg, msg
+
+
+@pytest.mark.parametrize("params, field", [
+    ({"I1xx": 1e-308, "I1yy": 1e-308, "I1zz": 1e-308}, "params[I1xx..I1yz]"),
+    ({"m0": 1e300}, "params['m0']"),
+    ({"g": 1e300}, "params['g']"),
+    ({"I0xy": 1e300}, "params['I0xy']"),
+])
+def test_parameter_override_outside_the_physical_range(params, field):
+    with pytest.raises(ModelFileError) as e:
+        with_parameters(load(), params)
+    assert "\n" not in str(e.value) and f": {field} = " in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("text", ["a = " + "[" * 50_000, "a = " + "{b = " * 30_000, "[" + "a." * 200_000 + "b]",
+                                  "[" + "a." * 100 + "b]\nc = 1\n", "a = " + "[\n" * 40 + "]\n" * 40],
+                         ids=["nested-arrays", "nested-inline-tables", "long-dotted-key", "deep-dotted-key",
+                              "nested-multiline-arrays"])
+def test_deeply_nested_toml_is_one_line(text, tmp_path):
+    path = tmp_path / "deep.toml"
+    path.write_text(text)
+    with pytest.raises(ModelFileError) as e:
+        load(path)
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith(f"{path}: ") and len(msg) < 400, msg[:500]
+
+
+def test_oversized_file_is_refused_before_parsing(tmp_path):
+    path = tmp_path / "big.toml"
+    path.write_text(TEXT + "# " + "x" * (5 << 20) + "\n")
+    with pytest.raises(ModelFileError, match=r"big\.toml: model file larger than \d+ bytes"):
+        load(path)
