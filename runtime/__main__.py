@@ -1,22 +1,30 @@
 """python -m runtime simulate MISSION --out DIR [--model FILE|DIR] [--duration S] [--dt S] [--method rk4|etd4]
                                   [--params FILE] [--no-figures]
 python -m runtime figures DIR
-python -m runtime sweep SPEC [--out DIR] [--executor processes|threads|dask] [--workers N]
+python -m runtime sweep SPEC [--out DIR] [--executor processes|threads|dask] [--workers N] [--resume]
 
-Bad input: one line on stderr naming the field, the value and what is allowed;
-exit status 2; no traceback.
+Exit status and stderr (docs/robustness.md, "Failure classes"):
+  0    done;
+  2    bad input: one line naming the field, the value and what is allowed, nothing written;
+  1    a run that fails on its own (diverged: the time and the state component), or the
+       system refusing (disk full, no compiler, out of memory): one line;
+  130  interrupted (SIGINT): one line; a sweep keeps its finished runs (--resume).
+Never a traceback (QRM_DEBUG=1 shows one for an internal error).
 """
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
+
+PROG = "python -m runtime"
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):          # one line, status 2 (argparse prints usage too)
-        print(f"python -m runtime: error: {message}", file=sys.stderr)
+        print(f"{PROG}: error: {message}", file=sys.stderr)
         sys.exit(2)
 
 
@@ -32,28 +40,40 @@ def _seconds(name):
     return parse
 
 
+def _path(name):
+    def parse(s):
+        if "\0" in s or not s:
+            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be a path (non-empty, no NUL)")
+        return Path(s)
+    return parse
+
+
 def _parser():
-    p = _Parser(prog="python -m runtime", description="Closed-loop simulations of the paper's missions.")
+    p = _Parser(prog=PROG, description="Closed-loop simulations of the paper's missions.")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     s = sub.add_parser("simulate", help="run a mission, write DIR/<mission>.npz, .json and figures")
     s.add_argument("mission", help="point-stabilization, pick-and-place, or a mission .toml path")
-    s.add_argument("--out", required=True, type=Path, help="output directory")
+    s.add_argument("--out", required=True, type=_path("--out"), help="output directory")
     s.add_argument("--duration", type=_seconds("--duration"), help="simulated time, s (default: the mission's)")
     s.add_argument("--dt", type=_seconds("--dt"), help="integrator step = log interval, s")
     s.add_argument("--method", choices=("rk4", "etd4"), help="integrator (default: the mission's)")
-    s.add_argument("--model", type=Path, help="model file or generated directory the mission runs on "
+    s.add_argument("--model", type=_path("--model"), help="model file or generated directory the mission runs on "
                    "(default: the mission's `model`, or models/paper.toml)")
-    s.add_argument("--params", type=Path, help="model file with the plant's parameters (same chain as the model)")
+    s.add_argument("--params", type=_path("--params"),
+                   help="model file with the plant's parameters (same chain as the model)")
     s.add_argument("--no-figures", action="store_true", help="skip the PNGs")
     f = sub.add_parser("figures", help="re-plot DIR/figures from DIR/*.npz")
-    f.add_argument("dir", type=Path)
+    f.add_argument("dir", type=_path("dir"))
     w = sub.add_parser("sweep", help="Monte Carlo robustness campaign from a sweeps/*.toml spec")
     w.add_argument("spec", help="a sweep spec path or a name in sweeps/ (e.g. mission1-mc)")
-    w.add_argument("--out", type=Path, help="output directory (default out/sweeps/<spec name>)")
+    w.add_argument("--out", type=_path("--out"), help="output directory (default out/sweeps/<spec name>)")
     w.add_argument("--executor", default="processes", choices=("processes", "threads", "dask"),
                    help="where runs execute (default: 2 local processes)")
     w.add_argument("--workers", type=_count("--workers"), default=2, help="worker count (default 2)")
-    w.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar on stderr (shown on a terminal only)")
+    w.add_argument("--resume", action="store_true",
+                   help="continue an interrupted sweep of the same spec and seed in DIR: skip the runs "
+                        "DIR/runs.csv already holds")
     return p
 
 
@@ -63,77 +83,111 @@ def _count(name):
             v = int(s)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be an integer >= 1") from None
-        if v < 1:
-            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be an integer >= 1")
+        if v < 1 or v > 4096:
+            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be an integer in [1, 4096]")
         return v
     return parse
 
 
+def _error(msg: str) -> None:
+    print(f"{PROG}: error: {' '.join(str(msg).split())}", file=sys.stderr)
+
+
+def _input_errors():
+    """The exception classes that mean bad input (exit 2)."""
+    from formats.model_file import ModelFileError
+    from ._fs import OutputError
+    from .controller import ControllerConfigError
+    from .figures import RunFileError
+    from .missions import MissionError
+    from .sweep import SweepError
+    return (MissionError, ModelFileError, ControllerConfigError, SweepError, OutputError, RunFileError)
+
+
 def _simulate(a) -> int:
     import numpy as np
-    from formats.model_file import ModelFileError
-    from .controller import ControllerConfigError
-    from .missions import MissionError, check_step, load
-    from .simulation import resolve_params, simulate
-    from .sweep import MAX_STEPS, SweepError, check_output_dir
-    from .system import system
+    from .simulation import prepare, simulate
+    from .sweep import check_output_dir
+    fields = {"duration": "--duration", "dt": "--dt", "method": "--method", "params": "--params",
+              "model": "--model", "name": "mission name"}
     try:
-        mission = load(a.mission)
-        if a.model is not None:
-            if not a.model.exists():
-                raise MissionError(f"--model = {str(a.model)!r}: no such model file or generated directory")
-            mission = mission.for_model(a.model)
+        kw = dict(duration=a.duration, dt=a.dt, params=a.params, method=a.method, model=a.model)
         if a.params is not None and not a.params.is_file():
+            from .missions import MissionError
             raise MissionError(f"--params = {str(a.params)!r}: no such model file")
-        method = a.method or mission.method
-        check_step(method, a.dt or mission.dt, "--dt" if a.dt is not None else "--dt (the mission's)")
-        steps = (a.duration or mission.duration) / (a.dt or mission.dt)
-        if steps > MAX_STEPS:
-            raise MissionError(f"--duration = {a.duration or mission.duration!r}: duration / dt must be "
-                               f"<= {MAX_STEPS} steps (the log holds every step)")
-        try:
-            S = system(mission.model)
-        except ValueError as e:
-            raise MissionError(str(e)) from None
-        resolve_params(a.params, S)    # the model file is validated before DIR is created
-        check_output_dir(a.out)        # fail before simulating, not after
-        res = simulate(mission, duration=a.duration, dt=a.dt, params=a.params, method=a.method, progress=True)
-    except (MissionError, ModelFileError, ControllerConfigError, SweepError) as e:
-
-        print(f"python -m runtime: error: {e}", file=sys.stderr)
+        P = prepare(a.mission, fields=fields, **kw)   # every check, before DIR is created
+        mission = P.mission
+        check_output_dir(a.out)                       # fail before simulating, not after
+        res = simulate(a.mission, progress=sys.stderr.isatty(), **kw)
+    except _input_errors() as e:
+        _error(e)
         return 2
-    paths = res.save(a.out, figures=not a.no_figures)
+    try:
+        paths = res.save(a.out, figures=not a.no_figures)
+    except OSError as e:
+        _error(f"--out = {str(a.out)!r}: cannot write the run's files ({e.strerror or e}); "
+               "nothing of this run was written")
+        return 1
     m = res.metrics
     lim = res["limits"]
-    print(f"{res.mission}: {m['status']}, final CoM error {m.get('final_com_error', float('nan')):.4f} m, "
-          f"EE error {m.get('final_ee_error', float('nan')):.4f} m, wall {m['wall_time_s']:.3f} s, "
+
+    def num(k):
+        v = m.get(k)
+        return float("nan") if v is None else v
+    print(f"{res.mission}: {m['status']}, final CoM error {num('final_com_error'):.4f} m, "
+          f"EE error {num('final_ee_error'):.4f} m, wall {m['wall_time_s']:.3f} s, "
           f"rotor limits exceeded {np.count_nonzero(lim[:, 0]) * m['dt']:.3f} s, "
           f"joint limits {np.count_nonzero(lim[:, 1]) * m['dt']:.3f} s"
           f"{' (saturated)' if mission.controller.saturation else ' (not applied: saturation = false)'}")
     for pth in paths:
         print(f"  wrote {pth}")
-    return 0 if m["status"] == "completed" else 1
+    if m["status"] != "completed":
+        _error(f"{res.mission}: {m['status']} (the partial run is in {a.out})")
+        return 1
+    return 0
 
 
 def _figures(a) -> int:
-    from .figures import plot_run
-    runs = sorted(Path(a.dir).glob("*.npz"))
-    if not a.dir.is_dir() or not runs:
-        print(f"python -m runtime: error: dir = {str(a.dir)!r}: no <mission>.npz runs there "
-              f"(write them with `python -m runtime simulate MISSION --out DIR`)", file=sys.stderr)
+    from . import _fs
+    from .figures import RunFileError, load_run, plot_run
+    if not a.dir.is_dir() or not (runs := sorted(Path(a.dir).glob("*.npz"))):
+        _error(f"dir = {str(a.dir)!r}: no <mission>.npz runs there "
+               f"(write them with `python -m runtime simulate MISSION --out DIR`)")
         return 2
-    for npz in runs:
-        for pth in plot_run(npz, a.dir / "figures"):
-            print(f"  wrote {pth}")
+    try:
+        names = []
+        for npz in runs:                  # every run checked before anything is plotted
+            manifest = npz.with_name(npz.stem + _fs.MANIFEST_SUFFIX)
+            # the data must be one complete run; its figures are what is re-plotted here
+            if manifest.exists() and (why := _fs.verify_manifest(manifest, skip=lambda r: r.startswith("figures/"))):
+                raise RunFileError(f"{npz}: not a complete run ({why}; rerun the mission)")
+            a_ = load_run(npz)
+            names.append(str(a_["mission"]) if "mission" in a_ else npz.stem)
+            _fs.output_path(a.dir, names[-1], ".npz", f"{npz}: mission")
+        for npz, name in zip(runs, names):
+            with _fs.Unit(a.dir, name, field="mission", keep_others=True) as u:
+                for p in plot_run(npz, u.stage_dir("figures")):
+                    u.add(f"figures/{p.name}")
+            for pth in u.paths:
+                print(f"  wrote {pth}")
+    except _input_errors() as e:
+        _error(e)
+        return 2
     return 0
 
 
 def _sweep(a) -> int:
-    from .sweep import SweepError, main_sweep
+    from .sweep import SweepInterrupted, main_sweep
     try:
-        summary, paths, wall = main_sweep(a.spec, a.out, a.executor, a.workers, progress=not a.no_progress)
-    except SweepError as e:
-        print(f"python -m runtime: error: {e}", file=sys.stderr)
+        summary, paths, wall = main_sweep(a.spec, a.out, a.executor, a.workers,
+                                          progress=not a.no_progress and sys.stderr.isatty(), resume=a.resume)
+    except SweepInterrupted as e:
+        if sys.stderr.isatty():
+            print(file=sys.stderr)                # end the progress line
+        _error(e)
+        return 130
+    except _input_errors() as e:
+        _error(e)
         return 2
     n = sum(g["runs"] for g in summary["groups"])
     crashes = sum(g["crashes"] for g in summary["groups"])
@@ -141,15 +195,51 @@ def _sweep(a) -> int:
     for g in summary["groups"]:
         f = g["final_ee_error"]
         print(f"  {g['scenario']:>16} {g['controller']:>12}: success {100 * g['success_rate']:5.1f} %, "
-              f"final EE error p50 {f['p50']:.3f} m, p95 {f['p95']:.3f} m, crashes {g['crashes']}")
+              f"final EE error p50 {_p(f['p50'])} m, p95 {_p(f['p95'])} m, crashes {g['crashes']}")
     for pth in paths:
         print(f"  wrote {pth}")
     return 0
 
 
+def _p(v) -> str:
+    return "  n/a" if v is None else f"{v:.3f}"
+
+
 def main(argv=None) -> int:
-    a = _parser().parse_args(argv)
-    return {"simulate": _simulate, "figures": _figures, "sweep": _sweep}[a.cmd](a)
+    """The CLI; every failure is one line on stderr and an exit status (module docstring)."""
+    try:
+        a = _parser().parse_args(argv)
+        return {"simulate": _simulate, "figures": _figures, "sweep": _sweep}[a.cmd](a)
+    except BaseException:
+        if os.environ.get("QRM_DEBUG"):
+            raise
+        return _failure(sys.exc_info()[1])
+
+
+def _failure(e: BaseException) -> int:
+    """One line for a failure no subcommand handled, and its exit status."""
+    from ._cache import CompilerNotFound
+    if isinstance(e, SystemExit):                 # argparse: its line is printed already
+        return e.code if isinstance(e.code, int) else 2
+    if isinstance(e, KeyboardInterrupt):
+        if sys.stderr.isatty():
+            print(file=sys.stderr)                # end the progress line
+        _error("interrupted (SIGINT); nothing half-written is left")
+        return 130
+    if isinstance(e, MemoryError):
+        _error("out of memory (try a shorter --duration or fewer --workers)")
+        return 1
+    if isinstance(e, CompilerNotFound):
+        _error(e)
+        return 1
+    if isinstance(e, OSError):
+        where = f": {e.filename!r}" if getattr(e, "filename", None) else ""
+        _error(f"cannot complete ({e.strerror or e}{where}); nothing half-written is left")
+        return 1
+    if isinstance(e, Exception):                  # an internal error is one line too
+        _error(f"internal error ({type(e).__name__}: {e}); QRM_DEBUG=1 shows the traceback")
+        return 1
+    raise e
 
 
 if __name__ == "__main__":

@@ -149,19 +149,10 @@ def parse_controller(table: dict | None, src: str = "controller", n_joints: int 
             raise ControllerConfigError(f"{src}.{k} = {v!r}: unknown key (allowed: {', '.join(allowed)})")
     for k, n in sizes.items():
         if k in table:
-            v = table[k]
-            if (not isinstance(v, list) or len(v) != n
-                    or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not (x > 0 and math.isfinite(x))
-                           for x in v)):
-                what = "one per shape coordinate: roll, pitch, yaw, then each joint" if n > 3 else "a diagonal"
-                raise ControllerConfigError(f"{src}.{k} = {v!r}: must be a list of {n} positive numbers ({what})")
-            gains[k] = tuple(float(x) for x in v)
+            gains[k] = _gain_vector(src, k, table[k], n)
     for k in _SCALAR_KEYS:
         if k in table:
-            v = table[k]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v > 0 and math.isfinite(v)):
-                raise ControllerConfigError(f"{src}.{k} = {v!r}: must be a positive number")
-            gains[k] = float(v)
+            gains[k] = _gain_scalar(src, k, table[k])
     opts = {}
     for k, choices in _OPTIONS.items():
         if k in table:
@@ -174,6 +165,57 @@ def parse_controller(table: dict | None, src: str = "controller", n_joints: int 
                 raise ControllerConfigError(f"{src}.{k} = {table[k]!r}: must be true or false")
             opts[k] = table[k]
     return ControllerOptions(gains=Gains.for_arm(n_joints, paper, **gains), **opts)
+
+
+def _gain_vector(src, k, v, n) -> tuple:
+    if (isinstance(v, np.ndarray) and v.ndim == 1) or isinstance(v, tuple):
+        v = list(v)
+    if (not isinstance(v, list) or len(v) != n
+            or any(isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating))
+                   or not (x > 0 and math.isfinite(x)) for x in v)):
+        what = "one per shape coordinate: roll, pitch, yaw, then each joint" if n > 3 else "a diagonal"
+        raise ControllerConfigError(f"{src}.{k} = {_show(v)}: must be a list of {n} positive numbers ({what})")
+    return tuple(float(x) for x in v)
+
+
+def _gain_scalar(src, k, v) -> float:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) \
+            or not (v > 0 and math.isfinite(v)):
+        raise ControllerConfigError(f"{src}.{k} = {_show(v)}: must be a positive number")
+    return float(v)
+
+
+def _show(v) -> str:
+    from formats.validation import show
+    return show(v)
+
+
+def check_options(opts: ControllerOptions, n_shape: int, src: str = "controller") -> ControllerOptions:
+    """The one check of controller options, however they were built (a mission's
+    [controller] table, ControllerOptions passed to simulate, a sweep's controllers):
+    every gain positive and finite with one entry per shape coordinate (K_s_bar and
+    eps2 may be None, the inertia-scaled defaults still to resolve), known choices and
+    boolean flags.  The wording is parse_controller's."""
+    if not isinstance(opts, ControllerOptions):
+        raise ControllerConfigError(f"{src} = {_show(opts)}: must be runtime.controller.ControllerOptions")
+    g = opts.gains
+    if not isinstance(g, Gains):
+        raise ControllerConfigError(f"{src}.gains = {_show(g)}: must be runtime.controller.Gains")
+    for k, n in (("K_l_bar", 3), ("lambda_l", 3), ("K_s_bar", n_shape), ("lambda_s", n_shape)):
+        v = getattr(g, k)
+        if not (k == "K_s_bar" and v is None):
+            _gain_vector(src, k, v, n)
+    for k in _SCALAR_KEYS:
+        v = getattr(g, k)
+        if not (k == "eps2" and v is None):
+            _gain_scalar(src, k, v)
+    for k, choices in _OPTIONS.items():
+        if getattr(opts, k) not in choices:
+            raise ControllerConfigError(f"{src}.{k} = {_show(getattr(opts, k))}: must be one of {', '.join(choices)}")
+    for k in _FLAGS:
+        if not isinstance(getattr(opts, k), (bool, np.bool_)):
+            raise ControllerConfigError(f"{src}.{k} = {_show(getattr(opts, k))}: must be true or false")
+    return opts
 
 
 def resolve_gains(opts: ControllerOptions, S: System, p) -> ControllerOptions:

@@ -9,6 +9,7 @@ Any arm: the joint names come from the run's layout (one panel per joint), and t
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 
 import matplotlib
@@ -17,22 +18,86 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from formats import validation as V  # noqa: E402
+
+from . import _fs  # noqa: E402
+
 AXES = ("x", "y", "z")
 DEG = 180.0 / np.pi
 
 
+class RunFileError(ValueError):
+    """A logged run (DIR/<mission>.npz) that cannot be plotted; one line naming the file."""
+
+
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
-    tmp = path.with_name("." + path.name)
-    fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    tmp.replace(path)
+    try:
+        with _fs.atomic_file(path) as f:
+            fig.savefig(f, dpi=110, format="png")
+    finally:
+        plt.close(fig)
     return path
 
 
-def _load(npz) -> dict:
-    with np.load(npz, allow_pickle=False) as f:
-        return {k: f[k] for k in f.files}
+# What the figures read, with the width of each row (None: any; "nq": the run's
+# coordinates, "ns": its shape variables); every array has one row per logged step.
+REQUIRED = {"t": (), "q": ("nq",), "eta0": (3,), "eta_ee": (3,), "eta_ee_ref": (3,), "eta_qm": (3,),
+            "eta_qm_ref": (3,), "zeta_ref": ("ns",), "tau": ("nq",), "u_ct": (3,), "thrust": (),
+            "tau_S": ("ns",), "tau_hat": (3,), "tau_d": (3,), "NT_tau_hat": ("ns",), "NT_tau_d": ("ns",),
+            "rotor_speed": (4,)}
+
+
+def load_run(npz) -> dict:
+    """The arrays of a logged run, checked for what the figures need: an unreadable or
+    truncated file, a missing array, a wrong shape or dtype, a run of fewer than 2 steps,
+    an unsafe mission name are one RunFileError line naming the file."""
+    def bad(why):
+        raise RunFileError(f"{npz}: {why}")
+    try:
+        with np.load(npz, allow_pickle=False) as f:
+            a = {k: f[k] for k in f.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, RecursionError, MemoryError) as e:
+        bad(f"not a readable run file ({type(e).__name__}: {' '.join(str(e).split())[:120]})")
+    except Exception as e:        # zlib.error, struct.error ... from a corrupt archive member
+        bad(f"not a readable run file ({type(e).__name__}: {' '.join(str(e).split())[:120]})")
+    for k in REQUIRED:
+        if k not in a:
+            bad(f"array {k!r} is missing (not a run written by `python -m runtime simulate`)")
+        if a[k].dtype.kind != "f":
+            bad(f"array {k!r} has dtype {a[k].dtype}, expected float")
+    q = a["q"]
+    if q.ndim != 2 or q.shape[1] < 7:
+        bad(f"array 'q' has shape {q.shape}, expected (steps, 6 + joints)")
+    n, nq = q.shape
+    if n < 2:
+        bad(f"{n} logged step(s): a figure needs at least 2")
+    sizes = {"nq": nq, "ns": nq - 3}
+    for k, cols in REQUIRED.items():
+        want = (n, *(sizes.get(c, c) for c in cols))
+        if a[k].shape != want:
+            bad(f"array {k!r} has shape {a[k].shape}, expected {want}")
+    optional = {"chain_points": lambda x: x.ndim == 2 and x.shape[0] == n and x.shape[1] % 3 == 0,
+                "waypoints_ee": lambda x: x.ndim == 2 and x.shape[1:] == (3,),
+                "observer_gamma": lambda x: x.shape == ()}
+    for k, ok in optional.items():
+        if k in a and (a[k].dtype.kind != "f" or not ok(a[k])):
+            bad(f"array {k!r} has shape {a[k].shape} and dtype {a[k].dtype}: not what a run logs")
+    if "mission" in a:
+        name = a["mission"]
+        if name.shape != () or name.dtype.kind != "U" or not V.FILE_NAME.fullmatch(str(name)):
+            bad(f"mission = {V.show(name.tolist() if name.size < 8 else name)}: {V.FILE_NAME_RULE}")
+    if "layout" in a:
+        try:
+            layout = json.loads(str(a["layout"]))
+            names = layout.get("joint_names", []) if layout else [f"theta{i + 1}" for i in range(nq - 6)]
+            assert isinstance(names, list) and len(names) == nq - 6 and all(isinstance(x, str) for x in names)
+        except (ValueError, AttributeError, AssertionError, RecursionError):
+            bad("array 'layout' is not the run's layout (JSON with joint_names, one per joint)")
+    return a
+
+
+_load = load_run
 
 
 def joint_names(a) -> tuple[str, ...]:
@@ -222,8 +287,10 @@ FIGURES = (path3d, positions, attitude, joints, locked_control, shape_control,
 
 
 def plot_run(npz, out_dir) -> list[Path]:
-    a = _load(npz)
+    """out_dir/<mission>-<figure>.png for every figure of a logged run (load_run checks it)."""
+    a = load_run(npz)
     name = str(a["mission"]) if "mission" in a else Path(npz).stem
     out = Path(out_dir)
+    _fs.output_path(out, name, "-path3d.png", "mission")      # a plain file name under out
     out.mkdir(parents=True, exist_ok=True)
     return [f(a, name, out) for f in FIGURES]

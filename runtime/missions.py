@@ -21,6 +21,7 @@ from formats import model_file as MF
 from formats import validation as V
 
 from .controller import ControllerConfigError, ControllerOptions, parse_controller
+from .limits import MAX_SUBSTEPS
 from .references import BLENDS, DEFAULT_BLEND, Polynomials, Reference, Waypoints, setpoint
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -31,13 +32,30 @@ METHODS = ("rk4", "etd4")
 # Largest step per integrator: RK4 is unstable above ~0.87 ms on the stiff shape loop
 # (docs/controller.md); etd4 integrates that mode exactly and was verified at 2 ms.
 MAX_DT = {"rk4": 8e-4, "etd4": 2e-3}
+SUBSTEPS_RULE = f"must be an integer in [1, {MAX_SUBSTEPS}] (each substep is unrolled in the compiled step)"
 
 
-def check_step(method: str, dt: float, field: str) -> None:
+def step_rule(method: str) -> str:
+    """What the step of an integrator must be (one wording for every entry point)."""
+    return (f"must be <= {MAX_DT[method]} s with method {method!r} (stability on the stiff shape "
+            f"loop: RK4 is unstable above ~0.875 ms; e.g. dt = 0.0005 for rk4, 0.002 for etd4)")
+
+
+def check_step(method: str, dt: float, field: str, error_cls=None) -> None:
     """The step an integrator can take (whether given or inherited from the mission)."""
     if dt > MAX_DT[method]:
-        raise MissionError(f"{field} = {dt!r}: must be <= {MAX_DT[method]} s with method {method!r} "
-                           f"(RK4 is unstable above ~0.875 ms; e.g. dt = 0.0005 for rk4)")
+        raise (error_cls or MissionError)(f"{field} = {dt!r}: {step_rule(method)}")
+
+
+# |pitch| = 90 deg is the ZYX Euler singularity (T(Phi) singular); a start near it is
+# refused.  Angles are compared modulo 2 pi (2 pi + 1.5 rad is 1.5 rad).
+MAX_INITIAL_PITCH = math.radians(80.0)
+PITCH_RULE = (f"|pitch| (modulo 2 pi) must be <= {math.degrees(MAX_INITIAL_PITCH):.0f} deg "
+              "(ZYX Euler singularity at 90 deg)")
+
+
+def pitch_ok(pitch: float) -> bool:
+    return abs(math.remainder(pitch, 2 * math.pi)) <= MAX_INITIAL_PITCH
 
 
 class MissionError(ValueError):
@@ -114,9 +132,6 @@ def check_finite(name, values, t, columns) -> None:
         k, j = np.argwhere(bad)[0]
         raise MissionError(f"{name}[{columns[j]}] = {float(values[k, j])!r} at t = {t[k]:.6g} s: must be finite")
 
-
-# |pitch| = 90 deg is the ZYX Euler singularity (T(Phi) singular); a start near it is refused.
-MAX_INITIAL_PITCH = math.radians(80.0)
 
 
 # The shared checks (derive/validation.py) raising MissionError, worded as missions
@@ -208,8 +223,7 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
     names, or the paper's arm)."""
     _keys(src, "", data, ("name", "duration", "initial", "disturbance", "reference"),
           ("description", "plant", "controller", "integrator", "model"))
-    if not isinstance(data["name"], str) or not data["name"]:
-        _fail(src, "name", data["name"], "must be a non-empty string")
+    V.file_name(MissionError, src, "name", data["name"])      # it names the run's output files
     if model is None and "model" in data:
         model = model_path(src, data["model"])
     joint_names = model_joint_names(src, "model", model)
@@ -249,8 +263,8 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
     if method not in METHODS:
         _fail(src, "integrator.method", method, f"must be one of {', '.join(METHODS)}")
     substeps = integ.get("substeps", 1)
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        _fail(src, "integrator.substeps", substeps, "must be an integer >= 1")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= MAX_SUBSTEPS:
+        _fail(src, "integrator.substeps", substeps, SUBSTEPS_RULE)
     try:
         paper = model is None or Path(model).resolve() == MF.DEFAULT_MODEL.resolve()
         ctrl = parse_controller(data.get("controller"), src=f"{src}: controller", n_joints=len(joint_names),
@@ -259,13 +273,11 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
     except ControllerConfigError as e:
         raise MissionError(str(e)) from None
     att0 = _vec(src, "initial.attitude", ini["attitude"], 3)
-    if abs(math.remainder(att0[1], 2 * math.pi)) > MAX_INITIAL_PITCH:
-        _fail(src, "initial.attitude[1]", float(att0[1]),
-              f"|pitch| must be <= {math.degrees(MAX_INITIAL_PITCH):.0f} deg (ZYX Euler singularity at 90 deg)")
+    if not pitch_ok(att0[1]):
+        _fail(src, "initial.attitude[1]", float(att0[1]), PITCH_RULE)
     dt = _num(src, "integrator.dt", integ.get("dt", 5e-4), positive=True)
     if dt > MAX_DT[method]:
-        _fail(src, "integrator.dt", dt, f"must be <= {MAX_DT[method]} s with method = {method!r} "
-              "(stability on the stiff shape loop)")
+        _fail(src, "integrator.dt", dt, step_rule(method))
     duration = _num(src, "duration", data["duration"], positive=True)
     if duration < dt:
         _fail(src, "duration", duration, f"must be >= integrator.dt = {dt}")

@@ -26,9 +26,12 @@ import casadi as ca
 import numpy as np
 
 from formats import model_file
+from formats import validation as V
+from . import _fs
 from . import closed_loop as cl
+from . import limits
 from . import plant as plant_mod
-from .controller import check_gain_conditions, resolve_gains
+from .controller import ControllerConfigError, check_gain_conditions, check_options, resolve_gains
 
 from . import missions as missions_mod
 from .missions import Mission, MissionError, check_finite, load as load_mission
@@ -40,25 +43,30 @@ OBSERVER_BAND = 0.01        # relative: |tau_hat - tau_d| <= 1 % of |tau_d|
 
 
 # --------------------------------------------------------------------------- params
-def resolve_params(params, S: System | None = None) -> tuple[np.ndarray, dict, model_file.Model]:
+def resolve_params(params, S: System | None = None, field: str = "params") -> tuple[np.ndarray, dict, model_file.Model]:
     """The parameters of model S (default: the paper's): None (its model file's) | a
     model-file path (same chain) | a dict of overrides by param name | a full vector
-    | a Model  ->  (vector in S.param_names order, dict, Model)."""
+    | a Model (same chain)  ->  (vector in S.param_names order, dict, Model).  A file
+    or Model describing another chain than S's generated code is refused
+    (formats.model_file.check_chain: the one check, also load_model's); field names
+    the input in the message (the CLI: --params)."""
     S = system() if S is None else S
     base = S.model_file
     if params is None:
         model = _load_model(base)
     elif isinstance(params, (str, Path)):
         model = _load_model(params)
+        model_file.check_chain(model, S.layout["geometry"], MissionError, field, "pass it as model= instead")
     elif isinstance(params, dict):
         model = model_file.with_parameters(_load_model(base), params)
     elif isinstance(params, model_file.Model):
-        model = params
+        model = model_file.check_model(params)
+        model_file.check_chain(model, S.layout["geometry"], MissionError, field, "pass it as model= instead")
     else:
         model = model_file.with_parameters(_load_model(base), list(params))
     names = S.param_names
-    if model.param_names != names or model.geometry != _load_model(base).geometry:
-        raise MissionError(f"params: model {model.source!r} ({len(model.joints)} joints, "
+    if model.param_names != names:
+        raise MissionError(f"{field}: model {model.source!r} ({len(model.joints)} joints, "
                            f"{len(model.links)} links) is not the chain of model {S.name!r}; "
                            f"pass it as model= instead")
     values = model.parameters
@@ -156,23 +164,26 @@ class Result:
 
     def save(self, out_dir, figures: bool = False) -> list[Path]:
         """DIR/<mission>.npz (every logged array + params JSON), DIR/<mission>.json
-        (metrics), and with figures=True DIR/figures/<mission>-*.png."""
+        (metrics; strict JSON, a non-finite metric is null) and with figures=True
+        DIR/figures/<mission>-*.png, written as one unit (runtime._fs.Unit): staged,
+        fsync'ed, moved into place under DIR's lock, DIR/<mission>.manifest.json last.
+        The mission name must be a plain file name (it is checked, and the files are
+        resolved under DIR).  On any error nothing of this run is left in DIR."""
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        npz, js = out / f"{self.mission}.npz", out / f"{self.mission}.json"
-        tmp = out / f".{self.mission}.tmp.npz"
-        np.savez_compressed(tmp, **self.arrays, params=np.array(json.dumps(self.params)),
-                            controller_params=np.array(json.dumps(self.controller_params)),
-                            mission=np.array(self.mission), layout=np.array(json.dumps(self.layout)))
-        tmp.replace(npz)
-        tmpj = out / f".{self.mission}.tmp.json"
-        tmpj.write_text(json.dumps(self.metrics, indent=2, default=_jsonable) + "\n")
-        tmpj.replace(js)
-        paths = [npz, js]
-        if figures:
-            from .figures import plot_run
-            paths += plot_run(npz, out / "figures")
-        return paths
+        npz = _fs.output_path(out, self.mission, ".npz", "mission")
+        js = _fs.output_path(out, self.mission, ".json", "mission")
+        with _fs.Unit(out, self.mission, field="mission") as u:
+            with _fs.atomic_file(u.stage(npz.name)) as f:
+                np.savez_compressed(f, **self.arrays, params=np.array(_fs.dumps_json(self.params)),
+                                    controller_params=np.array(_fs.dumps_json(self.controller_params)),
+                                    mission=np.array(self.mission),
+                                    layout=np.array(_fs.dumps_json(self.layout)))
+            _fs.write_json(u.stage(js.name), self.metrics)
+            if figures:
+                from .figures import plot_run
+                for p in plot_run(u.dir / npz.name, u.stage_dir("figures")):
+                    u.add(f"figures/{p.name}")
+        return u.paths
 
 
 def _jsonable(o):
@@ -250,8 +261,194 @@ def stiff_eigenvalue(qs, pp, ctrl, S: System | None = None) -> float:
     lam = 0.0
     for q in np.atleast_2d(qs):
         M = np.asarray(S.functions["shape_mass_matrix"](q[3:], pp))
-        lam = max(lam, float(np.max(np.real(np.linalg.eigvals(np.linalg.solve(M, K))))))
+        try:
+            A = np.linalg.solve(M, K)
+            if not np.all(np.isfinite(A)):
+                return float("nan")        # M_S singular to double precision: reported as null
+            lam = max(lam, float(np.max(np.real(np.linalg.eigvals(A)))))
+        except np.linalg.LinAlgError:
+            return float("nan")
     return lam
+
+
+# --------------------------------------------------------------------------- checks
+# The field each setting is named by in a message, per entry point: simulate's keywords
+# by default; the CLI passes its options (--duration ...), a sweep spec its keys.
+FIELDS = {"name": "mission name", "duration": "duration", "dt": "dt", "method": "method",
+          "plant": "plant", "substeps": "integrator.substeps", "initial": "initial",
+          "controller": "controller", "disturbance": "disturbance", "params": "params",
+          "controller_params": "controller_params", "model": "model", "noise": "noise"}
+
+
+def run_bytes(S: System, m: Mission, signals: bool, steps: int | None = None) -> int:
+    """The memory a run of m on model S holds at its peak (runtime.limits.bytes_per_step)."""
+    steps = int(round(m.duration / m.dt)) + 1 if steps is None else steps
+    per = limits.bytes_per_step(cl.log_width(S), cl.ref_width(S), cl.derived_width(S), S.ndist,
+                                m.substeps, signals)
+    return per * steps
+
+
+def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals: bool = False,
+              workers: int = 1) -> Mission:
+    """The one check of what a run is asked to do, whatever built it: every entry point
+    calls it (simulate, hence runtime.simulate and each sweep run; the CLI before it
+    creates --out; a sweep spec when it is parsed), so each refuses the same things with
+    the same words:
+
+      name          a plain file name (it names the output files)
+      method/plant  known;  substeps an integer in [1, MAX_SUBSTEPS]
+      duration, dt  positive finite numbers;  dt within the method's limit (MAX_DT);
+                    duration >= dt (a run of at least one step)
+      steps         duration / dt within what the machine can hold (runtime.limits:
+                    the log, the reference and signal rows of ``workers`` concurrent runs
+                    in half the available memory, and <= limits.MAX_STEPS)
+      initial       finite com, attitude, joints of the model's sizes; |pitch| modulo 2 pi
+                    <= 80 deg (the Euler singularity)
+      controller    every gain positive and finite, one per shape coordinate
+      disturbance   a finite 3-vector or a callable
+    One line `<field> = <value>: <rule>` as ``error`` (MissionError; SweepError for a
+    spec); ``fields`` renames the fields for the entry point."""
+    f = {**FIELDS, **(fields or {})}
+
+    def bad(key, value, rule):
+        raise error(f"{f[key]} = {V.show(value)}: {rule}")
+    if not isinstance(m.name, str) or not V.FILE_NAME.fullmatch(m.name):
+        bad("name", m.name, V.FILE_NAME_RULE)
+    if m.method not in cl.METHODS:
+        bad("method", m.method, f"must be one of {', '.join(cl.METHODS)}")
+    if m.plant not in plant_mod.PLANTS:
+        bad("plant", m.plant, f"must be one of {', '.join(plant_mod.PLANTS)}")
+    if isinstance(m.substeps, bool) or not isinstance(m.substeps, int) \
+            or not 1 <= m.substeps <= limits.MAX_SUBSTEPS:
+        bad("substeps", m.substeps, missions_mod.SUBSTEPS_RULE)
+    for key in ("duration", "dt"):
+        v = getattr(m, key)
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(v) or v <= 0:
+            bad(key, v, "must be a positive number of seconds")
+    if m.dt > missions_mod.MAX_DT[m.method]:
+        bad("dt", m.dt, missions_mod.step_rule(m.method))
+    steps = int(round(m.duration / m.dt))
+    if m.duration < m.dt or steps < 1:
+        bad("duration", m.duration, f"must be >= dt = {m.dt!r} s (a run of at least one step)")
+    per = run_bytes(S, m, signals, 1)
+    limit = limits.max_steps(per, workers)
+    if steps + 1 > limit:
+        bad("duration", m.duration,
+            f"duration / dt = {steps} steps must be <= {limit} steps (a step holds {per} bytes of log and "
+            f"signal rows: {limits.gib(per * (steps + 1.0))} asked, {limits.gib(per * limit)} fit in "
+            f"{limits.MEMORY_FRACTION:.0%} of the {limits.gib(limits.available_memory())} available"
+            + (f" for {workers} workers" if workers > 1 else "") + ")")
+    for key, n in (("com0", 3), ("attitude0", 3), ("joints0", S.n_joints)):
+        v = np.asarray(getattr(m, key), dtype=float) if not isinstance(getattr(m, key), str) else None
+        if v is None or v.shape != (n,) or not np.all(np.isfinite(v)):
+            bad("initial", getattr(m, key), f"{key}: must be {n} finite numbers")
+    if not missions_mod.pitch_ok(float(m.attitude0[1])):
+        raise error(f"{f['initial']}.attitude[1] = {float(m.attitude0[1])!r}: {missions_mod.PITCH_RULE}")
+    try:
+        check_options(m.controller, S.ns, src=f["controller"])
+    except ControllerConfigError as e:
+        raise error(str(e)) from None
+    if not callable(m.disturbance):
+        d = np.asarray(m.disturbance, dtype=float) if not isinstance(m.disturbance, str) else None
+        if d is None or d.shape != (3,) or not np.all(np.isfinite(d)):
+            bad("disturbance", m.disturbance, "must be 3 finite numbers (tau_dL, N) or a callable of t")
+    return m
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """A checked run: the mission with every override applied, its model and parameters."""
+    mission: Mission
+    system: System
+    pp: np.ndarray
+    pdict: dict
+    pmodel: model_file.Model
+    pc: np.ndarray
+    pcdict: dict
+
+
+def prepare(mission, *, duration=None, dt=None, params=None, controller_params=None,
+            disturbance=None, noise=None, observer=None, plant=None, controller=None,
+            method=None, model=None, fields=None, workers: int = 1) -> Prepared:
+    """Everything simulate does before it runs, and every check (check_run, the
+    parameters' resolve_params): the CLI calls it with its own field names before it
+    creates --out, simulate calls it first.  Bad input is one MissionError /
+    ModelFileError / ControllerConfigError line."""
+    f = {**FIELDS, **(fields or {})}
+    m = _load_mission(mission)
+    if model is not None:
+        if not isinstance(model, (str, Path)) or "\0" in str(model) or not Path(model).exists():
+            raise MissionError(f"{f['model']} = {V.show(str(model) if isinstance(model, Path) else model)}: "
+                               "no such model file or generated directory")
+        m = m.for_model(model)
+    try:
+        S = system(m.model)
+    except ValueError as e:
+        raise MissionError(str(e)) from None
+    # A setting the caller did not pass is named as the mission's.
+    names = dict(f)
+    for key, where, given in (("duration", "duration", duration), ("dt", "integrator.dt", dt),
+                              ("method", "integrator.method", method)):
+        if given is None:
+            names[key] = f"{f[key]} (the mission's {where})"
+    if duration is not None:
+        m = replace(m, duration=_positive(f["duration"], duration))
+    if dt is not None:
+        m = replace(m, dt=_positive(f["dt"], dt))
+    if method is not None:
+        m = replace(m, method=_method(method, f["method"]))
+    if disturbance is not None:
+        m = replace(m, disturbance=disturbance if callable(disturbance) else _vector3(f["disturbance"], disturbance))
+    if plant is not None:
+        m = replace(m, plant=plant)
+    if controller is not None:
+        m = replace(m, controller=controller)
+    if observer is not None:
+        m = replace(m, controller=replace(m.controller, observer=bool(observer)))
+    check_run(m, S, fields=names, signals=noise is not None or callable(m.disturbance), workers=workers)
+    pp, pdict, pmodel = resolve_params(params, S, f["params"])
+    pc, pcdict, _ = ((pp, pdict, pmodel) if controller_params is None
+                     else resolve_params(controller_params, S, f["controller_params"]))
+    m = replace(m, controller=resolve_gains(m.controller, S, pc))
+    return Prepared(m, S, pp, pdict, pmodel, pc, pcdict)
+
+
+def state_names(S: System, plant: str) -> tuple[str, ...]:
+    """The closed-loop state's components: the plant's, then the observer's z."""
+    if plant == "coupled":
+        pos = S.coordinate_names
+    else:
+        pos = ("com_x", "com_y", "com_z", *S.shape_names)
+    return (*pos, *(f"{c}_dot" for c in pos), "observer_z_x", "observer_z_y", "observer_z_z")
+
+
+def _diverged(loop, x, j, dref, dist, h, pp, pc, t_end) -> str:
+    """The status of a run whose step j (from state x, the last finite one) left the
+    finite range: the time and the state component that did, found by evaluating that
+    step once more outside the compiled loop (CasADi).  When a step turns every
+    component non-finite at once (RK4 mixes them), the one named is the fastest-growing
+    at x: the largest h |x_i'| / (1 + |x_i|)."""
+    S, rows = loop.system, loop.rows_per_step
+    what = "a state component"
+    try:
+        dr = np.asarray(dref[rows * j:rows * j + rows + 1], dtype=float)
+        dd = (np.tile(cl.full_dist_rows(S, dist)[0], (rows + 1, 1)) if np.ndim(dist) == 1
+              else cl.full_dist_rows(S, dist[rows * j:rows * j + rows + 1]))
+        xn = np.asarray(loop.step_function(x, dr.ravel(), dd.ravel(), h, pp, pc)[0], dtype=float).ravel()
+        bad = np.flatnonzero(~np.isfinite(xn))
+        if bad.size:
+            inf = bad[np.isinf(xn[bad])]
+            if inf.size:
+                i = int(inf[0])
+            else:
+                xd = np.asarray(loop.rhs_function(x, dr[0], dd[0], pp, pc), dtype=float).ravel()
+                growth = np.where(np.isfinite(xd), h * np.abs(xd) / (1 + np.abs(x)), np.inf)[bad]
+                i = int(bad[np.argmax(growth)])
+            what = f"{state_names(S, loop.plant)[i]} (x[{i}] = {float(x[i]):.6g} before the step)"
+    except Exception:       # noqa: BLE001 -- the time is reported either way
+        pass
+    return f"diverged (non-finite state) at t = {t_end:.4f} s: {what} left the finite range"
 
 
 # --------------------------------------------------------------------------- simulate
@@ -275,29 +472,12 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
     model: None (the mission's model) | a model file | a generated directory.
     params: the plant's parameters (None | model-file path of the same chain | dict of
     overrides by param name | full vector); controller_params: the controller's model
-    (default: the plant's)."""
+    (default: the plant's).  Every argument is checked first (prepare, check_run)."""
     wall0 = time.perf_counter()
-    m = _load_mission(mission)
-    if model is not None:
-        m = m.for_model(model)
-    S = system(m.model)
-    if duration is not None:
-        m = replace(m, duration=_positive("duration", duration))
-    if dt is not None:
-        m = replace(m, dt=_positive("dt", dt))
-    if disturbance is not None:
-        m = replace(m, disturbance=disturbance if callable(disturbance) else np.asarray(disturbance, float))
-    if plant is not None:
-        m = replace(m, plant=plant)
-    if controller is not None:
-        m = replace(m, controller=controller)
-    if observer is not None:
-        m = replace(m, controller=replace(m.controller, observer=bool(observer)))
-    if method is not None:
-        m = replace(m, method=_method(method))
-    pp, pdict, pmodel = resolve_params(params, S)
-    pc, pcdict, _ = (pp, pdict, pmodel) if controller_params is None else resolve_params(controller_params, S)
-    m = replace(m, controller=resolve_gains(m.controller, S, pc))
+    P = prepare(mission, duration=duration, dt=dt, params=params, controller_params=controller_params,
+                disturbance=disturbance, noise=noise, observer=observer, plant=plant,
+                controller=controller, method=method, model=model)
+    m, S, pp, pdict, pmodel, pc, pcdict = (P.mission, P.system, P.pp, P.pdict, P.pmodel, P.pc, P.pcdict)
 
     tgrid = _grid(m)
     reference = m.reference(ee_start(m, pc, S) if m.start == "initial" else None)
@@ -322,11 +502,12 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
         d = dist if dist.ndim == 1 else dist[lo:lo + rows * k + 1]
         _, x, done = loop.run(x, None, d, m.dt, pp, pc, k, derived=dref[lo:lo + rows * k + 1],
                               out=log_all[done_total:done_total + k])
+        if done < k:
+            status = _diverged(loop, x, done_total + done - 1, dref, dist, m.dt, pp, pc,
+                               (done_total + done) * m.dt)
         done_total += done
         if progress:
             print(f"\r{m.name}: t = {done_total * m.dt:7.2f} / {m.duration:.2f} s", end="", file=sys.stderr, flush=True)
-        if done < k:
-            status = f"diverged (non-finite state) at t = {done_total * m.dt:.4f} s"
     if progress:
         print(file=sys.stderr)
     log = log_all[:done_total]
@@ -390,12 +571,12 @@ def _startup(loop, m: Mission, reference, noise, x, pp, pc, n_max, out):
     noise_f = noise if noise is None or callable(noise) or np.ndim(noise) == 1 else \
         np.column_stack([np.interp(g, _grid(m), c) for c in np.asarray(noise, float).T])
     dref, _ = derived_rows(loop, reference, g.size, m.dt / (rows * r), pc)
-    log, x, done = loop.run(x, None, _signal_rows(m, noise_f, g, loop.system), m.dt / r, pp, pc, k * r,
-                            derived=dref)
+    dist = _signal_rows(m, noise_f, g, loop.system)
+    log, x, done = loop.run(x, None, dist, m.dt / r, pp, pc, k * r, derived=dref)
     kept = log[::r]
     out[:len(kept)] = kept
     if done < k * r:
-        return x, len(kept), f"diverged (non-finite state) at t = {done * m.dt / r:.4f} s"
+        return x, len(kept), _diverged(loop, x, done - 1, dref, dist, m.dt / r, pp, pc, done * m.dt / r)
     return x, k, "completed"
 
 
@@ -523,13 +704,24 @@ def _call_noise(noise, t, w):
     return a
 
 
-def _method(v):
-    if v not in cl.METHODS:
-        raise MissionError(f"method = {v!r}: must be one of {', '.join(cl.METHODS)}")
+def _method(v, name="method"):
+    if not isinstance(v, str) or v not in cl.METHODS:
+        raise MissionError(f"{name} = {V.show(v)}: must be one of {', '.join(cl.METHODS)}")
     return v
 
 
 def _positive(name, v):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
-        raise MissionError(f"{name} = {v!r}: must be a positive number of seconds")
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(v) or v <= 0:
+        raise MissionError(f"{name} = {V.show(v)}: must be a positive number of seconds")
     return float(v)
+
+
+def _vector3(name, v):
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise MissionError(f"{name} = {V.show(v)}: must be 3 finite numbers (tau_dL, N) or a callable of t")
+    return a

@@ -17,10 +17,12 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import csv
+import hashlib
 import io
 import json
 import math
 import os
+import signal
 import sys
 import threading
 import time
@@ -32,15 +34,17 @@ import numpy as np
 
 from formats import validation as V
 
+from . import _fs
 from . import disturbances as dist_mod
-from .missions import MAX_DT, METHODS, MissionError, load as load_mission, model_link_joints
+from . import limits
+from .missions import METHODS, PITCH_RULE, MissionError, load as load_mission, model_link_joints, pitch_ok
 
 CONTROLLERS = ("ndobc", "no-observer", "pd")
 EXECUTORS = ("processes", "threads", "dask")
 SWEEP_DIR = Path(__file__).resolve().parent.parent / "sweeps"
 MAX_CHUNK, CHUNKS_PER_RUN = 25, 16   # tasks per submission: <= 25, >= 16 submissions
 PROGRESS_WIDTH = 30
-MAX_STEPS = 2_000_000          # the log holds every step (~800 bytes a step)
+MAX_STEPS = limits.MAX_STEPS   # see runtime.limits: the step limit is the machine's memory
 # A run has crashed when the attitude leaves the region where the ZYX Euler
 # coordinates are usable (T(Phi) is singular at |pitch| = 90 deg) or the vehicle flips.
 CRASH_PITCH_DEG = 85.0
@@ -50,6 +54,11 @@ CRASH_COM_ERROR = 20.0         # m: the CoM is lost
 
 class SweepError(ValueError):
     """A sweep spec is malformed; one line naming field, value and rule."""
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a sweep: the pending runs were cancelled, the finished ones are in
+    DIR/runs.csv (the message says how many and how to resume)."""
 
 
 # --------------------------------------------------------------------------- spec
@@ -130,8 +139,7 @@ def _per_name(src, path, v, names, hi):
 
 def _scenario(src, path, t, *, joints, bodies) -> Scenario:
     _check_keys(src, path, t, _SCENARIO, ("name",))
-    if not isinstance(t["name"], str) or not t["name"]:
-        _fail(src, f"{path}.name", t["name"], "must be a non-empty string")
+    V.file_name(SweepError, src, f"{path}.name", t["name"])     # it names figures/<name>-errors.png
     sat = t.get("saturation", False)
     if not isinstance(sat, bool):
         _fail(src, f"{path}.saturation", sat, "must be true or false")
@@ -165,8 +173,7 @@ def _scenario(src, path, t, *, joints, bodies) -> Scenario:
 def parse_spec(data: dict, src: str = "<memory>") -> Spec:
     """Validate a decoded sweep TOML document."""
     _check_keys(src, "", data, _TOP, ("name", "mission", "runs", "seed", "scenario"))
-    if not isinstance(data["name"], str) or not data["name"] or "/" in data["name"]:
-        _fail(src, "name", data["name"], "must be a non-empty string without '/'")
+    V.file_name(SweepError, src, "name", data["name"])          # the default DIR is out/sweeps/<name>
     try:
         mission = load_mission(data["mission"]) if isinstance(data["mission"], str) else None
     except MissionError as e:
@@ -174,8 +181,8 @@ def parse_spec(data: dict, src: str = "<memory>") -> Spec:
     if mission is None:
         _fail(src, "mission", data["mission"], "must be a mission name or .toml path (a string)")
     runs, seed = data["runs"], data["seed"]
-    if isinstance(runs, bool) or not isinstance(runs, int) or not 1 <= runs <= 1_000_000:
-        _fail(src, "runs", runs, "must be an integer in [1, 1000000]")
+    if isinstance(runs, bool) or not isinstance(runs, int) or not 1 <= runs <= limits.MAX_RUNS:
+        _fail(src, "runs", runs, f"must be an integer in [1, {limits.MAX_RUNS}]")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         _fail(src, "seed", seed, "must be a non-negative integer")
     ctrls = data.get("controllers", ["ndobc"])
@@ -186,6 +193,13 @@ def parse_spec(data: dict, src: str = "<memory>") -> Spec:
     scenarios, _ = V.named_tables(SweepError, src, "scenario", data["scenario"],
                                   partial(_scenario, joints=joints, bodies=bodies), "scenario",
                                   hint=" ([[scenario]])")
+    for i, sc in enumerate(scenarios):          # every draw must pass the run's initial-pitch check
+        amp = sc.initial.get("attitude", 0.0)
+        p0 = float(mission.attitude0[1])
+        if amp and not (pitch_ok(p0 - amp) and pitch_ok(p0 + amp)):
+            _fail(src, f"scenario[{i}].initial.attitude", amp,
+                  f"with the mission's initial pitch {p0:.4g} rad a draw reaches pitch {p0 + amp:.4g} or "
+                  f"{p0 - amp:.4g} rad; {PITCH_RULE}")
     succ = data.get("success", {})
     _check_keys(src, "success", succ, ("final_ee_error", "max_tilt_deg"))
     success = Success(**{k: _number(src, f"success.{k}", v, lo_open=True) for k, v in succ.items()})
@@ -193,20 +207,39 @@ def parse_spec(data: dict, src: str = "<memory>") -> Spec:
     if method is not None and method not in METHODS:
         _fail(src, "method", method, f"must be one of {', '.join(METHODS)}")
     duration = _opt_seconds(src, "duration", data.get("duration"))
-    dt = _opt_seconds(src, "dt", data.get("dt"), hi=MAX_DT[method or mission.method])
-    if dt is None and (method or mission.method) != mission.method \
-            and mission.dt > MAX_DT[method]:
-        _fail(src, "dt", None, f"must be given (<= {MAX_DT[method]} s) with method = {method!r}: "
-              f"the mission's dt = {mission.dt} is for {mission.method!r}")
-    steps = (duration or mission.duration) / (dt or mission.dt)
-    if steps > MAX_STEPS:
-        _fail(src, "duration", duration or mission.duration, f"duration / dt must be <= {MAX_STEPS} steps")
-    return Spec(name=data["name"], mission=data["mission"], runs=runs, seed=seed, controllers=tuple(ctrls),
+    dt = _opt_seconds(src, "dt", data.get("dt"))
+    spec = Spec(name=data["name"], mission=data["mission"], runs=runs, seed=seed, controllers=tuple(ctrls),
                 scenarios=scenarios, success=success, duration=duration, dt=dt, method=method, source=src)
+    check_runs(spec, mission)
+    return spec
 
 
-def _opt_seconds(src, key, v, hi=math.inf):
-    return None if v is None else _number(src, key, v, lo_open=True, hi=hi)
+def check_runs(spec: Spec, mission=None, workers: int = 1) -> None:
+    """A spec's runs through the one check every run passes (simulation.check_run, the
+    words of simulate and the CLI), as SweepError lines naming the spec's keys: the
+    integrator and step, the step count against the memory of ``workers`` concurrent
+    runs, and each scenario's controllers."""
+    from .simulation import check_run
+    from .system import system
+    mission = load_mission(spec.mission) if mission is None else mission
+    src = spec.source
+    fields = {k: f"{src}: {k}" if getattr(spec, k) is not None else f"{src}: {k} (the mission's {where})"
+              for k, where in (("duration", "duration"), ("dt", "integrator.dt"), ("method", "integrator.method"))}
+    fields |= {"name": f"{src}: mission {spec.mission!r}: name", "initial": f"{src}: mission initial",
+               "controller": f"{src}: mission controller"}
+    m = replace(mission, duration=spec.duration or mission.duration, dt=spec.dt or mission.dt,
+                method=spec.method or mission.method)
+    try:
+        S = system(mission.model)
+    except ValueError as e:
+        raise SweepError(f"{src}: mission = {spec.mission!r}: {e}") from None
+    # A sweep run's disturbance is always a callable of time (runtime.disturbances.Sum).
+    check_run(m, S, fields=fields, error=SweepError, signals=True, workers=workers)
+
+
+
+def _opt_seconds(src, key, v):
+    return None if v is None else _number(src, key, v, lo_open=True)
 
 
 def load_spec(path) -> Spec:
@@ -370,7 +403,8 @@ def run_metrics(res, success: Success) -> dict:
     t = a["t"]
     ee_err = np.linalg.norm(a["eta_ee"] - a["eta_ee_ref"], axis=1)
     com_err = np.linalg.norm(a["eta_qm"] - a["eta_qm_ref"], axis=1)
-    roll, pitch = a["q"][:, 3], a["q"][:, 4]
+    roll = a["q"][:, 3]
+    pitch = np.remainder(a["q"][:, 4] + np.pi, 2 * np.pi) - np.pi      # angles compare modulo 2 pi
     tilt = np.degrees(np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1, 1)))
     lim = a["limits"]
     dt = float(t[1] - t[0]) if t.size > 1 else 0.0
@@ -446,26 +480,74 @@ def warm(spec: Spec) -> None:
         _WARM.add(key)
 
 
+# Set on Ctrl-C in the parent: a thread worker stops after its current run (a process
+# worker is terminated; it ignores SIGINT, which the terminal sends to the whole group).
+_CANCEL = threading.Event()
+
+
 def run_chunk(spec: Spec, tasks: list) -> list:
     """A batch of (scenario, run, controller) tasks: one submission per batch amortizes
     the executor's per-task overhead."""
     warm(spec)
-    return [run_one(spec, si, r, c) for si, r, c in tasks]
+    rows = []
+    for si, r, c in tasks:
+        if _CANCEL.is_set():
+            break
+        rows.append(run_one(spec, si, r, c))
+    return rows
+
+
+def task_count(spec: Spec) -> int:
+    return len(spec.scenarios) * spec.runs * len(spec.controllers)
+
+
+def iter_tasks(spec: Spec):
+    """(scenario index, run, controller) in the order of the rows, lazily (a 1e6-run
+    sweep never holds its task list)."""
+    for si in range(len(spec.scenarios)):
+        for r in range(spec.runs):
+            for c in spec.controllers:
+                yield (si, r, c)
 
 
 def tasks_of(spec: Spec) -> list:
-    return [(si, r, c) for si in range(len(spec.scenarios)) for r in range(spec.runs) for c in spec.controllers]
+    return list(iter_tasks(spec))
+
+
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def make_executor(kind: str, workers: int = 2):
-    """(executor, closer).  processes: ProcessPoolExecutor; threads; dask: a LocalCluster's
-    client.get_executor() (dask[distributed] must be installed)."""
+    """(executor, closer).  processes: ProcessPoolExecutor (workers ignore SIGINT: the
+    parent decides); threads; dask: a LocalCluster's client.get_executor()
+    (dask[distributed] must be installed).  closer(cancel=False) waits for the work;
+    closer(cancel=True) stops now: queued work cancelled, worker processes terminated,
+    threads stopped after their current run."""
     if kind == "processes":
-        ex = cf.ProcessPoolExecutor(max_workers=workers)
-        return ex, ex.shutdown
+        ex = cf.ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+
+        def close(cancel=False):
+            if not cancel:
+                ex.shutdown()
+                return
+            procs = list((getattr(ex, "_processes", None) or {}).values())
+            ex.shutdown(wait=False, cancel_futures=True)
+            for p in procs:
+                p.terminate()
+            for p in procs:
+                p.join(timeout=1.0)
+                if p.is_alive():
+                    p.kill()
+        return ex, close
     if kind == "threads":
         ex = cf.ThreadPoolExecutor(max_workers=workers)
-        return ex, ex.shutdown
+
+        def close(cancel=False):
+            if cancel:
+                _CANCEL.set()
+            ex.shutdown(wait=not cancel, cancel_futures=cancel)
+        return ex, close
     if kind == "dask":
         try:
             from dask.distributed import Client, LocalCluster
@@ -475,36 +557,96 @@ def make_executor(kind: str, workers: int = 2):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=None)
         client = Client(cluster)
+        ex = client.get_executor()
 
-        def close():
+        def close(cancel=False):
+            if cancel:
+                ex.shutdown(wait=False)
             client.close()
             cluster.close()
-        return client.get_executor(), close
+        return ex, close
     raise SweepError(f"--executor = {kind!r}: must be one of {', '.join(EXECUTORS)}")
+
+
+def _batches(spec: Spec, chunk: int, skip):
+    batch = []
+    for task in iter_tasks(spec):
+        if task in skip:
+            continue
+        batch.append(task)
+        if len(batch) == chunk:
+            yield batch
+            batch = []
+    if batch:
+        yield batch
+
+
+def execute(spec: Spec, executor, sink, *, chunk: int | None = None, skip=frozenset(),
+            progress: bool = False, window: int | None = None) -> int:
+    """Run every task not in ``skip``, feeding each finished batch's rows to sink(rows)
+    (completion order), with at most ``window`` batches submitted at a time -- so that
+    Ctrl-C leaves nothing queued: on KeyboardInterrupt the submitted batches are
+    cancelled and it propagates (the caller stops the workers).  Returns the rows run."""
+    total = task_count(spec) - sum(1 for t in skip if _is_task(spec, t))
+    chunk = chunk or max(1, min(MAX_CHUNK, total // CHUNKS_PER_RUN or 1))
+    batches = _batches(spec, chunk, skip)
+    done, t0 = 0, time.perf_counter()
+    if executor is None:
+        for b in batches:
+            rows = run_chunk(spec, b)
+            sink(rows)
+            done += len(rows)
+            if progress:
+                _progress(done, total, time.perf_counter() - t0)
+        return done
+    window = window or max(2, 2 * int(getattr(executor, "_max_workers", 2) or 2))
+    pending = {}
+    try:
+        for b in batches:
+            pending[executor.submit(run_chunk, spec, b)] = len(b)
+            if len(pending) >= window:
+                break
+        while pending:
+            finished, _ = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
+            for fut in finished:
+                pending.pop(fut)
+                rows = fut.result()
+                sink(rows)
+                done += len(rows)
+                if progress:
+                    _progress(done, total, time.perf_counter() - t0)
+                nxt = next(batches, None)
+                if nxt is not None:
+                    pending[executor.submit(run_chunk, spec, nxt)] = len(nxt)
+    except BaseException:
+        for fut in pending:
+            fut.cancel()
+        raise
+    if progress:
+        print(file=sys.stderr)
+    return done
+
+
+def _is_task(spec: Spec, t) -> bool:
+    si, r, c = t
+    return 0 <= si < len(spec.scenarios) and 0 <= r < spec.runs and c in spec.controllers
 
 
 def run(spec: Spec, executor=None, chunk: int | None = None, progress: bool = False) -> list:
     """All per-run rows, ordered by (scenario, run, controller) whatever ran them."""
-    tasks = tasks_of(spec)
-    if executor is None:
-        return run_chunk(spec, tasks)
-    chunk = chunk or max(1, min(MAX_CHUNK, len(tasks) // CHUNKS_PER_RUN or 1))
-    batches = [tasks[i:i + chunk] for i in range(0, len(tasks), chunk)]
-    futures = {executor.submit(run_chunk, spec, b): i for i, b in enumerate(batches)}
-    out, done, t0 = [None] * len(batches), 0, time.perf_counter()
-    for fut in cf.as_completed(futures):
-        out[futures[fut]] = fut.result()
-        done += len(batches[futures[fut]])
-        if progress:
-            _progress(done, len(tasks), time.perf_counter() - t0)
-    if progress:
-        print(file=sys.stderr)
-    return [row for b in out for row in b]
+    rows = []
+    execute(spec, executor, rows.extend, chunk=chunk, progress=progress)
+    return sorted(rows, key=partial(row_order, spec))
+
+
+def row_order(spec: Spec, row: dict) -> tuple:
+    names = [sc.name for sc in spec.scenarios]
+    return (names.index(row["scenario"]), int(row["run"]), spec.controllers.index(row["controller"]))
 
 
 def _progress(done, total, elapsed):
     width = PROGRESS_WIDTH
-    k = int(width * done / total)
+    k = int(width * done / max(total, 1))
     eta = elapsed / done * (total - done) if done else 0.0
     print(f"\r[{'#' * k}{'.' * (width - k)}] {done}/{total} runs, {elapsed:5.1f} s, eta {eta:5.1f} s",
           end="", file=sys.stderr, flush=True)
@@ -515,8 +657,39 @@ PERCENTILES = (50, 90, 95, 99)
 SUMMARY_METRICS = ("final_ee_error", "final_com_error", "rms_ee_error", "max_tilt_deg", "saturation_time")
 
 
-def summarize(spec: Spec, rows: list) -> dict:
-    """Per (scenario, controller): success rate, crash count and reasons, percentiles."""
+def _collect(spec: Spec, rows) -> dict:
+    """Per (scenario, controller): counts, crash reasons and the metrics as float arrays
+    (one pass over any iterable of rows: the journal of a large sweep is streamed)."""
+    groups = {(sc.name, c): {"runs": 0, "success": 0, "crashes": 0, "reasons": set(),
+                             **{k: [] for k in SUMMARY_METRICS}}
+              for sc in spec.scenarios for c in spec.controllers}
+    for r in rows:
+        g = groups[(r["scenario"], r["controller"])]
+        g["runs"] += 1
+        g["success"] += bool(r["success"])
+        if r["crashed"]:
+            g["crashes"] += 1
+            g["reasons"].add(r["crash_reason"].split(" at t")[0])
+        for k in SUMMARY_METRICS:
+            g[k].append(float(r[k]))
+    for g in groups.values():
+        for k in SUMMARY_METRICS:
+            g[k] = np.array(g[k], dtype=float)
+    return groups
+
+
+def _stats(v: np.ndarray) -> dict:
+    """Percentiles and max of the finite values (null when there are none)."""
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return {f"p{p}": None for p in PERCENTILES} | {"max": None}
+    return {f"p{p}": float(np.percentile(v, p)) for p in PERCENTILES} | {"max": float(v.max())}
+
+
+def summarize(spec: Spec, rows, groups: dict | None = None) -> dict:
+    """Per (scenario, controller): success rate, crash count and reasons, percentiles.
+    A group without runs (an interrupted sweep) has success_rate null."""
+    groups = _collect(spec, rows) if groups is None else groups
     out = {"spec": spec.name, "mission": spec.mission, "runs_per_scenario": spec.runs, "seed": spec.seed,
            "success_definition": (f"not crashed, final EE error <= {spec.success.final_ee_error} m, "
                                   f"max tilt <= {spec.success.max_tilt_deg} deg"),
@@ -525,27 +698,31 @@ def summarize(spec: Spec, rows: list) -> dict:
            "groups": []}
     for sc in spec.scenarios:
         for c in spec.controllers:
-            g = [r for r in rows if r["scenario"] == sc.name and r["controller"] == c]
-            entry = dict(scenario=sc.name, controller=c, runs=len(g),
-                         success_rate=float(np.mean([r["success"] for r in g])),
-                         crashes=int(sum(r["crashed"] for r in g)),
-                         crash_reasons=sorted({r["crash_reason"].split(" at t")[0] for r in g if r["crashed"]}))
+            g = groups[(sc.name, c)]
+            entry = dict(scenario=sc.name, controller=c, runs=g["runs"],
+                         success_rate=g["success"] / g["runs"] if g["runs"] else None,
+                         crashes=g["crashes"], crash_reasons=sorted(g["reasons"]))
             for k in SUMMARY_METRICS:
-                v = np.array([r[k] for r in g], float)
-                entry[k] = {f"p{p}": float(np.percentile(v, p)) for p in PERCENTILES} | {"max": float(v.max())}
+                entry[k] = _stats(g[k])
             out["groups"].append(entry)
     return out
 
 
 def markdown_table(summary: dict) -> str:
+    def f3(v):
+        return "n/a" if v is None else f"{v:.3f}"
+
+    def f1(v, fmt=".1f"):
+        return "n/a" if v is None else format(v, fmt)
     lines = ["| scenario | controller | success | crashes | final EE p50 / p95 [m] | RMS EE p50 / p95 [m] "
              "| max tilt p95 [deg] | saturated p95 [s] |",
              "|---|---|---|---|---|---|---|---|"]
     for g in summary["groups"]:
         f, r = g["final_ee_error"], g["rms_ee_error"]
-        lines.append(f"| {g['scenario']} | {g['controller']} | {100 * g['success_rate']:.1f} % | {g['crashes']} "
-                     f"| {f['p50']:.3f} / {f['p95']:.3f} | {r['p50']:.3f} / {r['p95']:.3f} "
-                     f"| {g['max_tilt_deg']['p95']:.1f} | {g['saturation_time']['p95']:.2f} |")
+        rate = "n/a" if g["success_rate"] is None else f"{100 * g['success_rate']:.1f} %"
+        lines.append(f"| {g['scenario']} | {g['controller']} | {rate} | {g['crashes']} "
+                     f"| {f3(f['p50'])} / {f3(f['p95'])} | {f3(r['p50'])} / {f3(r['p95'])} "
+                     f"| {f1(g['max_tilt_deg']['p95'])} | {f1(g['saturation_time']['p95'], '.2f')} |")
     return "\n".join(lines) + "\n"
 
 
@@ -555,87 +732,235 @@ def check_output_dir(out) -> Path:
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".write-probe-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
+        _fs.write_bytes(out / f".write-probe-{os.getpid()}", b"").unlink()
     except OSError as e:
         raise SweepError(f"--out = {str(out)!r}: output directory is not writable ({e.strerror})") from None
     return out
 
 
-def _atomic_write(path: Path, data: bytes) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-    return path
-
-
 ROW_KEYS = ("scenario", "run", "controller", "success", "crashed", "crash_reason", "status", "final_ee_error",
             "final_com_error", "rms_ee_error", "max_tilt_deg", "max_pitch_deg", "saturation_time",
             "rotor_limit_time", "joint_limit_time", "vertical_floor_time", "peak_rotor_speed", "t_end")
+_BOOL_KEYS, _TEXT_KEYS = ("success", "crashed"), ("scenario", "controller", "crash_reason", "status")
 
 
-def write_outputs(spec: Spec, rows: list, summary: dict, out: Path, wall: float | None = None) -> list:
-    """DIR/runs.csv, DIR/summary.json, DIR/summary.md, DIR/figures/*.png (each via temp + rename)."""
+def csv_lines(rows) -> str:
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=ROW_KEYS, lineterminator="\n")
-    w.writeheader()
     w.writerows({k: r[k] for k in ROW_KEYS} for r in rows)
-    s = dict(summary, wall_time_s=wall)
-    paths = [_atomic_write(out / "runs.csv", buf.getvalue().encode()),
-             _atomic_write(out / "summary.json", (json.dumps(s, indent=2) + "\n").encode()),
-             _atomic_write(out / "summary.md", markdown_table(summary).encode())]
-    return paths + plot_sweep(rows, summary, out / "figures")
+    return buf.getvalue()
 
 
-def plot_sweep(rows: list, summary: dict, fig_dir: Path) -> list:
+CSV_HEADER = ",".join(ROW_KEYS) + "\n"
+
+
+def write_outputs(spec: Spec, rows, summary: dict, out: Path, wall: float | None = None,
+                  groups: dict | None = None, csv_text: str | None = None) -> list:
+    """DIR/runs.csv, DIR/summary.json, DIR/summary.md, DIR/figures/<scenario>-errors.png,
+    written as one unit (runtime._fs.Unit: staged, moved into place under DIR's lock,
+    DIR/sweep.manifest.json last).  Strict JSON: a non-finite statistic is null."""
+    groups = _collect(spec, rows) if groups is None else groups
+    text = CSV_HEADER + csv_lines(rows) if csv_text is None else csv_text
+    with _fs.Unit(out, "sweep") as u:
+        _fs.write_text(u.stage("runs.csv"), text)
+        _fs.write_json(u.stage("summary.json"), dict(summary, wall_time_s=wall))
+        _fs.write_text(u.stage("summary.md"), markdown_table(summary))
+        for p in plot_sweep(groups, summary, u.stage_dir("figures")):
+            u.add(f"figures/{p.name}")
+    return u.paths
+
+
+def plot_sweep(groups, summary: dict, fig_dir: Path) -> list:
     """Per scenario: the empirical CDF of the final EE error and of the RMS EE error, one
-    curve per controller (log x), with the success threshold; PNG via temp + rename."""
+    curve per controller (log x), with the success threshold; PNGs via temp + rename.
+    groups: the per-(scenario, controller) arrays of _collect (or the rows)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    if not isinstance(groups, dict):
+        rows = list(groups)
+        scen = list(dict.fromkeys(r["scenario"] for r in rows))
+        ctrl = list(dict.fromkeys(r["controller"] for r in rows))
+        groups = {(s, c): {k: np.array([r[k] for r in rows if r["scenario"] == s and r["controller"] == c], float)
+                           for k in ("final_ee_error", "rms_ee_error")} | {"runs": 1} for s in scen for c in ctrl}
+    fig_dir = Path(fig_dir)
     fig_dir.mkdir(parents=True, exist_ok=True)
     paths = []
-    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    scenarios = list(dict.fromkeys(s for s, _ in groups))
     for sc in scenarios:
+        path = _fs.output_path(fig_dir, sc, "-errors.png", "scenario")
         fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-        for ax, key, label in ((axes[0], "final_ee_error", "final EE error [m]"),
-                               (axes[1], "rms_ee_error", "RMS EE error, last quarter [m]")):
-            for c in dict.fromkeys(r["controller"] for r in rows):
-                v = np.sort([max(r[key], 1e-6) for r in rows if r["scenario"] == sc and r["controller"] == c])
-                if v.size:
-                    ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=c)
-            ax.set_xscale("log")
-            ax.set_xlabel(label)
-            ax.set_ylabel("fraction of runs")
-            ax.grid(True, which="both", alpha=0.3)
-        thr = summary["success_definition"].split("<= ")[1].split(" m")[0]
-        axes[0].axvline(float(thr), color="k", ls="--", lw=1, label=f"success <= {thr} m")
-        axes[0].legend(loc="lower right")
-        fig.suptitle(f"{summary['spec']}: scenario {sc} ({summary['runs_per_scenario']} runs)")
-        fig.tight_layout()
-        path = fig_dir / f"{sc}-errors.png"
-        tmp = fig_dir / f".{sc}-errors.png.tmp"
-        fig.savefig(tmp, dpi=100, format="png")
-        plt.close(fig)
-        os.replace(tmp, path)
+        try:
+            for ax, key, label in ((axes[0], "final_ee_error", "final EE error [m]"),
+                                   (axes[1], "rms_ee_error", "RMS EE error, last quarter [m]")):
+                for (s, c), g in groups.items():
+                    if s != sc:
+                        continue
+                    v = g[key][np.isfinite(g[key])]
+                    v = np.sort(np.maximum(v, 1e-6))
+                    if v.size:
+                        ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=c)
+                ax.set_xscale("log")
+                ax.set_xlabel(label)
+                ax.set_ylabel("fraction of runs")
+                ax.grid(True, which="both", alpha=0.3)
+            thr = summary["success_definition"].split("<= ")[1].split(" m")[0]
+            axes[0].axvline(float(thr), color="k", ls="--", lw=1, label=f"success <= {thr} m")
+            axes[0].legend(loc="lower right")
+            fig.suptitle(f"{summary['spec']}: scenario {sc} ({summary['runs_per_scenario']} runs)")
+            fig.tight_layout()
+            with _fs.atomic_file(path) as f:
+                fig.savefig(f, dpi=100, format="png")
+        finally:
+            plt.close(fig)
         paths.append(path)
     return paths
 
 
-def main_sweep(spec_path, out=None, executor="processes", workers=2, progress=True) -> tuple:
-    """The CLI's work: validate, check DIR, run, summarize, write.  Returns (summary, paths, wall)."""
+# --------------------------------------------------------------------------- journal
+STATE_NAME = "sweep-state.json"
+
+
+def spec_identity(spec: Spec) -> str:
+    """What the rows of a sweep depend on besides the run count: the spec (seed,
+    scenarios, controllers, integrator, success), the mission file and the model (its
+    generated code and its parameter file).  Equal identities: --resume may reuse rows."""
+    from .missions import mission_path
+    from .system import system
+    mission = load_mission(spec.mission)
+    S = system(mission.model)
+    h = hashlib.sha256()
+    h.update(repr((spec.name, spec.seed, spec.controllers, spec.scenarios, spec.success, spec.duration,
+                   spec.dt, spec.method, ROW_KEYS)).encode())
+    h.update(mission_path(spec.mission).read_bytes())
+    h.update(S.digest.encode() + S.model_file.read_bytes())
+    return h.hexdigest()
+
+
+class Journal:
+    """DIR/runs.csv while a sweep runs: the header, then each finished batch's rows
+    appended as complete lines, flushed and fsync'ed -- an interrupted sweep keeps
+    every finished run.  DIR/sweep-state.json names the spec the rows are for
+    (spec_identity).  resume=True keeps the rows of the same spec and seed (a torn last
+    line is dropped) and their tasks are skipped; rows of another spec are refused."""
+
+    def __init__(self, out: Path, spec: Spec, resume: bool):
+        self.spec, self.path, self.state = spec, out / "runs.csv", out / STATE_NAME
+        self.identity = spec_identity(spec)
+        self.done: set = set()
+        self.lines: dict = {}
+        if resume and self.path.exists():
+            self._load()
+        else:
+            _fs.write_json(self.state, {"spec": spec.name, "seed": spec.seed, "identity": self.identity})
+            _fs.write_text(self.path, CSV_HEADER)
+        self.f = open(self.path, "a", encoding="utf-8", newline="")
+
+    def _load(self):
+        src = f"--resume: {self.path}"
+        try:
+            state = json.loads(self.state.read_text(encoding="utf-8"))
+            same = state.get("identity") == self.identity
+        except (OSError, ValueError, AttributeError, RecursionError):
+            same = False
+        if not same:
+            raise SweepError(f"{src}: holds runs of another spec, seed, mission or model ({STATE_NAME} "
+                             f"differs or is missing); use another --out, or drop --resume to start afresh")
+        raw = self.path.read_bytes()
+        complete = raw[:raw.rfind(b"\n") + 1]          # a torn last line (a hard kill) is dropped
+        text = complete.decode("utf-8", errors="replace")
+        if not text.startswith(CSV_HEADER):
+            raise SweepError(f"{src}: not a runs.csv of this version (header differs); drop --resume")
+        scen = {sc.name: i for i, sc in enumerate(self.spec.scenarios)}
+        for n, rec in enumerate(csv.reader(io.StringIO(text[len(CSV_HEADER):])), start=2):
+            if len(rec) != len(ROW_KEYS):
+                raise SweepError(f"{src}: line {n} has {len(rec)} fields, expected {len(ROW_KEYS)}; drop --resume")
+            row = dict(zip(ROW_KEYS, rec))
+            try:
+                key = (scen[row["scenario"]], int(row["run"]), row["controller"])
+            except (KeyError, ValueError):
+                raise SweepError(f"{src}: line {n} is not a run of this spec; drop --resume") from None
+            if _is_task(self.spec, key) and key not in self.done:
+                self.done.add(key)
+                self.lines[key] = csv_lines([parse_row(row)])
+        with open(self.path, "r+b") as f:              # continue after the last complete line
+            f.truncate(len(complete))
+
+    def append(self, rows) -> None:
+        if not rows:
+            return
+        text = csv_lines(rows)
+        self.f.write(text)
+        self.f.flush()
+        os.fsync(self.f.fileno())
+        for r, line in zip(rows, text.splitlines(keepends=True)):
+            key = (row_order(self.spec, r)[0], int(r["run"]), r["controller"])
+            self.done.add(key)
+            self.lines[key] = line
+
+    def close(self):
+        self.f.close()
+
+    def rows(self):
+        """The finished rows, parsed, in (scenario, run, controller) order."""
+        ci = {c: i for i, c in enumerate(self.spec.controllers)}
+        for key in sorted(self.lines, key=lambda k: (k[0], k[1], ci[k[2]])):
+            yield parse_row(next(csv.DictReader(io.StringIO(CSV_HEADER + self.lines[key]))))
+
+    def csv_text(self) -> str:
+        ci = {c: i for i, c in enumerate(self.spec.controllers)}
+        return CSV_HEADER + "".join(self.lines[k] for k in sorted(self.lines, key=lambda k: (k[0], k[1], ci[k[2]])))
+
+
+def parse_row(rec: dict) -> dict:
+    """A runs.csv row with its types (the exact floats: csv writes repr)."""
+    row = {}
+    for k in ROW_KEYS:
+        v = rec[k]
+        if k in _BOOL_KEYS:
+            row[k] = v == "True"
+        elif k in _TEXT_KEYS:
+            row[k] = v
+        elif k == "run":
+            row[k] = int(v)
+        else:
+            row[k] = float(v)
+    return row
+
+
+def main_sweep(spec_path, out=None, executor="processes", workers=2, progress=True, resume=False) -> tuple:
+    """The CLI's work: validate, check DIR, run (journalled in DIR/runs.csv), summarize,
+    write.  Returns (summary, paths, wall).  Ctrl-C: the workers are stopped at once and
+    SweepInterrupted says how many runs are kept (rerun with resume=True to finish)."""
     spec = load_spec(spec_path)
+    check_runs(spec, workers=workers if executor != "dask" else 1)
     out_dir = check_output_dir(out if out is not None else Path("out") / "sweeps" / spec.name)
     t0 = time.perf_counter()
-    # Compile every loop once here, so that the workers load them from the cache
-    # instead of each running gcc on the same source.
-    warm(spec)
-    ex, close = make_executor(executor, workers)
+    journal = Journal(out_dir, spec, resume)
+    total = task_count(spec)
     try:
-        rows = run(spec, ex, progress=progress)
-    finally:
+        _CANCEL.clear()
+        # Compile every loop once here, so that the workers load them from the cache
+        # instead of each running gcc on the same source.
+        warm(spec)
+        ex, close = make_executor(executor, workers)
+        try:
+            execute(spec, ex, journal.append, skip=journal.done, progress=progress)
+        except KeyboardInterrupt:
+            close(cancel=True)
+            raise SweepInterrupted(
+                f"interrupted (SIGINT): {len(journal.done)} of {total} runs finished and kept in "
+                f"{journal.path}; rerun with --resume to finish") from None
         close()
+    except KeyboardInterrupt as e:
+        journal.close()
+        if isinstance(e, SweepInterrupted):
+            raise
+        raise SweepInterrupted(f"interrupted (SIGINT): {len(journal.done)} of {total} runs finished and kept in "
+                               f"{journal.path}; rerun with --resume to finish") from None
+    journal.close()
     wall = time.perf_counter() - t0
-    summary = summarize(spec, rows)
-    return summary, write_outputs(spec, rows, summary, out_dir, wall), wall
+    groups = _collect(spec, journal.rows())
+    summary = summarize(spec, (), groups=groups)
+    return summary, write_outputs(spec, (), summary, out_dir, wall, groups=groups,
+                                  csv_text=journal.csv_text()), wall

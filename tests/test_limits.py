@@ -86,10 +86,18 @@ def test_nonfinite_disturbance_is_named_with_time_and_axis():
 
 
 def test_unstable_step_diverges_with_time_not_silently():
-    """dt above RK4's limit on the stiff shape loop: the compiled loop's non-finite check
-    stops the run and the status says when; no NaN is logged."""
-    r = simulate(PS, duration=0.5, dt=0.004, method="rk4")
+    """A run that fails on its own: at RK4's largest allowed step, theta1's shape gain
+    100x Table I's puts the stiff loop beyond RK4's edge (a dt beyond it is refused up
+    front, test_bad_input).  The compiled loop's non-finite check stops the run and the
+    status names the time and the state component; no NaN is logged."""
+    g = PS.controller.gains
+    stiff = _with(PS, gains=dataclasses.replace(g, K_s_bar=(*g.K_s_bar[:3], 100 * g.K_s_bar[3], g.K_s_bar[4])))
+    r = simulate(stiff, duration=0.5, dt=8e-4, method="rk4")
     assert r.metrics["status"].startswith("diverged") and "t = " in r.metrics["status"]
+    assert "left the finite range" in r.metrics["status"]
+    component = r.metrics["status"].split(": ")[1].split(" ")[0]
+    assert component in {f"{c}_dot" for c in ("x", "y", "z", "phi_r", "phi_p", "phi_y", "theta1", "theta2")} | \
+        {"x", "y", "z", "phi_r", "phi_p", "phi_y", "theta1", "theta2"}, r.metrics["status"]
     assert np.isfinite(r["q"]).all() and r["t"][-1] < 0.5
     row = run_metrics(r, Success())
     assert row["crashed"] and "last finite state at t = " in row["crash_reason"]

@@ -1,0 +1,274 @@
+"""Crash-safe files: every output and cache file of the runtime is written through here.
+
+* ``atomic_file(path)``: a unique temporary in the target's directory (two writers never
+  share one), flushed and fsync'ed, then renamed onto ``path`` (and the directory
+  fsync'ed); on any error -- a full disk, KeyboardInterrupt -- the temporary is removed
+  and ``path`` keeps its old content.  ``write_bytes``/``write_text``/``write_json`` wrap it.
+* ``Unit``: several files that belong together (a run's npz, json and figures) staged in
+  a private directory, then moved into place under the output directory's lock, with a
+  manifest (size and sha256 of every member) written last: a reader can tell a complete
+  unit from an interrupted one (``verify_manifest``), and two concurrent writers never
+  interleave their members.
+* ``locked(path)``: an exclusive ``fcntl`` lock on a lock file (concurrent builders,
+  concurrent commits).
+* ``output_path(out, name, suffix)``: a file name made from a name in an input (mission,
+  scenario, spec) -- checked against ``formats.validation.FILE_NAME`` and resolved under
+  ``out``; anything else is refused (``OutputError``).
+* ``json_safe``: JSON without NaN/inf (strict parsers reject them): non-finite numbers
+  become null.
+"""
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from formats import validation as V
+
+MANIFEST_SUFFIX = ".manifest.json"
+LOCK_NAME = ".qrm-output.lock"
+
+
+class OutputError(ValueError):
+    """An output path that is not a plain file name under the output directory."""
+
+
+def output_path(out, name, suffix: str = "", field: str = "name") -> Path:
+    """out / (name + suffix), for a name that is a FILE_NAME; the result is inside out
+    whatever the name (no separator, no '..', no absolute path, no NUL)."""
+    if not isinstance(name, str) or not V.FILE_NAME.fullmatch(name):
+        raise OutputError(f"{field} = {V.show(name)}: {V.FILE_NAME_RULE}")
+    out = Path(out)
+    path = out / f"{name}{suffix}"
+    if path.parent != out or os.sep in name:      # the pattern excludes it; checked anyway
+        raise OutputError(f"{field} = {V.show(name)}: resolves outside {str(out)!r}")
+    return path
+
+
+def fsync_dir(directory) -> None:
+    try:
+        fd = os.open(directory, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def _unlink(path) -> None:
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
+        pass
+
+
+@contextlib.contextmanager
+def atomic_file(path, mode: int = 0o644):
+    """Yield a binary file object on a unique temporary next to ``path``; on success it is
+    fsync'ed and renamed onto ``path``; on any exception the temporary is removed."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        _unlink(tmp)
+        raise
+    fsync_dir(path.parent)
+
+
+def write_bytes(path, data: bytes, mode: int = 0o644) -> Path:
+    with atomic_file(path, mode) as f:
+        f.write(data)
+    return Path(path)
+
+
+def write_text(path, text: str) -> Path:
+    return write_bytes(path, text.encode("utf-8"))
+
+
+def json_safe(o):
+    """o with numpy scalars/arrays as Python values and every non-finite float as None."""
+    if isinstance(o, dict):
+        return {str(k): json_safe(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [json_safe(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return json_safe(o.tolist())
+    if isinstance(o, (bool, np.bool_)):
+        return bool(o)
+    if isinstance(o, (int, np.integer)):
+        return int(o)
+    if isinstance(o, (float, np.floating)):
+        v = float(o)
+        return v if math.isfinite(v) else None
+    return o
+
+
+def dumps_json(obj, indent=2) -> str:
+    """Strict JSON (allow_nan=False) of json_safe(obj), newline-terminated."""
+    return json.dumps(json_safe(obj), indent=indent, allow_nan=False) + "\n"
+
+
+def write_json(path, obj) -> Path:
+    return write_text(path, dumps_json(obj))
+
+
+@contextlib.contextmanager
+def locked(lock_path):
+    """An exclusive fcntl lock held for the block (blocks until it is free)."""
+    lock_path = Path(lock_path)
+    fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)          # closing releases the lock
+
+
+def sha256_file(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def file_record(path) -> dict:
+    return {"size": os.stat(path).st_size, "sha256": sha256_file(path)}
+
+
+def verify_manifest(manifest: Path, base: Path | None = None, skip=lambda rel: False) -> str:
+    """'' if every member of a manifest (but those skip(rel) names) has its recorded size
+    and sha256, else the first problem (one line)."""
+    base = manifest.parent if base is None else base
+    try:
+        files = json.loads(manifest.read_text(encoding="utf-8"))["files"]
+        assert isinstance(files, dict)
+    except (OSError, ValueError, KeyError, TypeError, AssertionError, RecursionError):
+        return f"{manifest.name} is unreadable"
+    for rel, rec in files.items():
+        if skip(rel):
+            continue
+        p = base / rel
+        try:
+            if os.stat(p).st_size != rec["size"]:
+                return f"{rel} has {os.stat(p).st_size} bytes, the manifest says {rec['size']}"
+            if sha256_file(p) != rec["sha256"]:
+                return f"{rel} differs from its manifest entry (sha256)"
+        except FileNotFoundError:
+            return f"{rel} is missing"
+        except (OSError, KeyError, TypeError) as e:
+            return f"{rel}: cannot verify ({getattr(e, 'strerror', None) or e})"
+    return ""
+
+
+class Unit:
+    """The files of one result, written together.
+
+        with Unit(out, "point-stabilization") as u:
+            with atomic_file(u.stage("point-stabilization.npz")) as f: ...
+        u.paths   # the final paths
+
+    Files are staged in out/.stage-<name>-XXXX/ (fsync'ed as they are written); on a
+    clean exit they are moved into place under out's lock, the old manifest removed
+    first and out/<name>.manifest.json (size + sha256 of each member) written last.  On
+    any exception the staging directory is removed and out is left as it was.
+    keep_others=False (a new result): members of the previous manifest that this unit
+    does not write (e.g. its figures, now that a run is saved without them) are removed,
+    so that nothing stale is left beside the new result; True (re-plotted figures): they
+    stay, with their manifest entries."""
+
+    def __init__(self, out, name: str, field: str = "name", keep_others: bool = False):
+        self.out = Path(out)
+        self.keep_others = keep_others    # True: members of the old manifest not restaged stay
+        self.name = name
+        self.manifest = output_path(self.out, name, MANIFEST_SUFFIX, field)
+        self.members: list[str] = []
+        self.paths: list[Path] = []
+        self.dir: Path | None = None
+
+    def __enter__(self):
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.dir = Path(tempfile.mkdtemp(dir=self.out, prefix=f".stage-{self.name}-"))
+        return self
+
+    def stage(self, rel: str) -> Path:
+        """The staging path of a member, rel relative to out (e.g. 'figures/x.png')."""
+        p = self.dir / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        if rel not in self.members:
+            self.members.append(rel)
+        return p
+
+    def stage_dir(self, rel: str) -> Path:
+        """A staging sub-directory (its files are members once ``add``ed)."""
+        p = self.dir / rel
+        p.mkdir(parents=True, exist_ok=True)
+        return p
+
+    def add(self, rel: str) -> None:
+        """A member written into the staging directory by someone else (e.g. a plotter)."""
+        if not (self.dir / rel).is_file():
+            raise FileNotFoundError(f"{rel}: not staged")
+        if rel not in self.members:
+            self.members.append(rel)
+
+    def __exit__(self, exc_type, exc, tb):
+        try:
+            if exc_type is None:
+                self._commit()
+        finally:
+            shutil.rmtree(self.dir, ignore_errors=True)
+        return False
+
+    def _commit(self):
+        records = {rel: file_record(self.dir / rel) for rel in self.members}
+        old = {}
+        with locked(self.out / LOCK_NAME):
+            try:
+                old = json.loads(self.manifest.read_text(encoding="utf-8")).get("files", {})
+            except (OSError, ValueError, AttributeError, RecursionError):
+                old = {}
+            _unlink(self.manifest)           # a crash from here on leaves no manifest: incomplete
+            fsync_dir(self.out)
+            dirs = set()
+            for rel in self.members:
+                dst = self.out / rel
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(self.dir / rel, dst)
+                dirs.add(dst.parent)
+                self.paths.append(dst)
+            for d in dirs:
+                fsync_dir(d)
+            kept = {}
+            for rel, rec in old.items():
+                if rel in records or not _inside(rel):
+                    continue
+                if self.keep_others:
+                    if (self.out / rel).exists():
+                        kept[rel] = rec
+                else:
+                    _unlink(self.out / rel)
+            write_json(self.manifest, {"name": self.name, "files": {**kept, **records}})
+
+
+def _inside(rel) -> bool:
+    """A manifest member: a relative path of FILE_NAME components (never '..')."""
+    parts = str(rel).split("/") if isinstance(rel, str) else []
+    return bool(parts) and all(V.FILE_NAME.fullmatch(p) for p in parts)
