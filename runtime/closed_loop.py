@@ -16,6 +16,10 @@ Layout (nq = 6 + n coordinates, ns = 3 + n shape variables, nr = 1 + n shape ref
               computes from the measurement.
   pp, pc    : plant and controller parameter vectors (the layout's param_names order);
               they are separate inputs so that model mismatch is a run-time choice.
+  Options of the plant (runtime.physics: rotor dynamics, body drag, wind; off by default)
+  add the rotor speeds to the state (after z), the wind velocity to the dist row (after
+  the noise) and their coefficients to pp (after the model's); without them the graph is
+  exactly the one above.
 Each step of size h takes 2 s + 1 reference/disturbance rows (s = substeps) on the
 grid t_k + j h / (2 s): RK4 needs the signals at the start, middle and end of each
 substep.  The control is continuous in time (evaluated at every RK4 stage), as in
@@ -39,7 +43,8 @@ import numpy as np
 
 from . import _cache
 from . import plant as plant_mod
-from .controller import ControllerOptions, check_gains_fit, control_law
+from . import physics
+from .controller import ControllerOptions, check_gains_fit, control_law, rotation_zyx
 from .references import COM_COLUMNS, ORDERS, reference_columns
 from .system import System
 
@@ -55,23 +60,25 @@ CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fno-finite-math-only",
 LDFLAGS = ("-shared",)
 
 
-def log_fields(S: System) -> tuple:
-    """Logged signals (name, width), in log-row order."""
+def log_fields(S: System, features: physics.Features = physics.NONE) -> tuple:
+    """Logged signals (name, width), in log-row order; the plant options' own signals
+    (runtime.physics.extra_log_fields) come last."""
     nq, ns = S.nq, S.ns
     return (("q", nq), ("qd", nq), ("z", 3), ("tau", nq), ("thrust", 1), ("u_ct", 3), ("tau_hat", 3),
             ("tau_d", 3), ("tau_S", ns), ("tau_b", 3), ("rotor_speed_sq", 4), ("zeta_ref", ns),
             ("zeta_ref_dot", ns), ("zeta_ref_ddot", ns), ("NT_tau_hat", ns), ("NT_tau_d", ns),
             ("eta_qm", 3), ("eta_qm_dot", 3), ("eta_qm_ref", 3), ("eta_ee", 3), ("eta_ee_ref", 3),
-            ("S_l", 3), ("S_s", ns), ("limits", 3))   # limits: runtime.controller.LIMIT_FIELDS
+            ("S_l", 3), ("S_s", ns), ("limits", 3),   # limits: runtime.controller.LIMIT_FIELDS
+            *physics.extra_log_fields(features))
 
 
-def log_width(S: System) -> int:
-    return sum(w for _, w in log_fields(S))
+def log_width(S: System, features: physics.Features = physics.NONE) -> int:
+    return sum(w for _, w in log_fields(S, features))
 
 
-def split_log(log: np.ndarray, S: System) -> dict:
+def split_log(log: np.ndarray, S: System, features: physics.Features = physics.NONE) -> dict:
     out, i = {}, 0
-    for name, w in log_fields(S):
+    for name, w in log_fields(S, features):
         out[name] = log[:, i:i + w] if w > 1 else log[:, i]
         i += w
     return out
@@ -124,54 +131,74 @@ def reference_row_function(S: System, name: str = "qrm_alg1_rows") -> ca.Functio
 
 
 # --------------------------------------------------------------------------- the graph
-def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuators=None) -> ca.Function:
-    """f(x, dref, dist, pp, pc) -> (x', log row); dref: a derived reference row."""
+def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuators=None,
+                         features: physics.Features = physics.NONE) -> ca.Function:
+    """f(x, dref, dist, pp, pc) -> (x', log row); dref: a derived reference row.
+    features: the plant options compiled in (runtime.physics; NONE: the paper's plant)."""
     nq = S.nq
-    x = ca.SX.sym("x", S.nx)
+    x = ca.SX.sym("x", physics.state_width(S, features))
     dref = ca.SX.sym("dref", derived_width(S))
-    dist = ca.SX.sym("dist", S.ndist)
-    pp = ca.SX.sym("pp", S.n_params)
+    dist = ca.SX.sym("dist", physics.dist_width(S, features))
+    pp = ca.SX.sym("pp", len(physics.plant_param_names(S, features)))
     pc = ca.SX.sym("pc", S.n_params)
+    pm = pp[0:S.n_params] if features.any else pp        # the model's parameters
     F = S.functions
-    q, qd = plant_mod.to_generalized(S, x[0:2 * nq], pp, plant)
+    q, qd = plant_mod.to_generalized(S, x[0:2 * nq], pm, plant)
     z = x[2 * nq:2 * nq + 3]
     com_ref = dref[0:COM_COLUMNS]
     tau_d = dist[0:3]
     nd = COM_COLUMNS + 3 * n_refs(S)
     # The controller acts on the measurement; the plant below on the true state.
-    c = control_law(S, q + dist[3:3 + nq], qd + dist[3 + nq:3 + 2 * nq], z, dref[0:nd], pc, opts, actuators)
-    xdot = ca.vertcat(plant_mod.rhs(plant)(S, x[0:2 * nq], c["tau"], tau_d, pp), c["zdot"])
-    N_true = F["locked_map"](q[3:], pp)
-    eta_ee = F["end_effector"](q, pp)
+    c = control_law(S, q + dist[3:3 + nq], qd + dist[3 + nq:3 + 2 * nq], z, dref[0:nd], pc, opts, actuators,
+                    features.rotors)
+    tau, extra, sig_over = c["tau"], [], {}
+    if features.drag:       # at eta0: generalized force [F; 0], i.e. part of tau_dL
+        k = physics.drag_param_index(S, features)
+        wind = dist[S.ndist:S.ndist + physics.WIND]
+        drag = physics.drag_force(rotation_zyx(S, q[3:6]), qd[0:3], wind, pp[k:k + 3], pp[k + 3:k + 6])
+        tau_d = tau_d + drag
+        sig_over.update(drag_force=drag, wind=wind)
+    if features.rotors:
+        w = x[physics.rotor_state_slice(S)]
+        tau, wdot, ub = physics.rotor_plant(S, q, w, c["rotor_speed_sq"], c["tau"], actuators,
+                                            pp[physics.time_constant_index(S)])
+        extra.append(wdot)
+        sig_over.update(tau=tau, thrust=ub[0], tau_b=ub[1:4], rotor_speed_sq=w * w,
+                        rotor_speed_cmd=ca.sqrt(c["rotor_speed_sq"]))
+    xdot = ca.vertcat(plant_mod.rhs(plant)(S, x[0:2 * nq], tau, tau_d, pm), c["zdot"], *extra)
+    N_true = F["locked_map"](q[3:], pm)
+    eta_ee = F["end_effector"](q, pm)
     sig = dict(c, q=q, qd=qd, z=z, thrust=c["u_t"], tau_d=tau_d, NT_tau_d=N_true.T @ tau_d,
                eta_qm_ref=com_ref[0:3], eta_ee=eta_ee, eta_ee_ref=dref[nd:nd + 3])
+    sig.update(sig_over)
     sig.setdefault("rotor_speed_sq", ca.SX.zeros(4))
-    log = ca.vertcat(*[sig[name] for name, _ in log_fields(S)])
+    log = ca.vertcat(*[sig[name] for name, _ in log_fields(S, features)])
     xdot, log = ca.cse([xdot, log])
     return ca.Function("closed_loop", [x, dref, dist, pp, pc], [xdot, log],
                        ["x", "dref", "dist", "pp", "pc"], ["xdot", "log"])
 
 
-def _step_symbols(S: System, substeps: int):
+def _step_symbols(S: System, substeps: int, features: physics.Features = physics.NONE):
     rows = 2 * substeps + 1
-    nd, ndist = derived_width(S), S.ndist
+    nd, ndist = derived_width(S), physics.dist_width(S, features)
     # MX: the step calls the (SX) vector field as a function, emitted once, instead of
     # inlining it in every stage -- a quarter of the C source: the 6-joint loop compiles
     # in ~15 s instead of ~100 s, and the paper's loop runs ~10 % faster (i-cache).
     X = ca.MX
-    x = X.sym("x", S.nx)
+    x = X.sym("x", physics.state_width(S, features))
     ref = X.sym("dref", nd * rows)
     dist = X.sym("dist", ndist * rows)
     h = X.sym("h")
-    pp, pc = X.sym("pp", S.n_params), X.sym("pc", S.n_params)
+    pp, pc = X.sym("pp", len(physics.plant_param_names(S, features))), X.sym("pc", S.n_params)
     r = [ref[nd * j:nd * (j + 1)] for j in range(rows)]
     d = [dist[ndist * j:ndist * (j + 1)] for j in range(rows)]
     return x, ref, dist, h, pp, pc, r, d
 
 
-def rk4_step_function(S: System, f: ca.Function, substeps: int, name: str) -> ca.Function:
+def rk4_step_function(S: System, f: ca.Function, substeps: int, name: str,
+                      features: physics.Features = physics.NONE) -> ca.Function:
     """One step of size h made of `substeps` classical RK4 substeps; logs at the start."""
-    x, ref, dist, h, pp, pc, r, d = _step_symbols(S, substeps)
+    x, ref, dist, h, pp, pc, r, d = _step_symbols(S, substeps, features)
     hs = h / substeps
     xs, log = x, None
     for j in range(substeps):
@@ -251,19 +278,28 @@ def _phi_apply(nx: int, coefs: dict, phis: dict, g):
 
 
 def etd4_step_function(S: System, f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
-                       stiff: tuple, name: str) -> ca.Function:
+                       stiff: tuple, name: str, features: physics.Features = physics.NONE) -> ca.Function:
     """Krogstad's exponential RK4 (ETDRK4-B) for x' = L x + N(x, t), L = -sum a_s e_s e_s^T
     over the stiff shape rates (``stiff``: shape indices), frozen at each substep's start,
     N = f - L x.  Exact for the stiff linear modes; reduces to classical RK4 as a -> 0.
+    With rotor dynamics (runtime.physics) the rotor speeds' lag, a = 1/tau_m, is in L too.
     Same rows as RK4 (start, middle, end); logs at the start."""
-    x, ref, dist, h, pp, pc, r, d = _step_symbols(S, substeps)
-    nx = S.nx
+    x, ref, dist, h, pp, pc, r, d = _step_symbols(S, substeps, features)
+    nx = physics.state_width(S, features)
+    pm = pp[0:S.n_params] if features.any else pp
+    rotor_rate = 1.0 / pp[physics.time_constant_index(S)] if features.rotors else None
+    rotor_states = range(nx)[physics.rotor_state_slice(S)] if features.rotors else ()
     hs = h / substeps
     xs, log = x, None
     for j in range(substeps):
-        rates = {state_velocity_index(S, i): stiff_rate(S, plant, xs, pp, opts, i) for i in stiff}
+        rates = {state_velocity_index(S, i): stiff_rate(S, plant, xs, pm, opts, i) for i in stiff}
         P1 = {s: phi_scalars(-hs * a) for s, a in rates.items()}
         P2 = {s: phi_scalars(-hs * a / 2) for s, a in rates.items()}
+        if rotor_states:          # one rate for the four rotors: the phi's computed once
+            r1, r2 = phi_scalars(-hs * rotor_rate), phi_scalars(-hs * rotor_rate / 2)
+            rates |= {s: rotor_rate for s in rotor_states}
+            P1 |= {s: r1 for s in rotor_states}
+            P2 |= {s: r2 for s in rotor_states}
 
         def N(X, k):
             fx, lg = f(X, r[k], d[k], pp, pc)
@@ -308,9 +344,12 @@ def stiff_axes(S: System, pp, opts: ControllerOptions, h: float) -> tuple:
 
 
 # --------------------------------------------------------------------------- compiling
-def _c_source(S: System, step: ca.Function, rhs: ca.Function, alg: ca.Function) -> str:
+def _c_source(S: System, step: ca.Function, rhs: ca.Function, alg: ca.Function,
+              features: physics.Features = physics.NONE) -> str:
     """The CasADi code of the three functions, the driver's size macros, then the
-    driver rendered for this model by the codegen (generated set's c/qrm_closed_loop.c)."""
+    driver rendered for this model by the codegen (generated set's c/qrm_closed_loop.c).
+    The state and disturbance-row widths are the driver's own (the layout's) unless the
+    plant options change them."""
     with tempfile.TemporaryDirectory() as tmp:
         cg = ca.CodeGenerator("closed_loop.c", {"with_header": False})
         for fn in (step, rhs, alg):
@@ -323,9 +362,15 @@ def _c_source(S: System, step: ca.Function, rhs: ca.Function, alg: ca.Function) 
                                 "(regenerate: python -m derive generate)")
     macros = {"QRM_CL_STEP": step.name(), "QRM_CL_RHS": rhs.name(), "QRM_CL_ALG": alg.name(),
               "QRM_CL_ROWS": step.size1_in(1) // derived_width(S) - 1, "QRM_CL_NREF": ref_width(S),
-              "QRM_CL_NDREF": derived_width(S), "QRM_CL_NLOG": log_width(S)}
+              "QRM_CL_NDREF": derived_width(S), "QRM_CL_NLOG": log_width(S, features)}
+    text = driver.read_text()
+    if features.any:
+        if "#ifndef QRM_CL_NX" not in text:
+            raise FileNotFoundError(f"{driver}: this closed-loop driver fixes the state width; the plant "
+                                    "options need a newer one (regenerate: python -m derive generate)")
+        macros |= {"QRM_CL_NX": physics.state_width(S, features), "QRM_CL_NDIST": physics.dist_width(S, features)}
     defs = "".join(f"#define {k} {v}\n" for k, v in macros.items())
-    return src + "\n" + defs + driver.read_text()
+    return src + "\n" + defs + text
 
 
 def compile_library(source: str) -> Path:
@@ -353,6 +398,7 @@ class ClosedLoop:
     rhs_function: ca.Function
     reference_function: ca.Function
     library: Path
+    features: physics.Features = physics.NONE
 
     def __post_init__(self):
         lib = ctypes.CDLL(str(self.library))
@@ -368,7 +414,10 @@ class ClosedLoop:
         self._alg.argtypes = [ctypes.c_longlong, _DP, _DP, _DP]
         self._lib = lib
         S = self.system
-        self.nlog, self.nref, self.ndref, self.ndist = log_width(S), ref_width(S), derived_width(S), S.ndist
+        f = self.features
+        self.nlog, self.nref, self.ndref = log_width(S, f), ref_width(S), derived_width(S)
+        self.nx, self.ndist, self.npp = physics.state_width(S, f), physics.dist_width(S, f), \
+            len(physics.plant_param_names(S, f))
 
     @property
     def rows_per_step(self) -> int:
@@ -394,8 +443,8 @@ class ClosedLoop:
         that each logged signal is contiguous) the log is written into.
         Returns (log rows, final state, rows written)."""
         x = np.array(x0, dtype=float, copy=True)
-        if x.shape != (self.system.nx,):
-            raise ValueError(f"x0 must have {self.system.nx} entries, got shape {x.shape}")
+        if x.shape != (self.nx,):
+            raise ValueError(f"x0 must have {self.nx} entries, got shape {x.shape}")
         dref = self.derive(ref, pc) if derived is None else np.ascontiguousarray(derived, dtype=float)
         dist = np.ascontiguousarray(dist, dtype=float)
         need = self.rows_per_step * n + 1
@@ -411,6 +460,8 @@ class ClosedLoop:
                              f"1-D row), got {dref.shape}, {dist.shape}")
         pp = np.ascontiguousarray(pp, dtype=float)
         pc = np.ascontiguousarray(pc, dtype=float)
+        if pp.shape != (self.npp,):
+            raise ValueError(f"pp must have {self.npp} entries (runtime.physics.plant_param_names), got {pp.shape}")
         if out is None:
             log = np.empty((n, self.nlog))
         else:
@@ -425,21 +476,24 @@ class ClosedLoop:
             raise MemoryError("closed loop: work-array allocation failed")
         return log[:done], x, int(done)
 
-    def rhs(self, x, ref_row, dist_row, pp, pc) -> np.ndarray:
-        out = np.empty(self.system.nx)
-        dref = self.derive(ref_row, pc)[0]
+    def rhs(self, x, ref_row, dist_row, pp, pc, derived=None) -> np.ndarray:
+        """x' at one point; ref_row: a reference row, or None with ``derived`` its
+        Algorithm-1 row."""
+        out = np.empty(self.nx)
+        dref = self.derive(ref_row, pc)[0] if derived is None else derived
         args = [np.ascontiguousarray(a, dtype=float)
-                for a in (x, dref, full_dist_rows(self.system, dist_row)[0], pp, pc)]
+                for a in (x, dref, full_dist_rows(self.system, dist_row, self.ndist)[0], pp, pc)]
         if self._rhs(*[_ptr(a) for a in args], _ptr(out)) < 0:
             raise MemoryError("closed loop: work-array allocation failed")
         return out
 
 
-def full_dist_rows(S: System, dist) -> np.ndarray:
-    """(n, 3) disturbance-only rows (or one 3-/ndist-vector) -> (n, ndist) rows with zero noise."""
+def full_dist_rows(S: System, dist, width: int | None = None) -> np.ndarray:
+    """(n, 3) disturbance-only rows (or one 3-/ndist-vector) -> (n, ndist) rows with zero noise
+    (width: the loop's row width, runtime.physics.dist_width; default S.ndist)."""
     d = np.atleast_2d(np.asarray(dist, dtype=float))
     if d.shape[1] == 3:
-        d = np.hstack([d, np.zeros((d.shape[0], S.ndist - 3))])
+        d = np.hstack([d, np.zeros((d.shape[0], (S.ndist if width is None else width) - 3))])
     return np.ascontiguousarray(d)
 
 
@@ -447,30 +501,33 @@ _CACHE: dict = {}
 
 
 def step_function(S: System, f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
-                  method: str, stiff: tuple, name: str) -> ca.Function:
+                  method: str, stiff: tuple, name: str, features: physics.Features = physics.NONE) -> ca.Function:
     if method == "rk4":
-        return rk4_step_function(S, f, substeps, name)
+        return rk4_step_function(S, f, substeps, name, features)
     if method == "etd4":
-        return etd4_step_function(S, f, plant, opts, substeps, stiff, name)
+        return etd4_step_function(S, f, plant, opts, substeps, stiff, name, features)
     raise ValueError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
 
 
 def build(S: System, plant: str, opts: ControllerOptions, substeps: int = 1, actuators=None,
-          method: str = "rk4", stiff: tuple = ()) -> ClosedLoop:
+          method: str = "rk4", stiff: tuple = (), features: physics.Features = physics.NONE) -> ClosedLoop:
     """The compiled closed loop for a model, plant, controller and integrator (memoized).
-    stiff: the shape axes etd4 integrates exactly (``stiff_axes``; unused by rk4)."""
+    stiff: the shape axes etd4 integrates exactly (``stiff_axes``; unused by rk4);
+    features: the plant options compiled in (runtime.physics; part of the key when on)."""
     check_gains_fit(opts.gains, S)
     stiff = tuple(stiff) if method == "etd4" else ()
     key = (S.digest, plant, opts.key(), substeps, repr(actuators), method, stiff)
+    if features.any:
+        key += (repr(features),)
     if key not in _CACHE:
-        f = closed_loop_function(S, plant, opts, actuators)
+        f = closed_loop_function(S, plant, opts, actuators, features)
         tag = hashlib.sha256(repr(key).encode()).hexdigest()[:10]
-        step = step_function(S, f, plant, opts, substeps, method, stiff, f"qrm_cl_step_{tag}")
+        step = step_function(S, f, plant, opts, substeps, method, stiff, f"qrm_cl_step_{tag}", features)
         xx, rr, dd, pp, pc = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate(f.name_in()))
         xdot, _ = f(xx, rr, dd, pp, pc)
         rhs = ca.Function(f"qrm_cl_rhs_{tag}", [xx, rr, dd, pp, pc], [ca.cse(xdot)],
                           ["x", "dref", "dist", "pp", "pc"], ["xdot"])
         alg = reference_row_function(S, f"qrm_alg1_{tag}")
-        lib = compile_library(_c_source(S, step, rhs, alg))
-        _CACHE[key] = ClosedLoop(S, plant, opts, substeps, method, stiff, step, rhs, alg, lib)
+        lib = compile_library(_c_source(S, step, rhs, alg, features))
+        _CACHE[key] = ClosedLoop(S, plant, opts, substeps, method, stiff, step, rhs, alg, lib, features)
     return _CACHE[key]

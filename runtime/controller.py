@@ -420,7 +420,8 @@ def _roll_pitch_derivatives():
     return ca.Function("roll_pitch_derivatives", [v, v1, v2, floor], [h, h1, h2])
 
 
-def control_law(S: System, q, qd, z, ref, p, opts: ControllerOptions, actuators=None) -> dict:
+def control_law(S: System, q, qd, z, ref, p, opts: ControllerOptions, actuators=None,
+                rotor_command: bool = False) -> dict:
     """The whole controller as SX expressions of the measured state.
 
     q, qd: generalized coordinates and velocities (nq); z: observer state (3);
@@ -432,6 +433,9 @@ def control_law(S: System, q, qd, z, ref, p, opts: ControllerOptions, actuators=
     "pd": the baseline of docs/robustness.md (same locked PD and attitude generation,
     tau_S = -K_s S_s without model terms, no observer).
     Returns tau (nq, the generalized force the vehicle applies), zdot and logged signals.
+    rotor_command: the rotors are the plant's (runtime.physics): the rotor-speed command
+    is clipped to [0, max_rotor_speed] whatever opts.saturation says (the joints only with
+    it), and the observer is fed the commanded, clipped locked force.
     """
     F = S.functions
     nr = 1 + S.n_joints
@@ -466,7 +470,7 @@ def control_law(S: System, q, qd, z, ref, p, opts: ControllerOptions, actuators=
         tau_S, y1d_ddot = _shape_law(S, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, opts,
                                      lambda yaw2: hfun(ca.vertcat(u_ct, yaw), ca.vertcat(u1, yaw1),
                                                        ca.vertcat(u2, yaw2), floor)[2], sd)
-    V = _vehicle(S, L, tau_S, N, phi, p, opts, actuators)
+    V = _vehicle(S, L, tau_S, N, phi, p, opts, actuators, rotor_command)
     limits = ca.vertcat(V.pop("rotors_saturated"), V.pop("joints_saturated"), u_ct[2] < floor)
     return dict(V, u_ct=u_ct, tau_hat=L["tau_hat"], tau_S=tau_S,
                 zeta_ref=y1d, zeta_ref_dot=y1d_dot, zeta_ref_ddot=y1d_ddot,
@@ -493,20 +497,23 @@ def _shape_law(S: System, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, 
     return tau_S0 + M_S @ y1d_ddot, y1d_ddot
 
 
-def _vehicle(S: System, L, tau_S, N, phi, p, opts, actuators) -> dict:
+def _vehicle(S: System, L, tau_S, N, phi, p, opts, actuators, rotor_command: bool = False) -> dict:
     """Commanded thrust along R0 e3 and shape inputs -> what the vehicle applies (tau_bar,
     §II-D; Remark 2's mixer).  With opts.saturation the rotor speeds are clipped to
     [0, max_rotor_speed] and the joint torques to +-max_joint_torque; the applied thrust
     and body torque are recomputed from the clipped rotor speeds, and the observer is
-    fed the applied locked force.  The limit counters are computed either way."""
+    fed the applied locked force.  The limit counters are computed either way.
+    rotor_command: the rotor speeds are clipped (rotor dynamics in the plant), the joint
+    torques only with opts.saturation."""
     u_t, r3 = L["u_t"], L["r3"]
     u_shape = tau_S - N.T @ L["tau_L"]             # [u_Phi; u_Theta] commanded
     T = euler_rate_map(S, phi)
     tau_b = ca.solve(T.T, u_shape[0:3])            # u_Phi = T(Phi)^T tau_b
     u_theta = u_shape[3:]
     if actuators is None:
-        if opts.saturation:
-            raise ControllerConfigError("saturation = true: needs the model file's [actuators] limits")
+        if opts.saturation or rotor_command:
+            what = "saturation = true" if opts.saturation else "rotor dynamics ([rotors])"
+            raise ControllerConfigError(f"{what}: needs the model file's [actuators] limits")
         tau = ca.vertcat(L["tau_L"], u_shape)
         return dict(tau=tau, zdot=L["zdot"], u_t=u_t, tau_b=tau_b,
                     rotors_saturated=0, joints_saturated=0)
@@ -515,14 +522,15 @@ def _vehicle(S: System, L, tau_S, N, phi, p, opts, actuators) -> dict:
     w2max, tmax = actuators.max_rotor_speed ** 2, actuators.max_joint_torque
     rotors = ca.sum1((w2 > w2max) + (w2 < 0))
     joints = ca.sum1(ca.fabs(u_theta) > tmax)
-    if not opts.saturation:
+    if not (opts.saturation or rotor_command):
         return dict(tau=ca.vertcat(L["tau_L"], u_shape), zdot=L["zdot"], u_t=u_t, tau_b=tau_b,
                     rotor_speed_sq=w2, rotors_saturated=rotors, joints_saturated=joints)
     w2 = ca.fmin(ca.fmax(w2, 0), w2max)
     ub = ca.DM(A) @ w2
     u_t, tau_b = ub[0], ub[1:4]
     tau_L = u_t * r3
-    u_theta = ca.fmin(ca.fmax(u_theta, -tmax), tmax)
+    if opts.saturation:
+        u_theta = ca.fmin(ca.fmax(u_theta, -tmax), tmax)
     tau = ca.vertcat(tau_L, T.T @ tau_b, u_theta)
     zdot = observer_rate(S, tau_L, L["tau_hat"], L["e2"], L["x1dd"], p, opts)
     return dict(tau=tau, zdot=zdot, u_t=u_t, tau_b=tau_b, rotor_speed_sq=w2,

@@ -10,14 +10,22 @@
  *   QRM_CL_STEP, QRM_CL_RHS, QRM_CL_ALG   the three CasADi function names,
  *   QRM_CL_ROWS                           signal rows per step beyond the first (2 substeps),
  *   QRM_CL_NREF, QRM_CL_NDREF, QRM_CL_NLOG  reference, derived-reference and log widths,
+ *   QRM_CL_NX, QRM_CL_NDIST               (only with plant options) state and disturbance-row widths,
  * and compiles that code followed by this file.  Re-entrant: no mutable static data;
  * every work array is the caller's stack or allocated per call.
  */
 #include <stdlib.h>
 #include <string.h>
 
+/* The state and disturbance-row widths of the paper's plant; the plant options of
+ * runtime/physics.py (rotor speeds in the state, wind in the disturbance row) define
+ * their own before this file. */
+#ifndef QRM_CL_NX
 #define QRM_CL_NX 19        /* plant state (2 nq) and observer state (3) */
+#endif
+#ifndef QRM_CL_NDIST
 #define QRM_CL_NDIST 19     /* tau_dL (3), noise on q (nq), noise on q' (nq) */
+#endif
 #define QRM_CL_CAT_(a, b) a##b
 #define QRM_CL_CAT(a, b) QRM_CL_CAT_(a, b)
 

@@ -1,0 +1,229 @@
+"""Options of the plant beyond the paper's model: rotor dynamics, body drag, wind
+(issue 12, item 3).  Mission tables ``[rotors]``, ``[drag]``, ``[wind]``; all absent by
+default, and then the compiled closed loop is exactly the one without them (same graph,
+same library, bit-identical results).  docs/robustness.md ("Rotor dynamics, drag and wind").
+
+Rotors  ``[rotors] time_constant = tau_m`` (s), ``initial = "command" | "hover"``.
+        Four rotor-speed states w after the observer's z, w' = (w_cmd - w) / tau_m, with
+        w_cmd = sqrt(clip(A^-1 [u_t; tau_b], 0, w_max^2)) (Remark 2's mixer A and w_max from
+        the model file's [actuators]).  The vehicle applies [u_t; tau_b] = A w^2 from the
+        *lagged* speeds: the generalized force u_t R0 e3 on the locked coordinates and
+        T(Phi)^T tau_b on the attitude rows (R0, T at the true attitude); the joints get their
+        torques as commanded (clipped with saturation = true).  The observer is fed the
+        *commanded* locked force, A w_cmd^2 along R0 e3 (the controller does not measure
+        rotor speeds), so it lumps the lag's thrust error into its estimate.  w(0): the
+        command at the initial state ("command", default: a vanishing tau_m is the ideal
+        rotor from the first instant) or the hover speeds sqrt(m g / (4 a)) ("hover").
+        w stays in [0, w_max] (a first-order lag of a command in that range).
+Drag    ``[drag] linear = [3]`` (N s/m), ``quadratic = [3]`` (N s^2/m^2), body axes: with the
+        air-relative velocity of the quadrotor's CoM in body axes v_b = R0^T (eta0' - v_wind),
+        F_b = -(D1 v_b + D2 |v_b| v_b) (per axis), F = R0 F_b.  It acts at eta0 = q[0:3], so its
+        generalized force is [F; 0]: it adds to the locked disturbance tau_dL (both plants).
+        The arm has no drag.
+Wind    ``[wind] velocity = [3]`` (m/s, world), ``gust = sigma`` (m/s per axis),
+        ``gust_time_constant = Tc`` (s), ``gust_seed``: v_wind(t) = velocity + the first-order
+        Dryden process of runtime.disturbances.DrydenGust, as a velocity (not a force).
+        Needs [drag].  Sampled on the loop's signal grid into three columns after the noise
+        columns of the disturbance row.
+
+What the compiled graph contains depends only on ``Features`` (rotors on, drag on); the
+values (tau_m, the six drag coefficients) are appended to the plant's parameter vector pp
+and the wind samples to the disturbance rows, so that a sweep varies them without a
+recompile.  Sizes: state S.nx + ROTORS, disturbance row S.ndist + WIND, pp S.n_params +
+1 + 6.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import partial
+
+import casadi as ca
+import numpy as np
+
+from formats import validation as V
+
+from . import disturbances as dist_mod
+from .controller import euler_rate_map, mixer_matrix, rotation_zyx
+
+ROTORS = 4                  # rotor-speed states: Remark 2's quadrotor
+WIND = 3                    # wind-velocity columns of a disturbance row
+AXES = ("x", "y", "z")
+ROTOR_PARAMS = ("rotor_time_constant",)
+DRAG_PARAMS = (*(f"drag_linear_{a}" for a in AXES), *(f"drag_quadratic_{a}" for a in AXES))
+ROTOR_INITIAL = ("command", "hover")
+MAX_TIME_CONSTANT = 1.0     # s
+MAX_DRAG = 100.0            # N s/m, N s^2/m^2
+MAX_WIND = 100.0            # m/s
+
+
+@dataclass(frozen=True)
+class Features:
+    """What the compiled closed loop contains (its cache key); values are run-time inputs."""
+    rotors: bool = False
+    drag: bool = False
+
+    @property
+    def any(self) -> bool:
+        return self.rotors or self.drag
+
+
+NONE = Features()
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """Rotor lag, body drag and wind of a mission (all off by default)."""
+    rotor_time_constant: float | None = None     # s; None: ideal rotors (the paper's)
+    rotor_initial: str = "command"
+    drag_linear: tuple | None = None             # N s/m, body axes; None: no drag
+    drag_quadratic: tuple = (0.0, 0.0, 0.0)      # N s^2/m^2, body axes
+    wind: tuple = (0.0, 0.0, 0.0)                # m/s, world, constant part
+    gust: float = 0.0                            # m/s, Dryden sigma per axis
+    gust_time_constant: float = 1.0              # s
+    gust_seed: tuple = (0,)
+
+    @property
+    def features(self) -> Features:
+        return Features(rotors=self.rotor_time_constant is not None, drag=self.drag_linear is not None)
+
+    def parameters(self) -> np.ndarray:
+        """The values appended to the plant's parameter vector (plant_param_names order)."""
+        f, out = self.features, []
+        if f.rotors:
+            out.append(self.rotor_time_constant)
+        if f.drag:
+            out += [*self.drag_linear, *self.drag_quadratic]
+        return np.array(out, dtype=float)
+
+    @property
+    def wind_constant(self) -> bool:
+        return not self.gust
+
+    def wind_at(self, t) -> np.ndarray:
+        """v_wind at times t, (n, 3) m/s."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        w = np.broadcast_to(np.asarray(self.wind, float), (t.size, WIND))
+        if self.gust:
+            w = w + dist_mod.DrydenGust((self.gust,) * WIND, self.gust_time_constant, self.gust_seed)(t)
+        return np.ascontiguousarray(w)
+
+
+OFF = PlantOptions()
+
+
+# --------------------------------------------------------------------------- sizes
+def state_width(S, features: Features) -> int:
+    return S.nx + (ROTORS if features.rotors else 0)
+
+
+def dist_width(S, features: Features) -> int:
+    return S.ndist + (WIND if features.drag else 0)
+
+
+def plant_param_names(S, features: Features) -> tuple:
+    return (*S.param_names, *(ROTOR_PARAMS if features.rotors else ()), *(DRAG_PARAMS if features.drag else ()))
+
+
+def rotor_state_slice(S) -> slice:
+    return slice(S.nx, S.nx + ROTORS)
+
+
+def time_constant_index(S) -> int:
+    return S.n_params
+
+
+def drag_param_index(S, features: Features) -> int:
+    return S.n_params + (len(ROTOR_PARAMS) if features.rotors else 0)
+
+
+def extra_log_fields(features: Features) -> tuple:
+    """Log fields appended (after the standard ones) when the options are on."""
+    out = ()
+    if features.rotors:
+        out += (("rotor_speed_cmd", ROTORS),)
+    if features.drag:
+        out += (("drag_force", 3), ("wind", WIND))
+    return out
+
+
+# --------------------------------------------------------------------------- the models
+def drag_force(R, eta0_dot, wind, linear, quadratic):
+    """F = R0 F_b, F_b = -(D1 v_b + D2 |v_b| v_b), v_b = R0^T (eta0' - v_wind) (SX or numbers)."""
+    vb = R.T @ (eta0_dot - wind)
+    fb = -(linear * vb + quadratic * ca.fabs(vb) * vb)
+    return R @ fb
+
+
+def rotor_plant(S, q, w, w2_cmd, tau_cmd, actuators, tau_m):
+    """(applied generalized force, w', applied [u_t; tau_b]) of the rotor-speed state w:
+    [u_t; tau_b] = A w^2 along the true attitude (u_t R0 e3; T(Phi)^T tau_b), the joints'
+    torques from tau_cmd; w' = (sqrt(w2_cmd) - w) / tau_m (w2_cmd already clipped)."""
+    A = ca.DM(mixer_matrix(actuators.thrust_coefficient, actuators.drag_coefficient, actuators.rotor_arm))
+    ub = A @ (w * w)
+    phi = q[3:6]
+    joints = tau_cmd[S.nq - S.n_joints:]
+    tau = ca.vertcat(ub[0] * rotation_zyx(S, phi)[:, 2], euler_rate_map(S, phi).T @ ub[1:4], joints)
+    return tau, (ca.sqrt(w2_cmd) - w) / tau_m, ub
+
+
+def hover_rotor_speeds(mass: float, gravity: float, actuators) -> np.ndarray:
+    """sqrt(m g / (4 a)) on every rotor."""
+    return np.full(ROTORS, math.sqrt(mass * gravity / (ROTORS * actuators.thrust_coefficient)))
+
+
+# --------------------------------------------------------------------------- parsing
+def parse(data: dict, src: str, error_cls) -> PlantOptions:
+    """The [rotors], [drag], [wind] tables of a decoded mission file (one-line errors)."""
+    fail = partial(V.fail, error_cls, src)
+    keys = partial(V.check_keys, error_cls, src, missing=None, top="")
+    num = partial(V.number, error_cls, src, terse=True)
+    kw = {}
+    if "rotors" in data:
+        r = data["rotors"]
+        keys("rotors", r, ("time_constant",), ("initial",))
+        kw["rotor_time_constant"] = num("rotors.time_constant", r["time_constant"], lo=0.0, lo_open=True,
+                                        hi=MAX_TIME_CONSTANT)
+        ini = r.get("initial", "command")
+        if ini not in ROTOR_INITIAL:
+            fail("rotors.initial", ini, f"must be one of {', '.join(ROTOR_INITIAL)}")
+        kw["rotor_initial"] = ini
+    if "drag" in data:
+        d = data["drag"]
+        keys("drag", d, (), ("linear", "quadratic"))
+        if not d:
+            fail("drag", d, "must give linear and/or quadratic (3 body-axis coefficients each)")
+        for k, unit in (("linear", "N s/m"), ("quadratic", "N s^2/m^2")):
+            v = d.get(k, [0.0, 0.0, 0.0])
+            if not isinstance(v, list) or len(v) != 3:
+                fail(f"drag.{k}", v, f"must be a list of 3 coefficients ({unit}, body axes x, y, z)")
+            kw[f"drag_{k}"] = tuple(num(f"drag.{k}[{i}]", x, lo=0.0, hi=MAX_DRAG) for i, x in enumerate(v))
+    if "wind" in data:
+        w = data["wind"]
+        keys("wind", w, (), ("velocity", "gust", "gust_time_constant", "gust_seed"))
+        if "drag" not in data:
+            fail("wind", w, "needs a [drag] table (the wind acts through the body drag)")
+        if "velocity" in w:
+            v = w["velocity"]
+            if not isinstance(v, list) or len(v) != 3:
+                fail("wind.velocity", v, "must be a list of 3 numbers (m/s, world frame)")
+            kw["wind"] = tuple(num(f"wind.velocity[{i}]", x, lo=-MAX_WIND, hi=MAX_WIND) for i, x in enumerate(v))
+        if "gust" in w:
+            kw["gust"] = num("wind.gust", w["gust"], lo=0.0, hi=MAX_WIND)
+        if "gust_time_constant" in w:
+            kw["gust_time_constant"] = num("wind.gust_time_constant", w["gust_time_constant"], lo=0.0, lo_open=True)
+        if "gust_seed" in w:
+            s = w["gust_seed"]
+            if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+                fail("wind.gust_seed", s, "must be a non-negative integer")
+            kw["gust_seed"] = (s,)
+    return PlantOptions(**kw)
+
+
+def check_step(opts: PlantOptions, method: str, h: float, error_cls, field_name: str = "rotors.time_constant"):
+    """Classical RK4 resolves the rotor lag only for steps h <= tau_m; etd4 integrates
+    the lag's linear part exactly at any step."""
+    tau = opts.rotor_time_constant
+    if tau is not None and method == "rk4" and h > tau:
+        raise error_cls(f"{field_name} = {tau!r}: must be >= the rk4 step dt / substeps = {h:.6g} s "
+                        "(or use method = \"etd4\", which integrates the rotor lag exactly)")
