@@ -20,6 +20,7 @@ import numpy as np
 from formats import model_file as MF
 from formats import validation as V
 
+from . import physics
 from .controller import ControllerConfigError, ControllerOptions, parse_controller
 from .limits import MAX_SUBSTEPS
 from .references import BLENDS, DEFAULT_BLEND, Polynomials, Reference, Waypoints, setpoint
@@ -85,6 +86,7 @@ class Mission:
     source: str = "<memory>"
     model: str | None = None         # model file or generated directory (None: the paper's)
     joint_names: tuple = ()            # the model's, in order (set by parse)
+    plant_options: physics.PlantOptions = physics.OFF   # [rotors], [drag], [wind] (runtime.physics)
     data: dict = field(default_factory=dict, compare=False, repr=False)   # the decoded file
 
     def with_(self, **kw) -> "Mission":
@@ -222,7 +224,7 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
     """Validate a decoded mission TOML document for a model (None: the one the file
     names, or the paper's arm)."""
     _keys(src, "", data, ("name", "duration", "initial", "disturbance", "reference"),
-          ("description", "plant", "controller", "integrator", "model"))
+          ("description", "plant", "controller", "integrator", "model", "rotors", "drag", "wind"))
     V.file_name(MissionError, src, "name", data["name"])      # it names the run's output files
     if model is None and "model" in data:
         model = model_path(src, data["model"])
@@ -294,6 +296,7 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
         dt=dt,
         substeps=substeps, source=src,
         model=None if model is None else str(model), joint_names=tuple(joint_names), data=data,
+        plant_options=physics.parse(data, src, MissionError),
         blend=_blend(src, ref.get("blend", DEFAULT_BLEND)))
 
 

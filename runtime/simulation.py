@@ -18,7 +18,7 @@ import sys
 import threading
 import time
 from collections import OrderedDict
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -29,6 +29,7 @@ from formats import model_file
 from formats import validation as V
 from . import _fs
 from . import closed_loop as cl
+from . import physics
 from . import limits
 from . import plant as plant_mod
 from .controller import ControllerConfigError, check_gain_conditions, check_options, resolve_gains
@@ -414,13 +415,15 @@ def prepare(mission, *, duration=None, dt=None, params=None, controller_params=N
     return Prepared(m, S, pp, pdict, pmodel, pc, pcdict)
 
 
-def state_names(S: System, plant: str) -> tuple[str, ...]:
-    """The closed-loop state's components: the plant's, then the observer's z."""
+def state_names(S: System, plant: str, features: physics.Features = physics.NONE) -> tuple[str, ...]:
+    """The closed-loop state's components: the plant's, then the observer's z (then the
+    rotor speeds, with rotor dynamics)."""
     if plant == "coupled":
         pos = S.coordinate_names
     else:
         pos = ("com_x", "com_y", "com_z", *S.shape_names)
-    return (*pos, *(f"{c}_dot" for c in pos), "observer_z_x", "observer_z_y", "observer_z_z")
+    rotors = tuple(f"rotor_speed_{i + 1}" for i in range(physics.ROTORS)) if features.rotors else ()
+    return (*pos, *(f"{c}_dot" for c in pos), "observer_z_x", "observer_z_y", "observer_z_z", *rotors)
 
 
 def _diverged(loop, x, j, dref, dist, h, pp, pc, t_end) -> str:
@@ -433,8 +436,8 @@ def _diverged(loop, x, j, dref, dist, h, pp, pc, t_end) -> str:
     what = "a state component"
     try:
         dr = np.asarray(dref[rows * j:rows * j + rows + 1], dtype=float)
-        dd = (np.tile(cl.full_dist_rows(S, dist)[0], (rows + 1, 1)) if np.ndim(dist) == 1
-              else cl.full_dist_rows(S, dist[rows * j:rows * j + rows + 1]))
+        dd = (np.tile(cl.full_dist_rows(S, dist, loop.ndist)[0], (rows + 1, 1)) if np.ndim(dist) == 1
+              else cl.full_dist_rows(S, dist[rows * j:rows * j + rows + 1], loop.ndist))
         xn = np.asarray(loop.step_function(x, dr.ravel(), dd.ravel(), h, pp, pc)[0], dtype=float).ravel()
         bad = np.flatnonzero(~np.isfinite(xn))
         if bad.size:
@@ -445,7 +448,7 @@ def _diverged(loop, x, j, dref, dist, h, pp, pc, t_end) -> str:
                 xd = np.asarray(loop.rhs_function(x, dr[0], dd[0], pp, pc), dtype=float).ravel()
                 growth = np.where(np.isfinite(xd), h * np.abs(xd) / (1 + np.abs(x)), np.inf)[bad]
                 i = int(bad[np.argmax(growth)])
-            what = f"{state_names(S, loop.plant)[i]} (x[{i}] = {float(x[i]):.6g} before the step)"
+            what = f"{state_names(S, loop.plant, loop.features)[i]} (x[{i}] = {float(x[i]):.6g} before the step)"
     except Exception:       # noqa: BLE001 -- the time is reported either way
         pass
     return f"diverged (non-finite state) at t = {t_end:.4f} s: {what} left the finite range"
@@ -454,7 +457,7 @@ def _diverged(loop, x, j, dref, dist, h, pp, pc, t_end) -> str:
 # --------------------------------------------------------------------------- simulate
 def simulate(mission, *, duration=None, dt=None, params=None, controller_params=None,
              disturbance=None, noise=None, observer=None, plant=None, controller=None,
-             method=None, progress=False, model=None) -> Result:
+             method=None, progress=False, model=None, plant_options=None) -> Result:
     """Run a mission (name, path or Mission) through the compiled closed loop.
 
     Disturbance and noise together, e.g.
@@ -472,12 +475,19 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
     model: None (the mission's model) | a model file | a generated directory.
     params: the plant's parameters (None | model-file path of the same chain | dict of
     overrides by param name | full vector); controller_params: the controller's model
-    (default: the plant's).  Every argument is checked first (prepare, check_run)."""
+    (default: the plant's).  Every argument is checked first (prepare, check_run).
+    plant_options: a runtime.physics.PlantOptions (rotor dynamics, body drag, wind)
+    replacing the mission's [rotors], [drag], [wind]."""
     wall0 = time.perf_counter()
     P = prepare(mission, duration=duration, dt=dt, params=params, controller_params=controller_params,
                 disturbance=disturbance, noise=noise, observer=observer, plant=plant,
                 controller=controller, method=method, model=model)
     m, S, pp, pdict, pmodel, pc, pcdict = (P.mission, P.system, P.pp, P.pdict, P.pmodel, P.pc, P.pcdict)
+    if plant_options is not None:
+        m = replace(m, plant_options=plant_options)
+    feats = m.plant_options.features
+    if feats.any:
+        physics.check_step(m.plant_options, m.method, m.dt / m.substeps, MissionError)
 
     tgrid = _grid(m)
     reference = m.reference(ee_start(m, pc, S) if m.start == "initial" else None)
@@ -488,6 +498,11 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
     rows = loop.rows_per_step
     dref, _ = derived_rows(loop, reference, tgrid.size, m.dt / rows, pc)
     dist = _signal_rows(m, noise, tgrid, S)
+    pm = pp
+    if feats.any:     # the plant options' values follow the model's parameters
+        pp = np.r_[pp, m.plant_options.parameters()]
+    if feats.rotors:
+        x = np.r_[x, _initial_rotor_speeds(loop, m, x, dref[0], dist, pp, pc, pmodel.actuators)]
 
     # One log for the whole run, written in place by the C loop (no concatenation),
     # column-major: each logged signal is contiguous for the metrics' passes below.
@@ -511,7 +526,7 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
     if progress:
         print(file=sys.stderr)
     log = log_all[:done_total]
-    a = cl.split_log(log, S)
+    a = cl.split_log(log, S, feats)
     a["t"] = np.arange(len(log)) * m.dt
     a["eta0"] = a["q"][:, 0:3]
     a["rotor_speed"] = np.sqrt(np.maximum(a["rotor_speed_sq"], 0.0))
@@ -525,7 +540,9 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
                    eps1=m.controller.gains.eps1, eps2=m.controller.gains.eps2,
                    model=S.name, stiff_axes=[S.shape_names[i] for i in loop.stiff])
     a["observer_gamma"] = np.array(m.controller.gains.gamma_l if m.controller.observer else 0.0)
-    lam = stiff_eigenvalue(a["q"][[0, -1]], pp, m.controller, S)
+    if feats.any:
+        metrics["plant_options"] = asdict(m.plant_options)
+    lam = stiff_eigenvalue(a["q"][[0, -1]], pm, m.controller, S)
     metrics.update(stiff_eigenvalue=lam, rk4_h_lambda=lam * m.dt / m.substeps, rk4_real_axis_limit=RK4_LIMIT)
     if m.reference_kind == "waypoints":
         wp, wt = reference.end_effector.points, reference.end_effector.times
@@ -543,7 +560,18 @@ def closed_loop_for(m: Mission, S: System, pc, actuators) -> cl.ClosedLoop:
     nominal model (so that a plant mismatch does not change the compiled step)."""
     opts = resolve_gains(m.controller, S, pc)
     stiff = cl.stiff_axes(S, pc, opts, m.dt / m.substeps) if m.method == "etd4" else ()
-    return cl.build(S, m.plant, opts, m.substeps, actuators, m.method, stiff)
+    return cl.build(S, m.plant, opts, m.substeps, actuators, m.method, stiff, m.plant_options.features)
+
+
+def _initial_rotor_speeds(loop, m: Mission, x, dref0, dist, pp, pc, actuators) -> np.ndarray:
+    """w(0) (runtime.physics): "command", the rotor command at the initial state (x' of the
+    rotor rows at w = 0 is w_cmd / tau_m), or "hover", sqrt(m g / (4 a)) of the plant."""
+    po, S = m.plant_options, loop.system
+    if po.rotor_initial == "hover":
+        return physics.hover_rotor_speeds(float(S.mass(pp)), float(S.gravity(pp)), actuators)
+    d0 = dist if dist.ndim == 1 else dist[0]
+    xdot = loop.rhs(np.r_[x, np.zeros(physics.ROTORS)], None, d0, pp, pc, derived=dref0)
+    return xdot[physics.rotor_state_slice(S)] * po.rotor_time_constant
 
 
 def _grid(m: Mission) -> np.ndarray:
@@ -583,7 +611,13 @@ def _startup(loop, m: Mission, reference, noise, x, pp, pc, n_max, out):
 def _signal_rows(m: Mission, noise, t: np.ndarray, S: System) -> np.ndarray:
     """The closed loop's disturbance input at times t: without noise, tau_dL alone (the C
     loop fills the zero noise columns), as one 1-D row when it is constant; otherwise
-    [tau_dL, noise] rows (S.ndist columns)."""
+    [tau_dL, noise] rows (S.ndist columns); with drag (runtime.physics) the wind velocity
+    follows: [tau_dL, noise, wind] rows, or one such row when all three are constant."""
+    po = m.plant_options
+    if po.drag_linear is not None:
+        if noise is None and not callable(m.disturbance) and po.wind_constant:
+            return np.r_[m.disturbance_at(t[:1])[0], np.zeros(2 * S.nq), po.wind]
+        return np.hstack([m.disturbance_at(t), noise_at(noise, t, S), po.wind_at(t)])
     if noise is None:
         if not callable(m.disturbance):
             return m.disturbance_at(t[:1])[0]       # validated (finite, 3 numbers) at t[0]

@@ -36,6 +36,7 @@ from formats import validation as V
 
 from . import _fs
 from . import disturbances as dist_mod
+from . import physics
 from . import limits
 from .missions import METHODS, PITCH_RULE, MissionError, load as load_mission, model_link_joints, pitch_ok
 
@@ -72,6 +73,10 @@ class Scenario:
     # body -> factor with bodies "quadrotor" and the joints that carry a link)
     disturbance: dict = field(default_factory=dict)   # see _DIST_KEYS
     noise: dict = field(default_factory=dict)         # see _NOISE_KEYS
+    # plant options (runtime.physics), each replacing the mission's table of that name:
+    rotors: dict = field(default_factory=dict)        # time_constant: (lo, hi) s, initial
+    drag: dict = field(default_factory=dict)          # linear, quadratic: (lo, hi) per body axis
+    wind: dict = field(default_factory=dict)          # constant: per-axis amplitudes (m/s), gust, gust_time_constant
 
 
 @dataclass(frozen=True)
@@ -93,17 +98,21 @@ class Spec:
     dt: float | None = None
     method: str | None = None              # integrator (default: the mission's)
     source: str = "<memory>"
+    common_draws: bool = False             # run i of every scenario from the same seed (a parameter study)
 
 
 _TOP = ("name", "mission", "runs", "seed", "controllers", "scenario", "success", "duration", "dt",
-        "method", "description")
-_SCENARIO = ("name", "saturation", "mismatch", "initial", "disturbance", "noise")
+        "method", "description", "common_draws")
+_SCENARIO = ("name", "saturation", "mismatch", "initial", "disturbance", "noise", "rotors", "drag", "wind")
 _INITIAL = ("com", "attitude", "joints")
 # mission: keep the mission's own constant tau_dL; constant / step / sinusoid / gust:
 # per-axis amplitude bounds (N); their timing ranges.
 _DIST_KEYS = ("mission", "constant", "step", "step_time", "sinusoid", "frequency", "gust",
               "gust_time_constant")
 _NOISE_KEYS = ("position", "attitude", "joints", "velocity", "rate", "joint_rate")
+_ROTOR_KEYS = ("time_constant", "initial")
+_DRAG_KEYS = ("linear", "quadratic")
+_WIND_KEYS = ("constant", "gust", "gust_time_constant")
 
 
 # The shared checks (derive/validation.py) raising SweepError, worded as specs always
@@ -167,7 +176,54 @@ def _scenario(src, path, t, *, joints, bodies) -> Scenario:
     n = {k: _number(src, f"{path}.noise.{k}", v, hi=1.0) for k, v in n.items()}
     return Scenario(name=t["name"], saturation=sat,
                     mismatch=_per_name(src, f"{path}.mismatch", t.get("mismatch", 0.0), bodies, 0.5),
-                    initial=ini, disturbance=d, noise=n)
+                    initial=ini, disturbance=d, noise=n, **_plant_tables(src, path, t))
+
+
+def _value_or_range(src, path, v, lo, hi, lo_open=False):
+    """A number (that value) or [low, high] (drawn uniformly) as (low, high)."""
+    if isinstance(v, list):
+        a, b = _range(src, path, v, lo)
+        for i, x in enumerate((a, b)):
+            _number(src, f"{path}[{i}]", x, lo=lo, hi=hi, lo_open=lo_open)
+        return (a, b)
+    x = _number(src, path, v, lo=lo, hi=hi, lo_open=lo_open)
+    return (x, x)
+
+
+def _plant_tables(src, path, t) -> dict:
+    """A scenario's [scenario.rotors], [scenario.drag], [scenario.wind] (runtime.physics)."""
+    out = {}
+    r = t.get("rotors", {})
+    _check_keys(src, f"{path}.rotors", r, _ROTOR_KEYS)
+    if r:
+        if "time_constant" not in r:
+            _fail(src, f"{path}.rotors.time_constant", None, "missing required key (s: a number or [low, high])")
+        out["rotors"] = {"time_constant": _value_or_range(src, f"{path}.rotors.time_constant", r["time_constant"],
+                                                          0.0, physics.MAX_TIME_CONSTANT, lo_open=True)}
+        if "initial" in r:
+            if r["initial"] not in physics.ROTOR_INITIAL:
+                _fail(src, f"{path}.rotors.initial", r["initial"], f"must be one of {', '.join(physics.ROTOR_INITIAL)}")
+            out["rotors"]["initial"] = r["initial"]
+    d = t.get("drag", {})
+    _check_keys(src, f"{path}.drag", d, _DRAG_KEYS)
+    if d:
+        out["drag"] = {k: _value_or_range(src, f"{path}.drag.{k}", v, 0.0, physics.MAX_DRAG) for k, v in d.items()}
+    w = t.get("wind", {})
+    _check_keys(src, f"{path}.wind", w, _WIND_KEYS)
+    if w:
+        wind = {}
+        for k, v in w.items():
+            p = f"{path}.wind.{k}"
+            if k == "constant" and isinstance(v, list):
+                if len(v) != 3:
+                    _fail(src, p, v, "must be one amplitude (m/s) or a list of 3 (x, y, z)")
+                wind[k] = tuple(_number(src, f"{p}[{i}]", x, hi=physics.MAX_WIND) for i, x in enumerate(v))
+            elif k == "gust_time_constant":
+                wind[k] = _number(src, p, v, lo_open=True)
+            else:
+                wind[k] = _number(src, p, v, hi=physics.MAX_WIND)
+        out["wind"] = wind
+    return out
 
 
 def parse_spec(data: dict, src: str = "<memory>") -> Spec:
@@ -208,9 +264,14 @@ def parse_spec(data: dict, src: str = "<memory>") -> Spec:
         _fail(src, "method", method, f"must be one of {', '.join(METHODS)}")
     duration = _opt_seconds(src, "duration", data.get("duration"))
     dt = _opt_seconds(src, "dt", data.get("dt"))
+    common = data.get("common_draws", False)
+    if not isinstance(common, bool):
+        _fail(src, "common_draws", common, "must be true or false")
     spec = Spec(name=data["name"], mission=data["mission"], runs=runs, seed=seed, controllers=tuple(ctrls),
-                scenarios=scenarios, success=success, duration=duration, dt=dt, method=method, source=src)
+                scenarios=scenarios, success=success, duration=duration, dt=dt, method=method, source=src,
+                common_draws=common)
     check_runs(spec, mission)
+    _check_plant_tables(spec, mission)
     return spec
 
 
@@ -236,6 +297,20 @@ def check_runs(spec: Spec, mission=None, workers: int = 1) -> None:
     # A sweep run's disturbance is always a callable of time (runtime.disturbances.Sum).
     check_run(m, S, fields=fields, error=SweepError, signals=True, workers=workers)
 
+
+def _check_plant_tables(spec: Spec, mission) -> None:
+    """Wind needs drag (the scenario's or the mission's); classical RK4 needs a step no
+    longer than the shortest rotor time constant (runtime.physics.check_step)."""
+    method, dt = spec.method or mission.method, spec.dt or mission.dt
+    for i, sc in enumerate(spec.scenarios):
+        path = f"scenario[{i}]"
+        if sc.wind and not sc.drag and mission.plant_options.drag_linear is None:
+            _fail(spec.source, f"{path}.wind", dict(sc.wind), "needs [scenario.drag] or the mission's [drag] "
+                  "(the wind acts through the body drag)")
+        tau = sc.rotors.get("time_constant", (mission.plant_options.rotor_time_constant,) * 2)[0]
+        if tau is not None:
+            physics.check_step(physics.PlantOptions(rotor_time_constant=tau), method, dt / mission.substeps,
+                               SweepError, f"{spec.source}: {path}.rotors.time_constant (low end)")
 
 
 def _opt_seconds(src, key, v):
@@ -264,6 +339,7 @@ class Draw:
     plant_factors: dict
     disturbance: object      # callable t -> (n, 3)
     noise: object            # None or callable t -> (n, 2 nq)
+    plant_options: object = None   # runtime.physics.PlantOptions, None: the mission's
 
 
 def plant_keys(n_links: int) -> tuple[str, ...]:
@@ -281,10 +357,12 @@ def _amplitudes(v, names) -> np.ndarray:
 
 
 def draw(spec: Spec, si: int, run: int, mission) -> Draw:
-    """Scenario si, run `run`: SeedSequence(spec.seed, spawn_key=(si, run)); streams are
-    fixed in order (parameters first, then the gust and noise generators' seeds)."""
+    """Scenario si, run `run`: SeedSequence(spec.seed, spawn_key=(si, run)) (with
+    spec.common_draws spawn_key=(0, run): every scenario's run i from the same numbers,
+    scaled by its own amplitudes); streams are fixed in order (parameters first, then
+    the gust and noise generators' seeds, then the plant options')."""
     sc = spec.scenarios[si]
-    ss = np.random.SeedSequence(spec.seed, spawn_key=(si, run))
+    ss = np.random.SeedSequence(spec.seed, spawn_key=(0 if spec.common_draws else si, run))
     rng = np.random.default_rng(ss)
     gust_seed, noise_seed = (tuple(int(x) for x in c.generate_state(4)) for c in ss.spawn(2))
     u = lambda a, n: rng.uniform(-a, a, n)    # noqa: E731  (always drawn: fixed stream layout)
@@ -322,7 +400,30 @@ def draw(spec: Spec, si: int, run: int, mission) -> Draw:
         sig = ([n.get("position", 0.0)] * 3 + [n.get("attitude", 0.0)] * 3 + [n.get("joints", 0.0)] * n_joints
                + [n.get("velocity", 0.0)] * 3 + [n.get("rate", 0.0)] * 3 + [n.get("joint_rate", 0.0)] * n_joints)
         noise = dist_mod.WhiteNoise(tuple(sig), noise_seed)
-    return Draw(tuple(com), tuple(att), tuple(jnt), factors, dist_mod.Sum(tuple(parts)), noise)
+    return Draw(tuple(com), tuple(att), tuple(jnt), factors, dist_mod.Sum(tuple(parts)), noise,
+                _plant_options(sc, mission, rng, ss, u))
+
+
+def _plant_options(sc: Scenario, mission, rng, ss, u):
+    """The run's rotor lag, drag and wind: drawn after everything else (so the other
+    streams are those of a spec without them); None when the scenario sets none."""
+    tau = rng.uniform(*sc.rotors.get("time_constant", (0.0, 0.0)))
+    lin = rng.uniform(*sc.drag.get("linear", (0.0, 0.0)), 3)
+    quad = rng.uniform(*sc.drag.get("quadratic", (0.0, 0.0)), 3)
+    wind = u(np.asarray(sc.wind.get("constant", 0.0), float), 3)
+    gust_seed = tuple(int(x) for x in ss.spawn(1)[0].generate_state(4))
+    if not (sc.rotors or sc.drag or sc.wind):
+        return None
+    kw = {}
+    if sc.rotors:
+        kw |= dict(rotor_time_constant=float(tau),
+                   rotor_initial=sc.rotors.get("initial", mission.plant_options.rotor_initial))
+    if sc.drag:
+        kw |= dict(drag_linear=tuple(lin.tolist()), drag_quadratic=tuple(quad.tolist()))
+    if sc.wind:
+        kw |= dict(wind=tuple(wind.tolist()), gust=sc.wind.get("gust", 0.0),
+                   gust_time_constant=sc.wind.get("gust_time_constant", 1.0), gust_seed=gust_seed)
+    return replace(mission.plant_options, **kw)
 
 
 def controller_options(name: str, base, saturation: bool):
@@ -389,7 +490,8 @@ def run_one(spec: Spec, si: int, run: int, controller: str) -> dict:
                 controller=controller_options(controller, mission.controller, sc.saturation))
     res = simulate(m, duration=spec.duration, dt=spec.dt,
                    params=_plant_params(dr.plant_factors, _nominal(mission.model)),
-                   controller_params={}, disturbance=dr.disturbance, noise=dr.noise, method=spec.method)
+                   controller_params={}, disturbance=dr.disturbance, noise=dr.noise, method=spec.method,
+                   plant_options=dr.plant_options)
     row = dict(scenario=sc.name, run=run, controller=controller)
     row.update(run_metrics(res, spec.success))
     return row
@@ -462,7 +564,8 @@ _WARM: set = set()
 def warm(spec: Spec) -> None:
     """Build (or load from the compile cache) every closed loop the spec needs, once per
     process: a worker then only runs simulations."""
-    key = (spec.mission, spec.controllers, tuple(s.saturation for s in spec.scenarios))
+    key = (spec.mission, spec.controllers, tuple(s.saturation for s in spec.scenarios),
+           tuple(repr(s) for s in spec.scenarios))
     with _WARM_LOCK:
         if key in _WARM:
             return
@@ -471,10 +574,16 @@ def warm(spec: Spec) -> None:
         mission = load_mission(spec.mission)
         S = system(mission.model)
         pc, _, model = resolve_params(None, S)
-        for sat in sorted({s.saturation for s in spec.scenarios}):
+        # one loop per saturation flag, plant options compiled in (runtime.physics.Features)
+        # and controller; the options' values are run-time inputs
+        needs = {}
+        for si, sc in enumerate(spec.scenarios):
+            po = draw(spec, si, 0, mission).plant_options or mission.plant_options
+            needs.setdefault((sc.saturation, po.features), po)
+        for (sat, _), po in needs.items():
             for c in spec.controllers:
                 m = replace(mission, controller=controller_options(c, mission.controller, sat),
-                            method=spec.method or mission.method, dt=spec.dt or mission.dt)
+                            method=spec.method or mission.method, dt=spec.dt or mission.dt, plant_options=po)
                 closed_loop_for(m, S, pc, model.actuators)
 
         _WARM.add(key)

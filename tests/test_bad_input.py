@@ -71,7 +71,7 @@ SPEC_CASES = [
      ["scenario[0].disturbance.frequency", "[0.0, 1.0]", "positive"]),
     ("reversed-range", edited(SPEC, "scenario.0.disturbance.step_time", [2.0, 1.0]), ["step_time", "[2.0, 1.0]", "low <= high"]),
     ("noise-string", edited(SPEC, "scenario.0.noise.position", "1mm"), ["scenario[0].noise.position", "'1mm'"]),
-    ("unknown-scenario-key", edited(SPEC, "scenario.0.wind", 3), ["scenario[0].wind", "unknown key"]),
+    ("unknown-scenario-key", edited(SPEC, "scenario.0.turbulence", 3), ["scenario[0].turbulence", "unknown key"]),
     ("no-scenarios", edited(SPEC, "scenario", []), ["scenario", "non-empty"]),
     ("dt-too-large", edited(SPEC, "dt", 0.01), ["dt", "0.01"]),
     ("rk4-with-the-missions-etd4-step", edited(SPEC, "method", "rk4"), ["dt", "'rk4'", "0.002"]),
