@@ -69,6 +69,7 @@ def log_fields(S: System, features: physics.Features = physics.NONE) -> tuple:
             ("zeta_ref_dot", ns), ("zeta_ref_ddot", ns), ("NT_tau_hat", ns), ("NT_tau_d", ns),
             ("eta_qm", 3), ("eta_qm_dot", 3), ("eta_qm_ref", 3), ("eta_ee", 3), ("eta_ee_ref", 3),
             ("S_l", 3), ("S_s", ns), ("limits", 3),   # limits: runtime.controller.LIMIT_FIELDS
+            ("chain_points", 3 * (S.n_joints + 2)),  # [eta0, joint origins, eta_ee], x y z each
             *physics.extra_log_fields(features))
 
 
@@ -169,7 +170,8 @@ def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuato
     N_true = F["locked_map"](q[3:], pm)
     eta_ee = F["end_effector"](q, pm)
     sig = dict(c, q=q, qd=qd, z=z, thrust=c["u_t"], tau_d=tau_d, NT_tau_d=N_true.T @ tau_d,
-               eta_qm_ref=com_ref[0:3], eta_ee=eta_ee, eta_ee_ref=dref[nd:nd + 3])
+               eta_qm_ref=com_ref[0:3], eta_ee=eta_ee, eta_ee_ref=dref[nd:nd + 3],
+               chain_points=ca.vec(F["chain_points"](q, pm)))
     sig.update(sig_over)
     sig.setdefault("rotor_speed_sq", ca.SX.zeros(4))
     log = ca.vertcat(*[sig[name] for name, _ in log_fields(S, features)])

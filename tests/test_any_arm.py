@@ -125,3 +125,15 @@ def test_cli_simulate_takes_a_model(tmp_path, capsys):
     code = main(["simulate", "three-joint-point-stabilization", "--model", str(ROOT / "models" / "three_joint.toml"),
                  "--out", str(tmp_path), "--no-figures", "--duration", "0.1"])
     assert code == 0 and (tmp_path / "three-joint-point-stabilization.npz").is_file()
+
+
+def test_logged_chain_points_draw_the_arm():
+    """The logged chain (generated chain_points) starts at the quadrotor's CoM, ends at the
+    end effector, and its consecutive points are the chain's fixed lengths apart."""
+    r = simulate("three-joint-point-stabilization", duration=0.5)
+    S = system(missions.load("three-joint-point-stabilization").model)
+    P = r["chain_points"].reshape(len(r["t"]), S.n_joints + 2, 3)
+    assert np.abs(P[:, 0] - r["eta0"]).max() <= 1e-12
+    assert np.abs(P[:, -1] - r["eta_ee"]).max() <= 1e-12
+    seg = np.linalg.norm(np.diff(P, axis=1), axis=2)          # (steps, n + 1) segment lengths
+    assert np.abs(seg - seg[0]).max() <= 1e-12 and seg[0, 1] > 0.01   # rigid links, real lengths
