@@ -218,7 +218,7 @@ def main(argv=None) -> int:
 
 def _failure(e: BaseException) -> int:
     """One line for a failure no subcommand handled, and its exit status."""
-    from ._cache import CompilerNotFound
+    from ._cache import CompileError, CompilerNotFound
     if isinstance(e, SystemExit):                 # argparse: its line is printed already
         return e.code if isinstance(e.code, int) else 2
     if isinstance(e, KeyboardInterrupt):
@@ -229,7 +229,7 @@ def _failure(e: BaseException) -> int:
     if isinstance(e, MemoryError):
         _error("out of memory (try a shorter --duration or fewer --workers)")
         return 1
-    if isinstance(e, CompilerNotFound):
+    if isinstance(e, (CompilerNotFound, CompileError)):   # the system refusing: one line, exit 1
         _error(e)
         return 1
     if isinstance(e, OSError):

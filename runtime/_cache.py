@@ -1,22 +1,41 @@
-"""Compile generated/c once per content hash into a user cache (no sympy, no setuptools).
+"""Compiled code in a user cache, verified before anything is loaded from it.
 
-Layout: $QRM_CACHE_DIR or $XDG_CACHE_HOME/qrm-toolchain or ~/.cache/qrm-toolchain,
-then <sha256 of sources + compiler + flags + Python ABI>/ holding
-  libqrm_model.so   the plain C library (for ctypes users),
-  qrm_ext<EXT_SUFFIX>   the CPython extension (qrm_model.c compiled in).
-A build happens in a temporary sibling directory renamed into place, so a
-crashed or concurrent build never leaves a half-written entry.
+Layout: $QRM_CACHE_DIR or $XDG_CACHE_HOME/qrm-toolchain or ~/.cache/qrm-toolchain, then
+  <source key>-<compiler key>/            the model library (``build``):
+      libqrm_model.so                     the plain C library (for ctypes users),
+      qrm_ext<EXT_SUFFIX>                 the CPython extension (qrm_model.c compiled in),
+      manifest.json                       size + sha256 of each, the compiler, the CPU;
+  closed_loop/<name>_<source key>-<compiler key>/lib.so (+ manifest.json)   (``build_library``);
+  models/<key>/ ...                       derived generated sets (runtime.model, ``entry``).
+
+The source key hashes the sources, the flags, the Python ABI and the CPU that
+-march=native compiles for (read from /proc/cpuinfo: no compiler needed); the compiler
+key hashes the compiler's identity (its resolved path and ``--version``; $CC first).
+
+Every entry goes through ``entry``: verified against its manifest before it is used;
+a missing, truncated, empty or garbage file (or manifest) makes it rebuild; a build
+happens in a temporary directory (files fsync'ed, manifest last) renamed into place,
+under an fcntl lock on the entry's name, so concurrent builders build once and the
+others wait for it.  With no compiler at all, a verified entry of the same sources and
+CPU built by any compiler is used (a warm cache needs no compiler); without one the
+error says so in one line.
 """
 from __future__ import annotations
 
 import hashlib
+import json
 import os
+import platform
+import shlex
 import shutil
 import subprocess
 import sys
 import sysconfig
 import tempfile
+from functools import lru_cache
 from pathlib import Path
+
+from . import _fs
 
 ROOT = Path(__file__).resolve().parent.parent
 C_DIR = ROOT / "generated" / "c"
@@ -24,12 +43,18 @@ SOURCES = ("qrm_model.h", "qrm_model.c", "qrm_pyext.c")
 # -ffp-contract=fast: ISO C mode disables FMA contraction; allowing it is ~10% faster.
 CFLAGS = ("-std=c99", "-O3", "-march=native", "-ffp-contract=fast", "-fPIC", "-shared")
 KEY_CHARS = 24          # hex digits of a content hash in a cache entry's name
+CC_KEY_CHARS = 12       # hex digits of the compiler identity in an entry's name
 LIB_NAME = "libqrm_model.so"
 EXT_NAME = "qrm_ext"
+MANIFEST = "manifest.json"
 
 
 class CompilerNotFound(RuntimeError):
     """No C compiler: install gcc (or set $CC), or use load_model(backend='casadi')."""
+
+
+class CompileError(RuntimeError):
+    """The compiler refused a source; one line (the first error) and the command."""
 
 
 def cache_root() -> Path:
@@ -40,77 +65,221 @@ def cache_root() -> Path:
 
 
 def compiler() -> str:
-    for cand in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if cand and shutil.which(cand):
+    """The C compiler: $CC (which may carry arguments, e.g. "ccache gcc"), else cc, gcc,
+    clang on PATH.  Returns the command line as one string (shlex-quoted)."""
+    cc = os.environ.get("CC", "").strip()
+    if cc:
+        argv = shlex.split(cc)
+        exe = shutil.which(argv[0])
+        if not exe:
+            raise CompilerNotFound(f"CC = {cc!r}: not found (set $CC to a C compiler, or unset it; "
+                                   "or use load_model(backend='casadi'))")
+        return shlex.join([exe, *argv[1:]])
+    for cand in ("cc", "gcc", "clang"):
+        if shutil.which(cand):
             return shutil.which(cand)
     raise CompilerNotFound("no C compiler found (looked for $CC, cc, gcc, clang): "
                            "install gcc or use load_model(backend='casadi')")
 
 
-def _key(cc: str, src_dir: Path) -> str:
+def _argv(cc: str) -> list[str]:
+    return shlex.split(cc)
+
+
+@lru_cache(maxsize=None)
+def compiler_identity(cc: str) -> str:
+    """What distinguishes one compiler's output from another's: the resolved executable
+    and its --version / -dumpmachine (run once per process per compiler)."""
+    argv = _argv(cc)
+    exe = shutil.which(argv[0]) or argv[0]
+    parts = [os.path.realpath(exe), *argv[1:]]
+    for flag in ("--version", "-dumpmachine"):
+        try:
+            r = subprocess.run([*argv, flag], capture_output=True, text=True, timeout=30)
+            parts.append((r.stdout.strip().splitlines() or [""])[0])
+        except (OSError, subprocess.SubprocessError):
+            parts.append("?")
+    return " | ".join(parts)
+
+
+@lru_cache(maxsize=None)
+def cpu_identity() -> str:
+    """The CPU -march=native targets, without a compiler: /proc/cpuinfo's vendor, family,
+    model and feature flags of the first processor (elsewhere: platform's machine)."""
+    keep = ("vendor_id", "cpu family", "model", "flags", "CPU implementer", "CPU architecture",
+            "CPU variant", "CPU part", "Features", "isa", "uarch")
+    try:
+        first = Path("/proc/cpuinfo").read_text(errors="replace").split("\n\n")[0]
+        fields = [ln.split(":", 1) for ln in first.splitlines() if ":" in ln]
+        picked = [f"{k.strip()}={v.strip()}" for k, v in fields if k.strip() in keep]
+        if picked:
+            return f"{platform.machine()} " + " ".join(picked)
+    except OSError:
+        pass
+    return f"{platform.machine()} {platform.processor()}"
+
+
+def _abi() -> str:
+    return "\0".join((sysconfig.get_config_var("EXT_SUFFIX") or "", sys.version))
+
+
+def source_key(texts, flags) -> str:
+    """Hash of what the compiled code depends on besides the compiler."""
     h = hashlib.sha256()
-    for name in SOURCES:
-        h.update(name.encode() + b"\0" + (src_dir / name).read_bytes() + b"\0")
-    abi = sysconfig.get_config_var("EXT_SUFFIX") or ""
-    h.update("\0".join((cc, *CFLAGS, abi, sys.version)).encode())
+    for t in texts:
+        h.update(t if isinstance(t, bytes) else t.encode())
+        h.update(b"\0")
+    h.update("\0".join((*flags, _abi(), cpu_identity())).encode())
     return h.hexdigest()[:KEY_CHARS]
 
 
-def _run(cmd):
+def compiler_key(cc: str) -> str:
+    return hashlib.sha256(compiler_identity(cc).encode()).hexdigest()[:CC_KEY_CHARS]
+
+
+def _model_texts(src_dir: Path):
+    return [name.encode() + b"\0" + (src_dir / name).read_bytes() for name in SOURCES]
+
+
+def _key(cc: str, src_dir: Path) -> str:
+    """The model library's entry name for compiler cc: <source key>-<compiler key>."""
+    return f"{source_key(_model_texts(src_dir), CFLAGS)}-{compiler_key(cc)}"
+
+
+def _run(cmd, what: str):
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode:
-        raise RuntimeError(f"compiling failed ({' '.join(cmd)}):\n{r.stderr.strip()}")
+        lines = [ln for ln in r.stderr.splitlines() if "error" in ln] or r.stderr.splitlines() or ["(no output)"]
+        raise CompileError(f"compiling {what} failed ({shlex.join(cmd[:1])} exit {r.returncode}): {lines[0].strip()}")
 
 
-def build(src_dir: Path = C_DIR) -> Path:
-    """The cache directory holding the compiled library and extension (built if missing)."""
-    cc = compiler()
-    final = cache_root() / _key(cc, src_dir)
-    ext = EXT_NAME + (sysconfig.get_config_var("EXT_SUFFIX") or ".so")
-    if (final / LIB_NAME).is_file() and (final / ext).is_file():
+# --------------------------------------------------------------------------- entries
+def verify(entry_dir: Path, files=()) -> str:
+    """'' if entry_dir's manifest lists every name in files and each listed file has its
+    size and sha256; else the first problem."""
+    manifest = entry_dir / MANIFEST
+    if not manifest.is_file():
+        return f"{entry_dir.name}: no {MANIFEST}"
+    why = _fs.verify_manifest(manifest)
+    if why:
+        return f"{entry_dir.name}: {why}"
+    listed = json.loads(manifest.read_text(encoding="utf-8"))["files"]
+    for f in files:
+        if f not in listed:
+            return f"{entry_dir.name}: {f} is not in {MANIFEST}"
+    return ""
+
+
+def _discard(path: Path) -> None:
+    """Move a bad entry out of the way (atomically), then delete it."""
+    if not path.exists():
+        return
+    trash = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".trash-{path.name}-"))
+    os.replace(path, trash / "entry")
+    shutil.rmtree(trash, ignore_errors=True)
+
+
+def entry(final: Path, make, files=(), info=None) -> Path:
+    """final, a cache directory verified by its manifest; else make(tmp) fills a fresh
+    temporary directory next to it, which gets a manifest (size + sha256 of every file,
+    plus ``info``) and is renamed into place.  Under an fcntl lock on final's name:
+    concurrent callers build once; a corrupt entry is discarded and rebuilt."""
+    if not verify(final, files):
         return final
     final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=".build-"))
-    try:
-        inc = sysconfig.get_paths()["include"]
-        obj = str(tmp / "qrm_model.o")
-        compile_only = [f for f in CFLAGS if f != "-shared"]
-        _run([cc, *compile_only, "-c", "-I", str(src_dir), str(src_dir / "qrm_model.c"), "-o", obj])
-        _run([cc, *CFLAGS, obj, "-o", str(tmp / LIB_NAME), "-lm"])
-        _run([cc, *CFLAGS, "-I", str(src_dir), "-I", inc, str(src_dir / "qrm_pyext.c"), obj,
-              "-o", str(tmp / ext), "-lm"])
-        (tmp / "qrm_model.o").unlink()
+    with _fs.locked(final.parent / f".{final.name}.lock"):
+        if not verify(final, files):                 # another process built it meanwhile
+            return final
+        tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".build-{final.name}-"))
         try:
-            os.rename(tmp, final)
-        except OSError:        # another process won the race: use its build
-            if not (final / ext).is_file():
-                raise
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+            make(tmp)
+            records = {}
+            for p in sorted(tmp.rglob("*")):
+                if p.is_file():
+                    fd = os.open(p, os.O_RDONLY)
+                    try:
+                        os.fsync(fd)
+                    finally:
+                        os.close(fd)
+                    records[p.relative_to(tmp).as_posix()] = _fs.file_record(p)
+            _fs.write_json(tmp / MANIFEST, {"files": records, **(info or {})})
+            os.chmod(tmp, 0o755)
+            _fs.fsync_dir(tmp)
+            _discard(final)
+            os.replace(tmp, final)
+            _fs.fsync_dir(final.parent)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+    why = verify(final, files)
+    if why:
+        raise RuntimeError(f"cache entry {final} does not verify after its build: {why}")
     return final
 
 
+def _without_compiler(parent: Path, prefix: str, files, error: CompilerNotFound) -> Path:
+    """A verified entry of the same sources and CPU by any compiler (newest first)."""
+    cands = sorted(parent.glob(f"{prefix}-*"), key=lambda p: p.stat().st_mtime if p.exists() else 0,
+                   reverse=True) if parent.is_dir() else []
+    for c in cands:
+        if c.is_dir() and not verify(c, files):
+            return c
+    raise CompilerNotFound(f"{error} (and no verified compiled copy in the cache {parent})") from None
+
+
+def _info(cc: str) -> dict:
+    return {"compiler": compiler_identity(cc), "cpu": cpu_identity(), "python": _abi().replace("\0", " ")}
+
+
+# --------------------------------------------------------------------------- builders
+def extension_file() -> str:
+    return EXT_NAME + (sysconfig.get_config_var("EXT_SUFFIX") or ".so")
+
+
+def build(src_dir: Path = C_DIR) -> Path:
+    """The cache directory holding the compiled library and extension (built if missing,
+    rebuilt if it does not verify)."""
+    src_dir = Path(src_dir)
+    base = source_key(_model_texts(src_dir), CFLAGS)
+    files = (LIB_NAME, extension_file())
+    try:
+        cc = compiler()
+    except CompilerNotFound as e:
+        return _without_compiler(cache_root(), base, files, e)
+
+    def make(tmp: Path):
+        inc = sysconfig.get_paths()["include"]
+        obj = str(tmp / "qrm_model.o")
+        compile_only = [f for f in CFLAGS if f != "-shared"]
+        argv = _argv(cc)
+        _run([*argv, *compile_only, "-c", "-I", str(src_dir), str(src_dir / "qrm_model.c"), "-o", obj],
+             "the model (qrm_model.c)")
+        _run([*argv, *CFLAGS, obj, "-o", str(tmp / LIB_NAME), "-lm"], "the model library")
+        _run([*argv, *CFLAGS, "-I", str(src_dir), "-I", inc, str(src_dir / "qrm_pyext.c"), obj,
+              "-o", str(tmp / extension_file()), "-lm"], "the model extension (qrm_pyext.c)")
+        os.unlink(obj)
+    return entry(cache_root() / f"{base}-{compiler_key(cc)}", make, files, _info(cc))
+
+
 def extension_path(build_dir: Path) -> Path:
-    return build_dir / (EXT_NAME + (sysconfig.get_config_var("EXT_SUFFIX") or ".so"))
+    return build_dir / extension_file()
 
 
 def build_library(name: str, source: str, cflags, ldflags) -> Path:
-    """A shared library compiled from one C source into the cache, keyed by the source,
-    compiler and flags (name_<key>.so); built in a temporary directory and renamed
-    into place, so a crashed or concurrent build never leaves a half-written file."""
-    cc = compiler()
-    key = hashlib.sha256("\0".join((source, cc, *cflags, *ldflags)).encode()).hexdigest()[:KEY_CHARS]
-    out = cache_root() / "closed_loop" / f"{name}_{key}.so"
-    if out.is_file():
-        return out
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=".build-"))
+    """A shared library compiled from one C source into the cache: the verified entry
+    closed_loop/<name>_<source key>-<compiler key>/lib.so (built, or rebuilt, if needed)."""
+    base = f"{name}_{source_key([source], (*cflags, '|', *ldflags))}"
+    parent = cache_root() / "closed_loop"
     try:
+        cc = compiler()
+    except CompilerNotFound as e:
+        return _without_compiler(parent, base, ("lib.so",), e) / "lib.so"
+
+    def make(tmp: Path):
         (tmp / f"{name}.c").write_text(source)
         obj = tmp / f"{name}.o"
-        _run([cc, *cflags, "-c", "-o", str(obj), str(tmp / f"{name}.c")])
-        _run([cc, *ldflags, "-o", str(tmp / "lib.so"), str(obj), "-lm"])
-        os.replace(tmp / "lib.so", out)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return out
+        argv = _argv(cc)
+        _run([*argv, *cflags, "-c", "-o", str(obj), str(tmp / f"{name}.c")], f"{name}.c")
+        _run([*argv, *ldflags, "-o", str(tmp / "lib.so"), str(obj), "-lm"], f"{name} (link)")
+        obj.unlink()
+        (tmp / f"{name}.c").unlink()
+    return entry(parent / f"{base}-{compiler_key(cc)}", make, ("lib.so",), _info(cc)) / "lib.so"

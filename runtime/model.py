@@ -265,25 +265,21 @@ def _toolchain_digest() -> str:
 def derived_directory(model_file) -> Path:
     """The generated set of a model file, derived on first use into the cache
     (``python -m derive generate --model FILE --out DIR`` in a subprocess: runtime/
-    never imports derive/; sympy is needed only then) and reused by content hash."""
+    never imports derive/; sympy is needed only then) and reused by content hash --
+    a cache entry like the compiled ones (runtime._cache.entry: verified by its
+    manifest before use, rebuilt when it does not verify, built once under a lock)."""
     import hashlib
     import os
-    import shutil
     import subprocess
     import sys
-    import tempfile
     path = Path(model_file)
     try:
         raw = path.read_bytes()
     except OSError as e:
         raise ValueError(f"load_model: model = {str(model_file)!r}: cannot read ({e.strerror})") from None
     key = hashlib.sha256(raw + b"\0" + _toolchain_digest().encode()).hexdigest()[:_cache.KEY_CHARS]
-    final = _cache.cache_root() / "models" / key
-    if (final / "layout.json").is_file():
-        return final
-    final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=".derive-"))
-    try:
+
+    def make(tmp: Path):
         r = subprocess.run([sys.executable, "-m", "derive", "generate", "--model", str(path.resolve()),
                             "--out", str(tmp)], capture_output=True, text=True, cwd=ROOT,
                            env={**os.environ, "PYTHONPATH": str(ROOT)})
@@ -291,14 +287,7 @@ def derived_directory(model_file) -> Path:
             msg = (r.stderr.strip().splitlines() or ["derivation failed"])[-1]
             raise ValueError(f"load_model: model = {str(model_file)!r}: {msg.removeprefix('error: ')}")
         (tmp / "model.toml").write_bytes(raw)       # the parameter checks need it later
-        try:
-            os.rename(tmp, final)
-        except OSError:
-            if not (final / "layout.json").is_file():
-                raise
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    return final
+    return _cache.entry(_cache.cache_root() / "models" / key, make, ("layout.json", "model.toml"))
 
 
 def _generated_dir(model) -> Path:

@@ -717,8 +717,12 @@ def execute(spec: Spec, executor, sink, *, chunk: int | None = None, skip=frozen
                 break
         while pending:
             finished, _ = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
-            for fut in finished:
+            failed = None
+            for fut in finished:           # every finished batch is kept before a failure is raised
                 pending.pop(fut)
+                if fut.exception() is not None:
+                    failed = failed or fut
+                    continue
                 rows = fut.result()
                 sink(rows)
                 done += len(rows)
@@ -727,9 +731,12 @@ def execute(spec: Spec, executor, sink, *, chunk: int | None = None, skip=frozen
                 nxt = next(batches, None)
                 if nxt is not None:
                     pending[executor.submit(run_chunk, spec, nxt)] = len(nxt)
+            if failed is not None:
+                failed.result()
     except BaseException:
         for fut in pending:
-            fut.cancel()
+            if not fut.cancel() and fut.done() and not fut.cancelled() and fut.exception() is None:
+                sink(fut.result())         # finished meanwhile: kept
         raise
     if progress:
         print(file=sys.stderr)

@@ -269,8 +269,10 @@ def test_cache_key_follows_source_content(tmp_path):
 
 
 def test_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):
+    """A cold cache and no compiler (a warm one needs none: tests/test_cache.py)."""
     monkeypatch.delenv("CC", raising=False)
     monkeypatch.setenv("PATH", str(tmp_path))
+    monkeypatch.setenv("QRM_CACHE_DIR", str(tmp_path / "cold"))
     with pytest.raises(_cache.CompilerNotFound, match="no C compiler found.*backend='casadi'"):
         _cache.build()
 
