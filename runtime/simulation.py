@@ -278,7 +278,8 @@ def stiff_eigenvalue(qs, pp, ctrl, S: System | None = None) -> float:
 FIELDS = {"name": "mission name", "duration": "duration", "dt": "dt", "method": "method",
           "plant": "plant", "substeps": "integrator.substeps", "initial": "initial",
           "controller": "controller", "disturbance": "disturbance", "params": "params",
-          "controller_params": "controller_params", "model": "model", "noise": "noise"}
+          "controller_params": "controller_params", "model": "model", "noise": "noise",
+          "plant_options": "plant_options"}
 
 
 def run_bytes(S: System, m: Mission, signals: bool, steps: int | None = None) -> int:
@@ -354,6 +355,11 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
         d = np.asarray(m.disturbance, dtype=float) if not isinstance(m.disturbance, str) else None
         if d is None or d.shape != (3,) or not np.all(np.isfinite(d)):
             bad("disturbance", m.disturbance, "must be 3 finite numbers (tau_dL, N) or a callable of t")
+    po = m.plant_options
+    if not isinstance(po, physics.PlantOptions):
+        bad("plant_options", po, "must be a runtime.physics.PlantOptions")
+    if po.features.any:                  # rk4 must resolve the rotor lag (runtime.physics)
+        physics.check_step(po, m.method, m.dt / m.substeps, error, f.get("rotors", "rotors.time_constant"))
     return m
 
 
@@ -371,7 +377,7 @@ class Prepared:
 
 def prepare(mission, *, duration=None, dt=None, params=None, controller_params=None,
             disturbance=None, noise=None, observer=None, plant=None, controller=None,
-            method=None, model=None, fields=None, workers: int = 1) -> Prepared:
+            method=None, model=None, fields=None, workers: int = 1, plant_options=None) -> Prepared:
     """Everything simulate does before it runs, and every check (check_run, the
     parameters' resolve_params): the CLI calls it with its own field names before it
     creates --out, simulate calls it first.  Bad input is one MissionError /
@@ -407,6 +413,8 @@ def prepare(mission, *, duration=None, dt=None, params=None, controller_params=N
         m = replace(m, controller=controller)
     if observer is not None:
         m = replace(m, controller=replace(m.controller, observer=bool(observer)))
+    if plant_options is not None:
+        m = replace(m, plant_options=plant_options)
     check_run(m, S, fields=names, signals=noise is not None or callable(m.disturbance), workers=workers)
     pp, pdict, pmodel = resolve_params(params, S, f["params"])
     pc, pcdict, _ = ((pp, pdict, pmodel) if controller_params is None
@@ -481,13 +489,9 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
     wall0 = time.perf_counter()
     P = prepare(mission, duration=duration, dt=dt, params=params, controller_params=controller_params,
                 disturbance=disturbance, noise=noise, observer=observer, plant=plant,
-                controller=controller, method=method, model=model)
+                controller=controller, method=method, model=model, plant_options=plant_options)
     m, S, pp, pdict, pmodel, pc, pcdict = (P.mission, P.system, P.pp, P.pdict, P.pmodel, P.pc, P.pcdict)
-    if plant_options is not None:
-        m = replace(m, plant_options=plant_options)
     feats = m.plant_options.features
-    if feats.any:
-        physics.check_step(m.plant_options, m.method, m.dt / m.substeps, MissionError)
 
     tgrid = _grid(m)
     reference = m.reference(ee_start(m, pc, S) if m.start == "initial" else None)

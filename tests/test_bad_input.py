@@ -260,6 +260,11 @@ def _geometry_file(tp):
     return _write(tp, "geo.toml", MODEL_TEXT.replace("com = [0.0, 0.0, -0.25]", "com = [0.0, 0.0, -0.3]"))
 
 
+def _rotors(tau):
+    from runtime import physics
+    return physics.PlantOptions(rotor_time_constant=tau)
+
+
 def _gains(**kw):
     return ControllerOptions(gains=dataclasses.replace(PS.controller.gains, **kw))
 
@@ -301,6 +306,11 @@ HARDENED_API_CASES = [
     ("params-huge-mass", lambda tp: runtime.simulate("point-stabilization", params={"m0": 1e300}), ["m0", "1e+300"]),
     ("model-missing", lambda tp: runtime.simulate("point-stabilization", model="/nonexistent.toml"),
      ["model", "'/nonexistent.toml'"]),
+    ("rk4-step-beyond-the-rotor-lag", lambda tp: runtime.simulate(
+        "point-stabilization", method="rk4", dt=5e-4, plant_options=_rotors(1e-4)),
+     ["rotors.time_constant", "0.0001", "rk4"]),
+    ("plant-options-not-options", lambda tp: runtime.simulate("point-stabilization", plant_options={"tau": 1}),
+     ["plant_options", "PlantOptions"]),
     ("load-model-tiny-inertia", lambda tp: runtime.load_model({"I1zz": 1e-12, "I1xx": 1e-12, "I1yy": 1e-12}),
      ["principal moments", "1e-09"]),
     ("load-model-params-other-geometry", lambda tp: runtime.load_model(params=_geometry_file(tp)),
@@ -353,6 +363,9 @@ HARDENED_CLI_CASES = [
     ("model-deeply-nested", lambda tp: ["simulate", "point-stabilization", "--out", str(tp / "o"), "--model",
                                         _write(tp, "m.toml", "y = " + "{a = " * 30_000 + "\n")],
      ["m.toml", "not valid TOML"]),
+    ("rk4-step-beyond-the-rotor-lag", lambda tp: ["simulate", _write(tp, "x.toml", _mission_text(
+        **{'method = "etd4"': 'method = "rk4"', "dt = 0.002 ": "dt = 0.0005 "}) + "\n[rotors]\ntime_constant = 0.0001\n"),
+        "--out", str(tp / "o")], ["rotors.time_constant", "0.0001", "rk4"]),
     ("out-with-nul", lambda tp: ["simulate", "point-stabilization", "--out", str(tp / "o") + "\0x"], ["--out", "NUL"]),
     ("sweep-spec-name-escapes", lambda tp: ["sweep", _write(tp, "s.toml", (sweep.SWEEP_DIR / "smoke.toml").read_text()
                                                             .replace('name = "smoke"', 'name = "../../x"')),
