@@ -25,35 +25,39 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 from runtime import closed_loop as cl  # noqa: E402
 from runtime import missions  # noqa: E402
 from runtime.controller import control_law  # noqa: E402
+from runtime.references import COM_COLUMNS  # noqa: E402
 from runtime.simulation import initial_state, resolve_params, simulate  # noqa: E402
+from runtime.system import system  # noqa: E402
 
 
-def _controller_function(mission, actuators):
-    """(q, qd, z, ref30, pc) -> (tau, zdot): the loop's controller and Algorithm 1."""
-    q, qd, z = ca.SX.sym("q", 8), ca.SX.sym("qd", 8), ca.SX.sym("z", 3)
-    ref, pc = ca.SX.sym("ref", 30), ca.SX.sym("pc", cl.NP)
-    com = cl.com_reference_derivatives(ref, pc)
-    c = control_law(q, qd, z, ca.vertcat(com, ref[15:24]), pc, mission.controller, actuators)
+def _controller_function(S, mission, actuators):
+    """(q, qd, z, ref row, pc) -> (tau, zdot): the loop's controller and Algorithm 1."""
+    q, qd, z = ca.SX.sym("q", S.nq), ca.SX.sym("qd", S.nq), ca.SX.sym("z", 3)
+    ref, pc = ca.SX.sym("ref", cl.ref_width(S)), ca.SX.sym("pc", S.n_params)
+    com = cl.com_reference_derivatives(S, ref, pc)
+    shape = ref[COM_COLUMNS:COM_COLUMNS + 3 * cl.n_refs(S)]
+    c = control_law(S, q, qd, z, ca.vertcat(com, shape), pc, mission.controller, actuators)
     return ca.Function("ctrl", [q, qd, z, ref, pc], [c["tau"], c["zdot"]])
 
 
 def mujoco_loop(mission, duration, pp, actuators, h):
     """RK4 at step h with MuJoCo's mj_forward as the plant and the controller per stage, in Python."""
     from mujoco_model import MujocoQRM
-    plant = MujocoQRM(params=dict(zip(
-        ("m0", "m1", "I0xx", "I0yy", "I0zz", "I0xy", "I0xz", "I0yz", "I1xx", "I1yy", "I1zz",
-         "I1xy", "I1xz", "I1yz", "l", "g"), pp)))
-    ctrl = _controller_function(mission, actuators)
-    n = int(round(duration / h))
+    S = system()
+    if mission.plant != "coupled":
+        raise ValueError(f"bench/mission.py: plant {mission.plant!r}: the MuJoCo loop integrates [q, q']")
+    plant = MujocoQRM(params=dict(zip(S.param_names, pp)))
+    ctrl = _controller_function(S, mission, actuators)
+    n, nq = int(round(duration / h)), S.nq
     ref = mission.reference().sample(np.arange(2 * n + 1) * h / 2)
     d = np.asarray(mission.disturbance, float)
-    x = initial_state(mission, ref[0], pp, pp)
+    x = initial_state(mission, ref[0], pp, pp, S)
 
     def f(x, r):
-        q, qd, z = x[0:8], x[8:16], x[16:19]
+        q, qd, z = x[0:nq], x[nq:2 * nq], x[2 * nq:2 * nq + 3]
         tau, zdot = ctrl(q, qd, z, r, pp)
         tau = np.asarray(tau).ravel()
-        qdd = plant.mj_forward_dynamics(q, qd, tau + np.r_[d, np.zeros(5)])
+        qdd = plant.mj_forward_dynamics(q, qd, tau + np.r_[d, np.zeros(nq - 3)])
         return np.r_[qd, qdd, np.asarray(zdot).ravel()]
 
     t0 = time.perf_counter()
@@ -93,7 +97,7 @@ def run(duration: float = 2.0, repeats: int = 3) -> dict:
             "mujoco_python_full_mission_estimate_s": alt_full,
             "ratio_same_step": alt / rk4_short,
             "ratio_vs_mission_default": alt_full / fast["fast_full_mission_wall_s"],
-            "final_state_difference_vs_mujoco_plant": float(np.abs(r["q"][-1] - x_alt[0:8]).max())}
+            "final_state_difference_vs_mujoco_plant": float(np.abs(r["q"][-1] - x_alt[0:len(r["q"][-1])]).max())}
 
 
 def fast_path(m, repeats: int) -> dict:

@@ -1,100 +1,202 @@
-// Pinocchio reference timing on the same 8 coordinates: prismatic x, y, z, revolute
-// z, y, x (R0 = Rz Ry Rx), then the arm's revolute z, y; built from the same
-// parameters.  argv: m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz
-// g mount(3) com(3) q(8, Pinocchio order) iters.  Prints M at q, then "<name> <ns>".
+// Pinocchio reference timing for any model of the format, built at run time from a text
+// description on stdin (written by bench/run.py from the model file), so one binary serves
+// every model.  Lines (whitespace-separated; '#' starts a comment line):
+//   gravity G
+//   joint TYPE px py pz [ax ay az]   a joint on the previous one (the first on the universe),
+//                                     placed at translation p; TYPE: PX PY PZ RX RY RZ,
+//                                     RU (revolute about the unit axis a), U (universal:
+//                                     about a, then about b orthogonal to it; line
+//                                     "joint U px py pz ax ay az bx by bz"), T (3-dof
+//                                     translation), SZYX (spherical, ZYX Euler angles)
+//   body m cx cy cz I00 I01 I02 I10 I11 I12 I20 I21 I22
+//                                     inertia on the last joint: mass, CoM and inertia
+//                                     about the CoM, in the joint frame
+//   state q(nv) v(nv) tau(nv)        the check state (Pinocchio's coordinates)
+//   time MS REPS                      each figure: best of REPS repetitions of ~MS ms
+// Prints "M" and nv rows of M(q) (crba, LOCAL and WORLD conventions must agree), "nle" and
+// "ddq" rows at the state (aba in both conventions), then "<name> <ns per call>" lines.
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/multibody.hpp>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <iostream>
 #include <random>
+#include <sstream>
+#include <string>
 #include <vector>
 
 using namespace pinocchio;
 
-static Eigen::Matrix3d sym(const double *a)
+static double elapsed_ns(std::chrono::steady_clock::time_point t0)
 {
-    Eigen::Matrix3d I;
-    I << a[0], a[3], a[4], a[3], a[1], a[5], a[4], a[5], a[2];
-    return I;
+    return std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t0).count();
 }
 
-template <class F> static double best_ns(F f, int iters, int n)
+// ns per call of f(i), i over n states: best of reps repetitions of ~ms milliseconds each.
+template <class F> static double best_ns(F f, int n, double ms, int reps)
 {
+    auto t0 = std::chrono::steady_clock::now();
+    for (int i = 0; i < n; ++i)     // warm-up and calibration pass
+        f(i);
+    const double pass = elapsed_ns(t0);
+    const int iters = std::max(1, int(std::ceil(ms * 1e6 / std::max(pass, 1.0))));
     double best = 1e30;
-    for (int rep = 0; rep < 7; ++rep) {
-        auto t0 = std::chrono::steady_clock::now();
+    for (int rep = 0; rep < reps; ++rep) {
+        t0 = std::chrono::steady_clock::now();
         for (int r = 0; r < iters; ++r)
             for (int i = 0; i < n; ++i)
                 f(i);
-        double ns = std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - t0).count()
-                    / (double(iters) * n);
+        const double ns = elapsed_ns(t0) / (double(iters) * n);
         best = ns < best ? ns : best;
     }
     return best;
 }
 
-int main(int argc, char **argv)
+static void fail(const std::string &msg)
 {
-    if (argc < 30) {
-        std::fprintf(stderr, "usage: see the header comment\n");
-        return 2;
-    }
-    std::vector<double> a(argc - 1);
-    for (int i = 1; i < argc; ++i)
-        a[i - 1] = std::atof(argv[i]);
-    const double m0 = a[0], m1 = a[1], g = a[14];
-    const Eigen::Vector3d mount(a[15], a[16], a[17]), com(a[18], a[19], a[20]);
-    Eigen::VectorXd q0(8);
-    for (int i = 0; i < 8; ++i)
-        q0[i] = a[21 + i];
-    const int iters = int(a[29]);
+    std::fprintf(stderr, "pinocchio_bench: %s\n", msg.c_str());
+    std::exit(2);
+}
 
+static void print_row(const char *name, const Eigen::VectorXd &v)
+{
+    std::printf("%s", name);
+    for (Eigen::Index i = 0; i < v.size(); ++i)
+        std::printf(" %.17g", v[i]);
+    std::printf("\n");
+}
+
+int main()
+{
     Model model;
-    const SE3 id = SE3::Identity();
     JointIndex j = 0;
-    j = model.addJoint(j, JointModelPX(), id, "x");
-    j = model.addJoint(j, JointModelPY(), id, "y");
-    j = model.addJoint(j, JointModelPZ(), id, "z");
-    j = model.addJoint(j, JointModelRZ(), id, "yaw");
-    j = model.addJoint(j, JointModelRY(), id, "pitch");
-    j = model.addJoint(j, JointModelRX(), id, "roll");
-    model.appendBodyToJoint(j, Inertia(m0, Eigen::Vector3d::Zero(), sym(&a[2])), id);
-    j = model.addJoint(j, JointModelRZ(), SE3(Eigen::Matrix3d::Identity(), mount), "theta1");
-    j = model.addJoint(j, JointModelRY(), id, "theta2");
-    model.appendBodyToJoint(j, Inertia(m1, com, sym(&a[8])), id);
-    model.gravity.linear(Eigen::Vector3d(0, 0, -g));
+    double ms = 20.0;
+    int reps = 7;
+    std::vector<double> state;
+    std::string line;
+    while (std::getline(std::cin, line)) {
+        std::istringstream in(line);
+        std::string key;
+        if (!(in >> key) || key[0] == '#')
+            continue;
+        if (key == "gravity") {
+            double g;
+            in >> g;
+            model.gravity.linear(Eigen::Vector3d(0, 0, -g));
+        } else if (key == "joint") {
+            std::string type;
+            Eigen::Vector3d p, a(0, 0, 0);
+            in >> type >> p[0] >> p[1] >> p[2];
+            const SE3 placement(Eigen::Matrix3d::Identity(), p);
+            const std::string name = "j" + std::to_string(model.njoints);
+            if (type == "PX")
+                j = model.addJoint(j, JointModelPX(), placement, name);
+            else if (type == "PY")
+                j = model.addJoint(j, JointModelPY(), placement, name);
+            else if (type == "PZ")
+                j = model.addJoint(j, JointModelPZ(), placement, name);
+            else if (type == "RX")
+                j = model.addJoint(j, JointModelRX(), placement, name);
+            else if (type == "RY")
+                j = model.addJoint(j, JointModelRY(), placement, name);
+            else if (type == "RZ")
+                j = model.addJoint(j, JointModelRZ(), placement, name);
+            else if (type == "T")
+                j = model.addJoint(j, JointModelTranslation(), placement, name);
+            else if (type == "SZYX")
+                j = model.addJoint(j, JointModelSphericalZYX(), placement, name);
+            else if (type == "RU") {
+                in >> a[0] >> a[1] >> a[2];
+                j = model.addJoint(j, JointModelRevoluteUnaligned(a), placement, name);
+            } else if (type == "U") {
+                Eigen::Vector3d b;
+                in >> a[0] >> a[1] >> a[2] >> b[0] >> b[1] >> b[2];
+                if (std::abs(a.dot(b)) > 1e-15)
+                    fail("a universal joint needs orthogonal axes");
+                j = model.addJoint(j, JointModelUniversal(a, b), placement, name);
+            } else
+                fail("unknown joint type " + type);
+        } else if (key == "body") {
+            double m, v[12];
+            in >> m;
+            for (double &x : v)
+                in >> x;
+            Eigen::Matrix3d I;
+            I << v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11];
+            if (j == 0)
+                fail("body before the first joint");
+            model.appendBodyToJoint(j, Inertia(m, Eigen::Vector3d(v[0], v[1], v[2]), I), SE3::Identity());
+        } else if (key == "state") {
+            double x;
+            while (in >> x)
+                state.push_back(x);
+        } else if (key == "time") {
+            in >> ms >> reps;
+        } else
+            fail("unknown line: " + line);
+        if (in.fail() && key != "state")
+            fail("malformed line: " + line);
+    }
+    const int nv = model.nv;
+    if (model.nq != nv)
+        fail("nq != nv");
+    if (int(state.size()) != 3 * nv)
+        fail("state needs q, v, tau of size nv = " + std::to_string(nv));
     Data data(model);
+    const Eigen::VectorXd q0 = Eigen::Map<Eigen::VectorXd>(state.data(), nv),
+                          v0 = Eigen::Map<Eigen::VectorXd>(state.data() + nv, nv),
+                          t0 = Eigen::Map<Eigen::VectorXd>(state.data() + 2 * nv, nv);
 
-    crba(model, data, q0);
-    data.M.triangularView<Eigen::StrictlyLower>() = data.M.transpose().triangularView<Eigen::StrictlyLower>();
-    for (int r = 0; r < 8; ++r)
-        for (int c = 0; c < 8; ++c)
-            std::printf("%.17g%c", data.M(r, c), c == 7 ? '\n' : ' ');
+    // The check state: M from both crba conventions, nle, ddq from both aba conventions.
+    crba(model, data, q0, Convention::LOCAL);
+    Eigen::MatrixXd M = data.M;
+    M.triangularView<Eigen::StrictlyLower>() = M.transpose().triangularView<Eigen::StrictlyLower>();
+    crba(model, data, q0, Convention::WORLD);
+    Eigen::MatrixXd Mw = data.M;
+    Mw.triangularView<Eigen::StrictlyLower>() = Mw.transpose().triangularView<Eigen::StrictlyLower>();
+    if ((M - Mw).cwiseAbs().maxCoeff() > 1e-12 * (1.0 + M.cwiseAbs().maxCoeff()))
+        fail("crba LOCAL and WORLD disagree");
+    std::printf("M\n");
+    for (int r = 0; r < nv; ++r)
+        print_row("", M.row(r).transpose());
+    print_row("nle", nonLinearEffects(model, data, q0, v0));
+    const Eigen::VectorXd ddq = aba(model, data, q0, v0, t0, Convention::LOCAL);
+    const Eigen::VectorXd ddqw = aba(model, data, q0, v0, t0, Convention::WORLD);
+    if ((ddq - ddqw).cwiseAbs().maxCoeff() > 1e-9 * (1.0 + ddq.cwiseAbs().maxCoeff()))
+        fail("aba LOCAL and WORLD disagree");
+    print_row("ddq", ddq);
 
+    // 512 random states, the ranges of bench/c_driver.c.
     const int n = 512;
     std::mt19937 rng(12345);
     std::uniform_real_distribution<double> U(-1.0, 1.0);
-    std::vector<Eigen::VectorXd> qs(n, Eigen::VectorXd(8)), vs(n, Eigen::VectorXd(8)), ts(n, Eigen::VectorXd(8));
+    std::vector<Eigen::VectorXd> qs(n, Eigen::VectorXd(nv)), vs(n, Eigen::VectorXd(nv)), ts(n, Eigen::VectorXd(nv));
     for (int i = 0; i < n; ++i)
-        for (int k = 0; k < 8; ++k) {
+        for (int k = 0; k < nv; ++k) {
             qs[i][k] = 3.0 * U(rng);
             vs[i][k] = U(rng);
             ts[i][k] = 5.0 * U(rng);
         }
     volatile double sink = 0.0;
-    std::printf("crba %.2f\n", best_ns([&](int i) { crba(model, data, qs[i]); sink = data.M(3, 3); }, iters, n));
+    const double crba_local = best_ns([&](int i) { crba(model, data, qs[i], Convention::LOCAL); sink = data.M(3, 3); }, n, ms, reps);
+    const double crba_world = best_ns([&](int i) { crba(model, data, qs[i], Convention::WORLD); sink = data.M(3, 3); }, n, ms, reps);
+    const Convention cc = crba_local <= crba_world ? Convention::LOCAL : Convention::WORLD;
+    std::printf("crba_LOCAL %.2f\ncrba_WORLD %.2f\n", crba_local, crba_world);
     std::printf("nonLinearEffects %.2f\n",
-                best_ns([&](int i) { nonLinearEffects(model, data, qs[i], vs[i]); sink = data.nle[3]; }, iters, n));
+                best_ns([&](int i) { nonLinearEffects(model, data, qs[i], vs[i]); sink = data.nle[3]; }, n, ms, reps));
     std::printf("crba+nonLinearEffects %.2f\n", best_ns([&](int i) {
-                    crba(model, data, qs[i]);
+                    crba(model, data, qs[i], cc);
                     nonLinearEffects(model, data, qs[i], vs[i]);
                     sink = data.nle[3] + data.M(3, 3);
-                }, iters, n));
-    std::printf("aba %.2f\n", best_ns([&](int i) { aba(model, data, qs[i], vs[i], ts[i]); sink = data.ddq[3]; }, iters, n));
+                }, n, ms, reps));
+    std::printf("aba_LOCAL %.2f\n", best_ns([&](int i) { aba(model, data, qs[i], vs[i], ts[i], Convention::LOCAL); sink = data.ddq[3]; }, n, ms, reps));
+    std::printf("aba_WORLD %.2f\n", best_ns([&](int i) { aba(model, data, qs[i], vs[i], ts[i], Convention::WORLD); sink = data.ddq[3]; }, n, ms, reps));
     (void)sink;
     return 0;
 }
