@@ -90,7 +90,7 @@ def run(duration: float = 2.0, repeats: int = 3) -> dict:
     alt, x_alt = mujoco_loop(m, duration, pp, model.actuators, RK4["dt"])
     r = simulate(m, duration=duration, **RK4)
     alt_full = alt * m.duration / duration
-    return {**fast,
+    return {**fast, "arms": arms(repeats=max(repeats, 9)),
             "mission": m.name, "bench_duration_s": duration,
             "compiled_rk4_0.5ms_full_mission_wall_s": rk4_full,
             "compiled_rk4_0.5ms_wall_s": rk4_short, "mujoco_python_rk4_0.5ms_wall_s": alt,
@@ -125,6 +125,24 @@ def fast_path(m, repeats: int) -> dict:
             "observer_time_to_1pct": fast.metrics["observer_time_to_1pct"]}
 
 
+# Real-time factors for the example arms' point stabilization (issue 9's targets).
+ARM_TARGETS = {"three-joint-point-stabilization": 300.0, "six-joint-point-stabilization": 100.0,
+               "lsh330-point-stabilization": None}
+MISSION1_TARGET_MS = 30.0
+
+
+def arms(repeats: int = 9) -> dict:
+    """Warm wall time of each example arm's point stabilization inside runtime.simulate
+    (its own integrator and step), best of `repeats`, and its real-time factor."""
+    out = {}
+    for name in ARM_TARGETS:
+        m = missions.load(name)
+        simulate(m)                                 # build / load the compiled loop, warm rows
+        wall = min(simulate(m).metrics["wall_time_s"] for _ in range(repeats))
+        out[name] = {"wall_s": wall, "real_time_factor": m.duration / wall}
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=2.0)
@@ -138,6 +156,13 @@ def report(res: dict) -> None:
     print(f"compiled RK4 vs MuJoCo + Python (same controller, RK4, same 0.5 ms step): {res['ratio_same_step']:.0f}x")
     print(f"mission 1 as simulate() runs it ({res['mission_integrator']}): {1e3 * res['mission_wall_s']:.1f} ms warm, "
           f"{res['ratio_vs_mission_default']:.0f}x faster than the MuJoCo + Python loop (target >= 20x)")
+    ms = 1e3 * res["mission_wall_s"]
+    print(f"mission 1 warm inside runtime.simulate: {ms:.1f} ms (target <= {MISSION1_TARGET_MS:g} ms: "
+          f"{'met' if ms <= MISSION1_TARGET_MS else 'NOT met'})")
+    for name, a in res.get("arms", {}).items():
+        target = ARM_TARGETS[name]
+        mark = "" if target is None else f" (target >= {target:g}x: {'met' if a['real_time_factor'] >= target else 'NOT met'})"
+        print(f"{name}: {1e3 * a['wall_s']:.1f} ms warm for 20 s, {a['real_time_factor']:.0f}x real time{mark}")
 
 
 if __name__ == "__main__":
