@@ -137,3 +137,20 @@ def test_logged_chain_points_draw_the_arm():
     assert np.abs(P[:, -1] - r["eta_ee"]).max() <= 1e-12
     seg = np.linalg.norm(np.diff(P, axis=1), axis=2)          # (steps, n + 1) segment lengths
     assert np.abs(seg - seg[0]).max() <= 1e-12 and seg[0, 1] > 0.01   # rigid links, real lengths
+
+
+def test_closed_loop_source_has_no_mutable_static_data():
+    """Re-entrant by construction (the sweep's thread executor relies on it): the compiled
+    loop's C source -- CasADi's code and the rendered driver -- declares no static object
+    that is not const (work arrays are the caller's stack or allocated per call)."""
+    from runtime import closed_loop as cl
+    from runtime.controller import resolve_gains
+    m = missions.load("point-stabilization")
+    S = system(m.model)
+    opts = resolve_gains(m.controller, S, S.default_params)
+    loop = cl.build(S, m.plant, opts, m.substeps, None, m.method, (3,))
+    src = cl._c_source(S, loop.step_function, loop.rhs_function, loop.reference_function)
+    decl = re.compile(r"^\s*static\s+(?!const\b)(?!inline\b)[^()]*(;|=)")
+    mutable = [ln for ln in src.splitlines() if decl.match(ln)]
+    assert not mutable, mutable[:5]
+    assert decl.match("static double w[12];") and not decl.match("static const casadi_int s0[3] = {1, 2, 3};")
