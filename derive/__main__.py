@@ -9,12 +9,36 @@ from-urdf convert a URDF into a model file (derive.urdf):
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from formats.model_file import ModelFileError
 
 
 def main(argv=None) -> int:
+    """Every failure is one line on stderr: exit 2 for bad input (a model file, a URDF),
+    1 for a failure of the run or the system (a lemma, a full disk), 130 on SIGINT."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("error: interrupted (SIGINT); nothing half-written is left", file=sys.stderr)
+        return 130
+    except MemoryError:
+        print("error: out of memory", file=sys.stderr)
+        return 1
+    except OSError as e:
+        where = f": {e.filename!r}" if getattr(e, "filename", None) else ""
+        print(f"error: cannot complete ({e.strerror or e}{where}); nothing half-written is left", file=sys.stderr)
+        return 1
+    except Exception as e:            # noqa: BLE001 -- an internal error is one line too
+        if os.environ.get("QRM_DEBUG"):
+            raise
+        print(f"error: internal error ({type(e).__name__}: {' '.join(str(e).split())}); "
+              "QRM_DEBUG=1 shows the traceback", file=sys.stderr)
+        return 1
+
+
+def _main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m derive", description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
     for name in ("check", "generate"):

@@ -26,11 +26,75 @@ LAYOUT = "layout.json"
 IGNORED = ("__pycache__",)
 
 
+# Escaping for each language a string from the data (a model's name, its file's path,
+# a kernel's doc) lands in -- defence beside the name patterns (formats.model_file):
+# whatever a string holds, it stays text of the context it is rendered into.
+def c_comment(text) -> str:
+    """Text inside a C /* ... */ comment: no comment close or open, no trigraph;
+    printable ASCII and newlines (a block comment spans lines), anything else as
+    \\xNN / \\uNNNN."""
+    t = "\n".join(_printable(ln) for ln in str(text).split("\n"))
+    while "*/" in t or "/*" in t or "??" in t:        # "??/" is a trigraph (-std=c99), even here
+        t = t.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
+    return t
+
+
+def c_string(text) -> str:
+    """The inside of a C string literal: backslash, quote, '?' (trigraphs, -std=c99) and
+    every non-printable or non-ASCII byte escaped (octal: fixed width, never greedy)."""
+    out = []
+    for b in str(text).encode("utf-8"):
+        c = chr(b)
+        if c in '\\"?':
+            out.append("\\" + c)
+        elif 0x20 <= b < 0x7f:
+            out.append(c)
+        else:
+            out.append(f"\\{b:03o}")
+    return "".join(out)
+
+
+def py_string(text, quotes="\"'") -> str:
+    """The inside of a Python string literal (any quotes, docstrings too): backslash and
+    the quotes escaped, every non-printable character as an escape; the literal
+    evaluates to the original text."""
+    out = []
+    for c in str(text):
+        if c == "\\" or c in quotes:
+            out.append("\\" + c)
+        elif c.isprintable():
+            out.append(c)
+        else:
+            o = ord(c)
+            out.append(f"\\x{o:02x}" if o < 0x100 else f"\\u{o:04x}" if o < 0x10000 else f"\\U{o:08x}")
+    return "".join(out)
+
+
+def py_docstring(text) -> str:
+    """The inside of a triple-quoted docstring: py_string, but newlines kept as they are."""
+    return "\n".join(py_string(ln, quotes='"') for ln in str(text).split("\n"))
+
+
+def py_comment(text) -> str:
+    """Text after '#': one line, non-printable characters as escapes."""
+    return _printable(str(text))
+
+
+def _printable(t: str) -> str:
+    return "".join(c if (c.isprintable() and ord(c) < 0x7f) else
+                   (f"\\x{ord(c):02x}" if ord(c) < 0x100 else f"\\u{ord(c):04x}") for c in t)
+
+
+FILTERS = {"c_comment": c_comment, "c_string": c_string, "py_string": py_string, "py_docstring": py_docstring,
+           "py_comment": py_comment}
+
+
 def environment() -> jinja2.Environment:
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)),
                              undefined=jinja2.StrictUndefined, trim_blocks=True,
                              lstrip_blocks=True, keep_trailing_newline=True,
                              autoescape=False)
+    env.filters.update(FILTERS)
     return env
 
 
@@ -46,10 +110,11 @@ def _display_path(path: str) -> str:
 def banner(template: str, model, comment) -> str:
     """The preamble of every generated file: template, model file and its sha256; no timestamp."""
     first, mid, last = comment
+    escape = py_comment if first == "#" else (lambda t: c_comment(py_comment(t)))   # one line each
     lines = [f"GENERATED FILE -- DO NOT EDIT. Rendered from templates/{template}",
              "by `python -m derive generate` (regenerate: `make derive`).",
-             f"Model file: {_display_path(model.source)}",
-             f"Model sha256: {model.digest}"]
+             f"Model file: {escape(_display_path(model.source))}",
+             f"Model sha256: {escape(model.digest)}"]
     if first == "#":
         return "\n".join("# " + ln for ln in lines) + "\n"
     return "\n".join([first + " " + lines[0]] + [mid + ln for ln in lines[1:]] + [last]) + "\n"
@@ -127,6 +192,8 @@ def write_atomic(path: Path, text: str) -> None:
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
