@@ -20,6 +20,7 @@ import csv
 import hashlib
 import io
 import json
+import logging
 import math
 import os
 import signal
@@ -663,8 +664,17 @@ def make_executor(kind: str, workers: int = 2):
         except ImportError:
             raise SweepError("--executor = 'dask': dask.distributed is not installed "
                              "(pip install \"dask[distributed]\")") from None
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+        # The cluster's processes are started with SIGINT ignored (an ignored signal stays
+        # ignored across exec, and Python then installs no handler): Ctrl-C reaches the
+        # parent only, which cancels and closes the cluster -- no worker tracebacks.
+        main_thread = threading.current_thread() is threading.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+        try:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
+        finally:
+            if main_thread:
+                signal.signal(signal.SIGINT, old)
         client = Client(cluster)
         ex = client.get_executor()
 
