@@ -13,6 +13,7 @@ def load_model(model=None, params=None, backend: str = "c"):
 
 def simulate(mission, *, duration=None, dt=None, params=None, **options):
     """See runtime.simulation.simulate (options: controller_params, disturbance, noise,
-    observer, plant, controller, method, progress)."""
+    observer, plant, controller, method, progress, model, plant_options: rotor dynamics,
+    drag and wind as a runtime.physics.PlantOptions)."""
     from .simulation import simulate as _simulate
     return _simulate(mission, duration=duration, dt=dt, params=params, **options)
