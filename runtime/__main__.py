@@ -2,6 +2,7 @@
                                   [--params FILE] [--no-figures]
 python -m runtime figures DIR
 python -m runtime sweep SPEC [--out DIR] [--executor processes|threads|dask] [--workers N] [--resume]
+python -m runtime export-controller --out DIR [--model FILE|DIR] [--mission NAME] [--float32]
 
 Exit status and stderr (docs/robustness.md, "Failure classes"):
   0    done;
@@ -74,7 +75,33 @@ def _parser():
     w.add_argument("--resume", action="store_true",
                    help="continue an interrupted sweep of the same spec and seed in DIR: skip the runs "
                         "DIR/runs.csv already holds")
+    e = sub.add_parser("export-controller",
+                       help="write the controller alone as freestanding C99 (qrm_controller.{h,c} and its CasADi code)")
+    e.add_argument("--out", required=True, type=_path("--out"), help="output directory (created)")
+    e.add_argument("--model", type=_path("--model"), help="model file or generated directory "
+                   "(default: the mission's `model`, or models/paper.toml)")
+    e.add_argument("--mission", default="point-stabilization",
+                   help="the mission whose [controller] gains are compiled in (default point-stabilization)")
+    e.add_argument("--float32", action="store_true", help="float instead of double (microcontrollers)")
     return p
+
+
+def _export_controller(a) -> int:
+    from .export_controller import ExportError, export
+    try:
+        if a.out.exists() and not a.out.is_dir():
+            from ._fs import OutputError
+            raise OutputError(f"--out = {str(a.out)!r}: exists and is not a directory")
+        paths = export(a.out, mission=a.mission, model=a.model, float32=a.float32)
+    except _input_errors() as e:
+        _error(e)
+        return 2
+    except (ExportError, FileNotFoundError) as e:
+        _error(e)
+        return 1
+    for pth in paths:
+        print(f"  wrote {pth}")
+    return 0
 
 
 def _count(name):
@@ -209,7 +236,8 @@ def main(argv=None) -> int:
     """The CLI; every failure is one line on stderr and an exit status (module docstring)."""
     try:
         a = _parser().parse_args(argv)
-        return {"simulate": _simulate, "figures": _figures, "sweep": _sweep}[a.cmd](a)
+        return {"simulate": _simulate, "figures": _figures, "sweep": _sweep,
+                "export-controller": _export_controller}[a.cmd](a)
     except BaseException:
         if os.environ.get("QRM_DEBUG"):
             raise

@@ -8,5 +8,7 @@ PRINTER = c_code
 TEMPLATES = {"c99/qrm_model.h.jinja": "c/qrm_model.h",
              "c99/qrm_model.c.jinja": "c/qrm_model.c",
              "c99/qrm_pyext.c.jinja": "c/qrm_pyext.c",
-             "c99/qrm_closed_loop.c.jinja": "c/qrm_closed_loop.c"}
+             "c99/qrm_closed_loop.c.jinja": "c/qrm_closed_loop.c",
+             "c99/qrm_controller.h.jinja": "c/qrm_controller.h",
+             "c99/qrm_controller.c.jinja": "c/qrm_controller.c"}
 COMMENT = ("/*", " * ", " */")
