@@ -3,10 +3,10 @@ PY     := .venv/bin/python
 STAMP  := .venv/.installed
 OUT    ?= out
 
-.PHONY: help demo test derive lemmas figures bench clean
+.PHONY: help demo test derive lemmas figures bench c-example clean
 
 help:            ## list the targets
-	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
 
 $(STAMP): pyproject.toml
 	python3 -m venv .venv
@@ -34,6 +34,14 @@ figures: $(STAMP) ## re-plot $(OUT)/figures from the logged runs
 
 bench: $(STAMP)  ## speed ratios against Pinocchio, MuJoCo and CasADi, measured in one run
 	$(PY) bench/run.py
+
+c-example: $(STAMP) ## C-only mission 1: export the controller (float64, float32), build examples/c, run
+	$(PY) -m runtime export-controller --out build/c-controller/float64
+	$(PY) -m runtime export-controller --float32 --out build/c-controller/float32
+	$(MAKE) -C examples/c CTRL=$(abspath build/c-controller/float64)
+	$(MAKE) -C examples/c CTRL=$(abspath build/c-controller/float32)
+	build/c-controller/float64/mission1
+	build/c-controller/float32/mission1
 
 clean:           ## remove the venv and outputs
 	rm -rf .venv $(OUT)
