@@ -47,6 +47,7 @@ CC_KEY_CHARS = 12       # hex digits of the compiler identity in an entry's name
 LIB_NAME = "libqrm_model.so"
 EXT_NAME = "qrm_ext"
 MANIFEST = "manifest.json"
+IDENTITY_TIMEOUT_S = 30     # for `cc --version`
 
 
 class CompilerNotFound(RuntimeError):
@@ -95,7 +96,7 @@ def compiler_identity(cc: str) -> str:
     parts = [os.path.realpath(exe), *argv[1:]]
     for flag in ("--version", "-dumpmachine"):
         try:
-            r = subprocess.run([*argv, flag], capture_output=True, text=True, timeout=30)
+            r = subprocess.run([*argv, flag], capture_output=True, text=True, timeout=IDENTITY_TIMEOUT_S)
             parts.append((r.stdout.strip().splitlines() or [""])[0])
         except (OSError, subprocess.SubprocessError):
             parts.append("?")

@@ -514,7 +514,9 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
     done_total, status = 0, "completed"
     if m.method == "etd4":
         x, done_total, status = _startup(loop, m, reference, noise, x, pp, pc, n + 1, log_all)
-    chunk = n + 1 if not progress else max(1, (n + 1) // 20)
+    # The C loop cannot be interrupted: at most CHUNK_STEPS steps per call, so that Ctrl-C
+    # (KeyboardInterrupt, raised between calls) takes effect within ~0.1 s of wall time.
+    chunk = min(CHUNK_STEPS, n + 1 if not progress else max(1, (n + 1) // 20))
     while done_total < n + 1 and status == "completed":
         k = min(chunk, n + 1 - done_total)
         lo = rows * done_total
@@ -587,6 +589,7 @@ def _grid(m: Mission) -> np.ndarray:
     return np.arange(rows * (n + 1) + 1) * (m.dt / rows)
 
 
+CHUNK_STEPS = 2048          # steps per call of the compiled loop (Ctrl-C between calls)
 STARTUP_S = 0.01            # etd4: the first 10 ms at h = dt / STARTUP_REFINE
 STARTUP_REFINE = 16
 

@@ -51,13 +51,13 @@ def _toml_string(s: str) -> str:
     return '"' + "".join(c if c.isprintable() and c not in '"\\' else f"\\u{ord(c):04x}" for c in s) + '"'
 
 
-def test_the_issues_exploit_is_refused_and_runs_nothing(tmp_path):
+def test_the_issues_exploit_is_refused_and_runs_nothing(tmp_path, monkeypatch):
     """load_model(backend='casadi') on a model named to break out of a docstring: one
     line, and no command ran (no file 'pwned' anywhere it could have been made)."""
     import runtime
     path = tmp_path / "m.toml"
     path.write_text(TEXT.replace('name = "paper"', f"name = {_toml_string(PWN)}"))
-    os.chdir(tmp_path)
+    monkeypatch.chdir(tmp_path)
     with pytest.raises(ValueError) as e:
         runtime.load_model(model=str(path), backend="casadi")
     assert "\n" not in str(e.value) and "must match" in str(e.value)
