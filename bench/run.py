@@ -449,6 +449,13 @@ def main() -> int:
         spec.loader.exec_module(mod)
         print("\nmission speed (bench/mission.py) ...", flush=True)
         mod.report(mod.run())
+
+    print("\nexported C controller (bench/c_controller.py) ...", flush=True)
+    from c_controller import report as c_report, run as c_run
+    try:
+        c_report(c_run())
+    except (RuntimeError, OSError, subprocess.CalledProcessError) as e:
+        print(f"exported C controller skipped: {e}")
     return 0
 
 

@@ -96,8 +96,13 @@ def config_header(S, opts, p, fns, real: str, model_name: str, mission_name: str
     alg, law = fns
     g = opts.gains
     nd = cl.derived_width(S)
+    suffix = "f" if real == "float" else ""
+
+    def num(x):
+        return repr(float(x)) + suffix
+
     def arr(v):
-        return "{" + ", ".join(repr(float(x)) for x in np.ravel(v)) + "}"
+        return "{" + ", ".join(num(x) for x in np.ravel(v)) + "}"
     sz = {}
     for tag, f in (("ALG", alg), ("LAW", law)):
         sz[tag] = (f.sz_arg(), f.sz_res(), f.sz_iw(), f.sz_w())
@@ -124,8 +129,8 @@ def config_header(S, opts, p, fns, real: str, model_name: str, mission_name: str
         "/* The gains compiled into qrm_ctrl_law (constants of the graph). */",
         f"#define QRM_CTRL_GAIN_K_L_BAR {arr(g.K_l_bar)}", f"#define QRM_CTRL_GAIN_K_S_BAR {arr(g.K_s_bar)}",
         f"#define QRM_CTRL_GAIN_LAMBDA_L {arr(g.lambda_l)}", f"#define QRM_CTRL_GAIN_LAMBDA_S {arr(g.lambda_s)}",
-        f"#define QRM_CTRL_GAIN_GAMMA {float(g.gamma_l)!r}", f"#define QRM_CTRL_GAIN_EPS1 {float(g.eps1)!r}",
-        f"#define QRM_CTRL_GAIN_EPS2 {float(g.eps2)!r}",
+        f"#define QRM_CTRL_GAIN_GAMMA {num(g.gamma_l)}", f"#define QRM_CTRL_GAIN_EPS1 {num(g.eps1)}",
+        f"#define QRM_CTRL_GAIN_EPS2 {num(g.eps2)}",
         "/* The nominal model's parameter vector (layout param_names order). */",
         f"#define QRM_CTRL_NOMINAL_PARAMS {arr(p)}",
         "#endif", ""]
@@ -169,9 +174,11 @@ STRICT_CFLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror",
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "c"
 
 
-def build_programs(ctrl: Path, model_c: Path, out: Path, cc: str = "cc", opt: str = "-O2") -> dict:
+def build_programs(ctrl: Path, model_c: Path, out: Path, cc: str = "cc", opt: str = "-O2",
+                   programs=("mission1", "bench_step")) -> dict:
     """Compile an export (ctrl) with STRICT_CFLAGS and -fstack-usage, and link
-    examples/c/mission1.c (with the generated model model_c/qrm_model.c) and bench_step.c.
+    examples/c/mission1.c (the paper's mission 1, with the generated model
+    model_c/qrm_model.c) and bench_step.c (any arm), those named in ``programs``.
     Returns {"objects": [...], "mission1": path, "bench_step": path, "stack_usage": [.su paths]}."""
     import subprocess
     ctrl, out = Path(ctrl), Path(out)
@@ -185,6 +192,8 @@ def build_programs(ctrl: Path, model_c: Path, out: Path, cc: str = "cc", opt: st
         objs.append(obj)
     progs = {}
     for name, extra in (("mission1", [str(Path(model_c) / "qrm_model.c")]), ("bench_step", [])):
+        if name not in programs:
+            continue
         exe = out / name
         subprocess.run([cc, *flags, "-o", str(exe), str(EXAMPLES / f"{name}.c"), *extra, *map(str, objs), "-lm"],
                        check=True, capture_output=True, text=True)

@@ -21,6 +21,65 @@ CC = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
 pytestmark = pytest.mark.skipif(not CC or not shutil.which(CC), reason="no C compiler (cc/gcc or $CC)")
 LIBM = {"sqrt", "sin", "cos", "atan2"}
 
+# The API's contract, in C: the gains check, step = eval + an Euler step of z, two states
+# interleaved = each alone (re-entrant); prints the eval outputs at one point.
+API_PROGRAM = r"""
+#include <stdio.h>
+#include <string.h>
+#include "qrm_controller.h"
+static void sample(qrm_reference_sample *r, double t) {
+    memset(r, 0, sizeof *r);
+    r->ee[0][0] = 5; r->ee[0][1] = 6; r->ee[0][2] = 1; r->shape[0][1] = (qrm_real)t; r->shape[1][1] = 1;
+}
+int main(void) {
+    qrm_controller_params prm, bad;
+    qrm_controller_state a, b, c, d;
+    qrm_controller_output oa, ob, oc, od, oe;
+    qrm_reference_sample r;
+    qrm_real q[QRM_CTRL_NQ] = {0.1, -0.2, 0.9, 0.3, 0.28, 0.05, 0.7, -0.1};
+    qrm_real qd[QRM_CTRL_NQ] = {0.01, 0.02, -0.03, 0.1, -0.1, 0.05, 0.9, 0.2};
+    qrm_real qb[QRM_CTRL_NQ], qc[QRM_CTRL_NQ], z0[3], dref[QRM_CTRL_NDREF];
+    int i, k;
+    qrm_controller_default_params(&prm);
+    bad = prm; bad.gamma *= 2;
+    if (qrm_controller_init(&a, &bad, 0, q, qd, &r) != QRM_CTRL_EGAINS) return 10;
+    sample(&r, 0);
+    if (qrm_controller_init(&a, &prm, 0, q, qd, &r) || qrm_controller_init(&b, &prm, 0, q, qd, &r)) return 11;
+    c = a;
+    memcpy(z0, a.z, sizeof z0);
+    if (qrm_controller_reference(&a, &r, dref) || qrm_controller_eval(&a, q, qd, z0, dref, &oe)) return 12;
+    if (qrm_controller_step(&a, 0, q, qd, &r, 1e-3, &oa)) return 13;
+    for (i = 0; i < 3; ++i) if (a.z[i] != z0[i] + (qrm_real)1e-3 * oe.zdot[i] || oa.tau_hat[i] != oe.tau_hat[i]) return 14;
+    d = b;                              /* b and d start equal; c is another controller */
+    memcpy(qb, q, sizeof q);
+    memcpy(qc, q, sizeof q);
+    for (k = 0; k < 50; ++k) {          /* b and c interleaved, different inputs */
+        sample(&r, 1e-3 * k);
+        qb[6] = q[6] + (qrm_real)(1e-3 * k);
+        qc[6] = q[6] - (qrm_real)(2e-3 * k);
+        if (qrm_controller_step(&b, 0, qb, qd, &r, 1e-3, &ob)) return 15;
+        if (qrm_controller_step(&c, 0, qc, qd, &r, 1e-3, &oc)) return 16;
+    }
+    for (k = 0; k < 50; ++k) {          /* d alone, b's inputs */
+        sample(&r, 1e-3 * k);
+        qb[6] = q[6] + (qrm_real)(1e-3 * k);
+        if (qrm_controller_step(&d, 0, qb, qd, &r, 1e-3, &od)) return 16;
+    }
+    if (memcmp(b.z, d.z, sizeof b.z) || memcmp(&ob, &od, sizeof ob) || !memcmp(c.z, d.z, sizeof c.z)) return 17;
+    for (i = 0; i < 3; ++i) printf("%.17g ", (double)z0[i]);
+    for (i = 0; i < QRM_CTRL_NQ; ++i) printf("%.17g ", (double)oe.tau[i]);
+    printf("%.17g ", (double)oe.thrust);
+    for (i = 0; i < 3; ++i) printf("%.17g ", (double)oe.tau_b[i]);
+    for (i = 0; i < 4; ++i) printf("%.17g %.17g ", (double)oe.rotor_speed_sq[i], (double)oe.rotor_speed[i]);
+    for (i = 0; i < 3; ++i) printf("%.17g ", (double)oe.tau_hat[i]);
+    for (i = 0; i < 3; ++i) printf("%.17g ", (double)oe.zdot[i]);
+    printf("\n");
+    return 0;
+}
+"""
+Q = [0.1, -0.2, 0.9, 0.3, 0.28, 0.05, 0.7, -0.1]
+QD = [0.01, 0.02, -0.03, 0.1, -0.1, 0.05, 0.9, 0.2]
+
 
 @pytest.fixture(scope="module")
 def builds(tmp_path_factory):
@@ -32,7 +91,13 @@ def builds(tmp_path_factory):
         traj = d / "traj.bin"
         run = subprocess.run([str(progs["mission1"]), str(traj)], capture_output=True, text=True, timeout=60)
         assert run.returncode == 0, run.stderr
-        out[variant] = dict(progs, stdout=run.stdout, traj=np.fromfile(traj).reshape(-1, 7))
+        src = d / "api_check.c"
+        src.write_text(API_PROGRAM)
+        exe = d / "api_check"
+        subprocess.run([CC, "-O2", *ec.STRICT_CFLAGS, f"-I{d / 'ctrl'}", "-o", str(exe), str(src),
+                        *map(str, progs["objects"]), "-lm"], check=True, capture_output=True, text=True)
+        api = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
+        out[variant] = dict(progs, stdout=run.stdout, traj=np.fromfile(traj).reshape(-1, 7), api=api)
     return out
 
 
@@ -56,6 +121,48 @@ def test_export_is_freestanding(builds, variant):
         assert int(data) == 0 and int(bss) == 0, f"{obj.name}: mutable static data ({data} data, {bss} bss)"
         assert int(text) <= 64 * 1024
     assert ec.stack_bound(builds[variant]["stack_usage"]) <= 4096
+
+
+def test_float32_export_computes_in_float(builds):
+    """No double arithmetic hides in the float32 variant (a double literal would promote)."""
+    ctrl = builds["float32"]["mission1"].parent.parent / "ctrl"
+    for src in ("qrm_controller.c", "qrm_controller_casadi.c"):
+        r = subprocess.run([CC, *ec.STRICT_CFLAGS, "-Wdouble-promotion", "-Wfloat-conversion", "-fsyntax-only",
+                            f"-I{ctrl}", str(ctrl / src)], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr[:2000]
+
+
+@pytest.mark.parametrize("variant", ["float64", "float32"])
+def test_api_contract_and_the_law(builds, variant):
+    """init refuses other gains; step = eval + z += dt z'; two interleaved states = each alone;
+    the outputs are runtime.controller.control_law's (CasADi, in Python) at one point, and the
+    rotor speeds reproduce thrust and body torques through Remark 2's mixer."""
+    import casadi as ca
+    from runtime import closed_loop as cl
+    from runtime.controller import mixer_matrix
+    from runtime.simulation import prepare
+    api = builds[variant]["api"]
+    assert api.returncode == 0, f"C API check failed with code {api.returncode}"
+    v = np.array(api.stdout.split(), dtype=float)
+    P = prepare("point-stabilization")
+    S, act = P.system, P.pmodel.actuators
+    ref = np.zeros(cl.ref_width(S))
+    ref[0:3] = [5, 6, 1]
+    ref[15 + 1], ref[15 + 3 + 1] = 0.0, 1.0
+    dref = np.asarray(cl.reference_row_function(S)(ref, P.pc)).ravel()
+    law = ec.law_function(S, P.mission.controller, act)
+    z0 = v[0:3]
+    tau, zdot, u_t, tau_b, w2, tau_hat = (np.asarray(o).ravel() for o in law(Q, QD, z0, dref, P.pc))
+    tol = 1e-9 if variant == "float64" else 2e-3
+    got = dict(tau=v[3:11], u_t=v[11:12], tau_b=v[12:15], w2=v[15:23:2], tau_hat=v[23:26], zdot=v[26:29])
+    want = dict(tau=tau, u_t=u_t, tau_b=tau_b, w2=w2, tau_hat=tau_hat, zdot=zdot)
+    for k in want:
+        np.testing.assert_allclose(got[k], want[k], rtol=tol, atol=tol * 1e-2, err_msg=k)
+    z_at_zero = np.asarray(law(Q, QD, np.zeros(3), dref, P.pc)[5]).ravel()
+    np.testing.assert_allclose(z0, -z_at_zero, rtol=tol)           # tau_hat(0) = 0
+    np.testing.assert_allclose(v[16:24:2], np.sqrt(np.maximum(got["w2"], 0)), rtol=1e-6)
+    A = mixer_matrix(act.thrust_coefficient, act.drag_coefficient, act.rotor_arm)
+    np.testing.assert_allclose(A @ got["w2"], np.r_[got["u_t"], got["tau_b"]], rtol=tol, atol=1e-6)
 
 
 def test_c_loop_reproduces_simulate(builds, reference):
