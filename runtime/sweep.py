@@ -47,6 +47,7 @@ SWEEP_DIR = Path(__file__).resolve().parent.parent / "sweeps"
 MAX_CHUNK, CHUNKS_PER_RUN = 25, 16   # tasks per submission: <= 25, >= 16 submissions
 PROGRESS_WIDTH = 30
 MAX_STEPS = limits.MAX_STEPS   # see runtime.limits: the step limit is the machine's memory
+ROW_BYTES = 1024               # a result row held while a sweep is summarized (CSV line, keys)
 # A run has crashed when the attitude leaves the region where the ZYX Euler
 # coordinates are usable (T(Phi) is singular at |pitch| = 90 deg) or the vehicle flips.
 CRASH_PITCH_DEG = 85.0
@@ -297,6 +298,12 @@ def check_runs(spec: Spec, mission=None, workers: int = 1) -> None:
         raise SweepError(f"{src}: mission = {spec.mission!r}: {e}") from None
     # A sweep run's disturbance is always a callable of time (runtime.disturbances.Sum).
     check_run(m, S, fields=fields, error=SweepError, signals=True, workers=workers)
+    rows = task_count(spec)           # the journal's rows are held (as CSV lines) to summarize
+    need, budget = rows * ROW_BYTES, limits.MEMORY_FRACTION * limits.available_memory()
+    if need > budget:
+        _fail(src, "runs", spec.runs, f"{rows} rows ({spec.runs} runs x {len(spec.scenarios)} scenarios x "
+              f"{len(spec.controllers)} controllers) need ~{limits.gib(need)} to summarize; "
+              f"{limits.gib(budget)} is {limits.MEMORY_FRACTION:.0%} of the memory available")
 
 
 def _check_plant_tables(spec: Spec, mission) -> None:

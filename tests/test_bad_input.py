@@ -398,3 +398,14 @@ def test_hardened_cli_input(argv, tmp_path, capsys):
     _one_line(err, needles)
     assert not (tmp_path / "o").exists()          # nothing written, not even the directory
     assert not Path("/tmp/abs.npz").exists()
+
+
+def test_runs_beyond_what_the_machine_can_summarize_are_refused(monkeypatch):
+    """The runs' limit follows the memory (runtime.limits), as the steps' does: with 1 GiB
+    available, 1e6 runs x 3 controllers (~2.9 GiB of rows) are refused when the spec is parsed."""
+    from runtime import limits
+    monkeypatch.setattr(limits, "available_memory", lambda: 1 << 30)
+    with pytest.raises(sweep.SweepError) as e:
+        sweep.parse_spec(edited(SPEC, "runs", 1_000_000), src="s.toml")
+    _one_line(str(e.value), ["runs = 1000000", "3000000 rows", "GiB"])
+    assert sweep.parse_spec(edited(SPEC, "runs", 1000), src="s.toml").runs == 1000
