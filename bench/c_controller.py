@@ -10,6 +10,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -22,6 +23,16 @@ from runtime.simulation import prepare                  # noqa: E402
 TARGETS = {"ns": 1000.0, "object": 64 * 1024, "stack": 4096, "float32_m": 1e-3}
 
 
+NOT_OPS = ("OP_CONST", "OP_INPUT", "OP_OUTPUT", "OP_ASSIGN", "OP_PARAMETER")
+
+
+def operations(f) -> int:
+    """Arithmetic and elementary-function operations of an SX function (its instructions
+    minus constants, inputs, outputs and copies)."""
+    skip = {getattr(ca, n) for n in NOT_OPS}
+    return sum(f.instruction_id(k) not in skip for k in range(f.n_instructions()))
+
+
 def run(calls: int = 200000) -> dict:
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if not cc:
@@ -29,7 +40,7 @@ def run(calls: int = 200000) -> dict:
     P = prepare("point-stabilization")
     law = ec.law_function(P.system, P.mission.controller, P.pmodel.actuators)
     alg = cl.reference_row_function(P.system, "qrm_ctrl_alg1")
-    out = {"ops_law": law.n_instructions(), "ops_alg1": alg.n_instructions()}
+    out = {"ops_law": operations(law), "ops_alg1": operations(alg)}
     with tempfile.TemporaryDirectory() as tmp:
         trajs = {}
         for variant, f32 in (("float64", False), ("float32", True)):
@@ -53,7 +64,7 @@ def report(r: dict) -> None:
     def ok(v, k):
         return "met" if v <= TARGETS[k] else "NOT met"
     print(f"exported C controller (paper's arm, mission 1 gains; gcc -O2; ops: law {r['ops_law']}, "
-          f"Algorithm 1 {r['ops_alg1']} CasADi instructions)")
+          f"Algorithm 1 {r['ops_alg1']} operations)")
     for v in ("float64", "float32"):
         x = r[v]
         print(f"  {v}: step {x['ns']:7.1f} ns/call ({ok(x['ns'], 'ns')} <= 1 us), object {x['object'] / 1024:5.1f} KB "
