@@ -77,6 +77,35 @@ int main(void) {
     return 0;
 }
 """
+# examples/c/qrm_reference.c on stdin's waypoints, blend, shape polynomials and times.
+REF_PROGRAM = r"""
+#include <stdio.h>
+#include "qrm_reference.h"
+int main(void) {
+    qrm_real pts[64 * 3], times[64], coef[QRM_CTRL_NR][QRM_REF_MAX_COEF], t;
+    qrm_polynomial shape[QRM_CTRL_NR];
+    qrm_waypoints ee;
+    qrm_reference_sample r;
+    int i, j, k, m;
+    if (scanf("%d %d", &ee.n_points, &ee.blend_order) != 2 || ee.n_points > 64) return 2;
+    for (i = 0; i < 3 * ee.n_points; ++i) if (scanf("%lf", &pts[i]) != 1) return 2;
+    for (i = 0; i < ee.n_points; ++i) if (scanf("%lf", &times[i]) != 1) return 2;
+    ee.points = pts; ee.times = times;
+    for (j = 0; j < QRM_CTRL_NR; ++j) {
+        if (scanf("%d", &shape[j].n_coef) != 1 || shape[j].n_coef > QRM_REF_MAX_COEF) return 2;
+        for (i = 0; i < shape[j].n_coef; ++i) if (scanf("%lf", &coef[j][i]) != 1) return 2;
+        shape[j].coef = coef[j];
+    }
+    if (scanf("%d", &m) != 1) return 2;
+    for (k = 0; k < m; ++k) {
+        if (scanf("%lf", &t) != 1 || qrm_reference_fill(&ee, shape, t, &r)) return 3;
+        for (i = 0; i < 5; ++i) for (j = 0; j < 3; ++j) printf("%.17g ", r.ee[i][j]);
+        for (i = 0; i < 5; ++i) for (j = 0; j < QRM_CTRL_NR; ++j) printf("%.17g ", r.shape[i][j]);
+        printf("\n");
+    }
+    return 0;
+}
+"""
 Q = [0.1, -0.2, 0.9, 0.3, 0.28, 0.05, 0.7, -0.1]
 QD = [0.01, 0.02, -0.03, 0.1, -0.1, 0.05, 0.9, 0.2]
 
@@ -163,6 +192,53 @@ def test_api_contract_and_the_law(builds, variant):
     np.testing.assert_allclose(v[16:24:2], np.sqrt(np.maximum(got["w2"], 0)), rtol=1e-6)
     A = mixer_matrix(act.thrust_coefficient, act.drag_coefficient, act.rotor_arm)
     np.testing.assert_allclose(A @ got["w2"], np.r_[got["u_t"], got["tau_b"]], rtol=tol, atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def reference_program(builds, tmp_path_factory):
+    d = tmp_path_factory.mktemp("reference")
+    ctrl = builds["float64"]["mission1"].parent.parent / "ctrl"
+    (d / "ref_check.c").write_text(REF_PROGRAM)
+    exe = d / "ref_check"
+    subprocess.run([CC, "-O2", *ec.STRICT_CFLAGS, f"-I{ctrl}", f"-I{ec.EXAMPLES}", "-o", str(exe), str(d / "ref_check.c"),
+                    str(ec.EXAMPLES / "qrm_reference.c")], check=True, capture_output=True, text=True)
+    return exe
+
+
+@pytest.mark.parametrize("case", ["pick-and-place", "quintic", "setpoint"])
+def test_c_reference_generator_is_runtime_references(reference_program, case):
+    """examples/c/qrm_reference.c gives runtime.references' rows (pick-and-place's nonic
+    waypoints from the initial end-effector point; the quintic blend and a polynomial with
+    every derivative; mission 1's setpoint) at times before, inside, on and after the knots."""
+    from runtime.references import Polynomials, Reference, Waypoints, setpoint
+    from runtime.simulation import _load_mission, ee_start, prepare
+    if case == "pick-and-place":
+        P = prepare("pick-and-place")
+        ref = _load_mission("pick-and-place").reference(ee_start(P.mission, P.pc, P.system))
+    elif case == "quintic":
+        ref = Reference(Waypoints(np.array([[0.0, 0.0, 1.0], [1.5, -2.0, 3.0], [1.5, -2.0, 3.0], [4.0, 0.5, 0.25]]),
+                                  np.array([0.5, 2.0, 3.0, 7.5]), blend="quintic"),
+                        Polynomials(((0.1, -0.2, 0.03, 0.004, -5e-4, 1e-5), (0.0, 1.0), (0.3,))))
+    else:
+        ref = Reference(setpoint([5.0, 6.0, 1.0]), Polynomials(((0.0,), (0.0, 1.0), (0.0,))))
+    W, sh = ref.end_effector, ref.shape.coefficients
+    knots = np.asarray(W.times, float)
+    t = np.unique(np.r_[np.linspace(-1.0, knots[-1] + 3.0, 997), knots, knots + 1e-9, knots - 1e-9])
+    order = {"nonic": 4, "quintic": 2}[W.blend]
+    def reals(v):
+        return [repr(float(x)) for x in np.ravel(v)]
+    words = [str(len(W.points)), str(order), *reals(W.points), *reals(knots)]
+    for c in sh:
+        words += [str(len(c)), *reals(c)]
+    words += [str(t.size), *reals(t)]
+    r = subprocess.run([str(reference_program)], input=" ".join(words) + "\n", capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    got = np.array(r.stdout.split(), dtype=float).reshape(t.size, -1)
+    want = ref.sample(t)
+    err = np.abs(got - want).max()
+    print(case, "max diff", err, "max |value|", np.abs(want).max())
+    assert err <= 1e-12 * max(1.0, np.abs(want).max()), err
 
 
 def test_c_loop_reproduces_simulate(builds, reference):
