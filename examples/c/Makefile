@@ -1,8 +1,8 @@
 # The C-only closed loop of mission 1 and the controller-step benchmark (docs/c-controller.md).
 #   make CTRL=<dir written by `python -m runtime export-controller --out <dir>`> [BUILD=<dir>]
 # builds $(BUILD)/mission1 (generated model + exported controller; no Python, no CasADi
-# runtime) and $(BUILD)/bench_step.  The top-level `make c-example` exports and runs both
-# variants.  The flags are runtime/export_controller.py's STRICT_CFLAGS.
+# runtime), $(BUILD)/bench_step and the reference generator's object (qrm_reference.c).
+# The top-level `make c-example` exports and runs both variants.  The flags are runtime/export_controller.py's STRICT_CFLAGS.
 CC     ?= cc
 HERE   := $(dir $(abspath $(lastword $(MAKEFILE_LIST))))
 MODEL  ?= $(HERE)../../generated/c
@@ -15,7 +15,10 @@ FLAGS  := $(OPT) $(STRICT) -I$(CTRL) -I$(MODEL)
 CTRL_OBJ := $(BUILD)/qrm_controller.o $(BUILD)/qrm_controller_casadi.o
 
 .PHONY: all
-all: $(BUILD)/mission1 $(BUILD)/bench_step
+all: $(BUILD)/mission1 $(BUILD)/bench_step $(BUILD)/qrm_reference.o
+
+$(BUILD)/qrm_reference.o: $(HERE)qrm_reference.c $(HERE)qrm_reference.h $(CTRL)/qrm_controller.h
+	$(CC) $(FLAGS) -I$(HERE) -c $< -o $@
 
 $(BUILD)/%.o: $(CTRL)/%.c $(CTRL)/qrm_controller_config.h $(CTRL)/qrm_controller.h
 	$(CC) $(FLAGS) -fstack-usage -c $< -o $@
