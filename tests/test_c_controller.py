@@ -260,6 +260,22 @@ def test_float32_within_a_millimetre(builds):
     assert 0 < d <= 1e-3        # float32 did run in float (not bit-identical), within 1 mm
 
 
+def test_sampled_flight_loop(builds, tmp_path):
+    """The flight-computer use: qrm_controller_step once per 0.5 ms period (law held, z by the
+    controller's Euler step), the plant by RK4: mission 1 is solved and stays within 1 mm
+    of the continuous-time loop (measured 0.36 mm)."""
+    traj = tmp_path / "sampled.bin"
+    r = subprocess.run([str(builds["float64"]["mission1"]), str(traj), "20", "sampled"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    T = np.fromfile(traj).reshape(-1, 7)
+    assert T.shape == builds["float64"]["traj"].shape
+    d = np.abs(T[:, 1:] - builds["float64"]["traj"][:, 1:]).max()
+    assert 0 < d <= 1e-3
+    words = r.stdout.replace(",", " ").split()
+    assert float(words[words.index("EE") + 2]) < 0.05
+
+
 def test_step_benchmark_runs(builds):
     run = subprocess.run([str(builds["float64"]["bench_step"]), "2000"], capture_output=True, text=True,
                          timeout=60)

@@ -5,8 +5,10 @@
  * method="rk4", dt=0.0005): classical RK4 on x = [q, q', z], the law evaluated at every
  * stage with the reference at the stage's time.
  *
- *   mission1 [TRAJ [DURATION]]   TRAJ: binary float64 rows [t, eta0 (3), eta_ee (3)] at
- *                                every step ("-": none); DURATION in s (default 20).
+ *   mission1 [TRAJ [DURATION [sampled]]]   TRAJ: binary float64 rows [t, eta0 (3), eta_ee (3)]
+ *                                at every step ("-": none); DURATION in s (default 20).
+ *   "sampled": the flight-computer loop instead: qrm_controller_step once per step (the
+ *   law held over it, the observer integrated by the controller), the plant alone by RK4.
  * Prints the final CoM and end-effector errors.
  */
 #include <math.h>
@@ -71,6 +73,17 @@ static int rhs(loop_t *L, double t, const double *x, double *xdot, double *com_r
     return QRM_CTRL_OK;
 }
 
+/* The plant alone with a held generalized force (sampled mode): x' = [q', q'', 0]. */
+static void plant_rhs(const loop_t *L, const double *x, const double *tau_c, double *xdot)
+{
+    double tau[NQ];
+    int i;
+    for (i = 0; i < NQ; ++i) tau[i] = tau_c[i] + (i < 3 ? DISTURBANCE[i] : 0.0);
+    for (i = 0; i < NQ; ++i) xdot[i] = x[NQ + i];
+    qrm_forward_dynamics(x, x + NQ, tau, L->pp, xdot + NQ);
+    for (i = 0; i < 3; ++i) xdot[2 * NQ + i] = 0;
+}
+
 static void write_row(FILE *f, double t, const double *x, const double *pp)
 {
     double row[7];
@@ -92,7 +105,7 @@ int main(int argc, char **argv)
     double duration = argc > 2 ? atof(argv[2]) : 20.0, h = DT;
     long n = (long)floor(duration / DT + 0.5), k;
     FILE *traj = NULL;
-    int i, rc;
+    int i, rc, sampled = argc > 3 && strcmp(argv[3], "sampled") == 0;
 
     if (argc > 1 && strcmp(argv[1], "-") != 0 && !(traj = fopen(argv[1], "wb"))) {
         fprintf(stderr, "mission1: cannot write %s\n", argv[1]);
@@ -122,6 +135,29 @@ int main(int argc, char **argv)
         double t = (double)(2 * k) * (h / 2), tm = (double)(2 * k + 1) * (h / 2), te = (double)(2 * k + 2) * (h / 2);
         if (traj) write_row(traj, t, x, L.pp);
         if (k == n) break;
+        if (sampled) {                /* one controller step per period, the force held */
+            qrm_reference_sample ref;
+            qrm_controller_output out;
+            qrm_real qm[NQ], qdm[NQ];
+            double tau[NQ];
+            for (i = 0; i < NQ; ++i) {
+                qm[i] = (qrm_real)x[i];
+                qdm[i] = (qrm_real)x[NQ + i];
+            }
+            reference_at(t, &ref);
+            if ((rc = qrm_controller_step(&L.ctrl, (qrm_real)t, qm, qdm, &ref, (qrm_real)h, &out)) != QRM_CTRL_OK) break;
+            for (i = 0; i < NQ; ++i) tau[i] = (double)out.tau[i];
+            plant_rhs(&L, x, tau, k1);
+            for (i = 0; i < NX; ++i) xs[i] = x[i] + h / 2 * k1[i];
+            plant_rhs(&L, xs, tau, k2);
+            for (i = 0; i < NX; ++i) xs[i] = x[i] + h / 2 * k2[i];
+            plant_rhs(&L, xs, tau, k3);
+            for (i = 0; i < NX; ++i) xs[i] = x[i] + h * k3[i];
+            plant_rhs(&L, xs, tau, k4);
+            for (i = 0; i < NX; ++i) x[i] = x[i] + h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+            for (i = 0; i < 3; ++i) x[2 * NQ + i] = (double)L.ctrl.z[i];
+            continue;
+        }
         if ((rc = rhs(&L, t, x, k1, NULL)) != QRM_CTRL_OK) break;
         for (i = 0; i < NX; ++i) xs[i] = x[i] + h / 2 * k1[i];
         if ((rc = rhs(&L, tm, xs, k2, NULL)) != QRM_CTRL_OK) break;
@@ -139,8 +175,8 @@ int main(int argc, char **argv)
     rhs(&L, (double)(2 * n) * (h / 2), x, k1, com_ref);
     qrm_system_com(x, L.pp, com);
     qrm_end_effector(x, L.pp, ee);
-    printf("mission 1 (C, %s controller, rk4 dt = %g s, %.2f s): final CoM error %.6f m, EE error %.6f m\n",
-           QRM_CTRL_FLOAT32 ? "float32" : "float64", h, (double)n * h,
+    printf("mission 1 (C, %s controller%s, rk4 dt = %g s, %.2f s): final CoM error %.6f m, EE error %.6f m\n",
+           QRM_CTRL_FLOAT32 ? "float32" : "float64", sampled ? " sampled at 1/dt" : "", h, (double)n * h,
            sqrt((com[0] - com_ref[0]) * (com[0] - com_ref[0]) + (com[1] - com_ref[1]) * (com[1] - com_ref[1])
                 + (com[2] - com_ref[2]) * (com[2] - com_ref[2])),
            sqrt((ee[0] - EE_TARGET[0]) * (ee[0] - EE_TARGET[0]) + (ee[1] - EE_TARGET[1]) * (ee[1] - EE_TARGET[1])
