@@ -283,6 +283,25 @@ def test_step_benchmark_runs(builds):
     assert float(run.stdout.split()[1]) > 0
 
 
+def test_any_arm_exports_freestanding(tmp_path):
+    """Another arm (3 joints, its own mission's gains): the export compiles under the strict
+    flags, calls only the four libm functions, and its step runs."""
+    from runtime.simulation import prepare
+    mission = ROOT / "missions" / "three-joint-point-stabilization.toml"
+    S = prepare(mission).system
+    ec.export(tmp_path / "ctrl", mission)
+    cfg = (tmp_path / "ctrl" / "qrm_controller_config.h").read_text()
+    assert f"#define QRM_CTRL_NQ {S.nq}" in cfg and S.nq == 9
+    b = ec.build_programs(tmp_path / "ctrl", S.directory / "c", tmp_path / "bin", cc=CC, programs=("bench_step",))
+    if shutil.which("nm"):
+        for obj in b["objects"]:
+            undefined = set(subprocess.run(["nm", "-u", "--format=just-symbols", str(obj)], check=True,
+                                           capture_output=True, text=True).stdout.split())
+            assert undefined - {"qrm_ctrl_alg1", "qrm_ctrl_law"} <= LIBM
+    r = subprocess.run([str(b["bench_step"]), "100"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+
+
 def test_cli_bad_mission_is_one_line(tmp_path):
     r = subprocess.run([sys.executable, "-m", "runtime", "export-controller", "--mission", "no-such-mission",
                         "--out", str(tmp_path / "x")], cwd=ROOT, capture_output=True, text=True, timeout=120)
