@@ -166,7 +166,6 @@ def test_api_contract_and_the_law(builds, variant):
     """init refuses other gains; step = eval + z += dt z'; two interleaved states = each alone;
     the outputs are runtime.controller.control_law's (CasADi, in Python) at one point, and the
     rotor speeds reproduce thrust and body torques through Remark 2's mixer."""
-    import casadi as ca
     from runtime import closed_loop as cl
     from runtime.controller import mixer_matrix
     from runtime.simulation import prepare
