@@ -114,12 +114,49 @@ class Gains:
         return self.K_s_bar is not None and self.eps2 is not None
 
     @property
-    def K_l(self) -> np.ndarray:
-        return 1.0 / (2.0 * self.eps1) + np.asarray(self.K_l_bar)
+    def K_l(self):
+        return 1.0 / (2.0 * self.eps1) + _array(self.K_l_bar)
 
     @property
-    def K_s(self) -> np.ndarray:
-        return self.eps2 / 2.0 + np.asarray(self.K_s_bar)
+    def K_s(self):
+        return self.eps2 / 2.0 + _array(self.K_s_bar)
+
+    @property
+    def symbolic(self) -> bool:
+        """The gains are CasADi symbols (run-time inputs of an exported law)."""
+        return isinstance(self.K_l_bar, ca.SX)
+
+
+# The order of the gains in a gain vector (the exported law's "gains" input).
+GAIN_ORDER = ("K_l_bar", "K_s_bar", "lambda_l", "lambda_s", "gamma_l", "eps1", "eps2")
+
+
+def gain_vector(g: Gains):
+    """The gains as one vector in GAIN_ORDER (numbers, or the symbols of symbolic_gains)."""
+    if g.symbolic:
+        return ca.vertcat(*(getattr(g, k) for k in GAIN_ORDER))
+    return np.concatenate([np.atleast_1d(np.asarray(getattr(g, k), dtype=float)) for k in GAIN_ORDER])
+
+
+def symbolic_gains(ns: int) -> tuple[Gains, ca.SX]:
+    """Gains whose entries are CasADi symbols, and the symbol vector they are cut from
+    (GAIN_ORDER, 3 + ns + 3 + ns + 3 entries): the law with gains as run-time inputs."""
+    sizes = {"K_l_bar": 3, "K_s_bar": ns, "lambda_l": 3, "lambda_s": ns, "gamma_l": 1, "eps1": 1, "eps2": 1}
+    G = ca.SX.sym("gains", sum(sizes.values()))
+    parts, i = {}, 0
+    for k in GAIN_ORDER:
+        parts[k] = G[i:i + sizes[k]]
+        i += sizes[k]
+    return Gains(**parts), G
+
+
+def _array(v):
+    return v if isinstance(v, ca.SX) else np.asarray(v)
+
+
+def _diag(v):
+    """diag(v) of a gain vector: a constant of the graph, or symbols."""
+    return ca.diag(v) if isinstance(v, ca.SX) else ca.diag(ca.DM(v))
 
 
 @dataclass(frozen=True)
@@ -357,8 +394,8 @@ def _locked_pieces(S: System, x1, x2, z, phi, refs, p, opts: ControllerOptions):
     g = opts.gains
     m = S.mass(p)
     grav = S.gravity(p)
-    lam = ca.diag(ca.DM(g.lambda_l))
-    Kl = ca.diag(ca.DM(g.K_l))
+    lam = _diag(g.lambda_l)
+    Kl = _diag(g.K_l)
     x1d, x1dd, x1ddd = refs[0], refs[1], refs[2]
     e1 = x1 - x1d
     e2 = x2 - x1dd
@@ -387,7 +424,7 @@ def observer_rate(S: System, tau_L, tau_hat, e2, x1dd, p, opts: ControllerOption
         return ca.SX.zeros(3)
     g = opts.gains
     m = S.mass(p)
-    lam = ca.diag(ca.DM(g.lambda_l))
+    lam = _diag(g.lambda_l)
     return -g.gamma_l * (tau_L - m * S.gravity(p) * E3 - m * x1dd + tau_hat + m * (lam @ e2))
 
 
@@ -397,6 +434,10 @@ def _uct_derivatives(S: System, opts: ControllerOptions):
     x1, x2, z, phi, phid = (ca.SX.sym(n, 3) for n in ("x1", "x2", "z", "phi", "phid"))
     R = [ca.SX.sym(f"r{k}", 3) for k in range(ORDERS)]   # x1d and its derivatives 1..4
     P = ca.SX.sym("p", S.n_params)
+    extra = []
+    if opts.gains.symbolic:      # the gains become this Function's input too
+        G, Gv = symbolic_gains(S.ns)
+        opts, extra = replace(opts, gains=G), [Gv]
     L = _locked_pieces(S, x1, x2, z, phi, R, P, opts)
     var = ca.vertcat(x1, x2, z, phi, *R[:4])
     direction = ca.vertcat(x2, L["x2dot"], L["zdot"], phid, *R[1:ORDERS])
@@ -406,7 +447,7 @@ def _uct_derivatives(S: System, opts: ControllerOptions):
     if ca.depends_on(u1, phid):
         raise AssertionError("u_ct' depends on the attitude rate: u_ct'' would need Phi''")
     u2 = ca.jtimes(u1, var, direction)
-    return ca.Function("uct_derivatives", [x1, x2, z, phi, phid, ca.vertcat(*R), P], [L["u_ct"], u1, u2])
+    return ca.Function("uct_derivatives", [x1, x2, z, phi, phid, ca.vertcat(*R), P, *extra], [L["u_ct"], u1, u2])
 
 
 def _roll_pitch_derivatives():
@@ -447,7 +488,8 @@ def control_law(S: System, q, qd, z, ref, p, opts: ControllerOptions, actuators=
     sd = [ref[COM_COLUMNS + nr * k:COM_COLUMNS + nr * (k + 1)] for k in range(3)]   # yaw, joints: orders 0..2
 
     L = _locked_pieces(S, x1, x2, z, phi, R, p, opts)
-    u_ct, u1, u2 = _uct_derivatives(S, opts)(x1, x2, z, phi, phid, ref[0:COM_COLUMNS], p)
+    gains_in = [gain_vector(opts.gains)] if opts.gains.symbolic else []
+    u_ct, u1, u2 = _uct_derivatives(S, opts)(x1, x2, z, phi, phid, ref[0:COM_COLUMNS], p, *gains_in)
     N = F["locked_map"](zeta, p)
     floor = MIN_VERTICAL_FRACTION * S.mass(p) * S.gravity(p)
 
@@ -460,8 +502,8 @@ def control_law(S: System, q, qd, z, ref, p, opts: ControllerOptions, actuators=
     y1d_dot = ca.vertcat(rp1, sd[1])
     e_y1 = zeta - y1d
     e_y1dot = zeta_dot - y1d_dot
-    lam_s = ca.diag(ca.DM(opts.gains.lambda_s))
-    K_s = ca.diag(ca.DM(opts.gains.K_s))
+    lam_s = _diag(opts.gains.lambda_s)
+    K_s = _diag(opts.gains.K_s)
     S_s = e_y1dot + lam_s @ e_y1
     if opts.law == "pd":
         y1d_ddot = ca.vertcat(ca.SX.zeros(2), sd[2])
@@ -483,8 +525,8 @@ def _shape_law(S: System, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, 
     - K_s S_s (eq. ps_shape_ctrl) and y1d''."""
     M_S = S.functions["shape_mass_matrix"](zeta, p)
     C_S = coriolis_products(S, zeta, zeta_dot, p, N)
-    lam_s = ca.diag(ca.DM(opts.gains.lambda_s))
-    K_s = ca.diag(ca.DM(opts.gains.K_s))
+    lam_s = _diag(opts.gains.lambda_s)
+    K_s = _diag(opts.gains.K_s)
     # tau_S without its M_S y1d'' feed-forward (that term is added below).
     tau_S0 = C_S(-lam_s @ e_y1 + y1d_dot) - N.T @ L["tau_hat"] - M_S @ (lam_s @ e_y1dot) - K_s @ S_s
     if opts.attitude_derivatives == "none":

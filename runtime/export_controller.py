@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import os
 import re
+from dataclasses import replace
 import tempfile
 from pathlib import Path
 
@@ -28,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from . import closed_loop as cl
-from .controller import control_law, has_observer
+from .controller import control_law, has_observer, symbolic_gains
 from .references import COM_COLUMNS
 
 API_FILES = ("qrm_controller.h", "qrm_controller.c")
@@ -47,13 +48,17 @@ class ExportError(ValueError):
 
 
 def law_function(S, opts, actuators, name: str = "qrm_ctrl_law") -> ca.Function:
+    """(q, qd, z, dref, p, gains) -> OUTPUTS: the law with the gains as a run-time input
+    (runtime.controller.GAIN_ORDER; the mission's choices -- observer, yaw, attitude
+    derivatives, law, saturation -- are compiled in)."""
     nd = COM_COLUMNS + 3 * cl.n_refs(S)
     q, qd = ca.SX.sym("q", S.nq), ca.SX.sym("qd", S.nq)
     z, dref, p = ca.SX.sym("z", 3), ca.SX.sym("dref", cl.derived_width(S)), ca.SX.sym("p", S.n_params)
-    c = control_law(S, q, qd, z, dref[0:nd], p, opts, actuators)
+    G, Gv = symbolic_gains(S.ns)
+    c = control_law(S, q, qd, z, dref[0:nd], p, replace(opts, gains=G), actuators)
     c.setdefault("rotor_speed_sq", ca.SX.zeros(4))
     outs = ca.cse([ca.densify(ca.vertcat(c[k])) for k in OUTPUTS])
-    return ca.Function(name, [q, qd, z, dref, p], outs, ["q", "qd", "z", "dref", "p"], list(OUTPUTS))
+    return ca.Function(name, [q, qd, z, dref, p, Gv], outs, ["q", "qd", "z", "dref", "p", "gains"], list(OUTPUTS))
 
 
 def casadi_source(fns, real: str) -> str:
@@ -126,7 +131,8 @@ def config_header(S, opts, p, fns, real: str, model_name: str, mission_name: str
         f"#define QRM_CTRL_SZ_RES {max(sz['ALG'][1], sz['LAW'][1])}",
         f"#define QRM_CTRL_SZ_IW {max(1, sz['ALG'][2], sz['LAW'][2])}",
         f"#define QRM_CTRL_SZ_W {max(1, sz['ALG'][3], sz['LAW'][3])}",
-        "/* The gains compiled into qrm_ctrl_law (constants of the graph). */",
+        f"#define QRM_CTRL_NG {law.size1_in(5)}   /* gains, runtime.controller.GAIN_ORDER */",
+        "/* The mission's gains: qrm_controller_default_params (the law takes any at run time). */",
         f"#define QRM_CTRL_GAIN_K_L_BAR {arr(g.K_l_bar)}", f"#define QRM_CTRL_GAIN_K_S_BAR {arr(g.K_s_bar)}",
         f"#define QRM_CTRL_GAIN_LAMBDA_L {arr(g.lambda_l)}", f"#define QRM_CTRL_GAIN_LAMBDA_S {arr(g.lambda_s)}",
         f"#define QRM_CTRL_GAIN_GAMMA {num(g.gamma_l)}", f"#define QRM_CTRL_GAIN_EPS1 {num(g.eps1)}",

@@ -9,12 +9,14 @@ import os
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from runtime import export_controller as ec
+from runtime.controller import gain_vector
 
 ROOT = Path(__file__).resolve().parent.parent
 CC = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
@@ -41,7 +43,9 @@ int main(void) {
     qrm_real qb[QRM_CTRL_NQ], qc[QRM_CTRL_NQ], z0[3], dref[QRM_CTRL_NDREF];
     int i, k;
     qrm_controller_default_params(&prm);
-    bad = prm; bad.gamma *= 2;
+    bad = prm; bad.gamma = -1;
+    if (qrm_controller_init(&a, &bad, 0, q, qd, &r) != QRM_CTRL_EGAINS) return 10;
+    bad = prm; bad.K_s_bar[QRM_CTRL_NS - 1] = (qrm_real)(1.0 / 0.0 * 0.0);   /* nan */
     if (qrm_controller_init(&a, &bad, 0, q, qd, &r) != QRM_CTRL_EGAINS) return 10;
     sample(&r, 0);
     if (qrm_controller_init(&a, &prm, 0, q, qd, &r) || qrm_controller_init(&b, &prm, 0, q, qd, &r)) return 11;
@@ -72,6 +76,14 @@ int main(void) {
     for (i = 0; i < 3; ++i) printf("%.17g ", (double)oe.tau_b[i]);
     for (i = 0; i < 4; ++i) printf("%.17g %.17g ", (double)oe.rotor_speed_sq[i], (double)oe.rotor_speed[i]);
     for (i = 0; i < 3; ++i) printf("%.17g ", (double)oe.tau_hat[i]);
+    for (i = 0; i < 3; ++i) printf("%.17g ", (double)oe.zdot[i]);
+    /* other gains at run time: the same point with gamma x 2, K_l_bar[0] x 1.5, lambda_s[last] / 2 */
+    bad = prm; bad.gamma *= 2; bad.K_l_bar[0] *= (qrm_real)1.5; bad.lambda_s[QRM_CTRL_NS - 1] /= 2;
+    sample(&r, 0);
+    if (qrm_controller_init(&d, &bad, 0, q, qd, &r)) return 18;
+    memcpy(d.z, z0, sizeof z0);
+    if (qrm_controller_reference(&d, &r, dref) || qrm_controller_eval(&d, q, qd, z0, dref, &oe)) return 19;
+    for (i = 0; i < QRM_CTRL_NQ; ++i) printf("%.17g ", (double)oe.tau[i]);
     for (i = 0; i < 3; ++i) printf("%.17g ", (double)oe.zdot[i]);
     printf("\n");
     return 0;
@@ -163,7 +175,8 @@ def test_float32_export_computes_in_float(builds):
 
 @pytest.mark.parametrize("variant", ["float64", "float32"])
 def test_api_contract_and_the_law(builds, variant):
-    """init refuses other gains; step = eval + z += dt z'; two interleaved states = each alone;
+    """init refuses a non-positive or nan gain; other gains at run time give control_law's
+    outputs with those gains; step = eval + z += dt z'; two interleaved states = each alone;
     the outputs are runtime.controller.control_law's (CasADi, in Python) at one point, and the
     rotor speeds reproduce thrust and body torques through Remark 2's mixer."""
     from runtime import closed_loop as cl
@@ -180,17 +193,25 @@ def test_api_contract_and_the_law(builds, variant):
     dref = np.asarray(cl.reference_row_function(S)(ref, P.pc)).ravel()
     law = ec.law_function(S, P.mission.controller, act)
     z0 = v[0:3]
-    tau, zdot, u_t, tau_b, w2, tau_hat = (np.asarray(o).ravel() for o in law(Q, QD, z0, dref, P.pc))
+    gains = gain_vector(P.mission.controller.gains)
+    tau, zdot, u_t, tau_b, w2, tau_hat = (np.asarray(o).ravel() for o in law(Q, QD, z0, dref, P.pc, gains))
     tol = 1e-9 if variant == "float64" else 2e-3
     got = dict(tau=v[3:11], u_t=v[11:12], tau_b=v[12:15], w2=v[15:23:2], tau_hat=v[23:26], zdot=v[26:29])
     want = dict(tau=tau, u_t=u_t, tau_b=tau_b, w2=w2, tau_hat=tau_hat, zdot=zdot)
     for k in want:
         np.testing.assert_allclose(got[k], want[k], rtol=tol, atol=tol * 1e-2, err_msg=k)
-    z_at_zero = np.asarray(law(Q, QD, np.zeros(3), dref, P.pc)[5]).ravel()
+    z_at_zero = np.asarray(law(Q, QD, np.zeros(3), dref, P.pc, gains)[5]).ravel()
     np.testing.assert_allclose(z0, -z_at_zero, rtol=tol)           # tau_hat(0) = 0
     np.testing.assert_allclose(v[16:24:2], np.sqrt(np.maximum(got["w2"], 0)), rtol=1e-6)
     A = mixer_matrix(act.thrust_coefficient, act.drag_coefficient, act.rotor_arm)
     np.testing.assert_allclose(A @ got["w2"], np.r_[got["u_t"], got["tau_b"]], rtol=tol, atol=1e-6)
+    # Gains are run-time inputs: other gains in C = the law in Python with those gains.
+    g = replace(P.mission.controller.gains, gamma_l=2 * P.mission.controller.gains.gamma_l)
+    g = replace(g, K_l_bar=(1.5 * g.K_l_bar[0], *g.K_l_bar[1:]), lambda_s=(*g.lambda_s[:-1], g.lambda_s[-1] / 2))
+    tau2, zdot2 = (np.asarray(o).ravel() for o in law(Q, QD, z0, dref, P.pc, gain_vector(g))[0:2])
+    np.testing.assert_allclose(v[29:37], tau2, rtol=tol, atol=tol * 1e-2)
+    np.testing.assert_allclose(v[37:40], zdot2, rtol=tol, atol=tol * 1e-2)
+    assert np.abs(tau2 - tau).max() > 1e-3                         # the gains matter
 
 
 @pytest.fixture(scope="module")

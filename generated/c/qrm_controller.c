@@ -41,15 +41,22 @@ void qrm_controller_default_params(qrm_controller_params *prm)
     for (i = 0; i < QRM_CTRL_NP; ++i) prm->p[i] = qrm_ctrl_nominal[i];
 }
 
-static int qrm_ctrl_gains_match(const qrm_controller_params *prm)
+static int qrm_ctrl_positive(qrm_real v) { return qrm_ctrl_finite(v) && v > 0; }
+
+/* The params' gains into st->gains in runtime.controller.GAIN_ORDER (K_l_bar, K_s_bar,
+ * lambda_l, lambda_s, gamma, eps1, eps2); 0 if one is not a finite positive number. */
+static int qrm_ctrl_pack_gains(qrm_controller_state *st, const qrm_controller_params *prm)
 {
-    int i, ok = prm->gamma == (qrm_real)QRM_CTRL_GAIN_GAMMA && prm->eps1 == (qrm_real)QRM_CTRL_GAIN_EPS1
-                && prm->eps2 == (qrm_real)QRM_CTRL_GAIN_EPS2;
-    for (i = 0; i < 3; ++i)
-        ok = ok && prm->K_l_bar[i] == qrm_ctrl_k_l_bar[i] && prm->lambda_l[i] == qrm_ctrl_lambda_l[i];
-    for (i = 0; i < QRM_CTRL_NS; ++i)
-        ok = ok && prm->K_s_bar[i] == qrm_ctrl_k_s_bar[i] && prm->lambda_s[i] == qrm_ctrl_lambda_s[i];
-    return ok;
+    int i, k = 0, ok = 1;
+    for (i = 0; i < 3; ++i) st->gains[k++] = prm->K_l_bar[i];
+    for (i = 0; i < QRM_CTRL_NS; ++i) st->gains[k++] = prm->K_s_bar[i];
+    for (i = 0; i < 3; ++i) st->gains[k++] = prm->lambda_l[i];
+    for (i = 0; i < QRM_CTRL_NS; ++i) st->gains[k++] = prm->lambda_s[i];
+    st->gains[k++] = prm->gamma;
+    st->gains[k++] = prm->eps1;
+    st->gains[k++] = prm->eps2;
+    for (i = 0; i < k; ++i) ok = ok && qrm_ctrl_positive(st->gains[i]);
+    return ok && k == QRM_CTRL_NG;
 }
 
 int qrm_controller_reference(qrm_controller_state *st, const qrm_reference_sample *ref,
@@ -81,6 +88,7 @@ int qrm_controller_eval(qrm_controller_state *st, const qrm_real q[QRM_CTRL_NQ],
     st->arg[2] = z;
     st->arg[3] = dref;
     st->arg[4] = st->p;
+    st->arg[5] = st->gains;
     st->res[0] = out->tau;
     st->res[1] = out->zdot;
     st->res[2] = &out->thrust;
@@ -105,7 +113,7 @@ int qrm_controller_init(qrm_controller_state *st, const qrm_controller_params *p
     qrm_controller_output out;
     int i, rc;
     if (!st || !prm || !q || !qd || !ref0) return QRM_CTRL_EARG;
-    if (!qrm_ctrl_gains_match(prm)) return QRM_CTRL_EGAINS;
+    if (!qrm_ctrl_pack_gains(st, prm)) return QRM_CTRL_EGAINS;
     for (i = 0; i < QRM_CTRL_NP; ++i) st->p[i] = prm->p[i];
     st->t = t0;
     rc = qrm_controller_reference(st, ref0, st->dref);

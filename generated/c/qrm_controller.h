@@ -40,14 +40,14 @@ extern "C" {
 typedef casadi_real qrm_real;
 
 #define QRM_CTRL_OK 0
-#define QRM_CTRL_EGAINS (-1)     /* the params' gains are not the exported ones */
+#define QRM_CTRL_EGAINS (-1)     /* a gain is not a finite positive number */
 #define QRM_CTRL_ENONFINITE (-2) /* a non-finite input or output */
 #define QRM_CTRL_EARG (-3)       /* a NULL pointer or dt <= 0 */
 
-/* Controller parameters.  The gains are constants of the exported law (re-export to
- * change them: python -m runtime export-controller --mission FILE); they are here so the
- * caller states what it expects, and qrm_controller_init refuses others.  p, the nominal
- * model's parameter vector (layout param_names order), is a run-time input. */
+/* Controller parameters, all run-time inputs: the gains (qrm_controller_default_params
+ * gives the exported mission's; each must be a finite positive number, else init returns
+ * QRM_CTRL_EGAINS -- Theorem 1's conditions are the caller's to check) and p, the nominal
+ * model's parameter vector (layout param_names order).  Copied into the state by init. */
 typedef struct {
     qrm_real K_l_bar[3];             /* locked gain, K_l = I/(2 eps1) + K_l_bar */
     qrm_real K_s_bar[QRM_CTRL_NS];   /* shape gain, K_s = eps2/2 I + K_s_bar (roll, pitch, yaw, joints) */
@@ -71,6 +71,7 @@ typedef struct {
     qrm_real z[3];
     qrm_real t;                       /* time of the last step's end */
     qrm_real p[QRM_CTRL_NP];
+    qrm_real gains[QRM_CTRL_NG];      /* the params' gains, runtime.controller.GAIN_ORDER */
     qrm_real ref[QRM_CTRL_NREF];      /* the last reference row */
     qrm_real dref[QRM_CTRL_NDREF];    /* its Algorithm-1 row */
     const qrm_real *arg[QRM_CTRL_SZ_ARG];
