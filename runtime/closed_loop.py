@@ -166,7 +166,15 @@ def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuato
         extra.append(wdot)
         sig_over.update(tau=tau, thrust=ub[0], tau_b=ub[1:4], rotor_speed_sq=w * w,
                         rotor_speed_cmd=ca.sqrt(c["rotor_speed_sq"]))
-    xdot = ca.vertcat(plant_mod.rhs(plant)(S, x[0:2 * nq], tau, tau_d, pm), c["zdot"], *extra)
+    if features.payload:    # a point mass at the end effector (coupled plant only)
+        if plant != "coupled":
+            raise ValueError(f"plant = {plant!r}: a payload needs the coupled plant")
+        mp = dist[physics.payload_column(S, features)]
+        x_plant = physics.payload_rhs(S, x[0:2 * nq], tau, tau_d, pm, mp)
+        sig_over.update(payload_mass=mp)
+    else:
+        x_plant = plant_mod.rhs(plant)(S, x[0:2 * nq], tau, tau_d, pm)
+    xdot = ca.vertcat(x_plant, c["zdot"], *extra)
     N_true = F["locked_map"](q[3:], pm)
     eta_ee = F["end_effector"](q, pm)
     sig = dict(c, q=q, qd=qd, z=z, thrust=c["u_t"], tau_d=tau_d, NT_tau_d=N_true.T @ tau_d,

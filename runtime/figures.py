@@ -282,8 +282,31 @@ def rotor_speeds(a, name, out):
     return _save(fig, out / f"{name}-rotor-speeds.png")
 
 
+def payload(a, name, out):
+    """A run with a payload (runtime.physics): the attached mass, the end-effector error,
+    and the observer's estimate against the payload's weight on the locked system."""
+    t, mp = a["t"], a["payload_mass"]
+    g = float(json.loads(str(a["params"]))["g"]) if "params" in a else 9.81
+    fig, axs = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    axs[0].plot(t, mp, "k")
+    axs[0].set_ylabel("payload [kg]")
+    axs[1].plot(t, np.linalg.norm(a["eta_ee"] - a["eta_ee_ref"], axis=1), "g", label="|EE error|")
+    axs[1].set_ylabel("[m]")
+    axs[2].plot(t, a["tau_hat"][:, 2] - a["tau_d"][:, 2], "b", label="$\\hat\\tau_{dL,z} - \\tau_{dL,z}$")
+    axs[2].plot(t, -mp * g, "r--", label="$-m_p g$ (the payload's weight)")
+    axs[2].set_ylabel("[N]"); axs[2].set_xlabel("t [s]")
+    for ax in axs:
+        ax.grid(alpha=0.3)
+        for edge in np.flatnonzero(np.diff(mp) != 0):
+            ax.axvline(t[edge + 1], color="0.6", ls=":")
+    axs[1].legend(fontsize=8); axs[2].legend(fontsize=8)
+    axs[0].set_title(f"{name}: payload, end-effector error and the observer's response")
+    return _save(fig, out / f"{name}-payload.png")
+
+
 FIGURES = (path3d, positions, attitude, joints, locked_control, shape_control,
            disturbance_locked, disturbance_shape, rotor_speeds)
+OPTIONAL = {"payload_mass": payload}     # figures of a logged signal only some runs have
 
 
 def plot_run(npz, out_dir) -> list[Path]:
@@ -293,4 +316,4 @@ def plot_run(npz, out_dir) -> list[Path]:
     out = Path(out_dir)
     _fs.output_path(out, name, "-path3d.png", "mission")      # a plain file name under out
     out.mkdir(parents=True, exist_ok=True)
-    return [f(a, name, out) for f in FIGURES]
+    return [f(a, name, out) for f in FIGURES] + [f(a, name, out) for k, f in OPTIONAL.items() if k in a]

@@ -224,7 +224,7 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
     """Validate a decoded mission TOML document for a model (None: the one the file
     names, or the paper's arm)."""
     _keys(src, "", data, ("name", "duration", "initial", "disturbance", "reference"),
-          ("description", "plant", "controller", "integrator", "model", "rotors", "drag", "wind"))
+          ("description", "plant", "controller", "integrator", "model", "rotors", "drag", "wind", "payload"))
     V.file_name(MissionError, src, "name", data["name"])      # it names the run's output files
     if model is None and "model" in data:
         model = model_path(src, data["model"])

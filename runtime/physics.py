@@ -26,6 +26,16 @@ Wind    ``[wind] velocity = [3]`` (m/s, world), ``gust = sigma`` (m/s per axis),
         Needs [drag].  Sampled on the loop's signal grid into three columns after the noise
         columns of the disturbance row.
 
+Payload ``[payload] mass = m_p`` (kg), ``intervals = [[t_pick, t_drop], ...]`` (s): a point mass
+        rigidly at the end effector while t_pick <= t < t_drop (coupled plant only).  Its
+        kinetic energy 1/2 m_p |J_ee q'|^2 and potential m_p g e3 . eta_ee add m_p J_ee^T J_ee
+        to M and m_p J_ee^T (J_ee' q' + g e3) to the bias (``payload_terms``: the generated
+        end_effector_jacobian, J_ee' q' by CasADi AD along q'), so the plant's parameters
+        switch at those instants with no re-derivation; q, q' carry across (the object is
+        taken at rest relative to the end effector).  The controller keeps its nominal model:
+        the observer absorbs the weight.  m_p(t) is a column of the disturbance row, after
+        the wind's; switches on the step grid are exact.
+
 What the compiled graph contains depends only on ``Features`` (rotors on, drag on); the
 values (tau_m, the six drag coefficients) are appended to the plant's parameter vector pp
 and the wind samples to the disturbance rows, so that a sweep varies them without a
@@ -48,6 +58,8 @@ from .controller import euler_rate_map, mixer_matrix, rotation_zyx
 
 ROTORS = 4                  # rotor-speed states: Remark 2's quadrotor
 WIND = 3                    # wind-velocity columns of a disturbance row
+PAYLOAD = 1                 # the payload-mass column of a disturbance row
+MAX_PAYLOAD = 100.0         # kg
 AXES = ("x", "y", "z")
 ROTOR_PARAMS = ("rotor_time_constant",)
 DRAG_PARAMS = (*(f"drag_linear_{a}" for a in AXES), *(f"drag_quadratic_{a}" for a in AXES))
@@ -62,10 +74,11 @@ class Features:
     """What the compiled closed loop contains (its cache key); values are run-time inputs."""
     rotors: bool = False
     drag: bool = False
+    payload: bool = False
 
     @property
     def any(self) -> bool:
-        return self.rotors or self.drag
+        return self.rotors or self.drag or self.payload
 
 
 NONE = Features()
@@ -82,10 +95,21 @@ class PlantOptions:
     gust: float = 0.0                            # m/s, Dryden sigma per axis
     gust_time_constant: float = 1.0              # s
     gust_seed: tuple = (0,)
+    payload_mass: float | None = None            # kg, a point mass at the end effector; None: none
+    payload_intervals: tuple = ()                # ((t_pick, t_drop), ...), s
 
     @property
     def features(self) -> Features:
-        return Features(rotors=self.rotor_time_constant is not None, drag=self.drag_linear is not None)
+        return Features(rotors=self.rotor_time_constant is not None, drag=self.drag_linear is not None,
+                        payload=self.payload_mass is not None)
+
+    def payload_at(self, t) -> np.ndarray:
+        """m_p(t): the payload's mass while attached, else 0, (n,) kg."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        on = np.zeros(t.size, dtype=bool)
+        for a, b in self.payload_intervals:
+            on |= (t >= a) & (t < b)
+        return np.where(on, float(self.payload_mass or 0.0), 0.0)
 
     def parameters(self) -> np.ndarray:
         """The values appended to the plant's parameter vector (plant_param_names order)."""
@@ -118,6 +142,11 @@ def state_width(S, features: Features) -> int:
 
 
 def dist_width(S, features: Features) -> int:
+    return S.ndist + (WIND if features.drag else 0) + (PAYLOAD if features.payload else 0)
+
+
+def payload_column(S, features: Features) -> int:
+    """The disturbance-row column of m_p(t) (after the wind's)."""
     return S.ndist + (WIND if features.drag else 0)
 
 
@@ -144,6 +173,8 @@ def extra_log_fields(features: Features) -> tuple:
         out += (("rotor_speed_cmd", ROTORS),)
     if features.drag:
         out += (("drag_force", 3), ("wind", WIND))
+    if features.payload:
+        out += (("payload_mass", PAYLOAD),)
     return out
 
 
@@ -217,7 +248,48 @@ def parse(data: dict, src: str, error_cls) -> PlantOptions:
             if isinstance(s, bool) or not isinstance(s, int) or s < 0:
                 fail("wind.gust_seed", s, "must be a non-negative integer")
             kw["gust_seed"] = (s,)
+    if "payload" in data:
+        kw |= _payload(data["payload"], fail, keys, num)
     return PlantOptions(**kw)
+
+
+def _payload(p, fail, keys, num) -> dict:
+    keys("payload", p, ("mass", "intervals"))
+    mass = num("payload.mass", p["mass"], lo=0.0, lo_open=True, hi=MAX_PAYLOAD)
+    iv = p["intervals"]
+    if not isinstance(iv, list) or not iv:
+        fail("payload.intervals", iv, "must be a non-empty list of [t_pick, t_drop] pairs (s)")
+    out, last = [], -math.inf
+    for i, pair in enumerate(iv):
+        if not isinstance(pair, list) or len(pair) != 2:
+            fail(f"payload.intervals[{i}]", pair, "must be [t_pick, t_drop] (s)")
+        a, b = (num(f"payload.intervals[{i}][{k}]", x, lo=0.0) for k, x in enumerate(pair))
+        if not (last <= a < b):
+            fail(f"payload.intervals[{i}]", pair, "must have t_pick < t_drop, after the previous interval's drop")
+        out.append((a, b))
+        last = b
+    return {"payload_mass": mass, "payload_intervals": tuple(out)}
+
+
+def payload_terms(S, q, qd, mp, p):
+    """(M, h) of the model with a point mass mp at the end effector: M + mp J^T J and
+    h + mp J^T (J' q' + g e3), J = end_effector_jacobian(q) (generated), J' q' by AD."""
+    F = S.functions
+    J = F["end_effector_jacobian"](q, p)
+    Jdqd = ca.jtimes(J @ qd, q, qd)
+    e3 = ca.DM([0.0, 0.0, 1.0])
+    M = F["mass_matrix"](q, p) + mp * (J.T @ J)
+    h = F["bias"](q, qd, p) + mp * (J.T @ (Jdqd + S.gravity(p) * e3))
+    return M, h
+
+
+def payload_rhs(S, x, tau, tau_d, p, mp):
+    """The coupled plant x = [q, q'] with the payload mp attached (paper eq. (9) plus its terms)."""
+    n = S.nq
+    q, qd = x[0:n], x[n:2 * n]
+    M, h = payload_terms(S, q, qd, mp, p)
+    qdd = ca.solve(M, tau + ca.vertcat(tau_d, ca.SX.zeros(n - 3)) - h)
+    return ca.vertcat(qd, qdd)
 
 
 def check_step(opts: PlantOptions, method: str, h: float, error_cls, field_name: str = "rotors.time_constant"):

@@ -358,6 +358,8 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
     po = m.plant_options
     if not isinstance(po, physics.PlantOptions):
         bad("plant_options", po, "must be a runtime.physics.PlantOptions")
+    if po.payload_mass is not None and m.plant != "coupled":
+        bad("plant", m.plant, "must be \"coupled\" with a [payload] (the payload's terms are added to M q'' + h)")
     if po.features.any:                  # rk4 must resolve the rotor lag (runtime.physics)
         physics.check_step(po, m.method, m.dt / m.substeps, error, f.get("rotors", "rotors.time_constant"))
     return m
@@ -621,6 +623,9 @@ def _signal_rows(m: Mission, noise, t: np.ndarray, S: System) -> np.ndarray:
     [tau_dL, noise] rows (S.ndist columns); with drag (runtime.physics) the wind velocity
     follows: [tau_dL, noise, wind] rows, or one such row when all three are constant."""
     po = m.plant_options
+    if po.payload_mass is not None:     # m_p(t) switches: always rows
+        wind = po.wind_at(t) if po.drag_linear is not None else np.zeros((t.size, 0))
+        return np.hstack([m.disturbance_at(t), noise_at(noise, t, S), wind, po.payload_at(t)[:, None]])
     if po.drag_linear is not None:
         if noise is None and not callable(m.disturbance) and po.wind_constant:
             return np.r_[m.disturbance_at(t[:1])[0], np.zeros(2 * S.nq), po.wind]

@@ -64,7 +64,8 @@ def test_options_off_is_the_paper_loop():
     """No table: the mission's options are OFF, the loop compiled is the one without any
     option (same cached object, no width macro in its source), and an explicit OFF gives
     bit-identical arrays."""
-    assert all(missions.load(n).plant_options == physics.OFF for n in missions.names())
+    assert all(missions.load(n).plant_options == physics.OFF for n in missions.names() if n != "pick-and-place-payload")
+    assert missions.load("pick-and-place-payload").plant_options.features == physics.Features(payload=True)
     pp = resolve_params(None, S)[0]
     loop = closed_loop_for(PS, S, pp, ACT)
     assert loop.features == physics.NONE and loop.nx == S.nx and loop.ndist == S.ndist
