@@ -16,6 +16,7 @@ same law, tau_hat = 0: observer=False) and "pd" (ControllerOptions(law="pd")).
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import csv
 import hashlib
 import io
@@ -970,6 +971,28 @@ def spec_identity(spec: Spec) -> str:
     return h.hexdigest()
 
 
+@contextlib.contextmanager
+def _sigint_deferred():
+    """A SIGINT during the block is held and acted on when it ends (the handler in force
+    runs then), in the main thread; elsewhere (no handler can be set) a no-op.  A mask
+    would not do: the process-directed signal goes to another thread, and Python still
+    raises in the main one."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    old = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+        if caught and old is not signal.SIG_IGN:
+            if callable(old):
+                old(signal.SIGINT, None)        # default_int_handler: KeyboardInterrupt
+            else:
+                raise KeyboardInterrupt
+
+
 class Journal:
     """DIR/runs.csv while a sweep runs: the header, then each finished batch's rows
     appended as complete lines, flushed and fsync'ed -- an interrupted sweep keeps
@@ -1023,13 +1046,17 @@ class Journal:
         if not rows:
             return
         text = csv_lines(rows)
-        self.f.write(text)
-        self.f.flush()
-        os.fsync(self.f.fileno())
-        for r, line in zip(rows, text.splitlines(keepends=True)):
-            key = (row_order(self.spec, r)[0], int(r["run"]), r["controller"])
-            self.done.add(key)
-            self.lines[key] = line
+        # Ctrl-C is held back while a batch is written and counted: the interrupt's
+        # "N runs finished and kept" is then always the rows on disk (a SIGINT landing
+        # during the fsync left a written batch uncounted).
+        with _sigint_deferred():
+            self.f.write(text)
+            self.f.flush()
+            os.fsync(self.f.fileno())
+            for r, line in zip(rows, text.splitlines(keepends=True)):
+                key = (row_order(self.spec, r)[0], int(r["run"]), r["controller"])
+                self.done.add(key)
+                self.lines[key] = line
 
     def close(self):
         self.f.close()

@@ -295,3 +295,23 @@ def test_c_backend_copies_a_non_contiguous_row_like_casadi():
     assert not q.flags.c_contiguous
     assert np.allclose(c.mass_matrix(q), ca_.mass_matrix(q), rtol=1e-12, atol=1e-12)
     assert np.allclose(c.mass_matrix(q), c.mass_matrix(q.copy()), rtol=0, atol=0)
+
+
+def test_a_sigint_while_a_batch_is_written_is_held_until_it_is_counted(tmp_path, monkeypatch):
+    """The journal writes and counts a batch as one unit: a SIGINT arriving during its
+    fsync is delivered after the rows are counted, so "N runs kept" is the rows on disk
+    (it once reported 0 of 25 written rows)."""
+    spec = sweep.load_spec(_small_spec(tmp_path))
+    j = sweep.Journal(tmp_path, spec, resume=False)
+    real_fsync = os.fsync
+
+    def fsync_with_sigint(fd):
+        os.kill(os.getpid(), signal.SIGINT)          # Ctrl-C lands mid-write
+        real_fsync(fd)
+    monkeypatch.setattr(sweep.os, "fsync", fsync_with_sigint)
+    rows = [dict(zip(sweep.ROW_KEYS, ["everything", 0, "ndobc", *([0] * (len(sweep.ROW_KEYS) - 3))]))]
+    rows[0].update(run=0, controller="ndobc", scenario="everything")
+    with pytest.raises(KeyboardInterrupt):
+        j.append(rows)
+    j.close()
+    assert len(j.done) == 1 and len((tmp_path / "runs.csv").read_text().splitlines()) == 2
