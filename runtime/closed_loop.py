@@ -44,7 +44,7 @@ import numpy as np
 from . import _cache
 from . import plant as plant_mod
 from . import physics
-from .controller import ControllerOptions, check_gains_fit, control_law, rotation_zyx
+from .controller import ControllerOptions, check_gains_fit, control_law, sampled_shape_mass, rotation_zyx
 from .references import COM_COLUMNS, ORDERS, reference_columns
 from .system import System
 
@@ -345,10 +345,8 @@ def stiff_axes(S: System, pp, opts: ControllerOptions, h: float) -> tuple:
     512 seeded random shapes, times h, exceeds STIFF_H_RATE.  (M_S[i, i] <= M[3+i, 3+i],
     so this also covers the coupled plant; the smallest inertia is what matters, as it
     changes by orders of magnitude along a mission: theta1's with the arm's pitch.)"""
-    zeta = np.random.default_rng(0).uniform(-np.pi, np.pi, size=(512, S.ns))
-    zeta[:, 1] = np.clip(zeta[:, 1], -1.5, 1.5)
-    Ms = np.asarray(S.functions["shape_mass_matrix"].map(512)(zeta.T, np.asarray(pp, dtype=float)))
-    diag = Ms.reshape(S.ns, 512, S.ns).transpose(1, 0, 2)[:, np.arange(S.ns), np.arange(S.ns)]
+    Ms = sampled_shape_mass(S, tuple(float(v) for v in np.asarray(pp, dtype=float).ravel()))
+    diag = Ms[:, np.arange(S.ns), np.arange(S.ns)]
     rate = np.asarray(opts.gains.K_s) / diag.min(axis=0)
     return tuple(int(i) for i in np.flatnonzero(rate * h > STIFF_H_RATE))
 

@@ -341,12 +341,24 @@ def locked_map_bound(S: System, p) -> float:
 
 @lru_cache(maxsize=SAMPLED_CACHE)
 def _max_shape_inertia(S: System, p: tuple) -> float:
-    """Largest eigenvalue of M_S over 512 seeded random shapes (a sampled bound)."""
-    zeta = np.random.default_rng(0).uniform(-np.pi, np.pi, size=(512, S.ns))
+    """Largest eigenvalue of M_S over the sampled shapes (a sampled bound)."""
+    return float(np.linalg.eigvalsh(sampled_shape_mass(S, p)).max())
+
+
+SHAPE_SAMPLES = 512
+
+
+@lru_cache(maxsize=SAMPLED_CACHE)
+def sampled_shape_mass(S: System, p: tuple) -> np.ndarray:
+    """M_S at SHAPE_SAMPLES seeded random shapes (pitch kept off the Euler singularity),
+    (samples, ns, ns), read-only: the sampled bounds of the gain conditions and of
+    etd4's stiff axes."""
+    zeta = np.random.default_rng(0).uniform(-np.pi, np.pi, size=(SHAPE_SAMPLES, S.ns))
     zeta[:, 1] = np.clip(zeta[:, 1], -1.5, 1.5)
-    F = S.functions["shape_mass_matrix"].map(512)
-    Ms = np.asarray(F(zeta.T, np.asarray(p))).reshape(S.ns, 512, S.ns).transpose(1, 0, 2)
-    return float(np.linalg.eigvalsh(Ms).max())
+    F = S.functions["shape_mass_matrix"].map(SHAPE_SAMPLES)
+    Ms = np.asarray(F(zeta.T, np.asarray(p, dtype=float))).reshape(S.ns, SHAPE_SAMPLES, S.ns).transpose(1, 0, 2)
+    Ms.flags.writeable = False
+    return Ms
 
 
 # --------------------------------------------------------------------------- kinematics

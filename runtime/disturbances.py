@@ -10,12 +10,12 @@ disturbance tau_dL; a sweep drives the loop with signals that break that assumpt
                                       (one-sided, w in rad/s; Tc = L / V, scale length over
                                       airspeed), variance sigma^2, autocorrelation
                                       sigma^2 exp(-|tau| / Tc).
-  WhiteNoise(sigma(16), seed, rate)   sensor noise: independent N(0, sigma_i^2) samples at
-                                      `rate` Hz, held in between, on [q (8), qd (8)] as
+  WhiteNoise(sigma(2 nq), seed, rate) sensor noise: independent N(0, sigma_i^2) samples at
+                                      `rate` Hz, held in between, on [q (nq), qd (nq)] as
                                       seen by the controller.
   Sum(parts)                          the sum of the above.
 
-Every signal is a vectorized callable t[n] -> (n, 3) (noise: (n, 16)), a pure function
+Every signal is a vectorized callable t[n] -> (n, 3) (noise: (n, 2 nq)), a pure function
 of its parameters and of the sample times: the random ones draw from
 numpy.random.default_rng(seed) afresh on every call, so the same t gives the same
 values (no global RNG).  The gust is the exact discretization of its shaping filter

@@ -472,7 +472,7 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
 
     Disturbance and noise together, e.g.
         simulate("point-stabilization", disturbance=lambda t: np.c_[np.sin(t), 0*t, 0*t],
-                 noise=lambda t: 1e-3 * rng.standard_normal((t.size, 16)))
+                 noise=lambda t: 1e-3 * rng.standard_normal((t.size, 16)))   # 2 nq = 16 for the paper's arm
     disturbance: tau_dL, a 3-vector or a vectorized callable t[n] -> (n, 3).
     noise: None (= zeros, bit-for-bit the noise-free loop) | a 2 nq-vector (constant bias)
     | a callable of time, vectorized t[n] -> (n, 2 nq) or per sample t -> (2 nq,) |

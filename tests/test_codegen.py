@@ -19,20 +19,9 @@ from derive.codegen import verify
 from derive.codegen.kernels import build_kernels, lower
 from derive.codegen.printing import c_code
 from formats.model_file import load
-from derive.pipeline import derive_file
 
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated"
-
-
-@pytest.fixture(scope="module")
-def d():
-    return derive_file()
-
-
-@pytest.fixture(scope="module")
-def lowered(d):
-    return [lower(k) for k in build_kernels(d.model)]
 
 
 THREE = ROOT / "models" / "three_joint.toml"

@@ -15,23 +15,11 @@ import pytest
 import sympy as sp
 
 from derive.codegen import verify
-from derive.codegen.kernels import build_kernels, lower
 from derive.codegen.structured import Leaves, block_solve
-from derive.pipeline import derive_file
 from runtime import _cache
 
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated"
-
-
-@pytest.fixture(scope="module")
-def d():
-    return derive_file()
-
-
-@pytest.fixture(scope="module")
-def lowered(d):
-    return [lower(k) for k in build_kernels(d.model)]
 
 
 @pytest.mark.parametrize("n", range(1, 10))

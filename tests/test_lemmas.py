@@ -16,7 +16,7 @@ import pytest
 from derive import algebra as AL
 from derive import lemmas as L
 from derive.lagrangian import coriolis
-from derive.pipeline import default_technique, derive, derive_file
+from derive.pipeline import default_technique, derive
 from formats.model_file import load
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -72,11 +72,6 @@ rotor_arm = 0.25
 max_rotor_speed = 2000.0
 max_joint_torque = 10.0
 """
-
-
-@pytest.fixture(scope="module")
-def d():
-    return derive_file()
 
 
 @pytest.fixture(scope="module")
