@@ -15,29 +15,29 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)   ## derive if stale, run both paper missions, write $(OUT)/ with figures
-	$(PY) -m derive generate --if-stale
-	$(PY) -m runtime simulate point-stabilization --out $(OUT)
-	$(PY) -m runtime simulate pick-and-place --out $(OUT)
+	$(PY) -m qrm_toolchain.derive generate --if-stale
+	$(PY) -m qrm_toolchain.runtime simulate point-stabilization --out $(OUT)
+	$(PY) -m qrm_toolchain.runtime simulate pick-and-place --out $(OUT)
 
 test: $(STAMP)   ## run the test suite (CI runs this)
 	$(PY) -m pytest -q
 
 derive: $(STAMP) ## regenerate generated/ from models/paper.toml and prove the lemmas
-	$(PY) -m derive generate
-	$(PY) -m derive check
+	$(PY) -m qrm_toolchain.derive generate
+	$(PY) -m qrm_toolchain.derive check
 
 lemmas: $(STAMP) ## prove the paper's lemmas, write generated/lemmas.json
-	$(PY) -m derive check
+	$(PY) -m qrm_toolchain.derive check
 
 figures: $(STAMP) ## re-plot $(OUT)/figures from the logged runs
-	$(PY) -m runtime figures $(OUT)
+	$(PY) -m qrm_toolchain.runtime figures $(OUT)
 
 bench: $(STAMP)  ## speed ratios against Pinocchio, MuJoCo and CasADi, measured in one run
 	$(PY) bench/run.py
 
 c-example: $(STAMP) ## C-only mission 1: export the controller (float64, float32), build examples/c, run
-	$(PY) -m runtime export-controller --out build/c-controller/float64
-	$(PY) -m runtime export-controller --float32 --out build/c-controller/float32
+	$(PY) -m qrm_toolchain.runtime export-controller --out build/c-controller/float64
+	$(PY) -m qrm_toolchain.runtime export-controller --float32 --out build/c-controller/float32
 	$(MAKE) -C examples/c CTRL=$(abspath build/c-controller/float64)
 	$(MAKE) -C examples/c CTRL=$(abspath build/c-controller/float32)
 	build/c-controller/float64/mission1

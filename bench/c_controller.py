@@ -14,11 +14,10 @@ import casadi as ca
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
-from runtime import closed_loop as cl                   # noqa: E402
-from runtime import export_controller as ec             # noqa: E402
-from runtime.simulation import prepare                  # noqa: E402
+from qrm_toolchain.runtime import closed_loop as cl                   # noqa: E402
+from qrm_toolchain.runtime import export_controller as ec             # noqa: E402
+from qrm_toolchain.runtime.simulation import prepare                  # noqa: E402
 
 TARGETS = {"ns": 1000.0, "object": 64 * 1024, "stack": 4096, "float32_m": 1e-3}
 

@@ -20,14 +20,14 @@ import casadi as ca
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+sys.path.insert(0, str(ROOT / "tests"))   # helpers; the package is imported as installed
 
-from runtime import closed_loop as cl  # noqa: E402
-from runtime import missions  # noqa: E402
-from runtime.controller import control_law  # noqa: E402
-from runtime.references import COM_COLUMNS  # noqa: E402
-from runtime.simulation import initial_state, resolve_params, simulate  # noqa: E402
-from runtime.system import system  # noqa: E402
+from qrm_toolchain.runtime import closed_loop as cl  # noqa: E402
+from qrm_toolchain.runtime import missions  # noqa: E402
+from qrm_toolchain.runtime.controller import control_law  # noqa: E402
+from qrm_toolchain.runtime.references import COM_COLUMNS  # noqa: E402
+from qrm_toolchain.runtime.simulation import initial_state, resolve_params, simulate  # noqa: E402
+from qrm_toolchain.runtime.system import system  # noqa: E402
 
 
 def _controller_function(S, mission, actuators):

@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+sys.path.insert(0, str(ROOT / "tests"))   # helpers; the package is imported as installed
 BENCH, GENERATED, BUILD = ROOT / "bench", ROOT / "generated", ROOT / "build" / "bench"
 MODELS = ROOT / "models"
 C_FLAGS = ["-std=c99", "-O3", "-march=native", "-ffp-contract=fast"]   # = runtime/_cache.py CFLAGS
@@ -112,7 +112,7 @@ def _parse(stdout: str) -> dict[str, float]:
 
 def model_files() -> list[Path]:
     """models/*.toml: the paper's first, then by number of joints and name."""
-    from formats.model_file import ModelFileError, load
+    from qrm_toolchain.formats.model_file import ModelFileError, load
 
     def joints(f):
         try:
@@ -127,7 +127,7 @@ def generated_dir(model_file: Path) -> Path:
     paper's; what load_model() loads), else the derivation cache (derived on first use)."""
     import json
 
-    from runtime.model import derived_directory
+    from qrm_toolchain.runtime.model import derived_directory
     layout = json.loads((GENERATED / "layout.json").read_text(encoding="utf-8"))
     if (ROOT / layout["model_file"]).resolve() == model_file.resolve():
         return GENERATED
@@ -345,8 +345,8 @@ def report_per_model(per_model, skipped=()) -> None:
 def main() -> int:
     import casadi
 
-    from runtime.model import casadi_module, load_model
-    from formats.model_file import load, with_parameters
+    from qrm_toolchain.runtime.model import casadi_module, load_model
+    from qrm_toolchain.formats.model_file import load, with_parameters
     exes = _pinocchio_exes()
     pin_err = None if exes else "pin / casadi headers not found in site-packages"
     print("generated C (C loop) and Pinocchio (C++ loop), per model ...", flush=True)

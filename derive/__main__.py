@@ -12,7 +12,7 @@ import argparse
 import os
 import sys
 
-from formats.model_file import ModelFileError
+from qrm_toolchain.formats.model_file import ModelFileError
 
 
 def main(argv=None) -> int:

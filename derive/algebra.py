@@ -37,7 +37,7 @@ import numpy as np
 from sympy import QQ, Rational, nsimplify
 from sympy.polys.rings import ring
 
-from formats.model_file import EULER_NAMES, INERTIA_KEYS, POSITION_NAMES, mass_names, param_names
+from qrm_toolchain.formats.model_file import EULER_NAMES, INERTIA_KEYS, POSITION_NAMES, mass_names, param_names
 
 # --------------------------------------------------------------------------
 # The part both algebras share.

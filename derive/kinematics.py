@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formats.model_file import Model
+from qrm_toolchain.formats.model_file import Model
 
 
 def hat(v, A):

@@ -37,10 +37,12 @@ from sympy import QQ
 from sympy.polys.fields import field
 from sympy.polys.rings import ring
 
+from qrm_toolchain.resources import data_dir
+
 from . import algebra as AL
 from .lagrangian import coriolis
 
-GENERATED = Path(__file__).resolve().parent.parent / "generated"
+GENERATED = data_dir("generated")
 
 RING = "canonical form mod <s_k^2+c_k^2-1, m w-1> (derive.algebra)"
 FIELD = ("randomised identity test: exact GF(p) evaluation, p = 2^61-1, angles on the circle "
@@ -605,7 +607,7 @@ def _write_atomic(path: Path, text: str):
 
 def main(model=None, out=None, technique=None) -> int:
     """Derive the model, prove every lemma, write <out or generated/>/lemmas.json."""
-    from formats.model_file import load
+    from qrm_toolchain.formats.model_file import load
     from .pipeline import default_technique
     t0 = time.perf_counter()
     mdl = load(model)

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from formats.model_file import Model, load
+from qrm_toolchain.formats.model_file import Model, load
 
 from .algebra import algebra_for
 from .decomposition import Decomposition, derive_decomposition

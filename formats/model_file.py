@@ -18,10 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
+from qrm_toolchain.resources import data_path
+
 from . import validation as V
 from .validation import MISSING  # noqa: F401  (public name, kept)
 
-DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "paper.toml"
+DEFAULT_MODEL = data_path("models/paper.toml")
 
 INERTIA_KEYS = ("xx", "yy", "zz", "xy", "xz", "yz")
 EULER_NAMES = ("phi_r", "phi_p", "phi_y")

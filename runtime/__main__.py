@@ -122,7 +122,7 @@ def _error(msg: str) -> None:
 
 def _input_errors():
     """The exception classes that mean bad input (exit 2)."""
-    from formats.model_file import ModelFileError
+    from qrm_toolchain.formats.model_file import ModelFileError
     from ._fs import OutputError
     from .controller import ControllerConfigError
     from .figures import RunFileError

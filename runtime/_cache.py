@@ -35,10 +35,11 @@ import tempfile
 from functools import lru_cache
 from pathlib import Path
 
+from qrm_toolchain.resources import data_dir
+
 from . import _fs
 
-ROOT = Path(__file__).resolve().parent.parent
-C_DIR = ROOT / "generated" / "c"
+C_DIR = data_dir("generated") / "c"
 SOURCES = ("qrm_model.h", "qrm_model.c", "qrm_pyext.c")
 # -ffp-contract=fast: ISO C mode disables FMA contraction; allowing it is ~10% faster.
 CFLAGS = ("-std=c99", "-O3", "-march=native", "-ffp-contract=fast", "-fPIC", "-shared")

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from formats import validation as V
+from qrm_toolchain.formats import validation as V
 
 MANIFEST_SUFFIX = ".manifest.json"
 LOCK_NAME = ".qrm-output.lock"

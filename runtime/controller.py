@@ -223,7 +223,7 @@ def _gain_scalar(src, k, v) -> float:
 
 
 def _show(v) -> str:
-    from formats.validation import show
+    from qrm_toolchain.formats.validation import show
     return show(v)
 
 

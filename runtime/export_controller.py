@@ -28,6 +28,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from qrm_toolchain.resources import data_path
+
 from . import closed_loop as cl
 from .controller import control_law, has_observer, symbolic_gains
 from .references import COM_COLUMNS
@@ -177,7 +179,7 @@ def export(out: Path, mission: str = "point-stabilization", model=None, float32:
 # glibc's sincos(f) (the object's libm is then sqrt, sin, cos, atan2 only).
 STRICT_CFLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror",
                  "-fno-builtin-sin", "-fno-builtin-cos", "-fno-builtin-sinf", "-fno-builtin-cosf")
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "c"
+EXAMPLES = data_path("examples/c")
 
 
 def build_programs(ctrl: Path, model_c: Path, out: Path, cc: str = "cc", opt: str = "-O2",

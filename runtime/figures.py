@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from formats import validation as V  # noqa: E402
+from qrm_toolchain.formats import validation as V  # noqa: E402
 
 from . import _fs  # noqa: E402
 

@@ -17,17 +17,17 @@ from pathlib import Path
 
 import numpy as np
 
-from formats import model_file as MF
-from formats import validation as V
+from qrm_toolchain.formats import model_file as MF
+from qrm_toolchain.formats import validation as V
+from qrm_toolchain.resources import data_dir
 
 from . import physics
 from .controller import ControllerConfigError, ControllerOptions, parse_controller
 from .limits import MAX_SUBSTEPS
 from .references import BLENDS, DEFAULT_BLEND, Polynomials, Reference, Waypoints, setpoint
 
-ROOT = Path(__file__).resolve().parent.parent
-MISSION_DIR = ROOT / "missions"
-MODEL_DIR = ROOT / "models"
+MISSION_DIR = data_dir("missions")
+MODEL_DIR = data_dir("models")
 PLANTS = ("coupled", "decoupled")
 METHODS = ("rk4", "etd4")
 # Largest step per integrator: RK4 is unstable above ~0.87 ms on the stiff shape loop

@@ -20,10 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from qrm_toolchain.resources import data_dir, data_path
+
 from . import _cache
 
-ROOT = Path(__file__).resolve().parent.parent
-GENERATED = ROOT / "generated"
+GENERATED = data_dir("generated")
 BACKENDS = ("c", "casadi")
 
 
@@ -86,7 +87,7 @@ def _finite(field, v):
 
 
 def _from_model_file(path, names, geometry):
-    from formats.model_file import check_chain, load
+    from qrm_toolchain.formats.model_file import check_chain, load
     model = load(path)
     check_chain(model, geometry, ValueError, "params", "pass the file as load_model(model=...)")
     vals = model.parameters
@@ -97,7 +98,7 @@ def _check_physical(p, names, source) -> None:
     """Masses and l > 0, g >= 0, inertias symmetric positive-definite with the triangle
     inequality: the model file's rules (formats.model_file), so that a parameter vector
     can never describe a body the file format would refuse."""
-    from formats.model_file import load, with_parameters
+    from qrm_toolchain.formats.model_file import load, with_parameters
     with_parameters(load(source), dict(zip(names, (float(v) for v in p))))
 
 
@@ -254,11 +255,13 @@ def _toolchain_digest() -> str:
     """sha256 of what a derivation depends on besides the model file (derive/, formats/,
     templates/): a cached generated set is reused only if both match."""
     import hashlib
+    from importlib.resources import files
     h = hashlib.sha256()
     for base in ("derive", "formats", "templates"):
-        for f in sorted((ROOT / base).rglob("*")):
+        root = Path(str(files(f"qrm_toolchain.{base}")))
+        for f in sorted(root.rglob("*")):
             if f.is_file() and f.suffix in (".py", ".jinja"):
-                h.update(f.relative_to(ROOT).as_posix().encode() + b"\0" + f.read_bytes())
+                h.update(f"{base}/{f.relative_to(root).as_posix()}".encode() + b"\0" + f.read_bytes())
     return h.hexdigest()
 
 
@@ -280,9 +283,9 @@ def derived_directory(model_file) -> Path:
     key = hashlib.sha256(raw + b"\0" + _toolchain_digest().encode()).hexdigest()[:_cache.KEY_CHARS]
 
     def make(tmp: Path):
-        r = subprocess.run([sys.executable, "-m", "derive", "generate", "--model", str(path.resolve()),
-                            "--out", str(tmp)], capture_output=True, text=True, cwd=ROOT,
-                           env={**os.environ, "PYTHONPATH": str(ROOT)})
+        r = subprocess.run([sys.executable, "-m", "qrm_toolchain.derive", "generate", "--model", str(path.resolve()),
+                            "--out", str(tmp)], capture_output=True, text=True, cwd=tmp,
+                           env={**os.environ, "QRM_PROGRESS": "0"})
         if r.returncode:
             msg = (r.stderr.strip().splitlines() or ["derivation failed"])[-1]
             raise ValueError(f"load_model: model = {str(model_file)!r}: {msg.removeprefix('error: ')}")
@@ -318,7 +321,7 @@ def load_model(model=None, params=None, backend: str = "c") -> QRMModel:
     source = gen_dir / "model.toml"
     if not source.is_file():
         source = Path(layout["model_file"])
-        source = source if source.is_absolute() else ROOT / source
+        source = source if source.is_absolute() else data_path(source)
     if backend == "c":
         ext, _ = c_extension(gen_dir)
         sigs = ast.literal_eval(ext.SIGNATURES)

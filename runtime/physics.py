@@ -51,7 +51,7 @@ from functools import partial
 import casadi as ca
 import numpy as np
 
-from formats import validation as V
+from qrm_toolchain.formats import validation as V
 
 from . import disturbances as dist_mod
 from .controller import euler_rate_map, mixer_matrix, rotation_zyx

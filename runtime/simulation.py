@@ -25,8 +25,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from formats import model_file
-from formats import validation as V
+from qrm_toolchain.formats import model_file
+from qrm_toolchain.formats import validation as V
 from . import _fs
 from . import closed_loop as cl
 from . import physics

@@ -34,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from formats import validation as V
+from qrm_toolchain.formats import validation as V
+from qrm_toolchain.resources import data_dir
 
 from . import _fs
 from . import disturbances as dist_mod
@@ -44,7 +45,7 @@ from .missions import METHODS, PITCH_RULE, MissionError, load as load_mission, m
 
 CONTROLLERS = ("ndobc", "no-observer", "pd")
 EXECUTORS = ("processes", "threads", "dask")
-SWEEP_DIR = Path(__file__).resolve().parent.parent / "sweeps"
+SWEEP_DIR = data_dir("sweeps")
 MAX_CHUNK, CHUNKS_PER_RUN = 25, 16   # tasks per submission: <= 25, >= 16 submissions
 PROGRESS_WIDTH = 30
 MAX_STEPS = limits.MAX_STEPS   # see runtime.limits: the step limit is the machine's memory

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from formats.model_file import mass_names
+from qrm_toolchain.formats.model_file import mass_names
+from qrm_toolchain.resources import data_path
 
 from . import model as model_mod
 
@@ -90,7 +91,7 @@ class System:
         if copy.is_file():
             return copy
         path = Path(self.layout["model_file"])
-        return path if path.is_absolute() else model_mod.ROOT / path
+        return path if path.is_absolute() else data_path(path)
 
 
 _SYSTEMS: dict = {}

@@ -1,8 +1,7 @@
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+# The package is imported as installed (editable, `make test`); tests/ holds helpers.
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 
@@ -12,12 +11,12 @@ import pytest  # noqa: E402
 @pytest.fixture(scope="session")
 def d():
     """The paper's derivation (derive/), shared by the codegen and lemma tests."""
-    from derive.pipeline import derive_file
+    from qrm_toolchain.derive.pipeline import derive_file
     return derive_file()
 
 
 @pytest.fixture(scope="session")
 def lowered(d):
     """The paper's kernels, lowered for printing."""
-    from derive.codegen.kernels import build_kernels, lower
+    from qrm_toolchain.derive.codegen.kernels import build_kernels, lower
     return [lower(k) for k in build_kernels(d.model)]

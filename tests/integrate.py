@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from formats.model_file import PARAM_NAMES, load
+from qrm_toolchain.formats.model_file import PARAM_NAMES, load
 
 NQ = 8
 E3 = np.array([0.0, 0.0, 1.0])
@@ -255,7 +255,7 @@ def load_model(params=None, backend: str = "c"):
     derivation for "sympy"."""
     if backend == "sympy":
         return Lambdified(params)
-    import runtime
+    from qrm_toolchain import runtime
     return runtime.load_model(params=params, backend=backend)
 
 

@@ -7,7 +7,7 @@ from functools import lru_cache
 import numpy as np
 import sympy as sp
 
-from derive.pipeline import derive_file
+from qrm_toolchain.derive.pipeline import derive_file
 
 
 @lru_cache(maxsize=None)

@@ -37,7 +37,7 @@ from __future__ import annotations
 import numpy as np
 import mujoco
 
-from formats.model_file import Model, load, with_parameters
+from qrm_toolchain.formats.model_file import Model, load, with_parameters
 
 QUAD_JOINTS = (("x", "slide", "1 0 0"), ("y", "slide", "0 1 0"), ("z", "slide", "0 0 1"),
                ("phi_y", "hinge", "0 0 1"), ("phi_p", "hinge", "0 1 0"), ("phi_r", "hinge", "1 0 0"))

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from formats import model_file
-from runtime import missions
-from runtime.simulation import simulate
-from runtime.system import system
+from qrm_toolchain.formats import model_file
+from qrm_toolchain.runtime import missions
+from qrm_toolchain.runtime.simulation import simulate
+from qrm_toolchain.runtime.system import system
 
 ROOT = Path(__file__).resolve().parent.parent
 # The paper's sizes: ns = 5, nq = 8, np = 16, nx = 19, reference widths 24/27/30, and the
@@ -117,7 +117,7 @@ def test_a_mission_runs_on_a_model_given_by_file_or_directory(tmp_path):
 
 
 def test_cli_simulate_takes_a_model(tmp_path, capsys):
-    from runtime.__main__ import main
+    from qrm_toolchain.runtime.__main__ import main
     code = main(["simulate", "point-stabilization", "--model", str(ROOT / "models" / "tilted.toml"),
                  "--out", str(tmp_path), "--no-figures", "--duration", "0.1"])
     err = capsys.readouterr().err
@@ -143,8 +143,8 @@ def test_closed_loop_source_has_no_mutable_static_data():
     """Re-entrant by construction (the sweep's thread executor relies on it): the compiled
     loop's C source -- CasADi's code and the rendered driver -- declares no static object
     that is not const (work arrays are the caller's stack or allocated per call)."""
-    from runtime import closed_loop as cl
-    from runtime.controller import resolve_gains
+    from qrm_toolchain.runtime import closed_loop as cl
+    from qrm_toolchain.runtime.controller import resolve_gains
     m = missions.load("point-stabilization")
     S = system(m.model)
     opts = resolve_gains(m.controller, S, S.default_params)

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 import lambdified as L
-from runtime import _cache
-from runtime.model import casadi_module, load_model
+from qrm_toolchain.runtime import _cache
+from qrm_toolchain.runtime.model import casadi_module, load_model
 
 ROOT = Path(__file__).resolve().parent.parent
 RNG = np.random.default_rng(20240611)

@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import runtime
-from formats.model_file import DEFAULT_MODEL
-from formats import model_file
-from runtime import missions, sweep
-from runtime.__main__ import main
+from qrm_toolchain import runtime
+from qrm_toolchain.formats.model_file import DEFAULT_MODEL
+from qrm_toolchain.formats import model_file
+from qrm_toolchain.runtime import missions, sweep
+from qrm_toolchain.runtime.__main__ import main
 
 MISSION = tomllib.loads((missions.MISSION_DIR / "point-stabilization.toml").read_text())
 SPEC = tomllib.loads((sweep.SWEEP_DIR / "smoke.toml").read_text())
@@ -111,7 +111,7 @@ API_CASES = [
 
 @pytest.mark.parametrize("fn, needles", [c[1:] for c in API_CASES], ids=[c[0] for c in API_CASES])
 def test_bad_api_call(fn, needles):
-    import runtime.simulation  # noqa: F401  (the keyword-rich entry point)
+    import qrm_toolchain.runtime.simulation  # noqa: F401  (the keyword-rich entry point)
     with pytest.raises(ValueError) as e:
         fn()
     _one_line(str(e.value), needles)
@@ -180,7 +180,7 @@ def _one_line(msg, needles):
 import dataclasses  # noqa: E402
 import math  # noqa: E402
 
-from runtime.controller import ControllerOptions, Gains  # noqa: E402
+from qrm_toolchain.runtime.controller import ControllerOptions, Gains  # noqa: E402
 
 PS = missions.load("point-stabilization")
 TWO_PI = 2 * math.pi
@@ -261,7 +261,7 @@ def _geometry_file(tp):
 
 
 def _rotors(tau):
-    from runtime import physics
+    from qrm_toolchain.runtime import physics
     return physics.PlantOptions(rotor_time_constant=tau)
 
 
@@ -403,7 +403,7 @@ def test_hardened_cli_input(argv, tmp_path, capsys):
 def test_runs_beyond_what_the_machine_can_summarize_are_refused(monkeypatch):
     """The runs' limit follows the memory (runtime.limits), as the steps' does: with 1 GiB
     available, 1e6 runs x 3 controllers (~2.9 GiB of rows) are refused when the spec is parsed."""
-    from runtime import limits
+    from qrm_toolchain.runtime import limits
     monkeypatch.setattr(limits, "available_memory", lambda: 1 << 30)
     with pytest.raises(sweep.SweepError) as e:
         sweep.parse_spec(edited(SPEC, "runs", 1_000_000), src="s.toml")

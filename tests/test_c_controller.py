@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runtime import export_controller as ec
-from runtime.controller import gain_vector
+from qrm_toolchain.runtime import export_controller as ec
+from qrm_toolchain.runtime.controller import gain_vector
 
 ROOT = Path(__file__).resolve().parent.parent
 CC = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
@@ -144,7 +144,7 @@ def builds(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def reference():
-    import runtime
+    from qrm_toolchain import runtime
     return runtime.simulate("point-stabilization", method="rk4", dt=0.0005)
 
 
@@ -179,9 +179,9 @@ def test_api_contract_and_the_law(builds, variant):
     outputs with those gains; step = eval + z += dt z'; two interleaved states = each alone;
     the outputs are runtime.controller.control_law's (CasADi, in Python) at one point, and the
     rotor speeds reproduce thrust and body torques through Remark 2's mixer."""
-    from runtime import closed_loop as cl
-    from runtime.controller import mixer_matrix
-    from runtime.simulation import prepare
+    from qrm_toolchain.runtime import closed_loop as cl
+    from qrm_toolchain.runtime.controller import mixer_matrix
+    from qrm_toolchain.runtime.simulation import prepare
     api = builds[variant]["api"]
     assert api.returncode == 0, f"C API check failed with code {api.returncode}"
     v = np.array(api.stdout.split(), dtype=float)
@@ -230,8 +230,8 @@ def test_c_reference_generator_is_runtime_references(reference_program, case):
     """examples/c/qrm_reference.c gives runtime.references' rows (pick-and-place's nonic
     waypoints from the initial end-effector point; the quintic blend and a polynomial with
     every derivative; mission 1's setpoint) at times before, inside, on and after the knots."""
-    from runtime.references import Polynomials, Reference, Waypoints, setpoint
-    from runtime.simulation import _load_mission, ee_start, prepare
+    from qrm_toolchain.runtime.references import Polynomials, Reference, Waypoints, setpoint
+    from qrm_toolchain.runtime.simulation import _load_mission, ee_start, prepare
     if case == "pick-and-place":
         P = prepare("pick-and-place")
         ref = _load_mission("pick-and-place").reference(ee_start(P.mission, P.pc, P.system))
@@ -306,7 +306,7 @@ def test_step_benchmark_runs(builds):
 def test_any_arm_exports_freestanding(tmp_path):
     """Another arm (3 joints, its own mission's gains): the export compiles under the strict
     flags, calls only the four libm functions, and its step runs."""
-    from runtime.simulation import prepare
+    from qrm_toolchain.runtime.simulation import prepare
     mission = ROOT / "missions" / "three-joint-point-stabilization.toml"
     S = prepare(mission).system
     ec.export(tmp_path / "ctrl", mission)
@@ -323,7 +323,7 @@ def test_any_arm_exports_freestanding(tmp_path):
 
 
 def test_cli_bad_mission_is_one_line(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "runtime", "export-controller", "--mission", "no-such-mission",
+    r = subprocess.run([sys.executable, "-m", "qrm_toolchain.runtime", "export-controller", "--mission", "no-such-mission",
                         "--out", str(tmp_path / "x")], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not (tmp_path / "x").exists()

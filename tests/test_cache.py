@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from runtime import _cache
+from qrm_toolchain.runtime import _cache
 
 ROOT = Path(__file__).resolve().parent.parent
 SOURCE = "double qrm_cache_probe(double x) { return 2.0 * x + %d; }\n"
@@ -113,7 +113,7 @@ def test_a_warm_cache_needs_no_compiler(tmp_path):
 def test_a_cold_cache_without_compiler_is_one_line(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT), PATH=str(tmp_path), QRM_CACHE_DIR=str(tmp_path / "c"))
     env.pop("CC", None)
-    r = subprocess.run([sys.executable, "-m", "runtime", "simulate", "point-stabilization", "--out",
+    r = subprocess.run([sys.executable, "-m", "qrm_toolchain.runtime", "simulate", "point-stabilization", "--out",
                         str(tmp_path / "o"), "--duration", "0.02"], cwd=ROOT, capture_output=True, text=True,
                        env=env)
     assert r.returncode == 1, r.stderr

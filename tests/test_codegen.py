@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from derive.codegen import c99, casadi_backend, generate
-from derive.codegen import verify
-from derive.codegen.kernels import build_kernels, lower
-from derive.codegen.printing import c_code
-from formats.model_file import load
+from qrm_toolchain.derive.codegen import c99, casadi_backend, generate
+from qrm_toolchain.derive.codegen import verify
+from qrm_toolchain.derive.codegen.kernels import build_kernels, lower
+from qrm_toolchain.derive.codegen.printing import c_code
+from qrm_toolchain.formats.model_file import load
 
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated"

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from derive.codegen import generate as G
-from formats import model_file as MF
+from qrm_toolchain.derive.codegen import generate as G
+from qrm_toolchain.formats import model_file as MF
 
 ROOT = Path(__file__).resolve().parent.parent
 TEXT = MF.DEFAULT_MODEL.read_text()
@@ -54,7 +54,7 @@ def _toml_string(s: str) -> str:
 def test_the_issues_exploit_is_refused_and_runs_nothing(tmp_path, monkeypatch):
     """load_model(backend='casadi') on a model named to break out of a docstring: one
     line, and no command ran (no file 'pwned' anywhere it could have been made)."""
-    import runtime
+    from qrm_toolchain import runtime
     path = tmp_path / "m.toml"
     path.write_text(TEXT.replace('name = "paper"', f"name = {_toml_string(PWN)}"))
     monkeypatch.chdir(tmp_path)
@@ -133,7 +133,7 @@ def test_generated_c_with_a_hostile_name_compiles_and_keeps_it(hostile_set, tmp_
     for f in (out / "c").iterdir():          # what the compiler sees outside the comments
         code = re.sub(r'/\*.*?\*/|"(?:\\.|[^"\\\n])*"', " ", f.read_text(), flags=re.S)   # and strings
         assert "#error" not in code and "pwned" not in code and "c-comment" not in code, f.name
-    from runtime import _cache
+    from qrm_toolchain.runtime import _cache
     monkeypatch.setenv("QRM_CACHE_DIR", str(tmp_path / "cache"))
     ext = _cache.extension_path(_cache.build(out / "c"))
     code = ("import importlib.util, ast, sys; s = importlib.util.spec_from_file_location('qrm_ext', sys.argv[1]); "

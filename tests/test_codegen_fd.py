@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from derive.codegen import verify
-from derive.codegen.structured import Leaves, block_solve
-from runtime import _cache
+from qrm_toolchain.derive.codegen import verify
+from qrm_toolchain.derive.codegen.structured import Leaves, block_solve
+from qrm_toolchain.runtime import _cache
 
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated"

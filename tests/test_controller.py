@@ -5,10 +5,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from runtime import controller as C
-from runtime.system import system
-from runtime.missions import MissionError, parse
-from runtime.references import Waypoints, min_jerk_blend
+from qrm_toolchain.runtime import controller as C
+from qrm_toolchain.runtime.system import system
+from qrm_toolchain.runtime.missions import MissionError, parse
+from qrm_toolchain.runtime.references import Waypoints, min_jerk_blend
 
 S = system()
 P = S.default_params

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from sympy import QQ
 
-from derive import lemmas as L
-from derive.algebra import exact
-from derive.kinematics import hat, vee
-from derive.pipeline import derive_file
+from qrm_toolchain.derive import lemmas as L
+from qrm_toolchain.derive.algebra import exact
+from qrm_toolchain.derive.kinematics import hat, vee
+from qrm_toolchain.derive.pipeline import derive_file
 
 # The exact ring of the paper's chain (two joints, one link): the one derive_file() uses.
 A = exact(("theta1", "theta2"), 1)

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from formats.model_file import load, parse
+from qrm_toolchain.formats.model_file import load, parse
 from mujoco_model import MujocoQRM, build_mjcf, perm
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -230,7 +230,7 @@ def test_reference_has_teeth():
 # --- the cross-check against the generated code ------------------------------------------
 
 def _load_model_takes_model() -> bool:
-    import runtime
+    from qrm_toolchain import runtime
     try:
         return "model" in inspect.signature(runtime.load_model).parameters
     except (TypeError, ValueError):
@@ -242,7 +242,7 @@ def _load_model_takes_model() -> bool:
                            "the n-joint generated code has not landed")
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_generated_code_agrees_with_mujoco(name):
-    import runtime
+    from qrm_toolchain import runtime
     path = ROOT / "models" / f"{name}.toml"
     _, plant = example(name)
     rt = runtime.load_model(model=path)

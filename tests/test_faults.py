@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import runtime
-from runtime import _fs, missions, sweep
-from runtime.__main__ import main
-from runtime.simulation import simulate
+from qrm_toolchain import runtime
+from qrm_toolchain.runtime import _fs, missions, sweep
+from qrm_toolchain.runtime.__main__ import main
+from qrm_toolchain.runtime.simulation import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 PS = missions.load("point-stabilization")
@@ -77,7 +77,7 @@ def test_interrupted_save_leaves_the_previous_run_whole(tmp_path, monkeypatch):
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
-    monkeypatch.setattr("runtime._fs.write_json", interrupted)
+    monkeypatch.setattr("qrm_toolchain.runtime._fs.write_json", interrupted)
     with pytest.raises(KeyboardInterrupt):
         second.save(tmp_path, figures=True)
     after = {p.relative_to(tmp_path): p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
@@ -95,7 +95,7 @@ def test_a_run_saved_without_figures_removes_the_stale_ones(tmp_path):
 
 
 def _cli(args, preexec_fn=None, timeout=120):
-    return subprocess.run([sys.executable, "-m", "runtime", *args], cwd=ROOT, env=ENV, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "qrm_toolchain.runtime", *args], cwd=ROOT, env=ENV, capture_output=True,
                           text=True, preexec_fn=preexec_fn, timeout=timeout)
 
 
@@ -115,7 +115,7 @@ def test_full_disk_exits_1_with_one_line_and_leaves_nothing(tmp_path):
 
 def test_sigint_during_a_run_exits_130_with_one_line(tmp_path):
     simulate(PS, duration=0.02)                        # compiled
-    p = subprocess.Popen([sys.executable, "-m", "runtime", "simulate", "point-stabilization", "--out",
+    p = subprocess.Popen([sys.executable, "-m", "qrm_toolchain.runtime", "simulate", "point-stabilization", "--out",
                           str(tmp_path / "o"), "--duration", "400"], cwd=ROOT, env=ENV, text=True,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     time.sleep(3.0)
@@ -147,7 +147,7 @@ def test_ctrl_c_stops_a_million_run_sweep_within_2_s_and_keeps_the_finished_runs
     spec.write_text((sweep.SWEEP_DIR / "smoke.toml").read_text().replace("runs = 2", "runs = 1000000")
                     .replace("duration = 2.0", "duration = 0.2"))
     out = tmp_path / "o"
-    p = subprocess.Popen([sys.executable, "-m", "runtime", "sweep", str(spec), "--out", str(out)], cwd=ROOT,
+    p = subprocess.Popen([sys.executable, "-m", "qrm_toolchain.runtime", "sweep", str(spec), "--out", str(out)], cwd=ROOT,
                          env=ENV, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     deadline = time.time() + 60
     while time.time() < deadline and not ((out / "runs.csv").exists() and

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from derive.codegen import generate
+from qrm_toolchain.derive.codegen import generate
 
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated"
@@ -18,7 +18,7 @@ SEEDS = ("0", "4242")
 
 def _render(out: Path, seed: str) -> subprocess.Popen:
     env = dict(os.environ, PYTHONHASHSEED=seed, PYTHONPATH=str(ROOT))
-    return subprocess.Popen([sys.executable, "-m", "derive", "generate", "--out", str(out)],
+    return subprocess.Popen([sys.executable, "-m", "qrm_toolchain.derive", "generate", "--out", str(out)],
                             cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

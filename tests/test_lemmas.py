@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from derive import algebra as AL
-from derive import lemmas as L
-from derive.lagrangian import coriolis
-from derive.pipeline import default_technique, derive
-from formats.model_file import load
+from qrm_toolchain.derive import algebra as AL
+from qrm_toolchain.derive import lemmas as L
+from qrm_toolchain.derive.lagrangian import coriolis
+from qrm_toolchain.derive.pipeline import default_technique, derive
+from qrm_toolchain.formats.model_file import load
 
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = ["name", "statement", "paper_ref", "status", "technique", "seconds", "parameters",
@@ -102,7 +102,7 @@ def field(models):
 @pytest.fixture(scope="module")
 def check_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("lemmas")
-    proc = subprocess.run([sys.executable, "-m", "derive", "check", "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "qrm_toolchain.derive", "check", "--out", str(out)],
                           cwd=ROOT, capture_output=True, text=True, timeout=120)
     return proc, out
 
@@ -169,7 +169,7 @@ def test_randomised_on_a_three_joint_chain(three, three_path, tmp_path):
     is not paper-only is PROVED with its bound, the paper-only ones are SKIPPED."""
     assert L.paper_chain(three) is not None and L.paper_chain(load()) is None
     assert default_technique(three) == "randomised" and default_technique(load()) == "exact"
-    proc = subprocess.run([sys.executable, "-m", "derive", "check", "--model", str(three_path),
+    proc = subprocess.run([sys.executable, "-m", "qrm_toolchain.derive", "check", "--model", str(three_path),
                            "--technique", "randomised", "--out", str(tmp_path)],
                           cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr

@@ -10,11 +10,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from formats import model_file
-from runtime import controller as C
-from runtime import missions
-from runtime.simulation import simulate
-from runtime.sweep import Success, crash_reason, run_metrics
+from qrm_toolchain.formats import model_file
+from qrm_toolchain.runtime import controller as C
+from qrm_toolchain.runtime import missions
+from qrm_toolchain.runtime.simulation import simulate
+from qrm_toolchain.runtime.sweep import Success, crash_reason, run_metrics
 
 PP = missions.load("pick-and-place")
 PS = missions.load("point-stabilization")

@@ -10,8 +10,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from derive.algebra import algebra_for
-from formats.model_file import (DEFAULT_MODEL, MAX_JOINTS, PARAM_NAMES, ModelFileError, load,
+from qrm_toolchain.derive.algebra import algebra_for
+from qrm_toolchain.formats.model_file import (DEFAULT_MODEL, MAX_JOINTS, PARAM_NAMES, ModelFileError, load,
                                 param_names, parse, with_parameters)
 
 TEXT = DEFAULT_MODEL.read_text()

@@ -19,8 +19,8 @@ import pytest
 import sympy as sp
 
 import lambdified as L
-from derive.pipeline import derive
-from formats.model_file import DEFAULT_MODEL, PARAM_NAMES, load, parse, with_parameters
+from qrm_toolchain.derive.pipeline import derive
+from qrm_toolchain.formats.model_file import DEFAULT_MODEL, PARAM_NAMES, load, parse, with_parameters
 from mujoco_model import MujocoQRM
 
 TOL = 1e-9

@@ -6,23 +6,25 @@ from __future__ import annotations
 import re
 from dataclasses import replace
 
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pytest
 
-from runtime import missions, physics
-from runtime.missions import MissionError
-from runtime.simulation import simulate
-from runtime.system import system
+from qrm_toolchain.runtime import missions, physics
+from qrm_toolchain.runtime.missions import MissionError
+from qrm_toolchain.runtime.simulation import simulate
+from qrm_toolchain.runtime.system import system
 
-ROOT = missions.ROOT
+ROOT = Path(__file__).resolve().parent.parent
 MP = 0.2
 
 
 def _merged_model(tmp_path, mp):
     """models/paper.toml with the point mass mp at the end effector merged into the link:
     mass m1 + mp, CoM the mass-weighted mean, inertia by the parallel-axis rule."""
-    from formats.model_file import load
+    from qrm_toolchain.formats.model_file import load
     M = load()
     link, ee = M.joints[-1].link, np.array(M.end_effector)
     c1, I1, m1 = np.array(link.com), np.array(link.inertia), link.mass

@@ -10,11 +10,11 @@ import math
 import numpy as np
 import pytest
 
-from runtime import closed_loop as cl
-from runtime import missions, physics, sweep
-from runtime.missions import MissionError
-from runtime.simulation import closed_loop_for, resolve_params, simulate, state_names
-from runtime.system import system
+from qrm_toolchain.runtime import closed_loop as cl
+from qrm_toolchain.runtime import missions, physics, sweep
+from qrm_toolchain.runtime.missions import MissionError
+from qrm_toolchain.runtime.simulation import closed_loop_for, resolve_params, simulate, state_names
+from qrm_toolchain.runtime.system import system
 
 PS = missions.load("point-stabilization")
 S = system()

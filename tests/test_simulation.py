@@ -7,11 +7,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from runtime import closed_loop as cl
-from runtime import missions
-from runtime.__main__ import main
-from runtime.simulation import initial_state, resolve_params, simulate
-from runtime.system import system
+from qrm_toolchain.runtime import closed_loop as cl
+from qrm_toolchain.runtime import missions
+from qrm_toolchain.runtime.__main__ import main
+from qrm_toolchain.runtime.simulation import initial_state, resolve_params, simulate
+from qrm_toolchain.runtime.system import system
 
 S = system()
 
@@ -129,7 +129,7 @@ def test_cached_rows_follow_the_controller_parameters_and_the_mission_file(tmp_p
     """The memoized reference / Algorithm-1 rows and mission files never serve stale
     data: other controller parameters, or a rewritten mission file, change the result;
     a repeated run gives the same bits, and the earlier result's arrays are untouched."""
-    from runtime import simulation as sim
+    from qrm_toolchain.runtime import simulation as sim
     a = simulate(PS, duration=0.3)
     keep = {k: np.array(v, copy=True) for k, v in a.arrays.items()}
     b = simulate(PS, duration=0.3, controller_params={"m1": 0.9 * resolve_params(None)[1]["m1"]})
@@ -258,7 +258,7 @@ def test_logged_attitude_reference_derivatives_match_numerical_derivatives():
 
 
 def test_settling_time_and_observer_rate_on_synthetic_series():
-    from runtime.simulation import last_time_outside, observer_rate
+    from qrm_toolchain.runtime.simulation import last_time_outside, observer_rate
     t = np.arange(1001) * 0.01                       # 0..10 s
     # An exact exponential: the fitted rate is its rate.
     assert observer_rate(t, 3.0 * np.exp(-4.0 * t)) == pytest.approx(4.0, rel=1e-9)

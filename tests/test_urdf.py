@@ -26,8 +26,8 @@ import numpy as np
 import pytest
 import yourdfpy
 
-from derive.urdf import UrdfError, main as urdf_main, urdf_to_model_toml
-from formats.model_file import parse
+from qrm_toolchain.derive.urdf import UrdfError, main as urdf_main, urdf_to_model_toml
+from qrm_toolchain.formats.model_file import parse
 from mujoco_model import MujocoQRM
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -305,7 +305,7 @@ def test_names_become_identifiers(tmp_path):
 # --- the command line ----------------------------------------------------------------
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "derive", "from-urdf", *map(str, args)], cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "qrm_toolchain.derive", "from-urdf", *map(str, args)], cwd=ROOT,
                           capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
 
 

@@ -12,13 +12,14 @@ import jinja2
 
 import json
 
-from formats.model_file import DEFAULT_MODEL, load
+from qrm_toolchain.formats.model_file import DEFAULT_MODEL, load
+from qrm_toolchain.resources import data_dir, relative_data_path
+
 from . import c99, casadi_backend, verify
 from .kernels import Layout, build_kernels, lower
 
-ROOT = Path(__file__).resolve().parents[2]
-TEMPLATES = ROOT / "templates"
-GENERATED = ROOT / "generated"
+TEMPLATES = data_dir("templates")
+GENERATED = data_dir("generated")
 BACKENDS = (c99, casadi_backend)
 # Sub-directories of generated/ owned by the generator: extra files there are stale.
 OWNED = ("c", "casadi")
@@ -99,12 +100,8 @@ def environment() -> jinja2.Environment:
 
 
 def _display_path(path: str) -> str:
-    """The model file as written in banners: repo-relative when inside the repo."""
-    p = Path(path).resolve()
-    try:
-        return p.relative_to(ROOT).as_posix()
-    except ValueError:
-        return p.as_posix()
+    """The model file as written in banners: 'models/NAME.toml' for a shipped model."""
+    return relative_data_path(Path(path)) or Path(path).resolve().as_posix()
 
 
 def banner(template: str, model, comment) -> str:
@@ -112,7 +109,7 @@ def banner(template: str, model, comment) -> str:
     first, mid, last = comment
     escape = py_comment if first == "#" else (lambda t: c_comment(py_comment(t)))   # one line each
     lines = [f"GENERATED FILE -- DO NOT EDIT. Rendered from templates/{template}",
-             "by `python -m derive generate` (regenerate: `make derive`).",
+             "by `qrm derive generate` (regenerate: `make derive`).",
              f"Model file: {escape(_display_path(model.source))}",
              f"Model sha256: {escape(model.digest)}"]
     if first == "#":
@@ -146,7 +143,7 @@ def render_all(model_path=None) -> dict[str, str]:
         for template, out in backend.TEMPLATES.items():
             text = env.get_template(template).render(**ctx)
             files[out] = banner(template, model, backend.COMMENT) + text
-    files[LAYOUT] = json.dumps({"generated": "by `python -m derive generate`, do not edit",
+    files[LAYOUT] = json.dumps({"generated": "by `qrm derive generate`, do not edit",
                                 "model_file": _display_path(model.source),
                                 "model_sha256": model.digest, **layout.as_dict(),
                                 "geometry": model.geometry}, indent=2) + "\n"

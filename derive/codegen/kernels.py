@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from formats.model_file import mass_names
+from qrm_toolchain.formats.model_file import mass_names
 
 from .structured import forms
 

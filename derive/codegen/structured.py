@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from formats.model_file import INERTIA_KEYS
+from qrm_toolchain.formats.model_file import INERTIA_KEYS
 
 from ..algebra import exact
 from ..kinematics import euler_zyx

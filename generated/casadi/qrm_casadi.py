@@ -1,5 +1,5 @@
 # GENERATED FILE -- DO NOT EDIT. Rendered from templates/casadi/qrm_casadi.py.jinja
-# by `python -m derive generate` (regenerate: `make derive`).
+# by `qrm derive generate` (regenerate: `make derive`).
 # Model file: models/paper.toml
 # Model sha256: 96d3bb4c20275bfbe6fd0183ab14cbfbca773825bc94b4c54aaaa7c0a3105609
 """CasADi SX Functions of the aerial manipulator model 'paper'.

@@ -1,0 +1,1 @@
+"""Package data: examples (read through qrm_toolchain.resources)."""

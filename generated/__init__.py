@@ -1,0 +1,1 @@
+"""Package data: the generated set of the default model (written by `qrm derive generate`)."""

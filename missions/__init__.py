@@ -1,0 +1,1 @@
+"""Package data: missions (read through qrm_toolchain.resources)."""

@@ -1,0 +1,1 @@
+"""Package data: models (read through qrm_toolchain.resources)."""

@@ -1,0 +1,1 @@
+"""Package data: sweeps (read through qrm_toolchain.resources)."""

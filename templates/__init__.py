@@ -1,0 +1,1 @@
+"""Package data: templates (read through qrm_toolchain.resources)."""
