@@ -605,18 +605,27 @@ def _write_atomic(path: Path, text: str):
         raise
 
 
-def main(model=None, out=None, technique=None) -> int:
-    """Derive the model, prove every lemma, write <out or generated/>/lemmas.json."""
+def main(model=None, out=None, technique=None, progress=False) -> int:
+    """Derive the model, prove every lemma, write <out or generated/>/lemmas.json
+    (a progress bar over the derivation and the lemmas on a terminal, if asked)."""
+    from qrm_toolchain._progress import bar
     from qrm_toolchain.formats.model_file import load
     from .pipeline import default_technique
     t0 = time.perf_counter()
     mdl = load(model)
     technique = technique or default_technique(mdl)
-    points = Points(mdl, technique)
-    points[0]
+    with bar(1 + len(LEMMAS), f"check {mdl.name}", "step", requested=progress) as b:
+        b.set_postfix_str("deriving")
+        points = Points(mdl, technique)
+        points[0]
+        b.update()
+        records = []
+        for lem in LEMMAS:
+            b.set_postfix_str(lem.__name__)
+            records.append(lem(points))
+            b.update()
     print(f"derived {mdl.name} ({len(mdl.joints)} joints, {technique}) in "
-          f"{time.perf_counter() - t0:.3f} s")
-    records = [lem(points) for lem in LEMMAS]
+          f"{time.perf_counter() - t0 - sum(r.seconds for r in records):.3f} s")
     width = max(len(r.name) for r in records)
     for r in records:
         print(f"{r.name:<{width}}  {r.status}  {r.technique}  {r.seconds:.3f} s")

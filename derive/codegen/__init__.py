@@ -7,7 +7,7 @@ that ``derive.codegen.params`` stays importable from runtime/.
 from __future__ import annotations
 
 
-def main(model=None, out=None, if_stale=False) -> int:
-    """``python -m derive generate``: render every backend into ``out`` (default generated/)."""
+def main(model=None, out=None, if_stale=False, progress=False) -> int:
+    """``qrm derive generate``: render every backend into ``out`` (default generated/)."""
     from .generate import main as _main
-    return _main(model=model, out=out, if_stale=if_stale)
+    return _main(model=model, out=out, if_stale=if_stale, progress=progress)

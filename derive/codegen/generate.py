@@ -230,10 +230,15 @@ def diff(expected: dict[str, str], actual: dict[str, str]) -> str:
     return "".join(chunks)
 
 
-def main(model=None, out=None, if_stale=False) -> int:
+def main(model=None, out=None, if_stale=False, progress=False) -> int:
+    """Render the model's generated set into ``out`` (default: the package's generated/);
+    on a terminal, if asked, a bar while it derives, verifies and renders."""
+    from qrm_toolchain._progress import bar
     t0 = time.perf_counter()
     out = Path(out) if out else GENERATED
-    files = render_all(model or DEFAULT_MODEL)
+    with bar(0, "generate", requested=progress) as b:          # stages of unknown length
+        b.set_postfix_str("deriving, verifying every kernel, rendering")
+        files = render_all(model or DEFAULT_MODEL)
     current = existing_files(out)
     changed = [n for n, text in files.items() if current.get(n) != text]
     extra = [n for n in current if n not in files]

@@ -1,0 +1,122 @@
+"""The derive commands: ``qrm derive check|generate|from-urdf`` (also ``python -m
+qrm_toolchain.derive``).
+
+check      prove the model's lemmas (derive.lemmas), one line each, write lemmas.json
+           (generated/ or --out), exit 1 if any fails.
+generate   render templates/ into generated/ or --out DIR (derive.codegen).
+from-urdf  convert a URDF into a model file (derive.urdf).
+
+Every failure is one line on stderr: exit 2 for bad input (a model file, a URDF), 1 for
+a failure of the run or the system (a lemma, a full disk), 130 on SIGINT.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+from qrm_toolchain.formats.model_file import ModelFileError
+
+PROG = "qrm derive"
+
+
+def add_commands(sub) -> None:
+    """The derive subcommands on an argparse subparsers object."""
+    common = dict(formatter_class=argparse.RawDescriptionHelpFormatter)
+    c = sub.add_parser("check", help="prove the model's lemmas symbolically, write lemmas.json",
+                       description="Derive the model with symbolic masses, inertias and lengths and prove "
+                                   "each structural lemma (docs/verification.md); one line per lemma; "
+                                   "exit 1 if any fails.", **common)
+    g = sub.add_parser("generate", help="derive the model and write its generated set (C, CasADi, layout)",
+                       description="Derive the model, check every kernel against the derivation, and "
+                                   "render templates/ into the generated set (generated/ by default).",
+                       **common)
+    for p, what in ((c, "lemmas.json"), (g, "the generated set")):
+        p.add_argument("--model", default=None, metavar="FILE",
+                       help="model file (default: the shipped models/paper.toml)")
+        p.add_argument("--out", default=None, metavar="DIR",
+                       help=f"directory for {what} (default: the package's generated/)")
+        p.add_argument("--no-progress", action="store_true",
+                       help="no progress bar (one is drawn on a terminal only)")
+    c.add_argument("--technique", choices=("exact", "randomised"), default=None,
+                   help="exact normal form or the randomised identity test (default: exact up to 2 joints)")
+    g.add_argument("--if-stale", action="store_true",
+                   help="only rewrite the files that differ from a fresh render")
+    u = sub.add_parser("from-urdf", help="convert a URDF (root link: the quadrotor) into a model file",
+                       description="Read a URDF with yourdfpy and write the equivalent model file "
+                                   "(docs/model-file.md, 'From a URDF').", **common)
+    u.add_argument("urdf", help="the URDF file (its root link is the quadrotor body)")
+    u.add_argument("--end-effector", required=True, metavar="LINK",
+                   help="the link whose frame origin is the end effector")
+    u.add_argument("--out", required=True, metavar="MODEL.toml", help="model file to write")
+    u.add_argument("--name", default=None, help="model name (default: the URDF robot name)")
+    u.add_argument("--actuators", default=None, metavar="FILE",
+                   help="TOML file whose [actuators] table to copy (default: paper.toml's placeholders)")
+
+
+def run(args) -> int:
+    """Run one parsed derive command; every failure becomes one line and a status."""
+    try:
+        return _run(args)
+    except BrokenPipeError:
+        raise                         # the caller exits quietly
+    except KeyboardInterrupt:
+        print(f"{PROG}: error: interrupted (SIGINT); nothing half-written is left", file=sys.stderr)
+        return 130
+    except MemoryError:
+        print(f"{PROG}: error: out of memory", file=sys.stderr)
+        return 1
+    except OSError as e:
+        where = f": {e.filename!r}" if getattr(e, "filename", None) else ""
+        print(f"{PROG}: error: cannot complete ({e.strerror or e}{where}); nothing half-written is left",
+              file=sys.stderr)
+        return 1
+    except Exception as e:            # noqa: BLE001 -- an internal error is one line too
+        if os.environ.get("QRM_DEBUG"):
+            raise
+        print(f"{PROG}: error: internal error ({type(e).__name__}: {' '.join(str(e).split())}); "
+              "QRM_DEBUG=1 shows the traceback", file=sys.stderr)
+        return 1
+
+
+def _run(args) -> int:
+    try:
+        if args.cmd == "from-urdf":
+            from .urdf import main as from_urdf
+            return from_urdf(args.urdf, args.end_effector, args.out, name=args.name,
+                             actuators=args.actuators)
+        if args.cmd == "check":
+            from .lemmas import main as check
+            return check(model=args.model, out=args.out, technique=args.technique,
+                         progress=not args.no_progress)
+        from .codegen import main as generate
+        return generate(model=args.model, out=args.out, if_stale=args.if_stale,
+                        progress=not args.no_progress)
+    except ModuleNotFoundError as e:
+        if e.name in ("sympy", "jinja2", "yourdfpy"):
+            print(f"{PROG}: error: {e.name} is not installed: the derivation needs the [derive] extra "
+                  "(pip install 'qrm-toolchain[derive]')", file=sys.stderr)
+            return 2
+        raise
+    except ModelFileError as e:
+        print(f"{PROG}: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    except _urdf_error() as e:
+        print(f"{PROG}: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+
+
+def _urdf_error():
+    try:
+        from .urdf import UrdfError
+    except ModuleNotFoundError:       # yourdfpy or sympy missing: nothing can raise it
+        return ()
+    return UrdfError
+
+
+def main(argv=None) -> int:
+    """``python -m qrm_toolchain.derive``: the same commands as ``qrm derive``."""
+    from qrm_toolchain._pipes import run_guarded
+    ap = argparse.ArgumentParser(prog="python -m qrm_toolchain.derive", description=__doc__.splitlines()[0])
+    add_commands(ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND"))
+    return run_guarded(lambda: run(ap.parse_args(argv)))
