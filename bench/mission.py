@@ -1,5 +1,5 @@
 """Mission 1 (point stabilization) through the compiled closed loop vs the natural
-alternative, measured in the same run: MuJoCo (tests/mujoco_model.py) as the plant,
+alternative, measured in the same run: MuJoCo (runtime/mjcf.py, tests/mujoco_plant.py) as the plant,
 stepped from Python, with the same controller evaluated per RK4 stage from Python
 (the same CasADi closed-loop graph, called through CasADi's VM) and the same step.
 
@@ -42,7 +42,7 @@ def _controller_function(S, mission, actuators):
 
 def mujoco_loop(mission, duration, pp, actuators, h):
     """RK4 at step h with MuJoCo's mj_forward as the plant and the controller per stage, in Python."""
-    from mujoco_model import MujocoQRM
+    from mujoco_plant import MujocoQRM
     S = system()
     if mission.plant != "coupled":
         raise ValueError(f"bench/mission.py: plant {mission.plant!r}: the MuJoCo loop integrates [q, q']")

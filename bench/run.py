@@ -14,7 +14,7 @@ measured in the same run, with the targets (paper: forward_dynamics >= 10x aba, 
 >= 5x crba + NLE; six_joint: forward_dynamics >= 3x aba).
 
 The Pinocchio model is built from the model file (formats.model_file) with the conventions
-of tests/mujoco_model.py build_mjcf: the base is prismatic x, y, z then revolute z, y, x
+of runtime/mjcf.py (mjcf_xml): the base is prismatic x, y, z then revolute z, y, x
 (R0 = Rz Ry Rx), or equivalently one translation joint and one spherical-ZYX joint, with the
 quadrotor (m0, I0) on the last; then each arm joint k on joint k-1, placed at its origin
 (joint 0: the mount), a revolute about its axis -- RevoluteUnaligned, or RX/RY/RZ when the
@@ -46,6 +46,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))   # helpers; the package is imported as installed
+
+from qrm_toolchain.runtime.mjcf import mjcf_xml, perm  # after sys.path: numpy only, light
+
 BENCH, GENERATED, BUILD = ROOT / "bench", ROOT / "generated", ROOT / "build" / "bench"
 MODELS = ROOT / "models"
 C_FLAGS = ["-std=c99", "-O3", "-march=native", "-ffp-contract=fast"]   # = runtime/_cache.py CFLAGS
@@ -71,12 +74,8 @@ M_TOL = 1e-10                   # |M_pin - M| the comparison needs (absolute, SI
 DYN_TOL = 1e-9                  # bias and forward dynamics, relative to their scale
 
 
-def perm(nq: int) -> np.ndarray:
-    """MuJoCo's and Pinocchio's order [x y z yaw pitch roll th..] vs ours [x y z roll pitch yaw th..]
-    (an involution: ours[i] = theirs[perm[i]] and theirs[i] = ours[perm[i]])."""
-    return np.array([0, 1, 2, 5, 4, 3, *range(6, nq)])
-
-
+# MuJoCo's and Pinocchio's order [x y z yaw pitch roll th..] vs ours [x y z roll pitch yaw th..]
+# is runtime.mjcf.perm (an involution); PERM is the paper's (nq = 8).
 PERM = perm(8)
 
 
@@ -168,7 +167,7 @@ def _universal_pair(m, k) -> bool:
 def pinocchio_description(m, base: str, arm: str) -> tuple[str, np.ndarray]:
     """(the description bench/pinocchio_bench.cpp reads, the coordinate signs in Pinocchio's
     order) of the model file ``m`` (formats.model_file.Model) with the given structure.
-    Conventions of tests/mujoco_model.py build_mjcf: joint k's frame is F_{k-1}
+    Conventions of runtime/mjcf.py (mjcf_xml): joint k's frame is F_{k-1}
     Trans(origin_k) Rot(axis_k, theta_k) (origin_0 = the mount), the link's CoM and inertia
     about the CoM are in F_k.  A joint about -e_i is RX/RY/RZ on -theta (sign -1); a
     universal joint (arm "Universal") replaces a pair of _universal_pair at origin_k +
@@ -282,10 +281,9 @@ def per_call_us(fn, *args, number=2000) -> float:
 def bench_mujoco(params, q, qd, tau):
     try:
         import mujoco
-        from mujoco_model import build_mjcf
     except ImportError as e:
         return None, str(e)
-    m = mujoco.MjModel.from_xml_string(build_mjcf(params=params))
+    m = mujoco.MjModel.from_xml_string(mjcf_xml(params=params))
     d = mujoco.MjData(m)
     d.qpos[:], d.qvel[:], d.qfrc_applied[:] = q[PERM], qd[PERM], tau[PERM]
     return per_call_us(mujoco.mj_forward, m, d, number=5000) * 1e3, None

@@ -286,11 +286,10 @@ def test_runtime_never_imports_sympy():
                    env=dict(os.environ, PYTHONPATH=""))
 
 
-@pytest.mark.skipif(not (ROOT / "tests" / "mujoco_model.py").exists(), reason="tests/mujoco_model.py not there")
 def test_runtime_matches_mujoco(models):
     """One cross-check of load_model() against MuJoCo's CRBA/RNEA (the full comparison,
     tests/test_mujoco.py, is against the lambdified derivation)."""
-    from mujoco_model import MujocoQRM
+    from mujoco_plant import MujocoQRM
     mj = MujocoQRM(params=OVERRIDES)
     m = models["c"]
     for q, qd, tau in zip(*_states(2)):

@@ -1,6 +1,6 @@
 """The example model files (models/*.toml) in MuJoCo, for any chain of the format.
 
-1. tests/mujoco_model.py's MJCF of an n-joint model against an independent numpy
+1. The product's MJCF (runtime/mjcf.py) of an n-joint model against an independent numpy
    reference written here (the format's forward kinematics, frames
    F_k = F_{k-1} Trans(origin_k) Rot(axis_k, theta_k), Rodrigues): M as
    sum_b m_b Jv_b^T Jv_b + Jw_b^T I_b Jw_b with the Jacobians by complex-step
@@ -28,7 +28,8 @@ import numpy as np
 import pytest
 
 from qrm_toolchain.formats.model_file import load, parse
-from mujoco_model import MujocoQRM, build_mjcf, perm
+from mujoco_plant import MujocoQRM
+from qrm_toolchain.runtime.mjcf import mjcf_xml, perm
 
 ROOT = Path(__file__).resolve().parent.parent
 MODEL_FILES = sorted((ROOT / "models").glob("*.toml"))
@@ -169,8 +170,8 @@ def test_permutation_is_an_involution():
 def test_mjcf_is_exact_and_reproducible():
     """repr floats: the MJCF carries the file's doubles bit for bit."""
     model, _ = example("six_joint")
-    text = build_mjcf(model)
-    assert text == build_mjcf(model)
+    text = mjcf_xml(model)
+    assert text == mjcf_xml(model)
     assert 'fullinertia="0.0012 0.0014 0.0005 -0.0001 0.0002 0.0001"' in text
     assert text.count("<body ") == 1 + len(model.links)
 
@@ -179,7 +180,7 @@ def test_trailing_massless_joint_is_rejected():
     data = tomllib.loads((ROOT / "models" / "three_joint.toml").read_text())
     data["arm"]["joints"].append({"name": "spin", "axis": [0.0, 0.0, 1.0]})
     with pytest.raises(ValueError, match="spin"):
-        build_mjcf(parse(data, src="trailing"))
+        mjcf_xml(parse(data, src="trailing"))
 
 
 @pytest.mark.parametrize("name", REFERENCE_CASES)
@@ -215,8 +216,8 @@ def test_reference_has_teeth():
     x axis by 1 cm in y) is far outside the tolerance."""
     model, plant = example("six_joint")
     ref = Reference(model)
-    wrong = build_mjcf(model).replace('pos="0.0 -0.01 0.01999999999999999"', 'pos="0 0 0"')
-    assert wrong != build_mjcf(model)
+    wrong = mjcf_xml(model).replace('pos="0.0 -0.01 0.01999999999999999"', 'pos="0 0 0"')
+    assert wrong != mjcf_xml(model)
     import mujoco
     mm = mujoco.MjModel.from_xml_string(wrong)
     d = mujoco.MjData(mm)

@@ -1,5 +1,5 @@
 """The derivation (paper eq. (9): M q'' + C q' + G = tau) against MuJoCo, an
-independent rigid-body engine (tests/mujoco_model.py), at random states.
+independent rigid-body engine (the MJCF of runtime/mjcf.py, tests/mujoco_plant.py), at random states.
 
 Agreement measure, per state and per quantity:
     rel(a, b) = max|a - b| / max|b|      (b: the derivation; max over all entries)
@@ -21,7 +21,7 @@ import sympy as sp
 import lambdified as L
 from qrm_toolchain.derive.pipeline import derive
 from qrm_toolchain.formats.model_file import DEFAULT_MODEL, PARAM_NAMES, load, parse, with_parameters
-from mujoco_model import MujocoQRM
+from mujoco_plant import MujocoQRM
 
 TOL = 1e-9
 N_STATES = 1000

@@ -9,7 +9,7 @@ inequality, arbitrarily rotated).
     the CoM part and the shape part: qd^T M qd = m |eta_qm'|^2 + zeta'^T M_S zeta', with
     eta_qm' = eta0' - N(zeta) zeta' (N: the generated locked map).
   * Mdot - 2C and M_S' - 2C_S are skew (passivity of the full and the shape system).
-  * Agreement with MuJoCo (tests/mujoco_model.py, an independent engine) on M, the bias
+  * Agreement with MuJoCo (runtime/mjcf.py via tests/mujoco_plant.py, an independent engine) on M, the bias
     and the forward dynamics at random parameters, half the states with the pitch near
     +-90 deg (the Euler chart's singularity, where M is ill-conditioned).
 
@@ -177,7 +177,7 @@ def test_agrees_with_mujoco_including_pitch_near_90_deg(backend, p, x, tau):
     M and the bias entrywise (<= 1e-12, 1e-10 relative); the forward dynamics by its
     residual in MuJoCo's equation (<= 1e-13 relative) and its distance to MuJoCo's
     accelerations in units of cond(M) eps (<= 10)."""
-    from mujoco_model import MujocoQRM
+    from mujoco_plant import MujocoQRM
     q, qd = x
     tau = np.array(tau)
     model, mj = _model(backend, p), MujocoQRM(params=p)

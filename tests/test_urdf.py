@@ -8,7 +8,7 @@
       system mass, CoM, inertia tensor about the CoM and the end effector;
     - MuJoCo's URDF importer (which fuses the fixed links itself): the arm's mass
       matrix and bias forces with the base held fixed, against MuJoCo built from
-      the converted model file (tests/mujoco_model.py).
+      the converted model file (runtime/mjcf.py, tests/mujoco_plant.py).
 * Fixed-joint merging by the parallel-axis rule, against a hand computation.
 * Every unsupported element: a one-line error naming it.
 * models/lsh330.toml is a fresh conversion of models/urdf/lsh330.urdf.
@@ -28,7 +28,7 @@ import yourdfpy
 
 from qrm_toolchain.derive.urdf import UrdfError, main as urdf_main, urdf_to_model_toml
 from qrm_toolchain.formats.model_file import parse
-from mujoco_model import MujocoQRM
+from mujoco_plant import MujocoQRM
 
 ROOT = Path(__file__).resolve().parent.parent
 LSH_URDF = ROOT / "models" / "urdf" / "lsh330.urdf"
@@ -305,8 +305,9 @@ def test_names_become_identifiers(tmp_path):
 # --- the command line ----------------------------------------------------------------
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "qrm_toolchain.derive", "from-urdf", *map(str, args)], cwd=ROOT,
-                          capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    """`qrm derive from-urdf ...` (python -m qrm_toolchain is the qrm command)."""
+    return subprocess.run([sys.executable, "-m", "qrm_toolchain", "derive", "from-urdf", *map(str, args)],
+                          cwd=ROOT, capture_output=True, text=True)
 
 
 def test_cli_writes_the_file_and_says_so(tmp_path):
@@ -329,13 +330,13 @@ def test_cli_errors_are_one_line_exit_2(tmp_path):
     out = tmp_path / "model.toml"
     r = _cli(write(tmp_path, ERRORS["prismatic"][0], "ROBOT.urdf"), "--end-effector", "arm", "--out", out)
     assert r.returncode == 2 and r.stdout == ""
-    assert r.stderr == (f"error: {tmp_path / 'ROBOT.urdf'}: joint 'j' type 'prismatic': unsupported "
+    assert r.stderr == (f"qrm derive: error: {tmp_path / 'ROBOT.urdf'}: joint 'j' type 'prismatic': unsupported "
                         "(allowed: revolute, continuous, fixed)\n")
     assert not out.exists()
     r = _cli(tmp_path / "missing.urdf", "--end-effector", "arm", "--out", out)
-    assert r.returncode == 2 and r.stderr == f"error: {tmp_path / 'missing.urdf'}: no such file\n"
+    assert r.returncode == 2 and r.stderr == f"qrm derive: error: {tmp_path / 'missing.urdf'}: no such file\n"
     r = _cli(LSH_URDF, "--end-effector", "end_effector", "--out", tmp_path / "no" / "dir.toml")
-    assert r.returncode == 2 and r.stderr.startswith("error: ") and r.stderr.count("\n") == 1
+    assert r.returncode == 2 and r.stderr.startswith("qrm derive: error: ") and r.stderr.count("\n") == 1
 
 
 def test_actuators_file(tmp_path):
