@@ -1,15 +1,14 @@
-"""python -m runtime simulate MISSION --out DIR [--model FILE|DIR] [--duration S] [--dt S] [--method rk4|etd4]
-                                  [--params FILE] [--no-figures]
-python -m runtime figures DIR
-python -m runtime sweep SPEC [--out DIR] [--executor processes|threads|dask] [--workers N] [--resume]
-python -m runtime export-controller --out DIR [--model FILE|DIR] [--mission NAME] [--float32]
+"""The runtime commands: ``qrm simulate|figures|sweep|missions|model|export-mjcf|animate|
+export-controller`` (also ``python -m qrm_toolchain.runtime``; the grammar is in
+qrm_toolchain/cli.py).
 
 Exit status and stderr (docs/robustness.md, "Failure classes"):
   0    done;
   2    bad input: one line naming the field, the value and what is allowed, nothing written;
   1    a run that fails on its own (diverged: the time and the state component), or the
        system refusing (disk full, no compiler, out of memory): one line;
-  130  interrupted (SIGINT): one line; a sweep keeps its finished runs (--resume).
+  130  interrupted (SIGINT): one line; a sweep keeps its finished runs (--resume);
+  141  stdout closed (``qrm missions | head -1``): quietly.
 Never a traceback (QRM_DEBUG=1 shows one for an internal error).
 """
 from __future__ import annotations
@@ -20,7 +19,8 @@ import os
 import sys
 from pathlib import Path
 
-PROG = "python -m runtime"
+PROG = "qrm"
+DEFAULT_FPS = 30          # frames per simulated second of `qrm animate`
 
 
 class _Parser(argparse.ArgumentParser):
@@ -49,11 +49,12 @@ def _path(name):
     return parse
 
 
-def _parser():
-    p = _Parser(prog=PROG, description="Closed-loop simulations of the paper's missions.")
-    sub = p.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
-    s = sub.add_parser("simulate", help="run a mission, write DIR/<mission>.npz, .json and figures")
-    s.add_argument("mission", help="point-stabilization, pick-and-place, or a mission .toml path")
+def add_commands(sub) -> None:
+    """The runtime subcommands on an argparse subparsers object (made with parser_class=_Parser)."""
+    s = sub.add_parser("simulate", help="run a mission, write DIR/<mission>.npz, .json and figures",
+                       description="Run a mission through the compiled closed loop (the controller, the "
+                                   "observer and the plant) and log every step.")
+    s.add_argument("mission", help="a shipped mission's name (`qrm missions` lists them) or a mission .toml path")
     s.add_argument("--out", required=True, type=_path("--out"), help="output directory")
     s.add_argument("--duration", type=_seconds("--duration"), help="simulated time, s (default: the mission's)")
     s.add_argument("--dt", type=_seconds("--dt"), help="integrator step = log interval, s")
@@ -63,10 +64,14 @@ def _parser():
     s.add_argument("--params", type=_path("--params"),
                    help="model file with the plant's parameters (same chain as the model)")
     s.add_argument("--no-figures", action="store_true", help="skip the PNGs")
-    f = sub.add_parser("figures", help="re-plot DIR/figures from DIR/*.npz")
-    f.add_argument("dir", type=_path("dir"))
-    w = sub.add_parser("sweep", help="Monte Carlo robustness campaign from a sweeps/*.toml spec")
-    w.add_argument("spec", help="a sweep spec path or a name in sweeps/ (e.g. mission1-mc)")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar (one is drawn on a terminal only)")
+    f = sub.add_parser("figures", help="re-plot DIR/figures from DIR/*.npz",
+                       description="Re-plot the figures of every logged run in DIR.")
+    f.add_argument("dir", type=_path("dir"), help="a directory written by `qrm simulate --out DIR`")
+    w = sub.add_parser("sweep", help="Monte Carlo robustness campaign from a sweep spec",
+                       description="Draw the spec's runs, execute them on an executor, journal each "
+                                   "finished run in DIR/runs.csv and summarise (docs/robustness.md).")
+    w.add_argument("spec", help="a sweep spec .toml path or a shipped spec's name (e.g. mission1-mc)")
     w.add_argument("--out", type=_path("--out"), help="output directory (default out/sweeps/<spec name>)")
     w.add_argument("--executor", default="processes", choices=("processes", "threads", "dask"),
                    help="where runs execute (default: 2 local processes)")
@@ -75,14 +80,50 @@ def _parser():
     w.add_argument("--resume", action="store_true",
                    help="continue an interrupted sweep of the same spec and seed in DIR: skip the runs "
                         "DIR/runs.csv already holds")
+    _add_inspection_commands(sub)
     e = sub.add_parser("export-controller",
-                       help="write the controller alone as freestanding C99 (qrm_controller.{h,c} and its CasADi code)")
+                       help="write the controller alone as freestanding C99 (qrm_controller.{h,c} and its CasADi code)",
+                       description="Write the controller and observer of a mission as freestanding C99 "
+                                   "for a flight computer (docs/c-controller.md).")
     e.add_argument("--out", required=True, type=_path("--out"), help="output directory (created)")
     e.add_argument("--model", type=_path("--model"), help="model file or generated directory "
                    "(default: the mission's `model`, or models/paper.toml)")
     e.add_argument("--mission", default="point-stabilization",
                    help="the mission whose [controller] gains are compiled in (default point-stabilization)")
     e.add_argument("--float32", action="store_true", help="float instead of double (microcontrollers)")
+
+
+def _add_inspection_commands(sub) -> None:
+    sub.add_parser("missions", help="list the shipped missions, one line each",
+                   description="The shipped missions (name, model, duration, description); "
+                               "`qrm simulate NAME` runs one.")
+    m = sub.add_parser("model", help="summarise a model: bodies, joints, parameters, mass, hover thrust",
+                       description="Read and check a model file (or a generated directory's) and summarise it.")
+    m.add_argument("model", nargs="?", type=_path("model"), default=None,
+                   help="model file or generated directory (default: the shipped models/paper.toml)")
+    x = sub.add_parser("export-mjcf", help="write a MuJoCo model (MJCF) of the robot with visual geometry",
+                       description="Write an MJCF whose dynamics equal the generated model, with massless "
+                                   "visuals (rotor discs, link capsules, an end-effector site); view it with "
+                                   "`python -m mujoco.viewer --mjcf FILE.xml` (docs/mjcf.md).")
+    x.add_argument("model", nargs="?", type=_path("model"), default=None,
+                   help="model file or generated directory (default: the shipped models/paper.toml)")
+    x.add_argument("--out", required=True, type=_path("--out"), metavar="FILE.xml", help="the MJCF file to write")
+    a = sub.add_parser("animate", help="render a logged run as a video (.mp4) or an animated GIF",
+                       description="Render a run written by `qrm simulate --out DIR` (DIR/<mission>.npz): "
+                                   "the quadrotor, the arm, the end effector's path, the references and "
+                                   "waypoints, a time stamp (docs/visualization.md).")
+    a.add_argument("run", type=_path("run"), metavar="RUN.npz", help="a logged run")
+    a.add_argument("--out", required=True, type=_path("--out"), metavar="FILE.mp4|FILE.gif",
+                   help="the video to write (.mp4 needs the [video] extra: imageio-ffmpeg)")
+    a.add_argument("--fps", type=_count("--fps"), default=DEFAULT_FPS,
+                   help=f"frames per simulated second (default {DEFAULT_FPS})")
+    a.add_argument("--no-progress", action="store_true", help="no progress bar (one is drawn on a terminal only)")
+
+
+def _parser():
+    """``python -m qrm_toolchain.runtime``: the runtime commands without the ``qrm`` prefix."""
+    p = _Parser(prog="python -m qrm_toolchain.runtime", description="The runtime commands of qrm (see `qrm --help`).")
+    add_commands(p.add_subparsers(dest="cmd", required=True, parser_class=_Parser, metavar="COMMAND"))
     return p
 
 
@@ -145,7 +186,7 @@ def _simulate(a) -> int:
         P = prepare(a.mission, fields=fields, **kw)   # every check, before DIR is created
         mission = P.mission
         check_output_dir(a.out)                       # fail before simulating, not after
-        res = simulate(a.mission, progress=sys.stderr.isatty(), **kw)
+        res = simulate(a.mission, progress=not a.no_progress, **kw)
     except _input_errors() as e:
         _error(e)
         return 2
@@ -179,7 +220,7 @@ def _figures(a) -> int:
     from .figures import RunFileError, load_run, plot_run
     if not a.dir.is_dir() or not (runs := sorted(Path(a.dir).glob("*.npz"))):
         _error(f"dir = {str(a.dir)!r}: no <mission>.npz runs there "
-               f"(write them with `python -m runtime simulate MISSION --out DIR`)")
+               f"(write them with `qrm simulate MISSION --out DIR`)")
         return 2
     try:
         names = []
@@ -207,10 +248,8 @@ def _sweep(a) -> int:
     from .sweep import SweepInterrupted, main_sweep
     try:
         summary, paths, wall = main_sweep(a.spec, a.out, a.executor, a.workers,
-                                          progress=not a.no_progress and sys.stderr.isatty(), resume=a.resume)
+                                          progress=not a.no_progress, resume=a.resume)
     except SweepInterrupted as e:
-        if sys.stderr.isatty():
-            print(file=sys.stderr)                # end the progress line
         _error(e)
         return 130
     except _input_errors() as e:
@@ -228,20 +267,122 @@ def _sweep(a) -> int:
     return 0
 
 
+def _missions(a) -> int:
+    from . import missions
+    try:
+        rows = [missions.load(name) for name in missions.names()]   # each checked as `simulate` would
+    except _input_errors() as e:
+        _error(e)
+        return 2
+    width = max(len(m.name) for m in rows)
+    for m in rows:
+        model = Path(m.model).stem if m.model else "paper"
+        print(f"{m.name:<{width}}  {model:<12} {m.duration:6.1f} s  {m.description}")
+    return 0
+
+
+def _model(a) -> int:
+    from qrm_toolchain.formats import model_file as MF
+    try:
+        mdl = MF.load(_model_file(a.model))
+    except _input_errors() as e:
+        _error(e)
+        return 2
+    for line in model_summary(mdl):
+        print(line)
+    return 0
+
+
+def _model_file(model) -> Path | None:
+    """The model file behind a `model` argument: a file, or a generated directory's."""
+    if model is not None and Path(model).is_dir():
+        from .system import system
+        return system(model).model_file
+    return model
+
+
+def model_summary(mdl) -> list[str]:
+    """`qrm model`: the bodies, joints and parameters of a model, its mass and hover thrust."""
+    links = [j for j in mdl.joints if j.link is not None]
+    total = mdl.mass + sum(j.link.mass for j in links)
+    hover = total * mdl.gravity
+    act = mdl.actuators
+    w_hover = math.sqrt(hover / (4 * act.thrust_coefficient))
+    out = [f"model {mdl.name} ({mdl.source})",
+           f"  coordinates ({mdl.nq}): {', '.join(mdl.coordinate_names)}",
+           f"  bodies ({1 + len(links)}): quadrotor {mdl.mass:g} kg"
+           + "".join(f", link on {j.name} {j.link.mass:g} kg" for j in links)]
+    out.append(f"  joints ({len(mdl.joints)}):")
+    for j in mdl.joints:
+        carried = f"link {j.link.mass:g} kg, CoM {list(j.link.com)} m" if j.link else "massless frame"
+        out.append(f"    {j.name:<12} axis {list(j.axis)}, origin {list(j.origin)} m, {carried}")
+    out += [f"  end effector: {list(mdl.end_effector)} m in the last joint's frame",
+            f"  parameters ({len(mdl.param_names)}): {', '.join(mdl.param_names)}",
+            f"  total mass: {total:g} kg; hover thrust m g = {hover:.4g} N "
+            f"({hover / 4:.4g} N per rotor, {w_hover:.4g} rad/s of {act.max_rotor_speed:g} max)"]
+    return out
+
+
+def _export_mjcf(a) -> int:
+    from .mjcf import write_mjcf
+    try:
+        path = write_mjcf(a.model, out=a.out)
+    except (*_input_errors(), ValueError) as e:
+        _error(e)
+        return 2
+    print(f"  wrote {path}")
+    print(f"  view it: python -m mujoco.viewer --mjcf {path}")
+    return 0
+
+
+def _animate(a) -> int:
+    from qrm_toolchain._progress import bar
+    from .animation import animate
+    try:
+        with bar(0, "animate", "frame", requested=not a.no_progress) as b:
+            def tick(done, total):
+                b.total = total
+                b.update(done - b.n)
+            path = animate(a.run, a.out, fps=a.fps, progress=tick)
+    except (*_input_errors(), ValueError) as e:
+        _error(e)
+        return 2
+    print(f"  wrote {path}")
+    return 0
+
+
 def _p(v) -> str:
     return "  n/a" if v is None else f"{v:.3f}"
 
 
-def main(argv=None) -> int:
-    """The CLI; every failure is one line on stderr and an exit status (module docstring)."""
+COMMANDS = ("simulate", "figures", "sweep", "missions", "model", "export-mjcf", "animate", "export-controller")
+
+
+def run(a) -> int:
+    """Run one parsed runtime command; every failure is one line and a status (module docstring)."""
     try:
-        a = _parser().parse_args(argv)
-        return {"simulate": _simulate, "figures": _figures, "sweep": _sweep,
+        return {"simulate": _simulate, "figures": _figures, "sweep": _sweep, "missions": _missions,
+                "model": _model, "export-mjcf": _export_mjcf, "animate": _animate,
                 "export-controller": _export_controller}[a.cmd](a)
+    except BrokenPipeError:
+        raise                                     # the caller exits quietly
     except BaseException:
         if os.environ.get("QRM_DEBUG"):
             raise
         return _failure(sys.exc_info()[1])
+
+
+def main(argv=None) -> int:
+    """``python -m qrm_toolchain.runtime``: the same commands as ``qrm``."""
+    from qrm_toolchain._pipes import run_guarded
+
+    def go():
+        try:
+            a = _parser().parse_args(argv)
+        except SystemExit as e:                   # argparse: its line is printed already
+            return e.code if isinstance(e.code, int) else 2
+        return run(a)
+    return run_guarded(go)
 
 
 def _failure(e: BaseException) -> int:
@@ -250,8 +391,6 @@ def _failure(e: BaseException) -> int:
     if isinstance(e, SystemExit):                 # argparse: its line is printed already
         return e.code if isinstance(e.code, int) else 2
     if isinstance(e, KeyboardInterrupt):
-        if sys.stderr.isatty():
-            print(file=sys.stderr)                # end the progress line
         _error("interrupted (SIGINT); nothing half-written is left")
         return 130
     if isinstance(e, MemoryError):

@@ -14,7 +14,6 @@ Metric definitions: docs/reproduction.md ("Metrics").
 from __future__ import annotations
 
 import json
-import sys
 import threading
 import time
 from collections import OrderedDict
@@ -26,6 +25,7 @@ import casadi as ca
 import numpy as np
 
 from qrm_toolchain.formats import model_file
+from qrm_toolchain._progress import bar, wanted
 from qrm_toolchain.formats import validation as V
 from . import _fs
 from . import closed_loop as cl
@@ -518,21 +518,20 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
         x, done_total, status = _startup(loop, m, reference, noise, x, pp, pc, n + 1, log_all)
     # The C loop cannot be interrupted: at most CHUNK_STEPS steps per call, so that Ctrl-C
     # (KeyboardInterrupt, raised between calls) takes effect within ~0.1 s of wall time.
-    chunk = min(CHUNK_STEPS, n + 1 if not progress else max(1, (n + 1) // 20))
-    while done_total < n + 1 and status == "completed":
-        k = min(chunk, n + 1 - done_total)
-        lo = rows * done_total
-        d = dist if dist.ndim == 1 else dist[lo:lo + rows * k + 1]
-        _, x, done = loop.run(x, None, d, m.dt, pp, pc, k, derived=dref[lo:lo + rows * k + 1],
-                              out=log_all[done_total:done_total + k])
-        if done < k:
-            status = _diverged(loop, x, done_total + done - 1, dref, dist, m.dt, pp, pc,
-                               (done_total + done) * m.dt)
-        done_total += done
-        if progress:
-            print(f"\r{m.name}: t = {done_total * m.dt:7.2f} / {m.duration:.2f} s", end="", file=sys.stderr, flush=True)
-    if progress:
-        print(file=sys.stderr)
+    show = wanted(bool(progress))      # a bar on a terminal only
+    chunk = min(CHUNK_STEPS, n + 1 if not show else max(1, (n + 1) // 20))
+    with bar(float(m.duration), m.name, "s", requested=show) as meter:
+        while done_total < n + 1 and status == "completed":
+            k = min(chunk, n + 1 - done_total)
+            lo = rows * done_total
+            d = dist if dist.ndim == 1 else dist[lo:lo + rows * k + 1]
+            _, x, done = loop.run(x, None, d, m.dt, pp, pc, k, derived=dref[lo:lo + rows * k + 1],
+                                  out=log_all[done_total:done_total + k])
+            if done < k:
+                status = _diverged(loop, x, done_total + done - 1, dref, dist, m.dt, pp, pc,
+                                   (done_total + done) * m.dt)
+            done_total += done
+            meter.update(min(done_total * m.dt, m.duration) - meter.n)
     log = log_all[:done_total]
     a = cl.split_log(log, S, feats)
     a["t"] = np.arange(len(log)) * m.dt

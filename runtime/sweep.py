@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from qrm_toolchain.formats import validation as V
+from qrm_toolchain._progress import bar
 from qrm_toolchain.resources import data_dir
 
 from . import _fs
@@ -47,7 +48,6 @@ CONTROLLERS = ("ndobc", "no-observer", "pd")
 EXECUTORS = ("processes", "threads", "dask")
 SWEEP_DIR = data_dir("sweeps")
 MAX_CHUNK, CHUNKS_PER_RUN = 25, 16   # tasks per submission: <= 25, >= 16 submissions
-PROGRESS_WIDTH = 30
 MAX_STEPS = limits.MAX_STEPS   # see runtime.limits: the step limit is the machine's memory
 ROW_BYTES = 1024               # a result row held while a sweep is summarized (CSV line, keys)
 # A run has crashed when the attitude leaves the region where the ZYX Euler
@@ -714,18 +714,23 @@ def execute(spec: Spec, executor, sink, *, chunk: int | None = None, skip=frozen
     """Run every task not in ``skip``, feeding each finished batch's rows to sink(rows)
     (completion order), with at most ``window`` batches submitted at a time -- so that
     Ctrl-C leaves nothing queued: on KeyboardInterrupt the submitted batches are
-    cancelled and it propagates (the caller stops the workers).  Returns the rows run."""
+    cancelled and it propagates (the caller stops the workers).  Returns the rows run.
+    progress: a bar of finished runs on a terminal (qrm_toolchain._progress)."""
     total = task_count(spec) - sum(1 for t in skip if _is_task(spec, t))
+    with bar(total, spec.name, "run", requested=progress) as meter:
+        return _execute(spec, executor, sink, total, chunk, skip, window, meter.update)
+
+
+def _execute(spec, executor, sink, total, chunk, skip, window, tick) -> int:
     chunk = chunk or max(1, min(MAX_CHUNK, total // CHUNKS_PER_RUN or 1))
     batches = _batches(spec, chunk, skip)
-    done, t0 = 0, time.perf_counter()
+    done = 0
     if executor is None:
         for b in batches:
             rows = run_chunk(spec, b)
             sink(rows)
             done += len(rows)
-            if progress:
-                _progress(done, total, time.perf_counter() - t0)
+            tick(len(rows))
         return done
     window = window or max(2, 2 * int(getattr(executor, "_max_workers", 2) or 2))
     pending = {}
@@ -745,8 +750,7 @@ def execute(spec: Spec, executor, sink, *, chunk: int | None = None, skip=frozen
                 rows = fut.result()
                 sink(rows)
                 done += len(rows)
-                if progress:
-                    _progress(done, total, time.perf_counter() - t0)
+                tick(len(rows))
                 nxt = next(batches, None)
                 if nxt is not None:
                     pending[executor.submit(run_chunk, spec, nxt)] = len(nxt)
@@ -757,8 +761,6 @@ def execute(spec: Spec, executor, sink, *, chunk: int | None = None, skip=frozen
             if not fut.cancel() and fut.done() and not fut.cancelled() and fut.exception() is None:
                 sink(fut.result())         # finished meanwhile: kept
         raise
-    if progress:
-        print(file=sys.stderr)
     return done
 
 
@@ -777,14 +779,6 @@ def run(spec: Spec, executor=None, chunk: int | None = None, progress: bool = Fa
 def row_order(spec: Spec, row: dict) -> tuple:
     names = [sc.name for sc in spec.scenarios]
     return (names.index(row["scenario"]), int(row["run"]), spec.controllers.index(row["controller"]))
-
-
-def _progress(done, total, elapsed):
-    width = PROGRESS_WIDTH
-    k = int(width * done / max(total, 1))
-    eta = elapsed / done * (total - done) if done else 0.0
-    print(f"\r[{'#' * k}{'.' * (width - k)}] {done}/{total} runs, {elapsed:5.1f} s, eta {eta:5.1f} s",
-          end="", file=sys.stderr, flush=True)
 
 
 # --------------------------------------------------------------------------- summary

@@ -1,0 +1,29 @@
+"""Progress bars for the long jobs (simulate, sweep, derive, animate): tqdm on a terminal
+only.  On a pipe or a file nothing is drawn -- the jobs' own result lines stay plain
+lines with no carriage returns -- and ``QRM_PROGRESS=0`` turns the bars off everywhere
+(a derivation run in a subprocess for the cache, say)."""
+from __future__ import annotations
+
+import os
+import sys
+
+
+def wanted(requested: bool | None = True) -> bool:
+    """Whether to draw: asked for (None: yes), stderr is a terminal, QRM_PROGRESS != 0."""
+    if requested is False or os.environ.get("QRM_PROGRESS", "1") == "0":
+        return False
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):        # a closed or replaced stderr
+        return False
+
+
+def bar(total: float, desc: str, unit: str = "it", requested: bool | None = True):
+    """A tqdm bar on stderr, or a disabled one (same methods: update, close, set_postfix_str).
+    Use as a context manager; ``leave=False``: the job's result line replaces it."""
+    from tqdm import tqdm
+    fmt = None
+    if isinstance(total, float):    # simulated seconds: "t = 12.3/20.0 s"
+        fmt = "{desc}: {percentage:3.0f}%|{bar}| t = {n:.1f}/{total:.1f} " + unit + " [{elapsed}<{remaining}]"
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=False, dynamic_ncols=True,
+                disable=not wanted(requested), bar_format=fmt, mininterval=0.2)
