@@ -1,47 +1,59 @@
 # make help: one line per target.
 PY     := .venv/bin/python
-STAMP  := .venv/.installed
+QRM    := .venv/bin/qrm
+STAMP  := .venv/.installed-dev
+RUN_STAMP := .venv/.installed-runtime
 OUT    ?= out
 
-.PHONY: help demo test derive lemmas figures bench c-example clean
+.PHONY: help demo test derive lemmas figures bench c-example wheel-check clean
 
 help:            ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
 
+# Two installs into the one .venv: the runtime alone (what `make demo` needs: numpy, casadi,
+# matplotlib, tqdm), and everything (the [dev] extra: the derivation, the tests, the references).
+$(RUN_STAMP): pyproject.toml
+	test -x $(PY) || python3 -m venv .venv
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e .
+	touch $(RUN_STAMP)
+
 $(STAMP): pyproject.toml
-	python3 -m venv .venv
+	test -x $(PY) || python3 -m venv .venv
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev]'
-	touch $(STAMP)
+	touch $(STAMP) $(RUN_STAMP)
 
-demo: $(STAMP)   ## derive if stale, run both paper missions, write $(OUT)/ with figures
-	$(PY) -m qrm_toolchain.derive generate --if-stale
-	$(PY) -m qrm_toolchain.runtime simulate point-stabilization --out $(OUT)
-	$(PY) -m qrm_toolchain.runtime simulate pick-and-place --out $(OUT)
+demo: $(RUN_STAMP)   ## run both paper missions with the checked-in generated/ (runtime only), write $(OUT)/ with figures
+	$(QRM) simulate point-stabilization --out $(OUT)
+	$(QRM) simulate pick-and-place --out $(OUT)
 
 test: $(STAMP)   ## run the test suite (CI runs this)
 	$(PY) -m pytest -q
 
 derive: $(STAMP) ## regenerate generated/ from models/paper.toml and prove the lemmas
-	$(PY) -m qrm_toolchain.derive generate
-	$(PY) -m qrm_toolchain.derive check
+	$(QRM) derive generate
+	$(QRM) derive check
 
 lemmas: $(STAMP) ## prove the paper's lemmas, write generated/lemmas.json
-	$(PY) -m qrm_toolchain.derive check
+	$(QRM) derive check
 
-figures: $(STAMP) ## re-plot $(OUT)/figures from the logged runs
-	$(PY) -m qrm_toolchain.runtime figures $(OUT)
+figures: $(RUN_STAMP) ## re-plot $(OUT)/figures from the logged runs
+	$(QRM) figures $(OUT)
 
 bench: $(STAMP)  ## speed ratios against Pinocchio, MuJoCo and CasADi, measured in one run
 	$(PY) bench/run.py
 
 c-example: $(STAMP) ## C-only mission 1: export the controller (float64, float32), build examples/c, run
-	$(PY) -m qrm_toolchain.runtime export-controller --out build/c-controller/float64
-	$(PY) -m qrm_toolchain.runtime export-controller --float32 --out build/c-controller/float32
+	$(QRM) export-controller --out build/c-controller/float64
+	$(QRM) export-controller --float32 --out build/c-controller/float32
 	$(MAKE) -C examples/c CTRL=$(abspath build/c-controller/float64)
 	$(MAKE) -C examples/c CTRL=$(abspath build/c-controller/float32)
 	build/c-controller/float64/mission1
 	build/c-controller/float32/mission1
+
+wheel-check: $(STAMP) ## build sdist + wheel, install the wheel in a fresh venv, run mission 1 and derive check outside the checkout
+	.ci/wheel-check
 
 clean:           ## remove the venv and outputs
 	rm -rf .venv $(OUT)
