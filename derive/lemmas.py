@@ -1,4 +1,4 @@
-"""The paper's lemmas, machine-checked: ``python -m derive check``.
+"""The paper's lemmas, machine-checked: ``qrm derive check``.
 
 Every lemma below is an exact identity, proved with SYMBOLIC masses, full
 symmetric inertia tensors, l and g:

@@ -1,4 +1,4 @@
-"""URDF -> model file: ``python -m derive from-urdf ROBOT.urdf --end-effector LINK --out MODEL.toml``.
+"""URDF -> model file: ``qrm derive from-urdf ROBOT.urdf --end-effector LINK --out MODEL.toml``.
 
 The URDF is read by yourdfpy (no scene graph, no meshes); this module only maps
 its tree onto the model-file format (docs/model-file.md), exactly:
@@ -364,7 +364,7 @@ def _links(names):
 
 def render(d: dict) -> str:
     js = d["joints"]
-    cmd = f"python -m derive from-urdf {d['source']} --end-effector {d['end_effector_link']}"
+    cmd = f"qrm derive from-urdf {d['source']} --end-effector {d['end_effector_link']}"
     if d["actuators_file"] is not None:
         cmd += f" --actuators {Path(d['actuators_file']).name}"
     q = d["quad_links"]

@@ -1,7 +1,8 @@
 """qrm-toolchain: the dynamics of a quadrotor carrying a serial arm, derived from the
 Lagrangian, machine-checked, generated as C and CasADi, and driven by the
-disturbance-observer-based controller of "Control of an Aerial Manipulator using a
-Quadrotor with a Replaceable Robotic Arm" in closed-loop simulation.
+disturbance-observer-based controller of Pandey & Gajbhiye, "Observer-Based Robust
+Control for an Aerial Manipulator System under Unknown External Disturbances", in
+closed-loop simulation.
 
 Subpackages: ``formats`` (model, mission and sweep files, validated), ``derive``
 (SymPy; needs the ``[derive]`` extra), ``runtime`` (numpy and casadi),

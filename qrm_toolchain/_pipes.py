@@ -13,7 +13,8 @@ def run_guarded(fn) -> int:
     """fn() -> exit status, with a closed stdout turned into a quiet exit."""
     try:
         code = fn()
-        sys.stdout.flush()            # a broken pipe shows up here for buffered output
+        if sys.stdout is not None:    # None: started with stdout closed (`qrm missions >&-`)
+            sys.stdout.flush()        # a broken pipe shows up here for buffered output
         return code
     except BrokenPipeError:
         # Python flushes stdout again at exit; point it at /dev/null so that flush is silent.

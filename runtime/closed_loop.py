@@ -1,7 +1,7 @@
 """The closed loop (plant + observer + controller + attitude derivatives) as one
 CasADi SX graph, an RK4 step of it generated to C, compiled once, and run by a C
 time loop (generated/c/qrm_closed_loop.c, rendered from
-templates/c99/qrm_closed_loop.c.jinja by ``python -m derive generate``) over all steps.
+templates/c99/qrm_closed_loop.c.jinja by ``qrm derive generate``) over all steps.
 Every size comes from the model's System (runtime.system): any arm.
 
 Layout (nq = 6 + n coordinates, ns = 3 + n shape variables, nr = 1 + n shape references)
@@ -367,7 +367,7 @@ def _c_source(S: System, step: ca.Function, rhs: ca.Function, alg: ca.Function,
     driver = S.directory / "c" / DRIVER
     if not driver.is_file():
         raise FileNotFoundError(f"{driver}: the closed-loop driver is missing from the generated set "
-                                "(regenerate: python -m derive generate)")
+                                "(regenerate: qrm derive generate)")
     macros = {"QRM_CL_STEP": step.name(), "QRM_CL_RHS": rhs.name(), "QRM_CL_ALG": alg.name(),
               "QRM_CL_ROWS": step.size1_in(1) // derived_width(S) - 1, "QRM_CL_NREF": ref_width(S),
               "QRM_CL_NDREF": derived_width(S), "QRM_CL_NLOG": log_width(S, features)}
@@ -375,7 +375,7 @@ def _c_source(S: System, step: ca.Function, rhs: ca.Function, alg: ca.Function,
     if features.any:
         if "#ifndef QRM_CL_NX" not in text:
             raise FileNotFoundError(f"{driver}: this closed-loop driver fixes the state width; the plant "
-                                    "options need a newer one (regenerate: python -m derive generate)")
+                                    "options need a newer one (regenerate: qrm derive generate)")
         macros |= {"QRM_CL_NX": physics.state_width(S, features), "QRM_CL_NDIST": physics.dist_width(S, features)}
     defs = "".join(f"#define {k} {v}\n" for k, v in macros.items())
     return src + "\n" + defs + text

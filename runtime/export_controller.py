@@ -1,4 +1,4 @@
-"""The controller alone as freestanding C99 (issue 13): ``python -m runtime export-controller``.
+"""The controller alone as freestanding C99 (issue 13): ``qrm export-controller``.
 
 Writes into --out
   qrm_controller_casadi.c   CasADi's code of two functions, re-entrant (every work array
@@ -115,7 +115,7 @@ def config_header(S, opts, p, fns, real: str, model_name: str, mission_name: str
         sz[tag] = (f.sz_arg(), f.sz_res(), f.sz_iw(), f.sz_w())
     lines = [
         f"/* Exported controller configuration: model {model_name!r}, mission {mission_name!r}. */",
-        "/* Written by python -m runtime export-controller; do not edit. */",
+        "/* Written by qrm export-controller; do not edit. */",
         "#ifndef QRM_CONTROLLER_CONFIG_H", "#define QRM_CONTROLLER_CONFIG_H",
         f"#define casadi_real {real}", "#define casadi_int int",
         f"#define QRM_CTRL_FLOAT32 {1 if real == 'float' else 0}",
@@ -157,7 +157,7 @@ def export(out: Path, mission: str = "point-stabilization", model=None, float32:
     for f in api:
         if not f.is_file():
             raise FileNotFoundError(f"{f}: the controller API is missing from the generated set "
-                                    "(regenerate: python -m derive generate)")
+                                    "(regenerate: qrm derive generate)")
     files = {"qrm_controller_casadi.c": casadi_source((alg, law), real),
              "qrm_controller_config.h": config_header(S, m.controller, pc, (alg, law), real, S.name, m.name)}
     for f in api:

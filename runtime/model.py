@@ -267,7 +267,7 @@ def _toolchain_digest() -> str:
 
 def derived_directory(model_file) -> Path:
     """The generated set of a model file, derived on first use into the cache
-    (``python -m derive generate --model FILE --out DIR`` in a subprocess: runtime/
+    (``qrm derive generate --model FILE --out DIR`` in a subprocess: runtime/
     never imports derive/; sympy is needed only then) and reused by content hash --
     a cache entry like the compiled ones (runtime._cache.entry: verified by its
     manifest before use, rebuilt when it does not verify, built once under a lock)."""
@@ -300,7 +300,7 @@ def _generated_dir(model) -> Path:
     if p.is_dir():
         if not (p / "layout.json").is_file():
             raise ValueError(f"load_model: model = {str(model)!r}: a directory must be a generated set "
-                             "(layout.json, c/, casadi/; see `python -m derive generate --out DIR`)")
+                             "(layout.json, c/, casadi/; see `qrm derive generate --out DIR`)")
         return p
     return derived_directory(p)
 

@@ -1,4 +1,4 @@
-"""Monte Carlo robustness campaigns: ``python -m runtime sweep SPEC [--out DIR] [--executor ...]``.
+"""Monte Carlo robustness campaigns: ``qrm sweep SPEC [--out DIR] [--executor ...]``.
 
 A spec (sweeps/*.toml, format in docs/robustness.md) names a mission, a number of
 runs, a seed, the controllers to compare and one or more scenarios: what is

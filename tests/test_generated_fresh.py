@@ -37,7 +37,7 @@ def test_generated_is_fresh(fresh):
     files, _ = fresh
     delta = generate.diff(files[SEEDS[0]], generate.existing_files(GEN))
     assert not delta, ("generated/ is stale or has extra files; run `make derive` "
-                       "(python -m derive generate) and commit:\n" + delta[:20000])
+                       "(or `qrm derive generate`) and commit:\n" + delta[:20000])
 
 
 def test_render_is_independent_of_hash_seed(fresh):

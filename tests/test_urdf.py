@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 LSH_URDF = ROOT / "models" / "urdf" / "lsh330.urdf"
 LSH_ACT = ROOT / "models" / "urdf" / "lsh330_actuators.toml"
 LSH_TOML = ROOT / "models" / "lsh330.toml"
-LSH_CMD = ("python -m derive from-urdf models/urdf/lsh330.urdf --end-effector end_effector "
+LSH_CMD = ("qrm derive from-urdf models/urdf/lsh330.urdf --end-effector end_effector "
            "--actuators models/urdf/lsh330_actuators.toml --out models/lsh330.toml")
 
 
