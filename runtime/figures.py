@@ -9,12 +9,16 @@ Any arm: the joint names come from the run's layout (one panel per joint), and t
 from __future__ import annotations
 
 import json
+import sys
 import zipfile
 from pathlib import Path
 
 import matplotlib
 
-matplotlib.use("Agg")
+# Agg (no display needed) unless pyplot is already in use: Result.plot() in a notebook
+# or a GUI session must not switch its backend (which closes its open figures).
+if "matplotlib.pyplot" not in sys.modules:
+    matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -100,6 +104,19 @@ def load_run(npz) -> dict:
 _load = load_run
 
 
+def run_arrays(run) -> tuple[dict, str]:
+    """(arrays, mission name) of a logged run: a .npz (load_run checks it) or a
+    runtime.simulation.Result (its arrays with its layout and mission, as a saved run
+    holds them).  A run of fewer than 2 logged steps is a RunFileError."""
+    if not hasattr(run, "arrays"):
+        a = load_run(run)
+        return a, str(a["mission"]) if "mission" in a else Path(run).stem
+    a = {**run.arrays, "layout": np.array(_fs.dumps_json(run.layout)), "mission": np.array(run.mission)}
+    if len(a["t"]) < 2:
+        raise RunFileError(f"run {run.mission!r}: {len(a['t'])} logged step(s): a figure needs at least 2")
+    return a, run.mission
+
+
 def joint_names(a) -> tuple[str, ...]:
     """The run's joint names (its layout; older runs without one: theta1..thetan)."""
     if "layout" in a:
@@ -153,20 +170,65 @@ def path3d(a, name, out):
     return _save(fig, out / f"{name}-path3d.png")
 
 
-def positions(a, name, out):
+# --------------------------------------------------------------------------- panels
+# One definition of each panel: the paper's figures below and Result.plot's overview
+# (figure_overview) draw them on their own axes.
+ATTITUDE_LABELS = ("roll $\\phi_r$", "pitch $\\phi_p$", "yaw $\\phi_y$")
+
+
+def position_panel(ax, a, i):
+    """Axis i (x, y, z) of the CoM and the end effector against their references."""
     t = a["t"]
+    ax.plot(t, a["eta_qm"][:, i], "b-", label="$\\eta_{qm}$")
+    ax.plot(t, a["eta_qm_ref"][:, i], "b--", label="$\\eta_{qm}^d$ (Algorithm 1)")
+    ax.plot(t, a["eta_ee"][:, i], "g-", label="$\\eta_{ee}$")
+    ax.plot(t, a["eta_ee_ref"][:, i], "g--", label="$\\eta_{ee}^d$")
+    ax.set_ylabel(f"{AXES[i]} [m]")
+    ax.grid(alpha=0.3)
+
+
+def error_panel(ax, a):
+    """|CoM error| and |EE error| (log scale)."""
+    t = a["t"]
+    ax.semilogy(t, np.linalg.norm(a["eta_qm"] - a["eta_qm_ref"], axis=1), "b", label="|CoM error|")
+    ax.semilogy(t, np.linalg.norm(a["eta_ee"] - a["eta_ee_ref"], axis=1), "g", label="|EE error|")
+    ax.set_ylabel("error [m]"); ax.legend(fontsize=8); ax.grid(alpha=0.3)
+
+
+def attitude_panel(ax, a, i):
+    """Euler angle i (roll, pitch, yaw) against the desired one, in degrees."""
+    ax.plot(a["t"], a["q"][:, 3 + i] * DEG, "b-", label="actual")
+    ax.plot(a["t"], a["zeta_ref"][:, i] * DEG, "r--", label="desired")
+    ax.set_ylabel(f"{ATTITUDE_LABELS[i]} [deg]"); ax.grid(alpha=0.3)
+
+
+def joint_panel(ax, a, i, name):
+    """Joint i (named name) against its reference, in radians."""
+    ax.plot(a["t"], a["q"][:, 6 + i], "b-", label="actual")
+    ax.plot(a["t"], a["zeta_ref"][:, 3 + i], "r--", label="desired")
+    ax.set_ylabel(f"${_tex(name)}$ [rad]"); ax.grid(alpha=0.3)
+
+
+def thrust_panel(ax, a):
+    ax.plot(a["t"], a["thrust"], "k", label="thrust $u_t$")
+    ax.set_ylabel("$u_t$ [N]"); ax.grid(alpha=0.3); ax.legend(fontsize=8)
+
+
+def joint_torque_panel(ax, a):
+    """The joint torques (the joint rows of the applied generalized force tau)."""
+    for i, jn in enumerate(joint_names(a)):
+        ax.plot(a["t"], a["tau"][:, 6 + i], label=f"$\\tau_{{{_tex(jn)}}}$")
+    ax.set_ylabel("joint torque [N m]"); ax.grid(alpha=0.3); ax.legend(fontsize=8, ncol=3)
+
+
+# --------------------------------------------------------------------------- figures
+def positions(a, name, out):
     fig, axs = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
     for i, ax in enumerate(axs[:3]):
-        ax.plot(t, a["eta_qm"][:, i], "b-", label="$\\eta_{qm}$")
-        ax.plot(t, a["eta_qm_ref"][:, i], "b--", label="$\\eta_{qm}^d$ (Algorithm 1)")
-        ax.plot(t, a["eta_ee"][:, i], "g-", label="$\\eta_{ee}$")
-        ax.plot(t, a["eta_ee_ref"][:, i], "g--", label="$\\eta_{ee}^d$")
-        ax.set_ylabel(f"{AXES[i]} [m]")
-        ax.grid(alpha=0.3)
+        position_panel(ax, a, i)
     axs[0].legend(fontsize=8, ncol=2)
-    axs[3].semilogy(t, np.linalg.norm(a["eta_qm"] - a["eta_qm_ref"], axis=1), "b", label="|CoM error|")
-    axs[3].semilogy(t, np.linalg.norm(a["eta_ee"] - a["eta_ee_ref"], axis=1), "g", label="|EE error|")
-    axs[3].set_ylabel("error [m]"); axs[3].set_xlabel("t [s]"); axs[3].legend(fontsize=8); axs[3].grid(alpha=0.3)
+    error_panel(axs[3], a)
+    axs[3].set_xlabel("t [s]")
     axs[0].set_title(f"{name}: CoM and end-effector positions")
     return _save(fig, out / f"{name}-positions.png")
 
@@ -174,10 +236,8 @@ def positions(a, name, out):
 def attitude(a, name, out):
     t = a["t"]
     fig, axs = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
-    for i, lab in enumerate(("roll $\\phi_r$", "pitch $\\phi_p$", "yaw $\\phi_y$")):
-        axs[i].plot(t, a["q"][:, 3 + i] * DEG, "b-", label="actual")
-        axs[i].plot(t, a["zeta_ref"][:, i] * DEG, "r--", label="desired")
-        axs[i].set_ylabel(f"{lab} [deg]"); axs[i].grid(alpha=0.3)
+    for i in range(3):
+        attitude_panel(axs[i], a, i)
     axs[0].legend(fontsize=8)
     err = np.abs(a["q"][:, 3:6] - a["zeta_ref"][:, 0:3])
     for i, c in enumerate("bgr"):
@@ -195,9 +255,7 @@ def joints(a, name, out):
     n = len(names)
     fig, axs = plt.subplots(n + 1, 1, figsize=(8, 2.2 * (n + 1) + 0.4), sharex=True)
     for i, jn in enumerate(names):
-        axs[i].plot(t, a["q"][:, 6 + i], "b-", label="actual")
-        axs[i].plot(t, a["zeta_ref"][:, 3 + i], "r--", label="desired")
-        axs[i].set_ylabel(f"${_tex(jn)}$ [rad]"); axs[i].grid(alpha=0.3)
+        joint_panel(axs[i], a, i, jn)
     axs[0].legend(fontsize=8)
     err = np.abs(a["q"][:, 6:] - a["zeta_ref"][:, 3:])
     for i, jn in enumerate(names):
@@ -222,10 +280,10 @@ def _xyz_pair_figure(a, key, label, ref, ref_label, ref_style, ylabel, fontsize)
 
 
 def locked_control(a, name, out):
-    t, fig, axs = _xyz_pair_figure(a, "tau", "$\\tau_{{L,{0}}} = u_t (R_0 e_3)_{0}$",
+    _, fig, axs = _xyz_pair_figure(a, "tau", "$\\tau_{{L,{0}}} = u_t (R_0 e_3)_{0}$",
                                    "u_ct", "$u_{{ct,{0}}}$", ":", "force [N]", 7)
-    axs[1].plot(t, a["thrust"], "k", label="thrust $u_t$")
-    axs[1].set_ylabel("$u_t$ [N]"); axs[1].set_xlabel("t [s]"); axs[1].grid(alpha=0.3); axs[1].legend(fontsize=8)
+    thrust_panel(axs[1], a)
+    axs[1].set_xlabel("t [s]")
     axs[0].set_title(f"{name}: locked control $\\tau_L$")
     return _save(fig, out / f"{name}-locked-control.png")
 
@@ -302,6 +360,39 @@ def payload(a, name, out):
     axs[1].legend(fontsize=8); axs[2].legend(fontsize=8)
     axs[0].set_title(f"{name}: payload, end-effector error and the observer's response")
     return _save(fig, out / f"{name}-payload.png")
+
+
+OVERVIEW_LEFT = 6       # x, y, z, errors, thrust, joint torques
+
+
+def overview(a, name):
+    """One Figure of a run (Result.plot): left column the positions against their
+    references, the CoM/EE errors and the inputs (thrust, joint torques); right column
+    the attitude and one panel per joint.  A bare matplotlib Figure (no pyplot): nothing
+    is shown or kept open, any backend (Agg) draws it.  Axes are labelled
+    ("position:x", "attitude:roll", "joint:<name>", "error", "thrust", "joint-torque")."""
+    from matplotlib.figure import Figure
+    names = joint_names(a)
+    rows = max(OVERVIEW_LEFT, 3 + len(names))
+    fig = Figure(figsize=(12, 1.7 * rows + 0.6), layout="constrained")
+    axs = fig.subplots(rows, 2, sharex=True, squeeze=False)
+    left, right = list(axs[:, 0]), list(axs[:, 1])
+    for i in range(3):
+        position_panel(left[i], a, i); left[i].set_label(f"position:{AXES[i]}")
+        attitude_panel(right[i], a, i); right[i].set_label(f"attitude:{('roll', 'pitch', 'yaw')[i]}")
+    left[0].legend(fontsize=7, ncol=2); right[0].legend(fontsize=7)
+    for ax, draw, label in zip(left[3:], (error_panel, thrust_panel, joint_torque_panel),
+                               ("error", "thrust", "joint-torque")):
+        draw(ax, a); ax.set_label(label)
+    for i, jn in enumerate(names):
+        joint_panel(right[3 + i], a, i, jn); right[3 + i].set_label(f"joint:{jn}")
+    for ax in left[OVERVIEW_LEFT:] + right[3 + len(names):]:
+        ax.set_visible(False)              # the shorter column's spare rows
+    for col in (left, right):
+        last = [ax for ax in col if ax.get_visible()][-1]
+        last.set_xlabel("t [s]"); last.tick_params(labelbottom=True)   # sharex hid it
+    fig.suptitle(f"{name}: overview")
+    return fig
 
 
 FIGURES = (path3d, positions, attitude, joints, locked_control, shape_control,

@@ -1,0 +1,303 @@
+"""Animations of a logged run: animate(run, out, fps=) -> out (.mp4 or .gif).
+
+``run`` is a run file (DIR/<mission>.npz, written by Result.save) or a Result.  Each
+frame draws the quadrotor (its body cross and four rotor discs, placed by Remark 2's
+mixer and turned by the logged attitude R0 = Rz(yaw) Ry(pitch) Rx(roll)), the arm (the
+logged ``chain_points``: base, every joint's origin, the end effector -- any number of
+joints), the end effector's path so far, the reference path and the waypoints (or the
+target), and the simulated time; 3-D axes of equal scale, fixed over the whole run.
+
+Frames are sampled at ``fps`` in simulated time, t_k = k / fps for k = 0 .. floor(T fps):
+floor(T fps) + 1 frames, each showing the logged step nearest t_k (a 20 s mission at
+30 fps: 601 frames).  Speed: the axes, the reference and the waypoints never change, so
+they are rendered once; each frame restores that background and draws only the moving
+artists (blitting: ~10x faster than a full 3-D redraw), at 640 x 480 pixels, streamed
+to the encoder (docs/visualization.md has the measured times).
+
+Output by suffix: .mp4 (H.264 through imageio-ffmpeg's bundled ffmpeg: the [video]
+extra) or .gif (Pillow).  The file is written atomically: a temporary next to ``out``,
+renamed onto it when complete; on any error or Ctrl-C the temporary is removed and
+``out`` keeps what it held.
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Callable, Iterator
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from qrm_toolchain.formats import model_file
+from qrm_toolchain.formats import validation as V
+from qrm_toolchain.resources import data_path
+
+from . import _fs
+from . import figures
+from .controller import mixer_matrix
+
+DEFAULT_FPS = 30
+FRAME_SIZE = (640, 480)          # pixels: sharp enough to read, cheap to draw and encode
+DPI = 100
+ZOOM = 0.95                      # the 3-D box nearly fills the frame, its axis labels inside it
+SUFFIXES = (".mp4", ".gif")
+ROTOR_ARM = 0.25                 # m: a run whose model file cannot be read (moved, deleted)
+ROTOR_RADIUS = 0.45              # rotor disc radius, as a fraction of the rotor arm
+MARKER_AREA = 30                 # points^2: waypoints and the target
+DISC_POINTS = 25                 # vertices of a rotor disc's outline (closed)
+GIF_TICK_S = 0.01                # GIF frame delays are whole centiseconds
+
+Progress = Callable[[int, int], None]
+
+
+# --------------------------------------------------------------------------- checks
+def _suffix(out: Path) -> str:
+    suffix = out.suffix.lower()
+    if suffix not in SUFFIXES:
+        raise ValueError(f"out = {V.show(str(out))}: suffix {suffix or '(none)'!r} is not one of "
+                         f"{', '.join(SUFFIXES)}")
+    return suffix
+
+
+def _check_fps(fps) -> float:
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) \
+            or not math.isfinite(fps) or fps <= 0:
+        raise ValueError(f"fps = {V.show(fps)}: must be a positive number of frames per second")
+    return float(fps)
+
+
+def _check_size(size) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in size)
+        ok = (w, h) == tuple(size) and w >= 2 and h >= 2 and w % 2 == 0 and h % 2 == 0
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        # yuv420p (the mp4 pixel format players accept) halves both dimensions
+        raise ValueError(f"size = {V.show(size)}: must be (width, height) in pixels, even integers >= 2")
+    return w, h
+
+
+# --------------------------------------------------------------------------- sampling
+def frame_times(duration: float, fps: float) -> np.ndarray:
+    """t_k = k / fps, k = 0 .. floor(duration fps) (the tolerance keeps the last frame
+    of a duration that is a whole number of frames despite rounding)."""
+    return np.arange(int(math.floor(duration * fps + 1e-9)) + 1) / fps
+
+
+def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
+    """The logged step nearest each frame time (t: the logged times, increasing)."""
+    ft = frame_times(float(t[-1] - t[0]), fps) + t[0]
+    hi = np.clip(np.searchsorted(t, ft), 1, len(t) - 1)
+    return np.where(ft - t[hi - 1] <= t[hi] - ft, hi - 1, hi)
+
+
+# --------------------------------------------------------------------------- geometry
+def rotation_zyx(phi: np.ndarray) -> np.ndarray:
+    """R0 = Rz(phi_y) Ry(phi_p) Rx(phi_r) for rows phi = [roll, pitch, yaw] -> (n, 3, 3):
+    the generated ``attitude`` (runtime.controller.rotation_zyx), in numpy for every
+    frame at once -- a run file need not have its generated model at hand."""
+    cr, cp, cy = (np.cos(phi[:, i]) for i in range(3))
+    sr, sp, sy = (np.sin(phi[:, i]) for i in range(3))
+    return np.stack([np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
+                     np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
+                     np.stack([-sp, cp * sr, cp * cr], -1)], -2)
+
+
+def rotor_positions(arm: float) -> np.ndarray:
+    """(4, 3) rotor centres in the body frame, read off Remark 2's mixer: rotor i's
+    roll torque a y_i and pitch torque -a x_i (runtime.controller.mixer_matrix)."""
+    A = mixer_matrix(1.0, 0.0, arm)
+    return np.column_stack([-A[2], A[1], np.zeros(A.shape[1])])
+
+
+def body_outline(arm: float) -> tuple[np.ndarray, np.ndarray]:
+    """(cross, discs) in the body frame: the two arms joining opposite rotors, and the
+    rotor discs' outlines; each one polyline with NaN rows between its pieces (one artist
+    each, so a frame moves two lines whatever the rotor count)."""
+    r = rotor_positions(arm)
+    gap = np.full((1, 3), np.nan)
+    half = len(r) // 2
+    cross = np.vstack([np.vstack([r[i], r[i + half], gap]) for i in range(half)])
+    a = np.linspace(0, 2 * np.pi, DISC_POINTS)
+    ring = ROTOR_RADIUS * arm * np.column_stack([np.cos(a), np.sin(a), np.zeros_like(a)])
+    discs = np.vstack([np.vstack([c + ring, gap]) for c in r])
+    return cross, discs
+
+
+def model_rotor_arm(a: dict) -> float:
+    """The rotor arm of the run's model file (named by its layout), else ROTOR_ARM."""
+    try:
+        path = Path(json.loads(str(a["layout"]))["model_file"])
+        return float(model_file.load(path if path.is_absolute() else data_path(path)).actuators.rotor_arm)
+    except Exception:          # noqa: BLE001 -- an old or moved run still animates
+        return ROTOR_ARM
+
+
+def _bounds(a: dict, idx: np.ndarray, margin: float) -> tuple[np.ndarray, float]:
+    """(centre, half side) of a cube holding every drawn point of the run."""
+    pts = [a["chain_points"][idx].reshape(-1, 3), a["eta_ee_ref"]]
+    if "waypoints_ee" in a:
+        pts.append(a["waypoints_ee"])
+    P = np.vstack(pts)
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    return (lo + hi) / 2, (hi - lo).max() / 2 + margin
+
+
+# --------------------------------------------------------------------------- scene
+class Scene:
+    """The figure of an animation: static parts drawn once, moving artists per frame."""
+
+    def __init__(self, a: dict, name: str, idx: np.ndarray, size: tuple[int, int], rotor_arm: float):
+        self.t = a["t"][idx]
+        self.chain = a["chain_points"][idx].reshape(len(idx), -1, 3)   # (frames, n + 2, 3)
+        self.R = rotation_zyx(a["q"][idx, 3:6])
+        self.cross, self.discs = body_outline(rotor_arm)
+        self.fig = Figure(figsize=(size[0] / DPI, size[1] / DPI), dpi=DPI)
+        self.canvas = FigureCanvasAgg(self.fig)
+        self.ax = self.fig.add_axes((0.0, 0.05, 1.0, 0.88), projection="3d")
+        self._static(a, name, idx, rotor_arm)
+        self._moving()
+        self.canvas.draw()                 # the background: everything but the moving artists
+        self.background = self.canvas.copy_from_bbox(self.fig.bbox)
+
+    def _static(self, a, name, idx, rotor_arm):
+        ax = self.ax
+        ax.plot(*a["eta_ee_ref"].T, "m--", lw=0.9, label="EE reference")
+        if "waypoints_ee" in a:
+            ax.scatter(*a["waypoints_ee"].T, color="m", s=MARKER_AREA, depthshade=False, label="waypoints")
+        else:
+            ax.scatter(*a["eta_ee_ref"][-1], color="m", s=MARKER_AREA, depthshade=False, label="EE target")
+        c, h = _bounds(a, idx, (1 + ROTOR_RADIUS) * rotor_arm)
+        ax.set_xlim(c[0] - h, c[0] + h); ax.set_ylim(c[1] - h, c[1] + h); ax.set_zlim(c[2] - h, c[2] + h)
+        ax.set_box_aspect((1, 1, 1), zoom=ZOOM)   # equal limits, an equal box: one scale on x, y, z
+        ax.set_xlabel("x [m]"); ax.set_ylabel("y [m]"); ax.set_zlabel("z [m]")
+        ax.tick_params(labelsize=7)
+        self.fig.text(0.5, 0.965, name, ha="center", va="center", fontsize=10)
+
+    def _moving(self):
+        ax = self.ax
+        kw = dict(animated=True)           # animated: left out of the background
+        self.trail, = ax.plot([], [], [], "g-", lw=1.2, label="end effector", **kw)
+        self.arm, = ax.plot([], [], [], "-o", color="tab:blue", lw=2, ms=3, label="arm", **kw)
+        self.body, = ax.plot([], [], [], "k-", lw=2, label="quadrotor", **kw)
+        self.rotors, = ax.plot([], [], [], "-", color="0.35", lw=1, **kw)
+        self.stamp = self.fig.text(0.02, 0.965, "", ha="left", va="center", family="monospace",
+                                   fontsize=10, **kw)
+        ax.legend(loc="upper left", fontsize=7)
+        self.artists = (self.trail, self.arm, self.body, self.rotors)
+
+    def __len__(self):
+        return len(self.t)
+
+    def update(self, k: int) -> None:
+        P = self.chain[k]
+        self.trail.set_data_3d(*self.chain[:k + 1, -1].T)
+        self.arm.set_data_3d(*P.T)
+        for line, local in ((self.body, self.cross), (self.rotors, self.discs)):
+            line.set_data_3d(*(P[0] + local @ self.R[k].T).T)
+        self.stamp.set_text(f"t = {self.t[k]:7.3f} s")
+
+    def frame(self, k: int) -> np.ndarray:
+        """Frame k as an (height, width, 4) uint8 RGBA array (a view: use before the next)."""
+        self.update(k)
+        self.canvas.restore_region(self.background)
+        for artist in self.artists:
+            self.ax.draw_artist(artist)
+        self.fig.draw_artist(self.stamp)
+        return np.asarray(self.canvas.buffer_rgba())
+
+    def frames(self, progress: Progress | None = None) -> Iterator[np.ndarray]:
+        n = len(self)
+        for k in range(n):
+            yield self.frame(k)
+            if progress is not None:
+                progress(k + 1, n)
+
+
+# --------------------------------------------------------------------------- writers
+def _write_mp4(path: Path, frames: Iterator[np.ndarray], size, fps: float) -> None:
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        raise ImportError("animate to .mp4 needs imageio-ffmpeg: pip install 'qrm-toolchain[video]'") from None
+    w = imageio_ffmpeg.write_frames(str(path), size, pix_fmt_in="rgba", fps=fps, macro_block_size=2,
+                                    quality=6, output_params=["-f", "mp4"])
+    w.send(None)                           # starts ffmpeg
+    try:
+        for f in frames:
+            w.send(f.tobytes())
+    finally:
+        w.close()                          # waits for ffmpeg (or stops it on an error)
+
+
+def gif_delays_ms(n: int, fps: float) -> list[int]:
+    """Frame delays in whole centiseconds whose running sum follows k / fps (a fixed
+    1/30 s would round to 30 ms and play 10 % fast)."""
+    ticks = np.round(np.arange(n + 1) / fps / GIF_TICK_S)
+    return [int(v) for v in np.diff(ticks) * GIF_TICK_S * 1000]
+
+
+def _write_gif(path: Path, frames: Iterator[np.ndarray], size, fps: float) -> None:
+    from PIL import Image
+    # Each frame quantized to its own palette (~0.3 MB) as it is drawn: the GIF encoder
+    # needs them all at once.
+    images = [Image.fromarray(f[..., :3]).quantize(method=Image.Quantize.FASTOCTREE) for f in frames]
+    with _fs.atomic_file(path) as f:
+        images[0].save(f, format="GIF", save_all=True, append_images=images[1:],
+                       duration=gif_delays_ms(len(images), fps), loop=0, optimize=False)
+
+
+WRITERS = {".mp4": _write_mp4, ".gif": _write_gif}
+
+
+@contextlib.contextmanager
+def _atomic_path(out: Path):
+    """A unique temporary path next to out (ffmpeg writes to a path, not a file object),
+    fsync'ed and renamed onto out on success, removed on any error or Ctrl-C."""
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=out.suffix + ".tmp")
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, out)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    _fs.fsync_dir(out.parent)
+
+
+# --------------------------------------------------------------------------- entry point
+def animate(run, out, *, fps: float = DEFAULT_FPS, size=FRAME_SIZE, rotor_arm: float | None = None,
+            progress: Progress | None = None) -> Path:
+    """Render a logged run (a run .npz or a Result) to out (.mp4 or .gif); returns out.
+
+    fps: frames per simulated second (floor(T fps) + 1 frames, module docstring);
+    size: (width, height) in pixels; rotor_arm: the drawn rotor distance [m] (default:
+    the run's model file's); progress(frames_done, total) is called after each frame
+    (the CLI's progress bar).  Bad arguments are one ValueError line; a run file that
+    cannot be read is a figures.RunFileError line."""
+    out = Path(out)
+    suffix = _suffix(out)
+    fps, size = _check_fps(fps), _check_size(size)
+    a, name = figures.run_arrays(run)
+    if "chain_points" not in a:
+        raise figures.RunFileError(f"run {name!r}: array 'chain_points' is missing (an older run: "
+                                   "re-run the mission to animate it)")
+    arm = model_rotor_arm(a) if rotor_arm is None else float(rotor_arm)
+    scene = Scene(a, name, frame_indices(a["t"], fps), size, arm)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if suffix == ".gif":                   # Pillow writes to a file object: _fs.atomic_file
+        WRITERS[suffix](out, scene.frames(progress), size, fps)
+    else:
+        with _atomic_path(out) as tmp:
+            WRITERS[suffix](tmp, scene.frames(progress), size, fps)
+    return out

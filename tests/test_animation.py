@@ -1,0 +1,262 @@
+"""Animations of a logged run (runtime.animation), Result.to_dataframe and Result.plot,
+for the paper's arm and a 3-joint arm."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from qrm_toolchain.runtime import simulate
+from qrm_toolchain.runtime import animation as A
+from qrm_toolchain.resources import data_path
+from qrm_toolchain.runtime.system import system
+
+FPS = 10                # 1 s runs: 11 frames
+W, H = A.FRAME_SIZE
+
+
+@pytest.fixture(scope="module")
+def paper(tmp_path_factory):
+    r = simulate("point-stabilization", duration=1.0)
+    d = tmp_path_factory.mktemp("paper-run")
+    r.save(d)
+    return r, d / "point-stabilization.npz"
+
+
+@pytest.fixture(scope="module")
+def three(tmp_path_factory):
+    return simulate("three-joint-point-stabilization", duration=1.0)
+
+
+def system_of(r):
+    """The System of a run's model (its layout names the model file)."""
+    return system(data_path(r.layout["model_file"]))
+
+
+def gif_frames(path) -> list[np.ndarray]:
+    im = Image.open(path)
+    out = []
+    for k in range(im.n_frames):
+        im.seek(k)
+        out.append(np.asarray(im.convert("RGB"), dtype=np.int16))
+    return out
+
+
+def mp4_frames(path):
+    import imageio_ffmpeg
+    reader = imageio_ffmpeg.read_frames(str(path))
+    meta = next(reader)
+    w, h = meta["size"]
+    return meta, [np.frombuffer(f, np.uint8).reshape(h, w, 3).astype(np.int16) for f in reader]
+
+
+# The regions of a frame: the time stamp (top left), the title (top centre), the 3-D scene.
+STAMP = (slice(0, int(0.07 * H)), slice(0, int(0.25 * W)))
+TITLE = (slice(0, int(0.07 * H)), slice(int(0.35 * W), int(0.65 * W)))
+SCENE = (slice(int(0.1 * H), H), slice(0, W))
+
+
+def changed(a, b, region) -> float:
+    """The fraction of pixels of region that differ by more than compression noise."""
+    return float((np.abs(a[region] - b[region]).max(axis=-1) > 40).mean())
+
+
+# --------------------------------------------------------------------------- frames
+def test_frame_count_is_floor_duration_times_fps_plus_one():
+    t = np.arange(10001) * 0.002                  # the paper's 20 s mission at dt = 2 ms
+    idx = A.frame_indices(t, 30)
+    assert len(idx) == 601
+    assert np.abs(t[idx] - np.arange(601) / 30).max() <= 0.001 + 1e-12    # nearest step
+    assert len(A.frame_indices(np.arange(11) * 0.1, 4)) == 5                # 1 s at 4 fps
+
+
+def test_gif_delays_keep_simulated_time():
+    d = A.gif_delays_ms(601, 30)
+    assert sum(d) == 20030 and set(d) == {30, 40}   # 601 frames of 1/30 s, not 601 x 30 ms
+
+
+def test_gif_frames_size_motion_and_time_stamp(paper, tmp_path):
+    _, npz = paper
+    calls = []
+    out = A.animate(npz, tmp_path / "run.gif", fps=FPS, progress=lambda i, n: calls.append((i, n)))
+    assert out == tmp_path / "run.gif"
+    frames = gif_frames(out)
+    assert len(frames) == 11 and frames[0].shape == (H, W, 3)
+    assert calls == [(i, 11) for i in range(1, 12)]
+    for a, b in zip(frames, frames[1:]):
+        assert changed(a, b, STAMP) > 0.002         # the time stamp moves on every frame (a digit)
+        assert changed(a, b, TITLE) == 0            # ... while the static parts do not
+    assert changed(frames[0], frames[-1], SCENE) > 0.001    # the robot moved
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.gif"]     # no temporary left
+
+
+def test_mp4_frames_size_and_motion(paper, tmp_path):
+    r, _ = paper
+    out = A.animate(r, tmp_path / "run.mp4", fps=FPS)      # a Result, not only a file
+    meta, frames = mp4_frames(out)
+    assert meta["codec"] == "h264" and meta["fps"] == FPS and tuple(meta["size"]) == (W, H)
+    assert len(frames) == 11
+    for a, b in zip(frames, frames[1:]):
+        assert changed(a, b, STAMP) > 0.002
+    assert changed(frames[0], frames[-1], SCENE) > 0.001
+
+
+# --------------------------------------------------------------------------- errors
+@pytest.mark.parametrize("name", ["run.avi", "run", "run.MP4.txt"])
+def test_a_bad_suffix_is_one_line(paper, tmp_path, name):
+    _, npz = paper
+    with pytest.raises(ValueError) as e:
+        A.animate(npz, tmp_path / name, fps=FPS)
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith("out = ") and name in msg and ".mp4, .gif" in msg
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("value", [0, -1, float("nan"), True, "30"])
+def test_a_bad_fps_is_one_line(paper, tmp_path, value):
+    with pytest.raises(ValueError, match=r"^fps = .*: must be a positive number of frames per second$"):
+        A.animate(paper[1], tmp_path / "x.gif", fps=value)
+
+
+@pytest.mark.parametrize("suffix", A.SUFFIXES)
+def test_a_failure_mid_render_leaves_no_file(paper, tmp_path, suffix):
+    out = tmp_path / f"run{suffix}"
+
+    def fail(i, n):
+        if i == 3:
+            raise KeyboardInterrupt          # Ctrl-C in the middle of the frames
+    with pytest.raises(KeyboardInterrupt):
+        A.animate(paper[1], out, fps=FPS, progress=fail)
+    assert list(tmp_path.iterdir()) == []
+    out.write_bytes(b"the previous animation")
+    with pytest.raises(KeyboardInterrupt):
+        A.animate(paper[1], out, fps=FPS, progress=fail)
+    assert out.read_bytes() == b"the previous animation"
+    assert [p.name for p in tmp_path.iterdir()] == [out.name]
+
+
+def test_mp4_without_the_video_extra_is_one_line(paper, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)
+    with pytest.raises(ImportError, match=r"^animate to \.mp4 needs imageio-ffmpeg: "
+                                          r"pip install 'qrm-toolchain\[video\]'$"):
+        A.animate(paper[1], tmp_path / "run.mp4", fps=FPS)
+    assert list(tmp_path.iterdir()) == []
+
+
+# --------------------------------------------------------------------------- the drawing
+@pytest.mark.parametrize("run", ["paper", "three"])
+def test_the_drawn_robot_is_the_logged_one(request, run):
+    """The arm through every chain point (n + 2 of them), the quadrotor centred on the
+    logged base with its rotor plane normal to R0 e3 (the generated attitude)."""
+    r = request.getfixturevalue(run)
+    r = r[0] if isinstance(r, tuple) else r
+    from qrm_toolchain.runtime.figures import run_arrays
+    a, name = run_arrays(r)
+    idx = A.frame_indices(a["t"], FPS)
+    scene = A.Scene(a, name, idx, A.FRAME_SIZE, 0.25)
+    S = system_of(r)
+    for k in (0, len(idx) - 1):
+        scene.update(k)
+        chain = r["chain_points"][idx[k]].reshape(-1, 3)
+        assert chain.shape == (S.n_joints + 2, 3)
+        np.testing.assert_allclose(np.array(scene.arm.get_data_3d()).T, chain)
+        np.testing.assert_allclose(np.array(scene.trail.get_data_3d())[:, -1], chain[-1])
+        rotors = np.array(scene.rotors.get_data_3d()).T
+        rotors = rotors[~np.isnan(rotors).any(axis=1)].reshape(4, A.DISC_POINTS, 3)[:, 1:]   # closed: once each
+        R = np.asarray(S.functions["attitude"](np.r_[r["q"][idx[k], 3:6], np.zeros(S.n_joints)]))
+        np.testing.assert_allclose(rotors.reshape(-1, 3).mean(axis=0), chain[0], atol=1e-12)
+        np.testing.assert_allclose((rotors - chain[0]) @ R[:, 2], 0, atol=1e-12)
+        np.testing.assert_allclose(A.rotation_zyx(r["q"][idx[k], 3:6][None])[0], R, atol=1e-14)
+
+
+def test_a_three_joint_run_animates(three, tmp_path):
+    out = A.animate(three, tmp_path / "three.gif", fps=5)
+    frames = gif_frames(out)
+    assert len(frames) == 6 and frames[0].shape == (H, W, 3)
+    assert changed(frames[0], frames[-1], SCENE) > 0.001
+
+
+def test_equal_scale_fixed_over_the_run(paper):
+    from qrm_toolchain.runtime.figures import run_arrays
+    a, name = run_arrays(paper[0])
+    scene = A.Scene(a, name, A.frame_indices(a["t"], FPS), A.FRAME_SIZE, 0.25)
+    lims = np.array([scene.ax.get_xlim(), scene.ax.get_ylim(), scene.ax.get_zlim()])
+    side = np.diff(lims, axis=1).ravel()
+    np.testing.assert_allclose(side, side[0])
+    pts = a["chain_points"].reshape(-1, 3)
+    assert np.all(pts.min(axis=0) >= lims[:, 0]) and np.all(pts.max(axis=0) <= lims[:, 1])
+    scene.frame(len(scene) - 1)
+    np.testing.assert_array_equal(lims, [scene.ax.get_xlim(), scene.ax.get_ylim(), scene.ax.get_zlim()])
+
+
+# --------------------------------------------------------------------------- Result
+@pytest.mark.parametrize("run", ["paper", "three"])
+def test_to_dataframe_one_row_per_step_named_by_the_model(request, run):
+    r = request.getfixturevalue(run)
+    r = r[0] if isinstance(r, tuple) else r
+    df = r.to_dataframe()
+    S = system_of(r)
+    assert len(df) == len(r["t"]) and df.columns[0] == "t"
+    np.testing.assert_array_equal(df["t"], r["t"])
+    for i, c in enumerate(S.coordinate_names):
+        np.testing.assert_array_equal(df[f"q.{c}"], r["q"][:, i])
+        np.testing.assert_array_equal(df[f"qd.{c}"], r["qd"][:, i])
+    for i, j in enumerate(S.joint_names):
+        np.testing.assert_array_equal(df[f"q.{j}"], r["q"][:, 6 + i])
+        np.testing.assert_array_equal(df[f"zeta_ref.{j}"], r["zeta_ref"][:, 3 + i])
+        np.testing.assert_array_equal(df[f"chain_points.{j}.z"], r["chain_points"][:, 3 * (i + 1) + 2])
+    np.testing.assert_array_equal(df["thrust"], r["thrust"])
+    np.testing.assert_array_equal(df[["eta_ee.x", "eta_ee.y", "eta_ee.z"]], r["eta_ee"])
+    np.testing.assert_array_equal(df[[f"rotor_speed.{i}" for i in range(1, 5)]], r["rotor_speed"])
+    np.testing.assert_allclose(df["chain_points.ee.x"], r["eta_ee"][:, 0], rtol=0, atol=1e-12)
+    # every per-step value is a column, once
+    per_step = sum(np.asarray(v)[0].size for k, v in r.arrays.items() if np.ndim(v) and len(v) == len(r["t"]))
+    assert df.shape[1] == per_step and df.columns.is_unique
+    assert df.attrs["mission"] == r.mission
+
+
+def test_to_dataframe_without_pandas_is_one_line(paper, monkeypatch):
+    monkeypatch.setitem(sys.modules, "pandas", None)
+    with pytest.raises(ImportError) as e:
+        paper[0].to_dataframe()
+    assert str(e.value) == "Result.to_dataframe needs pandas: pip install 'qrm-toolchain[dataframe]'"
+
+
+@pytest.mark.parametrize("run", ["paper", "three"])
+def test_plot_is_a_figure_with_one_panel_per_joint(request, run, tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
+    r = request.getfixturevalue(run)
+    r = r[0] if isinstance(r, tuple) else r
+    monkeypatch.chdir(tmp_path)
+    open_before = plt.get_fignums()
+    fig = r.plot()
+    assert isinstance(fig, Figure) and plt.get_fignums() == open_before    # not kept by pyplot
+    labels = [ax.get_label() for ax in fig.axes if ax.get_visible()]
+    joints = system_of(r).joint_names
+    assert [x for x in labels if x.startswith("joint:")] == [f"joint:{j}" for j in joints]
+    assert {"position:x", "position:z", "attitude:yaw", "error", "thrust", "joint-torque"} <= set(labels)
+    panel = next(ax for ax in fig.axes if ax.get_label() == f"joint:{joints[-1]}")
+    np.testing.assert_array_equal(panel.lines[0].get_ydata(), r["q"][:, -1])
+    fig.savefig(tmp_path / "x.png")                # it draws headless
+    assert [p.name for p in tmp_path.iterdir()] == ["x.png"]
+
+
+def test_the_docs_example_runs_as_written(tmp_path, monkeypatch):
+    text = (Path(__file__).resolve().parent.parent / "docs" / "visualization.md").read_text()
+    code = text.split("## Example", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "docs/visualization.md", "exec"), {})
+    assert Image.open("point-stabilization.gif").n_frames == 21
+    assert Path("point-stabilization-overview.png").stat().st_size > 10_000
+
+
+def test_the_docs_quote_the_suffix_error(tmp_path, monkeypatch, paper):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(ValueError) as e:
+        A.animate(paper[1], "ps.avi")
+    text = (Path(__file__).resolve().parent.parent / "docs" / "visualization.md").read_text()
+    assert f"ValueError: {e.value}" in text
