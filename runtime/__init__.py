@@ -1,19 +1,42 @@
 """Runtime: loads the generated model and drives closed-loop simulations.
 
-numpy and casadi only -- this package never imports sympy.
+numpy and casadi only -- this package never imports sympy.  The public API:
+``load_model`` (the generated dynamics as a numpy model object) and ``simulate``
+(a mission through the compiled closed loop, returning a ``Result``).
 """
 from __future__ import annotations
 
+from os import PathLike
+from typing import TYPE_CHECKING, Any
 
-def load_model(model=None, params=None, backend: str = "c"):
-    """See runtime.model.load_model."""
+if TYPE_CHECKING:
+    from collections.abc import Mapping, Sequence
+
+    from .missions import Mission
+    from .model import QRMModel
+    from .simulation import Result
+
+__all__ = ["load_model", "simulate"]
+
+
+def load_model(model: str | PathLike[str] | None = None,
+               params: str | PathLike[str] | Mapping[str, float] | Sequence[float] | None = None,
+               backend: str = "c") -> QRMModel:
+    """The generated dynamics as numpy-in / numpy-out methods (runtime.model.load_model).
+
+    model: None (the shipped generated/ of the paper's arm), a generated directory, or a
+    model file (derived and compiled on first use, cached by content hash).  params: None
+    (the model file's values), a model-file path, overrides by parameter name, or a full
+    vector.  backend: "c" or "casadi"."""
     from .model import load_model as _load
     return _load(model, params=params, backend=backend)
 
 
-def simulate(mission, *, duration=None, dt=None, params=None, **options):
-    """See runtime.simulation.simulate (options: controller_params, disturbance, noise,
-    observer, plant, controller, method, progress, model, plant_options: rotor dynamics,
-    drag and wind as a runtime.physics.PlantOptions)."""
+def simulate(mission: str | PathLike[str] | Mission, *, duration: float | None = None,
+             dt: float | None = None, params: Any = None, **options: Any) -> Result:
+    """A mission (a shipped name, a .toml path or a Mission) through the compiled closed
+    loop, logged every step (runtime.simulation.simulate).  options: controller_params,
+    disturbance, noise, observer, plant, controller, method, progress, model, plant_options
+    (rotor dynamics, drag and wind as a runtime.physics.PlantOptions)."""
     from .simulation import simulate as _simulate
     return _simulate(mission, duration=duration, dt=dt, params=params, **options)

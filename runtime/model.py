@@ -14,6 +14,7 @@ import ctypes
 import importlib.util
 import json
 import math
+from collections.abc import Callable
 from functools import lru_cache
 from numbers import Real
 from pathlib import Path
@@ -223,7 +224,36 @@ class QRMModel:
     com_reference), without the trailing parameter argument.  The layout (nq,
     coordinate_names, joint_names, param_names) is read from the generated code."""
 
-    def __init__(self, backend, params, layout, signatures, geometry, gen_dir):
+    # One method per generated function, attached per instance from the signatures (each
+    # takes the states as 1-D arrays or as rows of 2-D batches and returns a fresh array).
+    mass_matrix: Callable[..., np.ndarray]
+    coriolis_matrix: Callable[..., np.ndarray]
+    gravity: Callable[..., np.ndarray]
+    bias: Callable[..., np.ndarray]
+    forward_dynamics: Callable[..., np.ndarray]
+    locked_map: Callable[..., np.ndarray]
+    B: Callable[..., np.ndarray]
+    shape_mass_matrix: Callable[..., np.ndarray]
+    shape_coriolis_matrix: Callable[..., np.ndarray]
+    locked_map_rate: Callable[..., np.ndarray]
+    attitude: Callable[..., np.ndarray]
+    euler_rate_map: Callable[..., np.ndarray]
+    system_com: Callable[..., np.ndarray]
+    end_effector: Callable[..., np.ndarray]
+    chain_points: Callable[..., np.ndarray]
+    end_effector_jacobian: Callable[..., np.ndarray]
+    system_com_jacobian: Callable[..., np.ndarray]
+    com_reference: Callable[..., np.ndarray]
+
+    backend: str
+    params: np.ndarray
+    param_names: tuple[str, ...]
+    nq: int
+    coordinate_names: tuple[str, ...]
+    joint_names: tuple[str, ...]
+
+    def __init__(self, backend: str, params: np.ndarray, layout: dict, signatures, geometry: dict,
+                 gen_dir: Path) -> None:
         self.backend = backend
         self.params = params
         self.layout = layout
@@ -305,7 +335,7 @@ def _generated_dir(model) -> Path:
     return derived_directory(p)
 
 
-def load_model(model=None, params=None, backend: str = "c") -> QRMModel:
+def load_model(model: str | Path | None = None, params=None, backend: str = "c") -> QRMModel:
     """The generated dynamics as a numpy model object.
 
     model: None (the checked-in generated/), a generated directory, or a model file
