@@ -72,7 +72,7 @@ QUAD_JOINTS = (("x", "slide", "1 0 0"), ("y", "slide", "0 1 0"), ("z", "slide", 
 ROTORS = ((0.0, 1.0), (1.0, 0.0), (0.0, -1.0), (-1.0, 0.0))
 # Visual sizes in units of the rotor arm (a picture only: nothing here reaches M).
 _RATIO = {"hub": (0.3, 0.3, 0.08), "strut": 0.04, "rotor_radius": 0.4,
-          "rotor_half_height": 0.01, "link_radius": 0.07, "site": 0.06}
+          "rotor_half_height": 0.01, "link_radius": 0.07, "site": 0.1}
 _RGBA = {"hub": "0.25 0.27 0.3 1", "strut": "0.35 0.37 0.4 1", "rotor_ccw": "0.2 0.5 0.9 0.6",
          "rotor_cw": "0.9 0.4 0.2 0.6", "link": "0.95 0.65 0.15 1", "site": "0.9 0.1 0.1 1"}
 MJCF_SUFFIX = ".xml"

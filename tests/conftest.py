@@ -20,3 +20,39 @@ def lowered(d):
     """The paper's kernels, lowered for printing."""
     from qrm_toolchain.derive.codegen.kernels import build_kernels, lower
     return [lower(k) for k in build_kernels(d.model)]
+
+
+def _redirect_mujoco_log(mujoco, log: Path):
+    """Point MuJoCo's warning log at ``log``; returns the undo.  MjLogConfig (MuJoCo 4)
+    moves the file and keeps the console line; older versions take a warning handler."""
+    if hasattr(mujoco, "MjLogConfig"):
+        config = mujoco.MjLogConfig.get()
+        old, config.logfile = config.logfile, str(log)
+        config.set()
+
+        def undo():
+            config.logfile = old
+            config.set()
+        return undo
+
+    def handler(message):
+        with log.open("a", encoding="utf-8") as f:
+            f.write(f"WARNING: {message}\n")
+    mujoco.set_mju_user_warning(handler)
+    return lambda: mujoco.set_mju_user_warning(None)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def mujoco_log(tmp_path_factory):
+    """MuJoCo writes MUJOCO_LOG.TXT into the working directory on a warning -- the
+    repository root under `make test`.  For the session it goes to a temporary file
+    instead (this fixture's value: its path; None without mujoco)."""
+    try:
+        import mujoco
+    except ImportError:
+        yield None
+        return
+    log = tmp_path_factory.mktemp("mujoco") / "MUJOCO_LOG.TXT"
+    undo = _redirect_mujoco_log(mujoco, log)
+    yield log
+    undo()
