@@ -80,11 +80,16 @@ MJCF_SUFFIX = ".xml"
 
 # --- coordinates --------------------------------------------------------------------------------
 
+# The base's coordinates in MuJoCo's order: x y z, then the Euler angles reversed (its hinge
+# chain is yaw, pitch, roll for our R0 = Rz Ry Rx); the joints follow in order.
+BASE_ORDER = (0, 1, 2, 5, 4, 3)
+
+
 def perm(nq: int) -> np.ndarray:
     """ours[i] = mujoco[perm[i]] and mujoco[i] = ours[perm[i]]: the swap roll <-> yaw."""
-    if nq < 7:
-        raise ValueError(f"nq = {nq}: a quadrotor with at least one joint has nq >= 7")
-    return np.array([0, 1, 2, 5, 4, 3, *range(6, nq)])
+    if nq <= len(BASE_ORDER):
+        raise ValueError(f"nq = {nq}: a quadrotor with at least one joint has nq > {len(BASE_ORDER)}")
+    return np.array([*BASE_ORDER, *range(len(BASE_ORDER), nq)])
 
 
 def to_mujoco(v) -> np.ndarray:

@@ -132,3 +132,41 @@ def test_a_bar_is_drawn_on_a_terminal_only(monkeypatch):
     monkeypatch.delenv("QRM_PROGRESS")
     monkeypatch.setattr(sys.stderr, "isatty", lambda: False, raising=False)
     assert not _progress.wanted(True) and _progress.bar(10, "x").disable
+
+
+def test_export_mjcf_writes_a_model_mujoco_compiles(tmp_path, capsys):
+    mujoco = pytest.importorskip("mujoco")
+    out = tmp_path / "viz" / "arm.xml"
+    assert main(["export-mjcf", str(data_dir("models") / "three_joint.toml"), "--out", str(out)]) == 0
+    assert f"python -m mujoco.viewer --mjcf {out}" in capsys.readouterr().out
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.nv == MF.load(data_dir("models") / "three_joint.toml").nq
+
+
+@pytest.mark.parametrize("argv, needle", [(["export-mjcf", "--out", "{tmp}/arm.txt"], ".xml"),
+                                          (["animate", "{tmp}/none.npz", "--out", "{tmp}/a.gif"], "none.npz"),
+                                          (["animate", "{run}", "--out", "{tmp}/a.avi"], ".avi"),
+                                          (["animate", "{run}", "--out", "{tmp}/a.gif", "--fps", "0"], "--fps")])
+def test_visual_commands_refuse_bad_input_in_one_line(argv, needle, tmp_path, capsys, short_run):
+    argv = [a.replace("{tmp}", str(tmp_path)).replace("{run}", str(short_run)) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("qrm: error: ") and needle in err and err.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == []          # nothing written
+
+
+def test_animate_renders_a_logged_run(tmp_path, capsys, short_run):
+    from PIL import Image
+    out = tmp_path / "run.gif"
+    assert main(["animate", str(short_run), "--out", str(out), "--fps", "10"]) == 0
+    assert capsys.readouterr().out == f"  wrote {out}\n"
+    with Image.open(out) as im:
+        assert im.n_frames == 6                   # 0.5 s at 10 fps: floor(5) + 1
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    from qrm_toolchain import runtime
+    d = tmp_path_factory.mktemp("run")
+    runtime.simulate("point-stabilization", duration=0.5).save(d)
+    return d / "point-stabilization.npz"
