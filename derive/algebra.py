@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 import random
 from fractions import Fraction
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 from sympy import QQ, Rational, nsimplify
@@ -160,9 +160,14 @@ class Algebra(_Common):
         rest, quot = {}, {}
         for mon, cf in p.items():
             if ib is None and mon[ia] >= 2:
-                m = list(mon); m[ia] -= 2; quot[tuple(m)] = cf
+                m = list(mon)
+                m[ia] -= 2
+                quot[tuple(m)] = cf
             elif ib is not None and mon[ia] >= 1 and mon[ib] >= 1:
-                m = list(mon); m[ia] -= 1; m[ib] -= 1; quot[tuple(m)] = cf
+                m = list(mon)
+                m[ia] -= 1
+                m[ib] -= 1
+                quot[tuple(m)] = cf
             else:
                 rest[mon] = cf
         R = p.ring
@@ -228,7 +233,7 @@ class Algebra(_Common):
         return sp.Matrix(exprs).reshape(*arr.shape) if arr.ndim == 2 else sp.Matrix(exprs)
 
 
-@lru_cache(maxsize=None)
+@cache
 def exact(joint_names: tuple, n_links: int) -> Algebra:
     return Algebra(joint_names, n_links)
 
@@ -308,7 +313,7 @@ class Jet:
             out = out * self
         return out
 
-    def d(self, i: int) -> "Jet":
+    def d(self, i: int) -> Jet:
         """d/dq_i (the jet loses one order)."""
         if self.o == 0:
             raise ValueError("a third derivative of a configuration quantity: raise Jet order")

@@ -168,7 +168,7 @@ def _check(fn, points, technique):
         {"points": n, "degree": D, "failure_bound_log2": round(log2, 2)}
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _generic_ring(spec: tuple):
     """A polynomial ring over QQ for generic objects.
 
@@ -189,7 +189,7 @@ def _generic_ring(spec: tuple):
     Rg, *gens = ring(",".join(names), QQ)
     g = dict(zip(names, gens))
     out = {}
-    for name, shape, sym, gn in layout:
+    for name, shape, sym, _gn in layout:
         if shape == ():
             out[name] = g[name]
             continue
@@ -333,7 +333,7 @@ def _shape_spec(ns):
             ("tau_hat", (3,), False), ("tau_d", (3,), False))
 
 
-def shape_lyapunov_defect(mdot_factor=QQ(1, 2), ns=5):
+def shape_lyapunov_defect(mdot_factor=QQ(1, 2), ns=5):  # noqa: B008 -- an immutable rational, deliberately
     """V_s' - S^T (N^T tau_tilde - K S) - 1/2 S^T (M' - 2C) S for generic symmetric
     M = M_S, M' = M_S', and generic C = C_S, N, K_s, lam_s, under tau_S of eq.
     (ps_shape_ctrl).  V_s = 1/2 S^T M S, so V_s' = S^T M S' + mdot_factor S^T M' S
@@ -365,7 +365,7 @@ def _to_field(p, values):
     return out
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _attitude_field():
     """Q(n, rho, s_y, c_y, u1, u2, u3) and the Groebner basis (lex, leading
     monomials n^2, rho^2, s_y^2 pairwise coprime) of
@@ -610,6 +610,7 @@ def main(model=None, out=None, technique=None, progress=False) -> int:
     (a progress bar over the derivation and the lemmas on a terminal, if asked)."""
     from qrm_toolchain._progress import bar
     from qrm_toolchain.formats.model_file import load
+
     from .pipeline import default_technique
     t0 = time.perf_counter()
     mdl = load(model)

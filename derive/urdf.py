@@ -168,7 +168,8 @@ def _actuators(path) -> tuple[dict, str]:
         v = act[k]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
             raise UrdfError(f"{path}: actuators.{k} = {v!r}: must be a number > 0")
-    return {k: float(act[k]) for k in ACTUATOR_KEYS}, f"the [actuators] table of {p.name} (its comments cite the sources)"
+    return ({k: float(act[k]) for k in ACTUATOR_KEYS},
+            f"the [actuators] table of {p.name} (its comments cite the sources)")
 
 
 # --- the conversion -------------------------------------------------------------------
@@ -344,7 +345,7 @@ def _v(v) -> str:
 def _inertia_lines(key, J, comment, indent=""):
     pad = " " * (len(key) + 4)
     rows = [_v(r) for r in J]
-    body = f"{indent}{key} = [{rows[0]},\n" + f",\n".join(f"{indent}{pad}{r}" for r in rows[1:]) + "]"
+    body = f"{indent}{key} = [{rows[0]},\n" + ",\n".join(f"{indent}{pad}{r}" for r in rows[1:]) + "]"
     return f"{body}  # {comment}"
 
 

@@ -41,7 +41,8 @@ JOINT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,31}")
 # m l^2, K_s / I, A^-1) then stay far inside double range.  A link inertia of 1e-308
 # (M_S singular to double precision) or a rotor speed of 1e308 (w^2 = inf) is refused.
 PHYSICAL_MIN, PHYSICAL_MAX = 1e-9, 1e9
-PHYSICAL_RULE = f"must be in [{PHYSICAL_MIN:g}, {PHYSICAL_MAX:g}] (SI units: the physical range this toolchain computes in)"
+PHYSICAL_RULE = (f"must be in [{PHYSICAL_MIN:g}, {PHYSICAL_MAX:g}] "
+                 "(SI units: the physical range this toolchain computes in)")
 
 
 class ModelFileError(ValueError):
@@ -203,7 +204,8 @@ def _inertia(src, path, v):
         _fail(src, path, v, f"must be positive-definite (eigenvalues {ev.tolist()})")
     a, b, c = ev
     if a + b < c * (1 - 1e-12):
-        _fail(src, path, v, f"principal moments {ev.tolist()} violate the triangle inequality (each must be <= the sum of the other two)")
+        _fail(src, path, v, f"principal moments {ev.tolist()} violate the triangle inequality "
+                            "(each must be <= the sum of the other two)")
     if a < PHYSICAL_MIN or c > PHYSICAL_MAX:
         _fail(src, path, v, f"principal moments {ev.tolist()} {PHYSICAL_RULE}")
     return tuple(tuple(float(x) for x in r) for r in J)

@@ -88,7 +88,8 @@ def number(error_cls, src, path, v, *, positive=False, nonneg=False, lo=None, hi
 def _real(error_cls, src, path, v, terse):
     # bool is an int subclass, but `true` is no number in an input file.
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        fail(error_cls, src, path, v, "must be a finite number" if terse else f"must be a number, not {type(v).__name__}")
+        fail(error_cls, src, path, v,
+             "must be a finite number" if terse else f"must be a number, not {type(v).__name__}")
     if terse and not math.isfinite(v):
         fail(error_cls, src, path, v, "must be a finite number")
 

@@ -34,7 +34,7 @@ def parser() -> argparse.ArgumentParser:
     d = sub.add_parser("derive", help="derive, prove and generate a model (needs the [derive] extra)",
                        description="The symbolic pipeline: derive a model's dynamics from its Lagrangian, "
                                    "prove its lemmas, generate its C and CasADi code, read a URDF.")
-    from .derive import commands as derive_commands     # imports no sympy until a command runs
+    from .derive import commands as derive_commands  # imports no sympy until a command runs
     derive_commands.add_commands(d.add_subparsers(dest="derive_cmd", required=True, parser_class=Parser,
                                                   metavar="COMMAND"))
     runtime_commands.add_commands(sub)

@@ -9,7 +9,7 @@ checkout: ``data_path("models/paper.toml")``.  The package must be installed unz
 """
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from importlib.resources import files
 from pathlib import Path, PurePosixPath
 
@@ -17,7 +17,7 @@ PACKAGE = "qrm_toolchain"
 DATA_DIRS = ("generated", "templates", "models", "missions", "sweeps", "examples")
 
 
-@lru_cache(maxsize=None)
+@cache
 def data_dir(name: str) -> Path:
     """The directory of one data package (a real directory on disk)."""
     if name not in DATA_DIRS:

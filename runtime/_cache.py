@@ -32,7 +32,7 @@ import subprocess
 import sys
 import sysconfig
 import tempfile
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 from qrm_toolchain.resources import data_dir
@@ -88,7 +88,7 @@ def _argv(cc: str) -> list[str]:
     return shlex.split(cc)
 
 
-@lru_cache(maxsize=None)
+@cache
 def compiler_identity(cc: str) -> str:
     """What distinguishes one compiler's output from another's: the resolved executable
     and its --version / -dumpmachine (run once per process per compiler)."""
@@ -104,7 +104,7 @@ def compiler_identity(cc: str) -> str:
     return " | ".join(parts)
 
 
-@lru_cache(maxsize=None)
+@cache
 def cpu_identity() -> str:
     """The CPU -march=native targets, without a compiler: /proc/cpuinfo's vendor, family,
     model and feature flags of the first processor (elsewhere: platform's machine)."""

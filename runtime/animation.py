@@ -26,8 +26,8 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Callable, Iterator
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -37,8 +37,7 @@ from qrm_toolchain.formats import model_file
 from qrm_toolchain.formats import validation as V
 from qrm_toolchain.resources import data_path
 
-from . import _fs
-from . import figures
+from . import _fs, figures
 from .controller import mixer_matrix
 
 DEFAULT_FPS = 30
@@ -174,9 +173,13 @@ class Scene:
         else:
             ax.scatter(*a["eta_ee_ref"][-1], color="m", s=MARKER_AREA, depthshade=False, label="EE target")
         c, h = _bounds(a, idx, (1 + ROTOR_RADIUS) * rotor_arm)
-        ax.set_xlim(c[0] - h, c[0] + h); ax.set_ylim(c[1] - h, c[1] + h); ax.set_zlim(c[2] - h, c[2] + h)
+        ax.set_xlim(c[0] - h, c[0] + h)
+        ax.set_ylim(c[1] - h, c[1] + h)
+        ax.set_zlim(c[2] - h, c[2] + h)
         ax.set_box_aspect((1, 1, 1), zoom=ZOOM)   # equal limits, an equal box: one scale on x, y, z
-        ax.set_xlabel("x [m]"); ax.set_ylabel("y [m]"); ax.set_zlabel("z [m]")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m]")
         ax.tick_params(labelsize=7)
         self.fig.text(0.5, 0.965, name, ha="center", va="center", fontsize=10)
 

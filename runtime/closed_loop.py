@@ -41,10 +41,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import _cache
+from . import _cache, physics
 from . import plant as plant_mod
-from . import physics
-from .controller import ControllerOptions, check_gains_fit, control_law, sampled_shape_mass, rotation_zyx
+from .controller import ControllerOptions, check_gains_fit, control_law, rotation_zyx, sampled_shape_mass
 from .references import COM_COLUMNS, ORDERS, reference_columns
 from .system import System
 
@@ -311,7 +310,7 @@ def etd4_step_function(S: System, f: ca.Function, plant: str, opts: ControllerOp
             P1 |= {s: r1 for s in rotor_states}
             P2 |= {s: r2 for s in rotor_states}
 
-        def N(X, k):
+        def N(X, k, rates=rates):     # this substep's rates (N is called only within it)
             fx, lg = f(X, r[k], d[k], pp, pc)
             for s, a in rates.items():
                 e = ca.DM.zeros(nx)

@@ -164,6 +164,7 @@ def _error(msg: str) -> None:
 def _input_errors():
     """The exception classes that mean bad input (exit 2)."""
     from qrm_toolchain.formats.model_file import ModelFileError
+
     from ._fs import OutputError
     from .controller import ControllerConfigError
     from .figures import RunFileError
@@ -174,6 +175,7 @@ def _input_errors():
 
 def _simulate(a) -> int:
     import numpy as np
+
     from .simulation import prepare, simulate
     from .sweep import check_output_dir
     fields = {"duration": "--duration", "dt": "--dt", "method": "--method", "params": "--params",
@@ -337,6 +339,7 @@ def _export_mjcf(a) -> int:
 
 def _animate(a) -> int:
     from qrm_toolchain._progress import bar
+
     from .animation import animate
     try:
         with bar(0, "animate", "frame", requested=not a.no_progress) as b:

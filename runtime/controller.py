@@ -39,8 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-
-from functools import lru_cache
+from functools import cache, lru_cache
 
 import casadi as ca
 import numpy as np
@@ -99,7 +98,7 @@ class Gains:
     eps2: float = 1.0
 
     @classmethod
-    def for_arm(cls, n: int, paper: bool, **kw) -> "Gains":
+    def for_arm(cls, n: int, paper: bool, **kw) -> Gains:
         """The defaults of a mission: Table I for the paper's arm; for another n-joint
         arm lambda_s = JOINT_LAMBDA per joint and K_s_bar, eps2 left to resolve_gains."""
         if paper:
@@ -622,7 +621,7 @@ def _products(S: System, form: str, zeta, a, p, N):
     return lambda v: Qa if v is a else 0.25 * (Q(a + v) - Q(a - v))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _coriolis_form(S: System) -> str:
     """"matrix" or "polarization", whichever takes fewer SX instructions for the shape
     law's two products on this model (paper's arm: 1109 against 1154; 3-joint arm 2544

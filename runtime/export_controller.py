@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import os
 import re
-from dataclasses import replace
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import casadi as ca

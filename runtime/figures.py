@@ -164,7 +164,9 @@ def path3d(a, name, out):
             ax.bar3d(box[0] - 0.15, box[1] - 0.15, box[2] - 0.3, 0.3, 0.3, 0.3, color="orange", alpha=0.5)
     else:
         ax.scatter(*a["eta_ee_ref"][-1], color="m", s=60, label="EE target")
-    ax.set_xlabel("x [m]"); ax.set_ylabel("y [m]"); ax.set_zlabel("z [m]")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
     ax.set_title(f"{name}: 3-D paths")
     ax.legend(loc="upper left", fontsize=8)
     return _save(fig, out / f"{name}-path3d.png")
@@ -192,33 +194,41 @@ def error_panel(ax, a):
     t = a["t"]
     ax.semilogy(t, np.linalg.norm(a["eta_qm"] - a["eta_qm_ref"], axis=1), "b", label="|CoM error|")
     ax.semilogy(t, np.linalg.norm(a["eta_ee"] - a["eta_ee_ref"], axis=1), "g", label="|EE error|")
-    ax.set_ylabel("error [m]"); ax.legend(fontsize=8); ax.grid(alpha=0.3)
+    ax.set_ylabel("error [m]")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
 
 
 def attitude_panel(ax, a, i):
     """Euler angle i (roll, pitch, yaw) against the desired one, in degrees."""
     ax.plot(a["t"], a["q"][:, 3 + i] * DEG, "b-", label="actual")
     ax.plot(a["t"], a["zeta_ref"][:, i] * DEG, "r--", label="desired")
-    ax.set_ylabel(f"{ATTITUDE_LABELS[i]} [deg]"); ax.grid(alpha=0.3)
+    ax.set_ylabel(f"{ATTITUDE_LABELS[i]} [deg]")
+    ax.grid(alpha=0.3)
 
 
 def joint_panel(ax, a, i, name):
     """Joint i (named name) against its reference, in radians."""
     ax.plot(a["t"], a["q"][:, 6 + i], "b-", label="actual")
     ax.plot(a["t"], a["zeta_ref"][:, 3 + i], "r--", label="desired")
-    ax.set_ylabel(f"${_tex(name)}$ [rad]"); ax.grid(alpha=0.3)
+    ax.set_ylabel(f"${_tex(name)}$ [rad]")
+    ax.grid(alpha=0.3)
 
 
 def thrust_panel(ax, a):
     ax.plot(a["t"], a["thrust"], "k", label="thrust $u_t$")
-    ax.set_ylabel("$u_t$ [N]"); ax.grid(alpha=0.3); ax.legend(fontsize=8)
+    ax.set_ylabel("$u_t$ [N]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
 
 
 def joint_torque_panel(ax, a):
     """The joint torques (the joint rows of the applied generalized force tau)."""
     for i, jn in enumerate(joint_names(a)):
         ax.plot(a["t"], a["tau"][:, 6 + i], label=f"$\\tau_{{{_tex(jn)}}}$")
-    ax.set_ylabel("joint torque [N m]"); ax.grid(alpha=0.3); ax.legend(fontsize=8, ncol=3)
+    ax.set_ylabel("joint torque [N m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncol=3)
 
 
 # --------------------------------------------------------------------------- figures
@@ -243,7 +253,9 @@ def attitude(a, name, out):
     for i, c in enumerate("bgr"):
         axs[3].semilogy(t, np.maximum(err[:, i], 1e-12), c, label=("roll", "pitch", "yaw")[i])
     axs[3].axhline(0.02, color="k", ls=":", label="0.02 rad band")
-    axs[3].set_ylabel("|error| [rad]"); axs[3].set_xlabel("t [s]"); axs[3].legend(fontsize=8, ncol=4)
+    axs[3].set_ylabel("|error| [rad]")
+    axs[3].set_xlabel("t [s]")
+    axs[3].legend(fontsize=8, ncol=4)
     axs[3].grid(alpha=0.3)
     axs[0].set_title(f"{name}: quadrotor attitude")
     return _save(fig, out / f"{name}-attitude.png")
@@ -261,8 +273,10 @@ def joints(a, name, out):
     for i, jn in enumerate(names):
         axs[n].semilogy(t, np.maximum(err[:, i], 1e-12), label=f"${_tex(jn)}$")
     axs[n].axhline(0.02, color="k", ls=":", label="0.02 rad band")
-    axs[n].set_ylabel("|error| [rad]"); axs[n].set_xlabel("t [s]")
-    axs[n].legend(fontsize=8, ncol=min(4, n + 1)); axs[n].grid(alpha=0.3)
+    axs[n].set_ylabel("|error| [rad]")
+    axs[n].set_xlabel("t [s]")
+    axs[n].legend(fontsize=8, ncol=min(4, n + 1))
+    axs[n].grid(alpha=0.3)
     axs[0].set_title(f"{name}: manipulator joint angles")
     return _save(fig, out / f"{name}-joints.png")
 
@@ -275,7 +289,9 @@ def _xyz_pair_figure(a, key, label, ref, ref_label, ref_style, ylabel, fontsize)
     for i, c in enumerate("bgr"):
         axs[0].plot(t, a[key][:, i], c, label=label.format(AXES[i]))
         axs[0].plot(t, a[ref][:, i], c + ref_style, lw=0.8, label=ref_label.format(AXES[i]))
-    axs[0].set_ylabel(ylabel); axs[0].legend(fontsize=fontsize, ncol=3); axs[0].grid(alpha=0.3)
+    axs[0].set_ylabel(ylabel)
+    axs[0].legend(fontsize=fontsize, ncol=3)
+    axs[0].grid(alpha=0.3)
     return t, fig, axs
 
 
@@ -295,9 +311,11 @@ def shape_control(a, name, out):
         axs[0].plot(t, a["tau_S"][:, i], label=lab)
     for i, jn in enumerate(joint_names(a)):
         axs[1].plot(t, a["tau_S"][:, 3 + i], label=f"$\\tau_{{S,{_tex(jn)}}}$")
-    axs[0].set_ylabel("attitude rows [N m]"); axs[1].set_ylabel("joint rows [N m]")
+    axs[0].set_ylabel("attitude rows [N m]")
+    axs[1].set_ylabel("joint rows [N m]")
     for ax in axs:
-        ax.legend(fontsize=8, ncol=3); ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, ncol=3)
+        ax.grid(alpha=0.3)
     axs[1].set_xlabel("t [s]")
     axs[0].set_title(f"{name}: shape control $\\tau_S$")
     return _save(fig, out / f"{name}-shape-control.png")
@@ -311,7 +329,10 @@ def disturbance_locked(a, name, out):
     gamma = float(a["observer_gamma"]) if "observer_gamma" in a else 0.0
     if gamma > 0:
         axs[1].semilogy(t, err[0] * np.exp(-gamma * t), "r:", label=f"$e^{{-{gamma:g} t}}$")
-    axs[1].set_ylabel("[N]"); axs[1].set_xlabel("t [s]"); axs[1].legend(fontsize=8); axs[1].grid(alpha=0.3)
+    axs[1].set_ylabel("[N]")
+    axs[1].set_xlabel("t [s]")
+    axs[1].legend(fontsize=8)
+    axs[1].grid(alpha=0.3)
     axs[0].set_title(f"{name}: estimated disturbance on the locked system")
     return _save(fig, out / f"{name}-disturbance-locked.png")
 
@@ -324,7 +345,9 @@ def disturbance_shape(a, name, out):
 
         line, = ax.plot(t, a["NT_tau_hat"][:, i], label=f"$(N^T\\hat\\tau_{{dL}})_{{{labs[i]}}}$")
         ax.plot(t, a["NT_tau_d"][:, i], "--", color=line.get_color(), lw=0.8)
-    ax.set_ylabel("[N m]"); ax.set_xlabel("t [s]"); ax.grid(alpha=0.3)
+    ax.set_ylabel("[N m]")
+    ax.set_xlabel("t [s]")
+    ax.grid(alpha=0.3)
     ax.legend(fontsize=8, ncol=3, title="dashed: $N^T \\tau_{dL}$", title_fontsize=8)
     ax.set_title(f"{name}: estimated disturbance $N^T\\hat\\tau_{{dL}}$ on the shape system")
     return _save(fig, out / f"{name}-disturbance-shape.png")
@@ -335,7 +358,10 @@ def rotor_speeds(a, name, out):
     fig, ax = plt.subplots(1, 1, figsize=(8, 4))
     for i in range(4):
         ax.plot(t, a["rotor_speed"][:, i], label=f"$\\omega_{i + 1}$")
-    ax.set_ylabel("rotor speed [rad/s]"); ax.set_xlabel("t [s]"); ax.grid(alpha=0.3); ax.legend(fontsize=8, ncol=4)
+    ax.set_ylabel("rotor speed [rad/s]")
+    ax.set_xlabel("t [s]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncol=4)
     ax.set_title(f"{name}: rotor speeds (Remark 2 mixer)")
     return _save(fig, out / f"{name}-rotor-speeds.png")
 
@@ -352,12 +378,14 @@ def payload(a, name, out):
     axs[1].set_ylabel("[m]")
     axs[2].plot(t, a["tau_hat"][:, 2] - a["tau_d"][:, 2], "b", label="$\\hat\\tau_{dL,z} - \\tau_{dL,z}$")
     axs[2].plot(t, -mp * g, "r--", label="$-m_p g$ (the payload's weight)")
-    axs[2].set_ylabel("[N]"); axs[2].set_xlabel("t [s]")
+    axs[2].set_ylabel("[N]")
+    axs[2].set_xlabel("t [s]")
     for ax in axs:
         ax.grid(alpha=0.3)
         for edge in np.flatnonzero(np.diff(mp) != 0):
             ax.axvline(t[edge + 1], color="0.6", ls=":")
-    axs[1].legend(fontsize=8); axs[2].legend(fontsize=8)
+    axs[1].legend(fontsize=8)
+    axs[2].legend(fontsize=8)
     axs[0].set_title(f"{name}: payload, end-effector error and the observer's response")
     return _save(fig, out / f"{name}-payload.png")
 
@@ -378,19 +406,25 @@ def overview(a, name):
     axs = fig.subplots(rows, 2, sharex=True, squeeze=False)
     left, right = list(axs[:, 0]), list(axs[:, 1])
     for i in range(3):
-        position_panel(left[i], a, i); left[i].set_label(f"position:{AXES[i]}")
-        attitude_panel(right[i], a, i); right[i].set_label(f"attitude:{('roll', 'pitch', 'yaw')[i]}")
-    left[0].legend(fontsize=7, ncol=2); right[0].legend(fontsize=7)
+        position_panel(left[i], a, i)
+        left[i].set_label(f"position:{AXES[i]}")
+        attitude_panel(right[i], a, i)
+        right[i].set_label(f"attitude:{('roll', 'pitch', 'yaw')[i]}")
+    left[0].legend(fontsize=7, ncol=2)
+    right[0].legend(fontsize=7)
     for ax, draw, label in zip(left[3:], (error_panel, thrust_panel, joint_torque_panel),
                                ("error", "thrust", "joint-torque")):
-        draw(ax, a); ax.set_label(label)
+        draw(ax, a)
+        ax.set_label(label)
     for i, jn in enumerate(names):
-        joint_panel(right[3 + i], a, i, jn); right[3 + i].set_label(f"joint:{jn}")
+        joint_panel(right[3 + i], a, i, jn)
+        right[3 + i].set_label(f"joint:{jn}")
     for ax in left[OVERVIEW_LEFT:] + right[3 + len(names):]:
         ax.set_visible(False)              # the shorter column's spare rows
     for col in (left, right):
         last = [ax for ax in col if ax.get_visible()][-1]
-        last.set_xlabel("t [s]"); last.tick_params(labelbottom=True)   # sharex hid it
+        last.set_xlabel("t [s]")
+        last.tick_params(labelbottom=True)   # sharex hid it
     fig.suptitle(f"{name}: overview")
     return fig
 

@@ -89,10 +89,10 @@ class Mission:
     plant_options: physics.PlantOptions = physics.OFF   # [rotors], [drag], [wind] (runtime.physics)
     data: dict = field(default_factory=dict, compare=False, repr=False)   # the decoded file
 
-    def with_(self, **kw) -> "Mission":
+    def with_(self, **kw) -> Mission:
         return replace(self, **kw)
 
-    def for_model(self, model) -> "Mission":
+    def for_model(self, model) -> Mission:
         """The same mission file validated for another model (its joint names)."""
         if model is None or (self.model is not None and Path(model) == Path(self.model)):
             return self
@@ -120,7 +120,8 @@ class Mission:
         else:
             d = np.asarray(self.disturbance, float)
             if d.shape != (3,):
-                raise MissionError(f"disturbance = {self.disturbance!r}: must be 3 numbers (tau_dL, N) or a callable of t")
+                raise MissionError(f"disturbance = {self.disturbance!r}: "
+                                   "must be 3 numbers (tau_dL, N) or a callable of t")
             d = np.broadcast_to(d, (t.size, 3))
         check_finite("disturbance", d, t, ("x", "y", "z"))
         return np.ascontiguousarray(d)

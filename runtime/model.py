@@ -15,7 +15,7 @@ import importlib.util
 import json
 import math
 from collections.abc import Callable
-from functools import lru_cache
+from functools import cache
 from numbers import Real
 from pathlib import Path
 
@@ -29,7 +29,7 @@ GENERATED = data_dir("generated")
 BACKENDS = ("c", "casadi")
 
 
-@lru_cache(maxsize=None)
+@cache
 def casadi_module(gen_dir: Path = GENERATED):
     """<gen_dir>/casadi/qrm_casadi.py, imported by path (generated/ is not a package)."""
     spec = importlib.util.spec_from_file_location(f"qrm_casadi_{_tag(gen_dir)}",
@@ -44,7 +44,7 @@ def _tag(gen_dir) -> str:
     return hashlib.sha256(str(Path(gen_dir).resolve()).encode()).hexdigest()[:12]
 
 
-@lru_cache(maxsize=None)
+@cache
 def c_extension(gen_dir: Path = GENERATED):
     """(extension module, build directory) for <gen_dir>/c, compiled once per content hash."""
     build_dir = _cache.build(Path(gen_dir) / "c")
@@ -60,7 +60,7 @@ def library_path(gen_dir: Path = GENERATED) -> Path:
     return c_extension(gen_dir)[1] / _cache.LIB_NAME
 
 
-@lru_cache(maxsize=None)
+@cache
 def c_library(gen_dir: Path = GENERATED) -> ctypes.CDLL:
     """A ctypes handle on libqrm_model.so with argtypes set for every qrm_* function."""
     lib = ctypes.CDLL(str(library_path(gen_dir)))
@@ -119,8 +119,8 @@ def resolve_params(params, names, defaults, geometry, source=None) -> np.ndarray
     else:
         vals = list(np.asarray(params, dtype=object).ravel()) if np.ndim(params) else [params]
         if len(vals) != len(names):
-            _fail("vector", [float(v) if isinstance(v, Real) else v for v in vals][:20], f"must have {len(names)} values in the order {' '.join(names)}, "
-                                    f"got {len(vals)}")
+            _fail("vector", [float(v) if isinstance(v, Real) else v for v in vals][:20],
+                  f"must have {len(names)} values in the order {' '.join(names)}, got {len(vals)}")
         p = np.array([_finite(f"[{i}] ({n})", v) for i, (n, v) in enumerate(zip(names, vals))])
     _check_physical(p, names, source)
     p.setflags(write=False)
@@ -280,7 +280,7 @@ class QRMModel:
         return c_library(self.generated)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _toolchain_digest() -> str:
     """sha256 of what a derivation depends on besides the model file (derive/, formats/,
     templates/): a cached generated set is reused only if both match."""

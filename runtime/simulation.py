@@ -13,29 +13,27 @@ Metric definitions: docs/reproduction.md ("Metrics").
 """
 from __future__ import annotations
 
-import json
 import threading
 import time
 from collections import OrderedDict
 from dataclasses import asdict, dataclass, field, replace
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-from qrm_toolchain.formats import model_file
 from qrm_toolchain._progress import bar, wanted
+from qrm_toolchain.formats import model_file
 from qrm_toolchain.formats import validation as V
-from . import _fs
+
+from . import _fs, limits, physics
 from . import closed_loop as cl
-from . import physics
-from . import limits
+from . import missions as missions_mod
 from . import plant as plant_mod
 from .controller import ControllerConfigError, check_gain_conditions, check_options, resolve_gains
-
-from . import missions as missions_mod
-from .missions import Mission, MissionError, check_finite, load as load_mission
+from .missions import Mission, MissionError, check_finite
+from .missions import load as load_mission
 from .system import System, system
 
 AFTER_TRANSIENT_S = 5.0    # s: "max_com_error_after_5s"
@@ -112,7 +110,7 @@ def _load_mission(mission) -> Mission:
     return _cached_file("mission", path, lambda: load_mission(path))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _alg1_function(S: System):
     ref = ca.SX.sym("ref", cl.ref_width(S))
     p = ca.SX.sym("p", S.n_params)
@@ -301,7 +299,8 @@ def compute_metrics(a: dict, mission: Mission, actuators, S: System | None = Non
         "settling_band_rad": SETTLE_BAND,
         "final_com_error": float(np.linalg.norm(a["eta_qm"][-1] - a["eta_qm_ref"][-1])),
         "final_ee_error": float(np.linalg.norm(a["eta_ee"][-1] - a["eta_ee_ref"][-1])),
-        "max_com_error_after_5s": float(np.linalg.norm(a["eta_qm"] - a["eta_qm_ref"], axis=1)[t >= AFTER_TRANSIENT_S].max(initial=0)),
+        "max_com_error_after_5s": float(
+            np.linalg.norm(a["eta_qm"] - a["eta_qm_ref"], axis=1)[t >= AFTER_TRANSIENT_S].max(initial=0)),
         "observer_time_to_1pct": (last_time_outside(t, err_obs / np.maximum(d_norm, 1e-300), OBSERVER_BAND)
                                   if mission.controller.observer else None),
         "observer_rate_fit": observer_rate(t, err_obs) if mission.controller.observer else None,

@@ -25,24 +25,22 @@ import logging
 import math
 import os
 import signal
-import sys
 import threading
 import time
 from dataclasses import dataclass, field, replace
-from functools import lru_cache, partial
+from functools import cache, partial
 from pathlib import Path
 
 import numpy as np
 
-from qrm_toolchain.formats import validation as V
 from qrm_toolchain._progress import bar
+from qrm_toolchain.formats import validation as V
 from qrm_toolchain.resources import data_dir
 
-from . import _fs
+from . import _fs, limits, physics
 from . import disturbances as dist_mod
-from . import physics
-from . import limits
-from .missions import METHODS, PITCH_RULE, MissionError, load as load_mission, model_link_joints, pitch_ok
+from .missions import METHODS, PITCH_RULE, MissionError, model_link_joints, pitch_ok
+from .missions import load as load_mission
 
 CONTROLLERS = ("ndobc", "no-observer", "pd")
 EXECUTORS = ("processes", "threads", "dask")
@@ -477,7 +475,7 @@ def _physical(J: np.ndarray) -> bool:
     return bool(ev[0] > 0 and 2 * ev.max() <= ev.sum() * (1 + 1e-12))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _nominal(model) -> dict:
     """The nominal parameters of a mission's model (by param name)."""
     from .simulation import resolve_params
@@ -485,7 +483,7 @@ def _nominal(model) -> dict:
     return resolve_params(None, system(model))[1]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _mission(name):
     return load_mission(name)        # parsed once per process, not once per run
 
@@ -549,9 +547,10 @@ def crash_reason(row, t, pitch, tilt, com_err) -> str:
     if row["status"] != "completed":
         return f"{row['status']}; {_last_state(t, pitch)}"
     causes = []     # (time, priority, text): at equal times the Euler check comes first
-    for prio, (name, series, limit, unit) in enumerate( (("|pitch|", np.degrees(np.abs(pitch)), CRASH_PITCH_DEG, "deg (Euler singularity at 90)"),
-                                      ("tilt", tilt, CRASH_TILT_DEG, "deg (flipped)"),
-                                      ("CoM error", com_err, CRASH_COM_ERROR, "m (lost)"))):
+    checks = (("|pitch|", np.degrees(np.abs(pitch)), CRASH_PITCH_DEG, "deg (Euler singularity at 90)"),
+              ("tilt", tilt, CRASH_TILT_DEG, "deg (flipped)"),
+              ("CoM error", com_err, CRASH_COM_ERROR, "m (lost)"))
+    for prio, (name, series, limit, unit) in enumerate(checks):
         idx = np.flatnonzero(series > limit)
         if idx.size:
             causes.append((t[idx[0]], prio, f"{name} > {limit} {unit} at t = {t[idx[0]]:.3f} s"))

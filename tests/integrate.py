@@ -11,7 +11,6 @@ generated model, which is the point: agreement is evidence, not a restatement.
 from __future__ import annotations
 
 import os
-
 from dataclasses import dataclass
 
 import numpy as np

@@ -2,7 +2,7 @@
 that the generated C and CasADi code are checked against (tests only)."""
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import sympy as sp
@@ -10,7 +10,7 @@ import sympy as sp
 from qrm_toolchain.derive.pipeline import derive_file
 
 
-@lru_cache(maxsize=None)
+@cache
 def _fn(name: str, with_qd: bool):
     d = derive_file()
     arr = {"M": d.lag.M, "C": d.lag.C, "G": d.lag.G, "N": d.dec.N, "M_S": d.dec.M_S,

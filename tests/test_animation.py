@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from qrm_toolchain.runtime import simulate
-from qrm_toolchain.runtime import animation as A
 from qrm_toolchain.resources import data_path
+from qrm_toolchain.runtime import animation as A
+from qrm_toolchain.runtime import simulate
 from qrm_toolchain.runtime.system import system
 
 FPS = 10                # 1 s runs: 11 frames

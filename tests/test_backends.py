@@ -9,10 +9,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import lambdified as L
 import numpy as np
 import pytest
 
-import lambdified as L
 from qrm_toolchain.runtime import _cache
 from qrm_toolchain.runtime.model import casadi_module, load_model
 
@@ -82,7 +82,7 @@ NAMES = ("mass_matrix", "coriolis_matrix", "gravity", "bias", "forward_dynamics"
 def test_c_casadi_and_lambdify_agree(name, models, p):
     for q, qd, tau in zip(*_states(4)):
         args, ref = _reference(name, q, qd, tau, p)
-        for backend, m in models.items():
+        for _backend, m in models.items():
             _close(getattr(m, name)(*args), ref)
 
 

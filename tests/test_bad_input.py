@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from qrm_toolchain import runtime
-from qrm_toolchain.formats.model_file import DEFAULT_MODEL
 from qrm_toolchain.formats import model_file
+from qrm_toolchain.formats.model_file import DEFAULT_MODEL
 from qrm_toolchain.runtime import missions, sweep
 from qrm_toolchain.runtime.__main__ import main
 
@@ -69,7 +69,8 @@ SPEC_CASES = [
     ("mismatch-too-big", edited(SPEC, "scenario.0.mismatch", 0.9), ["scenario[0].mismatch", "0.9"]),
     ("zero-frequency", edited(SPEC, "scenario.0.disturbance.frequency", [0.0, 1.0]),
      ["scenario[0].disturbance.frequency", "[0.0, 1.0]", "positive"]),
-    ("reversed-range", edited(SPEC, "scenario.0.disturbance.step_time", [2.0, 1.0]), ["step_time", "[2.0, 1.0]", "low <= high"]),
+    ("reversed-range", edited(SPEC, "scenario.0.disturbance.step_time", [2.0, 1.0]),
+     ["step_time", "[2.0, 1.0]", "low <= high"]),
     ("noise-string", edited(SPEC, "scenario.0.noise.position", "1mm"), ["scenario[0].noise.position", "'1mm'"]),
     ("unknown-scenario-key", edited(SPEC, "scenario.0.turbulence", 3), ["scenario[0].turbulence", "unknown key"]),
     ("no-scenarios", edited(SPEC, "scenario", []), ["scenario", "non-empty"]),
@@ -87,12 +88,14 @@ def test_bad_sweep_spec(data, needles):
 
 
 API_CASES = [
-    ("simulate-negative-duration", lambda: runtime.simulate("point-stabilization", duration=-2.0), ["duration", "-2.0"]),
+    ("simulate-negative-duration", lambda: runtime.simulate("point-stabilization", duration=-2.0),
+     ["duration", "-2.0"]),
     ("simulate-nan-dt", lambda: runtime.simulate("point-stabilization", dt=float("nan")), ["dt", "nan"]),
     ("simulate-unknown-mission", lambda: runtime.simulate("hover"), ["mission", "'hover'"]),
     ("simulate-zero-mass", lambda: runtime.simulate("point-stabilization", params={"m0": 0.0}), ["m0", "0.0"]),
     ("simulate-string-mass", lambda: runtime.simulate("point-stabilization", params={"m1": "1"}), ["m1", "'1'"]),
-    ("simulate-unknown-param", lambda: runtime.simulate("point-stabilization", params={"mass": 5.0}), ["mass", "unknown"]),
+    ("simulate-unknown-param", lambda: runtime.simulate("point-stabilization", params={"mass": 5.0}),
+     ["mass", "unknown"]),
     ("simulate-non-spd-inertia", lambda: runtime.simulate("point-stabilization", params={"I0xx": -0.2}),
      ["I0xx", "positive-definite"]),
     ("simulate-disturbance-shape", lambda: runtime.simulation.simulate(
@@ -127,7 +130,8 @@ CLI_CASES = [
     ("unknown-mission", lambda tp: ["simulate", "hover", "--out", str(tp / "o")], ["hover"]),
     ("duration-nan", lambda tp: ["simulate", "point-stabilization", "--out", str(tp / "o"), "--duration", "nan"],
      ["--duration", "nan"]),
-    ("dt-string", lambda tp: ["simulate", "point-stabilization", "--out", str(tp / "o"), "--dt", "fast"], ["--dt", "fast"]),
+    ("dt-string", lambda tp: ["simulate", "point-stabilization", "--out", str(tp / "o"), "--dt", "fast"],
+     ["--dt", "fast"]),
     ("params-zero-mass", lambda tp: ["simulate", "point-stabilization", "--out", str(tp / "o"), "--params",
                                      _write(tp, "m.toml", MODEL_TEXT.replace("mass = 5.0", "mass = 0.0"))],
      ["quadrotor.mass", "0.0"]),
@@ -148,7 +152,8 @@ CLI_CASES = [
     ("sweep-bad-spec", lambda tp: ["sweep", _write(tp, "s.toml", (sweep.SWEEP_DIR / "smoke.toml").read_text()
                                                    .replace("runs = 2", "runs = -2")), "--out", str(tp / "o")],
      ["runs", "-2"]),
-    ("sweep-unwritable-out", lambda tp: ["sweep", "smoke", "--out", str(tp / "file" / "sub")], ["--out", "not writable"]),
+    ("sweep-unwritable-out", lambda tp: ["sweep", "smoke", "--out", str(tp / "file" / "sub")],
+     ["--out", "not writable"]),
     ("sweep-zero-workers", lambda tp: ["sweep", "smoke", "--workers", "0"], ["--workers", "'0'"]),
     ("sweep-bad-executor", lambda tp: ["sweep", "smoke", "--executor", "mpi"], ["--executor", "mpi"]),
 ]
@@ -180,7 +185,7 @@ def _one_line(msg, needles):
 import dataclasses  # noqa: E402
 import math  # noqa: E402
 
-from qrm_toolchain.runtime.controller import ControllerOptions, Gains  # noqa: E402
+from qrm_toolchain.runtime.controller import ControllerOptions  # noqa: E402
 
 PS = missions.load("point-stabilization")
 TWO_PI = 2 * math.pi
@@ -285,13 +290,15 @@ HARDENED_API_CASES = [
      ["controller.gamma_l", "nan"]),
     ("short-shape-gains", lambda tp: runtime.simulate("point-stabilization", controller=_gains(lambda_s=(1.0,) * 4)),
      ["controller.lambda_s", "5 positive"]),
-    ("pitch-2pi-plus-1.5", lambda tp: runtime.simulate(dataclasses.replace(PS, attitude0=np.array([0, TWO_PI + 1.5, 0]))),
+    ("pitch-2pi-plus-1.5", lambda tp: runtime.simulate(
+        dataclasses.replace(PS, attitude0=np.array([0, TWO_PI + 1.5, 0]))),
      ["initial.attitude[1]", "7.78", "modulo 2 pi"]),
     ("nan-initial-com", lambda tp: runtime.simulate(dataclasses.replace(PS, com0=np.array([0, np.nan, 1.0]))),
      ["initial", "com0", "finite"]),
     ("name-escapes-out", lambda tp: runtime.simulate(dataclasses.replace(PS, name="../escape")),
      ["mission name", "'../escape'"]),
-    ("name-absolute", lambda tp: runtime.simulate(dataclasses.replace(PS, name="/tmp/abs")), ["mission name", "'/tmp/abs'"]),
+    ("name-absolute", lambda tp: runtime.simulate(dataclasses.replace(PS, name="/tmp/abs")),
+     ["mission name", "'/tmp/abs'"]),
     ("substeps-1000", lambda tp: runtime.simulate(dataclasses.replace(PS, substeps=1000)), ["substeps", "1000"]),
     ("nan-constant-disturbance", lambda tp: runtime.simulate("point-stabilization", disturbance=[np.nan, 0, 0]),
      ["disturbance", "nan"]),
@@ -331,18 +338,18 @@ def _tree(depth):
 
 
 HARDENED_CLI_CASES = [
-    ("mission-name-absolute", lambda tp: ["simulate", _write(tp, "x.toml", _mission_text(**{NAME_LINE: 'name = "/tmp/abs"'})),
-                                          "--out", str(tp / "o")], ["name", "'/tmp/abs'", "file name"]),
-    ("mission-name-subdir", lambda tp: ["simulate", _write(tp, "x.toml", _mission_text(**{NAME_LINE: 'name = "sub/dir"'})),
-                                        "--out", str(tp / "o")], ["name", "'sub/dir'"]),
+    ("mission-name-absolute", lambda tp: ["simulate", _write(tp, "x.toml", _mission_text(
+        **{NAME_LINE: 'name = "/tmp/abs"'})), "--out", str(tp / "o")], ["name", "'/tmp/abs'", "file name"]),
+    ("mission-name-subdir", lambda tp: ["simulate", _write(tp, "x.toml", _mission_text(
+        **{NAME_LINE: 'name = "sub/dir"'})), "--out", str(tp / "o")], ["name", "'sub/dir'"]),
     ("mission-name-dotdot", lambda tp: ["simulate", _write(tp, "x.toml", _mission_text(**{NAME_LINE: 'name = ".."'})),
                                         "--out", str(tp / "o")], ["name", "'..'"]),
-    ("mission-name-nul", lambda tp: ["simulate", _write(tp, "x.toml", _mission_text(**{NAME_LINE: 'name = "a\\u0000b"'})),
-                                     "--out", str(tp / "o")], ["name", "\\x00"]),
+    ("mission-name-nul", lambda tp: ["simulate", _write(tp, "x.toml", _mission_text(
+        **{NAME_LINE: 'name = "a\\u0000b"'})), "--out", str(tp / "o")], ["name", "\\x00"]),
     ("mission-deeply-nested", lambda tp: ["simulate", _write(tp, "x.toml", _tree(50_000)), "--out", str(tp / "o")],
      ["x.toml", "not valid TOML", "nested too deeply"]),
-    ("mission-huge-file", lambda tp: ["simulate", _write(tp, "x.toml", "# " + "x" * (5 << 20) + "\n"), "--out", str(tp / "o")],
-     ["x.toml", "larger than"]),
+    ("mission-huge-file", lambda tp: ["simulate", _write(tp, "x.toml", "# " + "x" * (5 << 20) + "\n"),
+                                      "--out", str(tp / "o")], ["x.toml", "larger than"]),
     ("duration-below-one-step", lambda tp: ["simulate", "point-stabilization", "--out", str(tp / "o"),
                                             "--duration", "0.0001"], ["--duration", "0.0001", "at least one step"]),
     ("duration-1e9", lambda tp: ["simulate", "point-stabilization", "--out", str(tp / "o"), "--duration", "1e9"],
@@ -364,24 +371,24 @@ HARDENED_CLI_CASES = [
                                         _write(tp, "m.toml", "y = " + "{a = " * 30_000 + "\n")],
      ["m.toml", "not valid TOML"]),
     ("rk4-step-beyond-the-rotor-lag", lambda tp: ["simulate", _write(tp, "x.toml", _mission_text(
-        **{'method = "etd4"': 'method = "rk4"', "dt = 0.002 ": "dt = 0.0005 "}) + "\n[rotors]\ntime_constant = 0.0001\n"),
+        **{'method = "etd4"': 'method = "rk4"', "dt = 0.002 ": "dt = 0.0005 "})
+        + "\n[rotors]\ntime_constant = 0.0001\n"),
         "--out", str(tp / "o")], ["rotors.time_constant", "0.0001", "rk4"]),
     ("out-with-nul", lambda tp: ["simulate", "point-stabilization", "--out", str(tp / "o") + "\0x"], ["--out", "NUL"]),
     ("sweep-spec-name-escapes", lambda tp: ["sweep", _write(tp, "s.toml", (sweep.SWEEP_DIR / "smoke.toml").read_text()
                                                             .replace('name = "smoke"', 'name = "../../x"')),
                                             "--out", str(tp / "o")], ["name", "'../../x'"]),
-    ("sweep-scenario-name-absolute", lambda tp: ["sweep", _write(tp, "s.toml", (sweep.SWEEP_DIR / "smoke.toml").read_text()
-                                                                 .replace('name = "everything"', 'name = "/abs"')),
-                                                 "--out", str(tp / "o")], ["scenario[0].name", "'/abs'"]),
+    ("sweep-scenario-name-absolute", lambda tp: ["sweep", _write(tp, "s.toml", (
+        sweep.SWEEP_DIR / "smoke.toml").read_text().replace('name = "everything"', 'name = "/abs"')),
+        "--out", str(tp / "o")], ["scenario[0].name", "'/abs'"]),
     ("sweep-deeply-nested", lambda tp: ["sweep", _write(tp, "s.toml", _tree(50_000)), "--out", str(tp / "o")],
      ["s.toml", "nested too deeply"]),
-    ("sweep-duration-below-one-step", lambda tp: ["sweep", _write(tp, "s.toml", (sweep.SWEEP_DIR / "smoke.toml").read_text()
-                                                                  .replace("duration = 2.0", "duration = 0.0001")),
-                                                  "--out", str(tp / "o")], ["duration", "at least one step"]),
-    ("sweep-too-many-workers-for-memory", lambda tp: ["sweep", _write(tp, "s.toml", (sweep.SWEEP_DIR / "smoke.toml")
-                                                                      .read_text().replace("duration = 2.0", "duration = 4000.0")),
-                                                      "--workers", "4096", "--out", str(tp / "o")],
-     ["duration", "4096 workers"]),
+    ("sweep-duration-below-one-step", lambda tp: ["sweep", _write(tp, "s.toml", (
+        sweep.SWEEP_DIR / "smoke.toml").read_text().replace("duration = 2.0", "duration = 0.0001")),
+        "--out", str(tp / "o")], ["duration", "at least one step"]),
+    ("sweep-too-many-workers-for-memory", lambda tp: ["sweep", _write(tp, "s.toml", (
+        sweep.SWEEP_DIR / "smoke.toml").read_text().replace("duration = 2.0", "duration = 4000.0")),
+        "--workers", "4096", "--out", str(tp / "o")], ["duration", "4096 workers"]),
 ]
 
 

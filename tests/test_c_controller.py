@@ -53,7 +53,8 @@ int main(void) {
     memcpy(z0, a.z, sizeof z0);
     if (qrm_controller_reference(&a, &r, dref) || qrm_controller_eval(&a, q, qd, z0, dref, &oe)) return 12;
     if (qrm_controller_step(&a, 0, q, qd, &r, 1e-3, &oa)) return 13;
-    for (i = 0; i < 3; ++i) if (a.z[i] != z0[i] + (qrm_real)1e-3 * oe.zdot[i] || oa.tau_hat[i] != oe.tau_hat[i]) return 14;
+    for (i = 0; i < 3; ++i)
+        if (a.z[i] != z0[i] + (qrm_real)1e-3 * oe.zdot[i] || oa.tau_hat[i] != oe.tau_hat[i]) return 14;
     d = b;                              /* b and d start equal; c is another controller */
     memcpy(qb, q, sizeof q);
     memcpy(qc, q, sizeof q);
@@ -220,8 +221,9 @@ def reference_program(builds, tmp_path_factory):
     ctrl = builds["float64"]["mission1"].parent.parent / "ctrl"
     (d / "ref_check.c").write_text(REF_PROGRAM)
     exe = d / "ref_check"
-    subprocess.run([CC, "-O2", *ec.STRICT_CFLAGS, f"-I{ctrl}", f"-I{ec.EXAMPLES}", "-o", str(exe), str(d / "ref_check.c"),
-                    str(ec.EXAMPLES / "qrm_reference.c")], check=True, capture_output=True, text=True)
+    subprocess.run([CC, "-O2", *ec.STRICT_CFLAGS, f"-I{ctrl}", f"-I{ec.EXAMPLES}", "-o", str(exe),
+                    str(d / "ref_check.c"), str(ec.EXAMPLES / "qrm_reference.c")],
+                   check=True, capture_output=True, text=True)
     return exe
 
 
@@ -323,7 +325,8 @@ def test_any_arm_exports_freestanding(tmp_path):
 
 
 def test_cli_bad_mission_is_one_line(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "qrm_toolchain.runtime", "export-controller", "--mission", "no-such-mission",
-                        "--out", str(tmp_path / "x")], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-m", "qrm_toolchain.runtime", "export-controller",
+                        "--mission", "no-such-mission", "--out", str(tmp_path / "x")],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not (tmp_path / "x").exists()

@@ -10,12 +10,10 @@ import sysconfig
 from pathlib import Path
 
 import jinja2
-import numpy as np
 import pytest
 import sympy as sp
 
-from qrm_toolchain.derive.codegen import c99, casadi_backend, generate
-from qrm_toolchain.derive.codegen import verify
+from qrm_toolchain.derive.codegen import c99, casadi_backend, generate, verify
 from qrm_toolchain.derive.codegen.kernels import build_kernels, lower
 from qrm_toolchain.derive.codegen.printing import c_code
 from qrm_toolchain.formats.model_file import load
@@ -43,7 +41,8 @@ def test_the_verifier_catches_a_wrong_entry(d, lowered, kernel):
     for kl in lowered:
         if kl.kernel.name == kernel:
             name, idx, e = kl.assigns[-1]
-            kl = dataclasses.replace(kl, assigns=kl.assigns[:-1] + ((name, idx, e + sp.Symbol("s_theta2") * sp.Rational(1, 7)),))
+            wrong = e + sp.Symbol("s_theta2") * sp.Rational(1, 7)
+            kl = dataclasses.replace(kl, assigns=kl.assigns[:-1] + ((name, idx, wrong),))
         bad.append(kl)
     with pytest.raises(verify.Mismatch, match=kernel):
         verify.check(d.model, bad)

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import ast
 import dataclasses
-import os
 import re
 import subprocess
 import sys
@@ -137,7 +136,8 @@ def test_generated_c_with_a_hostile_name_compiles_and_keeps_it(hostile_set, tmp_
     monkeypatch.setenv("QRM_CACHE_DIR", str(tmp_path / "cache"))
     ext = _cache.extension_path(_cache.build(out / "c"))
     code = ("import importlib.util, ast, sys; s = importlib.util.spec_from_file_location('qrm_ext', sys.argv[1]); "
-            "m = importlib.util.module_from_spec(s); s.loader.exec_module(m); print(repr(ast.literal_eval(m.LAYOUT)['name']))")
+            "m = importlib.util.module_from_spec(s); s.loader.exec_module(m); "
+            "print(repr(ast.literal_eval(m.LAYOUT)['name']))")
     r = subprocess.run([sys.executable, "-c", code, str(ext)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert ast.literal_eval(r.stdout.strip()) == name

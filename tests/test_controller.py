@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from qrm_toolchain.runtime import controller as C
-from qrm_toolchain.runtime.system import system
 from qrm_toolchain.runtime.missions import MissionError, parse
 from qrm_toolchain.runtime.references import Waypoints, min_jerk_blend
+from qrm_toolchain.runtime.system import system
 
 S = system()
 P = S.default_params
@@ -105,7 +105,8 @@ def test_uct_derivatives_match_finite_differences_along_the_model():
     R = RNG.normal(size=15) * 0.2
     u0, u1, u2 = (np.asarray(v).ravel() for v in f(x1, x2, z, phi, phid, R, P))
     # Advance every argument along its model derivative by +-h.
-    x1s, x2s, zs, ps, pds, Rs = (ca.SX.sym(n, k) for n, k in (("a", 3), ("b", 3), ("c", 3), ("d", 3), ("e", 3), ("r", 15)))
+    x1s, x2s, zs, ps, pds, Rs = (ca.SX.sym(n, k)
+                                 for n, k in (("a", 3), ("b", 3), ("c", 3), ("d", 3), ("e", 3), ("r", 15)))
     L = C._locked_pieces(S, x1s, x2s, zs, ps, [Rs[3 * k:3 * k + 3] for k in range(5)], ca.DM(P), opts)
     field = ca.Function("fld", [x1s, x2s, zs, ps, Rs], [L["x2dot"], L["zdot"]])
     a, zd = (np.asarray(v).ravel() for v in field(x1, x2, z, phi, R))

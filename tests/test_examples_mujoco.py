@@ -21,14 +21,14 @@ from __future__ import annotations
 
 import inspect
 import tomllib
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np
 import pytest
+from mujoco_plant import MujocoQRM
 
 from qrm_toolchain.formats.model_file import load, parse
-from mujoco_plant import MujocoQRM
 from qrm_toolchain.runtime.mjcf import mjcf_xml, perm
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -136,7 +136,7 @@ class Reference:
         return Mdot @ qd - 0.5 * grad + self.gravity(q)
 
 
-@lru_cache(maxsize=None)
+@cache
 def example(name: str):
     model = load(ROOT / "models" / f"{name}.toml")
     return model, MujocoQRM(model)

@@ -95,8 +95,8 @@ def test_a_run_saved_without_figures_removes_the_stale_ones(tmp_path):
 
 
 def _cli(args, preexec_fn=None, timeout=120):
-    return subprocess.run([sys.executable, "-m", "qrm_toolchain.runtime", *args], cwd=ROOT, env=ENV, capture_output=True,
-                          text=True, preexec_fn=preexec_fn, timeout=timeout)
+    return subprocess.run([sys.executable, "-m", "qrm_toolchain.runtime", *args], cwd=ROOT, env=ENV,
+                          capture_output=True, text=True, preexec_fn=preexec_fn, timeout=timeout)
 
 
 def test_full_disk_exits_1_with_one_line_and_leaves_nothing(tmp_path):
@@ -147,8 +147,9 @@ def test_ctrl_c_stops_a_million_run_sweep_within_2_s_and_keeps_the_finished_runs
     spec.write_text((sweep.SWEEP_DIR / "smoke.toml").read_text().replace("runs = 2", "runs = 1000000")
                     .replace("duration = 2.0", "duration = 0.2"))
     out = tmp_path / "o"
-    p = subprocess.Popen([sys.executable, "-m", "qrm_toolchain.runtime", "sweep", str(spec), "--out", str(out)], cwd=ROOT,
-                         env=ENV, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    p = subprocess.Popen([sys.executable, "-m", "qrm_toolchain.runtime", "sweep", str(spec), "--out", str(out)],
+                         cwd=ROOT, env=ENV, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         start_new_session=True)
     deadline = time.time() + 60
     while time.time() < deadline and not ((out / "runs.csv").exists() and
                                           (out / "runs.csv").read_text().count("\n") > 20):

@@ -27,7 +27,7 @@ def fresh(tmp_path_factory):
     """Two renders in parallel subprocesses with different hash seeds."""
     outs = {s: tmp_path_factory.mktemp(f"seed{s}") for s in SEEDS}
     procs = {s: _render(o, s) for s, o in outs.items()}
-    for s, p in procs.items():
+    for _s, p in procs.items():
         _, err = p.communicate(timeout=300)
         assert p.returncode == 0, err
     return {s: generate.existing_files(o) for s, o in outs.items()}, outs

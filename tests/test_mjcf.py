@@ -22,13 +22,13 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-
 from mujoco_plant import MujocoQRM
+from test_examples_mujoco import rel, sample_states
+
 from qrm_toolchain.formats.model_file import DEFAULT_MODEL, load
 from qrm_toolchain.runtime import load_model
 from qrm_toolchain.runtime.mjcf import ROTORS, mjcf_xml, write_mjcf
 from qrm_toolchain.runtime.model import GENERATED
-from test_examples_mujoco import rel, sample_states
 
 ROOT = Path(__file__).resolve().parent.parent
 MODEL_FILES = sorted((ROOT / "models").glob("*.toml"))

@@ -11,8 +11,16 @@ import numpy as np
 import pytest
 
 from qrm_toolchain.derive.algebra import algebra_for
-from qrm_toolchain.formats.model_file import (DEFAULT_MODEL, MAX_JOINTS, PARAM_NAMES, ModelFileError, load,
-                                param_names, parse, with_parameters)
+from qrm_toolchain.formats.model_file import (
+    DEFAULT_MODEL,
+    MAX_JOINTS,
+    PARAM_NAMES,
+    ModelFileError,
+    load,
+    param_names,
+    parse,
+    with_parameters,
+)
 
 TEXT = DEFAULT_MODEL.read_text()
 

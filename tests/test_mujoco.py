@@ -12,16 +12,16 @@ from __future__ import annotations
 import copy
 import os
 import tomllib
-from functools import lru_cache
+from functools import cache
 
+import lambdified as L
 import numpy as np
 import pytest
 import sympy as sp
+from mujoco_plant import MujocoQRM
 
-import lambdified as L
 from qrm_toolchain.derive.pipeline import derive
 from qrm_toolchain.formats.model_file import DEFAULT_MODEL, PARAM_NAMES, load, parse, with_parameters
-from mujoco_plant import MujocoQRM
 
 TOL = 1e-9
 N_STATES = 1000
@@ -120,7 +120,7 @@ def geometry_variant_text(tilted: bool = False) -> dict:
     return data
 
 
-@lru_cache(maxsize=None)
+@cache
 def case(name: str):
     """(numeric derivation, parameter vector, MuJoCo plant) of a named variant."""
     if name == "table1":
@@ -216,7 +216,10 @@ def test_plant_step_follows_the_derived_dynamics():
     def f(x):
         return np.concatenate([x[8:], num.forward_dynamics(x[:8], x[8:], tau, p)])
     x = np.concatenate([q, qd])
-    k1 = f(x); k2 = f(x + h / 2 * k1); k3 = f(x + h / 2 * k2); k4 = f(x + h * k3)
+    k1 = f(x)
+    k2 = f(x + h / 2 * k1)
+    k3 = f(x + h / 2 * k2)
+    k4 = f(x + h * k3)
     x1 = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     assert rel(np.concatenate([q1, qd1]), x1) <= TOL
     assert plant.time == pytest.approx(h)

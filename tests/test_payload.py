@@ -4,8 +4,6 @@ carries the point (parallel-axis rule), and the observer is seen absorbing its w
 from __future__ import annotations
 
 import re
-from dataclasses import replace
-
 from pathlib import Path
 
 import casadi as ca

@@ -18,11 +18,9 @@ backend only; the rest run on all.
 """
 from __future__ import annotations
 
-
+import integrate as H
 import numpy as np
 import pytest
-
-import integrate as H
 
 BACKENDS, _model = H.BACKENDS, H.backend_model
 MEASURED = H.Measured()

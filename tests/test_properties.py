@@ -17,13 +17,11 @@ Examples are derandomized (reproducible); numbers measured are in MEASURED (pyte
 """
 from __future__ import annotations
 
-
+import integrate as H
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-
-import integrate as H
 
 BACKENDS, _model = H.BACKENDS, H.backend_model
 MEASURED = H.Measured()
@@ -84,7 +82,7 @@ angle = st.floats(-np.pi, np.pi)
 
 
 @st.composite
-def state(draw, pitch=st.floats(-1.4, 1.4)):
+def state(draw, pitch=st.floats(-1.4, 1.4)):  # noqa: B008 -- an immutable strategy (hypothesis idiom)
     q = np.array([draw(st.floats(-5, 5)) for _ in range(3)]
                  + [draw(angle), draw(pitch), draw(angle), draw(angle), draw(angle)])
     qd = np.array([draw(st.floats(-3, 3)) for _ in range(8)])

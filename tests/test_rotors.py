@@ -200,7 +200,8 @@ def _spec(**scenario):
 
 
 BAD_SPEC = [
-    ({"rotors": {"time_constant": [0.05, 0.01]}}, "scenario[0].rotors.time_constant = [0.05, 0.01]: must have low <= high"),
+    ({"rotors": {"time_constant": [0.05, 0.01]}},
+     "scenario[0].rotors.time_constant = [0.05, 0.01]: must have low <= high"),
     ({"rotors": {"time_constant": 0}}, "scenario[0].rotors.time_constant = 0"),
     ({"rotors": {"initial": "hover"}}, "scenario[0].rotors.time_constant = None: missing required key"),
     ({"drag": {"linear": -1.0}}, "scenario[0].drag.linear = -1.0"),

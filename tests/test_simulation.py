@@ -166,7 +166,8 @@ def test_noise_reaches_the_controller_not_the_plant_law():
     assert np.allclose(tau, cl.split_log(np.asarray(log_shift).T, S)["tau"][0], rtol=1e-12, atol=1e-9)
     xdot = loop.rhs(x, ref[0], d, pp, pp)
     assert np.array_equal(xdot[0:8], x[8:16])
-    qdd = np.asarray(S.functions["forward_dynamics"](x[0:8], x[8:16], tau + np.r_[PS.disturbance, np.zeros(5)], pp)).ravel()
+    tau_total = tau + np.r_[PS.disturbance, np.zeros(5)]
+    qdd = np.asarray(S.functions["forward_dynamics"](x[0:8], x[8:16], tau_total, pp)).ravel()
     assert np.allclose(xdot[8:16], qdd, rtol=1e-9, atol=1e-9)
     assert np.abs(xdot - loop.rhs(x, ref[0], d[:3], pp, pp)).max() > 1e-3      # noise matters
 

@@ -25,10 +25,11 @@ import mujoco
 import numpy as np
 import pytest
 import yourdfpy
-
-from qrm_toolchain.derive.urdf import UrdfError, main as urdf_main, urdf_to_model_toml
-from qrm_toolchain.formats.model_file import parse
 from mujoco_plant import MujocoQRM
+
+from qrm_toolchain.derive.urdf import UrdfError, urdf_to_model_toml
+from qrm_toolchain.derive.urdf import main as urdf_main
+from qrm_toolchain.formats.model_file import parse
 
 ROOT = Path(__file__).resolve().parent.parent
 LSH_URDF = ROOT / "models" / "urdf" / "lsh330.urdf"
@@ -57,16 +58,18 @@ def rpy_robot(massless_j2=False, extra="") -> str:
     l3 = "" if massless_j2 else _inertial(0.15, "0.0 0.01 -0.06", "0.4 -0.3 0.2",
                                          (0.0011, 0.0013, 0.0004, -0.00007, 0.00002, 0.00005))
     cam = "" if massless_j2 else _inertial(0.05, "0.01 0 0", "0 0.5 0", (0.00002, 0.00003, 0.00004, 0, 0, 0))
+    body = _inertial(2.0, "0.01 -0.02 0.03", "0.1 -0.2 0.3", (0.021, 0.025, 0.04, 0.001, -0.0005, 0.0007))
+    l4 = _inertial(0.25, "0.0 0.0 -0.1", "-0.1 0.2 0.7", (0.0021, 0.0022, 0.0004, 0.0001, 0.0001, -0.0001))
     return f"""<?xml version="1.0"?>
 <robot name="rpy-robot">
-  <link name="body">{_inertial(2.0, "0.01 -0.02 0.03", "0.1 -0.2 0.3", (0.021, 0.025, 0.04, 0.001, -0.0005, 0.0007))}</link>
+  <link name="body">{body}</link>
   <link name="battery">{_inertial(0.4, "0.01 0 0", "0.2 0 0", (0.0004, 0.0006, 0.0007, 0, 0, 0))}</link>
   <link name="strap">{_inertial(0.03, "0 0.02 0", "0 0 0.9", (0.00001, 0.00002, 0.00002, 0, 0, 0))}</link>
   <link name="l1">{_inertial(0.2, "0 0 -0.03", "0.5 0.2 0.1")}</link>
   <link name="bracket">{_inertial(0.1, "0.01 0 -0.02", "0 0 0", (0.0002, 0.0003, 0.0001, 0, 0, 0))}</link>
   <link name="l3">{l3}</link>
   <link name="camera">{cam}</link>
-  <link name="l4">{_inertial(0.25, "0.0 0.0 -0.1", "-0.1 0.2 0.7", (0.0021, 0.0022, 0.0004, 0.0001, 0.0001, -0.0001))}</link>
+  <link name="l4">{l4}</link>
   <link name="tip"/>
   {_joint("battery_mount", "fixed", "body", "battery", "0.05 0 0.04", "0 0 0.7")}
   {_joint("strap_mount", "fixed", "battery", "strap", "0 0.03 0", "0.3 0 0")}
@@ -243,7 +246,8 @@ def _chain(n):
     links = "".join(f'<link name="a{i}">{_inertial(0.1)}</link>' for i in range(1, n + 1))
     joints = "".join(_joint(f"q{i}", "revolute", "body" if i == 1 else f"a{i - 1}", f"a{i}", "0 0 -0.05")
                      for i in range(1, n + 1))
-    return f'<robot name="r"><link name="body">{_inertial(1.0, I=(0.01, 0.01, 0.02, 0, 0, 0))}</link>{links}{joints}</robot>'
+    body = _inertial(1.0, I=(0.01, 0.01, 0.02, 0, 0, 0))
+    return f'<robot name="r"><link name="body">{body}</link>{links}{joints}</robot>'
 
 
 ERRORS = {

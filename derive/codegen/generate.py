@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import difflib
+import json
 import os
 import sys
 import tempfile
@@ -9,8 +10,6 @@ import time
 from pathlib import Path
 
 import jinja2
-
-import json
 
 from qrm_toolchain.formats.model_file import DEFAULT_MODEL, load
 from qrm_toolchain.resources import data_dir, relative_data_path
