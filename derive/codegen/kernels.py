@@ -137,8 +137,9 @@ def build_kernels(model) -> list[Kernel]:
     ref = Output(ref.name, 3, 1, tuple((ix, e + sp.Symbol(f"eta_ee_d{i}"))
                                        for i, (ix, e) in enumerate(ref.entries)))
     kernels = [
-        Kernel("mass_matrix", "M(q), eq. (9): the Hessian of the kinetic energy in q'.",
-               (q, p), (matrix_output("M", f["M"], symmetric=True),), cse_leaves=True),
+        _cheaper(Kernel("mass_matrix", "M(q), eq. (9): the Hessian of the kinetic energy in q'.",
+                        (q, p), (matrix_output("M", M, symmetric=True),), cse_leaves=True, leaves=lv)
+                 for M in (f["M"], f["M_ref"])),
         Kernel("coriolis_matrix", "C(q, q') of eq. (9), from the Christoffel symbols of M.",
                (q, qd, p), (matrix_output("C", f["C"]),)),
         Kernel("gravity", "G(q) = dU/dq, eq. (9), z up.", (q, p), (vector_output("G", f["G"]),)),
@@ -171,12 +172,29 @@ def build_kernels(model) -> list[Kernel]:
         Kernel("com_reference", "Algorithm 1: eta_qm^d = eta_ee^d + (eta_qm - eta_ee)(zeta^d).",
                (vec_arg("eta_ee_d", 3, "desired end-effector position"), zeta_arg(L, "zeta_d"), p),
                (ref,)),
-        Kernel("fd_terms", "q'' = M^-1 (tau - h): the passive decomposition in body coordinates, solved by\n"
-               " * blocks (derive/codegen/structured.py: forward_dynamics, block_solve).",
-               (q, qd, vec_arg("tau", nq, "generalized forces"), p),
-               (vector_output("qdd", f["qdd"]),), public=False, cse_leaves=True),
+        _cheaper(Kernel("fd_terms", "q'' = M^-1 (tau - h): the passive decomposition in body coordinates, solved by\n"
+                        " * blocks (derive/codegen/structured.py: forward_dynamics, block_solve).",
+                        (q, qd, vec_arg("tau", nq, "generalized forces"), p),
+                        (vector_output("qdd", qdd),), public=False, cse_leaves=True, leaves=lv)
+                 for qdd in (f["qdd"], f["qdd_ref"])),
     ]
-    return [dataclasses.replace(k, leaves=lv) for k in kernels]
+    return [k if k.leaves is lv else dataclasses.replace(k, leaves=lv) for k in kernels]
+
+
+def _cheaper(candidates):
+    """Of kernels computing the same outputs by different structured forms (structured.py:
+    ``fast_blocks`` or ``blocks``), the one with the fewest operations after CSE (the first on
+    a tie): which form is cheaper depends on the chain (sparse axes or not).  The lowering is
+    memoised, so the kept kernel is not lowered again."""
+    best = None
+    for k in candidates:
+        ops = lower(k).ops
+        if best is None or ops < best[0]:
+            best = (ops, k)
+    return best[1]
+
+
+_LOWERED = {}
 
 
 @dataclass(frozen=True)
@@ -188,6 +206,23 @@ class Lowered:
     temps: tuple        # (symbol, sympy expr)
     assigns: tuple      # (output name, flat indices, sympy expr)
     ops: int
+
+    @property
+    def statements(self):
+        """The temporaries and output assignments in one order for the C printer: each
+        assignment just after the last temporary it reads (("temp", symbol, expr) and
+        ("out", name, indices, expr)), so that no temporary stays live to the end only for
+        its output (fewer spills in the kernels with many outputs: M)."""
+        pos = {s: i for i, (s, _) in enumerate(self.temps)}
+        after = {}
+        for name, idx, e in self.assigns:
+            last = max((pos[x] for x in e.free_symbols if x in pos), default=-1)
+            after.setdefault(last, []).append(("out", name, idx, e))
+        out = list(after.get(-1, ()))
+        for i, (s, e) in enumerate(self.temps):
+            out.append(("temp", s, e))
+            out.extend(after.get(i, ()))
+        return tuple(out)
 
     @property
     def angles(self):
@@ -236,7 +271,19 @@ def _schedule(defs, roots):
 
 def lower(k: Kernel) -> Lowered:
     """One joint CSE over every output entry of the kernel (deterministic t0, t1, ...);
-    with ``cse_leaves`` over the leaves it needs as well."""
+    with ``cse_leaves`` over the leaves it needs as well.  Memoised for the kernels that
+    ``_cheaper`` has lowered (by identity: kept while the kernel lives)."""
+    hit = _LOWERED.get(id(k))
+    if hit is not None and hit[0] is k:
+        return hit[1]
+    out = _lower(k)
+    if len(_LOWERED) > 64:
+        _LOWERED.clear()
+    _LOWERED[id(k)] = (k, out)
+    return out
+
+
+def _lower(k: Kernel) -> Lowered:
     flat, where = [], []
     for out in k.outputs:
         for entry in out.entries:

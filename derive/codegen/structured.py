@@ -17,11 +17,12 @@ The relative translational KE is 1/2 sum_k m_k |J_k zeta'|^2 - 1/(2m) |Jbar zeta
     M_S  = [[T^T A T, T^T B], [B^T T, D]],  Mt22 the same without the -w terms,
     Mt12 = R0 Jbar,  N = -w R0 Jbar,  N' zeta' = -w R0 abar.
 Velocity products (all accelerations at zeta'' = 0, body coordinates): omega0 = T Phi',
-a0 = T' Phi'; relative angular velocities w_j = w_{j-1} + z_j theta_j' with
-w_j' = w_{j-1}' + w_{j-1} x z_j theta_j'; joint origins and CoMs by the rigid-body
-velocity/acceleration recursion; link CoM  u_k = omega0 x c_k + c_k',
-a_k = omega0 x u_k + a0 x c_k + omega0 x c_k' + c_k''  (= R0^T r_k'');
-link rotation (Omega_k = omega0 + w_j) f_k = Ib_k (Omega_k' - w_j x Omega_k) + Omega_k x Ib_k Omega_k,
+a0 = T' Phi'; absolute angular velocities Omega_j = Omega_{j-1} + z_j theta_j' (Omega_{-1} =
+omega0) and their rates alpha_j = alpha_{j-1} + Omega_{j-1} x z_j theta_j' (alpha_{-1} = a0);
+joint origins  ao_j = ao_{j-1} + alpha_{j-1} x s_j + Omega_{j-1} x (Omega_{j-1} x s_j)
+(s_j = o_j - o_{j-1}, ao of the quadrotor CoM = 0); link CoM (r_k = c_k - o_j)
+a_k = ao_j + alpha_j x r_k + Omega_j x (Omega_j x r_k)  (= R0^T r_k'');
+link rotation f_k = Ib_k alpha_j + Omega_j x Ib_k Omega_j,
 quadrotor f_0 = I0 a0 + omega0 x I0 omega0.  The generalized force of body wrenches
 sum_b J_b^T f_b = [T^T (f_0 + sum_k f_k + c_k x F_k);  z_j . (n_j - o_j x F_j)] with the
 backward sums n_j, F_j over the links beyond joint j (Newton-Euler's backward pass):
@@ -130,6 +131,7 @@ class Chain:
     R0: sp.Matrix
     dR0: tuple          # dR0/dphi_i, i = 0..2
     T: sp.Matrix
+    R0T: sp.Matrix      # R0 T (ZYX: [[cy cp, -sy, 0], [sy cp, cy, 0], [-sp, 0, 1]]), reduced
     dT: tuple           # dT/dphi_i
     Tadj: sp.Matrix     # adj(T), reduced on the circles s^2 + c^2 = 1
     Tdet: sp.Expr       # det(T), reduced likewise
@@ -169,45 +171,47 @@ def chain(model) -> Chain:
     dT = tuple(sp.Matrix(3, 3, _ring_to_sympy(E.canon(E.d_q_array(Tr, 3 + i)).ravel())) for i in range(3))
     dR0 = tuple(sp.Matrix(3, 3, _ring_to_sympy(E.canon(E.d_q_array(R0r, 3 + i)).ravel())) for i in range(3))
     T = sp.Matrix(3, 3, _ring_to_sympy(Tr.ravel()))
+    Er = E.canon(R0r @ Tr)                       # R0 T: Euler rates -> inertial angular velocity
+    R0T = sp.Matrix(3, 3, _ring_to_sympy(Er.ravel()))
     Tadj_r = _adjugate3(Tr)
     Tadj = sp.Matrix(3, 3, _ring_to_sympy(E.canon(Tadj_r).ravel()))
     Tdet = E.canon(sum(Tr[0, j] * Tadj_r[j, 0] for j in range(3))).as_expr()
     a0 = sp.Matrix(_ring_to_sympy(a0r))
     Phid = sp.Matrix(qd[3:6])
     omega0 = T * Phid
-    # The chain, forward: frames, origins, axes, velocities and their products.
+    # The chain, forward: frames, origins, axes, velocities and their products, by the
+    # absolute angular velocity Om_j (body coordinates) and its velocity-product rate
+    # alpha_j = alpha_{j-1} + Om_{j-1} x z_j theta_j' (alpha_0 = a0): a point r fixed in link
+    # j accelerates (zeta'' = 0) by alpha_j x r + Om_j x (Om_j x r) relative to its joint.
     Q, o, z = [], [], []
     Qj, oj = sp.eye(3), sp.zeros(3, 1)
-    w, wd = sp.zeros(3, 1), sp.zeros(3, 1)          # relative angular velocity, its rate
-    vo, ao = sp.zeros(3, 1), sp.zeros(3, 1)          # joint-origin velocity, acceleration
-    links, a, f_rot = [], [], []
     lv = Leaves()
+    Om = lv.matrix("om", omega0)                   # absolute angular velocity of the current body
+    alpha = a0                                     # its rate at zeta'' = 0
+    ao = sp.zeros(3, 1)                            # joint-origin acceleration (zeta'' = 0)
+    links, a, f_rot = [], [], []
     for j, joint in enumerate(model.joints):
         step = Qj * geom(joint.origin)
-        vo_new = lv.matrix(f"vo{j}", vo + _cross(w, step))
-        ao = lv.matrix(f"ao{j}", ao + _cross(wd, step) + _cross(w, vo_new - vo))
-        vo, oj = vo_new, lv.matrix(f"o{j}", oj + step)
+        if any(x != 0 for x in step):
+            ao = lv.matrix(f"ao{j}", ao + _cross(alpha, step) + _cross(Om, _cross(Om, step)))
+        oj = lv.matrix(f"o{j}", oj + step)
         zj = lv.matrix(f"z{j}", Qj * sp.Matrix([_const(x) for x in joint.axis]))
         th = qd[6 + j]
-        wd = lv.matrix(f"wd{j}", wd + _cross(w, zj) * th)
-        w = lv.matrix(f"w{j}", w + zj * th)
+        alpha = lv.matrix(f"al{j}", alpha + _cross(Om, zj) * th)
+        Om = lv.matrix(f"Om{j}", Om + zj * th)
         Qj = lv.matrix(f"Q{j}", Qj * _rotation(joint.axis, s[3 + j], c[3 + j]))
         Q.append(Qj)
         o.append(oj)
         z.append(zj)
         if joint.link is not None:
             k = len(links) + 1
-            ck = lv.matrix(f"c{k}", oj + Qj * geom(joint.link.com))
+            r = lv.matrix(f"r{k}", Qj * geom(joint.link.com))
+            ck = lv.matrix(f"c{k}", oj + r) if any(x != 0 for x in oj) else r
             Ib = lv.matrix(f"Ib{k}", Qj * _inertia(k) * Qj.T, symmetric=True)
             mk = _sym(f"m{k}")
             links.append((j, mk, Ib, ck))
-            r = ck - oj
-            cd = vo + _cross(w, r)
-            cdd = ao + _cross(wd, r) + _cross(w, cd - vo)
-            u = _cross(omega0, ck) + cd
-            a.append(lv.matrix(f"a{k}", _cross(omega0, u) + _cross(a0, ck) + _cross(omega0, cd) + cdd))
-            Om = omega0 + w
-            f_rot.append(lv.matrix(f"f{k}", Ib * (a0 + wd - _cross(w, Om)) + _cross(Om, Ib * Om)))
+            a.append(lv.matrix(f"a{k}", ao + _cross(alpha, r) + _cross(Om, _cross(Om, r))))
+            f_rot.append(lv.matrix(f"f{k}", Ib * alpha + _cross(Om, Ib * Om)))
     p_ee = lv.matrix("ee", oj + Qj * geom(model.end_effector))
     rules = _geometric_rules(Q, o, z, links)
     cbar = sum((mk * ck for _, mk, _, ck in links), sp.zeros(3, 1))
@@ -219,9 +223,9 @@ def chain(model) -> Chain:
     abar = sum((mk * ak for (_, mk, _, _), ak in zip(links, a)), sp.zeros(3, 1))
     I0 = _inertia(0)
     f0 = I0 * a0 + _cross(omega0, I0 * omega0)
-    return Chain(model=model, leaves=lv, rules=rules, angles=angles, R0=R0, dR0=dR0, T=T, dT=dT,
-                 Tadj=Tadj, Tdet=Tdet, a0=a0, omega0=omega0, Q=Q, o=o, z=z, links=links, p_ee=p_ee, cbar=cbar, Ybar=Ybar, abar=abar, a=a,
-                 f_rot=f_rot, f0=f0)
+    return Chain(model=model, leaves=lv, rules=rules, angles=angles, R0=R0, dR0=dR0, T=T, R0T=R0T, dT=dT,
+                 Tadj=Tadj, Tdet=Tdet, a0=a0, omega0=omega0, Q=Q, o=o, z=z, links=links, p_ee=p_ee, cbar=cbar,
+                 Ybar=Ybar, abar=abar, a=a, f_rot=f_rot, f0=f0)
 
 
 def wrench_sums(ch: Chain, f0, f_rot, F):
@@ -247,6 +251,11 @@ def generalized_force(ch: Chain, f0, f_rot, F):
     return (ch.T.T * top).col_join(theta)
 
 
+def reduced_mass(ch: Chain):
+    """m0 m1 / (m0 + m1) = m1 - w m1^2, for a chain with one massive link."""
+    return _sym("m0") * ch.links[0][1] * _sym("w")
+
+
 def blocks(ch: Chain, relative: bool):
     """(A, B, D) of M_S (relative=True: with the -w Jbar^T Jbar term) or of Mt22."""
     n = len(ch.z)
@@ -254,6 +263,8 @@ def blocks(ch: Chain, relative: bool):
     A = _inertia(0)
     B = sp.zeros(3, n)
     D = sp.zeros(n, n)
+    # One massive link: the relative terms merge, m1 - w m1^2 = m0 m1 w (the reduced mass).
+    single = relative and len(ch.links) == 1
     for (jk, mk, Ib, ck) in ch.links:
         Yw = sp.zeros(3, n)
         Yt = sp.zeros(3, n)
@@ -261,14 +272,45 @@ def blocks(ch: Chain, relative: bool):
             Yw[:, i] = ch.z[i]
             Yt[:, i] = _cross(ch.z[i], ck - ch.o[i])
         Hc = _hat(ck)
-        A += Ib + mk * Hc.T * Hc
-        B += Ib * Yw - mk * Hc.T * Yt
-        D += Yw.T * Ib * Yw + mk * Yt.T * Yt
-    if relative:
+        mt = reduced_mass(ch) if single else mk
+        A += Ib + mt * Hc.T * Hc
+        B += Ib * Yw - mt * Hc.T * Yt
+        D += Yw.T * Ib * Yw + mt * Yt.T * Yt
+    if relative and not single:
         Hb = _hat(ch.cbar)
         A -= w * Hb.T * Hb
         B -= -w * Hb.T * ch.Ybar
         D -= w * ch.Ybar.T * ch.Ybar
+    return A, B, D
+
+
+def fast_blocks(ch: Chain, relative: bool):
+    """``blocks`` by the composite A_k = Ib_k + m_k hat(c_k)^T hat(c_k) of each link (its
+    inertia about the quadrotor CoM; m_k: the reduced mass for one massive link in the
+    relative form) and p_i = o_i x z_i:  B_i = A_k z_i - m_k hat(c_k)^T p_i,
+    D_ij = z_i . B_j + m_k p_i . Y_j (Y_j = z_j x (c_k - o_j)); p_i = 0 for a joint at the
+    quadrotor CoM.  For the value kernels (M, forward dynamics); the derivatives (C, C_S)
+    differentiate ``blocks``.  (Also tried: A_k = Q_j (I_k + m_k hat(r_k)^T hat(r_k)) Q_j^T
+    in the link frame, its axes sparse there: more operations after CSE than through Ib_k.)"""
+    n = len(ch.z)
+    single = relative and len(ch.links) == 1
+    if relative and not single:
+        return blocks(ch, relative)
+    A = _inertia(0)
+    B = sp.zeros(3, n)
+    D = sp.zeros(n, n)
+    for (jk, mk, Ib, ck) in ch.links:
+        mt = reduced_mass(ch) if single else mk
+        Hc = _hat(ck)
+        Ak = Ib + mt * Hc.T * Hc
+        A += Ak
+        P = [_cross(ch.o[i], ch.z[i]) for i in range(jk + 1)]
+        Bk = [Ak * ch.z[i] - mt * Hc.T * P[i] for i in range(jk + 1)]
+        Y = [_cross(ch.z[i], ck - ch.o[i]) for i in range(jk + 1)]
+        for i in range(jk + 1):
+            B[:, i] += Bk[i]
+            for j in range(jk + 1):
+                D[i, j] += _dot(ch.z[i], Bk[j]) + mt * _dot(P[i], Y[j])
     return A, B, D
 
 
@@ -318,37 +360,51 @@ def block_solve(lv: Leaves, name, M, r):
     return x.col_join(y)
 
 
-def forward_dynamics(ch: Chain, tau):
+def _T_inverse(ch: Chain):
+    """T^-1 = adj(T) / det(T), each entry's quotient cancelled (ZYX: 1/cos(pitch) once); leaves
+    made once per chain."""
+    if getattr(ch, "_Ti", None) is None:
+        lv, recip = ch.leaves, {}
+
+        def over_det(e):
+            num, den = sp.fraction(sp.cancel(e / ch.Tdet))
+            if den == 1:
+                return sp.expand(num)
+            if den not in recip:
+                recip[den] = lv.matrix(f"Tr{len(recip)}", [1 / den])[0]
+            return sp.expand(num) * recip[den]
+        ch._Ti = lv.matrix("Ti", ch.Tadj.applyfunc(over_det))
+    return ch._Ti
+
+
+def forward_dynamics(ch: Chain, tau, fast=True):
     """q'' by the passive decomposition (eqs. (16), (20), (22)) in body coordinates.
-    M_S = diag(T, I)^T M_b diag(T, I) with M_b = [[A, B], [B^T, D]] (``blocks``), and the
+    M_S = diag(T, I)^T M_b diag(T, I) with M_b = [[A, B], [B^T, D]] (``fast_blocks``, or
+    ``blocks`` if not ``fast``; leaves k_fd.. and k_fr.. respectively), and the
     shape right-hand side N^T tau_L + tau_S - C_S zeta' = diag(T, I)^T r_b with
     r_b = [T^-T tau_Phi - top; tau_theta - theta] (``wrench_sums``, F_k = m_k (a_k - e),
     e = w (abar - R0^T tau_xyz)); so y = M_b^-1 r_b (``block_solve``), Phi'' = T^-1 y_1,
     theta'' = y_2, and the locked system m eta_qm'' = tau_L - m g e3 with
     eta0'' = eta_qm'' - w R0 (Jbar zeta'' + abar), Jbar zeta'' = y_1 x cbar + Ybar y_2."""
     lv = ch.leaves
+    name = "fd" if fast else "fr"
     n = len(ch.z)
     w, g = _sym("w"), _sym("g")
     tau = sp.Matrix(tau)
     tau_xyz, tau_phi, tau_theta = tau[0:3, :], tau[3:6, :], tau[6:6 + n, :]
-    # T^-1 = adj(T) / det(T), each entry's quotient cancelled (ZYX: 1/cos(pitch) once)
-    recip = {}
-
-    def over_det(e):
-        num, den = sp.fraction(sp.cancel(e / ch.Tdet))
-        if den == 1:
-            return sp.expand(num)
-        if den not in recip:
-            recip[den] = lv.matrix(f"Tr{len(recip)}", [1 / den])[0]
-        return sp.expand(num) * recip[den]
-    Ti = lv.matrix("Ti", ch.Tadj.applyfunc(over_det))
-    e = lv.matrix("fde", w * (ch.abar - ch.R0.T * tau_xyz))
-    F = [mk * (ak - e) for (_, mk, _, _), ak in zip(ch.links, ch.a)]
+    Ti = _T_inverse(ch)
+    if len(ch.links) == 1:                        # F_1 = mu a_1 + w m_1 R0^T tau_xyz
+        (_, m1, _, _), = ch.links
+        e = lv.matrix(f"{name}e", w * m1 * (ch.R0.T * tau_xyz))
+        F = [reduced_mass(ch) * ch.a[0] + e]
+    else:
+        e = lv.matrix(f"{name}e", w * (ch.abar - ch.R0.T * tau_xyz))
+        F = [mk * (ak - e) for (_, mk, _, _), ak in zip(ch.links, ch.a)]
     top, theta = wrench_sums(ch, ch.f0, ch.f_rot, F)
     r = (Ti.T * tau_phi - top).col_join(tau_theta - theta)
-    A, B, D = blocks(ch, True)
-    Mb = lv.matrix("fdM", A.row_join(B).col_join(B.T.row_join(D)), symmetric=True)
-    y = block_solve(lv, "fd", Mb, lv.matrix("fdb", r))
+    A, B, D = fast_blocks(ch, True) if fast else blocks(ch, True)
+    Mb = lv.matrix(f"{name}M", A.row_join(B).col_join(B.T.row_join(D)), symmetric=True)
+    y = block_solve(lv, name, Mb, lv.matrix(f"{name}b", r))
     y1, y2 = y[0:3, :], y[3:, :]
     v = _cross(y1, ch.cbar) + ch.Ybar * y2 + ch.abar
     eta0 = w * (tau_xyz - ch.R0 * v) - g * sp.Matrix([0, 0, 1])
@@ -427,14 +483,18 @@ def forms(model):
     gb = g * ch.R0.T * e3                         # gravity in the body frame, per unit mass
     bS, bM = blocks(ch, True), blocks(ch, False)
     M_S = congruence(ch, *bS)
-    Mt22 = congruence(ch, *bM)
+    Mt22 = congruence(ch, *fast_blocks(ch, False))
+    Mt22_ref = congruence(ch, *bM)
     Jb = jbar(ch)
-    Mt12 = ch.R0 * Jb
+    # R0 Jbar = [-hat(R0 cbar) R0 T, R0 Ybar] (R hat(v) = hat(R v) R): R0 T is sparse
+    Mt12 = (-_hat(ch.R0 * ch.cbar) * ch.R0T).row_join(ch.R0 * ch.Ybar)
     M = sp.zeros(nq, nq)
     M[0:3, 0:3] = m * sp.eye(3)
     M[0:3, 3:nq] = Mt12
     M[3:nq, 0:3] = Mt12.T
     M[3:nq, 3:nq] = Mt22
+    M_ref = M.copy()                              # the same from ``blocks`` (kernels keeps the cheaper)
+    M_ref[3:nq, 3:nq] = Mt22_ref
     masses = [mk for _, mk, _, _ in ch.links]
     cs_zd = generalized_force(ch, ch.f0, ch.f_rot, [mk * ak - mk * w * ch.abar for mk, ak in zip(masses, ch.a)])
     h_S = generalized_force(ch, ch.f0, ch.f_rot, [mk * (ak + gb) for mk, ak in zip(masses, ch.a)])
@@ -443,6 +503,7 @@ def forms(model):
     G_S = generalized_force(ch, zero3, [zero3] * len(masses), [mk * gb for mk in masses])
     G = (m * g * e3).col_join(G_S)
     qdd = forward_dynamics(ch, tau)
+    qdd_ref = forward_dynamics(ch, tau, fast=False)
     N = -w * (ch.R0 * Jb)
     B = sp.eye(nq)
     B[0:3, 3:nq] = N
@@ -471,4 +532,4 @@ def forms(model):
     C_S = christoffel_matrix(M_S, dM_S, qd[3:nq])
     return dict(leaves=tuple(ch.leaves.defs), M=M, C=C, G=G, h=h, N=N, B=B, M_S=M_S, C_S=C_S, Ndot_zd=-w * (ch.R0 * ch.abar),
                 R0=ch.R0, T=ch.T, eta_qm=eta_qm, eta_ee=eta_ee, J_ee=J_ee, J_qm=J_qm, chain_points=chain_points,
-                ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee), qdd=qdd)
+                ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee), qdd=qdd, M_ref=M_ref, qdd_ref=qdd_ref)
