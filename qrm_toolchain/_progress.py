@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
+from contextlib import contextmanager
 
 
 def wanted(requested: bool | None = True) -> bool:
@@ -27,3 +29,30 @@ def bar(total: float, desc: str, unit: str = "it", requested: bool | None = True
         fmt = "{desc}: {percentage:3.0f}%|{bar}| t = {n:.1f}/{total:.1f} " + unit + " [{elapsed}<{remaining}]"
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=False, dynamic_ncols=True,
                 disable=not wanted(requested), bar_format=fmt, mininterval=0.2)
+
+
+@contextmanager
+def activity(desc: str, requested: bool | None = True, delay: float = 1.0):
+    """A line with the elapsed time for a step of unknown length (a first-use derivation or
+    compilation), shown on a terminal only and only once it has lasted ``delay`` seconds,
+    so a warm (cached) step draws nothing."""
+    if not wanted(requested):
+        yield
+        return
+    from tqdm import tqdm
+    line = tqdm(total=None, desc=desc, bar_format="{desc} {elapsed}", file=sys.stderr, leave=False,
+                delay=delay, mininterval=0.5)
+    stop = threading.Event()
+
+    def refresh():                    # tqdm redraws only on update(); time passes without one
+        while not stop.wait(0.5):
+            if line.format_dict["elapsed"] >= delay:
+                line.refresh()
+    ticker = threading.Thread(target=refresh, daemon=True)
+    ticker.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        ticker.join()
+        line.close()

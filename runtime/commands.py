@@ -176,6 +176,8 @@ def _input_errors():
 def _simulate(a) -> int:
     import numpy as np
 
+    from qrm_toolchain._progress import activity
+
     from .simulation import prepare, simulate
     from .sweep import check_output_dir
     fields = {"duration": "--duration", "dt": "--dt", "method": "--method", "params": "--params",
@@ -185,7 +187,8 @@ def _simulate(a) -> int:
         if a.params is not None and not a.params.is_file():
             from .missions import MissionError
             raise MissionError(f"--params = {str(a.params)!r}: no such model file")
-        P = prepare(a.mission, fields=fields, **kw)   # every check, before DIR is created
+        with activity("checking the mission (a new model is derived once, then cached)", not a.no_progress):
+            P = prepare(a.mission, fields=fields, **kw)   # every check, before DIR is created
         mission = P.mission
         check_output_dir(a.out)                       # fail before simulating, not after
         res = simulate(a.mission, progress=not a.no_progress, **kw)

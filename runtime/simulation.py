@@ -23,7 +23,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from qrm_toolchain._progress import bar, wanted
+from qrm_toolchain._progress import activity, bar, wanted
 from qrm_toolchain.formats import model_file
 from qrm_toolchain.formats import validation as V
 
@@ -553,9 +553,10 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
     plant_options: a runtime.physics.PlantOptions (rotor dynamics, body drag, wind)
     replacing the mission's [rotors], [drag], [wind]."""
     wall0 = time.perf_counter()
-    P = prepare(mission, duration=duration, dt=dt, params=params, controller_params=controller_params,
-                disturbance=disturbance, noise=noise, observer=observer, plant=plant,
-                controller=controller, method=method, model=model, plant_options=plant_options)
+    with activity("checking the mission (a new model is derived and compiled once)", progress):
+        P = prepare(mission, duration=duration, dt=dt, params=params, controller_params=controller_params,
+                    disturbance=disturbance, noise=noise, observer=observer, plant=plant,
+                    controller=controller, method=method, model=model, plant_options=plant_options)
     m, S, pp, pdict, pmodel, pc, pcdict = (P.mission, P.system, P.pp, P.pdict, P.pmodel, P.pc, P.pcdict)
     feats = m.plant_options.features
 
@@ -563,7 +564,8 @@ def simulate(mission, *, duration=None, dt=None, params=None, controller_params=
     reference = m.reference(ee_start(m, pc, S) if m.start == "initial" else None)
     ref0 = reference_rows(reference, 1, 0.0)[0]
     x = initial_state(m, ref0, pp, pc, S)
-    loop = closed_loop_for(m, S, pc, pmodel.actuators)
+    with activity(f"{m.name}: building the closed loop (compiled once per model and options)", progress):
+        loop = closed_loop_for(m, S, pc, pmodel.actuators)
     n = int(round(m.duration / m.dt))
     rows = loop.rows_per_step
     dref, _ = derived_rows(loop, reference, tgrid.size, m.dt / rows, pc)

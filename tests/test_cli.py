@@ -170,3 +170,31 @@ def short_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("run")
     runtime.simulate("point-stabilization", duration=0.5).save(d)
     return d / "point-stabilization.npz"
+
+
+class _Terminal:
+    """A stand-in stderr that says it is a terminal and records what is drawn."""
+    def __init__(self):
+        self.text = ""
+
+    def isatty(self):
+        return True
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+
+def test_a_long_step_shows_its_elapsed_time_and_a_short_one_nothing(monkeypatch):
+    import time
+    term = _Terminal()
+    monkeypatch.setattr(sys, "stderr", term)
+    monkeypatch.delenv("QRM_PROGRESS", raising=False)
+    with _progress.activity("compiling", delay=0.2):
+        pass                                   # a cached step: under the delay
+    assert term.text == ""
+    with _progress.activity("compiling", delay=0.2):
+        time.sleep(1.2)
+    assert "compiling 00:01" in term.text
