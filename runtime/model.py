@@ -318,7 +318,7 @@ def derived_directory(model_file) -> Path:
                            env={**os.environ, "QRM_PROGRESS": "0"})
         if r.returncode:
             msg = (r.stderr.strip().splitlines() or ["derivation failed"])[-1]
-            raise ValueError(f"load_model: model = {str(model_file)!r}: {msg.removeprefix('error: ')}")
+            raise ValueError(f"load_model: model = {str(model_file)!r}: {msg.removeprefix('qrm derive: error: ')}")
         (tmp / "model.toml").write_bytes(raw)       # the parameter checks need it later
     return _cache.entry(_cache.cache_root() / "models" / key, make, ("layout.json", "model.toml"))
 

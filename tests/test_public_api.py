@@ -33,3 +33,25 @@ def test_declared_methods_are_the_generated_functions(model):
     declared = {k for k, v in hints.items() if typing.get_origin(v) is not None and "Callable" in str(v)}
     assert declared == {name for name, _, _ in m.signatures}
     assert all(callable(getattr(m, name)) for name in declared)
+
+
+def test_a_runtime_only_install_names_the_derive_extra(tmp_path):
+    """Without sympy (a runtime-only install), deriving a new model file is one line that
+    names the extra to install -- from Python and from `qrm derive`."""
+    import os
+    import subprocess
+    import sys
+    fake = tmp_path / "site" / "sympy"
+    fake.mkdir(parents=True)
+    (fake / "__init__.py").write_text("raise ModuleNotFoundError(\"No module named 'sympy'\", name='sympy')\n")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path / "site"), "QRM_CACHE_DIR": str(tmp_path / "cache")}
+    model = data_path("models/one_joint.toml")
+    code = ("import qrm_toolchain as q, sys\n"
+            "try:\n    q.load_model(sys.argv[1])\nexcept ValueError as e:\n    print(e)\n")
+    r = subprocess.run([sys.executable, "-c", code, str(model)], env=env, capture_output=True, text=True,
+                       cwd=tmp_path, timeout=300)
+    assert r.stdout == (f"load_model: model = {str(model)!r}: sympy is not installed: the derivation needs the "
+                        "[derive] extra (pip install 'qrm-toolchain[derive]')\n"), r.stderr
+    r = subprocess.run([sys.executable, "-m", "qrm_toolchain", "derive", "check"], env=env, capture_output=True,
+                       text=True, cwd=tmp_path, timeout=300)
+    assert r.returncode == 2 and r.stderr.startswith("qrm derive: error: sympy is not installed")
