@@ -14,7 +14,7 @@ import ctypes
 import importlib.util
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from functools import cache
 from numbers import Real
 from pathlib import Path
@@ -335,7 +335,9 @@ def _generated_dir(model) -> Path:
     return derived_directory(p)
 
 
-def load_model(model: str | Path | None = None, params=None, backend: str = "c") -> QRMModel:
+def load_model(model: str | Path | None = None,
+               params: str | Path | Mapping[str, float] | Sequence[float] | None = None,
+               backend: str = "c") -> QRMModel:
     """The generated dynamics as a numpy model object.
 
     model: None (the checked-in generated/), a generated directory, or a model file

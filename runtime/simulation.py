@@ -19,6 +19,7 @@ from collections import OrderedDict
 from dataclasses import asdict, dataclass, field, replace
 from functools import cache
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -35,6 +36,10 @@ from .controller import ControllerConfigError, check_gain_conditions, check_opti
 from .missions import Mission, MissionError, check_finite
 from .missions import load as load_mission
 from .system import System, system
+
+if TYPE_CHECKING:
+    import matplotlib.figure
+    import pandas
 
 AFTER_TRANSIENT_S = 5.0    # s: "max_com_error_after_5s"
 SETTLE_BAND = 0.02          # rad: settled = tracking error stays inside +-0.02 rad
@@ -151,17 +156,19 @@ def ee_start(mission: Mission, pc, S: System | None = None) -> np.ndarray:
 # --------------------------------------------------------------------------- result
 @dataclass
 class Result:
+    """A logged run: ``res["q"]`` (steps x nq) and every other logged array by name, the
+    metrics, the plant's and the controller's parameters, and the model's layout."""
     mission: str
-    arrays: dict
-    metrics: dict
-    params: dict
-    controller_params: dict = field(default_factory=dict)
-    layout: dict = field(default_factory=dict)      # the model's generated layout
+    arrays: dict[str, np.ndarray]
+    metrics: dict[str, Any]
+    params: dict[str, float]
+    controller_params: dict[str, float] = field(default_factory=dict)
+    layout: dict[str, Any] = field(default_factory=dict)      # the model's generated layout
 
-    def __getitem__(self, k):
+    def __getitem__(self, k: str) -> np.ndarray:
         return self.arrays[k]
 
-    def save(self, out_dir, figures: bool = False) -> list[Path]:
+    def save(self, out_dir: str | Path, figures: bool = False) -> list[Path]:
         """DIR/<mission>.npz (every logged array + params JSON), DIR/<mission>.json
         (metrics; strict JSON, a non-finite metric is null) and with figures=True
         DIR/figures/<mission>-*.png, written as one unit (runtime._fs.Unit): staged,
@@ -207,7 +214,7 @@ class Result:
             return self._AXES
         return tuple(str(i + 1) for i in range(width))    # rotors 1..4, other signals
 
-    def to_dataframe(self):
+    def to_dataframe(self) -> pandas.DataFrame:
         """The logged run as a pandas DataFrame, one row per logged time.
 
         Columns: ``t`` [s], then every per-step array in log order; a scalar signal keeps
@@ -241,7 +248,7 @@ class Result:
         df.attrs.update(mission=self.mission, model=self.layout.get("name"))
         return df
 
-    def plot(self):
+    def plot(self) -> matplotlib.figure.Figure:
         """A matplotlib Figure of the run (runtime.figures.overview: positions against
         their references, attitude, one panel per joint, CoM/EE errors, thrust and joint
         torques).  Nothing is written or shown; it draws headless (Agg):
@@ -529,9 +536,11 @@ def _diverged(loop, x, j, dref, dist, h, pp, pc, t_end) -> str:
 
 
 # --------------------------------------------------------------------------- simulate
-def simulate(mission, *, duration=None, dt=None, params=None, controller_params=None,
-             disturbance=None, noise=None, observer=None, plant=None, controller=None,
-             method=None, progress=False, model=None, plant_options=None) -> Result:
+def simulate(mission: str | Path | Mission, *, duration: float | None = None, dt: float | None = None,
+             params: Any = None, controller_params: Any = None, disturbance: Any = None, noise: Any = None,
+             observer: bool | None = None, plant: str | None = None, controller: Any = None,
+             method: str | None = None, progress: bool = False, model: str | Path | None = None,
+             plant_options: physics.PlantOptions | None = None) -> Result:
     """Run a mission (name, path or Mission) through the compiled closed loop.
 
     Disturbance and noise together, e.g.

@@ -11,6 +11,8 @@ import pytest
 import qrm_toolchain
 from qrm_toolchain import runtime
 from qrm_toolchain.resources import data_path
+from qrm_toolchain.runtime import model as model_mod
+from qrm_toolchain.runtime import simulation
 from qrm_toolchain.runtime.model import QRMModel
 
 
@@ -18,12 +20,15 @@ def test_the_package_is_marked_typed():
     assert files("qrm_toolchain").joinpath("py.typed").is_file()
 
 
-@pytest.mark.parametrize("fn", [runtime.load_model, runtime.simulate, qrm_toolchain.load_model])
+@pytest.mark.parametrize("fn", [runtime.load_model, runtime.simulate, qrm_toolchain.load_model,
+                                simulation.simulate, model_mod.load_model, simulation.Result.save,
+                                simulation.Result.to_dataframe, simulation.Result.plot,
+                                simulation.Result.__getitem__], ids=lambda f: f.__qualname__)
 def test_public_functions_are_annotated(fn):
     sig = inspect.signature(fn)
     assert sig.return_annotation is not inspect.Signature.empty
     assert all(p.annotation is not inspect.Parameter.empty for p in sig.parameters.values()
-               if p.kind is not p.VAR_KEYWORD)
+               if p.kind is not p.VAR_KEYWORD and p.name != "self")
 
 
 @pytest.mark.parametrize("model", [None, data_path("models/three_joint.toml")], ids=["paper", "three_joint"])
