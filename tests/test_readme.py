@@ -23,7 +23,7 @@ def _blocks(text: str, lang: str) -> list[str]:
 
 def _qrm_lines(text: str) -> list[str]:
     lines = []
-    for block in _blocks(text, "sh"):
+    for block in _blocks(text, "(?:sh|bash|console)?"):
         for line in block.splitlines():
             cmd = line.split("#", 1)[0].strip()
             if cmd.startswith("qrm "):
@@ -39,12 +39,14 @@ def test_the_python_snippet_runs_as_written(tmp_path):
     assert "completed" in r.stdout and "-9.81" in r.stdout
 
 
-@pytest.mark.parametrize("line", _qrm_lines(README))
-def test_every_qrm_line_is_a_valid_command(line):
+@pytest.mark.parametrize("doc, line", [(d.name, ln) for d in (ROOT / "README.md", *DOCS)
+                                       for ln in _qrm_lines(d.read_text(encoding="utf-8"))])
+def test_every_qrm_line_is_a_valid_command(doc, line):
+    """Every `qrm ...` line in a shell block of the README or a doc parses (options exist)."""
     try:
         args = parser().parse_args(shlex.split(line)[1:])
     except SystemExit as e:
-        pytest.fail(f"README: `{line}` is refused by the parser (status {e.code})")
+        pytest.fail(f"{doc}: `{line}` is refused by the parser (status {e.code})")
     assert args.cmd
 
 
