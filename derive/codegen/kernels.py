@@ -176,7 +176,7 @@ def build_kernels(model) -> list[Kernel]:
                         " * blocks (derive/codegen/structured.py: forward_dynamics, block_solve).",
                         (q, qd, vec_arg("tau", nq, "generalized forces"), p),
                         (vector_output("qdd", qdd),), public=False, cse_leaves=True, leaves=lv)
-                 for qdd in (f["qdd"], f["qdd_ref"])),
+                 for qdd in (f["qdd"], *f["qdd_alt"])),
     ]
     return [k if k.leaves is lv else dataclasses.replace(k, leaves=lv) for k in kernels]
 

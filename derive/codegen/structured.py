@@ -377,17 +377,18 @@ def _T_inverse(ch: Chain):
     return ch._Ti
 
 
-def forward_dynamics(ch: Chain, tau, fast=True):
+def forward_dynamics(ch: Chain, tau, fast=True, link_sum=True):
     """q'' by the passive decomposition (eqs. (16), (20), (22)) in body coordinates.
     M_S = diag(T, I)^T M_b diag(T, I) with M_b = [[A, B], [B^T, D]] (``fast_blocks``, or
-    ``blocks`` if not ``fast``; leaves k_fd.. and k_fr.. respectively), and the
+    ``blocks`` if not ``fast``; the leaves k_fd.., k_fr.., k_fy.., k_fz.. name the four
+    variants of ``fast`` and ``link_sum``: kernels.py keeps the cheapest), and the
     shape right-hand side N^T tau_L + tau_S - C_S zeta' = diag(T, I)^T r_b with
     r_b = [T^-T tau_Phi - top; tau_theta - theta] (``wrench_sums``, F_k = m_k (a_k - e),
     e = w (abar - R0^T tau_xyz)); so y = M_b^-1 r_b (``block_solve``), Phi'' = T^-1 y_1,
     theta'' = y_2, and the locked system m eta_qm'' = tau_L - m g e3 with
     eta0'' = eta_qm'' - w R0 (Jbar zeta'' + abar), Jbar zeta'' = y_1 x cbar + Ybar y_2."""
     lv = ch.leaves
-    name = "fd" if fast else "fr"
+    name = {(True, True): "fd", (False, True): "fr", (True, False): "fy", (False, False): "fz"}[fast, link_sum]
     n = len(ch.z)
     w, g = _sym("w"), _sym("g")
     tau = sp.Matrix(tau)
@@ -406,7 +407,17 @@ def forward_dynamics(ch: Chain, tau, fast=True):
     Mb = lv.matrix(f"{name}M", A.row_join(B).col_join(B.T.row_join(D)), symmetric=True)
     y = block_solve(lv, name, Mb, lv.matrix(f"{name}b", r))
     y1, y2 = y[0:3, :], y[3:, :]
-    v = _cross(y1, ch.cbar) + ch.Ybar * y2 + ch.abar
+    # Jbar zeta'' + abar = sum_k m_k (W_k x c_k + sum_j (o_j x z_j) theta_j'') + abar with the
+    # link's angular acceleration W_k = y_1 + sum_{j <= j(k)} z_j theta_j'' (= y_1 x cbar + Ybar y_2)
+    # (``link_sum``; else the former, cheaper for some chains with several links)
+    if link_sum:
+        v = ch.abar
+        for (jk, mk, _, ck) in ch.links:
+            W = y1 + sum((ch.z[j] * y2[j] for j in range(jk + 1)), sp.zeros(3, 1))
+            v = v + mk * (_cross(W, ck) + sum((_cross(ch.o[j], ch.z[j]) * y2[j] for j in range(jk + 1)),
+                                              sp.zeros(3, 1)))
+    else:
+        v = _cross(y1, ch.cbar) + ch.Ybar * y2 + ch.abar
     eta0 = w * (tau_xyz - ch.R0 * v) - g * sp.Matrix([0, 0, 1])
     return eta0.col_join(Ti * y1).col_join(y2)
 
@@ -456,8 +467,7 @@ def shape_derivatives(ch, blocks, extra=()):
     """Per zeta coordinate: (dT, d blocks, d extra) -- T depends on Phi only, the
     blocks and ``extra`` (matrices of Theta) on Theta only."""
     out = []
-    E = exact((), 1)
-    for i, angle in enumerate(ch.angles):
+    for i in range(len(ch.angles)):
         if i < 3:
             dT = ch.dT[i]
             zero = [sp.zeros(*b.shape) for b in blocks]
@@ -465,8 +475,8 @@ def shape_derivatives(ch, blocks, extra=()):
         else:
             dT = sp.zeros(3, 3)
             rule = ch.rules[i - 3]
-            out.append((dT, [b.applyfunc(lambda e: d_theta(e, rule)) for b in blocks],
-                        [x.applyfunc(lambda e: d_theta(e, rule)) for x in extra]))
+            out.append((dT, [b.applyfunc(lambda e, rule=rule: d_theta(e, rule)) for b in blocks],
+                        [x.applyfunc(lambda e, rule=rule: d_theta(e, rule)) for x in extra]))
     return out
 
 
@@ -496,14 +506,14 @@ def forms(model):
     M_ref = M.copy()                              # the same from ``blocks`` (kernels keeps the cheaper)
     M_ref[3:nq, 3:nq] = Mt22_ref
     masses = [mk for _, mk, _, _ in ch.links]
-    cs_zd = generalized_force(ch, ch.f0, ch.f_rot, [mk * ak - mk * w * ch.abar for mk, ak in zip(masses, ch.a)])
     h_S = generalized_force(ch, ch.f0, ch.f_rot, [mk * (ak + gb) for mk, ak in zip(masses, ch.a)])
     h = (ch.R0 * ch.abar + m * g * e3).col_join(h_S)
     zero3 = sp.zeros(3, 1)
     G_S = generalized_force(ch, zero3, [zero3] * len(masses), [mk * gb for mk in masses])
     G = (m * g * e3).col_join(G_S)
     qdd = forward_dynamics(ch, tau)
-    qdd_ref = forward_dynamics(ch, tau, fast=False)
+    qdd_alt = tuple(forward_dynamics(ch, tau, fast=fast, link_sum=ls)
+                    for fast, ls in ((False, True), (True, False), (False, False)))
     N = -w * (ch.R0 * Jb)
     B = sp.eye(nq)
     B[0:3, 3:nq] = N
@@ -530,6 +540,7 @@ def forms(model):
         dM.append(dMi)
     C = christoffel_matrix(M, dM, qd)
     C_S = christoffel_matrix(M_S, dM_S, qd[3:nq])
-    return dict(leaves=tuple(ch.leaves.defs), M=M, C=C, G=G, h=h, N=N, B=B, M_S=M_S, C_S=C_S, Ndot_zd=-w * (ch.R0 * ch.abar),
-                R0=ch.R0, T=ch.T, eta_qm=eta_qm, eta_ee=eta_ee, J_ee=J_ee, J_qm=J_qm, chain_points=chain_points,
-                ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee), qdd=qdd, M_ref=M_ref, qdd_ref=qdd_ref)
+    return dict(leaves=tuple(ch.leaves.defs), M=M, C=C, G=G, h=h, N=N, B=B, M_S=M_S, C_S=C_S,
+                Ndot_zd=-w * (ch.R0 * ch.abar), R0=ch.R0, T=ch.T, eta_qm=eta_qm, eta_ee=eta_ee, J_ee=J_ee, J_qm=J_qm,
+                chain_points=chain_points,
+                ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee), qdd=qdd, M_ref=M_ref, qdd_alt=qdd_alt)

@@ -2151,7 +2151,7 @@ void qrm_com_reference(const double *eta_ee_d, const double *zeta_d, const doubl
  */
 static void qrm__fd_terms(const double *q, const double *qd, const double *tau, const double *p, double *qdd)
 {
-    /* 557 operations after CSE */
+    /* 546 operations after CSE */
     double qrm_ang[5], qrm_sin[5], qrm_cos[5];
     qrm_ang[0] = q[3];
     qrm_ang[1] = q[4];
@@ -2374,17 +2374,15 @@ static void qrm__fd_terms(const double *q, const double *qd, const double *tau, 
     qdd[3] = k_Ti_01*k_fdx_1 + k_Ti_02*k_fdx_2 + k_fdx_0;
     qdd[4] = k_Ti_11*k_fdx_1 + k_Ti_12*k_fdx_2;
     qdd[5] = k_Ti_21*k_fdx_1 + k_Ti_22*k_fdx_2;
-    const double t67 = k_r1_1*m1;
-    const double t68 = k_fdsx_1*m1;
-    const double t69 = k_r1_2*t68;
-    const double t70 = -k_fdsx_0*t67 + k_fdx_1*k_r1_2*m1 - k_fdx_2*t67 + k_z1_1*t69 + t62;
-    const double t71 = k_r1_0*m1;
-    const double t72 = k_fdx_0*m1;
-    const double t73 = k_fdsx_0*t71 + k_fdx_2*t71 - k_r1_2*t72 - k_z1_0*t69 + t58;
-    const double t74 = -k_fdx_1*t71 + k_r1_1*t72 + t55 + t68*(-k_r1_0*k_z1_1 + k_r1_1*k_z1_0);
-    qdd[0] = w*(-t27*t70 - t35*t73 - t36*t74 + tau0);
-    qdd[1] = w*(-t28*t70 - t33*t73 - t37*t74 + tau1);
-    qdd[2] = -g + w*(-c_phi_p*c_phi_r*t74 - c_phi_p*s_phi_r*t73 + s_phi_p*t70 + tau2);
+    const double t67 = k_fdsx_0 + k_fdx_2;
+    const double t68 = k_fdsx_1*k_z1_1 + k_fdx_1;
+    const double t69 = m1*(-k_r1_1*t67 + k_r1_2*t68) + t62;
+    const double t70 = k_fdsx_1*k_z1_0 + k_fdx_0;
+    const double t71 = m1*(k_r1_0*t67 - k_r1_2*t70) + t58;
+    const double t72 = m1*(-k_r1_0*t68 + k_r1_1*t70) + t55;
+    qdd[0] = w*(-t27*t69 - t35*t71 - t36*t72 + tau0);
+    qdd[1] = w*(-t28*t69 - t33*t71 - t37*t72 + tau1);
+    qdd[2] = -g + w*(-c_phi_p*c_phi_r*t72 - c_phi_p*s_phi_r*t71 + s_phi_p*t69 + tau2);
 }
 
 /* q'' by the passive decomposition (paper eqs. (16), (20), (22)), as qrm__fd_terms:
