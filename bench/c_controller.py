@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
@@ -15,9 +14,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 
-from qrm_toolchain.runtime import closed_loop as cl                   # noqa: E402
-from qrm_toolchain.runtime import export_controller as ec             # noqa: E402
-from qrm_toolchain.runtime.simulation import prepare                  # noqa: E402
+from qrm_toolchain.runtime import closed_loop as cl  # noqa: E402
+from qrm_toolchain.runtime import export_controller as ec  # noqa: E402
+from qrm_toolchain.runtime.simulation import prepare  # noqa: E402
 
 TARGETS = {"ns": 1000.0, "object": 64 * 1024, "stack": 4096, "float32_m": 1e-3}
 
@@ -69,7 +68,8 @@ def report(r: dict) -> None:
         print(f"  {v}: step {x['ns']:7.1f} ns/call ({ok(x['ns'], 'ns')} <= 1 us), object {x['object'] / 1024:5.1f} KB "
               f"({ok(x['object'], 'object')} <= 64 KB), stack <= {x['stack']} B ({ok(x['stack'], 'stack')} <= 4 KB), "
               f"state struct {x['state_bytes']} B")
-    print(f"  float32 mission 1: max |position - float64| {r['float32_m']:.2e} m ({ok(r['float32_m'], 'float32_m')} <= 1 mm)")
+    print(f"  float32 mission 1: max |position - float64| {r['float32_m']:.2e} m "
+          f"({ok(r['float32_m'], 'float32_m')} <= 1 mm)")
 
 
 if __name__ == "__main__":

@@ -161,7 +161,8 @@ def report(res: dict) -> None:
           f"{'met' if ms <= MISSION1_TARGET_MS else 'NOT met'})")
     for name, a in res.get("arms", {}).items():
         target = ARM_TARGETS[name]
-        mark = "" if target is None else f" (target >= {target:g}x: {'met' if a['real_time_factor'] >= target else 'NOT met'})"
+        met = target is not None and a["real_time_factor"] >= target
+        mark = "" if target is None else f" (target >= {target:g}x: {'met' if met else 'NOT met'})"
         print(f"{name}: {1e3 * a['wall_s']:.1f} ms warm for 20 s, {a['real_time_factor']:.0f}x real time{mark}")
 
 

@@ -47,7 +47,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))   # helpers; the package is imported as installed
 
-from qrm_toolchain.runtime.mjcf import mjcf_xml, perm  # after sys.path: numpy only, light
+from qrm_toolchain.runtime.mjcf import mjcf_xml, perm  # noqa: E402 -- after the sys.path line above
 
 BENCH, GENERATED, BUILD = ROOT / "bench", ROOT / "generated", ROOT / "build" / "bench"
 MODELS = ROOT / "models"
@@ -316,14 +316,15 @@ def report_per_model(per_model, skipped=()) -> None:
         print(f"{name:12s} skipped: {why}")
     print("-" * len(hdr))
     print("separately: generated mass_matrix, bias vs Pinocchio crba, nonLinearEffects (ns/call)")
-    for name, nq, c, pin in per_model:
+    for name, _nq, c, pin in per_model:
         if pin is not None:
             t = pin[0]
-            print(f"  {name:12s} M {c['mass_matrix']:7.1f} vs crba {t['crba']:7.1f} ({t['crba'] / c['mass_matrix']:4.1f}x)"
+            print(f"  {name:12s} M {c['mass_matrix']:7.1f} vs crba {t['crba']:7.1f} "
+                  f"({t['crba'] / c['mass_matrix']:4.1f}x)"
                   f"   bias {c['bias']:7.1f} vs NLE {t['nonLinearEffects']:7.1f} "
                   f"({t['nonLinearEffects'] / c['bias']:4.1f}x)")
     print("the fastest Pinocchio per base structure (ns/call; ratio = Pinocchio / generated):")
-    for name, nq, c, pin in per_model:
+    for name, _nq, c, pin in per_model:
         if pin is not None:
             print(f"  {name:12s} " + "   ".join(
                 f"[{b}] aba {t['aba']:7.1f} ({t['aba'] / c['forward_dynamics']:4.1f}x), crba+NLE "
@@ -331,7 +332,7 @@ def report_per_model(per_model, skipped=()) -> None:
                 for b, (t, _) in pin[3].items()))
     print("Pinocchio anchor per model, fastest (build variant; base; arm joints[; convention]) per algorithm,")
     print("and the check of every structure against ours at one state per round (max |d|: M, bias, forward dynamics):")
-    for name, nq, c, pin in per_model:
+    for name, _nq, _c, pin in per_model:
         if pin is not None:
             _, which, errs, _ = pin
             print(f"  {name:12s} aba: {which['aba']}")
@@ -343,8 +344,8 @@ def report_per_model(per_model, skipped=()) -> None:
 def main() -> int:
     import casadi
 
-    from qrm_toolchain.runtime.model import casadi_module, load_model
     from qrm_toolchain.formats.model_file import load, with_parameters
+    from qrm_toolchain.runtime.model import casadi_module, load_model
     exes = _pinocchio_exes()
     pin_err = None if exes else "pin / casadi headers not found in site-packages"
     print("generated C (C loop) and Pinocchio (C++ loop), per model ...", flush=True)
@@ -363,7 +364,7 @@ def main() -> int:
     # machine then spoils one round of one model, not the figure.
     c_ns, pin_rec, pin_errs = {}, {}, {}
     for rnd in range(ROUNDS):
-        for gen, qm, m in todo:
+        for _gen, qm, m in todo:
             print(f"  round {rnd + 1}/{ROUNDS}: {m.name} (nq = {qm.nq}) ...", flush=True)
             for k, v in bench_generated_c(gen).items():
                 c_ns.setdefault(m.name, {})[k] = min(v, c_ns.get(m.name, {}).get(k, np.inf))
@@ -372,7 +373,7 @@ def main() -> int:
                 pin_rec.setdefault(m.name, []).extend(rec)
                 pin_errs[m.name] = {k: max(v, pin_errs.get(m.name, {}).get(k, 0.0)) for k, v in errs.items()}
     per_model = []
-    for gen, qm, m in todo:
+    for _gen, qm, m in todo:
         pin_m = None
         if exes:
             best, which = anchor(pin_rec[m.name])
@@ -432,7 +433,8 @@ def main() -> int:
         ratios.append(("MuJoCo mj_forward / generated forward_dynamics", mj / c["forward_dynamics"], None))
     else:
         print(f"MuJoCo skipped: {mj_err}")
-    ratios.append(("CasADi call / load_model() call (forward_dynamics)", ca["forward_dynamics"] / lm["forward_dynamics"], None))
+    ratios.append(("CasADi call / load_model() call (forward_dynamics)",
+                   ca["forward_dynamics"] / lm["forward_dynamics"], None))
     for name, r, target in ratios:
         mark = "" if target is None else (f"  (target >= {target}x: {'met' if r >= target else 'NOT met'})")
         print(f"{name:66s} {r:6.1f}x{mark}")
@@ -449,7 +451,8 @@ def main() -> int:
         mod.report(mod.run())
 
     print("\nexported C controller (bench/c_controller.py) ...", flush=True)
-    from c_controller import report as c_report, run as c_run
+    from c_controller import report as c_report
+    from c_controller import run as c_run
     try:
         c_report(c_run())
     except (RuntimeError, OSError, subprocess.CalledProcessError) as e:

@@ -15,14 +15,14 @@ class CPrinter(C99CodePrinter):
             b = self.parenthesize(base, 100)
             return "(" + "*".join([b] * int(e)) + ")"
         if e.is_Integer and e == -1:
-            return "(1.0/%s)" % self.parenthesize(base, 100)
+            return f"(1.0/{self.parenthesize(base, 100)})"
         return super()._print_Pow(expr)
 
     def _print_Rational(self, expr):
-        return "(%d.0/%d.0)" % (expr.p, expr.q)
+        return f"({int(expr.p)}.0/{int(expr.q)}.0)"
 
     def _print_Integer(self, expr):
-        return "%d.0" % expr.p if abs(expr.p) > 1 else str(expr.p)
+        return f"{int(expr.p)}.0" if abs(expr.p) > 1 else str(expr.p)
 
 
 class CasadiPrinter(PythonCodePrinter):
@@ -36,7 +36,7 @@ class CasadiPrinter(PythonCodePrinter):
         return super()._print_Pow(expr, rational=rational)
 
     def _print_Rational(self, expr):
-        return "(%d/%d)" % (expr.p, expr.q)
+        return f"({int(expr.p)}/{int(expr.q)})"
 
 
 def c_code(expr) -> str:

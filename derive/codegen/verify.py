@@ -74,7 +74,8 @@ def expected(d, extra):
     """The derivation's value of every kernel output at d's point, flat row-major."""
     A, kin, lag, dec = d.alg, d.kin, d.lag, d.dec
     nq = A.nq
-    v = lambda arr: [x.v if isinstance(x, AL.Jet) else x for x in np.asarray(arr, dtype=object).ravel()]
+    def v(arr):
+        return [x.v if isinstance(x, AL.Jet) else x for x in np.asarray(arr, dtype=object).ravel()]
     qd = np.array(A.QD, dtype=object)
     tau = np.array([A.const(0) + extra[f"tau{i}"] for i in range(nq)], dtype=object)
     eta_ee_d = np.array([A.const(0) + extra[f"eta_ee_d{i}"] for i in range(3)], dtype=object)
