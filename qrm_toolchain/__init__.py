@@ -11,7 +11,17 @@ and the package data ``generated``, ``templates``, ``models``, ``missions``, ``s
 """
 from __future__ import annotations
 
+from pathlib import Path as _Path
+
 __version__ = "0.2.0"
+
+# In a checkout the subpackages are the repository's top-level folders (the wheel maps them
+# under qrm_toolchain/).  Searching the checkout too makes `python -m qrm_toolchain` run
+# from the repository root use the checkout's folders, whatever is installed, instead of
+# finding this package without its subpackages.
+_checkout = _Path(__file__).resolve().parent.parent
+if (_checkout / "pyproject.toml").is_file() and (_checkout / "runtime" / "__init__.py").is_file():
+    __path__.append(str(_checkout))
 __all__ = ["__version__", "load_model", "simulate"]
 
 

@@ -60,3 +60,19 @@ def test_a_runtime_only_install_names_the_derive_extra(tmp_path):
     r = subprocess.run([sys.executable, "-m", "qrm_toolchain", "derive", "check"], env=env, capture_output=True,
                        text=True, cwd=tmp_path, timeout=300)
     assert r.returncode == 2 and r.stderr.startswith("qrm derive: error: sympy is not installed")
+
+
+def test_the_checkout_imports_its_own_folders_without_an_install(tmp_path):
+    """From the repository root (`python -m qrm_toolchain` there), the subpackages and data are
+    the checkout's folders even with no editable install (python -S: no site-packages)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+    root = Path(qrm_toolchain.__file__).resolve().parent.parent
+    code = ("import sys; sys.path.insert(0, sys.argv[1])\n"
+            "import qrm_toolchain.runtime as rt, qrm_toolchain.resources as r\n"
+            "print(rt.__file__); print(r.data_path('models/paper.toml'))\n")
+    r = subprocess.run([sys.executable, "-S", "-c", code, str(root)], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines() == [str(root / "runtime" / "__init__.py"), str(root / "models" / "paper.toml")]
