@@ -20,7 +20,6 @@ import sys
 from pathlib import Path
 
 PROG = "qrm"
-DEFAULT_FPS = 30          # frames per simulated second of `qrm animate`
 
 
 class _Parser(argparse.ArgumentParser):
@@ -115,8 +114,8 @@ def _add_inspection_commands(sub) -> None:
     a.add_argument("run", type=_path("run"), metavar="RUN.npz", help="a logged run")
     a.add_argument("--out", required=True, type=_path("--out"), metavar="FILE.mp4|FILE.gif",
                    help="the video to write (.mp4 needs the [video] extra: imageio-ffmpeg)")
-    a.add_argument("--fps", type=_count("--fps"), default=DEFAULT_FPS,
-                   help=f"frames per simulated second (default {DEFAULT_FPS})")
+    a.add_argument("--fps", type=_count("--fps"), default=None,
+                   help="frames per simulated second (default: runtime.animation.DEFAULT_FPS, 30)")
     a.add_argument("--no-progress", action="store_true", help="no progress bar (one is drawn on a terminal only)")
 
 
@@ -349,7 +348,8 @@ def _animate(a) -> int:
             def tick(done, total):
                 b.total = total
                 b.update(done - b.n)
-            path = animate(a.run, a.out, fps=a.fps, progress=tick)
+            fps = {} if a.fps is None else {"fps": a.fps}
+            path = animate(a.run, a.out, progress=tick, **fps)
     except (*_input_errors(), ValueError) as e:
         _error(e)
         return 2
