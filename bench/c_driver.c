@@ -1,6 +1,7 @@
 /* Times the generated C of one model (qrm_model.c of any generated set, compiled with
  * -I <its c/ directory>) in a C loop over 512 random states: no Python in the loop.
- * Sized by QRM_NQ.  argv: [ms per repetition (20)] [repetitions (7)].  Prints
+ * Sized by QRM_NQ.  "mass_matrix+bias" is the two kernels called one after the other,
+ * "mass_matrix_and_bias" the one kernel computing both.  argv: [ms per repetition (20)] [repetitions (7)].  Prints
  * "<name> <ns per call>" lines, each the best of the repetitions. */
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
@@ -66,6 +67,7 @@ int main(int argc, char **argv)
     TIME("mass_matrix", qrm_mass_matrix(q[i], p, out));
     TIME("bias", qrm_bias(q[i], qd[i], p, out));
     TIME("mass_matrix+bias", (qrm_mass_matrix(q[i], p, out), qrm_bias(q[i], qd[i], p, out2)));
+    TIME("mass_matrix_and_bias", qrm_mass_matrix_and_bias(q[i], qd[i], p, out, out2));
     TIME("forward_dynamics", qrm_forward_dynamics(q[i], qd[i], tau[i], p, out));
     return 0;
 }

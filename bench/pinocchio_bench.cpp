@@ -15,7 +15,11 @@
 //   time MS REPS                      each figure: best of REPS repetitions of ~MS ms
 // Prints "M" and nv rows of M(q) (crba, LOCAL and WORLD conventions must agree), "nle" and
 // "ddq" rows at the state (aba in both conventions), then "<name> <ns per call>" lines.
+// computeAllTerms (M and nle in one pass, with the Jacobians, CoM, ... besides) is timed
+// next to crba + nonLinearEffects as the other way to get M and the bias; its M and nle are
+// checked against those of crba and nonLinearEffects first.
 #include <pinocchio/algorithm/aba.hpp>
+#include <pinocchio/algorithm/compute-all-terms.hpp>
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/multibody.hpp>
@@ -165,7 +169,14 @@ int main()
     std::printf("M\n");
     for (int r = 0; r < nv; ++r)
         print_row("", M.row(r).transpose());
-    print_row("nle", nonLinearEffects(model, data, q0, v0));
+    const Eigen::VectorXd nle = nonLinearEffects(model, data, q0, v0);
+    print_row("nle", nle);
+    computeAllTerms(model, data, q0, v0);
+    Eigen::MatrixXd Ma = data.M;
+    Ma.triangularView<Eigen::StrictlyLower>() = Ma.transpose().triangularView<Eigen::StrictlyLower>();
+    if ((M - Ma).cwiseAbs().maxCoeff() > 1e-12 * (1.0 + M.cwiseAbs().maxCoeff())
+        || (nle - data.nle).cwiseAbs().maxCoeff() > 1e-12 * (1.0 + nle.cwiseAbs().maxCoeff()))
+        fail("computeAllTerms disagrees with crba / nonLinearEffects");
     const Eigen::VectorXd ddq = aba(model, data, q0, v0, t0, Convention::LOCAL);
     const Eigen::VectorXd ddqw = aba(model, data, q0, v0, t0, Convention::WORLD);
     if ((ddq - ddqw).cwiseAbs().maxCoeff() > 1e-9 * (1.0 + ddq.cwiseAbs().maxCoeff()))
@@ -193,6 +204,10 @@ int main()
     std::printf("crba+nonLinearEffects %.2f\n", best_ns([&](int i) {
                     crba(model, data, qs[i], cc);
                     nonLinearEffects(model, data, qs[i], vs[i]);
+                    sink = data.nle[3] + data.M(3, 3);
+                }, n, ms, reps));
+    std::printf("computeAllTerms %.2f\n", best_ns([&](int i) {
+                    computeAllTerms(model, data, qs[i], vs[i]);
                     sink = data.nle[3] + data.M(3, 3);
                 }, n, ms, reps));
     std::printf("aba_LOCAL %.2f\n", best_ns([&](int i) { aba(model, data, qs[i], vs[i], ts[i], Convention::LOCAL); sink = data.ddq[3]; }, n, ms, reps));

@@ -9,9 +9,13 @@ Part 1, the paper's model (generated/):
   * the mission speed (bench/mission.py).
 Part 2, every example model (models/*.toml; the paper's from generated/, the others derived
 into the cache by runtime.model.derived_directory): the generated C forward_dynamics and
-mass_matrix + bias against Pinocchio's aba and crba + nonLinearEffects on the same model,
-measured in the same run, with the targets (paper: forward_dynamics >= 10x aba, M + bias
->= 5x crba + NLE; six_joint: forward_dynamics >= 3x aba).
+"M and bias" against Pinocchio's aba and "M and bias" on the same model, measured in the same
+run, with the targets (paper: forward_dynamics >= 10x aba, M and bias >= 5x; six_joint:
+forward_dynamics >= 3x aba).  "M and bias" is, for the generated C, the faster of the two
+kernels called one after the other (mass_matrix + bias) and the one kernel computing both
+(mass_matrix_and_bias); for Pinocchio, the faster of crba + nonLinearEffects and
+computeAllTerms (which computes more: Jacobians, CoM, ...) -- the fastest way each has to get
+M and the bias.
 
 The Pinocchio model is built from the model file (formats.model_file) with the conventions
 of runtime/mjcf.py (mjcf_xml): the base is prismatic x, y, z then revolute z, y, x
@@ -273,6 +277,22 @@ def anchor(records, base=None):
     return best, which
 
 
+# "M and bias": the faster of the ways to get both (the generated C: two kernels or one;
+# Pinocchio: crba + nonLinearEffects or computeAllTerms).
+MB = "M and bias"
+C_M_AND_BIAS = ("mass_matrix+bias", "mass_matrix_and_bias")
+PIN_M_AND_BIAS = ("crba+nonLinearEffects", "computeAllTerms")
+
+
+def with_m_and_bias(best, which, ways):
+    """(best, which) with best[MB] the fastest of ``ways`` that was timed, which[MB] naming it."""
+    timed = [w for w in ways if w in best]
+    if not timed:
+        return best, which
+    w = min(timed, key=best.get)
+    return {**best, MB: best[w]}, {**which, MB: f"{w} ({which[w]})" if which.get(w, w) != w else w}
+
+
 def per_call_us(fn, *args, number=2000) -> float:
     fn(*args)
     return min(timeit.repeat(lambda: fn(*args), number=number, repeat=5)) / number * 1e6
@@ -295,7 +315,7 @@ def report_per_model(per_model, skipped=()) -> None:
           f"same run\n(ns/call, best of {ROUNDS} x {REPS} repetitions of ~{REP_MS:g} ms; "
           "ratio = Pinocchio / generated)")
     hdr = (f"{'model':12s} {'nq':>3s} {'C fd':>8s} {'aba':>8s} {'ratio':>7s} {'target':>15s}   "
-           f"{'C M+bias':>8s} {'crba+NLE':>8s} {'ratio':>7s} {'target':>15s}")
+           f"{'C M&bias':>8s} {'pin M&b':>8s} {'ratio':>7s} {'target':>15s}")
     print(hdr)
     print("-" * len(hdr))
 
@@ -305,16 +325,26 @@ def report_per_model(per_model, skipped=()) -> None:
     for name, nq, c, pin in per_model:
         if pin is None:
             print(f"{name:12s} {nq:3d} {c['forward_dynamics']:8.1f} {'-':>8s} {'':7s} {'':15s}   "
-                  f"{c['mass_matrix+bias']:8.1f}   (Pinocchio skipped)")
+                  f"{c[MB]:8.1f}   (Pinocchio skipped)")
             continue
         t = pin[0]
-        r_fd, r_mb = t["aba"] / c["forward_dynamics"], t["crba+nonLinearEffects"] / c["mass_matrix+bias"]
+        r_fd, r_mb = t["aba"] / c["forward_dynamics"], t[MB] / c[MB]
         print(f"{name:12s} {nq:3d} {c['forward_dynamics']:8.1f} {t['aba']:8.1f} {r_fd:6.1f}x "
-              f"{mark(name, 'fd', r_fd):>15s}   {c['mass_matrix+bias']:8.1f} {t['crba+nonLinearEffects']:8.1f} "
+              f"{mark(name, 'fd', r_fd):>15s}   {c[MB]:8.1f} {t[MB]:8.1f} "
               f"{r_mb:6.1f}x {mark(name, 'mb', r_mb):>15s}")
     for name, why in skipped:
         print(f"{name:12s} skipped: {why}")
     print("-" * len(hdr))
+    print("M and bias, each way (ns/call): generated mass_matrix + bias (two calls), mass_matrix_and_bias\n"
+          "(one kernel); Pinocchio crba + nonLinearEffects, computeAllTerms; the table takes the faster of each")
+    for name, _nq, c, pin in per_model:
+        line = f"  {name:12s} M + bias {c['mass_matrix+bias']:7.1f}   mass_matrix_and_bias " + (
+            f"{c['mass_matrix_and_bias']:7.1f}" if "mass_matrix_and_bias" in c else "    n/a")
+        if pin is not None:
+            t = pin[0]
+            line += f"   crba+NLE {t['crba+nonLinearEffects']:7.1f}   computeAllTerms " + (
+                f"{t['computeAllTerms']:7.1f}" if "computeAllTerms" in t else "    n/a")
+        print(line)
     print("separately: generated mass_matrix, bias vs Pinocchio crba, nonLinearEffects (ns/call)")
     for name, _nq, c, pin in per_model:
         if pin is not None:
@@ -327,8 +357,8 @@ def report_per_model(per_model, skipped=()) -> None:
     for name, _nq, c, pin in per_model:
         if pin is not None:
             print(f"  {name:12s} " + "   ".join(
-                f"[{b}] aba {t['aba']:7.1f} ({t['aba'] / c['forward_dynamics']:4.1f}x), crba+NLE "
-                f"{t['crba+nonLinearEffects']:7.1f} ({t['crba+nonLinearEffects'] / c['mass_matrix+bias']:4.1f}x)"
+                f"[{b}] aba {t['aba']:7.1f} ({t['aba'] / c['forward_dynamics']:4.1f}x), M and bias "
+                f"{t[MB]:7.1f} ({t[MB] / c[MB]:4.1f}x)"
                 for b, (t, _) in pin[3].items()))
     print("Pinocchio anchor per model, fastest (build variant; base; arm joints[; convention]) per algorithm,")
     print("and the check of every structure against ours at one state per round (max |d|: M, bias, forward dynamics):")
@@ -336,7 +366,7 @@ def report_per_model(per_model, skipped=()) -> None:
         if pin is not None:
             _, which, errs, _ = pin
             print(f"  {name:12s} aba: {which['aba']}")
-            print(f"  {'':12s} crba+NLE: {which['crba+nonLinearEffects']}")
+            print(f"  {'':12s} M and bias: {which[MB]}")
             print(f"  {'':12s} check: M {errs['M']:.1e}, bias {errs['bias']:.1e}, "
                   f"forward dynamics {errs['forward_dynamics']:.1e}")
 
@@ -364,7 +394,7 @@ def main() -> int:
     # machine then spoils one round of one model, not the figure.
     c_ns, pin_rec, pin_errs = {}, {}, {}
     for rnd in range(ROUNDS):
-        for _gen, qm, m in todo:
+        for gen, qm, m in todo:             # each model's own generated set
             print(f"  round {rnd + 1}/{ROUNDS}: {m.name} (nq = {qm.nq}) ...", flush=True)
             for k, v in bench_generated_c(gen).items():
                 c_ns.setdefault(m.name, {})[k] = min(v, c_ns.get(m.name, {}).get(k, np.inf))
@@ -376,9 +406,12 @@ def main() -> int:
     for _gen, qm, m in todo:
         pin_m = None
         if exes:
-            best, which = anchor(pin_rec[m.name])
-            pin_m = (best, which, pin_errs[m.name], {b: anchor(pin_rec[m.name], b) for b in BASES})
-        per_model.append((m.name, qm.nq, c_ns[m.name], pin_m))
+            best, which = with_m_and_bias(*anchor(pin_rec[m.name]), PIN_M_AND_BIAS)
+            pin_m = (best, which, pin_errs[m.name],
+                     {b: with_m_and_bias(*anchor(pin_rec[m.name], b), PIN_M_AND_BIAS) for b in BASES})
+        c = c_ns[m.name]
+        c, _ = with_m_and_bias(c, {k: k for k in c}, C_M_AND_BIAS)
+        per_model.append((m.name, qm.nq, c, pin_m))
     _, _, c, pin = per_model[0]          # the paper's (generated/), for the table below
 
     model = load_model()
@@ -400,14 +433,17 @@ def main() -> int:
 
     rows = [("generated C  mass_matrix", c["mass_matrix"], "ns"),
             ("generated C  bias", c["bias"], "ns"),
-            ("generated C  mass_matrix + bias", c["mass_matrix+bias"], "ns"),
+            ("generated C  mass_matrix + bias (two calls)", c["mass_matrix+bias"], "ns"),
+            ("generated C  mass_matrix_and_bias (one kernel)", c.get("mass_matrix_and_bias", np.nan), "ns"),
             ("generated C  forward_dynamics", c["forward_dynamics"], "ns")]
     if pin is not None:
         t = pin[0]
         print("Pinocchio anchor, fastest (build variant; base; arm joints[; convention]) per algorithm: "
-              + ", ".join(f"{k}: {pin[1][k]}" for k in ("crba", "nonLinearEffects", "crba+nonLinearEffects", "aba")))
+              + ", ".join(f"{k}: {pin[1][k]}" for k in ("crba", "nonLinearEffects", "crba+nonLinearEffects",
+                                                        "computeAllTerms", "aba") if k in pin[1]))
         rows += [("Pinocchio    crba", t["crba"], "ns"), ("Pinocchio    nonLinearEffects", t["nonLinearEffects"], "ns"),
                  ("Pinocchio    crba + nonLinearEffects", t["crba+nonLinearEffects"], "ns"),
+                 ("Pinocchio    computeAllTerms", t.get("computeAllTerms", np.nan), "ns"),
                  ("Pinocchio    aba", t["aba"], "ns")]
     if mj is not None:
         rows.append(("MuJoCo       mj_forward (Python loop)", mj, "ns"))
@@ -423,9 +459,13 @@ def main() -> int:
     ratios = []
     if pin is not None:
         t = pin[0]
-        ratios += [("Pinocchio crba+NLE / generated M+bias", t["crba+nonLinearEffects"] / c["mass_matrix+bias"], 5),
+        ratios += [("Pinocchio M and bias / generated M and bias (the faster ways)", t[MB] / c[MB], 5),
+                   ("Pinocchio crba+NLE / generated mass_matrix_and_bias",
+                    t["crba+nonLinearEffects"] / c.get("mass_matrix_and_bias", np.nan), None),
+                   ("Pinocchio crba+NLE / generated M+bias (two calls)",
+                    t["crba+nonLinearEffects"] / c["mass_matrix+bias"], None),
                    ("Pinocchio (crba + NLE, separate) / generated (M + bias, separate)",
-                    (t["crba"] + t["nonLinearEffects"]) / (c["mass_matrix"] + c["bias"]), 5),
+                    (t["crba"] + t["nonLinearEffects"]) / (c["mass_matrix"] + c["bias"]), None),
                    ("Pinocchio aba / generated forward_dynamics", t["aba"] / c["forward_dynamics"], 10)]
     else:
         print(f"Pinocchio skipped: {pin_err}")

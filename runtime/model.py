@@ -46,10 +46,17 @@ def _tag(gen_dir) -> str:
 
 @cache
 def c_extension(gen_dir: Path = GENERATED):
-    """(extension module, build directory) for <gen_dir>/c, compiled once per content hash."""
+    """(extension module, build directory) for <gen_dir>/c, compiled once per content hash.
+    Each build is imported under its own full name, ``_qrm_<build>.qrm_ext`` (the part after
+    the last dot names PyInit_qrm_ext): CPython re-imports a single-phase extension found
+    again by copying its dict into sys.modules[full name], so under one shared name loading
+    the paper's build a second time (generated/ and a derived paper.toml share it) rewrote
+    the module object of another model loaded in between -- its methods then computed the
+    paper's dynamics."""
     build_dir = _cache.build(Path(gen_dir) / "c")
     path = _cache.extension_path(build_dir)
-    spec = importlib.util.spec_from_file_location(_cache.EXT_NAME, path)
+    unique = "".join(ch if ch.isalnum() else "_" for ch in build_dir.name)
+    spec = importlib.util.spec_from_file_location(f"_qrm_{unique}.{_cache.EXT_NAME}", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod, build_dir
@@ -127,9 +134,19 @@ def resolve_params(params, names, defaults, geometry, source=None) -> np.ndarray
     return p
 
 
+def _shape(rows, cols):
+    return (rows,) if cols == 1 else (rows, cols)
+
+
 def _out_shape(outs):
     (_, rows, cols), = outs
-    return (rows,) if cols == 1 else (rows, cols)
+    return _shape(rows, cols)
+
+
+def _returns(name, user_ins, outs):
+    """The method's docstring: its arguments and what it returns."""
+    res = ", ".join(f"{o} {_shape(r, c)}" for o, r, c in outs)
+    return f"{name}({', '.join(a for a, _ in user_ins)}) -> " + (f"({res})" if len(outs) > 1 else res)
 
 
 def _batch_rows(name, ins, args):
@@ -155,6 +172,8 @@ def _split_params(ins, p):
 
 
 def _c_method(name, ins, outs, ext_fn, p):
+    if len(outs) > 1:
+        return _c_method_tuple(name, ins, outs, ext_fn, p)
     shape = _out_shape(outs)
     user_ins, pa = _split_params(ins, p)
     n = len(user_ins)
@@ -179,14 +198,64 @@ def _c_method(name, ins, outs, ext_fn, p):
         return out
 
     method.__name__ = name
-    method.__doc__ = f"{name}({', '.join(a for a, _ in user_ins)}) -> {outs[0][0]} {shape}"
+    method.__doc__ = _returns(name, user_ins, outs)
+    return method
+
+
+def _c_method_tuple(name, ins, outs, ext_fn, p):
+    """A function with several outputs (mass_matrix_and_bias -> (M, h)): the extension writes
+    them one after the other into each row of one buffer; returned as a tuple of arrays
+    (one state: contiguous views of that fresh buffer; a batch: contiguous copies)."""
+    shapes = [_shape(r, c) for _, r, c in outs]
+    sizes = [r * c for _, r, c in outs]
+    bounds = np.cumsum([0, *sizes])
+    total = int(bounds[-1])
+    user_ins, pa = _split_params(ins, p)
+    n = len(user_ins)
+    ndarray, empty = np.ndarray, np.empty
+
+    def split1(out):
+        return tuple(out[a:b].reshape(s) for a, b, s in zip(bounds[:-1], bounds[1:], shapes))
+
+    def method(*args):
+        if len(args) != n:
+            raise TypeError(f"{name}() takes {n} arguments ({', '.join(a for a, _ in user_ins)}), "
+                            f"got {len(args)}")
+        a0 = args[0]
+        if type(a0) is ndarray and a0.ndim == 1 and all(type(a) is ndarray and a.ndim == 1 for a in args):
+            out = empty(total)
+            try:
+                ext_fn(out, *args, *pa)
+                return split1(out)
+            except (TypeError, ValueError):   # the general path names the problem
+                pass
+        conv, rows = _batch_rows(name, user_ins, args)
+        if rows is None:
+            out = empty(total)
+            ext_fn(out, *conv, *pa)
+            return split1(out)
+        out = empty((rows, total))
+        if rows != 0:
+            ext_fn(out, *conv, *pa)
+        return tuple(np.ascontiguousarray(out[:, a:b]).reshape(rows, *s)
+                     for a, b, s in zip(bounds[:-1], bounds[1:], shapes))
+
+    method.__name__ = name
+    method.__doc__ = _returns(name, user_ins, outs)
     return method
 
 
 def _casadi_method(name, ins, outs, fn, p):
-    shape = _out_shape(outs)
+    shapes = [_shape(r, c) for _, r, c in outs]
     user_ins, pa = _split_params(ins, p)
     maps = {}
+
+    def batched(res, rows, shape):
+        # map() concatenates each output horizontally: rows x (N * cols)
+        res = np.asarray(res, dtype=float)
+        if len(shape) == 1:
+            return res.T.copy()
+        return res.reshape(shape[0], rows, shape[1]).transpose(1, 0, 2).copy()
 
     def method(*args):
         if len(args) != len(user_ins):
@@ -199,37 +268,40 @@ def _casadi_method(name, ins, outs, fn, p):
                 raise ValueError(f"{name}: {arg}[{idx}] = {float(a[tuple(bad[0])])!r} is not finite "
                                  "(inputs must be finite)")
         if rows is None:
-            return np.asarray(fn(*conv, *pa), dtype=float).reshape(shape)
-        if rows == 0:                   # a 0-row batch (CasADi's map(0) is refused)
-            return np.empty((0, *shape))
-        if rows not in maps:
-            maps[rows] = fn.map(rows)
-        cols = [a.T if a.ndim == 2 else a for a in conv]
-        # map() concatenates the outputs horizontally: rows x (N * cols)
-        res = np.asarray(maps[rows](*cols, *pa), dtype=float)
-        if len(shape) == 1:
-            return res.T.copy()
-        return res.reshape(shape[0], rows, shape[1]).transpose(1, 0, 2).copy()
+            res = fn(*conv, *pa)
+            res = (res,) if len(shapes) == 1 else res
+            out = tuple(np.asarray(r, dtype=float).reshape(s) for r, s in zip(res, shapes))
+        elif rows == 0:                 # a 0-row batch (CasADi's map(0) is refused)
+            out = tuple(np.empty((0, *s)) for s in shapes)
+        else:
+            if rows not in maps:
+                maps[rows] = fn.map(rows)
+            res = maps[rows](*[a.T if a.ndim == 2 else a for a in conv], *pa)
+            res = (res,) if len(shapes) == 1 else res
+            out = tuple(batched(r, rows, s) for r, s in zip(res, shapes))
+        return out[0] if len(shapes) == 1 else out
 
     method.__name__ = name
-    method.__doc__ = f"{name}({', '.join(a for a, _ in user_ins)}) -> {outs[0][0]} {shape}"
+    method.__doc__ = _returns(name, user_ins, outs)
     return method
 
 
 class QRMModel:
     """The generated model with a fixed parameter vector.  Methods: one per generated
-    function (mass_matrix, coriolis_matrix, gravity, bias, forward_dynamics,
-    locked_map, B, shape_mass_matrix, shape_coriolis_matrix, locked_map_rate,
-    system_com, end_effector, end_effector_jacobian, system_com_jacobian,
-    com_reference), without the trailing parameter argument.  The layout (nq,
+    function (mass_matrix, coriolis_matrix, gravity, bias, mass_matrix_and_bias -> (M, h),
+    forward_dynamics, locked_map, B, shape_mass_matrix, shape_coriolis_matrix,
+    locked_map_rate, system_com, end_effector, end_effector_jacobian,
+    system_com_jacobian, com_reference), without the trailing parameter argument.  The layout (nq,
     coordinate_names, joint_names, param_names) is read from the generated code."""
 
     # One method per generated function, attached per instance from the signatures (each
-    # takes the states as 1-D arrays or as rows of 2-D batches and returns a fresh array).
+    # takes the states as 1-D arrays or as rows of 2-D batches and returns a fresh array, or
+    # a tuple of them for a function with several outputs).
     mass_matrix: Callable[..., np.ndarray]
     coriolis_matrix: Callable[..., np.ndarray]
     gravity: Callable[..., np.ndarray]
     bias: Callable[..., np.ndarray]
+    mass_matrix_and_bias: Callable[..., tuple[np.ndarray, np.ndarray]]
     forward_dynamics: Callable[..., np.ndarray]
     locked_map: Callable[..., np.ndarray]
     B: Callable[..., np.ndarray]

@@ -110,6 +110,77 @@ def test_batch_rows_equal_single_calls(models):
         _close(m.bias(q, qd[0])[2], m.bias(q[2], qd[0]))   # a single vector broadcasts
 
 
+@pytest.fixture(scope="module")
+def three_joint():
+    return {b: load_model(ROOT / "models/three_joint.toml", backend=b) for b in ("c", "casadi")}
+
+
+def _close_each(a, b, rtol=1e-14):
+    """Entrywise relative agreement (an absolute floor at 1e-300 for exact zeros)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    assert a.shape == b.shape
+    err = np.abs(a - b) / np.maximum(np.abs(b), np.abs(b).max() * 1e-3 + 1e-300)
+    assert err.max() <= rtol, err.max()
+
+
+@pytest.mark.parametrize("which", ["paper", "three_joint"])
+def test_mass_matrix_and_bias_is_mass_matrix_and_bias(which, models, three_joint):
+    """The combined kernel (one CSE over M and h) returns (M, h) equal to the separate kernels
+    to ~1e-14 relative, on both backends, for one state and for batches (states as rows, a
+    broadcast vector, and an empty batch)."""
+    ms = models if which == "paper" else three_joint
+    nq = ms["c"].nq
+    rng = np.random.default_rng(7)
+    q = rng.uniform(-np.pi, np.pi, (7, nq))
+    q[:, :3] = rng.normal(size=(7, 3))
+    qd = rng.normal(size=(7, nq)) * 3
+    for backend, m in ms.items():
+        for i in range(len(q)):
+            M, h = m.mass_matrix_and_bias(q[i], qd[i])
+            assert M.shape == (nq, nq) and h.shape == (nq,), backend
+            _close_each(M, m.mass_matrix(q[i]))
+            _close_each(h, m.bias(q[i], qd[i]))
+        M, h = m.mass_matrix_and_bias(q, qd)
+        assert M.shape == (7, nq, nq) and h.shape == (7, nq), backend
+        assert M.flags.c_contiguous and h.flags.c_contiguous
+        _close_each(M, m.mass_matrix(q))
+        _close_each(h, m.bias(q, qd))
+        M, h = m.mass_matrix_and_bias(q, qd[2])          # a single velocity broadcasts
+        _close_each(h, m.bias(q, qd[2]))
+        M, h = m.mass_matrix_and_bias(list(q[0]), list(qd[0]))   # lists take the general path
+        _close_each(M, m.mass_matrix(q[0]))
+        M, h = m.mass_matrix_and_bias(np.empty((0, nq)), np.empty((0, nq)))
+        assert M.shape == (0, nq, nq) and h.shape == (0, nq)
+    Mc, hc = ms["c"].mass_matrix_and_bias(q, qd)
+    Mk, hk = ms["casadi"].mass_matrix_and_bias(q, qd)
+    _close_each(Mc, Mk, rtol=1e-13)
+    _close_each(hc, hk, rtol=1e-13)
+
+
+def test_a_second_load_of_one_build_leaves_other_models_alone(three_joint):
+    """generated/ and a derived paper.toml share one compiled build: loading it again after
+    another model (each build is imported under its own name) keeps that model's functions
+    (it used to hand later load_model() calls of three_joint the paper's 8-coordinate ones)."""
+    load_model()
+    load_model(ROOT / "models/paper.toml")
+    m = load_model(ROOT / "models/three_joint.toml")
+    assert m.signatures[0][1][0] == ("q", 9)
+    assert m.mass_matrix(np.zeros((2, 9))).shape == (2, 9, 9)
+    _close_each(m.mass_matrix(np.full(9, 0.3)), three_joint["c"].mass_matrix(np.full(9, 0.3)), rtol=0)
+
+
+@pytest.mark.parametrize("backend", ("c", "casadi"))
+def test_mass_matrix_and_bias_names_bad_input(models, backend):
+    m = models[backend]
+    q, qd, _ = (s[0] for s in _states(1))
+    bad = qd.copy()
+    bad[5] = np.nan
+    with pytest.raises(ValueError, match=r"mass_matrix_and_bias: qd\[5\] = nan is not finite"):
+        m.mass_matrix_and_bias(q, bad)
+    with pytest.raises(TypeError, match=r"mass_matrix_and_bias\(\) takes 2 arguments"):
+        m.mass_matrix_and_bias(q)
+
+
 def test_mass_matrix_rebuilt_from_forward_dynamics_and_bias(models):
     """fd(q, qd, h + e_j) = M^-1 e_j: the structured solve inverts exactly M."""
     for m in models.values():

@@ -33,8 +33,9 @@ def test_every_kernel_equals_the_derivation(d, lowered):
     verify.check(m3, [lower(k) for k in build_kernels(m3)])
 
 
-@pytest.mark.parametrize("kernel", ["mass_matrix", "coriolis_matrix", "bias", "shape_coriolis_matrix",
-                                    "fd_terms", "end_effector_jacobian", "com_reference"])
+@pytest.mark.parametrize("kernel", ["mass_matrix", "coriolis_matrix", "bias", "mass_matrix_and_bias",
+                                    "shape_coriolis_matrix", "fd_terms", "end_effector_jacobian",
+                                    "com_reference"])
 def test_the_verifier_catches_a_wrong_entry(d, lowered, kernel):
     """Perturb one output expression of one kernel: generation must refuse it."""
     bad = []
@@ -45,6 +46,21 @@ def test_the_verifier_catches_a_wrong_entry(d, lowered, kernel):
             kl = dataclasses.replace(kl, assigns=kl.assigns[:-1] + ((name, idx, wrong),))
         bad.append(kl)
     with pytest.raises(verify.Mismatch, match=kernel):
+        verify.check(d.model, bad)
+
+
+@pytest.mark.parametrize("output", ["M", "h"])
+def test_the_verifier_checks_each_output_of_a_two_output_kernel(d, lowered, output):
+    """mass_matrix_and_bias writes M and h: a wrong entry of either is refused."""
+    bad = []
+    for kl in lowered:
+        if kl.kernel.name == "mass_matrix_and_bias":
+            k = next(i for i, (name, _, _) in enumerate(kl.assigns) if name == output)
+            name, idx, e = kl.assigns[k]
+            wrong = ((name, idx, e + sp.Symbol("c_phi_r") * sp.Rational(2, 9)),)
+            kl = dataclasses.replace(kl, assigns=kl.assigns[:k] + wrong + kl.assigns[k + 1:])
+        bad.append(kl)
+    with pytest.raises(verify.Mismatch, match=rf"mass_matrix_and_bias: {output}\["):
         verify.check(d.model, bad)
 
 

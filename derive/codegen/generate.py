@@ -126,7 +126,7 @@ def render_all(model_path=None) -> dict[str, str]:
     by_name = {k.kernel.name: k for k in kernels}
     values = model.parameters
     sigs = signatures(kernels, layout)
-    ctx = dict(kernels=kernels, ext_functions=[_ExtFn(n, [_ExtArg(a, s) for a, s in ins], _prod(outs))
+    ctx = dict(kernels=kernels, ext_functions=[_ExtFn(n, [_ExtArg(a, s) for a, s in ins], _offsets(outs))
                                                 for n, ins, outs in sigs],
                signatures_repr=repr(sigs), param_names_repr=repr(tuple(layout.params)),
                geometry_repr=repr(model.geometry), layout_repr=repr(layout.as_dict()),
@@ -160,15 +160,21 @@ class _ExtArg(tuple):
 class _ExtFn(tuple):
     name = property(lambda self: self[0])
     args = property(lambda self: self[1])
-    out_size = property(lambda self: self[2])
+    out_offsets = property(lambda self: self[2])       # where each output starts in a row of `out`
+    out_size = property(lambda self: self[3])          # all outputs of one row, concatenated
 
-    def __new__(cls, name, args, out_size):
-        return super().__new__(cls, (name, args, out_size))
+    def __new__(cls, name, args, offsets):
+        *starts, total = offsets
+        return super().__new__(cls, (name, args, tuple(starts), total))
 
 
-def _prod(outs):
-    (_, rows, cols), = outs
-    return rows * cols
+def _offsets(outs):
+    """(start of each output, total size): a function with several outputs (mass_matrix_and_bias:
+    M, h) writes them one after the other into one row of the extension's `out` buffer."""
+    starts = [0]
+    for _, rows, cols in outs:
+        starts.append(starts[-1] + rows * cols)
+    return tuple(starts)
 
 
 def signatures(kernels, layout):

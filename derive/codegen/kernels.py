@@ -145,6 +145,11 @@ def build_kernels(model) -> list[Kernel]:
         Kernel("gravity", "G(q) = dU/dq, eq. (9), z up.", (q, p), (vector_output("G", f["G"]),)),
         Kernel("bias", "h = C(q, q') q' + G(q), eq. (9).", (q, qd, p), (vector_output("h", f["h"]),),
                cse_leaves=True),
+        _cheaper(Kernel("mass_matrix_and_bias", "M(q) and h = C(q, q') q' + G(q) of eq. (9) together, one CSE over\n"
+                        " * both: the sines, cosines and link frames once (Pinocchio's crba + nonLinearEffects).",
+                        (q, qd, p), (matrix_output("M", M, symmetric=True), vector_output("h", f["h"])),
+                        cse_leaves=True, leaves=lv)
+                 for M in (f["M"], f["M_ref"])),
         Kernel("locked_map", "N(zeta) = -Mt12 / m, eq. (17).", (zeta, p), (matrix_output("N", f["N"]),)),
         Kernel("B", f"B(zeta) = [[I3, N], [0, I{ns}]], q' = B nu, eq. (20).", (zeta, p),
                (matrix_output("B", f["B"]),)),

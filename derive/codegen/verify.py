@@ -86,6 +86,7 @@ def expected(d, extra):
         "coriolis_matrix": {"C": v(lag.C)},
         "gravity": {"G": v(lag.G)},
         "bias": {"h": v(lag.C @ qd + lag.G)},
+        "mass_matrix_and_bias": {"M": v(lag.M), "h": v(lag.C @ qd + lag.G)},
         "locked_map": {"N": v(dec.N)},
         "B": {"B": v(dec.B)},
         "shape_mass_matrix": {"M_S": v(dec.M_S)},

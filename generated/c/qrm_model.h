@@ -58,6 +58,16 @@ void qrm_gravity(const double *q, const double *p, double *G);
  */
 void qrm_bias(const double *q, const double *qd, const double *p, double *h);
 
+/* M(q) and h = C(q, q') q' + G(q) of eq. (9) together, one CSE over
+ * both: the sines, cosines and link frames once (Pinocchio's crba + nonLinearEffects).
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   qd[8]: generalized velocities
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   M[64]: 8x8 row-major (output)
+ *   h[8]: vector (output)
+ */
+void qrm_mass_matrix_and_bias(const double *q, const double *qd, const double *p, double *M, double *h);
+
 /* N(zeta) = -Mt12 / m, eq. (17).
  *   zeta[5]: shape variables [phi_r phi_p phi_y theta1 theta2]
  *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g

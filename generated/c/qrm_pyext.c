@@ -7,8 +7,10 @@
  *
  * Every method is  fn(out, *inputs) -> None: `out` and the inputs are C-contiguous
  * float64 buffers (numpy arrays); an input holds either one vector or one row per
- * output row (states as rows), so one call evaluates a whole batch.  Inputs are
- * checked for length and finiteness here, where it costs nanoseconds.
+ * output row (states as rows), so one call evaluates a whole batch.  A function with
+ * several outputs (mass_matrix_and_bias: M, h) writes them one after the other into
+ * each row of `out`.  Inputs are checked for length and finiteness here, where it
+ * costs nanoseconds.
  * Built by runtime/_cache.py against sysconfig's include directory. */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -154,6 +156,23 @@ static PyObject *py_bias(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     out = (double *)b[0].buf;
     for (r = 0; r < rows; ++r)
         qrm_bias((const double *)b[1].buf + r * stride[0], (const double *)b[2].buf + r * stride[1], (const double *)b[3].buf + r * stride[2], out + r * 8);
+    qrm_release(b, 4);
+    Py_RETURN_NONE;
+}
+
+static PyObject *py_mass_matrix_and_bias(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char *const names[] = { "q", "qd", "p" };
+    static const Py_ssize_t sizes[] = { 8, 8, 16 };
+    Py_buffer b[4];
+    Py_ssize_t rows, r, stride[3];
+    double *out;
+    (void)self;
+    if (qrm_acquire(args, nargs, "mass_matrix_and_bias", 3, names, sizes, 72, b, &rows, stride) < 0)
+        return NULL;
+    out = (double *)b[0].buf;
+    for (r = 0; r < rows; ++r)
+        qrm_mass_matrix_and_bias((const double *)b[1].buf + r * stride[0], (const double *)b[2].buf + r * stride[1], (const double *)b[3].buf + r * stride[2], out + r * 72, out + r * 72 + 64);
     qrm_release(b, 4);
     Py_RETURN_NONE;
 }
@@ -423,6 +442,7 @@ static PyMethodDef qrm_methods[] = {
     {"coriolis_matrix", (PyCFunction)(void (*)(void))py_coriolis_matrix, METH_FASTCALL, "coriolis_matrix(out, q, qd, p)"},
     {"gravity", (PyCFunction)(void (*)(void))py_gravity, METH_FASTCALL, "gravity(out, q, p)"},
     {"bias", (PyCFunction)(void (*)(void))py_bias, METH_FASTCALL, "bias(out, q, qd, p)"},
+    {"mass_matrix_and_bias", (PyCFunction)(void (*)(void))py_mass_matrix_and_bias, METH_FASTCALL, "mass_matrix_and_bias(out, q, qd, p)"},
     {"locked_map", (PyCFunction)(void (*)(void))py_locked_map, METH_FASTCALL, "locked_map(out, zeta, p)"},
     {"B", (PyCFunction)(void (*)(void))py_B, METH_FASTCALL, "B(out, zeta, p)"},
     {"shape_mass_matrix", (PyCFunction)(void (*)(void))py_shape_mass_matrix, METH_FASTCALL, "shape_mass_matrix(out, zeta, p)"},
@@ -452,7 +472,7 @@ PyMODINIT_FUNC PyInit_qrm_ext(void)
     if (m == NULL)
         return NULL;
     /* Same literal as the CasADi module's SIGNATURES / PARAM_NAMES / GEOMETRY (ast.literal_eval). */
-    if (PyModule_AddStringConstant(m, "SIGNATURES", "(('mass_matrix', (('q', 8), ('p', 16)), (('M', 8, 8),)), ('coriolis_matrix', (('q', 8), ('qd', 8), ('p', 16)), (('C', 8, 8),)), ('gravity', (('q', 8), ('p', 16)), (('G', 8, 1),)), ('bias', (('q', 8), ('qd', 8), ('p', 16)), (('h', 8, 1),)), ('locked_map', (('zeta', 5), ('p', 16)), (('N', 3, 5),)), ('B', (('zeta', 5), ('p', 16)), (('B', 8, 8),)), ('shape_mass_matrix', (('zeta', 5), ('p', 16)), (('M_S', 5, 5),)), ('shape_coriolis_matrix', (('zeta', 5), ('zeta_dot', 5), ('p', 16)), (('C_S', 5, 5),)), ('locked_map_rate', (('zeta', 5), ('zeta_dot', 5), ('p', 16)), (('Ndot_zd', 3, 1),)), ('attitude', (('zeta', 5),), (('R0', 3, 3),)), ('euler_rate_map', (('zeta', 5),), (('T', 3, 3),)), ('system_com', (('q', 8), ('p', 16)), (('eta_qm', 3, 1),)), ('end_effector', (('q', 8), ('p', 16)), (('eta_ee', 3, 1),)), ('chain_points', (('q', 8), ('p', 16)), (('P', 3, 4),)), ('end_effector_jacobian', (('q', 8), ('p', 16)), (('J_ee', 3, 8),)), ('system_com_jacobian', (('q', 8), ('p', 16)), (('J_qm', 3, 8),)), ('com_reference', (('eta_ee_d', 3), ('zeta_d', 5), ('p', 16)), (('eta_qm_d', 3, 1),)), ('forward_dynamics', (('q', 8), ('qd', 8), ('tau', 8), ('p', 16)), (('qdd', 8, 1),)))") < 0
+    if (PyModule_AddStringConstant(m, "SIGNATURES", "(('mass_matrix', (('q', 8), ('p', 16)), (('M', 8, 8),)), ('coriolis_matrix', (('q', 8), ('qd', 8), ('p', 16)), (('C', 8, 8),)), ('gravity', (('q', 8), ('p', 16)), (('G', 8, 1),)), ('bias', (('q', 8), ('qd', 8), ('p', 16)), (('h', 8, 1),)), ('mass_matrix_and_bias', (('q', 8), ('qd', 8), ('p', 16)), (('M', 8, 8), ('h', 8, 1))), ('locked_map', (('zeta', 5), ('p', 16)), (('N', 3, 5),)), ('B', (('zeta', 5), ('p', 16)), (('B', 8, 8),)), ('shape_mass_matrix', (('zeta', 5), ('p', 16)), (('M_S', 5, 5),)), ('shape_coriolis_matrix', (('zeta', 5), ('zeta_dot', 5), ('p', 16)), (('C_S', 5, 5),)), ('locked_map_rate', (('zeta', 5), ('zeta_dot', 5), ('p', 16)), (('Ndot_zd', 3, 1),)), ('attitude', (('zeta', 5),), (('R0', 3, 3),)), ('euler_rate_map', (('zeta', 5),), (('T', 3, 3),)), ('system_com', (('q', 8), ('p', 16)), (('eta_qm', 3, 1),)), ('end_effector', (('q', 8), ('p', 16)), (('eta_ee', 3, 1),)), ('chain_points', (('q', 8), ('p', 16)), (('P', 3, 4),)), ('end_effector_jacobian', (('q', 8), ('p', 16)), (('J_ee', 3, 8),)), ('system_com_jacobian', (('q', 8), ('p', 16)), (('J_qm', 3, 8),)), ('com_reference', (('eta_ee_d', 3), ('zeta_d', 5), ('p', 16)), (('eta_qm_d', 3, 1),)), ('forward_dynamics', (('q', 8), ('qd', 8), ('tau', 8), ('p', 16)), (('qdd', 8, 1),)))") < 0
         || PyModule_AddStringConstant(m, "PARAM_NAMES", "('m0', 'm1', 'I0xx', 'I0yy', 'I0zz', 'I0xy', 'I0xz', 'I0yz', 'I1xx', 'I1yy', 'I1zz', 'I1xy', 'I1xz', 'I1yz', 'l', 'g')") < 0
         || PyModule_AddStringConstant(m, "GEOMETRY", "{'mount': (0.0, 0.0, 0.0), 'origins': ((0.0, 0.0, 0.0),), 'coms': ((0.0, 0.0, -0.5),), 'end_effector': (0.0, 0.0, -1.0), 'axes': ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)), 'links_on': (1,)}") < 0
         || PyModule_AddStringConstant(m, "LAYOUT", "{'name': 'paper', 'nq': 8, 'ns': 5, 'coordinate_names': ['x', 'y', 'z', 'phi_r', 'phi_p', 'phi_y', 'theta1', 'theta2'], 'joint_names': ['theta1', 'theta2'], 'param_names': ['m0', 'm1', 'I0xx', 'I0yy', 'I0zz', 'I0xy', 'I0xz', 'I0yz', 'I1xx', 'I1yy', 'I1zz', 'I1xy', 'I1xz', 'I1yz', 'l', 'g'], 'param_index': {'m0': 0, 'm1': 1, 'I0xx': 2, 'I0yy': 3, 'I0zz': 4, 'I0xy': 5, 'I0xz': 6, 'I0yz': 7, 'I1xx': 8, 'I1yy': 9, 'I1zz': 10, 'I1xy': 11, 'I1xz': 12, 'I1yz': 13, 'l': 14, 'g': 15}}") < 0) {
