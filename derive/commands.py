@@ -17,6 +17,8 @@ import sys
 
 from qrm_toolchain.formats.model_file import ModelFileError
 
+from .urdf import UrdfError  # stdlib and numpy: yourdfpy is imported only to read a URDF
+
 PROG = "qrm derive"
 
 
@@ -101,17 +103,9 @@ def _run(args) -> int:
     except ModelFileError as e:
         print(f"{PROG}: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
-    except _urdf_error() as e:
+    except UrdfError as e:
         print(f"{PROG}: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
-
-
-def _urdf_error():
-    try:
-        from .urdf import UrdfError
-    except ModuleNotFoundError:       # yourdfpy or sympy missing: nothing can raise it
-        return ()
-    return UrdfError
 
 
 def main(argv=None) -> int:

@@ -171,10 +171,27 @@ def _split_params(ins, p):
     return ins, ()
 
 
+def _splitter(outs):
+    """For a function with several outputs (mass_matrix_and_bias -> (M, h)), which the
+    extension writes one after the other into each row of one buffer: (the buffer's row
+    length, out -> the tuple of arrays); one state: views of the fresh buffer, a batch:
+    contiguous copies.  One output: (None, None), the buffer is the result."""
+    if len(outs) == 1:
+        return None, None
+    shapes = [_shape(r, c) for _, r, c in outs]
+    bounds = np.cumsum([0, *(r * c for _, r, c in outs)])
+
+    def split(out):
+        if out.ndim == 1:
+            return tuple(out[a:b].reshape(s) for a, b, s in zip(bounds[:-1], bounds[1:], shapes))
+        return tuple(np.ascontiguousarray(out[:, a:b]).reshape(len(out), *s)
+                     for a, b, s in zip(bounds[:-1], bounds[1:], shapes))
+    return int(bounds[-1]), split
+
+
 def _c_method(name, ins, outs, ext_fn, p):
-    if len(outs) > 1:
-        return _c_method_tuple(name, ins, outs, ext_fn, p)
-    shape = _out_shape(outs)
+    total, split = _splitter(outs)
+    shape = _out_shape(outs) if split is None else (total,)
     user_ins, pa = _split_params(ins, p)
     n = len(user_ins)
     ndarray, empty = np.ndarray, np.empty
@@ -188,57 +205,14 @@ def _c_method(name, ins, outs, ext_fn, p):
             out = empty(shape)
             try:
                 ext_fn(out, *args, *pa)
-                return out
+                return out if split is None else split(out)
             except (TypeError, ValueError):   # not float64 / not contiguous (or a bad value,
                 pass                          # named again below): take the general path
         conv, rows = _batch_rows(name, user_ins, args)
         out = empty(shape if rows is None else (rows, *shape))
         if rows != 0:                   # a 0-row batch: nothing to evaluate
             ext_fn(out, *conv, *pa)
-        return out
-
-    method.__name__ = name
-    method.__doc__ = _returns(name, user_ins, outs)
-    return method
-
-
-def _c_method_tuple(name, ins, outs, ext_fn, p):
-    """A function with several outputs (mass_matrix_and_bias -> (M, h)): the extension writes
-    them one after the other into each row of one buffer; returned as a tuple of arrays
-    (one state: contiguous views of that fresh buffer; a batch: contiguous copies)."""
-    shapes = [_shape(r, c) for _, r, c in outs]
-    sizes = [r * c for _, r, c in outs]
-    bounds = np.cumsum([0, *sizes])
-    total = int(bounds[-1])
-    user_ins, pa = _split_params(ins, p)
-    n = len(user_ins)
-    ndarray, empty = np.ndarray, np.empty
-
-    def split1(out):
-        return tuple(out[a:b].reshape(s) for a, b, s in zip(bounds[:-1], bounds[1:], shapes))
-
-    def method(*args):
-        if len(args) != n:
-            raise TypeError(f"{name}() takes {n} arguments ({', '.join(a for a, _ in user_ins)}), "
-                            f"got {len(args)}")
-        a0 = args[0]
-        if type(a0) is ndarray and a0.ndim == 1 and all(type(a) is ndarray and a.ndim == 1 for a in args):
-            out = empty(total)
-            try:
-                ext_fn(out, *args, *pa)
-                return split1(out)
-            except (TypeError, ValueError):   # the general path names the problem
-                pass
-        conv, rows = _batch_rows(name, user_ins, args)
-        if rows is None:
-            out = empty(total)
-            ext_fn(out, *conv, *pa)
-            return split1(out)
-        out = empty((rows, total))
-        if rows != 0:
-            ext_fn(out, *conv, *pa)
-        return tuple(np.ascontiguousarray(out[:, a:b]).reshape(rows, *s)
-                     for a, b, s in zip(bounds[:-1], bounds[1:], shapes))
+        return out if split is None else split(out)
 
     method.__name__ = name
     method.__doc__ = _returns(name, user_ins, outs)

@@ -237,12 +237,11 @@ def diff(expected: dict[str, str], actual: dict[str, str]) -> str:
 
 def main(model=None, out=None, if_stale=False, progress=False) -> int:
     """Render the model's generated set into ``out`` (default: the package's generated/);
-    on a terminal, if asked, a bar while it derives, verifies and renders."""
-    from qrm_toolchain._progress import bar
+    on a terminal, if asked, a line with the elapsed time while it derives, verifies and renders."""
+    from qrm_toolchain._progress import activity
     t0 = time.perf_counter()
     out = Path(out) if out else GENERATED
-    with bar(0, "generate", requested=progress) as b:          # stages of unknown length
-        b.set_postfix_str("deriving, verifying every kernel, rendering")
+    with activity("generate: deriving, verifying every kernel, rendering", progress):
         files = render_all(model or DEFAULT_MODEL)
     current = existing_files(out)
     changed = [n for n, text in files.items() if current.get(n) != text]
