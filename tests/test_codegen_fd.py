@@ -6,6 +6,7 @@ import dataclasses
 import re
 import shutil
 import subprocess
+import tomllib
 from fractions import Fraction
 from pathlib import Path
 
@@ -14,8 +15,9 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from qrm_toolchain.derive.codegen import verify
+from qrm_toolchain.derive.codegen import structured, verify
 from qrm_toolchain.derive.codegen.structured import Leaves, block_solve
+from qrm_toolchain.formats import model_file
 from qrm_toolchain.runtime import _cache
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -41,10 +43,10 @@ def test_block_solve_is_the_inverse_for_every_size(n):
     assert sum(1 for sym, _ in lv.defs if "rdet" in sym.name) == (n + 2) // 3   # one reciprocal per block
 
 
-@pytest.mark.parametrize("which", ["reciprocal", "schur"])
-def test_the_verifier_catches_a_wrong_block_solve_step(d, lowered, which):
-    """A wrong intermediate of the solve (not an output entry) must also be refused."""
-    name = {"reciprocal": "k_fdsrdet_0", "schur": "k_fdS_01"}[which]
+@pytest.mark.parametrize("name", ["k_fclam_0", "k_fcr1_1", "k_fcn00_2"])
+def test_the_verifier_catches_a_wrong_intermediate(d, lowered, name):
+    """A wrong intermediate of the paper's forward dynamics (the constraint torque lambda, an
+    inverse-inertia product; not an output entry) must also be refused."""
     bad = []
     for kl in lowered:
         if kl.kernel.name == "fd_terms":
@@ -56,6 +58,74 @@ def test_the_verifier_catches_a_wrong_block_solve_step(d, lowered, which):
         verify.check(d.model, bad)
 
 
+def _model_at_com(axes, inertia, com):
+    """The paper's model file with other joint axes (each joint at the quadrotor CoM), link
+    inertia and link CoM."""
+    data = tomllib.loads((ROOT / "models/paper.toml").read_text())
+    template = data["arm"]["joints"][-1]
+    joints = [{"name": f"j{i}", "axis": list(a)} for i, a in enumerate(axes)]
+    joints[-1]["link"] = dict(template["link"], inertia=inertia, com=com)
+    data["arm"]["joints"] = joints
+    return model_file.parse(data)
+
+
+def _circle_point(rng):
+    """(sin, cos) of an angle, exact: the rational parametrisation of the circle."""
+    t = Fraction(int(rng.integers(-40, 41)), int(rng.integers(1, 17)))
+    return 2 * t / (1 + t * t), (1 - t * t) / (1 + t * t)
+
+
+AT_COM = {
+    "paper": None,
+    "one axis, tilted": ([(0.6, 0.0, 0.8)], [[0.03, 0.004, -0.002], [0.004, 0.025, 0.001], [-0.002, 0.001, 0.02]],
+                         [0.02, -0.01, -0.2]),
+    "two axes, not orthogonal": ([(0.0, 0.0, 1.0), (0.0, 0.6, 0.8)],
+                                 [[0.03, 0.004, -0.002], [0.004, 0.025, 0.001], [-0.002, 0.001, 0.02]],
+                                 [0.01, 0.0, -0.2]),
+}
+
+
+@pytest.mark.parametrize("case", AT_COM)
+def test_joint_torque_dynamics_equals_the_block_solve(case):
+    """Two algorithms for q'' of joints at the quadrotor CoM -- the constraint torque
+    (joint_torque_dynamics) and the (3 + n) x (3 + n) block solve (forward_dynamics) --
+    agree exactly at random rational states (angles on the circle, so s^2 + c^2 = 1
+    holds exactly), with full link inertias and tilted axes."""
+    model = model_file.load(ROOT / "models/paper.toml") if AT_COM[case] is None else _model_at_com(*AT_COM[case])
+    ch = structured.chain(model)
+    assert structured.meets_at_com(ch)
+    nq = 6 + len(ch.z)
+    tau = [sp.Symbol(f"tau{i}") for i in range(nq)]
+    ref = structured.forward_dynamics(ch, tau)
+    got = structured.joint_torque_dynamics(ch, tau)
+    rng = np.random.default_rng(len(case))
+    params = model.parameters
+    for _ in range(3):
+        vals = {}
+        for a in ch.angles:
+            s, c = _circle_point(rng)
+            vals[sp.Symbol(f"s_{a}")], vals[sp.Symbol(f"c_{a}")] = sp.Rational(s), sp.Rational(c)
+        for i in range(nq):
+            vals[sp.Symbol(f"qd{i}")] = sp.Rational(int(rng.integers(-9, 10)), 4)
+            vals[tau[i]] = sp.Rational(int(rng.integers(-9, 10)), 3)
+        for name, v in params.items():
+            vals[sp.Symbol(name)] = sp.Rational(Fraction(v).limit_denominator(10**6))
+        vals[sp.Symbol("w")] = 1 / (vals[sp.Symbol("m0")] + vals[sp.Symbol("m1")])
+        for sym, e in ch.leaves.defs:
+            vals[sym] = e.xreplace(vals)
+        assert [sp.nsimplify(x.xreplace(vals)) for x in got] == [sp.nsimplify(x.xreplace(vals)) for x in ref]
+
+
+def test_joint_torque_dynamics_needs_joints_at_the_com():
+    """An offset mount, or a Rodrigues rotation that the rationals make not quite orthogonal
+    (an axis of norm 1 only to 1e-12), keeps the block solve."""
+    offset = model_file.load(ROOT / "models/one_joint.toml")
+    assert not structured.meets_at_com(structured.chain(offset))
+    r = 1 / np.sqrt(2)
+    inexact = _model_at_com([(r, 0.0, r)], [[0.03, 0, 0], [0, 0.02, 0], [0, 0, 0.01]], [0.0, 0.0, -0.2])
+    assert not structured.meets_at_com(structured.chain(inexact))
+
+
 def test_temporaries_follow_what_they_read(lowered):
     """The schedule of the joint CSE over leaves: each temporary after the ones it reads."""
     for kl in lowered:
@@ -65,14 +135,15 @@ def test_temporaries_follow_what_they_read(lowered):
             known.add(s.name)
 
 
-def test_forward_dynamics_divides_once_per_block():
-    """The paper's 5 shape coordinates: 1/det of 2 blocks (3 + 2) and 1/cos(pitch) of
-    T^-1; no square root."""
+def test_forward_dynamics_divides_once_per_body():
+    """The paper's forward dynamics (joint_torque_dynamics): the reciprocals of det I0,
+    det A (the link's inertia about the joint with the reduced mass), cos(pitch) of T^-1
+    and m0 + m1, and one quotient for the constraint torque; no square root."""
     source = (GEN / "c/qrm_model.c").read_text()
     body = source[source.index("static void qrm__fd_terms("):]
     body = body[:body.index("\n}\n")]
     assert "sqrt" not in body
-    assert len(re.findall(r"\(1\.0/[A-Za-z_]", body)) == 3
+    assert len(re.findall(r"/ ?[A-Za-z_(]", body)) == 5
 
 
 def _hard_angles(rng):

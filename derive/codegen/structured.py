@@ -148,6 +148,9 @@ class Chain:
     a: list             # per link: a_k
     f_rot: list         # per link: f_k (body coordinates)
     f0: sp.Matrix
+    rotations: list     # per joint: Rot(a_j, theta_j), Q_j = Q_{j-1} Rot(a_j, theta_j)
+    Om_tip: sp.Matrix   # Omega_{n-1}, the last joint's absolute angular velocity (body coordinates)
+    alpha_rel: sp.Matrix  # alpha_{n-1} - a0 = sum_j Omega_{j-1} x z_j theta_j' (the joints' part)
 
 
 def chain(model) -> Chain:
@@ -189,7 +192,8 @@ def chain(model) -> Chain:
     Om = lv.matrix("om", omega0)                   # absolute angular velocity of the current body
     alpha = a0                                     # its rate at zeta'' = 0
     ao = sp.zeros(3, 1)                            # joint-origin acceleration (zeta'' = 0)
-    links, a, f_rot = [], [], []
+    links, a, f_rot, rotations = [], [], [], []
+    alpha_rel = sp.zeros(3, 1)
     for j, joint in enumerate(model.joints):
         step = Qj * geom(joint.origin)
         if any(x != 0 for x in step):
@@ -197,9 +201,11 @@ def chain(model) -> Chain:
         oj = lv.matrix(f"o{j}", oj + step)
         zj = lv.matrix(f"z{j}", Qj * sp.Matrix([_const(x) for x in joint.axis]))
         th = qd[6 + j]
+        alpha_rel = alpha_rel + _cross(Om, zj) * th
         alpha = lv.matrix(f"al{j}", alpha + _cross(Om, zj) * th)
         Om = lv.matrix(f"Om{j}", Om + zj * th)
-        Qj = lv.matrix(f"Q{j}", Qj * _rotation(joint.axis, s[3 + j], c[3 + j]))
+        rotations.append(_rotation(joint.axis, s[3 + j], c[3 + j]))
+        Qj = lv.matrix(f"Q{j}", Qj * rotations[-1])
         Q.append(Qj)
         o.append(oj)
         z.append(zj)
@@ -225,7 +231,8 @@ def chain(model) -> Chain:
     f0 = I0 * a0 + _cross(omega0, I0 * omega0)
     return Chain(model=model, leaves=lv, rules=rules, angles=angles, R0=R0, dR0=dR0, T=T, R0T=R0T, dT=dT,
                  Tadj=Tadj, Tdet=Tdet, a0=a0, omega0=omega0, Q=Q, o=o, z=z, links=links, p_ee=p_ee, cbar=cbar,
-                 Ybar=Ybar, abar=abar, a=a, f_rot=f_rot, f0=f0)
+                 Ybar=Ybar, abar=abar, a=a, f_rot=f_rot, f0=f0, rotations=rotations, Om_tip=Om,
+                 alpha_rel=alpha_rel)
 
 
 def wrench_sums(ch: Chain, f0, f_rot, F):
@@ -422,6 +429,109 @@ def forward_dynamics(ch: Chain, tau, fast=True, link_sum=True):
     return eta0.col_join(Ti * y1).col_join(y2)
 
 
+def _scaled_inverse(lv, name, A):
+    """(adj(A), det(A)) of a symmetric 3 x 3 A as leaves: A^-1 = adj(A) / det(A)."""
+    adj = lv.matrix(f"{name}adj", A.adjugate(), symmetric=True)
+    det = lv.matrix(f"{name}det", [sum((A[0, j] * adj[j, 0] for j in range(3)), sp.S.Zero)])[0]
+    return adj, det
+
+
+def meets_at_com(ch: Chain) -> bool:
+    """True for an arm of at most two joints at the quadrotor CoM (every joint origin and the
+    mount zero) carrying one massive link on the last joint: a two-axis (or one-axis) joint at
+    the CoM, as the paper's arm.  ``joint_torque_dynamics`` applies then."""
+    joints = ch.model.joints
+    if not (len(joints) <= 2 and len(ch.links) == 1 and ch.links[0][0] == len(joints) - 1
+            and all(x == 0 for j in joints for x in j.origin)):
+        return False
+    # exactly unit axes (as the derivation's rationals), so that every Rot(a_j) is orthogonal
+    # and Rot^T its inverse; two axes not parallel (else M is singular anyway)
+    axes = [sp.Matrix([_const(x) for x in j.axis]) for j in joints]
+    return all(_dot(a, a) == 1 for a in axes) and (len(axes) == 1 or _dot(axes[0], axes[1]) ** 2 != 1)
+
+
+def joint_torque_dynamics(ch: Chain, tau):
+    """q'' for a chain that ``meets_at_com``, by the torque tau_c the quadrotor exerts on the
+    link through the joint (Newton-Euler with the joint's constraint torque as unknown).
+    With the reduced mass mu (``reduced_mass``) the rotational motion about the system CoM is
+    two rigid bodies (eq. (22)'s M_S in these coordinates):
+        quadrotor  I0 y_1 = T^-T tau_Phi - f_0 - tau_c,
+        link       A (y_1 + Z theta'') = tau_c - g_1,  A = Q (I_1 + mu hat(r)^T hat(r)) Q^T,
+    y_1 = T Phi'' (as in ``forward_dynamics``), Z = [z_j], g_1 = A alpha + Omega x A Omega
+    + r x w m_1 R0^T tau_xyz the velocity products and the locked system's force on the link.
+    tau_c = Z G^-1 tau_theta + N lambda (G = Z^T Z, constant) with N spanning the directions Z^T N = 0 that the joint
+    transmits without actuation; lambda follows from N^T (y_1 + Z theta'' - y_1) = 0:
+        N^T (A^-1 (b_1 + N lambda) - I0^-1 (b_0 - N lambda)) = 0,
+    b_0 = T^-T tau_Phi - f_0 - Z G^-1 tau_theta, b_1 = Z G^-1 tau_theta - g_1.  The link's quantities
+    are taken in its own frame, where I_1 and r are constant, and the inverses by their
+    adjugates (one reciprocal each, the system scaled by det I0 det A).  A 3 x 3 inverse of
+    two parameter matrices and a (3 - n) x (3 - n) system instead of the (3 + n) x (3 + n)
+    block solve.  Checked against the derivation with every kernel (verify.py)."""
+    lv = ch.leaves
+    model = ch.model
+    joints = model.joints
+    n = len(joints)
+    w, g = _sym("w"), _sym("g")
+    tau = sp.Matrix(tau)
+    tau_xyz, tau_phi, tau_theta = tau[0:3, :], tau[3:6, :], tau[6:6 + n, :]
+    Ti = _T_inverse(ch)
+
+    def to_link(v, start=0):                      # Q^T v through the joints' own rotations
+        for R in ch.rotations[start:]:
+            v = R.T * v
+        return v
+
+    def from_link(v):
+        for R in reversed(ch.rotations):
+            v = R * v
+        return v
+    axes = [sp.Matrix([_const(x) for x in j.axis]) for j in joints]
+    zL = [to_link(axes[j], j + 1) for j in range(n)]                 # z_j in the link frame
+    if n == 2:
+        Nb, NL = [_cross(ch.z[0], ch.z[1])], [_cross(zL[0], zL[1])]
+    else:
+        e = sp.Matrix([1, 0, 0]) if axes[0][0] == 0 else sp.Matrix([0, 1, 0])
+        u1 = _cross(axes[0], e)
+        Nb = [u1, _cross(axes[0], u1)]
+        NL = [to_link(x) for x in Nb]
+    (_, m1, _, _), = ch.links
+    mu = reduced_mass(ch)
+    rL = sp.Matrix([_const(x / model.length) * _sym("l") for x in joints[-1].link.com])
+    AL = lv.matrix("fcAL", _inertia(1) + mu * _hat(rL).T * _hat(rL), symmetric=True)
+    adjL, detL = _scaled_inverse(lv, "fcL", AL)
+    adj0, det0 = _scaled_inverse(lv, "fc0", _inertia(0))
+    OmL = lv.matrix("fcOmL", to_link(ch.Om_tip))
+    eL = lv.matrix("fceL", to_link(w * m1 * (ch.R0.T * tau_xyz)))
+    # absolute angular accelerations eps_0 = I0^-1 (c_0 - N lambda), eps_1 = A^-1 (c_1 + N lambda)
+    # tau_c = Z G^-1 tau_theta + N lambda (Z^T tau_c = tau_theta), G = Z^T Z: the axes' constant
+    # Gram matrix (two axes at one point keep their angle)
+    Gi = sp.Matrix(n, n, lambda i, j: _dot(axes[i], axes[j])).inv()
+    u = Gi * tau_theta
+    c0 = lv.matrix("fcc0", Ti.T * tau_phi - _cross(ch.omega0, _inertia(0) * ch.omega0)
+                   - sum((ch.z[j] * u[j] for j in range(n)), sp.zeros(3, 1)))
+    c1 = lv.matrix("fcc1", sum((zL[j] * u[j] for j in range(n)), sp.zeros(3, 1))
+                   - _cross(OmL, AL * OmL) - _cross(rL, eL))
+    r0, r1 = lv.matrix("fcr0", adj0 * c0), lv.matrix("fcr1", adjL * c1)
+    n0 = [lv.matrix(f"fcn0{i}", adj0 * x) for i, x in enumerate(Nb)]
+    nL = [lv.matrix(f"fcnL{i}", adjL * x) for i, x in enumerate(NL)]
+    # N^T (eps_1 - eps_0) = N^T (alpha - a0): the joint's velocity products, in the body frame
+    rel = lv.matrix("fcrel", ch.alpha_rel)
+    k = len(Nb)
+    K = sp.Matrix(k, k, lambda i, j: det0 * _dot(NL[i], nL[j]) + detL * _dot(Nb[i], n0[j]))
+    rhs = sp.Matrix(k, 1, lambda i, _: det0 * detL * _dot(Nb[i], rel) + detL * _dot(Nb[i], r0)
+                    - det0 * _dot(NL[i], r1))
+    lam = lv.matrix("fclam", [rhs[0] / K[0, 0]] if k == 1 else (K.adjugate() * rhs) / K.det())
+    eps0 = lv.matrix("fce0", (r0 - sum((n0[i] * lam[i] for i in range(k)), sp.zeros(3, 1))) / det0)
+    eps1 = lv.matrix("fce1", (r1 + sum((nL[i] * lam[i] for i in range(k)), sp.zeros(3, 1))) / detL)
+    y1 = eps0 - ch.a0
+    # theta'' from Z theta'' = (eps_1 - alpha) - (eps_0 - a0)
+    y2 = Gi * sp.Matrix([_dot(zL[j], eps1) - _dot(ch.z[j], eps0 + rel) for j in range(n)])
+    # the link CoM's acceleration relative to the quadrotor CoM (= Jbar zeta'' + abar / m_1)
+    vL = m1 * (_cross(eps1, rL) + _cross(OmL, _cross(OmL, rL)))
+    eta0 = w * (tau_xyz - ch.R0 * from_link(vL)) - g * sp.Matrix([0, 0, 1])
+    return eta0.col_join(Ti * y1).col_join(y2)
+
+
 def _d_congruence(ch, blocks, dblocks, dT):
     """d [[T^T A T, T^T B], [B^T T, D]] by the product rule."""
     A, B, D = blocks
@@ -514,6 +624,8 @@ def forms(model):
     qdd = forward_dynamics(ch, tau)
     qdd_alt = tuple(forward_dynamics(ch, tau, fast=fast, link_sum=ls)
                     for fast, ls in ((False, True), (True, False), (False, False)))
+    if meets_at_com(ch):
+        qdd_alt += (joint_torque_dynamics(ch, tau),)
     N = -w * (ch.R0 * Jb)
     B = sp.eye(nq)
     B[0:3, 3:nq] = N
