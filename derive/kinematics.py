@@ -35,9 +35,14 @@ def axis_rotation(axis, k: int, A):
 E1, E2, E3 = ((1, 0, 0), (0, 1, 0), (0, 0, 1))
 
 
+# R0's factors, left to right: (axis, index of the angle in Phi = [phi_r, phi_p, phi_y])
+EULER_ZYX = ((E3, 2), (E2, 1), (E1, 0))
+
+
 def euler_zyx(A):
     """R0(Phi) = Rz(phi_y) Ry(phi_p) Rx(phi_r) (paper Appendix A)."""
-    return axis_rotation(E3, 2, A) @ axis_rotation(E2, 1, A) @ axis_rotation(E1, 0, A)
+    (a, i), (b, j), (c, k) = EULER_ZYX
+    return axis_rotation(a, i, A) @ axis_rotation(b, j, A) @ axis_rotation(c, k, A)
 
 
 def body_angular_velocity(Rm, A, velocity=None):

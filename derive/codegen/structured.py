@@ -43,7 +43,7 @@ import sympy as sp
 from qrm_toolchain.formats.model_file import INERTIA_KEYS
 
 from ..algebra import exact
-from ..kinematics import euler_zyx
+from ..kinematics import EULER_ZYX, euler_zyx
 
 
 def _sym(name):
@@ -451,22 +451,25 @@ def meets_at_com(ch: Chain) -> bool:
 
 
 def joint_torque_dynamics(ch: Chain, tau):
-    """q'' for a chain that ``meets_at_com``, by the torque tau_c the quadrotor exerts on the
-    link through the joint (Newton-Euler with the joint's constraint torque as unknown).
-    With the reduced mass mu (``reduced_mass``) the rotational motion about the system CoM is
-    two rigid bodies (eq. (22)'s M_S in these coordinates):
-        quadrotor  I0 y_1 = T^-T tau_Phi - f_0 - tau_c,
-        link       A (y_1 + Z theta'') = tau_c - g_1,  A = Q (I_1 + mu hat(r)^T hat(r)) Q^T,
-    y_1 = T Phi'' (as in ``forward_dynamics``), Z = [z_j], g_1 = A alpha + Omega x A Omega
-    + r x w m_1 R0^T tau_xyz the velocity products and the locked system's force on the link.
-    tau_c = Z G^-1 tau_theta + N lambda (G = Z^T Z, constant) with N spanning the directions Z^T N = 0 that the joint
-    transmits without actuation; lambda follows from N^T (y_1 + Z theta'' - y_1) = 0:
-        N^T (A^-1 (b_1 + N lambda) - I0^-1 (b_0 - N lambda)) = 0,
-    b_0 = T^-T tau_Phi - f_0 - Z G^-1 tau_theta, b_1 = Z G^-1 tau_theta - g_1.  The link's quantities
-    are taken in its own frame, where I_1 and r are constant, and the inverses by their
-    adjugates (one reciprocal each, the system scaled by det I0 det A).  A 3 x 3 inverse of
-    two parameter matrices and a (3 - n) x (3 - n) system instead of the (3 + n) x (3 + n)
-    block solve.  Checked against the derivation with every kernel (verify.py)."""
+    """q'' for a chain that ``meets_at_com``, by the torque tau_c that the quadrotor exerts on
+    the link through the joint (Newton-Euler with the joint's reaction as the unknown).  With
+    the reduced mass mu (``reduced_mass``) the motion about the system CoM is that of two
+    rigid bodies turning about one point (eq. (22) in these coordinates), with absolute
+    angular accelerations eps_0 (quadrotor, body frame) and eps_1 (link, its own frame):
+        I0 eps_0 = c_0 - tau_c,  c_0 = T^-T tau_Phi - omega0 x I0 omega0,
+        A  eps_1 = c_1 + tau_c,  c_1 = -Omega x A Omega - r x w m_1 R0^T tau_xyz,
+    A = I_1 + mu hat(r)^T hat(r), constant in the link frame like I_1 and r.  The joint
+    transmits tau_c = Z G^-1 tau_theta + N lambda (Z = [z_j], G = Z^T Z constant for at most
+    two axes through one point, N spanning Z^T N = 0), and its kinematics
+    Z theta'' = eps_1 - eps_0 - (alpha - a0) (``Chain.alpha_rel``) give, through N^T,
+        (N^T A^-1 N + N^T I0^-1 N) lambda = N^T (alpha - a0) + N^T I0^-1 c_0' - N^T A^-1 c_1'
+    (c' with the actuation Z G^-1 tau_theta moved in): a (3 - n) x (3 - n) system where the
+    block solve has (3 + n) x (3 + n).  Then Phi'' = T^-1 (eps_0 - a0), theta'' from Z's
+    kinematics, and the locked system m eta_qm'' = tau_xyz - m g e3 with the link CoM's
+    acceleration eps_1 x r + Omega x (Omega x r).  The inverses are adjugates over
+    determinants (one reciprocal each; lambda's system scaled by det I0 det A); R0 and Q act
+    as their factor rotations, one plane rotation per angle (fewer operations than the
+    matrices).  Checked against the derivation with every kernel (verify.py)."""
     lv = ch.leaves
     model = ch.model
     joints = model.joints
@@ -501,7 +504,19 @@ def joint_torque_dynamics(ch: Chain, tau):
     adjL, detL = _scaled_inverse(lv, "fcL", AL)
     adj0, det0 = _scaled_inverse(lv, "fc0", _inertia(0))
     OmL = lv.matrix("fcOmL", to_link(ch.Om_tip))
-    eL = lv.matrix("fceL", to_link(w * m1 * (ch.R0.T * tau_xyz)))
+    # the attitude as its three rotations (R0 = Rz Ry Rx), applied one after the other
+    euler = [_rotation(axis, _sym(f"s_{ch.angles[i]}"), _sym(f"c_{ch.angles[i]}")) for axis, i in EULER_ZYX]
+
+    def to_body(v):
+        for R in euler:
+            v = R.T * v
+        return v
+
+    def to_world(v):
+        for R in reversed(euler):
+            v = R * v
+        return v
+    eL = lv.matrix("fceL", to_link(to_body(w * m1 * tau_xyz)))
     # absolute angular accelerations eps_0 = I0^-1 (c_0 - N lambda), eps_1 = A^-1 (c_1 + N lambda)
     # tau_c = Z G^-1 tau_theta + N lambda (Z^T tau_c = tau_theta), G = Z^T Z: the axes' constant
     # Gram matrix (two axes at one point keep their angle)
@@ -528,7 +543,7 @@ def joint_torque_dynamics(ch: Chain, tau):
     y2 = Gi * sp.Matrix([_dot(zL[j], eps1) - _dot(ch.z[j], eps0 + rel) for j in range(n)])
     # the link CoM's acceleration relative to the quadrotor CoM (= Jbar zeta'' + abar / m_1)
     vL = m1 * (_cross(eps1, rL) + _cross(OmL, _cross(OmL, rL)))
-    eta0 = w * (tau_xyz - ch.R0 * from_link(vL)) - g * sp.Matrix([0, 0, 1])
+    eta0 = w * (tau_xyz - to_world(from_link(vL))) - g * sp.Matrix([0, 0, 1])
     return eta0.col_join(Ti * y1).col_join(y2)
 
 
