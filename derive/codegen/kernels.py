@@ -177,11 +177,10 @@ def build_kernels(model) -> list[Kernel]:
         Kernel("com_reference", "Algorithm 1: eta_qm^d = eta_ee^d + (eta_qm - eta_ee)(zeta^d).",
                (vec_arg("eta_ee_d", 3, "desired end-effector position"), zeta_arg(L, "zeta_d"), p),
                (ref,)),
-        _cheaper(Kernel("fd_terms", "q'' = M^-1 (tau - h): the passive decomposition in body coordinates, solved by\n"
-                        " * blocks (derive/codegen/structured.py: forward_dynamics, block_solve).",
+        _cheaper(Kernel("fd_terms", "q'' = M^-1 (tau - h): " + how,
                         (q, qd, vec_arg("tau", nq, "generalized forces"), p),
                         (vector_output("qdd", qdd),), public=False, cse_leaves=True, leaves=lv)
-                 for qdd in (f["qdd"], *f["qdd_alt"])),
+                 for how, qdd in f["qdd_forms"]),
     ]
     return [k if k.leaves is lv else dataclasses.replace(k, leaves=lv) for k in kernels]
 

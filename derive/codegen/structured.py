@@ -637,10 +637,14 @@ def forms(model):
     G_S = generalized_force(ch, zero3, [zero3] * len(masses), [mk * gb for mk in masses])
     G = (m * g * e3).col_join(G_S)
     qdd = forward_dynamics(ch, tau)
-    qdd_alt = tuple(forward_dynamics(ch, tau, fast=fast, link_sum=ls)
-                    for fast, ls in ((False, True), (True, False), (False, False)))
+    # q'' by every algorithm that applies, each with the line its kernel's comment gives
+    block = ("the passive decomposition in body coordinates, solved by\n"
+             " * blocks (derive/codegen/structured.py: forward_dynamics, block_solve).")
+    qdd_forms = [(block, qdd)] + [(block, forward_dynamics(ch, tau, fast=fast, link_sum=ls))
+                                  for fast, ls in ((False, True), (True, False), (False, False))]
     if meets_at_com(ch):
-        qdd_alt += (joint_torque_dynamics(ch, tau),)
+        qdd_forms.append(("the joint at the quadrotor CoM by its reaction torque\n"
+                          " * (derive/codegen/structured.py: joint_torque_dynamics).", joint_torque_dynamics(ch, tau)))
     N = -w * (ch.R0 * Jb)
     B = sp.eye(nq)
     B[0:3, 3:nq] = N
@@ -670,4 +674,4 @@ def forms(model):
     return dict(leaves=tuple(ch.leaves.defs), M=M, C=C, G=G, h=h, N=N, B=B, M_S=M_S, C_S=C_S,
                 Ndot_zd=-w * (ch.R0 * ch.abar), R0=ch.R0, T=ch.T, eta_qm=eta_qm, eta_ee=eta_ee, J_ee=J_ee, J_qm=J_qm,
                 chain_points=chain_points,
-                ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee), qdd=qdd, M_ref=M_ref, qdd_alt=qdd_alt)
+                ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee), qdd=qdd, M_ref=M_ref, qdd_forms=tuple(qdd_forms))

@@ -2398,8 +2398,8 @@ void qrm_com_reference(const double *eta_ee_d, const double *zeta_d, const doubl
     eta_qm_d[1] = eta_ee_d1 + s_phi_y*t1 + t2*(-c_phi_y*s_phi_r + s_phi_p*t6) + t5*(s_phi_p*t3 + t4);
 }
 
-/* q'' = M^-1 (tau - h): the passive decomposition in body coordinates, solved by
- * blocks (derive/codegen/structured.py: forward_dynamics, block_solve).
+/* q'' = M^-1 (tau - h): the joint at the quadrotor CoM by its reaction torque
+ * (derive/codegen/structured.py: joint_torque_dynamics).
  *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
  *   qd[8]: generalized velocities
  *   tau[8]: generalized forces

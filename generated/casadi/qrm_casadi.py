@@ -2129,8 +2129,8 @@ def _com_reference(eta_ee_d, zeta_d, p):
 
 
 def _fd_terms(q, qd, tau, p):
-    """q'' = M^-1 (tau - h): the passive decomposition in body coordinates, solved by
- * blocks (derive/codegen/structured.py: forward_dynamics, block_solve)."""
+    """q'' = M^-1 (tau - h): the joint at the quadrotor CoM by its reaction torque
+ * (derive/codegen/structured.py: joint_torque_dynamics)."""
     s_phi_r = sin(q[3])
     c_phi_r = cos(q[3])
     s_phi_p = sin(q[4])
