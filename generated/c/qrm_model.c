@@ -12,54 +12,66 @@
 
 /* s[i] = sin(x[i]), c[i] = cos(x[i]), i < n (n <= QRM_NS: the angles are shape
  * coordinates), a kernel's angles at once.  With FMA (the runtime's -march=native): inline
- * and branch-free over the angles so that the compiler vectorizes it -- the libm calls
- * and the spills around them were a third of forward_dynamics.  fdlibm's (musl's)
- * reduction x - k pi/2 with pi/2 in three parts (33 + 33 + 53 bits, exact products: good
- * to 118 bits for |k| < 2^20) and its kernels __kernel_sin(y, yt, 1), __kernel_cos(y, yt)
- * on [-pi/4, pi/4]: error < 1 ulp (tests/test_codegen_fd.py).  |x| >= 1e6, inf and NaN go
- * to libm after the loop (xc: the arguments clamped first, so that no branch reaches the
- * arithmetic).  The quadrant is a 64-bit integer where doubles convert to it in vectors
- * (AVX-512DQ: 4 angles a vector), else 32-bit (whose 8 lanes a vector would exceed a
- * short kernel's angles).  Without FMA libm's own dispatch is the faster; -ffast-math
- * would reassociate the reduction's exact parts, so it gets libm too. */
+ * and written branch-free over the angles so that the compiler vectorizes it (4 lanes and
+ * a scalar one for a 5th angle) -- the libm calls and the spills around them were a third
+ * of forward_dynamics.  k = round(x 2/pi) by the 1.5 2^52 shifter (m's low bits are k's:
+ * no conversion to an integer).  x - k pi/2 = y + yt by Cody-Waite with FMA, pi/2 = P1
+ * (53 bits) + P2 (33 bits) + P3: x - k P1 is exact (|k| < 2^20, |x - k P1| < 1, so 53
+ * bits from its top down to 2^-53 <= ulp(x)), k P2 is exact, and y = x - k P1 - k P2
+ * rounded has its error exact (Fast2Sum: x - k P1 is a multiple of 2^-53 >= ulp(k P2)):
+ * good to ~120 bits for |x| < 1e6.  fdlibm's (musl's) __kernel_sin/__kernel_cos
+ * coefficients on [-pi/4, pi/4], in Estrin form (the kernels wait for these: latency),
+ * sin = y - (y^3 S(z) - yt (1 - z/2)) and cos = 1 + (-y^2/2 + z^2 C(z) - y yt) with y^2/2
+ * exact inside the FMA, so that the sum (< 0.3) is rounded once: error < 0.9 ulp (0.84
+ * measured; tests/test_codegen_fd.py).  Quadrant k mod 4 by sign bits: k odd swaps sin
+ * and cos and negates cos, bit 1 of k negates both.  |x| >= 1e6, inf and NaN go to libm
+ * after the loop (one test of the lanes' OR; the fast path meanwhile computes harmless
+ * junk).  Without FMA libm's own dispatch is the faster; -ffast-math would reassociate the
+ * reduction's exact parts, so it gets libm too. */
 #if defined(__FMA__) && !defined(__FAST_MATH__)
-#if defined(__AVX512DQ__)
-typedef long long qrm__quadrant;
-#else
-typedef int qrm__quadrant;
-#endif
+#include <stdint.h>
+#include <string.h>
 static inline void qrm__sincos(int n, const double *restrict x, double *restrict s, double *restrict c)
 {
-    double xc[QRM_NS];
+    uint64_t big = 0;
     int i;
-    for (i = 0; i < n; ++i)
-        xc[i] = fabs(x[i]) < 1.0e6 ? x[i] : 0.0;
     for (i = 0; i < n; ++i) {
-        const double xi = xc[i];
-        const qrm__quadrant k = (qrm__quadrant)(xi * 6.36619772367581382433e-01 + copysign(0.5, xi));
-        const double fn = (double)k;                                /* round(x / (pi/2)) */
-        const double t = xi - fn * 1.57079632673412561417e+00;      /* pio2_1: exact */
-        const double w1 = fn * 6.07710050630396597660e-11;          /* pio2_2: exact */
-        const double r = t - w1;
-        const double w = fn * 2.02226624879595063154e-21 - ((t - r) - w1);  /* pio2_2t */
-        const double y = r - w, yt = (r - y) - w;                   /* x - k pi/2 = y + yt */
-        const double z = y * y, zz = z * z, v = z * y;
-        const double rs = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04 + z * 2.75573137070700676789e-06)
-                          + z * zz * (-2.50507602534068634195e-08 + z * 1.58969099521155010221e-10);
-        const double sy = y - ((z * (0.5 * yt - v * rs) - yt) - v * -1.66666666666666324348e-01);
-        const double rc = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03 + z * 2.48015872894767294178e-05))
-                          + zz * zz * (-2.75573143513906633035e-07 + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
-        const double hz = 0.5 * z, wc = 1.0 - hz;
-        const double cy = wc + (((1.0 - wc) - hz) + (z * rc - y * yt));
-        const double a = (k & 1) ? cy : sy, b = (k & 1) ? sy : cy;  /* quadrant k mod 4 */
-        s[i] = (k & 2) ? -a : a;
-        c[i] = ((k + 1) & 2) ? -b : b;
+        const double xi = x[i];
+        const double m = fma(xi, 6.36619772367581382433e-01, 0x1.8p52);  /* k = round(x 2/pi) */
+        const double kd = m - 0x1.8p52;
+        const double r1 = fma(-kd, 0x1.921fb54442d18p+0, xi);              /* x - k P1: exact */
+        const double p = kd * 0x1.1a626331p-54;                            /* k P2: exact */
+        const double y = r1 - p;
+        const double yt = fma(-kd, 0x1.1a626331p-54, r1 - y) - kd * 0x1.1701b839a252p-88;  /* x - k pi/2 = y + yt */
+        const double z = y * y, zz = z * z, z4 = zz * zz, hy = 0.5 * y, v = z * y, yyt = y * yt;
+        const double ps = (1.66666666666666324348e-01 + z * -8.33333333332248946124e-03)
+                          + zz * (1.98412698298579493134e-04 + z * -2.75573137070700676789e-06)
+                          + z4 * (2.50507602534068634195e-08 + z * -1.58969099521155010221e-10);
+        const double qc = (4.16666666666666019037e-02 + z * -1.38888888888741095749e-03)
+                          + zz * (2.48015872894767294178e-05 + z * -2.75573143513906633035e-07)
+                          + z4 * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11);
+        const double sy = y - fma(v, ps, fma(hy, yyt, -yt));                /* sin(y + yt) */
+        const double cy = 1.0 + fma(-hy, y, zz * qc - yyt);                /* cos(y + yt) */
+        uint64_t q, ax, a, b;
+        double sa, cb;
+        memcpy(&q, &m, sizeof q);                                          /* low bits: k */
+        memcpy(&ax, &xi, sizeof ax);
+        big |= 0x412e848000000000ull - (ax & 0x7fffffffffffffffull) - 1;  /* sign bit: |x| >= 1e6 */
+        sa = (q & 1) ? cy : sy;                                            /* k odd: swap */
+        cb = (q & 1) ? sy : cy;
+        memcpy(&a, &sa, sizeof a);
+        memcpy(&b, &cb, sizeof b);
+        a ^= (q << 62) & 0x8000000000000000ull;                            /* bit 1: negate both, */
+        b ^= ((q << 62) ^ (q << 63)) & 0x8000000000000000ull;              /* bit 0: cos too */
+        memcpy(&s[i], &a, sizeof a);
+        memcpy(&c[i], &b, sizeof b);
     }
-    for (i = 0; i < n; ++i)
-        if (!(fabs(x[i]) < 1.0e6)) {
-            s[i] = sin(x[i]);
-            c[i] = cos(x[i]);
-        }
+    if (big >> 63)
+        for (i = 0; i < n; ++i)
+            if (!(fabs(x[i]) < 1.0e6)) {
+                s[i] = sin(x[i]);
+                c[i] = cos(x[i]);
+            }
 }
 #else
 static inline void qrm__sincos(int n, const double *restrict x, double *restrict s, double *restrict c)
