@@ -501,8 +501,6 @@ def joint_torque_dynamics(ch: Chain, tau):
     mu = reduced_mass(ch)
     rL = sp.Matrix([_const(x / model.length) * _sym("l") for x in joints[-1].link.com])
     AL = lv.matrix("fcAL", _inertia(1) + mu * _hat(rL).T * _hat(rL), symmetric=True)
-    adjL, detL = _scaled_inverse(lv, "fcL", AL)
-    adj0, det0 = _scaled_inverse(lv, "fc0", _inertia(0))
     OmL = lv.matrix("fcOmL", to_link(ch.Om_tip))
     # the attitude as its three rotations (R0 = Rz Ry Rx), applied one after the other
     euler = [_rotation(axis, _sym(f"s_{ch.angles[i]}"), _sym(f"c_{ch.angles[i]}")) for axis, i in EULER_ZYX]
@@ -526,6 +524,9 @@ def joint_torque_dynamics(ch: Chain, tau):
                    - sum((ch.z[j] * u[j] for j in range(n)), sp.zeros(3, 1)))
     c1 = lv.matrix("fcc1", sum((zL[j] * u[j] for j in range(n)), sp.zeros(3, 1))
                    - _cross(OmL, AL * OmL) - _cross(rL, eL))
+    # the parameters' inverses where they are first needed (fewer values live at once)
+    adjL, detL = _scaled_inverse(lv, "fcL", AL)
+    adj0, det0 = _scaled_inverse(lv, "fc0", _inertia(0))
     r0, r1 = lv.matrix("fcr0", adj0 * c0), lv.matrix("fcr1", adjL * c1)
     n0 = [lv.matrix(f"fcn0{i}", adj0 * x) for i, x in enumerate(Nb)]
     nL = [lv.matrix(f"fcnL{i}", adjL * x) for i, x in enumerate(NL)]
