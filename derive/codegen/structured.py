@@ -514,7 +514,7 @@ def joint_torque_dynamics(ch: Chain, tau):
         for R in reversed(euler):
             v = R * v
         return v
-    eL = lv.matrix("fceL", to_link(to_body(w * m1 * tau_xyz)))
+    eL = lv.matrix("fceL", to_link(to_body(tau_xyz)))              # R0^T tau_xyz in the link frame
     # absolute angular accelerations eps_0 = I0^-1 (c_0 - N lambda), eps_1 = A^-1 (c_1 + N lambda)
     # tau_c = Z G^-1 tau_theta + N lambda (Z^T tau_c = tau_theta), G = Z^T Z: the axes' constant
     # Gram matrix (two axes at one point keep their angle)
@@ -523,7 +523,7 @@ def joint_torque_dynamics(ch: Chain, tau):
     c0 = lv.matrix("fcc0", Ti.T * tau_phi - _cross(ch.omega0, _inertia(0) * ch.omega0)
                    - sum((ch.z[j] * u[j] for j in range(n)), sp.zeros(3, 1)))
     c1 = lv.matrix("fcc1", sum((zL[j] * u[j] for j in range(n)), sp.zeros(3, 1))
-                   - _cross(OmL, AL * OmL) - _cross(rL, eL))
+                   - _cross(OmL, AL * OmL) - (w * m1) * _cross(rL, eL))
     # the parameters' inverses where they are first needed (fewer values live at once)
     adjL, detL = _scaled_inverse(lv, "fcL", AL)
     adj0, det0 = _scaled_inverse(lv, "fc0", _inertia(0))
@@ -543,8 +543,8 @@ def joint_torque_dynamics(ch: Chain, tau):
     # theta'' from Z theta'' = (eps_1 - alpha) - (eps_0 - a0)
     y2 = Gi * sp.Matrix([_dot(zL[j], eps1) - _dot(ch.z[j], eps0 + rel) for j in range(n)])
     # the link CoM's acceleration relative to the quadrotor CoM (= Jbar zeta'' + abar / m_1)
-    vL = m1 * (_cross(eps1, rL) + _cross(OmL, _cross(OmL, rL)))
-    eta0 = w * (tau_xyz - to_world(from_link(vL))) - g * sp.Matrix([0, 0, 1])
+    vL = _cross(eps1, rL) + _cross(OmL, _cross(OmL, rL))
+    eta0 = w * tau_xyz - (w * m1) * to_world(from_link(vL)) - g * sp.Matrix([0, 0, 1])
     return eta0.col_join(Ti * y1).col_join(y2)
 
 
