@@ -51,11 +51,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))   # helpers; the package is imported as installed
 
-from qrm_toolchain.runtime.mjcf import mjcf_xml, perm  # noqa: E402 -- after the sys.path line above
+from qrm_toolchain.runtime import _cache  # noqa: E402 -- after the sys.path line above
+from qrm_toolchain.runtime.mjcf import mjcf_xml, perm  # noqa: E402
 
 BENCH, GENERATED, BUILD = ROOT / "bench", ROOT / "generated", ROOT / "build" / "bench"
 MODELS = ROOT / "models"
-C_FLAGS = ["-std=c99", "-O3", "-march=native", "-ffp-contract=fast"]   # = runtime/_cache.py CFLAGS
+# the runtime's own flags for the model library (without the shared-library ones)
+C_FLAGS = [f for f in _cache.model_cflags("gcc") if f not in ("-fPIC", "-shared")]
 CXX_FLAGS = ["-std=c++17", "-O3", "-march=native", "-DNDEBUG",
              # what pinocchio's CMake config exports (boost::variant over > 20 joint types)
              "-DBOOST_MPL_LIMIT_LIST_SIZE=30", "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30",

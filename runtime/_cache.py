@@ -43,6 +43,12 @@ C_DIR = data_dir("generated") / "c"
 SOURCES = ("qrm_model.h", "qrm_model.c", "qrm_pyext.c")
 # -ffp-contract=fast: ISO C mode disables FMA contraction; allowing it is ~10% faster.
 CFLAGS = ("-std=c99", "-O3", "-march=native", "-ffp-contract=fast", "-fPIC", "-shared")
+# GCC's x86 tunings move doubles into general-purpose registers when the 32 vector registers
+# run out (vmovq, issued on the FP ports that these straight-line kernels saturate); spilled
+# to memory they use the load/store ports instead: paper forward_dynamics 54.6 -> 52.4 ns,
+# mass_matrix 40.1 -> 39.1 ns (docs/benchmarks.md; Pinocchio gains nothing from it).  Added
+# only where the compiler accepts it (``model_cflags``).
+SPILL_TUNING = ("-mtune-ctrl=^inter_unit_moves_to_vec,^inter_unit_moves_from_vec",)
 KEY_CHARS = 24          # hex digits of a content hash in a cache entry's name
 CC_KEY_CHARS = 12       # hex digits of the compiler identity in an entry's name
 LIB_NAME = "libqrm_model.so"
@@ -139,13 +145,36 @@ def compiler_key(cc: str) -> str:
     return hashlib.sha256(compiler_identity(cc).encode()).hexdigest()[:CC_KEY_CHARS]
 
 
+@cache
+def accepts(cc: str, flags: tuple) -> bool:
+    """Whether compiler cc compiles a C file with ``flags`` without a warning."""
+    try:
+        r = subprocess.run([*_argv(cc), "-Werror", *flags, "-x", "c", "-c", "-", "-o", os.devnull],
+                           input="int qrm_probe;\n", capture_output=True, text=True, timeout=IDENTITY_TIMEOUT_S)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return r.returncode == 0
+
+
+def model_cflags(cc: str) -> tuple:
+    """The flags the model library is compiled with by cc: CFLAGS, and SPILL_TUNING where
+    cc accepts it (GCC on x86)."""
+    return CFLAGS + (SPILL_TUNING if accepts(cc, SPILL_TUNING) else ())
+
+
 def _model_texts(src_dir: Path):
     return [name.encode() + b"\0" + (src_dir / name).read_bytes() for name in SOURCES]
 
 
+def _source_base(src_dir: Path) -> str:
+    """The source key of the model library: its sources and the flag policy (CFLAGS and
+    SPILL_TUNING; which of them a compiler gets follows from the compiler key)."""
+    return source_key(_model_texts(src_dir), CFLAGS + SPILL_TUNING)
+
+
 def _key(cc: str, src_dir: Path) -> str:
     """The model library's entry name for compiler cc: <source key>-<compiler key>."""
-    return f"{source_key(_model_texts(src_dir), CFLAGS)}-{compiler_key(cc)}"
+    return f"{_source_base(src_dir)}-{compiler_key(cc)}"
 
 
 def _run(cmd, what: str):
@@ -241,7 +270,7 @@ def build(src_dir: Path = C_DIR) -> Path:
     """The cache directory holding the compiled library and extension (built if missing,
     rebuilt if it does not verify)."""
     src_dir = Path(src_dir)
-    base = source_key(_model_texts(src_dir), CFLAGS)
+    base = _source_base(src_dir)
     files = (LIB_NAME, extension_file())
     try:
         cc = compiler()
@@ -251,12 +280,13 @@ def build(src_dir: Path = C_DIR) -> Path:
     def make(tmp: Path):
         inc = sysconfig.get_paths()["include"]
         obj = str(tmp / "qrm_model.o")
-        compile_only = [f for f in CFLAGS if f != "-shared"]
+        flags = model_cflags(cc)
+        compile_only = [f for f in flags if f != "-shared"]
         argv = _argv(cc)
         _run([*argv, *compile_only, "-c", "-I", str(src_dir), str(src_dir / "qrm_model.c"), "-o", obj],
              "the model (qrm_model.c)")
-        _run([*argv, *CFLAGS, obj, "-o", str(tmp / LIB_NAME), "-lm"], "the model library")
-        _run([*argv, *CFLAGS, "-I", str(src_dir), "-I", inc, str(src_dir / "qrm_pyext.c"), obj,
+        _run([*argv, *flags, obj, "-o", str(tmp / LIB_NAME), "-lm"], "the model library")
+        _run([*argv, *flags, "-I", str(src_dir), "-I", inc, str(src_dir / "qrm_pyext.c"), obj,
               "-o", str(tmp / extension_file()), "-lm"], "the model extension (qrm_pyext.c)")
         os.unlink(obj)
     return entry(cache_root() / f"{base}-{compiler_key(cc)}", make, files, _info(cc))

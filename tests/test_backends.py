@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes
 import os
+import platform
 import re
 import subprocess
 import sys
@@ -337,6 +338,19 @@ def test_cache_key_follows_source_content(tmp_path):
     (src / "qrm_model.c").write_text((src / "qrm_model.c").read_text() + "\n")
     assert _cache._key("gcc", src) != k1
     assert _cache._key("clang", src) != _cache._key("gcc", src)
+
+
+def test_spill_tuning_only_where_the_compiler_accepts_it(tmp_path):
+    """A compiler that refuses -mtune-ctrl (clang, GCC off x86) gets CFLAGS alone; gcc on
+    x86-64 gets SPILL_TUNING too; an unknown flag is refused by the probe."""
+    fake = tmp_path / "cc-no-tune"
+    fake.write_text('#!/bin/sh\nfor a in "$@"; do case "$a" in -mtune-ctrl=*) exit 1;; esac; done\n'
+                    'exec gcc "$@"\n')
+    fake.chmod(0o755)
+    assert _cache.model_cflags(str(fake)) == _cache.CFLAGS
+    assert not _cache.accepts("gcc", ("-mtune-ctrl=^qrm_no_such_feature",))
+    if platform.machine() in ("x86_64", "AMD64"):
+        assert _cache.model_cflags("gcc") == _cache.CFLAGS + _cache.SPILL_TUNING
 
 
 def test_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):

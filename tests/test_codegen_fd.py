@@ -184,7 +184,7 @@ int main(int argc, char **argv)
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
-@pytest.mark.parametrize("flags", [[f for f in _cache.CFLAGS if f not in ("-shared", "-fPIC")], ["-O2"]],
+@pytest.mark.parametrize("flags", [[f for f in _cache.model_cflags("gcc") if f not in ("-shared", "-fPIC")], ["-O2"]],
                          ids=["runtime", "O2"])
 def test_generated_sincos_is_within_one_ulp(flags, tmp_path):
     """qrm__sincos against sin/cos to 200 bits: < 1 ulp on [-1e6, 1e6] (angles next to
