@@ -2598,7 +2598,7 @@ static void qrm__fd_terms(const double *q, const double *qd, const double *tau, 
 /* q'' by the passive decomposition (paper eqs. (16), (20), (22)), as qrm__fd_terms:
  *   locked  m eta_qm'' = tau_L - m g e3,
  *   shape   M_S zeta'' = N^T tau_L + tau_S - C_S zeta' (5 coordinates, solved in body
- *           coordinates by blocks of at most 3: derive/codegen/structured.py),
+ *           coordinates as qrm__fd_terms' comment says: derive/codegen/structured.py),
  *   q'' = B nu' + B' nu. */
 void qrm_forward_dynamics(const double *q, const double *qd, const double *tau, const double *p, double *qdd)
 {

@@ -162,7 +162,7 @@ void qrm_system_com_jacobian(const double *q, const double *p, double *J_qm);
 void qrm_com_reference(const double *eta_ee_d, const double *zeta_d, const double *p, double *eta_qm_d);
 
 /* q'' of M(q) q'' + C(q, q') q' + G(q) = tau, eq. (9), through the passive
- * decomposition (locked system in closed form, the 5 shape coordinates by a block solve).
+ * decomposition (locked system in closed form, then the 5 shape coordinates).
  *   q[QRM_NQ], qd[QRM_NQ], tau[QRM_NQ], p[QRM_NP]; qdd[QRM_NQ] (output) */
 void qrm_forward_dynamics(const double *q, const double *qd, const double *tau, const double *p, double *qdd);
 
