@@ -536,7 +536,10 @@ def joint_torque_dynamics(ch: Chain, tau):
     K = sp.Matrix(k, k, lambda i, j: det0 * _dot(NL[i], nL[j]) + detL * _dot(Nb[i], n0[j]))
     rhs = sp.Matrix(k, 1, lambda i, _: det0 * detL * _dot(Nb[i], rel) + detL * _dot(Nb[i], r0)
                     - det0 * _dot(NL[i], r1))
-    lam = lv.matrix("fclam", [rhs[0] / K[0, 0]] if k == 1 else (K.adjugate() * rhs) / K.det())
+    # 1/det K depends on the angles and parameters only: it is ready before rhs (the velocity
+    # products), so that the division is off the kernel's longest chain
+    rK = lv.matrix("fcrK", [1 / (K[0, 0] if k == 1 else K.det())])[0]
+    lam = lv.matrix("fclam", [rhs[0] * rK] if k == 1 else (K.adjugate() * rhs) * rK)
     eps0 = lv.matrix("fce0", (r0 - sum((n0[i] * lam[i] for i in range(k)), sp.zeros(3, 1))) / det0)
     eps1 = lv.matrix("fce1", (r1 + sum((nL[i] * lam[i] for i in range(k)), sp.zeros(3, 1))) / detL)
     y1 = eps0 - ch.a0

@@ -15,16 +15,20 @@
  * and written branch-free over the angles so that the compiler vectorizes it (4 lanes and
  * a scalar one for a 5th angle) -- the libm calls and the spills around them were a third
  * of forward_dynamics.  k = round(x 2/pi) by the 1.5 2^52 shifter (m's low bits are k's:
- * no conversion to an integer).  x - k pi/2 = y + yt by Cody-Waite with FMA, pi/2 = P1
- * (53 bits) + P2 (33 bits) + P3: x - k P1 is exact (|k| < 2^20, |x - k P1| < 1, so 53
- * bits from its top down to 2^-53 <= ulp(x)), k P2 is exact, and y = x - k P1 - k P2
- * rounded has its error exact (Fast2Sum: x - k P1 is a multiple of 2^-53 >= ulp(k P2)):
- * good to ~120 bits for |x| < 1e6.  fdlibm's (musl's) __kernel_sin/__kernel_cos
- * coefficients on [-pi/4, pi/4], in Estrin form (the kernels wait for these: latency),
- * sin = y - (y^3 S(z) - yt (1 - z/2)) and cos = 1 + (-y^2/2 + z^2 C(z) - y yt) with y^2/2
- * exact inside the FMA, so that the sum (< 0.3) is rounded once: error < 0.9 ulp (0.84
- * measured; tests/test_codegen_fd.py).  Quadrant k mod 4 by sign bits: k odd swaps sin
- * and cos and negates cos, bit 1 of k negates both.  |x| >= 1e6, inf and NaN go to libm
+ * no conversion to an integer).  x - k pi/2 = y - nyt by Cody-Waite with FMA, pi/2 = P1
+ * (53 bits) + P2 (33 bits) + P3: r = x - k P1 is exact (|k| < 2^20, |x - k P1| < 1, so 53
+ * bits from its top down to 2^-53 <= ulp(x)), p = k P2 is exact, and y = r - p rounded has
+ * its error exact (Fast2Sum: r is a multiple of 2^-53 >= ulp(p)): good to ~120 bits for
+ * |x| < 1e6.  The kernels wait for these (latency), so the polynomials start from the
+ * exact r, one step before y: z = r (r - 2p) = (x - k pi/2)^2 to ~2^-52 (k P3 and the
+ * square of the tail are far below), and the tail's first-order terms are z's own (sin's
+ * y^3 = z y) or -r p inside cos' exact -r^2/2.  fdlibm's (musl's) __kernel_sin/__kernel_cos
+ * coefficients on [-pi/4, pi/4] split for depth, sin = y - (y^3 zz S_hi(z) + (y^3 S_lo(z)
+ * + nyt)) (nyt = -tail is +0 at x = +-0: sin(-0) = -0) and cos = 1 + (-r^2/2 + (zz^2
+ * C_hi(z) + (zz C_lo(z) + r p))) with r^2/2 exact inside the FMA, so that each sum
+ * (< 0.3) is rounded once: error < 0.82 ulp (measured on 3e6 angles;
+ * tests/test_codegen_fd.py).  Quadrant k mod 4 by sign bits: k odd swaps sin and cos and
+ * negates cos, bit 1 of k negates both.  |x| >= 1e6, inf and NaN go to libm
  * after the loop (one test of the lanes' OR; the fast path meanwhile computes harmless
  * junk).  Without FMA libm's own dispatch is the faster; -ffast-math would reassociate the
  * reduction's exact parts, so it gets libm too. */
@@ -39,19 +43,18 @@ static inline void qrm__sincos(int n, const double *restrict x, double *restrict
         const double xi = x[i];
         const double m = fma(xi, 6.36619772367581382433e-01, 0x1.8p52);  /* k = round(x 2/pi) */
         const double kd = m - 0x1.8p52;
-        const double r1 = fma(-kd, 0x1.921fb54442d18p+0, xi);              /* x - k P1: exact */
+        const double r = fma(-kd, 0x1.921fb54442d18p+0, xi);               /* x - k P1: exact */
         const double p = kd * 0x1.1a626331p-54;                            /* k P2: exact */
-        const double y = r1 - p;
-        const double yt = fma(-kd, 0x1.1a626331p-54, r1 - y) - kd * 0x1.1701b839a252p-88;  /* x - k pi/2 = y + yt */
-        const double z = y * y, zz = z * z, z4 = zz * zz, hy = 0.5 * y, v = z * y, yyt = y * yt;
-        const double ps = (1.66666666666666324348e-01 + z * -8.33333333332248946124e-03)
-                          + zz * (1.98412698298579493134e-04 + z * -2.75573137070700676789e-06)
-                          + z4 * (2.50507602534068634195e-08 + z * -1.58969099521155010221e-10);
-        const double qc = (4.16666666666666019037e-02 + z * -1.38888888888741095749e-03)
-                          + zz * (2.48015872894767294178e-05 + z * -2.75573143513906633035e-07)
-                          + z4 * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11);
-        const double sy = y - fma(v, ps, fma(hy, yyt, -yt));                /* sin(y + yt) */
-        const double cy = 1.0 + fma(-hy, y, zz * qc - yyt);                /* cos(y + yt) */
+        const double y = r - p;
+        const double nyt = fma(kd, 0x1.1a626331p-54, y - r) + kd * 0x1.1701b839a252p-88;  /* x - k pi/2 = y - nyt */
+        const double z = r * fma(p, -2.0, r), zz = z * z, z4 = zz * zz, v = z * y, hr = 0.5 * r;
+        const double sbc = (1.98412698298579493134e-04 + z * -2.75573137070700676789e-06)
+                          + zz * (2.50507602534068634195e-08 + z * -1.58969099521155010221e-10);
+        const double cbc = (2.48015872894767294178e-05 + z * -2.75573143513906633035e-07)
+                          + zz * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11);
+        const double sy = y - fma(v * zz, sbc, fma(v, 1.66666666666666324348e-01 + z * -8.33333333332248946124e-03, nyt));
+        const double qc = fma(z4, cbc, fma(zz, 4.16666666666666019037e-02 + z * -1.38888888888741095749e-03, r * p));
+        const double cy = 1.0 + fma(-hr, r, qc);                           /* r^2/2 exact */
         uint64_t q, ax, a, b;
         double sa, cb;
         memcpy(&q, &m, sizeof q);                                          /* low bits: k */
@@ -2420,7 +2423,7 @@ void qrm_com_reference(const double *eta_ee_d, const double *zeta_d, const doubl
  */
 static void qrm__fd_terms(const double *q, const double *qd, const double *tau, const double *p, double *qdd)
 {
-    /* 387 operations after CSE */
+    /* 388 operations after CSE */
     double qrm_ang[5], qrm_sin[5], qrm_cos[5];
     qrm_ang[0] = q[3];
     qrm_ang[1] = q[4];
@@ -2563,7 +2566,8 @@ static void qrm__fd_terms(const double *q, const double *qd, const double *tau, 
     const double k_fcrel_0 = -k_Om0_2*t10 + k_om_1*qd6;
     const double k_fcrel_1 = k_Om0_2*t9 - k_om_0*qd6;
     const double k_fcrel_2 = qd7*(k_Om0_0*k_z1_1 - k_Om0_1*k_z1_0);
-    const double k_fclam_0 = (k_fc0det_0*k_fcLdet_0*(-k_fcrel_0*k_z1_1 + k_fcrel_1*k_z1_0) - k_fc0det_0*(-c_theta2*k_fcr1_0 - k_fcr1_2*s_theta2) + k_fcLdet_0*(-k_fcr0_0*k_z1_1 + k_fcr0_1*k_z1_0))/(k_fc0det_0*(-c_theta2*k_fcnL0_0 - k_fcnL0_2*s_theta2) + k_fcLdet_0*(-k_fcn00_0*k_z1_1 + k_fcn00_1*k_z1_0));
+    const double k_fcrK_0 = (1.0/(k_fc0det_0*(-c_theta2*k_fcnL0_0 - k_fcnL0_2*s_theta2) + k_fcLdet_0*(-k_fcn00_0*k_z1_1 + k_fcn00_1*k_z1_0)));
+    const double k_fclam_0 = k_fcrK_0*(k_fc0det_0*k_fcLdet_0*(-k_fcrel_0*k_z1_1 + k_fcrel_1*k_z1_0) - k_fc0det_0*(-c_theta2*k_fcr1_0 - k_fcr1_2*s_theta2) + k_fcLdet_0*(-k_fcr0_0*k_z1_1 + k_fcr0_1*k_z1_0));
     const double t29 = (1.0/k_fc0det_0);
     const double k_fce0_0 = t29*(-k_fclam_0*k_fcn00_0 + k_fcr0_0);
     const double k_fce0_1 = t29*(-k_fclam_0*k_fcn00_1 + k_fcr0_1);

@@ -2266,7 +2266,8 @@ def _fd_terms(q, qd, tau, p):
     k_fcrel_0 = -k_Om0_2*t10 + k_om_1*qd6
     k_fcrel_1 = k_Om0_2*t9 - k_om_0*qd6
     k_fcrel_2 = qd7*(k_Om0_0*k_z1_1 - k_Om0_1*k_z1_0)
-    k_fclam_0 = (k_fc0det_0*k_fcLdet_0*(-k_fcrel_0*k_z1_1 + k_fcrel_1*k_z1_0) - k_fc0det_0*(-c_theta2*k_fcr1_0 - k_fcr1_2*s_theta2) + k_fcLdet_0*(-k_fcr0_0*k_z1_1 + k_fcr0_1*k_z1_0))/(k_fc0det_0*(-c_theta2*k_fcnL0_0 - k_fcnL0_2*s_theta2) + k_fcLdet_0*(-k_fcn00_0*k_z1_1 + k_fcn00_1*k_z1_0))
+    k_fcrK_0 = 1/(k_fc0det_0*(-c_theta2*k_fcnL0_0 - k_fcnL0_2*s_theta2) + k_fcLdet_0*(-k_fcn00_0*k_z1_1 + k_fcn00_1*k_z1_0))
+    k_fclam_0 = k_fcrK_0*(k_fc0det_0*k_fcLdet_0*(-k_fcrel_0*k_z1_1 + k_fcrel_1*k_z1_0) - k_fc0det_0*(-c_theta2*k_fcr1_0 - k_fcr1_2*s_theta2) + k_fcLdet_0*(-k_fcr0_0*k_z1_1 + k_fcr0_1*k_z1_0))
     t29 = 1/k_fc0det_0
     k_fce0_0 = t29*(-k_fclam_0*k_fcn00_0 + k_fcr0_0)
     k_fce0_1 = t29*(-k_fclam_0*k_fcn00_1 + k_fcr0_1)
