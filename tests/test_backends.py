@@ -6,6 +6,7 @@ import ctypes
 import os
 import platform
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -340,6 +341,7 @@ def test_cache_key_follows_source_content(tmp_path):
     assert _cache._key("clang", src) != _cache._key("gcc", src)
 
 
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 def test_spill_tuning_only_where_the_compiler_accepts_it(tmp_path):
     """A compiler that refuses -mtune-ctrl (clang, GCC off x86) gets CFLAGS alone; gcc on
     x86-64 gets SPILL_TUNING too; an unknown flag is refused by the probe."""

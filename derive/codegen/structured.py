@@ -68,6 +68,18 @@ def _dot(a, b):
     return sum((a[i] * b[i] for i in range(3)), sp.S.Zero)
 
 
+def _rotate(rotations, v, transposed=False):
+    """R_1 R_2 .. R_k v, or with ``transposed`` (R_1 .. R_k)^T v = R_k^T .. R_1^T v: a product
+    of rotations applied one factor at a time (one plane rotation per axis-aligned factor)."""
+    for R in (reversed(rotations) if not transposed else rotations):
+        v = (R.T if transposed else R) * v
+    return v
+
+
+def _axis(joint):
+    return sp.Matrix([_const(x) for x in joint.axis])
+
+
 def _rotation(axis, s, c):
     K = _hat([_const(a) for a in axis])
     return sp.eye(3) + K * s + (K * K) * (1 - c)
@@ -199,10 +211,11 @@ def chain(model) -> Chain:
         if any(x != 0 for x in step):
             ao = lv.matrix(f"ao{j}", ao + _cross(alpha, step) + _cross(Om, _cross(Om, step)))
         oj = lv.matrix(f"o{j}", oj + step)
-        zj = lv.matrix(f"z{j}", Qj * sp.Matrix([_const(x) for x in joint.axis]))
+        zj = lv.matrix(f"z{j}", Qj * _axis(joint))
         th = qd[6 + j]
-        alpha_rel = alpha_rel + _cross(Om, zj) * th
-        alpha = lv.matrix(f"al{j}", alpha + _cross(Om, zj) * th)
+        rate = _cross(Om, zj) * th                  # Omega_{j-1} x z_j theta_j'
+        alpha_rel = alpha_rel + rate
+        alpha = lv.matrix(f"al{j}", alpha + rate)
         Om = lv.matrix(f"Om{j}", Om + zj * th)
         rotations.append(_rotation(joint.axis, s[3 + j], c[3 + j]))
         Qj = lv.matrix(f"Q{j}", Qj * rotations[-1])
@@ -342,6 +355,13 @@ def christoffel_matrix(Mat, dMats, velocity):
     return (Mdot + J - J.T) / 2
 
 
+def _scaled_inverse(lv, name, A):
+    """(adj(A), det(A)) of a symmetric A as leaves k_<name>adj.., k_<name>det: A^-1 = adj(A) / det(A)."""
+    adj = lv.matrix(f"{name}adj", A.adjugate(), symmetric=True)
+    det = lv.matrix(f"{name}det", [sum((A[0, j] * adj[j, 0] for j in range(A.shape[0])), sp.S.Zero)])[0]
+    return adj, det
+
+
 def block_solve(lv: Leaves, name, M, r):
     """x = M^-1 r for a symmetric positive-definite M, by blocks of at most 3: the leading
     block A by its adjugate, the rest through the det(A)-scaled Schur complement
@@ -353,8 +373,7 @@ def block_solve(lv: Leaves, name, M, r):
     n = M.shape[0]
     k = min(3, n)
     A = M[:k, :k]
-    adj = lv.matrix(f"{name}adj", A.adjugate(), symmetric=True)
-    det = lv.matrix(f"{name}det", [sum((A[0, j] * adj[j, 0] for j in range(k)), sp.S.Zero)])[0]
+    adj, det = _scaled_inverse(lv, name, A)
     rdet = lv.matrix(f"{name}rdet", [1 / det])[0]
     if n == k:
         return lv.matrix(f"{name}x", (adj * r) * rdet)
@@ -429,13 +448,6 @@ def forward_dynamics(ch: Chain, tau, fast=True, link_sum=True):
     return eta0.col_join(Ti * y1).col_join(y2)
 
 
-def _scaled_inverse(lv, name, A):
-    """(adj(A), det(A)) of a symmetric 3 x 3 A as leaves: A^-1 = adj(A) / det(A)."""
-    adj = lv.matrix(f"{name}adj", A.adjugate(), symmetric=True)
-    det = lv.matrix(f"{name}det", [sum((A[0, j] * adj[j, 0] for j in range(3)), sp.S.Zero)])[0]
-    return adj, det
-
-
 def meets_at_com(ch: Chain) -> bool:
     """True for an arm of at most two joints at the quadrotor CoM (every joint origin and the
     mount zero) carrying one massive link on the last joint: a two-axis (or one-axis) joint at
@@ -446,7 +458,7 @@ def meets_at_com(ch: Chain) -> bool:
         return False
     # exactly unit axes (as the derivation's rationals), so that every Rot(a_j) is orthogonal
     # and Rot^T its inverse; two axes not parallel (else M is singular anyway)
-    axes = [sp.Matrix([_const(x) for x in j.axis]) for j in joints]
+    axes = [_axis(j) for j in joints]
     return all(_dot(a, a) == 1 for a in axes) and (len(axes) == 1 or _dot(axes[0], axes[1]) ** 2 != 1)
 
 
@@ -478,43 +490,24 @@ def joint_torque_dynamics(ch: Chain, tau):
     tau = sp.Matrix(tau)
     tau_xyz, tau_phi, tau_theta = tau[0:3, :], tau[3:6, :], tau[6:6 + n, :]
     Ti = _T_inverse(ch)
-
-    def to_link(v, start=0):                      # Q^T v through the joints' own rotations
-        for R in ch.rotations[start:]:
-            v = R.T * v
-        return v
-
-    def from_link(v):
-        for R in reversed(ch.rotations):
-            v = R * v
-        return v
-    axes = [sp.Matrix([_const(x) for x in j.axis]) for j in joints]
-    zL = [to_link(axes[j], j + 1) for j in range(n)]                 # z_j in the link frame
+    axes = [_axis(j) for j in joints]
+    zL = [_rotate(ch.rotations[j + 1:], axes[j], True) for j in range(n)]   # z_j in the link frame
     if n == 2:
         Nb, NL = [_cross(ch.z[0], ch.z[1])], [_cross(zL[0], zL[1])]
     else:
         e = sp.Matrix([1, 0, 0]) if axes[0][0] == 0 else sp.Matrix([0, 1, 0])
         u1 = _cross(axes[0], e)
         Nb = [u1, _cross(axes[0], u1)]
-        NL = [to_link(x) for x in Nb]
+        NL = [_rotate(ch.rotations, x, True) for x in Nb]
     (_, m1, _, _), = ch.links
     mu = reduced_mass(ch)
     rL = sp.Matrix([_const(x / model.length) * _sym("l") for x in joints[-1].link.com])
     AL = lv.matrix("fcAL", _inertia(1) + mu * _hat(rL).T * _hat(rL), symmetric=True)
-    OmL = lv.matrix("fcOmL", to_link(ch.Om_tip))
-    # the attitude as its three rotations (R0 = Rz Ry Rx), applied one after the other
-    euler = [_rotation(axis, _sym(f"s_{ch.angles[i]}"), _sym(f"c_{ch.angles[i]}")) for axis, i in EULER_ZYX]
-
-    def to_body(v):
-        for R in euler:
-            v = R.T * v
-        return v
-
-    def to_world(v):
-        for R in reversed(euler):
-            v = R * v
-        return v
-    eL = lv.matrix("fceL", to_link(to_body(tau_xyz)))              # R0^T tau_xyz in the link frame
+    OmL = lv.matrix("fcOmL", _rotate(ch.rotations, ch.Om_tip, True))
+    # world <- link: R0 Q = Rz Ry Rx Rot_1 .. Rot_n (R0's factors: EULER_ZYX)
+    factors = [_rotation(axis, _sym(f"s_{ch.angles[i]}"), _sym(f"c_{ch.angles[i]}"))
+               for axis, i in EULER_ZYX] + ch.rotations
+    eL = lv.matrix("fceL", _rotate(factors, tau_xyz, True))              # (R0 Q)^T tau_xyz
     # absolute angular accelerations eps_0 = I0^-1 (c_0 - N lambda), eps_1 = A^-1 (c_1 + N lambda)
     # tau_c = Z G^-1 tau_theta + N lambda (Z^T tau_c = tau_theta), G = Z^T Z: the axes' constant
     # Gram matrix (two axes at one point keep their angle)
@@ -547,7 +540,7 @@ def joint_torque_dynamics(ch: Chain, tau):
     y2 = Gi * sp.Matrix([_dot(zL[j], eps1) - _dot(ch.z[j], eps0 + rel) for j in range(n)])
     # the link CoM's acceleration relative to the quadrotor CoM (= Jbar zeta'' + abar / m_1)
     vL = _cross(eps1, rL) + _cross(OmL, _cross(OmL, rL))
-    eta0 = w * tau_xyz - (w * m1) * to_world(from_link(vL)) - g * sp.Matrix([0, 0, 1])
+    eta0 = w * tau_xyz - (w * m1) * _rotate(factors, vL) - g * sp.Matrix([0, 0, 1])
     return eta0.col_join(Ti * y1).col_join(y2)
 
 
@@ -640,12 +633,11 @@ def forms(model):
     zero3 = sp.zeros(3, 1)
     G_S = generalized_force(ch, zero3, [zero3] * len(masses), [mk * gb for mk in masses])
     G = (m * g * e3).col_join(G_S)
-    qdd = forward_dynamics(ch, tau)
     # q'' by every algorithm that applies, each with the line its kernel's comment gives
     block = ("the passive decomposition in body coordinates, solved by\n"
              " * blocks (derive/codegen/structured.py: forward_dynamics, block_solve).")
-    qdd_forms = [(block, qdd)] + [(block, forward_dynamics(ch, tau, fast=fast, link_sum=ls))
-                                  for fast, ls in ((False, True), (True, False), (False, False))]
+    qdd_forms = [(block, forward_dynamics(ch, tau, fast=fast, link_sum=ls))
+                 for fast, ls in ((True, True), (False, True), (True, False), (False, False))]
     if meets_at_com(ch):
         qdd_forms.append(("the joint at the quadrotor CoM by its reaction torque\n"
                           " * (derive/codegen/structured.py: joint_torque_dynamics).", joint_torque_dynamics(ch, tau)))
@@ -678,4 +670,4 @@ def forms(model):
     return dict(leaves=tuple(ch.leaves.defs), M=M, C=C, G=G, h=h, N=N, B=B, M_S=M_S, C_S=C_S,
                 Ndot_zd=-w * (ch.R0 * ch.abar), R0=ch.R0, T=ch.T, eta_qm=eta_qm, eta_ee=eta_ee, J_ee=J_ee, J_qm=J_qm,
                 chain_points=chain_points,
-                ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee), qdd=qdd, M_ref=M_ref, qdd_forms=tuple(qdd_forms))
+                ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee), M_ref=M_ref, qdd_forms=tuple(qdd_forms))
