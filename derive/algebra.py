@@ -30,13 +30,13 @@ from __future__ import annotations
 
 import math
 import random
-from fractions import Fraction
 from functools import cache
 
 import numpy as np
-from sympy import QQ, Rational, nsimplify
+from sympy import QQ
 from sympy.polys.rings import ring
 
+from qrm_toolchain.formats.exact import rational
 from qrm_toolchain.formats.model_file import EULER_NAMES, INERTIA_KEYS, POSITION_NAMES, mass_names, param_names
 
 # --------------------------------------------------------------------------
@@ -97,14 +97,6 @@ class _Common:
         return [self.ONE if j == i else self.ZERO for j in range(self.nq)]
 
 
-def _rational(x) -> Fraction:
-    """A float/rational as the exact rational the derivation uses (shortest for floats)."""
-    if isinstance(x, Fraction):
-        return x
-    r = Rational(nsimplify(x, rational=True)) if isinstance(x, float) else Rational(x)
-    return Fraction(int(r.p), int(r.q))
-
-
 # --------------------------------------------------------------------------
 # Exact: the canonical trig form.
 
@@ -150,8 +142,8 @@ class Algebra(_Common):
         _BY_RING[self.R] = self
 
     def const(self, x):
-        """An exact ring constant from a float/rational (floats via their shortest rational)."""
-        f = _rational(x)
+        """An exact ring constant from a float/rational (formats/exact.py's rational)."""
+        f = rational(x)
         return self.R(QQ(f.numerator, f.denominator))
 
     @staticmethod
@@ -389,7 +381,7 @@ class FieldAlgebra(_Common):
         self.seed = seed
 
     def const(self, x):
-        f = _rational(x)
+        f = rational(x)
         return Jet(f.numerator * _inv(f.denominator), deg=self._zero_deg)
 
     def canonical(self, p):

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from qrm_toolchain.formats.exact import unit_axis
 from qrm_toolchain.formats.model_file import Model
 
 
@@ -27,8 +28,9 @@ def vee(K):
 
 
 def axis_rotation(axis, k: int, A):
-    """Rotation by zeta_k about a unit axis (Rodrigues), exact in (s_k, c_k)."""
-    K = hat([A.const(a) for a in axis], A)
+    """Rotation by zeta_k about an axis (Rodrigues), exact in (s_k, c_k); the axis is
+    made exactly unit by formats.exact.unit_axis, as in the structured forms."""
+    K = hat([A.const(a) for a in unit_axis(axis)], A)
     return A.eye(3) + K * A.S[k] + (K @ K) * (A.ONE - A.C[k])
 
 

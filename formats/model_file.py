@@ -21,6 +21,7 @@ import numpy as np
 from qrm_toolchain.resources import data_path
 
 from . import validation as V
+from .exact import unit_axis_floats
 from .validation import MISSING  # noqa: F401  (public name, kept)
 
 DEFAULT_MODEL = data_path("models/paper.toml")
@@ -57,11 +58,22 @@ class Link:
 
 
 @dataclass(frozen=True)
+class JointLimits:
+    """[arm.joints.limits]: what the joint's hardware allows (None: not given).  Not
+    structure: the derivation never reads them, only the runtime (saturation, checks)."""
+    lower: float | None = None                # rad; lower and upper come together
+    upper: float | None = None                # rad
+    effort: float | None = None               # N m (None: [actuators] max_joint_torque)
+    velocity: float | None = None             # rad/s
+
+
+@dataclass(frozen=True)
 class Joint:
     name: str
-    axis: tuple[float, float, float]          # unit, in the parent (= own) frame
+    axis: tuple[float, float, float]          # unit (normalized on reading), in the parent (= own) frame
     origin: tuple[float, float, float]        # from the previous joint's frame; joint 0: the mount
     link: Link | None                         # None: a massless intermediate frame
+    limits: JointLimits | None = None         # None: no [arm.joints.limits] table
 
 
 @dataclass(frozen=True)
@@ -119,6 +131,24 @@ class Model:
     @property
     def parameter_vector(self) -> tuple[float, ...]:
         return tuple(self.parameters.values())
+
+    @property
+    def joint_torque_limits(self) -> tuple[float, ...]:
+        """Each joint's torque limit (N m): its limits' effort, else [actuators] max_joint_torque."""
+        default = self.actuators.max_joint_torque
+        return tuple(default if j.limits is None or j.limits.effort is None else j.limits.effort
+                     for j in self.joints)
+
+    @property
+    def joint_position_limits(self) -> tuple[tuple[float, float] | None, ...]:
+        """Each joint's (lower, upper) in rad, or None where the file gives no range."""
+        return tuple(None if j.limits is None or j.limits.lower is None else (j.limits.lower, j.limits.upper)
+                     for j in self.joints)
+
+    @property
+    def joint_velocity_limits(self) -> tuple[float | None, ...]:
+        """Each joint's speed limit in rad/s, or None where the file gives none."""
+        return tuple(None if j.limits is None else j.limits.velocity for j in self.joints)
 
     @property
     def geometry(self) -> dict:
@@ -228,19 +258,44 @@ def check_name(error_cls, src, path, name, pattern=JOINT_NAME, reserved=()):
     return name
 
 
+_LIMIT_KEYS = tuple(f.name for f in dataclasses.fields(JointLimits))
+
+
+def check_joint_limits(src, path, values) -> JointLimits:
+    """A joint's [arm.joints.limits] (a table or a JointLimits record): at least one key;
+    lower and upper both or neither, finite, lower < upper; effort and velocity > 0
+    within the physical range."""
+    if isinstance(values, JointLimits):
+        values = {k: v for k, v in dataclasses.asdict(values).items() if v is not None}
+    _keys(src, path, values, (), _LIMIT_KEYS, listed=_LIMIT_KEYS)
+    if not values:
+        _fail(src, path, values, f"must give at least one of {', '.join(_LIMIT_KEYS)} (or be removed)")
+    for have, need in (("lower", "upper"), ("upper", "lower")):
+        if have in values and need not in values:
+            _fail(src, f"{path}.{need}", V.MISSING, f"required with {have} (a position range has both ends)")
+    out = {k: _number(src, f"{path}.{k}", values[k]) for k in ("lower", "upper") if k in values}
+    if out and not out["lower"] < out["upper"]:
+        _fail(src, f"{path}.lower", values["lower"], f"must be < upper = {out['upper']!r}")
+    out |= {k: _physical(src, f"{path}.{k}", values[k]) for k in ("effort", "velocity") if k in values}
+    return JointLimits(**out)
+
+
 def _joint(src, path, t, first):
-    _keys(src, path, t, ("name", "axis"), ("origin", "link"))
+    _keys(src, path, t, ("name", "axis"), ("origin", "link", "limits"))
     name = check_name(ModelFileError, src, f"{path}.name", t["name"],
                       reserved=POSITION_NAMES + EULER_NAMES + VEHICLE_ANGLE_NAMES)
     axis = _vec3(src, f"{path}.axis", t["axis"])
-    norm = math.sqrt(sum(a * a for a in axis))
-    if abs(norm - 1.0) > 1e-12:
-        _fail(src, f"{path}.axis", list(axis), f"must be a unit vector (norm is {norm!r}, allowed 1 +- 1e-12)")
+    if not any(axis) or not math.isfinite(math.hypot(*axis)):
+        _fail(src, f"{path}.axis", list(axis), "must be a nonzero direction (any length; it is normalized)")
+    # The one normalization (formats/exact.py): the doubles of the exactly unit rational
+    # axis the derivation uses, so every consumer sees the rotation that was derived.
+    axis = unit_axis_floats(axis)
     if first and "origin" in t:
         _fail(src, f"{path}.origin", t["origin"], "the first joint's origin is [arm] mount (remove origin)")
     origin = _position(src, f"{path}.origin", t["origin"]) if "origin" in t else (0.0, 0.0, 0.0)
     link = _link(src, f"{path}.link", t["link"]) if "link" in t else None
-    return Joint(name=name, axis=axis, origin=origin, link=link)
+    limits = check_joint_limits(src, f"{path}.limits", t["limits"]) if "limits" in t else None
+    return Joint(name=name, axis=axis, origin=origin, link=link, limits=limits)
 
 
 def parse(data: dict, src: str = "<memory>", digest: str = "") -> Model:
@@ -287,11 +342,14 @@ def check_actuators(src, path, values) -> Actuators:
 
 def check_model(model: Model) -> Model:
     """A Model built in memory (dataclasses.replace of a loaded one) checked by the file's
-    rules: its parameters (with_parameters) and its actuator limits."""
+    rules: its parameters (with_parameters), its actuator limits and its joints' limits."""
     if not isinstance(model, Model):
         raise ModelFileError(f"model = {V.show(model)}: must be a formats.model_file.Model")
     with_parameters(model, model.parameters)
     check_actuators(model.source, "actuators", model.actuators)
+    for i, j in enumerate(model.joints):
+        if j.limits is not None:
+            check_joint_limits(model.source, f"arm.joints[{i}].limits", j.limits)
     return model
 
 

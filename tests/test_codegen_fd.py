@@ -117,13 +117,17 @@ def test_joint_torque_dynamics_equals_the_block_solve(case):
 
 
 def test_joint_torque_dynamics_needs_joints_at_the_com():
-    """An offset mount, or a Rodrigues rotation that the rationals make not quite orthogonal
-    (an axis of norm 1 only to 1e-12), keeps the block solve."""
+    """An offset mount keeps the block solve; an axis whose double is unit only to rounding
+    (1/sqrt 2) is made exactly unit (formats.exact.unit_axis), so the fast path applies and
+    its Rodrigues rotation is orthogonal exactly."""
     offset = model_file.load(ROOT / "models/one_joint.toml")
     assert not structured.meets_at_com(structured.chain(offset))
     r = 1 / np.sqrt(2)
-    inexact = _model_at_com([(r, 0.0, r)], [[0.03, 0, 0], [0, 0.02, 0], [0, 0, 0.01]], [0.0, 0.0, -0.2])
-    assert not structured.meets_at_com(structured.chain(inexact))
+    tilted = _model_at_com([(r, 0.0, r)], [[0.03, 0, 0], [0, 0.02, 0], [0, 0, 0.01]], [0.0, 0.0, -0.2])
+    ch = structured.chain(tilted)
+    assert structured.meets_at_com(ch)
+    R = ch.rotations[-1].subs({sp.Symbol("s_j0"): sp.Rational(3, 5), sp.Symbol("c_j0"): sp.Rational(4, 5)})
+    assert R.T * R == sp.eye(3)
 
 
 def test_temporaries_follow_what_they_read(lowered):

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
+from qrm_toolchain.formats.exact import rational, unit_axis
 from qrm_toolchain.formats.model_file import INERTIA_KEYS
 
 from ..algebra import exact
@@ -51,8 +52,7 @@ def _sym(name):
 
 
 def _const(x):
-    from ..algebra import _rational
-    f = _rational(x)
+    f = rational(x)
     return sp.Rational(f.numerator, f.denominator)
 
 
@@ -77,11 +77,12 @@ def _rotate(rotations, v, transposed=False):
 
 
 def _axis(joint):
-    return sp.Matrix([_const(x) for x in joint.axis])
+    """The joint's axis exactly unit, as the derivation's (formats.exact.unit_axis)."""
+    return sp.Matrix([_const(x) for x in unit_axis(joint.axis)])
 
 
 def _rotation(axis, s, c):
-    K = _hat([_const(a) for a in axis])
+    K = _hat([_const(a) for a in unit_axis(axis)])
     return sp.eye(3) + K * s + (K * K) * (1 - c)
 
 
@@ -456,10 +457,10 @@ def meets_at_com(ch: Chain) -> bool:
     if not (len(joints) <= 2 and len(ch.links) == 1 and ch.links[0][0] == len(joints) - 1
             and all(x == 0 for j in joints for x in j.origin)):
         return False
-    # exactly unit axes (as the derivation's rationals), so that every Rot(a_j) is orthogonal
-    # and Rot^T its inverse; two axes not parallel (else M is singular anyway)
+    # every Rot(a_j) is orthogonal (unit_axis is exactly unit), Rot^T its inverse; two axes
+    # not parallel (else M is singular anyway)
     axes = [_axis(j) for j in joints]
-    return all(_dot(a, a) == 1 for a in axes) and (len(axes) == 1 or _dot(axes[0], axes[1]) ** 2 != 1)
+    return len(axes) == 1 or _dot(axes[0], axes[1]) ** 2 != 1
 
 
 def joint_torque_dynamics(ch: Chain, tau):
