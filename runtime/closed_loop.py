@@ -43,7 +43,14 @@ import numpy as np
 
 from . import _cache, physics
 from . import plant as plant_mod
-from .controller import ControllerOptions, check_gains_fit, control_law, rotation_zyx, sampled_shape_mass
+from .controller import (
+    ControllerOptions,
+    check_gains_fit,
+    control_law,
+    joint_torque_limits,
+    rotation_zyx,
+    sampled_shape_mass,
+)
 from .references import COM_COLUMNS, ORDERS, reference_columns
 from .system import System
 
@@ -132,9 +139,10 @@ def reference_row_function(S: System, name: str = "qrm_alg1_rows") -> ca.Functio
 
 # --------------------------------------------------------------------------- the graph
 def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuators=None,
-                         features: physics.Features = physics.NONE) -> ca.Function:
+                         features: physics.Features = physics.NONE, joint_torque=None) -> ca.Function:
     """f(x, dref, dist, pp, pc) -> (x', log row); dref: a derived reference row.
-    features: the plant options compiled in (runtime.physics; NONE: the paper's plant)."""
+    features: the plant options compiled in (runtime.physics; NONE: the paper's plant);
+    joint_torque: each joint's torque limit (None: actuators.max_joint_torque)."""
     nq = S.nq
     x = ca.SX.sym("x", physics.state_width(S, features))
     dref = ca.SX.sym("dref", derived_width(S))
@@ -150,7 +158,7 @@ def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuato
     nd = COM_COLUMNS + 3 * n_refs(S)
     # The controller acts on the measurement; the plant below on the true state.
     c = control_law(S, q + dist[3:3 + nq], qd + dist[3 + nq:3 + 2 * nq], z, dref[0:nd], pc, opts, actuators,
-                    features.rotors)
+                    features.rotors, joint_torque)
     tau, extra, sig_over = c["tau"], [], {}
     if features.drag:       # at eta0: generalized force [F; 0], i.e. part of tau_dL
         k = physics.drag_param_index(S, features)
@@ -517,17 +525,24 @@ def step_function(S: System, f: ca.Function, plant: str, opts: ControllerOptions
 
 
 def build(S: System, plant: str, opts: ControllerOptions, substeps: int = 1, actuators=None,
-          method: str = "rk4", stiff: tuple = (), features: physics.Features = physics.NONE) -> ClosedLoop:
+          method: str = "rk4", stiff: tuple = (), features: physics.Features = physics.NONE,
+          joint_torque=None) -> ClosedLoop:
     """The compiled closed loop for a model, plant, controller and integrator (memoized).
     stiff: the shape axes etd4 integrates exactly (``stiff_axes``; unused by rk4);
-    features: the plant options compiled in (runtime.physics; part of the key when on)."""
+    features: the plant options compiled in (runtime.physics; part of the key when on);
+    joint_torque: each joint's torque limit, compiled in like the [actuators] constants
+    (Model.joint_torque_limits; part of the key when a joint's differs from
+    max_joint_torque)."""
     check_gains_fit(opts.gains, S)
     stiff = tuple(stiff) if method == "etd4" else ()
+    joint_torque = joint_torque_limits(actuators, joint_torque)
     key = (S.digest, plant, opts.key(), substeps, repr(actuators), method, stiff)
     if features.any:
         key += (repr(features),)
+    if joint_torque is not None:
+        key += (("joint_torque", joint_torque),)
     if key not in _CACHE:
-        f = closed_loop_function(S, plant, opts, actuators, features)
+        f = closed_loop_function(S, plant, opts, actuators, features, joint_torque)
         tag = hashlib.sha256(repr(key).encode()).hexdigest()[:10]
         step = step_function(S, f, plant, opts, substeps, method, stiff, f"qrm_cl_step_{tag}", features)
         xx, rr, dd, pp, pc = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate(f.name_in()))

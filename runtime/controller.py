@@ -19,7 +19,8 @@ Pieces (paper equation numbers):
   * vehicle map      u_t = <u_ct, R0 e3>,  [u_Phi; u_Theta] = tau_S - N^T (u_t R0 e3)  (tau_bar, §II-D)
                      tau_b = T(Phi)^-T u_Phi,  rotor speeds from Remark 2's mixer.
   * limits           ``saturation``: rotor speeds clipped to [0, max_rotor_speed], joint
-                     torques to +-max_joint_torque, thrust/torque recomputed from the clipped
+                     torques to +- each joint's torque limit (its [arm.joints.limits] effort,
+                     else max_joint_torque), thrust/torque recomputed from the clipped
                      rotors, the observer fed the applied force; the desired attitude uses
                      max(<u_ct, e3>, 0.1 m g).  Logged as ``limits`` (LIMIT_FIELDS).
   * PD baseline      ``law="pd"``: the same locked PD (no observer) and attitude generation,
@@ -67,8 +68,8 @@ LAWS = _OPTIONS["law"]
 # Below this fraction of m g the vertical component is floored for the attitude only
 # (docs/robustness.md, "Limits and state checks"); the paper's missions never reach it.
 MIN_VERTICAL_FRACTION = 0.1
-# The log field "limits" (3): rotors outside [0, max_rotor_speed], joints over
-# max_joint_torque, vertical floor active (0/1).  Counted whether or not saturation is on.
+# The log field "limits" (3): rotors outside [0, max_rotor_speed], joints over their
+# torque limit, vertical floor active (0/1).  Counted whether or not saturation is on.
 LIMIT_FIELDS = ("rotors_saturated", "joints_saturated", "vertical_floor")
 
 # Table I's gains.  The shape gains are per shape coordinate [roll, pitch, yaw, joints].
@@ -472,8 +473,18 @@ def _roll_pitch_derivatives():
     return ca.Function("roll_pitch_derivatives", [v, v1, v2, floor], [h, h1, h2])
 
 
+def joint_torque_limits(actuators, joint_torque=None) -> tuple | None:
+    """The per-joint torque limits a loop is built with, or None where every joint has the
+    [actuators] max_joint_torque: such a loop keeps the scalar bound (the same graph, hence
+    the same compiled library and cache key, as before joints had their own efforts)."""
+    if joint_torque is None or actuators is None:
+        return None
+    tmax = tuple(float(t) for t in joint_torque)
+    return None if all(t == actuators.max_joint_torque for t in tmax) else tmax
+
+
 def control_law(S: System, q, qd, z, ref, p, opts: ControllerOptions, actuators=None,
-                rotor_command: bool = False) -> dict:
+                rotor_command: bool = False, joint_torque=None) -> dict:
     """The whole controller as SX expressions of the measured state.
 
     q, qd: generalized coordinates and velocities (nq); z: observer state (3);
@@ -488,6 +499,8 @@ def control_law(S: System, q, qd, z, ref, p, opts: ControllerOptions, actuators=
     rotor_command: the rotors are the plant's (runtime.physics): the rotor-speed command
     is clipped to [0, max_rotor_speed] whatever opts.saturation says (the joints only with
     it), and the observer is fed the commanded, clipped locked force.
+    joint_torque: one torque limit per joint (formats Model.joint_torque_limits); None:
+    actuators.max_joint_torque on every joint.
     """
     F = S.functions
     nr = 1 + S.n_joints
@@ -523,7 +536,7 @@ def control_law(S: System, q, qd, z, ref, p, opts: ControllerOptions, actuators=
         tau_S, y1d_ddot = _shape_law(S, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, opts,
                                      lambda yaw2: hfun(ca.vertcat(u_ct, yaw), ca.vertcat(u1, yaw1),
                                                        ca.vertcat(u2, yaw2), floor)[2], sd)
-    V = _vehicle(S, L, tau_S, N, phi, p, opts, actuators, rotor_command)
+    V = _vehicle(S, L, tau_S, N, phi, p, opts, actuators, rotor_command, joint_torque)
     limits = ca.vertcat(V.pop("rotors_saturated"), V.pop("joints_saturated"), u_ct[2] < floor)
     return dict(V, u_ct=u_ct, tau_hat=L["tau_hat"], tau_S=tau_S,
                 zeta_ref=y1d, zeta_ref_dot=y1d_dot, zeta_ref_ddot=y1d_ddot,
@@ -550,12 +563,14 @@ def _shape_law(S: System, zeta, zeta_dot, e_y1, e_y1dot, S_s, y1d_dot, N, L, p, 
     return tau_S0 + M_S @ y1d_ddot, y1d_ddot
 
 
-def _vehicle(S: System, L, tau_S, N, phi, p, opts, actuators, rotor_command: bool = False) -> dict:
+def _vehicle(S: System, L, tau_S, N, phi, p, opts, actuators, rotor_command: bool = False,
+             joint_torque=None) -> dict:
     """Commanded thrust along R0 e3 and shape inputs -> what the vehicle applies (tau_bar,
     §II-D; Remark 2's mixer).  With opts.saturation the rotor speeds are clipped to
-    [0, max_rotor_speed] and the joint torques to +-max_joint_torque; the applied thrust
-    and body torque are recomputed from the clipped rotor speeds, and the observer is
-    fed the applied locked force.  The limit counters are computed either way.
+    [0, max_rotor_speed] and each joint torque to +- its limit (joint_torque, else
+    max_joint_torque); the applied thrust and body torque are recomputed from the
+    clipped rotor speeds, and the observer is fed the applied locked force.  The limit
+    counters are computed either way.
     rotor_command: the rotor speeds are clipped (rotor dynamics in the plant), the joint
     torques only with opts.saturation."""
     u_t, r3 = L["u_t"], L["r3"]
@@ -572,7 +587,9 @@ def _vehicle(S: System, L, tau_S, N, phi, p, opts, actuators, rotor_command: boo
                     rotors_saturated=0, joints_saturated=0)
     A = mixer_matrix(actuators.thrust_coefficient, actuators.drag_coefficient, actuators.rotor_arm)
     w2 = ca.DM(np.linalg.inv(A)) @ ca.vertcat(u_t, tau_b)
-    w2max, tmax = actuators.max_rotor_speed ** 2, actuators.max_joint_torque
+    w2max = actuators.max_rotor_speed ** 2
+    per_joint = joint_torque_limits(actuators, joint_torque)
+    tmax = actuators.max_joint_torque if per_joint is None else ca.DM(per_joint)
     rotors = ca.sum1((w2 > w2max) + (w2 < 0))
     joints = ca.sum1(ca.fabs(u_theta) > tmax)
     if not (opts.saturation or rotor_command):

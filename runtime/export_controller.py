@@ -49,15 +49,16 @@ class ExportError(ValueError):
     """The exported code would not be freestanding (a libm call beyond the allowed set)."""
 
 
-def law_function(S, opts, actuators, name: str = "qrm_ctrl_law") -> ca.Function:
+def law_function(S, opts, actuators, name: str = "qrm_ctrl_law", joint_torque=None) -> ca.Function:
     """(q, qd, z, dref, p, gains) -> OUTPUTS: the law with the gains as a run-time input
     (runtime.controller.GAIN_ORDER; the mission's choices -- observer, yaw, attitude
-    derivatives, law, saturation -- are compiled in)."""
+    derivatives, law, saturation -- are compiled in, and so are the actuator limits:
+    joint_torque, each joint's torque limit, None: actuators.max_joint_torque)."""
     nd = COM_COLUMNS + 3 * cl.n_refs(S)
     q, qd = ca.SX.sym("q", S.nq), ca.SX.sym("qd", S.nq)
     z, dref, p = ca.SX.sym("z", 3), ca.SX.sym("dref", cl.derived_width(S)), ca.SX.sym("p", S.n_params)
     G, Gv = symbolic_gains(S.ns)
-    c = control_law(S, q, qd, z, dref[0:nd], p, replace(opts, gains=G), actuators)
+    c = control_law(S, q, qd, z, dref[0:nd], p, replace(opts, gains=G), actuators, joint_torque=joint_torque)
     c.setdefault("rotor_speed_sq", ca.SX.zeros(4))
     outs = ca.cse([ca.densify(ca.vertcat(c[k])) for k in OUTPUTS])
     return ca.Function(name, [q, qd, z, dref, p, Gv], outs, ["q", "qd", "z", "dref", "p", "gains"], list(OUTPUTS))
@@ -152,7 +153,7 @@ def export(out: Path, mission: str = "point-stabilization", model=None, float32:
     S, m, pc = P.system, P.mission, P.pc
     real = "float" if float32 else "double"
     alg = cl.reference_row_function(S, "qrm_ctrl_alg1")
-    law = law_function(S, m.controller, P.pmodel.actuators)
+    law = law_function(S, m.controller, P.pmodel.actuators, joint_torque=P.pmodel.joint_torque_limits)
     api = [S.directory / "c" / f for f in API_FILES]
     for f in api:
         if not f.is_file():

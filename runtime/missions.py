@@ -136,6 +136,42 @@ def check_finite(name, values, t, columns) -> None:
         raise MissionError(f"{name}[{columns[j]}] = {float(values[k, j])!r} at t = {t[k]:.6g} s: must be finite")
 
 
+def reference_range(coefficients, duration: float) -> tuple[tuple[float, float], tuple[float, float]]:
+    """((t, lowest), (t, highest)) of a shape reference polynomial (lowest order first) over
+    the run, t in [0, duration]: the ends and the stationary points between them."""
+    P = np.polynomial.polynomial
+    c = P.polytrim(np.asarray(coefficients, dtype=float))
+    t = [0.0, float(duration)]
+    if c.size > 2:
+        # Every root's real part, clipped into the run: a value at any of these times is
+        # one the reference takes, so a rounded root can only refine, never overstate.
+        t += [min(max(float(r.real), 0.0), float(duration)) for r in P.polyroots(P.polyder(c))]
+    t = np.array(t)
+    v = P.polyval(t, c)
+    lo, hi = int(np.argmin(v)), int(np.argmax(v))
+    return (float(t[lo]), float(v[lo])), (float(t[hi]), float(v[hi]))
+
+
+def check_joint_limits(m: Mission, model: MF.Model, initial: str = "initial", reference: str = "reference",
+                       error=MissionError) -> None:
+    """A run starts and commands every joint inside its position limits (the model's
+    [arm.joints.limits] lower, upper): the initial angle and the reference polynomial over
+    [0, duration].  One line ``<field>.<joint> = <value>: <rule>`` as error (MissionError);
+    initial, reference: how the entry point names those fields."""
+    for i, (name, rng) in enumerate(zip(model.joint_names, model.joint_position_limits)):
+        if rng is None:
+            continue
+        allowed = f"must stay within {name}'s limits [{rng[0]!r}, {rng[1]!r}] rad (the model's [arm.joints.limits])"
+        q0 = float(m.joints0[i])
+        if not rng[0] <= q0 <= rng[1]:
+            raise error(f"{initial}.joints.{name} = {q0!r}: {allowed}")
+        coefficients = m.shape_poly[1 + i]            # yaw first, then the joints
+        for t, v in reference_range(coefficients, m.duration):
+            if not rng[0] <= v <= rng[1]:
+                raise error(f"{reference}.{name} = {V.show(list(coefficients))}: the reference reaches "
+                            f"{v:.6g} rad at t = {t:.6g} s; {allowed}")
+
+
 
 # The shared checks (derive/validation.py) raising MissionError, worded as missions
 # always were: an absent key shows None, a number breaks one "finite number" rule.

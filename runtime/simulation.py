@@ -322,6 +322,37 @@ def compute_metrics(a: dict, mission: Mission, actuators, S: System | None = Non
     }
 
 
+def joint_limit_metrics(a: dict, model: model_file.Model) -> dict:
+    """The joints' limits in force and whether the run kept them (the model's
+    [arm.joints.limits]): each joint's torque limit; for each joint with a position range
+    or a speed limit, how far beyond it the run went (0.0: never); and one line per joint
+    and kind for the first time it did (``joint_limit_violations``, empty: none)."""
+    t, q, qd = a["t"], a["q"][:, 6:], a["qd"][:, 6:]
+    position, velocity, lines = {}, {}, []
+    for i, name in enumerate(model.joint_names):
+        rng, vmax = model.joint_position_limits[i], model.joint_velocity_limits[i]
+        if rng is not None:
+            what = f"{name} left its position limits [{rng[0]!r}, {rng[1]!r}] rad"
+            position[name] = _beyond(t, q[:, i], np.maximum(q[:, i] - rng[1], rng[0] - q[:, i]), what, "rad", lines)
+        if vmax is not None:
+            what = f"{name} exceeded its velocity limit {vmax!r} rad/s"
+            velocity[name] = _beyond(t, qd[:, i], np.abs(qd[:, i]) - vmax, what, "rad/s", lines)
+    return {"joint_torque_limits": dict(zip(model.joint_names, model.joint_torque_limits)),
+            "joint_position_excess": position, "joint_velocity_excess": velocity,
+            "joint_limit_violations": lines}
+
+
+def _beyond(t, value, excess, what: str, unit: str, lines: list) -> float:
+    """The largest excess over the run (0.0: none); the first sample beyond it, if any,
+    is described on a line appended to lines."""
+    out = np.flatnonzero(excess > 0)
+    if out.size == 0:
+        return 0.0
+    k, worst = out[0], float(excess.max())
+    lines.append(f"{what}: {float(value[k]):.6g} {unit} at t = {t[k]:.4f} s (at most {worst:.3g} {unit} beyond)")
+    return worst
+
+
 RK4_LIMIT = 2.785   # classical RK4 is stable on the negative real axis for h |lambda| < 2.785
 
 
@@ -350,7 +381,7 @@ FIELDS = {"name": "mission name", "duration": "duration", "dt": "dt", "method": 
           "plant": "plant", "substeps": "integrator.substeps", "initial": "initial",
           "controller": "controller", "disturbance": "disturbance", "params": "params",
           "controller_params": "controller_params", "model": "model", "noise": "noise",
-          "plant_options": "plant_options"}
+          "plant_options": "plant_options", "reference": "reference"}
 
 
 def run_bytes(S: System, m: Mission, signals: bool, steps: int | None = None) -> int:
@@ -362,7 +393,7 @@ def run_bytes(S: System, m: Mission, signals: bool, steps: int | None = None) ->
 
 
 def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals: bool = False,
-              workers: int = 1) -> Mission:
+              workers: int = 1, model: model_file.Model | None = None) -> Mission:
     """The one check of what a run is asked to do, whatever built it: every entry point
     calls it (simulate, hence runtime.simulate and each sweep run; the CLI before it
     creates --out; a sweep spec when it is parsed), so each refuses the same things with
@@ -377,6 +408,9 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
                     in half the available memory, and <= limits.MAX_STEPS)
       initial       finite com, attitude, joints of the model's sizes; |pitch| modulo 2 pi
                     <= 80 deg (the Euler singularity)
+      joint limits  each joint's initial angle and reference over [0, duration] inside its
+                    position limits (missions.check_joint_limits; ``model``, the plant's
+                    Model, default S's model file)
       controller    every gain positive and finite, one per shape coordinate
       disturbance   a finite 3-vector or a callable
     One line `<field> = <value>: <rule>` as ``error`` (MissionError; SweepError for a
@@ -433,6 +467,8 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
         bad("plant", m.plant, "must be \"coupled\" with a [payload] (the payload's terms are added to M q'' + h)")
     if po.features.any:                  # rk4 must resolve the rotor lag (runtime.physics)
         physics.check_step(po, m.method, m.dt / m.substeps, error, f.get("rotors", "rotors.time_constant"))
+    missions_mod.check_joint_limits(m, _load_model(S.model_file) if model is None else model,
+                                    f["initial"], f["reference"], error)
     return m
 
 
@@ -488,8 +524,10 @@ def prepare(mission, *, duration=None, dt=None, params=None, controller_params=N
         m = replace(m, controller=replace(m.controller, observer=bool(observer)))
     if plant_options is not None:
         m = replace(m, plant_options=plant_options)
-    check_run(m, S, fields=names, signals=noise is not None or callable(m.disturbance), workers=workers)
     pp, pdict, pmodel = resolve_params(params, S, f["params"])
+    # the plant's model: its joints' limits are the ones the run is checked against
+    check_run(m, S, fields=names, signals=noise is not None or callable(m.disturbance), workers=workers,
+              model=pmodel)
     pc, pcdict, _ = ((pp, pdict, pmodel) if controller_params is None
                      else resolve_params(controller_params, S, f["controller_params"]))
     m = replace(m, controller=resolve_gains(m.controller, S, pc))
@@ -574,7 +612,7 @@ def simulate(mission: str | Path | Mission, *, duration: float | None = None, dt
     ref0 = reference_rows(reference, 1, 0.0)[0]
     x = initial_state(m, ref0, pp, pc, S)
     with activity(f"{m.name}: building the closed loop (compiled once per model and options)", progress):
-        loop = closed_loop_for(m, S, pc, pmodel.actuators)
+        loop = closed_loop_for(m, S, pc, pmodel.actuators, pmodel.joint_torque_limits)
     n = int(round(m.duration / m.dt))
     rows = loop.rows_per_step
     dref, _ = derived_rows(loop, reference, tgrid.size, m.dt / rows, pc)
@@ -613,7 +651,7 @@ def simulate(mission: str | Path | Mission, *, duration: float | None = None, dt
     a["eta0"] = a["q"][:, 0:3]
     a["rotor_speed"] = np.sqrt(np.maximum(a["rotor_speed_sq"], 0.0))
     wall = time.perf_counter() - wall0
-    metrics = compute_metrics(a, m, pmodel.actuators, S) if len(log) > 1 else {}
+    metrics = compute_metrics(a, m, pmodel.actuators, S) | joint_limit_metrics(a, pmodel) if len(log) > 1 else {}
     metrics.update(status=status, wall_time_s=wall, steps=int(len(log)), dt=m.dt, substeps=m.substeps,
                    plant=m.plant, integrator=m.method, yaw=m.controller.yaw,
                    attitude_derivatives=m.controller.attitude_derivatives,
@@ -637,12 +675,14 @@ def simulate(mission: str | Path | Mission, *, duration: float | None = None, dt
                   layout=S.layout)
 
 
-def closed_loop_for(m: Mission, S: System, pc, actuators) -> cl.ClosedLoop:
+def closed_loop_for(m: Mission, S: System, pc, actuators, joint_torque=None) -> cl.ClosedLoop:
     """The compiled closed loop of a mission; etd4's stiff axes from the controller's
-    nominal model (so that a plant mismatch does not change the compiled step)."""
+    nominal model (so that a plant mismatch does not change the compiled step);
+    joint_torque: the plant's per-joint torque limits (Model.joint_torque_limits)."""
     opts = resolve_gains(m.controller, S, pc)
     stiff = cl.stiff_axes(S, pc, opts, m.dt / m.substeps) if m.method == "etd4" else ()
-    return cl.build(S, m.plant, opts, m.substeps, actuators, m.method, stiff, m.plant_options.features)
+    return cl.build(S, m.plant, opts, m.substeps, actuators, m.method, stiff, m.plant_options.features,
+                    joint_torque)
 
 
 def _initial_rotor_speeds(loop, m: Mission, x, dref0, dist, pp, pc, actuators) -> np.ndarray:

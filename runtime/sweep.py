@@ -289,7 +289,7 @@ def check_runs(spec: Spec, mission=None, workers: int = 1) -> None:
     fields = {k: f"{src}: {k}" if getattr(spec, k) is not None else f"{src}: {k} (the mission's {where})"
               for k, where in (("duration", "duration"), ("dt", "integrator.dt"), ("method", "integrator.method"))}
     fields |= {"name": f"{src}: mission {spec.mission!r}: name", "initial": f"{src}: mission initial",
-               "controller": f"{src}: mission controller"}
+               "controller": f"{src}: mission controller", "reference": f"{src}: mission reference"}
     m = replace(mission, duration=spec.duration or mission.duration, dt=spec.dt or mission.dt,
                 method=spec.method or mission.method)
     try:
@@ -593,7 +593,7 @@ def warm(spec: Spec) -> None:
             for c in spec.controllers:
                 m = replace(mission, controller=controller_options(c, mission.controller, sat),
                             method=spec.method or mission.method, dt=spec.dt or mission.dt, plant_options=po)
-                closed_loop_for(m, S, pc, model.actuators)
+                closed_loop_for(m, S, pc, model.actuators, model.joint_torque_limits)
 
         _WARM.add(key)
 

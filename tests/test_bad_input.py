@@ -141,6 +141,11 @@ CLI_CASES = [
     ("params-nan-gravity", lambda tp: ["simulate", "point-stabilization", "--out", str(tp / "o"), "--params",
                                        _write(tp, "m.toml", MODEL_TEXT.replace("gravity = 9.81", "gravity = nan"))],
      ["gravity", "nan"]),
+    ("params-joint-limits-exclude-the-reference", lambda tp: [
+        "simulate", "point-stabilization", "--out", str(tp / "o"), "--params",
+        _write(tp, "m.toml", MODEL_TEXT.replace("axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 1.0]\n"
+                                                "[arm.joints.limits]\nlower = -1.0\nupper = 1.0", 1))],
+     ["reference.theta1 = [0.0, 1.0]", "reaches 20 rad", "theta1's limits [-1.0, 1.0] rad"]),
     ("mission-file-negative-duration", lambda tp: ["simulate", _write(tp, "x.toml", (
         missions.MISSION_DIR / "point-stabilization.toml").read_text().replace("duration = 20.0", "duration = -20.0")),
         "--out", str(tp / "o")], ["duration", "-20.0"]),

@@ -57,6 +57,68 @@ def test_joint_torque_limit_clips_and_logs():
     assert r["limits"][:, 1].max() >= 1
 
 
+def limited(model=None, **per_joint):
+    """The model (default: the paper's) with [arm.joints.limits] on the joints named."""
+    model = model or model_file.load()
+    return dataclasses.replace(model, joints=tuple(
+        dataclasses.replace(j, limits=model_file.JointLimits(**per_joint[j.name])) if j.name in per_joint else j
+        for j in model.joints))
+
+
+def test_each_joint_is_clipped_at_its_own_effort():
+    """theta2's effort 0.05 N m clips theta2 there; theta1, without an effort, is clipped at
+    [actuators] max_joint_torque (2 N m here; it asks for 4.3 N m unclipped)."""
+    act = dataclasses.replace(model_file.load(), actuators=dataclasses.replace(ACT, max_joint_torque=2.0))
+    r = simulate(_with(PS, saturation=True), duration=0.3, params=limited(act, theta2={"effort": 0.05}))
+    peak = np.abs(r["tau"][:, 6:8]).max(axis=0)
+    assert peak[0] == pytest.approx(2.0, rel=1e-12) and peak[1] == pytest.approx(0.05, rel=1e-12)
+    assert r["limits"][:, 1].max() == 2                     # both joints at their limits at once, counted
+    assert r.metrics["joint_torque_limits"] == {"theta1": 2.0, "theta2": 0.05}
+
+
+def test_joint_limit_metrics_flag_a_run_that_leaves_them_and_not_one_that_keeps_them():
+    """Mission 1's first 0.3 s: theta1 peaks at 0.72 rad/s, theta2 stays within 6e-4 rad."""
+    bad = simulate(PS, duration=0.3, params=limited(theta1={"velocity": 0.5}, theta2={"lower": -1e-4, "upper": 1e-4}))
+    m, t = bad.metrics, bad["t"]
+    speed, theta2 = np.abs(bad["qd"][:, 6]), bad["q"][:, 7]
+    assert m["joint_velocity_excess"] == {"theta1": pytest.approx(speed.max() - 0.5)}
+    assert m["joint_position_excess"] == {"theta2": pytest.approx(np.abs(theta2).max() - 1e-4)}
+    first_fast, first_out = t[np.argmax(speed > 0.5)], t[np.argmax(np.abs(theta2) > 1e-4)]
+    assert [line.split(":")[0] for line in m["joint_limit_violations"]] == \
+        ["theta1 exceeded its velocity limit 0.5 rad/s", "theta2 left its position limits [-0.0001, 0.0001] rad"]
+    assert f"at t = {first_fast:.4f} s" in m["joint_limit_violations"][0]
+    assert f"at t = {first_out:.4f} s" in m["joint_limit_violations"][1]
+    kept = simulate(PS, duration=0.3, params=limited(theta1={"velocity": 1.0, "lower": -0.5, "upper": 1.5},
+                                                      theta2={"lower": -0.01, "upper": 0.01}))
+    assert kept.metrics["joint_limit_violations"] == []
+    assert kept.metrics["joint_position_excess"] == {"theta1": 0.0, "theta2": 0.0}
+    assert kept.metrics["joint_velocity_excess"] == {"theta1": 0.0}
+    assert np.array_equal(kept["q"], bad["q"])               # limits only observe: the same run
+
+
+@pytest.mark.parametrize("limits, duration, needles", [
+    ({"lower": -1.0, "upper": 1.0}, None, ["reference.theta1 = [0.0, 1.0]", "reaches 20 rad at t = 20 s",
+                                           "[-1.0, 1.0] rad"]),
+    ({"lower": 0.0, "upper": 0.5}, 0.1, ["initial.joints.theta1 = 0.7853981633974483", "[0.0, 0.5] rad"]),
+])
+def test_a_mission_outside_a_joints_position_limits_is_refused(limits, duration, needles):
+    with pytest.raises(missions.MissionError) as e:
+        simulate(PS, duration=duration, params=limited(theta1=limits))
+    msg = str(e.value)
+    assert "\n" not in msg and all(n in msg for n in needles), msg
+
+
+def test_the_reference_is_checked_between_its_ends():
+    """theta2 = 2 t - t^2 starts and ends (t = 2 s) at 0 but peaks at 1 rad at t = 1 s."""
+    m = dataclasses.replace(PS, shape_poly=(*PS.shape_poly[:2], (0.0, 2.0, -1.0)))
+    assert missions.reference_range(m.shape_poly[2], 2.0) == ((0.0, 0.0), (1.0, 1.0))
+    with pytest.raises(missions.MissionError, match=r"^reference\.theta2 = \[0\.0, 2\.0, -1\.0\]: the reference "
+                       r"reaches 1 rad at t = 1 s; must stay within theta2's limits \[-0\.5, 0\.9\] rad"):
+        simulate(m, duration=2.0, params=limited(theta2={"lower": -0.5, "upper": 0.9}))
+    r = simulate(PS, duration=0.05, params=limited(theta1={"lower": -1.0, "upper": 1.0}))   # w t <= 0.05 rad
+    assert r.metrics["status"] == "completed"
+
+
 def test_vertical_floor_keeps_the_desired_attitude_defined():
     """<u_ct, e3> <= 0 (paper's atan formulas undefined): without the floor atan2 asks for
     a flip through pitch 90 deg; with it the thrust axis stays up."""
