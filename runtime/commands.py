@@ -211,6 +211,8 @@ def _simulate(a) -> int:
           f"rotor limits exceeded {np.count_nonzero(lim[:, 0]) * m['dt']:.3f} s, "
           f"joint limits {np.count_nonzero(lim[:, 1]) * m['dt']:.3f} s"
           f"{' (saturated)' if mission.controller.saturation else ' (not applied: saturation = false)'}")
+    for line in m.get("joint_limit_violations", ()):
+        print(f"  joint limits: {line}")
     for pth in paths:
         print(f"  wrote {pth}")
     if m["status"] != "completed":
@@ -320,11 +322,25 @@ def model_summary(mdl) -> list[str]:
     for j in mdl.joints:
         carried = f"link {j.link.mass:g} kg, CoM {list(j.link.com)} m" if j.link else "massless frame"
         out.append(f"    {j.name:<12} axis {list(j.axis)}, origin {list(j.origin)} m, {carried}")
+        if j.limits is not None:
+            out.append(f"    {'':<12} limits: {joint_limits_text(j.limits, act.max_joint_torque)}")
     out += [f"  end effector: {list(mdl.end_effector)} m in the last joint's frame",
             f"  parameters ({len(mdl.param_names)}): {', '.join(mdl.param_names)}",
             f"  total mass: {total:g} kg; hover thrust m g = {hover:.4g} N "
             f"({hover / 4:.4g} N per rotor, {w_hover:.4g} rad/s of {act.max_rotor_speed:g} max)"]
     return out
+
+
+def joint_limits_text(lim, default_torque: float) -> str:
+    """A joint's [arm.joints.limits] on one line; without an effort, the torque limit in force."""
+    parts = []
+    if lim.lower is not None:
+        parts.append(f"position [{lim.lower:g}, {lim.upper:g}] rad")
+    parts.append(f"effort {lim.effort:g} N m" if lim.effort is not None
+                 else f"effort {default_torque:g} N m ([actuators] max_joint_torque)")
+    if lim.velocity is not None:
+        parts.append(f"velocity {lim.velocity:g} rad/s")
+    return ", ".join(parts)
 
 
 def _export_mjcf(a) -> int:

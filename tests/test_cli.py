@@ -92,6 +92,19 @@ def test_model_summary_has_bodies_joints_parameters_mass_and_hover_thrust(name, 
     assert f"total mass: {total:g} kg; hover thrust m g = {total * m.gravity:.4g} N" in out
 
 
+def test_model_summary_prints_each_joints_limits(tmp_path, capsys):
+    text = (data_dir("models") / "paper.toml").read_text()
+    path = tmp_path / "limited.toml"
+    path.write_text(text.replace("axis = [0.0, 1.0, 0.0]", "axis = [0.0, 1.0, 0.0]\n[arm.joints.limits]\n"
+                                 "lower = -1.5708\nupper = 2.3562\nvelocity = 3.15", 1))
+    assert main(["model", str(path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.lstrip().startswith("theta2 "))
+    assert lines[i + 1].split() == ["limits:", "position", "[-1.5708,", "2.3562]", "rad,", "effort", "10", "N",
+                                    "m", "([actuators]", "max_joint_torque),", "velocity", "3.15", "rad/s"]
+    assert sum("limits:" in ln for ln in lines) == 1     # theta1 has none: no line for it
+
+
 def test_model_of_a_bad_file_is_one_line_status_2(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text((data_dir("models") / "paper.toml").read_text().replace("mass = 5.0", "mass = -5.0"))

@@ -7,6 +7,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from qrm_toolchain.formats import model_file
 from qrm_toolchain.runtime import closed_loop as cl
 from qrm_toolchain.runtime import missions
 from qrm_toolchain.runtime.__main__ import main
@@ -202,6 +203,22 @@ def test_cli_writes_files_with_keys(tmp_path, capsys):
     (tmp_path / "figures" / pngs[0]).unlink()
     assert main(["figures", str(tmp_path)]) == 0
     assert (tmp_path / "figures" / pngs[0]).exists()
+
+
+def test_cli_reports_a_joint_over_its_velocity_limit(tmp_path, capsys):
+    """--params with [arm.joints.limits]: theta1 (0.72 rad/s in the first 0.3 s) over 0.5 rad/s
+    is a line of the summary and a metric; the run still completes (the limit is observed)."""
+    model = tmp_path / "limited.toml"
+    model.write_text(model_file.DEFAULT_MODEL.read_text().replace(
+        "axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 1.0]\n[arm.joints.limits]\nvelocity = 0.5", 1))
+    out = tmp_path / "out"
+    assert main(["simulate", "point-stabilization", "--out", str(out), "--duration", "0.3", "--no-figures",
+                 "--params", str(model)]) == 0
+    printed = [ln for ln in capsys.readouterr().out.splitlines() if "joint limits:" in ln]
+    assert len(printed) == 1 and "theta1 exceeded its velocity limit 0.5 rad/s" in printed[0]
+    m = json.loads((out / "point-stabilization.json").read_text())
+    assert m["joint_limit_violations"] == [printed[0].split("joint limits: ", 1)[1]]
+    assert m["joint_velocity_excess"]["theta1"] > 0.1 and m["joint_torque_limits"] == {"theta1": 10.0, "theta2": 10.0}
 
 
 @pytest.mark.parametrize("argv, needles", [
