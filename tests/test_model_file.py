@@ -15,7 +15,9 @@ from qrm_toolchain.formats.model_file import (
     DEFAULT_MODEL,
     MAX_JOINTS,
     PARAM_NAMES,
+    JointLimits,
     ModelFileError,
+    check_model,
     load,
     param_names,
     parse,
@@ -155,6 +157,15 @@ def drop_links(d):
         j.pop("link", None)
 
 
+J0, J0L = "arm.joints.0", "arm.joints[0].limits"
+
+
+def limits_text(body: str) -> str:
+    """paper.toml's text with a [arm.joints.limits] table on the first joint (for nan, inf)."""
+    return text("[[arm.joints]]\nname = \"theta2\"",
+                f"[arm.joints.limits]\n{body}\n\n[[arm.joints]]\nname = \"theta2\"")
+
+
 # (id, mutation, field named, value named, the rule's words)
 FORMAT_CASES = [
     ("seven-joints", extra_joints(5), "arm.joints", "'7 joints'", "1 to 6 joints"),
@@ -192,9 +203,34 @@ FORMAT_CASES = [
     ("duplicate-names-three", on_three(edit("arm.joints.2.name", "theta1")), "arm.joints",
      "['theta1', 'theta2', 'theta1']", "distinct"),
     ("unknown-joint-key-three", on_three(edit("arm.joints.2.offset", [0.0, 0.0, 0.1])),
-     "arm.joints[2].offset", "[0.0, 0.0, 0.1]", "allowed: axis, link, name, origin"),
+     "arm.joints[2].offset", "[0.0, 0.0, 0.1]", "allowed: axis, limits, link, name, origin"),
     ("zero-mass-second-link", on_three(edit("arm.joints.2.link.mass", 0.0)), "arm.joints[2].link.mass",
      "0.0", "> 0"),
+    # [arm.joints.limits]
+    ("limits-lower-equals-upper", edit(f"{J0}.limits", {"lower": 1.0, "upper": 1.0}), f"{J0L}.lower", "1.0",
+     "must be < upper = 1.0"),
+    ("limits-lower-above-upper", edit(f"{J0}.limits", {"lower": 2.0, "upper": -2.0, "effort": 5.0}),
+     f"{J0L}.lower", "2.0", "must be < upper = -2.0"),
+    ("limits-reversed-third-joint", on_three(edit("arm.joints.2.limits", {"lower": 0.5, "upper": -0.5})),
+     "arm.joints[2].limits.lower", "0.5", "must be < upper"),
+    ("limits-lower-only", edit(f"{J0}.limits", {"lower": -1.0}), f"{J0L}.upper", "<missing>", "required with lower"),
+    ("limits-upper-only", edit(f"{J0}.limits", {"upper": 1.0, "effort": 5.0}), f"{J0L}.lower", "<missing>",
+     "required with upper"),
+    ("limits-zero-effort", edit(f"{J0}.limits", {"effort": 0}), f"{J0L}.effort", "0.0", "must be > 0"),
+    ("limits-negative-velocity", edit(f"{J0}.limits", {"velocity": -3.15}), f"{J0L}.velocity", "-3.15",
+     "must be > 0"),
+    ("limits-huge-effort", edit(f"{J0}.limits", {"effort": 1e12}), f"{J0L}.effort", "1000000000000.0", "1e+09"),
+    ("limits-nan-lower", limits_text("lower = nan\nupper = 1.0"), f"{J0L}.lower", "nan", "must be finite"),
+    ("limits-inf-upper", limits_text("lower = -1.0\nupper = inf"), f"{J0L}.upper", "inf", "must be finite"),
+    ("limits-nan-effort", limits_text("effort = nan"), f"{J0L}.effort", "nan", "must be finite"),
+    ("limits-string-effort", edit(f"{J0}.limits", {"effort": "150"}), f"{J0L}.effort", "'150'",
+     "must be a number"),
+    ("limits-bool-lower", edit(f"{J0}.limits", {"lower": True, "upper": 2.0}), f"{J0L}.lower", "True",
+     "must be a number"),
+    ("limits-unknown-key", edit(f"{J0}.limits", {"lower": -1.0, "upper": 1.0, "damping": 0.1}), f"{J0L}.damping",
+     "0.1", "unknown key (allowed: lower, upper, effort, velocity)"),
+    ("limits-empty", edit(f"{J0}.limits", {}), J0L, "{}", "at least one of lower, upper, effort, velocity"),
+    ("limits-not-table", edit(f"{J0}.limits", 150.0), J0L, "150.0", "must be a table"),
 ]
 
 
@@ -318,6 +354,48 @@ def test_parameter_override_round_trip_and_length_scaling():
     assert with_parameters(m, list(m.parameter_vector)) == m
     big = with_parameters(m, {"l": 1.5})
     assert big.end_effector == (0.0, 0.0, -1.5) and big.links[0].com == (0.0, 0.0, -0.75)
+
+
+# ---- joint limits: kept by the runtime, not structure -----------------------------
+
+# The shape `qrm derive from-urdf` writes: the limits table between the axis and the link.
+LIMITED = (TEXT
+           .replace("axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 1.0]\n[arm.joints.limits]\n"
+                    "lower = -6.283185307179586\nupper = 6.283185307179586\neffort = 150.0\nvelocity = 3.15", 1)
+           .replace("axis = [0.0, 1.0, 0.0]", "axis = [0.0, 1.0, 0.0]\n[arm.joints.limits]\nvelocity = 2.5", 1))
+
+
+def test_joint_limits_parse_and_survive_parameter_overrides(tmp_path):
+    path = tmp_path / "limited.toml"
+    path.write_text(LIMITED)
+    m = load(path)
+    assert m.joints[0].limits == JointLimits(lower=-6.283185307179586, upper=6.283185307179586,
+                                             effort=150.0, velocity=3.15)
+    assert m.joints[1].limits == JointLimits(velocity=2.5)
+    assert m.joint_torque_limits == (150.0, 10.0)         # no effort: [actuators] max_joint_torque
+    assert m.joint_position_limits == ((-6.283185307179586, 6.283185307179586), None)
+    assert m.joint_velocity_limits == (3.15, 2.5)
+    assert load().joint_torque_limits == (10.0, 10.0) and load().joint_position_limits == (None, None)
+    for over in ({"m1": 2.0, "l": 1.5}, list(m.parameter_vector)):
+        assert with_parameters(m, over).joints[0].limits == m.joints[0].limits
+        assert with_parameters(m, over).joint_velocity_limits == m.joint_velocity_limits
+    # not structure: the derivation's inputs are the paper's, only the file's bytes differ
+    paper = load()
+    assert m.geometry == paper.geometry and m.parameters == paper.parameters
+    assert m.digest == hashlib.sha256(LIMITED.encode()).hexdigest() != paper.digest
+    assert m != paper and dataclasses.replace(m, joints=paper.joints) == paper
+
+
+def test_joint_limits_built_in_memory_are_checked_like_the_file():
+    m = load()
+    bad = dataclasses.replace(m, joints=(dataclasses.replace(m.joints[0], limits=JointLimits(lower=1.0, upper=-1.0)),
+                                         m.joints[1]))
+    with pytest.raises(ModelFileError) as e:
+        check_model(bad)
+    assert str(e.value) == f"{m.source}: arm.joints[0].limits.lower = 1.0: must be < upper = -1.0"
+    with pytest.raises(ModelFileError, match=r"arm\.joints\[1\]\.limits = \{\}: must give at least one"):
+        check_model(dataclasses.replace(m, joints=(m.joints[0], dataclasses.replace(m.joints[1],
+                                                                                    limits=JointLimits()))))
 
 
 # ---- good general arms -----------------------------------------------------------
