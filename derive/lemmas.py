@@ -27,9 +27,11 @@ from __future__ import annotations
 import functools
 import json
 import os
+import random
 import tempfile
 import time
 from dataclasses import asdict, dataclass
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -333,12 +335,37 @@ def _shape_spec(ns):
             ("tau_hat", (3,), False), ("tau_d", (3,), False))
 
 
-def shape_lyapunov_defect(mdot_factor=QQ(1, 2), ns=5):  # noqa: B008 -- an immutable rational, deliberately
+def _generic_point(spec: tuple, A):
+    """The generic objects of ``spec`` at one random point of GF(p) (A: a FieldAlgebra,
+    whose seed fixes the point): each entry a Jet of degree 1 in the non-angle
+    variables, so the lemma's degree bound covers them.  (const, {name: object})."""
+    rng = random.Random(f"generic-{A.seed}")
+    deg = (0,) * len(A.angles) + (1,)
+    out = {}
+    for name, shape, sym in spec:
+        if shape == ():
+            out[name] = AL.Jet(rng.randrange(AL.PRIME), o=0, deg=deg)
+            continue
+        arr = np.empty(shape, dtype=object)
+        for ij in np.ndindex(*shape):
+            key = tuple(sorted(ij)) if sym else ij
+            arr[ij] = arr[key] if key != ij else AL.Jet(rng.randrange(AL.PRIME), o=0, deg=deg)
+        out[name] = arr
+    return A.const, out
+
+
+def shape_lyapunov_defect(mdot_factor=QQ(1, 2), ns=5, A=None):  # noqa: B008 -- an immutable rational, deliberately
     """V_s' - S^T (N^T tau_tilde - K S) - 1/2 S^T (M' - 2C) S for generic symmetric
     M = M_S, M' = M_S', and generic C = C_S, N, K_s, lam_s, under tau_S of eq.
     (ps_shape_ctrl).  V_s = 1/2 S^T M S, so V_s' = S^T M S' + mdot_factor S^T M' S
-    with mdot_factor = 1/2 (the paper prints 1)."""
-    Rg, o = _generic_ring(_shape_spec(ns))
+    with mdot_factor = 1/2 (the paper prints 1).  A: a FieldAlgebra evaluates the
+    identity at its random point (a degree-4 polynomial: the randomised proof of a long
+    chain, where the exact expansion in 3 (3 + n)^2 generic entries takes seconds);
+    None: exactly, in the polynomial ring."""
+    if A is None:
+        Rg, o = _generic_ring(_shape_spec(ns))
+    else:
+        Rg, o = _generic_point(_shape_spec(ns), A)
     M, Md, C, N, K, lam = o["M"], o["Mdot"], o["C"], o["N"], o["K"], o["lam"]
     e1, e1dot = o["y1"] - o["yd"], o["y2"] - o["yd1"]
     S = e1dot + lam @ e1
@@ -346,9 +373,11 @@ def shape_lyapunov_defect(mdot_factor=QQ(1, 2), ns=5):  # noqa: B008 -- an immut
         - M @ (lam @ e1dot) - K @ S
     # M_S y2' = tau_S - C_S y2 + N^T tau_d  (eq. (eq:shape_ss)), so
     MSdot = tau_S - C @ o["y2"] + N.T @ o["tau_d"] - M @ o["yd2"] + M @ (lam @ e1dot)
-    Vdot = S @ MSdot + Rg(mdot_factor) * (S @ Md @ S)
+    half, factor = (Rg(QQ(1, 2)), Rg(mdot_factor)) if A is None else \
+        (Rg(Fraction(1, 2)), Rg(Fraction(str(QQ(mdot_factor)))))
+    Vdot = S @ MSdot + factor * (S @ Md @ S)
     claim = S @ (N.T @ (o["tau_d"] - o["tau_hat"]) - K @ S)
-    return _col([Vdot - claim - Rg(QQ(1, 2)) * (S @ (Md - 2 * C) @ S)])
+    return _col([Vdot - claim - half * (S @ (Md - 2 * C) @ S)])
 
 
 def _to_field(p, values):
@@ -537,7 +566,8 @@ def theorem1_locked_lyapunov(d):
        "(as skew_MSdot_minus_2CS)")
 def theorem1_shape_lyapunov(d):
     A = d.alg
-    return np.concatenate([shape_lyapunov_defect(ns=A.nq - 3),
+    field = A if A.technique == "randomised" else None
+    return np.concatenate([shape_lyapunov_defect(ns=A.nq - 3, A=field),
                            skew_from_derivation(d.dec.M_S, d.dec.C_S, A).ravel()])
 
 

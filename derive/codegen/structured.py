@@ -581,15 +581,26 @@ def _geometric_rules(Q, o, z, links):
     return rules
 
 
-def d_theta(expr, rule):
-    """d expr / d theta_i by the chain rule through the leaves (rule: leaf -> derivative)."""
-    return sum((sp.diff(expr, L) * dL for L, dL in rule.items() if expr.has(L)), sp.S.Zero)
+def d_theta(expr, rule, partials=None):
+    """d expr / d theta_i by the chain rule through the leaves (rule: leaf -> derivative).
+    ``partials``: a memo of d expr / d leaf, shared by the rules of every joint (a leaf of
+    frame j is in the rules of joints 1..j, and its partial is the same in each)."""
+    memo = {} if partials is None else partials
+    fs = expr.free_symbols
+    out = []
+    for L, dL in rule.items():
+        if L in fs:
+            d = memo.get((expr, L))
+            if d is None:
+                d = memo[(expr, L)] = sp.diff(expr, L)
+            out.append(d * dL)
+    return sum(out, sp.S.Zero)
 
 
 def shape_derivatives(ch, blocks, extra=()):
     """Per zeta coordinate: (dT, d blocks, d extra) -- T depends on Phi only, the
     blocks and ``extra`` (matrices of Theta) on Theta only."""
-    out = []
+    out, partials = [], {}
     for i in range(len(ch.angles)):
         if i < 3:
             dT = ch.dT[i]
@@ -598,8 +609,9 @@ def shape_derivatives(ch, blocks, extra=()):
         else:
             dT = sp.zeros(3, 3)
             rule = ch.rules[i - 3]
-            out.append((dT, [b.applyfunc(lambda e, rule=rule: d_theta(e, rule)) for b in blocks],
-                        [x.applyfunc(lambda e, rule=rule: d_theta(e, rule)) for x in extra]))
+            def d(e, rule=rule):
+                return d_theta(e, rule, partials)
+            out.append((dT, [b.applyfunc(d) for b in blocks], [x.applyfunc(d) for x in extra]))
     return out
 
 
