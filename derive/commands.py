@@ -1,10 +1,11 @@
-"""The derive commands: ``qrm derive check|generate|from-urdf`` (also ``python -m
+"""The derive commands: ``qrm derive check|generate|from-urdf|from-mjcf`` (also ``python -m
 qrm_toolchain.derive``).
 
 check      prove the model's lemmas (derive.lemmas), one line each, write lemmas.json
            (generated/ or --out), exit 1 if any fails.
 generate   render templates/ into generated/ or --out DIR (derive.codegen).
-from-urdf  convert a URDF into a model file (derive.urdf).
+from-urdf  convert a URDF into a model file (derive.urdf, derive.conversion).
+from-mjcf  convert an MJCF into a model file (derive.mjcf, derive.conversion).
 
 Every failure is one line on stderr: exit 2 for bad input (a model file, a URDF), 1 for
 a failure of the run or the system (a lemma, a full disk), 130 on SIGINT.
@@ -17,7 +18,7 @@ import sys
 
 from qrm_toolchain.formats.model_file import ModelFileError
 
-from .urdf import UrdfError  # stdlib and numpy: yourdfpy is imported only to read a URDF
+from .conversion import UrdfError  # stdlib and numpy: yourdfpy and mujoco are imported only to read
 
 PROG = "qrm derive"
 
@@ -44,16 +45,36 @@ def add_commands(sub) -> None:
                    help="exact normal form or the randomised identity test (default: exact up to 2 joints)")
     g.add_argument("--if-stale", action="store_true",
                    help="only rewrite the files that differ from a fresh render")
-    u = sub.add_parser("from-urdf", help="convert a URDF (root link: the quadrotor) into a model file",
-                       description="Read a URDF with yourdfpy and write the equivalent model file "
-                                   "(docs/model-file.md, 'From a URDF').", **common)
-    u.add_argument("urdf", help="the URDF file (its root link is the quadrotor body)")
-    u.add_argument("--end-effector", required=True, metavar="LINK",
-                   help="the link whose frame origin is the end effector")
+    for cmd, kind, reader in (("from-urdf", "URDF", "yourdfpy"), ("from-mjcf", "MJCF", "MuJoCo's loader")):
+        u = sub.add_parser(cmd, help=f"convert a {kind} (root link/body: the quadrotor) into a model file",
+                           description=f"Read a {kind} with {reader} and write the equivalent model file "
+                                       "(docs/model-file.md, 'From a robot description').", **common)
+        _conversion_options(u, kind)
+
+
+def _conversion_options(u, kind) -> None:
+    u.add_argument("description", metavar=f"{kind}_FILE",
+                   help="the arm's description (its root is the quadrotor body unless --base/--base-mass)")
+    u.add_argument("--end-effector", required=True, metavar="LINK[:x,y,z]",
+                   help="the link whose frame origin (or the point x,y,z in its frame, m) is the end effector")
     u.add_argument("--out", required=True, metavar="MODEL.toml", help="model file to write")
-    u.add_argument("--name", default=None, help="model name (default: the URDF robot name)")
+    u.add_argument("--name", default=None, help="model name (default: the description's robot name)")
     u.add_argument("--actuators", default=None, metavar="FILE",
                    help="TOML file whose [actuators] table to copy (default: paper.toml's placeholders)")
+    u.add_argument("--lock", action="append", default=[], metavar="JOINT=VALUE",
+                   help="make a joint fixed at VALUE (rad, m if prismatic; repeatable); joints off the arm "
+                        "are locked at 0 by default")
+    u.add_argument("--base", default=None, metavar="VEHICLE_FILE",
+                   help="the quadrotor as its own description (.urdf, .xml): the arm hangs from its root")
+    u.add_argument("--base-mass", type=float, default=None, metavar="KG",
+                   help="the quadrotor as numbers: its mass (with --base-inertia)")
+    u.add_argument("--base-inertia", default=None, metavar="'IXX IYY IZZ [IXY IXZ IYZ]'",
+                   help="the quadrotor's inertia about its CoM, kg m^2 (with --base-mass)")
+    u.add_argument("--mount", default=None, metavar="'X Y Z [R P Y]'",
+                   help="the arm root's pose on the vehicle's root frame (m, rad; URDF rpy; default 0)")
+    u.add_argument("--snap-angles", type=float, default=None, metavar="TOL",
+                   help="fixed rotations within TOL rad of a multiple of pi/2 about each axis become exact "
+                        "(e.g. 1e-8 for 1.570796325; default: only the doubles' own rounding, 1e-14)")
 
 
 def run(args) -> int:
@@ -83,10 +104,13 @@ def run(args) -> int:
 
 def _run(args) -> int:
     try:
-        if args.cmd == "from-urdf":
-            from .urdf import main as from_urdf
-            return from_urdf(args.urdf, args.end_effector, args.out, name=args.name,
-                             actuators=args.actuators)
+        if args.cmd in ("from-urdf", "from-mjcf"):
+            from .conversion import main as convert
+            from .conversion import read_any
+            return convert(read_any, args.description, args.end_effector, args.out,
+                           name=args.name, actuators=args.actuators,
+                           lock=args.lock, base=args.base, base_mass=args.base_mass,
+                           base_inertia=args.base_inertia, mount=args.mount, snap_angles=args.snap_angles)
         if args.cmd == "check":
             from .lemmas import main as check
             return check(model=args.model, out=args.out, technique=args.technique,
@@ -95,7 +119,7 @@ def _run(args) -> int:
         return generate(model=args.model, out=args.out, if_stale=args.if_stale,
                         progress=not args.no_progress)
     except ModuleNotFoundError as e:
-        if e.name in ("sympy", "jinja2", "yourdfpy"):
+        if e.name in ("sympy", "jinja2", "yourdfpy", "mujoco"):
             print(f"{PROG}: error: {e.name} is not installed: the derivation needs the [derive] extra "
                   "(pip install 'qrm-toolchain[derive]')", file=sys.stderr)
             return 2

@@ -29,7 +29,7 @@ from mujoco_plant import MujocoQRM
 
 from qrm_toolchain.derive.urdf import UrdfError, urdf_to_model_toml
 from qrm_toolchain.derive.urdf import main as urdf_main
-from qrm_toolchain.formats.model_file import parse
+from qrm_toolchain.formats.model_file import MAX_JOINTS, parse
 
 ROOT = Path(__file__).resolve().parent.parent
 LSH_URDF = ROOT / "models" / "urdf" / "lsh330.urdf"
@@ -252,25 +252,22 @@ def _chain(n):
 
 ERRORS = {
     "prismatic": (_minimal(j_type="prismatic"), "arm",
-                  "joint 'j' type 'prismatic': unsupported (allowed: revolute, continuous, fixed)"),
-    "planar": (_minimal(j_type="planar"), "arm", "joint 'j' type 'planar': unsupported"),
+                  "joint 'j' type 'prismatic' on the arm: unsupported (allowed: revolute, continuous, fixed"),
+    "planar": (_minimal(j_type="planar"), "arm", "joint 'j' type 'planar' on the arm: unsupported"),
     "floating inside": (_minimal('<link name="x1">' + _inertial(0.1) + "</link>",
                                  _joint("loose", "floating", "arm", "x1")), "arm",
                         "joint 'loose' type 'floating': unsupported"),
-    "mimic": (_minimal('<link name="b">' + _inertial(0.1) + "</link>",
-                       _joint("k", "revolute", "arm", "b", extra='<mimic joint="j" multiplier="2"/>')), "b",
-              "joint 'k' <mimic joint='j'>: unsupported"),
-    "branch": (_minimal('<link name="side">' + _inertial(0.1) + "</link>",
-                        _joint("side_j", "revolute", "body", "side")), "arm",
-               "joint 'side_j' (revolute, parent link 'body'): not on the path from the root link 'body' "
-               "to the end effector 'arm' (only fixed joints may branch off the chain)"),
-    "branch past the end effector": (_minimal('<link name="b">' + _inertial(0.1) + "</link>",
-                                              _joint("beyond", "continuous", "arm", "b")), "arm",
-                                     "joint 'beyond' (continuous, parent link 'arm'): not on the path"),
+    "mimic on the arm": (_minimal('<link name="b">' + _inertial(0.1) + "</link>",
+                                  _joint("k", "revolute", "arm", "b", extra='<mimic joint="j" multiplier="2"/>')),
+                         "b", "joint 'k' <mimic joint='j'> on the arm: unsupported"),
+    "mimic of an arm joint": (_minimal('<link name="b">' + _inertial(0.1) + "</link>",
+                                       _joint("k", "revolute", "arm", "b", extra='<mimic joint="j"/>')),
+                              "arm", "joint 'k' <mimic joint='j'>: it follows a joint of the arm"),
     "missing end-effector link": (_minimal(), "gripper", "end-effector link 'gripper': no such link"),
     "end effector is the root": (_minimal(), "body", "end-effector link 'body': no revolute joint between"),
-    "seven revolute joints": (_chain(7), "a7", "7 revolute joints from 'body' to 'a7'"),
-    "no massive link": (_minimal(ee_mass=False), "arm", "no link after a revolute joint on the path to 'arm' has mass"),
+    "too many revolute joints": (_chain(MAX_JOINTS + 1), f"a{MAX_JOINTS + 1}",
+                                 f"{MAX_JOINTS + 1} revolute joints from 'body' to 'a{MAX_JOINTS + 1}'"),
+    "no massive link": (_minimal(ee_mass=False), "arm", "no link after a revolute joint on the arm has mass"),
     "massless root": (_minimal(root_mass=False), "arm", "root link 'body' (the quadrotor body): no mass"),
     "unknown link": (_minimal(extra_joints=_joint("f", "fixed", "arm", "ghost")), "arm",
                      "joint 'f' child link 'ghost': no such link"),
@@ -279,6 +276,38 @@ ERRORS = {
                         "body of joint 'j' (links arm): inertia about the CoM"),
     "malformed XML": ("<robot name='r'><link name='body'></robot>", "arm", "not a well-formed URDF"),
 }
+
+# (options, the error's start, a needle): what the conveniences refuse, in one line.
+OPTION_ERRORS = {
+    "lock outside the limits": ({"lock": ["j=3.5"]}, "", "--lock j=3.5: outside the joint's limits [-3.0, 3.0]"),
+    "lock an unknown joint": ({"lock": ["nope=0.1"]}, "", "--lock nope=0.1: no such joint (joints: j)"),
+    "lock not a number": ({"lock": ["j=abc"]}, "--lock", "must be JOINT=VALUE"),
+    "lock twice": ({"lock": ["j=0.1", "j=0.2"]}, "--lock", "is locked twice"),
+    "lock infinite": ({"lock": ["j=inf"]}, "--lock", "must be JOINT=VALUE"),
+    "end effector offset of two numbers": ({"end_effector": "arm:0.1,0.2"}, "--end-effector",
+                                           "must be 3 finite numbers"),
+    "end effector offset nan": ({"end_effector": "arm:0,nan,0"}, "--end-effector", "must be 3 finite numbers"),
+    "snap too wide": ({"snap_angles": 0.5}, "--snap-angles", "must be a tolerance in [0, 0.01] rad"),
+    "mount without a base": ({"mount": "0 0 -0.1"}, "--mount", "needs --base or --base-mass"),
+    "base mass without inertia": ({"base_mass": 2.0}, "--base-mass", "needs --base-inertia"),
+    "base inertia not physical": ({"base_mass": 2.0, "base_inertia": "0.01 0.01 0.05"}, "--base-inertia",
+                                  "triangle inequality"),
+    "mount of five numbers": ({"base_mass": 2.0, "base_inertia": "0.02 0.02 0.03", "mount": "0 0 0 1 2"},
+                              "--mount", "must be 3 or 6 finite numbers"),
+}
+
+
+@pytest.mark.parametrize("case", list(OPTION_ERRORS))
+def test_impossible_option_values_give_one_line_errors(tmp_path, case):
+    options, start, needle = OPTION_ERRORS[case]
+    path = write(tmp_path, _minimal(), "ROBOT.urdf")
+    options = dict(options)
+    ee = options.pop("end_effector", "arm")
+    with pytest.raises(UrdfError) as e:
+        urdf_to_model_toml(path, ee, **options)
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith(start or f"{path}: "), msg
+    assert needle in msg, msg
 
 
 @pytest.mark.parametrize("case", list(ERRORS))
@@ -293,9 +322,9 @@ def test_unsupported_elements_give_one_line_errors(tmp_path, case):
     assert needle in msg, msg
 
 
-def test_six_revolute_joints_are_allowed(tmp_path):
-    _, m = convert(write(tmp_path, _chain(6)), "a6")
-    assert len(m.joints) == 6 and all(j.link is not None for j in m.joints)
+def test_the_most_revolute_joints_are_allowed(tmp_path):
+    _, m = convert(write(tmp_path, _chain(MAX_JOINTS)), f"a{MAX_JOINTS}")
+    assert len(m.joints) == MAX_JOINTS and all(j.link is not None for j in m.joints)
 
 
 def test_names_become_identifiers(tmp_path):
@@ -334,8 +363,8 @@ def test_cli_errors_are_one_line_exit_2(tmp_path):
     out = tmp_path / "model.toml"
     r = _cli(write(tmp_path, ERRORS["prismatic"][0], "ROBOT.urdf"), "--end-effector", "arm", "--out", out)
     assert r.returncode == 2 and r.stdout == ""
-    assert r.stderr == (f"qrm derive: error: {tmp_path / 'ROBOT.urdf'}: joint 'j' type 'prismatic': unsupported "
-                        "(allowed: revolute, continuous, fixed)\n")
+    assert r.stderr == (f"qrm derive: error: {tmp_path / 'ROBOT.urdf'}: joint 'j' type 'prismatic' on the arm: "
+                        "unsupported (allowed: revolute, continuous, fixed; --lock it to make it fixed)\n")
     assert not out.exists()
     r = _cli(tmp_path / "missing.urdf", "--end-effector", "arm", "--out", out)
     assert r.returncode == 2 and r.stderr == f"qrm derive: error: {tmp_path / 'missing.urdf'}: no such file\n"
