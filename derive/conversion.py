@@ -199,11 +199,7 @@ def nearest_cube(R) -> tuple[np.ndarray, float]:
     """The axis-permutation rotation nearest R and the angle between them (rad)."""
     best, angle = None, math.inf
     for P in CUBE:
-        c = (np.trace(P.T @ R) - 1) / 2
-        # The angle from the skew part: accurate for small angles, where acos is not.
-        w = P.T @ R
-        s = 0.5 * math.sqrt((w[2, 1] - w[1, 2]) ** 2 + (w[0, 2] - w[2, 0]) ** 2 + (w[1, 0] - w[0, 1]) ** 2)
-        a = math.atan2(s, c)
+        a = _angle_between(R, P)    # atan2 of the skew and symmetric parts: accurate near 0
         if a < angle:
             best, angle = P, a
     return best, angle
@@ -211,24 +207,65 @@ def nearest_cube(R) -> tuple[np.ndarray, float]:
 
 # --- transforms on the tree --------------------------------------------------------
 
+def _angle_between(R, P) -> float:
+    w = P.T @ R
+    s = 0.5 * math.sqrt((w[2, 1] - w[1, 2]) ** 2 + (w[0, 2] - w[2, 0]) ** 2 + (w[1, 0] - w[0, 1]) ** 2)
+    return math.atan2(s, (np.trace(w) - 1) / 2)
+
+
+def _exact_quarter(a, tol):
+    """a snapped to the nearest multiple of pi/2 if within tol: (its exact cos, sin,
+    distance), else (cos a, sin a, 0)."""
+    k = round(a / (math.pi / 2))
+    d = abs(a - k * math.pi / 2)
+    if d <= tol:
+        return ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0))[k % 4] + (d,)
+    return math.cos(a), math.sin(a), 0.0
+
+
+def snap_rpy(R, tol) -> tuple[np.ndarray, float]:
+    """R = Rz(y) Ry(p) Rx(r) with each of r, p, y within tol of a multiple of pi/2 made
+    exactly that multiple (a rotation with one real tilt, the others rounded quarter
+    turns); (R, 0) when there is nothing to snap or R is near gimbal lock."""
+    if math.hypot(R[0, 0], R[1, 0]) < 1e-3:
+        return R, 0.0
+    r, p, y = math.atan2(R[2, 1], R[2, 2]), math.asin(max(-1.0, min(1.0, -R[2, 0]))), math.atan2(R[1, 0], R[0, 0])
+    (cr, sr, dr), (cp, sp_, dp), (cy, sy, dy) = (_exact_quarter(a, tol) for a in (r, p, y))
+    if max(dr, dp, dy) == 0:
+        return R, 0.0
+    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    Ry = np.array([[cp, 0.0, sp_], [0.0, 1.0, 0.0], [-sp_, 0.0, cp]])
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    out = Rz @ Ry @ Rx
+    return out, _angle_between(R, out)
+
+
 def snap_rotations(tree: Tree, tol: float) -> tuple[Tree, list[str], float]:
     """Every fixed rotation (joint origins, inertial frames) within tol rad of an axis
-    permutation made exactly that permutation.  Returns (tree, what was snapped beyond
-    SNAP_NOISE, the largest angle not snapped that is below SNAP_HINT, else 0)."""
+    permutation made exactly that permutation; else each of its URDF rpy angles within
+    tol of a multiple of pi/2 made exactly that multiple.  Returns (tree, what was
+    snapped beyond SNAP_NOISE, the largest angle not snapped that is below SNAP_HINT)."""
     snapped, unsnapped = [], 0.0
 
     def snap(T, what):
         nonlocal unsnapped
-        P, angle = nearest_cube(T[:3, :3])
+        R = T[:3, :3]
+        P, angle = nearest_cube(R)
+        if angle > tol:
+            P, angle = snap_rpy(R, tol)
+            what += " (its rpy angles)"
+            if angle > 3 * tol:
+                P, angle = R, 0.0
+        if angle > SNAP_NOISE:
+            snapped.append(f"{what} ({angle:.2g} rad)")
+        # What a wider tolerance would still snap: the hint's number.
+        rest = min(nearest_cube(P)[1], snap_rpy(P, SNAP_HINT)[1] or math.inf)
+        if 0 < rest < SNAP_HINT:
+            unsnapped = max(unsnapped, rest)
         if angle == 0:
             return T
-        if angle <= tol:
-            if angle > SNAP_NOISE:
-                snapped.append(f"{what} ({angle:.2g} rad)")
-            T = T.copy()
-            T[:3, :3] = P
-        elif angle < SNAP_HINT:
-            unsnapped = max(unsnapped, angle)
+        T = T.copy()
+        T[:3, :3] = P
         return T
     joints = tuple(dataclasses.replace(j, origin=snap(j.origin, f"joint '{j.name}' <origin>"))
                    for j in tree.joints)

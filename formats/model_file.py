@@ -31,7 +31,8 @@ EULER_NAMES = ("phi_r", "phi_p", "phi_y")
 POSITION_NAMES = ("x", "y", "z")
 # Missions key the vehicle's yaw reference, and metrics the attitude axes, by these.
 VEHICLE_ANGLE_NAMES = ("roll", "pitch", "yaw")
-MAX_JOINTS = 6
+# The Panda has 7; the randomised derivation of 7 joints stays in the stated budget (docs/model-file.md).
+MAX_JOINTS = 7
 # Names reach generated C and Python and file names: a conservative pattern only.
 MODEL_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,63}")
 JOINT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,31}")

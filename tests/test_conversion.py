@@ -201,3 +201,18 @@ def test_random_rotations_and_axes_pass_the_verifier(tmp_path, rpy1, rpy2, a1, a
     if abs(np.dot(m.joints[0].axis, m.joints[1].axis)) > 0.999:
         return                        # parallel axes at a common point: M is singular
     verify.check(m, [lower(k) for k in build_kernels(m)])
+
+
+def test_snapping_rounded_quarter_turns_beside_a_real_tilt(tmp_path):
+    """rpy = (1.5708, 0.4, -3.1416): the rounded quarter and half turns are snapped one by
+    one (the 0.4 rad tilt is kept): the model equals the one with exact pi/2 and pi."""
+    rounded = write(tmp_path, rpy_robot().replace('rpy="0 0.4 0"', 'rpy="1.5708 0.4 -3.1416"'), "r.urdf")
+    exact = write(tmp_path, rpy_robot().replace('rpy="0 0.4 0"', f'rpy="{np.pi / 2!r} 0.4 {-np.pi!r}"'), "e.urdf")
+    text, m = convert(rounded, snap_angles=1e-4)
+    assert "joint 'bracket_mount' <origin> (its rpy angles)" in text
+    _, ref = convert(exact)
+    for a, b in zip(m.joints, ref.joints):
+        assert np.allclose(a.axis, b.axis, rtol=0, atol=1e-15)
+        assert np.allclose(a.origin, b.origin, rtol=0, atol=1e-16)
+    _, plain = convert(rounded)
+    assert not np.allclose(plain.joints[1].axis, ref.joints[1].axis, rtol=0, atol=1e-6)

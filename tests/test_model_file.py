@@ -116,7 +116,7 @@ CASES = [
 ]
 
 
-# ---- the general serial arm: 1-6 joints, origins, any joint may carry a link ----
+# ---- the general serial arm: 1-7 joints, origins, any joint may carry a link ----
 
 THIRD_LINK = {"mass": 0.4, "inertia": DIAG(0.001, 0.001, 0.0005), "com": [0.0, 0.0, -0.1]}
 
@@ -168,7 +168,7 @@ def limits_text(body: str) -> str:
 
 # (id, mutation, field named, value named, the rule's words)
 FORMAT_CASES = [
-    ("seven-joints", extra_joints(5), "arm.joints", "'7 joints'", "1 to 6 joints"),
+    ("eight-joints", extra_joints(6), "arm.joints", "'8 joints'", "1 to 7 joints"),
     ("origin-on-first-joint", edit("arm.joints.0.origin", [0.0, 0.0, 0.1]), "arm.joints[0].origin",
      "[0.0, 0.0, 0.1]", "first joint's origin is [arm] mount"),
     ("origin-on-first-joint-of-three", on_three(edit("arm.joints.0.origin", [0.0, 0.0, 0.0])),
@@ -456,8 +456,8 @@ def test_with_parameters_scales_origins_with_l():
         with_parameters(m, {"m3": 1.0})
 
 
-def test_one_to_six_joints_and_a_link_on_any_joint():
-    assert MAX_JOINTS == 6
+def test_one_to_seven_joints_and_a_link_on_any_joint():
+    assert MAX_JOINTS == 7
     d = base()
     d["arm"]["joints"][0]["link"] = d["arm"]["joints"][1].pop("link")     # link on the first joint only
     with pytest.raises(ModelFileError, match=r"arm\.joints\[1\] = 'theta2': the last joint must carry a link"):

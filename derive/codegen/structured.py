@@ -35,6 +35,8 @@ structured M and M_S, differentiated symbolically (d s_k = c_k, d c_k = -s_k).
 """
 from __future__ import annotations
 
+import functools
+import operator
 from dataclasses import dataclass
 
 import numpy as np
@@ -581,20 +583,47 @@ def _geometric_rules(Q, o, z, links):
     return rules
 
 
+def partial(expr, x, memo):
+    """d expr / d x for a polynomial expression (Add, Mul, integer Pow of symbols and
+    numbers: what the structured forms are), by the rules sympy's diff applies, without
+    its Derivative machinery (assumption queries per node: most of the time of a long
+    chain's generation).  The result is the expression sp.diff gives (the same canonical
+    Add and Mul of the same terms; tests/test_codegen.py compares them)."""
+    key = (expr, x)
+    hit = memo.get(key)
+    if hit is not None:
+        return hit
+    if x not in expr.free_symbols:
+        out = sp.S.Zero
+    elif expr.is_Symbol:
+        out = sp.S.One
+    elif expr.is_Add:
+        out = sp.Add(*[partial(a, x, memo) for a in expr.args])
+    elif expr.is_Mul:
+        # binary products left to right, as Mul._eval_derivative (a number times a sum
+        # distributes there, so the same association gives the same expression)
+        args = list(expr.args)
+        terms = []
+        for i, a in enumerate(args):
+            d = partial(a, x, memo)
+            if d != 0:
+                terms.append(functools.reduce(operator.mul, args[:i] + [d] + args[i + 1:], sp.S.One))
+        out = sp.Add.fromiter(terms)
+    elif expr.is_Pow and expr.exp.is_Integer:
+        out = expr * (partial(expr.base, x, memo) * expr.exp / expr.base)   # as Pow._eval_derivative
+    else:
+        out = sp.diff(expr, x)
+    memo[key] = out
+    return out
+
+
 def d_theta(expr, rule, partials=None):
     """d expr / d theta_i by the chain rule through the leaves (rule: leaf -> derivative).
-    ``partials``: a memo of d expr / d leaf, shared by the rules of every joint (a leaf of
-    frame j is in the rules of joints 1..j, and its partial is the same in each)."""
+    ``partials``: a memo of partial derivatives, shared by the rules of every joint (a leaf
+    of frame j is in the rules of joints 1..j, and its partial is the same in each)."""
     memo = {} if partials is None else partials
     fs = expr.free_symbols
-    out = []
-    for L, dL in rule.items():
-        if L in fs:
-            d = memo.get((expr, L))
-            if d is None:
-                d = memo[(expr, L)] = sp.diff(expr, L)
-            out.append(d * dL)
-    return sum(out, sp.S.Zero)
+    return sum((partial(expr, L, memo) * dL for L, dL in rule.items() if L in fs), sp.S.Zero)
 
 
 def shape_derivatives(ch, blocks, extra=()):
