@@ -42,7 +42,8 @@ def test_the_console_script_is_installed_and_answers():
 def test_every_subcommand_and_option_has_help():
     p = parser()
     assert {name for name, _ in _subparsers(p)} == SUBCOMMANDS
-    assert {name for name, _ in _subparsers(dict(_subparsers(p))["derive"])} == {"check", "generate", "from-urdf", "from-mjcf"}
+    derive = {name for name, _ in _subparsers(dict(_subparsers(p))["derive"])}
+    assert derive == {"check", "generate", "from-urdf", "from-mjcf"}
     missing = []
     for path, sp in _walk(p):
         assert sp.description or path == ("qrm",), f"{' '.join(path)}: no description"
