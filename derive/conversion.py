@@ -356,29 +356,31 @@ def compose(base: Tree, arm: Tree, mount: np.ndarray) -> Tree:
     root link's frame in the base root link's frame).  An arm name that the base already
     uses is prefixed ``arm_`` (reported)."""
     broot, aroot = root_of(base), root_of(arm)
-    taken = set(base.links) | {j.name for j in base.joints}
-    rename, notes = {}, []
+    # Links and joints are separate namespaces (a URDF may name a link like a joint).
+    link_names, joint_names = set(base.links), {j.name for j in base.joints}
+    link_map, joint_map = {}, {}
 
-    def fresh(n):
-        if n not in taken:
-            return n
-        k, new = 1, f"arm_{n}"
+    def fresh(n, taken, renamed):
+        new, k = n, 1
         while new in taken:
-            k, new = k + 1, f"arm{k}_{n}"
-        rename[n] = new
+            new, k = (f"arm_{n}" if k == 1 else f"arm{k}_{n}"), k + 1
+        if new != n:
+            renamed[n] = new
+        taken.add(new)
         return new
     links = dict(base.links)
     for n, i in arm.links.items():
-        links[fresh(n)] = i
-    taken |= set(links)
+        links[fresh(n, link_names, link_map)] = i
+    names = [fresh(j.name, joint_names, joint_map) for j in arm.joints]
     joints = list(base.joints)
-    for j in arm.joints:
-        joints.append(dataclasses.replace(j, name=fresh(j.name), parent=rename.get(j.parent, j.parent),
-                                          child=rename.get(j.child, j.child),
-                                          mimic=None if j.mimic is None else
-                                          (rename.get(j.mimic[0], j.mimic[0]), *j.mimic[1:])))
-    mount_name = fresh("mount")
-    joints.append(TreeJoint(name=mount_name, type="fixed", parent=broot, child=rename.get(aroot, aroot),
+    for j, name in zip(arm.joints, names):
+        mimic = None if j.mimic is None else (joint_map.get(j.mimic[0], j.mimic[0]), *j.mimic[1:])
+        joints.append(dataclasses.replace(j, name=name, parent=link_map.get(j.parent, j.parent),
+                                          child=link_map.get(j.child, j.child), mimic=mimic))
+    rename = link_map | joint_map
+    notes = []
+    mount_name = fresh("mount", joint_names, {})
+    joints.append(TreeJoint(name=mount_name, type="fixed", parent=broot, child=link_map.get(aroot, aroot),
                             origin=np.asarray(mount, float), axis=np.array([0.0, 0.0, 1.0])))
     if rename:
         notes.append("names of the arm that the vehicle uses, prefixed: "

@@ -216,3 +216,17 @@ def test_snapping_rounded_quarter_turns_beside_a_real_tilt(tmp_path):
         assert np.allclose(a.origin, b.origin, rtol=0, atol=1e-16)
     _, plain = convert(rounded)
     assert not np.allclose(plain.joints[1].axis, ref.joints[1].axis, rtol=0, atol=1e-6)
+
+
+def test_composition_keeps_links_and_joints_apart_and_prefixes_clashes(tmp_path):
+    """A URDF may name a joint like a link (Unitree Z1's 'gripperStator'); an arm name the
+    vehicle uses is prefixed arm_ and said so."""
+    arm = write(tmp_path, f"""<robot name="a">
+      <link name="quadrotor"/>
+      <link name="tip">{_inertial(0.2, "0 0 -0.1")}</link>
+      {_joint("tip", "revolute", "quadrotor", "tip", "0 0 -0.02", axis="0 1 0")}
+    </robot>""", "arm.urdf")
+    text, m = convert(arm, base_mass=1.5, base_inertia="0.02 0.02 0.03", mount="0 0 -0.1")
+    assert "names of the arm that the vehicle uses, prefixed: 'quadrotor' -> 'arm_quadrotor'" in text
+    assert [j.name for j in m.joints] == ["tip"] and m.mass == 1.5
+    assert np.allclose(m.mount, (0.0, 0.0, -0.12), rtol=0, atol=1e-16)
