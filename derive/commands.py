@@ -42,7 +42,8 @@ def add_commands(sub) -> None:
         p.add_argument("--no-progress", action="store_true",
                        help="no progress bar (one is drawn on a terminal only)")
     c.add_argument("--technique", choices=("exact", "randomised"), default=None,
-                   help="exact normal form or the randomised identity test (default: exact up to 2 joints)")
+                   help="exact normal form or the randomised identity test (default: exact up to 2 joints whose "
+                        "structure is short rationals, docs/verification.md)")
     g.add_argument("--if-stale", action="store_true",
                    help="only rewrite the files that differ from a fresh render")
     for cmd, kind, reader in (("from-urdf", "URDF", "yourdfpy"), ("from-mjcf", "MJCF", "MuJoCo's loader")):

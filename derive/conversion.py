@@ -298,7 +298,7 @@ def lock(tree: Tree, values: dict, keep: set) -> tuple[Tree, list[str]]:
     """Movable joints made fixed: those named in values at their value, and every other
     movable joint not in keep (the path to the end effector) at 0 clipped into its
     limits, a mimic joint at multiplier * (its joint's value) + offset.  Returns the tree
-    and one line per joint locked by default."""
+    and one line per locked joint (the model file's comments, the command's notes)."""
     src = tree.src
     by_name = {j.name: j for j in tree.joints}
     for name, v in values.items():
@@ -309,7 +309,7 @@ def lock(tree: Tree, values: dict, keep: set) -> tuple[Tree, list[str]]:
             raise UrdfError(f"{src}: --lock {name}={v!r}: joint '{name}' is {j.type}; only revolute, "
                             "continuous and prismatic joints can be locked")
         _check_value(tree, j, v, "--lock")
-    chosen, defaulted = dict(values), []
+    chosen, locked = dict(values), []
 
     def value_of(j, depth=0):
         if j.name in chosen:
@@ -345,10 +345,9 @@ def lock(tree: Tree, values: dict, keep: set) -> tuple[Tree, list[str]]:
         v = value_of(j)
         how = "--lock" if explicit else ("its mimic relation" if j.mimic is not None else "default: off the arm")
         note = f"{j.type} joint '{j.name}' locked at {v!r} ({how})"
-        if not explicit:
-            defaulted.append(note)
+        locked.append(note)
         out.append(_fixed_at(j, v, note))
-    return dataclasses.replace(tree, joints=tuple(out)), defaulted
+    return dataclasses.replace(tree, joints=tuple(out)), locked
 
 
 def compose(base: Tree, arm: Tree, mount: np.ndarray) -> Tree:
@@ -475,7 +474,7 @@ def convert(tree: Tree, end_effector_link: str, offset=(0.0, 0.0, 0.0), name: st
     path = _path_to(tree, parent_of, root, end_effector_link)
     keep = {j.name for j in path if j.type in MOVABLE + ("floating", "planar")}
     tree, snapped, unsnapped = snap_rotations(tree, snap)
-    tree, defaulted = lock(tree, dict(locks or {}), keep)
+    tree, locked = lock(tree, dict(locks or {}), keep)
     parent_of = check_tree(tree)
     path = _path_to(tree, parent_of, root, end_effector_link)
     for j in path:
@@ -507,12 +506,19 @@ def convert(tree: Tree, end_effector_link: str, offset=(0.0, 0.0, 0.0), name: st
     model_name = _model_name(tree, name)
     return {"name": model_name, "robot": tree.name, "root": root, "quad_links": bodies[0].names,
             "mass": m0, "inertia": I0, "mount": joints[0]["origin"],
-            "length": float(np.linalg.norm(reach)) or 1.0,
+            "length": _scale(float(np.linalg.norm(reach))),
             "end_effector": ee, "end_effector_link": end_effector_link, "end_effector_offset": tuple(offset),
             "end_effector_via": via_ee, "joints": joints, "source": tree.source, "sha256": tree.sha256,
             "notes": (*tree.notes, *([f"fixed rotations made exact (--snap-angles {snap!r}): "
-                                      + "; ".join(snapped)] if snapped else []), *defaulted),
+                                      + "; ".join(snapped)] if snapped else []), *locked),
             "snap_hint": unsnapped, "command": tree.command}
+
+
+def _scale(reach: float) -> float:
+    """The model's length: mount to end effector at zero angles, to 3 significant digits
+    (a scale only; a short decimal keeps the derivation's geometry ratios small rationals:
+    formats.exact.ratio); 1.0 for an end effector at the mount."""
+    return float(f"{reach:.3g}") if reach > 0 else 1.0
 
 
 def _model_name(tree, name):
@@ -674,7 +680,7 @@ def render(d: dict, actuators: dict, actuators_note: str, command: str) -> str:
         "[arm]",
         f"mount = {_v(d['mount'])}  # m, origin of joint '{_comment(js[0]['urdf'])}'{_fixed(js[0]['via'])}, "
         "in the quadrotor body frame",
-        f"length = {_f(d['length'])}  # m, mount to end effector at zero angles (a scale only)",
+        f"length = {_f(d['length'])}  # m, mount to end effector at zero angles, 3 digits (a scale only)",
         f"end_effector = {_v(d['end_effector'])}  # m, {ee_what} '{_comment(d['end_effector_link'])}'"
         f"{_fixed(d['end_effector_via'])}, in the frame of joint '{_comment(js[-1]['urdf'])}'",
     ]

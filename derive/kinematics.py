@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from qrm_toolchain.formats.exact import unit_axis
+from qrm_toolchain.formats.exact import ratio, unit_axis
 from qrm_toolchain.formats.model_file import Model
 
 
@@ -64,8 +64,9 @@ def point_jacobian(p, A):
 
 
 def scaled(vec, length, A):
-    """A model-file vector in metres as an exact multiple of the symbolic l."""
-    return np.array([A.const(v / length) * A.GEN["l"] for v in vec], dtype=object)
+    """A model-file vector in metres as an exact multiple of the symbolic l: each number's
+    rational over the length's (formats.exact.ratio; not the double of the quotient)."""
+    return np.array([A.const(ratio(v, length)) * A.GEN["l"] for v in vec], dtype=object)
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,8 @@ model file's geometry becomes a fraction, here and nowhere else:
   its integer).  It round-trips:
   float(rational(x)) == x for every finite x, so the derivation keeps all of the
   double's ~16 significant digits; 0.1 is 1/10 and 1/3's double is 1/3.
+* ``ratio(x, length)``: a coordinate in units of the model's length, exactly the
+  quotient of the two rationals.
 * ``unit_axis(a)``: a joint axis as an exactly unit rational vector.  Rodrigues'
   Rot(a, t) = I + hat(a) s + hat(a)^2 (1 - c) is a rotation only for |a| = 1, and
   the structured forms (derive/codegen/structured.py) use Rot^T Rot = I where the
@@ -78,6 +80,13 @@ def rational(x) -> Fraction:
     r = simplest_between(lo, hi)
     # The interval's ends are ties, which round to even: one of them may not give x.
     return r if float(r) == x else f
+
+
+def ratio(x, length) -> Fraction:
+    """x / length exactly, as the two numbers' rationals: a model's geometry in units of
+    its length (rational(0.13585) / rational(0.845) = 2717/16900, where the double of the
+    quotient would be a 17-digit fraction)."""
+    return rational(x) / rational(length)
 
 
 def unit_axis(axis) -> tuple[Fraction, Fraction, Fraction]:

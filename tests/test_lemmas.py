@@ -413,3 +413,21 @@ def test_main_reports_a_failure(tmp_path, capsys):
     records = json.loads((tmp_path / "lemmas.json").read_text())
     assert [r["status"] for r in records if r["name"] == "always_fails"] == ["FAILED"]
     assert re.search(r"^always_fails +FAILED ", capsys.readouterr().out, re.M)
+
+
+def test_the_default_technique_follows_the_structures_size():
+    """Two joints of long rationals (a real arm's 17-digit geometry) are randomised by
+    default; the paper's short ones exact."""
+    import dataclasses
+
+    from qrm_toolchain.derive.pipeline import EXACT_MAX_BITS, structure_bits
+    paper = load()
+    assert structure_bits(paper) == 5 and default_technique(paper) == "exact"
+    j0, j1 = paper.joints
+    # the mount and link CoM of a Unitree Z1 truncated to two joints (a converted file), a tool point
+    mount = (0.0006401339302342175, -2.6017432056870985e-05, -0.09417590261024812)
+    com = (-0.07891080890043627, -0.00035506756855255316, -0.036435574520996356)
+    ee = (0.1047982637450271, 0.0012233869823104, -0.2730982749901827)
+    noisy = dataclasses.replace(paper, mount=mount, end_effector=ee, joints=(j0, dataclasses.replace(
+        j1, link=dataclasses.replace(j1.link, com=com))))
+    assert structure_bits(noisy) > EXACT_MAX_BITS and default_technique(noisy) == "randomised"

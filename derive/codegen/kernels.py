@@ -11,6 +11,8 @@ expressions that a backend printer renders.
 from __future__ import annotations
 
 import dataclasses
+import multiprocessing
+import os
 from dataclasses import dataclass
 
 import sympy as sp
@@ -137,7 +139,7 @@ def build_kernels(model) -> list[Kernel]:
     ref = Output(ref.name, 3, 1, tuple((ix, e + sp.Symbol(f"eta_ee_d{i}"))
                                        for i, (ix, e) in enumerate(ref.entries)))
     kernels = [
-        _cheaper(Kernel("mass_matrix", "M(q), eq. (9): the Hessian of the kinetic energy in q'.",
+        tuple(Kernel("mass_matrix", "M(q), eq. (9): the Hessian of the kinetic energy in q'.",
                         (q, p), (matrix_output("M", M, symmetric=True),), cse_leaves=True, leaves=lv)
                  for M in (f["M"], f["M_ref"])),
         Kernel("coriolis_matrix", "C(q, q') of eq. (9), from the Christoffel symbols of M.",
@@ -145,7 +147,7 @@ def build_kernels(model) -> list[Kernel]:
         Kernel("gravity", "G(q) = dU/dq, eq. (9), z up.", (q, p), (vector_output("G", f["G"]),)),
         Kernel("bias", "h = C(q, q') q' + G(q), eq. (9).", (q, qd, p), (vector_output("h", f["h"]),),
                cse_leaves=True),
-        _cheaper(Kernel("mass_matrix_and_bias", "M(q) and h = C(q, q') q' + G(q) of eq. (9) together, one CSE over\n"
+        tuple(Kernel("mass_matrix_and_bias", "M(q) and h = C(q, q') q' + G(q) of eq. (9) together, one CSE over\n"
                         " * both: the sines, cosines and link frames once (Pinocchio's crba + nonLinearEffects).",
                         (q, qd, p), (matrix_output("M", M, symmetric=True), vector_output("h", f["h"])),
                         cse_leaves=True, leaves=lv)
@@ -177,12 +179,16 @@ def build_kernels(model) -> list[Kernel]:
         Kernel("com_reference", "Algorithm 1: eta_qm^d = eta_ee^d + (eta_qm - eta_ee)(zeta^d).",
                (vec_arg("eta_ee_d", 3, "desired end-effector position"), zeta_arg(L, "zeta_d"), p),
                (ref,)),
-        _cheaper(Kernel("fd_terms", "q'' = M^-1 (tau - h): " + how,
+        tuple(Kernel("fd_terms", "q'' = M^-1 (tau - h): " + how,
                         (q, qd, vec_arg("tau", nq, "generalized forces"), p),
                         (vector_output("qdd", qdd),), public=False, cse_leaves=True, leaves=lv)
                  for how, qdd in f["qdd_forms"]),
     ]
-    return [k if k.leaves is lv else dataclasses.replace(k, leaves=lv) for k in kernels]
+    kernels = [k if isinstance(k, tuple) else (k,) for k in kernels]
+    kernels = [tuple(k if k.leaves is lv else dataclasses.replace(k, leaves=lv) for k in group)
+               for group in kernels]
+    lower_many([k for group in kernels for k in group])
+    return [_cheaper(group) for group in kernels]
 
 
 def _cheaper(candidates):
@@ -190,6 +196,9 @@ def _cheaper(candidates):
     ``fast_blocks`` or ``blocks``), the one with the fewest operations after CSE (the first on
     a tie): which form is cheaper depends on the chain (sparse axes or not).  The lowering is
     memoised, so the kept kernel is not lowered again."""
+    candidates = tuple(candidates)
+    if len(candidates) == 1:
+        return candidates[0]
     best = None
     for k in candidates:
         ops = lower(k).ops
@@ -199,6 +208,59 @@ def _cheaper(candidates):
 
 
 _LOWERED = {}
+# Lowering (the joint CSE) is most of a long chain's generation, and each kernel's is
+# independent: on a machine with several cores the kernels are lowered in forked worker
+# processes (they inherit the kernels; the results come back pickled: the same
+# expressions, so the generated files are byte-identical; tests/test_generated_fresh.py).
+# QRM_DERIVE_JOBS=1 lowers in this process.
+MAX_JOBS = 4
+_TODO: list = []
+
+
+def jobs() -> int:
+    raw = os.environ.get("QRM_DERIVE_JOBS", "")
+    if raw.strip():
+        try:
+            return max(1, int(raw))
+        except ValueError:
+            raise ValueError(f"QRM_DERIVE_JOBS = {raw!r}: must be a whole number >= 1") from None
+    return max(1, min(MAX_JOBS, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                      else os.cpu_count() or 1))
+
+
+def _lower_in_worker(i):
+    return dataclasses.replace(_lower(_TODO[i]), kernel=None)
+
+
+def lower_many(kernels) -> None:
+    """Lower every kernel not lowered yet (lower()'s memo), in jobs() processes."""
+    global _TODO
+    todo = [k for k in {id(k): k for k in kernels}.values() if _memo(k) is None]
+    n = min(jobs(), len(todo))
+    if n < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        for k in todo:
+            lower(k)
+        return
+    # The leaf-sharing kernels are the long ones: first, so the workers finish together.
+    order = sorted(range(len(todo)), key=lambda i: not todo[i].cse_leaves)
+    _TODO = todo
+    try:
+        with multiprocessing.get_context("fork").Pool(n) as pool:
+            for i, low in zip(order, pool.imap(_lower_in_worker, order, chunksize=1)):
+                _remember(todo[i], dataclasses.replace(low, kernel=todo[i]))
+    finally:
+        _TODO = []
+
+
+def _memo(k):
+    hit = _LOWERED.get(id(k))
+    return hit[1] if hit is not None and hit[0] is k else None
+
+
+def _remember(k, low):
+    if len(_LOWERED) > 256:
+        _LOWERED.clear()
+    _LOWERED[id(k)] = (k, low)
 
 
 @dataclass(frozen=True)
@@ -277,13 +339,10 @@ def lower(k: Kernel) -> Lowered:
     """One joint CSE over every output entry of the kernel (deterministic t0, t1, ...);
     with ``cse_leaves`` over the leaves it needs as well.  Memoised for the kernels that
     ``_cheaper`` has lowered (by identity: kept while the kernel lives)."""
-    hit = _LOWERED.get(id(k))
-    if hit is not None and hit[0] is k:
-        return hit[1]
-    out = _lower(k)
-    if len(_LOWERED) > 64:
-        _LOWERED.clear()
-    _LOWERED[id(k)] = (k, out)
+    out = _memo(k)
+    if out is None:
+        out = _lower(k)
+        _remember(k, out)
     return out
 
 

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from qrm_toolchain.formats.exact import rational, unit_axis
+from qrm_toolchain.formats.exact import ratio, rational, unit_axis
 from qrm_toolchain.formats.model_file import INERTIA_KEYS
 
 from ..algebra import exact
@@ -177,7 +177,7 @@ def chain(model) -> Chain:
     l, L = _sym("l"), model.length
 
     def geom(v):
-        return sp.Matrix([_const(x / L) * l for x in v])
+        return sp.Matrix([_const(ratio(x, L)) * l for x in v])
     # The attitude and Euler-rate map: 3 angles, derived exactly in the Euler ring.
     E = exact((), 1)
     R0r = E.canon(euler_zyx(E))
@@ -504,7 +504,7 @@ def joint_torque_dynamics(ch: Chain, tau):
         NL = [_rotate(ch.rotations, x, True) for x in Nb]
     (_, m1, _, _), = ch.links
     mu = reduced_mass(ch)
-    rL = sp.Matrix([_const(x / model.length) * _sym("l") for x in joints[-1].link.com])
+    rL = sp.Matrix([_const(ratio(x, model.length)) * _sym("l") for x in joints[-1].link.com])
     AL = lv.matrix("fcAL", _inertia(1) + mu * _hat(rL).T * _hat(rL), symmetric=True)
     OmL = lv.matrix("fcOmL", _rotate(ch.rotations, ch.Om_tip, True))
     # world <- link: R0 Q = Rz Ry Rx Rot_1 .. Rot_n (R0's factors: EULER_ZYX)
