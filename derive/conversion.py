@@ -557,8 +557,12 @@ def _bodies(tree, frames, n):
         if inertial is None:
             continue
         m, J = inertial.mass, np.asarray(inertial.inertia, float)
-        if not math.isfinite(m) or m < 0 or not np.isfinite(J).all():
+        if not math.isfinite(m) or m < 0:
             raise UrdfError(f"{tree.src}: link '{ln}' inertial mass {m!r}: must be finite and >= 0")
+        if not np.isfinite(J).all() or not np.isfinite(inertial.origin).all():
+            what = "inertia" if not np.isfinite(J).all() else "origin"
+            bad = J if what == "inertia" else inertial.origin
+            raise UrdfError(f"{tree.src}: link '{ln}' inertial {what} {_comment(bad.tolist())}: must be finite")
         if m == 0:
             if np.any(J != 0):
                 raise UrdfError(f"{tree.src}: link '{ln}' inertial: mass 0 with a nonzero inertia")
@@ -612,24 +616,36 @@ def _comment(s) -> str:
     return re.sub(r"[^\x20-\x7e]", "?", str(s))
 
 
-def _f(x) -> str:
-    """repr round-trips a double exactly (and is valid TOML); -0.0 -> 0.0."""
-    return repr(float(x) + 0.0)
+def _f(x) -> float:
+    """A double as the model file holds it (tomlkit writes its repr: it round-trips); -0.0 -> 0.0."""
+    return float(x) + 0.0
 
 
-def _v(v) -> str:
-    return "[" + ", ".join(_f(x) for x in v) + "]"
+def _v(v) -> list:
+    return [_f(x) for x in v]
 
 
-def _inertia_lines(key, J, comment):
-    pad = " " * (len(key) + 4)
-    rows = [_v(r) for r in J]
-    body = f"{key} = [{rows[0]},\n" + ",\n".join(f"{pad}{r}" for r in rows[1:]) + "]"
-    return f"{body}  # {comment}"
+def _item(value, comment: str):
+    """A TOML value with a comment (printable ASCII only: a name from the description can
+    never end the comment and start TOML)."""
+    import tomlkit
+    it = tomlkit.item(value)
+    it.comment(_comment(comment))
+    return it
+
+
+def _matrix(J, comment):
+    import tomlkit
+    rows = tomlkit.array()
+    for r in J:
+        rows.append(_v(r))
+    rows.multiline(True)
+    rows.comment(_comment(comment))
+    return rows
 
 
 def _quote(names):
-    return ", ".join(f"'{_comment(n)}'" for n in names)
+    return ", ".join(f"'{n}'" for n in names)
 
 
 def _fixed(names):
@@ -638,71 +654,93 @@ def _fixed(names):
 
 def _links(names):
     if len(names) == 1:
-        return f"inertial of link '{_comment(names[0])}'"
+        return f"inertial of link '{names[0]}'"
     return f"inertials of links {_quote(names)}, merged (parallel-axis rule)"
 
 
-def _limit_lines(lim: Limits | None, urdf_name: str) -> list[str]:
+LIMIT_UNITS = {"lower": "rad", "upper": "rad", "effort": "N m", "velocity": "rad/s"}
+
+
+def _limits_table(lim: Limits | None, name: str):
+    import tomlkit
     if lim is None or all(v is None for v in dataclasses.astuple(lim)):
-        return []
-    units = {"lower": "rad", "upper": "rad", "effort": "N m", "velocity": "rad/s"}
-    lines = ["[arm.joints.limits]"]
-    for k, unit in units.items():
+        return None
+    t = tomlkit.table()
+    for k, unit in LIMIT_UNITS.items():
         v = getattr(lim, k)
         if v is not None:
-            lines.append(f"{k} = {_f(v)}  # {unit}, limit of joint '{_comment(urdf_name)}'")
-    return lines
+            t.add(k, _item(_f(v), f"{unit}, limit of joint '{name}'"))
+    return t
+
+
+def _link_table(link):
+    import tomlkit
+    t = tomlkit.table()
+    t.add("mass", _item(_f(link["mass"]), f"kg, {_links(link['links'])}"))
+    t.add("inertia", _matrix(link["inertia"], "kg m^2, about the link CoM, joint frame"))
+    t.add("com", _item(_v(link["com"]), "m, joint frame"))
+    return t
+
+
+def _joint_table(k, j, previous):
+    import tomlkit
+    t = tomlkit.table()
+    t.add("name", _item(j["name"], f"joint '{j['urdf']}' ({j['type']})"))
+    t.add("axis", _item(_v(j["axis"]), f"axis of joint '{j['urdf']}'"))
+    if k > 0:
+        t.add("origin", _item(_v(j["origin"]), f"m, origin of joint '{j['urdf']}'{_fixed(j['via'])}, "
+                                               f"in the frame of joint '{previous['urdf']}'"))
+    limits = _limits_table(j["limits"], j["urdf"])
+    if limits is not None:
+        t.add("limits", limits)
+    if j["link"] is None:
+        t.add(tomlkit.comment("massless: no mass moves with this joint's frame alone"))
+    else:
+        t.add("link", _link_table(j["link"]))
+    return t
 
 
 def render(d: dict, actuators: dict, actuators_note: str, command: str) -> str:
-    """The model file's text (docs/model-file.md), each value naming its source."""
+    """The model file's text (docs/model-file.md), written by a TOML serializer (tomlkit),
+    each value naming its source in a comment."""
+    import tomlkit
     js = d["joints"]
-    q = d["quad_links"]
     off = d["end_effector_offset"]
     ee_what = f"point {_v(off)} of link" if any(off) else "origin of link"
-    lines = [
-        f"# {d['name']}: a quadrotor with a {len(js)}-joint arm, GENERATED from {_comment(d['source'])}",
-        f"# (robot '{_comment(d['robot'])}', sha256 {d['sha256']})",
-        f"# by `{_comment(command)}`.",
-        "# Do not edit: change the description and regenerate.  Format: docs/model-file.md.",
-        f"# Quadrotor body: root link '{_comment(d['root'])}' and the links fixed to it; body frame = the",
-        "# root link frame moved to their CoM.  Joint frames are parallel to it at zero angles: the",
-        "# description's fixed rotations are pushed down the chain into the axes, origins, CoMs and inertias.",
-        *(f"# {_comment(n)}" for n in d["notes"]),
-        "",
-        f'name = "{d["name"]}"',
-        "gravity = 9.81  # m/s^2 (a robot description has no gravity)",
-        "",
-        "[quadrotor]",
-        f"mass = {_f(d['mass'])}  # kg, {_links(q)}",
-        _inertia_lines("inertia", d["inertia"], "kg m^2, about the quadrotor CoM, body frame"),
-        "",
-        "[arm]",
-        f"mount = {_v(d['mount'])}  # m, origin of joint '{_comment(js[0]['urdf'])}'{_fixed(js[0]['via'])}, "
-        "in the quadrotor body frame",
-        f"length = {_f(d['length'])}  # m, mount to end effector at zero angles, 3 digits (a scale only)",
-        f"end_effector = {_v(d['end_effector'])}  # m, {ee_what} '{_comment(d['end_effector_link'])}'"
-        f"{_fixed(d['end_effector_via'])}, in the frame of joint '{_comment(js[-1]['urdf'])}'",
-    ]
+    doc = tomlkit.document()
+    for line in (f"{d['name']}: a quadrotor with a {len(js)}-joint arm, GENERATED from {d['source']}",
+                 f"(robot '{d['robot']}', sha256 {d['sha256']})", f"by `{command}`.",
+                 "Do not edit: change the description and regenerate.  Format: docs/model-file.md.",
+                 f"Quadrotor body: root link '{d['root']}' and the links fixed to it; body frame = the",
+                 "root link frame moved to their CoM.  Joint frames are parallel to it at zero angles: the",
+                 "description's fixed rotations are pushed down the chain into the axes, origins, CoMs and "
+                 "inertias.", *d["notes"]):
+        doc.add(tomlkit.comment(_comment(line)))
+    doc.add(tomlkit.nl())
+    doc.add("name", d["name"])
+    doc.add("gravity", _item(9.81, "m/s^2 (a robot description has no gravity)"))
+    quad = tomlkit.table()
+    quad.add("mass", _item(_f(d["mass"]), f"kg, {_links(d['quad_links'])}"))
+    quad.add("inertia", _matrix(d["inertia"], "kg m^2, about the quadrotor CoM, body frame"))
+    doc.add("quadrotor", quad)
+    arm = tomlkit.table()
+    arm.add("mount", _item(_v(d["mount"]), f"m, origin of joint '{js[0]['urdf']}'{_fixed(js[0]['via'])}, "
+                                           "in the quadrotor body frame"))
+    arm.add("length", _item(_f(d["length"]), "m, mount to end effector at zero angles, 3 digits (a scale only)"))
+    arm.add("end_effector", _item(_v(d["end_effector"]), f"m, {ee_what} '{d['end_effector_link']}'"
+                                                         f"{_fixed(d['end_effector_via'])}, in the frame of "
+                                                         f"joint '{js[-1]['urdf']}'"))
+    joints = tomlkit.aot()
     for k, j in enumerate(js):
-        lines += ["", "[[arm.joints]]",
-                  f'name = "{j["name"]}"  # joint \'{_comment(j["urdf"])}\' ({j["type"]})',
-                  f"axis = {_v(j['axis'])}  # axis of joint '{_comment(j['urdf'])}'"]
-        if k > 0:
-            lines.append(f"origin = {_v(j['origin'])}  # m, origin of joint '{_comment(j['urdf'])}'"
-                         f"{_fixed(j['via'])}, in the frame of joint '{_comment(js[k - 1]['urdf'])}'")
-        lines += _limit_lines(j["limits"], j["urdf"])
-        link = j["link"]
-        if link is None:
-            lines.append("# massless: no mass moves with this joint's frame alone")
-            continue
-        lines += ["[arm.joints.link]",
-                  f"mass = {_f(link['mass'])}  # kg, {_links(link['links'])}",
-                  _inertia_lines("inertia", link["inertia"], "kg m^2, about the link CoM, joint frame"),
-                  f"com = {_v(link['com'])}  # m, joint frame"]
-    lines += ["", "[actuators]", f"# {_comment(actuators_note)}"]
-    lines += [f"{k} = {_f(actuators[k])}" for k in actuators]
-    return "\n".join(lines) + "\n"
+        joints.append(_joint_table(k, j, js[k - 1] if k else None))
+    arm.add("joints", joints)
+    doc.add("arm", arm)
+    act = tomlkit.table()
+    act.add(tomlkit.comment(_comment(actuators_note)))
+    for k in actuators:
+        act.add(k, _f(actuators[k]))
+    doc.add("actuators", act)
+    return tomlkit.dumps(doc)
 
 
 # --- the command ------------------------------------------------------------------
@@ -717,14 +755,12 @@ SNAP_MAX = 0.01     # rad: a wider --snap-angles would take real tilts for round
 
 def actuators_table(path) -> tuple[dict, str]:
     """(the [actuators] table, a note on its source): a TOML file's, or the placeholders."""
-    import tomllib
+    from qrm_toolchain.formats import validation as V
     if path is None:
         return dict(DEFAULT_ACTUATORS), "models/paper.toml's placeholders (a robot description has no rotor data)"
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
-        raise UrdfError(f"{path}: actuators file: cannot be read ({' '.join(str(e).split())})") from None
+    # The input files' one reader: size, line length, UTF-8, TOML and nesting depth checked.
+    _, data = V.load_toml(UrdfError, p, "actuators file")
     act = data.get("actuators")
     if not isinstance(act, dict):
         raise UrdfError(f"{path}: actuators = <missing>: the file needs an [actuators] table")

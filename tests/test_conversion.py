@@ -230,3 +230,39 @@ def test_composition_keeps_links_and_joints_apart_and_prefixes_clashes(tmp_path)
     assert "names of the arm that the vehicle uses, prefixed: 'quadrotor' -> 'arm_quadrotor'" in text
     assert [j.name for j in m.joints] == ["tip"] and m.mass == 1.5
     assert np.allclose(m.mount, (0.0, 0.0, -0.12), rtol=0, atol=1e-16)
+
+
+@pytest.mark.parametrize("bad", ["&#10;", "&#13;", "\x7f", "&#10;[quadrotor]&#10;mass = 50.0&#10;#"])
+def test_names_from_the_description_never_become_toml(tmp_path, bad):
+    """A newline, CR or DEL in a robot, link or joint name (a crafted URDF): the model file
+    is the same model as without it, and parses; the names reach comments as printable
+    ASCII only."""
+    clean = rpy_robot()
+    text = (clean.replace('<robot name="rpy-robot">', f'<robot name="rpy{bad}robot">')
+            .replace('name="battery"', f'name="bat{bad}tery"').replace('link="battery"', f'link="bat{bad}tery"')
+            .replace('name="camera_mount"', f'name="camera{bad}mount"'))
+    tainted, m = convert(write(tmp_path, text, "tainted.urdf"))
+    _, ref = convert(write(tmp_path, clean, "clean.urdf"))
+    doc = tomllib.loads(tainted)
+    assert set(doc) == {"name", "gravity", "quadrotor", "arm", "actuators"}
+    assert set(doc["quadrotor"]) == {"mass", "inertia"} and m.mass == ref.mass
+    assert (m.inertia, m.joints, m.mount) == (ref.inertia, ref.joints, ref.mount)
+    assert all(0x20 <= ord(c) < 0x7f for line in tainted.splitlines() for c in line)
+
+
+def test_the_converter_refuses_what_the_model_file_refuses(tmp_path):
+    """A link mass of 1e-12 kg converts to a file `qrm model` would refuse: refused here,
+    naming the rule, and nothing is written."""
+    text = rpy_robot().replace('<mass value="0.25"/>', '<mass value="1e-12"/>')
+    out = tmp_path / "m.toml"
+    with pytest.raises(conversion.UrdfError, match=r"link\.mass = 1e-12: must be in \[1e-09"):
+        conversion.main(conversion.read_any, write(tmp_path, text), "tip", out)
+    assert not out.exists()
+
+
+def test_a_deep_actuators_file_is_one_line(tmp_path):
+    act = tmp_path / "a.toml"
+    act.write_text("x = " + "[\n" * 50000 + "]\n" * 50000)    # short lines, 50,000 deep
+    with pytest.raises(conversion.UrdfError, match=r"a\.toml: not valid TOML \(.*nested too deeply") as e:
+        convert(write(tmp_path, rpy_robot()), actuators=act)
+    assert "\n" not in str(e.value)
