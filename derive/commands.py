@@ -7,8 +7,11 @@ generate   render templates/ into generated/ or --out DIR (derive.codegen).
 from-urdf  convert a URDF into a model file (derive.urdf, derive.conversion).
 from-mjcf  convert an MJCF into a model file (derive.mjcf, derive.conversion).
 
-Every failure is one line on stderr: exit 2 for bad input (a model file, a URDF), 1 for
-a failure of the run or the system (a lemma, a full disk), 130 on SIGINT.
+Every failure is one line on stderr: exit 2 for bad input (a model file, a URDF, a default
+output that would write into the installed package or into another model's generated set:
+pass --out), 1 for a failure of the run or the system (a lemma, any OSError in writing, a
+full disk), 130 on SIGINT.  Every write is atomic (formats.files): a failed one leaves the
+output as it was.
 """
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ import os
 import sys
 
 from qrm_toolchain.formats.model_file import ModelFileError
+from qrm_toolchain.resources import OutputRefused
 
 from .conversion import UrdfError  # stdlib and numpy: yourdfpy and mujoco are imported only to read
 
@@ -38,7 +42,8 @@ def add_commands(sub) -> None:
         p.add_argument("--model", default=None, metavar="FILE",
                        help="model file (default: the shipped models/paper.toml)")
         p.add_argument("--out", default=None, metavar="DIR",
-                       help=f"directory for {what} (default: the package's generated/)")
+                       help=f"directory for {what} (default: the package's generated/, in a checkout and for "
+                            "the model it belongs to only)")
         p.add_argument("--no-progress", action="store_true",
                        help="no progress bar (one is drawn on a terminal only)")
     c.add_argument("--technique", choices=("exact", "randomised"), default=None,
@@ -128,7 +133,7 @@ def _run(args) -> int:
     except ModelFileError as e:
         print(f"{PROG}: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
-    except UrdfError as e:
+    except (UrdfError, OutputRefused) as e:
         print(f"{PROG}: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
 

@@ -26,9 +26,7 @@ from __future__ import annotations
 
 import functools
 import json
-import os
 import random
-import tempfile
 import time
 from dataclasses import asdict, dataclass
 from fractions import Fraction
@@ -39,7 +37,8 @@ from sympy import QQ
 from sympy.polys.fields import field
 from sympy.polys.rings import ring
 
-from qrm_toolchain.resources import data_dir
+from qrm_toolchain.formats import files
+from qrm_toolchain.resources import data_dir, shipped_set_target
 
 from . import algebra as AL
 from .lagrangian import coriolis
@@ -623,18 +622,6 @@ def run_all(model, technique=None) -> list[LemmaRecord]:
     return [lem(points) for lem in LEMMAS]
 
 
-def _write_atomic(path: Path, text: str):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def main(model=None, out=None, technique=None, progress=False) -> int:
     """Derive the model, prove every lemma, write <out or generated/>/lemmas.json
     (a progress bar over the derivation and the lemmas on a terminal, if asked)."""
@@ -644,6 +631,10 @@ def main(model=None, out=None, technique=None, progress=False) -> int:
     from .pipeline import default_technique
     t0 = time.perf_counter()
     mdl = load(model)
+    # Where lemmas.json goes is settled before the work: --out, or generated/ only in a
+    # checkout and for the model generated/ belongs to (resources.shipped_set_target).
+    path = Path(out) if out is not None else shipped_set_target(
+        "qrm derive check", GENERATED, mdl.source if model else None, mdl.digest, what="lemmas.json")
     technique = technique or default_technique(mdl)
     with bar(1 + len(LEMMAS), f"check {mdl.name}", "step", requested=progress) as b:
         b.set_postfix_str("deriving")
@@ -665,7 +656,6 @@ def main(model=None, out=None, technique=None, progress=False) -> int:
     skipped = sum(r.status == "SKIPPED" for r in records)
     print(f"{len(records) - failed - skipped}/{len(records) - skipped} lemmas proved"
           + (f" ({skipped} paper-only skipped)" if skipped else "") + f" in {total:.3f} s")
-    path = Path(out) if out is not None else GENERATED
-    _write_atomic(path / "lemmas.json",
-                  json.dumps([asdict(r) for r in records], indent=2) + "\n")
+    path.mkdir(parents=True, exist_ok=True)
+    files.write_text(path / "lemmas.json", json.dumps([asdict(r) for r in records], indent=2) + "\n")
     return 1 if failed else 0

@@ -9,6 +9,7 @@ checkout: ``data_path("models/paper.toml")``.  The package must be installed unz
 """
 from __future__ import annotations
 
+import os
 from functools import cache
 from importlib.resources import files
 from pathlib import Path, PurePosixPath
@@ -40,3 +41,51 @@ def relative_data_path(path: Path) -> str | None:
         except ValueError:
             continue
     return None
+
+
+# --------------------------------------------------------------------------- writing shipped data
+class OutputRefused(ValueError):
+    """A default output that would write into the installed package, or into a generated
+    set that belongs to another model: the command asks for --out instead (status 2)."""
+
+
+def installed_reason(directory) -> str | None:
+    """Why ``directory`` (a shipped data directory) must not be written: it is inside an
+    installed package (site-packages, dist-packages), not in a git checkout, or not
+    writable; None in a writable checkout (the developer's ``make derive``)."""
+    p = Path(directory).resolve()
+    if any(part in ("site-packages", "dist-packages") for part in p.parts):
+        return "it is part of the installed package"
+    if not any((d / ".git").exists() for d in (p.parent, *p.parent.parents)):
+        return "it is part of the installed package (not a git checkout)"
+    if not os.access(p, os.W_OK):
+        return "it is not writable"
+    return None
+
+
+def shipped_set_target(command: str, directory, model_source: str | None, model_digest: str,
+                       what: str = "the generated set") -> Path:
+    """The default output of ``command`` (no --out): the shipped ``directory`` (generated/),
+    if writing it is allowed -- a checkout, and a model that is the one the set belongs
+    to (its layout.json's model_file, or the same sha256) -- else OutputRefused naming --out."""
+    directory = Path(directory)
+    why = installed_reason(directory)
+    if why:
+        raise OutputRefused(f"{command}: {directory} is not written ({why}); pass --out DIR for {what}")
+    if model_source is None:
+        return directory                     # the default model: the set's own
+    import json
+    try:
+        layout = json.loads((directory / "layout.json").read_text(encoding="utf-8"))
+        owner, owner_digest = layout["model_file"], layout["model_sha256"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return directory                     # no set yet (a fresh checkout's first render)
+    try:
+        own = Path(model_source).resolve()
+        theirs = (data_path(owner) if owner.split("/")[0] in DATA_DIRS else Path(owner)).resolve()
+    except (OSError, ValueError, TypeError):
+        own, theirs = None, None
+    if own is not None and own == theirs or (model_digest and model_digest == owner_digest):
+        return directory
+    raise OutputRefused(f"{command}: {directory} belongs to {owner}, not {model_source}; "
+                        f"pass --out DIR for {what} of another model")

@@ -1,9 +1,8 @@
 """Crash-safe files: every output and cache file of the runtime is written through here.
 
-* ``atomic_file(path)``: a unique temporary in the target's directory (two writers never
-  share one), flushed and fsync'ed, then renamed onto ``path`` (and the directory
-  fsync'ed); on any error -- a full disk, KeyboardInterrupt -- the temporary is removed
-  and ``path`` keeps its old content.  ``write_bytes``/``write_text``/``write_json`` wrap it.
+* ``atomic_file(path)``, ``atomic_path``, ``write_bytes``, ``write_text``, ``fsync_dir``:
+  the tree's one writer, ``formats.files`` (a unique O_EXCL temporary in the target's
+  directory, fsync, rename, cleanup on any error), re-exported; ``write_json`` wraps it.
 * ``Unit``: several files that belong together (a run's npz, json and figures) staged in
   a private directory, then moved into place under the output directory's lock, with a
   manifest (size and sha256 of every member) written last: a reader can tell a complete
@@ -21,7 +20,6 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import hashlib
 import json
 import math
 import os
@@ -32,6 +30,16 @@ from pathlib import Path
 import numpy as np
 
 from qrm_toolchain.formats import validation as V
+from qrm_toolchain.formats.files import (  # noqa: F401 -- the one writer, re-exported
+    atomic_file,
+    atomic_path,
+    fsync_dir,
+    sha256_file,
+    write_bytes,
+    write_text,
+    write_tree,
+)
+from qrm_toolchain.formats.files import unlink_quiet as _unlink
 
 MANIFEST_SUFFIX = ".manifest.json"
 LOCK_NAME = ".qrm-output.lock"
@@ -51,55 +59,6 @@ def output_path(out, name, suffix: str = "", field: str = "name") -> Path:
     if path.parent != out or os.sep in name:      # the pattern excludes it; checked anyway
         raise OutputError(f"{field} = {V.show(name)}: resolves outside {str(out)!r}")
     return path
-
-
-def fsync_dir(directory) -> None:
-    try:
-        fd = os.open(directory, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def _unlink(path) -> None:
-    try:
-        os.unlink(path)
-    except FileNotFoundError:
-        pass
-
-
-@contextlib.contextmanager
-def atomic_file(path, mode: int = 0o644):
-    """Yield a binary file object on a unique temporary next to ``path``; on success it is
-    fsync'ed and renamed onto ``path``; on any exception the temporary is removed."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            yield f
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException:
-        _unlink(tmp)
-        raise
-    fsync_dir(path.parent)
-
-
-def write_bytes(path, data: bytes, mode: int = 0o644) -> Path:
-    with atomic_file(path, mode) as f:
-        f.write(data)
-    return Path(path)
-
-
-def write_text(path, text: str) -> Path:
-    return write_bytes(path, text.encode("utf-8"))
 
 
 def json_safe(o):
@@ -139,14 +98,6 @@ def locked(lock_path):
         yield
     finally:
         os.close(fd)          # closing releases the lock
-
-
-def sha256_file(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def file_record(path) -> dict:

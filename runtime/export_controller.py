@@ -30,6 +30,7 @@ import numpy as np
 
 from qrm_toolchain.resources import data_path
 
+from . import _fs
 from . import closed_loop as cl
 from .controller import control_law, has_observer, symbolic_gains
 from .references import COM_COLUMNS
@@ -163,15 +164,11 @@ def export(out: Path, mission: str = "point-stabilization", model=None, float32:
              "qrm_controller_config.h": config_header(S, m.controller, pc, (alg, law), real, S.name, m.name)}
     for f in api:
         files[f.name] = f.read_text()
+    # One unit (formats.files.write_tree): staged beside out and swapped in whole, so a
+    # full disk or Ctrl-C leaves out as it was; files the export did not write are kept.
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for name, text in files.items():
-        tmp = out / f".{name}.tmp"
-        tmp.write_text(text)
-        os.replace(tmp, out / name)
-        written.append(out / name)
-    return written
+    res = _fs.write_tree(out, files, "qrm export-controller")
+    return [out / name for name in res["written"]]
 
 
 # --------------------------------------------------------------------------- building

@@ -73,7 +73,9 @@ def test_if_stale_rewrites_only_changed_files(fresh, tmp_path, capsys):
     before = header.stat().st_mtime_ns
     assert generate.main(out=out, if_stale=True) == 0
     assert header.stat().st_mtime_ns == before, "an unchanged file was rewritten"
-    assert "hand edit" not in source.read_text() and not (out / "c" / "stray.c").exists()
+    # stray.c is not in the manifest: the user's file, kept (formats.files.write_tree)
+    assert "hand edit" not in source.read_text() and (out / "c" / "stray.c").read_text() == "int x;\n"
+    (out / "c" / "stray.c").unlink()
     assert generate.existing_files(out) == generate.existing_files(outs[SEEDS[0]])
     assert generate.main(out=out, if_stale=True) == 0
     assert "fresh" in capsys.readouterr().out

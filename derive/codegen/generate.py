@@ -3,16 +3,15 @@ from __future__ import annotations
 
 import difflib
 import json
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import jinja2
 
+from qrm_toolchain.formats import files
 from qrm_toolchain.formats.model_file import DEFAULT_MODEL, load
-from qrm_toolchain.resources import data_dir, relative_data_path
+from qrm_toolchain.resources import data_dir, relative_data_path, shipped_set_target
 
 from . import c99, casadi_backend, verify
 from .kernels import Layout, build_kernels, lower
@@ -20,9 +19,11 @@ from .kernels import Layout, build_kernels, lower
 TEMPLATES = data_dir("templates")
 GENERATED = data_dir("generated")
 BACKENDS = (c99, casadi_backend)
-# Sub-directories of generated/ owned by the generator: extra files there are stale.
+# Sub-directories of generated/ the generator renders into (the freshness diff reads them);
+# what it removes is only what its manifest (formats.files.MANIFEST) lists.
 OWNED = ("c", "casadi")
 LAYOUT = "layout.json"
+TOOL = "qrm derive generate"
 IGNORED = ("__pycache__",)
 
 
@@ -136,17 +137,17 @@ def render_all(model_path=None) -> dict[str, str]:
                masses=list(layout.masses), coordinates=list(layout.coordinate_names),
                model_name=model.name)
     env = environment()
-    files = {}
+    rendered = {}
     for backend in BACKENDS:
         env.filters["code"] = backend.PRINTER
         for template, out in backend.TEMPLATES.items():
             text = env.get_template(template).render(**ctx)
-            files[out] = banner(template, model, backend.COMMENT) + text
-    files[LAYOUT] = json.dumps({"generated": "by `qrm derive generate`, do not edit",
-                                "model_file": _display_path(model.source),
-                                "model_sha256": model.digest, **layout.as_dict(),
-                                "geometry": model.geometry}, indent=2) + "\n"
-    return files
+            rendered[out] = banner(template, model, backend.COMMENT) + text
+    rendered[LAYOUT] = json.dumps({"generated": "by `qrm derive generate`, do not edit",
+                                   "model_file": _display_path(model.source),
+                                   "model_sha256": model.digest, **layout.as_dict(),
+                                   "geometry": model.geometry}, indent=2) + "\n"
+    return rendered
 
 
 class _ExtArg(tuple):
@@ -189,25 +190,18 @@ def signatures(kernels, layout):
 
 
 def write_atomic(path: Path, text: str) -> None:
+    """One file, atomically: the tree's one writer (formats.files)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    files.write_text(path, text)
 
 
 def existing_files(out: Path) -> dict[str, str]:
-    """The files currently under the owned sub-directories of ``out`` (and the layout)."""
+    """The files currently under the owned sub-directories of ``out`` (and the layout and
+    the manifest)."""
     found = {}
-    if (out / LAYOUT).is_file():
-        found[LAYOUT] = (out / LAYOUT).read_text(encoding="utf-8")
+    for top in (LAYOUT, files.MANIFEST):
+        if (out / top).is_file():
+            found[top] = (out / top).read_text(encoding="utf-8")
     for sub in OWNED:
         base = out / sub
         if not base.is_dir():
@@ -235,26 +229,41 @@ def diff(expected: dict[str, str], actual: dict[str, str]) -> str:
     return "".join(chunks)
 
 
+def target(out, model) -> Path:
+    """Where ``generate`` writes: --out, else the package's generated/ when that is allowed
+    (a checkout, and the model the set belongs to: resources.shipped_set_target)."""
+    if out:
+        return Path(out)
+    mdl = load(model) if model else None
+    return shipped_set_target("qrm derive generate", GENERATED, mdl and mdl.source, mdl and mdl.digest)
+
+
 def main(model=None, out=None, if_stale=False, progress=False) -> int:
-    """Render the model's generated set into ``out`` (default: the package's generated/);
-    on a terminal, if asked, a line with the elapsed time while it derives, verifies and renders."""
+    """Render the model's generated set into ``out`` (default: the package's generated/) as
+    one unit (formats.files.write_tree: staged beside it, swapped in whole; files the
+    generator did not write are kept); on a terminal, if asked, a line with the elapsed
+    time while it derives, verifies and renders."""
     from qrm_toolchain._progress import activity
     t0 = time.perf_counter()
-    out = Path(out) if out else GENERATED
+    out = target(out, model)
     with activity("generate: deriving, verifying every kernel, rendering", progress):
-        files = render_all(model or DEFAULT_MODEL)
+        rendered = render_all(model or DEFAULT_MODEL)
     current = existing_files(out)
-    changed = [n for n, text in files.items() if current.get(n) != text]
-    extra = [n for n in current if n not in files]
-    if if_stale and not changed and not extra:
-        print(f"generated/ is fresh ({len(files)} files, {time.perf_counter() - t0:.1f} s)")
+    owned = files.read_manifest(out)
+    changed = [n for n, text in rendered.items() if current.get(n) != text]
+    extra = [n for n in owned if n not in rendered and (out / n).is_file()]
+    manifest_fresh = (out / files.MANIFEST).is_file() and (out / files.MANIFEST).read_text(
+        encoding="utf-8") == files.manifest_text({n: t.encode("utf-8") for n, t in rendered.items()}, TOOL)
+    if if_stale and not changed and not extra and manifest_fresh:
+        print(f"generated/ is fresh ({len(rendered)} files, {time.perf_counter() - t0:.1f} s)")
         return 0
-    for name in sorted(files):
-        if not if_stale or name in changed:
-            write_atomic(out / name, files[name])
-    for name in extra:
-        (out / name).unlink()
-    status = f"{len(changed)} changed" + (f", {len(extra)} stale removed" if extra else "")
-    print(f"wrote {len(files)} files to {out} ({status}) in {time.perf_counter() - t0:.1f} s",
+    keep = [n for n in rendered if n not in changed] if if_stale else []
+    res = files.write_tree(out, rendered, TOOL, keep=keep)
+    status = f"{len(changed)} changed"
+    if res["removed"]:
+        status += f", {len(res['removed'])} stale removed"
+    if res["kept"]:
+        status += f", {len(res['kept'])} stale kept (edited since written: {', '.join(res['kept'])})"
+    print(f"wrote {len(rendered)} files to {out} ({status}) in {time.perf_counter() - t0:.1f} s",
           file=sys.stdout)
     return 0
