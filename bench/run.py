@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
-import os
 import subprocess
 import sys
 import sysconfig
@@ -51,7 +50,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))   # helpers; the package is imported as installed
 
-from qrm_toolchain.runtime import _cache  # noqa: E402 -- after the sys.path line above
+from qrm_toolchain.runtime import _cache, _fs  # noqa: E402 -- after the sys.path line above
 from qrm_toolchain.runtime.mjcf import mjcf_xml, perm  # noqa: E402
 
 BENCH, GENERATED, BUILD = ROOT / "bench", ROOT / "generated", ROOT / "build" / "bench"
@@ -93,13 +92,12 @@ def _cached_build(name: str, sources: list[Path], cmd_tail: list[str], compiler:
     out = BUILD / h.hexdigest()[:16] / name
     if not out.exists():
         out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_suffix(".tmp")
         print(f"  compiling {name} ...", flush=True)
-        r = subprocess.run([compiler, *[str(s) for s in sources if s.suffix in (".c", ".cpp")],
-                            *cmd_tail, "-o", str(tmp)], capture_output=True, text=True)
-        if r.returncode:
-            raise SystemExit(f"bench: building {name} failed:\n{r.stderr[-3000:]}")
-        os.replace(tmp, out)
+        with _fs.atomic_path(out, mode=0o755) as tmp:        # the one writer: unique temp, rename
+            r = subprocess.run([compiler, *[str(s) for s in sources if s.suffix in (".c", ".cpp")],
+                                *cmd_tail, "-o", str(tmp)], capture_output=True, text=True)
+            if r.returncode:
+                raise SystemExit(f"bench: building {name} failed:\n{r.stderr[-3000:]}")
     return out
 
 

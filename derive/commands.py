@@ -111,6 +111,10 @@ def run(args) -> int:
 def _run(args) -> int:
     try:
         if args.cmd in ("from-urdf", "from-mjcf"):
+            bad = _bad_out_file(args.out)
+            if bad:
+                print(f"{PROG}: error: --out = {args.out!r}: {bad}", file=sys.stderr)
+                return 2
             from .conversion import main as convert
             from .conversion import read_any
             return convert(read_any, args.description, args.end_effector, args.out,
@@ -136,6 +140,19 @@ def _run(args) -> int:
     except (UrdfError, OutputRefused) as e:
         print(f"{PROG}: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
+
+
+def _bad_out_file(out) -> str:
+    """Why --out cannot name a file to write ('' if it can): bad input (status 2), told
+    before any work; a write that fails later (a full disk) is a failure of the system (1)."""
+    from pathlib import Path
+    p = Path(out)
+    if p.is_dir():
+        return "is a directory (name the model file to write)"
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        return f"its directory {str(parent)!r} does not exist"
+    return ""
 
 
 def main(argv=None) -> int:

@@ -906,26 +906,10 @@ def model_text(tree: Tree, end_effector: str, *, name=None, actuators=None, lock
 
 
 def write_text(text: str, out) -> None:
-    """Write ``out`` atomically (a temporary file in its directory, then os.replace)."""
-    import os
-    import tempfile
-    out = Path(out)
-    tmp = None
-    try:
-        fd, tmp = tempfile.mkstemp(dir=out.parent if str(out.parent) else ".",
-                                   prefix=f".{out.name}.", suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        umask = os.umask(0o022)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)   # mkstemp's 0600 -> an ordinary file's mode
-        os.replace(tmp, out)
-        tmp = None
-    except OSError as e:
-        raise UrdfError(f"{out}: cannot write ({e.strerror or e})") from None
-    finally:
-        if tmp is not None and os.path.exists(tmp):
-            os.unlink(tmp)
+    """Write ``out`` atomically: the tree's one writer (formats.files; mode as open() gives).
+    An OSError (a full disk) is not bad input: it propagates, and the command exits 1."""
+    from qrm_toolchain.formats import files
+    files.write_text(Path(out), text, mode=None)
 
 
 def main(reader, path, end_effector, out, **options) -> int:

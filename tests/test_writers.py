@@ -335,3 +335,14 @@ def test_from_urdf_on_a_full_disk_exits_1(tmp_path, monkeypatch, capsys):
     assert code == 1, err
     assert "No space left on device" in err and err.count("\n") == 1
     assert not out.exists() and leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("where", ["missing/m.toml", "."])
+def test_from_urdf_to_an_impossible_out_is_bad_input(tmp_path, monkeypatch, capsys, where):
+    monkeypatch.chdir(ROOT)
+    out = tmp_path if where == "." else tmp_path / where
+    code = commands.main(["from-urdf", "models/urdf/lsh330.urdf", "--end-effector", "end_effector",
+                          "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and "--out" in err and err.count("\n") == 1, err
+    assert leftovers(tmp_path) == []
