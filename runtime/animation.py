@@ -22,10 +22,15 @@ renamed onto it when complete; on any error or Ctrl-C the temporary is removed a
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import io
 import json
 import math
 import os
+import re
+import struct
 import tempfile
+import tomllib
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -50,6 +55,13 @@ ROTOR_RADIUS = 0.45              # rotor disc radius, as a fraction of the rotor
 MARKER_AREA = 30                 # points^2: waypoints and the target
 DISC_POINTS = 25                 # vertices of a rotor disc's outline (closed)
 GIF_TICK_S = 0.01                # GIF frame delays are whole centiseconds
+# At most this many frames (10 minutes of video at the default 30 fps; ~1 min to render
+# an .mp4, ~4 min a .gif): a longer request is refused in one line naming the largest
+# fps that fits -- not silently time-lapsed, so that a video always plays in simulated
+# time at the fps asked for.
+MAX_FRAMES = 18_000
+# A run's layout names its model file; only a shipped model's name is followed from data.
+SHIPPED_MODEL = re.compile(r"models/[A-Za-z][A-Za-z0-9_]{0,63}\.toml")
 
 Progress = Callable[[int, int], None]
 
@@ -87,6 +99,24 @@ def frame_times(duration: float, fps: float) -> np.ndarray:
     """t_k = k / fps, k = 0 .. floor(duration fps) (the tolerance keeps the last frame
     of a duration that is a whole number of frames despite rounding)."""
     return np.arange(int(math.floor(duration * fps + 1e-9)) + 1) / fps
+
+
+def frame_count(duration: float, fps: float) -> int:
+    """floor(duration fps) + 1 (frame_times' length), without making the times."""
+    return int(math.floor(duration * fps + 1e-9)) + 1
+
+
+def check_frame_count(name: str, duration: float, fps: float) -> int:
+    """The frame count of a run of duration s at fps, or one ValueError line if it is
+    more than MAX_FRAMES (naming the largest fps that fits)."""
+    n = frame_count(duration, fps) if duration * fps < 10 * MAX_FRAMES else math.inf
+    if n > MAX_FRAMES:
+        fit = (MAX_FRAMES - 1) / duration
+        fit = math.floor(fit / 10 ** (e := math.floor(math.log10(fit)) - 2)) * 10 ** e   # 3 digits, down
+        raise ValueError(f"{name}: {duration:.6g} s at {fps:g} fps is "
+                         f"{'more than ' + str(10 * MAX_FRAMES) if n == math.inf else n} frames, more than "
+                         f"MAX_FRAMES = {MAX_FRAMES} (10 min of video at 30 fps): pass fps <= {fit:.3g}")
+    return n
 
 
 def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
@@ -129,13 +159,74 @@ def body_outline(arm: float) -> tuple[np.ndarray, np.ndarray]:
     return cross, discs
 
 
-def model_rotor_arm(a: dict) -> float:
-    """The rotor arm of the run's model file (named by its layout), else ROTOR_ARM."""
+def load_model_file(path) -> model_file.Model:
+    """A model file read as formats.model_file.load reads one, but only if it is a regular
+    file of at most MAX_INPUT_BYTES (figures.open_regular: a FIFO or a device named by
+    a run is refused, never read); any failure is one ModelFileError line."""
     try:
-        path = Path(json.loads(str(a["layout"]))["model_file"])
-        return float(model_file.load(path if path.is_absolute() else data_path(path)).actuators.rotor_arm)
-    except Exception:          # noqa: BLE001 -- an old or moved run still animates
-        return ROTOR_ARM
+        with figures.open_regular(path, V.MAX_INPUT_BYTES, "model file") as f:
+            raw = f.read(V.MAX_INPUT_BYTES + 1)
+    except OSError as e:
+        raise model_file.ModelFileError(f"{path}: cannot read model file ({e.strerror or e})") from None
+    if max(map(len, raw.split(b"\n")), default=0) > V.MAX_LINE_CHARS:
+        raise model_file.ModelFileError(f"{path}: not valid TOML (a line longer than {V.MAX_LINE_CHARS} bytes)")
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as e:
+        raise model_file.ModelFileError(f"{path}: not valid TOML ({' '.join(str(e).split())[:120]})") from None
+    if V._depth(data) > V.MAX_DEPTH:
+        raise model_file.ModelFileError(f"{path}: not valid TOML (nested deeper than {V.MAX_DEPTH} levels)")
+    return model_file.parse(data, src=str(path), digest=hashlib.sha256(raw).hexdigest())
+
+
+def run_model_reference(a: dict) -> tuple[Path | None, str]:
+    """(path, reference) of the model file a run's layout names: followed only when it is
+    a shipped model ('models/NAME.toml', resolved in the installed package as a
+    ``--model NAME`` is); any other reference -- absolute, with '..', a user's file -- is
+    data, not a path the user gave: (None, reference), never opened."""
+    try:
+        ref = json.loads(str(a["layout"]))["model_file"]
+    except Exception:          # noqa: BLE001 -- an older run without one
+        return None, ""
+    if isinstance(ref, str) and SHIPPED_MODEL.fullmatch(ref):
+        return data_path(ref), ref
+    return None, ref if isinstance(ref, str) else V.show(ref)
+
+
+def user_model_file(model) -> Path:
+    """The model file behind a model the user gave (a .toml, or a generated directory:
+    its model.toml copy, else the shipped model its layout names)."""
+    path = Path(model)
+    if path.is_dir():
+        if (path / "model.toml").is_file():
+            return path / "model.toml"
+        try:
+            with figures.open_regular(path / "layout.json", V.MAX_INPUT_BYTES, "layout") as f:
+                ref = run_model_reference({"layout": f.read(V.MAX_INPUT_BYTES + 1).decode("utf-8")})[0]
+        except (OSError, ValueError):
+            ref = None
+        if ref is None:
+            raise model_file.ModelFileError(f"model = {str(model)!r}: a generated directory without "
+                                            "model.toml or a shipped model's layout")
+        return ref
+    return path
+
+
+def model_rotor_arm(a: dict, model=None) -> tuple[float, str]:
+    """(rotor arm, note): the user's model file's (model: a path the user gave; a bad one
+    is a ModelFileError line), else the run's shipped model's, else ROTOR_ARM with a
+    one-line note saying why."""
+    if model is not None:
+        return float(load_model_file(user_model_file(model)).actuators.rotor_arm), ""
+    path, ref = run_model_reference(a)
+    if path is None:
+        why = f"its model file {ref!r} is not a shipped model" if ref else "it names no model file"
+        return ROTOR_ARM, (f"rotor arm drawn {ROTOR_ARM:g} m: {why} (pass the model file to draw "
+                           "its rotor arm)")
+    try:
+        return float(load_model_file(path).actuators.rotor_arm), ""
+    except model_file.ModelFileError as e:
+        return ROTOR_ARM, f"rotor arm drawn {ROTOR_ARM:g} m: {' '.join(str(e).split())}"
 
 
 def _bounds(a: dict, idx: np.ndarray, margin: float) -> tuple[np.ndarray, float]:
@@ -246,14 +337,53 @@ def gif_delays_ms(n: int, fps: float) -> list[int]:
     return [int(v) for v in np.diff(ticks) * GIF_TICK_S * 1000]
 
 
+def _gif_image(data: bytes) -> tuple[bytes, int, bytes, bytes]:
+    """(palette, its size code and interlace flag, image descriptor's position and size, LZW data) of the
+    one image of a single-frame GIF (Pillow's), for _write_gif to re-emit."""
+    packed, pos = data[10], 13
+    table, code = b"", packed & 7
+    if packed & 0x80:                      # the global colour table
+        table = data[pos:pos + (3 << (code + 1))]
+        pos += len(table)
+    while data[pos] == 0x21:               # extensions: skipped (the delays are ours)
+        pos += 2
+        while data[pos]:
+            pos += data[pos] + 1
+        pos += 1
+    if data[pos] != 0x2C:
+        raise ValueError("Pillow wrote a GIF without an image")
+    where, ipacked = data[pos + 1:pos + 9], data[pos + 9]
+    pos += 10
+    if ipacked & 0x80:                     # a local colour table
+        code = ipacked & 7
+        table = data[pos:pos + (3 << (code + 1))]
+        pos += len(table)
+    start = pos
+    pos += 1                               # the LZW minimum code size
+    while data[pos]:
+        pos += data[pos] + 1
+    return table, code | (ipacked & 0x40), where, data[start:pos + 1]   # keeps the interlace flag
+
+
 def _write_gif(path: Path, frames: Iterator[np.ndarray], size, fps: float) -> None:
+    """Frames streamed into the GIF as they are drawn (memory: one frame, whatever the
+    count; Pillow's multi-frame save holds every frame until the end): each quantized to
+    its own palette, encoded by Pillow as a one-frame GIF, and re-emitted as one image
+    of the animation with that palette as its local colour table and its delay."""
     from PIL import Image
-    # Each frame quantized to its own palette (~0.3 MB) as it is drawn: the GIF encoder
-    # needs them all at once.
-    images = [Image.fromarray(f[..., :3]).quantize(method=Image.Quantize.FASTOCTREE) for f in frames]
+    w, h = size
     with _fs.atomic_file(path) as f:
-        images[0].save(f, format="GIF", save_all=True, append_images=images[1:],
-                       duration=gif_delays_ms(len(images), fps), loop=0, optimize=False)
+        f.write(b"GIF89a" + struct.pack("<HHBBB", w, h, 0x70, 0, 0)    # no global colour table
+                + b"\x21\xff\x0bNETSCAPE2.0\x03\x01\x00\x00\x00")       # loop forever
+        for k, frame in enumerate(frames):
+            img = Image.fromarray(frame[..., :3]).quantize(method=Image.Quantize.FASTOCTREE)
+            buf = io.BytesIO()
+            img.save(buf, format="GIF", optimize=False, interlace=False)
+            table, code, where, lzw = _gif_image(buf.getvalue())
+            ticks = round((k + 1) / fps / GIF_TICK_S) - round(k / fps / GIF_TICK_S)   # gif_delays_ms
+            f.write(b"\x21\xf9\x04\x00" + struct.pack("<H", ticks) + b"\x00\x00"
+                    + b"\x2c" + where + bytes([0x80 | code]) + table + lzw)
+        f.write(b"\x3b")
 
 
 WRITERS = {".mp4": _write_mp4, ".gif": _write_gif}
@@ -280,14 +410,18 @@ def _atomic_path(out: Path):
 
 # --------------------------------------------------------------------------- entry point
 def animate(run, out, *, fps: float = DEFAULT_FPS, size=FRAME_SIZE, rotor_arm: float | None = None,
-            progress: Progress | None = None) -> Path:
+            progress: Progress | None = None, model=None, notice: Callable[[str], None] | None = None) -> Path:
     """Render a logged run (a run .npz or a Result) to out (.mp4 or .gif); returns out.
 
     fps: frames per simulated second (floor(T fps) + 1 frames, module docstring);
     size: (width, height) in pixels; rotor_arm: the drawn rotor distance [m] (default:
     the run's model file's); progress(frames_done, total) is called after each frame
-    (the CLI's progress bar).  Bad arguments are one ValueError line; a run file that
-    cannot be read is a figures.RunFileError line."""
+    (the CLI's progress bar).  model: the run's model file (or generated directory), a
+    path the user gives: the run's own reference is followed only when it names a shipped
+    model (run_model_reference); otherwise ROTOR_ARM is drawn and notice(line), if given,
+    says so.  At most MAX_FRAMES frames (check_frame_count), streamed to the encoder.
+    Bad arguments are one ValueError line; a run file that cannot be read, or whose
+    arrays fail figures.check_arrays, is a figures.RunFileError line."""
     out = Path(out)
     suffix = _suffix(out)
     fps, size = _check_fps(fps), _check_size(size)
@@ -295,7 +429,10 @@ def animate(run, out, *, fps: float = DEFAULT_FPS, size=FRAME_SIZE, rotor_arm: f
     if "chain_points" not in a:
         raise figures.RunFileError(f"run {name!r}: array 'chain_points' is missing (an older run: "
                                    "re-run the mission to animate it)")
-    arm = model_rotor_arm(a) if rotor_arm is None else float(rotor_arm)
+    check_frame_count(name, float(a["t"][-1] - a["t"][0]), fps)
+    arm, note = model_rotor_arm(a, model) if rotor_arm is None else (float(rotor_arm), "")
+    if note and notice is not None:
+        notice(f"{name}: {note}")
     scene = Scene(a, name, frame_indices(a["t"], fps), size, arm)
     out.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".gif":                   # Pillow writes to a file object: _fs.atomic_file

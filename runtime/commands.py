@@ -114,8 +114,12 @@ def _add_inspection_commands(sub) -> None:
     a.add_argument("run", type=_path("run"), metavar="RUN.npz", help="a logged run")
     a.add_argument("--out", required=True, type=_path("--out"), metavar="FILE.mp4|FILE.gif",
                    help="the video to write (.mp4 needs the [video] extra: imageio-ffmpeg)")
-    a.add_argument("--fps", type=_count("--fps"), default=None,
-                   help="frames per simulated second (default: runtime.animation.DEFAULT_FPS, 30)")
+    a.add_argument("--fps", type=_fps("--fps"), default=None,
+                   help="frames per simulated second, > 0 (default: runtime.animation.DEFAULT_FPS, 30; "
+                        "at most runtime.animation.MAX_FRAMES frames)")
+    a.add_argument("--model", type=_path("--model"), default=None,
+                   help="the run's model file or generated directory, for its rotor arm (default: the "
+                        "shipped model the run names; a run naming another file draws 0.25 m)")
     a.add_argument("--no-progress", action="store_true", help="no progress bar (one is drawn on a terminal only)")
 
 
@@ -152,6 +156,18 @@ def _count(name):
             raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be an integer >= 1") from None
         if v < 1 or v > 4096:
             raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be an integer in [1, 4096]")
+        return v
+    return parse
+
+
+def _fps(name):
+    def parse(s):
+        try:
+            v = float(s)
+        except ValueError:
+            v = math.nan
+        if not (math.isfinite(v) and 0 < v <= 4096):
+            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be a number of frames per second in (0, 4096]")
         return v
     return parse
 
@@ -223,7 +239,7 @@ def _simulate(a) -> int:
 
 def _figures(a) -> int:
     from . import _fs
-    from .figures import RunFileError, load_run, plot_run
+    from .figures import RunFileError, check_manifest, load_run, plot_run
     if not a.dir.is_dir() or not (runs := sorted(Path(a.dir).glob("*.npz"))):
         _error(f"dir = {str(a.dir)!r}: no <mission>.npz runs there "
                f"(write them with `qrm simulate MISSION --out DIR`)")
@@ -232,8 +248,12 @@ def _figures(a) -> int:
         names = []
         for npz in runs:                  # every run checked before anything is plotted
             manifest = npz.with_name(npz.stem + _fs.MANIFEST_SUFFIX)
-            # the data must be one complete run; its figures are what is re-plotted here
-            if manifest.exists() and (why := _fs.verify_manifest(manifest, skip=lambda r: r.startswith("figures/"))):
+            # the data must be one complete run; its figures are what is re-plotted here.
+            # check_manifest first: members are plain names inside DIR and regular files
+            # (a member '/dev/zero' or '../../dev/zero', or a FIFO, is refused unread)
+            if os.path.lexists(manifest) and (
+                    why := check_manifest(manifest)
+                    or _fs.verify_manifest(manifest, skip=lambda r: r.startswith("figures/"))):
                 raise RunFileError(f"{npz}: not a complete run ({why}; rerun the mission)")
             a_ = load_run(npz)
             names.append(str(a_["mission"]) if "mission" in a_ else npz.stem)
@@ -365,7 +385,8 @@ def _animate(a) -> int:
                 b.total = total
                 b.update(done - b.n)
             fps = {} if a.fps is None else {"fps": a.fps}
-            path = animate(a.run, a.out, progress=tick, **fps)
+            path = animate(a.run, a.out, progress=tick, model=a.model,
+                           notice=lambda line: print(f"{PROG}: note: {line}", file=sys.stderr), **fps)
     except (*_input_errors(), ValueError) as e:
         _error(e)
         return 2

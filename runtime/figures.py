@@ -8,7 +8,10 @@ Any arm: the joint names come from the run's layout (one panel per joint), and t
 """
 from __future__ import annotations
 
+import errno
 import json
+import os
+import stat
 import sys
 import zipfile
 from pathlib import Path
@@ -52,19 +55,74 @@ REQUIRED = {"t": (), "q": ("nq",), "eta0": (3,), "eta_ee": (3,), "eta_ee_ref": (
             "rotor_speed": (4,)}
 
 
-def load_run(npz) -> dict:
-    """The arrays of a logged run, checked for what the figures need: an unreadable or
-    truncated file, a missing array, a wrong shape or dtype, a run of fewer than 2 steps,
-    an unsafe mission name are one RunFileError line naming the file."""
-    def bad(why):
-        raise RunFileError(f"{npz}: {why}")
+MAX_RUN_BYTES = 1 << 31      # the arrays of a run file, uncompressed (a zip bomb is refused unread)
+# The arrays a figure or an animation draws: every value must be finite.
+DRAWN = (*REQUIRED, "chain_points", "waypoints_ee", "payload_mass")
+
+
+def open_regular(path, limit: int | None = None, what: str = "file"):
+    """A binary file object on path, if path is a regular file (of at most limit bytes):
+    opened O_NONBLOCK (a FIFO named by data never blocks the open) and checked on the
+    open descriptor (fstat: no race with a swap), else OSError naming what it is."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
     try:
-        with np.load(npz, allow_pickle=False) as f:
-            a = {k: f[k] for k in f.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, RecursionError, MemoryError) as e:
-        bad(f"not a readable run file ({type(e).__name__}: {' '.join(str(e).split())[:120]})")
-    except Exception as e:        # zlib.error, struct.error ... from a corrupt archive member
-        bad(f"not a readable run file ({type(e).__name__}: {' '.join(str(e).split())[:120]})")
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a device" if stat.S_ISCHR(st.st_mode)
+                    or stat.S_ISBLK(st.st_mode) else "a directory" if stat.S_ISDIR(st.st_mode)
+                    else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+            raise OSError(errno.EINVAL, f"{kind}, not a regular {what}")
+        if limit is not None and st.st_size > limit:
+            raise OSError(errno.EFBIG, f"{st.st_size} bytes, more than {limit}: not a {what}")
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def check_manifest(manifest: Path) -> str:
+    """'' if a run's manifest is safe to verify: a regular file of at most
+    MAX_INPUT_BYTES whose members are plain names inside its directory (FILE_NAME
+    components, e.g. 'x.npz', 'figures/x-path3d.png': never absolute, never '..'),
+    each a regular file (lstat: no link, FIFO or device) or absent; else the problem,
+    one line.  Called before _fs.verify_manifest, which reads every member."""
+    try:
+        with open_regular(manifest, V.MAX_INPUT_BYTES, "manifest") as f:
+            files = json.loads(f.read(V.MAX_INPUT_BYTES + 1).decode("utf-8"))["files"]
+        assert isinstance(files, dict)
+    except OSError as e:
+        return f"{manifest.name}: cannot read ({e.strerror or e})"
+    except (ValueError, KeyError, TypeError, AssertionError, RecursionError):
+        return f"{manifest.name} is unreadable"
+    for rel in files:
+        if not _fs._inside(rel):
+            return f"{manifest.name}: member {V.show(rel)} is not a plain name inside {str(manifest.parent)!r}"
+        try:
+            st = os.lstat(manifest.parent / rel)
+        except FileNotFoundError:
+            continue                       # verify_manifest says "missing" (or skips it)
+        except OSError as e:
+            return f"{manifest.name}: member {rel!r}: cannot read ({e.strerror})"
+        if not stat.S_ISREG(st.st_mode):
+            return f"{manifest.name}: member {rel!r} is not a regular file"
+    return ""
+
+
+def _index(x: np.ndarray, i) -> str:
+    return ", ".join(str(int(v)) for v in np.atleast_1d(i))
+
+
+def check_arrays(a: dict, src: str) -> dict:
+    """The one check of a loaded run's arrays (a run file's, or a Result's): what the
+    figures and the animation need -- the arrays present, float, of one row per step
+    and their widths; every drawn value finite; t increasing; chain_points 3 numbers
+    per point of the chain (base, each joint, end effector); the mission name a file
+    name; the layout JSON with one joint name per joint.  Each failure is one
+    RunFileError line naming src and the array:
+    ``out/x.npz: t: must be increasing (t[41] = 0.08 <= t[40] = 0.082)``."""
+    def bad(why):
+        raise RunFileError(f"{src}: {why}")
     for k in REQUIRED:
         if k not in a:
             bad(f"array {k!r} is missing (not a run written by `python -m runtime simulate`)")
@@ -81,12 +139,23 @@ def load_run(npz) -> dict:
         want = (n, *(sizes.get(c, c) for c in cols))
         if a[k].shape != want:
             bad(f"array {k!r} has shape {a[k].shape}, expected {want}")
-    optional = {"chain_points": lambda x: x.ndim == 2 and x.shape[0] == n and x.shape[1] % 3 == 0,
-                "waypoints_ee": lambda x: x.ndim == 2 and x.shape[1:] == (3,),
-                "observer_gamma": lambda x: x.shape == ()}
-    for k, ok in optional.items():
+    points = 3 * (nq - 6 + 2)              # base, every joint's origin, the end effector
+    optional = {"chain_points": ((n, points), lambda x: x.shape == (n, points)),
+                "waypoints_ee": (("waypoints", 3), lambda x: x.ndim == 2 and x.shape[1:] == (3,)),
+                "payload_mass": ((n,), lambda x: x.shape == (n,)),
+                "observer_gamma": ((), lambda x: x.shape == ())}
+    for k, (want, ok) in optional.items():
         if k in a and (a[k].dtype.kind != "f" or not ok(a[k])):
-            bad(f"array {k!r} has shape {a[k].shape} and dtype {a[k].dtype}: not what a run logs")
+            bad(f"array {k!r} has shape {a[k].shape} and dtype {a[k].dtype}: not what a run logs "
+                f"(float, shape {want})")
+    for k in DRAWN:
+        if k in a and not (fin := np.isfinite(a[k])).all():
+            i = np.argwhere(~fin)[0]
+            bad(f"{k}: must be finite ({k}[{_index(a[k], i)}] = {a[k][tuple(i)]})")
+    t = a["t"]
+    if (d := np.flatnonzero(np.diff(t) <= 0)).size:
+        i = int(d[0])
+        bad(f"t: must be increasing (t[{i + 1}] = {t[i + 1]:.6g} <= t[{i}] = {t[i]:.6g})")
     if "mission" in a:
         name = a["mission"]
         if name.shape != () or name.dtype.kind != "U" or not V.FILE_NAME.fullmatch(str(name)):
@@ -101,20 +170,45 @@ def load_run(npz) -> dict:
     return a
 
 
+def load_run(npz) -> dict:
+    """The arrays of a logged run, checked once (check_arrays): a file that is not a
+    regular file (a FIFO, a device: refused, never read), unreadable or truncated,
+    larger than MAX_RUN_BYTES uncompressed, or whose arrays fail check_arrays is one
+    RunFileError line naming the file."""
+    def bad(why):
+        raise RunFileError(f"{npz}: {why}")
+    try:
+        fobj = open_regular(npz, what="run file")
+    except OSError as e:
+        bad(f"cannot read ({e.strerror or e})")
+    try:
+        with fobj, np.load(fobj, allow_pickle=False) as f:
+            if not hasattr(f, "zip"):
+                bad("not a readable run file (a single array, not a run's .npz)")
+            if (size := sum(i.file_size for i in f.zip.infolist())) > MAX_RUN_BYTES:
+                bad(f"not a readable run file ({size} bytes of arrays uncompressed, more than {MAX_RUN_BYTES})")
+            a = {k: f[k] for k in f.files}
+    except RunFileError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, RecursionError, MemoryError) as e:
+        bad(f"not a readable run file ({type(e).__name__}: {' '.join(str(e).split())[:120]})")
+    except Exception as e:        # zlib.error, struct.error ... from a corrupt archive member
+        bad(f"not a readable run file ({type(e).__name__}: {' '.join(str(e).split())[:120]})")
+    return check_arrays(a, str(npz))
+
+
 _load = load_run
 
 
 def run_arrays(run) -> tuple[dict, str]:
-    """(arrays, mission name) of a logged run: a .npz (load_run checks it) or a
+    """(arrays, mission name) of a logged run: a .npz (load_run) or a
     runtime.simulation.Result (its arrays with its layout and mission, as a saved run
-    holds them).  A run of fewer than 2 logged steps is a RunFileError."""
+    holds them); both checked by check_arrays (one RunFileError line)."""
     if not hasattr(run, "arrays"):
         a = load_run(run)
         return a, str(a["mission"]) if "mission" in a else Path(run).stem
     a = {**run.arrays, "layout": np.array(_fs.dumps_json(run.layout)), "mission": np.array(run.mission)}
-    if len(a["t"]) < 2:
-        raise RunFileError(f"run {run.mission!r}: {len(a['t'])} logged step(s): a figure needs at least 2")
-    return a, run.mission
+    return check_arrays(a, f"run {run.mission!r}"), run.mission
 
 
 def joint_names(a) -> tuple[str, ...]:
