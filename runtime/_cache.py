@@ -19,15 +19,35 @@ under an fcntl lock on the entry's name, so concurrent builders build once and t
 others wait for it.  With no compiler at all, a verified entry of the same sources and
 CPU built by any compiler is used (a warm cache needs no compiler); without one the
 error says so in one line.
+
+The manifest proves integrity, not authorship, so the cache is trusted only as ssh and
+ccache trust theirs (issue 20): the cache root and every directory from it down to an
+entry, the entry and every file in it, must be owned by the current (effective) user --
+root included: root refuses another uid's entry too -- and not writable by group or
+others, and nothing on the way may be a symbolic link (checked with lstat; files are
+opened O_NOFOLLOW); the directories above the root must be owned by root or the user
+and, if writable by group or others, sticky (/tmp).  Anything else is refused with one
+line on stderr naming the path, its owner and mode and what is required, and the build
+happens instead in a private directory of this process (mkdtemp, 0700, removed at exit)
+-- pip's choice for a cache it does not own; nothing is ever loaded from the refused
+place.  Directories are created 0700, files 0600 (0700 if executable: the .so).
+Manifest members are relative paths of plain names (formats.validation.FILE_NAME, or one
+hidden: no '..', no absolute path) read only as regular files of bounded size (lstat + S_ISREG), so
+a manifest naming /dev/zero or ../../dev/zero is a damaged entry, rebuilt, never a hang.
+$QRM_CACHE_DIR, if relative, is taken relative to the current directory (made absolute
+when read); a relative $XDG_CACHE_HOME is ignored (the XDG spec), i.e. ~/.cache is used.
 """
 from __future__ import annotations
 
+import atexit
 import hashlib
 import json
 import os
 import platform
+import re
 import shlex
 import shutil
+import stat
 import subprocess
 import sys
 import sysconfig
@@ -35,6 +55,7 @@ import tempfile
 from functools import cache
 from pathlib import Path
 
+from qrm_toolchain.formats.validation import FILE_NAME
 from qrm_toolchain.resources import data_dir
 
 from . import _fs
@@ -55,6 +76,13 @@ LIB_NAME = "libqrm_model.so"
 EXT_NAME = "qrm_ext"
 MANIFEST = "manifest.json"
 IDENTITY_TIMEOUT_S = 30     # for `cc --version`
+MAX_MANIFEST_BYTES = 1 << 20     # a manifest larger than this is damaged
+MAX_MEMBER_BYTES = 1 << 30       # a member larger than this is damaged
+# a member's path component: a plain name (formats.validation.FILE_NAME), optionally hidden
+# ('.qrm-manifest.json' of a generated set); never '.', '..', empty or with a separator
+MEMBER_PART = re.compile(r"\.?" + FILE_NAME.pattern)
+REQUIRED = ("required: owned by you (uid {uid}), not writable by group or others, "
+            "no symbolic link")
 
 
 class CompilerNotFound(RuntimeError):
@@ -66,10 +94,162 @@ class CompileError(RuntimeError):
 
 
 def cache_root() -> Path:
-    if os.environ.get("QRM_CACHE_DIR"):
-        return Path(os.environ["QRM_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "qrm-toolchain"
+    """The configured cache directory, absolute: $QRM_CACHE_DIR (a relative one is taken
+    relative to the current directory), else $XDG_CACHE_HOME/qrm-toolchain if that is
+    absolute (the XDG spec: a relative value is ignored), else ~/.cache/qrm-toolchain."""
+    env = os.environ.get("QRM_CACHE_DIR")
+    if env:
+        return Path(os.path.abspath(env))
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    base = Path(xdg) if xdg and os.path.isabs(xdg) else Path.home() / ".cache"
+    return Path(os.path.abspath(base)) / "qrm-toolchain"
+
+
+# --------------------------------------------------------------------------- trust
+def _mode(st) -> str:
+    return f"{stat.S_IMODE(st.st_mode):04o}"
+
+
+def _untrusted(path: Path, st, kind: str = "") -> str:
+    """'' if st (an lstat of path) is a directory/regular file of ours not writable by
+    group/others; else why not (one line, without the requirement)."""
+    uid = os.geteuid()
+    if stat.S_ISLNK(st.st_mode):
+        return f"{path} is a symbolic link"
+    want = stat.S_ISDIR if kind == "dir" else stat.S_ISREG if kind == "file" else None
+    if want is not None and not want(st.st_mode):
+        return f"{path} is not a {'directory' if kind == 'dir' else 'regular file'}"
+    if not (stat.S_ISDIR(st.st_mode) or stat.S_ISREG(st.st_mode)):
+        return f"{path} is neither a directory nor a regular file"
+    if st.st_uid != uid:
+        return f"{path} is owned by uid {st.st_uid} (mode {_mode(st)})"
+    if st.st_mode & 0o022:
+        return f"{path} is writable by {'group' if st.st_mode & 0o020 else 'others'} (mode {_mode(st)})"
+    return ""
+
+
+def _ancestors_untrusted(path: Path) -> str:
+    """The directories above the cache root: owned by root or by us; writable by group or
+    others only with the sticky bit (others cannot rename what is ours)."""
+    uid = os.geteuid()
+    for d in reversed(path.parents):
+        try:
+            st = os.stat(d)           # above the root a symlink (/var/run) is resolved
+        except FileNotFoundError:
+            return ""                 # created below, by us
+        except OSError as e:
+            return f"{d}: cannot check ({e.strerror})"
+        if st.st_uid not in (0, uid):
+            return f"{d} (above the cache) is owned by uid {st.st_uid} (mode {_mode(st)})"
+        if st.st_mode & 0o022 and not st.st_mode & stat.S_ISVTX:
+            return f"{d} (above the cache) is writable by group or others without the sticky bit (mode {_mode(st)})"
+    return ""
+
+
+def _private_dirs(top: Path, below: Path | None = None) -> str:
+    """'' once top (and below, a directory under it) and every directory between them
+    exist as trusted directories (missing ones are created 0700); else the first refusal."""
+    chain = [top] if below is None else [top, *[top / part for part in _parts(below.relative_to(top))]]
+    for d in chain:
+        try:
+            st = os.lstat(d)
+        except FileNotFoundError:
+            try:
+                os.mkdir(d, 0o700)
+            except FileExistsError:
+                pass
+            except OSError as e:
+                return f"{d}: cannot create ({e.strerror})"
+            try:
+                st = os.lstat(d)
+            except OSError as e:
+                return f"{d}: cannot check ({e.strerror})"
+        except OSError as e:
+            return f"{d}: cannot check ({e.strerror})"
+        why = _untrusted(d, st, "dir")
+        if why:
+            return why
+    return ""
+
+
+def _parts(rel: Path):
+    acc = Path()
+    for part in rel.parts:
+        acc = acc / part
+        yield acc
+
+
+def _entry_untrusted(entry_dir: Path) -> str:
+    """'' if entry_dir and everything in it (walked without following links) is ours,
+    directories and regular files only, none writable by group/others."""
+    try:
+        why = _untrusted(entry_dir, os.lstat(entry_dir), "dir")
+    except OSError as e:
+        return f"{entry_dir}: cannot check ({e.strerror})"
+    if why:
+        return why
+    stack = [entry_dir]
+    while stack:
+        d = stack.pop()
+        try:
+            with os.scandir(d) as it:
+                items = list(it)
+        except OSError as e:
+            return f"{d}: cannot list ({e.strerror})"
+        for item in items:
+            try:
+                st = item.stat(follow_symlinks=False)
+            except OSError as e:
+                return f"{item.path}: cannot check ({e.strerror})"
+            why = _untrusted(Path(item.path), st)
+            if why:
+                return why
+            if stat.S_ISDIR(st.st_mode):
+                stack.append(Path(item.path))
+    return ""
+
+
+_PRIVATE: list[Path] = []
+_WARNED: set[str] = set()
+
+
+def _private_root() -> Path:
+    """This process's private cache (mkdtemp: 0700, ours; removed at exit)."""
+    if not _PRIVATE:
+        d = Path(tempfile.mkdtemp(prefix="qrm-cache-"))
+        atexit.register(shutil.rmtree, d, True)
+        _PRIVATE.append(d)
+    return _PRIVATE[0]
+
+
+def _refuse(why: str) -> Path:
+    """One line on stderr (once per refusal), then the private cache to build in."""
+    private = _private_root()
+    line = (f"qrm: warning: compile cache: refusing {why} ({REQUIRED.format(uid=os.geteuid())}); "
+            f"building in a private directory {private} instead")
+    if line not in _WARNED:
+        _WARNED.add(line)
+        print(line, file=sys.stderr, flush=True)
+    return private
+
+
+def trusted_root() -> Path:
+    """cache_root() if it (created 0700 if missing), and the directories above it, can be
+    trusted; else (one line on stderr) this process's private cache."""
+    root = cache_root()
+    why = _ancestors_untrusted(root)
+    if not why:
+        for d in [*reversed(root.parents)][1:]:      # missing parents: created 0700
+            if not d.exists():
+                try:
+                    os.mkdir(d, 0o700)
+                except FileExistsError:
+                    pass
+                except OSError as e:
+                    why = f"{d}: cannot create ({e.strerror})"
+                    break
+        why = why or _private_dirs(root)
+    return _refuse(why) if why else root
 
 
 def compiler() -> str:
@@ -185,75 +365,205 @@ def _run(cmd, what: str):
 
 
 # --------------------------------------------------------------------------- entries
+def _read_regular(path: Path, limit: int) -> bytes:
+    """The bytes of path, a regular file (never a link, FIFO or device) of at most limit
+    bytes; OSError/ValueError otherwise."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ValueError("is not a regular file")
+        if st.st_size > limit:
+            raise ValueError(f"has {st.st_size} bytes (more than {limit})")
+        with os.fdopen(os.dup(fd), "rb") as f:
+            data = f.read(limit + 1)
+        if len(data) > limit:
+            raise ValueError(f"has more than {limit} bytes")
+        return data
+    finally:
+        os.close(fd)
+
+
+def _member_path(entry_dir: Path, rel) -> Path | None:
+    """entry_dir / rel for a member named by a relative path of plain names (each
+    formats.validation.FILE_NAME: no separator, no '..', not absolute); else None."""
+    if not isinstance(rel, str) or not rel:
+        return None
+    parts = rel.split("/")
+    if not all(MEMBER_PART.fullmatch(part) for part in parts):
+        return None
+    return entry_dir.joinpath(*parts)
+
+
+def _sha256_regular(path: Path, size: int) -> str:
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise ValueError("is not a regular file")
+        h = hashlib.sha256()
+        left = size + 1
+        while left > 0:
+            block = os.read(fd, min(left, 1 << 20))
+            if not block:
+                break
+            h.update(block)
+            left -= len(block)
+        return h.hexdigest()
+    finally:
+        os.close(fd)
+
+
 def verify(entry_dir: Path, files=()) -> str:
-    """'' if entry_dir's manifest lists every name in files and each listed file has its
-    size and sha256; else the first problem."""
-    manifest = entry_dir / MANIFEST
-    if not manifest.is_file():
-        return f"{entry_dir.name}: no {MANIFEST}"
-    why = _fs.verify_manifest(manifest)
-    if why:
-        return f"{entry_dir.name}: {why}"
-    listed = json.loads(manifest.read_text(encoding="utf-8"))["files"]
+    """'' if entry_dir's manifest lists every name in files and each listed member -- a
+    relative path of plain names, a regular file (lstat) of bounded size -- has its size
+    and sha256; else the first problem (one line)."""
+    entry_dir = Path(entry_dir)
+    name = entry_dir.name
+    try:
+        raw = _read_regular(entry_dir / MANIFEST, MAX_MANIFEST_BYTES)
+    except FileNotFoundError:
+        return f"{name}: no {MANIFEST}"
+    except (OSError, ValueError) as e:
+        return f"{name}: {MANIFEST} {getattr(e, 'strerror', None) or e}"
+    try:
+        listed = json.loads(raw.decode("utf-8"))["files"]
+        assert isinstance(listed, dict)
+    except (ValueError, KeyError, TypeError, AssertionError, RecursionError):
+        return f"{name}: {MANIFEST} is unreadable"
     for f in files:
         if f not in listed:
-            return f"{entry_dir.name}: {f} is not in {MANIFEST}"
+            return f"{name}: {f} is not in {MANIFEST}"
+    for rel, rec in listed.items():
+        path = _member_path(entry_dir, rel)
+        if path is None:
+            return f"{name}: {MANIFEST} member {rel!r} is not a plain name inside the entry"
+        try:
+            size, digest = rec["size"], rec["sha256"]
+            if isinstance(size, bool) or not isinstance(size, int) or not 0 <= size <= MAX_MEMBER_BYTES:
+                return f"{name}: {rel}: bad size {size!r} in {MANIFEST}"
+            st = os.lstat(path)
+            if not stat.S_ISREG(st.st_mode):
+                return f"{name}: {rel} is not a regular file"
+            if st.st_size != size:
+                return f"{name}: {rel} has {st.st_size} bytes, the manifest says {size}"
+            if _sha256_regular(path, size) != digest:
+                return f"{name}: {rel} differs from its manifest entry (sha256)"
+        except FileNotFoundError:
+            return f"{name}: {rel} is missing"
+        except (OSError, KeyError, TypeError, ValueError) as e:
+            return f"{name}: {rel}: cannot verify ({getattr(e, 'strerror', None) or e})"
     return ""
 
 
 def _discard(path: Path) -> None:
     """Move a bad entry out of the way (atomically), then delete it."""
-    if not path.exists():
+    if not os.path.lexists(path):
         return
     trash = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".trash-{path.name}-"))
     os.replace(path, trash / "entry")
     shutil.rmtree(trash, ignore_errors=True)
 
 
-def entry(final: Path, make, files=(), info=None) -> Path:
-    """final, a cache directory verified by its manifest; else make(tmp) fills a fresh
-    temporary directory next to it, which gets a manifest (size + sha256 of every file,
-    plus ``info``) and is renamed into place.  Under an fcntl lock on final's name:
-    concurrent callers build once; a corrupt entry is discarded and rebuilt."""
-    if not verify(final, files):
+def _lock_down(tmp: Path) -> dict:
+    """Directories 0700, files 0600 (0700 if executable), each fsync'ed; their records."""
+    records = {}
+    for p in sorted(tmp.rglob("*")):
+        st = os.lstat(p)
+        if stat.S_ISDIR(st.st_mode):
+            os.chmod(p, 0o700)
+        elif stat.S_ISREG(st.st_mode):
+            os.chmod(p, 0o700 if st.st_mode & 0o100 else 0o600)
+            fd = os.open(p, os.O_RDONLY | os.O_NOFOLLOW)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            records[p.relative_to(tmp).as_posix()] = _fs.file_record(p)
+        else:
+            raise RuntimeError(f"cache build wrote {p}, neither a file nor a directory")
+    return records
+
+
+def _usable(final: Path, files) -> str:
+    """'' if final is a trusted and verified entry; else why not, prefixed 'untrusted: '
+    when it is a trust refusal (the entry is then never touched)."""
+    if not os.path.lexists(final):
+        return f"{final.name}: missing"
+    why = _entry_untrusted(final)
+    if why:
+        return "untrusted: " + why
+    return verify(final, files)
+
+
+def entry(rel, make, files=(), info=None) -> Path:
+    """The cache entry trusted_root() / rel, a trusted directory verified by its manifest;
+    else make(tmp) fills a fresh private temporary directory next to it, which gets a
+    manifest (size + sha256 of every file, plus ``info``) and is renamed into place.
+    Under an fcntl lock on its name: concurrent callers build once; a corrupt entry is
+    discarded and rebuilt; an untrusted one (or an untrusted directory above it) is
+    refused in one line and the entry is built in this process's private cache."""
+    rel = Path(rel)
+    if rel.is_absolute() or not all(FILE_NAME.fullmatch(part) for part in rel.parts):
+        raise ValueError(f"cache entry {str(rel)!r}: must be a relative path of plain names")
+    root = trusted_root()
+    final = root / rel
+    why = _private_dirs(root, final.parent)
+    if why:
+        root = _refuse(why)
+        final = root / rel
+        why = _private_dirs(root, final.parent)
+        if why:
+            raise RuntimeError(f"private cache {root}: {why}")
+    state = _usable(final, files)
+    if not state:
         return final
-    final.parent.mkdir(parents=True, exist_ok=True)
+    if state.startswith("untrusted: "):
+        root = _refuse(state.removeprefix("untrusted: "))
+        final = root / rel
+        _private_dirs(root, final.parent)
     with _fs.locked(final.parent / f".{final.name}.lock"):
-        if not verify(final, files):                 # another process built it meanwhile
+        state = _usable(final, files)
+        if not state:                                # another process built it meanwhile
             return final
+        if state.startswith("untrusted: "):
+            raise RuntimeError(f"private cache entry {final}: {state}")
         tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".build-{final.name}-"))
         try:
             make(tmp)
-            records = {}
-            for p in sorted(tmp.rglob("*")):
-                if p.is_file():
-                    fd = os.open(p, os.O_RDONLY)
-                    try:
-                        os.fsync(fd)
-                    finally:
-                        os.close(fd)
-                    records[p.relative_to(tmp).as_posix()] = _fs.file_record(p)
+            records = _lock_down(tmp)
             _fs.write_json(tmp / MANIFEST, {"files": records, **(info or {})})
-            os.chmod(tmp, 0o755)
+            os.chmod(tmp / MANIFEST, 0o600)
+            os.chmod(tmp, 0o700)
             _fs.fsync_dir(tmp)
             _discard(final)
             os.replace(tmp, final)
             _fs.fsync_dir(final.parent)
         finally:
             shutil.rmtree(tmp, ignore_errors=True)
-    why = verify(final, files)
+    why = _usable(final, files)
     if why:
         raise RuntimeError(f"cache entry {final} does not verify after its build: {why}")
     return final
 
 
-def _without_compiler(parent: Path, prefix: str, files, error: CompilerNotFound) -> Path:
-    """A verified entry of the same sources and CPU by any compiler (newest first)."""
-    cands = sorted(parent.glob(f"{prefix}-*"), key=lambda p: p.stat().st_mtime if p.exists() else 0,
-                   reverse=True) if parent.is_dir() else []
-    for c in cands:
-        if c.is_dir() and not verify(c, files):
+def _without_compiler(sub: str, prefix: str, files, error: CompilerNotFound) -> Path:
+    """A trusted, verified entry of the same sources and CPU by any compiler (newest
+    first) in trusted_root() / sub."""
+    root = trusted_root()
+    parent = root / sub if sub else root
+    cands = []
+    if not (_private_dirs(root, parent) if sub else "") and parent.is_dir():
+        for c in parent.glob(f"{prefix}-*"):
+            try:
+                cands.append((os.lstat(c).st_mtime, c))
+            except OSError:
+                pass
+    for _, c in sorted(cands, reverse=True):
+        state = _usable(c, files)
+        if not state:
             return c
+        if state.startswith("untrusted: "):
+            _refuse(state.removeprefix("untrusted: "))
     raise CompilerNotFound(f"{error} (and no verified compiled copy in the cache {parent})") from None
 
 
@@ -275,7 +585,7 @@ def build(src_dir: Path = C_DIR) -> Path:
     try:
         cc = compiler()
     except CompilerNotFound as e:
-        return _without_compiler(cache_root(), base, files, e)
+        return _without_compiler("", base, files, e)
 
     def make(tmp: Path):
         inc = sysconfig.get_paths()["include"]
@@ -289,7 +599,7 @@ def build(src_dir: Path = C_DIR) -> Path:
         _run([*argv, *flags, "-I", str(src_dir), "-I", inc, str(src_dir / "qrm_pyext.c"), obj,
               "-o", str(tmp / extension_file()), "-lm"], "the model extension (qrm_pyext.c)")
         os.unlink(obj)
-    return entry(cache_root() / f"{base}-{compiler_key(cc)}", make, files, _info(cc))
+    return entry(f"{base}-{compiler_key(cc)}", make, files, _info(cc))
 
 
 def extension_path(build_dir: Path) -> Path:
@@ -300,11 +610,10 @@ def build_library(name: str, source: str, cflags, ldflags) -> Path:
     """A shared library compiled from one C source into the cache: the verified entry
     closed_loop/<name>_<source key>-<compiler key>/lib.so (built, or rebuilt, if needed)."""
     base = f"{name}_{source_key([source], (*cflags, '|', *ldflags))}"
-    parent = cache_root() / "closed_loop"
     try:
         cc = compiler()
     except CompilerNotFound as e:
-        return _without_compiler(parent, base, ("lib.so",), e) / "lib.so"
+        return _without_compiler("closed_loop", base, ("lib.so",), e) / "lib.so"
 
     def make(tmp: Path):
         (tmp / f"{name}.c").write_text(source)
@@ -314,4 +623,4 @@ def build_library(name: str, source: str, cflags, ldflags) -> Path:
         _run([*argv, *ldflags, "-o", str(tmp / "lib.so"), str(obj), "-lm"], f"{name} (link)")
         obj.unlink()
         (tmp / f"{name}.c").unlink()
-    return entry(parent / f"{base}-{compiler_key(cc)}", make, ("lib.so",), _info(cc)) / "lib.so"
+    return entry(f"closed_loop/{base}-{compiler_key(cc)}", make, ("lib.so",), _info(cc)) / "lib.so"
