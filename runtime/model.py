@@ -14,6 +14,8 @@ import ctypes
 import importlib.util
 import json
 import math
+import os
+import stat
 from collections.abc import Callable, Mapping, Sequence
 from functools import cache
 from numbers import Real
@@ -21,12 +23,17 @@ from pathlib import Path
 
 import numpy as np
 
-from qrm_toolchain.resources import data_dir, data_path
+from qrm_toolchain.formats.validation import FILE_NAME
+from qrm_toolchain.resources import DATA_DIRS, data_dir, data_path
 
 from . import _cache
 
 GENERATED = data_dir("generated")
 BACKENDS = ("c", "casadi")
+MAX_LAYOUT_BYTES = 16 << 20     # a layout.json larger than this is not one
+PITCH = "phi_p"                 # the ZYX Euler chart is singular where cos(pitch) = 0
+PITCH_SINGULAR_COS = 1e-6       # |cos(pitch)| below this: forward_dynamics refuses (cond(M) ~ 1/cos^2)
+BASE_COORDINATES = 6            # x, y, z, phi_r, phi_p, phi_y before the joints
 
 
 @cache
@@ -260,6 +267,120 @@ def _casadi_method(name, ins, outs, fn, p):
     return method
 
 
+def read_layout(gen_dir) -> dict:
+    """<gen_dir>/layout.json, read as a regular file of bounded size (never a FIFO or a
+    device) and parsed; ValueError (one line naming the file) otherwise."""
+    path = Path(gen_dir) / "layout.json"
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read ({e.strerror})") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise ValueError(f"{path}: not a regular file")
+        if st.st_size > MAX_LAYOUT_BYTES:
+            raise ValueError(f"{path}: {st.st_size} bytes (a layout has at most {MAX_LAYOUT_BYTES})")
+        with os.fdopen(os.dup(fd), "rb") as f:
+            raw = f.read(MAX_LAYOUT_BYTES + 1)
+    finally:
+        os.close(fd)
+    try:
+        layout = json.loads(raw.decode("utf-8"))
+    except (ValueError, RecursionError) as e:
+        raise ValueError(f"{path}: not a JSON layout ({type(e).__name__})") from None
+    if not isinstance(layout, dict):
+        raise ValueError(f"{path}: not a JSON object")
+    return layout
+
+
+def _names(path, layout, key, count=None) -> tuple:
+    v = layout.get(key)
+    if not isinstance(v, list) or not all(isinstance(x, str) for x in v) or len(set(v)) != len(v):
+        raise ValueError(f"{path}: {key} = {str(v)[:80]}: must be a list of distinct names")
+    if count is not None and len(v) != count:
+        raise ValueError(f"{path}: {key} has {len(v)} names, the compiled library's model has {count}")
+    return tuple(v)
+
+
+def _function_names() -> tuple:
+    """The functions every generated set provides (QRMModel's annotated methods)."""
+    return tuple(k for k, v in QRMModel.__annotations__.items() if "Callable" in str(v))
+
+
+def check_layout(gen_dir, layout: dict, signatures, param_names, has_function=None) -> dict:
+    """layout (of gen_dir/layout.json) against the compiled library it describes: nq and ns
+    against the sizes of q and zeta its functions take, the parameter names and count
+    against its parameter vector, the function names it must provide (has_function(name):
+    the library really has it).  ValueError, one line naming the file and the mismatch."""
+    path = Path(gen_dir) / "layout.json"
+    sizes: dict = {}
+    for name, ins, _outs in signatures:
+        for arg, size in ins:
+            sizes.setdefault(arg, (size, name))
+    missing = [f for f in _function_names() if f not in {sig[0] for sig in signatures}]
+    if has_function is not None:
+        missing += [sig[0] for sig in signatures if not has_function(sig[0])]
+    if missing:
+        raise ValueError(f"{path}: the compiled library lacks {', '.join(missing)}")
+    for key, arg in (("nq", "q"), ("ns", "zeta")):
+        v = layout.get(key)
+        lib, fn = sizes.get(arg, (None, None))
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ValueError(f"{path}: {key} = {v!r}: must be an integer ({lib} for the compiled library)")
+        if v != lib:
+            raise ValueError(f"{path}: {key} = {v}, but the compiled library's {fn} takes {arg} of size {lib}")
+    nq = layout["nq"]
+    _names(path, layout, "coordinate_names", nq)
+    _names(path, layout, "joint_names", nq - BASE_COORDINATES)
+    names = _names(path, layout, "param_names")
+    lib_names = tuple(param_names)
+    p_size = sizes.get("p", (len(lib_names), None))[0]
+    if len(names) != p_size or len(lib_names) != p_size:
+        raise ValueError(f"{path}: param_names has {len(names)} parameters, the compiled library takes {p_size}")
+    if names != lib_names:
+        diff = next(f"{a!r} where the library has {b!r}" for a, b in zip(names, lib_names) if a != b)
+        raise ValueError(f"{path}: param_names differ from the compiled library's: {diff}")
+    index = layout.get("param_index")
+    if index is not None and index != {n: i for i, n in enumerate(names)}:
+        raise ValueError(f"{path}: param_index does not number param_names 0..{len(names) - 1} in order")
+    return layout
+
+
+def _guard_pitch(method, k: int):
+    """forward_dynamics refusing a state where the ZYX Euler chart is singular (|cos(q[k])|
+    < PITCH_SINGULAR_COS: the mass matrix in Euler rates is singular, so there is no unique
+    qdd and the kernels' numbers would be rounding noise); ValueError naming q."""
+    ndarray, cos = np.ndarray, math.cos
+    name = method.__name__
+
+    def fail(where, v):
+        raise ValueError(f"{name}: {where} ({PITCH}) = {v!r}: |cos({PITCH})| = {abs(cos(v)):.3g} < "
+                         f"{PITCH_SINGULAR_COS:g}, where the Euler-angle chart is singular (M is singular: "
+                         f"no unique qdd); keep {PITCH} away from pi/2 + k pi")
+
+    def guarded(q, *args):
+        out = method(q, *args)
+        if type(q) is ndarray and q.ndim == 1:
+            v = float(q[k])
+            if abs(cos(v)) < PITCH_SINGULAR_COS:
+                fail(f"q[{k}]", v)
+            return out
+        a = np.asarray(q, dtype=float)
+        pitch = a[..., k]
+        bad = np.flatnonzero(np.abs(np.cos(pitch)) < PITCH_SINGULAR_COS)
+        if len(bad):
+            if a.ndim == 1:
+                fail(f"q[{k}]", float(pitch))
+            fail(f"q[{int(bad[0])}, {k}]", float(pitch.ravel()[bad[0]]))
+        return out
+
+    guarded.__name__ = name
+    guarded.__doc__ = (f"{method.__doc__}\n\nRaises ValueError where |cos({PITCH})| < {PITCH_SINGULAR_COS:g} "
+                       "(the Euler-angle chart's singularity: no unique qdd).")
+    return guarded
+
+
 class QRMModel:
     """The generated model with a fixed parameter vector.  Methods: one per generated
     function (mass_matrix, coriolis_matrix, gravity, bias, mass_matrix_and_bias -> (M, h),
@@ -348,7 +469,6 @@ def derived_directory(model_file) -> Path:
     a cache entry like the compiled ones (runtime._cache.entry: verified by its
     manifest before use, rebuilt when it does not verify, built once under a lock)."""
     import hashlib
-    import os
     import subprocess
     import sys
     path = Path(model_file)
@@ -357,16 +477,18 @@ def derived_directory(model_file) -> Path:
     except OSError as e:
         raise ValueError(f"load_model: model = {str(model_file)!r}: cannot read ({e.strerror})") from None
     key = hashlib.sha256(raw + b"\0" + _toolchain_digest().encode()).hexdigest()[:_cache.KEY_CHARS]
+    # the child runs in tmp: a relative $QRM_CACHE_DIR is passed on as the absolute one
+    cache_env = {"QRM_CACHE_DIR": str(_cache.cache_root())} if os.environ.get("QRM_CACHE_DIR") else {}
 
     def make(tmp: Path):
         r = subprocess.run([sys.executable, "-m", "qrm_toolchain.derive", "generate", "--model", str(path.resolve()),
                             "--out", str(tmp)], capture_output=True, text=True, cwd=tmp,
-                           env={**os.environ, "QRM_PROGRESS": "0"})
+                           env={**os.environ, "QRM_PROGRESS": "0", **cache_env})
         if r.returncode:
             msg = (r.stderr.strip().splitlines() or ["derivation failed"])[-1]
             raise ValueError(f"load_model: model = {str(model_file)!r}: {msg.removeprefix('qrm derive: error: ')}")
         (tmp / "model.toml").write_bytes(raw)       # the parameter checks need it later
-    return _cache.entry(_cache.cache_root() / "models" / key, make, ("layout.json", "model.toml"))
+    return _cache.entry(f"models/{key}", make, ("layout.json", "model.toml"))
 
 
 def _generated_dir(model) -> Path:
@@ -379,6 +501,32 @@ def _generated_dir(model) -> Path:
                              "(layout.json, c/, casadi/; see `qrm derive generate --out DIR`)")
         return p
     return derived_directory(p)
+
+
+def _model_source(gen_dir: Path, layout: dict) -> Path:
+    """The model file a generated set was derived from: its model.toml (a cache entry),
+    else layout.json's model_file (relative: the package data), which must be a regular
+    file (a FIFO or device named there is refused, never opened)."""
+    source = gen_dir / "model.toml"
+    if not source.is_file():
+        named = layout.get("model_file")
+        if not isinstance(named, str) or not named or "\0" in named:
+            raise ValueError(f"{gen_dir / 'layout.json'}: model_file = {str(named)[:80]!r}: must be a path")
+        if Path(named).is_absolute():
+            source = Path(named)
+        else:                                # shipped data: plain names only, no '..'
+            parts = named.split("/")
+            if not all(FILE_NAME.fullmatch(part) for part in parts) or parts[0] not in DATA_DIRS:
+                raise ValueError(f"{gen_dir / 'layout.json'}: model_file = {named[:80]!r}: a relative "
+                                 f"model_file must name a shipped file (e.g. models/paper.toml)")
+            source = data_path(named)
+        try:
+            regular = stat.S_ISREG(os.stat(source).st_mode)
+        except OSError as e:
+            raise ValueError(f"{gen_dir / 'layout.json'}: model_file = {named!r}: cannot read ({e.strerror})") from None
+        if not regular:
+            raise ValueError(f"{gen_dir / 'layout.json'}: model_file = {named!r}: not a regular file")
+    return source
 
 
 def load_model(model: str | Path | None = None,
@@ -394,27 +542,38 @@ def load_model(model: str | Path | None = None,
     backend: "c" (compiled generated C, the fast path) or "casadi"."""
     if model is not None and not isinstance(model, (str, Path)):
         model, params = None, model if params is None else params
+    if backend not in BACKENDS:
+        raise ValueError(f"load_model: backend = {backend!r}: must be one of {', '.join(BACKENDS)}")
     gen_dir = _generated_dir(model)
-    layout = json.loads((gen_dir / "layout.json").read_text(encoding="utf-8"))
-    source = gen_dir / "model.toml"
-    if not source.is_file():
-        source = Path(layout["model_file"])
-        source = source if source.is_absolute() else data_path(source)
+    layout = read_layout(gen_dir)
     if backend == "c":
         ext, _ = c_extension(gen_dir)
         sigs = ast.literal_eval(ext.SIGNATURES)
         names, geometry = ast.literal_eval(ext.PARAM_NAMES), ast.literal_eval(ext.GEOMETRY)
-        p = resolve_params(params, names, ext.default_params(), geometry, source)
-        out = QRMModel(backend, p, layout, sigs, geometry, gen_dir)
-        for name, ins, outs in sigs:
-            setattr(out, name, _c_method(name, ins, outs, getattr(ext, name), p))
-    elif backend == "casadi":
+        defaults = ext.default_params()
+        check_layout(gen_dir, layout, sigs, names, lambda f: callable(getattr(ext, f, None)))
+        if len(defaults) != len(names):
+            raise ValueError(f"{gen_dir / 'c'}: the compiled library has {len(defaults)} default parameters "
+                             f"for {len(names)} names")
+        make = [(name, ins, outs, _c_method, getattr(ext, name)) for name, ins, outs in sigs]
+    else:
         mod = casadi_module(gen_dir)
         funcs = mod.functions()
-        p = resolve_params(params, mod.PARAM_NAMES, mod.DEFAULT_PARAMS, mod.GEOMETRY, source)
-        out = QRMModel(backend, p, layout, mod.SIGNATURES, mod.GEOMETRY, gen_dir)
-        for name, ins, outs in mod.SIGNATURES:
-            setattr(out, name, _casadi_method(name, ins, outs, funcs[name], p))
-    else:
-        raise ValueError(f"load_model: backend = {backend!r}: must be one of {', '.join(BACKENDS)}")
+        sigs, names, geometry, defaults = mod.SIGNATURES, mod.PARAM_NAMES, mod.GEOMETRY, mod.DEFAULT_PARAMS
+
+        def kernel_takes(f):               # the CasADi Function's own input sizes
+            fn = funcs.get(f)
+            ins = next(sig[1] for sig in sigs if sig[0] == f)
+            return fn is not None and fn.n_in() == len(ins) and all(
+                fn.numel_in(i) == size for i, (_, size) in enumerate(ins))
+        check_layout(gen_dir, layout, sigs, names, kernel_takes)
+        make = [(name, ins, outs, _casadi_method, funcs[name]) for name, ins, outs in sigs]
+    source = _model_source(gen_dir, layout)
+    p = resolve_params(params, names, defaults, geometry, source)
+    out = QRMModel(backend, p, layout, sigs, geometry, gen_dir)
+    coords = tuple(layout["coordinate_names"])
+    k = coords.index(PITCH) if PITCH in coords else 4
+    for name, ins, outs, builder, fn in make:
+        method = builder(name, ins, outs, fn, p)
+        setattr(out, name, _guard_pitch(method, k) if name == "forward_dynamics" else method)
     return out
