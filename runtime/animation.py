@@ -55,10 +55,11 @@ ROTOR_RADIUS = 0.45              # rotor disc radius, as a fraction of the rotor
 MARKER_AREA = 30                 # points^2: waypoints and the target
 DISC_POINTS = 25                 # vertices of a rotor disc's outline (closed)
 GIF_TICK_S = 0.01                # GIF frame delays are whole centiseconds
-# At most this many frames (10 minutes of video at the default 30 fps; ~1 min to render
-# an .mp4, ~4 min a .gif): a longer request is refused in one line naming the largest
-# fps that fits -- not silently time-lapsed, so that a video always plays in simulated
-# time at the fps asked for.
+# At most this many frames (10 minutes of video at the default 30 fps; at the measured
+# 6 - 9 ms a frame for .mp4 and 12 ms for .gif, 2 - 4 min of rendering, in the memory of
+# one frame: both writers stream): a longer request is refused in one line naming the
+# largest fps that fits -- not silently time-lapsed, so that a video always plays in
+# simulated time at the fps asked for, and the user chooses the trade.
 MAX_FRAMES = 18_000
 # A run's layout names its model file; only a shipped model's name is followed from data.
 SHIPPED_MODEL = re.compile(r"models/[A-Za-z][A-Za-z0-9_]{0,63}\.toml")
