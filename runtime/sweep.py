@@ -24,9 +24,12 @@ import json
 import logging
 import math
 import os
+import re
 import signal
+import sys
 import threading
 import time
+from array import array
 from dataclasses import dataclass, field, replace
 from functools import cache, partial
 from pathlib import Path
@@ -298,7 +301,7 @@ def check_runs(spec: Spec, mission=None, workers: int = 1) -> None:
         raise SweepError(f"{src}: mission = {spec.mission!r}: {e}") from None
     # A sweep run's disturbance is always a callable of time (runtime.disturbances.Sum).
     check_run(m, S, fields=fields, error=SweepError, signals=True, workers=workers)
-    rows = task_count(spec)           # the journal's rows are held (as CSV lines) to summarize
+    rows = task_count(spec)           # the summarized metrics of every row are held (exact percentiles)
     need, budget = rows * ROW_BYTES, limits.MEMORY_FRACTION * limits.available_memory()
     if need > budget:
         _fail(src, "runs", spec.runs, f"{rows} rows ({spec.runs} runs x {len(spec.scenarios)} scenarios x "
@@ -789,7 +792,7 @@ def _collect(spec: Spec, rows) -> dict:
     """Per (scenario, controller): counts, crash reasons and the metrics as float arrays
     (one pass over any iterable of rows: the journal of a large sweep is streamed)."""
     groups = {(sc.name, c): {"runs": 0, "success": 0, "crashes": 0, "reasons": set(),
-                             **{k: [] for k in SUMMARY_METRICS}}
+                             **{k: array("d") for k in SUMMARY_METRICS}}   # 8 bytes a value
               for sc in spec.scenarios for c in spec.controllers}
     for r in rows:
         g = groups[(r["scenario"], r["controller"])]
@@ -802,7 +805,7 @@ def _collect(spec: Spec, rows) -> dict:
             g[k].append(float(r[k]))
     for g in groups.values():
         for k in SUMMARY_METRICS:
-            g[k] = np.array(g[k], dtype=float)
+            g[k] = np.frombuffer(g[k], dtype=float).copy()
     return groups
 
 
@@ -870,32 +873,80 @@ ROW_KEYS = ("scenario", "run", "controller", "success", "crashed", "crash_reason
             "final_com_error", "rms_ee_error", "max_tilt_deg", "max_pitch_deg", "saturation_time",
             "rotor_limit_time", "joint_limit_time", "vertical_floor_time", "peak_rotor_speed", "t_end")
 _BOOL_KEYS, _TEXT_KEYS = ("success", "crashed"), ("scenario", "controller", "crash_reason", "status")
+# runs.csv: the row's fields, then row_sha256 = sha256(spec identity + "\n" + the row's
+# other fields as written) -- a record checksum as git's objects and SQLite's journal
+# pages carry: a row edited by hand, copied from another spec's journal or corrupted
+# does not verify, and --resume reruns its run (Journal._load).
+DIGEST_KEY = "row_sha256"
+CSV_KEYS = (*ROW_KEYS, DIGEST_KEY)
+CSV_HEADER = ",".join(CSV_KEYS) + "\n"
 
 
-def csv_lines(rows) -> str:
+_HEX64 = re.compile(r"[0-9a-f]{64}")
+
+
+def _row_digest(identity: str, body: str) -> str:
+    return hashlib.sha256(f"{identity}\n{body}".encode()).hexdigest()
+
+
+def _row_body(row) -> str:
+    """A row's fields as one CSV line, without its digest or end of line (a text field's
+    line breaks become spaces: one row is always one line)."""
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=ROW_KEYS, lineterminator="\n")
-    w.writerows({k: r[k] for k in ROW_KEYS} for r in rows)
-    return buf.getvalue()
+    vals = [" ".join(str(row[k]).splitlines()) if k in _TEXT_KEYS else row[k] for k in ROW_KEYS]
+    csv.writer(buf, lineterminator="\n").writerow(vals)
+    return buf.getvalue()[:-1]
 
 
-CSV_HEADER = ",".join(ROW_KEYS) + "\n"
+def csv_line(row, identity: str) -> str:
+    """One runs.csv line: the fields, the row's digest, "\\n"."""
+    body = _row_body(row)
+    return f"{body},{_row_digest(identity, body)}\n"
+
+
+def csv_lines(rows, identity: str) -> str:
+    return "".join(csv_line(r, identity) for r in rows)
+
+
+def verify_line(line: str, identity: str):
+    """(row, '') for a runs.csv line (without its end of line) whose digest verifies and
+    whose fields parse, else (None, why) -- never an exception."""
+    body, _, digest = line.rpartition(",")
+    if not body or not _HEX64.fullmatch(digest):
+        return None, f"no {DIGEST_KEY}: not a row this tool wrote"
+    if digest != _row_digest(identity, body):
+        return None, f"{DIGEST_KEY} does not match: edited, corrupted or another spec's row"
+    try:
+        (rec,) = list(csv.reader([body]))
+        if len(rec) != len(ROW_KEYS):
+            return None, f"{len(rec)} fields, expected {len(ROW_KEYS)}"
+        return parse_row(dict(zip(ROW_KEYS, rec))), ""
+    except (ValueError, csv.Error):
+        return None, "fields do not parse"
 
 
 def write_outputs(spec: Spec, rows, summary: dict, out: Path, wall: float | None = None,
-                  groups: dict | None = None, csv_text: str | None = None) -> list:
+                  groups: dict | None = None, csv_text: str | None = None, csv_write=None) -> list:
     """DIR/runs.csv, DIR/summary.json, DIR/summary.md, DIR/figures/<scenario>-errors.png,
     written as one unit (runtime._fs.Unit: staged, moved into place under DIR's lock,
-    DIR/sweep.manifest.json last).  Strict JSON: a non-finite statistic is null."""
+    DIR/sweep.manifest.json last).  Strict JSON: a non-finite statistic is null.
+    runs.csv: csv_write(f) writes it (the journal, streamed), else csv_text, else rows."""
     groups = _collect(spec, rows) if groups is None else groups
-    text = CSV_HEADER + csv_lines(rows) if csv_text is None else csv_text
+    if csv_write is None:
+        text = CSV_HEADER + csv_lines(rows, spec_identity(spec)) if csv_text is None else csv_text
+        csv_write = partial(_write_encoded, text)
     with _fs.Unit(out, "sweep") as u:
-        _fs.write_text(u.stage("runs.csv"), text)
+        with _fs.atomic_file(u.stage("runs.csv")) as f:
+            csv_write(f)
         _fs.write_json(u.stage("summary.json"), dict(summary, wall_time_s=wall))
         _fs.write_text(u.stage("summary.md"), markdown_table(summary))
         for p in plot_sweep(groups, summary, u.stage_dir("figures")):
             u.add(f"figures/{p.name}")
     return u.paths
+
+
+def _write_encoded(text: str, f) -> None:
+    f.write(text.encode("utf-8"))
 
 
 def plot_sweep(groups, summary: dict, fig_dir: Path) -> list:
@@ -987,24 +1038,59 @@ def _sigint_deferred():
                 raise KeyboardInterrupt
 
 
+class Done:
+    """The finished tasks of a journal: one int64 per task of the spec (the offset of its
+    line in DIR/runs.csv, -1: not finished), so that a 1e6-run sweep holds 8 bytes per
+    task, not its rows.  A container of (scenario index, run, controller) tasks."""
+
+    def __init__(self, spec: Spec):
+        self.spec, self.nc = spec, len(spec.controllers)
+        self.ci = {c: i for i, c in enumerate(spec.controllers)}
+        self.offsets = np.full(task_count(spec), -1, dtype=np.int64)
+
+    def index(self, task) -> int:
+        si, r, c = task
+        return (si * self.spec.runs + r) * self.nc + self.ci[c]
+
+    def task(self, idx: int) -> tuple:
+        q, ci = divmod(int(idx), self.nc)
+        si, r = divmod(q, self.spec.runs)
+        return (si, r, self.spec.controllers[ci])
+
+    def __contains__(self, task) -> bool:
+        return _is_task(self.spec, task) and self.offsets[self.index(task)] >= 0
+
+    def __len__(self) -> int:
+        return int(np.count_nonzero(self.offsets >= 0))
+
+    def __iter__(self):
+        return (self.task(i) for i in np.flatnonzero(self.offsets >= 0))
+
+    def add(self, task, offset: int) -> None:
+        self.offsets[self.index(task)] = offset
+
+
 class Journal:
     """DIR/runs.csv while a sweep runs: the header, then each finished batch's rows
-    appended as complete lines, flushed and fsync'ed -- an interrupted sweep keeps
-    every finished run.  DIR/sweep-state.json names the spec the rows are for
-    (spec_identity).  resume=True keeps the rows of the same spec and seed (a torn last
-    line is dropped) and their tasks are skipped; rows of another spec are refused."""
+    appended as complete lines (each with its row_sha256), flushed and fsync'ed -- an
+    interrupted sweep keeps every finished run.  DIR/sweep-state.json names the spec the
+    rows are for (spec_identity); rows of another spec are refused.  resume=True keeps
+    the rows of this spec that verify; every other line -- torn (a hard kill), edited,
+    garbage, a duplicate -- is set aside (``rejected``: its line number and why) and its
+    run is rerun, and the journal is rewritten (atomically) with the kept lines only.
+    Only the lines' offsets are held (Done); the rows are read back from the file."""
 
     def __init__(self, out: Path, spec: Spec, resume: bool):
         self.spec, self.path, self.state = spec, out / "runs.csv", out / STATE_NAME
         self.identity = spec_identity(spec)
-        self.done: set = set()
-        self.lines: dict = {}
+        self.done = Done(spec)
+        self.rejected: list = []          # (line number, reason)
         if resume and self.path.exists():
             self._load()
         else:
             _fs.write_json(self.state, {"spec": spec.name, "seed": spec.seed, "identity": self.identity})
             _fs.write_text(self.path, CSV_HEADER)
-        self.f = open(self.path, "a", encoding="utf-8", newline="")
+        self.f = open(self.path, "ab")
 
     def _load(self):
         src = f"--resume: {self.path}"
@@ -1016,54 +1102,97 @@ class Journal:
         if not same:
             raise SweepError(f"{src}: holds runs of another spec, seed, mission or model ({STATE_NAME} "
                              f"differs or is missing); use another --out, or drop --resume to start afresh")
-        raw = self.path.read_bytes()
-        complete = raw[:raw.rfind(b"\n") + 1]          # a torn last line (a hard kill) is dropped
-        text = complete.decode("utf-8", errors="replace")
-        if not text.startswith(CSV_HEADER):
-            raise SweepError(f"{src}: not a runs.csv of this version (header differs); drop --resume")
         scen = {sc.name: i for i, sc in enumerate(self.spec.scenarios)}
-        for n, rec in enumerate(csv.reader(io.StringIO(text[len(CSV_HEADER):])), start=2):
-            if len(rec) != len(ROW_KEYS):
-                raise SweepError(f"{src}: line {n} has {len(rec)} fields, expected {len(ROW_KEYS)}; drop --resume")
-            row = dict(zip(ROW_KEYS, rec))
-            try:
-                key = (scen[row["scenario"]], int(row["run"]), row["controller"])
-            except (KeyError, ValueError):
-                raise SweepError(f"{src}: line {n} is not a run of this spec; drop --resume") from None
-            if _is_task(self.spec, key) and key not in self.done:
-                self.done.add(key)
-                self.lines[key] = csv_lines([parse_row(row)])
-        with open(self.path, "r+b") as f:              # continue after the last complete line
-            f.truncate(len(complete))
+        first = np.zeros_like(self.done.offsets)     # task index -> line number of its kept row
+        with open(self.path, "rb") as src_f:
+            if src_f.readline() != CSV_HEADER.encode():
+                raise SweepError(f"{src}: not a runs.csv of this version (header differs); drop --resume")
+            with _fs.atomic_file(self.path) as out:        # the kept lines only, in their order
+                out.write(CSV_HEADER.encode())
+                pos = len(CSV_HEADER.encode())
+                for n, raw in enumerate(src_f, start=2):
+                    why, task = self._check(raw, scen)
+                    if task is not None and not _is_task(self.spec, task):
+                        continue                           # a run beyond a reduced run count
+                    if task is not None and task in self.done:
+                        why = f"duplicates line {first[self.done.index(task)]}"
+                    if why:
+                        self.rejected.append((n, why))
+                        continue
+                    self.done.add(task, pos)
+                    first[self.done.index(task)] = n
+                    out.write(raw)
+                    pos += len(raw)
+
+    def _check(self, raw: bytes, scen: dict):
+        """(why, task): why '' for a line that verifies; task None when it does not."""
+        if not raw.endswith(b"\n"):
+            return "torn: no end of line (killed while writing it)", None
+        try:
+            line = raw[:-1].decode("utf-8")
+        except UnicodeDecodeError:
+            return "not UTF-8", None
+        row, why = verify_line(line, self.identity)
+        if row is None:
+            return why, None
+        if row["scenario"] not in scen or row["controller"] not in self.spec.controllers:
+            return "not a run of this spec", None
+        return "", (scen[row["scenario"]], row["run"], row["controller"])
+
+    def notice(self, shown: int = 5) -> str:
+        """One line: the lines set aside on --resume and why ('' when none)."""
+        if not self.rejected:
+            return ""
+        parts = [f"line {n}: {why}" for n, why in self.rejected[:shown]]
+        more = len(self.rejected) - shown
+        tail = f"; and {more} more" if more > 0 else ""
+        n = len(self.rejected)
+        return (f"--resume: {self.path}: {n} line{'s' if n != 1 else ''} set aside, runs without a verified "
+                f"row are rerun ({'; '.join(parts)}{tail})")
 
     def append(self, rows) -> None:
         if not rows:
             return
-        text = csv_lines(rows)
+        lines = [csv_line(r, self.identity).encode("utf-8") for r in rows]
         # Ctrl-C is held back while a batch is written and counted: the interrupt's
         # "N runs finished and kept" is then always the rows on disk (a SIGINT landing
         # during the fsync left a written batch uncounted).
         with _sigint_deferred():
-            self.f.write(text)
+            pos = self.f.tell()
+            self.f.write(b"".join(lines))
             self.f.flush()
             os.fsync(self.f.fileno())
-            for r, line in zip(rows, text.splitlines(keepends=True)):
-                key = (row_order(self.spec, r)[0], int(r["run"]), r["controller"])
-                self.done.add(key)
-                self.lines[key] = line
+            for r, line in zip(rows, lines):
+                self.done.add((row_order(self.spec, r)[0], int(r["run"]), r["controller"]), pos)
+                pos += len(line)
 
     def close(self):
         self.f.close()
 
+    def _lines(self):
+        """The kept lines (bytes), in (scenario, run, controller) order, read back
+        (append flushes every batch)."""
+        with open(self.path, "rb") as f:
+            for off in self.done.offsets[self.done.offsets >= 0]:
+                f.seek(int(off))
+                yield f.readline()
+
     def rows(self):
         """The finished rows, parsed, in (scenario, run, controller) order."""
-        ci = {c: i for i, c in enumerate(self.spec.controllers)}
-        for key in sorted(self.lines, key=lambda k: (k[0], k[1], ci[k[2]])):
-            yield parse_row(next(csv.DictReader(io.StringIO(CSV_HEADER + self.lines[key]))))
+        for raw in self._lines():
+            body = raw.decode("utf-8")[:-1].rpartition(",")[0]
+            yield parse_row(dict(zip(ROW_KEYS, next(csv.reader([body])))))
+
+    def write_csv(self, f) -> None:
+        """runs.csv in (scenario, run, controller) order onto a binary file, streamed."""
+        f.write(CSV_HEADER.encode())
+        for raw in self._lines():
+            f.write(raw)
 
     def csv_text(self) -> str:
-        ci = {c: i for i, c in enumerate(self.spec.controllers)}
-        return CSV_HEADER + "".join(self.lines[k] for k in sorted(self.lines, key=lambda k: (k[0], k[1], ci[k[2]])))
+        buf = io.BytesIO()
+        self.write_csv(buf)
+        return buf.getvalue().decode("utf-8")
 
 
 def parse_row(rec: dict) -> dict:
@@ -1072,6 +1201,8 @@ def parse_row(rec: dict) -> dict:
     for k in ROW_KEYS:
         v = rec[k]
         if k in _BOOL_KEYS:
+            if v not in ("True", "False"):
+                raise ValueError(f"{k} = {v!r}: not True or False")
             row[k] = v == "True"
         elif k in _TEXT_KEYS:
             row[k] = v
@@ -1082,39 +1213,81 @@ def parse_row(rec: dict) -> dict:
     return row
 
 
+def check_executor(kind: str) -> None:
+    """The executor exists and can be made here (dask importable): checked with the
+    spec, before --out is touched."""
+    if kind not in EXECUTORS:
+        raise SweepError(f"--executor = {kind!r}: must be one of {', '.join(EXECUTORS)}")
+    if kind == "dask":
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise SweepError("--executor = 'dask': dask.distributed is not installed "
+                             "(pip install \"dask[distributed]\")") from None
+
+
+def _notice(message: str) -> None:
+    if message:
+        print(f"qrm: notice: {' '.join(message.split())}", file=sys.stderr, flush=True)
+
+
+def _stop(close) -> None:
+    """Stop the workers now, on an error path: whatever the stop itself raises, the
+    error that got here is the one reported."""
+    if close is not None:
+        with contextlib.suppress(Exception):
+            close(cancel=True)
+
+
 def main_sweep(spec_path, out=None, executor="processes", workers=2, progress=True, resume=False) -> tuple:
-    """The CLI's work: validate, check DIR, run (journalled in DIR/runs.csv), summarize,
-    write.  Returns (summary, paths, wall).  Ctrl-C: the workers are stopped at once and
-    SweepInterrupted says how many runs are kept (rerun with resume=True to finish)."""
+    """The CLI's work: validate (the spec, its runs, the executor), then check DIR, run
+    (journalled in DIR/runs.csv), summarize, write.  Returns (summary, paths, wall).
+    Ctrl-C: the workers are stopped at once and SweepInterrupted says how many runs are
+    kept (rerun with resume=True to finish).  Any other error (a full disk) stops the
+    workers too and propagates, the journal closed."""
     spec = load_spec(spec_path)
     check_runs(spec, workers=workers if executor != "dask" else 1)
+    check_executor(executor)                 # every refusal before --out is opened
     out_dir = check_output_dir(out if out is not None else Path("out") / "sweeps" / spec.name)
     t0 = time.perf_counter()
     journal = Journal(out_dir, spec, resume)
+    _notice(journal.notice())
     total = task_count(spec)
+
+    def interrupted():
+        return SweepInterrupted(f"interrupted (SIGINT): {len(journal.done)} of {total} runs finished and kept in "
+                                f"{journal.path}; rerun with --resume to finish")
+    close = None
     try:
         _CANCEL.clear()
         # Compile every loop once here, so that the workers load them from the cache
         # instead of each running gcc on the same source.
         warm(spec)
         ex, close = make_executor(executor, workers)
-        try:
-            execute(spec, ex, journal.append, skip=journal.done, progress=progress)
-        except KeyboardInterrupt:
-            close(cancel=True)
-            raise SweepInterrupted(
-                f"interrupted (SIGINT): {len(journal.done)} of {total} runs finished and kept in "
-                f"{journal.path}; rerun with --resume to finish") from None
+        execute(spec, ex, journal.append, skip=journal.done, progress=progress)
         close()
+        close = None
     except KeyboardInterrupt as e:
-        journal.close()
+        _stop(close)
+        with contextlib.suppress(OSError):
+            journal.close()
         if isinstance(e, SweepInterrupted):
             raise
-        raise SweepInterrupted(f"interrupted (SIGINT): {len(journal.done)} of {total} runs finished and kept in "
-                               f"{journal.path}; rerun with --resume to finish") from None
+        raise interrupted() from None
+    except OSError as e:                     # a full disk: the runs on disk are kept
+        _stop(close)
+        with contextlib.suppress(OSError):
+            journal.close()
+        kept = f"{len(journal.done)} of {total} runs kept in {journal.path}; rerun with --resume to finish"
+        raise type(e)(e.errno, f"{e.strerror or e}; {kept}", e.filename) from None
+    except BaseException:
+        _stop(close)
+        with contextlib.suppress(OSError):
+            journal.close()
+        raise
     journal.close()
     wall = time.perf_counter() - t0
     groups = _collect(spec, journal.rows())
     summary = summarize(spec, (), groups=groups)
     return summary, write_outputs(spec, (), summary, out_dir, wall, groups=groups,
-                                  csv_text=journal.csv_text()), wall
+                                  csv_write=journal.write_csv), wall

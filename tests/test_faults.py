@@ -163,10 +163,10 @@ def test_ctrl_c_stops_a_million_run_sweep_within_2_s_and_keeps_the_finished_runs
     lines = [ln for ln in err.strip().splitlines() if ln]
     assert len(lines) == 1 and "--resume" in lines[0] and "of 3000000 runs" in lines[0], err
     rows = (out / "runs.csv").read_text().splitlines()
-    assert rows[0] == ",".join(sweep.ROW_KEYS) and len(rows) > 20
+    assert rows[0] == ",".join(sweep.CSV_KEYS) and len(rows) > 20
     kept = int(lines[0].split("interrupted (SIGINT): ")[1].split(" of")[0])
     assert kept == len(rows) - 1
-    assert all(len(r.split(",")) == len(sweep.ROW_KEYS) for r in rows[1:])
+    assert all(len(r.split(",")) == len(sweep.CSV_KEYS) for r in rows[1:])
     time.sleep(0.5)
     assert subprocess.run(["pgrep", "-s", str(p.pid)], capture_output=True).returncode == 1   # no worker left
 
