@@ -26,6 +26,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from qrm_toolchain.formats import validation as V  # noqa: E402
+from qrm_toolchain.formats.model_file import JOINT_NAME  # noqa: E402
 
 from . import _fs  # noqa: E402
 
@@ -167,6 +168,10 @@ def check_arrays(a: dict, src: str) -> dict:
             assert isinstance(names, list) and len(names) == nq - 6 and all(isinstance(x, str) for x in names)
         except (ValueError, AttributeError, AssertionError, RecursionError):
             bad("array 'layout' is not the run's layout (JSON with joint_names, one per joint)")
+        for x in names:                    # drawn in labels (mathtext): a model file's joint names only
+            if not JOINT_NAME.fullmatch(x):
+                bad(f"layout: joint name {V.show(x)} is not a joint name (a letter, then up to 31 "
+                    "letters, digits or '_')")
     return a
 
 

@@ -340,6 +340,16 @@ def test_a_bad_run_is_one_line_naming_the_file_and_the_array(case, command, run_
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.npz"]          # nothing written
 
 
+@pytest.mark.parametrize("name", ["a}$\\frac{", "x" * 40, "", "1st"])
+def test_a_joint_name_that_is_not_a_model_files_is_one_line(name, run_dir, tmp_path, capsys):
+    with np.load(run_dir / f"{PS}.npz") as f:
+        layout = json.loads(str(f["layout"]))
+    layout["joint_names"] = [name, *layout["joint_names"][1:]]
+    resave(run_dir / f"{PS}.npz", tmp_path / "x.npz", layout=np.array(json.dumps(layout)))
+    assert main(["figures", str(tmp_path)]) == 2
+    assert "x.npz: layout: joint name" in one_line_error(capsys)
+
+
 def test_a_result_in_memory_is_checked_by_the_same_function(result):
     import dataclasses
     arrays = {**result.arrays, "eta_ee": result.arrays["eta_ee"].copy()}
