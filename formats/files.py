@@ -23,6 +23,10 @@ files and SQLite's journal:
   lists the members with their sha256; a member of the old manifest that the new set no
   longer has is removed only if it still holds what the tool wrote (a file the user edited,
   or any file not in the manifest, is kept) -- the rule of ``git clean`` without ``-x``.
+  A directory that cannot be swapped (its parent is not writable, it is a mount point, or
+  it is the working directory) is written in place instead: every member staged inside it
+  first (a full disk still leaves it as it was), then renamed in one by one with each
+  move undone on an error, the manifest last.
 """
 from __future__ import annotations
 
@@ -250,12 +254,14 @@ def write_tree(out, files: dict[str, bytes | str], tool: str, keep=None) -> dict
             raise ValueError(f"{rel!r}: a member of a set is a plain relative path")
     keep = set(keep or ())
     parent = out.parent
+    if os.path.lexists(out) and not out.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, "not a directory", str(out))
+    if out.is_dir() and not _can_swap(out):
+        return _write_in_place(out, data, tool, keep)
     parent.mkdir(parents=True, exist_ok=True)
     lock_fd = os.open(parent, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     try:
         fcntl.flock(lock_fd, fcntl.LOCK_EX)     # one unit writer per parent at a time
-        if os.path.lexists(out) and not out.is_dir():
-            raise NotADirectoryError(errno.ENOTDIR, "not a directory", str(out))
         old_manifest = read_manifest(out) if out.is_dir() else {}
         stage = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}{STAGE_MARK}"))
         old_tree = None
@@ -311,5 +317,81 @@ def write_tree(out, files: dict[str, bytes | str], tool: str, keep=None) -> dict
             if os.path.isdir(stage) and stage != old_tree:
                 shutil.rmtree(stage, ignore_errors=True)
     finally:
+        os.close(lock_fd)
+    return {"written": sorted(data), "removed": sorted(removed), "kept": sorted(kept_stale)}
+
+
+def _can_swap(out: Path) -> bool:
+    """Whether out (an existing directory) can be replaced by a sibling: its parent is
+    writable, it is not a mount point, and it is not this process's working directory (or
+    one of its ancestors: the shell would be left in the removed old tree)."""
+    try:
+        cwd = Path(os.getcwd()).resolve()
+    except OSError:
+        cwd = None
+    return (os.access(out.parent, os.W_OK | os.X_OK) and not os.path.ismount(out)
+            and not (cwd is not None and (cwd == out or out in cwd.parents)))
+
+
+def _write_in_place(out: Path, data: dict[str, bytes], tool: str, keep: set) -> dict:
+    """write_tree for a directory that cannot be swapped (module docstring): every new
+    member is written first into out/.qrm-stage-XXXX/ (a full disk stops here, out
+    untouched); then each old member is moved aside into the stage and the new one renamed
+    in, the manifest last; any error during that undoes the moves done (the rollback
+    journal of SQLite, in memory).  Only a crash (SIGKILL, power) between two renames can
+    leave a mix, and the manifest, written last, is then the old one."""
+    old_manifest = read_manifest(out)
+    lock_fd = os.open(out, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    stage = Path(tempfile.mkdtemp(dir=out, prefix=STAGE_MARK))
+    try:
+        fcntl.flock(lock_fd, fcntl.LOCK_EX)
+        new, aside = stage / "new", stage / "old"
+        todo = [rel for rel in sorted(data) if not (rel in keep and os.path.isfile(out / rel))]
+        for rel in todo:
+            if (out / rel).is_dir() and not (out / rel).is_symlink():
+                raise IsADirectoryError(errno.EISDIR, "a member's name is a directory in the output", str(out / rel))
+            (new / rel).parent.mkdir(parents=True, exist_ok=True)
+            write_bytes(new / rel, data[rel])
+        write_text(new / MANIFEST, manifest_text(data, tool))
+        done: list[tuple[str, bool]] = []
+        made: list[Path] = []
+        try:
+            for rel in [*todo, MANIFEST]:
+                dst = out / rel
+                for d in reversed([*dst.relative_to(out).parents][:-1]):
+                    if not (out / d).is_dir():
+                        (out / d).mkdir()
+                        made.append(out / d)
+                had = os.path.lexists(dst)
+                if had:
+                    (aside / rel).parent.mkdir(parents=True, exist_ok=True)
+                    os.rename(dst, aside / rel)
+                done.append((rel, had))
+                os.rename(new / rel, dst)
+        except BaseException:
+            for rel, had in reversed(done):
+                with contextlib.suppress(OSError):
+                    if not os.path.lexists(new / rel):       # the new one was renamed in
+                        unlink_quiet(out / rel)
+                    if had:
+                        os.rename(aside / rel, out / rel)
+            for d in reversed(made):
+                with contextlib.suppress(OSError):
+                    os.rmdir(d)
+            raise
+        removed, kept_stale = [], []
+        for rel, digest in old_manifest.items():
+            if rel in data:
+                continue
+            if _same_content(out / rel, digest):
+                unlink_quiet(out / rel)
+                removed.append(rel)
+            elif os.path.lexists(out / rel):
+                kept_stale.append(rel)
+        for dirpath, _, _ in os.walk(out):
+            if STAGE_MARK not in dirpath:
+                fsync_dir(dirpath)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
         os.close(lock_fd)
     return {"written": sorted(data), "removed": sorted(removed), "kept": sorted(kept_stale)}

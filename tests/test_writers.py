@@ -346,3 +346,45 @@ def test_from_urdf_to_an_impossible_out_is_bad_input(tmp_path, monkeypatch, caps
     err = capsys.readouterr().err
     assert code == 2 and "--out" in err and err.count("\n") == 1, err
     assert leftovers(tmp_path) == []
+
+
+# --------------------------------------------------------------------------- a directory that cannot be swapped
+def test_the_working_directory_is_written_in_place(tmp_path, monkeypatch):
+    d = tmp_path / "set"
+    _old_set(d)
+    monkeypatch.chdir(d)                                   # out is the cwd: not swapped away
+    ino = os.stat(d).st_ino
+    res = files.write_tree(".", {"layout.json": "{\"new\": 1}\n", "c/qrm_model.c": "/* new */\n",
+                                 "casadi/sub/x.py": "# new\n"}, generate.TOOL)
+    assert os.stat(d).st_ino == ino and res["removed"] == ["c/old_kernel.c", "casadi/qrm_casadi.py"]
+    assert (d / "c" / "main.c").is_file() and (d / "casadi" / "notes.py").is_file()
+    assert (d / "c" / "edited.c").is_file()
+    assert (d / "casadi" / "sub" / "x.py").read_text() == "# new\n"
+    assert set(files.read_manifest(d)) == {"layout.json", "c/qrm_model.c", "casadi/sub/x.py"}
+    assert leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("fail", ["disk", "rename"])
+def test_in_place_failures_leave_the_directory_as_it_was(tmp_path, monkeypatch, fail):
+    d = tmp_path / "set"
+    _old_set(d)
+    before = tree(d)
+    monkeypatch.chdir(d)
+    if fail == "disk":
+        disk_full_after(monkeypatch, 2)
+    else:                                                  # the third rename into d fails
+        real, n = os.rename, {"n": 0}
+
+        def rename(a, b, *k, **kw):
+            if Path(b).resolve().parent.parent == d.resolve() or Path(b).resolve().parent == d.resolve():
+                if files.STAGE_MARK not in str(b):
+                    n["n"] += 1
+                    if n["n"] == 3:
+                        raise OSError(errno.EIO, "Input/output error")
+            return real(a, b, *k, **kw)
+        monkeypatch.setattr(os, "rename", rename)
+    with pytest.raises(OSError, match="Input/output error|No space left"):
+        files.write_tree(".", {"layout.json": "{\"new\": 1}\n", "c/qrm_model.c": "/* new */\n",
+                               "c/z.c": "int z;\n", "casadi/qrm_casadi.py": "# new\n"}, generate.TOOL)
+    monkeypatch.undo()
+    assert tree(d) == before and leftovers(tmp_path) == []
