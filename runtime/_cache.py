@@ -124,7 +124,8 @@ def _untrusted(path: Path, st, kind: str = "") -> str:
     if st.st_uid != uid:
         return f"{path} is owned by uid {st.st_uid} (mode {_mode(st)})"
     if st.st_mode & 0o022:
-        return f"{path} is writable by {'group' if st.st_mode & 0o020 else 'others'} (mode {_mode(st)})"
+        who = " and ".join(w for w, bit in (("group", 0o020), ("others", 0o002)) if st.st_mode & bit)
+        return f"{path} is writable by {who} (mode {_mode(st)})"
     return ""
 
 
@@ -225,7 +226,7 @@ def _private_root() -> Path:
 def _refuse(why: str) -> Path:
     """One line on stderr (once per refusal), then the private cache to build in."""
     private = _private_root()
-    line = (f"qrm: warning: compile cache: refusing {why} ({REQUIRED.format(uid=os.geteuid())}); "
+    line = (f"qrm: warning: compile cache: {why}: refused ({REQUIRED.format(uid=os.geteuid())}); "
             f"building in a private directory {private} instead")
     if line not in _WARNED:
         _WARNED.add(line)
@@ -235,8 +236,10 @@ def _refuse(why: str) -> Path:
 
 def trusted_root() -> Path:
     """cache_root() if it (created 0700 if missing), and the directories above it, can be
-    trusted; else (one line on stderr) this process's private cache."""
-    root = cache_root()
+    trusted; else (one line on stderr) this process's private cache.  The root itself is
+    resolved (a symlinked $QRM_CACHE_DIR or ~/.cache is the user's choice); no link below
+    it is ever followed."""
+    root = Path(os.path.realpath(cache_root()))
     why = _ancestors_untrusted(root)
     if not why:
         for d in [*reversed(root.parents)][1:]:      # missing parents: created 0700
