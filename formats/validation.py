@@ -8,6 +8,7 @@ Stdlib only (formats/ is the bottom package that derive/ and runtime/ both impor
 from __future__ import annotations
 
 import math
+import numbers
 import re
 import tomllib
 from pathlib import Path
@@ -64,14 +65,17 @@ def check_keys(error_cls, src, path, table, required, optional=(), *, listed=Non
 
 def number(error_cls, src, path, v, *, positive=False, nonneg=False, lo=None, hi=None,
            lo_open=False, terse=False) -> float:
-    """v (a TOML integer or float, not a bool, finite) as a float, within the bounds
-    asked for: > 0, >= 0 and/or [lo, hi] ((lo, hi] with lo_open).
+    """v (a real number: a TOML integer or float, or from Python any numbers.Real such as
+    numpy's np.float32 and np.int64; never a bool or np.bool_; finite) as a float, within
+    the bounds asked for: > 0, >= 0 and/or [lo, hi] ((lo, hi] with lo_open).
     terse: a non-number and a non-finite value break the one rule "must be a finite
     number" and the bounds see v as given (missions, sweep specs); otherwise the type
-    is named and v is checked as a float (model files)."""
+    is named and v is checked as a float (model files).  An integer too large for a
+    float (10**400) is not finite."""
     _real(error_cls, src, path, v, terse)
+    x = _as_float(v)
     if not terse:
-        v = float(v)
+        v = x
         if not math.isfinite(v):
             fail(error_cls, src, path, v, "must be finite")
     if positive and not v > 0:
@@ -82,15 +86,27 @@ def number(error_cls, src, path, v, *, positive=False, nonneg=False, lo=None, hi
         lo, hi = -math.inf if lo is None else lo, math.inf if hi is None else hi
         if v < lo or (lo_open and v == lo) or v > hi:
             fail(error_cls, src, path, v, f"must be in {'(' if lo_open else '['}{lo}, {hi}]")
-    return float(v)
+    return x
+
+
+def is_real(v) -> bool:
+    """A real number as an input (numbers.Real: int, float, numpy's floating and integer
+    scalars, Fraction), not a bool (an int subclass, but `true` is no number)."""
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
+
+
+def _as_float(v) -> float:
+    try:
+        return float(v)
+    except OverflowError:           # an int beyond the double range
+        return math.inf if v > 0 else -math.inf
 
 
 def _real(error_cls, src, path, v, terse):
-    # bool is an int subclass, but `true` is no number in an input file.
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
+    if not is_real(v):
         fail(error_cls, src, path, v,
              "must be a finite number" if terse else f"must be a number, not {type(v).__name__}")
-    if terse and not math.isfinite(v):
+    if terse and not math.isfinite(_as_float(v)):
         fail(error_cls, src, path, v, "must be a finite number")
 
 
