@@ -45,6 +45,9 @@ from functools import cache, lru_cache
 import casadi as ca
 import numpy as np
 
+from qrm_toolchain.formats.model_file import PHYSICAL_MAX, PHYSICAL_MIN
+from qrm_toolchain.formats.validation import is_real
+
 from .references import COM_COLUMNS, ORDERS
 from .system import System
 
@@ -81,6 +84,11 @@ ATTITUDE_K_S, ATTITUDE_LAMBDA_S = (5.7, 5.6, 5.6), (0.5, 0.6, 0.6)
 PAPER_JOINT_K_S, PAPER_JOINT_LAMBDA_S = (5.8, 5.9), (0.4, 0.8)
 JOINT_RATE = 20.0           # 1/s, K_s / inertia of each joint (inertia-scaled default)
 JOINT_LAMBDA = 0.6          # 1/s
+# Every gain lies in the model file's physical range [PHYSICAL_MIN, PHYSICAL_MAX]: the
+# products the law forms (gamma_l m S_l, K_l / eps1, K_s S_s) then stay far inside double
+# range (gamma_l = 1e300 overflowed in z(0) = -gamma_l m S_l(0) with numpy warnings).
+GAIN_MIN, GAIN_MAX = PHYSICAL_MIN, PHYSICAL_MAX
+GAIN_RANGE = f"in [{GAIN_MIN:g}, {GAIN_MAX:g}]"
 
 
 @dataclass(frozen=True)
@@ -204,21 +212,26 @@ def parse_controller(table: dict | None, src: str = "controller", n_joints: int 
     return ControllerOptions(gains=Gains.for_arm(n_joints, paper, **gains), **opts)
 
 
+def _gain_ok(x) -> bool:
+    try:
+        return is_real(x) and math.isfinite(float(x)) and GAIN_MIN <= x <= GAIN_MAX
+    except OverflowError:       # an int beyond the double range
+        return False
+
+
 def _gain_vector(src, k, v, n) -> tuple:
     if (isinstance(v, np.ndarray) and v.ndim == 1) or isinstance(v, tuple):
         v = list(v)
-    if (not isinstance(v, list) or len(v) != n
-            or any(isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating))
-                   or not (x > 0 and math.isfinite(x)) for x in v)):
+    if not isinstance(v, list) or len(v) != n or not all(_gain_ok(x) for x in v):
         what = "one per shape coordinate: roll, pitch, yaw, then each joint" if n > 3 else "a diagonal"
-        raise ControllerConfigError(f"{src}.{k} = {_show(v)}: must be a list of {n} positive numbers ({what})")
+        raise ControllerConfigError(f"{src}.{k} = {_show(v)}: must be a list of {n} positive numbers "
+                                    f"{GAIN_RANGE} ({what})")
     return tuple(float(x) for x in v)
 
 
 def _gain_scalar(src, k, v) -> float:
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) \
-            or not (v > 0 and math.isfinite(v)):
-        raise ControllerConfigError(f"{src}.{k} = {_show(v)}: must be a positive number")
+    if not _gain_ok(v):
+        raise ControllerConfigError(f"{src}.{k} = {_show(v)}: must be a positive number {GAIN_RANGE}")
     return float(v)
 
 
