@@ -30,6 +30,22 @@ from dataclasses import dataclass
 import numpy as np
 
 BLOCK_TIME_CONSTANTS = 30    # gust recursion blocks: 1/A stays < e^30
+# The gust's time constant Tc = L / V (s): the Dryden scale lengths and airspeeds of a
+# multirotor give ~0.05 .. 1e3 s.  At the lower end the gust grid's spacing Tc/50 reaches
+# its 1 ms cap, so the gust holds no more samples than a run at dt = 1 ms; Tc = 1e-300
+# asked for an infinite grid (OverflowError).
+GUST_TIME_CONSTANT_MIN, GUST_TIME_CONSTANT_MAX = 0.05, 1e4
+GUST_TIME_CONSTANT_RULE = (f"must be in [{GUST_TIME_CONSTANT_MIN:g}, {GUST_TIME_CONSTANT_MAX:g}] s "
+                           "(the Dryden time constant L / V)")
+
+
+def gust_time_constant_ok(v) -> bool:
+    """Tc is a finite real number of seconds in [GUST_TIME_CONSTANT_MIN, _MAX]."""
+    try:
+        return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+                and GUST_TIME_CONSTANT_MIN <= float(v) <= GUST_TIME_CONSTANT_MAX)
+    except OverflowError:
+        return False
 
 
 def _times(t) -> np.ndarray:
@@ -72,6 +88,10 @@ class DrydenGust:
     sigma: tuple              # N, per-axis standard deviation of the gust force
     time_constant: float      # s, Tc = L / V
     seed: tuple               # SeedSequence entropy (e.g. (spec seed, run index, stream))
+
+    def __post_init__(self):
+        if not gust_time_constant_ok(self.time_constant):
+            raise ValueError(f"gust_time_constant = {self.time_constant!r}: {GUST_TIME_CONSTANT_RULE}")
 
     def __call__(self, t):
         # The process lives on its own fixed grid (spacing Tc / 50, at most 1 ms) and is

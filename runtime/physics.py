@@ -242,7 +242,8 @@ def parse(data: dict, src: str, error_cls) -> PlantOptions:
         if "gust" in w:
             kw["gust"] = num("wind.gust", w["gust"], lo=0.0, hi=MAX_WIND)
         if "gust_time_constant" in w:
-            kw["gust_time_constant"] = num("wind.gust_time_constant", w["gust_time_constant"], lo=0.0, lo_open=True)
+            kw["gust_time_constant"] = num("wind.gust_time_constant", w["gust_time_constant"],
+                                           lo=dist_mod.GUST_TIME_CONSTANT_MIN, hi=dist_mod.GUST_TIME_CONSTANT_MAX)
         if "gust_seed" in w:
             s = w["gust_seed"]
             if isinstance(s, bool) or not isinstance(s, int) or s < 0:
@@ -251,6 +252,37 @@ def parse(data: dict, src: str, error_cls) -> PlantOptions:
     if "payload" in data:
         kw |= _payload(data["payload"], fail, keys, num)
     return PlantOptions(**kw)
+
+
+def check_values(po: PlantOptions, error_cls, field_name: str = "plant_options") -> PlantOptions:
+    """The values of PlantOptions however they were built (a mission's tables through
+    parse, or PlantOptions passed from Python, hence a sweep's draws): parse's ranges,
+    one line ``<field_name>.<value> = <v>: <rule>``."""
+    def bad(name, v, rule):
+        raise error_cls(f"{field_name}.{name} = {V.show(v)}: {rule}")
+
+    def real(v, lo, hi, lo_open=False):
+        try:
+            return V.is_real(v) and math.isfinite(float(v)) and (lo < v if lo_open else lo <= v) and v <= hi
+        except OverflowError:
+            return False
+    tau = po.rotor_time_constant
+    if tau is not None and not real(tau, 0.0, MAX_TIME_CONSTANT, lo_open=True):
+        bad("rotor_time_constant", tau, f"must be in (0, {MAX_TIME_CONSTANT:g}] s")
+    for name, lo, hi, unit in (("drag_linear", 0.0, MAX_DRAG, ""), ("drag_quadratic", 0.0, MAX_DRAG, ""),
+                               ("wind", -MAX_WIND, MAX_WIND, " m/s")):
+        v = getattr(po, name)
+        if v is None and name == "drag_linear":
+            continue
+        if not isinstance(v, (tuple, list)) or len(v) != 3 or not all(real(x, lo, hi) for x in v):
+            bad(name, v, f"must be 3 numbers in [{lo:g}, {hi:g}]{unit}")
+    if not real(po.gust, 0.0, MAX_WIND):
+        bad("gust", po.gust, f"must be in [0, {MAX_WIND:g}] m/s")
+    if not dist_mod.gust_time_constant_ok(po.gust_time_constant):
+        bad("gust_time_constant", po.gust_time_constant, dist_mod.GUST_TIME_CONSTANT_RULE)
+    if po.payload_mass is not None and not real(po.payload_mass, 0.0, MAX_PAYLOAD, lo_open=True):
+        bad("payload_mass", po.payload_mass, f"must be in (0, {MAX_PAYLOAD:g}] kg")
+    return po
 
 
 def _payload(p, fail, keys, num) -> dict:
