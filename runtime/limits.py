@@ -15,6 +15,12 @@ import resource
 from pathlib import Path
 
 MAX_STEPS = 20_000_000        # absolute cap, whatever the memory (a 20 s run at 1 us)
+# The numbers themselves, before any step count is formed from them: a step of at least
+# MIN_DT (1 us, MAX_STEPS steps make a 20 s run) and a duration of at most MAX_DURATION
+# keep duration / dt (<= 1e15) an exact integer; what a run can hold is then MAX_STEPS
+# and the memory (max_steps).  dt = 5e-324 or duration = 1e308 made duration / dt inf.
+MIN_DT = 1e-6                 # s
+MAX_DURATION = 1e9            # s
 MAX_SUBSTEPS = 16             # each substep is unrolled in the compiled step
 MAX_RUNS = 1_000_000          # runs per sweep scenario
 MEMORY_FRACTION = 0.5         # of the available memory, for all concurrent runs together

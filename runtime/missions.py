@@ -49,7 +49,8 @@ def check_step(method: str, dt: float, field: str, error_cls=None) -> None:
 
 
 # |pitch| = 90 deg is the ZYX Euler singularity (T(Phi) singular); a start near it is
-# refused.  Angles are compared modulo 2 pi (2 pi + 1.5 rad is 1.5 rad).
+# refused.  Angles are compared modulo 2 pi (2 pi + 1.5 rad is 1.5 rad), and a run starts
+# from the initial attitude wrapped into (-pi, pi] (wrap_angles).
 MAX_INITIAL_PITCH = math.radians(80.0)
 PITCH_RULE = (f"|pitch| (modulo 2 pi) must be <= {math.degrees(MAX_INITIAL_PITCH):.0f} deg "
               "(ZYX Euler singularity at 90 deg)")
@@ -57,6 +58,27 @@ PITCH_RULE = (f"|pitch| (modulo 2 pi) must be <= {math.degrees(MAX_INITIAL_PITCH
 
 def pitch_ok(pitch: float) -> bool:
     return abs(math.remainder(pitch, 2 * math.pi)) <= MAX_INITIAL_PITCH
+
+
+def wrap_angles(angles) -> np.ndarray:
+    """Angles (rad) wrapped into (-pi, pi]: the same attitude.  A run starts from the
+    wrapped initial attitude (simulation.prepare), because the controller does not wrap
+    its attitude errors: from pitch 2 pi + 0.1 it commanded a whole turn back to 0 through
+    the Euler singularity and diverged; from 0.1 it converges."""
+    a = np.asarray(angles, dtype=float)
+    w = np.remainder(a + np.pi, 2 * np.pi) - np.pi          # [-pi, pi)
+    return np.where(w == -np.pi, np.pi, w)
+
+
+# A run's status says whether it met its mission: "completed" only when its final
+# end-effector error is <= the mission's [success] final_ee_error (m), default
+# DEFAULT_EE_TOLERANCE, the sweeps' success band (docs/robustness.md; the bundled missions
+# end 0.5-3.4 cm from their targets); otherwise "missed (...)" with the error.  A run
+# shortened by a caller's duration (simulate(duration=...) below the mission's) stops
+# before the mission's end and is not judged (runtime.simulation.simulate).
+DEFAULT_EE_TOLERANCE = 0.10
+MAX_EE_TOLERANCE = 1e3
+EE_TOLERANCE_RULE = f"must be a number of metres in (0, {MAX_EE_TOLERANCE:g}]"
 
 
 class MissionError(ValueError):
@@ -87,6 +109,7 @@ class Mission:
     model: str | None = None         # model file or generated directory (None: the paper's)
     joint_names: tuple = ()            # the model's, in order (set by parse)
     plant_options: physics.PlantOptions = physics.OFF   # [rotors], [drag], [wind] (runtime.physics)
+    ee_tolerance: float = DEFAULT_EE_TOLERANCE          # m, [success] final_ee_error
     data: dict = field(default_factory=dict, compare=False, repr=False)   # the decoded file
 
     def with_(self, **kw) -> Mission:
@@ -261,7 +284,8 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
     """Validate a decoded mission TOML document for a model (None: the one the file
     names, or the paper's arm)."""
     _keys(src, "", data, ("name", "duration", "initial", "disturbance", "reference"),
-          ("description", "plant", "controller", "integrator", "model", "rotors", "drag", "wind", "payload"))
+          ("description", "plant", "controller", "integrator", "model", "rotors", "drag", "wind", "payload",
+           "success"))
     V.file_name(MissionError, src, "name", data["name"])      # it names the run's output files
     if model is None and "model" in data:
         model = model_path(src, data["model"])
@@ -320,7 +344,12 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
     duration = _num(src, "duration", data["duration"], positive=True)
     if duration < dt:
         _fail(src, "duration", duration, f"must be >= integrator.dt = {dt}")
+    succ = data.get("success", {})
+    _keys(src, "success", succ, (), ("final_ee_error",))
+    tol = _num(src, "success.final_ee_error", succ.get("final_ee_error", DEFAULT_EE_TOLERANCE),
+               lo=0.0, lo_open=True, hi=MAX_EE_TOLERANCE)
     return Mission(
+        ee_tolerance=tol,
         name=data["name"], description=str(data.get("description", "")),
         duration=duration,
         com0=_vec(src, "initial.com", ini["com"], 3),

@@ -381,7 +381,7 @@ FIELDS = {"name": "mission name", "duration": "duration", "dt": "dt", "method": 
           "plant": "plant", "substeps": "integrator.substeps", "initial": "initial",
           "controller": "controller", "disturbance": "disturbance", "params": "params",
           "controller_params": "controller_params", "model": "model", "noise": "noise",
-          "plant_options": "plant_options", "reference": "reference"}
+          "plant_options": "plant_options", "reference": "reference", "ee_tolerance": "success.final_ee_error"}
 
 
 def run_bytes(S: System, m: Mission, signals: bool, steps: int | None = None) -> int:
@@ -401,8 +401,9 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
 
       name          a plain file name (it names the output files)
       method/plant  known;  substeps an integer in [1, MAX_SUBSTEPS]
-      duration, dt  positive finite numbers;  dt within the method's limit (MAX_DT);
-                    duration >= dt (a run of at least one step)
+      duration, dt  positive finite numbers;  dt within the method's limit (MAX_DT) and
+                    >= limits.MIN_DT (1 us); duration <= limits.MAX_DURATION (1e9 s) and
+                    >= dt (a run of at least one step)
       steps         duration / dt within what the machine can hold (runtime.limits:
                     the log, the reference and signal rows of ``workers`` concurrent runs
                     in half the available memory, and <= limits.MAX_STEPS)
@@ -430,11 +431,16 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
         bad("substeps", m.substeps, missions_mod.SUBSTEPS_RULE)
     for key in ("duration", "dt"):
         v = getattr(m, key)
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) \
-                or not np.isfinite(v) or v <= 0:
-            bad(key, v, "must be a positive number of seconds")
+        if not V.is_real(v) or not np.isfinite(v) or v <= 0:
+            bad(key, v, "must be a positive finite number of seconds")
     if m.dt > missions_mod.MAX_DT[m.method]:
         bad("dt", m.dt, missions_mod.step_rule(m.method))
+    if m.dt < limits.MIN_DT:
+        bad("dt", m.dt, f"must be >= {limits.MIN_DT:g} s (limits.MIN_DT: duration / dt steps must fit "
+                        f"the step budget, at most {limits.MAX_STEPS} steps)")
+    if m.duration > limits.MAX_DURATION:
+        bad("duration", m.duration, f"must be <= {limits.MAX_DURATION:g} s (limits.MAX_DURATION; the step "
+                                    f"budget allows at most {limits.MAX_STEPS} steps of dt = {m.dt!r} s)")
     steps = int(round(m.duration / m.dt))
     if m.duration < m.dt or steps < 1:
         bad("duration", m.duration, f"must be >= dt = {m.dt!r} s (a run of at least one step)")
@@ -460,9 +466,13 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
         d = np.asarray(m.disturbance, dtype=float) if not isinstance(m.disturbance, str) else None
         if d is None or d.shape != (3,) or not np.all(np.isfinite(d)):
             bad("disturbance", m.disturbance, "must be 3 finite numbers (tau_dL, N) or a callable of t")
+    tol = m.ee_tolerance
+    if not V.is_real(tol) or not np.isfinite(tol) or not 0 < tol <= missions_mod.MAX_EE_TOLERANCE:
+        bad("ee_tolerance", tol, missions_mod.EE_TOLERANCE_RULE)
     po = m.plant_options
     if not isinstance(po, physics.PlantOptions):
         bad("plant_options", po, "must be a runtime.physics.PlantOptions")
+    physics.check_values(po, error, f["plant_options"])
     if po.payload_mass is not None and m.plant != "coupled":
         bad("plant", m.plant, "must be \"coupled\" with a [payload] (the payload's terms are added to M q'' + h)")
     if po.features.any:                  # rk4 must resolve the rotor lag (runtime.physics)
@@ -482,6 +492,7 @@ class Prepared:
     pmodel: model_file.Model
     pc: np.ndarray
     pcdict: dict
+    judged: bool = True      # the run covers the mission's duration: its status says if it met it
 
 
 def prepare(mission, *, duration=None, dt=None, params=None, controller_params=None,
@@ -493,6 +504,7 @@ def prepare(mission, *, duration=None, dt=None, params=None, controller_params=N
     ModelFileError / ControllerConfigError line."""
     f = {**FIELDS, **(fields or {})}
     m = _load_mission(mission)
+    own_duration = m.duration
     if model is not None:
         if not isinstance(model, (str, Path)) or "\0" in str(model) or not Path(model).exists():
             raise MissionError(f"{f['model']} = {V.show(str(model) if isinstance(model, Path) else model)}: "
@@ -521,17 +533,20 @@ def prepare(mission, *, duration=None, dt=None, params=None, controller_params=N
     if controller is not None:
         m = replace(m, controller=controller)
     if observer is not None:
-        m = replace(m, controller=replace(m.controller, observer=bool(observer)))
+        # not bool(observer): "false" is truthy; check_run's check_options refuses a non-bool
+        m = replace(m, controller=replace(m.controller, observer=observer))
     if plant_options is not None:
         m = replace(m, plant_options=plant_options)
     pp, pdict, pmodel = resolve_params(params, S, f["params"])
     # the plant's model: its joints' limits are the ones the run is checked against
     check_run(m, S, fields=names, signals=noise is not None or callable(m.disturbance), workers=workers,
               model=pmodel)
+    # the same attitude in (-pi, pi]: the controller does not wrap its errors (missions.wrap_angles)
+    m = replace(m, attitude0=missions_mod.wrap_angles(m.attitude0))
     pc, pcdict, _ = ((pp, pdict, pmodel) if controller_params is None
                      else resolve_params(controller_params, S, f["controller_params"]))
     m = replace(m, controller=resolve_gains(m.controller, S, pc))
-    return Prepared(m, S, pp, pdict, pmodel, pc, pcdict)
+    return Prepared(m, S, pp, pdict, pmodel, pc, pcdict, judged=not m.duration < own_duration)
 
 
 def state_names(S: System, plant: str, features: physics.Features = physics.NONE) -> tuple[str, ...]:
@@ -652,6 +667,14 @@ def simulate(mission: str | Path | Mission, *, duration: float | None = None, dt
     a["rotor_speed"] = np.sqrt(np.maximum(a["rotor_speed_sq"], 0.0))
     wall = time.perf_counter() - wall0
     metrics = compute_metrics(a, m, pmodel.actuators, S) | joint_limit_metrics(a, pmodel) if len(log) > 1 else {}
+    met = None
+    if status == "completed" and P.judged and "final_ee_error" in metrics:
+        err = metrics["final_ee_error"]
+        met = bool(err <= m.ee_tolerance)
+        if not met:
+            status = (f"missed: final EE error {err:.4g} m > {m.ee_tolerance:g} m "
+                      "(the mission's success.final_ee_error)")
+    metrics.update(mission_met=met, ee_tolerance=m.ee_tolerance)
     metrics.update(status=status, wall_time_s=wall, steps=int(len(log)), dt=m.dt, substeps=m.substeps,
                    plant=m.plant, integrator=m.method, yaw=m.controller.yaw,
                    attitude_derivatives=m.controller.attitude_derivatives,
@@ -873,7 +896,7 @@ def _method(v, name="method"):
 def _positive(name, v):
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) \
             or not np.isfinite(v) or v <= 0:
-        raise MissionError(f"{name} = {V.show(v)}: must be a positive number of seconds")
+        raise MissionError(f"{name} = {V.show(v)}: must be a positive finite number of seconds")
     return float(v)
 
 
