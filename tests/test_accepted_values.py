@@ -248,3 +248,19 @@ def test_model_file_nan_inertia_names_the_inertia(tmp_path):
         MF.load(p)
     _one_line(str(e.value), ["inertia[0][0]", "nan", "finite"])
     assert "mass" not in str(e.value).split("=")[0]
+
+
+@pytest.mark.parametrize("key,value,needles", [("dt", 5e-324, ["x.toml: dt", "5e-324", "MIN_DT"]),
+                                               ("duration", 1e308, ["x.toml: duration", "1e+308", "MAX_DURATION"]),
+                                               ("duration", math.inf, ["duration", "inf"])])
+def test_sweep_spec_seconds_are_bounded_by_the_same_check(key, value, needles):
+    import copy
+    import tomllib
+
+    from qrm_toolchain.runtime import sweep
+    spec = tomllib.loads((sweep.SWEEP_DIR / "smoke.toml").read_text())
+    d = copy.deepcopy(spec)
+    d[key] = value
+    with pytest.raises(sweep.SweepError) as e:
+        sweep.parse_spec(d, "x.toml")
+    _one_line(str(e.value), needles)
