@@ -25,8 +25,8 @@ ccache trust theirs (issue 20): the cache root and every directory from it down 
 entry, the entry and every file in it, must be owned by the current (effective) user --
 root included: root refuses another uid's entry too -- and not writable by group or
 others, and nothing on the way may be a symbolic link (checked with lstat; files are
-opened O_NOFOLLOW); the directories above the root must be owned by root or the user
-and, if writable by group or others, sticky (/tmp).  Anything else is refused with one
+opened O_NOFOLLOW); the directories above the root, if writable by group or others,
+must be sticky (/tmp).  Anything else is refused with one
 line on stderr naming the path, its owner and mode and what is required, and the build
 happens instead in a private directory of this process (mkdtemp, 0700, removed at exit)
 -- pip's choice for a cache it does not own; nothing is ever loaded from the refused
@@ -130,9 +130,12 @@ def _untrusted(path: Path, st, kind: str = "") -> str:
 
 
 def _ancestors_untrusted(path: Path) -> str:
-    """The directories above the cache root: owned by root or by us; writable by group or
-    others only with the sticky bit (others cannot rename what is ours)."""
-    uid = os.geteuid()
+    """The directories above the cache root: none may be writable by group or others
+    without the sticky bit (anyone could then rename the cache away and put theirs in its
+    place; /tmp's sticky bit forbids it).  Their owner is not checked: a home directory
+    owned by another account (a CI container's root under a mounted $HOME) is the
+    administrator's arrangement, as ccache assumes; the cache root and everything below
+    it must be the user's own."""
     for d in reversed(path.parents):
         try:
             st = os.stat(d)           # above the root a symlink (/var/run) is resolved
@@ -140,8 +143,6 @@ def _ancestors_untrusted(path: Path) -> str:
             return ""                 # created below, by us
         except OSError as e:
             return f"{d}: cannot check ({e.strerror})"
-        if st.st_uid not in (0, uid):
-            return f"{d} (above the cache) is owned by uid {st.st_uid} (mode {_mode(st)})"
         if st.st_mode & 0o022 and not st.st_mode & stat.S_ISVTX:
             return f"{d} (above the cache) is writable by group or others without the sticky bit (mode {_mode(st)})"
     return ""

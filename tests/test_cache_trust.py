@@ -385,3 +385,22 @@ def test_forward_dynamics_near_but_not_at_the_singularity(backend):
     assert np.isfinite(qdd).all() and qdd[2] == pytest.approx(-9.81, rel=1e-6)
     assert "Raises ValueError" in m.forward_dynamics.__doc__
     assert m.forward_dynamics.__name__ == "forward_dynamics"
+
+
+@pytest.mark.parametrize("mode, refused", [(0o777, True), (0o1777, False), (0o755, False)])
+def test_the_directories_above_the_root(tmp_path, monkeypatch, capsys, mode, refused):
+    """Above the root: writable by group/others only with the sticky bit (/tmp)."""
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    os.chmod(shared, mode)
+    monkeypatch.setenv("QRM_CACHE_DIR", str(shared / "mine"))
+    monkeypatch.setattr(_cache, "_PRIVATE", [])
+    monkeypatch.setattr(_cache, "_WARNED", set())
+    lib = _cache.build_library("probe", SOURCE % 22, FLAGS, LDFLAGS)
+    assert _probe(lib) == 24.0
+    assert str(lib).startswith(str(shared)) is not refused
+    if refused:
+        _refused_once(capsys, str(shared), "sticky")
+    else:
+        assert "compile cache" not in capsys.readouterr().err
+        assert stat.S_IMODE(os.lstat(shared / "mine").st_mode) == 0o700
