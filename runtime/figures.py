@@ -57,8 +57,11 @@ REQUIRED = {"t": (), "q": ("nq",), "eta0": (3,), "eta_ee": (3,), "eta_ee_ref": (
 
 
 MAX_RUN_BYTES = 1 << 31      # the arrays of a run file, uncompressed (a zip bomb is refused unread)
-# The arrays a figure or an animation draws: every value must be finite.
-DRAWN = (*REQUIRED, "chain_points", "waypoints_ee", "payload_mass")
+# The arrays a figure or an animation draws:
+# every value finite and at most MAX_MAGNITUDE in magnitude (a norm or an axis range of
+# 1e308 overflows inside matplotlib: "Singular matrix").
+DRAWN = (*REQUIRED, "chain_points", "waypoints_ee", "payload_mass", "observer_gamma")
+MAX_MAGNITUDE = 1e100
 
 
 def open_regular(path, limit: int | None = None, what: str = "file"):
@@ -110,7 +113,7 @@ def check_manifest(manifest: Path) -> str:
     return ""
 
 
-def _index(x: np.ndarray, i) -> str:
+def _index(i) -> str:
     return ", ".join(str(int(v)) for v in np.atleast_1d(i))
 
 
@@ -150,13 +153,21 @@ def check_arrays(a: dict, src: str) -> dict:
             bad(f"array {k!r} has shape {a[k].shape} and dtype {a[k].dtype}: not what a run logs "
                 f"(float, shape {want})")
     for k in DRAWN:
-        if k in a and not (fin := np.isfinite(a[k])).all():
+        if k in a and not (fin := np.abs(a[k]) <= MAX_MAGNITUDE).all():     # False for NaN too
             i = np.argwhere(~fin)[0]
-            bad(f"{k}: must be finite ({k}[{_index(a[k], i)}] = {a[k][tuple(i)]})")
+            x = a[k][tuple(i)]
+            bad(f"{k}: must be finite{'' if not np.isfinite(x) else f', at most {MAX_MAGNITUDE:g} in magnitude'} "
+                f"({f'{k}[{_index(i)}]' if a[k].ndim else k} = {x})")
     t = a["t"]
     if (d := np.flatnonzero(np.diff(t) <= 0)).size:
         i = int(d[0])
         bad(f"t: must be increasing (t[{i + 1}] = {t[i + 1]:.6g} <= t[{i}] = {t[i]:.6g})")
+    if "params" in a:                      # the payload figure reads g from it
+        try:
+            g = json.loads(str(a["params"])).get("g", 9.81)
+            assert isinstance(g, (int, float)) and not isinstance(g, bool) and 0 < abs(g) <= MAX_MAGNITUDE
+        except (ValueError, AttributeError, AssertionError, RecursionError):
+            bad("array 'params' is not the run's parameters (JSON with a finite, non-zero g)")
     if "mission" in a:
         name = a["mission"]
         if name.shape != () or name.dtype.kind != "U" or not V.FILE_NAME.fullmatch(str(name)):

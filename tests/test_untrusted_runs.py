@@ -319,11 +319,15 @@ def bad_runs(npz: Path):
         ("chain-one-point", dict(chain_points=np.zeros((n, 3))), f"array 'chain_points' has shape ({n}, 3)"),
         ("waypoints-1d", dict(waypoints_ee=np.zeros(3)), "array 'waypoints_ee' has shape (3,)"),
         ("nan-waypoint", dict(waypoints_ee=np.array([[0.0, np.nan, 1.0]])), "waypoints_ee: must be finite"),
+        ("huge-q", dict(q=nan_at(npz, "q", (5, 0), 1.7e308)),
+         "q: must be finite, at most 1e+100 in magnitude (q[5, 0] = 1.7e+308)"),
+        ("inf-gamma", dict(observer_gamma=np.array(np.inf)), "observer_gamma: must be finite (observer_gamma = inf)"),
+        ("bad-params", dict(params=np.array('{"g": "x"}')), "array 'params' is not the run's parameters"),
     ]
 
 
 CASES = ["nan-eta_ee", "nan-t", "inf-chain", "decreasing-t", "constant-t", "chain-n-0", "chain-one-point",
-         "waypoints-1d", "nan-waypoint"]
+         "waypoints-1d", "nan-waypoint", "huge-q", "inf-gamma", "bad-params"]
 
 
 @pytest.mark.parametrize("case", CASES)
