@@ -404,3 +404,37 @@ def test_the_directories_above_the_root(tmp_path, monkeypatch, capsys, mode, ref
     else:
         assert "compile cache" not in capsys.readouterr().err
         assert stat.S_IMODE(os.lstat(shared / "mine").st_mode) == 0o700
+
+
+@pytest.mark.parametrize("how", [pytest.param("another uid's entry", marks=as_root), "a world-writable cache"])
+def test_the_issue_case_a_planted_model_extension_is_never_imported(tmp_path, how):
+    """The held-out case: a model-library entry (extension and library) planted with a
+    manifest that matches; load_model in a fresh process imports a genuine build instead,
+    says so in one line, and the planted constructor never runs."""
+    cache = tmp_path / "shared"
+    cache.mkdir(mode=0o700)
+    entry = cache / f"{_cache._source_base(_cache.C_DIR)}-{_cache.compiler_key(_cache.compiler())}"
+    entry.mkdir()
+    marker = tmp_path / "constructor-ran"
+    (tmp_path / "plant.c").write_text(PLANT % marker)
+    so = entry / _cache.LIB_NAME
+    subprocess.run([*shlex_split(_cache.compiler()), "-fPIC", "-shared", str(tmp_path / "plant.c"), "-o", str(so)],
+                   check=True)
+    shutil.copy(so, entry / _cache.extension_file())
+    records = {n: _cache._fs.file_record(entry / n) for n in (_cache.LIB_NAME, _cache.extension_file())}
+    (entry / _cache.MANIFEST).write_text(json.dumps({"files": records}))
+    assert _cache.verify(entry, (_cache.LIB_NAME, _cache.extension_file())) == ""
+    if how == "another uid's entry":
+        _chown_tree(entry, OTHER_UID)
+    else:
+        os.chmod(cache, 0o1777)
+    code = ("from qrm_toolchain import runtime; import numpy as np; "
+            "print(runtime.load_model().mass_matrix(np.zeros(8))[0, 0])")
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
+                       env=dict(os.environ, QRM_CACHE_DIR=str(cache)), timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert float(r.stdout) == pytest.approx(6.0)
+    assert not marker.exists(), "the planted constructor ran"
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "compile cache" in lines[0] and "refused" in lines[0], r.stderr
+    assert str(cache) in lines[0]
