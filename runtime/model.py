@@ -387,7 +387,15 @@ class QRMModel:
     forward_dynamics, locked_map, B, shape_mass_matrix, shape_coriolis_matrix,
     locked_map_rate, system_com, end_effector, end_effector_jacobian,
     system_com_jacobian, com_reference), without the trailing parameter argument.  The layout (nq,
-    coordinate_names, joint_names, param_names) is read from the generated code."""
+    coordinate_names, joint_names, param_names) is read from layout.json and checked against
+    the compiled library (``check_layout``: a layout that disagrees is one ValueError).
+
+    The base attitude is ZYX Euler angles, a chart singular at pitch = pi/2 + k pi, where
+    the mass matrix in these coordinates is singular: ``forward_dynamics`` raises ValueError
+    naming q there (|cos(phi_p)| < PITCH_SINGULAR_COS = 1e-6; beyond it cond(M) ~ 1/cos^2
+    stays below ~1e12); every other method is well defined there and returns its value.
+    The simulation's closed loop does not go through these methods (it is compiled C of
+    its own), so missions are unaffected."""
 
     # One method per generated function, attached per instance from the signatures (each
     # takes the states as 1-D arrays or as rows of 2-D batches and returns a fresh array, or
