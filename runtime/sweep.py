@@ -1250,6 +1250,10 @@ def main_sweep(spec_path, out=None, executor="processes", workers=2, progress=Tr
     check_executor(executor)                 # every refusal before --out is opened
     out_dir = check_output_dir(out if out is not None else Path("out") / "sweeps" / spec.name)
     t0 = time.perf_counter()
+    # Compile every loop once here, so that the workers load them from the cache instead
+    # of each running gcc on the same source -- before the journal is opened: a compiler
+    # that fails leaves the previous sweep's runs.csv as it was.
+    warm(spec)
     journal = Journal(out_dir, spec, resume)
     _notice(journal.notice())
     total = task_count(spec)
@@ -1260,9 +1264,6 @@ def main_sweep(spec_path, out=None, executor="processes", workers=2, progress=Tr
     close = None
     try:
         _CANCEL.clear()
-        # Compile every loop once here, so that the workers load them from the cache
-        # instead of each running gcc on the same source.
-        warm(spec)
         ex, close = make_executor(executor, workers)
         execute(spec, ex, journal.append, skip=journal.done, progress=progress)
         close()

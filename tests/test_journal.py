@@ -220,3 +220,20 @@ def test_runs_csv_is_byte_identical_between_executors(clean, tmp_path):
         out = tmp_path / executor
         sweep.main_sweep(clean[0], out, executor, 2, progress=False)
         assert (out / "runs.csv").read_bytes() == (clean[1] / "runs.csv").read_bytes(), executor
+
+
+def test_a_failing_build_leaves_the_previous_runs_csv(clean, tmp_path, capsys, monkeypatch):
+    """The loops are built before the journal is opened: a build that fails (here: no
+    compiler) is one line, exit 1, and the previous sweep's runs.csv is as it was."""
+    from qrm_toolchain.runtime._cache import CompilerNotFound
+    out = _copy(clean, tmp_path)
+    before = (out / "runs.csv").read_bytes()
+
+    def no_compiler(spec):
+        raise CompilerNotFound("no C compiler found (set CC)")
+    monkeypatch.setattr(sweep, "warm", no_compiler)
+    capsys.readouterr()
+    assert main(["sweep", str(clean[0]), "--out", str(out), "--executor", "threads", "--no-progress"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "compiler" in err[0], err
+    assert (out / "runs.csv").read_bytes() == before
