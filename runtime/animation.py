@@ -47,6 +47,7 @@ from .controller import mixer_matrix
 
 DEFAULT_FPS = 30
 FRAME_SIZE = (640, 480)          # pixels: sharp enough to read, cheap to draw and encode
+MAX_SIZE = (7680, 4320)          # 8K UHD: a frame's RGBA buffer at most 133 MB
 DPI = 100
 ZOOM = 0.95                      # the 3-D box nearly fills the frame, its axis labels inside it
 SUFFIXES = (".mp4", ".gif")
@@ -86,12 +87,14 @@ def _check_fps(fps) -> float:
 def _check_size(size) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in size)
-        ok = (w, h) == tuple(size) and w >= 2 and h >= 2 and w % 2 == 0 and h % 2 == 0
+        ok = (w, h) == tuple(size) and 2 <= w <= MAX_SIZE[0] and 2 <= h <= MAX_SIZE[1] \
+            and w % 2 == 0 and h % 2 == 0
     except (TypeError, ValueError):
         ok = False
     if not ok:
         # yuv420p (the mp4 pixel format players accept) halves both dimensions
-        raise ValueError(f"size = {V.show(size)}: must be (width, height) in pixels, even integers >= 2")
+        raise ValueError(f"size = {V.show(size)}: must be (width, height) in pixels, even integers >= 2, "
+                         f"at most {MAX_SIZE[0]} x {MAX_SIZE[1]}")
     return w, h
 
 

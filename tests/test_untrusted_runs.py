@@ -284,6 +284,13 @@ def test_a_gif_plays_in_simulated_time(run_dir, tmp_path):
     assert len(d) == 10 and d == A.gif_delays_ms(10, 30)
 
 
+@pytest.mark.parametrize("size", [(100000, 100000), (7682, 480), (640, 4322)])
+def test_a_frame_size_past_8k_is_refused(size, run_dir, tmp_path):
+    with pytest.raises(ValueError, match=r"at most 7680 x 4320"):
+        A.animate(run_dir / f"{PS}.npz", tmp_path / "x.gif", size=size)
+    assert not (tmp_path / "x.gif").exists()
+
+
 def test_cli_fps_takes_a_fraction(run_dir, tmp_path, capsys):
     out = tmp_path / "slow.gif"
     assert main(["animate", str(run_dir / f"{PS}.npz"), "--out", str(out), "--fps", "6.5", "--no-progress"]) == 0
