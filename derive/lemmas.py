@@ -634,7 +634,7 @@ def main(model=None, out=None, technique=None, progress=False) -> int:
     # Where lemmas.json goes is settled before the work: --out, or generated/ only in a
     # checkout and for the model generated/ belongs to (resources.shipped_set_target).
     path = Path(out) if out is not None else shipped_set_target(
-        "qrm derive check", GENERATED, mdl.source if model else None, mdl.digest, what="lemmas.json")
+        "check", GENERATED, mdl.source if model else None, mdl.digest, what="lemmas.json")
     technique = technique or default_technique(mdl)
     with bar(1 + len(LEMMAS), f"check {mdl.name}", "step", requested=progress) as b:
         b.set_postfix_str("deriving")

@@ -71,7 +71,8 @@ def shipped_set_target(command: str, directory, model_source: str | None, model_
     directory = Path(directory)
     why = installed_reason(directory)
     if why:
-        raise OutputRefused(f"{command}: {directory} is not written ({why}); pass --out DIR for {what}")
+        raise OutputRefused(f"{command} without --out: {directory} is not written ({why}); "
+                            f"pass --out DIR for {what}")
     if model_source is None:
         return directory                     # the default model: the set's own
     import json
@@ -87,5 +88,5 @@ def shipped_set_target(command: str, directory, model_source: str | None, model_
         own, theirs = None, None
     if own is not None and own == theirs or (model_digest and model_digest == owner_digest):
         return directory
-    raise OutputRefused(f"{command}: {directory} belongs to {owner}, not {model_source}; "
+    raise OutputRefused(f"{command} without --out: {directory} belongs to {owner}, not {model_source}; "
                         f"pass --out DIR for {what} of another model")

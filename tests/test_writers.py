@@ -271,7 +271,7 @@ def test_a_read_only_or_non_checkout_package_is_refused(tmp_path):
     plain = tmp_path / "somewhere" / "generated"
     plain.mkdir(parents=True)
     with pytest.raises(OutputRefused, match="not a git checkout"):
-        shipped_set_target("qrm derive generate", plain, None, "")
+        shipped_set_target("generate", plain, None, "")
 
 
 @pytest.mark.parametrize("cmd", [["check", "--model", "models/three_joint.toml"],

@@ -235,7 +235,7 @@ def target(out, model) -> Path:
     if out:
         return Path(out)
     mdl = load(model) if model else None
-    return shipped_set_target("qrm derive generate", GENERATED, mdl and mdl.source, mdl and mdl.digest)
+    return shipped_set_target("generate", GENERATED, mdl and mdl.source, mdl and mdl.digest)
 
 
 def main(model=None, out=None, if_stale=False, progress=False) -> int:
