@@ -137,6 +137,37 @@ def write_text(path, text: str, mode: int | None = 0o644) -> Path:
     return write_bytes(path, text.encode("utf-8"), mode)
 
 
+def open_regular(path, limit: int | None = None, what: str = "file", follow: bool = True):
+    """A binary file object on path, if path is a regular file (of at most limit bytes):
+    opened O_NONBLOCK (a FIFO named by data never blocks the open), without following a
+    final symlink unless ``follow``, and checked on the open descriptor (fstat: no race
+    with a swap); else OSError naming what it is.  The one reader of files named by data
+    (manifest members, a run's model file, a cache entry's members)."""
+    flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+    if not follow:
+        flags |= getattr(os, "O_NOFOLLOW", 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError as e:
+        if e.errno == errno.ELOOP:
+            raise OSError(errno.ELOOP, f"a symbolic link, not a regular {what}") from None
+        raise
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a device" if stat.S_ISCHR(st.st_mode)
+                    or stat.S_ISBLK(st.st_mode) else "a directory" if stat.S_ISDIR(st.st_mode)
+                    else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+            raise OSError(errno.EINVAL, f"{kind}, not a regular {what}")
+        if limit is not None and st.st_size > limit:
+            raise OSError(errno.EFBIG, f"{st.st_size} bytes, more than {limit}: not a {what}")
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
 def sha256_bytes(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
@@ -164,8 +195,8 @@ def read_manifest(out) -> dict[str, str]:
     """{member: sha256} of out's manifest; {} when there is none or it is unreadable (then
     nothing is known to be the tool's, and nothing is removed)."""
     try:
-        with open(Path(out) / MANIFEST, "rb") as f:
-            data = json.loads(f.read(1 << 22))
+        with open_regular(Path(out) / MANIFEST, 1 << 22, "manifest", follow=False) as f:
+            data = json.loads(f.read())
         files = data["files"]
         return {k: v for k, v in files.items() if plain_member(k) and isinstance(v, str)}
     except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError):

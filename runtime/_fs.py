@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import hashlib
 import json
 import math
 import os
@@ -34,6 +35,7 @@ from qrm_toolchain.formats.files import (  # noqa: F401 -- the one writer, re-ex
     atomic_file,
     atomic_path,
     fsync_dir,
+    open_regular,
     sha256_file,
     write_bytes,
     write_text,
@@ -109,24 +111,50 @@ def verify_manifest(manifest: Path, base: Path | None = None, skip=lambda rel: F
     and sha256, else the first problem (one line)."""
     base = manifest.parent if base is None else base
     try:
-        files = json.loads(manifest.read_text(encoding="utf-8"))["files"]
-        assert isinstance(files, dict)
-    except (OSError, ValueError, KeyError, TypeError, AssertionError, RecursionError):
+        files = _manifest_files(manifest)
+    except OSError as e:
+        return f"{manifest.name} is unreadable ({getattr(e, 'strerror', None) or e})"
+    except (ValueError, KeyError, TypeError, AssertionError, RecursionError):
         return f"{manifest.name} is unreadable"
     for rel, rec in files.items():
         if skip(rel):
             continue
-        p = base / rel
+        # A member is a plain name inside its directory, read only as a regular file there
+        # (never /dev/zero, '../..', a FIFO or a link out): data never names what is opened.
+        if not _inside(rel):
+            return f"member {V.show(rel)} is not a plain name inside {str(base)!r}"
         try:
-            if os.stat(p).st_size != rec["size"]:
-                return f"{rel} has {os.stat(p).st_size} bytes, the manifest says {rec['size']}"
-            if sha256_file(p) != rec["sha256"]:
+            size, digest = _size_and_sha256(base / rel, rec["size"])
+            if size != rec["size"]:
+                return f"{rel} has {size} bytes, the manifest says {rec['size']}"
+            if digest != rec["sha256"]:
                 return f"{rel} differs from its manifest entry (sha256)"
         except FileNotFoundError:
             return f"{rel} is missing"
         except (OSError, KeyError, TypeError) as e:
             return f"{rel}: cannot verify ({getattr(e, 'strerror', None) or e})"
     return ""
+
+
+def _manifest_files(manifest: Path) -> dict:
+    """The members of a manifest, read as a regular file of bounded size."""
+    with open_regular(manifest, V.MAX_INPUT_BYTES, "manifest", follow=False) as f:
+        files = json.loads(f.read().decode("utf-8"))["files"]
+    assert isinstance(files, dict)
+    return files
+
+
+def _size_and_sha256(path: Path, expected) -> tuple[int, str]:
+    """(size, sha256) of a regular file (no FIFO, device or final link), from one
+    descriptor; a file larger than the manifest says is not hashed."""
+    with open_regular(path, what="member", follow=False) as f:
+        size = os.fstat(f.fileno()).st_size
+        if not isinstance(expected, int) or size != expected:
+            return size, ""
+        h = hashlib.sha256()
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+        return size, h.hexdigest()
 
 
 class Unit:
@@ -193,7 +221,7 @@ class Unit:
         old = {}
         with locked(self.out / LOCK_NAME):
             try:
-                old = json.loads(self.manifest.read_text(encoding="utf-8")).get("files", {})
+                old = _manifest_files(self.manifest)
             except (OSError, ValueError, AttributeError, RecursionError):
                 old = {}
             _unlink(self.manifest)           # a crash from here on leaves no manifest: incomplete

@@ -21,15 +21,12 @@ renamed onto it when complete; on any error or Ctrl-C the temporary is removed a
 """
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import io
 import json
 import math
-import os
 import re
 import struct
-import tempfile
 import tomllib
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -40,6 +37,7 @@ from matplotlib.figure import Figure
 
 from qrm_toolchain.formats import model_file
 from qrm_toolchain.formats import validation as V
+from qrm_toolchain.formats.files import open_regular
 from qrm_toolchain.resources import data_path
 
 from . import _fs, figures
@@ -165,10 +163,10 @@ def body_outline(arm: float) -> tuple[np.ndarray, np.ndarray]:
 
 def load_model_file(path) -> model_file.Model:
     """A model file read as formats.model_file.load reads one, but only if it is a regular
-    file of at most MAX_INPUT_BYTES (figures.open_regular: a FIFO or a device named by
+    file of at most MAX_INPUT_BYTES (formats.files.open_regular: a FIFO or a device named by
     a run is refused, never read); any failure is one ModelFileError line."""
     try:
-        with figures.open_regular(path, V.MAX_INPUT_BYTES, "model file") as f:
+        with open_regular(path, V.MAX_INPUT_BYTES, "model file") as f:
             raw = f.read(V.MAX_INPUT_BYTES + 1)
     except OSError as e:
         raise model_file.ModelFileError(f"{path}: cannot read model file ({e.strerror or e})") from None
@@ -205,7 +203,7 @@ def user_model_file(model) -> Path:
         if (path / "model.toml").is_file():
             return path / "model.toml"
         try:
-            with figures.open_regular(path / "layout.json", V.MAX_INPUT_BYTES, "layout") as f:
+            with open_regular(path / "layout.json", V.MAX_INPUT_BYTES, "layout") as f:
                 ref = run_model_reference({"layout": f.read(V.MAX_INPUT_BYTES + 1).decode("utf-8")})[0]
         except (OSError, ValueError):
             ref = None
@@ -393,25 +391,6 @@ def _write_gif(path: Path, frames: Iterator[np.ndarray], size, fps: float) -> No
 WRITERS = {".mp4": _write_mp4, ".gif": _write_gif}
 
 
-@contextlib.contextmanager
-def _atomic_path(out: Path):
-    """A unique temporary path next to out (ffmpeg writes to a path, not a file object),
-    fsync'ed and renamed onto out on success, removed on any error or Ctrl-C."""
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=out.suffix + ".tmp")
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, out)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-    _fs.fsync_dir(out.parent)
-
-
 # --------------------------------------------------------------------------- entry point
 def animate(run, out, *, fps: float = DEFAULT_FPS, size=FRAME_SIZE, rotor_arm: float | None = None,
             progress: Progress | None = None, model=None, notice: Callable[[str], None] | None = None) -> Path:
@@ -442,6 +421,6 @@ def animate(run, out, *, fps: float = DEFAULT_FPS, size=FRAME_SIZE, rotor_arm: f
     if suffix == ".gif":                   # Pillow writes to a file object: _fs.atomic_file
         WRITERS[suffix](out, scene.frames(progress), size, fps)
     else:
-        with _atomic_path(out) as tmp:
+        with _fs.atomic_path(out) as tmp:
             WRITERS[suffix](tmp, scene.frames(progress), size, fps)
     return out

@@ -8,7 +8,6 @@ Any arm: the joint names come from the run's layout (one panel per joint), and t
 """
 from __future__ import annotations
 
-import errno
 import json
 import os
 import stat
@@ -26,6 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from qrm_toolchain.formats import validation as V  # noqa: E402
+from qrm_toolchain.formats.files import open_regular  # noqa: E402  (the one reader of files data names)
 from qrm_toolchain.formats.model_file import JOINT_NAME  # noqa: E402
 
 from . import _fs  # noqa: E402
@@ -62,27 +62,6 @@ MAX_RUN_BYTES = 1 << 31      # the arrays of a run file, uncompressed (a zip bom
 # 1e308 overflows inside matplotlib: "Singular matrix").
 DRAWN = (*REQUIRED, "chain_points", "waypoints_ee", "payload_mass", "observer_gamma")
 MAX_MAGNITUDE = 1e100
-
-
-def open_regular(path, limit: int | None = None, what: str = "file"):
-    """A binary file object on path, if path is a regular file (of at most limit bytes):
-    opened O_NONBLOCK (a FIFO named by data never blocks the open) and checked on the
-    open descriptor (fstat: no race with a swap), else OSError naming what it is."""
-    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a device" if stat.S_ISCHR(st.st_mode)
-                    or stat.S_ISBLK(st.st_mode) else "a directory" if stat.S_ISDIR(st.st_mode)
-                    else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
-            raise OSError(errno.EINVAL, f"{kind}, not a regular {what}")
-        if limit is not None and st.st_size > limit:
-            raise OSError(errno.EFBIG, f"{st.st_size} bytes, more than {limit}: not a {what}")
-        os.set_blocking(fd, True)
-        return os.fdopen(fd, "rb")
-    except BaseException:
-        os.close(fd)
-        raise
 
 
 def check_manifest(manifest: Path) -> str:

@@ -171,7 +171,7 @@ def _scenario(src, path, t, *, joints, bodies) -> Scenario:
         elif k in ("step_time", "frequency"):
             d[k] = _range(src, p, v)
         elif k == "gust_time_constant":
-            d[k] = _number(src, p, v, lo_open=True)
+            d[k] = _gust_time_constant(src, p, v)
         else:
             d[k] = _number(src, p, v, hi=100.0)
     if "frequency" in d and d["frequency"][0] <= 0:
@@ -224,7 +224,7 @@ def _plant_tables(src, path, t) -> dict:
                     _fail(src, p, v, "must be one amplitude (m/s) or a list of 3 (x, y, z)")
                 wind[k] = tuple(_number(src, f"{p}[{i}]", x, hi=physics.MAX_WIND) for i, x in enumerate(v))
             elif k == "gust_time_constant":
-                wind[k] = _number(src, p, v, lo_open=True)
+                wind[k] = _gust_time_constant(src, p, v)
             else:
                 wind[k] = _number(src, p, v, hi=physics.MAX_WIND)
         out["wind"] = wind
@@ -545,9 +545,19 @@ def run_metrics(res, success: Success) -> dict:
     return row
 
 
+def _gust_time_constant(src, path, v) -> float:
+    """The one rule of the Dryden time constant (runtime/disturbances.py), in a spec."""
+    x = _number(src, path, v, lo_open=True)
+    if not dist_mod.gust_time_constant_ok(x):
+        _fail(src, path, v, dist_mod.GUST_TIME_CONSTANT_RULE)
+    return x
+
+
 def crash_reason(row, t, pitch, tilt, com_err) -> str:
-    """'' for a run that stayed valid; otherwise why it did not (first cause in time)."""
-    if row["status"] != "completed":
+    """'' for a run that stayed valid; otherwise why it did not (first cause in time).
+    A run that ran its course but missed its target ("missed: ...") is unsuccessful, not
+    crashed: its success column says so."""
+    if row["status"] != "completed" and not row["status"].startswith("missed"):
         return f"{row['status']}; {_last_state(t, pitch)}"
     causes = []     # (time, priority, text): at equal times the Euler check comes first
     checks = (("|pitch|", np.degrees(np.abs(pitch)), CRASH_PITCH_DEG, "deg (Euler singularity at 90)"),

@@ -381,3 +381,18 @@ def test_a_good_run_still_plots_and_animates(run_dir, tmp_path, capsys):
     assert (d / "figures" / f"{PS}-path3d.png").is_file()
     assert main(["animate", str(d / f"{PS}.npz"), "--out", str(tmp_path / "a.gif"), "--no-progress"]) == 0
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("member", ["/dev/zero", "../../dev/zero", "fifo", "link", "sub/../../x"])
+def test_verify_manifest_reads_only_plain_regular_members(tmp_path, member):
+    """runtime._fs.verify_manifest (every manifest reader: runs, units): a member named
+    outside its directory, a FIFO or a link is refused in one line, never opened to block."""
+    from qrm_toolchain.runtime import _fs
+    os.mkfifo(tmp_path / "fifo")
+    os.symlink("/dev/zero", tmp_path / "link")
+    manifest = tmp_path / "x.manifest.json"
+    manifest.write_text(json.dumps({"name": "x", "files": {member: {"size": 10, "sha256": "0" * 64}}}))
+    with no_hang(10):
+        problem = _fs.verify_manifest(manifest)
+    assert problem and "\n" not in problem
+    assert ("not a plain name" in problem) or ("not a regular member" in problem) or ("symbolic link" in problem)
