@@ -232,7 +232,8 @@ def _simulate(a) -> int:
     for pth in paths:
         print(f"  wrote {pth}")
     if m["status"] != "completed":
-        _error(f"{res.mission}: {m['status']} (the partial run is in {a.out})")
+        where = "the run" if str(m["status"]).startswith("missed") else "the partial run"
+        _error(f"{res.mission}: {m['status']} ({where} is in {a.out})")
         return 1
     return 0
 
