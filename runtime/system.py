@@ -37,7 +37,11 @@ class System:
 
     def __init__(self, directory: Path):
         self.directory = Path(directory)
-        self.layout = json.loads((self.directory / "layout.json").read_text(encoding="utf-8"))
+        # The layout read and checked as load_model does: a bounded regular file, against
+        # the sizes and parameter names of the CasADi module it belongs to.
+        self.layout = model_mod.read_layout(self.directory)
+        mod = model_mod.casadi_module(self.directory)
+        model_mod.check_layout(self.directory, self.layout, mod.SIGNATURES, mod.PARAM_NAMES)
         L = self.layout
         self.name = L["name"]
         self.nq = int(L["nq"])

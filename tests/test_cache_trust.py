@@ -438,3 +438,19 @@ def test_the_issue_case_a_planted_model_extension_is_never_imported(tmp_path, ho
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "compile cache" in lines[0] and "refused" in lines[0], r.stderr
     assert str(cache) in lines[0]
+
+
+def test_the_simulation_path_checks_the_layout_too(tmp_path):
+    """runtime.system.System (the closed loop's view of a generated set) reads layout.json
+    as load_model does: a tampered nq is one line naming the file."""
+    import shutil
+
+    from qrm_toolchain.runtime import system as S
+    gen = tmp_path / "gen"
+    shutil.copytree(S.GENERATED, gen, ignore=shutil.ignore_patterns("__pycache__"))
+    layout = json.loads((gen / "layout.json").read_text())
+    layout["nq"] = layout["nq"] + 1
+    (gen / "layout.json").write_text(json.dumps(layout))
+    with pytest.raises(ValueError, match=r"layout\.json: nq = 9") as e:
+        S.System(gen)
+    assert "\n" not in str(e.value)
