@@ -90,20 +90,11 @@ def atomic_file(path, mode: int | None = 0o644):
     """Yield a binary file object on a unique temporary next to ``path``; on success it is
     fsync'ed, given ``mode`` (None: as ``open()`` would, 0o666 less the umask) and renamed
     onto ``path``; on any exception it is removed."""
-    path = Path(path)
-    mode = umask_mode() if mode is None else mode
-    fd, tmp = tempfile.mkstemp(dir=_parent(path), prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
+    with _temporary(path, umask_mode() if mode is None else mode, ".tmp") as (fd, _):
+        with os.fdopen(fd, "wb") as f:        # the descriptor mkstemp made: no reopen by name
             yield f
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException:
-        unlink_quiet(tmp)
-        raise
-    fsync_dir(_parent(path))
 
 
 @contextlib.contextmanager
@@ -111,13 +102,22 @@ def atomic_path(path, mode: int = 0o644):
     """Yield the Path of a unique empty temporary next to ``path`` (for a writer that opens
     a path itself); on success it is fsync'ed and renamed onto ``path``, on any exception
     removed."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=_parent(path), prefix=f".{path.name}.", suffix=path.suffix + ".tmp")
-    os.close(fd)
-    try:
-        yield Path(tmp)
+    with _temporary(path, mode, Path(path).suffix + ".tmp") as (fd, tmp):
+        os.close(fd)
+        yield tmp
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
+
+
+@contextlib.contextmanager
+def _temporary(path, mode: int, suffix: str):
+    """The one rule: a temporary created O_EXCL (mkstemp) in the target's directory, yielded
+    as (its descriptor, which the body owns, its path), given mode and renamed onto path
+    when the body succeeds, removed on any exception; then the directory fsync'ed."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=_parent(path), prefix=f".{path.name}.", suffix=suffix)
+    try:
+        yield fd, Path(tmp)
         os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:

@@ -58,6 +58,10 @@ CRASH_TILT_DEG = 85.0
 CRASH_COM_ERROR = 20.0         # m: the CoM is lost
 
 
+# A --resume notice names this many set-aside lines, then counts the rest.
+NOTICE_LINES = 5
+
+
 class SweepError(ValueError):
     """A sweep spec is malformed; one line naming field, value and rule."""
 
@@ -1149,7 +1153,7 @@ class Journal:
             return "not a run of this spec", None
         return "", (scen[row["scenario"]], row["run"], row["controller"])
 
-    def notice(self, shown: int = 5) -> str:
+    def notice(self, shown: int = NOTICE_LINES) -> str:
         """One line: the lines set aside on --resume and why ('' when none)."""
         if not self.rejected:
             return ""

@@ -224,10 +224,10 @@ def test_a_run_spanning_3e5_s_is_refused_in_one_line_at_once(run_dir, tmp_path):
         n = len(f["t"])
     npz = resave(run_dir / f"{PS}.npz", tmp_path / "long.npz", t=np.linspace(0.0, 3e5, n))
     code = textwrap.dedent(f"""
-        import resource, sys
+        import sys
         from qrm_toolchain.cli import main
         rc = main(["animate", {str(npz)!r}, "--out", {str(tmp_path / "long.gif")!r}, "--no-progress"])
-        print(rc, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+        print(rc, int(next(ln.split()[1] for ln in open('/proc/self/status') if ln.startswith('VmHWM:'))))
     """)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     rc, kb = map(int, r.stdout.split())
@@ -260,7 +260,7 @@ def test_a_long_gif_is_streamed_in_bounded_memory(run_dir, tmp_path):
         import resource
         from qrm_toolchain.runtime.animation import animate
         animate({str(npz)!r}, {str(out)!r}, fps=10, size=(320, 240))
-        print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+        print(int(next(ln.split()[1] for ln in open('/proc/self/status') if ln.startswith('VmHWM:'))))
     """)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
