@@ -141,14 +141,15 @@ def load_toml(error_cls, path: Path, kind: str, unreadable=None) -> tuple[bytes,
     MAX_INPUT_BYTES, bad UTF-8, bad TOML or TOML nested too deeply for the parser is one
     error_cls line.  unreadable(OSError) -> message replaces the default
     "<path>: cannot read <kind> (<reason>)"."""
+    from .files import open_regular  # a FIFO or a device given as an input never blocks
     try:
-        with open(path, "rb") as f:
+        with open_regular(path, what=kind) as f:
             raw = f.read(MAX_INPUT_BYTES + 1)
     except OSError as e:
         msg = unreadable(e) if unreadable else f"{path}: cannot read {kind} ({e.strerror})"
         raise error_cls(msg) from None
     if len(raw) > MAX_INPUT_BYTES:
-        raise error_cls(f"{path}: {kind} larger than {MAX_INPUT_BYTES} bytes: not an input file")
+        raise error_cls(f"{path}: {kind} larger than {MAX_INPUT_BYTES} bytes (more than an input file holds)")
     longest = max(map(len, raw.split(b"\n")), default=0)
     if longest > MAX_LINE_CHARS:
         raise error_cls(f"{path}: not valid TOML (a line of {longest} bytes; at most {MAX_LINE_CHARS})")

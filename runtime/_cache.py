@@ -40,6 +40,7 @@ when read); a relative $XDG_CACHE_HOME is ignored (the XDG spec), i.e. ~/.cache 
 from __future__ import annotations
 
 import atexit
+import errno
 import hashlib
 import json
 import os
@@ -55,6 +56,7 @@ import tempfile
 from functools import cache
 from pathlib import Path
 
+from qrm_toolchain.formats.files import open_regular
 from qrm_toolchain.formats.validation import FILE_NAME
 from qrm_toolchain.resources import data_dir
 
@@ -372,20 +374,24 @@ def _run(cmd, what: str):
 def _read_regular(path: Path, limit: int) -> bytes:
     """The bytes of path, a regular file (never a link, FIFO or device) of at most limit
     bytes; OSError/ValueError otherwise."""
-    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    with _open_member(path) as f:
+        size = os.fstat(f.fileno()).st_size
+        if size > limit:
+            raise ValueError(f"has {size} bytes (more than {limit})")
+        data = f.read(limit + 1)
+    if len(data) > limit:
+        raise ValueError(f"has more than {limit} bytes")
+    return data
+
+
+def _open_member(path: Path):
+    """formats.files.open_regular without following a link; not regular -> ValueError."""
     try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise ValueError("is not a regular file")
-        if st.st_size > limit:
-            raise ValueError(f"has {st.st_size} bytes (more than {limit})")
-        with os.fdopen(os.dup(fd), "rb") as f:
-            data = f.read(limit + 1)
-        if len(data) > limit:
-            raise ValueError(f"has more than {limit} bytes")
-        return data
-    finally:
-        os.close(fd)
+        return open_regular(path, what="file", follow=False)
+    except OSError as e:
+        if e.errno == errno.EINVAL:
+            raise ValueError("is not a regular file") from None
+        raise
 
 
 def _member_path(entry_dir: Path, rel) -> Path | None:
@@ -400,21 +406,17 @@ def _member_path(entry_dir: Path, rel) -> Path | None:
 
 
 def _sha256_regular(path: Path, size: int) -> str:
-    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
-    try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise ValueError("is not a regular file")
-        h = hashlib.sha256()
+    """sha256 of at most size + 1 bytes of a regular file (a longer one does not match)."""
+    h = hashlib.sha256()
+    with _open_member(path) as f:
         left = size + 1
         while left > 0:
-            block = os.read(fd, min(left, 1 << 20))
+            block = f.read(min(left, 1 << 20))
             if not block:
                 break
             h.update(block)
             left -= len(block)
-        return h.hexdigest()
-    finally:
-        os.close(fd)
+    return h.hexdigest()
 
 
 def verify(entry_dir: Path, files=()) -> str:

@@ -19,12 +19,14 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import hashlib
 import json
 import math
 import os
 import shutil
+import stat
 import tempfile
 from pathlib import Path
 
@@ -108,7 +110,9 @@ def file_record(path) -> dict:
 
 def verify_manifest(manifest: Path, base: Path | None = None, skip=lambda rel: False) -> str:
     """'' if every member of a manifest (but those skip(rel) names) has its recorded size
-    and sha256, else the first problem (one line)."""
+    and sha256, else the first problem (one line).  Every member, skipped or not, must be
+    a plain name inside base and a regular file (or absent, if skipped): data never names
+    what is opened -- not /dev/zero, '../..', a FIFO or a link out."""
     base = manifest.parent if base is None else base
     try:
         files = _manifest_files(manifest)
@@ -116,13 +120,15 @@ def verify_manifest(manifest: Path, base: Path | None = None, skip=lambda rel: F
         return f"{manifest.name} is unreadable ({getattr(e, 'strerror', None) or e})"
     except (ValueError, KeyError, TypeError, AssertionError, RecursionError):
         return f"{manifest.name} is unreadable"
-    for rel, rec in files.items():
-        if skip(rel):
-            continue
-        # A member is a plain name inside its directory, read only as a regular file there
-        # (never /dev/zero, '../..', a FIFO or a link out): data never names what is opened.
+    for rel in files:
         if not _inside(rel):
             return f"member {V.show(rel)} is not a plain name inside {str(base)!r}"
+    for rel, rec in files.items():
+        if skip(rel):
+            with contextlib.suppress(FileNotFoundError):
+                if not stat.S_ISREG(os.lstat(base / rel).st_mode):
+                    return f"member {rel!r} is not a regular file"
+            continue
         try:
             size, digest = _size_and_sha256(base / rel, rec["size"])
             if size != rec["size"]:
@@ -131,8 +137,12 @@ def verify_manifest(manifest: Path, base: Path | None = None, skip=lambda rel: F
                 return f"{rel} differs from its manifest entry (sha256)"
         except FileNotFoundError:
             return f"{rel} is missing"
-        except (OSError, KeyError, TypeError) as e:
-            return f"{rel}: cannot verify ({getattr(e, 'strerror', None) or e})"
+        except OSError as e:
+            if e.errno in (errno.EINVAL, errno.ELOOP):
+                return f"member {rel!r} is not a regular file ({e.strerror})"
+            return f"{rel}: cannot verify ({e.strerror or e})"
+        except (KeyError, TypeError) as e:
+            return f"{rel}: cannot verify ({e})"
     return ""
 
 

@@ -21,13 +21,11 @@ renamed onto it when complete; on any error or Ctrl-C the temporary is removed a
 """
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import math
 import re
 import struct
-import tomllib
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -162,23 +160,10 @@ def body_outline(arm: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def load_model_file(path) -> model_file.Model:
-    """A model file read as formats.model_file.load reads one, but only if it is a regular
-    file of at most MAX_INPUT_BYTES (formats.files.open_regular: a FIFO or a device named by
-    a run is refused, never read); any failure is one ModelFileError line."""
-    try:
-        with open_regular(path, V.MAX_INPUT_BYTES, "model file") as f:
-            raw = f.read(V.MAX_INPUT_BYTES + 1)
-    except OSError as e:
-        raise model_file.ModelFileError(f"{path}: cannot read model file ({e.strerror or e})") from None
-    if max(map(len, raw.split(b"\n")), default=0) > V.MAX_LINE_CHARS:
-        raise model_file.ModelFileError(f"{path}: not valid TOML (a line longer than {V.MAX_LINE_CHARS} bytes)")
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as e:
-        raise model_file.ModelFileError(f"{path}: not valid TOML ({' '.join(str(e).split())[:120]})") from None
-    if V._depth(data) > V.MAX_DEPTH:
-        raise model_file.ModelFileError(f"{path}: not valid TOML (nested deeper than {V.MAX_DEPTH} levels)")
-    return model_file.parse(data, src=str(path), digest=hashlib.sha256(raw).hexdigest())
+    """A model file read as every input file is (formats.validation.load_toml: a regular
+    file of at most MAX_INPUT_BYTES, a FIFO or a device named by a run refused, never
+    read); any failure is one ModelFileError line."""
+    return model_file.load(path)
 
 
 def run_model_reference(a: dict) -> tuple[Path | None, str]:

@@ -240,7 +240,7 @@ def _simulate(a) -> int:
 
 def _figures(a) -> int:
     from . import _fs
-    from .figures import RunFileError, check_manifest, load_run, plot_run
+    from .figures import RunFileError, load_run, plot_run
     if not a.dir.is_dir() or not (runs := sorted(Path(a.dir).glob("*.npz"))):
         _error(f"dir = {str(a.dir)!r}: no <mission>.npz runs there "
                f"(write them with `qrm simulate MISSION --out DIR`)")
@@ -250,11 +250,9 @@ def _figures(a) -> int:
         for npz in runs:                  # every run checked before anything is plotted
             manifest = npz.with_name(npz.stem + _fs.MANIFEST_SUFFIX)
             # the data must be one complete run; its figures are what is re-plotted here.
-            # check_manifest first: members are plain names inside DIR and regular files
-            # (a member '/dev/zero' or '../../dev/zero', or a FIFO, is refused unread)
+            # verify_manifest refuses members outside DIR or not regular files, unread.
             if os.path.lexists(manifest) and (
-                    why := check_manifest(manifest)
-                    or _fs.verify_manifest(manifest, skip=lambda r: r.startswith("figures/"))):
+                    why := _fs.verify_manifest(manifest, skip=lambda r: r.startswith("figures/"))):
                 raise RunFileError(f"{npz}: not a complete run ({why}; rerun the mission)")
             a_ = load_run(npz)
             names.append(str(a_["mission"]) if "mission" in a_ else npz.stem)

@@ -9,8 +9,6 @@ Any arm: the joint names come from the run's layout (one panel per joint), and t
 from __future__ import annotations
 
 import json
-import os
-import stat
 import sys
 import zipfile
 from pathlib import Path
@@ -62,34 +60,6 @@ MAX_RUN_BYTES = 1 << 31      # the arrays of a run file, uncompressed (a zip bom
 # 1e308 overflows inside matplotlib: "Singular matrix").
 DRAWN = (*REQUIRED, "chain_points", "waypoints_ee", "payload_mass", "observer_gamma")
 MAX_MAGNITUDE = 1e100
-
-
-def check_manifest(manifest: Path) -> str:
-    """'' if a run's manifest is safe to verify: a regular file of at most
-    MAX_INPUT_BYTES whose members are plain names inside its directory (FILE_NAME
-    components, e.g. 'x.npz', 'figures/x-path3d.png': never absolute, never '..'),
-    each a regular file (lstat: no link, FIFO or device) or absent; else the problem,
-    one line.  Called before _fs.verify_manifest, which reads every member."""
-    try:
-        with open_regular(manifest, V.MAX_INPUT_BYTES, "manifest") as f:
-            files = json.loads(f.read(V.MAX_INPUT_BYTES + 1).decode("utf-8"))["files"]
-        assert isinstance(files, dict)
-    except OSError as e:
-        return f"{manifest.name}: cannot read ({e.strerror or e})"
-    except (ValueError, KeyError, TypeError, AssertionError, RecursionError):
-        return f"{manifest.name} is unreadable"
-    for rel in files:
-        if not _fs._inside(rel):
-            return f"{manifest.name}: member {V.show(rel)} is not a plain name inside {str(manifest.parent)!r}"
-        try:
-            st = os.lstat(manifest.parent / rel)
-        except FileNotFoundError:
-            continue                       # verify_manifest says "missing" (or skips it)
-        except OSError as e:
-            return f"{manifest.name}: member {rel!r}: cannot read ({e.strerror})"
-        if not stat.S_ISREG(st.st_mode):
-            return f"{manifest.name}: member {rel!r} is not a regular file"
-    return ""
 
 
 def _index(i) -> str:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ast
 import ctypes
+import errno
 import importlib.util
 import json
 import math
@@ -23,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from qrm_toolchain.formats.files import open_regular
 from qrm_toolchain.formats.validation import FILE_NAME
 from qrm_toolchain.resources import DATA_DIRS, data_dir, data_path
 
@@ -272,19 +274,15 @@ def read_layout(gen_dir) -> dict:
     device) and parsed; ValueError (one line naming the file) otherwise."""
     path = Path(gen_dir) / "layout.json"
     try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
-    except OSError as e:
-        raise ValueError(f"{path}: cannot read ({e.strerror})") from None
-    try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise ValueError(f"{path}: not a regular file")
-        if st.st_size > MAX_LAYOUT_BYTES:
-            raise ValueError(f"{path}: {st.st_size} bytes (a layout has at most {MAX_LAYOUT_BYTES})")
-        with os.fdopen(os.dup(fd), "rb") as f:
+        with open_regular(path, what="layout") as f:
+            size = os.fstat(f.fileno()).st_size
+            if size > MAX_LAYOUT_BYTES:
+                raise ValueError(f"{path}: {size} bytes (a layout has at most {MAX_LAYOUT_BYTES})")
             raw = f.read(MAX_LAYOUT_BYTES + 1)
-    finally:
-        os.close(fd)
+    except OSError as e:
+        if e.errno == errno.EINVAL:
+            raise ValueError(f"{path}: not a regular file ({e.strerror})") from None
+        raise ValueError(f"{path}: cannot read ({e.strerror})") from None
     try:
         layout = json.loads(raw.decode("utf-8"))
     except (ValueError, RecursionError) as e:
