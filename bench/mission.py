@@ -1,11 +1,11 @@
 """Mission 1 (point stabilization) through the compiled closed loop vs the natural
-alternative, measured in the same run: MuJoCo (runtime/mjcf.py, tests/mujoco_plant.py) as the plant,
+alternative, measured in the same run: MuJoCo (runtime/export/mjcf.py, tests/mujoco_plant.py) as the plant,
 stepped from Python, with the same controller evaluated per RK4 stage from Python
 (the same CasADi closed-loop graph, called through CasADi's VM) and the same step.
 
 The alternative integrates the same continuous-time loop: MuJoCo's forward dynamics
 replaces the generated forward dynamics inside each RK4 stage, the controller and
-observer come from runtime.controller.  ``run()`` returns a dict for bench/run.py.
+observer come from runtime.control.controller.  ``run()`` returns a dict for bench/run.py.
 
     .venv/bin/python bench/mission.py [--duration S]
 """
@@ -22,12 +22,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))   # helpers; the package is imported as installed
 
-from qrm_toolchain.runtime import closed_loop as cl  # noqa: E402
-from qrm_toolchain.runtime import missions  # noqa: E402
-from qrm_toolchain.runtime.controller import control_law  # noqa: E402
-from qrm_toolchain.runtime.references import COM_COLUMNS  # noqa: E402
-from qrm_toolchain.runtime.simulation import initial_state, resolve_params, simulate  # noqa: E402
-from qrm_toolchain.runtime.system import system  # noqa: E402
+from qrm_toolchain.runtime.control.controller import control_law  # noqa: E402
+from qrm_toolchain.runtime.control.references import COM_COLUMNS  # noqa: E402
+from qrm_toolchain.runtime.model.system import system  # noqa: E402
+from qrm_toolchain.runtime.simulation import loop as cl  # noqa: E402
+from qrm_toolchain.runtime.simulation import mission as missions  # noqa: E402
+from qrm_toolchain.runtime.simulation.run import initial_state, resolve_params, simulate  # noqa: E402
 
 
 def _controller_function(S, mission, actuators):

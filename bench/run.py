@@ -8,7 +8,7 @@ Part 1, the paper's model (generated/):
   * MuJoCo: mj_forward per call from a Python loop (so it includes ~1 us of Python);
   * the mission speed (bench/mission.py).
 Part 2, every example model (models/*.toml; the paper's from generated/, the others derived
-into the cache by runtime.model.derived_directory): the generated C forward_dynamics and
+into the cache by runtime.model.loading.derived_directory): the generated C forward_dynamics and
 "M and bias" against Pinocchio's aba and "M and bias" on the same model, measured in the same
 run, with the targets (paper: forward_dynamics >= 10x aba, M and bias >= 5x; six_joint:
 forward_dynamics >= 3x aba).  "M and bias" is, for the generated C, the faster of the two
@@ -18,7 +18,7 @@ computeAllTerms (which computes more: Jacobians, CoM, ...) -- the fastest way ea
 M and the bias.
 
 The Pinocchio model is built from the model file (formats.model_file) with the conventions
-of runtime/mjcf.py (mjcf_xml): the base is prismatic x, y, z then revolute z, y, x
+of runtime/export/mjcf.py (mjcf_xml): the base is prismatic x, y, z then revolute z, y, x
 (R0 = Rz Ry Rx), or equivalently one translation joint and one spherical-ZYX joint, with the
 quadrotor (m0, I0) on the last; then each arm joint k on joint k-1, placed at its origin
 (joint 0: the mount), a revolute about its axis -- RevoluteUnaligned, or RX/RY/RZ when the
@@ -50,8 +50,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))   # helpers; the package is imported as installed
 
-from qrm_toolchain.runtime import _cache, _fs  # noqa: E402 -- after the sys.path line above
-from qrm_toolchain.runtime.mjcf import mjcf_xml, perm  # noqa: E402
+from qrm_toolchain.formats import outputs as _fs  # noqa: E402 -- after the sys.path line above
+from qrm_toolchain.runtime.export.mjcf import mjcf_xml, perm  # noqa: E402
+from qrm_toolchain.runtime.model import cache as _cache  # noqa: E402
 
 BENCH, GENERATED, BUILD = ROOT / "bench", ROOT / "generated", ROOT / "build" / "bench"
 MODELS = ROOT / "models"
@@ -80,7 +81,7 @@ DYN_TOL = 1e-9                  # bias and forward dynamics, relative to their s
 
 
 # MuJoCo's and Pinocchio's order [x y z yaw pitch roll th..] vs ours [x y z roll pitch yaw th..]
-# is runtime.mjcf.perm (an involution); PERM is the paper's (nq = 8).
+# is runtime.export.mjcf.perm (an involution); PERM is the paper's (nq = 8).
 PERM = perm(8)
 
 
@@ -130,7 +131,7 @@ def generated_dir(model_file: Path) -> Path:
     paper's; what load_model() loads), else the derivation cache (derived on first use)."""
     import json
 
-    from qrm_toolchain.runtime.model import derived_directory
+    from qrm_toolchain.runtime.model.loading import derived_directory
     layout = json.loads((GENERATED / "layout.json").read_text(encoding="utf-8"))
     if (ROOT / layout["model_file"]).resolve() == model_file.resolve():
         return GENERATED
@@ -171,7 +172,7 @@ def _universal_pair(m, k) -> bool:
 def pinocchio_description(m, base: str, arm: str) -> tuple[str, np.ndarray]:
     """(the description bench/pinocchio_bench.cpp reads, the coordinate signs in Pinocchio's
     order) of the model file ``m`` (formats.model_file.Model) with the given structure.
-    Conventions of runtime/mjcf.py (mjcf_xml): joint k's frame is F_{k-1}
+    Conventions of runtime/export/mjcf.py (mjcf_xml): joint k's frame is F_{k-1}
     Trans(origin_k) Rot(axis_k, theta_k) (origin_0 = the mount), the link's CoM and inertia
     about the CoM are in F_k.  A joint about -e_i is RX/RY/RZ on -theta (sign -1); a
     universal joint (arm "Universal") replaces a pair of _universal_pair at origin_k +
@@ -375,7 +376,7 @@ def main() -> int:
     import casadi
 
     from qrm_toolchain.formats.model_file import load, with_parameters
-    from qrm_toolchain.runtime.model import casadi_module, load_model
+    from qrm_toolchain.runtime.model.loading import casadi_module, load_model
     exes = _pinocchio_exes()
     pin_err = None if exes else "pin / casadi headers not found in site-packages"
     print("generated C (C loop) and Pinocchio (C++ loop), per model ...", flush=True)

@@ -20,7 +20,7 @@ import os
 import sys
 
 from qrm_toolchain.formats.model_file import ModelFileError
-from qrm_toolchain.resources import OutputRefused
+from qrm_toolchain.formats.resources import OutputRefused
 
 from .conversion import UrdfError  # stdlib and numpy: yourdfpy and mujoco are imported only to read
 
@@ -157,7 +157,7 @@ def _bad_out_file(out) -> str:
 
 def main(argv=None) -> int:
     """``python -m qrm_toolchain.derive``: the same commands as ``qrm derive``."""
-    from qrm_toolchain._pipes import run_guarded
+    from qrm_toolchain.formats.terminal import run_guarded
     ap = argparse.ArgumentParser(prog="python -m qrm_toolchain.derive", description=__doc__.splitlines()[0])
     add_commands(ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND"))
     return run_guarded(lambda: run(ap.parse_args(argv)))

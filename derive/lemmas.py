@@ -38,7 +38,7 @@ from sympy.polys.fields import field
 from sympy.polys.rings import ring
 
 from qrm_toolchain.formats import files
-from qrm_toolchain.resources import data_dir, shipped_set_target
+from qrm_toolchain.formats.resources import data_dir, shipped_set_target
 
 from . import algebra as AL
 from .lagrangian import coriolis
@@ -625,8 +625,8 @@ def run_all(model, technique=None) -> list[LemmaRecord]:
 def main(model=None, out=None, technique=None, progress=False) -> int:
     """Derive the model, prove every lemma, write <out or generated/>/lemmas.json
     (a progress bar over the derivation and the lemmas on a terminal, if asked)."""
-    from qrm_toolchain._progress import bar
     from qrm_toolchain.formats.model_file import load
+    from qrm_toolchain.formats.terminal import bar
 
     from .pipeline import default_technique
     t0 = time.perf_counter()

@@ -1,1 +1,1 @@
-"""Package data: examples (read through qrm_toolchain.resources)."""
+"""Package data: examples (read through qrm_toolchain.formats.resources)."""

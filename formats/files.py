@@ -1,6 +1,6 @@
 """The one writer of the tree: files and directories as units (stdlib only).
 
-Every file the toolchain writes goes through here (runtime/_fs.py re-exports it, derive/
+Every file the toolchain writes goes through here (formats/outputs.py re-exports it, derive/
 imports it directly), so there is one rule for all of them -- the rule of git's lock
 files and SQLite's journal:
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from qrm_toolchain.resources import data_path
+from qrm_toolchain.formats.resources import data_path
 
 from . import validation as V
 from .exact import unit_axis_floats

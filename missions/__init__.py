@@ -1,1 +1,1 @@
-"""Package data: missions (read through qrm_toolchain.resources)."""
+"""Package data: missions (read through qrm_toolchain.formats.resources)."""

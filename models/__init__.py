@@ -1,1 +1,1 @@
-"""Package data: models (read through qrm_toolchain.resources)."""
+"""Package data: models (read through qrm_toolchain.formats.resources)."""

@@ -7,7 +7,7 @@ closed-loop simulation.
 Subpackages: ``formats`` (model, mission and sweep files, validated), ``derive``
 (SymPy; needs the ``[derive]`` extra), ``runtime`` (numpy and casadi),
 and the package data ``generated``, ``templates``, ``models``, ``missions``, ``sweeps``,
-``examples`` (located by ``qrm_toolchain.resources``).  The command is ``qrm``.
+``examples`` (located by ``qrm_toolchain.formats.resources``).  The command is ``qrm``.
 """
 from __future__ import annotations
 

@@ -21,7 +21,7 @@ import argparse
 import sys
 
 from . import __version__
-from ._pipes import run_guarded
+from .formats.terminal import run_guarded
 from .runtime import commands as runtime_commands
 
 

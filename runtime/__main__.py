@@ -1,7 +1,7 @@
 """python -m qrm_toolchain.runtime: an alias of the runtime commands of ``qrm`` (runtime/commands.py)."""
 import sys
 
-from .commands import main
+from qrm_toolchain.runtime.commands import main
 
 if __name__ == "__main__":
     sys.exit(main())

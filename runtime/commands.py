@@ -115,8 +115,8 @@ def _add_inspection_commands(sub) -> None:
     a.add_argument("--out", required=True, type=_path("--out"), metavar="FILE.mp4|FILE.gif",
                    help="the video to write (.mp4 needs the [video] extra: imageio-ffmpeg)")
     a.add_argument("--fps", type=_fps("--fps"), default=None,
-                   help="frames per simulated second, > 0 (default: runtime.animation.DEFAULT_FPS, 30; "
-                        "at most runtime.animation.MAX_FRAMES frames)")
+                   help="frames per simulated second, > 0 (default: runtime.export.animation.DEFAULT_FPS, 30; "
+                        "at most runtime.export.animation.MAX_FRAMES frames)")
     a.add_argument("--model", type=_path("--model"), default=None,
                    help="the run's model file or generated directory, for its rotor arm (default: the "
                         "shipped model the run names; a run naming another file draws 0.25 m)")
@@ -131,10 +131,10 @@ def _parser():
 
 
 def _export_controller(a) -> int:
-    from .export_controller import ExportError, export
+    from qrm_toolchain.runtime.export.controller_c import ExportError, export
     try:
         if a.out.exists() and not a.out.is_dir():
-            from ._fs import OutputError
+            from qrm_toolchain.formats.outputs import OutputError
             raise OutputError(f"--out = {str(a.out)!r}: exists and is not a directory")
         paths = export(a.out, mission=a.mission, model=a.model, float32=a.float32)
     except _input_errors() as e:
@@ -179,28 +179,26 @@ def _error(msg: str) -> None:
 def _input_errors():
     """The exception classes that mean bad input (exit 2)."""
     from qrm_toolchain.formats.model_file import ModelFileError
-
-    from ._fs import OutputError
-    from .controller import ControllerConfigError
-    from .figures import RunFileError
-    from .missions import MissionError
-    from .sweep import SweepError
+    from qrm_toolchain.formats.outputs import OutputError
+    from qrm_toolchain.runtime.control.controller import ControllerConfigError
+    from qrm_toolchain.runtime.export.figures import RunFileError
+    from qrm_toolchain.runtime.simulation.mission import MissionError
+    from qrm_toolchain.runtime.sweep.campaign import SweepError
     return (MissionError, ModelFileError, ControllerConfigError, SweepError, OutputError, RunFileError)
 
 
 def _simulate(a) -> int:
     import numpy as np
 
-    from qrm_toolchain._progress import activity
-
-    from .simulation import prepare, simulate
-    from .sweep import check_output_dir
+    from qrm_toolchain.formats.terminal import activity
+    from qrm_toolchain.runtime.simulation.run import prepare, simulate
+    from qrm_toolchain.runtime.sweep.campaign import check_output_dir
     fields = {"duration": "--duration", "dt": "--dt", "method": "--method", "params": "--params",
               "model": "--model", "name": "mission name"}
     try:
         kw = dict(duration=a.duration, dt=a.dt, params=a.params, method=a.method, model=a.model)
         if a.params is not None and not a.params.is_file():
-            from .missions import MissionError
+            from qrm_toolchain.runtime.simulation.mission import MissionError
             raise MissionError(f"--params = {str(a.params)!r}: no such model file")
         with activity("checking the mission (a new model is derived once, then cached)", not a.no_progress):
             P = prepare(a.mission, fields=fields, **kw)   # every check, before DIR is created
@@ -239,8 +237,8 @@ def _simulate(a) -> int:
 
 
 def _figures(a) -> int:
-    from . import _fs
-    from .figures import RunFileError, load_run, plot_run
+    from qrm_toolchain.formats import outputs as _fs
+    from qrm_toolchain.runtime.export.figures import RunFileError, load_run, plot_run
     if not a.dir.is_dir() or not (runs := sorted(Path(a.dir).glob("*.npz"))):
         _error(f"dir = {str(a.dir)!r}: no <mission>.npz runs there "
                f"(write them with `qrm simulate MISSION --out DIR`)")
@@ -270,7 +268,7 @@ def _figures(a) -> int:
 
 
 def _sweep(a) -> int:
-    from .sweep import SweepInterrupted, main_sweep
+    from qrm_toolchain.runtime.sweep.campaign import SweepInterrupted, main_sweep
     try:
         summary, paths, wall = main_sweep(a.spec, a.out, a.executor, a.workers,
                                           progress=not a.no_progress, resume=a.resume)
@@ -293,7 +291,7 @@ def _sweep(a) -> int:
 
 
 def _missions(a) -> int:
-    from . import missions
+    from qrm_toolchain.runtime.simulation import mission as missions
     try:
         rows = [missions.load(name) for name in missions.names()]   # each checked as `simulate` would
     except _input_errors() as e:
@@ -321,7 +319,7 @@ def _model(a) -> int:
 def _model_file(model) -> Path | None:
     """The model file behind a `model` argument: a file, or a generated directory's."""
     if model is not None and Path(model).is_dir():
-        from .system import system
+        from qrm_toolchain.runtime.model.system import system
         return system(model).model_file
     return model
 
@@ -363,7 +361,7 @@ def joint_limits_text(lim, default_torque: float) -> str:
 
 
 def _export_mjcf(a) -> int:
-    from .mjcf import write_mjcf
+    from qrm_toolchain.runtime.export.mjcf import write_mjcf
     try:
         path = write_mjcf(a.model, out=a.out)
     except (*_input_errors(), ValueError) as e:
@@ -375,9 +373,8 @@ def _export_mjcf(a) -> int:
 
 
 def _animate(a) -> int:
-    from qrm_toolchain._progress import bar
-
-    from .animation import animate
+    from qrm_toolchain.formats.terminal import bar
+    from qrm_toolchain.runtime.export.animation import animate
     try:
         with bar(0, "animate", "frame", requested=not a.no_progress) as b:
             def tick(done, total):
@@ -416,7 +413,7 @@ def run(a) -> int:
 
 def main(argv=None) -> int:
     """``python -m qrm_toolchain.runtime``: the same commands as ``qrm``."""
-    from qrm_toolchain._pipes import run_guarded
+    from qrm_toolchain.formats.terminal import run_guarded
 
     def go():
         try:
@@ -429,7 +426,7 @@ def main(argv=None) -> int:
 
 def _failure(e: BaseException) -> int:
     """One line for a failure no subcommand handled, and its exit status."""
-    from ._cache import CompileError, CompilerNotFound
+    from qrm_toolchain.runtime.model.cache import CompileError, CompilerNotFound
     if isinstance(e, SystemExit):                 # argparse: its line is printed already
         return e.code if isinstance(e.code, int) else 2
     if isinstance(e, KeyboardInterrupt):

@@ -1,1 +1,1 @@
-"""Package data: sweeps (read through qrm_toolchain.resources)."""
+"""Package data: sweeps (read through qrm_toolchain.formats.resources)."""

@@ -1,6 +1,6 @@
 """The quadrotor-manipulator of a model file as a MuJoCo plant (a test and bench helper).
 
-The MJCF is the product's (qrm_toolchain.runtime.mjcf, the one builder: its docstring
+The MJCF is the product's (qrm_toolchain.runtime.export.mjcf, the one builder: its docstring
 gives the layout and the coordinate permutation); this wraps the compiled model with
 queries in OUR coordinate order: M (CRBA), C q' + G (RNEA), forward dynamics,
 kinematics, and stepping as a plant.  MuJoCo shares nothing with derive/, so agreement
@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from qrm_toolchain.formats.model_file import Model
-from qrm_toolchain.runtime.mjcf import from_mujoco, matrix_from_mujoco, mjcf_xml, resolve, to_mujoco
+from qrm_toolchain.runtime.export.mjcf import from_mujoco, matrix_from_mujoco, mjcf_xml, resolve, to_mujoco
 
 
 def _load(d, q, qd=None):

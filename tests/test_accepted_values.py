@@ -3,7 +3,7 @@ by the one check of its input (the API, the CLI and the sweep workers call it al
 with ONE line naming the field and the value, or now does what it says.
 
   duration, dt          finite; duration <= limits.MAX_DURATION, dt >= limits.MIN_DT
-                        (runtime.simulation.check_run); dt = 5e-324 was an OverflowError
+                        (runtime.simulation.run.check_run); dt = 5e-324 was an OverflowError
   gains                 in [GAIN_MIN, GAIN_MAX] (the model file's physical range;
                         controller._gain_scalar / _gain_vector, parse and check_options)
   gust_time_constant    in [0.05, 1e4] s (disturbances.gust_time_constant_ok: physics.parse,
@@ -25,11 +25,13 @@ import pytest
 
 from qrm_toolchain.formats import model_file as MF
 from qrm_toolchain.formats import validation as V
-from qrm_toolchain.runtime import controller as C
-from qrm_toolchain.runtime import disturbances as D
-from qrm_toolchain.runtime import limits, missions, physics
-from qrm_toolchain.runtime import simulation as sim
 from qrm_toolchain.runtime.__main__ import main
+from qrm_toolchain.runtime.control import controller as C
+from qrm_toolchain.runtime.plant import disturbances as D
+from qrm_toolchain.runtime.plant import options as physics
+from qrm_toolchain.runtime.simulation import limits
+from qrm_toolchain.runtime.simulation import mission as missions
+from qrm_toolchain.runtime.simulation import run as sim
 
 PS = missions.load("point-stabilization")
 DATA = PS.data
@@ -257,7 +259,7 @@ def test_sweep_spec_seconds_are_bounded_by_the_same_check(key, value, needles):
     import copy
     import tomllib
 
-    from qrm_toolchain.runtime import sweep
+    from qrm_toolchain.runtime.sweep import campaign as sweep
     spec = tomllib.loads((sweep.SWEEP_DIR / "smoke.toml").read_text())
     d = copy.deepcopy(spec)
     d[key] = value

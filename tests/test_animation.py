@@ -1,4 +1,4 @@
-"""Animations of a logged run (runtime.animation), Result.to_dataframe and Result.plot,
+"""Animations of a logged run (runtime.export.animation), Result.to_dataframe and Result.plot,
 for the paper's arm and a 3-joint arm."""
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from qrm_toolchain.resources import data_path
-from qrm_toolchain.runtime import animation as A
+from qrm_toolchain.formats.resources import data_path
 from qrm_toolchain.runtime import simulate
-from qrm_toolchain.runtime.system import system
+from qrm_toolchain.runtime.export import animation as A
+from qrm_toolchain.runtime.model.system import system
 
 FPS = 10                # 1 s runs: 11 frames
 W, H = A.FRAME_SIZE
@@ -153,7 +153,7 @@ def test_the_drawn_robot_is_the_logged_one(request, run):
     logged base with its rotor plane normal to R0 e3 (the generated attitude)."""
     r = request.getfixturevalue(run)
     r = r[0] if isinstance(r, tuple) else r
-    from qrm_toolchain.runtime.figures import run_arrays
+    from qrm_toolchain.runtime.export.figures import run_arrays
     a, name = run_arrays(r)
     idx = A.frame_indices(a["t"], FPS)
     scene = A.Scene(a, name, idx, A.FRAME_SIZE, 0.25)
@@ -180,7 +180,7 @@ def test_a_three_joint_run_animates(three, tmp_path):
 
 
 def test_equal_scale_fixed_over_the_run(paper):
-    from qrm_toolchain.runtime.figures import run_arrays
+    from qrm_toolchain.runtime.export.figures import run_arrays
     a, name = run_arrays(paper[0])
     scene = A.Scene(a, name, A.frame_indices(a["t"], FPS), A.FRAME_SIZE, 0.25)
     lims = np.array([scene.ax.get_xlim(), scene.ax.get_ylim(), scene.ax.get_zlim()])

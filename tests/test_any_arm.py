@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from qrm_toolchain.formats import model_file
-from qrm_toolchain.runtime import missions
-from qrm_toolchain.runtime.simulation import simulate
-from qrm_toolchain.runtime.system import system
+from qrm_toolchain.runtime.model.system import system
+from qrm_toolchain.runtime.simulation import mission as missions
+from qrm_toolchain.runtime.simulation.run import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 # The paper's sizes: ns = 5, nq = 8, np = 16, nx = 19, reference widths 24/27/30, and the
@@ -57,7 +57,7 @@ def literal_dimensions(root: Path) -> list[str]:
 
 
 def test_no_literal_dimension_or_joint_name_in_runtime():
-    """Every size comes from the model's layout (runtime.system)."""
+    """Every size comes from the model's layout (runtime.model.system)."""
     bad = literal_dimensions(ROOT)
     assert not bad, "literal paper dimensions or joint names in runtime/:\n" + "\n".join(bad)
 
@@ -143,8 +143,8 @@ def test_closed_loop_source_has_no_mutable_static_data():
     """Re-entrant by construction (the sweep's thread executor relies on it): the compiled
     loop's C source -- CasADi's code and the rendered driver -- declares no static object
     that is not const (work arrays are the caller's stack or allocated per call)."""
-    from qrm_toolchain.runtime import closed_loop as cl
-    from qrm_toolchain.runtime.controller import resolve_gains
+    from qrm_toolchain.runtime.control.controller import resolve_gains
+    from qrm_toolchain.runtime.simulation import loop as cl
     m = missions.load("point-stabilization")
     S = system(m.model)
     opts = resolve_gains(m.controller, S, S.default_params)

@@ -15,8 +15,8 @@ import lambdified as L
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime import _cache
-from qrm_toolchain.runtime.model import casadi_module, load_model
+from qrm_toolchain.runtime.model import cache as _cache
+from qrm_toolchain.runtime.model.loading import casadi_module, load_model
 
 ROOT = Path(__file__).resolve().parent.parent
 RNG = np.random.default_rng(20240611)

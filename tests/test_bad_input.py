@@ -14,8 +14,9 @@ import pytest
 from qrm_toolchain import runtime
 from qrm_toolchain.formats import model_file
 from qrm_toolchain.formats.model_file import DEFAULT_MODEL
-from qrm_toolchain.runtime import missions, sweep
 from qrm_toolchain.runtime.__main__ import main
+from qrm_toolchain.runtime.simulation import mission as missions
+from qrm_toolchain.runtime.sweep import campaign as sweep
 
 MISSION = tomllib.loads((missions.MISSION_DIR / "point-stabilization.toml").read_text())
 SPEC = tomllib.loads((sweep.SWEEP_DIR / "smoke.toml").read_text())
@@ -98,7 +99,7 @@ API_CASES = [
      ["mass", "unknown"]),
     ("simulate-non-spd-inertia", lambda: runtime.simulate("point-stabilization", params={"I0xx": -0.2}),
      ["I0xx", "positive-definite"]),
-    ("simulate-disturbance-shape", lambda: runtime.simulation.simulate(
+    ("simulate-disturbance-shape", lambda: runtime.simulation.run.simulate(
         "point-stabilization", duration=0.01, disturbance=lambda t: np.zeros((t.size, 2))), ["disturbance", "shape"]),
     ("simulate-nan-noise", lambda: runtime.simulate(
         "point-stabilization", duration=0.1,
@@ -114,7 +115,7 @@ API_CASES = [
 
 @pytest.mark.parametrize("fn, needles", [c[1:] for c in API_CASES], ids=[c[0] for c in API_CASES])
 def test_bad_api_call(fn, needles):
-    import qrm_toolchain.runtime.simulation  # noqa: F401  (the keyword-rich entry point)
+    import qrm_toolchain.runtime.simulation.run  # noqa: F401  (the keyword-rich entry point)
     with pytest.raises(ValueError) as e:
         fn()
     _one_line(str(e.value), needles)
@@ -190,7 +191,7 @@ def _one_line(msg, needles):
 import dataclasses  # noqa: E402
 import math  # noqa: E402
 
-from qrm_toolchain.runtime.controller import ControllerOptions  # noqa: E402
+from qrm_toolchain.runtime.control.controller import ControllerOptions  # noqa: E402
 
 PS = missions.load("point-stabilization")
 TWO_PI = 2 * math.pi
@@ -271,7 +272,7 @@ def _geometry_file(tp):
 
 
 def _rotors(tau):
-    from qrm_toolchain.runtime import physics
+    from qrm_toolchain.runtime.plant import options as physics
     return physics.PlantOptions(rotor_time_constant=tau)
 
 
@@ -413,9 +414,9 @@ def test_hardened_cli_input(argv, tmp_path, capsys):
 
 
 def test_runs_beyond_what_the_machine_can_summarize_are_refused(monkeypatch):
-    """The runs' limit follows the memory (runtime.limits), as the steps' does: with 1 GiB
+    """The runs' limit follows the memory (runtime.simulation.limits), as the steps' does: with 1 GiB
     available, 1e6 runs x 3 controllers (~2.9 GiB of rows) are refused when the spec is parsed."""
-    from qrm_toolchain.runtime import limits
+    from qrm_toolchain.runtime.simulation import limits
     monkeypatch.setattr(limits, "available_memory", lambda: 1 << 30)
     with pytest.raises(sweep.SweepError) as e:
         sweep.parse_spec(edited(SPEC, "runs", 1_000_000), src="s.toml")

@@ -24,9 +24,9 @@ import pytest
 
 from qrm_toolchain.derive.urdf import urdf_to_model_toml
 from qrm_toolchain.formats.model_file import parse
-from qrm_toolchain.runtime import missions
 from qrm_toolchain.runtime.commands import model_summary
-from qrm_toolchain.runtime.simulation import prepare, simulate
+from qrm_toolchain.runtime.simulation import mission as missions
+from qrm_toolchain.runtime.simulation.run import prepare, simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 URDF = ROOT / "models" / "urdf" / "borinot_flying_arm_2.urdf"

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime import export_controller as ec
-from qrm_toolchain.runtime.controller import gain_vector
+from qrm_toolchain.runtime.control.controller import gain_vector
+from qrm_toolchain.runtime.export import controller_c as ec
 
 ROOT = Path(__file__).resolve().parent.parent
 CC = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
@@ -178,11 +178,11 @@ def test_float32_export_computes_in_float(builds):
 def test_api_contract_and_the_law(builds, variant):
     """init refuses a non-positive or nan gain; other gains at run time give control_law's
     outputs with those gains; step = eval + z += dt z'; two interleaved states = each alone;
-    the outputs are runtime.controller.control_law's (CasADi, in Python) at one point, and the
+    the outputs are runtime.control.controller.control_law's (CasADi, in Python) at one point, and the
     rotor speeds reproduce thrust and body torques through Remark 2's mixer."""
-    from qrm_toolchain.runtime import closed_loop as cl
-    from qrm_toolchain.runtime.controller import mixer_matrix
-    from qrm_toolchain.runtime.simulation import prepare
+    from qrm_toolchain.runtime.control.controller import mixer_matrix
+    from qrm_toolchain.runtime.simulation import loop as cl
+    from qrm_toolchain.runtime.simulation.run import prepare
     api = builds[variant]["api"]
     assert api.returncode == 0, f"C API check failed with code {api.returncode}"
     v = np.array(api.stdout.split(), dtype=float)
@@ -229,11 +229,11 @@ def reference_program(builds, tmp_path_factory):
 
 @pytest.mark.parametrize("case", ["pick-and-place", "quintic", "setpoint"])
 def test_c_reference_generator_is_runtime_references(reference_program, case):
-    """examples/c/qrm_reference.c gives runtime.references' rows (pick-and-place's nonic
+    """examples/c/qrm_reference.c gives runtime.control.references' rows (pick-and-place's nonic
     waypoints from the initial end-effector point; the quintic blend and a polynomial with
     every derivative; mission 1's setpoint) at times before, inside, on and after the knots."""
-    from qrm_toolchain.runtime.references import Polynomials, Reference, Waypoints, setpoint
-    from qrm_toolchain.runtime.simulation import _load_mission, ee_start, prepare
+    from qrm_toolchain.runtime.control.references import Polynomials, Reference, Waypoints, setpoint
+    from qrm_toolchain.runtime.simulation.run import _load_mission, ee_start, prepare
     if case == "pick-and-place":
         P = prepare("pick-and-place")
         ref = _load_mission("pick-and-place").reference(ee_start(P.mission, P.pc, P.system))
@@ -308,7 +308,7 @@ def test_step_benchmark_runs(builds):
 def test_any_arm_exports_freestanding(tmp_path):
     """Another arm (3 joints, its own mission's gains): the export compiles under the strict
     flags, calls only the four libm functions, and its step runs."""
-    from qrm_toolchain.runtime.simulation import prepare
+    from qrm_toolchain.runtime.simulation.run import prepare
     mission = ROOT / "missions" / "three-joint-point-stabilization.toml"
     S = prepare(mission).system
     ec.export(tmp_path / "ctrl", mission)

@@ -1,4 +1,4 @@
-"""The compile cache (runtime/_cache.py) trusts nothing it finds: every entry is verified
+"""The compile cache (runtime/model/cache.py) trusts nothing it finds: every entry is verified
 against its manifest (size + sha256) before it is loaded, rebuilt when it does not
 verify, built once under a lock by concurrent builders; a warm cache needs no
 compiler; $CC is honoured and the compiler and CPU are part of the key."""
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from qrm_toolchain.runtime import _cache
+from qrm_toolchain.runtime.model import cache as _cache
 
 ROOT = Path(__file__).resolve().parent.parent
 SOURCE = "double qrm_cache_probe(double x) { return 2.0 * x + %d; }\n"

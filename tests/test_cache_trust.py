@@ -24,9 +24,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime import _cache
-from qrm_toolchain.runtime import model as model_mod
-from qrm_toolchain.runtime.model import load_model
+from qrm_toolchain.runtime.model import cache as _cache
+from qrm_toolchain.runtime.model import loading as model_mod
+from qrm_toolchain.runtime.model.loading import load_model
 
 ROOT = Path(__file__).resolve().parent.parent
 SOURCE = "double qrm_cache_probe(double x) { return 2.0 * x + %d; }\n"
@@ -441,11 +441,11 @@ def test_the_issue_case_a_planted_model_extension_is_never_imported(tmp_path, ho
 
 
 def test_the_simulation_path_checks_the_layout_too(tmp_path):
-    """runtime.system.System (the closed loop's view of a generated set) reads layout.json
+    """runtime.model.system.System (the closed loop's view of a generated set) reads layout.json
     as load_model does: a tampered nq is one line naming the file."""
     import shutil
 
-    from qrm_toolchain.runtime import system as S
+    from qrm_toolchain.runtime.model import system as S
     gen = tmp_path / "gen"
     shutil.copytree(S.GENERATED, gen, ignore=shutil.ignore_patterns("__pycache__"))
     layout = json.loads((gen / "layout.json").read_text())

@@ -11,10 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from qrm_toolchain import __version__, _progress
+from qrm_toolchain import __version__
 from qrm_toolchain.cli import main, parser
 from qrm_toolchain.formats import model_file as MF
-from qrm_toolchain.resources import data_dir
+from qrm_toolchain.formats import terminal as _progress
+from qrm_toolchain.formats.resources import data_dir
 
 QRM = [sys.executable, "-m", "qrm_toolchain"]
 SCRIPT = Path(sys.executable).with_name("qrm")           # the console script of the install

@@ -132,7 +132,7 @@ def test_generated_c_with_a_hostile_name_compiles_and_keeps_it(hostile_set, tmp_
     for f in (out / "c").iterdir():          # what the compiler sees outside the comments
         code = re.sub(r'/\*.*?\*/|"(?:\\.|[^"\\\n])*"', " ", f.read_text(), flags=re.S)   # and strings
         assert "#error" not in code and "pwned" not in code and "c-comment" not in code, f.name
-    from qrm_toolchain.runtime import _cache
+    from qrm_toolchain.runtime.model import cache as _cache
     monkeypatch.setenv("QRM_CACHE_DIR", str(tmp_path / "cache"))
     ext = _cache.extension_path(_cache.build(out / "c"))
     code = ("import importlib.util, ast, sys; s = importlib.util.spec_from_file_location('qrm_ext', sys.argv[1]); "

@@ -18,7 +18,7 @@ import sympy as sp
 from qrm_toolchain.derive.codegen import structured, verify
 from qrm_toolchain.derive.codegen.structured import Leaves, block_solve
 from qrm_toolchain.formats import model_file
-from qrm_toolchain.runtime import _cache
+from qrm_toolchain.runtime.model import cache as _cache
 
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated"

@@ -5,10 +5,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime import controller as C
-from qrm_toolchain.runtime.missions import MissionError, parse
-from qrm_toolchain.runtime.references import Waypoints, min_jerk_blend
-from qrm_toolchain.runtime.system import system
+from qrm_toolchain.runtime.control import controller as C
+from qrm_toolchain.runtime.control.references import Waypoints, min_jerk_blend
+from qrm_toolchain.runtime.model.system import system
+from qrm_toolchain.runtime.simulation.mission import MissionError, parse
 
 S = system()
 P = S.default_params

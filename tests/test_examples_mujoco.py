@@ -1,6 +1,6 @@
 """The example model files (models/*.toml) in MuJoCo, for any chain of the format.
 
-1. The product's MJCF (runtime/mjcf.py) of an n-joint model against an independent numpy
+1. The product's MJCF (runtime/export/mjcf.py) of an n-joint model against an independent numpy
    reference written here (the format's forward kinematics, frames
    F_k = F_{k-1} Trans(origin_k) Rot(axis_k, theta_k), Rodrigues): M as
    sum_b m_b Jv_b^T Jv_b + Jw_b^T I_b Jw_b with the Jacobians by complex-step
@@ -29,7 +29,7 @@ import pytest
 from mujoco_plant import MujocoQRM
 
 from qrm_toolchain.formats.model_file import load, parse
-from qrm_toolchain.runtime.mjcf import mjcf_xml, perm
+from qrm_toolchain.runtime.export.mjcf import mjcf_xml, perm
 
 ROOT = Path(__file__).resolve().parent.parent
 MODEL_FILES = sorted((ROOT / "models").glob("*.toml"))

@@ -19,9 +19,11 @@ import numpy as np
 import pytest
 
 from qrm_toolchain import runtime
-from qrm_toolchain.runtime import _fs, missions, sweep
+from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.runtime.__main__ import main
-from qrm_toolchain.runtime.simulation import simulate
+from qrm_toolchain.runtime.simulation import mission as missions
+from qrm_toolchain.runtime.simulation.run import simulate
+from qrm_toolchain.runtime.sweep import campaign as sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 PS = missions.load("point-stabilization")
@@ -77,7 +79,7 @@ def test_interrupted_save_leaves_the_previous_run_whole(tmp_path, monkeypatch):
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
-    monkeypatch.setattr("qrm_toolchain.runtime._fs.write_json", interrupted)
+    monkeypatch.setattr("qrm_toolchain.formats.outputs.write_json", interrupted)
     with pytest.raises(KeyboardInterrupt):
         second.save(tmp_path, figures=True)
     after = {p.relative_to(tmp_path): p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime import sweep
 from qrm_toolchain.runtime.__main__ import main
+from qrm_toolchain.runtime.sweep import campaign as sweep
 
 ROOT = Path(__file__).resolve().parent.parent
 ENV = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -165,7 +165,7 @@ def test_a_full_disk_mid_sweep_is_one_line_and_the_pool_is_shut_down(clean, tmp_
     script = tmp_path / "enospc.py"
     script.write_text(textwrap.dedent("""
         import errno, sys
-        from qrm_toolchain.runtime import sweep
+        from qrm_toolchain.runtime.sweep import campaign as sweep
         from qrm_toolchain.runtime.__main__ import main
         real, calls = sweep.Journal.append, []
         def append(self, rows):
@@ -225,7 +225,7 @@ def test_runs_csv_is_byte_identical_between_executors(clean, tmp_path):
 def test_a_failing_build_leaves_the_previous_runs_csv(clean, tmp_path, capsys, monkeypatch):
     """The loops are built before the journal is opened: a build that fails (here: no
     compiler) is one line, exit 1, and the previous sweep's runs.csv is as it was."""
-    from qrm_toolchain.runtime._cache import CompilerNotFound
+    from qrm_toolchain.runtime.model.cache import CompilerNotFound
     out = _copy(clean, tmp_path)
     before = (out / "runs.csv").read_bytes()
 

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from qrm_toolchain.formats import model_file
-from qrm_toolchain.runtime import controller as C
-from qrm_toolchain.runtime import missions
-from qrm_toolchain.runtime.simulation import simulate
-from qrm_toolchain.runtime.sweep import Success, crash_reason, run_metrics
+from qrm_toolchain.runtime.control import controller as C
+from qrm_toolchain.runtime.simulation import mission as missions
+from qrm_toolchain.runtime.simulation.run import simulate
+from qrm_toolchain.runtime.sweep.campaign import Success, crash_reason, run_metrics
 
 PP = missions.load("pick-and-place")
 PS = missions.load("point-stabilization")

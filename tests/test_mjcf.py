@@ -1,4 +1,4 @@
-"""`qrm export-mjcf`: runtime/mjcf.py's MJCF file of a model (docs/mjcf.md).
+"""`qrm export-mjcf`: runtime/export/mjcf.py's MJCF file of a model (docs/mjcf.md).
 
 * The written file, compiled by MuJoCo, has the generated model's dynamics
   (runtime.load_model: M, C q' + G, forward dynamics) at random states, for every
@@ -27,8 +27,8 @@ from test_examples_mujoco import rel, sample_states
 
 from qrm_toolchain.formats.model_file import DEFAULT_MODEL, load
 from qrm_toolchain.runtime import load_model
-from qrm_toolchain.runtime.mjcf import ROTORS, mjcf_xml, write_mjcf
-from qrm_toolchain.runtime.model import GENERATED
+from qrm_toolchain.runtime.export.mjcf import ROTORS, mjcf_xml, write_mjcf
+from qrm_toolchain.runtime.model.loading import GENERATED
 
 ROOT = Path(__file__).resolve().parent.parent
 MODEL_FILES = sorted((ROOT / "models").glob("*.toml"))

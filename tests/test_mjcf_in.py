@@ -1,7 +1,7 @@
 """derive/mjcf.py: MJCF -> model file (``qrm derive from-mjcf``).
 
 * Agreement with MuJoCo's own loader of the ORIGINAL file: the converted model file,
-  built by MuJoCo through the runtime's MJCF (runtime/mjcf.py, tests/mujoco_plant.py),
+  built by MuJoCo through the runtime's MJCF (runtime/export/mjcf.py, tests/mujoco_plant.py),
   against MuJoCo's compilation of the MJCF itself, at random joint angles and rates
   (the original's root free joint at identity, or the root welded): the full mass
   matrix (base and arm, mapped through the change of base coordinates) and the bias

@@ -1,5 +1,5 @@
 """The derivation (paper eq. (9): M q'' + C q' + G = tau) against MuJoCo, an
-independent rigid-body engine (the MJCF of runtime/mjcf.py, tests/mujoco_plant.py), at random states.
+independent rigid-body engine (the MJCF of runtime/export/mjcf.py, tests/mujoco_plant.py), at random states.
 
 Agreement measure, per state and per quantity:
     rel(a, b) = max|a - b| / max|b|      (b: the derivation; max over all entries)

@@ -10,10 +10,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime import missions, physics
-from qrm_toolchain.runtime.missions import MissionError
-from qrm_toolchain.runtime.simulation import simulate
-from qrm_toolchain.runtime.system import system
+from qrm_toolchain.runtime.model.system import system
+from qrm_toolchain.runtime.plant import options as physics
+from qrm_toolchain.runtime.simulation import mission as missions
+from qrm_toolchain.runtime.simulation.mission import MissionError
+from qrm_toolchain.runtime.simulation.run import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 MP = 0.2

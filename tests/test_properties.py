@@ -9,7 +9,7 @@ inequality, arbitrarily rotated).
     the CoM part and the shape part: qd^T M qd = m |eta_qm'|^2 + zeta'^T M_S zeta', with
     eta_qm' = eta0' - N(zeta) zeta' (N: the generated locked map).
   * Mdot - 2C and M_S' - 2C_S are skew (passivity of the full and the shape system).
-  * Agreement with MuJoCo (runtime/mjcf.py via tests/mujoco_plant.py, an independent engine) on M, the bias
+  * Agreement with MuJoCo (runtime/export/mjcf.py via tests/mujoco_plant.py, an independent engine) on M, the bias
     and the forward dynamics at random parameters, half the states with the pitch near
     +-90 deg (the Euler chart's singularity, where M is ill-conditioned).
 

@@ -10,10 +10,10 @@ import pytest
 
 import qrm_toolchain
 from qrm_toolchain import runtime
-from qrm_toolchain.resources import data_path
-from qrm_toolchain.runtime import model as model_mod
-from qrm_toolchain.runtime import simulation
-from qrm_toolchain.runtime.model import QRMModel
+from qrm_toolchain.formats.resources import data_path
+from qrm_toolchain.runtime.model import loading as model_mod
+from qrm_toolchain.runtime.model.loading import QRMModel
+from qrm_toolchain.runtime.simulation import run as simulation
 
 
 def test_the_package_is_marked_typed():
@@ -70,7 +70,7 @@ def test_the_checkout_imports_its_own_folders_without_an_install(tmp_path):
     from pathlib import Path
     root = Path(qrm_toolchain.__file__).resolve().parent.parent
     code = ("import sys; sys.path.insert(0, sys.argv[1])\n"
-            "import qrm_toolchain.runtime as rt, qrm_toolchain.resources as r\n"
+            "import qrm_toolchain.runtime as rt, qrm_toolchain.formats.resources as r\n"
             "print(rt.__file__); print(r.data_path('models/paper.toml'))\n")
     r = subprocess.run([sys.executable, "-S", "-c", code, str(root)], capture_output=True, text=True,
                        cwd=tmp_path, timeout=60)

@@ -9,9 +9,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime.missions import MissionError, load, parse
-from qrm_toolchain.runtime.references import ORDERS, Waypoints, rest_to_rest
-from qrm_toolchain.runtime.simulation import simulate
+from qrm_toolchain.runtime.control.references import ORDERS, Waypoints, rest_to_rest
+from qrm_toolchain.runtime.simulation.mission import MissionError, load, parse
+from qrm_toolchain.runtime.simulation.run import simulate
 
 P = np.polynomial.polynomial
 

@@ -1,4 +1,4 @@
-"""Rotor dynamics, body drag and wind as options of the plant (runtime/physics.py; issue 12
+"""Rotor dynamics, body drag and wind as options of the plant (runtime/plant/options.py; issue 12
 item 3): off = the paper's loop, a vanishing motor lag = ideal rotors, the lag's analytic
 step response, the drag formula and its generalized force, the observer's steady estimate
 of a constant wind's drag, one-line errors for bad tables."""
@@ -10,11 +10,13 @@ import math
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime import closed_loop as cl
-from qrm_toolchain.runtime import missions, physics, sweep
-from qrm_toolchain.runtime.missions import MissionError
-from qrm_toolchain.runtime.simulation import closed_loop_for, resolve_params, simulate, state_names
-from qrm_toolchain.runtime.system import system
+from qrm_toolchain.runtime.model.system import system
+from qrm_toolchain.runtime.plant import options as physics
+from qrm_toolchain.runtime.simulation import loop as cl
+from qrm_toolchain.runtime.simulation import mission as missions
+from qrm_toolchain.runtime.simulation.mission import MissionError
+from qrm_toolchain.runtime.simulation.run import closed_loop_for, resolve_params, simulate, state_names
+from qrm_toolchain.runtime.sweep import campaign as sweep
 
 PS = missions.load("point-stabilization")
 S = system()

@@ -8,10 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime import disturbances as D
-from qrm_toolchain.runtime import sweep
 from qrm_toolchain.runtime.__main__ import main
-from qrm_toolchain.runtime.missions import load as load_mission
+from qrm_toolchain.runtime.plant import disturbances as D
+from qrm_toolchain.runtime.simulation.mission import load as load_mission
+from qrm_toolchain.runtime.sweep import campaign as sweep
 
 SPEC = sweep.load_spec("smoke")        # 2 runs x 3 controllers, 2 s, every perturbation
 

@@ -23,10 +23,10 @@ import numpy as np
 import pytest
 
 from qrm_toolchain.cli import main
-from qrm_toolchain.resources import data_path
-from qrm_toolchain.runtime import animation as A
-from qrm_toolchain.runtime import figures as F
+from qrm_toolchain.formats.resources import data_path
 from qrm_toolchain.runtime import simulate
+from qrm_toolchain.runtime.export import animation as A
+from qrm_toolchain.runtime.export import figures as F
 
 PS = "point-stabilization"
 HANG_S = 60
@@ -258,7 +258,7 @@ def test_a_long_gif_is_streamed_in_bounded_memory(run_dir, tmp_path):
     out = tmp_path / "long.gif"
     code = textwrap.dedent(f"""
         import resource
-        from qrm_toolchain.runtime.animation import animate
+        from qrm_toolchain.runtime.export.animation import animate
         animate({str(npz)!r}, {str(out)!r}, fps=10, size=(320, 240))
         print(int(next(ln.split()[1] for ln in open('/proc/self/status') if ln.startswith('VmHWM:'))))
     """)
@@ -385,9 +385,9 @@ def test_a_good_run_still_plots_and_animates(run_dir, tmp_path, capsys):
 
 @pytest.mark.parametrize("member", ["/dev/zero", "../../dev/zero", "fifo", "link", "sub/../../x"])
 def test_verify_manifest_reads_only_plain_regular_members(tmp_path, member):
-    """runtime._fs.verify_manifest (every manifest reader: runs, units): a member named
+    """formats.outputs.verify_manifest (every manifest reader: runs, units): a member named
     outside its directory, a FIFO or a link is refused in one line, never opened to block."""
-    from qrm_toolchain.runtime import _fs
+    from qrm_toolchain.formats import outputs as _fs
     os.mkfifo(tmp_path / "fifo")
     os.symlink("/dev/zero", tmp_path / "link")
     manifest = tmp_path / "x.manifest.json"

@@ -8,7 +8,7 @@
       system mass, CoM, inertia tensor about the CoM and the end effector;
     - MuJoCo's URDF importer (which fuses the fixed links itself): the arm's mass
       matrix and bias forces with the base held fixed, against MuJoCo built from
-      the converted model file (runtime/mjcf.py, tests/mujoco_plant.py).
+      the converted model file (runtime/export/mjcf.py, tests/mujoco_plant.py).
 * Fixed-joint merging by the parallel-axis rule, against a hand computation.
 * Every unsupported element: a one-line error naming it.
 * models/lsh330.toml is a fresh conversion of models/urdf/lsh330.urdf.

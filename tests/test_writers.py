@@ -19,7 +19,7 @@ import pytest
 from qrm_toolchain.derive import commands, lemmas
 from qrm_toolchain.derive.codegen import generate
 from qrm_toolchain.formats import files
-from qrm_toolchain.resources import OutputRefused, shipped_set_target
+from qrm_toolchain.formats.resources import OutputRefused, shipped_set_target
 
 ROOT = Path(__file__).resolve().parent.parent
 GEN = ROOT / "generated"
@@ -301,7 +301,7 @@ def test_the_sets_own_model_may_write_it_in_a_checkout(tmp_path, monkeypatch):
 
 # --------------------------------------------------------------------------- export-controller
 def test_export_controller_ignores_a_planted_temp_and_survives_a_full_disk(tmp_path, monkeypatch):
-    from qrm_toolchain.runtime import export_controller as ec
+    from qrm_toolchain.runtime.export import controller_c as ec
     outside = tmp_path / "outside.h"
     outside.write_text("precious\n")
     d = tmp_path / "ctrl"

@@ -11,7 +11,7 @@ import jinja2
 
 from qrm_toolchain.formats import files
 from qrm_toolchain.formats.model_file import DEFAULT_MODEL, load
-from qrm_toolchain.resources import data_dir, relative_data_path, shipped_set_target
+from qrm_toolchain.formats.resources import data_dir, relative_data_path, shipped_set_target
 
 from . import c99, casadi_backend, verify
 from .kernels import Layout, build_kernels, lower
@@ -243,7 +243,7 @@ def main(model=None, out=None, if_stale=False, progress=False) -> int:
     one unit (formats.files.write_tree: staged beside it, swapped in whole; files the
     generator did not write are kept); on a terminal, if asked, a line with the elapsed
     time while it derives, verifies and renders."""
-    from qrm_toolchain._progress import activity
+    from qrm_toolchain.formats.terminal import activity
     t0 = time.perf_counter()
     out = target(out, model)
     with activity("generate: deriving, verifying every kernel, rendering", progress):

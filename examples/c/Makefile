@@ -3,7 +3,7 @@
 # builds $(BUILD)/mission1 (generated model + exported controller; no Python, no CasADi
 # runtime), $(BUILD)/bench_step and the reference generator's object (qrm_reference.c).
 # The top-level `make c-example` exports and runs both variants.  The flags are
-# runtime/export_controller.py's STRICT_CFLAGS.
+# runtime/export/controller_c.py's STRICT_CFLAGS.
 CC     ?= cc
 HERE   := $(dir $(abspath $(lastword $(MAKEFILE_LIST))))
 MODEL  ?= $(HERE)../../generated/c

@@ -42,7 +42,7 @@ mass from a geom; contype = conaffinity = 0, so none could collide):
   * the quadrotor: a flat box hub, four struts and four rotor discs (thin cylinders,
     ``rotor1``..``rotor4``) at the model's ``[actuators] rotor_arm`` -- a required field
     of the format, so there is no default -- in the plus layout of the mixer (Remark 2,
-    runtime.controller.mixer_matrix): rotor 1 on +y, 2 on +x, 3 on -y, 4 on -x; the
+    runtime.control.controller.mixer_matrix): rotor 1 on +y, 2 on +x, 3 on -y, 4 on -x; the
     rotors spinning one way (1, 3) and the other (2, 4) in two colours.  Hub, struts and
     discs are sized in units of the rotor arm (``_RATIO``);
   * a strut ``mount`` from the quadrotor CoM to the first joint;
@@ -60,10 +60,9 @@ from pathlib import Path
 
 import numpy as np
 
+from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.formats import validation as V
 from qrm_toolchain.formats.model_file import DEFAULT_MODEL, Model, load, with_parameters
-
-from . import _fs
 
 QUAD_JOINTS = (("x", "slide", "1 0 0"), ("y", "slide", "0 1 0"), ("z", "slide", "0 0 1"),
                ("phi_y", "hinge", "0 0 1"), ("phi_p", "hinge", "0 1 0"), ("phi_r", "hinge", "1 0 0"))
@@ -114,7 +113,7 @@ def matrix_from_mujoco(A) -> np.ndarray:
 
 def model_file(model=None) -> Path:
     """The model file of what ``load_model`` accepts: None (models/paper.toml), a model
-    file, or a generated directory (its model file, as runtime.system.System says)."""
+    file, or a generated directory (its model file, as runtime.model.system.System says)."""
     if model is None:
         return DEFAULT_MODEL
     if not isinstance(model, (str, Path)):
@@ -122,7 +121,7 @@ def model_file(model=None) -> Path:
                          "a generated directory or a formats.model_file.Model")
     path = Path(model)
     if path.is_dir():
-        from .system import system  # lazy: casadi is only needed for a directory
+        from qrm_toolchain.runtime.model.system import system  # lazy: casadi is only needed for a directory
         return system(path).model_file
     return path
 

@@ -1,6 +1,6 @@
 """load_model(): the generated dynamics as numpy-in / numpy-out methods (issue 3).
 
-Backends: "c" -- generated/c compiled on first use (runtime/_cache.py) and called
+Backends: "c" -- generated/c compiled on first use (runtime/model/cache.py) and called
 through a tiny generated CPython extension (buffer protocol, checks in C: ~1 us a
 call); "casadi" -- the SX Functions of generated/casadi/qrm_casadi.py.  Every
 method accepts one state (1-D arrays) or a batch with states as rows ((N, n)
@@ -25,10 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from qrm_toolchain.formats.files import open_regular
+from qrm_toolchain.formats.resources import DATA_DIRS, data_dir, data_path
 from qrm_toolchain.formats.validation import FILE_NAME
-from qrm_toolchain.resources import DATA_DIRS, data_dir, data_path
-
-from . import _cache
+from qrm_toolchain.runtime.model import cache as _cache
 
 GENERATED = data_dir("generated")
 BACKENDS = ("c", "casadi")
@@ -472,7 +471,7 @@ def derived_directory(model_file) -> Path:
     """The generated set of a model file, derived on first use into the cache
     (``qrm derive generate --model FILE --out DIR`` in a subprocess: runtime/
     never imports derive/; sympy is needed only then) and reused by content hash --
-    a cache entry like the compiled ones (runtime._cache.entry: verified by its
+    a cache entry like the compiled ones (runtime.model.cache.entry: verified by its
     manifest before use, rebuilt when it does not verify, built once under a lock)."""
     import hashlib
     import subprocess

@@ -36,20 +36,21 @@ from pathlib import Path
 
 import numpy as np
 
-from qrm_toolchain._progress import bar
+from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.formats import validation as V
-from qrm_toolchain.resources import data_dir
-
-from . import _fs, limits, physics
-from . import disturbances as dist_mod
-from .missions import METHODS, PITCH_RULE, MissionError, model_link_joints, pitch_ok
-from .missions import load as load_mission
+from qrm_toolchain.formats.resources import data_dir
+from qrm_toolchain.formats.terminal import bar
+from qrm_toolchain.runtime.plant import disturbances as dist_mod
+from qrm_toolchain.runtime.plant import options as physics
+from qrm_toolchain.runtime.simulation import limits
+from qrm_toolchain.runtime.simulation.mission import METHODS, PITCH_RULE, MissionError, model_link_joints, pitch_ok
+from qrm_toolchain.runtime.simulation.mission import load as load_mission
 
 CONTROLLERS = ("ndobc", "no-observer", "pd")
 EXECUTORS = ("processes", "threads", "dask")
 SWEEP_DIR = data_dir("sweeps")
 MAX_CHUNK, CHUNKS_PER_RUN = 25, 16   # tasks per submission: <= 25, >= 16 submissions
-MAX_STEPS = limits.MAX_STEPS   # see runtime.limits: the step limit is the machine's memory
+MAX_STEPS = limits.MAX_STEPS   # see runtime.simulation.limits: the step limit is the machine's memory
 ROW_BYTES = 1024               # a result row held while a sweep is summarized (CSV line, keys)
 # A run has crashed when the attitude leaves the region where the ZYX Euler
 # coordinates are usable (T(Phi) is singular at |pitch| = 90 deg) or the vehicle flips.
@@ -82,7 +83,7 @@ class Scenario:
     # body -> factor with bodies "quadrotor" and the joints that carry a link)
     disturbance: dict = field(default_factory=dict)   # see _DIST_KEYS
     noise: dict = field(default_factory=dict)         # see _NOISE_KEYS
-    # plant options (runtime.physics), each replacing the mission's table of that name:
+    # plant options (runtime.plant.options), each replacing the mission's table of that name:
     rotors: dict = field(default_factory=dict)        # time_constant: (lo, hi) s, initial
     drag: dict = field(default_factory=dict)          # linear, quadratic: (lo, hi) per body axis
     wind: dict = field(default_factory=dict)          # constant: per-axis amplitudes (m/s), gust, gust_time_constant
@@ -200,7 +201,7 @@ def _value_or_range(src, path, v, lo, hi, lo_open=False):
 
 
 def _plant_tables(src, path, t) -> dict:
-    """A scenario's [scenario.rotors], [scenario.drag], [scenario.wind] (runtime.physics)."""
+    """A scenario's [scenario.rotors], [scenario.drag], [scenario.wind] (runtime.plant.options)."""
     out = {}
     r = t.get("rotors", {})
     _check_keys(src, f"{path}.rotors", r, _ROTOR_KEYS)
@@ -289,8 +290,8 @@ def check_runs(spec: Spec, mission=None, workers: int = 1) -> None:
     words of simulate and the CLI), as SweepError lines naming the spec's keys: the
     integrator and step, the step count against the memory of ``workers`` concurrent
     runs, and each scenario's controllers."""
-    from .simulation import check_run
-    from .system import system
+    from qrm_toolchain.runtime.model.system import system
+    from qrm_toolchain.runtime.simulation.run import check_run
     mission = load_mission(spec.mission) if mission is None else mission
     src = spec.source
     fields = {k: f"{src}: {k}" if getattr(spec, k) is not None else f"{src}: {k} (the mission's {where})"
@@ -303,7 +304,7 @@ def check_runs(spec: Spec, mission=None, workers: int = 1) -> None:
         S = system(mission.model)
     except ValueError as e:
         raise SweepError(f"{src}: mission = {spec.mission!r}: {e}") from None
-    # A sweep run's disturbance is always a callable of time (runtime.disturbances.Sum).
+    # A sweep run's disturbance is always a callable of time (runtime.plant.disturbances.Sum).
     check_run(m, S, fields=fields, error=SweepError, signals=True, workers=workers)
     rows = task_count(spec)           # the summarized metrics of every row are held (exact percentiles)
     need, budget = rows * ROW_BYTES, limits.MEMORY_FRACTION * limits.available_memory()
@@ -315,7 +316,7 @@ def check_runs(spec: Spec, mission=None, workers: int = 1) -> None:
 
 def _check_plant_tables(spec: Spec, mission) -> None:
     """Wind needs drag (the scenario's or the mission's); classical RK4 needs a step no
-    longer than the shortest rotor time constant (runtime.physics.check_step)."""
+    longer than the shortest rotor time constant (runtime.plant.options.check_step)."""
     method, dt = spec.method or mission.method, spec.dt or mission.dt
     for i, sc in enumerate(spec.scenarios):
         path = f"scenario[{i}]"
@@ -354,7 +355,7 @@ class Draw:
     plant_factors: dict
     disturbance: object      # callable t -> (n, 3)
     noise: object            # None or callable t -> (n, 2 nq)
-    plant_options: object = None   # runtime.physics.PlantOptions, None: the mission's
+    plant_options: object = None   # runtime.plant.options.PlantOptions, None: the mission's
 
 
 def plant_keys(n_links: int) -> tuple[str, ...]:
@@ -485,8 +486,8 @@ def _physical(J: np.ndarray) -> bool:
 @cache
 def _nominal(model) -> dict:
     """The nominal parameters of a mission's model (by param name)."""
-    from .simulation import resolve_params
-    from .system import system
+    from qrm_toolchain.runtime.model.system import system
+    from qrm_toolchain.runtime.simulation.run import resolve_params
     return resolve_params(None, system(model))[1]
 
 
@@ -497,7 +498,7 @@ def _mission(name):
 
 def run_one(spec: Spec, si: int, run: int, controller: str) -> dict:
     """Simulate one (scenario, run, controller) and return its metrics row."""
-    from .simulation import simulate
+    from qrm_toolchain.runtime.simulation.run import simulate
     mission = _mission(spec.mission)
     sc = spec.scenarios[si]
     dr = draw(spec, si, run, mission)
@@ -550,7 +551,7 @@ def run_metrics(res, success: Success) -> dict:
 
 
 def _gust_time_constant(src, path, v) -> float:
-    """The one rule of the Dryden time constant (runtime/disturbances.py), in a spec."""
+    """The one rule of the Dryden time constant (runtime/plant/disturbances.py), in a spec."""
     x = _number(src, path, v, lo_open=True)
     if not dist_mod.gust_time_constant_ok(x):
         _fail(src, path, v, dist_mod.GUST_TIME_CONSTANT_RULE)
@@ -595,12 +596,12 @@ def warm(spec: Spec) -> None:
     with _WARM_LOCK:
         if key in _WARM:
             return
-        from .simulation import closed_loop_for, resolve_params
-        from .system import system
+        from qrm_toolchain.runtime.model.system import system
+        from qrm_toolchain.runtime.simulation.run import closed_loop_for, resolve_params
         mission = load_mission(spec.mission)
         S = system(mission.model)
         pc, _, model = resolve_params(None, S)
-        # one loop per saturation flag, plant options compiled in (runtime.physics.Features)
+        # one loop per saturation flag, plant options compiled in (runtime.plant.options.Features)
         # and controller; the options' values are run-time inputs
         needs = {}
         for si, sc in enumerate(spec.scenarios):
@@ -731,7 +732,7 @@ def execute(spec: Spec, executor, sink, *, chunk: int | None = None, skip=frozen
     (completion order), with at most ``window`` batches submitted at a time -- so that
     Ctrl-C leaves nothing queued: on KeyboardInterrupt the submitted batches are
     cancelled and it propagates (the caller stops the workers).  Returns the rows run.
-    progress: a bar of finished runs on a terminal (qrm_toolchain._progress)."""
+    progress: a bar of finished runs on a terminal (qrm_toolchain.formats.terminal)."""
     total = task_count(spec) - sum(1 for t in skip if _is_task(spec, t))
     with bar(total, spec.name, "run", requested=progress) as meter:
         return _execute(spec, executor, sink, total, chunk, skip, window, meter.update)
@@ -942,7 +943,7 @@ def verify_line(line: str, identity: str):
 def write_outputs(spec: Spec, rows, summary: dict, out: Path, wall: float | None = None,
                   groups: dict | None = None, csv_text: str | None = None, csv_write=None) -> list:
     """DIR/runs.csv, DIR/summary.json, DIR/summary.md, DIR/figures/<scenario>-errors.png,
-    written as one unit (runtime._fs.Unit: staged, moved into place under DIR's lock,
+    written as one unit (formats.outputs.Unit: staged, moved into place under DIR's lock,
     DIR/sweep.manifest.json last).  Strict JSON: a non-finite statistic is null.
     runs.csv: csv_write(f) writes it (the journal, streamed), else csv_text, else rows."""
     groups = _collect(spec, rows) if groups is None else groups
@@ -1018,8 +1019,8 @@ def spec_identity(spec: Spec) -> str:
     """What the rows of a sweep depend on besides the run count: the spec (seed,
     scenarios, controllers, integrator, success), the mission file and the model (its
     generated code and its parameter file).  Equal identities: --resume may reuse rows."""
-    from .missions import mission_path
-    from .system import system
+    from qrm_toolchain.runtime.model.system import system
+    from qrm_toolchain.runtime.simulation.mission import mission_path
     mission = load_mission(spec.mission)
     S = system(mission.model)
     h = hashlib.sha256()

@@ -3,7 +3,7 @@
 Everything here builds SX expressions from the *generated* model functions
 (``generated/casadi/qrm_casadi.py``: ``locked_map`` N, ``shape_mass_matrix`` M_S,
 ``shape_coriolis_matrix`` C_S (Christoffel), ``system_com`` ...); no model equation
-is typed here.  The closed loop (runtime.closed_loop) evaluates or compiles these
+is typed here.  The closed loop (runtime.simulation.loop) evaluates or compiles these
 expressions; the same graph is used by the C loop and by the Python reference.
 
 Pieces (paper equation numbers):
@@ -47,9 +47,8 @@ import numpy as np
 
 from qrm_toolchain.formats.model_file import PHYSICAL_MAX, PHYSICAL_MIN
 from qrm_toolchain.formats.validation import is_real
-
-from .references import COM_COLUMNS, ORDERS
-from .system import System
+from qrm_toolchain.runtime.control.references import COM_COLUMNS, ORDERS
+from qrm_toolchain.runtime.model.system import System
 
 YAW = 5             # q[YAW] = phi_y: q = [x, y, z, phi_r, phi_p, phi_y, joints]
 SAMPLED_CACHE = 16  # parameter vectors whose sampled M_S bound is kept
@@ -247,10 +246,10 @@ def check_options(opts: ControllerOptions, n_shape: int, src: str = "controller"
     eps2 may be None, the inertia-scaled defaults still to resolve), known choices and
     boolean flags.  The wording is parse_controller's."""
     if not isinstance(opts, ControllerOptions):
-        raise ControllerConfigError(f"{src} = {_show(opts)}: must be runtime.controller.ControllerOptions")
+        raise ControllerConfigError(f"{src} = {_show(opts)}: must be runtime.control.controller.ControllerOptions")
     g = opts.gains
     if not isinstance(g, Gains):
-        raise ControllerConfigError(f"{src}.gains = {_show(g)}: must be runtime.controller.Gains")
+        raise ControllerConfigError(f"{src}.gains = {_show(g)}: must be runtime.control.controller.Gains")
     for k, n in (("K_l_bar", 3), ("lambda_l", 3), ("K_s_bar", n_shape), ("lambda_s", n_shape)):
         v = getattr(g, k)
         if not (k == "K_s_bar" and v is None):
@@ -287,7 +286,7 @@ def resolve_gains(opts: ControllerOptions, S: System, p) -> ControllerOptions:
 def check_gains_fit(gains: Gains, S: System, src: str = "controller") -> None:
     """The shape gains have one entry per shape coordinate of the model."""
     if not gains.resolved:
-        raise ControllerConfigError(f"{src}: the shape gains are unresolved (runtime.controller.resolve_gains)")
+        raise ControllerConfigError(f"{src}: the shape gains are unresolved (runtime.control.controller.resolve_gains)")
     for k in ("K_s_bar", "lambda_s"):
         v = getattr(gains, k)
         if len(v) != S.ns:
@@ -509,7 +508,7 @@ def control_law(S: System, q, qd, z, ref, p, opts: ControllerOptions, actuators=
     "pd": the baseline of docs/robustness.md (same locked PD and attitude generation,
     tau_S = -K_s S_s without model terms, no observer).
     Returns tau (nq, the generalized force the vehicle applies), zdot and logged signals.
-    rotor_command: the rotors are the plant's (runtime.physics): the rotor-speed command
+    rotor_command: the rotors are the plant's (runtime.plant.options): the rotor-speed command
     is clipped to [0, max_rotor_speed] whatever opts.saturation says (the joints only with
     it), and the observer is fed the commanded, clipped locked force.
     joint_torque: one torque limit per joint (formats Model.joint_torque_limits); None:

@@ -2,11 +2,11 @@
 CasADi SX graph, an RK4 step of it generated to C, compiled once, and run by a C
 time loop (generated/c/qrm_closed_loop.c, rendered from
 templates/c99/qrm_closed_loop.c.jinja by ``qrm derive generate``) over all steps.
-Every size comes from the model's System (runtime.system): any arm.
+Every size comes from the model's System (runtime.model.system): any arm.
 
 Layout (nq = 6 + n coordinates, ns = 3 + n shape variables, nr = 1 + n shape references)
-  state x   : plant state (2 nq, runtime.plant) followed by the observer state z (3).
-  ref row   : runtime.references.reference_columns(nr): end-effector target and shape
+  state x   : plant state (2 nq, runtime.plant.dynamics) followed by the observer state z (3).
+  ref row   : runtime.control.references.reference_columns(nr): end-effector target and shape
               references with derivatives 0..4; Algorithm 1 maps it to the CoM
               reference (and its derivatives, by forward AD) once per row.
   dist row  : [tau_dL (3), noise_q (nq), noise_qd (nq)] at that time (S.ndist; any
@@ -16,7 +16,7 @@ Layout (nq = 6 + n coordinates, ns = 3 + n shape variables, nr = 1 + n shape ref
               computes from the measurement.
   pp, pc    : plant and controller parameter vectors (the layout's param_names order);
               they are separate inputs so that model mismatch is a run-time choice.
-  Options of the plant (runtime.physics: rotor dynamics, body drag, wind; off by default)
+  Options of the plant (runtime.plant.options: rotor dynamics, body drag, wind; off by default)
   add the rotor speeds to the state (after z), the wind velocity to the dist row (after
   the noise) and their coefficients to pp (after the model's); without them the graph is
   exactly the one above.
@@ -26,7 +26,7 @@ substep.  The control is continuous in time (evaluated at every RK4 stage), as i
 the paper's analysis; nothing is sampled-and-held.
 
 Compiled libraries live in the same content-addressed cache as the model's
-(runtime/_cache.py), keyed by the SHA-256 of their C source, compiler and flags.
+(runtime/model/cache.py), keyed by the SHA-256 of their C source, compiler and flags.
 """
 from __future__ import annotations
 
@@ -41,9 +41,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import _cache, physics
-from . import plant as plant_mod
-from .controller import (
+from qrm_toolchain.runtime.control.controller import (
     ControllerOptions,
     check_gains_fit,
     control_law,
@@ -51,8 +49,11 @@ from .controller import (
     rotation_zyx,
     sampled_shape_mass,
 )
-from .references import COM_COLUMNS, ORDERS, reference_columns
-from .system import System
+from qrm_toolchain.runtime.control.references import COM_COLUMNS, ORDERS, reference_columns
+from qrm_toolchain.runtime.model import cache as _cache
+from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.plant import dynamics as plant_mod
+from qrm_toolchain.runtime.plant import options as physics
 
 DRIVER = "qrm_closed_loop.c"       # in the generated set's c/
 # -ffast-math halves the loop's time (reassociation lets gcc vectorize the SX code);
@@ -68,13 +69,13 @@ LDFLAGS = ("-shared",)
 
 def log_fields(S: System, features: physics.Features = physics.NONE) -> tuple:
     """Logged signals (name, width), in log-row order; the plant options' own signals
-    (runtime.physics.extra_log_fields) come last."""
+    (runtime.plant.options.extra_log_fields) come last."""
     nq, ns = S.nq, S.ns
     return (("q", nq), ("qd", nq), ("z", 3), ("tau", nq), ("thrust", 1), ("u_ct", 3), ("tau_hat", 3),
             ("tau_d", 3), ("tau_S", ns), ("tau_b", 3), ("rotor_speed_sq", 4), ("zeta_ref", ns),
             ("zeta_ref_dot", ns), ("zeta_ref_ddot", ns), ("NT_tau_hat", ns), ("NT_tau_d", ns),
             ("eta_qm", 3), ("eta_qm_dot", 3), ("eta_qm_ref", 3), ("eta_ee", 3), ("eta_ee_ref", 3),
-            ("S_l", 3), ("S_s", ns), ("limits", 3),   # limits: runtime.controller.LIMIT_FIELDS
+            ("S_l", 3), ("S_s", ns), ("limits", 3),   # limits: runtime.control.controller.LIMIT_FIELDS
             ("chain_points", 3 * (S.n_joints + 2)),  # [eta0, joint origins, eta_ee], x y z each
             *physics.extra_log_fields(features))
 
@@ -141,7 +142,7 @@ def reference_row_function(S: System, name: str = "qrm_alg1_rows") -> ca.Functio
 def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuators=None,
                          features: physics.Features = physics.NONE, joint_torque=None) -> ca.Function:
     """f(x, dref, dist, pp, pc) -> (x', log row); dref: a derived reference row.
-    features: the plant options compiled in (runtime.physics; NONE: the paper's plant);
+    features: the plant options compiled in (runtime.plant.options; NONE: the paper's plant);
     joint_torque: each joint's torque limit (None: actuators.max_joint_torque)."""
     nq = S.nq
     x = ca.SX.sym("x", physics.state_width(S, features))
@@ -299,7 +300,7 @@ def etd4_step_function(S: System, f: ca.Function, plant: str, opts: ControllerOp
     """Krogstad's exponential RK4 (ETDRK4-B) for x' = L x + N(x, t), L = -sum a_s e_s e_s^T
     over the stiff shape rates (``stiff``: shape indices), frozen at each substep's start,
     N = f - L x.  Exact for the stiff linear modes; reduces to classical RK4 as a -> 0.
-    With rotor dynamics (runtime.physics) the rotor speeds' lag, a = 1/tau_m, is in L too.
+    With rotor dynamics (runtime.plant.options) the rotor speeds' lag, a = 1/tau_m, is in L too.
     Same rows as RK4 (start, middle, end); logs at the start."""
     x, ref, dist, h, pp, pc, r, d = _step_symbols(S, substeps, features)
     nx = physics.state_width(S, features)
@@ -389,7 +390,7 @@ def _c_source(S: System, step: ca.Function, rhs: ca.Function, alg: ca.Function,
 
 
 def compile_library(source: str) -> Path:
-    """The closed loop's shared library, built into the model's cache (runtime/_cache.py)."""
+    """The closed loop's shared library, built into the model's cache (runtime/model/cache.py)."""
     return _cache.build_library("closed_loop", source, CFLAGS, LDFLAGS)
 
 
@@ -476,7 +477,7 @@ class ClosedLoop:
         pp = np.ascontiguousarray(pp, dtype=float)
         pc = np.ascontiguousarray(pc, dtype=float)
         if pp.shape != (self.npp,):
-            raise ValueError(f"pp must have {self.npp} entries (runtime.physics.plant_param_names), got {pp.shape}")
+            raise ValueError(f"pp must have {self.npp} entries (plant_param_names), got {pp.shape}")
         if out is None:
             log = np.empty((n, self.nlog))
         else:
@@ -505,7 +506,7 @@ class ClosedLoop:
 
 def full_dist_rows(S: System, dist, width: int | None = None) -> np.ndarray:
     """(n, 3) disturbance-only rows (or one 3-/ndist-vector) -> (n, ndist) rows with zero noise
-    (width: the loop's row width, runtime.physics.dist_width; default S.ndist)."""
+    (width: the loop's row width, runtime.plant.options.dist_width; default S.ndist)."""
     d = np.atleast_2d(np.asarray(dist, dtype=float))
     if d.shape[1] == 3:
         d = np.hstack([d, np.zeros((d.shape[0], (S.ndist if width is None else width) - 3))])
@@ -529,7 +530,7 @@ def build(S: System, plant: str, opts: ControllerOptions, substeps: int = 1, act
           joint_torque=None) -> ClosedLoop:
     """The compiled closed loop for a model, plant, controller and integrator (memoized).
     stiff: the shape axes etd4 integrates exactly (``stiff_axes``; unused by rk4);
-    features: the plant options compiled in (runtime.physics; part of the key when on);
+    features: the plant options compiled in (runtime.plant.options; part of the key when on);
     joint_torque: each joint's torque limit, compiled in like the [actuators] constants
     (Model.joint_torque_limits; part of the key when a joint's differs from
     max_joint_torque)."""

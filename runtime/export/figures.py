@@ -22,11 +22,10 @@ if "matplotlib.pyplot" not in sys.modules:
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from qrm_toolchain.formats import outputs as _fs  # noqa: E402
 from qrm_toolchain.formats import validation as V  # noqa: E402
 from qrm_toolchain.formats.files import open_regular  # noqa: E402  (the one reader of files data names)
 from qrm_toolchain.formats.model_file import JOINT_NAME  # noqa: E402
-
-from . import _fs  # noqa: E402
 
 AXES = ("x", "y", "z")
 DEG = 180.0 / np.pi
@@ -167,7 +166,7 @@ _load = load_run
 
 def run_arrays(run) -> tuple[dict, str]:
     """(arrays, mission name) of a logged run: a .npz (load_run) or a
-    runtime.simulation.Result (its arrays with its layout and mission, as a saved run
+    runtime.simulation.run.Result (its arrays with its layout and mission, as a saved run
     holds them); both checked by check_arrays (one RunFileError line)."""
     if not hasattr(run, "arrays"):
         a = load_run(run)
@@ -426,7 +425,7 @@ def rotor_speeds(a, name, out):
 
 
 def payload(a, name, out):
-    """A run with a payload (runtime.physics): the attached mass, the end-effector error,
+    """A run with a payload (runtime.plant.options): the attached mass, the end-effector error,
     and the observer's estimate against the payload's weight on the locked system."""
     t, mp = a["t"], a["payload_mass"]
     g = float(json.loads(str(a["params"]))["g"]) if "params" in a else 9.81

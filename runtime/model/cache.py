@@ -6,7 +6,7 @@ Layout: $QRM_CACHE_DIR or $XDG_CACHE_HOME/qrm-toolchain or ~/.cache/qrm-toolchai
       qrm_ext<EXT_SUFFIX>                 the CPython extension (qrm_model.c compiled in),
       manifest.json                       size + sha256 of each, the compiler, the CPU;
   closed_loop/<name>_<source key>-<compiler key>/lib.so (+ manifest.json)   (``build_library``);
-  models/<key>/ ...                       derived generated sets (runtime.model, ``entry``).
+  models/<key>/ ...                       derived generated sets (runtime.model.loading, ``entry``).
 
 The source key hashes the sources, the flags, the Python ABI and the CPU that
 -march=native compiles for (read from /proc/cpuinfo: no compiler needed); the compiler
@@ -56,11 +56,10 @@ import tempfile
 from functools import cache
 from pathlib import Path
 
+from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.formats.files import open_regular
+from qrm_toolchain.formats.resources import data_dir
 from qrm_toolchain.formats.validation import FILE_NAME
-from qrm_toolchain.resources import data_dir
-
-from . import _fs
 
 C_DIR = data_dir("generated") / "c"
 SOURCES = ("qrm_model.h", "qrm_model.c", "qrm_pyext.c")

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .controller import E3
-from .system import System
+from qrm_toolchain.runtime.control.controller import E3
+from qrm_toolchain.runtime.model.system import System
 
 PLANTS = ("coupled", "decoupled")
 

@@ -5,9 +5,9 @@ Writes into --out
                             is the caller's), libm calls routed through QRM_SQRT/QRM_SIN/
                             QRM_COS/QRM_ATAN2 and fabs/fmin/fmax through inline helpers:
       qrm_ctrl_alg1(ref[NREF], p[NP]) -> dref[NDREF]   Algorithm 1 with derivatives
-                                       (runtime.closed_loop.reference_row_function)
+                                       (runtime.simulation.loop.reference_row_function)
       qrm_ctrl_law(q, qd, z, dref, p) -> tau, zdot, u_t, tau_b, rotor_speed_sq, tau_hat
-                                       (runtime.controller.control_law)
+                                       (runtime.control.controller.control_law)
   qrm_controller_config.h   the sizes and work-array sizes as macros, the gains the law was
                             built with (compiled in: they are constants of the SX graph),
                             the nominal parameter vector, the real type (double, or float
@@ -28,12 +28,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from qrm_toolchain.resources import data_path
-
-from . import _fs
-from . import closed_loop as cl
-from .controller import control_law, has_observer, symbolic_gains
-from .references import COM_COLUMNS
+from qrm_toolchain.formats import outputs as _fs
+from qrm_toolchain.formats.resources import data_path
+from qrm_toolchain.runtime.control.controller import control_law, has_observer, symbolic_gains
+from qrm_toolchain.runtime.control.references import COM_COLUMNS
+from qrm_toolchain.runtime.simulation import loop as cl
 
 API_FILES = ("qrm_controller.h", "qrm_controller.c")
 OUTPUTS = ("tau", "zdot", "u_t", "tau_b", "rotor_speed_sq", "tau_hat")
@@ -52,7 +51,7 @@ class ExportError(ValueError):
 
 def law_function(S, opts, actuators, name: str = "qrm_ctrl_law", joint_torque=None) -> ca.Function:
     """(q, qd, z, dref, p, gains) -> OUTPUTS: the law with the gains as a run-time input
-    (runtime.controller.GAIN_ORDER; the mission's choices -- observer, yaw, attitude
+    (runtime.control.controller.GAIN_ORDER; the mission's choices -- observer, yaw, attitude
     derivatives, law, saturation -- are compiled in, and so are the actuator limits:
     joint_torque, each joint's torque limit, None: actuators.max_joint_torque)."""
     nd = COM_COLUMNS + 3 * cl.n_refs(S)
@@ -135,7 +134,7 @@ def config_header(S, opts, p, fns, real: str, model_name: str, mission_name: str
         f"#define QRM_CTRL_SZ_RES {max(sz['ALG'][1], sz['LAW'][1])}",
         f"#define QRM_CTRL_SZ_IW {max(1, sz['ALG'][2], sz['LAW'][2])}",
         f"#define QRM_CTRL_SZ_W {max(1, sz['ALG'][3], sz['LAW'][3])}",
-        f"#define QRM_CTRL_NG {law.size1_in(5)}   /* gains, runtime.controller.GAIN_ORDER */",
+        f"#define QRM_CTRL_NG {law.size1_in(5)}   /* gains, runtime.control.controller.GAIN_ORDER */",
         "/* The mission's gains: qrm_controller_default_params (the law takes any at run time). */",
         f"#define QRM_CTRL_GAIN_K_L_BAR {arr(g.K_l_bar)}", f"#define QRM_CTRL_GAIN_K_S_BAR {arr(g.K_s_bar)}",
         f"#define QRM_CTRL_GAIN_LAMBDA_L {arr(g.lambda_l)}", f"#define QRM_CTRL_GAIN_LAMBDA_S {arr(g.lambda_s)}",
@@ -149,7 +148,7 @@ def config_header(S, opts, p, fns, real: str, model_name: str, mission_name: str
 
 def export(out: Path, mission: str = "point-stabilization", model=None, float32: bool = False) -> list[Path]:
     """Write the exported controller into out (created); returns the written paths."""
-    from .simulation import prepare
+    from qrm_toolchain.runtime.simulation.run import prepare
     P = prepare(mission, model=model)
     S, m, pc = P.system, P.mission, P.pc
     real = "float" if float32 else "double"

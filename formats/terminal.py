@@ -1,7 +1,14 @@
-"""Progress bars for the long jobs (simulate, sweep, derive, animate): tqdm on a terminal
-only.  On a pipe or a file nothing is drawn -- the jobs' own result lines stay plain
-lines with no carriage returns -- and ``QRM_PROGRESS=0`` turns the bars off everywhere
-(a derivation run in a subprocess for the cache, say)."""
+"""The terminal: progress bars for the long jobs and how a command ends when its output
+goes away.
+
+Progress (simulate, sweep, derive, animate): tqdm on a terminal only.  On a pipe or a file
+nothing is drawn -- the jobs' own result lines stay plain lines with no carriage returns --
+and ``QRM_PROGRESS=0`` turns the bars off everywhere (a derivation run in a subprocess for
+the cache, say).
+
+Pipes: ``qrm derive check | head`` closes the pipe after ten lines; the command then stops
+quietly (no traceback, no message) with status 141, 128 + SIGPIPE, as a C tool killed by the
+signal would (``run_guarded``)."""
 from __future__ import annotations
 
 import os
@@ -56,3 +63,19 @@ def activity(desc: str, requested: bool | None = True, delay: float = 1.0):
         stop.set()
         ticker.join()
         line.close()
+
+SIGPIPE_STATUS = 141
+
+
+def run_guarded(fn) -> int:
+    """fn() -> exit status, with a closed stdout turned into a quiet exit."""
+    try:
+        code = fn()
+        if sys.stdout is not None:    # None: started with stdout closed (`qrm missions >&-`)
+            sys.stdout.flush()        # a broken pipe shows up here for buffered output
+        return code
+    except BrokenPipeError:
+        # Python flushes stdout again at exit; point it at /dev/null so that flush is silent.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return SIGPIPE_STATUS

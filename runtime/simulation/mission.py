@@ -19,12 +19,11 @@ import numpy as np
 
 from qrm_toolchain.formats import model_file as MF
 from qrm_toolchain.formats import validation as V
-from qrm_toolchain.resources import data_dir
-
-from . import physics
-from .controller import ControllerConfigError, ControllerOptions, parse_controller
-from .limits import MAX_SUBSTEPS
-from .references import BLENDS, DEFAULT_BLEND, Polynomials, Reference, Waypoints, setpoint
+from qrm_toolchain.formats.resources import data_dir
+from qrm_toolchain.runtime.control.controller import ControllerConfigError, ControllerOptions, parse_controller
+from qrm_toolchain.runtime.control.references import BLENDS, DEFAULT_BLEND, Polynomials, Reference, Waypoints, setpoint
+from qrm_toolchain.runtime.plant import options as physics
+from qrm_toolchain.runtime.simulation.limits import MAX_SUBSTEPS
 
 MISSION_DIR = data_dir("missions")
 MODEL_DIR = data_dir("models")
@@ -75,7 +74,7 @@ def wrap_angles(angles) -> np.ndarray:
 # DEFAULT_EE_TOLERANCE, the sweeps' success band (docs/robustness.md; the bundled missions
 # end 0.5-3.4 cm from their targets); otherwise "missed (...)" with the error.  A run
 # shortened by a caller's duration (simulate(duration=...) below the mission's) stops
-# before the mission's end and is not judged (runtime.simulation.simulate).
+# before the mission's end and is not judged (runtime.simulation.run.simulate).
 DEFAULT_EE_TOLERANCE = 0.10
 MAX_EE_TOLERANCE = 1e3
 EE_TOLERANCE_RULE = f"must be a number of metres in (0, {MAX_EE_TOLERANCE:g}]"
@@ -108,7 +107,7 @@ class Mission:
     source: str = "<memory>"
     model: str | None = None         # model file or generated directory (None: the paper's)
     joint_names: tuple = ()            # the model's, in order (set by parse)
-    plant_options: physics.PlantOptions = physics.OFF   # [rotors], [drag], [wind] (runtime.physics)
+    plant_options: physics.PlantOptions = physics.OFF   # [rotors], [drag], [wind] (runtime.plant.options)
     ee_tolerance: float = DEFAULT_EE_TOLERANCE          # m, [success] final_ee_error
     data: dict = field(default_factory=dict, compare=False, repr=False)   # the decoded file
 

@@ -25,9 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from qrm_toolchain.formats.model_file import mass_names
-from qrm_toolchain.resources import data_path
-
-from . import model as model_mod
+from qrm_toolchain.formats.resources import data_path
+from qrm_toolchain.runtime.model import loading as model_mod
 
 GENERATED = model_mod.GENERATED
 

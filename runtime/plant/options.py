@@ -22,7 +22,7 @@ Drag    ``[drag] linear = [3]`` (N s/m), ``quadratic = [3]`` (N s^2/m^2), body a
         The arm has no drag.
 Wind    ``[wind] velocity = [3]`` (m/s, world), ``gust = sigma`` (m/s per axis),
         ``gust_time_constant = Tc`` (s), ``gust_seed``: v_wind(t) = velocity + the first-order
-        Dryden process of runtime.disturbances.DrydenGust, as a velocity (not a force).
+        Dryden process of runtime.plant.disturbances.DrydenGust, as a velocity (not a force).
         Needs [drag].  Sampled on the loop's signal grid into three columns after the noise
         columns of the disturbance row.
 
@@ -52,9 +52,8 @@ import casadi as ca
 import numpy as np
 
 from qrm_toolchain.formats import validation as V
-
-from . import disturbances as dist_mod
-from .controller import euler_rate_map, mixer_matrix, rotation_zyx
+from qrm_toolchain.runtime.control.controller import euler_rate_map, mixer_matrix, rotation_zyx
+from qrm_toolchain.runtime.plant import disturbances as dist_mod
 
 ROTORS = 4                  # rotor-speed states: Remark 2's quadrotor
 WIND = 3                    # wind-velocity columns of a disturbance row

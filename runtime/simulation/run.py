@@ -3,7 +3,7 @@
 simulate(mission, duration=, dt=, params=, model=) -> Result (arrays, metrics, .save(dir)).
 The model is the mission's (its ``model`` key; the paper's arm without one) unless
 ``model=`` names another (a model file or a generated directory); every size is the
-model's (runtime.system).
+model's (runtime.model.system).
 Beyond the fixed signature, keywords let a caller (a robustness sweep) vary what
 the mission file fixes: ``controller_params`` (the controller's model may differ
 from the plant's), ``disturbance`` (a constant 3-vector or a vectorized callable of
@@ -24,18 +24,24 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
-from qrm_toolchain._progress import activity, bar, wanted
 from qrm_toolchain.formats import model_file
+from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.formats import validation as V
-
-from . import _fs, limits, physics
-from . import closed_loop as cl
-from . import missions as missions_mod
-from . import plant as plant_mod
-from .controller import ControllerConfigError, check_gain_conditions, check_options, resolve_gains
-from .missions import Mission, MissionError, check_finite
-from .missions import load as load_mission
-from .system import System, system
+from qrm_toolchain.formats.terminal import activity, bar, wanted
+from qrm_toolchain.runtime.control.controller import (
+    ControllerConfigError,
+    check_gain_conditions,
+    check_options,
+    resolve_gains,
+)
+from qrm_toolchain.runtime.model.system import System, system
+from qrm_toolchain.runtime.plant import dynamics as plant_mod
+from qrm_toolchain.runtime.plant import options as physics
+from qrm_toolchain.runtime.simulation import limits
+from qrm_toolchain.runtime.simulation import loop as cl
+from qrm_toolchain.runtime.simulation import mission as missions_mod
+from qrm_toolchain.runtime.simulation.mission import Mission, MissionError, check_finite
+from qrm_toolchain.runtime.simulation.mission import load as load_mission
 
 if TYPE_CHECKING:
     import matplotlib.figure
@@ -171,7 +177,7 @@ class Result:
     def save(self, out_dir: str | Path, figures: bool = False) -> list[Path]:
         """DIR/<mission>.npz (every logged array + params JSON), DIR/<mission>.json
         (metrics; strict JSON, a non-finite metric is null) and with figures=True
-        DIR/figures/<mission>-*.png, written as one unit (runtime._fs.Unit): staged,
+        DIR/figures/<mission>-*.png, written as one unit (formats.outputs.Unit): staged,
         fsync'ed, moved into place under DIR's lock, DIR/<mission>.manifest.json last.
         The mission name must be a plain file name (it is checked, and the files are
         resolved under DIR).  On any error nothing of this run is left in DIR."""
@@ -186,7 +192,7 @@ class Result:
                                     layout=np.array(_fs.dumps_json(self.layout)))
             _fs.write_json(u.stage(js.name), self.metrics)
             if figures:
-                from .figures import plot_run
+                from qrm_toolchain.runtime.export.figures import plot_run
                 for p in plot_run(u.dir / npz.name, u.stage_dir("figures")):
                     u.add(f"figures/{p.name}")
         return u.paths
@@ -198,7 +204,7 @@ class Result:
     _AXES = ("x", "y", "z")
 
     def _components(self, key: str, width: int) -> tuple[str, ...]:
-        from .controller import LIMIT_FIELDS
+        from qrm_toolchain.runtime.control.controller import LIMIT_FIELDS
         coords = tuple(self.layout.get("coordinate_names") or
                        ("x", "y", "z", "phi_r", "phi_p", "phi_y",
                         *(f"theta{i + 1}" for i in range(self.arrays["q"].shape[1] - 6))))
@@ -249,11 +255,11 @@ class Result:
         return df
 
     def plot(self) -> matplotlib.figure.Figure:
-        """A matplotlib Figure of the run (runtime.figures.overview: positions against
+        """A matplotlib Figure of the run (runtime.export.figures.overview: positions against
         their references, attitude, one panel per joint, CoM/EE errors, thrust and joint
         torques).  Nothing is written or shown; it draws headless (Agg):
         ``result.plot().savefig("run.png")``."""
-        from . import figures
+        from qrm_toolchain.runtime.export import figures
         return figures.overview(*figures.run_arrays(self))
 
 
@@ -385,7 +391,7 @@ FIELDS = {"name": "mission name", "duration": "duration", "dt": "dt", "method": 
 
 
 def run_bytes(S: System, m: Mission, signals: bool, steps: int | None = None) -> int:
-    """The memory a run of m on model S holds at its peak (runtime.limits.bytes_per_step)."""
+    """The memory a run of m on model S holds at its peak (runtime.simulation.limits.bytes_per_step)."""
     steps = int(round(m.duration / m.dt)) + 1 if steps is None else steps
     per = limits.bytes_per_step(cl.log_width(S), cl.ref_width(S), cl.derived_width(S), S.ndist,
                                 m.substeps, signals)
@@ -404,7 +410,7 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
       duration, dt  positive finite numbers;  dt within the method's limit (MAX_DT) and
                     >= limits.MIN_DT (1 us); duration <= limits.MAX_DURATION (1e9 s) and
                     >= dt (a run of at least one step)
-      steps         duration / dt within what the machine can hold (runtime.limits:
+      steps         duration / dt within what the machine can hold (runtime.simulation.limits:
                     the log, the reference and signal rows of ``workers`` concurrent runs
                     in half the available memory, and <= limits.MAX_STEPS)
       initial       finite com, attitude, joints of the model's sizes; |pitch| modulo 2 pi
@@ -471,11 +477,11 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
         bad("ee_tolerance", tol, missions_mod.EE_TOLERANCE_RULE)
     po = m.plant_options
     if not isinstance(po, physics.PlantOptions):
-        bad("plant_options", po, "must be a runtime.physics.PlantOptions")
+        bad("plant_options", po, "must be a runtime.plant.options.PlantOptions")
     physics.check_values(po, error, f["plant_options"])
     if po.payload_mass is not None and m.plant != "coupled":
         bad("plant", m.plant, "must be \"coupled\" with a [payload] (the payload's terms are added to M q'' + h)")
-    if po.features.any:                  # rk4 must resolve the rotor lag (runtime.physics)
+    if po.features.any:                  # rk4 must resolve the rotor lag (runtime.plant.options)
         physics.check_step(po, m.method, m.dt / m.substeps, error, f.get("rotors", "rotors.time_constant"))
     missions_mod.check_joint_limits(m, _load_model(S.model_file) if model is None else model,
                                     f["initial"], f["reference"], error)
@@ -612,7 +618,7 @@ def simulate(mission: str | Path | Mission, *, duration: float | None = None, dt
     params: the plant's parameters (None | model-file path of the same chain | dict of
     overrides by param name | full vector); controller_params: the controller's model
     (default: the plant's).  Every argument is checked first (prepare, check_run).
-    plant_options: a runtime.physics.PlantOptions (rotor dynamics, body drag, wind)
+    plant_options: a runtime.plant.options.PlantOptions (rotor dynamics, body drag, wind)
     replacing the mission's [rotors], [drag], [wind]."""
     wall0 = time.perf_counter()
     with activity("checking the mission (a new model is derived and compiled once)", progress):
@@ -709,7 +715,7 @@ def closed_loop_for(m: Mission, S: System, pc, actuators, joint_torque=None) -> 
 
 
 def _initial_rotor_speeds(loop, m: Mission, x, dref0, dist, pp, pc, actuators) -> np.ndarray:
-    """w(0) (runtime.physics): "command", the rotor command at the initial state (x' of the
+    """w(0) (runtime.plant.options): "command", the rotor command at the initial state (x' of the
     rotor rows at w = 0 is w_cmd / tau_m), or "hover", sqrt(m g / (4 a)) of the plant."""
     po, S = m.plant_options, loop.system
     if po.rotor_initial == "hover":
@@ -757,7 +763,7 @@ def _startup(loop, m: Mission, reference, noise, x, pp, pc, n_max, out):
 def _signal_rows(m: Mission, noise, t: np.ndarray, S: System) -> np.ndarray:
     """The closed loop's disturbance input at times t: without noise, tau_dL alone (the C
     loop fills the zero noise columns), as one 1-D row when it is constant; otherwise
-    [tau_dL, noise] rows (S.ndist columns); with drag (runtime.physics) the wind velocity
+    [tau_dL, noise] rows (S.ndist columns); with drag (runtime.plant.options) the wind velocity
     follows: [tau_dL, noise, wind] rows, or one such row when all three are constant."""
     po = m.plant_options
     if po.payload_mass is not None:     # m_p(t) switches: always rows

@@ -1,0 +1,1 @@
+"""What leaves the runtime: MJCF, the controller as C, animations and figures."""

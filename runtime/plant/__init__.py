@@ -1,0 +1,1 @@
+"""The plant: the coupled and decoupled equations, rotors, drag, wind, payload, disturbances."""

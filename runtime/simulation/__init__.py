@@ -1,0 +1,1 @@
+"""One closed-loop run: missions, the compiled loop, the run, its Result and metrics."""

@@ -1,0 +1,1 @@
+"""Monte Carlo campaigns: the spec, draws, executors, the journal and the summary."""
