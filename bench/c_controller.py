@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 from qrm_toolchain.runtime.export import controller_c as ec  # noqa: E402
 from qrm_toolchain.runtime.simulation import loop as cl  # noqa: E402
-from qrm_toolchain.runtime.simulation.run import prepare  # noqa: E402
+from qrm_toolchain.runtime.simulation.overrides import prepare  # noqa: E402
 
 TARGETS = {"ns": 1000.0, "object": 64 * 1024, "stack": 4096, "float32_m": 1e-3}
 

@@ -22,12 +22,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))   # helpers; the package is imported as installed
 
-from qrm_toolchain.runtime.control.controller import control_law  # noqa: E402
+from qrm_toolchain.runtime.control.laws import control_law  # noqa: E402
 from qrm_toolchain.runtime.control.references import COM_COLUMNS  # noqa: E402
 from qrm_toolchain.runtime.model.system import system  # noqa: E402
 from qrm_toolchain.runtime.simulation import loop as cl  # noqa: E402
 from qrm_toolchain.runtime.simulation import mission as missions  # noqa: E402
-from qrm_toolchain.runtime.simulation.run import initial_state, resolve_params, simulate  # noqa: E402
+from qrm_toolchain.runtime.simulation.inputs import resolve_params  # noqa: E402
+from qrm_toolchain.runtime.simulation.run import simulate  # noqa: E402
+from qrm_toolchain.runtime.simulation.state import initial_state  # noqa: E402
 
 
 def _controller_function(S, mission, actuators):

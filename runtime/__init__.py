@@ -14,7 +14,7 @@ if TYPE_CHECKING:
 
     from qrm_toolchain.runtime.model.loading import QRMModel
     from qrm_toolchain.runtime.simulation.mission import Mission
-    from qrm_toolchain.runtime.simulation.run import Result
+    from qrm_toolchain.runtime.simulation.result import Result
 
 __all__ = ["load_model", "simulate"]
 

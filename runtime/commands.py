@@ -180,7 +180,7 @@ def _input_errors():
     """The exception classes that mean bad input (exit 2)."""
     from qrm_toolchain.formats.model_file import ModelFileError
     from qrm_toolchain.formats.outputs import OutputError
-    from qrm_toolchain.runtime.control.controller import ControllerConfigError
+    from qrm_toolchain.runtime.control.options import ControllerConfigError
     from qrm_toolchain.runtime.export.figures import RunFileError
     from qrm_toolchain.runtime.simulation.mission import MissionError
     from qrm_toolchain.runtime.sweep.campaign import SweepError
@@ -191,7 +191,8 @@ def _simulate(a) -> int:
     import numpy as np
 
     from qrm_toolchain.formats.terminal import activity
-    from qrm_toolchain.runtime.simulation.run import prepare, simulate
+    from qrm_toolchain.runtime.simulation.overrides import prepare
+    from qrm_toolchain.runtime.simulation.run import simulate
     from qrm_toolchain.runtime.sweep.campaign import check_output_dir
     fields = {"duration": "--duration", "dt": "--dt", "method": "--method", "params": "--params",
               "model": "--model", "name": "mission name"}

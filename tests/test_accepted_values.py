@@ -3,7 +3,7 @@ by the one check of its input (the API, the CLI and the sweep workers call it al
 with ONE line naming the field and the value, or now does what it says.
 
   duration, dt          finite; duration <= limits.MAX_DURATION, dt >= limits.MIN_DT
-                        (runtime.simulation.run.check_run); dt = 5e-324 was an OverflowError
+                        (runtime.simulation.checks.check_run); dt = 5e-324 was an OverflowError
   gains                 in [GAIN_MIN, GAIN_MAX] (the model file's physical range;
                         controller._gain_scalar / _gain_vector, parse and check_options)
   gust_time_constant    in [0.05, 1e4] s (disturbances.gust_time_constant_ok: physics.parse,
@@ -32,6 +32,7 @@ from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import limits
 from qrm_toolchain.runtime.simulation import mission as missions
 from qrm_toolchain.runtime.simulation import run as sim
+from qrm_toolchain.runtime.simulation.overrides import prepare
 
 PS = missions.load("point-stabilization")
 DATA = PS.data
@@ -65,26 +66,26 @@ def _wind(**kw):
 # (id, call, needles of the one line)
 REFUSED = [
     # duration and dt: bounded before any step count is formed
-    ("dt-5e-324", lambda: sim.prepare("point-stabilization", dt=5e-324), ["dt", "5e-324", ">= 1e-06"]),
-    ("dt-1e-9", lambda: sim.prepare("point-stabilization", dt=1e-9), ["dt", "1e-09", "MIN_DT"]),
-    ("duration-inf", lambda: sim.prepare("point-stabilization", duration=math.inf), ["duration", "inf", "finite"]),
-    ("duration-1e308", lambda: sim.prepare("point-stabilization", duration=1e308),
+    ("dt-5e-324", lambda: prepare("point-stabilization", dt=5e-324), ["dt", "5e-324", ">= 1e-06"]),
+    ("dt-1e-9", lambda: prepare("point-stabilization", dt=1e-9), ["dt", "1e-09", "MIN_DT"]),
+    ("duration-inf", lambda: prepare("point-stabilization", duration=math.inf), ["duration", "inf", "finite"]),
+    ("duration-1e308", lambda: prepare("point-stabilization", duration=1e308),
      ["duration", "1e+308", "<= 1e+09"]),
-    ("mission-duration-1e308", lambda: sim.prepare(missions.parse(_file(duration=1e308), "x.toml")),
+    ("mission-duration-1e308", lambda: prepare(missions.parse(_file(duration=1e308), "x.toml")),
      ["duration", "1e+308", "MAX_DURATION"]),
-    ("mission-dt-5e-324", lambda: sim.prepare(missions.parse(
+    ("mission-dt-5e-324", lambda: prepare(missions.parse(
         _file(integrator={**DATA.get("integrator", {}), "dt": 5e-324}), "x.toml")), ["dt", "5e-324"]),
-    ("memory-duration-inf", lambda: sim.prepare(PS.with_(duration=math.inf)), ["duration", "inf"]),
-    ("memory-dt-5e-324", lambda: sim.prepare(PS.with_(dt=5e-324)), ["dt", "5e-324"]),
+    ("memory-duration-inf", lambda: prepare(PS.with_(duration=math.inf)), ["duration", "inf"]),
+    ("memory-dt-5e-324", lambda: prepare(PS.with_(dt=5e-324)), ["dt", "5e-324"]),
     # gains: the physical range
-    ("gamma_l-1e300", lambda: sim.prepare(PS.with_(controller=_gains(gamma_l=1e300))),
+    ("gamma_l-1e300", lambda: prepare(PS.with_(controller=_gains(gamma_l=1e300))),
      ["controller.gamma_l", "1e+300", "[1e-09, 1e+09]"]),
-    ("gamma_l-1e-300", lambda: sim.prepare(PS.with_(controller=_gains(gamma_l=1e-300))),
+    ("gamma_l-1e-300", lambda: prepare(PS.with_(controller=_gains(gamma_l=1e-300))),
      ["controller.gamma_l", "1e-300"]),
-    ("gamma_l-huge-int", lambda: sim.prepare(PS.with_(controller=_gains(gamma_l=10 ** 400))),
+    ("gamma_l-huge-int", lambda: prepare(PS.with_(controller=_gains(gamma_l=10 ** 400))),
      ["controller.gamma_l", "1000"]),
-    ("eps1-1e-300", lambda: sim.prepare(PS.with_(controller=_gains(eps1=1e-300))), ["controller.eps1", "1e-300"]),
-    ("K_l_bar-1e300", lambda: sim.prepare(PS.with_(controller=_gains(K_l_bar=(1e300, 1.0, 1.0)))),
+    ("eps1-1e-300", lambda: prepare(PS.with_(controller=_gains(eps1=1e-300))), ["controller.eps1", "1e-300"]),
+    ("K_l_bar-1e300", lambda: prepare(PS.with_(controller=_gains(K_l_bar=(1e300, 1.0, 1.0)))),
      ["controller.K_l_bar", "1e+300"]),
     ("file-gamma_l-1e300", lambda: missions.parse(_controller(gamma_l=1e300), "x.toml"),
      ["x.toml", "controller.gamma_l", "1e+300"]),
@@ -95,33 +96,33 @@ REFUSED = [
      ["x.toml", "wind.gust_time_constant", "1e-300", "0.05"]),
     ("file-gust-tc-1e300", lambda: missions.parse(_wind(gust_time_constant=1e300), "x.toml"),
      ["wind.gust_time_constant", "1e+300"]),
-    ("api-gust-tc-1e-300", lambda: sim.prepare(PS, plant_options=physics.PlantOptions(
+    ("api-gust-tc-1e-300", lambda: prepare(PS, plant_options=physics.PlantOptions(
         drag_linear=(0.1,) * 3, gust=0.5, gust_time_constant=1e-300)),
      ["plant_options.gust_time_constant", "1e-300", "[0.05, 10000] s"]),
-    ("api-gust-tc-string", lambda: sim.prepare(PS, plant_options=physics.PlantOptions(
+    ("api-gust-tc-string", lambda: prepare(PS, plant_options=physics.PlantOptions(
         drag_linear=(0.1,) * 3, gust=0.5, gust_time_constant="1")), ["plant_options.gust_time_constant", "'1'"]),
-    ("api-wind-inf", lambda: sim.prepare(PS, plant_options=physics.PlantOptions(
+    ("api-wind-inf", lambda: prepare(PS, plant_options=physics.PlantOptions(
         drag_linear=(0.1,) * 3, wind=(math.inf, 0.0, 0.0))), ["plant_options.wind", "inf"]),
     ("dryden-tc-1e-300", lambda: D.DrydenGust((0.5,) * 3, 1e-300, (1,)), ["gust_time_constant", "1e-300"]),
     # booleans are bools
-    ("observer-string-false", lambda: sim.prepare("point-stabilization", observer="false"),
+    ("observer-string-false", lambda: prepare("point-stabilization", observer="false"),
      ["observer", "'false'", "true or false"]),
-    ("observer-int", lambda: sim.prepare("point-stabilization", observer=0), ["observer", "0", "true or false"]),
-    ("options-saturation-string", lambda: sim.prepare(PS.with_(controller=dataclasses.replace(
+    ("observer-int", lambda: prepare("point-stabilization", observer=0), ["observer", "0", "true or false"]),
+    ("options-saturation-string", lambda: prepare(PS.with_(controller=dataclasses.replace(
         PS.controller, saturation="no"))), ["saturation", "'no'"]),
     # numbers: bools stay refused
-    ("params-bool", lambda: sim.prepare("point-stabilization", params={"m0": True}), ["m0", "True"]),
-    ("params-np-bool", lambda: sim.prepare("point-stabilization", params={"m0": np.bool_(True)}), ["m0", "True"]),
-    ("params-huge-int", lambda: sim.prepare("point-stabilization", params={"m0": 10 ** 400}), ["m0", "finite"]),
+    ("params-bool", lambda: prepare("point-stabilization", params={"m0": True}), ["m0", "True"]),
+    ("params-np-bool", lambda: prepare("point-stabilization", params={"m0": np.bool_(True)}), ["m0", "True"]),
+    ("params-huge-int", lambda: prepare("point-stabilization", params={"m0": 10 ** 400}), ["m0", "finite"]),
     # the mission's tolerance
     ("success-negative", lambda: missions.parse(_file(success={"final_ee_error": -1.0}), "x.toml"),
      ["x.toml", "success.final_ee_error", "-1.0"]),
     ("success-unknown-key", lambda: missions.parse(_file(success={"tilt": 1.0}), "x.toml"),
      ["success.tilt", "unknown key"]),
-    ("success-memory-nan", lambda: sim.prepare(PS.with_(ee_tolerance=math.nan)),
+    ("success-memory-nan", lambda: prepare(PS.with_(ee_tolerance=math.nan)),
      ["success.final_ee_error", "nan"]),
     # the initial pitch, modulo 2 pi (unchanged rule)
-    ("pitch-2pi-plus-1.5", lambda: sim.prepare(PS.with_(attitude0=np.array([0.0, 2 * math.pi + 1.5, 0.0]))),
+    ("pitch-2pi-plus-1.5", lambda: prepare(PS.with_(attitude0=np.array([0.0, 2 * math.pi + 1.5, 0.0]))),
      ["initial.attitude[1]", "modulo 2 pi"]),
 ]
 
@@ -163,7 +164,7 @@ def test_the_bounds_are_those_stated():
 
 @pytest.mark.parametrize("value", [np.float32(5.0), np.float64(5.0), np.int64(5), np.int32(5)])
 def test_numpy_scalars_are_numbers(value):
-    P = sim.prepare("point-stabilization", params={"m0": value})
+    P = prepare("point-stabilization", params={"m0": value})
     assert P.pdict["m0"] == 5.0
     assert V.number(ValueError, "s", "p", value) == 5.0
     assert V.number(ValueError, "s", "p", value, terse=True, positive=True) == 5.0
@@ -177,7 +178,7 @@ def test_bools_and_strings_are_not_numbers(value):
 
 
 def test_numpy_gains_and_seconds_are_accepted():
-    P = sim.prepare(PS.with_(controller=_gains(gamma_l=np.float32(4.0))), duration=np.float32(1.0),
+    P = prepare(PS.with_(controller=_gains(gamma_l=np.float32(4.0))), duration=np.float32(1.0),
                     dt=np.float64(5e-4), observer=np.bool_(True))
     assert P.mission.controller.gains.gamma_l == 4.0 and P.mission.duration == 1.0
 
@@ -199,7 +200,7 @@ def test_gust_time_constants_at_the_range_ends_run(tc):
 
 
 def test_observer_false_is_false():
-    P = sim.prepare("point-stabilization", observer=False)
+    P = prepare("point-stabilization", observer=False)
     assert P.mission.controller.observer is False
 
 
@@ -207,7 +208,7 @@ def test_initial_attitude_is_wrapped_and_the_run_converges():
     """Pitch 2 pi + 0.1 is pitch 0.1: the run starts there (it used to unwind a whole
     turn through the Euler singularity and diverge) and meets its target."""
     att = np.array([2 * math.pi - 0.2, 2 * math.pi + 0.1, -3 * math.pi])
-    P = sim.prepare(PS.with_(attitude0=att))
+    P = prepare(PS.with_(attitude0=att))
     assert np.allclose(P.mission.attitude0, [-0.2, 0.1, math.pi])
     assert np.allclose(missions.wrap_angles([math.pi, -math.pi, 3 * math.pi]), math.pi)
     r = sim.simulate(PS.with_(attitude0=np.array([0.0, 2 * math.pi + 0.1, 0.0])))

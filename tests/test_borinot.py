@@ -26,7 +26,8 @@ from qrm_toolchain.derive.urdf import urdf_to_model_toml
 from qrm_toolchain.formats.model_file import parse
 from qrm_toolchain.runtime.commands import model_summary
 from qrm_toolchain.runtime.simulation import mission as missions
-from qrm_toolchain.runtime.simulation.run import prepare, simulate
+from qrm_toolchain.runtime.simulation.overrides import prepare
+from qrm_toolchain.runtime.simulation.run import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 URDF = ROOT / "models" / "urdf" / "borinot_flying_arm_2.urdf"

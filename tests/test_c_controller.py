@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime.control.controller import gain_vector
+from qrm_toolchain.runtime.control.gains import gain_vector
 from qrm_toolchain.runtime.export import controller_c as ec
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -180,9 +180,9 @@ def test_api_contract_and_the_law(builds, variant):
     outputs with those gains; step = eval + z += dt z'; two interleaved states = each alone;
     the outputs are runtime.control.controller.control_law's (CasADi, in Python) at one point, and the
     rotor speeds reproduce thrust and body torques through Remark 2's mixer."""
-    from qrm_toolchain.runtime.control.controller import mixer_matrix
+    from qrm_toolchain.runtime.control.mixer import mixer_matrix
     from qrm_toolchain.runtime.simulation import loop as cl
-    from qrm_toolchain.runtime.simulation.run import prepare
+    from qrm_toolchain.runtime.simulation.overrides import prepare
     api = builds[variant]["api"]
     assert api.returncode == 0, f"C API check failed with code {api.returncode}"
     v = np.array(api.stdout.split(), dtype=float)
@@ -233,10 +233,12 @@ def test_c_reference_generator_is_runtime_references(reference_program, case):
     waypoints from the initial end-effector point; the quintic blend and a polynomial with
     every derivative; mission 1's setpoint) at times before, inside, on and after the knots."""
     from qrm_toolchain.runtime.control.references import Polynomials, Reference, Waypoints, setpoint
-    from qrm_toolchain.runtime.simulation.run import _load_mission, ee_start, prepare
+    from qrm_toolchain.runtime.simulation.inputs import read_mission
+    from qrm_toolchain.runtime.simulation.overrides import prepare
+    from qrm_toolchain.runtime.simulation.state import ee_start
     if case == "pick-and-place":
         P = prepare("pick-and-place")
-        ref = _load_mission("pick-and-place").reference(ee_start(P.mission, P.pc, P.system))
+        ref = read_mission("pick-and-place").reference(ee_start(P.mission, P.pc, P.system))
     elif case == "quintic":
         ref = Reference(Waypoints(np.array([[0.0, 0.0, 1.0], [1.5, -2.0, 3.0], [1.5, -2.0, 3.0], [4.0, 0.5, 0.25]]),
                                   np.array([0.5, 2.0, 3.0, 7.5]), blend="quintic"),
@@ -308,7 +310,7 @@ def test_step_benchmark_runs(builds):
 def test_any_arm_exports_freestanding(tmp_path):
     """Another arm (3 joints, its own mission's gains): the export compiles under the strict
     flags, calls only the four libm functions, and its step runs."""
-    from qrm_toolchain.runtime.simulation.run import prepare
+    from qrm_toolchain.runtime.simulation.overrides import prepare
     mission = ROOT / "missions" / "three-joint-point-stabilization.toml"
     S = prepare(mission).system
     ec.export(tmp_path / "ctrl", mission)

@@ -14,6 +14,7 @@ from qrm_toolchain.formats.resources import data_path
 from qrm_toolchain.runtime.model import loading as model_mod
 from qrm_toolchain.runtime.model.loading import QRMModel
 from qrm_toolchain.runtime.simulation import run as simulation
+from qrm_toolchain.runtime.simulation.result import Result
 
 
 def test_the_package_is_marked_typed():
@@ -21,9 +22,9 @@ def test_the_package_is_marked_typed():
 
 
 @pytest.mark.parametrize("fn", [runtime.load_model, runtime.simulate, qrm_toolchain.load_model,
-                                simulation.simulate, model_mod.load_model, simulation.Result.save,
-                                simulation.Result.to_dataframe, simulation.Result.plot,
-                                simulation.Result.__getitem__], ids=lambda f: f.__qualname__)
+                                simulation.simulate, model_mod.load_model, Result.save,
+                                Result.to_dataframe, Result.plot,
+                                Result.__getitem__], ids=lambda f: f.__qualname__)
 def test_public_functions_are_annotated(fn):
     sig = inspect.signature(fn)
     assert sig.return_annotation is not inspect.Signature.empty

@@ -14,8 +14,10 @@ from qrm_toolchain.runtime.model.system import system
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import loop as cl
 from qrm_toolchain.runtime.simulation import mission as missions
+from qrm_toolchain.runtime.simulation.inputs import resolve_params
 from qrm_toolchain.runtime.simulation.mission import MissionError
-from qrm_toolchain.runtime.simulation.run import closed_loop_for, resolve_params, simulate, state_names
+from qrm_toolchain.runtime.simulation.run import closed_loop_for, simulate
+from qrm_toolchain.runtime.simulation.state import state_names
 from qrm_toolchain.runtime.sweep import campaign as sweep
 
 PS = missions.load("point-stabilization")

@@ -12,7 +12,9 @@ from qrm_toolchain.runtime.__main__ import main
 from qrm_toolchain.runtime.model.system import system
 from qrm_toolchain.runtime.simulation import loop as cl
 from qrm_toolchain.runtime.simulation import mission as missions
-from qrm_toolchain.runtime.simulation.run import initial_state, resolve_params, simulate
+from qrm_toolchain.runtime.simulation.inputs import resolve_params
+from qrm_toolchain.runtime.simulation.run import simulate
+from qrm_toolchain.runtime.simulation.state import initial_state
 
 S = system()
 
@@ -130,15 +132,15 @@ def test_cached_rows_follow_the_controller_parameters_and_the_mission_file(tmp_p
     """The memoized reference / Algorithm-1 rows and mission files never serve stale
     data: other controller parameters, or a rewritten mission file, change the result;
     a repeated run gives the same bits, and the earlier result's arrays are untouched."""
-    from qrm_toolchain.runtime.simulation import run as sim
+    from qrm_toolchain.runtime.simulation import signals
     a = simulate(PS, duration=0.3)
     keep = {k: np.array(v, copy=True) for k, v in a.arrays.items()}
     b = simulate(PS, duration=0.3, controller_params={"m1": 0.9 * resolve_params(None)[1]["m1"]})
     assert np.abs(a["eta_qm_ref"] - b["eta_qm_ref"]).max() > 1e-4       # Algorithm 1 uses pc
     c = simulate(PS, duration=0.3)
     assert all(np.array_equal(a[k], c[k]) and np.array_equal(a[k], keep[k]) for k in a.arrays)
-    sim._DERIVED_ROWS.clear()
-    sim._REF_ROWS.clear()
+    signals._DERIVED_ROWS.clear()
+    signals._REF_ROWS.clear()
     assert all(np.array_equal(a[k], simulate(PS, duration=0.3)[k]) for k in a.arrays)
     src = (missions.MISSION_DIR / "point-stabilization.toml").read_text()
     path = tmp_path / "m.toml"
@@ -276,7 +278,7 @@ def test_logged_attitude_reference_derivatives_match_numerical_derivatives():
 
 
 def test_settling_time_and_observer_rate_on_synthetic_series():
-    from qrm_toolchain.runtime.simulation.run import last_time_outside, observer_rate
+    from qrm_toolchain.runtime.simulation.metrics import last_time_outside, observer_rate
     t = np.arange(1001) * 0.01                       # 0..10 s
     # An exact exponential: the fitted rate is its rate.
     assert observer_rate(t, 3.0 * np.exp(-4.0 * t)) == pytest.approx(4.0, rel=1e-9)

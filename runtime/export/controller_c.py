@@ -30,7 +30,9 @@ import numpy as np
 
 from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.formats.resources import data_path
-from qrm_toolchain.runtime.control.controller import control_law, has_observer, symbolic_gains
+from qrm_toolchain.runtime.control.gains import symbolic_gains
+from qrm_toolchain.runtime.control.laws import control_law
+from qrm_toolchain.runtime.control.options import has_observer
 from qrm_toolchain.runtime.control.references import COM_COLUMNS
 from qrm_toolchain.runtime.simulation import loop as cl
 
@@ -148,7 +150,7 @@ def config_header(S, opts, p, fns, real: str, model_name: str, mission_name: str
 
 def export(out: Path, mission: str = "point-stabilization", model=None, float32: bool = False) -> list[Path]:
     """Write the exported controller into out (created); returns the written paths."""
-    from qrm_toolchain.runtime.simulation.run import prepare
+    from qrm_toolchain.runtime.simulation.overrides import prepare
     P = prepare(mission, model=model)
     S, m, pc = P.system, P.mission, P.pc
     real = "float" if float32 else "double"

@@ -166,7 +166,7 @@ _load = load_run
 
 def run_arrays(run) -> tuple[dict, str]:
     """(arrays, mission name) of a logged run: a .npz (load_run) or a
-    runtime.simulation.run.Result (its arrays with its layout and mission, as a saved run
+    runtime.simulation.result.Result (its arrays with its layout and mission, as a saved run
     holds them); both checked by check_arrays (one RunFileError line)."""
     if not hasattr(run, "arrays"):
         a = load_run(run)

@@ -6,7 +6,7 @@ time-varying disturbance or noise, the disturbance rows.  ``run_bytes`` estimate
 peak; ``max_steps`` is the largest step count whose runs (one per worker) fit in
 MEMORY_FRACTION of the memory available now (``available_memory``: MemAvailable, the
 cgroup's limit and RLIMIT_AS, whichever is least), and never more than MAX_STEPS.
-runtime.simulation.run.check_run applies them for every entry point.
+runtime.simulation.checks.check_run applies them for every entry point.
 """
 from __future__ import annotations
 

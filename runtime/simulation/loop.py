@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import math
 import os
 import tempfile
 from dataclasses import dataclass
@@ -41,19 +40,16 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from qrm_toolchain.runtime.control.controller import (
-    ControllerOptions,
-    check_gains_fit,
-    control_law,
-    joint_torque_limits,
-    rotation_zyx,
-    sampled_shape_mass,
-)
+from qrm_toolchain.runtime.control.frames import rotation_zyx
+from qrm_toolchain.runtime.control.laws import control_law
+from qrm_toolchain.runtime.control.mixer import joint_torque_limits
+from qrm_toolchain.runtime.control.options import ControllerOptions, check_gains_fit
 from qrm_toolchain.runtime.control.references import COM_COLUMNS, ORDERS, reference_columns
 from qrm_toolchain.runtime.model import cache as _cache
 from qrm_toolchain.runtime.model.system import System
 from qrm_toolchain.runtime.plant import dynamics as plant_mod
 from qrm_toolchain.runtime.plant import options as physics
+from qrm_toolchain.runtime.simulation.integrators import step_function
 
 DRIVER = "qrm_closed_loop.c"       # in the generated set's c/
 # -ffast-math halves the loop's time (reassociation lets gcc vectorize the SX code);
@@ -194,169 +190,6 @@ def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuato
     xdot, log = ca.cse([xdot, log])
     return ca.Function("closed_loop", [x, dref, dist, pp, pc], [xdot, log],
                        ["x", "dref", "dist", "pp", "pc"], ["xdot", "log"])
-
-
-def _step_symbols(S: System, substeps: int, features: physics.Features = physics.NONE):
-    rows = 2 * substeps + 1
-    nd, ndist = derived_width(S), physics.dist_width(S, features)
-    # MX: the step calls the (SX) vector field as a function, emitted once, instead of
-    # inlining it in every stage -- a quarter of the C source: the 6-joint loop compiles
-    # in ~15 s instead of ~100 s, and the paper's loop runs ~10 % faster (i-cache).
-    X = ca.MX
-    x = X.sym("x", physics.state_width(S, features))
-    ref = X.sym("dref", nd * rows)
-    dist = X.sym("dist", ndist * rows)
-    h = X.sym("h")
-    pp, pc = X.sym("pp", len(physics.plant_param_names(S, features))), X.sym("pc", S.n_params)
-    r = [ref[nd * j:nd * (j + 1)] for j in range(rows)]
-    d = [dist[ndist * j:ndist * (j + 1)] for j in range(rows)]
-    return x, ref, dist, h, pp, pc, r, d
-
-
-def rk4_step_function(S: System, f: ca.Function, substeps: int, name: str,
-                      features: physics.Features = physics.NONE) -> ca.Function:
-    """One step of size h made of `substeps` classical RK4 substeps; logs at the start."""
-    x, ref, dist, h, pp, pc, r, d = _step_symbols(S, substeps, features)
-    hs = h / substeps
-    xs, log = x, None
-    for j in range(substeps):
-        a, mid, b = 2 * j, 2 * j + 1, 2 * j + 2
-        k1, lg = f(xs, r[a], d[a], pp, pc)
-        log = lg if log is None else log
-        k2, _ = f(xs + hs / 2 * k1, r[mid], d[mid], pp, pc)
-        k3, _ = f(xs + hs / 2 * k2, r[mid], d[mid], pp, pc)
-        k4, _ = f(xs + hs * k3, r[b], d[b], pp, pc)
-        xs = xs + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return _step(name, [x, ref, dist, h, pp, pc], xs, log)
-
-
-def _step(name, inputs, x_next, log):
-    outs = ca.cse([x_next, log])
-    return ca.Function(name, inputs, outs, ["x", "dref", "dist", "h", "pp", "pc"], ["x_next", "log"])
-
-
-# ---- exponential RK4 (Krogstad): the stiff shape rates are integrated exactly
-# A shape coordinate is stiff when its closed-loop rate K_s / (inertia on that axis)
-# times the step exceeds this (classical RK4's real-axis limit is 2.785); for the paper's
-# arm only theta1 is (rate ~3150 1/s, 6.3 at 2 ms; every other rate is <= 160 1/s).
-STIFF_H_RATE = 1.0
-
-
-def state_velocity_index(S: System, shape_index: int) -> int:
-    """x index of a shape coordinate's rate (both plants: velocities at nq..2 nq, the
-    shape coordinates after the three positions)."""
-    return S.nq + 3 + shape_index
-
-
-def axis_inertia(S: System, plant: str, x, pp, i: int):
-    """The plant's inertia on shape axis i: the mass-matrix diagonal entry."""
-    F = S.functions
-    if plant == "coupled":
-        return F["mass_matrix"](x[0:S.nq], pp)[3 + i, 3 + i]
-    return F["shape_mass_matrix"](x[3:S.nq], pp)[i, i]
-
-
-def stiff_rate(S: System, plant: str, x, pp, opts: ControllerOptions, i: int):
-    """a such that zeta_i'' ~ -a zeta_i' + (non-stiff): K_s[i] over the plant's inertia on
-    that axis.  For the paper's theta1, -a is the closed loop's fast eigenvalue (~ -3150
-    of the exact -3182 1/s; docs/controller.md)."""
-    return float(opts.gains.K_s[i]) / axis_inertia(S, plant, x, pp, i)
-
-
-TAYLOR_TERMS = 16
-
-
-def phi_scalars(z, order: int = ORDERS - 1) -> list:
-    """phi_0..phi_order at a scalar z <= 0 (phi_0 = e^z, phi_{j+1} = (phi_j - 1/j!)/z).
-    The recurrence cancels for small |z|: a 16-term Taylor series is used below 0.5."""
-    fact = [math.factorial(j) for j in range(order + TAYLOR_TERMS)]
-    rec = [ca.exp(z)]
-    for j in range(order):
-        rec.append((rec[-1] - 1.0 / fact[j]) / z)
-    small = ca.fabs(z) < 0.5
-    zs = ca.if_else(small, z, 0.0)      # keeps the unused branch finite
-    out = []
-    for j in range(order + 1):
-        tay = sum(zs ** n / fact[n + j] for n in range(TAYLOR_TERMS))
-        out.append(ca.if_else(small, tay, rec[j]))
-    return out
-
-
-def _phi_apply(nx: int, coefs: dict, phis: dict, g):
-    """sum_j coefs[j] phi_j(tau L) g for the diagonal L = -sum_s a_s e_s e_s^T (phis[s]
-    at -tau a_s, s the stiff state indices)."""
-    plain = sum(c / math.factorial(j) for j, c in coefs.items())
-    out = plain * g
-    for s, ph in phis.items():
-        stiff = sum(c * ph[j] for j, c in coefs.items())
-        e = ca.DM.zeros(nx)
-        e[s] = 1.0
-        out = out + (stiff - plain) * g[s] * e
-    return out
-
-
-def etd4_step_function(S: System, f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
-                       stiff: tuple, name: str, features: physics.Features = physics.NONE) -> ca.Function:
-    """Krogstad's exponential RK4 (ETDRK4-B) for x' = L x + N(x, t), L = -sum a_s e_s e_s^T
-    over the stiff shape rates (``stiff``: shape indices), frozen at each substep's start,
-    N = f - L x.  Exact for the stiff linear modes; reduces to classical RK4 as a -> 0.
-    With rotor dynamics (runtime.plant.options) the rotor speeds' lag, a = 1/tau_m, is in L too.
-    Same rows as RK4 (start, middle, end); logs at the start."""
-    x, ref, dist, h, pp, pc, r, d = _step_symbols(S, substeps, features)
-    nx = physics.state_width(S, features)
-    pm = pp[0:S.n_params] if features.any else pp
-    rotor_rate = 1.0 / pp[physics.time_constant_index(S)] if features.rotors else None
-    rotor_states = range(nx)[physics.rotor_state_slice(S)] if features.rotors else ()
-    hs = h / substeps
-    xs, log = x, None
-    for j in range(substeps):
-        rates = {state_velocity_index(S, i): stiff_rate(S, plant, xs, pm, opts, i) for i in stiff}
-        P1 = {s: phi_scalars(-hs * a) for s, a in rates.items()}
-        P2 = {s: phi_scalars(-hs * a / 2) for s, a in rates.items()}
-        if rotor_states:          # one rate for the four rotors: the phi's computed once
-            r1, r2 = phi_scalars(-hs * rotor_rate), phi_scalars(-hs * rotor_rate / 2)
-            rates |= {s: rotor_rate for s in rotor_states}
-            P1 |= {s: r1 for s in rotor_states}
-            P2 |= {s: r2 for s in rotor_states}
-
-        def N(X, k, rates=rates):     # this substep's rates (N is called only within it)
-            fx, lg = f(X, r[k], d[k], pp, pc)
-            for s, a in rates.items():
-                e = ca.DM.zeros(nx)
-                e[s] = 1.0
-                fx = fx + a * X[s] * e
-            return fx, lg
-
-        def A(coefs, P, g):
-            return _phi_apply(nx, coefs, P, g)
-
-        a, mid, b = 2 * j, 2 * j + 1, 2 * j + 2
-        N1, lg = N(xs, a)
-        log = lg if log is None else log
-        half = A({0: 1.0}, P2, xs) + hs / 2 * A({1: 1.0}, P2, N1)
-        N2, _ = N(half, mid)
-        N3, _ = N(half + hs * A({2: 1.0}, P2, N2 - N1), mid)
-        full = A({0: 1.0}, P1, xs) + hs * A({1: 1.0}, P1, N1)
-        N4, _ = N(full + 2 * hs * A({2: 1.0}, P1, N3 - N1), b)
-        xs = (A({0: 1.0}, P1, xs)
-              + hs * (A({1: 1.0, 2: -3.0, 3: 4.0}, P1, N1)
-                      + A({2: 2.0, 3: -4.0}, P1, N2 + N3)
-                      + A({2: -1.0, 3: 4.0}, P1, N4)))
-    return _step(name, [x, ref, dist, h, pp, pc], xs, log)
-
-
-METHODS = ("rk4", "etd4")
-
-
-def stiff_axes(S: System, pp, opts: ControllerOptions, h: float) -> tuple:
-    """The shape axes etd4 integrates exactly: the largest rate K_s[i] / M_S[i, i] over
-    512 seeded random shapes, times h, exceeds STIFF_H_RATE.  (M_S[i, i] <= M[3+i, 3+i],
-    so this also covers the coupled plant; the smallest inertia is what matters, as it
-    changes by orders of magnitude along a mission: theta1's with the arm's pitch.)"""
-    Ms = sampled_shape_mass(S, tuple(float(v) for v in np.asarray(pp, dtype=float).ravel()))
-    diag = Ms[:, np.arange(S.ns), np.arange(S.ns)]
-    rate = np.asarray(opts.gains.K_s) / diag.min(axis=0)
-    return tuple(int(i) for i in np.flatnonzero(rate * h > STIFF_H_RATE))
 
 
 # --------------------------------------------------------------------------- compiling
@@ -514,16 +347,6 @@ def full_dist_rows(S: System, dist, width: int | None = None) -> np.ndarray:
 
 
 _CACHE: dict = {}
-
-
-def step_function(S: System, f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
-                  method: str, stiff: tuple, name: str, features: physics.Features = physics.NONE) -> ca.Function:
-    if method == "rk4":
-        return rk4_step_function(S, f, substeps, name, features)
-    if method == "etd4":
-        return etd4_step_function(S, f, plant, opts, substeps, stiff, name, features)
-    raise ValueError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
-
 
 def build(S: System, plant: str, opts: ControllerOptions, substeps: int = 1, actuators=None,
           method: str = "rk4", stiff: tuple = (), features: physics.Features = physics.NONE,

@@ -20,7 +20,7 @@ import numpy as np
 from qrm_toolchain.formats import model_file as MF
 from qrm_toolchain.formats import validation as V
 from qrm_toolchain.formats.resources import data_dir
-from qrm_toolchain.runtime.control.controller import ControllerConfigError, ControllerOptions, parse_controller
+from qrm_toolchain.runtime.control.options import ControllerConfigError, ControllerOptions, parse_controller
 from qrm_toolchain.runtime.control.references import BLENDS, DEFAULT_BLEND, Polynomials, Reference, Waypoints, setpoint
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation.limits import MAX_SUBSTEPS

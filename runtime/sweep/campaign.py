@@ -291,7 +291,7 @@ def check_runs(spec: Spec, mission=None, workers: int = 1) -> None:
     integrator and step, the step count against the memory of ``workers`` concurrent
     runs, and each scenario's controllers."""
     from qrm_toolchain.runtime.model.system import system
-    from qrm_toolchain.runtime.simulation.run import check_run
+    from qrm_toolchain.runtime.simulation.checks import check_run
     mission = load_mission(spec.mission) if mission is None else mission
     src = spec.source
     fields = {k: f"{src}: {k}" if getattr(spec, k) is not None else f"{src}: {k} (the mission's {where})"
@@ -487,7 +487,7 @@ def _physical(J: np.ndarray) -> bool:
 def _nominal(model) -> dict:
     """The nominal parameters of a mission's model (by param name)."""
     from qrm_toolchain.runtime.model.system import system
-    from qrm_toolchain.runtime.simulation.run import resolve_params
+    from qrm_toolchain.runtime.simulation.inputs import resolve_params
     return resolve_params(None, system(model))[1]
 
 
@@ -597,7 +597,8 @@ def warm(spec: Spec) -> None:
         if key in _WARM:
             return
         from qrm_toolchain.runtime.model.system import system
-        from qrm_toolchain.runtime.simulation.run import closed_loop_for, resolve_params
+        from qrm_toolchain.runtime.simulation.inputs import resolve_params
+        from qrm_toolchain.runtime.simulation.run import closed_loop_for
         mission = load_mission(spec.mission)
         S = system(mission.model)
         pc, _, model = resolve_params(None, S)

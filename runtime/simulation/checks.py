@@ -1,0 +1,147 @@
+"""The one check of what a run is asked to do (check_run), its field names and the
+validation of simulate's scalar overrides."""
+from __future__ import annotations
+
+import numpy as np
+
+from qrm_toolchain.formats import model_file
+from qrm_toolchain.formats import validation as V
+from qrm_toolchain.runtime.control.options import ControllerConfigError, check_options
+from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.plant import dynamics as plant_mod
+from qrm_toolchain.runtime.plant import options as physics
+from qrm_toolchain.runtime.simulation import limits
+from qrm_toolchain.runtime.simulation import loop as cl
+from qrm_toolchain.runtime.simulation import mission as missions_mod
+from qrm_toolchain.runtime.simulation.inputs import read_model
+from qrm_toolchain.runtime.simulation.integrators import METHODS
+from qrm_toolchain.runtime.simulation.mission import Mission, MissionError
+
+# The field each setting is named by in a message, per entry point: simulate's keywords
+# by default; the CLI passes its options (--duration ...), a sweep spec its keys.
+FIELDS = {"name": "mission name", "duration": "duration", "dt": "dt", "method": "method",
+          "plant": "plant", "substeps": "integrator.substeps", "initial": "initial",
+          "controller": "controller", "disturbance": "disturbance", "params": "params",
+          "controller_params": "controller_params", "model": "model", "noise": "noise",
+          "plant_options": "plant_options", "reference": "reference", "ee_tolerance": "success.final_ee_error"}
+
+
+def run_bytes(S: System, m: Mission, signals: bool, steps: int | None = None) -> int:
+    """The memory a run of m on model S holds at its peak (runtime.simulation.limits.bytes_per_step)."""
+    steps = int(round(m.duration / m.dt)) + 1 if steps is None else steps
+    per = limits.bytes_per_step(cl.log_width(S), cl.ref_width(S), cl.derived_width(S), S.ndist,
+                                m.substeps, signals)
+    return per * steps
+
+
+def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals: bool = False,
+              workers: int = 1, model: model_file.Model | None = None) -> Mission:
+    """The one check of what a run is asked to do, whatever built it: every entry point
+    calls it (simulate, hence runtime.simulate and each sweep run; the CLI before it
+    creates --out; a sweep spec when it is parsed), so each refuses the same things with
+    the same words:
+
+      name          a plain file name (it names the output files)
+      method/plant  known;  substeps an integer in [1, MAX_SUBSTEPS]
+      duration, dt  positive finite numbers;  dt within the method's limit (MAX_DT) and
+                    >= limits.MIN_DT (1 us); duration <= limits.MAX_DURATION (1e9 s) and
+                    >= dt (a run of at least one step)
+      steps         duration / dt within what the machine can hold (runtime.simulation.limits:
+                    the log, the reference and signal rows of ``workers`` concurrent runs
+                    in half the available memory, and <= limits.MAX_STEPS)
+      initial       finite com, attitude, joints of the model's sizes; |pitch| modulo 2 pi
+                    <= 80 deg (the Euler singularity)
+      joint limits  each joint's initial angle and reference over [0, duration] inside its
+                    position limits (missions.check_joint_limits; ``model``, the plant's
+                    Model, default S's model file)
+      controller    every gain positive and finite, one per shape coordinate
+      disturbance   a finite 3-vector or a callable
+    One line `<field> = <value>: <rule>` as ``error`` (MissionError; SweepError for a
+    spec); ``fields`` renames the fields for the entry point."""
+    f = {**FIELDS, **(fields or {})}
+
+    def bad(key, value, rule):
+        raise error(f"{f[key]} = {V.show(value)}: {rule}")
+    if not isinstance(m.name, str) or not V.FILE_NAME.fullmatch(m.name):
+        bad("name", m.name, V.FILE_NAME_RULE)
+    if m.method not in METHODS:
+        bad("method", m.method, f"must be one of {', '.join(METHODS)}")
+    if m.plant not in plant_mod.PLANTS:
+        bad("plant", m.plant, f"must be one of {', '.join(plant_mod.PLANTS)}")
+    if isinstance(m.substeps, bool) or not isinstance(m.substeps, int) \
+            or not 1 <= m.substeps <= limits.MAX_SUBSTEPS:
+        bad("substeps", m.substeps, missions_mod.SUBSTEPS_RULE)
+    for key in ("duration", "dt"):
+        v = getattr(m, key)
+        if not V.is_real(v) or not np.isfinite(v) or v <= 0:
+            bad(key, v, "must be a positive finite number of seconds")
+    if m.dt > missions_mod.MAX_DT[m.method]:
+        bad("dt", m.dt, missions_mod.step_rule(m.method))
+    if m.dt < limits.MIN_DT:
+        bad("dt", m.dt, f"must be >= {limits.MIN_DT:g} s (limits.MIN_DT: duration / dt steps must fit "
+                        f"the step budget, at most {limits.MAX_STEPS} steps)")
+    if m.duration > limits.MAX_DURATION:
+        bad("duration", m.duration, f"must be <= {limits.MAX_DURATION:g} s (limits.MAX_DURATION; the step "
+                                    f"budget allows at most {limits.MAX_STEPS} steps of dt = {m.dt!r} s)")
+    steps = int(round(m.duration / m.dt))
+    if m.duration < m.dt or steps < 1:
+        bad("duration", m.duration, f"must be >= dt = {m.dt!r} s (a run of at least one step)")
+    per = run_bytes(S, m, signals, 1)
+    limit = limits.max_steps(per, workers)
+    if steps + 1 > limit:
+        bad("duration", m.duration,
+            f"duration / dt = {steps} steps must be <= {limit} steps (a step holds {per} bytes of log and "
+            f"signal rows: {limits.gib(per * (steps + 1.0))} asked, {limits.gib(per * limit)} fit in "
+            f"{limits.MEMORY_FRACTION:.0%} of the {limits.gib(limits.available_memory())} available"
+            + (f" for {workers} workers" if workers > 1 else "") + ")")
+    for key, n in (("com0", 3), ("attitude0", 3), ("joints0", S.n_joints)):
+        v = np.asarray(getattr(m, key), dtype=float) if not isinstance(getattr(m, key), str) else None
+        if v is None or v.shape != (n,) or not np.all(np.isfinite(v)):
+            bad("initial", getattr(m, key), f"{key}: must be {n} finite numbers")
+    if not missions_mod.pitch_ok(float(m.attitude0[1])):
+        raise error(f"{f['initial']}.attitude[1] = {float(m.attitude0[1])!r}: {missions_mod.PITCH_RULE}")
+    try:
+        check_options(m.controller, S.ns, src=f["controller"])
+    except ControllerConfigError as e:
+        raise error(str(e)) from None
+    if not callable(m.disturbance):
+        d = np.asarray(m.disturbance, dtype=float) if not isinstance(m.disturbance, str) else None
+        if d is None or d.shape != (3,) or not np.all(np.isfinite(d)):
+            bad("disturbance", m.disturbance, "must be 3 finite numbers (tau_dL, N) or a callable of t")
+    tol = m.ee_tolerance
+    if not V.is_real(tol) or not np.isfinite(tol) or not 0 < tol <= missions_mod.MAX_EE_TOLERANCE:
+        bad("ee_tolerance", tol, missions_mod.EE_TOLERANCE_RULE)
+    po = m.plant_options
+    if not isinstance(po, physics.PlantOptions):
+        bad("plant_options", po, "must be a runtime.plant.options.PlantOptions")
+    physics.check_values(po, error, f["plant_options"])
+    if po.payload_mass is not None and m.plant != "coupled":
+        bad("plant", m.plant, "must be \"coupled\" with a [payload] (the payload's terms are added to M q'' + h)")
+    if po.features.any:                  # rk4 must resolve the rotor lag (runtime.plant.options)
+        physics.check_step(po, m.method, m.dt / m.substeps, error, f.get("rotors", "rotors.time_constant"))
+    missions_mod.check_joint_limits(m, read_model(S.model_file) if model is None else model,
+                                    f["initial"], f["reference"], error)
+    return m
+
+
+def check_method(v, name="method"):
+    if not isinstance(v, str) or v not in METHODS:
+        raise MissionError(f"{name} = {V.show(v)}: must be one of {', '.join(METHODS)}")
+    return v
+
+
+def check_positive(name, v):
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) \
+            or not np.isfinite(v) or v <= 0:
+        raise MissionError(f"{name} = {V.show(v)}: must be a positive finite number of seconds")
+    return float(v)
+
+
+def check_vector3(name, v):
+    try:
+        a = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise MissionError(f"{name} = {V.show(v)}: must be 3 finite numbers (tau_dL, N) or a callable of t")
+    return a

@@ -1,0 +1,155 @@
+"""The signals a run samples on its grid: reference rows and their Algorithm-1 rows
+(memoized), the disturbance and measurement noise rows."""
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from dataclasses import replace
+
+import numpy as np
+
+from qrm_toolchain.runtime.model.system import System, system
+from qrm_toolchain.runtime.simulation.checks import check_positive
+from qrm_toolchain.runtime.simulation.mission import Mission, MissionError, check_finite
+from qrm_toolchain.runtime.simulation.mission import load as load_mission
+
+
+def grid(m: Mission) -> np.ndarray:
+
+    # n + 1 steps so that the log also holds the final state t_n (the last x_next is unused);
+    # 2 s rows per step: RK4 reads the signals at each substep's start, middle and end.
+    n = int(round(m.duration / m.dt))
+    rows = 2 * m.substeps
+    return np.arange(rows * (n + 1) + 1) * (m.dt / rows)
+
+
+def signal_rows(m: Mission, noise, t: np.ndarray, S: System) -> np.ndarray:
+    """The closed loop's disturbance input at times t: without noise, tau_dL alone (the C
+    loop fills the zero noise columns), as one 1-D row when it is constant; otherwise
+    [tau_dL, noise] rows (S.ndist columns); with drag (runtime.plant.options) the wind velocity
+    follows: [tau_dL, noise, wind] rows, or one such row when all three are constant."""
+    po = m.plant_options
+    if po.payload_mass is not None:     # m_p(t) switches: always rows
+        wind = po.wind_at(t) if po.drag_linear is not None else np.zeros((t.size, 0))
+        return np.hstack([m.disturbance_at(t), noise_at(noise, t, S), wind, po.payload_at(t)[:, None]])
+    if po.drag_linear is not None:
+        if noise is None and not callable(m.disturbance) and po.wind_constant:
+            return np.r_[m.disturbance_at(t[:1])[0], np.zeros(2 * S.nq), po.wind]
+        return np.hstack([m.disturbance_at(t), noise_at(noise, t, S), po.wind_at(t)])
+    if noise is None:
+        if not callable(m.disturbance):
+            return m.disturbance_at(t[:1])[0]       # validated (finite, 3 numbers) at t[0]
+        return m.disturbance_at(t)
+    return np.hstack([m.disturbance_at(t), noise_at(noise, t, S)])
+
+
+# Reference rows and their Algorithm-1 rows depend only on the reference, the grid and
+# the controller's parameters: the most recent ones are kept (up to _ROW_CACHE_BYTES per
+# cache; a larger array is not kept) so that a repeated mission (sweeps, benchmarks)
+# skips them.  Cached arrays are read-only; the lock makes the caches safe for sweeps'
+# threads (the rows are computed outside it).
+_ROW_CACHE_BYTES = 64 << 20
+_REF_ROWS: OrderedDict = OrderedDict()
+_DERIVED_ROWS: OrderedDict = OrderedDict()
+_CACHE_LOCK = threading.Lock()
+
+
+def _reference_key(reference) -> tuple:
+    ee, sh = reference.end_effector, reference.shape
+    pts, times = np.asarray(ee.points, float), np.asarray(ee.times, float)
+    return (type(ee).__name__, getattr(ee, "blend", None), pts.shape, pts.tobytes(), times.tobytes(), type(sh).__name__,
+            repr(sh.coefficients))
+
+
+def _lru_get(cache: OrderedDict, key, make):
+    with _CACHE_LOCK:
+        if key in cache:
+            cache.move_to_end(key)
+            return cache[key]
+    val = make()
+    parts = val if isinstance(val, tuple) else (val,)
+    size = sum(v.nbytes for v in parts)
+    if size > _ROW_CACHE_BYTES:
+        return val
+    for v in parts:
+        v.flags.writeable = False
+    with _CACHE_LOCK:
+        cache[key] = val
+        total = sum(sum(v.nbytes for v in (e if isinstance(e, tuple) else (e,))) for e in cache.values())
+        while total > _ROW_CACHE_BYTES:
+            _, old = cache.popitem(last=False)
+            total -= sum(v.nbytes for v in (old if isinstance(old, tuple) else (old,)))
+    return val
+
+
+def reference_rows(reference, count: int, spacing: float) -> np.ndarray:
+    """reference.sample(np.arange(count) * spacing), memoized (read-only)."""
+    key = (_reference_key(reference), int(count), float(spacing))
+    return _lru_get(_REF_ROWS, key, lambda: reference.sample(np.arange(count) * spacing))
+
+
+def derived_rows(loop, reference, count: int, spacing: float, pc) -> tuple[np.ndarray, np.ndarray]:
+    """(Algorithm-1 rows of the reference on the grid arange(count) * spacing, the first
+    reference row), memoized per loop, reference, grid and controller parameters."""
+    pc = np.ascontiguousarray(pc, dtype=float)
+    key = (loop.reference_function.name(), str(loop.library), _reference_key(reference),
+           int(count), float(spacing), pc.tobytes())
+
+    def make():
+        ref = reference_rows(reference, count, spacing)
+        return loop.derive(ref, pc), ref[0].copy()
+    return _lru_get(_DERIVED_ROWS, key, make)
+
+
+def signal_grid(mission, duration=None, dt=None) -> np.ndarray:
+    """The times at which simulate samples disturbance and noise (for array noise)."""
+    m = load_mission(mission)
+    if duration is not None:
+        m = replace(m, duration=check_positive("duration", duration))
+    if dt is not None:
+        m = replace(m, dt=check_positive("dt", dt))
+    return grid(m)
+
+
+def noise_columns(S: System) -> tuple[str, ...]:
+    """Names of the noise columns: q then q' per coordinate."""
+    return (*S.coordinate_names, *(f"{c}_dot" for c in S.coordinate_names))
+
+
+def noise_at(noise, t: np.ndarray, S: System | None = None) -> np.ndarray:
+    """Measurement noise [noise_q, noise_qd] at times t as an (n, 2 nq) array; a
+    non-finite sample is reported with its time and component."""
+    S = system() if S is None else S
+    w = 2 * S.nq
+    a = _noise_samples(noise, t, w)
+    check_finite("noise", np.broadcast_to(a, (t.size, w)), t, noise_columns(S))
+    return a
+
+
+def _noise_samples(noise, t: np.ndarray, w: int) -> np.ndarray:
+    n = t.size
+    if noise is None:
+        return np.zeros((n, w))
+    if callable(noise):
+        return _call_noise(noise, t, w)
+    a = np.asarray(noise, dtype=float)
+    if a.shape == (w,):
+        return np.broadcast_to(a, (n, w))
+    if a.shape != (n, w):
+        raise MissionError(f"noise: array of shape {a.shape}, expected ({w},) or ({n}, {w}) "
+                           "sampled on signal_grid(mission, duration, dt)")
+    return a
+
+
+def _call_noise(noise, t, w):
+    # Vectorized first (fast); a per-sample callable returns a wrong shape or raises.
+    try:
+        a = np.asarray(noise(t), dtype=float)
+        if a.shape == (t.size, w):
+            return a
+    except (ValueError, TypeError, IndexError):
+        pass
+    a = np.array([np.asarray(noise(float(ti)), dtype=float) for ti in t])
+    if a.shape != (t.size, w):
+        raise MissionError(f"noise: callable returned shape {a.shape[1:]} per sample, expected ({w},)")
+    return a
