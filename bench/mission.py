@@ -5,7 +5,7 @@ stepped from Python, with the same controller evaluated per RK4 stage from Pytho
 
 The alternative integrates the same continuous-time loop: MuJoCo's forward dynamics
 replaces the generated forward dynamics inside each RK4 stage, the controller and
-observer come from runtime.control.controller.  ``run()`` returns a dict for bench/run.py.
+observer come from runtime.control (laws.py, observer.py).  ``run()`` returns a dict for bench/run.py.
 
     .venv/bin/python bench/mission.py [--duration S]
 """
@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))   # helpers; the package is imported as installed
 
 from qrm_toolchain.runtime.control.laws import control_law  # noqa: E402
+from qrm_toolchain.runtime.control.mixer import Actuation  # noqa: E402
 from qrm_toolchain.runtime.control.references import COM_COLUMNS  # noqa: E402
 from qrm_toolchain.runtime.model.system import system  # noqa: E402
 from qrm_toolchain.runtime.simulation import loop as cl  # noqa: E402
@@ -38,7 +39,7 @@ def _controller_function(S, mission, actuators):
     ref, pc = ca.SX.sym("ref", cl.ref_width(S)), ca.SX.sym("pc", S.n_params)
     com = cl.com_reference_derivatives(S, ref, pc)
     shape = ref[COM_COLUMNS:COM_COLUMNS + 3 * cl.n_refs(S)]
-    c = control_law(S, q, qd, z, ca.vertcat(com, shape), pc, mission.controller, actuators)
+    c = control_law(S, q, qd, z, ca.vertcat(com, shape), pc, mission.controller, Actuation(actuators))
     return ca.Function("ctrl", [q, qd, z, ref, pc], [c["tau"], c["zdot"]])
 
 

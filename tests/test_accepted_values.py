@@ -26,7 +26,7 @@ import pytest
 from qrm_toolchain.formats import model_file as MF
 from qrm_toolchain.formats import validation as V
 from qrm_toolchain.runtime.__main__ import main
-from qrm_toolchain.runtime.control import controller as C
+from qrm_toolchain.runtime.control import gains as C
 from qrm_toolchain.runtime.plant import disturbances as D
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import limits

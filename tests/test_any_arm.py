@@ -143,7 +143,7 @@ def test_closed_loop_source_has_no_mutable_static_data():
     """Re-entrant by construction (the sweep's thread executor relies on it): the compiled
     loop's C source -- CasADi's code and the rendered driver -- declares no static object
     that is not const (work arrays are the caller's stack or allocated per call)."""
-    from qrm_toolchain.runtime.control.controller import resolve_gains
+    from qrm_toolchain.runtime.control.gains import resolve_gains
     from qrm_toolchain.runtime.simulation import loop as cl
     m = missions.load("point-stabilization")
     S = system(m.model)

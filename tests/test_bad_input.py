@@ -191,7 +191,7 @@ def _one_line(msg, needles):
 import dataclasses  # noqa: E402
 import math  # noqa: E402
 
-from qrm_toolchain.runtime.control.controller import ControllerOptions  # noqa: E402
+from qrm_toolchain.runtime.control.options import ControllerOptions  # noqa: E402
 
 PS = missions.load("point-stabilization")
 TWO_PI = 2 * math.pi

@@ -5,13 +5,13 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime.control import controller as C
+from qrm_toolchain.runtime.control import coriolis, frames, gains, laws, mixer, options, stability
 from qrm_toolchain.runtime.control.references import Waypoints, min_jerk_blend
 from qrm_toolchain.runtime.model.system import system
 from qrm_toolchain.runtime.simulation.mission import MissionError, parse
 
-S = system()
-P = S.default_params
+MODEL = system()
+P = MODEL.default_params
 RNG = np.random.default_rng(7)
 
 
@@ -19,9 +19,9 @@ def test_shape_coriolis_is_the_christoffel_matrix_of_M_S():
     """The generated C_S(zeta, a) (structured codegen), used by the shape law, equals the
     Christoffel form of the generated M_S computed here by AD (paper eq. bar_C):
     (C(a) b)_i = 1/2 [(M_S'[a] b)_i + (M_S'[b] a)_i - a^T (dM_S/dzeta_i) b]."""
-    F = S.functions
-    n = S.ns
-    z, a, b, p = (ca.SX.sym(k, m) for k, m in (("z", n), ("a", n), ("b", n), ("p", S.n_params)))
+    F = MODEL.functions
+    n = MODEL.ns
+    z, a, b, p = (ca.SX.sym(k, m) for k, m in (("z", n), ("a", n), ("b", n), ("p", MODEL.n_params)))
     M = F["shape_mass_matrix"](z, p)
     Ma = ca.reshape(ca.jtimes(ca.vec(M), z, a), n, n)
     Mb = ca.reshape(ca.jtimes(ca.vec(M), z, b), n, n)
@@ -37,7 +37,7 @@ def test_rotation_matches_generated_kinematics():
     """R0 (the generated ``attitude``) is Rz(yaw) Ry(pitch) Rx(roll), written out here
     independently, and a proper rotation (R^T R = I, det R = 1)."""
     phi = ca.SX.sym("phi", 3)
-    R = ca.Function("R", [phi], [C.rotation_zyx(S, phi)])
+    R = ca.Function("R", [phi], [frames.rotation_zyx(MODEL, phi)])
     for _ in range(5):
         r, pch, y = RNG.normal(size=3) * 2
         c, s = np.cos, np.sin
@@ -53,8 +53,8 @@ def test_rotation_matches_generated_kinematics():
 def test_euler_rate_map_is_body_angular_velocity():
     """T(Phi) Phi' equals vee(R^T R') computed by finite differences of R."""
     phi = ca.SX.sym("phi", 3)
-    T = ca.Function("T", [phi], [C.euler_rate_map(S, phi)])
-    R = ca.Function("R", [phi], [C.rotation_zyx(S, phi)])
+    T = ca.Function("T", [phi], [frames.euler_rate_map(MODEL, phi)])
+    R = ca.Function("R", [phi], [frames.rotation_zyx(MODEL, phi)])
     ph, rate, h = RNG.normal(size=3), RNG.normal(size=3), 1e-6
     Rd = (np.asarray(R(ph + h * rate)) - np.asarray(R(ph - h * rate))) / (2 * h)
     W = np.asarray(R(ph)).T @ Rd
@@ -64,9 +64,9 @@ def test_euler_rate_map_is_body_angular_velocity():
 def test_desired_roll_pitch_aligns_thrust_axis():
     """With the desired roll/pitch at the same yaw, R0 e3 is parallel to u_ct."""
     u, y = ca.SX.sym("u", 3), ca.SX.sym("y")
-    h = ca.Function("h", [u, y], [C.desired_roll_pitch(u, y)])
+    h = ca.Function("h", [u, y], [laws.desired_roll_pitch(u, y)])
     phi = ca.SX.sym("phi", 3)
-    R = ca.Function("R", [phi], [C.rotation_zyx(S, phi)])
+    R = ca.Function("R", [phi], [frames.rotation_zyx(MODEL, phi)])
     for _ in range(5):
         uv = np.r_[RNG.normal(size=2) * 5, 50 + RNG.random()]
         yaw = RNG.uniform(-3, 3)
@@ -83,7 +83,7 @@ def test_mixer_inverts_remark2():
     +y, +x, -y, -x (distance l) with drag-torque signs s = +, -, +, -; that layout is
     what is checked (the model file gives only l, not the layout)."""
     a, b, arm = 1e-5, 1e-7, 0.25
-    A = C.mixer_matrix(a, b, arm)
+    A = mixer.mixer_matrix(a, b, arm)
     r = arm * np.array([[0.0, 1, 0], [1, 0, 0], [0, -1, 0], [-1, 0, 0]])
     spin = np.array([1.0, -1.0, 1.0, -1.0])
     for _ in range(5):
@@ -99,16 +99,16 @@ def test_mixer_inverts_remark2():
 def test_uct_derivatives_match_finite_differences_along_the_model():
     """u_ct' from forward AD equals the finite difference of u_ct along a trajectory
     of the controller's own locked model (x2' = (tau_L + tau_hat)/m - g e3, z' observer)."""
-    opts = C.ControllerOptions()
-    f = C._uct_derivatives(S, opts)
+    opts = options.ControllerOptions()
+    f = laws._uct_derivatives(MODEL, opts)
     x1, x2, z, phi, phid = RNG.normal(size=(5, 3)) * 0.3
     R = RNG.normal(size=15) * 0.2
     u0, u1, u2 = (np.asarray(v).ravel() for v in f(x1, x2, z, phi, phid, R, P))
     # Advance every argument along its model derivative by +-h.
     x1s, x2s, zs, ps, pds, Rs = (ca.SX.sym(n, k)
                                  for n, k in (("a", 3), ("b", 3), ("c", 3), ("d", 3), ("e", 3), ("r", 15)))
-    L = C._locked_pieces(S, x1s, x2s, zs, ps, [Rs[3 * k:3 * k + 3] for k in range(5)], ca.DM(P), opts)
-    field = ca.Function("fld", [x1s, x2s, zs, ps, Rs], [L["x2dot"], L["zdot"]])
+    locked = laws.locked_law(MODEL, x1s, x2s, zs, ps, [Rs[3 * k:3 * k + 3] for k in range(5)], ca.DM(P), opts)
+    field = ca.Function("fld", [x1s, x2s, zs, ps, Rs], [locked["x2dot"], locked["zdot"]])
     a, zd = (np.asarray(v).ravel() for v in field(x1, x2, z, phi, R))
     h = 1e-6
     Rd = np.r_[R[3:15], np.zeros(3)]
@@ -128,24 +128,24 @@ ZETA_LOCK = np.array([np.pi / 2, np.pi / 2, 0.0, np.pi / 2, np.pi / 2])
 
 
 def _frobenius_sq(zeta):
-    N = np.asarray(S.functions["locked_map"](zeta, P))
+    N = np.asarray(MODEL.functions["locked_map"](zeta, P))
     return float(np.trace(N.T @ N))
 
 
 def test_gain_conditions_of_table_I():
-    g = C.Gains()
-    c = C.check_gain_conditions(g, P, S)
+    g = gains.Gains()
+    c = stability.check_gain_conditions(g, P, MODEL)
     # The bound the conditions use is |N|_F^2 of the generated N where it is attained.
     assert c["N_norm_sq_bound"] == pytest.approx(_frobenius_sq(ZETA_LOCK), rel=1e-12)
     assert all(v for k, v in c.items() if isinstance(v, bool))
-    bad = C.check_gain_conditions(C.Gains(eps1=9.0), P, S)   # gamma_l = 4 < eps1/2
+    bad = stability.check_gain_conditions(gains.Gains(eps1=9.0), P, MODEL)   # gamma_l = 4 < eps1/2
     assert not bad["gamma_l > eps1/2"]
 
 
 def test_claim1_bound_holds_on_random_configurations():
     """trace(N^T N) <= 5 m1^2 l^2 / (4 m^2) (Claim 1, Frobenius norm) for the generated N,
     with equality at the gimbal lock ZETA_LOCK (measured: random max 0.99 x bound)."""
-    bound = C.check_gain_conditions(C.Gains(), P, S)["N_norm_sq_bound"]
+    bound = stability.check_gain_conditions(gains.Gains(), P, MODEL)["N_norm_sq_bound"]
     worst = max(_frobenius_sq(z) for z in RNG.uniform(-np.pi, np.pi, size=(200, 5)))
     assert worst <= bound * (1 + 1e-12)
     assert _frobenius_sq(ZETA_LOCK) == pytest.approx(bound, rel=1e-12)
@@ -177,16 +177,16 @@ def test_both_coriolis_product_forms_equal_the_christoffel_matrix(model):
     """The shape law's C_S(zeta, a) v, by the generated matrix and by polarization of the
     generated bias (C_S(a) v = [Q(a + v) - Q(a - v)] / 4, Q(v) = [B^T h(q, [N v; v])]_shape),
     equals shape_coriolis_matrix(zeta, a) @ v, and Q(a) = C_S(a) a."""
-    Sm = system(model)
-    F, n = Sm.functions, Sm.ns
-    z, a, v, p = (ca.SX.sym(k, m) for k, m in (("z", n), ("a", n), ("v", n), ("p", Sm.n_params)))
+    other = system(model)
+    F, n = other.functions, other.ns
+    z, a, v, p = (ca.SX.sym(k, m) for k, m in (("z", n), ("a", n), ("v", n), ("p", other.n_params)))
     N = F["locked_map"](z, p)
     for form in ("matrix", "polarization"):
-        prod = C._products(Sm, form, z, a, p, N)
+        prod = coriolis._products(other, form, z, a, p, N)
         f = ca.Function("f", [z, a, v, p], [prod(v), prod(a)])
         for _ in range(3):
             zeta, av, vv = RNG.normal(size=(3, n))
-            Cm = np.asarray(F["shape_coriolis_matrix"](zeta, av, Sm.default_params))
-            got_v, got_a = (np.asarray(x).ravel() for x in f(zeta, av, vv, Sm.default_params))
+            Cm = np.asarray(F["shape_coriolis_matrix"](zeta, av, other.default_params))
+            got_v, got_a = (np.asarray(x).ravel() for x in f(zeta, av, vv, other.default_params))
             assert np.allclose(got_v, Cm @ vv, rtol=1e-12, atol=1e-12 * np.abs(Cm).max())
             assert np.allclose(got_a, Cm @ av, rtol=1e-12, atol=1e-12 * np.abs(Cm).max())

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from qrm_toolchain.formats import model_file
-from qrm_toolchain.runtime.control import controller as C
+from qrm_toolchain.runtime.control import laws as C
 from qrm_toolchain.runtime.simulation import mission as missions
 from qrm_toolchain.runtime.simulation.run import simulate
 from qrm_toolchain.runtime.sweep.campaign import Success, crash_reason, run_metrics

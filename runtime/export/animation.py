@@ -38,7 +38,7 @@ from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.formats import validation as V
 from qrm_toolchain.formats.files import open_regular
 from qrm_toolchain.formats.resources import data_path
-from qrm_toolchain.runtime.control.controller import mixer_matrix
+from qrm_toolchain.runtime.control.mixer import mixer_matrix
 from qrm_toolchain.runtime.export import figures
 
 DEFAULT_FPS = 30

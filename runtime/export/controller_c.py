@@ -7,7 +7,7 @@ Writes into --out
       qrm_ctrl_alg1(ref[NREF], p[NP]) -> dref[NDREF]   Algorithm 1 with derivatives
                                        (runtime.simulation.loop.reference_row_function)
       qrm_ctrl_law(q, qd, z, dref, p) -> tau, zdot, u_t, tau_b, rotor_speed_sq, tau_hat
-                                       (runtime.control.controller.control_law)
+                                       (runtime.control.laws.control_law)
   qrm_controller_config.h   the sizes and work-array sizes as macros, the gains the law was
                             built with (compiled in: they are constants of the SX graph),
                             the nominal parameter vector, the real type (double, or float
@@ -32,6 +32,7 @@ from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.formats.resources import data_path
 from qrm_toolchain.runtime.control.gains import symbolic_gains
 from qrm_toolchain.runtime.control.laws import control_law
+from qrm_toolchain.runtime.control.mixer import Actuation
 from qrm_toolchain.runtime.control.options import has_observer
 from qrm_toolchain.runtime.control.references import COM_COLUMNS
 from qrm_toolchain.runtime.simulation import loop as cl
@@ -51,16 +52,17 @@ class ExportError(ValueError):
     """The exported code would not be freestanding (a libm call beyond the allowed set)."""
 
 
-def law_function(S, opts, actuators, name: str = "qrm_ctrl_law", joint_torque=None) -> ca.Function:
+def law_function(model, opts, actuators, name: str = "qrm_ctrl_law", joint_torque=None) -> ca.Function:
     """(q, qd, z, dref, p, gains) -> OUTPUTS: the law with the gains as a run-time input
-    (runtime.control.controller.GAIN_ORDER; the mission's choices -- observer, yaw, attitude
+    (runtime.control.gains.GAIN_ORDER; the mission's choices -- observer, yaw, attitude
     derivatives, law, saturation -- are compiled in, and so are the actuator limits:
     joint_torque, each joint's torque limit, None: actuators.max_joint_torque)."""
-    nd = COM_COLUMNS + 3 * cl.n_refs(S)
-    q, qd = ca.SX.sym("q", S.nq), ca.SX.sym("qd", S.nq)
-    z, dref, p = ca.SX.sym("z", 3), ca.SX.sym("dref", cl.derived_width(S)), ca.SX.sym("p", S.n_params)
-    G, Gv = symbolic_gains(S.ns)
-    c = control_law(S, q, qd, z, dref[0:nd], p, replace(opts, gains=G), actuators, joint_torque=joint_torque)
+    nd = COM_COLUMNS + 3 * cl.n_refs(model)
+    q, qd = ca.SX.sym("q", model.nq), ca.SX.sym("qd", model.nq)
+    z, dref, p = ca.SX.sym("z", 3), ca.SX.sym("dref", cl.derived_width(model)), ca.SX.sym("p", model.n_params)
+    G, Gv = symbolic_gains(model.ns)
+    c = control_law(model, q, qd, z, dref[0:nd], p, replace(opts, gains=G),
+                    Actuation(actuators, joint_torque))
     c.setdefault("rotor_speed_sq", ca.SX.zeros(4))
     outs = ca.cse([ca.densify(ca.vertcat(c[k])) for k in OUTPUTS])
     return ca.Function(name, [q, qd, z, dref, p, Gv], outs, ["q", "qd", "z", "dref", "p", "gains"], list(OUTPUTS))
@@ -102,10 +104,10 @@ def _freestanding(src: str, real: str) -> str:
     return "".join(helpers) + src
 
 
-def config_header(S, opts, p, fns, real: str, model_name: str, mission_name: str) -> str:
+def config_header(model, opts, p, fns, real: str, model_name: str, mission_name: str) -> str:
     alg, law = fns
     g = opts.gains
-    nd = cl.derived_width(S)
+    nd = cl.derived_width(model)
     suffix = "f" if real == "float" else ""
 
     def num(x):
@@ -123,8 +125,8 @@ def config_header(S, opts, p, fns, real: str, model_name: str, mission_name: str
         f"#define casadi_real {real}", "#define casadi_int int",
         f"#define QRM_CTRL_FLOAT32 {1 if real == 'float' else 0}",
         *(f"#define QRM_{f.upper()} {f}{'f' if real == 'float' else ''}" for f in ("sqrt", "sin", "cos", "atan2")),
-        f"#define QRM_CTRL_NQ {S.nq}", f"#define QRM_CTRL_NS {S.ns}", f"#define QRM_CTRL_NR {cl.n_refs(S)}",
-        f"#define QRM_CTRL_NP {S.n_params}", f"#define QRM_CTRL_NREF {cl.ref_width(S)}",
+        f"#define QRM_CTRL_NQ {model.nq}", f"#define QRM_CTRL_NS {model.ns}", f"#define QRM_CTRL_NR {cl.n_refs(model)}",
+        f"#define QRM_CTRL_NP {model.n_params}", f"#define QRM_CTRL_NREF {cl.ref_width(model)}",
         f"#define QRM_CTRL_NDREF {nd}", f"#define QRM_CTRL_OBSERVER {1 if has_observer(opts) else 0}",
         f"#define QRM_CTRL_ALG {alg.name()}", f"#define QRM_CTRL_LAW {law.name()}",
     ]
@@ -136,7 +138,7 @@ def config_header(S, opts, p, fns, real: str, model_name: str, mission_name: str
         f"#define QRM_CTRL_SZ_RES {max(sz['ALG'][1], sz['LAW'][1])}",
         f"#define QRM_CTRL_SZ_IW {max(1, sz['ALG'][2], sz['LAW'][2])}",
         f"#define QRM_CTRL_SZ_W {max(1, sz['ALG'][3], sz['LAW'][3])}",
-        f"#define QRM_CTRL_NG {law.size1_in(5)}   /* gains, runtime.control.controller.GAIN_ORDER */",
+        f"#define QRM_CTRL_NG {law.size1_in(5)}   /* gains, runtime.control.gains.GAIN_ORDER */",
         "/* The mission's gains: qrm_controller_default_params (the law takes any at run time). */",
         f"#define QRM_CTRL_GAIN_K_L_BAR {arr(g.K_l_bar)}", f"#define QRM_CTRL_GAIN_K_S_BAR {arr(g.K_s_bar)}",
         f"#define QRM_CTRL_GAIN_LAMBDA_L {arr(g.lambda_l)}", f"#define QRM_CTRL_GAIN_LAMBDA_S {arr(g.lambda_s)}",
@@ -152,17 +154,17 @@ def export(out: Path, mission: str = "point-stabilization", model=None, float32:
     """Write the exported controller into out (created); returns the written paths."""
     from qrm_toolchain.runtime.simulation.overrides import prepare
     P = prepare(mission, model=model)
-    S, m, pc = P.system, P.mission, P.pc
+    model, m, pc = P.system, P.mission, P.pc
     real = "float" if float32 else "double"
-    alg = cl.reference_row_function(S, "qrm_ctrl_alg1")
-    law = law_function(S, m.controller, P.pmodel.actuators, joint_torque=P.pmodel.joint_torque_limits)
-    api = [S.directory / "c" / f for f in API_FILES]
+    alg = cl.reference_row_function(model, "qrm_ctrl_alg1")
+    law = law_function(model, m.controller, P.pmodel.actuators, joint_torque=P.pmodel.joint_torque_limits)
+    api = [model.directory / "c" / f for f in API_FILES]
     for f in api:
         if not f.is_file():
             raise FileNotFoundError(f"{f}: the controller API is missing from the generated set "
                                     "(regenerate: qrm derive generate)")
     files = {"qrm_controller_casadi.c": casadi_source((alg, law), real),
-             "qrm_controller_config.h": config_header(S, m.controller, pc, (alg, law), real, S.name, m.name)}
+             "qrm_controller_config.h": config_header(model, m.controller, pc, (alg, law), real, model.name, m.name)}
     for f in api:
         files[f.name] = f.read_text()
     # One unit (formats.files.write_tree): staged beside out and swapped in whole, so a

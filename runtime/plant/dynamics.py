@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from qrm_toolchain.runtime.control.controller import E3
+from qrm_toolchain.runtime.control.frames import E3
 from qrm_toolchain.runtime.model.system import System
 
 PLANTS = ("coupled", "decoupled")

@@ -52,7 +52,8 @@ import casadi as ca
 import numpy as np
 
 from qrm_toolchain.formats import validation as V
-from qrm_toolchain.runtime.control.controller import euler_rate_map, mixer_matrix, rotation_zyx
+from qrm_toolchain.runtime.control.frames import euler_rate_map, rotation_zyx
+from qrm_toolchain.runtime.control.mixer import mixer_matrix
 from qrm_toolchain.runtime.plant import disturbances as dist_mod
 
 ROTORS = 4                  # rotor-speed states: Remark 2's quadrotor

@@ -9,8 +9,8 @@ import casadi as ca
 import numpy as np
 
 from qrm_toolchain.runtime.control.options import ControllerOptions
-from qrm_toolchain.runtime.control.stability import sampled_shape_mass
 from qrm_toolchain.runtime.control.references import ORDERS
+from qrm_toolchain.runtime.control.stability import sampled_shape_mass
 from qrm_toolchain.runtime.model.system import System
 from qrm_toolchain.runtime.plant import options as physics
 

@@ -42,7 +42,7 @@ import numpy as np
 
 from qrm_toolchain.runtime.control.frames import rotation_zyx
 from qrm_toolchain.runtime.control.laws import control_law
-from qrm_toolchain.runtime.control.mixer import joint_torque_limits
+from qrm_toolchain.runtime.control.mixer import Actuation, joint_torque_limits
 from qrm_toolchain.runtime.control.options import ControllerOptions, check_gains_fit
 from qrm_toolchain.runtime.control.references import COM_COLUMNS, ORDERS, reference_columns
 from qrm_toolchain.runtime.model import cache as _cache
@@ -71,7 +71,7 @@ def log_fields(S: System, features: physics.Features = physics.NONE) -> tuple:
             ("tau_d", 3), ("tau_S", ns), ("tau_b", 3), ("rotor_speed_sq", 4), ("zeta_ref", ns),
             ("zeta_ref_dot", ns), ("zeta_ref_ddot", ns), ("NT_tau_hat", ns), ("NT_tau_d", ns),
             ("eta_qm", 3), ("eta_qm_dot", 3), ("eta_qm_ref", 3), ("eta_ee", 3), ("eta_ee_ref", 3),
-            ("S_l", 3), ("S_s", ns), ("limits", 3),   # limits: runtime.control.controller.LIMIT_FIELDS
+            ("S_l", 3), ("S_s", ns), ("limits", 3),   # limits: runtime.control.laws.LIMIT_FIELDS
             ("chain_points", 3 * (S.n_joints + 2)),  # [eta0, joint origins, eta_ee], x y z each
             *physics.extra_log_fields(features))
 
@@ -154,8 +154,8 @@ def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuato
     tau_d = dist[0:3]
     nd = COM_COLUMNS + 3 * n_refs(S)
     # The controller acts on the measurement; the plant below on the true state.
-    c = control_law(S, q + dist[3:3 + nq], qd + dist[3 + nq:3 + 2 * nq], z, dref[0:nd], pc, opts, actuators,
-                    features.rotors, joint_torque)
+    c = control_law(S, q + dist[3:3 + nq], qd + dist[3 + nq:3 + 2 * nq], z, dref[0:nd], pc, opts,
+                    Actuation(actuators, joint_torque, rotor_command=features.rotors))
     tau, extra, sig_over = c["tau"], [], {}
     if features.drag:       # at eta0: generalized force [F; 0], i.e. part of tau_dL
         k = physics.drag_param_index(S, features)
