@@ -129,7 +129,7 @@ def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
 # --------------------------------------------------------------------------- geometry
 def rotation_zyx(phi: np.ndarray) -> np.ndarray:
     """R0 = Rz(phi_y) Ry(phi_p) Rx(phi_r) for rows phi = [roll, pitch, yaw] -> (n, 3, 3):
-    the generated ``attitude`` (runtime.control.controller.rotation_zyx), in numpy for every
+    the generated ``attitude`` (runtime.control.frames.rotation_zyx), in numpy for every
     frame at once -- a run file need not have its generated model at hand."""
     cr, cp, cy = (np.cos(phi[:, i]) for i in range(3))
     sr, sp, sy = (np.sin(phi[:, i]) for i in range(3))
@@ -140,7 +140,7 @@ def rotation_zyx(phi: np.ndarray) -> np.ndarray:
 
 def rotor_positions(arm: float) -> np.ndarray:
     """(4, 3) rotor centres in the body frame, read off Remark 2's mixer: rotor i's
-    roll torque a y_i and pitch torque -a x_i (runtime.control.controller.mixer_matrix)."""
+    roll torque a y_i and pitch torque -a x_i (runtime.control.mixer.mixer_matrix)."""
     A = mixer_matrix(1.0, 0.0, arm)
     return np.column_stack([-A[2], A[1], np.zeros(A.shape[1])])
 

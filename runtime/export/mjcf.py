@@ -42,7 +42,7 @@ mass from a geom; contype = conaffinity = 0, so none could collide):
   * the quadrotor: a flat box hub, four struts and four rotor discs (thin cylinders,
     ``rotor1``..``rotor4``) at the model's ``[actuators] rotor_arm`` -- a required field
     of the format, so there is no default -- in the plus layout of the mixer (Remark 2,
-    runtime.control.controller.mixer_matrix): rotor 1 on +y, 2 on +x, 3 on -y, 4 on -x; the
+    runtime.control.mixer.mixer_matrix): rotor 1 on +y, 2 on +x, 3 on -y, 4 on -x; the
     rotors spinning one way (1, 3) and the other (2, 4) in two colours.  Hub, struts and
     discs are sized in units of the rotor arm (``_RATIO``);
   * a strut ``mount`` from the quadrotor CoM to the first joint;
