@@ -27,6 +27,7 @@ Stdlib only (formats/ is the package both derive/ and runtime/ import).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from fractions import Fraction
 
 # Per coordinate of the stereographic point: the absolute precision of a unit
@@ -61,7 +62,7 @@ def simplest_between(lo: Fraction, hi: Fraction) -> Fraction:
     return out
 
 
-def rational(x) -> Fraction:
+def rational(x: float | Fraction) -> Fraction:
     """x (a float, int or Fraction) as the exact rational the derivation uses: a float
     as the simplest fraction that rounds to it (module docstring); finite only."""
     if isinstance(x, Fraction):
@@ -82,14 +83,14 @@ def rational(x) -> Fraction:
     return r if float(r) == x else f
 
 
-def ratio(x, length) -> Fraction:
+def ratio(x: float | Fraction, length: float | Fraction) -> Fraction:
     """x / length exactly, as the two numbers' rationals: a model's geometry in units of
     its length (rational(0.13585) / rational(0.845) = 2717/16900, where the double of the
     quotient would be a 17-digit fraction)."""
     return rational(x) / rational(length)
 
 
-def unit_axis(axis) -> tuple[Fraction, Fraction, Fraction]:
+def unit_axis(axis: Iterable[float | Fraction]) -> tuple[Fraction, Fraction, Fraction]:
     """A finite nonzero 3-vector as the exactly unit rational axis nearest its
     direction (module docstring): sum of squares == 1 exactly."""
     a = [float(v) for v in axis]
@@ -104,15 +105,16 @@ def unit_axis(axis) -> tuple[Fraction, Fraction, Fraction]:
     u = {i: simplest_between(Fraction(a[i] / (1 + abs(a[k]))) - AXIS_TOLERANCE,
                              Fraction(a[i] / (1 + abs(a[k]))) + AXIS_TOLERANCE)
          for i in range(3) if i != k}
-    r2 = sum(x * x for x in u.values())
+    r2 = sum((x * x for x in u.values()), Fraction(0))
     out = [Fraction(0)] * 3
     out[k] = sign * (1 - r2) / (1 + r2)
     for i, x in u.items():
         out[i] = 2 * x / (1 + r2)
-    return tuple(out)
+    return out[0], out[1], out[2]
 
 
-def unit_axis_floats(axis) -> tuple[float, float, float]:
+def unit_axis_floats(axis: Iterable[float | Fraction]) -> tuple[float, float, float]:
     """The doubles of unit_axis(axis): the axis every float consumer (the runtime,
     the MJCF export) sees, the same rotation the derivation was made for."""
-    return tuple(float(c) + 0.0 for c in unit_axis(axis))
+    x, y, z = unit_axis(axis)
+    return float(x) + 0.0, float(y) + 0.0, float(z) + 0.0

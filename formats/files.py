@@ -40,13 +40,17 @@ import os
 import shutil
 import stat
 import tempfile
+from collections.abc import Iterable, Iterator
 from pathlib import Path, PurePosixPath
+from typing import BinaryIO
 
 MANIFEST = ".qrm-manifest.json"
 STAGE_MARK = ".qrm-stage-"
+# A path as the os functions take it (typeshed's StrPath).
+StrPath = str | os.PathLike[str]
 
 
-def fsync_dir(directory) -> None:
+def fsync_dir(directory: StrPath) -> None:
     """fsync a directory (its entries are durable); a file system that cannot is ignored."""
     try:
         fd = os.open(directory, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
@@ -60,7 +64,7 @@ def fsync_dir(directory) -> None:
         os.close(fd)
 
 
-def unlink_quiet(path) -> None:
+def unlink_quiet(path: StrPath) -> None:
     try:
         os.unlink(path)
     except FileNotFoundError:
@@ -86,7 +90,7 @@ def _parent(path: Path) -> Path:
 
 
 @contextlib.contextmanager
-def atomic_file(path, mode: int | None = 0o644):
+def atomic_file(path: StrPath, mode: int | None = 0o644) -> Iterator[BinaryIO]:
     """Yield a binary file object on a unique temporary next to ``path``; on success it is
     fsync'ed, given ``mode`` (None: as ``open()`` would, 0o666 less the umask) and renamed
     onto ``path``; on any exception it is removed."""
@@ -98,7 +102,7 @@ def atomic_file(path, mode: int | None = 0o644):
 
 
 @contextlib.contextmanager
-def atomic_path(path, mode: int = 0o644):
+def atomic_path(path: StrPath, mode: int = 0o644) -> Iterator[Path]:
     """Yield the Path of a unique empty temporary next to ``path`` (for a writer that opens
     a path itself); on success it is fsync'ed and renamed onto ``path``, on any exception
     removed."""
@@ -110,7 +114,7 @@ def atomic_path(path, mode: int = 0o644):
 
 
 @contextlib.contextmanager
-def _temporary(path, mode: int, suffix: str):
+def _temporary(path: StrPath, mode: int, suffix: str) -> Iterator[tuple[int, Path]]:
     """The one rule: a temporary created O_EXCL (mkstemp) in the target's directory, yielded
     as (its descriptor, which the body owns, its path), given mode and renamed onto path
     when the body succeeds, removed on any exception; then the directory fsync'ed."""
@@ -126,18 +130,18 @@ def _temporary(path, mode: int, suffix: str):
     fsync_dir(_parent(path))
 
 
-def write_bytes(path, data: bytes, mode: int | None = 0o644) -> Path:
+def write_bytes(path: StrPath, data: bytes, mode: int | None = 0o644) -> Path:
     with atomic_file(path, mode) as f:
         f.write(data)
     return Path(path)
 
 
-def write_text(path, text: str, mode: int | None = 0o644) -> Path:
+def write_text(path: StrPath, text: str, mode: int | None = 0o644) -> Path:
     """Text as UTF-8 with the newlines as given (no platform translation)."""
     return write_bytes(path, text.encode("utf-8"), mode)
 
 
-def open_regular(path, limit: int | None = None, what: str = "file", follow: bool = True):
+def open_regular(path: StrPath, limit: int | None = None, what: str = "file", follow: bool = True) -> BinaryIO:
     """A binary file object on path, if path is a regular file (of at most limit bytes):
     opened O_NONBLOCK (a FIFO named by data never blocks the open), without following a
     final symlink unless ``follow``, and checked on the open descriptor (fstat: no race
@@ -172,7 +176,7 @@ def sha256_bytes(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def sha256_file(path) -> str:
+def sha256_file(path: StrPath) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -181,7 +185,7 @@ def sha256_file(path) -> str:
 
 
 # --------------------------------------------------------------------------- sets of files
-def plain_member(rel) -> bool:
+def plain_member(rel: object) -> bool:
     """A member name: a relative POSIX path of ordinary components (no '..', no '.', not
     absolute, no NUL, no backslash), and not the manifest or a stage."""
     if not isinstance(rel, str) or not rel or "\\" in rel or "\0" in rel or rel.startswith("/"):
@@ -191,7 +195,7 @@ def plain_member(rel) -> bool:
             and rel != MANIFEST and STAGE_MARK not in rel)
 
 
-def read_manifest(out) -> dict[str, str]:
+def read_manifest(out: StrPath) -> dict[str, str]:
     """{member: sha256} of out's manifest; {} when there is none or it is unreadable (then
     nothing is known to be the tool's, and nothing is removed)."""
     try:
@@ -272,7 +276,8 @@ def _same_content(path: Path, digest: str) -> bool:
         return False
 
 
-def write_tree(out, files: dict[str, bytes | str], tool: str, keep=None) -> dict:
+def write_tree(out: StrPath, files: dict[str, bytes | str], tool: str,
+               keep: Iterable[str] | None = None) -> dict[str, list[str]]:
     """Write ``files`` ({member: content}) into directory ``out`` as one unit (module
     docstring).  keep: members whose file in the old out is already what ``files`` holds
     and is carried over (same inode, mtime kept) instead of rewritten.  Returns
@@ -364,7 +369,7 @@ def _can_swap(out: Path) -> bool:
             and not (cwd is not None and (cwd == out or out in cwd.parents)))
 
 
-def _write_in_place(out: Path, data: dict[str, bytes], tool: str, keep: set) -> dict:
+def _write_in_place(out: Path, data: dict[str, bytes], tool: str, keep: set[str]) -> dict[str, list[str]]:
     """write_tree for a directory that cannot be swapped (module docstring): every new
     member is written first into out/.qrm-stage-XXXX/ (a full disk stops here, out
     untouched); then each old member is moved aside into the stage and the new one renamed

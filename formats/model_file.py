@@ -11,10 +11,11 @@ import dataclasses
 import hashlib
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -25,6 +26,9 @@ from .exact import unit_axis_floats
 from .validation import MISSING  # noqa: F401  (public name, kept)
 
 DEFAULT_MODEL = data_path("models/paper.toml")
+
+Vec3 = tuple[float, float, float]
+Matrix3 = tuple[tuple[float, ...], ...]        # 3x3, row by row
 
 INERTIA_KEYS = ("xx", "yy", "zz", "xy", "xz", "yz")
 EULER_NAMES = ("phi_r", "phi_p", "phi_y")
@@ -143,8 +147,9 @@ class Model:
     @property
     def joint_position_limits(self) -> tuple[tuple[float, float] | None, ...]:
         """Each joint's (lower, upper) in rad, or None where the file gives no range."""
-        return tuple(None if j.limits is None or j.limits.lower is None else (j.limits.lower, j.limits.upper)
-                     for j in self.joints)
+        # check_joint_limits: lower and upper come together.
+        return tuple(None if j.limits is None or j.limits.lower is None
+                     else (j.limits.lower, cast(float, j.limits.upper)) for j in self.joints)
 
     @property
     def joint_velocity_limits(self) -> tuple[float | None, ...]:
@@ -152,11 +157,11 @@ class Model:
         return tuple(None if j.limits is None else j.limits.velocity for j in self.joints)
 
     @property
-    def geometry(self) -> dict:
+    def geometry(self) -> dict[str, tuple[Any, ...]]:
         """What the derivation fixes besides the parameter vector: the geometry in
         units of l and the joint axes (generated code records it; runtime compares)."""
         L = self.length
-        def unit(v):
+        def unit(v: Iterable[float]) -> tuple[float, ...]:
             return tuple(x / L for x in v)
         return {"mount": unit(self.mount),
                 "origins": tuple(unit(j.origin) for j in self.joints[1:]),
@@ -181,7 +186,7 @@ def param_names(n_links: int) -> tuple[str, ...]:
 PARAM_NAMES = param_names(1)
 
 
-def _six(J):
+def _six(J: Matrix3) -> tuple[float, float, float, float, float, float]:
     """[xx, yy, zz, xy, xz, yz] of a symmetric 3x3 (INERTIA_KEYS order)."""
     return (J[0][0], J[1][1], J[2][2], J[0][1], J[0][2], J[1][2])
 
@@ -197,7 +202,7 @@ _number = partial(V.number, ModelFileError)
 _vec3 = partial(V.vector, ModelFileError, n=3)
 
 
-def _physical(src, path, v, zero_ok=False) -> float:
+def _physical(src: str, path: str, v: Any, zero_ok: bool = False) -> float:
     """A positive quantity (or, zero_ok, a non-negative one) within the physical range."""
     x = _number(src, path, v, positive=not zero_ok, nonneg=zero_ok)
     if x != 0 and not PHYSICAL_MIN <= x <= PHYSICAL_MAX:
@@ -205,22 +210,22 @@ def _physical(src, path, v, zero_ok=False) -> float:
     return x
 
 
-def _coordinate(src, path, v) -> float:
+def _coordinate(src: str, path: str, v: Any) -> float:
     x = _number(src, path, v)
     if abs(x) > PHYSICAL_MAX:
         _fail(src, path, v, f"must be in [-{PHYSICAL_MAX:g}, {PHYSICAL_MAX:g}] (SI units)")
     return x
 
 
-def _position(src, path, v) -> tuple[float, float, float]:
+def _position(src: str, path: str, v: object) -> Vec3:
     """A 3-vector of positions, each within the physical range."""
     vec = _vec3(src, path, v)
     for i, x in enumerate(vec):
         _coordinate(src, f"{path}[{i}]", x)
-    return vec
+    return cast(Vec3, vec)                     # _vec3: three numbers
 
 
-def _inertia(src, path, v):
+def _inertia(src: str, path: str, v: object) -> Matrix3:
     """A physical inertia tensor: symmetric, positive-definite, triangle inequality,
     principal moments within the physical range."""
     if not isinstance(v, list) or len(v) != 3 or any(not isinstance(r, list) or len(r) != 3 for r in v):
@@ -242,14 +247,15 @@ def _inertia(src, path, v):
     return tuple(tuple(float(x) for x in r) for r in J)
 
 
-def _link(src, path, t):
+def _link(src: str, path: str, t: Any) -> Link:
     _keys(src, path, t, ("mass", "inertia", "com"))
     return Link(mass=_physical(src, f"{path}.mass", t["mass"]),
                 inertia=_inertia(src, f"{path}.inertia", t["inertia"]),
                 com=_position(src, f"{path}.com", t["com"]))
 
 
-def check_name(error_cls, src, path, name, pattern=JOINT_NAME, reserved=()):
+def check_name(error_cls: V.ErrorClass, src: str, path: str, name: object,
+               pattern: re.Pattern[str] = JOINT_NAME, reserved: Sequence[str] = ()) -> str:
     """A name that may reach generated code and file names: the pattern, nothing else."""
     if not isinstance(name, str) or not pattern.fullmatch(name):
         V.fail(error_cls, src, path, name, f"must match {pattern.pattern} (a letter, then letters, digits, _)")
@@ -262,7 +268,7 @@ def check_name(error_cls, src, path, name, pattern=JOINT_NAME, reserved=()):
 _LIMIT_KEYS = tuple(f.name for f in dataclasses.fields(JointLimits))
 
 
-def check_joint_limits(src, path, values) -> JointLimits:
+def check_joint_limits(src: str, path: str, values: JointLimits | Mapping[str, object]) -> JointLimits:
     """A joint's [arm.joints.limits] (a table or a JointLimits record): at least one key;
     lower and upper both or neither, finite, lower < upper; effort and velocity > 0
     within the physical range."""
@@ -281,7 +287,7 @@ def check_joint_limits(src, path, values) -> JointLimits:
     return JointLimits(**out)
 
 
-def _joint(src, path, t, first):
+def _joint(src: str, path: str, t: Any, first: bool) -> Joint:
     _keys(src, path, t, ("name", "axis"), ("origin", "link", "limits"))
     name = check_name(ModelFileError, src, f"{path}.name", t["name"],
                       reserved=POSITION_NAMES + EULER_NAMES + VEHICLE_ANGLE_NAMES)
@@ -299,7 +305,7 @@ def _joint(src, path, t, first):
     return Joint(name=name, axis=axis, origin=origin, link=link, limits=limits)
 
 
-def parse(data: dict, src: str = "<memory>", digest: str = "") -> Model:
+def parse(data: dict[str, Any], src: str = "<memory>", digest: str = "") -> Model:
     """Validate a decoded TOML document into a ``Model``."""
     _keys(src, "", data, ("name", "gravity", "quadrotor", "arm", "actuators"))
     check_name(ModelFileError, src, "name", data["name"], MODEL_NAME)
@@ -333,7 +339,7 @@ def parse(data: dict, src: str = "<memory>", digest: str = "") -> Model:
         source=src, digest=digest)
 
 
-def check_actuators(src, path, values) -> Actuators:
+def check_actuators(src: str, path: str, values: Actuators | Mapping[str, object]) -> Actuators:
     """The [actuators] limits (a table or an Actuators record): each positive, within the
     physical range."""
     if isinstance(values, Actuators):
@@ -354,14 +360,15 @@ def check_model(model: Model) -> Model:
     return model
 
 
-def check_chain(model: Model, geometry: Mapping, error_cls, field: str, hint: str) -> None:
+def check_chain(model: Model, geometry: Mapping[str, Any], error_cls: V.ErrorClass, field: str,
+                hint: str) -> None:
     """The one check that a model given for its parameters (simulate's params=, the CLI's
     --params, load_model(params=FILE)) describes the chain the generated code was derived
     for: the same geometry in units of l, joint axes and links (within 1e-12).  The first
     difference is one error_cls line naming it."""
     have = model.geometry
     for key, want in geometry.items():
-        got = have.get(key)
+        got: Any = have.get(key)                # None (no such key) is a difference too
         try:
             ok = (np.shape(got) == np.shape(want)
                   and np.allclose(np.asarray(got, float), np.asarray(want, float), rtol=0, atol=1e-12))
@@ -372,7 +379,7 @@ def check_chain(model: Model, geometry: Mapping, error_cls, field: str, hint: st
                             f"the generated code was derived for {V.show(want)}; {hint}")
 
 
-def with_parameters(model: Model, params) -> Model:
+def with_parameters(model: Model, params: Mapping[str, float] | Iterable[float]) -> Model:
     """The model with its symbolic parameters replaced (a param_names mapping, possibly
     partial, or a full vector) and validated by the file's rules.  The geometry
     (mount, origins, coms, end_effector) scales with l, as in the derivation, where
@@ -394,13 +401,13 @@ def with_parameters(model: Model, params) -> Model:
              else _coordinate(src, f"params[{k!r}]", x))
          for k, x in values.items()}
 
-    def tensor(k):
+    def tensor(k: int) -> Matrix3:
         xx, yy, zz, xy, xz, yz = (v[f"I{k}{key}"] for key in INERTIA_KEYS)
         return _inertia(src, f"params[I{k}xx..I{k}yz]", [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
     scale = v["l"] / model.length
 
-    def scaled(vec):
-        return tuple(float(x * scale) for x in vec)
+    def scaled(vec: Vec3) -> Vec3:
+        return cast(Vec3, tuple(float(x * scale) for x in vec))
     joints, k = [], 0
     for j in model.joints:
         link = None

@@ -49,7 +49,7 @@ class OutputRefused(ValueError):
     set that belongs to another model: the command asks for --out instead (status 2)."""
 
 
-def installed_reason(directory) -> str | None:
+def installed_reason(directory: str | os.PathLike[str]) -> str | None:
     """Why ``directory`` (a shipped data directory) must not be written: it is inside an
     installed package (site-packages, dist-packages), not in a git checkout, or not
     writable; None in a writable checkout (the developer's ``make derive``)."""
@@ -63,7 +63,7 @@ def installed_reason(directory) -> str | None:
     return None
 
 
-def shipped_set_target(command: str, directory, model_source: str | None, model_digest: str,
+def shipped_set_target(command: str, directory: str | os.PathLike[str], model_source: str | None, model_digest: str,
                        what: str = "the generated set") -> Path:
     """The default output of ``command`` (no --out): the shipped ``directory`` (generated/),
     if writing it is allowed -- a checkout, and a model that is the one the set belongs

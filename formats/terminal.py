@@ -14,7 +14,12 @@ from __future__ import annotations
 import os
 import sys
 import threading
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from typing import TYPE_CHECKING, NoReturn
+
+if TYPE_CHECKING:
+    from tqdm import tqdm
 
 
 def wanted(requested: bool | None = True) -> bool:
@@ -27,7 +32,7 @@ def wanted(requested: bool | None = True) -> bool:
         return False
 
 
-def bar(total: float, desc: str, unit: str = "it", requested: bool | None = True):
+def bar(total: float, desc: str, unit: str = "it", requested: bool | None = True) -> tqdm[NoReturn]:
     """A tqdm bar on stderr, or a disabled one (same methods: update, close, set_postfix_str).
     Use as a context manager; ``leave=False``: the job's result line replaces it."""
     from tqdm import tqdm
@@ -39,7 +44,7 @@ def bar(total: float, desc: str, unit: str = "it", requested: bool | None = True
 
 
 @contextmanager
-def activity(desc: str, requested: bool | None = True, delay: float = 1.0):
+def activity(desc: str, requested: bool | None = True, delay: float = 1.0) -> Iterator[None]:
     """A line with the elapsed time for a step of unknown length (a first-use derivation or
     compilation), shown on a terminal only and only once it has lasted ``delay`` seconds,
     so a warm (cached) step draws nothing."""
@@ -51,7 +56,7 @@ def activity(desc: str, requested: bool | None = True, delay: float = 1.0):
                 delay=delay, mininterval=0.5)
     stop = threading.Event()
 
-    def refresh():                    # tqdm redraws only on update(); time passes without one
+    def refresh() -> None:            # tqdm redraws only on update(); time passes without one
         while not stop.wait(0.5):
             if line.format_dict["elapsed"] >= delay:
                 line.refresh()
@@ -67,7 +72,7 @@ def activity(desc: str, requested: bool | None = True, delay: float = 1.0):
 SIGPIPE_STATUS = 141
 
 
-def run_guarded(fn) -> int:
+def run_guarded(fn: Callable[[], int]) -> int:
     """fn() -> exit status, with a closed stdout turned into a quiet exit."""
     try:
         code = fn()

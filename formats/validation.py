@@ -11,7 +11,9 @@ import math
 import numbers
 import re
 import tomllib
+from collections.abc import Callable, Collection, Iterable
 from pathlib import Path
+from typing import Any, NoReturn, Protocol, TypeVar
 
 _MAX_REPR = 160      # longer values are elided so that a message stays readable
 # An input file larger than this, or with a longer line, is refused before parsing (the
@@ -29,25 +31,38 @@ FILE_NAME_RULE = ("must be a file name: a letter or digit, then up to 99 letters
 
 
 class _Missing:
-    def __repr__(self):
+    def __repr__(self) -> str:
         return "<missing>"
 
 
 MISSING = _Missing()
 
+# The exception each input raises (ModelFileError, MissionError, SweepError): built from
+# the one-line message.
+ErrorClass = type[Exception]
 
-def show(value) -> str:
+
+class _Named(Protocol):
+    @property
+    def name(self) -> str: ...
+
+
+_Item = TypeVar("_Item", bound=_Named)
+
+
+def show(value: object) -> str:
     """repr(value) on one line, elided past _MAX_REPR characters."""
     text = repr(value).replace("\n", " ")
     return text if len(text) <= _MAX_REPR else text[:_MAX_REPR - 3] + "..."
 
 
-def fail(error_cls, src: str, path: str, value, rule: str):
+def fail(error_cls: ErrorClass, src: str, path: str, value: object, rule: str) -> NoReturn:
     raise error_cls(f"{src}: {path} = {show(value)}: {rule}")
 
 
-def check_keys(error_cls, src, path, table, required, optional=(), *, listed=None,
-               missing=MISSING, top="<top>"):
+def check_keys(error_cls: ErrorClass, src: str, path: str, table: object, required: Collection[str],
+               optional: Collection[str] = (), *, listed: Iterable[str] | None = None,
+               missing: object = MISSING, top: str = "<top>") -> None:
     """A table with every required key and no key outside required + optional.
     listed: the allowed keys in the order the message names them (default sorted);
     missing: the value shown for an absent key; top: the field shown for path ''."""
@@ -63,8 +78,9 @@ def check_keys(error_cls, src, path, table, required, optional=(), *, listed=Non
             fail(error_cls, src, f"{path}.{k}" if path else k, missing, "missing required key")
 
 
-def number(error_cls, src, path, v, *, positive=False, nonneg=False, lo=None, hi=None,
-           lo_open=False, terse=False) -> float:
+def number(error_cls: ErrorClass, src: str, path: str, v: Any, *, positive: bool = False,
+           nonneg: bool = False, lo: float | None = None, hi: float | None = None,
+           lo_open: bool = False, terse: bool = False) -> float:
     """v (a real number: a TOML integer or float, or from Python any numbers.Real such as
     numpy's np.float32 and np.int64; never a bool or np.bool_; finite) as a float, within
     the bounds asked for: > 0, >= 0 and/or [lo, hi] ((lo, hi] with lo_open).
@@ -89,20 +105,20 @@ def number(error_cls, src, path, v, *, positive=False, nonneg=False, lo=None, hi
     return x
 
 
-def is_real(v) -> bool:
+def is_real(v: object) -> bool:
     """A real number as an input (numbers.Real: int, float, numpy's floating and integer
     scalars, Fraction), not a bool (an int subclass, but `true` is no number)."""
     return isinstance(v, numbers.Real) and not isinstance(v, bool)
 
 
-def _as_float(v) -> float:
+def _as_float(v: Any) -> float:
     try:
         return float(v)
     except OverflowError:           # an int beyond the double range
         return math.inf if v > 0 else -math.inf
 
 
-def _real(error_cls, src, path, v, terse):
+def _real(error_cls: ErrorClass, src: str, path: str, v: object, terse: bool) -> None:
     if not is_real(v):
         fail(error_cls, src, path, v,
              "must be a finite number" if terse else f"must be a number, not {type(v).__name__}")
@@ -110,21 +126,24 @@ def _real(error_cls, src, path, v, terse):
         fail(error_cls, src, path, v, "must be a finite number")
 
 
-def vector(error_cls, src, path, v, n, *, terse=False) -> tuple[float, ...]:
+def vector(error_cls: ErrorClass, src: str, path: str, v: object, n: int, *,
+           terse: bool = False) -> tuple[float, ...]:
     """A list of n numbers (element i named path[i]) as a tuple of floats."""
     if not isinstance(v, list) or len(v) != n:
         fail(error_cls, src, path, v, f"must be a list of {n} numbers")
     return tuple(number(error_cls, src, f"{path}[{i}]", x, terse=terse) for i, x in enumerate(v))
 
 
-def file_name(error_cls, src, path, v) -> str:
+def file_name(error_cls: ErrorClass, src: str, path: str, v: object) -> str:
     """A name that is used as (part of) an output file name: FILE_NAME, nothing else."""
     if not isinstance(v, str) or not FILE_NAME.fullmatch(v):
         fail(error_cls, src, path, v, FILE_NAME_RULE)
     return v
 
 
-def named_tables(error_cls, src, path, v, parse_one, noun, hint=""):
+def named_tables(error_cls: ErrorClass, src: str, path: str, v: object,
+                 parse_one: Callable[[str, str, Any], _Item], noun: str,
+                 hint: str = "") -> tuple[tuple[_Item, ...], list[str]]:
     """(items, names): a non-empty array of tables, each parsed by
     parse_one(src, f"{path}[{i}]", table) into an object with a distinct .name."""
     if not isinstance(v, list) or not v:
@@ -136,7 +155,8 @@ def named_tables(error_cls, src, path, v, parse_one, noun, hint=""):
     return items, names
 
 
-def load_toml(error_cls, path: Path, kind: str, unreadable=None) -> tuple[bytes, dict]:
+def load_toml(error_cls: ErrorClass, path: Path, kind: str,
+              unreadable: Callable[[OSError], str] | None = None) -> tuple[bytes, dict[str, Any]]:
     """(raw bytes, decoded document) of a TOML file; an unreadable file, one larger than
     MAX_INPUT_BYTES, bad UTF-8, bad TOML or TOML nested too deeply for the parser is one
     error_cls line.  unreadable(OSError) -> message replaces the default
@@ -165,7 +185,7 @@ def load_toml(error_cls, path: Path, kind: str, unreadable=None) -> tuple[bytes,
     return raw, data
 
 
-def _depth(doc) -> int:
+def _depth(doc: object) -> int:
     """The nesting depth of a decoded document (iterative: no recursion limit)."""
     deepest, stack = 0, [(doc, 1)]
     while stack:

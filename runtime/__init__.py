@@ -6,21 +6,21 @@ numpy and casadi only -- this package never imports sympy.  The public API:
 """
 from __future__ import annotations
 
-from os import PathLike
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
 
-    from qrm_toolchain.runtime.model.loading import QRMModel
+    from qrm_toolchain.runtime.model.qrm_model import QRMModel
     from qrm_toolchain.runtime.simulation.mission import Mission
     from qrm_toolchain.runtime.simulation.result import Result
 
 __all__ = ["load_model", "simulate"]
 
 
-def load_model(model: str | PathLike[str] | None = None,
-               params: str | PathLike[str] | Mapping[str, float] | Sequence[float] | None = None,
+def load_model(model: str | Path | None = None,
+               params: str | Path | Mapping[str, float] | Sequence[float] | None = None,
                backend: str = "c") -> QRMModel:
     """The generated dynamics as numpy-in / numpy-out methods (runtime.model.loading.load_model).
 
@@ -32,7 +32,7 @@ def load_model(model: str | PathLike[str] | None = None,
     return _load(model, params=params, backend=backend)
 
 
-def simulate(mission: str | PathLike[str] | Mission, *, duration: float | None = None,
+def simulate(mission: str | Path | Mission, *, duration: float | None = None,
              dt: float | None = None, params: Any = None, **options: Any) -> Result:
     """A mission (a shipped name, a .toml path or a Mission) through the compiled closed
     loop, logged every step (runtime.simulation.run.simulate).  options: controller_params,
