@@ -181,7 +181,7 @@ def _input_errors():
     from qrm_toolchain.formats.model_file import ModelFileError
     from qrm_toolchain.formats.outputs import OutputError
     from qrm_toolchain.runtime.control.options import ControllerConfigError
-    from qrm_toolchain.runtime.export.figures import RunFileError
+    from qrm_toolchain.runtime.export.run_file import RunFileError
     from qrm_toolchain.runtime.simulation.mission import MissionError
     from qrm_toolchain.runtime.sweep.campaign import SweepError
     return (MissionError, ModelFileError, ControllerConfigError, SweepError, OutputError, RunFileError)
@@ -239,7 +239,8 @@ def _simulate(a) -> int:
 
 def _figures(a) -> int:
     from qrm_toolchain.formats import outputs as _fs
-    from qrm_toolchain.runtime.export.figures import RunFileError, load_run, plot_run
+    from qrm_toolchain.runtime.export.figures import plot_run
+    from qrm_toolchain.runtime.export.run_file import RunFileError, load_run
     if not a.dir.is_dir() or not (runs := sorted(Path(a.dir).glob("*.npz"))):
         _error(f"dir = {str(a.dir)!r}: no <mission>.npz runs there "
                f"(write them with `qrm simulate MISSION --out DIR`)")

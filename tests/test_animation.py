@@ -153,7 +153,7 @@ def test_the_drawn_robot_is_the_logged_one(request, run):
     logged base with its rotor plane normal to R0 e3 (the generated attitude)."""
     r = request.getfixturevalue(run)
     r = r[0] if isinstance(r, tuple) else r
-    from qrm_toolchain.runtime.export.figures import run_arrays
+    from qrm_toolchain.runtime.export.run_file import run_arrays
     a, name = run_arrays(r)
     idx = A.frame_indices(a["t"], FPS)
     scene = A.Scene(a, name, idx, A.FRAME_SIZE, 0.25)
@@ -180,7 +180,7 @@ def test_a_three_joint_run_animates(three, tmp_path):
 
 
 def test_equal_scale_fixed_over_the_run(paper):
-    from qrm_toolchain.runtime.export.figures import run_arrays
+    from qrm_toolchain.runtime.export.run_file import run_arrays
     a, name = run_arrays(paper[0])
     scene = A.Scene(a, name, A.frame_indices(a["t"], FPS), A.FRAME_SIZE, 0.25)
     lims = np.array([scene.ax.get_xlim(), scene.ax.get_ylim(), scene.ax.get_zlim()])

@@ -4,7 +4,7 @@ Paths named inside data are confined (a manifest's members are plain names insid
 directory and regular files; a run's model reference is followed only to a shipped
 model; nothing named by data is opened unless it is a regular file -- a FIFO never
 blocks); an animation's frames are streamed and their count bounded (MAX_FRAMES); a
-loaded run is validated once (figures.check_arrays) and each failure is one line naming
+loaded run is validated once (run_file.check_arrays) and each failure is one line naming
 the file and the array.  Every case runs under an alarm: a hang fails the test.
 """
 from __future__ import annotations
@@ -26,7 +26,7 @@ from qrm_toolchain.cli import main
 from qrm_toolchain.formats.resources import data_path
 from qrm_toolchain.runtime import simulate
 from qrm_toolchain.runtime.export import animation as A
-from qrm_toolchain.runtime.export import figures as F
+from qrm_toolchain.runtime.export import run_file
 
 PS = "point-stabilization"
 HANG_S = 60
@@ -145,17 +145,17 @@ def test_animate_refuses_a_run_file_that_is_a_device(tmp_path, capsys):
 
 
 def test_a_run_whose_arrays_are_too_large_uncompressed_is_refused_unread(run_dir, tmp_path, monkeypatch):
-    monkeypatch.setattr(F, "MAX_RUN_BYTES", 1000)
-    with pytest.raises(F.RunFileError, match="uncompressed, more than 1000"):
-        F.load_run(run_dir / f"{PS}.npz")
+    monkeypatch.setattr(run_file, "MAX_RUN_BYTES", 1000)
+    with pytest.raises(run_file.RunFileError, match="uncompressed, more than 1000"):
+        run_file.load_run(run_dir / f"{PS}.npz")
 
 
 def test_a_single_array_npy_is_not_a_run(tmp_path):
     np.save(tmp_path / "x.npz", np.zeros(3))
     with open(tmp_path / "x.npz.npy", "rb") as f:
         (tmp_path / "y.npz").write_bytes(f.read())
-    with pytest.raises(F.RunFileError, match="y.npz: not a readable run file"):
-        F.load_run(tmp_path / "y.npz")
+    with pytest.raises(run_file.RunFileError, match="y.npz: not a readable run file"):
+        run_file.load_run(tmp_path / "y.npz")
 
 
 # --------------------------------------------------------------------------- class 4: the model reference
@@ -366,11 +366,12 @@ def test_a_result_in_memory_is_checked_by_the_same_function(result):
     arrays = {**result.arrays, "eta_ee": result.arrays["eta_ee"].copy()}
     arrays["eta_ee"][2, 0] = np.nan
     bad = dataclasses.replace(result, arrays=arrays)
-    with pytest.raises(F.RunFileError, match=r"run 'point-stabilization': eta_ee: must be finite \(eta_ee\[2, 0\]"):
-        F.run_arrays(bad)
-    with pytest.raises(F.RunFileError, match="eta_ee: must be finite"):
+    not_finite = r"run 'point-stabilization': eta_ee: must be finite \(eta_ee\[2, 0\]"
+    with pytest.raises(run_file.RunFileError, match=not_finite):
+        run_file.run_arrays(bad)
+    with pytest.raises(run_file.RunFileError, match="eta_ee: must be finite"):
         bad.plot()
-    assert F.run_arrays(result)[1] == PS
+    assert run_file.run_arrays(result)[1] == PS
 
 
 def test_a_good_run_still_plots_and_animates(run_dir, tmp_path, capsys):

@@ -39,7 +39,7 @@ from qrm_toolchain.formats import validation as V
 from qrm_toolchain.formats.files import open_regular
 from qrm_toolchain.formats.resources import data_path
 from qrm_toolchain.runtime.control.mixer import mixer_matrix
-from qrm_toolchain.runtime.export import figures
+from qrm_toolchain.runtime.export import run_file
 
 DEFAULT_FPS = 30
 FRAME_SIZE = (640, 480)          # pixels: sharp enough to read, cheap to draw and encode
@@ -389,13 +389,13 @@ def animate(run, out, *, fps: float = DEFAULT_FPS, size=FRAME_SIZE, rotor_arm: f
     model (run_model_reference); otherwise ROTOR_ARM is drawn and notice(line), if given,
     says so.  At most MAX_FRAMES frames (check_frame_count), streamed to the encoder.
     Bad arguments are one ValueError line; a run file that cannot be read, or whose
-    arrays fail figures.check_arrays, is a figures.RunFileError line."""
+    arrays fail run_file.check_arrays, is a run_file.RunFileError line."""
     out = Path(out)
     suffix = _suffix(out)
     fps, size = _check_fps(fps), _check_size(size)
-    a, name = figures.run_arrays(run)
+    a, name = run_file.run_arrays(run)
     if "chain_points" not in a:
-        raise figures.RunFileError(f"run {name!r}: array 'chain_points' is missing (an older run: "
+        raise run_file.RunFileError(f"run {name!r}: array 'chain_points' is missing (an older run: "
                                    "re-run the mission to animate it)")
     check_frame_count(name, float(a["t"][-1] - a["t"][0]), fps)
     arm, note = model_rotor_arm(a, model) if rotor_arm is None else (float(rotor_arm), "")

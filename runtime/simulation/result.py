@@ -114,5 +114,5 @@ class Result:
         their references, attitude, one panel per joint, CoM/EE errors, thrust and joint
         torques).  Nothing is written or shown; it draws headless (Agg):
         ``result.plot().savefig("run.png")``."""
-        from qrm_toolchain.runtime.export import figures
-        return figures.overview(*figures.run_arrays(self))
+        from qrm_toolchain.runtime.export import figures, run_file
+        return figures.overview(*run_file.run_arrays(self))
