@@ -286,7 +286,7 @@ def _sweep(a) -> int:
     for g in summary["groups"]:
         f = g["final_ee_error"]
         print(f"  {g['scenario']:>16} {g['controller']:>12}: success {100 * g['success_rate']:5.1f} %, "
-              f"final EE error p50 {_p(f['p50'])} m, p95 {_p(f['p95'])} m, crashes {g['crashes']}")
+              f"final EE error p50 {_metres(f['p50'])} m, p95 {_metres(f['p95'])} m, crashes {g['crashes']}")
     for pth in paths:
         print(f"  wrote {pth}")
     return 0
@@ -392,11 +392,8 @@ def _animate(a) -> int:
     return 0
 
 
-def _p(v) -> str:
+def _metres(v) -> str:
     return "  n/a" if v is None else f"{v:.3f}"
-
-
-COMMANDS = ("simulate", "figures", "sweep", "missions", "model", "export-mjcf", "animate", "export-controller")
 
 
 def run(a) -> int:
