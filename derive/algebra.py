@@ -1,4 +1,5 @@
-"""The two number systems the derivation runs in, behind one interface.
+"""The number systems the derivation runs in, behind one interface (and the structured
+forms' third, ``ExpressionAlgebra``: sympy expressions in the same generators).
 
 ``Algebra`` (exact, the canonical trig form).  Every model quantity is a
 polynomial over QQ in
@@ -23,8 +24,13 @@ for the other variables together; ``schwartz_zippel`` turns it into the failure
 probability of a zero test (docs/verification.md).
 
 Both expose: S, C, QD, NU, XYZ, W, GEN, ONE, ZERO, const, canonical, canon, d_q,
-time_derivative, zeros, eye, is_zero and the layout (angles, nq, params).
+time_derivative, zeros, eye, matrix, vector, is_zero and the layout (angles, nq, params).
 Angle derivatives follow the chain rule d s/d phi = c, d c/d phi = -s.
+
+``ExpressionAlgebra`` (the structured forms, derive/codegen).  The same generators as
+sympy symbols (s_k, c_k, the parameters, w, velocities), nothing expanded or reduced:
+the arrays are sympy matrices, so the kinematics' helpers (``hat``, ``axis_rotation``,
+``scaled``, ``inertia``) build the code generator's expressions too.
 """
 from __future__ import annotations
 
@@ -33,6 +39,7 @@ import random
 from functools import cache
 
 import numpy as np
+import sympy as sp
 from sympy import QQ
 from sympy.polys.rings import ring
 
@@ -75,6 +82,13 @@ class _Common:
     def zeros(self, *shape):
         return np.full(shape, self.ZERO, dtype=object)
 
+    def matrix(self, rows):
+        """An array of this algebra's values from nested lists (rows)."""
+        return np.array(rows, dtype=object)
+
+    def vector(self, items):
+        return np.array(items, dtype=object)
+
     def eye(self, n):
         A = self.zeros(n, n)
         for i in range(n):
@@ -90,7 +104,7 @@ class _Common:
     def inertia(self, k: int):
         """The symmetric inertia tensor of body k (0: the quadrotor) in parameters."""
         xx, yy, zz, xy, xz, yz = (self.GEN[f"I{k}{key}"] for key in INERTIA_KEYS)
-        return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]], dtype=object)
+        return self.matrix([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
 
     def unit_velocity(self, i):
         """q_dot = e_i, for Jacobian columns."""
@@ -395,6 +409,57 @@ class FieldAlgebra(_Common):
 
     def is_zero_scalar(self, p) -> bool:
         return p.v == 0
+
+
+# --------------------------------------------------------------------------
+# Expressions: the structured forms' sympy symbols (module docstring).
+
+
+class _Symbols(dict):
+    """Every generator by name, made on first use: sp.Symbol(name)."""
+
+    def __missing__(self, name: str) -> sp.Symbol:
+        return self.setdefault(name, sp.Symbol(name))
+
+
+class ExpressionAlgebra(_Common):
+    """The generators of ``Algebra`` as sympy symbols, arrays as sympy matrices; no normal
+    form (the code generator shares subexpressions by CSE instead of expanding)."""
+
+    technique = "expressions"
+
+    def __init__(self, joint_names, n_links):
+        self._layout(joint_names, n_links)
+        self.GEN = _Symbols()
+        self.S = [self.GEN[f"s_{a}"] for a in self.angles]
+        self.C = [self.GEN[f"c_{a}"] for a in self.angles]
+        self.QD = [self.GEN[f"qd{i}"] for i in range(self.nq)]
+        self.XYZ = [self.GEN[n] for n in POSITION_NAMES]
+        self.W = self.GEN["w"]
+        self.ONE, self.ZERO = sp.S.One, sp.S.Zero
+
+    def const(self, x) -> sp.Rational:
+        """An exact rational from a float/rational (formats/exact.py's rational)."""
+        f = rational(x)
+        return sp.Rational(f.numerator, f.denominator)
+
+    def zeros(self, *shape) -> sp.Matrix:
+        return sp.zeros(*shape)
+
+    def eye(self, n: int) -> sp.Matrix:
+        return sp.eye(n)
+
+    def matrix(self, rows) -> sp.Matrix:
+        return sp.Matrix(rows)
+
+    def vector(self, items) -> sp.Matrix:
+        """A column."""
+        return sp.Matrix(list(items))
+
+
+@cache
+def expressions(joint_names: tuple, n_links: int) -> ExpressionAlgebra:
+    return ExpressionAlgebra(joint_names, n_links)
 
 
 def algebra_for(model, technique: str = "exact", seed: int = 0):

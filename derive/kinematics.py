@@ -20,17 +20,32 @@ from qrm_toolchain.formats.model_file import Model
 def hat(v, A):
     """Skew matrix: hat(a) b = a x b."""
     x, y, z = v
-    return np.array([[A.ZERO, -z, y], [z, A.ZERO, -x], [-y, x, A.ZERO]], dtype=object)
+    return A.matrix([[A.ZERO, -z, y], [z, A.ZERO, -x], [-y, x, A.ZERO]])
 
 
 def vee(K):
     return np.array([K[2, 1], K[0, 2], K[1, 0]], dtype=object)
 
 
+def cross(a, b, A):
+    """a x b, componentwise (hat(a) b without the zero products)."""
+    return A.vector([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def dot(a, b, A):
+    return sum((a[i] * b[i] for i in range(3)), A.ZERO)
+
+
+def axis_vector(axis, A):
+    """A joint's axis exactly unit (formats.exact.unit_axis): the derivation's and the
+    structured forms' one rule."""
+    return A.vector([A.const(a) for a in unit_axis(axis)])
+
+
 def axis_rotation(axis, k: int, A):
-    """Rotation by zeta_k about an axis (Rodrigues), exact in (s_k, c_k); the axis is
-    made exactly unit by formats.exact.unit_axis, as in the structured forms."""
-    K = hat([A.const(a) for a in unit_axis(axis)], A)
+    """Rotation by zeta_k about an axis (Rodrigues), exact in (s_k, c_k), about the
+    exactly unit ``axis_vector``."""
+    K = hat(axis_vector(axis, A), A)
     return A.eye(3) + K * A.S[k] + (K @ K) * (A.ONE - A.C[k])
 
 
@@ -66,7 +81,7 @@ def point_jacobian(p, A):
 def scaled(vec, length, A):
     """A model-file vector in metres as an exact multiple of the symbolic l: each number's
     rational over the length's (formats.exact.ratio; not the double of the quotient)."""
-    return np.array([A.const(ratio(v, length)) * A.GEN["l"] for v in vec], dtype=object)
+    return A.vector([A.const(ratio(v, length)) * A.GEN["l"] for v in vec])
 
 
 @dataclass(frozen=True)

@@ -72,6 +72,42 @@ def test_every_kernel_reads_only_its_arguments(d):
             assert {s.name for s in e.free_symbols} <= bound, kl.kernel.name
 
 
+def test_partial_is_sympys_diff_without_its_machinery(d):
+    """derivatives.partial gives the expression sp.diff gives (the same canonical Add and Mul),
+    on the structured forms it differentiates: the chain's leaves of the paper's model."""
+    from qrm_toolchain.derive.codegen.chain import chain
+    from qrm_toolchain.derive.codegen.derivatives import partial
+    ch = chain(d.model)
+    memo = {}
+    checked = 0
+    for _, e in ch.leaves.defs:
+        for x in sorted(e.free_symbols, key=str)[:4]:
+            assert partial(e, x, memo) == sp.diff(e, x), (e, x)
+            checked += 1
+    assert checked > 50
+
+
+def test_the_structured_forms_stage_is_frozen_and_uses_the_derivations_kinematics(d):
+    """forms() returns a frozen StructuredForms; the chain's joint rotations and inertias are
+    the derivation's helpers (kinematics.axis_rotation, algebra's inertia) over sympy symbols,
+    equal to the derivation's after leaving the ring."""
+    from qrm_toolchain.derive.algebra import exact, expressions
+    from qrm_toolchain.derive.codegen.chain import chain
+    from qrm_toolchain.derive.codegen.structured import StructuredForms, forms
+    from qrm_toolchain.derive.kinematics import axis_rotation
+    f = forms(d.model)
+    assert isinstance(f, StructuredForms)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        f.M = None
+    ch = chain(d.model)
+    names, n_links = tuple(d.model.joint_names), len(d.model.links)
+    ring, syms = exact(names, n_links), expressions(names, n_links)
+    for j, joint in enumerate(d.model.joints):
+        R = axis_rotation(joint.axis, 3 + j, ring)
+        assert ch.rotations[j] == sp.Matrix(3, 3, [p.as_expr() for p in R.ravel()])
+    assert syms.inertia(1) == sp.Matrix(3, 3, [p.as_expr() for p in ring.inertia(1).ravel()])
+
+
 def test_c_printer_writes_exact_rationals_and_no_pow():
     x, y = sp.symbols("x y")
     code = c_code(sp.Rational(1, 3) * x**2 + y**3 / 7)

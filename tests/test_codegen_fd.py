@@ -16,7 +16,8 @@ import pytest
 import sympy as sp
 
 from qrm_toolchain.derive.codegen import structured, verify
-from qrm_toolchain.derive.codegen.structured import Leaves, block_solve
+from qrm_toolchain.derive.codegen.chain import Leaves, chain
+from qrm_toolchain.derive.codegen.structured import block_solve
 from qrm_toolchain.formats import model_file
 from qrm_toolchain.runtime.model import cache as _cache
 
@@ -92,7 +93,7 @@ def test_joint_torque_dynamics_equals_the_block_solve(case):
     agree exactly at random rational states (angles on the circle, so s^2 + c^2 = 1
     holds exactly), with full link inertias and tilted axes."""
     model = model_file.load(ROOT / "models/paper.toml") if AT_COM[case] is None else _model_at_com(*AT_COM[case])
-    ch = structured.chain(model)
+    ch = chain(model)
     assert structured.meets_at_com(ch)
     nq = 6 + len(ch.z)
     tau = [sp.Symbol(f"tau{i}") for i in range(nq)]
@@ -121,10 +122,10 @@ def test_joint_torque_dynamics_needs_joints_at_the_com():
     (1/sqrt 2) is made exactly unit (formats.exact.unit_axis), so the fast path applies and
     its Rodrigues rotation is orthogonal exactly."""
     offset = model_file.load(ROOT / "models/one_joint.toml")
-    assert not structured.meets_at_com(structured.chain(offset))
+    assert not structured.meets_at_com(chain(offset))
     r = 1 / np.sqrt(2)
     tilted = _model_at_com([(r, 0.0, r)], [[0.03, 0, 0], [0, 0.02, 0], [0, 0, 0.01]], [0.0, 0.0, -0.2])
-    ch = structured.chain(tilted)
+    ch = chain(tilted)
     assert structured.meets_at_com(ch)
     R = ch.rotations[-1].subs({sp.Symbol("s_j0"): sp.Rational(3, 5), sp.Symbol("c_j0"): sp.Rational(4, 5)})
     assert R.T * R == sp.eye(3)

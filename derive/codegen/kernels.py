@@ -1,5 +1,5 @@
 """What is emitted: one ``Kernel`` per generated function, built from the structured
-forms (structured.py) and checked against the derivation (verify.py).
+forms stage (structured.py: ``StructuredForms``) and checked against the derivation (verify.py).
 
 A kernel names its arguments (the C argument names, also the CasADi name_in),
 its outputs (row-major, with symmetric entries emitted once) and the sympy
@@ -19,7 +19,7 @@ import sympy as sp
 
 from qrm_toolchain.formats.model_file import mass_names
 
-from .structured import forms
+from .structured import StructuredForms, forms
 
 
 @dataclass(frozen=True)
@@ -130,59 +130,59 @@ class Layout:
 def build_kernels(model) -> list[Kernel]:
     """All emitted functions of a model, from the structured forms (structured.py);
     every kernel may refer to the model's leaves (lower() emits those it needs)."""
-    L = Layout.of(model)
-    nq, ns = L.nq, len(L.angles)
-    f = forms(model)
-    lv = f["leaves"]
-    q, zeta, p, qd = q_arg(L), zeta_arg(L), p_arg(L), qd_arg(L)
-    ref = vector_output("eta_qm_d", f["ee_offset"])
+    layout = Layout.of(model)
+    nq, ns = layout.nq, len(layout.angles)
+    f: StructuredForms = forms(model)
+    lv = f.leaves
+    q, zeta, p, qd = q_arg(layout), zeta_arg(layout), p_arg(layout), qd_arg(layout)
+    ref = vector_output("eta_qm_d", f.ee_offset)
     ref = Output(ref.name, 3, 1, tuple((ix, e + sp.Symbol(f"eta_ee_d{i}"))
                                        for i, (ix, e) in enumerate(ref.entries)))
     kernels = [
         tuple(Kernel("mass_matrix", "M(q), eq. (9): the Hessian of the kinetic energy in q'.",
                         (q, p), (matrix_output("M", M, symmetric=True),), cse_leaves=True, leaves=lv)
-                 for M in (f["M"], f["M_ref"])),
+                 for M in (f.M, f.M_ref)),
         Kernel("coriolis_matrix", "C(q, q') of eq. (9), from the Christoffel symbols of M.",
-               (q, qd, p), (matrix_output("C", f["C"]),)),
-        Kernel("gravity", "G(q) = dU/dq, eq. (9), z up.", (q, p), (vector_output("G", f["G"]),)),
-        Kernel("bias", "h = C(q, q') q' + G(q), eq. (9).", (q, qd, p), (vector_output("h", f["h"]),),
+               (q, qd, p), (matrix_output("C", f.C),)),
+        Kernel("gravity", "G(q) = dU/dq, eq. (9), z up.", (q, p), (vector_output("G", f.G),)),
+        Kernel("bias", "h = C(q, q') q' + G(q), eq. (9).", (q, qd, p), (vector_output("h", f.h),),
                cse_leaves=True),
         tuple(Kernel("mass_matrix_and_bias", "M(q) and h = C(q, q') q' + G(q) of eq. (9) together, one CSE over\n"
                         " * both: the sines, cosines and link frames once (Pinocchio's crba + nonLinearEffects).",
-                        (q, qd, p), (matrix_output("M", M, symmetric=True), vector_output("h", f["h"])),
+                        (q, qd, p), (matrix_output("M", M, symmetric=True), vector_output("h", f.h)),
                         cse_leaves=True, leaves=lv)
-                 for M in (f["M"], f["M_ref"])),
-        Kernel("locked_map", "N(zeta) = -Mt12 / m, eq. (17).", (zeta, p), (matrix_output("N", f["N"]),)),
+                 for M in (f.M, f.M_ref)),
+        Kernel("locked_map", "N(zeta) = -Mt12 / m, eq. (17).", (zeta, p), (matrix_output("N", f.N),)),
         Kernel("B", f"B(zeta) = [[I3, N], [0, I{ns}]], q' = B nu, eq. (20).", (zeta, p),
-               (matrix_output("B", f["B"]),)),
+               (matrix_output("B", f.B),)),
         Kernel("shape_mass_matrix", "M_S(zeta) = Mt22 + N^T Mt12, eq. (22).", (zeta, p),
-               (matrix_output("M_S", f["M_S"], symmetric=True),)),
+               (matrix_output("M_S", f.M_S, symmetric=True),)),
         Kernel("shape_coriolis_matrix", "C_S(zeta, zeta'), the Christoffel matrix of M_S, eq. (25).",
-               (zeta, zeta_dot_arg(L), p), (matrix_output("C_S", f["C_S"]),)),
+               (zeta, zeta_dot_arg(layout), p), (matrix_output("C_S", f.C_S),)),
         Kernel("locked_map_rate", "N'(zeta, zeta') zeta' (the B' nu term of q'' = B nu' + B' nu).",
-               (zeta, zeta_dot_arg(L), p), (vector_output("Ndot_zd", f["Ndot_zd"]),), cse_leaves=True),
+               (zeta, zeta_dot_arg(layout), p), (vector_output("Ndot_zd", f.Ndot_zd),), cse_leaves=True),
         Kernel("attitude", "R0(Phi) = Rz(phi_y) Ry(phi_p) Rx(phi_r), Appendix A.", (zeta,),
-               (matrix_output("R0", f["R0"]),)),
+               (matrix_output("R0", f.R0),)),
         Kernel("euler_rate_map", "T(Phi): body angular velocity omega_b = T(Phi) Phi', eq. (equ:angu_velocity).",
-               (zeta,), (matrix_output("T", f["T"]),)),
+               (zeta,), (matrix_output("T", f.T),)),
         Kernel("system_com", "eta_qm(q), the system centre of mass, eq. (3).", (q, p),
-               (vector_output("eta_qm", f["eta_qm"]),)),
+               (vector_output("eta_qm", f.eta_qm),)),
         Kernel("end_effector", "eta_ee(q), the end effector (Algorithm 1, line 6).", (q, p),
-               (vector_output("eta_ee", f["eta_ee"]),)),
+               (vector_output("eta_ee", f.eta_ee),)),
         Kernel("chain_points", f"The arm's chain in the inertial frame: [eta0, joint origins 1..{nq - 6}, eta_ee]\n"
                " * as columns (drawing the arm; kinematics of Appendix A).", (q, p),
-               (matrix_output("P", f["chain_points"]),)),
+               (matrix_output("P", f.chain_points),)),
         Kernel("end_effector_jacobian", "J_ee = d eta_ee / dq.", (q, p),
-               (matrix_output("J_ee", f["J_ee"]),)),
+               (matrix_output("J_ee", f.J_ee),)),
         Kernel("system_com_jacobian", "J_qm = d eta_qm / dq.", (q, p),
-               (matrix_output("J_qm", f["J_qm"]),)),
+               (matrix_output("J_qm", f.J_qm),)),
         Kernel("com_reference", "Algorithm 1: eta_qm^d = eta_ee^d + (eta_qm - eta_ee)(zeta^d).",
-               (vec_arg("eta_ee_d", 3, "desired end-effector position"), zeta_arg(L, "zeta_d"), p),
+               (vec_arg("eta_ee_d", 3, "desired end-effector position"), zeta_arg(layout, "zeta_d"), p),
                (ref,)),
         tuple(Kernel("fd_terms", "q'' = M^-1 (tau - h): " + how,
                         (q, qd, vec_arg("tau", nq, "generalized forces"), p),
                         (vector_output("qdd", qdd),), public=False, cse_leaves=True, leaves=lv)
-                 for how, qdd in f["qdd_forms"]),
+                 for how, qdd in f.qdd_forms),
     ]
     kernels = [k if isinstance(k, tuple) else (k,) for k in kernels]
     kernels = [tuple(k if k.leaves is lv else dataclasses.replace(k, leaves=lv) for k in group)
