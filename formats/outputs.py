@@ -1,4 +1,6 @@
-"""Crash-safe files: every output and cache file of the runtime is written through here.
+"""Crash-safe outputs: the runtime's output units and the compile cache's entries are
+written through here.  It sits in formats/, the bottom layer, because the runtime's
+subpackages (export, simulation, sweep) and the compile cache all write with it.
 
 * ``atomic_file(path)``, ``atomic_path``, ``write_bytes``, ``write_text``, ``fsync_dir``:
   the tree's one writer, ``formats.files`` (a unique O_EXCL temporary in the target's

@@ -157,16 +157,16 @@ def test_the_drawn_robot_is_the_logged_one(request, run):
     a, name = run_arrays(r)
     idx = A.frame_indices(a["t"], FPS)
     scene = A.Scene(a, name, idx, A.FRAME_SIZE, 0.25)
-    S = system_of(r)
+    model = system_of(r)
     for k in (0, len(idx) - 1):
         scene.update(k)
         chain = r["chain_points"][idx[k]].reshape(-1, 3)
-        assert chain.shape == (S.n_joints + 2, 3)
+        assert chain.shape == (model.n_joints + 2, 3)
         np.testing.assert_allclose(np.array(scene.arm.get_data_3d()).T, chain)
         np.testing.assert_allclose(np.array(scene.trail.get_data_3d())[:, -1], chain[-1])
         rotors = np.array(scene.rotors.get_data_3d()).T
         rotors = rotors[~np.isnan(rotors).any(axis=1)].reshape(4, A.DISC_POINTS, 3)[:, 1:]   # closed: once each
-        R = np.asarray(S.functions["attitude"](np.r_[r["q"][idx[k], 3:6], np.zeros(S.n_joints)]))
+        R = np.asarray(model.functions["attitude"](np.r_[r["q"][idx[k], 3:6], np.zeros(model.n_joints)]))
         np.testing.assert_allclose(rotors.reshape(-1, 3).mean(axis=0), chain[0], atol=1e-12)
         np.testing.assert_allclose((rotors - chain[0]) @ R[:, 2], 0, atol=1e-12)
         np.testing.assert_allclose(A.rotation_zyx(r["q"][idx[k], 3:6][None])[0], R, atol=1e-14)
@@ -198,13 +198,13 @@ def test_to_dataframe_one_row_per_step_named_by_the_model(request, run):
     r = request.getfixturevalue(run)
     r = r[0] if isinstance(r, tuple) else r
     df = r.to_dataframe()
-    S = system_of(r)
+    model = system_of(r)
     assert len(df) == len(r["t"]) and df.columns[0] == "t"
     np.testing.assert_array_equal(df["t"], r["t"])
-    for i, c in enumerate(S.coordinate_names):
+    for i, c in enumerate(model.coordinate_names):
         np.testing.assert_array_equal(df[f"q.{c}"], r["q"][:, i])
         np.testing.assert_array_equal(df[f"qd.{c}"], r["qd"][:, i])
-    for i, j in enumerate(S.joint_names):
+    for i, j in enumerate(model.joint_names):
         np.testing.assert_array_equal(df[f"q.{j}"], r["q"][:, 6 + i])
         np.testing.assert_array_equal(df[f"zeta_ref.{j}"], r["zeta_ref"][:, 3 + i])
         np.testing.assert_array_equal(df[f"chain_points.{j}.z"], r["chain_points"][:, 3 * (i + 1) + 2])

@@ -120,9 +120,9 @@ class Waypoints:
         v = np.clip((t - T[seg]) / dT, 0.0, 1.0)
         inside = (t >= T[0]) & (t <= T[-1])
         rate = np.where(inside, 1.0 / dT, 0.0)      # d v / d t; zero on the holds
-        S = blend(v, self.blend)                    # (5, n)
+        s = blend(v, self.blend)                    # (5, n): s(v) and its derivatives in v
         dP = P[seg + 1] - P[seg]                    # (n, 3)
-        scale = S.copy()
+        scale = s.copy()
         for k in range(1, ORDERS):                  # chain rule: d^k/dt^k = rate^k d^k/dv^k
             scale[k:] *= rate
         np.multiply(dP[:, None, :], scale.T[:, :, None], out=out)
