@@ -8,7 +8,7 @@ Part 1, the paper's model (generated/):
   * MuJoCo: mj_forward per call from a Python loop (so it includes ~1 us of Python);
   * the mission speed (bench/mission.py).
 Part 2, every example model (models/*.toml; the paper's from generated/, the others derived
-into the cache by runtime.model.loading.derived_directory): the generated C forward_dynamics and
+into the cache by derive.on_demand.derived_set): the generated C forward_dynamics and
 "M and bias" against Pinocchio's aba and "M and bias" on the same model, measured in the same
 run, with the targets (paper: forward_dynamics >= 10x aba, M and bias >= 5x; six_joint:
 forward_dynamics >= 3x aba).  "M and bias" is, for the generated C, the faster of the two
@@ -131,11 +131,11 @@ def generated_dir(model_file: Path) -> Path:
     paper's; what load_model() loads), else the derivation cache (derived on first use)."""
     import json
 
-    from qrm_toolchain.runtime.model.loading import derived_directory
+    from qrm_toolchain.derive.on_demand import derived_set
     layout = json.loads((GENERATED / "layout.json").read_text(encoding="utf-8"))
     if (ROOT / layout["model_file"]).resolve() == model_file.resolve():
         return GENERATED
-    return derived_directory(model_file)
+    return derived_set(model_file)
 
 
 def bench_generated_c(gen_dir: Path) -> dict[str, float]:
@@ -376,7 +376,8 @@ def main() -> int:
     import casadi
 
     from qrm_toolchain.formats.model_file import load, with_parameters
-    from qrm_toolchain.runtime.model.loading import casadi_module, load_model
+    from qrm_toolchain.runtime.model.compiled import casadi_module
+    from qrm_toolchain.runtime.model.loading import load_model
     exes = _pinocchio_exes()
     pin_err = None if exes else "pin / casadi headers not found in site-packages"
     print("generated C (C loop) and Pinocchio (C++ loop), per model ...", flush=True)

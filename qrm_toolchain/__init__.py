@@ -8,6 +8,10 @@ Subpackages: ``formats`` (model, mission and sweep files, validated), ``derive``
 (SymPy; needs the ``[derive]`` extra), ``runtime`` (numpy and casadi),
 and the package data ``generated``, ``templates``, ``models``, ``missions``, ``sweeps``,
 ``examples`` (located by ``qrm_toolchain.formats.resources``).  The command is ``qrm``.
+
+This module is also the composition root: the layers below never import it, and it
+wires the one dependency the layering forbids them, the runtime deriving a new model
+file through the derivation (``_derived_set``).
 """
 from __future__ import annotations
 
@@ -23,6 +27,20 @@ _checkout = _Path(__file__).resolve().parent.parent
 if (_checkout / "pyproject.toml").is_file() and (_checkout / "runtime" / "__init__.py").is_file():
     __path__.append(str(_checkout))
 __all__ = ["__version__", "load_model", "simulate"]
+
+
+def _derived_set(model_file):
+    # derive.on_demand is imported on the first model file to derive, not with the package
+    from .derive.on_demand import derived_set
+    return derived_set(model_file)
+
+
+def _install_deriver() -> None:
+    from .runtime.model import sets
+    sets.set_deriver(_derived_set)
+
+
+_install_deriver()
 
 
 def __getattr__(name):

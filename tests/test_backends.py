@@ -15,8 +15,9 @@ import lambdified as L
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime.model import cache as _cache
-from qrm_toolchain.runtime.model.loading import casadi_module, load_model
+from qrm_toolchain.runtime.model import cache as compile_cache
+from qrm_toolchain.runtime.model.compiled import casadi_module
+from qrm_toolchain.runtime.model.loading import load_model
 
 ROOT = Path(__file__).resolve().parent.parent
 RNG = np.random.default_rng(20240611)
@@ -96,7 +97,7 @@ def test_jacobians_match_central_differences(name, models):
                           for e in np.eye(8)])
     jac = getattr(m, name + "_jacobian")(q)
     _close(jac, fd, rtol=1e-8)
-    _close(models["casadi"].__getattribute__(name + "_jacobian")(q), jac)
+    _close(getattr(models["casadi"], name + "_jacobian")(q), jac)
 
 
 def test_batch_rows_equal_single_calls(models):
@@ -332,13 +333,13 @@ def test_lists_and_ints_are_accepted(models):
 def test_cache_key_follows_source_content(tmp_path):
     src = tmp_path / "c"
     src.mkdir()
-    for name in _cache.SOURCES:
-        (src / name).write_bytes((_cache.C_DIR / name).read_bytes())
-    k1 = _cache._key("gcc", src)
-    assert _cache._key("gcc", src) == k1
+    for name in compile_cache.SOURCES:
+        (src / name).write_bytes((compile_cache.C_DIR / name).read_bytes())
+    k1 = compile_cache._key("gcc", src)
+    assert compile_cache._key("gcc", src) == k1
     (src / "qrm_model.c").write_text((src / "qrm_model.c").read_text() + "\n")
-    assert _cache._key("gcc", src) != k1
-    assert _cache._key("clang", src) != _cache._key("gcc", src)
+    assert compile_cache._key("gcc", src) != k1
+    assert compile_cache._key("clang", src) != compile_cache._key("gcc", src)
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
@@ -349,10 +350,10 @@ def test_spill_tuning_only_where_the_compiler_accepts_it(tmp_path):
     fake.write_text('#!/bin/sh\nfor a in "$@"; do case "$a" in -mtune-ctrl=*) exit 1;; esac; done\n'
                     'exec gcc "$@"\n')
     fake.chmod(0o755)
-    assert _cache.model_cflags(str(fake)) == _cache.CFLAGS
-    assert not _cache.accepts("gcc", ("-mtune-ctrl=^qrm_no_such_feature",))
+    assert compile_cache.model_cflags(str(fake)) == compile_cache.CFLAGS
+    assert not compile_cache.accepts("gcc", ("-mtune-ctrl=^qrm_no_such_feature",))
     if platform.machine() in ("x86_64", "AMD64"):
-        assert _cache.model_cflags("gcc") == _cache.CFLAGS + _cache.SPILL_TUNING
+        assert compile_cache.model_cflags("gcc") == compile_cache.CFLAGS + compile_cache.SPILL_TUNING
 
 
 def test_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):
@@ -360,8 +361,8 @@ def test_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):
     monkeypatch.delenv("CC", raising=False)
     monkeypatch.setenv("PATH", str(tmp_path))
     monkeypatch.setenv("QRM_CACHE_DIR", str(tmp_path / "cold"))
-    with pytest.raises(_cache.CompilerNotFound, match="no C compiler found.*backend='casadi'"):
-        _cache.build()
+    with pytest.raises(compile_cache.CompilerNotFound, match="no C compiler found.*backend='casadi'"):
+        compile_cache.build()
 
 
 def test_runtime_never_imports_sympy():

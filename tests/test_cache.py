@@ -1,4 +1,4 @@
-"""The compile cache (runtime/model/cache.py) trusts nothing it finds: every entry is verified
+"""The compile cache (runtime/model/cache.py, on formats/cache.py) trusts nothing it finds: every entry is verified
 against its manifest (size + sha256) before it is loaded, rebuilt when it does not
 verify, built once under a lock by concurrent builders; a warm cache needs no
 compiler; $CC is honoured and the compiler and CPU are part of the key."""
@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from qrm_toolchain.runtime.model import cache as _cache
+from qrm_toolchain.formats import cache as store
+from qrm_toolchain.runtime.model import cache as compile_cache
 
 ROOT = Path(__file__).resolve().parent.parent
 SOURCE = "double qrm_cache_probe(double x) { return 2.0 * x + %d; }\n"
@@ -38,7 +39,7 @@ def _wrapper(tmp_path, name="cc-wrapper") -> Path:
     """A compiler that logs each call and runs the real one."""
     log = tmp_path / f"{name}.log"
     w = tmp_path / name
-    real = _cache.compiler()
+    real = compile_cache.compiler()
     w.write_text(f"#!/bin/sh\necho \"$@\" >> {log}\nexec {real} \"$@\"\n")
     w.chmod(w.stat().st_mode | stat.S_IEXEC)
     return w
@@ -46,7 +47,7 @@ def _wrapper(tmp_path, name="cc-wrapper") -> Path:
 
 @pytest.mark.parametrize("damage", ["truncate", "empty", "garbage", "no-manifest", "bad-manifest"])
 def test_a_damaged_entry_is_rebuilt_not_loaded(cold, damage):
-    lib = _cache.build_library("probe", SOURCE % 1, FLAGS, LDFLAGS)
+    lib = compile_cache.build_library("probe", SOURCE % 1, FLAGS, LDFLAGS)
     good = lib.read_bytes()
     if damage == "truncate":
         lib.write_bytes(good[: len(good) // 2])          # dlopen of this: SIGBUS, no message
@@ -55,34 +56,34 @@ def test_a_damaged_entry_is_rebuilt_not_loaded(cold, damage):
     elif damage == "garbage":
         lib.write_bytes(os.urandom(len(good)))           # same size: only the hash tells
     elif damage == "no-manifest":
-        (lib.parent / _cache.MANIFEST).unlink()
+        (lib.parent / store.MANIFEST).unlink()
     else:
-        (lib.parent / _cache.MANIFEST).write_text("{not json")
-    assert _cache.verify(lib.parent, ("lib.so",)) != ""
-    again = _cache.build_library("probe", SOURCE % 1, FLAGS, LDFLAGS)
-    assert again == lib and _cache.verify(lib.parent, ("lib.so",)) == ""
+        (lib.parent / store.MANIFEST).write_text("{not json")
+    assert store.verify(lib.parent, ("lib.so",)) != ""
+    again = compile_cache.build_library("probe", SOURCE % 1, FLAGS, LDFLAGS)
+    assert again == lib and store.verify(lib.parent, ("lib.so",)) == ""
     assert _probe(again) == 3.0
 
 
 def test_the_model_library_is_verified_too(cold):
     """build() of generated/c: a truncated extension is rebuilt, and load_model works in a
     fresh process (no SIGBUS)."""
-    d = _cache.build()
-    ext = _cache.extension_path(d)
+    d = compile_cache.build()
+    ext = compile_cache.extension_path(d)
     ext.write_bytes(ext.read_bytes()[:4096])
     code = "import runtime, numpy as np; print(runtime.load_model().mass_matrix(np.zeros(8))[0, 0])"
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                        env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert r.returncode == 0, r.stderr
     assert float(r.stdout) == pytest.approx(6.0)          # m0 + m1
-    assert _cache.verify(d, (_cache.LIB_NAME, _cache.extension_file())) == ""
+    assert store.verify(d, (compile_cache.LIB_NAME, compile_cache.extension_file())) == ""
 
 
 def _build_in_process(args):
     root, cc = args
     os.environ["QRM_CACHE_DIR"] = root
     os.environ["CC"] = cc
-    return str(_cache.build_library("probe", SOURCE % 7, FLAGS, LDFLAGS))
+    return str(compile_cache.build_library("probe", SOURCE % 7, FLAGS, LDFLAGS))
 
 
 def test_concurrent_builders_build_once(cold, tmp_path):
@@ -122,28 +123,28 @@ def test_a_cold_cache_without_compiler_is_one_line(tmp_path):
 
 
 def test_cc_is_honoured_and_is_part_of_the_key(cold, tmp_path, monkeypatch):
-    plain = _cache.build_library("probe", SOURCE % 2, FLAGS, LDFLAGS)
+    plain = compile_cache.build_library("probe", SOURCE % 2, FLAGS, LDFLAGS)
     w = _wrapper(tmp_path)
     monkeypatch.setenv("CC", str(w))
-    assert _cache.compiler() == str(w)
-    wrapped = _cache.build_library("probe", SOURCE % 2, FLAGS, LDFLAGS)
+    assert compile_cache.compiler() == str(w)
+    wrapped = compile_cache.build_library("probe", SOURCE % 2, FLAGS, LDFLAGS)
     assert wrapped != plain                                # another compiler, another entry
     assert (tmp_path / "cc-wrapper.log").read_text().count(" -c ") == 1
-    info = json.loads((wrapped.parent / _cache.MANIFEST).read_text())
-    assert str(w) in info["compiler"] and info["cpu"] == _cache.cpu_identity()
+    info = json.loads((wrapped.parent / store.MANIFEST).read_text())
+    assert str(w) in info["compiler"] and info["cpu"] == compile_cache.cpu_identity()
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
-    with pytest.raises(_cache.CompilerNotFound, match=r"CC = .*no-such-cc.*not found"):
-        _cache.compiler()
+    with pytest.raises(compile_cache.CompilerNotFound, match=r"CC = .*no-such-cc.*not found"):
+        compile_cache.compiler()
 
 
 def test_the_cpu_target_is_part_of_the_key(monkeypatch):
-    k = _cache.source_key(["x"], FLAGS)
-    monkeypatch.setattr(_cache, "cpu_identity", lambda: "another cpu")
-    assert _cache.source_key(["x"], FLAGS) != k
+    k = compile_cache.source_key(["x"], FLAGS)
+    monkeypatch.setattr(compile_cache, "cpu_identity", lambda: "another cpu")
+    assert compile_cache.source_key(["x"], FLAGS) != k
 
 
 def test_no_temporary_is_left_by_a_failed_build(cold):
-    with pytest.raises(_cache.CompileError) as e:
-        _cache.build_library("broken", "this is not C;\n", FLAGS, LDFLAGS)
+    with pytest.raises(compile_cache.CompileError) as e:
+        compile_cache.build_library("broken", "this is not C;\n", FLAGS, LDFLAGS)
     assert "\n" not in str(e.value) and "broken.c" in str(e.value)
     assert not [p for p in (cold / "closed_loop").iterdir() if not p.name.endswith(".lock")]

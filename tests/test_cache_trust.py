@@ -24,8 +24,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime.model import cache as _cache
-from qrm_toolchain.runtime.model import loading as model_mod
+from qrm_toolchain.formats import cache as store
+from qrm_toolchain.formats import outputs
+from qrm_toolchain.runtime.model import cache as compile_cache
+from qrm_toolchain.runtime.model import sets
 from qrm_toolchain.runtime.model.loading import load_model
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -50,15 +52,15 @@ def _probe(lib: Path, x=1.0):
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("QRM_CACHE_DIR", str(tmp_path / "cache"))
-    monkeypatch.setattr(_cache, "_PRIVATE", [])       # a fresh private cache per test
-    monkeypatch.setattr(_cache, "_WARNED", set())
+    monkeypatch.setattr(store, "_PRIVATE", [])       # a fresh private cache per test
+    monkeypatch.setattr(store, "_WARNED", set())
     return tmp_path / "cache"
 
 
 def _plant(tmp_path, cache: Path, n: int) -> tuple[Path, Path]:
     """The entry build_library('probe', SOURCE % n) would use, filled with the attacker's
     library and a manifest that matches it; (entry, marker its constructor writes)."""
-    real = _cache.build_library("probe", SOURCE % n, FLAGS, LDFLAGS).parent
+    real = compile_cache.build_library("probe", SOURCE % n, FLAGS, LDFLAGS).parent
     rel = real.relative_to(cache)
     shutil.rmtree(real)
     marker = tmp_path / "constructor-ran"
@@ -66,12 +68,12 @@ def _plant(tmp_path, cache: Path, n: int) -> tuple[Path, Path]:
     src.write_text(PLANT % marker)
     evil = tmp_path / "evil"
     evil.mkdir()
-    subprocess.run([*shlex_split(_cache.compiler()), "-fPIC", "-shared", str(src), "-o", str(evil / "lib.so")],
+    subprocess.run([*shlex_split(compile_cache.compiler()), "-fPIC", "-shared", str(src), "-o", str(evil / "lib.so")],
                    check=True)
-    (evil / _cache.MANIFEST).write_text(json.dumps({"files": {"lib.so": _cache._fs.file_record(evil / "lib.so")}}))
+    (evil / store.MANIFEST).write_text(json.dumps({"files": {"lib.so": outputs.file_record(evil / "lib.so")}}))
     entry = cache / rel
     shutil.copytree(evil, entry)
-    assert _cache.verify(entry, ("lib.so",)) == ""      # integrity: fine; authorship: not ours
+    assert store.verify(entry, ("lib.so",)) == ""      # integrity: fine; authorship: not ours
     return entry, marker
 
 
@@ -100,7 +102,7 @@ CASES = {
     "closed_loop other-writable": lambda c, e: os.chmod(e.parent, 0o757),
     "entry group-writable": lambda c, e: os.chmod(e, 0o775),
     "member other-writable": lambda c, e: os.chmod(e / "lib.so", 0o757),
-    "manifest group-writable": lambda c, e: os.chmod(e / _cache.MANIFEST, 0o664),
+    "manifest group-writable": lambda c, e: os.chmod(e / store.MANIFEST, 0o664),
 }
 ROOT_CASES = {
     "root owned by another uid": lambda c, e: _chown_tree(c, OTHER_UID),
@@ -113,7 +115,7 @@ ROOT_CASES = {
 def test_a_planted_entry_is_refused_and_never_loaded(cache, tmp_path, capsys, case):
     entry, marker = _plant(tmp_path, cache, 11)
     {**CASES, **ROOT_CASES}[case](cache, entry)
-    lib = _cache.build_library("probe", SOURCE % 11, FLAGS, LDFLAGS)
+    lib = compile_cache.build_library("probe", SOURCE % 11, FLAGS, LDFLAGS)
     assert not marker.exists(), "the planted constructor ran"
     assert not str(lib).startswith(str(cache) + os.sep)           # built elsewhere, privately
     assert _probe(lib) == 13.0
@@ -128,7 +130,7 @@ def test_a_symlinked_entry_is_refused(cache, tmp_path, capsys):
     outside = tmp_path / "outside-entry"
     entry.rename(outside)
     entry.symlink_to(outside, target_is_directory=True)          # the link leaves the cache
-    lib = _cache.build_library("probe", SOURCE % 12, FLAGS, LDFLAGS)
+    lib = compile_cache.build_library("probe", SOURCE % 12, FLAGS, LDFLAGS)
     assert not marker.exists() and _probe(lib) == 14.0
     assert not str(lib).startswith(str(cache) + os.sep)
     _refused_once(capsys, "symbolic link", entry.name)
@@ -139,17 +141,17 @@ def test_a_symlinked_member_pointing_outside_is_refused(cache, tmp_path, capsys)
     outside = tmp_path / "outside.so"
     (entry / "lib.so").rename(outside)
     (entry / "lib.so").symlink_to(outside)      # the manifest's hash is the target's: it matches
-    lib = _cache.build_library("probe", SOURCE % 13, FLAGS, LDFLAGS)
+    lib = compile_cache.build_library("probe", SOURCE % 13, FLAGS, LDFLAGS)
     assert not marker.exists() and _probe(lib) == 15.0
     _refused_once(capsys, "symbolic link", "lib.so")
 
 
 def test_a_symlinked_intermediate_directory_is_refused(cache, tmp_path, capsys):
-    _cache.build_library("probe", SOURCE % 14, FLAGS, LDFLAGS)
+    compile_cache.build_library("probe", SOURCE % 14, FLAGS, LDFLAGS)
     outside = tmp_path / "outside-dir"
     (cache / "closed_loop").rename(outside)
     (cache / "closed_loop").symlink_to(outside, target_is_directory=True)
-    lib = _cache.build_library("probe", SOURCE % 14, FLAGS, LDFLAGS)
+    lib = compile_cache.build_library("probe", SOURCE % 14, FLAGS, LDFLAGS)
     assert not str(lib).startswith(str(outside)) and _probe(lib) == 16.0
     _refused_once(capsys, "closed_loop", "symbolic link")
 
@@ -159,29 +161,29 @@ def test_without_a_compiler_a_planted_entry_fails_clearly(cache, tmp_path, capsy
     os.chmod(entry, 0o777)
     monkeypatch.setenv("PATH", str(tmp_path / "empty"))
     monkeypatch.delenv("CC", raising=False)
-    with pytest.raises(_cache.CompilerNotFound) as e:
-        _cache.build_library("probe", SOURCE % 15, FLAGS, LDFLAGS)
+    with pytest.raises(compile_cache.CompilerNotFound) as e:
+        compile_cache.build_library("probe", SOURCE % 15, FLAGS, LDFLAGS)
     assert "\n" not in str(e.value) and "no verified compiled copy" in str(e.value)
     assert not marker.exists()
     _refused_once(capsys, entry.name, "writable by")
 
 
 def test_the_cache_is_private_by_construction(cache):
-    lib = _cache.build_library("probe", SOURCE % 16, FLAGS, LDFLAGS)
+    lib = compile_cache.build_library("probe", SOURCE % 16, FLAGS, LDFLAGS)
     assert stat.S_IMODE(os.lstat(cache).st_mode) == 0o700
     assert stat.S_IMODE(os.lstat(cache / "closed_loop").st_mode) == 0o700
     assert stat.S_IMODE(os.lstat(lib.parent).st_mode) == 0o700
     assert stat.S_IMODE(os.lstat(lib).st_mode) == 0o700
-    assert stat.S_IMODE(os.lstat(lib.parent / _cache.MANIFEST).st_mode) == 0o600
+    assert stat.S_IMODE(os.lstat(lib.parent / store.MANIFEST).st_mode) == 0o600
 
 
 def test_an_existing_cache_of_ours_0755_is_trusted(cache, capsys):
     """Caches written before (0755 directories, 0644 files) are not refused."""
-    lib = _cache.build_library("probe", SOURCE % 17, FLAGS, LDFLAGS)
+    lib = compile_cache.build_library("probe", SOURCE % 17, FLAGS, LDFLAGS)
     for p in (cache, cache / "closed_loop", lib.parent):
         os.chmod(p, 0o755)
-    os.chmod(lib.parent / _cache.MANIFEST, 0o644)
-    assert _cache.build_library("probe", SOURCE % 17, FLAGS, LDFLAGS) == lib
+    os.chmod(lib.parent / store.MANIFEST, 0o644)
+    assert compile_cache.build_library("probe", SOURCE % 17, FLAGS, LDFLAGS) == lib
     assert "compile cache" not in capsys.readouterr().err
 
 
@@ -190,7 +192,7 @@ def test_a_symlinked_cache_root_is_the_users_choice(tmp_path, monkeypatch, capsy
     real.mkdir(mode=0o700)
     (tmp_path / "link").symlink_to(real, target_is_directory=True)
     monkeypatch.setenv("QRM_CACHE_DIR", str(tmp_path / "link"))
-    lib = _cache.build_library("probe", SOURCE % 18, FLAGS, LDFLAGS)
+    lib = compile_cache.build_library("probe", SOURCE % 18, FLAGS, LDFLAGS)
     assert str(lib).startswith(str(real)) and _probe(lib) == 20.0
     assert "compile cache" not in capsys.readouterr().err
 
@@ -206,42 +208,42 @@ def _alarm(seconds=30):
 @pytest.mark.parametrize("member", ["/dev/zero", "../../dev/zero", "..", "sub/../../x", "", "a\0b",
                                     "fifo", "dir"])
 def test_manifest_members_are_plain_names_of_regular_files(cache, member):
-    lib = _cache.build_library("probe", SOURCE % 19, FLAGS, LDFLAGS)
+    lib = compile_cache.build_library("probe", SOURCE % 19, FLAGS, LDFLAGS)
     entry = lib.parent
     if member == "fifo":
         os.mkfifo(entry / "fifo")
     elif member == "dir":
         (entry / "dir").mkdir()
         os.chmod(entry / "dir", 0o700)
-    m = json.loads((entry / _cache.MANIFEST).read_text())
+    m = json.loads((entry / store.MANIFEST).read_text())
     m["files"][member] = {"size": 0, "sha256": "0" * 64}
-    (entry / _cache.MANIFEST).write_text(json.dumps(m))
+    (entry / store.MANIFEST).write_text(json.dumps(m))
     _alarm()
     try:
-        why = _cache.verify(entry, ("lib.so",))
+        why = store.verify(entry, ("lib.so",))
         assert why and "\n" not in why
         if member not in ("fifo", "dir"):
             assert "not a plain name" in why, why
-        again = _cache.build_library("probe", SOURCE % 19, FLAGS, LDFLAGS)   # rebuilt, no hang
+        again = compile_cache.build_library("probe", SOURCE % 19, FLAGS, LDFLAGS)   # rebuilt, no hang
     finally:
         signal.alarm(0)
-    assert _probe(again) == 21.0 and _cache.verify(again.parent, ("lib.so",)) == ""
+    assert _probe(again) == 21.0 and store.verify(again.parent, ("lib.so",)) == ""
 
 
 def test_a_huge_manifest_is_damage_not_memory(cache):
-    lib = _cache.build_library("probe", SOURCE % 20, FLAGS, LDFLAGS)
-    with open(lib.parent / _cache.MANIFEST, "wb") as f:
-        f.truncate(_cache.MAX_MANIFEST_BYTES + 1)
-    assert "bytes" in _cache.verify(lib.parent, ("lib.so",))
-    assert _probe(_cache.build_library("probe", SOURCE % 20, FLAGS, LDFLAGS)) == 22.0
+    lib = compile_cache.build_library("probe", SOURCE % 20, FLAGS, LDFLAGS)
+    with open(lib.parent / store.MANIFEST, "wb") as f:
+        f.truncate(store.MAX_MANIFEST_BYTES + 1)
+    assert "bytes" in store.verify(lib.parent, ("lib.so",))
+    assert _probe(compile_cache.build_library("probe", SOURCE % 20, FLAGS, LDFLAGS)) == 22.0
 
 
 # --------------------------------------------------------------------------- relative paths
 def test_a_relative_qrm_cache_dir_is_made_absolute(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("QRM_CACHE_DIR", "rel-cache")
-    assert _cache.cache_root() == tmp_path / "rel-cache"
-    lib = _cache.build_library("probe", SOURCE % 21, FLAGS, LDFLAGS)
+    assert store.cache_root() == tmp_path / "rel-cache"
+    lib = compile_cache.build_library("probe", SOURCE % 21, FLAGS, LDFLAGS)
     assert lib.is_absolute() and str(lib).startswith(str(tmp_path / "rel-cache"))
     monkeypatch.chdir(ROOT)
     assert _probe(lib) == 23.0
@@ -251,9 +253,9 @@ def test_a_relative_xdg_cache_home_is_ignored(tmp_path, monkeypatch):
     monkeypatch.delenv("QRM_CACHE_DIR", raising=False)
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("XDG_CACHE_HOME", "relative-xdg")
-    assert _cache.cache_root() == Path.home() / ".cache" / "qrm-toolchain"
+    assert store.cache_root() == Path.home() / ".cache" / "qrm-toolchain"
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "abs-xdg"))
-    assert _cache.cache_root() == tmp_path / "abs-xdg" / "qrm-toolchain"
+    assert store.cache_root() == tmp_path / "abs-xdg" / "qrm-toolchain"
 
 
 def test_the_first_build_of_a_new_model_under_a_relative_cache_dir(tmp_path):
@@ -274,7 +276,7 @@ def test_the_first_build_of_a_new_model_under_a_relative_cache_dir(tmp_path):
 @pytest.fixture(scope="module")
 def generated_copy(tmp_path_factory):
     d = tmp_path_factory.mktemp("gen") / "set"
-    shutil.copytree(model_mod.GENERATED, d, ignore=shutil.ignore_patterns("__pycache__", "__init__.py"))
+    shutil.copytree(sets.GENERATED, d, ignore=shutil.ignore_patterns("__pycache__", "__init__.py"))
     return d
 
 
@@ -346,7 +348,7 @@ def test_a_layout_that_is_not_one_is_one_line(generated_copy, tmp_path, what):
         (d / "layout.json").write_text("[8]")
     else:
         with open(d / "layout.json", "wb") as f:
-            f.truncate(model_mod.MAX_LAYOUT_BYTES + 1)
+            f.truncate(sets.MAX_LAYOUT_BYTES + 1)
     _alarm()
     try:
         with pytest.raises(ValueError) as e:
@@ -394,9 +396,9 @@ def test_the_directories_above_the_root(tmp_path, monkeypatch, capsys, mode, ref
     shared.mkdir()
     os.chmod(shared, mode)
     monkeypatch.setenv("QRM_CACHE_DIR", str(shared / "mine"))
-    monkeypatch.setattr(_cache, "_PRIVATE", [])
-    monkeypatch.setattr(_cache, "_WARNED", set())
-    lib = _cache.build_library("probe", SOURCE % 22, FLAGS, LDFLAGS)
+    monkeypatch.setattr(store, "_PRIVATE", [])
+    monkeypatch.setattr(store, "_WARNED", set())
+    lib = compile_cache.build_library("probe", SOURCE % 22, FLAGS, LDFLAGS)
     assert _probe(lib) == 24.0
     assert str(lib).startswith(str(shared)) is not refused
     if refused:
@@ -413,17 +415,18 @@ def test_the_issue_case_a_planted_model_extension_is_never_imported(tmp_path, ho
     says so in one line, and the planted constructor never runs."""
     cache = tmp_path / "shared"
     cache.mkdir(mode=0o700)
-    entry = cache / f"{_cache._source_base(_cache.C_DIR)}-{_cache.compiler_key(_cache.compiler())}"
+    cc = compile_cache.compiler()
+    entry = cache / f"{compile_cache._source_base(compile_cache.C_DIR)}-{compile_cache.compiler_key(cc)}"
     entry.mkdir()
     marker = tmp_path / "constructor-ran"
     (tmp_path / "plant.c").write_text(PLANT % marker)
-    so = entry / _cache.LIB_NAME
-    subprocess.run([*shlex_split(_cache.compiler()), "-fPIC", "-shared", str(tmp_path / "plant.c"), "-o", str(so)],
+    so = entry / compile_cache.LIB_NAME
+    subprocess.run([*shlex_split(cc), "-fPIC", "-shared", str(tmp_path / "plant.c"), "-o", str(so)],
                    check=True)
-    shutil.copy(so, entry / _cache.extension_file())
-    records = {n: _cache._fs.file_record(entry / n) for n in (_cache.LIB_NAME, _cache.extension_file())}
-    (entry / _cache.MANIFEST).write_text(json.dumps({"files": records}))
-    assert _cache.verify(entry, (_cache.LIB_NAME, _cache.extension_file())) == ""
+    shutil.copy(so, entry / compile_cache.extension_file())
+    records = {n: outputs.file_record(entry / n) for n in (compile_cache.LIB_NAME, compile_cache.extension_file())}
+    (entry / store.MANIFEST).write_text(json.dumps({"files": records}))
+    assert store.verify(entry, (compile_cache.LIB_NAME, compile_cache.extension_file())) == ""
     if how == "another uid's entry":
         _chown_tree(entry, OTHER_UID)
     else:
@@ -441,16 +444,14 @@ def test_the_issue_case_a_planted_model_extension_is_never_imported(tmp_path, ho
 
 
 def test_the_simulation_path_checks_the_layout_too(tmp_path):
-    """runtime.model.system.System (the closed loop's view of a generated set) reads layout.json
+    """runtime.model.system.system (the closed loop's view of a generated set) reads layout.json
     as load_model does: a tampered nq is one line naming the file."""
-    import shutil
-
-    from qrm_toolchain.runtime.model import system as S
+    from qrm_toolchain.runtime.model.system import system
     gen = tmp_path / "gen"
-    shutil.copytree(S.GENERATED, gen, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(sets.GENERATED, gen, ignore=shutil.ignore_patterns("__pycache__"))
     layout = json.loads((gen / "layout.json").read_text())
     layout["nq"] = layout["nq"] + 1
     (gen / "layout.json").write_text(json.dumps(layout))
     with pytest.raises(ValueError, match=r"layout\.json: nq = 9") as e:
-        S.System(gen)
+        system(gen)
     assert "\n" not in str(e.value)

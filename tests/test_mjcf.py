@@ -28,7 +28,7 @@ from test_examples_mujoco import rel, sample_states
 from qrm_toolchain.formats.model_file import DEFAULT_MODEL, load
 from qrm_toolchain.runtime import load_model
 from qrm_toolchain.runtime.export.mjcf import ROTORS, mjcf_xml, write_mjcf
-from qrm_toolchain.runtime.model.loading import GENERATED
+from qrm_toolchain.runtime.model.sets import GENERATED
 
 ROOT = Path(__file__).resolve().parent.parent
 MODEL_FILES = sorted((ROOT / "models").glob("*.toml"))
@@ -131,7 +131,7 @@ def test_model_forms_agree():
     derived directory gives its model file's text."""
     assert mjcf_xml() == mjcf_xml(DEFAULT_MODEL) == mjcf_xml(GENERATED) == mjcf_xml(str(GENERATED))
     three = ROOT / "models" / "three_joint.toml"
-    derived = load_model(three).generated
+    derived = load_model(three).directory
     assert derived.resolve() != GENERATED.resolve()
     assert mjcf_xml(derived) == mjcf_xml(three) != mjcf_xml()
     with pytest.raises(TypeError, match=r"^model = 3: must be None, a model file"):

@@ -1,5 +1,5 @@
-"""The typed public API: py.typed is shipped, and the model object's declared methods are
-exactly the generated functions (a new kernel without its annotation fails here)."""
+"""The typed public API: py.typed is shipped, and the model object's methods are exactly
+the generated functions, read from the generated set's own signatures (the one list)."""
 from __future__ import annotations
 
 import inspect
@@ -12,7 +12,7 @@ import qrm_toolchain
 from qrm_toolchain import runtime
 from qrm_toolchain.formats.resources import data_path
 from qrm_toolchain.runtime.model import loading as model_mod
-from qrm_toolchain.runtime.model.loading import QRMModel
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
 from qrm_toolchain.runtime.simulation import run as simulation
 from qrm_toolchain.runtime.simulation.result import Result
 
@@ -33,12 +33,25 @@ def test_public_functions_are_annotated(fn):
 
 
 @pytest.mark.parametrize("model", [None, data_path("models/three_joint.toml")], ids=["paper", "three_joint"])
-def test_declared_methods_are_the_generated_functions(model):
+def test_the_methods_are_the_generated_functions(model):
     m = runtime.load_model(model)
-    hints = typing.get_type_hints(QRMModel)
-    declared = {k for k, v in hints.items() if typing.get_origin(v) is not None and "Callable" in str(v)}
-    assert declared == {name for name, _, _ in m.signatures}
-    assert all(callable(getattr(m, name)) for name in declared)
+    assert m.methods == tuple(name for name, _, _ in m.signatures)
+    assert all(callable(getattr(m, name)) and getattr(m, name).__doc__.startswith(name) for name in m.methods)
+    assert set(m.methods) <= set(dir(m))
+    assert "Callable" in str(typing.get_type_hints(QRMModel.__getattr__)["return"])
+    with pytest.raises(AttributeError, match="no attribute 'no_such_kernel'"):
+        m.no_such_kernel  # noqa: B018
+
+
+def test_the_closed_loop_view_never_compiles_the_c_extension():
+    """system(model): sizes, names and CasADi functions only (the closed loop's use)."""
+    from qrm_toolchain.runtime.model import compiled
+    from qrm_toolchain.runtime.model.system import system
+    before = compiled.c_extension.cache_info().currsize
+    m = system(data_path("models/three_joint.toml"))
+    assert m is system(m) is system(data_path("models/three_joint.toml"))
+    assert m.nq == 9 and m.backend == "casadi" and "mass_matrix" in m.functions
+    assert compiled.c_extension.cache_info().currsize == before
 
 
 def test_a_runtime_only_install_names_the_derive_extra(tmp_path):

@@ -66,7 +66,7 @@ def locked_law(model: System, x1, x2, z, phi, refs, p, opts: ControllerOptions) 
     refs = [x1d, x1d', x1d'', ...] (3-vectors).  Returns SX expressions."""
     g = opts.gains
     m = model.mass(p)
-    grav = model.gravity(p)
+    grav = model.gravity_acceleration(p)
     lam = gain_matrix(g.lambda_l)
     Kl = gain_matrix(g.K_l)
     x1d, x1dd, x1ddd = refs[0], refs[1], refs[2]
@@ -226,7 +226,7 @@ def control_law(model: System, q, qd, z, ref, p, opts: ControllerOptions,
     gains_in = [gain_vector(opts.gains)] if opts.gains.symbolic else []
     u_ct, u1, u2 = _uct_derivatives(model, opts)(x1, x2, z, phi, phid, ref[0:COM_COLUMNS], p, *gains_in)
     N = F["locked_map"](zeta, p)
-    floor = MIN_VERTICAL_FRACTION * model.mass(p) * model.gravity(p)
+    floor = MIN_VERTICAL_FRACTION * model.mass(p) * model.gravity_acceleration(p)
     y1d, y1d_dot, roll_pitch_acceleration = _desired_shape(opts, q, qd, (u_ct, u1, u2), rows, floor)
     e_y1 = zeta - y1d
     e_y1dot = zeta_dot - y1d_dot

@@ -30,4 +30,4 @@ def observer_dynamics(model: System, tau_L, tau_hat, e2, x1dd, p, opts: Controll
     g = opts.gains
     m = model.mass(p)
     lam = gain_matrix(g.lambda_l)
-    return -g.gamma_l * (tau_L - m * model.gravity(p) * E3 - m * x1dd + tau_hat + m * (lam @ e2))
+    return -g.gamma_l * (tau_L - m * model.gravity_acceleration(p) * E3 - m * x1dd + tau_hat + m * (lam @ e2))

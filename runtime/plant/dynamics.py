@@ -37,7 +37,7 @@ def decoupled_rhs(S: System, x, tau, tau_d, p):
     M_S = F["shape_mass_matrix"](zeta, p)
     C_S = F["shape_coriolis_matrix"](zeta, zeta_dot, p)
     tau_L, tau_S = tau[0:3], N.T @ tau[0:3] + tau[3:n]
-    acc_L = (tau_L + tau_d) / m - S.gravity(p) * E3
+    acc_L = (tau_L + tau_d) / m - S.gravity_acceleration(p) * E3
     acc_S = ca.solve(M_S, tau_S + N.T @ tau_d - C_S @ zeta_dot)
     return ca.vertcat(x[n:2 * n], acc_L, acc_S)
 

@@ -311,7 +311,7 @@ def payload_terms(S, q, qd, mp, p):
     Jdqd = ca.jtimes(J @ qd, q, qd)
     e3 = ca.DM([0.0, 0.0, 1.0])
     M = F["mass_matrix"](q, p) + mp * (J.T @ J)
-    h = F["bias"](q, qd, p) + mp * (J.T @ (Jdqd + S.gravity(p) * e3))
+    h = F["bias"](q, qd, p) + mp * (J.T @ (Jdqd + S.gravity_acceleration(p) * e3))
     return M, h
 
 

@@ -67,7 +67,7 @@ def initial_rotor_speeds(loop, m: Mission, x, dref0, dist, pp, pc, actuators) ->
     rotor rows at w = 0 is w_cmd / tau_m), or "hover", sqrt(m g / (4 a)) of the plant."""
     po, S = m.plant_options, loop.system
     if po.rotor_initial == "hover":
-        return physics.hover_rotor_speeds(float(S.mass(pp)), float(S.gravity(pp)), actuators)
+        return physics.hover_rotor_speeds(float(S.mass(pp)), float(S.gravity_acceleration(pp)), actuators)
     d0 = dist if dist.ndim == 1 else dist[0]
     xdot = loop.rhs(np.r_[x, np.zeros(physics.ROTORS)], None, d0, pp, pc, derived=dref0)
     return xdot[physics.rotor_state_slice(S)] * po.rotor_time_constant

@@ -1,0 +1,161 @@
+"""QRMModel: what is fixed per model, in the shape of Pinocchio's Model (the per-run working
+state, Pinocchio's Data, lives in the simulation).
+
+The generated set it came from (``directory``), its layout (sizes and names, read from
+layout.json and checked against the compiled code), its CasADi functions (what the closed
+loop, the controller and the plants are built from), the parameter vector and the backend
+of its numpy methods.  Every size in the controller, the plants, the closed loop, the
+missions, the sweeps and the figures is read from here; nothing in runtime/ is written for
+one arm:
+
+  nq = 6 + n        generalized coordinates [x, y, z, phi_r, phi_p, phi_y, joints]
+  ns = 3 + n        shape variables zeta = [Phi, Theta] (paper §II-C)
+  nx = 2 nq + 3     closed-loop state: the plant's (q, q') and the observer's z
+  ndist = 3 + 2 nq  disturbance row: tau_dL, noise on q, noise on q'
+
+The numpy methods, one per generated function (its signatures: the one list of them), are
+built on first use, so the closed loop's use of a model never compiles the C extension.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+from collections.abc import Callable
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from qrm_toolchain.formats.model_file import mass_names
+from qrm_toolchain.runtime.model import compiled
+from qrm_toolchain.runtime.model.compiled import Kernels
+from qrm_toolchain.runtime.model.methods import numpy_methods
+from qrm_toolchain.runtime.model.sets import BASE_COORDINATES, check_layout, model_source, read_layout
+
+
+class QRMModel:
+    """The generated model with a fixed parameter vector.  Methods: one per generated
+    function (``methods``: mass_matrix, coriolis_matrix, gravity, bias,
+    mass_matrix_and_bias -> (M, h), forward_dynamics, locked_map, B, ...), without the
+    trailing parameter argument; each takes the states as 1-D arrays or as rows of 2-D
+    batches and returns a fresh array (a tuple of them for several outputs).
+
+    The base attitude is ZYX Euler angles, a chart singular at pitch = pi/2 + k pi, where
+    the mass matrix in these coordinates is singular: ``forward_dynamics`` raises ValueError
+    naming q there (|cos(phi_p)| < PITCH_SINGULAR_COS = 1e-6; beyond it cond(M) ~ 1/cos^2
+    stays below ~1e12); every other method is well defined there and returns its value.
+    The simulation's closed loop does not go through these methods (it is compiled C of
+    its own), so missions are unaffected."""
+
+    backend: str
+    params: np.ndarray
+    param_names: tuple[str, ...]
+    nq: int
+    coordinate_names: tuple[str, ...]
+    joint_names: tuple[str, ...]
+
+    def __init__(self, directory: Path, kernels: Kernels, params: np.ndarray | None = None,
+                 layout: dict | None = None) -> None:
+        """The model of the generated set at directory, its layout checked against kernels
+        (one backend's compiled code); params: the resolved vector (None: the code's defaults)."""
+        self.directory = Path(directory)
+        self.layout = read_layout(self.directory) if layout is None else layout
+        check_layout(self.directory, self.layout, kernels.signatures, kernels.param_names, kernels.has_function)
+        self._kernels = kernels
+        self.backend = kernels.backend
+        self.signatures = kernels.signatures
+        self.geometry = kernels.geometry
+        if params is None:
+            params = np.array(kernels.defaults, dtype=float)
+            params.setflags(write=False)
+        self.params = params
+        self._read_sizes(self.layout)
+
+    def _read_sizes(self, layout: dict) -> None:
+        self.name = layout["name"]
+        self.nq = int(layout["nq"])
+        self.ns = int(layout["ns"])
+        self.n_joints = self.nq - BASE_COORDINATES
+        self.nx = 2 * self.nq + 3
+        self.ndist = 3 + 2 * self.nq
+        self.coordinate_names = tuple(layout["coordinate_names"])
+        self.joint_names = tuple(layout["joint_names"])
+        self.param_names = tuple(layout["param_names"])
+        self.n_params = len(self.param_names)
+        index = {n: i for i, n in enumerate(self.param_names)}
+        self.mass_index = tuple(index[k] for k in mass_names(len(layout["geometry"]["links_on"])))
+        self.g_index = index["g"]
+
+    def __repr__(self) -> str:
+        return (f"<QRMModel {self.name!r} nq={self.nq} backend={self.backend!r} "
+                f"params={dict(zip(self.param_names, self.params))}>")
+
+    # ------------------------------------------------------------------ numpy methods
+    @property
+    def methods(self) -> tuple[str, ...]:
+        """The names of the numpy methods: the generated functions, in the set's order."""
+        return tuple(sig[0] for sig in self.signatures)
+
+    def __getattr__(self, name: str) -> Callable[..., Any]:
+        # Called only for names that are not attributes: the numpy methods, built on first use
+        # and then set as instance attributes (later calls pay no lookup through here).
+        signatures = self.__dict__.get("signatures", ())     # absent while unpickling
+        if name.startswith("_") or name not in {sig[0] for sig in signatures}:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        self.__dict__.update(numpy_methods(self._kernels, self.params, self.coordinate_names))
+        return self.__dict__[name]
+
+    def __dir__(self) -> list[str]:
+        return sorted({*super().__dir__(), *self.methods})
+
+    # ------------------------------------------------------------------ the closed loop's view
+    @cached_property
+    def functions(self) -> dict:
+        """name -> casadi.Function of the generated CasADi module."""
+        return compiled.casadi_module(self.directory).functions()
+
+    @cached_property
+    def default_params(self) -> np.ndarray:
+        """The model file's parameter values, as the generated code records them."""
+        return np.asarray(compiled.casadi_module(self.directory).DEFAULT_PARAMS, dtype=float)
+
+    @cached_property
+    def digest(self) -> str:
+        """sha256 of the generated CasADi module: names the closed loops built from it."""
+        return hashlib.sha256((self.directory / "casadi" / "qrm_casadi.py").read_bytes()).hexdigest()
+
+    @property
+    def model_file(self) -> Path:
+        """The model file the set was generated from (a copy is kept with derived sets)."""
+        return model_source(self.directory, self.layout)
+
+    @property
+    def shape_names(self) -> tuple[str, ...]:
+        """zeta's coordinates: roll, pitch, yaw, then the joints (paper §II-C)."""
+        return self.coordinate_names[3:]
+
+    @property
+    def reference_names(self) -> tuple[str, ...]:
+        """The directly commanded shape coordinates: yaw and every joint (roll and
+        pitch follow from the locked law, eqs. pitch/roll desired)."""
+        return ("yaw", *self.joint_names)
+
+    def mass(self, p):
+        """Total mass m = m0 + m1 + ... + mK of a parameter vector p (numbers or SX)."""
+        return sum(p[i] for i in self.mass_index)
+
+    def gravity_acceleration(self, p):
+        """g of a parameter vector p (numbers or SX); ``gravity`` is the generated G(q)."""
+        return p[self.g_index]
+
+    # ------------------------------------------------------------------ the C library
+    @property
+    def library_path(self) -> Path:
+        """The compiled plain C library (any backend; compiles on first use)."""
+        return compiled.library_path(self.directory)
+
+    @property
+    def lib(self) -> ctypes.CDLL:
+        """ctypes handle on the C library: lib.qrm_mass_matrix(q_ptr, p_ptr, M_ptr), ..."""
+        return compiled.c_library(self.directory)
