@@ -165,7 +165,7 @@ def test_the_bounds_are_those_stated():
 @pytest.mark.parametrize("value", [np.float32(5.0), np.float64(5.0), np.int64(5), np.int32(5)])
 def test_numpy_scalars_are_numbers(value):
     P = prepare("point-stabilization", params={"m0": value})
-    assert P.pdict["m0"] == 5.0
+    assert P.plant_values["m0"] == 5.0
     assert V.number(ValueError, "s", "p", value) == 5.0
     assert V.number(ValueError, "s", "p", value, terse=True, positive=True) == 5.0
 

@@ -15,10 +15,13 @@ from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import loop as cl
 from qrm_toolchain.runtime.simulation import mission as missions
 from qrm_toolchain.runtime.simulation.inputs import resolve_params
+from qrm_toolchain.runtime.simulation.integrators import Integrator
 from qrm_toolchain.runtime.simulation.mission import MissionError
 from qrm_toolchain.runtime.simulation.run import closed_loop_for, simulate
 from qrm_toolchain.runtime.simulation.state import state_names
-from qrm_toolchain.runtime.sweep import campaign as sweep
+from qrm_toolchain.runtime.sweep import spec as sweep
+from qrm_toolchain.runtime.sweep.draws import draw
+from qrm_toolchain.runtime.sweep.one_run import run_one
 
 PS = missions.load("point-stabilization")
 S = system()
@@ -73,7 +76,7 @@ def test_options_off_is_the_paper_loop():
     pp = resolve_params(None, S)[0]
     loop = closed_loop_for(PS, S, pp, ACT)
     assert loop.features == physics.NONE and loop.nx == S.nx and loop.ndist == S.ndist
-    assert loop is cl.build(S, PS.plant, loop.options, 1, ACT, PS.method, loop.stiff)
+    assert loop is cl.build(S, PS.plant, loop.options, Integrator(PS.method, 1, loop.stiff), ACT)
     assert [n for n, _ in cl.log_fields(S, physics.NONE)] == [n for n, _ in cl.log_fields(S)]
     a = simulate(PS, duration=0.5)
     b = simulate(PS, duration=0.5, plant_options=physics.PlantOptions())
@@ -253,11 +256,11 @@ def test_sweep_draws_the_plant_options_and_runs_them():
                                            "drag": {"linear": [0.1, 0.3], "quadratic": 0.05},
                                            "wind": {"constant": 2.0, "gust": 0.5}, "initial": {"com": 0.5}}],
                              "common_draws": True})
-    plain, lag = (sweep.draw(spec, si, 1, PS) for si in (0, 1))
+    plain, lag = (draw(spec, si, 1, PS) for si in (0, 1))
     assert plain.plant_options is None and plain.com == lag.com
     po = lag.plant_options
     assert 0.01 <= po.rotor_time_constant <= 0.08 and po.drag_quadratic == (0.05,) * 3
     assert all(0.1 <= c <= 0.3 for c in po.drag_linear) and all(abs(v) <= 2.0 for v in po.wind)
     assert po.gust == 0.5 and po.features == physics.Features(rotors=True, drag=True)
-    row = sweep.run_one(spec, 1, 1, "ndobc")
+    row = run_one(spec, 1, 1, "ndobc")
     assert row["status"] == "completed" and not row["crashed"]
