@@ -183,7 +183,7 @@ def _input_errors():
     from qrm_toolchain.runtime.control.options import ControllerConfigError
     from qrm_toolchain.runtime.export.run_file import RunFileError
     from qrm_toolchain.runtime.simulation.mission import MissionError
-    from qrm_toolchain.runtime.sweep.campaign import SweepError
+    from qrm_toolchain.runtime.sweep.spec import SweepError
     return (MissionError, ModelFileError, ControllerConfigError, SweepError, OutputError, RunFileError)
 
 
@@ -193,7 +193,7 @@ def _simulate(a) -> int:
     from qrm_toolchain.formats.terminal import activity
     from qrm_toolchain.runtime.simulation.overrides import prepare
     from qrm_toolchain.runtime.simulation.run import simulate
-    from qrm_toolchain.runtime.sweep.campaign import check_output_dir
+    from qrm_toolchain.runtime.sweep.output import check_output_dir
     fields = {"duration": "--duration", "dt": "--dt", "method": "--method", "params": "--params",
               "model": "--model", "name": "mission name"}
     try:

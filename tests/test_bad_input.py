@@ -16,7 +16,7 @@ from qrm_toolchain.formats import model_file
 from qrm_toolchain.formats.model_file import DEFAULT_MODEL
 from qrm_toolchain.runtime.__main__ import main
 from qrm_toolchain.runtime.simulation import mission as missions
-from qrm_toolchain.runtime.sweep import campaign as sweep
+from qrm_toolchain.runtime.sweep import spec as sweep
 
 MISSION = tomllib.loads((missions.MISSION_DIR / "point-stabilization.toml").read_text())
 SPEC = tomllib.loads((sweep.SWEEP_DIR / "smoke.toml").read_text())

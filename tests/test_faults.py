@@ -23,7 +23,9 @@ from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.runtime.__main__ import main
 from qrm_toolchain.runtime.simulation import mission as missions
 from qrm_toolchain.runtime.simulation.run import simulate
-from qrm_toolchain.runtime.sweep import campaign as sweep
+from qrm_toolchain.runtime.sweep import campaign, executors, journal
+from qrm_toolchain.runtime.sweep.rows import CSV_KEYS, ROW_KEYS
+from qrm_toolchain.runtime.sweep.spec import SWEEP_DIR, load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 PS = missions.load("point-stabilization")
@@ -146,7 +148,7 @@ def test_a_diverged_run_writes_strict_json_with_null_and_its_status(tmp_path, ca
 # --------------------------------------------------------------------------- sweeps: Ctrl-C, resume
 def test_ctrl_c_stops_a_million_run_sweep_within_2_s_and_keeps_the_finished_runs(tmp_path):
     spec = tmp_path / "million.toml"
-    spec.write_text((sweep.SWEEP_DIR / "smoke.toml").read_text().replace("runs = 2", "runs = 1000000")
+    spec.write_text((SWEEP_DIR / "smoke.toml").read_text().replace("runs = 2", "runs = 1000000")
                     .replace("duration = 2.0", "duration = 0.2"))
     out = tmp_path / "o"
     p = subprocess.Popen([sys.executable, "-m", "qrm_toolchain.runtime", "sweep", str(spec), "--out", str(out)],
@@ -165,39 +167,39 @@ def test_ctrl_c_stops_a_million_run_sweep_within_2_s_and_keeps_the_finished_runs
     lines = [ln for ln in err.strip().splitlines() if ln]
     assert len(lines) == 1 and "--resume" in lines[0] and "of 3000000 runs" in lines[0], err
     rows = (out / "runs.csv").read_text().splitlines()
-    assert rows[0] == ",".join(sweep.CSV_KEYS) and len(rows) > 20
+    assert rows[0] == ",".join(CSV_KEYS) and len(rows) > 20
     kept = int(lines[0].split("interrupted (SIGINT): ")[1].split(" of")[0])
     assert kept == len(rows) - 1
-    assert all(len(r.split(",")) == len(sweep.CSV_KEYS) for r in rows[1:])
+    assert all(len(r.split(",")) == len(CSV_KEYS) for r in rows[1:])
     time.sleep(0.5)
     assert subprocess.run(["pgrep", "-s", str(p.pid)], capture_output=True).returncode == 1   # no worker left
 
 
 def _small_spec(tmp_path) -> Path:
-    d = tomllib.loads((sweep.SWEEP_DIR / "smoke.toml").read_text())
+    d = tomllib.loads((SWEEP_DIR / "smoke.toml").read_text())
     p = tmp_path / "small.toml"
-    p.write_text((sweep.SWEEP_DIR / "smoke.toml").read_text().replace("duration = 2.0", "duration = 0.1"))
+    p.write_text((SWEEP_DIR / "smoke.toml").read_text().replace("duration = 2.0", "duration = 0.1"))
     assert d["runs"] == 2
     return p
 
 
 def test_resume_finishes_an_interrupted_sweep_with_identical_rows(tmp_path, monkeypatch):
     spec = _small_spec(tmp_path)
-    sweep.main_sweep(spec, tmp_path / "full", "threads", 1, progress=False)
-    real = sweep.run_one
+    campaign.main_sweep(spec, tmp_path / "full", "threads", 1, progress=False)
+    real = executors.run_one
 
     def interrupted(spec_, si, run, c):
         if run == 1:
             raise KeyboardInterrupt
         return real(spec_, si, run, c)
-    monkeypatch.setattr(sweep, "run_one", interrupted)
-    with pytest.raises(sweep.SweepInterrupted, match=r"3 of 6 runs finished"):
-        sweep.main_sweep(spec, tmp_path / "part", "threads", 1, progress=False)
+    monkeypatch.setattr(executors, "run_one", interrupted)
+    with pytest.raises(campaign.SweepInterrupted, match=r"3 of 6 runs finished"):
+        campaign.main_sweep(spec, tmp_path / "part", "threads", 1, progress=False)
     assert len((tmp_path / "part" / "runs.csv").read_text().splitlines()) == 4
-    monkeypatch.setattr(sweep, "run_one", real)
+    monkeypatch.setattr(executors, "run_one", real)
     calls = []
-    monkeypatch.setattr(sweep, "run_one", lambda *a: calls.append(a[2]) or real(*a))
-    sweep.main_sweep(spec, tmp_path / "part", "threads", 1, progress=False, resume=True)
+    monkeypatch.setattr(executors, "run_one", lambda *a: calls.append(a[2]) or real(*a))
+    campaign.main_sweep(spec, tmp_path / "part", "threads", 1, progress=False, resume=True)
     assert set(calls) == {1}                          # only the unfinished runs ran
     a, b = ((tmp_path / d / "runs.csv").read_bytes() for d in ("full", "part"))
     assert a == b
@@ -304,15 +306,15 @@ def test_a_sigint_while_a_batch_is_written_is_held_until_it_is_counted(tmp_path,
     """The journal writes and counts a batch as one unit: a SIGINT arriving during its
     fsync is delivered after the rows are counted, so "N runs kept" is the rows on disk
     (it once reported 0 of 25 written rows)."""
-    spec = sweep.load_spec(_small_spec(tmp_path))
-    j = sweep.Journal(tmp_path, spec, resume=False)
+    spec = load_spec(_small_spec(tmp_path))
+    j = journal.Journal(tmp_path, spec, resume=False)
     real_fsync = os.fsync
 
     def fsync_with_sigint(fd):
         os.kill(os.getpid(), signal.SIGINT)          # Ctrl-C lands mid-write
         real_fsync(fd)
-    monkeypatch.setattr(sweep.os, "fsync", fsync_with_sigint)
-    rows = [dict(zip(sweep.ROW_KEYS, ["everything", 0, "ndobc", *([0] * (len(sweep.ROW_KEYS) - 3))]))]
+    monkeypatch.setattr(journal.os, "fsync", fsync_with_sigint)
+    rows = [dict(zip(ROW_KEYS, ["everything", 0, "ndobc", *([0] * (len(ROW_KEYS) - 3))]))]
     rows[0].update(run=0, controller="ndobc", scenario="everything")
     with pytest.raises(KeyboardInterrupt):
         j.append(rows)

@@ -19,7 +19,18 @@ import numpy as np
 import pytest
 
 from qrm_toolchain.runtime.__main__ import main
-from qrm_toolchain.runtime.sweep import campaign as sweep
+from qrm_toolchain.runtime.sweep import campaign, executors
+from qrm_toolchain.runtime.sweep.journal import Journal
+from qrm_toolchain.runtime.sweep.rows import (
+    CSV_KEYS,
+    ROW_KEYS,
+    _row_digest,
+    csv_line,
+    parse_row,
+    spec_identity,
+    verify_line,
+)
+from qrm_toolchain.runtime.sweep.spec import SWEEP_DIR, iter_tasks, load_spec, task_count
 
 ROOT = Path(__file__).resolve().parent.parent
 ENV = dict(os.environ, PYTHONPATH=str(ROOT))
@@ -27,7 +38,7 @@ ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 
 def _small_spec(tmp_path) -> Path:
     p = tmp_path / "small.toml"
-    p.write_text((sweep.SWEEP_DIR / "smoke.toml").read_text().replace("duration = 2.0", "duration = 0.1"))
+    p.write_text((SWEEP_DIR / "smoke.toml").read_text().replace("duration = 2.0", "duration = 0.1"))
     return p
 
 
@@ -54,32 +65,32 @@ def _summary(out):
 
 def _resume(spec, out, capsys, monkeypatch):
     """--resume on out; (exit status, stderr lines, the tasks that ran)."""
-    real, calls = sweep.run_one, []
-    monkeypatch.setattr(sweep, "run_one", lambda *a: calls.append(a[1:]) or real(*a))
+    real, calls = executors.run_one, []
+    monkeypatch.setattr(executors, "run_one", lambda *a: calls.append(a[1:]) or real(*a))
     capsys.readouterr()
     rc = main(["sweep", str(spec), "--out", str(out), "--resume", "--executor", "threads", "--no-progress"])
     return rc, capsys.readouterr().err.strip().splitlines(), calls
 
 
 def test_rows_carry_a_digest_of_the_spec_and_their_fields(clean):
-    spec = sweep.load_spec(clean[0])
-    ident = sweep.spec_identity(spec)
+    spec = load_spec(clean[0])
+    ident = spec_identity(spec)
     lines = (clean[1] / "runs.csv").read_text().splitlines()
-    assert lines[0].split(",") == list(sweep.CSV_KEYS) and lines[0].endswith(",row_sha256")
+    assert lines[0].split(",") == list(CSV_KEYS) and lines[0].endswith(",row_sha256")
     for line in lines[1:]:
-        row, why = sweep.verify_line(line, ident)
+        row, why = verify_line(line, ident)
         assert row is not None and why == "", why
-        assert sweep.csv_line(row, ident) == line + "\n"       # the digest is a function of the row
-        assert sweep.verify_line(line, "another identity")[0] is None   # bound to the spec
+        assert csv_line(row, ident) == line + "\n"       # the digest is a function of the row
+        assert verify_line(line, "another identity")[0] is None   # bound to the spec
 
 
 def test_an_edited_row_is_rerun_with_a_notice_and_the_summary_is_unchanged(clean, tmp_path, capsys, monkeypatch):
     out = _copy(clean, tmp_path)
     lines = (out / "runs.csv").read_text().splitlines(keepends=True)
     rec = next(csv.reader([lines[3]]))
-    rec[sweep.CSV_KEYS.index("final_ee_error")] = "0.001"
-    rec[sweep.CSV_KEYS.index("success")] = "True"
-    rec[sweep.CSV_KEYS.index("rms_ee_error")] = "0.001"
+    rec[CSV_KEYS.index("final_ee_error")] = "0.001"
+    rec[CSV_KEYS.index("success")] = "True"
+    rec[CSV_KEYS.index("rms_ee_error")] = "0.001"
     buf = io.StringIO()
     csv.writer(buf, lineterminator="\n").writerow(rec)
     lines[3] = buf.getvalue()
@@ -108,15 +119,15 @@ def test_a_garbage_line_is_set_aside_in_one_line_naming_it(clean, tmp_path, caps
 def test_torn_duplicated_and_foreign_lines_are_set_aside_and_counted(clean, tmp_path, capsys, monkeypatch):
     out = _copy(clean, tmp_path)
     lines = (out / "runs.csv").read_text().splitlines(keepends=True)
-    spec = sweep.load_spec(clean[0])
-    foreign = sweep.csv_line(sweep.parse_row(dict(zip(sweep.ROW_KEYS, next(csv.reader([lines[1]]))))), "x" * 64)
+    spec = load_spec(clean[0])
+    foreign = csv_line(parse_row(dict(zip(ROW_KEYS, next(csv.reader([lines[1]]))))), "x" * 64)
     text = lines[0] + lines[1] + lines[1] + foreign + "".join(lines[2:6]) + lines[6][:40]    # last one torn
     (out / "runs.csv").write_text(text)
     rc, err, calls = _resume(clean[0], out, capsys, monkeypatch)
     assert rc == 0 and len(err) == 1, err
     assert "3 lines set aside" in err[0] and "line 3: duplicates line 2" in err[0], err
     assert "line 4: row_sha256 does not match" in err[0] and "line 9: torn" in err[0], err
-    j = sweep.Journal(out, spec, resume=True)
+    j = Journal(out, spec, resume=True)
     j.close()
     assert len(calls) == 1 and len(j.done) == 6 and not j.rejected
     assert (out / "runs.csv").read_bytes() == (clean[1] / "runs.csv").read_bytes()
@@ -128,13 +139,13 @@ def test_torn_duplicated_and_foreign_lines_are_set_aside_and_counted(clean, tmp_
     "everything,0,ndobc,True,False,,completed" + ",1" * 11 + ",ZZZ",
 ])
 def test_verify_line_never_raises(line):
-    row, why = sweep.verify_line(line, "identity")
+    row, why = verify_line(line, "identity")
     assert row is None and why and "\n" not in why
 
 
 def test_a_row_that_verifies_but_does_not_parse_is_set_aside():
     body = "everything,0,ndobc,maybe,False,,completed" + ",1.0" * 11
-    row, why = sweep.verify_line(f"{body},{sweep._row_digest('i', body)}", "i")
+    row, why = verify_line(f"{body},{_row_digest('i', body)}", "i")
     assert row is None and why == "fields do not parse"
 
 
@@ -161,19 +172,19 @@ def test_a_full_disk_mid_sweep_is_one_line_and_the_pool_is_shut_down(clean, tmp_
     hook printed a 17-line traceback after the one line): exit 1, one line saying what
     is kept, no traceback, no worker left; the kept rows verify on --resume."""
     spec = tmp_path / "mid.toml"
-    spec.write_text((sweep.SWEEP_DIR / "smoke.toml").read_text().replace("runs = 2", "runs = 20"))
+    spec.write_text((SWEEP_DIR / "smoke.toml").read_text().replace("runs = 2", "runs = 20"))
     script = tmp_path / "enospc.py"
     script.write_text(textwrap.dedent("""
         import errno, sys
-        from qrm_toolchain.runtime.sweep import campaign as sweep
+        from qrm_toolchain.runtime.sweep.journal import Journal
         from qrm_toolchain.runtime.__main__ import main
-        real, calls = sweep.Journal.append, []
+        real, calls = Journal.append, []
         def append(self, rows):
             calls.append(1)
             if len(calls) == 2:
                 raise OSError(errno.ENOSPC, "No space left on device")
             real(self, rows)
-        sweep.Journal.append = append
+        Journal.append = append
         sys.exit(main(sys.argv[1:]))
     """))
     out = tmp_path / "o"
@@ -190,7 +201,7 @@ def test_a_full_disk_mid_sweep_is_one_line_and_the_pool_is_shut_down(clean, tmp_
     kept = int(err[0].split("; ")[1].split(" of")[0])
     rows = (out / "runs.csv").read_text().splitlines()
     assert 0 < kept < 60 and len(rows) == 1 + kept and not (out / "summary.json").exists()
-    j = sweep.Journal(out, sweep.load_spec(spec), resume=True)
+    j = Journal(out, load_spec(spec), resume=True)
     j.close()
     assert len(j.done) == kept and not j.rejected
 
@@ -199,12 +210,12 @@ def test_the_journal_holds_offsets_not_rows(clean, tmp_path):
     """Done: one int64 per task (-1: not finished); the rows are read back from the file
     when summarized, and a million-run spec's journal starts without holding its tasks."""
     out = _copy(clean, tmp_path)
-    spec = sweep.load_spec(clean[0])
-    j = sweep.Journal(out, spec, resume=True)
+    spec = load_spec(clean[0])
+    j = Journal(out, spec, resume=True)
     try:
-        assert j.done.offsets.dtype == np.int64 and j.done.offsets.size == sweep.task_count(spec)
-        assert sorted(j.done) == sorted(sweep.iter_tasks(spec)) and len(j.done) == 6
-        assert all(j.done.task(j.done.index(t)) == t for t in sweep.iter_tasks(spec))
+        assert j.done.offsets.dtype == np.int64 and j.done.offsets.size == task_count(spec)
+        assert sorted(j.done) == sorted(iter_tasks(spec)) and len(j.done) == 6
+        assert all(j.done.task(j.done.index(t)) == t for t in iter_tasks(spec))
         assert (0, 99, "pd") not in j.done and (5, 0, "pd") not in j.done and (0, 0, "pid") not in j.done
         assert not hasattr(j, "lines")
         assert [r["run"] for r in j.rows()] == [0, 0, 0, 1, 1, 1]
@@ -218,7 +229,7 @@ def test_runs_csv_is_byte_identical_between_executors(clean, tmp_path):
     LocalCluster write the same runs.csv."""
     for executor in ("processes", "dask"):
         out = tmp_path / executor
-        sweep.main_sweep(clean[0], out, executor, 2, progress=False)
+        campaign.main_sweep(clean[0], out, executor, 2, progress=False)
         assert (out / "runs.csv").read_bytes() == (clean[1] / "runs.csv").read_bytes(), executor
 
 
@@ -231,7 +242,7 @@ def test_a_failing_build_leaves_the_previous_runs_csv(clean, tmp_path, capsys, m
 
     def no_compiler(spec):
         raise CompilerNotFound("no C compiler found (set CC)")
-    monkeypatch.setattr(sweep, "warm", no_compiler)
+    monkeypatch.setattr(campaign, "warm", no_compiler)
     capsys.readouterr()
     assert main(["sweep", str(clean[0]), "--out", str(out), "--executor", "threads", "--no-progress"]) == 1
     err = capsys.readouterr().err.strip().splitlines()

@@ -14,7 +14,8 @@ from qrm_toolchain.formats import model_file
 from qrm_toolchain.runtime.control import laws as C
 from qrm_toolchain.runtime.simulation import mission as missions
 from qrm_toolchain.runtime.simulation.run import simulate
-from qrm_toolchain.runtime.sweep.campaign import Success, crash_reason, run_metrics
+from qrm_toolchain.runtime.sweep.one_run import crash_reason, run_metrics
+from qrm_toolchain.runtime.sweep.spec import Success
 
 PP = missions.load("pick-and-place")
 PS = missions.load("point-stabilization")

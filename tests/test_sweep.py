@@ -11,14 +11,15 @@ import pytest
 from qrm_toolchain.runtime.__main__ import main
 from qrm_toolchain.runtime.plant import disturbances as D
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
-from qrm_toolchain.runtime.sweep import campaign as sweep
+from qrm_toolchain.runtime.sweep import draws, executors
+from qrm_toolchain.runtime.sweep.spec import SWEEP_DIR, SweepError, load_spec, parse_spec
 
-SPEC = sweep.load_spec("smoke")        # 2 runs x 3 controllers, 2 s, every perturbation
+SPEC = load_spec("smoke")        # 2 runs x 3 controllers, 2 s, every perturbation
 
 
 @pytest.fixture(scope="module")
 def serial_rows():
-    return sweep.run(SPEC)
+    return executors.run(SPEC)
 
 
 def _strip(rows):
@@ -28,12 +29,12 @@ def _strip(rows):
 def test_processes_threads_and_dask_give_identical_runs(serial_rows):
     """Per-run metrics are a function of (spec, scenario, run, controller) only."""
     with cf.ProcessPoolExecutor(2) as ex:
-        procs = sweep.run(SPEC, ex, chunk=1)
+        procs = executors.run(SPEC, ex, chunk=1)
     with cf.ThreadPoolExecutor(2) as ex:
-        threads = sweep.run(SPEC, ex, chunk=2)
-    ex, close = sweep.make_executor("dask", 2)
+        threads = executors.run(SPEC, ex, chunk=2)
+    ex, close = executors.make_executor("dask", 2)
     try:
-        dask = sweep.run(SPEC, ex, chunk=3)
+        dask = executors.run(SPEC, ex, chunk=3)
     finally:
         close()
     assert _strip(procs) == _strip(threads) == _strip(dask) == _strip(serial_rows)
@@ -43,12 +44,12 @@ def test_processes_threads_and_dask_give_identical_runs(serial_rows):
 def test_draws_are_seeded_and_independent_of_order():
     m = load_mission(SPEC.mission)
     t = np.arange(0, 2.0, 2.5e-4)
-    a, b = sweep.draw(SPEC, 0, 1, m), sweep.draw(SPEC, 0, 1, m)
+    a, b = draws.draw(SPEC, 0, 1, m), draws.draw(SPEC, 0, 1, m)
     assert a.com == b.com and a.plant_factors == b.plant_factors
     assert np.array_equal(a.disturbance(t), b.disturbance(t)) and np.array_equal(a.noise(t), b.noise(t))
-    c = sweep.draw(SPEC, 0, 0, m)
+    c = draws.draw(SPEC, 0, 0, m)
     assert c.com != a.com and not np.array_equal(c.disturbance(t), a.disturbance(t))
-    other = sweep.draw(sweep.parse_spec(_smoke_dict(seed=8)), 0, 1, m)
+    other = draws.draw(parse_spec(_smoke_dict(seed=8)), 0, 1, m)
     assert other.com != a.com
     # Mismatch really within +-20 %, and every factor drawn.
     f = np.array(list(a.plant_factors.values()))
@@ -57,7 +58,7 @@ def test_draws_are_seeded_and_independent_of_order():
 
 def _smoke_dict(**kw):
     import tomllib
-    d = tomllib.loads((sweep.SWEEP_DIR / "smoke.toml").read_text())
+    d = tomllib.loads((SWEEP_DIR / "smoke.toml").read_text())
     d.update(kw)
     return d
 
@@ -127,17 +128,17 @@ def test_noise_and_gust_do_not_depend_on_the_integrators_grid():
 def test_sweep_on_another_arm_draws_per_joint_and_per_body():
     """A spec on the 3-joint arm: initial offsets and mismatch keyed by the model's joints
     and bodies land where they are named (and nowhere else), and the runs complete."""
-    spec = sweep.load_spec("three-joint-smoke")
+    spec = load_spec("three-joint-smoke")
     m = load_mission(spec.mission)
     assert m.joint_names == ("base_yaw", "shoulder", "elbow")
-    d = sweep.draw(spec, 0, 0, m)
+    d = draws.draw(spec, 0, 0, m)
     off = np.array(d.joints) - m.joints0
     assert off[0] == 0.0 and 0 < abs(off[1]) <= 0.2 and 0 < abs(off[2]) <= 0.4
     f = d.plant_factors                       # m0, m1 (upper arm), m2 (forearm), then inertias
     assert set(f) == {"m0", "m1", "m2", *(f"I{k}{a}" for k in range(3) for a in ("xx", "yy", "zz"))}
     assert f["m1"] == 1.0 and f["I1xx"] == 1.0                  # shoulder's link: no mismatch named
     assert 0 < abs(f["m0"] - 1) <= 0.1 and 0 < abs(f["m2"] - 1) <= 0.3
-    rows = sweep.run(spec)
+    rows = executors.run(spec)
     assert len(rows) == 4 and all(r["status"] == "completed" for r in rows)
 
 
@@ -147,13 +148,13 @@ def test_sweep_on_another_arm_draws_per_joint_and_per_body():
 ])
 def test_per_joint_tables_name_the_model(key, value, needle):
     import tomllib
-    d = tomllib.loads((sweep.SWEEP_DIR / "three-joint-smoke.toml").read_text())
+    d = tomllib.loads((SWEEP_DIR / "three-joint-smoke.toml").read_text())
     if key == "joints":
         d["scenario"][0]["initial"]["joints"] = value
     else:
         d["scenario"][0]["mismatch"] = value
-    with pytest.raises(sweep.SweepError) as e:
-        sweep.parse_spec(d, src="spec.toml")
+    with pytest.raises(SweepError) as e:
+        parse_spec(d, src="spec.toml")
     assert needle in str(e.value) and len(str(e.value).splitlines()) == 1
 
 
@@ -163,9 +164,9 @@ def test_mismatch_keeps_a_slender_link_physical():
     is left exactly as drawn."""
     nominal = {"m0": 1.0, "I0xx": 1e-3, "I0yy": 1e-3, "I0zz": 1e-4, "I0xy": 0.0, "I0xz": 0.0, "I0yz": 0.0}
     bad = {"m0": 1.1, "I0xx": 1.3, "I0yy": 0.7, "I0zz": 0.7}      # 1.3e-3 > 0.7e-3 + 0.07e-3
-    assert not sweep._physical(sweep._inertia(nominal, "0", [1.3, 0.7, 0.7]))
-    p = sweep._plant_params(bad, nominal)
+    assert not draws._physical(draws._inertia(nominal, "0", [1.3, 0.7, 0.7]))
+    p = draws.plant_params(bad, nominal)
     J = np.diag([p["I0xx"], p["I0yy"], p["I0zz"]])
-    assert sweep._physical(J) and p["m0"] == 1.1 and p["I0xx"] > p["I0yy"]
+    assert draws._physical(J) and p["m0"] == 1.1 and p["I0xx"] > p["I0yy"]
     good = {"m0": 1.0, "I0xx": 1.0, "I0yy": 1.05, "I0zz": 1.2}
-    assert sweep._plant_params(good, nominal) == {k: nominal[k] * f for k, f in good.items()}
+    assert draws.plant_params(good, nominal) == {k: nominal[k] * f for k, f in good.items()}

@@ -154,10 +154,10 @@ def export(out: Path, mission: str = "point-stabilization", model=None, float32:
     """Write the exported controller into out (created); returns the written paths."""
     from qrm_toolchain.runtime.simulation.overrides import prepare
     P = prepare(mission, model=model)
-    model, m, pc = P.system, P.mission, P.controller_params
+    model, m, pc = P.system, P.mission, P.pc
     real = "float" if float32 else "double"
     alg = cl.reference_row_function(model, "qrm_ctrl_alg1")
-    law = law_function(model, m.controller, P.plant_model.actuators, joint_torque=P.plant_model.joint_torque_limits)
+    law = law_function(model, m.controller, P.pmodel.actuators, joint_torque=P.pmodel.joint_torque_limits)
     api = [model.directory / "c" / f for f in API_FILES]
     for f in api:
         if not f.is_file():

@@ -1,0 +1,231 @@
+"""Running a spec's tasks: serially, in a process pool, in threads or on a Dask
+LocalCluster, in batches, with bounded submission so that Ctrl-C leaves nothing queued."""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import logging
+import signal
+import threading
+from dataclasses import replace
+from functools import partial
+
+from qrm_toolchain.formats.terminal import bar
+from qrm_toolchain.runtime.simulation.mission import load as load_mission
+from qrm_toolchain.runtime.sweep.draws import draw
+from qrm_toolchain.runtime.sweep.one_run import controller_options, run_one
+from qrm_toolchain.runtime.sweep.spec import Spec, SweepError, is_task, iter_tasks, row_order, task_count
+
+EXECUTORS = ("processes", "threads", "dask")
+MAX_CHUNK, CHUNKS_PER_RUN = 25, 16   # tasks per submission: <= 25, >= 16 submissions
+_NO_DASK = "--executor = 'dask': dask.distributed is not installed (pip install \"dask[distributed]\")"
+
+_WARM_LOCK = threading.Lock()
+_WARM: set = set()
+
+
+def warm(spec: Spec) -> None:
+    """Build (or load from the compile cache) every closed loop the spec needs, once per
+    process: a worker then only runs simulations."""
+    key = (spec.mission, spec.controllers, tuple(s.saturation for s in spec.scenarios),
+           tuple(repr(s) for s in spec.scenarios))
+    with _WARM_LOCK:
+        if key in _WARM:
+            return
+        from qrm_toolchain.runtime.model.system import system
+        from qrm_toolchain.runtime.simulation.inputs import resolve_params
+        from qrm_toolchain.runtime.simulation.run import closed_loop_for
+        mission = load_mission(spec.mission)
+        model = system(mission.model)
+        nominal, _, described = resolve_params(None, model)
+        # one loop per saturation flag, plant options compiled in (runtime.plant.options.Features)
+        # and controller; the options' values are run-time inputs
+        needs = {}
+        for si, sc in enumerate(spec.scenarios):
+            options = draw(spec, si, 0, mission).plant_options or mission.plant_options
+            needs.setdefault((sc.saturation, options.features), options)
+        for (saturation, _), options in needs.items():
+            for c in spec.controllers:
+                as_run = replace(mission, controller=controller_options(c, mission.controller, saturation),
+                                 method=spec.method or mission.method, dt=spec.dt or mission.dt,
+                                 plant_options=options)
+                closed_loop_for(as_run, model, nominal, described.actuators, described.joint_torque_limits)
+        _WARM.add(key)
+
+
+# Set on Ctrl-C in the parent: a thread worker stops after its current run (a process
+# worker is terminated; it ignores SIGINT, which the terminal sends to the whole group).
+_CANCEL = threading.Event()
+
+
+def run_chunk(spec: Spec, tasks: list) -> list:
+    """A batch of (scenario, run, controller) tasks: one submission per batch amortizes
+    the executor's per-task overhead."""
+    warm(spec)
+    rows = []
+    for si, r, c in tasks:
+        if _CANCEL.is_set():
+            break
+        rows.append(run_one(spec, si, r, c))
+    return rows
+
+
+def check_executor(kind: str) -> None:
+    """The executor exists and can be made here (dask importable): checked with the
+    spec, before --out is touched."""
+    if kind not in EXECUTORS:
+        raise SweepError(f"--executor = {kind!r}: must be one of {', '.join(EXECUTORS)}")
+    if kind == "dask":
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise SweepError(_NO_DASK) from None
+
+
+def make_executor(kind: str, workers: int = 2):
+    """(executor, closer), not cancelled.  processes: ProcessPoolExecutor (workers ignore
+    SIGINT: the parent decides); threads; dask: a LocalCluster's client.get_executor()
+    (dask[distributed] must be installed).  closer(cancel=False) waits for the work;
+    closer(cancel=True) stops now: queued work cancelled, worker processes terminated,
+    threads stopped after their current run."""
+    makers = {"processes": _process_pool, "threads": _thread_pool, "dask": _dask_cluster}
+    if kind not in makers:
+        raise SweepError(f"--executor = {kind!r}: must be one of {', '.join(EXECUTORS)}")
+    _CANCEL.clear()
+    return makers[kind](workers)
+
+
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _process_pool(workers: int):
+    ex = cf.ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+
+    def close(cancel=False):
+        if not cancel:
+            ex.shutdown()
+            return
+        procs = list((getattr(ex, "_processes", None) or {}).values())
+        ex.shutdown(wait=False, cancel_futures=True)
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.join(timeout=1.0)
+            if p.is_alive():
+                p.kill()
+    return ex, close
+
+
+def _thread_pool(workers: int):
+    ex = cf.ThreadPoolExecutor(max_workers=workers)
+
+    def close(cancel=False):
+        if cancel:
+            _CANCEL.set()
+        ex.shutdown(wait=not cancel, cancel_futures=cancel)
+    return ex, close
+
+
+def _dask_cluster(workers: int):
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise SweepError(_NO_DASK) from None
+    # The cluster's processes are started with SIGINT ignored (an ignored signal stays
+    # ignored across exec, and Python then installs no handler): Ctrl-C reaches the
+    # parent only, which cancels and closes the cluster -- no worker tracebacks.
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
+    try:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGINT, old)
+    client = Client(cluster)
+    ex = client.get_executor()
+
+    def close(cancel=False):
+        if cancel:
+            ex.shutdown(wait=False)
+        client.close()
+        cluster.close()
+    return ex, close
+
+
+def _batches(spec: Spec, chunk: int, skip):
+    batch = []
+    for task in iter_tasks(spec):
+        if task in skip:
+            continue
+        batch.append(task)
+        if len(batch) == chunk:
+            yield batch
+            batch = []
+    if batch:
+        yield batch
+
+
+def execute(spec: Spec, executor, sink, *, chunk: int | None = None, skip=frozenset(),
+            progress: bool = False, window: int | None = None) -> int:
+    """Run every task not in ``skip``, feeding each finished batch's rows to sink(rows)
+    (completion order), with at most ``window`` batches submitted at a time -- so that
+    Ctrl-C leaves nothing queued: on KeyboardInterrupt the submitted batches are
+    cancelled and it propagates (the caller stops the workers).  Returns the rows run.
+    progress: a bar of finished runs on a terminal (qrm_toolchain.formats.terminal)."""
+    total = task_count(spec) - sum(1 for t in skip if is_task(spec, t))
+    chunk = chunk or max(1, min(MAX_CHUNK, total // CHUNKS_PER_RUN or 1))
+    batches = _batches(spec, chunk, skip)
+    with bar(total, spec.name, "run", requested=progress) as meter:
+        if executor is None:
+            done = 0
+            for b in batches:
+                rows = run_chunk(spec, b)
+                sink(rows)
+                done += len(rows)
+                meter.update(len(rows))
+            return done
+        window = window or max(2, 2 * int(getattr(executor, "_max_workers", 2) or 2))
+        return _windowed(spec, executor, batches, window, sink, meter.update)
+
+
+def _windowed(spec: Spec, executor, batches, window: int, sink, tick) -> int:
+    """At most ``window`` batches submitted; each finished one's rows go to sink(rows)
+    and tick(count), and the next batch takes its place."""
+    done = 0
+    pending = {}
+    try:
+        for b in batches:
+            pending[executor.submit(run_chunk, spec, b)] = len(b)
+            if len(pending) >= window:
+                break
+        while pending:
+            ready, _ = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
+            failed = None
+            for fut in ready:              # every finished batch is kept before a failure is raised
+                pending.pop(fut)
+                if fut.exception() is not None:
+                    failed = failed or fut
+                    continue
+                rows = fut.result()
+                sink(rows)
+                done += len(rows)
+                tick(len(rows))
+                nxt = next(batches, None)
+                if nxt is not None:
+                    pending[executor.submit(run_chunk, spec, nxt)] = len(nxt)
+            if failed is not None:
+                failed.result()
+    except BaseException:
+        for fut in pending:
+            if not fut.cancel() and fut.done() and not fut.cancelled() and fut.exception() is None:
+                sink(fut.result())         # finished meanwhile: kept
+        raise
+    return done
+
+
+def run(spec: Spec, executor=None, chunk: int | None = None, progress: bool = False) -> list:
+    """All per-run rows, ordered by (scenario, run, controller) whatever ran them."""
+    rows = []
+    execute(spec, executor, rows.extend, chunk=chunk, progress=progress)
+    return sorted(rows, key=partial(row_order, spec))
