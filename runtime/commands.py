@@ -49,7 +49,16 @@ def _path(name):
 
 
 def add_commands(sub) -> None:
-    """The runtime subcommands on an argparse subparsers object (made with parser_class=_Parser)."""
+    """The runtime subcommands on an argparse subparsers object (made with parser_class=_Parser),
+    in the order ``--help`` lists them."""
+    _add_simulate(sub)
+    _add_figures(sub)
+    _add_sweep(sub)
+    _add_inspection_commands(sub)
+    _add_export_controller(sub)
+
+
+def _add_simulate(sub) -> None:
     s = sub.add_parser("simulate", help="run a mission, write DIR/<mission>.npz, .json and figures",
                        description="Run a mission through the compiled closed loop (the controller, the "
                                    "observer and the plant) and log every step.")
@@ -64,9 +73,15 @@ def add_commands(sub) -> None:
                    help="model file with the plant's parameters (same chain as the model)")
     s.add_argument("--no-figures", action="store_true", help="skip the PNGs")
     s.add_argument("--no-progress", action="store_true", help="no progress bar (one is drawn on a terminal only)")
+
+
+def _add_figures(sub) -> None:
     f = sub.add_parser("figures", help="re-plot DIR/figures from DIR/*.npz",
                        description="Re-plot the figures of every logged run in DIR.")
     f.add_argument("dir", type=_path("dir"), help="a directory written by `qrm simulate --out DIR`")
+
+
+def _add_sweep(sub) -> None:
     w = sub.add_parser("sweep", help="Monte Carlo robustness campaign from a sweep spec",
                        description="Draw the spec's runs, execute them on an executor, journal each "
                                    "finished run in DIR/runs.csv and summarise (docs/robustness.md).")
@@ -79,7 +94,9 @@ def add_commands(sub) -> None:
     w.add_argument("--resume", action="store_true",
                    help="continue an interrupted sweep of the same spec and seed in DIR: skip the runs "
                         "DIR/runs.csv already holds")
-    _add_inspection_commands(sub)
+
+
+def _add_export_controller(sub) -> None:
     e = sub.add_parser("export-controller",
                        help="write the controller alone as freestanding C99 (qrm_controller.{h,c} and its CasADi code)",
                        description="Write the controller and observer of a mission as freestanding C99 "
@@ -188,8 +205,6 @@ def _input_errors():
 
 
 def _simulate(a) -> int:
-    import numpy as np
-
     from qrm_toolchain.formats.terminal import activity
     from qrm_toolchain.runtime.simulation.overrides import prepare
     from qrm_toolchain.runtime.simulation.run import simulate
@@ -216,16 +231,7 @@ def _simulate(a) -> int:
                "nothing of this run was written")
         return 1
     m = res.metrics
-    lim = res["limits"]
-
-    def num(k):
-        v = m.get(k)
-        return float("nan") if v is None else v
-    print(f"{res.mission}: {m['status']}, final CoM error {num('final_com_error'):.4f} m, "
-          f"EE error {num('final_ee_error'):.4f} m, wall {m['wall_time_s']:.3f} s, "
-          f"rotor limits exceeded {np.count_nonzero(lim[:, 0]) * m['dt']:.3f} s, "
-          f"joint limits {np.count_nonzero(lim[:, 1]) * m['dt']:.3f} s"
-          f"{' (saturated)' if mission.controller.saturation else ' (not applied: saturation = false)'}")
+    print(_run_line(res, mission.controller.saturation))
     for line in m.get("joint_limit_violations", ()):
         print(f"  joint limits: {line}")
     for pth in paths:
@@ -235,6 +241,22 @@ def _simulate(a) -> int:
         _error(f"{res.mission}: {m['status']} ({where} is in {a.out})")
         return 1
     return 0
+
+
+def _run_line(res, saturation: bool) -> str:
+    """`qrm simulate`'s summary: status, final errors, wall time, time spent over the limits."""
+    import numpy as np
+    m = res.metrics
+    lim = res["limits"]
+
+    def num(k):
+        v = m.get(k)
+        return float("nan") if v is None else v
+    return (f"{res.mission}: {m['status']}, final CoM error {num('final_com_error'):.4f} m, "
+            f"EE error {num('final_ee_error'):.4f} m, wall {m['wall_time_s']:.3f} s, "
+            f"rotor limits exceeded {np.count_nonzero(lim[:, 0]) * m['dt']:.3f} s, "
+            f"joint limits {np.count_nonzero(lim[:, 1]) * m['dt']:.3f} s"
+            f"{' (saturated)' if saturation else ' (not applied: saturation = false)'}")
 
 
 def _figures(a) -> int:
@@ -254,8 +276,8 @@ def _figures(a) -> int:
             if os.path.lexists(manifest) and (
                     why := _fs.verify_manifest(manifest, skip=lambda r: r.startswith("figures/"))):
                 raise RunFileError(f"{npz}: not a complete run ({why}; rerun the mission)")
-            a_ = load_run(npz)
-            names.append(str(a_["mission"]) if "mission" in a_ else npz.stem)
+            arrays = load_run(npz)
+            names.append(str(arrays["mission"]) if "mission" in arrays else npz.stem)
             _fs.output_path(a.dir, names[-1], ".npz", f"{npz}: mission")
         for npz, name in zip(runs, names):
             with _fs.Unit(a.dir, name, field="mission", keep_others=True) as u:
