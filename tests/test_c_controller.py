@@ -178,7 +178,7 @@ def test_float32_export_computes_in_float(builds):
 def test_api_contract_and_the_law(builds, variant):
     """init refuses a non-positive or nan gain; other gains at run time give control_law's
     outputs with those gains; step = eval + z += dt z'; two interleaved states = each alone;
-    the outputs are runtime.control.controller.control_law's (CasADi, in Python) at one point, and the
+    the outputs are runtime.control.laws.control_law's (CasADi, in Python) at one point, and the
     rotor speeds reproduce thrust and body torques through Remark 2's mixer."""
     from qrm_toolchain.runtime.control.mixer import mixer_matrix
     from qrm_toolchain.runtime.simulation import loop as cl
@@ -187,21 +187,22 @@ def test_api_contract_and_the_law(builds, variant):
     assert api.returncode == 0, f"C API check failed with code {api.returncode}"
     v = np.array(api.stdout.split(), dtype=float)
     P = prepare("point-stabilization")
-    S, act = P.system, P.pmodel.actuators
+    S, act = P.system, P.plant_model.actuators
     ref = np.zeros(cl.ref_width(S))
     ref[0:3] = [5, 6, 1]
     ref[15 + 1], ref[15 + 3 + 1] = 0.0, 1.0
-    dref = np.asarray(cl.reference_row_function(S)(ref, P.pc)).ravel()
+    dref = np.asarray(cl.reference_row_function(S)(ref, P.controller_params)).ravel()
     law = ec.law_function(S, P.mission.controller, act)
     z0 = v[0:3]
     gains = gain_vector(P.mission.controller.gains)
-    tau, zdot, u_t, tau_b, w2, tau_hat = (np.asarray(o).ravel() for o in law(Q, QD, z0, dref, P.pc, gains))
+    tau, zdot, u_t, tau_b, w2, tau_hat = (np.asarray(o).ravel()
+                                          for o in law(Q, QD, z0, dref, P.controller_params, gains))
     tol = 1e-9 if variant == "float64" else 2e-3
     got = dict(tau=v[3:11], u_t=v[11:12], tau_b=v[12:15], w2=v[15:23:2], tau_hat=v[23:26], zdot=v[26:29])
     want = dict(tau=tau, u_t=u_t, tau_b=tau_b, w2=w2, tau_hat=tau_hat, zdot=zdot)
     for k in want:
         np.testing.assert_allclose(got[k], want[k], rtol=tol, atol=tol * 1e-2, err_msg=k)
-    z_at_zero = np.asarray(law(Q, QD, np.zeros(3), dref, P.pc, gains)[5]).ravel()
+    z_at_zero = np.asarray(law(Q, QD, np.zeros(3), dref, P.controller_params, gains)[5]).ravel()
     np.testing.assert_allclose(z0, -z_at_zero, rtol=tol)           # tau_hat(0) = 0
     np.testing.assert_allclose(v[16:24:2], np.sqrt(np.maximum(got["w2"], 0)), rtol=1e-6)
     A = mixer_matrix(act.thrust_coefficient, act.drag_coefficient, act.rotor_arm)
@@ -209,7 +210,7 @@ def test_api_contract_and_the_law(builds, variant):
     # Gains are run-time inputs: other gains in C = the law in Python with those gains.
     g = replace(P.mission.controller.gains, gamma_l=2 * P.mission.controller.gains.gamma_l)
     g = replace(g, K_l_bar=(1.5 * g.K_l_bar[0], *g.K_l_bar[1:]), lambda_s=(*g.lambda_s[:-1], g.lambda_s[-1] / 2))
-    tau2, zdot2 = (np.asarray(o).ravel() for o in law(Q, QD, z0, dref, P.pc, gain_vector(g))[0:2])
+    tau2, zdot2 = (np.asarray(o).ravel() for o in law(Q, QD, z0, dref, P.controller_params, gain_vector(g))[0:2])
     np.testing.assert_allclose(v[29:37], tau2, rtol=tol, atol=tol * 1e-2)
     np.testing.assert_allclose(v[37:40], zdot2, rtol=tol, atol=tol * 1e-2)
     assert np.abs(tau2 - tau).max() > 1e-3                         # the gains matter
@@ -233,12 +234,12 @@ def test_c_reference_generator_is_runtime_references(reference_program, case):
     waypoints from the initial end-effector point; the quintic blend and a polynomial with
     every derivative; mission 1's setpoint) at times before, inside, on and after the knots."""
     from qrm_toolchain.runtime.control.references import Polynomials, Reference, Waypoints, setpoint
-    from qrm_toolchain.runtime.simulation.inputs import read_mission
+    from qrm_toolchain.runtime.simulation.mission import read as read_mission
     from qrm_toolchain.runtime.simulation.overrides import prepare
     from qrm_toolchain.runtime.simulation.state import ee_start
     if case == "pick-and-place":
         P = prepare("pick-and-place")
-        ref = read_mission("pick-and-place").reference(ee_start(P.mission, P.pc, P.system))
+        ref = read_mission("pick-and-place").reference(ee_start(P.mission, P.controller_params, P.system))
     elif case == "quintic":
         ref = Reference(Waypoints(np.array([[0.0, 0.0, 1.0], [1.5, -2.0, 3.0], [1.5, -2.0, 3.0], [4.0, 0.5, 0.25]]),
                                   np.array([0.5, 2.0, 3.0, 7.5]), blend="quintic"),

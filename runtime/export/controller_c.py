@@ -105,9 +105,9 @@ def _freestanding(src: str, real: str) -> str:
 
 
 def config_header(model, opts, p, fns, real: str, model_name: str, mission_name: str) -> str:
+    """qrm_controller_config.h: the sizes, the work-array sizes of fns = (alg, law), the
+    mission's gains and the nominal parameter vector p, in the real type."""
     alg, law = fns
-    g = opts.gains
-    nd = cl.derived_width(model)
     suffix = "f" if real == "float" else ""
 
     def num(x):
@@ -115,9 +115,7 @@ def config_header(model, opts, p, fns, real: str, model_name: str, mission_name:
 
     def arr(v):
         return "{" + ", ".join(num(x) for x in np.ravel(v)) + "}"
-    sz = {}
-    for tag, f in (("ALG", alg), ("LAW", law)):
-        sz[tag] = (f.sz_arg(), f.sz_res(), f.sz_iw(), f.sz_w())
+    g = opts.gains
     lines = [
         f"/* Exported controller configuration: model {model_name!r}, mission {mission_name!r}. */",
         "/* Written by qrm export-controller; do not edit. */",
@@ -127,17 +125,10 @@ def config_header(model, opts, p, fns, real: str, model_name: str, mission_name:
         *(f"#define QRM_{f.upper()} {f}{'f' if real == 'float' else ''}" for f in ("sqrt", "sin", "cos", "atan2")),
         f"#define QRM_CTRL_NQ {model.nq}", f"#define QRM_CTRL_NS {model.ns}", f"#define QRM_CTRL_NR {cl.n_refs(model)}",
         f"#define QRM_CTRL_NP {model.n_params}", f"#define QRM_CTRL_NREF {cl.ref_width(model)}",
-        f"#define QRM_CTRL_NDREF {nd}", f"#define QRM_CTRL_OBSERVER {1 if has_observer(opts) else 0}",
+        f"#define QRM_CTRL_NDREF {cl.derived_width(model)}",
+        f"#define QRM_CTRL_OBSERVER {1 if has_observer(opts) else 0}",
         f"#define QRM_CTRL_ALG {alg.name()}", f"#define QRM_CTRL_LAW {law.name()}",
-    ]
-    for tag, (a, r, iw, w) in sz.items():
-        lines += [f"#define QRM_CTRL_{tag}_SZ_ARG {a}", f"#define QRM_CTRL_{tag}_SZ_RES {r}",
-                  f"#define QRM_CTRL_{tag}_SZ_IW {max(iw, 1)}", f"#define QRM_CTRL_{tag}_SZ_W {max(w, 1)}"]
-    lines += [
-        f"#define QRM_CTRL_SZ_ARG {max(sz['ALG'][0], sz['LAW'][0])}",
-        f"#define QRM_CTRL_SZ_RES {max(sz['ALG'][1], sz['LAW'][1])}",
-        f"#define QRM_CTRL_SZ_IW {max(1, sz['ALG'][2], sz['LAW'][2])}",
-        f"#define QRM_CTRL_SZ_W {max(1, sz['ALG'][3], sz['LAW'][3])}",
+        *_work_sizes(alg, law),
         f"#define QRM_CTRL_NG {law.size1_in(5)}   /* gains, runtime.control.gains.GAIN_ORDER */",
         "/* The mission's gains: qrm_controller_default_params (the law takes any at run time). */",
         f"#define QRM_CTRL_GAIN_K_L_BAR {arr(g.K_l_bar)}", f"#define QRM_CTRL_GAIN_K_S_BAR {arr(g.K_s_bar)}",
@@ -150,14 +141,28 @@ def config_header(model, opts, p, fns, real: str, model_name: str, mission_name:
     return "\n".join(lines)
 
 
+def _work_sizes(alg, law) -> list[str]:
+    """Each function's CasADi work-array sizes, and the largest of the two (one shared work area)."""
+    sz = {tag: (f.sz_arg(), f.sz_res(), f.sz_iw(), f.sz_w()) for tag, f in (("ALG", alg), ("LAW", law))}
+    lines = []
+    for tag, (a, r, iw, w) in sz.items():
+        lines += [f"#define QRM_CTRL_{tag}_SZ_ARG {a}", f"#define QRM_CTRL_{tag}_SZ_RES {r}",
+                  f"#define QRM_CTRL_{tag}_SZ_IW {max(iw, 1)}", f"#define QRM_CTRL_{tag}_SZ_W {max(w, 1)}"]
+    return lines + [
+        f"#define QRM_CTRL_SZ_ARG {max(sz['ALG'][0], sz['LAW'][0])}",
+        f"#define QRM_CTRL_SZ_RES {max(sz['ALG'][1], sz['LAW'][1])}",
+        f"#define QRM_CTRL_SZ_IW {max(1, sz['ALG'][2], sz['LAW'][2])}",
+        f"#define QRM_CTRL_SZ_W {max(1, sz['ALG'][3], sz['LAW'][3])}"]
+
+
 def export(out: Path, mission: str = "point-stabilization", model=None, float32: bool = False) -> list[Path]:
     """Write the exported controller into out (created); returns the written paths."""
     from qrm_toolchain.runtime.simulation.overrides import prepare
     P = prepare(mission, model=model)
-    model, m, pc = P.system, P.mission, P.pc
+    model, m, pc = P.system, P.mission, P.controller_params
     real = "float" if float32 else "double"
     alg = cl.reference_row_function(model, "qrm_ctrl_alg1")
-    law = law_function(model, m.controller, P.pmodel.actuators, joint_torque=P.pmodel.joint_torque_limits)
+    law = law_function(model, m.controller, P.plant_model.actuators, joint_torque=P.plant_model.joint_torque_limits)
     api = [model.directory / "c" / f for f in API_FILES]
     for f in api:
         if not f.is_file():
