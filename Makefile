@@ -5,7 +5,7 @@ STAMP  := .venv/.installed-dev
 RUN_STAMP := .venv/.installed-runtime
 OUT    ?= out
 
-.PHONY: help demo test derive lemmas figures bench c-example wheel-check clean
+.PHONY: help demo test lint derive lemmas figures bench c-example wheel-check clean
 
 help:            ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -30,6 +30,20 @@ demo: $(RUN_STAMP)   ## run both paper missions with the checked-in generated/ (
 
 test: $(STAMP)   ## run the test suite (CI runs this)
 	$(PY) -m pytest -q
+
+# mypy reads the package from $(TYPECHECK) (pyproject [tool.mypy]): symlinks laying the
+# checkout's folders out as the installed package (pyproject's package-dir), since mypy does
+# not follow the editable install's import hook.  Every check runs; any failure fails lint.
+TYPECHECK := build/typecheck/qrm_toolchain
+PACKAGE_DIRS := import tomllib; dirs = tomllib.load(open("pyproject.toml", "rb"))["tool"]["setuptools"]["package-dir"]; \
+	print(*(folder for name, folder in dirs.items() if name.count(".") == 1))
+
+lint: $(STAMP)   ## ruff check, ruff format --check, mypy (strict on formats/ and the runtime API), vulture (CI runs this)
+	@rm -rf $(TYPECHECK) && mkdir -p $(TYPECHECK)
+	@for f in qrm_toolchain/*.py qrm_toolchain/py.typed; do ln -s ../../../$$f $(TYPECHECK)/; done
+	@for d in $$($(PY) -c '$(PACKAGE_DIRS)'); do ln -s ../../../$$d $(TYPECHECK)/$$d; done
+	@status=0; for check in "ruff check ." "ruff format --check --output-format concise ." "mypy" "vulture"; do \
+		echo "lint: $$check"; .venv/bin/$$check || status=1; done; exit $$status
 
 derive: $(STAMP) ## regenerate generated/ from models/paper.toml and prove the lemmas
 	$(QRM) derive generate
