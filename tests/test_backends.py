@@ -49,36 +49,56 @@ def _close(a, b, rtol=1e-12):
     assert np.abs(a - b).max() <= rtol * scale, np.abs(a - b).max() / scale
 
 
+# name -> (its arguments, the lambdified derivation's value), per state: one entry per
+# generated function checked against the derivation here (the functions themselves are the
+# generated set's signatures; test_every_generated_function_is_checked keeps this complete).
+REFERENCES = {
+    "mass_matrix": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: L.mass_matrix(q, p)),
+    "coriolis_matrix": (lambda q, qd, tau: (q, qd), lambda q, qd, tau, p: L.coriolis_matrix(q, qd, p)),
+    "gravity": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: L.gravity(q, p)),
+    "bias": (lambda q, qd, tau: (q, qd), lambda q, qd, tau, p: L.bias(q, qd, p)),
+    "forward_dynamics": (lambda q, qd, tau: (q, qd, tau), lambda q, qd, tau, p: L.forward_dynamics(q, qd, tau, p)),
+    "locked_map": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: L.quantity("N", q, p)),
+    "B": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: L.quantity("B", q, p)),
+    "shape_mass_matrix": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: L.quantity("M_S", q, p)),
+    "shape_coriolis_matrix": (lambda q, qd, tau: (q[3:], qd[3:]), lambda q, qd, tau, p: L.quantity("C_S", q, qd, p)),
+    "locked_map_rate": (lambda q, qd, tau: (q[3:], qd[3:]),
+                        lambda q, qd, tau, p: L.quantity("Ndot_zd", q, qd, p).ravel()),
+    "system_com": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: L.quantity("eta_qm", q, p).ravel()),
+    "end_effector": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: L.quantity("eta_ee", q, p).ravel()),
+    "com_reference": (lambda q, qd, tau: (tau[:3], q[3:]),
+                      lambda q, qd, tau, p: tau[:3] + L.quantity("ee_offset", q, p).ravel()),
+    "attitude": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: L.quantity("R0", q, p)),
+    "euler_rate_map": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: L.quantity("T", q, p)),
+}
+# checked against another method instead: central differences, M and h, the chain's points
+CHECKED_ELSEWHERE = {"end_effector_jacobian": "test_jacobians_match_central_differences",
+                     "system_com_jacobian": "test_jacobians_match_central_differences",
+                     "mass_matrix_and_bias": "test_mass_matrix_and_bias_is_mass_matrix_and_bias",
+                     "chain_points": "test_chain_points_end_at_the_end_effector"}
+
+
 def _reference(name, q, qd, tau, p):
-    z, zd = q[3:], qd[3:]
-    ref = {
-        "mass_matrix": lambda: L.mass_matrix(q, p),
-        "coriolis_matrix": lambda: L.coriolis_matrix(q, qd, p),
-        "gravity": lambda: L.gravity(q, p),
-        "bias": lambda: L.bias(q, qd, p),
-        "forward_dynamics": lambda: L.forward_dynamics(q, qd, tau, p),
-        "locked_map": lambda: L.quantity("N", q, p),
-        "B": lambda: L.quantity("B", q, p),
-        "shape_mass_matrix": lambda: L.quantity("M_S", q, p),
-        "shape_coriolis_matrix": lambda: L.quantity("C_S", q, qd, p),
-        "locked_map_rate": lambda: L.quantity("Ndot_zd", q, qd, p).ravel(),
-        "system_com": lambda: L.quantity("eta_qm", q, p).ravel(),
-        "end_effector": lambda: L.quantity("eta_ee", q, p).ravel(),
-        "com_reference": lambda: tau[:3] + L.quantity("ee_offset", q, p).ravel(),
-        "attitude": lambda: L.quantity("R0", q, p),
-        "euler_rate_map": lambda: L.quantity("T", q, p),
-    }[name]()
-    args = {"mass_matrix": (q,), "coriolis_matrix": (q, qd), "gravity": (q,), "bias": (q, qd),
-            "forward_dynamics": (q, qd, tau), "locked_map": (z,), "B": (z,), "shape_mass_matrix": (z,),
-            "shape_coriolis_matrix": (z, zd), "locked_map_rate": (z, zd), "system_com": (q,),
-            "end_effector": (q,), "com_reference": (tau[:3], z), "attitude": (z,),
-            "euler_rate_map": (z,)}[name]
-    return args, ref
+    args, ref = REFERENCES[name]
+    return args(q, qd, tau), ref(q, qd, tau, p)
 
 
-NAMES = ("mass_matrix", "coriolis_matrix", "gravity", "bias", "forward_dynamics", "locked_map", "B",
-         "shape_mass_matrix", "shape_coriolis_matrix", "locked_map_rate", "system_com", "end_effector",
-         "com_reference", "attitude", "euler_rate_map")
+NAMES = tuple(REFERENCES)
+
+
+def test_every_generated_function_is_checked(models):
+    assert set(models["c"].methods) == set(REFERENCES) | set(CHECKED_ELSEWHERE)
+    assert all(name in globals() for name in CHECKED_ELSEWHERE.values())
+
+
+def test_chain_points_end_at_the_end_effector(models):
+    """chain_points: [eta0, the joint origins, eta_ee] as columns: the first is the base's
+    position q[:3], the last end_effector's, on both backends."""
+    for q in _states(3)[0]:
+        for m in models.values():
+            pts = m.chain_points(q)
+            _close(pts[:, 0], q[:3])
+            _close(pts[:, -1], m.end_effector(q))
 
 
 @pytest.mark.parametrize("name", NAMES)
