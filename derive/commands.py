@@ -22,7 +22,7 @@ import sys
 from qrm_toolchain.formats.model_file import ModelFileError
 from qrm_toolchain.formats.resources import OutputRefused
 
-from .conversion import UrdfError  # stdlib and numpy: yourdfpy and mujoco are imported only to read
+from .conversion.tree import UrdfError  # stdlib and numpy: yourdfpy and mujoco are imported only to read
 
 PROG = "qrm derive"
 
@@ -115,12 +115,12 @@ def _run(args) -> int:
             if bad:
                 print(f"{PROG}: error: --out = {args.out!r}: {bad}", file=sys.stderr)
                 return 2
-            from .conversion import main as convert
-            from .conversion import read_any
-            return convert(read_any, args.description, args.end_effector, args.out,
-                           name=args.name, actuators=args.actuators,
-                           lock=args.lock, base=args.base, base_mass=args.base_mass,
-                           base_inertia=args.base_inertia, mount=args.mount, snap_angles=args.snap_angles)
+            from .conversion.command import ConversionOptions, read_any
+            from .conversion.command import main as convert
+            options = ConversionOptions(name=args.name, actuators=args.actuators, lock=args.lock, base=args.base,
+                                        base_mass=args.base_mass, base_inertia=args.base_inertia,
+                                        mount=args.mount, snap_angles=args.snap_angles)
+            return convert(read_any, args.description, args.end_effector, args.out, options)
         if args.cmd == "check":
             from .lemmas import main as check
             return check(model=args.model, out=args.out, technique=args.technique,

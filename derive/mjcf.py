@@ -3,7 +3,7 @@
 This module reads an MJCF (MuJoCo Menagerie style) with MuJoCo's own compiler
 (``mujoco.MjModel.from_xml_path``: includes, defaults and ``childclass``, compiler
 angle units and Euler sequences, ``inertiafromgeom`` are all resolved by MuJoCo) and
-turns the COMPILED model into the kinematic tree of derive/conversion.py, which does
+turns the COMPILED model into the kinematic tree of derive/conversion/, which does
 the rest (composition with a vehicle, locking, snapping, the model file).  What is
 MJCF-specific:
 
@@ -63,7 +63,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .conversion import Inertial, Limits, Tree, TreeJoint, UrdfError, rot, sha256_of
+from .conversion.tree import Inertial, Limits, Tree, TreeJoint, UrdfError, rot, sha256_of
 
 __all__ = ["UrdfError", "read", "mjcf_to_model_toml", "main"]
 
@@ -346,7 +346,7 @@ def _sites(ctx, link_of) -> tuple[dict, list[TreeJoint]]:
 
 
 def read(mjcf_path) -> Tree:
-    """An MJCF file as a kinematic tree (derive/conversion.py), through MuJoCo's compiler."""
+    """An MJCF file as a kinematic tree (derive/conversion/tree.py), through MuJoCo's compiler."""
     path, src = Path(mjcf_path), str(mjcf_path)
     mujoco, m = _load(path, src)
     names = _Names(mujoco, m)
@@ -380,12 +380,13 @@ def read(mjcf_path) -> Tree:
 def mjcf_to_model_toml(mjcf_path, end_effector: str, name: str | None = None, actuators=None, **options) -> str:
     """The model-file text of an MJCF (``end_effector``: BODY or SITE [":x,y,z"];
     ``actuators`` and ``options`` as for derive.urdf.urdf_to_model_toml)."""
-    from .conversion import model_text
-    return model_text(read(mjcf_path), end_effector, name=name, actuators=actuators, **options)[0]
+    from .conversion.command import ConversionOptions, model_text
+    return model_text(read(mjcf_path), end_effector, ConversionOptions(name=name, actuators=actuators, **options))[0]
 
 
 def main(mjcf, end_effector, out, **options) -> int:
     """``qrm derive from-mjcf``: convert and write ``out`` atomically."""
-    from .conversion import main as convert_main
-    return convert_main(read, mjcf, end_effector, out, **options)
+    from .conversion.command import ConversionOptions
+    from .conversion.command import main as convert_main
+    return convert_main(read, mjcf, end_effector, out, ConversionOptions(**options))
 

@@ -1,7 +1,7 @@
 """URDF -> model file: ``qrm derive from-urdf ROBOT.urdf --end-effector LINK[:x,y,z] --out MODEL.toml``.
 
 This module reads a URDF with yourdfpy (no scene graph, no meshes) into the
-kinematic tree of derive/conversion.py, which does the rest (composition with a
+kinematic tree of derive/conversion/, which does the rest (composition with a
 vehicle, locking, snapping, the conversion and the model file; its docstring).
 What is URDF-specific:
 
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .conversion import Inertial, Limits, Tree, TreeJoint, UrdfError, sha256_of
+from .conversion.tree import Inertial, Limits, Tree, TreeJoint, UrdfError, sha256_of
 
 __all__ = ["UrdfError", "read", "urdf_to_model_toml", "main"]
 
@@ -82,7 +82,7 @@ def _limits(j) -> Limits | None:
 
 
 def read(urdf_path) -> Tree:
-    """A URDF file as a kinematic tree (derive/conversion.py)."""
+    """A URDF file as a kinematic tree (derive/conversion/tree.py)."""
     path = Path(urdf_path)
     src = str(urdf_path)
     robot = _load(path, src).robot
@@ -120,12 +120,14 @@ def urdf_to_model_toml(urdf_path, end_effector_link: str, name: str | None = Non
                        **options) -> str:
     """The model-file text of a URDF (``actuators``: a TOML file whose [actuators]
     table to copy, e.g. another model file; default models/paper.toml's placeholders;
-    ``options``: those of conversion.model_text)."""
-    from .conversion import model_text
-    return model_text(read(urdf_path), end_effector_link, name=name, actuators=actuators, **options)[0]
+    ``options``: the other fields of conversion.command.ConversionOptions)."""
+    from .conversion.command import ConversionOptions, model_text
+    return model_text(read(urdf_path), end_effector_link,
+                      ConversionOptions(name=name, actuators=actuators, **options))[0]
 
 
 def main(urdf, end_effector, out, **options) -> int:
     """``qrm derive from-urdf``: convert and write ``out`` atomically."""
-    from .conversion import main as convert_main
-    return convert_main(read, urdf, end_effector, out, **options)
+    from .conversion.command import ConversionOptions
+    from .conversion.command import main as convert_main
+    return convert_main(read, urdf, end_effector, out, ConversionOptions(**options))

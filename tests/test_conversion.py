@@ -1,4 +1,4 @@
-"""derive/conversion.py: what a real robot description needs, checked against its own reader.
+"""derive/conversion/: what a real robot description needs, checked against its own reader.
 
 * Locking: a locked joint is the URDF at that angle (yourdfpy's forward kinematics at
   that configuration gives the same rigid bodies); joints off the arm (a second branch,
@@ -22,7 +22,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from test_urdf import _inertial, _joint, composite, model_bodies, rpy_robot, write, yourdfpy_bodies
 
-from qrm_toolchain.derive import conversion
+from qrm_toolchain.derive.conversion import command
+from qrm_toolchain.derive.conversion.tree import UrdfError, rpy_matrix
 from qrm_toolchain.derive.urdf import urdf_to_model_toml
 from qrm_toolchain.formats.model_file import parse
 
@@ -86,7 +87,7 @@ def test_joints_beyond_the_end_effector_are_locked_and_said_so(tmp_path, capsys)
     fixed = {"wrist_roll": 0.0, "finger_a_joint": 0.01, "finger_b_joint": 0.015}
     assert _worst_against_yourdfpy(path, m, ["j1", "j2", "j3"], fixed, "tip") <= 1e-13
     # The command says it too, one note per lock.
-    assert conversion.main(conversion.read_any, path, "tip", tmp_path / "m.toml") == 0
+    assert command.main(command.read_any, path, "tip", tmp_path / "m.toml") == 0
     out = capsys.readouterr().out
     assert out.count("note: ") == 3 and out.endswith(f"wrote {tmp_path / 'm.toml'}\n")
 
@@ -150,7 +151,7 @@ def test_an_arm_file_under_a_vehicle_file_is_the_one_urdf_of_both(tmp_path):
     # j1's origin (0, 0.02, -0.08) in the arm root, turned by Rz(pi/2), 5 cm down; the vehicle's CoM at 0.
     assert m2.mass == 2.0 and np.allclose(m2.mount, (-0.02, 0.0, -0.13), rtol=0, atol=1e-16)
     # j1's axis: the URDF's z turned by j1's rpy, then by the mount's Rz(pi/2).
-    want = conversion.rpy_matrix(0, 0, np.pi / 2) @ conversion.rpy_matrix(0.3, 0.1, -0.4) @ [0, 0, 1]
+    want = rpy_matrix(0, 0, np.pi / 2) @ rpy_matrix(0.3, 0.1, -0.4) @ [0, 0, 1]
     assert np.allclose(m2.joints[0].axis, want, rtol=0, atol=1e-15)
 
 
@@ -195,7 +196,7 @@ def test_random_rotations_and_axes_pass_the_verifier(tmp_path, rpy1, rpy2, a1, a
     path = write(tmp_path, text, "rand.urdf")
     try:
         _, m = convert(path, "l2")
-    except conversion.UrdfError as e:
+    except UrdfError as e:
         assert "inertia" in str(e)   # a degenerate draw; nothing to derive
         return
     if abs(np.dot(m.joints[0].axis, m.joints[1].axis)) > 0.999:
@@ -255,14 +256,14 @@ def test_the_converter_refuses_what_the_model_file_refuses(tmp_path):
     naming the rule, and nothing is written."""
     text = rpy_robot().replace('<mass value="0.25"/>', '<mass value="1e-12"/>')
     out = tmp_path / "m.toml"
-    with pytest.raises(conversion.UrdfError, match=r"link\.mass = 1e-12: must be in \[1e-09"):
-        conversion.main(conversion.read_any, write(tmp_path, text), "tip", out)
+    with pytest.raises(UrdfError, match=r"link\.mass = 1e-12: must be in \[1e-09"):
+        command.main(command.read_any, write(tmp_path, text), "tip", out)
     assert not out.exists()
 
 
 def test_a_deep_actuators_file_is_one_line(tmp_path):
     act = tmp_path / "a.toml"
     act.write_text("x = " + "[\n" * 50000 + "]\n" * 50000)    # short lines, 50,000 deep
-    with pytest.raises(conversion.UrdfError, match=r"a\.toml: not valid TOML \(.*nested too deeply") as e:
+    with pytest.raises(UrdfError, match=r"a\.toml: not valid TOML \(.*nested too deeply") as e:
         convert(write(tmp_path, rpy_robot()), actuators=act)
     assert "\n" not in str(e.value)

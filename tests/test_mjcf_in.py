@@ -31,7 +31,8 @@ import numpy as np
 import pytest
 from mujoco_plant import MujocoQRM
 
-from qrm_toolchain.derive import conversion
+from qrm_toolchain.derive.conversion import command
+from qrm_toolchain.derive.conversion.tree import rpy_matrix
 from qrm_toolchain.derive.mjcf import UrdfError, mjcf_to_model_toml, read
 from qrm_toolchain.formats.model_file import parse
 
@@ -211,7 +212,7 @@ class Original:
     def point(self, spec):
         """An end effector (SITE or BODY[:x,y,z]) relative to the quadrotor CoM, after ``at``."""
         mm, d = self.mm, self.d
-        name, offset = conversion.parse_end_effector(spec)
+        name, offset = command.parse_end_effector(spec)
         sid = mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_SITE, name)
         bid = mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_BODY, name)
         if bid < 0:
@@ -339,7 +340,7 @@ def test_arm_on_a_vehicle_from_its_own_file(tmp_path):
                                '<geom type="cylinder" size="0.05 0.1" mass="1.0"/></body>', "")
     bodies = arm[arm.index('<body name="a1"'):arm.index("</worldbody>")]
     x, y, z, r, p, yaw = MOUNT
-    R = conversion.rpy_matrix(r, p, yaw)
+    R = rpy_matrix(r, p, yaw)
     placed = f'<body name="mount" pos="{x} {y} {z}" xyaxes="{_vec(R[:, 0])} {_vec(R[:, 1])}">{bodies}</body>'
     vehicle = write(tmp_path, VEHICLE.replace("MOUNTED", ""), "x2.xml")
     together = write(tmp_path, VEHICLE.replace("MOUNTED", placed).replace("<worldbody>", '<compiler angle="radian"/>'
@@ -405,7 +406,7 @@ def test_urdf_and_its_mujoco_mjcf_convert_alike(tmp_path, robot):
         pytest.skip(f"example-robot-data has no {rel_path}")
     bare, mjcf = mujoco_route(urdf, tmp_path)
     _, a = convert(mjcf, ee, lock=list(locks))
-    text = conversion.model_text(conversion.read_any(bare), ee, lock=list(locks))[0]
+    text = command.model_text(command.read_any(bare), ee, command.ConversionOptions(lock=list(locks)))[0]
     b = parse(tomllib.loads(text), src=str(bare))
     assert [j.name for j in a.joints] == [j.name for j in b.joints]
     assert [(j.limits.lower, j.limits.upper, j.limits.effort) for j in a.joints] == \
