@@ -25,10 +25,10 @@ sys.path.insert(0, str(ROOT / "tests"))   # helpers; the package is imported as 
 from qrm_toolchain.runtime.control.laws import control_law  # noqa: E402
 from qrm_toolchain.runtime.control.mixer import Actuation  # noqa: E402
 from qrm_toolchain.runtime.control.references import COM_COLUMNS  # noqa: E402
+from qrm_toolchain.runtime.model.params import resolve_params  # noqa: E402
 from qrm_toolchain.runtime.model.system import system  # noqa: E402
 from qrm_toolchain.runtime.simulation import loop as cl  # noqa: E402
 from qrm_toolchain.runtime.simulation import mission as missions  # noqa: E402
-from qrm_toolchain.runtime.simulation.inputs import resolve_params  # noqa: E402
 from qrm_toolchain.runtime.simulation.run import simulate  # noqa: E402
 from qrm_toolchain.runtime.simulation.state import initial_state  # noqa: E402
 

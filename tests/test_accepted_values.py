@@ -5,10 +5,10 @@ with ONE line naming the field and the value, or now does what it says.
   duration, dt          finite; duration <= limits.MAX_DURATION, dt >= limits.MIN_DT
                         (runtime.simulation.checks.check_run); dt = 5e-324 was an OverflowError
   gains                 in [GAIN_MIN, GAIN_MAX] (the model file's physical range;
-                        controller._gain_scalar / _gain_vector, parse and check_options)
+                        control.options' _checked_scalar / _checked_vector, parse and check_options)
   gust_time_constant    in [0.05, 1e4] s (disturbances.gust_time_constant_ok: physics.parse,
                         physics.check_values from check_run, DrydenGust itself)
-  observer              a bool (controller.check_options); "false" was taken as true
+  observer              a bool (control.options.check_options); "false" was taken as true
   numbers               any numbers.Real but bool / np.bool_ (formats.validation.number)
   initial attitude      compared modulo 2 pi and wrapped into (-pi, pi] before the run
   status                "completed" only if the final EE error <= the mission's
@@ -165,7 +165,7 @@ def test_the_bounds_are_those_stated():
 @pytest.mark.parametrize("value", [np.float32(5.0), np.float64(5.0), np.int64(5), np.int32(5)])
 def test_numpy_scalars_are_numbers(value):
     P = prepare("point-stabilization", params={"m0": value})
-    assert P.pdict["m0"] == 5.0
+    assert P.plant_values["m0"] == 5.0
     assert V.number(ValueError, "s", "p", value) == 5.0
     assert V.number(ValueError, "s", "p", value, terse=True, positive=True) == 5.0
 

@@ -148,7 +148,7 @@ def test_closed_loop_source_has_no_mutable_static_data():
     m = missions.load("point-stabilization")
     S = system(m.model)
     opts = resolve_gains(m.controller, S, S.default_params)
-    loop = cl.build(S, m.plant, opts, m.substeps, None, m.method, (3,))
+    loop = cl.build(S, m.plant, opts, cl.Integrator(m.method, m.substeps, (3,)))
     src = cl._c_source(S, loop.step_function, loop.rhs_function, loop.reference_function)
     decl = re.compile(r"^\s*static\s+(?!const\b)(?!inline\b)[^()]*(;|=)")
     mutable = [ln for ln in src.splitlines() if decl.match(ln)]

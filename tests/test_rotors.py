@@ -10,11 +10,12 @@ import math
 import numpy as np
 import pytest
 
+from qrm_toolchain.runtime.model.params import resolve_params
 from qrm_toolchain.runtime.model.system import system
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import loop as cl
 from qrm_toolchain.runtime.simulation import mission as missions
-from qrm_toolchain.runtime.simulation.inputs import resolve_params
+from qrm_toolchain.runtime.simulation.integrators import Integrator
 from qrm_toolchain.runtime.simulation.mission import MissionError
 from qrm_toolchain.runtime.simulation.run import closed_loop_for, simulate
 from qrm_toolchain.runtime.simulation.state import state_names
@@ -75,7 +76,7 @@ def test_options_off_is_the_paper_loop():
     pp = resolve_params(None, S)[0]
     loop = closed_loop_for(PS, S, pp, ACT)
     assert loop.features == physics.NONE and loop.nx == S.nx and loop.ndist == S.ndist
-    assert loop is cl.build(S, PS.plant, loop.options, 1, ACT, PS.method, loop.stiff)
+    assert loop is cl.build(S, PS.plant, loop.options, Integrator(PS.method, 1, loop.stiff), ACT)
     assert [n for n, _ in cl.log_fields(S, physics.NONE)] == [n for n, _ in cl.log_fields(S)]
     a = simulate(PS, duration=0.5)
     b = simulate(PS, duration=0.5, plant_options=physics.PlantOptions())

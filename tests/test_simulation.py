@@ -9,10 +9,10 @@ import pytest
 
 from qrm_toolchain.formats import model_file
 from qrm_toolchain.runtime.__main__ import main
+from qrm_toolchain.runtime.model.params import resolve_params
 from qrm_toolchain.runtime.model.system import system
 from qrm_toolchain.runtime.simulation import loop as cl
 from qrm_toolchain.runtime.simulation import mission as missions
-from qrm_toolchain.runtime.simulation.inputs import resolve_params
 from qrm_toolchain.runtime.simulation.run import simulate
 from qrm_toolchain.runtime.simulation.state import initial_state
 
@@ -71,7 +71,7 @@ def test_mission_integrator_matches_tight_reference():
     from scipy.integrate import solve_ivp
     T = 0.3
     pp, _, model = resolve_params(None)
-    loop = cl.build(S, PS.plant, PS.controller, 1, model.actuators)
+    loop = cl.build(S, PS.plant, PS.controller, actuators=model.actuators)
     ref = PS.reference()
     x0 = initial_state(PS, ref.sample([0.0])[0], pp, pp)
     d = np.asarray(PS.disturbance, float)
@@ -83,15 +83,20 @@ def test_mission_integrator_matches_tight_reference():
     assert np.abs(r["q"][:, 3:] - X[:, 3:8]).max() <= 1e-6
 
 
+def _inputs(loop, ref, dist, pp):
+    """The compiled loop's inputs for reference rows ref and disturbance rows dist."""
+    return cl.LoopInputs(loop.alg1_rows(ref, pp), dist, pp, pp)
+
+
 def test_compiled_loop_equals_casadi_evaluation():
     pp, _, model = resolve_params(None)
-    loop = cl.build(S, PS.plant, PS.controller, 1, model.actuators)
+    loop = cl.build(S, PS.plant, PS.controller, actuators=model.actuators)
     n, h = 20, 5e-4                                   # an RK4 step inside its stability edge
     ref = PS.reference().sample(np.arange(2 * n + 1) * h / 2)
     dist = PS.disturbance_at(np.arange(2 * n + 1) * h / 2)
     x0 = initial_state(PS, ref[0], pp, pp)
-    log, xc, done = loop.run(x0, ref, dist, h, pp, pp, n)
-    dref, dist = loop.derive(ref, pp), cl.full_dist_rows(S, dist)
+    log, xc, done = loop.run(x0, _inputs(loop, ref, dist, pp), h, n)
+    dref, dist = loop.alg1_rows(ref, pp), cl.full_dist_rows(S, dist)
     x = ca.DM(x0)
     for k in range(n):
         x, lg = loop.step_function(x, dref[2 * k:2 * k + 3].ravel(), dist[2 * k:2 * k + 3].ravel(), h, pp, pp)
@@ -110,22 +115,22 @@ def test_disturbance_row_forms_and_log_layouts_agree_exactly():
     constant 1-D disturbance row, (rows, 3) rows (zero noise filled in C), full
     (rows, NDIST) rows; a row-major log or a column-major one (simulate's)."""
     pp, _, model = resolve_params(None)
-    loop = cl.build(S, PS.plant, PS.controller, 1, model.actuators)
+    loop = cl.build(S, PS.plant, PS.controller, actuators=model.actuators)
     n, h = 300, 5e-4                                  # > one 128-row block of the strided log
     t = np.arange(2 * n + 1) * h / 2
     ref = PS.reference().sample(t)
     x0 = initial_state(PS, ref[0], pp, pp)
     d = np.asarray(PS.disturbance, float)
     rows3 = np.tile(d, (t.size, 1))
-    runs = [loop.run(x0, ref, dist, h, pp, pp, n)
+    runs = [loop.run(x0, _inputs(loop, ref, dist, pp), h, n)
             for dist in (d, rows3, cl.full_dist_rows(S, rows3), np.r_[d, np.zeros(16)])]
     col = np.empty((loop.nlog, n)).T
-    runs.append(loop.run(x0, ref, d, h, pp, pp, n, out=col))
+    runs.append(loop.run(x0, _inputs(loop, ref, d, pp), h, n, out=col))
     assert runs[-1][0].base is col.base
     for log, x, done in runs[1:]:
         assert done == n and np.array_equal(log, runs[0][0]) and np.array_equal(x, runs[0][1])
     with pytest.raises(ValueError, match=rf"ref/dist must have {2 * n + 1} rows .*got \(\d+, \d+\), \({2 * n}, 3\)"):
-        loop.run(x0, ref, rows3[:-1], h, pp, pp, n)
+        loop.run(x0, _inputs(loop, ref, rows3[:-1], pp), h, n)
 
 
 def test_cached_rows_follow_the_controller_parameters_and_the_mission_file(tmp_path):
@@ -139,7 +144,7 @@ def test_cached_rows_follow_the_controller_parameters_and_the_mission_file(tmp_p
     assert np.abs(a["eta_qm_ref"] - b["eta_qm_ref"]).max() > 1e-4       # Algorithm 1 uses pc
     c = simulate(PS, duration=0.3)
     assert all(np.array_equal(a[k], c[k]) and np.array_equal(a[k], keep[k]) for k in a.arrays)
-    signals._DERIVED_ROWS.clear()
+    signals._ALG1_ROWS.clear()
     signals._REF_ROWS.clear()
     assert all(np.array_equal(a[k], simulate(PS, duration=0.3)[k]) for k in a.arrays)
     src = (missions.MISSION_DIR / "point-stabilization.toml").read_text()
@@ -156,12 +161,12 @@ def test_noise_reaches_the_controller_not_the_plant_law():
     (measured) state, while the plant integrates the true state: q' = true qd and
     qd' = forward dynamics of the true state under that controller output."""
     pp, _, model = resolve_params(None)
-    loop = cl.build(S, PS.plant, PS.controller, 1, model.actuators)
+    loop = cl.build(S, PS.plant, PS.controller, actuators=model.actuators)
     ref = PS.reference().sample([0.0, 0.0, 0.0])
     x = initial_state(PS, ref[0], pp, pp) + np.r_[np.zeros(8), 0.1 * np.ones(8), np.zeros(3)]
     noise = np.random.default_rng(1).normal(0, 0.05, 16)
     d = np.r_[PS.disturbance, noise]
-    dref = loop.derive(ref, pp).ravel()
+    dref = loop.alg1_rows(ref, pp).ravel()
     _, log_noisy = loop.step_function(x, dref, np.tile(d, 3), PS.dt, pp, pp)
     shifted = x + np.r_[noise, np.zeros(3)]
     _, log_shift = loop.step_function(shifted, dref, np.tile(cl.full_dist_rows(S, d[:3])[0], 3), PS.dt, pp, pp)
@@ -277,13 +282,13 @@ def test_logged_attitude_reference_derivatives_match_numerical_derivatives():
     assert e1[late].max() <= 1e-5 and e2[late].max() <= 1e-5
 
 
-def test_settling_time_and_observer_rate_on_synthetic_series():
-    from qrm_toolchain.runtime.simulation.metrics import last_time_outside, observer_rate
+def test_settling_time_and_observer_convergence_rate_on_synthetic_series():
+    from qrm_toolchain.runtime.simulation.metrics import last_time_outside, observer_convergence_rate
     t = np.arange(1001) * 0.01                       # 0..10 s
     # An exact exponential: the fitted rate is its rate.
-    assert observer_rate(t, 3.0 * np.exp(-4.0 * t)) == pytest.approx(4.0, rel=1e-9)
-    assert observer_rate(t, 0.7 * np.exp(-1.5 * t)) == pytest.approx(1.5, rel=1e-9)
-    assert np.isnan(observer_rate(t[:5], np.exp(-t[:5])))        # too few points
+    assert observer_convergence_rate(t, 3.0 * np.exp(-4.0 * t)) == pytest.approx(4.0, rel=1e-9)
+    assert observer_convergence_rate(t, 0.7 * np.exp(-1.5 * t)) == pytest.approx(1.5, rel=1e-9)
+    assert np.isnan(observer_convergence_rate(t[:5], np.exp(-t[:5])))        # too few points
     # Outside the band on samples 400..649 only: settled at the first sample back inside.
     err = np.zeros_like(t)
     err[400:650] = 0.2

@@ -7,13 +7,13 @@ import numpy as np
 from qrm_toolchain.formats import model_file
 from qrm_toolchain.formats import validation as V
 from qrm_toolchain.runtime.control.options import ControllerConfigError, check_options
+from qrm_toolchain.runtime.model.params import load_model_file
 from qrm_toolchain.runtime.model.system import System
 from qrm_toolchain.runtime.plant import dynamics as plant_mod
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import limits
 from qrm_toolchain.runtime.simulation import loop as cl
 from qrm_toolchain.runtime.simulation import mission as missions_mod
-from qrm_toolchain.runtime.simulation.inputs import read_model
 from qrm_toolchain.runtime.simulation.integrators import METHODS
 from qrm_toolchain.runtime.simulation.mission import Mission, MissionError
 
@@ -26,16 +26,16 @@ FIELDS = {"name": "mission name", "duration": "duration", "dt": "dt", "method": 
           "plant_options": "plant_options", "reference": "reference", "ee_tolerance": "success.final_ee_error"}
 
 
-def run_bytes(S: System, m: Mission, signals: bool, steps: int | None = None) -> int:
-    """The memory a run of m on model S holds at its peak (runtime.simulation.limits.bytes_per_step)."""
-    steps = int(round(m.duration / m.dt)) + 1 if steps is None else steps
-    per = limits.bytes_per_step(cl.log_width(S), cl.ref_width(S), cl.derived_width(S), S.ndist,
-                                m.substeps, signals)
+def run_bytes(model: System, mission: Mission, signals: bool, steps: int | None = None) -> int:
+    """The memory a run of the mission on the model holds at its peak (runtime.simulation.limits.bytes_per_step)."""
+    steps = int(round(mission.duration / mission.dt)) + 1 if steps is None else steps
+    per = limits.bytes_per_step(cl.log_width(model), cl.ref_width(model), cl.derived_width(model), model.ndist,
+                                mission.substeps, signals)
     return per * steps
 
 
-def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals: bool = False,
-              workers: int = 1, model: model_file.Model | None = None) -> Mission:
+def check_run(m: Mission, model: System, *, fields=None, error=MissionError, signals: bool = False,
+              workers: int = 1, plant_model: model_file.Model | None = None) -> Mission:
     """The one check of what a run is asked to do, whatever built it: every entry point
     calls it (simulate, hence runtime.simulate and each sweep run; the CLI before it
     creates --out; a sweep spec when it is parsed), so each refuses the same things with
@@ -52,8 +52,8 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
       initial       finite com, attitude, joints of the model's sizes; |pitch| modulo 2 pi
                     <= 80 deg (the Euler singularity)
       joint limits  each joint's initial angle and reference over [0, duration] inside its
-                    position limits (missions.check_joint_limits; ``model``, the plant's
-                    Model, default S's model file)
+                    position limits (missions.check_joint_limits; ``plant_model``, the
+                    plant's Model, default the model's model file)
       controller    every gain positive and finite, one per shape coordinate
       disturbance   a finite 3-vector or a callable
     One line `<field> = <value>: <rule>` as ``error`` (MissionError; SweepError for a
@@ -62,6 +62,29 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
 
     def bad(key, value, rule):
         raise error(f"{f[key]} = {V.show(value)}: {rule}")
+    _check_setup(m, bad)
+    _check_time(m, bad)
+    _check_steps(m, run_bytes(model, m, signals, 1), workers, bad)
+    _check_initial(m, model.n_joints, bad, error, f)
+    try:
+        check_options(m.controller, model.ns, src=f["controller"])
+    except ControllerConfigError as e:
+        raise error(str(e)) from None
+    if not callable(m.disturbance):
+        d = np.asarray(m.disturbance, dtype=float) if not isinstance(m.disturbance, str) else None
+        if d is None or d.shape != (3,) or not np.all(np.isfinite(d)):
+            bad("disturbance", m.disturbance, "must be 3 finite numbers (tau_dL, N) or a callable of t")
+    tol = m.ee_tolerance
+    if not V.is_real(tol) or not np.isfinite(tol) or not 0 < tol <= missions_mod.MAX_EE_TOLERANCE:
+        bad("ee_tolerance", tol, missions_mod.EE_TOLERANCE_RULE)
+    _check_plant_options(m, bad, error, f)
+    missions_mod.check_joint_limits(m, load_model_file(model.model_file) if plant_model is None else plant_model,
+                                    f["initial"], f["reference"], error)
+    return m
+
+
+def _check_setup(m: Mission, bad) -> None:
+    """The name, method, plant and substeps."""
     if not isinstance(m.name, str) or not V.FILE_NAME.fullmatch(m.name):
         bad("name", m.name, V.FILE_NAME_RULE)
     if m.method not in METHODS:
@@ -71,6 +94,10 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
     if isinstance(m.substeps, bool) or not isinstance(m.substeps, int) \
             or not 1 <= m.substeps <= limits.MAX_SUBSTEPS:
         bad("substeps", m.substeps, missions_mod.SUBSTEPS_RULE)
+
+
+def _check_time(m: Mission, bad) -> None:
+    """duration and dt: positive, finite, within the method's and the step budget's limits."""
     for key in ("duration", "dt"):
         v = getattr(m, key)
         if not V.is_real(v) or not np.isfinite(v) or v <= 0:
@@ -83,10 +110,13 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
     if m.duration > limits.MAX_DURATION:
         bad("duration", m.duration, f"must be <= {limits.MAX_DURATION:g} s (limits.MAX_DURATION; the step "
                                     f"budget allows at most {limits.MAX_STEPS} steps of dt = {m.dt!r} s)")
-    steps = int(round(m.duration / m.dt))
-    if m.duration < m.dt or steps < 1:
+    if m.duration < m.dt or int(round(m.duration / m.dt)) < 1:
         bad("duration", m.duration, f"must be >= dt = {m.dt!r} s (a run of at least one step)")
-    per = run_bytes(S, m, signals, 1)
+
+
+def _check_steps(m: Mission, per: int, workers: int, bad) -> None:
+    """duration / dt steps of ``per`` bytes each, for ``workers`` concurrent runs, in memory."""
+    steps = int(round(m.duration / m.dt))
     limit = limits.max_steps(per, workers)
     if steps + 1 > limit:
         bad("duration", m.duration,
@@ -94,23 +124,20 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
             f"signal rows: {limits.gib(per * (steps + 1.0))} asked, {limits.gib(per * limit)} fit in "
             f"{limits.MEMORY_FRACTION:.0%} of the {limits.gib(limits.available_memory())} available"
             + (f" for {workers} workers" if workers > 1 else "") + ")")
-    for key, n in (("com0", 3), ("attitude0", 3), ("joints0", S.n_joints)):
+
+
+def _check_initial(m: Mission, n_joints: int, bad, error, f: dict) -> None:
+    """The initial CoM, attitude and joints: finite, of the model's sizes; the pitch off the singularity."""
+    for key, n in (("com0", 3), ("attitude0", 3), ("joints0", n_joints)):
         v = np.asarray(getattr(m, key), dtype=float) if not isinstance(getattr(m, key), str) else None
         if v is None or v.shape != (n,) or not np.all(np.isfinite(v)):
             bad("initial", getattr(m, key), f"{key}: must be {n} finite numbers")
     if not missions_mod.pitch_ok(float(m.attitude0[1])):
         raise error(f"{f['initial']}.attitude[1] = {float(m.attitude0[1])!r}: {missions_mod.PITCH_RULE}")
-    try:
-        check_options(m.controller, S.ns, src=f["controller"])
-    except ControllerConfigError as e:
-        raise error(str(e)) from None
-    if not callable(m.disturbance):
-        d = np.asarray(m.disturbance, dtype=float) if not isinstance(m.disturbance, str) else None
-        if d is None or d.shape != (3,) or not np.all(np.isfinite(d)):
-            bad("disturbance", m.disturbance, "must be 3 finite numbers (tau_dL, N) or a callable of t")
-    tol = m.ee_tolerance
-    if not V.is_real(tol) or not np.isfinite(tol) or not 0 < tol <= missions_mod.MAX_EE_TOLERANCE:
-        bad("ee_tolerance", tol, missions_mod.EE_TOLERANCE_RULE)
+
+
+def _check_plant_options(m: Mission, bad, error, f: dict) -> None:
+    """The plant options' values, the payload's plant, and (rk4) the step against the rotor lag."""
     po = m.plant_options
     if not isinstance(po, physics.PlantOptions):
         bad("plant_options", po, "must be a runtime.plant.options.PlantOptions")
@@ -119,9 +146,6 @@ def check_run(m: Mission, S: System, *, fields=None, error=MissionError, signals
         bad("plant", m.plant, "must be \"coupled\" with a [payload] (the payload's terms are added to M q'' + h)")
     if po.features.any:                  # rk4 must resolve the rotor lag (runtime.plant.options)
         physics.check_step(po, m.method, m.dt / m.substeps, error, f.get("rotors", "rotors.time_constant"))
-    missions_mod.check_joint_limits(m, read_model(S.model_file) if model is None else model,
-                                    f["initial"], f["reference"], error)
-    return m
 
 
 def check_method(v, name="method"):

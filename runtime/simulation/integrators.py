@@ -4,6 +4,7 @@ integrated exactly), as CasADi functions of (x, dref rows, dist rows, h, pp, pc)
 Each substep reads the signal rows at its start, middle and end (runtime.simulation.loop)."""
 
 import math
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -168,6 +169,18 @@ def etd4_step_function(S: System, f: ca.Function, plant: str, opts: ControllerOp
 METHODS = ("rk4", "etd4")
 
 
+@dataclass(frozen=True)
+class Integrator:
+    """How the closed loop steps: the method (METHODS), the substeps of each step, and
+    (etd4) the shape axes it integrates exactly (stiff_axes)."""
+    method: str = "rk4"
+    substeps: int = 1
+    stiff: tuple = ()
+
+
+RK4 = Integrator()          # one classical RK4 substep per step
+
+
 def stiff_axes(S: System, pp, opts: ControllerOptions, h: float) -> tuple:
     """The shape axes etd4 integrates exactly: the largest rate K_s[i] / M_S[i, i] over
     512 seeded random shapes, times h, exceeds STIFF_H_RATE.  (M_S[i, i] <= M[3+i, 3+i],
@@ -180,10 +193,11 @@ def stiff_axes(S: System, pp, opts: ControllerOptions, h: float) -> tuple:
 
 
 
-def step_function(S: System, f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
-                  method: str, stiff: tuple, name: str, features: physics.Features = physics.NONE) -> ca.Function:
-    if method == "rk4":
-        return rk4_step_function(f, substeps, name)
-    if method == "etd4":
-        return etd4_step_function(S, f, plant, opts, substeps, stiff, name, features)
-    raise ValueError(f"method = {method!r}: must be one of {', '.join(METHODS)}")
+def step_function(S: System, f: ca.Function, plant: str, opts: ControllerOptions, integrator: Integrator,
+                  name: str, features: physics.Features = physics.NONE) -> ca.Function:
+    """The step of the vector field f (closed_loop_function) by the integrator's method."""
+    if integrator.method == "rk4":
+        return rk4_step_function(f, integrator.substeps, name)
+    if integrator.method == "etd4":
+        return etd4_step_function(S, f, plant, opts, integrator.substeps, integrator.stiff, name, features)
+    raise ValueError(f"method = {integrator.method!r}: must be one of {', '.join(METHODS)}")

@@ -34,7 +34,7 @@ import ctypes
 import hashlib
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import casadi as ca
@@ -49,7 +49,7 @@ from qrm_toolchain.runtime.model import cache as _cache
 from qrm_toolchain.runtime.model.system import System
 from qrm_toolchain.runtime.plant import dynamics as plant_mod
 from qrm_toolchain.runtime.plant import options as physics
-from qrm_toolchain.runtime.simulation.integrators import step_function
+from qrm_toolchain.runtime.simulation.integrators import RK4, Integrator, step_function
 
 DRIVER = "qrm_closed_loop.c"       # in the generated set's c/
 # -ffast-math halves the loop's time (reassociation lets gcc vectorize the SX code);
@@ -234,6 +234,22 @@ def _ptr(a: np.ndarray):
     return a.ctypes.data_as(_DP)
 
 
+@dataclass(frozen=True)
+class LoopInputs:
+    """What the compiled loop reads besides its state, on a run's grid: the Algorithm-1
+    rows of the reference (ClosedLoop.alg1_rows), the disturbance rows (or one constant
+    1-D row), and the plant's (pp) and the controller's (pc) parameter vectors."""
+    alg1: np.ndarray
+    dist: np.ndarray
+    plant_params: np.ndarray
+    controller_params: np.ndarray
+
+    def rows(self, start: int, count: int) -> LoopInputs:
+        """Rows start .. start + count - 1 (a constant 1-D dist row stays as it is)."""
+        dist = self.dist if self.dist.ndim == 1 else self.dist[start:start + count]
+        return replace(self, alg1=self.alg1[start:start + count], dist=dist)
+
+
 @dataclass
 class ClosedLoop:
     """A compiled closed loop: ``run`` integrates, ``rhs`` evaluates x' at one point."""
@@ -272,8 +288,8 @@ class ClosedLoop:
     def rows_per_step(self) -> int:
         return 2 * self.substeps
 
-    def derive(self, ref, pc) -> np.ndarray:
-        """Reference rows -> derived rows: Algorithm 1, compiled."""
+    def alg1_rows(self, ref, pc) -> np.ndarray:
+        """Reference rows -> their Algorithm-1 rows (the derived reference rows), compiled."""
         ref = np.ascontiguousarray(np.atleast_2d(ref), dtype=float)
         if ref.shape[1] != self.nref:
             raise ValueError(f"ref rows must have {self.nref} columns, got {ref.shape}")
@@ -283,19 +299,18 @@ class ClosedLoop:
             raise MemoryError("closed loop: work-array allocation failed")
         return out
 
-    def run(self, x0, ref, dist, h, pp, pc, n, derived=None, out=None) -> tuple[np.ndarray, np.ndarray, int]:
-        """n steps; ref, dist: (2 s n + 1, .) rows on the half-substep grid (ref may be
-        None when `derived`, the rows of ``derive(ref, pc)``, is given).  dist rows have 3
-        (tau_dL, zero noise) or ndist columns; a 1-D dist (3 or ndist) is one constant row,
-        read in place by the C loop (no rows materialized).  out: an optional (n, nlog)
-        float array (any strides, e.g. the transpose of a C-contiguous (nlog, n) array, so
-        that each logged signal is contiguous) the log is written into.
+    def run(self, x0, inputs: LoopInputs, h: float, n: int, out=None) -> tuple[np.ndarray, np.ndarray, int]:
+        """n steps of size h from x0; inputs: (2 s n + 1, .) rows on the half-substep grid.
+        Its dist rows have 3 (tau_dL, zero noise) or ndist columns; a 1-D dist (3 or ndist)
+        is one constant row, read in place by the C loop (no rows materialized).  out: an
+        optional (n, nlog) float array (any strides, e.g. the transpose of a C-contiguous
+        (nlog, n) array, so that each logged signal is contiguous) the log is written into.
         Returns (log rows, final state, rows written)."""
         x = np.array(x0, dtype=float, copy=True)
         if x.shape != (self.nx,):
             raise ValueError(f"x0 must have {self.nx} entries, got shape {x.shape}")
-        dref = self.derive(ref, pc) if derived is None else np.ascontiguousarray(derived, dtype=float)
-        dist = np.ascontiguousarray(dist, dtype=float)
+        alg1 = np.ascontiguousarray(inputs.alg1, dtype=float)
+        dist = np.ascontiguousarray(inputs.dist, dtype=float)
         need = self.rows_per_step * n + 1
         width = dist.shape[-1] if dist.ndim else 0
         if dist.ndim == 1 and width in (3, self.ndist):
@@ -304,32 +319,35 @@ class ClosedLoop:
             stride = width
         else:
             stride = -1
-        if dref.shape != (need, self.ndref) or stride < 0:
+        if alg1.shape != (need, self.ndref) or stride < 0:
             raise ValueError(f"ref/dist must have {need} rows (dist: 3 or {self.ndist} columns, or one "
-                             f"1-D row), got {dref.shape}, {dist.shape}")
-        pp = np.ascontiguousarray(pp, dtype=float)
-        pc = np.ascontiguousarray(pc, dtype=float)
+                             f"1-D row), got {alg1.shape}, {dist.shape}")
+        pp = np.ascontiguousarray(inputs.plant_params, dtype=float)
+        pc = np.ascontiguousarray(inputs.controller_params, dtype=float)
         if pp.shape != (self.npp,):
             raise ValueError(f"pp must have {self.npp} entries (plant_param_names), got {pp.shape}")
-        if out is None:
-            log = np.empty((n, self.nlog))
-        else:
-            log = out
-            if (not isinstance(log, np.ndarray) or log.shape != (n, self.nlog) or log.dtype != np.float64
-                    or not log.flags.writeable or any(s % log.itemsize for s in log.strides)):
-                raise ValueError(f"out must be a writeable float ({n}, {self.nlog}) array")
+        log = self._log_array(n, out)
         rs, cs = (s // log.itemsize for s in log.strides)
-        done = self._run(n, _ptr(x), _ptr(dref), _ptr(dist), stride, width, float(h),
+        done = self._run(n, _ptr(x), _ptr(alg1), _ptr(dist), stride, width, float(h),
                          _ptr(pp), _ptr(pc), _ptr(log), rs, cs)
         if done < 0:
             raise MemoryError("closed loop: work-array allocation failed")
         return log[:done], x, int(done)
 
-    def rhs(self, x, ref_row, dist_row, pp, pc, derived=None) -> np.ndarray:
-        """x' at one point; ref_row: a reference row, or None with ``derived`` its
+    def _log_array(self, n: int, out) -> np.ndarray:
+        """out, checked, or a new (n, nlog) log."""
+        if out is None:
+            return np.empty((n, self.nlog))
+        if (not isinstance(out, np.ndarray) or out.shape != (n, self.nlog) or out.dtype != np.float64
+                or not out.flags.writeable or any(s % out.itemsize for s in out.strides)):
+            raise ValueError(f"out must be a writeable float ({n}, {self.nlog}) array")
+        return out
+
+    def rhs(self, x, ref_row, dist_row, pp, pc, alg1_row=None) -> np.ndarray:
+        """x' at one point; ref_row: a reference row, or None with ``alg1_row`` its
         Algorithm-1 row."""
         out = np.empty(self.nx)
-        dref = self.derive(ref_row, pc)[0] if derived is None else derived
+        dref = self.alg1_rows(ref_row, pc)[0] if alg1_row is None else alg1_row
         args = [np.ascontiguousarray(a, dtype=float)
                 for a in (x, dref, full_dist_rows(self.system, dist_row, self.ndist)[0], pp, pc)]
         if self._rhs(*[_ptr(a) for a in args], _ptr(out)) < 0:
@@ -348,32 +366,41 @@ def full_dist_rows(S: System, dist, width: int | None = None) -> np.ndarray:
 
 _CACHE: dict = {}
 
-def build(S: System, plant: str, opts: ControllerOptions, substeps: int = 1, actuators=None,
-          method: str = "rk4", stiff: tuple = (), features: physics.Features = physics.NONE,
-          joint_torque=None) -> ClosedLoop:
+
+def build(S: System, plant: str, opts: ControllerOptions, integrator: Integrator = RK4,
+          actuators=None, features: physics.Features = physics.NONE, joint_torque=None) -> ClosedLoop:
     """The compiled closed loop for a model, plant, controller and integrator (memoized).
-    stiff: the shape axes etd4 integrates exactly (``stiff_axes``; unused by rk4);
-    features: the plant options compiled in (runtime.plant.options; part of the key when on);
-    joint_torque: each joint's torque limit, compiled in like the [actuators] constants
-    (Model.joint_torque_limits; part of the key when a joint's differs from
-    max_joint_torque)."""
+    integrator: the method, substeps and (etd4) the shape axes integrated exactly
+    (``stiff_axes``; ignored by rk4); features: the plant options compiled in
+    (runtime.plant.options; part of the key when on); joint_torque: each joint's torque
+    limit, compiled in like the [actuators] constants (Model.joint_torque_limits; part of
+    the key when a joint's differs from max_joint_torque)."""
     check_gains_fit(opts.gains, S)
-    stiff = tuple(stiff) if method == "etd4" else ()
+    if integrator.method != "etd4":
+        integrator = replace(integrator, stiff=())
+    integrator = replace(integrator, stiff=tuple(integrator.stiff))
     joint_torque = joint_torque_limits(actuators, joint_torque)
-    key = (S.digest, plant, opts.key(), substeps, repr(actuators), method, stiff)
+    # the key's layout names the compiled functions (their tag): a change recompiles every loop
+    key = (S.digest, plant, opts.key(), integrator.substeps, repr(actuators), integrator.method, integrator.stiff)
     if features.any:
         key += (repr(features),)
     if joint_torque is not None:
         key += (("joint_torque", joint_torque),)
     if key not in _CACHE:
-        f = closed_loop_function(S, plant, opts, actuators, features, joint_torque)
-        tag = hashlib.sha256(repr(key).encode()).hexdigest()[:10]
-        step = step_function(S, f, plant, opts, substeps, method, stiff, f"qrm_cl_step_{tag}", features)
-        xx, rr, dd, pp, pc = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate(f.name_in()))
-        xdot, _ = f(xx, rr, dd, pp, pc)
-        rhs = ca.Function(f"qrm_cl_rhs_{tag}", [xx, rr, dd, pp, pc], [ca.cse(xdot)],
-                          ["x", "dref", "dist", "pp", "pc"], ["xdot"])
-        alg = reference_row_function(S, f"qrm_alg1_{tag}")
-        lib = compile_library(_c_source(S, step, rhs, alg, features))
-        _CACHE[key] = ClosedLoop(S, plant, opts, substeps, method, stiff, step, rhs, alg, lib, features)
+        _CACHE[key] = _compile(S, plant, opts, integrator, actuators, features, joint_torque,
+                               hashlib.sha256(repr(key).encode()).hexdigest()[:10])
     return _CACHE[key]
+
+
+def _compile(S: System, plant: str, opts: ControllerOptions, integrator: Integrator, actuators,
+             features: physics.Features, joint_torque, tag: str) -> ClosedLoop:
+    f = closed_loop_function(S, plant, opts, actuators, features, joint_torque)
+    step = step_function(S, f, plant, opts, integrator, f"qrm_cl_step_{tag}", features)
+    xx, rr, dd, pp, pc = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate(f.name_in()))
+    xdot, _ = f(xx, rr, dd, pp, pc)
+    rhs = ca.Function(f"qrm_cl_rhs_{tag}", [xx, rr, dd, pp, pc], [ca.cse(xdot)],
+                      ["x", "dref", "dist", "pp", "pc"], ["xdot"])
+    alg = reference_row_function(S, f"qrm_alg1_{tag}")
+    lib = compile_library(_c_source(S, step, rhs, alg, features))
+    return ClosedLoop(S, plant, opts, integrator.substeps, integrator.method, integrator.stiff, step, rhs, alg,
+                      lib, features)

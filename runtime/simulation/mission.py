@@ -22,6 +22,7 @@ from qrm_toolchain.formats import validation as V
 from qrm_toolchain.formats.resources import data_dir
 from qrm_toolchain.runtime.control.options import ControllerConfigError, ControllerOptions, parse_controller
 from qrm_toolchain.runtime.control.references import BLENDS, DEFAULT_BLEND, Polynomials, Reference, Waypoints, setpoint
+from qrm_toolchain.runtime.model.params import cached_file
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation.limits import MAX_SUBSTEPS
 
@@ -388,3 +389,12 @@ def load(mission) -> Mission:
     path = mission_path(mission)
     _, data = V.load_toml(MissionError, path, "mission file")
     return parse(data, src=str(path))
+
+
+def read(mission) -> Mission:
+    """load, memoized on the file's path and content (runtime.model.params.cached_file: a
+    rewritten file is re-read); a Mission is returned as it is."""
+    if isinstance(mission, Mission):
+        return mission
+    path = mission_path(mission)
+    return cached_file("mission", path, lambda: load(path))

@@ -50,7 +50,7 @@ def signal_rows(m: Mission, noise, t: np.ndarray, S: System) -> np.ndarray:
 # threads (the rows are computed outside it).
 _ROW_CACHE_BYTES = 64 << 20
 _REF_ROWS: OrderedDict = OrderedDict()
-_DERIVED_ROWS: OrderedDict = OrderedDict()
+_ALG1_ROWS: OrderedDict = OrderedDict()
 _CACHE_LOCK = threading.Lock()
 
 
@@ -61,24 +61,21 @@ def _reference_key(reference) -> tuple:
             repr(sh.coefficients))
 
 
-def _lru_get(cache: OrderedDict, key, make):
+def _lru_get(cache: OrderedDict, key, make) -> np.ndarray:
     with _CACHE_LOCK:
         if key in cache:
             cache.move_to_end(key)
             return cache[key]
     val = make()
-    parts = val if isinstance(val, tuple) else (val,)
-    size = sum(v.nbytes for v in parts)
-    if size > _ROW_CACHE_BYTES:
+    if val.nbytes > _ROW_CACHE_BYTES:
         return val
-    for v in parts:
-        v.flags.writeable = False
+    val.flags.writeable = False
     with _CACHE_LOCK:
         cache[key] = val
-        total = sum(sum(v.nbytes for v in (e if isinstance(e, tuple) else (e,))) for e in cache.values())
+        total = sum(v.nbytes for v in cache.values())
         while total > _ROW_CACHE_BYTES:
             _, old = cache.popitem(last=False)
-            total -= sum(v.nbytes for v in (old if isinstance(old, tuple) else (old,)))
+            total -= old.nbytes
     return val
 
 
@@ -88,17 +85,13 @@ def reference_rows(reference, count: int, spacing: float) -> np.ndarray:
     return _lru_get(_REF_ROWS, key, lambda: reference.sample(np.arange(count) * spacing))
 
 
-def derived_rows(loop, reference, count: int, spacing: float, pc) -> tuple[np.ndarray, np.ndarray]:
-    """(Algorithm-1 rows of the reference on the grid arange(count) * spacing, the first
-    reference row), memoized per loop, reference, grid and controller parameters."""
+def alg1_rows_on_grid(loop, reference, count: int, spacing: float, pc) -> np.ndarray:
+    """The Algorithm-1 rows (ClosedLoop.alg1_rows) of the reference on the grid
+    arange(count) * spacing, memoized per loop, reference, grid and controller parameters."""
     pc = np.ascontiguousarray(pc, dtype=float)
     key = (loop.reference_function.name(), str(loop.library), _reference_key(reference),
            int(count), float(spacing), pc.tobytes())
-
-    def make():
-        ref = reference_rows(reference, count, spacing)
-        return loop.derive(ref, pc), ref[0].copy()
-    return _lru_get(_DERIVED_ROWS, key, make)
+    return _lru_get(_ALG1_ROWS, key, lambda: loop.alg1_rows(reference_rows(reference, count, spacing), pc))
 
 
 def signal_grid(mission, duration=None, dt=None) -> np.ndarray:

@@ -31,8 +31,8 @@ def warm(spec: Spec) -> None:
     with _WARM_LOCK:
         if key in _WARM:
             return
+        from qrm_toolchain.runtime.model.params import resolve_params
         from qrm_toolchain.runtime.model.system import system
-        from qrm_toolchain.runtime.simulation.inputs import resolve_params
         from qrm_toolchain.runtime.simulation.run import closed_loop_for
         mission = load_mission(spec.mission)
         model = system(mission.model)

@@ -33,8 +33,8 @@ def controller_options(name: str, base, saturation: bool):
 @cache
 def _nominal(model_name) -> dict:
     """The nominal parameters of a mission's model (by param name)."""
+    from qrm_toolchain.runtime.model.params import resolve_params
     from qrm_toolchain.runtime.model.system import system
-    from qrm_toolchain.runtime.simulation.inputs import resolve_params
     return resolve_params(None, system(model_name))[1]
 
 
