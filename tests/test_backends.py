@@ -11,7 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-import lambdified as L
+import lambdified
 import numpy as np
 import pytest
 
@@ -53,23 +53,25 @@ def _close(a, b, rtol=1e-12):
 # generated function checked against the derivation here (the functions themselves are the
 # generated set's signatures; test_every_generated_function_is_checked keeps this complete).
 REFERENCES = {
-    "mass_matrix": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: L.mass_matrix(q, p)),
-    "coriolis_matrix": (lambda q, qd, tau: (q, qd), lambda q, qd, tau, p: L.coriolis_matrix(q, qd, p)),
-    "gravity": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: L.gravity(q, p)),
-    "bias": (lambda q, qd, tau: (q, qd), lambda q, qd, tau, p: L.bias(q, qd, p)),
-    "forward_dynamics": (lambda q, qd, tau: (q, qd, tau), lambda q, qd, tau, p: L.forward_dynamics(q, qd, tau, p)),
-    "locked_map": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: L.quantity("N", q, p)),
-    "B": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: L.quantity("B", q, p)),
-    "shape_mass_matrix": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: L.quantity("M_S", q, p)),
-    "shape_coriolis_matrix": (lambda q, qd, tau: (q[3:], qd[3:]), lambda q, qd, tau, p: L.quantity("C_S", q, qd, p)),
+    "mass_matrix": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: lambdified.mass_matrix(q, p)),
+    "coriolis_matrix": (lambda q, qd, tau: (q, qd), lambda q, qd, tau, p: lambdified.coriolis_matrix(q, qd, p)),
+    "gravity": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: lambdified.gravity(q, p)),
+    "bias": (lambda q, qd, tau: (q, qd), lambda q, qd, tau, p: lambdified.bias(q, qd, p)),
+    "forward_dynamics": (lambda q, qd, tau: (q, qd, tau),
+                         lambda q, qd, tau, p: lambdified.forward_dynamics(q, qd, tau, p)),
+    "locked_map": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: lambdified.quantity("N", q, p)),
+    "B": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: lambdified.quantity("B", q, p)),
+    "shape_mass_matrix": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: lambdified.quantity("M_S", q, p)),
+    "shape_coriolis_matrix": (lambda q, qd, tau: (q[3:], qd[3:]),
+                              lambda q, qd, tau, p: lambdified.quantity("C_S", q, qd, p)),
     "locked_map_rate": (lambda q, qd, tau: (q[3:], qd[3:]),
-                        lambda q, qd, tau, p: L.quantity("Ndot_zd", q, qd, p).ravel()),
-    "system_com": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: L.quantity("eta_qm", q, p).ravel()),
-    "end_effector": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: L.quantity("eta_ee", q, p).ravel()),
+                        lambda q, qd, tau, p: lambdified.quantity("Ndot_zd", q, qd, p).ravel()),
+    "system_com": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: lambdified.quantity("eta_qm", q, p).ravel()),
+    "end_effector": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: lambdified.quantity("eta_ee", q, p).ravel()),
     "com_reference": (lambda q, qd, tau: (tau[:3], q[3:]),
-                      lambda q, qd, tau, p: tau[:3] + L.quantity("ee_offset", q, p).ravel()),
-    "attitude": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: L.quantity("R0", q, p)),
-    "euler_rate_map": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: L.quantity("T", q, p)),
+                      lambda q, qd, tau, p: tau[:3] + lambdified.quantity("ee_offset", q, p).ravel()),
+    "attitude": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: lambdified.quantity("R0", q, p)),
+    "euler_rate_map": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: lambdified.quantity("T", q, p)),
 }
 # checked against another method instead: central differences, M and h, the chain's points
 CHECKED_ELSEWHERE = {"end_effector_jacobian": "test_jacobians_match_central_differences",
@@ -278,9 +280,9 @@ def test_ctypes_handle_calls_the_library(models):
 
 def test_default_params_are_the_model_file(models):
     for backend in ("c", "casadi"):
-        assert np.array_equal(load_model(backend=backend).params, L.default_params())
+        assert np.array_equal(load_model(backend=backend).params, lambdified.default_params())
         assert np.array_equal(load_model(ROOT / "models/paper.toml", backend=backend).params,
-                              L.default_params())
+                              lambdified.default_params())
 
 
 def test_model_file_with_other_masses(tmp_path):

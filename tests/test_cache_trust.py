@@ -289,33 +289,33 @@ def _tampered(generated_copy, tmp_path, edit) -> Path:
     return d
 
 
-def _ghost(L):
-    L["nq"] = 9
-    L["coordinate_names"].append("ghost")
-    L["joint_names"].append("ghost")
+def _ghost(layout):
+    layout["nq"] = 9
+    layout["coordinate_names"].append("ghost")
+    layout["joint_names"].append("ghost")
 
 
-def _drop_param(L):
-    L["param_names"].pop()
-    L["param_index"].pop("g")
+def _drop_param(layout):
+    layout["param_names"].pop()
+    layout["param_index"].pop("g")
 
 
-def _rename_param(L):
-    L["param_names"][0] = "m_zero"
-    L["param_index"] = {n: i for i, n in enumerate(L["param_names"])}
+def _rename_param(layout):
+    layout["param_names"][0] = "m_zero"
+    layout["param_index"] = {n: i for i, n in enumerate(layout["param_names"])}
 
 
 LAYOUT_EDITS = {
     "nq 9 and a ghost joint": (_ghost, "nq = 9, but the compiled library's"),
-    "nq as a string": (lambda L: L.update(nq="8"), "nq = '8': must be an integer"),
-    "ns": (lambda L: L.update(ns=6), "ns = 6, but"),
-    "a coordinate missing": (lambda L: L["coordinate_names"].pop(), "coordinate_names has 7 names"),
-    "a joint too many": (lambda L: L["joint_names"].append("ghost"), "joint_names has 3 names"),
+    "nq as a string": (lambda layout: layout.update(nq="8"), "nq = '8': must be an integer"),
+    "ns": (lambda layout: layout.update(ns=6), "ns = 6, but"),
+    "a coordinate missing": (lambda layout: layout["coordinate_names"].pop(), "coordinate_names has 7 names"),
+    "a joint too many": (lambda layout: layout["joint_names"].append("ghost"), "joint_names has 3 names"),
     "a parameter missing": (_drop_param, "param_names has 15 parameters, the compiled library takes 16"),
     "a parameter renamed": (_rename_param, "'m_zero' where the library has 'm0'"),
-    "param_index": (lambda L: L["param_index"].update(g=0), "param_index"),
-    "model_file a FIFO": (lambda L: L.update(model_file="/dev/stdin"), "model_file"),
-    "model_file escaping": (lambda L: L.update(model_file="models/../../../etc/passwd"), "model_file"),
+    "param_index": (lambda layout: layout["param_index"].update(g=0), "param_index"),
+    "model_file a FIFO": (lambda layout: layout.update(model_file="/dev/stdin"), "model_file"),
+    "model_file escaping": (lambda layout: layout.update(model_file="models/../../../etc/passwd"), "model_file"),
 }
 
 
