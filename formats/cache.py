@@ -361,15 +361,7 @@ def entry(rel, make, files=(), info=None) -> Path:
     rel = Path(rel)
     if rel.is_absolute() or not all(FILE_NAME.fullmatch(part) for part in rel.parts):
         raise ValueError(f"cache entry {str(rel)!r}: must be a relative path of plain names")
-    root = trusted_root()
-    final = root / rel
-    why = _private_dirs(root, final.parent)
-    if why:
-        root = _refuse(why)
-        final = root / rel
-        why = _private_dirs(root, final.parent)
-        if why:
-            raise RuntimeError(f"private cache {root}: {why}")
+    final = _trusted_place(rel)
     state = _usable(final, files)
     if not state:
         return final
@@ -383,24 +375,42 @@ def entry(rel, make, files=(), info=None) -> Path:
             return final
         if state.startswith("untrusted: "):
             raise RuntimeError(f"private cache entry {final}: {state}")
-        tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".build-{final.name}-"))
-        try:
-            make(tmp)
-            records = _lock_down(tmp)
-            outputs.write_json(tmp / MANIFEST, {"files": records, **(info or {})})
-            os.chmod(tmp / MANIFEST, 0o600)
-            os.chmod(tmp, 0o700)
-            outputs.fsync_dir(tmp)
-            _discard(final)
-            os.replace(tmp, final)
-            outputs.fsync_dir(final.parent)
-        finally:
-            shutil.rmtree(tmp, ignore_errors=True)
+        _build(final, make, info)
     why = _usable(final, files)
     if why:
         raise RuntimeError(f"cache entry {final} does not verify after its build: {why}")
     return final
 
+
+def _trusted_place(rel: Path) -> Path:
+    """Where entry rel lives: under trusted_root(), its parent directories trusted (created
+    0700 if missing); else (one line on stderr) under this process's private cache."""
+    root = trusted_root()
+    why = _private_dirs(root, (root / rel).parent)
+    if why:
+        root = _refuse(why)
+        why = _private_dirs(root, (root / rel).parent)
+        if why:
+            raise RuntimeError(f"private cache {root}: {why}")
+    return root / rel
+
+
+def _build(final: Path, make, info) -> None:
+    """make(tmp) in a private temporary directory beside final, locked down, given its
+    manifest (written last) and renamed into place over whatever was there."""
+    tmp = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".build-{final.name}-"))
+    try:
+        make(tmp)
+        records = _lock_down(tmp)
+        outputs.write_json(tmp / MANIFEST, {"files": records, **(info or {})})
+        os.chmod(tmp / MANIFEST, 0o600)
+        os.chmod(tmp, 0o700)
+        outputs.fsync_dir(tmp)
+        _discard(final)
+        os.replace(tmp, final)
+        outputs.fsync_dir(final.parent)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def newest_entry(sub: str, prefix: str, files) -> Path | None:
