@@ -1,6 +1,6 @@
 """Rigid-body kinematics of the quadrotor and its serial arm (any algebra of derive.algebra).
 
-Conventions (docs/model-file.md, READING-THE-PAPER.md): inertial z up;
+Conventions (docs/model-file.md, docs/conventions.md): inertial z up;
 q = [x, y, z, phi_r, phi_p, phi_y, theta_1 .. theta_n];  R0 = Rz(phi_y) Ry(phi_p) Rx(phi_r)
 (paper Appendix A).  Joint k's frame is joint (k-1)'s frame translated by origin_k
 (the first: the mount) and rotated by theta_k about axis_k (the paper's chain

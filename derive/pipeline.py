@@ -51,6 +51,9 @@ def default_technique(model: Model) -> str:
 
 
 def derive(model: Model, technique: str = "exact", seed: int = 0) -> Derivation:
+    """The derivation's one entry: kinematics -> lagrangian -> decomposition of a model in
+    the algebra of ``technique`` (exact; or randomised at the point ``seed`` of GF(p)).  The
+    code generator's structured forms (derive/codegen/structured.py) are checked against it."""
     A = algebra_for(model, technique, seed)
     kin = derive_kinematics(model, A)
     lag = derive_lagrangian(kin, A)

@@ -1,1 +1,1 @@
-"""Package data: templates (read through qrm_toolchain.resources)."""
+"""Package data: templates (read through qrm_toolchain.formats.resources)."""

@@ -13,6 +13,7 @@ import pytest
 from sympy import QQ
 
 from qrm_toolchain.derive import lemmas as L
+from qrm_toolchain.derive import residuals
 from qrm_toolchain.derive.algebra import exact
 from qrm_toolchain.derive.kinematics import hat, vee
 from qrm_toolchain.derive.pipeline import derive_file
@@ -136,7 +137,7 @@ def test_item1_locked_gravity_term_and_observer(d):
     assert not same(GL, arr([Z, Z, -m * grav]))
     # the observer built with the printed G_L = -m g e3 on the physical plant:
     # tau_tilde' = -gamma tau_tilde + 2 gamma m g e3, i.e. the estimate settles 2 m g e3 off
-    Rg, o, _ = L.locked_closed_loop()
+    Rg, o, _ = residuals.locked_closed_loop()
     res = L.observer_defect(G_L_observer_sign=-1, G_L_plant_sign=1)
     assert list(res) == [Rg.zero, Rg.zero, 2 * o["gamma"] * o["m"] * o["g"]]
     assert all(p == Rg.zero for p in L.observer_defect(1, 1))
@@ -280,7 +281,7 @@ def test_E3_C_depends_on_zeta_and_zeta_dot_only(d):
 # ---- item 10: Lyapunov details ------------------------------------------------
 
 def test_item10_Vs_factor(d):
-    Rg, o = L._generic_ring(L._shape_spec(5))
+    Rg, o = residuals.generic_ring(residuals.shape_spec(5))
     res = L.shape_lyapunov_defect(mdot_factor=1)[0]                  # the paper's S^T M' S
     M = o["Mdot"]
     e1, e1dot = o["y1"] - o["yd"], o["y2"] - o["yd1"]

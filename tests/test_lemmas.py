@@ -15,6 +15,7 @@ import pytest
 
 from qrm_toolchain.derive import algebra as AL
 from qrm_toolchain.derive import lemmas as L
+from qrm_toolchain.derive import residuals as R
 from qrm_toolchain.derive.lagrangian import coriolis
 from qrm_toolchain.derive.pipeline import default_technique, derive
 from qrm_toolchain.formats.model_file import load
@@ -272,10 +273,10 @@ def _both(d, field):
 def test_skew_fails_for_perturbed_M(d, field):
     for x in _both(d, field):
         A = x.alg
-        assert L._nonzero(L.skew_from_derivation(x.lag.M, x.lag.C, A)) == 0
+        assert L._nonzero(R.skew_from_derivation(x.lag.M, x.lag.C, A)) == 0
         M = x.lag.M.copy()
         M[3, 3] = M[3, 3] + A.S[0] * A.GEN["I0xx"]          # M changes, C does not
-        assert L._nonzero(L.skew_from_derivation(M, x.lag.C, A)) > 0, A.technique
+        assert L._nonzero(R.skew_from_derivation(M, x.lag.C, A)) > 0, A.technique
         bad = dataclasses.replace(x, lag=dataclasses.replace(x.lag, M=M))
         assert L.skew_Mdot_minus_2C(x).status == "PROVED"
         rec = L.skew_Mdot_minus_2C(bad)
@@ -289,7 +290,7 @@ def test_skew_fails_for_wrong_christoffel_index_order(d, field):
     for x in _both(d, field):
         A = x.alg
         g = _christoffel(x.lag.M, lambda dM, k, j, i: dM[k][i, j] + dM[j][k, i] - dM[i][k, j], A)
-        assert L._nonzero(L.skew_from_derivation(x.lag.M, coriolis(g, A.QD, A), A)) > 0, A.technique
+        assert L._nonzero(R.skew_from_derivation(x.lag.M, coriolis(g, A.QD, A), A)) > 0, A.technique
 
 
 def test_skew_fails_without_the_velocity_factor(d):
@@ -298,7 +299,7 @@ def test_skew_fails_without_the_velocity_factor(d):
     n = A.nq
     C = np.array([[sum((d.lag.gamma[k, j, i] for i in range(n)), A.ZERO) for j in range(n)]
                   for k in range(n)], dtype=object)
-    assert L._nonzero(L.skew_from_derivation(d.lag.M, C, A)) > 0
+    assert L._nonzero(R.skew_from_derivation(d.lag.M, C, A)) > 0
 
 
 def test_skewness_does_not_determine_C_but_the_decoupling_lemma_does(d, field):
@@ -308,10 +309,10 @@ def test_skewness_does_not_determine_C_but_the_decoupling_lemma_does(d, field):
         wrong = [np.transpose(x.lag.gamma, (1, 0, 2)).copy(),
                  _christoffel(x.lag.M, lambda dM, k, j, i: dM[i][k, j] + dM[k][i, j] - dM[j][k, i], A)]
         for g in wrong:
-            assert L._nonzero(L.skew_from_derivation(x.lag.M, coriolis(g, A.QD, A), A)) == 0
+            assert L._nonzero(R.skew_from_derivation(x.lag.M, coriolis(g, A.QD, A), A)) == 0
             # ... but they do not transform into blockdiag(0, C_S)
-            assert L._nonzero(L.coriolis_decoupling_defect(x.lag.M, g, x.dec.B, x.dec.gamma_S, A)) > 0
-        assert L._nonzero(L.coriolis_decoupling_defect(x.lag.M, x.lag.gamma, x.dec.B, x.dec.gamma_S, A)) == 0
+            assert L._nonzero(R.coriolis_decoupling_defect(x.lag.M, g, x.dec.B, x.dec.gamma_S, A)) > 0
+        assert L._nonzero(R.coriolis_decoupling_defect(x.lag.M, x.lag.gamma, x.dec.B, x.dec.gamma_S, A)) == 0
 
 
 def test_skew_MS_fails_for_perturbed_MS(d, field):
@@ -319,20 +320,20 @@ def test_skew_MS_fails_for_perturbed_MS(d, field):
         A = x.alg
         MS = x.dec.M_S.copy()
         MS[0, 1] = MS[1, 0] = MS[0, 1] + A.C[3] * A.GEN["m1"]
-        assert L._nonzero(L.skew_from_derivation(MS, x.dec.C_S, A)) > 0, A.technique
+        assert L._nonzero(R.skew_from_derivation(MS, x.dec.C_S, A)) > 0, A.technique
 
 
 def test_claim1_fails_for_a_wrong_bound_or_certificate(d, field):
     for x in (d, field["paper"]):
         A = x.alg
-        cert = L.claim1_certificate(x.kin.T, x.kin.eta1b, A)
-        assert L._nonzero(L.claim1_sos_defect(x.dec.N, 1.25, cert, A)) == 0
+        cert = R.claim1_certificate(x.kin.T, x.kin.eta1b, A)
+        assert L._nonzero(R.claim1_sos_defect(x.dec.N, 1.25, cert, A)) == 0
         for c in (1.0, 0.75, 1.5):
-            assert L._nonzero(L.claim1_sos_defect(x.dec.N, c, cert, A)) > 0
-        assert L._nonzero(L.claim1_sos_defect(x.dec.N, 1.25, cert[:-1], A)) > 0
+            assert L._nonzero(R.claim1_sos_defect(x.dec.N, c, cert, A)) > 0
+        assert L._nonzero(R.claim1_sos_defect(x.dec.N, 1.25, cert[:-1], A)) > 0
         N = x.dec.N.copy()
         N[0, 0] = N[0, 0] * 2
-        assert L._nonzero(L.claim1_trace_defect(N, x.kin.T, x.kin.eta1b, A)) > 0
+        assert L._nonzero(R.claim1_trace_defect(N, x.kin.T, x.kin.eta1b, A)) > 0
 
 
 def test_mass_gravity_decoupling_fail_for_perturbed_inputs(d, field):
@@ -340,12 +341,12 @@ def test_mass_gravity_decoupling_fail_for_perturbed_inputs(d, field):
         A = x.alg
         B = x.dec.B.copy()
         B[2, 3] = B[2, 3] + A.S[3] * A.GEN["l"]          # G only has a z-row to see it
-        assert L._nonzero(L.mass_decoupling_defect(x.lag.M, B, x.dec.M_S, A)) > 0
-        assert L._nonzero(L.gravity_decoupling_defect(x.lag.G, B, A)) > 0
-        assert L._nonzero(L.com_velocity_defect(x.kin.eta_qm, B[0:3, 3:], A)) > 0
+        assert L._nonzero(R.mass_decoupling_defect(x.lag.M, B, x.dec.M_S, A)) > 0
+        assert L._nonzero(R.gravity_decoupling_defect(x.lag.G, B, A)) > 0
+        assert L._nonzero(R.com_velocity_defect(x.kin.eta_qm, B[0:3, 3:], A)) > 0
         G = x.lag.G.copy()
         G[2] = -G[2]
-        assert L._nonzero(L.gravity_decoupling_defect(G, x.dec.B, A)) > 0
+        assert L._nonzero(R.gravity_decoupling_defect(G, x.dec.B, A)) > 0
 
 
 def test_kinetic_energy_fails_for_a_perturbed_KE(d, field):
@@ -358,8 +359,8 @@ def test_kinetic_energy_fails_for_a_perturbed_KE(d, field):
 
 
 def test_control_identities_fail_when_perturbed():
-    assert L._nonzero(L.observer_defect(-1, 1)) > 0        # observer with the opposite G_L
-    assert L._nonzero(L.shape_lyapunov_defect(1)) > 0      # the paper's S^T M' S factor
+    assert L._nonzero(R.observer_defect(-1, 1)) > 0        # observer with the opposite G_L
+    assert L._nonzero(R.shape_lyapunov_defect(1)) > 0      # the paper's S^T M' S factor
 
 
 def test_algorithm1_fails_for_a_guessed_xi(d, field):
@@ -367,7 +368,7 @@ def test_algorithm1_fails_for_a_guessed_xi(d, field):
         A = x.alg
         l = A.GEN["l"]
         r_ee = np.array([A.ZERO, A.ZERO, -l], dtype=object)
-        assert L._nonzero(L.ee_offset_defect(x.dec.ee_offset, x.kin.R0, x.kin.R1b, A)) == 0
+        assert L._nonzero(R.ee_offset_defect(x.dec.ee_offset, x.kin.R0, x.kin.R1b, A)) == 0
         guess = x.kin.R0 @ x.kin.R1b @ r_ee * (A.GEN["m1"] * A.W)       # xi = m1/m
         assert L._nonzero(x.dec.ee_offset - guess) > 0
 
@@ -390,7 +391,7 @@ def test_attitude_inversion_fails_for_a_wrong_column(d):
     A = d.alg
     col = d.kin.R0[:, 2].copy()
     col[0] = col[0] + A.S[2] * A.S[0]
-    assert L._nonzero(L.attitude_inversion_defect(col)) > 0
+    assert L._nonzero(R.attitude_inversion_defect(col)) > 0
 
 
 def test_a_raising_lemma_is_failed_not_fatal(d):

@@ -1,8 +1,9 @@
 """Code generation: templates/<backend>/*.jinja -> generated/<backend>/ (issue 3).
 
 Backends are small configs (``c99``, ``casadi_backend``): a printer and the
-template -> output-file pairs.  The sympy-heavy modules are imported lazily so
-that ``derive.codegen.params`` stays importable from runtime/.
+template -> output-file pairs.  The sympy-heavy modules are imported lazily, so that
+``qrm derive`` (derive/commands.py) starts without them and reports a missing sympy
+or jinja2 as one line.
 """
 from __future__ import annotations
 
