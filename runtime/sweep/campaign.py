@@ -6,9 +6,10 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
+from os import PathLike
 from pathlib import Path
 
-from qrm_toolchain.runtime.sweep.executors import check_executor, execute, make_executor, warm
+from qrm_toolchain.runtime.sweep.executors import Closer, check_executor, execute, make_executor, warm
 from qrm_toolchain.runtime.sweep.journal import Journal
 from qrm_toolchain.runtime.sweep.output import check_output_dir, write_outputs
 from qrm_toolchain.runtime.sweep.spec import Spec, check_runs, load_spec, task_count
@@ -25,7 +26,7 @@ def _notice(message: str) -> None:
         print(f"qrm: notice: {' '.join(message.split())}", file=sys.stderr, flush=True)
 
 
-def _stop(close) -> None:
+def _stop(close: Closer | None) -> None:
     """Stop the workers now, on an error path: whatever the stop itself raises, the
     error that got here is the one reported."""
     if close is not None:
@@ -33,7 +34,8 @@ def _stop(close) -> None:
             close(cancel=True)
 
 
-def main_sweep(spec_path, out=None, executor="processes", workers=2, progress=True, resume=False) -> tuple:
+def main_sweep(spec_path: str | PathLike[str], out: str | PathLike[str] | None = None, executor: str = "processes",
+               workers: int = 2, progress: bool = True, resume: bool = False) -> tuple[dict, list[Path], float]:
     """The CLI's work: validate (the spec, its runs, the executor), then check DIR, run
     (journalled in DIR/runs.csv), summarize, write.  Returns (summary, paths, wall).
     Ctrl-C: the workers are stopped at once and SweepInterrupted says how many runs are

@@ -10,12 +10,14 @@ threads, Dask) ran them or in which order.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from qrm_toolchain.runtime.plant import disturbances as dist_mod
-from qrm_toolchain.runtime.simulation.mission import model_link_joints
+from qrm_toolchain.runtime.plant.options import PlantOptions
+from qrm_toolchain.runtime.simulation.mission import Mission, model_link_joints
 from qrm_toolchain.runtime.sweep.spec import Scenario, Spec
 
 
@@ -26,9 +28,9 @@ class Draw:
     attitude: tuple
     joints: tuple
     plant_factors: dict
-    disturbance: object      # callable t -> (n, 3)
-    noise: object            # None or callable t -> (n, 2 nq)
-    plant_options: object = None   # runtime.plant.options.PlantOptions, None: the mission's
+    disturbance: dist_mod.Sum                 # callable t -> (n, 3)
+    noise: dist_mod.WhiteNoise | None         # None or callable t -> (n, 2 nq)
+    plant_options: PlantOptions | None = None   # None: the mission's
 
 
 def plant_keys(n_links: int) -> tuple[str, ...]:
@@ -38,18 +40,22 @@ def plant_keys(n_links: int) -> tuple[str, ...]:
             *(f"I{k}{a}" for k in range(n_links + 1) for a in ("xx", "yy", "zz")))
 
 
-def _amplitudes(v, names) -> np.ndarray:
+def _amplitudes(v: float | dict, names: tuple) -> np.ndarray:
     """A scalar or name -> amplitude table as one amplitude per name."""
     if isinstance(v, dict):
         return np.array([float(v.get(n, 0.0)) for n in names])
     return np.full(len(names), float(v))
 
 
+# U(-a, a) from a run's generator: uniform(amplitudes, n)
+Uniform = Callable[[object, int], np.ndarray]
+
+
 def _seed(seq: np.random.SeedSequence) -> tuple:
     return tuple(int(x) for x in seq.generate_state(4))
 
 
-def draw(spec: Spec, si: int, run: int, mission) -> Draw:
+def draw(spec: Spec, si: int, run: int, mission: Mission) -> Draw:
     """Scenario si, run `run`: SeedSequence(spec.seed, spawn_key=(si, run)) (with
     spec.common_draws spawn_key=(0, run): every scenario's run i from the same numbers,
     scaled by its own amplitudes); streams are fixed in order (parameters first, then
@@ -59,7 +65,7 @@ def draw(spec: Spec, si: int, run: int, mission) -> Draw:
     rng = np.random.default_rng(seq)
     gust_seed, noise_seed = (_seed(child) for child in seq.spawn(2))
 
-    def uniform(amplitude, n):      # U(-a, a), always drawn: the stream layout is fixed
+    def uniform(amplitude, n: int) -> np.ndarray:      # U(-a, a), always drawn: the stream layout is fixed
         return rng.uniform(-amplitude, amplitude, n)
     n_joints = len(mission.joint_names)
     bodies = ("quadrotor", *model_link_joints(spec.source, "mission", mission.model))
@@ -76,7 +82,8 @@ def draw(spec: Spec, si: int, run: int, mission) -> Draw:
                 _plant_options(sc, mission, rng, seq, uniform))
 
 
-def _disturbance(table: dict, mission, rng, uniform, gust_seed) -> dist_mod.Sum:
+def _disturbance(table: dict, mission: Mission, rng: np.random.Generator, uniform: Uniform,
+                 gust_seed: tuple) -> dist_mod.Sum:
     """The run's tau_dL: the mission's constant (unless mission = false), then each
     kind the scenario names; every kind's numbers are drawn whether named or not."""
     parts = []
@@ -100,7 +107,7 @@ def _disturbance(table: dict, mission, rng, uniform, gust_seed) -> dist_mod.Sum:
     return dist_mod.Sum(tuple(parts))
 
 
-def _noise(table: dict, n_joints: int, noise_seed):
+def _noise(table: dict, n_joints: int, noise_seed: tuple) -> dist_mod.WhiteNoise | None:
     """White measurement noise per state (positions, then velocities), None without any."""
     if not any(table.values()):
         return None
@@ -110,7 +117,8 @@ def _noise(table: dict, n_joints: int, noise_seed):
     return dist_mod.WhiteNoise(tuple(sigma), noise_seed)
 
 
-def _plant_options(sc: Scenario, mission, rng, seq, uniform):
+def _plant_options(sc: Scenario, mission: Mission, rng: np.random.Generator, seq: np.random.SeedSequence,
+                   uniform: Uniform) -> PlantOptions | None:
     """The run's rotor lag, drag and wind: drawn after everything else (so the other
     streams are those of a spec without them); None when the scenario sets none."""
     tau = rng.uniform(*sc.rotors.get("time_constant", (0.0, 0.0)))
@@ -153,7 +161,7 @@ def plant_params(factors: dict, nominal: dict) -> dict:
     return out
 
 
-def _inertia(nominal: dict, body: str, diag_factors) -> np.ndarray:
+def _inertia(nominal: dict, body: str, diag_factors: np.ndarray) -> np.ndarray:
     v = {a: nominal[f"I{body}{a}"] for a in ("xx", "yy", "zz", "xy", "xz", "yz")}
     xx, yy, zz = (v[a] * g for a, g in zip(("xx", "yy", "zz"), diag_factors))
     return np.array([[xx, v["xy"], v["xz"]], [v["xy"], yy, v["yz"]], [v["xz"], v["yz"], zz]])

@@ -6,6 +6,7 @@ import concurrent.futures as cf
 import logging
 import signal
 import threading
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import replace
 from functools import partial
 
@@ -13,10 +14,12 @@ from qrm_toolchain.formats.terminal import bar
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
 from qrm_toolchain.runtime.sweep.draws import draw
 from qrm_toolchain.runtime.sweep.one_run import controller_options, run_one
-from qrm_toolchain.runtime.sweep.spec import Spec, SweepError, is_task, iter_tasks, row_order, task_count
+from qrm_toolchain.runtime.sweep.spec import Spec, SweepError, Task, is_task, iter_tasks, row_order, task_count
 
 EXECUTORS = ("processes", "threads", "dask")
 MAX_CHUNK, CHUNKS_PER_RUN = 25, 16   # tasks per submission: <= 25, >= 16 submissions
+# closer(cancel=False) waits for the work, closer(cancel=True) stops it now
+Closer = Callable[..., None]
 _NO_DASK = "--executor = 'dask': dask.distributed is not installed (pip install \"dask[distributed]\")"
 
 _WARM_LOCK = threading.Lock()
@@ -57,7 +60,7 @@ def warm(spec: Spec) -> None:
 _CANCEL = threading.Event()
 
 
-def run_chunk(spec: Spec, tasks: list) -> list:
+def run_chunk(spec: Spec, tasks: list[Task]) -> list[dict]:
     """A batch of (scenario, run, controller) tasks: one submission per batch amortizes
     the executor's per-task overhead."""
     warm(spec)
@@ -81,7 +84,7 @@ def check_executor(kind: str) -> None:
             raise SweepError(_NO_DASK) from None
 
 
-def make_executor(kind: str, workers: int = 2):
+def make_executor(kind: str, workers: int = 2) -> tuple[cf.Executor, Closer]:
     """(executor, closer), not cancelled.  processes: ProcessPoolExecutor (workers ignore
     SIGINT: the parent decides); threads; dask: a LocalCluster's client.get_executor()
     (dask[distributed] must be installed).  closer(cancel=False) waits for the work;
@@ -94,14 +97,14 @@ def make_executor(kind: str, workers: int = 2):
     return makers[kind](workers)
 
 
-def _ignore_sigint():
+def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _process_pool(workers: int):
+def _process_pool(workers: int) -> tuple[cf.Executor, Closer]:
     ex = cf.ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
 
-    def close(cancel=False):
+    def close(cancel: bool = False) -> None:
         if not cancel:
             ex.shutdown()
             return
@@ -116,17 +119,17 @@ def _process_pool(workers: int):
     return ex, close
 
 
-def _thread_pool(workers: int):
+def _thread_pool(workers: int) -> tuple[cf.Executor, Closer]:
     ex = cf.ThreadPoolExecutor(max_workers=workers)
 
-    def close(cancel=False):
+    def close(cancel: bool = False) -> None:
         if cancel:
             _CANCEL.set()
         ex.shutdown(wait=not cancel, cancel_futures=cancel)
     return ex, close
 
 
-def _dask_cluster(workers: int):
+def _dask_cluster(workers: int) -> tuple[cf.Executor, Closer]:
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError:
@@ -145,7 +148,7 @@ def _dask_cluster(workers: int):
     client = Client(cluster)
     ex = client.get_executor()
 
-    def close(cancel=False):
+    def close(cancel: bool = False) -> None:
         if cancel:
             ex.shutdown(wait=False)
         client.close()
@@ -153,7 +156,7 @@ def _dask_cluster(workers: int):
     return ex, close
 
 
-def _batches(spec: Spec, chunk: int, skip):
+def _batches(spec: Spec, chunk: int, skip) -> Iterator[list[Task]]:
     batch = []
     for task in iter_tasks(spec):
         if task in skip:
@@ -166,7 +169,8 @@ def _batches(spec: Spec, chunk: int, skip):
         yield batch
 
 
-def execute(spec: Spec, executor, sink, *, chunk: int | None = None, skip=frozenset(),
+def execute(spec: Spec, executor: cf.Executor | None, sink: Callable[[list[dict]], object], *,
+            chunk: int | None = None, skip: Iterable[Task] = frozenset(),
             progress: bool = False, window: int | None = None) -> int:
     """Run every task not in ``skip``, feeding each finished batch's rows to sink(rows)
     (completion order), with at most ``window`` batches submitted at a time -- so that
@@ -189,7 +193,8 @@ def execute(spec: Spec, executor, sink, *, chunk: int | None = None, skip=frozen
         return _windowed(spec, executor, batches, window, sink, meter.update)
 
 
-def _windowed(spec: Spec, executor, batches, window: int, sink, tick) -> int:
+def _windowed(spec: Spec, executor: cf.Executor, batches: Iterator[list[Task]], window: int,
+              sink: Callable[[list[dict]], object], tick: Callable[[int], object]) -> int:
     """At most ``window`` batches submitted; each finished one's rows go to sink(rows)
     and tick(count), and the next batch takes its place."""
     done = 0
@@ -224,7 +229,8 @@ def _windowed(spec: Spec, executor, batches, window: int, sink, tick) -> int:
     return done
 
 
-def run(spec: Spec, executor=None, chunk: int | None = None, progress: bool = False) -> list:
+def run(spec: Spec, executor: cf.Executor | None = None, chunk: int | None = None,
+        progress: bool = False) -> list[dict]:
     """All per-run rows, ordered by (scenario, run, controller) whatever ran them."""
     rows = []
     execute(spec, executor, rows.extend, chunk=chunk, progress=progress)

@@ -10,13 +10,15 @@ import json
 import os
 import signal
 import threading
+from collections.abc import Iterator
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
 from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.runtime.sweep.rows import CSV_HEADER, ROW_KEYS, csv_line, parse_row, spec_identity, verify_line
-from qrm_toolchain.runtime.sweep.spec import Spec, SweepError, is_task, row_order, task_count
+from qrm_toolchain.runtime.sweep.spec import Spec, SweepError, Task, is_task, row_order, task_count
 
 STATE_NAME = "sweep-state.json"
 # A --resume notice names this many set-aside lines, then counts the rest.
@@ -24,7 +26,7 @@ NOTICE_LINES = 5
 
 
 @contextlib.contextmanager
-def _sigint_deferred():
+def _sigint_deferred() -> Iterator[None]:
     """A SIGINT during the block is held and acted on when it ends (the handler in force
     runs then), in the main thread; elsewhere (no handler can be set) a no-op.  A mask
     would not do: the process-directed signal goes to another thread, and Python still
@@ -50,30 +52,30 @@ class Done:
     line in DIR/runs.csv, -1: not finished), so that a 1e6-run sweep holds 8 bytes per
     task, not its rows.  A container of (scenario index, run, controller) tasks."""
 
-    def __init__(self, spec: Spec):
+    def __init__(self, spec: Spec) -> None:
         self.spec, self.n_controllers = spec, len(spec.controllers)
         self.controller_index = {c: i for i, c in enumerate(spec.controllers)}
         self.offsets = np.full(task_count(spec), -1, dtype=np.int64)
 
-    def index(self, task) -> int:
+    def index(self, task: Task) -> int:
         si, r, c = task
         return (si * self.spec.runs + r) * self.n_controllers + self.controller_index[c]
 
-    def task(self, idx: int) -> tuple:
+    def task(self, idx: int) -> Task:
         q, ci = divmod(int(idx), self.n_controllers)
         si, r = divmod(q, self.spec.runs)
         return (si, r, self.spec.controllers[ci])
 
-    def __contains__(self, task) -> bool:
+    def __contains__(self, task: object) -> bool:
         return is_task(self.spec, task) and self.offsets[self.index(task)] >= 0
 
     def __len__(self) -> int:
         return int(np.count_nonzero(self.offsets >= 0))
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[Task]:
         return (self.task(i) for i in np.flatnonzero(self.offsets >= 0))
 
-    def add(self, task, offset: int) -> None:
+    def add(self, task: Task, offset: int) -> None:
         self.offsets[self.index(task)] = offset
 
 
@@ -87,7 +89,7 @@ class Journal:
     run is rerun, and the journal is rewritten (atomically) with the kept lines only.
     Only the lines' offsets are held (Done); the rows are read back from the file."""
 
-    def __init__(self, out: Path, spec: Spec, resume: bool):
+    def __init__(self, out: Path, spec: Spec, resume: bool) -> None:
         self.spec, self.path, self.state = spec, out / "runs.csv", out / STATE_NAME
         self.identity = spec_identity(spec)
         self.done = Done(spec)
@@ -99,7 +101,7 @@ class Journal:
             _fs.write_text(self.path, CSV_HEADER)
         self.f = open(self.path, "ab")
 
-    def _load(self):
+    def _load(self) -> None:
         src = f"--resume: {self.path}"
         try:
             state = json.loads(self.state.read_text(encoding="utf-8"))
@@ -116,7 +118,7 @@ class Journal:
                 kept.write(CSV_HEADER.encode())
                 self._keep_verified(old, kept)
 
-    def _keep_verified(self, old, kept) -> None:
+    def _keep_verified(self, old: BinaryIO, kept: BinaryIO) -> None:
         """Copy the lines of ``old`` (after its header) that verify onto ``kept``,
         recording their offsets in done and every other line in rejected."""
         scenarios = {sc.name: i for i, sc in enumerate(self.spec.scenarios)}
@@ -136,7 +138,7 @@ class Journal:
             kept.write(raw)
             pos += len(raw)
 
-    def _check(self, raw: bytes, scenarios: dict):
+    def _check(self, raw: bytes, scenarios: dict) -> tuple[str, Task | None]:
         """(why, task): why '' for a line that verifies; task None when it does not."""
         if not raw.endswith(b"\n"):
             return "torn: no end of line (killed while writing it)", None
@@ -162,7 +164,7 @@ class Journal:
         return (f"--resume: {self.path}: {n} line{'s' if n != 1 else ''} set aside, runs without a verified "
                 f"row are rerun ({'; '.join(parts)}{tail})")
 
-    def append(self, rows) -> None:
+    def append(self, rows: list[dict]) -> None:
         if not rows:
             return
         lines = [csv_line(r, self.identity).encode("utf-8") for r in rows]
@@ -178,10 +180,10 @@ class Journal:
                 self.done.add((row_order(self.spec, r)[0], int(r["run"]), r["controller"]), pos)
                 pos += len(line)
 
-    def close(self):
+    def close(self) -> None:
         self.f.close()
 
-    def _lines(self):
+    def _lines(self) -> Iterator[bytes]:
         """The kept lines (bytes), in (scenario, run, controller) order, read back
         (append flushes every batch)."""
         with open(self.path, "rb") as f:
@@ -189,13 +191,13 @@ class Journal:
                 f.seek(int(off))
                 yield f.readline()
 
-    def rows(self):
+    def rows(self) -> Iterator[dict]:
         """The finished rows, parsed, in (scenario, run, controller) order."""
         for raw in self._lines():
             body = raw.decode("utf-8")[:-1].rpartition(",")[0]
             yield parse_row(dict(zip(ROW_KEYS, next(csv.reader([body])))))
 
-    def write_csv(self, f) -> None:
+    def write_csv(self, f: BinaryIO) -> None:
         """runs.csv in (scenario, run, controller) order onto a binary file, streamed."""
         f.write(CSV_HEADER.encode())
         for raw in self._lines():

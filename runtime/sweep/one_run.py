@@ -6,12 +6,18 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 from functools import cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
 from qrm_toolchain.runtime.sweep.draws import draw, plant_params
 from qrm_toolchain.runtime.sweep.spec import Spec, Success
+
+if TYPE_CHECKING:
+    from qrm_toolchain.runtime.control.options import ControllerOptions
+    from qrm_toolchain.runtime.simulation.mission import Mission
+    from qrm_toolchain.runtime.simulation.result import Result
 
 # A run has crashed when the attitude leaves the region where the ZYX Euler
 # coordinates are usable (T(Phi) is singular at |pitch| = 90 deg) or the vehicle flips.
@@ -20,7 +26,7 @@ CRASH_TILT_DEG = 85.0
 CRASH_COM_ERROR = 20.0         # m: the CoM is lost
 
 
-def controller_options(name: str, base, saturation: bool):
+def controller_options(name: str, base: ControllerOptions, saturation: bool) -> ControllerOptions:
     """ControllerOptions of a named controller on top of the mission's."""
     opts = replace(base, saturation=saturation)
     if name == "no-observer":
@@ -31,7 +37,7 @@ def controller_options(name: str, base, saturation: bool):
 
 
 @cache
-def _nominal(model_name) -> dict:
+def _nominal(model_name: str | None) -> dict:
     """The nominal parameters of a mission's model (by param name)."""
     from qrm_toolchain.runtime.model.params import resolve_params
     from qrm_toolchain.runtime.model.system import system
@@ -39,8 +45,10 @@ def _nominal(model_name) -> dict:
 
 
 @cache
-def _mission(name):
-    return load_mission(name)        # parsed once per process, not once per run
+def _mission(name: str) -> Mission:
+    # Parsed once per process, not once per run, and never re-read (not mission.read): the
+    # rows' identity (rows.spec_identity) holds the file as it was when the sweep began.
+    return load_mission(name)
 
 
 def run_one(spec: Spec, si: int, run: int, controller: str) -> dict:
@@ -61,7 +69,7 @@ def run_one(spec: Spec, si: int, run: int, controller: str) -> dict:
     return row
 
 
-def run_metrics(res, success: Success) -> dict:
+def run_metrics(res: Result, success: Success) -> dict:
     """Per-run metrics: final CoM/EE errors, RMS EE error over the last quarter of the
     run, max tilt and |pitch|, time with an actuator at (or past) a limit, crashed flag
     with reason, success (docs/robustness.md, "Metrics")."""
@@ -98,7 +106,7 @@ def run_metrics(res, success: Success) -> dict:
     return row
 
 
-def crash_reason(row, t, pitch, tilt, com_err) -> str:
+def crash_reason(row: dict, t: np.ndarray, pitch: np.ndarray, tilt: np.ndarray, com_err: np.ndarray) -> str:
     """'' for a run that stayed valid; otherwise why it did not (first cause in time).
     A run that ran its course but missed its target ("missed: ...") is unsuccessful, not
     crashed: its success column says so."""
@@ -115,7 +123,7 @@ def crash_reason(row, t, pitch, tilt, com_err) -> str:
     return min(causes)[2] if causes else ""
 
 
-def _last_state(t, pitch) -> str:
+def _last_state(t: np.ndarray, pitch: np.ndarray) -> str:
     """Where a diverged run was when its state stopped being finite: the Euler
     singularity (cos(pitch) -> 0 makes T(Phi) singular) is named when it is the cause."""
     c = abs(math.cos(pitch[-1]))

@@ -3,7 +3,10 @@ figures/, written as one unit; and the check that DIR is writable before anythin
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
+from os import PathLike
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 
@@ -12,7 +15,7 @@ from qrm_toolchain.runtime.sweep.spec import SweepError
 from qrm_toolchain.runtime.sweep.summary import markdown_table
 
 
-def check_output_dir(out) -> Path:
+def check_output_dir(out: str | PathLike[str]) -> Path:
     """Create DIR and prove it writable before anything is simulated."""
     out = Path(out)
     try:
@@ -23,7 +26,8 @@ def check_output_dir(out) -> Path:
     return out
 
 
-def write_outputs(out: Path, summary: dict, groups: dict, write_csv, wall: float | None = None) -> list:
+def write_outputs(out: Path, summary: dict, groups: dict, write_csv: Callable[[BinaryIO], None],
+                  wall: float | None = None) -> list[Path]:
     """DIR/runs.csv (write_csv(f) writes it onto a binary file: the journal, streamed),
     DIR/summary.json, DIR/summary.md, DIR/figures/<scenario>-errors.png, written as one
     unit (formats.outputs.Unit: staged, moved into place under DIR's lock,
@@ -39,7 +43,7 @@ def write_outputs(out: Path, summary: dict, groups: dict, write_csv, wall: float
     return unit.paths
 
 
-def plot_sweep(groups: dict, summary: dict, fig_dir: Path) -> list:
+def plot_sweep(groups: dict, summary: dict, fig_dir: Path) -> list[Path]:
     """Per scenario: the empirical CDF of the final EE error and of the RMS EE error, one
     curve per controller (log x), with the success threshold; PNGs via temp + rename.
     groups: the per-(scenario, controller) arrays of summary.collect."""

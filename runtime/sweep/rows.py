@@ -45,7 +45,7 @@ def _row_digest(identity: str, body: str) -> str:
     return hashlib.sha256(f"{identity}\n{body}".encode()).hexdigest()
 
 
-def _row_body(row) -> str:
+def _row_body(row: dict) -> str:
     """A row's fields as one CSV line, without its digest or end of line (a text field's
     line breaks become spaces: one row is always one line)."""
     buf = io.StringIO()
@@ -54,13 +54,13 @@ def _row_body(row) -> str:
     return buf.getvalue()[:-1]
 
 
-def csv_line(row, identity: str) -> str:
+def csv_line(row: dict, identity: str) -> str:
     """One runs.csv line: the fields, the row's digest, "\\n"."""
     body = _row_body(row)
     return f"{body},{_row_digest(identity, body)}\n"
 
 
-def verify_line(line: str, identity: str):
+def verify_line(line: str, identity: str) -> tuple[dict | None, str]:
     """(row, '') for a runs.csv line (without its end of line) whose digest verifies and
     whose fields parse, else (None, why) -- never an exception."""
     body, _, digest = line.rpartition(",")

@@ -11,8 +11,10 @@ actuators saturate.  The controllers: "ndobc" (the paper's law with its observer
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from functools import partial
+from os import PathLike
 from pathlib import Path
 
 from qrm_toolchain.formats import validation as V
@@ -20,12 +22,20 @@ from qrm_toolchain.formats.resources import data_dir
 from qrm_toolchain.runtime.plant import disturbances as dist_mod
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import limits
-from qrm_toolchain.runtime.simulation.mission import METHODS, PITCH_RULE, MissionError, model_link_joints, pitch_ok
+from qrm_toolchain.runtime.simulation.mission import (
+    METHODS,
+    PITCH_RULE,
+    Mission,
+    MissionError,
+    model_link_joints,
+    pitch_ok,
+)
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
 
 CONTROLLERS = ("ndobc", "no-observer", "pd")
 SWEEP_DIR = data_dir("sweeps")
 ROW_BYTES = 1024               # a result row held while a sweep is summarized (CSV line, keys)
+Task = tuple[int, int, str]    # (scenario index, run, controller): one row of the sweep
 
 
 class SweepError(ValueError):
@@ -91,21 +101,21 @@ _WIND_KEYS = ("constant", "gust", "gust_time_constant")
 _fail = partial(V.fail, SweepError)
 
 
-def _check_keys(src, path, table, allowed, required=()):
+def _check_keys(src: str, path: str, table, allowed: tuple, required: tuple = ()) -> None:
     V.check_keys(SweepError, src, path, table, required, allowed, listed=allowed, missing=None, top="")
 
 
-def _number(src, path, v, lo=0.0, hi=math.inf, lo_open=False):
+def _number(src: str, path: str, v, lo: float = 0.0, hi: float = math.inf, lo_open: bool = False) -> float:
     return V.number(SweepError, src, path, v, lo=lo, hi=hi, lo_open=lo_open, terse=True)
 
 
-def _flag(src, path, v) -> bool:
+def _flag(src: str, path: str, v) -> bool:
     if not isinstance(v, bool):
         _fail(src, path, v, "must be true or false")
     return v
 
 
-def _range(src, path, v, lo=0.0):
+def _range(src: str, path: str, v, lo: float = 0.0) -> tuple[float, float]:
     if not isinstance(v, list) or len(v) != 2:
         _fail(src, path, v, "must be a list [low, high] of two numbers")
     low, high = (_number(src, f"{path}[{i}]", x, lo) for i, x in enumerate(v))
@@ -114,7 +124,7 @@ def _range(src, path, v, lo=0.0):
     return (low, high)
 
 
-def _value_or_range(src, path, v, lo, hi, lo_open=False):
+def _value_or_range(src: str, path: str, v, lo: float, hi: float, lo_open: bool = False) -> tuple[float, float]:
     """A number (that value) or [low, high] (drawn uniformly) as (low, high)."""
     if isinstance(v, list):
         low, high = _range(src, path, v, lo)
@@ -125,7 +135,7 @@ def _value_or_range(src, path, v, lo, hi, lo_open=False):
     return (x, x)
 
 
-def _per_name(src, path, v, names, hi):
+def _per_name(src: str, path: str, v, names: tuple, hi: float) -> float | dict:
     """One amplitude for every name, or a table name -> amplitude (absent names: 0)."""
     if isinstance(v, dict):
         _check_keys(src, path, v, names)
@@ -133,7 +143,7 @@ def _per_name(src, path, v, names, hi):
     return _number(src, path, v, hi=hi)
 
 
-def _gust_time_constant(src, path, v) -> float:
+def _gust_time_constant(src: str, path: str, v) -> float:
     """The one rule of the Dryden time constant (runtime/plant/disturbances.py), in a spec."""
     x = _number(src, path, v, lo_open=True)
     if not dist_mod.gust_time_constant_ok(x):
@@ -141,12 +151,12 @@ def _gust_time_constant(src, path, v) -> float:
     return x
 
 
-def _opt_seconds(src, key, v):
+def _opt_seconds(src: str, key: str, v) -> float | None:
     return None if v is None else _number(src, key, v, lo_open=True)
 
 
 # --------------------------------------------------------------------------- a scenario
-def _scenario(src, path, table, *, joints, bodies) -> Scenario:
+def _scenario(src: str, path: str, table: dict, *, joints: tuple, bodies: tuple) -> Scenario:
     _check_keys(src, path, table, _SCENARIO, ("name",))
     V.file_name(SweepError, src, f"{path}.name", table["name"])     # it names figures/<name>-errors.png
     # checked in this order: the first broken rule is the one reported
@@ -159,13 +169,13 @@ def _scenario(src, path, table, *, joints, bodies) -> Scenario:
                     disturbance=disturbance, noise=noise, **_plant_tables(src, path, table))
 
 
-def _initial(src, path, table, joints) -> dict:
+def _initial(src: str, path: str, table: dict, joints: tuple) -> dict:
     _check_keys(src, path, table, _INITIAL)
     return {k: (_per_name(src, f"{path}.{k}", v, joints, 1.0) if k == "joints" else
                 _number(src, f"{path}.{k}", v, hi=1.0 if k != "com" else 10.0)) for k, v in table.items()}
 
 
-def _disturbance(src, path, table) -> dict:
+def _disturbance(src: str, path: str, table: dict) -> dict:
     _check_keys(src, path, table, _DIST_KEYS)
     out = dict(table)
     for k, v in table.items():
@@ -183,12 +193,12 @@ def _disturbance(src, path, table) -> dict:
     return out
 
 
-def _noise(src, path, table) -> dict:
+def _noise(src: str, path: str, table: dict) -> dict:
     _check_keys(src, path, table, _NOISE_KEYS)
     return {k: _number(src, f"{path}.{k}", v, hi=1.0) for k, v in table.items()}
 
 
-def _plant_tables(src, path, table) -> dict:
+def _plant_tables(src: str, path: str, table: dict) -> dict:
     """A scenario's [scenario.rotors], [scenario.drag], [scenario.wind] (runtime.plant.options)."""
     out = {}
     for key, keys, parse in (("rotors", _ROTOR_KEYS, _rotors), ("drag", _DRAG_KEYS, _drag),
@@ -200,7 +210,7 @@ def _plant_tables(src, path, table) -> dict:
     return out
 
 
-def _rotors(src, path, table) -> dict:
+def _rotors(src: str, path: str, table: dict) -> dict:
     if "time_constant" not in table:
         _fail(src, f"{path}.time_constant", None, "missing required key (s: a number or [low, high])")
     out = {"time_constant": _value_or_range(src, f"{path}.time_constant", table["time_constant"],
@@ -212,11 +222,11 @@ def _rotors(src, path, table) -> dict:
     return out
 
 
-def _drag(src, path, table) -> dict:
+def _drag(src: str, path: str, table: dict) -> dict:
     return {k: _value_or_range(src, f"{path}.{k}", v, 0.0, physics.MAX_DRAG) for k, v in table.items()}
 
 
-def _wind(src, path, table) -> dict:
+def _wind(src: str, path: str, table: dict) -> dict:
     wind = {}
     for k, v in table.items():
         key_path = f"{path}.{k}"
@@ -259,7 +269,7 @@ def parse_spec(data: dict, src: str = "<memory>") -> Spec:
     return spec
 
 
-def _mission(src, name):
+def _mission(src: str, name) -> Mission:
     try:
         mission = load_mission(name) if isinstance(name, str) else None
     except MissionError as e:
@@ -269,7 +279,7 @@ def _mission(src, name):
     return mission
 
 
-def _runs_and_seed(src, runs, seed) -> tuple[int, int]:
+def _runs_and_seed(src: str, runs, seed) -> tuple[int, int]:
     if isinstance(runs, bool) or not isinstance(runs, int) or not 1 <= runs <= limits.MAX_RUNS:
         _fail(src, "runs", runs, f"must be an integer in [1, {limits.MAX_RUNS}]")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -277,14 +287,14 @@ def _runs_and_seed(src, runs, seed) -> tuple[int, int]:
     return runs, seed
 
 
-def _controllers(src, names) -> tuple:
+def _controllers(src: str, names) -> tuple:
     if (not isinstance(names, list) or not names or any(c not in CONTROLLERS for c in names)
             or len(set(names)) != len(names)):
         _fail(src, "controllers", names, f"must be a non-empty list of distinct names from {', '.join(CONTROLLERS)}")
     return tuple(names)
 
 
-def _check_initial_pitch(src, scenarios, mission) -> None:
+def _check_initial_pitch(src: str, scenarios: tuple, mission: Mission) -> None:
     """Every draw must pass the run's initial-pitch check."""
     pitch0 = float(mission.attitude0[1])
     for i, sc in enumerate(scenarios):
@@ -295,7 +305,7 @@ def _check_initial_pitch(src, scenarios, mission) -> None:
                   f"{pitch0 - amp:.4g} rad; {PITCH_RULE}")
 
 
-def check_runs(spec: Spec, mission=None, workers: int = 1) -> None:
+def check_runs(spec: Spec, mission: Mission | None = None, workers: int = 1) -> None:
     """A spec's runs through the one check every run passes (simulation.checks.check_run,
     the words of simulate and the CLI), as SweepError lines naming the spec's keys: the
     integrator and step, the step count against the memory of ``workers`` concurrent
@@ -324,7 +334,7 @@ def check_runs(spec: Spec, mission=None, workers: int = 1) -> None:
               f"{limits.gib(budget)} is {limits.MEMORY_FRACTION:.0%} of the memory available")
 
 
-def _check_plant_tables(spec: Spec, mission) -> None:
+def _check_plant_tables(spec: Spec, mission: Mission) -> None:
     """Wind needs drag (the scenario's or the mission's); classical RK4 needs a step no
     longer than the shortest rotor time constant (runtime.plant.options.check_step)."""
     method, dt = spec.method or mission.method, spec.dt or mission.dt
@@ -339,13 +349,13 @@ def _check_plant_tables(spec: Spec, mission) -> None:
                                SweepError, f"{spec.source}: {path}.rotors.time_constant (low end)")
 
 
-def load_spec(path) -> Spec:
+def load_spec(path: str | PathLike[str]) -> Spec:
     """A Spec from a path or a name in sweeps/ (e.g. "mission1-mc")."""
     p = Path(path)
     if not p.exists() and not str(path).endswith(".toml"):
         p = SWEEP_DIR / f"{path}.toml"
 
-    def unreadable(e):       # a name, not a path, was probably meant: list the names
+    def unreadable(e: OSError) -> str:       # a name, not a path, was probably meant: list the names
         return (f"spec = {str(path)!r}: cannot read sweep spec ({e.strerror}; "
                 f"specs in sweeps/: {', '.join(sorted(q.stem for q in SWEEP_DIR.glob('*.toml')))})")
     _, data = V.load_toml(SweepError, p, "sweep spec", unreadable)
@@ -357,7 +367,7 @@ def task_count(spec: Spec) -> int:
     return len(spec.scenarios) * spec.runs * len(spec.controllers)
 
 
-def iter_tasks(spec: Spec):
+def iter_tasks(spec: Spec) -> Iterator[Task]:
     """(scenario index, run, controller) in the order of the rows, lazily (a 1e6-run
     sweep never holds its task list)."""
     for si in range(len(spec.scenarios)):
@@ -366,7 +376,7 @@ def iter_tasks(spec: Spec):
                 yield (si, r, c)
 
 
-def is_task(spec: Spec, task) -> bool:
+def is_task(spec: Spec, task: Task) -> bool:
     si, r, c = task
     return 0 <= si < len(spec.scenarios) and 0 <= r < spec.runs and c in spec.controllers
 

@@ -3,6 +3,7 @@ reasons, and percentiles of the metrics, collected in one pass over streamed row
 from __future__ import annotations
 
 from array import array
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -13,7 +14,7 @@ PERCENTILES = (50, 90, 95, 99)
 SUMMARY_METRICS = ("final_ee_error", "final_com_error", "rms_ee_error", "max_tilt_deg", "saturation_time")
 
 
-def collect(spec: Spec, rows) -> dict:
+def collect(spec: Spec, rows: Iterable[dict]) -> dict:
     """Per (scenario, controller): counts, crash reasons and the metrics as float arrays
     (one pass over any iterable of rows: the journal of a large sweep is streamed)."""
     groups = {(sc.name, c): {"runs": 0, "success": 0, "crashes": 0, "reasons": set(),
@@ -64,10 +65,10 @@ def summarize(spec: Spec, groups: dict) -> dict:
 
 
 def markdown_table(summary: dict) -> str:
-    def f3(v):
+    def f3(v: float | None) -> str:
         return "n/a" if v is None else f"{v:.3f}"
 
-    def f1(v, fmt=".1f"):
+    def f1(v: float | None, fmt: str = ".1f") -> str:
         return "n/a" if v is None else format(v, fmt)
     lines = ["| scenario | controller | success | crashes | final EE p50 / p95 [m] | RMS EE p50 / p95 [m] "
              "| max tilt p95 [deg] | saturated p95 [s] |",
