@@ -14,7 +14,7 @@ from qrm_toolchain.formats import model_file
 from qrm_toolchain.runtime.control import laws as C
 from qrm_toolchain.runtime.simulation import mission as missions
 from qrm_toolchain.runtime.simulation.run import simulate
-from qrm_toolchain.runtime.sweep.one_run import crash_reason, run_metrics
+from qrm_toolchain.runtime.sweep.one_run import crash_reason, row_metrics
 from qrm_toolchain.runtime.sweep.spec import Success
 
 PP = missions.load("pick-and-place")
@@ -162,7 +162,7 @@ def test_unstable_step_diverges_with_time_not_silently():
     assert component in {f"{c}_dot" for c in ("x", "y", "z", "phi_r", "phi_p", "phi_y", "theta1", "theta2")} | \
         {"x", "y", "z", "phi_r", "phi_p", "phi_y", "theta1", "theta2"}, r.metrics["status"]
     assert np.isfinite(r["q"]).all() and r["t"][-1] < 0.5
-    row = run_metrics(r, Success())
+    row = row_metrics(r, Success())
     assert row["crashed"] and "last finite state at t = " in row["crash_reason"]
     assert not row["success"]
 

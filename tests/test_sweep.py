@@ -22,10 +22,6 @@ def serial_rows():
     return executors.run(SPEC)
 
 
-def _strip(rows):
-    return [{k: v for k, v in r.items()} for r in rows]
-
-
 def test_processes_threads_and_dask_give_identical_runs(serial_rows):
     """Per-run metrics are a function of (spec, scenario, run, controller) only."""
     with cf.ProcessPoolExecutor(2) as ex:
@@ -37,7 +33,7 @@ def test_processes_threads_and_dask_give_identical_runs(serial_rows):
         dask = executors.run(SPEC, ex, chunk=3)
     finally:
         close()
-    assert _strip(procs) == _strip(threads) == _strip(dask) == _strip(serial_rows)
+    assert procs == threads == dask == serial_rows
     assert len(serial_rows) == 6 and not any(r["crashed"] for r in serial_rows)
 
 

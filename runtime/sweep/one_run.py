@@ -60,20 +60,20 @@ def run_one(spec: Spec, si: int, run: int, controller: str) -> dict:
     as_run = replace(mission, com0=np.array(drawn.com), attitude0=np.array(drawn.attitude),
                      joints0=np.array(drawn.joints),
                      controller=controller_options(controller, mission.controller, sc.saturation))
-    res = simulate(as_run, duration=spec.duration, dt=spec.dt,
+    result = simulate(as_run, duration=spec.duration, dt=spec.dt,
                    params=plant_params(drawn.plant_factors, _nominal(mission.model)),
                    controller_params={}, disturbance=drawn.disturbance, noise=drawn.noise, method=spec.method,
                    plant_options=drawn.plant_options)
     row = dict(scenario=sc.name, run=run, controller=controller)
-    row.update(run_metrics(res, spec.success))
+    row.update(row_metrics(result, spec.success))
     return row
 
 
-def run_metrics(res: Result, success: Success) -> dict:
-    """Per-run metrics: final CoM/EE errors, RMS EE error over the last quarter of the
-    run, max tilt and |pitch|, time with an actuator at (or past) a limit, crashed flag
-    with reason, success (docs/robustness.md, "Metrics")."""
-    arrays, metrics = res.arrays, res.metrics
+def row_metrics(result: Result, success: Success) -> dict:
+    """A sweep row's metrics of one run's Result: final CoM/EE errors, RMS EE error over
+    the last quarter of the run, max tilt and |pitch|, time with an actuator at (or past)
+    a limit, crashed flag with reason, success (docs/robustness.md, "Metrics")."""
+    arrays, metrics = result.arrays, result.metrics
     t = arrays["t"]
     ee_err = np.linalg.norm(arrays["eta_ee"] - arrays["eta_ee_ref"], axis=1)
     com_err = np.linalg.norm(arrays["eta_qm"] - arrays["eta_qm_ref"], axis=1)

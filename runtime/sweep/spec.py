@@ -47,7 +47,7 @@ class SweepError(ValueError):
 class Scenario:
     name: str
     saturation: bool = False
-    mismatch: object = 0.0                 # plant masses/inertias x U(1 - d, 1 + d)
+    mismatch: float | dict = 0.0           # plant masses/inertias x U(1 - d, 1 + d)
     initial: dict = field(default_factory=dict)       # com, attitude, joints: U(-a, a) offsets
     # (joints: one amplitude, or joint name -> amplitude; mismatch: one factor, or
     # body -> factor with bodies "quadrotor" and the joints that carry a link)
