@@ -19,18 +19,18 @@ SPEC = load_spec("smoke")        # 2 runs x 3 controllers, 2 s, every perturbati
 
 @pytest.fixture(scope="module")
 def serial_rows():
-    return executors.run(SPEC)
+    return executors.run_all(SPEC)
 
 
 def test_processes_threads_and_dask_give_identical_runs(serial_rows):
     """Per-run metrics are a function of (spec, scenario, run, controller) only."""
     with cf.ProcessPoolExecutor(2) as ex:
-        procs = executors.run(SPEC, ex, chunk=1)
+        procs = executors.run_all(SPEC, ex, chunk=1)
     with cf.ThreadPoolExecutor(2) as ex:
-        threads = executors.run(SPEC, ex, chunk=2)
+        threads = executors.run_all(SPEC, ex, chunk=2)
     ex, close = executors.make_executor("dask", 2)
     try:
-        dask = executors.run(SPEC, ex, chunk=3)
+        dask = executors.run_all(SPEC, ex, chunk=3)
     finally:
         close()
     assert procs == threads == dask == serial_rows
@@ -134,7 +134,7 @@ def test_sweep_on_another_arm_draws_per_joint_and_per_body():
     assert set(f) == {"m0", "m1", "m2", *(f"I{k}{a}" for k in range(3) for a in ("xx", "yy", "zz"))}
     assert f["m1"] == 1.0 and f["I1xx"] == 1.0                  # shoulder's link: no mismatch named
     assert 0 < abs(f["m0"] - 1) <= 0.1 and 0 < abs(f["m2"] - 1) <= 0.3
-    rows = executors.run(spec)
+    rows = executors.run_all(spec)
     assert len(rows) == 4 and all(r["status"] == "completed" for r in rows)
 
 

@@ -229,8 +229,8 @@ def _windowed(spec: Spec, executor: cf.Executor, batches: Iterator[list[Task]], 
     return done
 
 
-def run(spec: Spec, executor: cf.Executor | None = None, chunk: int | None = None,
-        progress: bool = False) -> list[dict]:
+def run_all(spec: Spec, executor: cf.Executor | None = None, chunk: int | None = None,
+            progress: bool = False) -> list[dict]:
     """All per-run rows, ordered by (scenario, run, controller) whatever ran them."""
     rows = []
     execute(spec, executor, rows.extend, chunk=chunk, progress=progress)
