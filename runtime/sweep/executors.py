@@ -110,12 +110,12 @@ def _process_pool(workers: int) -> tuple[cf.Executor, Closer]:
             return
         procs = list((getattr(ex, "_processes", None) or {}).values())
         ex.shutdown(wait=False, cancel_futures=True)
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            p.join(timeout=1.0)
-            if p.is_alive():
-                p.kill()
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            proc.join(timeout=1.0)
+            if proc.is_alive():
+                proc.kill()
     return ex, close
 
 
@@ -183,8 +183,8 @@ def execute(spec: Spec, executor: cf.Executor | None, sink: Callable[[list[dict]
     with bar(total, spec.name, "run", requested=progress) as meter:
         if executor is None:
             done = 0
-            for b in batches:
-                rows = run_chunk(spec, b)
+            for batch in batches:
+                rows = run_chunk(spec, batch)
                 sink(rows)
                 done += len(rows)
                 meter.update(len(rows))
@@ -200,8 +200,8 @@ def _windowed(spec: Spec, executor: cf.Executor, batches: Iterator[list[Task]], 
     done = 0
     pending = {}
     try:
-        for b in batches:
-            pending[executor.submit(run_chunk, spec, b)] = len(b)
+        for batch in batches:
+            pending[executor.submit(run_chunk, spec, batch)] = len(batch)
             if len(pending) >= window:
                 break
         while pending:

@@ -38,8 +38,8 @@ def write_outputs(out: Path, summary: dict, groups: dict, write_csv: Callable[[B
             write_csv(f)
         _fs.write_json(unit.stage("summary.json"), dict(summary, wall_time_s=wall))
         _fs.write_text(unit.stage("summary.md"), markdown_table(summary))
-        for p in plot_sweep(groups, summary, unit.stage_dir("figures")):
-            unit.add(f"figures/{p.name}")
+        for figure in plot_sweep(groups, summary, unit.stage_dir("figures")):
+            unit.add(f"figures/{figure.name}")
     return unit.paths
 
 
@@ -65,13 +65,13 @@ def _plot_scenario(scenario: str, groups: dict, summary: dict, path: Path) -> No
     try:
         for ax, key, label in ((axes[0], "final_ee_error", "final EE error [m]"),
                                (axes[1], "rms_ee_error", "RMS EE error, last quarter [m]")):
-            for (s, c), g in groups.items():
-                if s != scenario:
+            for (name, controller), group in groups.items():
+                if name != scenario:
                     continue
-                v = g[key][np.isfinite(g[key])]
-                v = np.sort(np.maximum(v, 1e-6))
-                if v.size:
-                    ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=c)
+                values = group[key][np.isfinite(group[key])]
+                values = np.sort(np.maximum(values, 1e-6))
+                if values.size:
+                    ax.step(values, np.arange(1, values.size + 1) / values.size, where="post", label=controller)
             ax.set_xscale("log")
             ax.set_xlabel(label)
             ax.set_ylabel("fraction of runs")

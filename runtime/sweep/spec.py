@@ -351,15 +351,15 @@ def _check_plant_tables(spec: Spec, mission: Mission) -> None:
 
 def load_spec(path: str | PathLike[str]) -> Spec:
     """A Spec from a path or a name in sweeps/ (e.g. "mission1-mc")."""
-    p = Path(path)
-    if not p.exists() and not str(path).endswith(".toml"):
-        p = SWEEP_DIR / f"{path}.toml"
+    file = Path(path)
+    if not file.exists() and not str(path).endswith(".toml"):
+        file = SWEEP_DIR / f"{path}.toml"
 
     def unreadable(e: OSError) -> str:       # a name, not a path, was probably meant: list the names
         return (f"spec = {str(path)!r}: cannot read sweep spec ({e.strerror}; "
                 f"specs in sweeps/: {', '.join(sorted(q.stem for q in SWEEP_DIR.glob('*.toml')))})")
-    _, data = V.load_toml(SweepError, p, "sweep spec", unreadable)
-    return parse_spec(data, src=str(p))
+    _, data = V.load_toml(SweepError, file, "sweep spec", unreadable)
+    return parse_spec(data, src=str(file))
 
 
 # --------------------------------------------------------------------------- its tasks

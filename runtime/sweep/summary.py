@@ -20,18 +20,18 @@ def collect(spec: Spec, rows: Iterable[dict]) -> dict:
     groups = {(sc.name, c): {"runs": 0, "success": 0, "crashes": 0, "reasons": set(),
                              **{k: array("d") for k in SUMMARY_METRICS}}   # 8 bytes a value
               for sc in spec.scenarios for c in spec.controllers}
-    for r in rows:
-        g = groups[(r["scenario"], r["controller"])]
-        g["runs"] += 1
-        g["success"] += bool(r["success"])
-        if r["crashed"]:
-            g["crashes"] += 1
-            g["reasons"].add(r["crash_reason"].split(" at t")[0])
+    for row in rows:
+        group = groups[(row["scenario"], row["controller"])]
+        group["runs"] += 1
+        group["success"] += bool(row["success"])
+        if row["crashed"]:
+            group["crashes"] += 1
+            group["reasons"].add(row["crash_reason"].split(" at t")[0])
         for k in SUMMARY_METRICS:
-            g[k].append(float(r[k]))
-    for g in groups.values():
+            group[k].append(float(row[k]))
+    for group in groups.values():
         for k in SUMMARY_METRICS:
-            g[k] = np.frombuffer(g[k], dtype=float).copy()
+            group[k] = np.frombuffer(group[k], dtype=float).copy()
     return groups
 
 
