@@ -411,6 +411,10 @@ class FieldAlgebra(_Common):
         return p.v == 0
 
 
+# Either number system of the derivation (derive/pipeline.py's ``alg``).
+DerivationAlgebra = Algebra | FieldAlgebra
+
+
 # --------------------------------------------------------------------------
 # Expressions: the structured forms' sympy symbols (module docstring).
 

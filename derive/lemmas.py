@@ -29,8 +29,10 @@ from __future__ import annotations
 import functools
 import json
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -55,6 +57,11 @@ from .residuals import (
     skew_from_derivation,
     thrust_projection_defect,
 )
+
+if TYPE_CHECKING:
+    from qrm_toolchain.formats.model_file import Model
+
+    from .pipeline import Derivation
 
 GENERATED = data_dir("generated")
 
@@ -93,7 +100,7 @@ def _degree(residuals) -> tuple | None:
     return tuple(map(max, *degs)) if len(degs) > 1 else (degs[0] if degs else None)
 
 
-LEMMAS = []
+LEMMAS: list[Callable] = []
 TARGET_LOG2 = -64            # the randomised test's failure bound per lemma
 MAX_POINTS = 8
 
@@ -103,15 +110,15 @@ class Points:
     of GF(p) derived on demand (derive.algebra.FieldAlgebra).  ``first``: a given
     derivation used as point 0 (tests call a lemma on a Derivation directly)."""
 
-    def __init__(self, model, technique, first=None):
+    def __init__(self, model: Model, technique: str, first: Derivation | None = None) -> None:
         self.model, self.technique = model, technique
-        self._cache = {} if first is None else {0: first}
+        self._cache: dict[int, Derivation] = {} if first is None else {0: first}
 
     @classmethod
-    def of(cls, d):
+    def of(cls, d: Derivation) -> Points:
         return cls(d.model, d.alg.technique, first=d)
 
-    def __getitem__(self, i):
+    def __getitem__(self, i: int) -> Derivation:
         if self.technique == "exact":
             i = 0
         if i not in self._cache:
@@ -120,7 +127,8 @@ class Points:
         return self._cache[i]
 
 
-def lemma(name: str, statement: str, paper_ref: str, technique: str, applies=None):
+def lemma(name: str, statement: str, paper_ref: str, technique: str,
+          applies: Callable[[Model], str | None] | None = None) -> Callable[[Callable], Callable]:
     """Register a check body ``fn(d) -> residuals`` as a lemma returning a LemmaRecord.
 
     Exact derivation: PROVED iff every residual reduces to zero.  Randomised: every
@@ -181,7 +189,7 @@ def _check(fn, points, technique):
 # --------------------------------------------------------------------------
 # The lemmas.
 
-def paper_chain(model) -> str | None:
+def paper_chain(model: Model) -> str | None:
     """None for the paper's chain (Rz then Ry at the quadrotor CoM, one link on the
     second joint, CoM at l/2 and end effector at l along -z), else why a paper-only
     lemma does not apply."""
@@ -198,7 +206,7 @@ def paper_chain(model) -> str | None:
        "KE = 1/2 q'^T M q', KE = sum_b 1/2 (m_b |eta_b'|^2 + omega_b^T I_b omega_b) over the "
        "quadrotor and every link: M is the Hessian of KE",
        "eqs. (5), (6), (8)", RING)
-def kinetic_energy(d):
+def kinetic_energy(d: Derivation) -> np.ndarray:
     A = d.alg
     qd = column(A.QD)
     return column([d.lag.KE - A.const(0.5) * (qd @ d.lag.M @ qd)])
@@ -208,7 +216,7 @@ def kinetic_energy(d):
        "M'(q, q') - 2 C(q, q') is skew-symmetric, C_kj = sum_i Gamma_kji q'_i, "
        "Gamma_kji = 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k), M' = sum_i dM/dq_i q'_i",
        "eq. (dynamics), bullet on C(q, q')", RING)
-def skew_Mdot_minus_2C(d):
+def skew_Mdot_minus_2C(d: Derivation) -> np.ndarray:
     return skew_from_derivation(d.lag.M, d.lag.C, d.alg)
 
 
@@ -216,21 +224,21 @@ def skew_Mdot_minus_2C(d):
        "eta_qm' = eta0' - N(zeta) zeta' for every q': (eta_qm, zeta) are coordinates "
        "and q' = B(zeta) nu, nu = [eta_qm', zeta']",
        "eqs. (QRM pose), (eq:momentum), (N and M12), (Decomposition)", RING)
-def com_coordinates(d):
+def com_coordinates(d: Derivation) -> np.ndarray:
     return com_velocity_defect(d.kin.eta_qm, d.dec.N, d.alg)
 
 
 @lemma("mass_decoupling",
        "B^T M B = blockdiag(m I3, M_S), M_S = Mt22 + N^T Mt12 symmetric, m = m0 + sum_k m_k",
        "eqs. (M_bar), Appendix 'Calculation of bar M'", RING)
-def mass_decoupling(d):
+def mass_decoupling(d: Derivation) -> np.ndarray:
     return mass_decoupling_defect(d.lag.M, d.dec.B, d.dec.M_S, d.alg)
 
 
 @lemma("gravity_decoupling",
        "B^T G = [m g e3; 0] with G = dU/dq, U = g sum_b m_b <eta_b, e3> (z up)",
        "eq. (G_bar), Appendix 'Calculation of bar G'", RING)
-def gravity_decoupling(d):
+def gravity_decoupling(d: Derivation) -> np.ndarray:
     return gravity_decoupling_defect(d.lag.G, d.dec.B, d.alg)
 
 
@@ -239,14 +247,14 @@ def gravity_decoupling(d):
        "matrix of M_S in zeta: no Coriolis coupling between locked and shape systems",
        "Lemma 1 (barM - 2C skew symmetric), eqs. (new dynamics), (bar_C)",
        RING + "; q' = B nu with nu generic, C linear in q'")
-def coriolis_decoupling(d):
+def coriolis_decoupling(d: Derivation) -> np.ndarray:
     return coriolis_decoupling_defect(d.lag.M, d.lag.gamma, d.dec.B, d.dec.gamma_S, d.alg)
 
 
 @lemma("skew_MSdot_minus_2CS",
        "M_S'(zeta, zeta') - 2 C_S(zeta, zeta') is skew-symmetric",
        "Appendix 'Skew symmetry of dot M_S - 2 C_S'", RING)
-def skew_MSdot_minus_2CS(d):
+def skew_MSdot_minus_2CS(d: Derivation) -> np.ndarray:
     return skew_from_derivation(d.dec.M_S, d.dec.C_S, d.alg)
 
 
@@ -254,7 +262,7 @@ def skew_MSdot_minus_2CS(d):
        "trace(N^T N) = (m1/m)^2 (5 l^2/4 - |T^T eta1b|^2 - l^2 cos(theta2)^2 / 4), "
        "using |eta1b| = l/2 and trace(T^T T) = 3",
        "Claim 1 (Norm of N), eq. (trace NT N)", RING, applies=paper_chain)
-def claim1_trace_formula(d):
+def claim1_trace_formula(d: Derivation) -> np.ndarray:
     return claim1_trace_defect(d.dec.N, d.kin.T, d.kin.eta1b, d.alg)
 
 
@@ -264,7 +272,7 @@ def claim1_trace_formula(d):
        "||N||_2^2 = lambda_max(N^T N) <= trace(N^T N) since N^T N >= 0",
        "Claim 1 (Norm of N), eq. (norm N2)",
        RING + "; explicit sum-of-squares certificate", applies=paper_chain)
-def claim1_norm_bound(d):
+def claim1_norm_bound(d: Derivation) -> np.ndarray:
     A = d.alg
     return claim1_sos_defect(d.dec.N, 1.25, claim1_certificate(d.kin.T, d.kin.eta1b, A), A)
 
@@ -275,7 +283,7 @@ def claim1_norm_bound(d):
        "m x1'' = tau_L + tau_d - m g e3, G_L = +m g e3, tau_d' = 0",
        "eqs. (error estimation), (OB dynamics), (eqn:dist_extimator)",
        GENERIC + " (3x3 lambda_l)")
-def observer_error_dynamics(d):
+def observer_error_dynamics(d: Derivation) -> np.ndarray:
     return observer_defect()
 
 
@@ -285,7 +293,7 @@ def observer_error_dynamics(d):
        "V_l' = -S_l^T K_l S_l + tau_tilde^T S_l - gamma tau_tilde^T tau_tilde",
        "Theorem 1 proof, eqs. (eq:Lyapunov_trans), (vl_dot), (eq:ps_locked_ctrl)",
        GENERIC + " (3x3 K_l, lambda_l)")
-def theorem1_locked_lyapunov(d):
+def theorem1_locked_lyapunov(d: Derivation) -> np.ndarray:
     return locked_lyapunov_defect()
 
 
@@ -296,7 +304,7 @@ def theorem1_locked_lyapunov(d):
        GENERIC + " (shape dimension 3 + n): V_s' - S^T(N^T tau_tilde - K_s S) = 1/2 S^T "
        "(M_S' - 2 C_S) S; closed by the skew-symmetry of the derived M_S' - 2 C_S "
        "(as skew_MSdot_minus_2CS)")
-def theorem1_shape_lyapunov(d):
+def theorem1_shape_lyapunov(d: Derivation) -> np.ndarray:
     A = d.alg
     field = A if A.technique == "randomised" else None
     return np.concatenate([shape_lyapunov_defect(ns=A.nq - 3, A=field),
@@ -307,7 +315,7 @@ def theorem1_shape_lyapunov(d):
        "tau_L = <u_ct, R0 e3> R0 e3 = u_ct when R0 e3 = u_ct / |u_ct| (u_ct != 0)",
        "Corollary 1 (tauL = uct)",
        "numerators in Q(n, u) reduced modulo n^2 - |u|^2")
-def corollary1_thrust(d):
+def corollary1_thrust(d: Derivation) -> np.ndarray:
     return thrust_projection_defect()
 
 
@@ -318,7 +326,7 @@ def corollary1_thrust(d):
        "eqs. (eq:pitch desired), (eq:roll desired)",
        "derived R0 e3 at rational-function angles; numerators reduced modulo the Groebner "
        "basis {n^2 - |u|^2, rho^2 - a^2 - u3^2, sy^2 + cy^2 - 1}")
-def desired_attitude_inversion(d):
+def desired_attitude_inversion(d: Derivation) -> np.ndarray:
     from .algebra import exact
     from .kinematics import euler_zyx
     # The attitude is the same map for every arm: checked on the exact Euler ring.
@@ -331,7 +339,7 @@ def desired_attitude_inversion(d):
        "and parameters only, so Algorithm 1's eta_qm^d = eta_ee^d + R0(Phi^d) xi(Theta^d) "
        "needs no position or attitude of the current state",
        "Algorithm 1 (alg:task_execution), line 7", RING)
-def algorithm1_offset(d):
+def algorithm1_offset(d: Derivation) -> np.ndarray:
     A = d.alg
     xi = A.canon(d.kin.R0.T @ d.dec.ee_offset)
     return np.concatenate([A.d_q_array(xi, i) for i in range(6)])
@@ -341,11 +349,11 @@ def algorithm1_offset(d):
        "eta_qm - eta_ee = R0 R1b (m1/(2m) - 1) r_ee, r_ee = [0, 0, -l] (paper geometry): "
        "xi(m0, m1, zeta) = R0 R1b (m1/(2m) - 1)",
        "Algorithm 1 (alg:task_execution), line 7", RING, applies=paper_chain)
-def algorithm1_offset_paper(d):
+def algorithm1_offset_paper(d: Derivation) -> np.ndarray:
     return ee_offset_defect(d.dec.ee_offset, d.kin.R0, d.kin.R1b, d.alg)
 
 
-def run_all(model, technique=None) -> list[LemmaRecord]:
+def run_all(model: Model | Derivation, technique: str | None = None) -> list[LemmaRecord]:
     """Every lemma on a model (a Model or a Derivation), exact or randomised."""
     from .pipeline import default_technique
     if hasattr(model, "alg"):
@@ -355,7 +363,8 @@ def run_all(model, technique=None) -> list[LemmaRecord]:
     return [lem(points) for lem in LEMMAS]
 
 
-def main(model=None, out=None, technique=None, progress=False) -> int:
+def main(model: str | Path | None = None, out: str | Path | None = None, technique: str | None = None,
+         progress: bool = False) -> int:
     """Derive the model, prove every lemma, write <out or generated/>/lemmas.json
     (a progress bar over the derivation and the lemmas on a terminal, if asked)."""
     from qrm_toolchain.formats.model_file import load

@@ -7,24 +7,26 @@ from __future__ import annotations
 
 import functools
 import random
+from collections.abc import Iterable
 from fractions import Fraction
 
 import numpy as np
 from sympy import QQ
 from sympy.polys.fields import field
-from sympy.polys.rings import ring
+from sympy.polys.rings import PolyRing, ring
 
 from . import algebra as AL
+from .algebra import DerivationAlgebra, FieldAlgebra
 from .lagrangian import coriolis
 
 
-def column(values) -> np.ndarray:
+def column(values: Iterable) -> np.ndarray:
     """An object array of the values (a column of residuals or of generators)."""
     return np.array(list(values), dtype=object)
 
 
 @functools.cache
-def generic_ring(spec: tuple):
+def generic_ring(spec: tuple) -> tuple[PolyRing, dict]:
     """A polynomial ring over QQ for generic objects.
 
     spec: ((name, shape, symmetric), ...) with shape () for a scalar.  Returns
@@ -57,19 +59,19 @@ def generic_ring(spec: tuple):
 
 
 
-def skew_defect(Mdot, C):
+def skew_defect(Mdot: np.ndarray, C: np.ndarray) -> np.ndarray:
     """(Mdot - 2C) + (Mdot - 2C)^T; all zero iff Mdot - 2C is skew-symmetric."""
     D = np.asarray(Mdot, dtype=object) - 2 * np.asarray(C, dtype=object)
     return D + D.T
 
 
-def com_velocity_defect(eta_qm, N, A):
+def com_velocity_defect(eta_qm: np.ndarray, N: np.ndarray, A: DerivationAlgebra) -> np.ndarray:
     """d/dt eta_qm - (eta0' - N zeta') along an arbitrary q' (q' = B nu inverted)."""
     qd = column(A.QD)
     return A.time_derivative(eta_qm) - (qd[0:3] - N @ qd[3:])
 
 
-def mass_decoupling_defect(M, B, M_S, A):
+def mass_decoupling_defect(M: np.ndarray, B: np.ndarray, M_S: np.ndarray, A: DerivationAlgebra) -> np.ndarray:
     """B^T M B - blockdiag(m I3, M_S), and M_S - M_S^T."""
     target = A.zeros(A.nq, A.nq)
     target[0:3, 0:3] = A.eye(3) * A.total_mass()
@@ -77,13 +79,14 @@ def mass_decoupling_defect(M, B, M_S, A):
     return np.concatenate([(B.T @ M @ B - target).ravel(), (M_S - M_S.T).ravel()])
 
 
-def gravity_decoupling_defect(G, B, A):
+def gravity_decoupling_defect(G: np.ndarray, B: np.ndarray, A: DerivationAlgebra) -> np.ndarray:
     """B^T G - [m g e3; 0]  (z up)."""
     target = column([A.ZERO, A.ZERO, A.total_mass() * A.GEN["g"]] + [A.ZERO] * (A.nq - 3))
     return B.T @ G - target
 
 
-def coriolis_decoupling_defect(M, gamma, B, gamma_S, A):
+def coriolis_decoupling_defect(M: np.ndarray, gamma: np.ndarray, B: np.ndarray, gamma_S: np.ndarray,
+                               A: DerivationAlgebra) -> np.ndarray:
     """B^T (M B' + C(q, B nu) B) - blockdiag(0_3, C_S(zeta, nu_S)).
 
     q' = B nu with nu = [eta_qm', zeta'] the ring generators NU; C is linear in
@@ -98,12 +101,12 @@ def coriolis_decoupling_defect(M, gamma, B, gamma_S, A):
     return B.T @ (M @ Bdot + Cq @ B) - target
 
 
-def claim1_certificate(T, eta1b, A):
+def claim1_certificate(T: np.ndarray, eta1b: np.ndarray, A: DerivationAlgebra) -> object:
     """The polynomials whose squares, times (m1/m)^2, make bound - trace(N^T N)."""
     return list(T.T @ eta1b) + [A.GEN["l"] * A.C[4] * A.const(0.5)]
 
 
-def claim1_trace_defect(N, T, eta1b, A):
+def claim1_trace_defect(N: np.ndarray, T: np.ndarray, eta1b: np.ndarray, A: DerivationAlgebra) -> np.ndarray:
     """trace(N^T N) - (m1/m)^2 (5 l^2/4 - |T^T eta1b|^2 - l^2 c_theta2^2 / 4),
     plus the two facts it rests on: |eta1b|^2 - l^2/4 and trace(T^T T) - 3."""
     l, m1w = A.GEN["l"], A.GEN["m1"] * A.W
@@ -114,7 +117,7 @@ def claim1_trace_defect(N, T, eta1b, A):
                  sum((p * p for p in T.ravel()), A.ZERO) - 3])
 
 
-def claim1_sos_defect(N, bound_coefficient, certificate, A):
+def claim1_sos_defect(N: np.ndarray, bound_coefficient: float, certificate: object, A: DerivationAlgebra) -> np.ndarray:
     """bound - trace(N^T N) - (m1/m)^2 sum(c^2 for c in certificate), where
     bound = bound_coefficient m1^2 l^2 / m^2 (the paper: 5/4)."""
     l, m1w = A.GEN["l"], A.GEN["m1"] * A.W
@@ -123,7 +126,7 @@ def claim1_sos_defect(N, bound_coefficient, certificate, A):
     return column([A.const(bound_coefficient) * m1w ** 2 * l ** 2 - tr - m1w ** 2 * sos])
 
 
-def skew_from_derivation(M, C, A):
+def skew_from_derivation(M: np.ndarray, C: np.ndarray, A: DerivationAlgebra) -> np.ndarray:
     """skew_defect(M', C) with M' = time_derivative(M) along q' = qd."""
     return skew_defect(A.time_derivative(M), C)
 
@@ -135,7 +138,8 @@ _LOCKED_SPEC = (("m", (), False), ("g", (), False), ("gamma", (), False),
                 ("lam", (3, 3), False), ("K", (3, 3), False))
 
 
-def locked_closed_loop(G_L_observer_sign=1, G_L_plant_sign=1, tau_L=None):
+def locked_closed_loop(G_L_observer_sign: int = 1, G_L_plant_sign: int = 1,
+                       tau_L: np.ndarray | None = None) -> tuple[PolyRing, dict, dict]:
     """The locked system, its filter variable and the observer, symbolically.
 
     Plant (z up): m x1'' = tau_L + tau_d - G_L,  G_L = sign * m g e3 (derived: +).
@@ -161,13 +165,13 @@ def locked_closed_loop(G_L_observer_sign=1, G_L_plant_sign=1, tau_L=None):
                    "tau_tilde_dot": -tau_hat_dot}
 
 
-def observer_defect(G_L_observer_sign=1, G_L_plant_sign=1):
+def observer_defect(G_L_observer_sign: int = 1, G_L_plant_sign: int = 1) -> np.ndarray:
     """tau_tilde' + gamma tau_tilde (zero iff the estimation error obeys tau_tilde' = -gamma tau_tilde)."""
     Rg, o, cl = locked_closed_loop(G_L_observer_sign, G_L_plant_sign)
     return cl["tau_tilde_dot"] + cl["tau_tilde"] * o["gamma"]
 
 
-def locked_lyapunov_defect():
+def locked_lyapunov_defect() -> np.ndarray:
     """V_l' - (-S^T K S + tau_tilde^T S - gamma tau_tilde^T tau_tilde) under tau_L = u_ct,
     V_l = 1/2 (m S^T S + tau_tilde^T tau_tilde)."""
     Rg, o, cl = locked_closed_loop(tau_L="u_ct")
@@ -177,7 +181,7 @@ def locked_lyapunov_defect():
     return column([Vdot - claim])
 
 
-def shape_spec(ns):
+def shape_spec(ns: int) -> tuple:
     """Generic objects of the shape system of dimension ns = 3 + n."""
     v, m = (ns,), (ns, ns)
     return (("y1", v, False), ("y2", v, False), ("yd", v, False), ("yd1", v, False),
@@ -205,7 +209,8 @@ def _generic_point(spec: tuple, A):
     return A.const, out
 
 
-def shape_lyapunov_defect(mdot_factor=QQ(1, 2), ns=5, A=None):  # noqa: B008 -- an immutable rational, deliberately
+def shape_lyapunov_defect(mdot_factor: object = QQ(1, 2), ns: int = 5,  # noqa: B008 -- an immutable rational
+                          A: FieldAlgebra | None = None) -> np.ndarray:
     """V_s' - S^T (N^T tau_tilde - K S) - 1/2 S^T (M' - 2C) S for generic symmetric
     M = M_S, M' = M_S', and generic C = C_S, N, K_s, lam_s, under tau_S of eq.
     (ps_shape_ctrl).  V_s = 1/2 S^T M S, so V_s' = S^T M S' + mdot_factor S^T M' S
@@ -264,7 +269,7 @@ def _field_residuals(exprs, basis):
     return column(e.numer.rem(basis) for e in exprs)
 
 
-def thrust_projection_defect():
+def thrust_projection_defect() -> np.ndarray:
     """<u, r> r - u with r = u / n, numerators reduced modulo n^2 = |u|^2."""
     Kf, (n, rho, sy, cy, u1, u2, u3), basis = _attitude_field()
     u = [u1, u2, u3]
@@ -273,7 +278,7 @@ def thrust_projection_defect():
     return _field_residuals([dot * ri - ui for ri, ui in zip(r, u)], basis[:1])
 
 
-def attitude_inversion_defect(R0_e3):
+def attitude_inversion_defect(R0_e3: np.ndarray) -> np.ndarray:
     """R0(phi_r, phi_p, phi_y) e3 - u/|u| and the paper's tan formulas, at
     sp = a/rho, cp = u3/rho, sr = b/n, cr = rho/n (a = cy u1 + sy u2,
     b = sy u1 - cy u2).  R0_e3: the derived third column of R0 (ring R)."""
@@ -290,7 +295,7 @@ def attitude_inversion_defect(R0_e3):
     return _field_residuals(exprs, basis)
 
 
-def ee_offset_defect(ee_offset, R0, R1b, A):
+def ee_offset_defect(ee_offset: np.ndarray, R0: np.ndarray, R1b: np.ndarray, A: DerivationAlgebra) -> np.ndarray:
     """eta_qm - eta_ee - R0 R1b (m1/(2m) - 1) r_ee, r_ee = [0, 0, -l]."""
     r_ee = column([A.ZERO, A.ZERO, -A.GEN["l"]])
     xi = A.GEN["m1"] * A.W * A.const(0.5) - A.ONE

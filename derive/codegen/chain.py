@@ -32,6 +32,7 @@ backward sums n_j, F_j over the links beyond joint j (Newton-Euler's backward pa
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -108,7 +109,7 @@ class Chain:
     Ti: sp.Matrix | None = None   # T^-1 as leaves, made once (structured.py's ``T_inverse``)
 
 
-def adjugate3(t) -> np.ndarray:
+def adjugate3(t: np.ndarray) -> np.ndarray:
     """The adjugate of a 3 x 3 array (any ring): adj(t) t = det(t) I."""
     adj = np.empty((3, 3), dtype=object)
     for i in range(3):
@@ -218,7 +219,8 @@ def chain(model: Model) -> Chain:
                  rotations=rotations, Om_tip=Om, alpha_rel=alpha_rel)
 
 
-def wrench_sums(ch: Chain, f0, f_rot, F) -> tuple[sp.Matrix, sp.Matrix]:
+def wrench_sums(ch: Chain, f0: sp.Matrix, f_rot: Sequence[sp.Matrix],
+                F: Sequence[sp.Matrix]) -> tuple[sp.Matrix, sp.Matrix]:
     """(top, theta) of sum_b J_b^T f_b = [T^T top; theta] (module docstring): the body-frame
     moment about the quadrotor CoM and the joint components, by a backward pass."""
     A = ch.alg
@@ -236,7 +238,7 @@ def wrench_sums(ch: Chain, f0, f_rot, F) -> tuple[sp.Matrix, sp.Matrix]:
     return top, sp.Matrix(theta)
 
 
-def generalized_force(ch: Chain, f0, f_rot, F) -> sp.Matrix:
+def generalized_force(ch: Chain, f0: sp.Matrix, f_rot: Sequence[sp.Matrix], F: Sequence[sp.Matrix]) -> sp.Matrix:
     """sum_b J_b^T f_b (module docstring), zeta coordinates, by a backward pass."""
     top, theta = wrench_sums(ch, f0, f_rot, F)
     return (ch.T.T * top).col_join(theta)
@@ -310,7 +312,7 @@ def fast_blocks(ch: Chain, relative: bool) -> Blocks:
     return A, B, D
 
 
-def congruence(ch: Chain, A, B, D) -> sp.Matrix:
+def congruence(ch: Chain, A: sp.Matrix, B: sp.Matrix, D: sp.Matrix) -> sp.Matrix:
     """[[T^T A T, T^T B], [B^T T, D]]."""
     TB = ch.T.T * B
     return (ch.T.T * A * ch.T).row_join(TB).col_join(TB.T.row_join(D))

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import functools
 import operator
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import sympy as sp
@@ -18,7 +19,7 @@ if TYPE_CHECKING:
     from .chain import Blocks, Chain
 
 
-def christoffel_matrix(Mat: sp.Matrix, dMats, velocity) -> sp.Matrix:
+def christoffel_matrix(Mat: sp.Matrix, dMats: Sequence[sp.Matrix], velocity: Sequence[sp.Expr]) -> sp.Matrix:
     """C = 1/2 (M' + J - J^T), J_kj = d (M v)_k / d coord_j = (dM_j v)_k,
     M' = sum_j dM_j v_j, from the partial derivatives dM_j of M."""
     n = Mat.shape[0]
@@ -28,7 +29,7 @@ def christoffel_matrix(Mat: sp.Matrix, dMats, velocity) -> sp.Matrix:
     return (Mdot + J - J.T) / 2
 
 
-def d_congruence(ch: Chain, blocks: Blocks, dblocks, dT: sp.Matrix) -> sp.Matrix:
+def d_congruence(ch: Chain, blocks: Blocks, dblocks: Sequence[sp.Matrix], dT: sp.Matrix) -> sp.Matrix:
     """d [[T^T A T, T^T B], [B^T T, D]] by the product rule."""
     A, B, D = blocks
     dA, dB, dD = dblocks
@@ -107,7 +108,7 @@ def d_theta(expr: sp.Expr, rule: dict, partials: dict | None = None) -> sp.Expr:
     return sum((partial(expr, leaf, memo) * d_leaf for leaf, d_leaf in rule.items() if leaf in fs), sp.S.Zero)
 
 
-def shape_derivatives(ch: Chain, blocks, extra=()) -> list:
+def shape_derivatives(ch: Chain, blocks: Sequence[sp.Matrix], extra: Sequence[sp.Matrix] = ()) -> list[tuple]:
     """Per zeta coordinate: (dT, d blocks, d extra) -- T depends on Phi only, the
     blocks and ``extra`` (matrices of Theta) on Theta only."""
     out, partials = [], {}

@@ -17,6 +17,7 @@ name these three functions in this module.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import sympy as sp
@@ -65,7 +66,7 @@ class StructuredForms:
     qdd_forms: tuple                 # (the kernel comment's line, q'') per algorithm that applies
 
 
-def _rotate(rotations, v, transposed=False):
+def _rotate(rotations: Sequence[sp.Matrix], v: sp.Matrix, transposed: bool = False) -> sp.Matrix:
     """R_1 R_2 .. R_k v, or with ``transposed`` (R_1 .. R_k)^T v = R_k^T .. R_1^T v: a product
     of rotations applied one factor at a time (one plane rotation per axis-aligned factor)."""
     for R in (reversed(rotations) if not transposed else rotations):
@@ -119,7 +120,7 @@ def T_inverse(ch: Chain) -> sp.Matrix:
     return ch.Ti
 
 
-def forward_dynamics(ch: Chain, tau, fast: bool = True, link_sum: bool = True) -> sp.Matrix:
+def forward_dynamics(ch: Chain, tau: Sequence[sp.Expr], fast: bool = True, link_sum: bool = True) -> sp.Matrix:
     """q'' by the passive decomposition (eqs. (16), (20), (22)) in body coordinates.
     M_S = diag(T, I)^T M_b diag(T, I) with M_b = [[A, B], [B^T, D]] (``fast_blocks``, or
     ``blocks`` if not ``fast``; the leaves k_fd.., k_fr.., k_fy.., k_fz.. name the four
@@ -180,7 +181,7 @@ def meets_at_com(ch: Chain) -> bool:
     return len(axes) == 1 or dot(axes[0], axes[1], alg) ** 2 != 1
 
 
-def joint_torque_dynamics(ch: Chain, tau) -> sp.Matrix:
+def joint_torque_dynamics(ch: Chain, tau: Sequence[sp.Expr]) -> sp.Matrix:
     """q'' for a chain that ``meets_at_com``, by the torque tau_c that the quadrotor exerts on
     the link through the joint (Newton-Euler with the joint's reaction as the unknown).  With
     the reduced mass mu (``reduced_mass``) the motion about the system CoM is that of two

@@ -4,7 +4,7 @@ the atomic write and the notes it prints."""
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -15,6 +15,8 @@ from .render import render
 from .transforms import SNAP_NOISE, compose, point_mass_base
 from .tree import Tree, UrdfError, pose
 
+Readers = dict[str, Callable[[str | Path], Tree]]   # a file suffix -> its reader (tests)
+
 ACTUATOR_KEYS = ("thrust_coefficient", "drag_coefficient", "rotor_arm",
                  "max_rotor_speed", "max_joint_torque")
 # A description has no rotor data: models/paper.toml's placeholders unless --actuators is given.
@@ -23,7 +25,7 @@ DEFAULT_ACTUATORS = {"thrust_coefficient": 1.0e-5, "drag_coefficient": 1.0e-7,
 SNAP_MAX = 0.01     # rad: a wider --snap-angles would take real tilts for rounding
 
 
-def actuators_table(path) -> tuple[dict, str]:
+def actuators_table(path: str | Path | None) -> tuple[dict[str, float], str]:
     """(the [actuators] table, a note on its source): a TOML file's, or the placeholders."""
     from qrm_toolchain.formats import validation as V
     if path is None:
@@ -44,7 +46,7 @@ def actuators_table(path) -> tuple[dict, str]:
             f"the [actuators] table of {p.name} (its comments cite the sources)")
 
 
-def _numbers(option, text, n, what) -> list[float]:
+def _numbers(option: str, text: object, n: tuple[int, ...], what: str) -> list[float]:
     parts = str(text).replace(",", " ").split()
     try:
         vals = [float(x) for x in parts]
@@ -65,7 +67,7 @@ def parse_end_effector(spec: str) -> tuple[str, tuple[float, float, float]]:
     return link, tuple(offset)
 
 
-def parse_locks(items) -> dict:
+def parse_locks(items: Iterable[str] | None) -> dict[str, float]:
     """``JOINT=VALUE`` (rad, or m for a prismatic joint) items as a mapping."""
     out = {}
     for item in items or ():
@@ -82,7 +84,7 @@ def parse_locks(items) -> dict:
     return out
 
 
-def parse_mount(text) -> np.ndarray:
+def parse_mount(text: str | None) -> np.ndarray:
     """``"x y z"`` or ``"x y z roll pitch yaw"`` (m, rad; URDF's rpy) as a 4x4."""
     if text is None:
         return np.eye(4)
@@ -90,7 +92,7 @@ def parse_mount(text) -> np.ndarray:
     return pose(v[:3], v[3:] if len(v) == 6 else (0.0, 0.0, 0.0))
 
 
-def check_snap(tol) -> float:
+def check_snap(tol: float | None) -> float:
     if tol is None:
         return SNAP_NOISE
     if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not 0 <= tol <= SNAP_MAX:
@@ -98,7 +100,8 @@ def check_snap(tol) -> float:
     return max(float(tol), SNAP_NOISE)
 
 
-def base_tree(base=None, base_mass=None, base_inertia=None, readers=None) -> Tree | None:
+def base_tree(base: str | Path | None = None, base_mass: float | None = None, base_inertia: str | None = None,
+              readers: Readers | None = None) -> Tree | None:
     """The vehicle of ``--base FILE`` (read by suffix) or ``--base-mass M --base-inertia ...``."""
     if base is not None and base_mass is not None:
         raise UrdfError("--base and --base-mass: give one (a vehicle file, or its mass and inertia)")
@@ -120,7 +123,7 @@ def base_tree(base=None, base_mass=None, base_inertia=None, readers=None) -> Tre
     return point_mass_base(float(base_mass), J)
 
 
-def read_any(path, readers=None) -> Tree:
+def read_any(path: str | Path, readers: Readers | None = None) -> Tree:
     """A description by its suffix: .urdf (derive/urdf.py), .xml or .mjcf (derive/mjcf.py)."""
     suffix = Path(path).suffix.lower()
     if readers and suffix in readers:
@@ -187,7 +190,7 @@ def model_text(tree: Tree, end_effector: str, options: ConversionOptions = Conve
     return text, d
 
 
-def write_text(text: str, out) -> None:
+def write_text(text: str, out: str | Path) -> None:
     """Write ``out`` atomically: the tree's one writer (formats.files; mode as open() gives).
     An OSError (a full disk) is not bad input: it propagates, and the command exits 1."""
     from qrm_toolchain.formats import files

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -21,17 +22,18 @@ RESERVED = ("x", "y", "z", "phi_r", "phi_p", "phi_y", "roll", "pitch", "yaw")
 class _Body:
     """Mass properties accumulated in one body-reference frame U (a link frame)."""
 
-    def __init__(self):
-        self.parts = []          # (link name, mass, com in U, inertia about com in U axes)
+    def __init__(self) -> None:
+        # (link name, mass, com in U, inertia about com in U axes)
+        self.parts: list[tuple[str, float, np.ndarray, np.ndarray]] = []
 
-    def add(self, name, mass, com, inertia):
+    def add(self, name: str, mass: float, com: np.ndarray, inertia: np.ndarray) -> None:
         self.parts.append((name, mass, com, inertia))
 
     @property
-    def names(self):
+    def names(self) -> list[str]:
         return [p[0] for p in self.parts]
 
-    def total(self):
+    def total(self) -> tuple[float, np.ndarray | None, np.ndarray | None]:
         """(mass, com, inertia about the com) in U; mass 0 -> (0, None, None)."""
         parts = [p for p in self.parts if p[1] > 0]
         m = sum(p[1] for p in parts)
@@ -47,7 +49,7 @@ class _Body:
         return m, c, J
 
 
-def check_inertia(src, what, J):
+def check_inertia(src: str, what: str, J: np.ndarray) -> None:
     """The model file's rule: positive-definite, triangle inequality (1e-12 relative)."""
     ev = np.linalg.eigvalsh(0.5 * (J + J.T))
     if ev.min() <= 0:
@@ -57,7 +59,7 @@ def check_inertia(src, what, J):
         raise UrdfError(f"{src}: {what}: principal moments {ev.tolist()} violate the triangle inequality")
 
 
-def identifier(raw: str, limit: int, reserved=()) -> str:
+def identifier(raw: str, limit: int, reserved: Sequence[str] = ()) -> str:
     """A description's name as a model-file identifier: invalid characters -> '_', a
     leading non-letter prefixed, at most ``limit`` characters, reserved names prefixed."""
     s = re.sub(r"[^A-Za-z0-9_]", "_", raw)
@@ -79,7 +81,7 @@ def _path_to(tree: Tree, parent_of: dict, root: str, link: str) -> list:
     return path[::-1]
 
 
-def convert(tree: Tree, end_effector_link: str, offset=(0.0, 0.0, 0.0), name: str | None = None,
+def convert(tree: Tree, end_effector_link: str, offset: Sequence[float] = (0.0, 0.0, 0.0), name: str | None = None,
             locks: dict | None = None, snap: float = SNAP_NOISE) -> dict:
     """The model of a tree as plain data (the model file's tables, plus provenance)."""
     src = tree.src

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -33,7 +34,7 @@ def _cube_rotations():
 CUBE = _cube_rotations()
 
 
-def nearest_cube(R) -> tuple[np.ndarray, float]:
+def nearest_cube(R: np.ndarray) -> tuple[np.ndarray, float]:
     """The axis-permutation rotation nearest R and the angle between them (rad)."""
     best, angle = None, math.inf
     for P in CUBE:
@@ -43,7 +44,7 @@ def nearest_cube(R) -> tuple[np.ndarray, float]:
     return best, angle
 
 
-def _angle_between(R, P) -> float:
+def _angle_between(R: np.ndarray, P: np.ndarray) -> float:
     w = P.T @ R
     s = 0.5 * math.sqrt((w[2, 1] - w[1, 2]) ** 2 + (w[0, 2] - w[2, 0]) ** 2 + (w[1, 0] - w[0, 1]) ** 2)
     return math.atan2(s, (np.trace(w) - 1) / 2)
@@ -59,7 +60,7 @@ def _exact_quarter(a, tol):
     return math.cos(a), math.sin(a), 0.0
 
 
-def snap_rpy(R, tol) -> tuple[np.ndarray, float]:
+def snap_rpy(R: np.ndarray, tol: float) -> tuple[np.ndarray, float]:
     """R = Rz(y) Ry(p) Rx(r) with each of r, p, y within tol of a multiple of pi/2 made
     exactly that multiple (a rotation with one real tilt, the others rounded quarter
     turns); (R, 0) when there is nothing to snap or R is near gimbal lock."""
@@ -228,7 +229,7 @@ def compose(base: Tree, arm: Tree, mount: np.ndarray) -> Tree:
     return tree
 
 
-def point_mass_base(mass: float, inertia, name: str = "quadrotor") -> Tree:
+def point_mass_base(mass: float, inertia: np.ndarray | Sequence[Sequence[float]], name: str = "quadrotor") -> Tree:
     """A vehicle given as numbers (``--base-mass``, ``--base-inertia``): one link."""
     J = np.asarray(inertia, float)
     return Tree(name=name, links={name: Inertial(mass=float(mass), origin=np.eye(4), inertia=J)},

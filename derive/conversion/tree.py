@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,7 +21,7 @@ class UrdfError(ValueError):
     ``ValueError``; its name is historical: MJCF's errors are UrdfErrors too)."""
 
 
-def printable(s) -> str:
+def printable(s: object) -> str:
     """A name from a description, safe in a TOML comment or an error line: printable ASCII only."""
     return re.sub(r"[^\x20-\x7e]", "?", str(s))
 
@@ -64,14 +65,14 @@ class Tree:
     notes: tuple = ()           # whole-tree notes (composition), for the model file
     command: tuple = field(default=(), compare=False)   # extra command-line words, for provenance
 
-    def joint(self, name):
+    def joint(self, name: str) -> TreeJoint:
         for j in self.joints:
             if j.name == name:
                 return j
         raise UrdfError(f"{self.src}: joint '{name}': no such joint (joints: {', '.join(self.joint_names)})")
 
     @property
-    def joint_names(self):
+    def joint_names(self) -> list[str]:
         return [j.name for j in self.joints]
 
 
@@ -119,7 +120,7 @@ def root_of(tree: Tree) -> str:
     parent_of = check_tree(tree)
     return next(n for n in tree.links if n not in parent_of)
 
-def rot(axis, angle) -> np.ndarray:
+def rot(axis: Sequence[float] | np.ndarray, angle: float) -> np.ndarray:
     """Rodrigues' rotation by angle about a (normalised here) axis, as a 4x4."""
     a = np.asarray(axis, float)
     a = a / np.linalg.norm(a)
@@ -129,12 +130,12 @@ def rot(axis, angle) -> np.ndarray:
     return T
 
 
-def rpy_matrix(r, p, y) -> np.ndarray:
+def rpy_matrix(r: float, p: float, y: float) -> np.ndarray:
     """URDF's rpy: R = Rz(y) Ry(p) Rx(r)."""
     return (rot((0, 0, 1), y) @ rot((0, 1, 0), p) @ rot((1, 0, 0), r))[:3, :3]
 
 
-def pose(xyz, rpy) -> np.ndarray:
+def pose(xyz: Sequence[float], rpy: Sequence[float]) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = rpy_matrix(*rpy)
     T[:3, 3] = xyz
