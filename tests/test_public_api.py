@@ -90,3 +90,19 @@ def test_the_checkout_imports_its_own_folders_without_an_install(tmp_path):
                        cwd=tmp_path, timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout.splitlines() == [str(root / "runtime" / "__init__.py"), str(root / "models" / "paper.toml")]
+
+
+def test_the_model_object_pickles_as_what_is_fixed():
+    """A model object crosses a process boundary (a sweep's workers) as its set, layout,
+    parameters and backend; its compiled code is loaded again where it lands."""
+    import pickle
+
+    import numpy as np
+
+    from qrm_toolchain.runtime.model.system import system
+    for m in (system(), runtime.load_model({"m0": 4.0})):
+        m.mass_matrix(np.zeros(m.nq))
+        again = pickle.loads(pickle.dumps(m))
+        assert (again.directory, again.backend, again.nq) == (m.directory, m.backend, m.nq)
+        assert np.array_equal(again.params, m.params)
+        assert np.array_equal(again.mass_matrix(np.full(m.nq, 0.2)), m.mass_matrix(np.full(m.nq, 0.2)))

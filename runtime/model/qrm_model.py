@@ -106,6 +106,16 @@ class QRMModel:
         self.__dict__.update(numpy_methods(self._kernels, self.params, self.coordinate_names))
         return self.__dict__[name]
 
+    def __getstate__(self) -> dict:
+        # Pickled as what is fixed (the set, layout, parameters, backend); the compiled code,
+        # its methods and the CasADi functions are rebuilt where it is unpickled.
+        rebuilt = {*self.methods, "_kernels", "functions"}
+        return {k: v for k, v in self.__dict__.items() if k not in rebuilt}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._kernels = compiled.kernels(self.directory, self.backend, check_functions=False)
+
     def __dir__(self) -> list[str]:
         return sorted({*super().__dir__(), *self.methods})
 
