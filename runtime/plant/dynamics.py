@@ -20,34 +20,34 @@ from qrm_toolchain.runtime.model.system import System
 PLANTS = ("coupled", "decoupled")
 
 
-def coupled_rhs(S: System, x, tau, tau_d, p):
+def coupled_rhs(model: System, x, tau, tau_d, p):
     """x = [q, q']; tau: applied generalized force (nq); tau_d: locked disturbance (3)."""
-    n = S.nq
+    n = model.nq
     q, qd = x[0:n], x[n:2 * n]
-    qdd = S.functions["forward_dynamics"](q, qd, tau + ca.vertcat(tau_d, ca.SX.zeros(n - 3)), p)
+    qdd = model.functions["forward_dynamics"](q, qd, tau + ca.vertcat(tau_d, ca.SX.zeros(n - 3)), p)
     return ca.vertcat(qd, qdd)
 
 
-def decoupled_rhs(S: System, x, tau, tau_d, p):
+def decoupled_rhs(model: System, x, tau, tau_d, p):
     """x = [eta_qm, zeta, eta_qm', zeta']."""
-    F, n = S.functions, S.nq
+    F, n = model.functions, model.nq
     zeta, zeta_dot = x[3:n], x[n + 3:2 * n]
-    m = S.mass(p)
+    mass = model.mass(p)
     N = F["locked_map"](zeta, p)
     M_S = F["shape_mass_matrix"](zeta, p)
     C_S = F["shape_coriolis_matrix"](zeta, zeta_dot, p)
     tau_L, tau_S = tau[0:3], N.T @ tau[0:3] + tau[3:n]
-    acc_L = (tau_L + tau_d) / m - S.gravity_acceleration(p) * E3
+    acc_L = (tau_L + tau_d) / mass - model.gravity_acceleration(p) * E3
     acc_S = ca.solve(M_S, tau_S + N.T @ tau_d - C_S @ zeta_dot)
     return ca.vertcat(x[n:2 * n], acc_L, acc_S)
 
 
-def to_generalized(S: System, x, p, plant: str):
+def to_generalized(model: System, x, p, plant: str):
     """(q, q') of a plant state."""
-    n = S.nq
+    n = model.nq
     if plant == "coupled":
         return x[0:n], x[n:2 * n]
-    F = S.functions
+    F = model.functions
     zeta, zeta_dot = x[3:n], x[n + 3:2 * n]
     q_shape = ca.vertcat(ca.SX.zeros(3), zeta)
     eta0 = x[0:3] - F["system_com"](q_shape, p)          # system_com(q) = eta0 + offset(zeta)
@@ -57,13 +57,13 @@ def to_generalized(S: System, x, p, plant: str):
     return q, ca.vertcat(eta0_dot, zeta_dot)
 
 
-def from_generalized(S: System, q, qd, p, plant: str):
+def from_generalized(model: System, q, qd, p, plant: str):
     """A plant state from (q, q') (numbers or SX)."""
     if plant == "coupled":
         return ca.vertcat(q, qd)
-    F = S.functions
-    return ca.vertcat(F["system_com"](q, p), q[3:S.nq],
-                      F["system_com_jacobian"](q, p) @ qd, qd[3:S.nq])
+    F = model.functions
+    return ca.vertcat(F["system_com"](q, p), q[3:model.nq],
+                      F["system_com_jacobian"](q, p) @ qd, qd[3:model.nq])
 
 
 def rhs(plant: str):

@@ -39,7 +39,7 @@ Payload ``[payload] mass = m_p`` (kg), ``intervals = [[t_pick, t_drop], ...]`` (
 What the compiled graph contains depends only on ``Features`` (rotors on, drag on); the
 values (tau_m, the six drag coefficients) are appended to the plant's parameter vector pp
 and the wind samples to the disturbance rows, so that a sweep varies them without a
-recompile.  Sizes: state S.nx + ROTORS, disturbance row S.ndist + WIND, pp S.n_params +
+recompile.  Sizes: state model.nx + ROTORS, disturbance row model.ndist + WIND, pp model.n_params +
 1 + 6.
 """
 from __future__ import annotations
@@ -137,33 +137,33 @@ OFF = PlantOptions()
 
 
 # --------------------------------------------------------------------------- sizes
-def state_width(S, features: Features) -> int:
-    return S.nx + (ROTORS if features.rotors else 0)
+def state_width(model, features: Features) -> int:
+    return model.nx + (ROTORS if features.rotors else 0)
 
 
-def dist_width(S, features: Features) -> int:
-    return S.ndist + (WIND if features.drag else 0) + (PAYLOAD if features.payload else 0)
+def dist_width(model, features: Features) -> int:
+    return model.ndist + (WIND if features.drag else 0) + (PAYLOAD if features.payload else 0)
 
 
-def payload_column(S, features: Features) -> int:
+def payload_column(model, features: Features) -> int:
     """The disturbance-row column of m_p(t) (after the wind's)."""
-    return S.ndist + (WIND if features.drag else 0)
+    return model.ndist + (WIND if features.drag else 0)
 
 
-def plant_param_names(S, features: Features) -> tuple:
-    return (*S.param_names, *(ROTOR_PARAMS if features.rotors else ()), *(DRAG_PARAMS if features.drag else ()))
+def plant_param_names(model, features: Features) -> tuple:
+    return (*model.param_names, *(ROTOR_PARAMS if features.rotors else ()), *(DRAG_PARAMS if features.drag else ()))
 
 
-def rotor_state_slice(S) -> slice:
-    return slice(S.nx, S.nx + ROTORS)
+def rotor_state_slice(model) -> slice:
+    return slice(model.nx, model.nx + ROTORS)
 
 
-def time_constant_index(S) -> int:
-    return S.n_params
+def time_constant_index(model) -> int:
+    return model.n_params
 
 
-def drag_param_index(S, features: Features) -> int:
-    return S.n_params + (len(ROTOR_PARAMS) if features.rotors else 0)
+def drag_param_index(model, features: Features) -> int:
+    return model.n_params + (len(ROTOR_PARAMS) if features.rotors else 0)
 
 
 def extra_log_fields(features: Features) -> tuple:
@@ -186,15 +186,15 @@ def drag_force(R, eta0_dot, wind, linear, quadratic):
     return R @ fb
 
 
-def rotor_plant(S, q, w, w2_cmd, tau_cmd, actuators, tau_m):
+def rotor_plant(model, q, w, w2_cmd, tau_cmd, actuators, tau_m):
     """(applied generalized force, w', applied [u_t; tau_b]) of the rotor-speed state w:
     [u_t; tau_b] = A w^2 along the true attitude (u_t R0 e3; T(Phi)^T tau_b), the joints'
     torques from tau_cmd; w' = (sqrt(w2_cmd) - w) / tau_m (w2_cmd already clipped)."""
     A = ca.DM(mixer_matrix(actuators.thrust_coefficient, actuators.drag_coefficient, actuators.rotor_arm))
     ub = A @ (w * w)
     phi = q[3:6]
-    joints = tau_cmd[S.nq - S.n_joints:]
-    tau = ca.vertcat(ub[0] * rotation_zyx(S, phi)[:, 2], euler_rate_map(S, phi).T @ ub[1:4], joints)
+    joints = tau_cmd[model.nq - model.n_joints:]
+    tau = ca.vertcat(ub[0] * rotation_zyx(model, phi)[:, 2], euler_rate_map(model, phi).T @ ub[1:4], joints)
     return tau, (ca.sqrt(w2_cmd) - w) / tau_m, ub
 
 
@@ -303,23 +303,23 @@ def _payload(p, fail, keys, num) -> dict:
     return {"payload_mass": mass, "payload_intervals": tuple(out)}
 
 
-def payload_terms(S, q, qd, mp, p):
+def payload_terms(model, q, qd, mp, p):
     """(M, h) of the model with a point mass mp at the end effector: M + mp J^T J and
     h + mp J^T (J' q' + g e3), J = end_effector_jacobian(q) (generated), J' q' by AD."""
-    F = S.functions
+    F = model.functions
     J = F["end_effector_jacobian"](q, p)
     Jdqd = ca.jtimes(J @ qd, q, qd)
     e3 = ca.DM([0.0, 0.0, 1.0])
     M = F["mass_matrix"](q, p) + mp * (J.T @ J)
-    h = F["bias"](q, qd, p) + mp * (J.T @ (Jdqd + S.gravity_acceleration(p) * e3))
+    h = F["bias"](q, qd, p) + mp * (J.T @ (Jdqd + model.gravity_acceleration(p) * e3))
     return M, h
 
 
-def payload_rhs(S, x, tau, tau_d, p, mp):
+def payload_rhs(model, x, tau, tau_d, p, mp):
     """The coupled plant x = [q, q'] with the payload mp attached (paper eq. (9) plus its terms)."""
-    n = S.nq
+    n = model.nq
     q, qd = x[0:n], x[n:2 * n]
-    M, h = payload_terms(S, q, qd, mp, p)
+    M, h = payload_terms(model, q, qd, mp, p)
     qdd = ca.solve(M, tau + ca.vertcat(tau_d, ca.SX.zeros(n - 3)) - h)
     return ca.vertcat(qd, qdd)
 

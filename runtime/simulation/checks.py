@@ -34,7 +34,7 @@ def run_bytes(model: System, mission: Mission, signals: bool, steps: int | None 
     return per * steps
 
 
-def check_run(m: Mission, model: System, *, fields=None, error=MissionError, signals: bool = False,
+def check_run(mission: Mission, model: System, *, fields=None, error=MissionError, signals: bool = False,
               workers: int = 1, plant_model: model_file.Model | None = None) -> Mission:
     """The one check of what a run is asked to do, whatever built it: every entry point
     calls it (simulate, hence runtime.simulate and each sweep run; the CLI before it
@@ -62,90 +62,91 @@ def check_run(m: Mission, model: System, *, fields=None, error=MissionError, sig
 
     def bad(key, value, rule):
         raise error(f"{f[key]} = {V.show(value)}: {rule}")
-    _check_setup(m, bad)
-    _check_time(m, bad)
-    _check_steps(m, run_bytes(model, m, signals, 1), workers, bad)
-    _check_initial(m, model.n_joints, bad, error, f)
+    _check_setup(mission, bad)
+    _check_time(mission, bad)
+    _check_steps(mission, run_bytes(model, mission, signals, 1), workers, bad)
+    _check_initial(mission, model.n_joints, bad, error, f)
     try:
-        check_options(m.controller, model.ns, src=f["controller"])
+        check_options(mission.controller, model.ns, src=f["controller"])
     except ControllerConfigError as e:
         raise error(str(e)) from None
-    if not callable(m.disturbance):
-        d = np.asarray(m.disturbance, dtype=float) if not isinstance(m.disturbance, str) else None
+    if not callable(mission.disturbance):
+        d = np.asarray(mission.disturbance, dtype=float) if not isinstance(mission.disturbance, str) else None
         if d is None or d.shape != (3,) or not np.all(np.isfinite(d)):
-            bad("disturbance", m.disturbance, "must be 3 finite numbers (tau_dL, N) or a callable of t")
-    tol = m.ee_tolerance
+            bad("disturbance", mission.disturbance, "must be 3 finite numbers (tau_dL, N) or a callable of t")
+    tol = mission.ee_tolerance
     if not V.is_real(tol) or not np.isfinite(tol) or not 0 < tol <= missions_mod.MAX_EE_TOLERANCE:
         bad("ee_tolerance", tol, missions_mod.EE_TOLERANCE_RULE)
-    _check_plant_options(m, bad, error, f)
-    missions_mod.check_joint_limits(m, load_model_file(model.model_file) if plant_model is None else plant_model,
+    _check_plant_options(mission, bad, error, f)
+    missions_mod.check_joint_limits(mission, load_model_file(model.model_file) if plant_model is None else plant_model,
                                     f["initial"], f["reference"], error)
-    return m
+    return mission
 
 
-def _check_setup(m: Mission, bad) -> None:
+def _check_setup(mission: Mission, bad) -> None:
     """The name, method, plant and substeps."""
-    if not isinstance(m.name, str) or not V.FILE_NAME.fullmatch(m.name):
-        bad("name", m.name, V.FILE_NAME_RULE)
-    if m.method not in METHODS:
-        bad("method", m.method, f"must be one of {', '.join(METHODS)}")
-    if m.plant not in plant_mod.PLANTS:
-        bad("plant", m.plant, f"must be one of {', '.join(plant_mod.PLANTS)}")
-    if isinstance(m.substeps, bool) or not isinstance(m.substeps, int) \
-            or not 1 <= m.substeps <= limits.MAX_SUBSTEPS:
-        bad("substeps", m.substeps, missions_mod.SUBSTEPS_RULE)
+    if not isinstance(mission.name, str) or not V.FILE_NAME.fullmatch(mission.name):
+        bad("name", mission.name, V.FILE_NAME_RULE)
+    if mission.method not in METHODS:
+        bad("method", mission.method, f"must be one of {', '.join(METHODS)}")
+    if mission.plant not in plant_mod.PLANTS:
+        bad("plant", mission.plant, f"must be one of {', '.join(plant_mod.PLANTS)}")
+    if isinstance(mission.substeps, bool) or not isinstance(mission.substeps, int) \
+            or not 1 <= mission.substeps <= limits.MAX_SUBSTEPS:
+        bad("substeps", mission.substeps, missions_mod.SUBSTEPS_RULE)
 
 
-def _check_time(m: Mission, bad) -> None:
+def _check_time(mission: Mission, bad) -> None:
     """duration and dt: positive, finite, within the method's and the step budget's limits."""
     for key in ("duration", "dt"):
-        v = getattr(m, key)
+        v = getattr(mission, key)
         if not V.is_real(v) or not np.isfinite(v) or v <= 0:
             bad(key, v, "must be a positive finite number of seconds")
-    if m.dt > missions_mod.MAX_DT[m.method]:
-        bad("dt", m.dt, missions_mod.step_rule(m.method))
-    if m.dt < limits.MIN_DT:
-        bad("dt", m.dt, f"must be >= {limits.MIN_DT:g} s (limits.MIN_DT: duration / dt steps must fit "
+    if mission.dt > missions_mod.MAX_DT[mission.method]:
+        bad("dt", mission.dt, missions_mod.step_rule(mission.method))
+    if mission.dt < limits.MIN_DT:
+        bad("dt", mission.dt, f"must be >= {limits.MIN_DT:g} s (limits.MIN_DT: duration / dt steps must fit "
                         f"the step budget, at most {limits.MAX_STEPS} steps)")
-    if m.duration > limits.MAX_DURATION:
-        bad("duration", m.duration, f"must be <= {limits.MAX_DURATION:g} s (limits.MAX_DURATION; the step "
-                                    f"budget allows at most {limits.MAX_STEPS} steps of dt = {m.dt!r} s)")
-    if m.duration < m.dt or int(round(m.duration / m.dt)) < 1:
-        bad("duration", m.duration, f"must be >= dt = {m.dt!r} s (a run of at least one step)")
+    if mission.duration > limits.MAX_DURATION:
+        bad("duration", mission.duration, f"must be <= {limits.MAX_DURATION:g} s (limits.MAX_DURATION; the step "
+                                    f"budget allows at most {limits.MAX_STEPS} steps of dt = {mission.dt!r} s)")
+    if mission.duration < mission.dt or int(round(mission.duration / mission.dt)) < 1:
+        bad("duration", mission.duration, f"must be >= dt = {mission.dt!r} s (a run of at least one step)")
 
 
-def _check_steps(m: Mission, per: int, workers: int, bad) -> None:
+def _check_steps(mission: Mission, per: int, workers: int, bad) -> None:
     """duration / dt steps of ``per`` bytes each, for ``workers`` concurrent runs, in memory."""
-    steps = int(round(m.duration / m.dt))
+    steps = int(round(mission.duration / mission.dt))
     limit = limits.max_steps(per, workers)
     if steps + 1 > limit:
-        bad("duration", m.duration,
+        bad("duration", mission.duration,
             f"duration / dt = {steps} steps must be <= {limit} steps (a step holds {per} bytes of log and "
             f"signal rows: {limits.gib(per * (steps + 1.0))} asked, {limits.gib(per * limit)} fit in "
             f"{limits.MEMORY_FRACTION:.0%} of the {limits.gib(limits.available_memory())} available"
             + (f" for {workers} workers" if workers > 1 else "") + ")")
 
 
-def _check_initial(m: Mission, n_joints: int, bad, error, f: dict) -> None:
+def _check_initial(mission: Mission, n_joints: int, bad, error, f: dict) -> None:
     """The initial CoM, attitude and joints: finite, of the model's sizes; the pitch off the singularity."""
     for key, n in (("com0", 3), ("attitude0", 3), ("joints0", n_joints)):
-        v = np.asarray(getattr(m, key), dtype=float) if not isinstance(getattr(m, key), str) else None
+        v = np.asarray(getattr(mission, key), dtype=float) if not isinstance(getattr(mission, key), str) else None
         if v is None or v.shape != (n,) or not np.all(np.isfinite(v)):
-            bad("initial", getattr(m, key), f"{key}: must be {n} finite numbers")
-    if not missions_mod.pitch_ok(float(m.attitude0[1])):
-        raise error(f"{f['initial']}.attitude[1] = {float(m.attitude0[1])!r}: {missions_mod.PITCH_RULE}")
+            bad("initial", getattr(mission, key), f"{key}: must be {n} finite numbers")
+    if not missions_mod.pitch_ok(float(mission.attitude0[1])):
+        raise error(f"{f['initial']}.attitude[1] = {float(mission.attitude0[1])!r}: {missions_mod.PITCH_RULE}")
 
 
-def _check_plant_options(m: Mission, bad, error, f: dict) -> None:
+def _check_plant_options(mission: Mission, bad, error, f: dict) -> None:
     """The plant options' values, the payload's plant, and (rk4) the step against the rotor lag."""
-    po = m.plant_options
+    po = mission.plant_options
     if not isinstance(po, physics.PlantOptions):
         bad("plant_options", po, "must be a runtime.plant.options.PlantOptions")
     physics.check_values(po, error, f["plant_options"])
-    if po.payload_mass is not None and m.plant != "coupled":
-        bad("plant", m.plant, "must be \"coupled\" with a [payload] (the payload's terms are added to M q'' + h)")
+    if po.payload_mass is not None and mission.plant != "coupled":
+        bad("plant", mission.plant, "must be \"coupled\" with a [payload] (the payload's terms are added to M q'' + h)")
     if po.features.any:                  # rk4 must resolve the rotor lag (runtime.plant.options)
-        physics.check_step(po, m.method, m.dt / m.substeps, error, f.get("rotors", "rotors.time_constant"))
+        physics.check_step(po, mission.method, mission.dt / mission.substeps, error,
+                           f.get("rotors", "rotors.time_constant"))
 
 
 def check_method(v, name="method"):

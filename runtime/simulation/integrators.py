@@ -63,25 +63,25 @@ def _step(name, inputs, x_next, log):
 STIFF_H_RATE = 1.0
 
 
-def state_velocity_index(S: System, shape_index: int) -> int:
+def state_velocity_index(model: System, shape_index: int) -> int:
     """x index of a shape coordinate's rate (both plants: velocities at nq..2 nq, the
     shape coordinates after the three positions)."""
-    return S.nq + 3 + shape_index
+    return model.nq + 3 + shape_index
 
 
-def axis_inertia(S: System, plant: str, x, pp, i: int):
+def axis_inertia(model: System, plant: str, x, pp, i: int):
     """The plant's inertia on shape axis i: the mass-matrix diagonal entry."""
-    F = S.functions
+    F = model.functions
     if plant == "coupled":
-        return F["mass_matrix"](x[0:S.nq], pp)[3 + i, 3 + i]
-    return F["shape_mass_matrix"](x[3:S.nq], pp)[i, i]
+        return F["mass_matrix"](x[0:model.nq], pp)[3 + i, 3 + i]
+    return F["shape_mass_matrix"](x[3:model.nq], pp)[i, i]
 
 
-def stiff_rate(S: System, plant: str, x, pp, opts: ControllerOptions, i: int):
+def stiff_rate(model: System, plant: str, x, pp, opts: ControllerOptions, i: int):
     """a such that zeta_i'' ~ -a zeta_i' + (non-stiff): K_s[i] over the plant's inertia on
     that axis.  For the paper's theta1, -a is the closed loop's fast eigenvalue (~ -3150
     of the exact -3182 1/s; docs/controller.md)."""
-    return float(opts.gains.K_s[i]) / axis_inertia(S, plant, x, pp, i)
+    return float(opts.gains.K_s[i]) / axis_inertia(model, plant, x, pp, i)
 
 
 TAYLOR_TERMS = 16
@@ -116,7 +116,7 @@ def _phi_apply(nx: int, coefs: dict, phis: dict, g):
     return out
 
 
-def etd4_step_function(S: System, f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
+def etd4_step_function(model: System, f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
                        stiff: tuple, name: str, features: physics.Features = physics.NONE) -> ca.Function:
     """Krogstad's exponential RK4 (ETDRK4-B) for x' = L x + N(x, t), L = -sum a_s e_s e_s^T
     over the stiff shape rates (``stiff``: shape indices), frozen at each substep's start,
@@ -124,14 +124,14 @@ def etd4_step_function(S: System, f: ca.Function, plant: str, opts: ControllerOp
     With rotor dynamics (runtime.plant.options) the rotor speeds' lag, a = 1/tau_m, is in L too.
     Same rows as RK4 (start, middle, end); logs at the start."""
     x, ref, dist, h, pp, pc, r, d = _step_symbols(f, substeps)
-    nx = physics.state_width(S, features)
-    pm = pp[0:S.n_params] if features.any else pp
-    rotor_rate = 1.0 / pp[physics.time_constant_index(S)] if features.rotors else None
-    rotor_states = range(nx)[physics.rotor_state_slice(S)] if features.rotors else ()
+    nx = physics.state_width(model, features)
+    pm = pp[0:model.n_params] if features.any else pp
+    rotor_rate = 1.0 / pp[physics.time_constant_index(model)] if features.rotors else None
+    rotor_states = range(nx)[physics.rotor_state_slice(model)] if features.rotors else ()
     hs = h / substeps
     xs, log = x, None
     for j in range(substeps):
-        rates = {state_velocity_index(S, i): stiff_rate(S, plant, xs, pm, opts, i) for i in stiff}
+        rates = {state_velocity_index(model, i): stiff_rate(model, plant, xs, pm, opts, i) for i in stiff}
         P1 = {s: phi_scalars(-hs * a) for s, a in rates.items()}
         P2 = {s: phi_scalars(-hs * a / 2) for s, a in rates.items()}
         if rotor_states:          # one rate for the four rotors: the phi's computed once
@@ -181,23 +181,23 @@ class Integrator:
 RK4 = Integrator()          # one classical RK4 substep per step
 
 
-def stiff_axes(S: System, pp, opts: ControllerOptions, h: float) -> tuple:
+def stiff_axes(model: System, pp, opts: ControllerOptions, h: float) -> tuple:
     """The shape axes etd4 integrates exactly: the largest rate K_s[i] / M_S[i, i] over
     512 seeded random shapes, times h, exceeds STIFF_H_RATE.  (M_S[i, i] <= M[3+i, 3+i],
     so this also covers the coupled plant; the smallest inertia is what matters, as it
     changes by orders of magnitude along a mission: theta1's with the arm's pitch.)"""
-    Ms = sampled_shape_mass(S, tuple(float(v) for v in np.asarray(pp, dtype=float).ravel()))
-    diag = Ms[:, np.arange(S.ns), np.arange(S.ns)]
+    Ms = sampled_shape_mass(model, tuple(float(v) for v in np.asarray(pp, dtype=float).ravel()))
+    diag = Ms[:, np.arange(model.ns), np.arange(model.ns)]
     rate = np.asarray(opts.gains.K_s) / diag.min(axis=0)
     return tuple(int(i) for i in np.flatnonzero(rate * h > STIFF_H_RATE))
 
 
 
-def step_function(S: System, f: ca.Function, plant: str, opts: ControllerOptions, integrator: Integrator,
+def step_function(model: System, f: ca.Function, plant: str, opts: ControllerOptions, integrator: Integrator,
                   name: str, features: physics.Features = physics.NONE) -> ca.Function:
     """The step of the vector field f (closed_loop_function) by the integrator's method."""
     if integrator.method == "rk4":
         return rk4_step_function(f, integrator.substeps, name)
     if integrator.method == "etd4":
-        return etd4_step_function(S, f, plant, opts, integrator.substeps, integrator.stiff, name, features)
+        return etd4_step_function(model, f, plant, opts, integrator.substeps, integrator.stiff, name, features)
     raise ValueError(f"method = {integrator.method!r}: must be one of {', '.join(METHODS)}")

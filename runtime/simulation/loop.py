@@ -9,7 +9,7 @@ Layout (nq = 6 + n coordinates, ns = 3 + n shape variables, nr = 1 + n shape ref
   ref row   : runtime.control.references.reference_columns(nr): end-effector target and shape
               references with derivatives 0..4; Algorithm 1 maps it to the CoM
               reference (and its derivatives, by forward AD) once per row.
-  dist row  : [tau_dL (3), noise_q (nq), noise_qd (nq)] at that time (S.ndist; any
+  dist row  : [tau_dL (3), noise_q (nq), noise_qd (nq)] at that time (model.ndist; any
               functions of time, sampled).  The controller sees q + noise_q and
               qd + noise_qd; the plant integrates the true state.  Logged q, qd, eta_ee
               are true; the controller's signals (eta_qm, S_l, S_s, ...) are what it
@@ -63,55 +63,55 @@ CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fno-finite-math-only",
 LDFLAGS = ("-shared",)
 
 
-def log_fields(S: System, features: physics.Features = physics.NONE) -> tuple:
+def log_fields(model: System, features: physics.Features = physics.NONE) -> tuple:
     """Logged signals (name, width), in log-row order; the plant options' own signals
     (runtime.plant.options.extra_log_fields) come last."""
-    nq, ns = S.nq, S.ns
+    nq, ns = model.nq, model.ns
     return (("q", nq), ("qd", nq), ("z", 3), ("tau", nq), ("thrust", 1), ("u_ct", 3), ("tau_hat", 3),
             ("tau_d", 3), ("tau_S", ns), ("tau_b", 3), ("rotor_speed_sq", 4), ("zeta_ref", ns),
             ("zeta_ref_dot", ns), ("zeta_ref_ddot", ns), ("NT_tau_hat", ns), ("NT_tau_d", ns),
             ("eta_qm", 3), ("eta_qm_dot", 3), ("eta_qm_ref", 3), ("eta_ee", 3), ("eta_ee_ref", 3),
             ("S_l", 3), ("S_s", ns), ("limits", 3),   # limits: runtime.control.laws.LIMIT_FIELDS
-            ("chain_points", 3 * (S.n_joints + 2)),  # [eta0, joint origins, eta_ee], x y z each
+            ("chain_points", 3 * (model.n_joints + 2)),  # [eta0, joint origins, eta_ee], x y z each
             *physics.extra_log_fields(features))
 
 
-def log_width(S: System, features: physics.Features = physics.NONE) -> int:
-    return sum(w for _, w in log_fields(S, features))
+def log_width(model: System, features: physics.Features = physics.NONE) -> int:
+    return sum(w for _, w in log_fields(model, features))
 
 
-def split_log(log: np.ndarray, S: System, features: physics.Features = physics.NONE) -> dict:
+def split_log(log: np.ndarray, model: System, features: physics.Features = physics.NONE) -> dict:
     out, i = {}, 0
-    for name, w in log_fields(S, features):
+    for name, w in log_fields(model, features):
         out[name] = log[:, i:i + w] if w > 1 else log[:, i]
         i += w
     return out
 
 
-def n_refs(S: System) -> int:
+def n_refs(model: System) -> int:
     """Shape references per row: yaw and every joint."""
-    return len(S.reference_names)
+    return len(model.reference_names)
 
 
-def ref_width(S: System) -> int:
-    return reference_columns(n_refs(S))
+def ref_width(model: System) -> int:
+    return reference_columns(n_refs(model))
 
 
-def derived_width(S: System) -> int:
+def derived_width(model: System) -> int:
     """Derived reference row: CoM reference and derivatives 0..4 (15), shape references
     orders 0..2 (3 nr), end-effector target (3, logged only)."""
-    return COM_COLUMNS + 3 * n_refs(S) + 3
+    return COM_COLUMNS + 3 * n_refs(model) + 3
 
 
 # --------------------------------------------------------------------------- Algorithm 1
-def com_reference_derivatives(S: System, ref, p):
+def com_reference_derivatives(model: System, ref, p):
     """Algorithm 1 with time derivatives: eta_qm^d = com_reference(eta_ee^d, zeta_d) and
     its derivatives 1..4, by nested forward AD along the reference's own derivatives.
     zeta_d = [0, 0, phi_y^d, joints^d]: the hover attitude (the desired roll and pitch
     depend on u_ct, which depends on eta_qm^d -- using them would be a loop)."""
-    F, nr, ns = S.functions, n_refs(S), S.ns
+    F, nr, ns = model.functions, n_refs(model), model.ns
     a = [ca.SX.sym(f"a{k}", 3 + ns) for k in range(ORDERS)]        # [ee; zeta] and derivatives
-    P = ca.SX.sym("P", S.n_params)
+    P = ca.SX.sym("P", model.n_params)
     c = [F["com_reference"](a[0][0:3], a[0][3:], P)]
     for k in range(1, ORDERS):
         c.append(ca.jtimes(c[-1], ca.vertcat(*a[:k]), ca.vertcat(*a[1:k + 1])))
@@ -124,60 +124,60 @@ def com_reference_derivatives(S: System, ref, p):
     return f(ca.vertcat(*rows), p)
 
 
-def reference_row_function(S: System, name: str = "qrm_alg1_rows") -> ca.Function:
+def reference_row_function(model: System, name: str = "qrm_alg1_rows") -> ca.Function:
     """ref row -> derived row.  Algorithm 1 depends on the reference only, not on the
     state, so it runs once per sample row instead of in every RK4 stage."""
-    nr = n_refs(S)
-    ref = ca.SX.sym("ref", ref_width(S))
-    pc = ca.SX.sym("pc", S.n_params)
-    out = ca.vertcat(com_reference_derivatives(S, ref, pc), ref[COM_COLUMNS:COM_COLUMNS + 3 * nr], ref[0:3])
+    nr = n_refs(model)
+    ref = ca.SX.sym("ref", ref_width(model))
+    pc = ca.SX.sym("pc", model.n_params)
+    out = ca.vertcat(com_reference_derivatives(model, ref, pc), ref[COM_COLUMNS:COM_COLUMNS + 3 * nr], ref[0:3])
     return ca.Function(name, [ref, pc], [ca.cse(out)], ["ref", "pc"], ["dref"])
 
 
 # --------------------------------------------------------------------------- the graph
-def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuators=None,
+def closed_loop_function(model: System, plant: str, opts: ControllerOptions, actuators=None,
                          features: physics.Features = physics.NONE, joint_torque=None) -> ca.Function:
     """f(x, dref, dist, pp, pc) -> (x', log row); dref: a derived reference row.
     features: the plant options compiled in (runtime.plant.options; NONE: the paper's plant);
     joint_torque: each joint's torque limit (None: actuators.max_joint_torque)."""
-    nq = S.nq
-    x = ca.SX.sym("x", physics.state_width(S, features))
-    dref = ca.SX.sym("dref", derived_width(S))
-    dist = ca.SX.sym("dist", physics.dist_width(S, features))
-    pp = ca.SX.sym("pp", len(physics.plant_param_names(S, features)))
-    pc = ca.SX.sym("pc", S.n_params)
-    pm = pp[0:S.n_params] if features.any else pp        # the model's parameters
-    F = S.functions
-    q, qd = plant_mod.to_generalized(S, x[0:2 * nq], pm, plant)
+    nq = model.nq
+    x = ca.SX.sym("x", physics.state_width(model, features))
+    dref = ca.SX.sym("dref", derived_width(model))
+    dist = ca.SX.sym("dist", physics.dist_width(model, features))
+    pp = ca.SX.sym("pp", len(physics.plant_param_names(model, features)))
+    pc = ca.SX.sym("pc", model.n_params)
+    pm = pp[0:model.n_params] if features.any else pp        # the model's parameters
+    F = model.functions
+    q, qd = plant_mod.to_generalized(model, x[0:2 * nq], pm, plant)
     z = x[2 * nq:2 * nq + 3]
     com_ref = dref[0:COM_COLUMNS]
     tau_d = dist[0:3]
-    nd = COM_COLUMNS + 3 * n_refs(S)
+    nd = COM_COLUMNS + 3 * n_refs(model)
     # The controller acts on the measurement; the plant below on the true state.
-    c = control_law(S, q + dist[3:3 + nq], qd + dist[3 + nq:3 + 2 * nq], z, dref[0:nd], pc, opts,
+    c = control_law(model, q + dist[3:3 + nq], qd + dist[3 + nq:3 + 2 * nq], z, dref[0:nd], pc, opts,
                     Actuation(actuators, joint_torque, rotor_command=features.rotors))
     tau, extra, sig_over = c["tau"], [], {}
     if features.drag:       # at eta0: generalized force [F; 0], i.e. part of tau_dL
-        k = physics.drag_param_index(S, features)
-        wind = dist[S.ndist:S.ndist + physics.WIND]
-        drag = physics.drag_force(rotation_zyx(S, q[3:6]), qd[0:3], wind, pp[k:k + 3], pp[k + 3:k + 6])
+        k = physics.drag_param_index(model, features)
+        wind = dist[model.ndist:model.ndist + physics.WIND]
+        drag = physics.drag_force(rotation_zyx(model, q[3:6]), qd[0:3], wind, pp[k:k + 3], pp[k + 3:k + 6])
         tau_d = tau_d + drag
         sig_over.update(drag_force=drag, wind=wind)
     if features.rotors:
-        w = x[physics.rotor_state_slice(S)]
-        tau, wdot, ub = physics.rotor_plant(S, q, w, c["rotor_speed_sq"], c["tau"], actuators,
-                                            pp[physics.time_constant_index(S)])
+        w = x[physics.rotor_state_slice(model)]
+        tau, wdot, ub = physics.rotor_plant(model, q, w, c["rotor_speed_sq"], c["tau"], actuators,
+                                            pp[physics.time_constant_index(model)])
         extra.append(wdot)
         sig_over.update(tau=tau, thrust=ub[0], tau_b=ub[1:4], rotor_speed_sq=w * w,
                         rotor_speed_cmd=ca.sqrt(c["rotor_speed_sq"]))
     if features.payload:    # a point mass at the end effector (coupled plant only)
         if plant != "coupled":
             raise ValueError(f"plant = {plant!r}: a payload needs the coupled plant")
-        mp = dist[physics.payload_column(S, features)]
-        x_plant = physics.payload_rhs(S, x[0:2 * nq], tau, tau_d, pm, mp)
+        mp = dist[physics.payload_column(model, features)]
+        x_plant = physics.payload_rhs(model, x[0:2 * nq], tau, tau_d, pm, mp)
         sig_over.update(payload_mass=mp)
     else:
-        x_plant = plant_mod.rhs(plant)(S, x[0:2 * nq], tau, tau_d, pm)
+        x_plant = plant_mod.rhs(plant)(model, x[0:2 * nq], tau, tau_d, pm)
     xdot = ca.vertcat(x_plant, c["zdot"], *extra)
     N_true = F["locked_map"](q[3:], pm)
     eta_ee = F["end_effector"](q, pm)
@@ -186,14 +186,14 @@ def closed_loop_function(S: System, plant: str, opts: ControllerOptions, actuato
                chain_points=ca.vec(F["chain_points"](q, pm)))
     sig.update(sig_over)
     sig.setdefault("rotor_speed_sq", ca.SX.zeros(4))
-    log = ca.vertcat(*[sig[name] for name, _ in log_fields(S, features)])
+    log = ca.vertcat(*[sig[name] for name, _ in log_fields(model, features)])
     xdot, log = ca.cse([xdot, log])
     return ca.Function("closed_loop", [x, dref, dist, pp, pc], [xdot, log],
                        ["x", "dref", "dist", "pp", "pc"], ["xdot", "log"])
 
 
 # --------------------------------------------------------------------------- compiling
-def _c_source(S: System, step: ca.Function, rhs: ca.Function, alg: ca.Function,
+def _c_source(model: System, step: ca.Function, rhs: ca.Function, alg: ca.Function,
               features: physics.Features = physics.NONE) -> str:
     """The CasADi code of the three functions, the driver's size macros, then the
     driver rendered for this model by the codegen (generated set's c/qrm_closed_loop.c).
@@ -205,19 +205,20 @@ def _c_source(S: System, step: ca.Function, rhs: ca.Function, alg: ca.Function,
             cg.add(fn)
         cg.generate(tmp + os.sep)
         src = Path(tmp, "closed_loop.c").read_text()
-    driver = S.directory / "c" / DRIVER
+    driver = model.directory / "c" / DRIVER
     if not driver.is_file():
         raise FileNotFoundError(f"{driver}: the closed-loop driver is missing from the generated set "
                                 "(regenerate: qrm derive generate)")
     macros = {"QRM_CL_STEP": step.name(), "QRM_CL_RHS": rhs.name(), "QRM_CL_ALG": alg.name(),
-              "QRM_CL_ROWS": step.size1_in(1) // derived_width(S) - 1, "QRM_CL_NREF": ref_width(S),
-              "QRM_CL_NDREF": derived_width(S), "QRM_CL_NLOG": log_width(S, features)}
+              "QRM_CL_ROWS": step.size1_in(1) // derived_width(model) - 1, "QRM_CL_NREF": ref_width(model),
+              "QRM_CL_NDREF": derived_width(model), "QRM_CL_NLOG": log_width(model, features)}
     text = driver.read_text()
     if features.any:
         if "#ifndef QRM_CL_NX" not in text:
             raise FileNotFoundError(f"{driver}: this closed-loop driver fixes the state width; the plant "
                                     "options need a newer one (regenerate: qrm derive generate)")
-        macros |= {"QRM_CL_NX": physics.state_width(S, features), "QRM_CL_NDIST": physics.dist_width(S, features)}
+        macros |= {"QRM_CL_NX": physics.state_width(model, features),
+                   "QRM_CL_NDIST": physics.dist_width(model, features)}
     defs = "".join(f"#define {k} {v}\n" for k, v in macros.items())
     return src + "\n" + defs + text
 
@@ -278,11 +279,11 @@ class ClosedLoop:
         self._alg.restype = ctypes.c_int
         self._alg.argtypes = [ctypes.c_longlong, _DP, _DP, _DP]
         self._lib = lib
-        S = self.system
+        model = self.system
         f = self.features
-        self.nlog, self.nref, self.ndref = log_width(S, f), ref_width(S), derived_width(S)
-        self.nx, self.ndist, self.npp = physics.state_width(S, f), physics.dist_width(S, f), \
-            len(physics.plant_param_names(S, f))
+        self.nlog, self.nref, self.ndref = log_width(model, f), ref_width(model), derived_width(model)
+        self.nx, self.ndist, self.npp = physics.state_width(model, f), physics.dist_width(model, f), \
+            len(physics.plant_param_names(model, f))
 
     @property
     def rows_per_step(self) -> int:
@@ -355,19 +356,19 @@ class ClosedLoop:
         return out
 
 
-def full_dist_rows(S: System, dist, width: int | None = None) -> np.ndarray:
+def full_dist_rows(model: System, dist, width: int | None = None) -> np.ndarray:
     """(n, 3) disturbance-only rows (or one 3-/ndist-vector) -> (n, ndist) rows with zero noise
-    (width: the loop's row width, runtime.plant.options.dist_width; default S.ndist)."""
+    (width: the loop's row width, runtime.plant.options.dist_width; default model.ndist)."""
     d = np.atleast_2d(np.asarray(dist, dtype=float))
     if d.shape[1] == 3:
-        d = np.hstack([d, np.zeros((d.shape[0], (S.ndist if width is None else width) - 3))])
+        d = np.hstack([d, np.zeros((d.shape[0], (model.ndist if width is None else width) - 3))])
     return np.ascontiguousarray(d)
 
 
 _CACHE: dict = {}
 
 
-def build(S: System, plant: str, opts: ControllerOptions, integrator: Integrator = RK4,
+def build(model: System, plant: str, opts: ControllerOptions, integrator: Integrator = RK4,
           actuators=None, features: physics.Features = physics.NONE, joint_torque=None) -> ClosedLoop:
     """The compiled closed loop for a model, plant, controller and integrator (memoized).
     integrator: the method, substeps and (etd4) the shape axes integrated exactly
@@ -375,32 +376,32 @@ def build(S: System, plant: str, opts: ControllerOptions, integrator: Integrator
     (runtime.plant.options; part of the key when on); joint_torque: each joint's torque
     limit, compiled in like the [actuators] constants (Model.joint_torque_limits; part of
     the key when a joint's differs from max_joint_torque)."""
-    check_gains_fit(opts.gains, S)
+    check_gains_fit(opts.gains, model)
     if integrator.method != "etd4":
         integrator = replace(integrator, stiff=())
     integrator = replace(integrator, stiff=tuple(integrator.stiff))
     joint_torque = joint_torque_limits(actuators, joint_torque)
     # the key's layout names the compiled functions (their tag): a change recompiles every loop
-    key = (S.digest, plant, opts.key(), integrator.substeps, repr(actuators), integrator.method, integrator.stiff)
+    key = (model.digest, plant, opts.key(), integrator.substeps, repr(actuators), integrator.method, integrator.stiff)
     if features.any:
         key += (repr(features),)
     if joint_torque is not None:
         key += (("joint_torque", joint_torque),)
     if key not in _CACHE:
-        _CACHE[key] = _compile(S, plant, opts, integrator, actuators, features, joint_torque,
+        _CACHE[key] = _compile(model, plant, opts, integrator, actuators, features, joint_torque,
                                hashlib.sha256(repr(key).encode()).hexdigest()[:10])
     return _CACHE[key]
 
 
-def _compile(S: System, plant: str, opts: ControllerOptions, integrator: Integrator, actuators,
+def _compile(model: System, plant: str, opts: ControllerOptions, integrator: Integrator, actuators,
              features: physics.Features, joint_torque, tag: str) -> ClosedLoop:
-    f = closed_loop_function(S, plant, opts, actuators, features, joint_torque)
-    step = step_function(S, f, plant, opts, integrator, f"qrm_cl_step_{tag}", features)
+    f = closed_loop_function(model, plant, opts, actuators, features, joint_torque)
+    step = step_function(model, f, plant, opts, integrator, f"qrm_cl_step_{tag}", features)
     xx, rr, dd, pp, pc = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate(f.name_in()))
     xdot, _ = f(xx, rr, dd, pp, pc)
     rhs = ca.Function(f"qrm_cl_rhs_{tag}", [xx, rr, dd, pp, pc], [ca.cse(xdot)],
                       ["x", "dref", "dist", "pp", "pc"], ["xdot"])
-    alg = reference_row_function(S, f"qrm_alg1_{tag}")
-    lib = compile_library(_c_source(S, step, rhs, alg, features))
-    return ClosedLoop(S, plant, opts, integrator.substeps, integrator.method, integrator.stiff, step, rhs, alg,
+    alg = reference_row_function(model, f"qrm_alg1_{tag}")
+    lib = compile_library(_c_source(model, step, rhs, alg, features))
+    return ClosedLoop(model, plant, opts, integrator.substeps, integrator.method, integrator.stiff, step, rhs, alg,
                       lib, features)

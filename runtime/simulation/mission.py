@@ -24,12 +24,12 @@ from qrm_toolchain.runtime.control.options import ControllerConfigError, Control
 from qrm_toolchain.runtime.control.references import BLENDS, DEFAULT_BLEND, Polynomials, Reference, Waypoints, setpoint
 from qrm_toolchain.runtime.model.params import cached_file
 from qrm_toolchain.runtime.plant import options as physics
+from qrm_toolchain.runtime.plant.dynamics import PLANTS
+from qrm_toolchain.runtime.simulation.integrators import METHODS
 from qrm_toolchain.runtime.simulation.limits import MAX_SUBSTEPS
 
 MISSION_DIR = data_dir("missions")
 MODEL_DIR = data_dir("models")
-PLANTS = ("coupled", "decoupled")
-METHODS = ("rk4", "etd4")
 # Largest step per integrator: RK4 is unstable above ~0.87 ms on the stiff shape loop
 # (docs/controller.md); etd4 integrates that mode exactly and was verified at 2 ms.
 MAX_DT = {"rk4": 8e-4, "etd4": 2e-3}
@@ -294,47 +294,9 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
     _keys(src, "initial", ini, ("com", "attitude", "joints"))
     _keys(src, "disturbance", dist, ("locked",))
     _keys(src, "reference", ref, ("kind", "end_effector", "yaw", *joint_names), ("times", "start", "blend"))
-    kind = ref["kind"]
-    if kind not in ("setpoint", "waypoints"):
-        _fail(src, "reference.kind", kind, "must be one of setpoint, waypoints")
-    times, start = None, None
-    if kind == "setpoint":
-        pts = _vec(src, "reference.end_effector", ref["end_effector"], 3)[None]
-        for k in ("times", "start", "blend"):
-            if k in ref:
-                _fail(src, f"reference.{k}", ref[k], "only allowed with kind = \"waypoints\"")
-    else:
-        e = ref["end_effector"]
-        if not isinstance(e, list) or not e:
-            _fail(src, "reference.end_effector", e, "must be a non-empty list of [x, y, z] points")
-        pts = np.stack([_vec(src, f"reference.end_effector[{i}]", p, 3) for i, p in enumerate(e)])
-        start = ref.get("start")
-        if start not in (None, "initial"):
-            _fail(src, "reference.start", start, "must be \"initial\" (or absent)")
-        if "times" not in ref:
-            _fail(src, "reference.times", None, "missing required key for kind = \"waypoints\"")
-        n_times = len(pts) + (1 if start == "initial" else 0)
-        times = _vec(src, "reference.times", ref["times"], n_times)
-        if n_times < 2 or np.any(np.diff(times) <= 0):
-            _fail(src, "reference.times", ref["times"], f"must be {n_times} strictly increasing times")
-    plant = data.get("plant", "coupled")
-    if plant not in PLANTS:
-        _fail(src, "plant", plant, f"must be one of {', '.join(PLANTS)}")
-    integ = data.get("integrator", {})
-    _keys(src, "integrator", integ, (), ("method", "dt", "substeps"))
-    method = integ.get("method", "rk4")
-    if method not in METHODS:
-        _fail(src, "integrator.method", method, f"must be one of {', '.join(METHODS)}")
-    substeps = integ.get("substeps", 1)
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= MAX_SUBSTEPS:
-        _fail(src, "integrator.substeps", substeps, SUBSTEPS_RULE)
-    try:
-        paper = model is None or Path(model).resolve() == MF.DEFAULT_MODEL.resolve()
-        ctrl = parse_controller(data.get("controller"), src=f"{src}: controller", n_joints=len(joint_names),
-                                paper=paper)
-
-    except ControllerConfigError as e:
-        raise MissionError(str(e)) from None
+    kind, pts, times, start = _reference_points(src, ref)
+    plant, integ, method, substeps = _integrator(src, data)
+    ctrl = _controller(src, data.get("controller"), model, len(joint_names))
     att0 = _vec(src, "initial.attitude", ini["attitude"], 3)
     if not pitch_ok(att0[1]):
         _fail(src, "initial.attitude[1]", float(att0[1]), PITCH_RULE)
@@ -365,6 +327,59 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
         plant_options=physics.parse(data, src, MissionError),
         blend=_blend(src, ref.get("blend", DEFAULT_BLEND)))
 
+
+def _reference_points(src: str, ref: dict) -> tuple:
+    """[reference]'s kind and end-effector target(s): (kind, points (k, 3), waypoint times
+    or None, start or None)."""
+    kind = ref["kind"]
+    if kind not in ("setpoint", "waypoints"):
+        _fail(src, "reference.kind", kind, "must be one of setpoint, waypoints")
+    if kind == "setpoint":
+        pts = _vec(src, "reference.end_effector", ref["end_effector"], 3)[None]
+        for k in ("times", "start", "blend"):
+            if k in ref:
+                _fail(src, f"reference.{k}", ref[k], "only allowed with kind = \"waypoints\"")
+        return kind, pts, None, None
+    e = ref["end_effector"]
+    if not isinstance(e, list) or not e:
+        _fail(src, "reference.end_effector", e, "must be a non-empty list of [x, y, z] points")
+    pts = np.stack([_vec(src, f"reference.end_effector[{i}]", p, 3) for i, p in enumerate(e)])
+    start = ref.get("start")
+    if start not in (None, "initial"):
+        _fail(src, "reference.start", start, "must be \"initial\" (or absent)")
+    if "times" not in ref:
+        _fail(src, "reference.times", None, "missing required key for kind = \"waypoints\"")
+    n_times = len(pts) + (1 if start == "initial" else 0)
+    times = _vec(src, "reference.times", ref["times"], n_times)
+    if n_times < 2 or np.any(np.diff(times) <= 0):
+        _fail(src, "reference.times", ref["times"], f"must be {n_times} strictly increasing times")
+    return kind, pts, times, start
+
+
+def _integrator(src: str, data: dict) -> tuple:
+    """The plant and [integrator]: (plant, the table, method, substeps); its dt is read
+    after the controller and the initial attitude."""
+    plant = data.get("plant", "coupled")
+    if plant not in PLANTS:
+        _fail(src, "plant", plant, f"must be one of {', '.join(PLANTS)}")
+    integ = data.get("integrator", {})
+    _keys(src, "integrator", integ, (), ("method", "dt", "substeps"))
+    method = integ.get("method", "rk4")
+    if method not in METHODS:
+        _fail(src, "integrator.method", method, f"must be one of {', '.join(METHODS)}")
+    substeps = integ.get("substeps", 1)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= MAX_SUBSTEPS:
+        _fail(src, "integrator.substeps", substeps, SUBSTEPS_RULE)
+    return plant, integ, method, substeps
+
+
+def _controller(src: str, table, model, n_joints: int) -> ControllerOptions:
+    """[controller] for the model (the paper's gains are the defaults of the paper's arm only)."""
+    try:
+        paper = model is None or Path(model).resolve() == MF.DEFAULT_MODEL.resolve()
+        return parse_controller(table, src=f"{src}: controller", n_joints=n_joints, paper=paper)
+    except ControllerConfigError as e:
+        raise MissionError(str(e)) from None
 
 
 def names() -> list[str]:

@@ -14,33 +14,33 @@ from qrm_toolchain.runtime.simulation.mission import Mission, MissionError, chec
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
 
 
-def grid(m: Mission) -> np.ndarray:
+def grid(mission: Mission) -> np.ndarray:
+    """The times of a run's signal rows: 2 s rows per step (RK4 reads the signals at
+    each substep's start, middle and end) over n + 1 steps, so that the log also holds
+    the final state t_n (the last x_next is unused)."""
+    n = int(round(mission.duration / mission.dt))
+    rows = 2 * mission.substeps
+    return np.arange(rows * (n + 1) + 1) * (mission.dt / rows)
 
-    # n + 1 steps so that the log also holds the final state t_n (the last x_next is unused);
-    # 2 s rows per step: RK4 reads the signals at each substep's start, middle and end.
-    n = int(round(m.duration / m.dt))
-    rows = 2 * m.substeps
-    return np.arange(rows * (n + 1) + 1) * (m.dt / rows)
 
-
-def signal_rows(m: Mission, noise, t: np.ndarray, S: System) -> np.ndarray:
+def signal_rows(mission: Mission, noise, t: np.ndarray, model: System) -> np.ndarray:
     """The closed loop's disturbance input at times t: without noise, tau_dL alone (the C
     loop fills the zero noise columns), as one 1-D row when it is constant; otherwise
-    [tau_dL, noise] rows (S.ndist columns); with drag (runtime.plant.options) the wind velocity
+    [tau_dL, noise] rows (model.ndist columns); with drag (runtime.plant.options) the wind velocity
     follows: [tau_dL, noise, wind] rows, or one such row when all three are constant."""
-    po = m.plant_options
+    po = mission.plant_options
     if po.payload_mass is not None:     # m_p(t) switches: always rows
         wind = po.wind_at(t) if po.drag_linear is not None else np.zeros((t.size, 0))
-        return np.hstack([m.disturbance_at(t), noise_at(noise, t, S), wind, po.payload_at(t)[:, None]])
+        return np.hstack([mission.disturbance_at(t), noise_at(noise, t, model), wind, po.payload_at(t)[:, None]])
     if po.drag_linear is not None:
-        if noise is None and not callable(m.disturbance) and po.wind_constant:
-            return np.r_[m.disturbance_at(t[:1])[0], np.zeros(2 * S.nq), po.wind]
-        return np.hstack([m.disturbance_at(t), noise_at(noise, t, S), po.wind_at(t)])
+        if noise is None and not callable(mission.disturbance) and po.wind_constant:
+            return np.r_[mission.disturbance_at(t[:1])[0], np.zeros(2 * model.nq), po.wind]
+        return np.hstack([mission.disturbance_at(t), noise_at(noise, t, model), po.wind_at(t)])
     if noise is None:
-        if not callable(m.disturbance):
-            return m.disturbance_at(t[:1])[0]       # validated (finite, 3 numbers) at t[0]
-        return m.disturbance_at(t)
-    return np.hstack([m.disturbance_at(t), noise_at(noise, t, S)])
+        if not callable(mission.disturbance):
+            return mission.disturbance_at(t[:1])[0]       # validated (finite, 3 numbers) at t[0]
+        return mission.disturbance_at(t)
+    return np.hstack([mission.disturbance_at(t), noise_at(noise, t, model)])
 
 
 # Reference rows and their Algorithm-1 rows depend only on the reference, the grid and
@@ -96,26 +96,26 @@ def alg1_rows_on_grid(loop, reference, count: int, spacing: float, pc) -> np.nda
 
 def signal_grid(mission, duration=None, dt=None) -> np.ndarray:
     """The times at which simulate samples disturbance and noise (for array noise)."""
-    m = load_mission(mission)
+    mission = load_mission(mission)
     if duration is not None:
-        m = replace(m, duration=check_positive("duration", duration))
+        mission = replace(mission, duration=check_positive("duration", duration))
     if dt is not None:
-        m = replace(m, dt=check_positive("dt", dt))
-    return grid(m)
+        mission = replace(mission, dt=check_positive("dt", dt))
+    return grid(mission)
 
 
-def noise_columns(S: System) -> tuple[str, ...]:
+def noise_columns(model: System) -> tuple[str, ...]:
     """Names of the noise columns: q then q' per coordinate."""
-    return (*S.coordinate_names, *(f"{c}_dot" for c in S.coordinate_names))
+    return (*model.coordinate_names, *(f"{c}_dot" for c in model.coordinate_names))
 
 
-def noise_at(noise, t: np.ndarray, S: System | None = None) -> np.ndarray:
+def noise_at(noise, t: np.ndarray, model: System | None = None) -> np.ndarray:
     """Measurement noise [noise_q, noise_qd] at times t as an (n, 2 nq) array; a
     non-finite sample is reported with its time and component."""
-    S = system() if S is None else S
-    w = 2 * S.nq
+    model = system() if model is None else model
+    w = 2 * model.nq
     a = _noise_samples(noise, t, w)
-    check_finite("noise", np.broadcast_to(a, (t.size, w)), t, noise_columns(S))
+    check_finite("noise", np.broadcast_to(a, (t.size, w)), t, noise_columns(model))
     return a
 
 
