@@ -111,19 +111,19 @@ class Kinematics:
 
 
 def derive_kinematics(model: Model, A) -> Kinematics:
-    L = model.length
+    length = model.length
     R0 = A.canon(euler_zyx(A))
     Q, origins, R_links, c_links = [], [], [], []
     Qk, ok = A.eye(3), A.zeros(3)
     for j, joint in enumerate(model.joints):
-        ok = A.canon(ok + Qk @ scaled(joint.origin, L, A))
+        ok = A.canon(ok + Qk @ scaled(joint.origin, length, A))
         Qk = A.canon(Qk @ axis_rotation(joint.axis, 3 + j, A))
         Q.append(Qk)
         origins.append(ok)
         if joint.link is not None:
             R_links.append(Qk)
-            c_links.append(A.canon(ok + Qk @ scaled(joint.link.com, L, A)))
-    eta_eeb = A.canon(ok + Qk @ scaled(model.end_effector, L, A))
+            c_links.append(A.canon(ok + Qk @ scaled(joint.link.com, length, A)))
+    eta_eeb = A.canon(ok + Qk @ scaled(model.end_effector, length, A))
     eta0 = np.array(A.XYZ, dtype=object)
     eta_links = tuple(A.canon(eta0 + R0 @ c) for c in c_links)
     weighted = sum((c * A.GEN[f"m{k + 1}"] for k, c in enumerate(c_links)), A.zeros(3))

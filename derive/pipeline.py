@@ -37,10 +37,9 @@ def structure_bits(model: Model) -> int:
     """The summed sizes (bits of numerator or denominator, the larger) of the exact
     rationals the structure enters the derivation as: the unit axes and the geometry in
     units of the length (formats/exact.py)."""
-    L = model.length
     nums = [c for j in model.joints for c in unit_axis(j.axis)]
     vecs = [model.mount, model.end_effector, *(j.origin for j in model.joints[1:]), *(b.com for b in model.links)]
-    nums += [ratio(x, L) for v in vecs for x in v]
+    nums += [ratio(x, model.length) for v in vecs for x in v]
     return sum(max(abs(f.numerator).bit_length(), f.denominator.bit_length()) for f in nums if f)
 
 

@@ -158,6 +158,18 @@ def attitude() -> Attitude:
                     a0=sp.Matrix(_ring_to_sympy(a0r)))
 
 
+def _mass_weighted(links: list, o: list, z: list, A: ExpressionAlgebra) -> tuple[sp.Matrix, sp.Matrix]:
+    """(cbar, Ybar): sum_k m_k c_k and its Jacobian in Theta', column j = sum over the links
+    beyond joint j of m_k z_j x (c_k - o_j) (module docstring)."""
+    cbar = sum((mk * ck for _, mk, _, ck in links), sp.zeros(3, 1))
+    Ybar = sp.zeros(3, len(z))
+    for j in range(len(z)):
+        for (jk, mk, _, ck) in links:
+            if jk >= j:
+                Ybar[:, j] += mk * cross(z[j], ck - o[j], A)
+    return cbar, Ybar
+
+
 def chain(model: Model) -> Chain:
     """The model's chain forward (module docstring): frames, origins, axes, the link CoMs and
     body inertias, and the velocity products by the absolute angular velocity Om_j (body
@@ -165,7 +177,6 @@ def chain(model: Model) -> Chain:
     a point r fixed in link j accelerates (zeta'' = 0) by alpha_j x r + Om_j x (Om_j x r)
     relative to its joint."""
     A = expressions(tuple(model.joint_names), len(model.links))
-    n = len(model.joints)
     qd = A.QD
     att = attitude()
     omega0 = att.T * sp.Matrix(qd[3:6])
@@ -204,12 +215,7 @@ def chain(model: Model) -> Chain:
             f_rot.append(lv.matrix(f"f{k}", Ib * alpha + cross(Om, Ib * Om, A)))
     p_ee = lv.matrix("ee", oj + Qj * scaled(model.end_effector, model.length, A))
     rules = geometric_rules(Q, o, z, links, A)
-    cbar = sum((mk * ck for _, mk, _, ck in links), sp.zeros(3, 1))
-    Ybar = sp.zeros(3, n)
-    for j in range(n):
-        for (jk, mk, _, ck) in links:
-            if jk >= j:
-                Ybar[:, j] += mk * cross(z[j], ck - o[j], A)
+    cbar, Ybar = _mass_weighted(links, o, z, A)
     abar = sum((mk * ak for (_, mk, _, _), ak in zip(links, a)), sp.zeros(3, 1))
     I0 = A.inertia(0)
     f0 = I0 * att.a0 + cross(omega0, I0 * omega0, A)

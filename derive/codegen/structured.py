@@ -181,6 +181,20 @@ def meets_at_com(ch: Chain) -> bool:
     return len(axes) == 1 or dot(axes[0], axes[1], alg) ** 2 != 1
 
 
+def _joint_directions(ch: Chain, axes: list[sp.Matrix]) -> tuple[list, list, list]:
+    """(z_j in the link frame, N in the body frame, N in the link frame): the joint's axes and
+    the directions N (Z^T N = 0) its reaction torque has free, for ``joint_torque_dynamics``."""
+    alg = ch.alg
+    n = len(axes)
+    zL = [_rotate(ch.rotations[j + 1:], axes[j], True) for j in range(n)]
+    if n == 2:
+        return zL, [cross(ch.z[0], ch.z[1], alg)], [cross(zL[0], zL[1], alg)]
+    e = sp.Matrix([1, 0, 0]) if axes[0][0] == 0 else sp.Matrix([0, 1, 0])
+    u1 = cross(axes[0], e, alg)
+    Nb = [u1, cross(axes[0], u1, alg)]
+    return zL, Nb, [_rotate(ch.rotations, x, True) for x in Nb]
+
+
 def joint_torque_dynamics(ch: Chain, tau: Sequence[sp.Expr]) -> sp.Matrix:
     """q'' for a chain that ``meets_at_com``, by the torque tau_c that the quadrotor exerts on
     the link through the joint (Newton-Euler with the joint's reaction as the unknown).  With
@@ -211,14 +225,7 @@ def joint_torque_dynamics(ch: Chain, tau: Sequence[sp.Expr]) -> sp.Matrix:
     tau_xyz, tau_phi, tau_theta = tau[0:3, :], tau[3:6, :], tau[6:6 + n, :]
     Ti = T_inverse(ch)
     axes = [axis_vector(j.axis, alg) for j in joints]
-    zL = [_rotate(ch.rotations[j + 1:], axes[j], True) for j in range(n)]   # z_j in the link frame
-    if n == 2:
-        Nb, NL = [cross(ch.z[0], ch.z[1], alg)], [cross(zL[0], zL[1], alg)]
-    else:
-        e = sp.Matrix([1, 0, 0]) if axes[0][0] == 0 else sp.Matrix([0, 1, 0])
-        u1 = cross(axes[0], e, alg)
-        Nb = [u1, cross(axes[0], u1, alg)]
-        NL = [_rotate(ch.rotations, x, True) for x in Nb]
+    zL, Nb, NL = _joint_directions(ch, axes)
     (_, m1, _, _), = ch.links
     mu = reduced_mass(ch)
     rL = scaled(joints[-1].link.com, model.length, alg)
@@ -261,8 +268,6 @@ def joint_torque_dynamics(ch: Chain, tau: Sequence[sp.Expr]) -> sp.Matrix:
     vL = cross(eps1, rL, alg) + cross(OmL, cross(OmL, rL, alg), alg)
     eta0 = w * tau_xyz - (w * m1) * _rotate(factors, vL) - g * sp.Matrix([0, 0, 1])
     return eta0.col_join(Ti * y1).col_join(y2)
-
-
 
 
 # The line each q'' algorithm's kernel comment gives (generated/: the comments name this module).
