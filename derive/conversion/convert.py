@@ -95,22 +95,7 @@ def convert(tree: Tree, end_effector_link: str, offset: Sequence[float] = (0.0, 
     tree, snapped, unsnapped = snap_rotations(tree, snap)
     tree, locked = lock(tree, dict(locks or {}), keep)
     parent_of = check_tree(tree)
-    path = _path_to(tree, parent_of, root, end_effector_link)
-    for j in path:
-        if j.type not in REVOLUTE + ("fixed",):
-            raise UrdfError(f"{src}: joint '{j.name}' type '{j.type}' on the arm: unsupported (allowed: "
-                            "revolute, continuous, fixed; --lock it to make it fixed)")
-        if j.mimic is not None:
-            raise UrdfError(f"{src}: joint '{j.name}' <mimic joint='{j.mimic[0]}'> on the arm: unsupported "
-                            "(a mimic joint is not an independent coordinate; --lock it)")
-    chain = [j for j in path if j.type in REVOLUTE]
-    if not chain:
-        raise UrdfError(f"{src}: end-effector link '{end_effector_link}': no revolute joint between the "
-                        f"root link '{root}' and it (the arm needs 1 to {MAX_JOINTS})")
-    if len(chain) > MAX_JOINTS:
-        raise UrdfError(f"{src}: {len(chain)} revolute joints from '{root}' to '{end_effector_link}' "
-                        f"({', '.join(j.name for j in chain)}): at most {MAX_JOINTS} are allowed "
-                        "(--lock JOINT=VALUE makes one fixed)")
+    chain = _arm(src, _path_to(tree, parent_of, root, end_effector_link), root, end_effector_link)
     frames = _frames(tree, root, {j.name: k + 1 for k, j in enumerate(chain)})
     bodies = _bodies(tree, frames, len(chain))
     m0, c0, I0 = bodies[0].total()
@@ -131,6 +116,28 @@ def convert(tree: Tree, end_effector_link: str, offset: Sequence[float] = (0.0, 
             "notes": (*tree.notes, *([f"fixed rotations made exact (--snap-angles {snap!r}): "
                                       + "; ".join(snapped)] if snapped else []), *locked),
             "snap_hint": unsnapped, "command": tree.command}
+
+
+def _arm(src: str, path: list, root: str, end_effector_link: str) -> list:
+    """The revolute joints of the path from the root to the end effector (the arm), the path
+    checked: revolute or fixed joints only (the rest locked by then), none a mimic, 1 to
+    MAX_JOINTS of them."""
+    for j in path:
+        if j.type not in REVOLUTE + ("fixed",):
+            raise UrdfError(f"{src}: joint '{j.name}' type '{j.type}' on the arm: unsupported (allowed: "
+                            "revolute, continuous, fixed; --lock it to make it fixed)")
+        if j.mimic is not None:
+            raise UrdfError(f"{src}: joint '{j.name}' <mimic joint='{j.mimic[0]}'> on the arm: unsupported "
+                            "(a mimic joint is not an independent coordinate; --lock it)")
+    chain = [j for j in path if j.type in REVOLUTE]
+    if not chain:
+        raise UrdfError(f"{src}: end-effector link '{end_effector_link}': no revolute joint between the "
+                        f"root link '{root}' and it (the arm needs 1 to {MAX_JOINTS})")
+    if len(chain) > MAX_JOINTS:
+        raise UrdfError(f"{src}: {len(chain)} revolute joints from '{root}' to '{end_effector_link}' "
+                        f"({', '.join(j.name for j in chain)}): at most {MAX_JOINTS} are allowed "
+                        "(--lock JOINT=VALUE makes one fixed)")
+    return chain
 
 
 def _scale(reach: float) -> float:

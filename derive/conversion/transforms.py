@@ -131,6 +131,18 @@ def _fixed_at(j: TreeJoint, value: float, note: str) -> TreeJoint:
     return dataclasses.replace(j, type="fixed", origin=j.origin @ T, mimic=None, note=note)
 
 
+def _check_locks(tree: Tree, by_name: dict, values: dict) -> None:
+    """Every --lock names a movable joint, at a finite value within its limits."""
+    for name, v in values.items():
+        if name not in by_name:
+            raise UrdfError(f"{tree.src}: --lock {name}={v!r}: no such joint (joints: {', '.join(by_name)})")
+        j = by_name[name]
+        if j.type not in MOVABLE:
+            raise UrdfError(f"{tree.src}: --lock {name}={v!r}: joint '{name}' is {j.type}; only revolute, "
+                            "continuous and prismatic joints can be locked")
+        _check_value(tree, j, v, "--lock")
+
+
 def lock(tree: Tree, values: dict, keep: set) -> tuple[Tree, list[str]]:
     """Movable joints made fixed: those named in values at their value, and every other
     movable joint not in keep (the path to the end effector) at 0 clipped into its
@@ -138,14 +150,7 @@ def lock(tree: Tree, values: dict, keep: set) -> tuple[Tree, list[str]]:
     and one line per locked joint (the model file's comments, the command's notes)."""
     src = tree.src
     by_name = {j.name: j for j in tree.joints}
-    for name, v in values.items():
-        if name not in by_name:
-            raise UrdfError(f"{src}: --lock {name}={v!r}: no such joint (joints: {', '.join(by_name)})")
-        j = by_name[name]
-        if j.type not in MOVABLE:
-            raise UrdfError(f"{src}: --lock {name}={v!r}: joint '{name}' is {j.type}; only revolute, "
-                            "continuous and prismatic joints can be locked")
-        _check_value(tree, j, v, "--lock")
+    _check_locks(tree, by_name, values)
     chosen, locked = dict(values), []
 
     def value_of(j, depth=0):
