@@ -52,7 +52,7 @@ def check_run(mission: Mission, model: System, *, fields=None, error=MissionErro
       initial       finite com, attitude, joints of the model's sizes; |pitch| modulo 2 pi
                     <= 80 deg (the Euler singularity)
       joint limits  each joint's initial angle and reference over [0, duration] inside its
-                    position limits (missions.check_joint_limits; ``plant_model``, the
+                    position limits (mission.check_joint_limits; ``plant_model``, the
                     plant's Model, default the model's model file)
       controller    every gain positive and finite, one per shape coordinate
       disturbance   a finite 3-vector or a callable

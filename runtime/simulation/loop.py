@@ -158,18 +158,13 @@ def closed_loop_function(model: System, plant: str, opts: ControllerOptions, act
                     Actuation(actuators, joint_torque, rotor_command=features.rotors))
     tau, extra, sig_over = c["tau"], [], {}
     if features.drag:       # at eta0: generalized force [F; 0], i.e. part of tau_dL
-        k = physics.drag_param_index(model, features)
-        wind = dist[model.ndist:model.ndist + physics.WIND]
-        drag = physics.drag_force(rotation_zyx(model, q[3:6]), qd[0:3], wind, pp[k:k + 3], pp[k + 3:k + 6])
-        tau_d = tau_d + drag
-        sig_over.update(drag_force=drag, wind=wind)
+        sig_over = _drag_signals(model, features, q, qd, dist, pp)
+        tau_d = tau_d + sig_over["drag_force"]
     if features.rotors:
-        w = x[physics.rotor_state_slice(model)]
-        tau, wdot, ub = physics.rotor_plant(model, q, w, c["rotor_speed_sq"], c["tau"], actuators,
-                                            pp[physics.time_constant_index(model)])
-        extra.append(wdot)
-        sig_over.update(tau=tau, thrust=ub[0], tau_b=ub[1:4], rotor_speed_sq=w * w,
-                        rotor_speed_cmd=ca.sqrt(c["rotor_speed_sq"]))
+        rotor_signals = _rotor_signals(model, x, q, c, actuators, pp)
+        tau = rotor_signals["tau"]
+        extra.append(rotor_signals.pop("rotor_speed_dot"))
+        sig_over.update(rotor_signals)
     if features.payload:    # a point mass at the end effector (coupled plant only)
         if plant != "coupled":
             raise ValueError(f"plant = {plant!r}: a payload needs the coupled plant")
@@ -190,6 +185,24 @@ def closed_loop_function(model: System, plant: str, opts: ControllerOptions, act
     xdot, log = ca.cse([xdot, log])
     return ca.Function("closed_loop", [x, dref, dist, pp, pc], [xdot, log],
                        ["x", "dref", "dist", "pp", "pc"], ["xdot", "log"])
+
+
+def _drag_signals(model: System, features: physics.Features, q, qd, dist, pp) -> dict:
+    """Body drag at the true state (runtime.plant.options.drag_force) and the wind it acts in."""
+    k = physics.drag_param_index(model, features)
+    wind = dist[model.ndist:model.ndist + physics.WIND]
+    drag = physics.drag_force(rotation_zyx(model, q[3:6]), qd[0:3], wind, pp[k:k + 3], pp[k + 3:k + 6])
+    return {"drag_force": drag, "wind": wind}
+
+
+def _rotor_signals(model: System, x, q, c: dict, actuators, pp) -> dict:
+    """The lagged rotors (runtime.plant.options.rotor_plant): the generalized force they
+    apply, their speeds' rate and the signals logged in place of the commanded ones."""
+    w = x[physics.rotor_state_slice(model)]
+    tau, wdot, ub = physics.rotor_plant(model, q, w, c["rotor_speed_sq"], c["tau"], actuators,
+                                        pp[physics.time_constant_index(model)])
+    return {"rotor_speed_dot": wdot, "tau": tau, "thrust": ub[0], "tau_b": ub[1:4], "rotor_speed_sq": w * w,
+            "rotor_speed_cmd": ca.sqrt(c["rotor_speed_sq"])}
 
 
 # --------------------------------------------------------------------------- compiling

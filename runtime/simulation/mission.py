@@ -62,7 +62,7 @@ def pitch_ok(pitch: float) -> bool:
 
 def wrap_angles(angles) -> np.ndarray:
     """Angles (rad) wrapped into (-pi, pi]: the same attitude.  A run starts from the
-    wrapped initial attitude (simulation.prepare), because the controller does not wrap
+    wrapped initial attitude (simulation.overrides.prepare), because the controller does not wrap
     its attitude errors: from pitch 2 pi + 0.1 it commanded a whole turn back to 0 through
     the Euler singularity and diverged; from 0.1 it converges."""
     a = np.asarray(angles, dtype=float)

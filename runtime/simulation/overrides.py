@@ -115,7 +115,7 @@ def prepare_run(mission, options: RunOptions, *, fields=None, workers: int = 1) 
     else:
         controller_params, controller_values, _ = resolve_params(options.controller_params, model,
                                                                  fields["controller_params"])
-    # the same attitude in (-pi, pi]: the controller does not wrap its errors (missions.wrap_angles)
+    # the same attitude in (-pi, pi]: the controller does not wrap its errors (mission.wrap_angles)
     run_mission = replace(run_mission, attitude0=missions_mod.wrap_angles(run_mission.attitude0),
                           controller=resolve_gains(run_mission.controller, model, controller_params))
     return Prepared(run_mission, model, plant_params, plant_values, plant_model, controller_params,

@@ -103,27 +103,14 @@ def simulate(mission: str | Path | Mission, *, duration: float | None = None, dt
                          controller=controller, method=method, model=model, plant_options=plant_options)
     with activity("checking the mission (a new model is derived and compiled once)", progress):
         prepared = prepare_run(mission, options)
-    run_mission, system_model = prepared.mission, prepared.system
-    start = ee_start(run_mission, prepared.controller_params, system_model) if run_mission.start == "initial" else None
-    reference = run_mission.reference(start)
-    x0 = initial_state(run_mission, reference_rows(reference, 1, 0.0)[0], prepared.plant_params,
-                       prepared.controller_params, system_model)
+    reference, x0 = _start(prepared)
+    run_mission = prepared.mission
     with activity(f"{run_mission.name}: building the closed loop (compiled once per model and options)", progress):
-        loop = closed_loop_for(run_mission, system_model, prepared.controller_params,
+        loop = closed_loop_for(run_mission, prepared.system, prepared.controller_params,
                                prepared.plant_model.actuators, prepared.plant_model.joint_torque_limits)
     inputs, x0 = _loop_inputs(prepared, loop, reference, noise, x0)
     log, status = _integrate(loop, run_mission, reference, noise, inputs, x0, progress)
-    arrays = _arrays(log, run_mission, system_model)
-    metrics = run_metrics(arrays, prepared, loop.stiff, status, time.perf_counter() - wall0)
-    arrays["observer_gamma"] = np.array(run_mission.controller.gains.gamma_l if run_mission.controller.observer
-                                        else 0.0)
-    metrics |= stiffness_metrics(arrays["q"][[0, -1]], prepared)
-    if run_mission.reference_kind == "waypoints":
-        metrics |= waypoint_metrics(arrays, reference)
-        arrays["waypoints_ee"] = reference.end_effector.points
-        arrays["waypoint_times"] = reference.end_effector.times
-    return Result(mission=run_mission.name, arrays=arrays, metrics=metrics, params=prepared.plant_values,
-                  controller_params=prepared.controller_values, layout=system_model.layout)
+    return _result(prepared, loop.stiff, reference, log, status, wall0)
 
 
 def closed_loop_for(mission: Mission, model: System, pc, actuators, joint_torque=None) -> cl.ClosedLoop:
@@ -134,6 +121,15 @@ def closed_loop_for(mission: Mission, model: System, pc, actuators, joint_torque
     stiff = stiff_axes(model, pc, opts, mission.dt / mission.substeps) if mission.method == "etd4" else ()
     return cl.build(model, mission.plant, opts, Integrator(mission.method, mission.substeps, stiff), actuators,
                     mission.plant_options.features, joint_torque)
+
+
+def _start(prepared: Prepared) -> tuple:
+    """The run's reference (a waypoint mission starting "initial" from the initial end
+    effector) and initial state x(0)."""
+    mission, model, pc = prepared.mission, prepared.system, prepared.controller_params
+    reference = mission.reference(ee_start(mission, pc, model) if mission.start == "initial" else None)
+    x0 = initial_state(mission, reference_rows(reference, 1, 0.0)[0], prepared.plant_params, pc, model)
+    return reference, x0
 
 
 def _loop_inputs(prepared: Prepared, loop: cl.ClosedLoop, reference, noise, x0) -> tuple[cl.LoopInputs, np.ndarray]:
@@ -234,6 +230,21 @@ def _first_non_finite(loop: cl.ClosedLoop, x, j: int, inputs: cl.LoopInputs, h: 
     xd = np.asarray(loop.rhs_function(x, dr[0], dd[0], pp, pc), dtype=float).ravel()
     growth = np.where(np.isfinite(xd), h * np.abs(xd) / (1 + np.abs(x)), np.inf)[bad]
     return int(bad[np.argmax(growth)])
+
+
+def _result(prepared: Prepared, stiff: tuple, reference, log: np.ndarray, status: str, wall0: float) -> Result:
+    """The Result of a run's log: its arrays, metrics (run_metrics) and parameters."""
+    mission, model = prepared.mission, prepared.system
+    arrays = _arrays(log, mission, model)
+    metrics = run_metrics(arrays, prepared, stiff, status, time.perf_counter() - wall0)
+    arrays["observer_gamma"] = np.array(mission.controller.gains.gamma_l if mission.controller.observer else 0.0)
+    metrics |= stiffness_metrics(arrays["q"][[0, -1]], prepared)
+    if mission.reference_kind == "waypoints":
+        metrics |= waypoint_metrics(arrays, reference)
+        arrays["waypoints_ee"] = reference.end_effector.points
+        arrays["waypoint_times"] = reference.end_effector.times
+    return Result(mission=mission.name, arrays=arrays, metrics=metrics, params=prepared.plant_values,
+                  controller_params=prepared.controller_values, layout=model.layout)
 
 
 def _arrays(log: np.ndarray, mission: Mission, model: System) -> dict:
