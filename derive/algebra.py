@@ -466,6 +466,10 @@ def expressions(joint_names: tuple, n_links: int) -> ExpressionAlgebra:
     return ExpressionAlgebra(joint_names, n_links)
 
 
+# Any of the three: what the kinematics' helpers (hat, axis_rotation, scaled) accept.
+AnyAlgebra = Algebra | FieldAlgebra | ExpressionAlgebra
+
+
 def algebra_for(model, technique: str = "exact", seed: int = 0):
     """The algebra a model's derivation runs in."""
     names, n_links = tuple(model.joint_names), len(model.links)

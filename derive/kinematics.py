@@ -9,40 +9,50 @@ The geometry enters in units of the symbolic length l.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, TypeAlias
 
 import numpy as np
 
 from qrm_toolchain.formats.exact import ratio, unit_axis
 from qrm_toolchain.formats.model_file import Model
 
+if TYPE_CHECKING:
+    import sympy as sp
 
-def hat(v, A):
+    from .algebra import AnyAlgebra, DerivationAlgebra
+
+    # An array of the algebra's values: an object ndarray, or a sympy Matrix (ExpressionAlgebra).
+    Array: TypeAlias = np.ndarray | sp.Matrix
+
+
+def hat(v: Sequence, A: AnyAlgebra) -> Array:
     """Skew matrix: hat(a) b = a x b."""
     x, y, z = v
     return A.matrix([[A.ZERO, -z, y], [z, A.ZERO, -x], [-y, x, A.ZERO]])
 
 
-def vee(K):
+def vee(K: np.ndarray) -> np.ndarray:
     return np.array([K[2, 1], K[0, 2], K[1, 0]], dtype=object)
 
 
-def cross(a, b, A):
+def cross(a: Sequence, b: Sequence, A: AnyAlgebra) -> Array:
     """a x b, componentwise (hat(a) b without the zero products)."""
     return A.vector([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
-def dot(a, b, A):
+def dot(a: Sequence, b: Sequence, A: AnyAlgebra) -> object:
     return sum((a[i] * b[i] for i in range(3)), A.ZERO)
 
 
-def axis_vector(axis, A):
+def axis_vector(axis: Sequence[float], A: AnyAlgebra) -> Array:
     """A joint's axis exactly unit (formats.exact.unit_axis): the derivation's and the
     structured forms' one rule."""
     return A.vector([A.const(a) for a in unit_axis(axis)])
 
 
-def axis_rotation(axis, k: int, A):
+def axis_rotation(axis: Sequence[float], k: int, A: AnyAlgebra) -> Array:
     """Rotation by zeta_k about an axis (Rodrigues), exact in (s_k, c_k), about the
     exactly unit ``axis_vector``."""
     K = hat(axis_vector(axis, A), A)
@@ -56,29 +66,29 @@ E1, E2, E3 = ((1, 0, 0), (0, 1, 0), (0, 0, 1))
 EULER_ZYX = ((E3, 2), (E2, 1), (E1, 0))
 
 
-def euler_zyx(A):
+def euler_zyx(A: AnyAlgebra) -> Array:
     """R0(Phi) = Rz(phi_y) Ry(phi_p) Rx(phi_r) (paper Appendix A)."""
     (a, i), (b, j), (c, k) = EULER_ZYX
     return axis_rotation(a, i, A) @ axis_rotation(b, j, A) @ axis_rotation(c, k, A)
 
 
-def body_angular_velocity(Rm, A, velocity=None):
+def body_angular_velocity(Rm: np.ndarray, A: DerivationAlgebra, velocity: Sequence | None = None) -> np.ndarray:
     """omega with hat(omega) = R^T dR/dt: the angular velocity in the body frame."""
     return A.canon(vee(Rm.T @ A.time_derivative(Rm, velocity)))
 
 
-def angular_jacobian(Rm, A):
+def angular_jacobian(Rm: np.ndarray, A: DerivationAlgebra) -> np.ndarray:
     """d omega / d q_dot (3 x nq) of the body angular velocity of Rm, column by column."""
     cols = [body_angular_velocity(Rm, A, A.unit_velocity(i)) for i in range(A.nq)]
     return np.array(cols, dtype=object).T
 
 
-def point_jacobian(p, A):
+def point_jacobian(p: np.ndarray, A: DerivationAlgebra) -> np.ndarray:
     """d p / d q (3 x nq)."""
     return np.array([[A.canonical(A.d_q(x, i)) for i in range(A.nq)] for x in p], dtype=object)
 
 
-def scaled(vec, length, A):
+def scaled(vec: Sequence[float], length: float, A: AnyAlgebra) -> Array:
     """A model-file vector in metres as an exact multiple of the symbolic l: each number's
     rational over the length's (formats.exact.ratio; not the double of the quotient)."""
     return A.vector([A.const(ratio(v, length)) * A.GEN["l"] for v in vec])
@@ -101,16 +111,16 @@ class Kinematics:
     omega_links: tuple      # link angular velocities, link frames
 
     @property
-    def R1b(self):
+    def R1b(self) -> np.ndarray:
         """The paper's R1b: the frame of the last joint in the quadrotor body frame."""
         return self.Q[-1]
 
     @property
-    def eta1b(self):
+    def eta1b(self) -> np.ndarray:
         return self.c_links[0]
 
 
-def derive_kinematics(model: Model, A) -> Kinematics:
+def derive_kinematics(model: Model, A: DerivationAlgebra) -> Kinematics:
     length = model.length
     R0 = A.canon(euler_zyx(A))
     Q, origins, R_links, c_links = [], [], [], []

@@ -2,7 +2,7 @@
 
 Two routes from the same URDF to the same numbers, sharing nothing but the file:
 
-    URDF --(qrm derive from-urdf: derive/urdf.py, derive/conversion.py)--> model file
+    URDF --(qrm derive from-urdf: derive/urdf.py, derive/conversion/)--> model file
          --(MuJoCo, built from the model file by runtime/export/mjcf.py; tests/mujoco_plant.py)--> numbers
     URDF --(Pinocchio's URDF parser, buildModelFromXML with a free-flyer root)--> numbers
 
