@@ -47,19 +47,19 @@ def _merged_model(tmp_path, mp):
 def test_payload_terms_equal_the_merged_models_generated_dynamics(tmp_path):
     """M + mp J^T J and h + mp J^T (J' q' + g e3) equal the generated M and h of the model
     whose link absorbed the point mass (derived independently), at random states."""
-    S, Sm = system(), system(_merged_model(tmp_path, MP))
-    q, qd = ca.SX.sym("q", S.nq), ca.SX.sym("qd", S.nq)
-    M, h = physics.payload_terms(S, q, qd, MP, S.default_params)
+    model, merged = system(), system(_merged_model(tmp_path, MP))
+    q, qd = ca.SX.sym("q", model.nq), ca.SX.sym("qd", model.nq)
+    M, h = physics.payload_terms(model, q, qd, MP, model.default_params)
     f = ca.Function("f", [q, qd], [M, h])
     rng = np.random.default_rng(3)
     for _ in range(5):
-        qv, qdv = rng.uniform(-2, 2, S.nq), rng.uniform(-1, 1, S.nq)
+        qv, qdv = rng.uniform(-2, 2, model.nq), rng.uniform(-1, 1, model.nq)
         Mp, hp = (np.asarray(x) for x in f(qv, qdv))
-        Mm = np.asarray(Sm.functions["mass_matrix"](qv, Sm.default_params))
-        hm = np.asarray(Sm.functions["bias"](qv, qdv, Sm.default_params)).ravel()
+        Mm = np.asarray(merged.functions["mass_matrix"](qv, merged.default_params))
+        hm = np.asarray(merged.functions["bias"](qv, qdv, merged.default_params)).ravel()
         assert np.allclose(Mp, Mm, rtol=0, atol=1e-12 * np.abs(Mm).max())
         assert np.allclose(hp.ravel(), hm, rtol=0, atol=1e-12 * np.abs(hm).max())
-    assert np.abs(Mp - np.asarray(S.functions["mass_matrix"](qv, S.default_params))).max() > 1e-3
+    assert np.abs(Mp - np.asarray(model.functions["mass_matrix"](qv, model.default_params))).max() > 1e-3
 
 
 @pytest.fixture(scope="module")

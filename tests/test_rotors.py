@@ -24,8 +24,8 @@ from qrm_toolchain.runtime.sweep.draws import draw
 from qrm_toolchain.runtime.sweep.one_run import run_one
 
 PS = missions.load("point-stabilization")
-S = system()
-ACT = resolve_params(None, S)[2].actuators
+MODEL = system()
+ACT = resolve_params(None, MODEL)[2].actuators
 
 
 def _mission(**tables):
@@ -43,7 +43,7 @@ def _hover(**tables):
     """Mission 1's vehicle hovering level at its end-effector target from t = 0 (no
     disturbance, joints still): only the plant options act."""
     m = _mission(**tables)
-    ee0 = np.asarray(S.functions["end_effector"](np.r_[0, 0, 1, 0, 0, 0, 0, 0], S.default_params)).ravel()
+    ee0 = np.asarray(MODEL.functions["end_effector"](np.r_[0, 0, 1, 0, 0, 0, 0, 0], MODEL.default_params)).ravel()
     d = copy.deepcopy(m.data)
     d["initial"] = {"com": [0.0, 0.0, 1.0], "attitude": [0.0, 0.0, 0.0], "joints": [0.0, 0.0]}
     d["reference"] = dict(d["reference"], end_effector=ee0.tolist(), theta1=[0.0])
@@ -73,11 +73,11 @@ def test_options_off_is_the_paper_loop():
     bit-identical arrays."""
     assert all(missions.load(n).plant_options == physics.OFF for n in missions.names() if n != "pick-and-place-payload")
     assert missions.load("pick-and-place-payload").plant_options.features == physics.Features(payload=True)
-    pp = resolve_params(None, S)[0]
-    loop = closed_loop_for(PS, S, pp, ACT)
-    assert loop.features == physics.NONE and loop.nx == S.nx and loop.ndist == S.ndist
-    assert loop is cl.build(S, PS.plant, loop.options, Integrator(PS.method, 1, loop.stiff), ACT)
-    assert [n for n, _ in cl.log_fields(S, physics.NONE)] == [n for n, _ in cl.log_fields(S)]
+    pp = resolve_params(None, MODEL)[0]
+    loop = closed_loop_for(PS, MODEL, pp, ACT)
+    assert loop.features == physics.NONE and loop.nx == MODEL.nx and loop.ndist == MODEL.ndist
+    assert loop is cl.build(MODEL, PS.plant, loop.options, Integrator(PS.method, 1, loop.stiff), ACT)
+    assert [n for n, _ in cl.log_fields(MODEL, physics.NONE)] == [n for n, _ in cl.log_fields(MODEL)]
     a = simulate(PS, duration=0.5)
     b = simulate(PS, duration=0.5, plant_options=physics.PlantOptions())
     assert a.arrays.keys() == b.arrays.keys()
@@ -112,7 +112,7 @@ def test_rotor_speed_follows_a_step_command_analytically():
     t, w = r["t"], r["rotor_speed"]
     wmax = ACT.max_rotor_speed
     assert np.all(r["rotor_speed_cmd"] == wmax)            # clipped: the step
-    w_h = physics.hover_rotor_speeds(float(S.mass(S.default_params)), 9.81, ACT)[0]
+    w_h = physics.hover_rotor_speeds(float(MODEL.mass(MODEL.default_params)), 9.81, ACT)[0]
     exact = wmax + (w_h - wmax) * np.exp(-t / tau)
     assert np.abs(w - exact[:, None]).max() < 1e-8 * wmax
     assert np.all((w >= 0) & (w <= wmax)) and np.all(np.diff(w, axis=0) > 0)
@@ -142,13 +142,13 @@ def test_drag_force_is_the_formula_and_enters_as_a_locked_force():
         assert np.allclose(r["tau_d"][k], PS.disturbance + F, rtol=1e-12, atol=1e-14)
     assert np.abs(r["wind"] - wind).max() > 0.1          # the gust is there
     # x' at one state, against the option-free loop fed tau_dL + F
-    pp = resolve_params(None, S)[0]
-    on = closed_loop_for(PS.with_(plant_options=po), S, pp, ACT)
-    off = closed_loop_for(PS, S, pp, ACT)
+    pp = resolve_params(None, MODEL)[0]
+    on = closed_loop_for(PS.with_(plant_options=po), MODEL, pp, ACT)
+    off = closed_loop_for(PS, MODEL, pp, ACT)
     x = np.r_[r["q"][100], r["qd"][100], r["z"][100]]
     ref = PS.reference().sample([0.2])[0]
-    d_on = np.r_[PS.disturbance, np.zeros(2 * S.nq), wind]
-    F = drag_formula(x[:S.nq], x[S.nq:2 * S.nq], wind, lin, quad)
+    d_on = np.r_[PS.disturbance, np.zeros(2 * MODEL.nq), wind]
+    F = drag_formula(x[:MODEL.nq], x[MODEL.nq:2 * MODEL.nq], wind, lin, quad)
     xd_on = on.rhs(x, ref, d_on, np.r_[pp, po.parameters()], pp)
     xd_off = off.rhs(x, ref, PS.disturbance + F, pp, pp)
     assert np.allclose(xd_on, xd_off, rtol=1e-12, atol=1e-12)
@@ -237,9 +237,9 @@ def test_a_diverging_run_with_the_options_names_its_state():
     """A 300 ms lag destabilizes mission 1 (docs/robustness.md); the status names the
     component of the widened state (rotor speeds after z) that left the finite range."""
     po = physics.PlantOptions(rotor_time_constant=0.3, drag_linear=(0.0, 0.0, 0.0))
-    pp = resolve_params(None, S)[0]
-    loop = closed_loop_for(PS.with_(plant_options=po), S, pp, ACT)
-    assert len(state_names(S, PS.plant, loop.features)) == loop.nx
+    pp = resolve_params(None, MODEL)[0]
+    loop = closed_loop_for(PS.with_(plant_options=po), MODEL, pp, ACT)
+    assert len(state_names(MODEL, PS.plant, loop.features)) == loop.nx
     status = simulate(PS, plant_options=po).metrics["status"]
     assert status.startswith("diverged (non-finite state) at t = ") and " (x[" in status, status
 

@@ -16,7 +16,7 @@ from qrm_toolchain.runtime.simulation import mission as missions
 from qrm_toolchain.runtime.simulation.run import simulate
 from qrm_toolchain.runtime.simulation.state import initial_state
 
-S = system()
+MODEL = system()
 
 PS = missions.load("point-stabilization")
 
@@ -70,8 +70,8 @@ def test_mission_integrator_matches_tight_reference():
     1e-6 rad; measured 3.8e-8 rad)."""
     from scipy.integrate import solve_ivp
     T = 0.3
-    pp, _, model = resolve_params(None)
-    loop = cl.build(S, PS.plant, PS.controller, actuators=model.actuators)
+    pp, _, plant_model = resolve_params(None)
+    loop = cl.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
     ref = PS.reference()
     x0 = initial_state(PS, ref.sample([0.0])[0], pp, pp)
     d = np.asarray(PS.disturbance, float)
@@ -89,14 +89,14 @@ def _inputs(loop, ref, dist, pp):
 
 
 def test_compiled_loop_equals_casadi_evaluation():
-    pp, _, model = resolve_params(None)
-    loop = cl.build(S, PS.plant, PS.controller, actuators=model.actuators)
+    pp, _, plant_model = resolve_params(None)
+    loop = cl.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
     n, h = 20, 5e-4                                   # an RK4 step inside its stability edge
     ref = PS.reference().sample(np.arange(2 * n + 1) * h / 2)
     dist = PS.disturbance_at(np.arange(2 * n + 1) * h / 2)
     x0 = initial_state(PS, ref[0], pp, pp)
     log, xc, done = loop.run(x0, _inputs(loop, ref, dist, pp), h, n)
-    dref, dist = loop.alg1_rows(ref, pp), cl.full_dist_rows(S, dist)
+    dref, dist = loop.alg1_rows(ref, pp), cl.full_dist_rows(MODEL, dist)
     x = ca.DM(x0)
     for k in range(n):
         x, lg = loop.step_function(x, dref[2 * k:2 * k + 3].ravel(), dist[2 * k:2 * k + 3].ravel(), h, pp, pp)
@@ -114,8 +114,8 @@ def test_disturbance_row_forms_and_log_layouts_agree_exactly():
     """The C loop's inputs and outputs in every accepted form give the same bits: a
     constant 1-D disturbance row, (rows, 3) rows (zero noise filled in C), full
     (rows, NDIST) rows; a row-major log or a column-major one (simulate's)."""
-    pp, _, model = resolve_params(None)
-    loop = cl.build(S, PS.plant, PS.controller, actuators=model.actuators)
+    pp, _, plant_model = resolve_params(None)
+    loop = cl.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
     n, h = 300, 5e-4                                  # > one 128-row block of the strided log
     t = np.arange(2 * n + 1) * h / 2
     ref = PS.reference().sample(t)
@@ -123,7 +123,7 @@ def test_disturbance_row_forms_and_log_layouts_agree_exactly():
     d = np.asarray(PS.disturbance, float)
     rows3 = np.tile(d, (t.size, 1))
     runs = [loop.run(x0, _inputs(loop, ref, dist, pp), h, n)
-            for dist in (d, rows3, cl.full_dist_rows(S, rows3), np.r_[d, np.zeros(16)])]
+            for dist in (d, rows3, cl.full_dist_rows(MODEL, rows3), np.r_[d, np.zeros(16)])]
     col = np.empty((loop.nlog, n)).T
     runs.append(loop.run(x0, _inputs(loop, ref, d, pp), h, n, out=col))
     assert runs[-1][0].base is col.base
@@ -160,8 +160,8 @@ def test_noise_reaches_the_controller_not_the_plant_law():
     """With noise, the controller's output equals its noise-free output at the shifted
     (measured) state, while the plant integrates the true state: q' = true qd and
     qd' = forward dynamics of the true state under that controller output."""
-    pp, _, model = resolve_params(None)
-    loop = cl.build(S, PS.plant, PS.controller, actuators=model.actuators)
+    pp, _, plant_model = resolve_params(None)
+    loop = cl.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
     ref = PS.reference().sample([0.0, 0.0, 0.0])
     x = initial_state(PS, ref[0], pp, pp) + np.r_[np.zeros(8), 0.1 * np.ones(8), np.zeros(3)]
     noise = np.random.default_rng(1).normal(0, 0.05, 16)
@@ -169,13 +169,13 @@ def test_noise_reaches_the_controller_not_the_plant_law():
     dref = loop.alg1_rows(ref, pp).ravel()
     _, log_noisy = loop.step_function(x, dref, np.tile(d, 3), PS.dt, pp, pp)
     shifted = x + np.r_[noise, np.zeros(3)]
-    _, log_shift = loop.step_function(shifted, dref, np.tile(cl.full_dist_rows(S, d[:3])[0], 3), PS.dt, pp, pp)
-    tau = cl.split_log(np.asarray(log_noisy).T, S)["tau"][0]
-    assert np.allclose(tau, cl.split_log(np.asarray(log_shift).T, S)["tau"][0], rtol=1e-12, atol=1e-9)
+    _, log_shift = loop.step_function(shifted, dref, np.tile(cl.full_dist_rows(MODEL, d[:3])[0], 3), PS.dt, pp, pp)
+    tau = cl.split_log(np.asarray(log_noisy).T, MODEL)["tau"][0]
+    assert np.allclose(tau, cl.split_log(np.asarray(log_shift).T, MODEL)["tau"][0], rtol=1e-12, atol=1e-9)
     xdot = loop.rhs(x, ref[0], d, pp, pp)
     assert np.array_equal(xdot[0:8], x[8:16])
     tau_total = tau + np.r_[PS.disturbance, np.zeros(5)]
-    qdd = np.asarray(S.functions["forward_dynamics"](x[0:8], x[8:16], tau_total, pp)).ravel()
+    qdd = np.asarray(MODEL.functions["forward_dynamics"](x[0:8], x[8:16], tau_total, pp)).ravel()
     assert np.allclose(xdot[8:16], qdd, rtol=1e-9, atol=1e-9)
     assert np.abs(xdot - loop.rhs(x, ref[0], d[:3], pp, pp)).max() > 1e-3      # noise matters
 

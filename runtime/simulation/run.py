@@ -20,6 +20,7 @@ import numpy as np
 
 from qrm_toolchain.formats.terminal import activity, bar, wanted
 from qrm_toolchain.runtime.control.gains import resolve_gains
+from qrm_toolchain.runtime.control.references import Reference
 from qrm_toolchain.runtime.model.system import System
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import loop as cl
@@ -113,7 +114,8 @@ def simulate(mission: str | Path | Mission, *, duration: float | None = None, dt
     return _result(prepared, loop.stiff, reference, log, status, wall0)
 
 
-def closed_loop_for(mission: Mission, model: System, pc, actuators, joint_torque=None) -> cl.ClosedLoop:
+def closed_loop_for(mission: Mission, model: System, pc: np.ndarray, actuators: Any,
+                    joint_torque: Any = None) -> cl.ClosedLoop:
     """The compiled closed loop of a mission; etd4's stiff axes from the controller's
     nominal model (so that a plant mismatch does not change the compiled step);
     joint_torque: the plant's per-joint torque limits (Model.joint_torque_limits)."""
@@ -123,7 +125,7 @@ def closed_loop_for(mission: Mission, model: System, pc, actuators, joint_torque
                     mission.plant_options.features, joint_torque)
 
 
-def _start(prepared: Prepared) -> tuple:
+def _start(prepared: Prepared) -> tuple[Reference, np.ndarray]:
     """The run's reference (a waypoint mission starting "initial" from the initial end
     effector) and initial state x(0)."""
     mission, model, pc = prepared.mission, prepared.system, prepared.controller_params
@@ -132,7 +134,8 @@ def _start(prepared: Prepared) -> tuple:
     return reference, x0
 
 
-def _loop_inputs(prepared: Prepared, loop: cl.ClosedLoop, reference, noise, x0) -> tuple[cl.LoopInputs, np.ndarray]:
+def _loop_inputs(prepared: Prepared, loop: cl.ClosedLoop, reference: Reference, noise: Any,
+                 x0: np.ndarray) -> tuple[cl.LoopInputs, np.ndarray]:
     """The run's rows on its grid (Algorithm 1's, the disturbance's) and parameter
     vectors, and the initial state with the rotor speeds when the plant has rotor lag."""
     mission = prepared.mission
@@ -149,8 +152,8 @@ def _loop_inputs(prepared: Prepared, loop: cl.ClosedLoop, reference, noise, x0) 
     return inputs, x0
 
 
-def _integrate(loop: cl.ClosedLoop, mission: Mission, reference, noise, inputs: cl.LoopInputs, x,
-               progress) -> tuple[np.ndarray, str]:
+def _integrate(loop: cl.ClosedLoop, mission: Mission, reference: Reference, noise: Any, inputs: cl.LoopInputs,
+               x: np.ndarray, progress: bool) -> tuple[np.ndarray, str]:
     """The run's log, one row per step from t = 0, and its status."""
     n = int(round(mission.duration / mission.dt))
     rows = loop.rows_per_step
@@ -175,7 +178,8 @@ def _integrate(loop: cl.ClosedLoop, mission: Mission, reference, noise, inputs: 
     return log[:done], status
 
 
-def _startup(loop: cl.ClosedLoop, mission: Mission, reference, noise, x, inputs: cl.LoopInputs, n_max: int, out):
+def _startup(loop: cl.ClosedLoop, mission: Mission, reference: Reference, noise: Any, x: np.ndarray,
+             inputs: cl.LoopInputs, n_max: int, out: np.ndarray) -> tuple[np.ndarray, int, str]:
     """The initial shape transient (S_s(0) != 0 decays at ~3200 1/s) is not smooth on the
     scale of a 2 ms step; integrating it at dt/16 removes the first-step error (5e-5 rad
     at dt = 2 ms otherwise), after which the solution is smooth.  Logs every dt, into
@@ -196,7 +200,7 @@ def _startup(loop: cl.ClosedLoop, mission: Mission, reference, noise, x, inputs:
     return x, k, "completed"
 
 
-def _diverged(loop: cl.ClosedLoop, x, j: int, inputs: cl.LoopInputs, h: float, t_end: float) -> str:
+def _diverged(loop: cl.ClosedLoop, x: np.ndarray, j: int, inputs: cl.LoopInputs, h: float, t_end: float) -> str:
     """The status of a run whose step j (from state x, the last finite one) left the
     finite range: the time and the state component that did, found by evaluating that
     step once more outside the compiled loop (CasADi)."""
@@ -211,7 +215,7 @@ def _diverged(loop: cl.ClosedLoop, x, j: int, inputs: cl.LoopInputs, h: float, t
     return f"diverged (non-finite state) at t = {t_end:.4f} s: {what} left the finite range"
 
 
-def _first_non_finite(loop: cl.ClosedLoop, x, j: int, inputs: cl.LoopInputs, h: float) -> int | None:
+def _first_non_finite(loop: cl.ClosedLoop, x: np.ndarray, j: int, inputs: cl.LoopInputs, h: float) -> int | None:
     """The state component step j turns non-finite: an infinite one first; when a step
     turns every component non-finite at once (RK4 mixes them), the fastest-growing at
     x: the largest h |x_i'| / (1 + |x_i|)."""
@@ -232,7 +236,8 @@ def _first_non_finite(loop: cl.ClosedLoop, x, j: int, inputs: cl.LoopInputs, h: 
     return int(bad[np.argmax(growth)])
 
 
-def _result(prepared: Prepared, stiff: tuple, reference, log: np.ndarray, status: str, wall0: float) -> Result:
+def _result(prepared: Prepared, stiff: tuple, reference: Reference, log: np.ndarray, status: str,
+            wall0: float) -> Result:
     """The Result of a run's log: its arrays, metrics (run_metrics) and parameters."""
     mission, model = prepared.mission, prepared.system
     arrays = _arrays(log, mission, model)
