@@ -127,18 +127,10 @@ class Layout:
                 "param_index": {n: i for i, n in enumerate(self.params)}}
 
 
-def build_kernels(model) -> list[Kernel]:
-    """All emitted functions of a model, from the structured forms (structured.py);
-    every kernel may refer to the model's leaves (lower() emits those it needs)."""
-    layout = Layout.of(model)
-    nq, ns = layout.nq, len(layout.angles)
-    f: StructuredForms = forms(model)
-    lv = f.leaves
-    q, zeta, p, qd = q_arg(layout), zeta_arg(layout), p_arg(layout), qd_arg(layout)
-    ref = vector_output("eta_qm_d", f.ee_offset)
-    ref = Output(ref.name, 3, 1, tuple((ix, e + sp.Symbol(f"eta_ee_d{i}"))
-                                       for i, (ix, e) in enumerate(ref.entries)))
-    kernels = [
+def _lagrangian_kernels(f: StructuredForms, layout: Layout) -> list:
+    """M, C, G and h of eq. (9); M in both forms (``_cheaper`` keeps one)."""
+    q, p, qd, lv = q_arg(layout), p_arg(layout), qd_arg(layout), f.leaves
+    return [
         tuple(Kernel("mass_matrix", "M(q), eq. (9): the Hessian of the kinetic energy in q'.",
                         (q, p), (matrix_output("M", M, symmetric=True),), cse_leaves=True, leaves=lv)
                  for M in (f.M, f.M_ref)),
@@ -152,6 +144,13 @@ def build_kernels(model) -> list[Kernel]:
                         (q, qd, p), (matrix_output("M", M, symmetric=True), vector_output("h", f.h)),
                         cse_leaves=True, leaves=lv)
                  for M in (f.M, f.M_ref)),
+    ]
+
+
+def _decomposition_kernels(f: StructuredForms, layout: Layout) -> list:
+    """The passive decomposition: N, B, M_S, C_S and N' zeta' (eqs. (17), (20), (22), (25))."""
+    zeta, p, ns = zeta_arg(layout), p_arg(layout), len(layout.angles)
+    return [
         Kernel("locked_map", "N(zeta) = -Mt12 / m, eq. (17).", (zeta, p), (matrix_output("N", f.N),)),
         Kernel("B", f"B(zeta) = [[I3, N], [0, I{ns}]], q' = B nu, eq. (20).", (zeta, p),
                (matrix_output("B", f.B),)),
@@ -161,6 +160,17 @@ def build_kernels(model) -> list[Kernel]:
                (zeta, zeta_dot_arg(layout), p), (matrix_output("C_S", f.C_S),)),
         Kernel("locked_map_rate", "N'(zeta, zeta') zeta' (the B' nu term of q'' = B nu' + B' nu).",
                (zeta, zeta_dot_arg(layout), p), (vector_output("Ndot_zd", f.Ndot_zd),), cse_leaves=True),
+    ]
+
+
+def _kinematics_kernels(f: StructuredForms, layout: Layout) -> list:
+    """R0, T, the system CoM, the end effector, the chain's points, their Jacobians and
+    Algorithm 1's reference."""
+    q, zeta, p, nq = q_arg(layout), zeta_arg(layout), p_arg(layout), layout.nq
+    ref = vector_output("eta_qm_d", f.ee_offset)
+    ref = Output(ref.name, 3, 1, tuple((ix, e + sp.Symbol(f"eta_ee_d{i}"))
+                                       for i, (ix, e) in enumerate(ref.entries)))
+    return [
         Kernel("attitude", "R0(Phi) = Rz(phi_y) Ry(phi_p) Rx(phi_r), Appendix A.", (zeta,),
                (matrix_output("R0", f.R0),)),
         Kernel("euler_rate_map", "T(Phi): body angular velocity omega_b = T(Phi) Phi', eq. (equ:angu_velocity).",
@@ -179,11 +189,26 @@ def build_kernels(model) -> list[Kernel]:
         Kernel("com_reference", "Algorithm 1: eta_qm^d = eta_ee^d + (eta_qm - eta_ee)(zeta^d).",
                (vec_arg("eta_ee_d", 3, "desired end-effector position"), zeta_arg(layout, "zeta_d"), p),
                (ref,)),
-        tuple(Kernel("fd_terms", "q'' = M^-1 (tau - h): " + how,
-                        (q, qd, vec_arg("tau", nq, "generalized forces"), p),
-                        (vector_output("qdd", qdd),), public=False, cse_leaves=True, leaves=lv)
-                 for how, qdd in f.qdd_forms),
     ]
+
+
+def _forward_dynamics_kernels(f: StructuredForms, layout: Layout) -> list:
+    """q'' by every algorithm of the structured forms that applies (``_cheaper`` keeps one)."""
+    args = (q_arg(layout), qd_arg(layout), vec_arg("tau", layout.nq, "generalized forces"), p_arg(layout))
+    return [tuple(Kernel("fd_terms", "q'' = M^-1 (tau - h): " + how, args, (vector_output("qdd", qdd),),
+                         public=False, cse_leaves=True, leaves=f.leaves)
+                  for how, qdd in f.qdd_forms)]
+
+
+def build_kernels(model) -> list[Kernel]:
+    """All emitted functions of a model, from the structured forms stage (structured.py), in
+    the generated files' order; every kernel may refer to the model's leaves (lower() emits
+    those it needs)."""
+    layout = Layout.of(model)
+    f = forms(model)
+    lv = f.leaves
+    kernels = [*_lagrangian_kernels(f, layout), *_decomposition_kernels(f, layout),
+               *_kinematics_kernels(f, layout), *_forward_dynamics_kernels(f, layout)]
     kernels = [k if isinstance(k, tuple) else (k,) for k in kernels]
     kernels = [tuple(k if k.leaves is lv else dataclasses.replace(k, leaves=lv) for k in group)
                for group in kernels]
