@@ -7,8 +7,14 @@ or jinja2 as one line.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
 
-def main(model=None, out=None, if_stale=False, progress=False) -> int:
+if TYPE_CHECKING:
+    from pathlib import Path
+
+
+def main(model: str | Path | None = None, out: str | Path | None = None, if_stale: bool = False,
+         progress: bool = False) -> int:
     """``qrm derive generate``: render every backend into ``out`` (default generated/)."""
     from .generate import main as _main
     return _main(model=model, out=out, if_stale=if_stale, progress=progress)
