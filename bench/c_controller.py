@@ -36,8 +36,8 @@ def run(calls: int = 200000) -> dict:
     if not cc:
         raise RuntimeError("no C compiler")
     P = prepare("point-stabilization")
-    law = ec.law_function(P.system, P.mission.controller, P.plant_model.actuators)
-    alg = cl.reference_row_function(P.system, "qrm_ctrl_alg1")
+    law = ec.law_function(P.model, P.mission.controller, P.plant_model.actuators)
+    alg = cl.reference_row_function(P.model, "qrm_ctrl_alg1")
     out = {"ops_law": operations(law), "ops_alg1": operations(alg)}
     with tempfile.TemporaryDirectory() as tmp:
         trajs = {}

@@ -26,7 +26,7 @@ from qrm_toolchain.runtime.control.laws import control_law  # noqa: E402
 from qrm_toolchain.runtime.control.mixer import Actuation  # noqa: E402
 from qrm_toolchain.runtime.control.references import COM_COLUMNS  # noqa: E402
 from qrm_toolchain.runtime.model.params import resolve_params  # noqa: E402
-from qrm_toolchain.runtime.model.system import system  # noqa: E402
+from qrm_toolchain.runtime.model.shared import shared_model  # noqa: E402
 from qrm_toolchain.runtime.simulation import loop as cl  # noqa: E402
 from qrm_toolchain.runtime.simulation import mission as missions  # noqa: E402
 from qrm_toolchain.runtime.simulation.run import simulate  # noqa: E402
@@ -46,7 +46,7 @@ def _controller_function(S, mission, actuators):
 def mujoco_loop(mission, duration, pp, actuators, h):
     """RK4 at step h with MuJoCo's mj_forward as the plant and the controller per stage, in Python."""
     from mujoco_plant import MujocoQRM
-    S = system()
+    S = shared_model()
     if mission.plant != "coupled":
         raise ValueError(f"bench/mission.py: plant {mission.plant!r}: the MuJoCo loop integrates [q, q']")
     plant = MujocoQRM(params=dict(zip(S.param_names, pp)))

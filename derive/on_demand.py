@@ -1,6 +1,6 @@
 """derived_set(model_file): the generated set of a model file, derived on first use into
 the user cache and reused by content hash -- what ``load_model("x.toml")`` and
-``system("x.toml")`` receive for a file that is not the checked-in set's.  The
+``shared_model("x.toml")`` receive for a file that is not the checked-in set's.  The
 composition root (qrm_toolchain) installs it as the runtime's deriver
 (runtime.model.sets.set_deriver), so the runtime never imports the derivation.
 

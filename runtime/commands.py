@@ -343,8 +343,8 @@ def _model(a) -> int:
 def _model_file(model) -> Path | None:
     """The model file behind a `model` argument: a file, or a generated directory's."""
     if model is not None and Path(model).is_dir():
-        from qrm_toolchain.runtime.model.system import system
-        return system(model).model_file
+        from qrm_toolchain.runtime.model.shared import shared_model
+        return shared_model(model).model_file
     return model
 
 

@@ -12,7 +12,7 @@ from PIL import Image
 from qrm_toolchain.formats.resources import data_path
 from qrm_toolchain.runtime import simulate
 from qrm_toolchain.runtime.export import animation as A
-from qrm_toolchain.runtime.model.system import system
+from qrm_toolchain.runtime.model.shared import shared_model
 
 FPS = 10                # 1 s runs: 11 frames
 W, H = A.FRAME_SIZE
@@ -32,8 +32,8 @@ def three(tmp_path_factory):
 
 
 def system_of(r):
-    """The System of a run's model (its layout names the model file)."""
-    return system(data_path(r.layout["model_file"]))
+    """The QRMModel of a run's model (its layout names the model file)."""
+    return shared_model(data_path(r.layout["model_file"]))
 
 
 def gif_frames(path) -> list[np.ndarray]:

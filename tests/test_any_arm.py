@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from qrm_toolchain.formats import model_file
-from qrm_toolchain.runtime.model.system import system
+from qrm_toolchain.runtime.model.shared import shared_model
 from qrm_toolchain.runtime.simulation import mission as missions
 from qrm_toolchain.runtime.simulation.run import simulate
 
@@ -57,7 +57,7 @@ def literal_dimensions(root: Path) -> list[str]:
 
 
 def test_no_literal_dimension_or_joint_name_in_runtime():
-    """Every size comes from the model's layout (runtime.model.system)."""
+    """Every size comes from the model's layout (runtime.model.shared)."""
     bad = literal_dimensions(ROOT)
     assert not bad, "literal paper dimensions or joint names in runtime/:\n" + "\n".join(bad)
 
@@ -92,7 +92,7 @@ def test_example_mission_converges(name):
     (measured: 1.1-3.4 cm)."""
     r = simulate(name)
     m = r.metrics
-    S = system(missions.load(name).model)
+    S = shared_model(missions.load(name).model)
     assert m["status"] == "completed"
     assert m["final_ee_error"] <= 0.05
     assert r["q"].shape[1] == S.nq and r["zeta_ref"].shape[1] == S.ns
@@ -106,7 +106,7 @@ def test_a_mission_runs_on_a_model_given_by_file_or_directory(tmp_path):
     directory gives the same run as its file; a model whose joints the mission does not
     name is one error line listing the model's joints."""
     name = "three-joint-point-stabilization"
-    S = system(missions.load(name).model)
+    S = shared_model(missions.load(name).model)
     a = simulate(name, duration=0.2)
     b = simulate(name, duration=0.2, model=S.directory)
     assert np.array_equal(a["q"], b["q"])
@@ -131,7 +131,7 @@ def test_logged_chain_points_draw_the_arm():
     """The logged chain (generated chain_points) starts at the quadrotor's CoM, ends at the
     end effector, and its consecutive points are the chain's fixed lengths apart."""
     r = simulate("three-joint-point-stabilization", duration=0.5)
-    S = system(missions.load("three-joint-point-stabilization").model)
+    S = shared_model(missions.load("three-joint-point-stabilization").model)
     P = r["chain_points"].reshape(len(r["t"]), S.n_joints + 2, 3)
     assert np.abs(P[:, 0] - r["eta0"]).max() <= 1e-12
     assert np.abs(P[:, -1] - r["eta_ee"]).max() <= 1e-12
@@ -146,7 +146,7 @@ def test_closed_loop_source_has_no_mutable_static_data():
     from qrm_toolchain.runtime.control.gains import resolve_gains
     from qrm_toolchain.runtime.simulation import loop as cl
     m = missions.load("point-stabilization")
-    S = system(m.model)
+    S = shared_model(m.model)
     opts = resolve_gains(m.controller, S, S.default_params)
     loop = cl.build(S, m.plant, opts, cl.Integrator(m.method, m.substeps, (3,)))
     src = cl._c_source(S, loop.step_function, loop.rhs_function, loop.reference_function)

@@ -79,7 +79,7 @@ def test_total_mass_and_hover_thrust_are_the_urdfs():
     summary = "\n".join(model_summary(mdl))
     assert f"total mass: {m_urdf:g} kg; hover thrust m g = {m_urdf * G:.2f} N" in summary
     P = prepare(missions.load(PP))                     # the generated code's system mass
-    assert float(P.system.mass(P.plant_params)) == pytest.approx(m_urdf, rel=1e-14)
+    assert float(P.model.mass(P.plant_params)) == pytest.approx(m_urdf, rel=1e-14)
     # hover: 56 % of the rotor speed limit on the four stand-in rotors (borinot_actuators.toml)
     a = mdl.actuators
     w_hover = math.sqrt(m_urdf * G / (4 * a.thrust_coefficient))

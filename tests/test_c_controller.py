@@ -187,7 +187,7 @@ def test_api_contract_and_the_law(builds, variant):
     assert api.returncode == 0, f"C API check failed with code {api.returncode}"
     v = np.array(api.stdout.split(), dtype=float)
     P = prepare("point-stabilization")
-    S, act = P.system, P.plant_model.actuators
+    S, act = P.model, P.plant_model.actuators
     ref = np.zeros(cl.ref_width(S))
     ref[0:3] = [5, 6, 1]
     ref[15 + 1], ref[15 + 3 + 1] = 0.0, 1.0
@@ -239,7 +239,7 @@ def test_c_reference_generator_is_runtime_references(reference_program, case):
     from qrm_toolchain.runtime.simulation.state import ee_start
     if case == "pick-and-place":
         P = prepare("pick-and-place")
-        ref = read_mission("pick-and-place").reference(ee_start(P.mission, P.controller_params, P.system))
+        ref = read_mission("pick-and-place").reference(ee_start(P.mission, P.controller_params, P.model))
     elif case == "quintic":
         ref = Reference(Waypoints(np.array([[0.0, 0.0, 1.0], [1.5, -2.0, 3.0], [1.5, -2.0, 3.0], [4.0, 0.5, 0.25]]),
                                   np.array([0.5, 2.0, 3.0, 7.5]), blend="quintic"),
@@ -313,7 +313,7 @@ def test_any_arm_exports_freestanding(tmp_path):
     flags, calls only the four libm functions, and its step runs."""
     from qrm_toolchain.runtime.simulation.overrides import prepare
     mission = ROOT / "missions" / "three-joint-point-stabilization.toml"
-    S = prepare(mission).system
+    S = prepare(mission).model
     ec.export(tmp_path / "ctrl", mission)
     cfg = (tmp_path / "ctrl" / "qrm_controller_config.h").read_text()
     assert f"#define QRM_CTRL_NQ {S.nq}" in cfg and S.nq == 9

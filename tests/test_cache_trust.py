@@ -444,14 +444,14 @@ def test_the_issue_case_a_planted_model_extension_is_never_imported(tmp_path, ho
 
 
 def test_the_simulation_path_checks_the_layout_too(tmp_path):
-    """runtime.model.system.system (the closed loop's view of a generated set) reads layout.json
+    """runtime.model.shared.shared_model (the closed loop's view of a generated set) reads layout.json
     as load_model does: a tampered nq is one line naming the file."""
-    from qrm_toolchain.runtime.model.system import system
+    from qrm_toolchain.runtime.model.shared import shared_model
     gen = tmp_path / "gen"
     shutil.copytree(sets.GENERATED, gen, ignore=shutil.ignore_patterns("__pycache__"))
     layout = json.loads((gen / "layout.json").read_text())
     layout["nq"] = layout["nq"] + 1
     (gen / "layout.json").write_text(json.dumps(layout))
     with pytest.raises(ValueError, match=r"layout\.json: nq = 9") as e:
-        system(gen)
+        shared_model(gen)
     assert "\n" not in str(e.value)

@@ -7,10 +7,10 @@ import pytest
 
 from qrm_toolchain.runtime.control import coriolis, frames, gains, laws, mixer, options, stability
 from qrm_toolchain.runtime.control.references import Waypoints, min_jerk_blend
-from qrm_toolchain.runtime.model.system import system
+from qrm_toolchain.runtime.model.shared import shared_model
 from qrm_toolchain.runtime.simulation.mission import MissionError, parse
 
-MODEL = system()
+MODEL = shared_model()
 P = MODEL.default_params
 RNG = np.random.default_rng(7)
 
@@ -177,7 +177,7 @@ def test_both_coriolis_product_forms_equal_the_christoffel_matrix(model):
     """The shape law's C_S(zeta, a) v, by the generated matrix and by polarization of the
     generated bias (C_S(a) v = [Q(a + v) - Q(a - v)] / 4, Q(v) = [B^T h(q, [N v; v])]_shape),
     equals shape_coriolis_matrix(zeta, a) @ v, and Q(a) = C_S(a) a."""
-    other = system(model)
+    other = shared_model(model)
     F, n = other.functions, other.ns
     z, a, v, p = (ca.SX.sym(k, m) for k, m in (("z", n), ("a", n), ("v", n), ("p", other.n_params)))
     N = F["locked_map"](z, p)

@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from qrm_toolchain.runtime.model.system import system
+from qrm_toolchain.runtime.model.shared import shared_model
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import mission as missions
 from qrm_toolchain.runtime.simulation.mission import MissionError
@@ -47,7 +47,7 @@ def _merged_model(tmp_path, mp):
 def test_payload_terms_equal_the_merged_models_generated_dynamics(tmp_path):
     """M + mp J^T J and h + mp J^T (J' q' + g e3) equal the generated M and h of the model
     whose link absorbed the point mass (derived independently), at random states."""
-    model, merged = system(), system(_merged_model(tmp_path, MP))
+    model, merged = shared_model(), shared_model(_merged_model(tmp_path, MP))
     q, qd = ca.SX.sym("q", model.nq), ca.SX.sym("qd", model.nq)
     M, h = physics.payload_terms(model, q, qd, MP, model.default_params)
     f = ca.Function("f", [q, qd], [M, h])

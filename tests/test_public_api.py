@@ -44,12 +44,12 @@ def test_the_methods_are_the_generated_functions(model):
 
 
 def test_the_closed_loop_view_never_compiles_the_c_extension():
-    """system(model): sizes, names and CasADi functions only (the closed loop's use)."""
+    """shared_model(model): sizes, names and CasADi functions only (the closed loop's use)."""
     from qrm_toolchain.runtime.model import compiled
-    from qrm_toolchain.runtime.model.system import system
+    from qrm_toolchain.runtime.model.shared import shared_model
     before = compiled.c_extension.cache_info().currsize
-    m = system(data_path("models/three_joint.toml"))
-    assert m is system(m) is system(data_path("models/three_joint.toml"))
+    m = shared_model(data_path("models/three_joint.toml"))
+    assert m is shared_model(m) is shared_model(data_path("models/three_joint.toml"))
     assert m.nq == 9 and m.backend == "casadi" and "mass_matrix" in m.functions
     assert compiled.c_extension.cache_info().currsize == before
 
@@ -99,8 +99,8 @@ def test_the_model_object_pickles_as_what_is_fixed():
 
     import numpy as np
 
-    from qrm_toolchain.runtime.model.system import system
-    for m in (system(), runtime.load_model({"m0": 4.0})):
+    from qrm_toolchain.runtime.model.shared import shared_model
+    for m in (shared_model(), runtime.load_model({"m0": 4.0})):
         m.mass_matrix(np.zeros(m.nq))
         again = pickle.loads(pickle.dumps(m))
         assert (again.directory, again.backend, again.nq) == (m.directory, m.backend, m.nq)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from qrm_toolchain.runtime.model.params import resolve_params
-from qrm_toolchain.runtime.model.system import system
+from qrm_toolchain.runtime.model.shared import shared_model
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import loop as cl
 from qrm_toolchain.runtime.simulation import mission as missions
@@ -24,7 +24,7 @@ from qrm_toolchain.runtime.sweep.draws import draw
 from qrm_toolchain.runtime.sweep.one_run import run_one
 
 PS = missions.load("point-stabilization")
-MODEL = system()
+MODEL = shared_model()
 ACT = resolve_params(None, MODEL)[2].actuators
 
 

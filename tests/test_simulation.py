@@ -10,13 +10,13 @@ import pytest
 from qrm_toolchain.formats import model_file
 from qrm_toolchain.runtime.__main__ import main
 from qrm_toolchain.runtime.model.params import resolve_params
-from qrm_toolchain.runtime.model.system import system
+from qrm_toolchain.runtime.model.shared import shared_model
 from qrm_toolchain.runtime.simulation import loop as cl
 from qrm_toolchain.runtime.simulation import mission as missions
 from qrm_toolchain.runtime.simulation.run import simulate
 from qrm_toolchain.runtime.simulation.state import initial_state
 
-MODEL = system()
+MODEL = shared_model()
 
 PS = missions.load("point-stabilization")
 

@@ -7,10 +7,10 @@ from functools import cache
 
 import casadi as ca
 
-from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 
-def coriolis_products(model: System, zeta, a, p, N):
+def coriolis_products(model: QRMModel, zeta, a, p, N):
     """v -> C_S(zeta, a) v for the shape law's two products (a = zeta'), in the cheaper of
     two exact forms for this model (``_coriolis_form``):
 
@@ -26,7 +26,7 @@ def coriolis_products(model: System, zeta, a, p, N):
     return _products(model, _coriolis_form(model), zeta, a, p, N)
 
 
-def _products(model: System, form: str, zeta, a, p, N):
+def _products(model: QRMModel, form: str, zeta, a, p, N):
     F = model.functions
     if form == "matrix":
         C = F["shape_coriolis_matrix"](zeta, a, p)
@@ -41,7 +41,7 @@ def _products(model: System, form: str, zeta, a, p, N):
 
 
 @cache
-def _coriolis_form(model: System) -> str:
+def _coriolis_form(model: QRMModel) -> str:
     """"matrix" or "polarization", whichever takes fewer SX instructions for the shape
     law's two products on this model (paper's arm: 1109 against 1154; 3-joint arm 2544
     against 2046; 6-joint 13054 against 3879)."""

@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 
 from qrm_toolchain.formats.model_file import PHYSICAL_MAX, PHYSICAL_MIN
-from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 if TYPE_CHECKING:
     from qrm_toolchain.runtime.control.options import ControllerOptions
@@ -107,7 +107,7 @@ def gain_matrix(v):
     return ca.diag(v) if isinstance(v, ca.SX) else ca.diag(ca.DM(v))
 
 
-def resolve_gains(opts: ControllerOptions, model: System, p) -> ControllerOptions:
+def resolve_gains(opts: ControllerOptions, model: QRMModel, p) -> ControllerOptions:
     """Fill in the inertia-scaled defaults of Gains.for_arm for the model with parameters
     p: K_s = JOINT_RATE M_S[i, i](0) per joint, eps2 = min(1, smallest such K_s) (so that
     K_s_bar = K_s - eps2/2 >= K_s/2 > 0, Theorem 1), attitude K_s_bar from Table I."""

@@ -47,7 +47,7 @@ from qrm_toolchain.runtime.control.mixer import NO_ACTUATORS, Actuation, vehicle
 from qrm_toolchain.runtime.control.observer import disturbance_estimate, observer_dynamics
 from qrm_toolchain.runtime.control.options import ControllerOptions
 from qrm_toolchain.runtime.control.references import COM_COLUMNS, ORDERS
-from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 # The desired attitude needs <u_ct, e3> > 0 (paper eqs. pitch/roll desired divide by it).
 # Below this fraction of m g the vertical component is floored for the attitude only
@@ -59,7 +59,7 @@ LIMIT_FIELDS = ("rotors_saturated", "joints_saturated", "vertical_floor")
 
 
 # --------------------------------------------------------------------------- locked law
-def locked_law(model: System, x1, x2, z, phi, refs, p, opts: ControllerOptions) -> dict:
+def locked_law(model: QRMModel, x1, x2, z, phi, refs, p, opts: ControllerOptions) -> dict:
     """u_ct, tau_hat, the applied locked force u_t R0 e3, z' and the model's x2'
     (eq. ps_locked_ctrl with the observer of observer.py).
 
@@ -100,7 +100,7 @@ def desired_roll_pitch(u, yaw, floor=None):
     return ca.vertcat(roll, pitch)
 
 
-def _uct_derivatives(model: System, opts: ControllerOptions):
+def _uct_derivatives(model: QRMModel, opts: ControllerOptions):
     """A Function (x1, x2, z, phi, phid, R[5]) -> u_ct, u_ct', u_ct'' by forward AD along
     the controller's model of the closed loop (no finite differences, no filter)."""
     x1, x2, z, phi, phid = (ca.SX.sym(n, 3) for n in ("x1", "x2", "z", "phi", "phid"))
@@ -165,7 +165,7 @@ class _ShapeTracking:
     rows: list
 
 
-def _shape_law(model: System, track: _ShapeTracking, N, locked: dict, p, opts: ControllerOptions,
+def _shape_law(model: QRMModel, track: _ShapeTracking, N, locked: dict, p, opts: ControllerOptions,
                roll_pitch_acceleration):
     """tau_S = C_S(-lambda_s e_y1 + y1d') - N^T tau_hat + M_S y1d'' - M_S lambda_s e_y1'
     - K_s S_s (eq. ps_shape_ctrl) and y1d''."""
@@ -198,7 +198,7 @@ def _yaw_acceleration(M_S, C_S, N, tau_S0, zeta_dot, tau_hat, yaw_d_ddot):
 
 
 # --------------------------------------------------------------------------- the law
-def control_law(model: System, q, qd, z, ref, p, opts: ControllerOptions,
+def control_law(model: QRMModel, q, qd, z, ref, p, opts: ControllerOptions,
                 actuation: Actuation = NO_ACTUATORS) -> dict:
     """The whole controller as SX expressions of the measured state.
 

@@ -19,7 +19,7 @@ from qrm_toolchain.formats.model_file import Actuators
 from qrm_toolchain.runtime.control.frames import euler_rate_map
 from qrm_toolchain.runtime.control.observer import observer_dynamics
 from qrm_toolchain.runtime.control.options import ControllerConfigError, ControllerOptions
-from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 
 @dataclass(frozen=True)
@@ -58,7 +58,7 @@ def joint_torque_limits(actuators, joint_torque=None) -> tuple | None:
     return None if all(t == actuators.max_joint_torque for t in tmax) else tmax
 
 
-def vehicle_inputs(model: System, locked: dict, tau_S, N, phi, p, opts: ControllerOptions,
+def vehicle_inputs(model: QRMModel, locked: dict, tau_S, N, phi, p, opts: ControllerOptions,
                    actuation: Actuation) -> dict:
     """Commanded thrust along R0 e3 and shape inputs -> what the vehicle applies (tau_bar,
     §II-D; Remark 2's mixer): tau, z', u_t, tau_b, the rotor speeds squared and the limit

@@ -14,7 +14,7 @@ import casadi as ca
 from qrm_toolchain.runtime.control.frames import E3
 from qrm_toolchain.runtime.control.gains import gain_matrix
 from qrm_toolchain.runtime.control.options import ControllerOptions, has_observer
-from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 
 def disturbance_estimate(z, S_l, m, opts: ControllerOptions):
@@ -22,7 +22,7 @@ def disturbance_estimate(z, S_l, m, opts: ControllerOptions):
     return z + opts.gains.gamma_l * m * S_l if has_observer(opts) else ca.SX.zeros(3)
 
 
-def observer_dynamics(model: System, tau_L, tau_hat, e2, x1dd, p, opts: ControllerOptions):
+def observer_dynamics(model: QRMModel, tau_L, tau_hat, e2, x1dd, p, opts: ControllerOptions):
     """z' = -gamma (tau_L - m g e3 - m x1d'' + tau_hat + m lambda_l e_x1') (eq. OB dynamics),
     fed with the locked force tau_L actually applied (after saturation, if any)."""
     if not has_observer(opts):

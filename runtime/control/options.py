@@ -15,7 +15,7 @@ import numpy as np
 
 from qrm_toolchain.formats.validation import is_real, show
 from qrm_toolchain.runtime.control.gains import GAIN_MAX, GAIN_MIN, GAIN_RANGE, Gains
-from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 
 class ControllerConfigError(ValueError):
@@ -124,7 +124,7 @@ def check_options(opts: ControllerOptions, n_shape: int, src: str = "controller"
     return opts
 
 
-def check_gains_fit(gains: Gains, model: System, src: str = "controller") -> None:
+def check_gains_fit(gains: Gains, model: QRMModel, src: str = "controller") -> None:
     """The shape gains have one entry per shape coordinate of the model."""
     if not gains.resolved:
         raise ControllerConfigError(f"{src}: the shape gains are unresolved (runtime.control.gains.resolve_gains)")

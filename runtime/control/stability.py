@@ -8,14 +8,14 @@ from functools import lru_cache
 import numpy as np
 
 from qrm_toolchain.runtime.control.gains import Gains
-from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 SAMPLED_CACHE = 16  # parameter vectors whose sampled M_S bound is kept
 SHAPE_SAMPLES = 512
 
 
 
-def check_gain_conditions(gains: Gains, p, model: System) -> dict:
+def check_gain_conditions(gains: Gains, p, model: QRMModel) -> dict:
     """The theorem's gain conditions, evaluated (§III-C, Claim 1).
 
     Locked part: V_l' <= -(lambda_min(K_l) - 1/(2 eps1)) |S_l|^2 - (gamma_l - eps1/2) |tau~|^2.
@@ -48,7 +48,7 @@ def check_gain_conditions(gains: Gains, p, model: System) -> dict:
     }
 
 
-def locked_map_bound(model: System, p) -> float:
+def locked_map_bound(model: QRMModel, p) -> float:
     """A bound on |N|_F^2 >= |N|_2^2 for every shape, from the chain's lengths and masses.
 
     N's columns are the derivatives of the CoM offset (1/m) sum_i m_i r_i(zeta) from the
@@ -72,13 +72,13 @@ def locked_map_bound(model: System, p) -> float:
 
 
 @lru_cache(maxsize=SAMPLED_CACHE)
-def _max_shape_inertia(model: System, p: tuple) -> float:
+def _max_shape_inertia(model: QRMModel, p: tuple) -> float:
     """Largest eigenvalue of M_S over the sampled shapes (a sampled bound)."""
     return float(np.linalg.eigvalsh(sampled_shape_mass(model, p)).max())
 
 
 @lru_cache(maxsize=SAMPLED_CACHE)
-def sampled_shape_mass(model: System, p: tuple) -> np.ndarray:
+def sampled_shape_mass(model: QRMModel, p: tuple) -> np.ndarray:
     """M_S at SHAPE_SAMPLES seeded random shapes (pitch kept off the Euler singularity),
     (samples, ns, ns), read-only: the sampled bounds of the gain conditions and of
     etd4's stiff axes."""

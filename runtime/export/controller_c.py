@@ -159,7 +159,7 @@ def export(out: Path, mission: str = "point-stabilization", model=None, float32:
     """Write the exported controller into out (created); returns the written paths."""
     from qrm_toolchain.runtime.simulation.overrides import prepare
     P = prepare(mission, model=model)
-    model, m, pc = P.system, P.mission, P.controller_params
+    model, m, pc = P.model, P.mission, P.controller_params
     real = "float" if float32 else "double"
     alg = cl.reference_row_function(model, "qrm_ctrl_alg1")
     law = law_function(model, m.controller, P.plant_model.actuators, joint_torque=P.plant_model.joint_torque_limits)

@@ -113,7 +113,7 @@ def matrix_from_mujoco(A) -> np.ndarray:
 
 def model_file(model=None) -> Path:
     """The model file of what ``load_model`` accepts: None (models/paper.toml), a model
-    file, or a generated directory (its model file, as runtime.model.system.System says)."""
+    file, or a generated directory (its model file, as runtime.model.shared.QRMModel says)."""
     if model is None:
         return DEFAULT_MODEL
     if not isinstance(model, (str, Path)):
@@ -121,8 +121,8 @@ def model_file(model=None) -> Path:
                          "a generated directory or a formats.model_file.Model")
     path = Path(model)
     if path.is_dir():
-        from qrm_toolchain.runtime.model.system import system  # lazy: casadi is only needed for a directory
-        return system(path).model_file
+        from qrm_toolchain.runtime.model.shared import shared_model  # lazy: casadi is only needed for a directory
+        return shared_model(path).model_file
     return path
 
 

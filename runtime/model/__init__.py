@@ -10,5 +10,5 @@ in the simulation).
   params.py     the one parameter resolution (Parameters) and the parsed-file memo
   qrm_model.py  QRMModel: the set, layout, sizes, names, CasADi functions, parameters
   loading.py    load_model(): the public entry (runtime.load_model)
-  system.py     system(): the memoized default-parameter model the closed loop uses
+  shared.py     shared_model(): the memoized default-parameter model the closed loop uses
 """

@@ -80,11 +80,11 @@ def parameters(params: Any, model: QRMModel, caller: Caller = Caller()) -> Param
 def resolve_params(params: Any, model: QRMModel | None = None, field: str = "params",
                    error: type[Exception] | None = None) -> tuple[np.ndarray, dict, model_file.Model]:
     """The simulation's form of ``parameters``: (vector, dict by name, Model) for model
-    (default: the paper's, runtime.model.system.system()); error (default MissionError)
+    (default: the paper's, runtime.model.shared.shared_model()); error (default MissionError)
     for a file or Model of another chain; field names the input (the CLI: --params)."""
     if model is None:
-        from qrm_toolchain.runtime.model.system import system
-        model = system()
+        from qrm_toolchain.runtime.model.shared import shared_model
+        model = shared_model()
     if error is None:
         from qrm_toolchain.runtime.simulation.mission import MissionError
         error = MissionError

@@ -1,5 +1,5 @@
 """The two plants, as SX expressions of the generated model functions (any arm:
-every size from the System).
+every size from the QRMModel).
 
 coupled   : M(q) q'' + C(q, q') q' + G(q) = tau + [tau_dL; 0]                 (paper eq. (9))
             state [q, q'] (2 nq).
@@ -15,12 +15,12 @@ from __future__ import annotations
 import casadi as ca
 
 from qrm_toolchain.runtime.control.frames import E3
-from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 PLANTS = ("coupled", "decoupled")
 
 
-def coupled_rhs(model: System, x, tau, tau_d, p):
+def coupled_rhs(model: QRMModel, x, tau, tau_d, p):
     """x = [q, q']; tau: applied generalized force (nq); tau_d: locked disturbance (3)."""
     n = model.nq
     q, qd = x[0:n], x[n:2 * n]
@@ -28,7 +28,7 @@ def coupled_rhs(model: System, x, tau, tau_d, p):
     return ca.vertcat(qd, qdd)
 
 
-def decoupled_rhs(model: System, x, tau, tau_d, p):
+def decoupled_rhs(model: QRMModel, x, tau, tau_d, p):
     """x = [eta_qm, zeta, eta_qm', zeta']."""
     F, n = model.functions, model.nq
     zeta, zeta_dot = x[3:n], x[n + 3:2 * n]
@@ -42,7 +42,7 @@ def decoupled_rhs(model: System, x, tau, tau_d, p):
     return ca.vertcat(x[n:2 * n], acc_L, acc_S)
 
 
-def to_generalized(model: System, x, p, plant: str):
+def to_generalized(model: QRMModel, x, p, plant: str):
     """(q, q') of a plant state."""
     n = model.nq
     if plant == "coupled":
@@ -57,7 +57,7 @@ def to_generalized(model: System, x, p, plant: str):
     return q, ca.vertcat(eta0_dot, zeta_dot)
 
 
-def from_generalized(model: System, q, qd, p, plant: str):
+def from_generalized(model: QRMModel, q, qd, p, plant: str):
     """A plant state from (q, q') (numbers or SX)."""
     if plant == "coupled":
         return ca.vertcat(q, qd)

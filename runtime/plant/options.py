@@ -58,7 +58,7 @@ from qrm_toolchain.runtime.control.mixer import mixer_matrix
 from qrm_toolchain.runtime.plant import disturbances as dist_mod
 
 if TYPE_CHECKING:
-    from qrm_toolchain.runtime.model.system import System
+    from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 ROTORS = 4                  # rotor-speed states: Remark 2's quadrotor
 WIND = 3                    # wind-velocity columns of a disturbance row
@@ -141,32 +141,32 @@ OFF = PlantOptions()
 
 
 # --------------------------------------------------------------------------- sizes
-def state_width(model: System, features: Features) -> int:
+def state_width(model: QRMModel, features: Features) -> int:
     return model.nx + (ROTORS if features.rotors else 0)
 
 
-def dist_width(model: System, features: Features) -> int:
+def dist_width(model: QRMModel, features: Features) -> int:
     return model.ndist + (WIND if features.drag else 0) + (PAYLOAD if features.payload else 0)
 
 
-def payload_column(model: System, features: Features) -> int:
+def payload_column(model: QRMModel, features: Features) -> int:
     """The disturbance-row column of m_p(t) (after the wind's)."""
     return model.ndist + (WIND if features.drag else 0)
 
 
-def plant_param_names(model: System, features: Features) -> tuple:
+def plant_param_names(model: QRMModel, features: Features) -> tuple:
     return (*model.param_names, *(ROTOR_PARAMS if features.rotors else ()), *(DRAG_PARAMS if features.drag else ()))
 
 
-def rotor_state_slice(model: System) -> slice:
+def rotor_state_slice(model: QRMModel) -> slice:
     return slice(model.nx, model.nx + ROTORS)
 
 
-def time_constant_index(model: System) -> int:
+def time_constant_index(model: QRMModel) -> int:
     return model.n_params
 
 
-def drag_param_index(model: System, features: Features) -> int:
+def drag_param_index(model: QRMModel, features: Features) -> int:
     return model.n_params + (len(ROTOR_PARAMS) if features.rotors else 0)
 
 
@@ -190,7 +190,7 @@ def drag_force(R, eta0_dot, wind, linear, quadratic):
     return R @ fb
 
 
-def rotor_plant(model: System, q, w, w2_cmd, tau_cmd, actuators, tau_m):
+def rotor_plant(model: QRMModel, q, w, w2_cmd, tau_cmd, actuators, tau_m):
     """(applied generalized force, w', applied [u_t; tau_b]) of the rotor-speed state w:
     [u_t; tau_b] = A w^2 along the true attitude (u_t R0 e3; T(Phi)^T tau_b), the joints'
     torques from tau_cmd; w' = (sqrt(w2_cmd) - w) / tau_m (w2_cmd already clipped)."""
@@ -307,7 +307,7 @@ def _payload(p, fail, keys, num) -> dict:
     return {"payload_mass": mass, "payload_intervals": tuple(out)}
 
 
-def payload_terms(model: System, q, qd, mp, p):
+def payload_terms(model: QRMModel, q, qd, mp, p):
     """(M, h) of the model with a point mass mp at the end effector: M + mp J^T J and
     h + mp J^T (J' q' + g e3), J = end_effector_jacobian(q) (generated), J' q' by AD."""
     F = model.functions
@@ -319,7 +319,7 @@ def payload_terms(model: System, q, qd, mp, p):
     return M, h
 
 
-def payload_rhs(model: System, x, tau, tau_d, p, mp):
+def payload_rhs(model: QRMModel, x, tau, tau_d, p, mp):
     """The coupled plant x = [q, q'] with the payload mp attached (paper eq. (9) plus its terms)."""
     n = model.nq
     q, qd = x[0:n], x[n:2 * n]

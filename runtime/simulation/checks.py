@@ -8,7 +8,7 @@ from qrm_toolchain.formats import model_file
 from qrm_toolchain.formats import validation as V
 from qrm_toolchain.runtime.control.options import ControllerConfigError, check_options
 from qrm_toolchain.runtime.model.params import load_model_file
-from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
 from qrm_toolchain.runtime.plant import dynamics as plant_mod
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import limits
@@ -26,7 +26,7 @@ FIELDS = {"name": "mission name", "duration": "duration", "dt": "dt", "method": 
           "plant_options": "plant_options", "reference": "reference", "ee_tolerance": "success.final_ee_error"}
 
 
-def run_bytes(model: System, mission: Mission, signals: bool, steps: int | None = None) -> int:
+def run_bytes(model: QRMModel, mission: Mission, signals: bool, steps: int | None = None) -> int:
     """The memory a run of the mission on the model holds at its peak (runtime.simulation.limits.bytes_per_step)."""
     steps = int(round(mission.duration / mission.dt)) + 1 if steps is None else steps
     per = limits.bytes_per_step(cl.log_width(model), cl.ref_width(model), cl.derived_width(model), model.ndist,
@@ -34,7 +34,7 @@ def run_bytes(model: System, mission: Mission, signals: bool, steps: int | None 
     return per * steps
 
 
-def check_run(mission: Mission, model: System, *, fields=None, error=MissionError, signals: bool = False,
+def check_run(mission: Mission, model: QRMModel, *, fields=None, error=MissionError, signals: bool = False,
               workers: int = 1, plant_model: model_file.Model | None = None) -> Mission:
     """The one check of what a run is asked to do, whatever built it: every entry point
     calls it (simulate, hence runtime.simulate and each sweep run; the CLI before it

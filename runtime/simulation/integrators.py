@@ -12,7 +12,7 @@ import numpy as np
 from qrm_toolchain.runtime.control.options import ControllerOptions
 from qrm_toolchain.runtime.control.references import ORDERS
 from qrm_toolchain.runtime.control.stability import sampled_shape_mass
-from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
 from qrm_toolchain.runtime.plant import options as physics
 
 
@@ -63,13 +63,13 @@ def _step(name, inputs, x_next, log):
 STIFF_H_RATE = 1.0
 
 
-def state_velocity_index(model: System, shape_index: int) -> int:
+def state_velocity_index(model: QRMModel, shape_index: int) -> int:
     """x index of a shape coordinate's rate (both plants: velocities at nq..2 nq, the
     shape coordinates after the three positions)."""
     return model.nq + 3 + shape_index
 
 
-def axis_inertia(model: System, plant: str, x, pp, i: int):
+def axis_inertia(model: QRMModel, plant: str, x, pp, i: int):
     """The plant's inertia on shape axis i: the mass-matrix diagonal entry."""
     F = model.functions
     if plant == "coupled":
@@ -77,7 +77,7 @@ def axis_inertia(model: System, plant: str, x, pp, i: int):
     return F["shape_mass_matrix"](x[3:model.nq], pp)[i, i]
 
 
-def stiff_rate(model: System, plant: str, x, pp, opts: ControllerOptions, i: int):
+def stiff_rate(model: QRMModel, plant: str, x, pp, opts: ControllerOptions, i: int):
     """a such that zeta_i'' ~ -a zeta_i' + (non-stiff): K_s[i] over the plant's inertia on
     that axis.  For the paper's theta1, -a is the closed loop's fast eigenvalue (~ -3150
     of the exact -3182 1/s; docs/controller.md)."""
@@ -116,7 +116,7 @@ def _phi_apply(nx: int, coefs: dict, phis: dict, g):
     return out
 
 
-def etd4_step_function(model: System, f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
+def etd4_step_function(model: QRMModel, f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
                        stiff: tuple, name: str, features: physics.Features = physics.NONE) -> ca.Function:
     """Krogstad's exponential RK4 (ETDRK4-B) for x' = L x + N(x, t), L = -sum a_s e_s e_s^T
     over the stiff shape rates (``stiff``: shape indices), frozen at each substep's start,
@@ -181,7 +181,7 @@ class Integrator:
 RK4 = Integrator()          # one classical RK4 substep per step
 
 
-def stiff_axes(model: System, pp, opts: ControllerOptions, h: float) -> tuple:
+def stiff_axes(model: QRMModel, pp, opts: ControllerOptions, h: float) -> tuple:
     """The shape axes etd4 integrates exactly: the largest rate K_s[i] / M_S[i, i] over
     512 seeded random shapes, times h, exceeds STIFF_H_RATE.  (M_S[i, i] <= M[3+i, 3+i],
     so this also covers the coupled plant; the smallest inertia is what matters, as it
@@ -193,7 +193,7 @@ def stiff_axes(model: System, pp, opts: ControllerOptions, h: float) -> tuple:
 
 
 
-def step_function(model: System, f: ca.Function, plant: str, opts: ControllerOptions, integrator: Integrator,
+def step_function(model: QRMModel, f: ca.Function, plant: str, opts: ControllerOptions, integrator: Integrator,
                   name: str, features: physics.Features = physics.NONE) -> ca.Function:
     """The step of the vector field f (closed_loop_function) by the integrator's method."""
     if integrator.method == "rk4":

@@ -2,7 +2,7 @@
 CasADi SX graph, an RK4 step of it generated to C, compiled once, and run by a C
 time loop (generated/c/qrm_closed_loop.c, rendered from
 templates/c99/qrm_closed_loop.c.jinja by ``qrm derive generate``) over all steps.
-Every size comes from the model's System (runtime.model.system): any arm.
+Every size comes from the model's QRMModel (runtime.model.shared): any arm.
 
 Layout (nq = 6 + n coordinates, ns = 3 + n shape variables, nr = 1 + n shape references)
   state x   : plant state (2 nq, runtime.plant.dynamics) followed by the observer state z (3).
@@ -46,7 +46,7 @@ from qrm_toolchain.runtime.control.mixer import Actuation, joint_torque_limits
 from qrm_toolchain.runtime.control.options import ControllerOptions, check_gains_fit
 from qrm_toolchain.runtime.control.references import COM_COLUMNS, ORDERS, reference_columns
 from qrm_toolchain.runtime.model import cache as _cache
-from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
 from qrm_toolchain.runtime.plant import dynamics as plant_mod
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation.integrators import RK4, Integrator, step_function
@@ -63,7 +63,7 @@ CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fno-finite-math-only",
 LDFLAGS = ("-shared",)
 
 
-def log_fields(model: System, features: physics.Features = physics.NONE) -> tuple:
+def log_fields(model: QRMModel, features: physics.Features = physics.NONE) -> tuple:
     """Logged signals (name, width), in log-row order; the plant options' own signals
     (runtime.plant.options.extra_log_fields) come last."""
     nq, ns = model.nq, model.ns
@@ -76,11 +76,11 @@ def log_fields(model: System, features: physics.Features = physics.NONE) -> tupl
             *physics.extra_log_fields(features))
 
 
-def log_width(model: System, features: physics.Features = physics.NONE) -> int:
+def log_width(model: QRMModel, features: physics.Features = physics.NONE) -> int:
     return sum(w for _, w in log_fields(model, features))
 
 
-def split_log(log: np.ndarray, model: System, features: physics.Features = physics.NONE) -> dict:
+def split_log(log: np.ndarray, model: QRMModel, features: physics.Features = physics.NONE) -> dict:
     out, i = {}, 0
     for name, w in log_fields(model, features):
         out[name] = log[:, i:i + w] if w > 1 else log[:, i]
@@ -88,23 +88,23 @@ def split_log(log: np.ndarray, model: System, features: physics.Features = physi
     return out
 
 
-def n_refs(model: System) -> int:
+def n_refs(model: QRMModel) -> int:
     """Shape references per row: yaw and every joint."""
     return len(model.reference_names)
 
 
-def ref_width(model: System) -> int:
+def ref_width(model: QRMModel) -> int:
     return reference_columns(n_refs(model))
 
 
-def derived_width(model: System) -> int:
+def derived_width(model: QRMModel) -> int:
     """Derived reference row: CoM reference and derivatives 0..4 (15), shape references
     orders 0..2 (3 nr), end-effector target (3, logged only)."""
     return COM_COLUMNS + 3 * n_refs(model) + 3
 
 
 # --------------------------------------------------------------------------- Algorithm 1
-def com_reference_derivatives(model: System, ref, p):
+def com_reference_derivatives(model: QRMModel, ref, p):
     """Algorithm 1 with time derivatives: eta_qm^d = com_reference(eta_ee^d, zeta_d) and
     its derivatives 1..4, by nested forward AD along the reference's own derivatives.
     zeta_d = [0, 0, phi_y^d, joints^d]: the hover attitude (the desired roll and pitch
@@ -124,7 +124,7 @@ def com_reference_derivatives(model: System, ref, p):
     return f(ca.vertcat(*rows), p)
 
 
-def reference_row_function(model: System, name: str = "qrm_alg1_rows") -> ca.Function:
+def reference_row_function(model: QRMModel, name: str = "qrm_alg1_rows") -> ca.Function:
     """ref row -> derived row.  Algorithm 1 depends on the reference only, not on the
     state, so it runs once per sample row instead of in every RK4 stage."""
     nr = n_refs(model)
@@ -135,7 +135,7 @@ def reference_row_function(model: System, name: str = "qrm_alg1_rows") -> ca.Fun
 
 
 # --------------------------------------------------------------------------- the graph
-def closed_loop_function(model: System, plant: str, opts: ControllerOptions, actuators=None,
+def closed_loop_function(model: QRMModel, plant: str, opts: ControllerOptions, actuators=None,
                          features: physics.Features = physics.NONE, joint_torque=None) -> ca.Function:
     """f(x, dref, dist, pp, pc) -> (x', log row); dref: a derived reference row.
     features: the plant options compiled in (runtime.plant.options; NONE: the paper's plant);
@@ -187,7 +187,7 @@ def closed_loop_function(model: System, plant: str, opts: ControllerOptions, act
                        ["x", "dref", "dist", "pp", "pc"], ["xdot", "log"])
 
 
-def _drag_signals(model: System, features: physics.Features, q, qd, dist, pp) -> dict:
+def _drag_signals(model: QRMModel, features: physics.Features, q, qd, dist, pp) -> dict:
     """Body drag at the true state (runtime.plant.options.drag_force) and the wind it acts in."""
     k = physics.drag_param_index(model, features)
     wind = dist[model.ndist:model.ndist + physics.WIND]
@@ -195,7 +195,7 @@ def _drag_signals(model: System, features: physics.Features, q, qd, dist, pp) ->
     return {"drag_force": drag, "wind": wind}
 
 
-def _rotor_signals(model: System, x, q, c: dict, actuators, pp) -> dict:
+def _rotor_signals(model: QRMModel, x, q, c: dict, actuators, pp) -> dict:
     """The lagged rotors (runtime.plant.options.rotor_plant): the generalized force they
     apply, their speeds' rate and the signals logged in place of the commanded ones."""
     w = x[physics.rotor_state_slice(model)]
@@ -206,7 +206,7 @@ def _rotor_signals(model: System, x, q, c: dict, actuators, pp) -> dict:
 
 
 # --------------------------------------------------------------------------- compiling
-def _c_source(model: System, step: ca.Function, rhs: ca.Function, alg: ca.Function,
+def _c_source(model: QRMModel, step: ca.Function, rhs: ca.Function, alg: ca.Function,
               features: physics.Features = physics.NONE) -> str:
     """The CasADi code of the three functions, the driver's size macros, then the
     driver rendered for this model by the codegen (generated set's c/qrm_closed_loop.c).
@@ -267,7 +267,7 @@ class LoopInputs:
 @dataclass
 class ClosedLoop:
     """A compiled closed loop: ``run`` integrates, ``rhs`` evaluates x' at one point."""
-    system: System
+    model: QRMModel
     plant: str
     options: ControllerOptions
     substeps: int
@@ -292,7 +292,7 @@ class ClosedLoop:
         self._alg.restype = ctypes.c_int
         self._alg.argtypes = [ctypes.c_longlong, _DP, _DP, _DP]
         self._lib = lib
-        model = self.system
+        model = self.model
         f = self.features
         self.nlog, self.nref, self.ndref = log_width(model, f), ref_width(model), derived_width(model)
         self.nx, self.ndist, self.npp = physics.state_width(model, f), physics.dist_width(model, f), \
@@ -363,13 +363,13 @@ class ClosedLoop:
         out = np.empty(self.nx)
         dref = self.alg1_rows(ref_row, pc)[0] if alg1_row is None else alg1_row
         args = [np.ascontiguousarray(a, dtype=float)
-                for a in (x, dref, full_dist_rows(self.system, dist_row, self.ndist)[0], pp, pc)]
+                for a in (x, dref, full_dist_rows(self.model, dist_row, self.ndist)[0], pp, pc)]
         if self._rhs(*[_ptr(a) for a in args], _ptr(out)) < 0:
             raise MemoryError("closed loop: work-array allocation failed")
         return out
 
 
-def full_dist_rows(model: System, dist, width: int | None = None) -> np.ndarray:
+def full_dist_rows(model: QRMModel, dist, width: int | None = None) -> np.ndarray:
     """(n, 3) disturbance-only rows (or one 3-/ndist-vector) -> (n, ndist) rows with zero noise
     (width: the loop's row width, runtime.plant.options.dist_width; default model.ndist)."""
     d = np.atleast_2d(np.asarray(dist, dtype=float))
@@ -381,7 +381,7 @@ def full_dist_rows(model: System, dist, width: int | None = None) -> np.ndarray:
 _CACHE: dict = {}
 
 
-def build(model: System, plant: str, opts: ControllerOptions, integrator: Integrator = RK4,
+def build(model: QRMModel, plant: str, opts: ControllerOptions, integrator: Integrator = RK4,
           actuators=None, features: physics.Features = physics.NONE, joint_torque=None) -> ClosedLoop:
     """The compiled closed loop for a model, plant, controller and integrator (memoized).
     integrator: the method, substeps and (etd4) the shape axes integrated exactly
@@ -406,7 +406,7 @@ def build(model: System, plant: str, opts: ControllerOptions, integrator: Integr
     return _CACHE[key]
 
 
-def _compile(model: System, plant: str, opts: ControllerOptions, integrator: Integrator, actuators,
+def _compile(model: QRMModel, plant: str, opts: ControllerOptions, integrator: Integrator, actuators,
              features: physics.Features, joint_torque, tag: str) -> ClosedLoop:
     f = closed_loop_function(model, plant, opts, actuators, features, joint_torque)
     step = step_function(model, f, plant, opts, integrator, f"qrm_cl_step_{tag}", features)

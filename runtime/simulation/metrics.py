@@ -8,7 +8,8 @@ import numpy as np
 
 from qrm_toolchain.formats import model_file
 from qrm_toolchain.runtime.control.stability import check_gain_conditions
-from qrm_toolchain.runtime.model.system import System, system
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
+from qrm_toolchain.runtime.model.shared import shared_model
 from qrm_toolchain.runtime.simulation.mission import Mission
 
 if TYPE_CHECKING:
@@ -40,9 +41,9 @@ def observer_convergence_rate(t, err_norm) -> float:
     return float(-np.polyfit(t[ok], np.log(err_norm[ok]), 1)[0])
 
 
-def compute_metrics(a: dict, mission: Mission, actuators, model: System | None = None) -> dict:
+def compute_metrics(a: dict, mission: Mission, actuators, model: QRMModel | None = None) -> dict:
     """The tracking, observer and actuation metrics of a run's arrays a (docs/reproduction.md)."""
-    model = system() if model is None else model
+    model = shared_model() if model is None else model
     t = a["t"]
     e_zeta = a["q"][:, 3:] - a["zeta_ref"]
     err_obs = np.linalg.norm(a["tau_hat"] - a["tau_d"], axis=1)
@@ -108,10 +109,10 @@ def _beyond(t, value, excess, what: str, unit: str, lines: list) -> float:
 RK4_LIMIT = 2.785   # classical RK4 is stable on the negative real axis for h |lambda| < 2.785
 
 
-def stiff_eigenvalue(qs, pp, ctrl, model: System | None = None) -> float:
+def stiff_eigenvalue(qs, pp, ctrl, model: QRMModel | None = None) -> float:
     """The fastest closed-loop shape rate, max eig(M_S^-1 K_s), at the given configurations:
     the term -K_s S_s against the link's small axial inertia sets RK4's step limit."""
-    model = system() if model is None else model
+    model = shared_model() if model is None else model
     K = np.diag(ctrl.gains.K_s)
     lam = 0.0
     for q in np.atleast_2d(qs):
@@ -130,7 +131,7 @@ def run_metrics(a: dict, prepared: Prepared, stiff: tuple, status: str, wall: fl
     """A run's metrics (its arrays a; none but the run's settings for a single row), its
     status ("missed: ..." when a judged run ends outside its success tolerance) and
     settings; ``stiff``: the shape axes etd4 integrated exactly."""
-    mission, model = prepared.mission, prepared.system
+    mission, model = prepared.mission, prepared.model
     metrics = (compute_metrics(a, mission, prepared.plant_model.actuators, model)
                | joint_limit_metrics(a, prepared.plant_model)) if len(a["t"]) > 1 else {}
     met = None
@@ -157,7 +158,7 @@ def stiffness_metrics(qs, prepared: Prepared) -> dict:
     """The fastest shape rate at configurations qs (stiff_eigenvalue, with the plant's
     parameters) and h lambda against RK4's real-axis limit."""
     mission = prepared.mission
-    lam = stiff_eigenvalue(qs, prepared.plant_params, mission.controller, prepared.system)
+    lam = stiff_eigenvalue(qs, prepared.plant_params, mission.controller, prepared.model)
     return {"stiff_eigenvalue": lam, "rk4_h_lambda": lam * mission.dt / mission.substeps,
             "rk4_real_axis_limit": RK4_LIMIT}
 

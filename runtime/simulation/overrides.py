@@ -12,7 +12,8 @@ from qrm_toolchain.formats import validation as V
 from qrm_toolchain.runtime.control.gains import resolve_gains
 from qrm_toolchain.runtime.control.options import ControllerOptions
 from qrm_toolchain.runtime.model.params import resolve_params
-from qrm_toolchain.runtime.model.system import System, system
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
+from qrm_toolchain.runtime.model.shared import shared_model
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import mission as missions_mod
 from qrm_toolchain.runtime.simulation.checks import FIELDS, check_method, check_positive, check_run, check_vector3
@@ -73,7 +74,7 @@ class RunOptions:
 class Prepared:
     """A checked run: the mission with every override applied, its model and parameters."""
     mission: Mission
-    system: System
+    model: QRMModel
     plant_params: np.ndarray            # the plant's parameters, in the model's param_names order
     plant_values: dict                  # the same by name (Result.params)
     plant_model: model_file.Model       # the plant's model file (actuators, joint limits)
@@ -101,7 +102,7 @@ def prepare_run(mission, options: RunOptions, *, fields=None, workers: int = 1) 
     original = missions_mod.read(mission)
     bound = _for_model(original, options.model, fields)
     try:
-        model = system(bound.model)
+        model = shared_model(bound.model)
     except ValueError as e:
         raise MissionError(str(e)) from None
     names = options.field_names(fields)

@@ -3,7 +3,7 @@
 simulate(mission, duration=, dt=, params=, model=) -> Result (arrays, metrics, .save(dir)).
 The model is the mission's (its ``model`` key; the paper's arm without one) unless
 ``model=`` names another (a model file or a generated directory); every size is the
-model's (runtime.model.system).  Beyond those, keywords let a caller (a robustness
+model's (runtime.model.shared).  Beyond those, keywords let a caller (a robustness
 sweep) vary what the mission file fixes (overrides.RunOptions).  A run: prepare (every
 check, the overrides applied) -> the compiled loop (built once per model and options)
 -> etd4's refined startup -> chunks of the C loop -> Result.
@@ -21,7 +21,7 @@ import numpy as np
 from qrm_toolchain.formats.terminal import activity, bar, wanted
 from qrm_toolchain.runtime.control.gains import resolve_gains
 from qrm_toolchain.runtime.control.references import Reference
-from qrm_toolchain.runtime.model.system import System
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import loop as cl
 from qrm_toolchain.runtime.simulation.integrators import Integrator, stiff_axes
@@ -107,14 +107,14 @@ def simulate(mission: str | Path | Mission, *, duration: float | None = None, dt
     reference, x0 = _start(prepared)
     run_mission = prepared.mission
     with activity(f"{run_mission.name}: building the closed loop (compiled once per model and options)", progress):
-        loop = closed_loop_for(run_mission, prepared.system, prepared.controller_params,
+        loop = closed_loop_for(run_mission, prepared.model, prepared.controller_params,
                                prepared.plant_model.actuators, prepared.plant_model.joint_torque_limits)
     inputs, x0 = _loop_inputs(prepared, loop, reference, noise, x0)
     log, status = _integrate(loop, run_mission, reference, noise, inputs, x0, progress)
     return _result(prepared, loop.stiff, reference, log, status, wall0)
 
 
-def closed_loop_for(mission: Mission, model: System, pc: np.ndarray, actuators: Any,
+def closed_loop_for(mission: Mission, model: QRMModel, pc: np.ndarray, actuators: Any,
                     joint_torque: Any = None) -> cl.ClosedLoop:
     """The compiled closed loop of a mission; etd4's stiff axes from the controller's
     nominal model (so that a plant mismatch does not change the compiled step);
@@ -128,7 +128,7 @@ def closed_loop_for(mission: Mission, model: System, pc: np.ndarray, actuators: 
 def _start(prepared: Prepared) -> tuple[Reference, np.ndarray]:
     """The run's reference (a waypoint mission starting "initial" from the initial end
     effector) and initial state x(0)."""
-    mission, model, pc = prepared.mission, prepared.system, prepared.controller_params
+    mission, model, pc = prepared.mission, prepared.model, prepared.controller_params
     reference = mission.reference(ee_start(mission, pc, model) if mission.start == "initial" else None)
     x0 = initial_state(mission, reference_rows(reference, 1, 0.0)[0], prepared.plant_params, pc, model)
     return reference, x0
@@ -142,7 +142,7 @@ def _loop_inputs(prepared: Prepared, loop: cl.ClosedLoop, reference: Reference, 
     times = grid(mission)
     alg1 = alg1_rows_on_grid(loop, reference, times.size, mission.dt / loop.rows_per_step,
                              prepared.controller_params)
-    dist = signal_rows(mission, noise, times, prepared.system)
+    dist = signal_rows(mission, noise, times, prepared.model)
     plant_params = prepared.plant_params
     if mission.plant_options.features.any:     # the plant options' values follow the model's parameters
         plant_params = np.r_[plant_params, mission.plant_options.parameters()]
@@ -191,7 +191,7 @@ def _startup(loop: cl.ClosedLoop, mission: Mission, reference: Reference, noise:
     noise_f = noise if noise is None or callable(noise) or np.ndim(noise) == 1 else \
         np.column_stack([np.interp(fine, grid(mission), c) for c in np.asarray(noise, float).T])
     alg1 = alg1_rows_on_grid(loop, reference, fine.size, mission.dt / (rows * r), inputs.controller_params)
-    fine_inputs = replace(inputs, alg1=alg1, dist=signal_rows(mission, noise_f, fine, loop.system))
+    fine_inputs = replace(inputs, alg1=alg1, dist=signal_rows(mission, noise_f, fine, loop.model))
     log, x, done = loop.run(x, fine_inputs, mission.dt / r, k * r)
     kept = log[::r]
     out[:len(kept)] = kept
@@ -208,7 +208,7 @@ def _diverged(loop: cl.ClosedLoop, x: np.ndarray, j: int, inputs: cl.LoopInputs,
     try:
         i = _first_non_finite(loop, x, j, inputs, h)
         if i is not None:
-            names = state_names(loop.system, loop.plant, loop.features)
+            names = state_names(loop.model, loop.plant, loop.features)
             what = f"{names[i]} (x[{i}] = {float(x[i]):.6g} before the step)"
     except Exception:       # noqa: BLE001 -- the time is reported either way
         pass
@@ -219,7 +219,7 @@ def _first_non_finite(loop: cl.ClosedLoop, x: np.ndarray, j: int, inputs: cl.Loo
     """The state component step j turns non-finite: an infinite one first; when a step
     turns every component non-finite at once (RK4 mixes them), the fastest-growing at
     x: the largest h |x_i'| / (1 + |x_i|)."""
-    model, rows = loop.system, loop.rows_per_step
+    model, rows = loop.model, loop.rows_per_step
     pp, pc, dist = inputs.plant_params, inputs.controller_params, inputs.dist
     dr = np.asarray(inputs.alg1[rows * j:rows * j + rows + 1], dtype=float)
     dd = (np.tile(cl.full_dist_rows(model, dist, loop.ndist)[0], (rows + 1, 1)) if np.ndim(dist) == 1
@@ -239,7 +239,7 @@ def _first_non_finite(loop: cl.ClosedLoop, x: np.ndarray, j: int, inputs: cl.Loo
 def _result(prepared: Prepared, stiff: tuple, reference: Reference, log: np.ndarray, status: str,
             wall0: float) -> Result:
     """The Result of a run's log: its arrays, metrics (run_metrics) and parameters."""
-    mission, model = prepared.mission, prepared.system
+    mission, model = prepared.mission, prepared.model
     arrays = _arrays(log, mission, model)
     metrics = run_metrics(arrays, prepared, stiff, status, time.perf_counter() - wall0)
     arrays["observer_gamma"] = np.array(mission.controller.gains.gamma_l if mission.controller.observer else 0.0)
@@ -252,7 +252,7 @@ def _result(prepared: Prepared, stiff: tuple, reference: Reference, log: np.ndar
                   controller_params=prepared.controller_values, layout=model.layout)
 
 
-def _arrays(log: np.ndarray, mission: Mission, model: System) -> dict:
+def _arrays(log: np.ndarray, mission: Mission, model: QRMModel) -> dict:
     """The logged signals by name, with the times, eta0 and the rotor speeds."""
     arrays = cl.split_log(log, model, mission.plant_options.features)
     arrays["t"] = np.arange(len(log)) * mission.dt

@@ -8,7 +8,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from qrm_toolchain.runtime.model.system import System, system
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
+from qrm_toolchain.runtime.model.shared import shared_model
 from qrm_toolchain.runtime.simulation.checks import check_positive
 from qrm_toolchain.runtime.simulation.mission import Mission, MissionError, check_finite
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
@@ -23,7 +24,7 @@ def grid(mission: Mission) -> np.ndarray:
     return np.arange(rows * (n + 1) + 1) * (mission.dt / rows)
 
 
-def signal_rows(mission: Mission, noise, t: np.ndarray, model: System) -> np.ndarray:
+def signal_rows(mission: Mission, noise, t: np.ndarray, model: QRMModel) -> np.ndarray:
     """The closed loop's disturbance input at times t: without noise, tau_dL alone (the C
     loop fills the zero noise columns), as one 1-D row when it is constant; otherwise
     [tau_dL, noise] rows (model.ndist columns); with drag (runtime.plant.options) the wind velocity
@@ -104,15 +105,15 @@ def signal_grid(mission, duration=None, dt=None) -> np.ndarray:
     return grid(mission)
 
 
-def noise_columns(model: System) -> tuple[str, ...]:
+def noise_columns(model: QRMModel) -> tuple[str, ...]:
     """Names of the noise columns: q then q' per coordinate."""
     return (*model.coordinate_names, *(f"{c}_dot" for c in model.coordinate_names))
 
 
-def noise_at(noise, t: np.ndarray, model: System | None = None) -> np.ndarray:
+def noise_at(noise, t: np.ndarray, model: QRMModel | None = None) -> np.ndarray:
     """Measurement noise [noise_q, noise_qd] at times t as an (n, 2 nq) array; a
     non-finite sample is reported with its time and component."""
-    model = system() if model is None else model
+    model = shared_model() if model is None else model
     w = 2 * model.nq
     a = _noise_samples(noise, t, w)
     check_finite("noise", np.broadcast_to(a, (t.size, w)), t, noise_columns(model))

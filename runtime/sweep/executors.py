@@ -35,10 +35,10 @@ def warm(spec: Spec) -> None:
         if key in _WARM:
             return
         from qrm_toolchain.runtime.model.params import resolve_params
-        from qrm_toolchain.runtime.model.system import system
+        from qrm_toolchain.runtime.model.shared import shared_model
         from qrm_toolchain.runtime.simulation.run import closed_loop_for
         mission = load_mission(spec.mission)
-        model = system(mission.model)
+        model = shared_model(mission.model)
         nominal, _, described = resolve_params(None, model)
         # one loop per saturation flag, plant options compiled in (runtime.plant.options.Features)
         # and controller; the options' values are run-time inputs

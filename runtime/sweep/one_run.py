@@ -40,8 +40,8 @@ def controller_options(name: str, base: ControllerOptions, saturation: bool) -> 
 def _nominal(model_name: str | None) -> dict:
     """The nominal parameters of a mission's model (by param name)."""
     from qrm_toolchain.runtime.model.params import resolve_params
-    from qrm_toolchain.runtime.model.system import system
-    return resolve_params(None, system(model_name))[1]
+    from qrm_toolchain.runtime.model.shared import shared_model
+    return resolve_params(None, shared_model(model_name))[1]
 
 
 @cache

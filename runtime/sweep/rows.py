@@ -29,10 +29,10 @@ def spec_identity(spec: Spec) -> str:
     """What the rows of a sweep depend on besides the run count: the spec (seed,
     scenarios, controllers, integrator, success), the mission file and the model (its
     generated code and its parameter file).  Equal identities: --resume may reuse rows."""
-    from qrm_toolchain.runtime.model.system import system
+    from qrm_toolchain.runtime.model.shared import shared_model
     from qrm_toolchain.runtime.simulation.mission import mission_path
     mission = load_mission(spec.mission)
-    model = system(mission.model)
+    model = shared_model(mission.model)
     h = hashlib.sha256()
     h.update(repr((spec.name, spec.seed, spec.controllers, spec.scenarios, spec.success, spec.duration,
                    spec.dt, spec.method, ROW_KEYS)).encode())

@@ -310,7 +310,7 @@ def check_runs(spec: Spec, mission: Mission | None = None, workers: int = 1) -> 
     the words of simulate and the CLI), as SweepError lines naming the spec's keys: the
     integrator and step, the step count against the memory of ``workers`` concurrent
     runs, and each scenario's controllers."""
-    from qrm_toolchain.runtime.model.system import system
+    from qrm_toolchain.runtime.model.shared import shared_model
     from qrm_toolchain.runtime.simulation.checks import check_run
     mission = load_mission(spec.mission) if mission is None else mission
     src = spec.source
@@ -321,7 +321,7 @@ def check_runs(spec: Spec, mission: Mission | None = None, workers: int = 1) -> 
     as_run = replace(mission, duration=spec.duration or mission.duration, dt=spec.dt or mission.dt,
                      method=spec.method or mission.method)
     try:
-        model = system(mission.model)
+        model = shared_model(mission.model)
     except ValueError as e:
         raise SweepError(f"{src}: mission = {spec.mission!r}: {e}") from None
     # A sweep run's disturbance is always a callable of time (runtime.plant.disturbances.Sum).
