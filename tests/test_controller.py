@@ -103,9 +103,9 @@ def test_uct_derivatives_match_finite_differences_along_the_model():
     f = laws._uct_derivatives(MODEL, opts)
     x1, x2, z, phi, phid = RNG.normal(size=(5, 3)) * 0.3
     R = RNG.normal(size=15) * 0.2
-    u0, u1, u2 = (np.asarray(v).ravel() for v in f(x1, x2, z, phi, phid, R, P))
+    _, u1, u2 = (np.asarray(v).ravel() for v in f(x1, x2, z, phi, phid, R, P))
     # Advance every argument along its model derivative by +-h.
-    x1s, x2s, zs, ps, pds, Rs = (ca.SX.sym(n, k)
+    x1s, x2s, zs, ps, _, Rs = (ca.SX.sym(n, k)
                                  for n, k in (("a", 3), ("b", 3), ("c", 3), ("d", 3), ("e", 3), ("r", 15)))
     locked = laws.locked_law(MODEL, x1s, x2s, zs, ps, [Rs[3 * k:3 * k + 3] for k in range(5)], ca.DM(P), opts)
     field = ca.Function("fld", [x1s, x2s, zs, ps, Rs], [locked["x2dot"], locked["zdot"]])

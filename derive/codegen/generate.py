@@ -189,12 +189,6 @@ def signatures(kernels, layout):
     return tuple(sigs)
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """One file, atomically: the tree's one writer (formats.files)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    files.write_text(path, text)
-
-
 def existing_files(out: Path) -> dict[str, str]:
     """The files currently under the owned sub-directories of ``out`` (and the layout and
     the manifest)."""

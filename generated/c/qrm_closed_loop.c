@@ -5,7 +5,7 @@
  */
 /* Time loop of the compiled closed loop for model "paper" (nq = 8).
  *
- * runtime/closed_loop.py generates the integrator step, the closed-loop vector field and
+ * runtime/simulation/loop.py generates the integrator step, the closed-loop vector field and
  * Algorithm 1's reference rows with CasADi, defines
  *   QRM_CL_STEP, QRM_CL_RHS, QRM_CL_ALG   the three CasADi function names,
  *   QRM_CL_ROWS                           signal rows per step beyond the first (2 substeps),
@@ -18,7 +18,7 @@
 #include <string.h>
 
 /* The state and disturbance-row widths of the paper's plant; the plant options of
- * runtime/physics.py (rotor speeds in the state, wind in the disturbance row) define
+ * runtime/plant/options.py (rotor speeds in the state, wind in the disturbance row) define
  * their own before this file. */
 #ifndef QRM_CL_NX
 #define QRM_CL_NX 19        /* plant state (2 nq) and observer state (3) */

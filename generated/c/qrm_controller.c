@@ -43,7 +43,7 @@ void qrm_controller_default_params(qrm_controller_params *prm)
 
 static int qrm_ctrl_positive(qrm_real v) { return qrm_ctrl_finite(v) && v > 0; }
 
-/* The params' gains into st->gains in runtime.controller.GAIN_ORDER (K_l_bar, K_s_bar,
+/* The params' gains into st->gains in runtime.control.gains.GAIN_ORDER (K_l_bar, K_s_bar,
  * lambda_l, lambda_s, gamma, eps1, eps2); 0 if one is not a finite positive number. */
 static int qrm_ctrl_pack_gains(qrm_controller_state *st, const qrm_controller_params *prm)
 {

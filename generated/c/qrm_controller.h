@@ -60,7 +60,7 @@ typedef struct {
 
 /* A reference sample at one time, filled by the caller: the end-effector target and its
  * time derivatives 0..4, and the shape references (yaw, then every joint) with theirs
- * (runtime.references row layout; a setpoint has zero derivatives). */
+ * (runtime.control.references row layout; a setpoint has zero derivatives). */
 typedef struct {
     qrm_real ee[5][3];
     qrm_real shape[5][QRM_CTRL_NR];
@@ -71,7 +71,7 @@ typedef struct {
     qrm_real z[3];
     qrm_real t;                       /* time of the last step's end */
     qrm_real p[QRM_CTRL_NP];
-    qrm_real gains[QRM_CTRL_NG];      /* the params' gains, runtime.controller.GAIN_ORDER */
+    qrm_real gains[QRM_CTRL_NG];      /* the params' gains, runtime.control.gains.GAIN_ORDER */
     qrm_real ref[QRM_CTRL_NREF];      /* the last reference row */
     qrm_real dref[QRM_CTRL_NDREF];    /* its Algorithm-1 row */
     const qrm_real *arg[QRM_CTRL_SZ_ARG];
@@ -95,7 +95,7 @@ typedef struct {
 void qrm_controller_default_params(qrm_controller_params *prm);
 
 /* Set the state from the first measurement and reference: z(0) = -gamma m S_l(0), so that
- * tau_hat(0) = 0 (runtime.simulation.initial_state).  Returns QRM_CTRL_OK or an error. */
+ * tau_hat(0) = 0 (runtime.simulation.state.initial_state).  Returns QRM_CTRL_OK or an error. */
 int qrm_controller_init(qrm_controller_state *st, const qrm_controller_params *prm, qrm_real t0,
                         const qrm_real q[QRM_CTRL_NQ], const qrm_real qd[QRM_CTRL_NQ],
                         const qrm_reference_sample *ref0);

@@ -3,7 +3,7 @@
  * Model file: models/paper.toml
  * Model sha256: 96d3bb4c20275bfbe6fd0183ab14cbfbca773825bc94b4c54aaaa7c0a3105609
  */
-/* A minimal CPython extension over qrm_model.c (runtime/model.py, backend "c").
+/* A minimal CPython extension over qrm_model.c (runtime/model/compiled.py, backend "c").
  *
  * Every method is  fn(out, *inputs) -> None: `out` and the inputs are C-contiguous
  * float64 buffers (numpy arrays); an input holds either one vector or one row per
@@ -11,7 +11,7 @@
  * several outputs (mass_matrix_and_bias: M, h) writes them one after the other into
  * each row of `out`.  Inputs are checked for length and finiteness here, where it
  * costs nanoseconds.
- * Built by runtime/_cache.py against sysconfig's include directory. */
+ * Built by runtime/model/cache.py against sysconfig's include directory. */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
