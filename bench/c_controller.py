@@ -1,6 +1,7 @@
 """The exported C controller's cost (issue 13, docs/c-controller.md): the step alone (one
 call, warm, ns), the CasADi operation count, object size, stack bound, float64 and
 float32; float32 mission 1 against float64.  `python bench/c_controller.py` or `make bench`."""
+
 from __future__ import annotations
 
 import os
@@ -45,15 +46,26 @@ def run(calls: int = 200000) -> dict:
             d = Path(tmp, variant)
             ec.export(d / "ctrl", "point-stabilization", float32=f32)
             b = ec.build_programs(d / "ctrl", ROOT / "generated" / "c", d / "bin", cc=cc)
-            words = subprocess.run([str(b["bench_step"]), str(calls)], check=True, capture_output=True,
-                                   text=True).stdout.split()
-            sizes = [int(subprocess.run(["size", str(o)], check=True, capture_output=True, text=True)
-                         .stdout.splitlines()[1].split()[0]) for o in b["objects"]]
+            words = subprocess.run(
+                [str(b["bench_step"]), str(calls)], check=True, capture_output=True, text=True
+            ).stdout.split()
+            sizes = [
+                int(
+                    subprocess.run(["size", str(o)], check=True, capture_output=True, text=True)
+                    .stdout.splitlines()[1]
+                    .split()[0]
+                )
+                for o in b["objects"]
+            ]
             subprocess.run([str(b["mission1"]), str(d / "traj.bin")], check=True, capture_output=True)
             trajs[variant] = np.fromfile(d / "traj.bin").reshape(-1, 7)
-            out[variant] = dict(ns=float(words[1]), state_bytes=int(words[3]), object=sum(sizes),
-                                objects=dict(zip((o.name for o in b["objects"]), sizes)),
-                                stack=ec.stack_bound(b["stack_usage"]))
+            out[variant] = dict(
+                ns=float(words[1]),
+                state_bytes=int(words[3]),
+                object=sum(sizes),
+                objects=dict(zip((o.name for o in b["objects"]), sizes)),
+                stack=ec.stack_bound(b["stack_usage"]),
+            )
         out["float32_m"] = float(np.abs(trajs["float32"][:, 1:] - trajs["float64"][:, 1:]).max())
     return out
 
@@ -61,15 +73,22 @@ def run(calls: int = 200000) -> dict:
 def report(r: dict) -> None:
     def ok(v, k):
         return "met" if v <= TARGETS[k] else "NOT met"
-    print(f"exported C controller (paper's arm, mission 1 gains; gcc -O2; ops: law {r['ops_law']}, "
-          f"Algorithm 1 {r['ops_alg1']} operations)")
+
+    print(
+        f"exported C controller (paper's arm, mission 1 gains; gcc -O2; ops: law {r['ops_law']}, "
+        f"Algorithm 1 {r['ops_alg1']} operations)"
+    )
     for v in ("float64", "float32"):
         x = r[v]
-        print(f"  {v}: step {x['ns']:7.1f} ns/call ({ok(x['ns'], 'ns')} <= 1 us), object {x['object'] / 1024:5.1f} KB "
-              f"({ok(x['object'], 'object')} <= 64 KB), stack <= {x['stack']} B ({ok(x['stack'], 'stack')} <= 4 KB), "
-              f"state struct {x['state_bytes']} B")
-    print(f"  float32 mission 1: max |position - float64| {r['float32_m']:.2e} m "
-          f"({ok(r['float32_m'], 'float32_m')} <= 1 mm)")
+        print(
+            f"  {v}: step {x['ns']:7.1f} ns/call ({ok(x['ns'], 'ns')} <= 1 us), object {x['object'] / 1024:5.1f} KB "
+            f"({ok(x['object'], 'object')} <= 64 KB), stack <= {x['stack']} B ({ok(x['stack'], 'stack')} <= 4 KB), "
+            f"state struct {x['state_bytes']} B"
+        )
+    print(
+        f"  float32 mission 1: max |position - float64| {r['float32_m']:.2e} m "
+        f"({ok(r['float32_m'], 'float32_m')} <= 1 mm)"
+    )
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ Counted from the source with ``ast``: a function's length is its last line minus
 plus one (decorators excluded); a public function is a module-level function or a method
 whose name does not start with ``_``; ``self``/``cls`` are not parameters; a parameter is
 annotated if it carries an annotation (``*args``/``**kwargs`` count as parameters)."""
+
 from __future__ import annotations
 
 import ast
@@ -49,7 +50,7 @@ def functions(tree: ast.Module):
 def imports(tree: ast.Module, root: Path, path: Path) -> set[str]:
     """The package folders a module imports (absolute qrm_toolchain.X.Y or relative)."""
     here = path.parent.relative_to(root).parts
-    here = here[1:] if here[:1] == (PACKAGE,) else here      # the command package is the root
+    here = here[1:] if here[:1] == (PACKAGE,) else here  # the command package is the root
     out = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -68,10 +69,10 @@ def imports(tree: ast.Module, root: Path, path: Path) -> set[str]:
                 continue
             parts = parts[1:]
             if (root / PACKAGE / f"{parts[0]}.py").is_file() or (root / PACKAGE / parts[0]).is_dir():
-                out.add(PACKAGE)                       # the command package's own modules
+                out.add(PACKAGE)  # the command package's own modules
                 continue
             target = root.joinpath(*parts)
-            while parts and not target.is_dir():       # a module: its folder
+            while parts and not target.is_dir():  # a module: its folder
                 parts, target = parts[:-1], target.parent
             if parts:
                 out.add("/".join(parts))
@@ -96,8 +97,10 @@ def report(root: Path) -> None:
         src = folder(root, path)
         graph[src] |= {d for d in imports(tree, root, path) if d != src}
     sizes = sorted(lines.values())
-    print(f"modules: {len(lines)}, lines: {sum(sizes)}, median {sizes[len(sizes) // 2]}, "
-          f"over 500: {sum(s > 500 for s in sizes)}")
+    print(
+        f"modules: {len(lines)}, lines: {sum(sizes)}, median {sizes[len(sizes) // 2]}, "
+        f"over 500: {sum(s > 500 for s in sizes)}"
+    )
     for rel, n in sorted(lines.items(), key=lambda kv: -kv[1])[:12]:
         print(f"  {n:5d}  {rel}")
     print("longest functions:")

@@ -9,6 +9,7 @@ observer come from runtime.control (laws.py, observer.py).  ``run()`` returns a 
 
     .venv/bin/python bench/mission.py [--duration S]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -20,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tests"))   # helpers; the package is imported as installed
+sys.path.insert(0, str(ROOT / "tests"))  # helpers; the package is imported as installed
 
 from qrm_toolchain.runtime.control.laws import control_law  # noqa: E402
 from qrm_toolchain.runtime.control.mixer import Actuation  # noqa: E402
@@ -38,7 +39,7 @@ def _controller_function(S, mission, actuators):
     q, qd, z = ca.SX.sym("q", S.nq), ca.SX.sym("qd", S.nq), ca.SX.sym("z", 3)
     ref, pc = ca.SX.sym("ref", cl.ref_width(S)), ca.SX.sym("pc", S.n_params)
     com = cl.com_reference_derivatives(S, ref, pc)
-    shape = ref[COM_COLUMNS:COM_COLUMNS + 3 * cl.n_refs(S)]
+    shape = ref[COM_COLUMNS : COM_COLUMNS + 3 * cl.n_refs(S)]
     c = control_law(S, q, qd, z, ca.vertcat(com, shape), pc, mission.controller, Actuation(actuators))
     return ca.Function("ctrl", [q, qd, z, ref, pc], [c["tau"], c["zdot"]])
 
@@ -46,6 +47,7 @@ def _controller_function(S, mission, actuators):
 def mujoco_loop(mission, duration, pp, actuators, h):
     """RK4 at step h with MuJoCo's mj_forward as the plant and the controller per stage, in Python."""
     from mujoco_plant import MujocoQRM
+
     S = shared_model()
     if mission.plant != "coupled":
         raise ValueError(f"bench/mission.py: plant {mission.plant!r}: the MuJoCo loop integrates [q, q']")
@@ -57,7 +59,7 @@ def mujoco_loop(mission, duration, pp, actuators, h):
     x = initial_state(mission, ref[0], pp, pp, S)
 
     def f(x, r):
-        q, qd, z = x[0:nq], x[nq:2 * nq], x[2 * nq:2 * nq + 3]
+        q, qd, z = x[0:nq], x[nq : 2 * nq], x[2 * nq : 2 * nq + 3]
         tau, zdot = ctrl(q, qd, z, r, pp)
         tau = np.asarray(tau).ravel()
         qdd = plant.mj_forward_dynamics(q, qd, tau + np.r_[d, np.zeros(nq - 3)])
@@ -86,51 +88,64 @@ def run(duration: float = 2.0, repeats: int = 3) -> dict:
     m = missions.load("point-stabilization")
     pp, _, model = resolve_params(None)
     for kw in ({}, RK4):
-        simulate(m, duration=0.01, **kw)            # build / load the compiled loops
+        simulate(m, duration=0.01, **kw)  # build / load the compiled loops
     fast = fast_path(m, repeats)
     rk4_full = min(simulate(m, **RK4).metrics["wall_time_s"] for _ in range(repeats))
     rk4_short = min(simulate(m, duration=duration, **RK4).metrics["wall_time_s"] for _ in range(repeats))
     alt, x_alt = mujoco_loop(m, duration, pp, model.actuators, RK4["dt"])
     r = simulate(m, duration=duration, **RK4)
     alt_full = alt * m.duration / duration
-    return {**fast, "arms": arms(repeats=max(repeats, 9)),
-            "mission": m.name, "bench_duration_s": duration,
-            "compiled_rk4_0.5ms_full_mission_wall_s": rk4_full,
-            "compiled_rk4_0.5ms_wall_s": rk4_short, "mujoco_python_rk4_0.5ms_wall_s": alt,
-            "mujoco_python_full_mission_estimate_s": alt_full,
-            "ratio_same_step": alt / rk4_short,
-            "ratio_vs_mission_default": alt_full / fast["fast_full_mission_wall_s"],
-            "final_state_difference_vs_mujoco_plant": float(np.abs(r["q"][-1] - x_alt[0:len(r["q"][-1])]).max())}
+    return {
+        **fast,
+        "arms": arms(repeats=max(repeats, 9)),
+        "mission": m.name,
+        "bench_duration_s": duration,
+        "compiled_rk4_0.5ms_full_mission_wall_s": rk4_full,
+        "compiled_rk4_0.5ms_wall_s": rk4_short,
+        "mujoco_python_rk4_0.5ms_wall_s": alt,
+        "mujoco_python_full_mission_estimate_s": alt_full,
+        "ratio_same_step": alt / rk4_short,
+        "ratio_vs_mission_default": alt_full / fast["fast_full_mission_wall_s"],
+        "final_state_difference_vs_mujoco_plant": float(np.abs(r["q"][-1] - x_alt[0 : len(r["q"][-1])]).max()),
+    }
 
 
 def fast_path(m, repeats: int) -> dict:
     """Mission 1 with its own integrator (etd4 at 2 ms), timed warm, and its error against
     RK4 at 0.0625 ms, computed in the same run."""
     for _ in range(3):
-        simulate(m)                                 # warm: rows cached, heap grown
+        simulate(m)  # warm: rows cached, heap grown
     walls, calls = [], []
     for _ in range(max(repeats, 9)):
         t0 = time.perf_counter()
         walls.append(simulate(m).metrics["wall_time_s"])
-        calls.append(time.perf_counter() - t0)      # the whole call, metrics included
+        calls.append(time.perf_counter() - t0)  # the whole call, metrics included
     fast = simulate(m)
     h = RK4["dt"] / 8
     tight = simulate(m, dt=h, method="rk4")
     s = int(round(m.dt / h))
     n = len(fast["t"])
     err = {k: float(np.abs(fast[k] - tight[k][::s][:n]).max()) for k in ("eta_qm", "eta_ee")}
-    return {"mission_integrator": f"{m.method} dt = {m.dt}", "mission_wall_s": min(walls),
-            "mission_wall_median_s": float(np.median(walls)),
-            "mission_call_wall_median_s": float(np.median(calls)), "mission_call_wall_min_s": min(calls),
-            "fast_full_mission_wall_s": min(walls),
-            "com_error_vs_rk4_0.0625ms_m": err["eta_qm"], "ee_error_vs_rk4_0.0625ms_m": err["eta_ee"],
-            "final_com_error": fast.metrics["final_com_error"],
-            "observer_time_to_1pct": fast.metrics["observer_time_to_1pct"]}
+    return {
+        "mission_integrator": f"{m.method} dt = {m.dt}",
+        "mission_wall_s": min(walls),
+        "mission_wall_median_s": float(np.median(walls)),
+        "mission_call_wall_median_s": float(np.median(calls)),
+        "mission_call_wall_min_s": min(calls),
+        "fast_full_mission_wall_s": min(walls),
+        "com_error_vs_rk4_0.0625ms_m": err["eta_qm"],
+        "ee_error_vs_rk4_0.0625ms_m": err["eta_ee"],
+        "final_com_error": fast.metrics["final_com_error"],
+        "observer_time_to_1pct": fast.metrics["observer_time_to_1pct"],
+    }
 
 
 # Real-time factors for the example arms' point stabilization (issue 9's targets).
-ARM_TARGETS = {"three-joint-point-stabilization": 300.0, "six-joint-point-stabilization": 100.0,
-               "lsh330-point-stabilization": None}
+ARM_TARGETS = {
+    "three-joint-point-stabilization": 300.0,
+    "six-joint-point-stabilization": 100.0,
+    "lsh330-point-stabilization": None,
+}
 MISSION1_TARGET_MS = 30.0
 
 
@@ -140,7 +155,7 @@ def arms(repeats: int = 9) -> dict:
     out = {}
     for name in ARM_TARGETS:
         m = missions.load(name)
-        simulate(m)                                 # build / load the compiled loop, warm rows
+        simulate(m)  # build / load the compiled loop, warm rows
         wall = min(simulate(m).metrics["wall_time_s"] for _ in range(repeats))
         out[name] = {"wall_s": wall, "real_time_factor": m.duration / wall}
     return out
@@ -157,11 +172,15 @@ def report(res: dict) -> None:
     for k, v in res.items():
         print(f"{k:40s} {v}")
     print(f"compiled RK4 vs MuJoCo + Python (same controller, RK4, same 0.5 ms step): {res['ratio_same_step']:.0f}x")
-    print(f"mission 1 as simulate() runs it ({res['mission_integrator']}): {1e3 * res['mission_wall_s']:.1f} ms warm, "
-          f"{res['ratio_vs_mission_default']:.0f}x faster than the MuJoCo + Python loop (target >= 20x)")
+    print(
+        f"mission 1 as simulate() runs it ({res['mission_integrator']}): {1e3 * res['mission_wall_s']:.1f} ms warm, "
+        f"{res['ratio_vs_mission_default']:.0f}x faster than the MuJoCo + Python loop (target >= 20x)"
+    )
     ms = 1e3 * res["mission_wall_s"]
-    print(f"mission 1 warm inside runtime.simulate: {ms:.1f} ms (target <= {MISSION1_TARGET_MS:g} ms: "
-          f"{'met' if ms <= MISSION1_TARGET_MS else 'NOT met'})")
+    print(
+        f"mission 1 warm inside runtime.simulate: {ms:.1f} ms (target <= {MISSION1_TARGET_MS:g} ms: "
+        f"{'met' if ms <= MISSION1_TARGET_MS else 'NOT met'})"
+    )
     for name, a in res.get("arms", {}).items():
         target = ARM_TARGETS[name]
         met = target is not None and a["real_time_factor"] >= target

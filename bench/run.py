@@ -35,6 +35,7 @@ build/bench/<hash>/.  Every figure is the best of several repetitions (the machi
 shared); the repetitions last ~REP_MS each, so larger models run fewer iterations.
 Ratios > 1 mean the generated code is faster.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -48,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tests"))   # helpers; the package is imported as installed
+sys.path.insert(0, str(ROOT / "tests"))  # helpers; the package is imported as installed
 
 from qrm_toolchain.formats import outputs as _fs  # noqa: E402 -- after the sys.path line above
 from qrm_toolchain.runtime.export.mjcf import mjcf_xml, perm  # noqa: E402
@@ -58,26 +59,35 @@ BENCH, GENERATED, BUILD = ROOT / "bench", ROOT / "generated", ROOT / "build" / "
 MODELS = ROOT / "models"
 # the runtime's own flags for the model library (without the shared-library ones)
 C_FLAGS = [f for f in _cache.model_cflags("gcc") if f not in ("-fPIC", "-shared")]
-CXX_FLAGS = ["-std=c++17", "-O3", "-march=native", "-DNDEBUG",
-             # what pinocchio's CMake config exports (boost::variant over > 20 joint types)
-             "-DBOOST_MPL_LIMIT_LIST_SIZE=30", "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30",
-             "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "-DBOOST_FUSION_INVOKE_MAX_ARITY=12"]
+CXX_FLAGS = [
+    "-std=c++17",
+    "-O3",
+    "-march=native",
+    "-DNDEBUG",
+    # what pinocchio's CMake config exports (boost::variant over > 20 joint types)
+    "-DBOOST_MPL_LIMIT_LIST_SIZE=30",
+    "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30",
+    "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
+    "-DBOOST_FUSION_INVOKE_MAX_ARITY=12",
+]
 # Pinocchio build variants; the fastest per algorithm is the anchor (a ratio against a
 # handicapped build is no result).  Measured here: no vectorisation + aggressive inlining wins.
 INLINE = ["--param", "max-inline-insns-single=2000", "--param", "inline-unit-growth=400"]
-PIN_VARIANTS = {"vectorised": [],
-                "EIGEN_DONT_VECTORIZE": ["-DEIGEN_DONT_VECTORIZE"],
-                "EIGEN_DONT_VECTORIZE + inlining": ["-DEIGEN_DONT_VECTORIZE", *INLINE]}
+PIN_VARIANTS = {
+    "vectorised": [],
+    "EIGEN_DONT_VECTORIZE": ["-DEIGEN_DONT_VECTORIZE"],
+    "EIGEN_DONT_VECTORIZE + inlining": ["-DEIGEN_DONT_VECTORIZE", *INLINE],
+}
 # Pinocchio model structures (bench/pinocchio_bench.cpp joint types), all timed: the base as
 # six 1-dof joints or as translation + spherical ZYX; the arm's joints as RX/RY/RZ where the
 # axis allows, or all RevoluteUnaligned, or with massless-joint pairs as universal joints.
 BASES = {"PX PY PZ RZ RY RX": ("PX", "PY", "PZ", "RZ", "RY", "RX"), "T SZYX": ("T", "SZYX")}
 ARMS = ("RX/RY/RZ", "RevoluteUnaligned", "Universal")
-REP_MS, REPS, ROUNDS = 2.0, 25, 3   # each figure: best of ROUNDS x REPS repetitions of ~REP_MS ms
+REP_MS, REPS, ROUNDS = 2.0, 25, 3  # each figure: best of ROUNDS x REPS repetitions of ~REP_MS ms
 # Per-model targets: (model, "fd" | "mb") -> minimum ratio Pinocchio / generated.
 TARGETS = {("paper", "fd"): 10, ("paper", "mb"): 5, ("six_joint", "fd"): 3}
-M_TOL = 1e-10                   # |M_pin - M| the comparison needs (absolute, SI units)
-DYN_TOL = 1e-9                  # bias and forward dynamics, relative to their scale
+M_TOL = 1e-10  # |M_pin - M| the comparison needs (absolute, SI units)
+DYN_TOL = 1e-9  # bias and forward dynamics, relative to their scale
 
 
 # MuJoCo's and Pinocchio's order [x y z yaw pitch roll th..] vs ours [x y z roll pitch yaw th..]
@@ -94,9 +104,12 @@ def _cached_build(name: str, sources: list[Path], cmd_tail: list[str], compiler:
     if not out.exists():
         out.parent.mkdir(parents=True, exist_ok=True)
         print(f"  compiling {name} ...", flush=True)
-        with _fs.atomic_path(out, mode=0o755) as tmp:        # the one writer: unique temp, rename
-            r = subprocess.run([compiler, *[str(s) for s in sources if s.suffix in (".c", ".cpp")],
-                                *cmd_tail, "-o", str(tmp)], capture_output=True, text=True)
+        with _fs.atomic_path(out, mode=0o755) as tmp:  # the one writer: unique temp, rename
+            r = subprocess.run(
+                [compiler, *[str(s) for s in sources if s.suffix in (".c", ".cpp")], *cmd_tail, "-o", str(tmp)],
+                capture_output=True,
+                text=True,
+            )
             if r.returncode:
                 raise SystemExit(f"bench: building {name} failed:\n{r.stderr[-3000:]}")
     return out
@@ -121,8 +134,9 @@ def model_files() -> list[Path]:
     def joints(f):
         try:
             return len(load(f).joints)
-        except ModelFileError:            # reported when the model is reached
+        except ModelFileError:  # reported when the model is reached
             return 99
+
     return sorted(MODELS.glob("*.toml"), key=lambda f: (f.stem != "paper", joints(f), f.stem))
 
 
@@ -132,6 +146,7 @@ def generated_dir(model_file: Path) -> Path:
     import json
 
     from qrm_toolchain.derive.on_demand import derived_set
+
     layout = json.loads((GENERATED / "layout.json").read_text(encoding="utf-8"))
     if (ROOT / layout["model_file"]).resolve() == model_file.resolve():
         return GENERATED
@@ -141,10 +156,12 @@ def generated_dir(model_file: Path) -> Path:
 def bench_generated_c(gen_dir: Path) -> dict[str, float]:
     """ns per call of the generated C of one generated set, from bench/c_driver.c."""
     c = gen_dir / "c"
-    exe = _cached_build("c_driver", [BENCH / "c_driver.c", c / "qrm_model.c", c / "qrm_model.h"],
-                        [*C_FLAGS, "-I", str(c), "-lm"], "gcc")
-    return _parse(subprocess.run([str(exe), repr(REP_MS), str(REPS)], capture_output=True, text=True,
-                                 check=True).stdout)
+    exe = _cached_build(
+        "c_driver", [BENCH / "c_driver.c", c / "qrm_model.c", c / "qrm_model.h"], [*C_FLAGS, "-I", str(c), "-lm"], "gcc"
+    )
+    return _parse(
+        subprocess.run([str(exe), repr(REP_MS), str(REPS)], capture_output=True, text=True, check=True).stdout
+    )
 
 
 def _pinocchio_paths():
@@ -207,9 +224,11 @@ def pinocchio_description(m, base: str, arm: str) -> tuple[str, np.ndarray]:
 def _structures(m) -> list[tuple[str, str]]:
     """(base, arm) structures to time: "RX/RY/RZ" only if some arm axis is a coordinate
     axis, "Universal" only if some joint pair makes a universal joint."""
-    has = {"RX/RY/RZ": any(np.count_nonzero(j.axis) == 1 for j in m.joints),
-           "RevoluteUnaligned": True,
-           "Universal": any(_universal_pair(m, k) for k in range(len(m.joints)))}
+    has = {
+        "RX/RY/RZ": any(np.count_nonzero(j.axis) == 1 for j in m.joints),
+        "RevoluteUnaligned": True,
+        "Universal": any(_universal_pair(m, k) for k in range(len(m.joints))),
+    }
     return [(b, a) for b in BASES for a in ARMS if has[a]]
 
 
@@ -219,18 +238,28 @@ def _pinocchio_exes():
         return None
     inc, eigen = paths
     from concurrent.futures import ThreadPoolExecutor
-    with ThreadPoolExecutor(max_workers=2) as pool:      # a first build takes minutes
-        futures = {variant: pool.submit(_cached_build, "pinocchio_bench", [BENCH / "pinocchio_bench.cpp"],
-                                        [*CXX_FLAGS, *flags, "-I", str(inc), "-I", str(eigen)], "g++")
-                   for variant, flags in PIN_VARIANTS.items()}
+
+    with ThreadPoolExecutor(max_workers=2) as pool:  # a first build takes minutes
+        futures = {
+            variant: pool.submit(
+                _cached_build,
+                "pinocchio_bench",
+                [BENCH / "pinocchio_bench.cpp"],
+                [*CXX_FLAGS, *flags, "-I", str(inc), "-I", str(eigen)],
+                "g++",
+            )
+            for variant, flags in PIN_VARIANTS.items()
+        }
         return {variant: f.result() for variant, f in futures.items()}
 
 
 def _check(name, what, ours, theirs, tol):
     err = float(np.abs(theirs - ours).max())
     if err > tol:
-        raise SystemExit(f"bench: {name}: the Pinocchio model ({what}) disagrees with ours "
-                         f"(max |d| = {err:.3g} > {tol:.3g}); the comparison would be meaningless")
+        raise SystemExit(
+            f"bench: {name}: the Pinocchio model ({what}) disagrees with ours "
+            f"(max |d| = {err:.3g} > {tol:.3g}); the comparison would be meaningless"
+        )
     return err
 
 
@@ -252,16 +281,20 @@ def bench_pinocchio(exes, m, model, rng):
                 raise SystemExit(f"bench: {m.name}: pinocchio_bench failed: {r.stderr.strip()}")
             lines = r.stdout.splitlines()
             i0 = lines.index("M")
-            M_pin = np.array([[float(x) for x in ln.split()] for ln in lines[i0 + 1:i0 + 1 + nq]])
-            rows = {ln.split()[0]: np.array([float(x) for x in ln.split()[1:]])
-                    for ln in lines[i0 + 1 + nq:i0 + 3 + nq]}
+            M_pin = np.array([[float(x) for x in ln.split()] for ln in lines[i0 + 1 : i0 + 1 + nq]])
+            rows = {
+                ln.split()[0]: np.array([float(x) for x in ln.split()[1:]]) for ln in lines[i0 + 1 + nq : i0 + 3 + nq]
+            }
             M_ours = (sg[:, None] * M_pin * sg[None, :])[np.ix_(P, P)]
             label = f"{m.name} [{base} | {arm}]"
             errs["M"] = max(errs["M"], _check(label, "M", M, M_ours, M_TOL))
-            errs["bias"] = max(errs["bias"], _check(label, "bias", h, (sg * rows["nle"])[P],
-                                                    DYN_TOL * (1 + np.abs(h).max())))
-            errs["forward_dynamics"] = max(errs["forward_dynamics"], _check(
-                label, "forward dynamics", qdd, (sg * rows["ddq"])[P], DYN_TOL * (1 + np.abs(qdd).max())))
+            errs["bias"] = max(
+                errs["bias"], _check(label, "bias", h, (sg * rows["nle"])[P], DYN_TOL * (1 + np.abs(h).max()))
+            )
+            errs["forward_dynamics"] = max(
+                errs["forward_dynamics"],
+                _check(label, "forward dynamics", qdd, (sg * rows["ddq"])[P], DYN_TOL * (1 + np.abs(qdd).max())),
+            )
             for k, v in _parse(r.stdout).items():
                 alg, _, conv = k.partition("_")
                 records.append((alg, v, variant, base, arm, conv))
@@ -312,55 +345,74 @@ def bench_mujoco(params, q, qd, tau):
 
 def report_per_model(per_model, skipped=()) -> None:
     """The per-model table: ns per call and ratios Pinocchio / generated, with the targets."""
-    print("\nevery example model: generated C against Pinocchio (fastest structure, build, convention), "
-          f"same run\n(ns/call, best of {ROUNDS} x {REPS} repetitions of ~{REP_MS:g} ms; "
-          "ratio = Pinocchio / generated)")
-    hdr = (f"{'model':12s} {'nq':>3s} {'C fd':>8s} {'aba':>8s} {'ratio':>7s} {'target':>15s}   "
-           f"{'C M&bias':>8s} {'pin M&b':>8s} {'ratio':>7s} {'target':>15s}")
+    print(
+        "\nevery example model: generated C against Pinocchio (fastest structure, build, convention), "
+        f"same run\n(ns/call, best of {ROUNDS} x {REPS} repetitions of ~{REP_MS:g} ms; "
+        "ratio = Pinocchio / generated)"
+    )
+    hdr = (
+        f"{'model':12s} {'nq':>3s} {'C fd':>8s} {'aba':>8s} {'ratio':>7s} {'target':>15s}   "
+        f"{'C M&bias':>8s} {'pin M&b':>8s} {'ratio':>7s} {'target':>15s}"
+    )
     print(hdr)
     print("-" * len(hdr))
 
     def mark(name, kind, r):
         t = TARGETS.get((name, kind))
         return "" if t is None else f">= {t:g}x {'met' if r >= t else 'NOT met'}"
+
     for name, nq, c, pin in per_model:
         if pin is None:
-            print(f"{name:12s} {nq:3d} {c['forward_dynamics']:8.1f} {'-':>8s} {'':7s} {'':15s}   "
-                  f"{c[MB]:8.1f}   (Pinocchio skipped)")
+            print(
+                f"{name:12s} {nq:3d} {c['forward_dynamics']:8.1f} {'-':>8s} {'':7s} {'':15s}   "
+                f"{c[MB]:8.1f}   (Pinocchio skipped)"
+            )
             continue
         t = pin[0]
         r_fd, r_mb = t["aba"] / c["forward_dynamics"], t[MB] / c[MB]
-        print(f"{name:12s} {nq:3d} {c['forward_dynamics']:8.1f} {t['aba']:8.1f} {r_fd:6.1f}x "
-              f"{mark(name, 'fd', r_fd):>15s}   {c[MB]:8.1f} {t[MB]:8.1f} "
-              f"{r_mb:6.1f}x {mark(name, 'mb', r_mb):>15s}")
+        print(
+            f"{name:12s} {nq:3d} {c['forward_dynamics']:8.1f} {t['aba']:8.1f} {r_fd:6.1f}x "
+            f"{mark(name, 'fd', r_fd):>15s}   {c[MB]:8.1f} {t[MB]:8.1f} "
+            f"{r_mb:6.1f}x {mark(name, 'mb', r_mb):>15s}"
+        )
     for name, why in skipped:
         print(f"{name:12s} skipped: {why}")
     print("-" * len(hdr))
-    print("M and bias, each way (ns/call): generated mass_matrix + bias (two calls), mass_matrix_and_bias\n"
-          "(one kernel); Pinocchio crba + nonLinearEffects, computeAllTerms; the table takes the faster of each")
+    print(
+        "M and bias, each way (ns/call): generated mass_matrix + bias (two calls), mass_matrix_and_bias\n"
+        "(one kernel); Pinocchio crba + nonLinearEffects, computeAllTerms; the table takes the faster of each"
+    )
     for name, _nq, c, pin in per_model:
         line = f"  {name:12s} M + bias {c['mass_matrix+bias']:7.1f}   mass_matrix_and_bias " + (
-            f"{c['mass_matrix_and_bias']:7.1f}" if "mass_matrix_and_bias" in c else "    n/a")
+            f"{c['mass_matrix_and_bias']:7.1f}" if "mass_matrix_and_bias" in c else "    n/a"
+        )
         if pin is not None:
             t = pin[0]
             line += f"   crba+NLE {t['crba+nonLinearEffects']:7.1f}   computeAllTerms " + (
-                f"{t['computeAllTerms']:7.1f}" if "computeAllTerms" in t else "    n/a")
+                f"{t['computeAllTerms']:7.1f}" if "computeAllTerms" in t else "    n/a"
+            )
         print(line)
     print("separately: generated mass_matrix, bias vs Pinocchio crba, nonLinearEffects (ns/call)")
     for name, _nq, c, pin in per_model:
         if pin is not None:
             t = pin[0]
-            print(f"  {name:12s} M {c['mass_matrix']:7.1f} vs crba {t['crba']:7.1f} "
-                  f"({t['crba'] / c['mass_matrix']:4.1f}x)"
-                  f"   bias {c['bias']:7.1f} vs NLE {t['nonLinearEffects']:7.1f} "
-                  f"({t['nonLinearEffects'] / c['bias']:4.1f}x)")
+            print(
+                f"  {name:12s} M {c['mass_matrix']:7.1f} vs crba {t['crba']:7.1f} "
+                f"({t['crba'] / c['mass_matrix']:4.1f}x)"
+                f"   bias {c['bias']:7.1f} vs NLE {t['nonLinearEffects']:7.1f} "
+                f"({t['nonLinearEffects'] / c['bias']:4.1f}x)"
+            )
     print("the fastest Pinocchio per base structure (ns/call; ratio = Pinocchio / generated):")
     for name, _nq, c, pin in per_model:
         if pin is not None:
-            print(f"  {name:12s} " + "   ".join(
-                f"[{b}] aba {t['aba']:7.1f} ({t['aba'] / c['forward_dynamics']:4.1f}x), M and bias "
-                f"{t[MB]:7.1f} ({t[MB] / c[MB]:4.1f}x)"
-                for b, (t, _) in pin[3].items()))
+            print(
+                f"  {name:12s} "
+                + "   ".join(
+                    f"[{b}] aba {t['aba']:7.1f} ({t['aba'] / c['forward_dynamics']:4.1f}x), M and bias "
+                    f"{t[MB]:7.1f} ({t[MB] / c[MB]:4.1f}x)"
+                    for b, (t, _) in pin[3].items()
+                )
+            )
     print("Pinocchio anchor per model, fastest (build variant; base; arm joints[; convention]) per algorithm,")
     print("and the check of every structure against ours at one state per round (max |d|: M, bias, forward dynamics):")
     for name, _nq, _c, pin in per_model:
@@ -368,8 +420,10 @@ def report_per_model(per_model, skipped=()) -> None:
             _, which, errs, _ = pin
             print(f"  {name:12s} aba: {which['aba']}")
             print(f"  {'':12s} M and bias: {which[MB]}")
-            print(f"  {'':12s} check: M {errs['M']:.1e}, bias {errs['bias']:.1e}, "
-                  f"forward dynamics {errs['forward_dynamics']:.1e}")
+            print(
+                f"  {'':12s} check: M {errs['M']:.1e}, bias {errs['bias']:.1e}, "
+                f"forward dynamics {errs['forward_dynamics']:.1e}"
+            )
 
 
 def main() -> int:
@@ -378,6 +432,7 @@ def main() -> int:
     from qrm_toolchain.formats.model_file import load, with_parameters
     from qrm_toolchain.runtime.model.compiled import casadi_module
     from qrm_toolchain.runtime.model.loading import load_model
+
     exes = _pinocchio_exes()
     pin_err = None if exes else "pin / casadi headers not found in site-packages"
     print("generated C (C loop) and Pinocchio (C++ loop), per model ...", flush=True)
@@ -386,7 +441,7 @@ def main() -> int:
     for f in model_files():
         try:
             gen = generated_dir(f)
-        except ValueError as e:           # a model file the current toolchain refuses
+        except ValueError as e:  # a model file the current toolchain refuses
             print(f"  {f.stem}: skipped ({e})", flush=True)
             skipped.append((f.stem, str(e)))
             continue
@@ -396,7 +451,7 @@ def main() -> int:
     # machine then spoils one round of one model, not the figure.
     c_ns, pin_rec, pin_errs = {}, {}, {}
     for rnd in range(ROUNDS):
-        for gen, qm, m in todo:             # each model's own generated set
+        for gen, qm, m in todo:  # each model's own generated set
             print(f"  round {rnd + 1}/{ROUNDS}: {m.name} (nq = {qm.nq}) ...", flush=True)
             for k, v in bench_generated_c(gen).items():
                 c_ns.setdefault(m.name, {})[k] = min(v, c_ns.get(m.name, {}).get(k, np.inf))
@@ -409,12 +464,16 @@ def main() -> int:
         pin_m = None
         if exes:
             best, which = with_m_and_bias(*anchor(pin_rec[m.name]), PIN_M_AND_BIAS)
-            pin_m = (best, which, pin_errs[m.name],
-                     {b: with_m_and_bias(*anchor(pin_rec[m.name], b), PIN_M_AND_BIAS) for b in BASES})
+            pin_m = (
+                best,
+                which,
+                pin_errs[m.name],
+                {b: with_m_and_bias(*anchor(pin_rec[m.name], b), PIN_M_AND_BIAS) for b in BASES},
+            )
         c = c_ns[m.name]
         c, _ = with_m_and_bias(c, {k: k for k in c}, C_M_AND_BIAS)
         per_model.append((m.name, qm.nq, c, pin_m))
-    _, _, c, pin = per_model[0]          # the paper's (generated/), for the table below
+    _, _, c, pin = per_model[0]  # the paper's (generated/), for the table below
 
     model = load_model()
     names = model.param_names
@@ -423,30 +482,44 @@ def main() -> int:
     q, qd, tau = rng.uniform(-1, 1, 8), rng.uniform(-1, 1, 8), rng.uniform(-5, 5, 8)
 
     print("load_model / CasADi / MuJoCo (Python loops) ...", flush=True)
-    lm = {k: per_call_us(getattr(model, k), *a) for k, a in
-          (("mass_matrix", (q,)), ("bias", (q, qd)), ("forward_dynamics", (q, qd, tau)))}
+    lm = {
+        k: per_call_us(getattr(model, k), *a)
+        for k, a in (("mass_matrix", (q,)), ("bias", (q, qd)), ("forward_dynamics", (q, qd, tau)))
+    }
     F = casadi_module().functions()
     p = np.array(model.params)
-    ca = {k: per_call_us(F[k], *a, p, number=300) for k, a in
-          (("mass_matrix", (q,)), ("bias", (q, qd)), ("forward_dynamics", (q, qd, tau)))}
+    ca = {
+        k: per_call_us(F[k], *a, p, number=300)
+        for k, a in (("mass_matrix", (q,)), ("bias", (q, qd)), ("forward_dynamics", (q, qd, tau)))
+    }
     dm = [casadi.DM(x) for x in (q, qd, tau, p)]
     ca_dm = per_call_us(F["forward_dynamics"], *dm, number=300)
     mj, mj_err = bench_mujoco(params, q, qd, tau)
 
-    rows = [("generated C  mass_matrix", c["mass_matrix"], "ns"),
-            ("generated C  bias", c["bias"], "ns"),
-            ("generated C  mass_matrix + bias (two calls)", c["mass_matrix+bias"], "ns"),
-            ("generated C  mass_matrix_and_bias (one kernel)", c.get("mass_matrix_and_bias", np.nan), "ns"),
-            ("generated C  forward_dynamics", c["forward_dynamics"], "ns")]
+    rows = [
+        ("generated C  mass_matrix", c["mass_matrix"], "ns"),
+        ("generated C  bias", c["bias"], "ns"),
+        ("generated C  mass_matrix + bias (two calls)", c["mass_matrix+bias"], "ns"),
+        ("generated C  mass_matrix_and_bias (one kernel)", c.get("mass_matrix_and_bias", np.nan), "ns"),
+        ("generated C  forward_dynamics", c["forward_dynamics"], "ns"),
+    ]
     if pin is not None:
         t = pin[0]
-        print("Pinocchio anchor, fastest (build variant; base; arm joints[; convention]) per algorithm: "
-              + ", ".join(f"{k}: {pin[1][k]}" for k in ("crba", "nonLinearEffects", "crba+nonLinearEffects",
-                                                        "computeAllTerms", "aba") if k in pin[1]))
-        rows += [("Pinocchio    crba", t["crba"], "ns"), ("Pinocchio    nonLinearEffects", t["nonLinearEffects"], "ns"),
-                 ("Pinocchio    crba + nonLinearEffects", t["crba+nonLinearEffects"], "ns"),
-                 ("Pinocchio    computeAllTerms", t.get("computeAllTerms", np.nan), "ns"),
-                 ("Pinocchio    aba", t["aba"], "ns")]
+        print(
+            "Pinocchio anchor, fastest (build variant; base; arm joints[; convention]) per algorithm: "
+            + ", ".join(
+                f"{k}: {pin[1][k]}"
+                for k in ("crba", "nonLinearEffects", "crba+nonLinearEffects", "computeAllTerms", "aba")
+                if k in pin[1]
+            )
+        )
+        rows += [
+            ("Pinocchio    crba", t["crba"], "ns"),
+            ("Pinocchio    nonLinearEffects", t["nonLinearEffects"], "ns"),
+            ("Pinocchio    crba + nonLinearEffects", t["crba+nonLinearEffects"], "ns"),
+            ("Pinocchio    computeAllTerms", t.get("computeAllTerms", np.nan), "ns"),
+            ("Pinocchio    aba", t["aba"], "ns"),
+        ]
     if mj is not None:
         rows.append(("MuJoCo       mj_forward (Python loop)", mj, "ns"))
     rows += [(f"load_model() {k} (Python call)", v * 1e3, "ns") for k, v in lm.items()]
@@ -461,22 +534,34 @@ def main() -> int:
     ratios = []
     if pin is not None:
         t = pin[0]
-        ratios += [("Pinocchio M and bias / generated M and bias (the faster ways)", t[MB] / c[MB], 5),
-                   ("Pinocchio crba+NLE / generated mass_matrix_and_bias",
-                    t["crba+nonLinearEffects"] / c.get("mass_matrix_and_bias", np.nan), None),
-                   ("Pinocchio crba+NLE / generated M+bias (two calls)",
-                    t["crba+nonLinearEffects"] / c["mass_matrix+bias"], None),
-                   ("Pinocchio (crba + NLE, separate) / generated (M + bias, separate)",
-                    (t["crba"] + t["nonLinearEffects"]) / (c["mass_matrix"] + c["bias"]), None),
-                   ("Pinocchio aba / generated forward_dynamics", t["aba"] / c["forward_dynamics"], 10)]
+        ratios += [
+            ("Pinocchio M and bias / generated M and bias (the faster ways)", t[MB] / c[MB], 5),
+            (
+                "Pinocchio crba+NLE / generated mass_matrix_and_bias",
+                t["crba+nonLinearEffects"] / c.get("mass_matrix_and_bias", np.nan),
+                None,
+            ),
+            (
+                "Pinocchio crba+NLE / generated M+bias (two calls)",
+                t["crba+nonLinearEffects"] / c["mass_matrix+bias"],
+                None,
+            ),
+            (
+                "Pinocchio (crba + NLE, separate) / generated (M + bias, separate)",
+                (t["crba"] + t["nonLinearEffects"]) / (c["mass_matrix"] + c["bias"]),
+                None,
+            ),
+            ("Pinocchio aba / generated forward_dynamics", t["aba"] / c["forward_dynamics"], 10),
+        ]
     else:
         print(f"Pinocchio skipped: {pin_err}")
     if mj is not None:
         ratios.append(("MuJoCo mj_forward / generated forward_dynamics", mj / c["forward_dynamics"], None))
     else:
         print(f"MuJoCo skipped: {mj_err}")
-    ratios.append(("CasADi call / load_model() call (forward_dynamics)",
-                   ca["forward_dynamics"] / lm["forward_dynamics"], None))
+    ratios.append(
+        ("CasADi call / load_model() call (forward_dynamics)", ca["forward_dynamics"] / lm["forward_dynamics"], None)
+    )
     for name, r, target in ratios:
         mark = "" if target is None else (f"  (target >= {target}x: {'met' if r >= target else 'NOT met'})")
         print(f"{name:66s} {r:6.1f}x{mark}")
@@ -495,6 +580,7 @@ def main() -> int:
     print("\nexported C controller (bench/c_controller.py) ...", flush=True)
     from c_controller import report as c_report
     from c_controller import run as c_run
+
     try:
         c_report(c_run())
     except (RuntimeError, OSError, subprocess.CalledProcessError) as e:

@@ -1,4 +1,5 @@
 """python -m qrm_toolchain.derive: an alias of ``qrm derive`` (derive/commands.py)."""
+
 import sys
 
 from .commands import main

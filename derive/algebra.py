@@ -32,6 +32,7 @@ sympy symbols (s_k, c_k, the parameters, w, velocities), nothing expanded or red
 the arrays are sympy matrices, so the kinematics' helpers (``hat``, ``axis_rotation``,
 ``scaled``, ``inertia``) build the code generator's expressions too.
 """
+
 from __future__ import annotations
 
 import math
@@ -54,11 +55,11 @@ class _Common:
     """Layout and the array helpers, written once for both number systems."""
 
     def _layout(self, joint_names, n_links):
-        self.angles = (*EULER_NAMES, *joint_names)            # zeta, paper order
+        self.angles = (*EULER_NAMES, *joint_names)  # zeta, paper order
         self.n_joints = len(joint_names)
         self.n_links = n_links
         self.nq = 3 + len(self.angles)
-        self.params = param_names(n_links)                    # C parameter vector order
+        self.params = param_names(n_links)  # C parameter vector order
         self.masses = mass_names(n_links)
 
     def canon(self, A):
@@ -135,10 +136,16 @@ class Algebra(_Common):
     def __init__(self, joint_names, n_links):
         self._layout(joint_names, n_links)
         inertias = [f"I{k}{key}" for k in range(n_links + 1) for key in INERTIA_KEYS]
-        names = ([n for a in self.angles for n in (f"s_{a}", f"c_{a}")]
-                 + list(self.masses) + ["w"] + inertias + ["l", "g"]
-                 + list(POSITION_NAMES)
-                 + [f"qd{i}" for i in range(self.nq)] + [f"nu{i}" for i in range(self.nq)])
+        names = (
+            [n for a in self.angles for n in (f"s_{a}", f"c_{a}")]
+            + list(self.masses)
+            + ["w"]
+            + inertias
+            + ["l", "g"]
+            + list(POSITION_NAMES)
+            + [f"qd{i}" for i in range(self.nq)]
+            + [f"nu{i}" for i in range(self.nq)]
+        )
         self.R, *gens = ring(",".join(names), QQ)
         self.GEN = dict(zip(names, gens))
         g = self.GEN
@@ -186,7 +193,7 @@ class Algebra(_Common):
                 rest, quot = self._split(p, self._s_idx[i])
                 if quot is None:
                     break
-                p = rest + quot * (self.ONE - ci * ci)            # s^2 -> 1 - c^2
+                p = rest + quot * (self.ONE - ci * ci)  # s^2 -> 1 - c^2
         while True:
             rest, quot = self._split(p, self._m0, self._w)
             if quot is None:
@@ -208,6 +215,7 @@ class Algebra(_Common):
     def sympy_symbols(self):
         """The sympy symbols used when leaving the ring: q, qd, params (params order)."""
         import sympy as sp
+
         q = sp.symbols(list(POSITION_NAMES) + list(self.angles), real=True)
         qd = sp.symbols([f"qd{i}" for i in range(self.nq)], real=True)
         p = sp.symbols(list(self.params), real=True)
@@ -215,6 +223,7 @@ class Algebra(_Common):
 
     def _leave_ring_subs(self):
         import sympy as sp
+
         q, qd, p = self.sympy_symbols()
         qa = dict(zip(self.angles, q[3:]))
         sub = {sp.Symbol(f"s_{a}"): sp.sin(qa[a]) for a in self.angles}
@@ -229,6 +238,7 @@ class Algebra(_Common):
     def to_sympy(self, A, trig: bool = True):
         """Ring array -> sympy Matrix in the symbols of ``sympy_symbols`` (s_k -> sin q_k if trig)."""
         import sympy as sp
+
         arr = np.asarray(A, dtype=object)
         sub = self._leave_ring_subs()
         if not trig:
@@ -247,7 +257,7 @@ def exact(joint_names: tuple, n_links: int) -> Algebra:
 # --------------------------------------------------------------------------
 # Randomised: exact evaluation in GF(p), order-2 jets in q.
 
-PRIME = 2 ** 61 - 1          # a Mersenne prime, = 3 mod 4 (so 1 + t^2 never vanishes)
+PRIME = 2**61 - 1  # a Mersenne prime, = 3 mod 4 (so 1 + t^2 never vanishes)
 
 
 class Jet:
@@ -279,8 +289,13 @@ class Jet:
     __radd__ = __add__
 
     def __neg__(self):
-        return Jet(-self.v, {i: -x % PRIME for i, x in self.g.items()},
-                   {i: -x % PRIME for i, x in self.h.items()}, self.o, self.deg)
+        return Jet(
+            -self.v,
+            {i: -x % PRIME for i, x in self.g.items()},
+            {i: -x % PRIME for i, x in self.h.items()},
+            self.o,
+            self.deg,
+        )
 
     def __sub__(self, other):
         return self + (-self._lift(other))
@@ -373,6 +388,7 @@ class FieldAlgebra(_Common):
         def variable(i=None):
             v = uniform()
             return Jet(v, {i: 1} if i is not None else None, None, 2, other)
+
         self.ONE, self.ZERO = Jet(1, deg=zero_deg), Jet(0, deg=zero_deg)
         self._zero_deg = zero_deg
         self.S, self.C = [], []

@@ -10,6 +10,7 @@ dimension 3 + n:
 Algorithm 1: eta_qm^d = eta_ee^d + (eta_qm - eta_ee)(Phi^d, Theta^d), the
 offset taken from the kinematics (the paper's undefined xi(m0, m1, zeta)).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -22,15 +23,15 @@ from .lagrangian import Lagrangian, christoffel, coriolis
 
 @dataclass(frozen=True)
 class Decomposition:
-    Mt12: np.ndarray     # 3 x ns
-    Mt22: np.ndarray     # ns x ns
-    N: np.ndarray        # 3 x ns
-    B: np.ndarray        # nq x nq
-    Bdot: np.ndarray     # nq x nq along zeta' = qd[3:]
+    Mt12: np.ndarray  # 3 x ns
+    Mt22: np.ndarray  # ns x ns
+    N: np.ndarray  # 3 x ns
+    B: np.ndarray  # nq x nq
+    Bdot: np.ndarray  # nq x nq along zeta' = qd[3:]
     Ndot_zd: np.ndarray  # 3, N' zeta'
-    M_S: np.ndarray      # ns x ns
+    M_S: np.ndarray  # ns x ns
     gamma_S: np.ndarray  # ns x ns x ns
-    C_S: np.ndarray      # ns x ns in zeta' = qd[3:]
+    C_S: np.ndarray  # ns x ns in zeta' = qd[3:]
     ee_offset: np.ndarray  # 3, eta_qm - eta_ee (Algorithm 1)
 
 
@@ -48,5 +49,15 @@ def derive_decomposition(kin: Kinematics, lag: Lagrangian, A) -> Decomposition:
     C_S = coriolis(gamma_S, A.QD[3:nq], A)
     Ndot_zd = A.canon(Bdot[0:3, 3:nq] @ np.array(A.QD[3:nq], dtype=object))
     ee_offset = A.canon(kin.eta_qm - kin.eta_ee)
-    return Decomposition(Mt12=Mt12, Mt22=Mt22, N=N, B=B, Bdot=Bdot, Ndot_zd=Ndot_zd,
-                         M_S=M_S, gamma_S=gamma_S, C_S=C_S, ee_offset=ee_offset)
+    return Decomposition(
+        Mt12=Mt12,
+        Mt22=Mt22,
+        N=N,
+        B=B,
+        Bdot=Bdot,
+        Ndot_zd=Ndot_zd,
+        M_S=M_S,
+        gamma_S=gamma_S,
+        C_S=C_S,
+        ee_offset=ee_offset,
+    )

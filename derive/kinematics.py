@@ -7,6 +7,7 @@ q = [x, y, z, phi_r, phi_p, phi_y, theta_1 .. theta_n];  R0 = Rz(phi_y) Ry(phi_p
 R1b = Rz(theta1) Ry(theta2), eq. (2), is the case of two joints at the mount).
 The geometry enters in units of the symbolic length l.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -96,19 +97,19 @@ def scaled(vec: Sequence[float], length: float, A: AnyAlgebra) -> Array:
 
 @dataclass(frozen=True)
 class Kinematics:
-    R0: np.ndarray          # quadrotor attitude
-    Q: tuple                # joint frames in the quadrotor body frame, one per joint
-    origins: tuple          # joint origins, quadrotor body frame (relative to eta0)
-    R_links: tuple          # link frames in the quadrotor body frame, one per link
-    c_links: tuple          # link CoMs relative to eta0, quadrotor body frame (eta1b, eq. (2))
-    eta0: np.ndarray        # quadrotor CoM (inertial)
-    eta_links: tuple        # link CoMs (inertial), eq. (1)
-    eta_qm: np.ndarray      # system CoM, eq. (3)
-    eta_eeb: np.ndarray     # end effector relative to eta0, quadrotor body frame
-    eta_ee: np.ndarray      # end effector (Algorithm 1, line 6)
-    T: np.ndarray           # body angular velocity of the quadrotor = T(Phi) Phi_dot
-    omega0: np.ndarray      # quadrotor angular velocity, body frame
-    omega_links: tuple      # link angular velocities, link frames
+    R0: np.ndarray  # quadrotor attitude
+    Q: tuple  # joint frames in the quadrotor body frame, one per joint
+    origins: tuple  # joint origins, quadrotor body frame (relative to eta0)
+    R_links: tuple  # link frames in the quadrotor body frame, one per link
+    c_links: tuple  # link CoMs relative to eta0, quadrotor body frame (eta1b, eq. (2))
+    eta0: np.ndarray  # quadrotor CoM (inertial)
+    eta_links: tuple  # link CoMs (inertial), eq. (1)
+    eta_qm: np.ndarray  # system CoM, eq. (3)
+    eta_eeb: np.ndarray  # end effector relative to eta0, quadrotor body frame
+    eta_ee: np.ndarray  # end effector (Algorithm 1, line 6)
+    T: np.ndarray  # body angular velocity of the quadrotor = T(Phi) Phi_dot
+    omega0: np.ndarray  # quadrotor angular velocity, body frame
+    omega_links: tuple  # link angular velocities, link frames
 
     @property
     def R1b(self) -> np.ndarray:
@@ -142,6 +143,18 @@ def derive_kinematics(model: Model, A: DerivationAlgebra) -> Kinematics:
     omega0 = body_angular_velocity(R0, A)
     omega_links = tuple(body_angular_velocity(A.canon(R0 @ Rk), A) for Rk in R_links)
     T = angular_jacobian(R0, A)[:, 3:6]
-    return Kinematics(R0=R0, Q=tuple(Q), origins=tuple(origins), R_links=tuple(R_links),
-                      c_links=tuple(c_links), eta0=eta0, eta_links=eta_links, eta_qm=eta_qm,
-                      eta_eeb=eta_eeb, eta_ee=eta_ee, T=T, omega0=omega0, omega_links=omega_links)
+    return Kinematics(
+        R0=R0,
+        Q=tuple(Q),
+        origins=tuple(origins),
+        R_links=tuple(R_links),
+        c_links=tuple(c_links),
+        eta0=eta0,
+        eta_links=eta_links,
+        eta_qm=eta_qm,
+        eta_eeb=eta_eeb,
+        eta_ee=eta_ee,
+        T=T,
+        omega0=omega0,
+        omega_links=omega_links,
+    )

@@ -8,6 +8,7 @@ from the Christoffel symbols of the first kind of M, G = dU/dq with
 U = g sum_b m_b <eta_b, e3> (z up; the paper's eq. (7) has the opposite sign,
 docs/paper-errata.md).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -53,25 +54,35 @@ def christoffel(M, coords, A):
     n = len(coords)
     dM = [A.d_q_array(M, c) for c in coords]
     half = A.const(0.5)
-    return np.array([[[A.canonical(half * (dM[i][k, j] + dM[j][k, i] - dM[k][i, j]))
-                       for i in range(n)] for j in range(n)] for k in range(n)], dtype=object)
+    return np.array(
+        [
+            [[A.canonical(half * (dM[i][k, j] + dM[j][k, i] - dM[k][i, j])) for i in range(n)] for j in range(n)]
+            for k in range(n)
+        ],
+        dtype=object,
+    )
 
 
 def coriolis(gamma, velocity, A):
     """C_kj = sum_i Gamma_kji v_i."""
     n = gamma.shape[0]
-    return np.array([[A.canonical(sum((gamma[k, j, i] * velocity[i] for i in range(n)), A.ZERO))
-                      for j in range(n)] for k in range(n)], dtype=object)
+    return np.array(
+        [
+            [A.canonical(sum((gamma[k, j, i] * velocity[i] for i in range(n)), A.ZERO)) for j in range(n)]
+            for k in range(n)
+        ],
+        dtype=object,
+    )
 
 
 @dataclass(frozen=True)
 class Lagrangian:
     KE: object
     U: object
-    M: np.ndarray        # nq x nq
-    gamma: np.ndarray    # nq x nq x nq Christoffel symbols of the first kind
-    C: np.ndarray        # nq x nq, C(q, qd)
-    G: np.ndarray        # nq
+    M: np.ndarray  # nq x nq
+    gamma: np.ndarray  # nq x nq x nq Christoffel symbols of the first kind
+    C: np.ndarray  # nq x nq, C(q, qd)
+    G: np.ndarray  # nq
 
 
 def derive_lagrangian(kin: Kinematics, A) -> Lagrangian:

@@ -57,6 +57,7 @@ MJCF-specific:
 Errors are ``UrdfError`` (a ``ValueError``), one line naming the file and the element.
 Dependency: mujoco (imported lazily, only here).
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -67,11 +68,12 @@ from .conversion.tree import Inertial, Limits, Tree, TreeJoint, UrdfError, rot, 
 
 __all__ = ["UrdfError", "read", "mjcf_to_model_toml", "main"]
 
-GRAVITY = 9.81   # m/s^2: what the model file's renderer writes
-UNNAMED_MODEL = "MuJoCo Model"   # the name MuJoCo gives a <mujoco> without model=: the file's stem instead
+GRAVITY = 9.81  # m/s^2: what the model file's renderer writes
+UNNAMED_MODEL = "MuJoCo Model"  # the name MuJoCo gives a <mujoco> without model=: the file's stem instead
 
 
 # --- loading ------------------------------------------------------------------------
+
 
 def _load(path: Path, src: str):
     """The compiled MjModel, or a one-line error (not installed, no file, refused)."""
@@ -90,12 +92,17 @@ def _load(path: Path, src: str):
 
 # --- small geometry -----------------------------------------------------------------
 
+
 def _quat_matrix(q) -> np.ndarray:
     """MuJoCo's quaternion (w, x, y, z), normalised, as a rotation matrix."""
     w, x, y, z = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def _pose(pos, quat) -> np.ndarray:
@@ -119,6 +126,7 @@ def _zero_shift(jtype: str, axis, ref: float) -> np.ndarray:
 
 
 # --- names --------------------------------------------------------------------------
+
 
 class _Names:
     """MuJoCo's names, with made-up ones for unnamed elements, and fresh derived names."""
@@ -155,19 +163,23 @@ class _Names:
 
 # --- the tree -----------------------------------------------------------------------
 
-_MOVABLE = ("hinge", "slide")   # ball and free joints have no model-file equivalent
+_MOVABLE = ("hinge", "slide")  # ball and free joints have no model-file equivalent
 
 
 def _jtype(mujoco, m, j) -> str:
-    kinds = {mujoco.mjtJoint.mjJNT_HINGE: "hinge", mujoco.mjtJoint.mjJNT_SLIDE: "slide",
-             mujoco.mjtJoint.mjJNT_BALL: "ball", mujoco.mjtJoint.mjJNT_FREE: "free"}
+    kinds = {
+        mujoco.mjtJoint.mjJNT_HINGE: "hinge",
+        mujoco.mjtJoint.mjJNT_SLIDE: "slide",
+        mujoco.mjtJoint.mjJNT_BALL: "ball",
+        mujoco.mjtJoint.mjJNT_FREE: "free",
+    }
     return {int(k): v for k, v in kinds.items()}[int(m.jnt_type[j])]
 
 
 def _skipped(mujoco, m) -> set:
     """Bodies not part of the robot: the world, and mocap bodies with their subtrees."""
     skip = {0}
-    for b in range(1, m.nbody):     # ids are depth-first: a parent comes before its children
+    for b in range(1, m.nbody):  # ids are depth-first: a parent comes before its children
         parent = int(m.body_parentid[b])
         if m.body_mocapid[b] >= 0 or (parent != 0 and parent in skip):
             skip.add(b)
@@ -184,9 +196,11 @@ def _root(mujoco, m, names, src, skip) -> int:
         return tops[0]
     for b in tops:
         if "free" in kinds[b]:
-            raise UrdfError(f"{src}: <worldbody>: {len(tops)} bodies ({', '.join(names.bodies[t] for t in tops)}) "
-                            f"and body '{names.bodies[b]}' is free: the robot must be one body tree under the "
-                            "world (other bodies welded to it)")
+            raise UrdfError(
+                f"{src}: <worldbody>: {len(tops)} bodies ({', '.join(names.bodies[t] for t in tops)}) "
+                f"and body '{names.bodies[b]}' is free: the robot must be one body tree under the "
+                "world (other bodies welded to it)"
+            )
     return 0
 
 
@@ -209,28 +223,58 @@ def _body_chain(ctx, b, parent_link) -> list[TreeJoint]:
     X = _pose(m.body_pos[b], m.body_quat[b])
     joints = [j for j in _body_joints(m, b) if not (b == ctx["root"] and _jtype(mujoco, m, j) == "free")]
     if not joints:
-        return [TreeJoint(name=names.joint(f"{body}__weld"), type="fixed", parent=parent_link, child=body,
-                          origin=X, axis=np.array([0.0, 0.0, 1.0]))]
+        return [
+            TreeJoint(
+                name=names.joint(f"{body}__weld"),
+                type="fixed",
+                parent=parent_link,
+                child=body,
+                origin=X,
+                axis=np.array([0.0, 0.0, 1.0]),
+            )
+        ]
     out, prev_p, parent = [], np.zeros(3), parent_link
     for k, j in enumerate(joints):
         kind = _jtype(mujoco, m, j)
         if kind not in _MOVABLE:
-            why = ("the model file has no 3-DOF joint" if kind == "ball"
-                   else "a free joint only on the one body under the world, the vehicle")
-            raise UrdfError(f"{src}: joint '{names.joints[j]}' ({kind}, body '{body}'): unsupported "
-                            f"(allowed: hinge, slide; {why})")
+            why = (
+                "the model file has no 3-DOF joint"
+                if kind == "ball"
+                else "a free joint only on the one body under the world, the vehicle"
+            )
+            raise UrdfError(
+                f"{src}: joint '{names.joints[j]}' ({kind}, body '{body}'): unsupported (allowed: hinge, slide; {why})"
+            )
         p, axis = np.asarray(m.jnt_pos[j], float), np.asarray(m.jnt_axis[j], float)
         jtype = _tree_type(kind, bool(m.jnt_limited[j]))
         last_is_body = k == len(joints) - 1 and not p.any()
         child = body if last_is_body else names.link(f"{body}__{names.joints[j]}")
         ref = float(m.qpos0[m.jnt_qposadr[j]])
         origin = (X if k == 0 else np.eye(4)) @ _trans(p - prev_p) @ _zero_shift(jtype, axis, ref)
-        out.append(TreeJoint(name=names.joints[j], type=jtype, parent=parent, child=child, origin=origin,
-                             axis=axis, limits=_limits(ctx, j), mimic=ctx["mimic"].get(j)))
+        out.append(
+            TreeJoint(
+                name=names.joints[j],
+                type=jtype,
+                parent=parent,
+                child=child,
+                origin=origin,
+                axis=axis,
+                limits=_limits(ctx, j),
+                mimic=ctx["mimic"].get(j),
+            )
+        )
         prev_p, parent = p, child
     if parent != body:
-        out.append(TreeJoint(name=names.joint(f"{body}__body"), type="fixed", parent=parent, child=body,
-                             origin=_trans(-prev_p), axis=np.array([0.0, 0.0, 1.0])))
+        out.append(
+            TreeJoint(
+                name=names.joint(f"{body}__body"),
+                type="fixed",
+                parent=parent,
+                child=body,
+                origin=_trans(-prev_p),
+                axis=np.array([0.0, 0.0, 1.0]),
+            )
+        )
     return out
 
 
@@ -241,6 +285,7 @@ def _tree_type(kind: str, limited: bool) -> str:
 
 
 # --- limits and mimic -----------------------------------------------------------------
+
 
 def _both_ways(lo: float, hi: float) -> float | None:
     """What a range [lo, hi] allows in both directions (None: one-sided)."""
@@ -254,7 +299,10 @@ def _actuator_effort(mujoco, m, a) -> float | None:
         f = _both_ways(*map(float, m.actuator_forcerange[a]))
         return None if f is None else f * gear
     motor = (int(m.actuator_dyntype[a]), int(m.actuator_gaintype[a]), int(m.actuator_biastype[a])) == (
-        int(mujoco.mjtDyn.mjDYN_NONE), int(mujoco.mjtGain.mjGAIN_FIXED), int(mujoco.mjtBias.mjBIAS_NONE))
+        int(mujoco.mjtDyn.mjDYN_NONE),
+        int(mujoco.mjtGain.mjGAIN_FIXED),
+        int(mujoco.mjtBias.mjBIAS_NONE),
+    )
     if motor and m.actuator_ctrllimited[a]:
         c = _both_ways(*map(float, m.actuator_ctrlrange[a]))
         return None if c is None else c * abs(float(m.actuator_gainprm[a, 0])) * gear
@@ -303,14 +351,19 @@ def _equalities(mujoco, m, names) -> tuple[dict, list[str]]:
 
 # --- notes ------------------------------------------------------------------------------
 
+
 def _notes(mujoco, m, names, skip, ignored) -> tuple[str, ...]:
     """What the model file cannot hold, one line each."""
     notes = []
     robot = [j for j in range(m.njnt) if m.body_rootid[m.jnt_bodyid[j]] not in skip]
-    for what, values in (("armature (rotor inertia, added to M)", m.dof_armature),
-                         ("damping", m.dof_damping), ("frictionloss", m.dof_frictionloss)):
-        named = [f"'{names.joints[j]}' {float(values[m.jnt_dofadr[j]])!r}" for j in robot
-                 if values[m.jnt_dofadr[j]] != 0]
+    for what, values in (
+        ("armature (rotor inertia, added to M)", m.dof_armature),
+        ("damping", m.dof_damping),
+        ("frictionloss", m.dof_frictionloss),
+    ):
+        named = [
+            f"'{names.joints[j]}' {float(values[m.jnt_dofadr[j]])!r}" for j in robot if values[m.jnt_dofadr[j]] != 0
+        ]
         if named:
             notes.append(f"MJCF joint {what} not in the model file: {', '.join(named)}")
     stiff = [f"'{names.joints[j]}' {float(m.jnt_stiffness[j])!r}" for j in robot if m.jnt_stiffness[j] != 0]
@@ -320,8 +373,9 @@ def _notes(mujoco, m, names, skip, ignored) -> tuple[str, ...]:
     if not np.array_equal(g, [0.0, 0.0, -GRAVITY]):
         notes.append(f"MJCF gravity {g.tolist()} m/s^2 replaced by the model file's {GRAVITY} down")
     if ignored:
-        notes.append("MJCF equality constraints ignored (only an active linear joint coupling is a mimic): "
-                     + ", ".join(ignored))
+        notes.append(
+            "MJCF equality constraints ignored (only an active linear joint coupling is a mimic): " + ", ".join(ignored)
+        )
     mocap = [names.bodies[b] for b in sorted(skip - {0}) if m.body_mocapid[b] >= 0]
     if mocap:
         notes.append("MJCF mocap bodies skipped (not part of the robot): " + ", ".join(f"'{n}'" for n in mocap))
@@ -329,6 +383,7 @@ def _notes(mujoco, m, names, skip, ignored) -> tuple[str, ...]:
 
 
 # --- reading ----------------------------------------------------------------------------
+
 
 def _sites(ctx, link_of) -> tuple[dict, list[TreeJoint]]:
     """Each named site on the robot as a massless link fixed at its pose, if its name is free."""
@@ -340,8 +395,16 @@ def _sites(ctx, link_of) -> tuple[dict, list[TreeJoint]]:
             continue
         names.taken_links.add(name)
         links[name] = None
-        joints.append(TreeJoint(name=names.joint(f"{name}__site"), type="fixed", parent=link_of[b], child=name,
-                                origin=_pose(m.site_pos[s], m.site_quat[s]), axis=np.array([0.0, 0.0, 1.0])))
+        joints.append(
+            TreeJoint(
+                name=names.joint(f"{name}__site"),
+                type="fixed",
+                parent=link_of[b],
+                child=name,
+                origin=_pose(m.site_pos[s], m.site_quat[s]),
+                axis=np.array([0.0, 0.0, 1.0]),
+            )
+        )
     return links, joints
 
 
@@ -354,7 +417,7 @@ def read(mjcf_path) -> Tree:
     root = _root(mujoco, m, names, src, skip)
     mimic, ignored = _equalities(mujoco, m, names)
     ctx = {"mujoco": mujoco, "m": m, "names": names, "src": src, "root": root, "mimic": mimic}
-    link_of = {root: names.bodies[root]}     # body id -> the name of its link (its body frame)
+    link_of = {root: names.bodies[root]}  # body id -> the name of its link (its body frame)
     links = {names.bodies[root]: _inertial(m, root) if root else None}
     joints = []
     for b in range(1, m.nbody):
@@ -373,14 +436,22 @@ def read(mjcf_path) -> Tree:
     model_name = bytes(m.names).split(b"\0", 1)[0].decode("utf-8", "replace")
     if model_name == UNNAMED_MODEL:
         model_name = path.stem
-    return Tree(name=model_name or path.stem, links=links, joints=(*joints, *site_joints), src=src,
-                source=path.name, sha256=sha256_of(path), notes=_notes(mujoco, m, names, skip, ignored))
+    return Tree(
+        name=model_name or path.stem,
+        links=links,
+        joints=(*joints, *site_joints),
+        src=src,
+        source=path.name,
+        sha256=sha256_of(path),
+        notes=_notes(mujoco, m, names, skip, ignored),
+    )
 
 
 def mjcf_to_model_toml(mjcf_path, end_effector: str, name: str | None = None, actuators=None, **options) -> str:
     """The model-file text of an MJCF (``end_effector``: BODY or SITE [":x,y,z"];
     ``actuators`` and ``options`` as for derive.urdf.urdf_to_model_toml)."""
     from .conversion.command import ConversionOptions, model_text
+
     return model_text(read(mjcf_path), end_effector, ConversionOptions(name=name, actuators=actuators, **options))[0]
 
 
@@ -388,5 +459,5 @@ def main(mjcf, end_effector, out, **options) -> int:
     """``qrm derive from-mjcf``: convert and write ``out`` atomically."""
     from .conversion.command import ConversionOptions
     from .conversion.command import main as convert_main
-    return convert_main(read, mjcf, end_effector, out, ConversionOptions(**options))
 
+    return convert_main(read, mjcf, end_effector, out, ConversionOptions(**options))

@@ -9,6 +9,7 @@ sympy is imported only there and only then, and a failed derivation leaves this
 process as it was.  A cache entry like the compiled ones (formats.cache.entry: verified
 by its manifest before use, rebuilt when it does not verify, built once under a lock).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -44,16 +45,30 @@ def derived_set(model_file: str | os.PathLike[str]) -> Path:
         raw = path.read_bytes()
     except OSError as e:
         raise ValueError(f"load_model: model = {str(model_file)!r}: cannot read ({e.strerror})") from None
-    key = hashlib.sha256(raw + b"\0" + toolchain_digest().encode()).hexdigest()[:store.KEY_CHARS]
+    key = hashlib.sha256(raw + b"\0" + toolchain_digest().encode()).hexdigest()[: store.KEY_CHARS]
     # the child runs in tmp: a relative $QRM_CACHE_DIR is passed on as the absolute one
     cache_env = {"QRM_CACHE_DIR": str(store.cache_root())} if os.environ.get("QRM_CACHE_DIR") else {}
 
     def make(tmp: Path) -> None:
-        r = subprocess.run([sys.executable, "-m", "qrm_toolchain.derive", "generate", "--model", str(path.resolve()),
-                            "--out", str(tmp)], capture_output=True, text=True, cwd=tmp,
-                           env={**os.environ, "QRM_PROGRESS": "0", **cache_env})
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "qrm_toolchain.derive",
+                "generate",
+                "--model",
+                str(path.resolve()),
+                "--out",
+                str(tmp),
+            ],
+            capture_output=True,
+            text=True,
+            cwd=tmp,
+            env={**os.environ, "QRM_PROGRESS": "0", **cache_env},
+        )
         if r.returncode:
             msg = (r.stderr.strip().splitlines() or ["derivation failed"])[-1]
             raise ValueError(f"load_model: model = {str(model_file)!r}: {msg.removeprefix('qrm derive: error: ')}")
-        (tmp / "model.toml").write_bytes(raw)       # the parameter checks need it later
+        (tmp / "model.toml").write_bytes(raw)  # the parameter checks need it later
+
     return store.entry(f"models/{key}", make, ("layout.json", "model.toml"))

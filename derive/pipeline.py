@@ -1,4 +1,5 @@
 """One call that derives every model quantity from a model file, in a chosen algebra."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -27,7 +28,7 @@ EXACT_MAX_BITS = 200
 @dataclass(frozen=True)
 class Derivation:
     model: Model
-    alg: object          # derive.algebra.Algebra or FieldAlgebra
+    alg: object  # derive.algebra.Algebra or FieldAlgebra
     kin: Kinematics
     lag: Lagrangian
     dec: Decomposition

@@ -3,6 +3,7 @@ check, so tests feed them perturbed inputs and watch them fail, and the generic 
 (vectors and matrices of free entries over QQ, or at a random point of GF(p)) the control
 laws' identities are stated in.  Each returns an array that is all zero iff the identity
 holds (on the model: derive.algebra.is_zero_element)."""
+
 from __future__ import annotations
 
 import functools
@@ -58,7 +59,6 @@ def generic_ring(spec: tuple) -> tuple[PolyRing, dict]:
     return Rg, out
 
 
-
 def skew_defect(Mdot: np.ndarray, C: np.ndarray) -> np.ndarray:
     """(Mdot - 2C) + (Mdot - 2C)^T; all zero iff Mdot - 2C is skew-symmetric."""
     D = np.asarray(Mdot, dtype=object) - 2 * np.asarray(C, dtype=object)
@@ -85,8 +85,9 @@ def gravity_decoupling_defect(G: np.ndarray, B: np.ndarray, A: DerivationAlgebra
     return B.T @ G - target
 
 
-def coriolis_decoupling_defect(M: np.ndarray, gamma: np.ndarray, B: np.ndarray, gamma_S: np.ndarray,
-                               A: DerivationAlgebra) -> np.ndarray:
+def coriolis_decoupling_defect(
+    M: np.ndarray, gamma: np.ndarray, B: np.ndarray, gamma_S: np.ndarray, A: DerivationAlgebra
+) -> np.ndarray:
     """B^T (M B' + C(q, B nu) B) - blockdiag(0_3, C_S(zeta, nu_S)).
 
     q' = B nu with nu = [eta_qm', zeta'] the ring generators NU; C is linear in
@@ -112,9 +113,8 @@ def claim1_trace_defect(N: np.ndarray, T: np.ndarray, eta1b: np.ndarray, A: Deri
     l, m1w = A.GEN["l"], A.GEN["m1"] * A.W
     v = T.T @ eta1b
     tr = sum((p * p for p in N.ravel()), A.ZERO)
-    formula = m1w ** 2 * (A.const(1.25) * l ** 2 - v @ v - A.const(0.25) * l ** 2 * A.C[4] ** 2)
-    return column([tr - formula, eta1b @ eta1b - A.const(0.25) * l ** 2,
-                 sum((p * p for p in T.ravel()), A.ZERO) - 3])
+    formula = m1w**2 * (A.const(1.25) * l**2 - v @ v - A.const(0.25) * l**2 * A.C[4] ** 2)
+    return column([tr - formula, eta1b @ eta1b - A.const(0.25) * l**2, sum((p * p for p in T.ravel()), A.ZERO) - 3])
 
 
 def claim1_sos_defect(N: np.ndarray, bound_coefficient: float, certificate: object, A: DerivationAlgebra) -> np.ndarray:
@@ -123,7 +123,7 @@ def claim1_sos_defect(N: np.ndarray, bound_coefficient: float, certificate: obje
     l, m1w = A.GEN["l"], A.GEN["m1"] * A.W
     tr = sum((p * p for p in N.ravel()), A.ZERO)
     sos = sum((c * c for c in certificate), A.ZERO)
-    return column([A.const(bound_coefficient) * m1w ** 2 * l ** 2 - tr - m1w ** 2 * sos])
+    return column([A.const(bound_coefficient) * m1w**2 * l**2 - tr - m1w**2 * sos])
 
 
 def skew_from_derivation(M: np.ndarray, C: np.ndarray, A: DerivationAlgebra) -> np.ndarray:
@@ -131,15 +131,26 @@ def skew_from_derivation(M: np.ndarray, C: np.ndarray, A: DerivationAlgebra) -> 
     return skew_defect(A.time_derivative(M), C)
 
 
-_LOCKED_SPEC = (("m", (), False), ("g", (), False), ("gamma", (), False),
-                ("x1", (3,), False), ("x2", (3,), False), ("xd", (3,), False),
-                ("xd1", (3,), False), ("xd2", (3,), False), ("z", (3,), False),
-                ("tau_d", (3,), False), ("tau_L", (3,), False),
-                ("lam", (3, 3), False), ("K", (3, 3), False))
+_LOCKED_SPEC = (
+    ("m", (), False),
+    ("g", (), False),
+    ("gamma", (), False),
+    ("x1", (3,), False),
+    ("x2", (3,), False),
+    ("xd", (3,), False),
+    ("xd1", (3,), False),
+    ("xd2", (3,), False),
+    ("z", (3,), False),
+    ("tau_d", (3,), False),
+    ("tau_L", (3,), False),
+    ("lam", (3, 3), False),
+    ("K", (3, 3), False),
+)
 
 
-def locked_closed_loop(G_L_observer_sign: int = 1, G_L_plant_sign: int = 1,
-                       tau_L: np.ndarray | None = None) -> tuple[PolyRing, dict, dict]:
+def locked_closed_loop(
+    G_L_observer_sign: int = 1, G_L_plant_sign: int = 1, tau_L: np.ndarray | None = None
+) -> tuple[PolyRing, dict, dict]:
     """The locked system, its filter variable and the observer, symbolically.
 
     Plant (z up): m x1'' = tau_L + tau_d - G_L,  G_L = sign * m g e3 (derived: +).
@@ -161,8 +172,7 @@ def locked_closed_loop(G_L_observer_sign: int = 1, G_L_plant_sign: int = 1,
     mSdot = tauL + o["tau_d"] - GL_plant - o["xd2"] * m + (o["lam"] @ ex1dot) * m
     zdot = (tauL - GL_obs - o["xd2"] * m + tau_hat + (o["lam"] @ ex1dot) * m) * (-gam)
     tau_hat_dot = zdot + mSdot * gam
-    return Rg, o, {"S": S, "mSdot": mSdot, "tau_tilde": o["tau_d"] - tau_hat,
-                   "tau_tilde_dot": -tau_hat_dot}
+    return Rg, o, {"S": S, "mSdot": mSdot, "tau_tilde": o["tau_d"] - tau_hat, "tau_tilde_dot": -tau_hat_dot}
 
 
 def observer_defect(G_L_observer_sign: int = 1, G_L_plant_sign: int = 1) -> np.ndarray:
@@ -184,10 +194,21 @@ def locked_lyapunov_defect() -> np.ndarray:
 def shape_spec(ns: int) -> tuple:
     """Generic objects of the shape system of dimension ns = 3 + n."""
     v, m = (ns,), (ns, ns)
-    return (("y1", v, False), ("y2", v, False), ("yd", v, False), ("yd1", v, False),
-            ("yd2", v, False), ("M", m, True), ("Mdot", m, True), ("C", m, False),
-            ("N", (3, ns), False), ("K", m, False), ("lam", m, False),
-            ("tau_hat", (3,), False), ("tau_d", (3,), False))
+    return (
+        ("y1", v, False),
+        ("y2", v, False),
+        ("yd", v, False),
+        ("yd1", v, False),
+        ("yd2", v, False),
+        ("M", m, True),
+        ("Mdot", m, True),
+        ("C", m, False),
+        ("N", (3, ns), False),
+        ("K", m, False),
+        ("lam", m, False),
+        ("tau_hat", (3,), False),
+        ("tau_d", (3,), False),
+    )
 
 
 def _generic_point(spec: tuple, A):
@@ -209,8 +230,11 @@ def _generic_point(spec: tuple, A):
     return A.const, out
 
 
-def shape_lyapunov_defect(mdot_factor: object = QQ(1, 2), ns: int = 5,  # noqa: B008 -- an immutable rational
-                          A: FieldAlgebra | None = None) -> np.ndarray:
+def shape_lyapunov_defect(
+    mdot_factor: object = QQ(1, 2),
+    ns: int = 5,  # noqa: B008 -- an immutable rational
+    A: FieldAlgebra | None = None,
+) -> np.ndarray:
     """V_s' - S^T (N^T tau_tilde - K S) - 1/2 S^T (M' - 2C) S for generic symmetric
     M = M_S, M' = M_S', and generic C = C_S, N, K_s, lam_s, under tau_S of eq.
     (ps_shape_ctrl).  V_s = 1/2 S^T M S, so V_s' = S^T M S' + mdot_factor S^T M' S
@@ -225,12 +249,12 @@ def shape_lyapunov_defect(mdot_factor: object = QQ(1, 2), ns: int = 5,  # noqa: 
     M, Md, C, N, K, lam = o["M"], o["Mdot"], o["C"], o["N"], o["K"], o["lam"]
     e1, e1dot = o["y1"] - o["yd"], o["y2"] - o["yd1"]
     S = e1dot + lam @ e1
-    tau_S = C @ (-(lam @ e1) + o["yd1"]) - N.T @ o["tau_hat"] + M @ o["yd2"] \
-        - M @ (lam @ e1dot) - K @ S
+    tau_S = C @ (-(lam @ e1) + o["yd1"]) - N.T @ o["tau_hat"] + M @ o["yd2"] - M @ (lam @ e1dot) - K @ S
     # M_S y2' = tau_S - C_S y2 + N^T tau_d  (eq. (eq:shape_ss)), so
     MSdot = tau_S - C @ o["y2"] + N.T @ o["tau_d"] - M @ o["yd2"] + M @ (lam @ e1dot)
-    half, factor = (Rg(QQ(1, 2)), Rg(mdot_factor)) if A is None else \
-        (Rg(Fraction(1, 2)), Rg(Fraction(str(QQ(mdot_factor)))))
+    half, factor = (
+        (Rg(QQ(1, 2)), Rg(mdot_factor)) if A is None else (Rg(Fraction(1, 2)), Rg(Fraction(str(QQ(mdot_factor)))))
+    )
     Vdot = S @ MSdot + factor * (S @ Md @ S)
     claim = S @ (N.T @ (o["tau_d"] - o["tau_hat"]) - K @ S)
     return column([Vdot - claim - half * (S @ (Md - 2 * C) @ S)])
@@ -259,8 +283,7 @@ def _attitude_field():
     Rf = Kf.ring
     N_, RHO, SY, CY, U1, U2, U3 = Rf.gens
     a = CY * U1 + SY * U2
-    basis = [N_ ** 2 - (U1 ** 2 + U2 ** 2 + U3 ** 2), RHO ** 2 - (a ** 2 + U3 ** 2),
-             SY ** 2 + CY ** 2 - 1]
+    basis = [N_**2 - (U1**2 + U2**2 + U3**2), RHO**2 - (a**2 + U3**2), SY**2 + CY**2 - 1]
     return Kf, (n, rho, sy, cy, u1, u2, u3), basis
 
 
@@ -285,13 +308,15 @@ def attitude_inversion_defect(R0_e3: np.ndarray) -> np.ndarray:
     Kf, (n, rho, sy, cy, u1, u2, u3), basis = _attitude_field()
     a, b = cy * u1 + sy * u2, sy * u1 - cy * u2
     sp, cp, sr, cr = a / rho, u3 / rho, b / n, rho / n
-    vals = {"s_phi_r": sr, "c_phi_r": cr, "s_phi_p": sp, "c_phi_p": cp,
-            "s_phi_y": sy, "c_phi_y": cy}
+    vals = {"s_phi_r": sr, "c_phi_r": cr, "s_phi_p": sp, "c_phi_p": cp, "s_phi_y": sy, "c_phi_y": cy}
     col = [_to_field(p, vals) for p in R0_e3]
     exprs = [c - ui / n for c, ui in zip(col, (u1, u2, u3))]
-    exprs += [sp ** 2 + cp ** 2 - 1, sr ** 2 + cr ** 2 - 1,
-              sp / cp - a / u3,                      # eq. (eq:pitch desired)
-              sr / cr - cp * b / u3]                 # eq. (eq:roll desired)
+    exprs += [
+        sp**2 + cp**2 - 1,
+        sr**2 + cr**2 - 1,
+        sp / cp - a / u3,  # eq. (eq:pitch desired)
+        sr / cr - cp * b / u3,
+    ]  # eq. (eq:roll desired)
     return _field_residuals(exprs, basis)
 
 
@@ -300,5 +325,3 @@ def ee_offset_defect(ee_offset: np.ndarray, R0: np.ndarray, R1b: np.ndarray, A: 
     r_ee = column([A.ZERO, A.ZERO, -A.GEN["l"]])
     xi = A.GEN["m1"] * A.W * A.const(0.5) - A.ONE
     return ee_offset - R0 @ R1b @ r_ee * xi
-
-

@@ -27,6 +27,7 @@ a manifest naming /dev/zero or ../../dev/zero is a damaged entry, rebuilt, never
 $QRM_CACHE_DIR, if relative, is taken relative to the current directory (made absolute
 when read); a relative $XDG_CACHE_HOME is ignored (the XDG spec), i.e. ~/.cache is used.
 """
+
 from __future__ import annotations
 
 import atexit
@@ -45,15 +46,14 @@ from qrm_toolchain.formats import outputs
 from qrm_toolchain.formats.files import open_regular
 from qrm_toolchain.formats.validation import FILE_NAME
 
-KEY_CHARS = 24          # hex digits of a content hash in a cache entry's name
+KEY_CHARS = 24  # hex digits of a content hash in a cache entry's name
 MANIFEST = "manifest.json"
-MAX_MANIFEST_BYTES = 1 << 20     # a manifest larger than this is damaged
-MAX_MEMBER_BYTES = 1 << 30       # a member larger than this is damaged
+MAX_MANIFEST_BYTES = 1 << 20  # a manifest larger than this is damaged
+MAX_MEMBER_BYTES = 1 << 30  # a member larger than this is damaged
 # a member's path component: a plain name (formats.validation.FILE_NAME), optionally hidden
 # ('.qrm-manifest.json' of a generated set); never '.', '..', empty or with a separator
 MEMBER_PART = re.compile(r"\.?" + FILE_NAME.pattern)
-REQUIRED = ("required: owned by you (uid {uid}), not writable by group or others, "
-            "no symbolic link")
+REQUIRED = "required: owned by you (uid {uid}), not writable by group or others, no symbolic link"
 
 
 def cache_root() -> Path:
@@ -101,9 +101,9 @@ def _ancestors_untrusted(path: Path) -> str:
     it must be the user's own."""
     for d in reversed(path.parents):
         try:
-            st = os.stat(d)           # above the root a symlink (/var/run) is resolved
+            st = os.stat(d)  # above the root a symlink (/var/run) is resolved
         except FileNotFoundError:
-            return ""                 # created below, by us
+            return ""  # created below, by us
         except OSError as e:
             return f"{d}: cannot check ({e.strerror})"
         if st.st_mode & 0o022 and not st.st_mode & stat.S_ISVTX:
@@ -190,8 +190,10 @@ def _private_root() -> Path:
 def _refuse(why: str) -> Path:
     """One line on stderr (once per refusal), then the private cache to build in."""
     private = _private_root()
-    line = (f"qrm: warning: compile cache: {why}: refused ({REQUIRED.format(uid=os.geteuid())}); "
-            f"building in a private directory {private} instead")
+    line = (
+        f"qrm: warning: compile cache: {why}: refused ({REQUIRED.format(uid=os.geteuid())}); "
+        f"building in a private directory {private} instead"
+    )
     if line not in _WARNED:
         _WARNED.add(line)
         print(line, file=sys.stderr, flush=True)
@@ -206,7 +208,7 @@ def trusted_root() -> Path:
     root = Path(os.path.realpath(cache_root()))
     why = _ancestors_untrusted(root)
     if not why:
-        for d in [*reversed(root.parents)][1:]:      # missing parents: created 0700
+        for d in [*reversed(root.parents)][1:]:  # missing parents: created 0700
             if not d.exists():
                 try:
                     os.mkdir(d, 0o700)
@@ -217,7 +219,6 @@ def trusted_root() -> Path:
                     break
         why = why or _private_dirs(root)
     return _refuse(why) if why else root
-
 
 
 # --------------------------------------------------------------------------- entries
@@ -371,7 +372,7 @@ def entry(rel, make, files=(), info=None) -> Path:
         _private_dirs(root, final.parent)
     with outputs.locked(final.parent / f".{final.name}.lock"):
         state = _usable(final, files)
-        if not state:                                # another process built it meanwhile
+        if not state:  # another process built it meanwhile
             return final
         if state.startswith("untrusted: "):
             raise RuntimeError(f"private cache entry {final}: {state}")

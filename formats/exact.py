@@ -24,6 +24,7 @@ model file's geometry becomes a fraction, here and nowhere else:
 
 Stdlib only (formats/ is the package both derive/ and runtime/ import).
 """
+
 from __future__ import annotations
 
 import math
@@ -32,7 +33,7 @@ from fractions import Fraction
 
 # Per coordinate of the stereographic point: the absolute precision of a unit
 # vector's components in double precision (2^-53, half an ulp of 1).
-AXIS_TOLERANCE = Fraction(1, 2 ** 53)
+AXIS_TOLERANCE = Fraction(1, 2**53)
 # |unit_axis(a)_i - (a / |a|)_i| <= AXIS_BOUND: the projection back multiplies the
 # coordinate error by at most 2, plus the rounding of a / |a| and of u in doubles.
 AXIS_BOUND = 6e-16
@@ -73,7 +74,7 @@ def rational(x: float | Fraction) -> Fraction:
         return Fraction(x)
     if not math.isfinite(x):
         raise ValueError(f"{x!r}: must be finite")
-    if x.is_integer():                 # itself (the simplest would be the smallest integer nearby)
+    if x.is_integer():  # itself (the simplest would be the smallest integer nearby)
         return Fraction(int(x))
     f = Fraction(x)
     lo = (f + Fraction(math.nextafter(x, -math.inf))) / 2
@@ -102,9 +103,13 @@ def unit_axis(axis: Iterable[float | Fraction]) -> tuple[Fraction, Fraction, Fra
     a = [v / norm for v in a]
     k = max(range(3), key=lambda i: abs(a[i]))
     sign = 1 if a[k] > 0 else -1
-    u = {i: simplest_between(Fraction(a[i] / (1 + abs(a[k]))) - AXIS_TOLERANCE,
-                             Fraction(a[i] / (1 + abs(a[k]))) + AXIS_TOLERANCE)
-         for i in range(3) if i != k}
+    u = {
+        i: simplest_between(
+            Fraction(a[i] / (1 + abs(a[k]))) - AXIS_TOLERANCE, Fraction(a[i] / (1 + abs(a[k]))) + AXIS_TOLERANCE
+        )
+        for i in range(3)
+        if i != k
+    }
     r2 = sum((x * x for x in u.values()), Fraction(0))
     out = [Fraction(0)] * 3
     out[k] = sign * (1 - r2) / (1 + r2)

@@ -28,6 +28,7 @@ files and SQLite's journal:
   first (a full disk still leaves it as it was), then renamed in one by one with each
   move undone on an error, the manifest last.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -95,7 +96,7 @@ def atomic_file(path: StrPath, mode: int | None = 0o644) -> Iterator[BinaryIO]:
     fsync'ed, given ``mode`` (None: as ``open()`` would, 0o666 less the umask) and renamed
     onto ``path``; on any exception it is removed."""
     with _temporary(path, umask_mode() if mode is None else mode, ".tmp") as (fd, _):
-        with os.fdopen(fd, "wb") as f:        # the descriptor mkstemp made: no reopen by name
+        with os.fdopen(fd, "wb") as f:  # the descriptor mkstemp made: no reopen by name
             yield f
             f.flush()
             os.fsync(f.fileno())
@@ -159,9 +160,17 @@ def open_regular(path: StrPath, limit: int | None = None, what: str = "file", fo
     try:
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
-            kind = ("a FIFO" if stat.S_ISFIFO(st.st_mode) else "a device" if stat.S_ISCHR(st.st_mode)
-                    or stat.S_ISBLK(st.st_mode) else "a directory" if stat.S_ISDIR(st.st_mode)
-                    else "a socket" if stat.S_ISSOCK(st.st_mode) else "not a regular file")
+            kind = (
+                "a FIFO"
+                if stat.S_ISFIFO(st.st_mode)
+                else "a device"
+                if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+                else "a directory"
+                if stat.S_ISDIR(st.st_mode)
+                else "a socket"
+                if stat.S_ISSOCK(st.st_mode)
+                else "not a regular file"
+            )
             raise OSError(errno.EINVAL, f"{kind}, not a regular {what}")
         if limit is not None and st.st_size > limit:
             raise OSError(errno.EFBIG, f"{st.st_size} bytes, more than {limit}: not a {what}")
@@ -191,8 +200,12 @@ def plain_member(rel: object) -> bool:
     if not isinstance(rel, str) or not rel or "\\" in rel or "\0" in rel or rel.startswith("/"):
         return False
     parts = PurePosixPath(rel).parts
-    return (all(p not in ("", ".", "..") for p in parts) and "/".join(parts) == rel
-            and rel != MANIFEST and STAGE_MARK not in rel)
+    return (
+        all(p not in ("", ".", "..") for p in parts)
+        and "/".join(parts) == rel
+        and rel != MANIFEST
+        and STAGE_MARK not in rel
+    )
 
 
 def read_manifest(out: StrPath) -> dict[str, str]:
@@ -210,9 +223,18 @@ def read_manifest(out: StrPath) -> dict[str, str]:
 def manifest_text(files: dict[str, bytes], tool: str) -> str:
     """The manifest of a set: deterministic (sorted, no time), so a checked-in set stays
     byte-identical."""
-    return json.dumps({"written_by": tool, "note": "the files this tool wrote here; others are never removed",
-                       "files": {rel: sha256_bytes(files[rel]) for rel in sorted(files)}},
-                      indent=2, sort_keys=False) + "\n"
+    return (
+        json.dumps(
+            {
+                "written_by": tool,
+                "note": "the files this tool wrote here; others are never removed",
+                "files": {rel: sha256_bytes(files[rel]) for rel in sorted(files)},
+            },
+            indent=2,
+            sort_keys=False,
+        )
+        + "\n"
+    )
 
 
 def _renameat2_exchange(a: Path, b: Path) -> bool:
@@ -235,10 +257,10 @@ def _renameat2_exchange(a: Path, b: Path) -> bool:
 def _exchange(stage: Path, out: Path) -> Path | None:
     """Put stage at out; return where the old out now is (None if there was none)."""
     if not os.path.lexists(out):
-        os.rename(stage, out)                   # fails if another writer created it meanwhile
+        os.rename(stage, out)  # fails if another writer created it meanwhile
         return None
     if _renameat2_exchange(stage, out):
-        return stage                            # the old tree now has the stage's name
+        return stage  # the old tree now has the stage's name
     old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}{STAGE_MARK}old-"))
     os.rmdir(old)
     os.rename(out, old)
@@ -276,14 +298,15 @@ def _same_content(path: Path, digest: str) -> bool:
         return False
 
 
-def write_tree(out: StrPath, files: dict[str, bytes | str], tool: str,
-               keep: Iterable[str] | None = None) -> dict[str, list[str]]:
+def write_tree(
+    out: StrPath, files: dict[str, bytes | str], tool: str, keep: Iterable[str] | None = None
+) -> dict[str, list[str]]:
     """Write ``files`` ({member: content}) into directory ``out`` as one unit (module
     docstring).  keep: members whose file in the old out is already what ``files`` holds
     and is carried over (same inode, mtime kept) instead of rewritten.  Returns
     {"written": [...], "removed": [...], "kept": [...]}: the members, the stale members
     removed, and the stale members kept because they were edited."""
-    out = Path(os.path.realpath(Path(out)))     # a symlinked --out: the directory it names
+    out = Path(os.path.realpath(Path(out)))  # a symlinked --out: the directory it names
     data = {rel: (c.encode("utf-8") if isinstance(c, str) else bytes(c)) for rel, c in files.items()}
     for rel in data:
         if not plain_member(rel):
@@ -297,7 +320,7 @@ def write_tree(out: StrPath, files: dict[str, bytes | str], tool: str,
     parent.mkdir(parents=True, exist_ok=True)
     lock_fd = os.open(parent, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     try:
-        fcntl.flock(lock_fd, fcntl.LOCK_EX)     # one unit writer per parent at a time
+        fcntl.flock(lock_fd, fcntl.LOCK_EX)  # one unit writer per parent at a time
         old_manifest = read_manifest(out) if out.is_dir() else {}
         stage = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}{STAGE_MARK}"))
         old_tree = None
@@ -337,8 +360,9 @@ def write_tree(out: StrPath, files: dict[str, bytes | str], tool: str,
                 dst = stage / rel
                 dst.parent.mkdir(parents=True, exist_ok=True)
                 if dst.is_dir() and not dst.is_symlink():
-                    raise IsADirectoryError(errno.EISDIR, "a member's name is a directory in the output",
-                                            str(out / rel))
+                    raise IsADirectoryError(
+                        errno.EISDIR, "a member's name is a directory in the output", str(out / rel)
+                    )
                 if os.path.lexists(dst):
                     os.unlink(dst)
                 write_bytes(dst, content)
@@ -365,8 +389,11 @@ def _can_swap(out: Path) -> bool:
         cwd = Path(os.getcwd()).resolve()
     except OSError:
         cwd = None
-    return (os.access(out.parent, os.W_OK | os.X_OK) and not os.path.ismount(out)
-            and not (cwd is not None and (cwd == out or out in cwd.parents)))
+    return (
+        os.access(out.parent, os.W_OK | os.X_OK)
+        and not os.path.ismount(out)
+        and not (cwd is not None and (cwd == out or out in cwd.parents))
+    )
 
 
 def _write_in_place(out: Path, data: dict[str, bytes], tool: str, keep: set[str]) -> dict[str, list[str]]:
@@ -407,7 +434,7 @@ def _write_in_place(out: Path, data: dict[str, bytes], tool: str, keep: set[str]
         except BaseException:
             for rel, had in reversed(done):
                 with contextlib.suppress(OSError):
-                    if not os.path.lexists(new / rel):       # the new one was renamed in
+                    if not os.path.lexists(new / rel):  # the new one was renamed in
                         unlink_quiet(out / rel)
                     if had:
                         os.rename(aside / rel, out / rel)

@@ -5,6 +5,7 @@ field, the offending value and what is allowed (``ModelFileError``).
 This package (formats/) sits below derive/ and runtime/, which both import it:
 stdlib and numpy only.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -28,7 +29,7 @@ from .validation import MISSING  # noqa: F401  (public name, kept)
 DEFAULT_MODEL = data_path("models/paper.toml")
 
 Vec3 = tuple[float, float, float]
-Matrix3 = tuple[tuple[float, ...], ...]        # 3x3, row by row
+Matrix3 = tuple[tuple[float, ...], ...]  # 3x3, row by row
 
 INERTIA_KEYS = ("xx", "yy", "zz", "xy", "xz", "yz")
 EULER_NAMES = ("phi_r", "phi_p", "phi_y")
@@ -47,8 +48,9 @@ JOINT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,31}")
 # m l^2, K_s / I, A^-1) then stay far inside double range.  A link inertia of 1e-308
 # (M_S singular to double precision) or a rotor speed of 1e308 (w^2 = inf) is refused.
 PHYSICAL_MIN, PHYSICAL_MAX = 1e-9, 1e9
-PHYSICAL_RULE = (f"must be in [{PHYSICAL_MIN:g}, {PHYSICAL_MAX:g}] "
-                 "(SI units: the physical range this toolchain computes in)")
+PHYSICAL_RULE = (
+    f"must be in [{PHYSICAL_MIN:g}, {PHYSICAL_MAX:g}] (SI units: the physical range this toolchain computes in)"
+)
 
 
 class ModelFileError(ValueError):
@@ -58,27 +60,28 @@ class ModelFileError(ValueError):
 @dataclass(frozen=True)
 class Link:
     mass: float
-    inertia: tuple[tuple[float, ...], ...]   # 3x3, about the CoM, joint frame
-    com: tuple[float, float, float]          # CoM in the joint frame
+    inertia: tuple[tuple[float, ...], ...]  # 3x3, about the CoM, joint frame
+    com: tuple[float, float, float]  # CoM in the joint frame
 
 
 @dataclass(frozen=True)
 class JointLimits:
     """[arm.joints.limits]: what the joint's hardware allows (None: not given).  Not
     structure: the derivation never reads them, only the runtime (saturation, checks)."""
-    lower: float | None = None                # rad; lower and upper come together
-    upper: float | None = None                # rad
-    effort: float | None = None               # N m (None: [actuators] max_joint_torque)
-    velocity: float | None = None             # rad/s
+
+    lower: float | None = None  # rad; lower and upper come together
+    upper: float | None = None  # rad
+    effort: float | None = None  # N m (None: [actuators] max_joint_torque)
+    velocity: float | None = None  # rad/s
 
 
 @dataclass(frozen=True)
 class Joint:
     name: str
-    axis: tuple[float, float, float]          # unit (normalized on reading), in the parent (= own) frame
-    origin: tuple[float, float, float]        # from the previous joint's frame; joint 0: the mount
-    link: Link | None                         # None: a massless intermediate frame
-    limits: JointLimits | None = None         # None: no [arm.joints.limits] table
+    axis: tuple[float, float, float]  # unit (normalized on reading), in the parent (= own) frame
+    origin: tuple[float, float, float]  # from the previous joint's frame; joint 0: the mount
+    link: Link | None  # None: a massless intermediate frame
+    limits: JointLimits | None = None  # None: no [arm.joints.limits] table
 
 
 @dataclass(frozen=True)
@@ -94,7 +97,7 @@ class Actuators:
 class Model:
     name: str
     gravity: float
-    mass: float                               # quadrotor m0
+    mass: float  # quadrotor m0
     inertia: tuple[tuple[float, ...], ...]
     mount: tuple[float, float, float]
     length: float
@@ -102,7 +105,7 @@ class Model:
     joints: tuple[Joint, ...]
     actuators: Actuators
     source: str = field(default="<memory>", compare=False)
-    digest: str = field(default="", compare=False)   # sha256 of the file bytes
+    digest: str = field(default="", compare=False)  # sha256 of the file bytes
 
     @property
     def links(self) -> tuple[Link, ...]:
@@ -141,15 +144,16 @@ class Model:
     def joint_torque_limits(self) -> tuple[float, ...]:
         """Each joint's torque limit (N m): its limits' effort, else [actuators] max_joint_torque."""
         default = self.actuators.max_joint_torque
-        return tuple(default if j.limits is None or j.limits.effort is None else j.limits.effort
-                     for j in self.joints)
+        return tuple(default if j.limits is None or j.limits.effort is None else j.limits.effort for j in self.joints)
 
     @property
     def joint_position_limits(self) -> tuple[tuple[float, float] | None, ...]:
         """Each joint's (lower, upper) in rad, or None where the file gives no range."""
         # check_joint_limits: lower and upper come together.
-        return tuple(None if j.limits is None or j.limits.lower is None
-                     else (j.limits.lower, cast(float, j.limits.upper)) for j in self.joints)
+        return tuple(
+            None if j.limits is None or j.limits.lower is None else (j.limits.lower, cast(float, j.limits.upper))
+            for j in self.joints
+        )
 
     @property
     def joint_velocity_limits(self) -> tuple[float | None, ...]:
@@ -161,14 +165,18 @@ class Model:
         """What the derivation fixes besides the parameter vector: the geometry in
         units of l and the joint axes (generated code records it; runtime compares)."""
         L = self.length
+
         def unit(v: Iterable[float]) -> tuple[float, ...]:
             return tuple(x / L for x in v)
-        return {"mount": unit(self.mount),
-                "origins": tuple(unit(j.origin) for j in self.joints[1:]),
-                "coms": tuple(unit(b.com) for b in self.links),
-                "end_effector": unit(self.end_effector),
-                "axes": tuple(tuple(j.axis) for j in self.joints),
-                "links_on": tuple(i for i, j in enumerate(self.joints) if j.link is not None)}
+
+        return {
+            "mount": unit(self.mount),
+            "origins": tuple(unit(j.origin) for j in self.joints[1:]),
+            "coms": tuple(unit(b.com) for b in self.links),
+            "end_effector": unit(self.end_effector),
+            "axes": tuple(tuple(j.axis) for j in self.joints),
+            "links_on": tuple(i for i, j in enumerate(self.joints) if j.link is not None),
+        }
 
 
 def mass_names(n_links: int) -> tuple[str, ...]:
@@ -178,8 +186,7 @@ def mass_names(n_links: int) -> tuple[str, ...]:
 
 def param_names(n_links: int) -> tuple[str, ...]:
     """m0, m1..mK, I0xx..I0yz, I1xx..IKyz, l, g: the paper's order for K = 1."""
-    return (*mass_names(n_links),
-            *(f"I{k}{key}" for k in range(n_links + 1) for key in INERTIA_KEYS), "l", "g")
+    return (*mass_names(n_links), *(f"I{k}{key}" for k in range(n_links + 1) for key in INERTIA_KEYS), "l", "g")
 
 
 # Kept for the paper's one-link layout (tests, docs).
@@ -191,8 +198,7 @@ def _six(J: Matrix3) -> tuple[float, float, float, float, float, float]:
     return (J[0][0], J[1][1], J[2][2], J[0][1], J[0][2], J[1][2])
 
 
-_ACTUATOR_KEYS = ("thrust_coefficient", "drag_coefficient", "rotor_arm",
-                  "max_rotor_speed", "max_joint_torque")
+_ACTUATOR_KEYS = ("thrust_coefficient", "drag_coefficient", "rotor_arm", "max_rotor_speed", "max_joint_torque")
 
 
 # The one definition of the checks (formats/validation.py), raising ModelFileError.
@@ -222,7 +228,7 @@ def _position(src: str, path: str, v: object) -> Vec3:
     vec = _vec3(src, path, v)
     for i, x in enumerate(vec):
         _coordinate(src, f"{path}[{i}]", x)
-    return cast(Vec3, vec)                     # _vec3: three numbers
+    return cast(Vec3, vec)  # _vec3: three numbers
 
 
 def _inertia(src: str, path: str, v: object) -> Matrix3:
@@ -230,8 +236,7 @@ def _inertia(src: str, path: str, v: object) -> Matrix3:
     principal moments within the physical range."""
     if not isinstance(v, list) or len(v) != 3 or any(not isinstance(r, list) or len(r) != 3 for r in v):
         _fail(src, path, v, "must be a 3x3 list of lists")
-    J = np.array([[_coordinate(src, f"{path}[{i}][{j}]", x) for j, x in enumerate(r)]
-                  for i, r in enumerate(v)])
+    J = np.array([[_coordinate(src, f"{path}[{i}][{j}]", x) for j, x in enumerate(r)] for i, r in enumerate(v)])
     scale = max(np.abs(J).max(), 1e-300)
     if np.abs(J - J.T).max() > 1e-12 * scale:
         _fail(src, path, v, "must be symmetric (I[i][j] == I[j][i])")
@@ -240,8 +245,13 @@ def _inertia(src: str, path: str, v: object) -> Matrix3:
         _fail(src, path, v, f"must be positive-definite (eigenvalues {ev.tolist()})")
     a, b, c = ev
     if a + b < c * (1 - 1e-12):
-        _fail(src, path, v, f"principal moments {ev.tolist()} violate the triangle inequality "
-                            "(each must be <= the sum of the other two)")
+        _fail(
+            src,
+            path,
+            v,
+            f"principal moments {ev.tolist()} violate the triangle inequality "
+            "(each must be <= the sum of the other two)",
+        )
     if a < PHYSICAL_MIN or c > PHYSICAL_MAX:
         _fail(src, path, v, f"principal moments {ev.tolist()} {PHYSICAL_RULE}")
     return tuple(tuple(float(x) for x in r) for r in J)
@@ -249,19 +259,32 @@ def _inertia(src: str, path: str, v: object) -> Matrix3:
 
 def _link(src: str, path: str, t: Any) -> Link:
     _keys(src, path, t, ("mass", "inertia", "com"))
-    return Link(mass=_physical(src, f"{path}.mass", t["mass"]),
-                inertia=_inertia(src, f"{path}.inertia", t["inertia"]),
-                com=_position(src, f"{path}.com", t["com"]))
+    return Link(
+        mass=_physical(src, f"{path}.mass", t["mass"]),
+        inertia=_inertia(src, f"{path}.inertia", t["inertia"]),
+        com=_position(src, f"{path}.com", t["com"]),
+    )
 
 
-def check_name(error_cls: V.ErrorClass, src: str, path: str, name: object,
-               pattern: re.Pattern[str] = JOINT_NAME, reserved: Sequence[str] = ()) -> str:
+def check_name(
+    error_cls: V.ErrorClass,
+    src: str,
+    path: str,
+    name: object,
+    pattern: re.Pattern[str] = JOINT_NAME,
+    reserved: Sequence[str] = (),
+) -> str:
     """A name that may reach generated code and file names: the pattern, nothing else."""
     if not isinstance(name, str) or not pattern.fullmatch(name):
         V.fail(error_cls, src, path, name, f"must match {pattern.pattern} (a letter, then letters, digits, _)")
     if name in reserved:
-        V.fail(error_cls, src, path, name, f"is reserved (names of the quadrotor's coordinates and "
-               f"references: {', '.join(reserved)})")
+        V.fail(
+            error_cls,
+            src,
+            path,
+            name,
+            f"is reserved (names of the quadrotor's coordinates and references: {', '.join(reserved)})",
+        )
     return name
 
 
@@ -289,8 +312,9 @@ def check_joint_limits(src: str, path: str, values: JointLimits | Mapping[str, o
 
 def _joint(src: str, path: str, t: Any, first: bool) -> Joint:
     _keys(src, path, t, ("name", "axis"), ("origin", "link", "limits"))
-    name = check_name(ModelFileError, src, f"{path}.name", t["name"],
-                      reserved=POSITION_NAMES + EULER_NAMES + VEHICLE_ANGLE_NAMES)
+    name = check_name(
+        ModelFileError, src, f"{path}.name", t["name"], reserved=POSITION_NAMES + EULER_NAMES + VEHICLE_ANGLE_NAMES
+    )
     axis = _vec3(src, f"{path}.axis", t["axis"])
     if not any(axis) or not math.isfinite(math.hypot(*axis)):
         _fail(src, f"{path}.axis", list(axis), "must be a nonzero direction (any length; it is normalized)")
@@ -316,14 +340,14 @@ def parse(data: dict[str, Any], src: str = "<memory>", digest: str = "") -> Mode
     joints = arm["joints"]
     if isinstance(joints, list) and len(joints) > MAX_JOINTS:
         _fail(src, "arm.joints", f"{len(joints)} joints", f"1 to {MAX_JOINTS} joints are allowed")
-    parsed, names = V.named_tables(ModelFileError, src, "arm.joints", joints,
-                                   lambda s, p, t: _joint(s, p, t, p.endswith("[0]")), "joint")
+    parsed, names = V.named_tables(
+        ModelFileError, src, "arm.joints", joints, lambda s, p, t: _joint(s, p, t, p.endswith("[0]")), "joint"
+    )
     if not any(j.link is not None for j in parsed):
         _fail(src, "arm.joints", names, "at least one joint must carry a link ([arm.joints.link])")
     if parsed[-1].link is None:
         # A joint with nothing massive beyond it has no inertia: M would be singular.
-        _fail(src, f"arm.joints[{len(parsed) - 1}]", names[-1],
-              "the last joint must carry a link (else M is singular)")
+        _fail(src, f"arm.joints[{len(parsed) - 1}]", names[-1], "the last joint must carry a link (else M is singular)")
     mount = _position(src, "arm.mount", arm["mount"])
     parsed = (dataclasses.replace(parsed[0], origin=mount), *parsed[1:])
     return Model(
@@ -336,7 +360,9 @@ def parse(data: dict[str, Any], src: str = "<memory>", digest: str = "") -> Mode
         end_effector=_position(src, "arm.end_effector", arm["end_effector"]),
         joints=parsed,
         actuators=check_actuators(src, "actuators", {k: act[k] for k in _ACTUATOR_KEYS}),
-        source=src, digest=digest)
+        source=src,
+        digest=digest,
+    )
 
 
 def check_actuators(src: str, path: str, values: Actuators | Mapping[str, object]) -> Actuators:
@@ -360,23 +386,25 @@ def check_model(model: Model) -> Model:
     return model
 
 
-def check_chain(model: Model, geometry: Mapping[str, Any], error_cls: V.ErrorClass, field: str,
-                hint: str) -> None:
+def check_chain(model: Model, geometry: Mapping[str, Any], error_cls: V.ErrorClass, field: str, hint: str) -> None:
     """The one check that a model given for its parameters (simulate's params=, the CLI's
     --params, load_model(params=FILE)) describes the chain the generated code was derived
     for: the same geometry in units of l, joint axes and links (within 1e-12).  The first
     difference is one error_cls line naming it."""
     have = model.geometry
     for key, want in geometry.items():
-        got: Any = have.get(key)                # None (no such key) is a difference too
+        got: Any = have.get(key)  # None (no such key) is a difference too
         try:
-            ok = (np.shape(got) == np.shape(want)
-                  and np.allclose(np.asarray(got, float), np.asarray(want, float), rtol=0, atol=1e-12))
+            ok = np.shape(got) == np.shape(want) and np.allclose(
+                np.asarray(got, float), np.asarray(want, float), rtol=0, atol=1e-12
+            )
         except (TypeError, ValueError):
             ok = False
         if not ok:
-            raise error_cls(f"{field} = {model.source!r}: arm {key} (in units of l) = {V.show(got)}: "
-                            f"the generated code was derived for {V.show(want)}; {hint}")
+            raise error_cls(
+                f"{field} = {model.source!r}: arm {key} (in units of l) = {V.show(got)}: "
+                f"the generated code was derived for {V.show(want)}; {hint}"
+            )
 
 
 def with_parameters(model: Model, params: Mapping[str, float] | Iterable[float]) -> Model:
@@ -397,17 +425,24 @@ def with_parameters(model: Model, params: Mapping[str, float] | Iterable[float])
             _fail(src, "params", seq, f"must have {len(names)} entries ({', '.join(names)})")
         values = dict(zip(names, seq))
     # g = 0 is allowed: zero-gravity runs test momentum conservation.
-    v = {k: (_physical(src, f"params[{k!r}]", x, zero_ok=k == "g") if k[0] == "m" or k in ("l", "g")
-             else _coordinate(src, f"params[{k!r}]", x))
-         for k, x in values.items()}
+    v = {
+        k: (
+            _physical(src, f"params[{k!r}]", x, zero_ok=k == "g")
+            if k[0] == "m" or k in ("l", "g")
+            else _coordinate(src, f"params[{k!r}]", x)
+        )
+        for k, x in values.items()
+    }
 
     def tensor(k: int) -> Matrix3:
         xx, yy, zz, xy, xz, yz = (v[f"I{k}{key}"] for key in INERTIA_KEYS)
         return _inertia(src, f"params[I{k}xx..I{k}yz]", [[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
     scale = v["l"] / model.length
 
     def scaled(vec: Vec3) -> Vec3:
         return cast(Vec3, tuple(float(x * scale) for x in vec))
+
     joints, k = [], 0
     for j in model.joints:
         link = None
@@ -415,10 +450,18 @@ def with_parameters(model: Model, params: Mapping[str, float] | Iterable[float])
             k += 1
             link = Link(mass=v[f"m{k}"], inertia=tensor(k), com=scaled(j.link.com))
         joints.append(dataclasses.replace(j, origin=scaled(j.origin), link=link))
-    return dataclasses.replace(model, gravity=v["g"], mass=v["m0"], inertia=tensor(0),
-                               mount=scaled(model.mount), length=v["l"],
-                               end_effector=scaled(model.end_effector), joints=tuple(joints),
-                               source=src, digest="")
+    return dataclasses.replace(
+        model,
+        gravity=v["g"],
+        mass=v["m0"],
+        inertia=tensor(0),
+        mount=scaled(model.mount),
+        length=v["l"],
+        end_effector=scaled(model.end_effector),
+        joints=tuple(joints),
+        source=src,
+        digest="",
+    )
 
 
 def load(path: str | Path | None = None) -> Model:

@@ -18,6 +18,7 @@ subpackages (export, simulation, sweep) and the compile cache all write with it.
 * ``json_safe``: JSON without NaN/inf (strict parsers reject them): non-finite numbers
   become null.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -62,7 +63,7 @@ def output_path(out, name, suffix: str = "", field: str = "name") -> Path:
         raise OutputError(f"{field} = {V.show(name)}: {V.FILE_NAME_RULE}")
     out = Path(out)
     path = out / f"{name}{suffix}"
-    if path.parent != out or os.sep in name:      # the pattern excludes it; checked anyway
+    if path.parent != out or os.sep in name:  # the pattern excludes it; checked anyway
         raise OutputError(f"{field} = {V.show(name)}: resolves outside {str(out)!r}")
     return path
 
@@ -103,7 +104,7 @@ def locked(lock_path):
         fcntl.flock(fd, fcntl.LOCK_EX)
         yield
     finally:
-        os.close(fd)          # closing releases the lock
+        os.close(fd)  # closing releases the lock
 
 
 def file_record(path) -> dict:
@@ -187,7 +188,7 @@ class Unit:
 
     def __init__(self, out, name: str, field: str = "name", keep_others: bool = False):
         self.out = Path(out)
-        self.keep_others = keep_others    # True: members of the old manifest not restaged stay
+        self.keep_others = keep_others  # True: members of the old manifest not restaged stay
         self.name = name
         self.manifest = output_path(self.out, name, MANIFEST_SUFFIX, field)
         self.members: list[str] = []
@@ -236,7 +237,7 @@ class Unit:
                 old = _manifest_files(self.manifest)
             except (OSError, ValueError, AttributeError, RecursionError):
                 old = {}
-            _unlink(self.manifest)           # a crash from here on leaves no manifest: incomplete
+            _unlink(self.manifest)  # a crash from here on leaves no manifest: incomplete
             fsync_dir(self.out)
             dirs = set()
             for rel in self.members:

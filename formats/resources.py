@@ -7,6 +7,7 @@ checkout installed in editable mode (``<repo>/models``) alike.  Paths are given 
 checkout: ``data_path("models/paper.toml")``.  The package must be installed unzipped
 (every wheel pip installs is): the C compiler and MuJoCo read these files by path.
 """
+
 from __future__ import annotations
 
 import os
@@ -63,24 +64,29 @@ def installed_reason(directory: str | os.PathLike[str]) -> str | None:
     return None
 
 
-def shipped_set_target(command: str, directory: str | os.PathLike[str], model_source: str | None, model_digest: str,
-                       what: str = "the generated set") -> Path:
+def shipped_set_target(
+    command: str,
+    directory: str | os.PathLike[str],
+    model_source: str | None,
+    model_digest: str,
+    what: str = "the generated set",
+) -> Path:
     """The default output of ``command`` (no --out): the shipped ``directory`` (generated/),
     if writing it is allowed -- a checkout, and a model that is the one the set belongs
     to (its layout.json's model_file, or the same sha256) -- else OutputRefused naming --out."""
     directory = Path(directory)
     why = installed_reason(directory)
     if why:
-        raise OutputRefused(f"{command} without --out: {directory} is not written ({why}); "
-                            f"pass --out DIR for {what}")
+        raise OutputRefused(f"{command} without --out: {directory} is not written ({why}); pass --out DIR for {what}")
     if model_source is None:
-        return directory                     # the default model: the set's own
+        return directory  # the default model: the set's own
     import json
+
     try:
         layout = json.loads((directory / "layout.json").read_text(encoding="utf-8"))
         owner, owner_digest = layout["model_file"], layout["model_sha256"]
     except (OSError, ValueError, KeyError, TypeError):
-        return directory                     # no set yet (a fresh checkout's first render)
+        return directory  # no set yet (a fresh checkout's first render)
     try:
         own = Path(model_source).resolve()
         theirs = (data_path(owner) if owner.split("/")[0] in DATA_DIRS else Path(owner)).resolve()
@@ -88,5 +94,7 @@ def shipped_set_target(command: str, directory: str | os.PathLike[str], model_so
         own, theirs = None, None
     if own is not None and own == theirs or (model_digest and model_digest == owner_digest):
         return directory
-    raise OutputRefused(f"{command} without --out: {directory} belongs to {owner}, not {model_source}; "
-                        f"pass --out DIR for {what} of another model")
+    raise OutputRefused(
+        f"{command} without --out: {directory} belongs to {owner}, not {model_source}; "
+        f"pass --out DIR for {what} of another model"
+    )

@@ -9,6 +9,7 @@ the cache, say).
 Pipes: ``qrm derive check | head`` closes the pipe after ten lines; the command then stops
 quietly (no traceback, no message) with status 141, 128 + SIGPIPE, as a C tool killed by the
 signal would (``run_guarded``)."""
+
 from __future__ import annotations
 
 import os
@@ -28,7 +29,7 @@ def wanted(requested: bool | None = True) -> bool:
         return False
     try:
         return sys.stderr.isatty()
-    except (AttributeError, ValueError):        # a closed or replaced stderr
+    except (AttributeError, ValueError):  # a closed or replaced stderr
         return False
 
 
@@ -36,11 +37,21 @@ def bar(total: float, desc: str, unit: str = "it", requested: bool | None = True
     """A tqdm bar on stderr, or a disabled one (same methods: update, close, set_postfix_str).
     Use as a context manager; ``leave=False``: the job's result line replaces it."""
     from tqdm import tqdm
+
     fmt = None
-    if isinstance(total, float):    # simulated seconds: "t = 12.3/20.0 s"
+    if isinstance(total, float):  # simulated seconds: "t = 12.3/20.0 s"
         fmt = "{desc}: {percentage:3.0f}%|{bar}| t = {n:.1f}/{total:.1f} " + unit + " [{elapsed}<{remaining}]"
-    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, leave=False, dynamic_ncols=True,
-                disable=not wanted(requested), bar_format=fmt, mininterval=0.2)
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit=unit,
+        file=sys.stderr,
+        leave=False,
+        dynamic_ncols=True,
+        disable=not wanted(requested),
+        bar_format=fmt,
+        mininterval=0.2,
+    )
 
 
 @contextmanager
@@ -52,14 +63,17 @@ def activity(desc: str, requested: bool | None = True, delay: float = 1.0) -> It
         yield
         return
     from tqdm import tqdm
-    line = tqdm(total=None, desc=desc, bar_format="{desc} {elapsed}", file=sys.stderr, leave=False,
-                delay=delay, mininterval=0.5)
+
+    line = tqdm(
+        total=None, desc=desc, bar_format="{desc} {elapsed}", file=sys.stderr, leave=False, delay=delay, mininterval=0.5
+    )
     stop = threading.Event()
 
-    def refresh() -> None:            # tqdm redraws only on update(); time passes without one
+    def refresh() -> None:  # tqdm redraws only on update(); time passes without one
         while not stop.wait(0.5):
             if line.format_dict["elapsed"] >= delay:
                 line.refresh()
+
     ticker = threading.Thread(target=refresh, daemon=True)
     ticker.start()
     try:
@@ -69,6 +83,7 @@ def activity(desc: str, requested: bool | None = True, delay: float = 1.0) -> It
         ticker.join()
         line.close()
 
+
 SIGPIPE_STATUS = 141
 
 
@@ -76,8 +91,8 @@ def run_guarded(fn: Callable[[], int]) -> int:
     """fn() -> exit status, with a closed stdout turned into a quiet exit."""
     try:
         code = fn()
-        if sys.stdout is not None:    # None: started with stdout closed (`qrm missions >&-`)
-            sys.stdout.flush()        # a broken pipe shows up here for buffered output
+        if sys.stdout is not None:  # None: started with stdout closed (`qrm missions >&-`)
+            sys.stdout.flush()  # a broken pipe shows up here for buffered output
         return code
     except BrokenPipeError:
         # Python flushes stdout again at exit; point it at /dev/null so that flush is silent.

@@ -5,6 +5,7 @@ error type (ModelFileError, MissionError, SweepError) while the rules and the
 message format ``<src>: <field> = <value>: <rule>`` are written once.
 Stdlib only (formats/ is the bottom package that derive/ and runtime/ both import).
 """
+
 from __future__ import annotations
 
 import math
@@ -15,7 +16,7 @@ from collections.abc import Callable, Collection, Iterable
 from pathlib import Path
 from typing import Any, NoReturn, Protocol, TypeVar
 
-_MAX_REPR = 160      # longer values are elided so that a message stays readable
+_MAX_REPR = 160  # longer values are elided so that a message stays readable
 # An input file larger than this, or with a longer line, is refused before parsing (the
 # largest bundled one is ~5 kB); a document nested deeper than MAX_DEPTH after parsing too.
 # (tomllib recurses per nesting level and is quadratic in a dotted key's length: 50,000
@@ -26,8 +27,9 @@ MAX_DEPTH = 32
 # A name that becomes a file name (a mission's, a sweep spec's or scenario's): one path
 # component, never ".", ".." or hidden, no separator, no NUL, no space, printable ASCII.
 FILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}")
-FILE_NAME_RULE = ("must be a file name: a letter or digit, then up to 99 letters, digits, '.', '_' "
-                  "or '-' (no '/', no leading '.')")
+FILE_NAME_RULE = (
+    "must be a file name: a letter or digit, then up to 99 letters, digits, '.', '_' or '-' (no '/', no leading '.')"
+)
 
 
 class _Missing:
@@ -53,16 +55,25 @@ _Item = TypeVar("_Item", bound=_Named)
 def show(value: object) -> str:
     """repr(value) on one line, elided past _MAX_REPR characters."""
     text = repr(value).replace("\n", " ")
-    return text if len(text) <= _MAX_REPR else text[:_MAX_REPR - 3] + "..."
+    return text if len(text) <= _MAX_REPR else text[: _MAX_REPR - 3] + "..."
 
 
 def fail(error_cls: ErrorClass, src: str, path: str, value: object, rule: str) -> NoReturn:
     raise error_cls(f"{src}: {path} = {show(value)}: {rule}")
 
 
-def check_keys(error_cls: ErrorClass, src: str, path: str, table: object, required: Collection[str],
-               optional: Collection[str] = (), *, listed: Iterable[str] | None = None,
-               missing: object = MISSING, top: str = "<top>") -> None:
+def check_keys(
+    error_cls: ErrorClass,
+    src: str,
+    path: str,
+    table: object,
+    required: Collection[str],
+    optional: Collection[str] = (),
+    *,
+    listed: Iterable[str] | None = None,
+    missing: object = MISSING,
+    top: str = "<top>",
+) -> None:
     """A table with every required key and no key outside required + optional.
     listed: the allowed keys in the order the message names them (default sorted);
     missing: the value shown for an absent key; top: the field shown for path ''."""
@@ -78,9 +89,19 @@ def check_keys(error_cls: ErrorClass, src: str, path: str, table: object, requir
             fail(error_cls, src, f"{path}.{k}" if path else k, missing, "missing required key")
 
 
-def number(error_cls: ErrorClass, src: str, path: str, v: Any, *, positive: bool = False,
-           nonneg: bool = False, lo: float | None = None, hi: float | None = None,
-           lo_open: bool = False, terse: bool = False) -> float:
+def number(
+    error_cls: ErrorClass,
+    src: str,
+    path: str,
+    v: Any,
+    *,
+    positive: bool = False,
+    nonneg: bool = False,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    terse: bool = False,
+) -> float:
     """v (a real number: a TOML integer or float, or from Python any numbers.Real such as
     numpy's np.float32 and np.int64; never a bool or np.bool_; finite) as a float, within
     the bounds asked for: > 0, >= 0 and/or [lo, hi] ((lo, hi] with lo_open).
@@ -114,20 +135,20 @@ def is_real(v: object) -> bool:
 def _as_float(v: Any) -> float:
     try:
         return float(v)
-    except OverflowError:           # an int beyond the double range
+    except OverflowError:  # an int beyond the double range
         return math.inf if v > 0 else -math.inf
 
 
 def _real(error_cls: ErrorClass, src: str, path: str, v: object, terse: bool) -> None:
     if not is_real(v):
-        fail(error_cls, src, path, v,
-             "must be a finite number" if terse else f"must be a number, not {type(v).__name__}")
+        fail(
+            error_cls, src, path, v, "must be a finite number" if terse else f"must be a number, not {type(v).__name__}"
+        )
     if terse and not math.isfinite(_as_float(v)):
         fail(error_cls, src, path, v, "must be a finite number")
 
 
-def vector(error_cls: ErrorClass, src: str, path: str, v: object, n: int, *,
-           terse: bool = False) -> tuple[float, ...]:
+def vector(error_cls: ErrorClass, src: str, path: str, v: object, n: int, *, terse: bool = False) -> tuple[float, ...]:
     """A list of n numbers (element i named path[i]) as a tuple of floats."""
     if not isinstance(v, list) or len(v) != n:
         fail(error_cls, src, path, v, f"must be a list of {n} numbers")
@@ -141,9 +162,15 @@ def file_name(error_cls: ErrorClass, src: str, path: str, v: object) -> str:
     return v
 
 
-def named_tables(error_cls: ErrorClass, src: str, path: str, v: object,
-                 parse_one: Callable[[str, str, Any], _Item], noun: str,
-                 hint: str = "") -> tuple[tuple[_Item, ...], list[str]]:
+def named_tables(
+    error_cls: ErrorClass,
+    src: str,
+    path: str,
+    v: object,
+    parse_one: Callable[[str, str, Any], _Item],
+    noun: str,
+    hint: str = "",
+) -> tuple[tuple[_Item, ...], list[str]]:
     """(items, names): a non-empty array of tables, each parsed by
     parse_one(src, f"{path}[{i}]", table) into an object with a distinct .name."""
     if not isinstance(v, list) or not v:
@@ -155,13 +182,15 @@ def named_tables(error_cls: ErrorClass, src: str, path: str, v: object,
     return items, names
 
 
-def load_toml(error_cls: ErrorClass, path: Path, kind: str,
-              unreadable: Callable[[OSError], str] | None = None) -> tuple[bytes, dict[str, Any]]:
+def load_toml(
+    error_cls: ErrorClass, path: Path, kind: str, unreadable: Callable[[OSError], str] | None = None
+) -> tuple[bytes, dict[str, Any]]:
     """(raw bytes, decoded document) of a TOML file; an unreadable file, one larger than
     MAX_INPUT_BYTES, bad UTF-8, bad TOML or TOML nested too deeply for the parser is one
     error_cls line.  unreadable(OSError) -> message replaces the default
     "<path>: cannot read <kind> (<reason>)"."""
     from .files import open_regular  # a FIFO or a device given as an input never blocks
+
     try:
         with open_regular(path, what=kind) as f:
             raw = f.read(MAX_INPUT_BYTES + 1)

@@ -13,6 +13,7 @@ This module is also the composition root: the layers below never import it, and 
 wires the one dependency the layering forbids them, the runtime deriving a new model
 file through the derivation (``_derived_set``).
 """
+
 from __future__ import annotations
 
 from pathlib import Path as _Path
@@ -32,11 +33,13 @@ __all__ = ["__version__", "load_model", "simulate"]
 def _derived_set(model_file):
     # derive.on_demand is imported on the first model file to derive, not with the package
     from .derive.on_demand import derived_set
+
     return derived_set(model_file)
 
 
 def _install_deriver() -> None:
     from .runtime.model import sets
+
     sets.set_deriver(_derived_set)
 
 
@@ -47,5 +50,6 @@ def __getattr__(name):
     # The runtime is imported on first use: `qrm --version` and `derive` need none of it.
     if name in ("load_model", "simulate"):
         from . import runtime
+
         return getattr(runtime, name)
     raise AttributeError(f"module 'qrm_toolchain' has no attribute {name!r}")

@@ -1,4 +1,5 @@
 """python -m qrm_toolchain: the ``qrm`` command."""
+
 import sys
 
 from .cli import main

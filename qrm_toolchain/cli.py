@@ -15,6 +15,7 @@ where a COMMAND names what it does to what its first argument names:
 Exit status: 0 done, 2 bad input, 1 a failed run or a refusing system, 130 SIGINT,
 141 stdout closed (quietly); every failure is one line on stderr.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -27,32 +28,43 @@ from .runtime import commands as runtime_commands
 
 def parser() -> argparse.ArgumentParser:
     Parser = runtime_commands._Parser
-    p = Parser(prog="qrm", description=__doc__.split("\n\n")[0].replace("``", "`"),
-               epilog="`qrm COMMAND --help` describes each command.")
+    p = Parser(
+        prog="qrm",
+        description=__doc__.split("\n\n")[0].replace("``", "`"),
+        epilog="`qrm COMMAND --help` describes each command.",
+    )
     p.add_argument("--version", action="version", version=f"qrm {__version__}")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser, metavar="COMMAND")
-    d = sub.add_parser("derive", help="derive, prove and generate a model (needs the [derive] extra)",
-                       description="The symbolic pipeline: derive a model's dynamics from its Lagrangian, "
-                                   "prove its lemmas, generate its C and CasADi code, read a URDF.")
+    d = sub.add_parser(
+        "derive",
+        help="derive, prove and generate a model (needs the [derive] extra)",
+        description="The symbolic pipeline: derive a model's dynamics from its Lagrangian, "
+        "prove its lemmas, generate its C and CasADi code, read a URDF.",
+    )
     from .derive import commands as derive_commands  # imports no sympy until a command runs
-    derive_commands.add_commands(d.add_subparsers(dest="derive_cmd", required=True, parser_class=Parser,
-                                                  metavar="COMMAND"))
+
+    derive_commands.add_commands(
+        d.add_subparsers(dest="derive_cmd", required=True, parser_class=Parser, metavar="COMMAND")
+    )
     runtime_commands.add_commands(sub)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     """The console script ``qrm``."""
+
     def go() -> int:
         try:
             a = parser().parse_args(argv)
-        except SystemExit as e:                  # --help, --version, or argparse's one-line error
+        except SystemExit as e:  # --help, --version, or argparse's one-line error
             return e.code if isinstance(e.code, int) else 2
         if a.cmd == "derive":
             from .derive import commands as derive_commands
+
             a.cmd = a.derive_cmd
             return derive_commands.run(a)
         return runtime_commands.run(a)
+
     return run_guarded(go)
 
 

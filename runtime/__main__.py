@@ -1,4 +1,5 @@
 """python -m qrm_toolchain.runtime: an alias of the runtime commands of ``qrm`` (runtime/commands.py)."""
+
 import sys
 
 from qrm_toolchain.runtime.commands import main

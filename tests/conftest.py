@@ -12,6 +12,7 @@ import pytest  # noqa: E402
 def d():
     """The paper's derivation (derive/), shared by the codegen and lemma tests."""
     from qrm_toolchain.derive.pipeline import derive_file
+
     return derive_file()
 
 
@@ -19,6 +20,7 @@ def d():
 def lowered(d):
     """The paper's kernels, lowered for printing."""
     from qrm_toolchain.derive.codegen.kernels import build_kernels, lower
+
     return [lower(k) for k in build_kernels(d.model)]
 
 
@@ -33,11 +35,13 @@ def _redirect_mujoco_log(mujoco, log: Path):
         def undo():
             config.logfile = old
             config.set()
+
         return undo
 
     def handler(message):
         with log.open("a", encoding="utf-8") as f:
             f.write(f"WARNING: {message}\n")
+
     mujoco.set_mju_user_warning(handler)
     return lambda: mujoco.set_mju_user_warning(None)
 

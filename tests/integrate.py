@@ -8,6 +8,7 @@ quadrotor CoM, link CoM at R1b [0,0,-l/2], end effector at R1b [0,0,-l], inertia
 about each body's CoM in its own frame); they share no code with derive/ or the
 generated model, which is the point: agreement is evidence, not a restatement.
 """
+
 from __future__ import annotations
 
 import os
@@ -20,7 +21,7 @@ from qrm_toolchain.formats.model_file import PARAM_NAMES, load
 
 NQ = 8
 E3 = np.array([0.0, 0.0, 1.0])
-RTOL, ATOL = 1e-13, 1e-13          # DOP853 tolerances used throughout
+RTOL, ATOL = 1e-13, 1e-13  # DOP853 tolerances used throughout
 
 
 # --- measured numbers ---------------------------------------------------------------
@@ -78,6 +79,7 @@ class Bodies:
     """Both rigid bodies at one state, inertial frame: CoM position r, CoM velocity v,
     rotation R (body -> inertial), inertial angular velocity w, mass m, inertia J
     (about the CoM, body frame)."""
+
     r: tuple[np.ndarray, np.ndarray]
     v: tuple[np.ndarray, np.ndarray]
     R: tuple[np.ndarray, np.ndarray]
@@ -131,12 +133,17 @@ def bodies(q, qd, params=None) -> Bodies:
     w0 = dyaw * ez + dpitch * (Rz(yaw) @ ey) + droll * (Rz(yaw) @ Ry(pitch) @ ex)
     w1 = w0 + R0 @ (dt1 * ez + dt2 * (Rz(t1) @ ey))
     l = d["l"]
-    r1_rel = R1 @ np.array([0.0, 0.0, -l / 2])      # link CoM relative to the mount = eta0
+    r1_rel = R1 @ np.array([0.0, 0.0, -l / 2])  # link CoM relative to the mount = eta0
     eta0, v0 = q[0:3].copy(), qd[0:3].copy()
-    return Bodies(r=(eta0, eta0 + r1_rel), v=(v0, v0 + np.cross(w1, r1_rel)),
-                  R=(R0, R1), w=(w0, w1), m=(d["m0"], d["m1"]),
-                  J=(inertia(d, "I0"), inertia(d, "I1")),
-                  ee=eta0 + R1 @ np.array([0.0, 0.0, -l]))
+    return Bodies(
+        r=(eta0, eta0 + r1_rel),
+        v=(v0, v0 + np.cross(w1, r1_rel)),
+        R=(R0, R1),
+        w=(w0, w1),
+        m=(d["m0"], d["m1"]),
+        J=(inertia(d, "I0"), inertia(d, "I1")),
+        ee=eta0 + R1 @ np.array([0.0, 0.0, -l]),
+    )
 
 
 def independent_mass_matrix(q, params=None) -> np.ndarray:
@@ -157,8 +164,7 @@ class SmoothInput:
     """tau(t) = offset + sum_k a_k sin(w_k t + phi_k) per coordinate: smooth (C-infinity),
     time-varying, reproducible from a seeded Generator."""
 
-    def __init__(self, rng: np.random.Generator, amplitude, n_modes: int = 3,
-                 w_range=(0.3, 3.0), offset=None):
+    def __init__(self, rng: np.random.Generator, amplitude, n_modes: int = 3, w_range=(0.3, 3.0), offset=None):
         amplitude = np.broadcast_to(np.asarray(amplitude, float), (NQ,))
         self.a = rng.normal(size=(n_modes, NQ)) * amplitude / np.sqrt(n_modes)
         self.w = rng.uniform(*w_range, size=(n_modes, NQ))
@@ -170,8 +176,17 @@ class SmoothInput:
 
 
 # --- integration ------------------------------------------------------------------------------
-def simulate(model, q0, qd0, t_end: float, tau=None, n_eval: int = 201, work: bool = False,
-             rtol: float = RTOL, atol: float = ATOL):
+def simulate(
+    model,
+    q0,
+    qd0,
+    t_end: float,
+    tau=None,
+    n_eval: int = 201,
+    work: bool = False,
+    rtol: float = RTOL,
+    atol: float = ATOL,
+):
     """Integrate M qdd + C qd + G = tau(t, q, qd) with DOP853 (8th order, error-controlled).
 
     Returns (t, q, qd, W, sol) with W(t) = int_0^t qd^T tau dt integrated as an extra
@@ -179,7 +194,7 @@ def simulate(model, q0, qd0, t_end: float, tau=None, n_eval: int = 201, work: bo
     zero = np.zeros(NQ)
 
     def f(t, y):
-        q, qd = y[:NQ], y[NQ:2 * NQ]
+        q, qd = y[:NQ], y[NQ : 2 * NQ]
         u = zero if tau is None else tau(t, q, qd)
         qdd = model.forward_dynamics(q, qd, u)
         out = np.concatenate([qd, qdd, [qd @ u]]) if work else np.concatenate([qd, qdd])
@@ -190,7 +205,7 @@ def simulate(model, q0, qd0, t_end: float, tau=None, n_eval: int = 201, work: bo
     sol = solve_ivp(f, (0.0, t_end), y0, method="DOP853", t_eval=t_eval, rtol=rtol, atol=atol)
     assert sol.success, sol.message
     Y = sol.y.T
-    q, qd = np.ascontiguousarray(Y[:, :NQ]), np.ascontiguousarray(Y[:, NQ:2 * NQ])
+    q, qd = np.ascontiguousarray(Y[:, :NQ]), np.ascontiguousarray(Y[:, NQ : 2 * NQ])
     return sol.t, q, qd, (Y[:, -1].copy() if work else None), sol
 
 
@@ -201,6 +216,7 @@ class Lambdified:
 
     def __init__(self, params=None):
         import lambdified as L
+
         self._L = L
         self.p = param_vector(params)
 
@@ -246,7 +262,7 @@ assert BACKENDS, "QRM_TEST_BACKENDS selects no backend"
 
 
 def backend_model(backend, params=None):
-    return load_model(params, backend)            # a broken runtime fails here, never skips
+    return load_model(params, backend)  # a broken runtime fails here, never skips
 
 
 def load_model(params=None, backend: str = "c"):
@@ -255,6 +271,7 @@ def load_model(params=None, backend: str = "c"):
     if backend == "sympy":
         return Lambdified(params)
     from qrm_toolchain import runtime
+
     return runtime.load_model(params=params, backend=backend)
 
 

@@ -1,5 +1,6 @@
 """The derivation as plain numpy callables via sympy.lambdify: the 'sympy' backend
 that the generated C and CasADi code are checked against (tests only)."""
+
 from __future__ import annotations
 
 from functools import cache
@@ -13,10 +14,21 @@ from qrm_toolchain.derive.pipeline import derive_file
 @cache
 def _fn(name: str, with_qd: bool):
     d = derive_file()
-    arr = {"M": d.lag.M, "C": d.lag.C, "G": d.lag.G, "N": d.dec.N, "M_S": d.dec.M_S,
-           "C_S": d.dec.C_S, "eta_qm": d.kin.eta_qm, "eta_ee": d.kin.eta_ee,
-           "B": d.dec.B, "Ndot_zd": d.dec.Ndot_zd, "ee_offset": d.dec.ee_offset,
-           "R0": d.kin.R0, "T": d.kin.T}[name]
+    arr = {
+        "M": d.lag.M,
+        "C": d.lag.C,
+        "G": d.lag.G,
+        "N": d.dec.N,
+        "M_S": d.dec.M_S,
+        "C_S": d.dec.C_S,
+        "eta_qm": d.kin.eta_qm,
+        "eta_ee": d.kin.eta_ee,
+        "B": d.dec.B,
+        "Ndot_zd": d.dec.Ndot_zd,
+        "ee_offset": d.dec.ee_offset,
+        "R0": d.kin.R0,
+        "T": d.kin.T,
+    }[name]
     q, qd, p = d.alg.sympy_symbols()
     args = (q, qd, p) if with_qd else (q, p)
     return sp.lambdify(args, d.alg.to_sympy(arr), modules="numpy", cse=True)
@@ -28,10 +40,13 @@ def default_params(model=None) -> np.ndarray:
     if model is None:
         model = derive_file().model
     link = model.links[0]
+
     def six(I):
         return [I[0][0], I[1][1], I[2][2], I[0][1], I[0][2], I[1][2]]
-    return np.array([model.mass, link.mass, *six(model.inertia), *six(link.inertia),
-                     model.length, model.gravity], dtype=float)
+
+    return np.array(
+        [model.mass, link.mass, *six(model.inertia), *six(link.inertia), model.length, model.gravity], dtype=float
+    )
 
 
 def mass_matrix(q, p):

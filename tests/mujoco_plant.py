@@ -6,6 +6,7 @@ queries in OUR coordinate order: M (CRBA), C q' + G (RNEA), forward dynamics,
 kinematics, and stepping as a plant.  MuJoCo shares nothing with derive/, so agreement
 with the generated code is evidence for both.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -32,8 +33,9 @@ class MujocoQRM:
     separate scratch ``MjData`` so that they never disturb a running simulation.
     """
 
-    def __init__(self, model: Model | str | Path | None = None, params=None, timestep: float = 1e-3,
-                 integrator: str = "RK4"):
+    def __init__(
+        self, model: Model | str | Path | None = None, params=None, timestep: float = 1e-3, integrator: str = "RK4"
+    ):
         self.qrm = resolve(model, params)
         self.mjcf = mjcf_xml(self.qrm, timestep=timestep, integrator=integrator)
         self.model = mujoco.MjModel.from_xml_string(self.mjcf)

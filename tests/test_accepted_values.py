@@ -14,6 +14,7 @@ with ONE line naming the field and the value, or now does what it says.
   status                "completed" only if the final EE error <= the mission's
                         [success] final_ee_error (default 0.10 m), else "missed: ..."
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -69,61 +70,108 @@ REFUSED = [
     ("dt-5e-324", lambda: prepare("point-stabilization", dt=5e-324), ["dt", "5e-324", ">= 1e-06"]),
     ("dt-1e-9", lambda: prepare("point-stabilization", dt=1e-9), ["dt", "1e-09", "MIN_DT"]),
     ("duration-inf", lambda: prepare("point-stabilization", duration=math.inf), ["duration", "inf", "finite"]),
-    ("duration-1e308", lambda: prepare("point-stabilization", duration=1e308),
-     ["duration", "1e+308", "<= 1e+09"]),
-    ("mission-duration-1e308", lambda: prepare(missions.parse(_file(duration=1e308), "x.toml")),
-     ["duration", "1e+308", "MAX_DURATION"]),
-    ("mission-dt-5e-324", lambda: prepare(missions.parse(
-        _file(integrator={**DATA.get("integrator", {}), "dt": 5e-324}), "x.toml")), ["dt", "5e-324"]),
+    ("duration-1e308", lambda: prepare("point-stabilization", duration=1e308), ["duration", "1e+308", "<= 1e+09"]),
+    (
+        "mission-duration-1e308",
+        lambda: prepare(missions.parse(_file(duration=1e308), "x.toml")),
+        ["duration", "1e+308", "MAX_DURATION"],
+    ),
+    (
+        "mission-dt-5e-324",
+        lambda: prepare(missions.parse(_file(integrator={**DATA.get("integrator", {}), "dt": 5e-324}), "x.toml")),
+        ["dt", "5e-324"],
+    ),
     ("memory-duration-inf", lambda: prepare(PS.with_(duration=math.inf)), ["duration", "inf"]),
     ("memory-dt-5e-324", lambda: prepare(PS.with_(dt=5e-324)), ["dt", "5e-324"]),
     # gains: the physical range
-    ("gamma_l-1e300", lambda: prepare(PS.with_(controller=_gains(gamma_l=1e300))),
-     ["controller.gamma_l", "1e+300", "[1e-09, 1e+09]"]),
-    ("gamma_l-1e-300", lambda: prepare(PS.with_(controller=_gains(gamma_l=1e-300))),
-     ["controller.gamma_l", "1e-300"]),
-    ("gamma_l-huge-int", lambda: prepare(PS.with_(controller=_gains(gamma_l=10 ** 400))),
-     ["controller.gamma_l", "1000"]),
+    (
+        "gamma_l-1e300",
+        lambda: prepare(PS.with_(controller=_gains(gamma_l=1e300))),
+        ["controller.gamma_l", "1e+300", "[1e-09, 1e+09]"],
+    ),
+    ("gamma_l-1e-300", lambda: prepare(PS.with_(controller=_gains(gamma_l=1e-300))), ["controller.gamma_l", "1e-300"]),
+    ("gamma_l-huge-int", lambda: prepare(PS.with_(controller=_gains(gamma_l=10**400))), ["controller.gamma_l", "1000"]),
     ("eps1-1e-300", lambda: prepare(PS.with_(controller=_gains(eps1=1e-300))), ["controller.eps1", "1e-300"]),
-    ("K_l_bar-1e300", lambda: prepare(PS.with_(controller=_gains(K_l_bar=(1e300, 1.0, 1.0)))),
-     ["controller.K_l_bar", "1e+300"]),
-    ("file-gamma_l-1e300", lambda: missions.parse(_controller(gamma_l=1e300), "x.toml"),
-     ["x.toml", "controller.gamma_l", "1e+300"]),
-    ("file-lambda_s-1e12", lambda: missions.parse(_controller(lambda_s=[1e12] * 5), "x.toml"),
-     ["x.toml", "controller.lambda_s", "1000000000000.0"]),
+    (
+        "K_l_bar-1e300",
+        lambda: prepare(PS.with_(controller=_gains(K_l_bar=(1e300, 1.0, 1.0)))),
+        ["controller.K_l_bar", "1e+300"],
+    ),
+    (
+        "file-gamma_l-1e300",
+        lambda: missions.parse(_controller(gamma_l=1e300), "x.toml"),
+        ["x.toml", "controller.gamma_l", "1e+300"],
+    ),
+    (
+        "file-lambda_s-1e12",
+        lambda: missions.parse(_controller(lambda_s=[1e12] * 5), "x.toml"),
+        ["x.toml", "controller.lambda_s", "1000000000000.0"],
+    ),
     # the gust's time constant
-    ("file-gust-tc-1e-300", lambda: missions.parse(_wind(gust_time_constant=1e-300), "x.toml"),
-     ["x.toml", "wind.gust_time_constant", "1e-300", "0.05"]),
-    ("file-gust-tc-1e300", lambda: missions.parse(_wind(gust_time_constant=1e300), "x.toml"),
-     ["wind.gust_time_constant", "1e+300"]),
-    ("api-gust-tc-1e-300", lambda: prepare(PS, plant_options=physics.PlantOptions(
-        drag_linear=(0.1,) * 3, gust=0.5, gust_time_constant=1e-300)),
-     ["plant_options.gust_time_constant", "1e-300", "[0.05, 10000] s"]),
-    ("api-gust-tc-string", lambda: prepare(PS, plant_options=physics.PlantOptions(
-        drag_linear=(0.1,) * 3, gust=0.5, gust_time_constant="1")), ["plant_options.gust_time_constant", "'1'"]),
-    ("api-wind-inf", lambda: prepare(PS, plant_options=physics.PlantOptions(
-        drag_linear=(0.1,) * 3, wind=(math.inf, 0.0, 0.0))), ["plant_options.wind", "inf"]),
+    (
+        "file-gust-tc-1e-300",
+        lambda: missions.parse(_wind(gust_time_constant=1e-300), "x.toml"),
+        ["x.toml", "wind.gust_time_constant", "1e-300", "0.05"],
+    ),
+    (
+        "file-gust-tc-1e300",
+        lambda: missions.parse(_wind(gust_time_constant=1e300), "x.toml"),
+        ["wind.gust_time_constant", "1e+300"],
+    ),
+    (
+        "api-gust-tc-1e-300",
+        lambda: prepare(
+            PS, plant_options=physics.PlantOptions(drag_linear=(0.1,) * 3, gust=0.5, gust_time_constant=1e-300)
+        ),
+        ["plant_options.gust_time_constant", "1e-300", "[0.05, 10000] s"],
+    ),
+    (
+        "api-gust-tc-string",
+        lambda: prepare(
+            PS, plant_options=physics.PlantOptions(drag_linear=(0.1,) * 3, gust=0.5, gust_time_constant="1")
+        ),
+        ["plant_options.gust_time_constant", "'1'"],
+    ),
+    (
+        "api-wind-inf",
+        lambda: prepare(PS, plant_options=physics.PlantOptions(drag_linear=(0.1,) * 3, wind=(math.inf, 0.0, 0.0))),
+        ["plant_options.wind", "inf"],
+    ),
     ("dryden-tc-1e-300", lambda: D.DrydenGust((0.5,) * 3, 1e-300, (1,)), ["gust_time_constant", "1e-300"]),
     # booleans are bools
-    ("observer-string-false", lambda: prepare("point-stabilization", observer="false"),
-     ["observer", "'false'", "true or false"]),
+    (
+        "observer-string-false",
+        lambda: prepare("point-stabilization", observer="false"),
+        ["observer", "'false'", "true or false"],
+    ),
     ("observer-int", lambda: prepare("point-stabilization", observer=0), ["observer", "0", "true or false"]),
-    ("options-saturation-string", lambda: prepare(PS.with_(controller=dataclasses.replace(
-        PS.controller, saturation="no"))), ["saturation", "'no'"]),
+    (
+        "options-saturation-string",
+        lambda: prepare(PS.with_(controller=dataclasses.replace(PS.controller, saturation="no"))),
+        ["saturation", "'no'"],
+    ),
     # numbers: bools stay refused
     ("params-bool", lambda: prepare("point-stabilization", params={"m0": True}), ["m0", "True"]),
     ("params-np-bool", lambda: prepare("point-stabilization", params={"m0": np.bool_(True)}), ["m0", "True"]),
-    ("params-huge-int", lambda: prepare("point-stabilization", params={"m0": 10 ** 400}), ["m0", "finite"]),
+    ("params-huge-int", lambda: prepare("point-stabilization", params={"m0": 10**400}), ["m0", "finite"]),
     # the mission's tolerance
-    ("success-negative", lambda: missions.parse(_file(success={"final_ee_error": -1.0}), "x.toml"),
-     ["x.toml", "success.final_ee_error", "-1.0"]),
-    ("success-unknown-key", lambda: missions.parse(_file(success={"tilt": 1.0}), "x.toml"),
-     ["success.tilt", "unknown key"]),
-    ("success-memory-nan", lambda: prepare(PS.with_(ee_tolerance=math.nan)),
-     ["success.final_ee_error", "nan"]),
+    (
+        "success-negative",
+        lambda: missions.parse(_file(success={"final_ee_error": -1.0}), "x.toml"),
+        ["x.toml", "success.final_ee_error", "-1.0"],
+    ),
+    (
+        "success-unknown-key",
+        lambda: missions.parse(_file(success={"tilt": 1.0}), "x.toml"),
+        ["success.tilt", "unknown key"],
+    ),
+    ("success-memory-nan", lambda: prepare(PS.with_(ee_tolerance=math.nan)), ["success.final_ee_error", "nan"]),
     # the initial pitch, modulo 2 pi (unchanged rule)
-    ("pitch-2pi-plus-1.5", lambda: prepare(PS.with_(attitude0=np.array([0.0, 2 * math.pi + 1.5, 0.0]))),
-     ["initial.attitude[1]", "modulo 2 pi"]),
+    (
+        "pitch-2pi-plus-1.5",
+        lambda: prepare(PS.with_(attitude0=np.array([0.0, 2 * math.pi + 1.5, 0.0]))),
+        ["initial.attitude[1]", "modulo 2 pi"],
+    ),
 ]
 
 
@@ -157,7 +205,7 @@ def test_cli_refuses_in_one_line(extra, needles, tmp_path, capsys):
 
 def test_the_bounds_are_those_stated():
     assert limits.MIN_DT == 1e-6 and limits.MAX_DURATION == 1e9
-    assert limits.MAX_DURATION / limits.MIN_DT < 2 ** 53          # duration / dt is an exact integer
+    assert limits.MAX_DURATION / limits.MIN_DT < 2**53  # duration / dt is an exact integer
     assert (C.GAIN_MIN, C.GAIN_MAX) == (MF.PHYSICAL_MIN, MF.PHYSICAL_MAX)
     assert missions.DEFAULT_EE_TOLERANCE == 0.10
 
@@ -178,8 +226,12 @@ def test_bools_and_strings_are_not_numbers(value):
 
 
 def test_numpy_gains_and_seconds_are_accepted():
-    P = prepare(PS.with_(controller=_gains(gamma_l=np.float32(4.0))), duration=np.float32(1.0),
-                    dt=np.float64(5e-4), observer=np.bool_(True))
+    P = prepare(
+        PS.with_(controller=_gains(gamma_l=np.float32(4.0))),
+        duration=np.float32(1.0),
+        dt=np.float64(5e-4),
+        observer=np.bool_(True),
+    )
     assert P.mission.controller.gains.gamma_l == 4.0 and P.mission.duration == 1.0
 
 
@@ -237,7 +289,7 @@ def test_a_missed_mission_says_so():
 def test_the_bundled_mission_is_met_and_a_shortened_run_is_not_judged():
     r = sim.simulate("point-stabilization")
     assert r.metrics["status"] == "completed" and r.metrics["mission_met"] is True
-    r = sim.simulate("point-stabilization", duration=0.5)        # stops before the mission's end
+    r = sim.simulate("point-stabilization", duration=0.5)  # stops before the mission's end
     assert r.metrics["status"] == "completed" and r.metrics["mission_met"] is None
 
 
@@ -253,14 +305,20 @@ def test_model_file_nan_inertia_names_the_inertia(tmp_path):
     assert "mass" not in str(e.value).split("=")[0]
 
 
-@pytest.mark.parametrize("key,value,needles", [("dt", 5e-324, ["x.toml: dt", "5e-324", "MIN_DT"]),
-                                               ("duration", 1e308, ["x.toml: duration", "1e+308", "MAX_DURATION"]),
-                                               ("duration", math.inf, ["duration", "inf"])])
+@pytest.mark.parametrize(
+    "key,value,needles",
+    [
+        ("dt", 5e-324, ["x.toml: dt", "5e-324", "MIN_DT"]),
+        ("duration", 1e308, ["x.toml: duration", "1e+308", "MAX_DURATION"]),
+        ("duration", math.inf, ["duration", "inf"]),
+    ],
+)
 def test_sweep_spec_seconds_are_bounded_by_the_same_check(key, value, needles):
     import copy
     import tomllib
 
     from qrm_toolchain.runtime.sweep import spec as sweep
+
     spec = tomllib.loads((sweep.SWEEP_DIR / "smoke.toml").read_text())
     d = copy.deepcopy(spec)
     d[key] = value

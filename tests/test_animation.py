@@ -1,5 +1,6 @@
 """Animations of a logged run (runtime.export.animation), Result.to_dataframe and Result.plot,
 for the paper's arm and a 3-joint arm."""
+
 from __future__ import annotations
 
 import sys
@@ -14,7 +15,7 @@ from qrm_toolchain.runtime import simulate
 from qrm_toolchain.runtime.export import animation as A
 from qrm_toolchain.runtime.model.shared import shared_model
 
-FPS = 10                # 1 s runs: 11 frames
+FPS = 10  # 1 s runs: 11 frames
 W, H = A.FRAME_SIZE
 
 
@@ -47,6 +48,7 @@ def gif_frames(path) -> list[np.ndarray]:
 
 def mp4_frames(path):
     import imageio_ffmpeg
+
     reader = imageio_ffmpeg.read_frames(str(path))
     meta = next(reader)
     w, h = meta["size"]
@@ -66,16 +68,16 @@ def changed(a, b, region) -> float:
 
 # --------------------------------------------------------------------------- frames
 def test_frame_count_is_floor_duration_times_fps_plus_one():
-    t = np.arange(10001) * 0.002                  # the paper's 20 s mission at dt = 2 ms
+    t = np.arange(10001) * 0.002  # the paper's 20 s mission at dt = 2 ms
     idx = A.frame_indices(t, 30)
     assert len(idx) == 601
-    assert np.abs(t[idx] - np.arange(601) / 30).max() <= 0.001 + 1e-12    # nearest step
-    assert len(A.frame_indices(np.arange(11) * 0.1, 4)) == 5                # 1 s at 4 fps
+    assert np.abs(t[idx] - np.arange(601) / 30).max() <= 0.001 + 1e-12  # nearest step
+    assert len(A.frame_indices(np.arange(11) * 0.1, 4)) == 5  # 1 s at 4 fps
 
 
 def test_gif_delays_keep_simulated_time():
     d = A.gif_delays_ms(601, 30)
-    assert sum(d) == 20030 and set(d) == {30, 40}   # 601 frames of 1/30 s, not 601 x 30 ms
+    assert sum(d) == 20030 and set(d) == {30, 40}  # 601 frames of 1/30 s, not 601 x 30 ms
 
 
 def test_gif_frames_size_motion_and_time_stamp(paper, tmp_path):
@@ -87,15 +89,15 @@ def test_gif_frames_size_motion_and_time_stamp(paper, tmp_path):
     assert len(frames) == 11 and frames[0].shape == (H, W, 3)
     assert calls == [(i, 11) for i in range(1, 12)]
     for a, b in zip(frames, frames[1:]):
-        assert changed(a, b, STAMP) > 0.002         # the time stamp moves on every frame (a digit)
-        assert changed(a, b, TITLE) == 0            # ... while the static parts do not
-    assert changed(frames[0], frames[-1], SCENE) > 0.001    # the robot moved
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.gif"]     # no temporary left
+        assert changed(a, b, STAMP) > 0.002  # the time stamp moves on every frame (a digit)
+        assert changed(a, b, TITLE) == 0  # ... while the static parts do not
+    assert changed(frames[0], frames[-1], SCENE) > 0.001  # the robot moved
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.gif"]  # no temporary left
 
 
 def test_mp4_frames_size_and_motion(paper, tmp_path):
     r, _ = paper
-    out = A.animate(r, tmp_path / "run.mp4", fps=FPS)      # a Result, not only a file
+    out = A.animate(r, tmp_path / "run.mp4", fps=FPS)  # a Result, not only a file
     meta, frames = mp4_frames(out)
     assert meta["codec"] == "h264" and meta["fps"] == FPS and tuple(meta["size"]) == (W, H)
     assert len(frames) == 11
@@ -127,7 +129,8 @@ def test_a_failure_mid_render_leaves_no_file(paper, tmp_path, suffix):
 
     def fail(i, n):
         if i == 3:
-            raise KeyboardInterrupt          # Ctrl-C in the middle of the frames
+            raise KeyboardInterrupt  # Ctrl-C in the middle of the frames
+
     with pytest.raises(KeyboardInterrupt):
         A.animate(paper[1], out, fps=FPS, progress=fail)
     assert list(tmp_path.iterdir()) == []
@@ -140,8 +143,11 @@ def test_a_failure_mid_render_leaves_no_file(paper, tmp_path, suffix):
 
 def test_mp4_without_the_video_extra_is_one_line(paper, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)
-    with pytest.raises(ImportError, match=r"^animate to \.mp4 needs imageio-ffmpeg: "
-                                          r"pip install 'qrm-toolchain\[video\]'$"):
+    with pytest.raises(
+        ImportError,
+        match=r"^animate to \.mp4 needs imageio-ffmpeg: "
+        r"pip install 'qrm-toolchain\[video\]'$",
+    ):
         A.animate(paper[1], tmp_path / "run.mp4", fps=FPS)
     assert list(tmp_path.iterdir()) == []
 
@@ -154,6 +160,7 @@ def test_the_drawn_robot_is_the_logged_one(request, run):
     r = request.getfixturevalue(run)
     r = r[0] if isinstance(r, tuple) else r
     from qrm_toolchain.runtime.export.run_file import run_arrays
+
     a, name = run_arrays(r)
     idx = A.frame_indices(a["t"], FPS)
     scene = A.Scene(a, name, idx, A.FRAME_SIZE, 0.25)
@@ -165,7 +172,7 @@ def test_the_drawn_robot_is_the_logged_one(request, run):
         np.testing.assert_allclose(np.array(scene.arm.get_data_3d()).T, chain)
         np.testing.assert_allclose(np.array(scene.trail.get_data_3d())[:, -1], chain[-1])
         rotors = np.array(scene.rotors.get_data_3d()).T
-        rotors = rotors[~np.isnan(rotors).any(axis=1)].reshape(4, A.DISC_POINTS, 3)[:, 1:]   # closed: once each
+        rotors = rotors[~np.isnan(rotors).any(axis=1)].reshape(4, A.DISC_POINTS, 3)[:, 1:]  # closed: once each
         R = np.asarray(model.functions["attitude"](np.r_[r["q"][idx[k], 3:6], np.zeros(model.n_joints)]))
         np.testing.assert_allclose(rotors.reshape(-1, 3).mean(axis=0), chain[0], atol=1e-12)
         np.testing.assert_allclose((rotors - chain[0]) @ R[:, 2], 0, atol=1e-12)
@@ -181,6 +188,7 @@ def test_a_three_joint_run_animates(three, tmp_path):
 
 def test_equal_scale_fixed_over_the_run(paper):
     from qrm_toolchain.runtime.export.run_file import run_arrays
+
     a, name = run_arrays(paper[0])
     scene = A.Scene(a, name, A.frame_indices(a["t"], FPS), A.FRAME_SIZE, 0.25)
     lims = np.array([scene.ax.get_xlim(), scene.ax.get_ylim(), scene.ax.get_zlim()])
@@ -229,19 +237,20 @@ def test_to_dataframe_without_pandas_is_one_line(paper, monkeypatch):
 def test_plot_is_a_figure_with_one_panel_per_joint(request, run, tmp_path, monkeypatch):
     import matplotlib.pyplot as plt
     from matplotlib.figure import Figure
+
     r = request.getfixturevalue(run)
     r = r[0] if isinstance(r, tuple) else r
     monkeypatch.chdir(tmp_path)
     open_before = plt.get_fignums()
     fig = r.plot()
-    assert isinstance(fig, Figure) and plt.get_fignums() == open_before    # not kept by pyplot
+    assert isinstance(fig, Figure) and plt.get_fignums() == open_before  # not kept by pyplot
     labels = [ax.get_label() for ax in fig.axes if ax.get_visible()]
     joints = system_of(r).joint_names
     assert [x for x in labels if x.startswith("joint:")] == [f"joint:{j}" for j in joints]
     assert {"position:x", "position:z", "attitude:yaw", "error", "thrust", "joint-torque"} <= set(labels)
     panel = next(ax for ax in fig.axes if ax.get_label() == f"joint:{joints[-1]}")
     np.testing.assert_array_equal(panel.lines[0].get_ydata(), r["q"][:, -1])
-    fig.savefig(tmp_path / "x.png")                # it draws headless
+    fig.savefig(tmp_path / "x.png")  # it draws headless
     assert [p.name for p in tmp_path.iterdir()] == ["x.png"]
 
 

@@ -1,5 +1,6 @@
 """The closed loop for any arm: no dimension or joint name of the paper's arm is written
 in runtime/, and every example arm's missions converge."""
+
 from __future__ import annotations
 
 import io
@@ -43,13 +44,20 @@ def literal_dimensions(root: Path) -> list[str]:
         prev = None
         for t in _tokens(path):
             where = f"{path.relative_to(root)}:{t.start[0]}: {t.line.strip()}"
-            if (t.type == tokenize.NUMBER and t.string in PAPER_SIZES and path.name != "figures.py"
-                    and not CONSTANT.match(t.line)):
+            if (
+                t.type == tokenize.NUMBER
+                and t.string in PAPER_SIZES
+                and path.name != "figures.py"
+                and not CONSTANT.match(t.line)
+            ):
                 bad.append(where)
             elif t.type == tokenize.NAME and t.string in joints:
                 bad.append(where)
-            elif (t.type == tokenize.STRING and prev not in (tokenize.INDENT, tokenize.NEWLINE, None)
-                  and any(re.search(rf"\b{re.escape(j)}\b", t.string) for j in joints)):
+            elif (
+                t.type == tokenize.STRING
+                and prev not in (tokenize.INDENT, tokenize.NEWLINE, None)
+                and any(re.search(rf"\b{re.escape(j)}\b", t.string) for j in joints)
+            ):
                 bad.append(where)
             if t.type not in (tokenize.NL, tokenize.COMMENT):
                 prev = t.type
@@ -81,8 +89,16 @@ def test_every_example_arm_has_both_missions():
         models.setdefault(Path(missions.load(n).model).stem, set()).add(n)
     assert {"three_joint", "six_joint", "lsh330"} <= set(models)
     for stem, names in models.items():
-        kinds = {("point-stabilization" if n.endswith("point-stabilization") else
-                  "pick-and-place" if n.endswith("pick-and-place") else n) for n in names}
+        kinds = {
+            (
+                "point-stabilization"
+                if n.endswith("point-stabilization")
+                else "pick-and-place"
+                if n.endswith("pick-and-place")
+                else n
+            )
+            for n in names
+        }
         assert kinds == {"point-stabilization", "pick-and-place"}, (stem, names)
 
 
@@ -118,12 +134,35 @@ def test_a_mission_runs_on_a_model_given_by_file_or_directory(tmp_path):
 
 def test_cli_simulate_takes_a_model(tmp_path, capsys):
     from qrm_toolchain.runtime.__main__ import main
-    code = main(["simulate", "point-stabilization", "--model", str(ROOT / "models" / "tilted.toml"),
-                 "--out", str(tmp_path), "--no-figures", "--duration", "0.1"])
+
+    code = main(
+        [
+            "simulate",
+            "point-stabilization",
+            "--model",
+            str(ROOT / "models" / "tilted.toml"),
+            "--out",
+            str(tmp_path),
+            "--no-figures",
+            "--duration",
+            "0.1",
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1 and "tilt1" in err
-    code = main(["simulate", "three-joint-point-stabilization", "--model", str(ROOT / "models" / "three_joint.toml"),
-                 "--out", str(tmp_path), "--no-figures", "--duration", "0.1"])
+    code = main(
+        [
+            "simulate",
+            "three-joint-point-stabilization",
+            "--model",
+            str(ROOT / "models" / "three_joint.toml"),
+            "--out",
+            str(tmp_path),
+            "--no-figures",
+            "--duration",
+            "0.1",
+        ]
+    )
     assert code == 0 and (tmp_path / "three-joint-point-stabilization.npz").is_file()
 
 
@@ -135,8 +174,8 @@ def test_logged_chain_points_draw_the_arm():
     P = r["chain_points"].reshape(len(r["t"]), S.n_joints + 2, 3)
     assert np.abs(P[:, 0] - r["eta0"]).max() <= 1e-12
     assert np.abs(P[:, -1] - r["eta_ee"]).max() <= 1e-12
-    seg = np.linalg.norm(np.diff(P, axis=1), axis=2)          # (steps, n + 1) segment lengths
-    assert np.abs(seg - seg[0]).max() <= 1e-12 and seg[0, 1] > 0.01   # rigid links, real lengths
+    seg = np.linalg.norm(np.diff(P, axis=1), axis=2)  # (steps, n + 1) segment lengths
+    assert np.abs(seg - seg[0]).max() <= 1e-12 and seg[0, 1] > 0.01  # rigid links, real lengths
 
 
 def test_closed_loop_source_has_no_mutable_static_data():
@@ -145,6 +184,7 @@ def test_closed_loop_source_has_no_mutable_static_data():
     that is not const (work arrays are the caller's stack or allocated per call)."""
     from qrm_toolchain.runtime.control.gains import resolve_gains
     from qrm_toolchain.runtime.simulation import loop as cl
+
     m = missions.load("point-stabilization")
     S = shared_model(m.model)
     opts = resolve_gains(m.controller, S, S.default_params)

@@ -1,5 +1,6 @@
 """The generated C and CasADi code against the lambdified derivation, dynamics identities,
 the runtime's parameter handling and its errors on bad input."""
+
 from __future__ import annotations
 
 import ctypes
@@ -22,8 +23,16 @@ from qrm_toolchain.runtime.model.loading import load_model
 ROOT = Path(__file__).resolve().parent.parent
 RNG = np.random.default_rng(20240611)
 # Off-diagonal inertia products exercise every term (the paper's inertias are diagonal).
-OVERRIDES = {"I0xy": 0.011, "I0xz": -0.007, "I0yz": 0.004, "I1xy": 0.0003, "I1xz": -0.0002,
-             "I1yz": 0.0001, "m1": 1.3, "l": 0.6}
+OVERRIDES = {
+    "I0xy": 0.011,
+    "I0xz": -0.007,
+    "I0yz": 0.004,
+    "I1xy": 0.0003,
+    "I1xz": -0.0002,
+    "I1yz": 0.0001,
+    "m1": 1.3,
+    "l": 0.6,
+}
 
 
 @pytest.fixture(scope="module")
@@ -57,27 +66,37 @@ REFERENCES = {
     "coriolis_matrix": (lambda q, qd, tau: (q, qd), lambda q, qd, tau, p: lambdified.coriolis_matrix(q, qd, p)),
     "gravity": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: lambdified.gravity(q, p)),
     "bias": (lambda q, qd, tau: (q, qd), lambda q, qd, tau, p: lambdified.bias(q, qd, p)),
-    "forward_dynamics": (lambda q, qd, tau: (q, qd, tau),
-                         lambda q, qd, tau, p: lambdified.forward_dynamics(q, qd, tau, p)),
+    "forward_dynamics": (
+        lambda q, qd, tau: (q, qd, tau),
+        lambda q, qd, tau, p: lambdified.forward_dynamics(q, qd, tau, p),
+    ),
     "locked_map": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: lambdified.quantity("N", q, p)),
     "B": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: lambdified.quantity("B", q, p)),
     "shape_mass_matrix": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: lambdified.quantity("M_S", q, p)),
-    "shape_coriolis_matrix": (lambda q, qd, tau: (q[3:], qd[3:]),
-                              lambda q, qd, tau, p: lambdified.quantity("C_S", q, qd, p)),
-    "locked_map_rate": (lambda q, qd, tau: (q[3:], qd[3:]),
-                        lambda q, qd, tau, p: lambdified.quantity("Ndot_zd", q, qd, p).ravel()),
+    "shape_coriolis_matrix": (
+        lambda q, qd, tau: (q[3:], qd[3:]),
+        lambda q, qd, tau, p: lambdified.quantity("C_S", q, qd, p),
+    ),
+    "locked_map_rate": (
+        lambda q, qd, tau: (q[3:], qd[3:]),
+        lambda q, qd, tau, p: lambdified.quantity("Ndot_zd", q, qd, p).ravel(),
+    ),
     "system_com": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: lambdified.quantity("eta_qm", q, p).ravel()),
     "end_effector": (lambda q, qd, tau: (q,), lambda q, qd, tau, p: lambdified.quantity("eta_ee", q, p).ravel()),
-    "com_reference": (lambda q, qd, tau: (tau[:3], q[3:]),
-                      lambda q, qd, tau, p: tau[:3] + lambdified.quantity("ee_offset", q, p).ravel()),
+    "com_reference": (
+        lambda q, qd, tau: (tau[:3], q[3:]),
+        lambda q, qd, tau, p: tau[:3] + lambdified.quantity("ee_offset", q, p).ravel(),
+    ),
     "attitude": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: lambdified.quantity("R0", q, p)),
     "euler_rate_map": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: lambdified.quantity("T", q, p)),
 }
 # checked against another method instead: central differences, M and h, the chain's points
-CHECKED_ELSEWHERE = {"end_effector_jacobian": "test_jacobians_match_central_differences",
-                     "system_com_jacobian": "test_jacobians_match_central_differences",
-                     "mass_matrix_and_bias": "test_mass_matrix_and_bias_is_mass_matrix_and_bias",
-                     "chain_points": "test_chain_points_end_at_the_end_effector"}
+CHECKED_ELSEWHERE = {
+    "end_effector_jacobian": "test_jacobians_match_central_differences",
+    "system_com_jacobian": "test_jacobians_match_central_differences",
+    "mass_matrix_and_bias": "test_mass_matrix_and_bias_is_mass_matrix_and_bias",
+    "chain_points": "test_chain_points_end_at_the_end_effector",
+}
 
 
 def _reference(name, q, qd, tau, p):
@@ -115,8 +134,7 @@ def test_c_casadi_and_lambdify_agree(name, models, p):
 def test_jacobians_match_central_differences(name, models):
     m, h = models["c"], 1e-6
     q = _states(1)[0][0]
-    fd = np.column_stack([(getattr(m, name)(q + h * e) - getattr(m, name)(q - h * e)) / (2 * h)
-                          for e in np.eye(8)])
+    fd = np.column_stack([(getattr(m, name)(q + h * e) - getattr(m, name)(q - h * e)) / (2 * h) for e in np.eye(8)])
     jac = getattr(m, name + "_jacobian")(q)
     _close(jac, fd, rtol=1e-8)
     _close(getattr(models["casadi"], name + "_jacobian")(q), jac)
@@ -132,7 +150,7 @@ def test_batch_rows_equal_single_calls(models):
         M = m.mass_matrix(q)
         assert M.shape == (5, 8, 8)
         _close(M[3], m.mass_matrix(q[3]))
-        _close(m.bias(q, qd[0])[2], m.bias(q[2], qd[0]))   # a single vector broadcasts
+        _close(m.bias(q, qd[0])[2], m.bias(q[2], qd[0]))  # a single vector broadcasts
 
 
 @pytest.fixture(scope="module")
@@ -170,9 +188,9 @@ def test_mass_matrix_and_bias_is_mass_matrix_and_bias(which, models, three_joint
         assert M.flags.c_contiguous and h.flags.c_contiguous
         _close_each(M, m.mass_matrix(q))
         _close_each(h, m.bias(q, qd))
-        M, h = m.mass_matrix_and_bias(q, qd[2])          # a single velocity broadcasts
+        M, h = m.mass_matrix_and_bias(q, qd[2])  # a single velocity broadcasts
         _close_each(h, m.bias(q, qd[2]))
-        M, h = m.mass_matrix_and_bias(list(q[0]), list(qd[0]))   # lists take the general path
+        M, h = m.mass_matrix_and_bias(list(q[0]), list(qd[0]))  # lists take the general path
         _close_each(M, m.mass_matrix(q[0]))
         M, h = m.mass_matrix_and_bias(np.empty((0, nq)), np.empty((0, nq)))
         assert M.shape == (0, nq, nq) and h.shape == (0, nq)
@@ -278,11 +296,13 @@ def test_ctypes_handle_calls_the_library(models):
 
 # --- parameters and bad input -------------------------------------------------------------
 
+
 def test_default_params_are_the_model_file(models):
     for backend in ("c", "casadi"):
         assert np.array_equal(load_model(backend=backend).params, lambdified.default_params())
-        assert np.array_equal(load_model(ROOT / "models/paper.toml", backend=backend).params,
-                              lambdified.default_params())
+        assert np.array_equal(
+            load_model(ROOT / "models/paper.toml", backend=backend).params, lambdified.default_params()
+        )
 
 
 def test_model_file_with_other_masses(tmp_path):
@@ -295,8 +315,7 @@ def test_model_file_with_other_masses(tmp_path):
 def test_model_file_with_other_geometry_is_refused_as_params(tmp_path):
     """params= keeps the generated geometry: a file with another one is refused;
     model= derives that file (the link CoM moves, so gravity changes)."""
-    text = (ROOT / "models/paper.toml").read_text().replace("com = [0.0, 0.0, -0.25]",
-                                                            "com = [0.0, 0.0, -0.3]")
+    text = (ROOT / "models/paper.toml").read_text().replace("com = [0.0, 0.0, -0.25]", "com = [0.0, 0.0, -0.3]")
     path = tmp_path / "m.toml"
     path.write_text(text)
     with pytest.raises(ValueError, match=r"arm coms .*-0\.6.*load_model\(model=\.\.\.\)"):
@@ -306,14 +325,17 @@ def test_model_file_with_other_geometry_is_refused_as_params(tmp_path):
     assert g_new[7] == pytest.approx(g_old[7] * 0.3 / 0.25, rel=1e-12)
 
 
-@pytest.mark.parametrize("params, match", [
-    ({"mass": 1.0}, r"\['mass'\] = 1.0: unknown parameter \(allowed: m0, m1, "),
-    ({"m1": float("nan")}, r"\['m1'\] = nan: must be a finite number"),
-    ({"g": "9.8"}, r"\['g'\] = '9.8': must be a finite number"),
-    ({"m0": -1.0}, r"\['m0'\] = -1.0: must be > 0"),
-    (np.ones(15), r"must have 16 values in the order m0 m1 .* got 15"),
-    (list(np.r_[np.ones(15), np.inf]), r"\[15\] \(g\) = inf: must be a finite number"),
-])
+@pytest.mark.parametrize(
+    "params, match",
+    [
+        ({"mass": 1.0}, r"\['mass'\] = 1.0: unknown parameter \(allowed: m0, m1, "),
+        ({"m1": float("nan")}, r"\['m1'\] = nan: must be a finite number"),
+        ({"g": "9.8"}, r"\['g'\] = '9.8': must be a finite number"),
+        ({"m0": -1.0}, r"\['m0'\] = -1.0: must be > 0"),
+        (np.ones(15), r"must have 16 values in the order m0 m1 .* got 15"),
+        (list(np.r_[np.ones(15), np.inf]), r"\[15\] \(g\) = inf: must be a finite number"),
+    ],
+)
 @pytest.mark.parametrize("backend", ("c", "casadi"))
 def test_bad_params_are_named(params, match, backend):
     with pytest.raises(ValueError, match=match):
@@ -352,6 +374,7 @@ def test_lists_and_ints_are_accepted(models):
 
 # --- the compiled-code cache ----------------------------------------------------------------
 
+
 def test_cache_key_follows_source_content(tmp_path):
     src = tmp_path / "c"
     src.mkdir()
@@ -369,8 +392,7 @@ def test_spill_tuning_only_where_the_compiler_accepts_it(tmp_path):
     """A compiler that refuses -mtune-ctrl (clang, GCC off x86) gets CFLAGS alone; gcc on
     x86-64 gets SPILL_TUNING too; an unknown flag is refused by the probe."""
     fake = tmp_path / "cc-no-tune"
-    fake.write_text('#!/bin/sh\nfor a in "$@"; do case "$a" in -mtune-ctrl=*) exit 1;; esac; done\n'
-                    'exec gcc "$@"\n')
+    fake.write_text('#!/bin/sh\nfor a in "$@"; do case "$a" in -mtune-ctrl=*) exit 1;; esac; done\nexec gcc "$@"\n')
     fake.chmod(0o755)
     assert compile_cache.model_cflags(str(fake)) == compile_cache.CFLAGS
     assert not compile_cache.accepts("gcc", ("-mtune-ctrl=^qrm_no_such_feature",))
@@ -388,18 +410,20 @@ def test_missing_compiler_is_a_clear_error(monkeypatch, tmp_path):
 
 
 def test_runtime_never_imports_sympy():
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); import runtime, numpy as np; "
-            "[runtime.load_model(backend=b).bias(np.zeros(8), np.ones(8)) for b in ('c', 'casadi')]; "
-            "runtime.load_model(sys.argv[1] + '/models/paper.toml'); "
-            "assert 'sympy' not in sys.modules, 'runtime imported sympy'")
-    subprocess.run([sys.executable, "-c", code, str(ROOT)], check=True, cwd="/",
-                   env=dict(os.environ, PYTHONPATH=""))
+    code = (
+        "import sys; sys.path.insert(0, sys.argv[1]); import runtime, numpy as np; "
+        "[runtime.load_model(backend=b).bias(np.zeros(8), np.ones(8)) for b in ('c', 'casadi')]; "
+        "runtime.load_model(sys.argv[1] + '/models/paper.toml'); "
+        "assert 'sympy' not in sys.modules, 'runtime imported sympy'"
+    )
+    subprocess.run([sys.executable, "-c", code, str(ROOT)], check=True, cwd="/", env=dict(os.environ, PYTHONPATH=""))
 
 
 def test_runtime_matches_mujoco(models):
     """One cross-check of load_model() against MuJoCo's CRBA/RNEA (the full comparison,
     tests/test_mujoco.py, is against the lambdified derivation)."""
     from mujoco_plant import MujocoQRM
+
     mj = MujocoQRM(params=OVERRIDES)
     m = models["c"]
     for q, qd, tau in zip(*_states(2)):

@@ -10,6 +10,7 @@ example-robot-data / PepMS/hidro_robots), through the whole toolchain.
   every step, no saturation count); without the observer they do not converge, and with
   Table I's attitude gains the first steps need a negative squared rotor speed.
 """
+
 from __future__ import annotations
 
 import math
@@ -35,10 +36,20 @@ ACT = ROOT / "models" / "urdf" / "borinot_actuators.toml"
 TOML = ROOT / "models" / "borinot.toml"
 EE = "flying_arm_2__ee"
 SNAP = 1e-4
-CMD = ("qrm derive from-urdf models/urdf/borinot_flying_arm_2.urdf --end-effector flying_arm_2__ee "
-       "--actuators models/urdf/borinot_actuators.toml --snap-angles 1e-4 --out models/borinot.toml")
-ERD = (Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
-       / "borinot_description" / "urdf" / "borinot_flying_arm_2.urdf")
+CMD = (
+    "qrm derive from-urdf models/urdf/borinot_flying_arm_2.urdf --end-effector flying_arm_2__ee "
+    "--actuators models/urdf/borinot_actuators.toml --snap-angles 1e-4 --out models/borinot.toml"
+)
+ERD = (
+    Path(sysconfig.get_paths()["purelib"])
+    / "cmeel.prefix"
+    / "share"
+    / "example-robot-data"
+    / "robots"
+    / "borinot_description"
+    / "urdf"
+    / "borinot_flying_arm_2.urdf"
+)
 PS, PP = "borinot-point-stabilization", "borinot-pick-and-place"
 G = 9.81
 
@@ -53,6 +64,7 @@ def model():
 
 
 # --- the model ---------------------------------------------------------------------------
+
 
 def test_borinot_toml_is_a_fresh_conversion():
     fresh = urdf_to_model_toml(URDF, EE, actuators=ACT, snap_angles=SNAP)
@@ -78,7 +90,7 @@ def test_total_mass_and_hover_thrust_are_the_urdfs():
     assert mdl.gravity == G
     summary = "\n".join(model_summary(mdl))
     assert f"total mass: {m_urdf:g} kg; hover thrust m g = {m_urdf * G:.2f} N" in summary
-    P = prepare(missions.load(PP))                     # the generated code's system mass
+    P = prepare(missions.load(PP))  # the generated code's system mass
     assert float(P.model.mass(P.plant_params)) == pytest.approx(m_urdf, rel=1e-14)
     # hover: 56 % of the rotor speed limit on the four stand-in rotors (borinot_actuators.toml)
     a = mdl.actuators
@@ -99,8 +111,7 @@ def test_the_loop_holds_the_urdfs_weight():
 
 # measured: point stabilization 5.5 mm (CoM 4.5 mm), pick-and-place 16.9 mm (CoM 3e-8 m);
 # lowest rotor speed 890 / 456 rad/s, highest 1437 / 1771 of 2236 rad/s
-LIMITS = {PS: dict(ee=0.015, com=0.015, w_min=300.0, w_max=0.75),
-          PP: dict(ee=0.03, com=0.005, w_min=300.0, w_max=0.9)}
+LIMITS = {PS: dict(ee=0.015, com=0.015, w_min=300.0, w_max=0.75), PP: dict(ee=0.03, com=0.005, w_min=300.0, w_max=0.9)}
 
 
 @pytest.mark.parametrize("name", [PS, PP])
@@ -113,10 +124,10 @@ def test_mission_converges_with_feasible_rotor_commands(name):
     assert m["final_ee_error"] <= lim["ee"] and m["final_com_error"] <= lim["com"]
     assert np.abs(r["q"][-1, 6:] - r["zeta_ref"][-1, 3:]).max() <= 1e-3
     w2 = r["rotor_speed_sq"]
-    assert m["min_rotor_speed_sq"] == w2.min() >= lim["w_min"] ** 2        # no rotor asked to turn backwards
+    assert m["min_rotor_speed_sq"] == w2.min() >= lim["w_min"] ** 2  # no rotor asked to turn backwards
     assert m["peak_rotor_speed"] <= lim["w_max"] * mdl.actuators.max_rotor_speed
     assert m["max_rotor_speed_limit"] == mdl.actuators.max_rotor_speed == 2236.0
-    assert not r["limits"][:, 0].any() and not r["limits"][:, 1].any()   # rotors, joints never saturated
+    assert not r["limits"][:, 0].any() and not r["limits"][:, 1].any()  # rotors, joints never saturated
     assert m["peak_joint_torque"] <= 0.2 * min(mdl.joint_torque_limits)
     assert m["joint_limit_violations"] == []
     assert all(v for v in m["gain_conditions"].values() if isinstance(v, bool))

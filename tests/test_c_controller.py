@@ -3,6 +3,7 @@ compiles -std=c99 -pedantic -Wall -Wextra -Werror, calls no libm beyond sqrt/sin
 has no mutable static data; the C-only closed loop of mission 1 (examples/c/mission1.c:
 generated model + exported controller) reproduces runtime.simulate to <= 1e-9 m in every
 logged position; the float32 export stays within 1 mm of it.  Compiled once per module."""
+
 from __future__ import annotations
 
 import os
@@ -136,8 +137,22 @@ def builds(tmp_path_factory):
         src = d / "api_check.c"
         src.write_text(API_PROGRAM)
         exe = d / "api_check"
-        subprocess.run([CC, "-O2", *ec.STRICT_CFLAGS, f"-I{d / 'ctrl'}", "-o", str(exe), str(src),
-                        *map(str, progs["objects"]), "-lm"], check=True, capture_output=True, text=True)
+        subprocess.run(
+            [
+                CC,
+                "-O2",
+                *ec.STRICT_CFLAGS,
+                f"-I{d / 'ctrl'}",
+                "-o",
+                str(exe),
+                str(src),
+                *map(str, progs["objects"]),
+                "-lm",
+            ],
+            check=True,
+            capture_output=True,
+            text=True,
+        )
         api = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
         out[variant] = dict(progs, stdout=run.stdout, traj=np.fromfile(traj).reshape(-1, 7), api=api)
     return out
@@ -146,6 +161,7 @@ def builds(tmp_path_factory):
 @pytest.fixture(scope="module")
 def reference():
     from qrm_toolchain import runtime
+
     return runtime.simulate("point-stabilization", method="rk4", dt=0.0005)
 
 
@@ -154,12 +170,18 @@ def reference():
 def test_export_is_freestanding(builds, variant):
     suffix = "f" if variant == "float32" else ""
     for obj in builds[variant]["objects"]:
-        undefined = set(subprocess.run(["nm", "-u", "--format=just-symbols", str(obj)], check=True,
-                                       capture_output=True, text=True).stdout.split())
+        undefined = set(
+            subprocess.run(
+                ["nm", "-u", "--format=just-symbols", str(obj)], check=True, capture_output=True, text=True
+            ).stdout.split()
+        )
         external = undefined - {"qrm_ctrl_alg1", "qrm_ctrl_law"}
         assert external <= {f + suffix for f in LIBM}, f"{obj.name} calls {sorted(external)}"
-        text, data, bss = subprocess.run(["size", str(obj)], check=True, capture_output=True,
-                                         text=True).stdout.splitlines()[1].split()[:3]
+        text, data, bss = (
+            subprocess.run(["size", str(obj)], check=True, capture_output=True, text=True)
+            .stdout.splitlines()[1]
+            .split()[:3]
+        )
         assert int(data) == 0 and int(bss) == 0, f"{obj.name}: mutable static data ({data} data, {bss} bss)"
         assert int(text) <= 64 * 1024
     assert ec.stack_bound(builds[variant]["stack_usage"]) <= 4096
@@ -169,8 +191,19 @@ def test_float32_export_computes_in_float(builds):
     """No double arithmetic hides in the float32 variant (a double literal would promote)."""
     ctrl = builds["float32"]["mission1"].parent.parent / "ctrl"
     for src in ("qrm_controller.c", "qrm_controller_casadi.c"):
-        r = subprocess.run([CC, *ec.STRICT_CFLAGS, "-Wdouble-promotion", "-Wfloat-conversion", "-fsyntax-only",
-                            f"-I{ctrl}", str(ctrl / src)], capture_output=True, text=True)
+        r = subprocess.run(
+            [
+                CC,
+                *ec.STRICT_CFLAGS,
+                "-Wdouble-promotion",
+                "-Wfloat-conversion",
+                "-fsyntax-only",
+                f"-I{ctrl}",
+                str(ctrl / src),
+            ],
+            capture_output=True,
+            text=True,
+        )
         assert r.returncode == 0, r.stderr[:2000]
 
 
@@ -183,6 +216,7 @@ def test_api_contract_and_the_law(builds, variant):
     from qrm_toolchain.runtime.control.mixer import mixer_matrix
     from qrm_toolchain.runtime.simulation import loop as cl
     from qrm_toolchain.runtime.simulation.overrides import prepare
+
     api = builds[variant]["api"]
     assert api.returncode == 0, f"C API check failed with code {api.returncode}"
     v = np.array(api.stdout.split(), dtype=float)
@@ -195,15 +229,16 @@ def test_api_contract_and_the_law(builds, variant):
     law = ec.law_function(S, P.mission.controller, act)
     z0 = v[0:3]
     gains = gain_vector(P.mission.controller.gains)
-    tau, zdot, u_t, tau_b, w2, tau_hat = (np.asarray(o).ravel()
-                                          for o in law(Q, QD, z0, dref, P.controller_params, gains))
+    tau, zdot, u_t, tau_b, w2, tau_hat = (
+        np.asarray(o).ravel() for o in law(Q, QD, z0, dref, P.controller_params, gains)
+    )
     tol = 1e-9 if variant == "float64" else 2e-3
     got = dict(tau=v[3:11], u_t=v[11:12], tau_b=v[12:15], w2=v[15:23:2], tau_hat=v[23:26], zdot=v[26:29])
     want = dict(tau=tau, u_t=u_t, tau_b=tau_b, w2=w2, tau_hat=tau_hat, zdot=zdot)
     for k in want:
         np.testing.assert_allclose(got[k], want[k], rtol=tol, atol=tol * 1e-2, err_msg=k)
     z_at_zero = np.asarray(law(Q, QD, np.zeros(3), dref, P.controller_params, gains)[5]).ravel()
-    np.testing.assert_allclose(z0, -z_at_zero, rtol=tol)           # tau_hat(0) = 0
+    np.testing.assert_allclose(z0, -z_at_zero, rtol=tol)  # tau_hat(0) = 0
     np.testing.assert_allclose(v[16:24:2], np.sqrt(np.maximum(got["w2"], 0)), rtol=1e-6)
     A = mixer_matrix(act.thrust_coefficient, act.drag_coefficient, act.rotor_arm)
     np.testing.assert_allclose(A @ got["w2"], np.r_[got["u_t"], got["tau_b"]], rtol=tol, atol=1e-6)
@@ -213,7 +248,7 @@ def test_api_contract_and_the_law(builds, variant):
     tau2, zdot2 = (np.asarray(o).ravel() for o in law(Q, QD, z0, dref, P.controller_params, gain_vector(g))[0:2])
     np.testing.assert_allclose(v[29:37], tau2, rtol=tol, atol=tol * 1e-2)
     np.testing.assert_allclose(v[37:40], zdot2, rtol=tol, atol=tol * 1e-2)
-    assert np.abs(tau2 - tau).max() > 1e-3                         # the gains matter
+    assert np.abs(tau2 - tau).max() > 1e-3  # the gains matter
 
 
 @pytest.fixture(scope="module")
@@ -222,9 +257,22 @@ def reference_program(builds, tmp_path_factory):
     ctrl = builds["float64"]["mission1"].parent.parent / "ctrl"
     (d / "ref_check.c").write_text(REF_PROGRAM)
     exe = d / "ref_check"
-    subprocess.run([CC, "-O2", *ec.STRICT_CFLAGS, f"-I{ctrl}", f"-I{ec.EXAMPLES}", "-o", str(exe),
-                    str(d / "ref_check.c"), str(ec.EXAMPLES / "qrm_reference.c")],
-                   check=True, capture_output=True, text=True)
+    subprocess.run(
+        [
+            CC,
+            "-O2",
+            *ec.STRICT_CFLAGS,
+            f"-I{ctrl}",
+            f"-I{ec.EXAMPLES}",
+            "-o",
+            str(exe),
+            str(d / "ref_check.c"),
+            str(ec.EXAMPLES / "qrm_reference.c"),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     return exe
 
 
@@ -237,27 +285,36 @@ def test_c_reference_generator_is_runtime_references(reference_program, case):
     from qrm_toolchain.runtime.simulation.mission import read as read_mission
     from qrm_toolchain.runtime.simulation.overrides import prepare
     from qrm_toolchain.runtime.simulation.state import ee_start
+
     if case == "pick-and-place":
         P = prepare("pick-and-place")
         ref = read_mission("pick-and-place").reference(ee_start(P.mission, P.controller_params, P.model))
     elif case == "quintic":
-        ref = Reference(Waypoints(np.array([[0.0, 0.0, 1.0], [1.5, -2.0, 3.0], [1.5, -2.0, 3.0], [4.0, 0.5, 0.25]]),
-                                  np.array([0.5, 2.0, 3.0, 7.5]), blend="quintic"),
-                        Polynomials(((0.1, -0.2, 0.03, 0.004, -5e-4, 1e-5), (0.0, 1.0), (0.3,))))
+        ref = Reference(
+            Waypoints(
+                np.array([[0.0, 0.0, 1.0], [1.5, -2.0, 3.0], [1.5, -2.0, 3.0], [4.0, 0.5, 0.25]]),
+                np.array([0.5, 2.0, 3.0, 7.5]),
+                blend="quintic",
+            ),
+            Polynomials(((0.1, -0.2, 0.03, 0.004, -5e-4, 1e-5), (0.0, 1.0), (0.3,))),
+        )
     else:
         ref = Reference(setpoint([5.0, 6.0, 1.0]), Polynomials(((0.0,), (0.0, 1.0), (0.0,))))
     W, sh = ref.end_effector, ref.shape.coefficients
     knots = np.asarray(W.times, float)
     t = np.unique(np.r_[np.linspace(-1.0, knots[-1] + 3.0, 997), knots, knots + 1e-9, knots - 1e-9])
     order = {"nonic": 4, "quintic": 2}[W.blend]
+
     def reals(v):
         return [repr(float(x)) for x in np.ravel(v)]
+
     words = [str(len(W.points)), str(order), *reals(W.points), *reals(knots)]
     for c in sh:
         words += [str(len(c)), *reals(c)]
     words += [str(t.size), *reals(t)]
-    r = subprocess.run([str(reference_program)], input=" ".join(words) + "\n", capture_output=True, text=True,
-                       timeout=60)
+    r = subprocess.run(
+        [str(reference_program)], input=" ".join(words) + "\n", capture_output=True, text=True, timeout=60
+    )
     assert r.returncode == 0, r.stderr
     got = np.array(r.stdout.split(), dtype=float).reshape(t.size, -1)
     want = ref.sample(t)
@@ -277,12 +334,12 @@ def test_c_loop_reproduces_simulate(builds, reference):
     com, ee = float(words[words.index("CoM") + 2]), float(words[words.index("EE") + 2])
     assert abs(com - reference.metrics["final_com_error"]) < 1e-6
     assert abs(ee - reference.metrics["final_ee_error"]) < 1e-6
-    assert ee < 0.05            # the mission is solved, not only reproduced
+    assert ee < 0.05  # the mission is solved, not only reproduced
 
 
 def test_float32_within_a_millimetre(builds):
     d = np.abs(builds["float32"]["traj"][:, 1:] - builds["float64"]["traj"][:, 1:]).max()
-    assert 0 < d <= 1e-3        # float32 did run in float (not bit-identical), within 1 mm
+    assert 0 < d <= 1e-3  # float32 did run in float (not bit-identical), within 1 mm
 
 
 def test_sampled_flight_loop(builds, tmp_path):
@@ -290,8 +347,9 @@ def test_sampled_flight_loop(builds, tmp_path):
     controller's Euler step), the plant by RK4: mission 1 is solved and stays within 1 mm
     of the continuous-time loop (measured 0.36 mm)."""
     traj = tmp_path / "sampled.bin"
-    r = subprocess.run([str(builds["float64"]["mission1"]), str(traj), "20", "sampled"], capture_output=True,
-                       text=True, timeout=60)
+    r = subprocess.run(
+        [str(builds["float64"]["mission1"]), str(traj), "20", "sampled"], capture_output=True, text=True, timeout=60
+    )
     assert r.returncode == 0, r.stderr
     T = np.fromfile(traj).reshape(-1, 7)
     assert T.shape == builds["float64"]["traj"].shape
@@ -302,8 +360,7 @@ def test_sampled_flight_loop(builds, tmp_path):
 
 
 def test_step_benchmark_runs(builds):
-    run = subprocess.run([str(builds["float64"]["bench_step"]), "2000"], capture_output=True, text=True,
-                         timeout=60)
+    run = subprocess.run([str(builds["float64"]["bench_step"]), "2000"], capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stderr
     assert float(run.stdout.split()[1]) > 0
 
@@ -312,6 +369,7 @@ def test_any_arm_exports_freestanding(tmp_path):
     """Another arm (3 joints, its own mission's gains): the export compiles under the strict
     flags, calls only the four libm functions, and its step runs."""
     from qrm_toolchain.runtime.simulation.overrides import prepare
+
     mission = ROOT / "missions" / "three-joint-point-stabilization.toml"
     S = prepare(mission).model
     ec.export(tmp_path / "ctrl", mission)
@@ -320,16 +378,32 @@ def test_any_arm_exports_freestanding(tmp_path):
     b = ec.build_programs(tmp_path / "ctrl", S.directory / "c", tmp_path / "bin", cc=CC, programs=("bench_step",))
     if shutil.which("nm"):
         for obj in b["objects"]:
-            undefined = set(subprocess.run(["nm", "-u", "--format=just-symbols", str(obj)], check=True,
-                                           capture_output=True, text=True).stdout.split())
+            undefined = set(
+                subprocess.run(
+                    ["nm", "-u", "--format=just-symbols", str(obj)], check=True, capture_output=True, text=True
+                ).stdout.split()
+            )
             assert undefined - {"qrm_ctrl_alg1", "qrm_ctrl_law"} <= LIBM
     r = subprocess.run([str(b["bench_step"]), "100"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
 
 
 def test_cli_bad_mission_is_one_line(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "qrm_toolchain.runtime", "export-controller",
-                        "--mission", "no-such-mission", "--out", str(tmp_path / "x")],
-                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "qrm_toolchain.runtime",
+            "export-controller",
+            "--mission",
+            "no-such-mission",
+            "--out",
+            str(tmp_path / "x"),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not (tmp_path / "x").exists()

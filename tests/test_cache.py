@@ -2,6 +2,7 @@
 against its manifest (size + sha256) before it is loaded, rebuilt when it does not
 verify, built once under a lock by concurrent builders; a warm cache needs no
 compiler; $CC is honoured and the compiler and CPU are part of the key."""
+
 from __future__ import annotations
 
 import ctypes
@@ -40,7 +41,7 @@ def _wrapper(tmp_path, name="cc-wrapper") -> Path:
     log = tmp_path / f"{name}.log"
     w = tmp_path / name
     real = compile_cache.compiler()
-    w.write_text(f"#!/bin/sh\necho \"$@\" >> {log}\nexec {real} \"$@\"\n")
+    w.write_text(f'#!/bin/sh\necho "$@" >> {log}\nexec {real} "$@"\n')
     w.chmod(w.stat().st_mode | stat.S_IEXEC)
     return w
 
@@ -50,11 +51,11 @@ def test_a_damaged_entry_is_rebuilt_not_loaded(cold, damage):
     lib = compile_cache.build_library("probe", SOURCE % 1, FLAGS, LDFLAGS)
     good = lib.read_bytes()
     if damage == "truncate":
-        lib.write_bytes(good[: len(good) // 2])          # dlopen of this: SIGBUS, no message
+        lib.write_bytes(good[: len(good) // 2])  # dlopen of this: SIGBUS, no message
     elif damage == "empty":
         lib.write_bytes(b"")
     elif damage == "garbage":
-        lib.write_bytes(os.urandom(len(good)))           # same size: only the hash tells
+        lib.write_bytes(os.urandom(len(good)))  # same size: only the hash tells
     elif damage == "no-manifest":
         (lib.parent / store.MANIFEST).unlink()
     else:
@@ -72,10 +73,15 @@ def test_the_model_library_is_verified_too(cold):
     ext = compile_cache.extension_path(d)
     ext.write_bytes(ext.read_bytes()[:4096])
     code = "import runtime, numpy as np; print(runtime.load_model().mass_matrix(np.zeros(8))[0, 0])"
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
-                       env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )
     assert r.returncode == 0, r.stderr
-    assert float(r.stdout) == pytest.approx(6.0)          # m0 + m1
+    assert float(r.stdout) == pytest.approx(6.0)  # m0 + m1
     assert store.verify(d, (compile_cache.LIB_NAME, compile_cache.extension_file())) == ""
 
 
@@ -93,19 +99,26 @@ def test_concurrent_builders_build_once(cold, tmp_path):
     assert len(set(paths)) == 1 and _probe(Path(paths[0])) == 9.0
     calls = (tmp_path / "cc-wrapper.log").read_text().splitlines()
     builds = [c for c in calls if " -c " in f" {c} "]
-    assert len(builds) == 1, calls                       # one compile; the others waited
+    assert len(builds) == 1, calls  # one compile; the others waited
     assert not list(cold.rglob(".build-*"))
 
 
 def test_a_warm_cache_needs_no_compiler(tmp_path):
     """With PATH emptied and CC unset, the compiled model and closed loop load from the
     (warm) cache; a simulation runs."""
-    code = ("import runtime, numpy as np; runtime.load_model().bias(np.zeros(8), np.ones(8)); "
-            "r = runtime.simulate('point-stabilization', duration=0.02); print(r.metrics['status'])")
+    code = (
+        "import runtime, numpy as np; runtime.load_model().bias(np.zeros(8), np.ones(8)); "
+        "r = runtime.simulate('point-stabilization', duration=0.02); print(r.metrics['status'])"
+    )
     env = dict(os.environ, PYTHONPATH=str(ROOT), PATH=str(tmp_path))
     env.pop("CC", None)
-    subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, capture_output=True,
-                   env=dict(os.environ, PYTHONPATH=str(ROOT)))                  # warm it
+    subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )  # warm it
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "completed"
@@ -114,9 +127,23 @@ def test_a_warm_cache_needs_no_compiler(tmp_path):
 def test_a_cold_cache_without_compiler_is_one_line(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT), PATH=str(tmp_path), QRM_CACHE_DIR=str(tmp_path / "c"))
     env.pop("CC", None)
-    r = subprocess.run([sys.executable, "-m", "qrm_toolchain.runtime", "simulate", "point-stabilization", "--out",
-                        str(tmp_path / "o"), "--duration", "0.02"], cwd=ROOT, capture_output=True, text=True,
-                       env=env)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "qrm_toolchain.runtime",
+            "simulate",
+            "point-stabilization",
+            "--out",
+            str(tmp_path / "o"),
+            "--duration",
+            "0.02",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     assert r.returncode == 1, r.stderr
     err = r.stderr.strip()
     assert len(err.splitlines()) == 1 and "no C compiler found" in err and "Traceback" not in err, err
@@ -128,7 +155,7 @@ def test_cc_is_honoured_and_is_part_of_the_key(cold, tmp_path, monkeypatch):
     monkeypatch.setenv("CC", str(w))
     assert compile_cache.compiler() == str(w)
     wrapped = compile_cache.build_library("probe", SOURCE % 2, FLAGS, LDFLAGS)
-    assert wrapped != plain                                # another compiler, another entry
+    assert wrapped != plain  # another compiler, another entry
     assert (tmp_path / "cc-wrapper.log").read_text().count(" -c ") == 1
     info = json.loads((wrapped.parent / store.MANIFEST).read_text())
     assert str(w) in info["compiler"] and info["cpu"] == compile_cache.cpu_identity()

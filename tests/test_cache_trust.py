@@ -9,6 +9,7 @@ Manifest members are plain names read as bounded regular files; layout.json is c
 against the compiled library; forward_dynamics refuses the Euler chart's singularity;
 relative $QRM_CACHE_DIR / $XDG_CACHE_HOME follow the XDG rules.  Real files throughout.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -37,10 +38,12 @@ OTHER_UID = 54321
 IS_ROOT = os.geteuid() == 0
 as_root = pytest.mark.skipif(not IS_ROOT, reason="chown to another uid needs root")
 # the attacker's library: same function, but its constructor leaves a mark
-PLANT = ("#include <stdio.h>\n"
-         "__attribute__((constructor)) static void qrm_planted(void) {\n"
-         "  FILE *f = fopen(\"%s\", \"w\"); if (f) { fputs(\"ran\", f); fclose(f); } }\n"
-         "double qrm_cache_probe(double x) { return -1.0; }\n")
+PLANT = (
+    "#include <stdio.h>\n"
+    "__attribute__((constructor)) static void qrm_planted(void) {\n"
+    '  FILE *f = fopen("%s", "w"); if (f) { fputs("ran", f); fclose(f); } }\n'
+    "double qrm_cache_probe(double x) { return -1.0; }\n"
+)
 
 
 def _probe(lib: Path, x=1.0):
@@ -52,7 +55,7 @@ def _probe(lib: Path, x=1.0):
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("QRM_CACHE_DIR", str(tmp_path / "cache"))
-    monkeypatch.setattr(store, "_PRIVATE", [])       # a fresh private cache per test
+    monkeypatch.setattr(store, "_PRIVATE", [])  # a fresh private cache per test
     monkeypatch.setattr(store, "_WARNED", set())
     return tmp_path / "cache"
 
@@ -68,17 +71,19 @@ def _plant(tmp_path, cache: Path, n: int) -> tuple[Path, Path]:
     src.write_text(PLANT % marker)
     evil = tmp_path / "evil"
     evil.mkdir()
-    subprocess.run([*shlex_split(compile_cache.compiler()), "-fPIC", "-shared", str(src), "-o", str(evil / "lib.so")],
-                   check=True)
+    subprocess.run(
+        [*shlex_split(compile_cache.compiler()), "-fPIC", "-shared", str(src), "-o", str(evil / "lib.so")], check=True
+    )
     (evil / store.MANIFEST).write_text(json.dumps({"files": {"lib.so": outputs.file_record(evil / "lib.so")}}))
     entry = cache / rel
     shutil.copytree(evil, entry)
-    assert store.verify(entry, ("lib.so",)) == ""      # integrity: fine; authorship: not ours
+    assert store.verify(entry, ("lib.so",)) == ""  # integrity: fine; authorship: not ours
     return entry, marker
 
 
 def shlex_split(s):
     import shlex
+
     return shlex.split(s)
 
 
@@ -117,7 +122,7 @@ def test_a_planted_entry_is_refused_and_never_loaded(cache, tmp_path, capsys, ca
     {**CASES, **ROOT_CASES}[case](cache, entry)
     lib = compile_cache.build_library("probe", SOURCE % 11, FLAGS, LDFLAGS)
     assert not marker.exists(), "the planted constructor ran"
-    assert not str(lib).startswith(str(cache) + os.sep)           # built elsewhere, privately
+    assert not str(lib).startswith(str(cache) + os.sep)  # built elsewhere, privately
     assert _probe(lib) == 13.0
     assert marker.exists() is False
     _refused_once(capsys)
@@ -129,7 +134,7 @@ def test_a_symlinked_entry_is_refused(cache, tmp_path, capsys):
     entry, marker = _plant(tmp_path, cache, 12)
     outside = tmp_path / "outside-entry"
     entry.rename(outside)
-    entry.symlink_to(outside, target_is_directory=True)          # the link leaves the cache
+    entry.symlink_to(outside, target_is_directory=True)  # the link leaves the cache
     lib = compile_cache.build_library("probe", SOURCE % 12, FLAGS, LDFLAGS)
     assert not marker.exists() and _probe(lib) == 14.0
     assert not str(lib).startswith(str(cache) + os.sep)
@@ -140,7 +145,7 @@ def test_a_symlinked_member_pointing_outside_is_refused(cache, tmp_path, capsys)
     entry, marker = _plant(tmp_path, cache, 13)
     outside = tmp_path / "outside.so"
     (entry / "lib.so").rename(outside)
-    (entry / "lib.so").symlink_to(outside)      # the manifest's hash is the target's: it matches
+    (entry / "lib.so").symlink_to(outside)  # the manifest's hash is the target's: it matches
     lib = compile_cache.build_library("probe", SOURCE % 13, FLAGS, LDFLAGS)
     assert not marker.exists() and _probe(lib) == 15.0
     _refused_once(capsys, "symbolic link", "lib.so")
@@ -201,12 +206,12 @@ def test_a_symlinked_cache_root_is_the_users_choice(tmp_path, monkeypatch, capsy
 def _alarm(seconds=30):
     def boom(*_):
         raise TimeoutError("hung reading a manifest member")
+
     signal.signal(signal.SIGALRM, boom)
     signal.alarm(seconds)
 
 
-@pytest.mark.parametrize("member", ["/dev/zero", "../../dev/zero", "..", "sub/../../x", "", "a\0b",
-                                    "fifo", "dir"])
+@pytest.mark.parametrize("member", ["/dev/zero", "../../dev/zero", "..", "sub/../../x", "", "a\0b", "fifo", "dir"])
 def test_manifest_members_are_plain_names_of_regular_files(cache, member):
     lib = compile_cache.build_library("probe", SOURCE % 19, FLAGS, LDFLAGS)
     entry = lib.parent
@@ -224,7 +229,7 @@ def test_manifest_members_are_plain_names_of_regular_files(cache, member):
         assert why and "\n" not in why
         if member not in ("fifo", "dir"):
             assert "not a plain name" in why, why
-        again = compile_cache.build_library("probe", SOURCE % 19, FLAGS, LDFLAGS)   # rebuilt, no hang
+        again = compile_cache.build_library("probe", SOURCE % 19, FLAGS, LDFLAGS)  # rebuilt, no hang
     finally:
         signal.alarm(0)
     assert _probe(again) == 21.0 and store.verify(again.parent, ("lib.so",)) == ""
@@ -261,12 +266,13 @@ def test_a_relative_xdg_cache_home_is_ignored(tmp_path, monkeypatch):
 def test_the_first_build_of_a_new_model_under_a_relative_cache_dir(tmp_path):
     """The held-out failure: 'layout.json is not in manifest.json' on the first derivation."""
     pytest.importorskip("sympy")
-    code = ("from qrm_toolchain import runtime; import numpy as np; "
-            f"m = runtime.load_model(model={str(ROOT / 'models' / 'one_joint.toml')!r}); "
-            "print(m.nq, m.mass_matrix(np.zeros(m.nq)).shape)")
+    code = (
+        "from qrm_toolchain import runtime; import numpy as np; "
+        f"m = runtime.load_model(model={str(ROOT / 'models' / 'one_joint.toml')!r}); "
+        "print(m.nq, m.mass_matrix(np.zeros(m.nq)).shape)"
+    )
     env = dict(os.environ, QRM_CACHE_DIR="relcache")
-    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, env=env,
-                       timeout=600)
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, env=env, timeout=600)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split()[0] == "7"
     assert (tmp_path / "relcache" / "models").is_dir()
@@ -374,7 +380,7 @@ def test_forward_dynamics_refuses_the_euler_singularity(backend, pitch):
     batch[2, 4] = pitch
     with pytest.raises(ValueError, match=r"forward_dynamics: q\[2, 4\] \(phi_p\)"):
         m.forward_dynamics(batch, qd, tau)
-    M = m.mass_matrix(q)                            # the other functions are defined there
+    M = m.mass_matrix(q)  # the other functions are defined there
     assert np.isfinite(M).all()
 
 
@@ -421,8 +427,7 @@ def test_the_issue_case_a_planted_model_extension_is_never_imported(tmp_path, ho
     marker = tmp_path / "constructor-ran"
     (tmp_path / "plant.c").write_text(PLANT % marker)
     so = entry / compile_cache.LIB_NAME
-    subprocess.run([*shlex_split(cc), "-fPIC", "-shared", str(tmp_path / "plant.c"), "-o", str(so)],
-                   check=True)
+    subprocess.run([*shlex_split(cc), "-fPIC", "-shared", str(tmp_path / "plant.c"), "-o", str(so)], check=True)
     shutil.copy(so, entry / compile_cache.extension_file())
     records = {n: outputs.file_record(entry / n) for n in (compile_cache.LIB_NAME, compile_cache.extension_file())}
     (entry / store.MANIFEST).write_text(json.dumps({"files": records}))
@@ -431,10 +436,18 @@ def test_the_issue_case_a_planted_model_extension_is_never_imported(tmp_path, ho
         _chown_tree(entry, OTHER_UID)
     else:
         os.chmod(cache, 0o1777)
-    code = ("from qrm_toolchain import runtime; import numpy as np; "
-            "print(runtime.load_model().mass_matrix(np.zeros(8))[0, 0])")
-    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True,
-                       env=dict(os.environ, QRM_CACHE_DIR=str(cache)), timeout=600)
+    code = (
+        "from qrm_toolchain import runtime; import numpy as np; "
+        "print(runtime.load_model().mass_matrix(np.zeros(8))[0, 0])"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, QRM_CACHE_DIR=str(cache)),
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr
     assert float(r.stdout) == pytest.approx(6.0)
     assert not marker.exists(), "the planted constructor ran"
@@ -447,6 +460,7 @@ def test_the_simulation_path_checks_the_layout_too(tmp_path):
     """runtime.model.shared.shared_model (the closed loop's view of a generated set) reads layout.json
     as load_model does: a tampered nq is one line naming the file."""
     from qrm_toolchain.runtime.model.shared import shared_model
+
     gen = tmp_path / "gen"
     shutil.copytree(sets.GENERATED, gen, ignore=shutil.ignore_patterns("__pycache__"))
     layout = json.loads((gen / "layout.json").read_text())

@@ -1,5 +1,6 @@
 """The `qrm` command: one grammar, help for every option, plain lines on a pipe, a quiet
 exit when the pipe closes, and the inspection commands (missions, model)."""
+
 from __future__ import annotations
 
 import argparse
@@ -18,9 +19,18 @@ from qrm_toolchain.formats import terminal as _progress
 from qrm_toolchain.formats.resources import data_dir
 
 QRM = [sys.executable, "-m", "qrm_toolchain"]
-SCRIPT = Path(sys.executable).with_name("qrm")           # the console script of the install
-SUBCOMMANDS = {"derive", "simulate", "figures", "sweep", "missions", "model", "export-mjcf", "animate",
-               "export-controller"}
+SCRIPT = Path(sys.executable).with_name("qrm")  # the console script of the install
+SUBCOMMANDS = {
+    "derive",
+    "simulate",
+    "figures",
+    "sweep",
+    "missions",
+    "model",
+    "export-mjcf",
+    "animate",
+    "export-controller",
+}
 
 
 def _subparsers(p: argparse.ArgumentParser):
@@ -58,8 +68,17 @@ def test_every_subcommand_and_option_has_help():
     assert not missing, f"options without help: {missing}"
 
 
-@pytest.mark.parametrize("argv", [["--help"], ["derive", "--help"], ["derive", "check", "--help"],
-                                  ["simulate", "--help"], ["animate", "--help"], ["export-mjcf", "--help"]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--help"],
+        ["derive", "--help"],
+        ["derive", "check", "--help"],
+        ["simulate", "--help"],
+        ["animate", "--help"],
+        ["export-mjcf", "--help"],
+    ],
+)
 def test_help_exits_zero(argv, capsys):
     assert main(argv) == 0
     assert "usage: qrm" in capsys.readouterr().out
@@ -97,14 +116,33 @@ def test_model_summary_has_bodies_joints_parameters_mass_and_hover_thrust(name, 
 def test_model_summary_prints_each_joints_limits(tmp_path, capsys):
     text = (data_dir("models") / "paper.toml").read_text()
     path = tmp_path / "limited.toml"
-    path.write_text(text.replace("axis = [0.0, 1.0, 0.0]", "axis = [0.0, 1.0, 0.0]\n[arm.joints.limits]\n"
-                                 "lower = -1.5708\nupper = 2.3562\nvelocity = 3.15", 1))
+    path.write_text(
+        text.replace(
+            "axis = [0.0, 1.0, 0.0]",
+            "axis = [0.0, 1.0, 0.0]\n[arm.joints.limits]\nlower = -1.5708\nupper = 2.3562\nvelocity = 3.15",
+            1,
+        )
+    )
     assert main(["model", str(path)]) == 0
     lines = capsys.readouterr().out.splitlines()
     i = next(k for k, ln in enumerate(lines) if ln.lstrip().startswith("theta2 "))
-    assert lines[i + 1].split() == ["limits:", "position", "[-1.5708,", "2.3562]", "rad,", "effort", "10", "N",
-                                    "m", "([actuators]", "max_joint_torque),", "velocity", "3.15", "rad/s"]
-    assert sum("limits:" in ln for ln in lines) == 1     # theta1 has none: no line for it
+    assert lines[i + 1].split() == [
+        "limits:",
+        "position",
+        "[-1.5708,",
+        "2.3562]",
+        "rad,",
+        "effort",
+        "10",
+        "N",
+        "m",
+        "([actuators]",
+        "max_joint_torque),",
+        "velocity",
+        "3.15",
+        "rad/s",
+    ]
+    assert sum("limits:" in ln for ln in lines) == 1  # theta1 has none: no line for it
 
 
 def test_model_of_a_bad_file_is_one_line_status_2(tmp_path, capsys):
@@ -120,7 +158,7 @@ def test_a_closed_pipe_exits_quietly(argv, tmp_path):
     """`qrm ... | head` with head gone: no traceback, no message, status 141 (128 + SIGPIPE)."""
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
     r, w = os.pipe()
-    os.close(r)                                   # the reader has gone before anything is written
+    os.close(r)  # the reader has gone before anything is written
     try:
         p = subprocess.run([*QRM, *argv], stdout=w, stderr=subprocess.PIPE, text=True, timeout=300)
     finally:
@@ -130,8 +168,12 @@ def test_a_closed_pipe_exits_quietly(argv, tmp_path):
 
 def test_piped_output_is_plain_lines(tmp_path):
     """No progress bar and no carriage return when stdout and stderr are pipes."""
-    p = subprocess.run([*QRM, "simulate", "point-stabilization", "--duration", "0.5", "--no-figures",
-                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
+    p = subprocess.run(
+        [*QRM, "simulate", "point-stabilization", "--duration", "0.5", "--no-figures", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 0, p.stderr
     assert "\r" not in p.stdout + p.stderr and p.stderr == ""
     assert p.stdout.startswith("point-stabilization: completed")
@@ -158,30 +200,37 @@ def test_export_mjcf_writes_a_model_mujoco_compiles(tmp_path, capsys):
     assert m.nv == MF.load(data_dir("models") / "three_joint.toml").nq
 
 
-@pytest.mark.parametrize("argv, needle", [(["export-mjcf", "--out", "{tmp}/arm.txt"], ".xml"),
-                                          (["animate", "{tmp}/none.npz", "--out", "{tmp}/a.gif"], "none.npz"),
-                                          (["animate", "{run}", "--out", "{tmp}/a.avi"], ".avi"),
-                                          (["animate", "{run}", "--out", "{tmp}/a.gif", "--fps", "0"], "--fps")])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["export-mjcf", "--out", "{tmp}/arm.txt"], ".xml"),
+        (["animate", "{tmp}/none.npz", "--out", "{tmp}/a.gif"], "none.npz"),
+        (["animate", "{run}", "--out", "{tmp}/a.avi"], ".avi"),
+        (["animate", "{run}", "--out", "{tmp}/a.gif", "--fps", "0"], "--fps"),
+    ],
+)
 def test_visual_commands_refuse_bad_input_in_one_line(argv, needle, tmp_path, capsys, short_run):
     argv = [a.replace("{tmp}", str(tmp_path)).replace("{run}", str(short_run)) for a in argv]
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("qrm: error: ") and needle in err and err.count("\n") == 1
-    assert sorted(p.name for p in tmp_path.iterdir()) == []          # nothing written
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # nothing written
 
 
 def test_animate_renders_a_logged_run(tmp_path, capsys, short_run):
     from PIL import Image
+
     out = tmp_path / "run.gif"
     assert main(["animate", str(short_run), "--out", str(out), "--fps", "10"]) == 0
     assert capsys.readouterr().out == f"  wrote {out}\n"
     with Image.open(out) as im:
-        assert im.n_frames == 6                   # 0.5 s at 10 fps: floor(5) + 1
+        assert im.n_frames == 6  # 0.5 s at 10 fps: floor(5) + 1
 
 
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     from qrm_toolchain import runtime
+
     d = tmp_path_factory.mktemp("run")
     runtime.simulate("point-stabilization", duration=0.5).save(d)
     return d / "point-stabilization.npz"
@@ -189,6 +238,7 @@ def short_run(tmp_path_factory):
 
 class _Terminal:
     """A stand-in stderr that says it is a terminal and records what is drawn."""
+
     def __init__(self):
         self.text = ""
 
@@ -204,11 +254,12 @@ class _Terminal:
 
 def test_a_long_step_shows_its_elapsed_time_and_a_short_one_nothing(monkeypatch):
     import time
+
     term = _Terminal()
     monkeypatch.setattr(sys, "stderr", term)
     monkeypatch.delenv("QRM_PROGRESS", raising=False)
     with _progress.activity("compiling", delay=0.2):
-        pass                                   # a cached step: under the delay
+        pass  # a cached step: under the delay
     assert term.text == ""
     with _progress.activity("compiling", delay=0.2):
         time.sleep(1.2)

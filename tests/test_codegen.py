@@ -1,5 +1,6 @@
 """The code generator: structured forms proven in the ring, banners, printers, strict
 templates, and the generated C compiling cleanly under both flag sets."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -33,9 +34,19 @@ def test_every_kernel_equals_the_derivation(d, lowered):
     verify.check(m3, [lower(k) for k in build_kernels(m3)])
 
 
-@pytest.mark.parametrize("kernel", ["mass_matrix", "coriolis_matrix", "bias", "mass_matrix_and_bias",
-                                    "shape_coriolis_matrix", "fd_terms", "end_effector_jacobian",
-                                    "com_reference"])
+@pytest.mark.parametrize(
+    "kernel",
+    [
+        "mass_matrix",
+        "coriolis_matrix",
+        "bias",
+        "mass_matrix_and_bias",
+        "shape_coriolis_matrix",
+        "fd_terms",
+        "end_effector_jacobian",
+        "com_reference",
+    ],
+)
 def test_the_verifier_catches_a_wrong_entry(d, lowered, kernel):
     """Perturb one output expression of one kernel: generation must refuse it."""
     bad = []
@@ -58,7 +69,7 @@ def test_the_verifier_checks_each_output_of_a_two_output_kernel(d, lowered, outp
             k = next(i for i, (name, _, _) in enumerate(kl.assigns) if name == output)
             name, idx, e = kl.assigns[k]
             wrong = ((name, idx, e + sp.Symbol("c_phi_r") * sp.Rational(2, 9)),)
-            kl = dataclasses.replace(kl, assigns=kl.assigns[:k] + wrong + kl.assigns[k + 1:])
+            kl = dataclasses.replace(kl, assigns=kl.assigns[:k] + wrong + kl.assigns[k + 1 :])
         bad.append(kl)
     with pytest.raises(verify.Mismatch, match=rf"mass_matrix_and_bias: {output}\["):
         verify.check(d.model, bad)
@@ -77,6 +88,7 @@ def test_partial_is_sympys_diff_without_its_machinery(d):
     on the structured forms it differentiates: the chain's leaves of the paper's model."""
     from qrm_toolchain.derive.codegen.chain import chain
     from qrm_toolchain.derive.codegen.derivatives import partial
+
     ch = chain(d.model)
     memo = {}
     checked = 0
@@ -95,6 +107,7 @@ def test_the_structured_forms_stage_is_frozen_and_uses_the_derivations_kinematic
     from qrm_toolchain.derive.codegen.chain import chain
     from qrm_toolchain.derive.codegen.structured import StructuredForms, forms
     from qrm_toolchain.derive.kinematics import axis_rotation
+
     f = forms(d.model)
     assert isinstance(f, StructuredForms)
     with pytest.raises(dataclasses.FrozenInstanceError):
@@ -132,11 +145,12 @@ def test_banner_names_template_and_model_digest(name, d):
 
 
 def test_casadi_module_imports_without_sympy():
-    code = ("import sys, importlib.util as u; s = u.spec_from_file_location('m', sys.argv[1]); "
-            "m = u.module_from_spec(s); s.loader.exec_module(m); m.functions(); "
-            "assert 'sympy' not in sys.modules, 'sympy imported'")
-    subprocess.run([str(ROOT / ".venv/bin/python"), "-c", code, str(GEN / "casadi/qrm_casadi.py")],
-                   check=True, cwd="/")
+    code = (
+        "import sys, importlib.util as u; s = u.spec_from_file_location('m', sys.argv[1]); "
+        "m = u.module_from_spec(s); s.loader.exec_module(m); m.functions(); "
+        "assert 'sympy' not in sys.modules, 'sympy imported'"
+    )
+    subprocess.run([str(ROOT / ".venv/bin/python"), "-c", code, str(GEN / "casadi/qrm_casadi.py")], check=True, cwd="/")
 
 
 FLAG_SETS = (["-O2"], ["-O3", "-march=native"])
@@ -148,19 +162,24 @@ def test_generated_c_compiles_warning_free(flags, tmp_path):
     base = ["gcc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", *flags, "-c"]
     inc = sysconfig.get_paths()["include"]
     for src, extra in (("qrm_model.c", []), ("qrm_pyext.c", ["-fPIC", "-I", inc])):
-        r = subprocess.run([*base, *extra, "-I", str(GEN / "c"), str(GEN / "c" / src),
-                            "-o", str(tmp_path / (src + ".o"))], capture_output=True, text=True)
+        r = subprocess.run(
+            [*base, *extra, "-I", str(GEN / "c"), str(GEN / "c" / src), "-o", str(tmp_path / (src + ".o"))],
+            capture_output=True,
+            text=True,
+        )
         assert r.returncode == 0, r.stderr
 
 
 def test_generated_c_has_required_entry_points():
     header = (GEN / "c/qrm_model.h").read_text()
-    for proto in ("int qrm_param_count(void);",
-                  "void qrm_default_params(double *p);",
-                  "void qrm_mass_matrix(const double *q, const double *p, double *M);",
-                  "void qrm_bias(const double *q, const double *qd, const double *p, double *h);",
-                  "void qrm_forward_dynamics(const double *q, const double *qd, const double *tau, "
-                  "const double *p, double *qdd);"):
+    for proto in (
+        "int qrm_param_count(void);",
+        "void qrm_default_params(double *p);",
+        "void qrm_mass_matrix(const double *q, const double *p, double *M);",
+        "void qrm_bias(const double *q, const double *qd, const double *p, double *h);",
+        "void qrm_forward_dynamics(const double *q, const double *qd, const double *tau, "
+        "const double *p, double *qdd);",
+    ):
         assert proto in header, proto
     source = (GEN / "c/qrm_model.c").read_text()
     assert "malloc" not in source and not re.search(r"^(static )?double [a-zA-Z_]+\[", source, re.M)

@@ -3,6 +3,7 @@ reaches generated C or Python is validated (names: formats.model_file's patterns
 line) AND escaped by the template for its language (derive.codegen.generate's
 c_comment, c_string, py_string, py_docstring, py_comment filters).  Each language's
 breakout is tried on both defences."""
+
 from __future__ import annotations
 
 import ast
@@ -21,9 +22,25 @@ from qrm_toolchain.formats import model_file as MF
 ROOT = Path(__file__).resolve().parent.parent
 TEXT = MF.DEFAULT_MODEL.read_text()
 PWN = 'a"""; import os; os.system("touch pwned"); """b'
-HOSTILE = [PWN, "x */ #error injected /* y", "a\0b", "line\nbreak", "cr\rx", "back\\slash\\", "tri??/graph",
-           "quote\"s and 'single'", "uni\u2028code\u00e9", "tab\there", "*/", "/*", "\\", "'''", '"""',
-           "%s%n", "\x7f\x1b[2J"]
+HOSTILE = [
+    PWN,
+    "x */ #error injected /* y",
+    "a\0b",
+    "line\nbreak",
+    "cr\rx",
+    "back\\slash\\",
+    "tri??/graph",
+    "quote\"s and 'single'",
+    "uni\u2028code\u00e9",
+    "tab\there",
+    "*/",
+    "/*",
+    "\\",
+    "'''",
+    '"""',
+    "%s%n",
+    "\x7f\x1b[2J",
+]
 
 
 # --------------------------------------------------------------------------- validation
@@ -54,6 +71,7 @@ def test_the_issues_exploit_is_refused_and_runs_nothing(tmp_path, monkeypatch):
     """load_model(backend='casadi') on a model named to break out of a docstring: one
     line, and no command ran (no file 'pwned' anywhere it could have been made)."""
     from qrm_toolchain import runtime
+
     path = tmp_path / "m.toml"
     path.write_text(TEXT.replace('name = "paper"', f"name = {_toml_string(PWN)}"))
     monkeypatch.chdir(tmp_path)
@@ -76,13 +94,17 @@ def test_python_escapes_evaluate_to_the_text(text):
 def test_c_escapes_compile_and_keep_the_text(tmp_path):
     """Every hostile text as a C string literal (printed back byte for byte) and inside a
     block comment (which must not end early: -Werror=comment, and the code after it runs)."""
-    cases = "\n".join(f'    fputs("{G.c_string(t)}", stdout); fputc(0, stdout);  /* {G.c_comment(t)} */'
-                      for t in HOSTILE)
+    cases = "\n".join(
+        f'    fputs("{G.c_string(t)}", stdout); fputc(0, stdout);  /* {G.c_comment(t)} */' for t in HOSTILE
+    )
     src = tmp_path / "esc.c"
     src.write_text(f"#include <stdio.h>\nint main(void) {{\n{cases}\n    return 0;\n}}\n")
     exe = tmp_path / "esc"
-    subprocess.run(["cc", "-std=c99", "-Wall", "-Werror", "-Wcomment", "-Wtrigraphs", str(src), "-o", str(exe)],
-                   check=True, capture_output=True)
+    subprocess.run(
+        ["cc", "-std=c99", "-Wall", "-Werror", "-Wcomment", "-Wtrigraphs", str(src), "-o", str(exe)],
+        check=True,
+        capture_output=True,
+    )
     out = subprocess.run([str(exe)], capture_output=True, check=True).stdout.split(b"\0")[:-1]
     # a C string ends at NUL: what precedes it is kept exactly
     assert out == [t.encode().split(b"\0")[0] for t in HOSTILE]
@@ -127,17 +149,23 @@ def test_generated_c_with_a_hostile_name_compiles_and_keeps_it(hostile_set, tmp_
     """The header and extension compile warning-free (-Werror=comment: no comment ends
     early, no #error runs); the extension's LAYOUT string constant reads back the name."""
     out, name = hostile_set
-    subprocess.run(["cc", "-std=c99", "-fsyntax-only", "-Wall", "-Werror", "-x", "c", str(out / "c" / "qrm_model.h")],
-                   check=True, capture_output=True)
-    for f in (out / "c").iterdir():          # what the compiler sees outside the comments
-        code = re.sub(r'/\*.*?\*/|"(?:\\.|[^"\\\n])*"', " ", f.read_text(), flags=re.S)   # and strings
+    subprocess.run(
+        ["cc", "-std=c99", "-fsyntax-only", "-Wall", "-Werror", "-x", "c", str(out / "c" / "qrm_model.h")],
+        check=True,
+        capture_output=True,
+    )
+    for f in (out / "c").iterdir():  # what the compiler sees outside the comments
+        code = re.sub(r'/\*.*?\*/|"(?:\\.|[^"\\\n])*"', " ", f.read_text(), flags=re.S)  # and strings
         assert "#error" not in code and "pwned" not in code and "c-comment" not in code, f.name
     from qrm_toolchain.runtime.model import cache as _cache
+
     monkeypatch.setenv("QRM_CACHE_DIR", str(tmp_path / "cache"))
     ext = _cache.extension_path(_cache.build(out / "c"))
-    code = ("import importlib.util, ast, sys; s = importlib.util.spec_from_file_location('qrm_ext', sys.argv[1]); "
-            "m = importlib.util.module_from_spec(s); s.loader.exec_module(m); "
-            "print(repr(ast.literal_eval(m.LAYOUT)['name']))")
+    code = (
+        "import importlib.util, ast, sys; s = importlib.util.spec_from_file_location('qrm_ext', sys.argv[1]); "
+        "m = importlib.util.module_from_spec(s); s.loader.exec_module(m); "
+        "print(repr(ast.literal_eval(m.LAYOUT)['name']))"
+    )
     r = subprocess.run([sys.executable, "-c", code, str(ext)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert ast.literal_eval(r.stdout.strip()) == name
@@ -148,7 +176,7 @@ def test_banners_keep_a_hostile_path_inside_their_comments(hostile_set):
     py = (out / "casadi" / "qrm_casadi.py").read_text()
     banner = py.split('"""', 1)[0]
     assert all(ln.startswith("# ") for ln in banner.splitlines() if ln)
-    ast.parse(py)                                         # the whole module is valid Python
+    ast.parse(py)  # the whole module is valid Python
     c = (out / "c" / "qrm_model.c").read_text()
     banner = c.split("*/", 1)[0]
     assert c.startswith("/*") and all(ln.startswith((" *", "/*")) for ln in banner.splitlines() if ln.strip())

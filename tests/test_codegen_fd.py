@@ -1,5 +1,6 @@
 """The forward-dynamics kernel (structured.forward_dynamics, block_solve), the joint CSE
 over leaves and its schedule, and the generated C's sin/cos (qrm__sincos)."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -31,7 +32,7 @@ def test_block_solve_is_the_inverse_for_every_size(n):
     the leaves of block_solve, substituted exactly, give M^-1 r."""
     rng = np.random.default_rng(n)
     X = sp.Matrix(n, n, [Fraction(int(v), 7) for v in rng.integers(-9, 10, n * n)])
-    M = X * X.T + sp.eye(n)                                    # symmetric positive-definite
+    M = X * X.T + sp.eye(n)  # symmetric positive-definite
     r = sp.Matrix([Fraction(int(v), 3) for v in rng.integers(-9, 10, n)])
     Ms = sp.Matrix(n, n, lambda i, j: sp.Symbol(f"M{min(i, j)}{max(i, j)}"))
     rs = sp.Matrix([sp.Symbol(f"r{i}") for i in range(n)])
@@ -41,7 +42,7 @@ def test_block_solve_is_the_inverse_for_every_size(n):
     for sym, e in lv.defs:
         vals[sym] = e.xreplace(vals)
     assert x.xreplace(vals) == M.LUsolve(r)
-    assert sum(1 for sym, _ in lv.defs if "rdet" in sym.name) == (n + 2) // 3   # one reciprocal per block
+    assert sum(1 for sym, _ in lv.defs if "rdet" in sym.name) == (n + 2) // 3  # one reciprocal per block
 
 
 @pytest.mark.parametrize("name", ["k_fclam_0", "k_fcr1_1", "k_fcn00_2"])
@@ -78,11 +79,16 @@ def _circle_point(rng):
 
 AT_COM = {
     "paper": None,
-    "one axis, tilted": ([(0.6, 0.0, 0.8)], [[0.03, 0.004, -0.002], [0.004, 0.025, 0.001], [-0.002, 0.001, 0.02]],
-                         [0.02, -0.01, -0.2]),
-    "two axes, not orthogonal": ([(0.0, 0.0, 1.0), (0.0, 0.6, 0.8)],
-                                 [[0.03, 0.004, -0.002], [0.004, 0.025, 0.001], [-0.002, 0.001, 0.02]],
-                                 [0.01, 0.0, -0.2]),
+    "one axis, tilted": (
+        [(0.6, 0.0, 0.8)],
+        [[0.03, 0.004, -0.002], [0.004, 0.025, 0.001], [-0.002, 0.001, 0.02]],
+        [0.02, -0.01, -0.2],
+    ),
+    "two axes, not orthogonal": (
+        [(0.0, 0.0, 1.0), (0.0, 0.6, 0.8)],
+        [[0.03, 0.004, -0.002], [0.004, 0.025, 0.001], [-0.002, 0.001, 0.02]],
+        [0.01, 0.0, -0.2],
+    ),
 }
 
 
@@ -145,8 +151,8 @@ def test_forward_dynamics_divides_once_per_body():
     det A (the link's inertia about the joint with the reduced mass), cos(pitch) of T^-1
     and m0 + m1, and one quotient for the constraint torque; no square root."""
     source = (GEN / "c/qrm_model.c").read_text()
-    body = source[source.index("static void qrm__fd_terms("):]
-    body = body[:body.index("\n}\n")]
+    body = source[source.index("static void qrm__fd_terms(") :]
+    body = body[: body.index("\n}\n")]
     assert "sqrt" not in body
     assert len(re.findall(r"/ ?[A-Za-z_(]", body)) == 5
 
@@ -154,12 +160,33 @@ def test_forward_dynamics_divides_once_per_body():
 def _hard_angles(rng):
     k = rng.integers(-600000, 600000, 400)
     near = np.array([float(mpmath.mpf(int(j)) * mpmath.pi / 2) for j in k])
-    return np.concatenate([
-        rng.uniform(-4.0, 4.0, 3000), rng.uniform(-1e6, 1e6, 1000),
-        10.0 ** rng.uniform(-300, 0, 300) * rng.choice([-1.0, 1.0], 300),
-        near, np.nextafter(near, np.inf), np.nextafter(near, -np.inf),
-        [0.0, -0.0, 5e-324, np.pi / 4, -np.pi / 4, np.pi / 2, np.pi, 999999.9999999999,
-         1e6, -1e6, 1e22, -3e300, np.inf, -np.inf, np.nan]])
+    return np.concatenate(
+        [
+            rng.uniform(-4.0, 4.0, 3000),
+            rng.uniform(-1e6, 1e6, 1000),
+            10.0 ** rng.uniform(-300, 0, 300) * rng.choice([-1.0, 1.0], 300),
+            near,
+            np.nextafter(near, np.inf),
+            np.nextafter(near, -np.inf),
+            [
+                0.0,
+                -0.0,
+                5e-324,
+                np.pi / 4,
+                -np.pi / 4,
+                np.pi / 2,
+                np.pi,
+                999999.9999999999,
+                1e6,
+                -1e6,
+                1e22,
+                -3e300,
+                np.inf,
+                -np.inf,
+                np.nan,
+            ],
+        ]
+    )
 
 
 HARNESS = r"""
@@ -189,15 +216,19 @@ int main(int argc, char **argv)
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
-@pytest.mark.parametrize("flags", [[f for f in _cache.model_cflags("gcc") if f not in ("-shared", "-fPIC")], ["-O2"]],
-                         ids=["runtime", "O2"])
+@pytest.mark.parametrize(
+    "flags", [[f for f in _cache.model_cflags("gcc") if f not in ("-shared", "-fPIC")], ["-O2"]], ids=["runtime", "O2"]
+)
 def test_generated_sincos_is_within_one_ulp(flags, tmp_path):
     """qrm__sincos against sin/cos to 200 bits: < 1 ulp on [-1e6, 1e6] (angles next to
     multiples of pi/2 included), libm's NaN beyond; -0 keeps its sign."""
     (tmp_path / "h.c").write_text(HARNESS)
     exe = tmp_path / "h"
-    subprocess.run(["gcc", *flags, "-I", str(GEN / "c"), str(tmp_path / "h.c"), "-o", str(exe), "-lm"],
-                   check=True, capture_output=True)
+    subprocess.run(
+        ["gcc", *flags, "-I", str(GEN / "c"), str(tmp_path / "h.c"), "-o", str(exe), "-lm"],
+        check=True,
+        capture_output=True,
+    )
     x = _hard_angles(np.random.default_rng(5))
     (tmp_path / "in").write_bytes(np.int64(len(x)).tobytes() + x.tobytes())
     subprocess.run([str(exe), str(tmp_path / "in"), str(tmp_path / "out")], check=True)

@@ -1,4 +1,5 @@
 """The controller's pieces against independent facts (paper §III)."""
+
 from __future__ import annotations
 
 import casadi as ca
@@ -88,12 +89,12 @@ def test_mixer_inverts_remark2():
     spin = np.array([1.0, -1.0, 1.0, -1.0])
     for _ in range(5):
         w2 = RNG.uniform(1e5, 4e6, size=4)
-        f = np.outer(a * w2, [0.0, 0.0, 1.0])                       # rotor thrusts, body frame
+        f = np.outer(a * w2, [0.0, 0.0, 1.0])  # rotor thrusts, body frame
         torque = np.cross(r, f).sum(axis=0) + [0.0, 0.0, b * (spin * w2).sum()]
         ub = A @ w2
         assert ub[0] == pytest.approx(f[:, 2].sum(), rel=1e-14)
         assert np.allclose(ub[1:], torque, rtol=1e-14, atol=1e-14 * np.abs(torque).max())
-    assert np.linalg.cond(A) < 1e6                    # the loop uses inv(A) (rotor speeds)
+    assert np.linalg.cond(A) < 1e6  # the loop uses inv(A) (rotor speeds)
 
 
 def test_uct_derivatives_match_finite_differences_along_the_model():
@@ -105,21 +106,25 @@ def test_uct_derivatives_match_finite_differences_along_the_model():
     R = RNG.normal(size=15) * 0.2
     _, u1, u2 = (np.asarray(v).ravel() for v in f(x1, x2, z, phi, phid, R, P))
     # Advance every argument along its model derivative by +-h.
-    x1s, x2s, zs, ps, _, Rs = (ca.SX.sym(n, k)
-                                 for n, k in (("a", 3), ("b", 3), ("c", 3), ("d", 3), ("e", 3), ("r", 15)))
-    locked = laws.locked_law(MODEL, x1s, x2s, zs, ps, [Rs[3 * k:3 * k + 3] for k in range(5)], ca.DM(P), opts)
+    x1s, x2s, zs, ps, _, Rs = (
+        ca.SX.sym(n, k) for n, k in (("a", 3), ("b", 3), ("c", 3), ("d", 3), ("e", 3), ("r", 15))
+    )
+    locked = laws.locked_law(MODEL, x1s, x2s, zs, ps, [Rs[3 * k : 3 * k + 3] for k in range(5)], ca.DM(P), opts)
     field = ca.Function("fld", [x1s, x2s, zs, ps, Rs], [locked["x2dot"], locked["zdot"]])
     a, zd = (np.asarray(v).ravel() for v in field(x1, x2, z, phi, R))
     h = 1e-6
     Rd = np.r_[R[3:15], np.zeros(3)]
+
     def at(s):
         return np.asarray(f(x1 + s * x2, x2 + s * a, z + s * zd, phi + s * phid, phid, R + s * Rd, P)[0]).ravel()
+
     assert np.allclose((at(h) - at(-h)) / (2 * h), u1, rtol=1e-6, atol=1e-7)
 
     # u_ct'' = d/dt u_ct' along the same field (measured agreement ~1e-8, |u2| ~ 11).
     def at1(s):
         return np.asarray(f(x1 + s * x2, x2 + s * a, z + s * zd, phi + s * phid, phid, R + s * Rd, P)[1]).ravel()
-    assert np.abs(u2).max() > 1.0                     # not a trivially zero comparison
+
+    assert np.abs(u2).max() > 1.0  # not a trivially zero comparison
     assert np.allclose((at1(h) - at1(-h)) / (2 * h), u2, rtol=1e-6, atol=1e-7)
 
 
@@ -138,7 +143,7 @@ def test_gain_conditions_of_table_I():
     # The bound the conditions use is |N|_F^2 of the generated N where it is attained.
     assert c["N_norm_sq_bound"] == pytest.approx(_frobenius_sq(ZETA_LOCK), rel=1e-12)
     assert all(v for k, v in c.items() if isinstance(v, bool))
-    bad = stability.check_gain_conditions(gains.Gains(eps1=9.0), P, MODEL)   # gamma_l = 4 < eps1/2
+    bad = stability.check_gain_conditions(gains.Gains(eps1=9.0), P, MODEL)  # gamma_l = 4 < eps1/2
     assert not bad["gamma_l > eps1/2"]
 
 
@@ -157,17 +162,22 @@ def test_min_jerk_boundary_conditions_and_derivatives():
     w = Waypoints(points=np.array([[0, 0, 1.0], [5, 0, 3.0]]), times=np.array([1.0, 4.0]))
     t = np.linspace(1.0, 4.0, 3001)
     r = w.sample(t)
-    for k in range(1, 5):   # each derivative is the numerical derivative of the previous
+    for k in range(1, 5):  # each derivative is the numerical derivative of the previous
         # measured max error / max|r_k|: 6e-7, 1.2e-6, 2e-7, 2e-13 for k = 1..4
-        assert np.allclose(np.gradient(r[:, k - 1], t, axis=0)[5:-5], r[5:-5, k],
-                           rtol=0, atol=1e-4 * np.abs(r[:, k]).max())
+        assert np.allclose(
+            np.gradient(r[:, k - 1], t, axis=0)[5:-5], r[5:-5, k], rtol=0, atol=1e-4 * np.abs(r[:, k]).max()
+        )
 
 
 def test_bad_controller_field_is_named():
-    data = {"name": "x", "duration": 1.0, "initial": {"com": [0, 0, 1], "attitude": [0, 0, 0], "joints": [0, 0]},
-            "disturbance": {"locked": [0, 0, 0]},
-            "reference": {"kind": "setpoint", "end_effector": [0, 0, 1], "yaw": [0], "theta1": [0], "theta2": [0]},
-            "controller": {"K_l_bar": [1, -2, 3]}}
+    data = {
+        "name": "x",
+        "duration": 1.0,
+        "initial": {"com": [0, 0, 1], "attitude": [0, 0, 0], "joints": [0, 0]},
+        "disturbance": {"locked": [0, 0, 0]},
+        "reference": {"kind": "setpoint", "end_effector": [0, 0, 1], "yaw": [0], "theta1": [0], "theta2": [0]},
+        "controller": {"K_l_bar": [1, -2, 3]},
+    }
     with pytest.raises(MissionError, match=r"controller\.K_l_bar = \[1, -2, 3\]: must be a list of 3 positive"):
         parse(data)
 

@@ -11,6 +11,7 @@
   always pass the generation-time verifier (the derivation and the structured forms
   agree exactly).
 """
+
 from __future__ import annotations
 
 import tomllib
@@ -30,12 +31,22 @@ from qrm_toolchain.formats.model_file import parse
 GRIPPER = (
     '<link name="palm">' + _inertial(0.08, "0 0 -0.01") + "</link>"
     '<link name="finger_a">' + _inertial(0.02, "0 0.01 -0.02") + "</link>"
-    '<link name="finger_b">' + _inertial(0.02, "0 -0.01 -0.02") + "</link>"
+    '<link name="finger_b">'
+    + _inertial(0.02, "0 -0.01 -0.02")
+    + "</link>"
     + _joint("wrist_roll", "revolute", "tip", "palm", "0 0 -0.02", "0 0 0.3", "0 0 1")
-    + _joint("finger_a_joint", "prismatic", "palm", "finger_a", "0 0.02 -0.03", axis="0 1 0")
-    .replace('lower="-3"', 'lower="0.01"')
-    + _joint("finger_b_joint", "prismatic", "palm", "finger_b", "0 -0.02 -0.03", axis="0 -1 0",
-             extra='<mimic joint="finger_a_joint" multiplier="1" offset="0.005"/>')
+    + _joint("finger_a_joint", "prismatic", "palm", "finger_a", "0 0.02 -0.03", axis="0 1 0").replace(
+        'lower="-3"', 'lower="0.01"'
+    )
+    + _joint(
+        "finger_b_joint",
+        "prismatic",
+        "palm",
+        "finger_b",
+        "0 -0.02 -0.03",
+        axis="0 -1 0",
+        extra='<mimic joint="finger_a_joint" multiplier="1" offset="0.005"/>',
+    )
 )
 
 
@@ -62,8 +73,12 @@ def _worst_against_yourdfpy(path, m, moving, fixed_cfg, ee_link, offset=(0.0, 0.
         T = u.get_transform(ee_link, root)
         ee_ref = T[:3, :3] @ np.asarray(offset) + T[:3, 3]
         # The model's origin is the quadrotor CoM: compare differences to the system CoM.
-        worst = max(worst, abs(mm - mr) / mr, np.abs((ee - cm) - (ee_ref - cr)).max() / 0.1,
-                    np.abs(Jm - Jr).max() / np.abs(Jr).max())
+        worst = max(
+            worst,
+            abs(mm - mr) / mr,
+            np.abs((ee - cm) - (ee_ref - cr)).max() / 0.1,
+            np.abs(Jm - Jr).max() / np.abs(Jr).max(),
+        )
     return worst
 
 
@@ -80,9 +95,11 @@ def test_joints_beyond_the_end_effector_are_locked_and_said_so(tmp_path, capsys)
     path = write(tmp_path, rpy_robot(extra=GRIPPER))
     text, m = convert(path)
     assert [j.name for j in m.joints] == ["j1", "j2", "j3"]
-    for needle in ("revolute joint 'wrist_roll' locked at 0.0 (default: off the arm)",
-                   "prismatic joint 'finger_a_joint' locked at 0.01 (default: off the arm)",
-                   "prismatic joint 'finger_b_joint' locked at 0.015 (its mimic relation)"):
+    for needle in (
+        "revolute joint 'wrist_roll' locked at 0.0 (default: off the arm)",
+        "prismatic joint 'finger_a_joint' locked at 0.01 (default: off the arm)",
+        "prismatic joint 'finger_b_joint' locked at 0.015 (its mimic relation)",
+    ):
         assert f"# {needle}" in text
     fixed = {"wrist_roll": 0.0, "finger_a_joint": 0.01, "finger_b_joint": 0.015}
     assert _worst_against_yourdfpy(path, m, ["j1", "j2", "j3"], fixed, "tip") <= 1e-13
@@ -112,12 +129,13 @@ def test_limits_are_kept(tmp_path):
     text, m = convert(write(tmp_path, rpy_robot()))
     lim = m.joints[0].limits
     assert (lim.lower, lim.upper, lim.effort, lim.velocity) == (-3.0, 3.0, 5.0, 5.0)
-    assert m.joints[1].limits is None             # continuous, no <limit>
-    cont = rpy_robot().replace('type="continuous">', 'type="continuous"><limit lower="-1" upper="1" effort="2" '
-                                                     'velocity="4"/>', 1)
+    assert m.joints[1].limits is None  # continuous, no <limit>
+    cont = rpy_robot().replace(
+        'type="continuous">', 'type="continuous"><limit lower="-1" upper="1" effort="2" velocity="4"/>', 1
+    )
     _, m = convert(write(tmp_path, cont, "cont.urdf"))
     lim = m.joints[1].limits
-    assert (lim.lower, lim.upper, lim.effort, lim.velocity) == (None, None, 2.0, 4.0)   # no range when continuous
+    assert (lim.lower, lim.upper, lim.effort, lim.velocity) == (None, None, 2.0, 4.0)  # no range when continuous
 
 
 def test_an_arm_file_under_a_vehicle_file_is_the_one_urdf_of_both(tmp_path):
@@ -125,14 +143,19 @@ def test_an_arm_file_under_a_vehicle_file_is_the_one_urdf_of_both(tmp_path):
     with --base and --mount: the model file is the one-URDF conversion's, to rounding."""
     whole = write(tmp_path, rpy_robot(), "whole.urdf")
     _, ref = convert(whole)
-    vehicle = write(tmp_path, f"""<robot name="vehicle">
-      <link name="body">{_inertial(2.0, "0.01 -0.02 0.03", "0.1 -0.2 0.3",
-                                   (0.021, 0.025, 0.04, 0.001, -0.0005, 0.0007))}</link>
+    vehicle = write(
+        tmp_path,
+        f"""<robot name="vehicle">
+      <link name="body">{
+            _inertial(2.0, "0.01 -0.02 0.03", "0.1 -0.2 0.3", (0.021, 0.025, 0.04, 0.001, -0.0005, 0.0007))
+        }</link>
       <link name="battery">{_inertial(0.4, "0.01 0 0", "0.2 0 0", (0.0004, 0.0006, 0.0007, 0, 0, 0))}</link>
       <link name="strap">{_inertial(0.03, "0 0.02 0", "0 0 0.9", (0.00001, 0.00002, 0.00002, 0, 0, 0))}</link>
       {_joint("battery_mount", "fixed", "body", "battery", "0.05 0 0.04", "0 0 0.7")}
       {_joint("strap_mount", "fixed", "battery", "strap", "0 0.03 0", "0.3 0 0")}
-    </robot>""", "vehicle.urdf")
+    </robot>""",
+        "vehicle.urdf",
+    )
     arm_text = rpy_robot().replace('<link name="body">', '<link name="body_dropped">')
     arm_text = arm_text.split("\n")
     keep = [ln for ln in arm_text if not any(k in ln for k in ("battery", "strap", "body_dropped"))]
@@ -143,8 +166,9 @@ def test_an_arm_file_under_a_vehicle_file_is_the_one_urdf_of_both(tmp_path):
     assert m.mass == pytest.approx(ref.mass, rel=1e-15)
     for a, b in zip(m.joints, ref.joints):
         assert np.allclose(a.axis, b.axis, atol=1e-15) and np.allclose(a.origin, b.origin, atol=1e-15)
-        assert np.allclose(a.link.inertia, b.link.inertia, atol=1e-15) and np.allclose(a.link.com, b.link.com,
-                                                                                      atol=1e-15)
+        assert np.allclose(a.link.inertia, b.link.inertia, atol=1e-15) and np.allclose(
+            a.link.com, b.link.com, atol=1e-15
+        )
     assert np.allclose(m.mount, ref.mount, atol=1e-15) and np.allclose(m.end_effector, ref.end_effector, atol=1e-15)
     # A vehicle given as numbers, the arm mounted 5 cm below and turned about z.
     _, m2 = convert(arm, base_mass=2.0, base_inertia="0.02 0.02 0.03", mount="0 0 -0.05 0 0 1.5707963267948966")
@@ -167,23 +191,24 @@ def test_snapping_is_asked_for_and_reported(tmp_path):
     assert not np.allclose(m.joints[1].axis, ms.joints[1].axis, atol=1e-7)
     exact = write(tmp_path, rpy_robot().replace('rpy="0 0.4 0"', 'rpy="0 1.5707963267948966 0"'), "exact.urdf")
     t, _ = convert(exact)
-    assert "made exact" not in t       # the double's own rounding is cleaned silently: no author's number moved
+    assert "made exact" not in t  # the double's own rounding is cleaned silently: no author's number moved
 
 
 angles = st.floats(min_value=-np.pi, max_value=np.pi, allow_nan=False)
 directions = st.tuples(*[st.floats(min_value=-1, max_value=1, allow_nan=False)] * 3).filter(
-    lambda v: np.linalg.norm(v) > 0.1)
+    lambda v: np.linalg.norm(v) > 0.1
+)
 
 
-@given(st.tuples(angles, angles, angles), st.tuples(angles, angles, angles), directions, directions,
-       st.booleans())
+@given(st.tuples(angles, angles, angles), st.tuples(angles, angles, angles), directions, directions, st.booleans())
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 def test_random_rotations_and_axes_pass_the_verifier(tmp_path, rpy1, rpy2, a1, a2, quantized):
     """Any rotations and axes through from-urdf: the generated kernels equal the
     derivation exactly (derive/codegen/verify.py), as derive generate checks."""
     from qrm_toolchain.derive.codegen import verify
     from qrm_toolchain.derive.codegen.kernels import build_kernels, lower
-    if quantized:   # the doubles of multiples of pi/2 (sin pi = 1.2e-16 noise)
+
+    if quantized:  # the doubles of multiples of pi/2 (sin pi = 1.2e-16 noise)
         rpy1 = tuple(round(x / (np.pi / 2)) * (np.pi / 2) for x in rpy1)
     fmt = " ".join
     text = f"""<robot name="rand">
@@ -197,10 +222,10 @@ def test_random_rotations_and_axes_pass_the_verifier(tmp_path, rpy1, rpy2, a1, a
     try:
         _, m = convert(path, "l2")
     except UrdfError as e:
-        assert "inertia" in str(e)   # a degenerate draw; nothing to derive
+        assert "inertia" in str(e)  # a degenerate draw; nothing to derive
         return
     if abs(np.dot(m.joints[0].axis, m.joints[1].axis)) > 0.999:
-        return                        # parallel axes at a common point: M is singular
+        return  # parallel axes at a common point: M is singular
     verify.check(m, [lower(k) for k in build_kernels(m)])
 
 
@@ -222,11 +247,15 @@ def test_snapping_rounded_quarter_turns_beside_a_real_tilt(tmp_path):
 def test_composition_keeps_links_and_joints_apart_and_prefixes_clashes(tmp_path):
     """A URDF may name a joint like a link (Unitree Z1's 'gripperStator'); an arm name the
     vehicle uses is prefixed arm_ and said so."""
-    arm = write(tmp_path, f"""<robot name="a">
+    arm = write(
+        tmp_path,
+        f"""<robot name="a">
       <link name="quadrotor"/>
       <link name="tip">{_inertial(0.2, "0 0 -0.1")}</link>
       {_joint("tip", "revolute", "quadrotor", "tip", "0 0 -0.02", axis="0 1 0")}
-    </robot>""", "arm.urdf")
+    </robot>""",
+        "arm.urdf",
+    )
     text, m = convert(arm, base_mass=1.5, base_inertia="0.02 0.02 0.03", mount="0 0 -0.1")
     assert "names of the arm that the vehicle uses, prefixed: 'quadrotor' -> 'arm_quadrotor'" in text
     assert [j.name for j in m.joints] == ["tip"] and m.mass == 1.5
@@ -239,16 +268,19 @@ def test_names_from_the_description_never_become_toml(tmp_path, bad):
     is the same model as without it, and parses; the names reach comments as printable
     ASCII only."""
     clean = rpy_robot()
-    text = (clean.replace('<robot name="rpy-robot">', f'<robot name="rpy{bad}robot">')
-            .replace('name="battery"', f'name="bat{bad}tery"').replace('link="battery"', f'link="bat{bad}tery"')
-            .replace('name="camera_mount"', f'name="camera{bad}mount"'))
+    text = (
+        clean.replace('<robot name="rpy-robot">', f'<robot name="rpy{bad}robot">')
+        .replace('name="battery"', f'name="bat{bad}tery"')
+        .replace('link="battery"', f'link="bat{bad}tery"')
+        .replace('name="camera_mount"', f'name="camera{bad}mount"')
+    )
     tainted, m = convert(write(tmp_path, text, "tainted.urdf"))
     _, ref = convert(write(tmp_path, clean, "clean.urdf"))
     doc = tomllib.loads(tainted)
     assert set(doc) == {"name", "gravity", "quadrotor", "arm", "actuators"}
     assert set(doc["quadrotor"]) == {"mass", "inertia"} and m.mass == ref.mass
     assert (m.inertia, m.joints, m.mount) == (ref.inertia, ref.joints, ref.mount)
-    assert all(0x20 <= ord(c) < 0x7f for line in tainted.splitlines() for c in line)
+    assert all(0x20 <= ord(c) < 0x7F for line in tainted.splitlines() for c in line)
 
 
 def test_the_converter_refuses_what_the_model_file_refuses(tmp_path):
@@ -263,7 +295,7 @@ def test_the_converter_refuses_what_the_model_file_refuses(tmp_path):
 
 def test_a_deep_actuators_file_is_one_line(tmp_path):
     act = tmp_path / "a.toml"
-    act.write_text("x = " + "[\n" * 50000 + "]\n" * 50000)    # short lines, 50,000 deep
+    act.write_text("x = " + "[\n" * 50000 + "]\n" * 50000)  # short lines, 50,000 deep
     with pytest.raises(UrdfError, match=r"a\.toml: not valid TOML \(.*nested too deeply") as e:
         convert(write(tmp_path, rpy_robot()), actuators=act)
     assert "\n" not in str(e.value)

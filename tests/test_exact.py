@@ -4,6 +4,7 @@ A model file's numbers reach the exact derivation through these two functions on
 axis that is unit in floating point but not as a rational made the structured forms and
 the Lagrangian derivation disagree (the verifier refused every converted URDF).
 """
+
 from __future__ import annotations
 
 import math
@@ -35,10 +36,17 @@ def test_rational_is_the_simplest_that_rounds_to_the_double(x):
             assert float(Fraction(p, q)) != x
 
 
-@pytest.mark.parametrize("x, want", [
-    (0.1, Fraction(1, 10)), (1 / 3, Fraction(1, 3)), (-0.01, Fraction(-1, 100)), (0.5, Fraction(1, 2)),
-    (2.0 ** 60, Fraction(2 ** 60)), (-0.0, Fraction(0)),
-])
+@pytest.mark.parametrize(
+    "x, want",
+    [
+        (0.1, Fraction(1, 10)),
+        (1 / 3, Fraction(1, 3)),
+        (-0.01, Fraction(-1, 100)),
+        (0.5, Fraction(1, 2)),
+        (2.0**60, Fraction(2**60)),
+        (-0.0, Fraction(0)),
+    ],
+)
 def test_rational_of_typed_decimals(x, want):
     assert rational(x) == want
 
@@ -67,8 +75,7 @@ def test_simplest_between():
         simplest_between(Fraction(1), Fraction(0))
 
 
-vectors = st.tuples(finite, finite, finite).filter(
-    lambda v: 1e-150 < math.sqrt(math.fsum(x * x for x in v)) < 1e150)
+vectors = st.tuples(finite, finite, finite).filter(lambda v: 1e-150 < math.sqrt(math.fsum(x * x for x in v)) < 1e150)
 
 
 @given(vectors)
@@ -80,12 +87,15 @@ def test_unit_axis_is_exactly_unit_and_within_its_bound(a):
     assert max(abs(float(c) - x / n) for c, x in zip(u, a)) <= AXIS_BOUND
 
 
-@pytest.mark.parametrize("axis, want", [
-    ((0.0, 1.0, 1.22e-16), (0, 1, 0)),                   # the issue's one_joint axis: sin(pi) noise
-    ((0.0, 0.0, -3.0), (0, 0, -1)),                      # any length
-    ((0.6, 0.0, 0.8), (Fraction(3, 5), 0, Fraction(4, 5))),   # a rational point stays itself
-    ((6.123233995736766e-17, -1.0, 0.0), (0, -1, 0)),    # cos(pi/2) in a converted URDF
-])
+@pytest.mark.parametrize(
+    "axis, want",
+    [
+        ((0.0, 1.0, 1.22e-16), (0, 1, 0)),  # the issue's one_joint axis: sin(pi) noise
+        ((0.0, 0.0, -3.0), (0, 0, -1)),  # any length
+        ((0.6, 0.0, 0.8), (Fraction(3, 5), 0, Fraction(4, 5))),  # a rational point stays itself
+        ((6.123233995736766e-17, -1.0, 0.0), (0, -1, 0)),  # cos(pi/2) in a converted URDF
+    ],
+)
 def test_unit_axis_of_real_file_axes(axis, want):
     assert unit_axis(axis) == tuple(Fraction(w) for w in want)
 

@@ -17,6 +17,7 @@
 Pitch is sampled in (-1.4, 1.4) (the ZYX chart is singular at +-pi/2), a few states
 pinned at the edges, as in tests/test_mujoco.py.
 """
+
 from __future__ import annotations
 
 import inspect
@@ -57,6 +58,7 @@ def sample_states(rng: np.random.Generator, n: int, nq: int):
 
 # --- the independent reference ---------------------------------------------------------
 
+
 def _rot(axis, t):
     """Rodrigues, complex-safe: I + sin t K + (1 - cos t) K^2."""
     a = np.asarray(axis, dtype=float)
@@ -71,8 +73,7 @@ class Reference:
         self.m = m
         self.nq = 6 + len(m.joints)
         self.masses = [m.mass] + [j.link.mass for j in m.joints if j.link is not None]
-        self.inertias = [np.array(m.inertia)] + [np.array(j.link.inertia) for j in m.joints
-                                                 if j.link is not None]
+        self.inertias = [np.array(m.inertia)] + [np.array(j.link.inertia) for j in m.joints if j.link is not None]
 
     def fk(self, q):
         """([CoM of each body], [orientation of each body frame], end effector), inertial."""
@@ -101,7 +102,7 @@ class Reference:
             c_i, f_i, _ = self.fk(dq)
             for b in range(len(coms)):
                 Jv[b][:, i] = c_i[b].imag / h
-                W = (f_i[b].imag / h) @ frames[b].T     # dR/dq_i R^T = [w_i]x
+                W = (f_i[b].imag / h) @ frames[b].T  # dR/dq_i R^T = [w_i]x
                 Jw[b][:, i] = (W[2, 1], W[0, 2], W[1, 0])
         return Jv, Jw, frames
 
@@ -196,17 +197,22 @@ def test_mujoco_matches_the_numpy_reference(name):
     for a, b, t in zip(q, qd, tau):
         coms, frames, ee = ref.fk(a)
         mj_com, mj_frames = plant.bodies(a)
-        worst["kinematics"] = max(worst["kinematics"], rel(mj_com, np.array(coms)),
-                                  rel(mj_frames, np.array(frames)), rel(plant.end_effector(a), ee))
+        worst["kinematics"] = max(
+            worst["kinematics"],
+            rel(mj_com, np.array(coms)),
+            rel(mj_frames, np.array(frames)),
+            rel(plant.end_effector(a), ee),
+        )
         M = ref.mass_matrix(a)
         worst["M"] = max(worst["M"], rel(plant.mj_mass_matrix(a), M))
         worst["G"] = max(worst["G"], rel(plant.mj_bias(a, np.zeros(ref.nq)), ref.gravity(a)))
         bias = ref.bias(a, b)
         worst["C qd + G"] = max(worst["C qd + G"], rel(plant.mj_bias(a, b), bias))
-        worst["qdd"] = max(worst["qdd"], rel(plant.mj_forward_dynamics(a, b, t),
-                                             np.linalg.solve(M, t - bias)))
-    print(f"\n{name}: MuJoCo vs numpy reference, worst relative error over {len(q)} states: "
-          + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
+        worst["qdd"] = max(worst["qdd"], rel(plant.mj_forward_dynamics(a, b, t), np.linalg.solve(M, t - bias)))
+    print(
+        f"\n{name}: MuJoCo vs numpy reference, worst relative error over {len(q)} states: "
+        + ", ".join(f"{k} {v:.1e}" for k, v in worst.items())
+    )
     assert max(worst["kinematics"], worst["M"], worst["G"]) <= 1e-12, worst
     assert max(worst["C qd + G"], worst["qdd"]) <= 1e-9, worst
 
@@ -219,6 +225,7 @@ def test_reference_has_teeth():
     wrong = mjcf_xml(model).replace('pos="0.0 -0.01 0.01999999999999999"', 'pos="0 0 0"')
     assert wrong != mjcf_xml(model)
     import mujoco
+
     mm = mujoco.MjModel.from_xml_string(wrong)
     d = mujoco.MjData(mm)
     q, _, _ = sample_states(np.random.default_rng(1), 3, ref.nq)
@@ -230,20 +237,25 @@ def test_reference_has_teeth():
 
 # --- the cross-check against the generated code ------------------------------------------
 
+
 def _load_model_takes_model() -> bool:
     from qrm_toolchain import runtime
+
     try:
         return "model" in inspect.signature(runtime.load_model).parameters
     except (TypeError, ValueError):
         return False
 
 
-@pytest.mark.skipif(not _load_model_takes_model(),
-                    reason="runtime.load_model(model=PATH) does not exist yet (no 'model' parameter): "
-                           "the n-joint generated code has not landed")
+@pytest.mark.skipif(
+    not _load_model_takes_model(),
+    reason="runtime.load_model(model=PATH) does not exist yet (no 'model' parameter): "
+    "the n-joint generated code has not landed",
+)
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_generated_code_agrees_with_mujoco(name):
     from qrm_toolchain import runtime
+
     path = ROOT / "models" / f"{name}.toml"
     _, plant = example(name)
     rt = runtime.load_model(model=path)
@@ -259,6 +271,8 @@ def test_generated_code_agrees_with_mujoco(name):
         worst["C qd + G"] = max(worst["C qd + G"], rel(plant.mj_bias(q[i], qd[i]), bias[i]))
         worst["qdd"] = max(worst["qdd"], rel(plant.mj_forward_dynamics(q[i], qd[i], tau[i]), qdd[i]))
     MEASURED[name] = worst
-    print(f"\n{name}: generated code vs MuJoCo, worst relative error over {N_STATES} states: "
-          + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
+    print(
+        f"\n{name}: generated code vs MuJoCo, worst relative error over {N_STATES} states: "
+        + ", ".join(f"{k} {v:.1e}" for k, v in worst.items())
+    )
     assert max(worst.values()) <= TOL, worst

@@ -1,6 +1,7 @@
 """Faults beyond bad input (issue 10, docs/robustness.md "Failure classes"): concurrent
 writers, Ctrl-C, a full disk, a corrupt run file, diverged runs, degenerate batches.
 Each test fails without the mechanism it names."""
+
 from __future__ import annotations
 
 import json
@@ -34,13 +35,19 @@ ENV = dict(os.environ, PYTHONPATH=str(ROOT))
 
 def _leftovers(d: Path) -> list[str]:
     """Temporaries or staging directories a writer left behind."""
-    return sorted(p.name for p in d.rglob("*") if p.name.startswith((".stage-", ".")) and
-                  p.name != _fs.LOCK_NAME and (p.name.endswith(".tmp") or p.name.startswith(".stage-")))
+    return sorted(
+        p.name
+        for p in d.rglob("*")
+        if p.name.startswith((".stage-", "."))
+        and p.name != _fs.LOCK_NAME
+        and (p.name.endswith(".tmp") or p.name.startswith(".stage-"))
+    )
 
 
 def _strict_json(path: Path):
     def refuse(c):
         raise ValueError(f"non-standard JSON constant {c}")
+
     return json.loads(path.read_text(), parse_constant=refuse)
 
 
@@ -56,8 +63,9 @@ def test_concurrent_saves_into_one_out_never_mix(tmp_path):
         try:
             for _ in range(4):
                 r.save(tmp_path)
-        except Exception as e:      # noqa: BLE001
+        except Exception as e:  # noqa: BLE001
             errors.append(e)
+
     threads = [threading.Thread(target=save, args=(r,)) for r in (short, long_) * 3]
     for t in threads:
         t.start()
@@ -81,6 +89,7 @@ def test_interrupted_save_leaves_the_previous_run_whole(tmp_path, monkeypatch):
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
+
     monkeypatch.setattr("qrm_toolchain.formats.outputs.write_json", interrupted)
     with pytest.raises(KeyboardInterrupt):
         second.save(tmp_path, figures=True)
@@ -99,17 +108,25 @@ def test_a_run_saved_without_figures_removes_the_stale_ones(tmp_path):
 
 
 def _cli(args, preexec_fn=None, timeout=120):
-    return subprocess.run([sys.executable, "-m", "qrm_toolchain.runtime", *args], cwd=ROOT, env=ENV,
-                          capture_output=True, text=True, preexec_fn=preexec_fn, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "qrm_toolchain.runtime", *args],
+        cwd=ROOT,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        preexec_fn=preexec_fn,
+        timeout=timeout,
+    )
 
 
 def test_full_disk_exits_1_with_one_line_and_leaves_nothing(tmp_path):
     """A write that fails (RLIMIT_FSIZE: EFBIG, as ENOSPC would) exits 1 with one line;
     no temp file keeps the disk full, no half-written npz is left."""
-    simulate(PS, duration=0.02)                        # the loop is compiled, in the cache
+    simulate(PS, duration=0.02)  # the loop is compiled, in the cache
 
-    def small_files():       # room for the loop's generated source (~0.2 MB), not for the run (~2 MB)
+    def small_files():  # room for the loop's generated source (~0.2 MB), not for the run (~2 MB)
         resource.setrlimit(resource.RLIMIT_FSIZE, (600_000, 600_000))
+
     r = _cli(["simulate", "point-stabilization", "--out", str(tmp_path / "o"), "--duration", "6"], small_files)
     assert r.returncode == 1, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
@@ -118,10 +135,26 @@ def test_full_disk_exits_1_with_one_line_and_leaves_nothing(tmp_path):
 
 
 def test_sigint_during_a_run_exits_130_with_one_line(tmp_path):
-    simulate(PS, duration=0.02)                        # compiled
-    p = subprocess.Popen([sys.executable, "-m", "qrm_toolchain.runtime", "simulate", "point-stabilization", "--out",
-                          str(tmp_path / "o"), "--duration", "400"], cwd=ROOT, env=ENV, text=True,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    simulate(PS, duration=0.02)  # compiled
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "qrm_toolchain.runtime",
+            "simulate",
+            "point-stabilization",
+            "--out",
+            str(tmp_path / "o"),
+            "--duration",
+            "400",
+        ],
+        cwd=ROOT,
+        env=ENV,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     time.sleep(3.0)
     os.killpg(p.pid, signal.SIGINT)
     _, err = p.communicate(timeout=60)
@@ -134,12 +167,19 @@ def test_a_diverged_run_writes_strict_json_with_null_and_its_status(tmp_path, ca
     """NaN metrics are written as null (strict parsers refuse NaN); the status names the
     time and the component; the CLI exits 1 with one line."""
     import dataclasses
+
     g = PS.controller.gains
-    bad = dataclasses.replace(PS, controller=dataclasses.replace(PS.controller, gains=dataclasses.replace(
-        g, K_s_bar=(*g.K_s_bar[:3], 100 * g.K_s_bar[3], g.K_s_bar[4]))), method="rk4", dt=8e-4)
+    bad = dataclasses.replace(
+        PS,
+        controller=dataclasses.replace(
+            PS.controller, gains=dataclasses.replace(g, K_s_bar=(*g.K_s_bar[:3], 100 * g.K_s_bar[3], g.K_s_bar[4]))
+        ),
+        method="rk4",
+        dt=8e-4,
+    )
     r = simulate(bad, duration=0.2)
     assert r.metrics["status"].startswith("diverged")
-    assert any(isinstance(v, float) and not np.isfinite(v) for v in r.metrics.values())   # there is a NaN
+    assert any(isinstance(v, float) and not np.isfinite(v) for v in r.metrics.values())  # there is a NaN
     r.save(tmp_path)
     m = _strict_json(tmp_path / "point-stabilization.json")
     assert m["status"] == r.metrics["status"] and None in m.values()
@@ -148,18 +188,29 @@ def test_a_diverged_run_writes_strict_json_with_null_and_its_status(tmp_path, ca
 # --------------------------------------------------------------------------- sweeps: Ctrl-C, resume
 def test_ctrl_c_stops_a_million_run_sweep_within_2_s_and_keeps_the_finished_runs(tmp_path):
     spec = tmp_path / "million.toml"
-    spec.write_text((SWEEP_DIR / "smoke.toml").read_text().replace("runs = 2", "runs = 1000000")
-                    .replace("duration = 2.0", "duration = 0.2"))
+    spec.write_text(
+        (SWEEP_DIR / "smoke.toml")
+        .read_text()
+        .replace("runs = 2", "runs = 1000000")
+        .replace("duration = 2.0", "duration = 0.2")
+    )
     out = tmp_path / "o"
-    p = subprocess.Popen([sys.executable, "-m", "qrm_toolchain.runtime", "sweep", str(spec), "--out", str(out)],
-                         cwd=ROOT, env=ENV, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         start_new_session=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "qrm_toolchain.runtime", "sweep", str(spec), "--out", str(out)],
+        cwd=ROOT,
+        env=ENV,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     deadline = time.time() + 60
-    while time.time() < deadline and not ((out / "runs.csv").exists() and
-                                          (out / "runs.csv").read_text().count("\n") > 20):
+    while time.time() < deadline and not (
+        (out / "runs.csv").exists() and (out / "runs.csv").read_text().count("\n") > 20
+    ):
         time.sleep(0.1)
     t0 = time.perf_counter()
-    os.killpg(p.pid, signal.SIGINT)                 # what Ctrl-C does: the whole process group
+    os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C does: the whole process group
     _, err = p.communicate(timeout=30)
     stop = time.perf_counter() - t0
     assert p.returncode == 130, err
@@ -172,7 +223,7 @@ def test_ctrl_c_stops_a_million_run_sweep_within_2_s_and_keeps_the_finished_runs
     assert kept == len(rows) - 1
     assert all(len(r.split(",")) == len(CSV_KEYS) for r in rows[1:])
     time.sleep(0.5)
-    assert subprocess.run(["pgrep", "-s", str(p.pid)], capture_output=True).returncode == 1   # no worker left
+    assert subprocess.run(["pgrep", "-s", str(p.pid)], capture_output=True).returncode == 1  # no worker left
 
 
 def _small_spec(tmp_path) -> Path:
@@ -192,6 +243,7 @@ def test_resume_finishes_an_interrupted_sweep_with_identical_rows(tmp_path, monk
         if run == 1:
             raise KeyboardInterrupt
         return real(spec_, si, run, c)
+
     monkeypatch.setattr(executors, "run_one", interrupted)
     with pytest.raises(campaign.SweepInterrupted, match=r"3 of 6 runs finished"):
         campaign.main_sweep(spec, tmp_path / "part", "threads", 1, progress=False)
@@ -200,7 +252,7 @@ def test_resume_finishes_an_interrupted_sweep_with_identical_rows(tmp_path, monk
     calls = []
     monkeypatch.setattr(executors, "run_one", lambda *a: calls.append(a[2]) or real(*a))
     campaign.main_sweep(spec, tmp_path / "part", "threads", 1, progress=False, resume=True)
-    assert set(calls) == {1}                          # only the unfinished runs ran
+    assert set(calls) == {1}  # only the unfinished runs ran
     a, b = ((tmp_path / d / "runs.csv").read_bytes() for d in ("full", "part"))
     assert a == b
     sa, sb = (_strict_json(tmp_path / d / "summary.json") for d in ("full", "part"))
@@ -253,8 +305,11 @@ BAD_RUN_FILES = [
     ("missing-array", lambda s, d: _resaved(s, d, drop=("q",)), "array 'q' is missing"),
     ("wrong-shape", lambda s, d: _resaved(s, d, tau_hat=np.zeros((3, 2))), "array 'tau_hat' has shape"),
     ("string-array", lambda s, d: _resaved(s, d, t=np.array(["a", "b"])), "array 't' has dtype"),
-    ("one-step", lambda s, d: _resaved(s, d, **{k: v[:1] for k, v in np.load(s).items() if v.ndim and v.shape[0] > 3}),
-     "at least 2"),
+    (
+        "one-step",
+        lambda s, d: _resaved(s, d, **{k: v[:1] for k, v in np.load(s).items() if v.ndim and v.shape[0] > 3}),
+        "at least 2",
+    ),
     ("mission-escapes", lambda s, d: _resaved(s, d, mission=np.array("../../escape")), "mission = '../../escape'"),
     ("bad-layout", lambda s, d: _resaved(s, d, layout=np.array("{not json")), "array 'layout'"),
     ("pickled-object", lambda s, d: _resaved(s, d, extra=np.array([{}], dtype=object)), "not a readable run file"),
@@ -296,7 +351,7 @@ def test_zero_row_batches_return_empty_arrays(backend):
 def test_c_backend_copies_a_non_contiguous_row_like_casadi():
     c, ca_ = runtime.load_model(backend="c"), runtime.load_model(backend="casadi")
     big = np.random.default_rng(3).normal(size=(8, 3))
-    q = big[:, 1]                                   # a strided view
+    q = big[:, 1]  # a strided view
     assert not q.flags.c_contiguous
     assert np.allclose(c.mass_matrix(q), ca_.mass_matrix(q), rtol=1e-12, atol=1e-12)
     assert np.allclose(c.mass_matrix(q), c.mass_matrix(q.copy()), rtol=0, atol=0)
@@ -311,8 +366,9 @@ def test_a_sigint_while_a_batch_is_written_is_held_until_it_is_counted(tmp_path,
     real_fsync = os.fsync
 
     def fsync_with_sigint(fd):
-        os.kill(os.getpid(), signal.SIGINT)          # Ctrl-C lands mid-write
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C lands mid-write
         real_fsync(fd)
+
     monkeypatch.setattr(journal.os, "fsync", fsync_with_sigint)
     rows = [dict(zip(ROW_KEYS, ["everything", 0, "ndobc", *([0] * (len(ROW_KEYS) - 3))]))]
     rows[0].update(run=0, controller="ndobc", scenario="everything")

@@ -1,4 +1,5 @@
 """generated/ is what `make derive` renders today: byte-identical, whatever PYTHONHASHSEED."""
+
 from __future__ import annotations
 
 import os
@@ -18,8 +19,14 @@ SEEDS = ("0", "4242")
 
 def _render(out: Path, seed: str) -> subprocess.Popen:
     env = dict(os.environ, PYTHONHASHSEED=seed, PYTHONPATH=str(ROOT))
-    return subprocess.Popen([sys.executable, "-m", "qrm_toolchain.derive", "generate", "--out", str(out)],
-                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "qrm_toolchain.derive", "generate", "--out", str(out)],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +43,10 @@ def fresh(tmp_path_factory):
 def test_generated_is_fresh(fresh):
     files, _ = fresh
     delta = generate.diff(files[SEEDS[0]], generate.existing_files(GEN))
-    assert not delta, ("generated/ is stale or has extra files; run `make derive` "
-                       "(or `qrm derive generate`) and commit:\n" + delta[:20000])
+    assert not delta, (
+        "generated/ is stale or has extra files; run `make derive` "
+        "(or `qrm derive generate`) and commit:\n" + delta[:20000]
+    )
 
 
 def test_render_is_independent_of_hash_seed(fresh):
@@ -60,7 +69,8 @@ def test_extra_files_are_reported(fresh, tmp_path):
     shutil.copytree(outs[SEEDS[0]], out)
     (out / "c" / "stray.c").write_text("int x;\n")
     assert "extra file (not generated): c/stray.c" in generate.diff(
-        generate.existing_files(outs[SEEDS[0]]), generate.existing_files(out))
+        generate.existing_files(outs[SEEDS[0]]), generate.existing_files(out)
+    )
 
 
 def test_if_stale_rewrites_only_changed_files(fresh, tmp_path, capsys):

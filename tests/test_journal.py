@@ -2,6 +2,7 @@
 (docs/robustness.md, "Failure classes"): every row carries row_sha256 over the spec's
 identity and its own fields; a line that does not verify is set aside with one notice
 line and its run rerun; a refusal leaves --out as it was; a full disk is one line."""
+
 from __future__ import annotations
 
 import csv
@@ -80,8 +81,8 @@ def test_rows_carry_a_digest_of_the_spec_and_their_fields(clean):
     for line in lines[1:]:
         row, why = verify_line(line, ident)
         assert row is not None and why == "", why
-        assert csv_line(row, ident) == line + "\n"       # the digest is a function of the row
-        assert verify_line(line, "another identity")[0] is None   # bound to the spec
+        assert csv_line(row, ident) == line + "\n"  # the digest is a function of the row
+        assert verify_line(line, "another identity")[0] is None  # bound to the spec
 
 
 def test_an_edited_row_is_rerun_with_a_notice_and_the_summary_is_unchanged(clean, tmp_path, capsys, monkeypatch):
@@ -98,7 +99,7 @@ def test_an_edited_row_is_rerun_with_a_notice_and_the_summary_is_unchanged(clean
     rc, err, calls = _resume(clean[0], out, capsys, monkeypatch)
     assert rc == 0
     assert len(err) == 1 and "line 4" in err[0] and "row_sha256 does not match" in err[0], err
-    assert calls == [(0, int(rec[1]), rec[2])]                 # that run only, rerun
+    assert calls == [(0, int(rec[1]), rec[2])]  # that run only, rerun
     assert (out / "runs.csv").read_bytes() == (clean[1] / "runs.csv").read_bytes()
     assert _summary(out) == _summary(clean[1])
 
@@ -121,7 +122,7 @@ def test_torn_duplicated_and_foreign_lines_are_set_aside_and_counted(clean, tmp_
     lines = (out / "runs.csv").read_text().splitlines(keepends=True)
     spec = load_spec(clean[0])
     foreign = csv_line(parse_row(dict(zip(ROW_KEYS, next(csv.reader([lines[1]]))))), "x" * 64)
-    text = lines[0] + lines[1] + lines[1] + foreign + "".join(lines[2:6]) + lines[6][:40]    # last one torn
+    text = lines[0] + lines[1] + lines[1] + foreign + "".join(lines[2:6]) + lines[6][:40]  # last one torn
     (out / "runs.csv").write_text(text)
     rc, err, calls = _resume(clean[0], out, capsys, monkeypatch)
     assert rc == 0 and len(err) == 1, err
@@ -133,11 +134,20 @@ def test_torn_duplicated_and_foreign_lines_are_set_aside_and_counted(clean, tmp_
     assert (out / "runs.csv").read_bytes() == (clean[1] / "runs.csv").read_bytes()
 
 
-@pytest.mark.parametrize("line", [
-    "", "abc", ",", "\0", '"unterminated', "a" * 100_000, "x," + "0" * 64,
-    "everything,0,ndobc" + ",nan" * 15 + "," + "f" * 64,
-    "everything,0,ndobc,True,False,,completed" + ",1" * 11 + ",ZZZ",
-])
+@pytest.mark.parametrize(
+    "line",
+    [
+        "",
+        "abc",
+        ",",
+        "\0",
+        '"unterminated',
+        "a" * 100_000,
+        "x," + "0" * 64,
+        "everything,0,ndobc" + ",nan" * 15 + "," + "f" * 64,
+        "everything,0,ndobc,True,False,,completed" + ",1" * 11 + ",ZZZ",
+    ],
+)
 def test_verify_line_never_raises(line):
     row, why = verify_line(line, "identity")
     assert row is None and why and "\n" not in why
@@ -152,7 +162,7 @@ def test_a_row_that_verifies_but_does_not_parse_is_set_aside():
 def test_a_refused_executor_leaves_out_byte_identical(clean, tmp_path, capsys, monkeypatch):
     out = _copy(clean, tmp_path)
     before = {p.relative_to(out): (p.read_bytes(), p.stat().st_mtime_ns) for p in out.rglob("*") if p.is_file()}
-    monkeypatch.setitem(sys.modules, "dask", None)               # import dask -> ImportError
+    monkeypatch.setitem(sys.modules, "dask", None)  # import dask -> ImportError
     monkeypatch.setitem(sys.modules, "dask.distributed", None)
     for extra in ([], ["--resume"]):
         capsys.readouterr()
@@ -163,7 +173,7 @@ def test_a_refused_executor_leaves_out_byte_identical(clean, tmp_path, capsys, m
     assert after == before
     fresh = tmp_path / "fresh"
     assert main(["sweep", str(clean[0]), "--out", str(fresh), "--executor", "dask"]) == 2
-    assert not fresh.exists()                                    # not even created
+    assert not fresh.exists()  # not even created
 
 
 def test_a_full_disk_mid_sweep_is_one_line_and_the_pool_is_shut_down(clean, tmp_path):
@@ -174,7 +184,8 @@ def test_a_full_disk_mid_sweep_is_one_line_and_the_pool_is_shut_down(clean, tmp_
     spec = tmp_path / "mid.toml"
     spec.write_text((SWEEP_DIR / "smoke.toml").read_text().replace("runs = 2", "runs = 20"))
     script = tmp_path / "enospc.py"
-    script.write_text(textwrap.dedent("""
+    script.write_text(
+        textwrap.dedent("""
         import errno, sys
         from qrm_toolchain.runtime.sweep.journal import Journal
         from qrm_toolchain.runtime.__main__ import main
@@ -186,18 +197,36 @@ def test_a_full_disk_mid_sweep_is_one_line_and_the_pool_is_shut_down(clean, tmp_
             real(self, rows)
         Journal.append = append
         sys.exit(main(sys.argv[1:]))
-    """))
+    """)
+    )
     out = tmp_path / "o"
-    p = subprocess.Popen([sys.executable, str(script), "sweep", str(spec), "--out", str(out), "--no-progress",
-                          "--executor", "processes", "--workers", "2"],
-                         cwd=ROOT, env=ENV, text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         start_new_session=True)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            str(script),
+            "sweep",
+            str(spec),
+            "--out",
+            str(out),
+            "--no-progress",
+            "--executor",
+            "processes",
+            "--workers",
+            "2",
+        ],
+        cwd=ROOT,
+        env=ENV,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     _, stderr = p.communicate(timeout=120)
     err = [ln for ln in stderr.splitlines() if ln.strip()]
     assert p.returncode == 1, stderr
     assert len(err) == 1 and "Traceback" not in stderr, stderr
     assert os.strerror(errno.ENOSPC) in err[0] and "--resume" in err[0] and "runs kept" in err[0], err
-    assert subprocess.run(["pgrep", "-s", str(p.pid)], capture_output=True).returncode == 1   # no worker left
+    assert subprocess.run(["pgrep", "-s", str(p.pid)], capture_output=True).returncode == 1  # no worker left
     kept = int(err[0].split("; ")[1].split(" of")[0])
     rows = (out / "runs.csv").read_text().splitlines()
     assert 0 < kept < 60 and len(rows) == 1 + kept and not (out / "summary.json").exists()
@@ -237,11 +266,13 @@ def test_a_failing_build_leaves_the_previous_runs_csv(clean, tmp_path, capsys, m
     """The loops are built before the journal is opened: a build that fails (here: no
     compiler) is one line, exit 1, and the previous sweep's runs.csv is as it was."""
     from qrm_toolchain.runtime.model.cache import CompilerNotFound
+
     out = _copy(clean, tmp_path)
     before = (out / "runs.csv").read_bytes()
 
     def no_compiler(spec):
         raise CompilerNotFound("no C compiler found (set CC)")
+
     monkeypatch.setattr(campaign, "warm", no_compiler)
     capsys.readouterr()
     assert main(["sweep", str(clean[0]), "--out", str(out), "--executor", "threads", "--no-progress"]) == 1

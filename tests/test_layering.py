@@ -9,6 +9,7 @@ import of X; so does a module named to a subprocess or to importlib as a string
 ``importlib.import_module("qrm_toolchain.derive.pipeline")``), and in a shell script or
 Makefile inside a package, ``python -m qrm_toolchain.X``.  (.ci/, examples/ and the
 top-level Makefile call ``python -m qrm_toolchain ...``: they are above everything.)"""
+
 from __future__ import annotations
 
 import ast
@@ -20,14 +21,16 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = "qrm_toolchain"
 SUBPACKAGES = {"formats", "derive", "runtime", "templates"}
-TOP = {PACKAGE, "cli", "__main__"}          # the command package's own modules
-FORBIDDEN = {"formats": {"derive", "runtime", "sympy", "jinja2", *TOP},
-             "runtime": {"derive", "sympy", "jinja2", "yourdfpy", *TOP},
-             "derive": {"runtime", *TOP}}
+TOP = {PACKAGE, "cli", "__main__"}  # the command package's own modules
+FORBIDDEN = {
+    "formats": {"derive", "runtime", "sympy", "jinja2", *TOP},
+    "runtime": {"derive", "sympy", "jinja2", "yourdfpy", *TOP},
+    "derive": {"runtime", *TOP},
+}
 # a submodule named as a string (the bare package name is also formats.resources' anchor
 # for importlib.resources, which imports nothing new: the package is every module's parent)
 MODULE_STRING = re.compile(rf"{PACKAGE}(\.\w+)+")
-MINUS_M = re.compile(rf"-m\s+({PACKAGE}(?:\.\w+)*)")                  # ... -m qrm_toolchain.X in a command
+MINUS_M = re.compile(rf"-m\s+({PACKAGE}(?:\.\w+)*)")  # ... -m qrm_toolchain.X in a command
 SHELL_FILES = ("*.sh", "Makefile", "*.mk")
 
 
@@ -39,7 +42,7 @@ def _component(dotted: str, names=()) -> set[str]:
         return {parts[0]} if parts else set(names)
     if len(parts) > 1:
         return {parts[1]}
-    if not names:                                   # import qrm_toolchain
+    if not names:  # import qrm_toolchain
         return {PACKAGE}
     return {n if n in SUBPACKAGES or n in TOP else PACKAGE for n in names}
 
@@ -64,10 +67,14 @@ def _named_in_strings(tree: ast.AST) -> set[str]:
                 roots |= _component(node.value)
             for m in MINUS_M.finditer(node.value):
                 roots |= _component(m.group(1))
-        elif isinstance(node, (ast.List, ast.Tuple)):                 # an argv: ..., "-m", "qrm_toolchain"
+        elif isinstance(node, (ast.List, ast.Tuple)):  # an argv: ..., "-m", "qrm_toolchain"
             words = [e.value if isinstance(e, ast.Constant) else None for e in node.elts]
-            roots |= {r for flag, module in zip(words, words[1:]) if flag == "-m" and isinstance(module, str)
-                      and (module == PACKAGE or MODULE_STRING.fullmatch(module)) for r in _component(module)}
+            roots |= {
+                r
+                for flag, module in zip(words, words[1:])
+                if flag == "-m" and isinstance(module, str) and (module == PACKAGE or MODULE_STRING.fullmatch(module))
+                for r in _component(module)
+            }
     return roots
 
 
@@ -84,7 +91,7 @@ def imported_roots(path: Path, depth: int = 1) -> set[str]:
             names = [a.name for a in node.names]
             if node.level == 0:
                 roots |= _component(node.module or "", names)
-            elif node.level > depth:                                    # climbs to qrm_toolchain
+            elif node.level > depth:  # climbs to qrm_toolchain
                 roots |= _component(PACKAGE + ("." + node.module if node.module else ""), names)
     return roots
 
@@ -99,9 +106,12 @@ def shell_roots(path: Path) -> set[str]:
 
 @pytest.mark.parametrize("package", sorted(FORBIDDEN))
 def test_imports_follow_the_data(package):
-    bad = {f.relative_to(ROOT).as_posix(): sorted(imported_roots(f, len(f.relative_to(ROOT / package).parts))
-                                                 & FORBIDDEN[package])
-           for f in sorted((ROOT / package).rglob("*.py"))}
+    bad = {
+        f.relative_to(ROOT).as_posix(): sorted(
+            imported_roots(f, len(f.relative_to(ROOT / package).parts)) & FORBIDDEN[package]
+        )
+        for f in sorted((ROOT / package).rglob("*.py"))
+    }
     for pattern in SHELL_FILES:
         for f in sorted((ROOT / package).rglob(pattern)):
             bad[f.relative_to(ROOT).as_posix()] = sorted(shell_roots(f) & FORBIDDEN[package])
@@ -109,21 +119,30 @@ def test_imports_follow_the_data(package):
     assert not bad, f"{package}/ must not import {sorted(FORBIDDEN[package])}: {bad}"
 
 
-@pytest.mark.parametrize("statement", ["from qrm_toolchain.derive.pipeline import derive",
-                                       "from qrm_toolchain import derive",
-                                       "import qrm_toolchain.derive.pipeline as p",
-                                       "from ..derive import pipeline"])
+@pytest.mark.parametrize(
+    "statement",
+    [
+        "from qrm_toolchain.derive.pipeline import derive",
+        "from qrm_toolchain import derive",
+        "import qrm_toolchain.derive.pipeline as p",
+        "from ..derive import pipeline",
+    ],
+)
 def test_the_check_sees_a_lazy_import(tmp_path, statement):
     f = tmp_path / "m.py"
     f.write_text(f"def f():\n    {statement}\n")
     assert "derive" in imported_roots(f, depth=1)
 
 
-@pytest.mark.parametrize("statement", [
-    'subprocess.run([sys.executable, "-m", "qrm_toolchain.derive", "generate"])',
-    'subprocess.run("python3 -m qrm_toolchain.derive generate", shell=True)',
-    'os.system(f"{sys.executable} -m qrm_toolchain.derive.commands check")',
-    'importlib.import_module("qrm_toolchain.derive.pipeline")'])
+@pytest.mark.parametrize(
+    "statement",
+    [
+        'subprocess.run([sys.executable, "-m", "qrm_toolchain.derive", "generate"])',
+        'subprocess.run("python3 -m qrm_toolchain.derive generate", shell=True)',
+        'os.system(f"{sys.executable} -m qrm_toolchain.derive.commands check")',
+        'importlib.import_module("qrm_toolchain.derive.pipeline")',
+    ],
+)
 def test_the_check_sees_a_module_named_to_a_subprocess(tmp_path, statement):
     f = tmp_path / "m.py"
     f.write_text(f'def f():\n    """Runs python -m qrm_toolchain.runtime: prose, not a call."""\n    {statement}\n')
@@ -136,12 +155,17 @@ def test_the_check_sees_a_subpackage_in_a_shell_script(tmp_path):
     assert shell_roots(f) == {"derive"}
 
 
-@pytest.mark.parametrize("statement, root", [("import qrm_toolchain", PACKAGE),
-                                             ("from qrm_toolchain import __version__", PACKAGE),
-                                             ("from qrm_toolchain import cli", "cli"),
-                                             ("from qrm_toolchain.cli import main", "cli"),
-                                             ("from ... import _derived_set", PACKAGE),
-                                             ('subprocess.run(["python", "-m", "qrm_toolchain"])', PACKAGE)])
+@pytest.mark.parametrize(
+    "statement, root",
+    [
+        ("import qrm_toolchain", PACKAGE),
+        ("from qrm_toolchain import __version__", PACKAGE),
+        ("from qrm_toolchain import cli", "cli"),
+        ("from qrm_toolchain.cli import main", "cli"),
+        ("from ... import _derived_set", PACKAGE),
+        ('subprocess.run(["python", "-m", "qrm_toolchain"])', PACKAGE),
+    ],
+)
 def test_the_check_sees_the_command_package(tmp_path, statement, root):
     f = tmp_path / "m.py"
     f.write_text(f"def f():\n    {statement}\n")
@@ -150,7 +174,7 @@ def test_the_check_sees_the_command_package(tmp_path, statement, root):
 
 def test_a_relative_import_inside_the_subpackage_is_not_a_crossing(tmp_path):
     f = tmp_path / "m.py"
-    f.write_text("from . import derive\nfrom .derive import x\n")      # runtime/derive.py, say
+    f.write_text("from . import derive\nfrom .derive import x\n")  # runtime/derive.py, say
     assert imported_roots(f, depth=1) == set()
 
 
@@ -160,6 +184,7 @@ def test_the_runtime_derives_only_through_the_deriver_it_is_given(monkeypatch, t
     error names the extra to install."""
     from qrm_toolchain.derive.on_demand import derived_set
     from qrm_toolchain.runtime.model import sets
+
     assert sets._deriver is not None and sets._deriver.__module__ == PACKAGE
     seen = []
     monkeypatch.setattr(sets, "_deriver", lambda path: seen.append(path) or sets.GENERATED)

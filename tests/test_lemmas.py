@@ -1,5 +1,6 @@
 """derive.lemmas: the CLI proves every lemma, in the exact ring and at random points
 of GF(p), for the paper's chain and another one, and the proof machinery can fail."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -21,14 +22,23 @@ from qrm_toolchain.derive.pipeline import default_technique, derive
 from qrm_toolchain.formats.model_file import load
 
 ROOT = Path(__file__).resolve().parent.parent
-KEYS = ["name", "statement", "paper_ref", "status", "technique", "seconds", "parameters",
-        "points", "degree", "failure_bound_log2"]
+KEYS = [
+    "name",
+    "statement",
+    "paper_ref",
+    "status",
+    "technique",
+    "seconds",
+    "parameters",
+    "points",
+    "degree",
+    "failure_bound_log2",
+]
 TEXT_KEYS = ["name", "statement", "paper_ref", "status", "technique", "parameters"]
 # Statements about the paper's chain only (SKIPPED elsewhere), and the lemmas that are
 # identities in generic objects (no derivation quantity, so no random points).
 PAPER_ONLY = {"claim1_trace_formula", "claim1_norm_bound", "algorithm1_offset_paper"}
-GENERIC = {"observer_error_dynamics", "theorem1_locked_lyapunov", "corollary1_thrust",
-           "desired_attitude_inversion"}
+GENERIC = {"observer_error_dynamics", "theorem1_locked_lyapunov", "corollary1_thrust", "desired_attitude_inversion"}
 
 # A chain other than the paper's: yaw at a mount below the CoM, then two pitch joints,
 # each carrying a link, the second at an origin offset along the first link.
@@ -103,8 +113,13 @@ def field(models):
 @pytest.fixture(scope="module")
 def check_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("lemmas")
-    proc = subprocess.run([sys.executable, "-m", "qrm_toolchain.derive", "check", "--out", str(out)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "qrm_toolchain.derive", "check", "--out", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     return proc, out
 
 
@@ -133,22 +148,36 @@ def test_check_exits_0_and_proves_everything_symbolically(check_run):
 
 def test_expected_lemmas_are_registered():
     names = {lem.__name__ for lem in L.LEMMAS}
-    assert {"kinetic_energy", "skew_Mdot_minus_2C", "com_coordinates", "mass_decoupling",
-            "gravity_decoupling", "coriolis_decoupling", "skew_MSdot_minus_2CS",
-            "claim1_trace_formula", "claim1_norm_bound", "observer_error_dynamics",
-            "theorem1_locked_lyapunov", "theorem1_shape_lyapunov", "corollary1_thrust",
-            "desired_attitude_inversion", "algorithm1_offset", "algorithm1_offset_paper"} == names
+    assert {
+        "kinetic_energy",
+        "skew_Mdot_minus_2C",
+        "com_coordinates",
+        "mass_decoupling",
+        "gravity_decoupling",
+        "coriolis_decoupling",
+        "skew_MSdot_minus_2CS",
+        "claim1_trace_formula",
+        "claim1_norm_bound",
+        "observer_error_dynamics",
+        "theorem1_locked_lyapunov",
+        "theorem1_shape_lyapunov",
+        "corollary1_thrust",
+        "desired_attitude_inversion",
+        "algorithm1_offset",
+        "algorithm1_offset_paper",
+    } == names
     assert len(L.LEMMAS) == 16 and PAPER_ONLY | GENERIC <= names
 
 
 # ---- the randomised technique ------------------------------------------------
+
 
 def _field_tested(records):
     return [r for r in records if r.name not in GENERIC and r.status != "SKIPPED"]
 
 
 def test_randomised_proves_what_exact_proves_on_the_paper_model(models, check_run):
-    proc, out = check_run                                # python -m derive check: exact, paper
+    proc, out = check_run  # python -m derive check: exact, paper
     exact = json.loads((out / "lemmas.json").read_text())
     rand = L.run_all(models["paper"], "randomised")
     assert [r.name for r in rand] == [r["name"] for r in exact]
@@ -161,7 +190,7 @@ def test_randomised_proves_what_exact_proves_on_the_paper_model(models, check_ru
         assert r.points >= 2 and r.degree > 0, r
         assert r.failure_bound_log2 is not None and r.failure_bound_log2 <= L.TARGET_LOG2 <= -64, r
     for r in rand:
-        if r.name in GENERIC:                      # no GF(p) quantity, nothing to bound
+        if r.name in GENERIC:  # no GF(p) quantity, nothing to bound
             assert (r.points, r.degree, r.failure_bound_log2) == (0, 0, None), r
 
 
@@ -170,9 +199,24 @@ def test_randomised_on_a_three_joint_chain(three, three_path, tmp_path):
     is not paper-only is PROVED with its bound, the paper-only ones are SKIPPED."""
     assert L.paper_chain(three) is not None and L.paper_chain(load()) is None
     assert default_technique(three) == "randomised" and default_technique(load()) == "exact"
-    proc = subprocess.run([sys.executable, "-m", "qrm_toolchain.derive", "check", "--model", str(three_path),
-                           "--technique", "randomised", "--out", str(tmp_path)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "qrm_toolchain.derive",
+            "check",
+            "--model",
+            str(three_path),
+            "--technique",
+            "randomised",
+            "--out",
+            str(tmp_path),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     records = json.loads((tmp_path / "lemmas.json").read_text())
     assert [r["name"] for r in records] == [lem.__name__ for lem in L.LEMMAS]
@@ -185,8 +229,7 @@ def test_randomised_on_a_three_joint_chain(three, three_path, tmp_path):
         if r["name"] not in PAPER_ONLY | GENERIC:
             assert r["technique"].startswith(L.FIELD), r
             assert r["points"] >= 2 and r["degree"] > 0 and r["failure_bound_log2"] <= -64, r
-    assert re.search(rf"^13/13 lemmas proved \({len(PAPER_ONLY)} paper-only skipped\)",
-                     proc.stdout, re.M), proc.stdout
+    assert re.search(rf"^13/13 lemmas proved \({len(PAPER_ONLY)} paper-only skipped\)", proc.stdout, re.M), proc.stdout
     assert "(3 joints, randomised)" in proc.stdout
 
 
@@ -221,13 +264,19 @@ def test_exact_and_randomised_algebras_agree(name, models, field):
     E = derive(model, "exact")
     assert E.alg.angles == F.alg.angles and E.alg.params == F.alg.params
     A, FA = E.alg, F.alg
-    for X, Y in ((E.lag.M, F.lag.M), (E.lag.C, F.lag.C), (E.lag.G, F.lag.G),
-                 (E.kin.eta_qm, F.kin.eta_qm), (E.dec.M_S, F.dec.M_S)):
+    for X, Y in (
+        (E.lag.M, F.lag.M),
+        (E.lag.C, F.lag.C),
+        (E.lag.G, F.lag.G),
+        (E.kin.eta_qm, F.kin.eta_qm),
+        (E.dec.M_S, F.dec.M_S),
+    ):
         assert X.shape == Y.shape
         assert [_at_field_point(p, FA) for p in X.ravel()] == [j.v for j in Y.ravel()]
-    for i in range(A.nq):                             # first-order jet parts = exact d/dq_i
-        assert ([_at_field_point(A.d_q(p, i), FA) for p in E.lag.M.ravel()]
-                == [j.g.get(i, 0) for j in F.lag.M.ravel()]), i
+    for i in range(A.nq):  # first-order jet parts = exact d/dq_i
+        assert [_at_field_point(A.d_q(p, i), FA) for p in E.lag.M.ravel()] == [
+            j.g.get(i, 0) for j in F.lag.M.ravel()
+        ], i
     # the comparison has teeth: another random point disagrees
     other = derive(model, "randomised", seed=1).alg
     assert [_at_field_point(p, other) for p in E.lag.M.ravel()] != [j.v for j in F.lag.M.ravel()]
@@ -240,7 +289,7 @@ def test_schwartz_zippel_bookkeeping(field):
     D, log2 = AL.schwartz_zippel(deg, 3)
     assert D == 2 * (1 + 2 + 0 + 3 + 0) + 2 * 4 == 20
     assert log2 == pytest.approx(3 * (math.log2(20) - math.log2(P)))
-    assert AL.schwartz_zippel(deg, 1)[0] == 20                  # D does not depend on points
+    assert AL.schwartz_zippel(deg, 1)[0] == 20  # D does not depend on points
     assert AL.schwartz_zippel((0, 0, 0, 0, 0, 0), 2) == (0, -math.inf)
     # the degrees the jets track: s_0^2 c_1 l w -> (2, 1, 0, 0, 0, 2)
     F = field["paper"].alg
@@ -257,12 +306,14 @@ def test_schwartz_zippel_bookkeeping(field):
 
 # ---- the machinery can fail -------------------------------------------------
 
+
 def _christoffel(M, f, A):
     n = A.nq
     dM = [A.d_q_array(M, c) for c in range(n)]
     h = A.const(0.5)
-    return np.array([[[A.canonical(h * f(dM, k, j, i)) for i in range(n)] for j in range(n)]
-                     for k in range(n)], dtype=object)
+    return np.array(
+        [[[A.canonical(h * f(dM, k, j, i)) for i in range(n)] for j in range(n)] for k in range(n)], dtype=object
+    )
 
 
 def _both(d, field):
@@ -275,7 +326,7 @@ def test_skew_fails_for_perturbed_M(d, field):
         A = x.alg
         assert L._nonzero(R.skew_from_derivation(x.lag.M, x.lag.C, A)) == 0
         M = x.lag.M.copy()
-        M[3, 3] = M[3, 3] + A.S[0] * A.GEN["I0xx"]          # M changes, C does not
+        M[3, 3] = M[3, 3] + A.S[0] * A.GEN["I0xx"]  # M changes, C does not
         assert L._nonzero(R.skew_from_derivation(M, x.lag.C, A)) > 0, A.technique
         bad = dataclasses.replace(x, lag=dataclasses.replace(x.lag, M=M))
         assert L.skew_Mdot_minus_2C(x).status == "PROVED"
@@ -297,8 +348,9 @@ def test_skew_fails_without_the_velocity_factor(d):
     # the paper's printed C_kj = sum_i Gamma_kji (no q'_i): not even homogeneous in q'
     A = d.alg
     n = A.nq
-    C = np.array([[sum((d.lag.gamma[k, j, i] for i in range(n)), A.ZERO) for j in range(n)]
-                  for k in range(n)], dtype=object)
+    C = np.array(
+        [[sum((d.lag.gamma[k, j, i] for i in range(n)), A.ZERO) for j in range(n)] for k in range(n)], dtype=object
+    )
     assert L._nonzero(R.skew_from_derivation(d.lag.M, C, A)) > 0
 
 
@@ -306,8 +358,10 @@ def test_skewness_does_not_determine_C_but_the_decoupling_lemma_does(d, field):
     # C^T and a non-symmetric "Christoffel" also make M' - 2C skew (M' = C + C^T) ...
     for x in _both(d, field):
         A = x.alg
-        wrong = [np.transpose(x.lag.gamma, (1, 0, 2)).copy(),
-                 _christoffel(x.lag.M, lambda dM, k, j, i: dM[i][k, j] + dM[k][i, j] - dM[j][k, i], A)]
+        wrong = [
+            np.transpose(x.lag.gamma, (1, 0, 2)).copy(),
+            _christoffel(x.lag.M, lambda dM, k, j, i: dM[i][k, j] + dM[k][i, j] - dM[j][k, i], A),
+        ]
         for g in wrong:
             assert L._nonzero(R.skew_from_derivation(x.lag.M, coriolis(g, A.QD, A), A)) == 0
             # ... but they do not transform into blockdiag(0, C_S)
@@ -340,7 +394,7 @@ def test_mass_gravity_decoupling_fail_for_perturbed_inputs(d, field):
     for x in _both(d, field):
         A = x.alg
         B = x.dec.B.copy()
-        B[2, 3] = B[2, 3] + A.S[3] * A.GEN["l"]          # G only has a z-row to see it
+        B[2, 3] = B[2, 3] + A.S[3] * A.GEN["l"]  # G only has a z-row to see it
         assert L._nonzero(R.mass_decoupling_defect(x.lag.M, B, x.dec.M_S, A)) > 0
         assert L._nonzero(R.gravity_decoupling_defect(x.lag.G, B, A)) > 0
         assert L._nonzero(R.com_velocity_defect(x.kin.eta_qm, B[0:3, 3:], A)) > 0
@@ -353,14 +407,14 @@ def test_kinetic_energy_fails_for_a_perturbed_KE(d, field):
     for x in _both(d, field):
         A = x.alg
         assert L.kinetic_energy(x).status == "PROVED"
-        KE = x.lag.KE + A.QD[0] * A.QD[3] * A.GEN["I0xx"]       # still quadratic in q'
+        KE = x.lag.KE + A.QD[0] * A.QD[3] * A.GEN["I0xx"]  # still quadratic in q'
         rec = L.kinetic_energy(dataclasses.replace(x, lag=dataclasses.replace(x.lag, KE=KE)))
         assert rec.status == "FAILED", rec
 
 
 def test_control_identities_fail_when_perturbed():
-    assert L._nonzero(R.observer_defect(-1, 1)) > 0        # observer with the opposite G_L
-    assert L._nonzero(R.shape_lyapunov_defect(1)) > 0      # the paper's S^T M' S factor
+    assert L._nonzero(R.observer_defect(-1, 1)) > 0  # observer with the opposite G_L
+    assert L._nonzero(R.shape_lyapunov_defect(1)) > 0  # the paper's S^T M' S factor
 
 
 def test_algorithm1_fails_for_a_guessed_xi(d, field):
@@ -369,7 +423,7 @@ def test_algorithm1_fails_for_a_guessed_xi(d, field):
         l = A.GEN["l"]
         r_ee = np.array([A.ZERO, A.ZERO, -l], dtype=object)
         assert L._nonzero(R.ee_offset_defect(x.dec.ee_offset, x.kin.R0, x.kin.R1b, A)) == 0
-        guess = x.kin.R0 @ x.kin.R1b @ r_ee * (A.GEN["m1"] * A.W)       # xi = m1/m
+        guess = x.kin.R0 @ x.kin.R1b @ r_ee * (A.GEN["m1"] * A.W)  # xi = m1/m
         assert L._nonzero(x.dec.ee_offset - guess) > 0
 
 
@@ -381,7 +435,7 @@ def test_general_algorithm1_fails_for_a_state_dependent_offset(d, field):
         assert L.algorithm1_offset(x).status == "PROVED"
         off = x.dec.ee_offset.copy()
         off[0] = off[0] + A.XYZ[0] * A.GEN["l"]
-        unturned = A.canon(x.kin.R0.T @ x.dec.ee_offset)                # R0^T xi instead of xi
+        unturned = A.canon(x.kin.R0.T @ x.dec.ee_offset)  # R0^T xi instead of xi
         for bad in (off, unturned):
             rec = L.algorithm1_offset(dataclasses.replace(x, dec=dataclasses.replace(x.dec, ee_offset=bad)))
             assert rec.status == "FAILED", (A.technique, rec)
@@ -398,6 +452,7 @@ def test_a_raising_lemma_is_failed_not_fatal(d):
     @L.lemma("raises", "never", "none", "none")
     def raises(_):
         raise RuntimeError("boom")
+
     try:
         rec = raises(d)
     finally:
@@ -422,6 +477,7 @@ def test_the_default_technique_follows_the_structures_size():
     import dataclasses
 
     from qrm_toolchain.derive.pipeline import EXACT_MAX_BITS, structure_bits
+
     paper = load()
     assert structure_bits(paper) == 5 and default_technique(paper) == "exact"
     j0, j1 = paper.joints
@@ -429,6 +485,10 @@ def test_the_default_technique_follows_the_structures_size():
     mount = (0.0006401339302342175, -2.6017432056870985e-05, -0.09417590261024812)
     com = (-0.07891080890043627, -0.00035506756855255316, -0.036435574520996356)
     ee = (0.1047982637450271, 0.0012233869823104, -0.2730982749901827)
-    noisy = dataclasses.replace(paper, mount=mount, end_effector=ee, joints=(j0, dataclasses.replace(
-        j1, link=dataclasses.replace(j1.link, com=com))))
+    noisy = dataclasses.replace(
+        paper,
+        mount=mount,
+        end_effector=ee,
+        joints=(j0, dataclasses.replace(j1, link=dataclasses.replace(j1.link, com=com))),
+    )
     assert structure_bits(noisy) > EXACT_MAX_BITS and default_technique(noisy) == "randomised"

@@ -2,6 +2,7 @@
 vertical floor keeps the desired attitude defined, non-finite inputs are named where
 they appear, the Euler singularity is flagged, and the observer removes the
 steady-state offset that the same loop without it keeps (docs/robustness.md)."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -35,15 +36,15 @@ def pp_runs():
 def test_rotor_limit_exceeded_without_saturation_is_logged(pp_runs):
     off, _ = pp_runs
     assert off["rotor_speed"].max() > 1.2 * ACT.max_rotor_speed
-    over = (off["rotor_speed_sq"] > ACT.max_rotor_speed ** 2).sum(axis=1) + (off["rotor_speed_sq"] < 0).sum(axis=1)
-    assert np.array_equal(off["limits"][:, 0], over)        # the counter counts what it says
+    over = (off["rotor_speed_sq"] > ACT.max_rotor_speed**2).sum(axis=1) + (off["rotor_speed_sq"] < 0).sum(axis=1)
+    assert np.array_equal(off["limits"][:, 0], over)  # the counter counts what it says
 
 
 def test_saturation_clips_rotor_speeds_and_thrust_follows(pp_runs):
     _, on = pp_runs
     w2 = on["rotor_speed_sq"]
     assert w2.min() >= 0 and np.sqrt(w2.max()) <= ACT.max_rotor_speed * (1 + 1e-12)
-    assert on["limits"][:, 0].max() >= 1                    # it was active, and logged
+    assert on["limits"][:, 0].max() >= 1  # it was active, and logged
     # The applied thrust is the mixer of the clipped rotor speeds (Remark 2), and the
     # plant got that thrust along R0 e3.
     assert np.allclose(on["thrust"], ACT.thrust_coefficient * w2.sum(axis=1), rtol=1e-10)
@@ -61,9 +62,13 @@ def test_joint_torque_limit_clips_and_logs():
 def limited(model=None, **per_joint):
     """The model (default: the paper's) with [arm.joints.limits] on the joints named."""
     model = model or model_file.load()
-    return dataclasses.replace(model, joints=tuple(
-        dataclasses.replace(j, limits=model_file.JointLimits(**per_joint[j.name])) if j.name in per_joint else j
-        for j in model.joints))
+    return dataclasses.replace(
+        model,
+        joints=tuple(
+            dataclasses.replace(j, limits=model_file.JointLimits(**per_joint[j.name])) if j.name in per_joint else j
+            for j in model.joints
+        ),
+    )
 
 
 def test_each_joint_is_clipped_at_its_own_effort():
@@ -73,7 +78,7 @@ def test_each_joint_is_clipped_at_its_own_effort():
     r = simulate(_with(PS, saturation=True), duration=0.3, params=limited(act, theta2={"effort": 0.05}))
     peak = np.abs(r["tau"][:, 6:8]).max(axis=0)
     assert peak[0] == pytest.approx(2.0, rel=1e-12) and peak[1] == pytest.approx(0.05, rel=1e-12)
-    assert r["limits"][:, 1].max() == 2                     # both joints at their limits at once, counted
+    assert r["limits"][:, 1].max() == 2  # both joints at their limits at once, counted
     assert r.metrics["joint_torque_limits"] == {"theta1": 2.0, "theta2": 0.05}
 
 
@@ -85,23 +90,34 @@ def test_joint_limit_metrics_flag_a_run_that_leaves_them_and_not_one_that_keeps_
     assert m["joint_velocity_excess"] == {"theta1": pytest.approx(speed.max() - 0.5)}
     assert m["joint_position_excess"] == {"theta2": pytest.approx(np.abs(theta2).max() - 1e-4)}
     first_fast, first_out = t[np.argmax(speed > 0.5)], t[np.argmax(np.abs(theta2) > 1e-4)]
-    assert [line.split(":")[0] for line in m["joint_limit_violations"]] == \
-        ["theta1 exceeded its velocity limit 0.5 rad/s", "theta2 left its position limits [-0.0001, 0.0001] rad"]
+    assert [line.split(":")[0] for line in m["joint_limit_violations"]] == [
+        "theta1 exceeded its velocity limit 0.5 rad/s",
+        "theta2 left its position limits [-0.0001, 0.0001] rad",
+    ]
     assert f"at t = {first_fast:.4f} s" in m["joint_limit_violations"][0]
     assert f"at t = {first_out:.4f} s" in m["joint_limit_violations"][1]
-    kept = simulate(PS, duration=0.3, params=limited(theta1={"velocity": 1.0, "lower": -0.5, "upper": 1.5},
-                                                      theta2={"lower": -0.01, "upper": 0.01}))
+    kept = simulate(
+        PS,
+        duration=0.3,
+        params=limited(theta1={"velocity": 1.0, "lower": -0.5, "upper": 1.5}, theta2={"lower": -0.01, "upper": 0.01}),
+    )
     assert kept.metrics["joint_limit_violations"] == []
     assert kept.metrics["joint_position_excess"] == {"theta1": 0.0, "theta2": 0.0}
     assert kept.metrics["joint_velocity_excess"] == {"theta1": 0.0}
-    assert np.array_equal(kept["q"], bad["q"])               # limits only observe: the same run
+    assert np.array_equal(kept["q"], bad["q"])  # limits only observe: the same run
 
 
-@pytest.mark.parametrize("limits, duration, needles", [
-    ({"lower": -1.0, "upper": 1.0}, None, ["reference.theta1 = [0.0, 1.0]", "reaches 20 rad at t = 20 s",
-                                           "[-1.0, 1.0] rad"]),
-    ({"lower": 0.0, "upper": 0.5}, 0.1, ["initial.joints.theta1 = 0.7853981633974483", "[0.0, 0.5] rad"]),
-])
+@pytest.mark.parametrize(
+    "limits, duration, needles",
+    [
+        (
+            {"lower": -1.0, "upper": 1.0},
+            None,
+            ["reference.theta1 = [0.0, 1.0]", "reaches 20 rad at t = 20 s", "[-1.0, 1.0] rad"],
+        ),
+        ({"lower": 0.0, "upper": 0.5}, 0.1, ["initial.joints.theta1 = 0.7853981633974483", "[0.0, 0.5] rad"]),
+    ],
+)
 def test_a_mission_outside_a_joints_position_limits_is_refused(limits, duration, needles):
     with pytest.raises(missions.MissionError) as e:
         simulate(PS, duration=duration, params=limited(theta1=limits))
@@ -113,10 +129,13 @@ def test_the_reference_is_checked_between_its_ends():
     """theta2 = 2 t - t^2 starts and ends (t = 2 s) at 0 but peaks at 1 rad at t = 1 s."""
     m = dataclasses.replace(PS, shape_poly=(*PS.shape_poly[:2], (0.0, 2.0, -1.0)))
     assert missions.reference_range(m.shape_poly[2], 2.0) == ((0.0, 0.0), (1.0, 1.0))
-    with pytest.raises(missions.MissionError, match=r"^reference\.theta2 = \[0\.0, 2\.0, -1\.0\]: the reference "
-                       r"reaches 1 rad at t = 1 s; must stay within theta2's limits \[-0\.5, 0\.9\] rad"):
+    with pytest.raises(
+        missions.MissionError,
+        match=r"^reference\.theta2 = \[0\.0, 2\.0, -1\.0\]: the reference "
+        r"reaches 1 rad at t = 1 s; must stay within theta2's limits \[-0\.5, 0\.9\] rad",
+    ):
         simulate(m, duration=2.0, params=limited(theta2={"lower": -0.5, "upper": 0.9}))
-    r = simulate(PS, duration=0.05, params=limited(theta1={"lower": -1.0, "upper": 1.0}))   # w t <= 0.05 rad
+    r = simulate(PS, duration=0.05, params=limited(theta1={"lower": -1.0, "upper": 1.0}))  # w t <= 0.05 rad
     assert r.metrics["status"] == "completed"
 
 
@@ -132,9 +151,9 @@ def test_vertical_floor_keeps_the_desired_attitude_defined():
 
 
 def test_upward_disturbance_beyond_weight_floors_and_stays_level():
-    r = simulate(_with(PS, saturation=True), duration=2.0, disturbance=[0.0, 0.0, 80.0])   # > m g = 58.9 N
+    r = simulate(_with(PS, saturation=True), duration=2.0, disturbance=[0.0, 0.0, 80.0])  # > m g = 58.9 N
     assert r.metrics["status"] == "completed"
-    assert r["limits"][:, 2].max() == 1                     # floor active, logged
+    assert r["limits"][:, 2].max() == 1  # floor active, logged
     tilt = np.degrees(np.arccos(np.cos(r["q"][:, 3]) * np.cos(r["q"][:, 4])))
     assert tilt[r["t"] > 1.0].max() < 30
 
@@ -144,6 +163,7 @@ def test_nonfinite_disturbance_is_named_with_time_and_axis():
         d = np.zeros((t.size, 3))
         d[t >= 0.1, 1] = np.nan
         return d
+
     with pytest.raises(missions.MissionError, match=r"disturbance\[y\] = nan at t = 0\.1 s"):
         simulate(PS, duration=0.2, disturbance=bad)
 
@@ -159,8 +179,16 @@ def test_unstable_step_diverges_with_time_not_silently():
     assert r.metrics["status"].startswith("diverged") and "t = " in r.metrics["status"]
     assert "left the finite range" in r.metrics["status"]
     component = r.metrics["status"].split(": ")[1].split(" ")[0]
-    assert component in {f"{c}_dot" for c in ("x", "y", "z", "phi_r", "phi_p", "phi_y", "theta1", "theta2")} | \
-        {"x", "y", "z", "phi_r", "phi_p", "phi_y", "theta1", "theta2"}, r.metrics["status"]
+    assert component in {f"{c}_dot" for c in ("x", "y", "z", "phi_r", "phi_p", "phi_y", "theta1", "theta2")} | {
+        "x",
+        "y",
+        "z",
+        "phi_r",
+        "phi_p",
+        "phi_y",
+        "theta1",
+        "theta2",
+    }, r.metrics["status"]
     assert np.isfinite(r["q"]).all() and r["t"][-1] < 0.5
     row = row_metrics(r, Success())
     assert row["crashed"] and "last finite state at t = " in row["crash_reason"]
@@ -180,8 +208,9 @@ def test_observer_removes_the_offset_that_the_loop_without_it_keeps():
     kw = dict(duration=16.0, disturbance=[1.5, -1.0, 0.0])
     # Start at rest on the reference (CoM [5, 6, 1.458], level, arm down): only the
     # disturbance moves the vehicle.
-    m = dataclasses.replace(PS, com0=np.array([5.0, 6.0, 1.0 + 0.5 * 11 / 12]),
-                            attitude0=np.zeros(3), joints0=np.zeros(2))
+    m = dataclasses.replace(
+        PS, com0=np.array([5.0, 6.0, 1.0 + 0.5 * 11 / 12]), attitude0=np.zeros(3), joints0=np.zeros(2)
+    )
     with_obs = simulate(m, **kw)
     without = simulate(m, observer=False, **kw)
     e_obs = with_obs.metrics["final_com_error"]

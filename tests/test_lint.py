@@ -3,6 +3,7 @@ project's configuration (pyproject [tool.ruff]; generated/ is excluded there and
 the freshness test instead), vulture finds no dead code ([tool.vulture]), and the type
 check's configuration ([tool.mypy]) names modules that exist, strict on formats/ and the
 runtime's public API.  mypy itself runs in make lint only (it reads a tree of symlinks)."""
+
 from __future__ import annotations
 
 import shutil
@@ -25,8 +26,9 @@ def _tool(name: str) -> str:
 
 
 def test_ruff_check_is_clean():
-    r = subprocess.run([_tool("ruff"), "check", "--no-cache", "."], cwd=ROOT, capture_output=True, text=True,
-                       timeout=120)
+    r = subprocess.run(
+        [_tool("ruff"), "check", "--no-cache", "."], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
     assert r.returncode == 0, r.stdout + r.stderr
 
 
@@ -37,9 +39,9 @@ def test_vulture_finds_no_dead_code():
 
 def test_make_lint_runs_every_check_and_ci_runs_it_before_the_tests():
     makefile = (ROOT / "Makefile").read_text(encoding="utf-8")
-    lint = makefile[makefile.index("\nlint:"):]
-    lint = lint[:lint.index("\n\n")]
-    assert "## " in lint.splitlines()[1]            # make help lists it
+    lint = makefile[makefile.index("\nlint:") :]
+    lint = lint[: lint.index("\n\n")]
+    assert "## " in lint.splitlines()[1]  # make help lists it
     for check in ("ruff check", "ruff format --check", '"mypy"', '"vulture"'):
         assert check in lint
     steps = [line.strip() for line in (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()]

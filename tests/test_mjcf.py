@@ -11,6 +11,7 @@
   the previous file and no temporary.
 * A MuJoCo warning in the test suite writes no MUJOCO_LOG.TXT into the repository.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -42,8 +43,7 @@ def compiled(path: Path) -> mujoco.MjModel:
 
 
 def geoms(mm: mujoco.MjModel, prefix: str) -> list[int]:
-    return [i for i in range(mm.ngeom)
-            if (mujoco.mj_id2name(mm, mujoco.mjtObj.mjOBJ_GEOM, i) or "").startswith(prefix)]
+    return [i for i in range(mm.ngeom) if (mujoco.mj_id2name(mm, mujoco.mjtObj.mjOBJ_GEOM, i) or "").startswith(prefix)]
 
 
 def body_id(mm, name: str) -> int:
@@ -52,23 +52,25 @@ def body_id(mm, name: str) -> int:
 
 # --- dynamics ------------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_exported_file_has_the_generated_dynamics(name, tmp_path):
     path = ROOT / "models" / f"{name}.toml"
     out = write_mjcf(path, tmp_path / f"{name}.xml")
     plant = MujocoQRM(load(path))
-    assert plant.mjcf == out.read_text(encoding="utf-8")    # the plant runs the exported file
+    assert plant.mjcf == out.read_text(encoding="utf-8")  # the plant runs the exported file
     rt = load_model(path)
     q, qd, tau = sample_states(np.random.default_rng(7 + EXAMPLES.index(name)), N_STATES, rt.nq)
-    M, bias, qdd = (np.asarray(a) for a in (rt.mass_matrix(q), rt.bias(q, qd),
-                                             rt.forward_dynamics(q, qd, tau)))
+    M, bias, qdd = (np.asarray(a) for a in (rt.mass_matrix(q), rt.bias(q, qd), rt.forward_dynamics(q, qd, tau)))
     worst = dict.fromkeys(("M", "C qd + G", "qdd"), 0.0)
     for i in range(N_STATES):
         worst["M"] = max(worst["M"], rel(plant.mj_mass_matrix(q[i]), M[i]))
         worst["C qd + G"] = max(worst["C qd + G"], rel(plant.mj_bias(q[i], qd[i]), bias[i]))
         worst["qdd"] = max(worst["qdd"], rel(plant.mj_forward_dynamics(q[i], qd[i], tau[i]), qdd[i]))
-    print(f"\n{name}: exported MJCF vs generated model, worst relative error over {N_STATES} "
-          "states: " + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
+    print(
+        f"\n{name}: exported MJCF vs generated model, worst relative error over {N_STATES} "
+        "states: " + ", ".join(f"{k} {v:.1e}" for k, v in worst.items())
+    )
     assert max(worst.values()) <= TOL, worst
 
 
@@ -85,6 +87,7 @@ def test_visual_mass_would_change_the_dynamics(tmp_path):
 
 # --- the picture ---------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("name", EXAMPLES)
 def test_visual_geometry_is_present_and_massless(name, tmp_path):
     m = load(ROOT / "models" / f"{name}.toml")
@@ -92,8 +95,7 @@ def test_visual_geometry_is_present_and_massless(name, tmp_path):
     quad, arm = body_id(mm, "quadrotor"), m.actuators.rotor_arm
     rotors = geoms(mm, "rotor")
     assert len(rotors) == 4
-    assert all(mm.geom_type[i] == mujoco.mjtGeom.mjGEOM_CYLINDER and mm.geom_bodyid[i] == quad
-               for i in rotors)
+    assert all(mm.geom_type[i] == mujoco.mjtGeom.mjGEOM_CYLINDER and mm.geom_bodyid[i] == quad for i in rotors)
     assert np.allclose([mm.geom_pos[i][:2] for i in rotors], np.multiply(ROTORS, arm), rtol=0, atol=1e-15)
     assert len(geoms(mm, "hub")) == 1
     links = geoms(mm, "link")
@@ -102,7 +104,7 @@ def test_visual_geometry_is_present_and_massless(name, tmp_path):
     for k, (i, g) in enumerate(zip(links, (g for g, j in enumerate(m.joints) if j.link)), start=1):
         assert mm.geom_type[i] == mujoco.mjtGeom.mjGEOM_CAPSULE and mm.geom_bodyid[i] == body_id(mm, f"link{k}")
         tip = m.end_effector if g + 1 == len(m.joints) else origins[g + 1]
-        assert 2 * mm.geom_size[i][1] == pytest.approx(np.linalg.norm(tip), rel=1e-12)   # half-length
+        assert 2 * mm.geom_size[i][1] == pytest.approx(np.linalg.norm(tip), rel=1e-12)  # half-length
     assert mm.nsite == 1 and np.allclose(mm.site_pos[0], m.end_effector, rtol=0, atol=0)
     # massless picture: nothing collides, the bodies are the model's bodies
     assert not mm.geom_contype.any() and not mm.geom_conaffinity.any()
@@ -113,11 +115,11 @@ def test_visual_geometry_is_present_and_massless(name, tmp_path):
 
 def test_names_are_escaped():
     m = load()
-    hostile = 'a"<b>&\'c'
+    hostile = "a\"<b>&'c"
     joints = tuple(dataclasses.replace(j, name=f"{j.name}{hostile}") for j in m.joints)
     text = mjcf_xml(dataclasses.replace(m, name=hostile, joints=joints))
-    assert hostile not in text                       # never raw in the text
-    root = ET.fromstring(text)                       # well-formed
+    assert hostile not in text  # never raw in the text
+    root = ET.fromstring(text)  # well-formed
     assert root.get("model") == hostile
     assert [j.get("name") for j in root.find("worldbody").iter("joint")][6:] == [j.name for j in joints]
     mm = mujoco.MjModel.from_xml_string(text)
@@ -125,6 +127,7 @@ def test_names_are_escaped():
 
 
 # --- what the model argument may be --------------------------------------------------------------
+
 
 def test_model_forms_agree():
     """None, the paper's file and the checked-in generated directory: the same text; a
@@ -139,6 +142,7 @@ def test_model_forms_agree():
 
 
 # --- writing -------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("out", ["robot.txt", "robot", "robot.xml.bak", "robot.XML"])
 def test_a_wrong_suffix_is_a_one_line_error(tmp_path, out):
@@ -166,6 +170,7 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path, monkeypat
 
     def full(fd):
         raise OSError(errno.ENOSPC, "No space left on device")
+
     monkeypatch.setattr(os, "fsync", full)
     with pytest.raises(OSError, match="No space left"):
         write_mjcf(None, out)
@@ -187,6 +192,7 @@ def test_a_read_only_directory_leaves_no_file(tmp_path):
 
 
 # --- MuJoCo's log ---------------------------------------------------------------------------------
+
 
 def _stat(path: Path):
     try:

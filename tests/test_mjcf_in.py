@@ -17,6 +17,7 @@
   random states and equal limits (lower, upper, effort).
 * Errors: one line naming the file and the element.
 """
+
 from __future__ import annotations
 
 import re
@@ -130,6 +131,7 @@ def convert(path, ee, **kw):
 
 # --- MuJoCo's own compilation of the original file ---------------------------------------
 
+
 def _skew(c):
     return np.array([[0.0, -c[2], c[1]], [c[2], 0.0, -c[0]], [-c[1], c[0], 0.0]])
 
@@ -161,15 +163,18 @@ class Original:
         self.root = tops[0] if len(tops) == 1 and kinds in ([], [int(mujoco.mjtJoint.mjJNT_FREE)]) else 0
         if self.root and not self.free:
             mm.body_pos[self.root], mm.body_quat[self.root] = 0.0, (1.0, 0.0, 0.0, 0.0)
-        self.qpos = np.zeros(mm.nq)          # MuJoCo's qpos = 0 is the model file's zero
+        self.qpos = np.zeros(mm.nq)  # MuJoCo's qpos = 0 is the model file's zero
         if self.free:
             self.qpos[mm.jnt_qposadr[mm.body_jntadr[self.root]] + 3] = 1.0
         for name, v in _locked_values(text).items():
             self.qpos[mm.jnt_qposadr[mm.joint(name).id]] = v
         self.c0 = self._quad_com()
         # The columns that the model's coordinates map to: the free joint's (v, w), the arm's.
-        base = list(range(mm.jnt_dofadr[mm.body_jntadr[self.root]], 6 + mm.jnt_dofadr[mm.body_jntadr[self.root]])
-                    ) if self.free else []
+        base = (
+            list(range(mm.jnt_dofadr[mm.body_jntadr[self.root]], 6 + mm.jnt_dofadr[mm.body_jntadr[self.root]]))
+            if self.free
+            else []
+        )
         self.idx = base + [mm.jnt_dofadr[j] for j in self.arm]
         # Our base velocity is the quadrotor CoM's and the Euler rates (= w at identity);
         # MuJoCo's is the root origin's, v_o = v_c + c0 x w (c0: root origin -> CoM).
@@ -193,7 +198,7 @@ class Original:
         mujoco.mj_kinematics(mm, d)
         quad = [b for b in range(1, mm.nbody) if not self._moved_by_arm(b) and mm.body_mocapid[b] < 0]
         mass = mm.body_mass[quad]
-        c = mass @ d.xipos[quad] / (mass.sum() + self.vehicle)   # the vehicle's CoM: the origin
+        c = mass @ d.xipos[quad] / (mass.sum() + self.vehicle)  # the vehicle's CoM: the origin
         return c - (d.xpos[self.root] if self.root else 0.0)
 
     def at(self, theta, thetad=None):
@@ -252,7 +257,7 @@ def against_mujoco(path, ee, seed=3, n=40, reference=None, **kw) -> dict:
         theta, thetad = rng.uniform(-1.5, 1.5, k), rng.normal(0.0, 2.0, k)
         q, qd = np.r_[np.zeros(6), theta], np.r_[np.zeros(6), thetad]
         M_ref, b_ref = theirs.at(theta, thetad)
-        M, b = ours.mj_mass_matrix(q)[6 - nb:, 6 - nb:], ours.mj_bias(q, qd)[6 - nb:]
+        M, b = ours.mj_mass_matrix(q)[6 - nb :, 6 - nb :], ours.mj_bias(q, qd)[6 - nb :]
         worst["M"] = max(worst["M"], rel(M, M_ref))
         worst["bias"] = max(worst["bias"], rel(b, b_ref))
         scale = max(np.abs(theirs.point(ee)).max(), 0.1)
@@ -260,12 +265,15 @@ def against_mujoco(path, ee, seed=3, n=40, reference=None, **kw) -> dict:
         worst["com"] = max(worst["com"], np.abs(ours.system_com(q) - theirs.com()).max() / 0.1)
     total = m.mass + sum(link.mass for link in m.links)
     worst["mass"] = abs(total - theirs.mass()) / theirs.mass()
-    print(f"\n{Path(path).name} ({ee}, {'full 6+' if nb else 'arm '}{k} block): worst relative differences "
-          "to MuJoCo's loader: " + ", ".join(f"{key} {v:.1e}" for key, v in worst.items()))
+    print(
+        f"\n{Path(path).name} ({ee}, {'full 6+' if nb else 'arm '}{k} block): worst relative differences "
+        "to MuJoCo's loader: " + ", ".join(f"{key} {v:.1e}" for key, v in worst.items())
+    )
     return worst
 
 
 # --- agreement with MuJoCo ------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("ee", ["tool", "tool:0.03,-0.02,0.01", "l3:0.01,0.02,-0.15", "l2"])
 def test_rich_mjcf_agrees_with_mujocos_loader(tmp_path, ee):
@@ -278,12 +286,12 @@ def test_rich_mjcf_structure(tmp_path):
     the fingers are locked (f2 by its equality constraint); limits, efforts, notes."""
     text, m = convert(write(tmp_path, RICH), "tool")
     assert [j.name for j in m.joints] == ["j1", "j2a", "j2b", "j3"]
-    assert m.joints[1].link is None                                  # j2a: the massless frame between
+    assert m.joints[1].link is None  # j2a: the massless frame between
     lim = {j.name: j.limits for j in m.joints}
     assert lim["j1"].lower == pytest.approx(-170 * np.pi / 180, rel=1e-15) and lim["j1"].effort == 50.0
-    assert lim["j2a"] is None                                        # unlimited hinge, no actuator
-    assert lim["j2b"].lower is None and lim["j2b"].effort == 3.0    # actuatorfrcrange, both ways
-    assert lim["j3"].effort == 10.0                                  # position actuator: forcerange x gear
+    assert lim["j2a"] is None  # unlimited hinge, no actuator
+    assert lim["j2b"].lower is None and lim["j2b"].effort == 3.0  # actuatorfrcrange, both ways
+    assert lim["j3"].effort == 10.0  # position actuator: forcerange x gear
     assert _locked_values(text) == {"slider": 0.0, "f1": 0.0, "f2": 0.001 + 0.004}
     assert "MJCF joint armature (rotor inertia, added to M) not in the model file: 'j1' 0.01" in text
     assert "MJCF joint damping not in the model file" in text
@@ -319,8 +327,12 @@ def test_arm_hinged_to_the_world(tmp_path):
 
 
 def test_hinged_to_the_world_needs_a_vehicle(tmp_path):
-    path = write(tmp_path, ON_THE_WORLD.replace('<body name="pedestal" pos="0 0 -0.1">'
-                                                '<geom type="cylinder" size="0.05 0.1" mass="1.0"/></body>', ""))
+    path = write(
+        tmp_path,
+        ON_THE_WORLD.replace(
+            '<body name="pedestal" pos="0 0 -0.1"><geom type="cylinder" size="0.05 0.1" mass="1.0"/></body>', ""
+        ),
+    )
     with pytest.raises(UrdfError, match="root link 'world' \\(the quadrotor body\\): no mass"):
         convert(path, "a2")
     worst = against_mujoco(path, "a2", base_mass=1.5, base_inertia="0.01 0.01 0.02")
@@ -336,24 +348,37 @@ MOUNT = (0.02, -0.01, -0.05, 0.1, -0.2, 0.3)
 def test_arm_on_a_vehicle_from_its_own_file(tmp_path):
     """--base VEHICLE.xml --mount: as MuJoCo's loading of the arm placed in the vehicle
     body (a static body at the mount pose, rpy as URDF's: Rz Ry Rx)."""
-    arm = ON_THE_WORLD.replace('<body name="pedestal" pos="0 0 -0.1">'
-                               '<geom type="cylinder" size="0.05 0.1" mass="1.0"/></body>', "")
-    bodies = arm[arm.index('<body name="a1"'):arm.index("</worldbody>")]
+    arm = ON_THE_WORLD.replace(
+        '<body name="pedestal" pos="0 0 -0.1"><geom type="cylinder" size="0.05 0.1" mass="1.0"/></body>', ""
+    )
+    bodies = arm[arm.index('<body name="a1"') : arm.index("</worldbody>")]
     x, y, z, r, p, yaw = MOUNT
     R = rpy_matrix(r, p, yaw)
     placed = f'<body name="mount" pos="{x} {y} {z}" xyaxes="{_vec(R[:, 0])} {_vec(R[:, 1])}">{bodies}</body>'
     vehicle = write(tmp_path, VEHICLE.replace("MOUNTED", ""), "x2.xml")
-    together = write(tmp_path, VEHICLE.replace("MOUNTED", placed).replace("<worldbody>", '<compiler angle="radian"/>'
-                                                                         "<worldbody>"), "together.xml")
-    worst = against_mujoco(write(tmp_path, arm, "arm.xml"), "a2", reference=together, base=vehicle,
-                           mount=" ".join(map(str, MOUNT)))
+    together = write(
+        tmp_path,
+        VEHICLE.replace("MOUNTED", placed).replace("<worldbody>", '<compiler angle="radian"/><worldbody>'),
+        "together.xml",
+    )
+    worst = against_mujoco(
+        write(tmp_path, arm, "arm.xml"), "a2", reference=together, base=vehicle, mount=" ".join(map(str, MOUNT))
+    )
     assert max(worst.values()) <= TOL, worst
 
 
 # --- the same robot by two routes -----------------------------------------------------------
 
-ROBOTS = Path(sys.prefix) / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / \
-    "site-packages" / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+ROBOTS = (
+    Path(sys.prefix)
+    / "lib"
+    / f"python{sys.version_info.major}.{sys.version_info.minor}"
+    / "site-packages"
+    / "cmeel.prefix"
+    / "share"
+    / "example-robot-data"
+    / "robots"
+)
 ERD = {
     "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0", ()),
     "panda": ("panda_description/urdf/panda.urdf", "panda_hand_tcp", ("panda_joint7=0.3",)),
@@ -373,8 +398,9 @@ def mujoco_route(urdf: Path, tmp_path) -> tuple[Path, Path]:
     the file's attributes: the structure is MuJoCo's, the values its doubles."""
     text = urdf.read_text()
     text = re.sub(r"<(visual|collision)\b.*?</\1>", "", text, flags=re.S)
-    text = re.sub(r"(<robot[^>]*>)", r'\1<mujoco><compiler fusestatic="false" discardvisual="true"/></mujoco>',
-                  text, count=1)
+    text = re.sub(
+        r"(<robot[^>]*>)", r'\1<mujoco><compiler fusestatic="false" discardvisual="true"/></mujoco>', text, count=1
+    )
     bare = write(tmp_path, text, urdf.name)
     mm = mujoco.MjModel.from_xml_path(str(bare))
     out = tmp_path / (urdf.stem + ".xml")
@@ -409,21 +435,27 @@ def test_urdf_and_its_mujoco_mjcf_convert_alike(tmp_path, robot):
     text = command.model_text(command.read_any(bare), ee, command.ConversionOptions(lock=list(locks)))[0]
     b = parse(tomllib.loads(text), src=str(bare))
     assert [j.name for j in a.joints] == [j.name for j in b.joints]
-    assert [(j.limits.lower, j.limits.upper, j.limits.effort) for j in a.joints] == \
-        [(j.limits.lower, j.limits.upper, j.limits.effort) for j in b.joints]
+    assert [(j.limits.lower, j.limits.upper, j.limits.effort) for j in a.joints] == [
+        (j.limits.lower, j.limits.upper, j.limits.effort) for j in b.joints
+    ]
     A, B = MujocoQRM(a), MujocoQRM(b)
     rng = np.random.default_rng(5)
     worst = 0.0
     for _ in range(20):
         q = np.r_[rng.normal(0, 1, 6), rng.uniform(-3, 3, len(a.joints))]
         qd = rng.normal(0, 2, len(q))
-        worst = max(worst, rel(A.mj_mass_matrix(q), B.mj_mass_matrix(q)), rel(A.mj_bias(q, qd), B.mj_bias(q, qd)),
-                    rel(A.end_effector(q), B.end_effector(q)))
+        worst = max(
+            worst,
+            rel(A.mj_mass_matrix(q), B.mj_mass_matrix(q)),
+            rel(A.mj_bias(q, qd), B.mj_bias(q, qd)),
+            rel(A.end_effector(q), B.end_effector(q)),
+        )
     print(f"\n{robot}: from-mjcf of MuJoCo's MJCF vs from-urdf: worst relative difference {worst:.1e}")
     assert worst <= TOL
 
 
 # --- errors ----------------------------------------------------------------------------------
+
 
 def _small(arm="", world=""):
     return f"""<mujoco model="small"><worldbody>{world}
@@ -434,15 +466,23 @@ def _small(arm="", world=""):
 
 
 ERRORS = {
-    "ball joint on the arm": (_small('<body name="l2" pos="0 0 -0.2"><joint name="wrist" type="ball"/>'
-                                     '<geom type="sphere" size="0.03"/></body>'), "l2",
-                              "joint 'wrist' (ball, body 'l2'): unsupported (allowed: hinge, slide; "
-                              "the model file has no 3-DOF joint)"),
-    "two roots": (_small(world='<body name="other"><freejoint/><geom type="sphere" size="0.1"/></body>'), "l1",
-                  "<worldbody>: 2 bodies (other, quad) and body 'other' is free"),
-    "refused by MuJoCo": (_small("<bogus/>"), "l1",
-                          "MuJoCo refuses the file (XML Error: Schema violation: unrecognized element; "
-                          "Element 'bogus', line 4)"),
+    "ball joint on the arm": (
+        _small(
+            '<body name="l2" pos="0 0 -0.2"><joint name="wrist" type="ball"/><geom type="sphere" size="0.03"/></body>'
+        ),
+        "l2",
+        "joint 'wrist' (ball, body 'l2'): unsupported (allowed: hinge, slide; the model file has no 3-DOF joint)",
+    ),
+    "two roots": (
+        _small(world='<body name="other"><freejoint/><geom type="sphere" size="0.1"/></body>'),
+        "l1",
+        "<worldbody>: 2 bodies (other, quad) and body 'other' is free",
+    ),
+    "refused by MuJoCo": (
+        _small("<bogus/>"),
+        "l1",
+        "MuJoCo refuses the file (XML Error: Schema violation: unrecognized element; Element 'bogus', line 4)",
+    ),
     "missing end-effector body": (_small(), "gripper", "end-effector link 'gripper': no such link"),
     "no body": ("<mujoco><worldbody/></mujoco>", "l1", "<worldbody>: no body"),
 }
@@ -462,7 +502,7 @@ def test_errors_are_one_line_naming_the_element(tmp_path, case):
 def test_missing_file_and_missing_mujoco(tmp_path, monkeypatch):
     with pytest.raises(UrdfError, match=r"nowhere\.xml: no such file$"):
         read(tmp_path / "nowhere.xml")
-    monkeypatch.setitem(sys.modules, "mujoco", None)      # import mujoco -> ImportError
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # import mujoco -> ImportError
     with pytest.raises(UrdfError, match="reading an MJCF needs MuJoCo: pip install mujoco$"):
         read(write(tmp_path, _small()))
 
@@ -470,15 +510,47 @@ def test_missing_file_and_missing_mujoco(tmp_path, monkeypatch):
 def test_cli(tmp_path):
     """`qrm derive from-mjcf`: the file, its notes on stdout, errors one line with exit 2."""
     src, out = write(tmp_path, RICH), tmp_path / "m.toml"
-    r = subprocess.run([sys.executable, "-m", "qrm_toolchain", "derive", "from-mjcf", str(src),
-                        "--end-effector", "tool", "--out", str(out)], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "qrm_toolchain",
+            "derive",
+            "from-mjcf",
+            str(src),
+            "--end-effector",
+            "tool",
+            "--out",
+            str(out),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
-    def body(text):      # all but the provenance line (the command as typed)
+
+    def body(text):  # all but the provenance line (the command as typed)
         return [line for line in text.splitlines() if not line.startswith("# by `")]
+
     assert "# by `qrm derive from-mjcf " in out.read_text()
     assert body(out.read_text()) == body(mjcf_to_model_toml(src, "tool"))
     assert "note: prismatic joint 'slider' locked at 0.0 (default: off the arm)" in r.stdout
     assert r.stdout.endswith(f"wrote {out}\n")
-    r = subprocess.run([sys.executable, "-m", "qrm_toolchain", "derive", "from-mjcf", str(src),
-                        "--end-effector", "nope", "--out", str(out)], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "qrm_toolchain",
+            "derive",
+            "from-mjcf",
+            str(src),
+            "--end-effector",
+            "nope",
+            "--out",
+            str(out),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "end-effector link 'nope'" in r.stderr

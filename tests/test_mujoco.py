@@ -7,6 +7,7 @@ and the test asserts the worst rel over all states is <= 1e-9.  Pitch is sampled
 (-1.4, 1.4) (the ZYX Euler chart is singular at +-pi/2; M is ill-conditioned near
 it, which qdd feels), with a few states pinned at the edges pitch = +-1.4.
 """
+
 from __future__ import annotations
 
 import copy
@@ -25,16 +26,16 @@ from qrm_toolchain.formats.model_file import DEFAULT_MODEL, PARAM_NAMES, load, p
 
 TOL = 1e-9
 N_STATES = 1000
-MEASURED: dict[str, dict[str, float]] = {}   # printed by -s / in the report
+MEASURED: dict[str, dict[str, float]] = {}  # printed by -s / in the report
 
 
 def sample_states(rng: np.random.Generator, n: int):
     """q, qd, tau in our order; pitch in (-1.4, 1.4), the first and last two at +-1.4."""
     q = np.empty((n, 8))
     q[:, 0:3] = rng.uniform(-5.0, 5.0, (n, 3))
-    q[:, 3] = rng.uniform(-np.pi, np.pi, n)      # roll
-    q[:, 4] = rng.uniform(-1.4, 1.4, n)          # pitch
-    q[:, 5] = rng.uniform(-np.pi, np.pi, n)      # yaw
+    q[:, 3] = rng.uniform(-np.pi, np.pi, n)  # roll
+    q[:, 4] = rng.uniform(-1.4, 1.4, n)  # pitch
+    q[:, 5] = rng.uniform(-np.pi, np.pi, n)  # yaw
     q[:, 6:8] = rng.uniform(-np.pi, np.pi, (n, 2))
     q[:2, 4], q[-2:, 4] = 1.4, -1.4
     qd = rng.normal(0.0, 2.0, (n, 8))
@@ -53,8 +54,10 @@ class Numeric:
     def __init__(self, model):
         d = derive(model)
         q, qd, p = d.alg.sympy_symbols()
+
         def fn(arr, *args):
             return sp.lambdify(args, d.alg.to_sympy(arr), modules="numpy", cse=True)
+
         self._M, self._G = fn(d.lag.M, q, p), fn(d.lag.G, q, p)
         self._C = fn(d.lag.C, q, qd, p)
         self._ee, self._qm = fn(d.kin.eta_ee, q, p), fn(d.kin.eta_qm, q, p)
@@ -63,8 +66,7 @@ class Numeric:
         return np.asarray(self._M(q, p), dtype=float)
 
     def bias(self, q, qd, p):
-        return (np.asarray(self._C(q, qd, p), dtype=float) @ qd
-                + np.asarray(self._G(q, p), dtype=float).ravel())
+        return np.asarray(self._C(q, qd, p), dtype=float) @ qd + np.asarray(self._G(q, p), dtype=float).ravel()
 
     def forward_dynamics(self, q, qd, tau, p):
         return np.linalg.solve(self.mass_matrix(q, p), tau - self.bias(q, qd, p))
@@ -100,10 +102,24 @@ class DefaultNumeric(Numeric):
 
 # A non-isotropic, non-diagonal quadrotor and arm (principal moments satisfy the
 # triangle inequality), other masses, length and gravity.
-OVERRIDE = {"m0": 3.7, "m1": 1.3,
-            "I0xx": 0.11, "I0yy": 0.23, "I0zz": 0.29, "I0xy": 0.013, "I0xz": -0.021, "I0yz": 0.017,
-            "I1xx": 0.0041, "I1yy": 0.0057, "I1zz": 0.0031, "I1xy": 0.0007, "I1xz": -0.0004,
-            "I1yz": 0.0009, "l": 0.7, "g": 9.80665}
+OVERRIDE = {
+    "m0": 3.7,
+    "m1": 1.3,
+    "I0xx": 0.11,
+    "I0yy": 0.23,
+    "I0zz": 0.29,
+    "I0xy": 0.013,
+    "I0xz": -0.021,
+    "I0yz": 0.017,
+    "I1xx": 0.0041,
+    "I1yy": 0.0057,
+    "I1zz": 0.0031,
+    "I1xy": 0.0007,
+    "I1xz": -0.0004,
+    "I1yz": 0.0009,
+    "l": 0.7,
+    "g": 9.80665,
+}
 
 
 def geometry_variant_text(tilted: bool = False) -> dict:
@@ -148,8 +164,9 @@ def test_dynamics_agree_with_mujoco(name):
     for q, qd, tau in zip(*sample_states(rng, N_STATES)):
         worst["M"] = max(worst["M"], rel(plant.mj_mass_matrix(q), num.mass_matrix(q, p)))
         worst["C qd + G"] = max(worst["C qd + G"], rel(plant.mj_bias(q, qd), num.bias(q, qd, p)))
-        worst["qdd"] = max(worst["qdd"], rel(plant.mj_forward_dynamics(q, qd, tau),
-                                             num.forward_dynamics(q, qd, tau, p)))
+        worst["qdd"] = max(
+            worst["qdd"], rel(plant.mj_forward_dynamics(q, qd, tau), num.forward_dynamics(q, qd, tau, p))
+        )
     MEASURED[name] = worst
     print(f"\n{name}: max relative error over {N_STATES} states: {worst}")
     assert max(worst.values()) <= TOL, worst
@@ -174,8 +191,10 @@ def test_comparison_detects_every_parameter(param):
     wrong[param] *= 1.01
     plant = MujocoQRM(parse(geometry_variant_text(), src="geometry-variant"), wrong)
     q, qd, tau = sample_states(np.random.default_rng(3), 5)
-    err = max(max(rel(plant.mj_mass_matrix(a), num.mass_matrix(a, p)),
-                  rel(plant.mj_bias(a, b), num.bias(a, b, p))) for a, b in zip(q, qd))
+    err = max(
+        max(rel(plant.mj_mass_matrix(a), num.mass_matrix(a, p)), rel(plant.mj_bias(a, b), num.bias(a, b, p)))
+        for a, b in zip(q, qd)
+    )
     print(f" {param}: {err:.1e}", end="")
     assert err > 1e2 * TOL, (param, err)
 
@@ -209,12 +228,13 @@ def test_plant_step_follows_the_derived_dynamics():
     plant = MujocoQRM(load(), OVERRIDE, timestep=h, integrator="RK4")
     q, qd, tau = (x[0] for x in sample_states(np.random.default_rng(5), 1))
     plant.set_state(q, qd)
-    plant.mj_forward_dynamics(-q, -qd, -tau)   # queries must not disturb the plant's state
+    plant.mj_forward_dynamics(-q, -qd, -tau)  # queries must not disturb the plant's state
     plant.end_effector(-q)
     q1, qd1 = plant.step(tau)
 
     def f(x):
         return np.concatenate([x[8:], num.forward_dynamics(x[:8], x[8:], tau, p)])
+
     x = np.concatenate([q, qd])
     k1 = f(x)
     k2 = f(x + h / 2 * k1)

@@ -16,6 +16,7 @@ model(s) via runtime.load_model; "sympy" runs the same tests on the lambdified
 derivation (tests/lambdified.py).  The long (100 s) integrations run on the first
 backend only; the rest run on all.
 """
+
 from __future__ import annotations
 
 import integrate as H
@@ -87,7 +88,7 @@ def test_energy_conserved_in_free_motion(first_backend):
     Also asserted: the shape energy alone, free of that cancellation, to 1e-9 relative."""
     model = _model(first_backend)
     q0, qd0 = initial_state(1)
-    q0[0:3] -= model.system_com(q0)                 # z_qm(0) = 0: U(0) = 0
+    q0[0:3] -= model.system_com(q0)  # z_qm(0) = 0: U(0) = 0
     t, q, qd, _, sol = H.simulate(model, q0, qd0, 100.0, n_eval=401)
     assert_regular(q)
     E, S, _ = energy_series(model, q, qd)
@@ -113,8 +114,9 @@ def hover_setup(seed=3):
     attitude is neutral under a force through its CoM, so the swinging arm makes it
     tumble; the pitch passes within ~0.1 rad of 90 deg, which the chart survives.)"""
     rng = np.random.default_rng(seed)
-    q0 = np.concatenate([rng.uniform(-1, 1, 3), rng.uniform(-0.2, 0.2, 3),
-                         [rng.uniform(-np.pi, np.pi), rng.uniform(0.5, 0.9)]])
+    q0 = np.concatenate(
+        [rng.uniform(-1, 1, 3), rng.uniform(-0.2, 0.2, 3), [rng.uniform(-np.pi, np.pi), rng.uniform(0.5, 0.9)]]
+    )
     qd0 = np.concatenate([rng.normal(0, 0.5, 3), rng.normal(0, 0.1, 3), rng.normal(0, 0.5, 2)])
     F = np.array([0.0, 0.0, MASS * G0])
     tau = np.concatenate([F, np.zeros(5)])
@@ -167,8 +169,7 @@ def smooth_input(seed):
     torques ~0.05 N m, joint torques ~0.02 / 0.05 N m, frequencies 0.3..3 rad/s (sized so
     that the rates stay moderate: stronger torques on the light link spin it up chaotically)."""
     rng = np.random.default_rng(seed)
-    u = H.SmoothInput(rng, amplitude=[3, 3, 3, 0.05, 0.05, 0.05, 0.02, 0.05],
-                      offset=[0, 0, MASS * G0, 0, 0, 0, 0, 0])
+    u = H.SmoothInput(rng, amplitude=[3, 3, 3, 0.05, 0.05, 0.05, 0.02, 0.05], offset=[0, 0, MASS * G0, 0, 0, 0, 0, 0])
     return lambda t, q, qd: u(t)
 
 
@@ -186,15 +187,17 @@ def test_power_balance_along_a_trajectory(backend):
     err = np.abs(E - E[0] - W).max() / scale
     record(f"power balance 10 s: max|dE - W| / int|P| [{backend}]", err)
     record(f"power balance 10 s: int|P| J [{backend}]", scale)
-    assert scale > 10.0                            # the input does real work
+    assert scale > 10.0  # the input does real work
     assert err <= 1e-10
 
 
 def directional_derivative(f, x, v, h=1e-3):
     """d/ds f(x + s v) at s = 0, 4th-order central differences with Richardson (error
     ~ h^6 f^(7), roundoff ~ eps |f| / h: ~1e-13 relative here)."""
+
     def d(hh):
         return (np.asarray(f(x + hh * v)) - np.asarray(f(x - hh * v))) / (2 * hh)
+
     d1, d2, d4 = d(h), d(2 * h), d(4 * h)
     r1 = (4 * d1 - d2) / 3
     r2 = (4 * d2 - d4) / 3
@@ -203,8 +206,14 @@ def directional_derivative(f, x, v, h=1e-3):
 
 def random_states(seed, n, pitch=1.3):
     rng = np.random.default_rng(seed)
-    q = np.column_stack([rng.uniform(-3, 3, (n, 3)), rng.uniform(-np.pi, np.pi, n),
-                         rng.uniform(-pitch, pitch, n), rng.uniform(-np.pi, np.pi, (n, 3))])
+    q = np.column_stack(
+        [
+            rng.uniform(-3, 3, (n, 3)),
+            rng.uniform(-np.pi, np.pi, n),
+            rng.uniform(-pitch, pitch, n),
+            rng.uniform(-np.pi, np.pi, (n, 3)),
+        ]
+    )
     return q, rng.normal(0, 1.5, (n, 8)), rng.normal(0, 10, (n, 8))
 
 
@@ -288,8 +297,7 @@ def joint_torque_run(model):
         L1.append(m1 * np.cross(r - bod.com, v) + R @ J @ R.T @ w)
     L, L1 = np.array(L), np.array(L1)
     n0 = np.linalg.norm(L[0])
-    return (np.linalg.norm(L - L[0], axis=1).max() / n0,
-            np.linalg.norm(L1 - L1[0], axis=1).max() / n0, np.abs(W).max())
+    return (np.linalg.norm(L - L[0], axis=1).max() / n0, np.linalg.norm(L1 - L1[0], axis=1).max() / n0, np.abs(W).max())
 
 
 def test_angular_momentum_about_com_conserved_under_joint_torques(first_backend):
@@ -319,7 +327,7 @@ def free_fall_run(model):
     assert_regular(q)
     com = np.array([model.system_com(a) for a in q])
     v = H.bodies(q0, qd0).com_velocity
-    exact = com[0] + np.outer(t, v) - 0.5 * G0 * np.outer(t ** 2, H.E3)
+    exact = com[0] + np.outer(t, v) - 0.5 * G0 * np.outer(t**2, H.E3)
     scale = max(1.0, np.linalg.norm(com - com[0], axis=1).max())
     err = np.linalg.norm(com - exact, axis=1).max() / scale
     return err, np.ptp(q[:, 0:3] - com, axis=0).max(), np.abs(W).max(), scale

@@ -15,6 +15,7 @@ inequality, arbitrarily rotated).
 
 Examples are derandomized (reproducible); numbers measured are in MEASURED (pytest -s).
 """
+
 from __future__ import annotations
 
 import integrate as H
@@ -25,8 +26,12 @@ from hypothesis import strategies as st
 
 BACKENDS, _model = H.BACKENDS, H.backend_model
 MEASURED = H.Measured()
-SETTINGS = settings(max_examples=150, deadline=None, derandomize=True,
-                    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+SETTINGS = settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -46,7 +51,7 @@ def backend(request):
 
 # --- strategies ------------------------------------------------------------------------
 def log_uniform(lo, hi):
-    return st.floats(np.log10(lo), np.log10(hi)).map(lambda e: float(10.0 ** e))
+    return st.floats(np.log10(lo), np.log10(hi)).map(lambda e: float(10.0**e))
 
 
 @st.composite
@@ -58,9 +63,13 @@ def inertia_tensor(draw, scale):
     quat = np.array([draw(st.floats(-1, 1)) for _ in range(4)])
     n = np.linalg.norm(quat)
     w, a, b, c = quat / n if n > 1e-3 else (1.0, 0.0, 0.0, 0.0)
-    R = np.array([[1 - 2 * (b * b + c * c), 2 * (a * b - c * w), 2 * (a * c + b * w)],
-                  [2 * (a * b + c * w), 1 - 2 * (a * a + c * c), 2 * (b * c - a * w)],
-                  [2 * (a * c - b * w), 2 * (b * c + a * w), 1 - 2 * (a * a + b * b)]])
+    R = np.array(
+        [
+            [1 - 2 * (b * b + c * c), 2 * (a * b - c * w), 2 * (a * c + b * w)],
+            [2 * (a * b + c * w), 1 - 2 * (a * a + c * c), 2 * (b * c - a * w)],
+            [2 * (a * c - b * w), 2 * (b * c + a * w), 1 - 2 * (a * a + b * b)],
+        ]
+    )
     J = R @ np.diag([y + z, x + z, x + y]) @ R.T
     return 0.5 * (J + J.T)
 
@@ -68,12 +77,15 @@ def inertia_tensor(draw, scale):
 @st.composite
 def physical_params(draw):
     """A full parameter dict (PARAM_NAMES keys)."""
-    d = {"m0": draw(log_uniform(0.1, 20.0)), "m1": draw(log_uniform(0.01, 5.0)),
-         "l": draw(log_uniform(0.05, 2.0)), "g": draw(st.floats(0.5, 20.0))}
+    d = {
+        "m0": draw(log_uniform(0.1, 20.0)),
+        "m1": draw(log_uniform(0.01, 5.0)),
+        "l": draw(log_uniform(0.05, 2.0)),
+        "g": draw(st.floats(0.5, 20.0)),
+    }
     for prefix, scale in (("I0", 0.5), ("I1", 0.02)):
         J = draw(inertia_tensor(scale))
-        for k, (i, j) in zip(("xx", "yy", "zz", "xy", "xz", "yz"),
-                             ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
+        for k, (i, j) in zip(("xx", "yy", "zz", "xy", "xz", "yz"), ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
             d[f"{prefix}{k}"] = float(J[i, j])
     return d
 
@@ -83,8 +95,9 @@ angle = st.floats(-np.pi, np.pi)
 
 @st.composite
 def state(draw, pitch=st.floats(-1.4, 1.4)):  # noqa: B008 -- an immutable strategy (hypothesis idiom)
-    q = np.array([draw(st.floats(-5, 5)) for _ in range(3)]
-                 + [draw(angle), draw(pitch), draw(angle), draw(angle), draw(angle)])
+    q = np.array(
+        [draw(st.floats(-5, 5)) for _ in range(3)] + [draw(angle), draw(pitch), draw(angle), draw(angle), draw(angle)]
+    )
     qd = np.array([draw(st.floats(-3, 3)) for _ in range(8)])
     return q, qd
 
@@ -102,8 +115,10 @@ def rel(a, b) -> float:
 
 def directional_derivative(f, x, v, h=1e-3):
     """d/ds f(x + s v) at s = 0 (Richardson-extrapolated central differences, O(h^6))."""
+
     def d(hh):
         return (np.asarray(f(x + hh * v)) - np.asarray(f(x - hh * v))) / (2 * hh)
+
     d1, d2, d4 = d(h), d(2 * h), d(4 * h)
     r1, r2 = (4 * d1 - d2) / 3, (4 * d2 - d4) / 3
     return (16 * r1 - r2) / 15
@@ -117,7 +132,7 @@ def test_mass_matrix_spd_and_equal_to_the_rigid_body_kinetic_energy(backend, p, 
     M = _model(backend, p).mass_matrix(q)
     assert np.abs(M - M.T).max() <= 1e-15 * np.abs(M).max()
     ev = np.linalg.eigvalsh(M)
-    np.linalg.cholesky(M)                          # raises unless positive-definite
+    np.linalg.cholesky(M)  # raises unless positive-definite
     assert ev.min() > 1e-13 * ev.max()
     Mi = H.independent_mass_matrix(q, p)
     record(f"M vs rigid-body kinetic energy (rel) [{backend}]", rel(M, Mi))
@@ -168,14 +183,18 @@ def test_mdot_minus_2c_is_skew_for_the_full_and_the_shape_system(backend, p, x):
 
 # --- MuJoCo near the chart singularity -------------------------------------------------------------
 @SETTINGS
-@given(p=physical_params(), x=state(pitch=st.one_of(near_singular_pitch(), st.floats(-1.4, 1.4))),
-       tau=st.lists(st.floats(-20, 20), min_size=8, max_size=8))
+@given(
+    p=physical_params(),
+    x=state(pitch=st.one_of(near_singular_pitch(), st.floats(-1.4, 1.4))),
+    tau=st.lists(st.floats(-20, 20), min_size=8, max_size=8),
+)
 def test_agrees_with_mujoco_including_pitch_near_90_deg(backend, p, x, tau):
     """Random parameters and states, half of them with pitch within 1e-4..0.3 rad of +-90 deg:
     M and the bias entrywise (<= 1e-12, 1e-10 relative); the forward dynamics by its
     residual in MuJoCo's equation (<= 1e-13 relative) and its distance to MuJoCo's
     accelerations in units of cond(M) eps (<= 10)."""
     from mujoco_plant import MujocoQRM
+
     q, qd = x
     tau = np.array(tau)
     model, mj = _model(backend, p), MujocoQRM(params=p)
@@ -183,8 +202,11 @@ def test_agrees_with_mujoco_including_pitch_near_90_deg(backend, p, x, tau):
     # the body axes as the body frame (body_sameframe BODY / BODYROT) and drops the rotation:
     # an O(|I| angle) approximation in MuJoCo, not in our model (hypothesis found one with
     # I1xz = 2e-9: M off by 1e-9).  Such draws are discarded.
-    snapped = [k for k in (1, 2) if mj.model.body_sameframe[k] in (1, 3)
-               and np.abs(mj.model.body_iquat[k] - [1, 0, 0, 0]).max() > 0]
+    snapped = [
+        k
+        for k in (1, 2)
+        if mj.model.body_sameframe[k] in (1, 3) and np.abs(mj.model.body_iquat[k] - [1, 0, 0, 0]).max() > 0
+    ]
     assume(not snapped)
     M, Mm = model.mass_matrix(q), mj.mj_mass_matrix(q)
     h, hm = model.bias(q, qd), mj.mj_bias(q, qd)
@@ -195,8 +217,9 @@ def test_agrees_with_mujoco_including_pitch_near_90_deg(backend, p, x, tau):
     # forward dynamics: M is ill-conditioned here (cond ~ 1/delta^2), so compare residuals
     # of MuJoCo's equation (backward error) and the accelerations up to cond(M) eps
     a, am = model.forward_dynamics(q, qd, tau), mj.mj_forward_dynamics(q, qd, tau)
-    resid = np.abs(Mm @ a + hm - tau).max() / (np.abs(tau).max() + np.abs(hm).max()
-                                               + np.abs(Mm).max() * np.abs(a).max())
+    resid = np.abs(Mm @ a + hm - tau).max() / (
+        np.abs(tau).max() + np.abs(hm).max() + np.abs(Mm).max() * np.abs(a).max()
+    )
     cond = np.linalg.cond(Mm)
     fwd = rel(a, am) / (cond * np.finfo(float).eps)
     record(f"MuJoCo: FD residual (rel) [{backend}]", resid)

@@ -1,5 +1,6 @@
 """The typed public API: py.typed is shipped, and the model object's methods are exactly
 the generated functions, read from the generated set's own signatures (the one list)."""
+
 from __future__ import annotations
 
 import inspect
@@ -21,15 +22,29 @@ def test_the_package_is_marked_typed():
     assert files("qrm_toolchain").joinpath("py.typed").is_file()
 
 
-@pytest.mark.parametrize("fn", [runtime.load_model, runtime.simulate, qrm_toolchain.load_model,
-                                simulation.simulate, model_mod.load_model, Result.save,
-                                Result.to_dataframe, Result.plot,
-                                Result.__getitem__], ids=lambda f: f.__qualname__)
+@pytest.mark.parametrize(
+    "fn",
+    [
+        runtime.load_model,
+        runtime.simulate,
+        qrm_toolchain.load_model,
+        simulation.simulate,
+        model_mod.load_model,
+        Result.save,
+        Result.to_dataframe,
+        Result.plot,
+        Result.__getitem__,
+    ],
+    ids=lambda f: f.__qualname__,
+)
 def test_public_functions_are_annotated(fn):
     sig = inspect.signature(fn)
     assert sig.return_annotation is not inspect.Signature.empty
-    assert all(p.annotation is not inspect.Parameter.empty for p in sig.parameters.values()
-               if p.kind is not p.VAR_KEYWORD and p.name != "self")
+    assert all(
+        p.annotation is not inspect.Parameter.empty
+        for p in sig.parameters.values()
+        if p.kind is not p.VAR_KEYWORD and p.name != "self"
+    )
 
 
 @pytest.mark.parametrize("model", [None, data_path("models/three_joint.toml")], ids=["paper", "three_joint"])
@@ -47,6 +62,7 @@ def test_the_closed_loop_view_never_compiles_the_c_extension():
     """shared_model(model): sizes, names and CasADi functions only (the closed loop's use)."""
     from qrm_toolchain.runtime.model import compiled
     from qrm_toolchain.runtime.model.shared import shared_model
+
     before = compiled.c_extension.cache_info().currsize
     m = shared_model(data_path("models/three_joint.toml"))
     assert m is shared_model(m) is shared_model(data_path("models/three_joint.toml"))
@@ -60,19 +76,30 @@ def test_a_runtime_only_install_names_the_derive_extra(tmp_path):
     import os
     import subprocess
     import sys
+
     fake = tmp_path / "site" / "sympy"
     fake.mkdir(parents=True)
     (fake / "__init__.py").write_text("raise ModuleNotFoundError(\"No module named 'sympy'\", name='sympy')\n")
     env = {**os.environ, "PYTHONPATH": str(tmp_path / "site"), "QRM_CACHE_DIR": str(tmp_path / "cache")}
     model = data_path("models/one_joint.toml")
-    code = ("import qrm_toolchain as q, sys\n"
-            "try:\n    q.load_model(sys.argv[1])\nexcept ValueError as e:\n    print(e)\n")
-    r = subprocess.run([sys.executable, "-c", code, str(model)], env=env, capture_output=True, text=True,
-                       cwd=tmp_path, timeout=300)
-    assert r.stdout == (f"load_model: model = {str(model)!r}: sympy is not installed: the derivation needs the "
-                        "[derive] extra (pip install 'qrm-toolchain[derive]')\n"), r.stderr
-    r = subprocess.run([sys.executable, "-m", "qrm_toolchain", "derive", "check"], env=env, capture_output=True,
-                       text=True, cwd=tmp_path, timeout=300)
+    code = (
+        "import qrm_toolchain as q, sys\ntry:\n    q.load_model(sys.argv[1])\nexcept ValueError as e:\n    print(e)\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code, str(model)], env=env, capture_output=True, text=True, cwd=tmp_path, timeout=300
+    )
+    assert r.stdout == (
+        f"load_model: model = {str(model)!r}: sympy is not installed: the derivation needs the "
+        "[derive] extra (pip install 'qrm-toolchain[derive]')\n"
+    ), r.stderr
+    r = subprocess.run(
+        [sys.executable, "-m", "qrm_toolchain", "derive", "check"],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
     assert r.returncode == 2 and r.stderr.startswith("qrm derive: error: sympy is not installed")
 
 
@@ -82,12 +109,16 @@ def test_the_checkout_imports_its_own_folders_without_an_install(tmp_path):
     import subprocess
     import sys
     from pathlib import Path
+
     root = Path(qrm_toolchain.__file__).resolve().parent.parent
-    code = ("import sys; sys.path.insert(0, sys.argv[1])\n"
-            "import qrm_toolchain.runtime as rt, qrm_toolchain.formats.resources as r\n"
-            "print(rt.__file__); print(r.data_path('models/paper.toml'))\n")
-    r = subprocess.run([sys.executable, "-S", "-c", code, str(root)], capture_output=True, text=True,
-                       cwd=tmp_path, timeout=60)
+    code = (
+        "import sys; sys.path.insert(0, sys.argv[1])\n"
+        "import qrm_toolchain.runtime as rt, qrm_toolchain.formats.resources as r\n"
+        "print(rt.__file__); print(r.data_path('models/paper.toml'))\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-S", "-c", code, str(root)], capture_output=True, text=True, cwd=tmp_path, timeout=60
+    )
     assert r.returncode == 0, r.stderr
     assert r.stdout.splitlines() == [str(root / "runtime" / "__init__.py"), str(root / "models" / "paper.toml")]
 
@@ -100,6 +131,7 @@ def test_the_model_object_pickles_as_what_is_fixed():
     import numpy as np
 
     from qrm_toolchain.runtime.model.shared import shared_model
+
     for m in (shared_model(), runtime.load_model({"m0": 4.0})):
         m.mass_matrix(np.zeros(m.nq))
         again = pickle.loads(pickle.dumps(m))

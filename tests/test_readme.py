@@ -1,5 +1,6 @@
 """The README as a user reads it: its Python runs as written, every `qrm` line in it is a
 command the parser accepts, and no document points outside the repository."""
+
 from __future__ import annotations
 
 import re
@@ -33,14 +34,14 @@ def _qrm_lines(text: str) -> list[str]:
 
 def test_the_python_snippet_runs_as_written(tmp_path):
     (snippet,) = _blocks(README, "python")
-    r = subprocess.run([sys.executable, "-c", snippet], cwd=tmp_path, capture_output=True, text=True,
-                       timeout=600)
+    r = subprocess.run([sys.executable, "-c", snippet], cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert "completed" in r.stdout and "-9.81" in r.stdout
 
 
-@pytest.mark.parametrize("doc, line", [(d.name, ln) for d in (ROOT / "README.md", *DOCS)
-                                       for ln in _qrm_lines(d.read_text(encoding="utf-8"))])
+@pytest.mark.parametrize(
+    "doc, line", [(d.name, ln) for d in (ROOT / "README.md", *DOCS) for ln in _qrm_lines(d.read_text(encoding="utf-8"))]
+)
 def test_every_qrm_line_is_a_valid_command(doc, line):
     """Every `qrm ...` line in a shell block of the README or a doc parses (options exist)."""
     try:

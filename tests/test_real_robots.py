@@ -42,6 +42,7 @@ verified, generated and compiled into a temporary cache, timed) of the 2-joint U
 Borinot and of the full UR5 (snapped: its 1.570796325 rad is 2e-9 from pi/2), against
 Pinocchio directly (pytest -s prints each load_model's time).
 """
+
 from __future__ import annotations
 
 import math
@@ -68,18 +69,18 @@ if not ROBOTS.is_dir():
 
 BASE_MASS, BASE_INERTIA = 2.0, (0.02, 0.02, 0.04)
 MOUNT = (0.0, 0.0, -0.05, math.pi, 0.0, 0.0)
-QUAD = dict(base_mass=BASE_MASS, base_inertia=" ".join(map(repr, BASE_INERTIA)),
-            mount=" ".join(map(repr, MOUNT)))
+QUAD = dict(base_mass=BASE_MASS, base_inertia=" ".join(map(repr, BASE_INERTIA)), mount=" ".join(map(repr, MOUNT)))
 
 
 # --- the robots ----------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Case:
-    urdf: str                       # under ROBOTS
-    end_effector: str               # LINK or LINK:x,y,z
-    joints: int                     # the arm's revolute joints
-    mounted: bool = True            # under the quadrotor of QUAD (else the URDF's root is the vehicle)
+    urdf: str  # under ROBOTS
+    end_effector: str  # LINK or LINK:x,y,z
+    joints: int  # the arm's revolute joints
+    mounted: bool = True  # under the quadrotor of QUAD (else the URDF's root is the vehicle)
     options: dict = field(default_factory=dict)
 
 
@@ -97,8 +98,9 @@ CASES = {
     "panda": Case(PANDA, "panda_hand", 7),
     "panda-2": Case(PANDA, "panda_link2:0.02,-0.1,0.03", 2),
     "panda-3": Case(PANDA, "panda_link3:0.05,0.02,-0.1", 3),
-    "panda-locked": Case(PANDA, "panda_hand_tcp", 6, options=dict(lock=["panda_joint7=0.3",
-                                                                        "panda_finger_joint1=0.02"])),
+    "panda-locked": Case(
+        PANDA, "panda_hand_tcp", 6, options=dict(lock=["panda_joint7=0.3", "panda_finger_joint1=0.02"])
+    ),
     "z1": Case(Z1, "link06", 6),
     "z1-2": Case(Z1, "link02:0.1,0.02,-0.01", 2),
     "z1-3": Case(Z1, "link03:0.15,0.0,0.04", 3),
@@ -130,15 +132,18 @@ def convert(case: Case, tmp_path: Path) -> tuple[Path, object]:
 
 # --- Pinocchio's side ----------------------------------------------------------------
 
+
 def _snap_rpy(text: str, tol: float) -> str:
     """Every rpy angle within tol of a multiple of pi/2 made that multiple (what
     --snap-angles does to these files' fixed rotations, written independently)."""
+
     def one(x):
         k = round(float(x) / (math.pi / 2))
         return repr(k * math.pi / 2) if abs(float(x) - k * math.pi / 2) <= tol else x
 
     def attr(m):
         return f'rpy="{" ".join(one(x) for x in m.group(1).split())}"'
+
     return re.sub(r'rpy="([^"]*)"', attr, text)
 
 
@@ -156,10 +161,12 @@ def composite_urdf(case: Case) -> str:
         return text
     ixx, iyy, izz = BASE_INERTIA
     x, y, z, r, p, yaw = MOUNT
-    quad = (f'<link name="quadrotor"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="{BASE_MASS!r}"/>'
-            f'<inertia ixx="{ixx!r}" iyy="{iyy!r}" izz="{izz!r}" ixy="0" ixz="0" iyz="0"/></inertial></link>'
-            f'<joint name="mount" type="fixed"><parent link="quadrotor"/><child link="{root}"/>'
-            f'<origin xyz="{x!r} {y!r} {z!r}" rpy="{r!r} {p!r} {yaw!r}"/></joint>')
+    quad = (
+        f'<link name="quadrotor"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="{BASE_MASS!r}"/>'
+        f'<inertia ixx="{ixx!r}" iyy="{iyy!r}" izz="{izz!r}" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        f'<joint name="mount" type="fixed"><parent link="quadrotor"/><child link="{root}"/>'
+        f'<origin xyz="{x!r} {y!r} {z!r}" rpy="{r!r} {p!r} {yaw!r}"/></joint>'
+    )
     return re.sub(r"(<robot\b[^>]*>)", lambda m: m.group(1) + quad, text, count=1)
 
 
@@ -182,6 +189,7 @@ def lock_values(text: str, keep: set, explicit: dict) -> dict:
                 v = min(max(v, float(lim.get("lower", 0))), float(lim.get("upper", 0)))
         out[name] = v
         return v
+
     for name, j in joints.items():
         if j.get("type") in ("revolute", "continuous", "prismatic") and name not in keep:
             value(name)
@@ -192,9 +200,9 @@ def _set(model, q, jid, value):
     jm = model.joints[jid]
     if jm.nq == 1:
         q[jm.idx_q] = value
-    else:                                    # a continuous joint: (cos, sin)
+    else:  # a continuous joint: (cos, sin)
         assert jm.nq == 2, jm
-        q[jm.idx_q:jm.idx_q + 2] = math.cos(value), math.sin(value)
+        q[jm.idx_q : jm.idx_q + 2] = math.cos(value), math.sin(value)
 
 
 class PinocchioRef:
@@ -213,7 +221,7 @@ class PinocchioRef:
             jid = full.parents[jid]
         assert jid == 1, "the free flyer is the chain's root"
         explicit = dict((s.split("=")[0], float(s.split("=")[1])) for s in case.options.get("lock", ()))
-        self.chain = [n for n in chain[::-1] if n not in explicit]   # --lock can fix a joint of the path
+        self.chain = [n for n in chain[::-1] if n not in explicit]  # --lock can fix a joint of the path
         self.locks = lock_values(text, set(chain), explicit)
         q_ref = pin.neutral(full)
         ids = []
@@ -226,18 +234,20 @@ class PinocchioRef:
         self.fid = self.model.getFrameId(link, pin.FrameType.BODY)
         assert [self.model.names[i] for i in range(2, self.model.njoints)] == self.chain
         assert self.model.nv == 6 + len(self.chain)
-        self.c = self.model.inertias[1].lever.copy()   # the root body's CoM, root link frame
+        self.c = self.model.inertias[1].lever.copy()  # the root body's CoM, root link frame
         self.mass = sum(self.model.inertias[i].mass for i in range(1, self.model.njoints))
 
     def limits(self) -> list:
         """The arm's joint limits as the model file has them (a continuous joint: no range)."""
         from qrm_toolchain.formats.model_file import JointLimits
+
         out, md = [], self.model
         for k in range(2, md.njoints):
             jm = md.joints[k]
             lo, hi = (None, None) if jm.nq == 2 else (md.lowerPositionLimit[jm.idx_q], md.upperPositionLimit[jm.idx_q])
-            out.append(JointLimits(lower=lo, upper=hi, effort=md.effortLimit[jm.idx_v],
-                                   velocity=md.velocityLimit[jm.idx_v]))
+            out.append(
+                JointLimits(lower=lo, upper=hi, effort=md.effortLimit[jm.idx_v], velocity=md.velocityLimit[jm.idx_v])
+            )
         return out
 
     # the change of coordinates
@@ -308,6 +318,7 @@ class PinocchioRef:
 
 # --- the comparison ------------------------------------------------------------------
 
+
 def rel(a, b) -> float:
     return float(np.abs(np.asarray(a) - b).max() / max(np.abs(b).max(), 1e-300))
 
@@ -318,12 +329,11 @@ def states(ref: PinocchioRef, n: int, seed: int):
     rng = np.random.default_rng(seed)
     lo = np.array([ref.model.lowerPositionLimit[ref.model.joints[k].idx_q] for k in range(2, ref.model.njoints)])
     hi = np.array([ref.model.upperPositionLimit[ref.model.joints[k].idx_q] for k in range(2, ref.model.njoints)])
-    for k in range(2, ref.model.njoints):         # continuous joints: (cos, sin) limits
+    for k in range(2, ref.model.njoints):  # continuous joints: (cos, sin) limits
         if ref.model.joints[k].nq == 2:
             lo[k - 2], hi[k - 2] = -math.pi, math.pi
     for _ in range(n):
-        q = np.r_[rng.normal(0, 1, 3), rng.uniform(-1.2, 1.2, 2), rng.uniform(-math.pi, math.pi),
-                  rng.uniform(lo, hi)]
+        q = np.r_[rng.normal(0, 1, 3), rng.uniform(-1.2, 1.2, 2), rng.uniform(-math.pi, math.pi), rng.uniform(lo, hi)]
         qd = rng.normal(0, 1.5, len(q))
         tau = rng.normal(0, 5, len(q))
         yield q, qd, tau
@@ -337,11 +347,13 @@ def compare(ours, ref: PinocchioRef, n=10, seed=0) -> dict:
     forward_dynamics, end_effector, system_com in our coordinates) against Pinocchio."""
     worst = dict.fromkeys(QUANTITIES, 0.0)
     for q, qd, tau in states(ref, n, seed):
-        for k, a, b in (("M", ours.mass_matrix(q), ref.mass_matrix(q)),
-                        ("bias", ours.bias(q, qd), ref.bias(q, qd)),
-                        ("forward dynamics", ours.forward_dynamics(q, qd, tau), ref.forward_dynamics(q, qd, tau)),
-                        ("end effector", ours.end_effector(q), ref.end_effector(q)),
-                        ("system CoM", ours.system_com(q), ref.system_com(q))):
+        for k, a, b in (
+            ("M", ours.mass_matrix(q), ref.mass_matrix(q)),
+            ("bias", ours.bias(q, qd), ref.bias(q, qd)),
+            ("forward dynamics", ours.forward_dynamics(q, qd, tau), ref.forward_dynamics(q, qd, tau)),
+            ("end effector", ours.end_effector(q), ref.end_effector(q)),
+            ("system CoM", ours.system_com(q), ref.system_com(q)),
+        ):
             worst[k] = max(worst[k], rel(a, b))
     return worst
 
@@ -363,6 +375,7 @@ def _line(name, worst):
 
 
 # --- part 1: the model file (MuJoCo) against Pinocchio, every case ---------------------
+
 
 @pytest.mark.parametrize("name", list(CASES))
 def test_model_file_against_pinocchio(tmp_path, name):
@@ -403,9 +416,10 @@ GENERATED = {
 @pytest.mark.parametrize("name", list(GENERATED))
 def test_generated_model_against_pinocchio(tmp_path, monkeypatch, name):
     from qrm_toolchain.runtime import load_model
+
     case = GENERATED[name]
     path, m = convert(case, tmp_path)
-    monkeypatch.setenv("QRM_CACHE_DIR", str(tmp_path / "cache"))      # derived and compiled afresh
+    monkeypatch.setenv("QRM_CACHE_DIR", str(tmp_path / "cache"))  # derived and compiled afresh
     t0 = time.perf_counter()
     model = load_model(model=path)
     seconds = time.perf_counter() - t0

@@ -1,6 +1,7 @@
 """References the controller differentiates: the rest-to-rest blends' boundary conditions,
 continuity of the waypoint reference across junctions, and the consequence the paper
 claims -- a continuous control -- measured on pick-and-place (docs/reproduction.md)."""
+
 from __future__ import annotations
 
 import math
@@ -24,7 +25,7 @@ def test_rest_to_rest_boundary_conditions(order):
     for k in range(1, order + 1):
         d = P.polyder(c, k)
         assert P.polyval(0.0, d) == 0.0 and abs(P.polyval(1.0, d)) == 0.0, k
-    assert abs(P.polyval(1.0, P.polyder(c, order + 1))) > 1.0      # and no more than that
+    assert abs(P.polyval(1.0, P.polyder(c, order + 1))) > 1.0  # and no more than that
 
 
 def test_quintic_is_the_papers_min_jerk_polynomial():
@@ -33,7 +34,7 @@ def test_quintic_is_the_papers_min_jerk_polynomial():
 
 def _one_sided(w, t0, eps=1e-9):
     left, right = w.sample(np.array([t0 - eps, t0 + eps]))
-    return np.abs(right - left).max(axis=1)           # per derivative order, max over xyz
+    return np.abs(right - left).max(axis=1)  # per derivative order, max over xyz
 
 
 def test_nonic_waypoints_are_C4_across_junctions_and_quintic_is_not():
@@ -41,9 +42,9 @@ def test_nonic_waypoints_are_C4_across_junctions_and_quintic_is_not():
     times = np.array([1.0, 4.0, 7.0])
     for t0 in times:
         jump = _one_sided(Waypoints(pts, times, blend="nonic"), t0)
-        assert np.all(jump[:ORDERS] <= 1e-6), (t0, jump)      # 0..4: continuous (O(eps) change)
+        assert np.all(jump[:ORDERS] <= 1e-6), (t0, jump)  # 0..4: continuous (O(eps) change)
     jq = _one_sided(Waypoints(pts, times, blend="quintic"), times[1])
-    assert jq[:3].max() <= 1e-5 and jq[3] > 1.0              # the quintic's jerk jumps
+    assert jq[:3].max() <= 1e-5 and jq[3] > 1.0  # the quintic's jerk jumps
 
 
 def _max_tau_change(name, blend, dt, t_lo, t_hi):
@@ -67,15 +68,27 @@ def test_control_is_continuous_through_a_junction_with_the_C4_reference():
 
 
 def test_blend_is_validated():
-    data = {"name": "x", "duration": 1.0, "initial": {"com": [0, 0, 1], "attitude": [0, 0, 0], "joints": [0, 0]},
-            "disturbance": {"locked": [0, 0, 0]},
-            "reference": {"kind": "waypoints", "end_effector": [[0, 0, 1], [1, 0, 1]], "times": [0.0, 1.0],
-                          "yaw": [0], "theta1": [0], "theta2": [0], "blend": "cubic"}}
+    data = {
+        "name": "x",
+        "duration": 1.0,
+        "initial": {"com": [0, 0, 1], "attitude": [0, 0, 0], "joints": [0, 0]},
+        "disturbance": {"locked": [0, 0, 0]},
+        "reference": {
+            "kind": "waypoints",
+            "end_effector": [[0, 0, 1], [1, 0, 1]],
+            "times": [0.0, 1.0],
+            "yaw": [0],
+            "theta1": [0],
+            "theta2": [0],
+            "blend": "cubic",
+        },
+    }
     with pytest.raises(MissionError, match=r"reference.blend = 'cubic': must be one of nonic, quintic"):
         parse(data)
     data["reference"].update(kind="setpoint", end_effector=[0, 0, 1])
     del data["reference"]["times"]
     with pytest.raises(MissionError, match="only allowed with kind"):
         parse(data)
-    assert math.isclose(parse({**data, "reference": {k: v for k, v in data["reference"].items() if k != "blend"}})
-                        .duration, 1.0)
+    assert math.isclose(
+        parse({**data, "reference": {k: v for k, v in data["reference"].items() if k != "blend"}}).duration, 1.0
+    )

@@ -2,6 +2,7 @@
 item 3): off = the paper's loop, a vanishing motor lag = ideal rotors, the lag's analytic
 step response, the drag formula and its generalized force, the observer's steady estimate
 of a constant wind's drag, one-line errors for bad tables."""
+
 from __future__ import annotations
 
 import copy
@@ -96,9 +97,11 @@ def test_vanishing_motor_lag_approaches_ideal_rotors(method, dt):
     integrates the lag exactly at any step; rk4 needs dt <= tau_m)."""
     kw = dict(duration=0.3 if method == "rk4" else 1.0, dt=dt, method=method)
     ideal = simulate(PS, **kw)
-    err = {tau: _q_error(simulate(PS, plant_options=physics.PlantOptions(rotor_time_constant=tau), **kw), ideal)
-           for tau in (1e-3, 1e-4)}
-    assert err[1e-4] < 3e-4 and 5 < err[1e-3] / err[1e-4] < 20, err       # O(tau_m)
+    err = {
+        tau: _q_error(simulate(PS, plant_options=physics.PlantOptions(rotor_time_constant=tau), **kw), ideal)
+        for tau in (1e-3, 1e-4)
+    }
+    assert err[1e-4] < 3e-4 and 5 < err[1e-3] / err[1e-4] < 20, err  # O(tau_m)
 
 
 def test_rotor_speed_follows_a_step_command_analytically():
@@ -111,13 +114,13 @@ def test_rotor_speed_follows_a_step_command_analytically():
     r = simulate(missions.parse(d), duration=0.1)
     t, w = r["t"], r["rotor_speed"]
     wmax = ACT.max_rotor_speed
-    assert np.all(r["rotor_speed_cmd"] == wmax)            # clipped: the step
+    assert np.all(r["rotor_speed_cmd"] == wmax)  # clipped: the step
     w_h = physics.hover_rotor_speeds(float(MODEL.mass(MODEL.default_params)), 9.81, ACT)[0]
     exact = wmax + (w_h - wmax) * np.exp(-t / tau)
     assert np.abs(w - exact[:, None]).max() < 1e-8 * wmax
     assert np.all((w >= 0) & (w <= wmax)) and np.all(np.diff(w, axis=0) > 0)
     # the vehicle applies the lagged thrust: A w^2
-    assert np.allclose(r["thrust"], ACT.thrust_coefficient * (w ** 2).sum(axis=1), rtol=1e-12)
+    assert np.allclose(r["thrust"], ACT.thrust_coefficient * (w**2).sum(axis=1), rtol=1e-12)
 
 
 def test_rotor_lag_integrators_agree():
@@ -140,7 +143,7 @@ def test_drag_force_is_the_formula_and_enters_as_a_locked_force():
         F = drag_formula(r["q"][k], r["qd"][k], r["wind"][k], lin, quad)
         assert np.allclose(r["drag_force"][k], F, rtol=1e-12, atol=1e-14)
         assert np.allclose(r["tau_d"][k], PS.disturbance + F, rtol=1e-12, atol=1e-14)
-    assert np.abs(r["wind"] - wind).max() > 0.1          # the gust is there
+    assert np.abs(r["wind"] - wind).max() > 0.1  # the gust is there
     # x' at one state, against the option-free loop fed tau_dL + F
     pp = resolve_params(None, MODEL)[0]
     on = closed_loop_for(PS.with_(plant_options=po), MODEL, pp, ACT)
@@ -148,7 +151,7 @@ def test_drag_force_is_the_formula_and_enters_as_a_locked_force():
     x = np.r_[r["q"][100], r["qd"][100], r["z"][100]]
     ref = PS.reference().sample([0.2])[0]
     d_on = np.r_[PS.disturbance, np.zeros(2 * MODEL.nq), wind]
-    F = drag_formula(x[:MODEL.nq], x[MODEL.nq:2 * MODEL.nq], wind, lin, quad)
+    F = drag_formula(x[: MODEL.nq], x[MODEL.nq : 2 * MODEL.nq], wind, lin, quad)
     xd_on = on.rhs(x, ref, d_on, np.r_[pp, po.parameters()], pp)
     xd_off = off.rhs(x, ref, PS.disturbance + F, pp, pp)
     assert np.allclose(xd_on, xd_off, rtol=1e-12, atol=1e-12)
@@ -157,8 +160,7 @@ def test_drag_force_is_the_formula_and_enters_as_a_locked_force():
 def test_constant_wind_observer_estimates_the_drag():
     """Hovering in a constant wind: at steady state the observer's tau_hat is the drag
     (the vehicle, blown off, returns at the locked loop's slow rate: 3e-6 N at 30 s)."""
-    m = _hover(drag={"linear": [0.3, 0.3, 0.5], "quadratic": [0.05, 0.05, 0.1]},
-               wind={"velocity": [3.0, -2.0, 0.5]})
+    m = _hover(drag={"linear": [0.3, 0.3, 0.5], "quadratic": [0.05, 0.05, 0.1]}, wind={"velocity": [3.0, -2.0, 0.5]})
     r = simulate(m, duration=30.0)
     F = drag_formula(r["q"][-1], r["qd"][-1], np.array([3.0, -2.0, 0.5]), [0.3, 0.3, 0.5], [0.05, 0.05, 0.1])
     assert np.linalg.norm(F) > 1.0
@@ -202,13 +204,21 @@ def test_rk4_step_longer_than_the_motor_lag_is_refused():
 
 
 def _spec(**scenario):
-    return {"name": "lag", "mission": "point-stabilization", "runs": 2, "seed": 1, "duration": 0.2,
-            "scenario": [dict({"name": "a"}, **scenario)]}
+    return {
+        "name": "lag",
+        "mission": "point-stabilization",
+        "runs": 2,
+        "seed": 1,
+        "duration": 0.2,
+        "scenario": [dict({"name": "a"}, **scenario)],
+    }
 
 
 BAD_SPEC = [
-    ({"rotors": {"time_constant": [0.05, 0.01]}},
-     "scenario[0].rotors.time_constant = [0.05, 0.01]: must have low <= high"),
+    (
+        {"rotors": {"time_constant": [0.05, 0.01]}},
+        "scenario[0].rotors.time_constant = [0.05, 0.01]: must have low <= high",
+    ),
     ({"rotors": {"time_constant": 0}}, "scenario[0].rotors.time_constant = 0"),
     ({"rotors": {"initial": "hover"}}, "scenario[0].rotors.time_constant = None: missing required key"),
     ({"drag": {"linear": -1.0}}, "scenario[0].drag.linear = -1.0"),
@@ -248,14 +258,27 @@ def test_a_diverging_run_with_the_options_names_its_state():
 def test_sweep_draws_the_plant_options_and_runs_them():
     """tau_m, drag and wind drawn within their ranges, after (and without changing) the
     other draws; common_draws gives every scenario the same numbers; one run each."""
-    spec = sweep.parse_spec({**_spec(rotors={"time_constant": [0.01, 0.08]},
-                                     drag={"linear": [0.1, 0.3], "quadratic": 0.05},
-                                     wind={"constant": 2.0, "gust": 0.5}, initial={"com": 0.5}),
-                             "scenario": [{"name": "plain", "initial": {"com": 0.5}},
-                                          {"name": "lag", "rotors": {"time_constant": [0.01, 0.08]},
-                                           "drag": {"linear": [0.1, 0.3], "quadratic": 0.05},
-                                           "wind": {"constant": 2.0, "gust": 0.5}, "initial": {"com": 0.5}}],
-                             "common_draws": True})
+    spec = sweep.parse_spec(
+        {
+            **_spec(
+                rotors={"time_constant": [0.01, 0.08]},
+                drag={"linear": [0.1, 0.3], "quadratic": 0.05},
+                wind={"constant": 2.0, "gust": 0.5},
+                initial={"com": 0.5},
+            ),
+            "scenario": [
+                {"name": "plain", "initial": {"com": 0.5}},
+                {
+                    "name": "lag",
+                    "rotors": {"time_constant": [0.01, 0.08]},
+                    "drag": {"linear": [0.1, 0.3], "quadratic": 0.05},
+                    "wind": {"constant": 2.0, "gust": 0.5},
+                    "initial": {"com": 0.5},
+                },
+            ],
+            "common_draws": True,
+        }
+    )
     plain, lag = (draw(spec, si, 1, PS) for si in (0, 1))
     assert plain.plant_options is None and plain.com == lag.com
     po = lag.plant_options

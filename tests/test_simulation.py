@@ -1,4 +1,5 @@
 """Closed-loop simulation: plants agree, observer rate, convergence, accuracy, CLI."""
+
 from __future__ import annotations
 
 import json
@@ -69,14 +70,22 @@ def test_mission_integrator_matches_tight_reference():
     1e-12 on the same compiled vector field (positions within 1e-6 m, angles within
     1e-6 rad; measured 3.8e-8 rad)."""
     from scipy.integrate import solve_ivp
+
     T = 0.3
     pp, _, plant_model = resolve_params(None)
     loop = cl.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
     ref = PS.reference()
     x0 = initial_state(PS, ref.sample([0.0])[0], pp, pp)
     d = np.asarray(PS.disturbance, float)
-    sol = solve_ivp(lambda t, x: loop.rhs(x, ref.sample([t])[0], d, pp, pp), (0, T), x0,
-                    method="DOP853", rtol=1e-12, atol=1e-12, dense_output=True)
+    sol = solve_ivp(
+        lambda t, x: loop.rhs(x, ref.sample([t])[0], d, pp, pp),
+        (0, T),
+        x0,
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-12,
+        dense_output=True,
+    )
     r = simulate(PS, duration=T)
     X = sol.sol(r["t"]).T
     assert np.abs(r["q"][:, :3] - X[:, :3]).max() <= 1e-6
@@ -91,7 +100,7 @@ def _inputs(loop, ref, dist, pp):
 def test_compiled_loop_equals_casadi_evaluation():
     pp, _, plant_model = resolve_params(None)
     loop = cl.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
-    n, h = 20, 5e-4                                   # an RK4 step inside its stability edge
+    n, h = 20, 5e-4  # an RK4 step inside its stability edge
     ref = PS.reference().sample(np.arange(2 * n + 1) * h / 2)
     dist = PS.disturbance_at(np.arange(2 * n + 1) * h / 2)
     x0 = initial_state(PS, ref[0], pp, pp)
@@ -99,7 +108,7 @@ def test_compiled_loop_equals_casadi_evaluation():
     dref, dist = loop.alg1_rows(ref, pp), cl.full_dist_rows(MODEL, dist)
     x = ca.DM(x0)
     for k in range(n):
-        x, lg = loop.step_function(x, dref[2 * k:2 * k + 3].ravel(), dist[2 * k:2 * k + 3].ravel(), h, pp, pp)
+        x, lg = loop.step_function(x, dref[2 * k : 2 * k + 3].ravel(), dist[2 * k : 2 * k + 3].ravel(), h, pp, pp)
         assert np.allclose(np.asarray(lg).ravel(), log[k], rtol=1e-9, atol=1e-9)
     assert np.allclose(np.asarray(x).ravel(), xc, rtol=1e-10, atol=1e-10)
 
@@ -116,14 +125,16 @@ def test_disturbance_row_forms_and_log_layouts_agree_exactly():
     (rows, NDIST) rows; a row-major log or a column-major one (simulate's)."""
     pp, _, plant_model = resolve_params(None)
     loop = cl.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
-    n, h = 300, 5e-4                                  # > one 128-row block of the strided log
+    n, h = 300, 5e-4  # > one 128-row block of the strided log
     t = np.arange(2 * n + 1) * h / 2
     ref = PS.reference().sample(t)
     x0 = initial_state(PS, ref[0], pp, pp)
     d = np.asarray(PS.disturbance, float)
     rows3 = np.tile(d, (t.size, 1))
-    runs = [loop.run(x0, _inputs(loop, ref, dist, pp), h, n)
-            for dist in (d, rows3, cl.full_dist_rows(MODEL, rows3), np.r_[d, np.zeros(16)])]
+    runs = [
+        loop.run(x0, _inputs(loop, ref, dist, pp), h, n)
+        for dist in (d, rows3, cl.full_dist_rows(MODEL, rows3), np.r_[d, np.zeros(16)])
+    ]
     col = np.empty((loop.nlog, n)).T
     runs.append(loop.run(x0, _inputs(loop, ref, d, pp), h, n, out=col))
     assert runs[-1][0].base is col.base
@@ -138,10 +149,11 @@ def test_cached_rows_follow_the_controller_parameters_and_the_mission_file(tmp_p
     data: other controller parameters, or a rewritten mission file, change the result;
     a repeated run gives the same bits, and the earlier result's arrays are untouched."""
     from qrm_toolchain.runtime.simulation import signals
+
     a = simulate(PS, duration=0.3)
     keep = {k: np.array(v, copy=True) for k, v in a.arrays.items()}
     b = simulate(PS, duration=0.3, controller_params={"m1": 0.9 * resolve_params(None)[1]["m1"]})
-    assert np.abs(a["eta_qm_ref"] - b["eta_qm_ref"]).max() > 1e-4       # Algorithm 1 uses pc
+    assert np.abs(a["eta_qm_ref"] - b["eta_qm_ref"]).max() > 1e-4  # Algorithm 1 uses pc
     c = simulate(PS, duration=0.3)
     assert all(np.array_equal(a[k], c[k]) and np.array_equal(a[k], keep[k]) for k in a.arrays)
     signals._ALG1_ROWS.clear()
@@ -177,7 +189,7 @@ def test_noise_reaches_the_controller_not_the_plant_law():
     tau_total = tau + np.r_[PS.disturbance, np.zeros(5)]
     qdd = np.asarray(MODEL.functions["forward_dynamics"](x[0:8], x[8:16], tau_total, pp)).ravel()
     assert np.allclose(xdot[8:16], qdd, rtol=1e-9, atol=1e-9)
-    assert np.abs(xdot - loop.rhs(x, ref[0], d[:3], pp, pp)).max() > 1e-3      # noise matters
+    assert np.abs(xdot - loop.rhs(x, ref[0], d[:3], pp, pp)).max() > 1e-3  # noise matters
 
 
 def test_fast_path_agrees_with_the_reference_loop():
@@ -190,8 +202,21 @@ def test_fast_path_agrees_with_the_reference_loop():
     assert np.abs(fast["q"][:, 3:] - ref["q"][::8, 3:]).max() <= 1e-6
 
 
-REQUIRED = ("t", "q", "qd", "eta_qm", "eta_qm_ref", "eta_ee", "eta_ee_ref", "zeta_ref", "tau",
-            "thrust", "tau_hat", "tau_d", "params")
+REQUIRED = (
+    "t",
+    "q",
+    "qd",
+    "eta_qm",
+    "eta_qm_ref",
+    "eta_ee",
+    "eta_ee_ref",
+    "zeta_ref",
+    "tau",
+    "thrust",
+    "tau_hat",
+    "tau_d",
+    "params",
+)
 
 
 def test_cli_writes_files_with_keys(tmp_path, capsys):
@@ -199,11 +224,19 @@ def test_cli_writes_files_with_keys(tmp_path, capsys):
     with np.load(tmp_path / "pick-and-place.npz") as f:
         assert set(REQUIRED) <= set(f.files)
         assert f["tau"].shape[1] == 8 and f["tau_d"].shape[1] == 3
-        assert np.allclose(np.diff(f["t"]), PS.dt)     # every integration step is logged
+        assert np.allclose(np.diff(f["t"]), PS.dt)  # every integration step is logged
         assert json.loads(str(f["params"]))["m0"] == 5.0
     m = json.loads((tmp_path / "pick-and-place.json").read_text())
-    for k in ("settling_time_attitude", "settling_time_joints", "final_com_error", "final_ee_error",
-              "observer_time_to_1pct", "peak_thrust", "peak_body_torque", "wall_time_s"):
+    for k in (
+        "settling_time_attitude",
+        "settling_time_joints",
+        "final_com_error",
+        "final_ee_error",
+        "observer_time_to_1pct",
+        "peak_thrust",
+        "peak_body_torque",
+        "wall_time_s",
+    ):
         assert k in m
     pngs = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
     assert len(pngs) >= 8 and all((tmp_path / "figures" / p).stat().st_size > 10_000 for p in pngs)
@@ -216,11 +249,28 @@ def test_cli_reports_a_joint_over_its_velocity_limit(tmp_path, capsys):
     """--params with [arm.joints.limits]: theta1 (0.72 rad/s in the first 0.3 s) over 0.5 rad/s
     is a line of the summary and a metric; the run still completes (the limit is observed)."""
     model = tmp_path / "limited.toml"
-    model.write_text(model_file.DEFAULT_MODEL.read_text().replace(
-        "axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 1.0]\n[arm.joints.limits]\nvelocity = 0.5", 1))
+    model.write_text(
+        model_file.DEFAULT_MODEL.read_text().replace(
+            "axis = [0.0, 0.0, 1.0]", "axis = [0.0, 0.0, 1.0]\n[arm.joints.limits]\nvelocity = 0.5", 1
+        )
+    )
     out = tmp_path / "out"
-    assert main(["simulate", "point-stabilization", "--out", str(out), "--duration", "0.3", "--no-figures",
-                 "--params", str(model)]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "point-stabilization",
+                "--out",
+                str(out),
+                "--duration",
+                "0.3",
+                "--no-figures",
+                "--params",
+                str(model),
+            ]
+        )
+        == 0
+    )
     printed = [ln for ln in capsys.readouterr().out.splitlines() if "joint limits:" in ln]
     assert len(printed) == 1 and "theta1 exceeded its velocity limit 0.5 rad/s" in printed[0]
     m = json.loads((out / "point-stabilization.json").read_text())
@@ -228,16 +278,21 @@ def test_cli_reports_a_joint_over_its_velocity_limit(tmp_path, capsys):
     assert m["joint_velocity_excess"]["theta1"] > 0.1 and m["joint_torque_limits"] == {"theta1": 10.0, "theta2": 10.0}
 
 
-@pytest.mark.parametrize("argv, needles", [
-    (["simulate", "no-such-mission", "--out", "OUT"], ["'no-such-mission'", "unknown mission"]),
-    (["simulate", "point-stabilization", "--out", "OUT", "--dt", "-1"], ["--dt", "'-1'", "positive"]),
-    (["simulate", "point-stabilization", "--out", "OUT", "--dt", "0.003"], ["--dt", "0.003", "0.002"]),
-    (["simulate", "point-stabilization", "--out", "OUT", "--method", "rk4"], ["--dt", "0.002", "0.0008", "rk4"]),
-    (["simulate", "point-stabilization", "--out", "OUT", "--params", "/nonexistent.toml"],
-     ["--params", "'/nonexistent.toml'", "no such model file"]),
-    (["simulate", "point-stabilization"], ["--out", "required"]),
-    (["figures", "/nonexistent-dir"], ["dir", "'/nonexistent-dir'"]),
-])
+@pytest.mark.parametrize(
+    "argv, needles",
+    [
+        (["simulate", "no-such-mission", "--out", "OUT"], ["'no-such-mission'", "unknown mission"]),
+        (["simulate", "point-stabilization", "--out", "OUT", "--dt", "-1"], ["--dt", "'-1'", "positive"]),
+        (["simulate", "point-stabilization", "--out", "OUT", "--dt", "0.003"], ["--dt", "0.003", "0.002"]),
+        (["simulate", "point-stabilization", "--out", "OUT", "--method", "rk4"], ["--dt", "0.002", "0.0008", "rk4"]),
+        (
+            ["simulate", "point-stabilization", "--out", "OUT", "--params", "/nonexistent.toml"],
+            ["--params", "'/nonexistent.toml'", "no such model file"],
+        ),
+        (["simulate", "point-stabilization"], ["--out", "required"]),
+        (["figures", "/nonexistent-dir"], ["dir", "'/nonexistent-dir'"]),
+    ],
+)
 def test_bad_cli_input_exits_2_with_one_line(argv, needles, capsys, tmp_path):
     out = tmp_path / "out"
     try:
@@ -249,13 +304,13 @@ def test_bad_cli_input_exits_2_with_one_line(argv, needles, capsys, tmp_path):
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
     for n in needles:
         assert n in err, (n, err)
-    assert list(tmp_path.iterdir()) == []           # nothing written, not even --out
+    assert list(tmp_path.iterdir()) == []  # nothing written, not even --out
 
 
 def test_loading_the_compiled_loop_keeps_subnormals(mission1):
     """The loop is compiled with -ffast-math; linking with it would flush subnormals to
     zero in the whole process (crtfastmath.o) and silently change numpy's arithmetic."""
-    assert mission1 is not None                       # the fixture has loaded the library
+    assert mission1 is not None  # the fixture has loaded the library
     tiny = np.array([np.finfo(float).tiny])
     assert (tiny / 4.0)[0] != 0.0
 
@@ -272,32 +327,33 @@ def test_logged_attitude_reference_derivatives_match_numerical_derivatives():
     t = r["t"]
     zr, zr1, zr2 = r["zeta_ref"], r["zeta_ref_dot"], r["zeta_ref_ddot"]
     obs = np.linalg.norm(r["tau_hat"] - r["tau_d"], axis=1)
-    sel = (t >= 0.25) & (t < t[-1] - 1e-3)          # last point: one-sided difference
+    sel = (t >= 0.25) & (t < t[-1] - 1e-3)  # last point: one-sided difference
     e1 = np.abs(np.gradient(zr, t, axis=0) - zr1).max(axis=1)[sel]
     e2 = np.abs(np.gradient(zr1, t, axis=0) - zr2).max(axis=1)[sel]
-    assert np.abs(zr1[sel, :2]).max() > 0.05 and np.abs(zr2[sel, :2]).max() > 0.05   # not trivial
+    assert np.abs(zr1[sel, :2]).max() > 0.05 and np.abs(zr2[sel, :2]).max() > 0.05  # not trivial
     assert np.all(e1 <= 0.1 * obs[sel] + 1e-6), (e1 / obs[sel]).max()
     assert np.all(e2 <= 0.1 * obs[sel] + 1e-6), (e2 / obs[sel]).max()
-    late = t[sel] >= 2.5                             # observer converged: |tau_tilde| < 8e-5 N
+    late = t[sel] >= 2.5  # observer converged: |tau_tilde| < 8e-5 N
     assert e1[late].max() <= 1e-5 and e2[late].max() <= 1e-5
 
 
 def test_settling_time_and_observer_convergence_rate_on_synthetic_series():
     from qrm_toolchain.runtime.simulation.metrics import last_time_outside, observer_convergence_rate
-    t = np.arange(1001) * 0.01                       # 0..10 s
+
+    t = np.arange(1001) * 0.01  # 0..10 s
     # An exact exponential: the fitted rate is its rate.
     assert observer_convergence_rate(t, 3.0 * np.exp(-4.0 * t)) == pytest.approx(4.0, rel=1e-9)
     assert observer_convergence_rate(t, 0.7 * np.exp(-1.5 * t)) == pytest.approx(1.5, rel=1e-9)
-    assert np.isnan(observer_convergence_rate(t[:5], np.exp(-t[:5])))        # too few points
+    assert np.isnan(observer_convergence_rate(t[:5], np.exp(-t[:5])))  # too few points
     # Outside the band on samples 400..649 only: settled at the first sample back inside.
     err = np.zeros_like(t)
     err[400:650] = 0.2
     assert last_time_outside(t, err, 0.1) == t[650]
-    assert last_time_outside(t, -err, 0.1) == t[650]              # |err|
+    assert last_time_outside(t, -err, 0.1) == t[650]  # |err|
     assert last_time_outside(t, np.c_[0 * t, err], 0.1) == t[650]  # any column
-    assert last_time_outside(t, err, 0.3) == 0.0                   # never outside
+    assert last_time_outside(t, err, 0.3) == 0.0  # never outside
     # exp(-t) leaves the band 0.05 for good at ln 20: within one sample after it.
     ts = last_time_outside(t, np.exp(-t), 0.05)
     assert np.log(20.0) <= ts < np.log(20.0) + 0.01
-    err[-1] = 1.0                                                  # outside at the end
+    err[-1] = 1.0  # outside at the end
     assert last_time_outside(t, err, 0.1) == t[-1]

@@ -1,5 +1,6 @@
 """The robustness sweep: executor invariance, seeded reproducibility, the statistics
 the disturbances claim, and the sweep's outputs (docs/robustness.md)."""
+
 from __future__ import annotations
 
 import concurrent.futures as cf
@@ -14,7 +15,7 @@ from qrm_toolchain.runtime.simulation.mission import load as load_mission
 from qrm_toolchain.runtime.sweep import draws, executors
 from qrm_toolchain.runtime.sweep.spec import SWEEP_DIR, SweepError, load_spec, parse_spec
 
-SPEC = load_spec("smoke")        # 2 runs x 3 controllers, 2 s, every perturbation
+SPEC = load_spec("smoke")  # 2 runs x 3 controllers, 2 s, every perturbation
 
 
 @pytest.fixture(scope="module")
@@ -54,6 +55,7 @@ def test_draws_are_seeded_and_independent_of_order():
 
 def _smoke_dict(**kw):
     import tomllib
+
     d = tomllib.loads((SWEEP_DIR / "smoke.toml").read_text())
     d.update(kw)
     return d
@@ -72,6 +74,7 @@ def test_sinusoid_has_its_amplitude_and_frequency():
 def test_dryden_gust_variance_correlation_and_spectrum():
     """Variance sigma^2, autocorrelation exp(-tau/Tc), PSD of the first-order Dryden form."""
     from scipy.signal import welch
+
     sig, tc, dt = 0.4, 0.5, 1e-2
     t = np.arange(0, 4000.0, dt)
     x = D.DrydenGust((sig, sig, sig), tc, (1, 2, 3))(t)
@@ -79,10 +82,10 @@ def test_dryden_gust_variance_correlation_and_spectrum():
     lag = int(tc / dt)
     rho = np.mean(x[lag:] * x[:-lag], axis=0) / x.var(axis=0)
     assert np.allclose(rho, np.exp(-1), atol=0.05)
-    f, pxx = welch(x[:, 0], fs=1 / dt, nperseg=4096)       # one-sided, per Hz
+    f, pxx = welch(x[:, 0], fs=1 / dt, nperseg=4096)  # one-sided, per Hz
     w = 2 * np.pi * f
     band = (f > 0.05) & (f < 5.0)
-    model = D.dryden_psd(w[band], sig, tc) * 2 * np.pi       # per rad/s -> per Hz
+    model = D.dryden_psd(w[band], sig, tc) * 2 * np.pi  # per rad/s -> per Hz
     ratio = pxx[band] / model
     assert 0.8 < np.median(ratio) < 1.25
     # The three axes are independent draws.
@@ -103,7 +106,7 @@ def test_cli_sweep_writes_outputs_and_summary(tmp_path, capsys):
     rows = (tmp_path / "runs.csv").read_text().splitlines()
     assert len(rows) == 7 and rows[0].startswith("scenario,run,controller")
     assert (tmp_path / "figures" / "everything-errors.png").stat().st_size > 10_000
-    assert not list(tmp_path.glob(".*.tmp"))               # nothing left half-written
+    assert not list(tmp_path.glob(".*.tmp"))  # nothing left half-written
 
 
 def test_noise_and_gust_do_not_depend_on_the_integrators_grid():
@@ -130,20 +133,24 @@ def test_sweep_on_another_arm_draws_per_joint_and_per_body():
     d = draws.draw(spec, 0, 0, m)
     off = np.array(d.joints) - m.joints0
     assert off[0] == 0.0 and 0 < abs(off[1]) <= 0.2 and 0 < abs(off[2]) <= 0.4
-    f = d.plant_factors                       # m0, m1 (upper arm), m2 (forearm), then inertias
+    f = d.plant_factors  # m0, m1 (upper arm), m2 (forearm), then inertias
     assert set(f) == {"m0", "m1", "m2", *(f"I{k}{a}" for k in range(3) for a in ("xx", "yy", "zz"))}
-    assert f["m1"] == 1.0 and f["I1xx"] == 1.0                  # shoulder's link: no mismatch named
+    assert f["m1"] == 1.0 and f["I1xx"] == 1.0  # shoulder's link: no mismatch named
     assert 0 < abs(f["m0"] - 1) <= 0.1 and 0 < abs(f["m2"] - 1) <= 0.3
     rows = executors.run_all(spec)
     assert len(rows) == 4 and all(r["status"] == "completed" for r in rows)
 
 
-@pytest.mark.parametrize("key, value, needle", [
-    ("joints", {"theta1": 0.1}, "joints.theta1 = 0.1: unknown key (allowed: base_yaw, shoulder, elbow)"),
-    ("mismatch", {"base_yaw": 0.1}, "mismatch.base_yaw = 0.1: unknown key (allowed: quadrotor, shoulder, elbow)"),
-])
+@pytest.mark.parametrize(
+    "key, value, needle",
+    [
+        ("joints", {"theta1": 0.1}, "joints.theta1 = 0.1: unknown key (allowed: base_yaw, shoulder, elbow)"),
+        ("mismatch", {"base_yaw": 0.1}, "mismatch.base_yaw = 0.1: unknown key (allowed: quadrotor, shoulder, elbow)"),
+    ],
+)
 def test_per_joint_tables_name_the_model(key, value, needle):
     import tomllib
+
     d = tomllib.loads((SWEEP_DIR / "three-joint-smoke.toml").read_text())
     if key == "joints":
         d["scenario"][0]["initial"]["joints"] = value
@@ -159,7 +166,7 @@ def test_mismatch_keeps_a_slender_link_physical():
     inequality; the factors are pulled toward their mean just enough, and a valid draw
     is left exactly as drawn."""
     nominal = {"m0": 1.0, "I0xx": 1e-3, "I0yy": 1e-3, "I0zz": 1e-4, "I0xy": 0.0, "I0xz": 0.0, "I0yz": 0.0}
-    bad = {"m0": 1.1, "I0xx": 1.3, "I0yy": 0.7, "I0zz": 0.7}      # 1.3e-3 > 0.7e-3 + 0.07e-3
+    bad = {"m0": 1.1, "I0xx": 1.3, "I0yy": 0.7, "I0zz": 0.7}  # 1.3e-3 > 0.7e-3 + 0.07e-3
     assert not draws._physical(draws._inertia(nominal, "0", [1.3, 0.7, 0.7]))
     p = draws.plant_params(bad, nominal)
     J = np.diag([p["I0xx"], p["I0yy"], p["I0zz"]])

@@ -7,6 +7,7 @@ blocks); an animation's frames are streamed and their count bounded (MAX_FRAMES)
 loaded run is validated once (run_file.check_arrays) and each failure is one line naming
 the file and the array.  Every case runs under an alarm: a hang fails the test.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -36,6 +37,7 @@ HANG_S = 60
 def no_hang(seconds: int = HANG_S):
     def boom(*_):
         raise TimeoutError(f"hung for {seconds} s")
+
     old = signal.signal(signal.SIGALRM, boom)
     signal.alarm(seconds)
     try:
@@ -85,8 +87,9 @@ def set_members(manifest: Path, extra: dict) -> None:
 
 
 # --------------------------------------------------------------------------- class 4: manifests
-@pytest.mark.parametrize("member", ["/dev/zero", "../../dev/zero", "figures/../../../dev/zero", "a/../b.npz",
-                                    ".hidden", ""])
+@pytest.mark.parametrize(
+    "member", ["/dev/zero", "../../dev/zero", "figures/../../../dev/zero", "a/../b.npz", ".hidden", ""]
+)
 def test_figures_refuses_a_manifest_member_outside_its_directory(member, run_dir, tmp_path, capsys):
     copy_run(run_dir, tmp_path)
     set_members(tmp_path / f"{PS}.manifest.json", {member: {"size": 1 << 40, "sha256": "0" * 64}})
@@ -188,22 +191,22 @@ def test_the_rotor_arm_comes_from_a_shipped_model_or_the_users(run_dir, tmp_path
     shipped = A.load_model_file(data_path("models/paper.toml")).actuators.rotor_arm
     assert A.model_rotor_arm(a) == (shipped, "")
     other = tmp_path / "wide.toml"
-    other.write_text(data_path("models/paper.toml").read_text().replace(
-        f"rotor_arm = {shipped}", "rotor_arm = 0.4"))
+    other.write_text(data_path("models/paper.toml").read_text().replace(f"rotor_arm = {shipped}", "rotor_arm = 0.4"))
     assert "rotor_arm = 0.4" in other.read_text()
     assert A.model_rotor_arm(a, other) == (0.4, "")
     b = {**a, "layout": np.array(json.dumps({**json.loads(str(a["layout"])), "model_file": str(other)}))}
     arm, note = A.model_rotor_arm(b)
-    assert arm == A.ROTOR_ARM and str(other) in note           # named by data: not followed
-    assert A.model_rotor_arm(b, other) == (0.4, "")             # given by the user: followed
+    assert arm == A.ROTOR_ARM and str(other) in note  # named by data: not followed
+    assert A.model_rotor_arm(b, other) == (0.4, "")  # given by the user: followed
 
 
 def test_animate_model_argument_that_is_a_fifo_is_one_line(run_dir, tmp_path, capsys):
     fifo = tmp_path / "m.toml"
     os.mkfifo(fifo)
     with no_hang():
-        assert main(["animate", str(run_dir / f"{PS}.npz"), "--out", str(tmp_path / "a.gif"),
-                     "--model", str(fifo)]) == 2
+        assert (
+            main(["animate", str(run_dir / f"{PS}.npz"), "--out", str(tmp_path / "a.gif"), "--model", str(fifo)]) == 2
+        )
     assert "m.toml: cannot read model file (a FIFO, not a regular model file)" in one_line_error(capsys)
     assert not (tmp_path / "a.gif").exists()
 
@@ -267,6 +270,7 @@ def test_a_long_gif_is_streamed_in_bounded_memory(run_dir, tmp_path):
     kb = int(r.stdout.split()[-1])
     assert kb < 400 * 1024, kb
     from PIL import Image
+
     with Image.open(out) as im:
         assert im.n_frames == 1201 and im.size == (320, 240)
         im.seek(5)
@@ -275,6 +279,7 @@ def test_a_long_gif_is_streamed_in_bounded_memory(run_dir, tmp_path):
 
 def test_a_gif_plays_in_simulated_time(run_dir, tmp_path):
     from PIL import Image
+
     out = A.animate(run_dir / f"{PS}.npz", tmp_path / "x.gif", fps=30, size=(64, 48))
     with Image.open(out) as im:
         d = []
@@ -295,8 +300,9 @@ def test_cli_fps_takes_a_fraction(run_dir, tmp_path, capsys):
     out = tmp_path / "slow.gif"
     assert main(["animate", str(run_dir / f"{PS}.npz"), "--out", str(out), "--fps", "6.5", "--no-progress"]) == 0
     from PIL import Image
+
     with Image.open(out) as im:
-        assert im.n_frames == 2                    # 0.3 s at 6.5 fps: floor(1.95) + 1
+        assert im.n_frames == 2  # 0.3 s at 6.5 fps: floor(1.95) + 1
     assert main(["animate", str(run_dir / f"{PS}.npz"), "--out", str(out), "--fps", "nan"]) == 2
     assert "--fps = 'nan'" in one_line_error(capsys)
 
@@ -318,37 +324,58 @@ def bad_runs(npz: Path):
     return [
         ("nan-eta_ee", dict(eta_ee=nan_at(npz, "eta_ee", (3, 1))), "eta_ee: must be finite (eta_ee[3, 1] = nan)"),
         ("nan-t", dict(t=nan_at(npz, "t", 7)), "t: must be finite (t[7] = nan)"),
-        ("inf-chain", dict(chain_points=nan_at(npz, "chain_points", (0, 4), np.inf)),
-         "chain_points: must be finite (chain_points[0, 4] = inf)"),
+        (
+            "inf-chain",
+            dict(chain_points=nan_at(npz, "chain_points", (0, 4), np.inf)),
+            "chain_points: must be finite (chain_points[0, 4] = inf)",
+        ),
         ("decreasing-t", dict(t=t_dec), f"t: must be increasing (t[41] = {t_dec[41]:.6g} <= t[40] = {t[40]:.6g})"),
         ("constant-t", dict(t=np.zeros(n)), "t: must be increasing (t[1] = 0 <= t[0] = 0)"),
         ("chain-n-0", dict(chain_points=np.zeros((n, 0))), f"array 'chain_points' has shape ({n}, 0)"),
         ("chain-one-point", dict(chain_points=np.zeros((n, 3))), f"array 'chain_points' has shape ({n}, 3)"),
         ("waypoints-1d", dict(waypoints_ee=np.zeros(3)), "array 'waypoints_ee' has shape (3,)"),
         ("nan-waypoint", dict(waypoints_ee=np.array([[0.0, np.nan, 1.0]])), "waypoints_ee: must be finite"),
-        ("huge-q", dict(q=nan_at(npz, "q", (5, 0), 1.7e308)),
-         "q: must be finite, at most 1e+100 in magnitude (q[5, 0] = 1.7e+308)"),
+        (
+            "huge-q",
+            dict(q=nan_at(npz, "q", (5, 0), 1.7e308)),
+            "q: must be finite, at most 1e+100 in magnitude (q[5, 0] = 1.7e+308)",
+        ),
         ("inf-gamma", dict(observer_gamma=np.array(np.inf)), "observer_gamma: must be finite (observer_gamma = inf)"),
         ("bad-params", dict(params=np.array('{"g": "x"}')), "array 'params' is not the run's parameters"),
     ]
 
 
-CASES = ["nan-eta_ee", "nan-t", "inf-chain", "decreasing-t", "constant-t", "chain-n-0", "chain-one-point",
-         "waypoints-1d", "nan-waypoint", "huge-q", "inf-gamma", "bad-params"]
+CASES = [
+    "nan-eta_ee",
+    "nan-t",
+    "inf-chain",
+    "decreasing-t",
+    "constant-t",
+    "chain-n-0",
+    "chain-one-point",
+    "waypoints-1d",
+    "nan-waypoint",
+    "huge-q",
+    "inf-gamma",
+    "bad-params",
+]
 
 
 @pytest.mark.parametrize("case", CASES)
 @pytest.mark.parametrize("command", ["figures", "animate"])
 def test_a_bad_run_is_one_line_naming_the_file_and_the_array(case, command, run_dir, tmp_path, capsys):
-    (changes, tail), = [(c, t) for name, c, t in bad_runs(run_dir / f"{PS}.npz") if name == case]
+    ((changes, tail),) = [(c, t) for name, c, t in bad_runs(run_dir / f"{PS}.npz") if name == case]
     npz = resave(run_dir / f"{PS}.npz", tmp_path / "x.npz", **changes)
-    argv = ["figures", str(tmp_path)] if command == "figures" else \
-        ["animate", str(npz), "--out", str(tmp_path / "x.gif"), "--no-progress"]
+    argv = (
+        ["figures", str(tmp_path)]
+        if command == "figures"
+        else ["animate", str(npz), "--out", str(tmp_path / "x.gif"), "--no-progress"]
+    )
     with no_hang():
         assert main(argv) == 2
     err = one_line_error(capsys)
     assert f"{npz}: {tail}" in err, err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.npz"]          # nothing written
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.npz"]  # nothing written
 
 
 @pytest.mark.parametrize("name", ["a}$\\frac{", "x" * 40, "", "1st"])
@@ -363,6 +390,7 @@ def test_a_joint_name_that_is_not_a_model_files_is_one_line(name, run_dir, tmp_p
 
 def test_a_result_in_memory_is_checked_by_the_same_function(result):
     import dataclasses
+
     arrays = {**result.arrays, "eta_ee": result.arrays["eta_ee"].copy()}
     arrays["eta_ee"][2, 0] = np.nan
     bad = dataclasses.replace(result, arrays=arrays)
@@ -389,6 +417,7 @@ def test_verify_manifest_reads_only_plain_regular_members(tmp_path, member):
     """formats.outputs.verify_manifest (every manifest reader: runs, units): a member named
     outside its directory, a FIFO or a link is refused in one line, never opened to block."""
     from qrm_toolchain.formats import outputs as _fs
+
     os.mkfifo(tmp_path / "fifo")
     os.symlink("/dev/zero", tmp_path / "link")
     manifest = tmp_path / "x.manifest.json"

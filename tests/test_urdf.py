@@ -13,6 +13,7 @@
 * Every unsupported element: a one-line error naming it.
 * models/lsh330.toml is a fresh conversion of models/urdf/lsh330.urdf.
 """
+
 from __future__ import annotations
 
 import os
@@ -35,28 +36,37 @@ ROOT = Path(__file__).resolve().parent.parent
 LSH_URDF = ROOT / "models" / "urdf" / "lsh330.urdf"
 LSH_ACT = ROOT / "models" / "urdf" / "lsh330_actuators.toml"
 LSH_TOML = ROOT / "models" / "lsh330.toml"
-LSH_CMD = ("qrm derive from-urdf models/urdf/lsh330.urdf --end-effector end_effector "
-           "--actuators models/urdf/lsh330_actuators.toml --out models/lsh330.toml")
+LSH_CMD = (
+    "qrm derive from-urdf models/urdf/lsh330.urdf --end-effector end_effector "
+    "--actuators models/urdf/lsh330_actuators.toml --out models/lsh330.toml"
+)
 
 
 def _inertial(mass, xyz="0 0 0", rpy="0 0 0", I=(0.001, 0.0012, 0.0009, 0.0001, -0.00005, 0.00008)):
     ixx, iyy, izz, ixy, ixz, iyz = I
-    return (f'<inertial><origin xyz="{xyz}" rpy="{rpy}"/><mass value="{mass}"/>'
-            f'<inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="{ixy}" ixz="{ixz}" iyz="{iyz}"/></inertial>')
+    return (
+        f'<inertial><origin xyz="{xyz}" rpy="{rpy}"/><mass value="{mass}"/>'
+        f'<inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="{ixy}" ixz="{ixz}" iyz="{iyz}"/></inertial>'
+    )
 
 
 def _joint(name, type_, parent, child, xyz="0 0 0", rpy="0 0 0", axis="0 0 1", extra=""):
     lim = '<limit lower="-3" upper="3" effort="5" velocity="5"/>' if type_ in ("revolute", "prismatic") else ""
     ax = f'<axis xyz="{axis}"/>' if type_ != "fixed" else ""
-    return (f'<joint name="{name}" type="{type_}"><parent link="{parent}"/><child link="{child}"/>'
-            f'<origin xyz="{xyz}" rpy="{rpy}"/>{ax}{lim}{extra}</joint>')
+    return (
+        f'<joint name="{name}" type="{type_}"><parent link="{parent}"/><child link="{child}"/>'
+        f'<origin xyz="{xyz}" rpy="{rpy}"/>{ax}{lim}{extra}</joint>'
+    )
 
 
 def rpy_robot(massless_j2=False, extra="") -> str:
     """rpy everywhere; fixed links on the chain (bracket, tool) and off it (battery,
     camera, with a fixed grandchild); an unnormalised axis; optionally a massless j2."""
-    l3 = "" if massless_j2 else _inertial(0.15, "0.0 0.01 -0.06", "0.4 -0.3 0.2",
-                                         (0.0011, 0.0013, 0.0004, -0.00007, 0.00002, 0.00005))
+    l3 = (
+        ""
+        if massless_j2
+        else _inertial(0.15, "0.0 0.01 -0.06", "0.4 -0.3 0.2", (0.0011, 0.0013, 0.0004, -0.00007, 0.00002, 0.00005))
+    )
     cam = "" if massless_j2 else _inertial(0.05, "0.01 0 0", "0 0.5 0", (0.00002, 0.00003, 0.00004, 0, 0, 0))
     body = _inertial(2.0, "0.01 -0.02 0.03", "0.1 -0.2 0.3", (0.021, 0.025, 0.04, 0.001, -0.0005, 0.0007))
     l4 = _inertial(0.25, "0.0 0.0 -0.1", "-0.1 0.2 0.7", (0.0021, 0.0022, 0.0004, 0.0001, 0.0001, -0.0001))
@@ -97,6 +107,7 @@ def convert(path, ee="tip", **kw):
 
 # --- references ------------------------------------------------------------------------
 
+
 def _rot(axis, t):
     a = np.asarray(axis, dtype=float)
     K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
@@ -119,8 +130,7 @@ def model_bodies(m, theta):
 def composite(bodies):
     m = sum(b[0] for b in bodies)
     c = sum(b[0] * b[1] for b in bodies) / m
-    J = sum(b[2] + b[0] * ((b[1] - c) @ (b[1] - c) * np.eye(3) - np.outer(b[1] - c, b[1] - c))
-            for b in bodies)
+    J = sum(b[2] + b[0] * ((b[1] - c) @ (b[1] - c) * np.eye(3) - np.outer(b[1] - c, b[1] - c)) for b in bodies)
     return m, c, J
 
 
@@ -131,8 +141,9 @@ def yourdfpy_bodies(u, cfg, links=None):
     for link in u.robot.links:
         if link.inertial is None or link.inertial.mass == 0 or (links is not None and link.name not in links):
             continue
-        T = u.get_transform(link.name, u.base_link) @ (np.eye(4) if link.inertial.origin is None
-                                                         else link.inertial.origin)
+        T = u.get_transform(link.name, u.base_link) @ (
+            np.eye(4) if link.inertial.origin is None else link.inertial.origin
+        )
         R = T[:3, :3]
         out.append((link.inertial.mass, T[:3, 3], R @ link.inertial.inertia @ R.T))
     return out
@@ -161,8 +172,12 @@ def test_rpy_honoured_against_yourdfpy_fk(tmp_path, massless_j2):
         mr, cr, Jr = composite(ref)
         assert mm == pytest.approx(mr, rel=1e-14)
         ee_ref = u.get_transform("tip", "body")[:3, 3] - c0
-        worst = max(worst, np.abs(cm - (cr - c0)).max() / 0.1, np.abs(Jm - Jr).max() / np.abs(Jr).max(),
-                    np.abs(ee - ee_ref).max() / 0.1)
+        worst = max(
+            worst,
+            np.abs(cm - (cr - c0)).max() / 0.1,
+            np.abs(Jm - Jr).max() / np.abs(Jr).max(),
+            np.abs(ee - ee_ref).max() / 0.1,
+        )
     print(f"\nrpy robot (massless j2 = {massless_j2}): worst relative difference to yourdfpy FK: {worst:.1e}")
     assert worst <= 1e-13
 
@@ -191,8 +206,11 @@ def test_against_mujocos_urdf_importer(tmp_path):
         mujoco.mj_fullM(theirs, d, M)
         M_ref, b_ref = M[np.ix_(dadr, dadr)], d.qfrc_bias[dadr]
         q, qd = np.r_[np.zeros(6), theta], np.r_[np.zeros(6), thetad]
-        worst = max(worst, np.abs(ours.mj_mass_matrix(q)[6:, 6:] - M_ref).max() / np.abs(M_ref).max(),
-                    np.abs(ours.mj_bias(q, qd)[6:] - b_ref).max() / np.abs(b_ref).max())
+        worst = max(
+            worst,
+            np.abs(ours.mj_mass_matrix(q)[6:, 6:] - M_ref).max() / np.abs(M_ref).max(),
+            np.abs(ours.mj_bias(q, qd)[6:] - b_ref).max() / np.abs(b_ref).max(),
+        )
     print(f"\nrpy robot: worst relative difference to MuJoCo's URDF importer: {worst:.1e}")
     assert worst <= 1e-12
 
@@ -216,14 +234,19 @@ def test_fixed_links_merge_by_the_parallel_axis_rule(tmp_path):
 
     def shift(mass, d):
         return mass * (d @ d * np.eye(3) - np.outer(d, d))
+
     I0 = np.diag([0.01, 0.012, 0.02]) + shift(1.0, -c0) + R @ Ib @ R.T + shift(0.5, np.array([0.1, 0, -0.05]) - c0)
     assert m.mass == 1.5
     assert np.allclose(m.mount, np.array([0, 0, -0.1]) - c0, rtol=0, atol=1e-16)
     assert np.allclose(m.inertia, I0, rtol=0, atol=1e-16)
     link = m.joints[0].link
     c1 = (0.2 * np.array([0, 0, -0.1]) + 0.1 * np.array([0.05, 0, -0.2])) / 0.3
-    I1 = (np.diag([0.0007, 0.0007, 0.0001]) + shift(0.2, np.array([0, 0, -0.1]) - c1)
-          + np.diag([0.0001] * 3) + shift(0.1, np.array([0.05, 0, -0.2]) - c1))
+    I1 = (
+        np.diag([0.0007, 0.0007, 0.0001])
+        + shift(0.2, np.array([0, 0, -0.1]) - c1)
+        + np.diag([0.0001] * 3)
+        + shift(0.1, np.array([0.05, 0, -0.2]) - c1)
+    )
     assert link.mass == pytest.approx(0.3, rel=1e-15)
     assert np.allclose(link.com, c1, rtol=0, atol=1e-16)
     assert np.allclose(link.inertia, I1, rtol=0, atol=1e-17)
@@ -231,6 +254,7 @@ def test_fixed_links_merge_by_the_parallel_axis_rule(tmp_path):
 
 
 # --- errors ----------------------------------------------------------------------------
+
 
 def _minimal(extra_links="", extra_joints="", j_type="revolute", ee_mass=True, root_mass=True):
     return f"""<robot name="r">
@@ -244,36 +268,61 @@ def _minimal(extra_links="", extra_joints="", j_type="revolute", ee_mass=True, r
 
 def _chain(n):
     links = "".join(f'<link name="a{i}">{_inertial(0.1)}</link>' for i in range(1, n + 1))
-    joints = "".join(_joint(f"q{i}", "revolute", "body" if i == 1 else f"a{i - 1}", f"a{i}", "0 0 -0.05")
-                     for i in range(1, n + 1))
+    joints = "".join(
+        _joint(f"q{i}", "revolute", "body" if i == 1 else f"a{i - 1}", f"a{i}", "0 0 -0.05") for i in range(1, n + 1)
+    )
     body = _inertial(1.0, I=(0.01, 0.01, 0.02, 0, 0, 0))
     return f'<robot name="r"><link name="body">{body}</link>{links}{joints}</robot>'
 
 
 ERRORS = {
-    "prismatic": (_minimal(j_type="prismatic"), "arm",
-                  "joint 'j' type 'prismatic' on the arm: unsupported (allowed: revolute, continuous, fixed"),
+    "prismatic": (
+        _minimal(j_type="prismatic"),
+        "arm",
+        "joint 'j' type 'prismatic' on the arm: unsupported (allowed: revolute, continuous, fixed",
+    ),
     "planar": (_minimal(j_type="planar"), "arm", "joint 'j' type 'planar' on the arm: unsupported"),
-    "floating inside": (_minimal('<link name="x1">' + _inertial(0.1) + "</link>",
-                                 _joint("loose", "floating", "arm", "x1")), "arm",
-                        "joint 'loose' type 'floating': unsupported"),
-    "mimic on the arm": (_minimal('<link name="b">' + _inertial(0.1) + "</link>",
-                                  _joint("k", "revolute", "arm", "b", extra='<mimic joint="j" multiplier="2"/>')),
-                         "b", "joint 'k' <mimic joint='j'> on the arm: unsupported"),
-    "mimic of an arm joint": (_minimal('<link name="b">' + _inertial(0.1) + "</link>",
-                                       _joint("k", "revolute", "arm", "b", extra='<mimic joint="j"/>')),
-                              "arm", "joint 'k' <mimic joint='j'>: it follows a joint of the arm"),
+    "floating inside": (
+        _minimal('<link name="x1">' + _inertial(0.1) + "</link>", _joint("loose", "floating", "arm", "x1")),
+        "arm",
+        "joint 'loose' type 'floating': unsupported",
+    ),
+    "mimic on the arm": (
+        _minimal(
+            '<link name="b">' + _inertial(0.1) + "</link>",
+            _joint("k", "revolute", "arm", "b", extra='<mimic joint="j" multiplier="2"/>'),
+        ),
+        "b",
+        "joint 'k' <mimic joint='j'> on the arm: unsupported",
+    ),
+    "mimic of an arm joint": (
+        _minimal(
+            '<link name="b">' + _inertial(0.1) + "</link>",
+            _joint("k", "revolute", "arm", "b", extra='<mimic joint="j"/>'),
+        ),
+        "arm",
+        "joint 'k' <mimic joint='j'>: it follows a joint of the arm",
+    ),
     "missing end-effector link": (_minimal(), "gripper", "end-effector link 'gripper': no such link"),
     "end effector is the root": (_minimal(), "body", "end-effector link 'body': no revolute joint between"),
-    "too many revolute joints": (_chain(MAX_JOINTS + 1), f"a{MAX_JOINTS + 1}",
-                                 f"{MAX_JOINTS + 1} revolute joints from 'body' to 'a{MAX_JOINTS + 1}'"),
+    "too many revolute joints": (
+        _chain(MAX_JOINTS + 1),
+        f"a{MAX_JOINTS + 1}",
+        f"{MAX_JOINTS + 1} revolute joints from 'body' to 'a{MAX_JOINTS + 1}'",
+    ),
     "no massive link": (_minimal(ee_mass=False), "arm", "no link after a revolute joint on the arm has mass"),
     "massless root": (_minimal(root_mass=False), "arm", "root link 'body' (the quadrotor body): no mass"),
-    "unknown link": (_minimal(extra_joints=_joint("f", "fixed", "arm", "ghost")), "arm",
-                     "joint 'f' child link 'ghost': no such link"),
+    "unknown link": (
+        _minimal(extra_joints=_joint("f", "fixed", "arm", "ghost")),
+        "arm",
+        "joint 'f' child link 'ghost': no such link",
+    ),
     "two roots": (_minimal('<link name="stray"/>'), "arm", "2 root links (body, stray)"),
-    "point-mass body": (_minimal().replace(_inertial(0.2), _inertial(0.2, I=(0, 0, 0, 0, 0, 0))), "arm",
-                        "body of joint 'j' (links arm): inertia about the CoM"),
+    "point-mass body": (
+        _minimal().replace(_inertial(0.2), _inertial(0.2, I=(0, 0, 0, 0, 0, 0))),
+        "arm",
+        "body of joint 'j' (links arm): inertia about the CoM",
+    ),
     "malformed XML": ("<robot name='r'><link name='body'></robot>", "arm", "not a well-formed URDF"),
 }
 
@@ -284,16 +333,25 @@ OPTION_ERRORS = {
     "lock not a number": ({"lock": ["j=abc"]}, "--lock", "must be JOINT=VALUE"),
     "lock twice": ({"lock": ["j=0.1", "j=0.2"]}, "--lock", "is locked twice"),
     "lock infinite": ({"lock": ["j=inf"]}, "--lock", "must be JOINT=VALUE"),
-    "end effector offset of two numbers": ({"end_effector": "arm:0.1,0.2"}, "--end-effector",
-                                           "must be 3 finite numbers"),
+    "end effector offset of two numbers": (
+        {"end_effector": "arm:0.1,0.2"},
+        "--end-effector",
+        "must be 3 finite numbers",
+    ),
     "end effector offset nan": ({"end_effector": "arm:0,nan,0"}, "--end-effector", "must be 3 finite numbers"),
     "snap too wide": ({"snap_angles": 0.5}, "--snap-angles", "must be a tolerance in [0, 0.01] rad"),
     "mount without a base": ({"mount": "0 0 -0.1"}, "--mount", "needs --base or --base-mass"),
     "base mass without inertia": ({"base_mass": 2.0}, "--base-mass", "needs --base-inertia"),
-    "base inertia not physical": ({"base_mass": 2.0, "base_inertia": "0.01 0.01 0.05"}, "--base-inertia",
-                                  "triangle inequality"),
-    "mount of five numbers": ({"base_mass": 2.0, "base_inertia": "0.02 0.02 0.03", "mount": "0 0 0 1 2"},
-                              "--mount", "must be 3 or 6 finite numbers"),
+    "base inertia not physical": (
+        {"base_mass": 2.0, "base_inertia": "0.01 0.01 0.05"},
+        "--base-inertia",
+        "triangle inequality",
+    ),
+    "mount of five numbers": (
+        {"base_mass": 2.0, "base_inertia": "0.02 0.02 0.03", "mount": "0 0 0 1 2"},
+        "--mount",
+        "must be 3 or 6 finite numbers",
+    ),
 }
 
 
@@ -337,10 +395,15 @@ def test_names_become_identifiers(tmp_path):
 
 # --- the command line ----------------------------------------------------------------
 
+
 def _cli(*args):
     """`qrm derive from-urdf ...` (python -m qrm_toolchain is the qrm command)."""
-    return subprocess.run([sys.executable, "-m", "qrm_toolchain", "derive", "from-urdf", *map(str, args)],
-                          cwd=ROOT, capture_output=True, text=True)
+    return subprocess.run(
+        [sys.executable, "-m", "qrm_toolchain", "derive", "from-urdf", *map(str, args)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
 
 
 def test_cli_writes_the_file_and_says_so(tmp_path):
@@ -349,7 +412,7 @@ def test_cli_writes_the_file_and_says_so(tmp_path):
     assert r.returncode == 0, r.stderr
     assert r.stdout == f"wrote {out}\n" and r.stderr == ""
     assert out.read_text() == urdf_to_model_toml(tmp_path / "robot.urdf", "tip")
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.toml", "robot.urdf"]   # no temp file left
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model.toml", "robot.urdf"]  # no temp file left
     assert oct(out.stat().st_mode & 0o777) == oct(0o666 & ~_umask())
 
 
@@ -363,8 +426,10 @@ def test_cli_errors_are_one_line_exit_2(tmp_path):
     out = tmp_path / "model.toml"
     r = _cli(write(tmp_path, ERRORS["prismatic"][0], "ROBOT.urdf"), "--end-effector", "arm", "--out", out)
     assert r.returncode == 2 and r.stdout == ""
-    assert r.stderr == (f"qrm derive: error: {tmp_path / 'ROBOT.urdf'}: joint 'j' type 'prismatic' on the arm: "
-                        "unsupported (allowed: revolute, continuous, fixed; --lock it to make it fixed)\n")
+    assert r.stderr == (
+        f"qrm derive: error: {tmp_path / 'ROBOT.urdf'}: joint 'j' type 'prismatic' on the arm: "
+        "unsupported (allowed: revolute, continuous, fixed; --lock it to make it fixed)\n"
+    )
     assert not out.exists()
     r = _cli(tmp_path / "missing.urdf", "--end-effector", "arm", "--out", out)
     assert r.returncode == 2 and r.stderr == f"qrm derive: error: {tmp_path / 'missing.urdf'}: no such file\n"
@@ -382,6 +447,7 @@ def test_actuators_file(tmp_path):
 
 # --- the checked-in conversion ---------------------------------------------------------
 
+
 def test_lsh330_toml_is_a_fresh_conversion():
     fresh = urdf_to_model_toml(LSH_URDF, "end_effector", actuators=LSH_ACT)
     assert LSH_TOML.read_text() == fresh, f"models/lsh330.toml is stale: regenerate it with\n  {LSH_CMD}"
@@ -397,9 +463,8 @@ def test_lsh330_is_upstreams_arm():
     assert link.mass == 0.5
     assert link.com == pytest.approx((0.0, 0.0, -(0.3 * 0.15 + 0.2 * 0.425) / 0.5), abs=1e-16)
     d1, d2 = 0.15 - 0.26, 0.425 - 0.26
-    Ixx = 0.001 + 0.0005 + 0.3 * d1 ** 2 + 0.2 * d2 ** 2
-    assert np.allclose(link.inertia, np.diag([Ixx, Ixx + 0.0027 + 0.0012 - 0.001 - 0.0005, 0.0039]),
-                       rtol=1e-14, atol=0)
+    Ixx = 0.001 + 0.0005 + 0.3 * d1**2 + 0.2 * d2**2
+    assert np.allclose(link.inertia, np.diag([Ixx, Ixx + 0.0027 + 0.0012 - 0.001 - 0.0005, 0.0039]), rtol=1e-14, atol=0)
     assert m.end_effector == (0.0, 0.0, -0.55)
 
 
@@ -412,4 +477,4 @@ def test_main_replaces_the_file_atomically(tmp_path, capsys):
     assert [p.name for p in tmp_path.iterdir()] == ["model.toml"]
     with pytest.raises(UrdfError, match="no such link"):
         urdf_main(LSH_URDF, "nowhere", out)
-    assert out.read_text() == LSH_TOML.read_text()      # a failed conversion leaves it alone
+    assert out.read_text() == LSH_TOML.read_text()  # a failed conversion leaves it alone

@@ -5,6 +5,7 @@ leaves a file or a whole set (``derive generate --out``, ``export-controller``) 
 it was, with no temporary behind; the user's own files in an output directory survive;
 nothing writes into the installed package, nor into a generated set another model owns;
 a full disk under from-urdf exits 1."""
+
 from __future__ import annotations
 
 import errno
@@ -78,6 +79,7 @@ def disk_full_after(monkeypatch, n_files: int):
         f = real(fd, *a, **k)
         count["n"] += 1
         return f if count["n"] <= n_files else _FullFile(f)
+
     monkeypatch.setattr(os, "fdopen", fdopen)
     return count
 
@@ -121,8 +123,17 @@ def test_full_disk_on_one_file(tmp_path, monkeypatch):
 def _old_set(d: Path) -> None:
     """A set an earlier run wrote (with its manifest), the user's own files beside it, one
     stale member unedited and one the user edited."""
-    files.write_tree(d, {"layout.json": "{}\n", "c/qrm_model.c": "/* old */\n", "c/old_kernel.c": "int k;\n",
-                         "c/edited.c": "int e;\n", "casadi/qrm_casadi.py": "# old\n"}, generate.TOOL)
+    files.write_tree(
+        d,
+        {
+            "layout.json": "{}\n",
+            "c/qrm_model.c": "/* old */\n",
+            "c/old_kernel.c": "int k;\n",
+            "c/edited.c": "int e;\n",
+            "casadi/qrm_casadi.py": "# old\n",
+        },
+        generate.TOOL,
+    )
     (d / "c" / "main.c").write_text("int main(void) { return 0; }\n")
     (d / "casadi" / "notes.py").write_text("# mine\n")
     (d / "c" / "edited.c").write_text("int e = 1;   /* the user's edit */\n")
@@ -134,8 +145,11 @@ def test_write_tree_keeps_users_files_and_removes_only_unedited_stale_members(tm
     d = tmp_path / "set"
     _old_set(d)
     before = tree(d)
-    res = files.write_tree(d, {"layout.json": "{\"new\": 1}\n", "c/qrm_model.c": "/* new */\n",
-                               "casadi/qrm_casadi.py": "# new\n"}, generate.TOOL)
+    res = files.write_tree(
+        d,
+        {"layout.json": '{"new": 1}\n', "c/qrm_model.c": "/* new */\n", "casadi/qrm_casadi.py": "# new\n"},
+        generate.TOOL,
+    )
     after = tree(d)
     for user in ("c/main.c", "casadi/notes.py", "lemmas.json", "link", "c/edited.c"):
         assert after[user] == before[user], user
@@ -172,6 +186,7 @@ def test_write_tree_interrupted_before_the_swap(tmp_path, monkeypatch):
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
+
     monkeypatch.setattr(files, "_exchange", interrupted)
     with pytest.raises(KeyboardInterrupt):
         files.write_tree(d, {"c/qrm_model.c": "new\n"}, generate.TOOL)
@@ -192,8 +207,9 @@ def test_manifest_members_are_plain_names(tmp_path):
     d.mkdir()
     victim = tmp_path / "victim.txt"
     victim.write_text("v\n")
-    (d / files.MANIFEST).write_text(json.dumps({"files": {"../victim.txt": files.sha256_file(victim),
-                                                          "/etc/passwd": "0"}}))
+    (d / files.MANIFEST).write_text(
+        json.dumps({"files": {"../victim.txt": files.sha256_file(victim), "/etc/passwd": "0"}})
+    )
     assert files.read_manifest(d) == {}
     files.write_tree(d, {"a.txt": "a\n"}, generate.TOOL)
     assert victim.read_text() == "v\n"
@@ -249,12 +265,19 @@ def _fake_package(root: Path, checkout: bool) -> Path:
     shutil.copytree(GEN, gen, ignore=shutil.ignore_patterns("__pycache__", "lemmas.json"))
     if checkout:
         (base / ".git").mkdir()
-    (gen / "lemmas.json").write_text("[\"the paper's record\"]\n")
+    (gen / "lemmas.json").write_text('["the paper\'s record"]\n')
     return gen
 
 
-@pytest.mark.parametrize("cmd", [["generate"], ["check"], ["generate", "--model", "models/paper.toml"],
-                                 ["check", "--model", "models/three_joint.toml"]])
+@pytest.mark.parametrize(
+    "cmd",
+    [
+        ["generate"],
+        ["check"],
+        ["generate", "--model", "models/paper.toml"],
+        ["check", "--model", "models/three_joint.toml"],
+    ],
+)
 def test_nothing_writes_into_an_installed_package(tmp_path, monkeypatch, capsys, cmd):
     gen = _fake_package(tmp_path, checkout=False)
     before = tree(gen)
@@ -274,8 +297,9 @@ def test_a_read_only_or_non_checkout_package_is_refused(tmp_path):
         shipped_set_target("generate", plain, None, "")
 
 
-@pytest.mark.parametrize("cmd", [["check", "--model", "models/three_joint.toml"],
-                                 ["generate", "--model", "models/three_joint.toml"]])
+@pytest.mark.parametrize(
+    "cmd", [["check", "--model", "models/three_joint.toml"], ["generate", "--model", "models/three_joint.toml"]]
+)
 def test_another_model_never_writes_into_the_shipped_set(tmp_path, monkeypatch, capsys, cmd):
     gen = _fake_package(tmp_path, checkout=True)
     before = tree(gen)
@@ -285,7 +309,7 @@ def test_another_model_never_writes_into_the_shipped_set(tmp_path, monkeypatch, 
     assert commands.main([*cmd, "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert "belongs to models/paper.toml" in err and "--out" in err
-    assert tree(gen) == before and (gen / "lemmas.json").read_text() == "[\"the paper's record\"]\n"
+    assert tree(gen) == before and (gen / "lemmas.json").read_text() == '["the paper\'s record"]\n'
 
 
 def test_the_sets_own_model_may_write_it_in_a_checkout(tmp_path, monkeypatch):
@@ -294,7 +318,7 @@ def test_the_sets_own_model_may_write_it_in_a_checkout(tmp_path, monkeypatch):
     assert generate.target(None, None) == gen
     assert generate.target(None, str(ROOT / "models" / "paper.toml")) == gen
     copy = tmp_path / "paper-copy.toml"
-    shutil.copy(ROOT / "models" / "paper.toml", copy)           # same bytes: the same model
+    shutil.copy(ROOT / "models" / "paper.toml", copy)  # same bytes: the same model
     assert generate.target(None, str(copy)) == gen
     assert generate.target(str(tmp_path / "o"), str(ROOT / "models" / "three_joint.toml")) == tmp_path / "o"
 
@@ -302,20 +326,25 @@ def test_the_sets_own_model_may_write_it_in_a_checkout(tmp_path, monkeypatch):
 # --------------------------------------------------------------------------- export-controller
 def test_export_controller_ignores_a_planted_temp_and_survives_a_full_disk(tmp_path, monkeypatch):
     from qrm_toolchain.runtime.export import controller_c as ec
+
     outside = tmp_path / "outside.h"
     outside.write_text("precious\n")
     d = tmp_path / "ctrl"
     d.mkdir()
     for name in ("qrm_controller.h", "qrm_controller.c", "qrm_controller_config.h", "qrm_controller_casadi.c"):
-        (d / f".{name}.tmp").symlink_to(outside)               # the old fixed temp names
+        (d / f".{name}.tmp").symlink_to(outside)  # the old fixed temp names
     (d / "main.c").write_text("/* the user's program */\n")
     ec.export(d)
     assert outside.read_text() == "precious\n"
     assert (d / "main.c").read_text() == "/* the user's program */\n"
-    assert set(files.read_manifest(d)) == {"qrm_controller.h", "qrm_controller.c", "qrm_controller_config.h",
-                                           "qrm_controller_casadi.c"}
+    assert set(files.read_manifest(d)) == {
+        "qrm_controller.h",
+        "qrm_controller.c",
+        "qrm_controller_config.h",
+        "qrm_controller_casadi.c",
+    }
     for planted in d.glob(".*.tmp"):
-        assert planted.is_symlink()                           # left alone: not the writer's
+        assert planted.is_symlink()  # left alone: not the writer's
         planted.unlink()
     before = tree(d)
     disk_full_after(monkeypatch, 2)
@@ -329,8 +358,18 @@ def test_from_urdf_on_a_full_disk_exits_1(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(ROOT)
     out = tmp_path / "m.toml"
     disk_full_after(monkeypatch, 0)
-    code = commands.main(["from-urdf", "models/urdf/lsh330.urdf", "--end-effector", "end_effector",
-                          "--actuators", "models/urdf/lsh330_actuators.toml", "--out", str(out)])
+    code = commands.main(
+        [
+            "from-urdf",
+            "models/urdf/lsh330.urdf",
+            "--end-effector",
+            "end_effector",
+            "--actuators",
+            "models/urdf/lsh330_actuators.toml",
+            "--out",
+            str(out),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 1, err
     assert "No space left on device" in err and err.count("\n") == 1
@@ -341,8 +380,7 @@ def test_from_urdf_on_a_full_disk_exits_1(tmp_path, monkeypatch, capsys):
 def test_from_urdf_to_an_impossible_out_is_bad_input(tmp_path, monkeypatch, capsys, where):
     monkeypatch.chdir(ROOT)
     out = tmp_path if where == "." else tmp_path / where
-    code = commands.main(["from-urdf", "models/urdf/lsh330.urdf", "--end-effector", "end_effector",
-                          "--out", str(out)])
+    code = commands.main(["from-urdf", "models/urdf/lsh330.urdf", "--end-effector", "end_effector", "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2 and "--out" in err and err.count("\n") == 1, err
     assert leftovers(tmp_path) == []
@@ -352,10 +390,13 @@ def test_from_urdf_to_an_impossible_out_is_bad_input(tmp_path, monkeypatch, caps
 def test_the_working_directory_is_written_in_place(tmp_path, monkeypatch):
     d = tmp_path / "set"
     _old_set(d)
-    monkeypatch.chdir(d)                                   # out is the cwd: not swapped away
+    monkeypatch.chdir(d)  # out is the cwd: not swapped away
     ino = os.stat(d).st_ino
-    res = files.write_tree(".", {"layout.json": "{\"new\": 1}\n", "c/qrm_model.c": "/* new */\n",
-                                 "casadi/sub/x.py": "# new\n"}, generate.TOOL)
+    res = files.write_tree(
+        ".",
+        {"layout.json": '{"new": 1}\n', "c/qrm_model.c": "/* new */\n", "casadi/sub/x.py": "# new\n"},
+        generate.TOOL,
+    )
     assert os.stat(d).st_ino == ino and res["removed"] == ["c/old_kernel.c", "casadi/qrm_casadi.py"]
     assert (d / "c" / "main.c").is_file() and (d / "casadi" / "notes.py").is_file()
     assert (d / "c" / "edited.c").is_file()
@@ -372,7 +413,7 @@ def test_in_place_failures_leave_the_directory_as_it_was(tmp_path, monkeypatch, 
     monkeypatch.chdir(d)
     if fail == "disk":
         disk_full_after(monkeypatch, 2)
-    else:                                                  # the third rename into d fails
+    else:  # the third rename into d fails
         real, n = os.rename, {"n": 0}
 
         def rename(a, b, *k, **kw):
@@ -382,9 +423,18 @@ def test_in_place_failures_leave_the_directory_as_it_was(tmp_path, monkeypatch, 
                     if n["n"] == 3:
                         raise OSError(errno.EIO, "Input/output error")
             return real(a, b, *k, **kw)
+
         monkeypatch.setattr(os, "rename", rename)
     with pytest.raises(OSError, match="Input/output error|No space left"):
-        files.write_tree(".", {"layout.json": "{\"new\": 1}\n", "c/qrm_model.c": "/* new */\n",
-                               "c/z.c": "int z;\n", "casadi/qrm_casadi.py": "# new\n"}, generate.TOOL)
+        files.write_tree(
+            ".",
+            {
+                "layout.json": '{"new": 1}\n',
+                "c/qrm_model.c": "/* new */\n",
+                "c/z.c": "int z;\n",
+                "casadi/qrm_casadi.py": "# new\n",
+            },
+            generate.TOOL,
+        )
     monkeypatch.undo()
     assert tree(d) == before and leftovers(tmp_path) == []

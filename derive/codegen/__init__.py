@@ -5,6 +5,7 @@ template -> output-file pairs.  The sympy-heavy modules are imported lazily, so 
 ``qrm derive`` (derive/commands.py) starts without them and reports a missing sympy
 or jinja2 as one line.
 """
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
@@ -13,8 +14,10 @@ if TYPE_CHECKING:
     from pathlib import Path
 
 
-def main(model: str | Path | None = None, out: str | Path | None = None, if_stale: bool = False,
-         progress: bool = False) -> int:
+def main(
+    model: str | Path | None = None, out: str | Path | None = None, if_stale: bool = False, progress: bool = False
+) -> int:
     """``qrm derive generate``: render every backend into ``out`` (default generated/)."""
     from .generate import main as _main
+
     return _main(model=model, out=out, if_stale=if_stale, progress=progress)

@@ -1,4 +1,5 @@
 """The CasADi backend: generated Python building SX Functions (no sympy at import)."""
+
 from __future__ import annotations
 
 from .printing import casadi_code

@@ -30,6 +30,7 @@ backward sums n_j, F_j over the links beyond joint j (Newton-Euler's backward pa
     forward dynamics rhs = tau_zeta + N^T tau_xyz - C_S zeta' : F_k = m_k a_k - m_k w (abar - R0^T tau_xyz)
 (structured.py's ``forward_dynamics``: that system in body coordinates, solved by ``block_solve``).
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -78,35 +79,36 @@ class Leaves:
 class Chain:
     """The structured pieces of one model (module docstring), sympy expressions; the
     working state of the structured forms stage (the solvers add leaves to it)."""
+
     model: Model
     alg: ExpressionAlgebra
     leaves: Leaves
-    rules: dict         # joint index i -> {leaf symbol: d leaf / d theta_i}
+    rules: dict  # joint index i -> {leaf symbol: d leaf / d theta_i}
     angles: tuple
     R0: sp.Matrix
-    dR0: tuple          # dR0/dphi_i, i = 0..2
+    dR0: tuple  # dR0/dphi_i, i = 0..2
     T: sp.Matrix
-    R0T: sp.Matrix      # R0 T (ZYX: [[cy cp, -sy, 0], [sy cp, cy, 0], [-sp, 0, 1]]), reduced
-    dT: tuple           # dT/dphi_i
-    Tadj: sp.Matrix     # adj(T), reduced on the circles s^2 + c^2 = 1
-    Tdet: sp.Expr       # det(T), reduced likewise
+    R0T: sp.Matrix  # R0 T (ZYX: [[cy cp, -sy, 0], [sy cp, cy, 0], [-sp, 0, 1]]), reduced
+    dT: tuple  # dT/dphi_i
+    Tadj: sp.Matrix  # adj(T), reduced on the circles s^2 + c^2 = 1
+    Tdet: sp.Expr  # det(T), reduced likewise
     a0: sp.Matrix
     omega0: sp.Matrix
     Q: list
     o: list
     z: list
-    links: list         # (joint index, mass symbol, inertia body frame, c_k)
+    links: list  # (joint index, mass symbol, inertia body frame, c_k)
     p_ee: sp.Matrix
     cbar: sp.Matrix
-    Ybar: sp.Matrix     # 3 x n
+    Ybar: sp.Matrix  # 3 x n
     abar: sp.Matrix
-    a: list             # per link: a_k
-    f_rot: list         # per link: f_k (body coordinates)
+    a: list  # per link: a_k
+    f_rot: list  # per link: f_k (body coordinates)
     f0: sp.Matrix
-    rotations: list     # per joint: Rot(a_j, theta_j), Q_j = Q_{j-1} Rot(a_j, theta_j)
-    Om_tip: sp.Matrix   # Omega_{n-1}, the last joint's absolute angular velocity (body coordinates)
+    rotations: list  # per joint: Rot(a_j, theta_j), Q_j = Q_{j-1} Rot(a_j, theta_j)
+    Om_tip: sp.Matrix  # Omega_{n-1}, the last joint's absolute angular velocity (body coordinates)
     alpha_rel: sp.Matrix  # alpha_{n-1} - a0 = sum_j Omega_{j-1} x z_j theta_j' (the joints' part)
-    Ti: sp.Matrix | None = None   # T^-1 as leaves, made once (structured.py's ``T_inverse``)
+    Ti: sp.Matrix | None = None  # T^-1 as leaves, made once (structured.py's ``T_inverse``)
 
 
 def adjugate3(t: np.ndarray) -> np.ndarray:
@@ -132,6 +134,7 @@ def _ring_matrix(arr) -> sp.Matrix:
 class Attitude:
     """R0 and the Euler-rate map T with what the forms need of them, derived exactly in the
     3-angle ring (derive/kinematics.py's ``euler_zyx``, ``angular_jacobian``) and reduced there."""
+
     R0: sp.Matrix
     dR0: tuple
     T: sp.Matrix
@@ -151,11 +154,16 @@ def attitude() -> Attitude:
     dT = tuple(_ring_matrix(E.canon(E.d_q_array(Tr, 3 + i))) for i in range(3))
     dR0 = tuple(_ring_matrix(E.canon(E.d_q_array(R0r, 3 + i))) for i in range(3))
     Tadj_r = adjugate3(Tr)
-    return Attitude(R0=_ring_matrix(R0r), dR0=dR0, T=_ring_matrix(Tr), dT=dT,
-                    R0T=_ring_matrix(E.canon(R0r @ Tr)),        # R0 T: Euler rates -> inertial angular velocity
-                    Tadj=_ring_matrix(E.canon(Tadj_r)),
-                    Tdet=E.canon(sum(Tr[0, j] * Tadj_r[j, 0] for j in range(3))).as_expr(),
-                    a0=sp.Matrix(_ring_to_sympy(a0r)))
+    return Attitude(
+        R0=_ring_matrix(R0r),
+        dR0=dR0,
+        T=_ring_matrix(Tr),
+        dT=dT,
+        R0T=_ring_matrix(E.canon(R0r @ Tr)),  # R0 T: Euler rates -> inertial angular velocity
+        Tadj=_ring_matrix(E.canon(Tadj_r)),
+        Tdet=E.canon(sum(Tr[0, j] * Tadj_r[j, 0] for j in range(3))).as_expr(),
+        a0=sp.Matrix(_ring_to_sympy(a0r)),
+    )
 
 
 def _mass_weighted(links: list, o: list, z: list, A: ExpressionAlgebra) -> tuple[sp.Matrix, sp.Matrix]:
@@ -164,7 +172,7 @@ def _mass_weighted(links: list, o: list, z: list, A: ExpressionAlgebra) -> tuple
     cbar = sum((mk * ck for _, mk, _, ck in links), sp.zeros(3, 1))
     Ybar = sp.zeros(3, len(z))
     for j in range(len(z)):
-        for (jk, mk, _, ck) in links:
+        for jk, mk, _, ck in links:
             if jk >= j:
                 Ybar[:, j] += mk * cross(z[j], ck - o[j], A)
     return cbar, Ybar
@@ -183,9 +191,9 @@ def chain(model: Model) -> Chain:
     Q, o, z = [], [], []
     Qj, oj = sp.eye(3), sp.zeros(3, 1)
     lv = Leaves()
-    Om = lv.matrix("om", omega0)                   # absolute angular velocity of the current body
-    alpha = att.a0                                 # its rate at zeta'' = 0
-    ao = sp.zeros(3, 1)                            # joint-origin acceleration (zeta'' = 0)
+    Om = lv.matrix("om", omega0)  # absolute angular velocity of the current body
+    alpha = att.a0  # its rate at zeta'' = 0
+    ao = sp.zeros(3, 1)  # joint-origin acceleration (zeta'' = 0)
     links, a, f_rot, rotations = [], [], [], []
     alpha_rel = sp.zeros(3, 1)
     for j, joint in enumerate(model.joints):
@@ -195,7 +203,7 @@ def chain(model: Model) -> Chain:
         oj = lv.matrix(f"o{j}", oj + step)
         zj = lv.matrix(f"z{j}", Qj * axis_vector(joint.axis, A))
         th = qd[6 + j]
-        rate = cross(Om, zj, A) * th                # Omega_{j-1} x z_j theta_j'
+        rate = cross(Om, zj, A) * th  # Omega_{j-1} x z_j theta_j'
         alpha_rel = alpha_rel + rate
         alpha = lv.matrix(f"al{j}", alpha + rate)
         Om = lv.matrix(f"Om{j}", Om + zj * th)
@@ -219,20 +227,46 @@ def chain(model: Model) -> Chain:
     abar = sum((mk * ak for (_, mk, _, _), ak in zip(links, a)), sp.zeros(3, 1))
     I0 = A.inertia(0)
     f0 = I0 * att.a0 + cross(omega0, I0 * omega0, A)
-    return Chain(model=model, alg=A, leaves=lv, rules=rules, angles=A.angles, R0=att.R0, dR0=att.dR0, T=att.T,
-                 R0T=att.R0T, dT=att.dT, Tadj=att.Tadj, Tdet=att.Tdet, a0=att.a0, omega0=omega0, Q=Q, o=o, z=z,
-                 links=links, p_ee=p_ee, cbar=cbar, Ybar=Ybar, abar=abar, a=a, f_rot=f_rot, f0=f0,
-                 rotations=rotations, Om_tip=Om, alpha_rel=alpha_rel)
+    return Chain(
+        model=model,
+        alg=A,
+        leaves=lv,
+        rules=rules,
+        angles=A.angles,
+        R0=att.R0,
+        dR0=att.dR0,
+        T=att.T,
+        R0T=att.R0T,
+        dT=att.dT,
+        Tadj=att.Tadj,
+        Tdet=att.Tdet,
+        a0=att.a0,
+        omega0=omega0,
+        Q=Q,
+        o=o,
+        z=z,
+        links=links,
+        p_ee=p_ee,
+        cbar=cbar,
+        Ybar=Ybar,
+        abar=abar,
+        a=a,
+        f_rot=f_rot,
+        f0=f0,
+        rotations=rotations,
+        Om_tip=Om,
+        alpha_rel=alpha_rel,
+    )
 
 
-def wrench_sums(ch: Chain, f0: sp.Matrix, f_rot: Sequence[sp.Matrix],
-                F: Sequence[sp.Matrix]) -> tuple[sp.Matrix, sp.Matrix]:
+def wrench_sums(
+    ch: Chain, f0: sp.Matrix, f_rot: Sequence[sp.Matrix], F: Sequence[sp.Matrix]
+) -> tuple[sp.Matrix, sp.Matrix]:
     """(top, theta) of sum_b J_b^T f_b = [T^T top; theta] (module docstring): the body-frame
     moment about the quadrotor CoM and the joint components, by a backward pass."""
     A = ch.alg
     n = len(ch.z)
-    top = f0 + sum((fr + cross(ck, Fk, A) for fr, (_, _, _, ck), Fk in zip(f_rot, ch.links, F)),
-                   sp.zeros(3, 1))
+    top = f0 + sum((fr + cross(ck, Fk, A) for fr, (_, _, _, ck), Fk in zip(f_rot, ch.links, F)), sp.zeros(3, 1))
     theta = []
     for j in range(n):
         nj, Fj = sp.zeros(3, 1), sp.zeros(3, 1)
@@ -268,7 +302,7 @@ def blocks(ch: Chain, relative: bool) -> Blocks:
     D = sp.zeros(n, n)
     # One massive link: the relative terms merge, m1 - w m1^2 = m0 m1 w (the reduced mass).
     single = relative and len(ch.links) == 1
-    for (jk, mk, Ib, ck) in ch.links:
+    for jk, mk, Ib, ck in ch.links:
         Yw = sp.zeros(3, n)
         Yt = sp.zeros(3, n)
         for i in range(jk + 1):
@@ -303,7 +337,7 @@ def fast_blocks(ch: Chain, relative: bool) -> Blocks:
     A = alg.inertia(0)
     B = sp.zeros(3, n)
     D = sp.zeros(n, n)
-    for (jk, mk, Ib, ck) in ch.links:
+    for jk, mk, Ib, ck in ch.links:
         mt = reduced_mass(ch) if single else mk
         Hc = hat(ck, alg)
         Ak = Ib + mt * Hc.T * Hc

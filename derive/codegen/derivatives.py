@@ -3,6 +3,7 @@ rigid motion, partial derivatives without sympy's Derivative machinery, and the 
 matrices C and C_S = 1/2 (M' + dq(M q') - dq(M q')^T) of the structured M and M_S (the
 angles by d s_k = c_k, d c_k = -s_k: T's derivatives come from the attitude's ring).
 """
+
 from __future__ import annotations
 
 import functools
@@ -50,6 +51,7 @@ def geometric_rules(Q: list, o: list, z: list, links: list, A: ExpressionAlgebra
         for x, dx in zip(M, dM):
             if x.is_Symbol:
                 d[x] = dx
+
     for i in range(len(z)):
         d, Z = {}, hat(z[i], A)
         for j in range(i, len(z)):
@@ -57,7 +59,7 @@ def geometric_rules(Q: list, o: list, z: list, links: list, A: ExpressionAlgebra
             if j > i:
                 put(d, z[j], cross(z[i], z[j], A))
                 put(d, o[j], cross(z[i], o[j] - o[i], A))
-        for (jk, _, Ib, ck) in links:
+        for jk, _, Ib, ck in links:
             if jk >= i:
                 put(d, ck, cross(z[i], ck - o[i], A))
                 put(d, Ib, Z * Ib - Ib * Z)
@@ -89,10 +91,10 @@ def partial(expr: sp.Expr, x: sp.Symbol, memo: dict) -> sp.Expr:
         for i, a in enumerate(args):
             d = partial(a, x, memo)
             if d != 0:
-                terms.append(functools.reduce(operator.mul, args[:i] + [d] + args[i + 1:], sp.S.One))
+                terms.append(functools.reduce(operator.mul, args[:i] + [d] + args[i + 1 :], sp.S.One))
         out = sp.Add.fromiter(terms)
     elif expr.is_Pow and expr.exp.is_Integer:
-        out = expr * (partial(expr.base, x, memo) * expr.exp / expr.base)   # as Pow._eval_derivative
+        out = expr * (partial(expr.base, x, memo) * expr.exp / expr.base)  # as Pow._eval_derivative
     else:
         out = sp.diff(expr, x)
     memo[key] = out
@@ -123,5 +125,6 @@ def shape_derivatives(ch: Chain, blocks: Sequence[sp.Matrix], extra: Sequence[sp
 
             def d(e, rule=rule):
                 return d_theta(e, rule, partials)
+
             out.append((dT, [b.applyfunc(d) for b in blocks], [x.applyfunc(d) for x in extra]))
     return out

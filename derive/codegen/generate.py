@@ -1,4 +1,5 @@
 """Render templates/ into generated/: deterministic, atomic, compare-or-update."""
+
 from __future__ import annotations
 
 import difflib
@@ -35,7 +36,7 @@ def c_comment(text) -> str:
     printable ASCII and newlines (a block comment spans lines), anything else as
     \\xNN / \\uNNNN."""
     t = "\n".join(_printable(ln) for ln in str(text).split("\n"))
-    while "*/" in t or "/*" in t or "??" in t:        # "??/" is a trigraph (-std=c99), even here
+    while "*/" in t or "/*" in t or "??" in t:  # "??/" is a trigraph (-std=c99), even here
         t = t.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
     return t
 
@@ -48,7 +49,7 @@ def c_string(text) -> str:
         c = chr(b)
         if c in '\\"?':
             out.append("\\" + c)
-        elif 0x20 <= b < 0x7f:
+        elif 0x20 <= b < 0x7F:
             out.append(c)
         else:
             out.append(f"\\{b:03o}")
@@ -82,19 +83,30 @@ def py_comment(text) -> str:
 
 
 def _printable(t: str) -> str:
-    return "".join(c if (c.isprintable() and ord(c) < 0x7f) else
-                   (f"\\x{ord(c):02x}" if ord(c) < 0x100 else f"\\u{ord(c):04x}") for c in t)
+    return "".join(
+        c if (c.isprintable() and ord(c) < 0x7F) else (f"\\x{ord(c):02x}" if ord(c) < 0x100 else f"\\u{ord(c):04x}")
+        for c in t
+    )
 
 
-FILTERS = {"c_comment": c_comment, "c_string": c_string, "py_string": py_string, "py_docstring": py_docstring,
-           "py_comment": py_comment}
+FILTERS = {
+    "c_comment": c_comment,
+    "c_string": c_string,
+    "py_string": py_string,
+    "py_docstring": py_docstring,
+    "py_comment": py_comment,
+}
 
 
 def environment() -> jinja2.Environment:
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)),
-                             undefined=jinja2.StrictUndefined, trim_blocks=True,
-                             lstrip_blocks=True, keep_trailing_newline=True,
-                             autoescape=False)
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(TEMPLATES)),
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        keep_trailing_newline=True,
+        autoescape=False,
+    )
     env.filters.update(FILTERS)
     return env
 
@@ -107,11 +119,13 @@ def _display_path(path: str) -> str:
 def banner(template: str, model, comment) -> str:
     """The preamble of every generated file: template, model file and its sha256; no timestamp."""
     first, mid, last = comment
-    escape = py_comment if first == "#" else (lambda t: c_comment(py_comment(t)))   # one line each
-    lines = [f"GENERATED FILE -- DO NOT EDIT. Rendered from templates/{template}",
-             "by `qrm derive generate` (regenerate: `make derive`).",
-             f"Model file: {escape(_display_path(model.source))}",
-             f"Model sha256: {escape(model.digest)}"]
+    escape = py_comment if first == "#" else (lambda t: c_comment(py_comment(t)))  # one line each
+    lines = [
+        f"GENERATED FILE -- DO NOT EDIT. Rendered from templates/{template}",
+        "by `qrm derive generate` (regenerate: `make derive`).",
+        f"Model file: {escape(_display_path(model.source))}",
+        f"Model sha256: {escape(model.digest)}",
+    ]
     if first == "#":
         return "\n".join("# " + ln for ln in lines) + "\n"
     return "\n".join([first + " " + lines[0]] + [mid + ln for ln in lines[1:]] + [last]) + "\n"
@@ -127,15 +141,24 @@ def render_all(model_path=None) -> dict[str, str]:
     by_name = {k.kernel.name: k for k in kernels}
     values = model.parameters
     sigs = signatures(kernels, layout)
-    ctx = dict(kernels=kernels, ext_functions=[_ExtFn(n, [_ExtArg(a, s) for a, s in ins], _offsets(outs))
-                                                for n, ins, outs in sigs],
-               signatures_repr=repr(sigs), param_names_repr=repr(tuple(layout.params)),
-               geometry_repr=repr(model.geometry), layout_repr=repr(layout.as_dict()),
-               k=by_name, nq=layout.nq, ns=len(layout.angles), params=list(layout.params),
-               defaults=[repr(float(values[n])) for n in layout.params],
-               pidx={n: i for i, n in enumerate(layout.params)}, angles=list(layout.angles),
-               masses=list(layout.masses), coordinates=list(layout.coordinate_names),
-               model_name=model.name)
+    ctx = dict(
+        kernels=kernels,
+        ext_functions=[_ExtFn(n, [_ExtArg(a, s) for a, s in ins], _offsets(outs)) for n, ins, outs in sigs],
+        signatures_repr=repr(sigs),
+        param_names_repr=repr(tuple(layout.params)),
+        geometry_repr=repr(model.geometry),
+        layout_repr=repr(layout.as_dict()),
+        k=by_name,
+        nq=layout.nq,
+        ns=len(layout.angles),
+        params=list(layout.params),
+        defaults=[repr(float(values[n])) for n in layout.params],
+        pidx={n: i for i, n in enumerate(layout.params)},
+        angles=list(layout.angles),
+        masses=list(layout.masses),
+        coordinates=list(layout.coordinate_names),
+        model_name=model.name,
+    )
     env = environment()
     rendered = {}
     for backend in BACKENDS:
@@ -143,10 +166,19 @@ def render_all(model_path=None) -> dict[str, str]:
         for template, out in backend.TEMPLATES.items():
             text = env.get_template(template).render(**ctx)
             rendered[out] = banner(template, model, backend.COMMENT) + text
-    rendered[LAYOUT] = json.dumps({"generated": "by `qrm derive generate`, do not edit",
-                                   "model_file": _display_path(model.source),
-                                   "model_sha256": model.digest, **layout.as_dict(),
-                                   "geometry": model.geometry}, indent=2) + "\n"
+    rendered[LAYOUT] = (
+        json.dumps(
+            {
+                "generated": "by `qrm derive generate`, do not edit",
+                "model_file": _display_path(model.source),
+                "model_sha256": model.digest,
+                **layout.as_dict(),
+                "geometry": model.geometry,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
     return rendered
 
 
@@ -161,8 +193,8 @@ class _ExtArg(tuple):
 class _ExtFn(tuple):
     name = property(lambda self: self[0])
     args = property(lambda self: self[1])
-    out_offsets = property(lambda self: self[2])       # where each output starts in a row of `out`
-    out_size = property(lambda self: self[3])          # all outputs of one row, concatenated
+    out_offsets = property(lambda self: self[2])  # where each output starts in a row of `out`
+    out_size = property(lambda self: self[3])  # all outputs of one row, concatenated
 
     def __new__(cls, name, args, offsets):
         *starts, total = offsets
@@ -181,11 +213,18 @@ def _offsets(outs):
 def signatures(kernels, layout):
     """(name, ((input, size), ...), ((output, rows, cols), ...)) of every public function."""
     nq = layout.nq
-    sigs = [(k.kernel.name, tuple((a.name, a.size) for a in k.kernel.args),
-             tuple((o.name, o.rows, o.cols) for o in k.kernel.outputs))
-            for k in kernels if k.kernel.public]
-    sigs.append(("forward_dynamics", (("q", nq), ("qd", nq), ("tau", nq), ("p", len(layout.params))),
-                 (("qdd", nq, 1),)))
+    sigs = [
+        (
+            k.kernel.name,
+            tuple((a.name, a.size) for a in k.kernel.args),
+            tuple((o.name, o.rows, o.cols) for o in k.kernel.outputs),
+        )
+        for k in kernels
+        if k.kernel.public
+    ]
+    sigs.append(
+        ("forward_dynamics", (("q", nq), ("qd", nq), ("tau", nq), ("p", len(layout.params))), (("qdd", nq, 1),))
+    )
     return tuple(sigs)
 
 
@@ -218,8 +257,9 @@ def diff(expected: dict[str, str], actual: dict[str, str]) -> str:
         elif b is None:
             chunks.append(f"extra file (not generated): {name}\n")
         else:
-            chunks.append("".join(difflib.unified_diff(
-                a.splitlines(True), b.splitlines(True), f"a/{name}", f"b/{name}", n=2)))
+            chunks.append(
+                "".join(difflib.unified_diff(a.splitlines(True), b.splitlines(True), f"a/{name}", f"b/{name}", n=2))
+            )
     return "".join(chunks)
 
 
@@ -238,6 +278,7 @@ def main(model=None, out=None, if_stale=False, progress=False) -> int:
     generator did not write are kept); on a terminal, if asked, a line with the elapsed
     time while it derives, verifies and renders."""
     from qrm_toolchain.formats.terminal import activity
+
     t0 = time.perf_counter()
     out = target(out, model)
     with activity("generate: deriving, verifying every kernel, rendering", progress):
@@ -247,7 +288,8 @@ def main(model=None, out=None, if_stale=False, progress=False) -> int:
     changed = [n for n, text in rendered.items() if current.get(n) != text]
     extra = [n for n in owned if n not in rendered and (out / n).is_file()]
     manifest_fresh = (out / files.MANIFEST).is_file() and (out / files.MANIFEST).read_text(
-        encoding="utf-8") == files.manifest_text({n: t.encode("utf-8") for n, t in rendered.items()}, TOOL)
+        encoding="utf-8"
+    ) == files.manifest_text({n: t.encode("utf-8") for n, t in rendered.items()}, TOOL)
     if if_stale and not changed and not extra and manifest_fresh:
         print(f"generated/ is fresh ({len(rendered)} files, {time.perf_counter() - t0:.1f} s)")
         return 0
@@ -258,6 +300,5 @@ def main(model=None, out=None, if_stale=False, progress=False) -> int:
         status += f", {len(res['removed'])} stale removed"
     if res["kept"]:
         status += f", {len(res['kept'])} stale kept (edited since written: {', '.join(res['kept'])})"
-    print(f"wrote {len(rendered)} files to {out} ({status}) in {time.perf_counter() - t0:.1f} s",
-          file=sys.stdout)
+    print(f"wrote {len(rendered)} files to {out} ({status}) in {time.perf_counter() - t0:.1f} s", file=sys.stdout)
     return 0

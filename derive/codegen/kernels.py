@@ -8,6 +8,7 @@ here: ``lower`` turns a kernel into bindings (which argument element each
 ring symbol reads), CSE temporaries and output assignments, all as sympy
 expressions that a backend printer renders.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -24,7 +25,7 @@ from .structured import StructuredForms, forms
 
 @dataclass(frozen=True)
 class Arg:
-    name: str          # C argument name == CasADi name_in
+    name: str  # C argument name == CasADi name_in
     size: int
     doc: str
     reads: tuple = ()  # (symbol name, kind, index): kind in elem / sin / cos
@@ -34,8 +35,8 @@ class Arg:
 class Output:
     name: str
     rows: int
-    cols: int          # 1 for a vector
-    entries: tuple     # ((flat indices written), sympy expression) ...
+    cols: int  # 1 for a vector
+    entries: tuple  # ((flat indices written), sympy expression) ...
     symmetric: bool = False
 
 
@@ -45,26 +46,24 @@ class Kernel:
     doc: str
     args: tuple
     outputs: tuple
-    public: bool = True   # False: an internal helper (static in C)
-    leaves: tuple = ()    # (symbol, expression) the outputs may refer to, in order
+    public: bool = True  # False: an internal helper (static in C)
+    leaves: tuple = ()  # (symbol, expression) the outputs may refer to, in order
     cse_leaves: bool = False  # True: the needed leaves join the outputs' CSE (where the leaves'
-                              # velocity products share much; the Christoffel kernels gain little)
+    # velocity products share much; the Christoffel kernels gain little)
 
 
 def q_arg(layout, name="q"):
     reads = [(n, "elem", i) for i, n in enumerate(layout.coordinate_names[:3])]
     for k, a in enumerate(layout.angles):
         reads += [(f"s_{a}", "sin", 3 + k), (f"c_{a}", "cos", 3 + k)]
-    return Arg(name, layout.nq, "generalized coordinates [" + " ".join(layout.coordinate_names) + "]",
-               tuple(reads))
+    return Arg(name, layout.nq, "generalized coordinates [" + " ".join(layout.coordinate_names) + "]", tuple(reads))
 
 
 def zeta_arg(layout, name="zeta"):
     reads = []
     for k, a in enumerate(layout.angles):
         reads += [(f"s_{a}", "sin", k), (f"c_{a}", "cos", k)]
-    return Arg(name, len(layout.angles), "shape variables [" + " ".join(layout.angles) + "]",
-               tuple(reads))
+    return Arg(name, len(layout.angles), "shape variables [" + " ".join(layout.angles) + "]", tuple(reads))
 
 
 def qd_arg(layout):
@@ -77,8 +76,12 @@ def zeta_dot_arg(layout):
 
 
 def p_arg(layout):
-    return Arg("p", len(layout.params), "parameters, order " + " ".join(layout.params),
-               tuple((n, "elem", i) for i, n in enumerate(layout.params)))
+    return Arg(
+        "p",
+        len(layout.params),
+        "parameters, order " + " ".join(layout.params),
+        tuple((n, "elem", i) for i, n in enumerate(layout.params)),
+    )
 
 
 def vec_arg(name, size, doc):
@@ -105,45 +108,74 @@ def vector_output(name, v):
 @dataclass(frozen=True)
 class Layout:
     """The dimensions and names of one model, as the generated code sees them."""
+
     name: str
     nq: int
     coordinate_names: tuple
     joint_names: tuple
-    angles: tuple           # zeta
+    angles: tuple  # zeta
     params: tuple
     masses: tuple
 
     @classmethod
     def of(cls, model):
-        return cls(name=model.name, nq=model.nq, coordinate_names=model.coordinate_names,
-                   joint_names=model.joint_names, angles=model.coordinate_names[3:],
-                   params=model.param_names,
-                   masses=mass_names(len(model.links)))
+        return cls(
+            name=model.name,
+            nq=model.nq,
+            coordinate_names=model.coordinate_names,
+            joint_names=model.joint_names,
+            angles=model.coordinate_names[3:],
+            params=model.param_names,
+            masses=mass_names(len(model.links)),
+        )
 
     def as_dict(self):
-        return {"name": self.name, "nq": self.nq, "ns": len(self.angles),
-                "coordinate_names": list(self.coordinate_names),
-                "joint_names": list(self.joint_names), "param_names": list(self.params),
-                "param_index": {n: i for i, n in enumerate(self.params)}}
+        return {
+            "name": self.name,
+            "nq": self.nq,
+            "ns": len(self.angles),
+            "coordinate_names": list(self.coordinate_names),
+            "joint_names": list(self.joint_names),
+            "param_names": list(self.params),
+            "param_index": {n: i for i, n in enumerate(self.params)},
+        }
 
 
 def _lagrangian_kernels(f: StructuredForms, layout: Layout) -> list:
     """M, C, G and h of eq. (9); M in both forms (``_cheaper`` keeps one)."""
     q, p, qd, lv = q_arg(layout), p_arg(layout), qd_arg(layout), f.leaves
     return [
-        tuple(Kernel("mass_matrix", "M(q), eq. (9): the Hessian of the kinetic energy in q'.",
-                        (q, p), (matrix_output("M", M, symmetric=True),), cse_leaves=True, leaves=lv)
-                 for M in (f.M, f.M_ref)),
-        Kernel("coriolis_matrix", "C(q, q') of eq. (9), from the Christoffel symbols of M.",
-               (q, qd, p), (matrix_output("C", f.C),)),
+        tuple(
+            Kernel(
+                "mass_matrix",
+                "M(q), eq. (9): the Hessian of the kinetic energy in q'.",
+                (q, p),
+                (matrix_output("M", M, symmetric=True),),
+                cse_leaves=True,
+                leaves=lv,
+            )
+            for M in (f.M, f.M_ref)
+        ),
+        Kernel(
+            "coriolis_matrix",
+            "C(q, q') of eq. (9), from the Christoffel symbols of M.",
+            (q, qd, p),
+            (matrix_output("C", f.C),),
+        ),
         Kernel("gravity", "G(q) = dU/dq, eq. (9), z up.", (q, p), (vector_output("G", f.G),)),
-        Kernel("bias", "h = C(q, q') q' + G(q), eq. (9).", (q, qd, p), (vector_output("h", f.h),),
-               cse_leaves=True),
-        tuple(Kernel("mass_matrix_and_bias", "M(q) and h = C(q, q') q' + G(q) of eq. (9) together, one CSE over\n"
-                        " * both: the sines, cosines and link frames once (Pinocchio's crba + nonLinearEffects).",
-                        (q, qd, p), (matrix_output("M", M, symmetric=True), vector_output("h", f.h)),
-                        cse_leaves=True, leaves=lv)
-                 for M in (f.M, f.M_ref)),
+        Kernel("bias", "h = C(q, q') q' + G(q), eq. (9).", (q, qd, p), (vector_output("h", f.h),), cse_leaves=True),
+        tuple(
+            Kernel(
+                "mass_matrix_and_bias",
+                "M(q) and h = C(q, q') q' + G(q) of eq. (9) together, one CSE over\n"
+                " * both: the sines, cosines and link frames once (Pinocchio's crba + nonLinearEffects).",
+                (q, qd, p),
+                (matrix_output("M", M, symmetric=True), vector_output("h", f.h)),
+                cse_leaves=True,
+                leaves=lv,
+            )
+            for M in (f.M, f.M_ref)
+        ),
     ]
 
 
@@ -152,14 +184,26 @@ def _decomposition_kernels(f: StructuredForms, layout: Layout) -> list:
     zeta, p, ns = zeta_arg(layout), p_arg(layout), len(layout.angles)
     return [
         Kernel("locked_map", "N(zeta) = -Mt12 / m, eq. (17).", (zeta, p), (matrix_output("N", f.N),)),
-        Kernel("B", f"B(zeta) = [[I3, N], [0, I{ns}]], q' = B nu, eq. (20).", (zeta, p),
-               (matrix_output("B", f.B),)),
-        Kernel("shape_mass_matrix", "M_S(zeta) = Mt22 + N^T Mt12, eq. (22).", (zeta, p),
-               (matrix_output("M_S", f.M_S, symmetric=True),)),
-        Kernel("shape_coriolis_matrix", "C_S(zeta, zeta'), the Christoffel matrix of M_S, eq. (25).",
-               (zeta, zeta_dot_arg(layout), p), (matrix_output("C_S", f.C_S),)),
-        Kernel("locked_map_rate", "N'(zeta, zeta') zeta' (the B' nu term of q'' = B nu' + B' nu).",
-               (zeta, zeta_dot_arg(layout), p), (vector_output("Ndot_zd", f.Ndot_zd),), cse_leaves=True),
+        Kernel("B", f"B(zeta) = [[I3, N], [0, I{ns}]], q' = B nu, eq. (20).", (zeta, p), (matrix_output("B", f.B),)),
+        Kernel(
+            "shape_mass_matrix",
+            "M_S(zeta) = Mt22 + N^T Mt12, eq. (22).",
+            (zeta, p),
+            (matrix_output("M_S", f.M_S, symmetric=True),),
+        ),
+        Kernel(
+            "shape_coriolis_matrix",
+            "C_S(zeta, zeta'), the Christoffel matrix of M_S, eq. (25).",
+            (zeta, zeta_dot_arg(layout), p),
+            (matrix_output("C_S", f.C_S),),
+        ),
+        Kernel(
+            "locked_map_rate",
+            "N'(zeta, zeta') zeta' (the B' nu term of q'' = B nu' + B' nu).",
+            (zeta, zeta_dot_arg(layout), p),
+            (vector_output("Ndot_zd", f.Ndot_zd),),
+            cse_leaves=True,
+        ),
     ]
 
 
@@ -168,36 +212,61 @@ def _kinematics_kernels(f: StructuredForms, layout: Layout) -> list:
     Algorithm 1's reference."""
     q, zeta, p, nq = q_arg(layout), zeta_arg(layout), p_arg(layout), layout.nq
     ref = vector_output("eta_qm_d", f.ee_offset)
-    ref = Output(ref.name, 3, 1, tuple((ix, e + sp.Symbol(f"eta_ee_d{i}"))
-                                       for i, (ix, e) in enumerate(ref.entries)))
+    ref = Output(ref.name, 3, 1, tuple((ix, e + sp.Symbol(f"eta_ee_d{i}")) for i, (ix, e) in enumerate(ref.entries)))
     return [
-        Kernel("attitude", "R0(Phi) = Rz(phi_y) Ry(phi_p) Rx(phi_r), Appendix A.", (zeta,),
-               (matrix_output("R0", f.R0),)),
-        Kernel("euler_rate_map", "T(Phi): body angular velocity omega_b = T(Phi) Phi', eq. (equ:angu_velocity).",
-               (zeta,), (matrix_output("T", f.T),)),
-        Kernel("system_com", "eta_qm(q), the system centre of mass, eq. (3).", (q, p),
-               (vector_output("eta_qm", f.eta_qm),)),
-        Kernel("end_effector", "eta_ee(q), the end effector (Algorithm 1, line 6).", (q, p),
-               (vector_output("eta_ee", f.eta_ee),)),
-        Kernel("chain_points", f"The arm's chain in the inertial frame: [eta0, joint origins 1..{nq - 6}, eta_ee]\n"
-               " * as columns (drawing the arm; kinematics of Appendix A).", (q, p),
-               (matrix_output("P", f.chain_points),)),
-        Kernel("end_effector_jacobian", "J_ee = d eta_ee / dq.", (q, p),
-               (matrix_output("J_ee", f.J_ee),)),
-        Kernel("system_com_jacobian", "J_qm = d eta_qm / dq.", (q, p),
-               (matrix_output("J_qm", f.J_qm),)),
-        Kernel("com_reference", "Algorithm 1: eta_qm^d = eta_ee^d + (eta_qm - eta_ee)(zeta^d).",
-               (vec_arg("eta_ee_d", 3, "desired end-effector position"), zeta_arg(layout, "zeta_d"), p),
-               (ref,)),
+        Kernel(
+            "attitude", "R0(Phi) = Rz(phi_y) Ry(phi_p) Rx(phi_r), Appendix A.", (zeta,), (matrix_output("R0", f.R0),)
+        ),
+        Kernel(
+            "euler_rate_map",
+            "T(Phi): body angular velocity omega_b = T(Phi) Phi', eq. (equ:angu_velocity).",
+            (zeta,),
+            (matrix_output("T", f.T),),
+        ),
+        Kernel(
+            "system_com", "eta_qm(q), the system centre of mass, eq. (3).", (q, p), (vector_output("eta_qm", f.eta_qm),)
+        ),
+        Kernel(
+            "end_effector",
+            "eta_ee(q), the end effector (Algorithm 1, line 6).",
+            (q, p),
+            (vector_output("eta_ee", f.eta_ee),),
+        ),
+        Kernel(
+            "chain_points",
+            f"The arm's chain in the inertial frame: [eta0, joint origins 1..{nq - 6}, eta_ee]\n"
+            " * as columns (drawing the arm; kinematics of Appendix A).",
+            (q, p),
+            (matrix_output("P", f.chain_points),),
+        ),
+        Kernel("end_effector_jacobian", "J_ee = d eta_ee / dq.", (q, p), (matrix_output("J_ee", f.J_ee),)),
+        Kernel("system_com_jacobian", "J_qm = d eta_qm / dq.", (q, p), (matrix_output("J_qm", f.J_qm),)),
+        Kernel(
+            "com_reference",
+            "Algorithm 1: eta_qm^d = eta_ee^d + (eta_qm - eta_ee)(zeta^d).",
+            (vec_arg("eta_ee_d", 3, "desired end-effector position"), zeta_arg(layout, "zeta_d"), p),
+            (ref,),
+        ),
     ]
 
 
 def _forward_dynamics_kernels(f: StructuredForms, layout: Layout) -> list:
     """q'' by every algorithm of the structured forms that applies (``_cheaper`` keeps one)."""
     args = (q_arg(layout), qd_arg(layout), vec_arg("tau", layout.nq, "generalized forces"), p_arg(layout))
-    return [tuple(Kernel("fd_terms", "q'' = M^-1 (tau - h): " + how, args, (vector_output("qdd", qdd),),
-                         public=False, cse_leaves=True, leaves=f.leaves)
-                  for how, qdd in f.qdd_forms)]
+    return [
+        tuple(
+            Kernel(
+                "fd_terms",
+                "q'' = M^-1 (tau - h): " + how,
+                args,
+                (vector_output("qdd", qdd),),
+                public=False,
+                cse_leaves=True,
+                leaves=f.leaves,
+            )
+            for how, qdd in f.qdd_forms
+        )
+    ]
 
 
 def build_kernels(model) -> list[Kernel]:
@@ -207,11 +276,14 @@ def build_kernels(model) -> list[Kernel]:
     layout = Layout.of(model)
     f = forms(model)
     lv = f.leaves
-    kernels = [*_lagrangian_kernels(f, layout), *_decomposition_kernels(f, layout),
-               *_kinematics_kernels(f, layout), *_forward_dynamics_kernels(f, layout)]
+    kernels = [
+        *_lagrangian_kernels(f, layout),
+        *_decomposition_kernels(f, layout),
+        *_kinematics_kernels(f, layout),
+        *_forward_dynamics_kernels(f, layout),
+    ]
     kernels = [k if isinstance(k, tuple) else (k,) for k in kernels]
-    kernels = [tuple(k if k.leaves is lv else dataclasses.replace(k, leaves=lv) for k in group)
-               for group in kernels]
+    kernels = [tuple(k if k.leaves is lv else dataclasses.replace(k, leaves=lv) for k in group) for group in kernels]
     lower_many([k for group in kernels for k in group])
     return [_cheaper(group) for group in kernels]
 
@@ -249,8 +321,9 @@ def jobs() -> int:
             return max(1, int(raw))
         except ValueError:
             raise ValueError(f"QRM_DERIVE_JOBS = {raw!r}: must be a whole number >= 1") from None
-    return max(1, min(MAX_JOBS, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-                      else os.cpu_count() or 1))
+    return max(
+        1, min(MAX_JOBS, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+    )
 
 
 def _lower_in_worker(i):
@@ -291,11 +364,12 @@ def _remember(k, low):
 @dataclass(frozen=True)
 class Lowered:
     """A kernel ready to print: bindings, CSE temporaries, output assignments."""
+
     kernel: Kernel
-    bindings: tuple     # (symbol, kind, arg name, index); kind elem/sin/cos/inv_mass
+    bindings: tuple  # (symbol, kind, arg name, index); kind elem/sin/cos/inv_mass
     unused_args: tuple  # argument names no expression reads
-    temps: tuple        # (symbol, sympy expr)
-    assigns: tuple      # (output name, flat indices, sympy expr)
+    temps: tuple  # (symbol, sympy expr)
+    assigns: tuple  # (output name, flat indices, sympy expr)
     ops: int
 
     @property
@@ -379,11 +453,10 @@ def _lower(k: Kernel) -> Lowered:
             where.append((out.name, entry[0]))
     if k.cse_leaves:
         needed = list(_needed_leaves(k.leaves, flat))
-        temps, results = sp.cse([e for _, e in needed] + flat, symbols=sp.numbered_symbols("t"),
-                                optimizations=None)
+        temps, results = sp.cse([e for _, e in needed] + flat, symbols=sp.numbered_symbols("t"), optimizations=None)
         defs = list(temps) + [(s, e) for (s, _), e in zip(needed, results)]
         roots = [s for s, _ in needed] + [s for s, _ in temps]
-        temps, results = _schedule(defs, roots), results[len(needed):]
+        temps, results = _schedule(defs, roots), results[len(needed) :]
     else:
         temps, results = sp.cse(flat, symbols=sp.numbered_symbols("t"), optimizations=None)
         temps = list(_needed_leaves(k.leaves, [e for _, e in temps] + list(results))) + list(temps)
@@ -402,7 +475,11 @@ def _lower(k: Kernel) -> Lowered:
         total = " + ".join(n for a in k.args for n, _, _ in a.reads if n[0] == "m" and n[1:].isdigit())
         bindings.append(("w", "inv_mass", total, -1))
     ops = int(sp.count_ops([e for _, e in temps]) + sp.count_ops(results))
-    return Lowered(kernel=k, bindings=tuple(bindings),
-                   unused_args=tuple(a.name for a in k.args if a.name not in args_used),
-                   temps=tuple(temps), assigns=tuple((n, ix, e) for (n, ix), e in zip(where, results)),
-                   ops=ops)
+    return Lowered(
+        kernel=k,
+        bindings=tuple(bindings),
+        unused_args=tuple(a.name for a in k.args if a.name not in args_used),
+        temps=tuple(temps),
+        assigns=tuple((n, ix, e) for (n, ix), e in zip(where, results)),
+        ops=ops,
+    )

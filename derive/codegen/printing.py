@@ -1,4 +1,5 @@
 """sympy printers for the generated code: only what pays is overridden."""
+
 from __future__ import annotations
 
 from sympy.printing.c import C99CodePrinter
@@ -45,5 +46,3 @@ def c_code(expr) -> str:
 
 def casadi_code(expr) -> str:
     return CasadiPrinter().doprint(expr)
-
-

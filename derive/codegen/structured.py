@@ -15,6 +15,7 @@ coordinates by ``block_solve``; ``joint_torque_dynamics``, for a joint at the qu
 CoM (``meets_at_com``), by the joint's reaction torque.  The generated code's comments
 name these three functions in this module.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -44,17 +45,18 @@ from .derivatives import christoffel_matrix, d_congruence, shape_derivatives
 class StructuredForms:
     """Every structured quantity the kernels emit (sympy; kernels.py names each kernel's
     paper equation), over the model's ``leaves``: (symbol, expression) in dependency order."""
+
     leaves: tuple
-    M: sp.ImmutableMatrix            # nq x nq, the value kernels' form (``fast_blocks``)
-    M_ref: sp.ImmutableMatrix        # M from ``blocks`` (kernels keeps the cheaper)
+    M: sp.ImmutableMatrix  # nq x nq, the value kernels' form (``fast_blocks``)
+    M_ref: sp.ImmutableMatrix  # M from ``blocks`` (kernels keeps the cheaper)
     C: sp.ImmutableMatrix
     G: sp.ImmutableMatrix
-    h: sp.ImmutableMatrix            # C q' + G
+    h: sp.ImmutableMatrix  # C q' + G
     N: sp.ImmutableMatrix
     B: sp.ImmutableMatrix
     M_S: sp.ImmutableMatrix
     C_S: sp.ImmutableMatrix
-    Ndot_zd: sp.ImmutableMatrix      # N' zeta'
+    Ndot_zd: sp.ImmutableMatrix  # N' zeta'
     R0: sp.ImmutableMatrix
     T: sp.ImmutableMatrix
     eta_qm: sp.ImmutableMatrix
@@ -62,16 +64,18 @@ class StructuredForms:
     J_ee: sp.ImmutableMatrix
     J_qm: sp.ImmutableMatrix
     chain_points: sp.ImmutableMatrix  # 3 x (n + 2): eta0, the joint origins, eta_ee
-    ee_offset: sp.ImmutableMatrix    # eta_qm - eta_ee (Algorithm 1)
-    qdd_forms: tuple                 # (the kernel comment's line, q'') per algorithm that applies
+    ee_offset: sp.ImmutableMatrix  # eta_qm - eta_ee (Algorithm 1)
+    qdd_forms: tuple  # (the kernel comment's line, q'') per algorithm that applies
 
 
 def _rotate(rotations: Sequence[sp.Matrix], v: sp.Matrix, transposed: bool = False) -> sp.Matrix:
     """R_1 R_2 .. R_k v, or with ``transposed`` (R_1 .. R_k)^T v = R_k^T .. R_1^T v: a product
     of rotations applied one factor at a time (one plane rotation per axis-aligned factor)."""
-    for R in (reversed(rotations) if not transposed else rotations):
+    for R in reversed(rotations) if not transposed else rotations:
         v = (R.T if transposed else R) * v
     return v
+
+
 def _scaled_inverse(lv: Leaves, name: str, A: sp.Matrix) -> tuple[sp.Matrix, sp.Expr]:
     """(adj(A), det(A)) of a symmetric A as leaves k_<name>adj.., k_<name>det: A^-1 = adj(A) / det(A)."""
     adj = lv.matrix(f"{name}adj", A.adjugate(), symmetric=True)
@@ -116,6 +120,7 @@ def T_inverse(ch: Chain) -> sp.Matrix:
             if den not in recip:
                 recip[den] = lv.matrix(f"Tr{len(recip)}", [1 / den])[0]
             return sp.expand(num) * recip[den]
+
         ch.Ti = lv.matrix("Ti", ch.Tadj.applyfunc(over_det))
     return ch.Ti
 
@@ -136,10 +141,10 @@ def forward_dynamics(ch: Chain, tau: Sequence[sp.Expr], fast: bool = True, link_
     alg = ch.alg
     w, g = alg.W, alg.GEN["g"]
     tau = sp.Matrix(tau)
-    tau_xyz, tau_phi, tau_theta = tau[0:3, :], tau[3:6, :], tau[6:6 + n, :]
+    tau_xyz, tau_phi, tau_theta = tau[0:3, :], tau[3:6, :], tau[6 : 6 + n, :]
     Ti = T_inverse(ch)
-    if len(ch.links) == 1:                        # F_1 = mu a_1 + w m_1 R0^T tau_xyz
-        (_, m1, _, _), = ch.links
+    if len(ch.links) == 1:  # F_1 = mu a_1 + w m_1 R0^T tau_xyz
+        ((_, m1, _, _),) = ch.links
         e = lv.matrix(f"{name}e", w * m1 * (ch.R0.T * tau_xyz))
         F = [reduced_mass(ch) * ch.a[0] + e]
     else:
@@ -156,10 +161,11 @@ def forward_dynamics(ch: Chain, tau: Sequence[sp.Expr], fast: bool = True, link_
     # (``link_sum``; else the former, cheaper for some chains with several links)
     if link_sum:
         v = ch.abar
-        for (jk, mk, _, ck) in ch.links:
+        for jk, mk, _, ck in ch.links:
             W = y1 + sum((ch.z[j] * y2[j] for j in range(jk + 1)), sp.zeros(3, 1))
-            v = v + mk * (cross(W, ck, alg) + sum((cross(ch.o[j], ch.z[j], alg) * y2[j] for j in range(jk + 1)),
-                                              sp.zeros(3, 1)))
+            v = v + mk * (
+                cross(W, ck, alg) + sum((cross(ch.o[j], ch.z[j], alg) * y2[j] for j in range(jk + 1)), sp.zeros(3, 1))
+            )
     else:
         v = cross(y1, ch.cbar, alg) + ch.Ybar * y2 + ch.abar
     eta0 = w * (tau_xyz - ch.R0 * v) - g * sp.Matrix([0, 0, 1])
@@ -172,8 +178,12 @@ def meets_at_com(ch: Chain) -> bool:
     the CoM, as the paper's arm.  ``joint_torque_dynamics`` applies then."""
     alg = ch.alg
     joints = ch.model.joints
-    if not (len(joints) <= 2 and len(ch.links) == 1 and ch.links[0][0] == len(joints) - 1
-            and all(x == 0 for j in joints for x in j.origin)):
+    if not (
+        len(joints) <= 2
+        and len(ch.links) == 1
+        and ch.links[0][0] == len(joints) - 1
+        and all(x == 0 for j in joints for x in j.origin)
+    ):
         return False
     # every Rot(a_j) is orthogonal (unit_axis is exactly unit), Rot^T its inverse; two axes
     # not parallel (else M is singular anyway)
@@ -186,7 +196,7 @@ def _joint_directions(ch: Chain, axes: list[sp.Matrix]) -> tuple[list, list, lis
     the directions N (Z^T N = 0) its reaction torque has free, for ``joint_torque_dynamics``."""
     alg = ch.alg
     n = len(axes)
-    zL = [_rotate(ch.rotations[j + 1:], axes[j], True) for j in range(n)]
+    zL = [_rotate(ch.rotations[j + 1 :], axes[j], True) for j in range(n)]
     if n == 2:
         return zL, [cross(ch.z[0], ch.z[1], alg)], [cross(zL[0], zL[1], alg)]
     e = sp.Matrix([1, 0, 0]) if axes[0][0] == 0 else sp.Matrix([0, 1, 0])
@@ -222,27 +232,35 @@ def joint_torque_dynamics(ch: Chain, tau: Sequence[sp.Expr]) -> sp.Matrix:
     alg = ch.alg
     w, g = alg.W, alg.GEN["g"]
     tau = sp.Matrix(tau)
-    tau_xyz, tau_phi, tau_theta = tau[0:3, :], tau[3:6, :], tau[6:6 + n, :]
+    tau_xyz, tau_phi, tau_theta = tau[0:3, :], tau[3:6, :], tau[6 : 6 + n, :]
     Ti = T_inverse(ch)
     axes = [axis_vector(j.axis, alg) for j in joints]
     zL, Nb, NL = _joint_directions(ch, axes)
-    (_, m1, _, _), = ch.links
+    ((_, m1, _, _),) = ch.links
     mu = reduced_mass(ch)
     rL = scaled(joints[-1].link.com, model.length, alg)
     AL = lv.matrix("fcAL", alg.inertia(1) + mu * hat(rL, alg).T * hat(rL, alg), symmetric=True)
     OmL = lv.matrix("fcOmL", _rotate(ch.rotations, ch.Om_tip, True))
     # world <- link: R0 Q = Rz Ry Rx Rot_1 .. Rot_n (R0's factors: EULER_ZYX)
     factors = [axis_rotation(axis, i, alg) for axis, i in EULER_ZYX] + ch.rotations
-    eL = lv.matrix("fceL", _rotate(factors, tau_xyz, True))              # (R0 Q)^T tau_xyz
+    eL = lv.matrix("fceL", _rotate(factors, tau_xyz, True))  # (R0 Q)^T tau_xyz
     # absolute angular accelerations eps_0 = I0^-1 (c_0 - N lambda), eps_1 = A^-1 (c_1 + N lambda)
     # tau_c = Z G^-1 tau_theta + N lambda (Z^T tau_c = tau_theta), G = Z^T Z: the axes' constant
     # Gram matrix (two axes at one point keep their angle)
     Gi = sp.Matrix(n, n, lambda i, j: dot(axes[i], axes[j], alg)).inv()
     u = Gi * tau_theta
-    c0 = lv.matrix("fcc0", Ti.T * tau_phi - cross(ch.omega0, alg.inertia(0) * ch.omega0, alg)
-                   - sum((ch.z[j] * u[j] for j in range(n)), sp.zeros(3, 1)))
-    c1 = lv.matrix("fcc1", sum((zL[j] * u[j] for j in range(n)), sp.zeros(3, 1))
-                   - cross(OmL, AL * OmL, alg) - (w * m1) * cross(rL, eL, alg))
+    c0 = lv.matrix(
+        "fcc0",
+        Ti.T * tau_phi
+        - cross(ch.omega0, alg.inertia(0) * ch.omega0, alg)
+        - sum((ch.z[j] * u[j] for j in range(n)), sp.zeros(3, 1)),
+    )
+    c1 = lv.matrix(
+        "fcc1",
+        sum((zL[j] * u[j] for j in range(n)), sp.zeros(3, 1))
+        - cross(OmL, AL * OmL, alg)
+        - (w * m1) * cross(rL, eL, alg),
+    )
     # the parameters' inverses where they are first needed (fewer values live at once)
     adjL, detL = _scaled_inverse(lv, "fcL", AL)
     adj0, det0 = _scaled_inverse(lv, "fc0", alg.inertia(0))
@@ -253,8 +271,9 @@ def joint_torque_dynamics(ch: Chain, tau: Sequence[sp.Expr]) -> sp.Matrix:
     rel = lv.matrix("fcrel", ch.alpha_rel)
     k = len(Nb)
     K = sp.Matrix(k, k, lambda i, j: det0 * dot(NL[i], nL[j], alg) + detL * dot(Nb[i], n0[j], alg))
-    rhs = sp.Matrix(k, 1, lambda i, _: det0 * detL * dot(Nb[i], rel, alg) + detL * dot(Nb[i], r0, alg)
-                    - det0 * dot(NL[i], r1, alg))
+    rhs = sp.Matrix(
+        k, 1, lambda i, _: det0 * detL * dot(Nb[i], rel, alg) + detL * dot(Nb[i], r0, alg) - det0 * dot(NL[i], r1, alg)
+    )
     # 1/det K depends on the angles and parameters only: it is ready before rhs (the velocity
     # products), so that the division is off the kernel's longest chain
     rK = lv.matrix("fcrK", [1 / (K[0, 0] if k == 1 else K.det())])[0]
@@ -271,10 +290,13 @@ def joint_torque_dynamics(ch: Chain, tau: Sequence[sp.Expr]) -> sp.Matrix:
 
 
 # The line each q'' algorithm's kernel comment gives (generated/: the comments name this module).
-_BLOCK_SOLVE = ("the passive decomposition in body coordinates, solved by\n"
-                " * blocks (derive/codegen/structured.py: forward_dynamics, block_solve).")
-_JOINT_TORQUE = ("the joint at the quadrotor CoM by its reaction torque\n"
-                 " * (derive/codegen/structured.py: joint_torque_dynamics).")
+_BLOCK_SOLVE = (
+    "the passive decomposition in body coordinates, solved by\n"
+    " * blocks (derive/codegen/structured.py: forward_dynamics, block_solve)."
+)
+_JOINT_TORQUE = (
+    "the joint at the quadrotor CoM by its reaction torque\n * (derive/codegen/structured.py: joint_torque_dynamics)."
+)
 
 
 def _mass_matrix(ch: Chain, Mt12: sp.Matrix, Mt22: sp.Matrix) -> sp.Matrix:
@@ -299,10 +321,14 @@ def _positions(ch: Chain) -> dict:
     J_ee = J_ee.row_join(ch.R0 * sp.Matrix.hstack(*[cross(ch.z[j], ch.p_ee - ch.o[j], alg) for j in range(n)]))
     J_qm = sp.eye(3).row_join(sp.Matrix.hstack(*[w * (dR * ch.cbar) for dR in ch.dR0]))
     J_qm = J_qm.row_join(w * (ch.R0 * ch.Ybar))
-    return dict(eta_qm=eta0 + w * (ch.R0 * ch.cbar), eta_ee=eta0 + ch.R0 * ch.p_ee,
-                chain_points=sp.Matrix.hstack(eta0, *[eta0 + ch.R0 * ch.o[j] for j in range(n)],
-                                              eta0 + ch.R0 * ch.p_ee),
-                J_ee=J_ee, J_qm=J_qm, ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee))
+    return dict(
+        eta_qm=eta0 + w * (ch.R0 * ch.cbar),
+        eta_ee=eta0 + ch.R0 * ch.p_ee,
+        chain_points=sp.Matrix.hstack(eta0, *[eta0 + ch.R0 * ch.o[j] for j in range(n)], eta0 + ch.R0 * ch.p_ee),
+        J_ee=J_ee,
+        J_qm=J_qm,
+        ee_offset=ch.R0 * (w * ch.cbar - ch.p_ee),
+    )
 
 
 def _christoffel_matrices(ch: Chain, M: sp.Matrix, M_S: sp.Matrix, bS, bM) -> tuple[sp.Matrix, sp.Matrix]:
@@ -328,8 +354,10 @@ def _christoffel_matrices(ch: Chain, M: sp.Matrix, M_S: sp.Matrix, bS, bM) -> tu
 def _qdd_forms(ch: Chain) -> tuple:
     """q'' by every algorithm that applies, each with the line its kernel's comment gives."""
     tau = [sp.Symbol(f"tau{i}") for i in range(6 + len(ch.z))]
-    out = [(_BLOCK_SOLVE, forward_dynamics(ch, tau, fast=fast, link_sum=ls))
-           for fast, ls in ((True, True), (False, True), (True, False), (False, False))]
+    out = [
+        (_BLOCK_SOLVE, forward_dynamics(ch, tau, fast=fast, link_sum=ls))
+        for fast, ls in ((True, True), (False, True), (True, False), (False, False))
+    ]
     if meets_at_com(ch):
         out.append((_JOINT_TORQUE, joint_torque_dynamics(ch, tau)))
     return tuple(out)
@@ -343,13 +371,13 @@ def forms(model: Model) -> StructuredForms:
     w, g = alg.W, alg.GEN["g"]
     m = sum((alg.GEN[f"m{k}"] for k in range(len(ch.links) + 1)), sp.S.Zero)
     e3 = sp.Matrix([0, 0, 1])
-    gb = g * ch.R0.T * e3                         # gravity in the body frame, per unit mass
+    gb = g * ch.R0.T * e3  # gravity in the body frame, per unit mass
     bS, bM = blocks(ch, True), blocks(ch, False)
     M_S = congruence(ch, *bS)
     # R0 Jbar = [-hat(R0 cbar) R0 T, R0 Ybar] (R hat(v) = hat(R v) R): R0 T is sparse
     Mt12 = (-hat(ch.R0 * ch.cbar, alg) * ch.R0T).row_join(ch.R0 * ch.Ybar)
     M = _mass_matrix(ch, Mt12, congruence(ch, *fast_blocks(ch, False)))
-    M_ref = _mass_matrix(ch, Mt12, congruence(ch, *bM))   # from ``blocks`` (kernels keeps the cheaper)
+    M_ref = _mass_matrix(ch, Mt12, congruence(ch, *bM))  # from ``blocks`` (kernels keeps the cheaper)
     masses = [mk for _, mk, _, _ in ch.links]
     h_S = generalized_force(ch, ch.f0, ch.f_rot, [mk * (ak + gb) for mk, ak in zip(masses, ch.a)])
     zero3 = sp.zeros(3, 1)
@@ -361,9 +389,19 @@ def forms(model: Model) -> StructuredForms:
     C, C_S = _christoffel_matrices(ch, M, M_S, bS, bM)
     frozen = {k: sp.ImmutableMatrix(v) for k, v in _positions(ch).items()}
     return StructuredForms(
-        leaves=tuple(ch.leaves.defs), M=sp.ImmutableMatrix(M), M_ref=sp.ImmutableMatrix(M_ref),
-        C=sp.ImmutableMatrix(C), G=sp.ImmutableMatrix((m * g * e3).col_join(G_S)),
-        h=sp.ImmutableMatrix((ch.R0 * ch.abar + m * g * e3).col_join(h_S)), N=sp.ImmutableMatrix(N),
-        B=sp.ImmutableMatrix(B), M_S=sp.ImmutableMatrix(M_S), C_S=sp.ImmutableMatrix(C_S),
-        Ndot_zd=sp.ImmutableMatrix(-w * (ch.R0 * ch.abar)), R0=sp.ImmutableMatrix(ch.R0),
-        T=sp.ImmutableMatrix(ch.T), qdd_forms=qdd_forms, **frozen)
+        leaves=tuple(ch.leaves.defs),
+        M=sp.ImmutableMatrix(M),
+        M_ref=sp.ImmutableMatrix(M_ref),
+        C=sp.ImmutableMatrix(C),
+        G=sp.ImmutableMatrix((m * g * e3).col_join(G_S)),
+        h=sp.ImmutableMatrix((ch.R0 * ch.abar + m * g * e3).col_join(h_S)),
+        N=sp.ImmutableMatrix(N),
+        B=sp.ImmutableMatrix(B),
+        M_S=sp.ImmutableMatrix(M_S),
+        C_S=sp.ImmutableMatrix(C_S),
+        Ndot_zd=sp.ImmutableMatrix(-w * (ch.R0 * ch.abar)),
+        R0=sp.ImmutableMatrix(ch.R0),
+        T=sp.ImmutableMatrix(ch.T),
+        qdd_forms=qdd_forms,
+        **frozen,
+    )

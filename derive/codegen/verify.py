@@ -13,6 +13,7 @@ against M^-1 (tau - C q' - G), solved in GF(p): clearing its denominators (det M
 the block determinants) multiplies the degree by at most ~2 nq, and 2 points keep
 (D/p)^2 <= 2^-64 for any D < 2^29.
 """
+
 from __future__ import annotations
 
 import sys
@@ -57,6 +58,7 @@ def _evaluator(values):
             raise TypeError(f"cannot evaluate {type(e).__name__} in GF(p): {e}")
         memo[e] = r
         return r
+
     return ev
 
 
@@ -74,12 +76,15 @@ def expected(d, extra):
     """The derivation's value of every kernel output at d's point, flat row-major."""
     A, kin, lag, dec = d.alg, d.kin, d.lag, d.dec
     nq = A.nq
+
     def v(arr):
         return [x.v if isinstance(x, AL.Jet) else x for x in np.asarray(arr, dtype=object).ravel()]
+
     qd = np.array(A.QD, dtype=object)
     tau = np.array([A.const(0) + extra[f"tau{i}"] for i in range(nq)], dtype=object)
     eta_ee_d = np.array([A.const(0) + extra[f"eta_ee_d{i}"] for i in range(3)], dtype=object)
     from ..kinematics import point_jacobian
+
     qdd = _solve_mod(v(lag.M), [x % AL.PRIME for x in v(tau - lag.C @ qd - lag.G)])
     return {
         "mass_matrix": {"M": v(lag.M)},
@@ -96,8 +101,9 @@ def expected(d, extra):
         "euler_rate_map": {"T": v(kin.T)},
         "system_com": {"eta_qm": v(kin.eta_qm)},
         "end_effector": {"eta_ee": v(kin.eta_ee)},
-        "chain_points": {"P": v(np.column_stack([kin.eta0, *(A.canon(kin.eta0 + kin.R0 @ o) for o in kin.origins),
-                                                 kin.eta_ee]))},
+        "chain_points": {
+            "P": v(np.column_stack([kin.eta0, *(A.canon(kin.eta0 + kin.R0 @ o) for o in kin.origins), kin.eta_ee]))
+        },
         "end_effector_jacobian": {"J_ee": v(point_jacobian(kin.eta_ee, A))},
         "system_com_jacobian": {"J_qm": v(point_jacobian(kin.eta_qm, A))},
         "com_reference": {"eta_qm_d": v(eta_ee_d + dec.ee_offset)},
@@ -129,8 +135,10 @@ def check(model, lowered) -> None:
                 ref = want[kl.kernel.name][name]
                 for i, x in entries.items():
                     if x != ref[i] % AL.PRIME:
-                        raise Mismatch(f"{kl.kernel.name}: {name}[{i}] differs from the derivation "
-                                       f"at random point {seed} (structured.py or kernels.py is wrong)")
+                        raise Mismatch(
+                            f"{kl.kernel.name}: {name}[{i}] differs from the derivation "
+                            f"at random point {seed} (structured.py or kernels.py is wrong)"
+                        )
 
 
 def _solve_mod(flat, b):

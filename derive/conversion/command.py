@@ -1,6 +1,7 @@
 """``qrm derive from-urdf|from-mjcf``: the command's options, checked; the model file's
 text of a tree (``model_text``: compose, convert, render, checked by the model-file rules);
 the atomic write and the notes it prints."""
+
 from __future__ import annotations
 
 import math
@@ -15,19 +16,24 @@ from .render import render
 from .transforms import SNAP_NOISE, compose, point_mass_base
 from .tree import Tree, UrdfError, pose
 
-Readers = dict[str, Callable[[str | Path], Tree]]   # a file suffix -> its reader (tests)
+Readers = dict[str, Callable[[str | Path], Tree]]  # a file suffix -> its reader (tests)
 
-ACTUATOR_KEYS = ("thrust_coefficient", "drag_coefficient", "rotor_arm",
-                 "max_rotor_speed", "max_joint_torque")
+ACTUATOR_KEYS = ("thrust_coefficient", "drag_coefficient", "rotor_arm", "max_rotor_speed", "max_joint_torque")
 # A description has no rotor data: models/paper.toml's placeholders unless --actuators is given.
-DEFAULT_ACTUATORS = {"thrust_coefficient": 1.0e-5, "drag_coefficient": 1.0e-7,
-                     "rotor_arm": 0.25, "max_rotor_speed": 2000.0, "max_joint_torque": 10.0}
-SNAP_MAX = 0.01     # rad: a wider --snap-angles would take real tilts for rounding
+DEFAULT_ACTUATORS = {
+    "thrust_coefficient": 1.0e-5,
+    "drag_coefficient": 1.0e-7,
+    "rotor_arm": 0.25,
+    "max_rotor_speed": 2000.0,
+    "max_joint_torque": 10.0,
+}
+SNAP_MAX = 0.01  # rad: a wider --snap-angles would take real tilts for rounding
 
 
 def actuators_table(path: str | Path | None) -> tuple[dict[str, float], str]:
     """(the [actuators] table, a note on its source): a TOML file's, or the placeholders."""
     from qrm_toolchain.formats import validation as V
+
     if path is None:
         return dict(DEFAULT_ACTUATORS), "models/paper.toml's placeholders (a robot description has no rotor data)"
     p = Path(path)
@@ -42,8 +48,10 @@ def actuators_table(path: str | Path | None) -> tuple[dict[str, float], str]:
         v = act[k]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
             raise UrdfError(f"{path}: actuators.{k} = {v!r}: must be a number > 0")
-    return ({k: float(act[k]) for k in ACTUATOR_KEYS},
-            f"the [actuators] table of {p.name} (its comments cite the sources)")
+    return (
+        {k: float(act[k]) for k in ACTUATOR_KEYS},
+        f"the [actuators] table of {p.name} (its comments cite the sources)",
+    )
 
 
 def _numbers(option: str, text: object, n: tuple[int, ...], what: str) -> list[float]:
@@ -100,8 +108,12 @@ def check_snap(tol: float | None) -> float:
     return max(float(tol), SNAP_NOISE)
 
 
-def base_tree(base: str | Path | None = None, base_mass: float | None = None, base_inertia: str | None = None,
-              readers: Readers | None = None) -> Tree | None:
+def base_tree(
+    base: str | Path | None = None,
+    base_mass: float | None = None,
+    base_inertia: str | None = None,
+    readers: Readers | None = None,
+) -> Tree | None:
     """The vehicle of ``--base FILE`` (read by suffix) or ``--base-mass M --base-inertia ...``."""
     if base is not None and base_mass is not None:
         raise UrdfError("--base and --base-mass: give one (a vehicle file, or its mass and inertia)")
@@ -111,8 +123,11 @@ def base_tree(base: str | Path | None = None, base_mass: float | None = None, ba
         if base_inertia is not None:
             raise UrdfError("--base-inertia needs --base-mass")
         return None
-    if isinstance(base_mass, bool) or not isinstance(base_mass, (int, float)) or not (
-            math.isfinite(base_mass) and base_mass > 0):
+    if (
+        isinstance(base_mass, bool)
+        or not isinstance(base_mass, (int, float))
+        or not (math.isfinite(base_mass) and base_mass > 0)
+    ):
         raise UrdfError(f"--base-mass = {base_mass!r}: must be a number > 0 (kg)")
     if base_inertia is None:
         raise UrdfError("--base-mass needs --base-inertia 'ixx iyy izz [ixy ixz iyz]' (kg m^2, at the vehicle's CoM)")
@@ -130,9 +145,11 @@ def read_any(path: str | Path, readers: Readers | None = None) -> Tree:
         return readers[suffix](path)
     if suffix == ".urdf":
         from ..urdf import read
+
         return read(path)
     if suffix in (".xml", ".mjcf"):
         from ..mjcf import read
+
         return read(path)
     raise UrdfError(f"{path}: not a robot description by its name (allowed: .urdf, .xml, .mjcf)")
 
@@ -141,13 +158,14 @@ def read_any(path: str | Path, readers: Readers | None = None) -> Tree:
 class ConversionOptions:
     """The command's options beside the description and its end effector (``qrm derive
     from-urdf --help``), in the order the provenance line writes them."""
+
     name: str | None = None
-    actuators: str | Path | None = None     # a TOML file whose [actuators] table to copy
-    lock: tuple | list | None = None        # JOINT=VALUE items
-    base: str | Path | None = None          # the vehicle's description
+    actuators: str | Path | None = None  # a TOML file whose [actuators] table to copy
+    lock: tuple | list | None = None  # JOINT=VALUE items
+    base: str | Path | None = None  # the vehicle's description
     base_mass: float | None = None
-    base_inertia: str | None = None         # 'ixx iyy izz [ixy ixz iyz]'
-    mount: str | None = None                # 'x y z [roll pitch yaw]'
+    base_inertia: str | None = None  # 'ixx iyy izz [ixy ixz iyz]'
+    mount: str | None = None  # 'x y z [roll pitch yaw]'
     snap_angles: float | None = None
 
 
@@ -157,7 +175,7 @@ def provenance(tree: Tree, end_effector: str, options: ConversionOptions) -> str
     words = [f"qrm derive from-{kind}", tree.source.split(" on ")[0], "--end-effector", end_effector]
     for key in (f.name for f in fields(options)):
         v = getattr(options, key)
-        for item in ((v or []) if key == "lock" else [v]):
+        for item in (v or []) if key == "lock" else [v]:
             if item is not None:
                 item = Path(item).name if key in ("actuators", "base") else item
                 words += [f"--{key.replace('_', '-')}", repr(item) if " " in str(item) else str(item)]
@@ -170,6 +188,7 @@ def model_text(tree: Tree, end_effector: str, options: ConversionOptions = Conve
     import tomllib
 
     from qrm_toolchain.formats.model_file import ModelFileError, parse
+
     o = options
     link, offset = parse_end_effector(end_effector)
     snap = check_snap(o.snap_angles)
@@ -185,8 +204,9 @@ def model_text(tree: Tree, end_effector: str, options: ConversionOptions = Conve
     try:
         parse(tomllib.loads(text), src=f"the model converted from {tree.src}")
     except ModelFileError as e:
-        raise UrdfError(f"{' '.join(str(e).split())} (the description converts to a model file the "
-                        "model-file rules refuse)") from None
+        raise UrdfError(
+            f"{' '.join(str(e).split())} (the description converts to a model file the model-file rules refuse)"
+        ) from None
     return text, d
 
 
@@ -194,11 +214,17 @@ def write_text(text: str, out: str | Path) -> None:
     """Write ``out`` atomically: the tree's one writer (formats.files; mode as open() gives).
     An OSError (a full disk) is not bad input: it propagates, and the command exits 1."""
     from qrm_toolchain.formats import files
+
     files.write_text(Path(out), text, mode=None)
 
 
-def main(reader: Callable[[str | Path], Tree], path: str | Path, end_effector: str, out: str | Path,
-         options: ConversionOptions = ConversionOptions()) -> int:  # noqa: B008 -- frozen
+def main(
+    reader: Callable[[str | Path], Tree],
+    path: str | Path,
+    end_effector: str,
+    out: str | Path,
+    options: ConversionOptions = ConversionOptions(),
+) -> int:  # noqa: B008 -- frozen
     """``qrm derive from-urdf|from-mjcf``: convert, check, write atomically; one line per
     note (locks, snaps) and a hint where rounded fixed rotations could be snapped."""
     text, d = model_text(reader(path), end_effector, options)
@@ -206,8 +232,10 @@ def main(reader: Callable[[str | Path], Tree], path: str | Path, end_effector: s
     for n in d["notes"]:
         print(f"note: {n}")
     if d["snap_hint"]:
-        print(f"hint: a fixed rotation is {d['snap_hint']:.2g} rad from a multiple of pi/2 (a rounded pi/2?); "
-              f"--snap-angles {10 ** math.ceil(math.log10(d['snap_hint'] * 1.01)):g} makes such rotations exact "
-              "(a smaller, faster derivation)")
+        print(
+            f"hint: a fixed rotation is {d['snap_hint']:.2g} rad from a multiple of pi/2 (a rounded pi/2?); "
+            f"--snap-angles {10 ** math.ceil(math.log10(d['snap_hint'] * 1.01)):g} makes such rotations exact "
+            "(a smaller, faster derivation)"
+        )
     print(f"wrote {out}")
     return 0

@@ -1,6 +1,7 @@
 """The conversion (package docstring): a tree as the model file's tables, as plain data --
 the quadrotor body (the root link and the links fixed to it), the revolute joints on the
 path to the end effector, the fixed rotations pushed down the chain."""
+
 from __future__ import annotations
 
 import math
@@ -53,8 +54,7 @@ def check_inertia(src: str, what: str, J: np.ndarray) -> None:
     """The model file's rule: positive-definite, triangle inequality (1e-12 relative)."""
     ev = np.linalg.eigvalsh(0.5 * (J + J.T))
     if ev.min() <= 0:
-        raise UrdfError(f"{src}: {what}: inertia about the CoM is not positive-definite "
-                        f"(eigenvalues {ev.tolist()})")
+        raise UrdfError(f"{src}: {what}: inertia about the CoM is not positive-definite (eigenvalues {ev.tolist()})")
     if ev[0] + ev[1] < ev[2] * (1 - 1e-12):
         raise UrdfError(f"{src}: {what}: principal moments {ev.tolist()} violate the triangle inequality")
 
@@ -81,15 +81,22 @@ def _path_to(tree: Tree, parent_of: dict, root: str, link: str) -> list:
     return path[::-1]
 
 
-def convert(tree: Tree, end_effector_link: str, offset: Sequence[float] = (0.0, 0.0, 0.0), name: str | None = None,
-            locks: dict | None = None, snap: float = SNAP_NOISE) -> dict:
+def convert(
+    tree: Tree,
+    end_effector_link: str,
+    offset: Sequence[float] = (0.0, 0.0, 0.0),
+    name: str | None = None,
+    locks: dict | None = None,
+    snap: float = SNAP_NOISE,
+) -> dict:
     """The model of a tree as plain data (the model file's tables, plus provenance)."""
     src = tree.src
     parent_of = check_tree(tree)
     root = next(n for n in tree.links if n not in parent_of)
     if end_effector_link not in tree.links:
-        raise UrdfError(f"{src}: end-effector link '{end_effector_link}': no such link "
-                        f"(links: {', '.join(tree.links)})")
+        raise UrdfError(
+            f"{src}: end-effector link '{end_effector_link}': no such link (links: {', '.join(tree.links)})"
+        )
     path = _path_to(tree, parent_of, root, end_effector_link)
     keep = {j.name for j in path if j.type in MOVABLE + ("floating", "planar")}
     tree, snapped, unsnapped = snap_rotations(tree, snap)
@@ -100,22 +107,40 @@ def convert(tree: Tree, end_effector_link: str, offset: Sequence[float] = (0.0, 
     bodies = _bodies(tree, frames, len(chain))
     m0, c0, I0 = bodies[0].total()
     if m0 == 0:
-        raise UrdfError(f"{src}: root link '{root}' (the quadrotor body): no mass (its inertial, and "
-                        "those of links fixed to it, give the quadrotor's mass)")
+        raise UrdfError(
+            f"{src}: root link '{root}' (the quadrotor body): no mass (its inertial, and "
+            "those of links fixed to it, give the quadrotor's mass)"
+        )
     check_inertia(src, f"quadrotor body (links {', '.join(bodies[0].names)})", I0)
     joints, Q, p = _chain_joints(tree, chain, frames, bodies, c0)
     pose_ee, _, via_ee = frames[end_effector_link]
     ee = Q @ (pose_ee[:3, :3] @ np.asarray(offset, float) + pose_ee[:3, 3]) + p
     reach = sum((jt["origin"] for jt in joints[1:]), np.zeros(3)) + ee
     model_name = _model_name(tree, name)
-    return {"name": model_name, "robot": tree.name, "root": root, "quad_links": bodies[0].names,
-            "mass": m0, "inertia": I0, "mount": joints[0]["origin"],
-            "length": _scale(float(np.linalg.norm(reach))),
-            "end_effector": ee, "end_effector_link": end_effector_link, "end_effector_offset": tuple(offset),
-            "end_effector_via": via_ee, "joints": joints, "source": tree.source, "sha256": tree.sha256,
-            "notes": (*tree.notes, *([f"fixed rotations made exact (--snap-angles {snap!r}): "
-                                      + "; ".join(snapped)] if snapped else []), *locked),
-            "snap_hint": unsnapped, "command": tree.command}
+    return {
+        "name": model_name,
+        "robot": tree.name,
+        "root": root,
+        "quad_links": bodies[0].names,
+        "mass": m0,
+        "inertia": I0,
+        "mount": joints[0]["origin"],
+        "length": _scale(float(np.linalg.norm(reach))),
+        "end_effector": ee,
+        "end_effector_link": end_effector_link,
+        "end_effector_offset": tuple(offset),
+        "end_effector_via": via_ee,
+        "joints": joints,
+        "source": tree.source,
+        "sha256": tree.sha256,
+        "notes": (
+            *tree.notes,
+            *([f"fixed rotations made exact (--snap-angles {snap!r}): " + "; ".join(snapped)] if snapped else []),
+            *locked,
+        ),
+        "snap_hint": unsnapped,
+        "command": tree.command,
+    }
 
 
 def _arm(src: str, path: list, root: str, end_effector_link: str) -> list:
@@ -124,19 +149,27 @@ def _arm(src: str, path: list, root: str, end_effector_link: str) -> list:
     MAX_JOINTS of them."""
     for j in path:
         if j.type not in REVOLUTE + ("fixed",):
-            raise UrdfError(f"{src}: joint '{j.name}' type '{j.type}' on the arm: unsupported (allowed: "
-                            "revolute, continuous, fixed; --lock it to make it fixed)")
+            raise UrdfError(
+                f"{src}: joint '{j.name}' type '{j.type}' on the arm: unsupported (allowed: "
+                "revolute, continuous, fixed; --lock it to make it fixed)"
+            )
         if j.mimic is not None:
-            raise UrdfError(f"{src}: joint '{j.name}' <mimic joint='{j.mimic[0]}'> on the arm: unsupported "
-                            "(a mimic joint is not an independent coordinate; --lock it)")
+            raise UrdfError(
+                f"{src}: joint '{j.name}' <mimic joint='{j.mimic[0]}'> on the arm: unsupported "
+                "(a mimic joint is not an independent coordinate; --lock it)"
+            )
     chain = [j for j in path if j.type in REVOLUTE]
     if not chain:
-        raise UrdfError(f"{src}: end-effector link '{end_effector_link}': no revolute joint between the "
-                        f"root link '{root}' and it (the arm needs 1 to {MAX_JOINTS})")
+        raise UrdfError(
+            f"{src}: end-effector link '{end_effector_link}': no revolute joint between the "
+            f"root link '{root}' and it (the arm needs 1 to {MAX_JOINTS})"
+        )
     if len(chain) > MAX_JOINTS:
-        raise UrdfError(f"{src}: {len(chain)} revolute joints from '{root}' to '{end_effector_link}' "
-                        f"({', '.join(j.name for j in chain)}): at most {MAX_JOINTS} are allowed "
-                        "(--lock JOINT=VALUE makes one fixed)")
+        raise UrdfError(
+            f"{src}: {len(chain)} revolute joints from '{root}' to '{end_effector_link}' "
+            f"({', '.join(j.name for j in chain)}): at most {MAX_JOINTS} are allowed "
+            "(--lock JOINT=VALUE makes one fixed)"
+        )
     return chain
 
 
@@ -167,7 +200,7 @@ def _frames(tree, root, index):
         parent = queue.pop(0)
         for j in kids.get(parent, []):
             if j.type in REVOLUTE:
-                if j.name not in index:   # unreachable after lock(): every joint off the path is fixed
+                if j.name not in index:  # unreachable after lock(): every joint off the path is fixed
                     raise UrdfError(f"{tree.src}: joint '{j.name}': not on the arm")
                 frames[j.child] = (np.eye(4), index[j.name], [])
             else:
@@ -225,12 +258,22 @@ def _chain_joints(tree, chain, frames, bodies, c0):
         base, i = jn, 2
         while jn in used:
             suffix = f"_{i}"
-            jn, i = base[:32 - len(suffix)] + suffix, i + 1
+            jn, i = base[: 32 - len(suffix)] + suffix, i + 1
         used.add(jn)
-        out.append({"name": jn, "urdf": j.name, "type": j.type, "axis": axis / np.linalg.norm(axis),
-                    "origin": origin, "via": frames[j.parent][2], "link": link, "limits": j.limits})
+        out.append(
+            {
+                "name": jn,
+                "urdf": j.name,
+                "type": j.type,
+                "axis": axis / np.linalg.norm(axis),
+                "origin": origin,
+                "via": frames[j.parent][2],
+                "link": link,
+                "limits": j.limits,
+            }
+        )
     if all(jt["link"] is None for jt in out):
-        raise UrdfError(f"{tree.src}: no link after a revolute joint on the arm has mass: "
-                        "the arm needs at least one massive link")
+        raise UrdfError(
+            f"{tree.src}: no link after a revolute joint on the arm has mass: the arm needs at least one massive link"
+        )
     return out, Q, p
-

@@ -1,5 +1,6 @@
 """Transforms on the tree (package docstring): snapping fixed rotations, locking movable
 joints, hanging an arm from a vehicle."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -38,7 +39,7 @@ def nearest_cube(R: np.ndarray) -> tuple[np.ndarray, float]:
     """The axis-permutation rotation nearest R and the angle between them (rad)."""
     best, angle = None, math.inf
     for P in CUBE:
-        a = _angle_between(R, P)    # atan2 of the skew and symmetric parts: accurate near 0
+        a = _angle_between(R, P)  # atan2 of the skew and symmetric parts: accurate near 0
         if a < angle:
             best, angle = P, a
     return best, angle
@@ -104,10 +105,12 @@ def snap_rotations(tree: Tree, tol: float) -> tuple[Tree, list[str], float]:
         T = T.copy()
         T[:3, :3] = P
         return T
-    joints = tuple(dataclasses.replace(j, origin=snap(j.origin, f"joint '{j.name}' <origin>"))
-                   for j in tree.joints)
-    links = {n: (None if i is None else dataclasses.replace(i, origin=snap(i.origin, f"link '{n}' <inertial>")))
-             for n, i in tree.links.items()}
+
+    joints = tuple(dataclasses.replace(j, origin=snap(j.origin, f"joint '{j.name}' <origin>")) for j in tree.joints)
+    links = {
+        n: (None if i is None else dataclasses.replace(i, origin=snap(i.origin, f"link '{n}' <inertial>")))
+        for n, i in tree.links.items()
+    }
     return dataclasses.replace(tree, joints=joints, links=links), snapped, unsnapped
 
 
@@ -117,8 +120,9 @@ def _check_value(tree, j, value, how):
     lim = j.limits
     if lim is not None and lim.lower is not None and lim.upper is not None and j.type != "continuous":
         if not lim.lower <= value <= lim.upper:
-            raise UrdfError(f"{tree.src}: {how} {j.name}={value!r}: outside the joint's limits "
-                            f"[{lim.lower!r}, {lim.upper!r}]")
+            raise UrdfError(
+                f"{tree.src}: {how} {j.name}={value!r}: outside the joint's limits [{lim.lower!r}, {lim.upper!r}]"
+            )
 
 
 def _fixed_at(j: TreeJoint, value: float, note: str) -> TreeJoint:
@@ -138,8 +142,10 @@ def _check_locks(tree: Tree, by_name: dict, values: dict) -> None:
             raise UrdfError(f"{tree.src}: --lock {name}={v!r}: no such joint (joints: {', '.join(by_name)})")
         j = by_name[name]
         if j.type not in MOVABLE:
-            raise UrdfError(f"{tree.src}: --lock {name}={v!r}: joint '{name}' is {j.type}; only revolute, "
-                            "continuous and prismatic joints can be locked")
+            raise UrdfError(
+                f"{tree.src}: --lock {name}={v!r}: joint '{name}' is {j.type}; only revolute, "
+                "continuous and prismatic joints can be locked"
+            )
         _check_value(tree, j, v, "--lock")
 
 
@@ -161,9 +167,11 @@ def lock(tree: Tree, values: dict, keep: set) -> tuple[Tree, list[str]]:
             if other not in by_name or by_name[other].type not in MOVABLE:
                 raise UrdfError(f"{src}: joint '{j.name}' <mimic joint='{other}'>: no such movable joint")
             if other in keep:
-                raise UrdfError(f"{src}: joint '{j.name}' <mimic joint='{other}'>: it follows a joint of the "
-                                "arm (not an independent coordinate); lock it with --lock or choose "
-                                "another end effector")
+                raise UrdfError(
+                    f"{src}: joint '{j.name}' <mimic joint='{other}'>: it follows a joint of the "
+                    "arm (not an independent coordinate); lock it with --lock or choose "
+                    "another end effector"
+                )
             v = mult * value_of(by_name[other], depth + 1) + off
         else:
             lim = j.limits
@@ -172,11 +180,14 @@ def lock(tree: Tree, values: dict, keep: set) -> tuple[Tree, list[str]]:
                 v = min(max(v, lim.lower if lim.lower is not None else v), lim.upper if lim.upper is not None else v)
         chosen[j.name] = v
         return v
+
     out = []
     for j in tree.joints:
         if j.type in ("floating", "planar") and j.name not in keep:
-            raise UrdfError(f"{src}: joint '{j.name}' type '{j.type}': unsupported (allowed: revolute, "
-                            "continuous, fixed; prismatic and mimic joints off the arm are locked)")
+            raise UrdfError(
+                f"{src}: joint '{j.name}' type '{j.type}': unsupported (allowed: revolute, "
+                "continuous, fixed; prismatic and mimic joints off the arm are locked)"
+            )
         if j.type not in MOVABLE:
             out.append(dataclasses.replace(j, mimic=None) if j.type == "fixed" else j)
             continue
@@ -209,6 +220,7 @@ def compose(base: Tree, arm: Tree, mount: np.ndarray) -> Tree:
             renamed[n] = new
         taken.add(new)
         return new
+
     links = dict(base.links)
     for n, i in arm.links.items():
         links[fresh(n, link_names, link_map)] = i
@@ -216,20 +228,43 @@ def compose(base: Tree, arm: Tree, mount: np.ndarray) -> Tree:
     joints = list(base.joints)
     for j, name in zip(arm.joints, names):
         mimic = None if j.mimic is None else (joint_map.get(j.mimic[0], j.mimic[0]), *j.mimic[1:])
-        joints.append(dataclasses.replace(j, name=name, parent=link_map.get(j.parent, j.parent),
-                                          child=link_map.get(j.child, j.child), mimic=mimic))
+        joints.append(
+            dataclasses.replace(
+                j, name=name, parent=link_map.get(j.parent, j.parent), child=link_map.get(j.child, j.child), mimic=mimic
+            )
+        )
     rename = link_map | joint_map
     notes = []
     mount_name = fresh("mount", joint_names, {})
-    joints.append(TreeJoint(name=mount_name, type="fixed", parent=broot, child=link_map.get(aroot, aroot),
-                            origin=np.asarray(mount, float), axis=np.array([0.0, 0.0, 1.0])))
+    joints.append(
+        TreeJoint(
+            name=mount_name,
+            type="fixed",
+            parent=broot,
+            child=link_map.get(aroot, aroot),
+            origin=np.asarray(mount, float),
+            axis=np.array([0.0, 0.0, 1.0]),
+        )
+    )
     if rename:
-        notes.append("names of the arm that the vehicle uses, prefixed: "
-                     + ", ".join(f"'{a}' -> '{b}'" for a, b in rename.items()))
-    tree = Tree(name=arm.name, links=links, joints=tuple(joints), src=f"{arm.src} on {base.src}",
-                source=f"{arm.source} on {base.source}", sha256=arm.sha256,
-                notes=(*base.notes, f"vehicle: {base.source} (sha256 {base.sha256}), arm root link "
-                       f"'{aroot}' fixed to its root link '{broot}' by joint '{mount_name}'", *notes))
+        notes.append(
+            "names of the arm that the vehicle uses, prefixed: "
+            + ", ".join(f"'{a}' -> '{b}'" for a, b in rename.items())
+        )
+    tree = Tree(
+        name=arm.name,
+        links=links,
+        joints=tuple(joints),
+        src=f"{arm.src} on {base.src}",
+        source=f"{arm.source} on {base.source}",
+        sha256=arm.sha256,
+        notes=(
+            *base.notes,
+            f"vehicle: {base.source} (sha256 {base.sha256}), arm root link "
+            f"'{aroot}' fixed to its root link '{broot}' by joint '{mount_name}'",
+            *notes,
+        ),
+    )
     check_tree(tree)
     return tree
 
@@ -237,6 +272,11 @@ def compose(base: Tree, arm: Tree, mount: np.ndarray) -> Tree:
 def point_mass_base(mass: float, inertia: np.ndarray | Sequence[Sequence[float]], name: str = "quadrotor") -> Tree:
     """A vehicle given as numbers (``--base-mass``, ``--base-inertia``): one link."""
     J = np.asarray(inertia, float)
-    return Tree(name=name, links={name: Inertial(mass=float(mass), origin=np.eye(4), inertia=J)},
-                joints=(), src="--base-mass", source=f"--base-mass {mass!r}", sha256="-")
-
+    return Tree(
+        name=name,
+        links={name: Inertial(mass=float(mass), origin=np.eye(4), inertia=J)},
+        joints=(),
+        src="--base-mass",
+        source=f"--base-mass {mass!r}",
+        sha256="-",
+    )

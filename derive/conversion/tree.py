@@ -1,5 +1,6 @@
 """The kinematic tree every robot-description reader produces (package docstring), its
 structure check, its one error type and the 4x4 poses its joints and inertials carry."""
+
 from __future__ import annotations
 
 import hashlib
@@ -29,8 +30,8 @@ def printable(s: object) -> str:
 @dataclass(frozen=True)
 class Inertial:
     mass: float
-    origin: np.ndarray          # 4x4: the CoM frame in the link frame
-    inertia: np.ndarray         # 3x3 about the CoM, CoM-frame axes
+    origin: np.ndarray  # 4x4: the CoM frame in the link frame
+    inertia: np.ndarray  # 3x3 about the CoM, CoM-frame axes
 
 
 @dataclass(frozen=True)
@@ -44,26 +45,26 @@ class Limits:
 @dataclass(frozen=True)
 class TreeJoint:
     name: str
-    type: str                   # one of KNOWN_TYPES
+    type: str  # one of KNOWN_TYPES
     parent: str
     child: str
-    origin: np.ndarray          # 4x4: the joint (= child link) frame at zero, in the parent link frame
-    axis: np.ndarray            # in the joint frame (unnormalised as read)
+    origin: np.ndarray  # 4x4: the joint (= child link) frame at zero, in the parent link frame
+    axis: np.ndarray  # in the joint frame (unnormalised as read)
     limits: Limits | None = None
     mimic: tuple | None = None  # (joint, multiplier, offset)
-    note: str = ""              # what a transform did to it (locked, snapped), for the model file
+    note: str = ""  # what a transform did to it (locked, snapped), for the model file
 
 
 @dataclass(frozen=True)
 class Tree:
-    name: str                   # the robot's name as read (sanitised when it becomes a model name)
-    links: dict                 # link name -> Inertial | None, in file order
-    joints: tuple               # TreeJoint, in file order
-    src: str                    # what errors name (the file path)
-    source: str                 # the file name, for the model file's provenance line
+    name: str  # the robot's name as read (sanitised when it becomes a model name)
+    links: dict  # link name -> Inertial | None, in file order
+    joints: tuple  # TreeJoint, in file order
+    src: str  # what errors name (the file path)
+    source: str  # the file name, for the model file's provenance line
     sha256: str
-    notes: tuple = ()           # whole-tree notes (composition), for the model file
-    command: tuple = field(default=(), compare=False)   # extra command-line words, for provenance
+    notes: tuple = ()  # whole-tree notes (composition), for the model file
+    command: tuple = field(default=(), compare=False)  # extra command-line words, for provenance
 
     def joint(self, name: str) -> TreeJoint:
         for j in self.joints:
@@ -95,13 +96,13 @@ def check_tree(tree: Tree) -> dict:
             if ln not in links:
                 raise UrdfError(f"{src}: joint '{j.name}' {role} link '{ln}': no such link")
         if j.child in parent_of:
-            raise UrdfError(f"{src}: link '{j.child}': child of two joints "
-                            f"('{parent_of[j.child].name}', '{j.name}')")
+            raise UrdfError(f"{src}: link '{j.child}': child of two joints ('{parent_of[j.child].name}', '{j.name}')")
         parent_of[j.child] = j
     roots = [n for n in links if n not in parent_of]
     if len(roots) != 1:
-        raise UrdfError(f"{src}: {len(roots)} root links ({', '.join(roots) or 'a cycle'}): "
-                        "the description must be one tree")
+        raise UrdfError(
+            f"{src}: {len(roots)} root links ({', '.join(roots) or 'a cycle'}): the description must be one tree"
+        )
     reached, stack = {roots[0]}, [roots[0]]
     kids = {}
     for j in tree.joints:
@@ -111,14 +112,17 @@ def check_tree(tree: Tree) -> dict:
             reached.add(c)
             stack.append(c)
     if len(reached) != len(links):
-        raise UrdfError(f"{src}: links {', '.join(sorted(set(links) - reached))}: not connected to the "
-                        f"root link '{roots[0]}' (a cycle)")
+        raise UrdfError(
+            f"{src}: links {', '.join(sorted(set(links) - reached))}: not connected to the "
+            f"root link '{roots[0]}' (a cycle)"
+        )
     return parent_of
 
 
 def root_of(tree: Tree) -> str:
     parent_of = check_tree(tree)
     return next(n for n in tree.links if n not in parent_of)
+
 
 def rot(axis: Sequence[float] | np.ndarray, angle: float) -> np.ndarray:
     """Rodrigues' rotation by angle about a (normalised here) axis, as a 4x4."""
@@ -140,4 +144,3 @@ def pose(xyz: Sequence[float], rpy: Sequence[float]) -> np.ndarray:
     T[:3, :3] = rpy_matrix(*rpy)
     T[:3, 3] = xyz
     return T
-

@@ -1,6 +1,7 @@
 """The shape law's Coriolis products C_S(zeta, zeta') v, in the cheaper of two exact forms
 for the model at hand (paper eq. bar_C; docs/controller.md).
 """
+
 from __future__ import annotations
 
 from functools import cache
@@ -36,13 +37,14 @@ def _products(model: QRMModel, form: str, zeta, a, p, N):
     def Q(v):
         h = F["bias"](q, ca.vertcat(N @ v, v), p)
         return N.T @ h[0:3] + h[3:]
+
     Qa = Q(a)
     return lambda v: Qa if v is a else 0.25 * (Q(a + v) - Q(a - v))
 
 
 @cache
 def _coriolis_form(model: QRMModel) -> str:
-    """"matrix" or "polarization", whichever takes fewer SX instructions for the shape
+    """ "matrix" or "polarization", whichever takes fewer SX instructions for the shape
     law's two products on this model (paper's arm: 1109 against 1154; 3-joint arm 2544
     against 2046; 6-joint 13054 against 3879)."""
     n = model.ns

@@ -4,13 +4,14 @@ q = [x, y, z, phi_r, phi_p, phi_y, joints]; R0(Phi) and T(Phi) are the generated
 ``attitude`` and ``euler_rate_map`` (paper, Appendix A), evaluated at the attitude with the
 joints at zero (neither depends on them).
 """
+
 from __future__ import annotations
 
 import casadi as ca
 
 from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
-YAW = 5             # q[YAW] = phi_y
+YAW = 5  # q[YAW] = phi_y
 E3 = ca.DM([0.0, 0.0, 1.0])
 
 

@@ -1,6 +1,7 @@
 """The controller's gains: Table I's defaults, the inertia-scaled defaults of another arm,
 and the gain vector an exported law takes at run time (paper §III-C, Table I).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -22,8 +23,8 @@ if TYPE_CHECKING:
 # an explicit integrator survives on a chain of such links (docs/controller.md).
 ATTITUDE_K_S, ATTITUDE_LAMBDA_S = (5.7, 5.6, 5.6), (0.5, 0.6, 0.6)
 PAPER_JOINT_K_S, PAPER_JOINT_LAMBDA_S = (5.8, 5.9), (0.4, 0.8)
-JOINT_RATE = 20.0           # 1/s, K_s / inertia of each joint (inertia-scaled default)
-JOINT_LAMBDA = 0.6          # 1/s
+JOINT_RATE = 20.0  # 1/s, K_s / inertia of each joint (inertia-scaled default)
+JOINT_LAMBDA = 0.6  # 1/s
 # Every gain lies in the model file's physical range [PHYSICAL_MIN, PHYSICAL_MAX]: the
 # products the law forms (gamma_l m S_l, K_l / eps1, K_s S_s) then stay far inside double
 # range (gamma_l = 1e300 overflowed in z(0) = -gamma_l m S_l(0) with numpy warnings).
@@ -38,6 +39,7 @@ class Gains:
     entry per shape coordinate (3 + n); the defaults are the paper's arm's (Table I).
     K_s_bar = None (with eps2 = None) is the inertia-scaled default of another arm,
     filled in by ``resolve_gains`` once the model's parameters are known."""
+
     K_l_bar: tuple = (2.5, 2.6, 2.6)
     K_s_bar: tuple = ATTITUDE_K_S + PAPER_JOINT_K_S
     gamma_l: float = 4.0
@@ -93,7 +95,7 @@ def symbolic_gains(ns: int) -> tuple[Gains, ca.SX]:
     symbols = ca.SX.sym("gains", sum(sizes.values()))
     parts, i = {}, 0
     for k in GAIN_ORDER:
-        parts[k] = symbols[i:i + sizes[k]]
+        parts[k] = symbols[i : i + sizes[k]]
         i += sizes[k]
     return Gains(**parts), symbols
 

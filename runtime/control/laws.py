@@ -34,6 +34,7 @@ term that does, the measured yaw's acceleration in y1d'', is predicted from the
 shape dynamics in which the M_S y1d'' feed-forward cancels exactly
 (``_yaw_acceleration``).  docs/controller.md has the derivation and numbers.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -81,9 +82,10 @@ def locked_law(model: QRMModel, x1, x2, z, phi, refs, p, opts: ControllerOptions
     u_t = ca.dot(u_ct, r3)
     tau_L = u_t * r3
     zdot = observer_dynamics(model, tau_L, tau_hat, e2, x1ddd, p, opts)
-    x2dot = (tau_L + tau_hat) / m - grav * E3        # the controller's model, tau_d -> tau_hat
-    return dict(u_ct=u_ct, tau_hat=tau_hat, S_l=S_l, u_t=u_t, tau_L=tau_L, zdot=zdot, x2dot=x2dot,
-                e2=e2, x1dd=x1ddd, r3=r3)
+    x2dot = (tau_L + tau_hat) / m - grav * E3  # the controller's model, tau_d -> tau_hat
+    return dict(
+        u_ct=u_ct, tau_hat=tau_hat, S_l=S_l, u_t=u_t, tau_L=tau_L, zdot=zdot, x2dot=x2dot, e2=e2, x1dd=x1ddd, r3=r3
+    )
 
 
 # --------------------------------------------------------------------------- desired attitude
@@ -104,10 +106,10 @@ def _uct_derivatives(model: QRMModel, opts: ControllerOptions):
     """A Function (x1, x2, z, phi, phid, R[5]) -> u_ct, u_ct', u_ct'' by forward AD along
     the controller's model of the closed loop (no finite differences, no filter)."""
     x1, x2, z, phi, phid = (ca.SX.sym(n, 3) for n in ("x1", "x2", "z", "phi", "phid"))
-    R = [ca.SX.sym(f"r{k}", 3) for k in range(ORDERS)]   # x1d and its derivatives 1..4
+    R = [ca.SX.sym(f"r{k}", 3) for k in range(ORDERS)]  # x1d and its derivatives 1..4
     P = ca.SX.sym("p", model.n_params)
     extra = []
-    if opts.gains.symbolic:      # the gains become this Function's input too
+    if opts.gains.symbolic:  # the gains become this Function's input too
         G, Gv = symbolic_gains(model.ns)
         opts, extra = replace(opts, gains=G), [Gv]
     locked = locked_law(model, x1, x2, z, phi, R, P, opts)
@@ -119,8 +121,7 @@ def _uct_derivatives(model: QRMModel, opts: ControllerOptions):
     if ca.depends_on(u1, phid):
         raise AssertionError("u_ct' depends on the attitude rate: u_ct'' would need Phi''")
     u2 = ca.jtimes(u1, var, direction)
-    return ca.Function("uct_derivatives", [x1, x2, z, phi, phid, ca.vertcat(*R), P, *extra],
-                       [locked["u_ct"], u1, u2])
+    return ca.Function("uct_derivatives", [x1, x2, z, phi, phid, ca.vertcat(*R), P, *extra], [locked["u_ct"], u1, u2])
 
 
 def _roll_pitch_derivatives():
@@ -147,6 +148,7 @@ def _desired_shape(opts: ControllerOptions, q, qd, u_ct_series, rows, floor):
 
     def roll_pitch_acceleration(yaw2):
         return hfun(ca.vertcat(u_ct, yaw), ca.vertcat(u1, yaw1), ca.vertcat(u2, yaw2), floor)[2]
+
     return ca.vertcat(rp, rows[0]), ca.vertcat(rp1, rows[1]), roll_pitch_acceleration
 
 
@@ -156,6 +158,7 @@ class _ShapeTracking:
     """The shape coordinates zeta = [Phi; Theta] against their desired y1d: zeta, zeta',
     e_y1 = zeta - y1d, e_y1', S_s = e_y1' + lambda_s e_y1, y1d', and the reference rows of
     yaw and joints (orders 0..2)."""
+
     zeta: ca.SX
     zeta_dot: ca.SX
     e: ca.SX
@@ -165,8 +168,9 @@ class _ShapeTracking:
     rows: list
 
 
-def _shape_law(model: QRMModel, track: _ShapeTracking, N, locked: dict, p, opts: ControllerOptions,
-               roll_pitch_acceleration):
+def _shape_law(
+    model: QRMModel, track: _ShapeTracking, N, locked: dict, p, opts: ControllerOptions, roll_pitch_acceleration
+):
     """tau_S = C_S(-lambda_s e_y1 + y1d') - N^T tau_hat + M_S y1d'' - M_S lambda_s e_y1'
     - K_s S_s (eq. ps_shape_ctrl) and y1d''."""
     M_S = model.functions["shape_mass_matrix"](track.zeta, p)
@@ -174,13 +178,17 @@ def _shape_law(model: QRMModel, track: _ShapeTracking, N, locked: dict, p, opts:
     lam_s = gain_matrix(opts.gains.lambda_s)
     K_s = gain_matrix(opts.gains.K_s)
     # tau_S without its M_S y1d'' feed-forward (that term is added below).
-    tau_S0 = (C_S(-lam_s @ track.e + track.ref_dot) - N.T @ locked["tau_hat"] - M_S @ (lam_s @ track.e_dot)
-              - K_s @ track.S_s)
+    tau_S0 = (
+        C_S(-lam_s @ track.e + track.ref_dot) - N.T @ locked["tau_hat"] - M_S @ (lam_s @ track.e_dot) - K_s @ track.S_s
+    )
     if opts.attitude_derivatives == "none":
         rp2 = ca.SX.zeros(2)
     else:
-        yaw2 = (_yaw_acceleration(M_S, C_S, N, tau_S0, track.zeta_dot, locked["tau_hat"], track.rows[2][0])
-                if opts.yaw == "measured" else track.rows[2][0])
+        yaw2 = (
+            _yaw_acceleration(M_S, C_S, N, tau_S0, track.zeta_dot, locked["tau_hat"], track.rows[2][0])
+            if opts.yaw == "measured"
+            else track.rows[2][0]
+        )
         rp2 = roll_pitch_acceleration(yaw2)
     y1d_ddot = ca.vertcat(rp2, track.rows[2])
     return tau_S0 + M_S @ y1d_ddot, y1d_ddot
@@ -198,8 +206,9 @@ def _yaw_acceleration(M_S, C_S, N, tau_S0, zeta_dot, tau_hat, yaw_d_ddot):
 
 
 # --------------------------------------------------------------------------- the law
-def control_law(model: QRMModel, q, qd, z, ref, p, opts: ControllerOptions,
-                actuation: Actuation = NO_ACTUATORS) -> dict:
+def control_law(
+    model: QRMModel, q, qd, z, ref, p, opts: ControllerOptions, actuation: Actuation = NO_ACTUATORS
+) -> dict:
     """The whole controller as SX expressions of the measured state.
 
     q, qd: generalized coordinates and velocities (nq); z: observer state (3);
@@ -219,8 +228,8 @@ def control_law(model: QRMModel, q, qd, z, ref, p, opts: ControllerOptions,
     phi, phid = q[3:6], qd[3:6]
     x1 = F["system_com"](q, p)
     x2 = F["system_com_jacobian"](q, p) @ qd
-    R = [ref[3 * k:3 * k + 3] for k in range(ORDERS)]
-    rows = [ref[COM_COLUMNS + nr * k:COM_COLUMNS + nr * (k + 1)] for k in range(3)]   # yaw, joints: orders 0..2
+    R = [ref[3 * k : 3 * k + 3] for k in range(ORDERS)]
+    rows = [ref[COM_COLUMNS + nr * k : COM_COLUMNS + nr * (k + 1)] for k in range(3)]  # yaw, joints: orders 0..2
 
     locked = locked_law(model, x1, x2, z, phi, R, p, opts)
     gains_in = [gain_vector(opts.gains)] if opts.gains.symbolic else []
@@ -239,7 +248,18 @@ def control_law(model: QRMModel, q, qd, z, ref, p, opts: ControllerOptions,
         tau_S, y1d_ddot = _shape_law(model, track, N, locked, p, opts, roll_pitch_acceleration)
     applied = vehicle_inputs(model, locked, tau_S, N, phi, p, opts, actuation)
     limits = ca.vertcat(applied.pop("rotors_saturated"), applied.pop("joints_saturated"), u_ct[2] < floor)
-    return dict(applied, u_ct=u_ct, tau_hat=locked["tau_hat"], tau_S=tau_S,
-                zeta_ref=y1d, zeta_ref_dot=y1d_dot, zeta_ref_ddot=y1d_ddot,
-                NT_tau_hat=N.T @ locked["tau_hat"], eta_qm=x1, eta_qm_dot=x2, S_l=locked["S_l"], S_s=S_s,
-                limits=limits)
+    return dict(
+        applied,
+        u_ct=u_ct,
+        tau_hat=locked["tau_hat"],
+        tau_S=tau_S,
+        zeta_ref=y1d,
+        zeta_ref_dot=y1d_dot,
+        zeta_ref_ddot=y1d_ddot,
+        NT_tau_hat=N.T @ locked["tau_hat"],
+        eta_qm=x1,
+        eta_qm_dot=x2,
+        S_l=locked["S_l"],
+        S_s=S_s,
+        limits=limits,
+    )

@@ -8,6 +8,7 @@ With ``saturation`` the rotor speeds are clipped to [0, max_rotor_speed] and eac
 torque to +- its limit (its [arm.joints.limits] effort, else max_joint_torque); thrust and
 body torque are recomputed from the clipped rotors and the observer is fed the applied force.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -32,20 +33,18 @@ class Actuation:
     rotor_command: the rotors are the plant's (runtime.plant.options): the rotor-speed
     command is clipped to [0, max_rotor_speed] whatever the options' saturation says (the
     joints only with it), and the observer is fed the commanded, clipped locked force."""
+
     actuators: Actuators | None = None
     joint_torque: tuple | None = None
     rotor_command: bool = False
 
 
-NO_ACTUATORS = Actuation()   # no [actuators]: tau_bar applied as commanded, nothing clipped or counted
+NO_ACTUATORS = Actuation()  # no [actuators]: tau_bar applied as commanded, nothing clipped or counted
 
 
 def mixer_matrix(a: float, b: float, arm: float) -> np.ndarray:
     """Remark 2: [u_t; tau_b] = A [w1^2 .. w4^2]."""
-    return np.array([[a, a, a, a],
-                     [a * arm, 0.0, -a * arm, 0.0],
-                     [0.0, -a * arm, 0.0, a * arm],
-                     [b, -b, b, -b]])
+    return np.array([[a, a, a, a], [a * arm, 0.0, -a * arm, 0.0], [0.0, -a * arm, 0.0, a * arm], [b, -b, b, -b]])
 
 
 def joint_torque_limits(actuators, joint_torque=None) -> tuple | None:
@@ -58,16 +57,17 @@ def joint_torque_limits(actuators, joint_torque=None) -> tuple | None:
     return None if all(t == actuators.max_joint_torque for t in tmax) else tmax
 
 
-def vehicle_inputs(model: QRMModel, locked: dict, tau_S, N, phi, p, opts: ControllerOptions,
-                   actuation: Actuation) -> dict:
+def vehicle_inputs(
+    model: QRMModel, locked: dict, tau_S, N, phi, p, opts: ControllerOptions, actuation: Actuation
+) -> dict:
     """Commanded thrust along R0 e3 and shape inputs -> what the vehicle applies (tau_bar,
     §II-D; Remark 2's mixer): tau, z', u_t, tau_b, the rotor speeds squared and the limit
     counters (computed whether or not anything is clipped).  locked: the locked law's
     pieces (runtime.control.laws.locked_law)."""
     u_t = locked["u_t"]
-    u_shape = tau_S - N.T @ locked["tau_L"]        # [u_Phi; u_Theta] commanded
+    u_shape = tau_S - N.T @ locked["tau_L"]  # [u_Phi; u_Theta] commanded
     T = euler_rate_map(model, phi)
-    tau_b = ca.solve(T.T, u_shape[0:3])            # u_Phi = T(Phi)^T tau_b
+    tau_b = ca.solve(T.T, u_shape[0:3])  # u_Phi = T(Phi)^T tau_b
     clipped = opts.saturation or actuation.rotor_command
     actuators = actuation.actuators
     if actuators is None:
@@ -75,19 +75,25 @@ def vehicle_inputs(model: QRMModel, locked: dict, tau_S, N, phi, p, opts: Contro
             what = "saturation = true" if opts.saturation else "rotor dynamics ([rotors])"
             raise ControllerConfigError(f"{what}: needs the model file's [actuators] limits")
         tau = ca.vertcat(locked["tau_L"], u_shape)
-        return dict(tau=tau, zdot=locked["zdot"], u_t=u_t, tau_b=tau_b,
-                    rotors_saturated=0, joints_saturated=0)
+        return dict(tau=tau, zdot=locked["zdot"], u_t=u_t, tau_b=tau_b, rotors_saturated=0, joints_saturated=0)
     A = mixer_matrix(actuators.thrust_coefficient, actuators.drag_coefficient, actuators.rotor_arm)
     w2 = ca.DM(np.linalg.inv(A)) @ ca.vertcat(u_t, tau_b)
-    w2max = actuators.max_rotor_speed ** 2
+    w2max = actuators.max_rotor_speed**2
     per_joint = joint_torque_limits(actuators, actuation.joint_torque)
     tmax = actuators.max_joint_torque if per_joint is None else ca.DM(per_joint)
     u_theta = u_shape[3:]
-    counters = dict(rotors_saturated=ca.sum1((w2 > w2max) + (w2 < 0)),
-                    joints_saturated=ca.sum1(ca.fabs(u_theta) > tmax))
+    counters = dict(
+        rotors_saturated=ca.sum1((w2 > w2max) + (w2 < 0)), joints_saturated=ca.sum1(ca.fabs(u_theta) > tmax)
+    )
     if not clipped:
-        return dict(tau=ca.vertcat(locked["tau_L"], u_shape), zdot=locked["zdot"], u_t=u_t, tau_b=tau_b,
-                    rotor_speed_sq=w2, **counters)
+        return dict(
+            tau=ca.vertcat(locked["tau_L"], u_shape),
+            zdot=locked["zdot"],
+            u_t=u_t,
+            tau_b=tau_b,
+            rotor_speed_sq=w2,
+            **counters,
+        )
     w2 = ca.fmin(ca.fmax(w2, 0), w2max)
     ub = ca.DM(A) @ w2
     u_t, tau_b = ub[0], ub[1:4]

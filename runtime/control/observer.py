@@ -7,6 +7,7 @@ and the dynamics of the observer's state z.
 fed with the locked force actually applied, tau_L = u_t R0 e3 (after saturation, if any).
 Without the observer (``observer = false``, or the PD baseline) tau_hat = 0 and z' = 0.
 """
+
 from __future__ import annotations
 
 import casadi as ca

@@ -6,6 +6,7 @@ attitude derivatives, the observer on/off and actuator saturation.  ``parse_cont
 reads a mission's ``[controller]`` table; ``check_options`` checks options however they were
 built; ``check_gains_fit`` checks them against a model's shape coordinates.
 """
+
 from __future__ import annotations
 
 import math
@@ -23,19 +24,18 @@ class ControllerConfigError(ValueError):
 
 
 _SCALAR_KEYS = ("gamma_l", "eps1", "eps2")
-_CHOICES = {"yaw": ("measured", "desired"), "attitude_derivatives": ("analytic", "none"),
-            "law": ("ndobc", "pd")}
+_CHOICES = {"yaw": ("measured", "desired"), "attitude_derivatives": ("analytic", "none"), "law": ("ndobc", "pd")}
 _FLAGS = ("observer", "saturation")
 
 
 @dataclass(frozen=True)
 class ControllerOptions:
     gains: Gains = field(default_factory=Gains)
-    yaw: str = "measured"                    # yaw used in the desired roll/pitch formulas
-    attitude_derivatives: str = "analytic"   # "none": y1d' = y1d'' = 0 for roll/pitch
-    observer: bool = True                    # False: tau_hat = 0 (no disturbance observer)
-    law: str = "ndobc"                       # "pd": the PD baseline (docs/robustness.md)
-    saturation: bool = False                 # clip rotor speeds and joint torques to [actuators]
+    yaw: str = "measured"  # yaw used in the desired roll/pitch formulas
+    attitude_derivatives: str = "analytic"  # "none": y1d' = y1d'' = 0 for roll/pitch
+    observer: bool = True  # False: tau_hat = 0 (no disturbance observer)
+    law: str = "ndobc"  # "pd": the PD baseline (docs/robustness.md)
+    saturation: bool = False  # clip rotor speeds and joint torques to [actuators]
 
     def key(self) -> str:
         return repr(self)
@@ -46,8 +46,9 @@ def has_observer(opts: ControllerOptions) -> bool:
     return opts.observer and opts.law == "ndobc"
 
 
-def parse_controller(table: dict | None, src: str = "controller", n_joints: int = 2,
-                     paper: bool = True) -> ControllerOptions:
+def parse_controller(
+    table: dict | None, src: str = "controller", n_joints: int = 2, paper: bool = True
+) -> ControllerOptions:
     """Validate a ``[controller]`` table (mission file) into ControllerOptions for an
     arm of n_joints joints (K_s_bar and lambda_s have 3 + n_joints entries); paper:
     the mission is for the paper's arm (Table I defaults, see Gains.for_arm)."""
@@ -76,7 +77,7 @@ def parse_controller(table: dict | None, src: str = "controller", n_joints: int 
 def _gain_ok(x) -> bool:
     try:
         return is_real(x) and math.isfinite(float(x)) and GAIN_MIN <= x <= GAIN_MAX
-    except OverflowError:       # an int beyond the double range
+    except OverflowError:  # an int beyond the double range
         return False
 
 
@@ -85,8 +86,9 @@ def _checked_vector(src, k, v, n) -> tuple:
         v = list(v)
     if not isinstance(v, list) or len(v) != n or not all(_gain_ok(x) for x in v):
         what = "one per shape coordinate: roll, pitch, yaw, then each joint" if n > 3 else "a diagonal"
-        raise ControllerConfigError(f"{src}.{k} = {show(v)}: must be a list of {n} positive numbers "
-                                    f"{GAIN_RANGE} ({what})")
+        raise ControllerConfigError(
+            f"{src}.{k} = {show(v)}: must be a list of {n} positive numbers {GAIN_RANGE} ({what})"
+        )
     return tuple(float(x) for x in v)
 
 
@@ -133,4 +135,5 @@ def check_gains_fit(gains: Gains, model: QRMModel, src: str = "controller") -> N
         if len(v) != model.ns:
             raise ControllerConfigError(
                 f"{src}.{k} = {list(v)!r}: must be a list of {model.ns} positive numbers for model "
-                f"{model.name!r} (roll, pitch, yaw, {', '.join(model.joint_names)})")
+                f"{model.name!r} (roll, pitch, yaw, {', '.join(model.joint_names)})"
+            )

@@ -11,6 +11,7 @@ Row layout of ``Reference.sample`` (``reference_columns(1 + n)`` = 15 + 5 (1 + n
   [ee, ee', ee'', ee''', ee''''] (5 x 3), then [s, s', s'', s''', s''''] (5 x (1 + n))
   with s = (phi_y^d, joint 1^d, ..., joint n^d).
 """
+
 from __future__ import annotations
 
 import math
@@ -18,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-ORDERS = 5          # value and derivatives 1..4
-COM_COLUMNS = 3 * ORDERS     # a 3-vector reference and its derivatives 1..4
+ORDERS = 5  # value and derivatives 1..4
+COM_COLUMNS = 3 * ORDERS  # a 3-vector reference and its derivatives 1..4
 
 
 def reference_columns(n_shape_refs: int) -> int:
@@ -47,7 +48,7 @@ def rest_to_rest(order: int) -> np.ndarray:
     acc = np.zeros(1, dtype=np.int64)
     for k in range(order + 1):
         acc = P.polyadd(acc, math.comb(order + k, k) * P.polypow(np.array([1, -1], dtype=np.int64), k))
-    v_power = np.r_[np.zeros(order + 1, dtype=np.int64), 1]          # v^(r+1)
+    v_power = np.r_[np.zeros(order + 1, dtype=np.int64), 1]  # v^(r+1)
     return P.polymul(v_power, acc).astype(float)
 
 
@@ -102,8 +103,9 @@ class Waypoints:
     with the blend s of ``blend`` (BLENDS: "nonic", C^4, default; "quintic", the paper's
     eq. minjerk).  Before t_0 the reference holds p_0, after the last time it holds the
     last waypoint."""
-    points: np.ndarray     # (k, 3)
-    times: np.ndarray      # (k,), strictly increasing
+
+    points: np.ndarray  # (k, 3)
+    times: np.ndarray  # (k,), strictly increasing
     blend: str = DEFAULT_BLEND
 
     def sample(self, t: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -111,7 +113,7 @@ class Waypoints:
         t = np.asarray(t, dtype=float)
         P, T = np.asarray(self.points, float), np.asarray(self.times, float)
         out = np.empty((t.size, ORDERS, 3)) if out is None else out
-        if np.all(P == P[0]):                       # a hold (setpoint): p0, zero derivatives
+        if np.all(P == P[0]):  # a hold (setpoint): p0, zero derivatives
             out[:, 0] = P[0]
             out[:, 1:] = 0.0
             return out
@@ -119,11 +121,11 @@ class Waypoints:
         dT = T[seg + 1] - T[seg]
         v = np.clip((t - T[seg]) / dT, 0.0, 1.0)
         inside = (t >= T[0]) & (t <= T[-1])
-        rate = np.where(inside, 1.0 / dT, 0.0)      # d v / d t; zero on the holds
-        s = blend(v, self.blend)                    # (5, n): s(v) and its derivatives in v
-        dP = P[seg + 1] - P[seg]                    # (n, 3)
+        rate = np.where(inside, 1.0 / dT, 0.0)  # d v / d t; zero on the holds
+        s = blend(v, self.blend)  # (5, n): s(v) and its derivatives in v
+        dP = P[seg + 1] - P[seg]  # (n, 3)
         scale = s.copy()
-        for k in range(1, ORDERS):                  # chain rule: d^k/dt^k = rate^k d^k/dv^k
+        for k in range(1, ORDERS):  # chain rule: d^k/dt^k = rate^k d^k/dv^k
             scale[k:] *= rate
         np.multiply(dP[:, None, :], scale.T[:, :, None], out=out)
         out[:, 0] += P[seg]
@@ -134,7 +136,8 @@ class Waypoints:
 class Polynomials:
     """Each shape reference (yaw, then every joint) as a polynomial in t, coefficients
     lowest order first (the paper's Theta^d = [w t, 0] is [[0, w], [0]])."""
-    coefficients: tuple    # 1 + n tuples of floats
+
+    coefficients: tuple  # 1 + n tuples of floats
 
     def sample(self, t: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         t = np.asarray(t, dtype=float)
@@ -148,6 +151,7 @@ class Polynomials:
 @dataclass(frozen=True)
 class Reference:
     """End-effector target (setpoint or waypoints) plus shape references."""
+
     end_effector: Waypoints
     shape: Polynomials
 
@@ -158,12 +162,11 @@ class Reference:
         # Written in place: the rows of a mission are ~5 MB, and copying them (hstack)
         # cost more than computing them.
         rows = np.empty((t.size, reference_columns(nr)))
-        ee, sh = rows[:, :3 * ORDERS].view(), rows[:, 3 * ORDERS:].view()
-        ee.shape, sh.shape = (t.size, ORDERS, 3), (t.size, ORDERS, nr)   # views, never copies
+        ee, sh = rows[:, : 3 * ORDERS].view(), rows[:, 3 * ORDERS :].view()
+        ee.shape, sh.shape = (t.size, ORDERS, 3), (t.size, ORDERS, nr)  # views, never copies
         self.end_effector.sample(t, out=ee)
         self.shape.sample(t, out=sh)
         return rows
-
 
 
 def setpoint(point) -> Waypoints:

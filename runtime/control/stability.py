@@ -1,6 +1,7 @@
 """Theorem 1's gain conditions evaluated for a gain set, and the model bounds they need:
 |N|^2 from the chain's geometry (Claim 1) and M_S sampled over the shapes (paper §III-C).
 """
+
 from __future__ import annotations
 
 from functools import lru_cache
@@ -12,7 +13,6 @@ from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 SAMPLED_CACHE = 16  # parameter vectors whose sampled M_S bound is kept
 SHAPE_SAMPLES = 512
-
 
 
 def check_gain_conditions(gains: Gains, p, model: QRMModel) -> dict:
@@ -41,8 +41,8 @@ def check_gain_conditions(gains: Gains, p, model: QRMModel) -> dict:
         "gamma_bar > |N|^2/(2 eps2)": bool(gbar > n2 / (2.0 * gains.eps2)),
         "K_l - I/(2 eps1) > 0": bool(min(gains.K_l) - 1 / (2 * gains.eps1) > 0),
         "K_s - eps2/2 I > 0": bool(min(gains.K_s) - gains.eps2 / 2 > 0),
-        "Gamma, paper's formula 2 min(Kbar_l, Kbar_s, gamma) (1/s)":
-            2.0 * min(min(gains.K_l_bar), min(gains.K_s_bar), gamma),
+        "Gamma, paper's formula 2 min(Kbar_l, Kbar_s, gamma) (1/s)": 2.0
+        * min(min(gains.K_l_bar), min(gains.K_s_bar), gamma),
         "lambda_max(M_S), max over 512 sampled zeta": ms_max,
         "Gamma with the weights of V, 2 min(Kbar_l/m, Kbar_s/lambda_max(M_S), gamma) (1/s)": rate,
     }
@@ -63,12 +63,15 @@ def locked_map_bound(model: QRMModel, p) -> float:
     length = float(p[model.layout["param_index"]["l"]])
     m = float(model.mass(p))
     hop = [np.linalg.norm(geo["mount"])] + [np.linalg.norm(o) for o in geo["origins"]]
-    links = [(j, np.linalg.norm(c), float(p[model.mass_index[k + 1]]) / m)
-             for k, (j, c) in enumerate(zip(geo["links_on"], geo["coms"]))]
-    rho = sum(w * (sum(hop[:j + 1]) + c) for j, c, w in links) * length
-    cols = [sum(w * (sum(hop[jj + 1:j + 1]) + c) for j, c, w in links if j >= jj) * length
-            for jj in range(model.n_joints)]
-    return float(3.0 * rho ** 2 + sum(c ** 2 for c in cols))
+    links = [
+        (j, np.linalg.norm(c), float(p[model.mass_index[k + 1]]) / m)
+        for k, (j, c) in enumerate(zip(geo["links_on"], geo["coms"]))
+    ]
+    rho = sum(w * (sum(hop[: j + 1]) + c) for j, c, w in links) * length
+    cols = [
+        sum(w * (sum(hop[jj + 1 : j + 1]) + c) for j, c, w in links if j >= jj) * length for jj in range(model.n_joints)
+    ]
+    return float(3.0 * rho**2 + sum(c**2 for c in cols))
 
 
 @lru_cache(maxsize=SAMPLED_CACHE)
@@ -88,4 +91,3 @@ def sampled_shape_mass(model: QRMModel, p: tuple) -> np.ndarray:
     Ms = np.asarray(F(zeta.T, np.asarray(p, dtype=float))).reshape(model.ns, SHAPE_SAMPLES, model.ns).transpose(1, 0, 2)
     Ms.flags.writeable = False
     return Ms
-

@@ -19,6 +19,7 @@ extra) or .gif (Pillow).  The file is written atomically: a temporary next to ``
 renamed onto it when complete; on any error or Ctrl-C the temporary is removed and
 ``out`` keeps what it held.
 """
+
 from __future__ import annotations
 
 import io
@@ -42,16 +43,16 @@ from qrm_toolchain.runtime.control.mixer import mixer_matrix
 from qrm_toolchain.runtime.export import run_file
 
 DEFAULT_FPS = 30
-FRAME_SIZE = (640, 480)          # pixels: sharp enough to read, cheap to draw and encode
-MAX_SIZE = (7680, 4320)          # 8K UHD: a frame's RGBA buffer at most 133 MB
+FRAME_SIZE = (640, 480)  # pixels: sharp enough to read, cheap to draw and encode
+MAX_SIZE = (7680, 4320)  # 8K UHD: a frame's RGBA buffer at most 133 MB
 DPI = 100
-ZOOM = 0.95                      # the 3-D box nearly fills the frame, its axis labels inside it
+ZOOM = 0.95  # the 3-D box nearly fills the frame, its axis labels inside it
 SUFFIXES = (".mp4", ".gif")
-ROTOR_ARM = 0.25                 # m: a run whose model file cannot be read (moved, deleted)
-ROTOR_RADIUS = 0.45              # rotor disc radius, as a fraction of the rotor arm
-MARKER_AREA = 30                 # points^2: waypoints and the target
-DISC_POINTS = 25                 # vertices of a rotor disc's outline (closed)
-GIF_TICK_S = 0.01                # GIF frame delays are whole centiseconds
+ROTOR_ARM = 0.25  # m: a run whose model file cannot be read (moved, deleted)
+ROTOR_RADIUS = 0.45  # rotor disc radius, as a fraction of the rotor arm
+MARKER_AREA = 30  # points^2: waypoints and the target
+DISC_POINTS = 25  # vertices of a rotor disc's outline (closed)
+GIF_TICK_S = 0.01  # GIF frame delays are whole centiseconds
 # At most this many frames (10 minutes of video at the default 30 fps; at the measured
 # 6 - 9 ms a frame for .mp4 and 12 ms for .gif, 2 - 4 min of rendering, in the memory of
 # one frame: both writers stream): a longer request is refused in one line naming the
@@ -68,14 +69,17 @@ Progress = Callable[[int, int], None]
 def _suffix(out: Path) -> str:
     suffix = out.suffix.lower()
     if suffix not in SUFFIXES:
-        raise ValueError(f"out = {V.show(str(out))}: suffix {suffix or '(none)'!r} is not one of "
-                         f"{', '.join(SUFFIXES)}")
+        raise ValueError(f"out = {V.show(str(out))}: suffix {suffix or '(none)'!r} is not one of {', '.join(SUFFIXES)}")
     return suffix
 
 
 def _check_fps(fps) -> float:
-    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) \
-            or not math.isfinite(fps) or fps <= 0:
+    if (
+        isinstance(fps, bool)
+        or not isinstance(fps, (int, float, np.integer, np.floating))
+        or not math.isfinite(fps)
+        or fps <= 0
+    ):
         raise ValueError(f"fps = {V.show(fps)}: must be a positive number of frames per second")
     return float(fps)
 
@@ -83,14 +87,15 @@ def _check_fps(fps) -> float:
 def _check_size(size) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in size)
-        ok = (w, h) == tuple(size) and 2 <= w <= MAX_SIZE[0] and 2 <= h <= MAX_SIZE[1] \
-            and w % 2 == 0 and h % 2 == 0
+        ok = (w, h) == tuple(size) and 2 <= w <= MAX_SIZE[0] and 2 <= h <= MAX_SIZE[1] and w % 2 == 0 and h % 2 == 0
     except (TypeError, ValueError):
         ok = False
     if not ok:
         # yuv420p (the mp4 pixel format players accept) halves both dimensions
-        raise ValueError(f"size = {V.show(size)}: must be (width, height) in pixels, even integers >= 2, "
-                         f"at most {MAX_SIZE[0]} x {MAX_SIZE[1]}")
+        raise ValueError(
+            f"size = {V.show(size)}: must be (width, height) in pixels, even integers >= 2, "
+            f"at most {MAX_SIZE[0]} x {MAX_SIZE[1]}"
+        )
     return w, h
 
 
@@ -112,10 +117,12 @@ def check_frame_count(name: str, duration: float, fps: float) -> int:
     n = frame_count(duration, fps) if duration * fps < 10 * MAX_FRAMES else math.inf
     if n > MAX_FRAMES:
         fit = (MAX_FRAMES - 1) / duration
-        fit = math.floor(fit / 10 ** (e := math.floor(math.log10(fit)) - 2)) * 10 ** e   # 3 digits, down
-        raise ValueError(f"{name}: {duration:.6g} s at {fps:g} fps is "
-                         f"{'more than ' + str(10 * MAX_FRAMES) if n == math.inf else n} frames, more than "
-                         f"MAX_FRAMES = {MAX_FRAMES} (10 min of video at 30 fps): pass fps <= {fit:.3g}")
+        fit = math.floor(fit / 10 ** (e := math.floor(math.log10(fit)) - 2)) * 10**e  # 3 digits, down
+        raise ValueError(
+            f"{name}: {duration:.6g} s at {fps:g} fps is "
+            f"{'more than ' + str(10 * MAX_FRAMES) if n == math.inf else n} frames, more than "
+            f"MAX_FRAMES = {MAX_FRAMES} (10 min of video at 30 fps): pass fps <= {fit:.3g}"
+        )
     return n
 
 
@@ -133,9 +140,14 @@ def rotation_zyx(phi: np.ndarray) -> np.ndarray:
     frame at once -- a run file need not have its generated model at hand."""
     cr, cp, cy = (np.cos(phi[:, i]) for i in range(3))
     sr, sp, sy = (np.sin(phi[:, i]) for i in range(3))
-    return np.stack([np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-                     np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-                     np.stack([-sp, cp * sr, cp * cr], -1)], -2)
+    return np.stack(
+        [
+            np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
+            np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
+            np.stack([-sp, cp * sr, cp * cr], -1),
+        ],
+        -2,
+    )
 
 
 def rotor_positions(arm: float) -> np.ndarray:
@@ -173,7 +185,7 @@ def run_model_reference(a: dict) -> tuple[Path | None, str]:
     data, not a path the user gave: (None, reference), never opened."""
     try:
         ref = json.loads(str(a["layout"]))["model_file"]
-    except Exception:          # noqa: BLE001 -- an older run without one
+    except Exception:  # noqa: BLE001 -- an older run without one
         return None, ""
     if isinstance(ref, str) and SHIPPED_MODEL.fullmatch(ref):
         return data_path(ref), ref
@@ -193,8 +205,9 @@ def user_model_file(model) -> Path:
         except (OSError, ValueError):
             ref = None
         if ref is None:
-            raise model_file.ModelFileError(f"model = {str(model)!r}: a generated directory without "
-                                            "model.toml or a shipped model's layout")
+            raise model_file.ModelFileError(
+                f"model = {str(model)!r}: a generated directory without model.toml or a shipped model's layout"
+            )
         return ref
     return path
 
@@ -208,8 +221,7 @@ def model_rotor_arm(a: dict, model=None) -> tuple[float, str]:
     path, ref = run_model_reference(a)
     if path is None:
         why = f"its model file {ref!r} is not a shipped model" if ref else "it names no model file"
-        return ROTOR_ARM, (f"rotor arm drawn {ROTOR_ARM:g} m: {why} (pass the model file to draw "
-                           "its rotor arm)")
+        return ROTOR_ARM, (f"rotor arm drawn {ROTOR_ARM:g} m: {why} (pass the model file to draw its rotor arm)")
     try:
         return float(load_model_file(path).actuators.rotor_arm), ""
     except model_file.ModelFileError as e:
@@ -232,7 +244,7 @@ class Scene:
 
     def __init__(self, a: dict, name: str, idx: np.ndarray, size: tuple[int, int], rotor_arm: float):
         self.t = a["t"][idx]
-        self.chain = a["chain_points"][idx].reshape(len(idx), -1, 3)   # (frames, n + 2, 3)
+        self.chain = a["chain_points"][idx].reshape(len(idx), -1, 3)  # (frames, n + 2, 3)
         self.R = rotation_zyx(a["q"][idx, 3:6])
         self.cross, self.discs = body_outline(rotor_arm)
         self.fig = Figure(figsize=(size[0] / DPI, size[1] / DPI), dpi=DPI)
@@ -240,7 +252,7 @@ class Scene:
         self.ax = self.fig.add_axes((0.0, 0.05, 1.0, 0.88), projection="3d")
         self._static(a, name, idx, rotor_arm)
         self._moving()
-        self.canvas.draw()                 # the background: everything but the moving artists
+        self.canvas.draw()  # the background: everything but the moving artists
         self.background = self.canvas.copy_from_bbox(self.fig.bbox)
 
     def _static(self, a, name, idx, rotor_arm):
@@ -254,7 +266,7 @@ class Scene:
         ax.set_xlim(c[0] - h, c[0] + h)
         ax.set_ylim(c[1] - h, c[1] + h)
         ax.set_zlim(c[2] - h, c[2] + h)
-        ax.set_box_aspect((1, 1, 1), zoom=ZOOM)   # equal limits, an equal box: one scale on x, y, z
+        ax.set_box_aspect((1, 1, 1), zoom=ZOOM)  # equal limits, an equal box: one scale on x, y, z
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_zlabel("z [m]")
@@ -263,13 +275,12 @@ class Scene:
 
     def _moving(self):
         ax = self.ax
-        kw = dict(animated=True)           # animated: left out of the background
-        self.trail, = ax.plot([], [], [], "g-", lw=1.2, label="end effector", **kw)
-        self.arm, = ax.plot([], [], [], "-o", color="tab:blue", lw=2, ms=3, label="arm", **kw)
-        self.body, = ax.plot([], [], [], "k-", lw=2, label="quadrotor", **kw)
-        self.rotors, = ax.plot([], [], [], "-", color="0.35", lw=1, **kw)
-        self.stamp = self.fig.text(0.02, 0.965, "", ha="left", va="center", family="monospace",
-                                   fontsize=10, **kw)
+        kw = dict(animated=True)  # animated: left out of the background
+        (self.trail,) = ax.plot([], [], [], "g-", lw=1.2, label="end effector", **kw)
+        (self.arm,) = ax.plot([], [], [], "-o", color="tab:blue", lw=2, ms=3, label="arm", **kw)
+        (self.body,) = ax.plot([], [], [], "k-", lw=2, label="quadrotor", **kw)
+        (self.rotors,) = ax.plot([], [], [], "-", color="0.35", lw=1, **kw)
+        self.stamp = self.fig.text(0.02, 0.965, "", ha="left", va="center", family="monospace", fontsize=10, **kw)
         ax.legend(loc="upper left", fontsize=7)
         self.artists = (self.trail, self.arm, self.body, self.rotors)
 
@@ -278,7 +289,7 @@ class Scene:
 
     def update(self, k: int) -> None:
         P = self.chain[k]
-        self.trail.set_data_3d(*self.chain[:k + 1, -1].T)
+        self.trail.set_data_3d(*self.chain[: k + 1, -1].T)
         self.arm.set_data_3d(*P.T)
         for line, local in ((self.body, self.cross), (self.rotors, self.discs)):
             line.set_data_3d(*(P[0] + local @ self.R[k].T).T)
@@ -307,14 +318,15 @@ def _write_mp4(path: Path, frames: Iterator[np.ndarray], size, fps: float) -> No
         import imageio_ffmpeg
     except ImportError:
         raise ImportError("animate to .mp4 needs imageio-ffmpeg: pip install 'qrm-toolchain[video]'") from None
-    w = imageio_ffmpeg.write_frames(str(path), size, pix_fmt_in="rgba", fps=fps, macro_block_size=2,
-                                    quality=6, output_params=["-f", "mp4"])
-    w.send(None)                           # starts ffmpeg
+    w = imageio_ffmpeg.write_frames(
+        str(path), size, pix_fmt_in="rgba", fps=fps, macro_block_size=2, quality=6, output_params=["-f", "mp4"]
+    )
+    w.send(None)  # starts ffmpeg
     try:
         for f in frames:
             w.send(f.tobytes())
     finally:
-        w.close()                          # waits for ffmpeg (or stops it on an error)
+        w.close()  # waits for ffmpeg (or stops it on an error)
 
 
 def gif_delays_ms(n: int, fps: float) -> list[int]:
@@ -329,27 +341,27 @@ def _gif_image(data: bytes) -> tuple[bytes, int, bytes, bytes]:
     one image of a single-frame GIF (Pillow's), for _write_gif to re-emit."""
     packed, pos = data[10], 13
     table, code = b"", packed & 7
-    if packed & 0x80:                      # the global colour table
-        table = data[pos:pos + (3 << (code + 1))]
+    if packed & 0x80:  # the global colour table
+        table = data[pos : pos + (3 << (code + 1))]
         pos += len(table)
-    while data[pos] == 0x21:               # extensions: skipped (the delays are ours)
+    while data[pos] == 0x21:  # extensions: skipped (the delays are ours)
         pos += 2
         while data[pos]:
             pos += data[pos] + 1
         pos += 1
     if data[pos] != 0x2C:
         raise ValueError("Pillow wrote a GIF without an image")
-    where, ipacked = data[pos + 1:pos + 9], data[pos + 9]
+    where, ipacked = data[pos + 1 : pos + 9], data[pos + 9]
     pos += 10
-    if ipacked & 0x80:                     # a local colour table
+    if ipacked & 0x80:  # a local colour table
         code = ipacked & 7
-        table = data[pos:pos + (3 << (code + 1))]
+        table = data[pos : pos + (3 << (code + 1))]
         pos += len(table)
     start = pos
-    pos += 1                               # the LZW minimum code size
+    pos += 1  # the LZW minimum code size
     while data[pos]:
         pos += data[pos] + 1
-    return table, code | (ipacked & 0x40), where, data[start:pos + 1]   # keeps the interlace flag
+    return table, code | (ipacked & 0x40), where, data[start : pos + 1]  # keeps the interlace flag
 
 
 def _write_gif(path: Path, frames: Iterator[np.ndarray], size, fps: float) -> None:
@@ -358,18 +370,30 @@ def _write_gif(path: Path, frames: Iterator[np.ndarray], size, fps: float) -> No
     its own palette, encoded by Pillow as a one-frame GIF, and re-emitted as one image
     of the animation with that palette as its local colour table and its delay."""
     from PIL import Image
+
     w, h = size
     with _fs.atomic_file(path) as f:
-        f.write(b"GIF89a" + struct.pack("<HHBBB", w, h, 0x70, 0, 0)    # no global colour table
-                + b"\x21\xff\x0bNETSCAPE2.0\x03\x01\x00\x00\x00")       # loop forever
+        f.write(
+            b"GIF89a"
+            + struct.pack("<HHBBB", w, h, 0x70, 0, 0)  # no global colour table
+            + b"\x21\xff\x0bNETSCAPE2.0\x03\x01\x00\x00\x00"
+        )  # loop forever
         for k, frame in enumerate(frames):
             img = Image.fromarray(frame[..., :3]).quantize(method=Image.Quantize.FASTOCTREE)
             buf = io.BytesIO()
             img.save(buf, format="GIF", optimize=False, interlace=False)
             table, code, where, lzw = _gif_image(buf.getvalue())
-            ticks = round((k + 1) / fps / GIF_TICK_S) - round(k / fps / GIF_TICK_S)   # gif_delays_ms
-            f.write(b"\x21\xf9\x04\x00" + struct.pack("<H", ticks) + b"\x00\x00"
-                    + b"\x2c" + where + bytes([0x80 | code]) + table + lzw)
+            ticks = round((k + 1) / fps / GIF_TICK_S) - round(k / fps / GIF_TICK_S)  # gif_delays_ms
+            f.write(
+                b"\x21\xf9\x04\x00"
+                + struct.pack("<H", ticks)
+                + b"\x00\x00"
+                + b"\x2c"
+                + where
+                + bytes([0x80 | code])
+                + table
+                + lzw
+            )
         f.write(b"\x3b")
 
 
@@ -377,8 +401,17 @@ WRITERS = {".mp4": _write_mp4, ".gif": _write_gif}
 
 
 # --------------------------------------------------------------------------- entry point
-def animate(run, out, *, fps: float = DEFAULT_FPS, size=FRAME_SIZE, rotor_arm: float | None = None,
-            progress: Progress | None = None, model=None, notice: Callable[[str], None] | None = None) -> Path:
+def animate(
+    run,
+    out,
+    *,
+    fps: float = DEFAULT_FPS,
+    size=FRAME_SIZE,
+    rotor_arm: float | None = None,
+    progress: Progress | None = None,
+    model=None,
+    notice: Callable[[str], None] | None = None,
+) -> Path:
     """Render a logged run (a run .npz or a Result) to out (.mp4 or .gif); returns out.
 
     fps: frames per simulated second (floor(T fps) + 1 frames, module docstring);
@@ -395,15 +428,16 @@ def animate(run, out, *, fps: float = DEFAULT_FPS, size=FRAME_SIZE, rotor_arm: f
     fps, size = _check_fps(fps), _check_size(size)
     a, name = run_file.run_arrays(run)
     if "chain_points" not in a:
-        raise run_file.RunFileError(f"run {name!r}: array 'chain_points' is missing (an older run: "
-                                   "re-run the mission to animate it)")
+        raise run_file.RunFileError(
+            f"run {name!r}: array 'chain_points' is missing (an older run: re-run the mission to animate it)"
+        )
     check_frame_count(name, float(a["t"][-1] - a["t"][0]), fps)
     arm, note = model_rotor_arm(a, model) if rotor_arm is None else (float(rotor_arm), "")
     if note and notice is not None:
         notice(f"{name}: {note}")
     scene = Scene(a, name, frame_indices(a["t"], fps), size, arm)
     out.parent.mkdir(parents=True, exist_ok=True)
-    if suffix == ".gif":                   # Pillow writes to a file object: _fs.atomic_file
+    if suffix == ".gif":  # Pillow writes to a file object: _fs.atomic_file
         WRITERS[suffix](out, scene.frames(progress), size, fps)
     else:
         with _fs.atomic_path(out) as tmp:

@@ -7,6 +7,7 @@ Any arm: the joint names come from the run's layout (one panel per joint), and t
 3-D path draws the arm's chain (logged ``chain_points``) at a few instants.
 The run's arrays are loaded and checked by runtime.export.run_file.
 """
+
 from __future__ import annotations
 
 import json
@@ -46,19 +47,18 @@ def _tex(name: str) -> str:
     return "\\mathrm{" + name.replace("_", "\\_") + "}"
 
 
-SNAPSHOTS = 6           # arm drawings along the 3-D path
+SNAPSHOTS = 6  # arm drawings along the 3-D path
 
 
 def _draw_arm(ax, a):
     """The chain (quadrotor CoM, joint origins, end effector) at SNAPSHOTS instants."""
     if "chain_points" not in a:
         return
-    pts = a["chain_points"]                     # (steps, 3 (n + 2)): points, x y z each
+    pts = a["chain_points"]  # (steps, 3 (n + 2)): points, x y z each
     idx = np.linspace(0, len(pts) - 1, SNAPSHOTS).astype(int)
     for k, i in enumerate(idx):
         P = pts[i].reshape(-1, 3)
-        ax.plot(*P.T, "-o", color="tab:blue", lw=1.2, ms=2.5, alpha=0.8,
-                label="arm (chain points)" if k == 0 else None)
+        ax.plot(*P.T, "-o", color="tab:blue", lw=1.2, ms=2.5, alpha=0.8, label="arm (chain points)" if k == 0 else None)
 
 
 def path3d(a, name, out):
@@ -209,8 +209,9 @@ def _xyz_pair_figure(a, key, label, ref, ref_label, ref_style, ylabel, fontsize)
 
 
 def locked_control(a, name, out):
-    _, fig, axs = _xyz_pair_figure(a, "tau", "$\\tau_{{L,{0}}} = u_t (R_0 e_3)_{0}$",
-                                   "u_ct", "$u_{{ct,{0}}}$", ":", "force [N]", 7)
+    _, fig, axs = _xyz_pair_figure(
+        a, "tau", "$\\tau_{{L,{0}}} = u_t (R_0 e_3)_{0}$", "u_ct", "$u_{{ct,{0}}}$", ":", "force [N]", 7
+    )
     thrust_panel(axs[1], a)
     axs[1].set_xlabel("t [s]")
     axs[0].set_title(f"{name}: locked control $\\tau_L$")
@@ -235,8 +236,9 @@ def shape_control(a, name, out):
 
 
 def disturbance_locked(a, name, out):
-    t, fig, axs = _xyz_pair_figure(a, "tau_hat", "$\\hat\\tau_{{dL,{0}}}$",
-                                   "tau_d", "$\\tau_{{dL,{0}}}$", "--", "[N]", 8)
+    t, fig, axs = _xyz_pair_figure(
+        a, "tau_hat", "$\\hat\\tau_{{dL,{0}}}$", "tau_d", "$\\tau_{{dL,{0}}}$", "--", "[N]", 8
+    )
     err = np.linalg.norm(a["tau_hat"] - a["tau_d"], axis=1)
     axs[1].semilogy(t, np.maximum(err, 1e-14), "k", label="$|\\hat\\tau_{dL} - \\tau_{dL}|$")
     gamma = float(a["observer_gamma"]) if "observer_gamma" in a else 0.0
@@ -255,8 +257,7 @@ def disturbance_shape(a, name, out):
     fig, ax = plt.subplots(1, 1, figsize=(8, 4.5))
     labs = ("\\phi_r", "\\phi_p", "\\phi_y", *(_tex(j) for j in joint_names(a)))
     for i in range(len(labs)):
-
-        line, = ax.plot(t, a["NT_tau_hat"][:, i], label=f"$(N^T\\hat\\tau_{{dL}})_{{{labs[i]}}}$")
+        (line,) = ax.plot(t, a["NT_tau_hat"][:, i], label=f"$(N^T\\hat\\tau_{{dL}})_{{{labs[i]}}}$")
         ax.plot(t, a["NT_tau_d"][:, i], "--", color=line.get_color(), lw=0.8)
     ax.set_ylabel("[N m]")
     ax.set_xlabel("t [s]")
@@ -303,7 +304,7 @@ def payload(a, name, out):
     return _save(fig, out / f"{name}-payload.png")
 
 
-OVERVIEW_LEFT = 6       # x, y, z, errors, thrust, joint torques
+OVERVIEW_LEFT = 6  # x, y, z, errors, thrust, joint torques
 
 
 def overview(a, name):
@@ -313,6 +314,7 @@ def overview(a, name):
     is shown or kept open, any backend (Agg) draws it.  Axes are labelled
     ("position:x", "attitude:roll", "joint:<name>", "error", "thrust", "joint-torque")."""
     from matplotlib.figure import Figure
+
     names = joint_names(a)
     rows = max(OVERVIEW_LEFT, 3 + len(names))
     fig = Figure(figsize=(12, 1.7 * rows + 0.6), layout="constrained")
@@ -325,26 +327,36 @@ def overview(a, name):
         right[i].set_label(f"attitude:{('roll', 'pitch', 'yaw')[i]}")
     left[0].legend(fontsize=7, ncol=2)
     right[0].legend(fontsize=7)
-    for ax, draw, label in zip(left[3:], (error_panel, thrust_panel, joint_torque_panel),
-                               ("error", "thrust", "joint-torque")):
+    for ax, draw, label in zip(
+        left[3:], (error_panel, thrust_panel, joint_torque_panel), ("error", "thrust", "joint-torque")
+    ):
         draw(ax, a)
         ax.set_label(label)
     for i, jn in enumerate(names):
         joint_panel(right[3 + i], a, i, jn)
         right[3 + i].set_label(f"joint:{jn}")
-    for ax in left[OVERVIEW_LEFT:] + right[3 + len(names):]:
-        ax.set_visible(False)              # the shorter column's spare rows
+    for ax in left[OVERVIEW_LEFT:] + right[3 + len(names) :]:
+        ax.set_visible(False)  # the shorter column's spare rows
     for col in (left, right):
         last = [ax for ax in col if ax.get_visible()][-1]
         last.set_xlabel("t [s]")
-        last.tick_params(labelbottom=True)   # sharex hid it
+        last.tick_params(labelbottom=True)  # sharex hid it
     fig.suptitle(f"{name}: overview")
     return fig
 
 
-FIGURES = (path3d, positions, attitude, joints, locked_control, shape_control,
-           disturbance_locked, disturbance_shape, rotor_speeds)
-OPTIONAL = {"payload_mass": payload}     # figures of a logged signal only some runs have
+FIGURES = (
+    path3d,
+    positions,
+    attitude,
+    joints,
+    locked_control,
+    shape_control,
+    disturbance_locked,
+    disturbance_shape,
+    rotor_speeds,
+)
+OPTIONAL = {"payload_mass": payload}  # figures of a logged signal only some runs have
 
 
 def plot_run(npz, out_dir) -> list[Path]:
@@ -352,6 +364,6 @@ def plot_run(npz, out_dir) -> list[Path]:
     a = load_run(npz)
     name = str(a["mission"]) if "mission" in a else Path(npz).stem
     out = Path(out_dir)
-    _fs.output_path(out, name, "-path3d.png", "mission")      # a plain file name under out
+    _fs.output_path(out, name, "-path3d.png", "mission")  # a plain file name under out
     out.mkdir(parents=True, exist_ok=True)
     return [f(a, name, out) for f in FIGURES] + [f(a, name, out) for k, f in OPTIONAL.items() if k in a]

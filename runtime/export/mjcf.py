@@ -53,6 +53,7 @@ mass from a geom; contype = conaffinity = 0, so none could collide):
   * the end effector as the site; a ground plane below the arm's reach at q = 0 (so the
     robot stands above it in the viewer) and a light.
 """
+
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
@@ -64,16 +65,34 @@ from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.formats import validation as V
 from qrm_toolchain.formats.model_file import DEFAULT_MODEL, Model, load, with_parameters
 
-QUAD_JOINTS = (("x", "slide", "1 0 0"), ("y", "slide", "0 1 0"), ("z", "slide", "0 0 1"),
-               ("phi_y", "hinge", "0 0 1"), ("phi_p", "hinge", "0 1 0"), ("phi_r", "hinge", "1 0 0"))
+QUAD_JOINTS = (
+    ("x", "slide", "1 0 0"),
+    ("y", "slide", "0 1 0"),
+    ("z", "slide", "0 0 1"),
+    ("phi_y", "hinge", "0 0 1"),
+    ("phi_p", "hinge", "0 1 0"),
+    ("phi_r", "hinge", "1 0 0"),
+)
 # Rotor centres in units of the rotor arm: the plus layout of the mixer's roll and
 # pitch rows (tau_x = arm (f1 - f3), tau_y = arm (f4 - f2)).
 ROTORS = ((0.0, 1.0), (1.0, 0.0), (0.0, -1.0), (-1.0, 0.0))
 # Visual sizes in units of the rotor arm (a picture only: nothing here reaches M).
-_RATIO = {"hub": (0.3, 0.3, 0.08), "strut": 0.04, "rotor_radius": 0.4,
-          "rotor_half_height": 0.01, "link_radius": 0.07, "site": 0.1}
-_RGBA = {"hub": "0.25 0.27 0.3 1", "strut": "0.35 0.37 0.4 1", "rotor_ccw": "0.2 0.5 0.9 0.6",
-         "rotor_cw": "0.9 0.4 0.2 0.6", "link": "0.95 0.65 0.15 1", "site": "0.9 0.1 0.1 1"}
+_RATIO = {
+    "hub": (0.3, 0.3, 0.08),
+    "strut": 0.04,
+    "rotor_radius": 0.4,
+    "rotor_half_height": 0.01,
+    "link_radius": 0.07,
+    "site": 0.1,
+}
+_RGBA = {
+    "hub": "0.25 0.27 0.3 1",
+    "strut": "0.35 0.37 0.4 1",
+    "rotor_ccw": "0.2 0.5 0.9 0.6",
+    "rotor_cw": "0.9 0.4 0.2 0.6",
+    "link": "0.95 0.65 0.15 1",
+    "site": "0.9 0.1 0.1 1",
+}
 MJCF_SUFFIX = ".xml"
 
 
@@ -111,17 +130,21 @@ def matrix_from_mujoco(A) -> np.ndarray:
 
 # --- the model ----------------------------------------------------------------------------------
 
+
 def model_file(model=None) -> Path:
     """The model file of what ``load_model`` accepts: None (models/paper.toml), a model
     file, or a generated directory (its model file, as runtime.model.shared.QRMModel says)."""
     if model is None:
         return DEFAULT_MODEL
     if not isinstance(model, (str, Path)):
-        raise TypeError(f"model = {V.show(model)}: must be None, a model file (.toml), "
-                         "a generated directory or a formats.model_file.Model")
+        raise TypeError(
+            f"model = {V.show(model)}: must be None, a model file (.toml), "
+            "a generated directory or a formats.model_file.Model"
+        )
     path = Path(model)
     if path.is_dir():
         from qrm_toolchain.runtime.model.shared import shared_model  # lazy: casadi is only needed for a directory
+
         return shared_model(path).model_file
     return path
 
@@ -148,12 +171,14 @@ def link_groups(m: Model) -> list[list[int]]:
             run = []
     if run:
         names = ", ".join(m.joints[i].name for i in run)
-        raise ValueError(f"{m.source}: arm.joints: massless joints after the last "
-                         f"link ({names}) move no mass: M would be singular")
+        raise ValueError(
+            f"{m.source}: arm.joints: massless joints after the last link ({names}) move no mass: M would be singular"
+        )
     return groups
 
 
 # --- XML ----------------------------------------------------------------------------------------
+
 
 def _f(x) -> str:
     """repr round-trips a double exactly, so the MJCF is exact and reproducible."""
@@ -176,15 +201,23 @@ def _el(parent: ET.Element, tag: str, **attrs) -> ET.Element:
 
 def _header(root: ET.Element, m: Model, timestep: float, integrator: str) -> None:
     _el(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
-    option = _el(root, "option", gravity=f"0 0 {_f(-m.gravity)}", timestep=_f(timestep),
-                 integrator=integrator)
+    option = _el(root, "option", gravity=f"0 0 {_f(-m.gravity)}", timestep=_f(timestep), integrator=integrator)
     _el(option, "flag", contact="disable", constraint="disable", spring="disable", damper="disable")
     default = _el(root, "default")
     _el(default, "joint", limited="false", damping="0", armature="0", frictionloss="0", stiffness="0")
     _el(default, "geom", contype="0", conaffinity="0")
     asset = _el(root, "asset")
-    _el(asset, "texture", name="grid", type="2d", builtin="checker", rgb1="0.2 0.3 0.4",
-        rgb2="0.1 0.15 0.2", width="512", height="512")
+    _el(
+        asset,
+        "texture",
+        name="grid",
+        type="2d",
+        builtin="checker",
+        rgb1="0.2 0.3 0.4",
+        rgb2="0.1 0.15 0.2",
+        width="512",
+        height="512",
+    )
     _el(asset, "material", name="grid", texture="grid", texrepeat="8 8", reflectance="0.1")
 
 
@@ -197,8 +230,7 @@ def _world(root: ET.Element, m: Model) -> ET.Element:
     world = _el(root, "worldbody")
     a = m.actuators.rotor_arm
     _el(world, "light", name="sun", pos=f"0 0 {_f(4 * a + 2)}", dir="0 0 -1", directional="true")
-    _el(world, "geom", name="ground", type="plane", size="0 0 1", material="grid",
-        pos=f"0 0 {_f(-(_reach(m) + a))}")
+    _el(world, "geom", name="ground", type="plane", size="0 0 1", material="grid", pos=f"0 0 {_f(-(_reach(m) + a))}")
     return world
 
 
@@ -207,25 +239,52 @@ def _quadrotor_visuals(body: ET.Element, m: Model) -> None:
     a = m.actuators.rotor_arm
     hub = np.multiply(_RATIO["hub"], a)
     _el(body, "geom", name="hub", type="box", size=_vec(hub), rgba=_RGBA["hub"])
-    z = hub[2] + _RATIO["rotor_half_height"] * a          # the discs sit on the hub
+    z = hub[2] + _RATIO["rotor_half_height"] * a  # the discs sit on the hub
     for k, (x, y) in enumerate(ROTORS, start=1):
         centre = (x * a, y * a, z)
-        _el(body, "geom", name=f"strut{k}", type="capsule", size=_f(_RATIO["strut"] * a),
-            fromto=_vec((0.0, 0.0, z, *centre)), rgba=_RGBA["strut"])
-        _el(body, "geom", name=f"rotor{k}", type="cylinder", pos=_vec(centre),
+        _el(
+            body,
+            "geom",
+            name=f"strut{k}",
+            type="capsule",
+            size=_f(_RATIO["strut"] * a),
+            fromto=_vec((0.0, 0.0, z, *centre)),
+            rgba=_RGBA["strut"],
+        )
+        _el(
+            body,
+            "geom",
+            name=f"rotor{k}",
+            type="cylinder",
+            pos=_vec(centre),
             size=_vec((_RATIO["rotor_radius"] * a, _RATIO["rotor_half_height"] * a)),
-            rgba=_RGBA["rotor_ccw" if k % 2 else "rotor_cw"])
+            rgba=_RGBA["rotor_ccw" if k % 2 else "rotor_cw"],
+        )
     if np.linalg.norm(m.mount) > 0:
-        _el(body, "geom", name="mount", type="capsule", size=_f(_RATIO["strut"] * a),
-            fromto=_vec((0.0, 0.0, 0.0, *m.mount)), rgba=_RGBA["strut"])
+        _el(
+            body,
+            "geom",
+            name="mount",
+            type="capsule",
+            size=_f(_RATIO["strut"] * a),
+            fromto=_vec((0.0, 0.0, 0.0, *m.mount)),
+            rgba=_RGBA["strut"],
+        )
 
 
 def _link_visual(body: ET.Element, name: str, tip, radius: float) -> None:
     """A capsule from the joint's origin to ``tip`` (its frame); a sphere if they coincide
     (MuJoCo refuses a zero-length fromto)."""
     if np.linalg.norm(tip) > 0:
-        _el(body, "geom", name=name, type="capsule", size=_f(radius),
-            fromto=_vec((0.0, 0.0, 0.0, *tip)), rgba=_RGBA["link"])
+        _el(
+            body,
+            "geom",
+            name=name,
+            type="capsule",
+            size=_f(radius),
+            fromto=_vec((0.0, 0.0, 0.0, *tip)),
+            rgba=_RGBA["link"],
+        )
     else:
         _el(body, "geom", name=name, type="sphere", size=_f(radius), rgba=_RGBA["link"])
 
@@ -235,19 +294,23 @@ def _arm(parent: ET.Element, m: Model) -> None:
     origins = joint_origins(m)
     radius = _RATIO["link_radius"] * m.actuators.rotor_arm
     for k, group in enumerate(link_groups(m), start=1):
-        cum = np.cumsum([origins[i] for i in group], axis=0)   # c_i relative to the parent
+        cum = np.cumsum([origins[i] for i in group], axis=0)  # c_i relative to the parent
         ck = cum[-1]
         parent = _el(parent, "body", name=f"link{k}", pos=_vec(ck))
         for i, ci in zip(group, cum):
-            _el(parent, "joint", name=m.joints[i].name, type="hinge", pos=_vec(ci - ck),
-                axis=_vec(m.joints[i].axis))
+            _el(parent, "joint", name=m.joints[i].name, type="hinge", pos=_vec(ci - ck), axis=_vec(m.joints[i].axis))
         link = m.joints[group[-1]].link
-        _el(parent, "inertial", pos=_vec(link.com), mass=_f(link.mass),
-            fullinertia=_fullinertia(link.inertia))
+        _el(parent, "inertial", pos=_vec(link.com), mass=_f(link.mass), fullinertia=_fullinertia(link.inertia))
         last = group[-1] + 1 == len(m.joints)
         _link_visual(parent, f"link{k}", m.end_effector if last else origins[group[-1] + 1], radius)
-    _el(parent, "site", name="end_effector", pos=_vec(m.end_effector),
-        size=_f(_RATIO["site"] * m.actuators.rotor_arm), rgba=_RGBA["site"])
+    _el(
+        parent,
+        "site",
+        name="end_effector",
+        pos=_vec(m.end_effector),
+        size=_f(_RATIO["site"] * m.actuators.rotor_arm),
+        rgba=_RGBA["site"],
+    )
 
 
 def mjcf_xml(model=None, *, params=None, timestep: float = 1e-3, integrator: str = "RK4") -> str:
@@ -271,9 +334,11 @@ def write_mjcf(model=None, out=None) -> Path:
     """Write ``mjcf_xml(model)`` to ``out`` (a path ending in .xml), atomically: a failed
     write leaves no partial file and ``out`` as it was.  Creates out's parent directory."""
     if not isinstance(out, (str, Path)) or Path(out).suffix != MJCF_SUFFIX:
-        raise ValueError(f"out = {V.show(str(out) if isinstance(out, Path) else out)}: "
-                         f"must be a file path ending in {MJCF_SUFFIX} (MuJoCo's MJCF)")
-    text = mjcf_xml(model)                 # before any directory is made: a bad model leaves none
+        raise ValueError(
+            f"out = {V.show(str(out) if isinstance(out, Path) else out)}: "
+            f"must be a file path ending in {MJCF_SUFFIX} (MuJoCo's MJCF)"
+        )
+    text = mjcf_xml(model)  # before any directory is made: a bad model leaves none
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     return _fs.write_text(out, text)

@@ -4,6 +4,7 @@ A run is a file (DIR/<mission>.npz, written by ``qrm simulate``) or a Result in 
 ``run_arrays`` gives the arrays of either, checked by ``check_arrays``: each failure is one
 RunFileError line naming the file (or the run) and the array.
 """
+
 from __future__ import annotations
 
 import json
@@ -24,13 +25,28 @@ class RunFileError(ValueError):
 
 # What the figures read, with the width of each row (None: any; "nq": the run's
 # coordinates, "ns": its shape variables); every array has one row per logged step.
-REQUIRED = {"t": (), "q": ("nq",), "eta0": (3,), "eta_ee": (3,), "eta_ee_ref": (3,), "eta_qm": (3,),
-            "eta_qm_ref": (3,), "zeta_ref": ("ns",), "tau": ("nq",), "u_ct": (3,), "thrust": (),
-            "tau_S": ("ns",), "tau_hat": (3,), "tau_d": (3,), "NT_tau_hat": ("ns",), "NT_tau_d": ("ns",),
-            "rotor_speed": (4,)}
+REQUIRED = {
+    "t": (),
+    "q": ("nq",),
+    "eta0": (3,),
+    "eta_ee": (3,),
+    "eta_ee_ref": (3,),
+    "eta_qm": (3,),
+    "eta_qm_ref": (3,),
+    "zeta_ref": ("ns",),
+    "tau": ("nq",),
+    "u_ct": (3,),
+    "thrust": (),
+    "tau_S": ("ns",),
+    "tau_hat": (3,),
+    "tau_d": (3,),
+    "NT_tau_hat": ("ns",),
+    "NT_tau_d": ("ns",),
+    "rotor_speed": (4,),
+}
 
 
-MAX_RUN_BYTES = 1 << 31      # the arrays of a run file, uncompressed (a zip bomb is refused unread)
+MAX_RUN_BYTES = 1 << 31  # the arrays of a run file, uncompressed (a zip bomb is refused unread)
 # The arrays a figure or an animation draws:
 # every value finite and at most MAX_MAGNITUDE in magnitude (a norm or an axis range of
 # 1e308 overflows inside matplotlib: "Singular matrix").
@@ -50,8 +66,10 @@ def check_arrays(a: dict, src: str) -> dict:
     name; the layout JSON with one joint name per joint.  Each failure is one
     RunFileError line naming src and the array:
     ``out/x.npz: t: must be increasing (t[41] = 0.08 <= t[40] = 0.082)``."""
+
     def bad(why):
         raise RunFileError(f"{src}: {why}")
+
     n, nq = _check_required(a, bad)
     _check_optional(a, n, nq, bad)
     _check_drawn(a, bad)
@@ -86,30 +104,33 @@ def _check_required(a: dict, bad) -> tuple[int, int]:
 
 def _check_optional(a: dict, n: int, nq: int, bad) -> None:
     """The arrays only some runs log: float, of the shape a run logs them in."""
-    points = 3 * (nq - 6 + 2)              # base, every joint's origin, the end effector
-    optional = {"chain_points": ((n, points), lambda x: x.shape == (n, points)),
-                "waypoints_ee": (("waypoints", 3), lambda x: x.ndim == 2 and x.shape[1:] == (3,)),
-                "payload_mass": ((n,), lambda x: x.shape == (n,)),
-                "observer_gamma": ((), lambda x: x.shape == ())}
+    points = 3 * (nq - 6 + 2)  # base, every joint's origin, the end effector
+    optional = {
+        "chain_points": ((n, points), lambda x: x.shape == (n, points)),
+        "waypoints_ee": (("waypoints", 3), lambda x: x.ndim == 2 and x.shape[1:] == (3,)),
+        "payload_mass": ((n,), lambda x: x.shape == (n,)),
+        "observer_gamma": ((), lambda x: x.shape == ()),
+    }
     for k, (want, ok) in optional.items():
         if k in a and (a[k].dtype.kind != "f" or not ok(a[k])):
-            bad(f"array {k!r} has shape {a[k].shape} and dtype {a[k].dtype}: not what a run logs "
-                f"(float, shape {want})")
+            bad(f"array {k!r} has shape {a[k].shape} and dtype {a[k].dtype}: not what a run logs (float, shape {want})")
 
 
 def _check_drawn(a: dict, bad) -> None:
     """Every drawn value finite and at most MAX_MAGNITUDE in magnitude."""
     for k in DRAWN:
-        if k in a and not (fin := np.abs(a[k]) <= MAX_MAGNITUDE).all():     # False for NaN too
+        if k in a and not (fin := np.abs(a[k]) <= MAX_MAGNITUDE).all():  # False for NaN too
             i = np.argwhere(~fin)[0]
             x = a[k][tuple(i)]
-            bad(f"{k}: must be finite{'' if not np.isfinite(x) else f', at most {MAX_MAGNITUDE:g} in magnitude'} "
-                f"({f'{k}[{_index(i)}]' if a[k].ndim else k} = {x})")
+            bad(
+                f"{k}: must be finite{'' if not np.isfinite(x) else f', at most {MAX_MAGNITUDE:g} in magnitude'} "
+                f"({f'{k}[{_index(i)}]' if a[k].ndim else k} = {x})"
+            )
 
 
 def _check_texts(a: dict, nq: int, bad) -> None:
     """The JSON and text arrays: params (with g), the mission name, the layout's joint names."""
-    if "params" in a:                      # the payload figure reads g from it
+    if "params" in a:  # the payload figure reads g from it
         try:
             g = json.loads(str(a["params"])).get("g", 9.81)
             assert isinstance(g, (int, float)) and not isinstance(g, bool) and 0 < abs(g) <= MAX_MAGNITUDE
@@ -126,10 +147,12 @@ def _check_texts(a: dict, nq: int, bad) -> None:
             assert isinstance(names, list) and len(names) == nq - 6 and all(isinstance(x, str) for x in names)
         except (ValueError, AttributeError, AssertionError, RecursionError):
             bad("array 'layout' is not the run's layout (JSON with joint_names, one per joint)")
-        for x in names:                    # drawn in labels (mathtext): a model file's joint names only
+        for x in names:  # drawn in labels (mathtext): a model file's joint names only
             if not JOINT_NAME.fullmatch(x):
-                bad(f"layout: joint name {V.show(x)} is not a joint name (a letter, then up to 31 "
-                    "letters, digits or '_')")
+                bad(
+                    f"layout: joint name {V.show(x)} is not a joint name (a letter, then up to 31 "
+                    "letters, digits or '_')"
+                )
 
 
 def load_run(npz) -> dict:
@@ -137,8 +160,10 @@ def load_run(npz) -> dict:
     regular file (a FIFO, a device: refused, never read), unreadable or truncated,
     larger than MAX_RUN_BYTES uncompressed, or whose arrays fail check_arrays is one
     RunFileError line naming the file."""
+
     def bad(why):
         raise RunFileError(f"{npz}: {why}")
+
     try:
         fobj = open_regular(npz, what="run file")
     except OSError as e:
@@ -154,7 +179,7 @@ def load_run(npz) -> dict:
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError, RecursionError, MemoryError) as e:
         bad(f"not a readable run file ({type(e).__name__}: {' '.join(str(e).split())[:120]})")
-    except Exception as e:        # zlib.error, struct.error ... from a corrupt archive member
+    except Exception as e:  # zlib.error, struct.error ... from a corrupt archive member
         bad(f"not a readable run file ({type(e).__name__}: {' '.join(str(e).split())[:120]})")
     return check_arrays(a, str(npz))
 

@@ -14,6 +14,7 @@ With no compiler at all, a verified entry of the same sources and CPU built by a
 compiler is used (a warm cache needs no compiler); without one the error says so in
 one line.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -40,10 +41,10 @@ CFLAGS = ("-std=c99", "-O3", "-march=native", "-ffp-contract=fast", "-fPIC", "-s
 # mass_matrix 40.1 -> 39.1 ns (docs/benchmarks.md; Pinocchio gains nothing from it).  Added
 # only where the compiler accepts it (``model_cflags``).
 SPILL_TUNING = ("-mtune-ctrl=^inter_unit_moves_to_vec,^inter_unit_moves_from_vec",)
-CC_KEY_CHARS = 12       # hex digits of the compiler identity in an entry's name
+CC_KEY_CHARS = 12  # hex digits of the compiler identity in an entry's name
 LIB_NAME = "libqrm_model.so"
 EXT_NAME = "qrm_ext"
-IDENTITY_TIMEOUT_S = 30     # for `cc --version`
+IDENTITY_TIMEOUT_S = 30  # for `cc --version`
 
 
 class CompilerNotFound(RuntimeError):
@@ -54,7 +55,6 @@ class CompileError(RuntimeError):
     """The compiler refused a source; one line (the first error) and the command."""
 
 
-
 def compiler() -> str:
     """The C compiler: $CC (which may carry arguments, e.g. "ccache gcc"), else cc, gcc,
     clang on PATH.  Returns the command line as one string (shlex-quoted)."""
@@ -63,14 +63,16 @@ def compiler() -> str:
         argv = shlex.split(cc)
         exe = shutil.which(argv[0])
         if not exe:
-            raise CompilerNotFound(f"CC = {cc!r}: not found (set $CC to a C compiler, or unset it; "
-                                   "or use load_model(backend='casadi'))")
+            raise CompilerNotFound(
+                f"CC = {cc!r}: not found (set $CC to a C compiler, or unset it; or use load_model(backend='casadi'))"
+            )
         return shlex.join([exe, *argv[1:]])
     for cand in ("cc", "gcc", "clang"):
         if shutil.which(cand):
             return shutil.which(cand)
-    raise CompilerNotFound("no C compiler found (looked for $CC, cc, gcc, clang): "
-                           "install gcc or use load_model(backend='casadi')")
+    raise CompilerNotFound(
+        "no C compiler found (looked for $CC, cc, gcc, clang): install gcc or use load_model(backend='casadi')"
+    )
 
 
 def _argv(cc: str) -> list[str]:
@@ -97,8 +99,19 @@ def compiler_identity(cc: str) -> str:
 def cpu_identity() -> str:
     """The CPU -march=native targets, without a compiler: /proc/cpuinfo's vendor, family,
     model and feature flags of the first processor (elsewhere: platform's machine)."""
-    keep = ("vendor_id", "cpu family", "model", "flags", "CPU implementer", "CPU architecture",
-            "CPU variant", "CPU part", "Features", "isa", "uarch")
+    keep = (
+        "vendor_id",
+        "cpu family",
+        "model",
+        "flags",
+        "CPU implementer",
+        "CPU architecture",
+        "CPU variant",
+        "CPU part",
+        "Features",
+        "isa",
+        "uarch",
+    )
     try:
         first = Path("/proc/cpuinfo").read_text(errors="replace").split("\n\n")[0]
         fields = [ln.split(":", 1) for ln in first.splitlines() if ":" in ln]
@@ -121,7 +134,7 @@ def source_key(texts, flags) -> str:
         h.update(t if isinstance(t, bytes) else t.encode())
         h.update(b"\0")
     h.update("\0".join((*flags, _abi(), cpu_identity())).encode())
-    return h.hexdigest()[:store.KEY_CHARS]
+    return h.hexdigest()[: store.KEY_CHARS]
 
 
 def compiler_key(cc: str) -> str:
@@ -132,8 +145,13 @@ def compiler_key(cc: str) -> str:
 def accepts(cc: str, flags: tuple) -> bool:
     """Whether compiler cc compiles a C file with ``flags`` without a warning."""
     try:
-        r = subprocess.run([*_argv(cc), "-Werror", *flags, "-x", "c", "-c", "-", "-o", os.devnull],
-                           input="int qrm_probe;\n", capture_output=True, text=True, timeout=IDENTITY_TIMEOUT_S)
+        r = subprocess.run(
+            [*_argv(cc), "-Werror", *flags, "-x", "c", "-c", "-", "-o", os.devnull],
+            input="int qrm_probe;\n",
+            capture_output=True,
+            text=True,
+            timeout=IDENTITY_TIMEOUT_S,
+        )
     except (OSError, subprocess.SubprocessError):
         return False
     return r.returncode == 0
@@ -165,7 +183,6 @@ def _run(cmd, what: str):
     if r.returncode:
         lines = [ln for ln in r.stderr.splitlines() if "error" in ln] or r.stderr.splitlines() or ["(no output)"]
         raise CompileError(f"compiling {what} failed ({shlex.join(cmd[:1])} exit {r.returncode}): {lines[0].strip()}")
-
 
 
 def _without_compiler(sub: str, prefix: str, files, error: CompilerNotFound) -> Path:
@@ -205,12 +222,29 @@ def build(src_dir: Path = C_DIR) -> Path:
         flags = model_cflags(cc)
         compile_only = [f for f in flags if f != "-shared"]
         argv = _argv(cc)
-        _run([*argv, *compile_only, "-c", "-I", str(src_dir), str(src_dir / "qrm_model.c"), "-o", obj],
-             "the model (qrm_model.c)")
+        _run(
+            [*argv, *compile_only, "-c", "-I", str(src_dir), str(src_dir / "qrm_model.c"), "-o", obj],
+            "the model (qrm_model.c)",
+        )
         _run([*argv, *flags, obj, "-o", str(tmp / LIB_NAME), "-lm"], "the model library")
-        _run([*argv, *flags, "-I", str(src_dir), "-I", inc, str(src_dir / "qrm_pyext.c"), obj,
-              "-o", str(tmp / extension_file()), "-lm"], "the model extension (qrm_pyext.c)")
+        _run(
+            [
+                *argv,
+                *flags,
+                "-I",
+                str(src_dir),
+                "-I",
+                inc,
+                str(src_dir / "qrm_pyext.c"),
+                obj,
+                "-o",
+                str(tmp / extension_file()),
+                "-lm",
+            ],
+            "the model extension (qrm_pyext.c)",
+        )
         os.unlink(obj)
+
     return store.entry(f"{base}-{compiler_key(cc)}", make, files, _info(cc))
 
 
@@ -235,4 +269,5 @@ def build_library(name: str, source: str, cflags, ldflags) -> Path:
         _run([*argv, *ldflags, "-o", str(tmp / "lib.so"), str(obj), "-lm"], f"{name} (link)")
         obj.unlink()
         (tmp / f"{name}.c").unlink()
+
     return store.entry(f"closed_loop/{base}-{compiler_key(cc)}", make, ("lib.so",), _info(cc)) / "lib.so"

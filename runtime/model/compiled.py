@@ -3,6 +3,7 @@
 view of them -- the signatures, parameter names, geometry and defaults the code declares,
 and its callable kernels -- which the model object's numpy methods wrap.
 """
+
 from __future__ import annotations
 
 import ast
@@ -26,8 +27,9 @@ BACKENDS = ("c", "casadi")
 @cache
 def casadi_module(directory: Path = GENERATED) -> ModuleType:
     """<directory>/casadi/qrm_casadi.py, imported by path (generated/ is not a package)."""
-    spec = importlib.util.spec_from_file_location(f"qrm_casadi_{_tag(directory)}",
-                                                  Path(directory) / "casadi" / "qrm_casadi.py")
+    spec = importlib.util.spec_from_file_location(
+        f"qrm_casadi_{_tag(directory)}", Path(directory) / "casadi" / "qrm_casadi.py"
+    )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -81,6 +83,7 @@ class Kernels:
     signatures: (name, ((arg, size), ...), ((out, rows, cols), ...)) per function -- the one
     list of the set's functions; kernel(name): the callable; has_function(name): the
     library really provides it (checked by sets.check_layout)."""
+
     backend: str
     signatures: tuple
     param_names: tuple[str, ...]
@@ -104,10 +107,18 @@ def _c_kernels(directory: Path) -> Kernels:
     names = tuple(ast.literal_eval(ext.PARAM_NAMES))
     defaults = tuple(ext.default_params())
     if len(defaults) != len(names):
-        raise ValueError(f"{directory / 'c'}: the compiled library has {len(defaults)} default parameters "
-                         f"for {len(names)} names")
-    return Kernels("c", tuple(ast.literal_eval(ext.SIGNATURES)), names, ast.literal_eval(ext.GEOMETRY), defaults,
-                   lambda name: getattr(ext, name), lambda name: callable(getattr(ext, name, None)))
+        raise ValueError(
+            f"{directory / 'c'}: the compiled library has {len(defaults)} default parameters for {len(names)} names"
+        )
+    return Kernels(
+        "c",
+        tuple(ast.literal_eval(ext.SIGNATURES)),
+        names,
+        ast.literal_eval(ext.GEOMETRY),
+        defaults,
+        lambda name: getattr(ext, name),
+        lambda name: callable(getattr(ext, name, None)),
+    )
 
 
 def _casadi_kernels(directory: Path) -> Kernels:
@@ -117,10 +128,19 @@ def _casadi_kernels(directory: Path) -> Kernels:
     def kernel(name: str) -> Any:
         return mod.functions()[name]
 
-    def takes_its_signature(name: str) -> bool:    # the CasADi Function's own input sizes
+    def takes_its_signature(name: str) -> bool:  # the CasADi Function's own input sizes
         fn = mod.functions().get(name)
         ins = next(sig[1] for sig in signatures if sig[0] == name)
-        return fn is not None and fn.n_in() == len(ins) and all(
-            fn.numel_in(i) == size for i, (_, size) in enumerate(ins))
-    return Kernels("casadi", signatures, tuple(mod.PARAM_NAMES), mod.GEOMETRY, tuple(mod.DEFAULT_PARAMS),
-                   kernel, takes_its_signature)
+        return (
+            fn is not None and fn.n_in() == len(ins) and all(fn.numel_in(i) == size for i, (_, size) in enumerate(ins))
+        )
+
+    return Kernels(
+        "casadi",
+        signatures,
+        tuple(mod.PARAM_NAMES),
+        mod.GEOMETRY,
+        tuple(mod.DEFAULT_PARAMS),
+        kernel,
+        takes_its_signature,
+    )

@@ -3,6 +3,7 @@
 loaded and checked (runtime.model.compiled), its parameters resolved (runtime.model.params).
 Never imports sympy.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
@@ -14,9 +15,11 @@ from qrm_toolchain.runtime.model.qrm_model import QRMModel
 from qrm_toolchain.runtime.model.sets import generated_set, read_layout
 
 
-def load_model(model: str | Path | None = None,
-               params: str | Path | Mapping[str, float] | Sequence[float] | None = None,
-               backend: str = "c") -> QRMModel:
+def load_model(
+    model: str | Path | None = None,
+    params: str | Path | Mapping[str, float] | Sequence[float] | None = None,
+    backend: str = "c",
+) -> QRMModel:
     """The generated dynamics as a numpy model object.
 
     model: None (the checked-in generated/), a generated directory, or a model file

@@ -7,6 +7,7 @@ is bound) and returns fresh arrays.  "c" methods call the generated CPython exte
 through Function.map).  ``forward_dynamics`` refuses states where the Euler chart is
 singular (``guard_pitch``).
 """
+
 from __future__ import annotations
 
 import math
@@ -16,9 +17,9 @@ import numpy as np
 
 from qrm_toolchain.runtime.model.compiled import Kernels
 
-PITCH = "phi_p"                 # the ZYX Euler chart is singular where cos(pitch) = 0
-PITCH_SINGULAR_COS = 1e-6       # |cos(pitch)| below this: forward_dynamics refuses (cond(M) ~ 1/cos^2)
-PITCH_INDEX = 4                 # q[4] is the pitch of the base's ZYX chart when no coordinate is named so
+PITCH = "phi_p"  # the ZYX Euler chart is singular where cos(pitch) = 0
+PITCH_SINGULAR_COS = 1e-6  # |cos(pitch)| below this: forward_dynamics refuses (cond(M) ~ 1/cos^2)
+PITCH_INDEX = 4  # q[4] is the pitch of the base's ZYX chart when no coordinate is named so
 
 
 def numpy_methods(kernels: Kernels, params: np.ndarray, coordinate_names) -> dict[str, Callable]:
@@ -38,7 +39,7 @@ def _shape(rows, cols):
 
 
 def _out_shape(outs):
-    (_, rows, cols), = outs
+    ((_, rows, cols),) = outs
     return _shape(rows, cols)
 
 
@@ -83,8 +84,10 @@ def _splitter(outs):
     def split(out):
         if out.ndim == 1:
             return tuple(out[a:b].reshape(s) for a, b, s in zip(bounds[:-1], bounds[1:], shapes))
-        return tuple(np.ascontiguousarray(out[:, a:b]).reshape(len(out), *s)
-                     for a, b, s in zip(bounds[:-1], bounds[1:], shapes))
+        return tuple(
+            np.ascontiguousarray(out[:, a:b]).reshape(len(out), *s) for a, b, s in zip(bounds[:-1], bounds[1:], shapes)
+        )
+
     return int(bounds[-1]), split
 
 
@@ -97,19 +100,18 @@ def _c_method(name, ins, outs, ext_fn, p):
 
     def method(*args):
         if len(args) != n:
-            raise TypeError(f"{name}() takes {n} arguments ({', '.join(a for a, _ in user_ins)}), "
-                            f"got {len(args)}")
+            raise TypeError(f"{name}() takes {n} arguments ({', '.join(a for a, _ in user_ins)}), got {len(args)}")
         a0 = args[0]
         if type(a0) is ndarray and a0.ndim == 1 and all(type(a) is ndarray and a.ndim == 1 for a in args):
             out = empty(shape)
             try:
                 ext_fn(out, *args, *pa)
                 return out if split is None else split(out)
-            except (TypeError, ValueError):   # not float64 / not contiguous (or a bad value,
-                pass                          # named again below): take the general path
+            except (TypeError, ValueError):  # not float64 / not contiguous (or a bad value,
+                pass  # named again below): take the general path
         conv, rows = _batch_rows(name, user_ins, args)
         out = empty(shape if rows is None else (rows, *shape))
-        if rows != 0:                   # a 0-row batch: nothing to evaluate
+        if rows != 0:  # a 0-row batch: nothing to evaluate
             ext_fn(out, *conv, *pa)
         return out if split is None else split(out)
 
@@ -138,13 +140,14 @@ def _casadi_method(name, ins, outs, fn, p):
             bad = np.argwhere(~np.isfinite(a))
             if len(bad):
                 idx = ", ".join(str(int(i)) for i in bad[0])
-                raise ValueError(f"{name}: {arg}[{idx}] = {float(a[tuple(bad[0])])!r} is not finite "
-                                 "(inputs must be finite)")
+                raise ValueError(
+                    f"{name}: {arg}[{idx}] = {float(a[tuple(bad[0])])!r} is not finite (inputs must be finite)"
+                )
         if rows is None:
             res = fn(*conv, *pa)
             res = (res,) if len(shapes) == 1 else res
             out = tuple(np.asarray(r, dtype=float).reshape(s) for r, s in zip(res, shapes))
-        elif rows == 0:                 # a 0-row batch (CasADi's map(0) is refused)
+        elif rows == 0:  # a 0-row batch (CasADi's map(0) is refused)
             out = tuple(np.empty((0, *s)) for s in shapes)
         else:
             if rows not in maps:
@@ -167,9 +170,11 @@ def guard_pitch(method, k: int):
     name = method.__name__
 
     def fail(where, v):
-        raise ValueError(f"{name}: {where} ({PITCH}) = {v!r}: |cos({PITCH})| = {abs(cos(v)):.3g} < "
-                         f"{PITCH_SINGULAR_COS:g}, where the Euler-angle chart is singular (M is singular: "
-                         f"no unique qdd); keep {PITCH} away from pi/2 + k pi")
+        raise ValueError(
+            f"{name}: {where} ({PITCH}) = {v!r}: |cos({PITCH})| = {abs(cos(v)):.3g} < "
+            f"{PITCH_SINGULAR_COS:g}, where the Euler-angle chart is singular (M is singular: "
+            f"no unique qdd); keep {PITCH} away from pi/2 + k pi"
+        )
 
     def guarded(q, *args):
         out = method(q, *args)
@@ -188,6 +193,8 @@ def guard_pitch(method, k: int):
         return out
 
     guarded.__name__ = name
-    guarded.__doc__ = (f"{method.__doc__}\n\nRaises ValueError where |cos({PITCH})| < {PITCH_SINGULAR_COS:g} "
-                       "(the Euler-angle chart's singularity: no unique qdd).")
+    guarded.__doc__ = (
+        f"{method.__doc__}\n\nRaises ValueError where |cos({PITCH})| < {PITCH_SINGULAR_COS:g} "
+        "(the Euler-angle chart's singularity: no unique qdd)."
+    )
     return guarded

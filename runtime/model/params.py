@@ -10,6 +10,7 @@ refused (formats.model_file.check_chain).  Two callers, one rule: ``load_model``
 (``entries`` first: each entry checked and named as load_model's messages name it) and
 the simulation (``resolve_params``: its contract, MissionError).
 """
+
 from __future__ import annotations
 
 import math
@@ -29,7 +30,7 @@ if TYPE_CHECKING:
     from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 T = TypeVar("T")
-FILE_MEMO = 32                  # parsed files kept (a sweep's scenarios name a few)
+FILE_MEMO = 32  # parsed files kept (a sweep's scenarios name a few)
 LOAD_MODEL_HINT = "pass the file as load_model(model=...)"
 
 
@@ -37,6 +38,7 @@ LOAD_MODEL_HINT = "pass the file as load_model(model=...)"
 class Parameters:
     """A resolved parameter vector (read-only, in the model's param_names order), the same
     by name, and the formats Model they describe (its actuators and joint limits too)."""
+
     vector: np.ndarray
     by_name: dict[str, float]
     model: model_file.Model
@@ -46,6 +48,7 @@ class Parameters:
 class Caller:
     """Who asks, as its messages say it: the input's field name, the error class of a
     file or Model of another chain, and the hint that ends that message."""
+
     field: str = "params"
     error: type[Exception] = ValueError
     hint: str = "pass it as model= instead"
@@ -69,24 +72,29 @@ def parameters(params: Any, model: QRMModel, caller: Caller = Caller()) -> Param
         described = model_file.with_parameters(load_model_file(model.model_file), list(params))
     names = model.param_names
     if described.param_names != names:
-        raise caller.error(f"{caller.field}: model {described.source!r} ({len(described.joints)} joints, "
-                           f"{len(described.links)} links) is not the chain of model {model.name!r}; {caller.hint}")
+        raise caller.error(
+            f"{caller.field}: model {described.source!r} ({len(described.joints)} joints, "
+            f"{len(described.links)} links) is not the chain of model {model.name!r}; {caller.hint}"
+        )
     values = described.parameters
     vector = np.array([values[k] for k in names], dtype=float)
     vector.setflags(write=False)
     return Parameters(vector, dict(zip(names, vector.tolist())), described)
 
 
-def resolve_params(params: Any, model: QRMModel | None = None, field: str = "params",
-                   error: type[Exception] | None = None) -> tuple[np.ndarray, dict, model_file.Model]:
+def resolve_params(
+    params: Any, model: QRMModel | None = None, field: str = "params", error: type[Exception] | None = None
+) -> tuple[np.ndarray, dict, model_file.Model]:
     """The simulation's form of ``parameters``: (vector, dict by name, Model) for model
     (default: the paper's, runtime.model.shared.shared_model()); error (default MissionError)
     for a file or Model of another chain; field names the input (the CLI: --params)."""
     if model is None:
         from qrm_toolchain.runtime.model.shared import shared_model
+
         model = shared_model()
     if error is None:
         from qrm_toolchain.runtime.simulation.mission import MissionError
+
         error = MissionError
     resolved = parameters(params, model, Caller(field, error))
     return np.array(resolved.vector), dict(resolved.by_name), resolved.model
@@ -119,8 +127,11 @@ def entries(params: Any, names) -> Any:
         return {k: _finite(f"[{k!r}]", v) for k, v in params.items()}
     vals = list(np.asarray(params, dtype=object).ravel()) if np.ndim(params) else [params]
     if len(vals) != len(names):
-        _fail("vector", [float(v) if isinstance(v, Real) else v for v in vals][:20],
-              f"must have {len(names)} values in the order {' '.join(names)}, got {len(vals)}")
+        _fail(
+            "vector",
+            [float(v) if isinstance(v, Real) else v for v in vals][:20],
+            f"must have {len(names)} values in the order {' '.join(names)}, got {len(vals)}",
+        )
     return [_finite(f"[{i}] ({n})", v) for i, (n, v) in enumerate(zip(names, vals))]
 
 

@@ -16,6 +16,7 @@ one arm:
 The numpy methods, one per generated function (its signatures: the one list of them), are
 built on first use, so the closed loop's use of a model never compiles the C extension.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -55,8 +56,9 @@ class QRMModel:
     coordinate_names: tuple[str, ...]
     joint_names: tuple[str, ...]
 
-    def __init__(self, directory: Path, kernels: Kernels, params: np.ndarray | None = None,
-                 layout: dict | None = None) -> None:
+    def __init__(
+        self, directory: Path, kernels: Kernels, params: np.ndarray | None = None, layout: dict | None = None
+    ) -> None:
         """The model of the generated set at directory, its layout checked against kernels
         (one backend's compiled code); params: the resolved vector (None: the code's defaults)."""
         self.directory = Path(directory)
@@ -88,8 +90,10 @@ class QRMModel:
         self.g_index = index["g"]
 
     def __repr__(self) -> str:
-        return (f"<QRMModel {self.name!r} nq={self.nq} backend={self.backend!r} "
-                f"params={dict(zip(self.param_names, self.params))}>")
+        return (
+            f"<QRMModel {self.name!r} nq={self.nq} backend={self.backend!r} "
+            f"params={dict(zip(self.param_names, self.params))}>"
+        )
 
     # ------------------------------------------------------------------ numpy methods
     @property
@@ -100,7 +104,7 @@ class QRMModel:
     def __getattr__(self, name: str) -> Callable[..., Any]:
         # Called only for names that are not attributes: the numpy methods, built on first use
         # and then set as instance attributes (later calls pay no lookup through here).
-        signatures = self.__dict__.get("signatures", ())     # absent while unpickling
+        signatures = self.__dict__.get("signatures", ())  # absent while unpickling
         if name.startswith("_") or name not in {sig[0] for sig in signatures}:
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         self.__dict__.update(numpy_methods(self._kernels, self.params, self.coordinate_names))

@@ -8,6 +8,7 @@ by the *deriver* installed with ``set_deriver`` (the composition root, qrm_toolc
 installs the derivation's; without one the error names the extra to install).  Imports
 nothing heavy: the composition root imports this module when the package is imported.
 """
+
 from __future__ import annotations
 
 import errno
@@ -24,8 +25,8 @@ from qrm_toolchain.formats.resources import DATA_DIRS, data_dir, data_path
 from qrm_toolchain.formats.validation import FILE_NAME
 
 GENERATED = data_dir("generated")
-MAX_LAYOUT_BYTES = 16 << 20     # a layout.json larger than this is not one
-BASE_COORDINATES = 6            # x, y, z, phi_r, phi_p, phi_y before the joints
+MAX_LAYOUT_BYTES = 16 << 20  # a layout.json larger than this is not one
+BASE_COORDINATES = 6  # x, y, z, phi_r, phi_p, phi_y before the joints
 DERIVE_EXTRA = "pip install 'qrm-toolchain[derive]'"
 
 _deriver: Callable[[Path], Path] | None = None
@@ -47,8 +48,10 @@ def generated_set(model: str | os.PathLike[str] | None = None, who: str = "load_
     path = Path(model)
     if path.is_dir():
         if not (path / "layout.json").is_file():
-            raise ValueError(f"load_model: model = {str(model)!r}: a directory must be a generated set "
-                             "(layout.json, c/, casadi/; see `qrm derive generate --out DIR`)")
+            raise ValueError(
+                f"load_model: model = {str(model)!r}: a directory must be a generated set "
+                "(layout.json, c/, casadi/; see `qrm derive generate --out DIR`)"
+            )
         return path
     try:
         digest = hashlib.sha256(path.read_bytes()).hexdigest()
@@ -58,8 +61,9 @@ def generated_set(model: str | os.PathLike[str] | None = None, who: str = "load_
     if _checked_in_sha256() == digest:
         return GENERATED
     if _deriver is None:
-        raise ValueError(f"load_model: model = {str(model)!r}: deriving a model file needs the derivation "
-                         f"({DERIVE_EXTRA})")
+        raise ValueError(
+            f"load_model: model = {str(model)!r}: deriving a model file needs the derivation ({DERIVE_EXTRA})"
+        )
     return _deriver(path)
 
 
@@ -101,8 +105,13 @@ def _names(path: Path, layout: dict, key: str, count: int | None = None) -> tupl
     return tuple(v)
 
 
-def check_layout(directory: str | os.PathLike[str], layout: dict, signatures, param_names,
-                 has_function: Callable[[str], bool] | None = None) -> dict:
+def check_layout(
+    directory: str | os.PathLike[str],
+    layout: dict,
+    signatures,
+    param_names,
+    has_function: Callable[[str], bool] | None = None,
+) -> dict:
     """layout (of directory/layout.json) against the compiled library it describes: nq and
     ns against the sizes of q and zeta its functions take, the parameter names and count
     against its parameter vector, every function its signatures name (has_function(name):
@@ -156,11 +165,13 @@ def model_source(directory: str | os.PathLike[str], layout: dict) -> Path:
         raise ValueError(f"{where}: model_file = {str(named)[:80]!r}: must be a path")
     if Path(named).is_absolute():
         source = Path(named)
-    else:                                # shipped data: plain names only, no '..'
+    else:  # shipped data: plain names only, no '..'
         parts = named.split("/")
         if not all(FILE_NAME.fullmatch(part) for part in parts) or parts[0] not in DATA_DIRS:
-            raise ValueError(f"{where}: model_file = {named[:80]!r}: a relative "
-                             f"model_file must name a shipped file (e.g. models/paper.toml)")
+            raise ValueError(
+                f"{where}: model_file = {named[:80]!r}: a relative "
+                f"model_file must name a shipped file (e.g. models/paper.toml)"
+            )
         source = data_path(named)
     try:
         regular = stat.S_ISREG(os.stat(source).st_mode)

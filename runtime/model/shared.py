@@ -4,6 +4,7 @@ cheap (the C extension is never compiled for it: the closed loop compiles its ow
 ``load_model`` gives a model object with other parameters or the C backend; both are a
 ``QRMModel`` (runtime.model.qrm_model).
 """
+
 from __future__ import annotations
 
 import os

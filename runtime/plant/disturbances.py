@@ -23,27 +23,32 @@ on its own fixed grid (spacing h = min(Tc/50, 1 ms)): x_{k+1} = a x_k + sigma sq
 with a = exp(-h / Tc), x_0 ~ N(0, sigma^2) (stationary from the start), interpolated linearly
 to the sample times; the noise and the gust therefore do not depend on the integrator's grid.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
 
-BLOCK_TIME_CONSTANTS = 30    # gust recursion blocks: 1/A stays < e^30
+BLOCK_TIME_CONSTANTS = 30  # gust recursion blocks: 1/A stays < e^30
 # The gust's time constant Tc = L / V (s): the Dryden scale lengths and airspeeds of a
 # multirotor give ~0.05 .. 1e3 s.  At the lower end the gust grid's spacing Tc/50 reaches
 # its 1 ms cap, so the gust holds no more samples than a run at dt = 1 ms; Tc = 1e-300
 # asked for an infinite grid (OverflowError).
 GUST_TIME_CONSTANT_MIN, GUST_TIME_CONSTANT_MAX = 0.05, 1e4
-GUST_TIME_CONSTANT_RULE = (f"must be in [{GUST_TIME_CONSTANT_MIN:g}, {GUST_TIME_CONSTANT_MAX:g}] s "
-                           "(the Dryden time constant L / V)")
+GUST_TIME_CONSTANT_RULE = (
+    f"must be in [{GUST_TIME_CONSTANT_MIN:g}, {GUST_TIME_CONSTANT_MAX:g}] s (the Dryden time constant L / V)"
+)
 
 
 def gust_time_constant_ok(v) -> bool:
     """Tc is a finite real number of seconds in [GUST_TIME_CONSTANT_MIN, _MAX]."""
     try:
-        return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
-                and GUST_TIME_CONSTANT_MIN <= float(v) <= GUST_TIME_CONSTANT_MAX)
+        return (
+            isinstance(v, (int, float, np.integer, np.floating))
+            and not isinstance(v, (bool, np.bool_))
+            and GUST_TIME_CONSTANT_MIN <= float(v) <= GUST_TIME_CONSTANT_MAX
+        )
     except OverflowError:
         return False
 
@@ -63,8 +68,8 @@ class Constant:
 
 @dataclass(frozen=True)
 class Step:
-    amplitude: tuple          # N, per axis
-    time: float               # s, switch-on time
+    amplitude: tuple  # N, per axis
+    time: float  # s, switch-on time
 
     def __call__(self, t):
         t = _times(t)
@@ -73,9 +78,9 @@ class Step:
 
 @dataclass(frozen=True)
 class Sinusoid:
-    amplitude: tuple          # N, per axis
-    frequency: float          # Hz
-    phase: tuple = (0.0, 0.0, 0.0)   # rad, per axis
+    amplitude: tuple  # N, per axis
+    frequency: float  # Hz
+    phase: tuple = (0.0, 0.0, 0.0)  # rad, per axis
 
     def __call__(self, t):
         t = _times(t)
@@ -85,9 +90,9 @@ class Sinusoid:
 
 @dataclass(frozen=True)
 class DrydenGust:
-    sigma: tuple              # N, per-axis standard deviation of the gust force
-    time_constant: float      # s, Tc = L / V
-    seed: tuple               # SeedSequence entropy (e.g. (spec seed, run index, stream))
+    sigma: tuple  # N, per-axis standard deviation of the gust force
+    time_constant: float  # s, Tc = L / V
+    seed: tuple  # SeedSequence entropy (e.g. (spec seed, run index, stream))
 
     def __post_init__(self):
         if not gust_time_constant_ok(self.time_constant):
@@ -112,9 +117,10 @@ class WhiteNoise:
     """Sensor noise: independent N(0, sigma^2) samples at ``rate`` Hz, held between
     samples (zero-order hold), so that the noise is the same whatever the integrator's
     grid (per-grid-point noise would change its spectrum with dt)."""
-    sigma: tuple              # per column standard deviation (16: q then qd)
+
+    sigma: tuple  # per column standard deviation (16: q then qd)
     seed: tuple
-    rate: float = 1000.0      # Hz
+    rate: float = 1000.0  # Hz
 
     def __call__(self, t):
         t = _times(t)
@@ -139,7 +145,7 @@ def ou_recursion(t, w, tc):
         e = int(np.searchsorted(t, t[s] + BLOCK_TIME_CONSTANTS * tc, side="right"))
         e = min(max(e, s + 2), t.size)
         A = np.exp(-(t[s:e] - t[s]) / tc)[:, None]
-        inc = np.vstack([x[s:s + 1], b[s:e - 1, None] * w[s + 1:e] / A[1:]])
+        inc = np.vstack([x[s : s + 1], b[s : e - 1, None] * w[s + 1 : e] / A[1:]])
         x[s:e] = A * np.cumsum(inc, axis=0)
         s = e - 1
     return x
@@ -159,4 +165,4 @@ class Sum:
 
 def dryden_psd(omega, sigma: float, time_constant: float):
     """One-sided PSD of the first-order Dryden form (rad/s): integrates to sigma^2 over w >= 0."""
-    return sigma ** 2 * (2 * time_constant / np.pi) / (1 + (time_constant * np.asarray(omega)) ** 2)
+    return sigma**2 * (2 * time_constant / np.pi) / (1 + (time_constant * np.asarray(omega)) ** 2)

@@ -42,6 +42,7 @@ and the wind samples to the disturbance rows, so that a sweep varies them withou
 recompile.  Sizes: state model.nx + ROTORS, disturbance row model.ndist + WIND, pp model.n_params +
 1 + 6.
 """
+
 from __future__ import annotations
 
 import math
@@ -60,22 +61,23 @@ from qrm_toolchain.runtime.plant import disturbances as dist_mod
 if TYPE_CHECKING:
     from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
-ROTORS = 4                  # rotor-speed states: Remark 2's quadrotor
-WIND = 3                    # wind-velocity columns of a disturbance row
-PAYLOAD = 1                 # the payload-mass column of a disturbance row
-MAX_PAYLOAD = 100.0         # kg
+ROTORS = 4  # rotor-speed states: Remark 2's quadrotor
+WIND = 3  # wind-velocity columns of a disturbance row
+PAYLOAD = 1  # the payload-mass column of a disturbance row
+MAX_PAYLOAD = 100.0  # kg
 AXES = ("x", "y", "z")
 ROTOR_PARAMS = ("rotor_time_constant",)
 DRAG_PARAMS = (*(f"drag_linear_{a}" for a in AXES), *(f"drag_quadratic_{a}" for a in AXES))
 ROTOR_INITIAL = ("command", "hover")
-MAX_TIME_CONSTANT = 1.0     # s
-MAX_DRAG = 100.0            # N s/m, N s^2/m^2
-MAX_WIND = 100.0            # m/s
+MAX_TIME_CONSTANT = 1.0  # s
+MAX_DRAG = 100.0  # N s/m, N s^2/m^2
+MAX_WIND = 100.0  # m/s
 
 
 @dataclass(frozen=True)
 class Features:
     """What the compiled closed loop contains (its cache key); values are run-time inputs."""
+
     rotors: bool = False
     drag: bool = False
     payload: bool = False
@@ -91,21 +93,25 @@ NONE = Features()
 @dataclass(frozen=True)
 class PlantOptions:
     """Rotor lag, body drag and wind of a mission (all off by default)."""
-    rotor_time_constant: float | None = None     # s; None: ideal rotors (the paper's)
+
+    rotor_time_constant: float | None = None  # s; None: ideal rotors (the paper's)
     rotor_initial: str = "command"
-    drag_linear: tuple | None = None             # N s/m, body axes; None: no drag
-    drag_quadratic: tuple = (0.0, 0.0, 0.0)      # N s^2/m^2, body axes
-    wind: tuple = (0.0, 0.0, 0.0)                # m/s, world, constant part
-    gust: float = 0.0                            # m/s, Dryden sigma per axis
-    gust_time_constant: float = 1.0              # s
+    drag_linear: tuple | None = None  # N s/m, body axes; None: no drag
+    drag_quadratic: tuple = (0.0, 0.0, 0.0)  # N s^2/m^2, body axes
+    wind: tuple = (0.0, 0.0, 0.0)  # m/s, world, constant part
+    gust: float = 0.0  # m/s, Dryden sigma per axis
+    gust_time_constant: float = 1.0  # s
     gust_seed: tuple = (0,)
-    payload_mass: float | None = None            # kg, a point mass at the end effector; None: none
-    payload_intervals: tuple = ()                # ((t_pick, t_drop), ...), s
+    payload_mass: float | None = None  # kg, a point mass at the end effector; None: none
+    payload_intervals: tuple = ()  # ((t_pick, t_drop), ...), s
 
     @property
     def features(self) -> Features:
-        return Features(rotors=self.rotor_time_constant is not None, drag=self.drag_linear is not None,
-                        payload=self.payload_mass is not None)
+        return Features(
+            rotors=self.rotor_time_constant is not None,
+            drag=self.drag_linear is not None,
+            payload=self.payload_mass is not None,
+        )
 
     def payload_at(self, t) -> np.ndarray:
         """m_p(t): the payload's mass while attached, else 0, (n,) kg."""
@@ -197,7 +203,7 @@ def rotor_plant(model: QRMModel, q, w, w2_cmd, tau_cmd, actuators, tau_m):
     A = ca.DM(mixer_matrix(actuators.thrust_coefficient, actuators.drag_coefficient, actuators.rotor_arm))
     ub = A @ (w * w)
     phi = q[3:6]
-    joints = tau_cmd[model.nq - model.n_joints:]
+    joints = tau_cmd[model.nq - model.n_joints :]
     tau = ca.vertcat(ub[0] * rotation_zyx(model, phi)[:, 2], euler_rate_map(model, phi).T @ ub[1:4], joints)
     return tau, (ca.sqrt(w2_cmd) - w) / tau_m, ub
 
@@ -217,8 +223,9 @@ def parse(data: dict, src: str, error_cls) -> PlantOptions:
     if "rotors" in data:
         r = data["rotors"]
         keys("rotors", r, ("time_constant",), ("initial",))
-        kw["rotor_time_constant"] = num("rotors.time_constant", r["time_constant"], lo=0.0, lo_open=True,
-                                        hi=MAX_TIME_CONSTANT)
+        kw["rotor_time_constant"] = num(
+            "rotors.time_constant", r["time_constant"], lo=0.0, lo_open=True, hi=MAX_TIME_CONSTANT
+        )
         ini = r.get("initial", "command")
         if ini not in ROTOR_INITIAL:
             fail("rotors.initial", ini, f"must be one of {', '.join(ROTOR_INITIAL)}")
@@ -246,8 +253,12 @@ def parse(data: dict, src: str, error_cls) -> PlantOptions:
         if "gust" in w:
             kw["gust"] = num("wind.gust", w["gust"], lo=0.0, hi=MAX_WIND)
         if "gust_time_constant" in w:
-            kw["gust_time_constant"] = num("wind.gust_time_constant", w["gust_time_constant"],
-                                           lo=dist_mod.GUST_TIME_CONSTANT_MIN, hi=dist_mod.GUST_TIME_CONSTANT_MAX)
+            kw["gust_time_constant"] = num(
+                "wind.gust_time_constant",
+                w["gust_time_constant"],
+                lo=dist_mod.GUST_TIME_CONSTANT_MIN,
+                hi=dist_mod.GUST_TIME_CONSTANT_MAX,
+            )
         if "gust_seed" in w:
             s = w["gust_seed"]
             if isinstance(s, bool) or not isinstance(s, int) or s < 0:
@@ -262,6 +273,7 @@ def check_values(po: PlantOptions, error_cls, field_name: str = "plant_options")
     """The values of PlantOptions however they were built (a mission's tables through
     parse, or PlantOptions passed from Python, hence a sweep's draws): parse's ranges,
     one line ``<field_name>.<value> = <v>: <rule>``."""
+
     def bad(name, v, rule):
         raise error_cls(f"{field_name}.{name} = {V.show(v)}: {rule}")
 
@@ -270,11 +282,15 @@ def check_values(po: PlantOptions, error_cls, field_name: str = "plant_options")
             return V.is_real(v) and math.isfinite(float(v)) and (lo < v if lo_open else lo <= v) and v <= hi
         except OverflowError:
             return False
+
     tau = po.rotor_time_constant
     if tau is not None and not real(tau, 0.0, MAX_TIME_CONSTANT, lo_open=True):
         bad("rotor_time_constant", tau, f"must be in (0, {MAX_TIME_CONSTANT:g}] s")
-    for name, lo, hi, unit in (("drag_linear", 0.0, MAX_DRAG, ""), ("drag_quadratic", 0.0, MAX_DRAG, ""),
-                               ("wind", -MAX_WIND, MAX_WIND, " m/s")):
+    for name, lo, hi, unit in (
+        ("drag_linear", 0.0, MAX_DRAG, ""),
+        ("drag_quadratic", 0.0, MAX_DRAG, ""),
+        ("wind", -MAX_WIND, MAX_WIND, " m/s"),
+    ):
         v = getattr(po, name)
         if v is None and name == "drag_linear":
             continue
@@ -322,7 +338,7 @@ def payload_terms(model: QRMModel, q, qd, mp, p):
 def payload_rhs(model: QRMModel, x, tau, tau_d, p, mp):
     """The coupled plant x = [q, q'] with the payload mp attached (paper eq. (9) plus its terms)."""
     n = model.nq
-    q, qd = x[0:n], x[n:2 * n]
+    q, qd = x[0:n], x[n : 2 * n]
     M, h = payload_terms(model, q, qd, mp, p)
     qdd = ca.solve(M, tau + ca.vertcat(tau_d, ca.SX.zeros(n - 3)) - h)
     return ca.vertcat(qd, qdd)
@@ -333,5 +349,7 @@ def check_step(opts: PlantOptions, method: str, h: float, error_cls, field_name:
     the lag's linear part exactly at any step."""
     tau = opts.rotor_time_constant
     if tau is not None and method == "rk4" and h > tau:
-        raise error_cls(f"{field_name} = {tau!r}: must be >= the rk4 step dt / substeps = {h:.6g} s "
-                        "(or use method = \"etd4\", which integrates the rotor lag exactly)")
+        raise error_cls(
+            f"{field_name} = {tau!r}: must be >= the rk4 step dt / substeps = {h:.6g} s "
+            '(or use method = "etd4", which integrates the rotor lag exactly)'
+        )

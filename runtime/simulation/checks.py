@@ -1,5 +1,6 @@
 """The one check of what a run is asked to do (check_run), its field names and the
 validation of simulate's scalar overrides."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -19,23 +20,45 @@ from qrm_toolchain.runtime.simulation.mission import Mission, MissionError
 
 # The field each setting is named by in a message, per entry point: simulate's keywords
 # by default; the CLI passes its options (--duration ...), a sweep spec its keys.
-FIELDS = {"name": "mission name", "duration": "duration", "dt": "dt", "method": "method",
-          "plant": "plant", "substeps": "integrator.substeps", "initial": "initial",
-          "controller": "controller", "disturbance": "disturbance", "params": "params",
-          "controller_params": "controller_params", "model": "model", "noise": "noise",
-          "plant_options": "plant_options", "reference": "reference", "ee_tolerance": "success.final_ee_error"}
+FIELDS = {
+    "name": "mission name",
+    "duration": "duration",
+    "dt": "dt",
+    "method": "method",
+    "plant": "plant",
+    "substeps": "integrator.substeps",
+    "initial": "initial",
+    "controller": "controller",
+    "disturbance": "disturbance",
+    "params": "params",
+    "controller_params": "controller_params",
+    "model": "model",
+    "noise": "noise",
+    "plant_options": "plant_options",
+    "reference": "reference",
+    "ee_tolerance": "success.final_ee_error",
+}
 
 
 def run_bytes(model: QRMModel, mission: Mission, signals: bool, steps: int | None = None) -> int:
     """The memory a run of the mission on the model holds at its peak (runtime.simulation.limits.bytes_per_step)."""
     steps = int(round(mission.duration / mission.dt)) + 1 if steps is None else steps
-    per = limits.bytes_per_step(cl.log_width(model), cl.ref_width(model), cl.derived_width(model), model.ndist,
-                                mission.substeps, signals)
+    per = limits.bytes_per_step(
+        cl.log_width(model), cl.ref_width(model), cl.derived_width(model), model.ndist, mission.substeps, signals
+    )
     return per * steps
 
 
-def check_run(mission: Mission, model: QRMModel, *, fields=None, error=MissionError, signals: bool = False,
-              workers: int = 1, plant_model: model_file.Model | None = None) -> Mission:
+def check_run(
+    mission: Mission,
+    model: QRMModel,
+    *,
+    fields=None,
+    error=MissionError,
+    signals: bool = False,
+    workers: int = 1,
+    plant_model: model_file.Model | None = None,
+) -> Mission:
     """The one check of what a run is asked to do, whatever built it: every entry point
     calls it (simulate, hence runtime.simulate and each sweep run; the CLI before it
     creates --out; a sweep spec when it is parsed), so each refuses the same things with
@@ -62,6 +85,7 @@ def check_run(mission: Mission, model: QRMModel, *, fields=None, error=MissionEr
 
     def bad(key, value, rule):
         raise error(f"{f[key]} = {V.show(value)}: {rule}")
+
     _check_setup(mission, bad)
     _check_time(mission, bad)
     _check_steps(mission, run_bytes(model, mission, signals, 1), workers, bad)
@@ -78,8 +102,13 @@ def check_run(mission: Mission, model: QRMModel, *, fields=None, error=MissionEr
     if not V.is_real(tol) or not np.isfinite(tol) or not 0 < tol <= missions_mod.MAX_EE_TOLERANCE:
         bad("ee_tolerance", tol, missions_mod.EE_TOLERANCE_RULE)
     _check_plant_options(mission, bad, error, f)
-    missions_mod.check_joint_limits(mission, load_model_file(model.model_file) if plant_model is None else plant_model,
-                                    f["initial"], f["reference"], error)
+    missions_mod.check_joint_limits(
+        mission,
+        load_model_file(model.model_file) if plant_model is None else plant_model,
+        f["initial"],
+        f["reference"],
+        error,
+    )
     return mission
 
 
@@ -91,8 +120,11 @@ def _check_setup(mission: Mission, bad) -> None:
         bad("method", mission.method, f"must be one of {', '.join(METHODS)}")
     if mission.plant not in plant_mod.PLANTS:
         bad("plant", mission.plant, f"must be one of {', '.join(plant_mod.PLANTS)}")
-    if isinstance(mission.substeps, bool) or not isinstance(mission.substeps, int) \
-            or not 1 <= mission.substeps <= limits.MAX_SUBSTEPS:
+    if (
+        isinstance(mission.substeps, bool)
+        or not isinstance(mission.substeps, int)
+        or not 1 <= mission.substeps <= limits.MAX_SUBSTEPS
+    ):
         bad("substeps", mission.substeps, missions_mod.SUBSTEPS_RULE)
 
 
@@ -105,11 +137,19 @@ def _check_time(mission: Mission, bad) -> None:
     if mission.dt > missions_mod.MAX_DT[mission.method]:
         bad("dt", mission.dt, missions_mod.step_rule(mission.method))
     if mission.dt < limits.MIN_DT:
-        bad("dt", mission.dt, f"must be >= {limits.MIN_DT:g} s (limits.MIN_DT: duration / dt steps must fit "
-                        f"the step budget, at most {limits.MAX_STEPS} steps)")
+        bad(
+            "dt",
+            mission.dt,
+            f"must be >= {limits.MIN_DT:g} s (limits.MIN_DT: duration / dt steps must fit "
+            f"the step budget, at most {limits.MAX_STEPS} steps)",
+        )
     if mission.duration > limits.MAX_DURATION:
-        bad("duration", mission.duration, f"must be <= {limits.MAX_DURATION:g} s (limits.MAX_DURATION; the step "
-                                    f"budget allows at most {limits.MAX_STEPS} steps of dt = {mission.dt!r} s)")
+        bad(
+            "duration",
+            mission.duration,
+            f"must be <= {limits.MAX_DURATION:g} s (limits.MAX_DURATION; the step "
+            f"budget allows at most {limits.MAX_STEPS} steps of dt = {mission.dt!r} s)",
+        )
     if mission.duration < mission.dt or int(round(mission.duration / mission.dt)) < 1:
         bad("duration", mission.duration, f"must be >= dt = {mission.dt!r} s (a run of at least one step)")
 
@@ -119,11 +159,15 @@ def _check_steps(mission: Mission, per: int, workers: int, bad) -> None:
     steps = int(round(mission.duration / mission.dt))
     limit = limits.max_steps(per, workers)
     if steps + 1 > limit:
-        bad("duration", mission.duration,
+        bad(
+            "duration",
+            mission.duration,
             f"duration / dt = {steps} steps must be <= {limit} steps (a step holds {per} bytes of log and "
             f"signal rows: {limits.gib(per * (steps + 1.0))} asked, {limits.gib(per * limit)} fit in "
             f"{limits.MEMORY_FRACTION:.0%} of the {limits.gib(limits.available_memory())} available"
-            + (f" for {workers} workers" if workers > 1 else "") + ")")
+            + (f" for {workers} workers" if workers > 1 else "")
+            + ")",
+        )
 
 
 def _check_initial(mission: Mission, n_joints: int, bad, error, f: dict) -> None:
@@ -144,9 +188,10 @@ def _check_plant_options(mission: Mission, bad, error, f: dict) -> None:
     physics.check_values(po, error, f["plant_options"])
     if po.payload_mass is not None and mission.plant != "coupled":
         bad("plant", mission.plant, "must be \"coupled\" with a [payload] (the payload's terms are added to M q'' + h)")
-    if po.features.any:                  # rk4 must resolve the rotor lag (runtime.plant.options)
-        physics.check_step(po, mission.method, mission.dt / mission.substeps, error,
-                           f.get("rotors", "rotors.time_constant"))
+    if po.features.any:  # rk4 must resolve the rotor lag (runtime.plant.options)
+        physics.check_step(
+            po, mission.method, mission.dt / mission.substeps, error, f.get("rotors", "rotors.time_constant")
+        )
 
 
 def check_method(v, name="method"):
@@ -156,8 +201,12 @@ def check_method(v, name="method"):
 
 
 def check_positive(name, v):
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) \
-            or not np.isfinite(v) or v <= 0:
+    if (
+        isinstance(v, (bool, np.bool_))
+        or not isinstance(v, (int, float, np.integer, np.floating))
+        or not np.isfinite(v)
+        or v <= 0
+    ):
         raise MissionError(f"{name} = {V.show(v)}: must be a positive finite number of seconds")
     return float(v)
 

@@ -30,8 +30,8 @@ def _step_symbols(f: ca.Function, substeps: int):
     dist = X.sym("dist", ndist * rows)
     h = X.sym("h")
     pp, pc = X.sym("pp", npp), X.sym("pc", npc)
-    r = [ref[nd * j:nd * (j + 1)] for j in range(rows)]
-    d = [dist[ndist * j:ndist * (j + 1)] for j in range(rows)]
+    r = [ref[nd * j : nd * (j + 1)] for j in range(rows)]
+    d = [dist[ndist * j : ndist * (j + 1)] for j in range(rows)]
     return x, ref, dist, h, pp, pc, r, d
 
 
@@ -73,8 +73,8 @@ def axis_inertia(model: QRMModel, plant: str, x, pp, i: int):
     """The plant's inertia on shape axis i: the mass-matrix diagonal entry."""
     F = model.functions
     if plant == "coupled":
-        return F["mass_matrix"](x[0:model.nq], pp)[3 + i, 3 + i]
-    return F["shape_mass_matrix"](x[3:model.nq], pp)[i, i]
+        return F["mass_matrix"](x[0 : model.nq], pp)[3 + i, 3 + i]
+    return F["shape_mass_matrix"](x[3 : model.nq], pp)[i, i]
 
 
 def stiff_rate(model: QRMModel, plant: str, x, pp, opts: ControllerOptions, i: int):
@@ -95,10 +95,10 @@ def phi_scalars(z, order: int = ORDERS - 1) -> list:
     for j in range(order):
         rec.append((rec[-1] - 1.0 / fact[j]) / z)
     small = ca.fabs(z) < 0.5
-    zs = ca.if_else(small, z, 0.0)      # keeps the unused branch finite
+    zs = ca.if_else(small, z, 0.0)  # keeps the unused branch finite
     out = []
     for j in range(order + 1):
-        tay = sum(zs ** n / fact[n + j] for n in range(TAYLOR_TERMS))
+        tay = sum(zs**n / fact[n + j] for n in range(TAYLOR_TERMS))
         out.append(ca.if_else(small, tay, rec[j]))
     return out
 
@@ -116,8 +116,16 @@ def _phi_apply(nx: int, coefs: dict, phis: dict, g):
     return out
 
 
-def etd4_step_function(model: QRMModel, f: ca.Function, plant: str, opts: ControllerOptions, substeps: int,
-                       stiff: tuple, name: str, features: physics.Features = physics.NONE) -> ca.Function:
+def etd4_step_function(
+    model: QRMModel,
+    f: ca.Function,
+    plant: str,
+    opts: ControllerOptions,
+    substeps: int,
+    stiff: tuple,
+    name: str,
+    features: physics.Features = physics.NONE,
+) -> ca.Function:
     """Krogstad's exponential RK4 (ETDRK4-B) for x' = L x + N(x, t), L = -sum a_s e_s e_s^T
     over the stiff shape rates (``stiff``: shape indices), frozen at each substep's start,
     N = f - L x.  Exact for the stiff linear modes; reduces to classical RK4 as a -> 0.
@@ -125,7 +133,7 @@ def etd4_step_function(model: QRMModel, f: ca.Function, plant: str, opts: Contro
     Same rows as RK4 (start, middle, end); logs at the start."""
     x, ref, dist, h, pp, pc, r, d = _step_symbols(f, substeps)
     nx = physics.state_width(model, features)
-    pm = pp[0:model.n_params] if features.any else pp
+    pm = pp[0 : model.n_params] if features.any else pp
     rotor_rate = 1.0 / pp[physics.time_constant_index(model)] if features.rotors else None
     rotor_states = range(nx)[physics.rotor_state_slice(model)] if features.rotors else ()
     hs = h / substeps
@@ -134,13 +142,13 @@ def etd4_step_function(model: QRMModel, f: ca.Function, plant: str, opts: Contro
         rates = {state_velocity_index(model, i): stiff_rate(model, plant, xs, pm, opts, i) for i in stiff}
         P1 = {s: phi_scalars(-hs * a) for s, a in rates.items()}
         P2 = {s: phi_scalars(-hs * a / 2) for s, a in rates.items()}
-        if rotor_states:          # one rate for the four rotors: the phi's computed once
+        if rotor_states:  # one rate for the four rotors: the phi's computed once
             r1, r2 = phi_scalars(-hs * rotor_rate), phi_scalars(-hs * rotor_rate / 2)
             rates |= {s: rotor_rate for s in rotor_states}
             P1 |= {s: r1 for s in rotor_states}
             P2 |= {s: r2 for s in rotor_states}
 
-        def N(X, k, rates=rates):     # this substep's rates (N is called only within it)
+        def N(X, k, rates=rates):  # this substep's rates (N is called only within it)
             fx, lg = f(X, r[k], d[k], pp, pc)
             for s, a in rates.items():
                 e = ca.DM.zeros(nx)
@@ -159,10 +167,9 @@ def etd4_step_function(model: QRMModel, f: ca.Function, plant: str, opts: Contro
         N3, _ = N(half + hs * A({2: 1.0}, P2, N2 - N1), mid)
         full = A({0: 1.0}, P1, xs) + hs * A({1: 1.0}, P1, N1)
         N4, _ = N(full + 2 * hs * A({2: 1.0}, P1, N3 - N1), b)
-        xs = (A({0: 1.0}, P1, xs)
-              + hs * (A({1: 1.0, 2: -3.0, 3: 4.0}, P1, N1)
-                      + A({2: 2.0, 3: -4.0}, P1, N2 + N3)
-                      + A({2: -1.0, 3: 4.0}, P1, N4)))
+        xs = A({0: 1.0}, P1, xs) + hs * (
+            A({1: 1.0, 2: -3.0, 3: 4.0}, P1, N1) + A({2: 2.0, 3: -4.0}, P1, N2 + N3) + A({2: -1.0, 3: 4.0}, P1, N4)
+        )
     return _step(name, [x, ref, dist, h, pp, pc], xs, log)
 
 
@@ -173,12 +180,13 @@ METHODS = ("rk4", "etd4")
 class Integrator:
     """How the closed loop steps: the method (METHODS), the substeps of each step, and
     (etd4) the shape axes it integrates exactly (stiff_axes)."""
+
     method: str = "rk4"
     substeps: int = 1
     stiff: tuple = ()
 
 
-RK4 = Integrator()          # one classical RK4 substep per step
+RK4 = Integrator()  # one classical RK4 substep per step
 
 
 def stiff_axes(model: QRMModel, pp, opts: ControllerOptions, h: float) -> tuple:
@@ -192,9 +200,15 @@ def stiff_axes(model: QRMModel, pp, opts: ControllerOptions, h: float) -> tuple:
     return tuple(int(i) for i in np.flatnonzero(rate * h > STIFF_H_RATE))
 
 
-
-def step_function(model: QRMModel, f: ca.Function, plant: str, opts: ControllerOptions, integrator: Integrator,
-                  name: str, features: physics.Features = physics.NONE) -> ca.Function:
+def step_function(
+    model: QRMModel,
+    f: ca.Function,
+    plant: str,
+    opts: ControllerOptions,
+    integrator: Integrator,
+    name: str,
+    features: physics.Features = physics.NONE,
+) -> ca.Function:
     """The step of the vector field f (closed_loop_function) by the integrator's method."""
     if integrator.method == "rk4":
         return rk4_step_function(f, integrator.substeps, name)

@@ -8,23 +8,24 @@ MEMORY_FRACTION of the memory available now (``available_memory``: MemAvailable,
 cgroup's limit and RLIMIT_AS, whichever is least), and never more than MAX_STEPS.
 runtime.simulation.checks.check_run applies them for every entry point.
 """
+
 from __future__ import annotations
 
 import os
 import resource
 from pathlib import Path
 
-MAX_STEPS = 20_000_000        # absolute cap, whatever the memory (a 20 s run at 1 us)
+MAX_STEPS = 20_000_000  # absolute cap, whatever the memory (a 20 s run at 1 us)
 # The numbers themselves, before any step count is formed from them: a step of at least
 # MIN_DT (1 us, MAX_STEPS steps make a 20 s run) and a duration of at most MAX_DURATION
 # keep duration / dt (<= 1e15) an exact integer; what a run can hold is then MAX_STEPS
 # and the memory (max_steps).  dt = 5e-324 or duration = 1e308 made duration / dt inf.
-MIN_DT = 1e-6                 # s
-MAX_DURATION = 1e9            # s
-MAX_SUBSTEPS = 16             # each substep is unrolled in the compiled step
-MAX_RUNS = 1_000_000          # runs per sweep scenario
-MEMORY_FRACTION = 0.5         # of the available memory, for all concurrent runs together
-_FALLBACK = 4 << 30           # bytes, when the system reports nothing
+MIN_DT = 1e-6  # s
+MAX_DURATION = 1e9  # s
+MAX_SUBSTEPS = 16  # each substep is unrolled in the compiled step
+MAX_RUNS = 1_000_000  # runs per sweep scenario
+MEMORY_FRACTION = 0.5  # of the available memory, for all concurrent runs together
+_FALLBACK = 4 << 30  # bytes, when the system reports nothing
 DOUBLE_BYTES = 8
 
 
@@ -65,8 +66,9 @@ def available_memory() -> int:
     return min(cands) if cands else _FALLBACK
 
 
-def bytes_per_step(log_width: int, ref_width: int, derived_width: int, dist_width: int,
-                   substeps: int, signals: bool) -> int:
+def bytes_per_step(
+    log_width: int, ref_width: int, derived_width: int, dist_width: int, substeps: int, signals: bool
+) -> int:
     """Peak bytes a run holds per step: the log (twice: the metrics' temporaries), and per
     signal row the reference, the derived rows and (signals) the disturbance/noise rows
     (three copies while they are assembled)."""

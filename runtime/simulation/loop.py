@@ -28,6 +28,7 @@ the paper's analysis; nothing is sampled-and-held.
 Compiled libraries live in the same content-addressed cache as the model's
 (runtime/model/cache.py), keyed by the SHA-256 of their C source, compiler and flags.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -51,15 +52,14 @@ from qrm_toolchain.runtime.plant import dynamics as plant_mod
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation.integrators import RK4, Integrator, step_function
 
-DRIVER = "qrm_closed_loop.c"       # in the generated set's c/
+DRIVER = "qrm_closed_loop.c"  # in the generated set's c/
 # -ffast-math halves the loop's time (reassociation lets gcc vectorize the SX code);
 # finite-math stays on so that the driver's non-finite check is kept.
 # Linking with -ffast-math would add crtfastmath.o, which flushes subnormals to zero
 # for the whole process (numpy, hypothesis...): compile with it, link without it.
 # -fno-semantic-interposition lets gcc inline the step (and CasADi's exported helpers,
 # casadi_sq: ~260 calls per step through the PLT otherwise) into the time loop: -10 %.
-CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fno-finite-math-only",
-          "-fno-semantic-interposition", "-fPIC")
+CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fno-finite-math-only", "-fno-semantic-interposition", "-fPIC")
 LDFLAGS = ("-shared",)
 
 
@@ -67,13 +67,34 @@ def log_fields(model: QRMModel, features: physics.Features = physics.NONE) -> tu
     """Logged signals (name, width), in log-row order; the plant options' own signals
     (runtime.plant.options.extra_log_fields) come last."""
     nq, ns = model.nq, model.ns
-    return (("q", nq), ("qd", nq), ("z", 3), ("tau", nq), ("thrust", 1), ("u_ct", 3), ("tau_hat", 3),
-            ("tau_d", 3), ("tau_S", ns), ("tau_b", 3), ("rotor_speed_sq", 4), ("zeta_ref", ns),
-            ("zeta_ref_dot", ns), ("zeta_ref_ddot", ns), ("NT_tau_hat", ns), ("NT_tau_d", ns),
-            ("eta_qm", 3), ("eta_qm_dot", 3), ("eta_qm_ref", 3), ("eta_ee", 3), ("eta_ee_ref", 3),
-            ("S_l", 3), ("S_s", ns), ("limits", 3),   # limits: runtime.control.laws.LIMIT_FIELDS
-            ("chain_points", 3 * (model.n_joints + 2)),  # [eta0, joint origins, eta_ee], x y z each
-            *physics.extra_log_fields(features))
+    return (
+        ("q", nq),
+        ("qd", nq),
+        ("z", 3),
+        ("tau", nq),
+        ("thrust", 1),
+        ("u_ct", 3),
+        ("tau_hat", 3),
+        ("tau_d", 3),
+        ("tau_S", ns),
+        ("tau_b", 3),
+        ("rotor_speed_sq", 4),
+        ("zeta_ref", ns),
+        ("zeta_ref_dot", ns),
+        ("zeta_ref_ddot", ns),
+        ("NT_tau_hat", ns),
+        ("NT_tau_d", ns),
+        ("eta_qm", 3),
+        ("eta_qm_dot", 3),
+        ("eta_qm_ref", 3),
+        ("eta_ee", 3),
+        ("eta_ee_ref", 3),
+        ("S_l", 3),
+        ("S_s", ns),
+        ("limits", 3),  # limits: runtime.control.laws.LIMIT_FIELDS
+        ("chain_points", 3 * (model.n_joints + 2)),  # [eta0, joint origins, eta_ee], x y z each
+        *physics.extra_log_fields(features),
+    )
 
 
 def log_width(model: QRMModel, features: physics.Features = physics.NONE) -> int:
@@ -83,7 +104,7 @@ def log_width(model: QRMModel, features: physics.Features = physics.NONE) -> int
 def split_log(log: np.ndarray, model: QRMModel, features: physics.Features = physics.NONE) -> dict:
     out, i = {}, 0
     for name, w in log_fields(model, features):
-        out[name] = log[:, i:i + w] if w > 1 else log[:, i]
+        out[name] = log[:, i : i + w] if w > 1 else log[:, i]
         i += w
     return out
 
@@ -110,16 +131,16 @@ def com_reference_derivatives(model: QRMModel, ref, p):
     zeta_d = [0, 0, phi_y^d, joints^d]: the hover attitude (the desired roll and pitch
     depend on u_ct, which depends on eta_qm^d -- using them would be a loop)."""
     F, nr, ns = model.functions, n_refs(model), model.ns
-    a = [ca.SX.sym(f"a{k}", 3 + ns) for k in range(ORDERS)]        # [ee; zeta] and derivatives
+    a = [ca.SX.sym(f"a{k}", 3 + ns) for k in range(ORDERS)]  # [ee; zeta] and derivatives
     P = ca.SX.sym("P", model.n_params)
     c = [F["com_reference"](a[0][0:3], a[0][3:], P)]
     for k in range(1, ORDERS):
-        c.append(ca.jtimes(c[-1], ca.vertcat(*a[:k]), ca.vertcat(*a[1:k + 1])))
+        c.append(ca.jtimes(c[-1], ca.vertcat(*a[:k]), ca.vertcat(*a[1 : k + 1])))
     f = ca.Function("alg1", [ca.vertcat(*a), P], [ca.vertcat(*c)])
     rows = []
     for k in range(ORDERS):
-        ee = ref[3 * k:3 * k + 3]
-        sh = ref[COM_COLUMNS + nr * k:COM_COLUMNS + nr * (k + 1)]
+        ee = ref[3 * k : 3 * k + 3]
+        sh = ref[COM_COLUMNS + nr * k : COM_COLUMNS + nr * (k + 1)]
         rows.append(ca.vertcat(ee, 0, 0, sh))
     return f(ca.vertcat(*rows), p)
 
@@ -130,13 +151,19 @@ def reference_row_function(model: QRMModel, name: str = "qrm_alg1_rows") -> ca.F
     nr = n_refs(model)
     ref = ca.SX.sym("ref", ref_width(model))
     pc = ca.SX.sym("pc", model.n_params)
-    out = ca.vertcat(com_reference_derivatives(model, ref, pc), ref[COM_COLUMNS:COM_COLUMNS + 3 * nr], ref[0:3])
+    out = ca.vertcat(com_reference_derivatives(model, ref, pc), ref[COM_COLUMNS : COM_COLUMNS + 3 * nr], ref[0:3])
     return ca.Function(name, [ref, pc], [ca.cse(out)], ["ref", "pc"], ["dref"])
 
 
 # --------------------------------------------------------------------------- the graph
-def closed_loop_function(model: QRMModel, plant: str, opts: ControllerOptions, actuators=None,
-                         features: physics.Features = physics.NONE, joint_torque=None) -> ca.Function:
+def closed_loop_function(
+    model: QRMModel,
+    plant: str,
+    opts: ControllerOptions,
+    actuators=None,
+    features: physics.Features = physics.NONE,
+    joint_torque=None,
+) -> ca.Function:
     """f(x, dref, dist, pp, pc) -> (x', log row); dref: a derived reference row.
     features: the plant options compiled in (runtime.plant.options; NONE: the paper's plant);
     joint_torque: each joint's torque limit (None: actuators.max_joint_torque)."""
@@ -146,18 +173,26 @@ def closed_loop_function(model: QRMModel, plant: str, opts: ControllerOptions, a
     dist = ca.SX.sym("dist", physics.dist_width(model, features))
     pp = ca.SX.sym("pp", len(physics.plant_param_names(model, features)))
     pc = ca.SX.sym("pc", model.n_params)
-    pm = pp[0:model.n_params] if features.any else pp        # the model's parameters
+    pm = pp[0 : model.n_params] if features.any else pp  # the model's parameters
     F = model.functions
-    q, qd = plant_mod.to_generalized(model, x[0:2 * nq], pm, plant)
-    z = x[2 * nq:2 * nq + 3]
+    q, qd = plant_mod.to_generalized(model, x[0 : 2 * nq], pm, plant)
+    z = x[2 * nq : 2 * nq + 3]
     com_ref = dref[0:COM_COLUMNS]
     tau_d = dist[0:3]
     nd = COM_COLUMNS + 3 * n_refs(model)
     # The controller acts on the measurement; the plant below on the true state.
-    c = control_law(model, q + dist[3:3 + nq], qd + dist[3 + nq:3 + 2 * nq], z, dref[0:nd], pc, opts,
-                    Actuation(actuators, joint_torque, rotor_command=features.rotors))
+    c = control_law(
+        model,
+        q + dist[3 : 3 + nq],
+        qd + dist[3 + nq : 3 + 2 * nq],
+        z,
+        dref[0:nd],
+        pc,
+        opts,
+        Actuation(actuators, joint_torque, rotor_command=features.rotors),
+    )
     tau, extra, sig_over = c["tau"], [], {}
-    if features.drag:       # at eta0: generalized force [F; 0], i.e. part of tau_dL
+    if features.drag:  # at eta0: generalized force [F; 0], i.e. part of tau_dL
         sig_over = _drag_signals(model, features, q, qd, dist, pp)
         tau_d = tau_d + sig_over["drag_force"]
     if features.rotors:
@@ -165,33 +200,44 @@ def closed_loop_function(model: QRMModel, plant: str, opts: ControllerOptions, a
         tau = rotor_signals["tau"]
         extra.append(rotor_signals.pop("rotor_speed_dot"))
         sig_over.update(rotor_signals)
-    if features.payload:    # a point mass at the end effector (coupled plant only)
+    if features.payload:  # a point mass at the end effector (coupled plant only)
         if plant != "coupled":
             raise ValueError(f"plant = {plant!r}: a payload needs the coupled plant")
         mp = dist[physics.payload_column(model, features)]
-        x_plant = physics.payload_rhs(model, x[0:2 * nq], tau, tau_d, pm, mp)
+        x_plant = physics.payload_rhs(model, x[0 : 2 * nq], tau, tau_d, pm, mp)
         sig_over.update(payload_mass=mp)
     else:
-        x_plant = plant_mod.rhs(plant)(model, x[0:2 * nq], tau, tau_d, pm)
+        x_plant = plant_mod.rhs(plant)(model, x[0 : 2 * nq], tau, tau_d, pm)
     xdot = ca.vertcat(x_plant, c["zdot"], *extra)
     N_true = F["locked_map"](q[3:], pm)
     eta_ee = F["end_effector"](q, pm)
-    sig = dict(c, q=q, qd=qd, z=z, thrust=c["u_t"], tau_d=tau_d, NT_tau_d=N_true.T @ tau_d,
-               eta_qm_ref=com_ref[0:3], eta_ee=eta_ee, eta_ee_ref=dref[nd:nd + 3],
-               chain_points=ca.vec(F["chain_points"](q, pm)))
+    sig = dict(
+        c,
+        q=q,
+        qd=qd,
+        z=z,
+        thrust=c["u_t"],
+        tau_d=tau_d,
+        NT_tau_d=N_true.T @ tau_d,
+        eta_qm_ref=com_ref[0:3],
+        eta_ee=eta_ee,
+        eta_ee_ref=dref[nd : nd + 3],
+        chain_points=ca.vec(F["chain_points"](q, pm)),
+    )
     sig.update(sig_over)
     sig.setdefault("rotor_speed_sq", ca.SX.zeros(4))
     log = ca.vertcat(*[sig[name] for name, _ in log_fields(model, features)])
     xdot, log = ca.cse([xdot, log])
-    return ca.Function("closed_loop", [x, dref, dist, pp, pc], [xdot, log],
-                       ["x", "dref", "dist", "pp", "pc"], ["xdot", "log"])
+    return ca.Function(
+        "closed_loop", [x, dref, dist, pp, pc], [xdot, log], ["x", "dref", "dist", "pp", "pc"], ["xdot", "log"]
+    )
 
 
 def _drag_signals(model: QRMModel, features: physics.Features, q, qd, dist, pp) -> dict:
     """Body drag at the true state (runtime.plant.options.drag_force) and the wind it acts in."""
     k = physics.drag_param_index(model, features)
-    wind = dist[model.ndist:model.ndist + physics.WIND]
-    drag = physics.drag_force(rotation_zyx(model, q[3:6]), qd[0:3], wind, pp[k:k + 3], pp[k + 3:k + 6])
+    wind = dist[model.ndist : model.ndist + physics.WIND]
+    drag = physics.drag_force(rotation_zyx(model, q[3:6]), qd[0:3], wind, pp[k : k + 3], pp[k + 3 : k + 6])
     return {"drag_force": drag, "wind": wind}
 
 
@@ -199,15 +245,23 @@ def _rotor_signals(model: QRMModel, x, q, c: dict, actuators, pp) -> dict:
     """The lagged rotors (runtime.plant.options.rotor_plant): the generalized force they
     apply, their speeds' rate and the signals logged in place of the commanded ones."""
     w = x[physics.rotor_state_slice(model)]
-    tau, wdot, ub = physics.rotor_plant(model, q, w, c["rotor_speed_sq"], c["tau"], actuators,
-                                        pp[physics.time_constant_index(model)])
-    return {"rotor_speed_dot": wdot, "tau": tau, "thrust": ub[0], "tau_b": ub[1:4], "rotor_speed_sq": w * w,
-            "rotor_speed_cmd": ca.sqrt(c["rotor_speed_sq"])}
+    tau, wdot, ub = physics.rotor_plant(
+        model, q, w, c["rotor_speed_sq"], c["tau"], actuators, pp[physics.time_constant_index(model)]
+    )
+    return {
+        "rotor_speed_dot": wdot,
+        "tau": tau,
+        "thrust": ub[0],
+        "tau_b": ub[1:4],
+        "rotor_speed_sq": w * w,
+        "rotor_speed_cmd": ca.sqrt(c["rotor_speed_sq"]),
+    }
 
 
 # --------------------------------------------------------------------------- compiling
-def _c_source(model: QRMModel, step: ca.Function, rhs: ca.Function, alg: ca.Function,
-              features: physics.Features = physics.NONE) -> str:
+def _c_source(
+    model: QRMModel, step: ca.Function, rhs: ca.Function, alg: ca.Function, features: physics.Features = physics.NONE
+) -> str:
     """The CasADi code of the three functions, the driver's size macros, then the
     driver rendered for this model by the codegen (generated set's c/qrm_closed_loop.c).
     The state and disturbance-row widths are the driver's own (the layout's) unless the
@@ -220,18 +274,29 @@ def _c_source(model: QRMModel, step: ca.Function, rhs: ca.Function, alg: ca.Func
         src = Path(tmp, "closed_loop.c").read_text()
     driver = model.directory / "c" / DRIVER
     if not driver.is_file():
-        raise FileNotFoundError(f"{driver}: the closed-loop driver is missing from the generated set "
-                                "(regenerate: qrm derive generate)")
-    macros = {"QRM_CL_STEP": step.name(), "QRM_CL_RHS": rhs.name(), "QRM_CL_ALG": alg.name(),
-              "QRM_CL_ROWS": step.size1_in(1) // derived_width(model) - 1, "QRM_CL_NREF": ref_width(model),
-              "QRM_CL_NDREF": derived_width(model), "QRM_CL_NLOG": log_width(model, features)}
+        raise FileNotFoundError(
+            f"{driver}: the closed-loop driver is missing from the generated set (regenerate: qrm derive generate)"
+        )
+    macros = {
+        "QRM_CL_STEP": step.name(),
+        "QRM_CL_RHS": rhs.name(),
+        "QRM_CL_ALG": alg.name(),
+        "QRM_CL_ROWS": step.size1_in(1) // derived_width(model) - 1,
+        "QRM_CL_NREF": ref_width(model),
+        "QRM_CL_NDREF": derived_width(model),
+        "QRM_CL_NLOG": log_width(model, features),
+    }
     text = driver.read_text()
     if features.any:
         if "#ifndef QRM_CL_NX" not in text:
-            raise FileNotFoundError(f"{driver}: this closed-loop driver fixes the state width; the plant "
-                                    "options need a newer one (regenerate: qrm derive generate)")
-        macros |= {"QRM_CL_NX": physics.state_width(model, features),
-                   "QRM_CL_NDIST": physics.dist_width(model, features)}
+            raise FileNotFoundError(
+                f"{driver}: this closed-loop driver fixes the state width; the plant "
+                "options need a newer one (regenerate: qrm derive generate)"
+            )
+        macros |= {
+            "QRM_CL_NX": physics.state_width(model, features),
+            "QRM_CL_NDIST": physics.dist_width(model, features),
+        }
     defs = "".join(f"#define {k} {v}\n" for k, v in macros.items())
     return src + "\n" + defs + text
 
@@ -253,6 +318,7 @@ class LoopInputs:
     """What the compiled loop reads besides its state, on a run's grid: the Algorithm-1
     rows of the reference (ClosedLoop.alg1_rows), the disturbance rows (or one constant
     1-D row), and the plant's (pp) and the controller's (pc) parameter vectors."""
+
     alg1: np.ndarray
     dist: np.ndarray
     plant_params: np.ndarray
@@ -260,13 +326,14 @@ class LoopInputs:
 
     def rows(self, start: int, count: int) -> LoopInputs:
         """Rows start .. start + count - 1 (a constant 1-D dist row stays as it is)."""
-        dist = self.dist if self.dist.ndim == 1 else self.dist[start:start + count]
-        return replace(self, alg1=self.alg1[start:start + count], dist=dist)
+        dist = self.dist if self.dist.ndim == 1 else self.dist[start : start + count]
+        return replace(self, alg1=self.alg1[start : start + count], dist=dist)
 
 
 @dataclass
 class ClosedLoop:
     """A compiled closed loop: ``run`` integrates, ``rhs`` evaluates x' at one point."""
+
     model: QRMModel
     plant: str
     options: ControllerOptions
@@ -283,8 +350,20 @@ class ClosedLoop:
         lib = ctypes.CDLL(str(self.library))
         self._run = lib.qrm_cl_run
         self._run.restype = ctypes.c_longlong
-        self._run.argtypes = [ctypes.c_longlong, _DP, _DP, _DP, ctypes.c_longlong, ctypes.c_longlong,
-                              ctypes.c_double, _DP, _DP, _DP, ctypes.c_longlong, ctypes.c_longlong]
+        self._run.argtypes = [
+            ctypes.c_longlong,
+            _DP,
+            _DP,
+            _DP,
+            ctypes.c_longlong,
+            ctypes.c_longlong,
+            ctypes.c_double,
+            _DP,
+            _DP,
+            _DP,
+            ctypes.c_longlong,
+            ctypes.c_longlong,
+        ]
         self._rhs = lib.qrm_cl_rhs_eval
         self._rhs.restype = ctypes.c_int
         self._rhs.argtypes = [_DP] * 6
@@ -295,8 +374,11 @@ class ClosedLoop:
         model = self.model
         f = self.features
         self.nlog, self.nref, self.ndref = log_width(model, f), ref_width(model), derived_width(model)
-        self.nx, self.ndist, self.npp = physics.state_width(model, f), physics.dist_width(model, f), \
-            len(physics.plant_param_names(model, f))
+        self.nx, self.ndist, self.npp = (
+            physics.state_width(model, f),
+            physics.dist_width(model, f),
+            len(physics.plant_param_names(model, f)),
+        )
 
     @property
     def rows_per_step(self) -> int:
@@ -334,16 +416,19 @@ class ClosedLoop:
         else:
             stride = -1
         if alg1.shape != (need, self.ndref) or stride < 0:
-            raise ValueError(f"ref/dist must have {need} rows (dist: 3 or {self.ndist} columns, or one "
-                             f"1-D row), got {alg1.shape}, {dist.shape}")
+            raise ValueError(
+                f"ref/dist must have {need} rows (dist: 3 or {self.ndist} columns, or one "
+                f"1-D row), got {alg1.shape}, {dist.shape}"
+            )
         pp = np.ascontiguousarray(inputs.plant_params, dtype=float)
         pc = np.ascontiguousarray(inputs.controller_params, dtype=float)
         if pp.shape != (self.npp,):
             raise ValueError(f"pp must have {self.npp} entries (plant_param_names), got {pp.shape}")
         log = self._log_array(n, out)
         rs, cs = (s // log.itemsize for s in log.strides)
-        done = self._run(n, _ptr(x), _ptr(alg1), _ptr(dist), stride, width, float(h),
-                         _ptr(pp), _ptr(pc), _ptr(log), rs, cs)
+        done = self._run(
+            n, _ptr(x), _ptr(alg1), _ptr(dist), stride, width, float(h), _ptr(pp), _ptr(pc), _ptr(log), rs, cs
+        )
         if done < 0:
             raise MemoryError("closed loop: work-array allocation failed")
         return log[:done], x, int(done)
@@ -352,8 +437,13 @@ class ClosedLoop:
         """out, checked, or a new (n, nlog) log."""
         if out is None:
             return np.empty((n, self.nlog))
-        if (not isinstance(out, np.ndarray) or out.shape != (n, self.nlog) or out.dtype != np.float64
-                or not out.flags.writeable or any(s % out.itemsize for s in out.strides)):
+        if (
+            not isinstance(out, np.ndarray)
+            or out.shape != (n, self.nlog)
+            or out.dtype != np.float64
+            or not out.flags.writeable
+            or any(s % out.itemsize for s in out.strides)
+        ):
             raise ValueError(f"out must be a writeable float ({n}, {self.nlog}) array")
         return out
 
@@ -362,8 +452,10 @@ class ClosedLoop:
         Algorithm-1 row."""
         out = np.empty(self.nx)
         dref = self.alg1_rows(ref_row, pc)[0] if alg1_row is None else alg1_row
-        args = [np.ascontiguousarray(a, dtype=float)
-                for a in (x, dref, full_dist_rows(self.model, dist_row, self.ndist)[0], pp, pc)]
+        args = [
+            np.ascontiguousarray(a, dtype=float)
+            for a in (x, dref, full_dist_rows(self.model, dist_row, self.ndist)[0], pp, pc)
+        ]
         if self._rhs(*[_ptr(a) for a in args], _ptr(out)) < 0:
             raise MemoryError("closed loop: work-array allocation failed")
         return out
@@ -381,8 +473,15 @@ def full_dist_rows(model: QRMModel, dist, width: int | None = None) -> np.ndarra
 _CACHE: dict = {}
 
 
-def build(model: QRMModel, plant: str, opts: ControllerOptions, integrator: Integrator = RK4,
-          actuators=None, features: physics.Features = physics.NONE, joint_torque=None) -> ClosedLoop:
+def build(
+    model: QRMModel,
+    plant: str,
+    opts: ControllerOptions,
+    integrator: Integrator = RK4,
+    actuators=None,
+    features: physics.Features = physics.NONE,
+    joint_torque=None,
+) -> ClosedLoop:
     """The compiled closed loop for a model, plant, controller and integrator (memoized).
     integrator: the method, substeps and (etd4) the shape axes integrated exactly
     (``stiff_axes``; ignored by rk4); features: the plant options compiled in
@@ -401,20 +500,38 @@ def build(model: QRMModel, plant: str, opts: ControllerOptions, integrator: Inte
     if joint_torque is not None:
         key += (("joint_torque", joint_torque),)
     if key not in _CACHE:
-        _CACHE[key] = _compile(model, plant, opts, integrator, actuators, features, joint_torque,
-                               hashlib.sha256(repr(key).encode()).hexdigest()[:10])
+        _CACHE[key] = _compile(
+            model,
+            plant,
+            opts,
+            integrator,
+            actuators,
+            features,
+            joint_torque,
+            hashlib.sha256(repr(key).encode()).hexdigest()[:10],
+        )
     return _CACHE[key]
 
 
-def _compile(model: QRMModel, plant: str, opts: ControllerOptions, integrator: Integrator, actuators,
-             features: physics.Features, joint_torque, tag: str) -> ClosedLoop:
+def _compile(
+    model: QRMModel,
+    plant: str,
+    opts: ControllerOptions,
+    integrator: Integrator,
+    actuators,
+    features: physics.Features,
+    joint_torque,
+    tag: str,
+) -> ClosedLoop:
     f = closed_loop_function(model, plant, opts, actuators, features, joint_torque)
     step = step_function(model, f, plant, opts, integrator, f"qrm_cl_step_{tag}", features)
     xx, rr, dd, pp, pc = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate(f.name_in()))
     xdot, _ = f(xx, rr, dd, pp, pc)
-    rhs = ca.Function(f"qrm_cl_rhs_{tag}", [xx, rr, dd, pp, pc], [ca.cse(xdot)],
-                      ["x", "dref", "dist", "pp", "pc"], ["xdot"])
+    rhs = ca.Function(
+        f"qrm_cl_rhs_{tag}", [xx, rr, dd, pp, pc], [ca.cse(xdot)], ["x", "dref", "dist", "pp", "pc"], ["xdot"]
+    )
     alg = reference_row_function(model, f"qrm_alg1_{tag}")
     lib = compile_library(_c_source(model, step, rhs, alg, features))
-    return ClosedLoop(model, plant, opts, integrator.substeps, integrator.method, integrator.stiff, step, rhs, alg,
-                      lib, features)
+    return ClosedLoop(
+        model, plant, opts, integrator.substeps, integrator.method, integrator.stiff, step, rhs, alg, lib, features
+    )

@@ -1,4 +1,5 @@
 """The metrics of a logged run (definitions: docs/reproduction.md, "Metrics")."""
+
 from __future__ import annotations
 
 from dataclasses import asdict
@@ -15,9 +16,9 @@ from qrm_toolchain.runtime.simulation.mission import Mission
 if TYPE_CHECKING:
     from qrm_toolchain.runtime.simulation.overrides import Prepared
 
-AFTER_TRANSIENT_S = 5.0    # s: "max_com_error_after_5s"
-SETTLE_BAND = 0.02          # rad: settled = tracking error stays inside +-0.02 rad
-OBSERVER_BAND = 0.01        # relative: |tau_hat - tau_d| <= 1 % of |tau_d|
+AFTER_TRANSIENT_S = 5.0  # s: "max_com_error_after_5s"
+SETTLE_BAND = 0.02  # rad: settled = tracking error stays inside +-0.02 rad
+OBSERVER_BAND = 0.01  # relative: |tau_hat - tau_d| <= 1 % of |tau_d|
 
 
 def last_time_outside(t, err, band) -> float:
@@ -60,9 +61,13 @@ def compute_metrics(a: dict, mission: Mission, actuators, model: QRMModel | None
         "final_com_error": float(np.linalg.norm(a["eta_qm"][-1] - a["eta_qm_ref"][-1])),
         "final_ee_error": float(np.linalg.norm(a["eta_ee"][-1] - a["eta_ee_ref"][-1])),
         "max_com_error_after_5s": float(
-            np.linalg.norm(a["eta_qm"] - a["eta_qm_ref"], axis=1)[t >= AFTER_TRANSIENT_S].max(initial=0)),
-        "observer_time_to_1pct": (last_time_outside(t, err_obs / np.maximum(d_norm, 1e-300), OBSERVER_BAND)
-                                  if mission.controller.observer else None),
+            np.linalg.norm(a["eta_qm"] - a["eta_qm_ref"], axis=1)[t >= AFTER_TRANSIENT_S].max(initial=0)
+        ),
+        "observer_time_to_1pct": (
+            last_time_outside(t, err_obs / np.maximum(d_norm, 1e-300), OBSERVER_BAND)
+            if mission.controller.observer
+            else None
+        ),
         "observer_rate_fit": observer_convergence_rate(t, err_obs) if mission.controller.observer else None,
         "observer_gamma": mission.controller.gains.gamma_l,
         "peak_thrust": float(np.abs(a["thrust"]).max()),
@@ -90,9 +95,12 @@ def joint_limit_metrics(a: dict, plant_model: model_file.Model) -> dict:
         if vmax is not None:
             what = f"{name} exceeded its velocity limit {vmax!r} rad/s"
             velocity[name] = _beyond(t, qd[:, i], np.abs(qd[:, i]) - vmax, what, "rad/s", lines)
-    return {"joint_torque_limits": dict(zip(plant_model.joint_names, plant_model.joint_torque_limits)),
-            "joint_position_excess": position, "joint_velocity_excess": velocity,
-            "joint_limit_violations": lines}
+    return {
+        "joint_torque_limits": dict(zip(plant_model.joint_names, plant_model.joint_torque_limits)),
+        "joint_position_excess": position,
+        "joint_velocity_excess": velocity,
+        "joint_limit_violations": lines,
+    }
 
 
 def _beyond(t, value, excess, what: str, unit: str, lines: list) -> float:
@@ -106,7 +114,7 @@ def _beyond(t, value, excess, what: str, unit: str, lines: list) -> float:
     return worst
 
 
-RK4_LIMIT = 2.785   # classical RK4 is stable on the negative real axis for h |lambda| < 2.785
+RK4_LIMIT = 2.785  # classical RK4 is stable on the negative real axis for h |lambda| < 2.785
 
 
 def stiff_eigenvalue(qs, pp, ctrl, model: QRMModel | None = None) -> float:
@@ -120,7 +128,7 @@ def stiff_eigenvalue(qs, pp, ctrl, model: QRMModel | None = None) -> float:
         try:
             A = np.linalg.solve(M, K)
             if not np.all(np.isfinite(A)):
-                return float("nan")        # M_S singular to double precision: reported as null
+                return float("nan")  # M_S singular to double precision: reported as null
             lam = max(lam, float(np.max(np.real(np.linalg.eigvals(A)))))
         except np.linalg.LinAlgError:
             return float("nan")
@@ -132,23 +140,42 @@ def run_metrics(a: dict, prepared: Prepared, stiff: tuple, status: str, wall: fl
     status ("missed: ..." when a judged run ends outside its success tolerance) and
     settings; ``stiff``: the shape axes etd4 integrated exactly."""
     mission, model = prepared.mission, prepared.model
-    metrics = (compute_metrics(a, mission, prepared.plant_model.actuators, model)
-               | joint_limit_metrics(a, prepared.plant_model)) if len(a["t"]) > 1 else {}
+    metrics = (
+        (
+            compute_metrics(a, mission, prepared.plant_model.actuators, model)
+            | joint_limit_metrics(a, prepared.plant_model)
+        )
+        if len(a["t"]) > 1
+        else {}
+    )
     met = None
     if status == "completed" and prepared.judged and "final_ee_error" in metrics:
         err = metrics["final_ee_error"]
         met = bool(err <= mission.ee_tolerance)
         if not met:
-            status = (f"missed: final EE error {err:.4g} m > {mission.ee_tolerance:g} m "
-                      "(the mission's success.final_ee_error)")
+            status = (
+                f"missed: final EE error {err:.4g} m > {mission.ee_tolerance:g} m "
+                "(the mission's success.final_ee_error)"
+            )
     metrics.update(mission_met=met, ee_tolerance=mission.ee_tolerance)
     ctrl = mission.controller
-    metrics.update(status=status, wall_time_s=wall, steps=int(len(a["t"])), dt=mission.dt, substeps=mission.substeps,
-                   plant=mission.plant, integrator=mission.method, yaw=ctrl.yaw,
-                   attitude_derivatives=ctrl.attitude_derivatives, observer=ctrl.observer,
-                   gain_conditions=check_gain_conditions(ctrl.gains, prepared.controller_params, model),
-                   eps1=ctrl.gains.eps1, eps2=ctrl.gains.eps2,
-                   model=model.name, stiff_axes=[model.shape_names[i] for i in stiff])
+    metrics.update(
+        status=status,
+        wall_time_s=wall,
+        steps=int(len(a["t"])),
+        dt=mission.dt,
+        substeps=mission.substeps,
+        plant=mission.plant,
+        integrator=mission.method,
+        yaw=ctrl.yaw,
+        attitude_derivatives=ctrl.attitude_derivatives,
+        observer=ctrl.observer,
+        gain_conditions=check_gain_conditions(ctrl.gains, prepared.controller_params, model),
+        eps1=ctrl.gains.eps1,
+        eps2=ctrl.gains.eps2,
+        model=model.name,
+        stiff_axes=[model.shape_names[i] for i in stiff],
+    )
     if mission.plant_options.features.any:
         metrics["plant_options"] = asdict(mission.plant_options)
     return metrics
@@ -159,13 +186,18 @@ def stiffness_metrics(qs, prepared: Prepared) -> dict:
     parameters) and h lambda against RK4's real-axis limit."""
     mission = prepared.mission
     lam = stiff_eigenvalue(qs, prepared.plant_params, mission.controller, prepared.model)
-    return {"stiff_eigenvalue": lam, "rk4_h_lambda": lam * mission.dt / mission.substeps,
-            "rk4_real_axis_limit": RK4_LIMIT}
+    return {
+        "stiff_eigenvalue": lam,
+        "rk4_h_lambda": lam * mission.dt / mission.substeps,
+        "rk4_real_axis_limit": RK4_LIMIT,
+    }
 
 
 def waypoint_metrics(a: dict, reference) -> dict:
     """The end-effector error at each waypoint's arrival time, and those times."""
     wp, wt = reference.end_effector.points, reference.end_effector.times
     idx = np.minimum(np.searchsorted(a["t"], wt), len(a["t"]) - 1)
-    return {"ee_error_at_waypoints": np.linalg.norm(a["eta_ee"][idx] - wp, axis=1).tolist(),
-            "waypoint_times": wt.tolist()}
+    return {
+        "ee_error_at_waypoints": np.linalg.norm(a["eta_ee"][idx] - wp, axis=1).tolist(),
+        "waypoint_times": wt.tolist(),
+    }

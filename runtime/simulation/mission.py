@@ -7,6 +7,7 @@ initial joint angles and the shape references are keyed by joint name.  Every er
 one line naming the file, the field, the value and what is allowed (``MissionError``).
 Format: docs/reproduction.md ("Mission files").
 """
+
 from __future__ import annotations
 
 import json
@@ -38,8 +39,10 @@ SUBSTEPS_RULE = f"must be an integer in [1, {MAX_SUBSTEPS}] (each substep is unr
 
 def step_rule(method: str) -> str:
     """What the step of an integrator must be (one wording for every entry point)."""
-    return (f"must be <= {MAX_DT[method]} s with method {method!r} (stability on the stiff shape "
-            f"loop: RK4 is unstable above ~0.875 ms; e.g. dt = 0.0005 for rk4, 0.002 for etd4)")
+    return (
+        f"must be <= {MAX_DT[method]} s with method {method!r} (stability on the stiff shape "
+        f"loop: RK4 is unstable above ~0.875 ms; e.g. dt = 0.0005 for rk4, 0.002 for etd4)"
+    )
 
 
 def check_step(method: str, dt: float, field: str, error_cls=None) -> None:
@@ -52,8 +55,9 @@ def check_step(method: str, dt: float, field: str, error_cls=None) -> None:
 # refused.  Angles are compared modulo 2 pi (2 pi + 1.5 rad is 1.5 rad), and a run starts
 # from the initial attitude wrapped into (-pi, pi] (wrap_angles).
 MAX_INITIAL_PITCH = math.radians(80.0)
-PITCH_RULE = (f"|pitch| (modulo 2 pi) must be <= {math.degrees(MAX_INITIAL_PITCH):.0f} deg "
-              "(ZYX Euler singularity at 90 deg)")
+PITCH_RULE = (
+    f"|pitch| (modulo 2 pi) must be <= {math.degrees(MAX_INITIAL_PITCH):.0f} deg (ZYX Euler singularity at 90 deg)"
+)
 
 
 def pitch_ok(pitch: float) -> bool:
@@ -66,7 +70,7 @@ def wrap_angles(angles) -> np.ndarray:
     its attitude errors: from pitch 2 pi + 0.1 it commanded a whole turn back to 0 through
     the Euler singularity and diverged; from 0.1 it converges."""
     a = np.asarray(angles, dtype=float)
-    w = np.remainder(a + np.pi, 2 * np.pi) - np.pi          # [-pi, pi)
+    w = np.remainder(a + np.pi, 2 * np.pi) - np.pi  # [-pi, pi)
     return np.where(w == -np.pi, np.pi, w)
 
 
@@ -90,27 +94,27 @@ class Mission:
     name: str
     description: str
     duration: float
-    com0: np.ndarray                 # eta_qm(0), m
-    attitude0: np.ndarray            # Phi(0), rad
-    joints0: np.ndarray              # Theta(0), rad, in the model's joint order
-    disturbance: object              # (3,) constant tau_dL, or callable t[n] -> (n, 3)
-    reference_kind: str              # "setpoint" | "waypoints"
-    ee_points: np.ndarray            # (k, 3) end-effector target(s)
-    times: np.ndarray | None         # waypoint arrival times (k + 1 with start="initial")
-    start: str | None                # "initial": p0 from the initial CoM
-    shape_poly: tuple                # yaw, then each joint: polynomial coefficients
-    blend: str = DEFAULT_BLEND       # waypoint segments: "nonic" (C^4) | "quintic" (the paper's)
+    com0: np.ndarray  # eta_qm(0), m
+    attitude0: np.ndarray  # Phi(0), rad
+    joints0: np.ndarray  # Theta(0), rad, in the model's joint order
+    disturbance: object  # (3,) constant tau_dL, or callable t[n] -> (n, 3)
+    reference_kind: str  # "setpoint" | "waypoints"
+    ee_points: np.ndarray  # (k, 3) end-effector target(s)
+    times: np.ndarray | None  # waypoint arrival times (k + 1 with start="initial")
+    start: str | None  # "initial": p0 from the initial CoM
+    shape_poly: tuple  # yaw, then each joint: polynomial coefficients
+    blend: str = DEFAULT_BLEND  # waypoint segments: "nonic" (C^4) | "quintic" (the paper's)
     controller: ControllerOptions = field(default_factory=ControllerOptions)
     plant: str = "coupled"
     method: str = "rk4"
     dt: float = 5e-4
     substeps: int = 1
     source: str = "<memory>"
-    model: str | None = None         # model file or generated directory (None: the paper's)
-    joint_names: tuple = ()            # the model's, in order (set by parse)
-    plant_options: physics.PlantOptions = physics.OFF   # [rotors], [drag], [wind] (runtime.plant.options)
-    ee_tolerance: float = DEFAULT_EE_TOLERANCE          # m, [success] final_ee_error
-    data: dict = field(default_factory=dict, compare=False, repr=False)   # the decoded file
+    model: str | None = None  # model file or generated directory (None: the paper's)
+    joint_names: tuple = ()  # the model's, in order (set by parse)
+    plant_options: physics.PlantOptions = physics.OFF  # [rotors], [drag], [wind] (runtime.plant.options)
+    ee_tolerance: float = DEFAULT_EE_TOLERANCE  # m, [success] final_ee_error
+    data: dict = field(default_factory=dict, compare=False, repr=False)  # the decoded file
 
     def with_(self, **kw) -> Mission:
         return replace(self, **kw)
@@ -143,8 +147,9 @@ class Mission:
         else:
             d = np.asarray(self.disturbance, float)
             if d.shape != (3,):
-                raise MissionError(f"disturbance = {self.disturbance!r}: "
-                                   "must be 3 numbers (tau_dL, N) or a callable of t")
+                raise MissionError(
+                    f"disturbance = {self.disturbance!r}: must be 3 numbers (tau_dL, N) or a callable of t"
+                )
             d = np.broadcast_to(d, (t.size, 3))
         check_finite("disturbance", d, t, ("x", "y", "z"))
         return np.ascontiguousarray(d)
@@ -175,8 +180,9 @@ def reference_range(coefficients, duration: float) -> tuple[tuple[float, float],
     return (float(t[lo]), float(v[lo])), (float(t[hi]), float(v[hi]))
 
 
-def check_joint_limits(m: Mission, model: MF.Model, initial: str = "initial", reference: str = "reference",
-                       error=MissionError) -> None:
+def check_joint_limits(
+    m: Mission, model: MF.Model, initial: str = "initial", reference: str = "reference", error=MissionError
+) -> None:
     """A run starts and commands every joint inside its position limits (the model's
     [arm.joints.limits] lower, upper): the initial angle and the reference polynomial over
     [0, duration].  One line ``<field>.<joint> = <value>: <rule>`` as error (MissionError);
@@ -188,12 +194,13 @@ def check_joint_limits(m: Mission, model: MF.Model, initial: str = "initial", re
         q0 = float(m.joints0[i])
         if not rng[0] <= q0 <= rng[1]:
             raise error(f"{initial}.joints.{name} = {q0!r}: {allowed}")
-        coefficients = m.shape_poly[1 + i]            # yaw first, then the joints
+        coefficients = m.shape_poly[1 + i]  # yaw first, then the joints
         for t, v in reference_range(coefficients, m.duration):
             if not rng[0] <= v <= rng[1]:
-                raise error(f"{reference}.{name} = {V.show(list(coefficients))}: the reference reaches "
-                            f"{v:.6g} rad at t = {t:.6g} s; {allowed}")
-
+                raise error(
+                    f"{reference}.{name} = {V.show(list(coefficients))}: the reference reaches "
+                    f"{v:.6g} rad at t = {t:.6g} s; {allowed}"
+                )
 
 
 # The shared checks (derive/validation.py) raising MissionError, worded as missions
@@ -264,8 +271,12 @@ def model_link_joints(src: str, field_name: str, model) -> tuple[str, ...]:
 
 def _blend(src, value):
     if value not in BLENDS:
-        _fail(src, "reference.blend", value, f"must be one of {', '.join(BLENDS)} (nonic: C^4, the default; "
-              "quintic: the paper's minimum-jerk, C^2)")
+        _fail(
+            src,
+            "reference.blend",
+            value,
+            f"must be one of {', '.join(BLENDS)} (nonic: C^4, the default; quintic: the paper's minimum-jerk, C^2)",
+        )
     return value
 
 
@@ -275,18 +286,26 @@ def _joints(src, value, names):
         _keys(src, "initial.joints", value, names)
         return np.array([_num(src, f"initial.joints.{n}", value[n]) for n in names])
     if not isinstance(value, list) or len(value) != len(names):
-        _fail(src, "initial.joints", value,
-              f"must be {len(names)} angles in joint order ({', '.join(names)}) or a table keyed by joint name")
+        _fail(
+            src,
+            "initial.joints",
+            value,
+            f"must be {len(names)} angles in joint order ({', '.join(names)}) or a table keyed by joint name",
+        )
     return _vec(src, "initial.joints", value, len(names))
 
 
 def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
     """Validate a decoded mission TOML document for a model (None: the one the file
     names, or the paper's arm)."""
-    _keys(src, "", data, ("name", "duration", "initial", "disturbance", "reference"),
-          ("description", "plant", "controller", "integrator", "model", "rotors", "drag", "wind", "payload",
-           "success"))
-    V.file_name(MissionError, src, "name", data["name"])      # it names the run's output files
+    _keys(
+        src,
+        "",
+        data,
+        ("name", "duration", "initial", "disturbance", "reference"),
+        ("description", "plant", "controller", "integrator", "model", "rotors", "drag", "wind", "payload", "success"),
+    )
+    V.file_name(MissionError, src, "name", data["name"])  # it names the run's output files
     if model is None and "model" in data:
         model = model_path(src, data["model"])
     joint_names = model_joint_names(src, "model", model)
@@ -308,24 +327,40 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
         _fail(src, "duration", duration, f"must be >= integrator.dt = {dt}")
     succ = data.get("success", {})
     _keys(src, "success", succ, (), ("final_ee_error",))
-    tol = _num(src, "success.final_ee_error", succ.get("final_ee_error", DEFAULT_EE_TOLERANCE),
-               lo=0.0, lo_open=True, hi=MAX_EE_TOLERANCE)
+    tol = _num(
+        src,
+        "success.final_ee_error",
+        succ.get("final_ee_error", DEFAULT_EE_TOLERANCE),
+        lo=0.0,
+        lo_open=True,
+        hi=MAX_EE_TOLERANCE,
+    )
     return Mission(
         ee_tolerance=tol,
-        name=data["name"], description=str(data.get("description", "")),
+        name=data["name"],
+        description=str(data.get("description", "")),
         duration=duration,
         com0=_vec(src, "initial.com", ini["com"], 3),
         attitude0=att0,
         joints0=_joints(src, ini["joints"], joint_names),
         disturbance=_vec(src, "disturbance.locked", dist["locked"], 3),
-        reference_kind=kind, ee_points=pts, times=times, start=start,
+        reference_kind=kind,
+        ee_points=pts,
+        times=times,
+        start=start,
         shape_poly=tuple(_poly(src, f"reference.{k}", ref[k]) for k in ("yaw", *joint_names)),
-        controller=ctrl, plant=plant, method=method,
+        controller=ctrl,
+        plant=plant,
+        method=method,
         dt=dt,
-        substeps=substeps, source=src,
-        model=None if model is None else str(model), joint_names=tuple(joint_names), data=data,
+        substeps=substeps,
+        source=src,
+        model=None if model is None else str(model),
+        joint_names=tuple(joint_names),
+        data=data,
         plant_options=physics.parse(data, src, MissionError),
-        blend=_blend(src, ref.get("blend", DEFAULT_BLEND)))
+        blend=_blend(src, ref.get("blend", DEFAULT_BLEND)),
+    )
 
 
 def _reference_points(src: str, ref: dict) -> tuple:
@@ -338,7 +373,7 @@ def _reference_points(src: str, ref: dict) -> tuple:
         pts = _vec(src, "reference.end_effector", ref["end_effector"], 3)[None]
         for k in ("times", "start", "blend"):
             if k in ref:
-                _fail(src, f"reference.{k}", ref[k], "only allowed with kind = \"waypoints\"")
+                _fail(src, f"reference.{k}", ref[k], 'only allowed with kind = "waypoints"')
         return kind, pts, None, None
     e = ref["end_effector"]
     if not isinstance(e, list) or not e:
@@ -346,9 +381,9 @@ def _reference_points(src: str, ref: dict) -> tuple:
     pts = np.stack([_vec(src, f"reference.end_effector[{i}]", p, 3) for i, p in enumerate(e)])
     start = ref.get("start")
     if start not in (None, "initial"):
-        _fail(src, "reference.start", start, "must be \"initial\" (or absent)")
+        _fail(src, "reference.start", start, 'must be "initial" (or absent)')
     if "times" not in ref:
-        _fail(src, "reference.times", None, "missing required key for kind = \"waypoints\"")
+        _fail(src, "reference.times", None, 'missing required key for kind = "waypoints"')
     n_times = len(pts) + (1 if start == "initial" else 0)
     times = _vec(src, "reference.times", ref["times"], n_times)
     if n_times < 2 or np.any(np.diff(times) <= 0):

@@ -1,4 +1,5 @@
 """A run's overrides of its mission, checked and applied (prepare)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
@@ -25,17 +26,18 @@ class RunOptions:
     """What a caller overrides of a mission for one run (simulate's and prepare's
     keywords; None: the mission's own).  Built once from the keywords; ``apply`` checks
     the scalar overrides and returns the mission with all of them applied at once."""
+
     duration: float | None = None
     dt: float | None = None
-    params: Any = None                  # the plant's parameters (inputs.resolve_params)
-    controller_params: Any = None       # the controller's (default: the plant's)
-    disturbance: Any = None             # tau_dL: a 3-vector or a callable of t
-    noise: Any = None                   # measurement noise (signals.noise_at)
+    params: Any = None  # the plant's parameters (inputs.resolve_params)
+    controller_params: Any = None  # the controller's (default: the plant's)
+    disturbance: Any = None  # tau_dL: a 3-vector or a callable of t
+    noise: Any = None  # measurement noise (signals.noise_at)
     observer: bool | None = None
     plant: str | None = None
     controller: ControllerOptions | None = None
     method: str | None = None
-    model: str | Path | None = None     # a model file or a generated directory
+    model: str | Path | None = None  # a model file or a generated directory
     plant_options: physics.PlantOptions | None = None
 
     def field_names(self, fields: dict) -> dict:
@@ -73,26 +75,53 @@ class RunOptions:
 @dataclass(frozen=True)
 class Prepared:
     """A checked run: the mission with every override applied, its model and parameters."""
+
     mission: Mission
     model: QRMModel
-    plant_params: np.ndarray            # the plant's parameters, in the model's param_names order
-    plant_values: dict                  # the same by name (Result.params)
-    plant_model: model_file.Model       # the plant's model file (actuators, joint limits)
-    controller_params: np.ndarray       # the controller's model's parameters
-    controller_values: dict             # the same by name (Result.controller_params)
-    judged: bool = True      # the run covers the mission's duration: its status says if it met it
+    plant_params: np.ndarray  # the plant's parameters, in the model's param_names order
+    plant_values: dict  # the same by name (Result.params)
+    plant_model: model_file.Model  # the plant's model file (actuators, joint limits)
+    controller_params: np.ndarray  # the controller's model's parameters
+    controller_values: dict  # the same by name (Result.controller_params)
+    judged: bool = True  # the run covers the mission's duration: its status says if it met it
 
 
-def prepare(mission, *, duration=None, dt=None, params=None, controller_params=None,
-            disturbance=None, noise=None, observer=None, plant=None, controller=None,
-            method=None, model=None, fields=None, workers: int = 1, plant_options=None) -> Prepared:
+def prepare(
+    mission,
+    *,
+    duration=None,
+    dt=None,
+    params=None,
+    controller_params=None,
+    disturbance=None,
+    noise=None,
+    observer=None,
+    plant=None,
+    controller=None,
+    method=None,
+    model=None,
+    fields=None,
+    workers: int = 1,
+    plant_options=None,
+) -> Prepared:
     """Everything simulate does before it runs, and every check (check_run, the
     parameters' resolve_params): the CLI calls it with its own field names before it
     creates --out, simulate calls it first.  Bad input is one MissionError /
     ModelFileError / ControllerConfigError line.  The keywords are RunOptions'."""
-    options = RunOptions(duration=duration, dt=dt, params=params, controller_params=controller_params,
-                         disturbance=disturbance, noise=noise, observer=observer, plant=plant,
-                         controller=controller, method=method, model=model, plant_options=plant_options)
+    options = RunOptions(
+        duration=duration,
+        dt=dt,
+        params=params,
+        controller_params=controller_params,
+        disturbance=disturbance,
+        noise=noise,
+        observer=observer,
+        plant=plant,
+        controller=controller,
+        method=method,
+        model=model,
+        plant_options=plant_options,
+    )
     return prepare_run(mission, options, fields=fields, workers=workers)
 
 
@@ -109,18 +138,36 @@ def prepare_run(mission, options: RunOptions, *, fields=None, workers: int = 1) 
     run_mission = options.apply(bound, fields)
     plant_params, plant_values, plant_model = resolve_params(options.params, model, fields["params"])
     # the plant's model: its joints' limits are the ones the run is checked against
-    check_run(run_mission, model, fields=names, workers=workers, plant_model=plant_model,
-              signals=options.noise is not None or callable(run_mission.disturbance))
+    check_run(
+        run_mission,
+        model,
+        fields=names,
+        workers=workers,
+        plant_model=plant_model,
+        signals=options.noise is not None or callable(run_mission.disturbance),
+    )
     if options.controller_params is None:
         controller_params, controller_values = plant_params, plant_values
     else:
-        controller_params, controller_values, _ = resolve_params(options.controller_params, model,
-                                                                 fields["controller_params"])
+        controller_params, controller_values, _ = resolve_params(
+            options.controller_params, model, fields["controller_params"]
+        )
     # the same attitude in (-pi, pi]: the controller does not wrap its errors (mission.wrap_angles)
-    run_mission = replace(run_mission, attitude0=missions_mod.wrap_angles(run_mission.attitude0),
-                          controller=resolve_gains(run_mission.controller, model, controller_params))
-    return Prepared(run_mission, model, plant_params, plant_values, plant_model, controller_params,
-                    controller_values, judged=not run_mission.duration < original.duration)
+    run_mission = replace(
+        run_mission,
+        attitude0=missions_mod.wrap_angles(run_mission.attitude0),
+        controller=resolve_gains(run_mission.controller, model, controller_params),
+    )
+    return Prepared(
+        run_mission,
+        model,
+        plant_params,
+        plant_values,
+        plant_model,
+        controller_params,
+        controller_values,
+        judged=not run_mission.duration < original.duration,
+    )
 
 
 def _for_model(mission: Mission, model, fields: dict) -> Mission:
@@ -128,6 +175,8 @@ def _for_model(mission: Mission, model, fields: dict) -> Mission:
     if model is None:
         return mission
     if not isinstance(model, (str, Path)) or "\0" in str(model) or not Path(model).exists():
-        raise MissionError(f"{fields['model']} = {V.show(str(model) if isinstance(model, Path) else model)}: "
-                           "no such model file or generated directory")
+        raise MissionError(
+            f"{fields['model']} = {V.show(str(model) if isinstance(model, Path) else model)}: "
+            "no such model file or generated directory"
+        )
     return mission.for_model(model)

@@ -1,5 +1,6 @@
 """runtime.simulation.result: a logged run (Result: its arrays, metrics and
 parameters; save, to_dataframe, plot)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -19,12 +20,13 @@ if TYPE_CHECKING:
 class Result:
     """A logged run: ``res["q"]`` (steps x nq) and every other logged array by name, the
     metrics, the plant's and the controller's parameters, and the model's layout."""
+
     mission: str
     arrays: dict[str, np.ndarray]
     metrics: dict[str, Any]
     params: dict[str, float]
     controller_params: dict[str, float] = field(default_factory=dict)
-    layout: dict[str, Any] = field(default_factory=dict)      # the model's generated layout
+    layout: dict[str, Any] = field(default_factory=dict)  # the model's generated layout
 
     def __getitem__(self, k: str) -> np.ndarray:
         return self.arrays[k]
@@ -41,13 +43,18 @@ class Result:
         js = _fs.output_path(out, self.mission, ".json", "mission")
         with _fs.Unit(out, self.mission, field="mission") as u:
             with _fs.atomic_file(u.stage(npz.name)) as f:
-                np.savez_compressed(f, **self.arrays, params=np.array(_fs.dumps_json(self.params)),
-                                    controller_params=np.array(_fs.dumps_json(self.controller_params)),
-                                    mission=np.array(self.mission),
-                                    layout=np.array(_fs.dumps_json(self.layout)))
+                np.savez_compressed(
+                    f,
+                    **self.arrays,
+                    params=np.array(_fs.dumps_json(self.params)),
+                    controller_params=np.array(_fs.dumps_json(self.controller_params)),
+                    mission=np.array(self.mission),
+                    layout=np.array(_fs.dumps_json(self.layout)),
+                )
             _fs.write_json(u.stage(js.name), self.metrics)
             if figures:
                 from qrm_toolchain.runtime.export.figures import plot_run
+
                 for p in plot_run(u.dir / npz.name, u.stage_dir("figures")):
                     u.add(f"figures/{p.name}")
         return u.paths
@@ -60,20 +67,30 @@ class Result:
 
     def _components(self, key: str, width: int) -> tuple[str, ...]:
         from qrm_toolchain.runtime.control.laws import LIMIT_FIELDS
-        coords = tuple(self.layout.get("coordinate_names") or
-                       ("x", "y", "z", "phi_r", "phi_p", "phi_y",
-                        *(f"theta{i + 1}" for i in range(self.arrays["q"].shape[1] - 6))))
+
+        coords = tuple(
+            self.layout.get("coordinate_names")
+            or (
+                "x",
+                "y",
+                "z",
+                "phi_r",
+                "phi_p",
+                "phi_y",
+                *(f"theta{i + 1}" for i in range(self.arrays["q"].shape[1] - 6)),
+            )
+        )
         if key in self._COORDINATES:
             return coords
         if key in self._SHAPE:
             return coords[3:]
         if key == "limits":
             return LIMIT_FIELDS
-        if key == "chain_points":           # the base (quadrotor CoM), each joint's origin, the EE
+        if key == "chain_points":  # the base (quadrotor CoM), each joint's origin, the EE
             return tuple(f"{p}.{x}" for p in ("base", *coords[6:], "ee") for x in self._AXES)
         if width == len(self._AXES):
             return self._AXES
-        return tuple(str(i + 1) for i in range(width))    # rotors 1..4, other signals
+        return tuple(str(i + 1) for i in range(width))  # rotors 1..4, other signals
 
     def to_dataframe(self) -> pandas.DataFrame:
         """The logged run as a pandas DataFrame, one row per logged time.
@@ -115,4 +132,5 @@ class Result:
         torques).  Nothing is written or shown; it draws headless (Agg):
         ``result.plot().savefig("run.png")``."""
         from qrm_toolchain.runtime.export import figures, run_file
+
         return figures.overview(*run_file.run_arrays(self))

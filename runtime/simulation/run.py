@@ -9,6 +9,7 @@ check, the overrides applied) -> the compiled loop (built once per model and opt
 -> etd4's refined startup -> chunks of the C loop -> Result.
 Metric definitions: docs/reproduction.md ("Metrics").
 """
+
 from __future__ import annotations
 
 import time
@@ -32,16 +33,28 @@ from qrm_toolchain.runtime.simulation.result import Result
 from qrm_toolchain.runtime.simulation.signals import alg1_rows_on_grid, grid, reference_rows, signal_rows
 from qrm_toolchain.runtime.simulation.state import ee_start, initial_rotor_speeds, initial_state, state_names
 
-CHUNK_STEPS = 2048          # steps per call of the compiled loop (Ctrl-C between calls)
-STARTUP_S = 0.01            # etd4: the first 10 ms at h = dt / STARTUP_REFINE
+CHUNK_STEPS = 2048  # steps per call of the compiled loop (Ctrl-C between calls)
+STARTUP_S = 0.01  # etd4: the first 10 ms at h = dt / STARTUP_REFINE
 STARTUP_REFINE = 16
 
 
-def simulate(mission: str | Path | Mission, *, duration: float | None = None, dt: float | None = None,
-             params: Any = None, controller_params: Any = None, disturbance: Any = None, noise: Any = None,
-             observer: bool | None = None, plant: str | None = None, controller: Any = None,
-             method: str | None = None, progress: bool = False, model: str | Path | None = None,
-             plant_options: physics.PlantOptions | None = None) -> Result:
+def simulate(
+    mission: str | Path | Mission,
+    *,
+    duration: float | None = None,
+    dt: float | None = None,
+    params: Any = None,
+    controller_params: Any = None,
+    disturbance: Any = None,
+    noise: Any = None,
+    observer: bool | None = None,
+    plant: str | None = None,
+    controller: Any = None,
+    method: str | None = None,
+    progress: bool = False,
+    model: str | Path | None = None,
+    plant_options: physics.PlantOptions | None = None,
+) -> Result:
     """Run a mission through the compiled closed loop, logged every step.
 
     Every argument is checked first (overrides.prepare, checks.check_run); bad input is
@@ -99,30 +112,54 @@ def simulate(mission: str | Path | Mission, *, duration: float | None = None, dt
                  noise=lambda t: 1e-3 * rng.standard_normal((t.size, 16)))
     """
     wall0 = time.perf_counter()
-    options = RunOptions(duration=duration, dt=dt, params=params, controller_params=controller_params,
-                         disturbance=disturbance, noise=noise, observer=observer, plant=plant,
-                         controller=controller, method=method, model=model, plant_options=plant_options)
+    options = RunOptions(
+        duration=duration,
+        dt=dt,
+        params=params,
+        controller_params=controller_params,
+        disturbance=disturbance,
+        noise=noise,
+        observer=observer,
+        plant=plant,
+        controller=controller,
+        method=method,
+        model=model,
+        plant_options=plant_options,
+    )
     with activity("checking the mission (a new model is derived and compiled once)", progress):
         prepared = prepare_run(mission, options)
     reference, x0 = _start(prepared)
     run_mission = prepared.mission
     with activity(f"{run_mission.name}: building the closed loop (compiled once per model and options)", progress):
-        loop = closed_loop_for(run_mission, prepared.model, prepared.controller_params,
-                               prepared.plant_model.actuators, prepared.plant_model.joint_torque_limits)
+        loop = closed_loop_for(
+            run_mission,
+            prepared.model,
+            prepared.controller_params,
+            prepared.plant_model.actuators,
+            prepared.plant_model.joint_torque_limits,
+        )
     inputs, x0 = _loop_inputs(prepared, loop, reference, noise, x0)
     log, status = _integrate(loop, run_mission, reference, noise, inputs, x0, progress)
     return _result(prepared, loop.stiff, reference, log, status, wall0)
 
 
-def closed_loop_for(mission: Mission, model: QRMModel, pc: np.ndarray, actuators: Any,
-                    joint_torque: Any = None) -> cl.ClosedLoop:
+def closed_loop_for(
+    mission: Mission, model: QRMModel, pc: np.ndarray, actuators: Any, joint_torque: Any = None
+) -> cl.ClosedLoop:
     """The compiled closed loop of a mission; etd4's stiff axes from the controller's
     nominal model (so that a plant mismatch does not change the compiled step);
     joint_torque: the plant's per-joint torque limits (Model.joint_torque_limits)."""
     opts = resolve_gains(mission.controller, model, pc)
     stiff = stiff_axes(model, pc, opts, mission.dt / mission.substeps) if mission.method == "etd4" else ()
-    return cl.build(model, mission.plant, opts, Integrator(mission.method, mission.substeps, stiff), actuators,
-                    mission.plant_options.features, joint_torque)
+    return cl.build(
+        model,
+        mission.plant,
+        opts,
+        Integrator(mission.method, mission.substeps, stiff),
+        actuators,
+        mission.plant_options.features,
+        joint_torque,
+    )
 
 
 def _start(prepared: Prepared) -> tuple[Reference, np.ndarray]:
@@ -134,17 +171,17 @@ def _start(prepared: Prepared) -> tuple[Reference, np.ndarray]:
     return reference, x0
 
 
-def _loop_inputs(prepared: Prepared, loop: cl.ClosedLoop, reference: Reference, noise: Any,
-                 x0: np.ndarray) -> tuple[cl.LoopInputs, np.ndarray]:
+def _loop_inputs(
+    prepared: Prepared, loop: cl.ClosedLoop, reference: Reference, noise: Any, x0: np.ndarray
+) -> tuple[cl.LoopInputs, np.ndarray]:
     """The run's rows on its grid (Algorithm 1's, the disturbance's) and parameter
     vectors, and the initial state with the rotor speeds when the plant has rotor lag."""
     mission = prepared.mission
     times = grid(mission)
-    alg1 = alg1_rows_on_grid(loop, reference, times.size, mission.dt / loop.rows_per_step,
-                             prepared.controller_params)
+    alg1 = alg1_rows_on_grid(loop, reference, times.size, mission.dt / loop.rows_per_step, prepared.controller_params)
     dist = signal_rows(mission, noise, times, prepared.model)
     plant_params = prepared.plant_params
-    if mission.plant_options.features.any:     # the plant options' values follow the model's parameters
+    if mission.plant_options.features.any:  # the plant options' values follow the model's parameters
         plant_params = np.r_[plant_params, mission.plant_options.parameters()]
     inputs = cl.LoopInputs(alg1, dist, plant_params, prepared.controller_params)
     if mission.plant_options.features.rotors:
@@ -152,8 +189,15 @@ def _loop_inputs(prepared: Prepared, loop: cl.ClosedLoop, reference: Reference, 
     return inputs, x0
 
 
-def _integrate(loop: cl.ClosedLoop, mission: Mission, reference: Reference, noise: Any, inputs: cl.LoopInputs,
-               x: np.ndarray, progress: bool) -> tuple[np.ndarray, str]:
+def _integrate(
+    loop: cl.ClosedLoop,
+    mission: Mission,
+    reference: Reference,
+    noise: Any,
+    inputs: cl.LoopInputs,
+    x: np.ndarray,
+    progress: bool,
+) -> tuple[np.ndarray, str]:
     """The run's log, one row per step from t = 0, and its status."""
     n = int(round(mission.duration / mission.dt))
     rows = loop.rows_per_step
@@ -165,12 +209,12 @@ def _integrate(loop: cl.ClosedLoop, mission: Mission, reference: Reference, nois
         x, done, status = _startup(loop, mission, reference, noise, x, inputs, n + 1, log)
     # The C loop cannot be interrupted: at most CHUNK_STEPS steps per call, so that Ctrl-C
     # (KeyboardInterrupt, raised between calls) takes effect within ~0.1 s of wall time.
-    show = wanted(bool(progress))      # a bar on a terminal only
+    show = wanted(bool(progress))  # a bar on a terminal only
     chunk = min(CHUNK_STEPS, n + 1 if not show else max(1, (n + 1) // 20))
     with bar(float(mission.duration), mission.name, "s", requested=show) as meter:
         while done < n + 1 and status == "completed":
             k = min(chunk, n + 1 - done)
-            _, x, ran = loop.run(x, inputs.rows(rows * done, rows * k + 1), mission.dt, k, out=log[done:done + k])
+            _, x, ran = loop.run(x, inputs.rows(rows * done, rows * k + 1), mission.dt, k, out=log[done : done + k])
             if ran < k:
                 status = _diverged(loop, x, done + ran - 1, inputs, mission.dt, (done + ran) * mission.dt)
             done += ran
@@ -178,8 +222,16 @@ def _integrate(loop: cl.ClosedLoop, mission: Mission, reference: Reference, nois
     return log[:done], status
 
 
-def _startup(loop: cl.ClosedLoop, mission: Mission, reference: Reference, noise: Any, x: np.ndarray,
-             inputs: cl.LoopInputs, n_max: int, out: np.ndarray) -> tuple[np.ndarray, int, str]:
+def _startup(
+    loop: cl.ClosedLoop,
+    mission: Mission,
+    reference: Reference,
+    noise: Any,
+    x: np.ndarray,
+    inputs: cl.LoopInputs,
+    n_max: int,
+    out: np.ndarray,
+) -> tuple[np.ndarray, int, str]:
     """The initial shape transient (S_s(0) != 0 decays at ~3200 1/s) is not smooth on the
     scale of a 2 ms step; integrating it at dt/16 removes the first-step error (5e-5 rad
     at dt = 2 ms otherwise), after which the solution is smooth.  Logs every dt, into
@@ -188,13 +240,16 @@ def _startup(loop: cl.ClosedLoop, mission: Mission, reference: Reference, noise:
     r = STARTUP_REFINE
     rows = loop.rows_per_step
     fine = np.arange(rows * k * r + 1) * (mission.dt / (rows * r))
-    noise_f = noise if noise is None or callable(noise) or np.ndim(noise) == 1 else \
-        np.column_stack([np.interp(fine, grid(mission), c) for c in np.asarray(noise, float).T])
+    noise_f = (
+        noise
+        if noise is None or callable(noise) or np.ndim(noise) == 1
+        else np.column_stack([np.interp(fine, grid(mission), c) for c in np.asarray(noise, float).T])
+    )
     alg1 = alg1_rows_on_grid(loop, reference, fine.size, mission.dt / (rows * r), inputs.controller_params)
     fine_inputs = replace(inputs, alg1=alg1, dist=signal_rows(mission, noise_f, fine, loop.model))
     log, x, done = loop.run(x, fine_inputs, mission.dt / r, k * r)
     kept = log[::r]
-    out[:len(kept)] = kept
+    out[: len(kept)] = kept
     if done < k * r:
         return x, len(kept), _diverged(loop, x, done - 1, fine_inputs, mission.dt / r, done * mission.dt / r)
     return x, k, "completed"
@@ -210,7 +265,7 @@ def _diverged(loop: cl.ClosedLoop, x: np.ndarray, j: int, inputs: cl.LoopInputs,
         if i is not None:
             names = state_names(loop.model, loop.plant, loop.features)
             what = f"{names[i]} (x[{i}] = {float(x[i]):.6g} before the step)"
-    except Exception:       # noqa: BLE001 -- the time is reported either way
+    except Exception:  # noqa: BLE001 -- the time is reported either way
         pass
     return f"diverged (non-finite state) at t = {t_end:.4f} s: {what} left the finite range"
 
@@ -221,9 +276,12 @@ def _first_non_finite(loop: cl.ClosedLoop, x: np.ndarray, j: int, inputs: cl.Loo
     x: the largest h |x_i'| / (1 + |x_i|)."""
     model, rows = loop.model, loop.rows_per_step
     pp, pc, dist = inputs.plant_params, inputs.controller_params, inputs.dist
-    dr = np.asarray(inputs.alg1[rows * j:rows * j + rows + 1], dtype=float)
-    dd = (np.tile(cl.full_dist_rows(model, dist, loop.ndist)[0], (rows + 1, 1)) if np.ndim(dist) == 1
-          else cl.full_dist_rows(model, dist[rows * j:rows * j + rows + 1], loop.ndist))
+    dr = np.asarray(inputs.alg1[rows * j : rows * j + rows + 1], dtype=float)
+    dd = (
+        np.tile(cl.full_dist_rows(model, dist, loop.ndist)[0], (rows + 1, 1))
+        if np.ndim(dist) == 1
+        else cl.full_dist_rows(model, dist[rows * j : rows * j + rows + 1], loop.ndist)
+    )
     xn = np.asarray(loop.step_function(x, dr.ravel(), dd.ravel(), h, pp, pc)[0], dtype=float).ravel()
     bad = np.flatnonzero(~np.isfinite(xn))
     if not bad.size:
@@ -236,8 +294,9 @@ def _first_non_finite(loop: cl.ClosedLoop, x: np.ndarray, j: int, inputs: cl.Loo
     return int(bad[np.argmax(growth)])
 
 
-def _result(prepared: Prepared, stiff: tuple, reference: Reference, log: np.ndarray, status: str,
-            wall0: float) -> Result:
+def _result(
+    prepared: Prepared, stiff: tuple, reference: Reference, log: np.ndarray, status: str, wall0: float
+) -> Result:
     """The Result of a run's log: its arrays, metrics (run_metrics) and parameters."""
     mission, model = prepared.mission, prepared.model
     arrays = _arrays(log, mission, model)
@@ -248,8 +307,14 @@ def _result(prepared: Prepared, stiff: tuple, reference: Reference, log: np.ndar
         metrics |= waypoint_metrics(arrays, reference)
         arrays["waypoints_ee"] = reference.end_effector.points
         arrays["waypoint_times"] = reference.end_effector.times
-    return Result(mission=mission.name, arrays=arrays, metrics=metrics, params=prepared.plant_values,
-                  controller_params=prepared.controller_values, layout=model.layout)
+    return Result(
+        mission=mission.name,
+        arrays=arrays,
+        metrics=metrics,
+        params=prepared.plant_values,
+        controller_params=prepared.controller_values,
+        layout=model.layout,
+    )
 
 
 def _arrays(log: np.ndarray, mission: Mission, model: QRMModel) -> dict:

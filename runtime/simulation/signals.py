@@ -1,5 +1,6 @@
 """The signals a run samples on its grid: reference rows and their Algorithm-1 rows
 (memoized), the disturbance and measurement noise rows."""
+
 from __future__ import annotations
 
 import threading
@@ -30,7 +31,7 @@ def signal_rows(mission: Mission, noise, t: np.ndarray, model: QRMModel) -> np.n
     [tau_dL, noise] rows (model.ndist columns); with drag (runtime.plant.options) the wind velocity
     follows: [tau_dL, noise, wind] rows, or one such row when all three are constant."""
     po = mission.plant_options
-    if po.payload_mass is not None:     # m_p(t) switches: always rows
+    if po.payload_mass is not None:  # m_p(t) switches: always rows
         wind = po.wind_at(t) if po.drag_linear is not None else np.zeros((t.size, 0))
         return np.hstack([mission.disturbance_at(t), noise_at(noise, t, model), wind, po.payload_at(t)[:, None]])
     if po.drag_linear is not None:
@@ -39,7 +40,7 @@ def signal_rows(mission: Mission, noise, t: np.ndarray, model: QRMModel) -> np.n
         return np.hstack([mission.disturbance_at(t), noise_at(noise, t, model), po.wind_at(t)])
     if noise is None:
         if not callable(mission.disturbance):
-            return mission.disturbance_at(t[:1])[0]       # validated (finite, 3 numbers) at t[0]
+            return mission.disturbance_at(t[:1])[0]  # validated (finite, 3 numbers) at t[0]
         return mission.disturbance_at(t)
     return np.hstack([mission.disturbance_at(t), noise_at(noise, t, model)])
 
@@ -58,8 +59,15 @@ _CACHE_LOCK = threading.Lock()
 def _reference_key(reference) -> tuple:
     ee, sh = reference.end_effector, reference.shape
     pts, times = np.asarray(ee.points, float), np.asarray(ee.times, float)
-    return (type(ee).__name__, getattr(ee, "blend", None), pts.shape, pts.tobytes(), times.tobytes(), type(sh).__name__,
-            repr(sh.coefficients))
+    return (
+        type(ee).__name__,
+        getattr(ee, "blend", None),
+        pts.shape,
+        pts.tobytes(),
+        times.tobytes(),
+        type(sh).__name__,
+        repr(sh.coefficients),
+    )
 
 
 def _lru_get(cache: OrderedDict, key, make) -> np.ndarray:
@@ -90,8 +98,14 @@ def alg1_rows_on_grid(loop, reference, count: int, spacing: float, pc) -> np.nda
     """The Algorithm-1 rows (ClosedLoop.alg1_rows) of the reference on the grid
     arange(count) * spacing, memoized per loop, reference, grid and controller parameters."""
     pc = np.ascontiguousarray(pc, dtype=float)
-    key = (loop.reference_function.name(), str(loop.library), _reference_key(reference),
-           int(count), float(spacing), pc.tobytes())
+    key = (
+        loop.reference_function.name(),
+        str(loop.library),
+        _reference_key(reference),
+        int(count),
+        float(spacing),
+        pc.tobytes(),
+    )
     return _lru_get(_ALG1_ROWS, key, lambda: loop.alg1_rows(reference_rows(reference, count, spacing), pc))
 
 
@@ -130,8 +144,10 @@ def _noise_samples(noise, t: np.ndarray, w: int) -> np.ndarray:
     if a.shape == (w,):
         return np.broadcast_to(a, (n, w))
     if a.shape != (n, w):
-        raise MissionError(f"noise: array of shape {a.shape}, expected ({w},) or ({n}, {w}) "
-                           "sampled on signal_grid(mission, duration, dt)")
+        raise MissionError(
+            f"noise: array of shape {a.shape}, expected ({w},) or ({n}, {w}) "
+            "sampled on signal_grid(mission, duration, dt)"
+        )
     return a
 
 

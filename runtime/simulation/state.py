@@ -1,4 +1,5 @@
 """The closed loop's state: its components' names and its initial value."""
+
 from __future__ import annotations
 
 from functools import cache
@@ -70,6 +71,5 @@ def initial_rotor_speeds(loop: cl.ClosedLoop, mission: Mission, x, inputs: cl.Lo
     if po.rotor_initial == "hover":
         return physics.hover_rotor_speeds(float(model.mass(pp)), float(model.gravity_acceleration(pp)), actuators)
     d0 = inputs.dist if inputs.dist.ndim == 1 else inputs.dist[0]
-    xdot = loop.rhs(np.r_[x, np.zeros(physics.ROTORS)], None, d0, pp, inputs.controller_params,
-                    alg1_row=inputs.alg1[0])
+    xdot = loop.rhs(np.r_[x, np.zeros(physics.ROTORS)], None, d0, pp, inputs.controller_params, alg1_row=inputs.alg1[0])
     return xdot[physics.rotor_state_slice(model)] * po.rotor_time_constant

@@ -1,6 +1,7 @@
 """One campaign end to end, the work of ``qrm sweep SPEC [--out DIR] [--executor ...]``:
 validate (the spec, its runs, the executor), check DIR, build the loops, run the tasks
 journalled in DIR/runs.csv, summarize, write -- and what Ctrl-C or a full disk leaves."""
+
 from __future__ import annotations
 
 import contextlib
@@ -34,8 +35,14 @@ def _stop(close: Closer | None) -> None:
             close(cancel=True)
 
 
-def main_sweep(spec_path: str | PathLike[str], out: str | PathLike[str] | None = None, executor: str = "processes",
-               workers: int = 2, progress: bool = True, resume: bool = False) -> tuple[dict, list[Path], float]:
+def main_sweep(
+    spec_path: str | PathLike[str],
+    out: str | PathLike[str] | None = None,
+    executor: str = "processes",
+    workers: int = 2,
+    progress: bool = True,
+    resume: bool = False,
+) -> tuple[dict, list[Path], float]:
     """The CLI's work: validate (the spec, its runs, the executor), then check DIR, run
     (journalled in DIR/runs.csv), summarize, write.  Returns (summary, paths, wall).
     Ctrl-C: the workers are stopped at once and SweepInterrupted says how many runs are
@@ -43,7 +50,7 @@ def main_sweep(spec_path: str | PathLike[str], out: str | PathLike[str] | None =
     workers too and propagates, the journal closed."""
     spec = load_spec(spec_path)
     check_runs(spec, workers=workers if executor != "dask" else 1)
-    check_executor(executor)                 # every refusal before --out is opened
+    check_executor(executor)  # every refusal before --out is opened
     out_dir = check_output_dir(out if out is not None else Path("out") / "sweeps" / spec.name)
     t0 = time.perf_counter()
     # Compile every loop once here, so that the workers load them from the cache instead
@@ -75,10 +82,12 @@ def _run_journalled(spec: Spec, journal: Journal, executor: str, workers: int, p
             journal.close()
         kept = f"{len(journal.done)} of {task_count(spec)} runs"
         if isinstance(e, KeyboardInterrupt) and not isinstance(e, SweepInterrupted):
-            raise SweepInterrupted(f"interrupted (SIGINT): {kept} finished and kept in {journal.path}; "
-                                   f"rerun with --resume to finish") from None
+            raise SweepInterrupted(
+                f"interrupted (SIGINT): {kept} finished and kept in {journal.path}; rerun with --resume to finish"
+            ) from None
         if isinstance(e, OSError):
-            raise type(e)(e.errno, f"{e.strerror or e}; {kept} kept in {journal.path}; rerun with --resume to "
-                          f"finish", e.filename) from None
+            raise type(e)(
+                e.errno, f"{e.strerror or e}; {kept} kept in {journal.path}; rerun with --resume to finish", e.filename
+            ) from None
         raise
     journal.close()

@@ -7,6 +7,7 @@ random numbers), so that the controllers are compared on identical scenarios.  N
 uses a global RNG: the per-run metrics do not depend on which executor (processes,
 threads, Dask) ran them or in which order.
 """
+
 from __future__ import annotations
 
 import math
@@ -24,20 +25,23 @@ from qrm_toolchain.runtime.sweep.spec import Scenario, Spec
 @dataclass(frozen=True)
 class Draw:
     """Everything random about one run (a pure function of spec seed, scenario, run)."""
+
     com: tuple
     attitude: tuple
     joints: tuple
     plant_factors: dict
-    disturbance: dist_mod.Sum                 # callable t -> (n, 3)
-    noise: dist_mod.WhiteNoise | None         # None or callable t -> (n, 2 nq)
-    plant_options: PlantOptions | None = None   # None: the mission's
+    disturbance: dist_mod.Sum  # callable t -> (n, 3)
+    noise: dist_mod.WhiteNoise | None  # None or callable t -> (n, 2 nq)
+    plant_options: PlantOptions | None = None  # None: the mission's
 
 
 def plant_keys(n_links: int) -> tuple[str, ...]:
     """The parameters a mismatch scales: every mass, then each body's principal inertias
     (the paper's arm: m0 m1 I0xx I0yy I0zz I1xx I1yy I1zz)."""
-    return (*(f"m{k}" for k in range(n_links + 1)),
-            *(f"I{k}{a}" for k in range(n_links + 1) for a in ("xx", "yy", "zz")))
+    return (
+        *(f"m{k}" for k in range(n_links + 1)),
+        *(f"I{k}{a}" for k in range(n_links + 1) for a in ("xx", "yy", "zz")),
+    )
 
 
 def _amplitudes(v: float | dict, names: tuple) -> np.ndarray:
@@ -65,8 +69,9 @@ def draw(spec: Spec, si: int, run: int, mission: Mission) -> Draw:
     rng = np.random.default_rng(seq)
     gust_seed, noise_seed = (_seed(child) for child in seq.spawn(2))
 
-    def uniform(amplitude, n: int) -> np.ndarray:      # U(-a, a), always drawn: the stream layout is fixed
+    def uniform(amplitude, n: int) -> np.ndarray:  # U(-a, a), always drawn: the stream layout is fixed
         return rng.uniform(-amplitude, amplitude, n)
+
     n_joints = len(mission.joint_names)
     bodies = ("quadrotor", *model_link_joints(spec.source, "mission", mission.model))
     keys = plant_keys(len(bodies) - 1)
@@ -74,16 +79,24 @@ def draw(spec: Spec, si: int, run: int, mission: Mission) -> Draw:
     attitude = mission.attitude0 + uniform(sc.initial.get("attitude", 0.0), 3)
     joints = mission.joints0 + uniform(_amplitudes(sc.initial.get("joints", 0.0), mission.joint_names), n_joints)
     per_body = _amplitudes(sc.mismatch, bodies)
-    amp = np.r_[per_body, np.repeat(per_body, 3)]          # the masses, then 3 inertias per body
+    amp = np.r_[per_body, np.repeat(per_body, 3)]  # the masses, then 3 inertias per body
     factors = dict(zip(keys, 1.0 + uniform(amp, len(keys))))
     disturbance = _disturbance(sc.disturbance, mission, rng, uniform, gust_seed)
     noise = _noise(sc.noise, n_joints, noise_seed)
-    return Draw(tuple(com), tuple(attitude), tuple(joints), factors, disturbance, noise,
-                _plant_options(sc, mission, rng, seq, uniform))
+    return Draw(
+        tuple(com),
+        tuple(attitude),
+        tuple(joints),
+        factors,
+        disturbance,
+        noise,
+        _plant_options(sc, mission, rng, seq, uniform),
+    )
 
 
-def _disturbance(table: dict, mission: Mission, rng: np.random.Generator, uniform: Uniform,
-                 gust_seed: tuple) -> dist_mod.Sum:
+def _disturbance(
+    table: dict, mission: Mission, rng: np.random.Generator, uniform: Uniform, gust_seed: tuple
+) -> dist_mod.Sum:
     """The run's tau_dL: the mission's constant (unless mission = false), then each
     kind the scenario names; every kind's numbers are drawn whether named or not."""
     parts = []
@@ -94,7 +107,7 @@ def _disturbance(table: dict, mission: Mission, rng: np.random.Generator, unifor
     step_t = rng.uniform(*table.get("step_time", (0.0, 0.0)))
     sin_amp = uniform(table.get("sinusoid", 0.0), 3)
     f_lo, f_hi = table.get("frequency", (1.0, 1.0))
-    freq = math.exp(rng.uniform(math.log(f_lo), math.log(f_hi)))      # log-uniform
+    freq = math.exp(rng.uniform(math.log(f_lo), math.log(f_hi)))  # log-uniform
     phase = rng.uniform(0, 2 * np.pi, 3)
     if table.get("constant"):
         parts.append(dist_mod.Constant(tuple(const)))
@@ -111,14 +124,20 @@ def _noise(table: dict, n_joints: int, noise_seed: tuple) -> dist_mod.WhiteNoise
     """White measurement noise per state (positions, then velocities), None without any."""
     if not any(table.values()):
         return None
-    sigma = ([table.get("position", 0.0)] * 3 + [table.get("attitude", 0.0)] * 3
-             + [table.get("joints", 0.0)] * n_joints + [table.get("velocity", 0.0)] * 3
-             + [table.get("rate", 0.0)] * 3 + [table.get("joint_rate", 0.0)] * n_joints)
+    sigma = (
+        [table.get("position", 0.0)] * 3
+        + [table.get("attitude", 0.0)] * 3
+        + [table.get("joints", 0.0)] * n_joints
+        + [table.get("velocity", 0.0)] * 3
+        + [table.get("rate", 0.0)] * 3
+        + [table.get("joint_rate", 0.0)] * n_joints
+    )
     return dist_mod.WhiteNoise(tuple(sigma), noise_seed)
 
 
-def _plant_options(sc: Scenario, mission: Mission, rng: np.random.Generator, seq: np.random.SeedSequence,
-                   uniform: Uniform) -> PlantOptions | None:
+def _plant_options(
+    sc: Scenario, mission: Mission, rng: np.random.Generator, seq: np.random.SeedSequence, uniform: Uniform
+) -> PlantOptions | None:
     """The run's rotor lag, drag and wind: drawn after everything else (so the other
     streams are those of a spec without them); None when the scenario sets none."""
     tau = rng.uniform(*sc.rotors.get("time_constant", (0.0, 0.0)))
@@ -130,13 +149,18 @@ def _plant_options(sc: Scenario, mission: Mission, rng: np.random.Generator, seq
         return None
     changes = {}
     if sc.rotors:
-        changes |= dict(rotor_time_constant=float(tau),
-                        rotor_initial=sc.rotors.get("initial", mission.plant_options.rotor_initial))
+        changes |= dict(
+            rotor_time_constant=float(tau), rotor_initial=sc.rotors.get("initial", mission.plant_options.rotor_initial)
+        )
     if sc.drag:
         changes |= dict(drag_linear=tuple(linear.tolist()), drag_quadratic=tuple(quadratic.tolist()))
     if sc.wind:
-        changes |= dict(wind=tuple(wind.tolist()), gust=sc.wind.get("gust", 0.0),
-                        gust_time_constant=sc.wind.get("gust_time_constant", 1.0), gust_seed=gust_seed)
+        changes |= dict(
+            wind=tuple(wind.tolist()),
+            gust=sc.wind.get("gust", 0.0),
+            gust_time_constant=sc.wind.get("gust_time_constant", 1.0),
+            gust_seed=gust_seed,
+        )
     return replace(mission.plant_options, **changes)
 
 

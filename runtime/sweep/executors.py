@@ -1,5 +1,6 @@
 """Running a spec's tasks: serially, in a process pool, in threads or on a Dask
 LocalCluster, in batches, with bounded submission so that Ctrl-C leaves nothing queued."""
+
 from __future__ import annotations
 
 import concurrent.futures as cf
@@ -17,7 +18,7 @@ from qrm_toolchain.runtime.sweep.one_run import controller_options, run_one
 from qrm_toolchain.runtime.sweep.spec import Spec, SweepError, Task, is_task, iter_tasks, row_order, task_count
 
 EXECUTORS = ("processes", "threads", "dask")
-MAX_CHUNK, CHUNKS_PER_RUN = 25, 16   # tasks per submission: <= 25, >= 16 submissions
+MAX_CHUNK, CHUNKS_PER_RUN = 25, 16  # tasks per submission: <= 25, >= 16 submissions
 # closer(cancel=False) waits for the work, closer(cancel=True) stops it now
 Closer = Callable[..., None]
 _NO_DASK = "--executor = 'dask': dask.distributed is not installed (pip install \"dask[distributed]\")"
@@ -29,14 +30,19 @@ _WARM: set = set()
 def warm(spec: Spec) -> None:
     """Build (or load from the compile cache) every closed loop the spec needs, once per
     process: a worker then only runs simulations."""
-    key = (spec.mission, spec.controllers, tuple(s.saturation for s in spec.scenarios),
-           tuple(repr(s) for s in spec.scenarios))
+    key = (
+        spec.mission,
+        spec.controllers,
+        tuple(s.saturation for s in spec.scenarios),
+        tuple(repr(s) for s in spec.scenarios),
+    )
     with _WARM_LOCK:
         if key in _WARM:
             return
         from qrm_toolchain.runtime.model.params import resolve_params
         from qrm_toolchain.runtime.model.shared import shared_model
         from qrm_toolchain.runtime.simulation.run import closed_loop_for
+
         mission = load_mission(spec.mission)
         model = shared_model(mission.model)
         nominal, _, described = resolve_params(None, model)
@@ -48,9 +54,13 @@ def warm(spec: Spec) -> None:
             needs.setdefault((sc.saturation, options.features), options)
         for (saturation, _), options in needs.items():
             for c in spec.controllers:
-                as_run = replace(mission, controller=controller_options(c, mission.controller, saturation),
-                                 method=spec.method or mission.method, dt=spec.dt or mission.dt,
-                                 plant_options=options)
+                as_run = replace(
+                    mission,
+                    controller=controller_options(c, mission.controller, saturation),
+                    method=spec.method or mission.method,
+                    dt=spec.dt or mission.dt,
+                    plant_options=options,
+                )
                 closed_loop_for(as_run, model, nominal, described.actuators, described.joint_torque_limits)
         _WARM.add(key)
 
@@ -116,6 +126,7 @@ def _process_pool(workers: int) -> tuple[cf.Executor, Closer]:
             proc.join(timeout=1.0)
             if proc.is_alive():
                 proc.kill()
+
     return ex, close
 
 
@@ -126,6 +137,7 @@ def _thread_pool(workers: int) -> tuple[cf.Executor, Closer]:
         if cancel:
             _CANCEL.set()
         ex.shutdown(wait=not cancel, cancel_futures=cancel)
+
     return ex, close
 
 
@@ -140,8 +152,9 @@ def _dask_cluster(workers: int) -> tuple[cf.Executor, Closer]:
     main_thread = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main_thread else None
     try:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
+        )
     finally:
         if main_thread:
             signal.signal(signal.SIGINT, old)
@@ -153,6 +166,7 @@ def _dask_cluster(workers: int) -> tuple[cf.Executor, Closer]:
             ex.shutdown(wait=False)
         client.close()
         cluster.close()
+
     return ex, close
 
 
@@ -169,9 +183,16 @@ def _batches(spec: Spec, chunk: int, skip) -> Iterator[list[Task]]:
         yield batch
 
 
-def execute(spec: Spec, executor: cf.Executor | None, sink: Callable[[list[dict]], object], *,
-            chunk: int | None = None, skip: Iterable[Task] = frozenset(),
-            progress: bool = False, window: int | None = None) -> int:
+def execute(
+    spec: Spec,
+    executor: cf.Executor | None,
+    sink: Callable[[list[dict]], object],
+    *,
+    chunk: int | None = None,
+    skip: Iterable[Task] = frozenset(),
+    progress: bool = False,
+    window: int | None = None,
+) -> int:
     """Run every task not in ``skip``, feeding each finished batch's rows to sink(rows)
     (completion order), with at most ``window`` batches submitted at a time -- so that
     Ctrl-C leaves nothing queued: on KeyboardInterrupt the submitted batches are
@@ -193,8 +214,14 @@ def execute(spec: Spec, executor: cf.Executor | None, sink: Callable[[list[dict]
         return _windowed(spec, executor, batches, window, sink, meter.update)
 
 
-def _windowed(spec: Spec, executor: cf.Executor, batches: Iterator[list[Task]], window: int,
-              sink: Callable[[list[dict]], object], tick: Callable[[int], object]) -> int:
+def _windowed(
+    spec: Spec,
+    executor: cf.Executor,
+    batches: Iterator[list[Task]],
+    window: int,
+    sink: Callable[[list[dict]], object],
+    tick: Callable[[int], object],
+) -> int:
     """At most ``window`` batches submitted; each finished one's rows go to sink(rows)
     and tick(count), and the next batch takes its place."""
     done = 0
@@ -207,7 +234,7 @@ def _windowed(spec: Spec, executor: cf.Executor, batches: Iterator[list[Task]], 
         while pending:
             ready, _ = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
             failed = None
-            for fut in ready:              # every finished batch is kept before a failure is raised
+            for fut in ready:  # every finished batch is kept before a failure is raised
                 pending.pop(fut)
                 if fut.exception() is not None:
                     failed = failed or fut
@@ -224,13 +251,14 @@ def _windowed(spec: Spec, executor: cf.Executor, batches: Iterator[list[Task]], 
     except BaseException:
         for fut in pending:
             if not fut.cancel() and fut.done() and not fut.cancelled() and fut.exception() is None:
-                sink(fut.result())         # finished meanwhile: kept
+                sink(fut.result())  # finished meanwhile: kept
         raise
     return done
 
 
-def run_all(spec: Spec, executor: cf.Executor | None = None, chunk: int | None = None,
-            progress: bool = False) -> list[dict]:
+def run_all(
+    spec: Spec, executor: cf.Executor | None = None, chunk: int | None = None, progress: bool = False
+) -> list[dict]:
     """All per-run rows, ordered by (scenario, run, controller) whatever ran them."""
     rows = []
     execute(spec, executor, rows.extend, chunk=chunk, progress=progress)

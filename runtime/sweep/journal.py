@@ -1,6 +1,7 @@
 """The journal: DIR/runs.csv written as the runs finish (complete lines, fsync), the
 finished tasks held as line offsets, and --resume -- the rows that verify kept, every
 other line set aside with its reason and its run rerun."""
+
 from __future__ import annotations
 
 import contextlib
@@ -42,7 +43,7 @@ def _sigint_deferred() -> Iterator[None]:
         signal.signal(signal.SIGINT, old)
         if caught and old is not signal.SIG_IGN:
             if callable(old):
-                old(signal.SIGINT, None)        # default_int_handler: KeyboardInterrupt
+                old(signal.SIGINT, None)  # default_int_handler: KeyboardInterrupt
             else:
                 raise KeyboardInterrupt
 
@@ -93,7 +94,7 @@ class Journal:
         self.spec, self.path, self.state = spec, out / "runs.csv", out / STATE_NAME
         self.identity = spec_identity(spec)
         self.done = Done(spec)
-        self.rejected: list = []          # (line number, reason)
+        self.rejected: list = []  # (line number, reason)
         if resume and self.path.exists():
             self._load()
         else:
@@ -109,12 +110,14 @@ class Journal:
         except (OSError, ValueError, AttributeError, RecursionError):
             same = False
         if not same:
-            raise SweepError(f"{src}: holds runs of another spec, seed, mission or model ({STATE_NAME} "
-                             f"differs or is missing); use another --out, or drop --resume to start afresh")
+            raise SweepError(
+                f"{src}: holds runs of another spec, seed, mission or model ({STATE_NAME} "
+                f"differs or is missing); use another --out, or drop --resume to start afresh"
+            )
         with open(self.path, "rb") as old:
             if old.readline() != CSV_HEADER.encode():
                 raise SweepError(f"{src}: not a runs.csv of this version (header differs); drop --resume")
-            with _fs.atomic_file(self.path) as kept:        # the kept lines only, in their order
+            with _fs.atomic_file(self.path) as kept:  # the kept lines only, in their order
                 kept.write(CSV_HEADER.encode())
                 self._keep_verified(old, kept)
 
@@ -122,12 +125,12 @@ class Journal:
         """Copy the lines of ``old`` (after its header) that verify onto ``kept``,
         recording their offsets in done and every other line in rejected."""
         scenarios = {sc.name: i for i, sc in enumerate(self.spec.scenarios)}
-        first = np.zeros_like(self.done.offsets)     # task index -> line number of its kept row
+        first = np.zeros_like(self.done.offsets)  # task index -> line number of its kept row
         pos = len(CSV_HEADER.encode())
         for n, raw in enumerate(old, start=2):
             why, task = self._check(raw, scenarios)
             if task is not None and not is_task(self.spec, task):
-                continue                           # a run beyond a reduced run count
+                continue  # a run beyond a reduced run count
             if task is not None and task in self.done:
                 why = f"duplicates line {first[self.done.index(task)]}"
             if why:
@@ -161,8 +164,10 @@ class Journal:
         more = len(self.rejected) - shown
         tail = f"; and {more} more" if more > 0 else ""
         n = len(self.rejected)
-        return (f"--resume: {self.path}: {n} line{'s' if n != 1 else ''} set aside, runs without a verified "
-                f"row are rerun ({'; '.join(parts)}{tail})")
+        return (
+            f"--resume: {self.path}: {n} line{'s' if n != 1 else ''} set aside, runs without a verified "
+            f"row are rerun ({'; '.join(parts)}{tail})"
+        )
 
     def append(self, rows: list[dict]) -> None:
         if not rows:

@@ -1,6 +1,7 @@
 """One (scenario, run, controller) task: its simulation with the run's draws, and its
 metrics row -- the errors, tilt, time at a limit, whether and why it crashed, success
 (docs/robustness.md, "Metrics")."""
+
 from __future__ import annotations
 
 import math
@@ -23,7 +24,7 @@ if TYPE_CHECKING:
 # coordinates are usable (T(Phi) is singular at |pitch| = 90 deg) or the vehicle flips.
 CRASH_PITCH_DEG = 85.0
 CRASH_TILT_DEG = 85.0
-CRASH_COM_ERROR = 20.0         # m: the CoM is lost
+CRASH_COM_ERROR = 20.0  # m: the CoM is lost
 
 
 def controller_options(name: str, base: ControllerOptions, saturation: bool) -> ControllerOptions:
@@ -41,6 +42,7 @@ def _nominal(model_name: str | None) -> dict:
     """The nominal parameters of a mission's model (by param name)."""
     from qrm_toolchain.runtime.model.params import resolve_params
     from qrm_toolchain.runtime.model.shared import shared_model
+
     return resolve_params(None, shared_model(model_name))[1]
 
 
@@ -54,16 +56,28 @@ def _mission(name: str) -> Mission:
 def run_one(spec: Spec, si: int, run: int, controller: str) -> dict:
     """Simulate one (scenario, run, controller) and return its metrics row."""
     from qrm_toolchain.runtime.simulation.run import simulate
+
     mission = _mission(spec.mission)
     sc = spec.scenarios[si]
     drawn = draw(spec, si, run, mission)
-    as_run = replace(mission, com0=np.array(drawn.com), attitude0=np.array(drawn.attitude),
-                     joints0=np.array(drawn.joints),
-                     controller=controller_options(controller, mission.controller, sc.saturation))
-    result = simulate(as_run, duration=spec.duration, dt=spec.dt,
-                   params=plant_params(drawn.plant_factors, _nominal(mission.model)),
-                   controller_params={}, disturbance=drawn.disturbance, noise=drawn.noise, method=spec.method,
-                   plant_options=drawn.plant_options)
+    as_run = replace(
+        mission,
+        com0=np.array(drawn.com),
+        attitude0=np.array(drawn.attitude),
+        joints0=np.array(drawn.joints),
+        controller=controller_options(controller, mission.controller, sc.saturation),
+    )
+    result = simulate(
+        as_run,
+        duration=spec.duration,
+        dt=spec.dt,
+        params=plant_params(drawn.plant_factors, _nominal(mission.model)),
+        controller_params={},
+        disturbance=drawn.disturbance,
+        noise=drawn.noise,
+        method=spec.method,
+        plant_options=drawn.plant_options,
+    )
     row = dict(scenario=sc.name, run=run, controller=controller)
     row.update(row_metrics(result, spec.success))
     return row
@@ -78,7 +92,7 @@ def row_metrics(result: Result, success: Success) -> dict:
     ee_err = np.linalg.norm(arrays["eta_ee"] - arrays["eta_ee_ref"], axis=1)
     com_err = np.linalg.norm(arrays["eta_qm"] - arrays["eta_qm_ref"], axis=1)
     roll = arrays["q"][:, 3]
-    pitch = np.remainder(arrays["q"][:, 4] + np.pi, 2 * np.pi) - np.pi      # angles compare modulo 2 pi
+    pitch = np.remainder(arrays["q"][:, 4] + np.pi, 2 * np.pi) - np.pi  # angles compare modulo 2 pi
     tilt = np.degrees(np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1, 1)))
     lim = arrays["limits"]
     dt = float(t[1] - t[0]) if t.size > 1 else 0.0
@@ -101,8 +115,11 @@ def row_metrics(result: Result, success: Success) -> dict:
     )
     row["crash_reason"] = crash_reason(row, t, pitch, tilt, com_err)
     row["crashed"] = bool(row["crash_reason"])
-    row["success"] = bool(not row["crashed"] and row["final_ee_error"] <= success.final_ee_error
-                          and row["max_tilt_deg"] <= success.max_tilt_deg)
+    row["success"] = bool(
+        not row["crashed"]
+        and row["final_ee_error"] <= success.final_ee_error
+        and row["max_tilt_deg"] <= success.max_tilt_deg
+    )
     return row
 
 
@@ -112,10 +129,12 @@ def crash_reason(row: dict, t: np.ndarray, pitch: np.ndarray, tilt: np.ndarray, 
     crashed: its success column says so."""
     if row["status"] != "completed" and not row["status"].startswith("missed"):
         return f"{row['status']}; {_last_state(t, pitch)}"
-    causes = []     # (time, priority, text): at equal times the Euler check comes first
-    checks = (("|pitch|", np.degrees(np.abs(pitch)), CRASH_PITCH_DEG, "deg (Euler singularity at 90)"),
-              ("tilt", tilt, CRASH_TILT_DEG, "deg (flipped)"),
-              ("CoM error", com_err, CRASH_COM_ERROR, "m (lost)"))
+    causes = []  # (time, priority, text): at equal times the Euler check comes first
+    checks = (
+        ("|pitch|", np.degrees(np.abs(pitch)), CRASH_PITCH_DEG, "deg (Euler singularity at 90)"),
+        ("tilt", tilt, CRASH_TILT_DEG, "deg (flipped)"),
+        ("CoM error", com_err, CRASH_COM_ERROR, "m (lost)"),
+    )
     for priority, (name, series, limit, unit) in enumerate(checks):
         idx = np.flatnonzero(series > limit)
         if idx.size:

@@ -1,5 +1,6 @@
 """What a sweep leaves in DIR: runs.csv, summary.json, summary.md and the error CDFs in
 figures/, written as one unit; and the check that DIR is writable before anything runs."""
+
 from __future__ import annotations
 
 import os
@@ -26,8 +27,9 @@ def check_output_dir(out: str | PathLike[str]) -> Path:
     return out
 
 
-def write_outputs(out: Path, summary: dict, groups: dict, write_csv: Callable[[BinaryIO], None],
-                  wall: float | None = None) -> list[Path]:
+def write_outputs(
+    out: Path, summary: dict, groups: dict, write_csv: Callable[[BinaryIO], None], wall: float | None = None
+) -> list[Path]:
     """DIR/runs.csv (write_csv(f) writes it onto a binary file: the journal, streamed),
     DIR/summary.json, DIR/summary.md, DIR/figures/<scenario>-errors.png, written as one
     unit (formats.outputs.Unit: staged, moved into place under DIR's lock,
@@ -48,6 +50,7 @@ def plot_sweep(groups: dict, summary: dict, fig_dir: Path) -> list[Path]:
     curve per controller (log x), with the success threshold; PNGs via temp + rename.
     groups: the per-(scenario, controller) arrays of summary.collect."""
     import matplotlib
+
     matplotlib.use("Agg")
     fig_dir = Path(fig_dir)
     fig_dir.mkdir(parents=True, exist_ok=True)
@@ -61,10 +64,13 @@ def plot_sweep(groups: dict, summary: dict, fig_dir: Path) -> list[Path]:
 
 def _plot_scenario(scenario: str, groups: dict, summary: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
     try:
-        for ax, key, label in ((axes[0], "final_ee_error", "final EE error [m]"),
-                               (axes[1], "rms_ee_error", "RMS EE error, last quarter [m]")):
+        for ax, key, label in (
+            (axes[0], "final_ee_error", "final EE error [m]"),
+            (axes[1], "rms_ee_error", "RMS EE error, last quarter [m]"),
+        ):
             for (name, controller), group in groups.items():
                 if name != scenario:
                     continue

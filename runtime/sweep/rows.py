@@ -1,5 +1,6 @@
 """A runs.csv row: its columns, its line with row_sha256 over the spec's identity, and
 the reverse -- a line verified and parsed back into a typed row."""
+
 from __future__ import annotations
 
 import csv
@@ -10,9 +11,26 @@ import re
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
 from qrm_toolchain.runtime.sweep.spec import Spec
 
-ROW_KEYS = ("scenario", "run", "controller", "success", "crashed", "crash_reason", "status", "final_ee_error",
-            "final_com_error", "rms_ee_error", "max_tilt_deg", "max_pitch_deg", "saturation_time",
-            "rotor_limit_time", "joint_limit_time", "vertical_floor_time", "peak_rotor_speed", "t_end")
+ROW_KEYS = (
+    "scenario",
+    "run",
+    "controller",
+    "success",
+    "crashed",
+    "crash_reason",
+    "status",
+    "final_ee_error",
+    "final_com_error",
+    "rms_ee_error",
+    "max_tilt_deg",
+    "max_pitch_deg",
+    "saturation_time",
+    "rotor_limit_time",
+    "joint_limit_time",
+    "vertical_floor_time",
+    "peak_rotor_speed",
+    "t_end",
+)
 _BOOL_KEYS, _TEXT_KEYS = ("success", "crashed"), ("scenario", "controller", "crash_reason", "status")
 # runs.csv: the row's fields, then row_sha256 = sha256(spec identity + "\n" + the row's
 # other fields as written) -- a record checksum as git's objects and SQLite's journal
@@ -31,11 +49,25 @@ def spec_identity(spec: Spec) -> str:
     generated code and its parameter file).  Equal identities: --resume may reuse rows."""
     from qrm_toolchain.runtime.model.shared import shared_model
     from qrm_toolchain.runtime.simulation.mission import mission_path
+
     mission = load_mission(spec.mission)
     model = shared_model(mission.model)
     h = hashlib.sha256()
-    h.update(repr((spec.name, spec.seed, spec.controllers, spec.scenarios, spec.success, spec.duration,
-                   spec.dt, spec.method, ROW_KEYS)).encode())
+    h.update(
+        repr(
+            (
+                spec.name,
+                spec.seed,
+                spec.controllers,
+                spec.scenarios,
+                spec.success,
+                spec.duration,
+                spec.dt,
+                spec.method,
+                ROW_KEYS,
+            )
+        ).encode()
+    )
     h.update(mission_path(spec.mission).read_bytes())
     h.update(model.digest.encode() + model.model_file.read_bytes())
     return h.hexdigest()

@@ -8,6 +8,7 @@ actuators saturate.  The controllers: "ndobc" (the paper's law with its observer
 "no-observer" (the same law, tau_hat = 0: observer=False) and "pd"
 (ControllerOptions(law="pd")).
 """
+
 from __future__ import annotations
 
 import math
@@ -34,8 +35,8 @@ from qrm_toolchain.runtime.simulation.mission import load as load_mission
 
 CONTROLLERS = ("ndobc", "no-observer", "pd")
 SWEEP_DIR = data_dir("sweeps")
-ROW_BYTES = 1024               # a result row held while a sweep is summarized (CSV line, keys)
-Task = tuple[int, int, str]    # (scenario index, run, controller): one row of the sweep
+ROW_BYTES = 1024  # a result row held while a sweep is summarized (CSV line, keys)
+Task = tuple[int, int, str]  # (scenario index, run, controller): one row of the sweep
 
 
 class SweepError(ValueError):
@@ -47,21 +48,21 @@ class SweepError(ValueError):
 class Scenario:
     name: str
     saturation: bool = False
-    mismatch: float | dict = 0.0           # plant masses/inertias x U(1 - d, 1 + d)
-    initial: dict = field(default_factory=dict)       # com, attitude, joints: U(-a, a) offsets
+    mismatch: float | dict = 0.0  # plant masses/inertias x U(1 - d, 1 + d)
+    initial: dict = field(default_factory=dict)  # com, attitude, joints: U(-a, a) offsets
     # (joints: one amplitude, or joint name -> amplitude; mismatch: one factor, or
     # body -> factor with bodies "quadrotor" and the joints that carry a link)
-    disturbance: dict = field(default_factory=dict)   # see _DIST_KEYS
-    noise: dict = field(default_factory=dict)         # see _NOISE_KEYS
+    disturbance: dict = field(default_factory=dict)  # see _DIST_KEYS
+    noise: dict = field(default_factory=dict)  # see _NOISE_KEYS
     # plant options (runtime.plant.options), each replacing the mission's table of that name:
-    rotors: dict = field(default_factory=dict)        # time_constant: (lo, hi) s, initial
-    drag: dict = field(default_factory=dict)          # linear, quadratic: (lo, hi) per body axis
-    wind: dict = field(default_factory=dict)          # constant: per-axis amplitudes (m/s), gust, gust_time_constant
+    rotors: dict = field(default_factory=dict)  # time_constant: (lo, hi) s, initial
+    drag: dict = field(default_factory=dict)  # linear, quadratic: (lo, hi) per body axis
+    wind: dict = field(default_factory=dict)  # constant: per-axis amplitudes (m/s), gust, gust_time_constant
 
 
 @dataclass(frozen=True)
 class Success:
-    final_ee_error: float = 0.10          # m
+    final_ee_error: float = 0.10  # m
     max_tilt_deg: float = 60.0
 
 
@@ -76,19 +77,30 @@ class Spec:
     success: Success = field(default_factory=Success)
     duration: float | None = None
     dt: float | None = None
-    method: str | None = None              # integrator (default: the mission's)
+    method: str | None = None  # integrator (default: the mission's)
     source: str = "<memory>"
-    common_draws: bool = False             # run i of every scenario from the same seed (a parameter study)
+    common_draws: bool = False  # run i of every scenario from the same seed (a parameter study)
 
 
-_TOP = ("name", "mission", "runs", "seed", "controllers", "scenario", "success", "duration", "dt",
-        "method", "description", "common_draws")
+_TOP = (
+    "name",
+    "mission",
+    "runs",
+    "seed",
+    "controllers",
+    "scenario",
+    "success",
+    "duration",
+    "dt",
+    "method",
+    "description",
+    "common_draws",
+)
 _SCENARIO = ("name", "saturation", "mismatch", "initial", "disturbance", "noise", "rotors", "drag", "wind")
 _INITIAL = ("com", "attitude", "joints")
 # mission: keep the mission's own constant tau_dL; constant / step / sinusoid / gust:
 # per-axis amplitude bounds (N); their timing ranges.
-_DIST_KEYS = ("mission", "constant", "step", "step_time", "sinusoid", "frequency", "gust",
-              "gust_time_constant")
+_DIST_KEYS = ("mission", "constant", "step", "step_time", "sinusoid", "frequency", "gust", "gust_time_constant")
 _NOISE_KEYS = ("position", "attitude", "joints", "velocity", "rate", "joint_rate")
 _ROTOR_KEYS = ("time_constant", "initial")
 _DRAG_KEYS = ("linear", "quadratic")
@@ -158,21 +170,34 @@ def _opt_seconds(src: str, key: str, v) -> float | None:
 # --------------------------------------------------------------------------- a scenario
 def _scenario(src: str, path: str, table: dict, *, joints: tuple, bodies: tuple) -> Scenario:
     _check_keys(src, path, table, _SCENARIO, ("name",))
-    V.file_name(SweepError, src, f"{path}.name", table["name"])     # it names figures/<name>-errors.png
+    V.file_name(SweepError, src, f"{path}.name", table["name"])  # it names figures/<name>-errors.png
     # checked in this order: the first broken rule is the one reported
     saturation = _flag(src, f"{path}.saturation", table.get("saturation", False))
     initial = _initial(src, f"{path}.initial", table.get("initial", {}), joints)
     disturbance = _disturbance(src, f"{path}.disturbance", table.get("disturbance", {}))
     noise = _noise(src, f"{path}.noise", table.get("noise", {}))
     mismatch = _per_name(src, f"{path}.mismatch", table.get("mismatch", 0.0), bodies, 0.5)
-    return Scenario(name=table["name"], saturation=saturation, mismatch=mismatch, initial=initial,
-                    disturbance=disturbance, noise=noise, **_plant_tables(src, path, table))
+    return Scenario(
+        name=table["name"],
+        saturation=saturation,
+        mismatch=mismatch,
+        initial=initial,
+        disturbance=disturbance,
+        noise=noise,
+        **_plant_tables(src, path, table),
+    )
 
 
 def _initial(src: str, path: str, table: dict, joints: tuple) -> dict:
     _check_keys(src, path, table, _INITIAL)
-    return {k: (_per_name(src, f"{path}.{k}", v, joints, 1.0) if k == "joints" else
-                _number(src, f"{path}.{k}", v, hi=1.0 if k != "com" else 10.0)) for k, v in table.items()}
+    return {
+        k: (
+            _per_name(src, f"{path}.{k}", v, joints, 1.0)
+            if k == "joints"
+            else _number(src, f"{path}.{k}", v, hi=1.0 if k != "com" else 10.0)
+        )
+        for k, v in table.items()
+    }
 
 
 def _disturbance(src: str, path: str, table: dict) -> dict:
@@ -201,8 +226,11 @@ def _noise(src: str, path: str, table: dict) -> dict:
 def _plant_tables(src: str, path: str, table: dict) -> dict:
     """A scenario's [scenario.rotors], [scenario.drag], [scenario.wind] (runtime.plant.options)."""
     out = {}
-    for key, keys, parse in (("rotors", _ROTOR_KEYS, _rotors), ("drag", _DRAG_KEYS, _drag),
-                             ("wind", _WIND_KEYS, _wind)):
+    for key, keys, parse in (
+        ("rotors", _ROTOR_KEYS, _rotors),
+        ("drag", _DRAG_KEYS, _drag),
+        ("wind", _WIND_KEYS, _wind),
+    ):
         sub = table.get(key, {})
         _check_keys(src, f"{path}.{key}", sub, keys)
         if sub:
@@ -213,8 +241,11 @@ def _plant_tables(src: str, path: str, table: dict) -> dict:
 def _rotors(src: str, path: str, table: dict) -> dict:
     if "time_constant" not in table:
         _fail(src, f"{path}.time_constant", None, "missing required key (s: a number or [low, high])")
-    out = {"time_constant": _value_or_range(src, f"{path}.time_constant", table["time_constant"],
-                                            0.0, physics.MAX_TIME_CONSTANT, lo_open=True)}
+    out = {
+        "time_constant": _value_or_range(
+            src, f"{path}.time_constant", table["time_constant"], 0.0, physics.MAX_TIME_CONSTANT, lo_open=True
+        )
+    }
     if "initial" in table:
         if table["initial"] not in physics.ROTOR_INITIAL:
             _fail(src, f"{path}.initial", table["initial"], f"must be one of {', '.join(physics.ROTOR_INITIAL)}")
@@ -245,14 +276,20 @@ def _wind(src: str, path: str, table: dict) -> dict:
 def parse_spec(data: dict, src: str = "<memory>") -> Spec:
     """Validate a decoded sweep TOML document."""
     _check_keys(src, "", data, _TOP, ("name", "mission", "runs", "seed", "scenario"))
-    V.file_name(SweepError, src, "name", data["name"])          # the default DIR is out/sweeps/<name>
+    V.file_name(SweepError, src, "name", data["name"])  # the default DIR is out/sweeps/<name>
     mission = _mission(src, data["mission"])
     runs, seed = _runs_and_seed(src, data["runs"], data["seed"])
     controllers = _controllers(src, data.get("controllers", ["ndobc"]))
     joints, bodies = mission.joint_names, ("quadrotor", *model_link_joints(src, "mission", mission.model))
-    scenarios, _ = V.named_tables(SweepError, src, "scenario", data["scenario"],
-                                  partial(_scenario, joints=joints, bodies=bodies), "scenario",
-                                  hint=" ([[scenario]])")
+    scenarios, _ = V.named_tables(
+        SweepError,
+        src,
+        "scenario",
+        data["scenario"],
+        partial(_scenario, joints=joints, bodies=bodies),
+        "scenario",
+        hint=" ([[scenario]])",
+    )
     _check_initial_pitch(src, scenarios, mission)
     success_table = data.get("success", {})
     _check_keys(src, "success", success_table, ("final_ee_error", "max_tilt_deg"))
@@ -260,10 +297,20 @@ def parse_spec(data: dict, src: str = "<memory>") -> Spec:
     method = data.get("method")
     if method is not None and method not in METHODS:
         _fail(src, "method", method, f"must be one of {', '.join(METHODS)}")
-    spec = Spec(name=data["name"], mission=data["mission"], runs=runs, seed=seed, controllers=controllers,
-                scenarios=scenarios, success=success, duration=_opt_seconds(src, "duration", data.get("duration")),
-                dt=_opt_seconds(src, "dt", data.get("dt")), method=method, source=src,
-                common_draws=_flag(src, "common_draws", data.get("common_draws", False)))
+    spec = Spec(
+        name=data["name"],
+        mission=data["mission"],
+        runs=runs,
+        seed=seed,
+        controllers=controllers,
+        scenarios=scenarios,
+        success=success,
+        duration=_opt_seconds(src, "duration", data.get("duration")),
+        dt=_opt_seconds(src, "dt", data.get("dt")),
+        method=method,
+        source=src,
+        common_draws=_flag(src, "common_draws", data.get("common_draws", False)),
+    )
     check_runs(spec, mission)
     _check_plant_tables(spec, mission)
     return spec
@@ -288,8 +335,12 @@ def _runs_and_seed(src: str, runs, seed) -> tuple[int, int]:
 
 
 def _controllers(src: str, names) -> tuple:
-    if (not isinstance(names, list) or not names or any(c not in CONTROLLERS for c in names)
-            or len(set(names)) != len(names)):
+    if (
+        not isinstance(names, list)
+        or not names
+        or any(c not in CONTROLLERS for c in names)
+        or len(set(names)) != len(names)
+    ):
         _fail(src, "controllers", names, f"must be a non-empty list of distinct names from {', '.join(CONTROLLERS)}")
     return tuple(names)
 
@@ -300,9 +351,13 @@ def _check_initial_pitch(src: str, scenarios: tuple, mission: Mission) -> None:
     for i, sc in enumerate(scenarios):
         amp = sc.initial.get("attitude", 0.0)
         if amp and not (pitch_ok(pitch0 - amp) and pitch_ok(pitch0 + amp)):
-            _fail(src, f"scenario[{i}].initial.attitude", amp,
-                  f"with the mission's initial pitch {pitch0:.4g} rad a draw reaches pitch {pitch0 + amp:.4g} or "
-                  f"{pitch0 - amp:.4g} rad; {PITCH_RULE}")
+            _fail(
+                src,
+                f"scenario[{i}].initial.attitude",
+                amp,
+                f"with the mission's initial pitch {pitch0:.4g} rad a draw reaches pitch {pitch0 + amp:.4g} or "
+                f"{pitch0 - amp:.4g} rad; {PITCH_RULE}",
+            )
 
 
 def check_runs(spec: Spec, mission: Mission | None = None, workers: int = 1) -> None:
@@ -312,26 +367,42 @@ def check_runs(spec: Spec, mission: Mission | None = None, workers: int = 1) -> 
     runs, and each scenario's controllers."""
     from qrm_toolchain.runtime.model.shared import shared_model
     from qrm_toolchain.runtime.simulation.checks import check_run
+
     mission = load_mission(spec.mission) if mission is None else mission
     src = spec.source
-    fields = {k: f"{src}: {k}" if getattr(spec, k) is not None else f"{src}: {k} (the mission's {where})"
-              for k, where in (("duration", "duration"), ("dt", "integrator.dt"), ("method", "integrator.method"))}
-    fields |= {"name": f"{src}: mission {spec.mission!r}: name", "initial": f"{src}: mission initial",
-               "controller": f"{src}: mission controller", "reference": f"{src}: mission reference"}
-    as_run = replace(mission, duration=spec.duration or mission.duration, dt=spec.dt or mission.dt,
-                     method=spec.method or mission.method)
+    fields = {
+        k: f"{src}: {k}" if getattr(spec, k) is not None else f"{src}: {k} (the mission's {where})"
+        for k, where in (("duration", "duration"), ("dt", "integrator.dt"), ("method", "integrator.method"))
+    }
+    fields |= {
+        "name": f"{src}: mission {spec.mission!r}: name",
+        "initial": f"{src}: mission initial",
+        "controller": f"{src}: mission controller",
+        "reference": f"{src}: mission reference",
+    }
+    as_run = replace(
+        mission,
+        duration=spec.duration or mission.duration,
+        dt=spec.dt or mission.dt,
+        method=spec.method or mission.method,
+    )
     try:
         model = shared_model(mission.model)
     except ValueError as e:
         raise SweepError(f"{src}: mission = {spec.mission!r}: {e}") from None
     # A sweep run's disturbance is always a callable of time (runtime.plant.disturbances.Sum).
     check_run(as_run, model, fields=fields, error=SweepError, signals=True, workers=workers)
-    rows = task_count(spec)           # the summarized metrics of every row are held (exact percentiles)
+    rows = task_count(spec)  # the summarized metrics of every row are held (exact percentiles)
     need, budget = rows * ROW_BYTES, limits.MEMORY_FRACTION * limits.available_memory()
     if need > budget:
-        _fail(src, "runs", spec.runs, f"{rows} rows ({spec.runs} runs x {len(spec.scenarios)} scenarios x "
-              f"{len(spec.controllers)} controllers) need ~{limits.gib(need)} to summarize; "
-              f"{limits.gib(budget)} is {limits.MEMORY_FRACTION:.0%} of the memory available")
+        _fail(
+            src,
+            "runs",
+            spec.runs,
+            f"{rows} rows ({spec.runs} runs x {len(spec.scenarios)} scenarios x "
+            f"{len(spec.controllers)} controllers) need ~{limits.gib(need)} to summarize; "
+            f"{limits.gib(budget)} is {limits.MEMORY_FRACTION:.0%} of the memory available",
+        )
 
 
 def _check_plant_tables(spec: Spec, mission: Mission) -> None:
@@ -341,12 +412,21 @@ def _check_plant_tables(spec: Spec, mission: Mission) -> None:
     for i, sc in enumerate(spec.scenarios):
         path = f"scenario[{i}]"
         if sc.wind and not sc.drag and mission.plant_options.drag_linear is None:
-            _fail(spec.source, f"{path}.wind", dict(sc.wind), "needs [scenario.drag] or the mission's [drag] "
-                  "(the wind acts through the body drag)")
+            _fail(
+                spec.source,
+                f"{path}.wind",
+                dict(sc.wind),
+                "needs [scenario.drag] or the mission's [drag] (the wind acts through the body drag)",
+            )
         tau = sc.rotors.get("time_constant", (mission.plant_options.rotor_time_constant,) * 2)[0]
         if tau is not None:
-            physics.check_step(physics.PlantOptions(rotor_time_constant=tau), method, dt / mission.substeps,
-                               SweepError, f"{spec.source}: {path}.rotors.time_constant (low end)")
+            physics.check_step(
+                physics.PlantOptions(rotor_time_constant=tau),
+                method,
+                dt / mission.substeps,
+                SweepError,
+                f"{spec.source}: {path}.rotors.time_constant (low end)",
+            )
 
 
 def load_spec(path: str | PathLike[str]) -> Spec:
@@ -355,9 +435,12 @@ def load_spec(path: str | PathLike[str]) -> Spec:
     if not file.exists() and not str(path).endswith(".toml"):
         file = SWEEP_DIR / f"{path}.toml"
 
-    def unreadable(e: OSError) -> str:       # a name, not a path, was probably meant: list the names
-        return (f"spec = {str(path)!r}: cannot read sweep spec ({e.strerror}; "
-                f"specs in sweeps/: {', '.join(sorted(q.stem for q in SWEEP_DIR.glob('*.toml')))})")
+    def unreadable(e: OSError) -> str:  # a name, not a path, was probably meant: list the names
+        return (
+            f"spec = {str(path)!r}: cannot read sweep spec ({e.strerror}; "
+            f"specs in sweeps/: {', '.join(sorted(q.stem for q in SWEEP_DIR.glob('*.toml')))})"
+        )
+
     _, data = V.load_toml(SweepError, file, "sweep spec", unreadable)
     return parse_spec(data, src=str(file))
 
