@@ -1,4 +1,4 @@
-"""python -m qrm_toolchain.runtime: an alias of the runtime commands of ``qrm`` (runtime/commands.py)."""
+"""python -m qrm_toolchain.runtime: an alias of the runtime commands of ``qrm`` (runtime/commands/)."""
 
 import sys
 

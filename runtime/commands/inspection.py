@@ -1,0 +1,123 @@
+"""The commands that read a model or the missions and report or write them, running
+nothing: ``qrm missions``, ``qrm model`` (its summary), ``qrm export-mjcf`` and ``qrm
+export-controller`` (the controller as freestanding C99)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from .errors import _error, _input_errors
+
+
+def _missions(a) -> int:
+    from qrm_toolchain.runtime.simulation import mission as missions
+
+    try:
+        rows = [missions.load(name) for name in missions.names()]  # each checked as `simulate` would
+    except _input_errors() as e:
+        _error(e)
+        return 2
+    width = max(len(m.name) for m in rows)
+    for m in rows:
+        model = Path(m.model).stem if m.model else "paper"
+        print(f"{m.name:<{width}}  {model:<12} {m.duration:6.1f} s  {m.description}")
+    return 0
+
+
+def _model(a) -> int:
+    from qrm_toolchain.formats import model_file as MF
+
+    try:
+        mdl = MF.load(_model_file(a.model))
+    except _input_errors() as e:
+        _error(e)
+        return 2
+    for line in model_summary(mdl):
+        print(line)
+    return 0
+
+
+def _model_file(model) -> Path | None:
+    """The model file behind a `model` argument: a file, or a generated directory's."""
+    if model is not None and Path(model).is_dir():
+        from qrm_toolchain.runtime.model.shared import shared_model
+
+        return shared_model(model).model_file
+    return model
+
+
+def model_summary(mdl) -> list[str]:
+    """`qrm model`: the bodies, joints and parameters of a model, its mass and hover thrust."""
+    links = [j for j in mdl.joints if j.link is not None]
+    total = mdl.mass + sum(j.link.mass for j in links)
+    hover = total * mdl.gravity
+    act = mdl.actuators
+    w_hover = math.sqrt(hover / (4 * act.thrust_coefficient))
+    out = [
+        f"model {mdl.name} ({mdl.source})",
+        f"  coordinates ({mdl.nq}): {', '.join(mdl.coordinate_names)}",
+        f"  bodies ({1 + len(links)}): quadrotor {mdl.mass:g} kg"
+        + "".join(f", link on {j.name} {j.link.mass:g} kg" for j in links),
+    ]
+    out.append(f"  joints ({len(mdl.joints)}):")
+    for j in mdl.joints:
+        carried = f"link {j.link.mass:g} kg, CoM {list(j.link.com)} m" if j.link else "massless frame"
+        out.append(f"    {j.name:<12} axis {list(j.axis)}, origin {list(j.origin)} m, {carried}")
+        if j.limits is not None:
+            out.append(f"    {'':<12} limits: {joint_limits_text(j.limits, act.max_joint_torque)}")
+    out += [
+        f"  end effector: {list(mdl.end_effector)} m in the last joint's frame",
+        f"  parameters ({len(mdl.param_names)}): {', '.join(mdl.param_names)}",
+        f"  total mass: {total:g} kg; hover thrust m g = {hover:.4g} N "
+        f"({hover / 4:.4g} N per rotor, {w_hover:.4g} rad/s of {act.max_rotor_speed:g} max)",
+    ]
+    return out
+
+
+def joint_limits_text(lim, default_torque: float) -> str:
+    """A joint's [arm.joints.limits] on one line; without an effort, the torque limit in force."""
+    parts = []
+    if lim.lower is not None:
+        parts.append(f"position [{lim.lower:g}, {lim.upper:g}] rad")
+    parts.append(
+        f"effort {lim.effort:g} N m"
+        if lim.effort is not None
+        else f"effort {default_torque:g} N m ([actuators] max_joint_torque)"
+    )
+    if lim.velocity is not None:
+        parts.append(f"velocity {lim.velocity:g} rad/s")
+    return ", ".join(parts)
+
+
+def _export_mjcf(a) -> int:
+    from qrm_toolchain.runtime.export.mjcf import write_mjcf
+
+    try:
+        path = write_mjcf(a.model, out=a.out)
+    except (*_input_errors(), ValueError) as e:
+        _error(e)
+        return 2
+    print(f"  wrote {path}")
+    print(f"  view it: python -m mujoco.viewer --mjcf {path}")
+    return 0
+
+
+def _export_controller(a) -> int:
+    from qrm_toolchain.runtime.export.controller_c import ExportError, export
+
+    try:
+        if a.out.exists() and not a.out.is_dir():
+            from qrm_toolchain.formats.outputs import OutputError
+
+            raise OutputError(f"--out = {str(a.out)!r}: exists and is not a directory")
+        paths = export(a.out, mission=a.mission, model=a.model, float32=a.float32)
+    except _input_errors() as e:
+        _error(e)
+        return 2
+    except (ExportError, FileNotFoundError) as e:
+        _error(e)
+        return 1
+    for pth in paths:
+        print(f"  wrote {pth}")
+    return 0

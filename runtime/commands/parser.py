@@ -1,0 +1,228 @@
+"""The grammar of the runtime commands: the parser class (errors are one line, status 2),
+the argument types (seconds, paths, counts, frame rates: each refusal names the option, the
+value and what is allowed), and every subcommand's arguments, in the order ``--help`` lists
+them."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from .errors import PROG
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, status 2 (argparse prints usage too)
+        print(f"{PROG}: error: {message}", file=sys.stderr)
+        sys.exit(2)
+
+
+def _seconds(name):
+    def parse(s):
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be a positive number of seconds") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be a positive number of seconds")
+        return v
+
+    return parse
+
+
+def _path(name):
+    def parse(s):
+        if "\0" in s or not s:
+            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be a path (non-empty, no NUL)")
+        return Path(s)
+
+    return parse
+
+
+def _count(name):
+    def parse(s):
+        try:
+            v = int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be an integer >= 1") from None
+        if v < 1 or v > 4096:
+            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be an integer in [1, 4096]")
+        return v
+
+    return parse
+
+
+def _fps(name):
+    def parse(s):
+        try:
+            v = float(s)
+        except ValueError:
+            v = math.nan
+        if not (math.isfinite(v) and 0 < v <= 4096):
+            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be a number of frames per second in (0, 4096]")
+        return v
+
+    return parse
+
+
+def add_commands(sub) -> None:
+    """The runtime subcommands on an argparse subparsers object (made with parser_class=_Parser),
+    in the order ``--help`` lists them."""
+    _add_simulate(sub)
+    _add_figures(sub)
+    _add_sweep(sub)
+    _add_inspection_commands(sub)
+    _add_export_controller(sub)
+
+
+def _add_simulate(sub) -> None:
+    s = sub.add_parser(
+        "simulate",
+        help="run a mission, write DIR/<mission>.npz, .json and figures",
+        description="Run a mission through the compiled closed loop (the controller, the "
+        "observer and the plant) and log every step.",
+    )
+    s.add_argument("mission", help="a shipped mission's name (`qrm missions` lists them) or a mission .toml path")
+    s.add_argument("--out", required=True, type=_path("--out"), help="output directory")
+    s.add_argument("--duration", type=_seconds("--duration"), help="simulated time, s (default: the mission's)")
+    s.add_argument("--dt", type=_seconds("--dt"), help="integrator step = log interval, s")
+    s.add_argument("--method", choices=("rk4", "etd4"), help="integrator (default: the mission's)")
+    s.add_argument(
+        "--model",
+        type=_path("--model"),
+        help="model file or generated directory the mission runs on "
+        "(default: the mission's `model`, or models/paper.toml)",
+    )
+    s.add_argument(
+        "--params", type=_path("--params"), help="model file with the plant's parameters (same chain as the model)"
+    )
+    s.add_argument("--no-figures", action="store_true", help="skip the PNGs")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar (one is drawn on a terminal only)")
+
+
+def _add_figures(sub) -> None:
+    f = sub.add_parser(
+        "figures",
+        help="re-plot DIR/figures from DIR/*.npz",
+        description="Re-plot the figures of every logged run in DIR.",
+    )
+    f.add_argument("dir", type=_path("dir"), help="a directory written by `qrm simulate --out DIR`")
+
+
+def _add_sweep(sub) -> None:
+    w = sub.add_parser(
+        "sweep",
+        help="Monte Carlo robustness campaign from a sweep spec",
+        description="Draw the spec's runs, execute them on an executor, journal each "
+        "finished run in DIR/runs.csv and summarise (docs/robustness.md).",
+    )
+    w.add_argument("spec", help="a sweep spec .toml path or a shipped spec's name (e.g. mission1-mc)")
+    w.add_argument("--out", type=_path("--out"), help="output directory (default out/sweeps/<spec name>)")
+    w.add_argument(
+        "--executor",
+        default="processes",
+        choices=("processes", "threads", "dask"),
+        help="where runs execute (default: 2 local processes)",
+    )
+    w.add_argument("--workers", type=_count("--workers"), default=2, help="worker count (default 2)")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar on stderr (shown on a terminal only)")
+    w.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue an interrupted sweep of the same spec and seed in DIR: skip the runs DIR/runs.csv already holds",
+    )
+
+
+def _add_export_controller(sub) -> None:
+    e = sub.add_parser(
+        "export-controller",
+        help="write the controller alone as freestanding C99 (qrm_controller.{h,c} and its CasADi code)",
+        description="Write the controller and observer of a mission as freestanding C99 "
+        "for a flight computer (docs/c-controller.md).",
+    )
+    e.add_argument("--out", required=True, type=_path("--out"), help="output directory (created)")
+    e.add_argument(
+        "--model",
+        type=_path("--model"),
+        help="model file or generated directory (default: the mission's `model`, or models/paper.toml)",
+    )
+    e.add_argument(
+        "--mission",
+        default="point-stabilization",
+        help="the mission whose [controller] gains are compiled in (default point-stabilization)",
+    )
+    e.add_argument("--float32", action="store_true", help="float instead of double (microcontrollers)")
+
+
+def _add_inspection_commands(sub) -> None:
+    sub.add_parser(
+        "missions",
+        help="list the shipped missions, one line each",
+        description="The shipped missions (name, model, duration, description); `qrm simulate NAME` runs one.",
+    )
+    m = sub.add_parser(
+        "model",
+        help="summarise a model: bodies, joints, parameters, mass, hover thrust",
+        description="Read and check a model file (or a generated directory's) and summarise it.",
+    )
+    m.add_argument(
+        "model",
+        nargs="?",
+        type=_path("model"),
+        default=None,
+        help="model file or generated directory (default: the shipped models/paper.toml)",
+    )
+    x = sub.add_parser(
+        "export-mjcf",
+        help="write a MuJoCo model (MJCF) of the robot with visual geometry",
+        description="Write an MJCF whose dynamics equal the generated model, with massless "
+        "visuals (rotor discs, link capsules, an end-effector site); view it with "
+        "`python -m mujoco.viewer --mjcf FILE.xml` (docs/mjcf.md).",
+    )
+    x.add_argument(
+        "model",
+        nargs="?",
+        type=_path("model"),
+        default=None,
+        help="model file or generated directory (default: the shipped models/paper.toml)",
+    )
+    x.add_argument("--out", required=True, type=_path("--out"), metavar="FILE.xml", help="the MJCF file to write")
+    a = sub.add_parser(
+        "animate",
+        help="render a logged run as a video (.mp4) or an animated GIF",
+        description="Render a run written by `qrm simulate --out DIR` (DIR/<mission>.npz): "
+        "the quadrotor, the arm, the end effector's path, the references and "
+        "waypoints, a time stamp (docs/visualization.md).",
+    )
+    a.add_argument("run", type=_path("run"), metavar="RUN.npz", help="a logged run")
+    a.add_argument(
+        "--out",
+        required=True,
+        type=_path("--out"),
+        metavar="FILE.mp4|FILE.gif",
+        help="the video to write (.mp4 needs the [video] extra: imageio-ffmpeg)",
+    )
+    a.add_argument(
+        "--fps",
+        type=_fps("--fps"),
+        default=None,
+        help="frames per simulated second, > 0 (default: runtime.export.animation.DEFAULT_FPS, 30; "
+        "at most runtime.export.animation.MAX_FRAMES frames)",
+    )
+    a.add_argument(
+        "--model",
+        type=_path("--model"),
+        default=None,
+        help="the run's model file or generated directory, for its rotor arm (default: the "
+        "shipped model the run names; a run naming another file draws 0.25 m)",
+    )
+    a.add_argument("--no-progress", action="store_true", help="no progress bar (one is drawn on a terminal only)")
+
+
+def _parser():
+    """``python -m qrm_toolchain.runtime``: the runtime commands without the ``qrm`` prefix."""
+    p = _Parser(prog="python -m qrm_toolchain.runtime", description="The runtime commands of qrm (see `qrm --help`).")
+    add_commands(p.add_subparsers(dest="cmd", required=True, parser_class=_Parser, metavar="COMMAND"))
+    return p
