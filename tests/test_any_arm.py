@@ -183,13 +183,14 @@ def test_closed_loop_source_has_no_mutable_static_data():
     loop's C source -- CasADi's code and the rendered driver -- declares no static object
     that is not const (work arrays are the caller's stack or allocated per call)."""
     from qrm_toolchain.runtime.control.gains import resolve_gains
-    from qrm_toolchain.runtime.simulation import loop as cl
+    from qrm_toolchain.runtime.simulation import driver
+    from qrm_toolchain.runtime.simulation.integrators import Integrator
 
     m = missions.load("point-stabilization")
     S = shared_model(m.model)
     opts = resolve_gains(m.controller, S, S.default_params)
-    loop = cl.build(S, m.plant, opts, cl.Integrator(m.method, m.substeps, (3,)))
-    src = cl._c_source(S, loop.step_function, loop.rhs_function, loop.reference_function)
+    loop = driver.build(S, m.plant, opts, Integrator(m.method, m.substeps, (3,)))
+    src = driver._c_source(S, loop.step_function, loop.rhs_function, loop.reference_function)
     decl = re.compile(r"^\s*static\s+(?!const\b)(?!inline\b)[^()]*(;|=)")
     mutable = [ln for ln in src.splitlines() if decl.match(ln)]
     assert not mutable, mutable[:5]

@@ -14,6 +14,7 @@ import pytest
 from qrm_toolchain.runtime.model.params import resolve_params
 from qrm_toolchain.runtime.model.shared import shared_model
 from qrm_toolchain.runtime.plant import options as physics
+from qrm_toolchain.runtime.simulation import driver
 from qrm_toolchain.runtime.simulation import loop as cl
 from qrm_toolchain.runtime.simulation import mission as missions
 from qrm_toolchain.runtime.simulation.integrators import Integrator
@@ -77,7 +78,7 @@ def test_options_off_is_the_paper_loop():
     pp = resolve_params(None, MODEL)[0]
     loop = closed_loop_for(PS, MODEL, pp, ACT)
     assert loop.features == physics.NONE and loop.nx == MODEL.nx and loop.ndist == MODEL.ndist
-    assert loop is cl.build(MODEL, PS.plant, loop.options, Integrator(PS.method, 1, loop.stiff), ACT)
+    assert loop is driver.build(MODEL, PS.plant, loop.options, Integrator(PS.method, 1, loop.stiff), ACT)
     assert [n for n, _ in cl.log_fields(MODEL, physics.NONE)] == [n for n, _ in cl.log_fields(MODEL)]
     a = simulate(PS, duration=0.5)
     b = simulate(PS, duration=0.5, plant_options=physics.PlantOptions())

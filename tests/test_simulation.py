@@ -12,6 +12,7 @@ from qrm_toolchain.formats import model_file
 from qrm_toolchain.runtime.__main__ import main
 from qrm_toolchain.runtime.model.params import resolve_params
 from qrm_toolchain.runtime.model.shared import shared_model
+from qrm_toolchain.runtime.simulation import driver
 from qrm_toolchain.runtime.simulation import loop as cl
 from qrm_toolchain.runtime.simulation import mission as missions
 from qrm_toolchain.runtime.simulation.run import simulate
@@ -73,7 +74,7 @@ def test_mission_integrator_matches_tight_reference():
 
     T = 0.3
     pp, _, plant_model = resolve_params(None)
-    loop = cl.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
+    loop = driver.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
     ref = PS.reference()
     x0 = initial_state(PS, ref.sample([0.0])[0], pp, pp)
     d = np.asarray(PS.disturbance, float)
@@ -94,12 +95,12 @@ def test_mission_integrator_matches_tight_reference():
 
 def _inputs(loop, ref, dist, pp):
     """The compiled loop's inputs for reference rows ref and disturbance rows dist."""
-    return cl.LoopInputs(loop.alg1_rows(ref, pp), dist, pp, pp)
+    return driver.LoopInputs(loop.alg1_rows(ref, pp), dist, pp, pp)
 
 
 def test_compiled_loop_equals_casadi_evaluation():
     pp, _, plant_model = resolve_params(None)
-    loop = cl.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
+    loop = driver.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
     n, h = 20, 5e-4  # an RK4 step inside its stability edge
     ref = PS.reference().sample(np.arange(2 * n + 1) * h / 2)
     dist = PS.disturbance_at(np.arange(2 * n + 1) * h / 2)
@@ -124,7 +125,7 @@ def test_disturbance_row_forms_and_log_layouts_agree_exactly():
     constant 1-D disturbance row, (rows, 3) rows (zero noise filled in C), full
     (rows, NDIST) rows; a row-major log or a column-major one (simulate's)."""
     pp, _, plant_model = resolve_params(None)
-    loop = cl.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
+    loop = driver.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
     n, h = 300, 5e-4  # > one 128-row block of the strided log
     t = np.arange(2 * n + 1) * h / 2
     ref = PS.reference().sample(t)
@@ -173,7 +174,7 @@ def test_noise_reaches_the_controller_not_the_plant_law():
     (measured) state, while the plant integrates the true state: q' = true qd and
     qd' = forward dynamics of the true state under that controller output."""
     pp, _, plant_model = resolve_params(None)
-    loop = cl.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
+    loop = driver.build(MODEL, PS.plant, PS.controller, actuators=plant_model.actuators)
     ref = PS.reference().sample([0.0, 0.0, 0.0])
     x = initial_state(PS, ref[0], pp, pp) + np.r_[np.zeros(8), 0.1 * np.ones(8), np.zeros(3)]
     noise = np.random.default_rng(1).normal(0, 0.05, 16)

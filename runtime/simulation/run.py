@@ -25,6 +25,7 @@ from qrm_toolchain.runtime.control.references import Reference
 from qrm_toolchain.runtime.model.qrm_model import QRMModel
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import loop as cl
+from qrm_toolchain.runtime.simulation.driver import ClosedLoop, LoopInputs, build
 from qrm_toolchain.runtime.simulation.integrators import Integrator, stiff_axes
 from qrm_toolchain.runtime.simulation.metrics import run_metrics, stiffness_metrics, waypoint_metrics
 from qrm_toolchain.runtime.simulation.mission import Mission
@@ -145,13 +146,13 @@ def simulate(
 
 def closed_loop_for(
     mission: Mission, model: QRMModel, pc: np.ndarray, actuators: Any, joint_torque: Any = None
-) -> cl.ClosedLoop:
+) -> ClosedLoop:
     """The compiled closed loop of a mission; etd4's stiff axes from the controller's
     nominal model (so that a plant mismatch does not change the compiled step);
     joint_torque: the plant's per-joint torque limits (Model.joint_torque_limits)."""
     opts = resolve_gains(mission.controller, model, pc)
     stiff = stiff_axes(model, pc, opts, mission.dt / mission.substeps) if mission.method == "etd4" else ()
-    return cl.build(
+    return build(
         model,
         mission.plant,
         opts,
@@ -172,8 +173,8 @@ def _start(prepared: Prepared) -> tuple[Reference, np.ndarray]:
 
 
 def _loop_inputs(
-    prepared: Prepared, loop: cl.ClosedLoop, reference: Reference, noise: Any, x0: np.ndarray
-) -> tuple[cl.LoopInputs, np.ndarray]:
+    prepared: Prepared, loop: ClosedLoop, reference: Reference, noise: Any, x0: np.ndarray
+) -> tuple[LoopInputs, np.ndarray]:
     """The run's rows on its grid (Algorithm 1's, the disturbance's) and parameter
     vectors, and the initial state with the rotor speeds when the plant has rotor lag."""
     mission = prepared.mission
@@ -183,18 +184,18 @@ def _loop_inputs(
     plant_params = prepared.plant_params
     if mission.plant_options.features.any:  # the plant options' values follow the model's parameters
         plant_params = np.r_[plant_params, mission.plant_options.parameters()]
-    inputs = cl.LoopInputs(alg1, dist, plant_params, prepared.controller_params)
+    inputs = LoopInputs(alg1, dist, plant_params, prepared.controller_params)
     if mission.plant_options.features.rotors:
         x0 = np.r_[x0, initial_rotor_speeds(loop, mission, x0, inputs, prepared.plant_model.actuators)]
     return inputs, x0
 
 
 def _integrate(
-    loop: cl.ClosedLoop,
+    loop: ClosedLoop,
     mission: Mission,
     reference: Reference,
     noise: Any,
-    inputs: cl.LoopInputs,
+    inputs: LoopInputs,
     x: np.ndarray,
     progress: bool,
 ) -> tuple[np.ndarray, str]:
@@ -223,12 +224,12 @@ def _integrate(
 
 
 def _startup(
-    loop: cl.ClosedLoop,
+    loop: ClosedLoop,
     mission: Mission,
     reference: Reference,
     noise: Any,
     x: np.ndarray,
-    inputs: cl.LoopInputs,
+    inputs: LoopInputs,
     n_max: int,
     out: np.ndarray,
 ) -> tuple[np.ndarray, int, str]:
@@ -255,7 +256,7 @@ def _startup(
     return x, k, "completed"
 
 
-def _diverged(loop: cl.ClosedLoop, x: np.ndarray, j: int, inputs: cl.LoopInputs, h: float, t_end: float) -> str:
+def _diverged(loop: ClosedLoop, x: np.ndarray, j: int, inputs: LoopInputs, h: float, t_end: float) -> str:
     """The status of a run whose step j (from state x, the last finite one) left the
     finite range: the time and the state component that did, found by evaluating that
     step once more outside the compiled loop (CasADi)."""
@@ -270,7 +271,7 @@ def _diverged(loop: cl.ClosedLoop, x: np.ndarray, j: int, inputs: cl.LoopInputs,
     return f"diverged (non-finite state) at t = {t_end:.4f} s: {what} left the finite range"
 
 
-def _first_non_finite(loop: cl.ClosedLoop, x: np.ndarray, j: int, inputs: cl.LoopInputs, h: float) -> int | None:
+def _first_non_finite(loop: ClosedLoop, x: np.ndarray, j: int, inputs: LoopInputs, h: float) -> int | None:
     """The state component step j turns non-finite: an infinite one first; when a step
     turns every component non-finite at once (RK4 mixes them), the fastest-growing at
     x: the largest h |x_i'| / (1 + |x_i|)."""

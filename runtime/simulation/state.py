@@ -12,6 +12,7 @@ from qrm_toolchain.runtime.model.shared import shared_model
 from qrm_toolchain.runtime.plant import dynamics as plant_mod
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import loop as cl
+from qrm_toolchain.runtime.simulation.driver import ClosedLoop, LoopInputs
 from qrm_toolchain.runtime.simulation.mission import Mission
 
 
@@ -64,7 +65,7 @@ def state_names(model: QRMModel, plant: str, features: physics.Features = physic
     return (*pos, *(f"{c}_dot" for c in pos), "observer_z_x", "observer_z_y", "observer_z_z", *rotors)
 
 
-def initial_rotor_speeds(loop: cl.ClosedLoop, mission: Mission, x, inputs: cl.LoopInputs, actuators) -> np.ndarray:
+def initial_rotor_speeds(loop: ClosedLoop, mission: Mission, x, inputs: LoopInputs, actuators) -> np.ndarray:
     """w(0) (runtime.plant.options): "command", the rotor command at the initial state (x' of the
     rotor rows at w = 0 is w_cmd / tau_m), or "hover", sqrt(m g / (4 a)) of the plant."""
     po, model, pp = mission.plant_options, loop.model, inputs.plant_params
