@@ -8,7 +8,7 @@ positive-definite with the triangle inequality), so that it can never describe a
 file format would refuse; a file or Model of another chain than the generated code's is
 refused (formats.model_file.check_chain).  Two callers, one rule: ``load_model``
 (``entries`` first: each entry checked and named as load_model's messages name it) and
-the simulation (``resolve_params``: its contract, MissionError).
+the simulation (``resolve_params``, with its own error class: MissionError).
 """
 
 from __future__ import annotations
@@ -83,19 +83,16 @@ def parameters(params: Any, model: QRMModel, caller: Caller = Caller()) -> Param
 
 
 def resolve_params(
-    params: Any, model: QRMModel | None = None, field: str = "params", error: type[Exception] | None = None
+    params: Any, model: QRMModel | None = None, field: str = "params", error: type[Exception] = ValueError
 ) -> tuple[np.ndarray, dict, model_file.Model]:
     """The simulation's form of ``parameters``: (vector, dict by name, Model) for model
-    (default: the paper's, runtime.model.shared.shared_model()); error (default MissionError)
-    for a file or Model of another chain; field names the input (the CLI: --params)."""
+    (default: the paper's, runtime.model.shared.shared_model()); error: the caller's class
+    for a file or Model of another chain (the simulation's: MissionError); field names the
+    input (the CLI: --params)."""
     if model is None:
         from qrm_toolchain.runtime.model.shared import shared_model
 
         model = shared_model()
-    if error is None:
-        from qrm_toolchain.runtime.simulation.mission import MissionError
-
-        error = MissionError
     resolved = parameters(params, model, Caller(field, error))
     return np.array(resolved.vector), dict(resolved.by_name), resolved.model
 

@@ -136,7 +136,7 @@ def prepare_run(mission, options: RunOptions, *, fields=None, workers: int = 1) 
         raise MissionError(str(e)) from None
     names = options.field_names(fields)
     run_mission = options.apply(bound, fields)
-    plant_params, plant_values, plant_model = resolve_params(options.params, model, fields["params"])
+    plant_params, plant_values, plant_model = resolve_params(options.params, model, fields["params"], MissionError)
     # the plant's model: its joints' limits are the ones the run is checked against
     check_run(
         run_mission,
@@ -150,7 +150,7 @@ def prepare_run(mission, options: RunOptions, *, fields=None, workers: int = 1) 
         controller_params, controller_values = plant_params, plant_values
     else:
         controller_params, controller_values, _ = resolve_params(
-            options.controller_params, model, fields["controller_params"]
+            options.controller_params, model, fields["controller_params"], MissionError
         )
     # the same attitude in (-pi, pi]: the controller does not wrap its errors (mission.wrap_angles)
     run_mission = replace(

@@ -12,6 +12,7 @@ from dataclasses import replace
 from functools import partial
 
 from qrm_toolchain.formats.terminal import bar
+from qrm_toolchain.runtime.simulation.mission import MissionError
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
 from qrm_toolchain.runtime.sweep.draws import draw
 from qrm_toolchain.runtime.sweep.one_run import controller_options, run_one
@@ -45,7 +46,7 @@ def warm(spec: Spec) -> None:
 
         mission = load_mission(spec.mission)
         model = shared_model(mission.model)
-        nominal, _, described = resolve_params(None, model)
+        nominal, _, described = resolve_params(None, model, error=MissionError)
         # one loop per saturation flag, plant options compiled in (runtime.plant.options.Features)
         # and controller; the options' values are run-time inputs
         needs = {}

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from qrm_toolchain.runtime.simulation.mission import MissionError
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
 from qrm_toolchain.runtime.sweep.draws import draw, plant_params
 from qrm_toolchain.runtime.sweep.spec import Spec, Success
@@ -43,7 +44,7 @@ def _nominal(model_name: str | None) -> dict:
     from qrm_toolchain.runtime.model.params import resolve_params
     from qrm_toolchain.runtime.model.shared import shared_model
 
-    return resolve_params(None, shared_model(model_name))[1]
+    return resolve_params(None, shared_model(model_name), error=MissionError)[1]
 
 
 @cache
