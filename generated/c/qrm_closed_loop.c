@@ -5,8 +5,8 @@
  */
 /* Time loop of the compiled closed loop for model "paper" (nq = 8).
  *
- * runtime/simulation/loop.py generates the integrator step, the closed-loop vector field and
- * Algorithm 1's reference rows with CasADi, defines
+ * runtime/simulation/ generates the integrator step, the closed-loop vector field and
+ * Algorithm 1's reference rows with CasADi (loop.py, integrators.py); its driver.py defines
  *   QRM_CL_STEP, QRM_CL_RHS, QRM_CL_ALG   the three CasADi function names,
  *   QRM_CL_ROWS                           signal rows per step beyond the first (2 substeps),
  *   QRM_CL_NREF, QRM_CL_NDREF, QRM_CL_NLOG  reference, derived-reference and log widths,
