@@ -2,8 +2,8 @@
 parameters per public function, the annotated share of parameters, and the folder-level
 import graph of the package.  ``python bench/house.py [ROOT]`` (default: this checkout).
 
-Counted from the source with ``ast``: a function's length is its last line minus its first
-plus one (decorators excluded); a public function is a module-level function or a method
+Counted from the source with ``ast``: a function's length is its lines from the ``def`` to
+its end, without its docstring (decorators excluded); a public function is a module-level function or a method
 whose name does not start with ``_``; ``self``/``cls`` are not parameters; a parameter is
 annotated if it carries an annotation (``*args``/``**kwargs`` count as parameters)."""
 
@@ -34,6 +34,13 @@ def _params(fn: ast.FunctionDef | ast.AsyncFunctionDef, method: bool) -> list[as
     if method and every and every[0].arg in ("self", "cls"):
         every = every[1:]
     return every + [x for x in (a.vararg, a.kwarg) if x is not None]
+
+
+def _docstring_lines(fn: ast.FunctionDef | ast.AsyncFunctionDef) -> int:
+    first = fn.body[0]
+    if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):
+        return first.end_lineno - first.lineno + 1
+    return 0
 
 
 def functions(tree: ast.Module):
@@ -87,7 +94,7 @@ def report(root: Path) -> None:
         tree = ast.parse(text)
         lines[rel] = len(text.splitlines())
         for name, fn, method in functions(tree):
-            length = fn.end_lineno - fn.lineno + 1
+            length = fn.end_lineno - fn.lineno + 1 - _docstring_lines(fn)
             longest.append((length, f"{rel}:{name}"))
             params = _params(fn, method)
             total += len(params)
