@@ -264,3 +264,13 @@ def test_a_long_step_shows_its_elapsed_time_and_a_short_one_nothing(monkeypatch)
     with _progress.activity("compiling", delay=0.2):
         time.sleep(1.2)
     assert "compiling 00:01" in term.text
+
+
+def test_the_method_choices_are_the_integrators():
+    """`--method` lists its choices as a literal (importing the integrators would load
+    CasADi for every `qrm --help`); they must be the integrators' one list."""
+    from qrm_toolchain.runtime.simulation.integrators import METHODS
+
+    simulate = dict(_subparsers(parser()))["simulate"]
+    (method,) = [a for a in simulate._actions if a.dest == "method"]
+    assert tuple(method.choices) == METHODS

@@ -88,6 +88,7 @@ def _add_simulate(sub) -> None:
     s.add_argument("--out", required=True, type=_path("--out"), help="output directory")
     s.add_argument("--duration", type=_seconds("--duration"), help="simulated time, s (default: the mission's)")
     s.add_argument("--dt", type=_seconds("--dt"), help="integrator step = log interval, s")
+    # integrators.METHODS as a literal: importing it loads CasADi for every `qrm --help` (a test ties the two)
     s.add_argument("--method", choices=("rk4", "etd4"), help="integrator (default: the mission's)")
     s.add_argument(
         "--model",
