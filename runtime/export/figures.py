@@ -22,6 +22,7 @@ if "matplotlib.pyplot" not in sys.modules:
     matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 
 from qrm_toolchain.formats import outputs as _fs  # noqa: E402
 from qrm_toolchain.runtime.export.run_file import joint_names, load_run  # noqa: E402
@@ -48,6 +49,7 @@ def _tex(name: str) -> str:
 
 
 SNAPSHOTS = 6  # arm drawings along the 3-D path
+BOX_COLOUR = "orange"  # the pick and drop boxes of the 3-D path
 
 
 def _draw_arm(ax, a):
@@ -70,18 +72,23 @@ def path3d(a, name, out):
     ax.plot(*a["eta_ee_ref"].T, "m--", lw=0.8, label="EE reference")
     ax.scatter(*e0[0], color="r", s=50, label="start")
     _draw_arm(ax, a)
+    extra = []
     if "waypoints_ee" in a:
         wp = a["waypoints_ee"]
         ax.scatter(*wp.T, color="m", s=60, depthshade=False, label="waypoints")
-        for box in (wp[1], wp[4]) if len(wp) >= 5 else ():
-            ax.bar3d(box[0] - 0.15, box[1] - 0.15, box[2] - 0.3, 0.3, 0.3, 0.3, color="orange", alpha=0.5)
+        if len(wp) >= 5:  # the paper's pick-and-place: p1 the pick, p4 the drop (§IV-B)
+            for box in (wp[1], wp[4]):
+                ax.bar3d(box[0] - 0.15, box[1] - 0.15, box[2] - 0.3, 0.3, 0.3, 0.3, color=BOX_COLOUR, alpha=0.5)
+            # bar3d gives no legend entry: a proxy patch names the boxes
+            extra.append(Patch(facecolor=BOX_COLOUR, alpha=0.5, label="pick / drop boxes"))
     else:
         ax.scatter(*a["eta_ee_ref"][-1], color="m", s=60, label="EE target")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.set_title(f"{name}: 3-D paths")
-    ax.legend(loc="upper left", fontsize=8)
+    handles = ax.get_legend_handles_labels()[0] + extra
+    ax.legend(handles=handles, loc="upper left", fontsize=8)
     return _save(fig, out / f"{name}-path3d.png")
 
 
@@ -244,6 +251,8 @@ def disturbance_locked(a, name, out):
     gamma = float(a["observer_gamma"]) if "observer_gamma" in a else 0.0
     if gamma > 0:
         axs[1].semilogy(t, err[0] * np.exp(-gamma * t), "r:", label=f"$e^{{-{gamma:g} t}}$")
+        # the bound e^{-gamma t} falls far below rounding (1e-70 at 40 s): the axis spans the error
+        axs[1].set_ylim(max(float(np.min(np.maximum(err, 1e-14))) / 10, 1e-16), 10 * float(np.max(err)))
     axs[1].set_ylabel("[N]")
     axs[1].set_xlabel("t [s]")
     axs[1].legend(fontsize=8)
@@ -262,7 +271,15 @@ def disturbance_shape(a, name, out):
     ax.set_ylabel("[N m]")
     ax.set_xlabel("t [s]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, ncol=3, title="dashed: $N^T \\tau_{dL}$", title_fontsize=8)
+    # outside, below: the transient it would cover is the part worth reading
+    ax.legend(
+        fontsize=8,
+        ncol=min(len(labs), 5),
+        title="dashed: $N^T \\tau_{dL}$",
+        title_fontsize=8,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.14),
+    )
     ax.set_title(f"{name}: estimated disturbance $N^T\\hat\\tau_{{dL}}$ on the shape system")
     return _save(fig, out / f"{name}-disturbance-shape.png")
 

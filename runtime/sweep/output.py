@@ -62,31 +62,67 @@ def plot_sweep(groups: dict, summary: dict, fig_dir: Path) -> list[Path]:
     return paths
 
 
+CDF_TICKS = 6  # at most this many labelled x ticks a panel: plain numbers that never collide
+
+
+def _log_ticks(ax, values: np.ndarray) -> None:
+    """Labelled ticks of a log x axis as plain numbers (0.05, 0.1, 0.2, ...), at most
+    CDF_TICKS of them: matplotlib's default labels every minor tick of a range under a
+    decade as 7.5e0-style mathtext, which collide."""
+    from matplotlib import ticker
+
+    lo, hi = (float(v) for v in ax.get_xlim())
+    decades = np.log10(hi / lo)
+    if decades >= 1:
+        subs = (1.0,) if decades > CDF_TICKS / 2 else (1.0, 2.0, 5.0)
+        ax.xaxis.set_major_locator(ticker.LogLocator(base=10, subs=subs, numticks=CDF_TICKS + 2))
+    else:  # under a decade: evenly spaced round numbers
+        ax.xaxis.set_major_locator(ticker.MaxNLocator(nbins=CDF_TICKS - 2, min_n_ticks=2))
+    ax.xaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:.3g}"))
+    ax.xaxis.set_minor_formatter(ticker.NullFormatter())
+    ax.set_xlim(lo, hi)
+
+
 def _plot_scenario(scenario: str, groups: dict, summary: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), layout="constrained")
     try:
+        threshold = summary["success_definition"].split("<= ")[1].split(" m")[0]
         for ax, key, label in (
             (axes[0], "final_ee_error", "final EE error [m]"),
             (axes[1], "rms_ee_error", "RMS EE error, last quarter [m]"),
         ):
+            shown = [float(threshold)] if ax is axes[0] else []
             for (name, controller), group in groups.items():
                 if name != scenario:
                     continue
                 values = group[key][np.isfinite(group[key])]
                 values = np.sort(np.maximum(values, 1e-6))
                 if values.size:
-                    ax.step(values, np.arange(1, values.size + 1) / values.size, where="post", label=controller)
+                    # the empirical CDF from 0: a vertical rise at each run's value
+                    ax.step(
+                        np.r_[values[0], values],
+                        np.arange(values.size + 1) / values.size,
+                        where="post",
+                        label=controller,
+                    )
+                    shown.extend(values)
             ax.set_xscale("log")
+            if shown:
+                lo, hi = min(shown), max(shown)
+                pad = max(hi / lo, 1.2) ** 0.08  # a margin of 8 % of the (log) span, at least
+                ax.set_xlim(lo / pad, hi * pad)
+                _log_ticks(ax, np.asarray(shown))
+            ax.set_ylim(0, 1.04)
             ax.set_xlabel(label)
             ax.set_ylabel("fraction of runs")
             ax.grid(True, which="both", alpha=0.3)
-        threshold = summary["success_definition"].split("<= ")[1].split(" m")[0]
         axes[0].axvline(float(threshold), color="k", ls="--", lw=1, label=f"success <= {threshold} m")
-        axes[0].legend(loc="lower right")
+        # one legend for both panels, below them: it covers no curve
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 5), fontsize=9)
         fig.suptitle(f"{summary['spec']}: scenario {scenario} ({summary['runs_per_scenario']} runs)")
-        fig.tight_layout()
         with _fs.atomic_file(path) as f:
             fig.savefig(f, dpi=100, format="png")
     finally:
