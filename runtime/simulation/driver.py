@@ -6,6 +6,11 @@ templates/c99/qrm_closed_loop.c.jinja by ``qrm derive generate``), compiled once
 
 Compiled libraries live in the same content-addressed cache as the model's
 (runtime/model/cache.py), keyed by the SHA-256 of their C source, compiler and flags.
+
+Without a C compiler (and no compiled copy in the cache) the same step function is
+evaluated by CasADi's virtual machine instead (``ClosedLoop`` with ``library=None``: the
+same inputs, log rows and divergence handling, the same results to rounding, and
+EVALUATOR_SLOWDOWN times slower), after one line on stderr saying so.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
+import sys
 import tempfile
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -44,6 +50,16 @@ DRIVER = "qrm_closed_loop.c"  # in the generated set's c/
 # casadi_sq: ~260 calls per step through the PLT otherwise) into the time loop: -10 %.
 CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fno-finite-math-only", "-fno-semantic-interposition", "-fPIC")
 LDFLAGS = ("-shared",)
+# The CasADi evaluator's wall time over the compiled loop's: whole runs of the paper's two
+# missions, 3.7 s / 0.11 s and 6.4 s / 0.21 s (the step alone: ~60x).
+EVALUATOR_SLOWDOWN = 30
+# Their results differ from the compiled loop's by rounding only (the C is compiled with
+# -ffast-math): measured on both missions, every logged array and metric within 6e-13 of
+# it relative to max(1, |value|); tests/test_no_compiler.py holds them to this bound.
+EVALUATOR_TOLERANCE = 1e-10
+# Set in the environment once the notice is printed: a sweep's worker processes, which
+# inherit it, do not repeat it.
+NOTICE_ENV = "QRM_EVALUATOR_NOTICE_SHOWN"
 
 
 # --------------------------------------------------------------------------- compiling
@@ -94,6 +110,31 @@ def compile_library(source: str) -> Path:
     return _cache.build_library("closed_loop", source, CFLAGS, LDFLAGS)
 
 
+def _library_or_none(source: str) -> Path | None:
+    """compile_library(source), or None (the CasADi evaluator, after the notice) when
+    there is no C compiler and no compiled copy in the cache."""
+    try:
+        return compile_library(source)
+    except _cache.CompilerNotFound:
+        evaluator_notice()
+        return None
+
+
+def evaluator_notice() -> None:
+    """One line on stderr, once per process (and its sweep workers): no compiler, the
+    CasADi evaluator runs the loop, how much slower."""
+    if os.environ.get(NOTICE_ENV):
+        return
+    os.environ[NOTICE_ENV] = "1"
+    from tqdm import tqdm  # written above a progress bar or activity line, not into it
+
+    tqdm.write(
+        "qrm: no C compiler found ($CC, cc, gcc, clang): the closed loop runs in CasADi's evaluator, "
+        f"~{EVALUATOR_SLOWDOWN}x slower; install a C compiler (or set $CC) for full speed",
+        file=sys.stderr,
+    )
+
+
 _DP = ctypes.POINTER(ctypes.c_double)
 
 
@@ -120,7 +161,10 @@ class LoopInputs:
 
 @dataclass
 class ClosedLoop:
-    """A compiled closed loop: ``run`` integrates, ``rhs`` evaluates x' at one point."""
+    """A compiled closed loop: ``run`` integrates, ``rhs`` evaluates x' at one point.
+    library None: no compiled code, the same functions evaluated by CasADi (``run`` maps
+    the step over the steps with ``mapaccum``; same arguments, results and divergence
+    handling as the C time loop, generated/c/qrm_closed_loop.c)."""
 
     model: QRMModel
     plant: str
@@ -131,11 +175,25 @@ class ClosedLoop:
     step_function: ca.Function
     rhs_function: ca.Function
     reference_function: ca.Function
-    library: Path
+    library: Path | None
     features: physics.Features = physics.NONE
 
-    def __post_init__(self):
-        lib = ctypes.CDLL(str(self.library))
+    def __post_init__(self) -> None:
+        model = self.model
+        f = self.features
+        self.nlog, self.nref, self.ndref = log_width(model, f), ref_width(model), derived_width(model)
+        self.nx, self.ndist, self.npp = (
+            physics.state_width(model, f),
+            physics.dist_width(model, f),
+            len(physics.plant_param_names(model, f)),
+        )
+        self._lib: ctypes.CDLL | None = None
+        self._accum: dict[int, ca.Function] = {}  # the evaluator's step mapped over n steps, by n
+        if self.library is not None:
+            self._bind(ctypes.CDLL(str(self.library)))
+
+    def _bind(self, lib: ctypes.CDLL) -> None:
+        """The compiled library's three entry points."""
         self._run = lib.qrm_cl_run
         self._run.restype = ctypes.c_longlong
         self._run.argtypes = [
@@ -159,14 +217,6 @@ class ClosedLoop:
         self._alg.restype = ctypes.c_int
         self._alg.argtypes = [ctypes.c_longlong, _DP, _DP, _DP]
         self._lib = lib
-        model = self.model
-        f = self.features
-        self.nlog, self.nref, self.ndref = log_width(model, f), ref_width(model), derived_width(model)
-        self.nx, self.ndist, self.npp = (
-            physics.state_width(model, f),
-            physics.dist_width(model, f),
-            len(physics.plant_param_names(model, f)),
-        )
 
     @property
     def rows_per_step(self) -> int:
@@ -178,6 +228,8 @@ class ClosedLoop:
         if ref.shape[1] != self.nref:
             raise ValueError(f"ref rows must have {self.nref} columns, got {ref.shape}")
         pc = np.ascontiguousarray(pc, dtype=float)
+        if self._lib is None:
+            return np.asarray(self.reference_function.map(ref.shape[0])(ref.T, pc), dtype=float).T.copy()
         out = np.empty((ref.shape[0], self.ndref))
         if self._alg(ref.shape[0], _ptr(ref), _ptr(pc), _ptr(out)) < 0:
             raise MemoryError("closed loop: work-array allocation failed")
@@ -213,6 +265,9 @@ class ClosedLoop:
         if pp.shape != (self.npp,):
             raise ValueError(f"pp must have {self.npp} entries (plant_param_names), got {pp.shape}")
         log = self._log_array(n, out)
+        if self._lib is None:
+            done = self._evaluate(x, alg1, dist, width, (float(h), pp, pc), log)
+            return log[:done], x, done
         rs, cs = (s // log.itemsize for s in log.strides)
         done = self._run(
             n, _ptr(x), _ptr(alg1), _ptr(dist), stride, width, float(h), _ptr(pp), _ptr(pc), _ptr(log), rs, cs
@@ -220,6 +275,33 @@ class ClosedLoop:
         if done < 0:
             raise MemoryError("closed loop: work-array allocation failed")
         return log[:done], x, int(done)
+
+    def _evaluate(self, x: np.ndarray, alg1: np.ndarray, dist: np.ndarray, width: int, hpp: tuple, log) -> int:
+        """The C time loop's work (qrm_cl_run) by CasADi: the step over the n = len(log)
+        steps in one mapaccum call, each step reading its 2 s + 1 overlapping rows; the
+        rows up to the first step whose state is non-finite (included, as in C) are
+        logged, x becomes the last finite state.  Returns the rows written."""
+        n, rows = len(log), self.rows_per_step
+        if not n:
+            return 0
+        window = rows * np.arange(n)[:, None] + np.arange(rows + 1)  # step k's row indices
+        d = full_dist_rows(self.model, dist, self.ndist) if width == 3 else np.atleast_2d(dist)
+        if dist.ndim == 1:
+            d_steps = np.tile(np.tile(d[0], rows + 1)[:, None], (1, n))
+        else:
+            d_steps = d[window].reshape(n, -1).T
+        if n not in self._accum:
+            self._accum[n] = self.step_function.mapaccum(n)
+        xs, logs = self._accum[n](x, alg1[window].reshape(n, -1).T, d_steps, *hpp)
+        xs, logs = np.asarray(xs, dtype=float), np.asarray(logs, dtype=float)
+        bad = np.flatnonzero(~np.isfinite(xs).all(axis=0))
+        done = int(bad[0]) + 1 if bad.size else n
+        log[:done] = logs[:, :done].T
+        if done == n and not bad.size:
+            x[:] = xs[:, n - 1]
+        elif done > 1:
+            x[:] = xs[:, done - 2]
+        return done
 
     def _log_array(self, n: int, out) -> np.ndarray:
         """out, checked, or a new (n, nlog) log."""
@@ -244,6 +326,8 @@ class ClosedLoop:
             np.ascontiguousarray(a, dtype=float)
             for a in (x, dref, full_dist_rows(self.model, dist_row, self.ndist)[0], pp, pc)
         ]
+        if self._lib is None:
+            return np.asarray(self.rhs_function(*args), dtype=float).ravel()
         if self._rhs(*[_ptr(a) for a in args], _ptr(out)) < 0:
             raise MemoryError("closed loop: work-array allocation failed")
         return out
@@ -310,7 +394,7 @@ def _compile(
         f"qrm_cl_rhs_{tag}", [xx, rr, dd, pp, pc], [ca.cse(xdot)], ["x", "dref", "dist", "pp", "pc"], ["xdot"]
     )
     alg = reference_row_function(model, f"qrm_alg1_{tag}")
-    lib = compile_library(_c_source(model, step, rhs, alg, features))
+    lib = _library_or_none(_c_source(model, step, rhs, alg, features))
     return ClosedLoop(
         model, plant, opts, integrator.substeps, integrator.method, integrator.stiff, step, rhs, alg, lib, features
     )
