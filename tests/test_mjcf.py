@@ -10,6 +10,9 @@
 * Names are escaped; a wrong --out suffix is a one-line error; a failed write leaves
   the previous file and no temporary.
 * A MuJoCo warning in the test suite writes no MUJOCO_LOG.TXT into the repository.
+* A tracking camera and a light on the quadrotor follow it: rendered headless (EGL) from
+  that camera with the vehicle flown away from the origin, the vehicle and its arm fill a
+  good part of the frame, while MuJoCo's default free camera shows only the floor.
 """
 
 from __future__ import annotations
@@ -215,3 +218,62 @@ def test_a_mujoco_warning_writes_no_log_into_the_repository(mujoco_log, monkeypa
     assert plant.data.warning[mujoco.mjtWarning.mjWARN_BADQVEL].number >= 1
     assert "Nan, Inf or huge value in QVEL" in mujoco_log.read_text(encoding="utf-8")
     assert _stat(root_log) == before, f"{root_log} was written"
+
+
+# --- viewing -------------------------------------------------------------------------------------
+
+
+# Rendered in a child process: MuJoCo picks its GL backend from MUJOCO_GL once, at import, and a
+# backend without a display aborts the process rather than raising.
+RENDER = """
+import sys, mujoco, numpy as np
+mm = mujoco.MjModel.from_xml_path(sys.argv[1])
+d = mujoco.MjData(mm)
+d.qpos[:3] = (2.0, 1.0, 3.0)
+mujoco.mj_forward(mm, d)
+r = mujoco.Renderer(mm, 240, 320)
+r.enable_segmentation_rendering()
+out = []
+for camera in ("track", -1):
+    r.update_scene(d, camera=camera)
+    seg = r.render()
+    out.append(np.where(seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM), seg[..., 0], -1))
+np.save(sys.argv[2], np.stack(out))
+"""
+
+
+def _segmentations(path: Path, tmp_path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """The geom id drawn at each pixel (-1: none) from the tracking camera and from MuJoCo's
+    default free camera, the vehicle flown to (2, 1, 3); skipped where MuJoCo cannot render
+    offscreen (no EGL)."""
+    import subprocess
+    import sys
+
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"), PYOPENGL_PLATFORM="egl")
+    done = subprocess.run(
+        [sys.executable, "-c", RENDER, str(path), str(tmp_path / "seg.npy")], env=env, capture_output=True, timeout=120
+    )
+    if done.returncode != 0:
+        pytest.skip(f"MuJoCo cannot render offscreen here: {done.stderr.decode(errors='replace').strip()[-200:]}")
+    track, free = np.load(tmp_path / "seg.npy")
+    return track, free
+
+
+@pytest.mark.parametrize("name", ["paper", "three_joint", "six_joint"])
+def test_the_tracking_camera_frames_the_vehicle(name, tmp_path):
+    path = write_mjcf(ROOT / "models" / f"{name}.toml", tmp_path / "robot.xml")
+    mm = compiled(path)
+    quad = body_id(mm, "quadrotor")
+    cam = mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_CAMERA, "track")
+    light = mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_LIGHT, "key")
+    trackcom = mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM
+    assert cam >= 0 and mm.cam_bodyid[cam] == quad and mm.cam_mode[cam] == trackcom
+    assert light >= 0 and mm.light_bodyid[light] == quad and mm.light_mode[light] == trackcom
+    track, free = _segmentations(path, tmp_path)
+    ground = mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_GEOM, "ground")
+    vehicle = np.isin(track, [ground, -1], invert=True)
+    assert vehicle.mean() > 0.03  # hub, rotors and arm: a good part of the pixels
+    rows, cols = np.nonzero(vehicle)
+    assert np.ptp(rows) > 0.3 * vehicle.shape[0]  # spanning a third of the frame's height at least
+    assert 0.3 < cols.mean() / vehicle.shape[1] < 0.7  # near the middle
+    assert np.isin(free, [ground, -1]).all()  # the default view: only the floor (what the camera fixes)

@@ -52,6 +52,15 @@ mass from a geom; contype = conaffinity = 0, so none could collide):
     no rigid body MuJoCo has;
   * the end effector as the site; a ground plane below the arm's reach at q = 0 (so the
     robot stands above it in the viewer) and a light.
+
+Viewing (no dynamics: cameras and lights carry no mass and exert no force): a camera
+``track`` on the quadrotor body with ``mode="trackcom"`` -- it keeps a fixed offset in the
+world frame from the vehicle's centre of mass and a fixed orientation, so it follows the
+flight without rolling with the vehicle -- looking down at the vehicle and its arm from
+behind and above, far enough to frame both (``_camera``); and a light ``key`` that tracks
+the vehicle the same way, so the vehicle stays lit wherever it flies (the world's
+directional ``sun`` lights the ground).  ``mujoco.Renderer(model).update_scene(data,
+camera="track")`` renders the vehicle; the viewer's Ctrl-[/] cycles to it.
 """
 
 from __future__ import annotations
@@ -63,7 +72,8 @@ import numpy as np
 
 from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.formats import validation as V
-from qrm_toolchain.formats.model_file import DEFAULT_MODEL, Model, load, with_parameters
+from qrm_toolchain.formats.model_file import DEFAULT_MODEL, Model, ModelFileError, load, with_parameters
+from qrm_toolchain.formats.resources import shipped
 
 QUAD_JOINTS = (
     ("x", "slide", "1 0 0"),
@@ -132,8 +142,8 @@ def matrix_from_mujoco(A) -> np.ndarray:
 
 
 def model_file(model=None) -> Path:
-    """The model file of what ``load_model`` accepts: None (models/paper.toml), a model
-    file, or a generated directory (its model file, as runtime.model.shared.QRMModel says)."""
+    """The model file of what ``load_model`` accepts: None (models/paper.toml), a shipped
+    model's name, a model file, or a generated directory (its model file, as runtime.model.shared.QRMModel says)."""
     if model is None:
         return DEFAULT_MODEL
     if not isinstance(model, (str, Path)):
@@ -141,7 +151,7 @@ def model_file(model=None) -> Path:
             f"model = {V.show(model)}: must be None, a model file (.toml), "
             "a generated directory or a formats.model_file.Model"
         )
-    path = Path(model)
+    path = shipped("model", model, error=ModelFileError)  # a shipped model's name or a path
     if path.is_dir():
         from qrm_toolchain.runtime.model.shared import shared_model  # lazy: casadi is only needed for a directory
 
@@ -232,6 +242,38 @@ def _world(root: ET.Element, m: Model) -> ET.Element:
     _el(world, "light", name="sun", pos=f"0 0 {_f(4 * a + 2)}", dir="0 0 -1", directional="true")
     _el(world, "geom", name="ground", type="plane", size="0 0 1", material="grid", pos=f"0 0 {_f(-(_reach(m) + a))}")
     return world
+
+
+CAMERA_FOVY = 45.0  # deg: MuJoCo's default vertical field of view
+CAMERA_DIRECTION = (-1.0, -0.6, 0.55)  # from the vehicle towards the camera: behind, left, above
+CAMERA_FILL = 0.75  # a sphere holding the vehicle and its arm spans this fraction of the frame's height
+
+
+def _camera(m: Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(pos, xyaxes, target) of the tracking camera, relative to the quadrotor CoM: aimed
+    at the middle of the vehicle-and-arm extent (the hub above, the arm's reach below),
+    at the distance where a sphere holding both spans CAMERA_FILL of the frame's height.  MuJoCo's
+    camera looks along its -z axis; xyaxes are its x (right) and y (up) axes."""
+    reach = _reach(m)
+    # a sphere about the target holding the rotor discs (level with the CoM) and the arm hanging down
+    radius = float(np.hypot((1 + _RATIO["rotor_radius"]) * m.actuators.rotor_arm, reach / 2))
+    target = np.array([0.0, 0.0, -reach / 2])
+    distance = radius / np.tan(np.radians(CAMERA_FOVY / 2)) / CAMERA_FILL
+    back = np.asarray(CAMERA_DIRECTION) / np.linalg.norm(CAMERA_DIRECTION)
+    pos = target + distance * back
+    forward = -back
+    right = np.cross(forward, (0.0, 0.0, 1.0))
+    right /= np.linalg.norm(right)
+    up = np.cross(back, right)  # the camera's y = z x x, with z = back
+    return pos, np.r_[right, up], target
+
+
+def _viewing(body: ET.Element, m: Model) -> None:
+    """The tracking camera and key light on the quadrotor body (module docstring)."""
+    pos, xyaxes, target = _camera(m)
+    _el(body, "camera", name="track", mode="trackcom", pos=_vec(pos), xyaxes=_vec(xyaxes), fovy=_f(CAMERA_FOVY))
+    above = target + np.array([0.0, 0.0, float(np.linalg.norm(pos - target))])
+    _el(body, "light", name="key", mode="trackcom", pos=_vec(above), dir="0 0 -1", diffuse="0.5 0.5 0.5")
 
 
 def _quadrotor_visuals(body: ET.Element, m: Model) -> None:
@@ -325,6 +367,7 @@ def mjcf_xml(model=None, *, params=None, timestep: float = 1e-3, integrator: str
         _el(quad, "joint", name=name, type=kind, axis=axis)
     _el(quad, "inertial", pos="0 0 0", mass=_f(m.mass), fullinertia=_fullinertia(m.inertia))
     _quadrotor_visuals(quad, m)
+    _viewing(quad, m)
     _arm(quad, m)
     ET.indent(root, space="  ")
     return ET.tostring(root, encoding="unicode") + "\n"
