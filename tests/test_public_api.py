@@ -4,7 +4,6 @@ the generated functions, read from the generated set's own signatures (the one l
 from __future__ import annotations
 
 import inspect
-import typing
 from importlib.resources import files
 
 import pytest
@@ -53,7 +52,6 @@ def test_the_methods_are_the_generated_functions(model):
     assert m.methods == tuple(name for name, _, _ in m.signatures)
     assert all(callable(getattr(m, name)) and getattr(m, name).__doc__.startswith(name) for name in m.methods)
     assert set(m.methods) <= set(dir(m))
-    assert "Callable" in str(typing.get_type_hints(QRMModel.__getattr__)["return"])
     with pytest.raises(AttributeError, match="no attribute 'no_such_kernel'"):
         m.no_such_kernel  # noqa: B018
 
@@ -138,3 +136,27 @@ def test_the_model_object_pickles_as_what_is_fixed():
         assert (again.directory, again.backend, again.nq) == (m.directory, m.backend, m.nq)
         assert np.array_equal(again.params, m.params)
         assert np.array_equal(again.mass_matrix(np.full(m.nq, 0.2)), m.mass_matrix(np.full(m.nq, 0.2)))
+
+
+def test_every_public_name_resolves_and_has_a_docstring():
+    """runtime.__all__: what a user calls and annotates with, each found and documented;
+    the lazy table and the literal list name the same things."""
+    assert set(runtime.__all__) == {"load_model", "simulate", *runtime._LAZY}
+    assert len(set(runtime.__all__)) == len(runtime.__all__)
+    for name in runtime.__all__:
+        obj = getattr(runtime, name)
+        assert (obj.__doc__ or "").strip(), name
+        assert name in dir(runtime)
+    assert runtime.QRMModel is QRMModel and runtime.Result is Result
+    with pytest.raises(AttributeError, match="has no attribute 'no_such_name'"):
+        runtime.no_such_name  # noqa: B018
+
+
+def test_importing_the_runtime_stays_light():
+    """The public names are imported on first use: the import loads neither numpy nor CasADi."""
+    import subprocess
+    import sys
+
+    code = "import sys, qrm_toolchain.runtime as rt\nprint(sorted({'numpy', 'casadi'} & set(sys.modules)))\n"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == "[]", (r.stdout, r.stderr)

@@ -15,6 +15,11 @@ one arm:
 
 The numpy methods, one per generated function (its signatures: the one list of them), are
 built on first use, so the closed loop's use of a model never compiles the C extension.
+They are attributes of the model's class, so ``help(model)`` and ``inspect.signature``
+show each with its arguments, shapes, units and what it returns: a model object is an
+instance of a subclass of QRMModel made once per generated set (``model_class``), which
+holds the set's methods as descriptors (each builds the methods into the instance on
+first use, then the instance's own attribute is found first: no lookup cost per call).
 """
 
 from __future__ import annotations
@@ -31,16 +36,19 @@ import numpy as np
 from qrm_toolchain.formats.model_file import mass_names
 from qrm_toolchain.runtime.model import compiled
 from qrm_toolchain.runtime.model.compiled import Kernels
-from qrm_toolchain.runtime.model.methods import numpy_methods
+from qrm_toolchain.runtime.model.methods import Signature, kernel_docs, method_doc, method_signature, numpy_methods
 from qrm_toolchain.runtime.model.sets import BASE_COORDINATES, check_layout, model_source, read_layout
 
 
 class QRMModel:
     """The generated model with a fixed parameter vector.  Methods: one per generated
     function (``methods``: mass_matrix, coriolis_matrix, gravity, bias,
-    mass_matrix_and_bias -> (M, h), forward_dynamics, locked_map, B, ...), without the
-    trailing parameter argument; each takes the states as 1-D arrays or as rows of 2-D
-    batches and returns a fresh array (a tuple of them for several outputs).
+    mass_matrix_and_bias -> (M, h), forward_dynamics, locked_map, B, ...), the generated
+    function's parameter vector as the optional ``params=`` (default: the model's
+    ``params``); each takes the states as 1-D arrays or as rows of 2-D batches and returns
+    a fresh array (a tuple of them for several outputs).  ``help(model)`` lists them with
+    their arguments' shapes and units; ``inspect.signature(model.forward_dynamics)`` is
+    ``(q, qd, tau, params=None)``.
 
     The base attitude is ZYX Euler angles, a chart singular at pitch = pi/2 + k pi, where
     the mass matrix in these coordinates is singular: ``forward_dynamics`` raises ValueError
@@ -56,8 +64,16 @@ class QRMModel:
     coordinate_names: tuple[str, ...]
     joint_names: tuple[str, ...]
 
+    def __new__(
+        cls, directory: Path, kernels: Kernels, params: np.ndarray | None = None, layout: dict[str, Any] | None = None
+    ) -> QRMModel:
+        # QRMModel(...) is an instance of the set's own subclass, which carries its methods
+        if cls is QRMModel:
+            cls = model_class(Path(directory), kernels.signatures, kernels.param_names)
+        return super().__new__(cls)
+
     def __init__(
-        self, directory: Path, kernels: Kernels, params: np.ndarray | None = None, layout: dict | None = None
+        self, directory: Path, kernels: Kernels, params: np.ndarray | None = None, layout: dict[str, Any] | None = None
     ) -> None:
         """The model of the generated set at directory, its layout checked against kernels
         (one backend's compiled code); params: the resolved vector (None: the code's defaults)."""
@@ -74,7 +90,7 @@ class QRMModel:
         self.params = params
         self._read_sizes(self.layout)
 
-    def _read_sizes(self, layout: dict) -> None:
+    def _read_sizes(self, layout: dict[str, Any]) -> None:
         self.name = layout["name"]
         self.nq = int(layout["nq"])
         self.ns = int(layout["ns"])
@@ -90,9 +106,10 @@ class QRMModel:
         self.g_index = index["g"]
 
     def __repr__(self) -> str:
+        # a few words, not the parameter vector (model.params, model.param_names hold it)
         return (
-            f"<QRMModel {self.name!r} nq={self.nq} backend={self.backend!r} "
-            f"params={dict(zip(self.param_names, self.params))}>"
+            f"<QRMModel {self.name!r}: nq={self.nq} ({self.n_joints} joints), {self.n_params} parameters, "
+            f"backend={self.backend!r}, set {str(self.directory)!r}>"
         )
 
     # ------------------------------------------------------------------ numpy methods
@@ -101,31 +118,26 @@ class QRMModel:
         """The names of the numpy methods: the generated functions, in the set's order."""
         return tuple(sig[0] for sig in self.signatures)
 
-    def __getattr__(self, name: str) -> Callable[..., Any]:
-        # Called only for names that are not attributes: the numpy methods, built on first use
-        # and then set as instance attributes (later calls pay no lookup through here).
-        signatures = self.__dict__.get("signatures", ())  # absent while unpickling
-        if name.startswith("_") or name not in {sig[0] for sig in signatures}:
-            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
-        self.__dict__.update(numpy_methods(self._kernels, self.params, self.coordinate_names))
-        return self.__dict__[name]
+    def _build_methods(self) -> None:
+        self.__dict__.update(numpy_methods(self._kernels, self.params, self.coordinate_names, self.directory))
 
-    def __getstate__(self) -> dict:
+    def __getstate__(self) -> dict[str, Any]:
         # Pickled as what is fixed (the set, layout, parameters, backend); the compiled code,
         # its methods and the CasADi functions are rebuilt where it is unpickled.
         rebuilt = {*self.methods, "_kernels", "functions"}
         return {k: v for k, v in self.__dict__.items() if k not in rebuilt}
 
-    def __setstate__(self, state: dict) -> None:
+    def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._kernels = compiled.kernels(self.directory, self.backend, check_functions=False)
 
-    def __dir__(self) -> list[str]:
-        return sorted({*super().__dir__(), *self.methods})
+    def __reduce__(self) -> tuple[Callable[[dict[str, Any]], QRMModel], tuple[dict[str, Any]]]:
+        # the set's subclass is made at run time: unpickled through the function that makes it
+        return _unpickle, (self.__getstate__(),)
 
     # ------------------------------------------------------------------ the closed loop's view
     @cached_property
-    def functions(self) -> dict:
+    def functions(self) -> dict[str, Any]:
         """name -> casadi.Function of the generated CasADi module."""
         return compiled.casadi_module(self.directory).functions()
 
@@ -155,11 +167,11 @@ class QRMModel:
         pitch follow from the locked law, eqs. pitch/roll desired)."""
         return ("yaw", *self.joint_names)
 
-    def mass(self, p):
+    def mass(self, p: Any) -> Any:
         """Total mass m = m0 + m1 + ... + mK of a parameter vector p (numbers or SX)."""
         return sum(p[i] for i in self.mass_index)
 
-    def gravity_acceleration(self, p):
+    def gravity_acceleration(self, p: Any) -> Any:
         """g of a parameter vector p (numbers or SX); ``gravity`` is the generated G(q)."""
         return p[self.g_index]
 
@@ -173,3 +185,63 @@ class QRMModel:
     def lib(self) -> ctypes.CDLL:
         """ctypes handle on the C library: lib.qrm_mass_matrix(q_ptr, p_ptr, M_ptr), ..."""
         return compiled.c_library(self.directory)
+
+
+class _NumpyMethod:
+    """A numpy method on the set's class: on the class, a stub carrying the method's
+    signature and docstring (what help() and inspect read); on an instance, the method
+    itself, built on first use and stored in the instance (found first from then on)."""
+
+    def __init__(self, sig: Signature, doc: str) -> None:
+        self.name = sig[0]
+        signature = method_signature(sig)
+
+        def stub(*args: Any, **kwargs: Any) -> Any:
+            raise TypeError(f"{self.name} is a method of a model object (runtime.load_model())")
+
+        stub.__name__ = self.name
+        stub.__qualname__ = f"QRMModel.{self.name}"
+        stub.__doc__ = doc
+        stub.__signature__ = signature  # type: ignore[attr-defined]
+        self.stub = stub
+        self.__doc__ = doc
+
+    def __get__(self, obj: QRMModel | None, owner: type | None = None) -> Callable[..., Any]:
+        if obj is None:
+            return self.stub
+        obj._build_methods()
+        method: Callable[..., Any] = obj.__dict__[self.name]
+        return method
+
+
+_CLASSES: dict[tuple[str, str], type[QRMModel]] = {}
+
+
+def model_class(
+    directory: Path, signatures: tuple[Signature, ...], param_names: tuple[str, ...] = ()
+) -> type[QRMModel]:
+    """QRMModel's subclass for a generated set: its numpy methods as documented attributes
+    (their docstrings from the set's header, runtime.model.methods.kernel_docs), made once
+    per set and signatures."""
+    key = (str(Path(directory).resolve()), repr((signatures, param_names)))
+    if key not in _CLASSES:
+        docs = kernel_docs(Path(directory))
+        extra = {
+            name: _NumpyMethod((name, ins, outs), method_doc((name, ins, outs), docs.get(name), param_names))
+            for name, ins, outs in signatures
+        }
+        listing = "\n".join(f"  {name}: {docs[name].summary if name in docs else ''}" for name, _, _ in signatures)
+        namespace: dict[str, Any] = {
+            **extra,
+            "__module__": QRMModel.__module__,
+            "__qualname__": "QRMModel",
+            "__doc__": f"{QRMModel.__doc__}\n\nThis generated set's methods:\n{listing}",
+        }
+        _CLASSES[key] = type("QRMModel", (QRMModel,), namespace)
+    return _CLASSES[key]
+
+
+def _unpickle(state: dict[str, Any]) -> QRMModel:
+    model = object.__new__(model_class(state["directory"], state["signatures"], state["param_names"]))
+    model.__setstate__(state)
+    return model
