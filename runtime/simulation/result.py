@@ -31,6 +31,31 @@ class Result:
     def __getitem__(self, k: str) -> np.ndarray:
         return self.arrays[k]
 
+    # The metrics a run's headline shows when it has them, with their units.
+    _HEADLINE = (
+        ("mission_met", "mission met", ""),
+        ("final_com_error", "final CoM error", " m"),
+        ("final_ee_error", "final EE error", " m"),
+        ("settling_time_attitude", "attitude settled", " s"),
+        ("wall_time_s", "wall", " s"),
+    )
+
+    def __repr__(self) -> str:
+        """The run's headline on a few lines (the arrays are ``arrays``, the metrics
+        ``metrics``): mission, model, duration, steps, status and the main metrics."""
+        m = self.metrics
+        t = self.arrays.get("t")
+        steps = m.get("steps", None if t is None else np.asarray(t).size)
+        duration = m.get("duration", None if t is None or not np.size(t) else float(np.asarray(t)[-1]))
+        model = self.layout.get("name") or m.get("model")
+        status = m.get("status")
+        head = f"<Result {self.mission!r} (model {model!r}): {_number(duration)} s, {steps} steps, status {status!r}"
+        shown = [f"{label} {_number(m[k])}{unit}" for k, label, unit in self._HEADLINE if k in m]
+        arrays = (
+            f"arrays: {', '.join(list(self.arrays)[:6])}{', ...' if len(self.arrays) > 6 else ''} ({len(self.arrays)})"
+        )
+        return "\n ".join([head, *(["; ".join(shown)] if shown else []), arrays]) + ">"
+
     def save(self, out_dir: str | Path, figures: bool = False) -> list[Path]:
         """DIR/<mission>.npz (every logged array + params JSON), DIR/<mission>.json
         (metrics; strict JSON, a non-finite metric is null) and with figures=True
@@ -134,3 +159,10 @@ class Result:
         from qrm_toolchain.runtime.export import figures, run_file
 
         return figures.overview(*run_file.run_arrays(self))
+
+
+def _number(v: Any) -> str:
+    """A metric as a headline shows it: 4 significant digits, anything else as it is."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.number)):
+        return str(v)
+    return f"{float(v):.4g}"
