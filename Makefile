@@ -5,7 +5,7 @@ STAMP  := .venv/.installed-dev
 RUN_STAMP := .venv/.installed-runtime
 OUT    ?= out
 
-.PHONY: help demo test lint derive lemmas figures bench c-example wheel-check clean
+.PHONY: help demo test lint docs derive lemmas figures bench c-example wheel-check clean
 
 help:            ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -44,6 +44,11 @@ lint: $(STAMP)   ## ruff check, ruff format --check, mypy (strict on formats/ an
 	@for d in $$($(PY) -c '$(PACKAGE_DIRS)'); do ln -s ../../../$$d $(TYPECHECK)/$$d; done
 	@status=0; for check in "ruff check ." "ruff format --check --output-format concise ." "mypy" "vulture"; do \
 		echo "lint: $$check"; .venv/bin/$$check || status=1; done; exit $$status
+
+# The site (mkdocs.yml): every warning an error -- a link to a missing page or anchor, a
+# docstring object the API reference cannot find.  Its hooks lay the package out for the reader.
+docs: $(STAMP)   ## build the documentation site from docs/ into build/site (strict: warnings fail; CI runs this)
+	NO_MKDOCS_2_WARNING=1 .venv/bin/mkdocs build --strict --quiet
 
 derive: $(STAMP) ## regenerate generated/ from models/paper.toml and prove the lemmas
 	$(QRM) derive generate

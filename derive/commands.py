@@ -71,7 +71,7 @@ def add_commands(sub) -> None:
             cmd,
             help=f"convert a {kind} (root link/body: the quadrotor) into a model file",
             description=f"Read a {kind} with {reader} and write the equivalent model file "
-            "(docs/model-file.md, 'From a robot description').",
+            + ("(docs/model-file.md, 'From a URDF')." if kind == "URDF" else "(docs/model-file.md, 'From an MJCF')."),
             **common,
         )
         _conversion_options(u, kind)

@@ -20,10 +20,24 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 
 from . import __version__
 from .formats.terminal import run_guarded
 from .runtime import commands as runtime_commands
+
+# The documentation site (mkdocs.yml; pyproject's Project-URLs name the same address).
+DOCS_URL = "https://qrm-toolchain.readthedocs.io/"
+
+
+class _UnbrokenURLs(argparse.HelpFormatter):
+    """argparse's wrapping, without breaking a line inside an address at its hyphens."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        text = " ".join(text.split())
+        return textwrap.fill(
+            text, width, initial_indent=indent, subsequent_indent=indent, break_on_hyphens=False, break_long_words=False
+        )
 
 
 def parser() -> argparse.ArgumentParser:
@@ -31,7 +45,8 @@ def parser() -> argparse.ArgumentParser:
     p = Parser(
         prog="qrm",
         description=__doc__.split("\n\n")[0].replace("``", "`"),
-        epilog="`qrm COMMAND --help` describes each command.",
+        epilog=f"`qrm COMMAND --help` describes each command. The documentation: {DOCS_URL} (built from docs/).",
+        formatter_class=_UnbrokenURLs,
     )
     p.add_argument("--version", action="version", version=f"qrm {__version__}")
     sub = p.add_subparsers(dest="cmd", required=True, parser_class=Parser, metavar="COMMAND")
