@@ -1,11 +1,13 @@
 """The Python API explains itself: the model's methods have real signatures and docstrings
 (read from the generated set: its SIGNATURES and its header's descriptions), help(model)
 lists them, ``params=`` of a call agrees with a model loaded with those parameters, and the
-reprs of a model and a run fit on a few lines."""
+reprs of a model and a run fit on a few lines; a disturbance or noise callable may be
+scalar in t or vectorised."""
 
 from __future__ import annotations
 
 import inspect
+import math
 import pickle
 import pydoc
 
@@ -15,6 +17,7 @@ import pytest
 from qrm_toolchain import runtime
 from qrm_toolchain.formats.resources import data_path
 from qrm_toolchain.runtime.model.methods import kernel_docs, method_doc, method_signature
+from qrm_toolchain.runtime.simulation.signals import sampled
 
 
 @pytest.fixture(scope="module")
@@ -121,3 +124,47 @@ def test_the_result_repr_is_its_headline():
     assert len(text.splitlines()) <= 4 and len(text) < 400, text
     assert "point-stabilization" in text and "'paper'" in text and "1 s, " in text
     assert f"{res['t'].size} steps" in text and str(res.metrics["status"]) in text
+
+
+def test_a_disturbance_callable_scalar_in_t_gives_the_run_of_its_vectorised_form():
+    """simulate's rule: the callable on the times array first, per sample when that raises or
+    has another shape; a per-sample lambda and its vectorised twin give identical runs."""
+    per_sample = runtime.simulate("point-stabilization", duration=0.3, disturbance=lambda t: [0.5, 0.0, np.sin(9 * t)])
+    vectorised = runtime.simulate(
+        "point-stabilization", duration=0.3, disturbance=lambda t: np.c_[0.5 + 0 * t, 0 * t, np.sin(9 * t)]
+    )
+    assert set(per_sample.arrays) == set(vectorised.arrays)
+    assert all(np.array_equal(per_sample[k], vectorised[k]) for k in per_sample.arrays)
+    assert not np.array_equal(per_sample["q"], runtime.simulate("point-stabilization", duration=0.3)["q"])
+
+
+def test_a_noise_callable_follows_the_same_rule():
+    m = runtime.load_model()
+    scale = 1e-3 * np.arange(1, 2 * m.nq + 1)
+    a = runtime.simulate("point-stabilization", duration=0.2, noise=lambda t: scale * math.cos(40 * t))
+    b = runtime.simulate("point-stabilization", duration=0.2, noise=lambda t: np.cos(40 * t)[:, None] * scale)
+    assert all(np.array_equal(a[k], b[k]) for k in a.arrays)
+
+
+def test_sampling_a_callable_of_time():
+    t = np.linspace(0.0, 1.0, 5)
+    branchy = sampled("disturbance", lambda s: [1.0 if s > 0.5 else 0.0, 0.0, 0.0], t, 3)  # raises on an array
+    assert np.array_equal(branchy[:, 0], [0, 0, 0, 1, 1])
+    constant = sampled("disturbance", lambda s: [1.0, 2.0, 3.0], t, 3)  # (3,) on the array too
+    assert constant.shape == (5, 3) and np.array_equal(constant[4], [1, 2, 3])
+    assert np.array_equal(sampled("d", lambda s: np.c_[s, s, s], t, 3), np.c_[t, t, t])
+    with pytest.raises(runtime.MissionError, match=r"raised ZeroDivisionError on the times array and raised Zero") as e:
+        sampled("noise", lambda s: 1 / 0, t, 3)  # a bug in the callable: one line, the cause chained
+    assert isinstance(e.value.__cause__, ZeroDivisionError)
+
+
+def test_a_callable_of_the_wrong_shape_is_one_clear_error():
+    with pytest.raises(runtime.MissionError, match=r"disturbance: callable returned shape \(2,\) on the times array"):
+        runtime.simulate("point-stabilization", duration=0.1, disturbance=lambda t: [0.0, 1.0])
+    with pytest.raises(
+        runtime.MissionError,
+        match=r"returned shape \(\d+, 2\) on the times array and returned shape \(1, 2\) per sample",
+    ):
+        runtime.simulate("point-stabilization", duration=0.1, disturbance=lambda t: np.c_[t, t])
+    with pytest.raises(runtime.MissionError, match=r"noise: callable .* expected \(\d+, 16\) .* or \(16,\)"):
+        runtime.simulate("point-stabilization", duration=0.1, noise=lambda t: np.zeros(3))

@@ -74,11 +74,18 @@ def simulate(
     controller_params : optional
         The controller's model, in the same forms (default: the plant's).
     disturbance : optional
-        tau_dL [N]: a 3-vector or a vectorized callable t[n] -> (n, 3).
+        tau_dL [N], the force on the locked system in the inertial frame: a 3-vector
+        (constant), or a callable of time in either form: vectorised, t[n] -> (n, 3)
+        (``lambda t: np.c_[0 * t, 0 * t, np.sin(t)]``, one call), or per sample,
+        t -> (3,) (``lambda t: [0, 0, np.sin(t)]``).  The rule: the callable is called on
+        the whole times array first; if that raises or returns another shape than (n, 3),
+        it is called once per time (signals.sampled).  Both forms give the same run; a
+        callable fitting neither is one MissionError naming the shapes it returned.
     noise : optional
         Measurement noise [noise_q (nq), noise_qd (nq)]: None (zeros, bit-for-bit the
-        noise-free loop), a 2 nq-vector (constant bias), a callable of time (vectorized
-        t[n] -> (n, 2 nq) or per sample t -> (2 nq,)), or an (len(signal_grid(...)), 2 nq)
+        noise-free loop), a 2 nq-vector (constant bias), a callable of time (by the
+        disturbance's rule: vectorised t[n] -> (n, 2 nq), else per sample t -> (2 nq,)),
+        or an (len(signal_grid(...)), 2 nq)
         array sampled on ``signals.signal_grid(mission, duration, dt)`` (the RK4 stage
         grid, the disturbance's).  The controller sees q + noise_q, qd + noise_qd; the plant
         integrates the true state: logged q, qd, eta_ee are true, eta_qm, S_l, S_s,
@@ -111,6 +118,11 @@ def simulate(
 
         simulate("point-stabilization", disturbance=lambda t: np.c_[np.sin(t), 0*t, 0*t],
                  noise=lambda t: 1e-3 * rng.standard_normal((t.size, 16)))
+
+    The same disturbance written for one time at a time (called per sample; slower on
+    long runs, the same result)::
+
+        simulate("point-stabilization", disturbance=lambda t: [np.sin(t), 0.0, 0.0])
     """
     wall0 = time.perf_counter()
     options = RunOptions(

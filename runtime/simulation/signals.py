@@ -1,11 +1,18 @@
 """The signals a run samples on its grid: reference rows and their Algorithm-1 rows
-(memoized), the disturbance and measurement noise rows."""
+(memoized), the disturbance and measurement noise rows.
+
+A disturbance or noise given as a callable of time is sampled by one rule (``sampled``):
+called once on the whole times array first (a vectorised callable, t[n] -> (n, width));
+if that raises or returns another shape, called per sample (t -> (width,)).  Either form
+gives the same rows, so the same run."""
 
 from __future__ import annotations
 
 import threading
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -25,6 +32,45 @@ def grid(mission: Mission) -> np.ndarray:
     return np.arange(rows * (n + 1) + 1) * (mission.dt / rows)
 
 
+def disturbance_at(mission: Mission, t: np.ndarray) -> np.ndarray:
+    """tau_dL at times t as (n, 3) rows: a constant or a callable of time, vectorised or
+    per sample (``sampled``); a non-finite sample is reported with its time and axis."""
+    if not callable(mission.disturbance):
+        return mission.disturbance_at(t)
+    d = sampled("disturbance", mission.disturbance, np.asarray(t, dtype=float), 3)
+    check_finite("disturbance", d, t, ("x", "y", "z"))
+    return np.ascontiguousarray(d)
+
+
+def sampled(name: str, fn: Callable[[Any], Any], t: np.ndarray, width: int) -> np.ndarray:
+    """fn, a callable of time, on the times t as an (n, width) float array.  fn(t) on the
+    whole array first (a vectorised callable: one call); if it raises or its result is not
+    (n, width), fn(t_i) per sample, each of which must be (width,) (a scalar callable such as
+    ``lambda t: [0, 0, np.sin(t)]``).  One MissionError saying what each form gave when
+    neither fits (chained to the per-sample exception, if one was raised)."""
+    n = t.size
+    try:
+        on_array = np.asarray(fn(t), dtype=float)
+        if on_array.shape == (n, width):
+            return on_array
+        tried = f"returned shape {on_array.shape} on the times array"
+    except Exception as e:  # noqa: BLE001 -- a scalar callable on an array: retried per sample
+        tried = f"raised {type(e).__name__} on the times array"
+    try:
+        rows = [np.asarray(fn(float(ti)), dtype=float) for ti in t]
+    except Exception as e:  # noqa: BLE001 -- named in the one-line error, and chained
+        per_sample, cause = f"raised {type(e).__name__}: {e}".split("\n")[0], e
+    else:
+        bad = next((r.shape for r in rows if r.shape != (width,)), None)
+        if bad is None:
+            return np.array(rows, dtype=float).reshape(n, width)
+        per_sample, cause = f"returned shape {bad}", None
+    raise MissionError(
+        f"{name}: callable {tried} and {per_sample} per sample; expected ({n}, {width}) on the "
+        f"array t (vectorised) or ({width},) for one time t"
+    ) from cause
+
+
 def signal_rows(mission: Mission, noise, t: np.ndarray, model: QRMModel) -> np.ndarray:
     """The closed loop's disturbance input at times t: without noise, tau_dL alone (the C
     loop fills the zero noise columns), as one 1-D row when it is constant; otherwise
@@ -33,16 +79,16 @@ def signal_rows(mission: Mission, noise, t: np.ndarray, model: QRMModel) -> np.n
     po = mission.plant_options
     if po.payload_mass is not None:  # m_p(t) switches: always rows
         wind = po.wind_at(t) if po.drag_linear is not None else np.zeros((t.size, 0))
-        return np.hstack([mission.disturbance_at(t), noise_at(noise, t, model), wind, po.payload_at(t)[:, None]])
+        return np.hstack([disturbance_at(mission, t), noise_at(noise, t, model), wind, po.payload_at(t)[:, None]])
     if po.drag_linear is not None:
         if noise is None and not callable(mission.disturbance) and po.wind_constant:
-            return np.r_[mission.disturbance_at(t[:1])[0], np.zeros(2 * model.nq), po.wind]
-        return np.hstack([mission.disturbance_at(t), noise_at(noise, t, model), po.wind_at(t)])
+            return np.r_[disturbance_at(mission, t[:1])[0], np.zeros(2 * model.nq), po.wind]
+        return np.hstack([disturbance_at(mission, t), noise_at(noise, t, model), po.wind_at(t)])
     if noise is None:
         if not callable(mission.disturbance):
-            return mission.disturbance_at(t[:1])[0]  # validated (finite, 3 numbers) at t[0]
-        return mission.disturbance_at(t)
-    return np.hstack([mission.disturbance_at(t), noise_at(noise, t, model)])
+            return disturbance_at(mission, t[:1])[0]  # validated (finite, 3 numbers) at t[0]
+        return disturbance_at(mission, t)
+    return np.hstack([disturbance_at(mission, t), noise_at(noise, t, model)])
 
 
 # Reference rows and their Algorithm-1 rows depend only on the reference, the grid and
@@ -139,7 +185,7 @@ def _noise_samples(noise, t: np.ndarray, w: int) -> np.ndarray:
     if noise is None:
         return np.zeros((n, w))
     if callable(noise):
-        return _call_noise(noise, t, w)
+        return sampled("noise", noise, t, w)
     a = np.asarray(noise, dtype=float)
     if a.shape == (w,):
         return np.broadcast_to(a, (n, w))
@@ -148,18 +194,4 @@ def _noise_samples(noise, t: np.ndarray, w: int) -> np.ndarray:
             f"noise: array of shape {a.shape}, expected ({w},) or ({n}, {w}) "
             "sampled on signal_grid(mission, duration, dt)"
         )
-    return a
-
-
-def _call_noise(noise, t, w):
-    # Vectorized first (fast); a per-sample callable returns a wrong shape or raises.
-    try:
-        a = np.asarray(noise(t), dtype=float)
-        if a.shape == (t.size, w):
-            return a
-    except (ValueError, TypeError, IndexError):
-        pass
-    a = np.array([np.asarray(noise(float(ti)), dtype=float) for ti in t])
-    if a.shape != (t.size, w):
-        raise MissionError(f"noise: callable returned shape {a.shape[1:]} per sample, expected ({w},)")
     return a
