@@ -48,7 +48,7 @@ def add_commands(sub) -> None:
     )
     for p, what in ((c, "lemmas.json"), (g, "the generated set")):
         p.add_argument(
-            "--model", default=None, metavar="FILE", help="model file (default: the shipped models/paper.toml)"
+            "--model", default=None, metavar="MODEL", help="a shipped model's name or a model file (default: paper)"
         )
         p.add_argument(
             "--out",
@@ -190,6 +190,10 @@ def _run(args) -> int:
                 snap_angles=args.snap_angles,
             )
             return convert(read_any, args.description, args.end_effector, args.out, options)
+        if args.model is not None:  # a shipped model's name or a path (formats.resources.shipped)
+            from qrm_toolchain.formats.resources import shipped
+
+            args.model = str(shipped("model", args.model, field="--model", error=ModelFileError))
         if args.cmd == "check":
             from .lemmas import main as check
 

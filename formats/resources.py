@@ -98,3 +98,70 @@ def shipped_set_target(
         f"{command} without --out: {directory} belongs to {owner}, not {model_source}; "
         f"pass --out DIR for {what} of another model"
     )
+
+
+# --------------------------------------------------------------------------- shipped names
+# The kinds of shipped data a command or an API takes by name, each a data directory of
+# <name>.toml files, and what `qrm <kind>s` is called.
+SHIPPED = {"model": "models", "mission": "missions", "sweep": "sweeps"}
+
+
+def shipped_names(kind: str) -> list[str]:
+    """The shipped names of a kind ('model', 'mission', 'sweep'), sorted: the stems of its
+    data directory's .toml files."""
+    return sorted(p.stem for p in data_dir(SHIPPED[kind]).glob("*.toml"))
+
+
+def _exists_as_path(path: Path, kind: str) -> bool:
+    """A path that is one (and so wins over a shipped name): a file, or, for a model, a
+    generated directory (one holding layout.json).  A directory that merely shares a name
+    (`qrm simulate point-stabilization --out point-stabilization`) does not shadow it."""
+    try:
+        return path.is_file() or (kind == "model" and (path / "layout.json").is_file())
+    except (OSError, ValueError):  # a NUL in the name: no file
+        return False
+
+
+def is_path(value: str) -> bool:
+    """Whether ``value`` is written as a path: it has a '/' (or the system's separator) or a
+    '.toml' suffix.  Anything else is a shipped name ('six_joint', 'point-stabilization':
+    a plain formats.validation.FILE_NAME without a suffix) unless a file of that name exists."""
+    return any(sep and sep in value for sep in ("/", os.sep, os.altsep)) or value.endswith(".toml")
+
+
+def shipped(
+    kind: str,
+    name_or_path: str | os.PathLike[str],
+    *,
+    base: str | os.PathLike[str] | None = None,
+    field: str | None = None,
+    error: type[Exception] = ValueError,
+) -> Path:
+    """The one rule by which every command and API takes a model, a mission or a sweep
+    (kind: 'model', 'mission', 'sweep'): a shipped NAME or a PATH.
+
+    An existing file (for a model, also a generated directory) wins; else a value written
+    as a path (``is_path``: a '/' or a '.toml' suffix) is returned as given, relative to
+    ``base`` when given (a mission's ``model =`` is read from the mission file's
+    directory), for the caller's own reader to open or refuse; else it is a name: the
+    shipped <data dir>/<name>.toml.  A name that is neither shipped nor anything on disk
+    is ``error``, one line naming ``field`` (default: the kind) and listing the shipped
+    names."""
+    text = os.fspath(name_or_path)
+    if not text or "\0" in text:
+        raise error(f"{field or kind} = {text!r}: must be a shipped {kind}'s name or a path (non-empty, no NUL)")
+    path = Path(text)
+    if base is not None and not path.is_absolute():
+        path = Path(base) / path
+    if _exists_as_path(path, kind) or is_path(text):
+        return path
+    names = shipped_names(kind)
+    if text in names:
+        return data_dir(SHIPPED[kind]) / f"{text}.toml"
+    if path.exists():  # not one (a directory without layout.json, ...): its reader says why
+        return path
+    where = f" in {base}" if base is not None else ""
+    raise error(
+        f"{field or kind} = {text!r}: unknown {kind}, and no such file{where} "
+        f"(shipped: {', '.join(names)}; `qrm {SHIPPED[kind]}` lists them; a path has a '/' or a .toml suffix)"
+    )

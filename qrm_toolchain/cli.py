@@ -6,6 +6,7 @@ where a COMMAND names what it does to what its first argument names:
   qrm figures DIR                       re-plot logged runs
   qrm sweep SPEC                        a Monte Carlo campaign
   qrm missions                          the shipped missions, one line each
+  qrm models | sweeps                   the shipped models, sweep specs, one line each
   qrm model [MODEL]                     a model's bodies, joints, parameters, mass, hover thrust
   qrm export-mjcf [MODEL] --out F.xml   a MuJoCo model of the robot, to view
   qrm animate RUN.npz --out F.mp4|.gif  a video of a logged run

@@ -26,6 +26,8 @@ SUBCOMMANDS = {
     "figures",
     "sweep",
     "missions",
+    "models",
+    "sweeps",
     "model",
     "export-mjcf",
     "animate",

@@ -23,7 +23,16 @@ import os
 import sys
 
 from .errors import _failure
-from .inspection import _export_controller, _export_mjcf, _missions, _model, joint_limits_text, model_summary
+from .inspection import (
+    _export_controller,
+    _export_mjcf,
+    _missions,
+    _model,
+    _models,
+    _sweeps,
+    joint_limits_text,
+    model_summary,
+)
 from .parser import PROG, _Parser, _parser, add_commands
 from .runs import _animate, _figures, _simulate, _sweep
 
@@ -38,6 +47,8 @@ def run(a) -> int:
             "figures": _figures,
             "sweep": _sweep,
             "missions": _missions,
+            "models": _models,
+            "sweeps": _sweeps,
             "model": _model,
             "export-mjcf": _export_mjcf,
             "animate": _animate,

@@ -1,5 +1,6 @@
 """The commands that read a model or the missions and report or write them, running
-nothing: ``qrm missions``, ``qrm model`` (its summary), ``qrm export-mjcf`` and ``qrm
+nothing: ``qrm missions``, ``qrm models``, ``qrm sweeps`` (the shipped names, one line
+each), ``qrm model`` (its summary), ``qrm export-mjcf`` and ``qrm
 export-controller`` (the controller as freestanding C99)."""
 
 from __future__ import annotations
@@ -25,6 +26,48 @@ def _missions(a) -> int:
     return 0
 
 
+def _models(a) -> int:
+    """`qrm models`: the shipped models, one line each (as `qrm missions`): the name `qrm
+    model NAME`, `--model NAME` and a mission's `model =` take, the joints, the total mass."""
+    from qrm_toolchain.formats import model_file as MF
+    from qrm_toolchain.formats.resources import shipped, shipped_names
+
+    try:
+        rows = [(name, MF.load(shipped("model", name))) for name in shipped_names("model")]  # each checked
+    except _input_errors() as e:
+        _error(e)
+        return 2
+    width = max(len(name) for name, _ in rows)
+    for name, mdl in rows:
+        total = mdl.mass + sum(j.link.mass for j in mdl.joints if j.link is not None)
+        joints = f"{len(mdl.joints)} joint{'s' if len(mdl.joints) != 1 else ''}"
+        print(f"{name:<{width}}  {joints:<9} {total:6.2f} kg  {', '.join(mdl.joint_names)}")
+    return 0
+
+
+def _sweeps(a) -> int:
+    """`qrm sweeps`: the shipped sweep specs, one line each (as `qrm missions`): the name
+    `qrm sweep NAME` takes, its mission, its run count (runs x scenarios x controllers) and
+    its description.  Read, not drawn: checking a spec's runs builds its model."""
+    from qrm_toolchain.formats import validation as V
+    from qrm_toolchain.formats.resources import shipped, shipped_names
+    from qrm_toolchain.runtime.sweep.spec import SweepError
+
+    rows = []
+    try:
+        for name in shipped_names("sweep"):
+            _, data = V.load_toml(SweepError, shipped("sweep", name), "sweep spec")
+            count = data.get("runs", 0) * len(data.get("scenario", [])) * len(data.get("controllers", []))
+            rows.append((name, str(data.get("mission", "")), count, str(data.get("description", ""))))
+    except (*_input_errors(), TypeError) as e:
+        _error(e)
+        return 2
+    width, mission_width = max(len(r[0]) for r in rows), max(len(r[1]) for r in rows)
+    for name, mission, count, description in rows:
+        print(f"{name:<{width}}  {mission:<{mission_width}} {count:6d} runs  {description}".rstrip())
+    return 0
+
+
 def _model(a) -> int:
     from qrm_toolchain.formats import model_file as MF
 
@@ -39,7 +82,13 @@ def _model(a) -> int:
 
 
 def _model_file(model) -> Path | None:
-    """The model file behind a `model` argument: a file, or a generated directory's."""
+    """The model file behind a `model` argument: a shipped model's name or a file, or a
+    generated directory's."""
+    if model is not None:
+        from qrm_toolchain.formats.model_file import ModelFileError
+        from qrm_toolchain.formats.resources import shipped
+
+        model = shipped("model", model, error=ModelFileError)
     if model is not None and Path(model).is_dir():
         from qrm_toolchain.runtime.model.shared import shared_model
 

@@ -93,8 +93,8 @@ def _add_simulate(sub) -> None:
     s.add_argument(
         "--model",
         type=_path("--model"),
-        help="model file or generated directory the mission runs on "
-        "(default: the mission's `model`, or models/paper.toml)",
+        help="a shipped model's name (`qrm models`), a model file or a generated directory the mission runs on "
+        "(default: the mission's `model`, or the paper's)",
     )
     s.add_argument(
         "--params", type=_path("--params"), help="model file with the plant's parameters (same chain as the model)"
@@ -119,7 +119,7 @@ def _add_sweep(sub) -> None:
         description="Draw the spec's runs, execute them on an executor, journal each "
         "finished run in DIR/runs.csv and summarise (docs/robustness.md).",
     )
-    w.add_argument("spec", help="a sweep spec .toml path or a shipped spec's name (e.g. mission1-mc)")
+    w.add_argument("spec", help="a shipped spec's name (`qrm sweeps` lists them) or a sweep spec .toml path")
     w.add_argument("--out", type=_path("--out"), help="output directory (default out/sweeps/<spec name>)")
     w.add_argument(
         "--executor",
@@ -147,7 +147,8 @@ def _add_export_controller(sub) -> None:
     e.add_argument(
         "--model",
         type=_path("--model"),
-        help="model file or generated directory (default: the mission's `model`, or models/paper.toml)",
+        help="a shipped model's name, a model file or a generated directory "
+        "(default: the mission's `model`, or the paper's)",
     )
     e.add_argument(
         "--mission",
@@ -163,6 +164,17 @@ def _add_inspection_commands(sub) -> None:
         help="list the shipped missions, one line each",
         description="The shipped missions (name, model, duration, description); `qrm simulate NAME` runs one.",
     )
+    sub.add_parser(
+        "models",
+        help="list the shipped models, one line each",
+        description="The shipped models (name, joints, total mass, joint names); `qrm model NAME` summarises one, "
+        '`--model NAME` and a mission\'s `model = "NAME"` take the name.',
+    )
+    sub.add_parser(
+        "sweeps",
+        help="list the shipped sweep specs, one line each",
+        description="The shipped sweep specs (name, mission, runs, description); `qrm sweep NAME` runs one.",
+    )
     m = sub.add_parser(
         "model",
         help="summarise a model: bodies, joints, parameters, mass, hover thrust",
@@ -173,7 +185,7 @@ def _add_inspection_commands(sub) -> None:
         nargs="?",
         type=_path("model"),
         default=None,
-        help="model file or generated directory (default: the shipped models/paper.toml)",
+        help="a shipped model's name (`qrm models`), a model file or a generated directory (default: paper)",
     )
     x = sub.add_parser(
         "export-mjcf",
@@ -187,7 +199,7 @@ def _add_inspection_commands(sub) -> None:
         nargs="?",
         type=_path("model"),
         default=None,
-        help="model file or generated directory (default: the shipped models/paper.toml)",
+        help="a shipped model's name (`qrm models`), a model file or a generated directory (default: paper)",
     )
     x.add_argument("--out", required=True, type=_path("--out"), metavar="FILE.xml", help="the MJCF file to write")
     a = sub.add_parser(

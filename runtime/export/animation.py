@@ -38,7 +38,7 @@ from qrm_toolchain.formats import model_file
 from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.formats import validation as V
 from qrm_toolchain.formats.files import open_regular
-from qrm_toolchain.formats.resources import data_path
+from qrm_toolchain.formats.resources import data_path, shipped
 from qrm_toolchain.runtime.control.mixer import mixer_matrix
 from qrm_toolchain.runtime.export import run_file
 
@@ -194,8 +194,8 @@ def run_model_reference(a: dict) -> tuple[Path | None, str]:
 
 def user_model_file(model) -> Path:
     """The model file behind a model the user gave (a .toml, or a generated directory:
-    its model.toml copy, else the shipped model its layout names)."""
-    path = Path(model)
+    its model.toml copy, else the shipped model its layout names), or a shipped model's name."""
+    path = shipped("model", model, error=model_file.ModelFileError)
     if path.is_dir():
         if (path / "model.toml").is_file():
             return path / "model.toml"

@@ -21,7 +21,7 @@ from functools import cache
 from pathlib import Path
 
 from qrm_toolchain.formats.files import open_regular
-from qrm_toolchain.formats.resources import DATA_DIRS, data_dir, data_path
+from qrm_toolchain.formats.resources import DATA_DIRS, data_dir, data_path, shipped
 from qrm_toolchain.formats.validation import FILE_NAME
 
 GENERATED = data_dir("generated")
@@ -39,13 +39,14 @@ def set_deriver(deriver: Callable[[Path], Path] | None) -> None:
 
 
 def generated_set(model: str | os.PathLike[str] | None = None, who: str = "load_model") -> Path:
-    """The generated directory of a model: None -> the checked-in generated/; a generated
-    directory -> itself; a model file -> the checked-in set if the file is the one it was
-    generated from (its sha256 is layout.json's model_sha256), else the deriver's set.
-    who: the caller named in a file's read error ('' for none)."""
+    """The generated directory of a model: None -> the checked-in generated/; a shipped
+    model's name ('three_joint': models/three_joint.toml, formats.resources.shipped) or a
+    model file -> the checked-in set if the file is the one it was generated from (its
+    sha256 is layout.json's model_sha256), else the deriver's set; a generated directory
+    -> itself.  who: the caller named in a file's read error ('' for none)."""
     if model is None:
         return GENERATED
-    path = Path(model)
+    path = shipped("model", model, field=f"{who}: model" if who else "model")
     if path.is_dir():
         if not (path / "layout.json").is_file():
             raise ValueError(

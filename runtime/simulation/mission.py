@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
@@ -20,7 +21,7 @@ import numpy as np
 
 from qrm_toolchain.formats import model_file as MF
 from qrm_toolchain.formats import validation as V
-from qrm_toolchain.formats.resources import data_dir
+from qrm_toolchain.formats.resources import data_dir, shipped, shipped_names
 from qrm_toolchain.runtime.control.options import ControllerConfigError, ControllerOptions, parse_controller
 from qrm_toolchain.runtime.control.references import BLENDS, DEFAULT_BLEND, Polynomials, Reference, Waypoints, setpoint
 from qrm_toolchain.runtime.model.params import cached_file
@@ -30,7 +31,6 @@ from qrm_toolchain.runtime.simulation.integrators import METHODS
 from qrm_toolchain.runtime.simulation.limits import MAX_SUBSTEPS
 
 MISSION_DIR = data_dir("missions")
-MODEL_DIR = data_dir("models")
 # Largest step per integrator: RK4 is unstable above ~0.87 ms on the stiff shape loop
 # (docs/controller.md); etd4 integrates that mode exactly and was verified at 2 ms.
 MAX_DT = {"rk4": 8e-4, "etd4": 2e-3}
@@ -121,7 +121,10 @@ class Mission:
 
     def for_model(self, model) -> Mission:
         """The same mission file validated for another model (its joint names)."""
-        if model is None or (self.model is not None and Path(model) == Path(self.model)):
+        if model is None:
+            return self
+        model = shipped("model", model, error=MissionError)  # a shipped name or a path
+        if self.model is not None and Path(model) == Path(self.model):
             return self
         if not self.data:
             raise MissionError(f"{self.source}: a Mission built in memory cannot be re-bound to model {model!r}")
@@ -221,22 +224,25 @@ def _poly(src, path, v):
 
 
 def model_path(src: str, value) -> Path:
-    """The model a mission file names: a bundled model's name (models/NAME.toml) or a
-    .toml path relative to the mission file's directory."""
+    """The model a mission file names, by formats.resources.shipped's rule: a shipped
+    model's name ('three_joint': models/three_joint.toml) or a .toml path, a relative one
+    read from the mission file's directory (the working directory for a mission in memory)."""
     if not isinstance(value, str) or not value or "\0" in value:
         _fail(src, "model", value, "must be a model name (models/NAME.toml) or a .toml path")
-    if MF.MODEL_NAME.fullmatch(value):
-        path = MODEL_DIR / f"{value}.toml"
-        if not path.is_file():
-            known = ", ".join(sorted(p.stem for p in MODEL_DIR.glob("*.toml")))
-            _fail(src, "model", value, f"unknown model (allowed: {known}, or a .toml path)")
+    base = Path(src).parent if src != "<memory>" else None
+    path = shipped("model", value, base=base, field=f"{src}: model", error=MissionError)
+    if path.suffix == ".toml" and path.is_file():
         return path
-    path = Path(value)
-    if not path.is_absolute():
-        path = (Path(src).parent if src != "<memory>" else Path.cwd()) / path
-    if path.suffix != ".toml" or not path.is_file():
-        _fail(src, "model", value, "must be a model name or the path of an existing .toml model file")
-    return path
+    if path.exists():
+        _fail(src, "model", value, "must be a model name or the path of a .toml model file")
+    where = (
+        "relative to the working directory"
+        if base is None
+        else f"relative to the mission file: {os.path.abspath(src)}"
+        if not Path(value).is_absolute()
+        else "an absolute path"
+    )
+    _fail(src, "model", value, f"not found at {os.path.abspath(path)} ({where})")
 
 
 def model_joint_names(src: str, field_name: str, model) -> tuple[str, ...]:
@@ -306,9 +312,34 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
         ("description", "plant", "controller", "integrator", "model", "rotors", "drag", "wind", "payload", "success"),
     )
     V.file_name(MissionError, src, "name", data["name"])  # it names the run's output files
+    fell_back = model is None and "model" not in data
     if model is None and "model" in data:
         model = model_path(src, data["model"])
     joint_names = model_joint_names(src, "model", model)
+    try:
+        return _parse_for(data, src, model, joint_names)
+    except MissionError as e:
+        if fell_back and _names_other_joints(data, joint_names):
+            raise MissionError(
+                f"{e}; the mission has no `model =`, so it ran on the paper's arm ({MF.DEFAULT_MODEL.stem}, joints "
+                f'{", ".join(joint_names)}): name its arm with model = "NAME" in the mission, or pass '
+                "--model NAME (simulate(..., model=NAME); `qrm models` lists the shipped ones)"
+            ) from None
+        raise
+
+
+def _names_other_joints(data: dict, joint_names: tuple) -> bool:
+    """Whether a mission's initial.joints name or count joints other than joint_names (a
+    mission written for another arm; a mistyped [reference] key alone is not one)."""
+    ini = data.get("initial")
+    joints = ini.get("joints") if isinstance(ini, dict) else None
+    if isinstance(joints, dict):
+        return set(joints) != set(joint_names)
+    return isinstance(joints, list) and len(joints) != len(joint_names)
+
+
+def _parse_for(data: dict, src: str, model, joint_names: tuple) -> Mission:
+    """parse, once the model and its joint names are known."""
     ini, dist, ref = data["initial"], data["disturbance"], data["reference"]
     _keys(src, "initial", ini, ("com", "attitude", "joints"))
     _keys(src, "disturbance", dist, ("locked",))
@@ -418,33 +449,31 @@ def _controller(src: str, table, model, n_joints: int) -> ControllerOptions:
 
 
 def names() -> list[str]:
-    return sorted(p.stem for p in MISSION_DIR.glob("*.toml"))
+    """The shipped missions' names (`qrm missions`)."""
+    return shipped_names("mission")
 
 
 def mission_path(mission) -> Path:
-    """The file of a mission name (missions/<name>.toml) or path."""
-    s = str(mission)
-    path = Path(s)
-    if not (s.endswith(".toml") or path.exists()):
-        if s not in names():
-            raise MissionError(f"mission = {s!r}: unknown mission (allowed: {', '.join(names())}, or a .toml path)")
-        path = MISSION_DIR / f"{s}.toml"
-    return path
+    """The file of a shipped mission's name (missions/<name>.toml) or a path, by
+    formats.resources.shipped's rule (one for models, missions and sweeps)."""
+    return shipped("mission", mission, field="mission", error=MissionError)
 
 
-def load(mission) -> Mission:
-    """A Mission from a Mission, a mission name (missions/<name>.toml) or a path."""
+def load(mission, model=None) -> Mission:
+    """A Mission from a Mission, a mission name (missions/<name>.toml) or a path; model
+    (a model file or generated directory, None: the one the file names, or the paper's)
+    is the arm it is validated for."""
     if isinstance(mission, Mission):
         return mission
     path = mission_path(mission)
     _, data = V.load_toml(MissionError, path, "mission file")
-    return parse(data, src=str(path))
+    return parse(data, src=str(path), model=model)
 
 
-def read(mission) -> Mission:
-    """load, memoized on the file's path and content (runtime.model.params.cached_file: a
-    rewritten file is re-read); a Mission is returned as it is."""
+def read(mission, model=None) -> Mission:
+    """load, memoized on the file's path, content and model (runtime.model.params.cached_file:
+    a rewritten file is re-read); a Mission is returned as it is."""
     if isinstance(mission, Mission):
         return mission
     path = mission_path(mission)
-    return cached_file("mission", path, lambda: load(path))
+    return cached_file("mission" if model is None else f"mission for {model}", path, lambda: load(path, model))

@@ -10,6 +10,7 @@ import numpy as np
 
 from qrm_toolchain.formats import model_file
 from qrm_toolchain.formats import validation as V
+from qrm_toolchain.formats.resources import shipped
 from qrm_toolchain.runtime.control.gains import resolve_gains
 from qrm_toolchain.runtime.control.options import ControllerOptions
 from qrm_toolchain.runtime.model.params import resolve_params
@@ -128,8 +129,9 @@ def prepare(
 def prepare_run(mission, options: RunOptions, *, fields=None, workers: int = 1) -> Prepared:
     """prepare, given its keywords as RunOptions (simulate's path)."""
     fields = {**FIELDS, **(fields or {})}
-    original = missions_mod.read(mission)
-    bound = _for_model(original, options.model, fields)
+    model_arg = _model_arg(options.model, fields)
+    original = missions_mod.read(mission, model=model_arg)  # a mission for another arm is read for it
+    bound = original.for_model(model_arg)
     try:
         model = shared_model(bound.model)
     except ValueError as e:
@@ -170,13 +172,16 @@ def prepare_run(mission, options: RunOptions, *, fields=None, workers: int = 1) 
     )
 
 
-def _for_model(mission: Mission, model, fields: dict) -> Mission:
-    """The mission bound to the model a caller names (model=), which must exist."""
+def _model_arg(model, fields: dict):
+    """The model a caller names (model=: a shipped name or a path, formats.resources.shipped),
+    which must exist; None for the mission's own."""
     if model is None:
-        return mission
+        return None
+    if isinstance(model, (str, Path)) and "\0" not in str(model):
+        model = shipped("model", model, field=fields["model"], error=MissionError)
     if not isinstance(model, (str, Path)) or "\0" in str(model) or not Path(model).exists():
         raise MissionError(
             f"{fields['model']} = {V.show(str(model) if isinstance(model, Path) else model)}: "
             "no such model file or generated directory"
         )
-    return mission.for_model(model)
+    return model

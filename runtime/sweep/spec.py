@@ -16,10 +16,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from functools import partial
 from os import PathLike
-from pathlib import Path
 
 from qrm_toolchain.formats import validation as V
-from qrm_toolchain.formats.resources import data_dir
+from qrm_toolchain.formats.resources import data_dir, shipped
 from qrm_toolchain.runtime.plant import disturbances as dist_mod
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import limits
@@ -430,16 +429,12 @@ def _check_plant_tables(spec: Spec, mission: Mission) -> None:
 
 
 def load_spec(path: str | PathLike[str]) -> Spec:
-    """A Spec from a path or a name in sweeps/ (e.g. "mission1-mc")."""
-    file = Path(path)
-    if not file.exists() and not str(path).endswith(".toml"):
-        file = SWEEP_DIR / f"{path}.toml"
+    """A Spec from a shipped spec's name (sweeps/<name>.toml, e.g. "mission1-mc") or a path,
+    by formats.resources.shipped's rule (one for models, missions and sweeps)."""
+    file = shipped("sweep", path, field="spec", error=SweepError)
 
-    def unreadable(e: OSError) -> str:  # a name, not a path, was probably meant: list the names
-        return (
-            f"spec = {str(path)!r}: cannot read sweep spec ({e.strerror}; "
-            f"specs in sweeps/: {', '.join(sorted(q.stem for q in SWEEP_DIR.glob('*.toml')))})"
-        )
+    def unreadable(e: OSError) -> str:
+        return f"spec = {str(path)!r}: cannot read sweep spec ({e.strerror}; `qrm sweeps` lists the shipped ones)"
 
     _, data = V.load_toml(SweepError, file, "sweep spec", unreadable)
     return parse_spec(data, src=str(file))
