@@ -194,6 +194,14 @@ def _run(args) -> int:
             from qrm_toolchain.formats.resources import shipped
 
             args.model = str(shipped("model", args.model, field="--model", error=ModelFileError))
+        if args.out is not None:  # the runtime's one refusal of an --out directory, before the derivation
+            from qrm_toolchain.formats.outputs import OutputError, check_output_dir
+
+            try:
+                check_output_dir(args.out, create=False)
+            except OutputError as e:
+                print(f"{PROG}: error: {e}", file=sys.stderr)
+                return 2
         if args.cmd == "check":
             from .lemmas import main as check
 

@@ -14,7 +14,8 @@ subpackages (export, simulation, sweep) and the compile cache all write with it.
   concurrent commits).
 * ``output_path(out, name, suffix)``: a file name made from a name in an input (mission,
   scenario, spec) -- checked against ``formats.validation.FILE_NAME`` and resolved under
-  ``out``; anything else is refused (``OutputError``).
+  ``out``; anything else is refused (``OutputError``).  ``check_output_dir(out)``: an
+  output directory made and proved writable, or refused in one wording (``OutputError``).
 * ``json_safe``: JSON without NaN/inf (strict parsers reject them): non-finite numbers
   become null.
 """
@@ -66,6 +67,44 @@ def output_path(out, name, suffix: str = "", field: str = "name") -> Path:
     if path.parent != out or os.sep in name:  # the pattern excludes it; checked anyway
         raise OutputError(f"{field} = {V.show(name)}: resolves outside {str(out)!r}")
     return path
+
+
+def check_output_dir(out, field: str = "--out", create: bool = True) -> Path:
+    """out as an output directory, or OutputError in the one wording every command uses
+    (``--out = 'x': output directory is not writable (<why>)``, why: a file is there, a
+    parent is a file, or the system's reason).  create: make it and prove it writable
+    with a probe file (nothing else is written); else check only what exists, so that a
+    refused command leaves no directory behind."""
+    out = Path(out)
+    try:
+        if create:
+            out.mkdir(parents=True, exist_ok=True)
+            write_bytes(out / f".write-probe-{os.getpid()}", b"").unlink()
+        else:
+            _probe_existing(out)
+    except OSError as e:
+        raise OutputError(f"{field} = {V.show(str(out))}: output directory is not writable ({_why(out, e)})") from None
+    return out
+
+
+def _probe_existing(out: Path) -> None:
+    """The nearest existing path of out, checked as check_output_dir's create would find it."""
+    p = out
+    while not os.path.lexists(p) and p != p.parent:
+        p = p.parent
+    if not p.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(p))
+    if not os.access(p if str(p) else ".", os.W_OK | os.X_OK):
+        raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(p))
+
+
+def _why(out: Path, e: OSError) -> str:
+    """A refused output directory's reason: the file in the way, by name, else strerror."""
+    for p in (out, *out.parents):
+        if os.path.lexists(p) and not p.is_dir():
+            what = "a file" if p.is_file() else "not a directory"
+            return f"it is {what}" if p == out else f"{str(p)!r} is {what}"
+    return e.strerror or str(e)
 
 
 def json_safe(o):

@@ -156,10 +156,9 @@ def _export_controller(a) -> int:
     from qrm_toolchain.runtime.export.controller_c import ExportError, export
 
     try:
-        if a.out.exists() and not a.out.is_dir():
-            from qrm_toolchain.formats.outputs import OutputError
+        from qrm_toolchain.formats.outputs import check_output_dir
 
-            raise OutputError(f"--out = {str(a.out)!r}: exists and is not a directory")
+        check_output_dir(a.out)  # the one refusal of an --out directory (formats.outputs)
         paths = export(a.out, mission=a.mission, model=a.model, float32=a.float32)
     except _input_errors() as e:
         _error(e)

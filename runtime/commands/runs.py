@@ -11,10 +11,10 @@ from .errors import PROG, _error, _input_errors
 
 
 def _simulate(a) -> int:
+    from qrm_toolchain.formats.outputs import check_output_dir
     from qrm_toolchain.formats.terminal import activity
     from qrm_toolchain.runtime.simulation.overrides import prepare
     from qrm_toolchain.runtime.simulation.run import simulate
-    from qrm_toolchain.runtime.sweep.output import check_output_dir
 
     fields = {
         "duration": "--duration",

@@ -3,7 +3,6 @@ figures/, written as one unit; and the check that DIR is writable before anythin
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from os import PathLike
 from pathlib import Path
@@ -12,19 +11,13 @@ from typing import BinaryIO
 import numpy as np
 
 from qrm_toolchain.formats import outputs as _fs
-from qrm_toolchain.runtime.sweep.spec import SweepError
 from qrm_toolchain.runtime.sweep.summary import markdown_table
 
 
 def check_output_dir(out: str | PathLike[str]) -> Path:
-    """Create DIR and prove it writable before anything is simulated."""
-    out = Path(out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        _fs.write_bytes(out / f".write-probe-{os.getpid()}", b"").unlink()
-    except OSError as e:
-        raise SweepError(f"--out = {str(out)!r}: output directory is not writable ({e.strerror})") from None
-    return out
+    """Create DIR and prove it writable before anything is simulated (formats.outputs'
+    check, the one wording of every command's --out)."""
+    return _fs.check_output_dir(out)
 
 
 def write_outputs(
