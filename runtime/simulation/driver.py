@@ -50,13 +50,14 @@ DRIVER = "qrm_closed_loop.c"  # in the generated set's c/
 # casadi_sq: ~260 calls per step through the PLT otherwise) into the time loop: -10 %.
 CFLAGS = ("-O3", "-march=native", "-ffast-math", "-fno-finite-math-only", "-fno-semantic-interposition", "-fPIC")
 LDFLAGS = ("-shared",)
-# The CasADi evaluator's wall time over the compiled loop's: whole runs of the paper's two
-# missions, 3.7 s / 0.11 s and 6.4 s / 0.21 s (the step alone: ~60x).
+# The CasADi evaluator's wall time over the compiled loop's, whole runs of the paper's two
+# missions in a warm process: point stabilization 2.0 s / 0.07 s, pick and place 3.3 s / 0.12 s.
 EVALUATOR_SLOWDOWN = 30
 # Their results differ from the compiled loop's by rounding only (the C is compiled with
 # -ffast-math): measured on both missions, every logged array and metric within 6e-13 of
 # it relative to max(1, |value|); tests/test_no_compiler.py holds them to this bound.
 EVALUATOR_TOLERANCE = 1e-10
+ACCUM_KEPT = 8  # step counts whose mapaccum the evaluator keeps per loop
 # Set in the environment once the notice is printed: a sweep's worker processes, which
 # inherit it, do not repeat it.
 NOTICE_ENV = "QRM_EVALUATOR_NOTICE_SHOWN"
@@ -189,6 +190,9 @@ class ClosedLoop:
         )
         self._lib: ctypes.CDLL | None = None
         self._accum: dict[int, ca.Function] = {}  # the evaluator's step mapped over n steps, by n
+        # the evaluator's step as one SX graph: the MX step calls the vector field as a
+        # function; inlined, CasADi's VM runs a run 2.4x faster (point stabilization 1.4 s, not 3.2 s)
+        self._expanded: ca.Function | None = None
         if self.library is not None:
             self._bind(ctypes.CDLL(str(self.library)))
 
@@ -291,16 +295,19 @@ class ClosedLoop:
         else:
             d_steps = d[window].reshape(n, -1).T
         if n not in self._accum:
-            self._accum[n] = self.step_function.mapaccum(n)
+            if len(self._accum) >= ACCUM_KEPT:  # the oldest (a run's chunks have 2-3 lengths)
+                del self._accum[next(iter(self._accum))]
+            if self._expanded is None:
+                self._expanded = self.step_function.expand()
+            self._accum[n] = self._expanded.mapaccum(n)  # 0.4 s for 2048 steps: memoized
         xs, logs = self._accum[n](x, alg1[window].reshape(n, -1).T, d_steps, *hpp)
         xs, logs = np.asarray(xs, dtype=float), np.asarray(logs, dtype=float)
         bad = np.flatnonzero(~np.isfinite(xs).all(axis=0))
         done = int(bad[0]) + 1 if bad.size else n
         log[:done] = logs[:, :done].T
-        if done == n and not bad.size:
-            x[:] = xs[:, n - 1]
-        elif done > 1:
-            x[:] = xs[:, done - 2]
+        last = done - 2 if bad.size else done - 1  # the last finite state's step (-1: x0)
+        if last >= 0:
+            x[:] = xs[:, last]
         return done
 
     def _log_array(self, n: int, out) -> np.ndarray:
