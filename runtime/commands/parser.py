@@ -125,9 +125,14 @@ def _add_sweep(sub) -> None:
         "--executor",
         default="processes",
         choices=("processes", "threads", "dask"),
-        help="where runs execute (default: 2 local processes)",
+        help="where runs execute (default: local processes)",
     )
-    w.add_argument("--workers", type=_count("--workers"), default=2, help="worker count (default 2)")
+    w.add_argument(
+        "--workers",
+        type=_count("--workers"),
+        default=None,
+        help="worker count (default: as many as the CPUs this process may use, its CPU affinity)",
+    )
     w.add_argument("--no-progress", action="store_true", help="no progress bar on stderr (shown on a terminal only)")
     w.add_argument(
         "--resume",

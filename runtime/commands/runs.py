@@ -116,8 +116,10 @@ def _sweep(a) -> int:
 
     try:
         summary, paths, wall = main_sweep(
-            a.spec, a.out, a.executor, a.workers, progress=not a.no_progress, resume=a.resume
+            a.spec, a.out, a.executor, workers, progress=not a.no_progress, resume=a.resume
+    from qrm_toolchain.runtime.sweep.executors import default_workers
         )
+    workers = default_workers() if a.workers is None else a.workers
     except SweepInterrupted as e:
         _error(e)
         return 130
@@ -126,7 +128,8 @@ def _sweep(a) -> int:
         return 2
     n = sum(g["runs"] for g in summary["groups"])
     crashes = sum(g["crashes"] for g in summary["groups"])
-    print(f"{summary['spec']}: {n} runs in {wall:.1f} s ({a.executor}, {a.workers} workers), {crashes} crashed")
+    pool = f"{workers} worker{'s' if workers != 1 else ''}"
+    print(f"{summary['spec']}: {n} runs in {wall:.1f} s ({a.executor}, {pool}), {crashes} crashed")
     for g in summary["groups"]:
         f = g["final_ee_error"]
         print(

@@ -10,7 +10,14 @@ import time
 from os import PathLike
 from pathlib import Path
 
-from qrm_toolchain.runtime.sweep.executors import Closer, check_executor, execute, make_executor, warm
+from qrm_toolchain.runtime.sweep.executors import (
+    Closer,
+    check_executor,
+    default_workers,
+    execute,
+    make_executor,
+    warm,
+)
 from qrm_toolchain.runtime.sweep.journal import Journal
 from qrm_toolchain.runtime.sweep.output import check_output_dir, write_outputs
 from qrm_toolchain.runtime.sweep.spec import Spec, check_runs, load_spec, task_count
@@ -39,16 +46,18 @@ def main_sweep(
     spec_path: str | PathLike[str],
     out: str | PathLike[str] | None = None,
     executor: str = "processes",
-    workers: int = 2,
+    workers: int | None = None,
     progress: bool = True,
     resume: bool = False,
 ) -> tuple[dict, list[Path], float]:
     """The CLI's work: validate (the spec, its runs, the executor), then check DIR, run
     (journalled in DIR/runs.csv), summarize, write.  Returns (summary, paths, wall).
+    workers: executors.default_workers() (the CPUs this process may use) if None.
     Ctrl-C: the workers are stopped at once and SweepInterrupted says how many runs are
     kept (rerun with resume=True to finish).  Any other error (a full disk) stops the
     workers too and propagates, the journal closed."""
     spec = load_spec(spec_path)
+    workers = default_workers() if workers is None else workers
     check_runs(spec, workers=workers if executor != "dask" else 1)
     check_executor(executor)  # every refusal before --out is opened
     out_dir = check_output_dir(out if out is not None else Path("out") / "sweeps" / spec.name)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import logging
+import os
 import signal
 import threading
 from collections.abc import Callable, Iterable, Iterator
@@ -23,6 +24,16 @@ MAX_CHUNK, CHUNKS_PER_RUN = 25, 16  # tasks per submission: <= 25, >= 16 submiss
 # closer(cancel=False) waits for the work, closer(cancel=True) stops it now
 Closer = Callable[..., None]
 _NO_DASK = "--executor = 'dask': dask.distributed is not installed (pip install \"dask[distributed]\")"
+
+
+def default_workers() -> int:
+    """The sweep's default worker count: as many as this process may run on at once -- its
+    CPU affinity (a container's or ``taskset``'s limit), else the machine's CPU count, else 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # macOS and Windows have no sched_getaffinity
+        return max(1, os.cpu_count() or 1)
+
 
 _WARM_LOCK = threading.Lock()
 _WARM: set = set()
@@ -95,17 +106,18 @@ def check_executor(kind: str) -> None:
             raise SweepError(_NO_DASK) from None
 
 
-def make_executor(kind: str, workers: int = 2) -> tuple[cf.Executor, Closer]:
-    """(executor, closer), not cancelled.  processes: ProcessPoolExecutor (workers ignore
-    SIGINT: the parent decides); threads; dask: a LocalCluster's client.get_executor()
-    (dask[distributed] must be installed).  closer(cancel=False) waits for the work;
+def make_executor(kind: str, workers: int | None = None) -> tuple[cf.Executor, Closer]:
+    """(executor, closer), not cancelled, with ``workers`` workers (default_workers() if
+    None).  processes: ProcessPoolExecutor (workers ignore SIGINT: the parent decides);
+    threads; dask: a LocalCluster's client.get_executor() (dask[distributed] must be
+    installed).  closer(cancel=False) waits for the work;
     closer(cancel=True) stops now: queued work cancelled, worker processes terminated,
     threads stopped after their current run."""
     makers = {"processes": _process_pool, "threads": _thread_pool, "dask": _dask_cluster}
     if kind not in makers:
         raise SweepError(f"--executor = {kind!r}: must be one of {', '.join(EXECUTORS)}")
     _CANCEL.clear()
-    return makers[kind](workers)
+    return makers[kind](default_workers() if workers is None else workers)
 
 
 def _ignore_sigint() -> None:
