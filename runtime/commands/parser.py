@@ -12,11 +12,24 @@ from pathlib import Path
 
 from .errors import PROG
 
+MAX_COUNT = 4096  # --workers: more than any machine's cores, few enough to refuse a typo
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, status 2 (argparse prints usage too)
-        print(f"{PROG}: error: {message}", file=sys.stderr)
+        print(f"{PROG}: error: {one_mention(message)}", file=sys.stderr)
         sys.exit(2)
+
+
+def one_mention(message: str) -> str:
+    """argparse's line without its ``argument --x: `` prefix when the argument type's own
+    message names the option already (``--x = '0': must be ...``): the option once."""
+    head, sep, rest = message.partition(": ")
+    if sep and head.startswith("argument "):
+        name = head.removeprefix("argument ")
+        if any(rest.startswith(f"{n} = ") for n in name.split("/")):
+            return rest
+    return message
 
 
 def _seconds(name):
@@ -46,9 +59,9 @@ def _count(name):
         try:
             v = int(s)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be an integer >= 1") from None
-        if v < 1 or v > 4096:
-            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be an integer in [1, 4096]")
+            v = 0
+        if not 1 <= v <= MAX_COUNT:  # the same wording whatever is wrong with the value
+            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be an integer in [1, {MAX_COUNT}]")
         return v
 
     return parse
