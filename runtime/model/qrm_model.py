@@ -139,7 +139,8 @@ class QRMModel:
     @cached_property
     def functions(self) -> dict[str, Any]:
         """name -> casadi.Function of the generated CasADi module."""
-        return compiled.casadi_module(self.directory).functions()
+        found: dict[str, Any] = compiled.casadi_module(self.directory).functions()
+        return found
 
     @cached_property
     def default_params(self) -> np.ndarray:

@@ -68,21 +68,22 @@ class Result:
         js = _fs.output_path(out, self.mission, ".json", "mission")
         with _fs.Unit(out, self.mission, field="mission") as u:
             with _fs.atomic_file(u.stage(npz.name)) as f:
-                np.savez_compressed(
-                    f,
+                payload: dict[str, Any] = {
                     **self.arrays,
-                    params=np.array(_fs.dumps_json(self.params)),
-                    controller_params=np.array(_fs.dumps_json(self.controller_params)),
-                    mission=np.array(self.mission),
-                    layout=np.array(_fs.dumps_json(self.layout)),
-                )
+                    "params": np.array(_fs.dumps_json(self.params)),
+                    "controller_params": np.array(_fs.dumps_json(self.controller_params)),
+                    "mission": np.array(self.mission),
+                    "layout": np.array(_fs.dumps_json(self.layout)),
+                }
+                np.savez_compressed(f, **payload)
             _fs.write_json(u.stage(js.name), self.metrics)
             if figures:
                 from qrm_toolchain.runtime.export.figures import plot_run
 
                 for p in plot_run(u.dir / npz.name, u.stage_dir("figures")):
                     u.add(f"figures/{p.name}")
-        return u.paths
+        paths: list[Path] = u.paths
+        return paths
 
     # Components of the logged arrays, by array name (a width is not enough: a 1-joint
     # arm's shape has as many components as there are rotors).
@@ -158,7 +159,9 @@ class Result:
         ``result.plot().savefig("run.png")``."""
         from qrm_toolchain.runtime.export import figures, run_file
 
-        return figures.overview(*run_file.run_arrays(self))
+        # figures is not annotated yet (mypy's strict list): its Figure is taken as declared here
+        fig: matplotlib.figure.Figure = figures.overview(*run_file.run_arrays(self))  # type: ignore[no-untyped-call]
+        return fig
 
 
 def _number(v: Any) -> str:
