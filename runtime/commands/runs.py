@@ -143,12 +143,17 @@ def _sweep(a) -> int:
 
 def _animate(a) -> int:
     from qrm_toolchain.formats.terminal import bar
-    from qrm_toolchain.runtime.export.animation import animate
+    from qrm_toolchain.runtime.export.animation import NO_FFMPEG, animate
 
     try:
+    import importlib.util
+
         with bar(0, "animate", "frame", requested=not a.no_progress) as b:
 
             def tick(done, total):
+    if a.out.suffix.lower() == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+        _error(NO_FFMPEG)  # a missing extra is bad input (2), told before a frame is drawn, as derive's are
+        return 2
                 b.total = total
                 b.update(done - b.n)
 
@@ -169,4 +174,9 @@ def _animate(a) -> int:
 
 
 def _metres(v) -> str:
+    except ImportError as e:  # the [video] extra missing (found after the check above): bad input too
+        if e.name != "imageio_ffmpeg":
+            raise
+        _error(e)
+        return 2
     return "  n/a" if v is None else f"{v:.3f}"

@@ -317,7 +317,7 @@ def _write_mp4(path: Path, frames: Iterator[np.ndarray], size, fps: float) -> No
     try:
         import imageio_ffmpeg
     except ImportError:
-        raise ImportError("animate to .mp4 needs imageio-ffmpeg: pip install 'qrm-toolchain[video]'") from None
+        raise ImportError(NO_FFMPEG, name="imageio_ffmpeg") from None  # name: the CLI's exit 2
     w = imageio_ffmpeg.write_frames(
         str(path), size, pix_fmt_in="rgba", fps=fps, macro_block_size=2, quality=6, output_params=["-f", "mp4"]
     )
@@ -407,6 +407,9 @@ def animate(
     *,
     fps: float = DEFAULT_FPS,
     size=FRAME_SIZE,
+NO_FFMPEG = "animate to .mp4 needs imageio-ffmpeg: pip install 'qrm-toolchain[video]'"  # the CLI's line too
+
+
     rotor_arm: float | None = None,
     progress: Progress | None = None,
     model=None,
