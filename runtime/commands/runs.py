@@ -46,7 +46,7 @@ def _simulate(a) -> int:
         )
         return 1
     m = res.metrics
-    print(_run_line(res, mission.controller.saturation))
+    print(_run_line(res, mission))
     for line in m.get("joint_limit_violations", ()):
         print(f"  joint limits: {line}")
     for pth in paths:
@@ -58,23 +58,27 @@ def _simulate(a) -> int:
     return 0
 
 
-def _run_line(res, saturation: bool) -> str:
-    """`qrm simulate`'s summary: status, final errors, wall time, time spent over the limits."""
+def _run_line(res, mission) -> str:
+    """`qrm simulate`'s summary: status, the final errors the mission measures, wall time,
+    time spent over the limits.  Every mission is judged on its end effector (the final EE
+    error against [success] final_ee_error); a setpoint mission (point stabilization) also
+    holds the CoM at Algorithm 1's fixed target, so its final CoM error is a result too --
+    along waypoints the CoM reference is Algorithm 1's image of the moving EE reference,
+    not a target of the mission, and its error is not printed (it is in the .json)."""
     import numpy as np
 
     m = res.metrics
     lim = res["limits"]
-
-    def num(k):
-        v = m.get(k)
-        return float("nan") if v is None else v
-
+    errors = [("CoM", "final_com_error")] if mission.reference_kind == "setpoint" else []
+    errors.append(("EE", "final_ee_error"))
+    measured = ", ".join(
+        f"{what} error " + ("n/a" if m.get(key) is None else f"{m[key]:.4f} m") for what, key in errors
+    )
     return (
-        f"{res.mission}: {m['status']}, final CoM error {num('final_com_error'):.4f} m, "
-        f"EE error {num('final_ee_error'):.4f} m, wall {m['wall_time_s']:.3f} s, "
+        f"{res.mission}: {m['status']}, final {measured}, wall {m['wall_time_s']:.3f} s, "
         f"rotor limits exceeded {np.count_nonzero(lim[:, 0]) * m['dt']:.3f} s, "
         f"joint limits {np.count_nonzero(lim[:, 1]) * m['dt']:.3f} s"
-        f"{' (saturated)' if saturation else ' (not applied: saturation = false)'}"
+        f"{' (saturated)' if mission.controller.saturation else ' (not applied: saturation = false)'}"
     )
 
 
@@ -113,13 +117,13 @@ def _figures(a) -> int:
 
 def _sweep(a) -> int:
     from qrm_toolchain.runtime.sweep.campaign import SweepInterrupted, main_sweep
+    from qrm_toolchain.runtime.sweep.executors import default_workers
 
+    workers = default_workers() if a.workers is None else a.workers
     try:
         summary, paths, wall = main_sweep(
             a.spec, a.out, a.executor, workers, progress=not a.no_progress, resume=a.resume
-    from qrm_toolchain.runtime.sweep.executors import default_workers
         )
-    workers = default_workers() if a.workers is None else a.workers
     except SweepInterrupted as e:
         _error(e)
         return 130
@@ -142,18 +146,18 @@ def _sweep(a) -> int:
 
 
 def _animate(a) -> int:
+    import importlib.util
+
     from qrm_toolchain.formats.terminal import bar
     from qrm_toolchain.runtime.export.animation import NO_FFMPEG, animate
 
-    try:
-    import importlib.util
-
-        with bar(0, "animate", "frame", requested=not a.no_progress) as b:
-
-            def tick(done, total):
     if a.out.suffix.lower() == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
         _error(NO_FFMPEG)  # a missing extra is bad input (2), told before a frame is drawn, as derive's are
         return 2
+    try:
+        with bar(0, "animate", "frame", requested=not a.no_progress) as b:
+
+            def tick(done, total):
                 b.total = total
                 b.update(done - b.n)
 
@@ -169,14 +173,14 @@ def _animate(a) -> int:
     except (*_input_errors(), ValueError) as e:
         _error(e)
         return 2
-    print(f"  wrote {path}")
-    return 0
-
-
-def _metres(v) -> str:
     except ImportError as e:  # the [video] extra missing (found after the check above): bad input too
         if e.name != "imageio_ffmpeg":
             raise
         _error(e)
         return 2
+    print(f"  wrote {path}")
+    return 0
+
+
+def _metres(v) -> str:
     return "  n/a" if v is None else f"{v:.3f}"

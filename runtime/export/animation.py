@@ -313,6 +313,9 @@ class Scene:
 
 
 # --------------------------------------------------------------------------- writers
+NO_FFMPEG = "animate to .mp4 needs imageio-ffmpeg: pip install 'qrm-toolchain[video]'"  # the CLI's line too
+
+
 def _write_mp4(path: Path, frames: Iterator[np.ndarray], size, fps: float) -> None:
     try:
         import imageio_ffmpeg
@@ -407,9 +410,6 @@ def animate(
     *,
     fps: float = DEFAULT_FPS,
     size=FRAME_SIZE,
-NO_FFMPEG = "animate to .mp4 needs imageio-ffmpeg: pip install 'qrm-toolchain[video]'"  # the CLI's line too
-
-
     rotor_arm: float | None = None,
     progress: Progress | None = None,
     model=None,
