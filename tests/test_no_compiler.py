@@ -4,6 +4,7 @@ loop, results equal to rounding (driver.EVALUATOR_TOLERANCE), one line on stderr
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import os
@@ -65,14 +66,27 @@ def _same_results(compiled, evaluated) -> None:
             assert a == b, k
 
 
-@pytest.mark.parametrize(("mission", "duration"), [("point-stabilization", 5.0), ("pick-and-place", 13.0)])
-def test_the_evaluator_reproduces_the_compiled_paper_missions(mission, duration, request):
-    """Both paper missions (pick-and-place through its pick at 12 s), every logged array
-    and metric; on the full missions the difference measured is 6e-13 at most."""
+def _with_plant_options():
+    """Mission 1 with rotor lag, body drag and wind: a wider state, disturbance row and log."""
+    d = copy.deepcopy(PS.data)
+    d["rotors"] = {"time_constant": 0.03}
+    d["drag"] = {"linear": [0.2, 0.2, 0.4], "quadratic": [0.03, 0.03, 0.06]}
+    d["wind"] = {"velocity": [3.0, -2.0, 0.5]}
+    return missions.parse(d)
+
+
+@pytest.mark.parametrize(
+    ("mission", "duration"), [("point-stabilization", None), ("pick-and-place", None), ("plant options", 2.0)]
+)
+def test_the_evaluator_reproduces_the_compiled_loop(mission, duration, request):
+    """Both paper missions, whole, and one with the plant options: every logged array and
+    metric (measured: 6e-13 at most on the paper's missions)."""
+    mission = _with_plant_options() if mission == "plant options" else mission
     compiled = simulate(mission, duration=duration)
     request.getfixturevalue("no_compiler")
     evaluated = simulate(mission, duration=duration)
-    assert all(loop.library is None for loop in driver._CACHE.values())
+    assert driver._CACHE and all(loop.library is None for loop in driver._CACHE.values())
+    assert compiled.metrics["status"] == "completed"
     _same_results(compiled, evaluated)
 
 
