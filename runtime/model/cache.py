@@ -12,7 +12,8 @@ The source key hashes the sources, the flags, the Python ABI and the CPU that
 key hashes the compiler's identity (its resolved path and ``--version``; $CC first).
 With no compiler at all, a verified entry of the same sources and CPU built by any
 compiler is used (a warm cache needs no compiler); without one the error says so in
-one line.
+one line (CompilerNotFound; the closed loop catches it and runs in CasADi's evaluator
+instead, runtime/simulation/driver.py).
 """
 
 from __future__ import annotations
