@@ -147,6 +147,9 @@ def test_run_alg1_rows_and_rhs_take_the_compiled_loops_arguments():
     log_e, x_e, done_e = evaluated.run(x0, broken, h, n)
     assert done_c == done_e == 1 and np.array_equal(x_e, x0) and np.array_equal(x_c, x0)
     _close(log_c, log_e, "the diverging step's row")
+    for k in range(1, driver.ACCUM_KEPT + 3):  # every chunk length its own mapaccum, a bounded memo
+        evaluated.run(x0, driver.LoopInputs(alg1[: rows * k + 1], forms["1-D 3"], pp, pp), h, k)
+    assert len(evaluated._accum) == driver.ACCUM_KEPT
     with pytest.raises(ValueError, match="rows"):
         evaluated.run(x0, driver.LoopInputs(alg1[:-1], forms["1-D 3"], pp, pp), h, n)
     _close(

@@ -294,13 +294,15 @@ class ClosedLoop:
             d_steps = np.tile(np.tile(d[0], rows + 1)[:, None], (1, n))
         else:
             d_steps = d[window].reshape(n, -1).T
-        if n not in self._accum:
+        # a sweep's threads share the loop: no step between a look-up and its use
+        steps = self._accum.get(n)
+        if steps is None:
             if len(self._accum) >= ACCUM_KEPT:  # the oldest (a run's chunks have 2-3 lengths)
-                del self._accum[next(iter(self._accum))]
+                self._accum.pop(next(iter(self._accum), None), None)
             if self._expanded is None:
                 self._expanded = self.step_function.expand()
-            self._accum[n] = self._expanded.mapaccum(n)  # 0.4 s for 2048 steps: memoized
-        xs, logs = self._accum[n](x, alg1[window].reshape(n, -1).T, d_steps, *hpp)
+            steps = self._accum[n] = self._expanded.mapaccum(n)  # 0.4 s for 2048 steps: memoized
+        xs, logs = steps(x, alg1[window].reshape(n, -1).T, d_steps, *hpp)
         xs, logs = np.asarray(xs, dtype=float), np.asarray(logs, dtype=float)
         bad = np.flatnonzero(~np.isfinite(xs).all(axis=0))
         done = int(bad[0]) + 1 if bad.size else n
