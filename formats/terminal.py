@@ -72,10 +72,9 @@ def activity(desc: str, requested: bool | None = True, delay: float = 1.0) -> It
     def refresh() -> None:  # tqdm redraws only on update(); time passes without one
         while not stop.wait(0.5):
             if line.format_dict["elapsed"] >= delay:
-                line.refresh()
-                # refresh() does not record that it drew (update() does): without this, close()
-                # takes the line for never shown and leaves it on the terminal, under the result
-                line.last_print_t = line._time()
+                # update(0), not refresh(): refresh() does not record that it drew, so close()
+                # took the line for never shown and left it on the terminal, under the result
+                line.update(0)
 
     ticker = threading.Thread(target=refresh, daemon=True)
     ticker.start()
