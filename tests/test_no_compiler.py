@@ -148,7 +148,8 @@ def test_run_alg1_rows_and_rhs_take_the_compiled_loops_arguments():
     assert done_c == done_e == 1 and np.array_equal(x_e, x0) and np.array_equal(x_c, x0)
     _close(log_c, log_e, "the diverging step's row")
     for k in range(1, driver.ACCUM_KEPT + 3):  # every chunk length its own mapaccum, a bounded memo
-        evaluated.run(x0, driver.LoopInputs(alg1[: rows * k + 1], forms["1-D 3"], pp, pp), h, k)
+        longer = np.resize(alg1, (rows * k + 1, alg1.shape[1]))  # the rows repeated: any rows will do
+        evaluated.run(x0, driver.LoopInputs(longer, forms["1-D 3"], pp, pp), h, k)
     assert len(evaluated._accum) == driver.ACCUM_KEPT
     with pytest.raises(ValueError, match="rows"):
         evaluated.run(x0, driver.LoopInputs(alg1[:-1], forms["1-D 3"], pp, pp), h, n)
