@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import threading
 from collections.abc import Callable
 from functools import cached_property
 from pathlib import Path
@@ -216,6 +217,7 @@ class _NumpyMethod:
 
 
 _CLASSES: dict[tuple[str, str], type[QRMModel]] = {}
+_CLASSES_LOCK = threading.Lock()  # one class per set, also when a sweep's threads load it
 
 
 def model_class(
@@ -225,21 +227,26 @@ def model_class(
     (their docstrings from the set's header, runtime.model.methods.kernel_docs), made once
     per set and signatures."""
     key = (str(Path(directory).resolve()), repr((signatures, param_names)))
-    if key not in _CLASSES:
-        docs = kernel_docs(Path(directory))
-        extra = {
-            name: _NumpyMethod((name, ins, outs), method_doc((name, ins, outs), docs.get(name), param_names))
-            for name, ins, outs in signatures
-        }
-        listing = "\n".join(f"  {name}: {docs[name].summary if name in docs else ''}" for name, _, _ in signatures)
-        namespace: dict[str, Any] = {
-            **extra,
-            "__module__": QRMModel.__module__,
-            "__qualname__": "QRMModel",
-            "__doc__": f"{QRMModel.__doc__}\n\nThis generated set's methods:\n{listing}",
-        }
-        _CLASSES[key] = type("QRMModel", (QRMModel,), namespace)
-    return _CLASSES[key]
+    with _CLASSES_LOCK:
+        if key not in _CLASSES:
+            _CLASSES[key] = _make_class(Path(directory), signatures, param_names)
+        return _CLASSES[key]
+
+
+def _make_class(directory: Path, signatures: tuple[Signature, ...], param_names: tuple[str, ...]) -> type[QRMModel]:
+    docs = kernel_docs(directory)
+    methods = {
+        name: _NumpyMethod((name, ins, outs), method_doc((name, ins, outs), docs.get(name), param_names))
+        for name, ins, outs in signatures
+    }
+    listing = "\n".join(f"  {name}: {docs[name].summary if name in docs else ''}" for name, _, _ in signatures)
+    namespace: dict[str, Any] = {
+        **methods,
+        "__module__": QRMModel.__module__,
+        "__qualname__": "QRMModel",
+        "__doc__": f"{QRMModel.__doc__}\n\nThis generated set's methods:\n{listing}",
+    }
+    return type("QRMModel", (QRMModel,), namespace)
 
 
 def _unpickle(state: dict[str, Any]) -> QRMModel:
