@@ -56,6 +56,10 @@ def test_help_lists_the_methods_with_their_signatures(models):
     assert "mass_matrix(q, params=None)" in text and "attitude(zeta)" in text
     assert "M(q), eq. (9)" in text and "N(zeta) = -Mt12 / m, eq. (17)" in text
     assert str(inspect.signature(models["casadi"].forward_dynamics)) == "(q, qd, tau, params=None)"
+    m, q = models["c"], np.full(models["c"].nq, 0.1)
+    assert np.array_equal(type(m).mass_matrix(m, q), m.mass_matrix(q))  # called as an unbound method
+    with pytest.raises(TypeError, match="a method of a model object"):
+        type(m).mass_matrix(q)
 
 
 def test_a_kernel_the_runtime_does_not_know_is_documented_from_its_signature(tmp_path):

@@ -20,6 +20,7 @@ from __future__ import annotations
 import inspect
 import math
 import re
+import textwrap
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cache
@@ -158,12 +159,14 @@ def method_doc(sig: Signature, doc: KernelDoc | None, param_names: Sequence[str]
         parts += [f"{arg} : {_array(size)}", f"    {meaning}"] + ([f"    Units: {units}."] if units else [])
     if takes_p:
         size = dict(ins)["p"]
-        order = " ".join(param_names) if param_names else "the model's param_names"
+        order = " ".join(param_names) if param_names else "of the model's param_names"
+        text = (
+            f"The parameters for this call, in the order {order}: None uses the model's ``params``, "
+            "a dict overrides some of them by name, rows give each state of a batch its own."
+        )
         parts += [
             f"params : {_array(size)}, dict or None",
-            f"    The parameters for this call, in the order {order}:",
-            "    None uses the model's ``params``, a dict overrides some of them by name, rows",
-            "    give each state of a batch its own.",
+            *textwrap.wrap(text, 88, initial_indent="    ", subsequent_indent="    "),
         ]
     parts += ["", "Returns", "-------"]
     for out, rows, cols in outs:

@@ -198,8 +198,11 @@ class _NumpyMethod:
         self.name = sig[0]
         signature = method_signature(sig)
 
-        def stub(*args: Any, **kwargs: Any) -> Any:
-            raise TypeError(f"{self.name} is a method of a model object (runtime.load_model())")
+        def stub(model: Any = None, *args: Any, **kwargs: Any) -> Any:
+            # QRMModel.mass_matrix(model, q) as Python's unbound methods are called
+            if not isinstance(model, QRMModel):
+                raise TypeError(f"{self.name} is a method of a model object (runtime.load_model())")
+            return getattr(model, self.name)(*args, **kwargs)
 
         stub.__name__ = self.name
         stub.__qualname__ = f"QRMModel.{self.name}"
