@@ -15,7 +15,8 @@ subpackages (export, simulation, sweep) and the compile cache all write with it.
 * ``output_path(out, name, suffix)``: a file name made from a name in an input (mission,
   scenario, spec) -- checked against ``formats.validation.FILE_NAME`` and resolved under
   ``out``; anything else is refused (``OutputError``).  ``check_output_dir(out)``: an
-  output directory made and proved writable, or refused in one wording (``OutputError``).
+  output directory made and proved writable, or refused in one wording (``OutputError``);
+  ``check_output_file(out)``: the same for a file's directory.
 * ``json_safe``: JSON without NaN/inf (strict parsers reject them): non-finite numbers
   become null.
 """
@@ -82,6 +83,18 @@ def check_output_dir(out, field: str = "--out", create: bool = True) -> Path:
             write_bytes(out / f".write-probe-{os.getpid()}", b"").unlink()
         else:
             _probe_existing(out)
+    except OSError as e:
+        raise OutputError(f"{field} = {V.show(str(out))}: output directory is not writable ({_why(out, e)})") from None
+    return out
+
+
+def check_output_file(out, field: str = "--out") -> Path:
+    """out as a file to write whose directory may be made (export-mjcf, animate): that
+    directory checked as check_output_dir(create=False) would, refused in its wording,
+    naming the file."""
+    out = Path(out)
+    try:
+        _probe_existing(out.parent)
     except OSError as e:
         raise OutputError(f"{field} = {V.show(str(out))}: output directory is not writable ({_why(out, e)})") from None
     return out

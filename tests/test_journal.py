@@ -112,7 +112,7 @@ def test_a_garbage_line_is_set_aside_in_one_line_naming_it(clean, tmp_path, caps
     (out / "runs.csv").write_text("".join(lines))
     rc, err, calls = _resume(clean[0], out, capsys, monkeypatch)
     assert rc == 0
-    assert len(err) == 1 and err[0].startswith("qrm: notice:") and "line 3: no row_sha256" in err[0], err
+    assert len(err) == 1 and err[0].startswith("qrm: note:") and "line 3: no row_sha256" in err[0], err
     assert calls == [(0, int(dropped[1]), dropped[2])]
     assert (out / "runs.csv").read_bytes() == (clean[1] / "runs.csv").read_bytes()
 

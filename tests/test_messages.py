@@ -83,6 +83,40 @@ def test_an_out_directory_is_refused_in_one_wording(command, where, tmp_path, ca
     assert [p.name for p in tmp_path.iterdir()] == ["taken"] and blocker.read_bytes() == b"a file, not a directory"
 
 
+@pytest.mark.parametrize("command", ["export-mjcf", "animate"])
+def test_a_file_under_a_file_is_refused_in_the_same_wording(command, tmp_path, capsys, short_run):
+    """A file --out whose directory cannot be made (a file is in the way): bad input in the
+    --out wording naming the file (it was 'cannot complete (File exists)', exit 1)."""
+    blocker = tmp_path / "taken"
+    blocker.write_bytes(b"")
+    out = blocker / "sub" / ("arm.xml" if command == "export-mjcf" else "run.gif")
+    argv = (
+        ["export-mjcf", "--out", str(out)]
+        if command == "export-mjcf"
+        else ["animate", str(short_run), "--out", str(out)]
+    )
+    assert main(argv) == 2
+    assert capsys.readouterr().err == (
+        f"qrm: error: --out = {str(out)!r}: output directory is not writable ({str(blocker)!r} is a file)\n"
+    )
+    assert [p.name for p in tmp_path.iterdir()] == ["taken"]
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["export-mjcf", "--out", "{tmp}/arm.txt"], "must be a file path ending in .xml"),
+        (["animate", "{run}", "--out", "{tmp}/run.avi"], "suffix '.avi' is not one of .mp4, .gif"),
+    ],
+)
+def test_a_library_refusal_names_the_commands_option(argv, needle, tmp_path, capsys, short_run):
+    """write_mjcf's and animate's parameter is ``out``; at the command line it is --out."""
+    argv = [a.replace("{tmp}", str(tmp_path)).replace("{run}", str(short_run)) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"qrm: error: --out = {argv[argv.index('--out') + 1]!r}: {needle}"), err
+
+
 def test_an_out_directory_the_system_refuses_says_why(tmp_path, monkeypatch):
     """A directory that cannot be made (permissions, a read-only file system): the system's
     reason, in the same wording; checking without creating finds it too."""

@@ -13,6 +13,16 @@ def _error(msg: str) -> None:
     print(f"{PROG}: error: {' '.join(str(msg).split())}", file=sys.stderr)
 
 
+def _as_options(e: BaseException, options: dict[str, str]) -> str:
+    """A library's bad-argument line with its parameter named as the command's option
+    (``out = 'x.txt': ...`` from write_mjcf is ``--out = 'x.txt': ...`` at the command line)."""
+    msg = str(e)
+    for param, option in options.items():
+        if msg.startswith(f"{param} = "):
+            return option + msg[len(param) :]
+    return msg
+
+
 def _input_errors():
     """The exception classes that mean bad input (exit 2)."""
     from qrm_toolchain.formats.model_file import ModelFileError

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from .errors import _error, _input_errors
+from .errors import _as_options, _error, _input_errors
 
 
 def _missions(a) -> int:
@@ -140,12 +140,14 @@ def joint_limits_text(lim, default_torque: float) -> str:
 
 
 def _export_mjcf(a) -> int:
+    from qrm_toolchain.formats.outputs import check_output_file
     from qrm_toolchain.runtime.export.mjcf import write_mjcf
 
     try:
+        check_output_file(a.out)  # a file in the way of its directory: bad input, in the --out wording
         path = write_mjcf(a.model, out=a.out)
     except (*_input_errors(), ValueError) as e:
-        _error(e)
+        _error(_as_options(e, {"out": "--out"}))
         return 2
     print(f"  wrote {path}")
     print(f"  view it: python -m mujoco.viewer --mjcf {path}")

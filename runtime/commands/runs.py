@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from .errors import PROG, _error, _input_errors
+from .errors import PROG, _as_options, _error, _input_errors
 
 
 def _simulate(a) -> int:
@@ -148,6 +148,7 @@ def _sweep(a) -> int:
 def _animate(a) -> int:
     import importlib.util
 
+    from qrm_toolchain.formats.outputs import check_output_file
     from qrm_toolchain.formats.terminal import bar
     from qrm_toolchain.runtime.export.animation import NO_FFMPEG, animate
 
@@ -155,6 +156,7 @@ def _animate(a) -> int:
         _error(NO_FFMPEG)  # a missing extra is bad input (2), told before a frame is drawn, as derive's are
         return 2
     try:
+        check_output_file(a.out)  # a file in the way of its directory: bad input, in the --out wording
         with bar(0, "animate", "frame", requested=not a.no_progress) as b:
 
             def tick(done, total):
@@ -171,7 +173,7 @@ def _animate(a) -> int:
                 **fps,
             )
     except (*_input_errors(), ValueError) as e:
-        _error(e)
+        _error(_as_options(e, {"out": "--out", "fps": "--fps", "size": "--size", "model": "--model"}))
         return 2
     except ImportError as e:  # the [video] extra missing (found after the check above): bad input too
         if e.name != "imageio_ffmpeg":

@@ -31,7 +31,7 @@ class SweepInterrupted(KeyboardInterrupt):
 
 def _notice(message: str) -> None:
     if message:
-        print(f"qrm: notice: {' '.join(message.split())}", file=sys.stderr, flush=True)
+        print(f"qrm: note: {' '.join(message.split())}", file=sys.stderr, flush=True)
 
 
 def _stop(close: Closer | None) -> None:
