@@ -190,7 +190,7 @@ def test_equal_scale_fixed_over_the_run(paper):
     from qrm_toolchain.runtime.export.run_file import run_arrays
 
     a, name = run_arrays(paper[0])
-    scene = A.Scene(a, name, A.frame_indices(a["t"], FPS), A.FRAME_SIZE, 0.25)
+    scene = A.Scene(a, name, A.frame_indices(a["t"], FPS), A.FRAME_SIZE, 0.25, follow=False)
     lims = np.array([scene.ax.get_xlim(), scene.ax.get_ylim(), scene.ax.get_zlim()])
     side = np.diff(lims, axis=1).ravel()
     np.testing.assert_allclose(side, side[0])
@@ -198,6 +198,99 @@ def test_equal_scale_fixed_over_the_run(paper):
     assert np.all(pts.min(axis=0) >= lims[:, 0]) and np.all(pts.max(axis=0) <= lims[:, 1])
     scene.frame(len(scene) - 1)
     np.testing.assert_array_equal(lims, [scene.ax.get_xlim(), scene.ax.get_ylim(), scene.ax.get_zlim()])
+
+
+# --------------------------------------------------------------------------- the view
+def flown(r, metres: float = 8.0) -> dict:
+    """The run's arrays with the vehicle carried metres along x over the run (a mission
+    the size of the paper's pick-and-place), every drawn point moved alike."""
+    from qrm_toolchain.runtime.export.run_file import run_arrays
+
+    a, _ = run_arrays(r)
+    a = dict(a)
+    shift = np.zeros((len(a["t"]), 3))
+    shift[:, 0] = metres * (a["t"] - a["t"][0]) / (a["t"][-1] - a["t"][0])
+    n = a["chain_points"].shape[1] // 3
+    a["chain_points"] = a["chain_points"] + np.tile(shift, n)
+    a["eta_ee_ref"] = a["eta_ee_ref"] + shift
+    return a
+
+
+def vehicle_box(scene: A.Scene, k: int) -> tuple[float, float, float, float]:
+    """Frame k drawn; the drawn vehicle's (body, rotors, arm) bounding box in pixels:
+    (width, height, centre x, centre y), projected by the axes' own camera."""
+    from mpl_toolkits.mplot3d import proj3d
+
+    scene.frame(k)
+    P = np.vstack([np.array(line.get_data_3d()).T for line in (scene.body, scene.rotors, scene.arm)])
+    P = P[~np.isnan(P).any(axis=1)]
+    x, y, _ = proj3d.proj_transform(*P.T, scene.ax.get_proj())
+    px = scene.ax.transData.transform(np.column_stack([x, y]))
+    (x0, y0), (x1, y1) = px.min(axis=0), px.max(axis=0)
+    return x1 - x0, y1 - y0, (x0 + x1) / 2, (y0 + y1) / 2
+
+
+def test_the_following_view_frames_the_vehicle(paper):
+    """Carried 8 m, the vehicle is a few per cent of a fixed view's frame, and spans a
+    steady fifth or more of a following view's height on every frame, near its middle
+    (the inset map keeps the right edge)."""
+    a = flown(paper[0])
+    idx = A.frame_indices(a["t"], FPS)
+    fixed = A.Scene(a, "flown", idx, A.FRAME_SIZE, 0.25, follow=False)
+    follow = A.Scene(a, "flown", idx, A.FRAME_SIZE, 0.25, follow=True)
+    small = max(vehicle_box(fixed, k)[1] for k in range(len(idx))) / H
+    boxes = np.array([vehicle_box(follow, k) for k in range(len(idx))])
+    assert small < 0.12  # the issue: ~15 px in the paper's pick-and-place cube
+    assert boxes[:, 1].min() / H > 0.25 and boxes[:, 0].min() / W > 0.2
+    assert boxes[:, 1].max() / boxes[:, 1].min() < 1.5  # one scale over the run: no zoom pumping
+    assert np.all(np.abs(boxes[:, 2] / W - 0.43) < 0.15) and np.all(np.abs(boxes[:, 3] / H - 0.5) < 0.2)
+    for k in (0, len(idx) - 1):  # every drawn point of the vehicle inside that frame's cube
+        follow.update(k)
+        lims = np.array([follow.ax.get_xlim(), follow.ax.get_ylim(), follow.ax.get_zlim()])
+        pts = A.vehicle_points(follow.chain[k : k + 1], 0.25)[0]
+        assert np.all(pts >= lims[:, 0]) and np.all(pts <= lims[:, 1])
+        np.testing.assert_allclose(np.diff(lims, axis=1).ravel(), 2 * follow.half)
+
+
+def test_the_following_view_draws_what_a_full_redraw_draws(paper):
+    """Blitting the 3-D axes over a background without them draws the same frame as a
+    full redraw of the figure (no stale axes, nothing missing)."""
+    a = flown(paper[0])
+    scene = A.Scene(a, "flown", A.frame_indices(a["t"], FPS), A.FRAME_SIZE, 0.25, follow=True)
+    fast = scene.frame(5).astype(np.int16)
+    for artist in (*scene.artists, *scene.inset_artists, scene.stamp):
+        artist.set_animated(False)
+    scene.canvas.draw()
+    full = np.asarray(scene.canvas.buffer_rgba()).astype(np.int16)
+    assert (np.abs(fast - full).max(axis=-1) > 40).mean() < 0.002
+
+
+@pytest.mark.parametrize("size", [(320, 240), (1280, 720)])
+def test_size_and_a_fixed_view_from_the_command_line(paper, tmp_path, size):
+    from qrm_toolchain.runtime.commands import main
+
+    out = tmp_path / "run.gif"
+    args = ["animate", str(paper[1]), "--out", str(out), "--fps", "2", "--size", "x".join(map(str, size))]
+    assert main([*args, "--fixed", "--no-progress"]) == 0
+    fixed = gif_frames(out)
+    assert fixed[0].shape == (size[1], size[0], 3)
+    assert main([*args, "--no-progress"]) == 0  # following: the default
+    assert not np.array_equal(gif_frames(out)[-1], fixed[-1])
+
+
+@pytest.mark.parametrize("argv", [["--size", "640"], ["--size", "640x"], ["--size", "axb"], ["--fixed", "--follow"]])
+def test_bad_view_options_are_usage_errors(paper, tmp_path, argv, capsys):
+    from qrm_toolchain.runtime.commands import main
+
+    assert main(["animate", str(paper[1]), "--out", str(tmp_path / "x.gif"), *argv]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1 and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("value", ["yes", 1, None])
+def test_a_bad_follow_is_one_line(paper, tmp_path, value):
+    with pytest.raises(ValueError, match=r"^follow = .*: must be True .* or False \(fixed\)$"):
+        A.animate(paper[1], tmp_path / "x.gif", fps=FPS, follow=value)
+    assert list(tmp_path.iterdir()) == []
 
 
 # --------------------------------------------------------------------------- Result

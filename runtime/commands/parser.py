@@ -80,6 +80,16 @@ def _fps(name):
     return parse
 
 
+def _size(name):
+    def parse(s):
+        w, x, h = s.lower().partition("x")
+        if not (x and w.isdigit() and h.isdigit()):
+            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be WIDTHxHEIGHT in pixels, e.g. 1280x720")
+        return int(w), int(h)  # the range and evenness: animate's one-line ValueError
+
+    return parse
+
+
 def add_commands(sub) -> None:
     """The runtime subcommands on an argparse subparsers object (made with parser_class=_Parser),
     in the order ``--help`` lists them."""
@@ -248,6 +258,24 @@ def _add_inspection_commands(sub) -> None:
         default=None,
         help="the run's model file or generated directory, for its rotor arm (default: the "
         "shipped model the run names; a run naming another file draws 0.25 m)",
+    )
+    a.add_argument(
+        "--size",
+        type=_size("--size"),
+        default=None,
+        metavar="WxH",
+        help="frame size in pixels, even numbers (default: 640x480)",
+    )
+    view = a.add_mutually_exclusive_group()
+    view.add_argument(
+        "--follow",
+        dest="follow",
+        action="store_true",
+        default=None,
+        help="the view follows the vehicle, with a top-view map of the whole path (the default)",
+    )
+    view.add_argument(
+        "--fixed", dest="follow", action="store_false", default=None, help="one fixed view holding the whole run"
     )
     a.add_argument("--no-progress", action="store_true", help="no progress bar (one is drawn on a terminal only)")
 

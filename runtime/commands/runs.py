@@ -164,6 +164,7 @@ def _animate(a) -> int:
                 b.update(done - b.n)
 
             fps = {} if a.fps is None else {"fps": a.fps}
+            fps |= {k: v for k, v in (("size", a.size), ("follow", a.follow)) if v is not None}
             path = animate(
                 a.run,
                 a.out,

@@ -5,14 +5,27 @@ frame draws the quadrotor (its body cross and four rotor discs, placed by Remark
 mixer and turned by the logged attitude R0 = Rz(yaw) Ry(pitch) Rx(roll)), the arm (the
 logged ``chain_points``: base, every joint's origin, the end effector -- any number of
 joints), the end effector's path so far, the reference path and the waypoints (or the
-target), and the simulated time; 3-D axes of equal scale, fixed over the whole run.
+target), and the simulated time, on 3-D axes of equal scale on x, y, z.
+
+The view (``follow``): by default a camera that follows the vehicle -- each frame's axes
+are a cube of one size over the whole run (FOLLOW_MARGIN times the largest extent of the
+drawn vehicle and arm about their centre), centred on that frame's vehicle, so the
+vehicle fills a steady part of the frame whatever the mission's size; a top-down inset
+map shows the whole path and where the vehicle is on it.  ``follow=False``: one cube
+holding the whole run, fixed (at 640 x 480 the paper's pick-and-place quadrotor is then
+~15 px across).
 
 Frames are sampled at ``fps`` in simulated time, t_k = k / fps for k = 0 .. floor(T fps):
 floor(T fps) + 1 frames, each showing the logged step nearest t_k (a 20 s mission at
-30 fps: 601 frames).  Speed: the axes, the reference and the waypoints never change, so
-they are rendered once; each frame restores that background and draws only the moving
-artists (blitting: ~10x faster than a full 3-D redraw), at 640 x 480 pixels, streamed
-to the encoder (docs/visualization.md has the measured times).
+30 fps: 601 frames).  Speed: with the view fixed, the axes, the reference and the
+waypoints never change, so they are rendered once; each frame restores that background
+and draws only the moving artists (blitting: ~10x faster than a full 3-D redraw).  A
+following view moves the axes every frame: each frame redraws the 3-D axes over a
+background of the rest (title, legend, the inset's path), ~5x slower.  Frames are
+640 x 480 pixels by default (``size``), streamed to the encoder (docs/visualization.md has
+the measured times).
+
+The drawing (the geometry, the view, the Scene) is runtime.export.scene.
 
 Output by suffix: .mp4 (H.264 through imageio-ffmpeg's bundled ffmpeg: the [video]
 extra) or .gif (Pillow).  The file is written atomically: a temporary next to ``out``,
@@ -31,27 +44,29 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from qrm_toolchain.formats import model_file
 from qrm_toolchain.formats import outputs as _fs
 from qrm_toolchain.formats import validation as V
 from qrm_toolchain.formats.files import open_regular
 from qrm_toolchain.formats.resources import data_path, shipped
-from qrm_toolchain.runtime.control.mixer import mixer_matrix
 from qrm_toolchain.runtime.export import run_file
+
+# the drawing lives in runtime.export.scene; its names stay reachable here as before
+from qrm_toolchain.runtime.export.scene import DISC_POINTS as DISC_POINTS
+from qrm_toolchain.runtime.export.scene import Progress as Progress
+from qrm_toolchain.runtime.export.scene import Scene as Scene
+from qrm_toolchain.runtime.export.scene import body_outline as body_outline
+from qrm_toolchain.runtime.export.scene import follow_view as follow_view
+from qrm_toolchain.runtime.export.scene import rotation_zyx as rotation_zyx
+from qrm_toolchain.runtime.export.scene import rotor_positions as rotor_positions
+from qrm_toolchain.runtime.export.scene import vehicle_points as vehicle_points
 
 DEFAULT_FPS = 30
 FRAME_SIZE = (640, 480)  # pixels: sharp enough to read, cheap to draw and encode
 MAX_SIZE = (7680, 4320)  # 8K UHD: a frame's RGBA buffer at most 133 MB
-DPI = 100
-ZOOM = 0.95  # the 3-D box nearly fills the frame, its axis labels inside it
 SUFFIXES = (".mp4", ".gif")
 ROTOR_ARM = 0.25  # m: a run whose model file cannot be read (moved, deleted)
-ROTOR_RADIUS = 0.45  # rotor disc radius, as a fraction of the rotor arm
-MARKER_AREA = 30  # points^2: waypoints and the target
-DISC_POINTS = 25  # vertices of a rotor disc's outline (closed)
 GIF_TICK_S = 0.01  # GIF frame delays are whole centiseconds
 # At most this many frames (10 minutes of video at the default 30 fps; at the measured
 # 6 - 9 ms a frame for .mp4 and 12 ms for .gif, 2 - 4 min of rendering, in the memory of
@@ -61,8 +76,6 @@ GIF_TICK_S = 0.01  # GIF frame delays are whole centiseconds
 MAX_FRAMES = 18_000
 # A run's layout names its model file; only a shipped model's name is followed from data.
 SHIPPED_MODEL = re.compile(r"models/[A-Za-z][A-Za-z0-9_]{0,63}\.toml")
-
-Progress = Callable[[int, int], None]
 
 
 # --------------------------------------------------------------------------- checks
@@ -133,44 +146,7 @@ def frame_indices(t: np.ndarray, fps: float) -> np.ndarray:
     return np.where(ft - t[hi - 1] <= t[hi] - ft, hi - 1, hi)
 
 
-# --------------------------------------------------------------------------- geometry
-def rotation_zyx(phi: np.ndarray) -> np.ndarray:
-    """R0 = Rz(phi_y) Ry(phi_p) Rx(phi_r) for rows phi = [roll, pitch, yaw] -> (n, 3, 3):
-    the generated ``attitude`` (runtime.control.frames.rotation_zyx), in numpy for every
-    frame at once -- a run file need not have its generated model at hand."""
-    cr, cp, cy = (np.cos(phi[:, i]) for i in range(3))
-    sr, sp, sy = (np.sin(phi[:, i]) for i in range(3))
-    return np.stack(
-        [
-            np.stack([cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr], -1),
-            np.stack([sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr], -1),
-            np.stack([-sp, cp * sr, cp * cr], -1),
-        ],
-        -2,
-    )
-
-
-def rotor_positions(arm: float) -> np.ndarray:
-    """(4, 3) rotor centres in the body frame, read off Remark 2's mixer: rotor i's
-    roll torque a y_i and pitch torque -a x_i (runtime.control.mixer.mixer_matrix)."""
-    A = mixer_matrix(1.0, 0.0, arm)
-    return np.column_stack([-A[2], A[1], np.zeros(A.shape[1])])
-
-
-def body_outline(arm: float) -> tuple[np.ndarray, np.ndarray]:
-    """(cross, discs) in the body frame: the two arms joining opposite rotors, and the
-    rotor discs' outlines; each one polyline with NaN rows between its pieces (one artist
-    each, so a frame moves two lines whatever the rotor count)."""
-    r = rotor_positions(arm)
-    gap = np.full((1, 3), np.nan)
-    half = len(r) // 2
-    cross = np.vstack([np.vstack([r[i], r[i + half], gap]) for i in range(half)])
-    a = np.linspace(0, 2 * np.pi, DISC_POINTS)
-    ring = ROTOR_RADIUS * arm * np.column_stack([np.cos(a), np.sin(a), np.zeros_like(a)])
-    discs = np.vstack([np.vstack([c + ring, gap]) for c in r])
-    return cross, discs
-
-
+# --------------------------------------------------------------------------- the model behind a run
 def load_model_file(path) -> model_file.Model:
     """A model file read as every input file is (formats.validation.load_toml: a regular
     file of at most MAX_INPUT_BYTES, a FIFO or a device named by a run refused, never
@@ -226,90 +202,6 @@ def model_rotor_arm(a: dict, model=None) -> tuple[float, str]:
         return float(load_model_file(path).actuators.rotor_arm), ""
     except model_file.ModelFileError as e:
         return ROTOR_ARM, f"rotor arm drawn {ROTOR_ARM:g} m: {' '.join(str(e).split())}"
-
-
-def _bounds(a: dict, idx: np.ndarray, margin: float) -> tuple[np.ndarray, float]:
-    """(centre, half side) of a cube holding every drawn point of the run."""
-    pts = [a["chain_points"][idx].reshape(-1, 3), a["eta_ee_ref"]]
-    if "waypoints_ee" in a:
-        pts.append(a["waypoints_ee"])
-    P = np.vstack(pts)
-    lo, hi = P.min(axis=0), P.max(axis=0)
-    return (lo + hi) / 2, (hi - lo).max() / 2 + margin
-
-
-# --------------------------------------------------------------------------- scene
-class Scene:
-    """The figure of an animation: static parts drawn once, moving artists per frame."""
-
-    def __init__(self, a: dict, name: str, idx: np.ndarray, size: tuple[int, int], rotor_arm: float):
-        self.t = a["t"][idx]
-        self.chain = a["chain_points"][idx].reshape(len(idx), -1, 3)  # (frames, n + 2, 3)
-        self.R = rotation_zyx(a["q"][idx, 3:6])
-        self.cross, self.discs = body_outline(rotor_arm)
-        self.fig = Figure(figsize=(size[0] / DPI, size[1] / DPI), dpi=DPI)
-        self.canvas = FigureCanvasAgg(self.fig)
-        self.ax = self.fig.add_axes((0.0, 0.05, 1.0, 0.88), projection="3d")
-        self._static(a, name, idx, rotor_arm)
-        self._moving()
-        self.canvas.draw()  # the background: everything but the moving artists
-        self.background = self.canvas.copy_from_bbox(self.fig.bbox)
-
-    def _static(self, a, name, idx, rotor_arm):
-        ax = self.ax
-        ax.plot(*a["eta_ee_ref"].T, "m--", lw=0.9, label="EE reference")
-        if "waypoints_ee" in a:
-            ax.scatter(*a["waypoints_ee"].T, color="m", s=MARKER_AREA, depthshade=False, label="waypoints")
-        else:
-            ax.scatter(*a["eta_ee_ref"][-1], color="m", s=MARKER_AREA, depthshade=False, label="EE target")
-        c, h = _bounds(a, idx, (1 + ROTOR_RADIUS) * rotor_arm)
-        ax.set_xlim(c[0] - h, c[0] + h)
-        ax.set_ylim(c[1] - h, c[1] + h)
-        ax.set_zlim(c[2] - h, c[2] + h)
-        ax.set_box_aspect((1, 1, 1), zoom=ZOOM)  # equal limits, an equal box: one scale on x, y, z
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_zlabel("z [m]")
-        ax.tick_params(labelsize=7)
-        self.fig.text(0.5, 0.965, name, ha="center", va="center", fontsize=10)
-
-    def _moving(self):
-        ax = self.ax
-        kw = dict(animated=True)  # animated: left out of the background
-        (self.trail,) = ax.plot([], [], [], "g-", lw=1.2, label="end effector", **kw)
-        (self.arm,) = ax.plot([], [], [], "-o", color="tab:blue", lw=2, ms=3, label="arm", **kw)
-        (self.body,) = ax.plot([], [], [], "k-", lw=2, label="quadrotor", **kw)
-        (self.rotors,) = ax.plot([], [], [], "-", color="0.35", lw=1, **kw)
-        self.stamp = self.fig.text(0.02, 0.965, "", ha="left", va="center", family="monospace", fontsize=10, **kw)
-        ax.legend(loc="upper left", fontsize=7)
-        self.artists = (self.trail, self.arm, self.body, self.rotors)
-
-    def __len__(self):
-        return len(self.t)
-
-    def update(self, k: int) -> None:
-        P = self.chain[k]
-        self.trail.set_data_3d(*self.chain[: k + 1, -1].T)
-        self.arm.set_data_3d(*P.T)
-        for line, local in ((self.body, self.cross), (self.rotors, self.discs)):
-            line.set_data_3d(*(P[0] + local @ self.R[k].T).T)
-        self.stamp.set_text(f"t = {self.t[k]:7.3f} s")
-
-    def frame(self, k: int) -> np.ndarray:
-        """Frame k as an (height, width, 4) uint8 RGBA array (a view: use before the next)."""
-        self.update(k)
-        self.canvas.restore_region(self.background)
-        for artist in self.artists:
-            self.ax.draw_artist(artist)
-        self.fig.draw_artist(self.stamp)
-        return np.asarray(self.canvas.buffer_rgba())
-
-    def frames(self, progress: Progress | None = None) -> Iterator[np.ndarray]:
-        n = len(self)
-        for k in range(n):
-            yield self.frame(k)
-            if progress is not None:
-                progress(k + 1, n)
 
 
 # --------------------------------------------------------------------------- writers
@@ -414,6 +306,7 @@ def animate(
     progress: Progress | None = None,
     model=None,
     notice: Callable[[str], None] | None = None,
+    follow: bool = True,
 ) -> Path:
     """Render a logged run (a run .npz or a Result) to out (.mp4 or .gif); returns out.
 
@@ -423,12 +316,16 @@ def animate(
     (the CLI's progress bar).  model: the run's model file (or generated directory), a
     path the user gives: the run's own reference is followed only when it names a shipped
     model (run_model_reference); otherwise ROTOR_ARM is drawn and notice(line), if given,
-    says so.  At most MAX_FRAMES frames (check_frame_count), streamed to the encoder.
+    says so.  follow: the view follows the vehicle (default), else one fixed cube holding
+    the whole run (module docstring).  At most MAX_FRAMES frames (check_frame_count),
+    streamed to the encoder.
     Bad arguments are one ValueError line; a run file that cannot be read, or whose
     arrays fail run_file.check_arrays, is a run_file.RunFileError line."""
     out = Path(out)
     suffix = _suffix(out)
     fps, size = _check_fps(fps), _check_size(size)
+    if not isinstance(follow, (bool, np.bool_)):
+        raise ValueError(f"follow = {V.show(follow)}: must be True (the view follows the vehicle) or False (fixed)")
     a, name = run_file.run_arrays(run)
     if "chain_points" not in a:
         raise run_file.RunFileError(
@@ -438,7 +335,7 @@ def animate(
     arm, note = model_rotor_arm(a, model) if rotor_arm is None else (float(rotor_arm), "")
     if note and notice is not None:
         notice(f"{name}: {note}")
-    scene = Scene(a, name, frame_indices(a["t"], fps), size, arm)
+    scene = Scene(a, name, frame_indices(a["t"], fps), size, arm, follow=bool(follow))
     out.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".gif":  # Pillow writes to a file object: _fs.atomic_file
         WRITERS[suffix](out, scene.frames(progress), size, fps)
