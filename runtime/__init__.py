@@ -10,30 +10,32 @@ numpy and casadi only -- this package never imports sympy.  The public API (``__
   MissionError, ModelFileError, ControllerConfigError, SweepError
                                                     bad input (all ValueError), one line each
 
-Every name but the two functions is imported on first use (module ``__getattr__``), so
-``import qrm_toolchain.runtime`` loads neither numpy nor CasADi.
+Every name is imported on first use (module ``__getattr__``), so ``import
+qrm_toolchain.runtime`` loads neither numpy nor CasADi.
 """
 
 from __future__ import annotations
 
 import importlib
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from collections.abc import Mapping, Sequence
-
     from qrm_toolchain.formats.model_file import ModelFileError
     from qrm_toolchain.runtime.control.options import ControllerConfigError, ControllerOptions
+    from qrm_toolchain.runtime.model.loading import load_model
     from qrm_toolchain.runtime.model.qrm_model import QRMModel
     from qrm_toolchain.runtime.plant.options import PlantOptions
     from qrm_toolchain.runtime.simulation.mission import Mission, MissionError
     from qrm_toolchain.runtime.simulation.result import Result
+    from qrm_toolchain.runtime.simulation.run import simulate
     from qrm_toolchain.runtime.simulation.signals import signal_grid
     from qrm_toolchain.runtime.sweep.spec import SweepError
 
-# name -> the module it lives in, imported on first use
+# name -> the module it lives in, imported on first use (load_model and simulate are the
+# functions themselves, so help() shows their whole documentation)
 _LAZY = {
+    "load_model": "qrm_toolchain.runtime.model.loading",
+    "simulate": "qrm_toolchain.runtime.simulation.run",
     "QRMModel": "qrm_toolchain.runtime.model.qrm_model",
     "Result": "qrm_toolchain.runtime.simulation.result",
     "Mission": "qrm_toolchain.runtime.simulation.mission",
@@ -59,7 +61,7 @@ __all__ = [
     "ModelFileError",
     "SweepError",
     "signal_grid",
-]  # a literal (what linters and IDEs read): the two functions, then _LAZY's names
+]  # a literal (what linters and IDEs read): _LAZY's names
 
 
 def __getattr__(name: str) -> Any:
@@ -72,36 +74,3 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted({*globals(), *__all__})
-
-
-def load_model(
-    model: str | Path | None = None,
-    params: str | Path | Mapping[str, float] | Sequence[float] | None = None,
-    backend: str = "c",
-) -> QRMModel:
-    """The generated dynamics as numpy-in / numpy-out methods (runtime.model.loading.load_model).
-
-    model: None (the shipped generated/ of the paper's arm), a generated directory, or a
-    model file (derived and compiled on first use, cached by content hash).  params: None
-    (the model file's values), a model-file path, overrides by parameter name, or a full
-    vector.  backend: "c" or "casadi"."""
-    from qrm_toolchain.runtime.model.loading import load_model as _load
-
-    return _load(model, params=params, backend=backend)
-
-
-def simulate(
-    mission: str | Path | Mission,
-    *,
-    duration: float | None = None,
-    dt: float | None = None,
-    params: Any = None,
-    **options: Any,
-) -> Result:
-    """A mission (a shipped name, a .toml path or a Mission) through the compiled closed
-    loop, logged every step (runtime.simulation.run.simulate).  options: controller_params,
-    disturbance, noise, observer, plant, controller, method, progress, model, plant_options
-    (rotor dynamics, drag and wind as a runtime.plant.options.PlantOptions)."""
-    from qrm_toolchain.runtime.simulation.run import simulate as _simulate
-
-    return _simulate(mission, duration=duration, dt=dt, params=params, **options)

@@ -141,7 +141,7 @@ def test_the_model_object_pickles_as_what_is_fixed():
 def test_every_public_name_resolves_and_has_a_docstring():
     """runtime.__all__: what a user calls and annotates with, each found and documented;
     the lazy table and the literal list name the same things."""
-    assert set(runtime.__all__) == {"load_model", "simulate", *runtime._LAZY}
+    assert set(runtime.__all__) == set(runtime._LAZY)
     assert len(set(runtime.__all__)) == len(runtime.__all__)
     for name in runtime.__all__:
         obj = getattr(runtime, name)
