@@ -16,7 +16,13 @@ import pytest
 
 from qrm_toolchain import runtime
 from qrm_toolchain.formats.resources import data_path
-from qrm_toolchain.runtime.model.methods import kernel_docs, method_doc, method_signature
+from qrm_toolchain.runtime.model.methods import (
+    ARGUMENT_UNITS,
+    OUTPUT_UNITS,
+    kernel_docs,
+    method_doc,
+    method_signature,
+)
 from qrm_toolchain.runtime.simulation.signals import sampled
 
 
@@ -48,6 +54,17 @@ def test_every_method_has_its_signature_and_a_docstring_naming_its_shapes(model)
     fd = m.forward_dynamics.__doc__
     assert "generalized coordinates [" + " ".join(m.coordinate_names) + "]" in fd
     assert "Units: m/s^2 and rad/s^2" in fd and "Raises ValueError" in fd
+
+
+@pytest.mark.parametrize("model", [None, data_path("models/three_joint.toml")], ids=["paper", "three_joint"])
+def test_every_argument_and_output_of_the_generated_sets_has_units(model):
+    """The runtime's units table covers what the derivation emits: a new kernel's argument or
+    output fails here until the table says its units (the docstring would go without)."""
+    m = runtime.load_model(model, backend="casadi")
+    for name, ins, outs in m.signatures:
+        assert {a for a, _ in ins} - {"p"} <= set(ARGUMENT_UNITS), name
+        assert {o for o, _, _ in outs} <= set(OUTPUT_UNITS), name
+        assert "Units: " in getattr(m, name).__doc__
 
 
 def test_help_lists_the_methods_with_their_signatures(models):
