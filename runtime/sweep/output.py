@@ -58,7 +58,7 @@ def plot_sweep(groups: dict, summary: dict, fig_dir: Path) -> list[Path]:
 CDF_TICKS = 6  # at most this many labelled x ticks a panel: plain numbers that never collide
 
 
-def _log_ticks(ax, values: np.ndarray) -> None:
+def _log_ticks(ax) -> None:
     """Labelled ticks of a log x axis as plain numbers (0.05, 0.1, 0.2, ...), at most
     CDF_TICKS of them: matplotlib's default labels every minor tick of a range under a
     decade as 7.5e0-style mathtext, which collide."""
@@ -77,6 +77,18 @@ def _log_ticks(ax, values: np.ndarray) -> None:
 
 
 def _plot_scenario(scenario: str, groups: dict, summary: dict, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig = scenario_figure(scenario, groups, summary)
+    try:
+        with _fs.atomic_file(path) as f:
+            fig.savefig(f, dpi=100, format="png")
+    finally:
+        plt.close(fig)
+
+
+def scenario_figure(scenario: str, groups: dict, summary: dict):
+    """The figure plot_sweep writes for one scenario (a pyplot figure: the caller closes it)."""
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), layout="constrained")
@@ -106,7 +118,7 @@ def _plot_scenario(scenario: str, groups: dict, summary: dict, path: Path) -> No
                 lo, hi = min(shown), max(shown)
                 pad = max(hi / lo, 1.2) ** 0.08  # a margin of 8 % of the (log) span, at least
                 ax.set_xlim(lo / pad, hi * pad)
-                _log_ticks(ax, np.asarray(shown))
+                _log_ticks(ax)
             ax.set_ylim(0, 1.04)
             ax.set_xlabel(label)
             ax.set_ylabel("fraction of runs")
@@ -116,7 +128,7 @@ def _plot_scenario(scenario: str, groups: dict, summary: dict, path: Path) -> No
         handles, labels = axes[0].get_legend_handles_labels()
         fig.legend(handles, labels, loc="outside lower center", ncol=min(len(labels), 5), fontsize=9)
         fig.suptitle(f"{summary['spec']}: scenario {scenario} ({summary['runs_per_scenario']} runs)")
-        with _fs.atomic_file(path) as f:
-            fig.savefig(f, dpi=100, format="png")
-    finally:
+    except BaseException:
         plt.close(fig)
+        raise
+    return fig
