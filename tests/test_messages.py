@@ -117,6 +117,30 @@ def test_a_library_refusal_names_the_commands_option(argv, needle, tmp_path, cap
     assert err.startswith(f"qrm: error: --out = {argv[argv.index('--out') + 1]!r}: {needle}"), err
 
 
+def test_export_controller_names_its_options(tmp_path, capsys):
+    assert main(["export-controller", "--out", str(tmp_path / "c"), "--mission", "no-such-mission"]) == 2
+    assert capsys.readouterr().err.startswith("qrm: error: --mission = 'no-such-mission': unknown mission")
+    assert main(["export-controller", "--out", str(tmp_path / "c"), "--model", "no_such_model"]) == 2
+    assert capsys.readouterr().err.startswith("qrm: error: --model = 'no_such_model': unknown model")
+
+
+def test_a_dask_sweep_is_quiet_when_another_cluster_holds_the_port(tmp_path):
+    """dask's scheduler binds port 8787 even without its dashboard, and warns when it is
+    taken: the sweep's stderr stays empty (one line per failure, nothing on success)."""
+    pytest.importorskip("dask.distributed")
+    import socket
+
+    with socket.socket() as s:
+        try:
+            s.bind(("", 8787))
+        except OSError:
+            pass  # held already: the case itself
+        else:
+            s.listen()
+        p = _qrm("sweep", "smoke", "--executor", "dask", "--workers", "1", "--out", tmp_path)
+    assert p.returncode == 0 and p.stderr == "", p.stderr
+
+
 def test_an_out_directory_the_system_refuses_says_why(tmp_path, monkeypatch):
     """A directory that cannot be made (permissions, a read-only file system): the system's
     reason, in the same wording; checking without creating finds it too."""

@@ -163,7 +163,7 @@ def _export_controller(a) -> int:
         check_output_dir(a.out)  # the one refusal of an --out directory (formats.outputs)
         paths = export(a.out, mission=a.mission, model=a.model, float32=a.float32)
     except _input_errors() as e:
-        _error(e)
+        _error(_as_options(e, {"mission": "--mission", "model": "--model"}))
         return 2
     except (ExportError, FileNotFoundError) as e:
         _error(e)
