@@ -60,7 +60,7 @@ flight without rolling with the vehicle -- looking down at the vehicle and its a
 behind and above, far enough to frame both (``_camera``); and a light ``key`` that tracks
 the vehicle the same way, so the vehicle stays lit wherever it flies (the world's
 directional ``sun`` lights the ground).  ``mujoco.Renderer(model).update_scene(data,
-camera="track")`` renders the vehicle; the viewer's Ctrl-[/] cycles to it.
+camera="track")`` renders the vehicle; in the viewer, its camera list (or the [ and ] keys) selects it.
 """
 
 from __future__ import annotations

@@ -190,8 +190,8 @@ class Scene:
         self.stamp = self.fig.text(0.02, 0.965, "", ha="left", va="center", family="monospace", fontsize=10, **kw)
         # a figure legend: part of the background even when the 3-D axes are redrawn
         self.fig.legend(*ax.get_legend_handles_labels(), loc="upper left", bbox_to_anchor=(0.07, 0.91), fontsize=7)
-        self.artists: tuple = (self.trail, self.arm, self.body, self.rotors)
-        self.inset_artists: tuple = ()
+        self.artists = (self.trail, self.arm, self.body, self.rotors)
+        self.inset_artists = ()
         if self.follow:
             (self.here,) = self.inset.plot([], [], "ko", ms=3.5, **kw)
             (self.track,) = self.inset.plot([], [], "g-", lw=0.8, **kw)
