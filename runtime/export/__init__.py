@@ -1,2 +1,2 @@
 """What leaves the runtime: the MJCF (mjcf), the controller as C (controller_c), animations
-(animation) and figures (figures) of a logged run, whose arrays run_file loads and checks."""
+(animation, drawn by scene) and figures (figures) of a logged run, whose arrays run_file loads and checks."""
