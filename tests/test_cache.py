@@ -124,7 +124,9 @@ def test_a_warm_cache_needs_no_compiler(tmp_path):
     assert r.stdout.strip() == "completed"
 
 
-def test_a_cold_cache_without_compiler_is_one_line(tmp_path):
+def test_a_cold_cache_without_compiler_runs_with_one_line(tmp_path):
+    """No compiler and nothing compiled in the cache: the run completes in CasADi's
+    evaluator, and says so in one line (no traceback)."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), PATH=str(tmp_path), QRM_CACHE_DIR=str(tmp_path / "c"))
     env.pop("CC", None)
     r = subprocess.run(
@@ -144,9 +146,9 @@ def test_a_cold_cache_without_compiler_is_one_line(tmp_path):
         text=True,
         env=env,
     )
-    assert r.returncode == 1, r.stderr
+    assert r.returncode == 0, r.stderr
     err = r.stderr.strip()
-    assert len(err.splitlines()) == 1 and "no C compiler found" in err and "Traceback" not in err, err
+    assert len(err.splitlines()) == 1 and "no C compiler found" in err and "evaluator" in err, err
 
 
 def test_cc_is_honoured_and_is_part_of_the_key(cold, tmp_path, monkeypatch):
