@@ -22,13 +22,26 @@ def load_model(
 ) -> QRMModel:
     """The generated dynamics as a numpy model object.
 
-    model: None (the checked-in generated/), a generated directory, or a model file
-    (the checked-in set if it is the file generated/ was derived from, else derived and
-    compiled on first use, cached by content hash).  For compatibility a dict or vector in
-    first position is taken as ``params``.
-    params: None (the model file's values), a model-file path (same arm geometry),
-    a dict of overrides keyed by param_names, or a full vector.
-    backend: "c" (compiled generated C, the fast path) or "casadi"."""
+    Parameters
+    ----------
+    model : None, a shipped model's name, a model file or a generated directory
+        None: the paper's arm (the checked-in generated/).  A name (``"three_joint"``;
+        ``qrm models`` lists them) or a model file: the checked-in set if it is the file
+        generated/ was derived from, else derived and compiled on first use and cached by
+        content hash (the derivation needs the ``[derive]`` extra then).  A value with a
+        '/' or a .toml suffix is a path.  For compatibility a dict or vector in first
+        position is taken as ``params``.
+    params : None, a model-file path, a dict or a vector
+        None: the model file's values; a model file of the same arm geometry; overrides
+        keyed by ``param_names``; or a full vector in that order.
+    backend : {"c", "casadi"}
+        "c": the compiled generated C (the fast path; needs a C compiler on first use);
+        "casadi": CasADi's evaluation of the same functions.
+
+    Returns
+    -------
+    QRMModel
+        ``help(model)`` lists its methods with their shapes and units."""
     if model is not None and not isinstance(model, (str, Path)):
         model, params = None, model if params is None else params
     if backend not in BACKENDS:
