@@ -160,7 +160,7 @@ def _export_controller(a) -> int:
     try:
         from qrm_toolchain.formats.outputs import check_output_dir
 
-        check_output_dir(a.out)  # the one refusal of an --out directory (formats.outputs)
+        check_output_dir(a.out, create=False)  # the one refusal; made only by the export (formats.outputs)
         paths = export(a.out, mission=a.mission, model=a.model, float32=a.float32)
     except _input_errors() as e:
         _error(_as_options(e, {"mission": "--mission", "model": "--model"}))
