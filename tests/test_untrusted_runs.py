@@ -254,7 +254,8 @@ def test_the_frame_bound_and_the_fps_that_fits():
 
 def test_a_long_gif_is_streamed_in_bounded_memory(run_dir, tmp_path):
     """1,201 frames (120 s at 10 fps): every frame rendered and written, peak memory below
-    what holding them would take (~0.3 MB each, as the old GIF writer did)."""
+    what holding them would take (~0.3 MB each, as the old GIF writer did).  The fixed view:
+    the writer's memory is the point, and it draws 6x faster than the following one."""
     with np.load(run_dir / f"{PS}.npz") as f:
         n = len(f["t"])
     npz = resave(run_dir / f"{PS}.npz", tmp_path / "long.npz", t=np.linspace(0.0, 120.0, n))
@@ -262,7 +263,7 @@ def test_a_long_gif_is_streamed_in_bounded_memory(run_dir, tmp_path):
     code = textwrap.dedent(f"""
         import resource
         from qrm_toolchain.runtime.export.animation import animate
-        animate({str(npz)!r}, {str(out)!r}, fps=10, size=(320, 240))
+        animate({str(npz)!r}, {str(out)!r}, fps=10, size=(320, 240), follow=False)
         print(int(next(ln.split()[1] for ln in open('/proc/self/status') if ln.startswith('VmHWM:'))))
     """)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
