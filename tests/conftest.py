@@ -60,3 +60,33 @@ def mujoco_log(tmp_path_factory):
     undo = _redirect_mujoco_log(mujoco, log)
     yield log
     undo()
+
+
+class _Terminal:
+    """A stand-in stderr that says it is a terminal and records what is drawn."""
+
+    def __init__(self):
+        self.text = ""
+
+    def isatty(self):
+        return True
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+
+@pytest.fixture
+def terminal_stderr(monkeypatch):
+    """Call it in the test (pytest's capture reinstalls sys.stderr after setup): sys.stderr
+    becomes a terminal that records what is drawn, with progress drawing allowed."""
+
+    def install() -> _Terminal:
+        term = _Terminal()
+        monkeypatch.setattr(sys, "stderr", term)
+        monkeypatch.delenv("QRM_PROGRESS", raising=False)
+        return term
+
+    return install

@@ -238,28 +238,10 @@ def short_run(tmp_path_factory):
     return d / "point-stabilization.npz"
 
 
-class _Terminal:
-    """A stand-in stderr that says it is a terminal and records what is drawn."""
-
-    def __init__(self):
-        self.text = ""
-
-    def isatty(self):
-        return True
-
-    def write(self, s):
-        self.text += s
-
-    def flush(self):
-        pass
-
-
-def test_a_long_step_shows_its_elapsed_time_and_a_short_one_nothing(monkeypatch):
+def test_a_long_step_shows_its_elapsed_time_and_a_short_one_nothing(terminal_stderr):
     import time
 
-    term = _Terminal()
-    monkeypatch.setattr(sys, "stderr", term)
-    monkeypatch.delenv("QRM_PROGRESS", raising=False)
+    term = terminal_stderr()
     with _progress.activity("compiling", delay=0.2):
         pass  # a cached step: under the delay
     assert term.text == ""

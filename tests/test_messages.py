@@ -277,28 +277,12 @@ def test_the_summary_line_prints_what_the_mission_measures(tmp_path):
 
 
 # --------------------------------------------------------------------------- the status line
-class _Terminal:
-    def __init__(self):
-        self.text = ""
-
-    def isatty(self):
-        return True
-
-    def write(self, s):
-        self.text += s
-
-    def flush(self):
-        pass
-
-
-def test_a_status_line_is_cleared_when_its_step_ends(monkeypatch):
+def test_a_status_line_is_cleared_when_its_step_ends(terminal_stderr):
     """activity's line, once drawn, is erased by its end: the last thing written is a
     carriage return after blanks, so the result line starts on a clean line."""
     import time
 
-    term = _Terminal()
-    monkeypatch.setattr(sys, "stderr", term)
-    monkeypatch.delenv("QRM_PROGRESS", raising=False)
+    term = terminal_stderr()
     with _terminal.activity("deriving", delay=0.2):
         time.sleep(1.2)
     assert "deriving 00:01" in term.text
