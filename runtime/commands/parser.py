@@ -96,7 +96,9 @@ def add_commands(sub) -> None:
     _add_simulate(sub)
     _add_figures(sub)
     _add_sweep(sub)
-    _add_inspection_commands(sub)
+    _add_listings(sub)
+    _add_model_commands(sub)
+    _add_animate(sub)
     _add_export_controller(sub)
 
 
@@ -186,7 +188,7 @@ def _add_export_controller(sub) -> None:
     e.add_argument("--float32", action="store_true", help="float instead of double (microcontrollers)")
 
 
-def _add_inspection_commands(sub) -> None:
+def _add_listings(sub) -> None:
     sub.add_parser(
         "missions",
         help="list the shipped missions, one line each",
@@ -203,6 +205,9 @@ def _add_inspection_commands(sub) -> None:
         help="list the shipped sweep specs, one line each",
         description="The shipped sweep specs (name, mission, runs, description); `qrm sweep NAME` runs one.",
     )
+
+
+def _add_model_commands(sub) -> None:
     m = sub.add_parser(
         "model",
         help="summarise a model: bodies, joints, parameters, mass, hover thrust",
@@ -230,6 +235,9 @@ def _add_inspection_commands(sub) -> None:
         help="a shipped model's name (`qrm models`), a model file or a generated directory (default: paper)",
     )
     x.add_argument("--out", required=True, type=_path("--out"), metavar="FILE.xml", help="the MJCF file to write")
+
+
+def _add_animate(sub) -> None:
     a = sub.add_parser(
         "animate",
         help="render a logged run as a video (.mp4) or an animated GIF",
