@@ -72,28 +72,15 @@ def _model(a) -> int:
     from qrm_toolchain.formats import model_file as MF
 
     try:
-        mdl = MF.load(_model_file(a.model))
+        from qrm_toolchain.runtime.export.mjcf import model_file  # the one model-argument -> file rule
+
+        mdl = MF.load(model_file(a.model))
     except _input_errors() as e:
         _error(e)
         return 2
     for line in model_summary(mdl):
         print(line)
     return 0
-
-
-def _model_file(model) -> Path | None:
-    """The model file behind a `model` argument: a shipped model's name or a file, or a
-    generated directory's."""
-    if model is not None:
-        from qrm_toolchain.formats.model_file import ModelFileError
-        from qrm_toolchain.formats.resources import shipped
-
-        model = shipped("model", model, error=ModelFileError)
-    if model is not None and Path(model).is_dir():
-        from qrm_toolchain.runtime.model.shared import shared_model
-
-        return shared_model(model).model_file
-    return model
 
 
 def model_summary(mdl) -> list[str]:
