@@ -153,6 +153,13 @@ def _add_sweep(sub) -> None:
         help="where runs execute (default: local processes)",
     )
     w.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="with --executor dask: a running Dask scheduler (tcp://HOST:PORT) whose workers need no shared "
+        "file system (default: $DASK_SCHEDULER_ADDRESS; neither: a Dask cluster on this machine)",
+    )
+    w.add_argument(
         "--workers",
         type=_count("--workers"),
         default=None,

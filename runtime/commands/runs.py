@@ -117,22 +117,27 @@ def _figures(a) -> int:
 
 def _sweep(a) -> int:
     from qrm_toolchain.runtime.sweep.campaign import SweepInterrupted, main_sweep
-    from qrm_toolchain.runtime.sweep.executors import default_workers
+    from qrm_toolchain.runtime.sweep.cluster import ClusterError
+    from qrm_toolchain.runtime.sweep.executors import check_executor, default_workers
 
     workers = default_workers() if a.workers is None else a.workers
     try:
         summary, paths, wall = main_sweep(
-            a.spec, a.out, a.executor, workers, progress=not a.no_progress, resume=a.resume
+            a.spec, a.out, a.executor, workers, progress=not a.no_progress, resume=a.resume, scheduler=a.scheduler
         )
+        remote = check_executor(a.executor, a.scheduler)
     except SweepInterrupted as e:
         _error(e)
         return 130
     except _input_errors() as e:
         _error(e)
         return 2
+    except ClusterError as e:  # the cluster refusing: one line, as a refusing system is
+        _error(e)
+        return 1
     n = sum(g["runs"] for g in summary["groups"])
     crashes = sum(g["crashes"] for g in summary["groups"])
-    pool = f"{workers} worker{'s' if workers != 1 else ''}"
+    pool = f"{workers} worker{'s' if workers != 1 else ''}" if remote is None else f"scheduler {remote[0]}"
     print(f"{summary['spec']}: {n} runs in {wall:.1f} s ({a.executor}, {pool}), {crashes} crashed")
     for g in summary["groups"]:
         f = g["final_ee_error"]

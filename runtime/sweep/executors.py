@@ -1,5 +1,6 @@
-"""Running a spec's tasks: serially, in a process pool, in threads or on a Dask
-LocalCluster, in batches, with bounded submission so that Ctrl-C leaves nothing queued."""
+"""Running a spec's tasks: serially, in a process pool, in threads, on a Dask LocalCluster
+or on a running Dask cluster (runtime.sweep.cluster), in batches, with bounded submission so
+that Ctrl-C leaves nothing queued."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from functools import partial
 from qrm_toolchain.formats.terminal import bar
 from qrm_toolchain.runtime.simulation.mission import MissionError
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
+from qrm_toolchain.runtime.sweep.cluster import connect, scheduler_address
 from qrm_toolchain.runtime.sweep.draws import draw
 from qrm_toolchain.runtime.sweep.one_run import controller_options, run_one
 from qrm_toolchain.runtime.sweep.spec import Spec, SweepError, Task, is_task, iter_tasks, row_order, task_count
@@ -95,29 +97,38 @@ def run_chunk(spec: Spec, tasks: list[Task]) -> list[dict]:
     return rows
 
 
-def check_executor(kind: str) -> None:
-    """The executor exists and can be made here (dask importable): checked with the
-    spec, before --out is touched."""
+def check_executor(kind: str, scheduler: str | None = None) -> tuple[str, str] | None:
+    """The executor exists and can be made here (dask importable; a scheduler address
+    only for dask): checked with the spec, before --out is touched.  Returns the running
+    cluster's (address, where it came from) -- scheduler, else $DASK_SCHEDULER_ADDRESS --
+    or None (a local executor, a LocalCluster for dask)."""
     if kind not in EXECUTORS:
         raise SweepError(f"--executor = {kind!r}: must be one of {', '.join(EXECUTORS)}")
-    if kind == "dask":
-        try:
-            import dask.distributed  # noqa: F401
-        except ImportError:
-            raise SweepError(_NO_DASK) from None
+    if kind != "dask":
+        if scheduler is not None:
+            raise SweepError(f"--scheduler = {scheduler!r}: needs --executor dask (a Dask cluster's scheduler)")
+        return None
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        raise SweepError(_NO_DASK) from None
+    return scheduler_address(scheduler)
 
 
-def make_executor(kind: str, workers: int | None = None) -> tuple[cf.Executor, Closer]:
+def make_executor(kind: str, workers: int | None = None, scheduler: str | None = None) -> tuple[cf.Executor, Closer]:
     """(executor, closer), not cancelled, with ``workers`` workers (default_workers() if
     None).  processes: ProcessPoolExecutor (workers ignore SIGINT: the parent decides);
-    threads; dask: a LocalCluster's client.get_executor() (dask[distributed] must be
-    installed).  closer(cancel=False) waits for the work;
-    closer(cancel=True) stops now: queued work cancelled, worker processes terminated,
-    threads stopped after their current run."""
-    makers = {"processes": _process_pool, "threads": _thread_pool, "dask": _dask_cluster}
-    if kind not in makers:
-        raise SweepError(f"--executor = {kind!r}: must be one of {', '.join(EXECUTORS)}")
+    threads; dask: the running cluster at ``scheduler`` (else $DASK_SCHEDULER_ADDRESS;
+    runtime.sweep.cluster.connect: its workers, ``workers`` unused), else a LocalCluster's
+    client.get_executor() (dask[distributed] must be installed).  closer(cancel=False)
+    waits for the work; closer(cancel=True) stops now: queued work cancelled, worker
+    processes terminated (a running cluster's are left running), threads stopped after
+    their current run."""
+    address = check_executor(kind, scheduler)
     _CANCEL.clear()
+    if address is not None:
+        return connect(*address)
+    makers = {"processes": _process_pool, "threads": _thread_pool, "dask": _dask_cluster}
     return makers[kind](default_workers() if workers is None else workers)
 
 
