@@ -237,20 +237,20 @@ def _small_spec(tmp_path) -> Path:
 def test_resume_finishes_an_interrupted_sweep_with_identical_rows(tmp_path, monkeypatch):
     spec = _small_spec(tmp_path)
     campaign.main_sweep(spec, tmp_path / "full", "threads", 1, progress=False)
-    real = executors.run_one
+    real = executors.run_batch
 
-    def interrupted(spec_, si, run, c):
-        if run == 1:
+    def interrupted(spec_, tasks):
+        if any(run == 1 for _, run, _ in tasks):
             raise KeyboardInterrupt
-        return real(spec_, si, run, c)
+        return real(spec_, tasks)
 
-    monkeypatch.setattr(executors, "run_one", interrupted)
+    monkeypatch.setattr(executors, "run_batch", interrupted)
     with pytest.raises(campaign.SweepInterrupted, match=r"3 of 6 runs finished"):
         campaign.main_sweep(spec, tmp_path / "part", "threads", 1, progress=False)
     assert len((tmp_path / "part" / "runs.csv").read_text().splitlines()) == 4
-    monkeypatch.setattr(executors, "run_one", real)
+    monkeypatch.setattr(executors, "run_batch", real)
     calls = []
-    monkeypatch.setattr(executors, "run_one", lambda *a: calls.append(a[2]) or real(*a))
+    monkeypatch.setattr(executors, "run_batch", lambda s, tasks: calls.extend(t[1] for t in tasks) or real(s, tasks))
     campaign.main_sweep(spec, tmp_path / "part", "threads", 1, progress=False, resume=True)
     assert set(calls) == {1}  # only the unfinished runs ran
     a, b = ((tmp_path / d / "runs.csv").read_bytes() for d in ("full", "part"))

@@ -66,8 +66,8 @@ def _summary(out):
 
 def _resume(spec, out, capsys, monkeypatch):
     """--resume on out; (exit status, stderr lines, the tasks that ran)."""
-    real, calls = executors.run_one, []
-    monkeypatch.setattr(executors, "run_one", lambda *a: calls.append(a[1:]) or real(*a))
+    real, calls = executors.run_batch, []
+    monkeypatch.setattr(executors, "run_batch", lambda spec, tasks: calls.extend(tasks) or real(spec, tasks))
     capsys.readouterr()
     rc = main(["sweep", str(spec), "--out", str(out), "--resume", "--executor", "threads", "--no-progress"])
     return rc, capsys.readouterr().err.strip().splitlines(), calls

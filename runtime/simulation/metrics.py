@@ -135,6 +135,20 @@ def stiff_eigenvalue(qs, pp, ctrl, model: QRMModel | None = None) -> float:
     return lam
 
 
+def judged_status(status: str, final_ee_error: float | None, prepared: Prepared) -> tuple[str, bool | None]:
+    """(status, mission met): a completed, judged run (one as long as its mission) whose
+    final EE error is outside the mission's success tolerance has "missed: ..." status."""
+    mission = prepared.mission
+    if status != "completed" or not prepared.judged or final_ee_error is None:
+        return status, None
+    if final_ee_error <= mission.ee_tolerance:
+        return status, True
+    return (
+        f"missed: final EE error {final_ee_error:.4g} m > {mission.ee_tolerance:g} m "
+        "(the mission's success.final_ee_error)"
+    ), False
+
+
 def run_metrics(a: dict, prepared: Prepared, stiff: tuple, status: str, wall: float) -> dict:
     """A run's metrics (its arrays a; none but the run's settings for a single row), its
     status ("missed: ..." when a judged run ends outside its success tolerance) and
@@ -148,15 +162,7 @@ def run_metrics(a: dict, prepared: Prepared, stiff: tuple, status: str, wall: fl
         if len(a["t"]) > 1
         else {}
     )
-    met = None
-    if status == "completed" and prepared.judged and "final_ee_error" in metrics:
-        err = metrics["final_ee_error"]
-        met = bool(err <= mission.ee_tolerance)
-        if not met:
-            status = (
-                f"missed: final EE error {err:.4g} m > {mission.ee_tolerance:g} m "
-                "(the mission's success.final_ee_error)"
-            )
+    status, met = judged_status(status, metrics.get("final_ee_error"), prepared)
     metrics.update(mission_met=met, ee_tolerance=mission.ee_tolerance)
     ctrl = mission.controller
     metrics.update(

@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -59,6 +60,13 @@ def _seed(seq: np.random.SeedSequence) -> tuple:
     return tuple(int(x) for x in seq.generate_state(4))
 
 
+@lru_cache(maxsize=16)
+def _link_joints(source: str, model) -> tuple[str, ...]:
+    # read once per process, not once per run: the sweep's identity (rows.spec_identity)
+    # holds the model file as it was when the sweep began
+    return model_link_joints(source, "mission", model)
+
+
 def draw(spec: Spec, si: int, run: int, mission: Mission) -> Draw:
     """Scenario si, run `run`: SeedSequence(spec.seed, spawn_key=(si, run)) (with
     spec.common_draws spawn_key=(0, run): every scenario's run i from the same numbers,
@@ -73,7 +81,7 @@ def draw(spec: Spec, si: int, run: int, mission: Mission) -> Draw:
         return rng.uniform(-amplitude, amplitude, n)
 
     n_joints = len(mission.joint_names)
-    bodies = ("quadrotor", *model_link_joints(spec.source, "mission", mission.model))
+    bodies = ("quadrotor", *_link_joints(spec.source, mission.model))
     keys = plant_keys(len(bodies) - 1)
     com = mission.com0 + uniform(sc.initial.get("com", 0.0), 3)
     attitude = mission.attitude0 + uniform(sc.initial.get("attitude", 0.0), 3)

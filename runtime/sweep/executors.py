@@ -19,11 +19,14 @@ from qrm_toolchain.runtime.simulation.mission import MissionError
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
 from qrm_toolchain.runtime.sweep.cluster import connect, scheduler_address
 from qrm_toolchain.runtime.sweep.draws import draw
-from qrm_toolchain.runtime.sweep.one_run import controller_options, run_one
+from qrm_toolchain.runtime.simulation.batch_c import LANES
+from qrm_toolchain.runtime.sweep.one_run import controller_options, run_batch
 from qrm_toolchain.runtime.sweep.spec import Spec, SweepError, Task, is_task, iter_tasks, row_order, task_count
 
 EXECUTORS = ("processes", "threads", "dask")
-MAX_CHUNK, CHUNKS_PER_RUN = 25, 16  # tasks per submission: <= 25, >= 16 submissions
+# tasks per submission: <= 24, >= 16 submissions, a multiple of the batched loop's LANES
+# (a partial group of lanes costs a full one)
+MAX_CHUNK, CHUNKS_PER_RUN = 24, 16
 # closer(cancel=False) waits for the work, closer(cancel=True) stops it now
 Closer = Callable[..., None]
 _NO_DASK = "--executor = 'dask': dask.distributed is not installed (pip install \"dask[distributed]\")"
@@ -90,10 +93,10 @@ def run_chunk(spec: Spec, tasks: list[Task]) -> list[dict]:
     the executor's per-task overhead."""
     warm(spec)
     rows = []
-    for si, r, c in tasks:
+    for g in range(0, len(tasks), LANES):  # the batched closed loop's lanes (one_run.run_batch)
         if _CANCEL.is_set():
             break
-        rows.append(run_one(spec, si, r, c))
+        rows.extend(run_batch(spec, tasks[g : g + LANES]))
     return rows
 
 
@@ -232,7 +235,8 @@ def execute(
     cancelled and it propagates (the caller stops the workers).  Returns the rows run.
     progress: a bar of finished runs on a terminal (qrm_toolchain.formats.terminal)."""
     total = task_count(spec) - sum(1 for t in skip if is_task(spec, t))
-    chunk = chunk or max(1, min(MAX_CHUNK, total // CHUNKS_PER_RUN or 1))
+    size = min(MAX_CHUNK, total // CHUNKS_PER_RUN or 1)
+    chunk = chunk or size // LANES * LANES or size
     batches = _batches(spec, chunk, skip)
     with bar(total, spec.name, "run", requested=progress) as meter:
         if executor is None:

@@ -19,6 +19,7 @@ from qrm_toolchain.runtime.sweep.spec import Spec, Success
 if TYPE_CHECKING:
     from qrm_toolchain.runtime.control.options import ControllerOptions
     from qrm_toolchain.runtime.simulation.mission import Mission
+    from qrm_toolchain.runtime.simulation.overrides import RunOptions
     from qrm_toolchain.runtime.simulation.result import Result
 
 # A run has crashed when the attitude leaves the region where the ZYX Euler
@@ -54,9 +55,9 @@ def _mission(name: str) -> Mission:
     return load_mission(name)
 
 
-def run_one(spec: Spec, si: int, run: int, controller: str) -> dict:
-    """Simulate one (scenario, run, controller) and return its metrics row."""
-    from qrm_toolchain.runtime.simulation.run import simulate
+def _task_run(spec: Spec, si: int, run: int, controller: str) -> tuple[Mission, RunOptions]:
+    """The mission and the overrides of one (scenario, run, controller): its draws."""
+    from qrm_toolchain.runtime.simulation.overrides import RunOptions
 
     mission = _mission(spec.mission)
     sc = spec.scenarios[si]
@@ -68,8 +69,7 @@ def run_one(spec: Spec, si: int, run: int, controller: str) -> dict:
         joints0=np.array(drawn.joints),
         controller=controller_options(controller, mission.controller, sc.saturation),
     )
-    result = simulate(
-        as_run,
+    options = RunOptions(
         duration=spec.duration,
         dt=spec.dt,
         params=plant_params(drawn.plant_factors, _nominal(mission.model)),
@@ -79,16 +79,58 @@ def run_one(spec: Spec, si: int, run: int, controller: str) -> dict:
         method=spec.method,
         plant_options=drawn.plant_options,
     )
-    row = dict(scenario=sc.name, run=run, controller=controller)
+    return as_run, options
+
+
+def run_one(spec: Spec, si: int, run: int, controller: str) -> dict:
+    """Simulate one (scenario, run, controller) through simulate and return its metrics row."""
+    from dataclasses import fields
+
+    from qrm_toolchain.runtime.simulation.run import simulate
+
+    as_run, options = _task_run(spec, si, run, controller)
+    result = simulate(as_run, **{f.name: getattr(options, f.name) for f in fields(options)})
+    row = dict(scenario=spec.scenarios[si].name, run=run, controller=controller)
     row.update(row_metrics(result, spec.success))
     return row
 
 
+# the logged signals a row's metrics read (metrics_row)
+ROW_FIELDS = ("q", "eta_ee", "eta_ee_ref", "eta_qm", "eta_qm_ref", "limits", "rotor_speed_sq")
+
+
+def run_batch(spec: Spec, tasks: list) -> list[dict]:
+    """The rows of (scenario, run, controller) tasks, their runs advanced in lock step by
+    the batched closed loop (runtime.simulation.batch): the same rows as run_one's (to
+    the batch's rounding bound, docs/sweeps.md).  $QRM_SWEEP_SERIAL=1: run_one per task."""
+    from qrm_toolchain.runtime.simulation import batch_run
+    from qrm_toolchain.runtime.simulation.batch import serial_forced
+    from qrm_toolchain.runtime.simulation.metrics import judged_status
+
+    if serial_forced():
+        return [run_one(spec, si, r, c) for si, r, c in tasks]
+    setups = [batch_run.setup(*_task_run(spec, si, r, c)) for si, r, c in tasks]
+    rows = []
+    for (si, r, c), s, out in zip(tasks, setups, batch_run.simulate_many(setups, ROW_FIELDS)):
+        a = dict(out.arrays, rotor_speed=np.sqrt(np.maximum(out.arrays["rotor_speed_sq"], 0.0)))  # as run._arrays
+        err = float(np.linalg.norm(a["eta_ee"][-1] - a["eta_ee_ref"][-1])) if len(a["t"]) > 1 else None
+        status, _ = judged_status(out.status, err, s.prepared)
+        row = dict(scenario=spec.scenarios[si].name, run=r, controller=c)
+        row.update(metrics_row(a, status, spec.success))
+        rows.append(row)
+    return rows
+
+
 def row_metrics(result: Result, success: Success) -> dict:
-    """A sweep row's metrics of one run's Result: final CoM/EE errors, RMS EE error over
-    the last quarter of the run, max tilt and |pitch|, time with an actuator at (or past)
-    a limit, crashed flag with reason, success (docs/robustness.md, "Metrics")."""
-    arrays, metrics = result.arrays, result.metrics
+    """A sweep row's metrics of one run's Result (metrics_row)."""
+    return metrics_row(result.arrays, result.metrics.get("status", "completed"), success)
+
+
+def metrics_row(arrays: dict, status: str, success: Success) -> dict:
+    """A sweep row's metrics of one run's logged signals (ROW_FIELDS, "t", "rotor_speed") and status:
+    final CoM/EE errors, RMS EE error over the last quarter of the run, max tilt and
+    |pitch|, time with an actuator at (or past) a limit, crashed flag with reason,
+    success (docs/robustness.md, "Metrics")."""
     t = arrays["t"]
     ee_err = np.linalg.norm(arrays["eta_ee"] - arrays["eta_ee_ref"], axis=1)
     com_err = np.linalg.norm(arrays["eta_qm"] - arrays["eta_qm_ref"], axis=1)
@@ -101,7 +143,7 @@ def row_metrics(result: Result, success: Success) -> dict:
     # ~0.3 m at mid-run, so a half-run window would measure the nominal transient.
     tail = t >= 0.75 * t[-1]
     row = dict(
-        status=metrics.get("status", "completed"),
+        status=status,
         t_end=float(t[-1]),
         final_com_error=float(com_err[-1]),
         final_ee_error=float(ee_err[-1]),

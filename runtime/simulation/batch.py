@@ -1,0 +1,215 @@
+"""The lock-step batched closed loop: LANES runs of one compiled closed loop
+(driver.ClosedLoop) advanced together in one compiled call, their states side by side
+so that every operation of the step is one SIMD operation over the runs.
+
+``batch_loop(loop)`` makes (and memoizes) a ``BatchLoop`` from a ClosedLoop: the SX
+expansion of its integrator step, emitted lane-wise (runtime/simulation/batch_c.py),
+followed by a batched time loop, compiled once into the content-addressed cache
+(runtime/model/cache.py) next to the serial loop's.  Each run brings its own state,
+Algorithm-1 rows, disturbance (and noise) rows and parameter vectors (pp, pc); a run
+that diverges (its state not finite: the serial loop's check) or has fewer steps to go
+stops and is masked while the others go on.
+
+Results: each lane does the serial step's operations in the serial step's order, IEEE
+rounded one by one (no -ffast-math, no FMA contraction), so that a run's result does not
+depend on its lane or on the other runs of its batch.  The serial loop is compiled with
+-ffast-math (driver.CFLAGS), which lets gcc reassociate: the two agree to rounding,
+within BATCH_TOLERANCE (tests/test_batch_loop.py).  Without a C compiler (or for a graph
+holding an operation batch_c cannot emit), ``batch_loop`` returns None and callers run
+the serial loop.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+
+from qrm_toolchain.runtime.model import cache as _cache
+from qrm_toolchain.runtime.simulation.batch_c import LANES, UnsupportedOperation, batch_source
+from qrm_toolchain.runtime.simulation.driver import ClosedLoop, LoopInputs
+
+# -ffast-math would let gcc reassociate, contract and vectorize sin/cos with libmvec's
+# (different rounding per lane position): the batch keeps IEEE semantics and vectorizes
+# across runs only.  -fno-math-errno: sqrt in one vsqrtpd (no errno branch).
+CFLAGS = ("-O3", "-march=native", "-fno-math-errno", "-ffp-contract=off", "-Wno-psabi", "-fPIC")
+LDFLAGS = ("-shared",)
+# measured: every logged signal and the final state within 2e-12 of the serial loop's
+# relative to max(1, |value|) over mission 1 and the 3-joint mission (20 s each)
+BATCH_TOLERANCE = 1e-9
+SERIAL_ENV = "QRM_SWEEP_SERIAL"  # "1": sweeps run each task through simulate (the serial loop)
+CHUNK_STEPS = 2048  # steps per compiled call: Ctrl-C between calls, as the serial loop
+
+_DP = ctypes.POINTER(ctypes.c_double)
+_LP = ctypes.POINTER(ctypes.c_longlong)
+_PP = ctypes.POINTER(ctypes.c_void_p)
+
+
+def serial_forced() -> bool:
+    """The environment asks sweeps for the serial path ($QRM_SWEEP_SERIAL=1)."""
+    return os.environ.get(SERIAL_ENV, "") not in ("", "0")
+
+
+@dataclass(frozen=True)
+class Lane:
+    """One run of a batch: its initial state, its inputs on its grid (LoopInputs: the
+    Algorithm-1 rows, the disturbance rows or one constant row, pp and pc), its steps."""
+
+    x0: np.ndarray
+    inputs: LoopInputs
+    steps: int
+    start: int = 0  # the step it starts at (its rows are read from start * rows_per_step)
+
+
+@dataclass(frozen=True)
+class LaneResult:
+    """A lane's log rows (steps start .. start + done - 1, the columns asked for), its
+    last finite state and whether it stopped on a non-finite state."""
+
+    log: np.ndarray
+    x: np.ndarray
+    done: int
+    diverged: bool
+
+
+class BatchLoop:
+    """A ClosedLoop's step, compiled LANES-wide: ``run`` integrates any number of runs,
+    LANES at a time."""
+
+    def __init__(self, loop: ClosedLoop, library) -> None:
+        self.loop = loop
+        lib = ctypes.CDLL(str(library))
+        self._run = lib.qrm_bl_run
+        self._run.restype = ctypes.c_longlong
+        self._run.argtypes = [
+            ctypes.c_longlong,
+            ctypes.c_longlong,
+            _LP,
+            _LP,
+            _LP,
+            _DP,
+            _PP,
+            _PP,
+            _LP,
+            ctypes.c_longlong,
+            ctypes.c_double,
+            _DP,
+            _DP,
+            _PP,
+            ctypes.c_longlong,
+            ctypes.c_longlong,
+            ctypes.c_longlong,
+            _LP,
+        ]
+        self._lib = lib
+
+    def run(self, lanes: list[Lane], h: float, cols=None) -> list[LaneResult]:
+        """Each lane's steps of size h, LANES lanes per compiled call (the last group
+        padded with stopped copies of its first lane); cols: the log columns kept
+        (default all), each lane's log an (its steps, len(cols)) array."""
+        cols = np.arange(self.loop.nlog) if cols is None else np.asarray(cols)
+        out = []
+        for g in range(0, len(lanes), LANES):
+            out.extend(self._group(lanes[g : g + LANES], h, np.ascontiguousarray(cols, dtype=np.int64)))
+        return out
+
+    def _group(self, lanes: list[Lane], h: float, cols: np.ndarray) -> list[LaneResult]:
+        loop, real = self.loop, len(lanes)
+        lanes = lanes + [lanes[0]] * (LANES - real)
+        rows = loop.rows_per_step
+        widths = {self._dist(lane.inputs.dist).shape[-1] for lane in lanes}
+        full = len(widths) > 1
+        keep, refs, dists, strides = [], [], [], []
+        for lane in lanes:
+            alg1 = np.ascontiguousarray(lane.inputs.alg1, dtype=float)
+            dist = self._dist(lane.inputs.dist, full)
+            need = rows * (lane.start + lane.steps) + 1
+            if alg1.shape != (need, loop.ndref) or (dist.ndim == 2 and dist.shape[0] != need):
+                raise ValueError(f"a lane's ref/dist rows must be {need}, got {alg1.shape}, {dist.shape}")
+            keep += [alg1, dist]
+            refs.append(alg1.ctypes.data)
+            dists.append(dist.ctypes.data)
+            strides.append(0 if dist.ndim == 1 else dist.shape[1])
+        width = loop.ndist if full else widths.pop()
+        x = np.array([lane.x0 for lane in lanes], dtype=float)
+        pp = np.array([lane.inputs.plant_params for lane in lanes], dtype=float)
+        pc = np.array([lane.inputs.controller_params for lane in lanes], dtype=float)
+        if x.shape[1] != loop.nx or pp.shape[1] != loop.npp:
+            raise ValueError(f"x0 must have {loop.nx} entries and pp {loop.npp}, got {x.shape}, {pp.shape}")
+        starts = np.array([lane.start for lane in lanes], dtype=np.int64)
+        ends = np.array([lane.start + lane.steps for lane in lanes], dtype=np.int64)
+        logs = [np.empty((lane.start + lane.steps, cols.size)) for lane in lanes[:real]]
+        logs += [np.empty((int(ends[0]), cols.size))] * (LANES - real)
+        active = (ends > starts).astype(np.int64)
+        active[real:] = 0
+        done = starts.copy()
+        ptr = [np.array(v, dtype=np.uintp) for v in (refs, dists, [a.ctypes.data for a in logs])]
+        strides = np.array(strides, dtype=np.int64)
+        k = int(starts.min())
+        self._check_start(starts, active)
+        while active.any():
+            k1 = min(k + CHUNK_STEPS, int(ends[active.astype(bool)].max()))
+            rc = self._run(
+                k, k1, _l(ends), _l(active), _l(done), _d(x), _p(ptr[0]), _p(ptr[1]), _l(strides),
+                int(width), float(h), _d(pp), _d(pc), _p(ptr[2]), cols.size, 1, cols.size, _l(cols),
+            )  # fmt: skip
+            if rc < 0:
+                raise ValueError(f"dist rows must have 3 or {loop.ndist} columns")
+            k = k1
+        return [
+            LaneResult(logs[b][starts[b] : done[b]], x[b].copy(), int(done[b] - starts[b]), bool(done[b] < ends[b]))
+            for b in range(real)
+        ]
+
+    @staticmethod
+    def _check_start(starts: np.ndarray, active: np.ndarray) -> None:
+        """The lanes of one call start at the same step (the time loop's k is shared)."""
+        if np.unique(starts[active.astype(bool)]).size > 1:
+            raise ValueError("the lanes of a batch must start at the same step")
+
+    def _dist(self, dist, full: bool = False) -> np.ndarray:
+        d = np.ascontiguousarray(dist, dtype=float)
+        if full and d.shape[-1] == 3:
+            from qrm_toolchain.runtime.simulation.loop import full_dist_rows
+
+            d = full_dist_rows(self.loop.model, d, self.loop.ndist)
+            return d[0] if np.ndim(dist) == 1 else d
+        return d
+
+
+def _l(a: np.ndarray):
+    return a.ctypes.data_as(_LP)
+
+
+def _d(a: np.ndarray):
+    return a.ctypes.data_as(_DP)
+
+
+def _p(a: np.ndarray):
+    return a.ctypes.data_as(_PP)
+
+
+_BATCH: dict = {}
+_LOCK = threading.Lock()
+
+
+def batch_loop(loop: ClosedLoop) -> BatchLoop | None:
+    """The batched form of a compiled closed loop (memoized per loop), or None: no C
+    compiler (the loop runs in CasADi's evaluator), or an operation batch_c cannot emit."""
+    if loop.library is None:
+        return None
+    key = id(loop)
+    with _LOCK:
+        if key in _BATCH and _BATCH[key][0] is loop:
+            return _BATCH[key][1]
+    try:
+        source = batch_source(loop.step_function.expand(), loop.rows_per_step, loop.nlog)
+        made = BatchLoop(loop, _cache.build_library("batch_loop", source, CFLAGS, LDFLAGS))
+    except (UnsupportedOperation, _cache.CompilerNotFound):
+        made = None
+    with _LOCK:
+        _BATCH[key] = (loop, made)
+    return made

@@ -1,0 +1,274 @@
+"""The C of the lock-step batched closed loop (runtime/simulation/batch.py): an emitter
+of a CasADi SX function's instruction list where every scalar is a vector of LANES runs
+(GCC vector extensions: one SIMD register per value, the same operation on every lane),
+and the batched time loop around the integrator step emitted that way.
+
+Each lane computes the serial step's scalar operations in the same order (the SX
+expansion of the step driver.py compiles), compiled without -ffast-math and without
+FMA contraction, so that every lane's arithmetic is IEEE-rounded operation by
+operation, whatever the other lanes hold.  The transcendental functions (sin, cos,
+atan2, exp, ...) are libm's, lane by lane.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+LANES = 4  # runs per vector: two AVX2 registers (measured against 4: docs/sweeps.md)
+
+_BINARY = {ca.OP_ADD: "+", ca.OP_SUB: "-", ca.OP_MUL: "*", ca.OP_DIV: "/"}
+_COMPARE = {ca.OP_LT: "<", ca.OP_LE: "<=", ca.OP_EQ: "==", ca.OP_NE: "!="}
+_LIBM1 = {
+    ca.OP_TAN: "tan",
+    ca.OP_ASIN: "asin",
+    ca.OP_ACOS: "acos",
+    ca.OP_ATAN: "atan",
+    ca.OP_EXP: "exp",
+    ca.OP_LOG: "log",
+    ca.OP_SINH: "sinh",
+    ca.OP_COSH: "cosh",
+    ca.OP_TANH: "tanh",
+    ca.OP_ASINH: "asinh",
+    ca.OP_ACOSH: "acosh",
+    ca.OP_ATANH: "atanh",
+    ca.OP_FLOOR: "floor",
+    ca.OP_CEIL: "ceil",
+    ca.OP_ERF: "erf",
+    ca.OP_SQRT: "sqrt",
+}
+_LIBM2 = {ca.OP_ATAN2: "atan2", ca.OP_POW: "pow", ca.OP_CONSTPOW: "pow", ca.OP_FMOD: "fmod"}
+
+
+class UnsupportedOperation(ValueError):
+    """The graph holds an operation the emitter has no lane-wise form of (the batch then
+    falls back to the serial loop)."""
+
+
+PRELUDE = f"""#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#define QRM_BL_LANES {LANES}
+typedef double vd __attribute__((vector_size(8 * QRM_BL_LANES)));
+typedef long long vl __attribute__((vector_size(8 * QRM_BL_LANES)));
+#define BC(c) ((vd){{0}} + (c))
+static inline vd v_sel(vl m, vd a, vd b) {{ return (vd)((m & (vl)a) | (~m & (vl)b)); }}
+static inline vd v_bool(vl m) {{ return (vd)(m & (vl)BC(1.0)); }}
+static inline vd v_fabs(vd a) {{ return (vd)((vl)a & ((vl){{0}} + 0x7fffffffffffffffLL)); }}
+/* C's fmin/fmax: a NaN operand yields the other */
+static inline vd v_fmin(vd a, vd b) {{ return v_sel((a < b) | (b != b), a, b); }}
+static inline vd v_fmax(vd a, vd b) {{ return v_sel((a > b) | (b != b), a, b); }}
+/* sin and cos lane-wise: fdlibm's (FreeBSD msun) three-step Cody-Waite reduction by
+ * pi/2 with its tail and its k_sin/k_cos kernels (< 1 ulp), branch-free; a vector with a
+ * lane beyond |x| = 2^19 (or not finite) goes to libm lane by lane. */
+static inline void v_reduce(vd t, vd *y0, vd *y1, vl *n)
+{{
+    /* n = t 2/pi rounded to an integer (to nearest, by the 1.5 2^52 shift: AVX2 has no
+     * double -> int64 conversion), its low bits read from the shifted mantissa */
+    vd shifted = t * BC(6.36619772367581382433e-01) + BC(0x1.8p52), fn = shifted - BC(0x1.8p52), r, w, u;
+    *n = (vl)shifted;
+    r = t - fn * BC(1.57079632673412561417e+00);
+    w = fn * BC(6.07710050650619224932e-11);
+    u = r; w = fn * BC(6.07710050630396597660e-11); r = u - w;
+    w = fn * BC(2.02226624879595063154e-21) - ((u - r) - w);
+    u = r; w = fn * BC(2.02226624871116645580e-21); r = u - w;
+    w = fn * BC(8.47842766036889956997e-32) - ((u - r) - w);
+    *y0 = r - w;
+    *y1 = (r - *y0) - w;
+}}
+static inline vd v_ksin(vd x, vd y)
+{{
+    vd z = x * x, v = z * x;
+    vd r = BC(8.33333333332248946124e-03) + z * (BC(-1.98412698298579493134e-04) + z * (BC(2.75573137070700676789e-06)
+           + z * (BC(-2.50507602534068634195e-08) + z * BC(1.58969099521155010221e-10))));
+    return x - ((z * (BC(0.5) * y - v * r) - y) - v * BC(-1.66666666666666324348e-01));
+}}
+static inline vd v_kcos(vd x, vd y)
+{{
+    vd z = x * x;
+    vd r = z * (BC(4.16666666666666019037e-02) + z * (BC(-1.38888888888741095749e-03)
+           + z * (BC(2.48015872894767294178e-05) + z * (BC(-2.75573143513906633035e-07)
+           + z * (BC(2.08757232129817482790e-09) + z * BC(-1.13596475577881948265e-11))))));
+    vd hz = BC(0.5) * z, w = BC(1.0) - hz;
+    return w + (((BC(1.0) - w) - hz) + (z * r - x * y));
+}}
+static inline vd v_sincos(vd a, int cosine)
+{{
+    vd t = v_fabs(a), y0, y1, r;
+    vl n, q, big = ~(t <= BC(524288.0));  /* or not a number */
+    long long any = 0;
+    v_reduce(t, &y0, &y1, &n);
+    q = (n + cosine) & 3;  /* cos(x) = sin(x + pi/2) */
+    r = v_sel((q & 1) != 0, v_kcos(y0, y1), v_ksin(y0, y1));
+    r = v_sel((q & 2) != 0, -r, r);
+    if (!cosine) r = (vd)((vl)r ^ ((vl)a & ((vl){{0}} + (long long)0x8000000000000000ULL)));  /* sin is odd */
+    for (int i = 0; i < QRM_BL_LANES; ++i) any |= big[i];
+    if (any)  /* only those lanes: a lane's value never depends on the others' */
+        for (int i = 0; i < QRM_BL_LANES; ++i)
+            if (big[i]) r[i] = cosine ? cos(a[i]) : sin(a[i]);
+    return r;
+}}
+#define QRM_BL_MAP1(fn, a) ({{ vd a_ = (a), r_; for (int i_ = 0; i_ < QRM_BL_LANES; ++i_) r_[i_] = fn(a_[i_]); r_; }})
+#define QRM_BL_MAP2(fn, a, b) ({{ vd a_ = (a), b_ = (b), r_; \\
+    for (int i_ = 0; i_ < QRM_BL_LANES; ++i_) r_[i_] = fn(a_[i_], b_[i_]); r_; }})
+"""
+
+
+def _const(v: float) -> str:
+    if math.isnan(v):
+        return "BC(NAN)"
+    if math.isinf(v):
+        return "BC(INFINITY)" if v > 0 else "BC(-INFINITY)"
+    return f"BC({float(v).hex()})"
+
+
+def _expression(f: ca.Function, k: int) -> str:
+    """The right-hand side of instruction k (not an input or output)."""
+    op, a = f.instruction_id(k), [f"w{i}" for i in f.instruction_input(k)]
+    if op == ca.OP_CONST:
+        return _const(f.instruction_constant(k))
+    if op in _BINARY:
+        return f"{a[0]} {_BINARY[op]} {a[1]}"
+    if op in _COMPARE:
+        return f"v_bool({a[0]} {_COMPARE[op]} {a[1]})"
+    simple = {
+        ca.OP_NEG: lambda: f"-{a[0]}",
+        ca.OP_SQ: lambda: f"{a[0]} * {a[0]}",
+        ca.OP_TWICE: lambda: f"BC(2.0) * {a[0]}",
+        ca.OP_INV: lambda: f"BC(1.0) / {a[0]}",
+        ca.OP_ASSIGN: lambda: a[0],
+        ca.OP_FABS: lambda: f"v_fabs({a[0]})",
+        ca.OP_SIN: lambda: f"v_sincos({a[0]}, 0)",
+        ca.OP_COS: lambda: f"v_sincos({a[0]}, 1)",
+        ca.OP_FMIN: lambda: f"v_fmin({a[0]}, {a[1]})",
+        ca.OP_FMAX: lambda: f"v_fmax({a[0]}, {a[1]})",
+        ca.OP_NOT: lambda: f"v_bool({a[0]} == BC(0.0))",
+        ca.OP_AND: lambda: f"v_bool(({a[0]} != BC(0.0)) & ({a[1]} != BC(0.0)))",
+        ca.OP_OR: lambda: f"v_bool(({a[0]} != BC(0.0)) | ({a[1]} != BC(0.0)))",
+        ca.OP_IF_ELSE_ZERO: lambda: f"v_sel({a[0]} != BC(0.0), {a[1]}, BC(0.0))",
+        ca.OP_SIGN: lambda: f"v_sel({a[0]} != {a[0]}, {a[0]}, v_bool({a[0]} > BC(0.0)) - v_bool({a[0]} < BC(0.0)))",
+    }
+    if op in simple:
+        return simple[op]()
+    if op in _LIBM1:
+        return f"QRM_BL_MAP1({_LIBM1[op]}, {a[0]})"
+    if op in _LIBM2:
+        return f"QRM_BL_MAP2({_LIBM2[op]}, {a[0]}, {a[1]})"
+    raise UnsupportedOperation(f"operation {op} of {f.name()} has no lane-wise C form")
+
+
+def _dense_rows(sp: ca.Sparsity) -> list[int]:
+    """Nonzero index -> row of a column vector's sparsity."""
+    if sp.size2() != 1:
+        raise UnsupportedOperation(f"a {sp.size1()}x{sp.size2()} argument: column vectors only")
+    return list(sp.row())
+
+
+def emit_function(f: ca.Function, name: str) -> str:
+    """static void name(const vd **arg, vd **res): f's instructions with every scalar a
+    vector of lanes; res entries f leaves structurally zero are set to zero."""
+    if not f.is_a("SXFunction"):
+        raise UnsupportedOperation(f"{f.name()} is not an SX function (expand it first)")
+    rows_in = [_dense_rows(f.sparsity_in(i)) for i in range(f.n_in())]
+    rows_out = [_dense_rows(f.sparsity_out(i)) for i in range(f.n_out())]
+    body = [f"static void {name}(const vd *const *arg, vd *const *res)", "{"]
+    if f.sz_w():
+        body.append("    vd " + ", ".join(f"w{i}" for i in range(f.sz_w())) + ";")
+    for i, rows in enumerate(rows_out):
+        if len(rows) < f.size1_out(i):
+            body.append(f"    for (int i = 0; i < {f.size1_out(i)}; ++i) res[{i}][i] = BC(0.0);")
+    for k in range(f.n_instructions()):
+        op = f.instruction_id(k)
+        if op == ca.OP_INPUT:
+            i, nz = f.instruction_input(k)
+            body.append(f"    w{f.instruction_output(k)[0]} = arg[{i}][{rows_in[i][nz]}];")
+        elif op == ca.OP_OUTPUT:
+            i, nz = f.instruction_output(k)
+            body.append(f"    res[{i}][{rows_out[i][nz]}] = w{f.instruction_input(k)[0]};")
+        else:
+            body.append(f"    w{f.instruction_output(k)[0]} = {_expression(f, k)};")
+    body.append("}")
+    return "\n".join(body) + "\n"
+
+
+TIME_LOOP = r"""
+/* Steps k0 .. k1-1 of LANES runs in lock step.  Lane b (active[b] != 0) reads its
+ * reference rows ref[b] (NDREF doubles each, row k * ROWS + j for step k) and its
+ * disturbance rows dist[b] (dist_width doubles, 3 or NDIST, dist_stride[b] apart: 0 is
+ * one constant row), its parameters pp[b * NPP ..], pc[b * NPC ..]; its state is
+ * x[b * NX ..] (overwritten with the last finite state); step k writes its log row k,
+ * the columns cols[0 .. ncols-1] of the step's log, at log[b][k * log_rs + c * log_cs].
+ * A lane stops (active[b] = 0, done[b] = rows written) after step n_lane[b] - 1 or after
+ * the step whose state is not finite (its log row written, as the serial loop does);
+ * the others go on.  Returns 0, or -1 for a bad dist_width. */
+long long qrm_bl_run(long long k0, long long k1, const long long *n_lane, long long *active, long long *done,
+                     double *x, const double *const *ref, const double *const *dist, const long long *dist_stride,
+                     long long dist_width, double h, const double *pp, const double *pc, double *const *log,
+                     long long log_rs, long long log_cs, long long ncols, const long long *cols)
+{
+    vd xv[QRM_BL_NX], xn[QRM_BL_NX], rv[(QRM_BL_ROWS + 1) * QRM_BL_NDREF], dv[(QRM_BL_ROWS + 1) * QRM_BL_NDIST];
+    vd hv[1], ppv[QRM_BL_NPP], pcv[QRM_BL_NPC], lg[QRM_BL_NLOG];
+    const vd *arg[6] = {xv, rv, dv, hv, ppv, pcv};
+    vd *res[2] = {xn, lg};
+    long long b, i, j, k;
+    if (dist_width != 3 && dist_width != QRM_BL_NDIST) return -1;
+    hv[0] = BC(h);
+    memset(dv, 0, sizeof dv);
+    for (b = 0; b < QRM_BL_LANES; ++b) {
+        for (i = 0; i < QRM_BL_NX; ++i) xv[i][b] = x[b * QRM_BL_NX + i];
+        for (i = 0; i < QRM_BL_NPP; ++i) ppv[i][b] = pp[b * QRM_BL_NPP + i];
+        for (i = 0; i < QRM_BL_NPC; ++i) pcv[i][b] = pc[b * QRM_BL_NPC + i];
+        if (dist_stride[b] == 0)
+            for (j = 0; j <= QRM_BL_ROWS; ++j)
+                for (i = 0; i < dist_width; ++i) dv[j * QRM_BL_NDIST + i][b] = dist[b][i];
+    }
+    for (k = k0; k < k1; ++k) {
+        int any = 0;
+        for (b = 0; b < QRM_BL_LANES; ++b) {
+            const double *r, *d;
+            if (!active[b]) continue;
+            any = 1;
+            r = ref[b] + k * QRM_BL_ROWS * QRM_BL_NDREF;
+            for (i = 0; i < (QRM_BL_ROWS + 1) * QRM_BL_NDREF; ++i) rv[i][b] = r[i];
+            if (dist_stride[b] == 0) continue;
+            d = dist[b] + k * QRM_BL_ROWS * dist_stride[b];
+            for (j = 0; j <= QRM_BL_ROWS; ++j)
+                for (i = 0; i < dist_width; ++i) dv[j * QRM_BL_NDIST + i][b] = d[j * dist_stride[b] + i];
+        }
+        if (!any) break;
+        qrm_bl_step(arg, res);
+        for (b = 0; b < QRM_BL_LANES; ++b) {
+            int finite = 1;
+            double *out;
+            if (!active[b]) continue;
+            out = log[b] + k * log_rs;
+            for (i = 0; i < ncols; ++i) out[i * log_cs] = lg[cols[i]][b];
+            for (i = 0; i < QRM_BL_NX; ++i) finite &= (xn[i][b] - xn[i][b] == 0.0);
+            done[b] = k + 1;
+            if (!finite) { active[b] = 0; continue; }
+            for (i = 0; i < QRM_BL_NX; ++i) xv[i][b] = xn[i][b];
+            if (k + 1 >= n_lane[b]) active[b] = 0;
+        }
+    }
+    for (b = 0; b < QRM_BL_LANES; ++b)
+        for (i = 0; i < QRM_BL_NX; ++i) x[b * QRM_BL_NX + i] = xv[i][b];
+    return 0;
+}
+"""
+
+
+def batch_source(step: ca.Function, rows: int, nlog: int) -> str:
+    """The batched closed loop's C: the prelude, the SX step (x, dref, dist, h, pp, pc) ->
+    (x_next, log) emitted lane-wise as qrm_bl_step, its sizes, the time loop."""
+    sizes = {
+        "QRM_BL_NX": step.size1_in(0),
+        "QRM_BL_ROWS": rows,
+        "QRM_BL_NDREF": step.size1_in(1) // (rows + 1),
+        "QRM_BL_NDIST": step.size1_in(2) // (rows + 1),
+        "QRM_BL_NPP": step.size1_in(4),
+        "QRM_BL_NPC": step.size1_in(5),
+        "QRM_BL_NLOG": nlog,
+    }
+    defs = "".join(f"#define {k} {v}\n" for k, v in sizes.items())
+    return PRELUDE + defs + emit_function(step, "qrm_bl_step") + TIME_LOOP
