@@ -127,8 +127,16 @@ class BatchLoop:
             alg1 = np.ascontiguousarray(lane.inputs.alg1, dtype=float)
             dist = self._dist(lane.inputs.dist, full)
             need = rows * (lane.start + lane.steps) + 1
-            if alg1.shape != (need, loop.ndref) or (dist.ndim == 2 and dist.shape[0] != need):
-                raise ValueError(f"a lane's ref/dist rows must be {need}, got {alg1.shape}, {dist.shape}")
+            if (
+                alg1.ndim != 2
+                or alg1.shape[0] < need
+                or alg1.shape[1] != loop.ndref
+                or (dist.ndim == 2 and dist.shape[0] < need)
+            ):
+                raise ValueError(
+                    f"a lane's ref/dist rows must be at least {need} (ref: {loop.ndref} columns), "
+                    f"got {alg1.shape}, {dist.shape}"
+                )
             keep += [alg1, dist]
             refs.append(alg1.ctypes.data)
             dists.append(dist.ctypes.data)
