@@ -5,7 +5,8 @@ arrays; inputs of length n broadcast), takes the model's parameter vector unless
 ``params=`` gives another (a vector, rows of vectors, or overrides by name) and returns
 fresh arrays.  "c" methods call the generated CPython extension (buffer protocol, checks
 in C: ~1 us a call); "casadi" methods the SX Functions (a batch through Function.map).
-``forward_dynamics`` refuses states where the Euler chart is singular (``guard_pitch``).
+The kernels that need M^-1 (``PITCH_GUARDED``: ``forward_dynamics``, its derivatives) refuse
+states where the Euler chart is singular (``guard_pitch``).
 
 Each method's signature (``inspect.signature``, ``help(model)``) and docstring come from
 the generated set: the arguments and sizes from its SIGNATURES, what each function
@@ -34,6 +35,7 @@ from qrm_toolchain.runtime.model.compiled import Kernels
 PITCH = "phi_p"  # the ZYX Euler chart is singular where cos(pitch) = 0
 PITCH_SINGULAR_COS = 1e-6  # |cos(pitch)| below this: forward_dynamics refuses (cond(M) ~ 1/cos^2)
 PITCH_INDEX = 4  # q[4] is the pitch of the base's ZYX chart when no coordinate is named so
+PITCH_GUARDED = ("forward_dynamics", "forward_dynamics_derivatives")  # the kernels that need M^-1
 
 Signature = tuple[str, tuple[tuple[str, int], ...], tuple[tuple[str, int, int], ...]]
 Method = Callable[..., Any]
@@ -197,8 +199,8 @@ def numpy_methods(
     for sig in kernels.signatures:
         name, ins, outs = sig
         method = build(name, ins, outs, kernels.kernel(name), _Params(params, names))
-        if name == "forward_dynamics":
-            method = guard_pitch(method, k)
+        if name in PITCH_GUARDED:
+            method = guard_pitch(method, k, name)
         method.__name__ = name
         method.__qualname__ = f"QRMModel.{name}"
         method.__doc__ = method_doc(sig, docs.get(name), names) + (method.__doc__ or "")
@@ -379,12 +381,11 @@ def _casadi_method(
     return method
 
 
-def guard_pitch(method: Method, k: int) -> Method:
-    """forward_dynamics refusing a state where the ZYX Euler chart is singular (|cos(q[k])|
-    < PITCH_SINGULAR_COS: the mass matrix in Euler rates is singular, so there is no unique
-    qdd and the kernels' numbers would be rounding noise); ValueError naming q."""
+def guard_pitch(method: Method, k: int, name: str = "forward_dynamics") -> Method:
+    """The kernel ``name`` of PITCH_GUARDED refusing a state where the ZYX Euler chart is
+    singular (|cos(q[k])| < PITCH_SINGULAR_COS: the mass matrix in Euler rates is singular, so
+    there is no unique qdd and the kernels' numbers would be rounding noise); ValueError naming q."""
     ndarray, cos = np.ndarray, math.cos
-    name = "forward_dynamics"
 
     def fail(where: str, v: float) -> None:
         raise ValueError(
