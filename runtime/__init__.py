@@ -7,6 +7,8 @@ numpy and casadi only -- this package never imports sympy.  The public API (``__
   QRMModel, Result                                  what they return (for annotations)
   Mission, PlantOptions, ControllerOptions          what simulate takes besides a name or path
   signal_grid(mission, duration, dt)                the times array noise is sampled on
+  hover(model, ...) -> Hover                        the hover trim, solved (rotor thrusts, joint torques)
+  linearize(mission_or_model, x, u) -> (A, B)       the coupled plant linearized (derivative kernels)
   MissionError, ModelFileError, ControllerConfigError, SweepError
                                                     bad input (all ValueError), one line each
 
@@ -25,6 +27,7 @@ if TYPE_CHECKING:
     from qrm_toolchain.runtime.model.loading import load_model
     from qrm_toolchain.runtime.model.qrm_model import QRMModel
     from qrm_toolchain.runtime.plant.options import PlantOptions
+    from qrm_toolchain.runtime.simulation.linearization import hover, linearize
     from qrm_toolchain.runtime.simulation.mission import Mission, MissionError
     from qrm_toolchain.runtime.simulation.result import Result
     from qrm_toolchain.runtime.simulation.run import simulate
@@ -46,6 +49,8 @@ _LAZY = {
     "ModelFileError": "qrm_toolchain.formats.model_file",
     "SweepError": "qrm_toolchain.runtime.sweep.spec",
     "signal_grid": "qrm_toolchain.runtime.simulation.signals",
+    "hover": "qrm_toolchain.runtime.simulation.linearization",
+    "linearize": "qrm_toolchain.runtime.simulation.linearization",
 }
 
 __all__ = [
@@ -61,6 +66,8 @@ __all__ = [
     "ModelFileError",
     "SweepError",
     "signal_grid",
+    "hover",
+    "linearize",
 ]  # a literal (what linters and IDEs read): _LAZY's names
 
 

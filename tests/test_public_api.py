@@ -26,6 +26,8 @@ def test_the_package_is_marked_typed():
     [
         runtime.load_model,
         runtime.simulate,
+        runtime.hover,
+        runtime.linearize,
         qrm_toolchain.load_model,
         simulation.simulate,
         model_mod.load_model,

@@ -80,6 +80,13 @@ def _model(a) -> int:
         return 2
     for line in model_summary(mdl):
         print(line)
+    try:
+        from qrm_toolchain.runtime.simulation.linearization import hover_report
+
+        for line in hover_report(model_file(a.model)):
+            print(line)
+    except (*_input_errors(), ValueError) as e:  # a trim that does not exist is a finding, not a failure
+        print(f"  hover linearization: not available ({e})")
     return 0
 
 

@@ -44,6 +44,7 @@ import casadi as ca
 from qrm_toolchain.runtime.control.coriolis import coriolis_products
 from qrm_toolchain.runtime.control.frames import E3, YAW, rotation_zyx
 from qrm_toolchain.runtime.control.gains import gain_matrix, gain_vector, symbolic_gains
+from qrm_toolchain.runtime.control.lqr import lqr_law
 from qrm_toolchain.runtime.control.mixer import NO_ACTUATORS, Actuation, vehicle_inputs
 from qrm_toolchain.runtime.control.observer import disturbance_estimate, observer_dynamics
 from qrm_toolchain.runtime.control.options import ControllerOptions
@@ -221,7 +222,10 @@ def control_law(
     tau_S = -K_s S_s without model terms, no observer).
     actuation: the [actuators] the mixer and the limits use (runtime.control.mixer.Actuation).
     Returns tau (nq, the generalized force the vehicle applies), zdot and logged signals.
+    "lqr": u = u* - K (x - x_ref) (runtime.control.lqr).
     """
+    if opts.law == "lqr":
+        return lqr_law(model, q, qd, ref, p, opts, actuation)
     F = model.functions
     nr = 1 + model.n_joints
     zeta, zeta_dot = q[3:], qd[3:]

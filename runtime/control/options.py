@@ -1,10 +1,11 @@
 """What a mission chooses for its controller, and the one check of that choice.
 
 ControllerOptions: the gains (runtime.control.gains), the law ("ndobc", the paper's, or
-"pd", the baseline of docs/robustness.md), the yaw the desired attitude is built at, the
-attitude derivatives, the observer on/off and actuator saturation.  ``parse_controller``
-reads a mission's ``[controller]`` table; ``check_options`` checks options however they were
-built; ``check_gains_fit`` checks them against a model's shape coordinates.
+"pd", the baseline of docs/robustness.md, or "lqr", docs/lqr.md: its Q and R in ``lqr``),
+the yaw the desired attitude is built at, the attitude derivatives, the observer on/off
+and actuator saturation.  ``parse_controller`` reads a mission's ``[controller]`` table;
+``check_options`` checks options however they were built; ``check_gains_fit`` checks them
+against a model's shape coordinates.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from qrm_toolchain.formats.validation import is_real, show
 from qrm_toolchain.runtime.control.gains import GAIN_MAX, GAIN_MIN, GAIN_RANGE, Gains
+from qrm_toolchain.runtime.control.lqr_options import LQR_KEYS, LQRGain, LQRWeights, check_weights, parse_weights
 from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 
@@ -24,7 +26,7 @@ class ControllerConfigError(ValueError):
 
 
 _SCALAR_KEYS = ("gamma_l", "eps1", "eps2")
-_CHOICES = {"yaw": ("measured", "desired"), "attitude_derivatives": ("analytic", "none"), "law": ("ndobc", "pd")}
+_CHOICES = {"yaw": ("measured", "desired"), "attitude_derivatives": ("analytic", "none"), "law": ("ndobc", "pd", "lqr")}
 _FLAGS = ("observer", "saturation")
 
 
@@ -36,6 +38,8 @@ class ControllerOptions:
     observer: bool = True  # False: tau_hat = 0 (no disturbance observer)
     law: str = "ndobc"  # "pd": the PD baseline (docs/robustness.md)
     saturation: bool = False  # clip rotor speeds and joint torques to [actuators]
+    lqr: LQRWeights = field(default_factory=LQRWeights)  # law "lqr": Bryson's tolerances (lqr_* keys)
+    lqr_gain: LQRGain | None = None  # law "lqr": K at the hover trim, computed per run (control.lqr)
 
     def key(self) -> str:
         return repr(self)
@@ -54,7 +58,7 @@ def parse_controller(
     the mission is for the paper's arm (Table I defaults, see Gains.for_arm)."""
     table = {} if table is None else dict(table)
     sizes = {"K_l_bar": 3, "K_s_bar": 3 + n_joints, "lambda_l": 3, "lambda_s": 3 + n_joints}
-    allowed = [*sizes, *_SCALAR_KEYS, *_CHOICES, *_FLAGS]
+    allowed = [*sizes, *_SCALAR_KEYS, *_CHOICES, *_FLAGS, *LQR_KEYS]
     for k, v in table.items():
         if k not in allowed:
             raise ControllerConfigError(f"{src}.{k} = {v!r}: unknown key (allowed: {', '.join(allowed)})")
@@ -71,6 +75,7 @@ def parse_controller(
             if not isinstance(table[k], bool):
                 raise ControllerConfigError(f"{src}.{k} = {table[k]!r}: must be true or false")
             opts[k] = table[k]
+    opts["lqr"] = parse_weights(table, src, ControllerConfigError)
     return ControllerOptions(gains=Gains.for_arm(n_joints, paper, **gains), **opts)
 
 
@@ -123,6 +128,9 @@ def check_options(opts: ControllerOptions, n_shape: int, src: str = "controller"
     for k in _FLAGS:
         if not isinstance(getattr(opts, k), (bool, np.bool_)):
             raise ControllerConfigError(f"{src}.{k} = {show(getattr(opts, k))}: must be true or false")
+    check_weights(opts.lqr, src, ControllerConfigError)
+    if opts.lqr_gain is not None and not isinstance(opts.lqr_gain, LQRGain):
+        raise ControllerConfigError(f"{src}.lqr_gain = {show(opts.lqr_gain)}: must be None (computed per run)")
     return opts
 
 

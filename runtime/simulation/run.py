@@ -27,6 +27,7 @@ from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import loop as cl
 from qrm_toolchain.runtime.simulation.driver import ClosedLoop, LoopInputs, build
 from qrm_toolchain.runtime.simulation.integrators import Integrator, stiff_axes
+from qrm_toolchain.runtime.simulation.linearization import lqr_for_mission
 from qrm_toolchain.runtime.simulation.metrics import run_metrics, stiffness_metrics, waypoint_metrics
 from qrm_toolchain.runtime.simulation.mission import Mission
 from qrm_toolchain.runtime.simulation.overrides import Prepared, RunOptions, prepare_run
@@ -162,7 +163,7 @@ def closed_loop_for(
     """The compiled closed loop of a mission; etd4's stiff axes from the controller's
     nominal model (so that a plant mismatch does not change the compiled step);
     joint_torque: the plant's per-joint torque limits (Model.joint_torque_limits)."""
-    opts = resolve_gains(mission.controller, model, pc)
+    opts = lqr_for_mission(mission, resolve_gains(mission.controller, model, pc), model, pc, actuators)
     stiff = stiff_axes(model, pc, opts, mission.dt / mission.substeps) if mission.method == "etd4" else ()
     return build(
         model,

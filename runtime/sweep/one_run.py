@@ -34,8 +34,8 @@ def controller_options(name: str, base: ControllerOptions, saturation: bool) -> 
     opts = replace(base, saturation=saturation)
     if name == "no-observer":
         return replace(opts, observer=False)
-    if name == "pd":
-        return replace(opts, law="pd", observer=False)
+    if name in ("pd", "lqr"):
+        return replace(opts, law=name, observer=False)
     return replace(opts, observer=True, law="ndobc")
 
 
