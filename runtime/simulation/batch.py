@@ -2,21 +2,22 @@
 (driver.ClosedLoop) advanced together in one compiled call, their states side by side
 so that every operation of the step is one SIMD operation over the runs.
 
-``batch_loop(loop)`` makes (and memoizes) a ``BatchLoop`` from a ClosedLoop: the SX
-expansion of its integrator step, emitted lane-wise (runtime/simulation/batch_c.py),
+``batch_loop(loop)`` makes (and memoizes) a ``BatchLoop`` from a ClosedLoop: its
+integrator step emitted lane-wise (runtime/simulation/batch_c.py),
 followed by a batched time loop, compiled once into the content-addressed cache
 (runtime/model/cache.py) next to the serial loop's.  Each run brings its own state,
 Algorithm-1 rows, disturbance (and noise) rows and parameter vectors (pp, pc); a run
 that diverges (its state not finite: the serial loop's check) or has fewer steps to go
 stops and is masked while the others go on.
 
-Results: each lane does the serial step's operations in the serial step's order, IEEE
-rounded one by one (no -ffast-math, no FMA contraction), so that a run's result does not
-depend on its lane or on the other runs of its batch.  The serial loop is compiled with
--ffast-math (driver.CFLAGS), which lets gcc reassociate: the two agree to rounding,
-within BATCH_TOLERANCE (tests/test_batch_loop.py).  Without a C compiler (or for a graph
-holding an operation batch_c cannot emit), ``batch_loop`` returns None and callers run
-the serial loop.
+Results: every lane runs the same instructions (the serial step's operations in the
+serial step's order, on vectors of runs), so that a run's result does not depend on its
+lane or on the other runs of its batch.  It is not the serial loop's to the bit: that one
+is compiled with -ffast-math (driver.CFLAGS), which lets gcc reassociate, and the batch
+fuses multiply-adds and computes sin and cos with its own kernels (batch_c, < 1 ulp);
+the two agree within BATCH_TOLERANCE (tests/test_batch_loop.py).  Without a C compiler
+(or for a graph holding an operation batch_c cannot emit), ``batch_loop`` returns None
+and callers run the serial loop.
 """
 
 from __future__ import annotations
@@ -32,10 +33,17 @@ from qrm_toolchain.runtime.model import cache as _cache
 from qrm_toolchain.runtime.simulation.batch_c import LANES, UnsupportedOperation, batch_source
 from qrm_toolchain.runtime.simulation.driver import ClosedLoop, LoopInputs
 
-# -ffast-math would let gcc reassociate, contract and vectorize sin/cos with libmvec's
-# (different rounding per lane position): the batch keeps IEEE semantics and vectorizes
-# across runs only.  -fno-math-errno: sqrt in one vsqrtpd (no errno branch).
-CFLAGS = ("-O3", "-march=native", "-fno-math-errno", "-ffp-contract=off", "-Wno-psabi", "-fPIC")
+# No -ffast-math: it lets gcc reassociate and vectorize sin/cos with libmvec's (whose
+# rounding differs between vector and scalar code): the batch vectorizes across runs
+# only, and every lane runs the same instructions.  FMA contraction is allowed (the same
+# fused operations in every lane), -fno-math-errno makes sqrt one vsqrtpd, and
+# pressure-aware scheduling spills less in the long straight-line step.  Measured on the
+# paper's step (min of 60 x 100 steps, 4 lanes): 1.62 us per lane-step IEEE and
+# unscheduled, 1.41 us with these flags; -O2 2.5 us, 8 lanes 2.1-2.6 us (spills).
+CFLAGS = (
+    "-O3", "-march=native", "-fno-math-errno", "-ffp-contract=fast", "-fschedule-insns", "-fsched-pressure",
+    "-Wno-psabi", "-fPIC",
+)  # fmt: skip
 LDFLAGS = ("-shared",)
 # measured: every logged signal and the final state within 2e-12 of the serial loop's
 # relative to max(1, |value|) over mission 1 and the 3-joint mission (20 s each)
@@ -214,7 +222,7 @@ def batch_loop(loop: ClosedLoop) -> BatchLoop | None:
         if key in _BATCH and _BATCH[key][0] is loop:
             return _BATCH[key][1]
     try:
-        source = batch_source(loop.step_function.expand(), loop.rows_per_step, loop.nlog)
+        source = batch_source(loop.step_function, loop.rows_per_step, loop.nlog)
         made = BatchLoop(loop, _cache.build_library("batch_loop", source, CFLAGS, LDFLAGS))
     except (UnsupportedOperation, _cache.CompilerNotFound):
         made = None

@@ -3,11 +3,11 @@ of a CasADi SX function's instruction list where every scalar is a vector of LAN
 (GCC vector extensions: one SIMD register per value, the same operation on every lane),
 and the batched time loop around the integrator step emitted that way.
 
-Each lane computes the serial step's scalar operations in the same order (the SX
-expansion of the step driver.py compiles), compiled without -ffast-math and without
-FMA contraction, so that every lane's arithmetic is IEEE-rounded operation by
-operation, whatever the other lanes hold.  The transcendental functions (sin, cos,
-atan2, exp, ...) are libm's, lane by lane.
+Each lane computes the serial step's scalar operations (the vector field emitted once
+and called at each stage, as the serial step calls it), the same instructions in every
+lane, so that a lane's value never depends on the others'; sin and cos are fdlibm's
+kernels on vectors (< 1 ulp from libm), the other transcendental functions (atan2,
+exp, ...) libm's, lane by lane.
 """
 
 from __future__ import annotations
@@ -165,31 +165,119 @@ def _dense_rows(sp: ca.Sparsity) -> list[int]:
     return list(sp.row())
 
 
-def emit_function(f: ca.Function, name: str) -> str:
-    """static void name(const vd **arg, vd **res): f's instructions with every scalar a
-    vector of lanes; res entries f leaves structurally zero are set to zero."""
+def emit_function(
+    f: ca.Function, name: str, before=None, head: str = "static void", prologue=(), io=("arg", "res")
+) -> str:
+    """head name(const vd *const *arg, vd *const *res): f's instructions with every scalar
+    a vector of lanes; res entries f leaves structurally zero are set to zero.  before:
+    {instruction index: C statements emitted before it}; prologue: statements first; io:
+    the names the body reads its inputs and writes its outputs through."""
     if not f.is_a("SXFunction"):
         raise UnsupportedOperation(f"{f.name()} is not an SX function (expand it first)")
+    before = before or {}
+    src, dst = io
     rows_in = [_dense_rows(f.sparsity_in(i)) for i in range(f.n_in())]
     rows_out = [_dense_rows(f.sparsity_out(i)) for i in range(f.n_out())]
-    body = [f"static void {name}(const vd *const *arg, vd *const *res)", "{"]
+    body = [f"{head} {name}(const vd *const *arg, vd *const *res)", "{", *prologue]
     if f.sz_w():
         body.append("    vd " + ", ".join(f"w{i}" for i in range(f.sz_w())) + ";")
     for i, rows in enumerate(rows_out):
         if len(rows) < f.size1_out(i):
-            body.append(f"    for (int i = 0; i < {f.size1_out(i)}; ++i) res[{i}][i] = BC(0.0);")
+            body.append(f"    for (int i = 0; i < {f.size1_out(i)}; ++i) {dst}[{i}][i] = BC(0.0);")
     for k in range(f.n_instructions()):
+        body.extend(before.get(k, ()))
         op = f.instruction_id(k)
         if op == ca.OP_INPUT:
             i, nz = f.instruction_input(k)
-            body.append(f"    w{f.instruction_output(k)[0]} = arg[{i}][{rows_in[i][nz]}];")
+            body.append(f"    w{f.instruction_output(k)[0]} = {src}[{i}][{rows_in[i][nz]}];")
         elif op == ca.OP_OUTPUT:
             i, nz = f.instruction_output(k)
-            body.append(f"    res[{i}][{rows_out[i][nz]}] = w{f.instruction_input(k)[0]};")
+            body.append(f"    {dst}[{i}][{rows_out[i][nz]}] = w{f.instruction_input(k)[0]};")
         else:
             body.append(f"    w{f.instruction_output(k)[0]} = {_expression(f, k)};")
     body.append("}")
     return "\n".join(body) + "\n"
+
+
+def split_step(step: ca.Function):
+    """An MX step's calls of one SX vector field f(...) -> (xdot, log) taken out:
+    (f, glue, calls) where glue(step inputs, y_0, .., y_{c-1}) -> (the c calls'
+    arguments, then the step's outputs) is one SX function (y_j: call j's two outputs);
+    None when the step has no such calls (it is then emitted whole)."""
+    if not step.is_a("MXFunction"):
+        return None
+    ins = step.mx_in()
+    outs = step.call(ins, True, False)
+    g = ca.Function("inlined", ins, outs)
+    nodes = [g.instruction_MX(k) for k in range(g.n_instructions()) if g.instruction_id(k) == ca.OP_CALL]
+    fields = [c for c in nodes if c.which_function().is_a("SXFunction") and c.which_function().n_out() == 2]
+    if not fields or len({c.which_function().name() for c in fields}) != 1:
+        return None
+    f = fields[0].which_function()
+    old = [c.get_output(i) for c in fields for i in range(2)]
+    ys = [ca.MX.sym(f"y{j}_{i}", f.sparsity_out(i)) for j in range(len(fields)) for i in range(2)]
+    args = [c.dep(i) for c in fields for i in range(c.n_dep())]
+    glue = ca.Function("glue", ins + ys, ca.graph_substitute(args + list(outs), old, ys)).expand()
+    return f, glue, len(fields)
+
+
+def _call_sites(glue: ca.Function, n_in: int, n_args: int, calls: int):
+    """Per call j: the glue instruction before which it runs (its result's first read; all
+    its arguments written before it, else None) and whether its log output is read."""
+    first_read, last_written, log_read = {}, {}, set()
+    for k in range(glue.n_instructions()):
+        op = glue.instruction_id(k)
+        if op == ca.OP_INPUT and glue.instruction_input(k)[0] >= n_in:
+            y = glue.instruction_input(k)[0] - n_in
+            first_read.setdefault(y // 2, k)
+            if y % 2:
+                log_read.add(y // 2)
+        elif op == ca.OP_OUTPUT and glue.instruction_output(k)[0] < calls * n_args:
+            last_written[glue.instruction_output(k)[0] // n_args] = k
+    sites = [first_read.get(j, glue.n_instructions()) for j in range(calls)]
+    if any(last_written.get(j, -1) > sites[j] for j in range(calls)):
+        return None
+    return sites, log_read
+
+
+def step_with_calls(step: ca.Function) -> str | None:
+    """qrm_bl_step as the glue calling the vector field's lane-wise form at each stage (one
+    copy of it in the code, not one per stage: the step's code fits the instruction cache),
+    or None (split_step's None, or calls not in that order)."""
+    split = split_step(step)
+    if split is None:
+        return None
+    f, glue, calls = split
+    n_in, n_args = step.n_in(), f.n_in()
+    found = _call_sites(glue, n_in, n_args, calls)
+    if found is None:
+        return None
+    sites, log_read = found
+    xdot_only = ca.Function(f"{f.name()}_xdot", f.sx_in(), [f.call(f.sx_in())[0]])
+    before: dict = {}
+    for j, site in enumerate(sites):
+        a = ", ".join(f"a{j}_{i}" for i in range(n_args))
+        fn = "qrm_bl_field" if j in log_read else "qrm_bl_field_xdot"
+        before.setdefault(site, []).append(
+            f"    {{ const vd *fa[{n_args}] = {{{a}}}; vd *fr[2] = {{y{j}_0, y{j}_1}}; {fn}(fa, fr); }}"
+        )
+    prologue = []
+    for j in range(calls):
+        prologue.append(f"    vd y{j}_0[{f.size1_out(0)}], y{j}_1[{f.size1_out(1)}];")
+        prologue += [f"    vd a{j}_{i}[{f.size1_in(i)}];" for i in range(n_args)]
+    ys = ", ".join(f"y{j}_0, y{j}_1" for j in range(calls))
+    ga = ", ".join(f"a{j}_{i}" for j in range(calls) for i in range(n_args))
+    outs = ", ".join(f"res[{i}]" for i in range(step.n_out()))
+    prologue += [
+        f"    const vd *gin[{n_in + 2 * calls}] = {{{', '.join(f'arg[{i}]' for i in range(n_in))}, {ys}}};",
+        f"    vd *gout[{calls * n_args + step.n_out()}] = {{{ga}, {outs}}};",
+    ]
+    noinline = "static __attribute__((noinline)) void"
+    return (
+        emit_function(f, "qrm_bl_field", head=noinline)
+        + emit_function(xdot_only, "qrm_bl_field_xdot", head=noinline)
+        + emit_function(glue, "qrm_bl_step", before, prologue=prologue, io=("gin", "gout"))
+    )
 
 
 TIME_LOOP = r"""
@@ -271,4 +359,7 @@ def batch_source(step: ca.Function, rows: int, nlog: int) -> str:
         "QRM_BL_NLOG": nlog,
     }
     defs = "".join(f"#define {k} {v}\n" for k, v in sizes.items())
-    return PRELUDE + defs + emit_function(step, "qrm_bl_step") + TIME_LOOP
+    body = step_with_calls(step)
+    if body is None:
+        body = emit_function(step.expand() if step.is_a("MXFunction") else step, "qrm_bl_step")
+    return PRELUDE + defs + body + TIME_LOOP
