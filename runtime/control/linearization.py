@@ -19,7 +19,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from qrm_toolchain.formats.model_file import Actuators
-from qrm_toolchain.runtime.control.trim import ROTORS, TrimError, check_chart, check_vector, input_map
+from qrm_toolchain.runtime.control.trim import (
+    ROTORS,
+    TrimError,
+    check_chart,
+    check_vector,
+    forward_derivatives,
+    input_map,
+)
 from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 TRIM_TOL = 1e-8  # |x'|_inf at a state asked to be a trim (m/s, rad/s, m/s^2, rad/s^2)
@@ -35,7 +42,7 @@ def linearize_plant(model: QRMModel, actuators: Actuators, x, u, p, at_trim: boo
     q, qd = x[:nq], x[nq:]
     check_chart(q, "linearize")
     tau, dtau_dq, dtau_du = input_map(model, actuators, q, u)
-    dq, dqd, Minv, qdd = model.forward_dynamics_derivatives(q, qd, tau, params=p)
+    dq, dqd, Minv, qdd = forward_derivatives(model, q, qd, tau, p)
     if at_trim:
         residual = np.abs(np.concatenate([qd, qdd]))
         if residual.max() > TRIM_TOL:

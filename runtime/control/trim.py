@@ -86,6 +86,18 @@ def input_map(model: QRMModel, actuators: Actuators, q, u) -> tuple[np.ndarray, 
     return np.concatenate([top.ravel(), u[ROTORS:]]), dtau_dq, dtau_du
 
 
+def forward_derivatives(model: QRMModel, q, qd, tau, p) -> tuple:
+    """The derivative kernel (dqdd/dq, dqdd/dqd, M^-1, qdd), or one line when the generated
+    set predates it."""
+    method = getattr(model, "forward_dynamics_derivatives", None)
+    if method is None:
+        raise TrimError(
+            f"model {model.name!r}: its generated set has no forward_dynamics_derivatives "
+            "(it predates them: regenerate it with qrm derive generate)"
+        )
+    return method(q, qd, tau, params=p)
+
+
 def check_chart(q: np.ndarray, what: str) -> None:
     """The ZYX Euler chart is usable at q (cos(pitch) away from 0)."""
     if abs(math.cos(q[4])) < PITCH_CHART_LIMIT:
@@ -133,7 +145,7 @@ def hover_trim(model: QRMModel, actuators: Actuators, p, at: TrimPoint = TrimPoi
         it += 1
         check_chart(q, "hover")
         tau, dtau_dq, dtau_du = input_map(model, actuators, q, u)
-        dq, _, Minv, qdd = model.forward_dynamics_derivatives(q, np.zeros(nq), tau + force, params=p)
+        dq, _, Minv, qdd = forward_derivatives(model, q, np.zeros(nq), tau + force, p)
         residual = float(np.abs(qdd).max())
         if residual <= NEWTON_TOL:
             break
