@@ -5,8 +5,8 @@ A spec names a mission, a number of runs, a seed, the controllers to compare and
 more scenarios: what is randomized (initial state, plant-controller mismatch,
 time-varying disturbances, measurement noise, rotor lag, drag, wind) and whether the
 actuators saturate.  The controllers: "ndobc" (the paper's law with its observer),
-"no-observer" (the same law, tau_hat = 0: observer=False) and "pd"
-(ControllerOptions(law="pd")).
+"no-observer" (the same law, tau_hat = 0: observer=False), "pd"
+(ControllerOptions(law="pd")) and "lqr" (ControllerOptions(law="lqr"), docs/lqr.md).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from qrm_toolchain.runtime.simulation.mission import (
 )
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
 
-CONTROLLERS = ("ndobc", "no-observer", "pd")
+CONTROLLERS = ("ndobc", "no-observer", "pd", "lqr")
 SWEEP_DIR = data_dir("sweeps")
 ROW_BYTES = 1024  # a result row held while a sweep is summarized (CSV line, keys)
 Task = tuple[int, int, str]  # (scenario index, run, controller): one row of the sweep
