@@ -82,7 +82,7 @@ def main_sweep(
     _notice(journal.notice())
     _run_journalled(spec, journal, ex, close, progress)
     wall = time.perf_counter() - t0
-    groups = collect(spec, journal.rows())
+    groups = collect(spec, journal.rows)  # a few passes over the file, no row held
     summary = summarize(spec, groups)
     return summary, write_outputs(out_dir, summary, groups, journal.write_csv, wall), wall
 

@@ -11,7 +11,7 @@ from typing import BinaryIO
 import numpy as np
 
 from qrm_toolchain.formats import outputs as _fs
-from qrm_toolchain.runtime.sweep.summary import markdown_table
+from qrm_toolchain.runtime.sweep.summary import CDF_FLOOR, Cdf, markdown_table
 
 
 def check_output_dir(out: str | PathLike[str]) -> Path:
@@ -27,7 +27,7 @@ def write_outputs(
     DIR/summary.json, DIR/summary.md, DIR/figures/<scenario>-errors.png, written as one
     unit (formats.outputs.Unit: staged, moved into place under DIR's lock,
     DIR/sweep.manifest.json last).  Strict JSON: a non-finite statistic is null.
-    groups: the per-(scenario, controller) arrays of summary.collect."""
+    groups: summary.collect's, per (scenario, controller)."""
     with _fs.Unit(out, "sweep") as unit:
         with _fs.atomic_file(unit.stage("runs.csv")) as f:
             write_csv(f)
@@ -41,7 +41,7 @@ def write_outputs(
 def plot_sweep(groups: dict, summary: dict, fig_dir: Path) -> list[Path]:
     """Per scenario: the empirical CDF of the final EE error and of the RMS EE error, one
     curve per controller (log x), with the success threshold; PNGs via temp + rename.
-    groups: the per-(scenario, controller) arrays of summary.collect."""
+    groups: summary.collect's: per (scenario, controller) each metric's values or binned Cdf."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -87,6 +87,19 @@ def _plot_scenario(scenario: str, groups: dict, summary: dict, path: Path) -> No
         plt.close(fig)
 
 
+def cdf_points(values) -> tuple[np.ndarray, np.ndarray]:
+    """(x, F) of an empirical CDF drawn as a step after each x, from 0 at x[0] to 1: a
+    group's values (a vertical rise at each run's value), or a large group's binned
+    summary.Cdf as it is; values below summary.CDF_FLOOR at the floor (a log axis)."""
+    if isinstance(values, Cdf):
+        return values.x, values.F
+    values = np.asarray(values, dtype=float)
+    values = np.sort(np.maximum(values[np.isfinite(values)], CDF_FLOOR))
+    if not values.size:
+        return values, values
+    return np.r_[values[0], values], np.arange(values.size + 1) / values.size
+
+
 def scenario_figure(scenario: str, groups: dict, summary: dict):
     """The figure plot_sweep writes for one scenario (a pyplot figure: the caller closes it)."""
     import matplotlib.pyplot as plt
@@ -102,17 +115,10 @@ def scenario_figure(scenario: str, groups: dict, summary: dict):
             for (name, controller), group in groups.items():
                 if name != scenario:
                     continue
-                values = group[key][np.isfinite(group[key])]
-                values = np.sort(np.maximum(values, 1e-6))
-                if values.size:
-                    # the empirical CDF from 0: a vertical rise at each run's value
-                    ax.step(
-                        np.r_[values[0], values],
-                        np.arange(values.size + 1) / values.size,
-                        where="post",
-                        label=controller,
-                    )
-                    shown.extend(values)
+                x, F = cdf_points(group[key])
+                if x.size:
+                    ax.step(x, F, where="post", label=controller)
+                    shown.extend((x[0], x[-1]))
             ax.set_xscale("log")
             if shown:
                 lo, hi = min(shown), max(shown)

@@ -34,7 +34,9 @@ from qrm_toolchain.runtime.simulation.mission import load as load_mission
 
 CONTROLLERS = ("ndobc", "no-observer", "pd", "lqr")
 SWEEP_DIR = data_dir("sweeps")
-ROW_BYTES = 1024  # a result row held while a sweep is summarized (CSV line, keys)
+# what a sweep holds per task: the journal's line offset, and on --resume the line number of
+# its kept row (int64 each); the summary streams the rows (runtime.sweep.summary)
+ROW_BYTES = 16
 Task = tuple[int, int, str]  # (scenario index, run, controller): one row of the sweep
 
 
@@ -391,7 +393,7 @@ def check_runs(spec: Spec, mission: Mission | None = None, workers: int = 1) -> 
         raise SweepError(f"{src}: mission = {spec.mission!r}: {e}") from None
     # A sweep run's disturbance is always a callable of time (runtime.plant.disturbances.Sum).
     check_run(as_run, model, fields=fields, error=SweepError, signals=True, workers=workers)
-    rows = task_count(spec)  # the summarized metrics of every row are held (exact percentiles)
+    rows = task_count(spec)  # the journal's offsets (journal.Done), 16 bytes a task
     need, budget = rows * ROW_BYTES, limits.MEMORY_FRACTION * limits.available_memory()
     if need > budget:
         _fail(
@@ -399,7 +401,7 @@ def check_runs(spec: Spec, mission: Mission | None = None, workers: int = 1) -> 
             "runs",
             spec.runs,
             f"{rows} rows ({spec.runs} runs x {len(spec.scenarios)} scenarios x "
-            f"{len(spec.controllers)} controllers) need ~{limits.gib(need)} to summarize; "
+            f"{len(spec.controllers)} controllers) need ~{limits.gib(need)} to journal; "
             f"{limits.gib(budget)} is {limits.MEMORY_FRACTION:.0%} of the memory available",
         )
 
