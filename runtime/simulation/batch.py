@@ -157,8 +157,10 @@ class BatchLoop:
             raise ValueError(f"x0 must have {loop.nx} entries and pp {loop.npp}, got {x.shape}, {pp.shape}")
         starts = np.array([lane.start for lane in lanes], dtype=np.int64)
         ends = np.array([lane.start + lane.steps for lane in lanes], dtype=np.int64)
-        logs = [np.empty((lane.start + lane.steps, cols.size)) for lane in lanes[:real]]
-        logs += [np.empty((int(ends[0]), cols.size))] * (LANES - real)
+        # column-major logs (each signal contiguous for the metrics' passes), one length
+        rows_max = int(ends.max())
+        logs = [np.empty((cols.size, rows_max)).T for _ in range(real)]
+        logs += [logs[0]] * (LANES - real)  # the padding lanes never write
         active = (ends > starts).astype(np.int64)
         active[real:] = 0
         done = starts.copy()
@@ -170,7 +172,7 @@ class BatchLoop:
             k1 = min(k + CHUNK_STEPS, int(ends[active.astype(bool)].max()))
             rc = self._run(
                 k, k1, _l(ends), _l(active), _l(done), _d(x), _p(ptr[0]), _p(ptr[1]), _l(strides),
-                int(width), float(h), _d(pp), _d(pc), _p(ptr[2]), cols.size, 1, cols.size, _l(cols),
+                int(width), float(h), _d(pp), _d(pc), _p(ptr[2]), 1, rows_max, cols.size, _l(cols),
             )  # fmt: skip
             if rc < 0:
                 raise ValueError(f"dist rows must have 3 or {loop.ndist} columns")

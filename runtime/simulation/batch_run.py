@@ -90,7 +90,7 @@ def _run_group(setups: list[Setup], fields: tuple) -> list[Outcome]:
     cols, where = field_columns(loop, fields)
     n = int(round(mission.duration / mission.dt)) + 1  # log rows: t = 0 .. duration
     batch = batch_loop(loop)
-    logs = [np.empty((n, cols.size)) for _ in setups]
+    logs = [np.empty((cols.size, n)).T for _ in setups]  # column-major: each signal contiguous
     done = [0] * len(setups)
     status = ["completed"] * len(setups)
     xs = [s.x0 for s in setups]

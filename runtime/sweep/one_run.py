@@ -112,7 +112,7 @@ def run_batch(spec: Spec, tasks: list) -> list[dict]:
     setups = [batch_run.setup(*_task_run(spec, si, r, c)) for si, r, c in tasks]
     rows = []
     for (si, r, c), s, out in zip(tasks, setups, batch_run.simulate_many(setups, ROW_FIELDS)):
-        a = dict(out.arrays, rotor_speed=np.sqrt(np.maximum(out.arrays["rotor_speed_sq"], 0.0)))  # as run._arrays
+        a = out.arrays
         err = float(np.linalg.norm(a["eta_ee"][-1] - a["eta_ee_ref"][-1])) if len(a["t"]) > 1 else None
         status, _ = judged_status(out.status, err, s.prepared)
         row = dict(scenario=spec.scenarios[si].name, run=r, controller=c)
@@ -127,7 +127,7 @@ def row_metrics(result: Result, success: Success) -> dict:
 
 
 def metrics_row(arrays: dict, status: str, success: Success) -> dict:
-    """A sweep row's metrics of one run's logged signals (ROW_FIELDS, "t", "rotor_speed") and status:
+    """A sweep row's metrics of one run's logged signals (ROW_FIELDS and "t") and status:
     final CoM/EE errors, RMS EE error over the last quarter of the run, max tilt and
     |pitch|, time with an actuator at (or past) a limit, crashed flag with reason,
     success (docs/robustness.md, "Metrics")."""
@@ -154,7 +154,8 @@ def metrics_row(arrays: dict, status: str, success: Success) -> dict:
         rotor_limit_time=float(np.count_nonzero(lim[:, 0]) * dt),
         joint_limit_time=float(np.count_nonzero(lim[:, 1]) * dt),
         vertical_floor_time=float(np.count_nonzero(lim[:, 2]) * dt),
-        peak_rotor_speed=float(arrays["rotor_speed"].max()),
+        # = max(run._arrays' rotor_speed): sqrt is correctly rounded, hence monotone
+        peak_rotor_speed=float(np.sqrt(np.maximum(arrays["rotor_speed_sq"].max(), 0.0))),
     )
     row["crash_reason"] = crash_reason(row, t, pitch, tilt, com_err)
     row["crashed"] = bool(row["crash_reason"])
