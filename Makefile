@@ -62,6 +62,7 @@ figures: $(RUN_STAMP) ## re-plot $(OUT)/figures from the logged runs
 
 bench: $(STAMP)  ## speed ratios against Pinocchio, MuJoCo and CasADi, measured in one run
 	$(PY) bench/run.py
+	$(PY) bench/sweep_scale.py
 
 c-example: $(STAMP) ## C-only mission 1: export the controller (float64, float32), build examples/c, run
 	$(QRM) export-controller --out build/c-controller/float64
