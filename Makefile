@@ -5,7 +5,7 @@ STAMP  := .venv/.installed-dev
 RUN_STAMP := .venv/.installed-runtime
 OUT    ?= out
 
-.PHONY: help demo test lint docs derive lemmas figures bench c-example wheel-check clean
+.PHONY: help demo test lint docs derive lemmas figures bench bench-derivatives c-example wheel-check clean
 
 help:            ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
@@ -63,6 +63,9 @@ figures: $(RUN_STAMP) ## re-plot $(OUT)/figures from the logged runs
 bench: $(STAMP)  ## speed ratios against Pinocchio, MuJoCo and CasADi, measured in one run
 	$(PY) bench/run.py
 	$(PY) bench/sweep_scale.py
+
+bench-derivatives: $(STAMP)  ## make bench's derivatives part alone (bench/derivatives.py)
+	$(PY) bench/derivatives.py
 
 c-example: $(STAMP) ## C-only mission 1: export the controller (float64, float32), build examples/c, run
 	$(QRM) export-controller --out build/c-controller/float64

@@ -13,14 +13,21 @@
 //                                     about the CoM, in the joint frame
 //   state q(nv) v(nv) tau(nv)        the check state (Pinocchio's coordinates)
 //   time MS REPS                      each figure: best of REPS repetitions of ~MS ms
+//   only NAME...                      time only these (the names printed below; default: all)
 // Prints "M" and nv rows of M(q) (crba, LOCAL and WORLD conventions must agree), "nle" and
-// "ddq" rows at the state (aba in both conventions), then "<name> <ns per call>" lines.
+// "ddq" rows at the state (aba in both conventions), then the derivatives at the state, each
+// matrix on one line, row-major: "ddq_dq", "ddq_dv", "Minv" (computeABADerivatives; the
+// other way, aba in the WORLD convention then computeABADerivatives(model, data), which
+// reuses aba's quantities, must agree), "tau" (rnea at q, v, ddq) and "dtau_dq", "dtau_dv",
+// "dtau_da" (computeRNEADerivatives at q, v, ddq), then "<name> <ns per call>" lines.
 // computeAllTerms (M and nle in one pass, with the Jacobians, CoM, ... besides) is timed
 // next to crba + nonLinearEffects as the other way to get M and the bias; its M and nle are
 // checked against those of crba and nonLinearEffects first.
+#include <pinocchio/algorithm/aba-derivatives.hpp>
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/compute-all-terms.hpp>
 #include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/rnea-derivatives.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/multibody.hpp>
 
@@ -31,6 +38,7 @@
 #include <cstdlib>
 #include <iostream>
 #include <random>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -76,6 +84,20 @@ static void print_row(const char *name, const Eigen::VectorXd &v)
     std::printf("\n");
 }
 
+// A matrix on one line, row-major; symmetric: only its upper triangle is filled (crba, Minv).
+static void print_matrix(const char *name, Eigen::MatrixXd A, bool symmetric = false)
+{
+    if (symmetric)
+        A.triangularView<Eigen::StrictlyLower>() = A.transpose().triangularView<Eigen::StrictlyLower>();
+    std::printf("%s", name);
+    for (Eigen::Index r = 0; r < A.rows(); ++r)
+        for (Eigen::Index c = 0; c < A.cols(); ++c)
+            std::printf(" %.17g", A(r, c));
+    std::printf("\n");
+}
+
+static double max_abs(const Eigen::MatrixXd &A) { return A.cwiseAbs().maxCoeff(); }
+
 int main()
 {
     Model model;
@@ -83,6 +105,7 @@ int main()
     double ms = 20.0;
     int reps = 7;
     std::vector<double> state;
+    std::set<std::string> only;
     std::string line;
     while (std::getline(std::cin, line)) {
         std::istringstream in(line);
@@ -142,6 +165,11 @@ int main()
                 state.push_back(x);
         } else if (key == "time") {
             in >> ms >> reps;
+        } else if (key == "only") {
+            std::string name;
+            while (in >> name)
+                only.insert(name);
+            in.clear();
         } else
             fail("unknown line: " + line);
         if (in.fail() && key != "state")
@@ -183,6 +211,25 @@ int main()
         fail("aba LOCAL and WORLD disagree");
     print_row("ddq", ddq);
 
+    // The derivatives at the check state, both ways for the ABA's.
+    computeABADerivatives(model, data, q0, v0, t0);
+    const Eigen::MatrixXd ddq_dq = data.ddq_dq, ddq_dv = data.ddq_dv, Minv = data.Minv;
+    aba(model, data, q0, v0, t0, Convention::WORLD);
+    computeABADerivatives(model, data);
+    const double dscale = 1.0 + max_abs(ddq_dq) + max_abs(ddq_dv);
+    if (max_abs(data.ddq_dq - ddq_dq) > 1e-9 * dscale || max_abs(data.ddq_dv - ddq_dv) > 1e-9 * dscale
+        || max_abs(Eigen::MatrixXd(data.Minv.triangularView<Eigen::Upper>()) - Eigen::MatrixXd(Minv.triangularView<Eigen::Upper>()))
+               > 1e-9 * (1.0 + max_abs(Minv)))
+        fail("computeABADerivatives after aba disagrees with computeABADerivatives(q, v, tau)");
+    print_matrix("ddq_dq", ddq_dq);
+    print_matrix("ddq_dv", ddq_dv);
+    print_matrix("Minv", Minv, true);
+    print_row("tau", rnea(model, data, q0, v0, ddq));
+    computeRNEADerivatives(model, data, q0, v0, ddq);
+    print_matrix("dtau_dq", data.dtau_dq);
+    print_matrix("dtau_dv", data.dtau_dv);
+    print_matrix("dtau_da", data.M, true);
+
     // 512 random states, the ranges of bench/c_driver.c.
     const int n = 512;
     std::mt19937 rng(12345);
@@ -195,23 +242,46 @@ int main()
             ts[i][k] = 5.0 * U(rng);
         }
     volatile double sink = 0.0;
-    const double crba_local = best_ns([&](int i) { crba(model, data, qs[i], Convention::LOCAL); sink = data.M(3, 3); }, n, ms, reps);
-    const double crba_world = best_ns([&](int i) { crba(model, data, qs[i], Convention::WORLD); sink = data.M(3, 3); }, n, ms, reps);
+    const auto want = [&](const char *name) { return only.empty() || only.count(name) > 0; };
+    // "<name> <ns per call>" of f over the states, if the name is wanted (-1: not timed)
+    const auto timed = [&](const char *name, auto f) {
+        if (!want(name))
+            return -1.0;
+        const double ns = best_ns(f, n, ms, reps);
+        std::printf("%s %.2f\n", name, ns);
+        return ns;
+    };
+    const double crba_local = timed("crba_LOCAL", [&](int i) { crba(model, data, qs[i], Convention::LOCAL); sink = data.M(3, 3); });
+    const double crba_world = timed("crba_WORLD", [&](int i) { crba(model, data, qs[i], Convention::WORLD); sink = data.M(3, 3); });
     const Convention cc = crba_local <= crba_world ? Convention::LOCAL : Convention::WORLD;
-    std::printf("crba_LOCAL %.2f\ncrba_WORLD %.2f\n", crba_local, crba_world);
-    std::printf("nonLinearEffects %.2f\n",
-                best_ns([&](int i) { nonLinearEffects(model, data, qs[i], vs[i]); sink = data.nle[3]; }, n, ms, reps));
-    std::printf("crba+nonLinearEffects %.2f\n", best_ns([&](int i) {
-                    crba(model, data, qs[i], cc);
-                    nonLinearEffects(model, data, qs[i], vs[i]);
-                    sink = data.nle[3] + data.M(3, 3);
-                }, n, ms, reps));
-    std::printf("computeAllTerms %.2f\n", best_ns([&](int i) {
-                    computeAllTerms(model, data, qs[i], vs[i]);
-                    sink = data.nle[3] + data.M(3, 3);
-                }, n, ms, reps));
-    std::printf("aba_LOCAL %.2f\n", best_ns([&](int i) { aba(model, data, qs[i], vs[i], ts[i], Convention::LOCAL); sink = data.ddq[3]; }, n, ms, reps));
-    std::printf("aba_WORLD %.2f\n", best_ns([&](int i) { aba(model, data, qs[i], vs[i], ts[i], Convention::WORLD); sink = data.ddq[3]; }, n, ms, reps));
+    timed("nonLinearEffects", [&](int i) { nonLinearEffects(model, data, qs[i], vs[i]); sink = data.nle[3]; });
+    timed("crba+nonLinearEffects", [&](int i) {
+        crba(model, data, qs[i], cc);
+        nonLinearEffects(model, data, qs[i], vs[i]);
+        sink = data.nle[3] + data.M(3, 3);
+    });
+    timed("computeAllTerms", [&](int i) {
+        computeAllTerms(model, data, qs[i], vs[i]);
+        sink = data.nle[3] + data.M(3, 3);
+    });
+    timed("aba_LOCAL", [&](int i) { aba(model, data, qs[i], vs[i], ts[i], Convention::LOCAL); sink = data.ddq[3]; });
+    timed("aba_WORLD", [&](int i) { aba(model, data, qs[i], vs[i], ts[i], Convention::WORLD); sink = data.ddq[3]; });
+    // The derivatives: the ABA's in one call, or after aba (reusing its quantities); the RNEA's
+    // at the same states with tau read as accelerations.
+    timed("computeABADerivatives", [&](int i) {
+        computeABADerivatives(model, data, qs[i], vs[i], ts[i]);
+        sink = data.ddq_dq(3, 3) + data.ddq_dv(3, 3) + data.Minv(3, 3);
+    });
+    timed("aba+computeABADerivatives", [&](int i) {
+        aba(model, data, qs[i], vs[i], ts[i], Convention::WORLD);
+        computeABADerivatives(model, data);
+        sink = data.ddq_dq(3, 3) + data.ddq_dv(3, 3) + data.Minv(3, 3);
+    });
+    timed("rnea", [&](int i) { rnea(model, data, qs[i], vs[i], ts[i]); sink = data.tau[3]; });
+    timed("computeRNEADerivatives", [&](int i) {
+        computeRNEADerivatives(model, data, qs[i], vs[i], ts[i]);
+        sink = data.dtau_dq(3, 3) + data.dtau_dv(3, 3);
+    });
     (void)sink;
     return 0;
 }

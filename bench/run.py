@@ -16,6 +16,10 @@ kernels called one after the other (mass_matrix + bias) and the one kernel compu
 (mass_matrix_and_bias); for Pinocchio, the faster of crba + nonLinearEffects and
 computeAllTerms (which computes more: Jacobians, CoM, ...) -- the fastest way each has to get
 M and the bias.
+Then the derivatives of the dynamics on every example model (bench/derivatives.py: the
+generated forward_dynamics_derivatives and inverse_dynamics_derivatives against Pinocchio's
+computeABADerivatives and computeRNEADerivatives, their cost in forward_dynamics calls, the
+generated C's size, six_joint's derive generate + check time) and the exported C controller.
 
 The Pinocchio model is built from the model file (formats.model_file) with the conventions
 of runtime/export/mjcf.py (mjcf_xml): the base is prismatic x, y, z then revolute z, y, x
@@ -83,6 +87,9 @@ PIN_VARIANTS = {
 # axis allows, or all RevoluteUnaligned, or with massless-joint pairs as universal joints.
 BASES = {"PX PY PZ RZ RY RX": ("PX", "PY", "PZ", "RZ", "RY", "RX"), "T SZYX": ("T", "SZYX")}
 ARMS = ("RX/RY/RZ", "RevoluteUnaligned", "Universal")
+# What this part times of pinocchio_bench's algorithms (the derivatives: bench/derivatives.py)
+PIN_ALGORITHMS = ("crba_LOCAL", "crba_WORLD", "nonLinearEffects", "crba+nonLinearEffects", "computeAllTerms")
+PIN_ALGORITHMS += ("aba_LOCAL", "aba_WORLD")
 REP_MS, REPS, ROUNDS = 2.0, 25, 3  # each figure: best of ROUNDS x REPS repetitions of ~REP_MS ms
 # Per-model targets: (model, "fd" | "mb") -> minimum ratio Pinocchio / generated.
 TARGETS = {("paper", "fd"): 10, ("paper", "mb"): 5, ("six_joint", "fd"): 3}
@@ -275,6 +282,7 @@ def bench_pinocchio(exes, m, model, rng):
     for base, arm in _structures(m):
         desc, sg = pinocchio_description(m, base, arm)
         state = f"state {_vec(sg * q[P])} {_vec(sg * qd[P])} {_vec(sg * tau[P])}\ntime {REP_MS!r} {REPS}\n"
+        state += f"only {' '.join(PIN_ALGORITHMS)}\n"
         for variant, exe in exes.items():
             r = subprocess.run([str(exe)], input=desc + state, capture_output=True, text=True)
             if r.returncode:
@@ -576,6 +584,12 @@ def main() -> int:
         spec.loader.exec_module(mod)
         print("\nmission speed (bench/mission.py) ...", flush=True)
         mod.report(mod.run())
+
+    print("\nderivatives of the dynamics (bench/derivatives.py) ...", flush=True)
+    from derivatives import report as d_report
+    from derivatives import run as d_run
+
+    d_report(d_run())
 
     print("\nexported C controller (bench/c_controller.py) ...", flush=True)
     from c_controller import report as c_report
