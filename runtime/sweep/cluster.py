@@ -130,7 +130,7 @@ class ShippingExecutor(cf.Executor):
         return self.inner.submit(on_worker, self._scattered[key][1], fn, spec, *args, **kwargs)
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
-        self.inner.shutdown(wait=wait)
+        self.inner.shutdown(wait=wait and not cancel_futures)  # ClientExecutor: no wait = cancel
 
 
 # --------------------------------------------------------------------------- the inputs, client side

@@ -15,11 +15,11 @@ from dataclasses import replace
 from functools import partial
 
 from qrm_toolchain.formats.terminal import bar
+from qrm_toolchain.runtime.simulation.batch_c import LANES
 from qrm_toolchain.runtime.simulation.mission import MissionError
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
 from qrm_toolchain.runtime.sweep.cluster import connect, scheduler_address
 from qrm_toolchain.runtime.sweep.draws import draw
-from qrm_toolchain.runtime.simulation.batch_c import LANES
 from qrm_toolchain.runtime.sweep.one_run import controller_options, run_batch
 from qrm_toolchain.runtime.sweep.spec import Spec, SweepError, Task, is_task, iter_tasks, row_order, task_count
 

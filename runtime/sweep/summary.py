@@ -40,6 +40,9 @@ SHIFTS = (44, 28, 12, 0)
 _SIGN = np.uint64(1 << 63)
 
 
+_EMPTY = (np.zeros(0, np.uint64), np.zeros(0, np.int64))  # a histogram: sorted keys, their counts
+
+
 @dataclass(frozen=True)
 class Cdf:
     """A large group's empirical CDF, binned: F[k] the fraction of its values below x[k]
@@ -58,7 +61,7 @@ class _Metric:
     lo: float = np.inf
     hi: float = -np.inf
     held: list | None = field(default_factory=list)
-    bins: tuple = field(default_factory=lambda: _EMPTY)
+    bins: tuple = _EMPTY
     order: dict = field(default_factory=dict)  # rank -> value
     cdf: np.ndarray | None = None
 
@@ -231,9 +234,6 @@ def _look(groups: dict, chunk: list[dict], by_stream: dict, seen: dict, binning:
                     seen[rq].append(inside)
                 else:
                     seen[rq] = _merge(seen[rq], np.unique(inside >> np.uint64(SHIFTS[rq[2] + 1]), return_counts=True))
-
-
-_EMPTY = (np.zeros(0, np.uint64), np.zeros(0, np.int64))
 
 
 def _place(requests: dict, stream: tuple, m: _Metric, bins: tuple, level: int, want: list) -> None:
