@@ -87,6 +87,10 @@ REFERENCES = {
         lambda q, qd, tau: (tau[:3], q[3:]),
         lambda q, qd, tau, p: tau[:3] + lambdified.quantity("ee_offset", q, p).ravel(),
     ),
+    "inverse_dynamics": (
+        lambda q, qd, tau: (q, qd, tau),
+        lambda q, qd, tau, p: lambdified.mass_matrix(q, p) @ tau + lambdified.bias(q, qd, p),
+    ),
     "attitude": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: lambdified.quantity("R0", q, p)),
     "euler_rate_map": (lambda q, qd, tau: (q[3:],), lambda q, qd, tau, p: lambdified.quantity("T", q, p)),
 }
@@ -96,6 +100,8 @@ CHECKED_ELSEWHERE = {
     "system_com_jacobian": "test_jacobians_match_central_differences",
     "mass_matrix_and_bias": "test_mass_matrix_and_bias_is_mass_matrix_and_bias",
     "chain_points": "test_chain_points_end_at_the_end_effector",
+    "forward_dynamics_derivatives": "test_dynamics_derivatives_are_the_derivatives_of_the_dynamics",
+    "inverse_dynamics_derivatives": "test_dynamics_derivatives_are_the_derivatives_of_the_dynamics",
 }
 
 
@@ -128,6 +134,39 @@ def test_c_casadi_and_lambdify_agree(name, models, p):
         args, ref = _reference(name, q, qd, tau, p)
         for _backend, m in models.items():
             _close(getattr(m, name)(*args), ref)
+
+
+def test_dynamics_derivatives_are_the_derivatives_of_the_dynamics(models, p):
+    """The derivative kernels on both backends against CasADi's own differentiation of the
+    forward and inverse dynamics SX Functions (AD of other generated code, not of these
+    kernels), and the identities between them: dqdd/dq = -M^-1 dtau/dq at q'' = fd,
+    M^-1 M = I, dtau/dq'' = M."""
+    import casadi as ca
+
+    F = models["casadi"].functions
+    n = len(p)
+    syms = [ca.SX.sym(a, 8) for a in ("q", "qd", "x")]
+    P = ca.SX.sym("p", n)
+    fd, inv = F["forward_dynamics"](*syms, P), F["inverse_dynamics"](*syms, P)
+    jac = [ca.jacobian(fd, syms[0]), ca.jacobian(fd, syms[1]), fd]
+    jac += [ca.jacobian(inv, s) for s in syms]
+    ad = ca.Function("ad", [*syms, P], jac)
+    for q, qd, tau in zip(*_states(4)):
+        dq, dqd, qdd, itq, itqd, M = (np.array(x) for x in ad(q, qd, tau, p))
+        for m in models.values():
+            g_dq, g_dqd, g_minv, g_qdd = m.forward_dynamics_derivatives(q, qd, tau)
+            _close(g_dq, dq, rtol=1e-9)
+            _close(g_dqd, dqd, rtol=1e-9)
+            _close(g_qdd, qdd.ravel())
+            _close(g_minv @ m.mass_matrix(q), np.eye(8), rtol=1e-9)
+            t_dq, t_dqd = m.inverse_dynamics_derivatives(q, qd, tau)
+            _close(t_dq, itq, rtol=1e-9)
+            _close(t_dqd, itqd, rtol=1e-9)
+            _close(M, m.mass_matrix(q))
+            a_dq, a_dqd = m.inverse_dynamics_derivatives(q, qd, g_qdd)
+            _close(g_dq, -g_minv @ a_dq, rtol=1e-9)
+            _close(g_dqd, -g_minv @ a_dqd, rtol=1e-9)
+            _close(m.inverse_dynamics(q, qd, g_qdd), tau, rtol=1e-9)
 
 
 @pytest.mark.parametrize("name", ("end_effector", "system_com"))

@@ -45,6 +45,9 @@ def test_every_kernel_equals_the_derivation(d, lowered):
         "fd_terms",
         "end_effector_jacobian",
         "com_reference",
+        "inverse_dynamics",
+        "inverse_dynamics_derivatives",
+        "forward_dynamics_derivatives",
     ],
 )
 def test_the_verifier_catches_a_wrong_entry(d, lowered, kernel):
@@ -73,6 +76,41 @@ def test_the_verifier_checks_each_output_of_a_two_output_kernel(d, lowered, outp
         bad.append(kl)
     with pytest.raises(verify.Mismatch, match=rf"mass_matrix_and_bias: {output}\["):
         verify.check(d.model, bad)
+
+
+@pytest.mark.parametrize(
+    ("kernel", "output"),
+    [
+        ("inverse_dynamics_derivatives", "dtau_dq"),
+        ("inverse_dynamics_derivatives", "dtau_dqd"),
+        ("forward_dynamics_derivatives", "dqdd_dq"),
+        ("forward_dynamics_derivatives", "dqdd_dqd"),
+        ("forward_dynamics_derivatives", "Minv"),
+        ("forward_dynamics_derivatives", "qdd"),
+    ],
+)
+def test_the_verifier_checks_each_derivative(d, lowered, kernel, output):
+    """The derivative kernels' outputs are checked one by one against the dual-number
+    derivatives of the checked kernels (verify.derivative_expected): a wrong entry of any is
+    refused, and so is a wrong intermediate (a perturbed temporary)."""
+    for where in ("output", "temporary"):
+        bad = []
+        for kl in lowered:
+            if kl.kernel.name == kernel:
+                k = max(i for i, (name, _, _) in enumerate(kl.assigns) if name == output)
+                name, idx, e = kl.assigns[k]
+                if where == "output":
+                    wrong = ((name, idx, e + sp.Symbol("c_phi_r") * sp.Rational(2, 9)),)
+                    kl = dataclasses.replace(kl, assigns=kl.assigns[:k] + wrong + kl.assigns[k + 1 :])
+                else:  # the last temporary this entry reads
+                    pos = {s: i for i, (s, _) in enumerate(kl.temps)}
+                    t = max(pos[x] for x in e.free_symbols if x in pos)
+                    s, te = kl.temps[t]
+                    temps = kl.temps[:t] + ((s, te + sp.Rational(1, 3)),) + kl.temps[t + 1 :]
+                    kl = dataclasses.replace(kl, temps=temps)
+            bad.append(kl)
+        with pytest.raises(verify.Mismatch, match=rf"{kernel}: "):
+            verify.check(d.model, bad)
 
 
 def test_every_kernel_reads_only_its_arguments(d):

@@ -20,6 +20,7 @@ import sympy as sp
 
 from qrm_toolchain.formats.model_file import mass_names
 
+from .dynamics_derivatives import QDD, accelerations
 from .structured import StructuredForms, forms
 
 
@@ -269,21 +270,91 @@ def _forward_dynamics_kernels(f: StructuredForms, layout: Layout) -> list:
     ]
 
 
+def _leaf_matrix(name: str, A: sp.Matrix) -> tuple[tuple, sp.Matrix]:
+    """(definitions, A with each nonzero entry a leaf k_<name>_<i>_<j>)."""
+    defs, out = [], sp.zeros(*A.shape)
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            if A[i, j] != 0:
+                out[i, j] = sp.Symbol(f"k_{name}_{i}_{j}")
+                defs.append((out[i, j], A[i, j]))
+    return tuple(defs), out
+
+
+def _derivative_kernels(f: StructuredForms, layout: Layout, fd: Kernel) -> list:
+    """The inverse dynamics and the derivatives of both dynamics (dynamics_derivatives.py);
+    the forward dynamics' derivatives at q'' of ``fd`` (the kept q'' kernel's algorithm)."""
+    d, nq = f.derivatives, layout.nq
+    q, qd, p = q_arg(layout), qd_arg(layout), p_arg(layout)
+    qdd = vec_arg(QDD, nq, "generalized accelerations")
+    lv = f.leaves + d.leaves
+    (qdd_out,) = fd.outputs
+    # q'' of fd as the leaves qdd<i>: what the inverse dynamics' leaves read is then at fd's q''
+    acc = accelerations(nq)
+    fd_leaves = f.leaves + tuple((s, e) for s, (_, e) in zip(acc, qdd_out.entries)) + d.leaves
+    # d tau as leaves: the products with M^-1 then read one symbol per entry
+    dq_defs, dtq = _leaf_matrix("fdtq", d.dtau_dq)
+    dv_defs, dtv = _leaf_matrix("fdtv", d.dtau_dqd)
+    fd_leaves += dq_defs + dv_defs
+    minus_minv = -d.Minv
+    return [
+        Kernel(
+            "inverse_dynamics",
+            "tau = M(q) q'' + C(q, q') q' + G(q), eq. (9), by Newton-Euler in body coordinates\n"
+            " * (derive/codegen/dynamics_derivatives.py: inverse_dynamics).",
+            (q, qd, qdd, p),
+            (vector_output("tau", d.tau),),
+            cse_leaves=True,
+            leaves=lv,
+        ),
+        Kernel(
+            "inverse_dynamics_derivatives",
+            "d tau / dq and d tau / dq' of eq. (9) (d tau / dq'' = M), by forward-mode differentiation\n"
+            " * through the structured forms' leaves (derive/codegen/dynamics_derivatives.py).",
+            (q, qd, qdd, p),
+            (matrix_output("dtau_dq", d.dtau_dq), matrix_output("dtau_dqd", d.dtau_dqd)),
+            cse_leaves=True,
+            leaves=lv,
+        ),
+        Kernel(
+            "forward_dynamics_derivatives",
+            "d q''/dq = -M^-1 d tau/dq, d q''/dq' = -M^-1 d tau/dq' at q'' = M^-1 (tau - h), and\n"
+            " * d q''/d tau = M^-1 = B diag(I3/m, M_S^-1) B^T (eqs. (9), (20), (22)); q'' as fd_terms.",
+            (q, qd, vec_arg("tau", nq, "generalized forces"), p),
+            (
+                matrix_output("dqdd_dq", minus_minv * dtq),
+                matrix_output("dqdd_dqd", minus_minv * dtv),
+                matrix_output("Minv", d.Minv, symmetric=True),
+                vector_output("qdd", acc),
+            ),
+            cse_leaves=True,
+            leaves=fd_leaves,
+        ),
+    ]
+
+
 def build_kernels(model) -> list[Kernel]:
     """All emitted functions of a model, from the structured forms stage (structured.py), in
     the generated files' order; every kernel may refer to the model's leaves (lower() emits
-    those it needs)."""
+    those it needs).  The q'' kernel is chosen first: the derivatives reuse its algorithm."""
     layout = Layout.of(model)
     f = forms(model)
     lv = f.leaves
+    fd_group = _forward_dynamics_kernels(f, layout)
+    lower_many([k for group in fd_group for k in group])
+    fd = _cheaper(fd_group[0])
     kernels = [
         *_lagrangian_kernels(f, layout),
         *_decomposition_kernels(f, layout),
         *_kinematics_kernels(f, layout),
-        *_forward_dynamics_kernels(f, layout),
+        fd,
+        *_derivative_kernels(f, layout, fd),
     ]
     kernels = [k if isinstance(k, tuple) else (k,) for k in kernels]
-    kernels = [tuple(k if k.leaves is lv else dataclasses.replace(k, leaves=lv) for k in group) for group in kernels]
+    kernels = [
+        tuple(k if k.leaves is lv or len(k.leaves) > len(lv) else dataclasses.replace(k, leaves=lv) for k in group)
+        for group in kernels
+    ]
     lower_many([k for group in kernels for k in group])
     return [_cheaper(group) for group in kernels]
 

@@ -39,6 +39,7 @@ from .chain import (
     wrench_sums,
 )
 from .derivatives import christoffel_matrix, d_congruence, shape_derivatives
+from .dynamics_derivatives import DynamicsDerivatives, dynamics_derivatives
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,7 @@ class StructuredForms:
     chain_points: sp.ImmutableMatrix  # 3 x (n + 2): eta0, the joint origins, eta_ee
     ee_offset: sp.ImmutableMatrix  # eta_qm - eta_ee (Algorithm 1)
     qdd_forms: tuple  # (the kernel comment's line, q'') per algorithm that applies
+    derivatives: DynamicsDerivatives  # inverse dynamics, its derivatives, M^-1 (and their leaves)
 
 
 def _rotate(rotations: Sequence[sp.Matrix], v: sp.Matrix, transposed: bool = False) -> sp.Matrix:
@@ -363,6 +365,22 @@ def _qdd_forms(ch: Chain) -> tuple:
     return tuple(out)
 
 
+def mass_matrix_inverse(ch: Chain, N: sp.Matrix) -> sp.Matrix:
+    """M^-1 = B diag(I3 / m, M_S^-1) B^T (B^T M B = diag(m I3, M_S), eqs. (20), (22)), with
+    M_S^-1 = D Mb^-1 D^T, D = diag(T^-1, I) (body coordinates, as ``forward_dynamics``), Mb^-1 by
+    ``block_solve``; leaves k_inv..., k_iv..."""
+    lv = ch.leaves
+    n, ns = len(ch.z), 3 + len(ch.z)
+    A, B, D = fast_blocks(ch, True)
+    Mb = lv.matrix("invMb", A.row_join(B).col_join(B.T.row_join(D)), symmetric=True)
+    Mbi = block_solve(lv, "iv", Mb, sp.eye(ns))
+    Dm = sp.diag(T_inverse(ch), sp.eye(n))
+    S = lv.matrix("invS", Dm * Mbi * Dm.T, symmetric=True)
+    NS = lv.matrix("invNS", N * S)
+    top = lv.matrix("invL", ch.alg.W * sp.eye(3) + NS * N.T, symmetric=True)
+    return top.row_join(NS).col_join(NS.T.row_join(S))
+
+
 def forms(model: Model) -> StructuredForms:
     """The stage: every structured quantity the kernels emit, for one model."""
     ch = chain(model)
@@ -387,6 +405,8 @@ def forms(model: Model) -> StructuredForms:
     B = sp.eye(nq)
     B[0:3, 3:nq] = N
     C, C_S = _christoffel_matrices(ch, M, M_S, bS, bM)
+    Minv = mass_matrix_inverse(ch, N)
+    h = (ch.R0 * ch.abar + m * g * e3).col_join(h_S)
     frozen = {k: sp.ImmutableMatrix(v) for k, v in _positions(ch).items()}
     return StructuredForms(
         leaves=tuple(ch.leaves.defs),
@@ -394,7 +414,7 @@ def forms(model: Model) -> StructuredForms:
         M_ref=sp.ImmutableMatrix(M_ref),
         C=sp.ImmutableMatrix(C),
         G=sp.ImmutableMatrix((m * g * e3).col_join(G_S)),
-        h=sp.ImmutableMatrix((ch.R0 * ch.abar + m * g * e3).col_join(h_S)),
+        h=sp.ImmutableMatrix(h),
         N=sp.ImmutableMatrix(N),
         B=sp.ImmutableMatrix(B),
         M_S=sp.ImmutableMatrix(M_S),
@@ -403,5 +423,6 @@ def forms(model: Model) -> StructuredForms:
         R0=sp.ImmutableMatrix(ch.R0),
         T=sp.ImmutableMatrix(ch.T),
         qdd_forms=qdd_forms,
+        derivatives=dynamics_derivatives(ch, tuple(ch.leaves.defs), Minv),
         **frozen,
     )

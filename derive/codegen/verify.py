@@ -12,6 +12,12 @@ are those recorded by ``python -m derive check``).  ``fd_terms`` (q'') is checke
 against M^-1 (tau - C q' - G), solved in GF(p): clearing its denominators (det M,
 the block determinants) multiplies the degree by at most ~2 nq, and 2 points keep
 (D/p)^2 <= 2^-64 for any D < 2^29.
+
+The derivatives of the dynamics (dynamics_derivatives.py) are checked against the
+derivatives of kernels checked here first: M, h and q'' (``fd_terms``) evaluated over dual
+numbers of GF(p) (one first-order part per coordinate and velocity: exact derivatives of the
+rational functions that the derivation's equal, by an arithmetic that shares nothing with
+the symbolic forward mode that built them); M^-1 against the derivation's M inverted in GF(p).
 """
 
 from __future__ import annotations
@@ -86,6 +92,7 @@ def expected(d, extra):
     from ..kinematics import point_jacobian
 
     qdd = _solve_mod(v(lag.M), [x % AL.PRIME for x in v(tau - lag.C @ qd - lag.G)])
+    qdd_in = np.array([A.const(0) + extra[f"qdd{i}"] for i in range(nq)], dtype=object)
     return {
         "mass_matrix": {"M": v(lag.M)},
         "coriolis_matrix": {"C": v(lag.C)},
@@ -108,11 +115,122 @@ def expected(d, extra):
         "system_com_jacobian": {"J_qm": v(point_jacobian(kin.eta_qm, A))},
         "com_reference": {"eta_qm_d": v(eta_ee_d + dec.ee_offset)},
         "fd_terms": {"qdd": qdd},
+        "inverse_dynamics": {"tau": v(lag.M @ qdd_in + lag.C @ qd + lag.G)},
+    }
+
+
+DERIVATIVE_KERNELS = ("inverse_dynamics_derivatives", "forward_dynamics_derivatives")
+
+
+def _dual_evaluator(values):
+    """expr -> (value, {direction: first-order part}) mod p, given {symbol name: such a pair}."""
+    memo = {}
+    P = AL.PRIME
+
+    def mul(x, y):
+        (a, da), (b, db) = x, y
+        d = {k: v * b % P for k, v in da.items()}
+        for k, v in db.items():
+            d[k] = (d.get(k, 0) + a * v) % P
+        return a * b % P, d
+
+    def ev(e):
+        r = memo.get(e)
+        if r is not None:
+            return r
+        if e.is_Symbol:
+            r = values[e.name]
+        elif e.is_Rational:
+            r = (int(e.p) * AL._inv(int(e.q)) % P, {})
+        elif e.is_Add:
+            v, d = 0, {}
+            for a in e.args:
+                av, ad = ev(a)
+                v += av
+                for k, x in ad.items():
+                    d[k] = (d.get(k, 0) + x) % P
+            r = (v % P, d)
+        elif e.is_Mul:
+            r = (1, {})
+            for a in e.args:
+                r = mul(r, ev(a))
+        elif e.is_Pow and e.exp.is_Integer:
+            (b, db), k = ev(e.base), int(e.exp)
+            base = b if k >= 0 else AL._inv(b)
+            v = pow(base, abs(k), P)
+            f = k * pow(b, k - 1, P) if k >= 1 else k * pow(AL._inv(b), 1 - k, P)
+            r = (v, {i: f * x % P for i, x in db.items()})
+        else:
+            raise TypeError(f"cannot evaluate {type(e).__name__} in GF(p): {e}")
+        memo[e] = r
+        return r
+
+    return ev
+
+
+def _dual_outputs(kl, values):
+    """{output name: {flat index: (value, first-order parts)}} of a lowered kernel."""
+    vals = dict(values)
+    ev = _dual_evaluator(vals)
+    for s, e in kl.temps:
+        vals[s.name] = ev(e)
+    out = {}
+    for name, idx, e in kl.assigns:
+        x = ev(e)
+        for i in idx:
+            out.setdefault(name, {})[i] = x
+    return out
+
+
+def _dual_point(A, extra):
+    """The point's values with first-order parts: direction j < nq is q_j (angle a: d s_a = c_a,
+    d c_a = -s_a), nq + j is q'_j."""
+    base = _point_values(A, extra)
+    vals = {n: (v, {}) for n, v in base.items()}
+    for k, a in enumerate(A.angles):
+        s, c = base[f"s_{a}"], base[f"c_{a}"]
+        vals[f"s_{a}"] = (s, {3 + k: c})
+        vals[f"c_{a}"] = (c, {3 + k: -s % AL.PRIME})
+    for i in range(A.nq):
+        vals[f"qd{i}"] = (base[f"qd{i}"], {A.nq + i: 1})
+    return vals
+
+
+def derivative_expected(A, extra, by_name, want):
+    """The derivatives' reference values (module docstring), flat row-major, from the lowered
+    mass_matrix, bias and fd_terms kernels (already checked against the derivation)."""
+    nq, P = A.nq, AL.PRIME
+    vals = _dual_point(A, extra)
+    M = _dual_outputs(by_name["mass_matrix"], vals)["M"]
+    h = _dual_outputs(by_name["bias"], vals)["h"]
+    qdd = _dual_outputs(by_name["fd_terms"], vals)["qdd"]
+    acc = [extra[f"qdd{i}"] for i in range(nq)]
+
+    def dtau(i, k):
+        return (h[i][1].get(k, 0) + sum(M[i * nq + j][1].get(k, 0) * acc[j] for j in range(nq))) % P
+
+    def dqdd(i, k):
+        return qdd[i][1].get(k, 0)
+
+    minv = [_solve_mod(want["mass_matrix"]["M"], [int(r == c) for r in range(nq)]) for c in range(nq)]
+    return {
+        "inverse_dynamics_derivatives": {
+            "dtau_dq": [dtau(i, k) for i in range(nq) for k in range(nq)],
+            "dtau_dqd": [dtau(i, nq + k) for i in range(nq) for k in range(nq)],
+        },
+        "forward_dynamics_derivatives": {
+            "dqdd_dq": [dqdd(i, k) for i in range(nq) for k in range(nq)],
+            "dqdd_dqd": [dqdd(i, nq + k) for i in range(nq) for k in range(nq)],
+            "Minv": [minv[c][r] for r in range(nq) for c in range(nq)],
+            "qdd": want["fd_terms"]["qdd"],
+        },
     }
 
 
 def check(model, lowered) -> None:
-    """Raise Mismatch unless every lowered kernel equals the derivation at POINTS points."""
+    """Raise Mismatch unless every lowered kernel equals the derivation at POINTS points (the
+    derivatives against the checked kernels' derivatives: ``derivative_expected``)."""
+    lowered = sorted(lowered, key=lambda kl: kl.kernel.name in DERIVATIVE_KERNELS)
     sys.setrecursionlimit(max(sys.getrecursionlimit(), 20000))
     for seed in range(POINTS):
         d = derive(model, "randomised", seed=1000 + seed)
@@ -120,8 +238,12 @@ def check(model, lowered) -> None:
         rng = np.random.default_rng(seed)
         extra = {f"tau{i}": int(rng.integers(0, 2**62)) % AL.PRIME for i in range(A.nq)}
         extra |= {f"eta_ee_d{i}": int(rng.integers(0, 2**62)) % AL.PRIME for i in range(3)}
+        extra |= {f"qdd{i}": int(rng.integers(0, 2**62)) % AL.PRIME for i in range(A.nq)}
         want = expected(d, extra)
+        by_name = {kl.kernel.name: kl for kl in lowered}
         for kl in lowered:
+            if kl.kernel.name in DERIVATIVE_KERNELS and kl.kernel.name not in want:
+                want |= derivative_expected(A, extra, by_name, want)
             values = _point_values(A, extra)
             ev = _evaluator(values)
             for s, e in kl.temps:

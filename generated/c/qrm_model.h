@@ -161,6 +161,40 @@ void qrm_system_com_jacobian(const double *q, const double *p, double *J_qm);
  */
 void qrm_com_reference(const double *eta_ee_d, const double *zeta_d, const double *p, double *eta_qm_d);
 
+/* tau = M(q) q'' + C(q, q') q' + G(q), eq. (9), by Newton-Euler in body coordinates
+ * (derive/codegen/dynamics_derivatives.py: inverse_dynamics).
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   qd[8]: generalized velocities
+ *   qdd[8]: generalized accelerations
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   tau[8]: vector (output)
+ */
+void qrm_inverse_dynamics(const double *q, const double *qd, const double *qdd, const double *p, double *tau);
+
+/* d tau / dq and d tau / dq' of eq. (9) (d tau / dq'' = M), by forward-mode differentiation
+ * through the structured forms' leaves (derive/codegen/dynamics_derivatives.py).
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   qd[8]: generalized velocities
+ *   qdd[8]: generalized accelerations
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   dtau_dq[64]: 8x8 row-major (output)
+ *   dtau_dqd[64]: 8x8 row-major (output)
+ */
+void qrm_inverse_dynamics_derivatives(const double *q, const double *qd, const double *qdd, const double *p, double *dtau_dq, double *dtau_dqd);
+
+/* d q''/dq = -M^-1 d tau/dq, d q''/dq' = -M^-1 d tau/dq' at q'' = M^-1 (tau - h), and
+ * d q''/d tau = M^-1 = B diag(I3/m, M_S^-1) B^T (eqs. (9), (20), (22)); q'' as fd_terms.
+ *   q[8]: generalized coordinates [x y z phi_r phi_p phi_y theta1 theta2]
+ *   qd[8]: generalized velocities
+ *   tau[8]: generalized forces
+ *   p[16]: parameters, order m0 m1 I0xx I0yy I0zz I0xy I0xz I0yz I1xx I1yy I1zz I1xy I1xz I1yz l g
+ *   dqdd_dq[64]: 8x8 row-major (output)
+ *   dqdd_dqd[64]: 8x8 row-major (output)
+ *   Minv[64]: 8x8 row-major (output)
+ *   qdd[8]: vector (output)
+ */
+void qrm_forward_dynamics_derivatives(const double *q, const double *qd, const double *tau, const double *p, double *dqdd_dq, double *dqdd_dqd, double *Minv, double *qdd);
+
 /* q'' of M(q) q'' + C(q, q') q' + G(q) = tau, eq. (9), through the passive
  * decomposition (locked system in closed form, then the 5 shape coordinates).
  *   q[QRM_NQ], qd[QRM_NQ], tau[QRM_NQ], p[QRM_NP]; qdd[QRM_NQ] (output) */

@@ -398,6 +398,57 @@ static PyObject *py_com_reference(PyObject *self, PyObject *const *args, Py_ssiz
     Py_RETURN_NONE;
 }
 
+static PyObject *py_inverse_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char *const names[] = { "q", "qd", "qdd", "p" };
+    static const Py_ssize_t sizes[] = { 8, 8, 8, 16 };
+    Py_buffer b[5];
+    Py_ssize_t rows, r, stride[4];
+    double *out;
+    (void)self;
+    if (qrm_acquire(args, nargs, "inverse_dynamics", 4, names, sizes, 8, b, &rows, stride) < 0)
+        return NULL;
+    out = (double *)b[0].buf;
+    for (r = 0; r < rows; ++r)
+        qrm_inverse_dynamics((const double *)b[1].buf + r * stride[0], (const double *)b[2].buf + r * stride[1], (const double *)b[3].buf + r * stride[2], (const double *)b[4].buf + r * stride[3], out + r * 8);
+    qrm_release(b, 5);
+    Py_RETURN_NONE;
+}
+
+static PyObject *py_inverse_dynamics_derivatives(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char *const names[] = { "q", "qd", "qdd", "p" };
+    static const Py_ssize_t sizes[] = { 8, 8, 8, 16 };
+    Py_buffer b[5];
+    Py_ssize_t rows, r, stride[4];
+    double *out;
+    (void)self;
+    if (qrm_acquire(args, nargs, "inverse_dynamics_derivatives", 4, names, sizes, 128, b, &rows, stride) < 0)
+        return NULL;
+    out = (double *)b[0].buf;
+    for (r = 0; r < rows; ++r)
+        qrm_inverse_dynamics_derivatives((const double *)b[1].buf + r * stride[0], (const double *)b[2].buf + r * stride[1], (const double *)b[3].buf + r * stride[2], (const double *)b[4].buf + r * stride[3], out + r * 128, out + r * 128 + 64);
+    qrm_release(b, 5);
+    Py_RETURN_NONE;
+}
+
+static PyObject *py_forward_dynamics_derivatives(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    static const char *const names[] = { "q", "qd", "tau", "p" };
+    static const Py_ssize_t sizes[] = { 8, 8, 8, 16 };
+    Py_buffer b[5];
+    Py_ssize_t rows, r, stride[4];
+    double *out;
+    (void)self;
+    if (qrm_acquire(args, nargs, "forward_dynamics_derivatives", 4, names, sizes, 200, b, &rows, stride) < 0)
+        return NULL;
+    out = (double *)b[0].buf;
+    for (r = 0; r < rows; ++r)
+        qrm_forward_dynamics_derivatives((const double *)b[1].buf + r * stride[0], (const double *)b[2].buf + r * stride[1], (const double *)b[3].buf + r * stride[2], (const double *)b[4].buf + r * stride[3], out + r * 200, out + r * 200 + 64, out + r * 200 + 128, out + r * 200 + 192);
+    qrm_release(b, 5);
+    Py_RETURN_NONE;
+}
+
 static PyObject *py_forward_dynamics(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     static const char *const names[] = { "q", "qd", "tau", "p" };
@@ -456,6 +507,9 @@ static PyMethodDef qrm_methods[] = {
     {"end_effector_jacobian", (PyCFunction)(void (*)(void))py_end_effector_jacobian, METH_FASTCALL, "end_effector_jacobian(out, q, p)"},
     {"system_com_jacobian", (PyCFunction)(void (*)(void))py_system_com_jacobian, METH_FASTCALL, "system_com_jacobian(out, q, p)"},
     {"com_reference", (PyCFunction)(void (*)(void))py_com_reference, METH_FASTCALL, "com_reference(out, eta_ee_d, zeta_d, p)"},
+    {"inverse_dynamics", (PyCFunction)(void (*)(void))py_inverse_dynamics, METH_FASTCALL, "inverse_dynamics(out, q, qd, qdd, p)"},
+    {"inverse_dynamics_derivatives", (PyCFunction)(void (*)(void))py_inverse_dynamics_derivatives, METH_FASTCALL, "inverse_dynamics_derivatives(out, q, qd, qdd, p)"},
+    {"forward_dynamics_derivatives", (PyCFunction)(void (*)(void))py_forward_dynamics_derivatives, METH_FASTCALL, "forward_dynamics_derivatives(out, q, qd, tau, p)"},
     {"forward_dynamics", (PyCFunction)(void (*)(void))py_forward_dynamics, METH_FASTCALL, "forward_dynamics(out, q, qd, tau, p)"},
     {"default_params", py_default_params, METH_NOARGS, "the model file's parameter values"},
     {NULL, NULL, 0, NULL}
@@ -472,7 +526,7 @@ PyMODINIT_FUNC PyInit_qrm_ext(void)
     if (m == NULL)
         return NULL;
     /* Same literal as the CasADi module's SIGNATURES / PARAM_NAMES / GEOMETRY (ast.literal_eval). */
-    if (PyModule_AddStringConstant(m, "SIGNATURES", "(('mass_matrix', (('q', 8), ('p', 16)), (('M', 8, 8),)), ('coriolis_matrix', (('q', 8), ('qd', 8), ('p', 16)), (('C', 8, 8),)), ('gravity', (('q', 8), ('p', 16)), (('G', 8, 1),)), ('bias', (('q', 8), ('qd', 8), ('p', 16)), (('h', 8, 1),)), ('mass_matrix_and_bias', (('q', 8), ('qd', 8), ('p', 16)), (('M', 8, 8), ('h', 8, 1))), ('locked_map', (('zeta', 5), ('p', 16)), (('N', 3, 5),)), ('B', (('zeta', 5), ('p', 16)), (('B', 8, 8),)), ('shape_mass_matrix', (('zeta', 5), ('p', 16)), (('M_S', 5, 5),)), ('shape_coriolis_matrix', (('zeta', 5), ('zeta_dot', 5), ('p', 16)), (('C_S', 5, 5),)), ('locked_map_rate', (('zeta', 5), ('zeta_dot', 5), ('p', 16)), (('Ndot_zd', 3, 1),)), ('attitude', (('zeta', 5),), (('R0', 3, 3),)), ('euler_rate_map', (('zeta', 5),), (('T', 3, 3),)), ('system_com', (('q', 8), ('p', 16)), (('eta_qm', 3, 1),)), ('end_effector', (('q', 8), ('p', 16)), (('eta_ee', 3, 1),)), ('chain_points', (('q', 8), ('p', 16)), (('P', 3, 4),)), ('end_effector_jacobian', (('q', 8), ('p', 16)), (('J_ee', 3, 8),)), ('system_com_jacobian', (('q', 8), ('p', 16)), (('J_qm', 3, 8),)), ('com_reference', (('eta_ee_d', 3), ('zeta_d', 5), ('p', 16)), (('eta_qm_d', 3, 1),)), ('forward_dynamics', (('q', 8), ('qd', 8), ('tau', 8), ('p', 16)), (('qdd', 8, 1),)))") < 0
+    if (PyModule_AddStringConstant(m, "SIGNATURES", "(('mass_matrix', (('q', 8), ('p', 16)), (('M', 8, 8),)), ('coriolis_matrix', (('q', 8), ('qd', 8), ('p', 16)), (('C', 8, 8),)), ('gravity', (('q', 8), ('p', 16)), (('G', 8, 1),)), ('bias', (('q', 8), ('qd', 8), ('p', 16)), (('h', 8, 1),)), ('mass_matrix_and_bias', (('q', 8), ('qd', 8), ('p', 16)), (('M', 8, 8), ('h', 8, 1))), ('locked_map', (('zeta', 5), ('p', 16)), (('N', 3, 5),)), ('B', (('zeta', 5), ('p', 16)), (('B', 8, 8),)), ('shape_mass_matrix', (('zeta', 5), ('p', 16)), (('M_S', 5, 5),)), ('shape_coriolis_matrix', (('zeta', 5), ('zeta_dot', 5), ('p', 16)), (('C_S', 5, 5),)), ('locked_map_rate', (('zeta', 5), ('zeta_dot', 5), ('p', 16)), (('Ndot_zd', 3, 1),)), ('attitude', (('zeta', 5),), (('R0', 3, 3),)), ('euler_rate_map', (('zeta', 5),), (('T', 3, 3),)), ('system_com', (('q', 8), ('p', 16)), (('eta_qm', 3, 1),)), ('end_effector', (('q', 8), ('p', 16)), (('eta_ee', 3, 1),)), ('chain_points', (('q', 8), ('p', 16)), (('P', 3, 4),)), ('end_effector_jacobian', (('q', 8), ('p', 16)), (('J_ee', 3, 8),)), ('system_com_jacobian', (('q', 8), ('p', 16)), (('J_qm', 3, 8),)), ('com_reference', (('eta_ee_d', 3), ('zeta_d', 5), ('p', 16)), (('eta_qm_d', 3, 1),)), ('inverse_dynamics', (('q', 8), ('qd', 8), ('qdd', 8), ('p', 16)), (('tau', 8, 1),)), ('inverse_dynamics_derivatives', (('q', 8), ('qd', 8), ('qdd', 8), ('p', 16)), (('dtau_dq', 8, 8), ('dtau_dqd', 8, 8))), ('forward_dynamics_derivatives', (('q', 8), ('qd', 8), ('tau', 8), ('p', 16)), (('dqdd_dq', 8, 8), ('dqdd_dqd', 8, 8), ('Minv', 8, 8), ('qdd', 8, 1))), ('forward_dynamics', (('q', 8), ('qd', 8), ('tau', 8), ('p', 16)), (('qdd', 8, 1),)))") < 0
         || PyModule_AddStringConstant(m, "PARAM_NAMES", "('m0', 'm1', 'I0xx', 'I0yy', 'I0zz', 'I0xy', 'I0xz', 'I0yz', 'I1xx', 'I1yy', 'I1zz', 'I1xy', 'I1xz', 'I1yz', 'l', 'g')") < 0
         || PyModule_AddStringConstant(m, "GEOMETRY", "{'mount': (0.0, 0.0, 0.0), 'origins': ((0.0, 0.0, 0.0),), 'coms': ((0.0, 0.0, -0.5),), 'end_effector': (0.0, 0.0, -1.0), 'axes': ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)), 'links_on': (1,)}") < 0
         || PyModule_AddStringConstant(m, "LAYOUT", "{'name': 'paper', 'nq': 8, 'ns': 5, 'coordinate_names': ['x', 'y', 'z', 'phi_r', 'phi_p', 'phi_y', 'theta1', 'theta2'], 'joint_names': ['theta1', 'theta2'], 'param_names': ['m0', 'm1', 'I0xx', 'I0yy', 'I0zz', 'I0xy', 'I0xz', 'I0yz', 'I1xx', 'I1yy', 'I1zz', 'I1xy', 'I1xz', 'I1yz', 'l', 'g'], 'param_index': {'m0': 0, 'm1': 1, 'I0xx': 2, 'I0yy': 3, 'I0zz': 4, 'I0xy': 5, 'I0xz': 6, 'I0yz': 7, 'I1xx': 8, 'I1yy': 9, 'I1zz': 10, 'I1xy': 11, 'I1xz': 12, 'I1yz': 13, 'l': 14, 'g': 15}}") < 0) {
