@@ -59,6 +59,7 @@ ARGUMENT_UNITS = {
     "zeta_d": "rad",
     "zeta_dot": "rad/s",
     "eta_ee_d": "m, inertial frame, z up",
+    "qdd": "m/s^2 and rad/s^2",
 }
 OUTPUT_UNITS = {
     "M": "kg on the position block, kg m on the coupling blocks, kg m^2 on the angle block",
@@ -79,6 +80,12 @@ OUTPUT_UNITS = {
     "P": "m, inertial frame",
     "J_ee": "m per rad on the angles, dimensionless on x, y, z",
     "J_qm": "m per rad on the angles, dimensionless on x, y, z",
+    "tau": "N on x, y, z; N m on the Euler coordinates and the joints",
+    "dtau_dq": "tau's units per m (x, y, z columns: zero) or per rad",
+    "dtau_dqd": "tau's units per (m/s) or per (rad/s)",
+    "dqdd_dq": "q''s units per m (x, y, z columns: zero) or per rad",
+    "dqdd_dqd": "q''s units per (m/s) or per (rad/s)",
+    "Minv": "M's inverse units: 1/kg, 1/(kg m), 1/(kg m^2) by block",
 }
 
 
