@@ -16,11 +16,6 @@ from qrm_toolchain.runtime.control.mixer import mixer_matrix
 from qrm_toolchain.runtime.model.params import load_model_file
 
 MODELS = ("paper", "three_joint", "six_joint")
-# Until the generated sets carry the derivative kernels (issue 23, part 1) there is nothing to run.
-pytestmark = pytest.mark.skipif(
-    not hasattr(runtime.load_model("paper", backend="casadi"), "forward_dynamics_derivatives"),
-    reason="the generated set has no forward_dynamics_derivatives yet (issue 23, part 1)",
-)
 
 
 @pytest.fixture(scope="module", params=MODELS)

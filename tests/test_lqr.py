@@ -22,11 +22,6 @@ from qrm_toolchain.runtime.sweep.spec import parse_spec
 # mission 1 under law = "lqr": measured 0.060 m (the offset the constant tau_dL leaves a
 # law without integral action; NDOBC's is 0.022 m); a change of law or defaults shows here
 MISSION1_FINAL_EE = (0.03, 0.10)
-# Until the generated sets carry the derivative kernels (issue 23, part 1) there is nothing to run.
-pytestmark = pytest.mark.skipif(
-    not hasattr(runtime.load_model("paper", backend="casadi"), "forward_dynamics_derivatives"),
-    reason="the generated set has no forward_dynamics_derivatives yet (issue 23, part 1)",
-)
 
 
 def _lqr(mission):

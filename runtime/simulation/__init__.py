@@ -12,4 +12,5 @@ driver        that graph generated to C, compiled and run (build, ClosedLoop, Lo
 run           simulate(): mission -> prepared run -> compiled loop -> Result
 result        Result: a logged run's arrays, metrics and parameters (save, plot, to_dataframe)
 metrics       the metrics of a logged run (docs/reproduction.md, "Metrics")
+linearization runtime.hover and runtime.linearize of a model or mission; a mission's LQR trim point
 """
