@@ -52,7 +52,7 @@ MISSION_CASES = [
     ),
     ("dt-too-large", edited(MISSION, "integrator.dt", 0.003), ["integrator.dt", "0.003"]),
     ("zero-dt", edited(MISSION, "integrator.dt", 0.0), ["integrator.dt", "0.0"]),
-    ("bad-law", edited(MISSION, "controller.law", "lqr"), ["controller.law", "'lqr'", "ndobc"]),
+    ("bad-law", edited(MISSION, "controller.law", "mpc"), ["controller.law", "'mpc'", "ndobc"]),
     ("saturation-string", edited(MISSION, "controller.saturation", "yes"), ["controller.saturation", "'yes'"]),
     ("negative-gain", edited(MISSION, "controller.gamma_l", -4.0), ["controller.gamma_l", "-4.0"]),
     ("bad-plant", edited(MISSION, "plant", "rigid"), ["plant", "'rigid'", "coupled"]),
