@@ -69,7 +69,7 @@ def test_bad_mission_file(data, needles):
 SPEC_CASES = [
     ("zero-runs", edited(SPEC, "runs", 0), ["runs", "0"]),
     ("float-seed", edited(SPEC, "seed", 1.5), ["seed", "1.5"]),
-    ("unknown-controller", edited(SPEC, "controllers", ["ndobc", "lqr"]), ["controllers", "lqr"]),
+    ("unknown-controller", edited(SPEC, "controllers", ["ndobc", "mpc"]), ["controllers", "mpc"]),
     ("unknown-mission", edited(SPEC, "mission", "hover"), ["mission", "hover"]),
     ("mismatch-too-big", edited(SPEC, "scenario.0.mismatch", 0.9), ["scenario[0].mismatch", "0.9"]),
     (
