@@ -9,6 +9,7 @@ numpy and casadi only -- this package never imports sympy.  The public API (``__
   signal_grid(mission, duration, dt)                the times array noise is sampled on
   hover(model, ...) -> Hover                        the hover trim, solved (rotor thrusts, joint torques)
   linearize(mission_or_model, x, u) -> (A, B)       the coupled plant linearized (derivative kernels)
+  plan(mission, ...) -> Plan                        a mission's trajectory optimized (runtime.planning)
   MissionError, ModelFileError, ControllerConfigError, SweepError
                                                     bad input (all ValueError), one line each
 
@@ -26,6 +27,7 @@ if TYPE_CHECKING:
     from qrm_toolchain.runtime.control.options import ControllerConfigError, ControllerOptions
     from qrm_toolchain.runtime.model.loading import load_model
     from qrm_toolchain.runtime.model.qrm_model import QRMModel
+    from qrm_toolchain.runtime.planning.plan import plan
     from qrm_toolchain.runtime.plant.options import PlantOptions
     from qrm_toolchain.runtime.simulation.linearization import hover, linearize
     from qrm_toolchain.runtime.simulation.mission import Mission, MissionError
@@ -51,6 +53,7 @@ _LAZY = {
     "signal_grid": "qrm_toolchain.runtime.simulation.signals",
     "hover": "qrm_toolchain.runtime.simulation.linearization",
     "linearize": "qrm_toolchain.runtime.simulation.linearization",
+    "plan": "qrm_toolchain.runtime.planning.plan",
 }
 
 __all__ = [
@@ -68,6 +71,7 @@ __all__ = [
     "signal_grid",
     "hover",
     "linearize",
+    "plan",
 ]  # a literal (what linters and IDEs read): _LAZY's names
 
 

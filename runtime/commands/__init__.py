@@ -34,6 +34,7 @@ from .inspection import (
     model_summary,
 )
 from .parser import PROG, _Parser, _parser, add_commands
+from .plan import _plan
 from .runs import _animate, _figures, _simulate, _sweep
 
 __all__ = ["PROG", "_Parser", "add_commands", "joint_limits_text", "main", "model_summary", "run"]
@@ -53,6 +54,7 @@ def run(a) -> int:
             "export-mjcf": _export_mjcf,
             "animate": _animate,
             "export-controller": _export_controller,
+            "plan": _plan,
         }[a.cmd](a)
     except BrokenPipeError:
         raise  # the caller exits quietly

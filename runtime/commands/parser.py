@@ -100,6 +100,9 @@ def add_commands(sub) -> None:
     _add_model_commands(sub)
     _add_animate(sub)
     _add_export_controller(sub)
+    from .plan import add_plan
+
+    add_plan(sub, _path)
 
 
 def _add_simulate(sub) -> None:

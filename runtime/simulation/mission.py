@@ -309,7 +309,8 @@ def parse(data: dict, src: str = "<memory>", model=None) -> Mission:
         "",
         data,
         ("name", "duration", "initial", "disturbance", "reference"),
-        ("description", "plant", "controller", "integrator", "model", "rotors", "drag", "wind", "payload", "success"),
+        ("description", "plant", "controller", "integrator", "model", "rotors", "drag", "wind", "payload", "success")
+        + ("plan",),  # runtime.planning.options
     )
     V.file_name(MissionError, src, "name", data["name"])  # it names the run's output files
     fell_back = model is None and "model" not in data

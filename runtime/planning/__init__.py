@@ -1,0 +1,7 @@
+"""Trajectory optimization on the generated model (issue 24).
+
+options.py    a plan's options ([plan] table, API, CLI) and their one validation
+ocp.py        the OCP and its direct multiple-shooting transcription (reusable by a receding horizon)
+plan.py       runtime.plan(mission): the problem of a mission, solved and checked
+output.py     a plan's files (plan.npz, plan.json, figures) written as one unit; reading them back
+"""
