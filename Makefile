@@ -63,6 +63,7 @@ figures: $(RUN_STAMP) ## re-plot $(OUT)/figures from the logged runs
 bench: $(STAMP)  ## speed ratios against Pinocchio, MuJoCo and CasADi, measured in one run
 	$(PY) bench/run.py
 	$(PY) bench/sweep_scale.py
+	$(PY) bench/sweep_bench.py
 
 bench-derivatives: $(STAMP)  ## make bench's derivatives part alone (bench/derivatives.py)
 	$(PY) bench/derivatives.py

@@ -64,6 +64,8 @@ nav:
       - The model file: model-file.md
       - Missions: missions.md
       - Sweeps: sweeps.md
+      - Sweeps at the speed of the batch: sweep-speed.md
+      - Derivatives of the dynamics: derivatives.md
       - The C controller: c-controller.md
       - MuJoCo (MJCF): mjcf.md
       - Animations and figures: visualization.md

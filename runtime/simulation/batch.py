@@ -125,12 +125,47 @@ class BatchLoop:
         return out
 
     def _group(self, lanes: list[Lane], h: float, cols: np.ndarray) -> list[LaneResult]:
+        """Up to LANES lanes in one lock-step run, CHUNK_STEPS steps per compiled call."""
         loop, real = self.loop, len(lanes)
         lanes = lanes + [lanes[0]] * (LANES - real)
-        rows = loop.rows_per_step
+        keep, width = self._rows(lanes)
+        x = np.array([lane.x0 for lane in lanes], dtype=float)
+        pp = np.array([lane.inputs.plant_params for lane in lanes], dtype=float)
+        pc = np.array([lane.inputs.controller_params for lane in lanes], dtype=float)
+        if x.shape[1] != loop.nx or pp.shape[1] != loop.npp:
+            raise ValueError(f"x0 must have {loop.nx} entries and pp {loop.npp}, got {x.shape}, {pp.shape}")
+        starts = np.array([lane.start for lane in lanes], dtype=np.int64)
+        ends = starts + np.array([lane.steps for lane in lanes], dtype=np.int64)
+        active = (ends > starts).astype(np.int64)
+        active[real:] = 0
+        self._check_start(starts, active)
+        # column-major logs (each signal contiguous for the metrics' passes), one length
+        n = int(ends.max())
+        logs = [np.empty((cols.size, n)).T for _ in range(real)]
+        logs += [logs[0]] * (LANES - real)  # the padding lanes never write
+        refs, dists = (np.array([a.ctypes.data for a in keep[i::2]], dtype=np.uintp) for i in (0, 1))
+        strides = np.array([0 if d.ndim == 1 else d.shape[1] for d in keep[1::2]], dtype=np.int64)
+        log_ptrs = np.array([a.ctypes.data for a in logs], dtype=np.uintp)
+        done, k = starts.copy(), int(starts.min())
+        while active.any():
+            k1 = min(k + CHUNK_STEPS, int(ends[active.astype(bool)].max()))
+            self._run(
+                k, k1, _l(ends), _l(active), _l(done), _d(x), _p(refs), _p(dists), _l(strides),
+                width, float(h), _d(pp), _d(pc), _p(log_ptrs), 1, n, cols.size, _l(cols),
+            )  # fmt: skip
+            k = k1
+        return [
+            LaneResult(logs[b][starts[b] : done[b]], x[b].copy(), int(done[b] - starts[b]), bool(done[b] < ends[b]))
+            for b in range(real)
+        ]
+
+    def _rows(self, lanes: list[Lane]) -> tuple[list, int]:
+        """Each lane's Algorithm-1 and disturbance rows, checked, as contiguous arrays
+        ([alg1, dist] per lane), and their common width (3 or ndist; mixed: widened)."""
+        loop, rows = self.loop, self.loop.rows_per_step
         widths = {self._dist(lane.inputs.dist).shape[-1] for lane in lanes}
-        full = len(widths) > 1
-        keep, refs, dists, strides = [], [], [], []
+        full = len(widths) > 1 or not widths <= {3, loop.ndist}
+        keep = []
         for lane in lanes:
             alg1 = np.ascontiguousarray(lane.inputs.alg1, dtype=float)
             dist = self._dist(lane.inputs.dist, full)
@@ -139,48 +174,15 @@ class BatchLoop:
                 alg1.ndim != 2
                 or alg1.shape[0] < need
                 or alg1.shape[1] != loop.ndref
+                or dist.shape[-1] != (loop.ndist if full else dist.shape[-1])
                 or (dist.ndim == 2 and dist.shape[0] < need)
             ):
                 raise ValueError(
-                    f"a lane's ref/dist rows must be at least {need} (ref: {loop.ndref} columns), "
-                    f"got {alg1.shape}, {dist.shape}"
+                    f"a lane's ref/dist rows must be at least {need} (ref: {loop.ndref} columns, "
+                    f"dist: 3 or {loop.ndist}), got {alg1.shape}, {dist.shape}"
                 )
             keep += [alg1, dist]
-            refs.append(alg1.ctypes.data)
-            dists.append(dist.ctypes.data)
-            strides.append(0 if dist.ndim == 1 else dist.shape[1])
-        width = loop.ndist if full else widths.pop()
-        x = np.array([lane.x0 for lane in lanes], dtype=float)
-        pp = np.array([lane.inputs.plant_params for lane in lanes], dtype=float)
-        pc = np.array([lane.inputs.controller_params for lane in lanes], dtype=float)
-        if x.shape[1] != loop.nx or pp.shape[1] != loop.npp:
-            raise ValueError(f"x0 must have {loop.nx} entries and pp {loop.npp}, got {x.shape}, {pp.shape}")
-        starts = np.array([lane.start for lane in lanes], dtype=np.int64)
-        ends = np.array([lane.start + lane.steps for lane in lanes], dtype=np.int64)
-        # column-major logs (each signal contiguous for the metrics' passes), one length
-        rows_max = int(ends.max())
-        logs = [np.empty((cols.size, rows_max)).T for _ in range(real)]
-        logs += [logs[0]] * (LANES - real)  # the padding lanes never write
-        active = (ends > starts).astype(np.int64)
-        active[real:] = 0
-        done = starts.copy()
-        ptr = [np.array(v, dtype=np.uintp) for v in (refs, dists, [a.ctypes.data for a in logs])]
-        strides = np.array(strides, dtype=np.int64)
-        k = int(starts.min())
-        self._check_start(starts, active)
-        while active.any():
-            k1 = min(k + CHUNK_STEPS, int(ends[active.astype(bool)].max()))
-            rc = self._run(
-                k, k1, _l(ends), _l(active), _l(done), _d(x), _p(ptr[0]), _p(ptr[1]), _l(strides),
-                int(width), float(h), _d(pp), _d(pc), _p(ptr[2]), 1, rows_max, cols.size, _l(cols),
-            )  # fmt: skip
-            if rc < 0:
-                raise ValueError(f"dist rows must have 3 or {loop.ndist} columns")
-            k = k1
-        return [
-            LaneResult(logs[b][starts[b] : done[b]], x[b].copy(), int(done[b] - starts[b]), bool(done[b] < ends[b]))
-            for b in range(real)
-        ]
+        return keep, loop.ndist if full else widths.pop()
 
     @staticmethod
     def _check_start(starts: np.ndarray, active: np.ndarray) -> None:
