@@ -1,0 +1,151 @@
+"""runtime.plan and qrm plan (issue 24, part 1): a short mission's plan checked from the
+returned trajectory alone -- the planned inputs re-integrated by a plain RK4 on the
+generated forward dynamics (numpy, through runtime.control.trim's input map, not the OCP's
+graph), the waypoints by the end-effector kernel, the rotor and torque limits --; an
+unreachable waypoint and a bad weight each one line, nothing written."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from qrm_toolchain import runtime
+from qrm_toolchain.runtime.control import trim
+from qrm_toolchain.runtime.model.params import load_model_file
+from qrm_toolchain.runtime.planning.options import InfeasiblePlan, PlanError
+from qrm_toolchain.runtime.planning.output import read_plan, write_plan
+
+TOL = 1e-6
+SHORT = """
+name = "short"
+duration = 3.0
+model = "paper"
+[initial]
+com = [0.0, 0.0, 1.0]
+attitude = [0.0, 0.0, 0.2]
+joints = [0.0, 0.5]
+[disturbance]
+locked = [0.0, 0.0, 0.0]
+[reference]
+kind = "waypoints"
+end_effector = [[0.5, 0.0, 1.0], [0.5, 0.5, 1.2]]
+times = [1.5, 3.0]
+yaw = [0.0]
+theta1 = [0.0]
+theta2 = [0.0]
+[plan]
+step = 0.05
+"""
+
+
+def _mission(tmp_path: Path, text: str = SHORT, name: str = "short.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def short(tmp_path_factory):
+    path = _mission(tmp_path_factory.mktemp("plan"))
+    return path, runtime.plan(path)
+
+
+def _rk4(model, actuators, x, u, h):
+    def f(x):
+        q, qd = x[: model.nq], x[model.nq :]
+        tau = trim.input_map(model, actuators, q, u)[0]
+        return np.concatenate([qd, np.asarray(model.forward_dynamics(q, qd, tau), dtype=float).ravel()])
+
+    k1 = f(x)
+    k2 = f(x + h / 2 * k1)
+    k3 = f(x + h / 2 * k2)
+    k4 = f(x + h * k3)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def test_plan_converges_and_its_inputs_reproduce_its_states(short):
+    _, p = short
+    assert p.report()["converged"] and p.max_violation <= TOL
+    model = runtime.load_model("paper", backend="casadi")
+    actuators = load_model_file(model.model_file).actuators
+    h = p.t[1] - p.t[0]
+    x = p.x[0].copy()
+    worst = 0.0
+    for k in range(p.u.shape[0]):  # multiple shooting: each interval from the planned knot
+        worst = max(worst, float(np.abs(_rk4(model, actuators, p.x[k], p.u[k], h) - p.x[k + 1]).max()))
+        x = _rk4(model, actuators, x, p.u[k], h)  # and the whole horizon from the start alone
+    assert worst <= TOL
+    assert np.abs(x - p.x[-1]).max() <= 1e-4  # open-loop drift over 60 steps of an unstable plant
+    assert np.abs(p.x[-1][model.nq :]).max() <= TOL  # at rest at the end
+
+
+def test_plan_hits_its_waypoints_and_respects_the_limits(short):
+    _, p = short
+    model = runtime.load_model("paper", backend="casadi")
+    act = load_model_file(model.model_file).actuators
+    for tk, target in zip(p.waypoint_times, p.waypoints, strict=True):
+        k = int(np.argmin(np.abs(p.t - tk)))
+        ee = np.asarray(model.end_effector(p.x[k][: model.nq]), dtype=float).ravel()
+        assert np.abs(ee - target).max() <= TOL
+    speed = np.sqrt(np.maximum(p.u[:, :4], 0.0) / act.thrust_coefficient)
+    assert p.u[:, :4].min() >= -TOL and speed.max() <= act.max_rotor_speed * (1 + TOL)
+    assert np.abs(p.u[:, 4:]).max() <= act.max_joint_torque + TOL
+    # the start: the mission's initial CoM and attitude, at rest
+    com = np.asarray(model.system_com(p.x[0][: model.nq]), dtype=float).ravel()
+    assert np.abs(com - [0.0, 0.0, 1.0]).max() <= 1e-9 and p.x[0][5] == pytest.approx(0.2)
+
+
+def test_plan_files_round_trip_and_name_the_model(short, tmp_path):
+    _, p = short
+    paths = write_plan(p, tmp_path / "out", figures=False)
+    assert {q.name for q in paths} == {"plan.npz", "plan.json"}
+    arrays, report = read_plan(tmp_path / "out")
+    assert np.array_equal(arrays["x"], p.x) and np.array_equal(arrays["u"], p.u)
+    layout = json.loads((Path(runtime.load_model("paper").directory) / "layout.json").read_text())
+    assert report["model_sha256"] == layout["model_sha256"] and report["weights"]["effort"] == 1.0
+
+
+def _qrm(*args):
+    return subprocess.run([sys.executable, "-m", "qrm_toolchain", *map(str, args)], capture_output=True, text=True)
+
+
+def test_unreachable_waypoint_is_one_line_exit_1_nothing_written(tmp_path):
+    far = SHORT.replace("[0.5, 0.5, 1.2]]", "[60.0, 0.5, 1.2]]").replace(
+        "step = 0.05", "step = 0.1\nmax_iterations = 40"
+    )
+    path = _mission(tmp_path, far)
+    with pytest.raises(InfeasiblePlan, match=r"infeasible plan: .* at t = [0-9.]+ s"):
+        runtime.plan(path)
+    r = _qrm("plan", path, "--out", tmp_path / "out")
+    assert r.returncode == 1, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "infeasible plan" in lines[0] and " at t = " in lines[0]
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+@pytest.mark.parametrize(
+    ("table", "field"),
+    [
+        ("effort = -1.0", "plan.effort"),
+        ("smoothness = 'x'", "plan.smoothness"),
+        ("solver = 'snopt'", "plan.solver"),
+        ("step = 0.07", "plan.step"),
+        ("weight = 1.0", "plan.weight"),
+    ],
+)
+def test_bad_plan_option_is_one_line_naming_the_field(tmp_path, table, field):
+    path = _mission(tmp_path, SHORT.replace("step = 0.05", table))
+    with pytest.raises(PlanError) as e:
+        runtime.plan(path)
+    assert field in str(e.value) and "\n" not in str(e.value)
+
+
+def test_bad_weight_on_the_command_line_is_exit_2(tmp_path):
+    r = _qrm("plan", _mission(tmp_path), "--out", tmp_path / "out", "--velocity", "-2")
+    assert r.returncode == 2 and "plan.velocity = -2.0: must be >= 0" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
