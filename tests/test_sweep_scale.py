@@ -48,14 +48,19 @@ def _peak(rows) -> int:
 
 
 def test_the_summary_memory_does_not_grow_with_the_rows(monkeypatch):
-    """10,000 and 100,000 rows (both beyond HELD, made small: the streamed path): the same
-    peak, within a tenth (the rows of one CHUNK are most of what it holds)."""
+    """4,000 and 40,000 rows: the same peak, within a tenth.  What it holds is bounded by
+    constants, each made small here so that both sizes reach it: a chunk of rows (CHUNK),
+    HELD values a metric (past them: the streamed path), COLLECT keys an order statistic
+    (past them: a bin is refined), and the occupied bins, at most the distinct values (a
+    bank of 503, which both sizes draw in full)."""
     monkeypatch.setattr(S, "HELD", 100)
+    monkeypatch.setattr(S, "CHUNK", 1024)
+    monkeypatch.setattr(S, "COLLECT", 256)
     rng = np.random.default_rng(0)
-    values = {k: rng.lognormal(-3, 1.5, 7919) for k in S.SUMMARY_METRICS}  # a prime: rows do not repeat per controller
-    small, large = _peak(_rows(values, 10_000)), _peak(_rows(values, 100_000))
+    values = {k: rng.lognormal(-3, 1.5, 503) for k in S.SUMMARY_METRICS}  # prime: each controller sees all
+    small, large = _peak(_rows(values, 4_000)), _peak(_rows(values, 40_000))
     assert large < 1.1 * small, (small, large)
-    assert large < 4 * S.CHUNK * 1024, large  # ~ a chunk of rows, not the sweep
+    assert large < 2 << 20, large  # ~ a chunk of rows, not the sweep
 
 
 def _cases(n: int, rng) -> dict:

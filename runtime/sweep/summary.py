@@ -198,7 +198,7 @@ def _select(groups: dict, rows: Callable[[], Iterable[dict]]) -> None:
         by_stream: dict = {}
         for rq in requests:
             by_stream.setdefault(rq[:2], []).append(rq)
-        seen = {rq: [] if rq[4] else _EMPTY for rq in requests}
+        seen = {rq: _EMPTY[0] if rq[4] else _EMPTY for rq in requests}
         for chunk in _chunks(rows()):
             _look(groups, chunk, by_stream, seen, binning)
             del chunk  # not held while the next one is read
@@ -207,7 +207,7 @@ def _select(groups: dict, rows: Callable[[], Iterable[dict]]) -> None:
         for rq, want in requests.items():
             m = groups[rq[0]]["m"][rq[1]]
             if rq[4]:
-                ordered = np.sort(np.concatenate(seen[rq]))
+                ordered = np.sort(seen[rq])
                 for rank, within in want:
                     m.order[rank] = float(key_values(ordered[within : within + 1])[0])
             else:
@@ -231,7 +231,8 @@ def _look(groups: dict, chunk: list[dict], by_stream: dict, seen: dict, binning:
             for rq in mine:
                 inside = keys[(keys >> np.uint64(SHIFTS[rq[2]])) == np.uint64(rq[3])]
                 if rq[4]:
-                    seen[rq].append(inside)
+                    if inside.size:  # one array of at most COLLECT keys (not one per chunk)
+                        seen[rq] = np.concatenate([seen[rq], inside])
                 else:
                     seen[rq] = _merge(seen[rq], np.unique(inside >> np.uint64(SHIFTS[rq[2] + 1]), return_counts=True))
 
