@@ -38,7 +38,7 @@ _LIBM1 = {
     ca.OP_ERF: "erf",
     ca.OP_SQRT: "sqrt",
 }
-_LIBM2 = {ca.OP_ATAN2: "atan2", ca.OP_POW: "pow", ca.OP_CONSTPOW: "pow", ca.OP_FMOD: "fmod"}
+_LIBM2 = {ca.OP_POW: "pow", ca.OP_CONSTPOW: "pow", ca.OP_FMOD: "fmod"}
 
 
 class UnsupportedOperation(ValueError):
@@ -109,6 +109,45 @@ static inline vd v_sincos(vd a, int cosine)
             if (big[i]) r[i] = cosine ? cos(a[i]) : sin(a[i]);
     return r;
 }}
+/* atan2 lane-wise: fdlibm's atan (its four reduction intervals chosen by masks, one
+ * polynomial) on |y/x| and its quadrant rule; a vector with a lane where x or y is zero,
+ * infinite or not a number goes to libm for that lane. */
+static inline vd v_atan_abs(vd t)
+{{
+    vl i0 = t < BC(0.6875), i1 = t < BC(1.1875), i2 = t < BC(2.4375), small = t < BC(0.4375);
+    vd x = v_sel(i0, (BC(2.0) * t - BC(1.0)) / (BC(2.0) + t),
+           v_sel(i1, (t - BC(1.0)) / (t + BC(1.0)),
+           v_sel(i2, (t - BC(1.5)) / (BC(1.0) + BC(1.5) * t), BC(-1.0) / t)));
+    vd hi = v_sel(i0, BC(4.63647609000806093515e-01), v_sel(i1, BC(7.85398163397448278999e-01),
+            v_sel(i2, BC(9.82793723247329054082e-01), BC(1.57079632679489655800e+00))));
+    vd lo = v_sel(i0, BC(2.26987774529616870924e-17), v_sel(i1, BC(3.06161699786838301793e-17),
+            v_sel(i2, BC(1.39033110312309984516e-17), BC(6.12323399573676603587e-17))));
+    vd z, w, s1, s2;
+    x = v_sel(small, t, x);
+    z = x * x;
+    w = z * z;
+    s1 = z * (BC(3.33333333333329318027e-01) + w * (BC(1.42857142725034663711e-01)
+         + w * (BC(9.09088713343650656196e-02) + w * (BC(6.66107313738753120669e-02)
+         + w * (BC(4.97687799461593236017e-02) + w * BC(1.62858201153657823623e-02))))));
+    s2 = w * (BC(-1.99999999998764832476e-01) + w * (BC(-1.11111104054623557880e-01)
+         + w * (BC(-7.69187620504482999495e-02) + w * (BC(-5.83357013379057348645e-02)
+         + w * BC(-3.65315727442169155270e-02)))));
+    return v_sel(small, x - x * (s1 + s2), hi - ((x * (s1 + s2) - lo) - x));
+}}
+static inline vd v_atan2(vd y, vd x)
+{{
+    vd z = v_atan_abs(v_fabs(y / x)), r;
+    vl odd = (vl)x < 0, special = (x == BC(0.0)) | (y == BC(0.0)) | ~(v_fabs(x) <= BC(1.79769313486231570815e308))
+             | ~(v_fabs(y) <= BC(1.79769313486231570815e308));
+    long long any = 0;
+    r = v_sel(odd, BC(3.1415926535897931160e+00) - (z - BC(1.2246467991473531772e-16)), z);
+    r = (vd)((vl)r ^ ((vl)y & ((vl){{0}} + (long long)0x8000000000000000ULL)));  /* the sign of y */
+    for (int i = 0; i < QRM_BL_LANES; ++i) any |= special[i];
+    if (any)
+        for (int i = 0; i < QRM_BL_LANES; ++i)
+            if (special[i]) r[i] = atan2(y[i], x[i]);
+    return r;
+}}
 #define QRM_BL_MAP1(fn, a) ({{ vd a_ = (a), r_; for (int i_ = 0; i_ < QRM_BL_LANES; ++i_) r_[i_] = fn(a_[i_]); r_; }})
 #define QRM_BL_MAP2(fn, a, b) ({{ vd a_ = (a), b_ = (b), r_; \\
     for (int i_ = 0; i_ < QRM_BL_LANES; ++i_) r_[i_] = fn(a_[i_], b_[i_]); r_; }})
@@ -140,6 +179,7 @@ def _expression(f: ca.Function, k: int) -> str:
         ca.OP_ASSIGN: lambda: a[0],
         ca.OP_FABS: lambda: f"v_fabs({a[0]})",
         ca.OP_SIN: lambda: f"v_sincos({a[0]}, 0)",
+        ca.OP_ATAN2: lambda: f"v_atan2({a[0]}, {a[1]})",
         ca.OP_COS: lambda: f"v_sincos({a[0]}, 1)",
         ca.OP_FMIN: lambda: f"v_fmin({a[0]}, {a[1]})",
         ca.OP_FMAX: lambda: f"v_fmax({a[0]}, {a[1]})",
