@@ -340,6 +340,7 @@ long long qrm_bl_run(long long k0, long long k1, const long long *n_lane, long l
     const vd *arg[6] = {xv, rv, dv, hv, ppv, pcv};
     vd *res[2] = {xn, lg};
     long long b, i, j, k;
+    int shared = 1;
     if (dist_width != 3 && dist_width != QRM_BL_NDIST) return -1;
     hv[0] = BC(h);
     memset(dv, 0, sizeof dv);
@@ -351,14 +352,20 @@ long long qrm_bl_run(long long k0, long long k1, const long long *n_lane, long l
             for (j = 0; j <= QRM_BL_ROWS; ++j)
                 for (i = 0; i < dist_width; ++i) dv[j * QRM_BL_NDIST + i][b] = dist[b][i];
     }
+    for (b = 1; b < QRM_BL_LANES; ++b) shared &= ref[b] == ref[0];
     for (k = k0; k < k1; ++k) {
         int any = 0;
+        if (shared) {  /* one reference for every lane (a sweep's usual case): broadcast */
+            const double *r = ref[0] + k * QRM_BL_ROWS * QRM_BL_NDREF;
+            for (i = 0; i < (QRM_BL_ROWS + 1) * QRM_BL_NDREF; ++i) rv[i] = BC(r[i]);
+        }
         for (b = 0; b < QRM_BL_LANES; ++b) {
             const double *r, *d;
             if (!active[b]) continue;
             any = 1;
             r = ref[b] + k * QRM_BL_ROWS * QRM_BL_NDREF;
-            for (i = 0; i < (QRM_BL_ROWS + 1) * QRM_BL_NDREF; ++i) rv[i][b] = r[i];
+            if (!shared)
+                for (i = 0; i < (QRM_BL_ROWS + 1) * QRM_BL_NDREF; ++i) rv[i][b] = r[i];
             if (dist_stride[b] == 0) continue;
             d = dist[b] + k * QRM_BL_ROWS * dist_stride[b];
             for (j = 0; j <= QRM_BL_ROWS; ++j)
