@@ -149,3 +149,47 @@ def test_bad_weight_on_the_command_line_is_exit_2(tmp_path):
     r = _qrm("plan", _mission(tmp_path), "--out", tmp_path / "out", "--velocity", "-2")
     assert r.returncode == 2 and "plan.velocity = -2.0: must be >= 0" in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
+
+
+SLOW = (
+    SHORT.replace("duration = 3.0", "duration = 8.0")
+    .replace("times = [1.5, 3.0]", "times = [4.0, 8.0]")
+    .replace("attitude = [0.0, 0.0, 0.2]", "attitude = [0.0, 0.0, 0.0]")
+    .replace("step = 0.05", "step = 0.1")
+)
+TRACK = """
+name = "track"
+duration = 10.0
+model = "{model}"
+[initial]
+com = [0.0, 0.0, 1.0]
+attitude = [0.0, 0.0, 0.0]
+joints = {joints}
+[disturbance]
+locked = [0.0, 0.0, 0.0]
+[reference]
+kind = "planned"
+plan = "planned"
+[integrator]
+method = "etd4"
+dt = 0.002
+"""
+
+
+def test_a_planned_mission_is_tracked_by_ndobc(tmp_path):
+    write_plan(runtime.plan(_mission(tmp_path, SLOW, "slow.toml")), tmp_path / "planned", figures=False)
+    path = _mission(tmp_path, TRACK.format(model="paper", joints="[0.0, 0.5]"), "track.toml")
+    r = runtime.simulate(path)
+    # measured 0.038 m at 10 s (2 s after the plan ends; 0.004 m at 16 s); the waypoints hit by the plan
+    assert r.metrics["final_ee_error"] <= 0.06, r.metrics["final_ee_error"]
+    ref = np.asarray(r.arrays["eta_ee_ref"])
+    t = np.asarray(r.arrays["t"])
+    assert np.abs(ref[np.searchsorted(t, 4.0)] - [0.5, 0.0, 1.0]).max() <= 5e-3  # the spline through the plan
+
+
+def test_a_plan_for_another_model_is_refused(tmp_path, short):
+    _, p = short
+    write_plan(p, tmp_path / "planned", figures=False)
+    text = TRACK.format(model="three_joint", joints="[0.0, 0.5, 0.0]")
+    with pytest.raises(runtime.MissionError, match=r"reference\.plan = 'planned': planned for another model"):
+        runtime.simulate(_mission(tmp_path, text, "track.toml"))

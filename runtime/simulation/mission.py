@@ -98,12 +98,13 @@ class Mission:
     attitude0: np.ndarray  # Phi(0), rad
     joints0: np.ndarray  # Theta(0), rad, in the model's joint order
     disturbance: object  # (3,) constant tau_dL, or callable t[n] -> (n, 3)
-    reference_kind: str  # "setpoint" | "waypoints"
+    reference_kind: str  # "setpoint" | "waypoints" | "planned"
     ee_points: np.ndarray  # (k, 3) end-effector target(s)
     times: np.ndarray | None  # waypoint arrival times (k + 1 with start="initial")
     start: str | None  # "initial": p0 from the initial CoM
     shape_poly: tuple  # yaw, then each joint: polynomial coefficients
     blend: str = DEFAULT_BLEND  # waypoint segments: "nonic" (C^4) | "quintic" (the paper's)
+    plan: object = None  # kind "planned": runtime.planning.reference.Planned
     controller: ControllerOptions = field(default_factory=ControllerOptions)
     plant: str = "coupled"
     method: str = "rk4"
@@ -132,6 +133,10 @@ class Mission:
 
     def reference(self, ee_start=None) -> Reference:
         """The sampled reference; ee_start supplies p0 when start = "initial"."""
+        if self.reference_kind == "planned":
+            from qrm_toolchain.runtime.planning.reference import planned_reference
+
+            return planned_reference(self.plan)
         shape = Polynomials(self.shape_poly)
         if self.reference_kind == "setpoint":
             return Reference(setpoint(self.ee_points[0]), shape)
@@ -344,8 +349,14 @@ def _parse_for(data: dict, src: str, model, joint_names: tuple) -> Mission:
     ini, dist, ref = data["initial"], data["disturbance"], data["reference"]
     _keys(src, "initial", ini, ("com", "attitude", "joints"))
     _keys(src, "disturbance", dist, ("locked",))
-    _keys(src, "reference", ref, ("kind", "end_effector", "yaw", *joint_names), ("times", "start", "blend"))
-    kind, pts, times, start = _reference_points(src, ref)
+    planned = isinstance(ref, dict) and ref.get("kind") == "planned"  # runtime.planning.reference
+    required = ("kind", "plan") if planned else ("kind", "end_effector", "yaw", *joint_names)
+    _keys(src, "reference", ref, required, () if planned else ("times", "start", "blend"))
+    if planned:
+        kind, pts, times, start, shape_poly, plan = _planned(src, ref["plan"], model)
+    else:
+        kind, pts, times, start = _reference_points(src, ref)
+        shape_poly, plan = tuple(_poly(src, f"reference.{k}", ref[k]) for k in ("yaw", *joint_names)), None
     plant, integ, method, substeps = _integrator(src, data)
     ctrl = _controller(src, data.get("controller"), model, len(joint_names))
     att0 = _vec(src, "initial.attitude", ini["attitude"], 3)
@@ -380,7 +391,8 @@ def _parse_for(data: dict, src: str, model, joint_names: tuple) -> Mission:
         ee_points=pts,
         times=times,
         start=start,
-        shape_poly=tuple(_poly(src, f"reference.{k}", ref[k]) for k in ("yaw", *joint_names)),
+        shape_poly=shape_poly,
+        plan=plan,
         controller=ctrl,
         plant=plant,
         method=method,
@@ -395,12 +407,22 @@ def _parse_for(data: dict, src: str, model, joint_names: tuple) -> Mission:
     )
 
 
+def _planned(src: str, value, model) -> tuple:
+    """kind = "planned": (kind, the plan's waypoints, times, start, its final shape as
+    constant polynomials, the Planned record) -- runtime.planning.reference."""
+    from qrm_toolchain.runtime.planning.reference import parse_planned
+
+    plan = parse_planned(src, value, model, MissionError)
+    times = plan.waypoint_times if plan.waypoint_times.size else None
+    return "planned", plan.waypoints, times, None, tuple((float(v),) for v in plan.shape[-1]), plan
+
+
 def _reference_points(src: str, ref: dict) -> tuple:
     """[reference]'s kind and end-effector target(s): (kind, points (k, 3), waypoint times
     or None, start or None)."""
     kind = ref["kind"]
     if kind not in ("setpoint", "waypoints"):
-        _fail(src, "reference.kind", kind, "must be one of setpoint, waypoints")
+        _fail(src, "reference.kind", kind, "must be one of setpoint, waypoints, planned")
     if kind == "setpoint":
         pts = _vec(src, "reference.end_effector", ref["end_effector"], 3)[None]
         for k in ("times", "start", "blend"):
