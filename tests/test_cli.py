@@ -32,6 +32,7 @@ SUBCOMMANDS = {
     "export-mjcf",
     "animate",
     "export-controller",
+    "plan",
 }
 
 

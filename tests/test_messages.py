@@ -60,6 +60,7 @@ OUT_DIR_COMMANDS = {
     "simulate": ["simulate", "point-stabilization", "--duration", "0.01", "--no-figures", "--out"],
     "sweep": ["sweep", "smoke", "--out"],
     "export-controller": ["export-controller", "--out"],
+    "plan": ["plan", "point-stabilization", "--out"],
     "derive check": ["derive", "check", "--out"],
     "derive generate": ["derive", "generate", "--out"],
 }

@@ -8,6 +8,7 @@ from .errors import _error
 
 
 def _plan(a) -> int:
+    from qrm_toolchain.formats.outputs import OutputError, check_output_dir
     from qrm_toolchain.runtime.planning.options import InfeasiblePlan, PlanError, plan_options
     from qrm_toolchain.runtime.planning.output import write_plan
     from qrm_toolchain.runtime.planning.plan import plan
@@ -15,6 +16,7 @@ def _plan(a) -> int:
 
     overrides = {k: v for k in OPTIONS if (v := getattr(a, k, None)) is not None}
     try:
+        check_output_dir(a.out, create=False)  # refused before the solve, nothing made
         m = load(a.mission)
         opts = plan_options(m.data.get("plan"), src=m.source)
         opts = plan_options(overrides, src="qrm plan", base=opts)
@@ -22,7 +24,7 @@ def _plan(a) -> int:
     except InfeasiblePlan as e:
         _error(e)
         return 1
-    except (PlanError, MissionError) as e:
+    except (PlanError, MissionError, OutputError) as e:
         _error(e)
         return 2
     paths = write_plan(result, a.out, figures=not a.no_figures)
