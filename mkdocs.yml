@@ -75,6 +75,7 @@ nav:
       - The controller: controller.md
       - Reproducing §IV: reproduction.md
       - Robustness: robustness.md
+      - Linearization and LQR: lqr.md
       - Verification: verification.md
   - Benchmarks: benchmarks.md
   - Architecture: architecture.md

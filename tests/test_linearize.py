@@ -133,3 +133,13 @@ def test_bad_input_is_one_line(kw, message):
     with pytest.raises(trim.TrimError, match=message) as e:
         runtime.linearize("paper", **kw)
     assert "\n" not in str(e.value)
+
+
+def test_qrm_model_reports_the_hover_trim_and_its_controllability(capsys):
+    from qrm_toolchain.cli import main
+
+    assert main(["model", "three_joint"]) == 0
+    out = capsys.readouterr().out
+    assert "hover trim (runtime.hover: at the origin, joints at 0, solved): rotor thrusts [8.9516, 8.9762" in out
+    assert "controllable (PBH rank 18 at every eigenvalue of A" in out
+    assert "the inputs reach CoM x, CoM y through the attitude (their 4th derivative)" in out

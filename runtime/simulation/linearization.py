@@ -167,7 +167,8 @@ def hover_report(model: Any) -> list[str]:
     f, tau = np.round(trim.u[:4], 4).tolist(), np.round(trim.u[4:], 4).tolist()
     out = [
         f"  hover trim (runtime.hover: at the origin, joints at 0, solved): rotor thrusts {f} N "
-        f"(shares {np.round(trim.rotor_share, 4).tolist()}), joint torques {tau} N m, "
+        f"(shares {np.round(trim.rotor_share, 4).tolist()}, {np.round(trim.rotor_speed, 1).tolist()} rad/s), "
+        f"joint torques {tau} N m, "
         f"roll {trim.q[3]:.3g}, pitch {trim.q[4]:.3g} rad, |qdd| = {trim.residual:.1e}",
         f"  hover linearization (runtime.linearize; x = [q, qd] ({c.n}), u = 4 rotor thrusts + {m.n_joints} "
         f"joint torques): "
