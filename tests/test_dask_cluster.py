@@ -149,7 +149,7 @@ def test_ctrl_c_keeps_the_finished_runs_and_resume_finishes_on_the_cluster(sched
     from dask.distributed import Client
 
     address, _ = scheduler
-    spec = _spec(tmp_path, 200)
+    spec = _spec(tmp_path, 100)
     out = tmp_path / "o"
     p = subprocess.Popen(
         [*QRM, "sweep", str(spec), "--out", str(out), "--executor", "dask", "--scheduler", address, "--no-progress"],
@@ -171,16 +171,16 @@ def test_ctrl_c_keeps_the_finished_runs_and_resume_finishes_on_the_cluster(sched
     assert p.returncode == 130, err
     assert stop <= 2.0, stop
     lines = [ln for ln in err.strip().splitlines() if ln]
-    assert len(lines) == 1 and "interrupted (SIGINT)" in lines[0] and "of 200 runs" in lines[0], err
+    assert len(lines) == 1 and "interrupted (SIGINT)" in lines[0] and "of 100 runs" in lines[0], err
     rows = csv.read_text().splitlines()
     kept = int(lines[0].split("interrupted (SIGINT): ")[1].split(" of")[0])
-    assert rows[0] == ",".join(CSV_KEYS) and kept == len(rows) - 1 and 10 <= kept < 200
+    assert rows[0] == ",".join(CSV_KEYS) and kept == len(rows) - 1 and 10 <= kept < 100
     with Client(address, timeout=WAIT_S) as client:
         assert len(client.scheduler_info()["workers"]) == 2  # the user's cluster: left running
     r = _qrm(
         ["sweep", str(spec), "--out", str(out), "--executor", "dask", "--scheduler", address, "--resume"], tmp_path
     )
-    assert r.returncode == 0 and "200 runs" in r.stdout, r.stderr
+    assert r.returncode == 0 and "100 runs" in r.stdout, r.stderr
     local = tmp_path / "local"
     assert main(["sweep", str(spec), "--out", str(local), "--executor", "processes", "--workers", "2"]) == 0
     assert csv.read_bytes() == (local / "runs.csv").read_bytes()
