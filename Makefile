@@ -64,6 +64,7 @@ bench: $(STAMP)  ## speed ratios against Pinocchio, MuJoCo and CasADi, measured 
 	$(PY) bench/run.py
 	$(PY) bench/sweep_scale.py
 	$(PY) bench/sweep_bench.py
+	$(PY) bench/plan_bench.py
 
 bench-derivatives: $(STAMP)  ## make bench's derivatives part alone (bench/derivatives.py)
 	$(PY) bench/derivatives.py
