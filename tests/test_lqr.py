@@ -102,3 +102,18 @@ def test_options_built_in_code_are_checked_the_same_way():
     with pytest.raises(ControllerConfigError, match=r"^controller\.lqr_position = inf: must be a positive number"):
         check_options(bad, 5)
     assert parse_controller({"law": "lqr", "lqr_position": 0.2}).lqr.position == 0.2
+
+
+def test_a_mission_file_chooses_the_law_and_export_controller_refuses_it_in_one_line(tmp_path, capsys):
+    from qrm_toolchain.cli import main
+    from qrm_toolchain.formats.resources import data_path
+
+    text = data_path("missions/point-stabilization.toml").read_text(encoding="utf-8")
+    mission = tmp_path / "ps-lqr.toml"
+    mission.write_text(text.replace("observer = true", 'observer = false\nlaw = "lqr"\nlqr_position = 0.2'))
+    assert load_mission(mission).controller.lqr.position == 0.2
+    out = tmp_path / "exported"
+    assert main(["export-controller", "--mission", str(mission), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("qrm: error: law = 'lqr': no gain K") and "\n" not in err
+    assert not out.exists()

@@ -94,7 +94,10 @@ def lqr_law(model: QRMModel, q, qd, ref, p, opts: ControllerOptions, actuation: 
     """control_law's outputs for law = "lqr" (laws.control_law's arguments, z unused)."""
     gain, actuators = opts.lqr_gain, actuation.actuators
     if gain is None:
-        raise ControllerConfigError("law = 'lqr': the gain is unresolved (runtime.control.lqr.resolve_lqr)")
+        raise ControllerConfigError(
+            "law = 'lqr': no gain K (a run computes it at its mission's trim, runtime.control.lqr.resolve_lqr; "
+            "qrm export-controller exports the ndobc and pd laws only)"
+        )
     if actuators is None:
         raise ControllerConfigError("law = 'lqr': needs the model file's [actuators] (its inputs are rotor thrusts)")
     F, W = model.functions, thrust_map(actuators)
