@@ -92,8 +92,11 @@ def run_chunk(spec: Spec, tasks: list[Task]) -> list[dict]:
     """A batch of (scenario, run, controller) tasks: one submission per batch amortizes
     the executor's per-task overhead."""
     warm(spec)
+    # the batched closed loop's lanes (one_run.run_batch), LANES tasks at a time; the
+    # tasks of one controller and scenario share a compiled loop: grouped, their lanes are full
+    tasks = sorted(tasks, key=lambda t: (t[2], t[0]))
     rows = []
-    for g in range(0, len(tasks), LANES):  # the batched closed loop's lanes (one_run.run_batch)
+    for g in range(0, len(tasks), LANES):
         if _CANCEL.is_set():
             break
         rows.extend(run_batch(spec, tasks[g : g + LANES]))
