@@ -76,6 +76,7 @@ nav:
       - Reproducing §IV: reproduction.md
       - Robustness: robustness.md
       - Linearization and LQR: lqr.md
+      - Trajectory optimization: planning.md
       - Verification: verification.md
   - Benchmarks: benchmarks.md
   - Architecture: architecture.md
