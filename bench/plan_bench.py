@@ -57,8 +57,9 @@ def ours(mission, **kw) -> dict:
     t0 = time.perf_counter()
     try:
         p = runtime.plan(mission, **kw)
-    except ValueError as e:
-        return {"status": f"failed: {e}", "wall": time.perf_counter() - t0}
+    except (ValueError, RuntimeError) as e:  # RuntimeError: the solver refused the problem (fatrop's structure)
+        lines = [x for x in str(e).splitlines() if "structure" in x] or str(e).splitlines()
+        return {"status": f"failed: {lines[0][:160]}", "wall": time.perf_counter() - t0}
     r = p.report()
     r["wall"] = time.perf_counter() - t0
     r["per_iteration"] = p.solve_time / max(p.iterations, 1)
