@@ -174,6 +174,12 @@ class _Problem:
 
     def _infeasible(self, tr: ocp.Transcription, where: tuple, violation: float, status: str) -> str:
         what, knot = where
+        if violation <= FEASIBILITY_TOL:  # feasible, not optimal: not an infeasibility
+            return (
+                f"{self.mission.source}: plan not converged: {status} after {self.opts.max_iterations} iterations "
+                f"at most (every constraint met to {violation:.2g}, the optimum not reached; solver "
+                f"{self.opts.solver}): raise plan.max_iterations or try another plan.solver"
+            )
         return (
             f"{self.mission.source}: infeasible plan: {what} cannot be met at t = {knot * self.horizon.step:.6g} s "
             f"(violated by {violation:.3g} after {self.opts.max_iterations} iterations at most; solver "
