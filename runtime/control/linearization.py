@@ -33,7 +33,9 @@ TRIM_TOL = 1e-8  # |x'|_inf at a state asked to be a trim (m/s, rad/s, m/s^2, ra
 PBH_TOL = 1e-9  # sigma_min([A - lambda I, B]) / max(1, |[A, B]|_2) below this: uncontrollable
 
 
-def linearize_plant(model: QRMModel, actuators: Actuators, x, u, p, at_trim: bool = False) -> tuple:
+def linearize_plant(
+    model: QRMModel, actuators: Actuators, x, u, p, at_trim: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) of the coupled plant at (x, u) for parameters p; at_trim: refuse a state that
     is not an equilibrium (x' != 0), naming the residual."""
     nq = model.nq

@@ -48,7 +48,7 @@ def design(model: QRMModel, actuators: Actuators, p, weights: LQRWeights, at: Tr
     one line when the closed loop A - B K is not Hurwitz."""
     trim = hover_trim(model, actuators, p, at)
     A, B = linearize_plant(model, actuators, trim.x, trim.u, p, at_trim=True)
-    Minv = np.linalg.inv(np.asarray(model.mass_matrix(trim.q, params=p), dtype=float))
+    Minv = np.linalg.inv(np.asarray(model.mass_matrix(trim.q, params=p), dtype=np.float64))
     Q, R = bryson(model, weights, trim.u, Minv)
     try:
         P = scipy.linalg.solve_continuous_are(A, B, Q, R)

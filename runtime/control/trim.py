@@ -77,7 +77,9 @@ def _input_map_function(model: QRMModel) -> ca.Function:
 def input_map(model: QRMModel, actuators: Actuators, q, u) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """tau(q, u), d tau/d q (nq x nq) and d tau/d u (nq x (4 + n))."""
     nq, W = model.nq, thrust_map(actuators)
-    top, dtop_dphi, dtop_dv = (np.asarray(a, dtype=float) for a in _input_map_function(model)(q[3:6], W @ u[:ROTORS]))
+    top, dtop_dphi, dtop_dv = (
+        np.asarray(a, dtype=np.float64) for a in _input_map_function(model)(q[3:6], W @ u[:ROTORS])
+    )
     dtau_dq = np.zeros((nq, nq))
     dtau_dq[0:6, 3:6] = dtop_dphi
     dtau_du = np.zeros((nq, ROTORS + model.n_joints))
@@ -110,7 +112,7 @@ def check_chart(q: np.ndarray, what: str) -> None:
 def check_vector(value, n: int, what: str) -> np.ndarray:
     """A finite float vector of n entries, or one TrimError line naming it."""
     try:
-        v = np.array(value, dtype=float)
+        v = np.array(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise TrimError(f"{what} = {value!r}: must be {n} finite numbers") from None
     if v.shape != (n,):
@@ -167,7 +169,7 @@ def hover_trim(model: QRMModel, actuators: Actuators, p, at: TrimPoint = TrimPoi
 
 def _level_guess(model: QRMModel, actuators: Actuators, q, p, force) -> np.ndarray:
     """u balancing gravity with the base level: tau(q, u) = G(q) - force (least squares)."""
-    need = np.asarray(model.gravity(q, params=p), dtype=float).ravel() - force
+    need = np.asarray(model.gravity(q, params=p), dtype=np.float64).ravel() - force
     _, _, dtau_du = input_map(model, actuators, q, np.zeros(ROTORS + model.n_joints))
     return np.linalg.lstsq(dtau_du, need, rcond=None)[0]
 

@@ -34,8 +34,8 @@ def mission_trim_point(mission: Mission, model: QRMModel, p) -> TrimPoint:
     ref = mission.reference(np.zeros(3) if mission.start == "initial" else None).sample(mission.duration)[0]
     shape = ref[COM_COLUMNS : COM_COLUMNS + 1 + model.n_joints]
     zeta = np.r_[0.0, 0.0, shape]
-    com = np.asarray(model.com_reference(ref[0:3], zeta, params=p), dtype=float).ravel()
-    offset = np.asarray(model.system_com(np.r_[np.zeros(3), zeta], params=p), dtype=float).ravel()
+    com = np.asarray(model.com_reference(ref[0:3], zeta, params=p), dtype=np.float64).ravel()
+    offset = np.asarray(model.system_com(np.r_[np.zeros(3), zeta], params=p), dtype=np.float64).ravel()
     return TrimPoint(position=tuple(com - offset), yaw=float(shape[0]), joints=tuple(shape[1:]))
 
 
@@ -72,7 +72,7 @@ def _resolve(arg: Any, params: Any) -> tuple:
         return model, resolved.vector, resolved.model.actuators, mission_trim_point(mission, model, resolved.vector)
     model = arg if isinstance(arg, QRMModel) else load_model(arg, backend="casadi")
     if params is None:
-        p = np.asarray(model.params, dtype=float)
+        p = np.asarray(model.params, dtype=np.float64)
         described = parameters(None, model).model
     else:
         resolved = parameters(params, model)
@@ -161,9 +161,10 @@ def hover_report(model: Any) -> list[str]:
 
     m, p, actuators, at = _resolve(model, None)
     trim = hover_trim(m, actuators, p, at)
-    J = np.asarray(m.system_com_jacobian(trim.q, params=p), dtype=float)
+    J = np.asarray(m.system_com_jacobian(trim.q, params=p), dtype=np.float64)
     C = np.vstack([np.eye(m.nq, 2 * m.nq), np.hstack([J, np.zeros_like(J)])])  # q, then the system CoM
-    c = controllability(*linearize_plant(m, actuators, trim.x, trim.u, p, at_trim=True), C)
+    A, B = linearize_plant(m, actuators, trim.x, trim.u, p, at_trim=True)
+    c = controllability(A, B, C)
     f, tau = np.round(trim.u[:4], 4).tolist(), np.round(trim.u[4:], 4).tolist()
     out = [
         f"  hover trim (runtime.hover: at the origin, joints at 0, solved): rotor thrusts {f} N "
