@@ -134,7 +134,8 @@ class _Problem:
         tr = ocp.transcribe(self.model, self.actuators, self.p, self.limits, self.horizon, costs, self.opts.tolerance)
         solver = _solver(tr, self.opts)
         build = time.perf_counter() - t0
-        w0 = _initial_guess(tr, self.x0, self.u_trim)
+        ee0 = np.asarray(ocp.ee_function(self.model, self.p)(self.x0[: self.model.nq])).ravel()
+        w0 = _initial_guess(tr, self.x0, self.u_trim, ee0, self.targets)
         pv = np.concatenate([self.x0, self.targets.ravel(), self.u_trim])
         t1 = time.perf_counter()
         sol = solver(x0=w0, p=pv, lbx=tr.lbw, ubx=tr.ubw, lbg=tr.lbg, ubg=tr.ubg)
@@ -224,10 +225,21 @@ def _horizon(m: Mission, opts: PlanOptions, times: np.ndarray) -> ocp.Horizon:
     return ocp.Horizon(steps=N, step=opts.step, knots=tuple(knots))
 
 
-def _initial_guess(tr: ocp.Transcription, x0: np.ndarray, u_trim: np.ndarray) -> np.ndarray:
-    """Hover at the start for the whole horizon (the same guess the Crocoddyl anchor gets)."""
-    N = tr.horizon.steps
-    return tr.pack(np.tile(x0, (N + 1, 1)), np.tile(u_trim, (N, 1)))
+def _initial_guess(tr: ocp.Transcription, x0: np.ndarray, u_trim: np.ndarray, ee0=None, targets=None) -> np.ndarray:
+    """Hover at u* with the base carried rigidly along the waypoints (straight lines in time
+    between them, the attitude and joints of the start), or with ee0 None at the start for
+    the whole horizon (the Crocoddyl anchor's guess)."""
+    N, h = tr.horizon.steps, tr.horizon.step
+    X = np.tile(x0, (N + 1, 1))
+    if ee0 is not None:
+        nq = x0.size // 2
+        t = np.arange(N + 1) * h
+        kt = np.r_[0.0, np.asarray(tr.horizon.knots, dtype=float) * h]
+        pts = np.vstack([ee0, targets])
+        for i in range(3):
+            X[:, i] += np.interp(t, kt, pts[:, i]) - ee0[i]
+            X[:, nq + i] = np.gradient(X[:, i], h)
+    return tr.pack(X, np.tile(u_trim, (N, 1)))
 
 
 def _solver(tr: ocp.Transcription, opts: PlanOptions) -> ca.Function:
