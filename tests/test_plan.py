@@ -102,8 +102,9 @@ def test_plan_hits_its_waypoints_and_respects_the_limits(short):
 
 def test_plan_files_round_trip_and_name_the_model(short, tmp_path):
     _, p = short
-    paths = write_plan(p, tmp_path / "out", figures=False)
-    assert {q.name for q in paths} == {"plan.npz", "plan.json"}
+    paths = write_plan(p, tmp_path / "out")
+    assert {q.name for q in paths} == {"plan.npz", "plan.json", "plan-path.png", "plan-rotors.png", "plan-joints.png"}
+    assert (tmp_path / "out" / "plan.manifest.json").is_file()
     arrays, report = read_plan(tmp_path / "out")
     assert np.array_equal(arrays["x"], p.x) and np.array_equal(arrays["u"], p.u)
     layout = json.loads((Path(runtime.load_model("paper").directory) / "layout.json").read_text())
