@@ -52,9 +52,10 @@ class QRMModel:
     ``(q, qd, tau, params=None)``.
 
     The base attitude is ZYX Euler angles, a chart singular at pitch = pi/2 + k pi, where
-    the mass matrix in these coordinates is singular: ``forward_dynamics`` raises ValueError
-    naming q there (|cos(phi_p)| < PITCH_SINGULAR_COS = 1e-6; beyond it cond(M) ~ 1/cos^2
-    stays below ~1e12); every other method is well defined there and returns its value.
+    the mass matrix in these coordinates is singular: ``forward_dynamics`` and
+    ``forward_dynamics_derivatives`` (the methods that need M^-1) raise ValueError naming q
+    there (|cos(phi_p)| < PITCH_SINGULAR_COS = 1e-6; beyond it cond(M) ~ 1/cos^2 stays below
+    ~1e12); every other method is well defined there and returns its value.
     The simulation's closed loop does not go through these methods (it is compiled C of
     its own), so missions are unaffected."""
 
