@@ -737,11 +737,12 @@ def test_hardened_cli_input(argv, tmp_path, capsys):
 
 
 def test_runs_beyond_what_the_machine_can_summarize_are_refused(monkeypatch):
-    """The runs' limit follows the memory (runtime.simulation.limits), as the steps' does: with 1 GiB
-    available, 1e6 runs x 3 controllers (~2.9 GiB of rows) are refused when the spec is parsed."""
+    """The runs' limit follows the memory (runtime.simulation.limits), as the steps' does: with 64 MiB
+    available, 1e6 runs x 3 controllers (46 MiB of journal offsets, 16 bytes a task: the summary
+    streams the rows) are refused when the spec is parsed."""
     from qrm_toolchain.runtime.simulation import limits
 
-    monkeypatch.setattr(limits, "available_memory", lambda: 1 << 30)
+    monkeypatch.setattr(limits, "available_memory", lambda: 64 << 20)
     with pytest.raises(sweep.SweepError) as e:
         sweep.parse_spec(edited(SPEC, "runs", 1_000_000), src="s.toml")
     _one_line(str(e.value), ["runs = 1000000", "3000000 rows", "GiB"])
