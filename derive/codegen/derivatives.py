@@ -101,6 +101,17 @@ def partial(expr: sp.Expr, x: sp.Symbol, memo: dict) -> sp.Expr:
     return out
 
 
+def needed_leaves(leaves: Sequence[tuple], exprs: Sequence[sp.Expr]) -> list[tuple]:
+    """The leaf definitions the expressions need, transitively, in definition order."""
+    need = set().union(*(e.free_symbols for e in exprs)) if exprs else set()
+    keep = []
+    for sym, e in reversed(leaves):
+        if sym in need:
+            keep.append((sym, e))
+            need |= e.free_symbols
+    return keep[::-1]
+
+
 def d_theta(expr: sp.Expr, rule: dict, partials: dict | None = None) -> sp.Expr:
     """d expr / d theta_i by the chain rule through the leaves (rule: leaf -> derivative).
     ``partials``: a memo of partial derivatives, shared by the rules of every joint (a leaf

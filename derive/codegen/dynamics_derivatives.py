@@ -22,7 +22,7 @@ import sympy as sp
 
 from ..kinematics import cross
 from .chain import Chain, Leaves, generalized_force
-from .derivatives import partial
+from .derivatives import needed_leaves, partial
 
 QDD = "qdd"  # the inverse dynamics' acceleration argument (symbols qdd0, qdd1, ...)
 
@@ -57,22 +57,12 @@ def velocity_seeds(nq: int) -> list[dict]:
     return [{sp.Symbol(f"qd{i}"): sp.S.One} for i in range(nq)]
 
 
-def _needed(defs: Sequence[tuple], exprs: Sequence[sp.Expr]) -> list[tuple]:
-    need = set().union(*(e.free_symbols for e in exprs)) if exprs else set()
-    keep = []
-    for sym, e in reversed(defs):
-        if sym in need:
-            keep.append((sym, e))
-            need |= e.free_symbols
-    return keep[::-1]
-
-
 def forward_mode(defs: Sequence[tuple], roots: Sequence[sp.Expr], seeds: Sequence[dict], tag: str):
     """(new leaves, [[d root / d direction j for root] for j]): each needed leaf's derivative in
     direction j is the sum over the symbols of its expression of partial * their derivative (the
     seed's, or an earlier leaf's); a nonzero one that is not a symbol or a number becomes the leaf
     <leaf>_<tag><j>.  The partials are shared by all directions (one memo)."""
-    needed = _needed(defs, list(roots))
+    needed = needed_leaves(defs, list(roots))
     memo: dict = {}
     order = {sym: [x for x in sorted(e.free_symbols, key=str)] for sym, e in needed}
     new, out = [], []

@@ -20,6 +20,7 @@ import sympy as sp
 
 from qrm_toolchain.formats.model_file import mass_names
 
+from .derivatives import needed_leaves
 from .dynamics_derivatives import QDD, accelerations
 from .structured import StructuredForms, forms
 
@@ -470,17 +471,6 @@ class Lowered:
         return tuple(out)
 
 
-def _needed_leaves(leaves, exprs):
-    """The leaf definitions the expressions need, transitively, in definition order."""
-    need = set().union(*(e.free_symbols for e in exprs)) if exprs else set()
-    keep = []
-    for sym, e in reversed(leaves):
-        if sym in need:
-            keep.append((sym, e))
-            need |= e.free_symbols
-    return reversed(keep)
-
-
 def _schedule(defs, roots):
     """(symbol, expr) definitions in an order where each follows those it reads: depth
     first from each root in turn, dependencies by their position in ``defs``
@@ -523,14 +513,14 @@ def _lower(k: Kernel) -> Lowered:
             flat.append(sp.sympify(entry[1]))
             where.append((out.name, entry[0]))
     if k.cse_leaves:
-        needed = list(_needed_leaves(k.leaves, flat))
+        needed = list(needed_leaves(k.leaves, flat))
         temps, results = sp.cse([e for _, e in needed] + flat, symbols=sp.numbered_symbols("t"), optimizations=None)
         defs = list(temps) + [(s, e) for (s, _), e in zip(needed, results)]
         roots = [s for s, _ in needed] + [s for s, _ in temps]
         temps, results = _schedule(defs, roots), results[len(needed) :]
     else:
         temps, results = sp.cse(flat, symbols=sp.numbered_symbols("t"), optimizations=None)
-        temps = list(_needed_leaves(k.leaves, [e for _, e in temps] + list(results))) + list(temps)
+        temps = list(needed_leaves(k.leaves, [e for _, e in temps] + list(results))) + list(temps)
     used = set()
     for e in [e for _, e in temps] + list(results):
         used |= {s.name for s in e.free_symbols}
