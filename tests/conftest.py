@@ -19,7 +19,8 @@ def d():
 @pytest.fixture(scope="session")
 def lowered(d):
     """The paper's kernels, lowered for printing."""
-    from qrm_toolchain.derive.codegen.kernels import build_kernels, lower
+    from qrm_toolchain.derive.codegen.kernels import build_kernels
+    from qrm_toolchain.derive.codegen.lowering import lower
 
     return [lower(k) for k in build_kernels(d.model)]
 

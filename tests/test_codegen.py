@@ -15,7 +15,8 @@ import pytest
 import sympy as sp
 
 from qrm_toolchain.derive.codegen import c99, casadi_backend, generate, verify
-from qrm_toolchain.derive.codegen.kernels import build_kernels, lower
+from qrm_toolchain.derive.codegen.kernels import build_kernels
+from qrm_toolchain.derive.codegen.lowering import lower
 from qrm_toolchain.derive.codegen.printing import c_code
 from qrm_toolchain.formats.model_file import load
 

@@ -206,7 +206,8 @@ def test_random_rotations_and_axes_pass_the_verifier(tmp_path, rpy1, rpy2, a1, a
     """Any rotations and axes through from-urdf: the generated kernels equal the
     derivation exactly (derive/codegen/verify.py), as derive generate checks."""
     from qrm_toolchain.derive.codegen import verify
-    from qrm_toolchain.derive.codegen.kernels import build_kernels, lower
+    from qrm_toolchain.derive.codegen.kernels import build_kernels
+    from qrm_toolchain.derive.codegen.lowering import lower
 
     if quantized:  # the doubles of multiples of pi/2 (sin pi = 1.2e-16 noise)
         rpy1 = tuple(round(x / (np.pi / 2)) * (np.pi / 2) for x in rpy1)

@@ -3,7 +3,7 @@
 ``axis_rotation``, ``scaled``; derive/algebra.py: ``inertia``, over the ``ExpressionAlgebra``).
 
 Nothing is expanded: the chain is unrolled as products of the per-joint rotations and the
-recursions below, and ``kernels.lower`` shares what recurs by CSE.
+recursions below, and ``lowering.lower`` shares what recurs by CSE.
 
 Frames and symbols.  zeta = [Phi, Theta]; body frame = the quadrotor's.  Joint j:
 Q_j = Q_{j-1} Rot(a_j, theta_j), origin o_j = o_{j-1} + Q_{j-1} origin_j, axis

@@ -15,7 +15,8 @@ from qrm_toolchain.formats.model_file import DEFAULT_MODEL, load
 from qrm_toolchain.formats.resources import data_dir, relative_data_path, shipped_set_target
 
 from . import c99, casadi_backend, verify
-from .kernels import Layout, build_kernels, lower
+from .kernels import Layout, build_kernels
+from .lowering import lower
 
 TEMPLATES = data_dir("templates")
 GENERATED = data_dir("generated")

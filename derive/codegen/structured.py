@@ -5,7 +5,7 @@ The stage runs beside the derivation (derive/pipeline.py: kinematics -> lagrangi
 decomposition, in a ring where everything is expanded) and is built from the same
 kinematics: the chain (chain.py) is unrolled by the derivation's ``hat``,
 ``axis_rotation``, ``scaled`` and ``inertia`` over sympy expressions, its derivatives by
-derivatives.py.  Nothing is expanded: ``kernels.lower`` shares what recurs by CSE, and
+derivatives.py.  Nothing is expanded: ``lowering.lower`` shares what recurs by CSE, and
 ``kernels.build_kernels`` checks every emitted quantity against the derivation
 (verify.py) before anything is written: exactly for short chains, at random points of
 GF(p) for long ones.  The frames, symbols and recursions: chain.py's docstring.
