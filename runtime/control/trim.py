@@ -64,13 +64,19 @@ def thrust_map(actuators: Actuators) -> np.ndarray:
     return mixer_matrix(a, actuators.drag_coefficient, actuators.rotor_arm) / a
 
 
+def body_force(model: QRMModel, phi, v):
+    """The first six entries of tau for v = [u_t; tau_b] (SX or MX): the thrust u_t R0 e3 and
+    the Euler-coordinate torque T(Phi)^T tau_b."""
+    return ca.vertcat(v[0] * rotation_zyx(model, phi)[:, 2], euler_rate_map(model, phi).T @ v[1:4])
+
+
 @cache
 def _input_map_function(model: QRMModel) -> ca.Function:
     """(phi, v = [u_t; tau_b]) -> the first six entries of tau and their Jacobians in phi
     and v (CasADi's symbolic derivative of the generated attitude and euler_rate_map: the
     input map's, exact; the dynamics' derivatives come from the kernels)."""
     phi, v = ca.SX.sym("phi", 3), ca.SX.sym("v", 4)
-    out = ca.vertcat(v[0] * rotation_zyx(model, phi)[:, 2], euler_rate_map(model, phi).T @ v[1:4])
+    out = body_force(model, phi, v)
     return ca.Function("qrm_input_map", [phi, v], [out, ca.jacobian(out, phi), ca.jacobian(out, v)])
 
 

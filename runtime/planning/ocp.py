@@ -30,8 +30,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from qrm_toolchain.runtime.control.frames import euler_rate_map, rotation_zyx
-from qrm_toolchain.runtime.control.trim import ROTORS, thrust_map
+from qrm_toolchain.runtime.control.trim import ROTORS, body_force, thrust_map
 from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 CHART_LIMIT = math.radians(80.0)  # |roll|, |pitch| bound: the ZYX chart (mission.MAX_INITIAL_PITCH)
@@ -58,10 +57,7 @@ class Horizon:
 
 def input_force(model: QRMModel, actuators, q, u):
     """tau(q, u): the generalized force of the rotor thrusts and joint torques (SX or MX)."""
-    W = ca.DM(thrust_map(actuators))
-    v = W @ u[:ROTORS]
-    phi = q[3:6]
-    return ca.vertcat(v[0] * rotation_zyx(model, phi)[:, 2], euler_rate_map(model, phi).T @ v[1:4], u[ROTORS:])
+    return ca.vertcat(body_force(model, q[3:6], ca.DM(thrust_map(actuators)) @ u[:ROTORS]), u[ROTORS:])
 
 
 def rk4_step(model: QRMModel, actuators, p, h: float) -> ca.Function:
