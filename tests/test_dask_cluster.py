@@ -251,3 +251,23 @@ def test_a_model_line_that_cannot_be_repointed_is_refused():
         cluster._with_model(b'model = "a.toml"  # c\n[t]\nmodel = 1\n', "b.toml")
         == b'model = "b.toml"\n[t]\nmodel = 1\n'
     )
+
+
+def test_the_cancel_race_traceback_is_dropped_and_other_errors_are_not(caplog):
+    """dask's client logs (through tornado) an InvalidStateError when an interrupted sweep's
+    cancelled future is cancelled again: dropped, so Ctrl-C stays one line; any other error
+    logged there still shows."""
+    import concurrent.futures as cf
+    import logging
+
+    from qrm_toolchain.runtime.sweep import cluster
+
+    cluster._drop_cancel_races()
+    log = logging.getLogger("tornado.application")
+    for exc in (cf.InvalidStateError("CANCELLED: <Future state=cancelled>"), RuntimeError("a real failure")):
+        try:
+            raise exc
+        except Exception:
+            log.error("Exception in callback", exc_info=True)
+    shown = [r.exc_info[1] for r in caplog.records if r.name == "tornado.application"]
+    assert [type(e) for e in shown] == [RuntimeError]

@@ -18,6 +18,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import hashlib
 import json
+import logging
 import os
 import re
 import socket
@@ -68,6 +69,23 @@ def scheduler_address(scheduler: str | None) -> tuple[str, str] | None:
     return value, field
 
 
+class _CancelRace(logging.Filter):
+    """Drops the traceback dask's client has tornado log when a future that an interrupted
+    sweep cancelled is cancelled again inside distributed (InvalidStateError: CANCELLED, a
+    harmless race): after Ctrl-C the interruption's one line is the contract."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        exc = record.exc_info[1] if record.exc_info else None
+        return not (isinstance(exc, cf.InvalidStateError) and "CANCELLED" in str(exc))
+
+
+def _drop_cancel_races() -> None:
+    for name in ("tornado.application", "asyncio"):
+        log = logging.getLogger(name)
+        if not any(isinstance(f, _CancelRace) for f in log.filters):
+            log.addFilter(_CancelRace())
+
+
 def connect(address: str, field: str) -> tuple[cf.Executor, object]:
     """(executor, closer) on the running cluster at ``address``: a client.get_executor() that
     carries the sweep's inputs (``ShippingExecutor``).  ClusterError when the scheduler
@@ -76,6 +94,7 @@ def connect(address: str, field: str) -> tuple[cf.Executor, object]:
     from dask.distributed import Client
 
     try:
+        _drop_cancel_races()
         client = Client(address, timeout=CONNECT_TIMEOUT_S, set_as_default=False)
     except (OSError, TimeoutError) as e:
         raise ClusterError(
