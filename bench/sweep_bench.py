@@ -4,8 +4,8 @@ Prints, all measured in this run:
   * mission1-mc, RUNS runs (default its 1,000), wall time of `qrm sweep` with WORKERS local
     processes (default 2): the real path, process start-up, drawing, journal and summary
     included; with --serial the same sweep with $QRM_SWEEP_SERIAL=1 (simulate per run);
-  * CPU per 20-s mission inside a sweep (one process, thread CPU time of
-    one_run.run_batch over TASKS tasks, and of one_run.run_one over the same tasks: the
+  * CPU per 20-s mission inside a sweep (one process, thread CPU time of a worker's
+    executors.run_chunk over TASKS tasks, and of one_run.run_one over the same tasks: the
     same-run ratio), the paper's arm and the six-joint arm (a six-joint mission1-mc: the
     same scenario on six-joint-point-stabilization);
   * the closed loop alone: microseconds per step of the serial compiled loop
@@ -36,7 +36,7 @@ from qrm_toolchain.formats.resources import shipped
 from qrm_toolchain.runtime.simulation import batch, batch_run
 from qrm_toolchain.runtime.simulation.batch_c import LANES
 from qrm_toolchain.runtime.sweep import one_run
-from qrm_toolchain.runtime.sweep.executors import warm
+from qrm_toolchain.runtime.sweep.executors import run_chunk
 from qrm_toolchain.runtime.sweep.spec import SweepError, load_spec, parse_spec
 
 _NOT_OPS = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST}
@@ -68,12 +68,12 @@ def sweep_wall(runs: int, workers: int, serial: bool) -> float:
 
 
 def mission_cpu(spec, tasks: int) -> tuple[float, float]:
-    """CPU seconds per mission of run_batch and of run_one over the same tasks (this thread)."""
-    warm(spec)
+    """CPU seconds per mission (this thread) of a sweep worker's chunk (executors.run_chunk:
+    the batch, LANES tasks per run_batch) and of run_one over the same tasks."""
     todo = [(0, r, spec.controllers[0]) for r in range(tasks)]
-    one_run.run_batch(spec, todo[:LANES])  # the batched loop compiled or loaded
+    run_chunk(spec, todo[:LANES])  # warm: the loops and the batched loop compiled or loaded
     t = time.thread_time()
-    batched = one_run.run_batch(spec, todo)
+    batched = run_chunk(spec, todo)
     tb = time.thread_time() - t
     t = time.thread_time()
     serial = [one_run.run_one(spec, *task) for task in todo]

@@ -85,7 +85,9 @@ class Sinusoid:
     def __call__(self, t):
         t = _times(t)
         arg = 2 * np.pi * self.frequency * t[:, None] + np.asarray(self.phase, float)[None]
-        return np.asarray(self.amplitude, float)[None] * np.sin(arg)
+        np.sin(arg, out=arg)  # in place: the same values, no second (n, 3) array
+        arg *= np.asarray(self.amplitude, float)[None]
+        return arg
 
 
 @dataclass(frozen=True)
@@ -108,8 +110,9 @@ class DrydenGust:
         grid = np.arange(n) * h
         rng = np.random.default_rng(np.random.SeedSequence(list(self.seed)))
         sig = np.asarray(self.sigma, float)
-        x = ou_recursion(grid, rng.standard_normal((n, sig.size)), self.time_constant) * sig[None]
-        return np.column_stack([np.interp(t, grid, x[:, j]) for j in range(sig.size)])
+        x = ou_recursion(grid, rng.standard_normal((n, sig.size)), self.time_constant)
+        x *= sig[None]
+        return np.column_stack([np.interp(t, grid, c) for c in x.T])
 
 
 @dataclass(frozen=True)
@@ -128,7 +131,13 @@ class WhiteNoise:
         rng = np.random.default_rng(np.random.SeedSequence(list(self.seed)))
         sig = np.asarray(self.sigma, float)
         # Row k of the draw is the same for any horizon: the generator fills rows in order.
-        samples = rng.standard_normal((int(k.max(initial=0)) + 1, sig.size)) * sig[None]
+        count = int(k.max(initial=0)) + 1
+        samples = rng.standard_normal((count, sig.size))
+        samples *= sig[None]  # in place: the same products
+        # A grid at the noise's own rate (a sweep's 1 ms rows) reads every sample once, in
+        # order: the samples are the rows (no (n, w) gather)
+        if k.size == count and np.array_equal(k, np.arange(count)):
+            return samples
         return samples[k]
 
 
@@ -137,16 +146,26 @@ def ou_recursion(t, w, tc):
     vectorized: within a block x_k = A_k (x_s + sum_j b_j w_j / A_j) with
     A_k = exp(-(t_k - t_s) / tc); blocks span <= 30 tc so that 1/A stays < e^30
     (a Python loop over ~1e5 samples per run would cost more than the run)."""
-    b = np.sqrt(-np.expm1(-2 * np.diff(t) / tc))
+    b = np.diff(t)
+    b *= -2  # the same operations as sqrt(-expm1(-2 * diff(t) / tc)), in place
+    b /= tc
+    np.negative(np.expm1(b, out=b), out=b)
+    np.sqrt(b, out=b)
     x = np.empty_like(w)
     x[0] = w[0]
     s = 0
     while s < t.size - 1:
         e = int(np.searchsorted(t, t[s] + BLOCK_TIME_CONSTANTS * tc, side="right"))
         e = min(max(e, s + 2), t.size)
-        A = np.exp(-(t[s:e] - t[s]) / tc)[:, None]
-        inc = np.vstack([x[s : s + 1], b[s : e - 1, None] * w[s + 1 : e] / A[1:]])
-        x[s:e] = A * np.cumsum(inc, axis=0)
+        A = t[s:e] - t[s]
+        np.exp(np.negative(A, out=A) / tc, out=A)
+        A = A[:, None]
+        # the increments b_j w_j / A_j after x_s, summed in place: x[s:e] = A cumsum(...)
+        inc = x[s:e]
+        np.multiply(b[s : e - 1, None], w[s + 1 : e], out=inc[1:])
+        inc[1:] /= A[1:]
+        np.cumsum(inc, axis=0, out=inc)
+        inc *= A
         s = e - 1
     return x
 
@@ -159,7 +178,7 @@ class Sum:
         t = _times(t)
         out = np.zeros((t.size, 3))
         for p in self.parts:
-            out = out + p(t)
+            out += p(t)  # in place: the same sums, in the same order (from +0.0)
         return out
 
 

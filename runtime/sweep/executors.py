@@ -5,6 +5,7 @@ that Ctrl-C leaves nothing queued."""
 from __future__ import annotations
 
 import concurrent.futures as cf
+import ctypes
 import logging
 import os
 import signal
@@ -12,7 +13,7 @@ import threading
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import replace
-from functools import partial
+from functools import cache, partial
 
 from qrm_toolchain.formats.terminal import bar
 from qrm_toolchain.runtime.simulation.batch_c import LANES
@@ -43,6 +44,26 @@ def default_workers() -> int:
 
 _WARM_LOCK = threading.Lock()
 _WARM: set = set()
+
+# glibc's malloc gives a freed block of more than its thresholds back to the kernel, and the
+# next run's rows (the same ~7 MB each run: disturbance and noise rows, the log) fault it
+# in again: 1,762 page faults and 4-5 ms of system time per 20-s mission of mission1-mc,
+# measured (docs/sweep-speed.md).  A worker keeps its freed memory for the next run.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # mallopt's parameters (malloc.h)
+_MMAP_THRESHOLD = 32 << 20  # glibc's ceiling on 64 bits: larger blocks are still mapped
+_TRIM_THRESHOLD = 1 << 30
+
+
+@cache
+def keep_freed_memory() -> bool:
+    """Once per process: malloc serves blocks up to 32 MiB from its heap and keeps what is
+    freed (glibc's mallopt); False where there is no mallopt (another C library)."""
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError, TypeError):
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD)) & bool(mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD))
 
 
 def warm(spec: Spec) -> None:
@@ -91,6 +112,7 @@ _CANCEL = threading.Event()
 def run_chunk(spec: Spec, tasks: list[Task]) -> list[dict]:
     """A batch of (scenario, run, controller) tasks: one submission per batch amortizes
     the executor's per-task overhead."""
+    keep_freed_memory()
     warm(spec)
     # the batched closed loop's lanes (one_run.run_batch), LANES tasks at a time; the
     # tasks of one controller and scenario share a compiled loop: grouped, their lanes are full
