@@ -11,44 +11,41 @@ FDDP without the bounds, mim-solvers' CSQP) the time per iteration, the iteratio
 to converge, the final cost, bound violation and terminal errors, and the warm-started
 one-iteration MPC step.  docs/nmpc-anchor.md reports the numbers and the mapping.
 
-The model (built here from the model file, the conventions of bench/run.py): a FreeFlyer base
-named ``root_joint`` (what crocoddyl's thruster actuation looks for) carrying the quadrotor
-(m0, I0), then each arm joint a RevoluteUnaligned about its axis at its origin (joint 1: the
-mount) with its link, and an operational frame at the end effector.  The same physical system
-as the spec's (paper eq. (1), (9)) in other coordinates:
-
-* q_pin = [p, quaternion(R0(Phi)), theta], R0 = Rz(phi_y) Ry(phi_p) Rx(phi_r);
-  v_pin = [R0^T pdot, omega_b = T(Phi) Phidot, thetadot] (body twist, Pinocchio's local frame).
-* Accelerations: pddot = R0 (a_lin + omega_b x v_lin), Phiddot = T^-1 (a_ang - Tdot Phidot).
-* Input: ActuationModelFloatingBaseThrusters, thruster i at (x_i, y_i, 0) = (-A[2][i], A[1][i], 0)
-  pushing along body z with yaw torque A[3][i] f_i (A the spec's thrust_map): the body wrench is
-  [0 0 u_t, tau_b] = A f, the spec's (u_t R0 e3 in the world is R0 [0 0 u_t] in the body; T^T tau_b
-  is the same body torque's Euler-coordinate force); the joint torques pass through.
-* Cost: the end-effector and input residuals are the spec's exactly; the state residual is
-  Pinocchio's difference (the tangent-space log, ordered [p, R, theta, v_lin, omega, thetadot]
-  like our x) with the spec's weights index by index: equal to the spec's (x - xbar) to first
-  order at a level reference, not beyond (the JSON's "cost" section measures how far).
+The model and the coordinate maps: bench/crocoddyl_spec.py.  The cost: the end-effector and
+input residuals are the spec's exactly; the state residual is Pinocchio's difference (the
+tangent-space log, ordered [p, R, theta, v_lin, omega, thetadot] like our x) with the spec's
+weights index by index -- equal to the spec's (x - xbar) to first order at a level reference,
+not beyond -- and Crocoddyl's RK4 integrates the running cost over the four stages
+(h/6 (l1 + 2 l2 + 2 l3 + l4)) where the spec takes h l(x_k, u_k): the JSON's "cost_*" entries
+price one trajectory both ways.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import statistics
 import sys
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
+from crocoddyl_spec import (
+    accel_ours,
+    from_pin,
+    pinocchio_model,
+    read_model_file,
+    rk4_ours,
+    thruster_geometry,
+    to_pin,
+    validate_spec,
+)
 
-ROOT = Path(__file__).resolve().parent.parent
-COMPLEX_STEP = 1e-30  # Tdot by the complex step: exact to rounding, T is analytic
 CONVERGE_MAXITER = 500
 FIXED_ITERATIONS = 10
 REFERENCE_TH_STOP = 1e-14  # the reference solution: BoxFDDP converged as far as it goes
+CHECK_TOL = 1e-10  # --check-only: x' (relative), our-coordinate RK4 and ee (absolute) must agree to this
 NEVER = 1e-300  # a stop tolerance never met (crocoddyl refuses 0)
 
 
@@ -61,183 +58,11 @@ def parse_args(argv):
     ap.add_argument("--converge-repeats", type=int, default=50, help="repeats of the solves to convergence")
     ap.add_argument("--th-stop", type=float, default=1e-9, help="(Box)FDDP's stop: sum |Q_u|^2 below this")
     ap.add_argument("--kkt-tol", type=float, default=1e-4, help="CSQP's termination_tolerance (KKT inf-norm)")
+    ap.add_argument("--check-only", action="store_true", help="the equivalence errors only; exit 1 above CHECK_TOL")
     args = ap.parse_args(argv)
     if args.threads < 1:
         ap.error(f"--threads: {args.threads}: must be >= 1")
     return args
-
-
-# ---------------------------------------------------------------- coordinates (no pinocchio)
-
-
-def rotation_zyx(phi):
-    """R0(Phi) = Rz(phi_y) Ry(phi_p) Rx(phi_r) (works on complex input, for the complex step)."""
-    (cr, cp, cy), (sr, sp, sy) = np.cos(phi), np.sin(phi)
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
-
-
-def omega_map(phi):
-    """T(Phi): omega_b = T(Phi) Phidot for R0 = Rz Ry Rx (body angular velocity from Euler rates)."""
-    cr, sr, cp, sp = np.cos(phi[0]), np.sin(phi[0]), np.cos(phi[1]), np.sin(phi[1])
-    z = 0.0 * cr
-    return np.array([[1.0 + z, z, -sp], [z, cr, sr * cp], [z, -sr, cr * cp]])
-
-
-def omega_map_rate(phi, phid):
-    """Tdot = sum_k dT/dPhi_k Phidot_k, by the complex step."""
-    return np.imag(omega_map(np.asarray(phi) + 1j * COMPLEX_STEP * np.asarray(phid))) / COMPLEX_STEP
-
-
-def euler_zyx(R, near):
-    """(roll, pitch, yaw) of R, each angle on the branch nearest ``near``."""
-    phi = np.array(
-        [math.atan2(R[2, 1], R[2, 2]), math.asin(max(-1.0, min(1.0, -R[2, 0]))), math.atan2(R[1, 0], R[0, 0])]
-    )
-    return phi + 2 * math.pi * np.round((np.asarray(near) - phi) / (2 * math.pi))
-
-
-def quaternion_xyzw(R):
-    """Unit quaternion (x, y, z, w), w >= 0, of a rotation matrix (Shepperd's method)."""
-    t = np.trace(R)
-    i = int(np.argmax([t, R[0, 0], R[1, 1], R[2, 2]]))
-    if i == 0:
-        w = 0.5 * math.sqrt(1 + t)
-        q = [(R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w), (R[1, 0] - R[0, 1]) / (4 * w), w]
-    else:
-        a, b, c = i - 1, i % 3, (i + 1) % 3
-        s = 0.5 * math.sqrt(1 + R[a, a] - R[b, b] - R[c, c])
-        q = [0.0] * 3 + [(R[c, b] - R[b, c]) / (4 * s)]
-        q[a], q[b], q[c] = s, (R[b, a] + R[a, b]) / (4 * s), (R[c, a] + R[a, c]) / (4 * s)
-    q = np.array(q)
-    return q if q[3] >= 0 else -q
-
-
-def quaternion_matrix(qx):
-    x, y, z, w = qx
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def to_pin(x):
-    """Our x = [p, Phi, theta, pdot, Phidot, thetadot] -> Crocoddyl's [q_pin, v_pin]."""
-    n = x.size // 2
-    q, qd = x[:n], x[n:]
-    R = rotation_zyx(q[3:6])
-    v = np.r_[R.T @ qd[:3], omega_map(q[3:6]) @ qd[3:6], qd[6:]]
-    return np.r_[q[:3], quaternion_xyzw(R), q[6:], v]
-
-
-def from_pin(xp, near_phi):
-    """Crocoddyl's [q_pin, v_pin] -> our x (Euler angles on the branch nearest near_phi)."""
-    nv = xp.size - (xp.size - 1) // 2 - 1
-    q, v = xp[: xp.size - nv], xp[xp.size - nv :]
-    R = quaternion_matrix(q[3:7] / np.linalg.norm(q[3:7]))
-    phi = euler_zyx(R, near_phi)
-    qd = np.r_[R @ v[:3], np.linalg.solve(omega_map(phi), v[3:6]), v[6:]]
-    return np.r_[q[:3], phi, q[7:], qd]
-
-
-def accel_ours(x, a_pin):
-    """Our qddot from Pinocchio's a = d/dt v_pin at our state x."""
-    n = x.size // 2
-    phi, pd, phid = x[3:6], x[n : n + 3], x[n + 3 : n + 6]
-    R, T = rotation_zyx(phi), omega_map(phi)
-    v_lin, omega = R.T @ pd, T @ phid
-    pdd = R @ (a_pin[:3] + np.cross(omega, v_lin))
-    phidd = np.linalg.solve(T, a_pin[3:6] - omega_map_rate(phi, phid) @ phid)
-    return np.r_[pdd, phidd, a_pin[6:]]
-
-
-# ---------------------------------------------------------------- the model and the OCP
-
-
-def read_model_file(spec, override):
-    path = override or ROOT / "models" / f"{spec.get('model')}.toml"
-    if not path.is_file():
-        raise SystemExit(f"crocoddyl_ocp: model file {path}: not found (the spec's 'model' or --model-file)")
-    with open(path, "rb") as f:
-        return path, tomllib.load(f)
-
-
-def _numbers(value, field, n, what):
-    """value as n finite numbers, or one line naming the field, the value and what is allowed."""
-    ok = isinstance(value, list) and len(value) == n
-    ok = ok and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in value)
-    if not ok:
-        raise SystemExit(f"crocoddyl_ocp: spec field '{field}': {str(value)[:60]}: must be {n} finite numbers ({what})")
-    return np.array(value, float)
-
-
-def _field(spec, dotted):
-    v = spec
-    for k in dotted.split("."):
-        v = v.get(k) if isinstance(v, dict) else None
-    return v
-
-
-def validate_spec(spec, mf):
-    """Every field the anchor reads, checked once (sizes from the model file's joints)."""
-    n = 6 + len(mf["arm"]["joints"])
-    hz = spec.get("horizon", {})
-    if not (isinstance(hz.get("steps"), int) and hz["steps"] >= 1):
-        raise SystemExit(f"crocoddyl_ocp: spec field 'horizon.steps': {hz.get('steps')}: must be an integer >= 1")
-    if not (isinstance(hz.get("step"), (int, float)) and 0 < hz["step"] < math.inf):
-        raise SystemExit(f"crocoddyl_ocp: spec field 'horizon.step': {hz.get('step')}: must be a number > 0 (s)")
-    if hz.get("integrator", "rk4") != "rk4":
-        raise SystemExit(f"crocoddyl_ocp: spec field 'horizon.integrator': {hz['integrator']}: must be 'rk4'")
-    nu, N, what = n - 2, hz["steps"], f"{n} coordinates, {n - 2} inputs"
-    sizes = {"x0": 2 * n, "state_reference": 2 * n, "input_reference": nu, "ee_reference": 3, "weights.ee": 3,
-             "weights.state": 2 * n, "weights.input": nu, "weights.terminal_ee": 3, "weights.terminal_state": 2 * n,
-             "bounds.u_lower": nu, "bounds.u_upper": nu, "check.x": 2 * n, "check.u": nu, "check.xdot": 2 * n,
-             "check.rk4": 2 * n, "check.ee": 3}  # fmt: skip
-    for key, size in sizes.items():
-        _numbers(_field(spec, key), key, size, what)
-    A = spec.get("thrust_map")
-    if not (isinstance(A, list) and len(A) == 4):
-        raise SystemExit(f"crocoddyl_ocp: spec field 'thrust_map': {str(A)[:60]}: must be 4 rows of 4 numbers")
-    for k, row in enumerate(A):
-        _numbers(row, f"thrust_map[{k}]", 4, "[u_t; tau_b] = thrust_map f")
-    for key, rows, size in (("X", N + 1, 2 * n), ("U", N, nu)):
-        g = _field(spec, f"initial_guess.{key}")
-        if not (isinstance(g, list) and len(g) == rows):
-            raise SystemExit(f"crocoddyl_ocp: spec field 'initial_guess.{key}': must be {rows} rows (horizon.steps)")
-        for k, row in enumerate(g):
-            _numbers(row, f"initial_guess.{key}[{k}]", size, what)
-
-
-def pinocchio_model(pin, mf):
-    """(Pinocchio's model of the model file, the end effector's frame id); the module docstring."""
-    model = pin.Model()
-    model.gravity.linear = np.array([0.0, 0.0, -float(mf["gravity"])])
-    quad, arm = mf["quadrotor"], mf["arm"]
-    j = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root_joint")
-    model.appendBodyToJoint(
-        j, pin.Inertia(quad["mass"], np.zeros(3), np.array(quad["inertia"], float)), pin.SE3.Identity()
-    )
-    for k, joint in enumerate(arm["joints"]):
-        origin = np.array(arm["mount"] if k == 0 else joint.get("origin", [0.0, 0.0, 0.0]), float)
-        axis = np.array(joint["axis"], float)
-        j = model.addJoint(
-            j, pin.JointModelRevoluteUnaligned(axis / np.linalg.norm(axis)), pin.SE3(np.eye(3), origin), joint["name"]
-        )
-        if "link" in joint:
-            link = joint["link"]
-            inertia = pin.Inertia(link["mass"], np.array(link["com"], float), np.array(link["inertia"], float))
-            model.appendBodyToJoint(j, inertia, pin.SE3.Identity())
-    ee = pin.SE3(np.eye(3), np.array(arm["end_effector"], float))
-    fid = model.addFrame(pin.Frame("end_effector", j, model.getFrameId(joint["name"]), ee, pin.FrameType.OP_FRAME))
-    return model, fid
 
 
 class Anchor:
@@ -254,15 +79,11 @@ class Anchor:
         self.phi_ref = np.array(spec["state_reference"][3:6])
 
     def thrusters(self):
-        A = np.array(self.spec["thrust_map"])
-        if not np.allclose(A[0], 1.0):
-            raise SystemExit(f"crocoddyl_ocp: thrust_map row 0 {A[0].tolist()}: rotors must push along body z")
         out = []
-        for i in range(A.shape[1]):
-            pose = self.pin.SE3(np.eye(3), np.array([-A[2, i], A[1, i], 0.0]))
-            kind = self.croc.ThrusterType.CW if A[3, i] >= 0 else self.croc.ThrusterType.CCW
-            out.append(self.croc.Thruster(pose, abs(A[3, i]), kind))  # CW adds +c f_i e3, CCW -c f_i e3
-        return out
+        for x, y, c in thruster_geometry(self.spec["thrust_map"]):
+            kind = self.croc.ThrusterType.CW if c >= 0 else self.croc.ThrusterType.CCW
+            out.append(self.croc.Thruster(self.pin.SE3(np.eye(3), np.array([x, y, 0.0])), abs(c), kind))
+        return out  # crocoddyl: CW adds +c f_i e3 to the body torque, CCW -c f_i e3
 
     def costs(self, terminal):
         c, s, w = self.croc, self.spec, self.spec["weights"]
@@ -322,15 +143,6 @@ def vector_field(an, dam, data, x, u):
     """Our x' = [qd; qdd] from Crocoddyl's differential model at our x."""
     dam.calc(data, to_pin(x), u)
     return np.r_[x[x.size // 2 :], accel_ours(x, np.array(data.xout))]
-
-
-def rk4_ours(f, x, u, h):
-    """One RK4 step in OUR coordinates (the spec's discretization) of the vector field f."""
-    k1 = f(x, u)
-    k2 = f(x + 0.5 * h * k1, u)
-    k3 = f(x + 0.5 * h * k2, u)
-    k4 = f(x + h * k3, u)
-    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 def equivalence(an):
@@ -405,13 +217,15 @@ def set_tolerance(s, kind, args, off=False):
         s.th_stop = NEVER if off else args.th_stop
 
 
-def median_time(fn, repeats):
+def timed(out, key, fn, repeats, per=1):
+    """out[key_s] and out[key_min_s]: the median and the fastest of ``repeats`` calls of fn, over
+    ``per`` (the median is what a loaded machine gives; the fastest what the code costs)."""
     ts = []
     for _ in range(repeats):
         t = time.perf_counter()
         fn()
         ts.append(time.perf_counter() - t)
-    return statistics.median(ts)
+    out[f"{key}_s"], out[f"{key}_min_s"] = statistics.median(ts) / per, min(ts) / per
 
 
 def summary(an, s, kind):
@@ -449,27 +263,27 @@ def measure(an, kind, args, u_ref):
     if kind == "csqp":
         out.update(qp_iterations_last=int(s.qp_iters), eps_abs=float(s.eps_abs), eps_rel=float(s.eps_rel))
     sol_xs, sol_us = [np.array(x) for x in s.xs], [np.array(u) for u in s.us]
-    out["solve_s"] = median_time(lambda: s.solve(xs0, us0, CONVERGE_MAXITER, False), args.converge_repeats)
+    timed(out, "solve", lambda: s.solve(xs0, us0, CONVERGE_MAXITER, False), args.converge_repeats)
     out["solve_per_iteration_s"] = out["solve_s"] / max(out["iterations"], 1)
     set_tolerance(s, kind, args, off=True)
-    out["fixed_s"] = median_time(lambda: s.solve(xs0, us0, FIXED_ITERATIONS, False), args.repeats)
-    out["fixed_iterations"] = int(s.iter)
-    out["per_iteration_s"] = out["fixed_s"] / max(int(s.iter), 1)
+    s.solve(xs0, us0, FIXED_ITERATIONS, False)
+    out["fixed_iterations"] = int(s.iter)  # FIXED_ITERATIONS unless a step failed
+    per = max(int(s.iter), 1)
+    timed(out, "per_iteration", lambda: s.solve(xs0, us0, FIXED_ITERATIONS, False), args.repeats, per)
     x0 = np.array(s.problem.x0)
     s.problem.x0 = sol_xs[1]
     warm_x, warm_u = sol_xs[1:] + [sol_xs[-1]], sol_us[1:] + [sol_us[-1]]
-    out["mpc_step_1iter_s"] = median_time(lambda: s.solve(warm_x, warm_u, 1, False), args.repeats)
+    timed(out, "mpc_step_1iter", lambda: s.solve(warm_x, warm_u, 1, False), args.repeats)
     s.problem.x0 = x0
     return out, (sol_xs, sol_us)
 
 
 def problem_times(an, repeats):
     """One calc (the rollout's cost and dynamics) and one calcDiff (all derivatives) of the problem."""
-    p, (xs, us) = an.problem(), an.guess()
-    return {
-        "calc_s": median_time(lambda: p.calc(xs, us), repeats),
-        "calcDiff_s": median_time(lambda: p.calcDiff(xs, us), repeats),
-    }
+    p, (xs, us), out = an.problem(), an.guess(), {}
+    timed(out, "calc", lambda: p.calc(xs, us), repeats)
+    timed(out, "calcDiff", lambda: p.calcDiff(xs, us), repeats)
+    return out
 
 
 def versions(croc, pin):
@@ -494,6 +308,12 @@ def main(argv=None):
     model_path, mf = read_model_file(spec, args.model_file)
     validate_spec(spec, mf)
     an = Anchor(crocoddyl, pinocchio, spec, mf, args.threads)
+    if args.check_only:
+        eq = equivalence(an)
+        json.dump(eq, sys.stdout, indent=1)
+        print()
+        keys = ("xdot_max_rel_error", "rk4_our_coordinates_max_abs_error", "ee_max_abs_error")
+        return 1 if max(eq[k] for k in keys) > CHECK_TOL else 0
     report = {
         "spec": str(args.spec),
         "model_file": str(model_path),
@@ -520,7 +340,8 @@ def main(argv=None):
     report["load_average"] = {"start": load0, "end": list(os.getloadavg()), "cpus": os.cpu_count()}
     json.dump(report, sys.stdout, indent=1)
     print()
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
