@@ -60,15 +60,23 @@ def input_force(model: QRMModel, actuators, q, u):
     return ca.vertcat(body_force(model, q[3:6], ca.DM(thrust_map(actuators)) @ u[:ROTORS]), u[ROTORS:])
 
 
+def vector_field(model: QRMModel, actuators, p) -> ca.Function:
+    """(x, u) -> x' = [qd; qdd(q, qd, tau(q, u))] on the generated forward_dynamics (SX)."""
+    nq, nu = model.nq, ROTORS + model.n_joints
+    x, u = ca.SX.sym("x", 2 * nq), ca.SX.sym("u", nu)
+    fd, P = model.functions["forward_dynamics"], ca.DM(np.asarray(p, dtype=float))
+    q, qd = x[:nq], x[nq:]
+    return ca.Function("qrm_field", [x, u], [ca.vertcat(qd, fd(q, qd, input_force(model, actuators, q, u), P))])
+
+
 def rk4_step(model: QRMModel, actuators, p, h: float) -> ca.Function:
     """x_{k+1} = RK4_h(x_k, u_k) on the generated forward_dynamics, as one SX function."""
     nq, nu = model.nq, ROTORS + model.n_joints
     x, u = ca.SX.sym("x", 2 * nq), ca.SX.sym("u", nu)
-    fd, P = model.functions["forward_dynamics"], ca.DM(np.asarray(p, dtype=float))
+    v = vector_field(model, actuators, p)
 
     def f(xk):
-        q, qd = xk[:nq], xk[nq:]
-        return ca.vertcat(qd, fd(q, qd, input_force(model, actuators, q, u), P))
+        return v(xk, u)
 
     k1 = f(x)
     k2 = f(x + h / 2 * k1)
@@ -124,6 +132,12 @@ class Costs:
     velocity: float
 
 
+def stages(W, nx: int, nu: int, N: int):
+    """(X (nx, N+1), U (nu, N)): the states and inputs of a decision vector (MX)."""
+    body = ca.reshape(W[: N * (nx + nu)], nx + nu, N)
+    return ca.horzcat(body[:nx, :], W[N * (nx + nu) :]), body[nx:, :]
+
+
 def transcribe(model: QRMModel, actuators, p, limits: Limits, horizon: Horizon, costs: Costs, tolerance: float = 0.0):
     """The multiple-shooting NLP (a Transcription) of the module docstring; tolerance (m): each
     waypoint within a box of that half-width (0: equality)."""
@@ -132,9 +146,7 @@ def transcribe(model: QRMModel, actuators, p, limits: Limits, horizon: Horizon, 
     F = rk4_step(model, actuators, p, h).map(N, "thread", 2)
     ee = ee_function(model, p)
     W = ca.MX.sym("w", N * (nx + nu) + nx)
-    body = ca.reshape(W[: N * (nx + nu)], nx + nu, N)
-    X = ca.horzcat(body[:nx, :], W[N * (nx + nu) :])
-    U = body[nx:, :]
+    X, U = stages(W, nx, nu, N)
     nwp = len(horizon.knots)
     P = ca.MX.sym("p", nx + 3 * nwp + nu)
     x_init, targets, u_ref = P[:nx], ca.reshape(P[nx : nx + 3 * nwp], 3, nwp), P[nx + 3 * nwp :]

@@ -18,12 +18,16 @@ import numpy as np
 
 from qrm_toolchain.runtime.control.trim import ROTORS, hover_trim
 from qrm_toolchain.runtime.model.params import parameters
-from qrm_toolchain.runtime.planning import ocp
+from qrm_toolchain.runtime.planning import assembly, kernels, ocp
 from qrm_toolchain.runtime.planning.options import InfeasiblePlan, PlanError, PlanOptions, plan_options
 from qrm_toolchain.runtime.simulation.mission import Mission, load
 
 FEASIBILITY_TOL = 1e-6  # the largest bound or constraint violation a converged plan may have
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+# "compiled": IPOPT gets the Jacobian and Hessian assembled from the compiled interval
+# kernels (runtime.planning.kernels; CasADi's evaluator runs them without a C compiler);
+# "casadi": CasADi's own derivatives of the transcription, in its evaluator.
+DERIVATIVES = ("compiled", "casadi")
 
 
 @dataclass(frozen=True)
@@ -76,19 +80,20 @@ class Plan:
         }
 
 
-def plan(mission, options: PlanOptions | None = None, **overrides) -> Plan:
+def plan(mission, options: PlanOptions | None = None, *, derivatives: str = "compiled", **overrides) -> Plan:
     """The optimal trajectory of a mission (a Mission, a shipped name or a mission file).
 
     options: a PlanOptions (None: the mission's [plan] table over the defaults); overrides:
     its fields by name (step=, effort=, smoothness=, velocity=, tolerance=, solver=,
     max_iterations=, horizon=), checked like the file's.  PlanError (a ValueError), one
     line: a bad option, or an infeasible plan naming the constraint and the time where it
-    binds."""
+    binds.  derivatives: one of DERIVATIVES (the same NLP, its derivatives from compiled
+    kernels or from CasADi's graph)."""
     m = load(mission)
     opts = options or plan_options(m.data.get("plan"), src=m.source)
     opts = plan_options(overrides, src="plan()", base=opts) if overrides else opts
     problem = _Problem.of(m, opts)
-    return problem.solve()
+    return problem.solve(derivatives)
 
 
 @dataclass
@@ -128,11 +133,18 @@ class _Problem:
         sha = str(model.layout.get("model_sha256", ""))
         return cls(m, opts, model, p, act, limits, horizon, targets, times, _start(m, model, p), u_trim, sha)
 
-    def solve(self) -> Plan:
+    def _kernels(self, derivatives: str):
+        if derivatives not in DERIVATIVES:
+            raise PlanError(f"derivatives = {derivatives!r}: must be one of {', '.join(DERIVATIVES)}")
+        if derivatives == "casadi" or self.opts.solver != "ipopt":
+            return None
+        return kernels.compiled(self.model, self.actuators, self.p, self.horizon.step)
+
+    def solve(self, derivatives: str = "compiled") -> Plan:
         t0 = time.perf_counter()
         costs = ocp.Costs(self.opts.effort, self.opts.smoothness, self.opts.velocity)
         tr = ocp.transcribe(self.model, self.actuators, self.p, self.limits, self.horizon, costs, self.opts.tolerance)
-        solver = _solver(tr, self.opts)
+        solver = _solver(tr, self.opts, self._kernels(derivatives))
         build = time.perf_counter() - t0
         ee0 = np.asarray(ocp.ee_function(self.model, self.p)(self.x0[: self.model.nq])).ravel()
         w0 = _initial_guess(tr, self.x0, self.u_trim, ee0, self.targets)
@@ -242,7 +254,11 @@ def _initial_guess(tr: ocp.Transcription, x0: np.ndarray, u_trim: np.ndarray, ee
     return tr.pack(X, np.tile(u_trim, (N, 1)))
 
 
-def _solver(tr: ocp.Transcription, opts: PlanOptions) -> ca.Function:
+def _solver(tr: ocp.Transcription, opts: PlanOptions, k: kernels.Kernels | None = None) -> ca.Function:
+    """The NLP solver of opts.solver; with kernels k (IPOPT only), the constraint Jacobian and
+    the Lagrangian's Hessian assembled from them (runtime.planning.assembly), else CasADi's
+    own derivatives of the transcription."""
+    nlp, extra = (tr.nlp, {}) if k is None else assembly.ipopt_functions(tr, k, tr.nx // 2)
     if opts.solver == "ipopt":
         so = {
             "ipopt.max_iter": opts.max_iterations,
@@ -272,7 +288,7 @@ def _solver(tr: ocp.Transcription, opts: PlanOptions) -> ca.Function:
             "print_time": False,
             "error_on_fail": False,
         }
-    return ca.nlpsol("qrm_plan", opts.solver, tr.nlp, so)
+    return ca.nlpsol("qrm_plan", opts.solver, nlp, so | extra)
 
 
 def _violation(tr: ocp.Transcription, w: np.ndarray, g: np.ndarray) -> tuple[float, tuple]:
