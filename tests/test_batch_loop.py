@@ -172,11 +172,11 @@ static double ulps(double a, double b)
 int main(void)
 {
     unsigned long long s = 88172645463325252ULL;
-    double worst[3] = {0, 0, 0};
+    double worst[5] = {0, 0, 0, 0, 0};
     static const double sp[] = {0.0, -0.0, 1.0, -1.0, INFINITY, -INFINITY, NAN, 1e6, -1e22, 3.141592653589793,
                                 1e-300, 5e-324, 1.5707963267948966, 7.0, 600000.0, -2.5};
     for (long it = 0; it < 200000; ++it) {
-        vd x, y, r[3];
+        vd x, y, r[5];
         for (int i = 0; i < QRM_BL_LANES; ++i) {
             double u[2], scale = it % 4 == 0 ? 1.0 : it % 4 == 1 ? 40.0 : it % 4 == 2 ? 1e-3 : 1e5;
             for (int j = 0; j < 2; ++j) {
@@ -187,12 +187,14 @@ int main(void)
             y[i] = it < 16 ? sp[(3 * it + i) % 16] : u[1] * (it % 3 ? 1.0 : scale);
         }
         r[0] = v_sincos(x, 0); r[1] = v_sincos(x, 1); r[2] = v_atan2(y, x);
+        v_sincos2(x, &r[3], &r[4]);  /* the emitted form of a sin and a cos of one argument */
         for (int i = 0; i < QRM_BL_LANES; ++i) {
-            double e[3] = {ulps(r[0][i], sin(x[i])), ulps(r[1][i], cos(x[i])), ulps(r[2][i], atan2(y[i], x[i]))};
-            for (int j = 0; j < 3; ++j) if (e[j] > worst[j]) worst[j] = e[j];
+            double e[5] = {ulps(r[0][i], sin(x[i])), ulps(r[1][i], cos(x[i])), ulps(r[2][i], atan2(y[i], x[i])),
+                           ulps(r[3][i], sin(x[i])), ulps(r[4][i], cos(x[i]))};
+            for (int j = 0; j < 5; ++j) if (e[j] > worst[j]) worst[j] = e[j];
         }
     }
-    printf("%g %g %g\n", worst[0], worst[1], worst[2]);
+    printf("%g %g %g %g %g\n", worst[0], worst[1], worst[2], worst[3], worst[4]);
     return 0;
 }
 """
@@ -200,7 +202,7 @@ int main(void)
 
 def test_the_vector_sin_cos_atan2_are_within_one_ulp_of_libm(tmp_path):
     """batch_c's kernels (fdlibm's on vectors), with the batch's flags, against glibc's
-    sin, cos and atan2 on 800,000 arguments of four scales and the special values
+    sin, cos and atan2 (and sin and cos from one reduction) on 800,000 arguments of four scales and the special values
     (zeros, infinities, NaN, subnormals, beyond the reduction's range)."""
     import shlex
     import subprocess
@@ -213,4 +215,4 @@ def test_the_vector_sin_cos_atan2_are_within_one_ulp_of_libm(tmp_path):
     src.write_text(PRELUDE + _KERNEL_CHECK)
     subprocess.run([*shlex.split(compiler()), *CFLAGS, "-o", str(tmp_path / "k"), str(src), "-lm"], check=True)
     worst = [float(v) for v in subprocess.run([str(tmp_path / "k")], capture_output=True, text=True).stdout.split()]
-    assert len(worst) == 3 and max(worst) <= 1.0, worst  # sin, cos, atan2
+    assert len(worst) == 5 and max(worst) <= 1.0, worst  # sin, cos, atan2; sin and cos together

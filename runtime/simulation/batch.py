@@ -40,9 +40,12 @@ from qrm_toolchain.runtime.simulation.driver import ClosedLoop, LoopInputs
 # pressure-aware scheduling spills less in the long straight-line step.  Measured on the
 # paper's step (min of 60 x 100 steps, 4 lanes): 1.62 us per lane-step IEEE and
 # unscheduled, 1.41 us with these flags; -O2 2.5 us, 8 lanes 2.1-2.6 us (spills).
+# -freciprocal-math (one of -ffast-math's, the serial loop's): the vector field's 98
+# divisions share 15 denominators, each divided once and multiplied by (vdivpd was a
+# fifth of the vector field's samples); the same operations in every lane.
 CFLAGS = (
-    "-O3", "-march=native", "-fno-math-errno", "-ffp-contract=fast", "-fschedule-insns", "-fsched-pressure",
-    "-Wno-psabi", "-fPIC",
+    "-O3", "-march=native", "-fno-math-errno", "-ffp-contract=fast", "-freciprocal-math", "-fschedule-insns",
+    "-fsched-pressure", "-Wno-psabi", "-fPIC",
 )  # fmt: skip
 LDFLAGS = ("-shared",)
 # measured: every logged signal and the final state within 2e-12 of the serial loop's

@@ -93,21 +93,33 @@ static inline vd v_kcos(vd x, vd y)
     vd hz = BC(0.5) * z, w = BC(1.0) - hz;
     return w + (((BC(1.0) - w) - hz) + (z * r - x * y));
 }}
-static inline vd v_sincos(vd a, int cosine)
+/* sin and cos of one argument from one reduction (the two kernels are computed for either
+ * anyway): sin by n mod 4, cos(x) = sin(x + pi/2) by n + 1 */
+static inline void v_sincos2(vd a, vd *s, vd *c)
 {{
-    vd t = v_fabs(a), y0, y1, r;
-    vl n, q, big = ~(t <= BC(524288.0));  /* or not a number */
+    vd t = v_fabs(a), y0, y1, ks, kc, rs, rc;
+    vl n, big = ~(t <= BC(524288.0));  /* or not a number */
     long long any = 0;
     v_reduce(t, &y0, &y1, &n);
-    q = (n + cosine) & 3;  /* cos(x) = sin(x + pi/2) */
-    r = v_sel((q & 1) != 0, v_kcos(y0, y1), v_ksin(y0, y1));
-    r = v_sel((q & 2) != 0, -r, r);
-    if (!cosine) r = (vd)((vl)r ^ ((vl)a & ((vl){{0}} + (long long)0x8000000000000000ULL)));  /* sin is odd */
+    ks = v_ksin(y0, y1);
+    kc = v_kcos(y0, y1);
+    rs = v_sel((n & 1) != 0, kc, ks);
+    rs = v_sel((n & 2) != 0, -rs, rs);
+    rs = (vd)((vl)rs ^ ((vl)a & ((vl){{0}} + (long long)0x8000000000000000ULL)));  /* sin is odd */
+    rc = v_sel(((n + 1) & 1) != 0, kc, ks);
+    rc = v_sel(((n + 1) & 2) != 0, -rc, rc);
     for (int i = 0; i < QRM_BL_LANES; ++i) any |= big[i];
     if (any)  /* only those lanes: a lane's value never depends on the others' */
         for (int i = 0; i < QRM_BL_LANES; ++i)
-            if (big[i]) r[i] = cosine ? cos(a[i]) : sin(a[i]);
-    return r;
+            if (big[i]) {{ rs[i] = sin(a[i]); rc[i] = cos(a[i]); }}
+    *s = rs;
+    *c = rc;
+}}
+static inline vd v_sincos(vd a, int cosine)
+{{
+    vd s, c;
+    v_sincos2(a, &s, &c);
+    return cosine ? c : s;
 }}
 /* atan2 lane-wise: fdlibm's atan (its four reduction intervals chosen by masks, one
  * polynomial) on |y/x| and its quadrant rule; a vector with a lane where x or y is zero,
@@ -205,6 +217,26 @@ def _dense_rows(sp: ca.Sparsity) -> list[int]:
     return list(sp.row())
 
 
+def _sincos_pairs(f: ca.Function) -> dict:
+    """The sin and cos instructions of one argument (the same instruction's result):
+    {k: (pair, which, first)} -- pair i's v_sincos2 runs at its first instruction into
+    sc{i}_s, sc{i}_c (one reduction for both), which is "s" or "c"."""
+    producer, seen = {}, {}
+    for k in range(f.n_instructions()):
+        op = f.instruction_id(k)
+        if op in (ca.OP_SIN, ca.OP_COS):
+            seen.setdefault(producer[f.instruction_input(k)[0]], {}).setdefault(op, k)
+        if op != ca.OP_OUTPUT:
+            producer[f.instruction_output(k)[0]] = k
+    pairs: dict = {}
+    for ks in seen.values():
+        if len(ks) == 2:
+            i, (ks_, kc) = len(pairs) // 2, (ks[ca.OP_SIN], ks[ca.OP_COS])
+            pairs[ks_] = (i, "s", ks_ < kc)
+            pairs[kc] = (i, "c", kc < ks_)
+    return pairs
+
+
 def emit_function(
     f: ca.Function, name: str, before=None, head: str = "static void", prologue=(), io=("arg", "res")
 ) -> str:
@@ -218,9 +250,12 @@ def emit_function(
     src, dst = io
     rows_in = [_dense_rows(f.sparsity_in(i)) for i in range(f.n_in())]
     rows_out = [_dense_rows(f.sparsity_out(i)) for i in range(f.n_out())]
+    pairs = _sincos_pairs(f)
     body = [f"{head} {name}(const vd *const *arg, vd *const *res)", "{", *prologue]
     if f.sz_w():
         body.append("    vd " + ", ".join(f"w{i}" for i in range(f.sz_w())) + ";")
+    if pairs:
+        body.append("    vd " + ", ".join(f"sc{i}_{w}" for i in range(len(pairs) // 2) for w in "sc") + ";")
     for i, rows in enumerate(rows_out):
         if len(rows) < f.size1_out(i):
             body.append(f"    for (int i = 0; i < {f.size1_out(i)}; ++i) {dst}[{i}][i] = BC(0.0);")
@@ -233,6 +268,11 @@ def emit_function(
         elif op == ca.OP_OUTPUT:
             i, nz = f.instruction_output(k)
             body.append(f"    {dst}[{i}][{rows_out[i][nz]}] = w{f.instruction_input(k)[0]};")
+        elif k in pairs:
+            i, which, first = pairs[k]
+            if first:
+                body.append(f"    v_sincos2(w{f.instruction_input(k)[0]}, &sc{i}_s, &sc{i}_c);")
+            body.append(f"    w{f.instruction_output(k)[0]} = sc{i}_{which};")
         else:
             body.append(f"    w{f.instruction_output(k)[0]} = {_expression(f, k)};")
     body.append("}")
