@@ -318,7 +318,11 @@ def main(argv=None):
         "spec": str(args.spec),
         "model_file": str(model_path),
         "versions": versions(crocoddyl, pinocchio),
-        "threads": {"OMP_NUM_THREADS": os.environ["OMP_NUM_THREADS"], "problem_nthreads": an.problem().nthreads},
+        "threads": {
+            "OMP_NUM_THREADS": os.environ["OMP_NUM_THREADS"],
+            "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY"),
+            "problem_nthreads": an.problem().nthreads,
+        },
         "horizon": {"steps": an.N, "step": an.h, "nx_pin": an.state.nx, "ndx": an.state.ndx, "nu": an.nu},
         "settings": {
             "th_stop": args.th_stop,
