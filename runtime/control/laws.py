@@ -44,10 +44,11 @@ import casadi as ca
 from qrm_toolchain.runtime.control.coriolis import coriolis_products
 from qrm_toolchain.runtime.control.frames import E3, YAW, rotation_zyx
 from qrm_toolchain.runtime.control.gains import gain_matrix, gain_vector, symbolic_gains
+from qrm_toolchain.runtime.control.input_law import LawState, input_law
 from qrm_toolchain.runtime.control.lqr import lqr_law
 from qrm_toolchain.runtime.control.mixer import NO_ACTUATORS, Actuation, vehicle_inputs
 from qrm_toolchain.runtime.control.observer import disturbance_estimate, observer_dynamics
-from qrm_toolchain.runtime.control.options import ControllerOptions
+from qrm_toolchain.runtime.control.options import ControllerConfigError, ControllerOptions
 from qrm_toolchain.runtime.control.references import COM_COLUMNS, ORDERS
 from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
@@ -208,7 +209,7 @@ def _yaw_acceleration(M_S, C_S, N, tau_S0, zeta_dot, tau_hat, yaw_d_ddot):
 
 # --------------------------------------------------------------------------- the law
 def control_law(
-    model: QRMModel, q, qd, z, ref, p, opts: ControllerOptions, actuation: Actuation = NO_ACTUATORS
+    model: QRMModel, q, qd, z, ref, p, opts: ControllerOptions, actuation: Actuation = NO_ACTUATORS, held=None
 ) -> dict:
     """The whole controller as SX expressions of the measured state.
 
@@ -223,9 +224,15 @@ def control_law(
     actuation: the [actuators] the mixer and the limits use (runtime.control.mixer.Actuation).
     Returns tau (nq, the generalized force the vehicle applies), zdot and logged signals.
     "lqr": u = u* - K (x - x_ref) (runtime.control.lqr).
+    "nmpc": the inputs ``held`` (4 + n: rotor thrusts, joint torques) that the NMPC computed at
+    the start of the control period (runtime.control.nmpc), with the observer running.
     """
     if opts.law == "lqr":
         return lqr_law(model, q, qd, ref, p, opts, actuation)
+    if opts.law == "nmpc":
+        if held is None or actuation.actuators is None:
+            raise ControllerConfigError("law = 'nmpc': needs the model file's [actuators] and the held inputs")
+        return input_law(model, LawState(q, qd, z, ref, (0.0, 0.0)), held, p, opts, actuation)
     F = model.functions
     nr = 1 + model.n_joints
     zeta, zeta_dot = q[3:], qd[3:]

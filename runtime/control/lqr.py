@@ -5,14 +5,11 @@ Riccati equation at the hover trim, as SX expressions beside the paper's law (la
             at the hover trim (trim.hover_trim) of the coupled plant linearized by
             linearization.linearize_plant; Q, R by Bryson's rule (lqr_options).  Computed
             once per run in Python; the closed loop's graph takes K as a constant.
-  x_ref     q_ref = [eta_qm^d - com_offset(zeta_ref), zeta_ref], zeta_ref = [roll*, pitch*,
-            yaw^d, joints^d]: the CoM reference of Algorithm 1 (as the other laws use it)
-            moved to the base; qd_ref from its derivative and the shape references'.
-  u*(ref)   the trim at q_ref: tau(q_ref, u*) = G(q_ref), solved in closed form because the
-            trim's base is level (trim.py's docstring: thrust = G_z, tau_b = T^-T G_Phi).
+  x_ref     the state reference of runtime.control.input_law (Algorithm 1's CoM reference
+            moved to the base, roll*, pitch* of the trim); u*(ref): the trim at it.
   limit     the base's position error is scaled to norm <= lqr_position_limit before K.
   applied   thrust and body torque through Remark 2's mixer, saturated like the other laws'
-            outputs (mixer.vehicle_inputs); no observer (z' = 0, tau_hat = 0).
+            outputs (input_law: mixer.vehicle_inputs); no observer (z' = 0, tau_hat = 0).
 """
 
 from __future__ import annotations
@@ -24,13 +21,11 @@ import numpy as np
 import scipy.linalg
 
 from qrm_toolchain.formats.model_file import Actuators
-from qrm_toolchain.runtime.control.frames import euler_rate_map, rotation_zyx
-from qrm_toolchain.runtime.control.gains import gain_matrix
+from qrm_toolchain.runtime.control.input_law import LawState, input_law, reference_state, trim_input
 from qrm_toolchain.runtime.control.linearization import linearize_plant
 from qrm_toolchain.runtime.control.lqr_options import LQRGain, LQRWeights
-from qrm_toolchain.runtime.control.mixer import Actuation, vehicle_inputs
+from qrm_toolchain.runtime.control.mixer import Actuation
 from qrm_toolchain.runtime.control.options import ControllerConfigError, ControllerOptions
-from qrm_toolchain.runtime.control.references import COM_COLUMNS
 from qrm_toolchain.runtime.control.trim import ROTORS, TrimPoint, hover_trim, thrust_map
 from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
@@ -71,25 +66,6 @@ def resolve_lqr(opts: ControllerOptions, model: QRMModel, p, actuators: Actuator
     return replace(opts, lqr_gain=design(model, actuators, p, opts.lqr, at)[0])
 
 
-def _reference_state(model: QRMModel, ref, p, gain: LQRGain):
-    """q_ref, qd_ref (module docstring) and the shape reference's three orders."""
-    F, nr = model.functions, 1 + model.n_joints
-    rows = [ref[COM_COLUMNS + nr * k : COM_COLUMNS + nr * (k + 1)] for k in range(3)]
-    zeta = ca.vertcat(gain.q[3], gain.q[4], rows[0])
-    zeta_dot = ca.vertcat(0, 0, rows[1])
-    q_ref = ca.vertcat(ref[0:3] - F["system_com"](ca.vertcat(ca.SX.zeros(3), zeta), p), zeta)
-    J = F["system_com_jacobian"](q_ref, p)
-    qd_ref = ca.vertcat(ref[3:6] - J[:, 3:] @ zeta_dot, zeta_dot)
-    return q_ref, qd_ref, (zeta, zeta_dot, ca.vertcat(0, 0, rows[2]))
-
-
-def _trim_input(model: QRMModel, q_ref, p, W: np.ndarray):
-    """u* at q_ref with the base level: thrust G_z, tau_b = T^-T G_Phi, joints G_Theta."""
-    G = model.functions["gravity"](q_ref, p)
-    v = ca.vertcat(G[2], ca.solve(euler_rate_map(model, q_ref[3:6]).T, G[3:6]))
-    return ca.vertcat(ca.DM(np.linalg.inv(W)) @ v, G[6:])
-
-
 def lqr_law(model: QRMModel, q, qd, ref, p, opts: ControllerOptions, actuation: Actuation) -> dict:
     """control_law's outputs for law = "lqr" (laws.control_law's arguments, z unused)."""
     gain, actuators = opts.lqr_gain, actuation.actuators
@@ -100,38 +76,10 @@ def lqr_law(model: QRMModel, q, qd, ref, p, opts: ControllerOptions, actuation: 
         )
     if actuators is None:
         raise ControllerConfigError("law = 'lqr': needs the model file's [actuators] (its inputs are rotor thrusts)")
-    F, W = model.functions, thrust_map(actuators)
-    q_ref, qd_ref, (zeta_ref, zeta_ref_dot, zeta_ref_ddot) = _reference_state(model, ref, p, gain)
+    tilt = (gain.q[3], gain.q[4])
+    q_ref, qd_ref, _ = reference_state(model, ref, p, tilt)
     e = ca.vertcat(q - q_ref, qd - qd_ref)
     limit = opts.lqr.position_limit  # the error the linear design is asked to act on
     e[0:3] = e[0:3] * (limit / ca.fmax(ca.norm_2(e[0:3]), limit))
-    u = _trim_input(model, q_ref, p, W) - ca.DM(gain.K) @ e
-    v = ca.DM(W) @ u[:ROTORS]
-    phi = q[3:6]
-    r3 = rotation_zyx(model, phi)[:, 2]
-    tau_L = v[0] * r3
-    N = F["locked_map"](q[3:], p)
-    tau_S = ca.vertcat(euler_rate_map(model, phi).T @ v[1:4], u[ROTORS:]) + N.T @ tau_L
-    x1 = F["system_com"](q, p)
-    x2 = F["system_com_jacobian"](q, p) @ qd
-    e1, e2 = x1 - ref[0:3], x2 - ref[3:6]
-    zeros3 = ca.SX.zeros(3)
-    locked = dict(u_t=v[0], tau_L=tau_L, r3=r3, tau_hat=zeros3, e2=e2, x1dd=ref[6:9], zdot=zeros3)
-    applied = vehicle_inputs(model, locked, tau_S, N, phi, p, opts, actuation)
-    limits = ca.vertcat(applied.pop("rotors_saturated"), applied.pop("joints_saturated"), 0)
-    S_s = qd[3:] - zeta_ref_dot + gain_matrix(opts.gains.lambda_s) @ (q[3:] - zeta_ref)
-    return dict(
-        applied,
-        u_ct=tau_L,
-        tau_hat=zeros3,
-        tau_S=tau_S,
-        zeta_ref=zeta_ref,
-        zeta_ref_dot=zeta_ref_dot,
-        zeta_ref_ddot=zeta_ref_ddot,
-        NT_tau_hat=ca.SX.zeros(model.ns),
-        eta_qm=x1,
-        eta_qm_dot=x2,
-        S_l=e2 + gain_matrix(opts.gains.lambda_l) @ e1,
-        S_s=S_s,
-        limits=limits,
-    )
+    u = trim_input(model, q_ref, p, thrust_map(actuators)) - ca.DM(gain.K) @ e
+    return input_law(model, LawState(q, qd, ca.SX.zeros(3), ref, tilt), u, p, opts, actuation)

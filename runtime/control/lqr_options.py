@@ -15,7 +15,7 @@ lqr_position_limit is not a weight: the position error the gain sees is limited 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 from qrm_toolchain.formats.model_file import PHYSICAL_MAX
 from qrm_toolchain.formats.validation import is_real, show
@@ -51,7 +51,7 @@ class LQRWeights:
     position_limit: float = 0.5  # m
 
 
-LQR_KEYS = tuple(f"lqr_{f.name}" for f in fields(LQRWeights))
+LQR_KEYS = tuple(f"lqr_{f.name}" for f in fields(LQRWeights))  # tolerance_keys("lqr_")
 
 
 @dataclass(frozen=True)
@@ -71,22 +71,30 @@ def _ok(v) -> bool:
         return False
 
 
-def check_tolerance(src: str, key: str, v, error: type[Exception]) -> float:
-    """One lqr_* value: a positive finite number, or one line naming it."""
+def check_tolerance(src: str, key: str, v, error: type[Exception], prefix: str = "lqr_") -> float:
+    """One lqr_* (or nmpc_*: prefix) value: a positive finite number, or one line naming it."""
     if not _ok(v):
-        unit = UNITS[key.removeprefix("lqr_")]
+        unit = UNITS[key.removeprefix(prefix)]
         raise error(f"{src}.{key} = {show(v)}: must be a positive number <= {PHYSICAL_MAX:g} ({unit}; Bryson's rule)")
     return float(v)
 
 
-def parse_weights(table: dict, src: str, error: type[Exception]) -> LQRWeights:
-    """The lqr_* keys of a [controller] table (the others are the caller's)."""
-    return LQRWeights(**{k[4:]: check_tolerance(src, k, table[k], error) for k in LQR_KEYS if k in table})
+def tolerance_keys(prefix: str) -> tuple[str, ...]:
+    """The [controller] keys of Bryson's tolerances under a prefix ("lqr_", "nmpc_")."""
+    return tuple(f"{prefix}{f.name}" for f in fields(LQRWeights))
 
 
-def check_weights(w, src: str, error: type[Exception]) -> None:
-    """LQRWeights however built (ControllerOptions.lqr)."""
+def parse_weights(table: dict, src: str, error: type[Exception], prefix: str = "lqr_", base=None) -> LQRWeights:
+    """The lqr_* (prefix) keys of a [controller] table (the others are the caller's),
+    over base's values (default LQRWeights())."""
+    keys = tolerance_keys(prefix)
+    given = {k.removeprefix(prefix): check_tolerance(src, k, table[k], error, prefix) for k in keys if k in table}
+    return replace(LQRWeights() if base is None else base, **given)
+
+
+def check_weights(w, src: str, error: type[Exception], prefix: str = "lqr_") -> None:
+    """LQRWeights however built (ControllerOptions.lqr, NMPCOptions.tolerances)."""
     if not isinstance(w, LQRWeights):
-        raise error(f"{src}.lqr = {show(w)}: must be runtime.control.lqr_options.LQRWeights")
+        raise error(f"{src}.{prefix[:-1]} = {show(w)}: must be runtime.control.lqr_options.LQRWeights")
     for f in fields(LQRWeights):
-        check_tolerance(src, f"lqr_{f.name}", getattr(w, f.name), error)
+        check_tolerance(src, f"{prefix}{f.name}", getattr(w, f.name), error, prefix)

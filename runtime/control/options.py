@@ -1,7 +1,8 @@
 """What a mission chooses for its controller, and the one check of that choice.
 
 ControllerOptions: the gains (runtime.control.gains), the law ("ndobc", the paper's, or
-"pd", the baseline of docs/robustness.md, or "lqr", docs/lqr.md: its Q and R in ``lqr``),
+"pd", the baseline of docs/robustness.md, or "lqr", docs/lqr.md: its Q and R in ``lqr``,
+or "nmpc", docs/nmpc.md: its horizon, solver and weights in ``nmpc``),
 the yaw the desired attitude is built at, the attitude derivatives, the observer on/off
 and actuator saturation.  ``parse_controller`` reads a mission's ``[controller]`` table;
 ``check_options`` checks options however they were built; ``check_gains_fit`` checks them
@@ -18,6 +19,7 @@ import numpy as np
 from qrm_toolchain.formats.validation import is_real, show
 from qrm_toolchain.runtime.control.gains import GAIN_MAX, GAIN_MIN, GAIN_RANGE, Gains
 from qrm_toolchain.runtime.control.lqr_options import LQR_KEYS, LQRGain, LQRWeights, check_weights, parse_weights
+from qrm_toolchain.runtime.control.nmpc_options import NMPC_KEYS, NMPCOptions, check_nmpc, parse_nmpc
 from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 
@@ -26,7 +28,11 @@ class ControllerConfigError(ValueError):
 
 
 _SCALAR_KEYS = ("gamma_l", "eps1", "eps2")
-_CHOICES = {"yaw": ("measured", "desired"), "attitude_derivatives": ("analytic", "none"), "law": ("ndobc", "pd", "lqr")}
+_CHOICES = {
+    "yaw": ("measured", "desired"),
+    "attitude_derivatives": ("analytic", "none"),
+    "law": ("ndobc", "pd", "lqr", "nmpc"),
+}
 _FLAGS = ("observer", "saturation")
 
 
@@ -40,14 +46,16 @@ class ControllerOptions:
     saturation: bool = False  # clip rotor speeds and joint torques to [actuators]
     lqr: LQRWeights = field(default_factory=LQRWeights)  # law "lqr": Bryson's tolerances (lqr_* keys)
     lqr_gain: LQRGain | None = None  # law "lqr": K at the hover trim, computed per run (control.lqr)
+    nmpc: NMPCOptions = field(default_factory=NMPCOptions)  # law "nmpc": horizon, solver, weights (nmpc_* keys)
 
     def key(self) -> str:
         return repr(self)
 
 
 def has_observer(opts: ControllerOptions) -> bool:
-    """The disturbance observer runs: asked for, and part of the law (the PD baseline has none)."""
-    return opts.observer and opts.law == "ndobc"
+    """The disturbance observer runs: asked for, and part of the law (the PD baseline and the
+    LQR have none; the NMPC holds its estimate over the horizon)."""
+    return opts.observer and opts.law in ("ndobc", "nmpc")
 
 
 def parse_controller(
@@ -58,7 +66,7 @@ def parse_controller(
     the mission is for the paper's arm (Table I defaults, see Gains.for_arm)."""
     table = {} if table is None else dict(table)
     sizes = {"K_l_bar": 3, "K_s_bar": 3 + n_joints, "lambda_l": 3, "lambda_s": 3 + n_joints}
-    allowed = [*sizes, *_SCALAR_KEYS, *_CHOICES, *_FLAGS, *LQR_KEYS]
+    allowed = [*sizes, *_SCALAR_KEYS, *_CHOICES, *_FLAGS, *LQR_KEYS, *NMPC_KEYS]
     for k, v in table.items():
         if k not in allowed:
             raise ControllerConfigError(f"{src}.{k} = {v!r}: unknown key (allowed: {', '.join(allowed)})")
@@ -76,6 +84,7 @@ def parse_controller(
                 raise ControllerConfigError(f"{src}.{k} = {table[k]!r}: must be true or false")
             opts[k] = table[k]
     opts["lqr"] = parse_weights(table, src, ControllerConfigError)
+    opts["nmpc"] = parse_nmpc(table, src, ControllerConfigError)
     return ControllerOptions(gains=Gains.for_arm(n_joints, paper, **gains), **opts)
 
 
@@ -129,6 +138,7 @@ def check_options(opts: ControllerOptions, n_shape: int, src: str = "controller"
         if not isinstance(getattr(opts, k), (bool, np.bool_)):
             raise ControllerConfigError(f"{src}.{k} = {show(getattr(opts, k))}: must be true or false")
     check_weights(opts.lqr, src, ControllerConfigError)
+    check_nmpc(opts.nmpc, src, ControllerConfigError)
     if opts.lqr_gain is not None and not isinstance(opts.lqr_gain, LQRGain):
         raise ControllerConfigError(f"{src}.lqr_gain = {show(opts.lqr_gain)}: must be None (computed per run)")
     return opts

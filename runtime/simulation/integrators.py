@@ -194,7 +194,7 @@ def stiff_axes(model: QRMModel, pp, opts: ControllerOptions, h: float) -> tuple:
     512 seeded random shapes, times h, exceeds STIFF_H_RATE.  (M_S[i, i] <= M[3+i, 3+i],
     so this also covers the coupled plant; the smallest inertia is what matters, as it
     changes by orders of magnitude along a mission: theta1's with the arm's pitch.)"""
-    if opts.law == "lqr":  # its rates are not K_s / inertia; its defaults keep them non-stiff (docs/lqr.md)
+    if opts.law in ("lqr", "nmpc"):  # their rates are not K_s / inertia (docs/lqr.md, docs/nmpc.md)
         return ()
     Ms = sampled_shape_mass(model, tuple(float(v) for v in np.asarray(pp, dtype=float).ravel()))
     diag = Ms[:, np.arange(model.ns), np.arange(model.ns)]

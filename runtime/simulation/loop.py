@@ -158,7 +158,9 @@ def closed_loop_function(
     dref = ca.SX.sym("dref", derived_width(model))
     dist = ca.SX.sym("dist", physics.dist_width(model, features))
     pp = ca.SX.sym("pp", len(physics.plant_param_names(model, features)))
-    pc = ca.SX.sym("pc", model.n_params)
+    # law "nmpc": pc carries the period's held inputs after the model's parameters (held_inputs)
+    pc_full = ca.SX.sym("pc", model.n_params + held_inputs(model, opts))
+    pc, held = pc_full[0 : model.n_params], pc_full[model.n_params :]
     pm = pp[0 : model.n_params] if features.any else pp  # the model's parameters
     F = model.functions
     q, qd = plant_mod.to_generalized(model, x[0 : 2 * nq], pm, plant)
@@ -176,6 +178,7 @@ def closed_loop_function(
         pc,
         opts,
         Actuation(actuators, joint_torque, rotor_command=features.rotors),
+        held if held.numel() else None,
     )
     tau, extra, sig_over = c["tau"], [], {}
     if features.drag:  # at eta0: generalized force [F; 0], i.e. part of tau_dL
@@ -215,8 +218,14 @@ def closed_loop_function(
     log = ca.vertcat(*[sig[name] for name, _ in log_fields(model, features)])
     xdot, log = ca.cse([xdot, log])
     return ca.Function(
-        "closed_loop", [x, dref, dist, pp, pc], [xdot, log], ["x", "dref", "dist", "pp", "pc"], ["xdot", "log"]
+        "closed_loop", [x, dref, dist, pp, pc_full], [xdot, log], ["x", "dref", "dist", "pp", "pc"], ["xdot", "log"]
     )
+
+
+def held_inputs(model: QRMModel, opts: ControllerOptions) -> int:
+    """The inputs a law holds over its control period, read from pc after the model's
+    parameters: the NMPC's 4 rotor thrusts and n joint torques; none for the other laws."""
+    return 4 + model.n_joints if opts.law == "nmpc" else 0
 
 
 def _drag_signals(model: QRMModel, features: physics.Features, q, qd, dist, pp) -> dict:

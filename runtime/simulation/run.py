@@ -25,9 +25,10 @@ from qrm_toolchain.runtime.control.references import Reference
 from qrm_toolchain.runtime.model.qrm_model import QRMModel
 from qrm_toolchain.runtime.plant import options as physics
 from qrm_toolchain.runtime.simulation import loop as cl
+from qrm_toolchain.runtime.simulation import nmpc_run
 from qrm_toolchain.runtime.simulation.driver import ClosedLoop, LoopInputs, build
 from qrm_toolchain.runtime.simulation.integrators import Integrator, stiff_axes
-from qrm_toolchain.runtime.simulation.linearization import lqr_for_mission
+from qrm_toolchain.runtime.simulation.linearization import lqr_for_mission, mission_trim_point
 from qrm_toolchain.runtime.simulation.metrics import run_metrics, stiffness_metrics, waypoint_metrics
 from qrm_toolchain.runtime.simulation.mission import Mission
 from qrm_toolchain.runtime.simulation.overrides import Prepared, RunOptions, prepare_run
@@ -153,8 +154,14 @@ def simulate(
             prepared.plant_model.joint_torque_limits,
         )
     inputs, x0 = _loop_inputs(prepared, loop, reference, noise, x0)
-    log, status = _integrate(loop, run_mission, reference, noise, inputs, x0, progress)
-    return _result(prepared, loop.stiff, reference, log, status, wall0)
+    if loop.options.law == "nmpc":  # one control period per call, the NMPC's inputs between
+        trim_at = mission_trim_point(run_mission, prepared.model, prepared.controller_params)
+        s = nmpc_run.setup(loop, run_mission, reference, prepared.controller_params, prepared.plant_model, trim_at)
+        log, status, counts = nmpc_run.integrate(loop, run_mission, s, inputs, x0, progress)
+    else:
+        log, status = _integrate(loop, run_mission, reference, noise, inputs, x0, progress)
+        counts = {}
+    return _result(prepared, loop.stiff, reference, log, status, wall0, counts)
 
 
 def closed_loop_for(
@@ -309,12 +316,19 @@ def _first_non_finite(loop: ClosedLoop, x: np.ndarray, j: int, inputs: LoopInput
 
 
 def _result(
-    prepared: Prepared, stiff: tuple, reference: Reference, log: np.ndarray, status: str, wall0: float
+    prepared: Prepared,
+    stiff: tuple,
+    reference: Reference,
+    log: np.ndarray,
+    status: str,
+    wall0: float,
+    counts: dict | None = None,
 ) -> Result:
-    """The Result of a run's log: its arrays, metrics (run_metrics) and parameters."""
+    """The Result of a run's log: its arrays, metrics (run_metrics, and the law's own counts:
+    the NMPC's) and parameters."""
     mission, model = prepared.mission, prepared.model
     arrays = _arrays(log, mission, model)
-    metrics = run_metrics(arrays, prepared, stiff, status, time.perf_counter() - wall0)
+    metrics = run_metrics(arrays, prepared, stiff, status, time.perf_counter() - wall0) | (counts or {})
     arrays["observer_gamma"] = np.array(mission.controller.gains.gamma_l if mission.controller.observer else 0.0)
     metrics |= stiffness_metrics(arrays["q"][[0, -1]], prepared)
     if mission.reference_kind == "waypoints":

@@ -36,6 +36,8 @@ def controller_options(name: str, base: ControllerOptions, saturation: bool) -> 
         return replace(opts, observer=False)
     if name in ("pd", "lqr"):
         return replace(opts, law=name, observer=False)
+    if name == "nmpc":
+        return replace(opts, law="nmpc", observer=True)
     return replace(opts, observer=True, law="ndobc")
 
 
@@ -95,6 +97,9 @@ def run_one(spec: Spec, si: int, run: int, controller: str) -> dict:
     return row
 
 
+# The NMPC computes each period's inputs between calls of the compiled loop (nmpc_run): its
+# runs go through run_one (executors.run_chunk sorts a chunk's tasks by controller).
+SERIAL_CONTROLLERS = ("nmpc",)
 # the logged signals a row's metrics read (metrics_row)
 ROW_FIELDS = ("q", "eta_ee", "eta_ee_ref", "eta_qm", "eta_qm_ref", "limits", "rotor_speed_sq")
 
@@ -107,7 +112,7 @@ def run_batch(spec: Spec, tasks: list) -> list[dict]:
     from qrm_toolchain.runtime.simulation.batch import serial_forced
     from qrm_toolchain.runtime.simulation.metrics import judged_status
 
-    if serial_forced():
+    if serial_forced() or any(c in SERIAL_CONTROLLERS for _, _, c in tasks):
         return [run_one(spec, si, r, c) for si, r, c in tasks]
     setups = [batch_run.setup(*_task_run(spec, si, r, c)) for si, r, c in tasks]
     rows = []

@@ -32,7 +32,7 @@ from qrm_toolchain.runtime.simulation.mission import (
 )
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
 
-CONTROLLERS = ("ndobc", "no-observer", "pd", "lqr")
+CONTROLLERS = ("ndobc", "no-observer", "pd", "lqr", "nmpc")
 SWEEP_DIR = data_dir("sweeps")
 # what a sweep holds per task: the journal's line offset, and on --resume the line number of
 # its kept row (int64 each); the summary streams the rows (runtime.sweep.summary)

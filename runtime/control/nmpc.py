@@ -1,0 +1,346 @@
+"""The NMPC law's solver (issue 24, part 2): real-time iterations of a Gauss-Newton SQP on
+the generated model, one condensed QP per control period.
+
+The optimal control problem over N intervals of h (nmpc_options), x = [q, qd], u = [rotor
+thrusts (N), joint torques (N m)] (runtime.control.trim's inputs):
+
+  x_{k+1} = RK4_h(x_k, u_k; tau_hat)   x' = [qd; qdd(q, qd, tau(q, u) + [tau_hat; 0])]  (eq. (9))
+  J = sum_{k<N} h/2 (|ee(q_k) - p_k|^2_We + |x_k - xr_k|^2_Wx + |u_k - ur_k|^2_Wu)
+      + 1/2 (|ee(q_N) - p_N|^2_WNe + |x_N - xr_N|^2_WNx)
+  u_lower <= u_k <= u_upper            (rotor thrust in [0, a w_max^2], joint torque limits)
+  lower_j <= theta_j(k) <= upper_j     (where the model file declares the joint's limits)
+
+tau_hat, the disturbance observer's estimate at the start of the period, is held over the
+horizon (offset-free; the plant's tau_dL enters the same first three rows, eq. (9)).
+W = diag(1 / tolerance^2), Bryson's rule (runtime.control.lqr.bryson); WN = terminal x W.
+
+One iteration: linearize RK4 and the end effector at the current guess (X, U) -- one compiled
+call (CasADi's C of the step's Jacobians, in the content-addressed compile cache) --, condense
+the multiple-shooting QP onto the inputs (numpy), solve it (CasADi's conic interface to the
+dense QP solver), take the full step.  A period: the guess is the last solution shifted one
+interval (``shift``); ``iterations`` iterations; the first input is applied and held.  A QP that
+fails, or gives a non-finite or out-of-bounds step, is not taken: the shifted guess's first input
+is applied and the failure counted (``Solver.failures``).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import daqp
+import numpy as np
+
+from qrm_toolchain.runtime.control.nmpc_options import NMPCOptions
+from qrm_toolchain.runtime.control.trim import ROTORS, body_force, thrust_map
+from qrm_toolchain.runtime.model import cache as _cache
+from qrm_toolchain.runtime.model.qrm_model import QRMModel
+
+CFLAGS = ("-O3", "-march=native", "-fPIC")  # strict IEEE: the solver's results are reproducible
+LDFLAGS = ("-shared",)
+WOLFE = 1e-9  # the QP's Hessian is regularized by this times its largest diagonal entry
+INSIDE = 1e-9  # the applied input is kept this fraction of its range inside its bounds
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Input bounds (nu each) and the joint position limits ((index in x, lower, upper) triples)."""
+
+    u_lower: np.ndarray
+    u_upper: np.ndarray
+    joints: tuple
+
+
+@dataclass(frozen=True)
+class Weights:
+    """The diagonal weights of the cost (module docstring): end effector (3), state (nx), input (nu)."""
+
+    ee: np.ndarray
+    state: np.ndarray
+    input: np.ndarray
+    terminal: float
+
+
+@dataclass
+class Guess:
+    """The SQP's current trajectory: X (N + 1, nx), U (N, nu)."""
+
+    X: np.ndarray
+    U: np.ndarray
+
+    def shift(self) -> None:
+        """One interval later: every stage moved one back, the last repeated."""
+        self.X = np.vstack([self.X[1:], self.X[-1:]])
+        self.U = np.vstack([self.U[1:], self.U[-1:]])
+
+
+@dataclass(frozen=True)
+class Targets:
+    """The references over the horizon: end effector P (N + 1, 3), state XR (N + 1, nx),
+    input UR (N, nu)."""
+
+    P: np.ndarray
+    XR: np.ndarray
+    UR: np.ndarray
+
+
+def input_force(model: QRMModel, W: np.ndarray, q, u):
+    """tau(q, u): the generalized force of the rotor thrusts (through [u_t; tau_b] = W f) and
+    the joint torques (trim.body_force's map; SX or MX)."""
+    return ca.vertcat(body_force(model, q[3:6], ca.DM(W) @ u[:ROTORS]), u[ROTORS:])
+
+
+def step_functions(model: QRMModel, W: np.ndarray, p, h: float, steps: int) -> tuple[ca.Function, ca.Function]:
+    """(stage, ee): stage(x, u, tau_hat) -> (RK4_h(x, u), d/dx, d/du) mapped over the N
+    intervals; ee(q) -> (ee(q), d ee/dq) mapped over the N + 1 nodes (SX, for the C code)."""
+    nq, nu = model.nq, ROTORS + model.n_joints
+    x, u, w = ca.SX.sym("x", 2 * nq), ca.SX.sym("u", nu), ca.SX.sym("w", 3)
+    fd, P = model.functions["forward_dynamics"], ca.DM(np.asarray(p, dtype=float))
+
+    def f(xk):
+        q, qd = xk[:nq], xk[nq:]
+        tau = input_force(model, W, q, u) + ca.vertcat(w, ca.SX.zeros(nq - 3))
+        return ca.vertcat(qd, fd(q, qd, tau, P))
+
+    k1 = f(x)
+    k2 = f(x + h / 2 * k1)
+    k3 = f(x + h / 2 * k2)
+    k4 = f(x + h * k3)
+    xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    dense = ca.densify  # every output dense: numpy reads the buffers as arrays (Buffers)
+    one = ca.Function("nmpc_stage", [x, u, w], [xn, dense(ca.jacobian(xn, x)), dense(ca.jacobian(xn, u))])
+    q = ca.SX.sym("q", nq)
+    e = model.functions["end_effector"](q, P)
+    ee = ca.Function("nmpc_ee", [q], [e, dense(ca.jacobian(e, q))])
+    return one.expand().map(steps), ee.expand().map(steps + 1)
+
+
+def compiled(functions: tuple[ca.Function, ...], name: str) -> tuple[ca.Function, ...]:
+    """The functions as one C library in the compile cache (runtime/model/cache.py), loaded
+    back as CasADi externals; without a C compiler, the functions themselves (CasADi's VM)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for fn in functions:
+            cg.add(fn)
+        cg.generate(tmp + os.sep)
+        source = Path(tmp, f"{name}.c").read_text()
+    try:
+        lib = _cache.build_library(name, source, CFLAGS, LDFLAGS)
+    except _cache.CompilerNotFound:
+        return functions
+    return tuple(ca.external(fn.name(), str(lib)) for fn in functions)
+
+
+_FUNCTIONS: dict = {}
+
+
+def model_functions(model: QRMModel, W: np.ndarray, p, opts: NMPCOptions) -> tuple[ca.Function, ca.Function]:
+    """step_functions compiled (``compiled``), memoized per model, parameters, mixer and horizon:
+    a new set of weights or bounds builds no code."""
+    key = (model.digest, np.asarray(p, float).tobytes(), W.tobytes(), opts.steps, opts.step)
+    if key not in _FUNCTIONS:
+        fns = step_functions(model, W, p, opts.step, opts.steps)
+        _FUNCTIONS[key] = compiled(fns, f"nmpc_{model.digest[:12]}_{opts.steps}")
+    return _FUNCTIONS[key]
+
+
+class Buffers:
+    """A Function called on numpy arrays in place (CasADi's buffer interface: no DM on the way).
+    CasADi's matrices are column-major: an (r, c) input or output is a C-ordered (c, r) array."""
+
+    def __init__(self, f: ca.Function) -> None:
+        self._buf, self._eval = f.buffer()
+        self.out = [np.zeros((f.size2_out(i), f.size1_out(i))) for i in range(f.n_out())]
+        for i, a in enumerate(self.out):
+            self._buf.set_res(i, memoryview(a))
+
+    def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
+        keep = [np.ascontiguousarray(a, dtype=float) for a in args]
+        for i, a in enumerate(keep):
+            self._buf.set_arg(i, memoryview(a))
+        self._eval()
+        return self.out
+
+
+class Solver:
+    """The RTI solver of one model, parameter vector and options (module docstring)."""
+
+    def __init__(self, model: QRMModel, actuators, p, opts: NMPCOptions, bounds: Bounds, weights: Weights) -> None:
+        self.model, self.opts, self.bounds, self.weights = model, opts, bounds, weights
+        self.N, self.h = opts.steps, opts.step
+        self.nx, self.nu = 2 * model.nq, ROTORS + model.n_joints
+        self.stage, self.ee = (Buffers(f) for f in model_functions(model, thrust_map(actuators), p, opts))
+        nU = self.N * self.nu
+        self.n_rows = self.N * len(bounds.joints)
+        self.qp = None if opts.solver == "daqp" else _conic(opts.solver, nU, self.n_rows)
+        self.lbu = np.tile(bounds.u_lower, self.N)
+        self.ubu = np.tile(bounds.u_upper, self.N)
+        self.failures = 0
+        self.solve_times: list[float] = []
+        self._mu = 0.0  # the merit function's penalty: non-decreasing (line search)
+
+    def hover_guess(self, x0, u_ref) -> Guess:
+        """The cold start: x0 at every node, u_ref at every interval."""
+        return Guess(np.tile(np.asarray(x0, float), (self.N + 1, 1)), np.tile(np.asarray(u_ref, float), (self.N, 1)))
+
+    def control(self, guess: Guess, x0, tau_hat, targets: Targets, iterations: int) -> np.ndarray:
+        """``iterations`` SQP iterations from guess (updated in place) at the measured x0;
+        returns the first input (the fallback's when a QP fails)."""
+        t0 = time.perf_counter()
+        for _ in range(iterations):
+            if not self.iterate(guess, x0, tau_hat, targets):
+                self.failures += 1
+                break
+        self.solve_times.append(time.perf_counter() - t0)
+        # inside the bounds by a hair: the mixer's round trip f -> [u_t; tau_b] -> w^2 must not
+        # read a zero thrust as a (counted) negative rotor speed squared
+        margin = INSIDE * (self.bounds.u_upper - self.bounds.u_lower)
+        return np.clip(guess.U[0], self.bounds.u_lower + margin, self.bounds.u_upper - margin)
+
+    def iterate(self, guess: Guess, x0, tau_hat, targets: Targets, line_search: bool = False) -> bool:
+        """One Gauss-Newton SQP iteration in place; False (guess unchanged) if the QP fails.
+        line_search: the step is shortened until an l1 merit function decreases (for solves to
+        convergence: the cold start, the bench; the real-time iteration takes the full step)."""
+        N, nx, nu = self.N, self.nx, self.nu
+        X, U = guess.X, guess.U
+        w = np.tile(np.asarray(tau_hat, float), (N, 1))
+        F, A, B = self.stage(X[:-1], U, w)
+        A = A.reshape(N, nx, nx).transpose(0, 2, 1)  # (16 N, 16) column-major blocks: A_k^T
+        B = B.reshape(N, nu, nx).transpose(0, 2, 1)
+        c, G = self._condense(A, B, F - X[1:], np.asarray(x0, float) - X[0])
+        H, g, QGC = self._cost(X, U, targets, (A, B, c, G))
+        dU = self._solve_qp(H, g, self._state_rows(X, c, G), U.ravel())
+        if dU is None:
+            return False
+        dX = np.vstack([c[0], (c[1:] + G @ dU)])
+        dU = dU.reshape(N, nu)
+        alpha = 1.0
+        if line_search:
+            self._mu = max(self._mu, 2.0 * self._multipliers(A, QGC, dU).max())
+            alpha = self._step_length(guess, (dX, dU), (x0, w), targets)
+        guess.U = U + alpha * dU
+        guess.X = X + alpha * dX
+        return True
+
+    def _multipliers(self, A, QGC, dU) -> np.ndarray:
+        """|lambda| of the shooting constraints at the QP's solution, by the adjoint recursion
+        lambda_N = l_N, lambda_k = l_k + A_k^T lambda_{k+1}, l_k = Q_k dx_k + q_k = QGC_k [dU; 1]."""
+        ell = QGC @ np.r_[dU.ravel(), 1.0]
+        lam = np.empty_like(ell)
+        lam[-1] = ell[-1]
+        for k in range(self.N - 2, -1, -1):
+            lam[k] = ell[k] + A[k + 1].T @ lam[k + 1]
+        return np.abs(lam)
+
+    def _merit(self, X, U, xw: tuple, targets: Targets) -> float:
+        """J (nodes 1..N; node 0 is fixed by the constraint) + mu |shooting gaps|_1."""
+        x0, w = xw
+        N, nq, h, wt = self.N, self.model.nq, self.h, self.weights
+        F = self.stage(X[:-1], U, w)[0]
+        gaps = np.abs(F - X[1:]).sum() + np.abs(np.asarray(x0, float) - X[0]).sum()
+        E = self.ee(X[:, :nq])[0]
+        scale = np.r_[np.full(N - 1, h), wt.terminal]
+        node = ((E[1:] - targets.P[1:]) ** 2 @ wt.ee) + ((X[1:] - targets.XR[1:]) ** 2 @ wt.state)
+        J = 0.5 * (scale @ node + h * np.sum((U - targets.UR) ** 2 @ wt.input))
+        return float(J + self._mu * gaps)
+
+    def _step_length(self, guess: Guess, step: tuple, xw: tuple, targets: Targets) -> float:
+        """The first of 1, 1/2, ... 1/2^7 at which the merit decreases (else the last)."""
+        (dX, dU), X, U = step, guess.X, guess.U
+        phi0 = self._merit(X, U, xw, targets)
+        alpha = 1.0
+        for _ in range(7):
+            if self._merit(X + alpha * dX, U + alpha * dU, xw, targets) < phi0:
+                return alpha
+            alpha *= 0.5
+        return alpha
+
+    def _solve_qp(self, H, g, rows, u) -> np.ndarray | None:
+        """min 1/2 dU' H dU + g' dU within the input bounds and the joints' rows; None if the
+        solver fails or its step is not finite or leaves the bounds."""
+        lba, uba, A = rows
+        lbx, ubx = self.lbu - u, self.ubu - u
+        if self.qp is None:  # the daqp package: first the simple bounds, then A's rows
+            # presolve off: measured 0.54 against 0.92 ms on the paper's QP (120 inputs)
+            sense = np.zeros(len(lbx) + len(lba), np.int32)
+            dU, _, flag, _ = daqp.solve(H, g, A, np.r_[ubx, uba], np.r_[lbx, lba], sense, presolve=0)
+            ok = flag >= 1
+        else:
+            try:
+                sol = self.qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+            except RuntimeError:
+                return None
+            dU, ok = np.asarray(sol["x"]).ravel(), bool(self.qp.stats().get("success", False))
+        dU = np.asarray(dU, dtype=float)
+        tol = 1e-6 * (1.0 + np.abs(u))
+        if not ok or not np.all(np.isfinite(dU)) or np.any(dU < lbx - tol) or np.any(dU > ubx + tol):
+            return None
+        return dU
+
+    def _condense(self, A, B, d, dx0) -> tuple[np.ndarray, np.ndarray]:
+        """dx_k = c_k + G_k dU from dx_{k+1} = A_k dx_k + B_k du_k + d_k: c (N + 1, nx) and
+        G (N, nx, N nu) for k = 1..N (dx_0 = x0 - X_0 is fixed)."""
+        N, nx, nu = self.N, self.nx, self.nu
+        c = np.empty((N + 1, nx))
+        c[0] = dx0
+        G = np.zeros((N, nx, N * nu))
+        for k in range(N):
+            c[k + 1] = A[k] @ c[k] + d[k]
+            if k:
+                G[k, :, : k * nu] = A[k] @ G[k - 1, :, : k * nu]
+            G[k, :, k * nu : (k + 1) * nu] = B[k]
+        return c, G
+
+    def _cost(self, X, U, targets: Targets, lin: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The condensed Gauss-Newton Hessian and gradient in dU, and QGC_k = Q_k [G_k c_k] + [0 q_k]
+        (q_k: node k's gradient), by the backward recursion Z_N = QGC_N, Z_k = QGC_k + A_k^T Z_{k+1}:
+        row block i of [H g] is B_i^T Z_{i+1} (4x fewer operations than forming G^T Q G)."""
+        A, B, c, G = lin
+        N, nq, h, w = self.N, self.model.nq, self.h, self.weights
+        E, J = self.ee(X[:, :nq])
+        Je = J.reshape(N + 1, nq, 3)[1:]  # (N, nq, 3): d ee / dq transposed, nodes 1..N
+        scale = np.r_[np.full(N - 1, h), w.terminal]
+        GC = np.concatenate([G, c[1:, :, None]], axis=2)  # (N, nx, N nu + 1)
+        QGC = GC * (w.state[None, :, None] * scale[:, None, None])  # the diagonal part of Q_k
+        We = w.ee * scale[:, None]
+        QGC[:, :nq] += np.matmul(Je * We[:, None, :], np.matmul(Je.transpose(0, 2, 1), GC[:, :nq]))
+        QGC[:, :nq, -1] += np.matmul(Je, ((E[1:] - targets.P[1:]) * We)[:, :, None])[:, :, 0]
+        QGC[:, :, -1] += (X[1:] - targets.XR[1:]) * w.state * scale[:, None]
+        rows = np.empty((N, self.nu, GC.shape[2]))
+        Z = QGC[N - 1]
+        for i in range(N - 1, -1, -1):
+            rows[i] = B[i].T @ Z
+            if i:
+                Z = QGC[i - 1] + A[i].T @ Z
+        H = rows[:, :, :-1].reshape(N * self.nu, -1)
+        H = 0.5 * (H + H.T)
+        H[np.diag_indices_from(H)] += np.tile(h * w.input, N)
+        g = rows[:, :, -1].ravel() + (h * w.input * (U - targets.UR)).ravel()
+        H[np.diag_indices_from(H)] += WOLFE * np.abs(np.diag(H)).max()
+        return H, g, QGC
+
+    def _state_rows(self, X, c, G) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The joints' position limits at nodes 1..N as rows of the condensed QP."""
+        if not self.n_rows:
+            return np.zeros(0), np.zeros(0), np.zeros((0, self.N * self.nu))
+        idx = np.array([j for j, _, _ in self.bounds.joints])
+        lo = np.array([lo for _, lo, _ in self.bounds.joints])
+        hi = np.array([hi for _, _, hi in self.bounds.joints])
+        base = X[1:, idx] + c[1:, idx]
+        return (lo - base).ravel(), (hi - base).ravel(), G[:, idx, :].reshape(-1, G.shape[2])
+
+
+def _conic(name: str, n: int, rows: int) -> ca.Function:
+    """CasADi's interface to a dense QP solver (quiet, failures reported in its stats)."""
+    opts: dict = {"error_on_fail": False}
+    if name == "qpoases":
+        opts |= {"printLevel": "none", "sparse": False}
+    elif name == "osqp":
+        opts |= {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "max_iter": 10000, "polishing": True}}
+    elif name == "proxqp":
+        opts |= {"proxqp": {"eps_abs": 1e-9}}
+    return ca.conic("nmpc_qp", name, {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(rows, n)}, opts)
