@@ -18,10 +18,11 @@ disturbance tau_dL; a sweep drives the loop with signals that break that assumpt
 Every signal is a vectorized callable t[n] -> (n, 3) (noise: (n, 2 nq)), a pure function
 of its parameters and of the sample times: the random ones draw from
 numpy.random.default_rng(seed) afresh on every call, so the same t gives the same
-values (no global RNG).  The gust is the exact discretization of its shaping filter
-on its own fixed grid (spacing h = min(Tc/50, 1 ms)): x_{k+1} = a x_k + sigma sqrt(1 - a^2) w_k
-with a = exp(-h / Tc), x_0 ~ N(0, sigma^2) (stationary from the start), interpolated linearly
-to the sample times; the noise and the gust therefore do not depend on the integrator's grid.
+values (no global RNG; numpy's normal draws, drawn inline by normal_draws).  The gust
+is the exact discretization of its shaping filter on its own fixed grid (spacing
+h = min(Tc/50, 1 ms)): x_{k+1} = a x_k + sigma sqrt(1 - a^2) w_k with a = exp(-h / Tc),
+x_0 ~ N(0, sigma^2) (stationary from the start), interpolated linearly to the sample times;
+the noise and the gust therefore do not depend on the integrator's grid.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from qrm_toolchain.runtime.plant.normal_draws import standard_normal
 
 BLOCK_TIME_CONSTANTS = 30  # gust recursion blocks: 1/A stays < e^30
 # The gust's time constant Tc = L / V (s): the Dryden scale lengths and airspeeds of a
@@ -110,7 +113,7 @@ class DrydenGust:
         grid = np.arange(n) * h
         rng = np.random.default_rng(np.random.SeedSequence(list(self.seed)))
         sig = np.asarray(self.sigma, float)
-        x = ou_recursion(grid, rng.standard_normal((n, sig.size)), self.time_constant)
+        x = ou_recursion(grid, standard_normal(rng, (n, sig.size)), self.time_constant)
         x *= sig[None]
         return np.column_stack([np.interp(t, grid, c) for c in x.T])
 
@@ -132,7 +135,7 @@ class WhiteNoise:
         sig = np.asarray(self.sigma, float)
         # Row k of the draw is the same for any horizon: the generator fills rows in order.
         count = int(k.max(initial=0)) + 1
-        samples = rng.standard_normal((count, sig.size))
+        samples = standard_normal(rng, (count, sig.size))
         samples *= sig[None]  # in place: the same products
         # A grid at the noise's own rate (a sweep's 1 ms rows) reads every sample once, in
         # order: the samples are the rows (no (n, w) gather)
