@@ -194,3 +194,76 @@ def test_a_plan_for_another_model_is_refused(tmp_path, short):
     text = TRACK.format(model="three_joint", joints="[0.0, 0.5, 0.0]")
     with pytest.raises(runtime.MissionError, match=r"reference\.plan = 'planned': planned for another model"):
         runtime.simulate(_mission(tmp_path, text, "track.toml"))
+
+
+# --------------------------------------------------------------------------- compiled derivatives
+def _transcription(path):
+    from qrm_toolchain.runtime.planning import ocp
+    from qrm_toolchain.runtime.planning.options import plan_options
+    from qrm_toolchain.runtime.planning.plan import _Problem
+    from qrm_toolchain.runtime.simulation.mission import load
+
+    m = load(path)
+    pr = _Problem.of(m, plan_options(m.data.get("plan"), src=m.source))
+    o = pr.opts
+    costs = ocp.Costs(o.effort, o.smoothness, o.velocity)
+    return pr, ocp.transcribe(pr.model, pr.actuators, pr.p, pr.limits, pr.horizon, costs)
+
+
+def test_assembled_jacobian_and_hessian_are_casadis(short):
+    """The constraint Jacobian and the Lagrangian's Hessian IPOPT gets, assembled from the
+    compiled interval kernels (second-order adjoints through RK4), against CasADi's own
+    derivatives of the same transcription at a point off the solution (every entry)."""
+    import casadi as ca
+
+    from qrm_toolchain.runtime.planning import assembly, kernels
+
+    path, _ = short
+    pr, tr = _transcription(path)
+    k = kernels.compiled(pr.model, pr.actuators, pr.p, pr.horizon.step)
+    assert k.library is not None and k.library.is_file()  # compiled, in the cache
+    _, opts = assembly.ipopt_functions(tr, k, pr.model.nq)
+    ref = ca.nlpsol("ref", "ipopt", tr.nlp, {"print_time": False, "ipopt.print_level": 0})
+    rng = np.random.default_rng(7)
+    w = (
+        rng.normal(size=tr.lbw.size) * 0.3
+        + np.tile(np.r_[np.zeros(tr.nx), pr.u_trim], tr.horizon.steps + 1)[: tr.lbw.size]
+    )
+    pv = np.concatenate([pr.x0, pr.targets.ravel(), pr.u_trim])
+    lam_f, lam_g = 0.7, rng.normal(size=len(tr.rows))
+    g0, J0 = ref.get_function("nlp_jac_g")(w, pv)
+    g1, J1 = opts["jac_g"](w, pv)
+    assert np.abs(np.asarray(g0) - np.asarray(g1)).max() <= 1e-12
+    J0, J1 = np.asarray(ca.densify(J0)), np.asarray(ca.densify(J1))
+    assert np.abs(J0 - J1).max() <= 1e-12 * max(1.0, np.abs(J0).max())
+    H0 = np.asarray(ca.densify(ref.get_function("nlp_hess_l")(w, pv, lam_f, lam_g)))
+    H1 = np.asarray(ca.densify(opts["hess_lag"](w, pv, lam_f, lam_g)))
+    assert np.abs(H0).max() > 1.0 and np.abs(H0 - H1).max() <= 1e-11 * np.abs(H0).max()
+
+
+def test_compiled_and_casadi_derivatives_give_the_same_plan(short):
+    path, p = short
+    q = runtime.plan(path, derivatives="casadi")
+    assert q.status == p.status and abs(q.iterations - p.iterations) <= 1
+    assert np.abs(q.x - p.x).max() <= 1e-8 and np.abs(q.u - p.u).max() <= 1e-8
+    with pytest.raises(PlanError, match=r"derivatives = 'jit': must be one of compiled, casadi"):
+        runtime.plan(path, derivatives="jit")
+
+
+def test_a_warm_cache_needs_no_compiler(short):
+    """The kernels of a plan already made load from the compile cache in a new process with
+    no C compiler at all (CC names none): nothing is compiled twice."""
+    path, _ = short
+    code = (
+        "import sys; from qrm_toolchain.runtime.planning import kernels\n"
+        "from qrm_toolchain.runtime.planning.options import plan_options\n"
+        "from qrm_toolchain.runtime.planning.plan import _Problem\n"
+        "from qrm_toolchain.runtime.simulation.mission import load\n"
+        f"m = load({str(path)!r}); pr = _Problem.of(m, plan_options(m.data.get('plan')))\n"
+        "k = kernels.compiled(pr.model, pr.actuators, pr.p, pr.horizon.step)\n"
+        "print(k.library)\n"
+    )
+    env = {**__import__("os").environ, "CC": "/nonexistent/cc"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().endswith("lib.so") and "plan_kernels_" in r.stdout
