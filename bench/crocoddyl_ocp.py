@@ -58,6 +58,7 @@ def parse_args(argv):
     ap.add_argument("--converge-repeats", type=int, default=50, help="repeats of the solves to convergence")
     ap.add_argument("--th-stop", type=float, default=1e-9, help="(Box)FDDP's stop: sum |Q_u|^2 below this")
     ap.add_argument("--kkt-tol", type=float, default=1e-4, help="CSQP's termination_tolerance (KKT inf-norm)")
+    ap.add_argument("--solutions-out", type=Path, help="write the solutions in our coordinates (JSON) here")
     ap.add_argument("--check-only", action="store_true", help="the equivalence errors only; exit 1 above CHECK_TOL")
     args = ap.parse_args(argv)
     if args.threads < 1:
@@ -123,7 +124,8 @@ class Anchor:
         terminal = self.integrated(self.differential(terminal=True), 0.0, euler)
         x0 = to_pin(np.array(self.spec["x0"]))
         p = self.croc.ShootingProblem(x0, [running] * self.N, terminal)
-        p.nthreads = self.threads
+        if p.nthreads != self.threads:  # the setter warns once a Python model has switched threads off
+            p.nthreads = self.threads
         return p
 
     def guess(self):
@@ -278,6 +280,80 @@ def measure(an, kind, args, u_ref):
     return out, (sol_xs, sol_us)
 
 
+def rectangle_rule_model(an):
+    """A running model with the spec's cost quadrature h l(x_k, u_k): the RK4 step of a cost-free
+    differential model and the cost of an Euler model, both C++, glued in Python (so never timed).
+    A Python model turns crocoddyl's multithreading off for the whole process: build it last."""
+    c = an.croc
+    free = c.DifferentialActionModelFreeFwdDynamics(an.state, an.actuation, c.CostModelSum(an.state, an.nu))
+    dyn, cost = an.integrated(free, an.h), an.integrated(an.differential(), an.h, euler=True)
+
+    class Data(c.ActionDataAbstract):
+        def __init__(self, model):
+            super().__init__(model)
+            self.dd, self.cd = dyn.createData(), cost.createData()
+
+    class Model(c.ActionModelAbstract):
+        def __init__(self):
+            super().__init__(an.state, an.nu, cost.nr)
+
+        def calc(self, data, x, u=None):
+            if u is None:
+                cost.calc(data.cd, x)
+                data.xnext, data.cost = x, data.cd.cost
+                return
+            dyn.calc(data.dd, x, u)
+            cost.calc(data.cd, x, u)
+            data.xnext, data.cost = data.dd.xnext, data.cd.cost
+
+        def calcDiff(self, data, x, u=None):
+            if u is None:
+                cost.calcDiff(data.cd, x)
+                data.Lx, data.Lxx = data.cd.Lx, data.cd.Lxx
+                return
+            dyn.calcDiff(data.dd, x, u)
+            cost.calcDiff(data.cd, x, u)
+            data.Fx, data.Fu = data.dd.Fx, data.dd.Fu
+            data.Lx, data.Lu, data.Lxx, data.Luu, data.Lxu = (
+                data.cd.Lx,
+                data.cd.Lu,
+                data.cd.Lxx,
+                data.cd.Luu,
+                data.cd.Lxu,
+            )
+
+        def createData(self):
+            return Data(self)
+
+    model = Model()
+    model.u_lb, model.u_ub = an.lb, an.ub
+    return model
+
+
+def rectangle_rule_solution(an, args, rk4_solution):
+    """BoxFDDP on the spec's cost quadrature (the state residual still the tangent-space one): how
+    far the OCP Crocoddyl solves (RK4-stage cost) moves the optimum; untimed."""
+    running = rectangle_rule_model(an)
+    terminal = an.integrated(an.differential(terminal=True), 0.0)
+    problem = an.croc.ShootingProblem(to_pin(np.array(an.spec["x0"])), [running] * an.N, terminal)
+    s = an.croc.SolverBoxFDDP(problem)
+    s.th_stop = args.th_stop
+    converged = bool(s.solve(*an.guess(), CONVERGE_MAXITER, False))
+    xs, us = [np.array(x) for x in s.xs], [np.array(u) for u in s.us]
+    out = {"converged": converged, **summary(an, s, "boxfddp"), "cost_of_solution": costs(an, xs, us)}
+    out["max_abs_du_from_rk4_cost_solution"] = float(np.abs(np.array(us) - np.array(rk4_solution[1])).max())
+    return out, (xs, us)
+
+
+def write_solutions(path, an, solutions):
+    """Each solution in our coordinates: {name: {"X": (N+1) x 2n, "U": N x nu}} as JSON."""
+    ours = {
+        name: {"X": [from_pin(x, an.phi_ref).tolist() for x in xs], "U": [u.tolist() for u in us]}
+        for name, (xs, us) in solutions.items()
+    }
+    path.write_text(json.dumps(ours))
+
+
 def problem_times(an, repeats):
     """One calc (the rollout's cost and dynamics) and one calcDiff (all derivatives) of the problem."""
     p, (xs, us), out = an.problem(), an.guess(), {}
@@ -338,9 +414,13 @@ def main(argv=None):
     report["problem"] = problem_times(an, args.repeats)
     report["reference_solution"], u_ref = reference_solution(an)
     kinds = ["boxfddp", "fddp"] + (["csqp"] if report["versions"]["mim_solvers"] else [])
+    solutions = {}
     for kind in kinds:
-        report["solvers"][kind], sol = measure(an, kind, args, u_ref)
-        report["solvers"][kind]["cost_of_solution"] = costs(an, *sol)
+        report["solvers"][kind], solutions[kind] = measure(an, kind, args, u_ref)
+        report["solvers"][kind]["cost_of_solution"] = costs(an, *solutions[kind])
+    report["rectangle_rule"], solutions["rectangle_rule"] = rectangle_rule_solution(an, args, solutions["boxfddp"])
+    if args.solutions_out:
+        write_solutions(args.solutions_out, an, solutions)
     report["load_average"] = {"start": load0, "end": list(os.getloadavg()), "cpus": os.cpu_count()}
     json.dump(report, sys.stdout, indent=1)
     print()
