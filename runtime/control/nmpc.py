@@ -181,7 +181,7 @@ class Solver:
         self.ubu = np.tile(bounds.u_upper, self.N)
         self.failures = 0
         self.solve_times: list[float] = []
-        self._mu = 0.0  # the merit function's penalty: non-decreasing (line search)
+        self._mu = 0.0  # the line search's l1 penalty: non-decreasing
 
     def hover_guess(self, x0, u_ref) -> Guess:
         """The cold start: x0 at every node, u_ref at every interval."""
@@ -220,11 +220,36 @@ class Solver:
         dU = dU.reshape(N, nu)
         alpha = 1.0
         if line_search:
-            self._mu = max(self._mu, 2.0 * self._multipliers(A, QGC, dU).max())
+            self._mu = max(self._mu, 2.0 * float(self._multipliers(A, QGC, dU).max()))
             alpha = self._step_length(guess, (dX, dU), (x0, w), targets)
         guess.U = U + alpha * dU
         guess.X = X + alpha * dX
         return True
+
+    def _merit(self, X, U, xw: tuple, targets: Targets) -> tuple[float, float]:
+        """(J over nodes 1..N -- node 0 is fixed by its constraint --, the shooting gaps' l1 norm)."""
+        x0, w = xw
+        N, nq, h, wt = self.N, self.model.nq, self.h, self.weights
+        F = self.stage(X[:-1], U, w)[0]
+        gaps = np.abs(F - X[1:]).sum() + np.abs(np.asarray(x0, float) - X[0]).sum()
+        E = self.ee(X[:, :nq])[0]
+        scale = np.r_[np.full(N - 1, h), wt.terminal]
+        node = ((E[1:] - targets.P[1:]) ** 2 @ wt.ee) + ((X[1:] - targets.XR[1:]) ** 2 @ wt.state)
+        J = 0.5 * (scale @ node + h * np.sum((U - targets.UR) ** 2 @ wt.input))
+        return float(J), float(gaps)
+
+    def _step_length(self, guess: Guess, step: tuple, xw: tuple, targets: Targets) -> float:
+        """The first of 1, 1/2, ... 1/2^7 at which the l1 merit J + mu |gaps|_1 decreases (else
+        the last); mu, twice the largest shooting multiplier seen, is non-decreasing."""
+        (dX, dU), X, U = step, guess.X, guess.U
+        J0, th0 = self._merit(X, U, xw, targets)
+        alpha = 1.0
+        for _ in range(7):
+            J, th = self._merit(X + alpha * dX, U + alpha * dU, xw, targets)
+            if J + self._mu * th < J0 + self._mu * th0:
+                return alpha
+            alpha *= 0.5
+        return alpha
 
     def _multipliers(self, A, QGC, dU) -> np.ndarray:
         """|lambda| of the shooting constraints at the QP's solution, by the adjoint recursion
@@ -235,29 +260,6 @@ class Solver:
         for k in range(self.N - 2, -1, -1):
             lam[k] = ell[k] + A[k + 1].T @ lam[k + 1]
         return np.abs(lam)
-
-    def _merit(self, X, U, xw: tuple, targets: Targets) -> float:
-        """J (nodes 1..N; node 0 is fixed by the constraint) + mu |shooting gaps|_1."""
-        x0, w = xw
-        N, nq, h, wt = self.N, self.model.nq, self.h, self.weights
-        F = self.stage(X[:-1], U, w)[0]
-        gaps = np.abs(F - X[1:]).sum() + np.abs(np.asarray(x0, float) - X[0]).sum()
-        E = self.ee(X[:, :nq])[0]
-        scale = np.r_[np.full(N - 1, h), wt.terminal]
-        node = ((E[1:] - targets.P[1:]) ** 2 @ wt.ee) + ((X[1:] - targets.XR[1:]) ** 2 @ wt.state)
-        J = 0.5 * (scale @ node + h * np.sum((U - targets.UR) ** 2 @ wt.input))
-        return float(J + self._mu * gaps)
-
-    def _step_length(self, guess: Guess, step: tuple, xw: tuple, targets: Targets) -> float:
-        """The first of 1, 1/2, ... 1/2^7 at which the merit decreases (else the last)."""
-        (dX, dU), X, U = step, guess.X, guess.U
-        phi0 = self._merit(X, U, xw, targets)
-        alpha = 1.0
-        for _ in range(7):
-            if self._merit(X + alpha * dX, U + alpha * dU, xw, targets) < phi0:
-                return alpha
-            alpha *= 0.5
-        return alpha
 
     def _solve_qp(self, H, g, rows, u) -> np.ndarray | None:
         """min 1/2 dU' H dU + g' dU within the input bounds and the joints' rows; None if the
