@@ -267,6 +267,10 @@ def _solver(tr: ocp.Transcription, opts: PlanOptions, k: kernels.Kernels | None 
             "ipopt.print_level": 0,
             "print_time": False,
             "ipopt.sb": "yes",
+            # the bounds' multipliers from mu and a small initial mu (the initial guess is
+            # close): pick-and-place 28 -> 12 iterations, the same optimum (docs/planning.md)
+            "ipopt.bound_mult_init_method": "mu-based",
+            "ipopt.mu_init": 1e-3,
         }
     elif opts.solver == "fatrop":
         so = {
