@@ -230,8 +230,15 @@ def control_law(
     if opts.law == "lqr":
         return lqr_law(model, q, qd, ref, p, opts, actuation)
     if opts.law == "nmpc":
-        if held is None or actuation.actuators is None:
-            raise ControllerConfigError("law = 'nmpc': needs the model file's [actuators] and the held inputs")
+        if held is None:
+            raise ControllerConfigError(
+                "law = 'nmpc': solves a QP each control period (runtime.control.nmpc); "
+                "qrm export-controller exports the ndobc and pd laws only"
+            )
+        if actuation.actuators is None:
+            raise ControllerConfigError(
+                "law = 'nmpc': needs the model file's [actuators] (its inputs are rotor thrusts)"
+            )
         return input_law(model, LawState(q, qd, z, ref, (0.0, 0.0)), held, p, opts, actuation)
     F = model.functions
     nr = 1 + model.n_joints

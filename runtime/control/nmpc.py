@@ -179,6 +179,11 @@ class Solver:
         self.qp = None if opts.solver == "daqp" else _conic(opts.solver, nU, self.n_rows)
         self.lbu = np.tile(bounds.u_lower, self.N)
         self.ubu = np.tile(bounds.u_upper, self.N)
+        # the nodes' cost scale (h on 1..N-1, the terminal weight on N) and the QP's fixed parts
+        self.scale = np.concatenate([np.full(self.N - 1, self.h), [weights.terminal]])
+        self._R = np.tile(self.h * weights.input, self.N)
+        self._diag = np.arange(nU)
+        self._sense = np.zeros(nU + self.n_rows, np.int32)
         self.failures = 0
         self.solve_times: list[float] = []
         self._mu = 0.0  # the line search's l1 penalty: non-decreasing
@@ -229,11 +234,11 @@ class Solver:
     def _merit(self, X, U, xw: tuple, targets: Targets) -> tuple[float, float]:
         """(J over nodes 1..N -- node 0 is fixed by its constraint --, the shooting gaps' l1 norm)."""
         x0, w = xw
-        N, nq, h, wt = self.N, self.model.nq, self.h, self.weights
+        nq, h, wt = self.model.nq, self.h, self.weights
         F = self.stage(X[:-1], U, w)[0]
         gaps = np.abs(F - X[1:]).sum() + np.abs(np.asarray(x0, float) - X[0]).sum()
         E = self.ee(X[:, :nq])[0]
-        scale = np.r_[np.full(N - 1, h), wt.terminal]
+        scale = self.scale
         node = ((E[1:] - targets.P[1:]) ** 2 @ wt.ee) + ((X[1:] - targets.XR[1:]) ** 2 @ wt.state)
         J = 0.5 * (scale @ node + h * np.sum((U - targets.UR) ** 2 @ wt.input))
         return float(J), float(gaps)
@@ -254,7 +259,7 @@ class Solver:
     def _multipliers(self, A, QGC, dU) -> np.ndarray:
         """|lambda| of the shooting constraints at the QP's solution, by the adjoint recursion
         lambda_N = l_N, lambda_k = l_k + A_k^T lambda_{k+1}, l_k = Q_k dx_k + q_k = QGC_k [dU; 1]."""
-        ell = QGC @ np.r_[dU.ravel(), 1.0]
+        ell = QGC @ np.concatenate([dU.ravel(), [1.0]])
         lam = np.empty_like(ell)
         lam[-1] = ell[-1]
         for k in range(self.N - 2, -1, -1):
@@ -268,8 +273,8 @@ class Solver:
         lbx, ubx = self.lbu - u, self.ubu - u
         if self.qp is None:  # the daqp package: first the simple bounds, then A's rows
             # presolve off: measured 0.54 against 0.92 ms on the paper's QP (120 inputs)
-            sense = np.zeros(len(lbx) + len(lba), np.int32)
-            dU, _, flag, _ = daqp.solve(H, g, A, np.r_[ubx, uba], np.r_[lbx, lba], sense, presolve=0)
+            up, lo = np.concatenate([ubx, uba]), np.concatenate([lbx, lba])
+            dU, _, flag, _ = daqp.solve(H, g, A, up, lo, self._sense, presolve=0)
             ok = flag >= 1
         else:
             try:
@@ -305,7 +310,7 @@ class Solver:
         N, nq, h, w = self.N, self.model.nq, self.h, self.weights
         E, J = self.ee(X[:, :nq])
         Je = J.reshape(N + 1, nq, 3)[1:]  # (N, nq, 3): d ee / dq transposed, nodes 1..N
-        scale = np.r_[np.full(N - 1, h), w.terminal]
+        scale = self.scale
         GC = np.concatenate([G, c[1:, :, None]], axis=2)  # (N, nx, N nu + 1)
         QGC = GC * (w.state[None, :, None] * scale[:, None, None])  # the diagonal part of Q_k
         We = w.ee * scale[:, None]
@@ -320,9 +325,10 @@ class Solver:
                 Z = QGC[i - 1] + A[i].T @ Z
         H = rows[:, :, :-1].reshape(N * self.nu, -1)
         H = 0.5 * (H + H.T)
-        H[np.diag_indices_from(H)] += np.tile(h * w.input, N)
+        d = self._diag
+        H[d, d] += self._R
         g = rows[:, :, -1].ravel() + (h * w.input * (U - targets.UR)).ravel()
-        H[np.diag_indices_from(H)] += WOLFE * np.abs(np.diag(H)).max()
+        H[d, d] += WOLFE * np.abs(H[d, d]).max()
         return H, g, QGC
 
     def _state_rows(self, X, c, G) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

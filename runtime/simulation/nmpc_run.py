@@ -28,7 +28,7 @@ from qrm_toolchain.formats.terminal import bar, wanted
 from qrm_toolchain.runtime.control.gains import gain_matrix
 from qrm_toolchain.runtime.control.input_law import reference_state, trim_input
 from qrm_toolchain.runtime.control.lqr import bryson
-from qrm_toolchain.runtime.control.nmpc import Bounds, Guess, Solver, Targets, Weights
+from qrm_toolchain.runtime.control.nmpc import Bounds, Buffers, Guess, Solver, Targets, Weights
 from qrm_toolchain.runtime.control.observer import disturbance_estimate
 from qrm_toolchain.runtime.control.options import ControllerConfigError, ControllerOptions
 from qrm_toolchain.runtime.control.trim import hover_trim, thrust_map
@@ -50,7 +50,7 @@ class Setup:
     P: np.ndarray  # (periods + N + 1, 3)
     XR: np.ndarray  # (periods + N + 1, nx)
     UR: np.ndarray  # (periods + N + 1, nu)
-    estimate: ca.Function
+    estimate: Buffers
 
 
 def period_steps(opts: ControllerOptions, dt: float) -> int:
@@ -140,7 +140,7 @@ def setup(loop: ClosedLoop, mission, reference, pc, plant_model, trim_at) -> Set
     P, XR, UR = (
         np.asarray(v, dtype=float).T for v in targets_function(model, plant_model.actuators).map(len(rows))(rows.T, pc)
     )
-    return Setup(solver, k, P, XR, UR, estimate_function(model, opts))
+    return Setup(solver, k, P, XR, UR, Buffers(estimate_function(model, opts)))
 
 
 def integrate(loop: ClosedLoop, mission, s: Setup, inputs: LoopInputs, x, progress: bool) -> tuple:
@@ -191,7 +191,7 @@ def _measure(loop: ClosedLoop, s: Setup, inputs: LoopInputs, x, row: int, pc) ->
     noise = d[3 : 3 + 2 * nq] if d.shape[0] >= 3 + 2 * nq else np.zeros(2 * nq)
     xm = x[: 2 * nq] + noise
     z = x[2 * nq : 2 * nq + 3]
-    tau_hat = np.asarray(s.estimate(xm[:nq], xm[nq:], z, inputs.alg1[row], pc[: loop.model.n_params])).ravel()
+    tau_hat = s.estimate(xm[:nq], xm[nq:], z, inputs.alg1[row], pc[: loop.model.n_params])[0][0].copy()
     return xm, tau_hat
 
 
