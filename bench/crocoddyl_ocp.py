@@ -359,6 +359,13 @@ def problem_times(an, repeats):
     p, (xs, us), out = an.problem(), an.guess(), {}
     timed(out, "calc", lambda: p.calc(xs, us), repeats)
     timed(out, "calcDiff", lambda: p.calcDiff(xs, us), repeats)
+    # one node, where the time goes: the differential model (aba and its derivatives, the costs)
+    # and the RK4 node around it (four of those and the chain rule through the stages)
+    x, u = xs[0], us[0]
+    for key, m in (("differential", an.differential()), ("rk4_node", an.integrated(an.differential(), an.h))):
+        d = m.createData()
+        timed(out, f"{key}_calc", lambda m=m, d=d: m.calc(d, x, u), 10 * repeats)
+        timed(out, f"{key}_calcDiff", lambda m=m, d=d: m.calcDiff(d, x, u), 10 * repeats)
     return out
 
 
