@@ -77,6 +77,8 @@ nav:
       - Robustness: robustness.md
       - Linearization and LQR: lqr.md
       - Trajectory optimization: planning.md
+      - Predictive control (NMPC): nmpc.md
+      - The NMPC's Crocoddyl anchor: nmpc-anchor.md
       - Verification: verification.md
   - Benchmarks: benchmarks.md
   - Architecture: architecture.md

@@ -33,7 +33,7 @@ import numpy as np
 from qrm_toolchain import runtime
 from qrm_toolchain.runtime.control import nmpc
 from qrm_toolchain.runtime.control.nmpc_options import NMPCOptions
-from qrm_toolchain.runtime.control.trim import thrust_map
+from qrm_toolchain.runtime.control.trim import input_force, thrust_map
 from qrm_toolchain.runtime.model.loading import load_model
 from qrm_toolchain.runtime.model.params import parameters
 from qrm_toolchain.runtime.planning.ocp import rk4_step
@@ -101,7 +101,7 @@ def _spec(model, act, p, points, bounds, weights) -> dict:
 def _tau(model, act, x, u):
     import casadi as ca
 
-    return np.asarray(ca.evalf(nmpc.input_force(model, thrust_map(act), ca.DM(x[:8]), ca.DM(u))), dtype=float).ravel()
+    return np.asarray(ca.evalf(input_force(model, act, ca.DM(x[:8]), ca.DM(u))), dtype=float).ravel()
 
 
 def ours(solver, targets, x0, plant) -> dict:

@@ -22,7 +22,7 @@ from qrm_toolchain.runtime.simulation.mission import load as load_mission
 from qrm_toolchain.runtime.sweep.one_run import run_one
 from qrm_toolchain.runtime.sweep.spec import parse_spec
 
-N, H = 8, 0.05
+N, H = 20, 0.05  # the missions' horizon: one compiled library for the tests and the runs
 
 
 @pytest.fixture(scope="module")
@@ -75,9 +75,9 @@ def test_the_sqp_converges_to_ipopts_optimum(problem, offset):
     x0 = hv.x.copy()
     x0[0:5] += offset
     guess = solver.hover_guess(x0, hv.u)
-    # Gauss-Newton with the l1 line search: the second start stalls on short steps near its
-    # 40th iteration (the Maratos effect) and converges by the 110th (measured)
-    for _ in range(150):
+    # Gauss-Newton with the l1 line search: both starts have closed their gaps to 1e-15 by the
+    # 15th iteration (measured; with N = 8 the second stalled on short steps until the 110th)
+    for _ in range(40):
         assert solver.iterate(guess, x0, np.zeros(3), targets, line_search=True)
     F = solver.stage(guess.X[:-1], guess.U, np.zeros((N, 3)))[0]
     assert np.abs(F - guess.X[1:]).max() < 1e-10  # the shooting gaps are closed

@@ -36,7 +36,7 @@ import daqp
 import numpy as np
 
 from qrm_toolchain.runtime.control.nmpc_options import NMPCOptions
-from qrm_toolchain.runtime.control.trim import ROTORS, body_force, thrust_map
+from qrm_toolchain.runtime.control.trim import ROTORS, input_force
 from qrm_toolchain.runtime.model import cache as _cache
 from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
@@ -88,13 +88,7 @@ class Targets:
     UR: np.ndarray
 
 
-def input_force(model: QRMModel, W: np.ndarray, q, u):
-    """tau(q, u): the generalized force of the rotor thrusts (through [u_t; tau_b] = W f) and
-    the joint torques (trim.body_force's map; SX or MX)."""
-    return ca.vertcat(body_force(model, q[3:6], ca.DM(W) @ u[:ROTORS]), u[ROTORS:])
-
-
-def step_functions(model: QRMModel, W: np.ndarray, p, h: float, steps: int) -> tuple[ca.Function, ca.Function]:
+def step_functions(model: QRMModel, actuators, p, h: float, steps: int) -> tuple[ca.Function, ca.Function]:
     """(stage, ee): stage(x, u, tau_hat) -> (RK4_h(x, u), d/dx, d/du) mapped over the N
     intervals; ee(q) -> (ee(q), d ee/dq) mapped over the N + 1 nodes (SX, for the C code)."""
     nq, nu = model.nq, ROTORS + model.n_joints
@@ -103,7 +97,7 @@ def step_functions(model: QRMModel, W: np.ndarray, p, h: float, steps: int) -> t
 
     def f(xk):
         q, qd = xk[:nq], xk[nq:]
-        tau = input_force(model, W, q, u) + ca.vertcat(w, ca.SX.zeros(nq - 3))
+        tau = input_force(model, actuators, q, u) + ca.vertcat(w, ca.SX.zeros(nq - 3))
         return ca.vertcat(qd, fd(q, qd, tau, P))
 
     k1 = f(x)
@@ -138,12 +132,12 @@ def compiled(functions: tuple[ca.Function, ...], name: str) -> tuple[ca.Function
 _FUNCTIONS: dict = {}
 
 
-def model_functions(model: QRMModel, W: np.ndarray, p, opts: NMPCOptions) -> tuple[ca.Function, ca.Function]:
-    """step_functions compiled (``compiled``), memoized per model, parameters, mixer and horizon:
-    a new set of weights or bounds builds no code."""
-    key = (model.digest, np.asarray(p, float).tobytes(), W.tobytes(), opts.steps, opts.step)
+def model_functions(model: QRMModel, actuators, p, opts: NMPCOptions) -> tuple[ca.Function, ca.Function]:
+    """step_functions compiled (``compiled``), memoized per model, parameters, actuators and
+    horizon: a new set of weights or bounds builds no code."""
+    key = (model.digest, np.asarray(p, float).tobytes(), repr(actuators), opts.steps, opts.step)
     if key not in _FUNCTIONS:
-        fns = step_functions(model, W, p, opts.step, opts.steps)
+        fns = step_functions(model, actuators, p, opts.step, opts.steps)
         _FUNCTIONS[key] = compiled(fns, f"nmpc_{model.digest[:12]}_{opts.steps}")
     return _FUNCTIONS[key]
 
@@ -173,7 +167,7 @@ class Solver:
         self.model, self.opts, self.bounds, self.weights = model, opts, bounds, weights
         self.N, self.h = opts.steps, opts.step
         self.nx, self.nu = 2 * model.nq, ROTORS + model.n_joints
-        self.stage, self.ee = (Buffers(f) for f in model_functions(model, thrust_map(actuators), p, opts))
+        self.stage, self.ee = (Buffers(f) for f in model_functions(model, actuators, p, opts))
         nU = self.N * self.nu
         self.n_rows = self.N * len(bounds.joints)
         self.qp = None if opts.solver == "daqp" else _conic(opts.solver, nU, self.n_rows)

@@ -70,6 +70,12 @@ def body_force(model: QRMModel, phi, v):
     return ca.vertcat(v[0] * rotation_zyx(model, phi)[:, 2], euler_rate_map(model, phi).T @ v[1:4])
 
 
+def input_force(model: QRMModel, actuators: Actuators, q, u):
+    """tau(q, u) (SX or MX): the rotor thrusts through [u_t; tau_b] = thrust_map f and
+    body_force, then the joint torques (tau_bar, paper §II-D)."""
+    return ca.vertcat(body_force(model, q[3:6], ca.DM(thrust_map(actuators)) @ u[:ROTORS]), u[ROTORS:])
+
+
 @cache
 def _input_map_function(model: QRMModel) -> ca.Function:
     """(phi, v = [u_t; tau_b]) -> the first six entries of tau and their Jacobians in phi
