@@ -9,9 +9,10 @@ Prints, all measured in this run:
     same-run ratio), the paper's arm and the six-joint arm (a six-joint mission1-mc: the
     same scenario on six-joint-point-stabilization);
   * the closed loop alone: microseconds per step of the serial compiled loop
-    (driver.ClosedLoop.run) and per lane-step of the batched one (batch.BatchLoop.run),
-    the best of REPS repetitions of STEPS steps, and the batch's share of the machine's
-    floating-point peak: operations per step (the arithmetic instructions of the step's
+    (driver.ClosedLoop.run) and per lane-step of the sweep's batched one (batch.BatchLoop.run,
+    computing only the log columns a row reads), the best of REPS repetitions of STEPS
+    steps, and the batch's share of the machine's floating-point peak: operations per step
+    (the arithmetic instructions of that step's
     SX expansion: +, -, *, /, sqrt, sin, ... each one operation; a fused multiply-add is
     two of them) x steps / time on one core, against one core's peak: the clock
     (/proc/cpuinfo) x 16 double operations per cycle (AVX2: two 4-wide FMA pipes; the
@@ -82,9 +83,9 @@ def mission_cpu(spec, tasks: int) -> tuple[float, float]:
     return tb / tasks, ts / tasks
 
 
-def step_ops(loop) -> int:
+def step_ops(step) -> int:
     """Arithmetic operations of one step (its SX expansion; an FMA-able pair counts two)."""
-    e = loop.step_function.expand()
+    e = step.expand()
     return sum(1 for k in range(e.n_instructions()) if e.instruction_id(k) not in _NOT_OPS)
 
 
@@ -97,17 +98,20 @@ def _best(fn, reps: int) -> float:
     return best
 
 
-def loop_speed(spec, steps: int, reps: int) -> tuple[float, float, int]:
-    """(serial us per step, batched us per lane-step, operations per step)."""
+def loop_speed(spec, steps: int, reps: int) -> tuple[float, float, int, int]:
+    """(serial us per step, batched us per lane-step, operations per step of the serial
+    step and of the sweep's batched step: only the log columns its rows read)."""
     spec = dataclasses.replace(spec, duration=steps * (spec.dt or 0.002) + 0.1)
     setups = [batch_run.setup(*one_run._task_run(spec, 0, r, spec.controllers[0])) for r in range(LANES)]
     loop = setups[0].loop
     lanes = [batch.Lane(s.x0, s.inputs, steps) for s in setups]
-    bl = batch.batch_loop(loop)
+    cols, _ = batch_run.field_columns(loop, one_run.ROW_FIELDS)
+    bl = batch.batch_loop(loop, cols)
     h, rows = setups[0].mission.dt, loop.rows_per_step
     serial = _best(lambda: loop.run(lanes[0].x0, lanes[0].inputs.rows(0, rows * steps + 1), h, steps), reps)
-    batched = _best(lambda: bl.run(lanes, h, np.arange(27)), reps)
-    return serial / steps * 1e6, batched / steps / LANES * 1e6, step_ops(loop)
+    batched = _best(lambda: bl.run(lanes, h), reps)
+    ops = step_ops(loop.step_function), step_ops(batch.pruned_step(loop.step_function, cols))
+    return serial / steps * 1e6, batched / steps / LANES * 1e6, *ops
 
 
 def peak() -> tuple[float, int, str]:
@@ -139,13 +143,13 @@ def main(argv=None) -> None:
     for name, mission in arms:
         spec = _spec_for(mission)
         tb, ts = mission_cpu(spec, a.tasks)
-        us_s, us_b, ops = loop_speed(spec, a.steps, a.reps)
+        us_s, us_b, ops_all, ops = loop_speed(spec, a.steps, a.reps)
         rate = ops / (us_b * 1e-6) / (flops / cores)  # one core's rate over one core's peak
         print(
             f"{name:9s} CPU per 20-s mission in a sweep: batched {tb * 1e3:.1f} ms, serial {ts * 1e3:.1f} ms "
             f"(serial / batched {ts / tb:.2f}); the loop alone: serial {us_s:.3f} us/step, batched "
-            f"{us_b:.3f} us/lane-step ({us_s / us_b:.2f}x); {ops} ops/step -> {ops / us_b * 1e-3:.2f} Gop/s "
-            f"per core = {100 * rate:.1f} % of the peak"
+            f"{us_b:.3f} us/lane-step ({us_s / us_b:.2f}x); {ops} ops/step (the serial step's {ops_all}) -> "
+            f"{ops / us_b * 1e-3:.2f} Gop/s per core = {100 * rate:.1f} % of the peak"
         )
     print(f"peak: {flops * 1e-9:.1f} Gop/s = {how}")
     wall = sweep_wall(a.runs, a.workers, False)

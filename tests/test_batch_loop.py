@@ -92,6 +92,24 @@ def test_a_lane_may_start_later_and_keep_only_some_columns(paper):
     assert res.log.shape == (done, 3) and _close(res.log, log[:, cols]) <= BATCH_TOLERANCE
 
 
+def test_the_sweeps_pruned_step_computes_only_its_columns(paper):
+    """batch_loop(loop, cols), the sweep's (the columns its rows read): within the bound of
+    the serial loop's columns and final states, bit-identical in any lane; a column it
+    does not compute is one clear error."""
+    loop, _, lanes = paper
+    cols, _ = batch_run.field_columns(loop, one_run.ROW_FIELDS)
+    pruned = batch_loop(loop, cols)
+    together = pruned.run(lanes[:LANES], 0.002)
+    assert np.array_equal(pruned.run([lanes[2]], 0.002)[0].log, together[2].log)
+    for lane, res in zip(lanes, together):
+        log, x, done = _serial(loop, lane, 0.002)
+        assert res.done == done and res.log.shape == (done, cols.size)
+        assert _close(res.log, log[:, cols]) <= BATCH_TOLERANCE and _close(res.x, x) <= BATCH_TOLERANCE
+    missing = next(c for c in range(loop.nlog) if c not in cols)
+    with pytest.raises(ValueError, match=rf"log columns \[{missing}\]: this batched loop computes"):
+        pruned.run(lanes[:1], 0.002, [missing])
+
+
 def test_bad_lane_rows_are_one_clear_error(paper):
     loop, batch, lanes = paper
     with pytest.raises(ValueError, match=r"ref/dist rows must be at least"):
@@ -156,7 +174,7 @@ def test_sweep_rows_are_the_serial_rows(small_spec, monkeypatch):
 def test_without_a_batched_loop_the_rows_are_the_serial_rows_exactly(small_spec, monkeypatch):
     """No compiler (or an operation the emitter lacks): the serial loop, the same rows."""
     tasks = [(0, r, "ndobc") for r in range(2)]
-    monkeypatch.setattr(batch_run, "batch_loop", lambda loop: None)
+    monkeypatch.setattr(batch_run, "batch_loop", lambda loop, cols=None: None)
     assert one_run.run_batch(small_spec, tasks) == [one_run.run_one(small_spec, *t) for t in tasks]
 
 

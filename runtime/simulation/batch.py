@@ -27,6 +27,7 @@ import os
 import threading
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from qrm_toolchain.runtime.model import cache as _cache
@@ -88,10 +89,11 @@ class LaneResult:
 
 class BatchLoop:
     """A ClosedLoop's step, compiled LANES-wide: ``run`` integrates any number of runs,
-    LANES at a time."""
+    LANES at a time.  cols: the log columns its step computes (default all)."""
 
-    def __init__(self, loop: ClosedLoop, library) -> None:
+    def __init__(self, loop: ClosedLoop, library, cols=None) -> None:
         self.loop = loop
+        self.cols = np.arange(loop.nlog) if cols is None else np.asarray(cols, dtype=np.int64)
         lib = ctypes.CDLL(str(library))
         self._run = lib.qrm_bl_run
         self._run.restype = ctypes.c_longlong
@@ -119,12 +121,15 @@ class BatchLoop:
 
     def run(self, lanes: list[Lane], h: float, cols=None) -> list[LaneResult]:
         """Each lane's steps of size h, LANES lanes per compiled call (the last group
-        padded with stopped copies of its first lane); cols: the log columns kept
-        (default all), each lane's log an (its steps, len(cols)) array."""
-        cols = np.arange(self.loop.nlog) if cols is None else np.asarray(cols)
+        padded with stopped copies of its first lane); cols: the log columns kept (default
+        all the step computes, self.cols), each lane's log an (its steps, len(cols)) array."""
+        cols = self.cols if cols is None else np.asarray(cols, dtype=np.int64)
+        where = np.searchsorted(self.cols, cols)  # the columns' places in the step's log
+        if np.any(where >= self.cols.size) or np.any(self.cols[np.minimum(where, self.cols.size - 1)] != cols):
+            raise ValueError(f"log columns {cols.tolist()}: this batched loop computes {self.cols.tolist()}")
         out = []
         for g in range(0, len(lanes), LANES):
-            out.extend(self._group(lanes[g : g + LANES], h, np.ascontiguousarray(cols, dtype=np.int64)))
+            out.extend(self._group(lanes[g : g + LANES], h, np.ascontiguousarray(where, dtype=np.int64)))
         return out
 
     def _group(self, lanes: list[Lane], h: float, cols: np.ndarray) -> list[LaneResult]:
@@ -219,18 +224,32 @@ _BATCH: dict = {}
 _LOCK = threading.Lock()
 
 
-def batch_loop(loop: ClosedLoop) -> BatchLoop | None:
-    """The batched form of a compiled closed loop (memoized per loop), or None: no C
-    compiler (the loop runs in CasADi's evaluator), or an operation batch_c cannot emit."""
+def pruned_step(step: ca.Function, cols) -> ca.Function:
+    """The step with only the log columns cols (ascending): the vector field's unread log
+    entries, and whatever only they need, are not computed (11,258 -> 11,114 operations a
+    step for the sweep's 27 of the paper's 112 columns)."""
+    ins = step.mx_in()
+    x_next, log = step.call(ins, True, False)  # inlined: split_step finds the field's calls
+    return ca.Function(step.name(), ins, [x_next, log[[int(c) for c in cols]]])
+
+
+def batch_loop(loop: ClosedLoop, cols=None) -> BatchLoop | None:
+    """The batched form of a compiled closed loop computing the log columns cols (ascending;
+    default all), memoized per loop and columns, or None: no C compiler (the loop runs in
+    CasADi's evaluator), or an operation batch_c cannot emit."""
     if loop.library is None:
         return None
-    key = id(loop)
+    cols = None if cols is None else tuple(int(c) for c in cols)
+    if cols is not None and (list(cols) != sorted(set(cols)) or not all(0 <= c < loop.nlog for c in cols)):
+        raise ValueError(f"log columns {list(cols)}: ascending, distinct, in 0 .. {loop.nlog - 1}")
+    key = (id(loop), cols)
     with _LOCK:
         if key in _BATCH and _BATCH[key][0] is loop:
             return _BATCH[key][1]
     try:
-        source = batch_source(loop.step_function, loop.rows_per_step, loop.nlog)
-        made = BatchLoop(loop, _cache.build_library("batch_loop", source, CFLAGS, LDFLAGS))
+        step = loop.step_function if cols is None else pruned_step(loop.step_function, cols)
+        source = batch_source(step, loop.rows_per_step, loop.nlog if cols is None else len(cols))
+        made = BatchLoop(loop, _cache.build_library("batch_loop", source, CFLAGS, LDFLAGS), cols)
     except (UnsupportedOperation, _cache.CompilerNotFound):
         made = None
     with _LOCK:

@@ -238,12 +238,19 @@ def _sincos_pairs(f: ca.Function) -> dict:
 
 
 def emit_function(
-    f: ca.Function, name: str, before=None, head: str = "static void", prologue=(), io=("arg", "res")
+    f: ca.Function,
+    name: str,
+    before=None,
+    head: str = "static void",
+    prologue=(),
+    io=("arg", "res"),
+    zero_fill: bool = True,
 ) -> str:
     """head name(const vd *const *arg, vd *const *res): f's instructions with every scalar
-    a vector of lanes; res entries f leaves structurally zero are set to zero.  before:
-    {instruction index: C statements emitted before it}; prologue: statements first; io:
-    the names the body reads its inputs and writes its outputs through."""
+    a vector of lanes; res entries f leaves structurally zero are set to zero (unless
+    zero_fill is False: nobody reads them).  before: {instruction index: C statements
+    emitted before it}; prologue: statements first; io: the names the body reads its
+    inputs and writes its outputs through."""
     if not f.is_a("SXFunction"):
         raise UnsupportedOperation(f"{f.name()} is not an SX function (expand it first)")
     before = before or {}
@@ -257,7 +264,7 @@ def emit_function(
     if pairs:
         body.append("    vd " + ", ".join(f"sc{i}_{w}" for i in range(len(pairs) // 2) for w in "sc") + ";")
     for i, rows in enumerate(rows_out):
-        if len(rows) < f.size1_out(i):
+        if zero_fill and len(rows) < f.size1_out(i):
             body.append(f"    for (int i = 0; i < {f.size1_out(i)}; ++i) {dst}[{i}][i] = BC(0.0);")
     for k in range(f.n_instructions()):
         body.extend(before.get(k, ()))
@@ -303,15 +310,17 @@ def split_step(step: ca.Function):
 
 def _call_sites(glue: ca.Function, n_in: int, n_args: int, calls: int):
     """Per call j: the glue instruction before which it runs (its result's first read; all
-    its arguments written before it, else None) and whether its log output is read."""
-    first_read, last_written, log_read = {}, {}, set()
+    its arguments written before it, else None), and the log entries the glue reads of
+    each call that has any read ({j: entries})."""
+    first_read, last_written, log_read = {}, {}, {}
     for k in range(glue.n_instructions()):
         op = glue.instruction_id(k)
         if op == ca.OP_INPUT and glue.instruction_input(k)[0] >= n_in:
-            y = glue.instruction_input(k)[0] - n_in
+            i, nz = glue.instruction_input(k)
+            y = i - n_in
             first_read.setdefault(y // 2, k)
             if y % 2:
-                log_read.add(y // 2)
+                log_read.setdefault(y // 2, set()).add(_dense_rows(glue.sparsity_in(i))[nz])
         elif op == ca.OP_OUTPUT and glue.instruction_output(k)[0] < calls * n_args:
             last_written[glue.instruction_output(k)[0] // n_args] = k
     sites = [first_read.get(j, glue.n_instructions()) for j in range(calls)]
@@ -333,7 +342,13 @@ def step_with_calls(step: ca.Function) -> str | None:
     if found is None:
         return None
     sites, log_read = found
-    xdot_only = ca.Function(f"{f.name()}_xdot", f.sx_in(), [f.call(f.sx_in())[0]])
+    xdot, log = f.call(f.sx_in())
+    xdot_only = ca.Function(f"{f.name()}_xdot", f.sx_in(), [xdot])
+    # the log entries any stage's log is read at (a pruned step's: only its columns); the
+    # others, and whatever only they need, are not computed, nor written
+    read = sorted(set().union(*log_read.values())) if log_read else []
+    kept = ca.SX(ca.Sparsity.triplet(log.size1(), 1, read, [0] * len(read)), log[read] if read else ca.SX(0, 1))
+    field = ca.Function(f"{f.name()}_log", f.sx_in(), [xdot, kept])
     before: dict = {}
     for j, site in enumerate(sites):
         a = ", ".join(f"a{j}_{i}" for i in range(n_args))
@@ -354,7 +369,7 @@ def step_with_calls(step: ca.Function) -> str | None:
     ]
     noinline = "static __attribute__((noinline)) void"
     return (
-        emit_function(f, "qrm_bl_field", head=noinline)
+        emit_function(field, "qrm_bl_field", head=noinline, zero_fill=False)
         + emit_function(xdot_only, "qrm_bl_field_xdot", head=noinline)
         + emit_function(glue, "qrm_bl_step", before, prologue=prologue, io=("gin", "gout"))
     )

@@ -89,7 +89,7 @@ def _run_group(setups: list[Setup], fields: tuple) -> list[Outcome]:
     loop, mission = setups[0].loop, setups[0].mission
     cols, where = field_columns(loop, fields)
     n = int(round(mission.duration / mission.dt)) + 1  # log rows: t = 0 .. duration
-    batch = batch_loop(loop)
+    batch = batch_loop(loop, cols)  # its step computes only these log columns
     logs = [np.empty((cols.size, n)).T for _ in setups]  # column-major: each signal contiguous
     done = [0] * len(setups)
     status = ["completed"] * len(setups)
