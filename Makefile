@@ -10,7 +10,7 @@ OUT    ?= out
 help:            ## list the targets
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/'
 
-# Two installs into the one .venv: the runtime alone (what `make demo` needs: numpy, casadi,
+# Two installs into the one .venv: the runtime alone (what `make demo` needs: numpy, scipy, casadi, daqp,
 # matplotlib, tqdm), and everything (the [dev] extra: the derivation, the tests, the references).
 $(RUN_STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv
