@@ -60,11 +60,12 @@ lemmas: $(STAMP) ## prove the paper's lemmas, write generated/lemmas.json
 figures: $(RUN_STAMP) ## re-plot $(OUT)/figures from the logged runs
 	$(QRM) figures $(OUT)
 
-bench: $(STAMP)  ## speed ratios against Pinocchio, MuJoCo and CasADi, measured in one run
+bench: $(STAMP)  ## speed ratios against Pinocchio, MuJoCo, CasADi and Crocoddyl, measured in one run
 	$(PY) bench/run.py
 	$(PY) bench/sweep_scale.py
 	$(PY) bench/sweep_bench.py
 	$(PY) bench/plan_bench.py
+	$(PY) bench/nmpc_bench.py
 
 bench-derivatives: $(STAMP)  ## make bench's derivatives part alone (bench/derivatives.py)
 	$(PY) bench/derivatives.py
