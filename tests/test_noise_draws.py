@@ -53,3 +53,11 @@ def test_without_the_compiled_filler_the_signals_are_the_same(monkeypatch):
     fast = noise(t), gust(t)
     monkeypatch.setattr(normal_draws, "_FILL", [None])
     assert all(a.tobytes() == b.tobytes() for a, b in zip(fast, (noise(t), gust(t))))
+
+
+def test_the_gust_on_its_own_grid_is_its_interpolation():
+    """On the gust's grid (the sweep's 1 ms rows) the values are read, not interpolated:
+    the same as the interpolated path's (times one past the grid's end force it)."""
+    gust = disturbances.DrydenGust((0.3, 0.2, 0.1), 1.0, (20240501, 4, 5, 6))
+    t = np.arange(20003) * 0.001
+    assert gust(t).tobytes() == gust(np.r_[t, t[-1] + 5.0])[: t.size].tobytes()

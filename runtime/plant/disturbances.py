@@ -115,6 +115,10 @@ class DrydenGust:
         sig = np.asarray(self.sigma, float)
         x = ou_recursion(grid, standard_normal(rng, (n, sig.size)), self.time_constant)
         x *= sig[None]
+        if t.size <= n and np.array_equal(t, grid[: t.size]):
+            # np.interp at a node returns the node's value: the times are the gust's own
+            # grid (a sweep's 1 ms rows at Tc >= 50 ms), no interpolation to do
+            return x[: t.size]
         return np.column_stack([np.interp(t, grid, c) for c in x.T])
 
 
