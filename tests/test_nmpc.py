@@ -208,3 +208,19 @@ def test_a_step_that_is_not_a_whole_number_of_dt_is_one_line():
     m = load_mission("point-stabilization")
     with pytest.raises(ControllerConfigError, match=r"^controller\.nmpc_step = 0.005: must be a whole multiple of"):
         runtime.simulate(m, controller=_nmpc(m, nmpc=NMPCOptions(step=0.005)), dt=0.002, duration=0.1)
+
+
+def test_a_mission_file_chooses_the_nmpc_and_export_controller_refuses_it_in_one_line(tmp_path, capsys):
+    from qrm_toolchain.cli import main
+    from qrm_toolchain.formats.resources import data_path
+
+    text = data_path("missions/point-stabilization.toml").read_text(encoding="utf-8")
+    mission = tmp_path / "ps-nmpc.toml"
+    mission.write_text(text.replace("observer = true", 'observer = true\nlaw = "nmpc"\nnmpc_position = 0.4'))
+    opts = load_mission(mission).controller
+    assert (opts.law, opts.nmpc.tolerances.position, opts.nmpc.steps) == ("nmpc", 0.4, 20)
+    out = tmp_path / "exported"
+    assert main(["export-controller", "--mission", str(mission), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("qrm: error: law = 'nmpc': solves a QP each control period") and "\n" not in err
+    assert not out.exists()
