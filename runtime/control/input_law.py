@@ -16,6 +16,7 @@ closed loop's signals (as SX expressions beside the paper's law, laws.py).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -35,10 +36,10 @@ class LawState:
     """The measured q, qd, the observer state z (3), the law's reference row and the
     reference's roll and pitch (tilt)."""
 
-    q: object
-    qd: object
-    z: object
-    ref: object
+    q: Any
+    qd: Any
+    z: Any
+    ref: Any
     tilt: tuple
 
 

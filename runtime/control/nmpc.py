@@ -150,12 +150,12 @@ class Buffers:
         self._buf, self._eval = f.buffer()
         self.out = [np.zeros((f.size2_out(i), f.size1_out(i))) for i in range(f.n_out())]
         for i, a in enumerate(self.out):
-            self._buf.set_res(i, memoryview(a))
+            self._buf.set_res(i, memoryview(a))  # type: ignore[call-arg]  # the stub's size is the buffer's
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         keep = [np.ascontiguousarray(a, dtype=float) for a in args]
         for i, a in enumerate(keep):
-            self._buf.set_arg(i, memoryview(a))
+            self._buf.set_arg(i, memoryview(a))  # type: ignore[call-arg]
         self._eval()
         return self.out
 
