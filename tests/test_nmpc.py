@@ -224,3 +224,9 @@ def test_a_mission_file_chooses_the_nmpc_and_export_controller_refuses_it_in_one
     err = capsys.readouterr().err.strip()
     assert err.startswith("qrm: error: law = 'nmpc': solves a QP each control period") and "\n" not in err
     assert not out.exists()
+
+
+def test_the_decoupled_plant_is_refused_in_one_line():
+    m = load_mission("point-stabilization")
+    with pytest.raises(ControllerConfigError, match=r"^law = 'nmpc': needs plant = 'coupled' \(got 'decoupled'\)$"):
+        runtime.simulate(m, controller=_nmpc(m), plant="decoupled", duration=0.1)
