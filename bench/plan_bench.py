@@ -5,7 +5,7 @@
    plan after the first (target <= 5 s for pick-and-place, converged, every constraint met to
    1e-6): solve time, iterations, ms per iteration, build time, the largest violation.
    Cold: the interval kernels generated and compiled into an empty cache (what the first plan
-   of a model and step pays once).  Then pick-and-place with CasADi's own derivatives in its
+   of a model pays once).  Then pick-and-place with CasADi's own derivatives in its
    evaluator (`derivatives="casadi"`, the path before the compiled kernels): the same-run ratio.
 2. The solvers CasADi ships, on one short mission (the same transcription): ipopt, fatrop
    (structure detection), sqpmethod + qrqp: status, iterations, time.
@@ -89,7 +89,7 @@ def cold_compile(mission: str) -> float:
         kernels._LOADED.clear()
         try:
             t0 = time.perf_counter()
-            kernels.compiled(pr.model, pr.actuators, pr.p, pr.horizon.step)
+            kernels.compiled(pr.model, pr.actuators, pr.p)
             return time.perf_counter() - t0
         finally:
             kernels._LOADED.clear()

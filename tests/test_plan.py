@@ -220,7 +220,7 @@ def test_assembled_jacobian_and_hessian_are_casadis(short):
 
     path, _ = short
     pr, tr = _transcription(path)
-    k = kernels.compiled(pr.model, pr.actuators, pr.p, pr.horizon.step)
+    k = kernels.compiled(pr.model, pr.actuators, pr.p)
     assert k.library is not None and k.library.is_file()  # compiled, in the cache
     _, opts = assembly.ipopt_functions(tr, k, pr.model.nq)
     ref = ca.nlpsol("ref", "ipopt", tr.nlp, {"print_time": False, "ipopt.print_level": 0})
@@ -260,7 +260,7 @@ def test_a_warm_cache_needs_no_compiler(short):
         "from qrm_toolchain.runtime.planning.plan import _Problem\n"
         "from qrm_toolchain.runtime.simulation.mission import load\n"
         f"m = load({str(path)!r}); pr = _Problem.of(m, plan_options(m.data.get('plan')))\n"
-        "k = kernels.compiled(pr.model, pr.actuators, pr.p, pr.horizon.step)\n"
+        "k = kernels.compiled(pr.model, pr.actuators, pr.p)\n"
         "print(k.library)\n"
     )
     env = {**__import__("os").environ, "CC": "/nonexistent/cc"}

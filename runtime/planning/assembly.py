@@ -69,8 +69,9 @@ def ipopt_functions(tr: ocp.Transcription, k: Kernels, nq: int) -> tuple[dict, d
     X, U = ocp.stages(W, nx, nu, N)
     x_init, targets = P[:nx], P[nx:]
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng)
-    steps = k.step.map(N, "thread", THREADS)(X[:, :-1], U)
-    jacs = k.step_jac.map(N, "thread", THREADS)(X[:, :-1], U)
+    h = tr.horizon.step
+    steps = k.step.map(N, "thread", THREADS)(X[:, :-1], U, h)
+    jacs = k.step_jac.map(N, "thread", THREADS)(X[:, :-1], U, h)
     g, jac, const = [], _Pattern(), _Pattern()
     dyn_rows, ee_mu = [], {}
     sp_j, nj = k.step_jac.sparsity_out(0), k.step_jac.sparsity_out(0).nnz()
@@ -120,7 +121,7 @@ def _ccs_order(p: _Pattern) -> np.ndarray:
 def _hessian(tr, k: Kernels, X, U, lam_dyn, ee_mu: dict, nq: int):
     nx, nu, N = tr.nx, tr.nu, tr.horizon.steps
     nz, nw = nx + nu, X.numel() + U.numel()
-    curv = k.step_hess.map(N, "thread", THREADS)(X[:, :-1], U, ca.reshape(lam_dyn, nx, N))
+    curv = k.step_hess.map(N, "thread", THREADS)(X[:, :-1], U, ca.reshape(lam_dyn, nx, N), tr.horizon.step)
     sp_h = k.step_hess.sparsity_out(0)
     stage = _Pattern()
     stage.rows, stage.cols = _shifted(sp_h, N, nz)

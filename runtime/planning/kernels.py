@@ -1,4 +1,4 @@
-"""The derivatives of one shooting interval, compiled once per model and step (issue 24).
+"""The derivatives of one shooting interval, compiled once per model (issue 24).
 
 IPOPT's time on the transcription of runtime.planning.ocp is the Lagrangian's Hessian and
 the constraint Jacobian; evaluated by CasADi's virtual machine they were ~87 % of a
@@ -8,9 +8,9 @@ a lock), so that a plan in a new process pays no compile.
 
 The kernels, with z = [x, u] (nz = nx + nu) and v(z) = x' the vector field (ocp.vector_field):
 
-  qrm_plan_step(x, u) -> x+                 ocp.rk4_step
-  qrm_plan_step_jac(x, u) -> d x+/dz        (nx, nz)
-  qrm_plan_step_hess(x, u, lam) -> triu d2 (lam' x+)/dz2
+  qrm_plan_step(x, u, h) -> x+              ocp.rk4 (the step h an input: one library for every step)
+  qrm_plan_step_jac(x, u, h) -> d x+/dz     (nx, nz)
+  qrm_plan_step_hess(x, u, lam, h) -> triu d2 (lam' x+)/dz2
   qrm_plan_ee(q), qrm_plan_ee_jac(q) -> d ee/dq, qrm_plan_ee_hess(q, mu) -> triu d2 (mu' ee)/dq2
 
 The step's derivatives are composed from the vector field's (``v``, ``dv/dz`` and
@@ -49,7 +49,7 @@ CFLAGS = ("-O1", "-march=native", "-fPIC")
 LDFLAGS = ("-shared",)
 NAMES = ("step", "step_jac", "step_hess", "ee", "ee_jac", "ee_hess")
 PREFIX = "qrm_plan_"
-MEMO = 8  # kernel sets kept per process (model, parameters, step)
+MEMO = 8  # kernel sets kept per process (model and parameters)
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,7 @@ class Kernels:
     library: Path | None
 
 
-def symbolic(model: QRMModel, actuators, p, h: float) -> Kernels:
+def symbolic(model: QRMModel, actuators, p) -> Kernels:
     """The kernels as CasADi functions (evaluated by its virtual machine)."""
     nq, nu = model.nq, ROTORS + model.n_joints
     nx = 2 * nq
@@ -74,11 +74,12 @@ def symbolic(model: QRMModel, actuators, p, h: float) -> Kernels:
     vz = v(z[:nx], z[nx:])
     field_jac = ca.Function(f"{PREFIX}field_jac", [z], [vz, ca.jacobian(vz, z)])
     field_hess = ca.Function(f"{PREFIX}field_hess", [z, mu], [ca.hessian(ca.dot(mu, vz), z)[0]])
-    step_jac, step_hess = _composed(field_jac, field_hess, nx, nu, h)
+    step_jac, step_hess = _composed(field_jac, field_hess, nx, nu)
+    x, u, h = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("h")
     q, m3 = ca.SX.sym("q", nq), ca.SX.sym("mu", 3)
     e = ocp.ee_function(model, p)(q)
     return Kernels(
-        step=_renamed(ocp.rk4_step(model, actuators, p, h), f"{PREFIX}step"),
+        step=ca.Function(f"{PREFIX}step", [x, u, h], [ocp.rk4(v, x, u, h)]),
         step_jac=step_jac,
         step_hess=step_hess,
         ee=ca.Function(f"{PREFIX}ee", [q], [e]),
@@ -88,28 +89,23 @@ def symbolic(model: QRMModel, actuators, p, h: float) -> Kernels:
     )
 
 
-def _renamed(f: ca.Function, name: str) -> ca.Function:
-    args = f.sx_in()
-    return ca.Function(name, args, [f(*args)])
-
-
-def _composed(field_jac: ca.Function, field_hess: ca.Function, nx: int, nu: int, h: float):
+def _composed(field_jac: ca.Function, field_hess: ca.Function, nx: int, nu: int):
     """(d x+/dz, triu d2 (lam' x+)/dz2) of RK4 from the vector field's derivatives (module
     docstring): the calls of v in MX, the products of their sparse derivatives in SX (straight
     line, only the structural nonzeros: 3x fewer operations than sparse MX products)."""
-    x, u, lam = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("lam", nx)
+    x, u, lam, h = ca.MX.sym("x", nx), ca.MX.sym("u", nu), ca.MX.sym("lam", nx), ca.MX.sym("h")
     zs, A = [ca.vertcat(x, u)], []
     for i in range(4):
         k, a = field_jac(zs[i])
         A.append(a)
         if i < 3:
             zs.append(ca.vertcat(x + RK4_C[i + 1] * h * k, u))
-    jac, adjoints, curvature = _products(field_jac.sparsity_out(1), field_hess.sparsity_out(0), nx, nu, h)
-    mu = adjoints(*A[1:], lam)
+    jac, adjoints, curvature = _products(field_jac.sparsity_out(1), field_hess.sparsity_out(0), nx, nu)
+    mu = adjoints(*A[1:], lam, h)
     hv = [field_hess(zs[i], mu[i]) for i in range(4)]
     return (
-        ca.Function(f"{PREFIX}step_jac", [x, u], [jac(*A)]),
-        ca.Function(f"{PREFIX}step_hess", [x, u, lam], [curvature(*A[:3], *hv)]),
+        ca.Function(f"{PREFIX}step_jac", [x, u, h], [jac(*A, h)]),
+        ca.Function(f"{PREFIX}step_hess", [x, u, lam, h], [curvature(*A[:3], *hv, h)]),
     )
 
 
@@ -117,13 +113,13 @@ RK4_C = (0.0, 0.5, 0.5, 1.0)  # the stages' offsets, times h
 RK4_B = (1 / 6, 1 / 3, 1 / 3, 1 / 6)  # the stages' weights, times h
 
 
-def _products(sp_a: ca.Sparsity, sp_h: ca.Sparsity, nx: int, nu: int, h: float):
+def _products(sp_a: ca.Sparsity, sp_h: ca.Sparsity, nx: int, nu: int):
     """SX functions of the A_i = dv/dz (pattern sp_a) and the curvatures d2 (mu_i' v)/dz2
     (sp_h): d x+/dz, the adjoints mu_1..mu_4 of lam, triu sum S_i' H_i S_i."""
     nz = nx + nu
     A = [ca.SX.sym(f"A{i}", sp_a) for i in range(4)]
     Hv = [ca.SX.sym(f"H{i}", sp_h) for i in range(4)]
-    lam = ca.SX.sym("lam", nx)
+    lam, h = ca.SX.sym("lam", nx), ca.SX.sym("h")
     S, J = [ca.SX.eye(nz)], ca.horzcat(ca.SX.eye(nx), ca.SX(nx, nu))
     for i in range(4):
         D = A[i] @ S[i]
@@ -135,9 +131,9 @@ def _products(sp_a: ca.Sparsity, sp_h: ca.Sparsity, nx: int, nu: int, h: float):
         mu[i] = RK4_B[i] * h * lam + RK4_C[i + 1] * h * (A[i + 1][:, :nx].T @ mu[i + 1])
     H = ca.triu(sum(S[i].T @ Hv[i] @ S[i] for i in range(4)))
     return (
-        ca.Function(f"{PREFIX}rk4_jac", A, [J]),
-        ca.Function(f"{PREFIX}rk4_adjoints", [*A[1:], lam], mu),
-        ca.Function(f"{PREFIX}rk4_curvature", [*A[:3], *Hv], [H]),
+        ca.Function(f"{PREFIX}rk4_jac", [*A, h], [J]),
+        ca.Function(f"{PREFIX}rk4_adjoints", [*A[1:], lam, h], mu),
+        ca.Function(f"{PREFIX}rk4_curvature", [*A[:3], *Hv, h], [H]),
     )
 
 
@@ -151,12 +147,12 @@ def c_source(k: Kernels) -> str:
         return Path(tmp, "qrm_plan_kernels.c").read_text()
 
 
-def compiled(model: QRMModel, actuators, p, h: float) -> Kernels:
+def compiled(model: QRMModel, actuators, p) -> Kernels:
     """The kernels loaded from their library in the compile cache (built on first use);
     CasADi's own (``symbolic``) when there is no C compiler and no compiled copy."""
-    key = (str(model.directory), np.asarray(p, float).tobytes(), float(h), repr(actuators))
+    key = (str(model.directory), np.asarray(p, float).tobytes(), repr(actuators))
     if key not in _LOADED:
-        k = symbolic(model, actuators, p, h)
+        k = symbolic(model, actuators, p)
         try:
             lib = _cache.build_library("plan_kernels", c_source(k), CFLAGS, LDFLAGS)
         except _cache.CompilerNotFound:

@@ -69,20 +69,20 @@ def vector_field(model: QRMModel, actuators, p) -> ca.Function:
     return ca.Function("qrm_field", [x, u], [ca.vertcat(qd, fd(q, qd, input_force(model, actuators, q, u), P))])
 
 
+def rk4(v: ca.Function, x, u, h):
+    """RK4_h(x, u) of the vector field v(x, u) (h a number or a symbol)."""
+    k1 = v(x, u)
+    k2 = v(x + h / 2 * k1, u)
+    k3 = v(x + h / 2 * k2, u)
+    k4 = v(x + h * k3, u)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 def rk4_step(model: QRMModel, actuators, p, h: float) -> ca.Function:
     """x_{k+1} = RK4_h(x_k, u_k) on the generated forward_dynamics, as one SX function."""
     nq, nu = model.nq, ROTORS + model.n_joints
     x, u = ca.SX.sym("x", 2 * nq), ca.SX.sym("u", nu)
-    v = vector_field(model, actuators, p)
-
-    def f(xk):
-        return v(xk, u)
-
-    k1 = f(x)
-    k2 = f(x + h / 2 * k1)
-    k3 = f(x + h / 2 * k2)
-    k4 = f(x + h * k3)
-    return ca.Function("qrm_rk4", [x, u], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    return ca.Function("qrm_rk4", [x, u], [rk4(vector_field(model, actuators, p), x, u, h)])
 
 
 def ee_function(model: QRMModel, p) -> ca.Function:

@@ -138,7 +138,7 @@ class _Problem:
             raise PlanError(f"derivatives = {derivatives!r}: must be one of {', '.join(DERIVATIVES)}")
         if derivatives == "casadi" or self.opts.solver != "ipopt":
             return None
-        return kernels.compiled(self.model, self.actuators, self.p, self.horizon.step)
+        return kernels.compiled(self.model, self.actuators, self.p)
 
     def solve(self, derivatives: str = "compiled") -> Plan:
         t0 = time.perf_counter()
