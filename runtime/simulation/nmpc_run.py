@@ -128,12 +128,18 @@ def estimate_function(model: QRMModel, opts: ControllerOptions) -> ca.Function:
     return ca.Function("nmpc_estimate", [q, qd, z, row, p], [disturbance_estimate(z, S_l, model.mass(p), opts)])
 
 
-def setup(loop: ClosedLoop, mission, reference, pc, plant_model, trim_at) -> Setup:
-    """The NMPC's part of a run (module docstring)."""
+def check_mission(mission) -> int:
+    """What the NMPC needs of a run, checked before anything is built: the coupled plant, a
+    period of whole steps.  Returns the steps per period."""
     if mission.plant != "coupled":
         raise ControllerConfigError(f"law = 'nmpc': needs plant = 'coupled' (got {mission.plant!r})")
+    return period_steps(mission.controller, mission.dt)
+
+
+def setup(loop: ClosedLoop, mission, reference, pc, plant_model, trim_at) -> Setup:
+    """The NMPC's part of a run (module docstring)."""
     model, opts = loop.model, loop.options
-    k = period_steps(opts, mission.dt)
+    k = check_mission(mission)
     solver = solver_for(model, pc, plant_model, opts, trim_at)
     periods = int(np.ceil(round(mission.duration / mission.dt) / k)) + 1
     rows = alg1_rows_on_grid(loop, reference, periods + solver.N + 1, opts.nmpc.step, pc)

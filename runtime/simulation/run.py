@@ -145,6 +145,8 @@ def simulate(
         prepared = prepare_run(mission, options)
     reference, x0 = _start(prepared)
     run_mission = prepared.mission
+    if run_mission.controller.law == "nmpc":
+        nmpc_run.check_mission(run_mission)
     with activity(f"{run_mission.name}: building the closed loop (compiled once per model and options)", progress):
         loop = closed_loop_for(
             run_mission,
