@@ -394,8 +394,10 @@ long long qrm_bl_run(long long k0, long long k1, const long long *n_lane, long l
     vd hv[1], ppv[QRM_BL_NPP], pcv[QRM_BL_NPC], lg[QRM_BL_NLOG];
     const vd *arg[6] = {xv, rv, dv, hv, ppv, pcv};
     vd *res[2] = {xn, lg};
-    long long b, i, j, k;
-    int shared = 1;
+    vl finite, keep;
+    long long b, i, j, k, st[QRM_BL_LANES];
+    const double *dp[QRM_BL_LANES];  /* each lane's rows of this step (a stopped lane's last ones) */
+    int shared = 1, varying = 0;
     if (dist_width != 3 && dist_width != QRM_BL_NDIST) return -1;
     hv[0] = BC(h);
     memset(dv, 0, sizeof dv);
@@ -406,6 +408,9 @@ long long qrm_bl_run(long long k0, long long k1, const long long *n_lane, long l
         if (dist_stride[b] == 0)
             for (j = 0; j <= QRM_BL_ROWS; ++j)
                 for (i = 0; i < dist_width; ++i) dv[j * QRM_BL_NDIST + i][b] = dist[b][i];
+        dp[b] = dist[b];
+        st[b] = dist_stride[b];
+        varying |= dist_stride[b] != 0;
     }
     for (b = 1; b < QRM_BL_LANES; ++b) shared &= ref[b] == ref[0];
     for (k = k0; k < k1; ++k) {
@@ -415,31 +420,35 @@ long long qrm_bl_run(long long k0, long long k1, const long long *n_lane, long l
             for (i = 0; i < (QRM_BL_ROWS + 1) * QRM_BL_NDREF; ++i) rv[i] = BC(r[i]);
         }
         for (b = 0; b < QRM_BL_LANES; ++b) {
-            const double *r, *d;
+            const double *r;
             if (!active[b]) continue;
             any = 1;
             r = ref[b] + k * QRM_BL_ROWS * QRM_BL_NDREF;
             if (!shared)
                 for (i = 0; i < (QRM_BL_ROWS + 1) * QRM_BL_NDREF; ++i) rv[i][b] = r[i];
-            if (dist_stride[b] == 0) continue;
-            d = dist[b] + k * QRM_BL_ROWS * dist_stride[b];
-            for (j = 0; j <= QRM_BL_ROWS; ++j)
-                for (i = 0; i < dist_width; ++i) dv[j * QRM_BL_NDIST + i][b] = d[j * dist_stride[b] + i];
+            dp[b] = dist[b] + k * QRM_BL_ROWS * dist_stride[b];
         }
         if (!any) break;
+        /* each disturbance value of the step built as one vector from the lanes' rows (not
+         * lane by lane into memory the step then reads whole) */
+        if (varying)
+            for (j = 0; j <= QRM_BL_ROWS; ++j)
+                for (i = 0; i < dist_width; ++i) dv[j * QRM_BL_NDIST + i] = (vd)QRM_BL_GATHER;
         qrm_bl_step(arg, res);
+        finite = ~(vl){0};
+        for (i = 0; i < QRM_BL_NX; ++i) finite &= xn[i] - xn[i] == BC(0.0);
+        keep = (vl){0};
         for (b = 0; b < QRM_BL_LANES; ++b) {
-            int finite = 1;
             double *out;
             if (!active[b]) continue;
             out = log[b] + k * log_rs;
             for (i = 0; i < ncols; ++i) out[i * log_cs] = lg[cols[i]][b];
-            for (i = 0; i < QRM_BL_NX; ++i) finite &= (xn[i][b] - xn[i][b] == 0.0);
             done[b] = k + 1;
-            if (!finite) { active[b] = 0; continue; }
-            for (i = 0; i < QRM_BL_NX; ++i) xv[i][b] = xn[i][b];
+            if (!finite[b]) { active[b] = 0; continue; }
+            keep[b] = -1;
             if (k + 1 >= n_lane[b]) active[b] = 0;
         }
+        for (i = 0; i < QRM_BL_NX; ++i) xv[i] = v_sel(keep, xn[i], xv[i]);  /* the lanes that stepped */
     }
     for (b = 0; b < QRM_BL_LANES; ++b)
         for (i = 0; i < QRM_BL_NX; ++i) x[b * QRM_BL_NX + i] = xv[i][b];
@@ -464,4 +473,5 @@ def batch_source(step: ca.Function, rows: int, nlog: int) -> str:
     body = step_with_calls(step)
     if body is None:
         body = emit_function(step.expand() if step.is_a("MXFunction") else step, "qrm_bl_step")
-    return PRELUDE + defs + body + TIME_LOOP
+    gather = "{" + ", ".join(f"dp[{b}][j * st[{b}] + i]" for b in range(LANES)) + "}"
+    return PRELUDE + defs + body + TIME_LOOP.replace("QRM_BL_GATHER", gather)
