@@ -61,8 +61,12 @@ def parse_args(argv):
     ap.add_argument("--solutions-out", type=Path, help="write the solutions in our coordinates (JSON) here")
     ap.add_argument("--check-only", action="store_true", help="the equivalence errors only; exit 1 above CHECK_TOL")
     args = ap.parse_args(argv)
-    if args.threads < 1:
-        ap.error(f"--threads: {args.threads}: must be >= 1")
+    for name in ("threads", "repeats", "converge_repeats"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name.replace('_', '-')}: {getattr(args, name)}: must be >= 1")
+    for name in ("th_stop", "kkt_tol"):
+        if not getattr(args, name) > 0:
+            ap.error(f"--{name.replace('_', '-')}: {getattr(args, name)}: must be > 0")
     return args
 
 
@@ -264,6 +268,7 @@ def measure(an, kind, args, u_ref):
     out["max_abs_du_from_reference"] = float(np.abs(np.array(s.us) - u_ref).max())
     if kind == "csqp":
         out.update(qp_iterations_last=int(s.qp_iters), eps_abs=float(s.eps_abs), eps_rel=float(s.eps_rel))
+        out["termination_tolerance"] = float(s.termination_tolerance)
     sol_xs, sol_us = [np.array(x) for x in s.xs], [np.array(u) for u in s.us]
     timed(out, "solve", lambda: s.solve(xs0, us0, CONVERGE_MAXITER, False), args.converge_repeats)
     out["solve_per_iteration_s"] = out["solve_s"] / max(out["iterations"], 1)
@@ -380,27 +385,21 @@ def versions(croc, pin):
     return out
 
 
-def main(argv=None):
-    args = parse_args(argv)
-    os.environ["OMP_NUM_THREADS"] = str(args.threads)  # before libgomp starts (crocoddyl's import)
-    import crocoddyl
-    import pinocchio
+def check_only(an) -> int:
+    """--check-only: the equivalence errors; 1 if one is above CHECK_TOL."""
+    eq = equivalence(an)
+    json.dump(eq, sys.stdout, indent=1)
+    print()
+    keys = ("xdot_max_rel_error", "rk4_our_coordinates_max_abs_error", "ee_max_abs_error")
+    return 1 if max(eq[k] for k in keys) > CHECK_TOL else 0
 
-    load0 = list(os.getloadavg())
-    spec = json.loads(args.spec.read_text())
-    model_path, mf = read_model_file(spec, args.model_file)
-    validate_spec(spec, mf)
-    an = Anchor(crocoddyl, pinocchio, spec, mf, args.threads)
-    if args.check_only:
-        eq = equivalence(an)
-        json.dump(eq, sys.stdout, indent=1)
-        print()
-        keys = ("xdot_max_rel_error", "rk4_our_coordinates_max_abs_error", "ee_max_abs_error")
-        return 1 if max(eq[k] for k in keys) > CHECK_TOL else 0
-    report = {
+
+def header(an, args, model_path):
+    """What was run: the files, versions, threads, sizes and settings."""
+    return {
         "spec": str(args.spec),
         "model_file": str(model_path),
-        "versions": versions(crocoddyl, pinocchio),
+        "versions": versions(an.croc, an.pin),
         "threads": {
             "OMP_NUM_THREADS": os.environ["OMP_NUM_THREADS"],
             "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY"),
@@ -414,9 +413,13 @@ def main(argv=None):
             "converge_repeats": args.converge_repeats,
             "fixed_iterations": FIXED_ITERATIONS,
         },
-        "equivalence": equivalence(an),
-        "solvers": {},
     }
+
+
+def full_report(an, args, model_path) -> dict:
+    """The equivalence, the costs, the problem's and each solver's times, the spec-quadrature
+    solution (last: its Python model turns multithreading off)."""
+    report = {**header(an, args, model_path), "equivalence": equivalence(an), "solvers": {}}
     report["cost_initial_guess"] = costs(an, *an.guess())
     report["problem"] = problem_times(an, args.repeats)
     report["reference_solution"], u_ref = reference_solution(an)
@@ -428,6 +431,28 @@ def main(argv=None):
     report["rectangle_rule"], solutions["rectangle_rule"] = rectangle_rule_solution(an, args, solutions["boxfddp"])
     if args.solutions_out:
         write_solutions(args.solutions_out, an, solutions)
+    return report
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    os.environ["OMP_NUM_THREADS"] = str(args.threads)  # before libgomp starts (crocoddyl's import)
+    import crocoddyl
+    import pinocchio
+
+    load0 = list(os.getloadavg())
+    try:
+        spec = json.loads(args.spec.read_text())
+    except (OSError, ValueError) as e:
+        raise SystemExit(f"crocoddyl_ocp: spec {args.spec}: {e}") from None
+    if not isinstance(spec, dict):
+        raise SystemExit(f"crocoddyl_ocp: spec {args.spec}: must be a JSON object")
+    model_path, mf = read_model_file(spec, args.model_file)
+    validate_spec(spec, mf)
+    an = Anchor(crocoddyl, pinocchio, spec, mf, args.threads)
+    if args.check_only:
+        return check_only(an)
+    report = full_report(an, args, model_path)
     report["load_average"] = {"start": load0, "end": list(os.getloadavg()), "cpus": os.cpu_count()}
     json.dump(report, sys.stdout, indent=1)
     print()
