@@ -28,8 +28,11 @@ demo: $(RUN_STAMP)   ## run both paper missions with the checked-in generated/ (
 	$(QRM) simulate point-stabilization --out $(OUT)
 	$(QRM) simulate pick-and-place --out $(OUT)
 
+# The suite on TEST_WORKERS processes (pytest-xdist; 0: in this process).  The tests share
+# only the content-addressed caches, whose entries are written atomically.
+TEST_WORKERS ?= 2
 test: $(STAMP)   ## run the test suite (CI runs this)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS)
 
 # mypy reads the package from $(TYPECHECK) (pyproject [tool.mypy]): symlinks laying the
 # checkout's folders out as the installed package (pyproject's package-dir), since mypy does
