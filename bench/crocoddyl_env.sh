@@ -10,11 +10,17 @@
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${CROCODDYL_VENV:-$ROOT/build/crocoddyl-venv}"
+# The whole resolved set (pip freeze of a working venv), so a later release of any of them
+# cannot change what is measured.
 PINS=(
     "crocoddyl==3.2.1" "libcrocoddyl==3.2.1"
     "pin==4.0.0" "libpinocchio==4.0.0"
     "mim-solvers==0.3.0" "libmim-solvers==0.3.0" "proxsuite==0.8.0"
-    "numpy==2.4.6"
+    "eigenpy==3.13.0" "coal==3.0.3" "libcoal==3.0.3" "numpy==2.4.6" "scipy==1.17.1"
+    "example-robot-data==5.0.0" "example-robot-data-loaders==5.0.0" "jrl-cmakemodules==2.1.0"
+    "cmeel==0.62.0" "cmeel-boost==1.90.0" "cmeel-urdfdom==6.0.0" "cmeel-assimp==6.0.5"
+    "cmeel-console-bridge==1.0.2.3" "cmeel-octomap==1.10.0" "cmeel-qhull==8.0.2.1"
+    "cmeel-tinyxml2==11.0.0" "cmeel-zlib==1.3.2"
 )
 want="crocoddyl=3.2.1 pinocchio=4.0.0 mim_solvers=0.3.0"
 have() {
