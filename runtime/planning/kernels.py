@@ -43,9 +43,14 @@ from qrm_toolchain.runtime.model import cache as _cache
 from qrm_toolchain.runtime.model.qrm_model import QRMModel
 from qrm_toolchain.runtime.planning import ocp
 
-# -O1: the kernels compile in a few seconds; -O2 gains little on this straight-line code.
+# -O1: gcc's register allocation on these long straight-line functions grows faster than
+# their length (measured, all kernels of a set: the paper's arm 40 k operations 7.8 s, the
+# three-joint arm's 96 k 60 s; -O0 compiles 110 k in 6.4 s but runs them 3x slower).  Beyond
+# O1_LIMIT operations (the six-joint arm's 350 k: minutes at -O1) the set is compiled at -O0.
 # No -ffast-math: the compiled path must agree with CasADi's evaluator to rounding.
 CFLAGS = ("-O1", "-march=native", "-fPIC")
+CFLAGS_LARGE = ("-O0", "-march=native", "-fPIC")
+O1_LIMIT = 150_000
 LDFLAGS = ("-shared",)
 NAMES = ("step", "step_jac", "step_hess", "ee", "ee_jac", "ee_hess")
 PREFIX = "qrm_plan_"
@@ -147,6 +152,19 @@ def c_source(k: Kernels) -> str:
         return Path(tmp, "qrm_plan_kernels.c").read_text()
 
 
+def operations(k: Kernels) -> int:
+    """The straight-line operations of the kernel set: its SX functions' instructions, each once."""
+    seen, todo = {}, [getattr(k, name) for name in NAMES]
+    while todo:
+        f = todo.pop()
+        if f.name() in seen:
+            continue
+        seen[f.name()] = f.n_instructions() if f.is_a("SXFunction") else 0
+        if not f.is_a("SXFunction"):
+            todo += f.find_functions()
+    return sum(seen.values())
+
+
 def compiled(model: QRMModel, actuators, p) -> Kernels:
     """The kernels loaded from their library in the compile cache (built on first use);
     CasADi's own (``symbolic``) when there is no C compiler and no compiled copy."""
@@ -154,7 +172,8 @@ def compiled(model: QRMModel, actuators, p) -> Kernels:
     if key not in _LOADED:
         k = symbolic(model, actuators, p)
         try:
-            lib = _cache.build_library("plan_kernels", c_source(k), CFLAGS, LDFLAGS)
+            flags = CFLAGS if operations(k) <= O1_LIMIT else CFLAGS_LARGE
+            lib = _cache.build_library("plan_kernels", c_source(k), flags, LDFLAGS)
         except _cache.CompilerNotFound:
             return k
         if len(_LOADED) >= MEMO:
