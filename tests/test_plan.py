@@ -245,6 +245,7 @@ def test_compiled_and_casadi_derivatives_give_the_same_plan(short):
     path, p = short
     q = runtime.plan(path, derivatives="casadi")
     assert q.status == p.status and abs(q.iterations - p.iterations) <= 1
+    assert (p.report()["derivatives"], q.report()["derivatives"]) == ("compiled", "casadi")
     assert np.abs(q.x - p.x).max() <= 1e-8 and np.abs(q.u - p.u).max() <= 1e-8
     with pytest.raises(PlanError, match=r"derivatives = 'jit': must be one of compiled, casadi"):
         runtime.plan(path, derivatives="jit")

@@ -54,6 +54,7 @@ class Plan:
     ee: np.ndarray  # (N+1, 3) the end effector at the knots
     joint_names: tuple
     limits: ocp.Limits = field(repr=False)
+    derivatives: str = "compiled"  # what IPOPT's Jacobian and Hessian came from (DERIVATIVES, or "evaluator")
 
     def report(self) -> dict:
         o = self.options
@@ -71,6 +72,7 @@ class Plan:
             "intervals": int(self.u.shape[0]),
             "tolerance_m": o.tolerance,
             "solver": o.solver,
+            "derivatives": self.derivatives,
             "model_sha256": self.model_sha256,
             "waypoint_times_s": self.waypoint_times.tolist(),
             "waypoint_errors_m": self.waypoint_errors.tolist(),
@@ -144,7 +146,8 @@ class _Problem:
         t0 = time.perf_counter()
         costs = ocp.Costs(self.opts.effort, self.opts.smoothness, self.opts.velocity)
         tr = ocp.transcribe(self.model, self.actuators, self.p, self.limits, self.horizon, costs, self.opts.tolerance)
-        solver = _solver(tr, self.opts, self._kernels(derivatives))
+        k = self._kernels(derivatives)
+        solver = _solver(tr, self.opts, k)
         build = time.perf_counter() - t0
         ee0 = np.asarray(ocp.ee_function(self.model, self.p)(self.x0[: self.model.nq])).ravel()
         w0 = _initial_guess(tr, self.x0, self.u_trim, ee0, self.targets)
@@ -183,6 +186,7 @@ class _Problem:
             ee=ee_path,
             joint_names=tuple(self.model.joint_names),
             limits=self.limits,
+            derivatives=_derived_by(k),
         )
 
     def _infeasible(self, tr: ocp.Transcription, where: tuple, violation: float, status: str) -> str:
@@ -198,6 +202,14 @@ class _Problem:
             f"(violated by {violation:.3g} after {self.opts.max_iterations} iterations at most; solver "
             f"{self.opts.solver}: {status})"
         )
+
+
+def _derived_by(k) -> str:
+    """ "compiled" (the kernels' library), "evaluator" (the kernels in CasADi's evaluator: no
+    C compiler) or "casadi" (CasADi's derivatives of the transcription)."""
+    if k is None:
+        return "casadi"
+    return "compiled" if k.library is not None else "evaluator"
 
 
 def _start(m: Mission, model, p) -> np.ndarray:
