@@ -268,3 +268,19 @@ def test_a_warm_cache_needs_no_compiler(short):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip().endswith("lib.so") and "plan_kernels_" in r.stdout
+
+
+def test_without_a_compiler_the_kernels_run_in_casadis_evaluator(short, tmp_path):
+    """No C compiler and an empty cache: the same kernels, evaluated by CasADi, the same plan."""
+    path, p = short
+    cache = tmp_path / "cache"
+    cache.mkdir(mode=0o700)
+    code = (
+        "import sys, numpy as np; from qrm_toolchain import runtime\n"
+        f"p = runtime.plan({str(path)!r}); np.save(sys.argv[1], p.x); print(p.report()['derivatives'])\n"
+    )
+    env = {**__import__("os").environ, "CC": "/nonexistent/cc", "QRM_CACHE_DIR": str(cache)}
+    r = subprocess.run([sys.executable, "-c", code, tmp_path / "x.npy"], capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "evaluator"
+    assert np.abs(np.load(tmp_path / "x.npy") - p.x).max() <= 1e-8
