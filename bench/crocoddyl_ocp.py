@@ -46,6 +46,8 @@ CONVERGE_MAXITER = 500
 FIXED_ITERATIONS = 10
 REFERENCE_TH_STOP = 1e-14  # the reference solution: BoxFDDP converged as far as it goes
 CHECK_TOL = 1e-10  # --check-only: x' (relative), our-coordinate RK4 and ee (absolute) must agree to this
+DU_TOLERANCES = (1e-2, 1e-4, 1e-6)  # max |u - u*| over the horizon, N and N m, descending
+DU_MAXITER = {"boxfddp": 100, "fddp": 100, "csqp": 40}  # CSQP's inexact QPs stall above 1e-2
 NEVER = 1e-300  # a stop tolerance never met (crocoddyl refuses 0)
 
 
@@ -250,13 +252,32 @@ def summary(an, s, kind):
     }
 
 
-def reference_solution(an):
-    """BoxFDDP at REFERENCE_TH_STOP: the bounded OCP's solution that every solver is measured from."""
-    s = an.croc.SolverBoxFDDP(an.problem())
+def reference_solution(an, bounded=True):
+    """The solution every solver is measured from: BoxFDDP (bounded) or FDDP (the problem without
+    bounds, FDDP's) at REFERENCE_TH_STOP."""
+    c = an.croc
+    s = c.SolverBoxFDDP(an.problem()) if bounded else c.SolverFDDP(an.problem(bounds=False))
     s.th_stop = REFERENCE_TH_STOP
     xs0, us0 = an.guess()
     s.solve(xs0, us0, CONVERGE_MAXITER, False)
     return {"iterations": int(s.iter), "stop": float(s.stop), "cost": float(s.cost)}, np.array(s.us)
+
+
+def to_tolerance(s, xs0, us0, u_star, repeats, maxiter):
+    """Per tolerance on max |u - u*| (u* the reference of the same problem, a measure no solver's
+    own stop test defines): the first iteration count from the initial guess that reaches it
+    and that solve's time; None if not within maxiter.  The solver's stop must be off."""
+    need, out = list(DU_TOLERANCES), {}
+    for k in range(1, maxiter + 1):
+        s.solve(xs0, us0, k, False)
+        du = float(np.abs(np.array(s.us) - u_star).max())
+        while need and du <= need[0]:
+            entry = {"iterations": k}
+            timed(entry, "solve", lambda k=k: s.solve(xs0, us0, k, False), repeats)
+            out[f"{need.pop(0):g}"] = entry
+        if not need:
+            break
+    return {**out, **{f"{tol:g}": None for tol in need}}
 
 
 def measure(an, kind, args, u_ref):
@@ -277,6 +298,7 @@ def measure(an, kind, args, u_ref):
     out["fixed_iterations"] = int(s.iter)  # FIXED_ITERATIONS unless a step failed
     per = max(int(s.iter), 1)
     timed(out, "per_iteration", lambda: s.solve(xs0, us0, FIXED_ITERATIONS, False), args.repeats, per)
+    out["to_du_tolerance"] = to_tolerance(s, xs0, us0, u_ref, args.converge_repeats, DU_MAXITER[kind])
     x0 = np.array(s.problem.x0)
     s.problem.x0 = sol_xs[1]
     warm_x, warm_u = sol_xs[1:] + [sol_xs[-1]], sol_us[1:] + [sol_us[-1]]
@@ -423,10 +445,11 @@ def full_report(an, args, model_path) -> dict:
     report["cost_initial_guess"] = costs(an, *an.guess())
     report["problem"] = problem_times(an, args.repeats)
     report["reference_solution"], u_ref = reference_solution(an)
+    report["reference_solution_unbounded"], u_free = reference_solution(an, bounded=False)
     kinds = ["boxfddp", "fddp"] + (["csqp"] if report["versions"]["mim_solvers"] else [])
     solutions = {}
     for kind in kinds:
-        report["solvers"][kind], solutions[kind] = measure(an, kind, args, u_ref)
+        report["solvers"][kind], solutions[kind] = measure(an, kind, args, u_free if kind == "fddp" else u_ref)
         report["solvers"][kind]["cost_of_solution"] = costs(an, *solutions[kind])
     report["rectangle_rule"], solutions["rectangle_rule"] = rectangle_rule_solution(an, args, solutions["boxfddp"])
     if args.solutions_out:
