@@ -210,12 +210,12 @@ class Solver:
         F, A, B = self.stage(X[:-1], U, w)
         A = A.reshape(N, nx, nx).transpose(0, 2, 1)  # (16 N, 16) column-major blocks: A_k^T
         B = B.reshape(N, nu, nx).transpose(0, 2, 1)
-        c, G = self._condense(A, B, F - X[1:], np.asarray(x0, float) - X[0])
-        H, g, QGC = self._cost(X, U, targets, (A, B, c, G))
-        dU = self._solve_qp(H, g, self._state_rows(X, c, G), U.ravel())
+        GC = self._condense(A, B, F - X[1:], np.asarray(x0, float) - X[0])
+        H, g, QGC = self._cost(X, U, targets, (A, B, GC))
+        dU = self._solve_qp(H, g, self._state_rows(X, GC), U.ravel())
         if dU is None:
             return False
-        dX = np.vstack([c[0], (c[1:] + G @ dU)])
+        dX = GC @ np.concatenate([dU, [1.0]])
         dU = dU.reshape(N, nu)
         alpha = 1.0
         if line_search:
@@ -282,30 +282,28 @@ class Solver:
             return None
         return dU
 
-    def _condense(self, A, B, d, dx0) -> tuple[np.ndarray, np.ndarray]:
-        """dx_k = c_k + G_k dU from dx_{k+1} = A_k dx_k + B_k du_k + d_k: c (N + 1, nx) and
-        G (N, nx, N nu) for k = 1..N (dx_0 = x0 - X_0 is fixed)."""
+    def _condense(self, A, B, d, dx0) -> np.ndarray:
+        """[G_k c_k] (N + 1, nx, N nu + 1): dx_k = G_k dU + c_k, from dx_{k+1} = A_k dx_k + B_k du_k
+        + d_k and dx_0 = x0 - X_0 (fixed): one product per interval for both."""
         N, nx, nu = self.N, self.nx, self.nu
-        c = np.empty((N + 1, nx))
-        c[0] = dx0
-        G = np.zeros((N, nx, N * nu))
+        GC = np.zeros((N + 1, nx, N * nu + 1))
+        GC[0, :, -1] = dx0
         for k in range(N):
-            c[k + 1] = A[k] @ c[k] + d[k]
-            if k:
-                G[k, :, : k * nu] = A[k] @ G[k - 1, :, : k * nu]
-            G[k, :, k * nu : (k + 1) * nu] = B[k]
-        return c, G
+            GC[k + 1, :, : k * nu] = A[k] @ GC[k, :, : k * nu]
+            GC[k + 1, :, -1] = A[k] @ GC[k, :, -1] + d[k]
+            GC[k + 1, :, k * nu : (k + 1) * nu] = B[k]
+        return GC
 
     def _cost(self, X, U, targets: Targets, lin: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The condensed Gauss-Newton Hessian and gradient in dU, and QGC_k = Q_k [G_k c_k] + [0 q_k]
         (q_k: node k's gradient), by the backward recursion Z_N = QGC_N, Z_k = QGC_k + A_k^T Z_{k+1}:
         row block i of [H g] is B_i^T Z_{i+1} (4x fewer operations than forming G^T Q G)."""
-        A, B, c, G = lin
+        A, B, GC = lin
+        GC = GC[1:]  # nodes 1..N
         N, nq, h, w = self.N, self.model.nq, self.h, self.weights
         E, J = self.ee(X[:, :nq])
         Je = J.reshape(N + 1, nq, 3)[1:]  # (N, nq, 3): d ee / dq transposed, nodes 1..N
         scale = self.scale
-        GC = np.concatenate([G, c[1:, :, None]], axis=2)  # (N, nx, N nu + 1)
         QGC = GC * (w.state[None, :, None] * scale[:, None, None])  # the diagonal part of Q_k
         We = w.ee * scale[:, None]
         QGC[:, :nq] += np.matmul(Je * We[:, None, :], np.matmul(Je.transpose(0, 2, 1), GC[:, :nq]))
@@ -325,15 +323,15 @@ class Solver:
         H[d, d] += WOLFE * np.abs(H[d, d]).max()
         return H, g, QGC
 
-    def _state_rows(self, X, c, G) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _state_rows(self, X, GC) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The joints' position limits at nodes 1..N as rows of the condensed QP."""
         if not self.n_rows:
             return np.zeros(0), np.zeros(0), np.zeros((0, self.N * self.nu))
         idx = np.array([j for j, _, _ in self.bounds.joints])
         lo = np.array([lo for _, lo, _ in self.bounds.joints])
         hi = np.array([hi for _, _, hi in self.bounds.joints])
-        base = X[1:, idx] + c[1:, idx]
-        return (lo - base).ravel(), (hi - base).ravel(), G[:, idx, :].reshape(-1, G.shape[2])
+        base = X[1:, idx] + GC[1:, idx, -1]
+        return (lo - base).ravel(), (hi - base).ravel(), GC[1:, idx, :-1].reshape(-1, GC.shape[2] - 1)
 
 
 def _conic(name: str, n: int, rows: int) -> ca.Function:
