@@ -47,7 +47,7 @@ def rotation_zyx(phi):
 def omega_map(phi):
     """T(Phi): omega_b = T(Phi) Phidot for R0 = Rz Ry Rx (body angular velocity from Euler rates)."""
     cr, sr, cp, sp = np.cos(phi[0]), np.sin(phi[0]), np.cos(phi[1]), np.sin(phi[1])
-    z = 0.0 * cr
+    z = 0.0 * cr  # a zero of phi's dtype: complex under the complex step
     return np.array([[1.0 + z, z, -sp], [z, cr, sr * cp], [z, -sr, cr * cp]])
 
 
@@ -102,7 +102,7 @@ def to_pin(x):
 
 def from_pin(xp, near_phi):
     """Crocoddyl's [q_pin, v_pin] -> our x (Euler angles on the branch nearest near_phi)."""
-    nv = xp.size - (xp.size - 1) // 2 - 1
+    nv = (xp.size - 1) // 2  # nq = nv + 1: the quaternion's fourth number
     q, v = xp[: xp.size - nv], xp[xp.size - nv :]
     R = quaternion_matrix(q[3:7] / np.linalg.norm(q[3:7]))
     phi = euler_zyx(R, near_phi)
@@ -151,8 +151,8 @@ def _field(spec, dotted):
 def validate_spec(spec, mf):
     """Every field the anchor reads, checked once (sizes from the model file's joints)."""
     n = 6 + len(mf["arm"]["joints"])
-    hz = spec.get("horizon", {})
-    if not (isinstance(hz.get("steps"), int) and hz["steps"] >= 1):
+    hz = spec.get("horizon") if isinstance(spec.get("horizon"), dict) else {}
+    if not (type(hz.get("steps")) is int and hz["steps"] >= 1):
         raise SystemExit(f"crocoddyl_ocp: spec field 'horizon.steps': {hz.get('steps')}: must be an integer >= 1")
     if not (isinstance(hz.get("step"), (int, float)) and 0 < hz["step"] < math.inf):
         raise SystemExit(f"crocoddyl_ocp: spec field 'horizon.step': {hz.get('step')}: must be a number > 0 (s)")
