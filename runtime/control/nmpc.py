@@ -44,6 +44,11 @@ CFLAGS = ("-O3", "-march=native", "-fPIC")  # strict IEEE: the solver's results 
 LDFLAGS = ("-shared",)
 WOLFE = 1e-9  # the QP's Hessian is regularized by this times its largest diagonal entry
 INSIDE = 1e-9  # the applied input is kept this fraction of its range inside its bounds
+# The step is compiled as one SX function up to this many instructions (the paper's arm: 19,000
+# with the chain rule, 0.075 ms for 20 intervals, 8 s of gcc; the 3-joint arm's 55,000, 42 s),
+# above as MX calling the vector field four times (the six-joint arm's expanded step would be
+# 182,000; as MX the paper's runs in 0.53 ms after 1 s of gcc).
+EXPAND_MAX = 60_000
 
 
 @dataclass(frozen=True)
@@ -88,29 +93,47 @@ class Targets:
     UR: np.ndarray
 
 
-def step_functions(model: QRMModel, actuators, p, h: float, steps: int) -> tuple[ca.Function, ca.Function]:
-    """(stage, ee): stage(x, u, tau_hat) -> (RK4_h(x, u), d/dx, d/du) mapped over the N
-    intervals; ee(q) -> (ee(q), d ee/dq) mapped over the N + 1 nodes (SX, for the C code)."""
+def vector_field(model: QRMModel, actuators, p) -> ca.Function:
+    """(x, u, w) -> (x', dx'/dx, dx'/du): x' = [qd; qdd(q, qd, tau(q, u) + [w; 0])] on the
+    generated forward_dynamics, w the held disturbance (SX, dense Jacobians)."""
     nq, nu = model.nq, ROTORS + model.n_joints
     x, u, w = ca.SX.sym("x", 2 * nq), ca.SX.sym("u", nu), ca.SX.sym("w", 3)
     fd, P = model.functions["forward_dynamics"], ca.DM(np.asarray(p, dtype=float))
-
-    def f(xk):
-        q, qd = xk[:nq], xk[nq:]
-        tau = input_force(model, actuators, q, u) + ca.vertcat(w, ca.SX.zeros(nq - 3))
-        return ca.vertcat(qd, fd(q, qd, tau, P))
-
-    k1 = f(x)
-    k2 = f(x + h / 2 * k1)
-    k3 = f(x + h / 2 * k2)
-    k4 = f(x + h * k3)
-    xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    q, qd = x[:nq], x[nq:]
+    tau = input_force(model, actuators, q, u) + ca.vertcat(w, ca.SX.zeros(nq - 3))
+    xdot = ca.vertcat(qd, fd(q, qd, tau, P))
     dense = ca.densify  # every output dense: numpy reads the buffers as arrays (Buffers)
-    one = ca.Function("nmpc_stage", [x, u, w], [xn, dense(ca.jacobian(xn, x)), dense(ca.jacobian(xn, u))])
+    return ca.Function("nmpc_field", [x, u, w], [xdot, dense(ca.jacobian(xdot, x)), dense(ca.jacobian(xdot, u))])
+
+
+def step_functions(model: QRMModel, actuators, p, h: float, steps: int) -> tuple[ca.Function, ca.Function]:
+    """(stage, ee): stage(x, u, tau_hat) -> (RK4_h(x, u), d/dx, d/du) mapped over the N
+    intervals; ee(q) -> (ee(q), d ee/dq) mapped over the N + 1 nodes.  The stage chains the
+    four RK4 stages' Jacobians (the vector field's, one SX function called four times) by the
+    chain rule in MX, expanded to SX when that is small (EXPAND_MAX)."""
+    nq, nu = model.nq, ROTORS + model.n_joints
+    field = vector_field(model, actuators, p)
+    x, u, w = ca.MX.sym("x", 2 * nq), ca.MX.sym("u", nu), ca.MX.sym("w", 3)
+    eye = ca.MX.eye(2 * nq)
+    k, dk_dx, dk_du = field(x, u, w)
+    ks, jx, ju = [k], [dk_dx], [dk_du]
+    for c in (h / 2, h / 2, h):
+        k, A, B = field(x + c * ks[-1], u, w)
+        jx.append(A @ (eye + c * jx[-1]))
+        ju.append(A @ (c * ju[-1]) + B)
+        ks.append(k)
+    weights = (h / 6, h / 3, h / 3, h / 6)
+    xn = x + sum(wi * ki for wi, ki in zip(weights, ks))
+    Jx = eye + sum(wi * ji for wi, ji in zip(weights, jx))
+    Ju = sum(wi * ji for wi, ji in zip(weights, ju))
+    one = ca.Function("nmpc_stage", [x, u, w], [xn, Jx, Ju])
+    expanded = one.expand()  # the SX of the whole step: 4x faster to run, slower to compile
+    if expanded.n_instructions() <= EXPAND_MAX:
+        one = expanded
     q = ca.SX.sym("q", nq)
-    e = model.functions["end_effector"](q, P)
-    ee = ca.Function("nmpc_ee", [q], [e, dense(ca.jacobian(e, q))])
-    return one.expand().map(steps), ee.expand().map(steps + 1)
+    e = model.functions["end_effector"](q, ca.DM(np.asarray(p, dtype=float)))
+    ee = ca.Function("nmpc_ee", [q], [e, ca.densify(ca.jacobian(e, q))])
+    return one.map(steps), ee.expand().map(steps + 1)
 
 
 def compiled(functions: tuple[ca.Function, ...], name: str) -> tuple[ca.Function, ...]:
