@@ -116,7 +116,7 @@ def ours(solver, targets, x0, plant) -> dict:
         t0 = time.perf_counter()
         solver.iterate(g, x0, w0, targets)
         times.append(time.perf_counter() - t0)
-    iteration = float(np.median(times))
+    iteration = (float(np.median(times)), min(times))
     # the NMPC step: RTI on the prediction model in closed loop, 60 periods of 50 ms
     x, g, steps = x0.copy(), solver.hover_guess(x0, targets.UR[0]), []
     for _ in range(10):
@@ -139,14 +139,24 @@ def ours(solver, targets, x0, plant) -> dict:
             if gap < 1e-8 and max(np.abs(g.X - X).max(), np.abs(g.U - U).max()) < 1e-8:
                 break
         solves.append((time.perf_counter() - t0, it))
-    J = solver._merit(g.X, g.U, (x0, np.zeros((N, 3))), targets)[0]
+    # the spec's J counts node 0 too (a constant: x0 is fixed), as crocoddyl_ocp's "spec" cost does
+    e0 = solver.ee(g.X[:, : model_nq(targets)])[0][0] - targets.P[0]
+    w = solver.weights
+    node0 = 0.5 * H * (e0**2 @ w.ee + (x0 - targets.XR[0]) ** 2 @ w.state)
+    J = solver._merit(g.X, g.U, (x0, np.zeros((N, 3))), targets)[0] + node0
     return {
-        "iteration_ms": 1e3 * iteration,
+        "iteration_ms": 1e3 * iteration[0],
+        "iteration_min_ms": 1e3 * iteration[1],
         "nmpc_step_ms": 1e3 * float(np.median(steps)),
+        "nmpc_step_min_ms": 1e3 * min(steps),
         "solve_ms": 1e3 * min(s for s, _ in solves),
         "solve_iterations": solves[0][1],
         "solve_cost": J,
     }
+
+
+def model_nq(targets) -> int:
+    return targets.XR.shape[1] // 2
 
 
 def crocoddyl(spec_path: Path) -> dict | None:
@@ -198,11 +208,17 @@ def main() -> int:
     args.spec.write_text(json.dumps(spec, indent=1), encoding="utf-8")
     o = ours(solver, targets, x0, rk4_step(model, act, p, H))
     print("NMPC, paper arm, horizon 20 x 50 ms (bench OCP, single thread)")
-    print(f"  ours: SQP iteration {o['iteration_ms']:.3f} ms; NMPC step (one RTI) {o['nmpc_step_ms']:.3f} ms")
-    print(f"  ours: solve {o['solve_ms']:.1f} ms in {o['solve_iterations']} iterations, cost {o['solve_cost']:.6f}")
+    print(
+        f"  ours: SQP iteration {o['iteration_ms']:.3f} ms (fastest {o['iteration_min_ms']:.3f}); "
+        f"NMPC step (one RTI) {o['nmpc_step_ms']:.3f} ms (fastest {o['nmpc_step_min_ms']:.3f})"
+    )
+    print(
+        f"  ours: solve {o['solve_ms']:.1f} ms in {o['solve_iterations']} iterations, "
+        f"the spec's J {o['solve_cost']:.6f} (crocoddyl_ocp's rectangle_rule solves the same cost)"
+    )
     c = None if args.no_crocoddyl else crocoddyl(args.spec)
     if c is not None:
-        print("  crocoddyl:", json.dumps(_croc_summary(c)))
+        _croc_report(c, o)
     ratio = PEER_MS / o["nmpc_step_ms"]
     print(f"  the peer's NMPC step (CasADi + IPOPT, its own figure): {PEER_MS:.0f} ms, {ratio:.0f}x ours")
     for law, v in mission1().items():
@@ -214,13 +230,23 @@ def main() -> int:
     return 0
 
 
-def _croc_summary(c: dict) -> dict:
-    """The figures of crocoddyl_ocp.py's output the comparison reads (whatever else it holds)."""
-    keep = {}
-    for name, v in (c.get("solvers") or {}).items():
-        if isinstance(v, dict):
-            keep[name] = {k: v[k] for k in v if any(s in k for s in ("iteration", "converge", "mpc", "cost"))}
-    return keep or c
+def _croc_report(c: dict, o: dict) -> None:
+    """Crocoddyl's figures beside ours (median, fastest), ratios > 1: ours faster."""
+    for kind in ("boxfddp", "fddp", "csqp"):
+        v = (c.get("solvers") or {}).get(kind)
+        if not v:
+            continue
+        it, it_min = 1e3 * v["per_iteration_s"], 1e3 * v["per_iteration_min_s"]
+        mpc, mpc_min = 1e3 * v["mpc_step_1iter_s"], 1e3 * v["mpc_step_1iter_min_s"]
+        print(
+            f"  crocoddyl {kind}: iteration {it:.3f} ms (fastest {it_min:.3f}) -> ours {it / o['iteration_ms']:.2f}x "
+            f"({it_min / o['iteration_min_ms']:.2f}x fastest); MPC step {mpc:.3f} ms (fastest {mpc_min:.3f}) -> "
+            f"ours {mpc / o['nmpc_step_ms']:.2f}x; solve {1e3 * v['solve_min_s']:.1f} ms in {v['iterations']} "
+            f"iterations (converged: {v['converged']})"
+        )
+    ok = c.get("equivalence", {})
+    if ok:
+        print(f"  crocoddyl's model against ours at the check point: {json.dumps(ok)[:200]}")
 
 
 if __name__ == "__main__":
