@@ -13,7 +13,8 @@ they are read from numpy's function when the library loads (``ki`` is the least 
 it rejects in the box, by bisection; ``wi`` its draw of rabs = 1), so the library
 follows the numpy it is built against (its version is in the source, hence the cache key).
 
-Without a C compiler (or libnpyrandom) the draws are numpy's own call.  tests/test_noise_draws.py
+When it loads, 100,000 of its draws are compared with numpy's; without a C compiler (or
+libnpyrandom), or on a mismatch, the draws are numpy's own call.  tests/test_noise_draws.py
 holds both to numpy's numbers, bit for bit, over millions of draws.
 """
 
@@ -153,7 +154,23 @@ def _load():
     fill = lib.qrm_normal_fill
     fill.restype = ctypes.c_longlong
     fill.argtypes = [ctypes.c_uint64] * 4 + [ctypes.c_longlong, ctypes.POINTER(ctypes.c_double)]
-    return fill
+    return fill if _agrees(fill) else None
+
+
+def _agrees(fill) -> bool:
+    """The filler gives numpy's numbers (100,000 draws, some 600 rejected, a few in the
+    tail): a numpy whose normal is not this ziggurat keeps its own draws."""
+    rng = np.random.default_rng(20240501)
+    out = np.empty(100_000)
+    return _fill(fill, rng, out) and out.tobytes() == rng.standard_normal(out.size).tobytes()
+
+
+def _fill(fill, rng: np.random.Generator, out: np.ndarray) -> bool:
+    """out (C-contiguous) filled with rng's next draws, rng not advanced; False on failure."""
+    st = rng.bit_generator.state["state"]
+    s, inc, mask = int(st["state"]), int(st["inc"]), (1 << 64) - 1
+    where = out.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+    return not fill(s >> 64, s & mask, inc >> 64, inc & mask, out.size, where)
 
 
 def _filler():
@@ -169,14 +186,8 @@ def _filler():
 def standard_normal(rng: np.random.Generator, shape: tuple) -> np.ndarray:
     """rng.standard_normal(shape): the same numbers (C order), from rng's current state.
     rng is not advanced: for a generator made for this one call (the disturbances' are)."""
-    bg = rng.bit_generator
-    fill = _filler() if type(bg) is np.random.PCG64 else None
-    if fill is None:
-        return rng.standard_normal(shape)
+    fill = _filler() if type(rng.bit_generator) is np.random.PCG64 else None
     out = np.empty(shape)
-    st = bg.state["state"]
-    mask = (1 << 64) - 1
-    s, inc = int(st["state"]), int(st["inc"])
-    if fill(s >> 64, s & mask, inc >> 64, inc & mask, out.size, out.ctypes.data_as(ctypes.POINTER(ctypes.c_double))):
+    if fill is None or not _fill(fill, rng, out):
         return rng.standard_normal(shape)
     return out

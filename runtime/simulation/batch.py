@@ -226,7 +226,7 @@ _LOCK = threading.Lock()
 
 def pruned_step(step: ca.Function, cols) -> ca.Function:
     """The step with only the log columns cols (ascending): the vector field's unread log
-    entries, and whatever only they need, are not computed (11,258 -> 11,114 operations a
+    entries, and whatever only they need, are not computed (11,248 -> 11,104 operations a
     step for the sweep's 27 of the paper's 112 columns)."""
     ins = step.mx_in()
     x_next, log = step.call(ins, True, False)  # inlined: split_step finds the field's calls
