@@ -36,9 +36,10 @@ import daqp
 import numpy as np
 
 from qrm_toolchain.runtime.control.nmpc_options import NMPCOptions
-from qrm_toolchain.runtime.control.trim import ROTORS, input_force
+from qrm_toolchain.runtime.control.trim import ROTORS
 from qrm_toolchain.runtime.model import cache as _cache
 from qrm_toolchain.runtime.model.qrm_model import QRMModel
+from qrm_toolchain.runtime.planning import ocp
 
 CFLAGS = ("-O3", "-march=native", "-fPIC")  # strict IEEE: the solver's results are reproducible
 LDFLAGS = ("-shared",)
@@ -94,14 +95,11 @@ class Targets:
 
 
 def vector_field(model: QRMModel, actuators, p) -> ca.Function:
-    """(x, u, w) -> (x', dx'/dx, dx'/du): x' = [qd; qdd(q, qd, tau(q, u) + [w; 0])] on the
-    generated forward_dynamics, w the held disturbance (SX, dense Jacobians)."""
-    nq, nu = model.nq, ROTORS + model.n_joints
-    x, u, w = ca.SX.sym("x", 2 * nq), ca.SX.sym("u", nu), ca.SX.sym("w", 3)
-    fd, P = model.functions["forward_dynamics"], ca.DM(np.asarray(p, dtype=float))
-    q, qd = x[:nq], x[nq:]
-    tau = input_force(model, actuators, q, u) + ca.vertcat(w, ca.SX.zeros(nq - 3))
-    xdot = ca.vertcat(qd, fd(q, qd, tau, P))
+    """(x, u, w) -> (x', dx'/dx, dx'/du): the planner's vector field with the held disturbance
+    w (runtime.planning.ocp.vector_field), its Jacobians dense (SX)."""
+    f = ocp.vector_field(model, actuators, p, disturbance=True)
+    x, u, w = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate(("x", "u", "w")))
+    xdot = f(x, u, w)
     dense = ca.densify  # every output dense: numpy reads the buffers as arrays (Buffers)
     return ca.Function("nmpc_field", [x, u, w], [xdot, dense(ca.jacobian(xdot, x)), dense(ca.jacobian(xdot, u))])
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from qrm_toolchain.runtime.control.trim import ROTORS, body_force, thrust_map
+from qrm_toolchain.runtime.control.trim import ROTORS, input_force
 from qrm_toolchain.runtime.model.qrm_model import QRMModel
 
 CHART_LIMIT = math.radians(80.0)  # |roll|, |pitch| bound: the ZYX chart (mission.MAX_INITIAL_PITCH)
@@ -55,18 +55,19 @@ class Horizon:
     knots: tuple  # knot index of each waypoint
 
 
-def input_force(model: QRMModel, actuators, q, u):
-    """tau(q, u): the generalized force of the rotor thrusts and joint torques (SX or MX)."""
-    return ca.vertcat(body_force(model, q[3:6], ca.DM(thrust_map(actuators)) @ u[:ROTORS]), u[ROTORS:])
-
-
-def vector_field(model: QRMModel, actuators, p) -> ca.Function:
-    """(x, u) -> x' = [qd; qdd(q, qd, tau(q, u))] on the generated forward_dynamics (SX)."""
+def vector_field(model: QRMModel, actuators, p, disturbance: bool = False) -> ca.Function:
+    """(x, u) -> x' = [qd; qdd(q, qd, tau(q, u))] on the generated forward_dynamics (SX);
+    disturbance: (x, u, w) -> the same with tau(q, u) + [w; 0], w a force on x, y, z (the
+    NMPC's held estimate, runtime.control.nmpc)."""
     nq, nu = model.nq, ROTORS + model.n_joints
-    x, u = ca.SX.sym("x", 2 * nq), ca.SX.sym("u", nu)
+    x, u, w = ca.SX.sym("x", 2 * nq), ca.SX.sym("u", nu), ca.SX.sym("w", 3)
     fd, P = model.functions["forward_dynamics"], ca.DM(np.asarray(p, dtype=float))
     q, qd = x[:nq], x[nq:]
-    return ca.Function("qrm_field", [x, u], [ca.vertcat(qd, fd(q, qd, input_force(model, actuators, q, u), P))])
+    tau = input_force(model, actuators, q, u)
+    if disturbance:
+        tau = tau + ca.vertcat(w, ca.SX.zeros(nq - 3))
+    xdot = ca.vertcat(qd, fd(q, qd, tau, P))
+    return ca.Function("qrm_field", [x, u, w] if disturbance else [x, u], [xdot])
 
 
 def rk4(v: ca.Function, x, u, h):
