@@ -87,43 +87,14 @@ class Prepared:
     judged: bool = True  # the run covers the mission's duration: its status says if it met it
 
 
-def prepare(
-    mission,
-    *,
-    duration=None,
-    dt=None,
-    params=None,
-    controller_params=None,
-    disturbance=None,
-    noise=None,
-    observer=None,
-    plant=None,
-    controller=None,
-    method=None,
-    model=None,
-    fields=None,
-    workers: int = 1,
-    plant_options=None,
-) -> Prepared:
+def prepare(mission, *, fields=None, workers: int = 1, **overrides) -> Prepared:
     """Everything simulate does before it runs, and every check (check_run, the
     parameters' resolve_params): the CLI calls it with its own field names before it
     creates --out, simulate calls it first.  Bad input is one MissionError /
-    ModelFileError / ControllerConfigError line.  The keywords are RunOptions'."""
-    options = RunOptions(
-        duration=duration,
-        dt=dt,
-        params=params,
-        controller_params=controller_params,
-        disturbance=disturbance,
-        noise=noise,
-        observer=observer,
-        plant=plant,
-        controller=controller,
-        method=method,
-        model=model,
-        plant_options=plant_options,
-    )
-    return prepare_run(mission, options, fields=fields, workers=workers)
+    ModelFileError / ControllerConfigError line.  overrides: RunOptions' fields (simulate's
+    keywords: duration, dt, params, controller_params, disturbance, noise, observer, plant,
+    controller, method, model, plant_options)."""
+    return prepare_run(mission, RunOptions(**overrides), fields=fields, workers=workers)
 
 
 def prepare_run(mission, options: RunOptions, *, fields=None, workers: int = 1) -> Prepared:
