@@ -230,3 +230,15 @@ def test_the_decoupled_plant_is_refused_in_one_line():
     m = load_mission("point-stabilization")
     with pytest.raises(ControllerConfigError, match=r"^law = 'nmpc': needs plant = 'coupled' \(got 'decoupled'\)$"):
         runtime.simulate(m, controller=_nmpc(m), plant="decoupled", duration=0.1)
+
+
+def test_a_published_robot_flies_under_the_nmpc():
+    """Borinot (its published URDF, models/borinot.toml: the arm's axes about -y, an offset
+    mount): point stabilization under the NMPC, every rotor inside its limits, on target."""
+    m = load_mission("borinot-point-stabilization")
+    r = runtime.simulate(m, controller=_nmpc(m), duration=6.0)
+    a = r.arrays
+    assert r.metrics["status"] == "completed" and r.metrics["nmpc_failures"] == 0
+    assert not a["limits"][:, 0].any()
+    e = np.linalg.norm(a["eta_ee"] - a["eta_ee_ref"], axis=1)
+    assert e[-1] < 0.02 and e[-1] < 0.05 * e[0]
