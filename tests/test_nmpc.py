@@ -242,3 +242,15 @@ def test_a_published_robot_flies_under_the_nmpc():
     assert not a["limits"][:, 0].any()
     e = np.linalg.norm(a["eta_ee"] - a["eta_ee_ref"], axis=1)
     assert e[-1] < 0.02 and e[-1] < 0.05 * e[0]
+
+
+def test_the_controllers_parameters_are_an_input_of_the_compiled_step():
+    """A run whose NMPC has other parameters (a sweep's controller-side draws) builds no code:
+    the compiled step takes them as an input, and the prediction uses them."""
+    m = load_mission("point-stabilization")
+    runtime.simulate(m, controller=_nmpc(m), duration=0.2)
+    built = dict(nmpc._FUNCTIONS)
+    r = [runtime.simulate(m, controller=_nmpc(m), controller_params={"m0": m0}, duration=1.0) for m0 in (4.5, 5.5)]
+    assert nmpc._FUNCTIONS.keys() == built.keys()
+    assert all(x.metrics["nmpc_failures"] == 0 for x in r)
+    assert not np.allclose(r[0].arrays["tau"], r[1].arrays["tau"])  # the model the NMPC predicts with

@@ -94,29 +94,33 @@ class Targets:
     UR: np.ndarray
 
 
-def vector_field(model: QRMModel, actuators, p) -> ca.Function:
-    """(x, u, w) -> (x', dx'/dx, dx'/du): the planner's vector field with the held disturbance
-    w (runtime.planning.ocp.vector_field), its Jacobians dense (SX)."""
-    f = ocp.vector_field(model, actuators, p, disturbance=True)
+def vector_field(model: QRMModel, actuators) -> ca.Function:
+    """(x, u, w, p) -> (x', dx'/dx, dx'/du): the planner's vector field with the held
+    disturbance w (runtime.planning.ocp.vector_field) at parameters p, its Jacobians dense (SX)."""
+    P = ca.SX.sym("p", model.n_params)
+    f = ocp.vector_field(model, actuators, P, disturbance=True)
     x, u, w = (ca.SX.sym(n, f.size1_in(i)) for i, n in enumerate(("x", "u", "w")))
-    xdot = f(x, u, w)
+    xdot = f(x, u, w, P)
     dense = ca.densify  # every output dense: numpy reads the buffers as arrays (Buffers)
-    return ca.Function("nmpc_field", [x, u, w], [xdot, dense(ca.jacobian(xdot, x)), dense(ca.jacobian(xdot, u))])
+    outs = [xdot, dense(ca.jacobian(xdot, x)), dense(ca.jacobian(xdot, u))]
+    return ca.Function("nmpc_field", [x, u, w, P], outs)
 
 
-def step_functions(model: QRMModel, actuators, p, h: float, steps: int) -> tuple[ca.Function, ca.Function]:
-    """(stage, ee): stage(x, u, tau_hat) -> (RK4_h(x, u), d/dx, d/du) mapped over the N
-    intervals; ee(q) -> (ee(q), d ee/dq) mapped over the N + 1 nodes.  The stage chains the
-    four RK4 stages' Jacobians (the vector field's, one SX function called four times) by the
-    chain rule in MX, expanded to SX when that is small (EXPAND_MAX)."""
+def step_functions(model: QRMModel, actuators, h: float, steps: int) -> tuple[ca.Function, ca.Function]:
+    """(stage, ee): stage(x, u, tau_hat, p) -> (RK4_h(x, u), d/dx, d/du) mapped over the N
+    intervals; ee(q, p) -> (ee(q), d ee/dq) mapped over the N + 1 nodes; the parameters p an
+    input, the same for every interval (one library per model and horizon: a controller's
+    parameters drawn per run compile nothing).  The stage chains the four RK4 stages'
+    Jacobians (the vector field's, one SX function called four times) by the chain rule in
+    MX, expanded to SX when that is small (EXPAND_MAX)."""
     nq, nu = model.nq, ROTORS + model.n_joints
-    field = vector_field(model, actuators, p)
-    x, u, w = ca.MX.sym("x", 2 * nq), ca.MX.sym("u", nu), ca.MX.sym("w", 3)
+    field = vector_field(model, actuators)
+    x, u, w, p = ca.MX.sym("x", 2 * nq), ca.MX.sym("u", nu), ca.MX.sym("w", 3), ca.MX.sym("p", model.n_params)
     eye = ca.MX.eye(2 * nq)
-    k, dk_dx, dk_du = field(x, u, w)
+    k, dk_dx, dk_du = field(x, u, w, p)
     ks, jx, ju = [k], [dk_dx], [dk_du]
     for c in (h / 2, h / 2, h):
-        k, A, B = field(x + c * ks[-1], u, w)
+        k, A, B = field(x + c * ks[-1], u, w, p)
         jx.append(A @ (eye + c * jx[-1]))
         ju.append(A @ (c * ju[-1]) + B)
         ks.append(k)
@@ -124,14 +128,14 @@ def step_functions(model: QRMModel, actuators, p, h: float, steps: int) -> tuple
     xn = x + sum(wi * ki for wi, ki in zip(weights, ks))
     Jx = eye + sum(wi * ji for wi, ji in zip(weights, jx))
     Ju = sum(wi * ji for wi, ji in zip(weights, ju))
-    one = ca.Function("nmpc_stage", [x, u, w], [xn, Jx, Ju])
+    one = ca.Function("nmpc_stage", [x, u, w, p], [xn, Jx, Ju])
     expanded = one.expand()  # the SX of the whole step: 4x faster to run, slower to compile
     if expanded.n_instructions() <= EXPAND_MAX:
         one = expanded
-    q = ca.SX.sym("q", nq)
-    e = model.functions["end_effector"](q, ca.DM(np.asarray(p, dtype=float)))
-    ee = ca.Function("nmpc_ee", [q], [e, ca.densify(ca.jacobian(e, q))])
-    return one.map(steps), ee.expand().map(steps + 1)
+    q, P = ca.SX.sym("q", nq), ca.SX.sym("p", model.n_params)
+    e = model.functions["end_effector"](q, P)
+    ee = ca.Function("nmpc_ee", [q, P], [e, ca.densify(ca.jacobian(e, q))])
+    return one.map("nmpc_stages", "serial", steps, [3], []), ee.map("nmpc_ees", "serial", steps + 1, [1], [])
 
 
 def compiled(functions: tuple[ca.Function, ...], name: str) -> tuple[ca.Function, ...]:
@@ -153,12 +157,12 @@ def compiled(functions: tuple[ca.Function, ...], name: str) -> tuple[ca.Function
 _FUNCTIONS: dict = {}
 
 
-def model_functions(model: QRMModel, actuators, p, opts: NMPCOptions) -> tuple[ca.Function, ca.Function]:
-    """step_functions compiled (``compiled``), memoized per model, parameters, actuators and
-    horizon: a new set of weights or bounds builds no code."""
-    key = (model.digest, np.asarray(p, float).tobytes(), repr(actuators), opts.steps, opts.step)
+def model_functions(model: QRMModel, actuators, opts: NMPCOptions) -> tuple[ca.Function, ca.Function]:
+    """step_functions compiled (``compiled``), memoized per model, actuators and horizon: new
+    parameters, weights or bounds build no code."""
+    key = (model.digest, repr(actuators), opts.steps, opts.step)
     if key not in _FUNCTIONS:
-        fns = step_functions(model, actuators, p, opts.step, opts.steps)
+        fns = step_functions(model, actuators, opts.step, opts.steps)
         _FUNCTIONS[key] = compiled(fns, f"nmpc_{model.digest[:12]}_{opts.steps}")
     return _FUNCTIONS[key]
 
@@ -167,11 +171,15 @@ class Buffers:
     """A Function called on numpy arrays in place (CasADi's buffer interface: no DM on the way).
     CasADi's matrices are column-major: an (r, c) input or output is a C-ordered (c, r) array."""
 
-    def __init__(self, f: ca.Function) -> None:
+    def __init__(self, f: ca.Function, *fixed) -> None:
+        """fixed: the values of f's last inputs, the same at every call (the parameters)."""
         self._buf, self._eval = f.buffer()
         self.out = [np.zeros((f.size2_out(i), f.size1_out(i))) for i in range(f.n_out())]
         for i, a in enumerate(self.out):
             self._buf.set_res(i, memoryview(a))  # type: ignore[call-arg]  # the stub's size is the buffer's
+        self._fixed = [np.ascontiguousarray(a, dtype=float) for a in fixed]
+        for i, a in enumerate(self._fixed):
+            self._buf.set_arg(f.n_in() - len(fixed) + i, memoryview(a))  # type: ignore[call-arg]
 
     def __call__(self, *args: np.ndarray) -> list[np.ndarray]:
         keep = [np.ascontiguousarray(a, dtype=float) for a in args]
@@ -188,7 +196,8 @@ class Solver:
         self.model, self.opts, self.bounds, self.weights = model, opts, bounds, weights
         self.N, self.h = opts.steps, opts.step
         self.nx, self.nu = 2 * model.nq, ROTORS + model.n_joints
-        self.stage, self.ee = (Buffers(f) for f in model_functions(model, actuators, p, opts))
+        self.p = np.ascontiguousarray(p, dtype=float)
+        self.stage, self.ee = (Buffers(f, self.p) for f in model_functions(model, actuators, opts))
         nU = self.N * self.nu
         self.n_rows = self.N * len(bounds.joints)
         self.qp = None if opts.solver == "daqp" else _conic(opts.solver, nU, self.n_rows)

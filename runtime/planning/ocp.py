@@ -58,16 +58,19 @@ class Horizon:
 def vector_field(model: QRMModel, actuators, p, disturbance: bool = False) -> ca.Function:
     """(x, u) -> x' = [qd; qdd(q, qd, tau(q, u))] on the generated forward_dynamics (SX);
     disturbance: (x, u, w) -> the same with tau(q, u) + [w; 0], w a force on x, y, z (the
-    NMPC's held estimate, runtime.control.nmpc)."""
+    NMPC's held estimate, runtime.control.nmpc).  p: the parameter vector, or an SX symbol of
+    its size, then the function's last input."""
     nq, nu = model.nq, ROTORS + model.n_joints
     x, u, w = ca.SX.sym("x", 2 * nq), ca.SX.sym("u", nu), ca.SX.sym("w", 3)
-    fd, P = model.functions["forward_dynamics"], ca.DM(np.asarray(p, dtype=float))
+    fd = model.functions["forward_dynamics"]
+    P = p if isinstance(p, ca.SX) else ca.DM(np.asarray(p, dtype=float))  # a symbol: an input
     q, qd = x[:nq], x[nq:]
     tau = input_force(model, actuators, q, u)
     if disturbance:
         tau = tau + ca.vertcat(w, ca.SX.zeros(nq - 3))
     xdot = ca.vertcat(qd, fd(q, qd, tau, P))
-    return ca.Function("qrm_field", [x, u, w] if disturbance else [x, u], [xdot])
+    inputs = [x, u, w] if disturbance else [x, u]
+    return ca.Function("qrm_field", inputs + ([P] if isinstance(p, ca.SX) else []), [xdot])
 
 
 def rk4(v: ca.Function, x, u, h):

@@ -37,7 +37,8 @@ from qrm_toolchain.runtime.simulation.driver import ClosedLoop, LoopInputs
 from qrm_toolchain.runtime.simulation.loop import COM_COLUMNS, n_refs
 from qrm_toolchain.runtime.simulation.signals import alg1_rows_on_grid
 
-_SOLVERS: dict = {}
+_SOLVERS: dict = {}  # per parameters and options: cheap (the compiled functions are per model)
+SOLVERS_KEPT = 16
 
 
 @dataclass(frozen=True)
@@ -65,7 +66,7 @@ def period_steps(opts: ControllerOptions, dt: float) -> int:
 
 def solver_for(model: QRMModel, pc, plant_model, opts: ControllerOptions, trim_at) -> Solver:
     """The NMPC solver of a model, its controller parameters, the plant's limits and the
-    options (memoized: the compiled functions are built once)."""
+    options (memoized, the last SOLVERS_KEPT; the compiled functions are per model and horizon)."""
     act = plant_model.actuators
     if act is None:
         raise ControllerConfigError("law = 'nmpc': needs the model file's [actuators] (its inputs are rotor thrusts)")
@@ -79,6 +80,8 @@ def solver_for(model: QRMModel, pc, plant_model, opts: ControllerOptions, trim_a
         repr(trim_at),
     )
     if key not in _SOLVERS:
+        if len(_SOLVERS) >= SOLVERS_KEPT:  # a sweep may draw the controller's parameters per run
+            _SOLVERS.pop(next(iter(_SOLVERS)))
         _SOLVERS[key] = Solver(
             model, act, pc, opts.nmpc, _bounds(model, plant_model), _weights(model, act, pc, opts, trim_at)
         )
