@@ -9,6 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from sweep_smoke import rows_of
 
 from qrm_toolchain import runtime
 from qrm_toolchain.runtime.control import lqr, trim
@@ -16,8 +17,6 @@ from qrm_toolchain.runtime.control.lqr_options import LQRWeights
 from qrm_toolchain.runtime.control.options import ControllerConfigError, check_options, parse_controller
 from qrm_toolchain.runtime.model.params import load_model_file
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
-from qrm_toolchain.runtime.sweep.one_run import run_one
-from qrm_toolchain.runtime.sweep.spec import parse_spec
 
 # mission 1 under law = "lqr": measured 0.060 m (the offset the constant tau_dL leaves a
 # law without integral action; NDOBC's is 0.022 m); a change of law or defaults shows here
@@ -71,18 +70,7 @@ def test_other_arms_complete_their_point_stabilization(mission):
 
 
 def test_a_sweep_runs_the_lqr_law_on_the_same_draws():
-    spec = parse_spec(
-        {
-            "name": "lqr-smoke",
-            "mission": "point-stabilization",
-            "runs": 1,
-            "seed": 7,
-            "duration": 1.0,
-            "controllers": ["pd", "lqr"],
-            "scenario": [{"name": "initial", "initial": {"com": 0.3, "attitude": 0.1, "joints": 0.2}}],
-        }
-    )
-    rows = [run_one(spec, 0, 0, c) for c in spec.controllers]
+    rows = rows_of(["pd", "lqr"], "lqr-smoke")
     assert [r["controller"] for r in rows] == ["pd", "lqr"]
     assert rows[1]["status"] == "completed" and rows[1]["final_ee_error"] != rows[0]["final_ee_error"]
 

@@ -10,6 +10,7 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 import pytest
+from sweep_smoke import rows_of
 
 from qrm_toolchain import runtime
 from qrm_toolchain.runtime.control import nmpc
@@ -19,8 +20,6 @@ from qrm_toolchain.runtime.model.loading import load_model
 from qrm_toolchain.runtime.model.params import parameters
 from qrm_toolchain.runtime.planning.ocp import rk4_step
 from qrm_toolchain.runtime.simulation.mission import load as load_mission
-from qrm_toolchain.runtime.sweep.one_run import run_one
-from qrm_toolchain.runtime.sweep.spec import parse_spec
 
 N, H = 20, 0.05  # the missions' horizon: one compiled library for the tests and the runs
 
@@ -161,18 +160,7 @@ def test_a_failing_qp_never_stops_the_run(monkeypatch):
 
 
 def test_a_sweep_runs_the_nmpc():
-    spec = parse_spec(
-        {
-            "name": "nmpc-smoke",
-            "mission": "point-stabilization",
-            "runs": 1,
-            "seed": 7,
-            "duration": 1.0,
-            "controllers": ["ndobc", "nmpc"],
-            "scenario": [{"name": "initial", "initial": {"com": 0.3, "attitude": 0.1, "joints": 0.2}}],
-        }
-    )
-    rows = [run_one(spec, 0, 0, c) for c in spec.controllers]
+    rows = rows_of(["ndobc", "nmpc"], "nmpc-smoke")
     assert [r["controller"] for r in rows] == ["ndobc", "nmpc"]
     assert rows[1]["status"] == "completed" and rows[1]["final_ee_error"] != rows[0]["final_ee_error"]
 
