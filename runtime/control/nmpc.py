@@ -45,7 +45,7 @@ CFLAGS = ("-O3", "-march=native", "-fPIC")  # strict IEEE: the solver's results 
 LDFLAGS = ("-shared",)
 WOLFE = 1e-9  # the QP's Hessian is regularized by this times its largest diagonal entry
 INSIDE = 1e-9  # the applied input is kept this fraction of its range inside its bounds
-# The step is compiled as one SX function up to this many instructions (the paper's arm: 19,000
+# The step is compiled as one SX function up to this many instructions (the paper's arm: 22,000
 # with the chain rule, 0.075 ms for 20 intervals, 8 s of gcc; the 3-joint arm's 55,000, 42 s),
 # above as MX calling the vector field four times (the six-joint arm's expanded step would be
 # 182,000; as MX the paper's runs in 0.53 ms after 1 s of gcc).
