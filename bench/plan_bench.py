@@ -23,32 +23,16 @@ import tempfile
 import time
 from pathlib import Path
 
-from qrm_toolchain import runtime
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # helpers (as bench/run.py)
+from plan_fixtures import SHORT  # noqa: E402 -- after the sys.path line above
+
+from qrm_toolchain import runtime  # noqa: E402
 from qrm_toolchain.runtime.planning.options import plan_options
 from qrm_toolchain.runtime.simulation.mission import load
 
 MISSION = "pick-and-place"
 MISSIONS = (MISSION, "three-joint-pick-and-place")
 TARGET_S = 5.0  # issue 24: qrm plan pick-and-place full solve
-SHORT = """
-name = "short"
-duration = 3.0
-[initial]
-com = [0.0, 0.0, 1.0]
-attitude = [0.0, 0.0, 0.2]
-joints = [0.0, 0.5]
-[disturbance]
-locked = [0.0, 0.0, 0.0]
-[reference]
-kind = "waypoints"
-end_effector = [[0.5, 0.0, 1.0], [0.5, 0.5, 1.2]]
-times = [1.5, 3.0]
-yaw = [0.0]
-theta1 = [0.0]
-theta2 = [0.0]
-[plan]
-step = 0.05
-"""
 
 
 def ours(mission, **kw) -> dict:

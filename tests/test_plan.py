@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from plan_fixtures import SHORT, TRACK
 
 from qrm_toolchain import runtime
 from qrm_toolchain.runtime.control import trim
@@ -21,26 +22,6 @@ from qrm_toolchain.runtime.planning.options import InfeasiblePlan, PlanError
 from qrm_toolchain.runtime.planning.output import read_plan, write_plan
 
 TOL = 1e-6
-SHORT = """
-name = "short"
-duration = 3.0
-model = "paper"
-[initial]
-com = [0.0, 0.0, 1.0]
-attitude = [0.0, 0.0, 0.2]
-joints = [0.0, 0.5]
-[disturbance]
-locked = [0.0, 0.0, 0.0]
-[reference]
-kind = "waypoints"
-end_effector = [[0.5, 0.0, 1.0], [0.5, 0.5, 1.2]]
-times = [1.5, 3.0]
-yaw = [0.0]
-theta1 = [0.0]
-theta2 = [0.0]
-[plan]
-step = 0.05
-"""
 
 
 def _mission(tmp_path: Path, text: str = SHORT, name: str = "short.toml") -> Path:
@@ -158,23 +139,6 @@ SLOW = (
     .replace("attitude = [0.0, 0.0, 0.2]", "attitude = [0.0, 0.0, 0.0]")
     .replace("step = 0.05", "step = 0.1")
 )
-TRACK = """
-name = "track"
-duration = 10.0
-model = "{model}"
-[initial]
-com = [0.0, 0.0, 1.0]
-attitude = [0.0, 0.0, 0.0]
-joints = {joints}
-[disturbance]
-locked = [0.0, 0.0, 0.0]
-[reference]
-kind = "planned"
-plan = "planned"
-[integrator]
-method = "etd4"
-dt = 0.002
-"""
 
 
 def test_a_planned_mission_is_tracked_by_ndobc(tmp_path):
