@@ -123,7 +123,7 @@ def ours(solver, targets, x0, plant) -> dict:
         solver.iterate(g, x, w0, targets, line_search=True)
     for _ in range(60):
         t0 = time.perf_counter()
-        u = solver.control(g, x, w0, targets, 1)
+        u, _ = solver.control(g, x, w0, targets, 1)
         steps.append(time.perf_counter() - t0)
         x = np.asarray(plant(x, u)).ravel()
         g.shift()
@@ -140,7 +140,7 @@ def ours(solver, targets, x0, plant) -> dict:
                 break
         solves.append((time.perf_counter() - t0, it))
     # the spec's J counts node 0 too (a constant: x0 is fixed), as crocoddyl_ocp's "spec" cost does
-    e0 = solver.ee(g.X[:, : model_nq(targets)])[0][0] - targets.P[0]
+    e0 = solver.ee(g.X[:, : solver.model.nq])[0][0] - targets.P[0]
     w = solver.weights
     node0 = 0.5 * H * (e0**2 @ w.ee + (x0 - targets.XR[0]) ** 2 @ w.state)
     J = solver._merit(g.X, g.U, (x0, np.zeros((N, 3))), targets)[0] + node0
@@ -153,10 +153,6 @@ def ours(solver, targets, x0, plant) -> dict:
         "solve_iterations": solves[0][1],
         "solve_cost": J,
     }
-
-
-def model_nq(targets) -> int:
-    return targets.XR.shape[1] // 2
 
 
 def crocoddyl(spec_path: Path) -> dict | None:

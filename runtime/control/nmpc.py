@@ -20,14 +20,13 @@ the multiple-shooting QP onto the inputs (numpy), solve it (CasADi's conic inter
 dense QP solver), take the full step.  A period: the guess is the last solution shifted one
 interval (``shift``); ``iterations`` iterations; the first input is applied and held.  A QP that
 fails, or gives a non-finite or out-of-bounds step, is not taken: the shifted guess's first input
-is applied and the failure counted (``Solver.failures``).
+is applied and the failure reported (``Solver.control``'s flag).
 """
 
 from __future__ import annotations
 
 import os
 import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -208,27 +207,20 @@ class Solver:
         self._R = np.tile(self.h * weights.input, self.N)
         self._diag = np.arange(nU)
         self._sense = np.zeros(nU + self.n_rows, np.int32)
-        self.failures = 0
-        self.solve_times: list[float] = []
-        self._mu = 0.0  # the line search's l1 penalty: non-decreasing
+        self._mu = 0.0  # the line search's l1 penalty: non-decreasing over the solver's (a run's) life
 
     def hover_guess(self, x0, u_ref) -> Guess:
         """The cold start: x0 at every node, u_ref at every interval."""
         return Guess(np.tile(np.asarray(x0, float), (self.N + 1, 1)), np.tile(np.asarray(u_ref, float), (self.N, 1)))
 
-    def control(self, guess: Guess, x0, tau_hat, targets: Targets, iterations: int) -> np.ndarray:
+    def control(self, guess: Guess, x0, tau_hat, targets: Targets, iterations: int) -> tuple[np.ndarray, bool]:
         """``iterations`` SQP iterations from guess (updated in place) at the measured x0;
-        returns the first input (the fallback's when a QP fails)."""
-        t0 = time.perf_counter()
-        for _ in range(iterations):
-            if not self.iterate(guess, x0, tau_hat, targets):
-                self.failures += 1
-                break
-        self.solve_times.append(time.perf_counter() - t0)
+        returns the first input (the fallback's when a QP fails) and whether every QP solved."""
+        ok = all(self.iterate(guess, x0, tau_hat, targets) for _ in range(iterations))  # stops at a failure
         # inside the bounds by a hair: the mixer's round trip f -> [u_t; tau_b] -> w^2 must not
         # read a zero thrust as a (counted) negative rotor speed squared
         margin = INSIDE * (self.bounds.u_upper - self.bounds.u_lower)
-        return np.clip(guess.U[0], self.bounds.u_lower + margin, self.bounds.u_upper - margin)
+        return np.clip(guess.U[0], self.bounds.u_lower + margin, self.bounds.u_upper - margin), ok
 
     def iterate(self, guess: Guess, x0, tau_hat, targets: Targets, line_search: bool = False) -> bool:
         """One Gauss-Newton SQP iteration in place; False (guess unchanged) if the QP fails.

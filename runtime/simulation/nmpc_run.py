@@ -37,9 +37,6 @@ from qrm_toolchain.runtime.simulation.driver import ClosedLoop, LoopInputs
 from qrm_toolchain.runtime.simulation.loop import COM_COLUMNS, n_refs
 from qrm_toolchain.runtime.simulation.signals import alg1_rows_on_grid
 
-_SOLVERS: dict = {}  # per parameters and options: cheap (the compiled functions are per model)
-SOLVERS_KEPT = 16
-
 
 @dataclass(frozen=True)
 class Setup:
@@ -65,27 +62,14 @@ def period_steps(opts: ControllerOptions, dt: float) -> int:
 
 
 def solver_for(model: QRMModel, pc, plant_model, opts: ControllerOptions, trim_at) -> Solver:
-    """The NMPC solver of a model, its controller parameters, the plant's limits and the
-    options (memoized, the last SOLVERS_KEPT; the compiled functions are per model and horizon)."""
+    """The NMPC solver of one run: a model, its controller parameters, the plant's limits and
+    the options.  A new one per run (its line search's penalty is state: a run must not depend
+    on the runs before it, nor share buffers with a sweep's other threads); the compiled
+    functions it calls are built once per model and horizon (nmpc.model_functions)."""
     act = plant_model.actuators
     if act is None:
         raise ControllerConfigError("law = 'nmpc': needs the model file's [actuators] (its inputs are rotor thrusts)")
-    key = (
-        model.digest,
-        np.asarray(pc, float).tobytes(),
-        repr(act),
-        plant_model.joint_torque_limits,
-        plant_model.joint_position_limits,
-        repr(opts.nmpc),
-        repr(trim_at),
-    )
-    if key not in _SOLVERS:
-        if len(_SOLVERS) >= SOLVERS_KEPT:  # a sweep may draw the controller's parameters per run
-            _SOLVERS.pop(next(iter(_SOLVERS)))
-        _SOLVERS[key] = Solver(
-            model, act, pc, opts.nmpc, _bounds(model, plant_model), _weights(model, act, pc, opts, trim_at)
-        )
-    return _SOLVERS[key]
+    return Solver(model, act, pc, opts.nmpc, _bounds(model, plant_model), _weights(model, act, pc, opts, trim_at))
 
 
 def _bounds(model: QRMModel, plant_model) -> Bounds:
@@ -161,8 +145,7 @@ def integrate(loop: ClosedLoop, mission, s: Setup, inputs: LoopInputs, x, progre
     pc = np.asarray(inputs.controller_params, dtype=float)
     guess: Guess | None = None
     done, status, j = 0, "completed", 0
-    failures0 = solver.failures
-    times: list[float] = []
+    failures, times = 0, []
     with bar(float(mission.duration), mission.name, "s", requested=wanted(bool(progress))) as meter:
         while done < n + 1 and status == "completed":
             t0 = time.perf_counter()
@@ -172,7 +155,8 @@ def integrate(loop: ClosedLoop, mission, s: Setup, inputs: LoopInputs, x, progre
                 guess = solver.hover_guess(xm, targets.UR[0])
                 for _ in range(solver.opts.start_iterations):
                     solver.iterate(guess, xm, tau_hat, targets, line_search=True)
-            u = solver.control(guess, xm, tau_hat, targets, solver.opts.iterations)
+            u, ok = solver.control(guess, xm, tau_hat, targets, solver.opts.iterations)
+            failures += not ok
             times.append(time.perf_counter() - t0)
             k = min(s.period_steps, n + 1 - done)
             run_inputs = replace(inputs, controller_params=np.r_[pc, u]).rows(rows * done, rows * k + 1)
@@ -185,7 +169,7 @@ def integrate(loop: ClosedLoop, mission, s: Setup, inputs: LoopInputs, x, progre
             meter.update(min(done * mission.dt, mission.duration) - meter.n)
     counts = {
         "nmpc_periods": j,
-        "nmpc_failures": solver.failures - failures0,
+        "nmpc_failures": failures,
         "nmpc_step_ms_median": 1e3 * float(np.median(times)) if times else 0.0,
         "nmpc_step_ms_max": 1e3 * float(np.max(times[1:])) if len(times) > 1 else 0.0,
         "nmpc_start_ms": 1e3 * times[0] if times else 0.0,
@@ -208,7 +192,7 @@ def _targets(s: Setup, j: int, xm: np.ndarray, solver: Solver) -> Targets:
     """The horizon's targets from node j, moved within the position limit (module docstring)."""
     N = solver.N
     P, XR, UR = s.P[j : j + N + 1].copy(), s.XR[j : j + N + 1].copy(), s.UR[j : j + N].copy()
-    ee_now = solver.ee(np.tile(xm[: solver.model.nq], (N + 1, 1)))[0][0].copy()
+    ee_now = np.asarray(solver.model.end_effector(xm[: solver.model.nq], params=solver.p), dtype=np.float64).ravel()
     gap = P[0] - ee_now
     limit = solver.opts.tolerances.position_limit
     dist = float(np.linalg.norm(gap))
