@@ -10,6 +10,7 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 import pytest
+from plan_fixtures import SHORT, TRACK
 from sweep_smoke import rows_of
 
 from qrm_toolchain import runtime
@@ -242,3 +243,23 @@ def test_the_controllers_parameters_are_an_input_of_the_compiled_step():
     assert nmpc._FUNCTIONS.keys() == built.keys()
     assert all(x.metrics["nmpc_failures"] == 0 for x in r)
     assert not np.allclose(r[0].arrays["tau"], r[1].arrays["tau"])  # the model the NMPC predicts with
+
+
+def test_a_planned_missions_nmpc_takes_the_plans_states_and_inputs(tmp_path):
+    """[reference] kind = "planned": the NMPC's references at its nodes are the plan's knots and
+    inputs (the feed-forward), and it tracks the plan."""
+    from qrm_toolchain.runtime.planning.output import write_plan
+    from qrm_toolchain.runtime.simulation import nmpc_run
+
+    (tmp_path / "short.toml").write_text(SHORT, encoding="utf-8")
+    plan = runtime.plan(str(tmp_path / "short.toml"))
+    write_plan(plan, tmp_path / "planned", figures=False)
+    track = tmp_path / "track.toml"
+    track.write_text(TRACK.format(model="paper", joints="[0.0, 0.5]").replace("duration = 10.0", "duration = 3.0"))
+    m = load_mission(track)
+    XR, UR = nmpc_run.planned_targets(m, np.arange(len(plan.u)) * 0.05)  # the plan's own knots
+    np.testing.assert_allclose(XR, plan.x[:-1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(UR, plan.u, rtol=0, atol=1e-12)
+    r = runtime.simulate(m, controller=_nmpc(m))
+    assert r.metrics["status"] == "completed" and r.metrics["nmpc_failures"] == 0
+    assert r.metrics["final_ee_error"] < 0.02

@@ -133,7 +133,22 @@ def setup(loop: ClosedLoop, mission, reference, pc, plant_model, trim_at) -> Set
     P, XR, UR = (
         np.asarray(v, dtype=float).T for v in targets_function(model, plant_model.actuators).map(len(rows))(rows.T, pc)
     )
+    if mission.reference_kind == "planned":
+        XR, UR = planned_targets(mission, np.arange(len(rows)) * opts.nmpc.step)
     return Setup(solver, k, P, XR, UR, Buffers(estimate_function(model, opts)))
+
+
+def planned_targets(mission, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A planned mission's state and input references at the nodes t: the plan's x (linear
+    between its knots) and u (held over each of its intervals: the feed-forward the plan
+    computed under the same limits); after its horizon, its last knot and input."""
+    from qrm_toolchain.runtime.planning.output import read_plan
+
+    arrays, _ = read_plan(mission.plan.directory, "reference.plan", ControllerConfigError)
+    tp, x, u = arrays["t"], arrays["x"], arrays["u"]
+    XR = np.column_stack([np.interp(t, tp, c) for c in x.T])
+    UR = u[np.clip(np.searchsorted(tp, t, side="right") - 1, 0, len(u) - 1)]
+    return XR, UR
 
 
 def integrate(loop: ClosedLoop, mission, s: Setup, inputs: LoopInputs, x, progress: bool) -> tuple:
