@@ -230,7 +230,7 @@ class Solver:
         X, U = guess.X, guess.U
         w = np.tile(np.asarray(tau_hat, float), (N, 1))
         F, A, B = self.stage(X[:-1], U, w)
-        A = A.reshape(N, nx, nx).transpose(0, 2, 1)  # (16 N, 16) column-major blocks: A_k^T
+        A = A.reshape(N, nx, nx).transpose(0, 2, 1)  # (N nx, nx) column-major blocks: A_k^T
         B = B.reshape(N, nu, nx).transpose(0, 2, 1)
         GC = self._condense(A, B, F - X[1:], np.asarray(x0, float) - X[0])
         H, g, QGC = self._cost(X, U, targets, (A, B, GC))
